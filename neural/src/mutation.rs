@@ -1,0 +1,378 @@
+//! Mutation `C' = M_s(M_c(M_w(C)))` (paper §IV-B, Eq. 9–10) and the random
+//! "sub-minimally competent" initial genomes (SPEC §2).
+//!
+//! Every operator takes its randomness from the RNG passed in and draws in a
+//! fixed order (rows, then columns, then neurons), so the same parent, config
+//! and RNG state always give the same offspring. Every operator keeps the
+//! genome valid: weights stay finite and within `MAX_WEIGHT`, delays within
+//! `1..=δ`, inputs and outputs are never deleted.
+
+use crate::genome::{Genome, Kind, MAX_NEURONS, MAX_WEIGHT, Neuron};
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+
+/// A configuration value is out of range. Names the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct ConfigError {
+    pub field: String,
+    pub reason: String,
+}
+
+fn config_error(field: &str, reason: String) -> ConfigError {
+    ConfigError {
+        field: field.into(),
+        reason,
+    }
+}
+
+fn check_probability(field: &str, p: f64) -> Result<(), ConfigError> {
+    if (0.0..=1.0).contains(&p) {
+        Ok(())
+    } else {
+        Err(config_error(
+            field,
+            format!("a probability must be within 0..=1, found {p}"),
+        ))
+    }
+}
+
+fn check_sigma(field: &str, sigma: f64) -> Result<(), ConfigError> {
+    if sigma.is_finite() && sigma > 0.0 && sigma <= MAX_WEIGHT {
+        Ok(())
+    } else {
+        Err(config_error(
+            field,
+            format!("a standard deviation must be within (0, {MAX_WEIGHT}], found {sigma}"),
+        ))
+    }
+}
+
+/// Rates and scales of the three mutation operators. Every field is
+/// optional in JSON; the defaults are below.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct MutationConfig {
+    /// `M_w`: probability that each existing weight is perturbed. Default 0.1.
+    pub weight_rate: f64,
+    /// `M_w`: standard deviation of the Gaussian perturbation. Default 0.4.
+    pub weight_sigma: f64,
+    /// `M_c`: probability that each existing connection is removed. Default 0.01.
+    pub remove_connection_rate: f64,
+    /// `M_c`: probability, for each non-input neuron, of gaining one new
+    /// connection from a random unconnected column. Default 0.15.
+    pub add_connection_rate: f64,
+    /// `M_c` and `M_s`: standard deviation of a new connection's weight.
+    /// Default 1.0.
+    pub new_weight_sigma: f64,
+    /// `M_s`: probability of deleting one random hidden neuron. Default 0.02.
+    pub delete_neuron_rate: f64,
+    /// `M_s`: probability of inserting one hidden neuron. Default 0.04.
+    pub add_neuron_rate: f64,
+    /// `M_s`: incoming connections a new neuron gets (from random columns);
+    /// it also gets one outgoing connection into a random non-input neuron.
+    /// Default 3.
+    pub new_neuron_connections: usize,
+    /// `M_s`: probability that each non-input neuron changes kind. Default 0.01.
+    pub kind_rate: f64,
+    /// `M_s`: probability that each non-input neuron changes delay. Default 0.01.
+    pub delay_rate: f64,
+    /// `M_s` adds no neuron to a genome that already has this many (inputs
+    /// included). Default 400, at most `MAX_NEURONS`.
+    pub max_neurons: usize,
+}
+
+impl Default for MutationConfig {
+    fn default() -> Self {
+        MutationConfig {
+            weight_rate: 0.1,
+            weight_sigma: 0.4,
+            remove_connection_rate: 0.01,
+            add_connection_rate: 0.15,
+            new_weight_sigma: 1.0,
+            delete_neuron_rate: 0.02,
+            add_neuron_rate: 0.04,
+            new_neuron_connections: 3,
+            kind_rate: 0.01,
+            delay_rate: 0.01,
+            max_neurons: 400,
+        }
+    }
+}
+
+impl MutationConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_probability("weight_rate", self.weight_rate)?;
+        check_sigma("weight_sigma", self.weight_sigma)?;
+        check_probability("remove_connection_rate", self.remove_connection_rate)?;
+        check_probability("add_connection_rate", self.add_connection_rate)?;
+        check_sigma("new_weight_sigma", self.new_weight_sigma)?;
+        check_probability("delete_neuron_rate", self.delete_neuron_rate)?;
+        check_probability("add_neuron_rate", self.add_neuron_rate)?;
+        if self.new_neuron_connections > 64 {
+            return Err(config_error(
+                "new_neuron_connections",
+                format!(
+                    "must be within 0..=64, found {}",
+                    self.new_neuron_connections
+                ),
+            ));
+        }
+        check_probability("kind_rate", self.kind_rate)?;
+        check_probability("delay_rate", self.delay_rate)?;
+        if self.max_neurons > MAX_NEURONS {
+            return Err(config_error(
+                "max_neurons",
+                format!("must be at most {MAX_NEURONS}, found {}", self.max_neurons),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The shape of the random initial genomes. Every field is optional in
+/// JSON; the defaults are below.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct InitConfig {
+    /// Fewest hidden neurons. Default 1.
+    pub hidden_min: usize,
+    /// Most hidden neurons. Default 4.
+    pub hidden_max: usize,
+    /// Probability that each entry of W (bias included) is a connection.
+    /// Default 0.05: sparse, so the first generation is "sub-minimally
+    /// competent" — it moves, but rarely with purpose.
+    pub density: f64,
+    /// Standard deviation of the initial weights. Default 1.0.
+    pub weight_sigma: f64,
+    /// The maximum delay δ. Default 3.
+    pub max_delay: u8,
+}
+
+impl Default for InitConfig {
+    fn default() -> Self {
+        InitConfig {
+            hidden_min: 1,
+            hidden_max: 4,
+            density: 0.05,
+            weight_sigma: 1.0,
+            max_delay: 3,
+        }
+    }
+}
+
+impl InitConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.hidden_max > 256 {
+            return Err(config_error(
+                "hidden_max",
+                format!("must be at most 256, found {}", self.hidden_max),
+            ));
+        }
+        if self.hidden_min > self.hidden_max {
+            return Err(config_error(
+                "hidden_min",
+                format!(
+                    "{} is more than hidden_max ({})",
+                    self.hidden_min, self.hidden_max
+                ),
+            ));
+        }
+        check_probability("density", self.density)?;
+        check_sigma("weight_sigma", self.weight_sigma)?;
+        if self.max_delay == 0 || self.max_delay > crate::MAX_DELAY {
+            return Err(config_error(
+                "max_delay",
+                format!(
+                    "must be within 1..={}, found {}",
+                    crate::MAX_DELAY,
+                    self.max_delay
+                ),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// N(0, σ²). An unvalidated σ (not finite, or ≤ 0) falls back to 1.
+fn normal(sigma: f64) -> Normal<f64> {
+    let sigma = if sigma.is_finite() && sigma > 0.0 {
+        sigma
+    } else {
+        1.0
+    };
+    Normal::new(0.0, sigma).expect("σ is finite and positive")
+}
+
+/// A probability made safe for `random_bool` (which rejects values outside
+/// 0..=1): an unvalidated NaN counts as 0.
+fn prob(p: f64) -> f64 {
+    if p.is_nan() { 0.0 } else { p.clamp(0.0, 1.0) }
+}
+
+/// A non-zero weight drawn from N(0, σ²), clamped to `MAX_WEIGHT`.
+fn new_weight<R: Rng + ?Sized>(dist: &Normal<f64>, rng: &mut R) -> f64 {
+    let w = dist.sample(rng).clamp(-MAX_WEIGHT, MAX_WEIGHT);
+    if w == 0.0 { f64::MIN_POSITIVE } else { w }
+}
+
+fn random_kind<R: Rng + ?Sized>(rng: &mut R) -> Kind {
+    Kind::EVOLVABLE[rng.random_range(0..Kind::EVOLVABLE.len())]
+}
+
+/// A random initial genome with `inputs` inputs and `outputs` outputs (the
+/// last `outputs` neurons), a few hidden neurons between them, and sparse
+/// random connections (SPEC §2: "sub-minimally competent").
+pub fn random_genome<R: Rng + ?Sized>(
+    inputs: usize,
+    outputs: usize,
+    config: &InitConfig,
+    rng: &mut R,
+) -> Result<Genome, crate::GenomeError> {
+    config
+        .validate()
+        .map_err(|e| crate::genome::invalid(format!("init.{}", e.field), e.reason))?;
+    let hidden = rng.random_range(config.hidden_min..=config.hidden_max);
+    let delay = config.max_delay;
+    let non_inputs: Vec<Neuron> = (0..hidden + outputs)
+        .map(|_| Neuron::new(random_kind(rng), rng.random_range(1..=delay)))
+        .collect();
+    let n = inputs + non_inputs.len();
+    let mut genome = Genome::unconnected(inputs, delay, &non_inputs, (n - outputs..n).collect())?;
+    let dist = normal(config.weight_sigma);
+    let density = config.density;
+    for w in genome.weights_mut() {
+        if rng.random_bool(density) {
+            *w = new_weight(&dist, rng);
+        }
+    }
+    Ok(genome)
+}
+
+/// `C' = M_s(M_c(M_w(C)))` (Eq. 10) on a copy of `parent`.
+pub fn mutate<R: Rng + ?Sized>(parent: &Genome, config: &MutationConfig, rng: &mut R) -> Genome {
+    let mut child = parent.clone();
+    mutate_weights(&mut child, config, rng);
+    mutate_connections(&mut child, config, rng);
+    mutate_structure(&mut child, config, rng);
+    child
+}
+
+/// `M_w`: each existing weight is perturbed with probability `weight_rate`
+/// by Gaussian noise of deviation `weight_sigma`. A weight that lands on
+/// exactly zero is thereby disconnected.
+pub fn mutate_weights<R: Rng + ?Sized>(genome: &mut Genome, config: &MutationConfig, rng: &mut R) {
+    let dist = normal(config.weight_sigma);
+    let rate = prob(config.weight_rate);
+    for w in genome.weights_mut() {
+        if *w != 0.0 && rng.random_bool(rate) {
+            *w = (*w + dist.sample(rng)).clamp(-MAX_WEIGHT, MAX_WEIGHT);
+        }
+    }
+}
+
+/// `M_c`: each existing connection is removed with probability
+/// `remove_connection_rate`; then each non-input neuron gains, with
+/// probability `add_connection_rate`, one connection from a uniformly chosen
+/// unconnected column (bias included).
+pub fn mutate_connections<R: Rng + ?Sized>(
+    genome: &mut Genome,
+    config: &MutationConfig,
+    rng: &mut R,
+) {
+    let remove = prob(config.remove_connection_rate);
+    let add = prob(config.add_connection_rate);
+    let dist = normal(config.new_weight_sigma);
+    let cols = genome.columns();
+    for w in genome.weights_mut() {
+        if *w != 0.0 && rng.random_bool(remove) {
+            *w = 0.0;
+        }
+    }
+    for row in genome.weights_mut().chunks_exact_mut(cols) {
+        if !rng.random_bool(add) {
+            continue;
+        }
+        let free = row.iter().filter(|w| **w == 0.0).count();
+        if free == 0 {
+            continue;
+        }
+        let k = rng.random_range(0..free);
+        if let Some(w) = row.iter_mut().filter(|w| **w == 0.0).nth(k) {
+            *w = new_weight(&dist, rng);
+        }
+    }
+}
+
+/// `M_s`: deletes one random hidden neuron with probability
+/// `delete_neuron_rate`; inserts one with probability `add_neuron_rate` (at
+/// a random place among the non-input neurons, random kind and delay,
+/// `new_neuron_connections` incoming connections from random columns and one
+/// outgoing connection into a random other non-input neuron); then changes
+/// each non-input neuron's kind with probability `kind_rate` and its delay
+/// with probability `delay_rate`. Insertion and deletion go by row and column
+/// of W, so every other connection is unchanged. Inputs and outputs are
+/// never deleted.
+pub fn mutate_structure<R: Rng + ?Sized>(
+    genome: &mut Genome,
+    config: &MutationConfig,
+    rng: &mut R,
+) {
+    let inputs = genome.inputs();
+    let delay = genome.max_delay();
+
+    if rng.random_bool(prob(config.delete_neuron_rate)) {
+        let hidden: Vec<usize> = genome.hidden().collect();
+        if !hidden.is_empty() {
+            let victim = hidden[rng.random_range(0..hidden.len())];
+            // A hidden neuron can always be deleted.
+            let _ = genome.delete_neuron(victim);
+        }
+    }
+
+    let limit = config.max_neurons.min(MAX_NEURONS);
+    if rng.random_bool(prob(config.add_neuron_rate)) && genome.neuron_count() < limit {
+        let at = rng.random_range(inputs..=genome.neuron_count());
+        let neuron = Neuron::new(random_kind(rng), rng.random_range(1..=delay));
+        if genome.insert_neuron(at, neuron).is_ok() {
+            let dist = normal(config.new_weight_sigma);
+            let cols = genome.columns();
+            for _ in 0..config.new_neuron_connections {
+                let m = rng.random_range(0..cols);
+                let w = new_weight(&dist, rng);
+                let _ = genome.set_weight(at, m, w);
+            }
+            let targets = genome.neuron_count() - inputs - 1;
+            if targets > 0 {
+                let mut target = inputs + rng.random_range(0..targets);
+                if target >= at {
+                    target += 1;
+                }
+                let w = new_weight(&dist, rng);
+                let _ = genome.set_weight(target, at, w);
+            }
+        }
+    }
+
+    let kind_rate = prob(config.kind_rate);
+    let delay_rate = prob(config.delay_rate);
+    for n in inputs..genome.neuron_count() {
+        let mut neuron = genome.neurons()[n];
+        if rng.random_bool(kind_rate) {
+            // A different kind, uniformly among the other three.
+            let others: Vec<Kind> = Kind::EVOLVABLE
+                .into_iter()
+                .filter(|k| *k != neuron.kind)
+                .collect();
+            neuron.kind = others[rng.random_range(0..others.len())];
+        }
+        if delay > 1 && rng.random_bool(delay_rate) {
+            let d = rng.random_range(1..delay);
+            neuron.delay = if d >= neuron.delay { d + 1 } else { d };
+        }
+        if neuron != genome.neurons()[n] {
+            let _ = genome.set_neuron(n, neuron);
+        }
+    }
+}

@@ -1,0 +1,94 @@
+//! `worker step` as a user runs it: a real process, a genome file, stdin.
+
+use neural::{InitConfig, MutationConfig, Network, mutate, random_genome};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::io::Write;
+use std::process::{Command, Stdio};
+
+fn run_step(genome_json: &str, stdin: &str) -> (bool, String, String) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("genome.json");
+    std::fs::write(&path, genome_json).unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_worker"))
+        .args(["step", "--genome"])
+        .arg(&path)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(stdin.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.success(),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+#[test]
+fn step_reproduces_the_library_on_random_controllers() {
+    for seed in 0..5u64 {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut genome = random_genome(150, 2, &InitConfig::default(), &mut rng).unwrap();
+        for _ in 0..20 {
+            genome = mutate(&genome, &MutationConfig::default(), &mut rng);
+        }
+        let frames: Vec<Vec<f64>> = (0..30)
+            .map(|_| (0..150).map(|_| rng.random_range(0.0..1.0)).collect())
+            .collect();
+        let stdin: String = frames
+            .iter()
+            .map(|f| serde_json::to_string(f).unwrap() + "\n")
+            .collect();
+        let (ok, stdout, stderr) = run_step(&genome.to_json(), &stdin);
+        assert!(ok, "seed {seed}: {stderr}");
+        let net = Network::new(&genome);
+        let mut state = net.new_state();
+        let lines: Vec<&str> = stdout.lines().collect();
+        assert_eq!(lines.len(), frames.len(), "seed {seed}");
+        for (frame, line) in frames.iter().zip(lines) {
+            let want = net.step_vec(&mut state, frame).unwrap();
+            let got: Vec<f64> = serde_json::from_str(line).unwrap();
+            assert_eq!(got, want, "seed {seed}");
+        }
+    }
+}
+
+const TINY: &str = r#"{"format":"evoctf-genome/1","inputs":1,"max_delay":1,"neurons":[{"kind":"input"},{"kind":"linear","delay":1}],"outputs":[1],"weights":[[1.0,1.0,0.0]]}"#;
+
+#[test]
+fn state_carries_over_and_blank_lines_are_skipped() {
+    let (ok, stdout, _) = run_step(TINY, "[1]\n\n[2]\n[3]\n");
+    assert!(ok);
+    assert_eq!(stdout, "[1.0]\n[3.0]\n[6.0]\n");
+}
+
+#[test]
+fn bad_lines_and_genomes_fail_with_a_message() {
+    let (ok, stdout, stderr) = run_step(TINY, "[1]\n[1, 2]\n[5]\n");
+    assert!(!ok);
+    assert_eq!(
+        stdout, "[1.0]\n",
+        "output before the bad line is kept, none after"
+    );
+    assert!(
+        stderr.contains("line 2: expected 1 inputs, found 2"),
+        "{stderr}"
+    );
+
+    let (ok, _, stderr) = run_step(TINY, "not json\n");
+    assert!(!ok);
+    assert!(stderr.contains("line 1"), "{stderr}");
+
+    let bad = TINY.replace(r#""delay":1"#, r#""delay":2"#);
+    let (ok, _, stderr) = run_step(&bad, "[1]\n");
+    assert!(!ok);
+    assert!(stderr.contains("neurons[1].delay"), "{stderr}");
+}
