@@ -3,6 +3,7 @@
 //! A thin shell: argument parsing, files and standard streams here; every
 //! computation lives in the pure libraries (`neural`, later `arena`).
 
+mod play;
 mod step;
 
 use clap::{Parser, Subcommand};
@@ -35,6 +36,58 @@ enum Command {
         #[arg(long, value_name = "FILE")]
         genome: PathBuf,
     },
+    /// Play one game and print its outcome as JSON.
+    ///
+    /// G is a genome file (`evoctf-genome/1`) or `kb` for the
+    /// knowledge-based controller. The seed places robots and goals; the
+    /// same arguments always give the same game.
+    Play {
+        /// The red team's controller: a genome file or `kb`.
+        #[arg(long, value_name = "G")]
+        red: String,
+        /// The green team's controller: a genome file or `kb`.
+        #[arg(long, value_name = "G")]
+        green: String,
+        #[arg(long, value_name = "S")]
+        seed: u64,
+        /// Also write the game's replay: FILE.json (data) or FILE.svg (the
+        /// maze with every robot's path, as in the paper's Fig. 6).
+        #[arg(long, value_name = "FILE")]
+        replay: Option<PathBuf>,
+        /// Record this robot's sensor readings in the JSON replay (0-based,
+        /// red robots first).
+        #[arg(long, value_name = "I")]
+        sensor_robot: Option<usize>,
+        #[command(flatten)]
+        game: play::GameArgs,
+    },
+    /// Measure a controller against an opponent (the paper's §V-C).
+    ///
+    /// Plays N games, each from new random places (seeds derived from S),
+    /// the genome red in even games and green in odd ones, on all cores.
+    /// Prints wins, losses, draws and the win rate with its 95% Wilson
+    /// interval, from the genome's side.
+    Evaluate {
+        /// The controller measured: a genome file or `kb`.
+        #[arg(long, value_name = "G")]
+        genome: String,
+        /// Its opponent: a genome file or `kb`.
+        #[arg(long, value_name = "G")]
+        opponent: String,
+        #[arg(long, value_name = "N")]
+        games: u32,
+        #[arg(long, value_name = "S")]
+        seed: u64,
+        /// Print one JSON object: {"games", "wins", "losses", "draws",
+        /// "win_rate", "ci95": [low, high], ...}.
+        #[arg(long)]
+        json: bool,
+        /// Game threads (default: one per CPU).
+        #[arg(long, value_name = "N")]
+        threads: Option<usize>,
+        #[command(flatten)]
+        game: play::GameArgs,
+    },
 }
 
 fn main() -> ExitCode {
@@ -43,6 +96,23 @@ fn main() -> ExitCode {
         Command::Step { genome } => {
             step::run(&genome, std::io::stdin().lock(), std::io::stdout().lock())
         }
+        Command::Play {
+            red,
+            green,
+            seed,
+            replay,
+            sensor_robot,
+            game,
+        } => play::play(&red, &green, seed, &game, replay.as_deref(), sensor_robot),
+        Command::Evaluate {
+            genome,
+            opponent,
+            games,
+            seed,
+            json,
+            threads,
+            game,
+        } => play::evaluate(&genome, &opponent, games, seed, &game, json, threads),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,698 @@
+//! A game of Capture the Flag (paper §I, §III; SPEC §3): two teams, two goals,
+//! one world, until a capture or the time limit.
+//!
+//! A game is a pure function of (world, configuration, red controller, green
+//! controller, seed): the seed places the robots and the goals; everything
+//! after that is deterministic (sensing, networks, physics in a fixed order).
+//! The reciprocal game is the same call with the two controllers swapped: the
+//! same seed gives the same places, so each controller plays from the places
+//! and with the colour the other had.
+
+use crate::config::*;
+use crate::geom::{Vec2, unit};
+use crate::kb;
+use crate::replay::{Replay, ReplayRecorder};
+use crate::sensor::{Class, Disc, Segment, Sensor};
+use crate::world::World;
+use neural::Network;
+use parry2d::math::Pose2;
+use parry2d::query::PointQuery;
+use parry2d::shape::{Ball, Segment as ParrySegment};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+/// Who drives a team.
+#[derive(Debug, Clone, Copy)]
+pub enum Controller<'a> {
+    /// An evolved network; each robot of the team runs its own copy (state).
+    Network(&'a Network),
+    /// The hand-written knowledge-based controller ([`crate::kb`]).
+    KnowledgeBased,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Team {
+    Red,
+    Green,
+}
+
+impl Team {
+    pub fn index(self) -> usize {
+        match self {
+            Team::Red => 0,
+            Team::Green => 1,
+        }
+    }
+    pub fn other(self) -> Team {
+        match self {
+            Team::Red => Team::Green,
+            Team::Green => Team::Red,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Winner {
+    Red,
+    Green,
+    Draw,
+}
+
+/// What fitness needs to know about one team's game (SPEC §4).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TeamStats {
+    /// The largest distance from its start point reached by the team's best
+    /// robot (m).
+    pub best_distance: f32,
+    /// Whether any robot of the team got stuck at any time.
+    pub stuck: bool,
+    /// Whether the controller commanded a wheel beyond `[−1, 1]` at any time.
+    pub saturated: bool,
+}
+
+/// The result of a game.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Outcome {
+    pub winner: Winner,
+    /// Ticks played (the capturing tick included).
+    pub ticks: u32,
+    pub red: TeamStats,
+    pub green: TeamStats,
+}
+
+impl Outcome {
+    pub fn team(&self, team: Team) -> &TeamStats {
+        match team {
+            Team::Red => &self.red,
+            Team::Green => &self.green,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum GameError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error("{team:?} controller: the network has {found} {what}, the game needs {expected}")]
+    Controller {
+        team: Team,
+        what: &'static str,
+        expected: usize,
+        found: usize,
+    },
+    #[error("invalid placement: {0}")]
+    InvalidPlacement(String),
+    #[error(
+        "world {world}: no room to place {what} (seed {seed}); the world is too cramped for this configuration"
+    )]
+    Placement {
+        world: String,
+        what: &'static str,
+        seed: u64,
+    },
+}
+
+/// A robot's pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub position: Vec2,
+    pub heading: f32,
+}
+
+/// Start positions and goals drawn from a seed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Placement {
+    /// Red's goal, then green's.
+    pub goals: [Vec2; 2],
+    /// Red robots first, then green.
+    pub robots: Vec<Pose>,
+}
+
+impl Placement {
+    /// Draws goals, then robots, uniformly in free space by rejection, with
+    /// the separations documented in [`crate::config`].
+    pub fn draw(world: &World, robots_per_team: usize, seed: u64) -> Result<Placement, GameError> {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let fail = |what| GameError::Placement {
+            world: world.name.clone(),
+            what,
+            seed,
+        };
+        let sample = |clearance: f32, rng: &mut ChaCha8Rng| -> Option<Vec2> {
+            for _ in 0..2000 {
+                let p = Vec2::new(
+                    rng.random_range(clearance..world.width - clearance),
+                    rng.random_range(clearance..world.height - clearance),
+                );
+                if world.clearance(p) >= clearance {
+                    return Some(p);
+                }
+            }
+            None
+        };
+        let goal_gap = world.minimal_competence_distance();
+        let mut goals = None;
+        for _ in 0..200 {
+            let a = sample(GOAL_WALL_CLEARANCE, &mut rng).ok_or_else(|| fail("the goals"))?;
+            let b = sample(GOAL_WALL_CLEARANCE, &mut rng).ok_or_else(|| fail("the goals"))?;
+            if a.distance(b) >= goal_gap {
+                goals = Some([a, b]);
+                break;
+            }
+        }
+        let goals = goals.ok_or_else(|| fail("the goals"))?;
+        let mut robots: Vec<Pose> = Vec::with_capacity(2 * robots_per_team);
+        for _ in 0..2 * robots_per_team {
+            let mut placed = false;
+            for _ in 0..500 {
+                let p = sample(START_WALL_CLEARANCE, &mut rng).ok_or_else(|| fail("the robots"))?;
+                let heading = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+                if goals.iter().all(|g| g.distance(p) >= START_GOAL_SEPARATION)
+                    && robots
+                        .iter()
+                        .all(|r| r.position.distance(p) >= START_ROBOT_SEPARATION)
+                {
+                    robots.push(Pose {
+                        position: p,
+                        heading,
+                    });
+                    placed = true;
+                    break;
+                }
+            }
+            if !placed {
+                return Err(fail("the robots"));
+            }
+        }
+        Ok(Placement { goals, robots })
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Robot {
+    team: Team,
+    pose: Pose,
+    start: Vec2,
+    /// Positions of the last `STUCK_WINDOW` ticks (a ring).
+    trail: Vec<Vec2>,
+    best_distance: f32,
+}
+
+/// A game in progress. [`Game::step`] advances it one tick.
+#[derive(Debug)]
+pub struct Game<'a> {
+    world: &'a World,
+    config: GameConfig,
+    sensor: Sensor,
+    walls: Vec<Segment>,
+    occluders: Vec<Segment>,
+    parry_walls: Vec<ParrySegment>,
+    goals: [Vec2; 2],
+    controllers: [Controller<'a>; 2],
+    states: Vec<Option<neural::State>>,
+    robots: Vec<Robot>,
+    tick: u32,
+    stats: [TeamStats; 2],
+    outcome: Option<Outcome>,
+    // Scratch buffers, reused every tick.
+    readings: Vec<f32>,
+    inputs: Vec<f64>,
+    discs: Vec<Disc>,
+    commands: Vec<[f32; 2]>,
+}
+
+/// Nudge kept between touching bodies after a collision is resolved (m), so
+/// that rounding never leaves them overlapping.
+const SKIN: f32 = 1e-4;
+/// Collision resolution passes per tick before the fallback (see
+/// [`Game::resolve`]).
+const PASSES: usize = 4;
+
+impl<'a> Game<'a> {
+    /// Sets up a game: checks the configuration and the controllers, draws
+    /// the places from `seed`.
+    pub fn new(
+        world: &'a World,
+        config: &GameConfig,
+        red: Controller<'a>,
+        green: Controller<'a>,
+        seed: u64,
+    ) -> Result<Game<'a>, GameError> {
+        config.validate()?;
+        check_controllers(config, red, green)?;
+        let placement = Placement::draw(world, config.robots_per_team, seed)?;
+        Game::with_placement(world, config, red, green, placement)
+    }
+
+    /// Sets up a game from given places instead of a seed (for hand-built
+    /// scenes). The places must hold `2 · robots_per_team` robots, red first,
+    /// none overlapping a wall, a goal or another robot.
+    pub fn with_placement(
+        world: &'a World,
+        config: &GameConfig,
+        red: Controller<'a>,
+        green: Controller<'a>,
+        placement: Placement,
+    ) -> Result<Game<'a>, GameError> {
+        config.validate()?;
+        let n = config.robots_per_team;
+        if placement.robots.len() != 2 * n {
+            return Err(GameError::InvalidPlacement(format!(
+                "{} robots placed, the configuration needs {}",
+                placement.robots.len(),
+                2 * n
+            )));
+        }
+        for (i, r) in placement.robots.iter().enumerate() {
+            let p = r.position;
+            if !p.is_finite() || !r.heading.is_finite() || world.clearance(p) < ROBOT_RADIUS {
+                return Err(GameError::InvalidPlacement(format!(
+                    "robot {i} at ({}, {}) is not in free space",
+                    p.x, p.y
+                )));
+            }
+            if placement
+                .goals
+                .iter()
+                .any(|g| g.distance(p) < GOAL_RADIUS + ROBOT_RADIUS)
+            {
+                return Err(GameError::InvalidPlacement(format!(
+                    "robot {i} overlaps a goal"
+                )));
+            }
+            if placement.robots[..i]
+                .iter()
+                .any(|o| o.position.distance(p) < 2.0 * ROBOT_RADIUS)
+            {
+                return Err(GameError::InvalidPlacement(format!(
+                    "robot {i} overlaps another robot"
+                )));
+            }
+        }
+        check_controllers(config, red, green)?;
+        let robots: Vec<Robot> = placement
+            .robots
+            .iter()
+            .enumerate()
+            .map(|(i, pose)| Robot {
+                team: if i < n { Team::Red } else { Team::Green },
+                pose: *pose,
+                start: pose.position,
+                trail: vec![pose.position; STUCK_WINDOW],
+                best_distance: 0.0,
+            })
+            .collect();
+        let controllers = [red, green];
+        let states = robots
+            .iter()
+            .map(|r| match controllers[r.team.index()] {
+                Controller::Network(net) => Some(net.new_state()),
+                Controller::KnowledgeBased => None,
+            })
+            .collect();
+        let segment = |w: &crate::world::Wall| Segment { a: w.a(), b: w.b() };
+        let walls: Vec<Segment> = world.all_walls().iter().map(segment).collect();
+        let occluders: Vec<Segment> = world.walls.iter().map(segment).collect();
+        let parry_walls = walls.iter().map(|s| ParrySegment::new(s.a, s.b)).collect();
+        let fresh = TeamStats {
+            best_distance: 0.0,
+            stuck: false,
+            saturated: false,
+        };
+        Ok(Game {
+            world,
+            sensor: Sensor::new(
+                config.sensor_sectors,
+                config.field_of_view.to_radians(),
+                config.sensor_range,
+            ),
+            config: config.clone(),
+            walls,
+            occluders,
+            parry_walls,
+            goals: placement.goals,
+            controllers,
+            states,
+            robots,
+            tick: 0,
+            stats: [fresh, fresh],
+            outcome: None,
+            readings: vec![0.0; config.inputs()],
+            inputs: vec![0.0; config.inputs()],
+            discs: Vec::with_capacity(2 * n + 2),
+            commands: vec![[0.0; 2]; 2 * n],
+        })
+    }
+
+    pub fn world(&self) -> &World {
+        self.world
+    }
+
+    pub fn config(&self) -> &GameConfig {
+        &self.config
+    }
+
+    pub fn goals(&self) -> [Vec2; 2] {
+        self.goals
+    }
+
+    pub fn tick(&self) -> u32 {
+        self.tick
+    }
+
+    /// Every robot's pose, red first.
+    pub fn poses(&self) -> impl Iterator<Item = Pose> + '_ {
+        self.robots.iter().map(|r| r.pose)
+    }
+
+    /// The outcome, once the game is over.
+    pub fn outcome(&self) -> Option<Outcome> {
+        self.outcome
+    }
+
+    /// The sensor readings robot `i` would get now (`5 · S` values).
+    pub fn sense(&mut self, i: usize) -> &[f32] {
+        self.sense_into(i);
+        &self.readings
+    }
+
+    fn sense_into(&mut self, i: usize) {
+        let me = &self.robots[i];
+        self.discs.clear();
+        for (j, r) in self.robots.iter().enumerate() {
+            if j != i {
+                self.discs.push(Disc {
+                    centre: r.pose.position,
+                    radius: ROBOT_RADIUS,
+                    class: if r.team == me.team {
+                        Class::Teammate
+                    } else {
+                        Class::Opponent
+                    },
+                });
+            }
+        }
+        for (g, centre) in self.goals.iter().enumerate() {
+            self.discs.push(Disc {
+                centre: *centre,
+                radius: GOAL_RADIUS,
+                class: if g == me.team.index() {
+                    Class::OwnGoal
+                } else {
+                    Class::OpponentGoal
+                },
+            });
+        }
+        self.sensor.sense(
+            me.pose.position,
+            me.pose.heading,
+            &self.walls,
+            &self.occluders,
+            &self.discs,
+            &mut self.readings,
+        );
+    }
+
+    /// Advances the game one tick: every robot senses the current state,
+    /// its controller chooses wheel commands, then all robots move and
+    /// collisions are resolved; then captures, stuck robots and distances
+    /// are checked. Returns the outcome when the game is over (on this tick
+    /// or before).
+    pub fn step(&mut self) -> Option<Outcome> {
+        self.step_recording(None)
+    }
+
+    fn step_recording(&mut self, mut recorder: Option<&mut ReplayRecorder>) -> Option<Outcome> {
+        if self.outcome.is_some() {
+            return self.outcome;
+        }
+        // 1. Sense and decide, in robot order, all from the same state.
+        for i in 0..self.robots.len() {
+            self.sense_into(i);
+            if let Some(rec) = recorder.as_deref_mut() {
+                rec.sensed(i, &self.readings);
+            }
+            let team = self.robots[i].team;
+            let command = match self.controllers[team.index()] {
+                Controller::Network(net) => {
+                    for (x, r) in self.inputs.iter_mut().zip(&self.readings) {
+                        *x = f64::from(*r);
+                    }
+                    let mut out = [0.0f64; 2];
+                    // Shapes were checked in `new`, inputs are finite: cannot fail.
+                    let state = self.states[i].as_mut();
+                    if let Some(state) = state {
+                        if net.step(state, &self.inputs, &mut out).is_err() {
+                            out = [0.0; 2];
+                        }
+                    }
+                    [out[0] as f32, out[1] as f32]
+                }
+                Controller::KnowledgeBased => kb::command(&self.readings, &self.sensor),
+            };
+            // Clipping to the actuator range counts as saturation (penalty m).
+            let mut clipped = [0.0f32; 2];
+            for (c, v) in clipped.iter_mut().zip(command) {
+                if !(-1.0..=1.0).contains(&v) {
+                    self.stats[team.index()].saturated = true;
+                }
+                *c = if v.is_nan() { 0.0 } else { v.clamp(-1.0, 1.0) };
+            }
+            self.commands[i] = clipped;
+        }
+        // 2. Move (differential drive, midpoint heading), then resolve.
+        let before: Vec<Pose> = self.robots.iter().map(|r| r.pose).collect();
+        for (robot, cmd) in self.robots.iter_mut().zip(&self.commands) {
+            let (vl, vr) = (cmd[0] * MAX_SPEED, cmd[1] * MAX_SPEED);
+            let v = 0.5 * (vl + vr);
+            let omega = (vr - vl) / WHEEL_BASE;
+            let mid = robot.pose.heading + 0.5 * omega * TICK;
+            robot.pose.position += unit(mid) * (v * TICK);
+            robot.pose.heading = wrap_angle(robot.pose.heading + omega * TICK);
+        }
+        self.resolve(&before);
+        self.tick += 1;
+        // 3. Bookkeeping: distances, stuck robots, captures.
+        let slot = self.tick as usize % STUCK_WINDOW;
+        for r in &mut self.robots {
+            let stats = &mut self.stats[r.team.index()];
+            r.best_distance = r.best_distance.max(r.pose.position.distance(r.start));
+            stats.best_distance = stats.best_distance.max(r.best_distance);
+            if self.tick as usize >= STUCK_WINDOW
+                && r.pose.position.distance(r.trail[slot]) < STUCK_DISTANCE
+            {
+                stats.stuck = true;
+            }
+            r.trail[slot] = r.pose.position;
+        }
+        let mut captured = [false; 2];
+        for r in &self.robots {
+            let target = self.goals[r.team.other().index()];
+            if r.pose.position.distance(target) <= CAPTURE_RADIUS {
+                captured[r.team.index()] = true;
+            }
+        }
+        if let Some(rec) = recorder {
+            rec.moved(self.robots.iter().map(|r| r.pose));
+        }
+        let winner = match captured {
+            [true, true] => Some(Winner::Draw),
+            [true, false] => Some(Winner::Red),
+            [false, true] => Some(Winner::Green),
+            [false, false] if self.tick >= self.config.max_ticks => Some(Winner::Draw),
+            _ => None,
+        };
+        if let Some(winner) = winner {
+            self.outcome = Some(Outcome {
+                winner,
+                ticks: self.tick,
+                red: self.stats[0],
+                green: self.stats[1],
+            });
+        }
+        self.outcome
+    }
+
+    /// Collision resolution. Robots are pushed out of walls and goals and
+    /// apart from each other, in a fixed order, for up to `PASSES` passes
+    /// (parry2d computes the contacts). If anything still overlaps after
+    /// that (a robot wedged between others), the robots involved go back to
+    /// their poses before this tick's move — which did not overlap — one at a
+    /// time until nothing overlaps. So robots never overlap anything, and
+    /// the result depends only on the state, never on timing.
+    fn resolve(&mut self, before: &[Pose]) {
+        let n = self.robots.len();
+        for _ in 0..PASSES {
+            let mut moved = false;
+            for i in 0..n {
+                moved |= self.push_out_of_statics(i);
+            }
+            for i in 0..n {
+                for j in i + 1..n {
+                    let (pi, pj) = (self.robots[i].pose.position, self.robots[j].pose.position);
+                    if let Some((normal, depth)) = ball_contact(pi, ROBOT_RADIUS, pj, ROBOT_RADIUS)
+                    {
+                        let push = normal * (0.5 * (depth + SKIN));
+                        self.robots[i].pose.position -= push;
+                        self.robots[j].pose.position += push;
+                        moved = true;
+                    }
+                }
+            }
+            if !moved {
+                return;
+            }
+        }
+        // Fallback: revert offenders to their (valid) previous poses.
+        let mut reverted = vec![false; n];
+        loop {
+            let offender = (0..n).find_map(|i| {
+                if self.overlaps_static(i) {
+                    return Some(i);
+                }
+                (0..n)
+                    .find(|&j| {
+                        j != i
+                            && self.robots[i]
+                                .pose
+                                .position
+                                .distance(self.robots[j].pose.position)
+                                < 2.0 * ROBOT_RADIUS
+                    })
+                    .map(|j| if reverted[i] { j } else { i })
+            });
+            let Some(i) = offender else { return };
+            if reverted[i] {
+                // Every reverted robot is where it was valid; cannot happen
+                // unless the previous state overlapped. Stop rather than loop.
+                return;
+            }
+            self.robots[i].pose = before[i];
+            reverted[i] = true;
+        }
+    }
+
+    fn push_out_of_statics(&mut self, i: usize) -> bool {
+        let mut moved = false;
+        let mut p = self.robots[i].pose.position;
+        for wall in &self.parry_walls {
+            let proj = wall.project_local_point(p, true);
+            let away = p - proj.point;
+            let d = away.length();
+            if d < ROBOT_RADIUS {
+                // Moves are shorter than the radius, so the centre is still on
+                // its own side of the wall: push along the contact normal.
+                let normal = if d > 0.0 { away / d } else { Vec2::Y };
+                p = proj.point + normal * (ROBOT_RADIUS + SKIN);
+                moved = true;
+            }
+        }
+        for g in self.goals {
+            if let Some((normal, depth)) = ball_contact(g, GOAL_RADIUS, p, ROBOT_RADIUS) {
+                p += normal * (depth + SKIN);
+                moved = true;
+            }
+        }
+        self.robots[i].pose.position = p;
+        moved
+    }
+
+    fn overlaps_static(&self, i: usize) -> bool {
+        let p = self.robots[i].pose.position;
+        self.parry_walls
+            .iter()
+            .any(|w| w.project_local_point(p, true).point.distance(p) < ROBOT_RADIUS)
+            || self
+                .goals
+                .iter()
+                .any(|g| g.distance(p) < GOAL_RADIUS + ROBOT_RADIUS)
+    }
+
+    /// Plays the game to its end.
+    pub fn run(mut self) -> Outcome {
+        loop {
+            if let Some(outcome) = self.step() {
+                return outcome;
+            }
+        }
+    }
+
+    /// Plays the game to its end, recording a replay; `sensor_robot` also
+    /// records that robot's sensor readings every tick (Fig. 4b).
+    pub fn run_with_replay(mut self, sensor_robot: Option<usize>) -> (Outcome, Replay) {
+        let sensor_robot = sensor_robot.filter(|&i| i < self.robots.len());
+        let mut recorder = ReplayRecorder::new(
+            self.world,
+            &self.config,
+            self.goals,
+            self.robots.iter().map(|r| (r.team, r.pose)),
+            sensor_robot,
+        );
+        loop {
+            if let Some(outcome) = self.step_recording(Some(&mut recorder)) {
+                return (outcome, recorder.finish(outcome));
+            }
+        }
+    }
+}
+
+/// Contact between two discs via parry2d: `Some((normal from a to b,
+/// penetration depth))` when they overlap.
+fn ball_contact(a: Vec2, ra: f32, b: Vec2, rb: f32) -> Option<(Vec2, f32)> {
+    let reach = ra + rb;
+    if a.distance_squared(b) >= reach * reach {
+        return None; // the common case, without building shapes
+    }
+    let contact = parry2d::query::contact(
+        &Pose2::from_translation(a),
+        &Ball::new(ra),
+        &Pose2::from_translation(b),
+        &Ball::new(rb),
+        0.0,
+    )
+    .ok()
+    .flatten()?;
+    (contact.dist < 0.0).then_some((contact.normal1, -contact.dist))
+}
+
+fn wrap_angle(a: f32) -> f32 {
+    use std::f32::consts::{PI, TAU};
+    let mut a = a % TAU;
+    if a > PI {
+        a -= TAU;
+    } else if a <= -PI {
+        a += TAU;
+    }
+    a
+}
+
+fn check_controllers(
+    config: &GameConfig,
+    red: Controller,
+    green: Controller,
+) -> Result<(), GameError> {
+    for (team, c) in [(Team::Red, red), (Team::Green, green)] {
+        if let Controller::Network(net) = c {
+            if net.inputs() != config.inputs() {
+                return Err(GameError::Controller {
+                    team,
+                    what: "inputs",
+                    expected: config.inputs(),
+                    found: net.inputs(),
+                });
+            }
+            if net.outputs() != 2 {
+                return Err(GameError::Controller {
+                    team,
+                    what: "outputs",
+                    expected: 2,
+                    found: net.outputs(),
+                });
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,258 @@
+//! `worker play` and `worker evaluate`: games on this machine, no coordinator.
+
+use anyhow::{Context, Result, bail};
+use arena::evaluation::{Tally, evaluation_game};
+use arena::{Controller, Game, GameConfig, Team, World, WorldSpec};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use neural::Network;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+
+/// A controller named on the command line: a genome file or `kb`.
+pub enum Player {
+    Kb,
+    Net { path: PathBuf, network: Network },
+}
+
+impl Player {
+    pub fn load(arg: &str) -> Result<Player> {
+        if arg == "kb" {
+            return Ok(Player::Kb);
+        }
+        let path = PathBuf::from(arg);
+        let genome = crate::step::read_genome(&path)?;
+        Ok(Player::Net {
+            network: Network::new(&genome),
+            path,
+        })
+    }
+
+    pub fn controller(&self) -> Controller<'_> {
+        match self {
+            Player::Kb => Controller::KnowledgeBased,
+            Player::Net { network, .. } => Controller::Network(network),
+        }
+    }
+
+    pub fn name(&self) -> String {
+        match self {
+            Player::Kb => "kb".into(),
+            Player::Net { path, .. } => path.display().to_string(),
+        }
+    }
+}
+
+/// Game options shared by `play` and `evaluate`.
+#[derive(Debug, clap::Args)]
+pub struct GameArgs {
+    /// World: `fig6`, `open`, `random:SEED` or `{"random": SEED}`.
+    #[arg(long, default_value = "fig6")]
+    pub world: String,
+    /// Robots per team.
+    #[arg(long, default_value_t = GameConfig::default().robots_per_team)]
+    pub robots_per_team: usize,
+    /// Sensor sectors (the network must have 5 × this many inputs).
+    #[arg(long, default_value_t = GameConfig::default().sensor_sectors)]
+    pub sensor_sectors: usize,
+    /// Ticks before a game is a draw.
+    #[arg(long, default_value_t = GameConfig::default().max_ticks)]
+    pub max_ticks: u32,
+}
+
+impl GameArgs {
+    pub fn resolve(&self) -> Result<(World, GameConfig)> {
+        let spec: WorldSpec = self.world.parse()?;
+        let world = World::from_spec(&spec)?;
+        let config = GameConfig {
+            robots_per_team: self.robots_per_team,
+            sensor_sectors: self.sensor_sectors,
+            max_ticks: self.max_ticks,
+            ..GameConfig::default()
+        };
+        config.validate()?;
+        Ok((world, config))
+    }
+}
+
+#[derive(Serialize)]
+struct PlayReport<'a> {
+    #[serde(flatten)]
+    outcome: arena::Outcome,
+    seed: u64,
+    world: &'a str,
+    controllers: Controllers,
+}
+
+#[derive(Serialize)]
+struct Controllers {
+    red: String,
+    green: String,
+}
+
+pub fn play(
+    red: &str,
+    green: &str,
+    seed: u64,
+    game: &GameArgs,
+    replay: Option<&Path>,
+    sensor_robot: Option<usize>,
+) -> Result<()> {
+    let (world, config) = game.resolve()?;
+    let (red, green) = (Player::load(red)?, Player::load(green)?);
+    // Check the replay destination before spending time on the game.
+    let format = match replay {
+        None => None,
+        Some(path) => match path.extension().and_then(|e| e.to_str()) {
+            Some("json") => Some("json"),
+            Some("svg") => Some("svg"),
+            _ => bail!(
+                "--replay {}: the file name must end in .json or .svg",
+                path.display()
+            ),
+        },
+    };
+    let g = Game::new(&world, &config, red.controller(), green.controller(), seed)?;
+    let outcome = match (replay, format) {
+        (Some(path), Some(format)) => {
+            let (outcome, replay) = g.run_with_replay(sensor_robot);
+            let text = if format == "svg" {
+                dashboard::draw::replay_svg(&replay)
+            } else {
+                serde_json::to_string(&replay)?
+            };
+            std::fs::write(path, text)
+                .with_context(|| format!("cannot write the replay to {}", path.display()))?;
+            outcome
+        }
+        _ => g.run(),
+    };
+    let report = PlayReport {
+        outcome,
+        seed,
+        world: &world.name,
+        controllers: Controllers {
+            red: red.name(),
+            green: green.name(),
+        },
+    };
+    println!("{}", serde_json::to_string(&report)?);
+    Ok(())
+}
+
+#[derive(Serialize)]
+struct EvaluationReport {
+    games: u32,
+    wins: u32,
+    losses: u32,
+    draws: u32,
+    win_rate: f64,
+    ci95: [f64; 2],
+    as_red: Tally,
+    as_green: Tally,
+    genome: String,
+    opponent: String,
+    world: String,
+    seed: u64,
+}
+
+pub fn evaluate(
+    genome: &str,
+    opponent: &str,
+    games: u32,
+    seed: u64,
+    game: &GameArgs,
+    json: bool,
+    threads: Option<usize>,
+) -> Result<()> {
+    if games == 0 {
+        bail!("--games must be at least 1");
+    }
+    let (world, config) = game.resolve()?;
+    let (me, them) = (Player::load(genome)?, Player::load(opponent)?);
+    // Fail on a mismatched controller now, not in a worker thread.
+    Game::new(&world, &config, me.controller(), them.controller(), seed)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .context("cannot start the game threads")?;
+    let progress = if std::io::stderr().is_terminal() {
+        ProgressBar::with_draw_target(Some(u64::from(games)), ProgressDrawTarget::stderr())
+    } else {
+        ProgressBar::hidden()
+    };
+    progress.set_style(
+        ProgressStyle::with_template("{bar:40} {pos}/{len} games, {per_sec}, eta {eta}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let results: Vec<Result<(Team, arena::Outcome)>> = pool.install(|| {
+        (0..games)
+            .into_par_iter()
+            .map(|i| {
+                let (game_seed, side) = evaluation_game(seed, u64::from(i));
+                let (red, green) = match side {
+                    Team::Red => (me.controller(), them.controller()),
+                    Team::Green => (them.controller(), me.controller()),
+                };
+                let outcome = arena::play(&world, &config, red, green, game_seed)
+                    .with_context(|| format!("game {i} (seed {game_seed})"))?;
+                progress.inc(1);
+                Ok((side, outcome))
+            })
+            .collect()
+    });
+    progress.finish_and_clear();
+    let (mut all, mut as_red, mut as_green) =
+        (Tally::default(), Tally::default(), Tally::default());
+    for r in results {
+        let (side, outcome) = r?;
+        all.add(&outcome, side);
+        match side {
+            Team::Red => as_red.add(&outcome, side),
+            Team::Green => as_green.add(&outcome, side),
+        }
+    }
+    let (lo, hi) = all.ci95();
+    let report = EvaluationReport {
+        games: all.games(),
+        wins: all.wins,
+        losses: all.losses,
+        draws: all.draws,
+        win_rate: all.win_rate(),
+        ci95: [lo, hi],
+        as_red,
+        as_green,
+        genome: me.name(),
+        opponent: them.name(),
+        world: world.name.clone(),
+        seed,
+    };
+    if json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!(
+            "{} vs {} on {}: {} games, {} wins, {} losses, {} draws",
+            report.genome,
+            report.opponent,
+            report.world,
+            report.games,
+            report.wins,
+            report.losses,
+            report.draws
+        );
+        println!(
+            "win rate {:.3}, 95% CI [{:.3}, {:.3}] (Wilson); as red {}-{}-{}, as green {}-{}-{}",
+            report.win_rate,
+            lo,
+            hi,
+            as_red.wins,
+            as_red.losses,
+            as_red.draws,
+            as_green.wins,
+            as_green.losses,
+            as_green.draws
+        );
+    }
+    Ok(())
+}

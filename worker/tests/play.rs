@@ -1,0 +1,170 @@
+//! `worker play` and `worker evaluate` as a user runs them.
+
+use std::process::Command;
+
+fn worker(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_worker"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+#[test]
+fn play_prints_the_outcome_and_writes_replays() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("game.json");
+    let svg = dir.path().join("game.svg");
+    let (ok, out, err) = worker(&[
+        "play",
+        "--red",
+        "kb",
+        "--green",
+        "kb",
+        "--seed",
+        "3",
+        "--sensor-robot",
+        "0",
+        "--replay",
+        json.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert!(["red", "green", "draw"].contains(&v["winner"].as_str().unwrap()));
+    assert!(v["ticks"].as_u64().unwrap() >= 1);
+    assert!(v["red"]["best_distance"].as_f64().unwrap() > 0.0);
+    assert_eq!(v["controllers"]["red"], "kb");
+    let replay: arena::Replay =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(
+        u64::from(replay.outcome.ticks),
+        v["ticks"].as_u64().unwrap()
+    );
+    assert_eq!(replay.robots.len(), 6);
+    assert!(replay.sensor.is_some());
+    // Same arguments, same game; the SVG form renders it.
+    let (ok, again, _) = worker(&[
+        "play",
+        "--red",
+        "kb",
+        "--green",
+        "kb",
+        "--seed",
+        "3",
+        "--replay",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(ok);
+    assert_eq!(again, out);
+    assert!(std::fs::read_to_string(&svg).unwrap().starts_with("<svg"));
+}
+
+#[test]
+fn play_rejects_bad_arguments_with_a_message() {
+    for (args, want) in [
+        (
+            vec![
+                "play", "--red", "kb", "--green", "kb", "--seed", "1", "--world", "moon",
+            ],
+            "unknown built-in world",
+        ),
+        (
+            vec![
+                "play", "--red", "kb", "--green", "kb", "--seed", "1", "--replay", "x.txt",
+            ],
+            ".json or .svg",
+        ),
+        (
+            vec!["play", "--red", "nope.json", "--green", "kb", "--seed", "1"],
+            "cannot read genome file nope.json",
+        ),
+        (
+            vec![
+                "play",
+                "--red",
+                "kb",
+                "--green",
+                "kb",
+                "--seed",
+                "1",
+                "--sensor-sectors",
+                "40",
+            ],
+            "game.sensor_sectors",
+        ),
+        (
+            vec![
+                "evaluate",
+                "--genome",
+                "kb",
+                "--opponent",
+                "kb",
+                "--games",
+                "0",
+                "--seed",
+                "1",
+            ],
+            "--games",
+        ),
+    ] {
+        let (ok, _, err) = worker(&args);
+        assert!(!ok, "{args:?} should fail");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn evaluate_reports_the_tally_and_a_wilson_interval() {
+    let (ok, out, err) = worker(&[
+        "evaluate",
+        "--genome",
+        "kb",
+        "--opponent",
+        "kb",
+        "--games",
+        "12",
+        "--seed",
+        "5",
+        "--json",
+        "--threads",
+        "2",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    let (w, l, d) = (
+        v["wins"].as_u64().unwrap(),
+        v["losses"].as_u64().unwrap(),
+        v["draws"].as_u64().unwrap(),
+    );
+    assert_eq!(v["games"], 12);
+    assert_eq!(w + l + d, 12);
+    let rate = v["win_rate"].as_f64().unwrap();
+    assert!((rate - w as f64 / 12.0).abs() < 1e-12);
+    let ci = v["ci95"].as_array().unwrap();
+    let (lo, hi) = (ci[0].as_f64().unwrap(), ci[1].as_f64().unwrap());
+    assert!(lo <= rate && rate <= hi && lo >= 0.0 && hi <= 1.0);
+    assert_eq!(
+        v["as_red"]["wins"].as_u64().unwrap() + v["as_green"]["wins"].as_u64().unwrap(),
+        w
+    );
+    // The thread count does not change the result.
+    let (_, one_thread, _) = worker(&[
+        "evaluate",
+        "--genome",
+        "kb",
+        "--opponent",
+        "kb",
+        "--games",
+        "12",
+        "--seed",
+        "5",
+        "--json",
+        "--threads",
+        "1",
+    ]);
+    assert_eq!(one_thread, out);
+}
