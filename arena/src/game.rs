@@ -210,6 +210,9 @@ pub struct Game<'a> {
     walls: Vec<Segment>,
     occluders: Vec<Segment>,
     parry_walls: Vec<ParrySegment>,
+    /// Each wall's bounding box grown by the robot radius: a robot centre
+    /// outside it cannot touch the wall, so parry2d is not asked.
+    wall_reach: Vec<(Vec2, Vec2)>,
     goals: [Vec2; 2],
     controllers: [Controller<'a>; 2],
     states: Vec<Option<neural::State>>,
@@ -222,6 +225,7 @@ pub struct Game<'a> {
     inputs: Vec<f64>,
     discs: Vec<Disc>,
     commands: Vec<[f32; 2]>,
+    before: Vec<Pose>,
 }
 
 /// Nudge kept between touching bodies after a collision is resolved (m), so
@@ -317,6 +321,11 @@ impl<'a> Game<'a> {
         let walls: Vec<Segment> = world.all_walls().iter().map(segment).collect();
         let occluders: Vec<Segment> = world.walls.iter().map(segment).collect();
         let parry_walls = walls.iter().map(|s| ParrySegment::new(s.a, s.b)).collect();
+        let grow = Vec2::splat(ROBOT_RADIUS + SKIN);
+        let wall_reach = walls
+            .iter()
+            .map(|s| (s.a.min(s.b) - grow, s.a.max(s.b) + grow))
+            .collect();
         let fresh = TeamStats {
             best_distance: 0.0,
             stuck: false,
@@ -333,6 +342,7 @@ impl<'a> Game<'a> {
             walls,
             occluders,
             parry_walls,
+            wall_reach,
             goals: placement.goals,
             controllers,
             states,
@@ -344,6 +354,7 @@ impl<'a> Game<'a> {
             inputs: vec![0.0; config.inputs()],
             discs: Vec::with_capacity(2 * n + 2),
             commands: vec![[0.0; 2]; 2 * n],
+            before: Vec::with_capacity(2 * n),
         })
     }
 
@@ -464,7 +475,9 @@ impl<'a> Game<'a> {
             self.commands[i] = clipped;
         }
         // 2. Move (differential drive, midpoint heading), then resolve.
-        let before: Vec<Pose> = self.robots.iter().map(|r| r.pose).collect();
+        let mut before = std::mem::take(&mut self.before);
+        before.clear();
+        before.extend(self.robots.iter().map(|r| r.pose));
         for (robot, cmd) in self.robots.iter_mut().zip(&self.commands) {
             let (vl, vr) = (cmd[0] * MAX_SPEED, cmd[1] * MAX_SPEED);
             let v = 0.5 * (vl + vr);
@@ -474,6 +487,7 @@ impl<'a> Game<'a> {
             robot.pose.heading = wrap_angle(robot.pose.heading + omega * TICK);
         }
         self.resolve(&before);
+        self.before = before;
         self.tick += 1;
         // 3. Bookkeeping: distances, stuck robots, captures.
         let slot = self.tick as usize % STUCK_WINDOW;
@@ -578,7 +592,10 @@ impl<'a> Game<'a> {
     fn push_out_of_statics(&mut self, i: usize) -> bool {
         let mut moved = false;
         let mut p = self.robots[i].pose.position;
-        for wall in &self.parry_walls {
+        for (wall, (lo, hi)) in self.parry_walls.iter().zip(&self.wall_reach) {
+            if p.cmplt(*lo).any() || p.cmpgt(*hi).any() {
+                continue;
+            }
             let proj = wall.project_local_point(p, true);
             let away = p - proj.point;
             let d = away.length();

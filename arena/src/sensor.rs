@@ -234,25 +234,24 @@ impl Sensor {
             // where it leaves on the left; its nearest point is one of those
             // ends (or the foot, below).
             let mut right = ia;
+            // The foot of the perpendicular, if it is on the front piece, is
+            // the nearest point of the sector that holds it.
+            let mut foot_pending = t_foot > t_a && t_foot < t_b && self.in_fov(foot);
             for k in ka..=kb {
                 let left = if k == kb {
                     ib
                 } else {
                     crossing(self.bounds[k + 1])
                 };
-                let nearer = if right > left { right } else { left };
+                let mut nearer = if right > left { right } else { left };
+                if foot_pending && (k == kb || cross(self.bounds[k + 1], foot) <= 0.0) {
+                    foot_pending = false;
+                    nearer = (len2.sqrt() * inv_num).abs();
+                }
                 if nearer > wall[k] {
                     wall[k] = nearer;
                 }
                 right = left;
-            }
-            // The foot of the perpendicular, if it is on the front piece.
-            if t_foot > t_a && t_foot < t_b && self.in_fov(foot) {
-                let k = self.sector_of(foot);
-                let inv = (len2.sqrt() * inv_num).abs();
-                if inv > wall[k] {
-                    wall[k] = inv;
-                }
             }
         }
         for k in 0..s {

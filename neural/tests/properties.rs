@@ -116,8 +116,9 @@ proptest! {
             let got = net.step_vec(&mut state, x).unwrap();
             for (g, w) in got.iter().zip(&want[t]) {
                 // SPEC §2 asks for 1e-4; we compute in f64 with the same term
-                // order, so only the Gaussian's sqrt-then-square can differ.
-                prop_assert!((g - w).abs() <= 1e-9, "step {}: {} vs {}", t, g, w);
+                // order up to the grouping of partial sums, so only
+                // rounding can differ (relative 1e-9 here).
+                prop_assert!((g - w).abs() <= 1e-9 * w.abs().max(1.0), "step {}: {} vs {}", t, g, w);
             }
         }
     }
