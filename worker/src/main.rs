@@ -1,7 +1,8 @@
 //! `worker`: evoctf's simulation worker and its local tools.
 //!
 //! A thin shell: argument parsing, files and standard streams here; every
-//! computation lives in the pure libraries (`neural`, later `arena`).
+//! computation lives in the pure libraries (`neural`, `arena`) and the
+//! protocol loop in this crate's library (`worker::client`).
 
 mod play;
 mod step;
@@ -14,11 +15,34 @@ use std::process::ExitCode;
 #[command(
     name = "worker",
     version,
-    about = "evoctf simulation worker and local tools"
+    about = "evoctf simulation worker and local tools",
+    long_about = "evoctf simulation worker and local tools.\n\n\
+        With --coordinator, runs as a stateless worker: leases games from the \
+        coordinator over gRPC, plays them on all threads and reports the results; \
+        reconnects when the coordinator is away; SIGTERM or Ctrl-C finishes and \
+        reports the batch in hand, then exits. The subcommands are local tools.",
+    args_conflicts_with_subcommands = true
 )]
 struct Cli {
+    /// The coordinator's gRPC address, e.g. http://127.0.0.1:50051.
+    #[arg(long, env = "EVOCTF_COORDINATOR", value_name = "URL")]
+    coordinator: Option<String>,
+    /// Games played at once (default: one per CPU).
+    #[arg(long, env = "EVOCTF_THREADS", value_name = "N")]
+    threads: Option<usize>,
+    /// Shared token the coordinator requires, if any.
+    #[arg(
+        long,
+        env = "EVOCTF_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
+    token: Option<String>,
+    /// Name shown in the coordinator's logs (default: the host name).
+    #[arg(long, value_name = "NAME")]
+    name: Option<String>,
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -93,18 +117,24 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Step { genome } => {
+        None => match cli.coordinator {
+            Some(address) => serve(address, cli.threads, cli.token, cli.name),
+            None => Err(anyhow::anyhow!(
+                "nothing to do: give --coordinator URL to run as a worker, or a subcommand (see --help)"
+            )),
+        },
+        Some(Command::Step { genome }) => {
             step::run(&genome, std::io::stdin().lock(), std::io::stdout().lock())
         }
-        Command::Play {
+        Some(Command::Play {
             red,
             green,
             seed,
             replay,
             sensor_robot,
             game,
-        } => play::play(&red, &green, seed, &game, replay.as_deref(), sensor_robot),
-        Command::Evaluate {
+        }) => play::play(&red, &green, seed, &game, replay.as_deref(), sensor_robot),
+        Some(Command::Evaluate {
             genome,
             opponent,
             games,
@@ -112,7 +142,7 @@ fn main() -> ExitCode {
             json,
             threads,
             game,
-        } => play::evaluate(&genome, &opponent, games, seed, &game, json, threads),
+        }) => play::evaluate(&genome, &opponent, games, seed, &game, json, threads),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -120,5 +150,71 @@ fn main() -> ExitCode {
             eprintln!("worker: error: {e:#}");
             ExitCode::FAILURE
         }
+    }
+}
+
+/// The worker service: the gRPC loop of `worker::client` on a tokio runtime.
+fn serve(
+    address: String,
+    threads: Option<usize>,
+    token: Option<String>,
+    name: Option<String>,
+) -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let threads = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+    let name = name
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_else(|| format!("worker-{}", std::process::id()));
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(async move {
+        let (stop, stopped) = tokio::sync::watch::channel(false);
+        tokio::spawn(async move {
+            shutdown_signal().await;
+            tracing::info!("shutting down after the batch in hand");
+            let _ = stop.send(true);
+        });
+        worker::client::run(
+            worker::client::WorkerOptions {
+                coordinator: address,
+                threads,
+                token,
+                name,
+            },
+            stopped,
+        )
+        .await
+    })
+}
+
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        let mut term =
+            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+                Ok(s) => s,
+                Err(_) => {
+                    let _ = tokio::signal::ctrl_c().await;
+                    return;
+                }
+            };
+        tokio::select! {
+            _ = term.recv() => {}
+            _ = tokio::signal::ctrl_c() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
     }
 }

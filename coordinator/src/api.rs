@@ -1,0 +1,362 @@
+//! The REST API (axum). `router()` builds the whole service as a value, so
+//! tests call it with `tower::ServiceExt::oneshot` and no socket.
+
+use crate::evolution::RunConfig;
+use crate::service::Coordinator;
+use crate::store::{RunRow, RunStatus};
+use axum::extract::rejection::JsonRejection;
+use axum::extract::{DefaultBodyLimit, Path, Query, State};
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::{Deserialize, Serialize};
+use serde_json::{Value, json};
+use std::sync::Arc;
+
+/// Largest request body accepted.
+pub const MAX_BODY_BYTES: usize = 4 * 1024 * 1024;
+
+/// An API error: one code, one HTTP status, one gRPC code.
+#[derive(Debug)]
+pub enum ApiError {
+    /// The request names something that does not exist.
+    NotFound(String),
+    /// The request is malformed or a value is out of range.
+    Invalid(String),
+    /// A mutating request without the right token.
+    Unauthorized,
+    /// Our fault.
+    Internal(anyhow::Error),
+}
+
+impl ApiError {
+    pub fn invalid(field: &str, reason: &str) -> ApiError {
+        ApiError::Invalid(format!("{field}: {reason}"))
+    }
+
+    pub fn code(&self) -> &'static str {
+        match self {
+            ApiError::NotFound(_) => "not_found",
+            ApiError::Invalid(_) => "invalid_request",
+            ApiError::Unauthorized => "unauthorized",
+            ApiError::Internal(_) => "internal",
+        }
+    }
+
+    pub fn status(&self) -> StatusCode {
+        match self {
+            ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::Invalid(_) => StatusCode::BAD_REQUEST,
+            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    pub fn grpc(&self) -> tonic::Code {
+        match self {
+            ApiError::NotFound(_) => tonic::Code::NotFound,
+            ApiError::Invalid(_) => tonic::Code::InvalidArgument,
+            ApiError::Unauthorized => tonic::Code::Unauthenticated,
+            ApiError::Internal(_) => tonic::Code::Internal,
+        }
+    }
+
+    fn message(&self) -> String {
+        match self {
+            ApiError::NotFound(m) | ApiError::Invalid(m) => m.clone(),
+            ApiError::Unauthorized => "this request needs `Authorization: Bearer TOKEN`".into(),
+            ApiError::Internal(e) => format!("{e:#}"),
+        }
+    }
+}
+
+impl From<anyhow::Error> for ApiError {
+    fn from(e: anyhow::Error) -> Self {
+        ApiError::Internal(e)
+    }
+}
+
+impl From<ApiError> for tonic::Status {
+    fn from(e: ApiError) -> Self {
+        tonic::Status::new(e.grpc(), e.message())
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        if let ApiError::Internal(e) = &self {
+            tracing::error!(error = format!("{e:#}"), "request failed");
+        }
+        let body = json!({"error": {"code": self.code(), "message": self.message()}});
+        (self.status(), Json(body)).into_response()
+    }
+}
+
+#[derive(Clone, Debug)]
+pub struct AppState {
+    pub coordinator: Arc<Coordinator>,
+    pub token: Option<String>,
+}
+
+pub fn router(state: AppState) -> Router {
+    Router::new()
+        .route("/healthz", get(|| async { Json(json!({"status": "ok"})) }))
+        .route("/api/runs", get(list_runs).post(create_run))
+        .route("/api/runs/{id}", get(get_run))
+        .route("/api/runs/{id}/pause", post(pause_run))
+        .route("/api/runs/{id}/resume", post(resume_run))
+        .route("/api/runs/{id}/generations", get(generations))
+        .route("/api/runs/{id}/champion", get(champion))
+        .route("/api/genomes/{hash}", get(genome))
+        .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
+        .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .with_state(state)
+}
+
+fn authorize(state: &AppState, headers: &axum::http::HeaderMap) -> Result<(), ApiError> {
+    let Some(token) = &state.token else {
+        return Ok(());
+    };
+    let given = headers
+        .get(axum::http::header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "));
+    if given == Some(token.as_str()) {
+        Ok(())
+    } else {
+        Err(ApiError::Unauthorized)
+    }
+}
+
+fn parse_id(raw: &str) -> Result<i64, ApiError> {
+    raw.parse::<i64>()
+        .ok()
+        .filter(|id| *id > 0)
+        .ok_or_else(|| ApiError::NotFound(format!("no run {raw:?}")))
+}
+
+#[derive(Serialize)]
+struct RunView {
+    id: i64,
+    name: String,
+    status: RunStatus,
+    generations_done: u32,
+    generations: u32,
+    population: usize,
+    error: Option<String>,
+    created_at: String,
+    updated_at: String,
+    config: RunConfig,
+}
+
+fn view(r: RunRow) -> RunView {
+    RunView {
+        id: r.id,
+        name: r.name,
+        status: r.status,
+        generations_done: r.generations_done,
+        generations: r.config.generations,
+        population: r.config.population,
+        error: r.error,
+        created_at: r.created_at,
+        updated_at: r.updated_at,
+        config: r.config,
+    }
+}
+
+async fn list_runs(State(s): State<AppState>) -> Result<Json<Vec<RunView>>, ApiError> {
+    Ok(Json(
+        s.coordinator
+            .store
+            .runs()
+            .await?
+            .into_iter()
+            .map(view)
+            .collect(),
+    ))
+}
+
+async fn create_run(
+    State(s): State<AppState>,
+    headers: axum::http::HeaderMap,
+    body: Result<Json<Value>, JsonRejection>,
+) -> Result<(StatusCode, Json<RunView>), ApiError> {
+    authorize(&s, &headers)?;
+    let Json(value) = body.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let config: RunConfig = serde_path_to_error_like(value)?;
+    let id = s.coordinator.create_run(config).await?;
+    let run = s
+        .coordinator
+        .store
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
+    Ok((StatusCode::CREATED, Json(view(run))))
+}
+
+/// Deserialises a run configuration, naming the offending field.
+fn serde_path_to_error_like(value: Value) -> Result<RunConfig, ApiError> {
+    if !value.is_object() {
+        return Err(ApiError::Invalid(
+            "run configuration: expected a JSON object".into(),
+        ));
+    }
+    serde_path_to_error::deserialize(value).map_err(|e| {
+        let path = e.path().to_string();
+        let inner = e.into_inner();
+        if path == "." {
+            ApiError::Invalid(format!("run configuration: {inner}"))
+        } else {
+            ApiError::Invalid(format!("{path}: {inner}"))
+        }
+    })
+}
+
+async fn get_run(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<RunView>, ApiError> {
+    let id = parse_id(&id)?;
+    let run = s
+        .coordinator
+        .store
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
+    Ok(Json(view(run)))
+}
+
+async fn set_paused(
+    s: AppState,
+    headers: axum::http::HeaderMap,
+    id: String,
+    paused: bool,
+) -> Result<Json<RunView>, ApiError> {
+    authorize(&s, &headers)?;
+    let id = parse_id(&id)?;
+    match s.coordinator.set_paused(id, paused).await? {
+        None => Err(ApiError::NotFound(format!("no run {id}"))),
+        Some(status) if !matches!(status, RunStatus::Running | RunStatus::Paused) => {
+            Err(ApiError::Invalid(format!(
+                "run {id} is {}; only running or paused runs can be paused or resumed",
+                status.as_str()
+            )))
+        }
+        Some(_) => get_run(State(s), Path(id.to_string())).await,
+    }
+}
+
+async fn pause_run(
+    State(s): State<AppState>,
+    headers: axum::http::HeaderMap,
+    Path(id): Path<String>,
+) -> Result<Json<RunView>, ApiError> {
+    set_paused(s, headers, id, true).await
+}
+
+async fn resume_run(
+    State(s): State<AppState>,
+    headers: axum::http::HeaderMap,
+    Path(id): Path<String>,
+) -> Result<Json<RunView>, ApiError> {
+    set_paused(s, headers, id, false).await
+}
+
+async fn generations(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = parse_id(&id)?;
+    let run = s
+        .coordinator
+        .store
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
+    let rows = s.coordinator.store.generations(id).await?;
+    let threshold = run.config.population / 2;
+    let list: Vec<Value> = rows
+        .into_iter()
+        .map(|g| {
+            let mut v = serde_json::to_value(&g).unwrap_or(Value::Null);
+            v["threshold"] = json!(threshold);
+            v
+        })
+        .collect();
+    Ok(Json(Value::Array(list)))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ChampionQuery {
+    generation: Option<u32>,
+}
+
+async fn champion(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    query: Result<Query<ChampionQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let id = parse_id(&id)?;
+    s.coordinator
+        .store
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
+    let rows = s.coordinator.store.generations(id).await?;
+    let row = match q.generation {
+        Some(g) => rows
+            .into_iter()
+            .find(|r| r.generation == g)
+            .ok_or_else(|| {
+                ApiError::NotFound(format!("run {id} has no finished generation {g}"))
+            })?,
+        None => rows.into_iter().last().ok_or_else(|| {
+            ApiError::NotFound(format!("run {id} has not finished a generation yet"))
+        })?,
+    };
+    let body = s
+        .coordinator
+        .store
+        .genome(&row.champion)
+        .await?
+        .ok_or_else(|| {
+            ApiError::Internal(anyhow::anyhow!("champion genome {} missing", row.champion))
+        })?;
+    let genome = neural::Genome::from_json(&body).map_err(|e| ApiError::Internal(e.into()))?;
+    let doc = neural::GenomeDocument {
+        genome,
+        meta: Some(neural::Meta {
+            id: Some(row.champion.clone()),
+            run: Some(id.to_string()),
+            generation: Some(u64::from(row.generation)),
+            fitness: Some(row.best),
+        }),
+    };
+    Ok((
+        [(axum::http::header::CONTENT_TYPE, "application/json")],
+        doc.to_json(),
+    )
+        .into_response())
+}
+
+async fn genome(State(s): State<AppState>, Path(hash): Path<String>) -> Result<Response, ApiError> {
+    if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(ApiError::NotFound(format!(
+            "no genome {hash:?} (ids are 64 hex digits)"
+        )));
+    }
+    let body = s
+        .coordinator
+        .store
+        .genome(&hash)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no genome {hash}")))?;
+    Ok((
+        [(axum::http::header::CONTENT_TYPE, "application/json")],
+        body,
+    )
+        .into_response())
+}

@@ -1,0 +1,145 @@
+//! The gRPC service workers talk to (`evoctf.proto`).
+
+use crate::service::{Coordinator, Verdict};
+use proto::v1;
+use std::sync::Arc;
+use std::time::Duration;
+use tonic::{Request, Response, Status};
+
+#[derive(Debug, Clone)]
+pub struct SchedulerService {
+    pub coordinator: Arc<Coordinator>,
+}
+
+/// How long a lease call waits for work before answering empty.
+const LONG_POLL: Duration = Duration::from_secs(2);
+
+/// Most games one lease may hold.
+const MAX_BATCH: u32 = 256;
+
+/// Checks `authorization: Bearer TOKEN` on every call when a token is set.
+pub fn auth(token: Option<String>) -> impl Fn(Request<()>) -> Result<Request<()>, Status> + Clone {
+    move |req: Request<()>| {
+        let Some(token) = &token else {
+            return Ok(req);
+        };
+        let given = req
+            .metadata()
+            .get("authorization")
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.strip_prefix("Bearer "));
+        if given == Some(token.as_str()) {
+            Ok(req)
+        } else {
+            Err(Status::unauthenticated(
+                "a valid token is required (--token / EVOCTF_TOKEN)",
+            ))
+        }
+    }
+}
+
+fn unknown_worker() -> Status {
+    Status::not_found("unknown worker: join again")
+}
+
+#[tonic::async_trait]
+impl proto::Scheduler for SchedulerService {
+    async fn join(
+        &self,
+        request: Request<v1::JoinRequest>,
+    ) -> Result<Response<v1::JoinReply>, Status> {
+        let r = request.into_inner();
+        if r.threads == 0 || r.threads > 4096 {
+            return Err(Status::invalid_argument(format!(
+                "threads: must be within 1..=4096, found {}",
+                r.threads
+            )));
+        }
+        let name: String = r.name.chars().take(100).collect();
+        let id = self.coordinator.register_worker();
+        self.coordinator
+            .store
+            .upsert_worker(&id, &name, r.threads)
+            .await
+            .map_err(|e| Status::internal(format!("{e:#}")))?;
+        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, "worker joined");
+        Ok(Response::new(v1::JoinReply {
+            worker_id: id,
+            lease_seconds: self.coordinator.lease.as_secs() as u32,
+        }))
+    }
+
+    async fn lease(
+        &self,
+        request: Request<v1::LeaseRequest>,
+    ) -> Result<Response<v1::LeaseReply>, Status> {
+        let r = request.into_inner();
+        let max = r.max_games.clamp(1, MAX_BATCH) as usize;
+        let games = self
+            .coordinator
+            .lease_or_wait(&r.worker_id, max, LONG_POLL)
+            .await
+            .ok_or_else(unknown_worker)?;
+        Ok(Response::new(v1::LeaseReply {
+            retry_after_ms: if games.is_empty() { 50 } else { 0 },
+            lease_ms: self.coordinator.lease.as_millis() as u32,
+            games,
+        }))
+    }
+
+    async fn fetch_genomes(
+        &self,
+        request: Request<v1::FetchGenomesRequest>,
+    ) -> Result<Response<v1::FetchGenomesReply>, Status> {
+        let r = request.into_inner();
+        if r.hashes.len() > 4096 {
+            return Err(Status::invalid_argument("hashes: at most 4096 per call"));
+        }
+        let mut genomes = Vec::with_capacity(r.hashes.len());
+        for hash in r.hashes {
+            let body = self
+                .coordinator
+                .store
+                .genome(&hash)
+                .await
+                .map_err(|e| Status::internal(format!("{e:#}")))?
+                .ok_or_else(|| Status::not_found(format!("no genome {hash}")))?;
+            genomes.push(v1::GenomeBody { hash, json: body });
+        }
+        Ok(Response::new(v1::FetchGenomesReply { genomes }))
+    }
+
+    async fn report(
+        &self,
+        request: Request<v1::ReportRequest>,
+    ) -> Result<Response<v1::ReportReply>, Status> {
+        let r = request.into_inner();
+        let verdicts = self
+            .coordinator
+            .report(&r.worker_id, &r.results)
+            .await
+            .map_err(|e| Status::internal(format!("{e:#}")))?;
+        let mut reply = v1::ReportReply::default();
+        for (result, verdict) in r.results.iter().zip(verdicts) {
+            match verdict {
+                Verdict::Accepted => reply.accepted += 1,
+                Verdict::Rejected(reason) => {
+                    tracing::warn!(worker = %r.worker_id, game = result.game_id, %reason, "result rejected");
+                    reply.rejected.push(v1::Rejection {
+                        game_id: result.game_id,
+                        reason,
+                    });
+                }
+            }
+        }
+        Ok(Response::new(reply))
+    }
+
+    async fn heartbeat(
+        &self,
+        request: Request<v1::HeartbeatRequest>,
+    ) -> Result<Response<v1::HeartbeatReply>, Status> {
+        let known = self.coordinator.heartbeat(&request.into_inner().worker_id);
+        Ok(Response::new(v1::HeartbeatReply { known }))
+    }
+}

@@ -1,0 +1,227 @@
+//! `coordinator`: with no arguments, the embedded default — `./evoctf.db`,
+//! HTTP on 127.0.0.1:8080, gRPC on 127.0.0.1:50051, one local worker per
+//! CPU through the same gRPC path, and the paper's experiment if the
+//! database holds no run.
+
+use anyhow::{Context, Result};
+use clap::Parser;
+use coordinator::api::{AppState, router};
+use coordinator::evolution::RunConfig;
+use coordinator::grpc::{SchedulerService, auth};
+use coordinator::service::Coordinator;
+use coordinator::store::Store;
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "coordinator",
+    version,
+    about = "evoctf coordinator: evolution, store, scheduler, REST API"
+)]
+struct Cli {
+    /// SQLite database file (created if missing).
+    #[arg(
+        long,
+        env = "EVOCTF_DB",
+        default_value = "evoctf.db",
+        value_name = "FILE"
+    )]
+    db: PathBuf,
+    /// HTTP address (REST API).
+    #[arg(
+        long,
+        env = "EVOCTF_HTTP",
+        default_value = "127.0.0.1:8080",
+        value_name = "ADDR"
+    )]
+    http: SocketAddr,
+    /// gRPC address workers connect to.
+    #[arg(
+        long,
+        env = "EVOCTF_GRPC",
+        default_value = "127.0.0.1:50051",
+        value_name = "ADDR"
+    )]
+    grpc: SocketAddr,
+    /// Local workers started in this process, through the same gRPC path
+    /// (default: one per CPU; 0 for none).
+    #[arg(long, env = "EVOCTF_LOCAL_WORKERS", value_name = "N")]
+    local_workers: Option<usize>,
+    /// Do not start the default experiment when the database has no run.
+    #[arg(long)]
+    no_default_run: bool,
+    /// Start a run from this configuration file (TOML, or JSON if it ends in .json).
+    #[arg(long, value_name = "FILE")]
+    run_config: Option<PathBuf>,
+    /// Shared token: workers must present it, and mutating REST calls need
+    /// `Authorization: Bearer TOKEN`.
+    #[arg(
+        long,
+        env = "EVOCTF_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
+    token: Option<String>,
+    /// Seconds a lease lasts without a heartbeat.
+    #[arg(long, default_value_t = 30, value_name = "S")]
+    lease_seconds: u64,
+}
+
+fn main() -> Result<()> {
+    let cli = Cli::parse();
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()?;
+    runtime.block_on(run(cli))
+}
+
+fn read_run_config(path: &PathBuf) -> Result<RunConfig> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let config: RunConfig = if path.extension().is_some_and(|e| e == "json") {
+        serde_json::from_str(&text)
+            .with_context(|| format!("invalid run configuration in {}", path.display()))?
+    } else {
+        toml::from_str(&text)
+            .with_context(|| format!("invalid run configuration in {}", path.display()))?
+    };
+    config
+        .validate()
+        .with_context(|| format!("invalid run configuration in {}", path.display()))?;
+    Ok(config)
+}
+
+async fn run(cli: Cli) -> Result<()> {
+    if cli.lease_seconds == 0 || cli.lease_seconds > 3600 {
+        anyhow::bail!("--lease-seconds must be within 1..=3600");
+    }
+    if cli.token.is_none() && !cli.http.ip().is_loopback() {
+        anyhow::bail!(
+            "refusing to serve HTTP on the non-loopback address {} without a token: set --token (or EVOCTF_TOKEN)",
+            cli.http
+        );
+    }
+    let file_config = cli.run_config.as_ref().map(read_run_config).transpose()?;
+    let store = Store::open(&cli.db).await?;
+    let coordinator = Coordinator::load(store, Duration::from_secs(cli.lease_seconds)).await?;
+    if let Some(config) = file_config {
+        let id = coordinator
+            .create_run(config)
+            .await
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        tracing::info!(
+            run = id,
+            "started the run from {}",
+            cli.run_config
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default()
+        );
+    } else if !cli.no_default_run && coordinator.store.runs().await?.is_empty() {
+        let id = coordinator
+            .create_run(RunConfig::default())
+            .await
+            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+        tracing::info!(
+            run = id,
+            "started the default experiment (the paper's: P = 20, 500 generations)"
+        );
+    }
+
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+
+    // gRPC for workers.
+    let grpc_listener = tokio::net::TcpListener::bind(cli.grpc)
+        .await
+        .with_context(|| format!("cannot listen on {} (gRPC)", cli.grpc))?;
+    let grpc_addr = grpc_listener.local_addr()?;
+    let server = proto::SchedulerServer::new(SchedulerService {
+        coordinator: coordinator.clone(),
+    })
+    .max_decoding_message_size(proto::MAX_MESSAGE_BYTES)
+    .max_encoding_message_size(proto::MAX_MESSAGE_BYTES);
+    let service =
+        tonic::service::interceptor::InterceptedService::new(server, auth(cli.token.clone()));
+    let mut grpc_stop = stopped.clone();
+    let grpc = tokio::spawn(
+        tonic::transport::Server::builder()
+            .add_service(service)
+            .serve_with_incoming_shutdown(
+                tokio_stream::wrappers::TcpListenerStream::new(grpc_listener),
+                async move {
+                    let _ = grpc_stop.changed().await;
+                },
+            ),
+    );
+
+    // HTTP.
+    let http_listener = tokio::net::TcpListener::bind(cli.http)
+        .await
+        .with_context(|| format!("cannot listen on {} (HTTP)", cli.http))?;
+    let app = router(AppState {
+        coordinator: coordinator.clone(),
+        token: cli.token.clone(),
+    });
+    let mut http_stop = stopped.clone();
+    let http = tokio::spawn(async move {
+        axum::serve(http_listener, app)
+            .with_graceful_shutdown(async move {
+                let _ = http_stop.changed().await;
+            })
+            .await
+    });
+    tracing::info!(http = %cli.http, grpc = %grpc_addr, db = %cli.db.display(), "coordinator ready");
+
+    tokio::spawn(coordinator.clone().drive());
+
+    let locals = cli
+        .local_workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let mut workers = Vec::new();
+    for i in 0..locals {
+        let options = worker::client::WorkerOptions {
+            coordinator: format!("http://{grpc_addr}"),
+            threads: 1,
+            token: cli.token.clone(),
+            name: format!("local-{i}"),
+        };
+        workers.push(tokio::spawn(worker::client::run(options, stopped.clone())));
+    }
+
+    shutdown_signal().await;
+    tracing::info!("shutting down");
+    let _ = stop.send(true);
+    for w in workers {
+        let _ = tokio::time::timeout(Duration::from_secs(10), w).await;
+    }
+    let _ = tokio::time::timeout(Duration::from_secs(5), http).await;
+    let _ = tokio::time::timeout(Duration::from_secs(5), grpc).await;
+    coordinator.store.close().await;
+    Ok(())
+}
+
+async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        if let Ok(mut term) =
+            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        {
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = tokio::signal::ctrl_c() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}

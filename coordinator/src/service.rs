@@ -1,0 +1,578 @@
+//! The coordinator's core: which games are waiting, who holds which lease,
+//! and the driver that closes each generation and breeds the next.
+//!
+//! The database is the truth; this in-memory state is rebuilt from it at
+//! start-up (every game of a current generation without a result is
+//! pending), so a restart at any moment loses nothing and repeats nothing
+//! that was stored.
+
+use crate::evolution::{self, RunConfig, genome_hash};
+use crate::store::{Recorded, RunRow, RunStatus, Store};
+use anyhow::{Context, Result};
+use arena::{Outcome, World};
+use proto::v1;
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::Notify;
+
+/// The largest tick limit any configuration allows (`game.max_ticks`).
+const MAX_TICKS_LIMIT: u32 = 100_000;
+
+/// Counters for logs and metrics.
+#[derive(Debug, Default)]
+pub struct Counters {
+    pub games_accepted: AtomicU64,
+    pub duplicates: AtomicU64,
+    pub violations: AtomicU64,
+    pub rejected: AtomicU64,
+    pub leases_expired: AtomicU64,
+}
+
+#[derive(Debug)]
+struct GameEntry {
+    run: i64,
+    spec: v1::GameSpec,
+    lease: Option<(String, Instant)>,
+    /// Every worker this game was ever leased to: they may report it.
+    holders: HashSet<String>,
+}
+
+#[derive(Debug)]
+struct RunState {
+    config: RunConfig,
+    world: World,
+    generation: u32,
+    pending: VecDeque<i64>,
+    outstanding: usize,
+    paused: bool,
+    finalizing: bool,
+    started: Instant,
+}
+
+#[derive(Debug, Default)]
+struct State {
+    runs: BTreeMap<i64, RunState>,
+    games: HashMap<i64, GameEntry>,
+    /// Round-robin cursor over runs, so concurrent runs share the workers.
+    cursor: i64,
+    workers: HashMap<String, Instant>,
+}
+
+/// One reported result's fate, for the worker.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    Accepted,
+    Rejected(String),
+}
+
+#[derive(Debug)]
+pub struct Coordinator {
+    pub store: Store,
+    state: Mutex<State>,
+    wake: Notify,
+    /// Woken when games become available to lease (long-polling workers).
+    available: Notify,
+    pub lease: Duration,
+    pub counters: Counters,
+    next_worker: AtomicU64,
+}
+
+impl Coordinator {
+    /// Loads every unfinished run from the store.
+    pub async fn load(store: Store, lease: Duration) -> Result<Arc<Coordinator>> {
+        let c = Arc::new(Coordinator {
+            store,
+            state: Mutex::new(State::default()),
+            wake: Notify::new(),
+            available: Notify::new(),
+            lease,
+            counters: Counters::default(),
+            next_worker: AtomicU64::new(1),
+        });
+        for run in c.store.runs().await? {
+            if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
+                c.activate(&run).await?;
+            }
+        }
+        Ok(c)
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        // A panic while holding the lock is a bug; the state is still usable.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Puts a run's current generation into the queue.
+    async fn activate(&self, run: &RunRow) -> Result<()> {
+        let world = run
+            .config
+            .validate()
+            .map_err(|e| anyhow::anyhow!("run {}: stored configuration is invalid: {e}", run.id))?;
+        let g = run.generations_done;
+        let games = self.store.games(run.id, g).await?;
+        let mut pending = VecDeque::new();
+        let mut entries = Vec::new();
+        for game in &games {
+            if game.result.is_none() {
+                pending.push_back(game.id);
+                let spec = v1::GameSpec::describe(
+                    game.id,
+                    &run.config.world,
+                    &run.config.game,
+                    &game.red,
+                    &game.green,
+                    game.seed,
+                    None,
+                );
+                entries.push((
+                    game.id,
+                    GameEntry {
+                        run: run.id,
+                        spec,
+                        lease: None,
+                        holders: HashSet::new(),
+                    },
+                ));
+            }
+        }
+        let mut s = self.lock();
+        s.runs.insert(
+            run.id,
+            RunState {
+                config: run.config.clone(),
+                world,
+                generation: g,
+                outstanding: pending.len(),
+                pending,
+                paused: run.status == RunStatus::Paused,
+                finalizing: false,
+                started: Instant::now(),
+            },
+        );
+        s.games.extend(entries);
+        drop(s);
+        self.wake.notify_one();
+        self.available.notify_waiters();
+        Ok(())
+    }
+
+    /// Creates a run from a (validated here) configuration and queues its
+    /// first generation.
+    pub async fn create_run(&self, config: RunConfig) -> Result<i64, crate::api::ApiError> {
+        config
+            .validate()
+            .map_err(|e| crate::api::ApiError::invalid(&e.field, &e.reason))?;
+        let population = evolution::initial_population(&config)
+            .map_err(|e| crate::api::ApiError::invalid("init", &e.to_string()))?;
+        let games = evolution::tournament(config.seed, 0, config.population);
+        let id = self.store.create_run(&config, &population, &games).await?;
+        let run = self
+            .store
+            .run(id)
+            .await?
+            .context("the run just created is missing")?;
+        self.activate(&run).await?;
+        tracing::info!(run = id, name = %config.name, population = config.population, generations = config.generations, "run created");
+        Ok(id)
+    }
+
+    /// Pauses or resumes a run. Finished and failed runs stay as they are.
+    pub async fn set_paused(&self, id: i64, paused: bool) -> Result<Option<RunStatus>> {
+        let Some(run) = self.store.run(id).await? else {
+            return Ok(None);
+        };
+        if !matches!(run.status, RunStatus::Running | RunStatus::Paused) {
+            return Ok(Some(run.status));
+        }
+        let status = if paused {
+            RunStatus::Paused
+        } else {
+            RunStatus::Running
+        };
+        self.store.set_status(id, status, None).await?;
+        if let Some(r) = self.lock().runs.get_mut(&id) {
+            r.paused = paused;
+        }
+        self.wake.notify_one();
+        self.available.notify_waiters();
+        Ok(Some(status))
+    }
+
+    pub fn register_worker(&self) -> String {
+        let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
+        let id = format!("w{n}-{:x}", std::process::id());
+        self.lock().workers.insert(id.clone(), Instant::now());
+        id
+    }
+
+    /// Whether `worker` is known; refreshes its heartbeat and its leases.
+    pub fn heartbeat(&self, worker: &str) -> bool {
+        let mut s = self.lock();
+        let now = Instant::now();
+        match s.workers.get_mut(worker) {
+            Some(seen) => *seen = now,
+            None => return false,
+        }
+        let deadline = now + self.lease;
+        for g in s.games.values_mut() {
+            if let Some((w, d)) = &mut g.lease {
+                if w == worker {
+                    *d = deadline;
+                }
+            }
+        }
+        true
+    }
+
+    pub fn workers_connected(&self) -> usize {
+        let cutoff = Instant::now() - self.lease;
+        self.lock()
+            .workers
+            .values()
+            .filter(|t| **t > cutoff)
+            .count()
+    }
+
+    pub fn leases_outstanding(&self) -> usize {
+        self.lock()
+            .games
+            .values()
+            .filter(|g| g.lease.is_some())
+            .count()
+    }
+
+    /// Like [`Coordinator::lease`], but when nothing is waiting, waits up to
+    /// `wait` for games to appear (a long poll: no worker sleeps while work
+    /// is ready).
+    pub async fn lease_or_wait(
+        &self,
+        worker: &str,
+        max: usize,
+        wait: Duration,
+    ) -> Option<Vec<v1::GameSpec>> {
+        let deadline = tokio::time::Instant::now() + wait;
+        loop {
+            let ready = self.available.notified();
+            let games = self.lease(worker, max).await?;
+            if !games.is_empty() || tokio::time::Instant::now() >= deadline {
+                return Some(games);
+            }
+            // Expired leases are only noticed by polling; look again soon.
+            let _ = tokio::time::timeout_at(
+                deadline.min(tokio::time::Instant::now() + Duration::from_millis(250)),
+                ready,
+            )
+            .await;
+        }
+    }
+
+    /// Leases up to `max` games to `worker`, taking them from the running
+    /// runs in turn. `None` if the worker is unknown (it must join again).
+    pub async fn lease(&self, worker: &str, max: usize) -> Option<Vec<v1::GameSpec>> {
+        let specs = {
+            let mut s = self.lock();
+            let now = Instant::now();
+            if !s.workers.contains_key(worker) {
+                return None;
+            }
+            s.workers.insert(worker.to_string(), now);
+            expire(&mut s, now, &self.counters);
+            let ids: Vec<i64> = s
+                .runs
+                .iter()
+                .filter(|(_, r)| !r.paused && !r.pending.is_empty())
+                .map(|(id, _)| *id)
+                .collect();
+            let mut taken = Vec::new();
+            if !ids.is_empty() {
+                // Start after the last run served; take one game per run per
+                // round until the batch is full.
+                let start = ids.iter().position(|id| *id > s.cursor).unwrap_or(0);
+                let mut order: Vec<i64> =
+                    ids[start..].iter().chain(&ids[..start]).copied().collect();
+                while taken.len() < max && !order.is_empty() {
+                    order.retain(|id| {
+                        if taken.len() >= max {
+                            return true;
+                        }
+                        let run = s.runs.get_mut(id).map(|r| r.pending.pop_front());
+                        match run {
+                            Some(Some(game)) => {
+                                taken.push((*id, game));
+                                true
+                            }
+                            _ => false,
+                        }
+                    });
+                }
+                if let Some((last, _)) = taken.last() {
+                    s.cursor = *last;
+                }
+            }
+            let deadline = now + self.lease;
+            taken
+                .iter()
+                .filter_map(|(_, game)| {
+                    let e = s.games.get_mut(game)?;
+                    e.lease = Some((worker.to_string(), deadline));
+                    e.holders.insert(worker.to_string());
+                    Some(e.spec.clone())
+                })
+                .collect::<Vec<_>>()
+        };
+        if !specs.is_empty() {
+            let ids: Vec<i64> = specs.iter().map(|s| s.game_id).collect();
+            let deadline = format!("+{}s", self.lease.as_secs());
+            if let Err(e) = self.store.note_leases(&ids, worker, &deadline).await {
+                tracing::warn!(error = %e, "cannot note leases");
+            }
+        }
+        Some(specs)
+    }
+
+    /// Validates and stores reported results. A result acknowledged as
+    /// accepted is committed.
+    pub async fn report(&self, worker: &str, results: &[v1::GameResult]) -> Result<Vec<Verdict>> {
+        let mut verdicts = vec![Verdict::Accepted; results.len()];
+        let mut valid: Vec<(usize, i64, Outcome)> = Vec::new();
+        {
+            let mut s = self.lock();
+            if let Some(seen) = s.workers.get_mut(worker) {
+                *seen = Instant::now();
+            }
+            for (i, r) in results.iter().enumerate() {
+                let verdict = match s.games.get(&r.game_id) {
+                    Some(e) if !e.holders.contains(worker) => {
+                        Err("this game is not leased to this worker".to_string())
+                    }
+                    Some(e) => r.outcome(e.spec.max_ticks).map_err(|e| e.to_string()),
+                    // Not current: an old game (a late duplicate) or none at
+                    // all; the store tells which.
+                    None => r.outcome(MAX_TICKS_LIMIT).map_err(|e| e.to_string()),
+                };
+                match verdict {
+                    Ok(outcome) => valid.push((i, r.game_id, outcome)),
+                    Err(reason) => verdicts[i] = Verdict::Rejected(reason),
+                }
+            }
+        }
+        let current: HashSet<i64> = {
+            let s = self.lock();
+            valid
+                .iter()
+                .filter(|(_, id, _)| s.games.contains_key(id))
+                .map(|(_, id, _)| *id)
+                .collect()
+        };
+        let batch: Vec<(i64, &str, Outcome)> =
+            valid.iter().map(|(_, id, o)| (*id, worker, *o)).collect();
+        let recorded = self.store.record_results(&batch).await?;
+        let mut finished_runs = Vec::new();
+        {
+            let mut s = self.lock();
+            for ((i, id, _), rec) in valid.iter().zip(recorded) {
+                match rec {
+                    Recorded::Accepted => {
+                        self.counters.games_accepted.fetch_add(1, Ordering::Relaxed);
+                        if let Some(e) = s.games.remove(id) {
+                            if let Some(run) = s.runs.get_mut(&e.run) {
+                                run.pending.retain(|g| g != id);
+                                run.outstanding = run.outstanding.saturating_sub(1);
+                                if run.outstanding == 0 {
+                                    finished_runs.push(e.run);
+                                }
+                            }
+                        }
+                    }
+                    Recorded::Duplicate => {
+                        self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Recorded::Conflict(stored) => {
+                        self.counters.violations.fetch_add(1, Ordering::Relaxed);
+                        tracing::error!(
+                            game = id,
+                            worker,
+                            ?stored,
+                            "determinism violation: a duplicate result disagrees with the accepted one"
+                        );
+                        verdicts[*i] = Verdict::Rejected(
+                            "disagrees with the result already accepted for this game".into(),
+                        );
+                    }
+                    Recorded::Unknown => {
+                        verdicts[*i] = Verdict::Rejected(if current.contains(id) {
+                            "unknown game".into()
+                        } else {
+                            "unknown game or not leased to this worker".into()
+                        });
+                    }
+                }
+            }
+        }
+        for v in &verdicts {
+            if matches!(v, Verdict::Rejected(_)) {
+                self.counters.rejected.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+        if !finished_runs.is_empty() {
+            self.wake.notify_one();
+        }
+        Ok(verdicts)
+    }
+
+    /// The driver: closes every generation whose games are all in, and hands
+    /// expired leases back to the queue. Runs until the process ends.
+    pub async fn drive(self: Arc<Self>) {
+        loop {
+            let ready: Vec<i64> = {
+                let mut s = self.lock();
+                expire(&mut s, Instant::now(), &self.counters);
+                let ready: Vec<i64> = s
+                    .runs
+                    .iter()
+                    .filter(|(_, r)| r.outstanding == 0 && !r.finalizing && !r.paused)
+                    .map(|(id, _)| *id)
+                    .collect();
+                for id in &ready {
+                    if let Some(r) = s.runs.get_mut(id) {
+                        r.finalizing = true;
+                    }
+                }
+                ready
+            };
+            for id in ready {
+                if let Err(e) = self.close_generation(id).await {
+                    tracing::error!(run = id, error = format!("{e:#}"), "run failed");
+                    let _ = self
+                        .store
+                        .set_status(id, RunStatus::Failed, Some(&format!("{e:#}")))
+                        .await;
+                    self.lock().runs.remove(&id);
+                }
+            }
+            let _ = tokio::time::timeout(Duration::from_millis(500), self.wake.notified()).await;
+        }
+    }
+
+    async fn close_generation(&self, id: i64) -> Result<()> {
+        let (config, big_d, g, started) = {
+            let s = self.lock();
+            let r = s.runs.get(&id).context("run vanished")?;
+            (
+                r.config.clone(),
+                f64::from(r.world.minimal_competence_distance()),
+                r.generation,
+                r.started,
+            )
+        };
+        let population = self.store.population(id, g).await?;
+        let games = self.store.games(id, g).await?;
+        let p = population.len();
+        let mut legs: Vec<[Option<Outcome>; 2]> = vec![[None, None]; p];
+        for game in &games {
+            let outcome = game
+                .result
+                .with_context(|| format!("game {} has no result", game.id))?;
+            legs[game.slot][usize::from(game.leg)] = Some(outcome);
+        }
+        let mut fitness = Vec::with_capacity(p);
+        for (slot, pair) in legs.iter().enumerate() {
+            let (Some(red), Some(green)) = (pair[0], pair[1]) else {
+                anyhow::bail!("slot {slot} of generation {g} lacks a game");
+            };
+            fitness.push(evolution::fitness(&config.fitness, big_d, &red, &green));
+        }
+        let outcomes: Vec<Outcome> = games.iter().filter_map(|g| g.result).collect();
+        let stats = evolution::statistics(&fitness, &outcomes);
+        let champion = population[stats.champion].0.clone();
+        let genomes: Vec<neural::Genome> = population.into_iter().map(|(_, g)| g).collect();
+        let last = g + 1 >= config.generations;
+        let next = if last {
+            None
+        } else {
+            // Ancestor elitism: the fittest of generation (g + 1) − 2.
+            let ancestor = if g >= 1 {
+                let row = self
+                    .store
+                    .generation(id, g - 1)
+                    .await?
+                    .context("previous generation missing")?;
+                let body = self
+                    .store
+                    .genome(&row.champion)
+                    .await?
+                    .context("champion genome missing")?;
+                Some(neural::Genome::from_json(&body)?)
+            } else {
+                None
+            };
+            let next = evolution::next_generation(
+                config.seed,
+                g,
+                &genomes,
+                &fitness,
+                &config.mutation,
+                ancestor.as_ref(),
+            );
+            let games = evolution::tournament(config.seed, g + 1, config.population);
+            Some((next, games))
+        };
+        let elapsed = started.elapsed();
+        self.store
+            .finish_generation(
+                id,
+                g,
+                &fitness,
+                &stats,
+                &champion,
+                elapsed.as_millis() as i64,
+                next.as_ref().map(|(p, games)| (&p[..], &games[..])),
+            )
+            .await?;
+        tracing::info!(
+            run = id,
+            generation = g,
+            best = stats.best,
+            mean = format!("{:.3}", stats.mean),
+            wins = stats.wins,
+            positive = stats.positive,
+            games_per_s = format!(
+                "{:.1}",
+                games.len() as f64 / elapsed.as_secs_f64().max(1e-9)
+            ),
+            "generation finished"
+        );
+        debug_assert_eq!(genome_hash(&genomes[stats.champion]), champion);
+        // Load the next generation (or drop the finished run).
+        self.lock().runs.remove(&id);
+        if !last {
+            let run = self.store.run(id).await?.context("run vanished")?;
+            self.activate(&run).await?;
+        } else {
+            tracing::info!(run = id, generations = config.generations, "run finished");
+        }
+        Ok(())
+    }
+}
+
+/// Hands expired leases back to the front of their run's queue.
+fn expire(s: &mut State, now: Instant, counters: &Counters) {
+    let mut back: Vec<(i64, i64)> = Vec::new();
+    for (id, g) in s.games.iter_mut() {
+        if let Some((_, deadline)) = &g.lease {
+            if *deadline <= now {
+                g.lease = None;
+                back.push((g.run, *id));
+            }
+        }
+    }
+    back.sort();
+    for (run, game) in back.into_iter().rev() {
+        if let Some(r) = s.runs.get_mut(&run) {
+            counters.leases_expired.fetch_add(1, Ordering::Relaxed);
+            r.pending.push_front(game);
+        }
+    }
+}

@@ -1,0 +1,510 @@
+//! The SQLite store: the only module that speaks SQL.
+//!
+//! WAL mode, foreign keys on, the coordinator the only writer. Every change
+//! that must happen together (a run and its first generation; a generation's
+//! fitness, statistics and the next generation with its games) is one
+//! transaction, so a crash at any moment leaves either the state before or
+//! the state after it. Queries are checked at run time (no database is needed
+//! to build).
+
+use crate::evolution::{GenerationStats, PlannedGame, RunConfig, genome_hash};
+use anyhow::{Context, Result};
+use arena::Outcome;
+use neural::Genome;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::{Row, SqlitePool};
+use std::path::Path;
+use std::time::Duration;
+
+#[derive(Debug, Clone)]
+pub struct Store {
+    pool: SqlitePool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunStatus {
+    Running,
+    Paused,
+    Finished,
+    Failed,
+}
+
+impl RunStatus {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunStatus::Running => "running",
+            RunStatus::Paused => "paused",
+            RunStatus::Finished => "finished",
+            RunStatus::Failed => "failed",
+        }
+    }
+
+    fn parse(s: &str) -> Result<RunStatus> {
+        Ok(match s {
+            "running" => RunStatus::Running,
+            "paused" => RunStatus::Paused,
+            "finished" => RunStatus::Finished,
+            "failed" => RunStatus::Failed,
+            other => anyhow::bail!("unknown run status {other:?} in the database"),
+        })
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct RunRow {
+    pub id: i64,
+    pub name: String,
+    pub config: RunConfig,
+    pub status: RunStatus,
+    pub generations_done: u32,
+    pub error: Option<String>,
+    pub created_at: String,
+    pub updated_at: String,
+}
+
+#[derive(Debug, Clone)]
+pub struct GameRow {
+    pub id: i64,
+    pub slot: usize,
+    pub leg: u8,
+    pub red: String,
+    pub green: String,
+    pub seed: u64,
+    pub result: Option<Outcome>,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct GenerationRow {
+    pub generation: u32,
+    pub best: f64,
+    pub mean: f64,
+    pub poorest: f64,
+    pub wins: u32,
+    pub positive: u32,
+    pub champion: String,
+    pub duration_ms: i64,
+    pub finished_at: String,
+}
+
+/// What happened to one reported result.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Recorded {
+    /// Stored: the first result for this game.
+    Accepted,
+    /// The game already had this very result.
+    Duplicate,
+    /// The game already had a different result (kept); the new one is
+    /// logged as a determinism violation.
+    Conflict(Outcome),
+    /// No such game.
+    Unknown,
+}
+
+fn seed_to_db(seed: u64) -> i64 {
+    i64::from_ne_bytes(seed.to_ne_bytes())
+}
+
+fn seed_from_db(seed: i64) -> u64 {
+    u64::from_ne_bytes(seed.to_ne_bytes())
+}
+
+impl Store {
+    /// Opens (creating if needed) the database at `path` and applies the
+    /// migrations.
+    pub async fn open(path: &Path) -> Result<Store> {
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            // NORMAL in WAL mode: a committed transaction survives the
+            // process being killed (not a power cut), at far fewer fsyncs.
+            .synchronous(SqliteSynchronous::Normal)
+            .foreign_keys(true)
+            .busy_timeout(Duration::from_secs(10));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(4)
+            .connect_with(options)
+            .await
+            .with_context(|| format!("cannot open the database {}", path.display()))?;
+        sqlx::migrate!("../migrations")
+            .run(&pool)
+            .await
+            .with_context(|| format!("cannot migrate the database {}", path.display()))?;
+        Ok(Store { pool })
+    }
+
+    /// Creates a run with its generation 0 and that generation's games.
+    pub async fn create_run(
+        &self,
+        config: &RunConfig,
+        population: &[Genome],
+        games: &[PlannedGame],
+    ) -> Result<i64> {
+        let mut tx = self.pool.begin().await?;
+        let id: i64 = sqlx::query(
+            "INSERT INTO runs (name, config, status) VALUES (?, ?, 'running') RETURNING id",
+        )
+        .bind(&config.name)
+        .bind(serde_json::to_string(config)?)
+        .fetch_one(&mut *tx)
+        .await?
+        .try_get(0)?;
+        let hashes = insert_population(&mut tx, id, 0, population).await?;
+        insert_games(&mut tx, id, 0, &hashes, games).await?;
+        tx.commit().await?;
+        Ok(id)
+    }
+
+    pub async fn runs(&self) -> Result<Vec<RunRow>> {
+        let rows = sqlx::query(
+            "SELECT id, name, config, status, generations_done, error, created_at, updated_at
+             FROM runs ORDER BY id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(run_row).collect()
+    }
+
+    pub async fn run(&self, id: i64) -> Result<Option<RunRow>> {
+        let row = sqlx::query(
+            "SELECT id, name, config, status, generations_done, error, created_at, updated_at
+             FROM runs WHERE id = ?",
+        )
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.as_ref().map(run_row).transpose()
+    }
+
+    pub async fn set_status(&self, id: i64, status: RunStatus, error: Option<&str>) -> Result<()> {
+        sqlx::query(
+            "UPDATE runs SET status = ?, error = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+             WHERE id = ?",
+        )
+        .bind(status.as_str())
+        .bind(error)
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// The games of one generation, in (slot, leg) order.
+    pub async fn games(&self, run: i64, generation: u32) -> Result<Vec<GameRow>> {
+        let rows = sqlx::query(
+            "SELECT id, slot, leg, red, green, seed, result FROM games
+             WHERE run_id = ? AND generation = ? ORDER BY slot, leg",
+        )
+        .bind(run)
+        .bind(generation)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let result: Option<String> = r.try_get(6)?;
+                Ok(GameRow {
+                    id: r.try_get(0)?,
+                    slot: r.try_get::<i64, _>(1)? as usize,
+                    leg: r.try_get::<i64, _>(2)? as u8,
+                    red: r.try_get(3)?,
+                    green: r.try_get(4)?,
+                    seed: seed_from_db(r.try_get(5)?),
+                    result: result.map(|s| serde_json::from_str(&s)).transpose()?,
+                })
+            })
+            .collect()
+    }
+
+    /// Stores results in one transaction; each game accepts one result.
+    pub async fn record_results(&self, results: &[(i64, &str, Outcome)]) -> Result<Vec<Recorded>> {
+        let mut tx = self.pool.begin().await?;
+        let mut recorded = Vec::with_capacity(results.len());
+        for (game, worker, outcome) in results {
+            let json = serde_json::to_string(outcome)?;
+            let done = sqlx::query(
+                "UPDATE games SET result = ?, worker = ?, leased_by = NULL, lease_deadline = NULL,
+                 finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+                 WHERE id = ? AND result IS NULL",
+            )
+            .bind(&json)
+            .bind(worker)
+            .bind(game)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+            if done == 1 {
+                sqlx::query("UPDATE workers SET games = games + 1 WHERE id = ?")
+                    .bind(worker)
+                    .execute(&mut *tx)
+                    .await?;
+                recorded.push(Recorded::Accepted);
+                continue;
+            }
+            let existing: Option<Option<String>> =
+                sqlx::query_scalar("SELECT result FROM games WHERE id = ?")
+                    .bind(game)
+                    .fetch_optional(&mut *tx)
+                    .await?;
+            recorded.push(match existing {
+                None | Some(None) => Recorded::Unknown,
+                Some(Some(stored)) => {
+                    let stored: Outcome = serde_json::from_str(&stored)?;
+                    if stored == *outcome {
+                        Recorded::Duplicate
+                    } else {
+                        sqlx::query(
+                            "INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)",
+                        )
+                        .bind(game)
+                        .bind(worker)
+                        .bind(format!(
+                            "reported {json}, accepted {}",
+                            serde_json::to_string(&stored)?
+                        ))
+                        .execute(&mut *tx)
+                        .await?;
+                        Recorded::Conflict(stored)
+                    }
+                }
+            });
+        }
+        tx.commit().await?;
+        Ok(recorded)
+    }
+
+    /// Notes which worker holds which games until when (informational: after
+    /// a restart every unfinished game is handed out again).
+    pub async fn note_leases(&self, games: &[i64], worker: &str, deadline: &str) -> Result<()> {
+        let mut tx = self.pool.begin().await?;
+        for game in games {
+            sqlx::query("UPDATE games SET leased_by = ?, lease_deadline = ? WHERE id = ? AND result IS NULL")
+                .bind(worker)
+                .bind(deadline)
+                .bind(game)
+                .execute(&mut *tx)
+                .await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// The population of a generation, in slot order.
+    pub async fn population(&self, run: i64, generation: u32) -> Result<Vec<(String, Genome)>> {
+        let rows = sqlx::query(
+            "SELECT p.genome, g.body FROM population p JOIN genomes g ON g.hash = p.genome
+             WHERE p.run_id = ? AND p.generation = ? ORDER BY p.slot",
+        )
+        .bind(run)
+        .bind(generation)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let hash: String = r.try_get(0)?;
+                let body: String = r.try_get(1)?;
+                let genome = Genome::from_json(&body)
+                    .with_context(|| format!("stored genome {hash} does not read back"))?;
+                Ok((hash, genome))
+            })
+            .collect()
+    }
+
+    pub async fn genome(&self, hash: &str) -> Result<Option<String>> {
+        Ok(
+            sqlx::query_scalar("SELECT body FROM genomes WHERE hash = ?")
+                .bind(hash)
+                .fetch_optional(&self.pool)
+                .await?,
+        )
+    }
+
+    /// Closes generation `g`: stores its fitness and statistics, and either
+    /// the next generation with its games or the run's end — in one
+    /// transaction.
+    #[allow(clippy::too_many_arguments)]
+    pub async fn finish_generation(
+        &self,
+        run: i64,
+        generation: u32,
+        fitness: &[f64],
+        stats: &GenerationStats,
+        champion: &str,
+        duration_ms: i64,
+        next: Option<(&[Genome], &[PlannedGame])>,
+    ) -> Result<()> {
+        let mut tx = self.pool.begin().await?;
+        for (slot, f) in fitness.iter().enumerate() {
+            sqlx::query("UPDATE population SET fitness = ? WHERE run_id = ? AND generation = ? AND slot = ?")
+                .bind(f)
+                .bind(run)
+                .bind(generation)
+                .bind(slot as i64)
+                .execute(&mut *tx)
+                .await?;
+        }
+        sqlx::query(
+            "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(run)
+        .bind(generation)
+        .bind(stats.best)
+        .bind(stats.mean)
+        .bind(stats.poorest)
+        .bind(stats.wins)
+        .bind(stats.positive)
+        .bind(champion)
+        .bind(duration_ms)
+        .execute(&mut *tx)
+        .await?;
+        match next {
+            Some((population, games)) => {
+                let hashes = insert_population(&mut tx, run, generation + 1, population).await?;
+                insert_games(&mut tx, run, generation + 1, &hashes, games).await?;
+                sqlx::query(
+                    "UPDATE runs SET generations_done = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
+                )
+                .bind(generation + 1)
+                .bind(run)
+                .execute(&mut *tx)
+                .await?;
+            }
+            None => {
+                sqlx::query(
+                    "UPDATE runs SET generations_done = ?, status = 'finished',
+                     updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
+                )
+                .bind(generation + 1)
+                .bind(run)
+                .execute(&mut *tx)
+                .await?;
+            }
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    pub async fn generations(&self, run: i64) -> Result<Vec<GenerationRow>> {
+        let rows = sqlx::query(
+            "SELECT generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at
+             FROM generations WHERE run_id = ? ORDER BY generation",
+        )
+        .bind(run)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(GenerationRow {
+                    generation: r.try_get::<i64, _>(0)? as u32,
+                    best: r.try_get(1)?,
+                    mean: r.try_get(2)?,
+                    poorest: r.try_get(3)?,
+                    wins: r.try_get::<i64, _>(4)? as u32,
+                    positive: r.try_get::<i64, _>(5)? as u32,
+                    champion: r.try_get(6)?,
+                    duration_ms: r.try_get(7)?,
+                    finished_at: r.try_get(8)?,
+                })
+            })
+            .collect()
+    }
+
+    pub async fn generation(&self, run: i64, generation: u32) -> Result<Option<GenerationRow>> {
+        Ok(self
+            .generations(run)
+            .await?
+            .into_iter()
+            .find(|g| g.generation == generation))
+    }
+
+    pub async fn upsert_worker(&self, id: &str, name: &str, threads: u32) -> Result<()> {
+        sqlx::query(
+            "INSERT INTO workers (id, name, threads) VALUES (?, ?, ?)
+             ON CONFLICT (id) DO UPDATE SET last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
+        )
+        .bind(id)
+        .bind(name)
+        .bind(threads)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    pub async fn violations(&self) -> Result<i64> {
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM violations")
+            .fetch_one(&self.pool)
+            .await?)
+    }
+
+    pub async fn close(&self) {
+        self.pool.close().await;
+    }
+}
+
+fn run_row(r: &sqlx::sqlite::SqliteRow) -> Result<RunRow> {
+    let config: String = r.try_get(2)?;
+    let status: String = r.try_get(3)?;
+    Ok(RunRow {
+        id: r.try_get(0)?,
+        name: r.try_get(1)?,
+        config: serde_json::from_str(&config).context("stored run configuration")?,
+        status: RunStatus::parse(&status)?,
+        generations_done: r.try_get::<i64, _>(4)? as u32,
+        error: r.try_get(5)?,
+        created_at: r.try_get(6)?,
+        updated_at: r.try_get(7)?,
+    })
+}
+
+async fn insert_population(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    run: i64,
+    generation: u32,
+    population: &[Genome],
+) -> Result<Vec<String>> {
+    let mut hashes = Vec::with_capacity(population.len());
+    for (slot, genome) in population.iter().enumerate() {
+        let hash = genome_hash(genome);
+        sqlx::query("INSERT OR IGNORE INTO genomes (hash, body) VALUES (?, ?)")
+            .bind(&hash)
+            .bind(genome.to_json())
+            .execute(&mut **tx)
+            .await?;
+        sqlx::query(
+            "INSERT INTO population (run_id, generation, slot, genome) VALUES (?, ?, ?, ?)",
+        )
+        .bind(run)
+        .bind(generation)
+        .bind(slot as i64)
+        .bind(&hash)
+        .execute(&mut **tx)
+        .await?;
+        hashes.push(hash);
+    }
+    Ok(hashes)
+}
+
+async fn insert_games(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    run: i64,
+    generation: u32,
+    hashes: &[String],
+    games: &[PlannedGame],
+) -> Result<()> {
+    for g in games {
+        sqlx::query(
+            "INSERT INTO games (run_id, generation, slot, leg, red, green, seed) VALUES (?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(run)
+        .bind(generation)
+        .bind(g.slot as i64)
+        .bind(i64::from(g.leg))
+        .bind(&hashes[g.red])
+        .bind(&hashes[g.green])
+        .bind(seed_to_db(g.seed))
+        .execute(&mut **tx)
+        .await?;
+    }
+    Ok(())
+}

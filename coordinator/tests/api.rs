@@ -1,0 +1,180 @@
+//! The REST API through `tower::ServiceExt::oneshot`: no socket, a real
+//! store in a temporary directory.
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use coordinator::api::{AppState, router};
+use coordinator::service::Coordinator;
+use coordinator::store::Store;
+use http_body_util::BodyExt;
+use serde_json::{Value, json};
+use std::time::Duration;
+use tower::ServiceExt;
+
+async fn app(token: Option<&str>) -> (axum::Router, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("api.db")).await.unwrap();
+    let coordinator = Coordinator::load(store, Duration::from_secs(30))
+        .await
+        .unwrap();
+    (
+        router(AppState {
+            coordinator,
+            token: token.map(String::from),
+        }),
+        dir,
+    )
+}
+
+async fn call(
+    app: &axum::Router,
+    method: &str,
+    uri: &str,
+    body: Option<&str>,
+) -> (StatusCode, Value) {
+    let req = Request::builder()
+        .method(method)
+        .uri(uri)
+        .header("content-type", "application/json")
+        .body(body.map_or_else(Body::empty, |b| Body::from(b.to_string())))
+        .unwrap();
+    let res = app.clone().oneshot(req).await.unwrap();
+    let status = res.status();
+    let bytes = res.into_body().collect().await.unwrap().to_bytes();
+    let value = serde_json::from_slice(&bytes)
+        .unwrap_or(Value::String(String::from_utf8_lossy(&bytes).into()));
+    (status, value)
+}
+
+fn error(v: &Value) -> (&str, &str) {
+    (
+        v["error"]["code"].as_str().unwrap_or(""),
+        v["error"]["message"].as_str().unwrap_or(""),
+    )
+}
+
+#[tokio::test]
+async fn bad_run_configurations_are_rejected_naming_the_field() {
+    let (app, _dir) = app(None).await;
+    for (body, field) in [
+        (r#"{"populaton": 6}"#, "populaton"),
+        (r#"{"population": 7}"#, "population"),
+        (r#"{"population": "six"}"#, "population"),
+        (r#"{"game": {"sensor_sectors": 40}}"#, "game.sensor_sectors"),
+        (r#"{"game": {"colour": "red"}}"#, "colour"),
+        (
+            r#"{"mutation": {"weight_rate": -1}}"#,
+            "mutation.weight_rate",
+        ),
+        (r#"{"world": "moon"}"#, "world"),
+        (r#"{"generations": 0}"#, "generations"),
+        (r#"{"fitness": {"alpha": 1e9}}"#, "fitness.alpha"),
+        (r#"{"population": 6"#, "JSON"),
+        (r#"[1, 2]"#, "run configuration"),
+    ] {
+        let (status, v) = call(&app, "POST", "/api/runs", Some(body)).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{body}: {v}");
+        let (code, message) = error(&v);
+        assert_eq!(code, "invalid_request");
+        assert!(
+            message.contains(field),
+            "{body}: {message:?} should name {field}"
+        );
+    }
+    // Nothing was stored.
+    let (status, v) = call(&app, "GET", "/api/runs", None).await;
+    assert_eq!((status, v), (StatusCode::OK, json!([])));
+}
+
+#[tokio::test]
+async fn runs_are_created_listed_paused_and_resumed() {
+    let (app, _dir) = app(None).await;
+    let (status, run) = call(
+        &app,
+        "POST",
+        "/api/runs",
+        Some(r#"{"name": "t", "population": 4, "generations": 2}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{run}");
+    assert_eq!(run["id"], 1);
+    assert_eq!(run["status"], "running");
+    assert_eq!(run["generations_done"], 0);
+    assert_eq!(run["config"]["population"], 4);
+    assert_eq!(
+        run["config"]["game"]["sensor_sectors"], 30,
+        "defaults are filled in"
+    );
+    let (_, list) = call(&app, "GET", "/api/runs", None).await;
+    assert_eq!(list.as_array().unwrap().len(), 1);
+    let (status, paused) = call(&app, "POST", "/api/runs/1/pause", None).await;
+    assert_eq!(
+        (status, paused["status"].as_str()),
+        (StatusCode::OK, Some("paused"))
+    );
+    let (_, resumed) = call(&app, "POST", "/api/runs/1/resume", None).await;
+    assert_eq!(resumed["status"], "running");
+    let (status, gens) = call(&app, "GET", "/api/runs/1/generations", None).await;
+    assert_eq!((status, gens), (StatusCode::OK, json!([])));
+    // No generation finished yet: no champion.
+    let (status, v) = call(&app, "GET", "/api/runs/1/champion", None).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "{v}");
+    let (status, v) = call(&app, "GET", "/api/runs/1/champion?generation=x", None).await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{v}");
+}
+
+#[tokio::test]
+async fn unknown_ids_and_paths_are_404_with_the_error_shape() {
+    let (app, _dir) = app(None).await;
+    for uri in [
+        "/api/runs/999",
+        "/api/runs/abc",
+        "/api/runs/999/generations",
+        "/api/runs/0/champion",
+        "/api/nope",
+        "/api/genomes/123",
+    ] {
+        let (status, v) = call(&app, "GET", uri, None).await;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{uri}: {v}");
+        assert_eq!(error(&v).0, "not_found", "{uri}");
+    }
+    let (status, v) = call(&app, "POST", "/api/runs/999/pause", None).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "{v}");
+    let (status, v) = call(&app, "GET", "/healthz", None).await;
+    assert_eq!((status, v["status"].as_str()), (StatusCode::OK, Some("ok")));
+}
+
+#[tokio::test]
+async fn oversized_bodies_are_refused() {
+    let (app, _dir) = app(None).await;
+    let huge = format!(
+        r#"{{"name": "{}"}}"#,
+        "x".repeat(coordinator::api::MAX_BODY_BYTES + 10)
+    );
+    let (status, v) = call(&app, "POST", "/api/runs", Some(&huge)).await;
+    assert!(status.is_client_error(), "{status}");
+    assert!(v["error"]["code"].is_string(), "{v}");
+}
+
+#[tokio::test]
+async fn a_token_guards_the_mutating_endpoints() {
+    let (app, _dir) = app(Some("t0k")).await;
+    let (status, v) = call(&app, "POST", "/api/runs", Some("{}")).await;
+    assert_eq!(
+        (status, error(&v).0),
+        (StatusCode::UNAUTHORIZED, "unauthorized")
+    );
+    let req = Request::builder()
+        .method("POST")
+        .uri("/api/runs")
+        .header("content-type", "application/json")
+        .header("authorization", "Bearer t0k")
+        .body(Body::from(r#"{"population": 4, "generations": 1}"#))
+        .unwrap();
+    assert_eq!(
+        app.clone().oneshot(req).await.unwrap().status(),
+        StatusCode::CREATED
+    );
+    // Reading stays open.
+    assert_eq!(call(&app, "GET", "/api/runs", None).await.0, StatusCode::OK);
+}

@@ -1,0 +1,239 @@
+//! Helpers for the end-to-end tests: build and start the real binaries,
+//! talk HTTP to the coordinator, wait for runs.
+
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+/// The directory holding the `coordinator` and `worker` binaries, built
+/// once per test process (debug profile) so the tests run what the tree says.
+pub fn bin_dir() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .parent()
+            .expect("workspace root")
+            .to_path_buf();
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let status = Command::new(cargo)
+            .args(["build", "-q", "-p", "coordinator", "-p", "worker"])
+            .current_dir(&root)
+            .status()
+            .expect("cargo build runs");
+        assert!(status.success(), "building the binaries failed");
+        let target =
+            std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
+        target.join("debug")
+    })
+}
+
+/// A free TCP port on the loopback interface.
+pub fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .expect("bind")
+        .local_addr()
+        .expect("addr")
+        .port()
+}
+
+/// A process killed when dropped.
+#[derive(Debug)]
+pub struct Proc {
+    pub child: Child,
+    pub name: String,
+}
+
+impl Proc {
+    pub fn kill(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+
+    /// SIGTERM, then wait up to `limit` for a clean exit; returns its code.
+    pub fn terminate(&mut self, limit: Duration) -> Option<i32> {
+        let _ = Command::new("kill")
+            .arg("-TERM")
+            .arg(self.child.id().to_string())
+            .status();
+        let start = Instant::now();
+        while start.elapsed() < limit {
+            if let Ok(Some(status)) = self.child.try_wait() {
+                return status.code();
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        self.kill();
+        None
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        self.kill();
+    }
+}
+
+/// Starts a binary with its logs in `log`.
+pub fn spawn(binary: &str, args: &[String], log: &Path) -> Proc {
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(log)
+        .expect("log file");
+    let child = Command::new(bin_dir().join(binary))
+        .args(args)
+        .env("RUST_LOG", "info,sqlx=warn")
+        .stdout(Stdio::null())
+        .stderr(file)
+        .spawn()
+        .expect("binary starts");
+    Proc {
+        child,
+        name: binary.into(),
+    }
+}
+
+/// A coordinator's addresses.
+#[derive(Clone, Debug)]
+pub struct Ports {
+    pub http: u16,
+    pub grpc: u16,
+}
+
+impl Ports {
+    pub fn new() -> Ports {
+        Ports {
+            http: free_port(),
+            grpc: free_port(),
+        }
+    }
+
+    pub fn grpc_url(&self) -> String {
+        format!("http://127.0.0.1:{}", self.grpc)
+    }
+}
+
+impl Default for Ports {
+    fn default() -> Self {
+        Ports::new()
+    }
+}
+
+pub fn start_coordinator(db: &Path, ports: &Ports, extra: &[&str], log: &Path) -> Proc {
+    let mut args = vec![
+        "--db".to_string(),
+        db.display().to_string(),
+        "--http".into(),
+        format!("127.0.0.1:{}", ports.http),
+        "--grpc".into(),
+        format!("127.0.0.1:{}", ports.grpc),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let p = spawn("coordinator", &args, log);
+    wait_for(Duration::from_secs(30), || {
+        http_get(ports.http, "/healthz").is_ok()
+    });
+    p
+}
+
+pub fn start_worker(ports: &Ports, extra: &[&str], log: &Path) -> Proc {
+    let mut args = vec!["--coordinator".to_string(), ports.grpc_url()];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    spawn("worker", &args, log)
+}
+
+/// A minimal HTTP/1.1 request; returns (status, body).
+pub fn http(
+    port: u16,
+    method: &str,
+    path: &str,
+    body: Option<&str>,
+) -> std::io::Result<(u16, String)> {
+    let mut s = TcpStream::connect(("127.0.0.1", port))?;
+    s.set_read_timeout(Some(Duration::from_secs(10)))?;
+    let body = body.unwrap_or("");
+    write!(
+        s,
+        "{method} {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\nContent-Type: application/json\r\nContent-Length: {}\r\n\r\n{body}",
+        body.len()
+    )?;
+    let mut response = String::new();
+    s.read_to_string(&mut response)?;
+    let status = response
+        .get(9..12)
+        .and_then(|c| c.parse().ok())
+        .ok_or_else(|| std::io::Error::other("no status line"))?;
+    let body = response
+        .split_once("\r\n\r\n")
+        .map(|(_, b)| b.to_string())
+        .unwrap_or_default();
+    // Bodies may be chunked: undo it.
+    Ok((status, dechunk(&body)))
+}
+
+fn dechunk(body: &str) -> String {
+    let mut out = String::new();
+    let mut rest = body;
+    loop {
+        let Some((size, tail)) = rest.split_once("\r\n") else {
+            return body.to_string();
+        };
+        let Ok(n) = usize::from_str_radix(size.trim(), 16) else {
+            return body.to_string();
+        };
+        if n == 0 {
+            return out;
+        }
+        if tail.len() < n {
+            return body.to_string();
+        }
+        out.push_str(&tail[..n]);
+        rest = tail[n..].trim_start_matches("\r\n");
+    }
+}
+
+pub fn http_get(port: u16, path: &str) -> std::io::Result<String> {
+    let (status, body) = http(port, "GET", path, None)?;
+    if status == 200 {
+        Ok(body)
+    } else {
+        Err(std::io::Error::other(format!(
+            "GET {path}: {status} {body}"
+        )))
+    }
+}
+
+pub fn json(port: u16, path: &str) -> serde_json::Value {
+    serde_json::from_str(&http_get(port, path).expect("GET succeeds")).expect("JSON")
+}
+
+pub fn wait_for(limit: Duration, mut ready: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ready() {
+        assert!(start.elapsed() < limit, "timed out after {limit:?}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Generations done by run `id`, or None while the coordinator is away.
+pub fn generations_done(port: u16, id: u32) -> Option<u64> {
+    let body = http_get(port, &format!("/api/runs/{id}")).ok()?;
+    let v: serde_json::Value = serde_json::from_str(&body).ok()?;
+    v["generations_done"].as_u64()
+}
+
+/// The run's statistics without the timing fields, and its champion genome
+/// — what must be identical between runs of the same configuration.
+pub fn results(port: u16, id: u32) -> (Vec<serde_json::Value>, String) {
+    let mut stats = json(port, &format!("/api/runs/{id}/generations"));
+    for g in stats.as_array_mut().expect("a list") {
+        let g = g.as_object_mut().expect("an object");
+        g.remove("duration_ms");
+        g.remove("finished_at");
+    }
+    let champion = http_get(port, &format!("/api/runs/{id}/champion")).expect("champion");
+    (stats.as_array().cloned().unwrap_or_default(), champion)
+}

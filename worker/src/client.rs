@@ -1,0 +1,325 @@
+//! The stateless worker loop: join, lease a batch, fetch missing genomes,
+//! play the batch on all threads (off the async runtime), report, repeat.
+//! Reconnects with backoff when the coordinator is away; on shutdown it
+//! finishes and reports the batch in hand, then stops.
+
+use anyhow::{Context, Result};
+use arena::{Controller, Game, World};
+use neural::{Genome, Network};
+use proto::SchedulerClient;
+use proto::v1;
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::watch;
+use tonic::codegen::InterceptedService;
+use tonic::service::Interceptor;
+use tonic::transport::{Channel, Endpoint};
+
+#[derive(Debug, Clone)]
+pub struct WorkerOptions {
+    /// The coordinator's gRPC address, e.g. `http://127.0.0.1:50051`.
+    pub coordinator: String,
+    /// Games played at once.
+    pub threads: usize,
+    pub token: Option<String>,
+    /// Shown in the coordinator's logs.
+    pub name: String,
+}
+
+#[derive(Clone)]
+struct Auth(Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
+
+impl Interceptor for Auth {
+    fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        if let Some(v) = &self.0 {
+            req.metadata_mut().insert("authorization", v.clone());
+        }
+        Ok(req)
+    }
+}
+
+type Client = SchedulerClient<InterceptedService<Channel, Auth>>;
+
+/// Most genomes kept; the cache is emptied when it grows past this.
+const CACHE_LIMIT: usize = 4096;
+
+/// Runs until `shutdown` turns true (or the token is refused).
+pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) -> Result<()> {
+    let auth = Auth(match &options.token {
+        Some(t) => Some(
+            format!("Bearer {t}")
+                .parse()
+                .context("the token is not valid ASCII")?,
+        ),
+        None => None,
+    });
+    let pool = Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(options.threads.max(1))
+            .thread_name(|i| format!("game-{i}"))
+            .build()
+            .context("cannot start the game threads")?,
+    );
+    let mut cache: HashMap<String, Arc<Network>> = HashMap::new();
+    let mut worlds: HashMap<String, Arc<World>> = HashMap::new();
+    let mut backoff = Duration::from_millis(100);
+    while !*shutdown.borrow() {
+        let mut client = match connect(&options.coordinator, auth.clone()).await {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::warn!(
+                    error = format!("{e:#}"),
+                    "coordinator unreachable; retrying in {backoff:?}"
+                );
+                if sleep_or_shutdown(backoff, &mut shutdown).await {
+                    break;
+                }
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+                continue;
+            }
+        };
+        match session(
+            &options,
+            &mut client,
+            &pool,
+            &mut cache,
+            &mut worlds,
+            &mut shutdown,
+        )
+        .await
+        {
+            Ok(()) => break,
+            Err(e) => {
+                if let Some(status) = e.downcast_ref::<tonic::Status>() {
+                    if status.code() == tonic::Code::Unauthenticated {
+                        return Err(anyhow::anyhow!(
+                            "the coordinator refused this worker: {}",
+                            status.message()
+                        ));
+                    }
+                }
+                tracing::warn!(error = format!("{e:#}"), "connection lost; reconnecting");
+                if sleep_or_shutdown(backoff, &mut shutdown).await {
+                    break;
+                }
+                backoff = (backoff * 2).min(Duration::from_secs(5));
+            }
+        }
+    }
+    Ok(())
+}
+
+async fn connect(address: &str, auth: Auth) -> Result<Client> {
+    let channel = Endpoint::from_shared(address.to_string())
+        .with_context(|| format!("invalid coordinator address {address:?}"))?
+        .connect_timeout(Duration::from_secs(5))
+        .tcp_nodelay(true)
+        .connect()
+        .await
+        .with_context(|| format!("cannot connect to {address}"))?;
+    Ok(SchedulerClient::with_interceptor(channel, auth)
+        .max_decoding_message_size(proto::MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(proto::MAX_MESSAGE_BYTES))
+}
+
+/// Returns true when shutdown was asked for during the sleep.
+async fn sleep_or_shutdown(d: Duration, shutdown: &mut watch::Receiver<bool>) -> bool {
+    tokio::select! {
+        _ = tokio::time::sleep(d) => *shutdown.borrow(),
+        _ = shutdown.changed() => true,
+    }
+}
+
+/// One connection's life: join, then lease and play until shutdown (Ok) or
+/// a transport error (Err: reconnect).
+async fn session(
+    options: &WorkerOptions,
+    client: &mut Client,
+    pool: &Arc<rayon::ThreadPool>,
+    cache: &mut HashMap<String, Arc<Network>>,
+    worlds: &mut HashMap<String, Arc<World>>,
+    shutdown: &mut watch::Receiver<bool>,
+) -> Result<()> {
+    let joined = client
+        .join(v1::JoinRequest {
+            name: options.name.clone(),
+            threads: options.threads.max(1) as u32,
+            version: env!("CARGO_PKG_VERSION").into(),
+        })
+        .await?
+        .into_inner();
+    let id = joined.worker_id;
+    tracing::info!(worker = %id, "joined {}", options.coordinator);
+    // Heartbeats keep our leases alive while a batch is being played.
+    let beat = {
+        let mut c = client.clone();
+        let id = id.clone();
+        let every = Duration::from_secs(u64::from(joined.lease_seconds.max(3)) / 3);
+        tokio::spawn(async move {
+            loop {
+                tokio::time::sleep(every).await;
+                if c.heartbeat(v1::HeartbeatRequest {
+                    worker_id: id.clone(),
+                })
+                .await
+                .is_err()
+                {
+                    return;
+                }
+            }
+        })
+    };
+    let result = lease_loop(options, client, &id, pool, cache, worlds, shutdown).await;
+    beat.abort();
+    result
+}
+
+async fn lease_loop(
+    options: &WorkerOptions,
+    client: &mut Client,
+    id: &str,
+    pool: &Arc<rayon::ThreadPool>,
+    cache: &mut HashMap<String, Arc<Network>>,
+    worlds: &mut HashMap<String, Arc<World>>,
+    shutdown: &mut watch::Receiver<bool>,
+) -> Result<()> {
+    loop {
+        if *shutdown.borrow() {
+            return Ok(());
+        }
+        let lease = client
+            .lease(v1::LeaseRequest {
+                worker_id: id.to_string(),
+                max_games: (2 * options.threads.max(1)) as u32,
+            })
+            .await?
+            .into_inner();
+        if lease.games.is_empty() {
+            if sleep_or_shutdown(
+                Duration::from_millis(u64::from(lease.retry_after_ms.max(50))),
+                shutdown,
+            )
+            .await
+            {
+                return Ok(());
+            }
+            continue;
+        }
+        // Genomes travel once: fetch only those not cached.
+        let mut missing: Vec<String> = lease
+            .games
+            .iter()
+            .flat_map(|g| [g.red.clone(), g.green.clone()])
+            .filter(|h| h != proto::KB && !cache.contains_key(h))
+            .collect();
+        missing.sort();
+        missing.dedup();
+        if !missing.is_empty() {
+            if cache.len() + missing.len() > CACHE_LIMIT {
+                cache.clear();
+            }
+            let bodies = client
+                .fetch_genomes(v1::FetchGenomesRequest { hashes: missing })
+                .await?
+                .into_inner();
+            for body in bodies.genomes {
+                let genome = Genome::from_json(&body.json).with_context(|| {
+                    format!("the coordinator sent an invalid genome {}", body.hash)
+                })?;
+                cache.insert(body.hash, Arc::new(Network::new(&genome)));
+            }
+        }
+        let mut jobs = Vec::with_capacity(lease.games.len());
+        for spec in lease.games {
+            let world = match worlds.get(&spec.world) {
+                Some(w) => w.clone(),
+                None => {
+                    let world = spec
+                        .world_spec()
+                        .map_err(anyhow::Error::from)
+                        .and_then(|s| World::from_spec(&s).map_err(anyhow::Error::from))
+                        .with_context(|| format!("game {}", spec.game_id))?;
+                    let world = Arc::new(world);
+                    worlds.insert(spec.world.clone(), world.clone());
+                    world
+                }
+            };
+            let net = |h: &str| {
+                if h == proto::KB {
+                    None
+                } else {
+                    cache.get(h).cloned()
+                }
+            };
+            jobs.push((net(&spec.red), net(&spec.green), world, spec));
+        }
+        let pool = pool.clone();
+        // The CPU work runs on the game threads, off the async runtime.
+        let results = tokio::task::spawn_blocking(move || {
+            use rayon::prelude::*;
+            pool.install(|| {
+                jobs.par_iter()
+                    .map(|(r, g, w, s)| play(r.as_deref(), g.as_deref(), w, s))
+                    .collect::<Vec<_>>()
+            })
+        })
+        .await
+        .context("the game threads failed")?;
+        let mut batch = Vec::with_capacity(results.len());
+        for r in results {
+            match r {
+                Ok(result) => batch.push(result),
+                Err(e) => tracing::error!(error = format!("{e:#}"), "cannot play a leased game"),
+            }
+        }
+        let reply = client
+            .report(v1::ReportRequest {
+                worker_id: id.to_string(),
+                results: batch,
+            })
+            .await?
+            .into_inner();
+        for r in reply.rejected {
+            tracing::warn!(game = r.game_id, reason = %r.reason, "result rejected");
+        }
+    }
+}
+
+fn controller<'a>(n: Option<&'a Network>, name: &str) -> Result<Controller<'a>> {
+    match n {
+        Some(n) => Ok(Controller::Network(n)),
+        None if name == proto::KB => Ok(Controller::KnowledgeBased),
+        None => anyhow::bail!("genome {name} was not sent"),
+    }
+}
+
+fn play(
+    red: Option<&Network>,
+    green: Option<&Network>,
+    world: &World,
+    spec: &v1::GameSpec,
+) -> Result<v1::GameResult> {
+    let config = spec.game_config()?;
+    let game = Game::new(
+        world,
+        &config,
+        controller(red, &spec.red)?,
+        controller(green, &spec.green)?,
+        spec.seed,
+    )?;
+    if spec.record_replay {
+        let (outcome, replay) = game.run_with_replay(Some(spec.sensor_robot as usize));
+        Ok(v1::GameResult::from_outcome(
+            spec.game_id,
+            &outcome,
+            serde_json::to_vec(&replay)?,
+        ))
+    } else {
+        Ok(v1::GameResult::from_outcome(
+            spec.game_id,
+            &game.run(),
+            Vec::new(),
+        ))
+    }
+}
