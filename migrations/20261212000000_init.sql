@@ -29,7 +29,10 @@ CREATE TABLE population (
     PRIMARY KEY (run_id, generation, slot)
 );
 
--- Every tournament game: who plays, from which seed, its lease and result.
+-- Every tournament game: who plays, from which seed, and its result.
+-- Leases live in the coordinator's memory only: after a restart every game
+-- without a result is handed out again, so a stored lease would never be
+-- read, and writing one per lease would cost a transaction per batch.
 CREATE TABLE games (
     id             INTEGER PRIMARY KEY AUTOINCREMENT,
     run_id         INTEGER NOT NULL REFERENCES runs (id),
@@ -40,8 +43,6 @@ CREATE TABLE games (
     green          TEXT    NOT NULL REFERENCES genomes (hash),
     -- The u64 game seed, stored as the i64 with the same bits.
     seed           INTEGER NOT NULL,
-    leased_by      TEXT,
-    lease_deadline TEXT,
     -- The outcome (JSON) once a worker reported it; accepted once.
     result         TEXT,
     worker         TEXT,

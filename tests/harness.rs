@@ -12,22 +12,45 @@ use std::time::{Duration, Instant};
 /// once per test process (debug profile) so the tests run what the tree says.
 pub fn bin_dir() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
-    DIR.get_or_init(|| {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR"))
-            .parent()
-            .expect("workspace root")
-            .to_path_buf();
-        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-        let status = Command::new(cargo)
-            .args(["build", "-q", "-p", "coordinator", "-p", "worker"])
-            .current_dir(&root)
-            .status()
-            .expect("cargo build runs");
-        assert!(status.success(), "building the binaries failed");
-        let target =
-            std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
-        target.join("debug")
-    })
+    DIR.get_or_init(|| build(false))
+}
+
+/// Builds `coordinator` and `worker` (release or debug) and returns where.
+pub fn build(release: bool) -> PathBuf {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf();
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let mut args = vec!["build", "-q", "-p", "coordinator", "-p", "worker"];
+    if release {
+        args.push("--release");
+    }
+    let status = Command::new(cargo)
+        .args(&args)
+        .current_dir(&root)
+        .status()
+        .expect("cargo build runs");
+    assert!(status.success(), "building the binaries failed");
+    let target =
+        std::env::var_os("CARGO_TARGET_DIR").map_or_else(|| root.join("target"), PathBuf::from);
+    target.join(if release { "release" } else { "debug" })
+}
+
+static RELEASE: OnceLock<bool> = OnceLock::new();
+
+/// Use release binaries in this process (benchmarks).
+pub fn use_release() {
+    let _ = RELEASE.set(true);
+}
+
+fn binary(name: &str) -> PathBuf {
+    if RELEASE.get().copied().unwrap_or(false) {
+        static DIR: OnceLock<PathBuf> = OnceLock::new();
+        DIR.get_or_init(|| build(true)).join(name)
+    } else {
+        bin_dir().join(name)
+    }
 }
 
 /// A free TCP port on the loopback interface.
@@ -83,7 +106,7 @@ pub fn spawn(binary: &str, args: &[String], log: &Path) -> Proc {
         .append(true)
         .open(log)
         .expect("log file");
-    let child = Command::new(bin_dir().join(binary))
+    let child = Command::new(self::binary(binary))
         .args(args)
         .env("RUST_LOG", "info,sqlx=warn")
         .stdout(Stdio::null())

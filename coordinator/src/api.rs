@@ -108,6 +108,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/runs/{id}/resume", post(resume_run))
         .route("/api/runs/{id}/generations", get(generations))
         .route("/api/runs/{id}/champion", get(champion))
+        .route("/api/runs/{id}/games", get(games))
         .route("/api/genomes/{hash}", get(genome))
         .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
@@ -359,4 +360,45 @@ async fn genome(State(s): State<AppState>, Path(hash): Path<String>) -> Result<R
         body,
     )
         .into_response())
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GamesQuery {
+    generation: u32,
+}
+
+/// The tournament games of one generation, with their results once in.
+async fn games(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    query: Result<Query<GamesQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let id = parse_id(&id)?;
+    let run = s
+        .coordinator
+        .store
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
+    if q.generation > run.generations_done {
+        return Err(ApiError::NotFound(format!(
+            "run {id} has no generation {} yet (it is at {})",
+            q.generation, run.generations_done
+        )));
+    }
+    let games = s.coordinator.store.games(id, q.generation).await?;
+    Ok(Json(Value::Array(
+        games
+            .into_iter()
+            .map(|g| {
+                json!({
+                    "id": g.id, "generation": q.generation, "slot": g.slot, "leg": g.leg,
+                    "red": g.red, "green": g.green, "seed": g.seed.to_string(),
+                    "world": run.config.world, "game": run.config.game, "result": g.result,
+                })
+            })
+            .collect(),
+    )))
 }

@@ -78,8 +78,10 @@ fn main() -> Result<()> {
         )
         .with_writer(std::io::stderr)
         .init();
+    // One async thread is plenty for the protocol, the store and HTTP; the
+    // cores are for the games (local workers play on blocking threads).
     let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(2)
+        .worker_threads(1)
         .enable_all()
         .build()?;
     runtime.block_on(run(cli))
@@ -157,7 +159,9 @@ async fn run(cli: Cli) -> Result<()> {
         tonic::transport::Server::builder()
             .add_service(service)
             .serve_with_incoming_shutdown(
-                tokio_stream::wrappers::TcpListenerStream::new(grpc_listener),
+                // Small request/response messages: without TCP_NODELAY,
+                // Nagle and delayed ACKs add ~40 ms to every round trip.
+                tonic::transport::server::TcpIncoming::from(grpc_listener).with_nodelay(Some(true)),
                 async move {
                     let _ = grpc_stop.changed().await;
                 },

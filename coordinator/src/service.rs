@@ -49,6 +49,9 @@ struct RunState {
     paused: bool,
     finalizing: bool,
     started: Instant,
+    /// This generation's population (hash, genome) when it was bred in this
+    /// process, so closing the generation need not read and parse it again.
+    population: Option<Vec<(String, neural::Genome)>>,
 }
 
 #[derive(Debug, Default)]
@@ -93,7 +96,7 @@ impl Coordinator {
         });
         for run in c.store.runs().await? {
             if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
-                c.activate(&run).await?;
+                c.activate(&run, None).await?;
             }
         }
         Ok(c)
@@ -105,7 +108,11 @@ impl Coordinator {
     }
 
     /// Puts a run's current generation into the queue.
-    async fn activate(&self, run: &RunRow) -> Result<()> {
+    async fn activate(
+        &self,
+        run: &RunRow,
+        population: Option<Vec<(String, neural::Genome)>>,
+    ) -> Result<()> {
         let world = run
             .config
             .validate()
@@ -149,6 +156,7 @@ impl Coordinator {
                 paused: run.status == RunStatus::Paused,
                 finalizing: false,
                 started: Instant::now(),
+                population,
             },
         );
         s.games.extend(entries);
@@ -173,7 +181,11 @@ impl Coordinator {
             .run(id)
             .await?
             .context("the run just created is missing")?;
-        self.activate(&run).await?;
+        let population = population
+            .into_iter()
+            .map(|g| (genome_hash(&g), g))
+            .collect();
+        self.activate(&run, Some(population)).await?;
         tracing::info!(run = id, name = %config.name, population = config.population, generations = config.generations, "run created");
         Ok(id)
     }
@@ -279,6 +291,18 @@ impl Coordinator {
             }
             s.workers.insert(worker.to_string(), now);
             expire(&mut s, now, &self.counters);
+            // Near the end of a generation, split what is left evenly among
+            // the connected workers, so none idles while another plays a
+            // long batch: the generation ends when its last game does.
+            let cutoff = now - self.lease;
+            let workers = s.workers.values().filter(|t| **t > cutoff).count().max(1);
+            let waiting: usize = s
+                .runs
+                .values()
+                .filter(|r| !r.paused)
+                .map(|r| r.pending.len())
+                .sum();
+            let max = max.min(waiting.div_ceil(workers).max(1));
             let ids: Vec<i64> = s
                 .runs
                 .iter()
@@ -322,13 +346,6 @@ impl Coordinator {
                 })
                 .collect::<Vec<_>>()
         };
-        if !specs.is_empty() {
-            let ids: Vec<i64> = specs.iter().map(|s| s.game_id).collect();
-            let deadline = format!("+{}s", self.lease.as_secs());
-            if let Err(e) = self.store.note_leases(&ids, worker, &deadline).await {
-                tracing::warn!(error = %e, "cannot note leases");
-            }
-        }
         Some(specs)
     }
 
@@ -457,17 +474,22 @@ impl Coordinator {
     }
 
     async fn close_generation(&self, id: i64) -> Result<()> {
-        let (config, big_d, g, started) = {
-            let s = self.lock();
-            let r = s.runs.get(&id).context("run vanished")?;
+        let closing = Instant::now();
+        let (config, big_d, g, started, cached) = {
+            let mut s = self.lock();
+            let r = s.runs.get_mut(&id).context("run vanished")?;
             (
                 r.config.clone(),
                 f64::from(r.world.minimal_competence_distance()),
                 r.generation,
                 r.started,
+                r.population.take(),
             )
         };
-        let population = self.store.population(id, g).await?;
+        let population = match cached {
+            Some(p) => p,
+            None => self.store.population(id, g).await?,
+        };
         let games = self.store.games(id, g).await?;
         let p = population.len();
         let mut legs: Vec<[Option<Outcome>; 2]> = vec![[None, None]; p];
@@ -544,12 +566,18 @@ impl Coordinator {
             ),
             "generation finished"
         );
-        debug_assert_eq!(genome_hash(&genomes[stats.champion]), champion);
         // Load the next generation (or drop the finished run).
         self.lock().runs.remove(&id);
-        if !last {
+        if let Some((next, _)) = next {
             let run = self.store.run(id).await?.context("run vanished")?;
-            self.activate(&run).await?;
+            let population = next.into_iter().map(|g| (genome_hash(&g), g)).collect();
+            self.activate(&run, Some(population)).await?;
+            tracing::debug!(
+                run = id,
+                generation = g,
+                close_ms = closing.elapsed().as_secs_f64() * 1000.0,
+                "next generation queued"
+            );
         } else {
             tracing::info!(run = id, generations = config.generations, "run finished");
         }

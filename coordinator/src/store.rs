@@ -220,10 +220,11 @@ impl Store {
     pub async fn record_results(&self, results: &[(i64, &str, Outcome)]) -> Result<Vec<Recorded>> {
         let mut tx = self.pool.begin().await?;
         let mut recorded = Vec::with_capacity(results.len());
+        let mut accepted: std::collections::BTreeMap<&str, i64> = Default::default();
         for (game, worker, outcome) in results {
             let json = serde_json::to_string(outcome)?;
             let done = sqlx::query(
-                "UPDATE games SET result = ?, worker = ?, leased_by = NULL, lease_deadline = NULL,
+                "UPDATE games SET result = ?, worker = ?,
                  finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
                  WHERE id = ? AND result IS NULL",
             )
@@ -234,10 +235,7 @@ impl Store {
             .await?
             .rows_affected();
             if done == 1 {
-                sqlx::query("UPDATE workers SET games = games + 1 WHERE id = ?")
-                    .bind(worker)
-                    .execute(&mut *tx)
-                    .await?;
+                *accepted.entry(*worker).or_insert(0i64) += 1;
                 recorded.push(Recorded::Accepted);
                 continue;
             }
@@ -269,24 +267,15 @@ impl Store {
                 }
             });
         }
-        tx.commit().await?;
-        Ok(recorded)
-    }
-
-    /// Notes which worker holds which games until when (informational: after
-    /// a restart every unfinished game is handed out again).
-    pub async fn note_leases(&self, games: &[i64], worker: &str, deadline: &str) -> Result<()> {
-        let mut tx = self.pool.begin().await?;
-        for game in games {
-            sqlx::query("UPDATE games SET leased_by = ?, lease_deadline = ? WHERE id = ? AND result IS NULL")
+        for (worker, n) in accepted {
+            sqlx::query("UPDATE workers SET games = games + ?, last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?")
+                .bind(n)
                 .bind(worker)
-                .bind(deadline)
-                .bind(game)
                 .execute(&mut *tx)
                 .await?;
         }
         tx.commit().await?;
-        Ok(())
+        Ok(recorded)
     }
 
     /// The population of a generation, in slot order.
@@ -334,15 +323,15 @@ impl Store {
         next: Option<(&[Genome], &[PlannedGame])>,
     ) -> Result<()> {
         let mut tx = self.pool.begin().await?;
-        for (slot, f) in fitness.iter().enumerate() {
-            sqlx::query("UPDATE population SET fitness = ? WHERE run_id = ? AND generation = ? AND slot = ?")
-                .bind(f)
-                .bind(run)
-                .bind(generation)
-                .bind(slot as i64)
-                .execute(&mut *tx)
-                .await?;
-        }
+        let mut q = sqlx::QueryBuilder::new("WITH f (slot, fitness) AS (");
+        q.push_values(fitness.iter().enumerate(), |mut b, (slot, f)| {
+            b.push_bind(slot as i64).push_bind(*f);
+        });
+        q.push(") UPDATE population SET fitness = (SELECT f.fitness FROM f WHERE f.slot = population.slot) WHERE run_id = ")
+            .push_bind(run)
+            .push(" AND generation = ")
+            .push_bind(generation);
+        q.build().execute(&mut *tx).await?;
         sqlx::query(
             "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms)
              VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -463,26 +452,27 @@ async fn insert_population(
     generation: u32,
     population: &[Genome],
 ) -> Result<Vec<String>> {
-    let mut hashes = Vec::with_capacity(population.len());
-    for (slot, genome) in population.iter().enumerate() {
-        let hash = genome_hash(genome);
-        sqlx::query("INSERT OR IGNORE INTO genomes (hash, body) VALUES (?, ?)")
-            .bind(&hash)
-            .bind(genome.to_json())
-            .execute(&mut **tx)
-            .await?;
-        sqlx::query(
-            "INSERT INTO population (run_id, generation, slot, genome) VALUES (?, ?, ?, ?)",
-        )
-        .bind(run)
-        .bind(generation)
-        .bind(slot as i64)
-        .bind(&hash)
-        .execute(&mut **tx)
-        .await?;
-        hashes.push(hash);
-    }
-    Ok(hashes)
+    // Multi-row statements: each statement is a round trip to SQLite's
+    // connection thread, so one per table, not one per row.
+    let rows: Vec<(String, String)> = population
+        .iter()
+        .map(|g| (genome_hash(g), g.to_json()))
+        .collect();
+    let mut genomes = sqlx::QueryBuilder::new("INSERT OR IGNORE INTO genomes (hash, body) ");
+    genomes.push_values(&rows, |mut b, (hash, body)| {
+        b.push_bind(hash).push_bind(body);
+    });
+    genomes.build().execute(&mut **tx).await?;
+    let mut slots =
+        sqlx::QueryBuilder::new("INSERT INTO population (run_id, generation, slot, genome) ");
+    slots.push_values(rows.iter().enumerate(), |mut b, (slot, (hash, _))| {
+        b.push_bind(run)
+            .push_bind(generation)
+            .push_bind(slot as i64)
+            .push_bind(hash);
+    });
+    slots.build().execute(&mut **tx).await?;
+    Ok(rows.into_iter().map(|(hash, _)| hash).collect())
 }
 
 async fn insert_games(
@@ -492,19 +482,18 @@ async fn insert_games(
     hashes: &[String],
     games: &[PlannedGame],
 ) -> Result<()> {
-    for g in games {
-        sqlx::query(
-            "INSERT INTO games (run_id, generation, slot, leg, red, green, seed) VALUES (?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(run)
-        .bind(generation)
-        .bind(g.slot as i64)
-        .bind(i64::from(g.leg))
-        .bind(&hashes[g.red])
-        .bind(&hashes[g.green])
-        .bind(seed_to_db(g.seed))
-        .execute(&mut **tx)
-        .await?;
-    }
+    let mut q = sqlx::QueryBuilder::new(
+        "INSERT INTO games (run_id, generation, slot, leg, red, green, seed) ",
+    );
+    q.push_values(games, |mut b, g| {
+        b.push_bind(run)
+            .push_bind(generation)
+            .push_bind(g.slot as i64)
+            .push_bind(i64::from(g.leg))
+            .push_bind(&hashes[g.red])
+            .push_bind(&hashes[g.green])
+            .push_bind(seed_to_db(g.seed));
+    });
+    q.build().execute(&mut **tx).await?;
     Ok(())
 }

@@ -184,17 +184,28 @@ async fn lease_loop(
     worlds: &mut HashMap<String, Arc<World>>,
     shutdown: &mut watch::Receiver<bool>,
 ) -> Result<()> {
+    let request = || v1::LeaseRequest {
+        worker_id: id.to_string(),
+        // Four games a thread per round trip; the coordinator splits the
+        // tail of a generation evenly, so big batches cost no idling.
+        max_games: (4 * options.threads.max(1)) as u32,
+    };
+    // The next lease is asked for while the current batch plays, so the
+    // round trip (and the wait for the next generation) overlaps the work.
+    let mut prefetched: Option<
+        tokio::task::JoinHandle<Result<tonic::Response<v1::LeaseReply>, tonic::Status>>,
+    > = None;
     loop {
         if *shutdown.borrow() {
+            if let Some(p) = prefetched.take() {
+                p.abort(); // its games go back to the queue when the lease expires
+            }
             return Ok(());
         }
-        let lease = client
-            .lease(v1::LeaseRequest {
-                worker_id: id.to_string(),
-                max_games: (2 * options.threads.max(1)) as u32,
-            })
-            .await?
-            .into_inner();
+        let lease = match prefetched.take() {
+            Some(p) => p.await.context("the lease task failed")??.into_inner(),
+            None => client.lease(request()).await?.into_inner(),
+        };
         if lease.games.is_empty() {
             if sleep_or_shutdown(
                 Duration::from_millis(u64::from(lease.retry_after_ms.max(50))),
@@ -256,16 +267,28 @@ async fn lease_loop(
         }
         let pool = pool.clone();
         // The CPU work runs on the game threads, off the async runtime.
-        let results = tokio::task::spawn_blocking(move || {
+        let playing = tokio::task::spawn_blocking(move || {
             use rayon::prelude::*;
+            if pool.current_num_threads() == 1 {
+                // One thread: no pool (its idle spinning costs CPU the
+                // other workers on this machine could use).
+                return jobs
+                    .iter()
+                    .map(|(r, g, w, s)| play(r.as_deref(), g.as_deref(), w, s))
+                    .collect::<Vec<_>>();
+            }
             pool.install(|| {
                 jobs.par_iter()
                     .map(|(r, g, w, s)| play(r.as_deref(), g.as_deref(), w, s))
                     .collect::<Vec<_>>()
             })
-        })
-        .await
-        .context("the game threads failed")?;
+        });
+        if !*shutdown.borrow() {
+            let mut c = client.clone();
+            let next = request();
+            prefetched = Some(tokio::spawn(async move { c.lease(next).await }));
+        }
+        let results = playing.await.context("the game threads failed")?;
         let mut batch = Vec::with_capacity(results.len());
         for r in results {
             match r {

@@ -1,0 +1,167 @@
+//! `cargo bench -p e2e --bench pipeline`
+//!
+//! Pipeline efficiency: games per second through coordinator, gRPC workers
+//! and SQLite, against the very same games played in-process on the same
+//! number of threads (generation by generation, as evolution must). Also the
+//! coordinator's own CPU time per game. Release binaries; the paper's game
+//! (P = 20, `fig6`, 3 a side, 30 sectors, 1000 ticks), 30 generations.
+//!
+//! The service is timed in its steady state: from the end of generation 0
+//! to the end of the last (the coordinator's own timestamps), which leaves
+//! out process start-up and the workers' first connection; the in-process
+//! side plays the same generations 1..N.
+
+use arena::{Controller, GameConfig, World, WorldSpec};
+use e2e::*;
+use neural::{Genome, Network};
+use rayon::prelude::*;
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+const GENERATIONS: u32 = 30;
+const THREADS: usize = 2;
+
+fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the command name (which is in parentheses).
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    // utime and stime are fields 14 and 15 of stat (11 and 12 after the name).
+    let hz = std::process::Command::new("getconf")
+        .arg("CLK_TCK")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .and_then(|s| s.trim().parse::<f64>().ok())
+        .unwrap_or(100.0);
+    (ticks(11) + ticks(12)) / hz
+}
+
+fn main() {
+    // `cargo bench` passes --bench; no other arguments are used.
+    use_release();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let config = dir.path().join("bench.toml");
+    std::fs::write(
+        &config,
+        format!("name = \"pipeline\"\nseed = 5\npopulation = 20\ngenerations = {GENERATIONS}\n"),
+    )
+    .expect("write config");
+    let ports = Ports::new();
+    let log = dir.path().join("bench.log");
+    let coordinator = start_coordinator(
+        &dir.path().join("bench.db"),
+        &ports,
+        &[
+            "--run-config",
+            config.to_str().unwrap_or_default(),
+            "--local-workers",
+            "0",
+        ],
+        &log,
+    );
+    let start = Instant::now();
+    let workers: Vec<Proc> = (0..THREADS)
+        .map(|_| start_worker(&ports, &["--threads", "1"], &log))
+        .collect();
+    wait_for(Duration::from_secs(600), || {
+        http_get(ports.http, "/api/runs/1")
+            .ok()
+            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| v["status"] == "finished")
+    });
+    let wall = start.elapsed();
+    let stamps = json(ports.http, "/api/runs/1/generations");
+    let coordinator_cpu = cpu_seconds(coordinator.child.id());
+    let worker_cpu: f64 = workers.iter().map(|w| cpu_seconds(w.child.id())).sum();
+
+    // The same games, in-process, generation by generation on THREADS threads.
+    let mut generations = Vec::new();
+    let mut genomes: HashMap<String, Network> = HashMap::new();
+    for g in 0..GENERATIONS {
+        let games = json(ports.http, &format!("/api/runs/1/games?generation={g}"));
+        let games = games.as_array().cloned().unwrap_or_default();
+        for game in &games {
+            for side in ["red", "green"] {
+                let hash = game[side].as_str().unwrap_or_default().to_string();
+                if let std::collections::hash_map::Entry::Vacant(slot) = genomes.entry(hash) {
+                    let body = http_get(ports.http, &format!("/api/genomes/{}", slot.key()))
+                        .expect("genome");
+                    let genome = Genome::from_json(&body).expect("valid genome");
+                    slot.insert(Network::new(&genome));
+                }
+            }
+        }
+        generations.push(games);
+    }
+    let first = &generations[0][0];
+    let world: WorldSpec = serde_json::from_value(first["world"].clone()).expect("world");
+    let world = World::from_spec(&world).expect("world");
+    let game: GameConfig = serde_json::from_value(first["game"].clone()).expect("game config");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(THREADS)
+        .build()
+        .expect("pool");
+    let total: usize = generations[1..].iter().map(|g| g.len()).sum();
+    let all: usize = generations.iter().map(|g| g.len()).sum();
+    let local_start = Instant::now();
+    let mut mismatches = 0;
+    for games in &generations[1..] {
+        let results: Vec<bool> = pool.install(|| {
+            games
+                .par_iter()
+                .map(|g| {
+                    let red = &genomes[g["red"].as_str().unwrap_or_default()];
+                    let green = &genomes[g["green"].as_str().unwrap_or_default()];
+                    let seed: u64 = g["seed"].as_str().and_then(|s| s.parse().ok()).unwrap_or(0);
+                    let outcome = arena::play(
+                        &world,
+                        &game,
+                        Controller::Network(red),
+                        Controller::Network(green),
+                        seed,
+                    )
+                    .expect("game plays");
+                    serde_json::to_value(outcome).ok() == Some(g["result"].clone())
+                })
+                .collect()
+        });
+        mismatches += results.iter().filter(|same| !**same).count();
+    }
+    let local = local_start.elapsed();
+    drop(workers);
+    drop(coordinator);
+    let seconds = |g: usize| -> f64 {
+        // "YYYY-MM-DDTHH:MM:SS.fffZ": seconds of the day is enough here.
+        let t = stamps[g]["finished_at"].as_str().unwrap_or_default();
+        let hms = t.get(11..23).unwrap_or("00:00:00.000");
+        let p: Vec<f64> = hms.split(':').filter_map(|x| x.parse().ok()).collect();
+        p.first().copied().unwrap_or(0.0) * 3600.0
+            + p.get(1).copied().unwrap_or(0.0) * 60.0
+            + p.get(2).copied().unwrap_or(0.0)
+    };
+    let service = Duration::from_secs_f64(seconds(GENERATIONS as usize - 1) - seconds(0));
+    let service_rate = total as f64 / service.as_secs_f64();
+    let local_rate = total as f64 / local.as_secs_f64();
+    println!(
+        "pipeline: {total} games (generations 1..{GENERATIONS} of 40 games), {THREADS} worker threads; whole run {:.2} s wall",
+        wall.as_secs_f64()
+    );
+    println!(
+        "  through coordinator + gRPC workers + SQLite: {:.2} s, {service_rate:.1} games/s",
+        service.as_secs_f64()
+    );
+    println!(
+        "  in-process, same games, same threads:        {:.2} s, {local_rate:.1} games/s",
+        local.as_secs_f64()
+    );
+    println!("  efficiency: {:.1} %", 100.0 * service_rate / local_rate);
+    println!(
+        "  coordinator CPU: {:.3} s in all, {:.2} ms per game; workers' CPU {:.2} s",
+        coordinator_cpu,
+        1000.0 * coordinator_cpu / all as f64,
+        worker_cpu
+    );
+    println!("  results replayed in-process that differ from the stored ones: {mismatches}");
+}
