@@ -101,12 +101,26 @@ impl Drop for Proc {
 
 /// Starts a binary with its logs in `log`.
 pub fn spawn(binary: &str, args: &[String], log: &Path) -> Proc {
+    spawn_in(None, binary, args, log)
+}
+
+/// Starts a binary, inside network namespace `netns` if given (`ip netns
+/// exec`), with its logs in `log`.
+pub fn spawn_in(netns: Option<&str>, binary: &str, args: &[String], log: &Path) -> Proc {
     let file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(log)
         .expect("log file");
-    let child = Command::new(self::binary(binary))
+    let mut command = match netns {
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.args(["netns", "exec", ns]).arg(self::binary(binary));
+            c
+        }
+        None => Command::new(self::binary(binary)),
+    };
+    let child = command
         .args(args)
         .env("RUST_LOG", "info,sqlx=warn")
         .stdout(Stdio::null())
@@ -175,7 +189,17 @@ pub fn http(
     path: &str,
     body: Option<&str>,
 ) -> std::io::Result<(u16, String)> {
-    let mut s = TcpStream::connect(("127.0.0.1", port))?;
+    http_to(&format!("127.0.0.1:{port}"), method, path, body)
+}
+
+/// A minimal HTTP/1.1 request to `addr` (host:port); returns (status, body).
+pub fn http_to(
+    addr: &str,
+    method: &str,
+    path: &str,
+    body: Option<&str>,
+) -> std::io::Result<(u16, String)> {
+    let mut s = TcpStream::connect(addr)?;
     s.set_read_timeout(Some(Duration::from_secs(10)))?;
     let body = body.unwrap_or("");
     write!(

@@ -110,6 +110,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/runs/{id}/champion", get(champion))
         .route("/api/runs/{id}/games", get(games))
         .route("/api/genomes/{hash}", get(genome))
+        .route("/api/workers", get(workers))
         .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .with_state(state)
@@ -401,4 +402,11 @@ async fn games(
             })
             .collect(),
     )))
+}
+
+/// Every worker that ever joined, with the results accepted from it.
+async fn workers(State(s): State<AppState>) -> Result<Json<Value>, ApiError> {
+    let connected = s.coordinator.workers_connected();
+    let list = s.coordinator.store.workers().await?;
+    Ok(Json(json!({"connected": connected, "workers": list})))
 }

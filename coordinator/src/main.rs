@@ -50,10 +50,12 @@ struct Cli {
     #[arg(long, env = "EVOCTF_LOCAL_WORKERS", value_name = "N")]
     local_workers: Option<usize>,
     /// Do not start the default experiment when the database has no run.
-    #[arg(long)]
+    #[arg(long, env = "EVOCTF_NO_DEFAULT_RUN")]
     no_default_run: bool,
-    /// Start a run from this configuration file (TOML, or JSON if it ends in .json).
-    #[arg(long, value_name = "FILE")]
+    /// Start a run from this configuration file (TOML, or JSON if it ends in
+    /// .json) — unless the database already holds a run of that name, so a
+    /// restarted container does not start it twice.
+    #[arg(long, env = "EVOCTF_RUN_CONFIG", value_name = "FILE")]
     run_config: Option<PathBuf>,
     /// Shared token: workers must present it, and mutating REST calls need
     /// `Authorization: Bearer TOKEN`.
@@ -65,7 +67,12 @@ struct Cli {
     )]
     token: Option<String>,
     /// Seconds a lease lasts without a heartbeat.
-    #[arg(long, default_value_t = 30, value_name = "S")]
+    #[arg(
+        long,
+        env = "EVOCTF_LEASE_SECONDS",
+        default_value_t = 30,
+        value_name = "S"
+    )]
     lease_seconds: u64,
 }
 
@@ -116,7 +123,14 @@ async fn run(cli: Cli) -> Result<()> {
     let file_config = cli.run_config.as_ref().map(read_run_config).transpose()?;
     let store = Store::open(&cli.db).await?;
     let coordinator = Coordinator::load(store, Duration::from_secs(cli.lease_seconds)).await?;
-    if let Some(config) = file_config {
+    let existing = coordinator.store.runs().await?;
+    if let Some(config) = file_config.filter(|c| {
+        let known = existing.iter().find(|r| r.name == c.name);
+        if let Some(r) = known {
+            tracing::info!(run = r.id, name = %c.name, "a run of this name exists; --run-config starts none");
+        }
+        known.is_none()
+    }) {
         let id = coordinator
             .create_run(config)
             .await
@@ -129,7 +143,7 @@ async fn run(cli: Cli) -> Result<()> {
                 .map(|p| p.display().to_string())
                 .unwrap_or_default()
         );
-    } else if !cli.no_default_run && coordinator.store.runs().await?.is_empty() {
+    } else if !cli.no_default_run && existing.is_empty() {
         let id = coordinator
             .create_run(RunConfig::default())
             .await

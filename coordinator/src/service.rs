@@ -591,7 +591,9 @@ fn expire(s: &mut State, now: Instant, counters: &Counters) {
     for (id, g) in s.games.iter_mut() {
         if let Some((_, deadline)) = &g.lease {
             if *deadline <= now {
-                g.lease = None;
+                if let Some((worker, _)) = g.lease.take() {
+                    tracing::info!(game = id, %worker, "lease expired; the game goes back to the queue");
+                }
                 back.push((g.run, *id));
             }
         }

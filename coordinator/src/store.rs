@@ -87,6 +87,17 @@ pub struct GenerationRow {
     pub finished_at: String,
 }
 
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct WorkerRow {
+    pub id: String,
+    pub name: String,
+    pub threads: u32,
+    pub joined_at: String,
+    pub last_seen: String,
+    /// Results accepted from this worker.
+    pub games: i64,
+}
+
 /// What happened to one reported result.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Recorded {
@@ -418,6 +429,27 @@ impl Store {
         .execute(&self.pool)
         .await?;
         Ok(())
+    }
+
+    /// Every worker that ever joined, most recent first.
+    pub async fn workers(&self) -> Result<Vec<WorkerRow>> {
+        let rows = sqlx::query(
+            "SELECT id, name, threads, joined_at, last_seen, games FROM workers ORDER BY joined_at DESC, id",
+        )
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(WorkerRow {
+                    id: r.try_get(0)?,
+                    name: r.try_get(1)?,
+                    threads: r.try_get::<i64, _>(2)? as u32,
+                    joined_at: r.try_get(3)?,
+                    last_seen: r.try_get(4)?,
+                    games: r.try_get(5)?,
+                })
+            })
+            .collect()
     }
 
     pub async fn violations(&self) -> Result<i64> {

@@ -114,6 +114,12 @@ async fn connect(address: &str, auth: Auth) -> Result<Client> {
     let channel = Endpoint::from_shared(address.to_string())
         .with_context(|| format!("invalid coordinator address {address:?}"))?
         .connect_timeout(Duration::from_secs(5))
+        // A lease call long-polls for up to 2 s; anything far slower means
+        // the network is gone: fail, reconnect, join again.
+        .timeout(Duration::from_secs(15))
+        .http2_keep_alive_interval(Duration::from_secs(5))
+        .keep_alive_timeout(Duration::from_secs(5))
+        .keep_alive_while_idle(true)
         .tcp_nodelay(true)
         .connect()
         .await

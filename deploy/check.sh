@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Offline checks of the deployment files (run by .ci/run). What they prove:
+# the Kubernetes manifests are valid against the Kubernetes API schemas, the
+# kustomization renders, and the compose file is a valid Compose file. What
+# they cannot prove here: that the image builds and the containers run — no
+# container engine or cluster is available on this machine.
+set -euo pipefail
+cd "$(dirname "$0")"
+
+echo "== Kubernetes manifests (kubernetes-validate --strict)"
+manifests=$(ls k8s/*.yaml | grep -v kustomization.yaml)
+kubernetes-validate --strict $manifests
+
+if command -v kubectl > /dev/null; then
+  echo "== kustomize build (kubectl kustomize)"
+  kubectl kustomize k8s > /tmp/evoctf-kustomized.yaml
+  kubernetes-validate --strict /tmp/evoctf-kustomized.yaml
+else
+  echo "== kustomize build: SKIPPED (kubectl not installed)"
+fi
+
+echo "== compose file (docker-compose config)"
+tmp_env=$(mktemp)
+cp evoctf.env.example "$tmp_env"
+cleanup() { rm -f evoctf.env "$tmp_env"; }
+trap cleanup EXIT
+cp "$tmp_env" evoctf.env
+docker-compose -f compose.yaml config -q
+echo "deploy checks passed"

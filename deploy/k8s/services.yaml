@@ -1,0 +1,45 @@
+# Workers find the coordinator as coordinator.evoctf.svc (gRPC); the
+# dashboard and REST API are on coordinator-http.
+apiVersion: v1
+kind: Service
+metadata:
+  name: coordinator
+  namespace: evoctf
+spec:
+  selector:
+    app.kubernetes.io/name: evoctf
+    app.kubernetes.io/component: coordinator
+  ports:
+    - name: grpc
+      port: 50051
+      targetPort: grpc
+---
+apiVersion: v1
+kind: Service
+metadata:
+  name: coordinator-http
+  namespace: evoctf
+spec:
+  selector:
+    app.kubernetes.io/name: evoctf
+    app.kubernetes.io/component: coordinator
+  ports:
+    - name: http
+      port: 8080
+      targetPort: http
+---
+# The StatefulSet's governing service.
+apiVersion: v1
+kind: Service
+metadata:
+  name: coordinator-headless
+  namespace: evoctf
+spec:
+  clusterIP: None
+  selector:
+    app.kubernetes.io/name: evoctf
+    app.kubernetes.io/component: coordinator
+  ports:
+    - name: grpc
+      port: 50051
+      targetPort: grpc
