@@ -53,13 +53,23 @@ fn binary(name: &str) -> PathBuf {
     }
 }
 
-/// A free TCP port on the loopback interface.
+/// A free TCP port on the loopback interface, never the same twice in one
+/// test process (the OS may hand a just-released port out again, and two
+/// tests starting coordinators at once must not collide).
 pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .expect("bind")
-        .local_addr()
-        .expect("addr")
-        .port()
+    static GIVEN: std::sync::Mutex<Vec<u16>> = std::sync::Mutex::new(Vec::new());
+    loop {
+        let port = TcpListener::bind("127.0.0.1:0")
+            .expect("bind")
+            .local_addr()
+            .expect("addr")
+            .port();
+        let mut given = GIVEN.lock().unwrap_or_else(|e| e.into_inner());
+        if !given.contains(&port) {
+            given.push(port);
+            return port;
+        }
+    }
 }
 
 /// A process killed when dropped.
@@ -169,10 +179,21 @@ pub fn start_coordinator(db: &Path, ports: &Ports, extra: &[&str], log: &Path) -
         format!("127.0.0.1:{}", ports.grpc),
     ];
     args.extend(extra.iter().map(|s| s.to_string()));
-    let p = spawn("coordinator", &args, log);
-    wait_for(Duration::from_secs(30), || {
-        http_get(ports.http, "/healthz").is_ok()
-    });
+    let mut p = spawn("coordinator", &args, log);
+    let start = Instant::now();
+    while http_get(ports.http, "/healthz").is_err() {
+        let exited = p.child.try_wait().ok().flatten();
+        if exited.is_some() || start.elapsed() > Duration::from_secs(60) {
+            panic!(
+                "the coordinator did not come up ({}); its log:\n{}",
+                exited.map_or("timed out after 60 s".to_string(), |s| format!(
+                    "exited: {s}"
+                )),
+                std::fs::read_to_string(log).unwrap_or_default()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
     p
 }
 

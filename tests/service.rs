@@ -11,7 +11,7 @@ const CONFIG: &str = r#"
 name = "e2e"
 seed = 11
 population = 6
-generations = 8
+generations = 20
 
 [game]
 max_ticks = 150
@@ -50,7 +50,7 @@ fn reference() -> &'static (Vec<serde_json::Value>, String) {
         );
         wait_finished(ports.http);
         let r = results(ports.http, 1);
-        assert_eq!(r.0.len(), 8, "eight generations of statistics");
+        assert_eq!(r.0.len(), 20, "twenty generations of statistics");
         r
     })
 }
@@ -112,7 +112,7 @@ fn kills_and_restarts_change_nothing() {
     let mut workers: Vec<Proc> = (0..2)
         .map(|_| start_worker(&ports, &["--threads", "1"], &log))
         .collect();
-    for (kill, after) in [(1u32, 2u64), (2, 4)] {
+    for (kill, after) in [(1u32, 3u64), (2, 8)] {
         wait_for(LIMIT, || {
             generations_done(ports.http, 1).is_some_and(|g| g >= after)
         });

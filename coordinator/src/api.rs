@@ -111,6 +111,16 @@ pub fn router(state: AppState) -> Router {
         .route("/api/runs/{id}/games", get(games))
         .route("/api/genomes/{hash}", get(genome))
         .route("/api/workers", get(workers))
+        .route("/api/runs/{id}/champion.dot", get(champion_dot))
+        .route("/api/runs/{id}/champion.svg", get(champion_svg))
+        .route("/api/runs/{id}/generations.csv", get(generations_csv))
+        .route("/api/runs/{id}/charts/fitness.svg", get(fitness_chart))
+        .route("/api/runs/{id}/charts/wins.svg", get(wins_chart))
+        .route("/api/events", get(events))
+        .route("/metrics", get(metrics))
+        .route("/", get(index_page))
+        .route("/runs/{id}", get(run_page))
+        .route("/static/dashboard.js", get(script))
         .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .with_state(state)
@@ -409,4 +419,286 @@ async fn workers(State(s): State<AppState>) -> Result<Json<Value>, ApiError> {
     let connected = s.coordinator.workers_connected();
     let list = s.coordinator.store.workers().await?;
     Ok(Json(json!({"connected": connected, "workers": list})))
+}
+
+// --- dashboard, charts, exports, events, metrics ---------------------------
+
+use axum::response::Html;
+use axum::response::sse::{Event as SseEvent, KeepAlive, Sse};
+use dashboard::charts::GenerationPoint;
+use dashboard::pages::RunCard;
+
+fn card(r: &RunRow) -> RunCard {
+    RunCard {
+        id: r.id,
+        name: r.name.clone(),
+        status: r.status.as_str().into(),
+        generations_done: r.generations_done,
+        generations: r.config.generations,
+        population: r.config.population,
+        world: match &r.config.world {
+            arena::WorldSpec::Named(n) => n.clone(),
+            arena::WorldSpec::Random { random } => format!("random:{random}"),
+        },
+    }
+}
+
+async fn run_or_404(s: &AppState, id: &str) -> Result<RunRow, ApiError> {
+    let id = parse_id(id)?;
+    s.coordinator
+        .store
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))
+}
+
+async fn points(s: &AppState, id: i64) -> Result<Vec<GenerationPoint>, ApiError> {
+    Ok(s.coordinator
+        .store
+        .generations(id)
+        .await?
+        .into_iter()
+        .map(|g| GenerationPoint {
+            generation: g.generation,
+            best: g.best,
+            mean: g.mean,
+            poorest: g.poorest,
+            wins: g.wins,
+            positive: g.positive,
+        })
+        .collect())
+}
+
+/// The latest champion genome of a run, if a generation has finished.
+async fn latest_champion(s: &AppState, id: i64) -> Result<Option<neural::Genome>, ApiError> {
+    let Some(last) = s
+        .coordinator
+        .store
+        .generations(id)
+        .await?
+        .into_iter()
+        .last()
+    else {
+        return Ok(None);
+    };
+    let body = s
+        .coordinator
+        .store
+        .genome(&last.champion)
+        .await?
+        .ok_or_else(|| {
+            ApiError::Internal(anyhow::anyhow!("champion genome {} missing", last.champion))
+        })?;
+    Ok(Some(
+        neural::Genome::from_json(&body).map_err(|e| ApiError::Internal(e.into()))?,
+    ))
+}
+
+fn svg(body: String) -> Response {
+    ([(axum::http::header::CONTENT_TYPE, "image/svg+xml")], body).into_response()
+}
+
+async fn fitness_chart(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let run = run_or_404(&s, &id).await?;
+    Ok(svg(dashboard::charts::fitness_svg(
+        &points(&s, run.id).await?,
+    )))
+}
+
+async fn wins_chart(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let run = run_or_404(&s, &id).await?;
+    Ok(svg(dashboard::charts::wins_svg(
+        &points(&s, run.id).await?,
+        run.config.population,
+    )))
+}
+
+async fn champion_svg(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let run = run_or_404(&s, &id).await?;
+    let genome = latest_champion(&s, run.id).await?.ok_or_else(|| {
+        ApiError::NotFound(format!("run {} has not finished a generation yet", run.id))
+    })?;
+    Ok(svg(dashboard::draw::network_svg(&genome)))
+}
+
+async fn champion_dot(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let run = run_or_404(&s, &id).await?;
+    let genome = latest_champion(&s, run.id).await?.ok_or_else(|| {
+        ApiError::NotFound(format!("run {} has not finished a generation yet", run.id))
+    })?;
+    Ok((
+        [(axum::http::header::CONTENT_TYPE, "text/vnd.graphviz")],
+        dashboard::draw::network_dot(&genome),
+    )
+        .into_response())
+}
+
+async fn generations_csv(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let run = run_or_404(&s, &id).await?;
+    let mut csv =
+        String::from("generation,best,mean,poorest,wins,positive,threshold,champion,duration_ms\n");
+    for g in s.coordinator.store.generations(run.id).await? {
+        csv.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{}\n",
+            g.generation,
+            g.best,
+            g.mean,
+            g.poorest,
+            g.wins,
+            g.positive,
+            run.config.population / 2,
+            g.champion,
+            g.duration_ms
+        ));
+    }
+    Ok(([(axum::http::header::CONTENT_TYPE, "text/csv")], csv).into_response())
+}
+
+async fn index_page(State(s): State<AppState>) -> Result<Html<String>, ApiError> {
+    let runs: Vec<RunCard> = s.coordinator.store.runs().await?.iter().map(card).collect();
+    Ok(Html(dashboard::pages::index_html(&runs)))
+}
+
+async fn run_page(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Html<String>, ApiError> {
+    let run = run_or_404(&s, &id).await?;
+    let points = points(&s, run.id).await?;
+    let champion = latest_champion(&s, run.id)
+        .await?
+        .map(|g| dashboard::draw::network_svg(&g));
+    Ok(Html(dashboard::pages::run_html(
+        &card(&run),
+        &dashboard::charts::fitness_svg(&points),
+        &dashboard::charts::wins_svg(&points, run.config.population),
+        champion.as_deref(),
+    )))
+}
+
+async fn script() -> Response {
+    (
+        [(axum::http::header::CONTENT_TYPE, "text/javascript")],
+        dashboard::pages::SCRIPT,
+    )
+        .into_response()
+}
+
+/// Server-sent events: `generation` (a generation closed) and `run` (a run
+/// changed state), one JSON object per event.
+async fn events(
+    State(s): State<AppState>,
+) -> Sse<impl tokio_stream::Stream<Item = Result<SseEvent, std::convert::Infallible>>> {
+    use tokio_stream::StreamExt;
+    let stream = tokio_stream::wrappers::BroadcastStream::new(s.coordinator.events.subscribe())
+        .filter_map(|e| {
+            // A lagging watcher skips what it missed; the page refetches anyway.
+            let e = e.ok()?;
+            Some(Ok(
+                SseEvent::default().data(serde_json::to_string(&e).unwrap_or_default())
+            ))
+        });
+    Sse::new(stream).keep_alive(KeepAlive::default())
+}
+
+/// Prometheus metrics in the text exposition format.
+async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
+    use std::sync::atomic::Ordering::Relaxed;
+    let c = &s.coordinator.counters;
+    let generations = c.generations.load(Relaxed);
+    let mut out = String::new();
+    let mut metric = |name: &str, kind: &str, help: &str, value: String| {
+        out.push_str(&format!(
+            "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n"
+        ));
+    };
+    metric(
+        "evoctf_games_total",
+        "counter",
+        "Game results accepted.",
+        c.games_accepted.load(Relaxed).to_string(),
+    );
+    metric(
+        "evoctf_duplicate_results_total",
+        "counter",
+        "Duplicate results that agreed.",
+        c.duplicates.load(Relaxed).to_string(),
+    );
+    metric(
+        "evoctf_determinism_violations_total",
+        "counter",
+        "Duplicate results that disagreed.",
+        c.violations.load(Relaxed).to_string(),
+    );
+    metric(
+        "evoctf_rejected_results_total",
+        "counter",
+        "Results rejected.",
+        c.rejected.load(Relaxed).to_string(),
+    );
+    metric(
+        "evoctf_leases_expired_total",
+        "counter",
+        "Leases that expired.",
+        c.leases_expired.load(Relaxed).to_string(),
+    );
+    metric(
+        "evoctf_leases_outstanding",
+        "gauge",
+        "Games leased and not yet reported.",
+        s.coordinator.leases_outstanding().to_string(),
+    );
+    metric(
+        "evoctf_workers_connected",
+        "gauge",
+        "Workers seen within a lease period.",
+        s.coordinator.workers_connected().to_string(),
+    );
+    metric(
+        "evoctf_generations_total",
+        "counter",
+        "Generations closed by this process.",
+        generations.to_string(),
+    );
+    let mean = if generations > 0 {
+        c.generation_ms.load(Relaxed) as f64 / generations as f64 / 1000.0
+    } else {
+        0.0
+    };
+    metric(
+        "evoctf_generation_duration_seconds_mean",
+        "gauge",
+        "Mean generation duration in this process.",
+        format!("{mean}"),
+    );
+    let rate = s.coordinator.games_per_second();
+    metric(
+        "evoctf_games_per_second",
+        "gauge",
+        "Results accepted per second over the last minute.",
+        format!("{rate}"),
+    );
+    Ok((
+        [(
+            axum::http::header::CONTENT_TYPE,
+            "text/plain; version=0.0.4",
+        )],
+        out,
+    )
+        .into_response())
 }

@@ -28,6 +28,9 @@ pub struct Counters {
     pub violations: AtomicU64,
     pub rejected: AtomicU64,
     pub leases_expired: AtomicU64,
+    pub generations: AtomicU64,
+    /// Sum of generation durations, for the average in `/metrics`.
+    pub generation_ms: AtomicU64,
 }
 
 #[derive(Debug)]
@@ -63,6 +66,24 @@ struct State {
     workers: HashMap<String, Instant>,
 }
 
+/// What the coordinator tells watchers (the dashboard, `/api/events`).
+#[derive(Debug, Clone, serde::Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Event {
+    /// A generation closed: its statistics are stored.
+    Generation {
+        run: i64,
+        generation: u32,
+        best: f64,
+        mean: f64,
+        poorest: f64,
+        wins: u32,
+        positive: u32,
+    },
+    /// A run was created, paused, resumed, finished or failed.
+    Run { run: i64, status: RunStatus },
+}
+
 /// One reported result's fate, for the worker.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Verdict {
@@ -80,6 +101,9 @@ pub struct Coordinator {
     pub lease: Duration,
     pub counters: Counters,
     next_worker: AtomicU64,
+    pub events: tokio::sync::broadcast::Sender<Event>,
+    /// (when, how many) results were accepted, for the games/s gauge.
+    recent: Mutex<VecDeque<(Instant, usize)>>,
 }
 
 impl Coordinator {
@@ -93,6 +117,8 @@ impl Coordinator {
             lease,
             counters: Counters::default(),
             next_worker: AtomicU64::new(1),
+            events: tokio::sync::broadcast::channel(256).0,
+            recent: Mutex::new(VecDeque::new()),
         });
         for run in c.store.runs().await? {
             if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
@@ -187,6 +213,10 @@ impl Coordinator {
             .collect();
         self.activate(&run, Some(population)).await?;
         tracing::info!(run = id, name = %config.name, population = config.population, generations = config.generations, "run created");
+        let _ = self.events.send(Event::Run {
+            run: id,
+            status: RunStatus::Running,
+        });
         Ok(id)
     }
 
@@ -209,6 +239,7 @@ impl Coordinator {
         }
         self.wake.notify_one();
         self.available.notify_waiters();
+        let _ = self.events.send(Event::Run { run: id, status });
         Ok(Some(status))
     }
 
@@ -236,6 +267,20 @@ impl Coordinator {
             }
         }
         true
+    }
+
+    /// Results accepted per second over the last minute.
+    pub fn games_per_second(&self) -> f64 {
+        let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
+        let cutoff = Instant::now() - Duration::from_secs(60);
+        while recent.front().is_some_and(|(t, _)| *t < cutoff) {
+            recent.pop_front();
+        }
+        let games: usize = recent.iter().map(|(_, n)| n).sum();
+        match recent.front() {
+            Some((first, _)) => games as f64 / first.elapsed().as_secs_f64().max(1.0),
+            None => 0.0,
+        }
     }
 
     pub fn workers_connected(&self) -> usize {
@@ -428,6 +473,14 @@ impl Coordinator {
                 }
             }
         }
+        let accepted = verdicts.iter().filter(|v| **v == Verdict::Accepted).count();
+        if accepted > 0 {
+            let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
+            recent.push_back((Instant::now(), accepted));
+            if recent.len() > 100_000 {
+                recent.pop_front();
+            }
+        }
         for v in &verdicts {
             if matches!(v, Verdict::Rejected(_)) {
                 self.counters.rejected.fetch_add(1, Ordering::Relaxed);
@@ -566,6 +619,19 @@ impl Coordinator {
             ),
             "generation finished"
         );
+        let _ = self.events.send(Event::Generation {
+            run: id,
+            generation: g,
+            best: stats.best,
+            mean: stats.mean,
+            poorest: stats.poorest,
+            wins: stats.wins,
+            positive: stats.positive,
+        });
+        self.counters.generations.fetch_add(1, Ordering::Relaxed);
+        self.counters
+            .generation_ms
+            .fetch_add(elapsed.as_millis() as u64, Ordering::Relaxed);
         // Load the next generation (or drop the finished run).
         self.lock().runs.remove(&id);
         if let Some((next, _)) = next {
@@ -580,6 +646,10 @@ impl Coordinator {
             );
         } else {
             tracing::info!(run = id, generations = config.generations, "run finished");
+            let _ = self.events.send(Event::Run {
+                run: id,
+                status: RunStatus::Finished,
+            });
         }
         Ok(())
     }

@@ -178,3 +178,79 @@ async fn a_token_guards_the_mutating_endpoints() {
     // Reading stays open.
     assert_eq!(call(&app, "GET", "/api/runs", None).await.0, StatusCode::OK);
 }
+
+async fn raw(app: &axum::Router, uri: &str) -> (StatusCode, String, String) {
+    let req = Request::builder().uri(uri).body(Body::empty()).unwrap();
+    let res = app.clone().oneshot(req).await.unwrap();
+    let status = res.status();
+    let kind = res
+        .headers()
+        .get("content-type")
+        .map(|v| v.to_str().unwrap_or("").to_string())
+        .unwrap_or_default();
+    let bytes = res.into_body().collect().await.unwrap().to_bytes();
+    (status, kind, String::from_utf8_lossy(&bytes).into())
+}
+
+#[tokio::test]
+async fn dashboard_pages_charts_exports_and_metrics() {
+    let (app, _dir) = app(None).await;
+    let (status, _) = call(
+        &app,
+        "POST",
+        "/api/runs",
+        Some(r#"{"name": "<b>x</b>", "population": 4, "generations": 2}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
+    let (status, kind, page) = raw(&app, "/").await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(kind.starts_with("text/html"), "{kind}");
+    assert!(
+        page.contains("/runs/1") && page.contains("&lt;b&gt;x&lt;/b&gt;"),
+        "names are escaped"
+    );
+    let (status, _, page) = raw(&app, "/runs/1").await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(page.contains("Fitness per generation") && page.contains("Wins per generation"));
+    assert!(page.contains("No generation has finished yet"));
+    assert_eq!(raw(&app, "/runs/77").await.0, StatusCode::NOT_FOUND);
+    let (status, kind, chart) = raw(&app, "/api/runs/1/charts/fitness.svg").await;
+    assert_eq!((status, kind.as_str()), (StatusCode::OK, "image/svg+xml"));
+    assert!(chart.starts_with("<svg"));
+    assert_eq!(
+        raw(&app, "/api/runs/1/charts/wins.svg").await.0,
+        StatusCode::OK
+    );
+    // No champion before the first generation closes.
+    assert_eq!(
+        raw(&app, "/api/runs/1/champion.svg").await.0,
+        StatusCode::NOT_FOUND
+    );
+    assert_eq!(
+        raw(&app, "/api/runs/1/champion.dot").await.0,
+        StatusCode::NOT_FOUND
+    );
+    let (status, kind, csv) = raw(&app, "/api/runs/1/generations.csv").await;
+    assert_eq!((status, kind.as_str()), (StatusCode::OK, "text/csv"));
+    assert_eq!(
+        csv,
+        "generation,best,mean,poorest,wins,positive,threshold,champion,duration_ms\n"
+    );
+    let (status, _, js) = raw(&app, "/static/dashboard.js").await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(js.contains("EventSource"));
+    let (status, _, metrics) = raw(&app, "/metrics").await;
+    assert_eq!(status, StatusCode::OK);
+    for name in [
+        "evoctf_games_total",
+        "evoctf_games_per_second",
+        "evoctf_leases_outstanding",
+        "evoctf_workers_connected",
+        "evoctf_generation_duration_seconds_mean",
+    ] {
+        assert!(metrics.contains(&format!("# TYPE {name}")), "{name}");
+    }
+    let (status, v) = call(&app, "GET", "/api/workers", None).await;
+    assert_eq!((status, v["connected"].as_u64()), (StatusCode::OK, Some(0)));
+}

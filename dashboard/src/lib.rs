@@ -2,4 +2,6 @@
 //! No database, no HTTP in here — the coordinator hands this crate values
 //! and serves what it returns.
 
+pub mod charts;
 pub mod draw;
+pub mod pages;

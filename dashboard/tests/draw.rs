@@ -23,3 +23,30 @@ fn replay_svg_snapshot() {
     assert_eq!(svg.matches("<line").count(), world.walls.len() + 6);
     insta::assert_snapshot!(svg);
 }
+
+#[test]
+fn network_drawing_snapshot() {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut g = neural::random_genome(35, 2, &neural::InitConfig::default(), &mut rng).unwrap();
+    let config = neural::MutationConfig {
+        add_neuron_rate: 0.5,
+        add_connection_rate: 0.6,
+        ..Default::default()
+    };
+    for _ in 0..30 {
+        g = neural::mutate(&g, &config, &mut rng);
+    }
+    let svg = dashboard::draw::network_svg(&g);
+    assert_eq!(svg.matches("class=\"input\"").count(), 35);
+    assert_eq!(
+        svg.matches("class=\"neuron\"").count(),
+        g.neuron_count() - 35
+    );
+    assert_eq!(svg.matches("class=\"edge").count(), g.connection_count());
+    assert!(svg.contains("left wheel") && svg.contains("right wheel"));
+    insta::assert_snapshot!(svg);
+    let dot = dashboard::draw::network_dot(&g);
+    assert!(dot.starts_with("digraph controller {"));
+    assert_eq!(dot.matches(" -> ").count(), g.connection_count());
+}

@@ -1,0 +1,172 @@
+//! The paper's Fig. 5 as SVG charts, drawn with plotters: fitness per
+//! generation (best, mean, poorest), and wins per generation with the
+//! individuals of positive fitness and the dashed P/2 threshold.
+
+use plotters::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// One generation's statistics, as the coordinator stores them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GenerationPoint {
+    pub generation: u32,
+    pub best: f64,
+    pub mean: f64,
+    pub poorest: f64,
+    pub wins: u32,
+    pub positive: u32,
+}
+
+/// Which statistic a line shows.
+type Value = fn(&GenerationPoint) -> f64;
+
+const WIDTH: u32 = 640;
+const HEIGHT: u32 = 300;
+
+fn range(points: &[GenerationPoint]) -> std::ops::Range<u32> {
+    let last = points.iter().map(|p| p.generation).max().unwrap_or(0);
+    0..last.max(1)
+}
+
+/// An error from plotters as text (it only fails on backend errors, which
+/// the in-memory SVG backend does not produce).
+fn render(draw: impl FnOnce(&mut String) -> Result<(), String>) -> String {
+    let mut svg = String::new();
+    match draw(&mut svg) {
+        Ok(()) => svg,
+        Err(e) => format!(
+            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{WIDTH}\" height=\"40\"><text x=\"4\" y=\"20\">chart failed: {}</text></svg>",
+            e.replace('<', "&lt;")
+        ),
+    }
+}
+
+/// Best, mean and poorest fitness per generation (Fig. 5, top).
+pub fn fitness_svg(points: &[GenerationPoint]) -> String {
+    render(|svg| {
+        let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let lo = points
+            .iter()
+            .map(|p| p.poorest)
+            .fold(0.0f64, f64::min)
+            .floor();
+        let hi = points.iter().map(|p| p.best).fold(1.0f64, f64::max).ceil();
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Fitness per generation", ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(range(points), lo..hi)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("generation")
+            .y_desc("fitness")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let series: [(&str, RGBColor, Value); 3] = [
+            ("best", RGBColor(192, 57, 43), |p| p.best),
+            ("mean", RGBColor(41, 128, 185), |p| p.mean),
+            ("poorest", RGBColor(127, 140, 141), |p| p.poorest),
+        ];
+        for (name, colour, value) in series {
+            chart
+                .draw_series(LineSeries::new(
+                    points.iter().map(|p| (p.generation, value(p))),
+                    colour.stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())
+    })
+}
+
+/// Games won per generation, individuals with positive fitness, and the
+/// dashed `P/2` threshold at which selection becomes purely win/lose based
+/// (Fig. 5, bottom).
+pub fn wins_svg(points: &[GenerationPoint], population: usize) -> String {
+    render(|svg| {
+        let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let top = points
+            .iter()
+            .map(|p| p.wins.max(p.positive))
+            .max()
+            .unwrap_or(0)
+            .max(population as u32)
+            + 1;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Wins per generation", ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(range(points), 0u32..top)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("generation")
+            .y_desc("count")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let wins = RGBColor(192, 57, 43);
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p.generation, p.wins)),
+                wins.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label("games won")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], wins.stroke_width(2))
+            });
+        let positive = RGBColor(39, 174, 96);
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p.generation, p.positive)),
+                positive.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label("positive fitness")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], positive.stroke_width(2))
+            });
+        // The threshold P/2, dashed.
+        let half = (population / 2) as u32;
+        let end = range(points).end;
+        let step = (end / 40).max(2);
+        let dashes = (0..end).step_by(step as usize).map(move |g| {
+            PathElement::new(
+                vec![(g, half), ((g + step / 2).min(end), half)],
+                BLACK.stroke_width(1),
+            )
+        });
+        chart
+            .draw_series(dashes)
+            .map_err(|e| e.to_string())?
+            .label(format!("P/2 = {half}"))
+            .legend(|(x, y)| {
+                PathElement::new(vec![(x, y), (x + 6, y), (x + 12, y)], BLACK.stroke_width(1))
+            });
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())
+    })
+}
