@@ -1,0 +1,184 @@
+//! The dashboard in a real browser: headless Chromium driven through
+//! WebDriver (chromedriver, fantoccini). It opens a run's page, checks the
+//! charts show every finished generation, waits for the next generation to
+//! appear without a reload (server-sent events), and saves a screenshot.
+//!
+//! Needs Debian's `chromium` and `chromium-driver` (`.ci/run` installs them).
+//! Where they are missing the test prints `SKIPPED` loudly; it never passes
+//! silently.
+
+use e2e::*;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+const CONFIG: &str = r#"
+name = "browser"
+seed = 4
+population = 6
+generations = 400
+
+[game]
+max_ticks = 300
+"#;
+
+fn skip(reason: &str) {
+    eprintln!("\n==================== SKIPPED ====================");
+    eprintln!("browser test SKIPPED: {reason}");
+    eprintln!("Install Debian's chromium and chromium-driver (.ci/run does).");
+    eprintln!("=================================================\n");
+    println!("SKIPPED: browser test: {reason}");
+}
+
+/// What the page shows, read in one script so it is self-consistent.
+const READ_PAGE: &str = r##"
+const done = Number(document.getElementById('done').textContent);
+// The "best" series (plotters writes series as polylines in their colour).
+const line = document.querySelector('#fitness svg polyline[stroke="#C0392B"]');
+const points = line ? line.getAttribute('points').trim().split(/\s+/).length : 0;
+// Series lines (legend swatches are two-point lines of the same colour).
+const wins = [...document.querySelectorAll('#wins svg polyline[stroke="#C0392B"], #wins svg polyline[stroke="#27AE60"]')]
+  .filter((l) => l.getAttribute('points').trim().split(/\s+/).length > 2).length;
+const network = document.querySelectorAll('#network svg .neuron').length;
+return [done, points, wins, network, document.getElementById('status').textContent];
+"##;
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_run_page_draws_the_charts_and_updates_live() {
+    let (chromium, driver) = (
+        Path::new("/usr/bin/chromium"),
+        Path::new("/usr/bin/chromedriver"),
+    );
+    if !chromium.exists() || !driver.exists() {
+        return skip("/usr/bin/chromium or /usr/bin/chromedriver is missing");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("run.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("coordinator.log");
+    let _coordinator = tokio::task::block_in_place(|| {
+        start_coordinator(
+            &dir.path().join("b.db"),
+            &ports,
+            &[
+                "--run-config",
+                config.to_str().unwrap(),
+                "--local-workers",
+                "1",
+            ],
+            &log,
+        )
+    });
+    let driver_port = free_port();
+    let mut chromedriver = Proc {
+        child: std::process::Command::new(driver)
+            .arg(format!("--port={driver_port}"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("chromedriver starts"),
+        name: "chromedriver".into(),
+    };
+    let profile = dir.path().join("profile");
+    let caps: serde_json::Map<String, serde_json::Value> = serde_json::from_value(serde_json::json!({
+        "goog:chromeOptions": {
+            "binary": chromium,
+            "args": [
+                "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                "--window-size=1400,1500", format!("--user-data-dir={}", profile.display()),
+            ]
+        }
+    }))
+    .unwrap();
+    let url = format!("http://127.0.0.1:{driver_port}");
+    let start = Instant::now();
+    let client = loop {
+        let mut builder = fantoccini::ClientBuilder::new(
+            hyper_util::client::legacy::connect::HttpConnector::new(),
+        );
+        builder.capabilities(caps.clone());
+        match builder.connect(&url).await {
+            Ok(c) => break c,
+            Err(e) if start.elapsed() < Duration::from_secs(30) => {
+                let _ = e;
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+            Err(e) => panic!("cannot start a WebDriver session: {e}"),
+        }
+    };
+
+    // Let a few generations finish, then open the page.
+    tokio::task::block_in_place(|| {
+        wait_for(Duration::from_secs(120), || {
+            generations_done(ports.http, 1).is_some_and(|g| g >= 3)
+        })
+    });
+    client
+        .goto(&format!("http://127.0.0.1:{}/runs/1", ports.http))
+        .await
+        .unwrap();
+    let read = || async {
+        let v = client
+            .execute(READ_PAGE, vec![])
+            .await
+            .expect("script runs");
+        let a = v.as_array().cloned().unwrap_or_default();
+        (
+            a.first().and_then(|x| x.as_u64()).unwrap_or(0),
+            a.get(1).and_then(|x| x.as_u64()).unwrap_or(0),
+            a.get(2).and_then(|x| x.as_u64()).unwrap_or(0),
+            a.get(3).and_then(|x| x.as_u64()).unwrap_or(0),
+            a.get(4)
+                .and_then(|x| x.as_str().map(String::from))
+                .unwrap_or_default(),
+        )
+    };
+    let (done, points, wins_lines, neurons, status) = read().await;
+    assert_eq!(status, "running");
+    assert!(done >= 3, "{done}");
+    // One point per finished generation on the fitness chart; two lines on
+    // the wins chart; the champion's network is drawn.
+    assert_eq!(points, done, "the fitness chart has a point per generation");
+    assert_eq!(wins_lines, 2, "games won and positive fitness");
+    assert!(neurons >= 2, "the champion's network shows its neurons");
+
+    // The next generation appears without a reload.
+    let marker: serde_json::Value = client
+        .execute(
+            "window.__evoctf_marker = 42; return window.__evoctf_marker;",
+            vec![],
+        )
+        .await
+        .unwrap();
+    assert_eq!(marker, 42);
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let (later, later_points) = loop {
+        let (d, p, ..) = read().await;
+        if d > done && p == d {
+            break (d, p);
+        }
+        assert!(
+            Instant::now() < deadline,
+            "no live update within 20 s (still at {d})"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let still: serde_json::Value = client
+        .execute("return window.__evoctf_marker;", vec![])
+        .await
+        .unwrap();
+    assert_eq!(still, 42, "the page was updated in place, not reloaded");
+    assert!(later > done && later_points == later);
+
+    let png = client.screenshot().await.unwrap();
+    let out = std::env::var_os("EVOCTF_SCREENSHOT").map_or_else(
+        || Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard-run.png"),
+        std::path::PathBuf::from,
+    );
+    std::fs::write(&out, &png).unwrap();
+    eprintln!("screenshot: {}", out.display());
+    assert!(png.len() > 10_000, "a real screenshot");
+    client.close().await.unwrap();
+    chromedriver.kill();
+}
