@@ -109,6 +109,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/runs/{id}/generations", get(generations))
         .route("/api/runs/{id}/champion", get(champion))
         .route("/api/runs/{id}/games", get(games))
+        .route("/api/genomes", post(import_genome))
         .route("/api/genomes/{hash}", get(genome))
         .route("/api/workers", get(workers))
         .route("/api/runs/{id}/champion.dot", get(champion_dot))
@@ -701,4 +702,26 @@ async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
         out,
     )
         .into_response())
+}
+
+/// Imports a genome (`evoctf-genome/1`, validated); answers its id, which a
+/// run configuration's `seed_genomes` can name.
+async fn import_genome(
+    State(s): State<AppState>,
+    headers: axum::http::HeaderMap,
+    body: Result<axum::body::Bytes, axum::extract::rejection::BytesRejection>,
+) -> Result<(StatusCode, Json<Value>), ApiError> {
+    authorize(&s, &headers)?;
+    let body = body.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let body = std::str::from_utf8(&body)
+        .map_err(|_| ApiError::Invalid("genome: the body is not UTF-8 text".into()))?;
+    let doc = neural::GenomeDocument::from_json(body)
+        .map_err(|e| ApiError::Invalid(format!("genome: {e}")))?;
+    let id = s.coordinator.store.put_genome(&doc.genome).await?;
+    Ok((
+        StatusCode::CREATED,
+        Json(
+            json!({"id": id, "inputs": doc.genome.inputs(), "neurons": doc.genome.neuron_count(), "connections": doc.genome.connection_count()}),
+        ),
+    ))
 }

@@ -76,6 +76,10 @@ pub struct RunConfig {
     /// Shape of the random initial genomes.
     pub init: InitConfig,
     pub absolute_fitness: AbsoluteFitnessConfig,
+    /// Genomes (ids from `POST /api/genomes` or an earlier run) that take the
+    /// first places of the initial population; the rest is random. So a
+    /// user can continue evolving from an exported champion.
+    pub seed_genomes: Vec<String>,
 }
 
 impl Default for RunConfig {
@@ -91,6 +95,7 @@ impl Default for RunConfig {
             mutation: MutationConfig::default(),
             init: InitConfig::default(),
             absolute_fitness: AbsoluteFitnessConfig::default(),
+            seed_genomes: Vec::new(),
         }
     }
 }
@@ -164,6 +169,24 @@ impl RunConfig {
                 ),
             ));
         }
+        if self.seed_genomes.len() > self.population {
+            return Err(config_error(
+                "seed_genomes",
+                format!(
+                    "{} genomes for a population of {}",
+                    self.seed_genomes.len(),
+                    self.population
+                ),
+            ));
+        }
+        for (i, h) in self.seed_genomes.iter().enumerate() {
+            if h.len() != 64 || !h.bytes().all(|b| b.is_ascii_hexdigit()) {
+                return Err(config_error(
+                    format!("seed_genomes[{i}]"),
+                    format!("{h:?} is not a genome id (64 hex digits)"),
+                ));
+            }
+        }
         let world =
             World::from_spec(&self.world).map_err(|e| config_error("world", e.to_string()))?;
         arena::Placement::draw(&world, self.game.robots_per_team, self.seed)
@@ -195,12 +218,21 @@ fn rng(run_seed: u64, generation: u32, stream: Stream) -> ChaCha8Rng {
     ))
 }
 
-/// The random initial population (generation 0).
-pub fn initial_population(config: &RunConfig) -> Result<Vec<Genome>, neural::GenomeError> {
+/// The initial population (generation 0): the `seeds` first (the genomes
+/// named by `seed_genomes`), then random genomes. The random ones are the
+/// same whether or not there are seeds (slot i always draws the i-th
+/// genome of the stream), so seeding changes only the seeded slots.
+pub fn initial_population(
+    config: &RunConfig,
+    seeds: &[Genome],
+) -> Result<Vec<Genome>, neural::GenomeError> {
     let mut rng = rng(config.seed, 0, Stream::Initial);
-    (0..config.population)
-        .map(|_| random_genome(config.game.inputs(), 2, &config.init, &mut rng))
-        .collect()
+    let mut population = Vec::with_capacity(config.population);
+    for slot in 0..config.population {
+        let random = random_genome(config.game.inputs(), 2, &config.init, &mut rng)?;
+        population.push(seeds.get(slot).cloned().unwrap_or(random));
+    }
+    Ok(population)
 }
 
 /// One tournament game: individual `slot` against its drawn opponent, on
@@ -460,7 +492,7 @@ mod tests {
             population: n,
             ..RunConfig::default()
         };
-        initial_population(&config).unwrap()
+        initial_population(&config, &[]).unwrap()
     }
 
     #[test]

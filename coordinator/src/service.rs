@@ -198,7 +198,28 @@ impl Coordinator {
         config
             .validate()
             .map_err(|e| crate::api::ApiError::invalid(&e.field, &e.reason))?;
-        let population = evolution::initial_population(&config)
+        let mut seeds = Vec::with_capacity(config.seed_genomes.len());
+        for (i, hash) in config.seed_genomes.iter().enumerate() {
+            let field = format!("seed_genomes[{i}]");
+            let body = self.store.genome(hash).await?.ok_or_else(|| {
+                crate::api::ApiError::invalid(&field, &format!("no genome {hash}"))
+            })?;
+            let genome = neural::Genome::from_json(&body)
+                .map_err(|e| crate::api::ApiError::Internal(e.into()))?;
+            if genome.inputs() != config.game.inputs() || genome.outputs().len() != 2 {
+                return Err(crate::api::ApiError::invalid(
+                    &field,
+                    &format!(
+                        "genome {hash} has {} inputs and {} outputs; this run's controllers need {} and 2",
+                        genome.inputs(),
+                        genome.outputs().len(),
+                        config.game.inputs()
+                    ),
+                ));
+            }
+            seeds.push(genome);
+        }
+        let population = evolution::initial_population(&config, &seeds)
             .map_err(|e| crate::api::ApiError::invalid("init", &e.to_string()))?;
         let games = evolution::tournament(config.seed, 0, config.population);
         let id = self.store.create_run(&config, &population, &games).await?;

@@ -310,6 +310,17 @@ impl Store {
             .collect()
     }
 
+    /// Stores a genome (idempotent: the id is its content hash).
+    pub async fn put_genome(&self, genome: &Genome) -> Result<String> {
+        let hash = genome_hash(genome);
+        sqlx::query("INSERT OR IGNORE INTO genomes (hash, body) VALUES (?, ?)")
+            .bind(&hash)
+            .bind(genome.to_json())
+            .execute(&self.pool)
+            .await?;
+        Ok(hash)
+    }
+
     pub async fn genome(&self, hash: &str) -> Result<Option<String>> {
         Ok(
             sqlx::query_scalar("SELECT body FROM genomes WHERE hash = ?")

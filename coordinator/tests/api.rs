@@ -254,3 +254,67 @@ async fn dashboard_pages_charts_exports_and_metrics() {
     let (status, v) = call(&app, "GET", "/api/workers", None).await;
     assert_eq!((status, v["connected"].as_u64()), (StatusCode::OK, Some(0)));
 }
+
+#[tokio::test]
+async fn imported_genomes_seed_new_runs() {
+    use rand::SeedableRng;
+    let (app, _dir) = app(None).await;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let genome = neural::random_genome(150, 2, &neural::InitConfig::default(), &mut rng).unwrap();
+    let (status, v) = call(&app, "POST", "/api/genomes", Some(&genome.to_json())).await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    assert_eq!(id.len(), 64);
+    // Reading it back gives the same genome.
+    let (status, kind, body) = raw(&app, &format!("/api/genomes/{id}")).await;
+    assert_eq!(
+        (status, kind.as_str()),
+        (StatusCode::OK, "application/json")
+    );
+    assert_eq!(neural::Genome::from_json(&body).unwrap(), genome);
+    // A run seeded with it has it in slot 0.
+    let config = format!(r#"{{"population": 4, "generations": 2, "seed_genomes": ["{id}"]}}"#);
+    let (status, run) = call(&app, "POST", "/api/runs", Some(&config)).await;
+    assert_eq!(status, StatusCode::CREATED, "{run}");
+    let (_, games) = call(&app, "GET", "/api/runs/1/games?generation=0", None).await;
+    let slot0 = games
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|g| g["slot"] == 0 && g["leg"] == 0)
+        .unwrap();
+    assert_eq!(slot0["red"].as_str(), Some(id.as_str()));
+
+    // Bad imports and bad seeds are 400s naming the problem; nothing is stored.
+    let (status, v) = call(
+        &app,
+        "POST",
+        "/api/genomes",
+        Some(r#"{"format": "evoctf-genome/1"}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::BAD_REQUEST);
+    assert!(error(&v).1.contains("missing field `inputs`"), "{v}");
+    let small = neural::random_genome(35, 2, &neural::InitConfig::default(), &mut rng).unwrap();
+    let (_, v) = call(&app, "POST", "/api/genomes", Some(&small.to_json())).await;
+    let small_id = v["id"].as_str().unwrap().to_string();
+    for (seeds, want) in [
+        (
+            format!(r#"["{}"]"#, "0".repeat(64)),
+            "seed_genomes[0]: no genome",
+        ),
+        (format!(r#"["{small_id}"]"#), "35 inputs"),
+        (r#"["zz"]"#.to_string(), "seed_genomes[0]"),
+        (
+            format!(r#"["{id}", "{id}", "{id}", "{id}", "{id}"]"#),
+            "5 genomes for a population of 4",
+        ),
+    ] {
+        let body = format!(r#"{{"population": 4, "seed_genomes": {seeds}}}"#);
+        let (status, v) = call(&app, "POST", "/api/runs", Some(&body)).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{body}: {v}");
+        assert!(error(&v).1.contains(want), "{body}: {v}");
+    }
+    let (_, runs) = call(&app, "GET", "/api/runs", None).await;
+    assert_eq!(runs.as_array().unwrap().len(), 1);
+}
