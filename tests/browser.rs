@@ -1,7 +1,8 @@
 //! The dashboard in a real browser: headless Chromium driven through
 //! WebDriver (chromedriver, fantoccini). It opens a run's page, checks the
 //! charts show every finished generation, waits for the next generation to
-//! appear without a reload (server-sent events), and saves a screenshot.
+//! appear without a reload (server-sent events), plays the champion's
+//! replay (with the sensor view), and saves a screenshot.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` (`.ci/run` installs them).
 //! Where they are missing the test prints `SKIPPED` loudly; it never passes
@@ -86,7 +87,7 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
             "args": [
                 "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                 "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--window-size=1400,1500", format!("--user-data-dir={}", profile.display()),
+                "--window-size=1400,2300", format!("--user-data-dir={}", profile.display()),
             ]
         }
     }))
@@ -170,6 +171,46 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
         .unwrap();
     assert_eq!(still, 42, "the page was updated in place, not reloaded");
     assert!(later > done && later_points == later);
+
+    // Play the champion's game: the tick advances, the paths grow, the
+    // sensor view is drawn.
+    let replay_ready = Instant::now() + Duration::from_secs(20);
+    loop {
+        let ready: serde_json::Value = client
+            .execute(
+                "return document.querySelectorAll('#replay-arena svg .robot').length;",
+                vec![],
+            )
+            .await
+            .unwrap();
+        if ready.as_u64().unwrap_or(0) == 6 {
+            break;
+        }
+        assert!(Instant::now() < replay_ready, "no replay shown within 20 s");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
+    client
+        .execute(
+            "document.getElementById('replay-tick').value = 0; document.getElementById('replay-tick').oninput(); document.getElementById('replay-play').click(); return 0;",
+            vec![],
+        )
+        .await
+        .unwrap();
+    tokio::time::sleep(Duration::from_millis(600)).await;
+    let state: serde_json::Value = client
+        .execute(
+            "return [Number(document.getElementById('replay-tick').value), document.getElementById('replay-play').textContent, document.querySelectorAll('#replay-sensor svg .sector').length];",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let tick = state[0].as_u64().unwrap_or(0);
+    assert!(tick > 0, "the replay plays: {state}");
+    assert_eq!(
+        state[2].as_u64(),
+        Some(30),
+        "the sensor view has a wedge per sector: {state}"
+    );
 
     let png = client.screenshot().await.unwrap();
     let out = std::env::var_os("EVOCTF_SCREENSHOT").map_or_else(

@@ -45,7 +45,8 @@ fn main() {
     let config = dir.path().join("bench.toml");
     std::fs::write(
         &config,
-        format!("name = \"pipeline\"\nseed = 5\npopulation = 20\ngenerations = {GENERATIONS}\n"),
+        // Tournament games only: no replays, no absolute fitness.
+        format!("name = \"pipeline\"\nseed = 5\npopulation = 20\ngenerations = {GENERATIONS}\nreplays = false\n[absolute_fitness]\nevery = 0\n"),
     )
     .expect("write config");
     let ports = Ports::new();

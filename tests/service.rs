@@ -51,6 +51,39 @@ fn reference() -> &'static (Vec<serde_json::Value>, String) {
         wait_finished(ports.http);
         let r = results(ports.http, 1);
         assert_eq!(r.0.len(), 20, "twenty generations of statistics");
+        // Beside the tournament: absolute fitness every 10 generations, and
+        // the champion's games replayed — the very games of the tournament.
+        wait_for(LIMIT, || {
+            json(ports.http, "/api/runs/1/absolute")
+                .as_array()
+                .is_some_and(|a| a.len() == 2)
+        });
+        let absolute = json(ports.http, "/api/runs/1/absolute");
+        assert_eq!(absolute[0]["generation"], 9);
+        assert_eq!(absolute[0]["games"], 40);
+        wait_for(LIMIT, || {
+            http_get(ports.http, "/api/runs/1/replay?generation=19&index=1").is_ok()
+        });
+        let replay = json(ports.http, "/api/runs/1/replay?generation=19&index=1");
+        let games = json(ports.http, "/api/runs/1/games?generation=19");
+        let champion_hash = r.0[19]["champion"].clone();
+        let played = games
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|g| g["leg"] == 1 && g["green"] == champion_hash)
+            .expect("the champion's game as green");
+        let outcome =
+            |v: &serde_json::Value| serde_json::from_value::<arena::Outcome>(v.clone()).unwrap();
+        assert_eq!(
+            outcome(&replay["outcome"]),
+            outcome(&played["result"]),
+            "the replay is the tournament game"
+        );
+        assert_eq!(
+            replay["sensor"]["robot"], 3,
+            "the champion's first robot (green)"
+        );
         r
     })
 }

@@ -118,6 +118,10 @@ pub fn router(state: AppState) -> Router {
         .route("/api/runs/{id}/charts/fitness.svg", get(fitness_chart))
         .route("/api/runs/{id}/charts/wins.svg", get(wins_chart))
         .route("/api/events", get(events))
+        .route("/api/runs/{id}/replay", get(replay))
+        .route("/api/runs/{id}/absolute", get(absolute))
+        .route("/api/runs/{id}/charts/absolute.svg", get(absolute_chart))
+        .route("/api/games/{id}", get(game))
         .route("/metrics", get(metrics))
         .route("/", get(index_page))
         .route("/runs/{id}", get(run_page))
@@ -584,10 +588,24 @@ async fn run_page(
     let champion = latest_champion(&s, run.id)
         .await?
         .map(|g| dashboard::draw::network_svg(&g));
+    let absolute: Vec<dashboard::charts::AbsolutePoint> = s
+        .coordinator
+        .store
+        .absolute(run.id)
+        .await?
+        .iter()
+        .map(|a| dashboard::charts::AbsolutePoint {
+            generation: a.generation,
+            win_rate: a.win_rate,
+            low: a.ci95[0],
+            high: a.ci95[1],
+        })
+        .collect();
     Ok(Html(dashboard::pages::run_html(
         &card(&run),
         &dashboard::charts::fitness_svg(&points),
         &dashboard::charts::wins_svg(&points, run.config.population),
+        &dashboard::charts::absolute_svg(&absolute, run.config.generations),
         champion.as_deref(),
     )))
 }
@@ -724,4 +742,86 @@ async fn import_genome(
             json!({"id": id, "inputs": doc.genome.inputs(), "neurons": doc.genome.neuron_count(), "connections": doc.genome.connection_count()}),
         ),
     ))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ReplayQuery {
+    generation: Option<u32>,
+    index: Option<u32>,
+}
+
+/// A recorded replay of one of the champion's two games (`index` 0: the
+/// champion red; 1: green) of `generation` (default: the latest recorded).
+async fn replay(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+    query: Result<Query<ReplayQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let run = run_or_404(&s, &id).await?;
+    let index = q.index.unwrap_or(0);
+    if index > 1 {
+        return Err(ApiError::invalid(
+            "index",
+            "must be 0 or 1 (the champion's two games)",
+        ));
+    }
+    let (_, json) = s
+        .coordinator
+        .store
+        .replay(run.id, q.generation, index)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("run {} has no recorded replay yet", run.id)))?;
+    Ok((
+        [(axum::http::header::CONTENT_TYPE, "application/json")],
+        json,
+    )
+        .into_response())
+}
+
+async fn absolute(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let run = run_or_404(&s, &id).await?;
+    Ok(Json(
+        serde_json::to_value(s.coordinator.store.absolute(run.id).await?).unwrap_or(Value::Null),
+    ))
+}
+
+async fn absolute_chart(
+    State(s): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let run = run_or_404(&s, &id).await?;
+    let rows = s.coordinator.store.absolute(run.id).await?;
+    let points: Vec<dashboard::charts::AbsolutePoint> = rows
+        .iter()
+        .map(|a| dashboard::charts::AbsolutePoint {
+            generation: a.generation,
+            win_rate: a.win_rate,
+            low: a.ci95[0],
+            high: a.ci95[1],
+        })
+        .collect();
+    Ok(svg(dashboard::charts::absolute_svg(
+        &points,
+        run.config.generations,
+    )))
+}
+
+async fn game(State(s): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+    let id: i64 = id
+        .parse()
+        .ok()
+        .filter(|i| *i > 0)
+        .ok_or_else(|| ApiError::NotFound(format!("no game {id:?}")))?;
+    let game = s
+        .coordinator
+        .store
+        .game(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no game {id}")))?;
+    Ok(Json(game))
 }

@@ -80,6 +80,9 @@ pub struct RunConfig {
     /// first places of the initial population; the rest is random. So a
     /// user can continue evolving from an exported champion.
     pub seed_genomes: Vec<String>,
+    /// Record the champion's two games of every generation as replays (for
+    /// the dashboard). Default true.
+    pub replays: bool,
 }
 
 impl Default for RunConfig {
@@ -96,6 +99,7 @@ impl Default for RunConfig {
             init: InitConfig::default(),
             absolute_fitness: AbsoluteFitnessConfig::default(),
             seed_genomes: Vec::new(),
+            replays: true,
         }
     }
 }

@@ -40,6 +40,8 @@ struct GameEntry {
     lease: Option<(String, Instant)>,
     /// Every worker this game was ever leased to: they may report it.
     holders: HashSet<String>,
+    /// For an exhibition game (protocol id < 0): its kind and generation.
+    exhibition: Option<(String, u32)>,
 }
 
 #[derive(Debug)]
@@ -64,6 +66,9 @@ struct State {
     /// Round-robin cursor over runs, so concurrent runs share the workers.
     cursor: i64,
     workers: HashMap<String, Instant>,
+    /// Exhibition games waiting (protocol ids, negative), served after the
+    /// tournament games so they never hold evolution up.
+    exhibitions: VecDeque<i64>,
 }
 
 /// What the coordinator tells watchers (the dashboard, `/api/events`).
@@ -82,6 +87,13 @@ pub enum Event {
     },
     /// A run was created, paused, resumed, finished or failed.
     Run { run: i64, status: RunStatus },
+    /// An absolute-fitness measurement against the KB controller finished.
+    Absolute {
+        run: i64,
+        generation: u32,
+        win_rate: f64,
+        ci95: [f64; 2],
+    },
 }
 
 /// One reported result's fate, for the worker.
@@ -125,7 +137,148 @@ impl Coordinator {
                 c.activate(&run, None).await?;
             }
         }
+        c.queue_exhibitions(None).await?;
         Ok(c)
+    }
+
+    /// Puts exhibition games without a result into the queue: all of them
+    /// (start-up) or those of one run's generation (just planned).
+    async fn queue_exhibitions(&self, only: Option<(i64, u32)>) -> Result<()> {
+        let rows = self.store.pending_exhibitions(only).await?;
+        let mut s = self.lock();
+        for e in rows {
+            let game_id = -e.id;
+            if s.games.contains_key(&game_id) {
+                continue;
+            }
+            let replay_of = (e.kind == "replay").then_some(e.sensor_robot);
+            let spec = v1::GameSpec::describe(
+                game_id,
+                &e.config.world,
+                &e.config.game,
+                &e.red,
+                &e.green,
+                e.seed,
+                replay_of,
+            );
+            s.games.insert(
+                game_id,
+                GameEntry {
+                    run: e.run,
+                    spec,
+                    lease: None,
+                    holders: HashSet::new(),
+                    exhibition: Some((e.kind, e.generation)),
+                },
+            );
+            s.exhibitions.push_back(game_id);
+        }
+        drop(s);
+        self.available.notify_waiters();
+        Ok(())
+    }
+
+    /// Records exhibition results (negative protocol ids); closes an
+    /// absolute-fitness measurement when its last game is in.
+    async fn report_exhibitions(
+        &self,
+        worker: &str,
+        results: &[&v1::GameResult],
+    ) -> Result<Vec<Verdict>> {
+        let mut verdicts = Vec::with_capacity(results.len());
+        for r in results {
+            let entry = {
+                let s = self.lock();
+                s.games.get(&r.game_id).map(|e| {
+                    (
+                        e.holders.contains(worker),
+                        e.spec.max_ticks,
+                        e.run,
+                        e.exhibition.clone(),
+                    )
+                })
+            };
+            let (max_ticks, info) = match entry {
+                Some((false, ..)) => {
+                    verdicts.push(Verdict::Rejected(
+                        "this game is not leased to this worker".into(),
+                    ));
+                    continue;
+                }
+                Some((true, max_ticks, run, info)) => (max_ticks, info.map(|(k, g)| (run, k, g))),
+                None => (MAX_TICKS_LIMIT, None),
+            };
+            let outcome = match r.outcome(max_ticks) {
+                Ok(o) => o,
+                Err(e) => {
+                    verdicts.push(Verdict::Rejected(e.to_string()));
+                    continue;
+                }
+            };
+            // A replay must be a replay of this very game.
+            let replay = if r.replay.is_empty() {
+                None
+            } else {
+                match serde_json::from_slice::<arena::Replay>(&r.replay) {
+                    Ok(replay) if replay.outcome == outcome => Some(&r.replay[..]),
+                    _ => {
+                        verdicts.push(Verdict::Rejected(
+                            "the replay does not match the reported outcome".into(),
+                        ));
+                        continue;
+                    }
+                }
+            };
+            let wanted = info.as_ref().is_some_and(|(_, kind, _)| kind == "replay");
+            if wanted && replay.is_none() {
+                verdicts.push(Verdict::Rejected("this game asked for a replay".into()));
+                continue;
+            }
+            match self
+                .store
+                .record_exhibition(-r.game_id, &outcome, replay)
+                .await?
+            {
+                Recorded::Accepted => {
+                    self.lock().games.remove(&r.game_id);
+                    verdicts.push(Verdict::Accepted);
+                    if let Some((run, kind, generation)) = info {
+                        if kind == "absolute" {
+                            if let Some(a) = self.store.close_absolute(run, generation).await? {
+                                tracing::info!(
+                                    run,
+                                    generation,
+                                    win_rate = a.win_rate,
+                                    games = a.games,
+                                    "absolute fitness against the KB controller"
+                                );
+                                let _ = self.events.send(Event::Absolute {
+                                    run,
+                                    generation,
+                                    win_rate: a.win_rate,
+                                    ci95: a.ci95,
+                                });
+                            }
+                        }
+                    }
+                }
+                Recorded::Duplicate => verdicts.push(Verdict::Accepted),
+                Recorded::Conflict(stored) => {
+                    self.counters.violations.fetch_add(1, Ordering::Relaxed);
+                    tracing::error!(
+                        game = r.game_id,
+                        worker,
+                        ?stored,
+                        "determinism violation in an exhibition game"
+                    );
+                    verdicts.push(Verdict::Rejected(
+                        "disagrees with the result already accepted for this game".into(),
+                    ));
+                }
+                Recorded::Unknown => verdicts.push(Verdict::Rejected("unknown game".into())),
+            }
+        }
+        Ok(verdicts)
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, State> {
@@ -166,6 +319,7 @@ impl Coordinator {
                         spec,
                         lease: None,
                         holders: HashSet::new(),
+                        exhibition: None,
                     },
                 ));
             }
@@ -367,7 +521,8 @@ impl Coordinator {
                 .values()
                 .filter(|r| !r.paused)
                 .map(|r| r.pending.len())
-                .sum();
+                .sum::<usize>()
+                + s.exhibitions.len();
             let max = max.min(waiting.div_ceil(workers).max(1));
             let ids: Vec<i64> = s
                 .runs
@@ -401,6 +556,14 @@ impl Coordinator {
                     s.cursor = *last;
                 }
             }
+            // Exhibition games fill what the tournament leaves.
+            while taken.len() < max {
+                let Some(game) = s.exhibitions.pop_front() else {
+                    break;
+                };
+                let run = s.games.get(&game).map_or(0, |e| e.run);
+                taken.push((run, game));
+            }
             let deadline = now + self.lease;
             taken
                 .iter()
@@ -417,7 +580,37 @@ impl Coordinator {
 
     /// Validates and stores reported results. A result acknowledged as
     /// accepted is committed.
-    pub async fn report(&self, worker: &str, results: &[v1::GameResult]) -> Result<Vec<Verdict>> {
+    pub async fn report(&self, worker: &str, all: &[v1::GameResult]) -> Result<Vec<Verdict>> {
+        // Exhibition games (negative ids) take their own path.
+        let exhibitions: Vec<&v1::GameResult> = all.iter().filter(|r| r.game_id < 0).collect();
+        let tournament: Vec<v1::GameResult> =
+            all.iter().filter(|r| r.game_id >= 0).cloned().collect();
+        let mut side = self
+            .report_exhibitions(worker, &exhibitions)
+            .await?
+            .into_iter();
+        let mut main = self
+            .report_tournament(worker, &tournament)
+            .await?
+            .into_iter();
+        Ok(all
+            .iter()
+            .map(|r| {
+                let v = if r.game_id < 0 {
+                    side.next()
+                } else {
+                    main.next()
+                };
+                v.unwrap_or(Verdict::Rejected("internal: lost verdict".into()))
+            })
+            .collect())
+    }
+
+    async fn report_tournament(
+        &self,
+        worker: &str,
+        results: &[v1::GameResult],
+    ) -> Result<Vec<Verdict>> {
         let mut verdicts = vec![Verdict::Accepted; results.len()];
         let mut valid: Vec<(usize, i64, Outcome)> = Vec::new();
         {
@@ -625,8 +818,10 @@ impl Coordinator {
                 &champion,
                 elapsed.as_millis() as i64,
                 next.as_ref().map(|(p, games)| (&p[..], &games[..])),
+                &exhibitions(&config, g, stats.champion, &champion, &games),
             )
             .await?;
+        self.queue_exhibitions(Some((id, g))).await?;
         tracing::info!(
             run = id,
             generation = g,
@@ -676,6 +871,63 @@ impl Coordinator {
     }
 }
 
+/// The games generation `g` adds beside the tournament: the champion's two
+/// games again, recorded as replays (the same seeds and opponents, so the
+/// same games), and every `absolute_fitness.every` generations the champion
+/// against the knowledge-based controller by the §V-C protocol.
+fn exhibitions(
+    config: &RunConfig,
+    g: u32,
+    champion_slot: usize,
+    champion: &str,
+    games: &[crate::store::GameRow],
+) -> Vec<crate::store::PlannedExhibition> {
+    use crate::store::PlannedExhibition;
+    let mut out: Vec<PlannedExhibition> = games
+        .iter()
+        .filter(|game| config.replays && game.slot == champion_slot)
+        .map(|game| PlannedExhibition {
+            kind: "replay",
+            idx: u32::from(game.leg),
+            red: game.red.clone(),
+            green: game.green.clone(),
+            seed: game.seed,
+            side: if game.leg == 0 {
+                arena::Team::Red
+            } else {
+                arena::Team::Green
+            },
+            // The champion's first robot: red robots come first.
+            sensor_robot: if game.leg == 0 {
+                0
+            } else {
+                config.game.robots_per_team as u32
+            },
+        })
+        .collect();
+    let every = config.absolute_fitness.every;
+    if every > 0 && (g + 1) % every == 0 {
+        let seed = arena::derive_seed(config.seed ^ 0x000A_B501_u64, u64::from(g));
+        for i in 0..config.absolute_fitness.games {
+            let (game_seed, side) = arena::evaluation::evaluation_game(seed, u64::from(i));
+            let (red, green) = match side {
+                arena::Team::Red => (champion.to_string(), proto::KB.to_string()),
+                arena::Team::Green => (proto::KB.to_string(), champion.to_string()),
+            };
+            out.push(PlannedExhibition {
+                kind: "absolute",
+                idx: i,
+                red,
+                green,
+                seed: game_seed,
+                side,
+                sensor_robot: 0,
+            });
+        }
+    }
+    out
+}
+
 /// Hands expired leases back to the front of their run's queue.
 fn expire(s: &mut State, now: Instant, counters: &Counters) {
     let mut back: Vec<(i64, i64)> = Vec::new();
@@ -691,6 +943,11 @@ fn expire(s: &mut State, now: Instant, counters: &Counters) {
     }
     back.sort();
     for (run, game) in back.into_iter().rev() {
+        if game < 0 {
+            counters.leases_expired.fetch_add(1, Ordering::Relaxed);
+            s.exhibitions.push_front(game);
+            continue;
+        }
         if let Some(r) = s.runs.get_mut(&run) {
             counters.leases_expired.fetch_add(1, Ordering::Relaxed);
             r.pending.push_front(game);

@@ -98,6 +98,45 @@ pub struct WorkerRow {
     pub games: i64,
 }
 
+/// A game beside the tournament, to be inserted when a generation closes.
+#[derive(Debug, Clone)]
+pub struct PlannedExhibition {
+    /// `"replay"` or `"absolute"`.
+    pub kind: &'static str,
+    pub idx: u32,
+    pub red: String,
+    pub green: String,
+    pub seed: u64,
+    /// The champion's side.
+    pub side: arena::Team,
+    pub sensor_robot: u32,
+}
+
+/// An exhibition game waiting for its result, with what a worker needs.
+#[derive(Debug, Clone)]
+pub struct ExhibitionRow {
+    pub id: i64,
+    pub run: i64,
+    pub generation: u32,
+    pub kind: String,
+    pub red: String,
+    pub green: String,
+    pub seed: u64,
+    pub sensor_robot: u32,
+    pub config: RunConfig,
+}
+
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct AbsoluteRow {
+    pub generation: u32,
+    pub games: u32,
+    pub wins: u32,
+    pub losses: u32,
+    pub draws: u32,
+    pub win_rate: f64,
+    pub ci95: [f64; 2],
+}
+
 /// What happened to one reported result.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Recorded {
@@ -343,8 +382,30 @@ impl Store {
         champion: &str,
         duration_ms: i64,
         next: Option<(&[Genome], &[PlannedGame])>,
+        exhibitions: &[PlannedExhibition],
     ) -> Result<()> {
         let mut tx = self.pool.begin().await?;
+        if !exhibitions.is_empty() {
+            let mut q = sqlx::QueryBuilder::new(
+                "INSERT INTO exhibitions (run_id, generation, kind, idx, red, green, seed, side, sensor_robot) ",
+            );
+            q.push_values(exhibitions, |mut b, e| {
+                b.push_bind(run)
+                    .push_bind(generation)
+                    .push_bind(e.kind)
+                    .push_bind(e.idx)
+                    .push_bind(&e.red)
+                    .push_bind(&e.green)
+                    .push_bind(seed_to_db(e.seed))
+                    .push_bind(if e.side == arena::Team::Red {
+                        "red"
+                    } else {
+                        "green"
+                    })
+                    .push_bind(e.sensor_robot);
+            });
+            q.build().execute(&mut *tx).await?;
+        }
         let mut q = sqlx::QueryBuilder::new("WITH f (slot, fitness) AS (");
         q.push_values(fitness.iter().enumerate(), |mut b, (slot, f)| {
             b.push_bind(slot as i64).push_bind(*f);
@@ -440,6 +501,221 @@ impl Store {
         .execute(&self.pool)
         .await?;
         Ok(())
+    }
+
+    /// Exhibition games without a result (of one run's generation, or all).
+    pub async fn pending_exhibitions(
+        &self,
+        only: Option<(i64, u32)>,
+    ) -> Result<Vec<ExhibitionRow>> {
+        let rows = sqlx::query(
+            "SELECT e.id, e.run_id, e.generation, e.kind, e.red, e.green, e.seed, e.sensor_robot, r.config
+             FROM exhibitions e JOIN runs r ON r.id = e.run_id
+             WHERE e.result IS NULL AND (? IS NULL OR (e.run_id = ? AND e.generation = ?))
+             ORDER BY e.id",
+        )
+        .bind(only.map(|o| o.0))
+        .bind(only.map(|o| o.0))
+        .bind(only.map(|o| o.1))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                let config: String = r.try_get(8)?;
+                Ok(ExhibitionRow {
+                    id: r.try_get(0)?,
+                    run: r.try_get(1)?,
+                    generation: r.try_get::<i64, _>(2)? as u32,
+                    kind: r.try_get(3)?,
+                    red: r.try_get(4)?,
+                    green: r.try_get(5)?,
+                    seed: seed_from_db(r.try_get(6)?),
+                    sensor_robot: r.try_get::<i64, _>(7)? as u32,
+                    config: serde_json::from_str(&config)?,
+                })
+            })
+            .collect()
+    }
+
+    /// Stores an exhibition's result (and its replay, compressed); accepted
+    /// once, like a tournament game's.
+    pub async fn record_exhibition(
+        &self,
+        id: i64,
+        outcome: &Outcome,
+        replay: Option<&[u8]>,
+    ) -> Result<Recorded> {
+        use std::io::Write;
+        let json = serde_json::to_string(outcome)?;
+        let compressed = match replay {
+            Some(bytes) => {
+                let mut z =
+                    flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::default());
+                z.write_all(bytes)?;
+                Some(z.finish()?)
+            }
+            None => None,
+        };
+        let done = sqlx::query(
+            "UPDATE exhibitions SET result = ?, replay = ? WHERE id = ? AND result IS NULL",
+        )
+        .bind(&json)
+        .bind(compressed)
+        .bind(id)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        if done == 1 {
+            return Ok(Recorded::Accepted);
+        }
+        let existing: Option<Option<String>> =
+            sqlx::query_scalar("SELECT result FROM exhibitions WHERE id = ?")
+                .bind(id)
+                .fetch_optional(&self.pool)
+                .await?;
+        Ok(match existing {
+            None | Some(None) => Recorded::Unknown,
+            Some(Some(stored)) => {
+                let stored: Outcome = serde_json::from_str(&stored)?;
+                if stored == *outcome {
+                    Recorded::Duplicate
+                } else {
+                    Recorded::Conflict(stored)
+                }
+            }
+        })
+    }
+
+    /// If every absolute-fitness game of (run, generation) is in, stores and
+    /// returns the measurement.
+    pub async fn close_absolute(&self, run: i64, generation: u32) -> Result<Option<AbsoluteRow>> {
+        let rows = sqlx::query(
+            "SELECT side, result FROM exhibitions WHERE run_id = ? AND generation = ? AND kind = 'absolute'",
+        )
+        .bind(run)
+        .bind(generation)
+        .fetch_all(&self.pool)
+        .await?;
+        let mut tally = arena::evaluation::Tally::default();
+        for r in &rows {
+            let side: String = r.try_get(0)?;
+            let Some(result): Option<String> = r.try_get(1)? else {
+                return Ok(None);
+            };
+            let outcome: Outcome = serde_json::from_str(&result)?;
+            tally.add(
+                &outcome,
+                if side == "red" {
+                    arena::Team::Red
+                } else {
+                    arena::Team::Green
+                },
+            );
+        }
+        if rows.is_empty() {
+            return Ok(None);
+        }
+        let (lo, hi) = tally.ci95();
+        sqlx::query(
+            "INSERT OR IGNORE INTO absolute_fitness (run_id, generation, games, wins, losses, draws, win_rate, ci_low, ci_high)
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(run)
+        .bind(generation)
+        .bind(tally.games())
+        .bind(tally.wins)
+        .bind(tally.losses)
+        .bind(tally.draws)
+        .bind(tally.win_rate())
+        .bind(lo)
+        .bind(hi)
+        .execute(&self.pool)
+        .await?;
+        Ok(Some(AbsoluteRow {
+            generation,
+            games: tally.games(),
+            wins: tally.wins,
+            losses: tally.losses,
+            draws: tally.draws,
+            win_rate: tally.win_rate(),
+            ci95: [lo, hi],
+        }))
+    }
+
+    pub async fn absolute(&self, run: i64) -> Result<Vec<AbsoluteRow>> {
+        let rows = sqlx::query(
+            "SELECT generation, games, wins, losses, draws, win_rate, ci_low, ci_high
+             FROM absolute_fitness WHERE run_id = ? ORDER BY generation",
+        )
+        .bind(run)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter()
+            .map(|r| {
+                Ok(AbsoluteRow {
+                    generation: r.try_get::<i64, _>(0)? as u32,
+                    games: r.try_get::<i64, _>(1)? as u32,
+                    wins: r.try_get::<i64, _>(2)? as u32,
+                    losses: r.try_get::<i64, _>(3)? as u32,
+                    draws: r.try_get::<i64, _>(4)? as u32,
+                    win_rate: r.try_get(5)?,
+                    ci95: [r.try_get(6)?, r.try_get(7)?],
+                })
+            })
+            .collect()
+    }
+
+    /// A recorded replay's JSON: of `generation` (default: the latest with
+    /// one) and game `index` (0 or 1, the champion's two games).
+    pub async fn replay(
+        &self,
+        run: i64,
+        generation: Option<u32>,
+        index: u32,
+    ) -> Result<Option<(u32, Vec<u8>)>> {
+        use std::io::Read;
+        let row = sqlx::query(
+            "SELECT generation, replay FROM exhibitions
+             WHERE run_id = ? AND kind = 'replay' AND idx = ? AND replay IS NOT NULL AND (? IS NULL OR generation = ?)
+             ORDER BY generation DESC LIMIT 1",
+        )
+        .bind(run)
+        .bind(index)
+        .bind(generation)
+        .bind(generation)
+        .fetch_optional(&self.pool)
+        .await?;
+        let Some(row) = row else { return Ok(None) };
+        let g: i64 = row.try_get(0)?;
+        let compressed: Vec<u8> = row.try_get(1)?;
+        let mut json = Vec::new();
+        flate2::read::DeflateDecoder::new(&compressed[..]).read_to_end(&mut json)?;
+        Ok(Some((g as u32, json)))
+    }
+
+    /// One tournament game with its result.
+    pub async fn game(&self, id: i64) -> Result<Option<serde_json::Value>> {
+        let row = sqlx::query(
+            "SELECT id, run_id, generation, slot, leg, red, green, seed, result, worker, finished_at FROM games WHERE id = ?",
+        )
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await?;
+        let Some(r) = row else { return Ok(None) };
+        let result: Option<String> = r.try_get(8)?;
+        Ok(Some(serde_json::json!({
+            "id": r.try_get::<i64, _>(0)?,
+            "run": r.try_get::<i64, _>(1)?,
+            "generation": r.try_get::<i64, _>(2)?,
+            "slot": r.try_get::<i64, _>(3)?,
+            "leg": r.try_get::<i64, _>(4)?,
+            "red": r.try_get::<String, _>(5)?,
+            "green": r.try_get::<String, _>(6)?,
+            "seed": seed_from_db(r.try_get(7)?).to_string(),
+            "result": result.map(|s| serde_json::from_str::<serde_json::Value>(&s)).transpose()?,
+            "worker": r.try_get::<Option<String>, _>(9)?,
+            "finished_at": r.try_get::<Option<String>, _>(10)?,
+        })))
     }
 
     /// Every worker that ever joined, most recent first.

@@ -170,3 +170,82 @@ pub fn wins_svg(points: &[GenerationPoint], population: usize) -> String {
         root.present().map_err(|e| e.to_string())
     })
 }
+
+/// One absolute-fitness measurement: the champion's win rate against the
+/// knowledge-based controller, with its 95 % interval.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AbsolutePoint {
+    pub generation: u32,
+    pub win_rate: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// The absolute-fitness curve: win rate against the KB controller per
+/// measured generation, with 95 % confidence bars (what the paper could
+/// only measure after evolution, §V-C).
+pub fn absolute_svg(points: &[AbsolutePoint], generations: u32) -> String {
+    render(|svg| {
+        let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let end = points
+            .iter()
+            .map(|p| p.generation + 1)
+            .max()
+            .unwrap_or(0)
+            .max(generations.min(10))
+            .max(1);
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Champion vs knowledge-based controller", ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(40)
+            .build_cartesian_2d(0u32..end, 0.0f64..1.0)
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_mesh()
+            .x_desc("generation")
+            .y_desc("win rate")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let colour = RGBColor(142, 68, 173);
+        chart
+            .draw_series(points.iter().map(|p| {
+                PathElement::new(
+                    vec![(p.generation, p.low), (p.generation, p.high)],
+                    colour.stroke_width(1),
+                )
+            }))
+            .map_err(|e| e.to_string())?
+            .label("95 % interval")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x + 9, y - 6), (x + 9, y + 6)], colour.stroke_width(1))
+            });
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p.generation, p.win_rate)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label("win rate")
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+            });
+        chart
+            .draw_series(
+                points
+                    .iter()
+                    .map(|p| Circle::new((p.generation, p.win_rate), 3, colour.filled())),
+            )
+            .map_err(|e| e.to_string())?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())
+    })
+}

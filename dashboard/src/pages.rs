@@ -86,6 +86,7 @@ pub fn run_html(
     run: &RunCard,
     fitness_svg: &str,
     wins_svg: &str,
+    absolute_svg: &str,
     champion_svg: Option<&str>,
 ) -> String {
     let mut s = head(&format!("evoctf — run {} ({})", run.id, run.name));
@@ -114,6 +115,18 @@ pub fn run_html(
         "<h2>Champion</h2><p>The fittest controller of the latest generation: <a href=\"/api/runs/{id}/champion\">genome JSON</a> · <a href=\"/api/runs/{id}/champion.dot\">Graphviz</a> · <a href=\"/api/runs/{id}/generations.csv\">statistics as CSV</a></p><div id=\"network\">{}</div>",
         champion_svg.unwrap_or("<p>No generation has finished yet.</p>"),
         id = run.id
+    );
+    let _ = writeln!(
+        s,
+        "<h2>Absolute fitness</h2><p>Every few generations the champion plays the knowledge-based controller (half the games with each colour, new places every game); the win rate with its 95 % interval.</p><div id=\"absolute\">{absolute_svg}</div>"
+    );
+    s.push_str(
+        r#"<h2>The champion's games</h2>
+<p>The latest champion's two tournament games (as red, then as green), replayed: the maze with every robot's path (Fig. 6) and, for the champion's first robot, what its range sensor sees (Fig. 4b: one wedge per sector, as far as the nearest object, coloured by its class).</p>
+<p><label>game <select id="replay-index"><option value="0">champion red</option><option value="1">champion green</option></select></label>
+<button id="replay-play">play</button> <input id="replay-tick" type="range" min="0" max="0" value="0" style="width: 30rem"> <span id="replay-info"></span></p>
+<div class="grid"><div id="replay-arena"><p>No replay recorded yet.</p></div><div id="replay-sensor"></div></div>
+"#,
     );
     let _ = writeln!(
         s,

@@ -132,7 +132,97 @@ async function refreshWorkers() {
     "</table>";
 }
 
+// --- replays (Fig. 6) and the sensor view (Fig. 4b) ----------------------
+
+const viewer = { replay: null, tick: 0, timer: null };
+const COLOURS = { red: "#c0392b", green: "#1e8449" };
+const CLASS_COLOURS = ["#555555", "#2e86c1", "#e67e22", "#f1c40f", "#8e44ad"];
+const CLASS_NAMES = ["wall", "teammate", "opponent", "own goal", "opponent goal"];
+
+async function loadReplay(id) {
+  const index = document.getElementById("replay-index").value;
+  const r = await fetch(`/api/runs/${id}/replay?index=${index}`);
+  if (!r.ok) return;
+  viewer.replay = await r.json();
+  const slider = document.getElementById("replay-tick");
+  slider.max = viewer.replay.outcome.ticks;
+  viewer.tick = viewer.replay.outcome.ticks;
+  slider.value = viewer.tick;
+  drawReplay();
+}
+
+function drawReplay() {
+  const rp = viewer.replay;
+  if (!rp) return;
+  const S = 100, M = 10, W = rp.world.width * S + 2 * M, H = rp.world.height * S + 2 * M;
+  const X = (x) => (M + x * S).toFixed(1), Y = (y) => (M + (rp.world.height - y) * S).toFixed(1);
+  const t = viewer.tick;
+  let svg = `<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 ${W} ${H}" width="${W}" height="${H}">`;
+  svg += `<rect x="${M}" y="${M}" width="${rp.world.width * S}" height="${rp.world.height * S}" fill="#fbfaf7" stroke="#222" stroke-width="4"/>`;
+  for (const w of rp.world.walls) svg += `<line x1="${X(w.a[0])}" y1="${Y(w.a[1])}" x2="${X(w.b[0])}" y2="${Y(w.b[1])}" stroke="#222" stroke-width="4"/>`;
+  rp.goals.forEach((g, i) => { svg += `<circle cx="${X(g[0])}" cy="${Y(g[1])}" r="15" fill="${i === 0 ? COLOURS.red : COLOURS.green}" stroke="#000"/>`; });
+  rp.robots.forEach((r, i) => {
+    const n = Math.min(t, r.x_mm.length - 1);
+    let pts = "";
+    for (let k = 0; k <= n; k++) pts += `${X(r.x_mm[k] / 1000)},${Y(r.y_mm[k] / 1000)} `;
+    svg += `<polyline class="path" points="${pts}" fill="none" stroke="${COLOURS[r.team]}" stroke-width="2" stroke-opacity="0.7"/>`;
+    const x = r.x_mm[n] / 1000, y = r.y_mm[n] / 1000, h = r.heading_mrad[n] / 1000;
+    const marked = rp.sensor && rp.sensor.robot === i;
+    svg += `<circle class="robot" cx="${X(x)}" cy="${Y(y)}" r="10" fill="${COLOURS[r.team]}" stroke="${marked ? "#000" : "none"}" stroke-width="2"/>`;
+    svg += `<line x1="${X(x)}" y1="${Y(y)}" x2="${X(x + 0.1 * Math.cos(h))}" y2="${Y(y + 0.1 * Math.sin(h))}" stroke="#fff" stroke-width="2"/>`;
+  });
+  svg += "</svg>";
+  document.getElementById("replay-arena").innerHTML = svg;
+  const o = rp.outcome;
+  document.getElementById("replay-info").textContent = `tick ${t} of ${o.ticks}; ${o.winner === "draw" ? "draw" : o.winner + " wins"}`;
+  drawSensor();
+}
+
+function drawSensor() {
+  const rp = viewer.replay;
+  const el = document.getElementById("replay-sensor");
+  if (!rp || !rp.sensor || rp.sensor.readings.length === 0) { el.innerHTML = ""; return; }
+  const s = rp.sensor;
+  const frame = s.readings[Math.max(0, Math.min(viewer.tick, s.readings.length) - 1)];
+  const R = 180, C = 200, fov = (s.field_of_view * Math.PI) / 180, width = fov / s.sectors;
+  let svg = `<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 420 260" width="420" height="260"><text x="10" y="16">robot ${s.robot}'s view (heading up)</text>`;
+  for (let k = 0; k < s.sectors; k++) {
+    // Sector k spans, right to left, -fov/2 + k·w … -fov/2 + (k+1)·w.
+    let best = -1, near = 0;
+    for (let c = 0; c < 5; c++) { const p = frame[k * 5 + c] / 255; if (p > near) { near = p; best = c; } }
+    const r = best < 0 ? R : (1 - near) * R;
+    const a0 = -fov / 2 + k * width, a1 = a0 + width;
+    // Heading up; positive angles to the left.
+    const p = (a, rr) => `${(C - rr * Math.sin(a)).toFixed(1)},${(240 - rr * Math.cos(a)).toFixed(1)}`;
+    svg += `<path class="sector" d="M${C},240 L${p(a0, r)} L${p(a1, r)} Z" fill="${best < 0 ? "#eeeeee" : CLASS_COLOURS[best]}" fill-opacity="${best < 0 ? 0.6 : 0.85}" stroke="#fff" stroke-width="0.5"/>`;
+  }
+  CLASS_NAMES.forEach((n, i) => { svg += `<rect x="310" y="${30 + i * 16}" width="10" height="10" fill="${CLASS_COLOURS[i]}"/><text x="325" y="${39 + i * 16}" font-size="11">${n}</text>`; });
+  svg += "</svg>";
+  el.innerHTML = svg;
+}
+
+function initReplay(id) {
+  const slider = document.getElementById("replay-tick");
+  const button = document.getElementById("replay-play");
+  slider.oninput = () => { viewer.tick = Number(slider.value); drawReplay(); };
+  document.getElementById("replay-index").onchange = () => loadReplay(id);
+  button.onclick = () => {
+    if (viewer.timer) { clearInterval(viewer.timer); viewer.timer = null; button.textContent = "play"; return; }
+    if (!viewer.replay) return;
+    if (viewer.tick >= viewer.replay.outcome.ticks) viewer.tick = 0;
+    button.textContent = "pause";
+    viewer.timer = setInterval(() => {
+      viewer.tick = Math.min(viewer.tick + 2, viewer.replay.outcome.ticks);
+      slider.value = viewer.tick;
+      drawReplay();
+      if (viewer.tick >= viewer.replay.outcome.ticks) { clearInterval(viewer.timer); viewer.timer = null; button.textContent = "play"; }
+    }, 40);
+  };
+  loadReplay(id);
+}
+
 function initRun(id) {
+  initReplay(id);
   const button = document.getElementById("toggle");
   if (button) button.onclick = () => api("POST", `/api/runs/${id}/${button.textContent}`).then(() => refreshRun(id), (e) => say(e.message, true));
   refreshWorkers().catch(() => {});
@@ -141,7 +231,16 @@ function initRun(id) {
   events((e) => {
     if (e.run !== id) return;
     if (!charts) charts = setTimeout(() => { charts = null; refreshRun(id).catch((err) => say(err.message, true)); }, 100);
-    if (e.type === "generation" && !champion) champion = setTimeout(() => { champion = null; refreshChampion(id); refreshWorkers().catch(() => {}); }, 1000);
+    if (e.type === "generation" && !champion) champion = setTimeout(() => {
+      champion = null;
+      refreshChampion(id);
+      refreshWorkers().catch(() => {});
+      // A new champion's games arrive shortly after; not while one plays.
+      if (!viewer.timer) setTimeout(() => loadReplay(id), 1500);
+    }, 1000);
+    if (e.type === "absolute") {
+      fetch(`/api/runs/${id}/charts/absolute.svg`).then((r) => r.text()).then((t) => { document.getElementById("absolute").innerHTML = t; });
+    }
   });
 }
 
