@@ -118,6 +118,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/runs/{id}/charts/fitness.svg", get(fitness_chart))
         .route("/api/runs/{id}/charts/wins.svg", get(wins_chart))
         .route("/api/events", get(events))
+        .route("/api/openapi.json", get(openapi))
         .route("/api/runs/{id}/replay", get(replay))
         .route("/api/runs/{id}/absolute", get(absolute))
         .route("/api/runs/{id}/charts/absolute.svg", get(absolute_chart))
@@ -182,15 +183,58 @@ fn view(r: RunRow) -> RunView {
     }
 }
 
-async fn list_runs(State(s): State<AppState>) -> Result<Json<Vec<RunView>>, ApiError> {
-    Ok(Json(
-        s.coordinator
-            .store
-            .runs()
-            .await?
+/// Lists are paginated: `?limit=N&offset=M` (default limit 1000, at most
+/// 10000), oldest first.
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct Page {
+    limit: Option<usize>,
+    offset: Option<usize>,
+}
+
+pub const DEFAULT_PAGE: usize = 1000;
+pub const MAX_PAGE: usize = 10_000;
+
+impl Page {
+    fn apply<T>(&self, items: Vec<T>) -> Result<Vec<T>, ApiError> {
+        let limit = self.limit.unwrap_or(DEFAULT_PAGE);
+        if limit == 0 || limit > MAX_PAGE {
+            return Err(ApiError::invalid(
+                "limit",
+                &format!("must be within 1..={MAX_PAGE}, found {limit}"),
+            ));
+        }
+        Ok(items
             .into_iter()
-            .map(view)
-            .collect(),
+            .skip(self.offset.unwrap_or(0))
+            .take(limit)
+            .collect())
+    }
+}
+
+fn page(
+    query: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
+) -> Result<Page, ApiError> {
+    query
+        .map(|Query(p)| p)
+        .map_err(|e| ApiError::Invalid(e.body_text()))
+}
+
+async fn list_runs(
+    State(s): State<AppState>,
+    query: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Vec<RunView>>, ApiError> {
+    let page = page(query)?;
+    Ok(Json(
+        page.apply(
+            s.coordinator
+                .store
+                .runs()
+                .await?
+                .into_iter()
+                .map(view)
+                .collect(),
+        )?,
     ))
 }
 
@@ -283,7 +327,9 @@ async fn resume_run(
 async fn generations(
     State(s): State<AppState>,
     Path(id): Path<String>,
+    query: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<Value>, ApiError> {
+    let page = page(query)?;
     let id = parse_id(&id)?;
     let run = s
         .coordinator
@@ -301,7 +347,7 @@ async fn generations(
             v
         })
         .collect();
-    Ok(Json(Value::Array(list)))
+    Ok(Json(Value::Array(page.apply(list)?)))
 }
 
 #[derive(Deserialize)]
@@ -382,6 +428,8 @@ async fn genome(State(s): State<AppState>, Path(hash): Path<String>) -> Result<R
 #[serde(deny_unknown_fields)]
 struct GamesQuery {
     generation: u32,
+    limit: Option<usize>,
+    offset: Option<usize>,
 }
 
 /// The tournament games of one generation, with their results once in.
@@ -404,7 +452,11 @@ async fn games(
             q.generation, run.generations_done
         )));
     }
-    let games = s.coordinator.store.games(id, q.generation).await?;
+    let games = Page {
+        limit: q.limit,
+        offset: q.offset,
+    }
+    .apply(s.coordinator.store.games(id, q.generation).await?)?;
     Ok(Json(Value::Array(
         games
             .into_iter()
@@ -420,9 +472,13 @@ async fn games(
 }
 
 /// Every worker that ever joined, with the results accepted from it.
-async fn workers(State(s): State<AppState>) -> Result<Json<Value>, ApiError> {
+async fn workers(
+    State(s): State<AppState>,
+    query: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
+) -> Result<Json<Value>, ApiError> {
+    let page = page(query)?;
     let connected = s.coordinator.workers_connected();
-    let list = s.coordinator.store.workers().await?;
+    let list = page.apply(s.coordinator.store.workers().await?)?;
     Ok(Json(json!({"connected": connected, "workers": list})))
 }
 
@@ -824,4 +880,16 @@ async fn game(State(s): State<AppState>, Path(id): Path<String>) -> Result<Json<
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no game {id}")))?;
     Ok(Json(game))
+}
+
+/// The OpenAPI document of this API (kept true by a test that calls every
+/// path it lists).
+pub const OPENAPI: &str = include_str!("openapi.json");
+
+async fn openapi() -> Response {
+    (
+        [(axum::http::header::CONTENT_TYPE, "application/json")],
+        OPENAPI,
+    )
+        .into_response()
 }

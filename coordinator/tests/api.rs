@@ -318,3 +318,58 @@ async fn imported_genomes_seed_new_runs() {
     let (_, runs) = call(&app, "GET", "/api/runs", None).await;
     assert_eq!(runs.as_array().unwrap().len(), 1);
 }
+
+#[tokio::test]
+async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() {
+    let (app, _dir) = app(None).await;
+    let (status, doc) = call(&app, "GET", "/api/openapi.json", None).await;
+    assert_eq!(status, StatusCode::OK);
+    let paths = doc["paths"].as_object().unwrap();
+    assert!(paths.len() >= 20);
+    // Every documented path is routed: our handlers answer (maybe 404 for an
+    // unknown run, but never the router's "no such endpoint").
+    for (path, ops) in paths {
+        let uri = path.replace("{id}", "1").replace("{hash}", &"0".repeat(64));
+        for method in ops.as_object().unwrap().keys() {
+            if path == "/api/events" {
+                continue; // a stream that does not end
+            }
+            let (_, v) = call(
+                &app,
+                &method.to_uppercase(),
+                &uri,
+                if method == "post" { Some("{}") } else { None },
+            )
+            .await;
+            assert_ne!(v["error"]["message"], "no such endpoint", "{method} {path}");
+        }
+    }
+    // Pagination.
+    for _ in 0..3 {
+        call(
+            &app,
+            "POST",
+            "/api/runs",
+            Some(r#"{"population": 4, "generations": 1}"#),
+        )
+        .await;
+    }
+    let (_, runs) = call(&app, "GET", "/api/runs?limit=2&offset=1", None).await;
+    let ids: Vec<i64> = runs
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["id"].as_i64().unwrap())
+        .collect();
+    assert_eq!(ids.len(), 2);
+    assert!(ids[0] < ids[1]);
+    for bad in [
+        "/api/runs?limit=0",
+        "/api/runs?limit=20000",
+        "/api/runs?limit=x",
+        "/api/runs?colour=red",
+    ] {
+        let (status, v) = call(&app, "GET", bad, None).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{bad}: {v}");
+    }
+}
