@@ -2,7 +2,8 @@
 //! WebDriver (chromedriver, fantoccini). It opens a run's page, checks the
 //! charts show every finished generation, waits for the next generation to
 //! appear without a reload (server-sent events), plays the champion's
-//! replay (with the sensor view), and saves a screenshot.
+//! replay (with the sensor view), saves a screenshot, and starts a new run
+//! from the champion with one click.
 //!
 //! Needs Debian's `chromium` and `chromium-driver` (`.ci/run` installs them).
 //! Where they are missing the test prints `SKIPPED` loudly; it never passes
@@ -220,6 +221,32 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
     std::fs::write(&out, &png).unwrap();
     eprintln!("screenshot: {}", out.display());
     assert!(png.len() > 10_000, "a real screenshot");
+    // Start a new run from the champion with one click.
+    client
+        .execute(
+            "document.getElementById('continue').click(); return 0;",
+            vec![],
+        )
+        .await
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !client
+        .current_url()
+        .await
+        .unwrap()
+        .as_str()
+        .ends_with("/runs/2")
+    {
+        assert!(Instant::now() < deadline, "the new run's page did not open");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let run2 = tokio::task::block_in_place(|| json(ports.http, "/api/runs/2"));
+    let seeds = run2["config"]["seed_genomes"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    assert_eq!(seeds.len(), 1, "{run2}");
+    assert_eq!(seeds[0].as_str().map(str::len), Some(64));
     client.close().await.unwrap();
     chromedriver.kill();
 }

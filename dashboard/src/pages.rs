@@ -112,7 +112,7 @@ pub fn run_html(
     );
     let _ = writeln!(
         s,
-        "<h2>Champion</h2><p>The fittest controller of the latest generation: <a href=\"/api/runs/{id}/champion\">genome JSON</a> · <a href=\"/api/runs/{id}/champion.dot\">Graphviz</a> · <a href=\"/api/runs/{id}/generations.csv\">statistics as CSV</a></p><div id=\"network\">{}</div>",
+        "<h2>Champion</h2><p>The fittest controller of the latest generation: <a href=\"/api/runs/{id}/champion\">genome JSON</a> · <a href=\"/api/runs/{id}/champion.dot\">Graphviz</a> · <a href=\"/api/runs/{id}/generations.csv\">statistics as CSV</a> · <button id=\"continue\">start a new run from this champion</button></p><div id=\"network\">{}</div>",
         champion_svg.unwrap_or("<p>No generation has finished yet.</p>"),
         id = run.id
     );

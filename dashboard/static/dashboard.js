@@ -221,8 +221,20 @@ function initReplay(id) {
   loadReplay(id);
 }
 
+// A new run with this run's configuration whose first controller is the
+// current champion (it is stored already: its id is in the export's meta).
+async function continueFromChampion(id) {
+  const [run, champion] = await Promise.all([api("GET", `/api/runs/${id}`), api("GET", `/api/runs/${id}/champion`)]);
+  const config = Object.assign({}, run.config, { name: `${run.name} (from run ${id}'s champion)`, seed_genomes: [champion.meta.id] });
+  const created = await api("POST", "/api/runs", config);
+  say(`run ${created.id} started from the champion`);
+  window.location.href = `/runs/${created.id}`;
+}
+
 function initRun(id) {
   initReplay(id);
+  const cont = document.getElementById("continue");
+  if (cont) cont.onclick = () => continueFromChampion(id).catch((e) => say(e.message, true));
   const button = document.getElementById("toggle");
   if (button) button.onclick = () => api("POST", `/api/runs/${id}/${button.textContent}`).then(() => refreshRun(id), (e) => say(e.message, true));
   refreshWorkers().catch(() => {});
