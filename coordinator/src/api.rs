@@ -644,19 +644,7 @@ async fn run_page(
     let champion = latest_champion(&s, run.id)
         .await?
         .map(|g| dashboard::draw::network_svg(&g));
-    let absolute: Vec<dashboard::charts::AbsolutePoint> = s
-        .coordinator
-        .store
-        .absolute(run.id)
-        .await?
-        .iter()
-        .map(|a| dashboard::charts::AbsolutePoint {
-            generation: a.generation,
-            win_rate: a.win_rate,
-            low: a.ci95[0],
-            high: a.ci95[1],
-        })
-        .collect();
+    let absolute = absolute_points(&s, run.id).await?;
     Ok(Html(dashboard::pages::run_html(
         &card(&run),
         &dashboard::charts::fitness_svg(&points),
@@ -696,78 +684,79 @@ async fn metrics(State(s): State<AppState>) -> Result<Response, ApiError> {
     use std::sync::atomic::Ordering::Relaxed;
     let c = &s.coordinator.counters;
     let generations = c.generations.load(Relaxed);
-    let mut out = String::new();
-    let mut metric = |name: &str, kind: &str, help: &str, value: String| {
-        out.push_str(&format!(
-            "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n"
-        ));
-    };
-    metric(
-        "evoctf_games_total",
-        "counter",
-        "Game results accepted.",
-        c.games_accepted.load(Relaxed).to_string(),
-    );
-    metric(
-        "evoctf_duplicate_results_total",
-        "counter",
-        "Duplicate results that agreed.",
-        c.duplicates.load(Relaxed).to_string(),
-    );
-    metric(
-        "evoctf_determinism_violations_total",
-        "counter",
-        "Duplicate results that disagreed.",
-        c.violations.load(Relaxed).to_string(),
-    );
-    metric(
-        "evoctf_rejected_results_total",
-        "counter",
-        "Results rejected.",
-        c.rejected.load(Relaxed).to_string(),
-    );
-    metric(
-        "evoctf_leases_expired_total",
-        "counter",
-        "Leases that expired.",
-        c.leases_expired.load(Relaxed).to_string(),
-    );
-    metric(
-        "evoctf_leases_outstanding",
-        "gauge",
-        "Games leased and not yet reported.",
-        s.coordinator.leases_outstanding().to_string(),
-    );
-    metric(
-        "evoctf_workers_connected",
-        "gauge",
-        "Workers seen within a lease period.",
-        s.coordinator.workers_connected().to_string(),
-    );
-    metric(
-        "evoctf_generations_total",
-        "counter",
-        "Generations closed by this process.",
-        generations.to_string(),
-    );
     let mean = if generations > 0 {
         c.generation_ms.load(Relaxed) as f64 / generations as f64 / 1000.0
     } else {
         0.0
     };
-    metric(
-        "evoctf_generation_duration_seconds_mean",
-        "gauge",
-        "Mean generation duration in this process.",
-        format!("{mean}"),
-    );
-    let rate = s.coordinator.games_per_second();
-    metric(
-        "evoctf_games_per_second",
-        "gauge",
-        "Results accepted per second over the last minute.",
-        format!("{rate}"),
-    );
+    let metrics: [(&str, &str, &str, String); 10] = [
+        (
+            "evoctf_games_total",
+            "counter",
+            "Game results accepted.",
+            c.games_accepted.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_duplicate_results_total",
+            "counter",
+            "Duplicate results that agreed.",
+            c.duplicates.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_determinism_violations_total",
+            "counter",
+            "Duplicate results that disagreed.",
+            c.violations.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_rejected_results_total",
+            "counter",
+            "Results rejected.",
+            c.rejected.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_leases_expired_total",
+            "counter",
+            "Leases that expired.",
+            c.leases_expired.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_leases_outstanding",
+            "gauge",
+            "Games leased and not yet reported.",
+            s.coordinator.leases_outstanding().to_string(),
+        ),
+        (
+            "evoctf_workers_connected",
+            "gauge",
+            "Workers seen within a lease period.",
+            s.coordinator.workers_connected().to_string(),
+        ),
+        (
+            "evoctf_generations_total",
+            "counter",
+            "Generations closed by this process.",
+            generations.to_string(),
+        ),
+        (
+            "evoctf_generation_duration_seconds_mean",
+            "gauge",
+            "Mean generation duration in this process.",
+            mean.to_string(),
+        ),
+        (
+            "evoctf_games_per_second",
+            "gauge",
+            "Results accepted per second over the last minute.",
+            s.coordinator.games_per_second().to_string(),
+        ),
+    ];
+    let mut out = String::new();
+    for (name, kind, help, value) in metrics {
+        out.push_str(&format!(
+            "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n"
+        ));
+    }
     Ok((
         [(
             axum::http::header::CONTENT_TYPE,
@@ -851,16 +840,7 @@ async fn absolute_chart(
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     let run = run_or_404(&s, &id).await?;
-    let rows = s.coordinator.store.absolute(run.id).await?;
-    let points: Vec<dashboard::charts::AbsolutePoint> = rows
-        .iter()
-        .map(|a| dashboard::charts::AbsolutePoint {
-            generation: a.generation,
-            win_rate: a.win_rate,
-            low: a.ci95[0],
-            high: a.ci95[1],
-        })
-        .collect();
+    let points = absolute_points(&s, run.id).await?;
     Ok(svg(dashboard::charts::absolute_svg(
         &points,
         run.config.generations,
@@ -892,4 +872,22 @@ async fn openapi() -> Response {
         OPENAPI,
     )
         .into_response()
+}
+
+async fn absolute_points(
+    s: &AppState,
+    run: i64,
+) -> Result<Vec<dashboard::charts::AbsolutePoint>, ApiError> {
+    Ok(s.coordinator
+        .store
+        .absolute(run)
+        .await?
+        .iter()
+        .map(|a| dashboard::charts::AbsolutePoint {
+            generation: a.generation,
+            win_rate: a.win_rate,
+            low: a.ci95[0],
+            high: a.ci95[1],
+        })
+        .collect())
 }
