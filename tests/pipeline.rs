@@ -19,7 +19,14 @@ use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
 const GENERATIONS: u32 = 30;
-const THREADS: usize = 2;
+/// Worker threads (one worker process each); `EVOCTF_BENCH_THREADS`
+/// overrides the default of 2.
+fn threads() -> usize {
+    std::env::var("EVOCTF_BENCH_THREADS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2)
+}
 
 fn cpu_seconds(pid: u32) -> f64 {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
@@ -63,7 +70,7 @@ fn main() {
         &log,
     );
     let start = Instant::now();
-    let workers: Vec<Proc> = (0..THREADS)
+    let workers: Vec<Proc> = (0..threads())
         .map(|_| start_worker(&ports, &["--threads", "1"], &log))
         .collect();
     wait_for(Duration::from_secs(600), || {
@@ -77,7 +84,7 @@ fn main() {
     let coordinator_cpu = cpu_seconds(coordinator.child.id());
     let worker_cpu: f64 = workers.iter().map(|w| cpu_seconds(w.child.id())).sum();
 
-    // The same games, in-process, generation by generation on THREADS threads.
+    // The same games, in-process, generation by generation on as many threads.
     let mut generations = Vec::new();
     let mut genomes: HashMap<String, Network> = HashMap::new();
     for g in 0..GENERATIONS {
@@ -101,7 +108,7 @@ fn main() {
     let world = World::from_spec(&world).expect("world");
     let game: GameConfig = serde_json::from_value(first["game"].clone()).expect("game config");
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(THREADS)
+        .num_threads(threads())
         .build()
         .expect("pool");
     let total: usize = generations[1..].iter().map(|g| g.len()).sum();
@@ -146,7 +153,8 @@ fn main() {
     let service_rate = total as f64 / service.as_secs_f64();
     let local_rate = total as f64 / local.as_secs_f64();
     println!(
-        "pipeline: {total} games (generations 1..{GENERATIONS} of 40 games), {THREADS} worker threads; whole run {:.2} s wall",
+        "pipeline: {total} games (generations 1..{GENERATIONS} of 40 games), {} worker threads; whole run {:.2} s wall",
+        threads(),
         wall.as_secs_f64()
     );
     println!(
