@@ -127,8 +127,13 @@ async function refreshWorkers() {
   const w = await api("GET", "/api/workers");
   const el = document.getElementById("workers");
   if (!el) return;
-  el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>threads</th><th>games</th><th>last seen</th></tr>` +
-    w.workers.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${x.id}</small></td><td>${x.threads}</td><td>${x.games}</td><td>${x.last_seen}</td></tr>`).join("") +
+  // Throughput: results accepted per second between joining and last seen.
+  const rate = (x) => {
+    const s = (Date.parse(x.last_seen) - Date.parse(x.joined_at)) / 1000;
+    return s > 0 ? (x.games / s).toFixed(1) + " games/s" : "";
+  };
+  el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>threads</th><th>games</th><th>throughput</th><th>last seen</th></tr>` +
+    w.workers.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${x.id}</small></td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${x.last_seen}</td></tr>`).join("") +
     "</table>";
 }
 
