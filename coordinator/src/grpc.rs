@@ -95,17 +95,23 @@ impl proto::Scheduler for SchedulerService {
         if r.hashes.len() > 4096 {
             return Err(Status::invalid_argument("hashes: at most 4096 per call"));
         }
-        let mut genomes = Vec::with_capacity(r.hashes.len());
-        for hash in r.hashes {
-            let body = self
-                .coordinator
-                .store
-                .genome(&hash)
-                .await
-                .map_err(|e| Status::internal(format!("{e:#}")))?
-                .ok_or_else(|| Status::not_found(format!("no genome {hash}")))?;
-            genomes.push(v1::GenomeBody { hash, json: body });
+        let found = self
+            .coordinator
+            .store
+            .genomes(&r.hashes)
+            .await
+            .map_err(|e| Status::internal(format!("{e:#}")))?;
+        if let Some(missing) = r
+            .hashes
+            .iter()
+            .find(|h| !found.iter().any(|(f, _)| f == *h))
+        {
+            return Err(Status::not_found(format!("no genome {missing}")));
         }
+        let genomes = found
+            .into_iter()
+            .map(|(hash, json)| v1::GenomeBody { hash, json })
+            .collect();
         Ok(Response::new(v1::FetchGenomesReply { genomes }))
     }
 
@@ -114,6 +120,12 @@ impl proto::Scheduler for SchedulerService {
         request: Request<v1::ReportRequest>,
     ) -> Result<Response<v1::ReportReply>, Status> {
         let r = request.into_inner();
+        if r.results.len() > 4096 {
+            return Err(Status::invalid_argument(format!(
+                "results: at most 4096 per report, found {}",
+                r.results.len()
+            )));
+        }
         let verdicts = self
             .coordinator
             .report(&r.worker_id, &r.results)

@@ -269,23 +269,43 @@ impl Store {
     /// Stores results in one transaction; each game accepts one result.
     pub async fn record_results(&self, results: &[(i64, &str, Outcome)]) -> Result<Vec<Recorded>> {
         let mut tx = self.pool.begin().await?;
-        let mut recorded = Vec::with_capacity(results.len());
-        let mut accepted: std::collections::BTreeMap<&str, i64> = Default::default();
-        for (game, worker, outcome) in results {
-            let json = serde_json::to_string(outcome)?;
-            let done = sqlx::query(
-                "UPDATE games SET result = ?, worker = ?,
-                 finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-                 WHERE id = ? AND result IS NULL",
+        let jsons: Vec<String> = results
+            .iter()
+            .map(|(_, _, o)| serde_json::to_string(o))
+            .collect::<Result<_, _>>()?;
+        // One statement per reporting worker (a report has one): every
+        // result whose game has none yet is stored; RETURNING says which.
+        let mut by_worker: std::collections::BTreeMap<&str, Vec<usize>> = Default::default();
+        for (i, (_, worker, _)) in results.iter().enumerate() {
+            by_worker.entry(*worker).or_default().push(i);
+        }
+        let mut stored = std::collections::HashSet::new();
+        for (worker, rows) in &by_worker {
+            let mut q = sqlx::QueryBuilder::new("WITH r (id, result) AS (");
+            q.push_values(rows, |mut b, &i| {
+                b.push_bind(results[i].0).push_bind(&jsons[i]);
+            });
+            q.push(") UPDATE games SET result = r.result, worker = ")
+                .push_bind(*worker)
+                .push(
+                    ", finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') FROM r
+                     WHERE games.id = r.id AND games.result IS NULL RETURNING games.id",
+                );
+            let ids: Vec<i64> = q.build_query_scalar().fetch_all(&mut *tx).await?;
+            sqlx::query(
+                "UPDATE workers SET games = games + ?, last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
             )
-            .bind(&json)
-            .bind(worker)
-            .bind(game)
+            .bind(ids.len() as i64)
+            .bind(*worker)
             .execute(&mut *tx)
-            .await?
-            .rows_affected();
-            if done == 1 {
-                *accepted.entry(*worker).or_insert(0i64) += 1;
+            .await?;
+            stored.extend(ids);
+        }
+        let mut recorded = Vec::with_capacity(results.len());
+        for (i, (game, worker, outcome)) in results.iter().enumerate() {
+            // The first result of a game in this batch was stored; any other
+            // is a duplicate to compare with what is stored.
+            if stored.remove(game) {
                 recorded.push(Recorded::Accepted);
                 continue;
             }
@@ -296,9 +316,9 @@ impl Store {
                     .await?;
             recorded.push(match existing {
                 None | Some(None) => Recorded::Unknown,
-                Some(Some(stored)) => {
-                    let stored: Outcome = serde_json::from_str(&stored)?;
-                    if stored == *outcome {
+                Some(Some(accepted)) => {
+                    let accepted: Outcome = serde_json::from_str(&accepted)?;
+                    if accepted == *outcome {
                         Recorded::Duplicate
                     } else {
                         sqlx::query(
@@ -307,25 +327,36 @@ impl Store {
                         .bind(game)
                         .bind(worker)
                         .bind(format!(
-                            "reported {json}, accepted {}",
-                            serde_json::to_string(&stored)?
+                            "reported {}, accepted {}",
+                            jsons[i],
+                            serde_json::to_string(&accepted)?
                         ))
                         .execute(&mut *tx)
                         .await?;
-                        Recorded::Conflict(stored)
+                        Recorded::Conflict(accepted)
                     }
                 }
             });
         }
-        for (worker, n) in accepted {
-            sqlx::query("UPDATE workers SET games = games + ?, last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?")
-                .bind(n)
-                .bind(worker)
-                .execute(&mut *tx)
-                .await?;
-        }
         tx.commit().await?;
         Ok(recorded)
+    }
+
+    /// The bodies of the genomes named, those that exist.
+    pub async fn genomes(&self, hashes: &[String]) -> Result<Vec<(String, String)>> {
+        if hashes.is_empty() {
+            return Ok(Vec::new());
+        }
+        let mut q = sqlx::QueryBuilder::new("SELECT hash, body FROM genomes WHERE hash IN (");
+        let mut list = q.separated(", ");
+        for h in hashes {
+            list.push_bind(h);
+        }
+        q.push(")");
+        let rows = q.build().fetch_all(&self.pool).await?;
+        rows.iter()
+            .map(|r| Ok((r.try_get(0)?, r.try_get(1)?)))
+            .collect()
     }
 
     /// The population of a generation, in slot order.
