@@ -202,7 +202,13 @@ impl RunConfig {
 /// The content hash naming a genome: SHA-256 of its canonical
 /// `evoctf-genome/1` JSON (without metadata), in hex.
 pub fn genome_hash(genome: &Genome) -> String {
-    let digest = Sha256::digest(genome.to_json().as_bytes());
+    json_hash(&genome.to_json())
+}
+
+/// The content hash of a genome's canonical JSON (`Genome::to_json`), for
+/// callers that have the JSON already.
+pub fn json_hash(canonical: &str) -> String {
+    let digest = Sha256::digest(canonical.as_bytes());
     digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 

@@ -809,7 +809,8 @@ impl Coordinator {
             Some((next, games))
         };
         let elapsed = started.elapsed();
-        self.store
+        let next_hashes = self
+            .store
             .finish_generation(
                 id,
                 g,
@@ -852,7 +853,7 @@ impl Coordinator {
         self.lock().runs.remove(&id);
         if let Some((next, _)) = next {
             let run = self.store.run(id).await?.context("run vanished")?;
-            let population = next.into_iter().map(|g| (genome_hash(&g), g)).collect();
+            let population = next_hashes.into_iter().zip(next).collect();
             self.activate(&run, Some(population)).await?;
             tracing::debug!(
                 run = id,

@@ -402,7 +402,8 @@ impl Store {
 
     /// Closes generation `g`: stores its fitness and statistics, and either
     /// the next generation with its games or the run's end — in one
-    /// transaction.
+    /// transaction. Returns the next generation's genome ids (empty at the
+    /// end).
     #[allow(clippy::too_many_arguments)]
     pub async fn finish_generation(
         &self,
@@ -414,7 +415,8 @@ impl Store {
         duration_ms: i64,
         next: Option<(&[Genome], &[PlannedGame])>,
         exhibitions: &[PlannedExhibition],
-    ) -> Result<()> {
+    ) -> Result<Vec<String>> {
+        let mut next_hashes = Vec::new();
         let mut tx = self.pool.begin().await?;
         if !exhibitions.is_empty() {
             let mut q = sqlx::QueryBuilder::new(
@@ -463,8 +465,9 @@ impl Store {
         .await?;
         match next {
             Some((population, games)) => {
-                let hashes = insert_population(&mut tx, run, generation + 1, population).await?;
-                insert_games(&mut tx, run, generation + 1, &hashes, games).await?;
+                next_hashes = insert_population(&mut tx, run, generation + 1, population).await?;
+                let hashes = &next_hashes;
+                insert_games(&mut tx, run, generation + 1, hashes, games).await?;
                 sqlx::query(
                     "UPDATE runs SET generations_done = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
                 )
@@ -485,7 +488,7 @@ impl Store {
             }
         }
         tx.commit().await?;
-        Ok(())
+        Ok(next_hashes)
     }
 
     pub async fn generations(&self, run: i64) -> Result<Vec<GenerationRow>> {
@@ -806,7 +809,10 @@ async fn insert_population(
     // connection thread, so one per table, not one per row.
     let rows: Vec<(String, String)> = population
         .iter()
-        .map(|g| (genome_hash(g), g.to_json()))
+        .map(|g| {
+            let body = g.to_json();
+            (crate::evolution::json_hash(&body), body)
+        })
         .collect();
     let mut genomes = sqlx::QueryBuilder::new("INSERT OR IGNORE INTO genomes (hash, body) ");
     genomes.push_values(&rows, |mut b, (hash, body)| {
