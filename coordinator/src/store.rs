@@ -314,29 +314,20 @@ impl Store {
                     .bind(game)
                     .fetch_optional(&mut *tx)
                     .await?;
-            recorded.push(match existing {
-                None | Some(None) => Recorded::Unknown,
-                Some(Some(accepted)) => {
-                    let accepted: Outcome = serde_json::from_str(&accepted)?;
-                    if accepted == *outcome {
-                        Recorded::Duplicate
-                    } else {
-                        sqlx::query(
-                            "INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)",
-                        )
-                        .bind(game)
-                        .bind(worker)
-                        .bind(format!(
-                            "reported {}, accepted {}",
-                            jsons[i],
-                            serde_json::to_string(&accepted)?
-                        ))
-                        .execute(&mut *tx)
-                        .await?;
-                        Recorded::Conflict(accepted)
-                    }
-                }
-            });
+            let verdict = compare(existing, outcome)?;
+            if let Recorded::Conflict(accepted) = &verdict {
+                sqlx::query("INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)")
+                    .bind(game)
+                    .bind(worker)
+                    .bind(format!(
+                        "reported {}, accepted {}",
+                        jsons[i],
+                        serde_json::to_string(accepted)?
+                    ))
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            recorded.push(verdict);
         }
         tx.commit().await?;
         Ok(recorded)
@@ -499,29 +490,21 @@ impl Store {
         .bind(run)
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                Ok(GenerationRow {
-                    generation: r.try_get::<i64, _>(0)? as u32,
-                    best: r.try_get(1)?,
-                    mean: r.try_get(2)?,
-                    poorest: r.try_get(3)?,
-                    wins: r.try_get::<i64, _>(4)? as u32,
-                    positive: r.try_get::<i64, _>(5)? as u32,
-                    champion: r.try_get(6)?,
-                    duration_ms: r.try_get(7)?,
-                    finished_at: r.try_get(8)?,
-                })
-            })
-            .collect()
+        rows.iter().map(generation_row).collect()
     }
 
+    /// One generation's statistics (one row, not the whole history: the
+    /// driver asks for the ancestor at every close).
     pub async fn generation(&self, run: i64, generation: u32) -> Result<Option<GenerationRow>> {
-        Ok(self
-            .generations(run)
-            .await?
-            .into_iter()
-            .find(|g| g.generation == generation))
+        let row = sqlx::query(
+            "SELECT generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at
+             FROM generations WHERE run_id = ? AND generation = ?",
+        )
+        .bind(run)
+        .bind(generation)
+        .fetch_optional(&self.pool)
+        .await?;
+        row.as_ref().map(generation_row).transpose()
     }
 
     pub async fn upsert_worker(&self, id: &str, name: &str, threads: u32) -> Result<()> {
@@ -607,17 +590,7 @@ impl Store {
                 .bind(id)
                 .fetch_optional(&self.pool)
                 .await?;
-        Ok(match existing {
-            None | Some(None) => Recorded::Unknown,
-            Some(Some(stored)) => {
-                let stored: Outcome = serde_json::from_str(&stored)?;
-                if stored == *outcome {
-                    Recorded::Duplicate
-                } else {
-                    Recorded::Conflict(stored)
-                }
-            }
-        })
+        compare(existing, outcome)
     }
 
     /// If every absolute-fitness game of (run, generation) is in, stores and
@@ -782,6 +755,37 @@ impl Store {
     pub async fn close(&self) {
         self.pool.close().await;
     }
+}
+
+/// A second result for a game that already has one (`existing`: the
+/// stored result column, `None` if no such game): the same is a harmless
+/// duplicate, a different one a conflict.
+fn compare(existing: Option<Option<String>>, outcome: &Outcome) -> Result<Recorded> {
+    Ok(match existing {
+        None | Some(None) => Recorded::Unknown,
+        Some(Some(stored)) => {
+            let stored: Outcome = serde_json::from_str(&stored)?;
+            if stored == *outcome {
+                Recorded::Duplicate
+            } else {
+                Recorded::Conflict(stored)
+            }
+        }
+    })
+}
+
+fn generation_row(r: &sqlx::sqlite::SqliteRow) -> Result<GenerationRow> {
+    Ok(GenerationRow {
+        generation: r.try_get::<i64, _>(0)? as u32,
+        best: r.try_get(1)?,
+        mean: r.try_get(2)?,
+        poorest: r.try_get(3)?,
+        wins: r.try_get::<i64, _>(4)? as u32,
+        positive: r.try_get::<i64, _>(5)? as u32,
+        champion: r.try_get(6)?,
+        duration_ms: r.try_get(7)?,
+        finished_at: r.try_get(8)?,
+    })
 }
 
 fn run_row(r: &sqlx::sqlite::SqliteRow) -> Result<RunRow> {
