@@ -75,15 +75,16 @@ impl proto::Scheduler for SchedulerService {
     ) -> Result<Response<v1::LeaseReply>, Status> {
         let r = request.into_inner();
         let max = r.max_games.clamp(1, MAX_BATCH) as usize;
-        let games = self
+        let lease = self
             .coordinator
             .lease_or_wait(&r.worker_id, max, LONG_POLL)
             .await
             .ok_or_else(unknown_worker)?;
         Ok(Response::new(v1::LeaseReply {
-            retry_after_ms: if games.is_empty() { 50 } else { 0 },
+            retry_after_ms: if lease.games.is_empty() { 50 } else { 0 },
             lease_ms: self.coordinator.lease.as_millis() as u32,
-            games,
+            games: lease.games,
+            genomes: lease.genomes,
         }))
     }
 
@@ -95,23 +96,16 @@ impl proto::Scheduler for SchedulerService {
         if r.hashes.len() > 4096 {
             return Err(Status::invalid_argument("hashes: at most 4096 per call"));
         }
-        let found = self
+        let genomes = self
             .coordinator
-            .store
             .genomes(&r.hashes)
             .await
             .map_err(|e| Status::internal(format!("{e:#}")))?;
-        if let Some(missing) = r
-            .hashes
-            .iter()
-            .find(|h| !found.iter().any(|(f, _)| f == *h))
-        {
+        let found: std::collections::HashSet<&str> =
+            genomes.iter().map(|g| g.hash.as_str()).collect();
+        if let Some(missing) = r.hashes.iter().find(|h| !found.contains(h.as_str())) {
             return Err(Status::not_found(format!("no genome {missing}")));
         }
-        let genomes = found
-            .into_iter()
-            .map(|(hash, json)| v1::GenomeBody { hash, json })
-            .collect();
         Ok(Response::new(v1::FetchGenomesReply { genomes }))
     }
 

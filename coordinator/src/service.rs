@@ -6,8 +6,8 @@
 //! pending), so a restart at any moment loses nothing and repeats nothing
 //! that was stored.
 
-use crate::evolution::{self, RunConfig, genome_hash};
-use crate::store::{Recorded, RunRow, RunStatus, Store};
+use crate::evolution::{self, RunConfig};
+use crate::store::{GameRow, Recorded, RunRow, RunStatus, Store};
 use anyhow::{Context, Result};
 use arena::{Outcome, World};
 use proto::v1;
@@ -44,6 +44,38 @@ struct GameEntry {
     exhibition: Option<(String, u32)>,
 }
 
+/// One genome of a current population, in the forms the coordinator uses.
+#[derive(Debug, Clone)]
+struct Member {
+    hash: String,
+    genome: neural::Genome,
+    /// As it travels to workers: encoded once per generation, not per lease.
+    wire: Arc<v1::GenomeBody>,
+}
+
+impl Member {
+    fn new(hash: String, genome: neural::Genome) -> Member {
+        let wire = Arc::new(v1::GenomeBody {
+            hash: hash.clone(),
+            genome: Some(v1::Genome::from(&genome)),
+        });
+        Member { hash, genome, wire }
+    }
+}
+
+/// What a current generation is made of, read from the store at start-up
+/// or carried over from the close of the previous generation (then nothing
+/// is read back: the database is written, not consulted, on the hot path).
+#[derive(Debug)]
+struct Generation {
+    population: Vec<Member>,
+    /// Its games in (slot, leg) order; results fill in as they are accepted.
+    games: Vec<GameRow>,
+    /// The champion of the previous generation (ancestor elitism at the
+    /// close of this one); `None` in generation 0.
+    ancestor: Option<neural::Genome>,
+}
+
 #[derive(Debug)]
 struct RunState {
     config: RunConfig,
@@ -54,10 +86,19 @@ struct RunState {
     paused: bool,
     finalizing: bool,
     started: Instant,
-    /// This generation's population (hash, genome) when it was bred in this
-    /// process, so closing the generation need not read and parse it again.
-    population: Option<Vec<(String, neural::Genome)>>,
+    current: Generation,
 }
+
+#[derive(Debug)]
+struct WorkerState {
+    seen: Instant,
+    /// Genomes already sent to this worker (with a lease): not sent again.
+    sent: HashSet<String>,
+}
+
+/// Most genome ids remembered as sent to one worker (a worker's cache is
+/// about this size); past it the set starts again, which costs a resend.
+const SENT_LIMIT: usize = 4096;
 
 #[derive(Debug, Default)]
 struct State {
@@ -65,7 +106,9 @@ struct State {
     games: HashMap<i64, GameEntry>,
     /// Round-robin cursor over runs, so concurrent runs share the workers.
     cursor: i64,
-    workers: HashMap<String, Instant>,
+    workers: HashMap<String, WorkerState>,
+    /// The genomes of every current population, by id, ready to send.
+    genomes: HashMap<String, Arc<v1::GenomeBody>>,
     /// Exhibition games waiting (protocol ids, negative), served after the
     /// tournament games so they never hold evolution up.
     exhibitions: VecDeque<i64>,
@@ -94,6 +137,13 @@ pub enum Event {
         win_rate: f64,
         ci95: [f64; 2],
     },
+}
+
+/// Games leased to a worker, and the genomes it was not sent before.
+#[derive(Debug, Default)]
+pub struct Lease {
+    pub games: Vec<v1::GameSpec>,
+    pub genomes: Vec<v1::GenomeBody>,
 }
 
 /// One reported result's fate, for the worker.
@@ -134,7 +184,15 @@ impl Coordinator {
         });
         for run in c.store.runs().await? {
             if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
-                c.activate(&run, None).await?;
+                let current = c.read_generation(&run).await?;
+                let paused = run.status == RunStatus::Paused;
+                c.activate(
+                    run.id,
+                    &run.config,
+                    run.generations_done,
+                    Some(paused),
+                    current,
+                )?;
             }
         }
         c.queue_exhibitions(None).await?;
@@ -286,60 +344,96 @@ impl Coordinator {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Puts a run's current generation into the queue.
-    async fn activate(
-        &self,
-        run: &RunRow,
-        population: Option<Vec<(String, neural::Genome)>>,
-    ) -> Result<()> {
-        let world = run
-            .config
-            .validate()
-            .map_err(|e| anyhow::anyhow!("run {}: stored configuration is invalid: {e}", run.id))?;
+    /// Reads a run's current generation from the store (at start-up and for
+    /// a new run).
+    async fn read_generation(&self, run: &RunRow) -> Result<Generation> {
         let g = run.generations_done;
+        let population = self
+            .store
+            .population(run.id, g)
+            .await?
+            .into_iter()
+            .map(|(hash, genome)| Member::new(hash, genome))
+            .collect();
         let games = self.store.games(run.id, g).await?;
+        let ancestor = match g.checked_sub(1) {
+            Some(previous) => {
+                let row = self
+                    .store
+                    .generation(run.id, previous)
+                    .await?
+                    .with_context(|| format!("generation {previous} is missing"))?;
+                let body = self
+                    .store
+                    .genome(&row.champion)
+                    .await?
+                    .with_context(|| format!("champion genome {} is missing", row.champion))?;
+                Some(neural::Genome::from_json(&body)?)
+            }
+            None => None,
+        };
+        Ok(Generation {
+            population,
+            games,
+            ancestor,
+        })
+    }
+
+    /// Puts a run's current generation into the queue: its games without a
+    /// result become pending. `paused: None` keeps the run's pause state.
+    fn activate(
+        &self,
+        id: i64,
+        config: &RunConfig,
+        generation: u32,
+        paused: Option<bool>,
+        current: Generation,
+    ) -> Result<()> {
+        let world = config
+            .validate()
+            .map_err(|e| anyhow::anyhow!("run {id}: stored configuration is invalid: {e}"))?;
         let mut pending = VecDeque::new();
         let mut entries = Vec::new();
-        for game in &games {
-            if game.result.is_none() {
-                pending.push_back(game.id);
-                let spec = v1::GameSpec::describe(
-                    game.id,
-                    &run.config.world,
-                    &run.config.game,
-                    &game.red,
-                    &game.green,
-                    game.seed,
-                    None,
-                );
-                entries.push((
-                    game.id,
-                    GameEntry {
-                        run: run.id,
-                        spec,
-                        lease: None,
-                        holders: HashSet::new(),
-                        exhibition: None,
-                    },
-                ));
-            }
+        for game in current.games.iter().filter(|g| g.result.is_none()) {
+            pending.push_back(game.id);
+            let spec = v1::GameSpec::describe(
+                game.id,
+                &config.world,
+                &config.game,
+                &game.red,
+                &game.green,
+                game.seed,
+                None,
+            );
+            entries.push((
+                game.id,
+                GameEntry {
+                    run: id,
+                    spec,
+                    lease: None,
+                    holders: HashSet::new(),
+                    exhibition: None,
+                },
+            ));
         }
         let mut s = self.lock();
+        let paused = paused.unwrap_or_else(|| s.runs.get(&id).is_some_and(|r| r.paused));
         s.runs.insert(
-            run.id,
+            id,
             RunState {
-                config: run.config.clone(),
+                config: config.clone(),
                 world,
-                generation: g,
+                generation,
                 outstanding: pending.len(),
                 pending,
-                paused: run.status == RunStatus::Paused,
+                paused,
                 finalizing: false,
                 started: Instant::now(),
-                population,
+                current,
             },
         );
         s.games.extend(entries);
+        refresh_genomes(&mut s);
         drop(s);
         self.wake.notify_one();
         self.available.notify_waiters();
@@ -382,11 +476,8 @@ impl Coordinator {
             .run(id)
             .await?
             .context("the run just created is missing")?;
-        let population = population
-            .into_iter()
-            .map(|g| (genome_hash(&g), g))
-            .collect();
-        self.activate(&run, Some(population)).await?;
+        let current = self.read_generation(&run).await?;
+        self.activate(id, &run.config, 0, Some(false), current)?;
         tracing::info!(run = id, name = %config.name, population = config.population, generations = config.generations, "run created");
         let _ = self.events.send(Event::Run {
             run: id,
@@ -421,7 +512,13 @@ impl Coordinator {
     pub fn register_worker(&self) -> String {
         let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
         let id = format!("w{n}-{:x}", std::process::id());
-        self.lock().workers.insert(id.clone(), Instant::now());
+        self.lock().workers.insert(
+            id.clone(),
+            WorkerState {
+                seen: Instant::now(),
+                sent: HashSet::new(),
+            },
+        );
         id
     }
 
@@ -430,7 +527,7 @@ impl Coordinator {
         let mut s = self.lock();
         let now = Instant::now();
         match s.workers.get_mut(worker) {
-            Some(seen) => *seen = now,
+            Some(w) => w.seen = now,
             None => return false,
         }
         let deadline = now + self.lease;
@@ -463,7 +560,7 @@ impl Coordinator {
         self.lock()
             .workers
             .values()
-            .filter(|t| **t > cutoff)
+            .filter(|w| w.seen > cutoff)
             .count()
     }
 
@@ -478,18 +575,13 @@ impl Coordinator {
     /// Like [`Coordinator::lease`], but when nothing is waiting, waits up to
     /// `wait` for games to appear (a long poll: no worker sleeps while work
     /// is ready).
-    pub async fn lease_or_wait(
-        &self,
-        worker: &str,
-        max: usize,
-        wait: Duration,
-    ) -> Option<Vec<v1::GameSpec>> {
+    pub async fn lease_or_wait(&self, worker: &str, max: usize, wait: Duration) -> Option<Lease> {
         let deadline = tokio::time::Instant::now() + wait;
         loop {
             let ready = self.available.notified();
-            let games = self.lease(worker, max).await?;
-            if !games.is_empty() || tokio::time::Instant::now() >= deadline {
-                return Some(games);
+            let lease = self.lease(worker, max)?;
+            if !lease.games.is_empty() || tokio::time::Instant::now() >= deadline {
+                return Some(lease);
             }
             // Expired leases are only noticed by polling; look again soon.
             let _ = tokio::time::timeout_at(
@@ -501,21 +593,24 @@ impl Coordinator {
     }
 
     /// Leases up to `max` games to `worker`, taking them from the running
-    /// runs in turn. `None` if the worker is unknown (it must join again).
-    pub async fn lease(&self, worker: &str, max: usize) -> Option<Vec<v1::GameSpec>> {
-        let specs = {
+    /// runs in turn, with the genomes they need that this worker was not
+    /// sent before. `None` if the worker is unknown (it must join again).
+    pub fn lease(&self, worker: &str, max: usize) -> Option<Lease> {
+        let (games, genomes) = {
             let mut s = self.lock();
             let now = Instant::now();
-            if !s.workers.contains_key(worker) {
-                return None;
-            }
-            s.workers.insert(worker.to_string(), now);
+            s.workers.get_mut(worker)?.seen = now;
             expire(&mut s, now, &self.counters);
             // Near the end of a generation, split what is left evenly among
             // the connected workers, so none idles while another plays a
             // long batch: the generation ends when its last game does.
             let cutoff = now - self.lease;
-            let workers = s.workers.values().filter(|t| **t > cutoff).count().max(1);
+            let workers = s
+                .workers
+                .values()
+                .filter(|w| w.seen > cutoff)
+                .count()
+                .max(1);
             let waiting: usize = s
                 .runs
                 .values()
@@ -565,7 +660,7 @@ impl Coordinator {
                 taken.push((run, game));
             }
             let deadline = now + self.lease;
-            taken
+            let specs = taken
                 .iter()
                 .filter_map(|(_, game)| {
                     let e = s.games.get_mut(game)?;
@@ -573,9 +668,36 @@ impl Coordinator {
                     e.holders.insert(worker.to_string());
                     Some(e.spec.clone())
                 })
-                .collect::<Vec<_>>()
+                .collect::<Vec<_>>();
+            let genomes = genomes_to_send(&mut s, worker, &specs);
+            (specs, genomes)
         };
-        Some(specs)
+        Some(Lease { games, genomes })
+    }
+
+    /// The genomes named, from the current populations or else the store.
+    /// Names that match no genome are left out.
+    pub async fn genomes(&self, hashes: &[String]) -> Result<Vec<v1::GenomeBody>> {
+        let mut found = Vec::with_capacity(hashes.len());
+        let mut rest = Vec::new();
+        {
+            let s = self.lock();
+            for h in hashes {
+                match s.genomes.get(h) {
+                    Some(body) => found.push(v1::GenomeBody::clone(body)),
+                    None => rest.push(h.clone()),
+                }
+            }
+        }
+        for (hash, json) in self.store.genomes(&rest).await? {
+            let genome = neural::Genome::from_json(&json)
+                .with_context(|| format!("stored genome {hash} does not read back"))?;
+            found.push(v1::GenomeBody {
+                hash,
+                genome: Some(v1::Genome::from(&genome)),
+            });
+        }
+        Ok(found)
     }
 
     /// Validates and stores reported results. A result acknowledged as
@@ -615,8 +737,8 @@ impl Coordinator {
         let mut valid: Vec<(usize, i64, Outcome)> = Vec::new();
         {
             let mut s = self.lock();
-            if let Some(seen) = s.workers.get_mut(worker) {
-                *seen = Instant::now();
+            if let Some(w) = s.workers.get_mut(worker) {
+                w.seen = Instant::now();
             }
             for (i, r) in results.iter().enumerate() {
                 let verdict = match s.games.get(&r.game_id) {
@@ -648,12 +770,16 @@ impl Coordinator {
         let mut finished_runs = Vec::new();
         {
             let mut s = self.lock();
-            for ((i, id, _), rec) in valid.iter().zip(recorded) {
+            for ((i, id, outcome), rec) in valid.iter().zip(recorded) {
                 match rec {
                     Recorded::Accepted => {
                         self.counters.games_accepted.fetch_add(1, Ordering::Relaxed);
                         if let Some(e) = s.games.remove(id) {
                             if let Some(run) = s.runs.get_mut(&e.run) {
+                                let games = &mut run.current.games;
+                                if let Some(game) = games.iter_mut().find(|g| g.id == *id) {
+                                    game.result = Some(*outcome);
+                                }
                                 run.pending.retain(|g| g != id);
                                 run.outstanding = run.outstanding.saturating_sub(1);
                                 if run.outstanding == 0 {
@@ -740,24 +866,35 @@ impl Coordinator {
         }
     }
 
+    /// Closes a generation whose games are all in: fitness, statistics,
+    /// the next generation bred and stored in one transaction, then queued
+    /// straight from memory.
     async fn close_generation(&self, id: i64) -> Result<()> {
         let closing = Instant::now();
-        let (config, big_d, g, started, cached) = {
+        let (config, big_d, g, started, current) = {
             let mut s = self.lock();
             let r = s.runs.get_mut(&id).context("run vanished")?;
+            let current = std::mem::replace(
+                &mut r.current,
+                Generation {
+                    population: Vec::new(),
+                    games: Vec::new(),
+                    ancestor: None,
+                },
+            );
             (
                 r.config.clone(),
                 f64::from(r.world.minimal_competence_distance()),
                 r.generation,
                 r.started,
-                r.population.take(),
+                current,
             )
         };
-        let population = match cached {
-            Some(p) => p,
-            None => self.store.population(id, g).await?,
-        };
-        let games = self.store.games(id, g).await?;
+        let Generation {
+            population,
+            games,
+            ancestor,
+        } = current;
         let p = population.len();
         let mut legs: Vec<[Option<Outcome>; 2]> = vec![[None, None]; p];
         for game in &games {
@@ -775,28 +912,13 @@ impl Coordinator {
         }
         let outcomes: Vec<Outcome> = games.iter().filter_map(|g| g.result).collect();
         let stats = evolution::statistics(&fitness, &outcomes);
-        let champion = population[stats.champion].0.clone();
-        let genomes: Vec<neural::Genome> = population.into_iter().map(|(_, g)| g).collect();
-        let last = g + 1 >= config.generations;
-        let next = if last {
-            None
-        } else {
+        let champion = population
+            .get(stats.champion)
+            .context("the champion is not in the population")?
+            .clone();
+        let genomes: Vec<neural::Genome> = population.into_iter().map(|m| m.genome).collect();
+        let next = (g + 1 < config.generations).then(|| {
             // Ancestor elitism: the fittest of generation (g + 1) − 2.
-            let ancestor = if g >= 1 {
-                let row = self
-                    .store
-                    .generation(id, g - 1)
-                    .await?
-                    .context("previous generation missing")?;
-                let body = self
-                    .store
-                    .genome(&row.champion)
-                    .await?
-                    .context("champion genome missing")?;
-                Some(neural::Genome::from_json(&body)?)
-            } else {
-                None
-            };
             let next = evolution::next_generation(
                 config.seed,
                 g,
@@ -806,23 +928,53 @@ impl Coordinator {
                 ancestor.as_ref(),
             );
             let games = evolution::tournament(config.seed, g + 1, config.population);
-            Some((next, games))
-        };
+            (next, games)
+        });
         let elapsed = started.elapsed();
-        let next_hashes = self
+        let exhibitions = exhibitions(&config, g, stats.champion, &champion.hash, &games);
+        let stored = self
             .store
             .finish_generation(
                 id,
                 g,
                 &fitness,
                 &stats,
-                &champion,
+                &champion.hash,
                 elapsed.as_millis() as i64,
                 next.as_ref().map(|(p, games)| (&p[..], &games[..])),
-                &exhibitions(&config, g, stats.champion, &champion, &games),
+                &exhibitions,
             )
             .await?;
-        self.queue_exhibitions(Some((id, g))).await?;
+        // Queue the next generation first: the workers are waiting for it.
+        match (next, stored) {
+            (Some((next, _)), Some((hashes, games))) => {
+                let population = hashes
+                    .into_iter()
+                    .zip(next)
+                    .map(|(hash, genome)| Member::new(hash, genome))
+                    .collect();
+                let current = Generation {
+                    population,
+                    games,
+                    ancestor: Some(champion.genome),
+                };
+                self.activate(id, &config, g + 1, None, current)?;
+                tracing::debug!(
+                    run = id,
+                    generation = g,
+                    close_ms = closing.elapsed().as_secs_f64() * 1000.0,
+                    "next generation queued"
+                );
+            }
+            _ => {
+                let mut s = self.lock();
+                s.runs.remove(&id);
+                refresh_genomes(&mut s);
+            }
+        }
+        if !exhibitions.is_empty() {
+            self.queue_exhibitions(Some((id, g))).await?;
+        }
         tracing::info!(
             run = id,
             generation = g,
@@ -849,19 +1001,7 @@ impl Coordinator {
         self.counters
             .generation_ms
             .fetch_add(elapsed.as_millis() as u64, Ordering::Relaxed);
-        // Load the next generation (or drop the finished run).
-        self.lock().runs.remove(&id);
-        if let Some((next, _)) = next {
-            let run = self.store.run(id).await?.context("run vanished")?;
-            let population = next_hashes.into_iter().zip(next).collect();
-            self.activate(&run, Some(population)).await?;
-            tracing::debug!(
-                run = id,
-                generation = g,
-                close_ms = closing.elapsed().as_secs_f64() * 1000.0,
-                "next generation queued"
-            );
-        } else {
+        if g + 1 >= config.generations {
             tracing::info!(run = id, generations = config.generations, "run finished");
             let _ = self.events.send(Event::Run {
                 run: id,
@@ -924,6 +1064,41 @@ fn exhibitions(
                 side,
                 sensor_robot: 0,
             });
+        }
+    }
+    out
+}
+
+/// Rebuilds the table of genomes ready to send from the current
+/// populations (a population changes once a generation).
+fn refresh_genomes(s: &mut State) {
+    let genomes: HashMap<String, Arc<v1::GenomeBody>> = s
+        .runs
+        .values()
+        .flat_map(|r| &r.current.population)
+        .map(|m| (m.hash.clone(), m.wire.clone()))
+        .collect();
+    s.genomes = genomes;
+}
+
+/// The genomes of `specs` that `worker` was not sent before and that are at
+/// hand (any other it lacks, it fetches), marked as sent.
+fn genomes_to_send(s: &mut State, worker: &str, specs: &[v1::GameSpec]) -> Vec<v1::GenomeBody> {
+    let State {
+        workers, genomes, ..
+    } = s;
+    let Some(w) = workers.get_mut(worker) else {
+        return Vec::new();
+    };
+    if w.sent.len() > SENT_LIMIT {
+        w.sent.clear();
+    }
+    let mut out = Vec::new();
+    for hash in specs.iter().flat_map(|g| [&g.red, &g.green]) {
+        if let Some(body) = genomes.get(hash.as_str()) {
+            if w.sent.insert(hash.clone()) {
+                out.push(v1::GenomeBody::clone(body));
+            }
         }
     }
     out

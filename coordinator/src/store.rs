@@ -13,6 +13,7 @@ use arena::Outcome;
 use neural::Genome;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
+use std::collections::HashMap;
 use std::path::Path;
 use std::time::Duration;
 
@@ -266,15 +267,16 @@ impl Store {
             .collect()
     }
 
-    /// Stores results in one transaction; each game accepts one result.
+    /// Stores results; each game accepts one result. The results of one
+    /// worker are stored by one statement (SQLite commits it on its own,
+    /// and a trigger counts them for the worker): when this returns, what
+    /// it calls accepted is committed.
     pub async fn record_results(&self, results: &[(i64, &str, Outcome)]) -> Result<Vec<Recorded>> {
-        let mut tx = self.pool.begin().await?;
         let jsons: Vec<String> = results
             .iter()
             .map(|(_, _, o)| serde_json::to_string(o))
             .collect::<Result<_, _>>()?;
-        // One statement per reporting worker (a report has one): every
-        // result whose game has none yet is stored; RETURNING says which.
+        // A report comes from one worker; group in case of several.
         let mut by_worker: std::collections::BTreeMap<&str, Vec<usize>> = Default::default();
         for (i, (_, worker, _)) in results.iter().enumerate() {
             by_worker.entry(*worker).or_default().push(i);
@@ -291,14 +293,7 @@ impl Store {
                     ", finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') FROM r
                      WHERE games.id = r.id AND games.result IS NULL RETURNING games.id",
                 );
-            let ids: Vec<i64> = q.build_query_scalar().fetch_all(&mut *tx).await?;
-            sqlx::query(
-                "UPDATE workers SET games = games + ?, last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
-            )
-            .bind(ids.len() as i64)
-            .bind(*worker)
-            .execute(&mut *tx)
-            .await?;
+            let ids: Vec<i64> = q.build_query_scalar().fetch_all(&self.pool).await?;
             stored.extend(ids);
         }
         let mut recorded = Vec::with_capacity(results.len());
@@ -312,7 +307,7 @@ impl Store {
             let existing: Option<Option<String>> =
                 sqlx::query_scalar("SELECT result FROM games WHERE id = ?")
                     .bind(game)
-                    .fetch_optional(&mut *tx)
+                    .fetch_optional(&self.pool)
                     .await?;
             let verdict = compare(existing, outcome)?;
             if let Recorded::Conflict(accepted) = &verdict {
@@ -324,12 +319,11 @@ impl Store {
                         jsons[i],
                         serde_json::to_string(accepted)?
                     ))
-                    .execute(&mut *tx)
+                    .execute(&self.pool)
                     .await?;
             }
             recorded.push(verdict);
         }
-        tx.commit().await?;
         Ok(recorded)
     }
 
@@ -393,8 +387,8 @@ impl Store {
 
     /// Closes generation `g`: stores its fitness and statistics, and either
     /// the next generation with its games or the run's end — in one
-    /// transaction. Returns the next generation's genome ids (empty at the
-    /// end).
+    /// transaction. Returns the next generation's genome ids in slot order
+    /// and its games (nothing at the end).
     #[allow(clippy::too_many_arguments)]
     pub async fn finish_generation(
         &self,
@@ -406,8 +400,8 @@ impl Store {
         duration_ms: i64,
         next: Option<(&[Genome], &[PlannedGame])>,
         exhibitions: &[PlannedExhibition],
-    ) -> Result<Vec<String>> {
-        let mut next_hashes = Vec::new();
+    ) -> Result<Option<(Vec<String>, Vec<GameRow>)>> {
+        let mut stored = None;
         let mut tx = self.pool.begin().await?;
         if !exhibitions.is_empty() {
             let mut q = sqlx::QueryBuilder::new(
@@ -456,9 +450,9 @@ impl Store {
         .await?;
         match next {
             Some((population, games)) => {
-                next_hashes = insert_population(&mut tx, run, generation + 1, population).await?;
-                let hashes = &next_hashes;
-                insert_games(&mut tx, run, generation + 1, hashes, games).await?;
+                let hashes = insert_population(&mut tx, run, generation + 1, population).await?;
+                let rows = insert_games(&mut tx, run, generation + 1, &hashes, games).await?;
+                stored = Some((hashes, rows));
                 sqlx::query(
                     "UPDATE runs SET generations_done = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
                 )
@@ -479,7 +473,7 @@ impl Store {
             }
         }
         tx.commit().await?;
-        Ok(next_hashes)
+        Ok(stored)
     }
 
     pub async fn generations(&self, run: i64) -> Result<Vec<GenerationRow>> {
@@ -841,7 +835,7 @@ async fn insert_games(
     generation: u32,
     hashes: &[String],
     games: &[PlannedGame],
-) -> Result<()> {
+) -> Result<Vec<GameRow>> {
     let mut q = sqlx::QueryBuilder::new(
         "INSERT INTO games (run_id, generation, slot, leg, red, green, seed) ",
     );
@@ -854,6 +848,28 @@ async fn insert_games(
             .push_bind(&hashes[g.green])
             .push_bind(seed_to_db(g.seed));
     });
-    q.build().execute(&mut **tx).await?;
-    Ok(())
+    q.push(" RETURNING id, slot, leg");
+    let ids: Vec<(i64, i64, i64)> = q.build_query_as().fetch_all(&mut **tx).await?;
+    // RETURNING gives no order: match the rows to the plan by (slot, leg).
+    let by_place: HashMap<(i64, i64), i64> = ids
+        .into_iter()
+        .map(|(id, slot, leg)| ((slot, leg), id))
+        .collect();
+    games
+        .iter()
+        .map(|g| {
+            let id = by_place
+                .get(&(g.slot as i64, i64::from(g.leg)))
+                .with_context(|| format!("game (slot {}, leg {}) was not stored", g.slot, g.leg))?;
+            Ok(GameRow {
+                id: *id,
+                slot: g.slot,
+                leg: g.leg,
+                red: hashes[g.red].clone(),
+                green: hashes[g.green].clone(),
+                seed: g.seed,
+                result: None,
+            })
+        })
+        .collect()
 }

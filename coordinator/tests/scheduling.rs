@@ -45,7 +45,10 @@ async fn expired_leases_go_to_another_worker_and_disagreeing_duplicates_are_flag
     let (c, _dir) = coordinator(Duration::from_millis(100)).await;
     c.create_run(small("a")).await.unwrap();
     let (a, b) = (c.register_worker(), c.register_worker());
-    let first = c.lease(&a, 1).await.unwrap();
+    for w in [&a, &b] {
+        c.store.upsert_worker(w, w, 1).await.unwrap();
+    }
+    let first = c.lease(&a, 1).unwrap().games;
     assert_eq!(first.len(), 1);
     // b cannot report a's game.
     let v = c
@@ -58,7 +61,7 @@ async fn expired_leases_go_to_another_worker_and_disagreeing_duplicates_are_flag
     );
     // a goes silent; after the deadline the game is handed to b first.
     tokio::time::sleep(Duration::from_millis(150)).await;
-    let again = c.lease(&b, 1).await.unwrap();
+    let again = c.lease(&b, 1).unwrap().games;
     assert_eq!(
         again[0].game_id, first[0].game_id,
         "the expired game comes back first"
@@ -86,7 +89,7 @@ async fn expired_leases_go_to_another_worker_and_disagreeing_duplicates_are_flag
     );
     assert_eq!(c.store.violations().await.unwrap(), 1);
     // Invalid values are refused before they reach the store.
-    let next = c.lease(&b, 1).await.unwrap();
+    let next = c.lease(&b, 1).unwrap().games;
     let mut bad = result_of(&next[0], v1::Winner::Red);
     bad.ticks = 51;
     let v = c.report(&b, &[bad]).await.unwrap();
@@ -95,7 +98,21 @@ async fn expired_leases_go_to_another_worker_and_disagreeing_duplicates_are_flag
         "{v:?}"
     );
     // An unknown worker must join again.
-    assert!(c.lease("nobody", 1).await.is_none());
+    assert!(c.lease("nobody", 1).is_none());
+    // Each worker is credited with the results accepted from it, and
+    // duplicates count for nobody.
+    let counts: Vec<(String, i64)> = c
+        .store
+        .workers()
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|w| (w.id, w.games))
+        .collect();
+    assert!(
+        counts.contains(&(a.clone(), 0)) && counts.contains(&(b.clone(), 1)),
+        "{counts:?}"
+    );
 }
 
 #[tokio::test]
@@ -104,7 +121,7 @@ async fn concurrent_runs_share_the_workers() {
     let r1 = c.create_run(small("one")).await.unwrap();
     let r2 = c.create_run(small("two")).await.unwrap();
     let w = c.register_worker();
-    let batch = c.lease(&w, 4).await.unwrap();
+    let batch = c.lease(&w, 4).unwrap().games;
     let ids: Vec<i64> = batch.iter().map(|s| s.game_id).collect();
     // Game ids are allocated per run in order: the first run's 8 games, then the second's.
     let from_first = ids.iter().filter(|id| **id <= 8).count();
@@ -115,10 +132,63 @@ async fn concurrent_runs_share_the_workers() {
     );
     // A paused run gets no workers.
     c.set_paused(r1, true).await.unwrap();
-    let batch = c.lease(&w, 4).await.unwrap();
+    let batch = c.lease(&w, 4).unwrap().games;
     assert!(
         batch.iter().all(|s| s.game_id > 8),
         "{:?}",
         batch.iter().map(|s| s.game_id).collect::<Vec<_>>()
     );
+}
+
+#[tokio::test]
+async fn genomes_travel_to_each_worker_once() {
+    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    c.create_run(small("g")).await.unwrap();
+    let a = c.register_worker();
+    let named = |games: &[v1::GameSpec]| {
+        let mut h: Vec<String> = games
+            .iter()
+            .flat_map(|g| [g.red.clone(), g.green.clone()])
+            .collect();
+        h.sort();
+        h.dedup();
+        h
+    };
+    let sent = |l: &coordinator::service::Lease| {
+        let mut h: Vec<String> = l.genomes.iter().map(|g| g.hash.clone()).collect();
+        h.sort();
+        h
+    };
+    let first = c.lease(&a, 2).unwrap();
+    assert_eq!(
+        sent(&first),
+        named(&first.games),
+        "a lease brings its genomes"
+    );
+    for body in &first.genomes {
+        let genome = body.genome.as_ref().unwrap().to_genome().unwrap();
+        assert_eq!(coordinator::evolution::genome_hash(&genome), body.hash);
+    }
+    let second = c.lease(&a, 6).unwrap();
+    let before = named(&first.games);
+    let new: Vec<String> = named(&second.games)
+        .into_iter()
+        .filter(|h| !before.contains(h))
+        .collect();
+    assert_eq!(sent(&second), new, "only genomes this worker lacks");
+    // Nothing is left for b, but what it asks for by name it gets, from the
+    // population in memory or from the store alike.
+    assert_eq!(first.games.len() + second.games.len(), 8);
+    let b = c.register_worker();
+    assert!(c.lease(&b, 4).unwrap().games.is_empty());
+    let all = named(&second.games);
+    let fetched = c.genomes(&all).await.unwrap();
+    assert_eq!(fetched.len(), all.len());
+    let stored = c.store.genomes(&all).await.unwrap();
+    for (hash, json) in stored {
+        let body = fetched.iter().find(|g| g.hash == hash).unwrap();
+        let genome = neural::Genome::from_json(&json).unwrap();
+        assert_eq!(body.genome.as_ref().unwrap().to_genome().unwrap(), genome);
+    }
+    assert!(c.genomes(&["nope".to_string()]).await.unwrap().is_empty());
 }

@@ -11,6 +11,7 @@ pub use v1::scheduler_client::SchedulerClient;
 pub use v1::scheduler_server::{Scheduler, SchedulerServer};
 
 use arena::{GameConfig, Outcome, TeamStats, WorldSpec};
+use neural::{Genome, Kind, MAX_INPUTS, MAX_NEURONS, Neuron};
 
 /// The controller name that stands for the knowledge-based controller.
 pub const KB: &str = "kb";
@@ -153,9 +154,208 @@ impl v1::GameResult {
     }
 }
 
+impl From<&Genome> for v1::Genome {
+    fn from(g: &Genome) -> v1::Genome {
+        let non_inputs = &g.neurons()[g.inputs()..];
+        let mut weight_index = Vec::new();
+        let mut weight_value = Vec::new();
+        for (i, &w) in g.rows().flatten().enumerate() {
+            if w != 0.0 {
+                // A genome has at most MAX_NEURONS² weights: they fit u32.
+                weight_index.push(i as u32);
+                weight_value.push(w);
+            }
+        }
+        v1::Genome {
+            inputs: g.inputs() as u32,
+            max_delay: u32::from(g.max_delay()),
+            kinds: non_inputs
+                .iter()
+                .map(|n| kind_to_wire(n.kind) as i32)
+                .collect(),
+            delays: non_inputs.iter().map(|n| u32::from(n.delay)).collect(),
+            outputs: g.outputs().iter().map(|&o| o as u32).collect(),
+            weight_index,
+            weight_value,
+        }
+    }
+}
+
+fn kind_to_wire(kind: Kind) -> v1::NeuronKind {
+    match kind {
+        // Inputs are implicit on the wire (the first `inputs` neurons).
+        Kind::Input => v1::NeuronKind::Unspecified,
+        Kind::Linear => v1::NeuronKind::Linear,
+        Kind::Sigmoid => v1::NeuronKind::Sigmoid,
+        Kind::Step => v1::NeuronKind::Step,
+        Kind::Gaussian => v1::NeuronKind::Gaussian,
+    }
+}
+
+impl v1::Genome {
+    /// The genome this message describes, checked by every rule a genome
+    /// obeys (the same checks as reading its JSON).
+    pub fn to_genome(&self) -> Result<Genome, WireError> {
+        let inputs = self.inputs as usize;
+        let rows = self.kinds.len();
+        let n = inputs.saturating_add(rows);
+        // Sizes first, so nothing large is allocated for a bad message.
+        if inputs > MAX_INPUTS || n > MAX_NEURONS {
+            return Err(invalid(
+                "genome",
+                format!(
+                    "{inputs} inputs and {rows} other neurons exceed the limits ({MAX_INPUTS} inputs, {MAX_NEURONS} neurons)"
+                ),
+            ));
+        }
+        if self.delays.len() != rows {
+            return Err(invalid(
+                "genome.delays",
+                format!(
+                    "expected {rows} (one per kind), found {}",
+                    self.delays.len()
+                ),
+            ));
+        }
+        let max_delay = u8::try_from(self.max_delay).map_err(|_| {
+            invalid(
+                "genome.max_delay",
+                format!("{} is too large", self.max_delay),
+            )
+        })?;
+        let mut neurons = vec![Neuron::INPUT; inputs];
+        for (i, (&kind, &delay)) in self.kinds.iter().zip(&self.delays).enumerate() {
+            let kind = match v1::NeuronKind::try_from(kind) {
+                Ok(v1::NeuronKind::Linear) => Kind::Linear,
+                Ok(v1::NeuronKind::Sigmoid) => Kind::Sigmoid,
+                Ok(v1::NeuronKind::Step) => Kind::Step,
+                Ok(v1::NeuronKind::Gaussian) => Kind::Gaussian,
+                _ => {
+                    return Err(invalid(
+                        "genome.kinds",
+                        format!(
+                            "neuron {}: {kind} is not a kind of non-input neuron",
+                            inputs + i
+                        ),
+                    ));
+                }
+            };
+            let delay = u8::try_from(delay).map_err(|_| {
+                invalid(
+                    "genome.delays",
+                    format!("neuron {}: {delay} is too large", inputs + i),
+                )
+            })?;
+            neurons.push(Neuron::new(kind, delay));
+        }
+        if self.weight_index.len() != self.weight_value.len() {
+            return Err(invalid(
+                "genome.weight_value",
+                format!(
+                    "expected {} (one per index), found {}",
+                    self.weight_index.len(),
+                    self.weight_value.len()
+                ),
+            ));
+        }
+        let columns = n + 1;
+        let mut weights = vec![vec![0.0; columns]; rows];
+        let mut last = None;
+        for (&index, &w) in self.weight_index.iter().zip(&self.weight_value) {
+            let i = index as usize;
+            if last.is_some_and(|l| i <= l) || i >= rows * columns {
+                return Err(invalid(
+                    "genome.weight_index",
+                    format!("{i} is not increasing within 0..{}", rows * columns),
+                ));
+            }
+            last = Some(i);
+            weights[i / columns][i % columns] = w;
+        }
+        let outputs = self.outputs.iter().map(|&o| o as usize).collect();
+        Genome::new(inputs, max_delay, neurons, outputs, weights)
+            .map_err(|e| invalid("genome", e.to_string()))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn genome(seed: u64, inputs: usize, density: f64, mutations: usize) -> Genome {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let init = neural::InitConfig {
+            density,
+            ..neural::InitConfig::default()
+        };
+        let mut g = neural::random_genome(inputs, 2, &init, &mut rng).expect("random genome");
+        for _ in 0..mutations {
+            g = neural::mutate(&g, &neural::MutationConfig::default(), &mut rng);
+        }
+        g
+    }
+
+    proptest::proptest! {
+        /// Random and mutated genomes survive the binary form unchanged, so
+        /// their JSON and content hash do too.
+        #[test]
+        fn genomes_round_trip_through_the_binary_form(
+            seed in 0u64..u64::MAX,
+            inputs in 1usize..160,
+            density in 0.0f64..=1.0,
+            mutations in 0usize..6,
+        ) {
+            let g = genome(seed, inputs, density, mutations);
+            let back = v1::Genome::from(&g).to_genome();
+            proptest::prop_assert_eq!(back.as_ref().map(Genome::to_json), Ok(g.to_json()));
+            proptest::prop_assert_eq!(back, Ok(g));
+        }
+    }
+
+    #[test]
+    fn bad_binary_genomes_are_rejected_with_the_field() {
+        let good = v1::Genome::from(&genome(4, 10, 0.5, 0));
+        type Break = Box<dyn Fn(&mut v1::Genome)>;
+        let cases: Vec<(&str, Break)> = vec![
+            (
+                "genome.delays",
+                Box::new(|w| {
+                    w.delays.pop();
+                }),
+            ),
+            ("genome.kinds", Box::new(|w| w.kinds[0] = 0)),
+            ("genome.kinds", Box::new(|w| w.kinds[0] = 99)),
+            (
+                "genome.weight_value",
+                Box::new(|w| {
+                    w.weight_value.pop();
+                }),
+            ),
+            (
+                "genome.weight_index",
+                Box::new(|w| w.weight_index.reverse()),
+            ),
+            (
+                "genome.weight_index",
+                Box::new(|w| *w.weight_index.last_mut().unwrap() = u32::MAX),
+            ),
+            ("genome.max_delay", Box::new(|w| w.max_delay = 300)),
+            ("genome", Box::new(|w| w.inputs = 100_000)),
+            ("genome", Box::new(|w| w.weight_value[0] = f64::NAN)),
+            ("genome", Box::new(|w| w.outputs.push(0))),
+            ("genome", Box::new(|w| w.delays[0] = 9)),
+        ];
+        for (field, break_it) in cases {
+            let mut bad = good.clone();
+            break_it(&mut bad);
+            let err = bad.to_genome().expect_err("a broken genome is refused");
+            assert!(
+                err.to_string().starts_with(&format!("{field}:")),
+                "{field}: {err}"
+            );
+        }
+    }
 
     #[test]
     fn outcomes_round_trip_and_bad_results_are_rejected() {

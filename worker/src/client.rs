@@ -5,7 +5,7 @@
 
 use anyhow::{Context, Result};
 use arena::{Controller, Game, World};
-use neural::{Genome, Network};
+use neural::Network;
 use proto::SchedulerClient;
 use proto::v1;
 use std::collections::HashMap;
@@ -201,29 +201,43 @@ async fn lease_loop(
     let mut prefetched: Option<
         tokio::task::JoinHandle<Result<tonic::Response<v1::LeaseReply>, tonic::Status>>,
     > = None;
+    // The report of the batch just played travels while the next one plays:
+    // at most one is in flight, and it is awaited before the next is sent.
+    let mut reporting: Option<Reporting> = None;
     loop {
         if *shutdown.borrow() {
             if let Some(p) = prefetched.take() {
                 p.abort(); // its games go back to the queue when the lease expires
             }
+            // What was finished is reported before stopping.
+            if let Some(r) = reporting.take() {
+                settle(r).await?;
+            }
             return Ok(());
         }
+        let asked = std::time::Instant::now();
         let lease = match prefetched.take() {
             Some(p) => p.await.context("the lease task failed")??.into_inner(),
             None => client.lease(request()).await?.into_inner(),
         };
         if lease.games.is_empty() {
-            if sleep_or_shutdown(
+            let _ = sleep_or_shutdown(
                 Duration::from_millis(u64::from(lease.retry_after_ms.max(50))),
                 shutdown,
             )
-            .await
-            {
-                return Ok(());
-            }
-            continue;
+            .await;
+            continue; // the top of the loop reports and stops on shutdown
         }
-        // Genomes travel once: fetch only those not cached.
+        let leased = std::time::Instant::now();
+        // Genomes travel once: the lease brings those this worker was not
+        // sent before; any other not cached (say, after the cache was
+        // emptied) is fetched.
+        if cache.len() + lease.genomes.len() > CACHE_LIMIT {
+            cache.clear();
+        }
+        for body in lease.genomes {
+            add_genome(cache, body)?;
+        }
         let mut missing: Vec<String> = lease
             .games
             .iter()
@@ -233,18 +247,12 @@ async fn lease_loop(
         missing.sort();
         missing.dedup();
         if !missing.is_empty() {
-            if cache.len() + missing.len() > CACHE_LIMIT {
-                cache.clear();
-            }
             let bodies = client
                 .fetch_genomes(v1::FetchGenomesRequest { hashes: missing })
                 .await?
                 .into_inner();
             for body in bodies.genomes {
-                let genome = Genome::from_json(&body.json).with_context(|| {
-                    format!("the coordinator sent an invalid genome {}", body.hash)
-                })?;
-                cache.insert(body.hash, Arc::new(Network::new(&genome)));
+                add_genome(cache, body)?;
             }
         }
         let mut jobs = Vec::with_capacity(lease.games.len());
@@ -271,6 +279,7 @@ async fn lease_loop(
             };
             jobs.push((net(&spec.red), net(&spec.green), world, spec));
         }
+        let ready = std::time::Instant::now();
         let pool = pool.clone();
         // The CPU work runs on the game threads, off the async runtime.
         let playing = tokio::task::spawn_blocking(move || {
@@ -295,6 +304,13 @@ async fn lease_loop(
             prefetched = Some(tokio::spawn(async move { c.lease(next).await }));
         }
         let results = playing.await.context("the game threads failed")?;
+        tracing::debug!(
+            games = results.len(),
+            waited_ms = (leased - asked).as_secs_f64() * 1e3,
+            fetch_ms = (ready - leased).as_secs_f64() * 1e3,
+            played_ms = ready.elapsed().as_secs_f64() * 1e3,
+            "batch played"
+        );
         let mut batch = Vec::with_capacity(results.len());
         for r in results {
             match r {
@@ -302,17 +318,42 @@ async fn lease_loop(
                 Err(e) => tracing::error!(error = format!("{e:#}"), "cannot play a leased game"),
             }
         }
-        let reply = client
-            .report(v1::ReportRequest {
-                worker_id: id.to_string(),
-                results: batch,
-            })
-            .await?
-            .into_inner();
-        for r in reply.rejected {
-            tracing::warn!(game = r.game_id, reason = %r.reason, "result rejected");
+        if let Some(r) = reporting.take() {
+            settle(r).await?;
         }
+        let mut c = client.clone();
+        let request = v1::ReportRequest {
+            worker_id: id.to_string(),
+            results: batch,
+        };
+        reporting = Some(tokio::spawn(async move { c.report(request).await }));
     }
+}
+
+/// Reads a genome the coordinator sent and caches its compiled network.
+fn add_genome(cache: &mut HashMap<String, Arc<Network>>, body: v1::GenomeBody) -> Result<()> {
+    let genome = body
+        .genome
+        .as_ref()
+        .ok_or_else(|| anyhow::anyhow!("genome: missing"))
+        .and_then(|g| g.to_genome().map_err(anyhow::Error::from))
+        .with_context(|| format!("the coordinator sent an invalid genome {}", body.hash))?;
+    cache.insert(body.hash, Arc::new(Network::new(&genome)));
+    Ok(())
+}
+
+type Reporting = tokio::task::JoinHandle<Result<tonic::Response<v1::ReportReply>, tonic::Status>>;
+
+/// Waits for a report's reply and logs what the coordinator rejected.
+async fn settle(report: Reporting) -> Result<()> {
+    let reply = report
+        .await
+        .context("the report task failed")??
+        .into_inner();
+    for r in reply.rejected {
+        tracing::warn!(game = r.game_id, reason = %r.reason, "result rejected");
+    }
+    Ok(())
 }
 
 fn controller<'a>(n: Option<&'a Network>, name: &str) -> Result<Controller<'a>> {
