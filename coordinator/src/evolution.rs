@@ -367,12 +367,23 @@ pub fn statistics(fitness: &[f64], outcomes: &[Outcome]) -> GenerationStats {
     }
 }
 
+/// Where a member of the next generation comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// Unchanged from this slot of the generation before.
+    Survivor(usize),
+    /// A mutated copy of the genome in this slot of the generation before.
+    Offspring(usize),
+    /// The ancestor of ancestor elitism.
+    Ancestor,
+}
+
 /// Selection and replacement (SPEC §4, steps 3–4): the fittest half
 /// survive unchanged, in rank order; each produces one mutated offspring,
 /// in the same order; the offspring replace the least fit half. Then the
 /// `ancestor` (the fittest of generation `g − 2`, when there is one) takes
 /// the place of the least fit offspring unless it is already in the new
-/// population.
+/// population. Each new member comes with its origin.
 pub fn next_generation(
     run_seed: u64,
     generation: u32,
@@ -380,21 +391,24 @@ pub fn next_generation(
     fitness: &[f64],
     mutation: &MutationConfig,
     ancestor: Option<&Genome>,
-) -> Vec<Genome> {
+) -> Vec<(Origin, Genome)> {
     let order = rank(fitness);
     let half = population.len() / 2;
     let mut rng = rng(run_seed, generation, Stream::Mutation);
-    let mut next: Vec<Genome> = order[..half]
+    let mut next: Vec<(Origin, Genome)> = order[..half]
         .iter()
-        .map(|&i| population[i].clone())
+        .map(|&i| (Origin::Survivor(i), population[i].clone()))
         .collect();
     for &i in &order[..half] {
-        next.push(mutate(&population[i], mutation, &mut rng));
+        next.push((
+            Origin::Offspring(i),
+            mutate(&population[i], mutation, &mut rng),
+        ));
     }
     if let Some(ancestor) = ancestor {
-        if !next.contains(ancestor) {
+        if !next.iter().any(|(_, g)| g == ancestor) {
             let last = next.len() - 1;
-            next[last] = ancestor.clone();
+            next[last] = (Origin::Ancestor, ancestor.clone());
         }
     }
     next
@@ -509,15 +523,28 @@ mod tests {
     fn the_fittest_half_survives_and_breeds() {
         let pop = genomes(6);
         let fitness = [0.0, 3.0, -1.0, 0.5, -2.0, 1.0];
-        let next = next_generation(1, 0, &pop, &fitness, &MutationConfig::default(), None);
-        assert_eq!(next.len(), 6);
+        let bred = next_generation(1, 0, &pop, &fitness, &MutationConfig::default(), None);
+        let origins: Vec<Origin> = bred.iter().map(|(o, _)| *o).collect();
+        use Origin::{Offspring, Survivor};
+        assert_eq!(
+            origins,
+            [
+                Survivor(1),
+                Survivor(5),
+                Survivor(3),
+                Offspring(1),
+                Offspring(5),
+                Offspring(3)
+            ]
+        );
+        let next: Vec<Genome> = bred.into_iter().map(|(_, g)| g).collect();
         assert_eq!(
             &next[..3],
             &[pop[1].clone(), pop[5].clone(), pop[3].clone()]
         );
         // Offspring are mutated copies, deterministic in (seed, g).
         let again = next_generation(1, 0, &pop, &fitness, &MutationConfig::default(), None);
-        assert_eq!(next, again);
+        assert_eq!(next, again.into_iter().map(|(_, g)| g).collect::<Vec<_>>());
         assert!(next[3..].iter().all(|c| !pop.contains(c)));
     }
 
@@ -528,7 +555,7 @@ mod tests {
         let fitness = [0.0, 3.0, -1.0, 0.5, -2.0, 1.0];
         let cfg = MutationConfig::default();
         let next = next_generation(1, 0, &pop, &fitness, &cfg, Some(&ancestor));
-        assert_eq!(next[5], ancestor);
+        assert_eq!(next[5], (Origin::Ancestor, ancestor));
         let plain = next_generation(1, 0, &pop, &fitness, &cfg, None);
         assert_eq!(next[..5], plain[..5]);
         // Already there (a survivor): nothing is replaced.

@@ -56,7 +56,7 @@ impl proto::Scheduler for SchedulerService {
             )));
         }
         let name: String = r.name.chars().take(100).collect();
-        let id = self.coordinator.register_worker();
+        let id = self.coordinator.register_worker(r.threads);
         self.coordinator
             .store
             .upsert_worker(&id, &name, r.threads)

@@ -224,6 +224,11 @@ async fn run(cli: Cli) -> Result<()> {
     }
     let _ = tokio::time::timeout(Duration::from_secs(5), http).await;
     let _ = tokio::time::timeout(Duration::from_secs(5), grpc).await;
+    // Results accepted and not stored yet: stored, so nothing is played
+    // again after a restart.
+    if let Err(e) = coordinator.flush().await {
+        tracing::error!(error = format!("{e:#}"), "cannot store the last results");
+    }
     coordinator.store.close().await;
     Ok(())
 }

@@ -6,8 +6,8 @@
 //! pending), so a restart at any moment loses nothing and repeats nothing
 //! that was stored.
 
-use crate::evolution::{self, RunConfig};
-use crate::store::{GameRow, Recorded, RunRow, RunStatus, Store};
+use crate::evolution::{self, Origin, PlannedGame, RunConfig};
+use crate::store::{AcceptedResult, GameRow, NewPopulation, Recorded, RunRow, RunStatus, Store};
 use anyhow::{Context, Result};
 use arena::{Outcome, World};
 use proto::v1;
@@ -54,6 +54,13 @@ struct Member {
 }
 
 impl Member {
+    /// A genome new to the store: the member, and its (id, JSON) to store.
+    fn bred(genome: neural::Genome) -> (Member, (String, String)) {
+        let json = genome.to_json();
+        let hash = evolution::json_hash(&json);
+        (Member::new(hash.clone(), genome), (hash, json))
+    }
+
     fn new(hash: String, genome: neural::Genome) -> Member {
         let wire = Arc::new(v1::GenomeBody {
             hash: hash.clone(),
@@ -73,7 +80,7 @@ struct Generation {
     games: Vec<GameRow>,
     /// The champion of the previous generation (ancestor elitism at the
     /// close of this one); `None` in generation 0.
-    ancestor: Option<neural::Genome>,
+    ancestor: Option<Member>,
 }
 
 #[derive(Debug)]
@@ -92,6 +99,8 @@ struct RunState {
 #[derive(Debug)]
 struct WorkerState {
     seen: Instant,
+    /// Games it plays at once: its weight in the split of a generation.
+    threads: u32,
     /// Genomes already sent to this worker (with a lease): not sent again.
     sent: HashSet<String>,
 }
@@ -104,6 +113,13 @@ const SENT_LIMIT: usize = 4096;
 struct State {
     runs: BTreeMap<i64, RunState>,
     games: HashMap<i64, GameEntry>,
+    /// The id of the next game planned (the coordinator numbers games).
+    next_game: i64,
+    /// Results accepted and not yet stored, by game, with the sequence
+    /// number of their report (a report is acknowledged once every result
+    /// it brought is stored).
+    unstored: HashMap<i64, (u64, AcceptedResult)>,
+    accepted_seq: u64,
     /// Round-robin cursor over runs, so concurrent runs share the workers.
     cursor: i64,
     workers: HashMap<String, WorkerState>,
@@ -166,7 +182,21 @@ pub struct Coordinator {
     pub events: tokio::sync::broadcast::Sender<Event>,
     /// (when, how many) results were accepted, for the games/s gauge.
     recent: Mutex<VecDeque<(Instant, usize)>>,
+    /// Held by whoever writes results or a generation's close: a close
+    /// holds it from queuing the next generation until that is stored, so
+    /// no result is written for a game the store does not have yet.
+    writing: tokio::sync::Mutex<()>,
+    /// The last result sequence number stored (results wait for it).
+    stored: tokio::sync::watch::Sender<u64>,
+    /// Whether a flush of accepted results is due (one at a time).
+    flush_due: std::sync::atomic::AtomicBool,
 }
+
+/// How long accepted results wait to be stored together with others (a
+/// generation's close stores those in hand at once). A worker does not wait
+/// for its reports' replies, so this costs it nothing; a coordinator killed
+/// loses at most this much of unacknowledged work, which is played again.
+const RESULT_FLUSH: Duration = Duration::from_millis(250);
 
 impl Coordinator {
     /// Loads every unfinished run from the store.
@@ -181,7 +211,11 @@ impl Coordinator {
             next_worker: AtomicU64::new(1),
             events: tokio::sync::broadcast::channel(256).0,
             recent: Mutex::new(VecDeque::new()),
+            writing: tokio::sync::Mutex::new(()),
+            stored: tokio::sync::watch::channel(0).0,
+            flush_due: std::sync::atomic::AtomicBool::new(false),
         });
+        c.lock().next_game = c.store.next_game_id().await?;
         for run in c.store.runs().await? {
             if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
                 let current = c.read_generation(&run).await?;
@@ -368,7 +402,7 @@ impl Coordinator {
                     .genome(&row.champion)
                     .await?
                     .with_context(|| format!("champion genome {} is missing", row.champion))?;
-                Some(neural::Genome::from_json(&body)?)
+                Some(Member::new(row.champion, neural::Genome::from_json(&body)?))
             }
             None => None,
         };
@@ -469,15 +503,22 @@ impl Coordinator {
         }
         let population = evolution::initial_population(&config, &seeds)
             .map_err(|e| crate::api::ApiError::invalid("init", &e.to_string()))?;
-        let games = evolution::tournament(config.seed, 0, config.population);
-        let id = self.store.create_run(&config, &population, &games).await?;
-        let run = self
-            .store
-            .run(id)
-            .await?
-            .context("the run just created is missing")?;
-        let current = self.read_generation(&run).await?;
-        self.activate(id, &run.config, 0, Some(false), current)?;
+        let (members, bodies): (Vec<Member>, Vec<(String, String)>) =
+            population.into_iter().map(Member::bred).unzip();
+        let planned = evolution::tournament(config.seed, 0, config.population);
+        let games = self.number_games(&members, &planned);
+        let hashes: Vec<String> = members.iter().map(|m| m.hash.clone()).collect();
+        let stored = NewPopulation {
+            hashes: &hashes,
+            bodies: &bodies,
+        };
+        let id = self.store.create_run(&config, &stored, &games).await?;
+        let current = Generation {
+            population: members,
+            games,
+            ancestor: None,
+        };
+        self.activate(id, &config, 0, Some(false), current)?;
         tracing::info!(run = id, name = %config.name, population = config.population, generations = config.generations, "run created");
         let _ = self.events.send(Event::Run {
             run: id,
@@ -509,13 +550,36 @@ impl Coordinator {
         Ok(Some(status))
     }
 
-    pub fn register_worker(&self) -> String {
+    /// Numbers a generation's planned games.
+    fn number_games(&self, members: &[Member], planned: &[PlannedGame]) -> Vec<GameRow> {
+        let mut s = self.lock();
+        planned
+            .iter()
+            .map(|g| {
+                let id = s.next_game;
+                s.next_game += 1;
+                GameRow {
+                    id,
+                    slot: g.slot,
+                    leg: g.leg,
+                    red: members[g.red].hash.clone(),
+                    green: members[g.green].hash.clone(),
+                    seed: g.seed,
+                    result: None,
+                }
+            })
+            .collect()
+    }
+
+    /// A new worker id, for a worker playing `threads` games at once.
+    pub fn register_worker(&self, threads: u32) -> String {
         let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
         let id = format!("w{n}-{:x}", std::process::id());
         self.lock().workers.insert(
             id.clone(),
             WorkerState {
                 seen: Instant::now(),
+                threads: threads.max(1),
                 sent: HashSet::new(),
             },
         );
@@ -544,7 +608,7 @@ impl Coordinator {
     /// Results accepted per second over the last minute.
     pub fn games_per_second(&self) -> f64 {
         let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
-        let cutoff = Instant::now() - Duration::from_secs(60);
+        let cutoff = ago(Duration::from_secs(60));
         while recent.front().is_some_and(|(t, _)| *t < cutoff) {
             recent.pop_front();
         }
@@ -556,7 +620,7 @@ impl Coordinator {
     }
 
     pub fn workers_connected(&self) -> usize {
-        let cutoff = Instant::now() - self.lease;
+        let cutoff = ago(self.lease);
         self.lock()
             .workers
             .values()
@@ -601,24 +665,7 @@ impl Coordinator {
             let now = Instant::now();
             s.workers.get_mut(worker)?.seen = now;
             expire(&mut s, now, &self.counters);
-            // Near the end of a generation, split what is left evenly among
-            // the connected workers, so none idles while another plays a
-            // long batch: the generation ends when its last game does.
-            let cutoff = now - self.lease;
-            let workers = s
-                .workers
-                .values()
-                .filter(|w| w.seen > cutoff)
-                .count()
-                .max(1);
-            let waiting: usize = s
-                .runs
-                .values()
-                .filter(|r| !r.paused)
-                .map(|r| r.pending.len())
-                .sum::<usize>()
-                + s.exhibitions.len();
-            let max = max.min(waiting.div_ceil(workers).max(1));
+            let max = max.min(allowance(&s, worker, ago(self.lease)));
             let ids: Vec<i64> = s
                 .runs
                 .iter()
@@ -702,7 +749,11 @@ impl Coordinator {
 
     /// Validates and stores reported results. A result acknowledged as
     /// accepted is committed.
-    pub async fn report(&self, worker: &str, all: &[v1::GameResult]) -> Result<Vec<Verdict>> {
+    pub async fn report(
+        self: &Arc<Self>,
+        worker: &str,
+        all: &[v1::GameResult],
+    ) -> Result<Vec<Verdict>> {
         // Exhibition games (negative ids) take their own path.
         let exhibitions: Vec<&v1::GameResult> = all.iter().filter(|r| r.game_id < 0).collect();
         let tournament: Vec<v1::GameResult> =
@@ -729,107 +780,199 @@ impl Coordinator {
     }
 
     async fn report_tournament(
-        &self,
+        self: &Arc<Self>,
         worker: &str,
         results: &[v1::GameResult],
     ) -> Result<Vec<Verdict>> {
         let mut verdicts = vec![Verdict::Accepted; results.len()];
-        let mut valid: Vec<(usize, i64, Outcome)> = Vec::new();
-        {
+        // Results for games not held any more: compared with the accepted
+        // one in memory, or else in the store.
+        // (index, game, reported, accepted, already recorded by the store)
+        let mut conflicts: Vec<(usize, i64, Outcome, Outcome, bool)> = Vec::new();
+        let mut to_check: Vec<(usize, i64, Outcome)> = Vec::new();
+        let mut finished_runs = Vec::new();
+        let mut accepted = 0;
+        let seq = {
             let mut s = self.lock();
             if let Some(w) = s.workers.get_mut(worker) {
                 w.seen = Instant::now();
             }
+            let seq = s.accepted_seq + 1;
             for (i, r) in results.iter().enumerate() {
-                let verdict = match s.games.get(&r.game_id) {
+                let (max_ticks, held) = match s.games.get(&r.game_id) {
                     Some(e) if !e.holders.contains(worker) => {
-                        Err("this game is not leased to this worker".to_string())
+                        verdicts[i] =
+                            Verdict::Rejected("this game is not leased to this worker".into());
+                        continue;
                     }
-                    Some(e) => r.outcome(e.spec.max_ticks).map_err(|e| e.to_string()),
-                    // Not current: an old game (a late duplicate) or none at
-                    // all; the store tells which.
-                    None => r.outcome(MAX_TICKS_LIMIT).map_err(|e| e.to_string()),
+                    Some(e) => (e.spec.max_ticks, true),
+                    None => (MAX_TICKS_LIMIT, false),
                 };
-                match verdict {
-                    Ok(outcome) => valid.push((i, r.game_id, outcome)),
-                    Err(reason) => verdicts[i] = Verdict::Rejected(reason),
-                }
-            }
-        }
-        let current: HashSet<i64> = {
-            let s = self.lock();
-            valid
-                .iter()
-                .filter(|(_, id, _)| s.games.contains_key(id))
-                .map(|(_, id, _)| *id)
-                .collect()
-        };
-        let batch: Vec<(i64, &str, Outcome)> =
-            valid.iter().map(|(_, id, o)| (*id, worker, *o)).collect();
-        let recorded = self.store.record_results(&batch).await?;
-        let mut finished_runs = Vec::new();
-        {
-            let mut s = self.lock();
-            for ((i, id, outcome), rec) in valid.iter().zip(recorded) {
-                match rec {
-                    Recorded::Accepted => {
-                        self.counters.games_accepted.fetch_add(1, Ordering::Relaxed);
-                        if let Some(e) = s.games.remove(id) {
-                            if let Some(run) = s.runs.get_mut(&e.run) {
-                                let games = &mut run.current.games;
-                                if let Some(game) = games.iter_mut().find(|g| g.id == *id) {
-                                    game.result = Some(*outcome);
-                                }
-                                run.pending.retain(|g| g != id);
-                                run.outstanding = run.outstanding.saturating_sub(1);
-                                if run.outstanding == 0 {
-                                    finished_runs.push(e.run);
-                                }
-                            }
+                let outcome = match r.outcome(max_ticks) {
+                    Ok(o) => o,
+                    Err(e) => {
+                        verdicts[i] = Verdict::Rejected(e.to_string());
+                        continue;
+                    }
+                };
+                if !held {
+                    match s.unstored.get(&r.game_id) {
+                        Some((_, a)) if a.outcome == outcome => {
+                            self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
                         }
+                        Some((_, a)) => conflicts.push((i, r.game_id, outcome, a.outcome, false)),
+                        None => to_check.push((i, r.game_id, outcome)),
                     }
-                    Recorded::Duplicate => {
-                        self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
+                    continue;
+                }
+                let Some(e) = s.games.remove(&r.game_id) else {
+                    continue;
+                };
+                accepted += 1;
+                if let Some(run) = s.runs.get_mut(&e.run) {
+                    let games = &mut run.current.games;
+                    if let Some(game) = games.iter_mut().find(|g| g.id == r.game_id) {
+                        game.result = Some(outcome);
                     }
-                    Recorded::Conflict(stored) => {
-                        self.counters.violations.fetch_add(1, Ordering::Relaxed);
-                        tracing::error!(
-                            game = id,
-                            worker,
-                            ?stored,
-                            "determinism violation: a duplicate result disagrees with the accepted one"
-                        );
-                        verdicts[*i] = Verdict::Rejected(
-                            "disagrees with the result already accepted for this game".into(),
-                        );
-                    }
-                    Recorded::Unknown => {
-                        verdicts[*i] = Verdict::Rejected(if current.contains(id) {
-                            "unknown game".into()
-                        } else {
-                            "unknown game or not leased to this worker".into()
-                        });
+                    run.pending.retain(|g| *g != r.game_id);
+                    run.outstanding = run.outstanding.saturating_sub(1);
+                    if run.outstanding == 0 {
+                        finished_runs.push(e.run);
                     }
                 }
+                s.unstored.insert(
+                    r.game_id,
+                    (
+                        seq,
+                        AcceptedResult {
+                            game: r.game_id,
+                            worker: worker.to_string(),
+                            outcome,
+                        },
+                    ),
+                );
             }
-        }
-        let accepted = verdicts.iter().filter(|v| **v == Verdict::Accepted).count();
+            if accepted > 0 {
+                s.accepted_seq = seq;
+            }
+            seq
+        };
         if accepted > 0 {
+            self.counters
+                .games_accepted
+                .fetch_add(accepted, Ordering::Relaxed);
             let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
-            recent.push_back((Instant::now(), accepted));
+            recent.push_back((Instant::now(), accepted as usize));
             if recent.len() > 100_000 {
                 recent.pop_front();
             }
+        }
+        if !finished_runs.is_empty() {
+            self.wake.notify_one();
+        }
+        if accepted > 0 {
+            // Shares changed: a worker waiting on its share may lease again.
+            self.available.notify_waiters();
+        }
+        for (i, game, outcome) in to_check {
+            match self.store.check_result(game, worker, &outcome).await? {
+                Recorded::Accepted | Recorded::Duplicate => {
+                    self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
+                }
+                Recorded::Conflict(stored) => conflicts.push((i, game, outcome, stored, true)),
+                Recorded::Unknown => {
+                    verdicts[i] =
+                        Verdict::Rejected("unknown game or not leased to this worker".into());
+                }
+            }
+        }
+        for (i, game, reported, stored, recorded) in conflicts {
+            self.counters.violations.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(
+                game,
+                worker,
+                ?stored,
+                ?reported,
+                "determinism violation: a duplicate result disagrees with the accepted one"
+            );
+            if !recorded {
+                self.store
+                    .record_violation(game, worker, &reported, &stored)
+                    .await?;
+            }
+            verdicts[i] = Verdict::Rejected(
+                "disagrees with the result already accepted for this game".into(),
+            );
         }
         for v in &verdicts {
             if matches!(v, Verdict::Rejected(_)) {
                 self.counters.rejected.fetch_add(1, Ordering::Relaxed);
             }
         }
-        if !finished_runs.is_empty() {
-            self.wake.notify_one();
+        if accepted > 0 {
+            // Acknowledged means stored.
+            self.stored_by(seq).await?;
         }
         Ok(verdicts)
+    }
+
+    /// Waits until results up to sequence number `seq` are stored, seeing
+    /// that a flush is due.
+    async fn stored_by(self: &Arc<Self>, seq: u64) -> Result<()> {
+        let mut stored = self.stored.subscribe();
+        if *stored.borrow() >= seq {
+            return Ok(());
+        }
+        if !self.flush_due.swap(true, Ordering::SeqCst) {
+            // A task of its own: a flush must not die with a cancelled call.
+            let c = self.clone();
+            tokio::spawn(async move {
+                tokio::time::sleep(RESULT_FLUSH).await;
+                c.flush_due.store(false, Ordering::SeqCst);
+                if let Err(e) = c.flush().await {
+                    tracing::error!(error = format!("{e:#}"), "cannot store results; will retry");
+                }
+            });
+        }
+        stored
+            .wait_for(|s| *s >= seq)
+            .await
+            .context("the coordinator is shutting down")?;
+        Ok(())
+    }
+
+    /// Stores every accepted result not stored yet (also at shutdown).
+    pub async fn flush(&self) -> Result<()> {
+        let _writing = self.writing.lock().await;
+        let (results, seq) = self.unstored();
+        self.store.store_results(&results).await?;
+        self.mark_stored(&results, seq);
+        Ok(())
+    }
+
+    /// The results accepted and not stored, and the last sequence number
+    /// among them. Only under `writing`.
+    fn unstored(&self) -> (Vec<AcceptedResult>, u64) {
+        let s = self.lock();
+        let results = s.unstored.values().map(|(_, r)| r.clone()).collect();
+        (results, s.accepted_seq)
+    }
+
+    /// After `results` were committed: forgets them and acknowledges every
+    /// report up to `seq`.
+    fn mark_stored(&self, results: &[AcceptedResult], seq: u64) {
+        let mut s = self.lock();
+        for r in results {
+            s.unstored.remove(&r.game);
+        }
+        drop(s);
+        self.stored.send_if_modified(|stored| {
+            let newer = seq > *stored;
+            if newer {
+                *stored = seq;
+            }
+            newer
+        });
     }
 
     /// The driver: closes every generation whose games are all in, and hands
@@ -859,7 +1002,11 @@ impl Coordinator {
                         .store
                         .set_status(id, RunStatus::Failed, Some(&format!("{e:#}")))
                         .await;
-                    self.lock().runs.remove(&id);
+                    let mut s = self.lock();
+                    s.runs.remove(&id);
+                    // Its tournament games are void (exhibitions stand).
+                    s.games.retain(|game, g| g.run != id || *game < 0);
+                    refresh_genomes(&mut s);
                 }
             }
             let _ = tokio::time::timeout(Duration::from_millis(500), self.wake.notified()).await;
@@ -916,57 +1063,98 @@ impl Coordinator {
             .get(stats.champion)
             .context("the champion is not in the population")?
             .clone();
-        let genomes: Vec<neural::Genome> = population.into_iter().map(|m| m.genome).collect();
+        let genomes: Vec<neural::Genome> = population.iter().map(|m| m.genome.clone()).collect();
         let next = (g + 1 < config.generations).then(|| {
             // Ancestor elitism: the fittest of generation (g + 1) − 2.
-            let next = evolution::next_generation(
+            evolution::next_generation(
                 config.seed,
                 g,
                 &genomes,
                 &fitness,
                 &config.mutation,
-                ancestor.as_ref(),
-            );
-            let games = evolution::tournament(config.seed, g + 1, config.population);
-            (next, games)
+                ancestor.as_ref().map(|m| &m.genome),
+            )
         });
         let elapsed = started.elapsed();
+        let bred = closing.elapsed();
         let exhibitions = exhibitions(&config, g, stats.champion, &champion.hash, &games);
-        let stored = self
-            .store
-            .finish_generation(
-                id,
-                g,
-                &fitness,
-                &stats,
-                &champion.hash,
-                elapsed.as_millis() as i64,
-                next.as_ref().map(|(p, games)| (&p[..], &games[..])),
-                &exhibitions,
-            )
-            .await?;
-        // Queue the next generation first: the workers are waiting for it.
-        match (next, stored) {
-            (Some((next, _)), Some((hashes, games))) => {
-                let population = hashes
-                    .into_iter()
-                    .zip(next)
-                    .map(|(hash, genome)| Member::new(hash, genome))
-                    .collect();
+        let duration_ms = elapsed.as_millis() as i64;
+        match next {
+            Some(next) => {
+                // Only offspring are new: survivors and the ancestor are
+                // stored already.
+                let mut bodies = Vec::new();
+                let mut members = Vec::with_capacity(next.len());
+                for (origin, genome) in next {
+                    members.push(match (origin, &ancestor) {
+                        (Origin::Survivor(i), _) => population[i].clone(),
+                        (Origin::Ancestor, Some(a)) => a.clone(),
+                        _ => {
+                            let (member, body) = Member::bred(genome);
+                            bodies.push(body);
+                            member
+                        }
+                    });
+                }
+                let planned = evolution::tournament(config.seed, g + 1, config.population);
+                let next_games = self.number_games(&members, &planned);
+                let hashes: Vec<String> = members.iter().map(|m| m.hash.clone()).collect();
+                // The workers are waiting: queue the next generation at once,
+                // and store it while they play (no result is stored before).
+                let writing = self.writing.lock().await;
+                let (results, seq) = self.unstored();
                 let current = Generation {
-                    population,
-                    games,
-                    ancestor: Some(champion.genome),
+                    population: members,
+                    games: next_games.clone(),
+                    ancestor: Some(champion.clone()),
                 };
                 self.activate(id, &config, g + 1, None, current)?;
+                let queued = closing.elapsed();
+                let stored = NewPopulation {
+                    hashes: &hashes,
+                    bodies: &bodies,
+                };
+                self.store
+                    .finish_generation(
+                        id,
+                        g,
+                        &fitness,
+                        &stats,
+                        &champion.hash,
+                        duration_ms,
+                        Some((&stored, &next_games)),
+                        &exhibitions,
+                        &results,
+                    )
+                    .await?;
+                self.mark_stored(&results, seq);
+                drop(writing);
                 tracing::debug!(
                     run = id,
                     generation = g,
-                    close_ms = closing.elapsed().as_secs_f64() * 1000.0,
-                    "next generation queued"
+                    bred_ms = bred.as_secs_f64() * 1000.0,
+                    queued_ms = queued.as_secs_f64() * 1000.0,
+                    stored_ms = closing.elapsed().as_secs_f64() * 1000.0,
+                    "next generation queued and stored"
                 );
             }
-            _ => {
+            None => {
+                let _writing = self.writing.lock().await;
+                let (results, seq) = self.unstored();
+                self.store
+                    .finish_generation(
+                        id,
+                        g,
+                        &fitness,
+                        &stats,
+                        &champion.hash,
+                        duration_ms,
+                        None,
+                        &exhibitions,
+                        &results,
+                    )
+                    .await?;
+                self.mark_stored(&results, seq);
                 let mut s = self.lock();
                 s.runs.remove(&id);
                 refresh_genomes(&mut s);
@@ -1067,6 +1255,47 @@ fn exhibitions(
         }
     }
     out
+}
+
+/// The instant `d` ago (now, if the monotonic clock is younger than `d`).
+fn ago(d: Duration) -> Instant {
+    let now = Instant::now();
+    now.checked_sub(d).unwrap_or(now)
+}
+
+/// How many games `worker` may lease now. A generation ends when its last
+/// game does, and games differ in length by a factor of a hundred, so the
+/// batches shrink as the generation runs out (guided self-scheduling: a
+/// batch is at most the waiting games over twice the threads of the
+/// workers seen since `cutoff`, the last ones one at a time), and no worker
+/// holds more than its share, by threads, of the games left, leased or not
+/// (a batch it has not started is a batch another worker cannot play).
+fn allowance(s: &State, worker: &str, cutoff: Instant) -> usize {
+    let live = s.workers.values().filter(|w| w.seen > cutoff);
+    let total_threads: u64 = live.map(|w| u64::from(w.threads)).sum::<u64>().max(1);
+    let mine = s.workers.get(worker).map_or(1, |w| u64::from(w.threads));
+    let (mut leased, mut held) = (0u64, 0u64);
+    for g in s.games.values() {
+        if let Some((w, _)) = &g.lease {
+            leased += 1;
+            if w == worker {
+                held += 1;
+            }
+        }
+    }
+    let waiting: usize = s
+        .runs
+        .values()
+        .filter(|r| !r.paused)
+        .map(|r| r.pending.len())
+        .sum::<usize>()
+        + s.exhibitions.len();
+    let left = waiting as u64 + leased;
+    // This worker's own threads count even if its last visit is old.
+    let total_threads = total_threads.max(mine);
+    let guided = (waiting as u64 * mine).div_ceil(2 * total_threads).max(1);
+    let share = (left * mine).div_ceil(total_threads).saturating_sub(held);
+    guided.min(share) as usize
 }
 
 /// Rebuilds the table of genomes ready to send from the current

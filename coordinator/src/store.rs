@@ -7,13 +7,12 @@
 //! the state after it. Queries are checked at run time (no database is needed
 //! to build).
 
-use crate::evolution::{GenerationStats, PlannedGame, RunConfig, genome_hash};
+use crate::evolution::{GenerationStats, RunConfig, genome_hash};
 use anyhow::{Context, Result};
 use arena::Outcome;
 use neural::Genome;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
-use std::collections::HashMap;
 use std::path::Path;
 use std::time::Duration;
 
@@ -62,6 +61,23 @@ pub struct RunRow {
     pub error: Option<String>,
     pub created_at: String,
     pub updated_at: String,
+}
+
+/// A result the coordinator accepted, to be stored.
+#[derive(Debug, Clone)]
+pub struct AcceptedResult {
+    pub game: i64,
+    pub worker: String,
+    pub outcome: Outcome,
+}
+
+/// A generation's population as stored: the genome id of each slot, and
+/// the bodies (id, `evoctf-genome/1` JSON) of those that may be new to the
+/// store (stored once; a body already there is left as it is).
+#[derive(Debug, Clone, Copy)]
+pub struct NewPopulation<'a> {
+    pub hashes: &'a [String],
+    pub bodies: &'a [(String, String)],
 }
 
 #[derive(Debug, Clone)]
@@ -189,8 +205,8 @@ impl Store {
     pub async fn create_run(
         &self,
         config: &RunConfig,
-        population: &[Genome],
-        games: &[PlannedGame],
+        population: &NewPopulation<'_>,
+        games: &[GameRow],
     ) -> Result<i64> {
         let mut tx = self.pool.begin().await?;
         let id: i64 = sqlx::query(
@@ -201,8 +217,8 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?
         .try_get(0)?;
-        let hashes = insert_population(&mut tx, id, 0, population).await?;
-        insert_games(&mut tx, id, 0, &hashes, games).await?;
+        insert_population(&mut tx, id, 0, population).await?;
+        insert_games(&mut tx, id, 0, games).await?;
         tx.commit().await?;
         Ok(id)
     }
@@ -267,64 +283,54 @@ impl Store {
             .collect()
     }
 
-    /// Stores results; each game accepts one result. The results of one
-    /// worker are stored by one statement (SQLite commits it on its own,
-    /// and a trigger counts them for the worker): when this returns, what
-    /// it calls accepted is committed.
-    pub async fn record_results(&self, results: &[(i64, &str, Outcome)]) -> Result<Vec<Recorded>> {
-        let jsons: Vec<String> = results
-            .iter()
-            .map(|(_, _, o)| serde_json::to_string(o))
-            .collect::<Result<_, _>>()?;
-        // A report comes from one worker; group in case of several.
-        let mut by_worker: std::collections::BTreeMap<&str, Vec<usize>> = Default::default();
-        for (i, (_, worker, _)) in results.iter().enumerate() {
-            by_worker.entry(*worker).or_default().push(i);
+    /// Stores accepted results in one statement (SQLite commits it on its
+    /// own; a trigger credits each worker). Only games without a result are
+    /// written; returns how many were.
+    pub async fn store_results(&self, results: &[AcceptedResult]) -> Result<u64> {
+        store_results(&self.pool, results).await
+    }
+
+    /// What the store says of a result for a game the coordinator no longer
+    /// holds (a late duplicate, or no game at all). A disagreeing duplicate
+    /// is recorded as a determinism violation.
+    pub async fn check_result(
+        &self,
+        game: i64,
+        worker: &str,
+        outcome: &Outcome,
+    ) -> Result<Recorded> {
+        let existing: Option<Option<String>> =
+            sqlx::query_scalar("SELECT result FROM games WHERE id = ?")
+                .bind(game)
+                .fetch_optional(&self.pool)
+                .await?;
+        let verdict = compare(existing, outcome)?;
+        if let Recorded::Conflict(accepted) = &verdict {
+            self.record_violation(game, worker, outcome, accepted)
+                .await?;
         }
-        let mut stored = std::collections::HashSet::new();
-        for (worker, rows) in &by_worker {
-            let mut q = sqlx::QueryBuilder::new("WITH r (id, result) AS (");
-            q.push_values(rows, |mut b, &i| {
-                b.push_bind(results[i].0).push_bind(&jsons[i]);
-            });
-            q.push(") UPDATE games SET result = r.result, worker = ")
-                .push_bind(*worker)
-                .push(
-                    ", finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') FROM r
-                     WHERE games.id = r.id AND games.result IS NULL RETURNING games.id",
-                );
-            let ids: Vec<i64> = q.build_query_scalar().fetch_all(&self.pool).await?;
-            stored.extend(ids);
-        }
-        let mut recorded = Vec::with_capacity(results.len());
-        for (i, (game, worker, outcome)) in results.iter().enumerate() {
-            // The first result of a game in this batch was stored; any other
-            // is a duplicate to compare with what is stored.
-            if stored.remove(game) {
-                recorded.push(Recorded::Accepted);
-                continue;
-            }
-            let existing: Option<Option<String>> =
-                sqlx::query_scalar("SELECT result FROM games WHERE id = ?")
-                    .bind(game)
-                    .fetch_optional(&self.pool)
-                    .await?;
-            let verdict = compare(existing, outcome)?;
-            if let Recorded::Conflict(accepted) = &verdict {
-                sqlx::query("INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)")
-                    .bind(game)
-                    .bind(worker)
-                    .bind(format!(
-                        "reported {}, accepted {}",
-                        jsons[i],
-                        serde_json::to_string(accepted)?
-                    ))
-                    .execute(&self.pool)
-                    .await?;
-            }
-            recorded.push(verdict);
-        }
-        Ok(recorded)
+        Ok(verdict)
+    }
+
+    /// Records a result that disagreed with the one accepted for its game.
+    pub async fn record_violation(
+        &self,
+        game: i64,
+        worker: &str,
+        reported: &Outcome,
+        accepted: &Outcome,
+    ) -> Result<()> {
+        sqlx::query("INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)")
+            .bind(game)
+            .bind(worker)
+            .bind(format!(
+                "reported {}, accepted {}",
+                serde_json::to_string(reported)?,
+                serde_json::to_string(accepted)?
+            ))
+            .execute(&self.pool)
+            .await?;
+        Ok(())
     }
 
     /// The bodies of the genomes named, those that exist.
@@ -385,10 +391,9 @@ impl Store {
         )
     }
 
-    /// Closes generation `g`: stores its fitness and statistics, and either
-    /// the next generation with its games or the run's end — in one
-    /// transaction. Returns the next generation's genome ids in slot order
-    /// and its games (nothing at the end).
+    /// Closes generation `g`: stores the results accepted and not yet
+    /// stored, its fitness and statistics, and either the next generation
+    /// with its games or the run's end — in one transaction.
     #[allow(clippy::too_many_arguments)]
     pub async fn finish_generation(
         &self,
@@ -398,11 +403,12 @@ impl Store {
         stats: &GenerationStats,
         champion: &str,
         duration_ms: i64,
-        next: Option<(&[Genome], &[PlannedGame])>,
+        next: Option<(&NewPopulation<'_>, &[GameRow])>,
         exhibitions: &[PlannedExhibition],
-    ) -> Result<Option<(Vec<String>, Vec<GameRow>)>> {
-        let mut stored = None;
+        results: &[AcceptedResult],
+    ) -> Result<()> {
         let mut tx = self.pool.begin().await?;
+        store_results(&mut *tx, results).await?;
         if !exhibitions.is_empty() {
             let mut q = sqlx::QueryBuilder::new(
                 "INSERT INTO exhibitions (run_id, generation, kind, idx, red, green, seed, side, sensor_robot) ",
@@ -450,9 +456,8 @@ impl Store {
         .await?;
         match next {
             Some((population, games)) => {
-                let hashes = insert_population(&mut tx, run, generation + 1, population).await?;
-                let rows = insert_games(&mut tx, run, generation + 1, &hashes, games).await?;
-                stored = Some((hashes, rows));
+                insert_population(&mut tx, run, generation + 1, population).await?;
+                insert_games(&mut tx, run, generation + 1, games).await?;
                 sqlx::query(
                     "UPDATE runs SET generations_done = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
                 )
@@ -473,7 +478,18 @@ impl Store {
             }
         }
         tx.commit().await?;
-        Ok(stored)
+        Ok(())
+    }
+
+    /// The id the next game stored gets (the coordinator, the only writer,
+    /// numbers games itself, so that it can hand them out before they are
+    /// committed).
+    pub async fn next_game_id(&self) -> Result<i64> {
+        Ok(
+            sqlx::query_scalar("SELECT COALESCE(MAX(id), 0) + 1 FROM games")
+                .fetch_one(&self.pool)
+                .await?,
+        )
     }
 
     pub async fn generations(&self, run: i64) -> Result<Vec<GenerationRow>> {
@@ -797,79 +813,78 @@ fn run_row(r: &sqlx::sqlite::SqliteRow) -> Result<RunRow> {
     })
 }
 
+async fn store_results<'e, E>(executor: E, results: &[AcceptedResult]) -> Result<u64>
+where
+    E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
+{
+    if results.is_empty() {
+        return Ok(0);
+    }
+    let jsons: Vec<String> = results
+        .iter()
+        .map(|r| serde_json::to_string(&r.outcome))
+        .collect::<Result<_, _>>()?;
+    let mut q = sqlx::QueryBuilder::new("WITH r (id, result, worker) AS (");
+    q.push_values(results.iter().zip(&jsons), |mut b, (r, json)| {
+        b.push_bind(r.game).push_bind(json).push_bind(&r.worker);
+    });
+    q.push(
+        ") UPDATE games SET result = r.result, worker = r.worker,
+         finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') FROM r
+         WHERE games.id = r.id AND games.result IS NULL",
+    );
+    Ok(q.build().execute(executor).await?.rows_affected())
+}
+
 async fn insert_population(
     tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
     run: i64,
     generation: u32,
-    population: &[Genome],
-) -> Result<Vec<String>> {
+    population: &NewPopulation<'_>,
+) -> Result<()> {
     // Multi-row statements: each statement is a round trip to SQLite's
     // connection thread, so one per table, not one per row.
-    let rows: Vec<(String, String)> = population
-        .iter()
-        .map(|g| {
-            let body = g.to_json();
-            (crate::evolution::json_hash(&body), body)
-        })
-        .collect();
-    let mut genomes = sqlx::QueryBuilder::new("INSERT OR IGNORE INTO genomes (hash, body) ");
-    genomes.push_values(&rows, |mut b, (hash, body)| {
-        b.push_bind(hash).push_bind(body);
-    });
-    genomes.build().execute(&mut **tx).await?;
+    if !population.bodies.is_empty() {
+        let mut genomes = sqlx::QueryBuilder::new("INSERT OR IGNORE INTO genomes (hash, body) ");
+        genomes.push_values(population.bodies, |mut b, (hash, body)| {
+            b.push_bind(hash).push_bind(body);
+        });
+        genomes.build().execute(&mut **tx).await?;
+    }
     let mut slots =
         sqlx::QueryBuilder::new("INSERT INTO population (run_id, generation, slot, genome) ");
-    slots.push_values(rows.iter().enumerate(), |mut b, (slot, (hash, _))| {
-        b.push_bind(run)
-            .push_bind(generation)
-            .push_bind(slot as i64)
-            .push_bind(hash);
-    });
+    slots.push_values(
+        population.hashes.iter().enumerate(),
+        |mut b, (slot, hash)| {
+            b.push_bind(run)
+                .push_bind(generation)
+                .push_bind(slot as i64)
+                .push_bind(hash);
+        },
+    );
     slots.build().execute(&mut **tx).await?;
-    Ok(rows.into_iter().map(|(hash, _)| hash).collect())
+    Ok(())
 }
 
 async fn insert_games(
     tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
     run: i64,
     generation: u32,
-    hashes: &[String],
-    games: &[PlannedGame],
-) -> Result<Vec<GameRow>> {
+    games: &[GameRow],
+) -> Result<()> {
     let mut q = sqlx::QueryBuilder::new(
-        "INSERT INTO games (run_id, generation, slot, leg, red, green, seed) ",
+        "INSERT INTO games (id, run_id, generation, slot, leg, red, green, seed) ",
     );
     q.push_values(games, |mut b, g| {
-        b.push_bind(run)
+        b.push_bind(g.id)
+            .push_bind(run)
             .push_bind(generation)
             .push_bind(g.slot as i64)
             .push_bind(i64::from(g.leg))
-            .push_bind(&hashes[g.red])
-            .push_bind(&hashes[g.green])
+            .push_bind(&g.red)
+            .push_bind(&g.green)
             .push_bind(seed_to_db(g.seed));
     });
-    q.push(" RETURNING id, slot, leg");
-    let ids: Vec<(i64, i64, i64)> = q.build_query_as().fetch_all(&mut **tx).await?;
-    // RETURNING gives no order: match the rows to the plan by (slot, leg).
-    let by_place: HashMap<(i64, i64), i64> = ids
-        .into_iter()
-        .map(|(id, slot, leg)| ((slot, leg), id))
-        .collect();
-    games
-        .iter()
-        .map(|g| {
-            let id = by_place
-                .get(&(g.slot as i64, i64::from(g.leg)))
-                .with_context(|| format!("game (slot {}, leg {}) was not stored", g.slot, g.leg))?;
-            Ok(GameRow {
-                id: *id,
-                slot: g.slot,
-                leg: g.leg,
-                red: hashes[g.red].clone(),
-                green: hashes[g.green].clone(),
-                seed: g.seed,
-                result: None,
-            })
-        })
-        .collect()
+    q.build().execute(&mut **tx).await?;
+    Ok(())
 }

@@ -44,7 +44,7 @@ fn result_of(spec: &v1::GameSpec, winner: v1::Winner) -> v1::GameResult {
 async fn expired_leases_go_to_another_worker_and_disagreeing_duplicates_are_flagged() {
     let (c, _dir) = coordinator(Duration::from_millis(100)).await;
     c.create_run(small("a")).await.unwrap();
-    let (a, b) = (c.register_worker(), c.register_worker());
+    let (a, b) = (c.register_worker(1), c.register_worker(1));
     for w in [&a, &b] {
         c.store.upsert_worker(w, w, 1).await.unwrap();
     }
@@ -120,7 +120,7 @@ async fn concurrent_runs_share_the_workers() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     let r1 = c.create_run(small("one")).await.unwrap();
     let r2 = c.create_run(small("two")).await.unwrap();
-    let w = c.register_worker();
+    let w = c.register_worker(1);
     let batch = c.lease(&w, 4).unwrap().games;
     let ids: Vec<i64> = batch.iter().map(|s| s.game_id).collect();
     // Game ids are allocated per run in order: the first run's 8 games, then the second's.
@@ -144,7 +144,7 @@ async fn concurrent_runs_share_the_workers() {
 async fn genomes_travel_to_each_worker_once() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("g")).await.unwrap();
-    let a = c.register_worker();
+    let a = c.register_worker(1);
     let named = |games: &[v1::GameSpec]| {
         let mut h: Vec<String> = games
             .iter()
@@ -159,29 +159,33 @@ async fn genomes_travel_to_each_worker_once() {
         h.sort();
         h
     };
-    let first = c.lease(&a, 2).unwrap();
-    assert_eq!(
-        sent(&first),
-        named(&first.games),
-        "a lease brings its genomes"
-    );
-    for body in &first.genomes {
-        let genome = body.genome.as_ref().unwrap().to_genome().unwrap();
-        assert_eq!(coordinator::evolution::genome_hash(&genome), body.hash);
+    // Lease everything, a batch at a time: each lease brings exactly the
+    // genomes of its games this worker has not been sent yet.
+    let mut known: Vec<String> = Vec::new();
+    let mut leased = 0;
+    loop {
+        let lease = c.lease(&a, 8).unwrap();
+        if lease.games.is_empty() {
+            break;
+        }
+        leased += lease.games.len();
+        let new: Vec<String> = named(&lease.games)
+            .into_iter()
+            .filter(|h| !known.contains(h))
+            .collect();
+        assert_eq!(sent(&lease), new, "only genomes this worker lacks");
+        for body in &lease.genomes {
+            let genome = body.genome.as_ref().unwrap().to_genome().unwrap();
+            assert_eq!(coordinator::evolution::genome_hash(&genome), body.hash);
+        }
+        known.extend(new);
     }
-    let second = c.lease(&a, 6).unwrap();
-    let before = named(&first.games);
-    let new: Vec<String> = named(&second.games)
-        .into_iter()
-        .filter(|h| !before.contains(h))
-        .collect();
-    assert_eq!(sent(&second), new, "only genomes this worker lacks");
+    assert_eq!(leased, 8);
     // Nothing is left for b, but what it asks for by name it gets, from the
     // population in memory or from the store alike.
-    assert_eq!(first.games.len() + second.games.len(), 8);
-    let b = c.register_worker();
+    let b = c.register_worker(1);
     assert!(c.lease(&b, 4).unwrap().games.is_empty());
-    let all = named(&second.games);
+    let all = known;
     let fetched = c.genomes(&all).await.unwrap();
     assert_eq!(fetched.len(), all.len());
     let stored = c.store.genomes(&all).await.unwrap();
@@ -191,4 +195,27 @@ async fn genomes_travel_to_each_worker_once() {
         assert_eq!(body.genome.as_ref().unwrap().to_genome().unwrap(), genome);
     }
     assert!(c.genomes(&["nope".to_string()]).await.unwrap().is_empty());
+}
+
+#[tokio::test]
+async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
+    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    c.create_run(small("tail")).await.unwrap(); // 8 games
+    let (a, b) = (c.register_worker(1), c.register_worker(1));
+    let size = |w: &str| c.lease(w, 8).unwrap().games;
+    // At most the waiting games over twice the threads: 8 / 4, then 6 / 4.
+    let a1 = size(&a);
+    let a2 = size(&a);
+    assert_eq!((a1.len(), a2.len()), (2, 2));
+    // a holds 4 of the 8 left, its share: nothing more until it reports.
+    assert!(size(&a).is_empty());
+    assert_eq!(size(&b).len(), 1); // 4 waiting: one at a time now
+    let v = c
+        .report(&a, &[result_of(&a1[0], v1::Winner::Red)])
+        .await
+        .unwrap();
+    assert_eq!(v, vec![Verdict::Accepted]);
+    // 7 left, a holds 3 of its 4: one more.
+    assert_eq!(size(&a).len(), 1);
+    assert!(size(&a).is_empty());
 }

@@ -8,7 +8,7 @@ use arena::{Controller, Game, World};
 use neural::Network;
 use proto::SchedulerClient;
 use proto::v1;
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::watch;
@@ -40,6 +40,9 @@ impl Interceptor for Auth {
 }
 
 type Client = SchedulerClient<InterceptedService<Channel, Auth>>;
+
+/// Reports sent and not answered yet, at most; past this the worker waits.
+const MAX_REPORTS_IN_FLIGHT: usize = 16;
 
 /// Most genomes kept; the cache is emptied when it grows past this.
 const CACHE_LIMIT: usize = 4096;
@@ -192,25 +195,27 @@ async fn lease_loop(
 ) -> Result<()> {
     let request = || v1::LeaseRequest {
         worker_id: id.to_string(),
-        // Four games a thread per round trip; the coordinator splits the
-        // tail of a generation evenly, so big batches cost no idling.
-        max_games: (4 * options.threads.max(1)) as u32,
+        // Up to eight games a thread per round trip; the coordinator makes
+        // batches smaller as a generation runs out, so big ones early cost
+        // no idling at its end.
+        max_games: (8 * options.threads.max(1)) as u32,
     };
     // The next lease is asked for while the current batch plays, so the
     // round trip (and the wait for the next generation) overlaps the work.
     let mut prefetched: Option<
         tokio::task::JoinHandle<Result<tonic::Response<v1::LeaseReply>, tonic::Status>>,
     > = None;
-    // The report of the batch just played travels while the next one plays:
-    // at most one is in flight, and it is awaited before the next is sent.
-    let mut reporting: Option<Reporting> = None;
+    // Reports travel while the next batch plays; the coordinator answers
+    // one once its results are stored, which may take a moment, so several
+    // may be in flight. Replies are read as they come.
+    let mut reporting: VecDeque<Reporting> = VecDeque::new();
     loop {
         if *shutdown.borrow() {
             if let Some(p) = prefetched.take() {
                 p.abort(); // its games go back to the queue when the lease expires
             }
             // What was finished is reported before stopping.
-            if let Some(r) = reporting.take() {
+            for r in reporting.drain(..) {
                 settle(r).await?;
             }
             return Ok(());
@@ -318,15 +323,20 @@ async fn lease_loop(
                 Err(e) => tracing::error!(error = format!("{e:#}"), "cannot play a leased game"),
             }
         }
-        if let Some(r) = reporting.take() {
-            settle(r).await?;
+        while reporting
+            .front()
+            .is_some_and(|r| r.is_finished() || reporting.len() >= MAX_REPORTS_IN_FLIGHT)
+        {
+            if let Some(r) = reporting.pop_front() {
+                settle(r).await?;
+            }
         }
         let mut c = client.clone();
         let request = v1::ReportRequest {
             worker_id: id.to_string(),
             results: batch,
         };
-        reporting = Some(tokio::spawn(async move { c.report(request).await }));
+        reporting.push_back(tokio::spawn(async move { c.report(request).await }));
     }
 }
 
