@@ -3,6 +3,7 @@
 //! Reconnects with backoff when the coordinator is away; on shutdown it
 //! finishes and reports the batch in hand, then stops.
 
+use crate::games::GameThreads;
 use anyhow::{Context, Result};
 use arena::{Controller, Game, World};
 use neural::Network;
@@ -57,13 +58,7 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
         ),
         None => None,
     });
-    let pool = Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(options.threads.max(1))
-            .thread_name(|i| format!("game-{i}"))
-            .build()
-            .context("cannot start the game threads")?,
-    );
+    let pool = GameThreads::start(options.threads).context("cannot start the game threads")?;
     let mut cache: HashMap<String, Arc<Network>> = HashMap::new();
     let mut worlds: HashMap<String, Arc<World>> = HashMap::new();
     let mut backoff = Duration::from_millis(100);
@@ -145,7 +140,7 @@ async fn sleep_or_shutdown(d: Duration, shutdown: &mut watch::Receiver<bool>) ->
 async fn session(
     options: &WorkerOptions,
     client: &mut Client,
-    pool: &Arc<rayon::ThreadPool>,
+    pool: &GameThreads,
     cache: &mut HashMap<String, Arc<Network>>,
     worlds: &mut HashMap<String, Arc<World>>,
     shutdown: &mut watch::Receiver<bool>,
@@ -188,7 +183,7 @@ async fn lease_loop(
     options: &WorkerOptions,
     client: &mut Client,
     id: &str,
-    pool: &Arc<rayon::ThreadPool>,
+    pool: &GameThreads,
     cache: &mut HashMap<String, Arc<Network>>,
     worlds: &mut HashMap<String, Arc<World>>,
     shutdown: &mut watch::Receiver<bool>,
@@ -285,30 +280,18 @@ async fn lease_loop(
             jobs.push((net(&spec.red), net(&spec.green), world, spec));
         }
         let ready = std::time::Instant::now();
-        let pool = pool.clone();
         // The CPU work runs on the game threads, off the async runtime.
-        let playing = tokio::task::spawn_blocking(move || {
-            use rayon::prelude::*;
-            if pool.current_num_threads() == 1 {
-                // One thread: no pool (its idle spinning costs CPU the
-                // other workers on this machine could use).
-                return jobs
-                    .iter()
-                    .map(|(r, g, w, s)| play(r.as_deref(), g.as_deref(), w, s))
-                    .collect::<Vec<_>>();
-            }
-            pool.install(|| {
-                jobs.par_iter()
-                    .map(|(r, g, w, s)| play(r.as_deref(), g.as_deref(), w, s))
-                    .collect::<Vec<_>>()
-            })
-        });
+        let tasks: Vec<_> = jobs
+            .into_iter()
+            .map(|(r, g, w, s)| move || play(r.as_deref(), g.as_deref(), &w, &s))
+            .collect();
+        let playing = pool.run(tasks);
         if !*shutdown.borrow() {
             let mut c = client.clone();
             let next = request();
             prefetched = Some(tokio::spawn(async move { c.lease(next).await }));
         }
-        let results = playing.await.context("the game threads failed")?;
+        let results = playing.await.context("a game thread failed")?;
         tracing::debug!(
             games = results.len(),
             waited_ms = (leased - asked).as_secs_f64() * 1e3,

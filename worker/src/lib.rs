@@ -3,3 +3,4 @@
 //! same gRPC path).
 
 pub mod client;
+pub mod games;
