@@ -45,9 +45,31 @@ fn cpu_seconds(pid: u32) -> f64 {
     (ticks(11) + ticks(12)) / hz
 }
 
-fn main() {
-    // `cargo bench` passes --bench; no other arguments are used.
-    use_release();
+/// Rounds of (service, in-process) measured one after the other;
+/// `EVOCTF_BENCH_ROUNDS` overrides the default of 7. This machine is shared
+/// and its speed drifts from one second to the next: each service run is
+/// compared with the in-process runs just before and just after it, and the
+/// figure that counts is the median over the rounds.
+fn rounds() -> usize {
+    std::env::var("EVOCTF_BENCH_ROUNDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(7)
+        .max(1)
+}
+
+/// What one run through the service measured.
+struct Service {
+    /// From the end of generation 0 to the end of the last.
+    seconds: f64,
+    coordinator_cpu: f64,
+    worker_cpu: f64,
+    /// The games of every generation, as the REST API gives them.
+    generations: Vec<Vec<serde_json::Value>>,
+    genomes: HashMap<String, Network>,
+}
+
+fn through_the_service(round: usize) -> Service {
     let dir = tempfile::tempdir().expect("temp dir");
     let config = dir.path().join("bench.toml");
     std::fs::write(
@@ -57,7 +79,7 @@ fn main() {
     )
     .expect("write config");
     let ports = Ports::new();
-    let log = dir.path().join("bench.log");
+    let log = dir.path().join(format!("bench-{round}.log"));
     let coordinator = start_coordinator(
         &dir.path().join("bench.db"),
         &ports,
@@ -69,7 +91,6 @@ fn main() {
         ],
         &log,
     );
-    let start = Instant::now();
     let workers: Vec<Proc> = (0..threads())
         .map(|_| start_worker(&ports, &["--threads", "1"], &log))
         .collect();
@@ -79,12 +100,9 @@ fn main() {
             .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
             .is_some_and(|v| v["status"] == "finished")
     });
-    let wall = start.elapsed();
     let stamps = json(ports.http, "/api/runs/1/generations");
     let coordinator_cpu = cpu_seconds(coordinator.child.id());
     let worker_cpu: f64 = workers.iter().map(|w| cpu_seconds(w.child.id())).sum();
-
-    // The same games, in-process, generation by generation on as many threads.
     let mut generations = Vec::new();
     let mut genomes: HashMap<String, Network> = HashMap::new();
     for g in 0..GENERATIONS {
@@ -103,7 +121,31 @@ fn main() {
         }
         generations.push(games);
     }
-    let first = &generations[0][0];
+    drop(workers);
+    drop(coordinator);
+    let seconds = |g: usize| -> f64 {
+        // "YYYY-MM-DDTHH:MM:SS.fffZ": seconds of the day is enough here.
+        let t = stamps[g]["finished_at"].as_str().unwrap_or_default();
+        let hms = t.get(11..23).unwrap_or("00:00:00.000");
+        let p: Vec<f64> = hms.split(':').filter_map(|x| x.parse().ok()).collect();
+        p.first().copied().unwrap_or(0.0) * 3600.0
+            + p.get(1).copied().unwrap_or(0.0) * 60.0
+            + p.get(2).copied().unwrap_or(0.0)
+    };
+    Service {
+        seconds: seconds(GENERATIONS as usize - 1) - seconds(0),
+        coordinator_cpu,
+        worker_cpu,
+        generations,
+        genomes,
+    }
+}
+
+/// Plays generations 1.. again in-process, generation by generation on
+/// `threads()` rayon threads; the time, and how many outcomes differ from
+/// the stored ones.
+fn in_process(service: &Service) -> (f64, usize) {
+    let first = &service.generations[0][0];
     let world: WorldSpec = serde_json::from_value(first["world"].clone()).expect("world");
     let world = World::from_spec(&world).expect("world");
     let game: GameConfig = serde_json::from_value(first["game"].clone()).expect("game config");
@@ -111,11 +153,10 @@ fn main() {
         .num_threads(threads())
         .build()
         .expect("pool");
-    let total: usize = generations[1..].iter().map(|g| g.len()).sum();
-    let all: usize = generations.iter().map(|g| g.len()).sum();
-    let local_start = Instant::now();
+    let genomes = &service.genomes;
+    let start = Instant::now();
     let mut mismatches = 0;
-    for games in &generations[1..] {
+    for games in &service.generations[1..] {
         let results: Vec<bool> = pool.install(|| {
             games
                 .par_iter()
@@ -137,40 +178,56 @@ fn main() {
         });
         mismatches += results.iter().filter(|same| !**same).count();
     }
-    let local = local_start.elapsed();
-    drop(workers);
-    drop(coordinator);
-    let seconds = |g: usize| -> f64 {
-        // "YYYY-MM-DDTHH:MM:SS.fffZ": seconds of the day is enough here.
-        let t = stamps[g]["finished_at"].as_str().unwrap_or_default();
-        let hms = t.get(11..23).unwrap_or("00:00:00.000");
-        let p: Vec<f64> = hms.split(':').filter_map(|x| x.parse().ok()).collect();
-        p.first().copied().unwrap_or(0.0) * 3600.0
-            + p.get(1).copied().unwrap_or(0.0) * 60.0
-            + p.get(2).copied().unwrap_or(0.0)
-    };
-    let service = Duration::from_secs_f64(seconds(GENERATIONS as usize - 1) - seconds(0));
-    let service_rate = total as f64 / service.as_secs_f64();
-    let local_rate = total as f64 / local.as_secs_f64();
+    (start.elapsed().as_secs_f64(), mismatches)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn main() {
+    // `cargo bench` passes --bench; no other arguments are used.
+    use_release();
+    let mut rows = Vec::new();
+    let mut before: Option<f64> = None;
+    for round in 0..rounds() {
+        let service = through_the_service(round);
+        let (after, mismatches) = in_process(&service);
+        assert_eq!(mismatches, 0, "a stored outcome differs from its replay");
+        let local = before.map_or(after, |b| (b + after) / 2.0);
+        before = Some(after);
+        let total: usize = service.generations[1..].iter().map(|g| g.len()).sum();
+        let all: usize = service.generations.iter().map(|g| g.len()).sum();
+        let efficiency = 100.0 * local / service.seconds;
+        let cpu_ms = 1000.0 * service.coordinator_cpu / all as f64;
+        println!(
+            "round {}: {total} games; service {:.3} s ({:.1} games/s), in-process {:.3} s around it ({:.1} games/s): {efficiency:.1} %; coordinator CPU {:.3} s ({cpu_ms:.3} ms a game), workers' CPU {:.2} s; outcomes that differ: {mismatches}",
+            round + 1,
+            service.seconds,
+            total as f64 / service.seconds,
+            local,
+            total as f64 / local,
+            service.coordinator_cpu,
+            service.worker_cpu,
+        );
+        rows.push((service.seconds, local, efficiency, cpu_ms));
+    }
+    let service = median(rows.iter().map(|r| r.0).collect());
+    let local = median(rows.iter().map(|r| r.1).collect());
     println!(
-        "pipeline: {total} games (generations 1..{GENERATIONS} of 40 games), {} worker threads; whole run {:.2} s wall",
+        "pipeline ({} worker processes of 1 thread, generations 1..{GENERATIONS} of 40 games, {} rounds):",
         threads(),
-        wall.as_secs_f64()
+        rows.len()
+    );
+    println!("  median service {service:.3} s, median in-process {local:.3} s");
+    println!(
+        "  median efficiency {:.1} % (ratio of the medians {:.1} %)",
+        median(rows.iter().map(|r| r.2).collect()),
+        100.0 * local / service
     );
     println!(
-        "  through coordinator + gRPC workers + SQLite: {:.2} s, {service_rate:.1} games/s",
-        service.as_secs_f64()
+        "  median coordinator CPU {:.3} ms a game",
+        median(rows.iter().map(|r| r.3).collect())
     );
-    println!(
-        "  in-process, same games, same threads:        {:.2} s, {local_rate:.1} games/s",
-        local.as_secs_f64()
-    );
-    println!("  efficiency: {:.1} %", 100.0 * service_rate / local_rate);
-    println!(
-        "  coordinator CPU: {:.3} s in all, {:.2} ms per game; workers' CPU {:.2} s",
-        coordinator_cpu,
-        1000.0 * coordinator_cpu / all as f64,
-        worker_cpu
-    );
-    println!("  results replayed in-process that differ from the stored ones: {mismatches}");
 }
