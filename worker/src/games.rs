@@ -4,6 +4,7 @@
 //! stays warm from one game to the next, and the async runtime's threads
 //! only ever do protocol work.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 use std::sync::{Arc, Mutex};
 
@@ -49,33 +50,67 @@ impl GameThreads {
 
     /// Starts every task on the game threads at once; the future gives the
     /// results in task order, or `None` if a task did not finish (a game
-    /// thread panicked: a bug).
+    /// thread panicked: a bug). The async side is woken once, when the last
+    /// task is done, not once a game: on a busy machine every wake-up takes
+    /// a core from a game.
     pub fn run<T, F>(&self, tasks: Vec<F>) -> impl Future<Output = Option<Vec<T>>> + use<T, F>
     where
         T: Send + 'static,
         F: FnOnce() -> T + Send + 'static,
     {
         let n = tasks.len();
-        let (done, mut results) = tokio::sync::mpsc::unbounded_channel();
+        let (done, finished) = tokio::sync::oneshot::channel();
+        // Held by the tasks only: if one never finishes, the last to go
+        // drops the sender, and the future sees it.
+        let batch = Arc::new(Batch {
+            results: Mutex::new((0..n).map(|_| None).collect()),
+            left: AtomicUsize::new(n),
+            done: Mutex::new(Some(done)),
+        });
         let mut queued = true;
         for (i, task) in tasks.into_iter().enumerate() {
-            let done = done.clone();
-            let job: Job = Box::new(move || {
-                let _ = done.send((i, task()));
-            });
+            let batch = batch.clone();
+            let job: Job = Box::new(move || batch.finish(i, task()));
             queued &= self.queue.send(job).is_ok();
         }
-        drop(done);
+        if n == 0 {
+            batch.send();
+        }
+        drop(batch);
         async move {
             if !queued {
                 return None;
             }
-            let mut out: Vec<Option<T>> = (0..n).map(|_| None).collect();
-            for _ in 0..n {
-                let (i, r) = results.recv().await?;
-                out[i] = Some(r);
-            }
-            out.into_iter().collect()
+            finished.await.ok()?.into_iter().collect()
+        }
+    }
+}
+
+/// The results of one batch as its tasks finish.
+struct Batch<T> {
+    results: Mutex<Vec<Option<T>>>,
+    left: AtomicUsize,
+    done: Mutex<Option<tokio::sync::oneshot::Sender<Vec<Option<T>>>>>,
+}
+
+impl<T> Batch<T> {
+    fn finish(&self, i: usize, result: T) {
+        if let Ok(mut results) = self.results.lock() {
+            results[i] = Some(result);
+        }
+        if self.left.fetch_sub(1, Ordering::AcqRel) == 1 {
+            self.send();
+        }
+    }
+
+    fn send(&self) {
+        let results = self
+            .results
+            .lock()
+            .map(|mut r| std::mem::take(&mut *r))
+            .unwrap_or_default();
+        if let Some(done) = self.done.lock().ok().and_then(|mut d| d.take()) {
+            let _ = done.send(results);
         }
     }
 }
@@ -106,6 +141,13 @@ mod tests {
         names.dedup();
         assert!(names.iter().all(|n| n.starts_with("game-")), "{names:?}");
         assert!(names.len() > 1, "the work is shared: {names:?}");
+    }
+
+    #[tokio::test]
+    async fn an_empty_batch_is_done_at_once() {
+        let games = GameThreads::start(1).unwrap();
+        let none: Vec<fn() -> u8> = Vec::new();
+        assert_eq!(games.run(none).await, Some(vec![]));
     }
 
     #[tokio::test]
