@@ -289,13 +289,15 @@ fn a_cut_link_expires_leases_and_changes_no_result() {
     // Cut worker 1 off while it holds leases (workers always hold the next batch).
     net.set_worker_link(0, false);
     let cut_at = done(http);
-    let w1_before = games_of(http, "w1");
     let log_text = || std::fs::read_to_string(&log).unwrap_or_default();
     wait(
         Duration::from_secs(60),
         "worker 1's lease to expire",
         || log_text().contains("lease expired"),
     );
+    // Counted once stored: what worker 1 reported before the cut is stored
+    // by now (results wait at most 250 ms; the lease lasted 2 s).
+    let w1_before = games_of(http, "w1");
     eprintln!("cut worker 1's link at generation {cut_at}; worker 1 had {w1_before} results");
     wait(
         Duration::from_secs(120),
