@@ -19,7 +19,7 @@ const CONFIG: &str = r#"
 name = "netns"
 seed = 23
 population = 6
-generations = 40
+generations = 200
 
 [game]
 max_ticks = 150
@@ -290,36 +290,58 @@ fn a_cut_link_expires_leases_and_changes_no_result() {
     net.set_worker_link(0, false);
     let cut_at = done(http);
     let log_text = || std::fs::read_to_string(&log).unwrap_or_default();
+    // Worker 1's games go to worker 2: when their leases expire, or before,
+    // as copies lent to an idle worker at the end of a generation.
     wait(
         Duration::from_secs(60),
-        "worker 1's lease to expire",
-        || log_text().contains("lease expired"),
+        "worker 1's leases to expire or its games to be played by worker 2",
+        || log_text().contains("lease expired") || done(http) >= cut_at + 2,
     );
-    // Counted once stored: what worker 1 reported before the cut is stored
-    // by now (results wait at most 250 ms; the lease lasted 2 s).
-    let w1_before = games_of(http, "w1");
-    eprintln!("cut worker 1's link at generation {cut_at}; worker 1 had {w1_before} results");
     wait(
         Duration::from_secs(120),
         "worker 2 to carry the run",
         || done(http) >= cut_at + 2,
     );
     eprintln!(
-        "lease expired; generation {} reached without worker 1",
-        done(http)
+        "cut worker 1's link at generation {cut_at}; generation {} reached without it ({})",
+        done(http),
+        if log_text().contains("lease expired") {
+            "a lease of worker 1 expired"
+        } else {
+            "its games were played as copies"
+        }
     );
+    // Hold the run while worker 1 finds its way back, so that there is work
+    // left for it when it does.
+    let pause = |action: &str| {
+        let (status, body) = http_with_token(
+            http,
+            "POST",
+            &format!("/api/runs/1/{action}"),
+            None,
+            Some(TOKEN),
+        )
+        .unwrap();
+        assert_eq!(status, 200, "{action}: {body}");
+    };
+    pause("pause");
+    // Whatever worker 1 reported before the cut is stored by now (results
+    // wait at most 250 ms), and nothing more can arrive over a cut link.
+    std::thread::sleep(Duration::from_secs(1));
+    let w1_before = games_of(http, "w1");
+    std::thread::sleep(Duration::from_secs(1));
     assert_eq!(
         games_of(http, "w1"),
         w1_before,
         "nothing arrives over a cut link"
     );
-    // Restore the link: worker 1 comes back and plays again.
+    // Restore the link and resume: worker 1 (on its old connection, or a
+    // new one if it gave the old up) plays again.
     net.set_worker_link(0, true);
-    wait(
-        Duration::from_secs(120),
-        "worker 1 to rejoin and report",
-        || games_of(http, "w1") > w1_before || finished(http),
-    );
+    pause("resume");
+    wait(Duration::from_secs(120), "worker 1 to report again", || {
+        games_of(http, "w1") > w1_before || finished(http)
+    });
     eprintln!(
         "link restored; worker 1 reported again ({} results) at generation {}",
         games_of(http, "w1"),

@@ -81,10 +81,16 @@ impl proto::Scheduler for SchedulerService {
             .await
             .ok_or_else(unknown_worker)?;
         Ok(Response::new(v1::LeaseReply {
-            retry_after_ms: if lease.games.is_empty() { 50 } else { 0 },
+            // Nothing to play and nothing to drop: ask again a little later.
+            retry_after_ms: if lease.games.is_empty() && lease.cancelled.is_empty() {
+                50
+            } else {
+                0
+            },
             lease_ms: self.coordinator.lease.as_millis() as u32,
             games: lease.games,
             genomes: lease.genomes,
+            cancelled: lease.cancelled,
         }))
     }
 

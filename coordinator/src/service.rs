@@ -42,6 +42,9 @@ struct GameEntry {
     holders: HashSet<String>,
     /// For an exhibition game (protocol id < 0): its kind and generation.
     exhibition: Option<(String, u32)>,
+    /// The idle worker lent a copy of this game at the end of its
+    /// generation, if one was (one copy at most).
+    backup: Option<String>,
 }
 
 /// One genome of a current population, in the forms the coordinator uses.
@@ -103,6 +106,9 @@ struct WorkerState {
     threads: u32,
     /// Genomes already sent to this worker (with a lease): not sent again.
     sent: HashSet<String>,
+    /// Games it holds that another worker's result settled: it is told
+    /// with its next lease.
+    cancelled: Vec<i64>,
 }
 
 /// Most genome ids remembered as sent to one worker (a worker's cache is
@@ -160,6 +166,8 @@ pub enum Event {
 pub struct Lease {
     pub games: Vec<v1::GameSpec>,
     pub genomes: Vec<v1::GenomeBody>,
+    /// Games of this worker's earlier leases it need not play any more.
+    pub cancelled: Vec<i64>,
 }
 
 /// One reported result's fate, for the worker.
@@ -261,6 +269,7 @@ impl Coordinator {
                     lease: None,
                     holders: HashSet::new(),
                     exhibition: Some((e.kind, e.generation)),
+                    backup: None,
                 },
             );
             s.exhibitions.push_back(game_id);
@@ -447,6 +456,7 @@ impl Coordinator {
                     lease: None,
                     holders: HashSet::new(),
                     exhibition: None,
+                    backup: None,
                 },
             ));
         }
@@ -581,6 +591,7 @@ impl Coordinator {
                 seen: Instant::now(),
                 threads: threads.max(1),
                 sent: HashSet::new(),
+                cancelled: Vec::new(),
             },
         );
         id
@@ -644,7 +655,10 @@ impl Coordinator {
         loop {
             let ready = self.available.notified();
             let lease = self.lease(worker, max)?;
-            if !lease.games.is_empty() || tokio::time::Instant::now() >= deadline {
+            if !lease.games.is_empty()
+                || !lease.cancelled.is_empty()
+                || tokio::time::Instant::now() >= deadline
+            {
                 return Some(lease);
             }
             // Expired leases are only noticed by polling; look again soon.
@@ -660,7 +674,7 @@ impl Coordinator {
     /// runs in turn, with the genomes they need that this worker was not
     /// sent before. `None` if the worker is unknown (it must join again).
     pub fn lease(&self, worker: &str, max: usize) -> Option<Lease> {
-        let (games, genomes) = {
+        let (games, genomes, cancelled) = {
             let mut s = self.lock();
             let now = Instant::now();
             s.workers.get_mut(worker)?.seen = now;
@@ -707,7 +721,7 @@ impl Coordinator {
                 taken.push((run, game));
             }
             let deadline = now + self.lease;
-            let specs = taken
+            let mut specs = taken
                 .iter()
                 .filter_map(|(_, game)| {
                     let e = s.games.get_mut(game)?;
@@ -716,10 +730,22 @@ impl Coordinator {
                     Some(e.spec.clone())
                 })
                 .collect::<Vec<_>>();
+            if specs.is_empty() && max > 0 {
+                specs.extend(lend_backup(&mut s, worker));
+            }
             let genomes = genomes_to_send(&mut s, worker, &specs);
-            (specs, genomes)
+            let cancelled = s
+                .workers
+                .get_mut(worker)
+                .map(|w| std::mem::take(&mut w.cancelled))
+                .unwrap_or_default();
+            (specs, genomes, cancelled)
         };
-        Some(Lease { games, genomes })
+        Some(Lease {
+            games,
+            genomes,
+            cancelled,
+        })
     }
 
     /// The genomes named, from the current populations or else the store.
@@ -829,6 +855,12 @@ impl Coordinator {
                     continue;
                 };
                 accepted += 1;
+                // Whoever else holds a copy need not finish it.
+                for other in e.holders.iter().filter(|h| *h != worker) {
+                    if let Some(w) = s.workers.get_mut(other) {
+                        w.cancelled.push(r.game_id);
+                    }
+                }
                 if let Some(run) = s.runs.get_mut(&e.run) {
                     let games = &mut run.current.games;
                     if let Some(game) = games.iter_mut().find(|g| g.id == r.game_id) {
@@ -1308,6 +1340,47 @@ fn refresh_genomes(s: &mut State) {
         .map(|m| (m.hash.clone(), m.wire.clone()))
         .collect();
     s.genomes = genomes;
+}
+
+/// At the end of a generation, when `worker` has nothing to play and none
+/// of the waiting games is left: a copy of a tournament game another worker
+/// holds and has not reported, the one leased last (the likeliest not to
+/// be started yet), once per game and one at a time per worker. Whichever
+/// result comes first is accepted; the other holder is told to drop its
+/// copy (`cancelled` in its next lease). A generation then ends when its
+/// last game could end on any worker, not when one worker's queue does.
+fn lend_backup(s: &mut State, worker: &str) -> Option<v1::GameSpec> {
+    let lent_already = s
+        .games
+        .values()
+        .any(|e| e.backup.as_deref() == Some(worker));
+    let holds = s
+        .games
+        .values()
+        .any(|e| e.lease.as_ref().is_some_and(|(w, _)| w == worker));
+    if lent_already || holds {
+        return None;
+    }
+    let paused: HashSet<i64> = s
+        .runs
+        .iter()
+        .filter(|(_, r)| r.paused)
+        .map(|(id, _)| *id)
+        .collect();
+    let (_, e) = s
+        .games
+        .iter_mut()
+        .filter(|(id, e)| {
+            **id >= 0
+                && e.backup.is_none()
+                && !paused.contains(&e.run)
+                && !e.holders.contains(worker)
+                && e.lease.as_ref().is_some_and(|(w, _)| w != worker)
+        })
+        .max_by_key(|(id, _)| **id)?;
+    e.backup = Some(worker.to_string());
+    e.holders.insert(worker.to_string());
+    Some(e.spec.clone())
 }
 
 /// The genomes of `specs` that `worker` was not sent before and that are at

@@ -181,10 +181,11 @@ async fn genomes_travel_to_each_worker_once() {
         known.extend(new);
     }
     assert_eq!(leased, 8);
-    // Nothing is left for b, but what it asks for by name it gets, from the
+    // Nothing is left for b (but a copy of one of a's games, at the end of
+    // a generation), and what it asks for by name it gets, from the
     // population in memory or from the store alike.
     let b = c.register_worker(1);
-    assert!(c.lease(&b, 4).unwrap().games.is_empty());
+    assert!(c.lease(&b, 4).unwrap().games.len() <= 1);
     let all = known;
     let fetched = c.genomes(&all).await.unwrap();
     assert_eq!(fetched.len(), all.len());
@@ -218,4 +219,46 @@ async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
     // 7 left, a holds 3 of its 4: one more.
     assert_eq!(size(&a).len(), 1);
     assert!(size(&a).is_empty());
+}
+
+#[tokio::test]
+async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
+    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    c.create_run(small("backup")).await.unwrap(); // 8 games
+    let a = c.register_worker(1);
+    let mut held = Vec::new();
+    while held.len() < 8 {
+        let batch = c.lease(&a, 8).unwrap().games;
+        assert!(!batch.is_empty(), "a alone leases every game");
+        held.extend(batch);
+    }
+    let b = c.register_worker(1);
+    // Nothing is waiting: b gets a copy of the game a leased last.
+    let lent = c.lease(&b, 8).unwrap().games;
+    let last = held.iter().map(|g| g.game_id).max().unwrap();
+    assert_eq!(
+        lent.iter().map(|g| g.game_id).collect::<Vec<_>>(),
+        vec![last]
+    );
+    // One copy at a time.
+    assert!(c.lease(&b, 8).unwrap().games.is_empty());
+    // b's result comes first and is accepted; a is told to drop its copy.
+    let v = c
+        .report(&b, &[result_of(&lent[0], v1::Winner::Red)])
+        .await
+        .unwrap();
+    assert_eq!(v, vec![Verdict::Accepted]);
+    let next = c.lease(&a, 8).unwrap();
+    assert_eq!(next.cancelled, vec![last]);
+    // Had a finished it anyway, the same result would be a harmless duplicate.
+    let spec = held.iter().find(|g| g.game_id == last).unwrap();
+    let v = c
+        .report(&a, &[result_of(spec, v1::Winner::Red)])
+        .await
+        .unwrap();
+    assert_eq!(v, vec![Verdict::Accepted]);
+    // b may be lent the next one.
+    let again = c.lease(&b, 8).unwrap().games;
+    assert_eq!(again.len(), 1);
+    assert_ne!(again[0].game_id, last);
 }

@@ -9,7 +9,7 @@ use arena::{Controller, Game, World};
 use neural::Network;
 use proto::SchedulerClient;
 use proto::v1;
-use std::collections::{HashMap, VecDeque};
+use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::watch;
@@ -197,9 +197,10 @@ async fn lease_loop(
     };
     // The next lease is asked for while the current batch plays, so the
     // round trip (and the wait for the next generation) overlaps the work.
-    let mut prefetched: Option<
-        tokio::task::JoinHandle<Result<tonic::Response<v1::LeaseReply>, tonic::Status>>,
-    > = None;
+    let mut prefetched: Option<tokio::task::JoinHandle<Result<v1::LeaseReply, tonic::Status>>> =
+        None;
+    // Games another worker's result settled: not started, or dropped in play.
+    let cancelled: Cancelled = Arc::default();
     // Reports travel while the next batch plays; the coordinator answers
     // one once its results are stored, which may take a moment, so several
     // may be in flight. Replies are read as they come.
@@ -217,9 +218,16 @@ async fn lease_loop(
         }
         let asked = std::time::Instant::now();
         let lease = match prefetched.take() {
-            Some(p) => p.await.context("the lease task failed")??.into_inner(),
-            None => client.lease(request()).await?.into_inner(),
+            Some(p) => p.await.context("the lease task failed")??,
+            None => {
+                let lease = client.lease(request()).await?.into_inner();
+                cancel(&cancelled, &lease.cancelled);
+                lease
+            }
         };
+        if lease.games.is_empty() && lease.retry_after_ms == 0 {
+            continue; // it only told of cancelled games: ask again
+        }
         if lease.games.is_empty() {
             let _ = sleep_or_shutdown(
                 Duration::from_millis(u64::from(lease.retry_after_ms.max(50))),
@@ -283,13 +291,22 @@ async fn lease_loop(
         // The CPU work runs on the game threads, off the async runtime.
         let tasks: Vec<_> = jobs
             .into_iter()
-            .map(|(r, g, w, s)| move || play(r.as_deref(), g.as_deref(), &w, &s))
+            .map(|(r, g, w, s)| {
+                let cancelled = cancelled.clone();
+                move || play(r.as_deref(), g.as_deref(), &w, &s, &cancelled)
+            })
             .collect();
         let playing = pool.run(tasks);
         if !*shutdown.borrow() {
             let mut c = client.clone();
             let next = request();
-            prefetched = Some(tokio::spawn(async move { c.lease(next).await }));
+            let cancelled = cancelled.clone();
+            prefetched = Some(tokio::spawn(async move {
+                let lease = c.lease(next).await?.into_inner();
+                // At once, so a game thread can drop a copy in play.
+                cancel(&cancelled, &lease.cancelled);
+                Ok(lease)
+            }));
         }
         let results = playing.await.context("a game thread failed")?;
         tracing::debug!(
@@ -302,7 +319,8 @@ async fn lease_loop(
         let mut batch = Vec::with_capacity(results.len());
         for r in results {
             match r {
-                Ok(result) => batch.push(result),
+                Ok(Some(result)) => batch.push(result),
+                Ok(None) => {} // settled by another worker
                 Err(e) => tracing::error!(error = format!("{e:#}"), "cannot play a leased game"),
             }
         }
@@ -357,14 +375,45 @@ fn controller<'a>(n: Option<&'a Network>, name: &str) -> Result<Controller<'a>> 
     }
 }
 
+/// Ids of games this worker need not play any more.
+type Cancelled = Arc<std::sync::Mutex<HashSet<i64>>>;
+
+/// Most cancelled ids remembered (they are dropped as their games are).
+const CANCELLED_LIMIT: usize = 4096;
+
+fn cancel(cancelled: &Cancelled, games: &[i64]) {
+    if games.is_empty() {
+        return;
+    }
+    let mut set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
+    if set.len() + games.len() > CANCELLED_LIMIT {
+        set.clear();
+    }
+    set.extend(games);
+}
+
+/// Whether `game` was cancelled; forgets it if so.
+fn is_cancelled(cancelled: &Cancelled, game: i64) -> bool {
+    let mut set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
+    set.remove(&game)
+}
+
+/// How often (in ticks) a game in play looks whether it was cancelled.
+const CANCEL_CHECK_TICKS: u32 = 32;
+
+/// Plays one leased game; `None` if it was cancelled before or during play.
 fn play(
     red: Option<&Network>,
     green: Option<&Network>,
     world: &World,
     spec: &v1::GameSpec,
-) -> Result<v1::GameResult> {
+    cancelled: &Cancelled,
+) -> Result<Option<v1::GameResult>> {
+    if is_cancelled(cancelled, spec.game_id) {
+        return Ok(None);
+    }
     let config = spec.game_config()?;
-    let game = Game::new(
+    let mut game = Game::new(
         world,
         &config,
         controller(red, &spec.red)?,
@@ -373,16 +422,23 @@ fn play(
     )?;
     if spec.record_replay {
         let (outcome, replay) = game.run_with_replay(Some(spec.sensor_robot as usize));
-        Ok(v1::GameResult::from_outcome(
+        return Ok(Some(v1::GameResult::from_outcome(
             spec.game_id,
             &outcome,
             serde_json::to_vec(&replay)?,
-        ))
-    } else {
-        Ok(v1::GameResult::from_outcome(
-            spec.game_id,
-            &game.run(),
-            Vec::new(),
-        ))
+        )));
+    }
+    // `Game::run`, with a look at the cancelled games now and then.
+    loop {
+        if let Some(outcome) = game.step() {
+            return Ok(Some(v1::GameResult::from_outcome(
+                spec.game_id,
+                &outcome,
+                Vec::new(),
+            )));
+        }
+        if game.tick() % CANCEL_CHECK_TICKS == 0 && is_cancelled(cancelled, spec.game_id) {
+            return Ok(None);
+        }
     }
 }

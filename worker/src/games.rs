@@ -143,6 +143,26 @@ mod tests {
         assert!(names.len() > 1, "the work is shared: {names:?}");
     }
 
+    #[test]
+    fn batch_after_batch_none_is_lost() {
+        // On a single-threaded runtime, as in the worker.
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        rt.block_on(async {
+            let games = GameThreads::start(1).unwrap();
+            for i in 0..5000u64 {
+                let tasks: Vec<_> = (0..i % 3 + 1).map(|j| move || i + j).collect();
+                let done =
+                    tokio::time::timeout(std::time::Duration::from_secs(10), games.run(tasks))
+                        .await
+                        .expect("a batch never finished");
+                assert_eq!(done, Some((0..i % 3 + 1).map(|j| i + j).collect()));
+            }
+        });
+    }
+
     #[tokio::test]
     async fn an_empty_batch_is_done_at_once() {
         let games = GameThreads::start(1).unwrap();
