@@ -161,6 +161,15 @@ pub enum Event {
     },
 }
 
+/// What closing a generation stores about it.
+struct Close<'a> {
+    fitness: &'a [f64],
+    stats: &'a evolution::GenerationStats,
+    champion: &'a str,
+    duration_ms: i64,
+    exhibitions: &'a [crate::store::PlannedExhibition],
+}
+
 /// Games leased to a worker, and the genomes it was not sent before.
 #[derive(Debug, Default)]
 pub struct Lease {
@@ -973,6 +982,34 @@ impl Coordinator {
         Ok(())
     }
 
+    /// Stores the close of generation `g` (and the next generation, if
+    /// any) with every result accepted and not stored yet. Only under
+    /// `writing`.
+    async fn store_close(
+        &self,
+        id: i64,
+        g: u32,
+        close: &Close<'_>,
+        next: Option<(&NewPopulation<'_>, &[GameRow])>,
+    ) -> Result<()> {
+        let (results, seq) = self.unstored();
+        self.store
+            .finish_generation(
+                id,
+                g,
+                close.fitness,
+                close.stats,
+                close.champion,
+                close.duration_ms,
+                next,
+                close.exhibitions,
+                &results,
+            )
+            .await?;
+        self.mark_stored(&results, seq);
+        Ok(())
+    }
+
     /// Stores every accepted result not stored yet (also at shutdown).
     pub async fn flush(&self) -> Result<()> {
         let _writing = self.writing.lock().await;
@@ -1110,7 +1147,13 @@ impl Coordinator {
         let elapsed = started.elapsed();
         let bred = closing.elapsed();
         let exhibitions = exhibitions(&config, g, stats.champion, &champion.hash, &games);
-        let duration_ms = elapsed.as_millis() as i64;
+        let close = Close {
+            fitness: &fitness,
+            stats: &stats,
+            champion: &champion.hash,
+            duration_ms: elapsed.as_millis() as i64,
+            exhibitions: &exhibitions,
+        };
         match next {
             Some(next) => {
                 // Only offspring are new: survivors and the ancestor are
@@ -1134,7 +1177,6 @@ impl Coordinator {
                 // The workers are waiting: queue the next generation at once,
                 // and store it while they play (no result is stored before).
                 let writing = self.writing.lock().await;
-                let (results, seq) = self.unstored();
                 let current = Generation {
                     population: members,
                     games: next_games.clone(),
@@ -1146,20 +1188,8 @@ impl Coordinator {
                     hashes: &hashes,
                     bodies: &bodies,
                 };
-                self.store
-                    .finish_generation(
-                        id,
-                        g,
-                        &fitness,
-                        &stats,
-                        &champion.hash,
-                        duration_ms,
-                        Some((&stored, &next_games)),
-                        &exhibitions,
-                        &results,
-                    )
+                self.store_close(id, g, &close, Some((&stored, &next_games)))
                     .await?;
-                self.mark_stored(&results, seq);
                 drop(writing);
                 tracing::debug!(
                     run = id,
@@ -1172,21 +1202,7 @@ impl Coordinator {
             }
             None => {
                 let _writing = self.writing.lock().await;
-                let (results, seq) = self.unstored();
-                self.store
-                    .finish_generation(
-                        id,
-                        g,
-                        &fitness,
-                        &stats,
-                        &champion.hash,
-                        duration_ms,
-                        None,
-                        &exhibitions,
-                        &results,
-                    )
-                    .await?;
-                self.mark_stored(&results, seq);
+                self.store_close(id, g, &close, None).await?;
                 let mut s = self.lock();
                 s.runs.remove(&id);
                 refresh_genomes(&mut s);

@@ -408,7 +408,6 @@ impl Store {
         results: &[AcceptedResult],
     ) -> Result<()> {
         let mut tx = self.pool.begin().await?;
-        store_results(&mut *tx, results).await?;
         if !exhibitions.is_empty() {
             let mut q = sqlx::QueryBuilder::new(
                 "INSERT INTO exhibitions (run_id, generation, kind, idx, red, green, seed, side, sensor_robot) ",
@@ -476,6 +475,15 @@ impl Store {
                 .execute(&mut *tx)
                 .await?;
             }
+        }
+        // Last: some may be for the next generation's games, stored above.
+        let stored = store_results(&mut *tx, results).await?;
+        if stored != results.len() as u64 {
+            tracing::error!(
+                results = results.len(),
+                stored,
+                "some accepted results found their game already decided"
+            );
         }
         tx.commit().await?;
         Ok(())
