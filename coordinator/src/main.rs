@@ -87,10 +87,10 @@ fn main() -> Result<()> {
         // Colours for a terminal; plain text for files and log collectors.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    // One async thread is plenty for the protocol, the store and HTTP; the
-    // cores are for the games (local workers play on blocking threads).
-    let runtime = tokio::runtime::Builder::new_multi_thread()
-        .worker_threads(1)
+    // One async thread is plenty for the protocol, the store and HTTP, and
+    // a single-threaded runtime wakes no other thread to run a task; the
+    // cores are for the games (local workers play on their game threads).
+    let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     runtime.block_on(run(cli))
