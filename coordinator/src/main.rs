@@ -170,7 +170,9 @@ async fn run(cli: Cli) -> Result<()> {
     .max_encoding_message_size(proto::MAX_MESSAGE_BYTES);
     let service =
         tonic::service::interceptor::InterceptedService::new(server, auth(cli.token.clone()));
-    let mut grpc_stop = stopped.clone();
+    // The gRPC server stops after the local workers, so that they can
+    // report the batch in hand.
+    let (grpc_stop_tx, mut grpc_stop) = tokio::sync::watch::channel(false);
     let grpc = tokio::spawn(
         tonic::transport::Server::builder()
             .add_service(service)
@@ -224,6 +226,7 @@ async fn run(cli: Cli) -> Result<()> {
     for w in workers {
         let _ = tokio::time::timeout(Duration::from_secs(10), w).await;
     }
+    let _ = grpc_stop_tx.send(true);
     let _ = tokio::time::timeout(Duration::from_secs(5), http).await;
     let _ = tokio::time::timeout(Duration::from_secs(5), grpc).await;
     // Results accepted and not stored yet: stored, so nothing is played
