@@ -384,10 +384,10 @@ pub enum Origin {
 /// `ancestor` (the fittest of generation `g − 2`, when there is one) takes
 /// the place of the least fit offspring unless it is already in the new
 /// population. Each new member comes with its origin.
-pub fn next_generation(
+pub fn next_generation<G: std::borrow::Borrow<Genome>>(
     run_seed: u64,
     generation: u32,
-    population: &[Genome],
+    population: &[G],
     fitness: &[f64],
     mutation: &MutationConfig,
     ancestor: Option<&Genome>,
@@ -397,12 +397,12 @@ pub fn next_generation(
     let mut rng = rng(run_seed, generation, Stream::Mutation);
     let mut next: Vec<(Origin, Genome)> = order[..half]
         .iter()
-        .map(|&i| (Origin::Survivor(i), population[i].clone()))
+        .map(|&i| (Origin::Survivor(i), population[i].borrow().clone()))
         .collect();
     for &i in &order[..half] {
         next.push((
             Origin::Offspring(i),
-            mutate(&population[i], mutation, &mut rng),
+            mutate(population[i].borrow(), mutation, &mut rng),
         ));
     }
     if let Some(ancestor) = ancestor {

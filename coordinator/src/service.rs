@@ -45,6 +45,8 @@ struct GameEntry {
     /// The idle worker lent a copy of this game at the end of its
     /// generation, if one was (one copy at most).
     backup: Option<String>,
+    /// Where a tournament game stands in its run's `current.games`.
+    index: Option<usize>,
 }
 
 /// One genome of a current population, in the forms the coordinator uses.
@@ -54,6 +56,12 @@ struct Member {
     genome: neural::Genome,
     /// As it travels to workers: encoded once per generation, not per lease.
     wire: Arc<v1::GenomeBody>,
+}
+
+impl std::borrow::Borrow<neural::Genome> for Member {
+    fn borrow(&self) -> &neural::Genome {
+        &self.genome
+    }
 }
 
 impl Member {
@@ -279,6 +287,7 @@ impl Coordinator {
                     holders: HashSet::new(),
                     exhibition: Some((e.kind, e.generation)),
                     backup: None,
+                    index: None,
                 },
             );
             s.exhibitions.push_back(game_id);
@@ -446,7 +455,10 @@ impl Coordinator {
             .map_err(|e| anyhow::anyhow!("run {id}: stored configuration is invalid: {e}"))?;
         let mut pending = VecDeque::new();
         let mut entries = Vec::new();
-        for game in current.games.iter().filter(|g| g.result.is_none()) {
+        for (index, game) in current.games.iter().enumerate() {
+            if game.result.is_some() {
+                continue;
+            }
             pending.push_back(game.id);
             let spec = v1::GameSpec::describe(
                 game.id,
@@ -466,6 +478,7 @@ impl Coordinator {
                     holders: HashSet::new(),
                     exhibition: None,
                     backup: None,
+                    index: Some(index),
                 },
             ));
         }
@@ -688,7 +701,8 @@ impl Coordinator {
             let now = Instant::now();
             s.workers.get_mut(worker)?.seen = now;
             expire(&mut s, now, &self.counters);
-            let max = max.min(allowance(&s, worker, ago(self.lease)));
+            let (allowed, held) = allowance(&s, worker, ago(self.lease));
+            let max = max.min(allowed);
             let ids: Vec<i64> = s
                 .runs
                 .iter()
@@ -739,7 +753,7 @@ impl Coordinator {
                     Some(e.spec.clone())
                 })
                 .collect::<Vec<_>>();
-            if specs.is_empty() && max > 0 {
+            if specs.is_empty() && max > 0 && held == 0 {
                 specs.extend(lend_backup(&mut s, worker));
             }
             let genomes = genomes_to_send(&mut s, worker, &specs);
@@ -871,8 +885,7 @@ impl Coordinator {
                     }
                 }
                 if let Some(run) = s.runs.get_mut(&e.run) {
-                    let games = &mut run.current.games;
-                    if let Some(game) = games.iter_mut().find(|g| g.id == r.game_id) {
+                    if let Some(game) = e.index.and_then(|i| run.current.games.get_mut(i)) {
                         game.result = Some(outcome);
                     }
                     run.pending.retain(|g| *g != r.game_id);
@@ -1132,13 +1145,12 @@ impl Coordinator {
             .get(stats.champion)
             .context("the champion is not in the population")?
             .clone();
-        let genomes: Vec<neural::Genome> = population.iter().map(|m| m.genome.clone()).collect();
         let next = (g + 1 < config.generations).then(|| {
             // Ancestor elitism: the fittest of generation (g + 1) − 2.
             evolution::next_generation(
                 config.seed,
                 g,
-                &genomes,
+                &population,
                 &fitness,
                 &config.mutation,
                 ancestor.as_ref().map(|m| &m.genome),
@@ -1318,7 +1330,8 @@ fn ago(d: Duration) -> Instant {
 /// workers seen since `cutoff`, the last ones one at a time), and no worker
 /// holds more than its share, by threads, of the games left, leased or not
 /// (a batch it has not started is a batch another worker cannot play).
-fn allowance(s: &State, worker: &str, cutoff: Instant) -> usize {
+/// Also returns how many games `worker` holds.
+fn allowance(s: &State, worker: &str, cutoff: Instant) -> (usize, usize) {
     let live = s.workers.values().filter(|w| w.seen > cutoff);
     let total_threads: u64 = live.map(|w| u64::from(w.threads)).sum::<u64>().max(1);
     let mine = s.workers.get(worker).map_or(1, |w| u64::from(w.threads));
@@ -1343,7 +1356,7 @@ fn allowance(s: &State, worker: &str, cutoff: Instant) -> usize {
     let total_threads = total_threads.max(mine);
     let guided = (waiting as u64 * mine).div_ceil(2 * total_threads).max(1);
     let share = (left * mine).div_ceil(total_threads).saturating_sub(held);
-    guided.min(share) as usize
+    (guided.min(share) as usize, held as usize)
 }
 
 /// Rebuilds the table of genomes ready to send from the current
@@ -1358,8 +1371,8 @@ fn refresh_genomes(s: &mut State) {
     s.genomes = genomes;
 }
 
-/// At the end of a generation, when `worker` has nothing to play and none
-/// of the waiting games is left: a copy of a tournament game another worker
+/// At the end of a generation, when `worker` holds nothing (the caller
+/// knows) and none of the waiting games is left: a copy of a tournament game another worker
 /// holds and has not reported, the one leased last (the likeliest not to
 /// be started yet), once per game and one at a time per worker. Whichever
 /// result comes first is accepted; the other holder is told to drop its
@@ -1370,11 +1383,7 @@ fn lend_backup(s: &mut State, worker: &str) -> Option<v1::GameSpec> {
         .games
         .values()
         .any(|e| e.backup.as_deref() == Some(worker));
-    let holds = s
-        .games
-        .values()
-        .any(|e| e.lease.as_ref().is_some_and(|(w, _)| w == worker));
-    if lent_already || holds {
+    if lent_already {
         return None;
     }
     let paused: HashSet<i64> = s
