@@ -303,3 +303,195 @@ fn wrong_tokens_and_foreign_results_are_refused() {
     let (status, body) = http(ports.http, "POST", "/api/runs", Some("{}")).unwrap();
     assert_eq!(status, 401, "{body}");
 }
+
+/// Every training option at once, small.
+const TRAINING: &str = r#"
+name = "training"
+seed = 5
+population = 6
+generations = 12
+
+[game]
+max_ticks = 150
+
+[absolute_fitness]
+every = 4
+games = 6
+
+[training]
+opponents = 2
+worlds = ["open", { random = 5 }]
+
+[training.hall_of_fame]
+size = 3
+every = 2
+opponents = 1
+"#;
+
+/// The coordinator and `evolution::Run` (the in-process run the
+/// `experiment` command makes) compute the same generations, absolute
+/// fitness and champion — also with every training option on, and across
+/// a SIGKILL of the coordinator (the hall of fame is rebuilt from the store).
+#[test]
+fn the_service_and_an_in_process_run_agree() {
+    let config = evolution::RunConfig::parse(TRAINING, evolution::config::Format::Toml).unwrap();
+    let mut run = evolution::Run::new(config.clone(), &[]).unwrap();
+    run.run_to_end(2).unwrap();
+
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("training.toml");
+    std::fs::write(&path, TRAINING).unwrap();
+    let db = dir.path().join("run.db");
+    let ports = Ports::new();
+    let log = dir.path().join("run.log");
+    let mut coordinator = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--run-config",
+            path.to_str().unwrap(),
+            "--local-workers",
+            "2",
+        ],
+        &log,
+    );
+    wait_for(LIMIT, || {
+        generations_done(ports.http, 1).is_some_and(|g| g >= 5)
+    });
+    coordinator.kill();
+    let _c = start_coordinator(
+        &db,
+        &ports,
+        &["--no-default-run", "--local-workers", "2"],
+        &log,
+    );
+    wait_finished(ports.http);
+    let (stats, champion) = results(ports.http, 1);
+    let history = run.history();
+    assert_eq!(stats.len(), history.len());
+    for (got, want) in stats.iter().zip(history) {
+        let g = want.generation;
+        assert_eq!(got["generation"], g);
+        assert_eq!(got["best"], want.stats.best, "generation {g}");
+        assert_eq!(got["mean"], want.stats.mean, "generation {g}");
+        assert_eq!(got["poorest"], want.stats.poorest, "generation {g}");
+        assert_eq!(got["wins"], want.stats.wins, "generation {g}");
+        assert_eq!(got["positive"], want.stats.positive, "generation {g}");
+        assert_eq!(got["champion"], want.champion_id, "generation {g}");
+    }
+    let genome = neural::Genome::from_json(&champion).unwrap();
+    assert_eq!(&genome, &run.champion().unwrap().genome);
+    // Absolute fitness, measured through the workers, as in-process.
+    wait_for(LIMIT, || {
+        json(ports.http, "/api/runs/1/absolute")
+            .as_array()
+            .is_some_and(|a| a.len() == 3)
+    });
+    let absolute = json(ports.http, "/api/runs/1/absolute");
+    let measured: Vec<_> = history
+        .iter()
+        .filter_map(|r| r.absolute.map(|t| (r.generation, t)))
+        .collect();
+    assert_eq!(measured.len(), 3);
+    for (got, (g, tally)) in absolute.as_array().unwrap().iter().zip(measured) {
+        assert_eq!(got["generation"], g);
+        assert_eq!(
+            (
+                got["wins"].as_u64(),
+                got["losses"].as_u64(),
+                got["draws"].as_u64()
+            ),
+            (
+                Some(tally.wins.into()),
+                Some(tally.losses.into()),
+                Some(tally.draws.into())
+            ),
+            "generation {g}"
+        );
+    }
+    // Games name the world they were played in, and hall-of-fame games
+    // are among them.
+    let games = json(ports.http, "/api/runs/1/games?generation=11");
+    let games = games.as_array().unwrap();
+    assert_eq!(games.len(), 6 * 6);
+    let worlds: std::collections::BTreeSet<String> =
+        games.iter().map(|g| g["world"].to_string()).collect();
+    assert!(worlds.len() > 1, "{worlds:?}");
+}
+
+/// A database written by the first release (commit 124c5d1: one finished
+/// run, one killed at generation 20 of 40) opens after the migrations, its
+/// finished run reads as before, and its interrupted run continues to
+/// exactly the generations and absolute fitness that release computed for
+/// the same run uninterrupted.
+#[test]
+fn a_database_of_the_first_release_opens_and_its_run_continues() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../coordinator/tests/fixtures");
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(fixtures.join("release-0.1.0-124c5d1.db"), &db).unwrap();
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixtures.join("release-0.1.0-124c5d1.expected.json")).unwrap(),
+    )
+    .unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("run.log");
+    let _c = start_coordinator(
+        &db,
+        &ports,
+        &["--no-default-run", "--local-workers", "2"],
+        &log,
+    );
+    // The finished run: as it was.
+    let finished = json(ports.http, "/api/runs/1");
+    assert_eq!(finished["status"], "finished");
+    assert_eq!(finished["generations_done"], 6);
+    assert_eq!(
+        json(ports.http, "/api/runs/1/generations")
+            .as_array()
+            .unwrap()
+            .len(),
+        6
+    );
+    let replay = json(ports.http, "/api/runs/1/replay?generation=5&index=0");
+    assert!(replay["outcome"]["winner"].is_string(), "{replay}");
+    let games = json(ports.http, "/api/runs/1/games?generation=5");
+    assert_eq!(games.as_array().unwrap().len(), 8);
+    assert_eq!(games[0]["world"], serde_json::json!({"random": 5}));
+    // The interrupted run: continued to the first release's result.
+    wait_for(LIMIT, || {
+        http_get(ports.http, "/api/runs/2")
+            .ok()
+            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| v["status"] == "finished")
+    });
+    let keys = [
+        "generation",
+        "best",
+        "mean",
+        "poorest",
+        "wins",
+        "positive",
+        "champion",
+    ];
+    let got: Vec<serde_json::Value> = json(ports.http, "/api/runs/2/generations")
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| keys.iter().map(|k| (k.to_string(), g[k].clone())).collect())
+        .collect();
+    assert_eq!(&serde_json::Value::Array(got), &expected["generations"]);
+    wait_for(LIMIT, || {
+        json(ports.http, "/api/runs/2/absolute")
+            .as_array()
+            .is_some_and(|a| a.len() == expected["absolute"].as_array().unwrap().len())
+    });
+    let keys = ["generation", "games", "wins", "losses", "draws"];
+    let got: Vec<serde_json::Value> = json(ports.http, "/api/runs/2/absolute")
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| keys.iter().map(|k| (k.to_string(), g[k].clone())).collect())
+        .collect();
+    assert_eq!(&serde_json::Value::Array(got), &expected["absolute"]);
+}

@@ -5,7 +5,8 @@
 //! Shared by `worker evaluate` and the coordinator's absolute fitness, so
 //! both measure the same thing.
 
-use crate::game::{Outcome, Team, Winner};
+use crate::game::{Controller, GameError, Outcome, Team, Winner};
+use crate::{GameConfig, World};
 use serde::Serialize;
 
 /// Game `index` of an evaluation seeded with `seed`: its game seed and the
@@ -17,6 +18,25 @@ pub fn evaluation_game(seed: u64, index: u64) -> (u64, Team) {
         Team::Green
     };
     (crate::derive_seed(seed, index), team)
+}
+
+/// Plays game `index` of an evaluation seeded with `seed`: `me` on the
+/// colour [`evaluation_game`] gives it, `them` on the other. Returns that
+/// colour and the outcome.
+pub fn play_evaluation_game(
+    world: &World,
+    config: &GameConfig,
+    me: Controller<'_>,
+    them: Controller<'_>,
+    seed: u64,
+    index: u64,
+) -> Result<(Team, Outcome), GameError> {
+    let (game_seed, side) = evaluation_game(seed, index);
+    let (red, green) = match side {
+        Team::Red => (me, them),
+        Team::Green => (them, me),
+    };
+    Ok((side, crate::play(world, config, red, green, game_seed)?))
 }
 
 /// Wins, losses and draws from one side's point of view.

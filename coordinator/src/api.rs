@@ -1,7 +1,6 @@
 //! The REST API (axum). `router()` builds the whole service as a value, so
 //! tests call it with `tower::ServiceExt::oneshot` and no socket.
 
-use crate::evolution::RunConfig;
 use crate::service::Coordinator;
 use crate::store::{RunRow, RunStatus};
 use axum::extract::rejection::JsonRejection;
@@ -10,6 +9,7 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
+use evolution::RunConfig;
 use serde::{Deserialize, Serialize};
 use serde_json::{Value, json};
 use std::sync::Arc;
@@ -464,7 +464,7 @@ async fn games(
                 json!({
                     "id": g.id, "generation": q.generation, "slot": g.slot, "leg": g.leg,
                     "red": g.red, "green": g.green, "seed": g.seed.to_string(),
-                    "world": run.config.world, "game": run.config.game, "result": g.result,
+                    "world": run.config.world_spec(g.world), "game": run.config.game, "result": g.result,
                 })
             })
             .collect(),
@@ -853,12 +853,18 @@ async fn game(State(s): State<AppState>, Path(id): Path<String>) -> Result<Json<
         .ok()
         .filter(|i| *i > 0)
         .ok_or_else(|| ApiError::NotFound(format!("no game {id:?}")))?;
-    let game = s
+    let mut game = s
         .coordinator
         .store
         .game(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no game {id}")))?;
+    // The world the game was played in, as the run's configuration names it.
+    let run = game["run"].as_i64().unwrap_or_default();
+    let index = game["world_index"].as_u64().unwrap_or_default() as usize;
+    if let Some(run) = s.coordinator.store.run(run).await? {
+        game["world"] = json!(run.config.world_spec(index));
+    }
     Ok(Json(game))
 }
 

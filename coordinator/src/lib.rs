@@ -2,13 +2,14 @@
 //! generational cycle, schedules every tournament game over gRPC to
 //! stateless workers, and serves the REST API.
 //!
-//! * [`evolution`] — the cycle itself, pure (no I/O).
+//! The cycle itself is the `evolution` crate's (pure, no I/O); this crate
+//! drives it over the network.
+//!
 //! * [`store`] — SQLite through sqlx; the only module that speaks SQL.
 //! * [`service`] — leases, results, and the driver that closes generations.
 //! * [`grpc`] — the worker protocol; [`api`] — REST.
 
 pub mod api;
-pub mod evolution;
 pub mod grpc;
 pub mod service;
 pub mod store;

@@ -6,10 +6,10 @@
 use anyhow::{Context, Result};
 use clap::Parser;
 use coordinator::api::{AppState, router};
-use coordinator::evolution::RunConfig;
 use coordinator::grpc::{SchedulerService, auth};
 use coordinator::service::Coordinator;
 use coordinator::store::Store;
+use evolution::RunConfig;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -99,17 +99,9 @@ fn main() -> Result<()> {
 fn read_run_config(path: &PathBuf) -> Result<RunConfig> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let config: RunConfig = if path.extension().is_some_and(|e| e == "json") {
-        serde_json::from_str(&text)
-            .with_context(|| format!("invalid run configuration in {}", path.display()))?
-    } else {
-        toml::from_str(&text)
-            .with_context(|| format!("invalid run configuration in {}", path.display()))?
-    };
-    config
-        .validate()
-        .with_context(|| format!("invalid run configuration in {}", path.display()))?;
-    Ok(config)
+    let format = evolution::config::Format::of_file_name(&path.to_string_lossy());
+    RunConfig::parse(&text, format)
+        .with_context(|| format!("invalid run configuration in {}", path.display()))
 }
 
 async fn run(cli: Cli) -> Result<()> {

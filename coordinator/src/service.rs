@@ -6,10 +6,11 @@
 //! pending), so a restart at any moment loses nothing and repeats nothing
 //! that was stored.
 
-use crate::evolution::{self, Origin, PlannedGame, RunConfig};
 use crate::store::{AcceptedResult, GameRow, NewPopulation, Recorded, RunRow, RunStatus, Store};
 use anyhow::{Context, Result};
 use arena::{Outcome, World};
+use evolution::exhibition::{self, Side};
+use evolution::{Origin, PlannedGame, Player, RunConfig, cycle};
 use proto::v1;
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -87,17 +88,44 @@ impl Member {
 #[derive(Debug)]
 struct Generation {
     population: Vec<Member>,
-    /// Its games in (slot, leg) order; results fill in as they are accepted.
+    /// The champions it plays beside its own members (the hall of fame),
+    /// with the generation each was champion of.
+    hall: Vec<(u32, Member)>,
+    /// Its tournament as planned, in (slot, leg) order.
+    planned: Vec<PlannedGame>,
+    /// Its games, one per planned game and in the same order; results fill
+    /// in as they are accepted.
     games: Vec<GameRow>,
     /// The champion of the previous generation (ancestor elitism at the
     /// close of this one); `None` in generation 0.
     ancestor: Option<Member>,
 }
 
+impl Generation {
+    fn empty() -> Generation {
+        Generation {
+            population: Vec::new(),
+            hall: Vec::new(),
+            planned: Vec::new(),
+            games: Vec::new(),
+            ancestor: None,
+        }
+    }
+
+    /// The genome id playing `player`.
+    fn hash(&self, player: Player) -> &str {
+        match player {
+            Player::Member(s) => &self.population[s].hash,
+            Player::Hall(h) => &self.hall[h].1.hash,
+        }
+    }
+}
+
 #[derive(Debug)]
 struct RunState {
     config: RunConfig,
-    world: World,
+    /// Its training worlds, `world` first.
+    worlds: Vec<World>,
     generation: u32,
     pending: VecDeque<i64>,
     outstanding: usize,
@@ -269,9 +297,18 @@ impl Coordinator {
                 continue;
             }
             let replay_of = (e.kind == "replay").then_some(e.sensor_robot);
+            let Some(world) = e.config.world_spec(e.world) else {
+                tracing::error!(
+                    run = e.run,
+                    exhibition = e.id,
+                    world = e.world,
+                    "exhibition game in a world the run does not have; left out"
+                );
+                continue;
+            };
             let spec = v1::GameSpec::describe(
                 game_id,
-                &e.config.world,
+                world,
                 &e.config.game,
                 &e.red,
                 &e.green,
@@ -405,8 +442,10 @@ impl Coordinator {
         self.state.lock().unwrap_or_else(|e| e.into_inner())
     }
 
-    /// Reads a run's current generation from the store (at start-up and for
-    /// a new run).
+    /// Reads a run's current generation from the store (at start-up): its
+    /// population, its hall of fame (the champions of the generations the
+    /// configuration names), its games — checked against the tournament
+    /// planned again from the configuration — and its ancestor.
     async fn read_generation(&self, run: &RunRow) -> Result<Generation> {
         let g = run.generations_done;
         let population = self
@@ -416,28 +455,56 @@ impl Coordinator {
             .into_iter()
             .map(|(hash, genome)| Member::new(hash, genome))
             .collect();
+        let mut hall = Vec::new();
+        for h in cycle::hall_generations(&run.config, g) {
+            hall.push((h, self.champion_of(run.id, h).await?));
+        }
         let games = self.store.games(run.id, g).await?;
         let ancestor = match g.checked_sub(1) {
-            Some(previous) => {
-                let row = self
-                    .store
-                    .generation(run.id, previous)
-                    .await?
-                    .with_context(|| format!("generation {previous} is missing"))?;
-                let body = self
-                    .store
-                    .genome(&row.champion)
-                    .await?
-                    .with_context(|| format!("champion genome {} is missing", row.champion))?;
-                Some(Member::new(row.champion, neural::Genome::from_json(&body)?))
-            }
+            Some(previous) => Some(self.champion_of(run.id, previous).await?),
             None => None,
         };
-        Ok(Generation {
+        let planned = cycle::tournament(&run.config, g, hall.len());
+        let current = Generation {
             population,
+            hall,
+            planned,
             games,
             ancestor,
-        })
+        };
+        let matches = current.games.len() == current.planned.len()
+            && current
+                .games
+                .iter()
+                .zip(&current.planned)
+                .all(|(game, plan)| {
+                    (game.slot, game.leg, game.world, game.seed)
+                        == (plan.slot, plan.leg, plan.world, plan.seed)
+                        && game.red == current.hash(plan.red)
+                        && game.green == current.hash(plan.green)
+                });
+        if !matches {
+            anyhow::bail!(
+                "run {}: the stored games of generation {g} are not the tournament its configuration plans",
+                run.id
+            );
+        }
+        Ok(current)
+    }
+
+    /// The champion of generation `g` of a run, from the store.
+    async fn champion_of(&self, run: i64, g: u32) -> Result<Member> {
+        let row = self
+            .store
+            .generation(run, g)
+            .await?
+            .with_context(|| format!("run {run}: generation {g} is missing"))?;
+        let body = self
+            .store
+            .genome(&row.champion)
+            .await?
+            .with_context(|| format!("champion genome {} is missing", row.champion))?;
+        Ok(Member::new(row.champion, neural::Genome::from_json(&body)?))
     }
 
     /// Puts a run's current generation into the queue: its games without a
@@ -450,7 +517,7 @@ impl Coordinator {
         paused: Option<bool>,
         current: Generation,
     ) -> Result<()> {
-        let world = config
+        let worlds = config
             .validate()
             .map_err(|e| anyhow::anyhow!("run {id}: stored configuration is invalid: {e}"))?;
         let mut pending = VecDeque::new();
@@ -460,9 +527,12 @@ impl Coordinator {
                 continue;
             }
             pending.push_back(game.id);
+            let world = config
+                .world_spec(game.world)
+                .with_context(|| format!("game {}: no training world {}", game.id, game.world))?;
             let spec = v1::GameSpec::describe(
                 game.id,
-                &config.world,
+                world,
                 &config.game,
                 &game.red,
                 &game.green,
@@ -488,7 +558,7 @@ impl Coordinator {
             id,
             RunState {
                 config: config.clone(),
-                world,
+                worlds,
                 generation,
                 outstanding: pending.len(),
                 pending,
@@ -533,23 +603,25 @@ impl Coordinator {
             }
             seeds.push(genome);
         }
-        let population = evolution::initial_population(&config, &seeds)
+        let population = cycle::initial_population(&config, &seeds)
             .map_err(|e| crate::api::ApiError::invalid("init", &e.to_string()))?;
         let (members, bodies): (Vec<Member>, Vec<(String, String)>) =
             population.into_iter().map(Member::bred).unzip();
-        let planned = evolution::tournament(config.seed, 0, config.population);
-        let games = self.number_games(&members, &planned);
-        let hashes: Vec<String> = members.iter().map(|m| m.hash.clone()).collect();
+        let mut current = Generation {
+            population: members,
+            planned: cycle::tournament(&config, 0, 0),
+            ..Generation::empty()
+        };
+        current.games = self.number_games(&current);
+        let hashes: Vec<String> = current.population.iter().map(|m| m.hash.clone()).collect();
         let stored = NewPopulation {
             hashes: &hashes,
             bodies: &bodies,
         };
-        let id = self.store.create_run(&config, &stored, &games).await?;
-        let current = Generation {
-            population: members,
-            games,
-            ancestor: None,
-        };
+        let id = self
+            .store
+            .create_run(&config, &stored, &current.games)
+            .await?;
         self.activate(id, &config, 0, Some(false), current)?;
         tracing::info!(run = id, name = %config.name, population = config.population, generations = config.generations, "run created");
         let _ = self.events.send(Event::Run {
@@ -583,19 +655,21 @@ impl Coordinator {
     }
 
     /// Numbers a generation's planned games.
-    fn number_games(&self, members: &[Member], planned: &[PlannedGame]) -> Vec<GameRow> {
+    fn number_games(&self, generation: &Generation) -> Vec<GameRow> {
         let mut s = self.lock();
-        planned
+        generation
+            .planned
             .iter()
-            .map(|g| {
+            .map(|g: &PlannedGame| {
                 let id = s.next_game;
                 s.next_game += 1;
                 GameRow {
                     id,
                     slot: g.slot,
                     leg: g.leg,
-                    red: members[g.red].hash.clone(),
-                    green: members[g.green].hash.clone(),
+                    world: g.world,
+                    red: generation.hash(g.red).to_string(),
+                    green: generation.hash(g.green).to_string(),
                     seed: g.seed,
                     result: None,
                 }
@@ -1103,62 +1177,51 @@ impl Coordinator {
         let (config, big_d, g, started, current) = {
             let mut s = self.lock();
             let r = s.runs.get_mut(&id).context("run vanished")?;
-            let current = std::mem::replace(
-                &mut r.current,
-                Generation {
-                    population: Vec::new(),
-                    games: Vec::new(),
-                    ancestor: None,
-                },
-            );
-            (
-                r.config.clone(),
-                f64::from(r.world.minimal_competence_distance()),
-                r.generation,
-                r.started,
-                current,
-            )
+            let current = std::mem::replace(&mut r.current, Generation::empty());
+            let big_d: Vec<f64> = r
+                .worlds
+                .iter()
+                .map(|w| f64::from(w.minimal_competence_distance()))
+                .collect();
+            (r.config.clone(), big_d, r.generation, r.started, current)
         };
-        let Generation {
-            population,
-            games,
-            ancestor,
-        } = current;
-        let p = population.len();
-        let mut legs: Vec<[Option<Outcome>; 2]> = vec![[None, None]; p];
-        for game in &games {
-            let outcome = game
-                .result
-                .with_context(|| format!("game {} has no result", game.id))?;
-            legs[game.slot][usize::from(game.leg)] = Some(outcome);
+        let outcomes = current
+            .games
+            .iter()
+            .map(|game| {
+                game.result
+                    .with_context(|| format!("game {} has no result", game.id))
+            })
+            .collect::<Result<Vec<Outcome>>>()?;
+        if outcomes.len() != current.planned.len() {
+            anyhow::bail!(
+                "generation {g} has {} games, its tournament {}",
+                outcomes.len(),
+                current.planned.len()
+            );
         }
-        let mut fitness = Vec::with_capacity(p);
-        for (slot, pair) in legs.iter().enumerate() {
-            let (Some(red), Some(green)) = (pair[0], pair[1]) else {
-                anyhow::bail!("slot {slot} of generation {g} lacks a game");
-            };
-            fitness.push(evolution::fitness(&config.fitness, big_d, &red, &green));
-        }
-        let outcomes: Vec<Outcome> = games.iter().filter_map(|g| g.result).collect();
-        let stats = evolution::statistics(&fitness, &outcomes);
+        let planned = &current.planned;
+        let fitness = cycle::population_fitness(&config, &big_d, planned, &outcomes);
+        let stats = cycle::statistics(&fitness, planned, &outcomes);
+        let population = &current.population;
         let champion = population
             .get(stats.champion)
             .context("the champion is not in the population")?
             .clone();
         let next = (g + 1 < config.generations).then(|| {
             // Ancestor elitism: the fittest of generation (g + 1) − 2.
-            evolution::next_generation(
+            cycle::next_generation(
                 config.seed,
                 g,
-                &population,
+                population,
                 &fitness,
                 &config.mutation,
-                ancestor.as_ref().map(|m| &m.genome),
+                current.ancestor.as_ref().map(|m| &m.genome),
             )
         });
         let elapsed = started.elapsed();
         let bred = closing.elapsed();
-        let exhibitions = exhibitions(&config, g, stats.champion, &champion.hash, &games);
+        let exhibitions = plan_exhibitions(&config, g, stats.champion, &current);
         let close = Close {
             fitness: &fitness,
             stats: &stats,
@@ -1173,7 +1236,7 @@ impl Coordinator {
                 let mut bodies = Vec::new();
                 let mut members = Vec::with_capacity(next.len());
                 for (origin, genome) in next {
-                    members.push(match (origin, &ancestor) {
+                    members.push(match (origin, &current.ancestor) {
                         (Origin::Survivor(i), _) => population[i].clone(),
                         (Origin::Ancestor, Some(a)) => a.clone(),
                         _ => {
@@ -1183,18 +1246,41 @@ impl Coordinator {
                         }
                     });
                 }
-                let planned = evolution::tournament(config.seed, g + 1, config.population);
-                let next_games = self.number_games(&members, &planned);
-                let hashes: Vec<String> = members.iter().map(|m| m.hash.clone()).collect();
+                // The hall of fame of g + 1: what it keeps of this one's,
+                // and this generation's champion if it joins.
+                let hall: Vec<(u32, Member)> = cycle::hall_generations(&config, g + 1)
+                    .into_iter()
+                    .map(|h| {
+                        current
+                            .hall
+                            .iter()
+                            .find(|(k, _)| *k == h)
+                            .map(|(_, m)| m.clone())
+                            .or_else(|| (h == g).then(|| champion.clone()))
+                            .map(|m| (h, m))
+                            .with_context(|| {
+                                format!("the champion of generation {h} is not at hand")
+                            })
+                    })
+                    .collect::<Result<_>>()?;
+                let mut next_generation = Generation {
+                    planned: cycle::tournament(&config, g + 1, hall.len()),
+                    population: members,
+                    hall,
+                    games: Vec::new(),
+                    ancestor: Some(champion.clone()),
+                };
+                next_generation.games = self.number_games(&next_generation);
+                let next_games = next_generation.games.clone();
+                let hashes: Vec<String> = next_generation
+                    .population
+                    .iter()
+                    .map(|m| m.hash.clone())
+                    .collect();
                 // The workers are waiting: queue the next generation at once,
                 // and store it while they play (no result is stored before).
                 let writing = self.writing.lock().await;
-                let current = Generation {
-                    population: members,
-                    games: next_games.clone(),
-                    ancestor: Some(champion.clone()),
-                };
-                self.activate(id, &config, g + 1, None, current)?;
+                self.activate(id, &config, g + 1, None, next_generation)?;
                 let queued = closing.elapsed();
                 let stored = NewPopulation {
                     hashes: &hashes,
@@ -1232,7 +1318,7 @@ impl Coordinator {
             positive = stats.positive,
             games_per_s = format!(
                 "{:.1}",
-                games.len() as f64 / elapsed.as_secs_f64().max(1e-9)
+                outcomes.len() as f64 / elapsed.as_secs_f64().max(1e-9)
             ),
             "generation finished"
         );
@@ -1260,61 +1346,31 @@ impl Coordinator {
     }
 }
 
-/// The games generation `g` adds beside the tournament: the champion's two
-/// games again, recorded as replays (the same seeds and opponents, so the
-/// same games), and every `absolute_fitness.every` generations the champion
-/// against the knowledge-based controller by the §V-C protocol.
-fn exhibitions(
+/// The exhibition games of generation `g` (`evolution::exhibition`) with
+/// their players named as the store names them.
+fn plan_exhibitions(
     config: &RunConfig,
     g: u32,
-    champion_slot: usize,
-    champion: &str,
-    games: &[crate::store::GameRow],
+    champion: usize,
+    generation: &Generation,
 ) -> Vec<crate::store::PlannedExhibition> {
-    use crate::store::PlannedExhibition;
-    let mut out: Vec<PlannedExhibition> = games
-        .iter()
-        .filter(|game| config.replays && game.slot == champion_slot)
-        .map(|game| PlannedExhibition {
-            kind: "replay",
-            idx: u32::from(game.leg),
-            red: game.red.clone(),
-            green: game.green.clone(),
-            seed: game.seed,
-            side: if game.leg == 0 {
-                arena::Team::Red
-            } else {
-                arena::Team::Green
-            },
-            // The champion's first robot: red robots come first.
-            sensor_robot: if game.leg == 0 {
-                0
-            } else {
-                config.game.robots_per_team as u32
-            },
+    let name = |side: Side| match side {
+        Side::Player(p) => generation.hash(p).to_string(),
+        Side::Kb => proto::KB.to_string(),
+    };
+    exhibition::exhibitions(config, g, champion, &generation.planned)
+        .into_iter()
+        .map(|e| crate::store::PlannedExhibition {
+            kind: e.kind.name(),
+            idx: e.idx,
+            red: name(e.red),
+            green: name(e.green),
+            seed: e.seed,
+            world: e.world,
+            side: e.side,
+            sensor_robot: e.sensor_robot,
         })
-        .collect();
-    let every = config.absolute_fitness.every;
-    if every > 0 && (g + 1) % every == 0 {
-        let seed = arena::derive_seed(config.seed ^ 0x000A_B501_u64, u64::from(g));
-        for i in 0..config.absolute_fitness.games {
-            let (game_seed, side) = arena::evaluation::evaluation_game(seed, u64::from(i));
-            let (red, green) = match side {
-                arena::Team::Red => (champion.to_string(), proto::KB.to_string()),
-                arena::Team::Green => (proto::KB.to_string(), champion.to_string()),
-            };
-            out.push(PlannedExhibition {
-                kind: "absolute",
-                idx: i,
-                red,
-                green,
-                seed: game_seed,
-                side,
-                sensor_robot: 0,
-            });
-        }
-    }
-    out
+        .collect()
 }
 
 /// The instant `d` ago (now, if the monotonic clock is younger than `d`).
@@ -1365,7 +1421,10 @@ fn refresh_genomes(s: &mut State) {
     let genomes: HashMap<String, Arc<v1::GenomeBody>> = s
         .runs
         .values()
-        .flat_map(|r| &r.current.population)
+        .flat_map(|r| {
+            let hall = r.current.hall.iter().map(|(_, m)| m);
+            r.current.population.iter().chain(hall)
+        })
         .map(|m| (m.hash.clone(), m.wire.clone()))
         .collect();
     s.genomes = genomes;

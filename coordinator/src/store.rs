@@ -7,9 +7,9 @@
 //! the state after it. Queries are checked at run time (no database is needed
 //! to build).
 
-use crate::evolution::{GenerationStats, RunConfig, genome_hash};
 use anyhow::{Context, Result};
 use arena::Outcome;
+use evolution::{GenerationStats, RunConfig, genome_hash};
 use neural::Genome;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
@@ -84,7 +84,9 @@ pub struct NewPopulation<'a> {
 pub struct GameRow {
     pub id: i64,
     pub slot: usize,
-    pub leg: u8,
+    pub leg: u32,
+    /// Index into the run's training worlds.
+    pub world: usize,
     pub red: String,
     pub green: String,
     pub seed: u64,
@@ -124,6 +126,8 @@ pub struct PlannedExhibition {
     pub red: String,
     pub green: String,
     pub seed: u64,
+    /// Index into the run's training worlds.
+    pub world: usize,
     /// The champion's side.
     pub side: arena::Team,
     pub sensor_robot: u32,
@@ -139,6 +143,8 @@ pub struct ExhibitionRow {
     pub red: String,
     pub green: String,
     pub seed: u64,
+    /// Index into the run's training worlds.
+    pub world: usize,
     pub sensor_robot: u32,
     pub config: RunConfig,
 }
@@ -260,7 +266,7 @@ impl Store {
     /// The games of one generation, in (slot, leg) order.
     pub async fn games(&self, run: i64, generation: u32) -> Result<Vec<GameRow>> {
         let rows = sqlx::query(
-            "SELECT id, slot, leg, red, green, seed, result FROM games
+            "SELECT id, slot, leg, world, red, green, seed, result FROM games
              WHERE run_id = ? AND generation = ? ORDER BY slot, leg",
         )
         .bind(run)
@@ -269,14 +275,15 @@ impl Store {
         .await?;
         rows.iter()
             .map(|r| {
-                let result: Option<String> = r.try_get(6)?;
+                let result: Option<String> = r.try_get(7)?;
                 Ok(GameRow {
                     id: r.try_get(0)?,
                     slot: r.try_get::<i64, _>(1)? as usize,
-                    leg: r.try_get::<i64, _>(2)? as u8,
-                    red: r.try_get(3)?,
-                    green: r.try_get(4)?,
-                    seed: seed_from_db(r.try_get(5)?),
+                    leg: r.try_get::<i64, _>(2)? as u32,
+                    world: r.try_get::<i64, _>(3)? as usize,
+                    red: r.try_get(4)?,
+                    green: r.try_get(5)?,
+                    seed: seed_from_db(r.try_get(6)?),
                     result: result.map(|s| serde_json::from_str(&s)).transpose()?,
                 })
             })
@@ -410,7 +417,7 @@ impl Store {
         let mut tx = self.pool.begin().await?;
         if !exhibitions.is_empty() {
             let mut q = sqlx::QueryBuilder::new(
-                "INSERT INTO exhibitions (run_id, generation, kind, idx, red, green, seed, side, sensor_robot) ",
+                "INSERT INTO exhibitions (run_id, generation, kind, idx, red, green, seed, side, sensor_robot, world) ",
             );
             q.push_values(exhibitions, |mut b, e| {
                 b.push_bind(run)
@@ -425,7 +432,8 @@ impl Store {
                     } else {
                         "green"
                     })
-                    .push_bind(e.sensor_robot);
+                    .push_bind(e.sensor_robot)
+                    .push_bind(e.world as i64);
             });
             q.build().execute(&mut *tx).await?;
         }
@@ -544,7 +552,7 @@ impl Store {
         only: Option<(i64, u32)>,
     ) -> Result<Vec<ExhibitionRow>> {
         let rows = sqlx::query(
-            "SELECT e.id, e.run_id, e.generation, e.kind, e.red, e.green, e.seed, e.sensor_robot, r.config
+            "SELECT e.id, e.run_id, e.generation, e.kind, e.red, e.green, e.seed, e.sensor_robot, r.config, e.world
              FROM exhibitions e JOIN runs r ON r.id = e.run_id
              WHERE e.result IS NULL AND (? IS NULL OR (e.run_id = ? AND e.generation = ?))
              ORDER BY e.id",
@@ -567,6 +575,7 @@ impl Store {
                     seed: seed_from_db(r.try_get(6)?),
                     sensor_robot: r.try_get::<i64, _>(7)? as u32,
                     config: serde_json::from_str(&config)?,
+                    world: r.try_get::<i64, _>(9)? as usize,
                 })
             })
             .collect()
@@ -721,7 +730,7 @@ impl Store {
     /// One tournament game with its result.
     pub async fn game(&self, id: i64) -> Result<Option<serde_json::Value>> {
         let row = sqlx::query(
-            "SELECT id, run_id, generation, slot, leg, red, green, seed, result, worker, finished_at FROM games WHERE id = ?",
+            "SELECT id, run_id, generation, slot, leg, red, green, seed, result, worker, finished_at, world FROM games WHERE id = ?",
         )
         .bind(id)
         .fetch_optional(&self.pool)
@@ -740,6 +749,7 @@ impl Store {
             "result": result.map(|s| serde_json::from_str::<serde_json::Value>(&s)).transpose()?,
             "worker": r.try_get::<Option<String>, _>(9)?,
             "finished_at": r.try_get::<Option<String>, _>(10)?,
+            "world_index": r.try_get::<i64, _>(11)?,
         })))
     }
 
@@ -881,7 +891,7 @@ async fn insert_games(
     games: &[GameRow],
 ) -> Result<()> {
     let mut q = sqlx::QueryBuilder::new(
-        "INSERT INTO games (id, run_id, generation, slot, leg, red, green, seed) ",
+        "INSERT INTO games (id, run_id, generation, slot, leg, world, red, green, seed) ",
     );
     q.push_values(games, |mut b, g| {
         b.push_bind(g.id)
@@ -889,6 +899,7 @@ async fn insert_games(
             .push_bind(generation)
             .push_bind(g.slot as i64)
             .push_bind(i64::from(g.leg))
+            .push_bind(g.world as i64)
             .push_bind(&g.red)
             .push_bind(&g.green)
             .push_bind(seed_to_db(g.seed));

@@ -1,9 +1,9 @@
 //! Leases, expiry, duplicates and fair sharing, through the coordinator's
 //! own API (no sockets), on a real store.
 
-use coordinator::evolution::RunConfig;
 use coordinator::service::{Coordinator, Verdict};
 use coordinator::store::Store;
+use evolution::RunConfig;
 use proto::v1;
 use std::time::Duration;
 
@@ -176,7 +176,7 @@ async fn genomes_travel_to_each_worker_once() {
         assert_eq!(sent(&lease), new, "only genomes this worker lacks");
         for body in &lease.genomes {
             let genome = body.genome.as_ref().unwrap().to_genome().unwrap();
-            assert_eq!(coordinator::evolution::genome_hash(&genome), body.hash);
+            assert_eq!(evolution::genome_hash(&genome), body.hash);
         }
         known.extend(new);
     }

@@ -1,0 +1,487 @@
+//! A run's configuration: the paper's experiment by default, and the
+//! training options of `docs/MODEL.md` §5 (each off by default).
+
+use arena::{GameConfig, World, WorldSpec};
+use neural::{InitConfig, MutationConfig};
+use serde::{Deserialize, Serialize};
+
+/// Bimodal fitness constants (Eq. 7–8).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FitnessConfig {
+    /// α of Eq. 8: fitness lost per metre short of `D`. Default 1.
+    pub alpha: f64,
+    /// `s` of Eq. 7: penalty per game in which a robot of the team got
+    /// stuck. Default 1.
+    pub stuck_penalty: f64,
+    /// `m` of Eq. 7: penalty per game in which the controller commanded a
+    /// wheel beyond its range. Default 1.
+    pub saturation_penalty: f64,
+}
+
+impl Default for FitnessConfig {
+    fn default() -> Self {
+        FitnessConfig {
+            alpha: 1.0,
+            stuck_penalty: 1.0,
+            saturation_penalty: 1.0,
+        }
+    }
+}
+
+/// Absolute fitness against the knowledge-based controller (SPEC §4): a
+/// measurement only, it never feeds selection.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AbsoluteFitnessConfig {
+    /// Every this many generations (0 = off). Default 10.
+    pub every: u32,
+    /// Games per measurement. Default 40.
+    pub games: u32,
+}
+
+impl Default for AbsoluteFitnessConfig {
+    fn default() -> Self {
+        AbsoluteFitnessConfig {
+            every: 10,
+            games: 40,
+        }
+    }
+}
+
+/// Past champions kept as opponents (competitive coevolution's hall of
+/// fame, Rosin & Belew 1997). Off when `size` is 0.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct HallOfFameConfig {
+    /// Champions kept, the most recent ones (0 = no hall of fame). Default 0.
+    pub size: usize,
+    /// Every this many generations the champion joins the hall. Default 1.
+    pub every: u32,
+    /// Hall members each individual plays per generation, two reciprocal
+    /// games each, drawn uniformly from the hall. Default 1.
+    pub opponents: u32,
+}
+
+impl Default for HallOfFameConfig {
+    fn default() -> Self {
+        HallOfFameConfig {
+            size: 0,
+            every: 1,
+            opponents: 1,
+        }
+    }
+}
+
+/// How the run's exported champion is chosen at the end of a run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ChampionChoice {
+    /// The fittest individual of the last generation (the paper's).
+    Last,
+    /// The member of the last population with the best record over all
+    /// the games that fed its fitness in its life (every generation it
+    /// survived): the highest lower bound of the 95 % Wilson interval of
+    /// its win rate. One generation's fitness rests on two games; a
+    /// survivor's record on many more.
+    Lifetime,
+}
+
+/// Training options beyond the paper's cycle. Each is off by default, so a
+/// configuration without them is the paper's experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainingConfig {
+    /// Opponents drawn from the population for each individual per
+    /// generation (distinct, never itself), two reciprocal games each.
+    /// Default 1 (the paper's).
+    pub opponents: u32,
+    /// Past champions as further opponents.
+    pub hall_of_fame: HallOfFameConfig,
+    /// Further training worlds beside `world`: each pair of reciprocal
+    /// games is played in a world drawn uniformly from `world` and these.
+    /// Default none.
+    pub worlds: Vec<WorldSpec>,
+    /// How the exported champion is chosen. Default `last`.
+    pub champion: ChampionChoice,
+}
+
+impl Default for TrainingConfig {
+    fn default() -> Self {
+        TrainingConfig {
+            opponents: 1,
+            hall_of_fame: HallOfFameConfig::default(),
+            worlds: Vec::new(),
+            champion: ChampionChoice::Last,
+        }
+    }
+}
+
+/// A run's configuration. Every field is optional; the defaults are the
+/// paper's experiment: 20 controllers, 500 generations, the `fig6` maze,
+/// three robots a side, 30 sectors.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    pub name: String,
+    pub seed: u64,
+    /// Population size P: even, 2..=1000. Default 20.
+    pub population: usize,
+    /// Generations to evolve, 1..=1000000. Default 500.
+    pub generations: u32,
+    pub world: WorldSpec,
+    pub game: GameConfig,
+    pub fitness: FitnessConfig,
+    pub mutation: MutationConfig,
+    /// Shape of the random initial genomes.
+    pub init: InitConfig,
+    pub absolute_fitness: AbsoluteFitnessConfig,
+    /// Genomes (ids from `POST /api/genomes` or an earlier run) that take the
+    /// first places of the initial population; the rest is random. So a
+    /// user can continue evolving from an exported champion.
+    pub seed_genomes: Vec<String>,
+    /// Record the champion's two games of every generation as replays (for
+    /// the dashboard). Default true.
+    pub replays: bool,
+    /// Training options beyond the paper's cycle (all off by default).
+    pub training: TrainingConfig,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            name: "paper".into(),
+            seed: 1,
+            population: 20,
+            generations: 500,
+            world: WorldSpec::default(),
+            game: GameConfig::default(),
+            fitness: FitnessConfig::default(),
+            mutation: MutationConfig::default(),
+            init: InitConfig::default(),
+            absolute_fitness: AbsoluteFitnessConfig::default(),
+            seed_genomes: Vec::new(),
+            replays: true,
+            training: TrainingConfig::default(),
+        }
+    }
+}
+
+/// A configuration value out of range; names the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{field}: {reason}")]
+pub struct ConfigError {
+    pub field: String,
+    pub reason: String,
+}
+
+pub(crate) fn config_error(field: impl Into<String>, reason: impl Into<String>) -> ConfigError {
+    ConfigError {
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+/// Most training worlds a run may name (`world` included).
+pub const MAX_WORLDS: usize = 64;
+/// Most opponents per individual per generation (population and hall).
+pub const MAX_OPPONENTS: u32 = 64;
+/// Most champions a hall of fame keeps.
+pub const MAX_HALL: usize = 1000;
+
+impl RunConfig {
+    /// Checks every field; every world must exist and have room for the
+    /// game. Returns the training worlds, `world` first.
+    pub fn validate(&self) -> Result<Vec<World>, ConfigError> {
+        if self.name.trim().is_empty() || self.name.len() > 200 {
+            return Err(config_error("name", "must be 1 to 200 characters"));
+        }
+        if self.population < 2 || self.population > 1000 || self.population % 2 != 0 {
+            return Err(config_error(
+                "population",
+                format!(
+                    "must be an even number within 2..=1000, found {}",
+                    self.population
+                ),
+            ));
+        }
+        if !(1..=1_000_000).contains(&self.generations) {
+            return Err(config_error(
+                "generations",
+                format!("must be within 1..=1000000, found {}", self.generations),
+            ));
+        }
+        self.game
+            .validate()
+            .map_err(|e| config_error(e.field, e.reason))?;
+        for (field, v) in [
+            ("fitness.alpha", self.fitness.alpha),
+            ("fitness.stuck_penalty", self.fitness.stuck_penalty),
+            (
+                "fitness.saturation_penalty",
+                self.fitness.saturation_penalty,
+            ),
+        ] {
+            if !(0.0..=1000.0).contains(&v) {
+                return Err(config_error(
+                    field,
+                    format!("must be within 0..=1000, found {v}"),
+                ));
+            }
+        }
+        self.mutation
+            .validate()
+            .map_err(|e| config_error(format!("mutation.{}", e.field), e.reason))?;
+        self.init
+            .validate()
+            .map_err(|e| config_error(format!("init.{}", e.field), e.reason))?;
+        if self.absolute_fitness.games > 10_000 {
+            return Err(config_error(
+                "absolute_fitness.games",
+                format!(
+                    "must be at most 10000, found {}",
+                    self.absolute_fitness.games
+                ),
+            ));
+        }
+        if self.seed_genomes.len() > self.population {
+            return Err(config_error(
+                "seed_genomes",
+                format!(
+                    "{} genomes for a population of {}",
+                    self.seed_genomes.len(),
+                    self.population
+                ),
+            ));
+        }
+        for (i, h) in self.seed_genomes.iter().enumerate() {
+            if h.len() != 64 || !h.bytes().all(|b| b.is_ascii_hexdigit()) {
+                return Err(config_error(
+                    format!("seed_genomes[{i}]"),
+                    format!("{h:?} is not a genome id (64 hex digits)"),
+                ));
+            }
+        }
+        self.validate_training()?;
+        let mut worlds = Vec::with_capacity(1 + self.training.worlds.len());
+        for (field, spec) in std::iter::once(("world".to_string(), &self.world)).chain(
+            self.training
+                .worlds
+                .iter()
+                .enumerate()
+                .map(|(i, w)| (format!("training.worlds[{i}]"), w)),
+        ) {
+            let world = World::from_spec(spec).map_err(|e| config_error(&field, e.to_string()))?;
+            arena::Placement::draw(&world, self.game.robots_per_team, self.seed)
+                .map_err(|e| config_error(&field, e.to_string()))?;
+            worlds.push(world);
+        }
+        Ok(worlds)
+    }
+
+    fn validate_training(&self) -> Result<(), ConfigError> {
+        let t = &self.training;
+        let most = (self.population - 1).min(MAX_OPPONENTS as usize);
+        if t.opponents == 0 || t.opponents as usize > most {
+            return Err(config_error(
+                "training.opponents",
+                format!(
+                    "must be within 1..={most} (distinct members other than oneself, at most {MAX_OPPONENTS}), found {}",
+                    t.opponents
+                ),
+            ));
+        }
+        let h = &t.hall_of_fame;
+        if h.size > MAX_HALL {
+            return Err(config_error(
+                "training.hall_of_fame.size",
+                format!("must be within 0..={MAX_HALL}, found {}", h.size),
+            ));
+        }
+        if h.every == 0 {
+            return Err(config_error(
+                "training.hall_of_fame.every",
+                "must be at least 1, found 0",
+            ));
+        }
+        if h.size > 0 && (h.opponents == 0 || h.opponents > MAX_OPPONENTS) {
+            return Err(config_error(
+                "training.hall_of_fame.opponents",
+                format!("must be within 1..={MAX_OPPONENTS}, found {}", h.opponents),
+            ));
+        }
+        if t.worlds.len() + 1 > MAX_WORLDS {
+            return Err(config_error(
+                "training.worlds",
+                format!(
+                    "at most {} worlds beside `world`, found {}",
+                    MAX_WORLDS - 1,
+                    t.worlds.len()
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Training world `index`: 0 is `world`, `i` is `training.worlds[i - 1]`.
+    pub fn world_spec(&self, index: usize) -> Option<&WorldSpec> {
+        match index {
+            0 => Some(&self.world),
+            i => self.training.worlds.get(i - 1),
+        }
+    }
+
+    /// Hall-of-fame opponents per individual per generation (0 when off).
+    pub fn hall_opponents(&self) -> u32 {
+        if self.training.hall_of_fame.size == 0 {
+            0
+        } else {
+            self.training.hall_of_fame.opponents
+        }
+    }
+}
+
+/// The formats a run configuration file can be written in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    Toml,
+    Json,
+}
+
+impl Format {
+    /// JSON for a name ending in `.json`, TOML otherwise.
+    pub fn of_file_name(name: &str) -> Format {
+        if name.ends_with(".json") {
+            Format::Json
+        } else {
+            Format::Toml
+        }
+    }
+}
+
+impl RunConfig {
+    /// Reads a configuration from text (unknown fields are errors that
+    /// name the field's path) and validates it.
+    pub fn parse(text: &str, format: Format) -> Result<RunConfig, ConfigError> {
+        let config: RunConfig = match format {
+            Format::Json => {
+                let mut de = serde_json::Deserializer::from_str(text);
+                serde_path_to_error::deserialize(&mut de).map_err(|e| {
+                    config_error(
+                        path_or_top(e.path().to_string()),
+                        e.into_inner().to_string(),
+                    )
+                })?
+            }
+            Format::Toml => {
+                let de = toml::Deserializer::parse(text)
+                    .map_err(|e| config_error("(file)", e.to_string().trim_end().to_string()))?;
+                serde_path_to_error::deserialize(de).map_err(|e| {
+                    config_error(
+                        path_or_top(e.path().to_string()),
+                        e.into_inner().message().to_string(),
+                    )
+                })?
+            }
+        };
+        config.validate()?;
+        Ok(config)
+    }
+}
+
+fn path_or_top(path: String) -> String {
+    if path == "." {
+        "(top level)".into()
+    } else {
+        path
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(text: &str, format: Format) -> String {
+        RunConfig::parse(text, format).unwrap_err().field
+    }
+
+    #[test]
+    fn configs_are_validated_with_the_field_named() {
+        assert!(RunConfig::default().validate().is_ok());
+        // An unknown field is named by its path.
+        assert_eq!(field_of(r#"{"populaton": 4}"#, Format::Json), "populaton");
+        assert!(
+            RunConfig::parse(r#"{"populaton": 4}"#, Format::Json)
+                .unwrap_err()
+                .reason
+                .contains("unknown field `populaton`")
+        );
+        assert_eq!(field_of("population = 5", Format::Toml), "population");
+        assert_eq!(
+            field_of(r#"{"game": {"sensor_sectors": 3}}"#, Format::Json),
+            "game.sensor_sectors"
+        );
+        assert_eq!(
+            field_of(r#"{"mutation": {"weight_rate": 2}}"#, Format::Json),
+            "mutation.weight_rate"
+        );
+        assert_eq!(field_of(r#"{"world": "moon"}"#, Format::Json), "world");
+        let c = RunConfig::parse(r#"{"world": {"random": 3}, "population": 6}"#, Format::Json);
+        assert_eq!(c.unwrap().validate().unwrap().len(), 1);
+        assert_eq!(
+            field_of("[training]\nopponnents = 2", Format::Toml),
+            "training.opponnents"
+        );
+        assert_eq!(field_of("population = \"x\"", Format::Toml), "population");
+        assert_eq!(field_of("population = [", Format::Toml), "(file)");
+    }
+
+    #[test]
+    fn training_options_are_checked() {
+        let cases = [
+            (
+                "population = 4\n[training]\nopponents = 4",
+                "training.opponents",
+            ),
+            ("[training]\nopponents = 0", "training.opponents"),
+            (
+                "[training.hall_of_fame]\nsize = 1001",
+                "training.hall_of_fame.size",
+            ),
+            (
+                "[training.hall_of_fame]\nevery = 0",
+                "training.hall_of_fame.every",
+            ),
+            (
+                "[training.hall_of_fame]\nsize = 5\nopponents = 0",
+                "training.hall_of_fame.opponents",
+            ),
+            ("[training]\nworlds = [\"moon\"]", "training.worlds[0]"),
+            ("[training]\nchampion = \"best\"", "training.champion"),
+        ];
+        for (text, field) in cases {
+            assert_eq!(field_of(text, Format::Toml), field, "{text}");
+        }
+        let ok = RunConfig::parse(
+            "population = 6\n[training]\nopponents = 5\nworlds = [\"open\", { random = 4 }]\nchampion = \"lifetime\"\n[training.hall_of_fame]\nsize = 10\nevery = 2\nopponents = 3",
+            Format::Toml,
+        )
+        .unwrap();
+        let worlds = ok.validate().unwrap();
+        assert_eq!(worlds.len(), 3);
+        assert_eq!(worlds[1].name, "open");
+        assert_eq!(ok.world_spec(2), Some(&WorldSpec::Random { random: 4 }));
+        assert_eq!(ok.world_spec(3), None);
+        assert_eq!(ok.hall_opponents(), 3);
+        assert_eq!(ok.training.champion, ChampionChoice::Lifetime);
+    }
+
+    #[test]
+    fn the_default_configuration_is_the_papers() {
+        let c = RunConfig::parse("", Format::Toml).unwrap();
+        assert_eq!(c, RunConfig::default());
+        assert_eq!((c.population, c.generations, c.seed), (20, 500, 1));
+        assert_eq!(c.training, TrainingConfig::default());
+        assert_eq!(c.hall_opponents(), 0);
+    }
+}

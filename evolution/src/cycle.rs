@@ -1,0 +1,751 @@
+//! The paper's generational cycle (§IV; `docs/MODEL.md` §4): the
+//! tournament, the bimodal fitness (Eq. 6–8, Table 1), ranking,
+//! selection and replacement, ancestor elitism and the statistics of
+//! Fig. 5.
+//!
+//! Every random choice of generation `g` comes from RNGs seeded with
+//! `derive_seed(derive_seed(run seed, g), stream)` — never from state carried
+//! in memory, the clock or the order results arrive in — so a run is a pure
+//! function of its configuration.
+
+use crate::config::{FitnessConfig, RunConfig};
+use arena::evaluation::Tally;
+use arena::{Outcome, Team, Winner, derive_seed};
+use neural::{Genome, MutationConfig, mutate, random_genome};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use std::borrow::Borrow;
+
+/// Random streams of one generation.
+#[derive(Clone, Copy)]
+enum Stream {
+    Initial = 1,
+    Opponents = 2,
+    GameSeeds = 3,
+    Mutation = 4,
+    HallOpponents = 5,
+    Worlds = 6,
+}
+
+fn rng(run_seed: u64, generation: u32, stream: Stream) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(derive_seed(
+        derive_seed(run_seed, u64::from(generation)),
+        stream as u64,
+    ))
+}
+
+/// The initial population (generation 0): the `seeds` first (the genomes
+/// named by `seed_genomes`), then random genomes. The random ones are the
+/// same whether or not there are seeds (slot i always draws the i-th
+/// genome of the stream), so seeding changes only the seeded slots.
+pub fn initial_population(
+    config: &RunConfig,
+    seeds: &[Genome],
+) -> Result<Vec<Genome>, neural::GenomeError> {
+    let mut rng = rng(config.seed, 0, Stream::Initial);
+    let mut population = Vec::with_capacity(config.population);
+    for slot in 0..config.population {
+        let random = random_genome(config.game.inputs(), 2, &config.init, &mut rng)?;
+        population.push(seeds.get(slot).cloned().unwrap_or(random));
+    }
+    Ok(population)
+}
+
+/// Who plays a side of a tournament game.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Player {
+    /// The member of the population in this slot.
+    Member(usize),
+    /// The champion in this place of the generation's hall of fame.
+    Hall(usize),
+}
+
+/// One tournament game. It feeds the fitness of `slot` only (the paper:
+/// "`p`'s fitness comes from its own two games"). Games come in reciprocal
+/// pairs: leg `2k` with `slot` red, leg `2k + 1` (the same seed and world,
+/// colours swapped) with `slot` green, against the `k`-th opponent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlannedGame {
+    pub slot: usize,
+    pub leg: u32,
+    pub red: Player,
+    pub green: Player,
+    /// Index into the run's training worlds (`world` is 0).
+    pub world: usize,
+    pub seed: u64,
+}
+
+impl PlannedGame {
+    /// The side `slot` plays.
+    pub fn side(&self) -> Team {
+        if self.leg % 2 == 0 {
+            Team::Red
+        } else {
+            Team::Green
+        }
+    }
+
+    /// The opponent of `slot` in this game.
+    pub fn opponent(&self) -> Player {
+        match self.side() {
+            Team::Red => self.green,
+            Team::Green => self.red,
+        }
+    }
+}
+
+/// Games each individual plays per generation under `config`.
+pub fn games_per_individual(config: &RunConfig) -> usize {
+    2 * (config.training.opponents + config.hall_opponents()) as usize
+}
+
+/// The tournament of generation `g` (`docs/MODEL.md` §4, step 1). Each
+/// individual `p` gets `training.opponents` distinct opponents `q ≠ p`
+/// drawn uniformly from the population, then `hall_of_fame.opponents`
+/// drawn uniformly from the `hall` champions (when there are any), and
+/// plays two reciprocal games against each (the same seed and world,
+/// colours swapped). With the defaults that is the paper's tournament:
+/// one opponent, `2P` games. Games are listed by slot, then leg.
+pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<PlannedGame> {
+    let population = config.population;
+    let opponents = config.training.opponents as usize;
+    let hall_opponents = if hall > 0 {
+        config.hall_opponents() as usize
+    } else {
+        0
+    };
+    let worlds = 1 + config.training.worlds.len();
+    let mut draw = rng(config.seed, generation, Stream::Opponents);
+    let mut seeds = rng(config.seed, generation, Stream::GameSeeds);
+    let mut hall_draw = rng(config.seed, generation, Stream::HallOpponents);
+    let mut world_draw = rng(config.seed, generation, Stream::Worlds);
+    let mut games = Vec::with_capacity(2 * population * (opponents + hall_opponents));
+    let mut chosen: Vec<usize> = Vec::with_capacity(opponents);
+    for p in 0..population {
+        // Distinct opponents: rejection among the P − 1 others.
+        chosen.clear();
+        while chosen.len() < opponents {
+            let mut q = draw.random_range(0..population - 1);
+            if q >= p {
+                q += 1;
+            }
+            if !chosen.contains(&q) {
+                chosen.push(q);
+            }
+        }
+        let hall_chosen: Vec<usize> = (0..hall_opponents)
+            .map(|_| hall_draw.random_range(0..hall))
+            .collect();
+        let all = chosen
+            .iter()
+            .map(|&q| Player::Member(q))
+            .chain(hall_chosen.into_iter().map(Player::Hall));
+        for (k, opponent) in all.enumerate() {
+            // The paper's draws come first and in its order, so the default
+            // configuration plays the paper's games.
+            let seed = seeds.random::<u64>();
+            let world = if worlds > 1 {
+                world_draw.random_range(0..worlds)
+            } else {
+                0
+            };
+            let me = Player::Member(p);
+            let leg = 2 * k as u32;
+            games.push(PlannedGame {
+                slot: p,
+                leg,
+                red: me,
+                green: opponent,
+                world,
+                seed,
+            });
+            games.push(PlannedGame {
+                slot: p,
+                leg: leg + 1,
+                red: opponent,
+                green: me,
+                world,
+                seed,
+            });
+        }
+    }
+    games
+}
+
+/// `F_mode2` (Table 1, as `docs/MODEL.md` §4 reads it) from `p`'s two
+/// results of one reciprocal pair.
+pub fn mode2(wins: u32, draws: u32, losses: u32) -> f64 {
+    match (wins, draws, losses) {
+        (2, _, _) => 3.0,
+        (1, 1, _) => 1.0,
+        (1, _, 1) => 0.5,
+        _ => 0.0,
+    }
+}
+
+/// `F(p) = F_mode2(p) ⊕ F_mode1(p)` (Eq. 6–8) from the two games of one
+/// reciprocal pair: `as_red` (`p` red) and `as_green` (`p` green). `big_d`
+/// is the world's `D`.
+pub fn fitness(config: &FitnessConfig, big_d: f64, as_red: &Outcome, as_green: &Outcome) -> f64 {
+    let pair = PairScore::of(config, big_d, as_red, as_green);
+    if pair.mode2 > 0.0 {
+        pair.mode2
+    } else {
+        pair.mode1
+    }
+}
+
+/// One reciprocal pair's two modes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct PairScore {
+    mode2: f64,
+    mode1: f64,
+}
+
+impl PairScore {
+    fn of(config: &FitnessConfig, big_d: f64, as_red: &Outcome, as_green: &Outcome) -> PairScore {
+        let mut tally = Tally::default();
+        tally.add(as_red, Team::Red);
+        tally.add(as_green, Team::Green);
+        let mode2 = mode2(tally.wins, tally.draws, tally.losses);
+        // Mode 1 (Eq. 7): d is the best robot's largest distance from its
+        // start, averaged over the two games (`docs/MODEL.md` §4).
+        let red = as_red.team(Team::Red);
+        let green = as_green.team(Team::Green);
+        let d = 0.5 * (f64::from(red.best_distance) + f64::from(green.best_distance));
+        let f_dist = if d < big_d {
+            -config.alpha * (big_d - d)
+        } else {
+            0.0
+        };
+        let stuck = f64::from(u8::from(red.stuck) + u8::from(green.stuck));
+        let saturated = f64::from(u8::from(red.saturated) + u8::from(green.saturated));
+        let mode1 = f_dist - config.stuck_penalty * stuck - config.saturation_penalty * saturated;
+        PairScore { mode2, mode1 }
+    }
+}
+
+/// Fitness of every individual from its games (`planned` and `outcomes`
+/// in the same order, as [`tournament`] lists them; `big_d[w]` is `D` of
+/// training world `w`). With several pairs per individual, `F_mode2` is
+/// the mean of the pairs' Table 1 points and `F_mode1` the mean of their
+/// mode-1 values, so ⊕ keeps its meaning (a win anywhere makes fitness
+/// positive) and one pair gives exactly Eq. 6.
+pub fn population_fitness(
+    config: &RunConfig,
+    big_d: &[f64],
+    planned: &[PlannedGame],
+    outcomes: &[Outcome],
+) -> Vec<f64> {
+    let p = config.population;
+    let mut mode2 = vec![0.0; p];
+    let mut mode1 = vec![0.0; p];
+    let mut pairs = vec![0u32; p];
+    for (games, results) in planned.chunks_exact(2).zip(outcomes.chunks_exact(2)) {
+        let (a, b) = (&games[0], &games[1]);
+        debug_assert!(a.slot == b.slot && a.leg + 1 == b.leg && a.leg % 2 == 0);
+        let d = big_d.get(a.world).copied().unwrap_or(big_d[0]);
+        let score = PairScore::of(&config.fitness, d, &results[0], &results[1]);
+        mode2[a.slot] += score.mode2;
+        mode1[a.slot] += score.mode1;
+        pairs[a.slot] += 1;
+    }
+    (0..p)
+        .map(|s| {
+            let n = f64::from(pairs[s].max(1));
+            if mode2[s] > 0.0 {
+                mode2[s] / n
+            } else {
+                mode1[s] / n
+            }
+        })
+        .collect()
+}
+
+/// Slots from fittest to least fit; ties go to the lower slot, so the order
+/// is a function of the fitness values alone.
+pub fn rank(fitness: &[f64]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..fitness.len()).collect();
+    order.sort_by(|&a, &b| fitness[b].total_cmp(&fitness[a]).then(a.cmp(&b)));
+    order
+}
+
+/// Per-generation statistics (the paper's Fig. 5).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GenerationStats {
+    pub best: f64,
+    pub mean: f64,
+    pub poorest: f64,
+    /// Tournament games won by a member of the population (with the
+    /// paper's tournament: every game that ended in a capture).
+    pub wins: u32,
+    /// Individuals with positive fitness (at `P/2` and above, selection is
+    /// purely win/lose based).
+    pub positive: u32,
+    /// Slot of the fittest individual.
+    pub champion: usize,
+}
+
+/// The statistics of a generation from its fitness and its games.
+pub fn statistics(
+    fitness: &[f64],
+    planned: &[PlannedGame],
+    outcomes: &[Outcome],
+) -> GenerationStats {
+    let order = rank(fitness);
+    let wins = planned
+        .iter()
+        .zip(outcomes)
+        .filter(|(g, o)| match o.winner {
+            Winner::Red => matches!(g.red, Player::Member(_)),
+            Winner::Green => matches!(g.green, Player::Member(_)),
+            Winner::Draw => false,
+        })
+        .count() as u32;
+    GenerationStats {
+        best: fitness[order[0]],
+        mean: fitness.iter().sum::<f64>() / fitness.len() as f64,
+        poorest: fitness[order[order.len() - 1]],
+        wins,
+        positive: fitness.iter().filter(|f| **f > 0.0).count() as u32,
+        champion: order[0],
+    }
+}
+
+/// What each member of the population did in a generation's games, from
+/// its own side, whoever's fitness the game fed (for lifetime records).
+pub fn tallies(population: usize, planned: &[PlannedGame], outcomes: &[Outcome]) -> Vec<Tally> {
+    let mut tallies = vec![Tally::default(); population];
+    for (g, o) in planned.iter().zip(outcomes) {
+        for (player, side) in [(g.red, Team::Red), (g.green, Team::Green)] {
+            if let Player::Member(s) = player {
+                tallies[s].add(o, side);
+            }
+        }
+    }
+    tallies
+}
+
+/// Where a member of the next generation comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Origin {
+    /// Unchanged from this slot of the generation before.
+    Survivor(usize),
+    /// A mutated copy of the genome in this slot of the generation before.
+    Offspring(usize),
+    /// The ancestor of ancestor elitism.
+    Ancestor,
+}
+
+/// Selection and replacement (`docs/MODEL.md` §4, steps 3–4): the fittest
+/// half survive unchanged, in rank order; each produces one mutated
+/// offspring, in the same order; the offspring replace the least fit half.
+/// Then the `ancestor` (the fittest of generation `g − 2`, when there is
+/// one) takes the place of the least fit offspring unless it is already in
+/// the new population. Each new member comes with its origin.
+pub fn next_generation<G: Borrow<Genome>>(
+    run_seed: u64,
+    generation: u32,
+    population: &[G],
+    fitness: &[f64],
+    mutation: &MutationConfig,
+    ancestor: Option<&Genome>,
+) -> Vec<(Origin, Genome)> {
+    let order = rank(fitness);
+    let half = population.len() / 2;
+    let mut rng = rng(run_seed, generation, Stream::Mutation);
+    let mut next: Vec<(Origin, Genome)> = order[..half]
+        .iter()
+        .map(|&i| (Origin::Survivor(i), population[i].borrow().clone()))
+        .collect();
+    for &i in &order[..half] {
+        next.push((
+            Origin::Offspring(i),
+            mutate(population[i].borrow(), mutation, &mut rng),
+        ));
+    }
+    if let Some(ancestor) = ancestor {
+        if !next.iter().any(|(_, g)| g == ancestor) {
+            let last = next.len() - 1;
+            next[last] = (Origin::Ancestor, ancestor.clone());
+        }
+    }
+    next
+}
+
+/// Whether the champion of generation `g` joins the hall of fame.
+pub fn joins_hall(config: &RunConfig, generation: u32) -> bool {
+    let h = &config.training.hall_of_fame;
+    h.size > 0 && (generation + 1) % h.every == 0
+}
+
+/// The hall of fame generation `g` plays against: the generations whose
+/// champions are in it (the last `size` that joined before `g`, oldest
+/// first). Champions join at generations `every · k − 1`.
+pub fn hall_generations(config: &RunConfig, generation: u32) -> Vec<u32> {
+    let h = &config.training.hall_of_fame;
+    if h.size == 0 {
+        return Vec::new();
+    }
+    // Generation every·k − 1 < g  ⇔  k ≤ g / every.
+    let newest = generation / h.every;
+    let oldest = newest.saturating_sub(h.size as u32 - 1).max(1);
+    (oldest..=newest)
+        .filter(|&k| k >= 1)
+        .map(|k| h.every * k - 1)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::{HallOfFameConfig, TrainingConfig};
+    use arena::{TeamStats, Winner};
+
+    fn stats(best_distance: f32, stuck: bool, saturated: bool) -> TeamStats {
+        TeamStats {
+            best_distance,
+            stuck,
+            saturated,
+        }
+    }
+
+    fn game(winner: Winner) -> Outcome {
+        Outcome {
+            winner,
+            ticks: 100,
+            red: stats(1.0, false, false),
+            green: stats(1.0, false, false),
+        }
+    }
+
+    const CFG: FitnessConfig = FitnessConfig {
+        alpha: 1.0,
+        stuck_penalty: 0.5,
+        saturation_penalty: 0.25,
+    };
+
+    fn config(population: usize, seed: u64) -> RunConfig {
+        RunConfig {
+            population,
+            seed,
+            ..RunConfig::default()
+        }
+    }
+
+    #[test]
+    fn table_1_every_row() {
+        use Winner::*;
+        // p is red in the first game and green in the second.
+        let cases = [
+            ((Red, Green), 3.0),  // two wins
+            ((Red, Draw), 1.0),   // a win and a draw
+            ((Draw, Green), 1.0), // a draw and a win
+            ((Red, Red), 0.5),    // a win and a loss
+            ((Green, Green), 0.5),
+        ];
+        for ((a, b), want) in cases {
+            assert_eq!(fitness(&CFG, 2.5, &game(a), &game(b)), want, "{a:?} {b:?}");
+        }
+        // No win: mode 1 decides (d = 1, D = 2.5).
+        for (a, b) in [(Draw, Draw), (Green, Draw), (Green, Red)] {
+            assert_eq!(fitness(&CFG, 2.5, &game(a), &game(b)), -1.5, "{a:?} {b:?}");
+        }
+        assert_eq!(mode2(0, 2, 0), 0.0);
+    }
+
+    #[test]
+    fn mode_1_with_each_penalty() {
+        let mut red_game = game(Winner::Draw);
+        let mut green_game = game(Winner::Draw);
+        // Only p's own team counts: red in the first game, green in the second.
+        red_game.red = stats(2.0, false, false);
+        red_game.green = stats(9.0, true, true);
+        green_game.green = stats(1.0, false, false);
+        green_game.red = stats(9.0, true, true);
+        // d = (2 + 1) / 2 = 1.5, F_dist = −1 · (2.5 − 1.5).
+        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -1.0);
+        red_game.red.stuck = true;
+        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -1.5);
+        green_game.green.stuck = true;
+        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -2.0);
+        green_game.green.saturated = true;
+        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -2.25);
+        // Far enough: F_dist = 0, only the penalties remain.
+        red_game.red.best_distance = 3.0;
+        green_game.green.best_distance = 3.0;
+        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -1.25);
+        // ⊕: a win (and here a draw) discards every mode-1 penalty.
+        red_game.winner = Winner::Red;
+        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), 1.0);
+    }
+
+    #[test]
+    fn ranking_breaks_ties_by_slot() {
+        assert_eq!(rank(&[1.0, 3.0, 1.0, -2.0, 3.0]), vec![1, 4, 0, 2, 3]);
+    }
+
+    /// The paper's tournament as the first release drew it: per individual,
+    /// one opponent from the opponents stream, then one seed from the seeds
+    /// stream. Runs stored by that release must plan the same games.
+    fn first_release_tournament(
+        run_seed: u64,
+        g: u32,
+        population: usize,
+    ) -> Vec<(usize, usize, u64)> {
+        let mut opponents = rng(run_seed, g, Stream::Opponents);
+        let mut seeds = rng(run_seed, g, Stream::GameSeeds);
+        (0..population)
+            .map(|p| {
+                let mut q = opponents.random_range(0..population - 1);
+                if q >= p {
+                    q += 1;
+                }
+                (p, q, seeds.random::<u64>())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_default_tournament_is_the_papers() {
+        for seed in 0..20 {
+            let games = tournament(&config(6, seed), 3, 0);
+            assert_eq!(games.len(), 12);
+            let old = first_release_tournament(seed, 3, 6);
+            for (pair, (p, q, s)) in games.chunks(2).zip(old) {
+                let (a, b) = (pair[0], pair[1]);
+                assert_eq!((a.slot, a.leg, b.slot, b.leg), (p, 0, p, 1));
+                assert_eq!((a.red, a.green), (Player::Member(p), Player::Member(q)));
+                assert_eq!((a.red, a.green), (b.green, b.red), "reciprocal");
+                assert_eq!((a.seed, b.seed), (s, s), "same places");
+                assert_eq!((a.world, b.world), (0, 0));
+                assert_ne!(p, q);
+            }
+            assert_eq!(
+                games,
+                tournament(&config(6, seed), 3, 0),
+                "a function of (seed, g)"
+            );
+        }
+        assert_ne!(
+            tournament(&config(20, 1), 3, 0),
+            tournament(&config(20, 1), 4, 0)
+        );
+    }
+
+    #[test]
+    fn several_opponents_from_the_population_the_hall_and_the_worlds() {
+        let mut c = config(8, 5);
+        c.training = TrainingConfig {
+            opponents: 3,
+            hall_of_fame: HallOfFameConfig {
+                size: 4,
+                every: 1,
+                opponents: 2,
+            },
+            worlds: vec![
+                arena::WorldSpec::Named("open".into()),
+                arena::WorldSpec::Random { random: 3 },
+            ],
+            ..TrainingConfig::default()
+        };
+        assert_eq!(games_per_individual(&c), 10);
+        let games = tournament(&c, 7, 3);
+        assert_eq!(games.len(), 8 * 10);
+        let mut worlds_seen = [false; 3];
+        for (p, mine) in games.chunks(10).enumerate() {
+            let opponents: Vec<Player> = mine.iter().step_by(2).map(|g| g.opponent()).collect();
+            let members: Vec<usize> = opponents
+                .iter()
+                .filter_map(|o| match o {
+                    Player::Member(q) => Some(*q),
+                    Player::Hall(_) => None,
+                })
+                .collect();
+            assert_eq!(members.len(), 3);
+            assert!(members.iter().all(|&q| q != p && q < 8));
+            let mut distinct = members.clone();
+            distinct.sort();
+            distinct.dedup();
+            assert_eq!(distinct.len(), 3, "distinct opponents");
+            assert!(
+                opponents[3..]
+                    .iter()
+                    .all(|o| matches!(o, Player::Hall(h) if *h < 3))
+            );
+            for (k, pair) in mine.chunks(2).enumerate() {
+                assert_eq!(pair[0].slot, p);
+                assert_eq!((pair[0].leg, pair[1].leg), (2 * k as u32, 2 * k as u32 + 1));
+                assert_eq!(pair[0].red, Player::Member(p));
+                assert_eq!(pair[1].green, Player::Member(p));
+                assert_eq!(pair[0].side(), Team::Red);
+                assert_eq!(pair[1].side(), Team::Green);
+                assert_eq!((pair[0].seed, pair[0].world), (pair[1].seed, pair[1].world));
+                worlds_seen[pair[0].world] = true;
+            }
+        }
+        assert_eq!(worlds_seen, [true; 3]);
+        // An empty hall: only the population's opponents.
+        assert_eq!(tournament(&c, 0, 0).len(), 8 * 6);
+        // The first pair of each individual does not depend on the hall.
+        let without = tournament(&c, 7, 0);
+        for p in 0..8 {
+            assert_eq!(games[10 * p].red, without[6 * p].red);
+            assert_eq!(games[10 * p].green, without[6 * p].green);
+        }
+    }
+
+    #[test]
+    fn fitness_over_several_pairs_keeps_the_exclusive_or() {
+        use Winner::*;
+        let mut c = config(2, 1);
+        c.fitness = CFG;
+        c.training.opponents = 1;
+        let plan = |pairs: usize| -> Vec<PlannedGame> {
+            (0..2)
+                .flat_map(|slot| {
+                    (0..2 * pairs).map(move |leg| PlannedGame {
+                        slot,
+                        leg: leg as u32,
+                        red: Player::Member(if leg % 2 == 0 { slot } else { 1 - slot }),
+                        green: Player::Member(if leg % 2 == 0 { 1 - slot } else { slot }),
+                        world: 0,
+                        seed: 0,
+                    })
+                })
+                .collect()
+        };
+        // One pair: exactly Eq. 6.
+        let one = [game(Red), game(Green), game(Draw), game(Draw)];
+        assert_eq!(
+            population_fitness(&c, &[2.5], &plan(1), &one),
+            vec![
+                fitness(&CFG, 2.5, &one[0], &one[1]),
+                fitness(&CFG, 2.5, &one[2], &one[3])
+            ]
+        );
+        // Two pairs: slot 0 wins twice then nothing (mode 2: (3 + 0) / 2);
+        // slot 1 never wins (mode 1: the mean of its pairs, −1.5 each).
+        let two = [
+            game(Red),
+            game(Green),
+            game(Draw),
+            game(Draw),
+            game(Draw),
+            game(Red),
+            game(Draw),
+            game(Draw),
+        ];
+        assert_eq!(
+            population_fitness(&c, &[2.5], &plan(2), &two),
+            vec![1.5, -1.5]
+        );
+    }
+
+    #[test]
+    fn statistics_count_the_populations_wins_only() {
+        let planned = [
+            PlannedGame {
+                slot: 0,
+                leg: 0,
+                red: Player::Member(0),
+                green: Player::Hall(0),
+                world: 0,
+                seed: 1,
+            },
+            PlannedGame {
+                slot: 0,
+                leg: 1,
+                red: Player::Hall(0),
+                green: Player::Member(0),
+                world: 0,
+                seed: 1,
+            },
+            PlannedGame {
+                slot: 1,
+                leg: 0,
+                red: Player::Member(1),
+                green: Player::Member(0),
+                world: 0,
+                seed: 2,
+            },
+        ];
+        let outcomes = [game(Winner::Red), game(Winner::Red), game(Winner::Green)];
+        let fitness = [0.5, -1.0, 3.0, -2.0];
+        let s = statistics(&fitness, &planned, &outcomes);
+        assert_eq!((s.best, s.mean, s.poorest), (3.0, 0.125, -2.0));
+        // The hall member's win (second game) is not the population's.
+        assert_eq!((s.wins, s.positive, s.champion), (2, 2, 2));
+    }
+
+    #[test]
+    fn the_hall_keeps_the_last_champions() {
+        let mut c = config(4, 1);
+        assert!(hall_generations(&c, 10).is_empty());
+        c.training.hall_of_fame = HallOfFameConfig {
+            size: 3,
+            every: 5,
+            opponents: 1,
+        };
+        assert_eq!(hall_generations(&c, 0), Vec::<u32>::new());
+        assert_eq!(hall_generations(&c, 4), Vec::<u32>::new());
+        assert_eq!(hall_generations(&c, 5), vec![4]);
+        assert_eq!(hall_generations(&c, 12), vec![4, 9]);
+        assert_eq!(hall_generations(&c, 30), vec![19, 24, 29]);
+        for g in 0..40 {
+            let joined: Vec<u32> = (0..g).filter(|&h| joins_hall(&c, h)).collect();
+            let want = joined[joined.len().saturating_sub(3)..].to_vec();
+            assert_eq!(hall_generations(&c, g), want, "generation {g}");
+        }
+    }
+
+    fn genomes(n: usize) -> Vec<Genome> {
+        initial_population(&config(n, 1), &[]).unwrap()
+    }
+
+    #[test]
+    fn the_fittest_half_survives_and_breeds() {
+        let pop = genomes(6);
+        let fitness = [0.0, 3.0, -1.0, 0.5, -2.0, 1.0];
+        let bred = next_generation(1, 0, &pop, &fitness, &MutationConfig::default(), None);
+        let origins: Vec<Origin> = bred.iter().map(|(o, _)| *o).collect();
+        use Origin::{Offspring, Survivor};
+        assert_eq!(
+            origins,
+            [
+                Survivor(1),
+                Survivor(5),
+                Survivor(3),
+                Offspring(1),
+                Offspring(5),
+                Offspring(3)
+            ]
+        );
+        let next: Vec<Genome> = bred.into_iter().map(|(_, g)| g).collect();
+        assert_eq!(
+            &next[..3],
+            &[pop[1].clone(), pop[5].clone(), pop[3].clone()]
+        );
+        // Offspring are mutated copies, deterministic in (seed, g).
+        let again = next_generation(1, 0, &pop, &fitness, &MutationConfig::default(), None);
+        assert_eq!(next, again.into_iter().map(|(_, g)| g).collect::<Vec<_>>());
+        assert!(next[3..].iter().all(|c| !pop.contains(c)));
+    }
+
+    #[test]
+    fn ancestor_elitism_replaces_the_least_fit_offspring_unless_present() {
+        let pop = genomes(6);
+        let ancestor = genomes(8).pop().unwrap();
+        let fitness = [0.0, 3.0, -1.0, 0.5, -2.0, 1.0];
+        let cfg = MutationConfig::default();
+        let next = next_generation(1, 0, &pop, &fitness, &cfg, Some(&ancestor));
+        assert_eq!(next[5], (Origin::Ancestor, ancestor));
+        let plain = next_generation(1, 0, &pop, &fitness, &cfg, None);
+        assert_eq!(next[..5], plain[..5]);
+        // Already there (a survivor): nothing is replaced.
+        let next = next_generation(1, 0, &pop, &fitness, &cfg, Some(&pop[1]));
+        assert_eq!(next, plain);
+    }
+}
