@@ -1,7 +1,7 @@
-//! `worker play` and `worker evaluate`: games on this machine, no coordinator.
+//! `evoctf play` and `evoctf evaluate`: games on this machine, no coordinator.
 
 use anyhow::{Context, Result, bail};
-use arena::evaluation::{Tally, evaluation_game};
+use arena::evaluation::{Tally, play_evaluation_game};
 use arena::{Controller, Game, GameConfig, Team, World, WorldSpec};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use neural::Network;
@@ -190,13 +190,15 @@ pub fn evaluate(
         (0..games)
             .into_par_iter()
             .map(|i| {
-                let (game_seed, side) = evaluation_game(seed, u64::from(i));
-                let (red, green) = match side {
-                    Team::Red => (me.controller(), them.controller()),
-                    Team::Green => (them.controller(), me.controller()),
-                };
-                let outcome = arena::play(&world, &config, red, green, game_seed)
-                    .with_context(|| format!("game {i} (seed {game_seed})"))?;
+                let (side, outcome) = play_evaluation_game(
+                    &world,
+                    &config,
+                    me.controller(),
+                    them.controller(),
+                    seed,
+                    u64::from(i),
+                )
+                .with_context(|| format!("game {i}"))?;
                 progress.inc(1);
                 Ok((side, outcome))
             })

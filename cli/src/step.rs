@@ -1,4 +1,4 @@
-//! `worker step`: a genome as a stream filter, inputs in, outputs out.
+//! `evoctf step`: a genome as a stream filter, inputs in, outputs out.
 
 use anyhow::{Context, Result, bail};
 use neural::{Genome, Network};

@@ -1,9 +1,9 @@
-//! `worker play` and `worker evaluate` as a user runs them.
+//! `evoctf play` and `evoctf evaluate` as a user runs them.
 
 use std::process::Command;
 
-fn worker(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_worker"))
+fn evoctf(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_evoctf"))
         .args(args)
         .output()
         .unwrap();
@@ -19,7 +19,7 @@ fn play_prints_the_outcome_and_writes_replays() {
     let dir = tempfile::tempdir().unwrap();
     let json = dir.path().join("game.json");
     let svg = dir.path().join("game.svg");
-    let (ok, out, err) = worker(&[
+    let (ok, out, err) = evoctf(&[
         "play",
         "--red",
         "kb",
@@ -47,7 +47,7 @@ fn play_prints_the_outcome_and_writes_replays() {
     assert_eq!(replay.robots.len(), 6);
     assert!(replay.sensor.is_some());
     // Same arguments, same game; the SVG form renders it.
-    let (ok, again, _) = worker(&[
+    let (ok, again, _) = evoctf(&[
         "play",
         "--red",
         "kb",
@@ -111,7 +111,7 @@ fn play_rejects_bad_arguments_with_a_message() {
             "--games",
         ),
     ] {
-        let (ok, _, err) = worker(&args);
+        let (ok, _, err) = evoctf(&args);
         assert!(!ok, "{args:?} should fail");
         assert!(err.contains(want), "{args:?}: {err}");
     }
@@ -119,7 +119,7 @@ fn play_rejects_bad_arguments_with_a_message() {
 
 #[test]
 fn evaluate_reports_the_tally_and_a_wilson_interval() {
-    let (ok, out, err) = worker(&[
+    let (ok, out, err) = evoctf(&[
         "evaluate",
         "--genome",
         "kb",
@@ -152,7 +152,7 @@ fn evaluate_reports_the_tally_and_a_wilson_interval() {
         w
     );
     // The thread count does not change the result.
-    let (_, one_thread, _) = worker(&[
+    let (_, one_thread, _) = evoctf(&[
         "evaluate",
         "--genome",
         "kb",

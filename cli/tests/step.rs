@@ -1,4 +1,4 @@
-//! `worker step` as a user runs it: a real process, a genome file, stdin.
+//! `evoctf step` as a user runs it: a real process, a genome file, stdin.
 
 use neural::{InitConfig, MutationConfig, Network, mutate, random_genome};
 use rand::{Rng, SeedableRng};
@@ -10,7 +10,7 @@ fn run_step(genome_json: &str, stdin: &str) -> (bool, String, String) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("genome.json");
     std::fs::write(&path, genome_json).unwrap();
-    let mut child = Command::new(env!("CARGO_BIN_EXE_worker"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_evoctf"))
         .args(["step", "--genome"])
         .arg(&path)
         .stdin(Stdio::piped())
