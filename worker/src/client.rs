@@ -190,10 +190,10 @@ async fn lease_loop(
 ) -> Result<()> {
     let request = || v1::LeaseRequest {
         worker_id: id.to_string(),
-        // Up to eight games a thread per round trip; the coordinator makes
+        // Up to 64 games a thread per round trip; the coordinator makes
         // batches smaller as a generation runs out, so big ones early cost
         // no idling at its end.
-        max_games: (8 * options.threads.max(1)) as u32,
+        max_games: (MAX_GAMES_PER_THREAD * options.threads.max(1)) as u32,
     };
     // The next lease is asked for while the current batch plays, so the
     // round trip (and the wait for the next generation) overlaps the work.
@@ -397,6 +397,12 @@ fn is_cancelled(cancelled: &Cancelled, game: i64) -> bool {
     let mut set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
     set.remove(&game)
 }
+
+/// Most games a lease asks for per game thread. Large generations (a
+/// population of 60 with eight opponents is 960 games) would otherwise pay
+/// a lease and a report round trip every few milliseconds of play; the
+/// coordinator's guided batches keep the end of a generation fine-grained.
+const MAX_GAMES_PER_THREAD: usize = 64;
 
 /// How often (in ticks) a game in play looks whether it was cancelled.
 const CANCEL_CHECK_TICKS: u32 = 32;
