@@ -6,7 +6,7 @@
 use anyhow::{Context, Result, bail};
 use arena::evaluation::{Tally, play_evaluation_game};
 use arena::{Controller, World, WorldSpec};
-use evolution::config::Format;
+use evolution::config::{Format, world_name};
 use evolution::run::par_map;
 use evolution::{GenerationRecord, Run, RunConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -122,7 +122,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         if trained_specs.contains(&spec) {
             bail!(
                 "--unseen: {} is a training world of this configuration",
-                spec_name(spec)
+                world_name(spec)
             );
         }
     }
@@ -241,13 +241,6 @@ fn parse_worlds(list: &str) -> Result<Vec<(WorldSpec, World)>> {
     Ok(worlds)
 }
 
-fn spec_name(spec: &WorldSpec) -> String {
-    match spec {
-        WorldSpec::Named(n) => n.clone(),
-        WorldSpec::Random { random } => format!("random:{random}"),
-    }
-}
-
 /// The run's champion against KB: `--games` games in the run's world and
 /// in each unseen world, by the §V-C protocol.
 fn evaluate_champion(
@@ -278,13 +271,13 @@ fn evaluate_champion(
         }
         Ok(tally)
     };
-    let trained = WorldResult::new(spec_name(&config.world), true, measure(&own)?);
+    let trained = WorldResult::new(world_name(&config.world), true, measure(&own)?);
     let mut pooled = Tally::default();
     let mut per_world = Vec::with_capacity(unseen.len());
     for (spec, world) in unseen {
         let t = measure(world)?;
         pooled = add(pooled, t);
-        per_world.push(WorldResult::new(spec_name(spec), false, t));
+        per_world.push(WorldResult::new(world_name(spec), false, t));
     }
     Ok(SeedResult {
         seed: config.seed,
@@ -383,7 +376,7 @@ fn write_summary(
         eval_seed: args.eval_seed,
         config,
         per_seed: results,
-        trained_pooled: WorldResult::new(spec_name(&config.world), true, trained),
+        trained_pooled: WorldResult::new(world_name(&config.world), true, trained),
         unseen_pooled: WorldResult::new("unseen (pooled)".into(), false, unseen),
     };
     write(
@@ -395,7 +388,7 @@ fn write_summary(
         config.name,
         args.games,
         args.eval_seed,
-        spec_name(&config.world)
+        world_name(&config.world)
     );
     let cell = |w: &WorldResult| {
         format!(

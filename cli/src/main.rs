@@ -6,6 +6,7 @@
 
 mod experiment;
 mod play;
+mod report;
 mod step;
 
 use clap::{Parser, Subcommand};
@@ -108,6 +109,12 @@ enum Command {
     /// then summary.json and summary.md over the seeds. The same inputs
     /// always write the same files.
     Experiment(experiment::ExperimentArgs),
+    /// Draw the charts and the options table of docs/RESULTS.md from
+    /// `evoctf experiment` output directories: fig5-paper.svg (Fig. 5 for
+    /// every seed of the paper's recipe), absolute.svg (both recipes' win
+    /// rate against KB during evolution), fig8.svg (Fig. 8 with the paper's
+    /// numbers beside ours) and options.md.
+    Report(report::ReportArgs),
 }
 
 fn main() -> ExitCode {
@@ -134,6 +141,7 @@ fn main() -> ExitCode {
             game,
         } => play::evaluate(&genome, &opponent, games, seed, &game, json, threads),
         Command::Experiment(args) => experiment::run(&args),
+        Command::Report(args) => report::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

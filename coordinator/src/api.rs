@@ -17,81 +17,7 @@ use std::sync::Arc;
 /// Largest request body accepted.
 pub const MAX_BODY_BYTES: usize = 4 * 1024 * 1024;
 
-/// An API error: one code, one HTTP status, one gRPC code.
-#[derive(Debug)]
-pub enum ApiError {
-    /// The request names something that does not exist.
-    NotFound(String),
-    /// The request is malformed or a value is out of range.
-    Invalid(String),
-    /// A mutating request without the right token.
-    Unauthorized,
-    /// Our fault.
-    Internal(anyhow::Error),
-}
-
-impl ApiError {
-    pub fn invalid(field: &str, reason: &str) -> ApiError {
-        ApiError::Invalid(format!("{field}: {reason}"))
-    }
-
-    pub fn code(&self) -> &'static str {
-        match self {
-            ApiError::NotFound(_) => "not_found",
-            ApiError::Invalid(_) => "invalid_request",
-            ApiError::Unauthorized => "unauthorized",
-            ApiError::Internal(_) => "internal",
-        }
-    }
-
-    pub fn status(&self) -> StatusCode {
-        match self {
-            ApiError::NotFound(_) => StatusCode::NOT_FOUND,
-            ApiError::Invalid(_) => StatusCode::BAD_REQUEST,
-            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
-            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
-        }
-    }
-
-    pub fn grpc(&self) -> tonic::Code {
-        match self {
-            ApiError::NotFound(_) => tonic::Code::NotFound,
-            ApiError::Invalid(_) => tonic::Code::InvalidArgument,
-            ApiError::Unauthorized => tonic::Code::Unauthenticated,
-            ApiError::Internal(_) => tonic::Code::Internal,
-        }
-    }
-
-    fn message(&self) -> String {
-        match self {
-            ApiError::NotFound(m) | ApiError::Invalid(m) => m.clone(),
-            ApiError::Unauthorized => "this request needs `Authorization: Bearer TOKEN`".into(),
-            ApiError::Internal(e) => format!("{e:#}"),
-        }
-    }
-}
-
-impl From<anyhow::Error> for ApiError {
-    fn from(e: anyhow::Error) -> Self {
-        ApiError::Internal(e)
-    }
-}
-
-impl From<ApiError> for tonic::Status {
-    fn from(e: ApiError) -> Self {
-        tonic::Status::new(e.grpc(), e.message())
-    }
-}
-
-impl IntoResponse for ApiError {
-    fn into_response(self) -> Response {
-        if let ApiError::Internal(e) = &self {
-            tracing::error!(error = format!("{e:#}"), "request failed");
-        }
-        let body = json!({"error": {"code": self.code(), "message": self.message()}});
-        (self.status(), Json(body)).into_response()
-    }
-}
+pub use crate::error::ApiError;
 
 #[derive(Clone, Debug)]
 pub struct AppState {
@@ -497,10 +423,8 @@ fn card(r: &RunRow) -> RunCard {
         generations_done: r.generations_done,
         generations: r.config.generations,
         population: r.config.population,
-        world: match &r.config.world {
-            arena::WorldSpec::Named(n) => n.clone(),
-            arena::WorldSpec::Random { random } => format!("random:{random}"),
-        },
+        world: evolution::config::world_name(&r.config.world),
+        training: r.config.training_summary(),
     }
 }
 
@@ -566,7 +490,7 @@ async fn fitness_chart(
     let run = run_or_404(&s, &id).await?;
     Ok(svg(dashboard::charts::fitness_svg(
         &points(&s, run.id).await?,
-    )))
+    )?))
 }
 
 async fn wins_chart(
@@ -577,7 +501,7 @@ async fn wins_chart(
     Ok(svg(dashboard::charts::wins_svg(
         &points(&s, run.id).await?,
         run.config.population,
-    )))
+    )?))
 }
 
 async fn champion_svg(
@@ -647,9 +571,9 @@ async fn run_page(
     let absolute = absolute_points(&s, run.id).await?;
     Ok(Html(dashboard::pages::run_html(
         &card(&run),
-        &dashboard::charts::fitness_svg(&points),
-        &dashboard::charts::wins_svg(&points, run.config.population),
-        &dashboard::charts::absolute_svg(&absolute, run.config.generations),
+        &dashboard::charts::fitness_svg(&points)?,
+        &dashboard::charts::wins_svg(&points, run.config.population)?,
+        &dashboard::charts::absolute_svg(&absolute, run.config.generations)?,
         champion.as_deref(),
     )))
 }
@@ -844,7 +768,7 @@ async fn absolute_chart(
     Ok(svg(dashboard::charts::absolute_svg(
         &points,
         run.config.generations,
-    )))
+    )?))
 }
 
 async fn game(State(s): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {

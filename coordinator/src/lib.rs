@@ -7,9 +7,11 @@
 //!
 //! * [`store`] — SQLite through sqlx; the only module that speaks SQL.
 //! * [`service`] — leases, results, and the driver that closes generations.
-//! * [`grpc`] — the worker protocol; [`api`] — REST.
+//! * [`grpc`] — the worker protocol; [`api`] — REST; [`error`] — the one
+//!   error type both speak, with its HTTP status and gRPC code.
 
 pub mod api;
+pub mod error;
 pub mod grpc;
 pub mod service;
 pub mod store;

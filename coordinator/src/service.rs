@@ -578,20 +578,20 @@ impl Coordinator {
 
     /// Creates a run from a (validated here) configuration and queues its
     /// first generation.
-    pub async fn create_run(&self, config: RunConfig) -> Result<i64, crate::api::ApiError> {
+    pub async fn create_run(&self, config: RunConfig) -> Result<i64, crate::error::ApiError> {
         config
             .validate()
-            .map_err(|e| crate::api::ApiError::invalid(&e.field, &e.reason))?;
+            .map_err(|e| crate::error::ApiError::invalid(&e.field, &e.reason))?;
         let mut seeds = Vec::with_capacity(config.seed_genomes.len());
         for (i, hash) in config.seed_genomes.iter().enumerate() {
             let field = format!("seed_genomes[{i}]");
             let body = self.store.genome(hash).await?.ok_or_else(|| {
-                crate::api::ApiError::invalid(&field, &format!("no genome {hash}"))
+                crate::error::ApiError::invalid(&field, &format!("no genome {hash}"))
             })?;
             let genome = neural::Genome::from_json(&body)
-                .map_err(|e| crate::api::ApiError::Internal(e.into()))?;
+                .map_err(|e| crate::error::ApiError::Internal(e.into()))?;
             if genome.inputs() != config.game.inputs() || genome.outputs().len() != 2 {
-                return Err(crate::api::ApiError::invalid(
+                return Err(crate::error::ApiError::invalid(
                     &field,
                     &format!(
                         "genome {hash} has {} inputs and {} outputs; this run's controllers need {} and 2",
@@ -604,7 +604,7 @@ impl Coordinator {
             seeds.push(genome);
         }
         let population = cycle::initial_population(&config, &seeds)
-            .map_err(|e| crate::api::ApiError::invalid("init", &e.to_string()))?;
+            .map_err(|e| crate::error::ApiError::invalid("init", &e.to_string()))?;
         let (members, bodies): (Vec<Member>, Vec<(String, String)>) =
             population.into_iter().map(Member::bred).unzip();
         let mut current = Generation {

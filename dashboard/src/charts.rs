@@ -27,21 +27,25 @@ fn range(points: &[GenerationPoint]) -> std::ops::Range<u32> {
     0..last.max(1)
 }
 
-/// An error from plotters as text (it only fails on backend errors, which
-/// the in-memory SVG backend does not produce).
-fn render(draw: impl FnOnce(&mut String) -> Result<(), String>) -> String {
+/// A chart could not be drawn.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ChartError {
+    #[error("nothing to draw: {0}")]
+    Empty(&'static str),
+    #[error("drawing failed: {0}")]
+    Drawing(String),
+}
+
+/// Draws into a fresh SVG string; plotters' errors become
+/// [`ChartError::Drawing`].
+fn render(draw: impl FnOnce(&mut String) -> Result<(), String>) -> Result<String, ChartError> {
     let mut svg = String::new();
-    match draw(&mut svg) {
-        Ok(()) => svg,
-        Err(e) => format!(
-            "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{WIDTH}\" height=\"40\"><text x=\"4\" y=\"20\">chart failed: {}</text></svg>",
-            e.replace('<', "&lt;")
-        ),
-    }
+    draw(&mut svg).map_err(ChartError::Drawing)?;
+    Ok(svg)
 }
 
 /// Best, mean and poorest fitness per generation (Fig. 5, top).
-pub fn fitness_svg(points: &[GenerationPoint]) -> String {
+pub fn fitness_svg(points: &[GenerationPoint]) -> Result<String, ChartError> {
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -96,7 +100,7 @@ pub fn fitness_svg(points: &[GenerationPoint]) -> String {
 /// Games won per generation, individuals with positive fitness, and the
 /// dashed `P/2` threshold at which selection becomes purely win/lose based
 /// (Fig. 5, bottom).
-pub fn wins_svg(points: &[GenerationPoint], population: usize) -> String {
+pub fn wins_svg(points: &[GenerationPoint], population: usize) -> Result<String, ChartError> {
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -184,7 +188,7 @@ pub struct AbsolutePoint {
 /// The absolute-fitness curve: win rate against the KB controller per
 /// measured generation, with 95 % confidence bars (what the paper could
 /// only measure after evolution, §V-C).
-pub fn absolute_svg(points: &[AbsolutePoint], generations: u32) -> String {
+pub fn absolute_svg(points: &[AbsolutePoint], generations: u32) -> Result<String, ChartError> {
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;

@@ -5,3 +5,4 @@
 pub mod charts;
 pub mod draw;
 pub mod pages;
+pub mod results;

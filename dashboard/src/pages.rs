@@ -17,6 +17,9 @@ pub struct RunCard {
     pub generations: u32,
     pub population: usize,
     pub world: String,
+    /// The training options in effect beyond the paper's cycle, as
+    /// (option, what it does); empty for the paper's cycle.
+    pub training: Vec<(String, String)>,
 }
 
 const STYLE: &str = r#"
@@ -106,6 +109,20 @@ pub fn run_html(
             "pause"
         },
     );
+    if run.training.is_empty() {
+        s.push_str("<p id=\"training\">Training: the paper's cycle (one opponent per individual, two reciprocal games).</p>\n");
+    } else {
+        s.push_str("<table id=\"training\"><tr><th>training option</th><th>in effect</th></tr>");
+        for (option, what) in &run.training {
+            let _ = write!(
+                s,
+                "<tr><td><code>{}</code></td><td>{}</td></tr>",
+                escape(option),
+                escape(what)
+            );
+        }
+        s.push_str("</table>\n");
+    }
     let _ = writeln!(
         s,
         "<div class=\"grid\"><div id=\"fitness\">{fitness_svg}</div><div id=\"wins\">{wins_svg}</div></div>"
@@ -134,4 +151,40 @@ pub fn run_html(
         run.id
     );
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn card(training: Vec<(String, String)>) -> RunCard {
+        RunCard {
+            id: 3,
+            name: "strong".into(),
+            status: "running".into(),
+            generations_done: 1,
+            generations: 10,
+            population: 60,
+            world: "fig6".into(),
+            training,
+        }
+    }
+
+    #[test]
+    fn the_run_page_shows_the_training_options() {
+        let paper = run_html(&card(Vec::new()), "", "", "", None);
+        assert!(paper.contains("Training: the paper's cycle"), "{paper}");
+        let strong = run_html(
+            &card(vec![(
+                "training.opponents".into(),
+                "6 opponents <from> the population".into(),
+            )]),
+            "",
+            "",
+            "",
+            None,
+        );
+        assert!(strong.contains("<td><code>training.opponents</code></td><td>6 opponents &lt;from&gt; the population</td>"), "{strong}");
+        assert!(!strong.contains("the paper's cycle"));
+    }
 }

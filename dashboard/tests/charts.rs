@@ -18,7 +18,7 @@ fn points() -> Vec<GenerationPoint> {
 
 #[test]
 fn fitness_chart_snapshot() {
-    let svg = fitness_svg(&points());
+    let svg = fitness_svg(&points()).unwrap();
     assert!(svg.starts_with("<svg") && svg.contains("</svg>"));
     for label in ["best", "mean", "poorest", "generation", "fitness"] {
         assert!(svg.contains(label), "{label}");
@@ -28,7 +28,7 @@ fn fitness_chart_snapshot() {
 
 #[test]
 fn wins_chart_snapshot() {
-    let svg = wins_svg(&points(), 20);
+    let svg = wins_svg(&points(), 20).unwrap();
     for label in ["games won", "positive fitness", "P/2 = 10"] {
         assert!(svg.contains(label), "{label}");
     }
@@ -37,6 +37,6 @@ fn wins_chart_snapshot() {
 
 #[test]
 fn empty_charts_still_render() {
-    assert!(fitness_svg(&[]).starts_with("<svg"));
-    assert!(wins_svg(&[], 20).starts_with("<svg"));
+    assert!(fitness_svg(&[]).unwrap().starts_with("<svg"));
+    assert!(wins_svg(&[], 20).unwrap().starts_with("<svg"));
 }

@@ -73,20 +73,6 @@ impl Default for HallOfFameConfig {
     }
 }
 
-/// How the run's exported champion is chosen at the end of a run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ChampionChoice {
-    /// The fittest individual of the last generation (the paper's).
-    Last,
-    /// The member of the last population with the best record over all
-    /// the games that fed its fitness in its life (every generation it
-    /// survived): the highest lower bound of the 95 % Wilson interval of
-    /// its win rate. One generation's fitness rests on two games; a
-    /// survivor's record on many more.
-    Lifetime,
-}
-
 /// Training options beyond the paper's cycle. Each is off by default, so a
 /// configuration without them is the paper's experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -102,8 +88,6 @@ pub struct TrainingConfig {
     /// games is played in a world drawn uniformly from `world` and these.
     /// Default none.
     pub worlds: Vec<WorldSpec>,
-    /// How the exported champion is chosen. Default `last`.
-    pub champion: ChampionChoice,
 }
 
 impl Default for TrainingConfig {
@@ -112,7 +96,6 @@ impl Default for TrainingConfig {
             opponents: 1,
             hall_of_fame: HallOfFameConfig::default(),
             worlds: Vec::new(),
-            champion: ChampionChoice::Last,
         }
     }
 }
@@ -331,6 +314,47 @@ impl RunConfig {
         }
     }
 
+    /// The training options in effect, as (option, what it does) lines for
+    /// people (the run page): empty for the paper's cycle.
+    pub fn training_summary(&self) -> Vec<(String, String)> {
+        let t = &self.training;
+        let mut lines = Vec::new();
+        if t.opponents != 1 {
+            lines.push((
+                "training.opponents".into(),
+                format!(
+                    "{} opponents from the population per individual and generation, two reciprocal games each",
+                    t.opponents
+                ),
+            ));
+        }
+        let h = &t.hall_of_fame;
+        if h.size > 0 {
+            lines.push((
+                "training.hall_of_fame".into(),
+                format!(
+                    "the last {} champions (one every {} generations) as opponents; {} of them per individual, two reciprocal games each",
+                    h.size, h.every, h.opponents
+                ),
+            ));
+        }
+        if !t.worlds.is_empty() {
+            let names: Vec<String> = std::iter::once(&self.world)
+                .chain(&t.worlds)
+                .map(world_name)
+                .collect();
+            lines.push((
+                "training.worlds".into(),
+                format!(
+                    "each pair of games in one of {} worlds: {}",
+                    names.len(),
+                    names.join(", ")
+                ),
+            ));
+        }
+        lines
+    }
+
     /// Hall-of-fame opponents per individual per generation (0 when off).
     pub fn hall_opponents(&self) -> u32 {
         if self.training.hall_of_fame.size == 0 {
@@ -338,6 +362,14 @@ impl RunConfig {
         } else {
             self.training.hall_of_fame.opponents
         }
+    }
+}
+
+/// A world as people write it: `fig6`, `random:7`.
+pub fn world_name(spec: &WorldSpec) -> String {
+    match spec {
+        WorldSpec::Named(n) => n.clone(),
+        WorldSpec::Random { random } => format!("random:{random}"),
     }
 }
 
@@ -457,13 +489,12 @@ mod tests {
                 "training.hall_of_fame.opponents",
             ),
             ("[training]\nworlds = [\"moon\"]", "training.worlds[0]"),
-            ("[training]\nchampion = \"best\"", "training.champion"),
         ];
         for (text, field) in cases {
             assert_eq!(field_of(text, Format::Toml), field, "{text}");
         }
         let ok = RunConfig::parse(
-            "population = 6\n[training]\nopponents = 5\nworlds = [\"open\", { random = 4 }]\nchampion = \"lifetime\"\n[training.hall_of_fame]\nsize = 10\nevery = 2\nopponents = 3",
+            "population = 6\n[training]\nopponents = 5\nworlds = [\"open\", { random = 4 }]\n[training.hall_of_fame]\nsize = 10\nevery = 2\nopponents = 3",
             Format::Toml,
         )
         .unwrap();
@@ -473,7 +504,13 @@ mod tests {
         assert_eq!(ok.world_spec(2), Some(&WorldSpec::Random { random: 4 }));
         assert_eq!(ok.world_spec(3), None);
         assert_eq!(ok.hall_opponents(), 3);
-        assert_eq!(ok.training.champion, ChampionChoice::Lifetime);
+        let summary = ok.training_summary();
+        assert_eq!(summary.len(), 3);
+        assert!(
+            summary[2].1.ends_with("3 worlds: fig6, open, random:4"),
+            "{summary:?}"
+        );
+        assert!(RunConfig::default().training_summary().is_empty());
     }
 
     #[test]

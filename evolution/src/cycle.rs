@@ -314,20 +314,6 @@ pub fn statistics(
     }
 }
 
-/// What each member of the population did in a generation's games, from
-/// its own side, whoever's fitness the game fed (for lifetime records).
-pub fn tallies(population: usize, planned: &[PlannedGame], outcomes: &[Outcome]) -> Vec<Tally> {
-    let mut tallies = vec![Tally::default(); population];
-    for (g, o) in planned.iter().zip(outcomes) {
-        for (player, side) in [(g.red, Team::Red), (g.green, Team::Green)] {
-            if let Player::Member(s) = player {
-                tallies[s].add(o, side);
-            }
-        }
-    }
-    tallies
-}
-
 /// Where a member of the next generation comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Origin {
@@ -549,7 +535,6 @@ mod tests {
                 arena::WorldSpec::Named("open".into()),
                 arena::WorldSpec::Random { random: 3 },
             ],
-            ..TrainingConfig::default()
         };
         assert_eq!(games_per_individual(&c), 10);
         let games = tournament(&c, 7, 3);

@@ -17,17 +17,13 @@ pub mod exhibition;
 pub mod run;
 
 pub use config::{
-    AbsoluteFitnessConfig, ChampionChoice, ConfigError, FitnessConfig, HallOfFameConfig, RunConfig,
-    TrainingConfig,
+    AbsoluteFitnessConfig, ConfigError, FitnessConfig, HallOfFameConfig, RunConfig, TrainingConfig,
 };
 pub use cycle::{GenerationStats, Origin, PlannedGame, Player};
 pub use run::{GenerationRecord, Member, Run, RunError};
 
-use arena::Outcome;
-use arena::evaluation::Tally;
 use neural::Genome;
 use sha2::{Digest, Sha256};
-use std::collections::HashMap;
 
 /// The content hash naming a genome: SHA-256 of its canonical
 /// `evoctf-genome/1` JSON (without metadata), in hex.
@@ -40,67 +36,4 @@ pub fn genome_hash(genome: &Genome) -> String {
 pub fn json_hash(canonical: &str) -> String {
     let digest = Sha256::digest(canonical.as_bytes());
     digest.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-/// Every genome's record over the games that fed its fitness, summed over
-/// the generations it was a member of the population (by genome id, so
-/// identical genomes share one record). What `training.champion =
-/// "lifetime"` chooses by.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Lifetime {
-    records: HashMap<String, Tally>,
-}
-
-impl Lifetime {
-    /// Adds a generation's games: `population[slot]` is the id of the
-    /// member in each slot; each game counts for its `slot`, from the side
-    /// it played.
-    pub fn record<S: AsRef<str>>(
-        &mut self,
-        population: &[S],
-        planned: &[PlannedGame],
-        outcomes: &[Outcome],
-    ) {
-        for (game, outcome) in planned.iter().zip(outcomes) {
-            let id = population[game.slot].as_ref();
-            self.add(id, outcome, game.side());
-        }
-    }
-
-    /// Adds one game of `id`'s, played on `side`.
-    pub fn add(&mut self, id: &str, outcome: &Outcome, side: arena::Team) {
-        match self.records.get_mut(id) {
-            Some(t) => t.add(outcome, side),
-            None => {
-                let mut t = Tally::default();
-                t.add(outcome, side);
-                self.records.insert(id.to_string(), t);
-            }
-        }
-    }
-
-    pub fn get(&self, id: &str) -> Tally {
-        self.records.get(id).copied().unwrap_or_default()
-    }
-
-    /// The slot of `population` whose record has the highest Wilson lower
-    /// bound; ties go to `prefer`, then to the lower slot.
-    pub fn best<S: AsRef<str>>(&self, population: &[S], prefer: usize) -> usize {
-        let score = |s: usize| self.get(population[s].as_ref()).ci95().0;
-        (0..population.len())
-            .max_by(|&a, &b| {
-                score(a)
-                    .total_cmp(&score(b))
-                    .then((a == prefer).cmp(&(b == prefer)))
-                    .then(b.cmp(&a))
-            })
-            .unwrap_or(prefer)
-    }
-
-    /// Forgets every genome not in `keep` (the records of genomes gone
-    /// from the population can never matter again).
-    pub fn retain<S: AsRef<str>>(&mut self, keep: &[S]) {
-        self.records
-            .retain(|id, _| keep.iter().any(|k| k.as_ref() == id));
-    }
 }

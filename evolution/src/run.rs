@@ -4,10 +4,10 @@
 //! champion the service does (the games are pure functions, the cycle is
 //! the same code and the results are matched to games by position).
 
-use crate::config::{ChampionChoice, ConfigError, RunConfig};
+use crate::config::{ConfigError, RunConfig};
 use crate::cycle::{self, GenerationStats, Origin, PlannedGame, Player};
 use crate::exhibition::{self, ExhibitionKind, Side};
-use crate::{Lifetime, genome_hash};
+use crate::genome_hash;
 use arena::evaluation::Tally;
 use arena::{Controller, Outcome, World};
 use neural::{Genome, Network};
@@ -71,7 +71,6 @@ pub struct Run {
     ancestor: Option<Member>,
     /// Champions that joined the hall of fame, with their generation.
     hall: VecDeque<(u32, Member)>,
-    lifetime: Lifetime,
     history: Vec<GenerationRecord>,
 }
 
@@ -109,7 +108,6 @@ impl Run {
             population,
             ancestor: None,
             hall: VecDeque::new(),
-            lifetime: Lifetime::default(),
             history: Vec::new(),
         })
     }
@@ -179,8 +177,6 @@ impl Run {
 
         let fitness = cycle::population_fitness(config, &self.big_d, &planned, &outcomes);
         let stats = cycle::statistics(&fitness, &planned, &outcomes);
-        let hashes: Vec<&str> = self.population.iter().map(|m| m.hash.as_str()).collect();
-        self.lifetime.record(&hashes, &planned, &outcomes);
 
         // The champion against KB, when this generation measures it.
         let absolute = if exhibition::measures_absolute(config, g) {
@@ -243,8 +239,6 @@ impl Run {
                 .collect();
             self.population = population;
             self.ancestor = Some(champion.clone());
-            let keep: Vec<&str> = self.population.iter().map(|m| m.hash.as_str()).collect();
-            self.lifetime.retain(&keep);
         }
         if cycle::joins_hall(&self.config, g) {
             self.hall.push_back((g, champion.clone()));
@@ -269,38 +263,17 @@ impl Run {
         Ok(())
     }
 
-    /// The run's champion as `training.champion` chooses it: with `last`,
-    /// the fittest of the newest generation played; with `lifetime`, the
-    /// member of that generation's population with the best lifetime
-    /// record. `None` before the first generation is played.
+    /// The champion of the newest generation played (the fittest), the
+    /// run's champion once it is finished. `None` before the first
+    /// generation is played.
     pub fn champion(&self) -> Option<&Member> {
         let last = self.history.last()?;
-        // The population that played the last generation: after the final
-        // one nothing is bred, so it is still `self.population`; before,
-        // it is gone, and the champion of record is the fittest.
-        if !self.finished() {
-            return self.population_member(&last.champion_id);
-        }
-        match self.config.training.champion {
-            ChampionChoice::Last => Some(&self.population[last.stats.champion]),
-            ChampionChoice::Lifetime => {
-                let hashes: Vec<&str> = self.population.iter().map(|m| m.hash.as_str()).collect();
-                let slot = self.lifetime.best(&hashes, last.stats.champion);
-                Some(&self.population[slot])
-            }
-        }
-    }
-
-    fn population_member(&self, hash: &str) -> Option<&Member> {
+        // Once a generation is bred the champion's old population is gone;
+        // it lives on as the ancestor (and usually as a survivor).
         self.population
             .iter()
             .chain(self.ancestor.iter())
-            .find(|m| m.hash == hash)
-    }
-
-    /// Lifetime records so far.
-    pub fn lifetime(&self) -> &Lifetime {
-        &self.lifetime
+            .find(|m| m.hash == last.champion_id)
     }
 }
 

@@ -1,0 +1,245 @@
+//! `evoctf report`: the charts and the options table of `docs/RESULTS.md`,
+//! drawn from `evoctf experiment` output directories.
+
+use anyhow::{Context, Result, bail};
+use dashboard::charts::{AbsolutePoint, GenerationPoint};
+use dashboard::results::{AbsoluteSeries, Fig8Group, SeedSeries};
+use evolution::RunConfig;
+use serde::Deserialize;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The paper's Fig. 8: its best evolved controller against its
+/// knowledge-based controller, 240 games.
+const PAPER_FIG8: (u32, u32, u32) = (108, 103, 29);
+
+#[derive(Debug, clap::Args)]
+pub struct ReportArgs {
+    /// Directory to write the charts and tables into.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// `evoctf experiment` output of the paper's recipe.
+    #[arg(long, value_name = "DIR")]
+    paper: PathBuf,
+    /// `evoctf experiment` output of the strong recipe.
+    #[arg(long, value_name = "DIR")]
+    strong: PathBuf,
+    /// Further recipes for the options table, as LABEL=DIR (repeatable).
+    #[arg(long = "option", value_name = "LABEL=DIR")]
+    options: Vec<String>,
+}
+
+#[derive(Debug, Deserialize)]
+struct Tally {
+    wins: u32,
+    losses: u32,
+    draws: u32,
+    win_rate: f64,
+    ci95: [f64; 2],
+}
+
+#[derive(Debug, Deserialize)]
+struct SeedResult {
+    trained: Tally,
+}
+
+#[derive(Debug, Deserialize)]
+struct Summary {
+    config: RunConfig,
+    seeds: Vec<u64>,
+    per_seed: Vec<SeedResult>,
+    trained_pooled: Tally,
+    unseen_pooled: Tally,
+}
+
+#[derive(Debug, Deserialize)]
+struct Absolute {
+    wins: u32,
+    losses: u32,
+    draws: u32,
+}
+
+#[derive(Debug, Deserialize)]
+struct Generation {
+    generation: u32,
+    best: f64,
+    mean: f64,
+    poorest: f64,
+    wins: u32,
+    positive: u32,
+    absolute: Option<Absolute>,
+}
+
+fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text)
+        .with_context(|| format!("unexpected contents in {}", path.display()))
+}
+
+struct Experiment {
+    label: String,
+    summary: Summary,
+    /// Per seed, its generations.
+    generations: Vec<(u64, Vec<Generation>)>,
+}
+
+impl Experiment {
+    fn load(label: &str, dir: &Path) -> Result<Experiment> {
+        let summary: Summary = read(&dir.join("summary.json"))?;
+        let mut generations = Vec::new();
+        for &seed in &summary.seeds {
+            let path = dir.join(format!("seed-{seed}")).join("generations.json");
+            generations.push((seed, read(&path)?));
+        }
+        Ok(Experiment {
+            label: label.to_string(),
+            summary,
+            generations,
+        })
+    }
+
+    fn absolute(&self) -> AbsoluteSeries {
+        AbsoluteSeries {
+            label: self.label.clone(),
+            seeds: self
+                .generations
+                .iter()
+                .map(|(_, gens)| {
+                    gens.iter()
+                        .filter_map(|g| {
+                            let a = g.absolute.as_ref()?;
+                            let t = arena::evaluation::Tally {
+                                wins: a.wins,
+                                losses: a.losses,
+                                draws: a.draws,
+                            };
+                            let (low, high) = t.ci95();
+                            Some(AbsolutePoint {
+                                generation: g.generation,
+                                win_rate: t.win_rate(),
+                                low,
+                                high,
+                            })
+                        })
+                        .collect()
+                })
+                .collect(),
+        }
+    }
+
+    /// Tournament games one run of this recipe plays.
+    fn games_per_run(&self) -> u64 {
+        let c = &self.summary.config;
+        c.population as u64
+            * evolution::cycle::games_per_individual(c) as u64
+            * u64::from(c.generations)
+    }
+}
+
+fn write(path: &Path, text: &str) -> Result<()> {
+    std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn percent(t: &Tally) -> String {
+    format!(
+        "{:.1} % [{:.1}, {:.1}]",
+        100.0 * t.win_rate,
+        100.0 * t.ci95[0],
+        100.0 * t.ci95[1]
+    )
+}
+
+pub fn run(args: &ReportArgs) -> Result<()> {
+    let paper = Experiment::load("paper recipe", &args.paper)?;
+    let strong = Experiment::load("strong recipe", &args.strong)?;
+    let mut options = Vec::new();
+    for o in &args.options {
+        // At the last '=': a label may hold one (`opponents = 4`), a path rarely.
+        let Some((label, dir)) = o.rsplit_once('=') else {
+            bail!("--option {o:?}: expected LABEL=DIR");
+        };
+        options.push(Experiment::load(label, Path::new(dir))?);
+    }
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("cannot create {}", args.out.display()))?;
+
+    let seeds: Vec<SeedSeries> = paper
+        .generations
+        .iter()
+        .map(|(seed, gens)| SeedSeries {
+            seed: *seed,
+            points: gens
+                .iter()
+                .map(|g| GenerationPoint {
+                    generation: g.generation,
+                    best: g.best,
+                    mean: g.mean,
+                    poorest: g.poorest,
+                    wins: g.wins,
+                    positive: g.positive,
+                })
+                .collect(),
+        })
+        .collect();
+    write(
+        &args.out.join("fig5-paper.svg"),
+        &dashboard::results::fig5_seeds_svg(&seeds, paper.summary.config.population)?,
+    )?;
+    write(
+        &args.out.join("absolute.svg"),
+        &dashboard::results::absolute_recipes_svg(&[paper.absolute(), strong.absolute()])?,
+    )?;
+    let group = |label: &str, t: &Tally| Fig8Group {
+        label: label.to_string(),
+        wins: t.wins,
+        losses: t.losses,
+        draws: t.draws,
+    };
+    let (w, l, d) = PAPER_FIG8;
+    let groups = [
+        Fig8Group {
+            label: "Nelson et al. 2003".into(),
+            wins: w,
+            losses: l,
+            draws: d,
+        },
+        group("paper recipe, fig6", &paper.summary.trained_pooled),
+        group("strong recipe, fig6", &strong.summary.trained_pooled),
+        group("strong recipe, unseen", &strong.summary.unseen_pooled),
+    ];
+    write(
+        &args.out.join("fig8.svg"),
+        &dashboard::results::fig8_svg(&groups)?,
+    )?;
+
+    let mut md = String::from(
+        "| recipe | tournament games per run | champion vs KB in fig6 (W / L / D, win rate [95 % CI]) | mean of seeds | per seed (%) | unseen worlds, pooled |\n|---|---|---|---|---|---|\n",
+    );
+    for e in std::iter::once(&paper).chain(&options).chain([&strong]) {
+        let s = &e.summary;
+        let per_seed: Vec<String> = s
+            .per_seed
+            .iter()
+            .map(|r| format!("{:.0}", 100.0 * r.trained.win_rate))
+            .collect();
+        let mean =
+            s.per_seed.iter().map(|r| r.trained.win_rate).sum::<f64>() / s.per_seed.len() as f64;
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} / {} / {}: {} | {:.1} % | {} | {} |",
+            e.label,
+            e.games_per_run(),
+            s.trained_pooled.wins,
+            s.trained_pooled.losses,
+            s.trained_pooled.draws,
+            percent(&s.trained_pooled),
+            100.0 * mean,
+            per_seed.join(", "),
+            percent(&s.unseen_pooled)
+        );
+    }
+    write(&args.out.join("options.md"), &md)?;
+    print!("{md}");
+    Ok(())
+}

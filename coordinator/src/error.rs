@@ -1,0 +1,91 @@
+//! The coordinator's one error type for its callers: every API error has
+//! one code, one HTTP status and one gRPC code, mapped here and nowhere
+//! else. The service produces it (a bad run configuration, an unknown
+//! genome); REST (`api`) and gRPC (`grpc`) only convert it.
+
+use axum::Json;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+use serde_json::json;
+
+/// An API error: one code, one HTTP status, one gRPC code.
+#[derive(Debug)]
+pub enum ApiError {
+    /// The request names something that does not exist.
+    NotFound(String),
+    /// The request is malformed or a value is out of range.
+    Invalid(String),
+    /// A mutating request without the right token.
+    Unauthorized,
+    /// Our fault.
+    Internal(anyhow::Error),
+}
+
+impl ApiError {
+    pub fn invalid(field: &str, reason: &str) -> ApiError {
+        ApiError::Invalid(format!("{field}: {reason}"))
+    }
+
+    pub fn code(&self) -> &'static str {
+        match self {
+            ApiError::NotFound(_) => "not_found",
+            ApiError::Invalid(_) => "invalid_request",
+            ApiError::Unauthorized => "unauthorized",
+            ApiError::Internal(_) => "internal",
+        }
+    }
+
+    pub fn status(&self) -> StatusCode {
+        match self {
+            ApiError::NotFound(_) => StatusCode::NOT_FOUND,
+            ApiError::Invalid(_) => StatusCode::BAD_REQUEST,
+            ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    pub fn grpc(&self) -> tonic::Code {
+        match self {
+            ApiError::NotFound(_) => tonic::Code::NotFound,
+            ApiError::Invalid(_) => tonic::Code::InvalidArgument,
+            ApiError::Unauthorized => tonic::Code::Unauthenticated,
+            ApiError::Internal(_) => tonic::Code::Internal,
+        }
+    }
+
+    fn message(&self) -> String {
+        match self {
+            ApiError::NotFound(m) | ApiError::Invalid(m) => m.clone(),
+            ApiError::Unauthorized => "this request needs `Authorization: Bearer TOKEN`".into(),
+            ApiError::Internal(e) => format!("{e:#}"),
+        }
+    }
+}
+
+impl From<dashboard::charts::ChartError> for ApiError {
+    fn from(e: dashboard::charts::ChartError) -> Self {
+        ApiError::Internal(anyhow::Error::new(e).context("cannot draw the chart"))
+    }
+}
+
+impl From<anyhow::Error> for ApiError {
+    fn from(e: anyhow::Error) -> Self {
+        ApiError::Internal(e)
+    }
+}
+
+impl From<ApiError> for tonic::Status {
+    fn from(e: ApiError) -> Self {
+        tonic::Status::new(e.grpc(), e.message())
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        if let ApiError::Internal(e) = &self {
+            tracing::error!(error = format!("{e:#}"), "request failed");
+        }
+        let body = json!({"error": {"code": self.code(), "message": self.message()}});
+        (self.status(), Json(body)).into_response()
+    }
+}

@@ -1,0 +1,353 @@
+//! The charts of `docs/RESULTS.md`, drawn with plotters from plain data:
+//! Fig. 5 for several seeds, absolute-fitness curves for several recipes,
+//! and Fig. 8 (champions against the knowledge-based controller) as bars
+//! with 95 % intervals. Every function returns the SVG or the error that
+//! stopped it.
+
+pub use crate::charts::ChartError;
+use crate::charts::{AbsolutePoint, GenerationPoint};
+use plotters::prelude::*;
+
+fn drawing<E: std::fmt::Display>(e: E) -> ChartError {
+    ChartError::Drawing(e.to_string())
+}
+
+const RED: RGBColor = RGBColor(192, 57, 43);
+const BLUE: RGBColor = RGBColor(41, 128, 185);
+const GREY: RGBColor = RGBColor(127, 140, 141);
+const GREEN: RGBColor = RGBColor(39, 174, 96);
+const PURPLE: RGBColor = RGBColor(142, 68, 173);
+const ORANGE: RGBColor = RGBColor(211, 84, 0);
+const PALETTE: [RGBColor; 6] = [PURPLE, ORANGE, BLUE, GREEN, RED, GREY];
+
+/// One seed's generations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SeedSeries {
+    pub seed: u64,
+    pub points: Vec<GenerationPoint>,
+}
+
+/// The paper's Fig. 5 for every seed: a row per seed, fitness (best, mean,
+/// poorest) on the left, games won and individuals of positive fitness with
+/// the dashed `P/2` line on the right.
+pub fn fig5_seeds_svg(seeds: &[SeedSeries], population: usize) -> Result<String, ChartError> {
+    if seeds.is_empty() || seeds.iter().any(|s| s.points.is_empty()) {
+        return Err(ChartError::Empty("a seed without generations"));
+    }
+    let row_height = 220;
+    let (width, height) = (1100u32, row_height * seeds.len() as u32);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(drawing)?;
+        let rows = root.split_evenly((seeds.len(), 2));
+        let lo = seeds
+            .iter()
+            .flat_map(|s| &s.points)
+            .map(|p| p.poorest)
+            .fold(0.0f64, f64::min)
+            .floor();
+        let hi = seeds
+            .iter()
+            .flat_map(|s| &s.points)
+            .map(|p| p.best)
+            .fold(1.0f64, f64::max)
+            .ceil();
+        let top = seeds
+            .iter()
+            .flat_map(|s| &s.points)
+            .map(|p| p.wins.max(p.positive))
+            .max()
+            .unwrap_or(0)
+            .max(population as u32)
+            + 1;
+        for (i, s) in seeds.iter().enumerate() {
+            let end = s.points.iter().map(|p| p.generation + 1).max().unwrap_or(1);
+            let mut chart = ChartBuilder::on(&rows[2 * i])
+                .caption(format!("seed {}: fitness", s.seed), ("sans-serif", 14))
+                .margin(8)
+                .x_label_area_size(24)
+                .y_label_area_size(36)
+                .build_cartesian_2d(0u32..end, lo..hi)
+                .map_err(drawing)?;
+            chart
+                .configure_mesh()
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(drawing)?;
+            type Value = fn(&GenerationPoint) -> f64;
+            let series: [(&str, RGBColor, Value); 3] = [
+                ("best", RED, |p| p.best),
+                ("mean", BLUE, |p| p.mean),
+                ("poorest", GREY, |p| p.poorest),
+            ];
+            for (name, colour, value) in series {
+                chart
+                    .draw_series(LineSeries::new(
+                        s.points.iter().map(|p| (p.generation, value(p))),
+                        colour.stroke_width(1),
+                    ))
+                    .map_err(drawing)?
+                    .label(name)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 14, y)], colour.stroke_width(2))
+                    });
+            }
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(drawing)?;
+
+            let mut chart = ChartBuilder::on(&rows[2 * i + 1])
+                .caption(format!("seed {}: wins", s.seed), ("sans-serif", 14))
+                .margin(8)
+                .x_label_area_size(24)
+                .y_label_area_size(36)
+                .build_cartesian_2d(0u32..end, 0u32..top)
+                .map_err(drawing)?;
+            chart
+                .configure_mesh()
+                .light_line_style(RGBColor(235, 235, 235))
+                .draw()
+                .map_err(drawing)?;
+            for (name, colour, value) in [
+                (
+                    "games won",
+                    RED,
+                    (|p: &GenerationPoint| p.wins) as fn(&_) -> u32,
+                ),
+                ("positive fitness", GREEN, |p| p.positive),
+            ] {
+                chart
+                    .draw_series(LineSeries::new(
+                        s.points.iter().map(|p| (p.generation, value(p))),
+                        colour.stroke_width(1),
+                    ))
+                    .map_err(drawing)?
+                    .label(name)
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 14, y)], colour.stroke_width(2))
+                    });
+            }
+            let half = (population / 2) as u32;
+            let step = (end / 50).max(2);
+            chart
+                .draw_series((0..end).step_by(step as usize).map(|g| {
+                    PathElement::new(
+                        vec![(g, half), ((g + step / 2).min(end), half)],
+                        BLACK.stroke_width(1),
+                    )
+                }))
+                .map_err(drawing)?
+                .label(format!("P/2 = {half}"))
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], BLACK));
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerRight)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(drawing)?;
+        }
+        root.present().map_err(drawing)?;
+    }
+    Ok(svg)
+}
+
+/// One recipe's absolute fitness: a series of measurements per seed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AbsoluteSeries {
+    pub label: String,
+    pub seeds: Vec<Vec<AbsolutePoint>>,
+}
+
+/// Win rate against KB per measured generation: for each recipe the mean
+/// over its seeds (bold) and every seed (thin).
+pub fn absolute_recipes_svg(recipes: &[AbsoluteSeries]) -> Result<String, ChartError> {
+    if recipes.is_empty() || recipes.iter().all(|r| r.seeds.iter().all(Vec::is_empty)) {
+        return Err(ChartError::Empty("no absolute-fitness measurement"));
+    }
+    let end = recipes
+        .iter()
+        .flat_map(|r| r.seeds.iter().flatten())
+        .map(|p| p.generation + 1)
+        .max()
+        .unwrap_or(1);
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 400)).into_drawing_area();
+        root.fill(&WHITE).map_err(drawing)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Champion vs knowledge-based controller during evolution",
+                ("sans-serif", 16),
+            )
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(44)
+            .build_cartesian_2d(0u32..end, 0.0f64..1.0)
+            .map_err(drawing)?;
+        chart
+            .configure_mesh()
+            .x_desc("generation")
+            .y_desc("win rate")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(drawing)?;
+        for (r, colour) in recipes.iter().zip(PALETTE.iter().cycle()) {
+            let colour = *colour;
+            for seed in &r.seeds {
+                chart
+                    .draw_series(LineSeries::new(
+                        seed.iter().map(|p| (p.generation, p.win_rate)),
+                        colour.mix(0.25).stroke_width(1),
+                    ))
+                    .map_err(drawing)?;
+            }
+            // The mean over the seeds measured at each generation.
+            let mut generations: Vec<u32> =
+                r.seeds.iter().flatten().map(|p| p.generation).collect();
+            generations.sort_unstable();
+            generations.dedup();
+            let mean: Vec<(u32, f64)> = generations
+                .iter()
+                .map(|&g| {
+                    let at: Vec<f64> = r
+                        .seeds
+                        .iter()
+                        .filter_map(|s| s.iter().find(|p| p.generation == g))
+                        .map(|p| p.win_rate)
+                        .collect();
+                    (g, at.iter().sum::<f64>() / at.len() as f64)
+                })
+                .collect();
+            chart
+                .draw_series(LineSeries::new(mean, colour.stroke_width(3)))
+                .map_err(drawing)?
+                .label(format!("{} (mean of {} seeds)", r.label, r.seeds.len()))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
+                });
+        }
+        chart
+            .draw_series(LineSeries::new(
+                [(0, 0.5), (end, 0.5)],
+                BLACK.mix(0.5).stroke_width(1),
+            ))
+            .map_err(drawing)?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(drawing)?;
+        root.present().map_err(drawing)?;
+    }
+    Ok(svg)
+}
+
+/// One tournament against KB, from the evolved controller's side.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fig8Group {
+    pub label: String,
+    pub wins: u32,
+    pub losses: u32,
+    pub draws: u32,
+}
+
+/// Fig. 8: for each group, the evolved controller's wins, KB's wins and the
+/// draws as shares of the games, with 95 % Wilson intervals.
+pub fn fig8_svg(groups: &[Fig8Group]) -> Result<String, ChartError> {
+    if groups.is_empty() || groups.iter().any(|g| g.wins + g.losses + g.draws == 0) {
+        return Err(ChartError::Empty("a group without games"));
+    }
+    let mut svg = String::new();
+    {
+        let width = 220 * groups.len() as u32 + 120;
+        let root = SVGBackend::with_string(&mut svg, (width, 420)).into_drawing_area();
+        root.fill(&WHITE).map_err(drawing)?;
+        let slots = 4.0 * groups.len() as f64;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(
+                "Evolved champion vs knowledge-based controller (Fig. 8)",
+                ("sans-serif", 16),
+            )
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(44)
+            .build_cartesian_2d(0.0f64..slots, 0.0f64..1.0)
+            .map_err(drawing)?;
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(0)
+            .y_desc("share of games")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()
+            .map_err(drawing)?;
+        let kinds = [("evolved wins", RED), ("KB wins", GREEN), ("draws", GREY)];
+        for (k, (name, colour)) in kinds.iter().enumerate() {
+            let colour = *colour;
+            let bars: Vec<(f64, f64, f64, f64)> = groups
+                .iter()
+                .enumerate()
+                .map(|(i, g)| {
+                    let n = g.wins + g.losses + g.draws;
+                    let count = [g.wins, g.losses, g.draws][k];
+                    let (lo, hi) = arena::evaluation::wilson(count, n, 1.959_963_985);
+                    (
+                        4.0 * i as f64 + 0.5 + k as f64,
+                        f64::from(count) / f64::from(n),
+                        lo,
+                        hi,
+                    )
+                })
+                .collect();
+            chart
+                .draw_series(bars.iter().map(|&(x, share, _, _)| {
+                    Rectangle::new(
+                        [(x + 0.1, 0.0), (x + 0.9, share)],
+                        colour.mix(0.85).filled(),
+                    )
+                }))
+                .map_err(drawing)?
+                .label(*name)
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 12, y + 5)], colour.filled())
+                });
+            // The 95 % interval of each share, a whisker through the bar.
+            chart
+                .draw_series(bars.iter().map(|&(x, _, lo, hi)| {
+                    PathElement::new(vec![(x + 0.5, lo), (x + 0.5, hi)], BLACK.stroke_width(2))
+                }))
+                .map_err(drawing)?;
+        }
+        // Each group's name under its three bars.
+        let style = ("sans-serif", 13).into_font().color(&BLACK);
+        for (i, g) in groups.iter().enumerate() {
+            let (px, py) = chart.backend_coord(&(4.0 * i as f64 + 2.0, 0.0));
+            let text = Text::new(
+                g.label.clone(),
+                (px, py + 8),
+                style.clone().pos(plotters::style::text_anchor::Pos::new(
+                    plotters::style::text_anchor::HPos::Center,
+                    plotters::style::text_anchor::VPos::Top,
+                )),
+            );
+            root.draw(&text).map_err(drawing)?;
+        }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(drawing)?;
+        root.present().map_err(drawing)?;
+    }
+    Ok(svg)
+}
