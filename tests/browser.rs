@@ -5,9 +5,10 @@
 //! replay (with the sensor view), saves a screenshot, and starts a new run
 //! from the champion with one click.
 //!
-//! Needs Debian's `chromium` and `chromium-driver` (`.ci/run` installs them).
-//! Where they are missing the test prints `SKIPPED` loudly; it never passes
-//! silently.
+//! Needs Debian's `chromium` and `chromium-driver` (`.ci/run` installs them),
+//! so it is ignored by a plain `cargo test` and run by CI with `--ignored`
+//! (README); run that way without a browser it fails, naming what is
+//! missing — it never passes without having looked at the page.
 
 use e2e::*;
 use std::path::Path;
@@ -23,14 +24,6 @@ generations = 400
 max_ticks = 300
 "#;
 
-fn skip(reason: &str) {
-    eprintln!("\n==================== SKIPPED ====================");
-    eprintln!("browser test SKIPPED: {reason}");
-    eprintln!("Install Debian's chromium and chromium-driver (.ci/run does).");
-    eprintln!("=================================================\n");
-    println!("SKIPPED: browser test: {reason}");
-}
-
 /// What the page shows, read in one script so it is self-consistent.
 const READ_PAGE: &str = r##"
 const done = Number(document.getElementById('done').textContent);
@@ -45,14 +38,16 @@ return [done, points, wins, network, document.getElementById('status').textConte
 "##;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs Debian's chromium and chromium-driver; CI runs it with --ignored"]
 async fn the_run_page_draws_the_charts_and_updates_live() {
     let (chromium, driver) = (
         Path::new("/usr/bin/chromium"),
         Path::new("/usr/bin/chromedriver"),
     );
-    if !chromium.exists() || !driver.exists() {
-        return skip("/usr/bin/chromium or /usr/bin/chromedriver is missing");
-    }
+    assert!(
+        chromium.exists() && driver.exists(),
+        "the browser test cannot run: /usr/bin/chromium or /usr/bin/chromedriver is missing (apt-get install chromium chromium-driver; .ci/run does)"
+    );
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("run.toml");
     std::fs::write(&config, CONFIG).unwrap();

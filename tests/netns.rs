@@ -4,9 +4,10 @@
 //! expire, the other worker must carry on, the cut worker must come back,
 //! and the run must end exactly as an undisturbed run does.
 //!
-//! Needs root and `ip` (iproute2). Where either is missing the test says so
-//! loudly on stderr and in its name's output, and does not pretend to pass
-//! silently: it prints `SKIPPED` with the reason.
+//! Needs root and `ip` (iproute2), so it is ignored by a plain `cargo test`
+//! and run by CI (as root) with `--ignored` (README); run that way without
+//! them it fails, naming what is missing — it never passes without having
+//! cut a link.
 //!
 //! All traffic stays inside namespaces this test creates (addresses
 //! 10.77.0.0/16 exist only on its veth links) and the loopback interface.
@@ -141,14 +142,6 @@ impl Drop for Net {
     }
 }
 
-fn skip(reason: &str) {
-    eprintln!("\n==================== SKIPPED ====================");
-    eprintln!("netns fault test SKIPPED: {reason}");
-    eprintln!("It needs root and iproute2 (`ip netns`); CI runs it as root.");
-    eprintln!("=================================================\n");
-    println!("SKIPPED: netns fault test: {reason}");
-}
-
 fn finished(addr: &str) -> bool {
     http_to(addr, "GET", "/api/runs/1", None)
         .ok()
@@ -195,19 +188,21 @@ fn wait(limit: Duration, what: &str, mut ready: impl FnMut() -> bool) {
 }
 
 #[test]
+#[ignore = "needs root and iproute2 (ip netns); CI runs it as root with --ignored"]
 fn a_cut_link_expires_leases_and_changes_no_result() {
     let root = Command::new("id")
         .arg("-u")
         .output()
         .ok()
         .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
-    if root != Some(true) {
-        return skip("not running as root");
-    }
-    let net = match Net::create() {
-        Ok(net) => net,
-        Err(e) => return skip(&format!("cannot create network namespaces ({e})")),
-    };
+    assert_eq!(
+        root,
+        Some(true),
+        "the netns fault test cannot run: it needs root (CI runs it as root)"
+    );
+    let net = Net::create().unwrap_or_else(|e| {
+        panic!("the netns fault test cannot run: cannot create network namespaces ({e})")
+    });
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("run.toml");
     std::fs::write(&config, CONFIG).unwrap();

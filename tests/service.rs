@@ -124,12 +124,15 @@ fn kills_and_restarts_change_nothing() {
     let db = dir.path().join("run.db");
     let ports = Ports::new();
     let log = dir.path().join("run.log");
-    // A failure is a seed: print it so the schedule can be replayed.
-    let seed = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .unwrap()
-        .subsec_nanos();
-    eprintln!("kill schedule seed: {seed}");
+    // A failure is a seed: printed, and replayed with EVOCTF_KILL_SEED=SEED.
+    let seed = match std::env::var("EVOCTF_KILL_SEED") {
+        Ok(s) => s.parse().expect("EVOCTF_KILL_SEED is a number"),
+        Err(_) => std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .subsec_nanos(),
+    };
+    eprintln!("kill schedule seed: {seed} (replay with EVOCTF_KILL_SEED={seed})");
     let jitter = |k: u32| {
         Duration::from_millis(u64::from(
             seed.wrapping_mul(2654435761).wrapping_add(k) % 400,

@@ -1,0 +1,86 @@
+//! Architecture invariants that a test can check (ARCHITECTURE.md,
+//! *Invariants*): the pure core depends on no I/O crate, and only the
+//! coordinator's store speaks SQL.
+
+use std::path::Path;
+
+fn root() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
+}
+
+/// The `[dependencies]` of a crate of the workspace (not dev- or build-).
+fn dependencies(krate: &str) -> Vec<String> {
+    let text = std::fs::read_to_string(root().join(krate).join("Cargo.toml")).unwrap();
+    let mut deps = Vec::new();
+    let mut inside = false;
+    for line in text.lines() {
+        let line = line.trim();
+        if line.starts_with('[') {
+            inside = line == "[dependencies]";
+            continue;
+        }
+        if inside && !line.is_empty() && !line.starts_with('#') {
+            if let Some((name, _)) = line.split_once(['=', '.']) {
+                deps.push(name.trim().to_string());
+            }
+        }
+    }
+    deps
+}
+
+#[test]
+fn the_pure_core_depends_on_no_io_crate() {
+    // What the core may use: the numeric and data crates, and each other.
+    let allowed = [
+        "neural",
+        "arena",
+        "rand",
+        "rand_chacha",
+        "rand_distr",
+        "serde",
+        "serde_json",
+        "serde_path_to_error",
+        "toml",
+        "thiserror",
+        "sha2",
+        "parry2d",
+    ];
+    for krate in ["neural", "arena", "evolution"] {
+        let deps = dependencies(krate);
+        assert!(!deps.is_empty(), "{krate} has dependencies");
+        for d in &deps {
+            assert!(
+                allowed.contains(&d.as_str()),
+                "{krate} depends on {d}, which is not one of the pure core's crates"
+            );
+        }
+    }
+}
+
+#[test]
+fn only_the_store_speaks_sql() {
+    let mut offenders = Vec::new();
+    for dir in [
+        "neural/src",
+        "arena/src",
+        "evolution/src",
+        "dashboard/src",
+        "worker/src",
+        "cli/src",
+        "proto/src",
+        "coordinator/src",
+    ] {
+        for entry in std::fs::read_dir(root().join(dir)).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().is_some_and(|e| e == "rs")
+                && !path.ends_with("coordinator/src/store.rs")
+            {
+                let text = std::fs::read_to_string(&path).unwrap();
+                if text.contains("sqlx::") {
+                    offenders.push(path.display().to_string());
+                }
+            }
+        }
+    }
+    assert!(offenders.is_empty(), "SQL outside the store: {offenders:?}");
+}
