@@ -2,8 +2,9 @@
 //! a series of games, each from new random places, half with each colour,
 //! summarised as wins, losses, draws and a 95 % confidence interval.
 //!
-//! Shared by `worker evaluate` and the coordinator's absolute fitness, so
-//! both measure the same thing.
+//! Shared by `evoctf evaluate`, `evoctf experiment` and the absolute fitness
+//! (in-process and in the coordinator), so all of them measure the same
+//! thing.
 
 use crate::game::{Controller, GameError, Outcome, Team, Winner};
 use crate::{GameConfig, World};

@@ -1,0 +1,163 @@
+//! `evoctf experiment` and `evoctf report` as a user runs them: real
+//! processes, real files.
+
+use std::path::Path;
+use std::process::Command;
+
+fn evoctf(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_evoctf"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8(out.stdout).unwrap(),
+        String::from_utf8(out.stderr).unwrap(),
+    )
+}
+
+/// Small and quick: four controllers, short games, one opponent from a hall
+/// of fame, two training worlds.
+const CONFIG: &str = r#"
+name = "tiny"
+population = 4
+generations = 6
+[game]
+max_ticks = 120
+[absolute_fitness]
+every = 3
+games = 4
+[training]
+worlds = [{ random = 11 }]
+[training.hall_of_fame]
+size = 2
+"#;
+
+fn run(dir: &Path, threads: &str) -> (bool, String) {
+    let config = dir.join("tiny.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let out = dir.join("out");
+    let (ok, _, err) = evoctf(&[
+        "experiment",
+        "--config",
+        config.to_str().unwrap(),
+        "--seeds",
+        "1-2",
+        "--out",
+        out.to_str().unwrap(),
+        "--games",
+        "6",
+        "--unseen",
+        "open,random:9001",
+        "--threads",
+        threads,
+    ]);
+    (ok, err)
+}
+
+fn files(dir: &Path) -> Vec<(String, String)> {
+    let mut all = Vec::new();
+    for seed in ["seed-1", "seed-2"] {
+        for f in [
+            "generations.json",
+            "generations.csv",
+            "champion.json",
+            "evaluation.json",
+        ] {
+            let path = dir.join("out").join(seed).join(f);
+            all.push((
+                format!("{seed}/{f}"),
+                std::fs::read_to_string(path).unwrap(),
+            ));
+        }
+    }
+    for f in ["summary.json", "summary.md"] {
+        all.push((
+            f.into(),
+            std::fs::read_to_string(dir.join("out").join(f)).unwrap(),
+        ));
+    }
+    all
+}
+
+#[test]
+fn an_experiment_writes_the_same_files_whatever_the_threads() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    let (ok, err) = run(a.path(), "1");
+    assert!(ok, "{err}");
+    let (ok, err) = run(b.path(), "2");
+    assert!(ok, "{err}");
+    let (one, two) = (files(a.path()), files(b.path()));
+    assert_eq!(one, two);
+    // What the files say.
+    let generations: serde_json::Value = serde_json::from_str(&one[0].1).unwrap();
+    assert_eq!(generations.as_array().unwrap().len(), 6);
+    assert!(
+        generations[2]["absolute"]["wins"].is_u64(),
+        "measured at generation 2"
+    );
+    assert!(generations[0]["absolute"].is_null());
+    let csv = &one[1].1;
+    assert_eq!(csv.lines().count(), 7, "a header and six generations");
+    let champion = neural::Genome::from_json(&one[2].1).unwrap();
+    assert_eq!(champion.inputs(), 150);
+    let evaluation: serde_json::Value = serde_json::from_str(&one[3].1).unwrap();
+    assert_eq!(evaluation["trained"]["world"], "fig6");
+    assert_eq!(evaluation["unseen"].as_array().unwrap().len(), 2);
+    let games = |v: &serde_json::Value| {
+        v["wins"].as_u64().unwrap() + v["losses"].as_u64().unwrap() + v["draws"].as_u64().unwrap()
+    };
+    assert_eq!(games(&evaluation["trained"]), 6);
+    assert_eq!(games(&evaluation["unseen_pooled"]), 12);
+    let summary: serde_json::Value = serde_json::from_str(&one[8].1).unwrap();
+    assert_eq!(games(&summary["trained_pooled"]), 12, "two seeds");
+    assert!(one[9].1.contains("| all |"), "{}", one[9].1);
+
+    // The report draws from these files.
+    let charts = a.path().join("charts");
+    let out = a.path().join("out");
+    let (ok, table, err) = evoctf(&[
+        "report",
+        "--out",
+        charts.to_str().unwrap(),
+        "--paper",
+        out.to_str().unwrap(),
+        "--strong",
+        out.to_str().unwrap(),
+        "--option",
+        &format!("same again={}", out.display()),
+    ]);
+    assert!(ok, "{err}");
+    assert_eq!(table.lines().count(), 5, "{table}");
+    for svg in ["fig5-paper.svg", "absolute.svg", "fig8.svg"] {
+        let text = std::fs::read_to_string(charts.join(svg)).unwrap();
+        assert!(text.starts_with("<svg") && text.len() > 1000, "{svg}");
+    }
+}
+
+#[test]
+fn bad_experiments_are_refused_naming_the_problem() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("bad.toml");
+    std::fs::write(&config, "population = 5\n").unwrap();
+    let out = dir.path().join("out");
+    let (o, c) = (out.to_str().unwrap(), config.to_str().unwrap());
+    for (args, want) in [
+        (vec!["experiment", "--config", c, "--out", o], "population"),
+        (vec!["experiment", "--seeds", "5-1", "--out", o], "--seeds"),
+        (
+            vec!["experiment", "--unseen", "fig6", "--out", o],
+            "training world",
+        ),
+        (vec!["experiment", "--unseen", "moon", "--out", o], "moon"),
+        (vec!["experiment", "--games", "0", "--out", o], "--games"),
+        (
+            vec!["experiment", "--config", "/nonexistent.toml", "--out", o],
+            "/nonexistent.toml",
+        ),
+    ] {
+        let (ok, _, err) = evoctf(&args);
+        assert!(!ok, "{args:?} should fail");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+}
