@@ -48,7 +48,11 @@ fn every_recipe_tried_is_a_valid_run_configuration() {
         if path.extension().is_some_and(|e| e == "toml") {
             let name = path.file_name().unwrap().to_str().unwrap().to_string();
             let config = recipe(&format!("tried/{name}"));
-            assert_eq!(format!("{}.toml", config.name), name, "a recipe is named as its file");
+            assert_eq!(
+                format!("{}.toml", config.name),
+                name,
+                "a recipe is named as its file"
+            );
             n += 1;
         }
     }
