@@ -57,15 +57,8 @@ struct Cli {
     /// restarted container does not start it twice.
     #[arg(long, env = "EVOCTF_RUN_CONFIG", value_name = "FILE")]
     run_config: Option<PathBuf>,
-    /// Shared token: workers must present it, and mutating REST calls need
-    /// `Authorization: Bearer TOKEN`.
-    #[arg(
-        long,
-        env = "EVOCTF_TOKEN",
-        value_name = "TOKEN",
-        hide_env_values = true
-    )]
-    token: Option<String>,
+    #[command(flatten)]
+    token: worker::shell::TokenArg,
     /// Seconds a lease lasts without a heartbeat.
     #[arg(
         long,
@@ -78,15 +71,7 @@ struct Cli {
 
 fn main() -> Result<()> {
     let cli = Cli::parse();
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info,sqlx=warn")),
-        )
-        .with_writer(std::io::stderr)
-        // Colours for a terminal; plain text for files and log collectors.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    worker::shell::init_logging("info,sqlx=warn");
     // One async thread is plenty for the protocol, the store and HTTP, and
     // a single-threaded runtime wakes no other thread to run a task; the
     // cores are for the games (local workers play on their game threads).
@@ -108,7 +93,7 @@ async fn run(cli: Cli) -> Result<()> {
     if cli.lease_seconds == 0 || cli.lease_seconds > 3600 {
         anyhow::bail!("--lease-seconds must be within 1..=3600");
     }
-    if cli.token.is_none() && !cli.http.ip().is_loopback() {
+    if cli.token.token.is_none() && !cli.http.ip().is_loopback() {
         anyhow::bail!(
             "refusing to serve HTTP on the non-loopback address {} without a token: set --token (or EVOCTF_TOKEN)",
             cli.http
@@ -161,7 +146,7 @@ async fn run(cli: Cli) -> Result<()> {
     .max_decoding_message_size(proto::MAX_MESSAGE_BYTES)
     .max_encoding_message_size(proto::MAX_MESSAGE_BYTES);
     let service =
-        tonic::service::interceptor::InterceptedService::new(server, auth(cli.token.clone()));
+        tonic::service::interceptor::InterceptedService::new(server, auth(cli.token.token.clone()));
     // The gRPC server stops after the local workers, so that they can
     // report the batch in hand.
     let (grpc_stop_tx, mut grpc_stop) = tokio::sync::watch::channel(false);
@@ -184,7 +169,7 @@ async fn run(cli: Cli) -> Result<()> {
         .with_context(|| format!("cannot listen on {} (HTTP)", cli.http))?;
     let app = router(AppState {
         coordinator: coordinator.clone(),
-        token: cli.token.clone(),
+        token: cli.token.token.clone(),
     });
     let mut http_stop = stopped.clone();
     let http = tokio::spawn(async move {
@@ -206,13 +191,13 @@ async fn run(cli: Cli) -> Result<()> {
         let options = worker::client::WorkerOptions {
             coordinator: format!("http://{grpc_addr}"),
             threads: 1,
-            token: cli.token.clone(),
+            token: cli.token.token.clone(),
             name: format!("local-{i}"),
         };
         workers.push(tokio::spawn(worker::client::run(options, stopped.clone())));
     }
 
-    shutdown_signal().await;
+    worker::shell::shutdown_signal().await;
     tracing::info!("shutting down");
     let _ = stop.send(true);
     for w in workers {
@@ -228,20 +213,4 @@ async fn run(cli: Cli) -> Result<()> {
     }
     coordinator.store.close().await;
     Ok(())
-}
-
-async fn shutdown_signal() {
-    #[cfg(unix)]
-    {
-        if let Ok(mut term) =
-            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
-        {
-            tokio::select! {
-                _ = term.recv() => {}
-                _ = tokio::signal::ctrl_c() => {}
-            }
-            return;
-        }
-    }
-    let _ = tokio::signal::ctrl_c().await;
 }

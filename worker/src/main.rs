@@ -26,14 +26,8 @@ struct Cli {
     /// Games played at once (default: one per CPU).
     #[arg(long, env = "EVOCTF_THREADS", value_name = "N")]
     threads: Option<usize>,
-    /// Shared token the coordinator requires, if any.
-    #[arg(
-        long,
-        env = "EVOCTF_TOKEN",
-        value_name = "TOKEN",
-        hide_env_values = true
-    )]
-    token: Option<String>,
+    #[command(flatten)]
+    token: worker::shell::TokenArg,
     /// Name shown in the coordinator's logs (default: the host name).
     #[arg(long, value_name = "NAME")]
     name: Option<String>,
@@ -41,7 +35,7 @@ struct Cli {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = serve(cli.coordinator, cli.threads, cli.token, cli.name);
+    let result = serve(cli.coordinator, cli.threads, cli.token.token, cli.name);
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -58,15 +52,7 @@ fn serve(
     token: Option<String>,
     name: Option<String>,
 ) -> anyhow::Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        // Colours for a terminal; plain text for files and log collectors.
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
+    worker::shell::init_logging("info");
     let threads = threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
@@ -80,7 +66,7 @@ fn serve(
     runtime.block_on(async move {
         let (stop, stopped) = tokio::sync::watch::channel(false);
         tokio::spawn(async move {
-            shutdown_signal().await;
+            worker::shell::shutdown_signal().await;
             tracing::info!("shutting down after the batch in hand");
             let _ = stop.send(true);
         });
@@ -95,26 +81,4 @@ fn serve(
         )
         .await
     })
-}
-
-async fn shutdown_signal() {
-    #[cfg(unix)]
-    {
-        let mut term =
-            match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
-                Ok(s) => s,
-                Err(_) => {
-                    let _ = tokio::signal::ctrl_c().await;
-                    return;
-                }
-            };
-        tokio::select! {
-            _ = term.recv() => {}
-            _ = tokio::signal::ctrl_c() => {}
-        }
-    }
-    #[cfg(not(unix))]
-    {
-        let _ = tokio::signal::ctrl_c().await;
-    }
 }

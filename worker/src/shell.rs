@@ -1,0 +1,47 @@
+//! What both binaries' shells need, written once: the log set-up, the
+//! shutdown signal and the shared-token argument. (The coordinator runs
+//! local workers through this crate, so it depends on it already.)
+
+/// Logs to stderr, filtered by `RUST_LOG` or else `default_filter`; colours
+/// on a terminal, plain text for files and log collectors.
+pub fn init_logging(default_filter: &str) {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter)),
+        )
+        .with_writer(std::io::stderr)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+        .init();
+}
+
+/// Resolves on SIGTERM or Ctrl-C (Ctrl-C only where there is no SIGTERM).
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        if let Ok(mut term) =
+            tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+        {
+            tokio::select! {
+                _ = term.recv() => {}
+                _ = tokio::signal::ctrl_c() => {}
+            }
+            return;
+        }
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}
+
+/// The shared token of a deployment, as both binaries take it.
+#[derive(Debug, Clone, clap::Args)]
+pub struct TokenArg {
+    /// Shared token: workers present it to the coordinator, which also
+    /// requires it of mutating REST calls (`Authorization: Bearer TOKEN`).
+    #[arg(
+        long,
+        env = "EVOCTF_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
+    pub token: Option<String>,
+}
