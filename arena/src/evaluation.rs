@@ -6,7 +6,8 @@
 //! (in-process and in the coordinator), so all of them measure the same
 //! thing.
 
-use crate::game::{Controller, GameError, Outcome, Team, Winner};
+use crate::game::{Controller, GameError};
+use crate::outcome::{Outcome, Team, Winner};
 use crate::{GameConfig, World};
 use serde::Serialize;
 

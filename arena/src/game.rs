@@ -9,8 +9,9 @@
 //! and with the colour the other had.
 
 use crate::config::*;
-use crate::geom::{Vec2, unit};
+use crate::geom::{Pose, Vec2, unit};
 use crate::kb;
+pub use crate::outcome::{Outcome, Team, TeamStats, Winner};
 use crate::replay::{Replay, ReplayRecorder};
 use crate::sensor::{Class, Disc, Segment, Sensor};
 use crate::world::World;
@@ -20,7 +21,6 @@ use parry2d::query::PointQuery;
 use parry2d::shape::{Ball, Segment as ParrySegment};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
 
 /// Who drives a team.
 #[derive(Debug, Clone, Copy)]
@@ -29,67 +29,6 @@ pub enum Controller<'a> {
     Network(&'a Network),
     /// The hand-written knowledge-based controller ([`crate::kb`]).
     KnowledgeBased,
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Team {
-    Red,
-    Green,
-}
-
-impl Team {
-    pub fn index(self) -> usize {
-        match self {
-            Team::Red => 0,
-            Team::Green => 1,
-        }
-    }
-    pub fn other(self) -> Team {
-        match self {
-            Team::Red => Team::Green,
-            Team::Green => Team::Red,
-        }
-    }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Winner {
-    Red,
-    Green,
-    Draw,
-}
-
-/// What fitness needs to know about one team's game (SPEC §4).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct TeamStats {
-    /// The largest distance from its start point reached by the team's best
-    /// robot (m).
-    pub best_distance: f32,
-    /// Whether any robot of the team got stuck at any time.
-    pub stuck: bool,
-    /// Whether the controller commanded a wheel beyond `[−1, 1]` at any time.
-    pub saturated: bool,
-}
-
-/// The result of a game.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Outcome {
-    pub winner: Winner,
-    /// Ticks played (the capturing tick included).
-    pub ticks: u32,
-    pub red: TeamStats,
-    pub green: TeamStats,
-}
-
-impl Outcome {
-    pub fn team(&self, team: Team) -> &TeamStats {
-        match team {
-            Team::Red => &self.red,
-            Team::Green => &self.green,
-        }
-    }
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -113,13 +52,6 @@ pub enum GameError {
         what: &'static str,
         seed: u64,
     },
-}
-
-/// A robot's pose.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pose {
-    pub position: Vec2,
-    pub heading: f32,
 }
 
 /// Start positions and goals drawn from a seed.

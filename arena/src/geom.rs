@@ -40,3 +40,10 @@ pub fn segments_cross(p1: Vec2, p2: Vec2, q1: Vec2, q2: Vec2) -> bool {
 pub fn unit(angle: f32) -> Vec2 {
     Vec2::new(angle.cos(), angle.sin())
 }
+
+/// A robot's pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub position: Vec2,
+    pub heading: f32,
+}

@@ -11,12 +11,15 @@ pub mod evaluation;
 pub mod game;
 pub mod geom;
 pub mod kb;
+pub mod outcome;
 pub mod replay;
 pub mod sensor;
 pub mod world;
 
 pub use config::{ConfigError, GameConfig};
-pub use game::{Controller, Game, GameError, Outcome, Placement, Team, TeamStats, Winner};
+pub use game::{Controller, Game, GameError, Placement};
+pub use geom::Pose;
+pub use outcome::{Outcome, Team, TeamStats, Winner};
 pub use replay::{Replay, SensorTrack, Track};
 pub use sensor::{CLASSES, Class, Sensor};
 pub use world::{World, WorldError, WorldSpec};

@@ -6,8 +6,9 @@
 //! robots is about 100 KB of JSON before compression.
 
 use crate::config::GameConfig;
-use crate::game::{Outcome, Pose, Team};
+use crate::geom::Pose;
 use crate::geom::Vec2;
+use crate::outcome::{Outcome, Team};
 use crate::world::World;
 use serde::{Deserialize, Serialize};
 

@@ -1,7 +1,7 @@
 //! Kinematics, collisions, rules and stuck detection in hand-built scenes.
 
+use arena::Pose;
 use arena::config::*;
-use arena::game::Pose;
 use arena::geom::Vec2;
 use arena::world::Wall;
 use arena::*;

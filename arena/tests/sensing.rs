@@ -1,7 +1,7 @@
 //! The range sensor in hand-built scenes (SPEC §3).
 
+use arena::Pose;
 use arena::config::*;
-use arena::game::Pose;
 use arena::geom::Vec2;
 use arena::sensor::{CLASSES, Class, Disc, Segment, Sensor};
 use arena::world::Wall;
