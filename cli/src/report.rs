@@ -59,14 +59,12 @@ struct Absolute {
     draws: u32,
 }
 
+/// A line of `generations.json`: Fig. 5's statistics and, where measured,
+/// the champion against KB.
 #[derive(Debug, Deserialize)]
 struct Generation {
-    generation: u32,
-    best: f64,
-    mean: f64,
-    poorest: f64,
-    wins: u32,
-    positive: u32,
+    #[serde(flatten)]
+    point: GenerationPoint,
     absolute: Option<Absolute>,
 }
 
@@ -116,7 +114,7 @@ impl Experiment {
                             };
                             let (low, high) = t.ci95();
                             Some(AbsolutePoint {
-                                generation: g.generation,
+                                generation: g.point.generation,
                                 win_rate: t.win_rate(),
                                 low,
                                 high,
@@ -169,17 +167,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         .iter()
         .map(|(seed, gens)| SeedSeries {
             seed: *seed,
-            points: gens
-                .iter()
-                .map(|g| GenerationPoint {
-                    generation: g.generation,
-                    best: g.best,
-                    mean: g.mean,
-                    poorest: g.poorest,
-                    wins: g.wins,
-                    positive: g.positive,
-                })
-                .collect(),
+            points: gens.iter().map(|g| g.point.clone()).collect(),
         })
         .collect();
     write(

@@ -2,19 +2,9 @@
 //! processes, real files.
 
 use std::path::Path;
-use std::process::Command;
 
-fn evoctf(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_evoctf"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
+mod common;
+use common::evoctf;
 
 /// Small and quick: four controllers, short games, one opponent from a hall
 /// of fame, two training worlds.

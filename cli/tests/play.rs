@@ -1,18 +1,7 @@
 //! `evoctf play` and `evoctf evaluate` as a user runs them.
 
-use std::process::Command;
-
-fn evoctf(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_evoctf"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.success(),
-        String::from_utf8(out.stdout).unwrap(),
-        String::from_utf8(out.stderr).unwrap(),
-    )
-}
+mod common;
+use common::evoctf;
 
 #[test]
 fn play_prints_the_outcome_and_writes_replays() {

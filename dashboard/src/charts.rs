@@ -44,55 +44,165 @@ fn render(draw: impl FnOnce(&mut String) -> Result<(), String>) -> Result<String
     Ok(svg)
 }
 
+/// The fitness axis for `points`: from the poorest (at most 0) to the best
+/// (at least 1), in whole units.
+pub(crate) fn fitness_range<'a>(
+    points: impl Iterator<Item = &'a GenerationPoint> + Clone,
+) -> std::ops::Range<f64> {
+    let lo = points
+        .clone()
+        .map(|p| p.poorest)
+        .fold(0.0f64, f64::min)
+        .floor();
+    let hi = points.map(|p| p.best).fold(1.0f64, f64::max).ceil();
+    lo..hi
+}
+
+/// The count axis of the wins chart: up to the most wins or positive
+/// individuals, and above `P`.
+pub(crate) fn wins_top<'a>(
+    points: impl Iterator<Item = &'a GenerationPoint>,
+    population: usize,
+) -> u32 {
+    points
+        .map(|p| p.wins.max(p.positive))
+        .max()
+        .unwrap_or(0)
+        .max(population as u32)
+        + 1
+}
+
+/// Fig. 5, top, into `area`: best, mean and poorest fitness per generation
+/// over `generations` and the fitness axis `y`.
+pub(crate) fn draw_fitness<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    caption: &str,
+    points: &[GenerationPoint],
+    generations: std::ops::Range<u32>,
+    y: std::ops::Range<f64>,
+) -> Result<(), String> {
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(generations, y)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("generation")
+        .y_desc("fitness")
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let series: [(&str, RGBColor, Value); 3] = [
+        ("best", RGBColor(192, 57, 43), |p| p.best),
+        ("mean", RGBColor(41, 128, 185), |p| p.mean),
+        ("poorest", RGBColor(127, 140, 141), |p| p.poorest),
+    ];
+    for (name, colour, value) in series {
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p.generation, value(p))),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+            });
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
+/// Fig. 5, bottom, into `area`: games won per generation, individuals with
+/// positive fitness, and the dashed `P/2` threshold, up to `top`.
+pub(crate) fn draw_wins<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    caption: &str,
+    points: &[GenerationPoint],
+    population: usize,
+    generations: std::ops::Range<u32>,
+    top: u32,
+) -> Result<(), String> {
+    let end = generations.end;
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(generations, 0u32..top)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("generation")
+        .y_desc("count")
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let wins = RGBColor(192, 57, 43);
+    chart
+        .draw_series(LineSeries::new(
+            points.iter().map(|p| (p.generation, p.wins)),
+            wins.stroke_width(2),
+        ))
+        .map_err(|e| e.to_string())?
+        .label("games won")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], wins.stroke_width(2)));
+    let positive = RGBColor(39, 174, 96);
+    chart
+        .draw_series(LineSeries::new(
+            points.iter().map(|p| (p.generation, p.positive)),
+            positive.stroke_width(2),
+        ))
+        .map_err(|e| e.to_string())?
+        .label("positive fitness")
+        .legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 18, y)], positive.stroke_width(2))
+        });
+    // The threshold P/2, dashed.
+    let half = (population / 2) as u32;
+    let step = (end / 40).max(2);
+    let dashes = (0..end).step_by(step as usize).map(move |g| {
+        PathElement::new(
+            vec![(g, half), ((g + step / 2).min(end), half)],
+            BLACK.stroke_width(1),
+        )
+    });
+    chart
+        .draw_series(dashes)
+        .map_err(|e| e.to_string())?
+        .label(format!("P/2 = {half}"))
+        .legend(|(x, y)| {
+            PathElement::new(vec![(x, y), (x + 6, y), (x + 12, y)], BLACK.stroke_width(1))
+        });
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 /// Best, mean and poorest fitness per generation (Fig. 5, top).
 pub fn fitness_svg(points: &[GenerationPoint]) -> Result<String, ChartError> {
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let lo = points
-            .iter()
-            .map(|p| p.poorest)
-            .fold(0.0f64, f64::min)
-            .floor();
-        let hi = points.iter().map(|p| p.best).fold(1.0f64, f64::max).ceil();
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Fitness per generation", ("sans-serif", 16))
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(40)
-            .build_cartesian_2d(range(points), lo..hi)
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("generation")
-            .y_desc("fitness")
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| e.to_string())?;
-        let series: [(&str, RGBColor, Value); 3] = [
-            ("best", RGBColor(192, 57, 43), |p| p.best),
-            ("mean", RGBColor(41, 128, 185), |p| p.mean),
-            ("poorest", RGBColor(127, 140, 141), |p| p.poorest),
-        ];
-        for (name, colour, value) in series {
-            chart
-                .draw_series(LineSeries::new(
-                    points.iter().map(|p| (p.generation, value(p))),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| e.to_string())?
-                .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        draw_fitness(
+            &root,
+            "Fitness per generation",
+            points,
+            range(points),
+            fitness_range(points.iter()),
+        )?;
         root.present().map_err(|e| e.to_string())
     })
 }
@@ -104,73 +214,14 @@ pub fn wins_svg(points: &[GenerationPoint], population: usize) -> Result<String,
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
-        let top = points
-            .iter()
-            .map(|p| p.wins.max(p.positive))
-            .max()
-            .unwrap_or(0)
-            .max(population as u32)
-            + 1;
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Wins per generation", ("sans-serif", 16))
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(40)
-            .build_cartesian_2d(range(points), 0u32..top)
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("generation")
-            .y_desc("count")
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| e.to_string())?;
-        let wins = RGBColor(192, 57, 43);
-        chart
-            .draw_series(LineSeries::new(
-                points.iter().map(|p| (p.generation, p.wins)),
-                wins.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?
-            .label("games won")
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], wins.stroke_width(2))
-            });
-        let positive = RGBColor(39, 174, 96);
-        chart
-            .draw_series(LineSeries::new(
-                points.iter().map(|p| (p.generation, p.positive)),
-                positive.stroke_width(2),
-            ))
-            .map_err(|e| e.to_string())?
-            .label("positive fitness")
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 18, y)], positive.stroke_width(2))
-            });
-        // The threshold P/2, dashed.
-        let half = (population / 2) as u32;
-        let end = range(points).end;
-        let step = (end / 40).max(2);
-        let dashes = (0..end).step_by(step as usize).map(move |g| {
-            PathElement::new(
-                vec![(g, half), ((g + step / 2).min(end), half)],
-                BLACK.stroke_width(1),
-            )
-        });
-        chart
-            .draw_series(dashes)
-            .map_err(|e| e.to_string())?
-            .label(format!("P/2 = {half}"))
-            .legend(|(x, y)| {
-                PathElement::new(vec![(x, y), (x + 6, y), (x + 12, y)], BLACK.stroke_width(1))
-            });
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        draw_wins(
+            &root,
+            "Wins per generation",
+            points,
+            population,
+            range(points),
+            wins_top(points.iter(), population),
+        )?;
         root.present().map_err(|e| e.to_string())
     })
 }

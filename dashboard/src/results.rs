@@ -4,8 +4,8 @@
 //! with 95 % intervals. Every function returns the SVG or the error that
 //! stopped it.
 
-pub use crate::charts::ChartError;
-use crate::charts::{AbsolutePoint, GenerationPoint};
+use crate::charts::{self, AbsolutePoint, GenerationPoint};
+pub use charts::ChartError;
 use plotters::prelude::*;
 
 fn drawing<E: std::fmt::Display>(e: E) -> ChartError {
@@ -29,128 +29,39 @@ pub struct SeedSeries {
 
 /// The paper's Fig. 5 for every seed: a row per seed, fitness (best, mean,
 /// poorest) on the left, games won and individuals of positive fitness with
-/// the dashed `P/2` line on the right.
+/// the dashed `P/2` line on the right; every row on the same axes.
 pub fn fig5_seeds_svg(seeds: &[SeedSeries], population: usize) -> Result<String, ChartError> {
     if seeds.is_empty() || seeds.iter().any(|s| s.points.is_empty()) {
         return Err(ChartError::Empty("a seed without generations"));
     }
-    let row_height = 220;
-    let (width, height) = (1100u32, row_height * seeds.len() as u32);
+    let all = || seeds.iter().flat_map(|s| &s.points);
+    let y = charts::fitness_range(all());
+    let top = charts::wins_top(all(), population);
+    let end = all().map(|p| p.generation + 1).max().unwrap_or(1);
     let mut svg = String::new();
     {
-        let root = SVGBackend::with_string(&mut svg, (width, height)).into_drawing_area();
+        let size = (1280u32, 300 * seeds.len() as u32);
+        let root = SVGBackend::with_string(&mut svg, size).into_drawing_area();
         root.fill(&WHITE).map_err(drawing)?;
-        let rows = root.split_evenly((seeds.len(), 2));
-        let lo = seeds
-            .iter()
-            .flat_map(|s| &s.points)
-            .map(|p| p.poorest)
-            .fold(0.0f64, f64::min)
-            .floor();
-        let hi = seeds
-            .iter()
-            .flat_map(|s| &s.points)
-            .map(|p| p.best)
-            .fold(1.0f64, f64::max)
-            .ceil();
-        let top = seeds
-            .iter()
-            .flat_map(|s| &s.points)
-            .map(|p| p.wins.max(p.positive))
-            .max()
-            .unwrap_or(0)
-            .max(population as u32)
-            + 1;
-        for (i, s) in seeds.iter().enumerate() {
-            let end = s.points.iter().map(|p| p.generation + 1).max().unwrap_or(1);
-            let mut chart = ChartBuilder::on(&rows[2 * i])
-                .caption(format!("seed {}: fitness", s.seed), ("sans-serif", 14))
-                .margin(8)
-                .x_label_area_size(24)
-                .y_label_area_size(36)
-                .build_cartesian_2d(0u32..end, lo..hi)
-                .map_err(drawing)?;
-            chart
-                .configure_mesh()
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(drawing)?;
-            type Value = fn(&GenerationPoint) -> f64;
-            let series: [(&str, RGBColor, Value); 3] = [
-                ("best", RED, |p| p.best),
-                ("mean", BLUE, |p| p.mean),
-                ("poorest", GREY, |p| p.poorest),
-            ];
-            for (name, colour, value) in series {
-                chart
-                    .draw_series(LineSeries::new(
-                        s.points.iter().map(|p| (p.generation, value(p))),
-                        colour.stroke_width(1),
-                    ))
-                    .map_err(drawing)?
-                    .label(name)
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 14, y)], colour.stroke_width(2))
-                    });
-            }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(drawing)?;
-
-            let mut chart = ChartBuilder::on(&rows[2 * i + 1])
-                .caption(format!("seed {}: wins", s.seed), ("sans-serif", 14))
-                .margin(8)
-                .x_label_area_size(24)
-                .y_label_area_size(36)
-                .build_cartesian_2d(0u32..end, 0u32..top)
-                .map_err(drawing)?;
-            chart
-                .configure_mesh()
-                .light_line_style(RGBColor(235, 235, 235))
-                .draw()
-                .map_err(drawing)?;
-            for (name, colour, value) in [
-                (
-                    "games won",
-                    RED,
-                    (|p: &GenerationPoint| p.wins) as fn(&_) -> u32,
-                ),
-                ("positive fitness", GREEN, |p| p.positive),
-            ] {
-                chart
-                    .draw_series(LineSeries::new(
-                        s.points.iter().map(|p| (p.generation, value(p))),
-                        colour.stroke_width(1),
-                    ))
-                    .map_err(drawing)?
-                    .label(name)
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 14, y)], colour.stroke_width(2))
-                    });
-            }
-            let half = (population / 2) as u32;
-            let step = (end / 50).max(2);
-            chart
-                .draw_series((0..end).step_by(step as usize).map(|g| {
-                    PathElement::new(
-                        vec![(g, half), ((g + step / 2).min(end), half)],
-                        BLACK.stroke_width(1),
-                    )
-                }))
-                .map_err(drawing)?
-                .label(format!("P/2 = {half}"))
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 8, y)], BLACK));
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(drawing)?;
+        let cells = root.split_evenly((seeds.len(), 2));
+        for (s, row) in seeds.iter().zip(cells.chunks(2)) {
+            charts::draw_fitness(
+                &row[0],
+                &format!("seed {}: fitness per generation", s.seed),
+                &s.points,
+                0..end,
+                y.clone(),
+            )
+            .map_err(ChartError::Drawing)?;
+            charts::draw_wins(
+                &row[1],
+                &format!("seed {}: wins per generation", s.seed),
+                &s.points,
+                population,
+                0..end,
+                top,
+            )
+            .map_err(ChartError::Drawing)?;
         }
         root.present().map_err(drawing)?;
     }
