@@ -19,6 +19,29 @@ pub const MAX_BODY_BYTES: usize = 4 * 1024 * 1024;
 
 pub use crate::error::ApiError;
 
+/// A path parameter whose rejection (say, percent-encoded bytes that are not
+/// UTF-8) is the API's JSON error like every other, not axum's plain text.
+#[derive(Debug)]
+pub struct ApiPath<T>(pub T);
+
+impl<T, S> axum::extract::FromRequestParts<S> for ApiPath<T>
+where
+    T: serde::de::DeserializeOwned + Send,
+    S: Send + Sync,
+{
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &S,
+    ) -> Result<Self, Self::Rejection> {
+        Path::<T>::from_request_parts(parts, state)
+            .await
+            .map(|Path(t)| ApiPath(t))
+            .map_err(|e| ApiError::Invalid(format!("path: {}", e.body_text())))
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct AppState {
     pub coordinator: Arc<Coordinator>,
@@ -202,7 +225,7 @@ fn serde_path_to_error_like(value: Value) -> Result<RunConfig, ApiError> {
 
 async fn get_run(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Json<RunView>, ApiError> {
     let id = parse_id(&id)?;
     let run = s
@@ -230,14 +253,14 @@ async fn set_paused(
                 status.as_str()
             )))
         }
-        Some(_) => get_run(State(s), Path(id.to_string())).await,
+        Some(_) => get_run(State(s), ApiPath(id.to_string())).await,
     }
 }
 
 async fn pause_run(
     State(s): State<AppState>,
     headers: axum::http::HeaderMap,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Json<RunView>, ApiError> {
     set_paused(s, headers, id, true).await
 }
@@ -245,14 +268,14 @@ async fn pause_run(
 async fn resume_run(
     State(s): State<AppState>,
     headers: axum::http::HeaderMap,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Json<RunView>, ApiError> {
     set_paused(s, headers, id, false).await
 }
 
 async fn generations(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     query: Result<Query<Page>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<Value>, ApiError> {
     let page = page(query)?;
@@ -284,7 +307,7 @@ struct ChampionQuery {
 
 async fn champion(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     query: Result<Query<ChampionQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Response, ApiError> {
     let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
@@ -331,7 +354,10 @@ async fn champion(
         .into_response())
 }
 
-async fn genome(State(s): State<AppState>, Path(hash): Path<String>) -> Result<Response, ApiError> {
+async fn genome(
+    State(s): State<AppState>,
+    ApiPath(hash): ApiPath<String>,
+) -> Result<Response, ApiError> {
     if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
         return Err(ApiError::NotFound(format!(
             "no genome {hash:?} (ids are 64 hex digits)"
@@ -361,7 +387,7 @@ struct GamesQuery {
 /// The tournament games of one generation, with their results once in.
 async fn games(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     query: Result<Query<GamesQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Json<Value>, ApiError> {
     let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
@@ -485,7 +511,7 @@ fn svg(body: String) -> Response {
 
 async fn fitness_chart(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     let run = run_or_404(&s, &id).await?;
     Ok(svg(dashboard::charts::fitness_svg(
@@ -495,7 +521,7 @@ async fn fitness_chart(
 
 async fn wins_chart(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     let run = run_or_404(&s, &id).await?;
     Ok(svg(dashboard::charts::wins_svg(
@@ -506,7 +532,7 @@ async fn wins_chart(
 
 async fn champion_svg(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     let run = run_or_404(&s, &id).await?;
     let genome = latest_champion(&s, run.id).await?.ok_or_else(|| {
@@ -517,7 +543,7 @@ async fn champion_svg(
 
 async fn champion_dot(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     let run = run_or_404(&s, &id).await?;
     let genome = latest_champion(&s, run.id).await?.ok_or_else(|| {
@@ -532,7 +558,7 @@ async fn champion_dot(
 
 async fn generations_csv(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     let run = run_or_404(&s, &id).await?;
     let mut csv =
@@ -561,7 +587,7 @@ async fn index_page(State(s): State<AppState>) -> Result<Html<String>, ApiError>
 
 async fn run_page(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Html<String>, ApiError> {
     let run = run_or_404(&s, &id).await?;
     let points = points(&s, run.id).await?;
@@ -724,7 +750,7 @@ struct ReplayQuery {
 /// champion red; 1: green) of `generation` (default: the latest recorded).
 async fn replay(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
     query: Result<Query<ReplayQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Response, ApiError> {
     let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
@@ -751,7 +777,7 @@ async fn replay(
 
 async fn absolute(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Json<Value>, ApiError> {
     let run = run_or_404(&s, &id).await?;
     Ok(Json(
@@ -761,7 +787,7 @@ async fn absolute(
 
 async fn absolute_chart(
     State(s): State<AppState>,
-    Path(id): Path<String>,
+    ApiPath(id): ApiPath<String>,
 ) -> Result<Response, ApiError> {
     let run = run_or_404(&s, &id).await?;
     let points = absolute_points(&s, run.id).await?;
@@ -771,7 +797,10 @@ async fn absolute_chart(
     )?))
 }
 
-async fn game(State(s): State<AppState>, Path(id): Path<String>) -> Result<Json<Value>, ApiError> {
+async fn game(
+    State(s): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<Json<Value>, ApiError> {
     let id: i64 = id
         .parse()
         .ok()

@@ -140,6 +140,13 @@ async fn unknown_ids_and_paths_are_404_with_the_error_shape() {
     }
     let (status, v) = call(&app, "POST", "/api/runs/999/pause", None).await;
     assert_eq!(status, StatusCode::NOT_FOUND, "{v}");
+    // A path that does not decode is the same JSON error, not plain text.
+    for uri in ["/api/genomes/%00%ff", "/api/runs/%ff/generations"] {
+        let (status, v) = call(&app, "GET", uri, None).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{uri}: {v}");
+        assert_eq!(error(&v).0, "invalid_request", "{uri}");
+        assert!(error(&v).1.starts_with("path:"), "{uri}: {v}");
+    }
     let (status, v) = call(&app, "GET", "/healthz", None).await;
     assert_eq!((status, v["status"].as_str()), (StatusCode::OK, Some("ok")));
 }
