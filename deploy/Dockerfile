@@ -21,7 +21,7 @@ USER 10001
 WORKDIR /data
 VOLUME ["/data"]
 # Inside a container the coordinator listens on all interfaces; it refuses
-# to serve HTTP there without a token, so set EVOCTF_TOKEN.
+# to serve HTTP or gRPC there without a token, so set EVOCTF_TOKEN.
 ENV EVOCTF_DB=/data/evoctf.db \
     EVOCTF_HTTP=0.0.0.0:8080 \
     EVOCTF_GRPC=0.0.0.0:50051 \

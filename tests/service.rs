@@ -242,12 +242,39 @@ fn wrong_tokens_and_foreign_results_are_refused() {
             .join(proto::v1::JoinRequest {
                 name: "rogue".into(),
                 threads: 1,
-                version: "0".into(),
+                version: proto::PROTOCOL_VERSION.into(),
             })
             .await
             .unwrap()
             .into_inner()
             .worker_id;
+        // A worker of another protocol version, or with a name past the
+        // bound, is refused at join with a status that says why.
+        for (name, version, code, says) in [
+            (
+                "old".to_string(),
+                "99.0.0",
+                tonic::Code::FailedPrecondition,
+                "version",
+            ),
+            (
+                "x".repeat(10_000),
+                proto::PROTOCOL_VERSION,
+                tonic::Code::InvalidArgument,
+                "name",
+            ),
+        ] {
+            let refused = client
+                .join(proto::v1::JoinRequest {
+                    name,
+                    threads: 1,
+                    version: version.into(),
+                })
+                .await
+                .unwrap_err();
+            assert_eq!(refused.code(), code, "{refused:?}");
+            assert!(refused.message().starts_with(says), "{refused:?}");
+        }
         let forged = proto::v1::GameResult {
             game_id: 1,
             winner: proto::v1::Winner::Red as i32,
@@ -497,4 +524,32 @@ fn a_database_of_the_first_release_opens_and_its_run_continues() {
         .map(|g| keys.iter().map(|k| (k.to_string(), g[k].clone())).collect())
         .collect();
     assert_eq!(&serde_json::Value::Array(got), &expected["absolute"]);
+}
+
+/// Listening beyond loopback without a token is refused at start, for gRPC
+/// (anyone could join as a worker) as for HTTP, naming the address.
+#[test]
+fn a_coordinator_open_to_the_network_needs_a_token() {
+    let dir = tempfile::tempdir().unwrap();
+    let ports = Ports::new();
+    for (flag, addr) in [
+        ("--grpc", format!("0.0.0.0:{}", ports.grpc)),
+        ("--http", format!("0.0.0.0:{}", ports.http)),
+    ] {
+        let out = std::process::Command::new(bin_dir().join("coordinator"))
+            .args([
+                "--db",
+                dir.path().join("x.db").to_str().unwrap(),
+                "--no-default-run",
+            ])
+            .args([flag, &addr])
+            .output()
+            .unwrap();
+        assert!(
+            !out.status.success(),
+            "{flag} {addr} started without a token"
+        );
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(said.contains(&addr) && said.contains("--token"), "{said}");
+    }
 }

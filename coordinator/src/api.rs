@@ -87,9 +87,8 @@ fn authorize(state: &AppState, headers: &axum::http::HeaderMap) -> Result<(), Ap
     };
     let given = headers
         .get(axum::http::header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "));
-    if given == Some(token.as_str()) {
+        .and_then(|v| v.to_str().ok());
+    if crate::token::bearer_carries(given, token) {
         Ok(())
     } else {
         Err(ApiError::Unauthorized)

@@ -26,9 +26,8 @@ pub fn auth(token: Option<String>) -> impl Fn(Request<()>) -> Result<Request<()>
         let given = req
             .metadata()
             .get("authorization")
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.strip_prefix("Bearer "));
-        if given == Some(token.as_str()) {
+            .and_then(|v| v.to_str().ok());
+        if crate::token::bearer_carries(given, token) {
             Ok(req)
         } else {
             Err(Status::unauthenticated(
@@ -55,7 +54,24 @@ impl proto::Scheduler for SchedulerService {
                 r.threads
             )));
         }
-        let name: String = r.name.chars().take(100).collect();
+        if !proto::speaks(&r.version) {
+            return Err(Status::failed_precondition(format!(
+                "version: this coordinator speaks protocol {} (workers {}.x); the worker is {:?}: run a matching worker",
+                proto::PROTOCOL_VERSION,
+                proto::PROTOCOL_VERSION
+                    .rsplit_once('.')
+                    .map_or("", |(mm, _)| mm),
+                r.version.chars().take(40).collect::<String>()
+            )));
+        }
+        if r.name.len() > proto::MAX_WORKER_NAME {
+            return Err(Status::invalid_argument(format!(
+                "name: at most {} bytes, found {}",
+                proto::MAX_WORKER_NAME,
+                r.name.len()
+            )));
+        }
+        let name = r.name;
         let id = self.coordinator.register_worker(r.threads);
         self.coordinator
             .store

@@ -99,6 +99,12 @@ async fn run(cli: Cli) -> Result<()> {
             cli.http
         );
     }
+    if cli.token.token.is_none() && !cli.grpc.ip().is_loopback() {
+        anyhow::bail!(
+            "refusing to serve gRPC on the non-loopback address {} without a token (anyone on the network could join as a worker): set --token (or EVOCTF_TOKEN)",
+            cli.grpc
+        );
+    }
     let file_config = cli.run_config.as_ref().map(read_run_config).transpose()?;
     let store = Store::open(&cli.db).await?;
     let coordinator = Coordinator::load(store, Duration::from_secs(cli.lease_seconds)).await?;

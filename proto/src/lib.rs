@@ -19,6 +19,27 @@ pub const KB: &str = "kb";
 /// Largest message either side accepts (a batch of results with replays).
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
+/// The version of the protocol this build speaks, sent by a worker when it
+/// joins: the workspace version.
+pub const PROTOCOL_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Whether a worker of `version` speaks this build's protocol: the same
+/// major and minor version (before 1.0, a minor version may change the
+/// wire), any patch.
+pub fn speaks(version: &str) -> bool {
+    let major_minor = |v: &str| {
+        let mut parts = v.trim().split('.');
+        let major: u64 = parts.next()?.parse().ok()?;
+        let minor: u64 = parts.next()?.parse().ok()?;
+        let patch = parts.next()?;
+        (parts.next().is_none() && patch.parse::<u64>().is_ok()).then_some((major, minor))
+    };
+    major_minor(version).is_some_and(|v| Some(v) == major_minor(PROTOCOL_VERSION))
+}
+
+/// Longest worker name the coordinator accepts, in bytes.
+pub const MAX_WORKER_NAME: usize = 256;
+
 /// A wire message that does not convert to a valid domain value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum WireError {
@@ -280,6 +301,19 @@ impl v1::Genome {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn versions_speak_the_protocol_by_major_and_minor() {
+        assert!(speaks(PROTOCOL_VERSION));
+        let (mm, _) = PROTOCOL_VERSION.rsplit_once('.').unwrap();
+        assert!(speaks(&format!("{mm}.99")));
+        for other in [
+            "99.0.0", "0", "", "0.1", "0.1.0.0", "a.b.c", "0.1.x", "1.0.0",
+        ] {
+            assert!(!speaks(other), "{other}");
+        }
+    }
+
     use super::*;
 
     fn genome(seed: u64, inputs: usize, density: f64, mutations: usize) -> Genome {

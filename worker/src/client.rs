@@ -149,7 +149,7 @@ async fn session(
         .join(v1::JoinRequest {
             name: options.name.clone(),
             threads: options.threads.max(1) as u32,
-            version: env!("CARGO_PKG_VERSION").into(),
+            version: proto::PROTOCOL_VERSION.into(),
         })
         .await?
         .into_inner();
