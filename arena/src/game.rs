@@ -1,4 +1,4 @@
-//! A game of Capture the Flag (paper §I, §III; SPEC §3): two teams, two goals,
+//! A game of Capture the Flag (paper §I, §III; docs/MODEL.md §3): two teams, two goals,
 //! one world, until a capture or the time limit.
 //!
 //! A game is a pure function of (world, configuration, red controller, green

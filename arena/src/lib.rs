@@ -1,4 +1,4 @@
-//! The Capture the Flag arena (paper §I, §III, §V; SPEC §3): maze worlds,
+//! The Capture the Flag arena (paper §I, §III, §V; docs/MODEL.md §3): maze worlds,
 //! differential-drive disc robots with collisions (parry2d), the video range
 //! sensor, the rules, the knowledge-based controller and replays.
 //!

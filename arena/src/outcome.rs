@@ -34,7 +34,7 @@ pub enum Winner {
     Draw,
 }
 
-/// What fitness needs to know about one team's game (SPEC §4).
+/// What fitness needs to know about one team's game (docs/MODEL.md §4).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TeamStats {
     /// The largest distance from its start point reached by the team's best

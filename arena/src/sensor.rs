@@ -1,4 +1,4 @@
-//! The simulated video range finder (paper §III, SPEC §3).
+//! The simulated video range finder (paper §III, docs/MODEL.md §3).
 //!
 //! The forward field of view is split into `S` equal angular sectors. For
 //! each sector and each of five classes the sensor reports the proximity

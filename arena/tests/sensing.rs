@@ -1,4 +1,4 @@
-//! The range sensor in hand-built scenes (SPEC §3).
+//! The range sensor in hand-built scenes (docs/MODEL.md §3).
 
 use arena::Pose;
 use arena::config::*;

@@ -29,7 +29,7 @@ impl Default for FitnessConfig {
     }
 }
 
-/// Absolute fitness against the knowledge-based controller (SPEC §4): a
+/// Absolute fitness against the knowledge-based controller (docs/MODEL.md §4): a
 /// measurement only, it never feeds selection.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

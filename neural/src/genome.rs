@@ -1,4 +1,4 @@
-//! The genome `C = [W : N']` (paper Eq. 9, SPEC §2) and its invariants.
+//! The genome `C = [W : N']` (paper Eq. 9, docs/MODEL.md §2) and its invariants.
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -78,7 +78,7 @@ impl Neuron {
 /// Why a genome was rejected. Every variant names the offending field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GenomeError {
-    /// A field has a value that breaks a rule of SPEC §2.
+    /// A field has a value that breaks a rule of docs/MODEL.md §2.
     #[error("{field}: {reason}")]
     Invalid { field: String, reason: String },
     /// The document is not JSON of the expected shape (syntax error, wrong
@@ -97,7 +97,7 @@ pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Ge
     }
 }
 
-/// A validated controller genome (SPEC §2).
+/// A validated controller genome (docs/MODEL.md §2).
 ///
 /// `W` is stored row-major: one row per non-input neuron (neuron `n` is row
 /// `n − inputs`), `N + 1` columns, column `m < N` the weight from neuron `m`,
@@ -112,7 +112,7 @@ pub struct Genome {
 }
 
 impl Genome {
-    /// Builds a genome, checking every rule of SPEC §2. `weights` has one row
+    /// Builds a genome, checking every rule of docs/MODEL.md §2. `weights` has one row
     /// per non-input neuron, each of `N + 1` numbers, bias last.
     pub fn new(
         inputs: usize,

@@ -1,4 +1,4 @@
-//! The genome exchange format `evoctf-genome/1` (SPEC §2).
+//! The genome exchange format `evoctf-genome/1` (docs/MODEL.md §2).
 //!
 //! A versioned, self-describing JSON document, never a binary dump: a genome
 //! exported today can be read by any later version of evoctf and by any

@@ -1,5 +1,5 @@
 //! The evolutionary neural controller of Nelson, Grant and Lee (IRI 2003, §II)
-//! as fixed by `SPEC.md` §2.
+//! as fixed by `docs/MODEL.md` §2.
 //!
 //! * [`Genome`] — the chromosome `C = [W : N']` (Eq. 9): neuron kinds and
 //!   delays (N), the weight matrix W with its bias column, the inputs, the

@@ -1,5 +1,5 @@
 //! Mutation `C' = M_s(M_c(M_w(C)))` (paper §IV-B, Eq. 9–10) and the random
-//! "sub-minimally competent" initial genomes (SPEC §2).
+//! "sub-minimally competent" initial genomes (docs/MODEL.md §2).
 //!
 //! Every operator takes its randomness from the RNG passed in and draws in a
 //! fixed order (rows, then columns, then neurons), so the same parent, config
@@ -223,7 +223,7 @@ fn random_kind<R: Rng + ?Sized>(rng: &mut R) -> Kind {
 
 /// A random initial genome with `inputs` inputs and `outputs` outputs (the
 /// last `outputs` neurons), a few hidden neurons between them, and sparse
-/// random connections (SPEC §2: "sub-minimally competent").
+/// random connections (docs/MODEL.md §2: "sub-minimally competent").
 pub fn random_genome<R: Rng + ?Sized>(
     inputs: usize,
     outputs: usize,

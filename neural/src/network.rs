@@ -1,7 +1,7 @@
 //! Evaluation of a genome: `I(t+1) = Network(I(t), N, W)` (paper Eq. 1–5,
-//! SPEC §2).
+//! docs/MODEL.md §2).
 //!
-//! Values are `f64` throughout, so evaluation is the SPEC's definition
+//! Values are `f64` throughout, so evaluation is the definition of docs/MODEL.md §2
 //! itself, not an approximation of it.
 //!
 //! W is the genome's canonical form, but it is mostly zeros: a robot
@@ -281,8 +281,8 @@ impl Network {
 /// interleaved partial sums: a single running sum waits on every addition's
 /// latency, four keep the FPU busy (2–3× faster on the benchmark
 /// controller). The grouping is fixed, so the result is deterministic; it
-/// differs from the left-to-right sum of SPEC §2 only by rounding (far below
-/// the 1e-4 the SPEC allows).
+/// differs from the left-to-right sum of docs/MODEL.md §2 only by rounding (far below
+/// the 1e-4 docs/MODEL.md allows).
 #[inline(always)]
 fn sparse_sum(cols: &[u32], ws: &[f64], row: &[f64], term: impl Fn(f64, f64) -> f64) -> f64 {
     let mut acc = [0.0f64; 4];

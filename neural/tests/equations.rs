@@ -1,4 +1,4 @@
-//! Hand-computed cases for the network equations (paper Eq. 1–5, SPEC §2).
+//! Hand-computed cases for the network equations (paper Eq. 1–5, docs/MODEL.md §2).
 //! Each case is a small genome, a sequence of input vectors, and the outputs
 //! worked out by hand for every step.
 

@@ -115,7 +115,7 @@ proptest! {
         for (t, x) in inputs.iter().enumerate() {
             let got = net.step_vec(&mut state, x).unwrap();
             for (g, w) in got.iter().zip(&want[t]) {
-                // SPEC §2 asks for 1e-4; we compute in f64 with the same term
+                // docs/MODEL.md §2 asks for 1e-4; we compute in f64 with the same term
                 // order up to the grouping of partial sums, so only
                 // rounding can differ (relative 1e-9 here).
                 prop_assert!((g - w).abs() <= 1e-9 * w.abs().max(1.0), "step {}: {} vs {}", t, g, w);

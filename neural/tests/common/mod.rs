@@ -4,7 +4,7 @@
 use neural::{Genome, Kind, Neuron};
 use proptest::prelude::*;
 
-/// SPEC §2 evaluation, written as literally as possible: dense W, a δ × (N+1)
+/// docs/MODEL.md §2 evaluation, written as literally as possible: dense W, a δ × (N+1)
 /// matrix I with the bias element, an explicit row shift, `f64` throughout.
 /// It is the yardstick the compiled `Network` is measured against.
 pub fn reference_run(g: &Genome, inputs: &[Vec<f64>]) -> Vec<Vec<f64>> {
