@@ -44,6 +44,7 @@ fn the_pure_core_depends_on_no_io_crate() {
         "thiserror",
         "sha2",
         "parry2d",
+        "libm",
     ];
     for krate in ["neural", "arena", "evolution"] {
         let deps = dependencies(krate);
@@ -83,4 +84,35 @@ fn only_the_store_speaks_sql() {
         }
     }
     assert!(offenders.is_empty(), "SQL outside the store: {offenders:?}");
+}
+
+#[test]
+fn only_the_c_interface_may_write_unsafe_code() {
+    // Every crate takes the workspace lints (`unsafe_code = "forbid"`) but
+    // `runtime`, whose C interface needs raw pointers; it denies unsafe
+    // code outside its `ffi` module.
+    let text = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    let members = text
+        .split_once("members = [")
+        .and_then(|(_, rest)| rest.split_once(']'))
+        .map(|(list, _)| list)
+        .unwrap();
+    for member in members.split(',').map(|m| m.trim().trim_matches('"')) {
+        let manifest = std::fs::read_to_string(root().join(member).join("Cargo.toml")).unwrap();
+        let inherits = manifest.contains("[lints]\nworkspace = true");
+        if member == "runtime" {
+            assert!(!inherits, "runtime sets its own lints");
+            assert!(
+                manifest.contains("unsafe_code = \"deny\""),
+                "runtime denies unsafe code"
+            );
+        } else {
+            assert!(inherits, "{member} does not take the workspace lints");
+        }
+    }
+    let lib = std::fs::read_to_string(root().join("runtime/src/lib.rs")).unwrap();
+    assert!(
+        !lib.contains("allow(unsafe_code)"),
+        "unsafe code outside runtime's ffi"
+    );
 }

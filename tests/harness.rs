@@ -275,6 +275,37 @@ fn dechunk(body: &str) -> String {
     }
 }
 
+/// GET `path` as raw bytes (for binary bodies, sent with a length, not
+/// chunked): (status, content type, body).
+pub fn http_get_bytes(port: u16, path: &str) -> std::io::Result<(u16, String, Vec<u8>)> {
+    let mut s = TcpStream::connect(("127.0.0.1", port))?;
+    s.set_read_timeout(Some(Duration::from_secs(10)))?;
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n"
+    )?;
+    let mut response = Vec::new();
+    s.read_to_end(&mut response)?;
+    let split = response
+        .windows(4)
+        .position(|w| w == b"\r\n\r\n")
+        .ok_or_else(|| std::io::Error::other("no end of headers"))?;
+    let head = String::from_utf8_lossy(&response[..split]).to_string();
+    let status = head
+        .get(9..12)
+        .and_then(|c| c.parse().ok())
+        .ok_or_else(|| std::io::Error::other("no status line"))?;
+    let kind = head
+        .lines()
+        .find_map(|l| {
+            let (k, v) = l.split_once(':')?;
+            k.eq_ignore_ascii_case("content-type")
+                .then(|| v.trim().to_string())
+        })
+        .unwrap_or_default();
+    Ok((status, kind, response[split + 4..].to_vec()))
+}
+
 pub fn http_get(port: u16, path: &str) -> std::io::Result<String> {
     let (status, body) = http(port, "GET", path, None)?;
     if status == 200 {

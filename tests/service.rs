@@ -51,6 +51,18 @@ fn reference() -> &'static (Vec<serde_json::Value>, String) {
         wait_finished(ports.http);
         let r = results(ports.http, 1);
         assert_eq!(r.0.len(), 20, "twenty generations of statistics");
+        // The champion's compact form (for libevoctf on a robot) is the
+        // same genome as its JSON.
+        let (status, kind, bin) = http_get_bytes(ports.http, "/api/runs/1/champion.bin").unwrap();
+        assert_eq!(
+            (status, kind.as_str()),
+            (200, proto::COMPACT_GENOME_MEDIA_TYPE)
+        );
+        assert_eq!(
+            proto::genome_from_compact(&bin).unwrap(),
+            neural::Genome::from_json(&r.1).unwrap()
+        );
+        assert!(bin.len() * 3 < r.1.len(), "compact: {} bytes", bin.len());
         // Beside the tournament: absolute fitness every 10 generations, and
         // the champion's games replayed — the very games of the tournament.
         wait_for(LIMIT, || {

@@ -61,6 +61,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/genomes", post(import_genome))
         .route("/api/genomes/{hash}", get(genome))
         .route("/api/workers", get(workers))
+        .route("/api/runs/{id}/champion.bin", get(champion_bin))
         .route("/api/runs/{id}/champion.dot", get(champion_dot))
         .route("/api/runs/{id}/champion.svg", get(champion_svg))
         .route("/api/runs/{id}/generations.csv", get(generations_csv))
@@ -304,20 +305,21 @@ struct ChampionQuery {
     generation: Option<u32>,
 }
 
-async fn champion(
-    State(s): State<AppState>,
-    ApiPath(id): ApiPath<String>,
-    query: Result<Query<ChampionQuery>, axum::extract::rejection::QueryRejection>,
-) -> Result<Response, ApiError> {
-    let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
-    let id = parse_id(&id)?;
+/// The champion of a run's generation `generation` (default: the latest
+/// finished), with the row that names it.
+async fn champion_of(
+    s: &AppState,
+    id: &str,
+    generation: Option<u32>,
+) -> Result<(i64, crate::store::GenerationRow, neural::Genome), ApiError> {
+    let id = parse_id(id)?;
     s.coordinator
         .store
         .run(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
     let rows = s.coordinator.store.generations(id).await?;
-    let row = match q.generation {
+    let row = match generation {
         Some(g) => rows
             .into_iter()
             .find(|r| r.generation == g)
@@ -337,6 +339,16 @@ async fn champion(
             ApiError::Internal(anyhow::anyhow!("champion genome {} missing", row.champion))
         })?;
     let genome = neural::Genome::from_json(&body).map_err(|e| ApiError::Internal(e.into()))?;
+    Ok((id, row, genome))
+}
+
+async fn champion(
+    State(s): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    query: Result<Query<ChampionQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let (id, row, genome) = champion_of(&s, &id, q.generation).await?;
     let doc = neural::GenomeDocument {
         genome,
         meta: Some(neural::Meta {
@@ -349,6 +361,25 @@ async fn champion(
     Ok((
         [(axum::http::header::CONTENT_TYPE, "application/json")],
         doc.to_json(),
+    )
+        .into_response())
+}
+
+/// The champion in its compact form (`proto::genome_to_compact`), what
+/// `libevoctf` loads on a robot (docs/ROBOT.md).
+async fn champion_bin(
+    State(s): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    query: Result<Query<ChampionQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, ApiError> {
+    let Query(q) = query.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let (_, _, genome) = champion_of(&s, &id, q.generation).await?;
+    Ok((
+        [(
+            axum::http::header::CONTENT_TYPE,
+            proto::COMPACT_GENOME_MEDIA_TYPE,
+        )],
+        proto::genome_to_compact(&genome),
     )
         .into_response())
 }

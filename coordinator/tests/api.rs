@@ -238,6 +238,14 @@ async fn dashboard_pages_charts_exports_and_metrics() {
         raw(&app, "/api/runs/1/champion.dot").await.0,
         StatusCode::NOT_FOUND
     );
+    let (status, kind, body) = raw(&app, "/api/runs/1/champion.bin").await;
+    assert_eq!(
+        (status, kind.as_str()),
+        (StatusCode::NOT_FOUND, "application/json")
+    );
+    assert!(body.contains("has not finished a generation yet"), "{body}");
+    let (status, _, body) = raw(&app, "/api/runs/1/champion.bin?generation=-1").await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
     let (status, kind, csv) = raw(&app, "/api/runs/1/generations.csv").await;
     assert_eq!((status, kind.as_str()), (StatusCode::OK, "text/csv"));
     assert_eq!(

@@ -1,7 +1,8 @@
 //! The genome `C = [W : N']` (paper Eq. 9, docs/MODEL.md §2) and its invariants.
 
+use alloc::{format, string::String, vec, vec::Vec};
+use core::fmt;
 use serde::{Deserialize, Serialize};
-use std::fmt;
 
 /// Most neurons (inputs included) a genome may have. A robot controller has
 /// 35–150 inputs and a few dozen evolved neurons; 1024 leaves room for long
@@ -248,6 +249,7 @@ impl Genome {
 
     /// All of W, row-major, for the mutation operators of this crate. Callers
     /// keep every weight finite and within [`MAX_WEIGHT`].
+    #[cfg(feature = "std")]
     pub(crate) fn weights_mut(&mut self) -> &mut [f64] {
         &mut self.weights
     }
@@ -317,7 +319,7 @@ impl Genome {
         let mut w = Vec::with_capacity((old_rows + 1) * new_cols);
         for r in 0..=old_rows {
             if r == new_row {
-                w.extend(std::iter::repeat_n(0.0, new_cols));
+                w.extend(core::iter::repeat_n(0.0, new_cols));
             }
             if r == old_rows {
                 break;

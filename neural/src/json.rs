@@ -7,6 +7,11 @@
 //! that names the field and the reason.
 
 use crate::genome::{Genome, GenomeError, Kind, Neuron, invalid};
+use alloc::{
+    format,
+    string::{String, ToString},
+    vec::Vec,
+};
 use serde::{Deserialize, Serialize};
 
 /// The value of the `format` field.

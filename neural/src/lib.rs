@@ -16,9 +16,22 @@
 //! This crate does no I/O, reads no clock and owns no randomness: every
 //! random choice comes from an RNG the caller passes in, so the same seed
 //! gives the same genomes on every machine.
+//!
+//! Without its default feature `std` the crate is `#![no_std]` with `alloc`
+//! only — the genome, its JSON and the network, for a controller on a robot
+//! (docs/ROBOT.md) — and computes exactly what the `std` build does, except
+//! that `exp` comes from `libm` instead of the platform's math library (the
+//! two differ in the last bit for about one argument in ten; see [`STD`]).
+//! Mutation and the random initial population need `std`.
+
+#![cfg_attr(not(feature = "std"), no_std)]
+
+extern crate alloc;
 
 mod genome;
 pub mod json;
+mod math;
+#[cfg(feature = "std")]
 mod mutation;
 mod network;
 
@@ -26,8 +39,13 @@ pub use genome::{
     Genome, GenomeError, Kind, MAX_DELAY, MAX_INPUTS, MAX_NEURONS, MAX_OUTPUTS, MAX_WEIGHT, Neuron,
 };
 pub use json::{FORMAT, GenomeDocument, Meta};
+#[cfg(feature = "std")]
 pub use mutation::{
     ConfigError, InitConfig, MutationConfig, mutate, mutate_connections, mutate_structure,
     mutate_weights, random_genome,
 };
 pub use network::{Network, STATE_LIMIT, State, StepError};
+
+/// Whether this build has `std` (the default) or is the `no_std` build,
+/// whose `exp` is `libm`'s.
+pub const STD: bool = cfg!(feature = "std");

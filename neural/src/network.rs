@@ -13,6 +13,8 @@
 //! terms are summed in a fixed grouping (see `sparse_sum`).
 
 use crate::genome::{Genome, Kind};
+use crate::math::exp;
+use alloc::{vec, vec::Vec};
 
 /// Every value written into the state matrix I — inputs and activations —
 /// is clamped to `[−STATE_LIMIT, STATE_LIMIT]`.
@@ -88,6 +90,11 @@ impl State {
         self.values.fill(0.0);
     }
 
+    /// Bytes of heap this state holds (δ·N values).
+    pub fn heap_bytes(&self) -> usize {
+        self.values.capacity() * core::mem::size_of::<f64>()
+    }
+
     /// Row `k` of I (1 = newest), N values, without the bias element.
     pub fn row(&self, k: usize) -> Option<&[f64]> {
         if k == 0 || k > self.delay {
@@ -144,6 +151,15 @@ impl Network {
     /// biases included).
     pub fn connections(&self) -> usize {
         self.cols.len() + self.compiled.iter().filter(|c| c.bias != 0.0).count()
+    }
+
+    /// Bytes of heap this network holds (its compiled rows, columns and
+    /// weights), for sizing a controller on a robot.
+    pub fn heap_bytes(&self) -> usize {
+        self.outputs.capacity() * core::mem::size_of::<usize>()
+            + self.compiled.capacity() * core::mem::size_of::<Compiled>()
+            + self.cols.capacity() * core::mem::size_of::<u32>()
+            + self.weights.capacity() * core::mem::size_of::<f64>()
     }
 
     /// A fresh state in the initial condition (all zeros).
@@ -254,13 +270,13 @@ impl Network {
                         let e = c.bias - 1.0;
                         sq += e * e;
                     }
-                    (-sq).exp()
+                    exp(-sq)
                 }
                 kind => {
                     let u = sparse_sum(cols, ws, row, |w, x| w * x) + c.bias;
                     match kind {
                         // 1/(1+e^(−u)) saturates to 0 or 1; it never overflows to NaN.
-                        Kind::Sigmoid => 1.0 / (1.0 + (-u).exp()),
+                        Kind::Sigmoid => 1.0 / (1.0 + exp(-u)),
                         Kind::Step => {
                             if u > 0.0 {
                                 1.0

@@ -175,6 +175,25 @@ impl v1::GameResult {
     }
 }
 
+/// The media type of a genome's compact form (the REST API's `.bin`).
+pub const COMPACT_GENOME_MEDIA_TYPE: &str = "application/x-evoctf-genome";
+
+/// A genome in its compact form: the protobuf encoding of [`v1::Genome`]
+/// (only the non-zero weights, no metadata), what the REST API serves as
+/// `champion.bin` and what `libevoctf` loads on a robot.
+pub fn genome_to_compact(genome: &Genome) -> Vec<u8> {
+    use prost::Message;
+    v1::Genome::from(genome).encode_to_vec()
+}
+
+/// Reads a genome's compact form, checking every rule a genome obeys.
+pub fn genome_from_compact(bytes: &[u8]) -> Result<Genome, WireError> {
+    use prost::Message;
+    v1::Genome::decode(bytes)
+        .map_err(|e| invalid("genome", format!("not a compact genome: {e}")))?
+        .to_genome()
+}
+
 impl From<&Genome> for v1::Genome {
     fn from(g: &Genome) -> v1::Genome {
         let non_inputs = &g.neurons()[g.inputs()..];
