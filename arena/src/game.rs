@@ -154,7 +154,6 @@ pub struct Game<'a> {
     outcome: Option<Outcome>,
     // Scratch buffers, reused every tick.
     readings: Vec<f32>,
-    inputs: Vec<f64>,
     discs: Vec<Disc>,
     commands: Vec<[f32; 2]>,
     before: Vec<Pose>,
@@ -283,7 +282,6 @@ impl<'a> Game<'a> {
             stats: [fresh, fresh],
             outcome: None,
             readings: vec![0.0; config.inputs()],
-            inputs: vec![0.0; config.inputs()],
             discs: Vec::with_capacity(2 * n + 2),
             commands: vec![[0.0; 2]; 2 * n],
             before: Vec::with_capacity(2 * n),
@@ -381,14 +379,11 @@ impl<'a> Game<'a> {
             let team = self.robots[i].team;
             let command = match self.controllers[team.index()] {
                 Controller::Network(net) => {
-                    for (x, r) in self.inputs.iter_mut().zip(&self.readings) {
-                        *x = f64::from(*r);
-                    }
                     let mut out = [0.0f64; 2];
                     // Shapes were checked in `new`, inputs are finite: cannot fail.
                     let state = self.states[i].as_mut();
                     if let Some(state) = state {
-                        if net.step(state, &self.inputs, &mut out).is_err() {
+                        if net.step_f32(state, &self.readings, &mut out).is_err() {
                             out = [0.0; 2];
                         }
                     }

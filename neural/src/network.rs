@@ -177,12 +177,49 @@ impl Network {
     ///
     /// `state` must come from this network's [`Network::new_state`] (or one
     /// of identical shape). Non-finite inputs are rejected; finite ones are
-    /// clamped to [`STATE_LIMIT`].
+    /// clamped to [`STATE_LIMIT`]. On an error nothing is changed.
     pub fn step(
         &self,
         state: &mut State,
         inputs: &[f64],
         out: &mut [f64],
+    ) -> Result<(), StepError> {
+        self.check(state, inputs, out)?;
+        self.update(state, |row| {
+            for (slot, &x) in row.iter_mut().zip(inputs) {
+                *slot = x.clamp(-STATE_LIMIT, STATE_LIMIT);
+            }
+        });
+        self.write_outputs(state, out);
+        Ok(())
+    }
+
+    /// [`Network::step`] with `f32` inputs (a sensor's readings), each
+    /// widened to `f64` exactly: the same update as `step` on the widened
+    /// values, without a buffer to widen them into.
+    pub fn step_f32(
+        &self,
+        state: &mut State,
+        inputs: &[f32],
+        out: &mut [f64],
+    ) -> Result<(), StepError> {
+        self.check(state, inputs, out)?;
+        self.update(state, |row| {
+            for (slot, &x) in row.iter_mut().zip(inputs) {
+                *slot = f64::from(x).clamp(-STATE_LIMIT, STATE_LIMIT);
+            }
+        });
+        self.write_outputs(state, out);
+        Ok(())
+    }
+
+    /// The checks of a step, in this order: input count, finite inputs,
+    /// output count, the state's shape.
+    fn check<T: Copy + Into<f64>>(
+        &self,
+        state: &State,
+        inputs: &[T],
+        out: &[f64],
     ) -> Result<(), StepError> {
         if inputs.len() != self.inputs {
             return Err(StepError::InputCount {
@@ -191,8 +228,16 @@ impl Network {
             });
         }
         // A branch-free pass (it vectorises); find the culprit only on failure.
-        if !inputs.iter().fold(true, |ok, v| ok & v.is_finite()) {
-            if let Some((index, &value)) = inputs.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        if !inputs
+            .iter()
+            .fold(true, |ok, &v| ok & Into::<f64>::into(v).is_finite())
+        {
+            if let Some((index, value)) = inputs
+                .iter()
+                .map(|&v| Into::<f64>::into(v))
+                .enumerate()
+                .find(|(_, v)| !v.is_finite())
+            {
                 return Err(StepError::NotFinite { index, value });
             }
         }
@@ -210,12 +255,14 @@ impl Network {
                 found_delay: state.delay,
             });
         }
-        self.update(state, inputs);
+        Ok(())
+    }
+
+    fn write_outputs(&self, state: &State, out: &mut [f64]) {
         let row1 = state.head * self.neurons;
         for (o, &n) in out.iter_mut().zip(&self.outputs) {
             *o = state.values[row1 + n];
         }
-        Ok(())
     }
 
     /// Convenience form of [`Network::step`] that returns the outputs.
@@ -225,7 +272,9 @@ impl Network {
         Ok(out)
     }
 
-    fn update(&self, state: &mut State, inputs: &[f64]) {
+    /// `write_inputs` fills row 1's input elements (0..L), already clamped.
+    #[inline(always)]
+    fn update(&self, state: &mut State, write_inputs: impl FnOnce(&mut [f64])) {
         let n = self.neurons;
         let d = self.delay;
         // 1. Shift (Eq. 5): row k+1 ← row k. In the ring, the slot of the
@@ -242,12 +291,7 @@ impl Network {
         let head = state.head;
         // 2. The inputs go into row 1, elements 0..L.
         let row1 = head * n;
-        for (slot, &x) in state.values[row1..row1 + self.inputs]
-            .iter_mut()
-            .zip(inputs)
-        {
-            *slot = x.clamp(-STATE_LIMIT, STATE_LIMIT);
-        }
+        write_inputs(&mut state.values[row1..row1 + self.inputs]);
         // 3. Neurons L..N in order, each reading row τ(n) as it stands now:
         //    for τ = 1 that is row 1, where neurons before n already hold
         //    their new values (a feed-forward chain answers in one step) and

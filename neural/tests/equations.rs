@@ -325,3 +325,50 @@ fn bad_step_arguments_are_errors() {
     let other = Network::new(&Genome::unconnected(2, 2, &[lin(1)], vec![2]).unwrap());
     assert!(other.step_vec(&mut state, &[1.0, 1.0]).is_err());
 }
+
+#[test]
+fn f32_inputs_step_exactly_as_their_f64_widening() {
+    let genome = Genome::new(
+        3,
+        2,
+        vec![
+            Neuron::INPUT,
+            Neuron::INPUT,
+            Neuron::INPUT,
+            sig(1),
+            gau(2),
+            lin(1),
+        ],
+        vec![5, 4],
+        vec![
+            vec![0.3, -1.7, 0.9, 0.0, 0.5, 0.0, 0.1],
+            vec![1.1, 0.0, -0.4, 0.8, 0.0, 0.0, 0.2],
+            vec![0.0, 0.6, 0.0, 1.3, -0.9, 0.7, 0.0],
+        ],
+    )
+    .unwrap();
+    let net = Network::new(&genome);
+    let (mut a, mut b) = (net.new_state(), net.new_state());
+    let frames: [[f32; 3]; 4] = [
+        [0.1, 0.7, 0.33],
+        [1.0, 0.0, 0.25],
+        [3e38, -3e38, 0.5],
+        [0.9; 3],
+    ];
+    for f in frames {
+        let wide = f.map(f64::from);
+        let (mut oa, mut ob) = ([0.0; 2], [0.0; 2]);
+        net.step_f32(&mut a, &f, &mut oa).unwrap();
+        net.step(&mut b, &wide, &mut ob).unwrap();
+        assert_eq!(oa.map(f64::to_bits), ob.map(f64::to_bits));
+        assert_eq!(a, b);
+    }
+    let before = a.clone();
+    let e = net
+        .step_f32(&mut a, &[0.0, f32::INFINITY, 0.0], &mut [0.0; 2])
+        .unwrap_err();
+    assert_eq!(e.to_string(), "input 1 is inf, not a finite number");
+    let e = net.step_f32(&mut a, &[0.0; 2], &mut [0.0; 2]).unwrap_err();
+    assert_eq!(e.to_string(), "expected 3 inputs, found 2");
+    assert_eq!(a, before, "a refused step changes nothing");
+}

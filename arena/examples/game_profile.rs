@@ -1,0 +1,74 @@
+//! Fixed workloads of whole games for A/B timing on a shared machine (run
+//! two builds alternately, compare user times):
+//! * `game_profile bench N`: N benchmark games of `benches/game.rs` (fig6,
+//!   3 v 3, 20-hidden networks at 10 %, 1000 ticks), set-up included;
+//! * `game_profile champion GENOME N`: N games of an evolved champion
+//!   against itself from seeds 0..N (short games: set-up counts);
+//! * `game_profile setup GENOME N`: only the set-up (`Game::new`) of those
+//!   N games, none played.
+use arena::{Controller, Game, GameConfig, World};
+use neural::{Genome, Kind, Network, Neuron};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+
+fn controller(density: f64, seed: u64) -> Genome {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut non_inputs: Vec<Neuron> = (0..20)
+        .map(|_| {
+            Neuron::new(
+                Kind::EVOLVABLE[rng.random_range(0..4)],
+                rng.random_range(1..=3),
+            )
+        })
+        .collect();
+    non_inputs.push(Neuron::new(Kind::Sigmoid, 1));
+    non_inputs.push(Neuron::new(Kind::Sigmoid, 1));
+    let n = 150 + non_inputs.len();
+    let mut g = Genome::unconnected(150, 3, &non_inputs, vec![n - 2, n - 1]).unwrap();
+    for row in 150..n {
+        for col in 0..=n {
+            if rng.random_bool(density) {
+                g.set_weight(row, col, rng.random_range(-1.0..1.0)).unwrap();
+            }
+        }
+    }
+    g
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let world = World::builtin("fig6").unwrap();
+    let config = GameConfig::default();
+    let (a, b, n) = match args.get(1).map(String::as_str) {
+        Some("bench") => (controller(0.1, 1), controller(0.1, 2), &args[2]),
+        Some("champion" | "setup") => {
+            let text = std::fs::read_to_string(&args[2]).expect("GENOME is readable");
+            let g = neural::GenomeDocument::from_json(&text)
+                .expect("GENOME is a genome")
+                .genome;
+            (g.clone(), g, &args[3])
+        }
+        _ => panic!("usage: game_profile bench N | game_profile champion|setup GENOME N"),
+    };
+    let n: u64 = n.parse().expect("N is a number");
+    let bench = args[1] == "bench";
+    let (na, nb) = (Network::new(&a), Network::new(&b));
+    let mut ticks = 0u64;
+    for seed in 0..n {
+        let seed = if bench { 7 } else { seed };
+        let g = Game::new(
+            &world,
+            &config,
+            Controller::Network(&na),
+            Controller::Network(&nb),
+            seed,
+        )
+        .unwrap();
+        if args[1] == "setup" {
+            ticks += u64::from(g.tick());
+        } else {
+            ticks += u64::from(g.run().ticks);
+        }
+    }
+    println!("{n} games, {ticks} ticks");
+}
