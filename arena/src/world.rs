@@ -42,7 +42,7 @@ impl Wall {
 /// Which world to play in, as written in a run configuration: a built-in
 /// name (`"open"`, `"fig6"`) or `{"random": SEED}`.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(untagged)]
+#[serde(untagged, deny_unknown_fields)]
 pub enum WorldSpec {
     Named(String),
     Random { random: u64 },

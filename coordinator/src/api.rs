@@ -248,7 +248,7 @@ async fn set_paused(
     match s.coordinator.set_paused(id, paused).await? {
         None => Err(ApiError::NotFound(format!("no run {id}"))),
         Some(status) if !matches!(status, RunStatus::Running | RunStatus::Paused) => {
-            Err(ApiError::Invalid(format!(
+            Err(ApiError::Conflict(format!(
                 "run {id} is {}; only running or paused runs can be paused or resumed",
                 status.as_str()
             )))

@@ -15,6 +15,9 @@ pub enum ApiError {
     NotFound(String),
     /// The request is malformed or a value is out of range.
     Invalid(String),
+    /// The request is valid but the resource's state does not allow it
+    /// (pausing a finished run).
+    Conflict(String),
     /// A mutating request without the right token.
     Unauthorized,
     /// Our fault.
@@ -30,6 +33,7 @@ impl ApiError {
         match self {
             ApiError::NotFound(_) => "not_found",
             ApiError::Invalid(_) => "invalid_request",
+            ApiError::Conflict(_) => "conflict",
             ApiError::Unauthorized => "unauthorized",
             ApiError::Internal(_) => "internal",
         }
@@ -39,6 +43,7 @@ impl ApiError {
         match self {
             ApiError::NotFound(_) => StatusCode::NOT_FOUND,
             ApiError::Invalid(_) => StatusCode::BAD_REQUEST,
+            ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -48,6 +53,7 @@ impl ApiError {
         match self {
             ApiError::NotFound(_) => tonic::Code::NotFound,
             ApiError::Invalid(_) => tonic::Code::InvalidArgument,
+            ApiError::Conflict(_) => tonic::Code::FailedPrecondition,
             ApiError::Unauthorized => tonic::Code::Unauthenticated,
             ApiError::Internal(_) => tonic::Code::Internal,
         }
@@ -55,7 +61,7 @@ impl ApiError {
 
     fn message(&self) -> String {
         match self {
-            ApiError::NotFound(m) | ApiError::Invalid(m) => m.clone(),
+            ApiError::NotFound(m) | ApiError::Invalid(m) | ApiError::Conflict(m) => m.clone(),
             ApiError::Unauthorized => "this request needs `Authorization: Bearer TOKEN`".into(),
             ApiError::Internal(e) => format!("{e:#}"),
         }

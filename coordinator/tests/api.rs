@@ -359,6 +359,28 @@ async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() 
             assert_ne!(v["error"]["message"], "no such endpoint", "{method} {path}");
         }
     }
+    // Every routed path is documented, but the HTML pages and their script
+    // (read from the router's source: axum cannot list its routes).
+    let source = include_str!("../src/api.rs");
+    let routed: Vec<&str> = source
+        .split(".route(\"")
+        .skip(1)
+        .map(|rest| rest.split('"').next().unwrap())
+        .collect();
+    assert!(routed.len() >= 25, "{routed:?}");
+    let pages = ["/", "/runs/{id}", "/static/dashboard.js"];
+    for path in &routed {
+        assert!(
+            paths.contains_key(*path) || pages.contains(path),
+            "{path} is routed but not in the OpenAPI document"
+        );
+    }
+    for path in paths.keys() {
+        assert!(
+            routed.contains(&path.as_str()),
+            "{path} is documented but not routed"
+        );
+    }
     // Pagination.
     for _ in 0..3 {
         call(

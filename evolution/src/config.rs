@@ -287,7 +287,7 @@ impl RunConfig {
                 "must be at least 1, found 0",
             ));
         }
-        if h.size > 0 && (h.opponents == 0 || h.opponents > MAX_OPPONENTS) {
+        if h.opponents == 0 || h.opponents > MAX_OPPONENTS {
             return Err(config_error(
                 "training.hall_of_fame.opponents",
                 format!("must be within 1..={MAX_OPPONENTS}, found {}", h.opponents),
@@ -486,6 +486,11 @@ mod tests {
             ),
             (
                 "[training.hall_of_fame]\nsize = 5\nopponents = 0",
+                "training.hall_of_fame.opponents",
+            ),
+            // Checked with the hall off too: the value is stored and shown.
+            (
+                "[training.hall_of_fame]\nopponents = 65",
                 "training.hall_of_fame.opponents",
             ),
             ("[training]\nworlds = [\"moon\"]", "training.worlds[0]"),
