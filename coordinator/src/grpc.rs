@@ -136,6 +136,11 @@ impl proto::Scheduler for SchedulerService {
         request: Request<v1::ReportRequest>,
     ) -> Result<Response<v1::ReportReply>, Status> {
         let r = request.into_inner();
+        if !self.coordinator.knows(&r.worker_id) {
+            // Its leases died with the coordinator that gave them (or it
+            // never joined): nothing it holds can count. It joins again.
+            return Err(unknown_worker());
+        }
         if r.results.len() > 4096 {
             return Err(Status::invalid_argument(format!(
                 "results: at most 4096 per report, found {}",

@@ -693,6 +693,11 @@ impl Coordinator {
         id
     }
 
+    /// Whether `worker` has joined (since this coordinator started).
+    pub fn knows(&self, worker: &str) -> bool {
+        self.lock().workers.contains_key(worker)
+    }
+
     /// Whether `worker` is known; refreshes its heartbeat and its leases.
     pub fn heartbeat(&self, worker: &str) -> bool {
         let mut s = self.lock();
@@ -889,7 +894,7 @@ impl Coordinator {
             .report_tournament(worker, &tournament)
             .await?
             .into_iter();
-        Ok(all
+        let verdicts: Vec<Verdict> = all
             .iter()
             .map(|r| {
                 let v = if r.game_id < 0 {
@@ -899,7 +904,16 @@ impl Coordinator {
                 };
                 v.unwrap_or(Verdict::Rejected("internal: lost verdict".into()))
             })
-            .collect())
+            .collect();
+        // Every refused result counts, exhibitions' included.
+        let rejected = verdicts
+            .iter()
+            .filter(|v| matches!(v, Verdict::Rejected(_)))
+            .count();
+        self.counters
+            .rejected
+            .fetch_add(rejected as u64, Ordering::Relaxed);
+        Ok(verdicts)
     }
 
     async fn report_tournament(
@@ -1031,11 +1045,6 @@ impl Coordinator {
             verdicts[i] = Verdict::Rejected(
                 "disagrees with the result already accepted for this game".into(),
             );
-        }
-        for v in &verdicts {
-            if matches!(v, Verdict::Rejected(_)) {
-                self.counters.rejected.fetch_add(1, Ordering::Relaxed);
-            }
         }
         if accepted > 0 {
             // Acknowledged means stored.

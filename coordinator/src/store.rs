@@ -182,10 +182,50 @@ fn seed_from_db(seed: i64) -> u64 {
     u64::from_ne_bytes(seed.to_ne_bytes())
 }
 
+/// The error for a database file that cannot be used as it is.
+fn damaged(path: &Path, what: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "the database {} is damaged or is not an evoctf database ({what}). \
+         The coordinator has not changed it and will not start on it. \
+         Restore it from a backup; or try `sqlite3 {} .recover > recovered.sql` \
+         and load that into a new file; or start with a new file (--db NEW.db). \
+         Do not delete it before you have what you need from it.",
+        path.display(),
+        path.display()
+    )
+}
+
+/// An existing database must start with SQLite's header.
+fn check_header(path: &Path) -> Result<()> {
+    use std::io::Read;
+    let mut head = [0u8; 16];
+    let read = std::fs::File::open(path)
+        .and_then(|mut f| f.read_exact(&mut head))
+        .with_context(|| format!("cannot read the database {}", path.display()));
+    match read {
+        Ok(()) if &head == b"SQLite format 3\0" => Ok(()),
+        Ok(()) => Err(damaged(path, "its first bytes are not an SQLite header")),
+        Err(e) => Err(damaged(path, &format!("{e:#}"))),
+    }
+}
+
 impl Store {
     /// Opens (creating if needed) the database at `path` and applies the
     /// migrations.
+    /// Opens (or creates) the database at `path` and brings it to this
+    /// release's schema.
+    ///
+    /// An existing file is checked before anything is written to it: it
+    /// must be an SQLite database, and `PRAGMA quick_check` (every page
+    /// read: 0.06 s for an 81 MB database in the page cache, 0.44 s from
+    /// disk; docs/RELIABILITY.md §4) must find
+    /// it whole. A damaged file is reported with its name and what to do,
+    /// and left exactly as it was: never repaired, replaced or reset.
     pub async fn open(path: &Path) -> Result<Store> {
+        let existing = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) > 0;
+        if existing {
+            check_header(path)?;
+        }
         let options = SqliteConnectOptions::new()
             .filename(path)
             .create_if_missing(true)
@@ -199,7 +239,31 @@ impl Store {
             .max_connections(4)
             .connect_with(options)
             .await
-            .with_context(|| format!("cannot open the database {}", path.display()))?;
+            .map_err(|e| damaged(path, &e.to_string()))?;
+        if existing {
+            let started = std::time::Instant::now();
+            let problems: Vec<String> = sqlx::query_scalar("PRAGMA quick_check")
+                .fetch_all(&pool)
+                .await
+                .map_err(|e| damaged(path, &e.to_string()))?;
+            if problems != ["ok"] {
+                pool.close().await;
+                let shown: Vec<&str> = problems.iter().take(5).map(String::as_str).collect();
+                return Err(damaged(
+                    path,
+                    &format!(
+                        "the integrity check found {} problem(s): {}",
+                        problems.len(),
+                        shown.join("; ")
+                    ),
+                ));
+            }
+            tracing::info!(
+                db = %path.display(),
+                seconds = started.elapsed().as_secs_f64(),
+                "database integrity check passed"
+            );
+        }
         sqlx::migrate!("../migrations")
             .run(&pool)
             .await

@@ -1,0 +1,249 @@
+//! Bad input on the gRPC service, call by call (`SchedulerService`
+//! in-process on a real store): each is refused with a status or a
+//! rejection that names the problem, refused results are counted, and none
+//! disturbs the run: the game a liar held still takes an honest result.
+
+use coordinator::grpc::SchedulerService;
+use coordinator::service::Coordinator;
+use coordinator::store::Store;
+use proto::{Scheduler, v1};
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+use tonic::{Code, Request};
+
+async fn service() -> (SchedulerService, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("g.db")).await.unwrap();
+    let coordinator = Coordinator::load(store, Duration::from_secs(30))
+        .await
+        .unwrap();
+    let config = serde_json::from_str(
+        r#"{"name": "g", "population": 4, "generations": 2, "game": {"max_ticks": 50}}"#,
+    )
+    .unwrap();
+    coordinator.create_run(config).await.unwrap();
+    (SchedulerService { coordinator }, dir)
+}
+
+async fn join(s: &SchedulerService, name: &str) -> String {
+    s.join(Request::new(v1::JoinRequest {
+        name: name.into(),
+        threads: 1,
+        version: proto::PROTOCOL_VERSION.into(),
+    }))
+    .await
+    .unwrap()
+    .into_inner()
+    .worker_id
+}
+
+fn stats(d: f32) -> Option<v1::TeamStats> {
+    Some(v1::TeamStats {
+        best_distance: d,
+        stuck: false,
+        saturated: false,
+    })
+}
+
+fn result(game_id: i64) -> v1::GameResult {
+    v1::GameResult {
+        game_id,
+        winner: v1::Winner::Red as i32,
+        ticks: 50,
+        red: stats(0.5),
+        green: stats(0.5),
+        replay: vec![],
+    }
+}
+
+async fn report(
+    s: &SchedulerService,
+    worker: &str,
+    results: Vec<v1::GameResult>,
+) -> Result<v1::ReportReply, tonic::Status> {
+    s.report(Request::new(v1::ReportRequest {
+        worker_id: worker.into(),
+        results,
+    }))
+    .await
+    .map(|r| r.into_inner())
+}
+
+#[tokio::test]
+async fn unknown_workers_are_told_to_join_again() {
+    let (s, _dir) = service().await;
+    let lease = s
+        .lease(Request::new(v1::LeaseRequest {
+            worker_id: "w999".into(),
+            max_games: 1,
+        }))
+        .await
+        .unwrap_err();
+    assert_eq!(lease.code(), Code::NotFound);
+    assert_eq!(lease.message(), "unknown worker: join again");
+    let r = report(&s, "w999", vec![result(1)]).await.unwrap_err();
+    assert_eq!(
+        (r.code(), r.message()),
+        (Code::NotFound, "unknown worker: join again")
+    );
+    let hb = s
+        .heartbeat(Request::new(v1::HeartbeatRequest {
+            worker_id: "nobody".into(),
+        }))
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(!hb.known);
+}
+
+#[tokio::test]
+async fn bad_joins_are_refused_naming_the_field() {
+    let (s, _dir) = service().await;
+    for (threads, version, name, code, want) in [
+        (
+            0,
+            proto::PROTOCOL_VERSION,
+            "a",
+            Code::InvalidArgument,
+            "threads: must be within 1..=4096",
+        ),
+        (
+            u32::MAX,
+            proto::PROTOCOL_VERSION,
+            "a",
+            Code::InvalidArgument,
+            "threads",
+        ),
+        (
+            1,
+            "99.0.0",
+            "a",
+            Code::FailedPrecondition,
+            "version: this coordinator speaks",
+        ),
+        (1, "", "a", Code::FailedPrecondition, "version"),
+        (
+            1,
+            proto::PROTOCOL_VERSION,
+            &"n".repeat(10_000),
+            Code::InvalidArgument,
+            "name: at most 256 bytes",
+        ),
+    ] {
+        let e = s
+            .join(Request::new(v1::JoinRequest {
+                name: name.into(),
+                threads,
+                version: version.into(),
+            }))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), code, "{e:?}");
+        assert!(e.message().starts_with(want), "{}", e.message());
+    }
+}
+
+#[tokio::test]
+async fn oversized_repeated_fields_are_refused_before_any_work() {
+    let (s, _dir) = service().await;
+    let w = join(&s, "flood").await;
+    let e = report(&s, &w, vec![result(1); 1_000_000])
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert_eq!(
+        e.message(),
+        "results: at most 4096 per report, found 1000000"
+    );
+    let e = s
+        .fetch_genomes(Request::new(v1::FetchGenomesRequest {
+            hashes: vec!["0".repeat(64); 1_000_000],
+        }))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument);
+    assert_eq!(e.message(), "hashes: at most 4096 per call");
+    let e = s
+        .fetch_genomes(Request::new(v1::FetchGenomesRequest {
+            hashes: vec!["not a hash".into()],
+        }))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound, "{e:?}");
+}
+
+#[tokio::test]
+async fn bad_results_are_rejected_counted_and_change_nothing() {
+    let (s, _dir) = service().await;
+    let liar = join(&s, "liar").await;
+    let honest = join(&s, "honest").await;
+    let lease = s
+        .lease(Request::new(v1::LeaseRequest {
+            worker_id: liar.clone(),
+            max_games: 1,
+        }))
+        .await
+        .unwrap()
+        .into_inner();
+    let game = lease.games[0].game_id;
+    let counted = || s.coordinator.counters.rejected.load(Ordering::Relaxed);
+    let before = counted();
+
+    let bad = |f: &dyn Fn(&mut v1::GameResult)| {
+        let mut r = result(game);
+        f(&mut r);
+        r
+    };
+    let cases: Vec<(v1::GameResult, &str)> = vec![
+        (
+            bad(&|r| r.winner = 99),
+            "winner: 99 is not red, green or draw",
+        ),
+        (
+            bad(&|r| r.winner = 0),
+            "winner: 0 is not red, green or draw",
+        ),
+        (bad(&|r| r.ticks = 0), "ticks: 0 is outside 1..=50"),
+        (
+            bad(&|r| r.ticks = u32::MAX),
+            "ticks: 4294967295 is outside 1..=50",
+        ),
+        (
+            bad(&|r| r.red = stats(f32::NAN)),
+            "red: best_distance NaN is not a distance",
+        ),
+        (
+            bad(&|r| r.green = stats(-1.0)),
+            "green: best_distance -1 is not a distance",
+        ),
+        (
+            bad(&|r| r.red = stats(1e30)),
+            "red: best_distance 1000000000000000000000000000000 is not",
+        ),
+        (bad(&|r| r.green = None), "green: missing"),
+        (result(999_999), "unknown game or not leased to this worker"),
+        (result(-999_999), "unknown game"),
+    ];
+    let n = cases.len() as u64;
+    let reply = report(&s, &liar, cases.iter().map(|(r, _)| r.clone()).collect())
+        .await
+        .unwrap();
+    assert_eq!(reply.accepted, 0);
+    assert_eq!(reply.rejected.len(), cases.len());
+    for (rejection, (_, want)) in reply.rejected.iter().zip(&cases) {
+        assert!(
+            rejection.reason.starts_with(want),
+            "{} does not start with {want}",
+            rejection.reason
+        );
+    }
+    assert_eq!(counted() - before, n, "every refused result is counted");
+
+    // The game is still the liar's to play; another worker cannot report it.
+    let reply = report(&s, &honest, vec![result(game)]).await.unwrap();
+    assert_eq!(reply.accepted, 0);
+    assert!(reply.rejected[0].reason.contains("not leased"), "{reply:?}");
+    // A sound result for it is taken, once.
+    let reply = report(&s, &liar, vec![result(game)]).await.unwrap();
+    assert_eq!((reply.accepted, reply.rejected.len()), (1, 0), "{reply:?}");
+}
