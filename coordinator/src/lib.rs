@@ -7,12 +7,13 @@
 //!
 //! * [`store`] — SQLite through sqlx; the only module that speaks SQL.
 //! * [`service`] — leases, results, and the driver that closes generations.
-//! * [`grpc`] — the worker protocol; [`api`] — REST; [`error`] — the one
+//! * [`grpc`] — the worker protocol; [`http`] — REST and the dashboard's
+//!   pages, one module a resource; [`error`] — the one
 //!   error type both speak, with its HTTP status and gRPC code.
 
-pub mod api;
 pub mod error;
 pub mod grpc;
+pub mod http;
 pub mod service;
 pub mod store;
 pub mod token;

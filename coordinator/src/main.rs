@@ -5,8 +5,8 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use coordinator::api::{AppState, router};
 use coordinator::grpc::{SchedulerService, auth};
+use coordinator::http::{AppState, router};
 use coordinator::service::Coordinator;
 use coordinator::store::Store;
 use evolution::RunConfig;

@@ -3,7 +3,7 @@
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
-use coordinator::api::{AppState, router};
+use coordinator::http::{AppState, router};
 use coordinator::service::Coordinator;
 use coordinator::store::Store;
 use http_body_util::BodyExt;
@@ -156,7 +156,7 @@ async fn oversized_bodies_are_refused() {
     let (app, _dir) = app(None).await;
     let huge = format!(
         r#"{{"name": "{}"}}"#,
-        "x".repeat(coordinator::api::MAX_BODY_BYTES + 10)
+        "x".repeat(coordinator::http::MAX_BODY_BYTES + 10)
     );
     let (status, v) = call(&app, "POST", "/api/runs", Some(&huge)).await;
     assert!(status.is_client_error(), "{status}");
@@ -361,7 +361,7 @@ async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() 
     }
     // Every routed path is documented, but the HTML pages and their script
     // (read from the router's source: axum cannot list its routes).
-    let source = include_str!("../src/api.rs");
+    let source = include_str!("../src/http/mod.rs");
     let routed: Vec<&str> = source
         .split(".route(\"")
         .skip(1)

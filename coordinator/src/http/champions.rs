@@ -1,0 +1,108 @@
+//! A run's champion: as `evoctf-genome/1`, in its compact form, as
+//! Graphviz and as the paper's Fig. 2.
+
+use super::{ApiError, ApiQuery, AppState, RunPath, typed};
+use crate::store::{GenerationRow, RunRow};
+use axum::extract::State;
+use axum::response::Response;
+use serde::Deserialize;
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ChampionQuery {
+    generation: Option<u32>,
+}
+
+/// The champion of `generation` (default: the latest finished), with the
+/// row that names it.
+async fn champion_of(
+    s: &AppState,
+    run: &RunRow,
+    generation: Option<u32>,
+) -> Result<(GenerationRow, neural::Genome), ApiError> {
+    let rows = s.coordinator.store.generations(run.id).await?;
+    let row = match generation {
+        Some(g) => rows
+            .into_iter()
+            .find(|r| r.generation == g)
+            .ok_or_else(|| {
+                ApiError::NotFound(format!("run {} has no finished generation {g}", run.id))
+            })?,
+        None => rows.into_iter().last().ok_or_else(|| {
+            ApiError::NotFound(format!("run {} has not finished a generation yet", run.id))
+        })?,
+    };
+    let body = s
+        .coordinator
+        .store
+        .genome(&row.champion)
+        .await?
+        .ok_or_else(|| {
+            ApiError::Internal(anyhow::anyhow!("champion genome {} missing", row.champion))
+        })?;
+    let genome = neural::Genome::from_json(&body).map_err(|e| ApiError::Internal(e.into()))?;
+    Ok((row, genome))
+}
+
+/// The latest champion, if a generation has finished (for the pages).
+pub(super) async fn latest(s: &AppState, run: &RunRow) -> Result<Option<neural::Genome>, ApiError> {
+    match champion_of(s, run, None).await {
+        Ok((_, genome)) => Ok(Some(genome)),
+        Err(ApiError::NotFound(_)) => Ok(None),
+        Err(e) => Err(e),
+    }
+}
+
+pub(super) async fn json(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+    ApiQuery(q): ApiQuery<ChampionQuery>,
+) -> Result<Response, ApiError> {
+    let (row, genome) = champion_of(&s, &run, q.generation).await?;
+    let doc = neural::GenomeDocument {
+        genome,
+        meta: Some(neural::Meta {
+            id: Some(row.champion.clone()),
+            run: Some(run.id.to_string()),
+            generation: Some(u64::from(row.generation)),
+            fitness: Some(row.best),
+        }),
+    };
+    Ok(typed("application/json", doc.to_json()))
+}
+
+/// The champion in its compact form (`proto::genome_to_compact`), what
+/// `libevoctf` loads on a robot (docs/ROBOT.md).
+pub(super) async fn compact(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+    ApiQuery(q): ApiQuery<ChampionQuery>,
+) -> Result<Response, ApiError> {
+    let (_, genome) = champion_of(&s, &run, q.generation).await?;
+    Ok(typed(
+        proto::COMPACT_GENOME_MEDIA_TYPE,
+        proto::genome_to_compact(&genome),
+    ))
+}
+
+pub(super) async fn svg(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+) -> Result<Response, ApiError> {
+    let (_, genome) = champion_of(&s, &run, None).await?;
+    Ok(typed(
+        "image/svg+xml",
+        dashboard::draw::network_svg(&genome),
+    ))
+}
+
+pub(super) async fn dot(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+) -> Result<Response, ApiError> {
+    let (_, genome) = champion_of(&s, &run, None).await?;
+    Ok(typed(
+        "text/vnd.graphviz",
+        dashboard::draw::network_dot(&genome),
+    ))
+}

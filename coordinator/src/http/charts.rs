@@ -1,0 +1,66 @@
+//! The run's charts as SVG: Fig. 5 (fitness, wins) and absolute fitness.
+
+use super::{ApiError, AppState, RunPath, typed};
+use axum::extract::State;
+use axum::response::Response;
+use dashboard::charts::{AbsolutePoint, GenerationPoint};
+
+pub(super) async fn points(s: &AppState, run: i64) -> Result<Vec<GenerationPoint>, ApiError> {
+    Ok(s.coordinator
+        .store
+        .generations(run)
+        .await?
+        .into_iter()
+        .map(|g| GenerationPoint {
+            generation: g.generation,
+            best: g.best,
+            mean: g.mean,
+            poorest: g.poorest,
+            wins: g.wins,
+            positive: g.positive,
+        })
+        .collect())
+}
+
+pub(super) async fn absolute_points(
+    s: &AppState,
+    run: i64,
+) -> Result<Vec<AbsolutePoint>, ApiError> {
+    Ok(s.coordinator
+        .store
+        .absolute(run)
+        .await?
+        .iter()
+        .map(|a| AbsolutePoint {
+            generation: a.generation,
+            win_rate: a.win_rate,
+            low: a.ci95[0],
+            high: a.ci95[1],
+        })
+        .collect())
+}
+
+pub(super) async fn fitness(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+) -> Result<Response, ApiError> {
+    let svg = dashboard::charts::fitness_svg(&points(&s, run.id).await?)?;
+    Ok(typed("image/svg+xml", svg))
+}
+
+pub(super) async fn wins(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+) -> Result<Response, ApiError> {
+    let svg = dashboard::charts::wins_svg(&points(&s, run.id).await?, run.config.population)?;
+    Ok(typed("image/svg+xml", svg))
+}
+
+pub(super) async fn absolute(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+) -> Result<Response, ApiError> {
+    let points = absolute_points(&s, run.id).await?;
+    let svg = dashboard::charts::absolute_svg(&points, run.config.generations)?;
+    Ok(typed("image/svg+xml", svg))
+}

@@ -1,0 +1,99 @@
+//! Games: a generation's tournament games, one game, and the champion's
+//! recorded replays.
+
+use super::{ApiError, ApiPath, ApiQuery, AppState, Page, RunPath, parse_id, typed};
+use axum::Json;
+use axum::extract::State;
+use axum::response::Response;
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct GamesQuery {
+    generation: u32,
+    limit: Option<usize>,
+    offset: Option<usize>,
+}
+
+/// The tournament games of one generation, with their results once in.
+pub(super) async fn of_generation(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+    ApiQuery(q): ApiQuery<GamesQuery>,
+) -> Result<Json<Value>, ApiError> {
+    if q.generation > run.generations_done {
+        return Err(ApiError::NotFound(format!(
+            "run {} has no generation {} yet (it is at {})",
+            run.id, q.generation, run.generations_done
+        )));
+    }
+    let page = Page {
+        limit: q.limit,
+        offset: q.offset,
+    };
+    let games = page.apply(s.coordinator.store.games(run.id, q.generation).await?)?;
+    Ok(Json(Value::Array(
+        games
+            .into_iter()
+            .map(|g| {
+                json!({
+                    "id": g.id, "generation": q.generation, "slot": g.slot, "leg": g.leg,
+                    "red": g.red, "green": g.green, "seed": g.seed.to_string(),
+                    "world": run.config.world_spec(g.world), "game": run.config.game, "result": g.result,
+                })
+            })
+            .collect(),
+    )))
+}
+
+/// A tournament game with its result, and the world it was played in as
+/// the run's configuration names it.
+pub(super) async fn one(
+    State(s): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = parse_id(&id, "game")?;
+    let mut game = s
+        .coordinator
+        .store
+        .game(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no game {id}")))?;
+    let run = game["run"].as_i64().unwrap_or_default();
+    let index = game["world_index"].as_u64().unwrap_or_default() as usize;
+    if let Some(run) = s.coordinator.store.run(run).await? {
+        game["world"] = json!(run.config.world_spec(index));
+    }
+    Ok(Json(game))
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ReplayQuery {
+    generation: Option<u32>,
+    index: Option<u32>,
+}
+
+/// A recorded replay of one of the champion's two games (`index` 0: the
+/// champion red; 1: green) of `generation` (default: the latest recorded).
+pub(super) async fn replay(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+    ApiQuery(q): ApiQuery<ReplayQuery>,
+) -> Result<Response, ApiError> {
+    let index = q.index.unwrap_or(0);
+    if index > 1 {
+        return Err(ApiError::invalid(
+            "index",
+            "must be 0 or 1 (the champion's two games)",
+        ));
+    }
+    let (_, json) = s
+        .coordinator
+        .store
+        .replay(run.id, q.generation, index)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("run {} has no recorded replay yet", run.id)))?;
+    Ok(typed("application/json", json))
+}

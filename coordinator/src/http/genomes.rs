@@ -1,0 +1,49 @@
+//! Genomes: import one (a run's `seed_genomes` can then name it), read one.
+
+use super::{ApiError, ApiPath, AppState, Authorized, typed};
+use axum::Json;
+use axum::extract::State;
+use axum::extract::rejection::BytesRejection;
+use axum::http::StatusCode;
+use axum::response::Response;
+use serde_json::{Value, json};
+
+pub(super) async fn get(
+    State(s): State<AppState>,
+    ApiPath(hash): ApiPath<String>,
+) -> Result<Response, ApiError> {
+    if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
+        return Err(ApiError::NotFound(format!(
+            "no genome {hash:?} (ids are 64 hex digits)"
+        )));
+    }
+    let body = s
+        .coordinator
+        .store
+        .genome(&hash)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no genome {hash}")))?;
+    Ok(typed("application/json", body))
+}
+
+/// Imports a genome (`evoctf-genome/1`, validated); answers its id.
+pub(super) async fn import(
+    State(s): State<AppState>,
+    _: Authorized,
+    body: Result<axum::body::Bytes, BytesRejection>,
+) -> Result<(StatusCode, Json<Value>), ApiError> {
+    let body = body.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let body = std::str::from_utf8(&body)
+        .map_err(|_| ApiError::Invalid("genome: the body is not UTF-8 text".into()))?;
+    let doc = neural::GenomeDocument::from_json(body)
+        .map_err(|e| ApiError::Invalid(format!("genome: {e}")))?;
+    let id = s.coordinator.store.put_genome(&doc.genome).await?;
+    let g = &doc.genome;
+    Ok((
+        StatusCode::CREATED,
+        Json(json!({
+            "id": id, "inputs": g.inputs(), "neurons": g.neuron_count(),
+            "connections": g.connection_count(),
+        })),
+    ))
+}

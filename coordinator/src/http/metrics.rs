@@ -1,0 +1,102 @@
+//! Operations: liveness, the workers, Prometheus metrics.
+
+use super::{ApiError, ApiQuery, AppState, Page, typed};
+use axum::Json;
+use axum::extract::State;
+use axum::response::Response;
+use serde_json::{Value, json};
+
+pub(super) async fn healthz() -> Json<Value> {
+    Json(json!({"status": "ok"}))
+}
+
+/// Every worker that ever joined, with the results accepted from it.
+pub(super) async fn workers(
+    State(s): State<AppState>,
+    ApiQuery(page): ApiQuery<Page>,
+) -> Result<Json<Value>, ApiError> {
+    let connected = s.coordinator.workers_connected();
+    let list = page.apply(s.coordinator.store.workers().await?)?;
+    Ok(Json(json!({"connected": connected, "workers": list})))
+}
+
+/// Prometheus metrics in the text exposition format.
+pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, ApiError> {
+    use std::sync::atomic::Ordering::Relaxed;
+    let c = &s.coordinator.counters;
+    let generations = c.generations.load(Relaxed);
+    let mean = if generations > 0 {
+        c.generation_ms.load(Relaxed) as f64 / generations as f64 / 1000.0
+    } else {
+        0.0
+    };
+    let metrics: [(&str, &str, &str, String); 10] = [
+        (
+            "evoctf_games_total",
+            "counter",
+            "Game results accepted.",
+            c.games_accepted.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_duplicate_results_total",
+            "counter",
+            "Duplicate results that agreed.",
+            c.duplicates.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_determinism_violations_total",
+            "counter",
+            "Duplicate results that disagreed.",
+            c.violations.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_rejected_results_total",
+            "counter",
+            "Results rejected.",
+            c.rejected.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_leases_expired_total",
+            "counter",
+            "Leases that expired.",
+            c.leases_expired.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_leases_outstanding",
+            "gauge",
+            "Games leased and not yet reported.",
+            s.coordinator.leases_outstanding().to_string(),
+        ),
+        (
+            "evoctf_workers_connected",
+            "gauge",
+            "Workers seen within a lease period.",
+            s.coordinator.workers_connected().to_string(),
+        ),
+        (
+            "evoctf_generations_total",
+            "counter",
+            "Generations closed by this process.",
+            generations.to_string(),
+        ),
+        (
+            "evoctf_generation_duration_seconds_mean",
+            "gauge",
+            "Mean generation duration in this process.",
+            mean.to_string(),
+        ),
+        (
+            "evoctf_games_per_second",
+            "gauge",
+            "Results accepted per second over the last minute.",
+            s.coordinator.games_per_second().to_string(),
+        ),
+    ];
+    let mut out = String::new();
+    for (name, kind, help, value) in metrics {
+        out.push_str(&format!(
+            "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n"
+        ));
+    }
+    Ok(typed("text/plain; version=0.0.4", out))
+}

@@ -1,0 +1,48 @@
+//! The dashboard's HTML pages and their script (rendered by `dashboard`).
+
+use super::charts::{absolute_points, points};
+use super::{ApiError, AppState, RunPath, champions, typed};
+use crate::store::RunRow;
+use axum::extract::State;
+use axum::response::{Html, Response};
+use dashboard::pages::RunCard;
+
+fn card(r: &RunRow) -> RunCard {
+    RunCard {
+        id: r.id,
+        name: r.name.clone(),
+        status: r.status.as_str().into(),
+        generations_done: r.generations_done,
+        generations: r.config.generations,
+        population: r.config.population,
+        world: evolution::config::world_name(&r.config.world),
+        training: r.config.training_summary(),
+    }
+}
+
+pub(super) async fn index(State(s): State<AppState>) -> Result<Html<String>, ApiError> {
+    let runs: Vec<RunCard> = s.coordinator.store.runs().await?.iter().map(card).collect();
+    Ok(Html(dashboard::pages::index_html(&runs)))
+}
+
+pub(super) async fn run(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+) -> Result<Html<String>, ApiError> {
+    let points = points(&s, run.id).await?;
+    let champion = champions::latest(&s, &run)
+        .await?
+        .map(|g| dashboard::draw::network_svg(&g));
+    let absolute = absolute_points(&s, run.id).await?;
+    Ok(Html(dashboard::pages::run_html(
+        &card(&run),
+        &dashboard::charts::fitness_svg(&points)?,
+        &dashboard::charts::wins_svg(&points, run.config.population)?,
+        &dashboard::charts::absolute_svg(&absolute, run.config.generations)?,
+        champion.as_deref(),
+    )))
+}
+
+pub(super) async fn script() -> Response {
+    typed("text/javascript", dashboard::pages::SCRIPT)
+}
