@@ -7,33 +7,11 @@
 //! * `game_profile setup GENOME N`: only the set-up (`Game::new`) of those
 //!   N games, none played.
 use arena::{Controller, Game, GameConfig, World};
-use neural::{Genome, Kind, Network, Neuron};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use neural::Network;
 
-fn controller(density: f64, seed: u64) -> Genome {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut non_inputs: Vec<Neuron> = (0..20)
-        .map(|_| {
-            Neuron::new(
-                Kind::EVOLVABLE[rng.random_range(0..4)],
-                rng.random_range(1..=3),
-            )
-        })
-        .collect();
-    non_inputs.push(Neuron::new(Kind::Sigmoid, 1));
-    non_inputs.push(Neuron::new(Kind::Sigmoid, 1));
-    let n = 150 + non_inputs.len();
-    let mut g = Genome::unconnected(150, 3, &non_inputs, vec![n - 2, n - 1]).unwrap();
-    for row in 150..n {
-        for col in 0..=n {
-            if rng.random_bool(density) {
-                g.set_weight(row, col, rng.random_range(-1.0..1.0)).unwrap();
-            }
-        }
-    }
-    g
-}
+#[path = "../benches/common/mod.rs"]
+mod common;
+use common::controller;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

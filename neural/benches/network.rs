@@ -4,52 +4,14 @@
 //! mutating one genome. Figures go to docs/BENCHMARKS.md.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use neural::{Genome, Kind, MutationConfig, Network, Neuron, mutate};
-use rand::{Rng, SeedableRng};
+use neural::{Genome, MutationConfig, Network, mutate};
+use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
 
-/// The benchmark controller: 150 inputs, 20 hidden neurons, 2
-/// outputs, δ = 3, each entry of W present with probability `density`.
-fn controller(density: f64, seed: u64) -> Genome {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let inputs = 150;
-    let non_inputs: Vec<Neuron> = (0..22)
-        .map(|_| {
-            Neuron::new(
-                Kind::EVOLVABLE[rng.random_range(0..4)],
-                rng.random_range(1..=3),
-            )
-        })
-        .collect();
-    let n = inputs + non_inputs.len();
-    let mut g = Genome::unconnected(inputs, 3, &non_inputs, vec![n - 2, n - 1]).unwrap();
-    for row in inputs..n {
-        for col in 0..=n {
-            if rng.random_bool(density) {
-                g.set_weight(row, col, rng.random_range(-2.0..2.0)).unwrap();
-            }
-        }
-    }
-    g
-}
-
-fn sensor_frames(count: usize) -> Vec<Vec<f64>> {
-    let mut rng = ChaCha8Rng::seed_from_u64(99);
-    (0..count)
-        .map(|_| {
-            (0..150)
-                .map(|_| {
-                    if rng.random_bool(0.2) {
-                        rng.random::<f64>()
-                    } else {
-                        0.0
-                    }
-                })
-                .collect()
-        })
-        .collect()
-}
+#[path = "common/mod.rs"]
+mod common;
+use common::{controller, sensor_frames};
 
 fn step(c: &mut Criterion) {
     let frames = sensor_frames(64);

@@ -4,52 +4,18 @@
 //! (150 inputs, 20 hidden, 2 outputs, δ = 3) at DENSITY (default 0.3): `step_profile [DENSITY [STEPS]]`.
 //! `cargo build --release -p neural --example step_profile &&
 //!  perf stat -e cycles:u,instructions:u target/release/examples/step_profile 0.3`
-use neural::{Genome, Kind, Network, Neuron};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
+use neural::Network;
 
-fn controller(density: f64, seed: u64) -> Genome {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let inputs = 150;
-    let non_inputs: Vec<Neuron> = (0..22)
-        .map(|_| {
-            Neuron::new(
-                Kind::EVOLVABLE[rng.random_range(0..4)],
-                rng.random_range(1..=3),
-            )
-        })
-        .collect();
-    let n = inputs + non_inputs.len();
-    let mut g = Genome::unconnected(inputs, 3, &non_inputs, vec![n - 2, n - 1]).unwrap();
-    for row in inputs..n {
-        for col in 0..=n {
-            if rng.random_bool(density) {
-                g.set_weight(row, col, rng.random_range(-2.0..2.0)).unwrap();
-            }
-        }
-    }
-    g
-}
+#[path = "../benches/common/mod.rs"]
+mod common;
+use common::{controller, sensor_frames};
 
 fn main() {
     let density: f64 = std::env::args()
         .nth(1)
         .map_or(0.3, |a| a.parse().expect("DENSITY is a number"));
     let net = Network::new(&controller(density, 1));
-    let mut rng = ChaCha8Rng::seed_from_u64(99);
-    let frames: Vec<Vec<f64>> = (0..64)
-        .map(|_| {
-            (0..150)
-                .map(|_| {
-                    if rng.random_bool(0.2) {
-                        rng.random::<f64>()
-                    } else {
-                        0.0
-                    }
-                })
-                .collect()
-        })
-        .collect();
+    let frames = sensor_frames(64);
     let mut state = net.new_state();
     let mut out = [0.0; 2];
     let mut sum = 0.0;

@@ -184,14 +184,7 @@ impl Network {
         inputs: &[f64],
         out: &mut [f64],
     ) -> Result<(), StepError> {
-        self.check(state, inputs, out)?;
-        self.update(state, |row| {
-            for (slot, &x) in row.iter_mut().zip(inputs) {
-                *slot = x.clamp(-STATE_LIMIT, STATE_LIMIT);
-            }
-        });
-        self.write_outputs(state, out);
-        Ok(())
+        self.step_widening(state, inputs, out)
     }
 
     /// [`Network::step`] with `f32` inputs (a sensor's readings), each
@@ -203,10 +196,19 @@ impl Network {
         inputs: &[f32],
         out: &mut [f64],
     ) -> Result<(), StepError> {
+        self.step_widening(state, inputs, out)
+    }
+
+    fn step_widening<T: Copy + Into<f64>>(
+        &self,
+        state: &mut State,
+        inputs: &[T],
+        out: &mut [f64],
+    ) -> Result<(), StepError> {
         self.check(state, inputs, out)?;
         self.update(state, |row| {
             for (slot, &x) in row.iter_mut().zip(inputs) {
-                *slot = f64::from(x).clamp(-STATE_LIMIT, STATE_LIMIT);
+                *slot = x.into().clamp(-STATE_LIMIT, STATE_LIMIT);
             }
         });
         self.write_outputs(state, out);

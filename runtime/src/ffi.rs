@@ -234,18 +234,8 @@ pub unsafe extern "C" fn evoctf_controller_step(
     outputs: *mut f64,
     n_outputs: usize,
 ) -> EvoctfStatus {
-    guard(|| {
-        // SAFETY: the caller's promises are this function's.
-        let (c, inputs, outputs) = unsafe {
-            (
-                controller(c)?,
-                slice(inputs, n_inputs, "inputs")?,
-                slice_mut(outputs, n_outputs, "outputs")?,
-            )
-        };
-        c.step(inputs, outputs)
-            .map_err(|e| fail(status_of(&e), e.to_string()))
-    })
+    // SAFETY: the caller's promises are this function's.
+    unsafe { step_with(c, inputs, n_inputs, outputs, n_outputs, Controller::step) }
 }
 
 /// As [`evoctf_controller_step`], with `float` readings (widened to
@@ -261,6 +251,34 @@ pub unsafe extern "C" fn evoctf_controller_step_f32(
     outputs: *mut f64,
     n_outputs: usize,
 ) -> EvoctfStatus {
+    // SAFETY: the caller's promises are this function's.
+    unsafe {
+        step_with(
+            c,
+            inputs,
+            n_inputs,
+            outputs,
+            n_outputs,
+            Controller::step_f32,
+        )
+    }
+}
+
+/// A step of [`Controller`] on inputs of `T`.
+type Step<T> = fn(&mut Controller, &[T], &mut [f64]) -> Result<(), Error>;
+
+/// One step through `step`, the arguments checked.
+///
+/// # Safety
+/// As [`evoctf_controller_step`], with `inputs` of `T`.
+unsafe fn step_with<T>(
+    c: *mut EvoctfController,
+    inputs: *const T,
+    n_inputs: usize,
+    outputs: *mut f64,
+    n_outputs: usize,
+    step: Step<T>,
+) -> EvoctfStatus {
     guard(|| {
         // SAFETY: the caller's promises are this function's.
         let (c, inputs, outputs) = unsafe {
@@ -270,8 +288,7 @@ pub unsafe extern "C" fn evoctf_controller_step_f32(
                 slice_mut(outputs, n_outputs, "outputs")?,
             )
         };
-        c.step_f32(inputs, outputs)
-            .map_err(|e| fail(status_of(&e), e.to_string()))
+        step(c, inputs, outputs).map_err(|e| fail(status_of(&e), e.to_string()))
     })
 }
 
