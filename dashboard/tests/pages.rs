@@ -1,0 +1,63 @@
+//! The dashboard's pages, rendered from fixed data: snapshots of the whole
+//! HTML (`cargo insta review` after an intended change), and the escaping of
+//! every text that comes from a user.
+
+use dashboard::pages::{RunCard, index_html, run_html};
+
+fn card(name: &str, training: Vec<(String, String)>) -> RunCard {
+    RunCard {
+        id: 3,
+        name: name.into(),
+        status: "running".into(),
+        generations_done: 1,
+        generations: 10,
+        population: 60,
+        world: "fig6".into(),
+        training,
+    }
+}
+
+#[test]
+fn the_index_page() {
+    let runs = [
+        card("paper", vec![]),
+        card("<b>bold</b> & \"quoted\"", vec![]),
+    ];
+    insta::assert_snapshot!(index_html(&runs));
+}
+
+#[test]
+fn the_run_page() {
+    let run = card(
+        "strong",
+        vec![(
+            "training.opponents".into(),
+            "6 opponents <from> the population".into(),
+        )],
+    );
+    insta::assert_snapshot!(run_html(
+        &run,
+        "<svg id=\"f\"></svg>",
+        "<svg id=\"w\"></svg>",
+        "<svg id=\"a\"></svg>",
+        Some("<svg id=\"n\"></svg>")
+    ));
+}
+
+#[test]
+fn user_text_is_escaped_everywhere() {
+    let evil = "<script>alert(1)</script>\"'&";
+    let mut run = card(evil, vec![(evil.into(), evil.into())]);
+    run.status = evil.into();
+    run.world = evil.into();
+    for page in [
+        index_html(std::slice::from_ref(&run)),
+        run_html(&run, "", "", "", None),
+    ] {
+        assert!(!page.contains("<script>alert"), "{page}");
+        assert!(
+            page.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),
+            "{page}"
+        );
+    }
+}
