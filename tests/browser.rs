@@ -185,6 +185,29 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
         assert!(Instant::now() < replay_ready, "no replay shown within 20 s");
         tokio::time::sleep(Duration::from_millis(200)).await;
     }
+    // A later champion's game comes in on its replay event, in place.
+    client
+        .execute("window.__first_replay = viewer.replay; return 0;", vec![])
+        .await
+        .unwrap();
+    let next_replay = Instant::now() + Duration::from_secs(20);
+    loop {
+        let changed: serde_json::Value = client
+            .execute(
+                "return viewer.replay !== window.__first_replay && window.__evoctf_marker === 42;",
+                vec![],
+            )
+            .await
+            .unwrap();
+        if changed == serde_json::Value::Bool(true) {
+            break;
+        }
+        assert!(
+            Instant::now() < next_replay,
+            "no newer replay shown within 20 s (the replay event)"
+        );
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    }
     client
         .execute(
             "document.getElementById('replay-tick').value = 0; document.getElementById('replay-tick').oninput(); document.getElementById('replay-play').click(); return 0;",

@@ -188,6 +188,9 @@ pub enum Event {
     },
     /// A run was created, paused, resumed, finished or failed.
     Run { run: i64, status: RunStatus },
+    /// A replay of one of the champion's games of `generation` is stored
+    /// (`GET /api/runs/{run}/replay` has it).
+    Replay { run: i64, generation: u32 },
     /// An absolute-fitness measurement against the KB controller finished.
     Absolute {
         run: i64,
@@ -399,6 +402,9 @@ impl Coordinator {
                     self.lock().games.remove(&r.game_id);
                     verdicts.push(Verdict::Accepted);
                     if let Some((run, kind, generation)) = info {
+                        if kind == "replay" {
+                            let _ = self.events.send(Event::Replay { run, generation });
+                        }
                         if kind == "absolute" {
                             if let Some(a) = self.store.close_absolute(run, generation).await? {
                                 tracing::info!(

@@ -245,6 +245,7 @@ function initRun(id) {
   refreshWorkers().catch(() => {});
   let charts = null;
   let champion = null;
+  let replay = null;
   events((e) => {
     if (e.run !== id) return;
     if (!charts) charts = setTimeout(() => { charts = null; refreshRun(id).catch((err) => say(err.message, true)); }, 100);
@@ -252,9 +253,13 @@ function initRun(id) {
       champion = null;
       refreshChampion(id);
       refreshWorkers().catch(() => {});
-      // A new champion's games arrive shortly after; not while one plays.
-      if (!viewer.timer) setTimeout(() => loadReplay(id), 1500);
     }, 1000);
+    // The champion's replays are stored after its generation closes: show
+    // the new one when it is there, but not while one plays.
+    if (e.type === "replay" && !viewer.timer && !replay) replay = setTimeout(() => {
+      replay = null;
+      loadReplay(id);
+    }, 200);
     if (e.type === "absolute") {
       fetch(`/api/runs/${id}/charts/absolute.svg`).then((r) => r.text()).then((t) => { document.getElementById("absolute").innerHTML = t; });
     }

@@ -1,5 +1,6 @@
 //! Server-sent events: `generation` (a generation closed), `run` (a run
-//! changed state) and `absolute`, one JSON object per event.
+//! changed state), `replay` (a champion replay is stored) and `absolute`,
+//! one JSON object per event.
 
 use super::AppState;
 use axum::extract::State;
