@@ -7,12 +7,14 @@
 //! the state after it. Queries are checked at run time (no database is needed
 //! to build).
 
-use anyhow::{Context, Result};
+use crate::error::StoreError;
+
+type Result<T, E = StoreError> = std::result::Result<T, E>;
 use arena::Outcome;
 use evolution::{GenerationStats, RunConfig, genome_hash};
 use neural::Genome;
+use sqlx::SqlitePool;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
-use sqlx::{Row, SqlitePool};
 use std::path::Path;
 use std::time::Duration;
 
@@ -46,7 +48,12 @@ impl RunStatus {
             "paused" => RunStatus::Paused,
             "finished" => RunStatus::Finished,
             "failed" => RunStatus::Failed,
-            other => anyhow::bail!("unknown run status {other:?} in the database"),
+            other => {
+                return Err(StoreError::corrupt(
+                    "run status",
+                    format!("{other:?} is not one"),
+                ));
+            }
         })
     }
 }
@@ -93,23 +100,27 @@ pub struct GameRow {
     pub result: Option<Outcome>,
 }
 
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct GenerationRow {
+    #[sqlx(try_from = "i64")]
     pub generation: u32,
     pub best: f64,
     pub mean: f64,
     pub poorest: f64,
+    #[sqlx(try_from = "i64")]
     pub wins: u32,
+    #[sqlx(try_from = "i64")]
     pub positive: u32,
     pub champion: String,
     pub duration_ms: i64,
     pub finished_at: String,
 }
 
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct WorkerRow {
     pub id: String,
     pub name: String,
+    #[sqlx(try_from = "i64")]
     pub threads: u32,
     pub joined_at: String,
     pub last_seen: String,
@@ -182,9 +193,19 @@ fn seed_from_db(seed: i64) -> u64 {
     u64::from_ne_bytes(seed.to_ne_bytes())
 }
 
+/// A value of ours as the JSON the store keeps.
+fn encode<T: serde::Serialize + ?Sized>(what: &'static str, value: &T) -> Result<String> {
+    serde_json::to_string(value).map_err(|source| StoreError::Encode { what, source })
+}
+
+/// JSON the store keeps, read back as `T`.
+fn decode<T: serde::de::DeserializeOwned>(what: &str, text: &str) -> Result<T> {
+    serde_json::from_str(text).map_err(|e| StoreError::corrupt(what, e))
+}
+
 /// The error for a database file that cannot be used as it is.
-fn damaged(path: &Path, what: &str) -> anyhow::Error {
-    anyhow::anyhow!(
+fn damaged(path: &Path, what: &str) -> StoreError {
+    StoreError::Damaged(format!(
         "the database {} is damaged or is not an evoctf database ({what}). \
          The coordinator has not changed it and will not start on it. \
          Restore it from a backup; or try `sqlite3 {} .recover > recovered.sql` \
@@ -192,7 +213,7 @@ fn damaged(path: &Path, what: &str) -> anyhow::Error {
          Do not delete it before you have what you need from it.",
         path.display(),
         path.display()
-    )
+    ))
 }
 
 /// An existing database must start with SQLite's header.
@@ -201,25 +222,22 @@ fn check_header(path: &Path) -> Result<()> {
     let mut head = [0u8; 16];
     let read = std::fs::File::open(path)
         .and_then(|mut f| f.read_exact(&mut head))
-        .with_context(|| format!("cannot read the database {}", path.display()));
+        .map_err(|e| format!("cannot read it: {e}"));
     match read {
         Ok(()) if &head == b"SQLite format 3\0" => Ok(()),
         Ok(()) => Err(damaged(path, "its first bytes are not an SQLite header")),
-        Err(e) => Err(damaged(path, &format!("{e:#}"))),
+        Err(e) => Err(damaged(path, &e)),
     }
 }
 
 impl Store {
-    /// Opens (creating if needed) the database at `path` and applies the
-    /// migrations.
     /// Opens (or creates) the database at `path` and brings it to this
     /// release's schema.
     ///
     /// An existing file is checked before anything is written to it: it
     /// must be an SQLite database, and `PRAGMA quick_check` (every page
     /// read: 0.06 s for an 81 MB database in the page cache, 0.44 s from
-    /// disk; docs/RELIABILITY.md §4) must find
-    /// it whole. A damaged file is reported with its name and what to do,
+    /// disk; docs/RELIABILITY.md §4) must find it whole. A damaged file is reported with its name and what to do,
     /// and left exactly as it was: never repaired, replaced or reset.
     pub async fn open(path: &Path) -> Result<Store> {
         let existing = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) > 0;
@@ -267,7 +285,10 @@ impl Store {
         sqlx::migrate!("../migrations")
             .run(&pool)
             .await
-            .with_context(|| format!("cannot migrate the database {}", path.display()))?;
+            .map_err(|source| StoreError::Migrate {
+                path: path.display().to_string(),
+                source,
+            })?;
         Ok(Store { pool })
     }
 
@@ -279,14 +300,13 @@ impl Store {
         games: &[GameRow],
     ) -> Result<i64> {
         let mut tx = self.pool.begin().await?;
-        let id: i64 = sqlx::query(
+        let id: i64 = sqlx::query_scalar(
             "INSERT INTO runs (name, config, status) VALUES (?, ?, 'running') RETURNING id",
         )
         .bind(&config.name)
-        .bind(serde_json::to_string(config)?)
+        .bind(encode("run configuration", config)?)
         .fetch_one(&mut *tx)
-        .await?
-        .try_get(0)?;
+        .await?;
         insert_population(&mut tx, id, 0, population).await?;
         insert_games(&mut tx, id, 0, games).await?;
         tx.commit().await?;
@@ -294,24 +314,24 @@ impl Store {
     }
 
     pub async fn runs(&self) -> Result<Vec<RunRow>> {
-        let rows = sqlx::query(
+        let rows: Vec<RunRecord> = sqlx::query_as(
             "SELECT id, name, config, status, generations_done, error, created_at, updated_at
              FROM runs ORDER BY id",
         )
         .fetch_all(&self.pool)
         .await?;
-        rows.iter().map(run_row).collect()
+        rows.into_iter().map(RunRow::try_from).collect()
     }
 
     pub async fn run(&self, id: i64) -> Result<Option<RunRow>> {
-        let row = sqlx::query(
+        let row: Option<RunRecord> = sqlx::query_as(
             "SELECT id, name, config, status, generations_done, error, created_at, updated_at
              FROM runs WHERE id = ?",
         )
         .bind(id)
         .fetch_optional(&self.pool)
         .await?;
-        row.as_ref().map(run_row).transpose()
+        row.map(RunRow::try_from).transpose()
     }
 
     pub async fn set_status(&self, id: i64, status: RunStatus, error: Option<&str>) -> Result<()> {
@@ -329,7 +349,7 @@ impl Store {
 
     /// The games of one generation, in (slot, leg) order.
     pub async fn games(&self, run: i64, generation: u32) -> Result<Vec<GameRow>> {
-        let rows = sqlx::query(
+        let rows: Vec<GameRecord> = sqlx::query_as(
             "SELECT id, slot, leg, world, red, green, seed, result FROM games
              WHERE run_id = ? AND generation = ? ORDER BY slot, leg",
         )
@@ -337,21 +357,7 @@ impl Store {
         .bind(generation)
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                let result: Option<String> = r.try_get(7)?;
-                Ok(GameRow {
-                    id: r.try_get(0)?,
-                    slot: r.try_get::<i64, _>(1)? as usize,
-                    leg: r.try_get::<i64, _>(2)? as u32,
-                    world: r.try_get::<i64, _>(3)? as usize,
-                    red: r.try_get(4)?,
-                    green: r.try_get(5)?,
-                    seed: seed_from_db(r.try_get(6)?),
-                    result: result.map(|s| serde_json::from_str(&s)).transpose()?,
-                })
-            })
-            .collect()
+        rows.into_iter().map(GameRow::try_from).collect()
     }
 
     /// Stores accepted results in one statement (SQLite commits it on its
@@ -396,8 +402,8 @@ impl Store {
             .bind(worker)
             .bind(format!(
                 "reported {}, accepted {}",
-                serde_json::to_string(reported)?,
-                serde_json::to_string(accepted)?
+                encode("result", reported)?,
+                encode("result", accepted)?
             ))
             .execute(&self.pool)
             .await?;
@@ -415,15 +421,12 @@ impl Store {
             list.push_bind(h);
         }
         q.push(")");
-        let rows = q.build().fetch_all(&self.pool).await?;
-        rows.iter()
-            .map(|r| Ok((r.try_get(0)?, r.try_get(1)?)))
-            .collect()
+        Ok(q.build_query_as().fetch_all(&self.pool).await?)
     }
 
     /// The population of a generation, in slot order.
     pub async fn population(&self, run: i64, generation: u32) -> Result<Vec<(String, Genome)>> {
-        let rows = sqlx::query(
+        let rows: Vec<(String, String)> = sqlx::query_as(
             "SELECT p.genome, g.body FROM population p JOIN genomes g ON g.hash = p.genome
              WHERE p.run_id = ? AND p.generation = ? ORDER BY p.slot",
         )
@@ -431,12 +434,10 @@ impl Store {
         .bind(generation)
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                let hash: String = r.try_get(0)?;
-                let body: String = r.try_get(1)?;
+        rows.into_iter()
+            .map(|(hash, body)| {
                 let genome = Genome::from_json(&body)
-                    .with_context(|| format!("stored genome {hash} does not read back"))?;
+                    .map_err(|e| StoreError::corrupt(format!("genome {hash}"), e))?;
                 Ok((hash, genome))
             })
             .collect()
@@ -573,28 +574,26 @@ impl Store {
     }
 
     pub async fn generations(&self, run: i64) -> Result<Vec<GenerationRow>> {
-        let rows = sqlx::query(
+        Ok(sqlx::query_as(
             "SELECT generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at
              FROM generations WHERE run_id = ? ORDER BY generation",
         )
         .bind(run)
         .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(generation_row).collect()
+        .await?)
     }
 
     /// One generation's statistics (one row, not the whole history: the
     /// driver asks for the ancestor at every close).
     pub async fn generation(&self, run: i64, generation: u32) -> Result<Option<GenerationRow>> {
-        let row = sqlx::query(
+        Ok(sqlx::query_as(
             "SELECT generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at
              FROM generations WHERE run_id = ? AND generation = ?",
         )
         .bind(run)
         .bind(generation)
         .fetch_optional(&self.pool)
-        .await?;
-        row.as_ref().map(generation_row).transpose()
+        .await?)
     }
 
     pub async fn upsert_worker(&self, id: &str, name: &str, threads: u32) -> Result<()> {
@@ -615,8 +614,8 @@ impl Store {
         &self,
         only: Option<(i64, u32)>,
     ) -> Result<Vec<ExhibitionRow>> {
-        let rows = sqlx::query(
-            "SELECT e.id, e.run_id, e.generation, e.kind, e.red, e.green, e.seed, e.sensor_robot, r.config, e.world
+        let rows: Vec<ExhibitionRecord> = sqlx::query_as(
+            "SELECT e.id, e.run_id AS run, e.generation, e.kind, e.red, e.green, e.seed, e.sensor_robot, r.config, e.world
              FROM exhibitions e JOIN runs r ON r.id = e.run_id
              WHERE e.result IS NULL AND (? IS NULL OR (e.run_id = ? AND e.generation = ?))
              ORDER BY e.id",
@@ -626,23 +625,7 @@ impl Store {
         .bind(only.map(|o| o.1))
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                let config: String = r.try_get(8)?;
-                Ok(ExhibitionRow {
-                    id: r.try_get(0)?,
-                    run: r.try_get(1)?,
-                    generation: r.try_get::<i64, _>(2)? as u32,
-                    kind: r.try_get(3)?,
-                    red: r.try_get(4)?,
-                    green: r.try_get(5)?,
-                    seed: seed_from_db(r.try_get(6)?),
-                    sensor_robot: r.try_get::<i64, _>(7)? as u32,
-                    config: serde_json::from_str(&config)?,
-                    world: r.try_get::<i64, _>(9)? as usize,
-                })
-            })
-            .collect()
+        rows.into_iter().map(ExhibitionRow::try_from).collect()
     }
 
     /// Stores an exhibition's result (and its replay, compressed); accepted
@@ -654,13 +637,13 @@ impl Store {
         replay: Option<&[u8]>,
     ) -> Result<Recorded> {
         use std::io::Write;
-        let json = serde_json::to_string(outcome)?;
+        let json = encode("result", outcome)?;
         let compressed = match replay {
             Some(bytes) => {
                 let mut z =
                     flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::default());
-                z.write_all(bytes)?;
-                Some(z.finish()?)
+                z.write_all(bytes).map_err(StoreError::Compress)?;
+                Some(z.finish().map_err(StoreError::Compress)?)
             }
             None => None,
         };
@@ -687,7 +670,7 @@ impl Store {
     /// If every absolute-fitness game of (run, generation) is in, stores and
     /// returns the measurement.
     pub async fn close_absolute(&self, run: i64, generation: u32) -> Result<Option<AbsoluteRow>> {
-        let rows = sqlx::query(
+        let rows: Vec<(String, Option<String>)> = sqlx::query_as(
             "SELECT side, result FROM exhibitions WHERE run_id = ? AND generation = ? AND kind = 'absolute'",
         )
         .bind(run)
@@ -695,12 +678,11 @@ impl Store {
         .fetch_all(&self.pool)
         .await?;
         let mut tally = arena::evaluation::Tally::default();
-        for r in &rows {
-            let side: String = r.try_get(0)?;
-            let Some(result): Option<String> = r.try_get(1)? else {
+        for (side, result) in &rows {
+            let Some(result) = result else {
                 return Ok(None);
             };
-            let outcome: Outcome = serde_json::from_str(&result)?;
+            let outcome: Outcome = decode("result", result)?;
             tally.add(
                 &outcome,
                 if side == "red" {
@@ -741,26 +723,25 @@ impl Store {
     }
 
     pub async fn absolute(&self, run: i64) -> Result<Vec<AbsoluteRow>> {
-        let rows = sqlx::query(
+        let rows: Vec<AbsoluteRecord> = sqlx::query_as(
             "SELECT generation, games, wins, losses, draws, win_rate, ci_low, ci_high
              FROM absolute_fitness WHERE run_id = ? ORDER BY generation",
         )
         .bind(run)
         .fetch_all(&self.pool)
         .await?;
-        rows.iter()
-            .map(|r| {
-                Ok(AbsoluteRow {
-                    generation: r.try_get::<i64, _>(0)? as u32,
-                    games: r.try_get::<i64, _>(1)? as u32,
-                    wins: r.try_get::<i64, _>(2)? as u32,
-                    losses: r.try_get::<i64, _>(3)? as u32,
-                    draws: r.try_get::<i64, _>(4)? as u32,
-                    win_rate: r.try_get(5)?,
-                    ci95: [r.try_get(6)?, r.try_get(7)?],
-                })
+        Ok(rows
+            .into_iter()
+            .map(|r| AbsoluteRow {
+                generation: r.generation,
+                games: r.games,
+                wins: r.wins,
+                losses: r.losses,
+                draws: r.draws,
+                win_rate: r.win_rate,
+                ci95: [r.ci_low, r.ci_high],
             })
-            .collect()
+            .collect())
     }
 
     /// A recorded replay's JSON: of `generation` (default: the latest with
@@ -772,7 +753,7 @@ impl Store {
         index: u32,
     ) -> Result<Option<(u32, Vec<u8>)>> {
         use std::io::Read;
-        let row = sqlx::query(
+        let row: Option<(i64, Vec<u8>)> = sqlx::query_as(
             "SELECT generation, replay FROM exhibitions
              WHERE run_id = ? AND kind = 'replay' AND idx = ? AND replay IS NOT NULL AND (? IS NULL OR generation = ?)
              ORDER BY generation DESC LIMIT 1",
@@ -783,59 +764,63 @@ impl Store {
         .bind(generation)
         .fetch_optional(&self.pool)
         .await?;
-        let Some(row) = row else { return Ok(None) };
-        let g: i64 = row.try_get(0)?;
-        let compressed: Vec<u8> = row.try_get(1)?;
+        let Some((g, compressed)) = row else {
+            return Ok(None);
+        };
         let mut json = Vec::new();
-        flate2::read::DeflateDecoder::new(&compressed[..]).read_to_end(&mut json)?;
-        Ok(Some((g as u32, json)))
+        flate2::read::DeflateDecoder::new(&compressed[..])
+            .read_to_end(&mut json)
+            .map_err(|e| StoreError::corrupt("replay", e))?;
+        Ok(Some((int("exhibitions.generation", g)?, json)))
     }
 
     /// One tournament game with its result.
     pub async fn game(&self, id: i64) -> Result<Option<serde_json::Value>> {
-        let row = sqlx::query(
-            "SELECT id, run_id, generation, slot, leg, red, green, seed, result, worker, finished_at, world FROM games WHERE id = ?",
+        #[derive(sqlx::FromRow)]
+        struct Game {
+            id: i64,
+            run: i64,
+            generation: i64,
+            slot: i64,
+            leg: i64,
+            red: String,
+            green: String,
+            seed: i64,
+            result: Option<String>,
+            worker: Option<String>,
+            finished_at: Option<String>,
+            world: i64,
+        }
+        let row: Option<Game> = sqlx::query_as(
+            "SELECT id, run_id AS run, generation, slot, leg, red, green, seed, result, worker, finished_at, world FROM games WHERE id = ?",
         )
         .bind(id)
         .fetch_optional(&self.pool)
         .await?;
-        let Some(r) = row else { return Ok(None) };
-        let result: Option<String> = r.try_get(8)?;
+        let Some(g) = row else { return Ok(None) };
         Ok(Some(serde_json::json!({
-            "id": r.try_get::<i64, _>(0)?,
-            "run": r.try_get::<i64, _>(1)?,
-            "generation": r.try_get::<i64, _>(2)?,
-            "slot": r.try_get::<i64, _>(3)?,
-            "leg": r.try_get::<i64, _>(4)?,
-            "red": r.try_get::<String, _>(5)?,
-            "green": r.try_get::<String, _>(6)?,
-            "seed": seed_from_db(r.try_get(7)?).to_string(),
-            "result": result.map(|s| serde_json::from_str::<serde_json::Value>(&s)).transpose()?,
-            "worker": r.try_get::<Option<String>, _>(9)?,
-            "finished_at": r.try_get::<Option<String>, _>(10)?,
-            "world_index": r.try_get::<i64, _>(11)?,
+            "id": g.id,
+            "run": g.run,
+            "generation": g.generation,
+            "slot": g.slot,
+            "leg": g.leg,
+            "red": g.red,
+            "green": g.green,
+            "seed": seed_from_db(g.seed).to_string(),
+            "result": g.result.map(|s| decode::<serde_json::Value>("result", &s)).transpose()?,
+            "worker": g.worker,
+            "finished_at": g.finished_at,
+            "world_index": g.world,
         })))
     }
 
     /// Every worker that ever joined, most recent first.
     pub async fn workers(&self) -> Result<Vec<WorkerRow>> {
-        let rows = sqlx::query(
+        Ok(sqlx::query_as(
             "SELECT id, name, threads, joined_at, last_seen, games FROM workers ORDER BY joined_at DESC, id",
         )
         .fetch_all(&self.pool)
-        .await?;
-        rows.iter()
-            .map(|r| {
-                Ok(WorkerRow {
-                    id: r.try_get(0)?,
-                    name: r.try_get(1)?,
-                    threads: r.try_get::<i64, _>(2)? as u32,
-                    joined_at: r.try_get(3)?,
-                    last_seen: r.try_get(4)?,
-                    games: r.try_get(5)?,
-                })
-            })
-            .collect()
+        .await?)
     }
 
     pub async fn violations(&self) -> Result<i64> {
@@ -856,7 +841,7 @@ fn compare(existing: Option<Option<String>>, outcome: &Outcome) -> Result<Record
     Ok(match existing {
         None | Some(None) => Recorded::Unknown,
         Some(Some(stored)) => {
-            let stored: Outcome = serde_json::from_str(&stored)?;
+            let stored: Outcome = decode("result", &stored)?;
             if stored == *outcome {
                 Recorded::Duplicate
             } else {
@@ -866,33 +851,121 @@ fn compare(existing: Option<Option<String>>, outcome: &Outcome) -> Result<Record
     })
 }
 
-fn generation_row(r: &sqlx::sqlite::SqliteRow) -> Result<GenerationRow> {
-    Ok(GenerationRow {
-        generation: r.try_get::<i64, _>(0)? as u32,
-        best: r.try_get(1)?,
-        mean: r.try_get(2)?,
-        poorest: r.try_get(3)?,
-        wins: r.try_get::<i64, _>(4)? as u32,
-        positive: r.try_get::<i64, _>(5)? as u32,
-        champion: r.try_get(6)?,
-        duration_ms: r.try_get(7)?,
-        finished_at: r.try_get(8)?,
-    })
+/// A count or index as SQLite holds it (i64), in the type we use.
+fn int<T: TryFrom<i64>>(what: &str, v: i64) -> Result<T> {
+    T::try_from(v).map_err(|_| StoreError::corrupt(what, format!("{v} is out of range")))
 }
 
-fn run_row(r: &sqlx::sqlite::SqliteRow) -> Result<RunRow> {
-    let config: String = r.try_get(2)?;
-    let status: String = r.try_get(3)?;
-    Ok(RunRow {
-        id: r.try_get(0)?,
-        name: r.try_get(1)?,
-        config: serde_json::from_str(&config).context("stored run configuration")?,
-        status: RunStatus::parse(&status)?,
-        generations_done: r.try_get::<i64, _>(4)? as u32,
-        error: r.try_get(5)?,
-        created_at: r.try_get(6)?,
-        updated_at: r.try_get(7)?,
-    })
+/// A row of `games` as SQLite holds it.
+#[derive(sqlx::FromRow)]
+struct GameRecord {
+    id: i64,
+    slot: i64,
+    leg: i64,
+    world: i64,
+    red: String,
+    green: String,
+    seed: i64,
+    result: Option<String>,
+}
+
+impl TryFrom<GameRecord> for GameRow {
+    type Error = StoreError;
+
+    fn try_from(r: GameRecord) -> Result<GameRow> {
+        Ok(GameRow {
+            id: r.id,
+            slot: int("games.slot", r.slot)?,
+            leg: int("games.leg", r.leg)?,
+            world: int("games.world", r.world)?,
+            red: r.red,
+            green: r.green,
+            seed: seed_from_db(r.seed),
+            result: r.result.map(|s| decode("game result", &s)).transpose()?,
+        })
+    }
+}
+
+/// A waiting exhibition with its run's configuration, as SQLite holds it.
+#[derive(sqlx::FromRow)]
+struct ExhibitionRecord {
+    id: i64,
+    run: i64,
+    generation: i64,
+    kind: String,
+    red: String,
+    green: String,
+    seed: i64,
+    sensor_robot: i64,
+    config: String,
+    world: i64,
+}
+
+impl TryFrom<ExhibitionRecord> for ExhibitionRow {
+    type Error = StoreError;
+
+    fn try_from(r: ExhibitionRecord) -> Result<ExhibitionRow> {
+        Ok(ExhibitionRow {
+            id: r.id,
+            run: r.run,
+            generation: int("exhibitions.generation", r.generation)?,
+            kind: r.kind,
+            red: r.red,
+            green: r.green,
+            seed: seed_from_db(r.seed),
+            sensor_robot: int("exhibitions.sensor_robot", r.sensor_robot)?,
+            config: decode("run configuration", &r.config)?,
+            world: int("exhibitions.world", r.world)?,
+        })
+    }
+}
+
+/// A row of `absolute_fitness`.
+#[derive(sqlx::FromRow)]
+struct AbsoluteRecord {
+    #[sqlx(try_from = "i64")]
+    generation: u32,
+    #[sqlx(try_from = "i64")]
+    games: u32,
+    #[sqlx(try_from = "i64")]
+    wins: u32,
+    #[sqlx(try_from = "i64")]
+    losses: u32,
+    #[sqlx(try_from = "i64")]
+    draws: u32,
+    win_rate: f64,
+    ci_low: f64,
+    ci_high: f64,
+}
+
+/// A row of `runs` as SQLite holds it.
+#[derive(sqlx::FromRow)]
+struct RunRecord {
+    id: i64,
+    name: String,
+    config: String,
+    status: String,
+    generations_done: i64,
+    error: Option<String>,
+    created_at: String,
+    updated_at: String,
+}
+
+impl TryFrom<RunRecord> for RunRow {
+    type Error = StoreError;
+
+    fn try_from(r: RunRecord) -> Result<RunRow> {
+        Ok(RunRow {
+            id: r.id,
+            name: r.name,
+            config: decode("run configuration", &r.config)?,
+            status: RunStatus::parse(&r.status)?,
+            generations_done: int("runs.generations_done", r.generations_done)?,
+            error: r.error,
+            created_at: r.created_at,
+            updated_at: r.updated_at,
+        })
+    }
 }
 
 async fn store_results<'e, E>(executor: E, results: &[AcceptedResult]) -> Result<u64>
@@ -904,8 +977,8 @@ where
     }
     let jsons: Vec<String> = results
         .iter()
-        .map(|r| serde_json::to_string(&r.outcome))
-        .collect::<Result<_, _>>()?;
+        .map(|r| encode("result", &r.outcome))
+        .collect::<Result<_>>()?;
     let mut q = sqlx::QueryBuilder::new("WITH r (id, result, worker) AS (");
     q.push_values(results.iter().zip(&jsons), |mut b, (r, json)| {
         b.push_bind(r.game).push_bind(json).push_bind(&r.worker);

@@ -77,3 +77,41 @@ async fn a_file_that_is_not_a_database_is_refused() {
     let err = refused(&db).await;
     assert!(err.contains("not an SQLite header"), "{err}");
 }
+
+#[tokio::test]
+async fn a_stored_value_that_does_not_read_back_is_a_typed_error_naming_it() {
+    use coordinator::error::StoreError;
+    use sqlx::{ConnectOptions, Connection};
+    let dir = tempfile::tempdir().unwrap();
+    let db = copy(dir.path());
+    {
+        let mut c = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(&db)
+            .connect()
+            .await
+            .unwrap();
+        sqlx::query("UPDATE runs SET config = '{\"population\": \"many\"}' WHERE id = 2")
+            .execute(&mut c)
+            .await
+            .unwrap();
+        sqlx::query("UPDATE runs SET generations_done = -1 WHERE id = 1")
+            .execute(&mut c)
+            .await
+            .unwrap();
+        c.close().await.unwrap();
+    }
+    let store = Store::open(&db).await.unwrap();
+    match store.run(2).await {
+        Err(StoreError::Corrupt { what, why }) => {
+            assert_eq!(what, "run configuration");
+            assert!(why.contains("expected usize"), "{why}");
+        }
+        other => panic!("{other:?}"),
+    }
+    let e = store.run(1).await.unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "stored runs.generations_done does not read back: -1 is out of range"
+    );
+    store.close().await;
+}
