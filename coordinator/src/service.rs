@@ -6,7 +6,9 @@
 //! pending), so a restart at any moment loses nothing and repeats nothing
 //! that was stored.
 
-use crate::store::{AcceptedResult, GameRow, NewPopulation, Recorded, RunRow, RunStatus, Store};
+use crate::store::{
+    AcceptedResult, GameRow, GenerationClose, NewPopulation, Recorded, RunRow, RunStatus, Store,
+};
 use anyhow::{Context, Result};
 use arena::{Outcome, World};
 use evolution::exhibition::{self, Side};
@@ -200,15 +202,6 @@ pub enum Event {
     },
 }
 
-/// What closing a generation stores about it.
-struct Close<'a> {
-    fitness: &'a [f64],
-    stats: &'a evolution::GenerationStats,
-    champion: &'a str,
-    duration_ms: i64,
-    exhibitions: &'a [crate::store::PlannedExhibition],
-}
-
 /// Games leased to a worker, and the genomes it was not sent before.
 #[derive(Debug, Default)]
 pub struct Lease {
@@ -309,15 +302,15 @@ impl Coordinator {
                 );
                 continue;
             };
-            let spec = v1::GameSpec::describe(
+            let spec = v1::GameSpec::describe(&proto::PlannedGame {
                 game_id,
                 world,
-                &e.config.game,
-                &e.red,
-                &e.green,
-                e.seed,
+                config: &e.config.game,
+                red: &e.red,
+                green: &e.green,
+                seed: e.seed,
                 replay_of,
-            );
+            });
             s.games.insert(
                 game_id,
                 GameEntry {
@@ -536,15 +529,15 @@ impl Coordinator {
             let world = config
                 .world_spec(game.world)
                 .with_context(|| format!("game {}: no training world {}", game.id, game.world))?;
-            let spec = v1::GameSpec::describe(
-                game.id,
+            let spec = v1::GameSpec::describe(&proto::PlannedGame {
+                game_id: game.id,
                 world,
-                &config.game,
-                &game.red,
-                &game.green,
-                game.seed,
-                None,
-            );
+                config: &config.game,
+                red: &game.red,
+                green: &game.green,
+                seed: game.seed,
+                replay_of: None,
+            });
             entries.push((
                 game.id,
                 GameEntry {
@@ -1091,22 +1084,12 @@ impl Coordinator {
         &self,
         id: i64,
         g: u32,
-        close: &Close<'_>,
+        close: &GenerationClose<'_>,
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
     ) -> Result<()> {
         let (results, seq) = self.unstored();
         self.store
-            .finish_generation(
-                id,
-                g,
-                close.fitness,
-                close.stats,
-                close.champion,
-                close.duration_ms,
-                next,
-                close.exhibitions,
-                &results,
-            )
+            .finish_generation(id, g, close, next, &results)
             .await?;
         self.mark_stored(&results, seq);
         Ok(())
@@ -1237,7 +1220,7 @@ impl Coordinator {
         let elapsed = started.elapsed();
         let bred = closing.elapsed();
         let exhibitions = plan_exhibitions(&config, g, stats.champion, &current);
-        let close = Close {
+        let close = GenerationClose {
             fitness: &fitness,
             stats: &stats,
             champion: &champion.hash,

@@ -128,6 +128,17 @@ pub struct WorkerRow {
     pub games: i64,
 }
 
+/// What closing a generation stores about it (beside the next generation
+/// and the results not stored yet).
+#[derive(Debug, Clone, Copy)]
+pub struct GenerationClose<'a> {
+    pub fitness: &'a [f64],
+    pub stats: &'a GenerationStats,
+    pub champion: &'a str,
+    pub duration_ms: i64,
+    pub exhibitions: &'a [PlannedExhibition],
+}
+
 /// A game beside the tournament, to be inserted when a generation closes.
 #[derive(Debug, Clone)]
 pub struct PlannedExhibition {
@@ -466,19 +477,21 @@ impl Store {
     /// Closes generation `g`: stores the results accepted and not yet
     /// stored, its fitness and statistics, and either the next generation
     /// with its games or the run's end — in one transaction.
-    #[allow(clippy::too_many_arguments)]
     pub async fn finish_generation(
         &self,
         run: i64,
         generation: u32,
-        fitness: &[f64],
-        stats: &GenerationStats,
-        champion: &str,
-        duration_ms: i64,
+        close: &GenerationClose<'_>,
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
-        exhibitions: &[PlannedExhibition],
         results: &[AcceptedResult],
     ) -> Result<()> {
+        let GenerationClose {
+            fitness,
+            stats,
+            champion,
+            duration_ms,
+            exhibitions,
+        } = *close;
         let mut tx = self.pool.begin().await?;
         if !exhibitions.is_empty() {
             let mut q = sqlx::QueryBuilder::new(

@@ -54,19 +54,33 @@ fn invalid(field: &'static str, reason: impl Into<String>) -> WireError {
     }
 }
 
+/// One game as the coordinator plans it, to describe for a worker
+/// ([`v1::GameSpec::describe`]).
+#[derive(Debug, Clone, Copy)]
+pub struct PlannedGame<'a> {
+    pub game_id: i64,
+    pub world: &'a WorldSpec,
+    pub config: &'a GameConfig,
+    /// Genome hashes, or [`KB`].
+    pub red: &'a str,
+    pub green: &'a str,
+    pub seed: u64,
+    /// Record a replay with this robot's sensor readings.
+    pub replay_of: Option<u32>,
+}
+
 impl v1::GameSpec {
-    /// Describes one game for a worker. `red` and `green` are genome hashes
-    /// or [`KB`].
-    #[allow(clippy::too_many_arguments)]
-    pub fn describe(
-        game_id: i64,
-        world: &WorldSpec,
-        config: &GameConfig,
-        red: &str,
-        green: &str,
-        seed: u64,
-        replay_of: Option<u32>,
-    ) -> v1::GameSpec {
+    /// Describes one game for a worker.
+    pub fn describe(game: &PlannedGame<'_>) -> v1::GameSpec {
+        let PlannedGame {
+            game_id,
+            world,
+            config,
+            red,
+            green,
+            seed,
+            replay_of,
+        } = *game;
         v1::GameSpec {
             game_id,
             // A WorldSpec always serialises.
@@ -456,15 +470,15 @@ mod tests {
             max_ticks: 300,
             ..GameConfig::default()
         };
-        let spec = v1::GameSpec::describe(
-            1,
-            &WorldSpec::Random { random: 4 },
-            &config,
-            "abc",
-            KB,
-            99,
-            Some(2),
-        );
+        let spec = v1::GameSpec::describe(&PlannedGame {
+            game_id: 1,
+            world: &WorldSpec::Random { random: 4 },
+            config: &config,
+            red: "abc",
+            green: KB,
+            seed: 99,
+            replay_of: Some(2),
+        });
         assert_eq!(spec.game_config(), Ok(config));
         assert_eq!(spec.world_spec(), Ok(WorldSpec::Random { random: 4 }));
         assert!(spec.record_replay && spec.sensor_robot == 2);
