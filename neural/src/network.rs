@@ -206,11 +206,7 @@ impl Network {
         out: &mut [f64],
     ) -> Result<(), StepError> {
         self.check(state, inputs, out)?;
-        self.update(state, |row| {
-            for (slot, &x) in row.iter_mut().zip(inputs) {
-                *slot = x.into().clamp(-STATE_LIMIT, STATE_LIMIT);
-            }
-        });
+        self.update(state, inputs);
         self.write_outputs(state, out);
         Ok(())
     }
@@ -274,9 +270,8 @@ impl Network {
         Ok(out)
     }
 
-    /// `write_inputs` fills row 1's input elements (0..L), already clamped.
     #[inline(always)]
-    fn update(&self, state: &mut State, write_inputs: impl FnOnce(&mut [f64])) {
+    fn update<T: Copy + Into<f64>>(&self, state: &mut State, inputs: &[T]) {
         let n = self.neurons;
         let d = self.delay;
         // 1. Shift (Eq. 5): row k+1 ← row k. In the ring, the slot of the
@@ -293,7 +288,12 @@ impl Network {
         let head = state.head;
         // 2. The inputs go into row 1, elements 0..L.
         let row1 = head * n;
-        write_inputs(&mut state.values[row1..row1 + self.inputs]);
+        for (slot, &x) in state.values[row1..row1 + self.inputs]
+            .iter_mut()
+            .zip(inputs)
+        {
+            *slot = x.into().clamp(-STATE_LIMIT, STATE_LIMIT);
+        }
         // 3. Neurons L..N in order, each reading row τ(n) as it stands now:
         //    for τ = 1 that is row 1, where neurons before n already hold
         //    their new values (a feed-forward chain answers in one step) and
