@@ -71,14 +71,19 @@ fn only_the_store_speaks_sql() {
         "proto/src",
         "coordinator/src",
     ] {
-        for entry in std::fs::read_dir(root().join(dir)).unwrap() {
-            let path = entry.unwrap().path();
-            if path.extension().is_some_and(|e| e == "rs")
-                && !path.ends_with("coordinator/src/store.rs")
-            {
-                let text = std::fs::read_to_string(&path).unwrap();
-                if text.contains("sqlx::") {
-                    offenders.push(path.display().to_string());
+        let mut dirs = vec![root().join(dir)];
+        while let Some(d) = dirs.pop() {
+            for entry in std::fs::read_dir(d).unwrap() {
+                let path = entry.unwrap().path();
+                if path.is_dir() {
+                    dirs.push(path);
+                } else if path.extension().is_some_and(|e| e == "rs")
+                    && !path.ends_with("coordinator/src/store.rs")
+                {
+                    let text = std::fs::read_to_string(&path).unwrap();
+                    if text.contains("sqlx::") {
+                        offenders.push(path.display().to_string());
+                    }
                 }
             }
         }

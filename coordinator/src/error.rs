@@ -96,43 +96,8 @@ impl IntoResponse for ApiError {
     }
 }
 
-/// What the store reports: the database failed, or what it holds does not
-/// read back (a row a release of evoctf could not have written).
-#[derive(Debug, thiserror::Error)]
-pub enum StoreError {
-    #[error(transparent)]
-    Database(#[from] sqlx::Error),
-    #[error("cannot migrate the database {path}: {source}")]
-    Migrate {
-        path: String,
-        source: sqlx::migrate::MigrateError,
-    },
-    /// The database file cannot be used as it is (see `Store::open`).
-    #[error("{0}")]
-    Damaged(String),
-    /// A stored value does not read back; names what and why.
-    #[error("stored {what} does not read back: {why}")]
-    Corrupt { what: String, why: String },
-    #[error("cannot compress a replay: {0}")]
-    Compress(std::io::Error),
-    #[error("cannot encode {what}: {source}")]
-    Encode {
-        what: &'static str,
-        source: serde_json::Error,
-    },
-}
-
-impl StoreError {
-    pub(crate) fn corrupt(what: impl Into<String>, why: impl std::fmt::Display) -> StoreError {
-        StoreError::Corrupt {
-            what: what.into(),
-            why: why.to_string(),
-        }
-    }
-}
-
-impl From<StoreError> for ApiError {
-    fn from(e: StoreError) -> Self {
+impl From<crate::store::StoreError> for ApiError {
+    fn from(e: crate::store::StoreError) -> Self {
         ApiError::Internal(anyhow::Error::new(e))
     }
 }

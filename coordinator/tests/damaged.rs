@@ -80,7 +80,7 @@ async fn a_file_that_is_not_a_database_is_refused() {
 
 #[tokio::test]
 async fn a_stored_value_that_does_not_read_back_is_a_typed_error_naming_it() {
-    use coordinator::error::StoreError;
+    use coordinator::store::StoreError;
     use sqlx::{ConnectOptions, Connection};
     let dir = tempfile::tempdir().unwrap();
     let db = copy(dir.path());
