@@ -278,6 +278,13 @@ impl Coordinator {
                 )?;
             }
         }
+        let closed = c.store.close_absolutes().await?;
+        if closed > 0 {
+            tracing::info!(
+                closed,
+                "absolute-fitness measurements whose games were all in, stored"
+            );
+        }
         c.queue_exhibitions(None).await?;
         Ok(c)
     }
@@ -386,11 +393,11 @@ impl Coordinator {
                 verdicts.push(Verdict::Rejected("this game asked for a replay".into()));
                 continue;
             }
-            match self
+            let (recorded, absolute) = self
                 .store
                 .record_exhibition(-r.game_id, &outcome, replay)
-                .await?
-            {
+                .await?;
+            match recorded {
                 Recorded::Accepted => {
                     self.lock().games.remove(&r.game_id);
                     verdicts.push(Verdict::Accepted);
@@ -398,23 +405,21 @@ impl Coordinator {
                         if kind == "replay" {
                             let _ = self.events.send(Event::Replay { run, generation });
                         }
-                        if kind == "absolute" {
-                            if let Some(a) = self.store.close_absolute(run, generation).await? {
-                                tracing::info!(
-                                    run,
-                                    generation,
-                                    win_rate = a.win_rate,
-                                    games = a.games,
-                                    "absolute fitness against the KB controller"
-                                );
-                                let _ = self.events.send(Event::Absolute {
-                                    run,
-                                    generation,
-                                    win_rate: a.win_rate,
-                                    ci95: a.ci95,
-                                });
-                            }
-                        }
+                    }
+                    if let Some((run, a)) = absolute {
+                        tracing::info!(
+                            run,
+                            generation = a.generation,
+                            win_rate = a.win_rate,
+                            games = a.games,
+                            "absolute fitness against the KB controller"
+                        );
+                        let _ = self.events.send(Event::Absolute {
+                            run,
+                            generation: a.generation,
+                            win_rate: a.win_rate,
+                            ci95: a.ci95,
+                        });
                     }
                 }
                 Recorded::Duplicate => verdicts.push(Verdict::Accepted),

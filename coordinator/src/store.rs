@@ -229,6 +229,65 @@ pub enum Recorded {
     Unknown,
 }
 
+/// If every absolute-fitness game of (run, generation) is in, stores the
+/// measurement (once) and returns it.
+async fn close_absolute(
+    tx: &mut sqlx::SqliteConnection,
+    run: i64,
+    generation: u32,
+) -> Result<Option<AbsoluteRow>> {
+    let rows: Vec<(String, Option<String>)> = sqlx::query_as(
+        "SELECT side, result FROM exhibitions WHERE run_id = ? AND generation = ? AND kind = 'absolute'",
+    )
+    .bind(run)
+    .bind(generation)
+    .fetch_all(&mut *tx)
+    .await?;
+    let mut tally = arena::evaluation::Tally::default();
+    for (side, result) in &rows {
+        let Some(result) = result else {
+            return Ok(None);
+        };
+        let outcome: Outcome = decode("result", result)?;
+        tally.add(
+            &outcome,
+            if side == "red" {
+                arena::Team::Red
+            } else {
+                arena::Team::Green
+            },
+        );
+    }
+    if rows.is_empty() {
+        return Ok(None);
+    }
+    let (lo, hi) = tally.ci95();
+    sqlx::query(
+        "INSERT OR IGNORE INTO absolute_fitness (run_id, generation, games, wins, losses, draws, win_rate, ci_low, ci_high)
+         VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+    )
+    .bind(run)
+    .bind(generation)
+    .bind(tally.games())
+    .bind(tally.wins)
+    .bind(tally.losses)
+    .bind(tally.draws)
+    .bind(tally.win_rate())
+    .bind(lo)
+    .bind(hi)
+    .execute(&mut *tx)
+    .await?;
+    Ok(Some(AbsoluteRow {
+        generation,
+        games: tally.games(),
+        wins: tally.wins,
+        losses: tally.losses,
+        draws: tally.draws,
+        win_rate: tally.win_rate(),
+        ci95: [lo, hi],
+    }))
+}
+
 fn seed_to_db(seed: u64) -> i64 {
     i64::from_ne_bytes(seed.to_ne_bytes())
 }
@@ -675,13 +734,16 @@ impl Store {
     }
 
     /// Stores an exhibition's result (and its replay, compressed); accepted
-    /// once, like a tournament game's.
+    /// once, like a tournament game's. When it is the last game of an
+    /// absolute-fitness measurement, the measurement is stored in the same
+    /// transaction and returned with its run: a kill can never leave all the games in and
+    /// the measurement missing.
     pub async fn record_exhibition(
         &self,
         id: i64,
         outcome: &Outcome,
         replay: Option<&[u8]>,
-    ) -> Result<Recorded> {
+    ) -> Result<(Recorded, Option<(i64, AbsoluteRow)>)> {
         use std::io::Write;
         let json = encode("result", outcome)?;
         let compressed = match replay {
@@ -693,79 +755,66 @@ impl Store {
             }
             None => None,
         };
+        let mut tx = self.pool.begin().await?;
         let done = sqlx::query(
             "UPDATE exhibitions SET result = ?, replay = ? WHERE id = ? AND result IS NULL",
         )
         .bind(&json)
         .bind(compressed)
         .bind(id)
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?
         .rows_affected();
         if done == 1 {
-            return Ok(Recorded::Accepted);
+            let of: (i64, u32, String) =
+                sqlx::query_as("SELECT run_id, generation, kind FROM exhibitions WHERE id = ?")
+                    .bind(id)
+                    .fetch_one(&mut *tx)
+                    .await?;
+            let absolute = match of {
+                (run, generation, kind) if kind == "absolute" => {
+                    close_absolute(&mut tx, run, generation)
+                        .await?
+                        .map(|a| (run, a))
+                }
+                _ => None,
+            };
+            tx.commit().await?;
+            return Ok((Recorded::Accepted, absolute));
         }
+        tx.rollback().await?;
         let existing: Option<Option<String>> =
             sqlx::query_scalar("SELECT result FROM exhibitions WHERE id = ?")
                 .bind(id)
                 .fetch_optional(&self.pool)
                 .await?;
-        compare(existing, outcome)
+        Ok((compare(existing, outcome)?, None))
     }
 
-    /// If every absolute-fitness game of (run, generation) is in, stores and
-    /// returns the measurement.
-    pub async fn close_absolute(&self, run: i64, generation: u32) -> Result<Option<AbsoluteRow>> {
-        let rows: Vec<(String, Option<String>)> = sqlx::query_as(
-            "SELECT side, result FROM exhibitions WHERE run_id = ? AND generation = ? AND kind = 'absolute'",
+    /// Stores every absolute-fitness measurement whose games are all in but
+    /// which was never stored (a release before 0.2 recorded the last game
+    /// and the measurement in two steps, and a kill between them left it
+    /// out). Returns how many were stored.
+    pub async fn close_absolutes(&self) -> Result<usize> {
+        let open: Vec<(i64, u32)> = sqlx::query_as(
+            "SELECT e.run_id, e.generation FROM exhibitions e
+             WHERE e.kind = 'absolute' AND NOT EXISTS (
+                 SELECT 1 FROM absolute_fitness a
+                 WHERE a.run_id = e.run_id AND a.generation = e.generation)
+             GROUP BY e.run_id, e.generation
+             HAVING COUNT(e.result) = COUNT(*)",
         )
-        .bind(run)
-        .bind(generation)
         .fetch_all(&self.pool)
         .await?;
-        let mut tally = arena::evaluation::Tally::default();
-        for (side, result) in &rows {
-            let Some(result) = result else {
-                return Ok(None);
-            };
-            let outcome: Outcome = decode("result", result)?;
-            tally.add(
-                &outcome,
-                if side == "red" {
-                    arena::Team::Red
-                } else {
-                    arena::Team::Green
-                },
-            );
+        let mut tx = self.pool.begin().await?;
+        let mut closed = 0;
+        for (run, generation) in open {
+            if close_absolute(&mut tx, run, generation).await?.is_some() {
+                closed += 1;
+            }
         }
-        if rows.is_empty() {
-            return Ok(None);
-        }
-        let (lo, hi) = tally.ci95();
-        sqlx::query(
-            "INSERT OR IGNORE INTO absolute_fitness (run_id, generation, games, wins, losses, draws, win_rate, ci_low, ci_high)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
-        )
-        .bind(run)
-        .bind(generation)
-        .bind(tally.games())
-        .bind(tally.wins)
-        .bind(tally.losses)
-        .bind(tally.draws)
-        .bind(tally.win_rate())
-        .bind(lo)
-        .bind(hi)
-        .execute(&self.pool)
-        .await?;
-        Ok(Some(AbsoluteRow {
-            generation,
-            games: tally.games(),
-            wins: tally.wins,
-            losses: tally.losses,
-            draws: tally.draws,
-            win_rate: tally.win_rate(),
-            ci95: [lo, hi],
-        }))
+        tx.commit().await?;
+        Ok(closed)
     }
 
     pub async fn absolute(&self, run: i64) -> Result<Vec<AbsoluteRow>> {

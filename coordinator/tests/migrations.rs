@@ -96,3 +96,43 @@ async fn the_first_releases_database_migrates_without_loss() {
     // Opening again applies nothing twice.
     Store::open(&db).await.unwrap().close().await;
 }
+
+/// A release before 0.2 stored an absolute-fitness measurement's last game
+/// and the measurement in two steps; a kill between them left the
+/// measurement out for good. The store now stores it on start, from the
+/// games, exactly as it would have been.
+#[tokio::test]
+async fn a_measurement_whose_games_are_all_in_is_stored_on_start() {
+    let (_dir, db) = fixture();
+    let store = Store::open(&db).await.unwrap();
+    let before = store.absolute(1).await.unwrap();
+    assert!(!before.is_empty());
+    assert_eq!(
+        store.close_absolutes().await.unwrap(),
+        0,
+        "nothing is missing"
+    );
+    let last = before.last().unwrap().generation;
+    store.close().await;
+    {
+        let mut c = SqliteConnectOptions::new()
+            .filename(&db)
+            .connect()
+            .await
+            .unwrap();
+        sqlx::query("DELETE FROM absolute_fitness WHERE run_id = 1 AND generation = ?")
+            .bind(last)
+            .execute(&mut c)
+            .await
+            .unwrap();
+        c.close().await.unwrap();
+    }
+    let store = Store::open(&db).await.unwrap();
+    assert_eq!(store.absolute(1).await.unwrap().len(), before.len() - 1);
+    assert_eq!(store.close_absolutes().await.unwrap(), 1);
+    let after = store.absolute(1).await.unwrap();
+    assert_eq!(
+        serde_json::to_value(&after).unwrap(),
+        serde_json::to_value(&before).unwrap()
+    );
+}
