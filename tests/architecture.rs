@@ -91,6 +91,36 @@ fn only_the_store_speaks_sql() {
     assert!(offenders.is_empty(), "SQL outside the store: {offenders:?}");
 }
 
+/// The coordinator's scheduler is sans-I/O: it names no runtime, no store,
+/// no wire type and no clock (time is its callers' argument).
+#[test]
+fn the_scheduler_does_no_io_and_reads_no_clock() {
+    let text = std::fs::read_to_string(root().join("coordinator/src/scheduler.rs")).unwrap();
+    let code: String = text
+        .lines()
+        .filter(|l| !l.trim_start().starts_with("//"))
+        .collect::<Vec<_>>()
+        .join("\n");
+    for banned in [
+        "tokio",
+        "crate::store",
+        "sqlx",
+        "proto::",
+        "v1::",
+        "Instant::now",
+        "SystemTime",
+        "std::fs",
+        "std::net",
+    ] {
+        // Its tests may read the clock once, as the origin of virtual time.
+        let outside_tests = code.split("#[cfg(test)]").next().unwrap();
+        assert!(
+            !outside_tests.contains(banned),
+            "coordinator/src/scheduler.rs uses {banned}"
+        );
+    }
+}
+
 #[test]
 fn only_the_c_interface_may_write_unsafe_code() {
     // Every crate takes the workspace lints (`unsafe_code = "forbid"`) but

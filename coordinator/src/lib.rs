@@ -6,7 +6,10 @@
 //! drives it over the network.
 //!
 //! * [`store`] — SQLite through sqlx; the only module that speaks SQL.
-//! * [`service`] — leases, results, and the driver that closes generations.
+//! * [`scheduler`] — which games wait and who holds which; sans-I/O, time
+//!   passed in.
+//! * [`service`] — the engine around it: results, their storage, and the
+//!   driver that closes generations.
 //! * [`grpc`] — the worker protocol; [`http`] — REST and the dashboard's
 //!   pages, one module a resource; [`error`] — the one
 //!   error type both speak, with its HTTP status and gRPC code.
@@ -14,6 +17,7 @@
 pub mod error;
 pub mod grpc;
 pub mod http;
+pub mod scheduler;
 pub mod service;
 pub mod store;
 pub mod token;

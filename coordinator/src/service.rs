@@ -1,11 +1,13 @@
-//! The coordinator's core: which games are waiting, who holds which lease,
-//! and the driver that closes each generation and breeds the next.
+//! The coordinator's engine: around the sans-I/O [`crate::scheduler`] (which
+//! games wait, who holds which lease), the results and their storage, and
+//! the driver that closes each generation and breeds the next.
 //!
 //! The database is the truth; this in-memory state is rebuilt from it at
 //! start-up (every game of a current generation without a result is
 //! pending), so a restart at any moment loses nothing and repeats nothing
 //! that was stored.
 
+use crate::scheduler::{Holding, Scheduler};
 use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewPopulation, Recorded, RunRow, RunStatus, Store,
 };
@@ -36,18 +38,12 @@ pub struct Counters {
     pub generation_ms: AtomicU64,
 }
 
-#[derive(Debug)]
-struct GameEntry {
-    run: i64,
+/// A game as the scheduler holds it for the engine.
+#[derive(Debug, Clone)]
+struct Game {
     spec: v1::GameSpec,
-    lease: Option<(String, Instant)>,
-    /// Every worker this game was ever leased to: they may report it.
-    holders: HashSet<String>,
     /// For an exhibition game (protocol id < 0): its kind and generation.
     exhibition: Option<(String, u32)>,
-    /// The idle worker lent a copy of this game at the end of its
-    /// generation, if one was (one copy at most).
-    backup: Option<String>,
     /// Where a tournament game stands in its run's `current.games`.
     index: Option<usize>,
 }
@@ -129,34 +125,21 @@ struct RunState {
     /// Its training worlds, `world` first.
     worlds: Vec<World>,
     generation: u32,
-    pending: VecDeque<i64>,
-    outstanding: usize,
-    paused: bool,
+    /// Its generation is being closed (its games are all in).
     finalizing: bool,
     started: Instant,
     current: Generation,
-}
-
-#[derive(Debug)]
-struct WorkerState {
-    seen: Instant,
-    /// Games it plays at once: its weight in the split of a generation.
-    threads: u32,
-    /// Genomes already sent to this worker (with a lease): not sent again.
-    sent: HashSet<String>,
-    /// Games it holds that another worker's result settled: it is told
-    /// with its next lease.
-    cancelled: Vec<i64>,
 }
 
 /// Most genome ids remembered as sent to one worker (a worker's cache is
 /// about this size); past it the set starts again, which costs a resend.
 const SENT_LIMIT: usize = 4096;
 
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct State {
+    /// Which games wait and who holds which.
+    sched: Scheduler<Game>,
     runs: BTreeMap<i64, RunState>,
-    games: HashMap<i64, GameEntry>,
     /// The id of the next game planned (the coordinator numbers games).
     next_game: i64,
     /// Results accepted and not yet stored, by game, with the sequence
@@ -164,14 +147,10 @@ struct State {
     /// it brought is stored).
     unstored: HashMap<i64, (u64, AcceptedResult)>,
     accepted_seq: u64,
-    /// Round-robin cursor over runs, so concurrent runs share the workers.
-    cursor: i64,
-    workers: HashMap<String, WorkerState>,
+    /// Genomes already sent to each worker (with a lease): not sent again.
+    sent: HashMap<String, HashSet<String>>,
     /// The genomes of every current population, by id, ready to send.
     genomes: HashMap<String, Arc<v1::GenomeBody>>,
-    /// Exhibition games waiting (protocol ids, negative), served after the
-    /// tournament games so they never hold evolution up.
-    exhibitions: VecDeque<i64>,
 }
 
 /// What the coordinator tells watchers (the dashboard, `/api/events`).
@@ -252,7 +231,15 @@ impl Coordinator {
     pub async fn load(store: Store, lease: Duration) -> Result<Arc<Coordinator>> {
         let c = Arc::new(Coordinator {
             store,
-            state: Mutex::new(State::default()),
+            state: Mutex::new(State {
+                sched: Scheduler::new(lease),
+                runs: BTreeMap::new(),
+                next_game: 0,
+                unstored: HashMap::new(),
+                accepted_seq: 0,
+                sent: HashMap::new(),
+                genomes: HashMap::new(),
+            }),
             wake: Notify::new(),
             available: Notify::new(),
             lease,
@@ -296,7 +283,7 @@ impl Coordinator {
         let mut s = self.lock();
         for e in rows {
             let game_id = -e.id;
-            if s.games.contains_key(&game_id) {
+            if s.sched.queued(game_id) {
                 continue;
             }
             let replay_of = (e.kind == "replay").then_some(e.sensor_robot);
@@ -318,19 +305,15 @@ impl Coordinator {
                 seed: e.seed,
                 replay_of,
             });
-            s.games.insert(
+            s.sched.queue_exhibition(
+                e.run,
                 game_id,
-                GameEntry {
-                    run: e.run,
+                Game {
                     spec,
-                    lease: None,
-                    holders: HashSet::new(),
                     exhibition: Some((e.kind, e.generation)),
-                    backup: None,
                     index: None,
                 },
             );
-            s.exhibitions.push_back(game_id);
         }
         drop(s);
         self.available.notify_waiters();
@@ -346,26 +329,20 @@ impl Coordinator {
     ) -> Result<Vec<Verdict>> {
         let mut verdicts = Vec::with_capacity(results.len());
         for r in results {
-            let entry = {
-                let s = self.lock();
-                s.games.get(&r.game_id).map(|e| {
-                    (
-                        e.holders.contains(worker),
-                        e.spec.max_ticks,
-                        e.run,
-                        e.exhibition.clone(),
-                    )
-                })
+            let held = match self.lock().sched.holding(worker, r.game_id) {
+                Holding::NotHeld => None,
+                Holding::Held(g) => Some(Some((g.spec.max_ticks, g.exhibition.clone()))),
+                Holding::Unknown => Some(None),
             };
-            let (max_ticks, info) = match entry {
-                Some((false, ..)) => {
+            let (max_ticks, kind) = match held {
+                None => {
                     verdicts.push(Verdict::Rejected(
                         "this game is not leased to this worker".into(),
                     ));
                     continue;
                 }
-                Some((true, max_ticks, run, info)) => (max_ticks, info.map(|(k, g)| (run, k, g))),
-                None => (MAX_TICKS_LIMIT, None),
+                Some(Some((max_ticks, info))) => (max_ticks, info.map(|(kind, _)| kind)),
+                Some(None) => (MAX_TICKS_LIMIT, None),
             };
             let outcome = match r.outcome(max_ticks) {
                 Ok(o) => o,
@@ -388,7 +365,7 @@ impl Coordinator {
                     }
                 }
             };
-            let wanted = info.as_ref().is_some_and(|(_, kind, _)| kind == "replay");
+            let wanted = kind.as_deref() == Some("replay");
             if wanted && replay.is_none() {
                 verdicts.push(Verdict::Rejected("this game asked for a replay".into()));
                 continue;
@@ -399,11 +376,14 @@ impl Coordinator {
                 .await?;
             match recorded {
                 Recorded::Accepted => {
-                    self.lock().games.remove(&r.game_id);
+                    let settled = self.lock().sched.accept(worker, r.game_id, Instant::now());
                     verdicts.push(Verdict::Accepted);
-                    if let Some((run, kind, generation)) = info {
-                        if kind == "replay" {
-                            let _ = self.events.send(Event::Replay { run, generation });
+                    if let Some(settled) = settled {
+                        if let Some((kind, generation)) = settled.game.exhibition {
+                            if kind == "replay" {
+                                let run = settled.run;
+                                let _ = self.events.send(Event::Replay { run, generation });
+                            }
                         }
                     }
                     if let Some((run, a)) = absolute {
@@ -524,13 +504,11 @@ impl Coordinator {
         let worlds = config
             .validate()
             .map_err(|e| anyhow::anyhow!("run {id}: stored configuration is invalid: {e}"))?;
-        let mut pending = VecDeque::new();
         let mut entries = Vec::new();
         for (index, game) in current.games.iter().enumerate() {
             if game.result.is_some() {
                 continue;
             }
-            pending.push_back(game.id);
             let world = config
                 .world_spec(game.world)
                 .with_context(|| format!("game {}: no training world {}", game.id, game.world))?;
@@ -545,34 +523,26 @@ impl Coordinator {
             });
             entries.push((
                 game.id,
-                GameEntry {
-                    run: id,
+                Game {
                     spec,
-                    lease: None,
-                    holders: HashSet::new(),
                     exhibition: None,
-                    backup: None,
                     index: Some(index),
                 },
             ));
         }
         let mut s = self.lock();
-        let paused = paused.unwrap_or_else(|| s.runs.get(&id).is_some_and(|r| r.paused));
+        s.sched.start_generation(id, paused, entries);
         s.runs.insert(
             id,
             RunState {
                 config: config.clone(),
                 worlds,
                 generation,
-                outstanding: pending.len(),
-                pending,
-                paused,
                 finalizing: false,
                 started: Instant::now(),
                 current,
             },
         );
-        s.games.extend(entries);
         refresh_genomes(&mut s);
         drop(s);
         self.wake.notify_one();
@@ -649,9 +619,7 @@ impl Coordinator {
             RunStatus::Running
         };
         self.store.set_status(id, status, None).await?;
-        if let Some(r) = self.lock().runs.get_mut(&id) {
-            r.paused = paused;
-        }
+        self.lock().sched.set_paused(id, paused);
         self.wake.notify_one();
         self.available.notify_waiters();
         let _ = self.events.send(Event::Run { run: id, status });
@@ -685,40 +653,18 @@ impl Coordinator {
     pub fn register_worker(&self, threads: u32) -> String {
         let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
         let id = format!("w{n}-{:x}", std::process::id());
-        self.lock().workers.insert(
-            id.clone(),
-            WorkerState {
-                seen: Instant::now(),
-                threads: threads.max(1),
-                sent: HashSet::new(),
-                cancelled: Vec::new(),
-            },
-        );
+        self.lock().sched.join(&id, threads, Instant::now());
         id
     }
 
     /// Whether `worker` has joined (since this coordinator started).
     pub fn knows(&self, worker: &str) -> bool {
-        self.lock().workers.contains_key(worker)
+        self.lock().sched.knows(worker)
     }
 
     /// Whether `worker` is known; refreshes its heartbeat and its leases.
     pub fn heartbeat(&self, worker: &str) -> bool {
-        let mut s = self.lock();
-        let now = Instant::now();
-        match s.workers.get_mut(worker) {
-            Some(w) => w.seen = now,
-            None => return false,
-        }
-        let deadline = now + self.lease;
-        for g in s.games.values_mut() {
-            if let Some((w, d)) = &mut g.lease {
-                if w == worker {
-                    *d = deadline;
-                }
-            }
-        }
-        true
+        self.lock().sched.heartbeat(worker, Instant::now())
     }
 
     /// Results accepted per second over the last minute.
@@ -736,20 +682,11 @@ impl Coordinator {
     }
 
     pub fn workers_connected(&self) -> usize {
-        let cutoff = ago(self.lease);
-        self.lock()
-            .workers
-            .values()
-            .filter(|w| w.seen > cutoff)
-            .count()
+        self.lock().sched.workers_seen(Instant::now())
     }
 
     pub fn leases_outstanding(&self) -> usize {
-        self.lock()
-            .games
-            .values()
-            .filter(|g| g.lease.is_some())
-            .count()
+        self.lock().sched.leases_outstanding()
     }
 
     /// Like [`Coordinator::lease`], but when nothing is waiting, waits up to
@@ -779,78 +716,19 @@ impl Coordinator {
     /// runs in turn, with the genomes they need that this worker was not
     /// sent before. `None` if the worker is unknown (it must join again).
     pub fn lease(&self, worker: &str, max: usize) -> Option<Lease> {
-        let (games, genomes, cancelled) = {
-            let mut s = self.lock();
-            let now = Instant::now();
-            s.workers.get_mut(worker)?.seen = now;
-            expire(&mut s, now, &self.counters);
-            let (allowed, held) = allowance(&s, worker, ago(self.lease));
-            let max = max.min(allowed);
-            let ids: Vec<i64> = s
-                .runs
-                .iter()
-                .filter(|(_, r)| !r.paused && !r.pending.is_empty())
-                .map(|(id, _)| *id)
-                .collect();
-            let mut taken = Vec::new();
-            if !ids.is_empty() {
-                // Start after the last run served; take one game per run per
-                // round until the batch is full.
-                let start = ids.iter().position(|id| *id > s.cursor).unwrap_or(0);
-                let mut order: Vec<i64> =
-                    ids[start..].iter().chain(&ids[..start]).copied().collect();
-                while taken.len() < max && !order.is_empty() {
-                    order.retain(|id| {
-                        if taken.len() >= max {
-                            return true;
-                        }
-                        let run = s.runs.get_mut(id).map(|r| r.pending.pop_front());
-                        match run {
-                            Some(Some(game)) => {
-                                taken.push((*id, game));
-                                true
-                            }
-                            _ => false,
-                        }
-                    });
-                }
-                if let Some((last, _)) = taken.last() {
-                    s.cursor = *last;
-                }
-            }
-            // Exhibition games fill what the tournament leaves.
-            while taken.len() < max {
-                let Some(game) = s.exhibitions.pop_front() else {
-                    break;
-                };
-                let run = s.games.get(&game).map_or(0, |e| e.run);
-                taken.push((run, game));
-            }
-            let deadline = now + self.lease;
-            let mut specs = taken
-                .iter()
-                .filter_map(|(_, game)| {
-                    let e = s.games.get_mut(game)?;
-                    e.lease = Some((worker.to_string(), deadline));
-                    e.holders.insert(worker.to_string());
-                    Some(e.spec.clone())
-                })
-                .collect::<Vec<_>>();
-            if specs.is_empty() && max > 0 && held == 0 {
-                specs.extend(lend_backup(&mut s, worker));
-            }
-            let genomes = genomes_to_send(&mut s, worker, &specs);
-            let cancelled = s
-                .workers
-                .get_mut(worker)
-                .map(|w| std::mem::take(&mut w.cancelled))
-                .unwrap_or_default();
-            (specs, genomes, cancelled)
-        };
+        let mut s = self.lock();
+        let now = Instant::now();
+        let expired = s.sched.expire(now);
+        self.counters
+            .leases_expired
+            .fetch_add(expired as u64, Ordering::Relaxed);
+        let lease = s.sched.lease(worker, max, now)?;
+        let games: Vec<v1::GameSpec> = lease.games.into_iter().map(|(_, g)| g.spec).collect();
+        let genomes = genomes_to_send(&mut s, worker, &games);
         Some(Lease {
             games,
             genomes,
-            cancelled,
+            cancelled: lease.cancelled,
         })
     }
 
@@ -935,19 +813,18 @@ impl Coordinator {
         let mut accepted = 0;
         let seq = {
             let mut s = self.lock();
-            if let Some(w) = s.workers.get_mut(worker) {
-                w.seen = Instant::now();
-            }
+            let now = Instant::now();
+            s.sched.seen(worker, now);
             let seq = s.accepted_seq + 1;
             for (i, r) in results.iter().enumerate() {
-                let (max_ticks, held) = match s.games.get(&r.game_id) {
-                    Some(e) if !e.holders.contains(worker) => {
+                let (max_ticks, held) = match s.sched.holding(worker, r.game_id) {
+                    Holding::NotHeld => {
                         verdicts[i] =
                             Verdict::Rejected("this game is not leased to this worker".into());
                         continue;
                     }
-                    Some(e) => (e.spec.max_ticks, true),
-                    None => (MAX_TICKS_LIMIT, false),
+                    Holding::Held(g) => (g.spec.max_ticks, true),
+                    Holding::Unknown => (MAX_TICKS_LIMIT, false),
                 };
                 let outcome = match r.outcome(max_ticks) {
                     Ok(o) => o,
@@ -966,25 +843,19 @@ impl Coordinator {
                     }
                     continue;
                 }
-                let Some(e) = s.games.remove(&r.game_id) else {
+                // Whoever else holds a copy is told it need not finish it.
+                let Some(settled) = s.sched.accept(worker, r.game_id, now) else {
                     continue;
                 };
                 accepted += 1;
-                // Whoever else holds a copy need not finish it.
-                for other in e.holders.iter().filter(|h| *h != worker) {
-                    if let Some(w) = s.workers.get_mut(other) {
-                        w.cancelled.push(r.game_id);
-                    }
-                }
-                if let Some(run) = s.runs.get_mut(&e.run) {
-                    if let Some(game) = e.index.and_then(|i| run.current.games.get_mut(i)) {
+                if let Some(run) = s.runs.get_mut(&settled.run) {
+                    let index = settled.game.index;
+                    if let Some(game) = index.and_then(|i| run.current.games.get_mut(i)) {
                         game.result = Some(outcome);
                     }
-                    run.pending.retain(|g| *g != r.game_id);
-                    run.outstanding = run.outstanding.saturating_sub(1);
-                    if run.outstanding == 0 {
-                        finished_runs.push(e.run);
-                    }
+                }
+                if settled.generation_in {
+                    finished_runs.push(settled.run);
                 }
                 s.unstored.insert(
                     r.game_id,
@@ -1140,12 +1011,15 @@ impl Coordinator {
         loop {
             let ready: Vec<i64> = {
                 let mut s = self.lock();
-                expire(&mut s, Instant::now(), &self.counters);
+                let expired = s.sched.expire(Instant::now());
+                self.counters
+                    .leases_expired
+                    .fetch_add(expired as u64, Ordering::Relaxed);
                 let ready: Vec<i64> = s
-                    .runs
-                    .iter()
-                    .filter(|(_, r)| r.outstanding == 0 && !r.finalizing && !r.paused)
-                    .map(|(id, _)| *id)
+                    .sched
+                    .generations_in()
+                    .into_iter()
+                    .filter(|id| s.runs.get(id).is_some_and(|r| !r.finalizing))
                     .collect();
                 for id in &ready {
                     if let Some(r) = s.runs.get_mut(id) {
@@ -1164,7 +1038,7 @@ impl Coordinator {
                     let mut s = self.lock();
                     s.runs.remove(&id);
                     // Its tournament games are void (exhibitions stand).
-                    s.games.retain(|game, g| g.run != id || *game < 0);
+                    s.sched.remove_run(id);
                     refresh_genomes(&mut s);
                 }
             }
@@ -1306,6 +1180,7 @@ impl Coordinator {
                 self.store_close(id, g, &close, None).await?;
                 let mut s = self.lock();
                 s.runs.remove(&id);
+                s.sched.remove_run(id);
                 refresh_genomes(&mut s);
             }
         }
@@ -1382,42 +1257,6 @@ fn ago(d: Duration) -> Instant {
     now.checked_sub(d).unwrap_or(now)
 }
 
-/// How many games `worker` may lease now. A generation ends when its last
-/// game does, and games differ in length by a factor of a hundred, so the
-/// batches shrink as the generation runs out (guided self-scheduling: a
-/// batch is at most the waiting games over twice the threads of the
-/// workers seen since `cutoff`, the last ones one at a time), and no worker
-/// holds more than its share, by threads, of the games left, leased or not
-/// (a batch it has not started is a batch another worker cannot play).
-/// Also returns how many games `worker` holds.
-fn allowance(s: &State, worker: &str, cutoff: Instant) -> (usize, usize) {
-    let live = s.workers.values().filter(|w| w.seen > cutoff);
-    let total_threads: u64 = live.map(|w| u64::from(w.threads)).sum::<u64>().max(1);
-    let mine = s.workers.get(worker).map_or(1, |w| u64::from(w.threads));
-    let (mut leased, mut held) = (0u64, 0u64);
-    for g in s.games.values() {
-        if let Some((w, _)) = &g.lease {
-            leased += 1;
-            if w == worker {
-                held += 1;
-            }
-        }
-    }
-    let waiting: usize = s
-        .runs
-        .values()
-        .filter(|r| !r.paused)
-        .map(|r| r.pending.len())
-        .sum::<usize>()
-        + s.exhibitions.len();
-    let left = waiting as u64 + leased;
-    // This worker's own threads count even if its last visit is old.
-    let total_threads = total_threads.max(mine);
-    let guided = (waiting as u64 * mine).div_ceil(2 * total_threads).max(1);
-    let share = (left * mine).div_ceil(total_threads).saturating_sub(held);
-    (guided.min(share) as usize, held as usize)
-}
-
 /// Rebuilds the table of genomes ready to send from the current
 /// populations (a population changes once a generation).
 fn refresh_genomes(s: &mut State) {
@@ -1433,89 +1272,21 @@ fn refresh_genomes(s: &mut State) {
     s.genomes = genomes;
 }
 
-/// At the end of a generation, when `worker` holds nothing (the caller
-/// knows) and none of the waiting games is left: a copy of a tournament game another worker
-/// holds and has not reported, the one leased last (the likeliest not to
-/// be started yet), once per game and one at a time per worker. Whichever
-/// result comes first is accepted; the other holder is told to drop its
-/// copy (`cancelled` in its next lease). A generation then ends when its
-/// last game could end on any worker, not when one worker's queue does.
-fn lend_backup(s: &mut State, worker: &str) -> Option<v1::GameSpec> {
-    let lent_already = s
-        .games
-        .values()
-        .any(|e| e.backup.as_deref() == Some(worker));
-    if lent_already {
-        return None;
-    }
-    let paused: HashSet<i64> = s
-        .runs
-        .iter()
-        .filter(|(_, r)| r.paused)
-        .map(|(id, _)| *id)
-        .collect();
-    let (_, e) = s
-        .games
-        .iter_mut()
-        .filter(|(id, e)| {
-            **id >= 0
-                && e.backup.is_none()
-                && !paused.contains(&e.run)
-                && !e.holders.contains(worker)
-                && e.lease.as_ref().is_some_and(|(w, _)| w != worker)
-        })
-        .max_by_key(|(id, _)| **id)?;
-    e.backup = Some(worker.to_string());
-    e.holders.insert(worker.to_string());
-    Some(e.spec.clone())
-}
-
 /// The genomes of `specs` that `worker` was not sent before and that are at
 /// hand (any other it lacks, it fetches), marked as sent.
 fn genomes_to_send(s: &mut State, worker: &str, specs: &[v1::GameSpec]) -> Vec<v1::GenomeBody> {
-    let State {
-        workers, genomes, ..
-    } = s;
-    let Some(w) = workers.get_mut(worker) else {
-        return Vec::new();
-    };
-    if w.sent.len() > SENT_LIMIT {
-        w.sent.clear();
+    let State { sent, genomes, .. } = s;
+    let sent = sent.entry(worker.to_string()).or_default();
+    if sent.len() > SENT_LIMIT {
+        sent.clear();
     }
     let mut out = Vec::new();
     for hash in specs.iter().flat_map(|g| [&g.red, &g.green]) {
         if let Some(body) = genomes.get(hash.as_str()) {
-            if w.sent.insert(hash.clone()) {
+            if sent.insert(hash.clone()) {
                 out.push(v1::GenomeBody::clone(body));
             }
         }
     }
     out
-}
-
-/// Hands expired leases back to the front of their run's queue.
-fn expire(s: &mut State, now: Instant, counters: &Counters) {
-    let mut back: Vec<(i64, i64)> = Vec::new();
-    for (id, g) in s.games.iter_mut() {
-        if let Some((_, deadline)) = &g.lease {
-            if *deadline <= now {
-                if let Some((worker, _)) = g.lease.take() {
-                    tracing::info!(game = id, %worker, "lease expired; the game goes back to the queue");
-                }
-                back.push((g.run, *id));
-            }
-        }
-    }
-    back.sort();
-    for (run, game) in back.into_iter().rev() {
-        if game < 0 {
-            counters.leases_expired.fetch_add(1, Ordering::Relaxed);
-            s.exhibitions.push_front(game);
-            continue;
-        }
-        if let Some(r) = s.runs.get_mut(&run) {
-            counters.leases_expired.fetch_add(1, Ordering::Relaxed);
-            r.pending.push_front(game);
-        }
-    }
 }

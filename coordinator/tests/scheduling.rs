@@ -40,32 +40,39 @@ fn result_of(spec: &v1::GameSpec, winner: v1::Winner) -> v1::GameResult {
     }
 }
 
+/// Expiry itself is tested on virtual time in `coordinator::scheduler`;
+/// here, on a real store, a second holder (an idle worker lent a copy).
 #[tokio::test]
-async fn expired_leases_go_to_another_worker_and_disagreeing_duplicates_are_flagged() {
-    let (c, _dir) = coordinator(Duration::from_millis(100)).await;
-    c.create_run(small("a")).await.unwrap();
-    let (a, b) = (c.register_worker(1), c.register_worker(1));
+async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
+    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    c.create_run(small("a")).await.unwrap(); // 8 games
+    let a = c.register_worker(1);
+    let mut held = Vec::new();
+    while held.len() < 8 {
+        let batch = c.lease(&a, 8).unwrap().games;
+        assert!(!batch.is_empty(), "a alone leases every game");
+        held.extend(batch);
+    }
+    let b = c.register_worker(1);
     for w in [&a, &b] {
         c.store.upsert_worker(w, w, 1).await.unwrap();
     }
-    let first = c.lease(&a, 1).unwrap().games;
-    assert_eq!(first.len(), 1);
     // b cannot report a's game.
     let v = c
-        .report(&b, &[result_of(&first[0], v1::Winner::Red)])
+        .report(&b, &[result_of(&held[0], v1::Winner::Red)])
         .await
         .unwrap();
     assert!(
         matches!(&v[0], Verdict::Rejected(r) if r.contains("not leased")),
         "{v:?}"
     );
-    // a goes silent; after the deadline the game is handed to b first.
-    tokio::time::sleep(Duration::from_millis(150)).await;
+    // b is lent a copy of one of them, and its result comes first.
     let again = c.lease(&b, 1).unwrap().games;
-    assert_eq!(
-        again[0].game_id, first[0].game_id,
-        "the expired game comes back first"
-    );
+    let first = held
+        .iter()
+        .filter(|g| g.game_id == again[0].game_id)
+        .cloned()
+        .collect::<Vec<_>>();
     assert_eq!(
         c.report(&b, &[result_of(&again[0], v1::Winner::Red)])
             .await

@@ -1,0 +1,663 @@
+//! The scheduler: which games wait, which worker holds which, and when a
+//! lease runs out.
+//!
+//! Sans-I/O, in the manner of quinn-proto: no tokio, no store, no wire
+//! types, and the time is an argument (`now`). It decides; the engine
+//! ([`crate::service`]) keeps it behind a mutex, stores what it accepts and
+//! wakes whoever waits. What a game *is* (for the engine, its wire
+//! description) is the type parameter `G`, which the scheduler only hands
+//! back. Its tests run on virtual time: no sleeps, no real lease lengths.
+//!
+//! Games are numbered by the engine (`i64` ids, unique while queued).
+//! Tournament games of a run's current generation are served first, one run
+//! after another; exhibition games fill what the tournaments leave.
+
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::time::{Duration, Instant};
+
+/// Which queue a game waits in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Queue {
+    /// A game of a run's current generation, which closes when its last
+    /// tournament game is in. Served first, round-robin over the runs; at
+    /// the end of a generation an idle worker may be lent a copy.
+    Tournament,
+    /// A game played for watchers (a replay, an absolute-fitness game):
+    /// served when no tournament game waits, never holding evolution up.
+    Exhibition,
+}
+
+#[derive(Debug)]
+struct Entry<G> {
+    run: i64,
+    queue: Queue,
+    game: G,
+    /// Its current holder and when that lease runs out.
+    lease: Option<(String, Instant)>,
+    /// Every worker this game was ever leased to: they may report it.
+    holders: HashSet<String>,
+    /// The idle worker lent a copy at the end of its generation, if one
+    /// was (one copy at most).
+    backup: Option<String>,
+}
+
+#[derive(Debug, Default)]
+struct RunQueue {
+    /// Its tournament games waiting for a worker, in the order planned.
+    pending: VecDeque<i64>,
+    /// Its tournament games without an accepted result.
+    outstanding: usize,
+    paused: bool,
+}
+
+#[derive(Debug)]
+struct Worker {
+    seen: Instant,
+    /// Games it plays at once: its weight in the split of a generation.
+    threads: u32,
+    /// Games it holds that another worker's result settled: it is told
+    /// with its next lease.
+    cancelled: Vec<i64>,
+}
+
+/// Games leased to a worker, and the games of its earlier leases it need
+/// not play any more.
+#[derive(Debug)]
+pub struct Lease<G> {
+    pub games: Vec<(i64, G)>,
+    pub cancelled: Vec<i64>,
+}
+
+/// Whether a worker may report a game.
+#[derive(Debug, PartialEq)]
+pub enum Holding<'a, G> {
+    /// It holds (or held) the game, which is still waiting for its result.
+    Held(&'a G),
+    /// The game waits for its result, but was never leased to this worker.
+    NotHeld,
+    /// The scheduler has no such game (settled already, or never queued).
+    Unknown,
+}
+
+/// A game settled by an accepted result.
+#[derive(Debug, PartialEq)]
+pub struct Settled<G> {
+    pub run: i64,
+    pub queue: Queue,
+    pub game: G,
+    /// Whether it was its run's last outstanding tournament game: the
+    /// generation can close.
+    pub generation_in: bool,
+}
+
+#[derive(Debug)]
+pub struct Scheduler<G> {
+    lease: Duration,
+    runs: BTreeMap<i64, RunQueue>,
+    games: HashMap<i64, Entry<G>>,
+    exhibitions: VecDeque<i64>,
+    workers: HashMap<String, Worker>,
+    /// The run served last, so concurrent runs share the workers.
+    cursor: i64,
+}
+
+impl<G: Clone> Scheduler<G> {
+    /// A scheduler whose leases last `lease` without a heartbeat.
+    pub fn new(lease: Duration) -> Scheduler<G> {
+        Scheduler {
+            lease,
+            runs: BTreeMap::new(),
+            games: HashMap::new(),
+            exhibitions: VecDeque::new(),
+            workers: HashMap::new(),
+            cursor: 0,
+        }
+    }
+
+    /// A worker joins, playing `threads` games at once.
+    pub fn join(&mut self, worker: &str, threads: u32, now: Instant) {
+        self.workers.insert(
+            worker.to_string(),
+            Worker {
+                seen: now,
+                threads: threads.max(1),
+                cancelled: Vec::new(),
+            },
+        );
+    }
+
+    pub fn knows(&self, worker: &str) -> bool {
+        self.workers.contains_key(worker)
+    }
+
+    /// `worker` was heard from (its leases are not extended: that is
+    /// [`Scheduler::heartbeat`]). `false` if it is unknown.
+    pub fn seen(&mut self, worker: &str, now: Instant) -> bool {
+        match self.workers.get_mut(worker) {
+            Some(w) => {
+                w.seen = now;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// Whether game `id` is queued (or leased) and not settled.
+    pub fn queued(&self, id: i64) -> bool {
+        self.games.contains_key(&id)
+    }
+
+    /// A sign of life: every lease `worker` holds runs for another full
+    /// lease length. `false` if the worker is unknown.
+    pub fn heartbeat(&mut self, worker: &str, now: Instant) -> bool {
+        match self.workers.get_mut(worker) {
+            Some(w) => w.seen = now,
+            None => return false,
+        }
+        let deadline = now + self.lease;
+        for e in self.games.values_mut() {
+            if let Some((w, d)) = &mut e.lease {
+                if w == worker {
+                    *d = deadline;
+                }
+            }
+        }
+        true
+    }
+
+    /// Queues a run's (next) generation: `games`, its tournament games
+    /// without a result, in the order planned. Whatever the run had
+    /// waiting before is replaced. `paused: None` keeps the run's pause
+    /// state (a new run starts running).
+    pub fn start_generation(
+        &mut self,
+        run: i64,
+        paused: Option<bool>,
+        games: impl IntoIterator<Item = (i64, G)>,
+    ) {
+        let paused = paused.unwrap_or_else(|| self.runs.get(&run).is_some_and(|r| r.paused));
+        let mut pending = VecDeque::new();
+        for (id, game) in games {
+            pending.push_back(id);
+            self.games
+                .insert(id, Entry::new(run, Queue::Tournament, game));
+        }
+        self.runs.insert(
+            run,
+            RunQueue {
+                outstanding: pending.len(),
+                pending,
+                paused,
+            },
+        );
+    }
+
+    /// Queues an exhibition game of `run` behind the others. A game queued
+    /// already is left as it is (`false`).
+    pub fn queue_exhibition(&mut self, run: i64, id: i64, game: G) -> bool {
+        if self.games.contains_key(&id) {
+            return false;
+        }
+        self.games
+            .insert(id, Entry::new(run, Queue::Exhibition, game));
+        self.exhibitions.push_back(id);
+        true
+    }
+
+    /// Stops (or resumes) leasing a run's tournament games.
+    pub fn set_paused(&mut self, run: i64, paused: bool) {
+        if let Some(r) = self.runs.get_mut(&run) {
+            r.paused = paused;
+        }
+    }
+
+    /// Forgets a run that finished or failed; its tournament games are void
+    /// (its exhibition games stand).
+    pub fn remove_run(&mut self, run: i64) {
+        self.runs.remove(&run);
+        self.games
+            .retain(|_, e| e.run != run || e.queue == Queue::Exhibition);
+    }
+
+    /// The runs whose current generation has every result in (and that are
+    /// not paused): the engine closes them.
+    pub fn generations_in(&self) -> Vec<i64> {
+        self.runs
+            .iter()
+            .filter(|(_, r)| r.outstanding == 0 && !r.paused)
+            .map(|(id, _)| *id)
+            .collect()
+    }
+
+    /// Leases up to `max` games to `worker`, taking them from the running
+    /// runs in turn, then from the exhibitions. `None` if the worker is
+    /// unknown (it must join again).
+    pub fn lease(&mut self, worker: &str, max: usize, now: Instant) -> Option<Lease<G>> {
+        if !self.seen(worker, now) {
+            return None;
+        }
+        self.expire(now);
+        let (allowed, held) = self.allowance(worker, now);
+        let max = max.min(allowed);
+        let mut taken = Vec::new();
+        let ids: Vec<i64> = self
+            .runs
+            .iter()
+            .filter(|(_, r)| !r.paused && !r.pending.is_empty())
+            .map(|(id, _)| *id)
+            .collect();
+        if !ids.is_empty() {
+            // Start after the run served last; one game a run a round
+            // until the batch is full.
+            let start = ids.iter().position(|id| *id > self.cursor).unwrap_or(0);
+            let mut order: Vec<i64> = ids[start..].iter().chain(&ids[..start]).copied().collect();
+            while taken.len() < max && !order.is_empty() {
+                order.retain(|id| {
+                    if taken.len() >= max {
+                        return true;
+                    }
+                    match self.runs.get_mut(id).and_then(|r| r.pending.pop_front()) {
+                        Some(game) => {
+                            taken.push((*id, game));
+                            true
+                        }
+                        None => false,
+                    }
+                });
+            }
+            if let Some((last, _)) = taken.last() {
+                self.cursor = *last;
+            }
+        }
+        let mut games: Vec<i64> = taken.into_iter().map(|(_, game)| game).collect();
+        // Exhibition games fill what the tournaments leave (ids settled
+        // while they waited behind an expired lease are passed over).
+        while games.len() < max {
+            let Some(game) = self.exhibitions.pop_front() else {
+                break;
+            };
+            if self.games.contains_key(&game) {
+                games.push(game);
+            }
+        }
+        let deadline = now + self.lease;
+        let mut leased: Vec<(i64, G)> = games
+            .iter()
+            .filter_map(|id| {
+                let e = self.games.get_mut(id)?;
+                e.lease = Some((worker.to_string(), deadline));
+                e.holders.insert(worker.to_string());
+                Some((*id, e.game.clone()))
+            })
+            .collect();
+        if leased.is_empty() && max > 0 && held == 0 {
+            leased.extend(self.lend_backup(worker));
+        }
+        let cancelled = self
+            .workers
+            .get_mut(worker)
+            .map(|w| std::mem::take(&mut w.cancelled))
+            .unwrap_or_default();
+        Some(Lease {
+            games: leased,
+            cancelled,
+        })
+    }
+
+    /// Whether `worker` may report `game`.
+    pub fn holding(&self, worker: &str, game: i64) -> Holding<'_, G> {
+        match self.games.get(&game) {
+            Some(e) if e.holders.contains(worker) => Holding::Held(&e.game),
+            Some(_) => Holding::NotHeld,
+            None => Holding::Unknown,
+        }
+    }
+
+    /// Accepts `worker`'s result for `game`, which it holds: the game is
+    /// settled, and whoever else holds a copy is told to drop it. `None` if
+    /// the worker does not hold it (see [`Scheduler::holding`]).
+    pub fn accept(&mut self, worker: &str, game: i64, now: Instant) -> Option<Settled<G>> {
+        self.seen(worker, now);
+        if !self
+            .games
+            .get(&game)
+            .is_some_and(|e| e.holders.contains(worker))
+        {
+            return None;
+        }
+        let e = self.games.remove(&game)?;
+        for other in e.holders.iter().filter(|h| *h != worker) {
+            if let Some(w) = self.workers.get_mut(other) {
+                w.cancelled.push(game);
+            }
+        }
+        let mut generation_in = false;
+        if e.queue == Queue::Tournament {
+            if let Some(r) = self.runs.get_mut(&e.run) {
+                r.pending.retain(|g| *g != game);
+                r.outstanding = r.outstanding.saturating_sub(1);
+                generation_in = r.outstanding == 0;
+            }
+        }
+        Some(Settled {
+            run: e.run,
+            queue: e.queue,
+            game: e.game,
+            generation_in,
+        })
+    }
+
+    /// Hands the leases that ran out by `now` back to the front of their
+    /// queues (in the order planned). Their holders may still report them.
+    /// Returns how many ran out.
+    pub fn expire(&mut self, now: Instant) -> usize {
+        let mut back: Vec<(i64, i64, Queue)> = Vec::new();
+        for (id, e) in self.games.iter_mut() {
+            if e.lease
+                .as_ref()
+                .is_some_and(|(_, deadline)| *deadline <= now)
+            {
+                if let Some((worker, _)) = e.lease.take() {
+                    tracing::info!(game = id, %worker, "lease expired; the game goes back to the queue");
+                }
+                back.push((e.run, *id, e.queue));
+            }
+        }
+        back.sort_by_key(|(run, id, _)| (*run, *id));
+        let mut expired = 0;
+        for (run, game, queue) in back.into_iter().rev() {
+            match queue {
+                Queue::Exhibition => self.exhibitions.push_front(game),
+                Queue::Tournament => match self.runs.get_mut(&run) {
+                    Some(r) => r.pending.push_front(game),
+                    None => continue,
+                },
+            }
+            expired += 1;
+        }
+        expired
+    }
+
+    /// Workers seen within a lease length of `now`.
+    pub fn workers_seen(&self, now: Instant) -> usize {
+        self.workers.values().filter(|w| self.live(w, now)).count()
+    }
+
+    /// Games leased and not reported.
+    pub fn leases_outstanding(&self) -> usize {
+        self.games.values().filter(|e| e.lease.is_some()).count()
+    }
+
+    fn live(&self, w: &Worker, now: Instant) -> bool {
+        now.checked_sub(self.lease)
+            .is_none_or(|cutoff| w.seen > cutoff)
+    }
+
+    /// How many games `worker` may lease now, and how many it holds.
+    ///
+    /// A generation ends when its last game does, and games differ in
+    /// length by a factor of a hundred, so the batches shrink as the
+    /// generation runs out (guided self-scheduling: a batch is at most the
+    /// waiting games over twice the threads of the live workers, the last
+    /// ones one at a time), and no worker holds more than its share, by
+    /// threads, of the games left, leased or not (a batch it has not started
+    /// is a batch another worker cannot play).
+    fn allowance(&self, worker: &str, now: Instant) -> (usize, usize) {
+        let total_threads: u64 = self
+            .workers
+            .values()
+            .filter(|w| self.live(w, now))
+            .map(|w| u64::from(w.threads))
+            .sum::<u64>()
+            .max(1);
+        let mine = self.workers.get(worker).map_or(1, |w| u64::from(w.threads));
+        let (mut leased, mut held) = (0u64, 0u64);
+        for e in self.games.values() {
+            if let Some((w, _)) = &e.lease {
+                leased += 1;
+                if w == worker {
+                    held += 1;
+                }
+            }
+        }
+        let waiting: usize = self
+            .runs
+            .values()
+            .filter(|r| !r.paused)
+            .map(|r| r.pending.len())
+            .sum::<usize>()
+            + self.exhibitions.len();
+        let left = waiting as u64 + leased;
+        // This worker's own threads count even if its last visit is old.
+        let total_threads = total_threads.max(mine);
+        let guided = (waiting as u64 * mine).div_ceil(2 * total_threads).max(1);
+        let share = (left * mine).div_ceil(total_threads).saturating_sub(held);
+        (guided.min(share) as usize, held as usize)
+    }
+
+    /// At the end of a generation, when `worker` holds nothing and no game
+    /// waits: a copy of a tournament game another worker holds and has not
+    /// reported, the one queued last (the likeliest not to be started
+    /// yet), once per game and one at a time per worker. Whichever result
+    /// comes first is accepted; the other holder is told to drop its copy.
+    /// A generation then ends when its last game could end on any worker,
+    /// not when one worker's queue does.
+    fn lend_backup(&mut self, worker: &str) -> Option<(i64, G)> {
+        if self
+            .games
+            .values()
+            .any(|e| e.backup.as_deref() == Some(worker))
+        {
+            return None;
+        }
+        let runs = &self.runs;
+        let (id, e) = self
+            .games
+            .iter_mut()
+            .filter(|(_, e)| {
+                e.queue == Queue::Tournament
+                    && e.backup.is_none()
+                    && !runs.get(&e.run).is_some_and(|r| r.paused)
+                    && !e.holders.contains(worker)
+                    && e.lease.as_ref().is_some_and(|(w, _)| w != worker)
+            })
+            .max_by_key(|(id, _)| **id)?;
+        e.backup = Some(worker.to_string());
+        e.holders.insert(worker.to_string());
+        Some((*id, e.game.clone()))
+    }
+}
+
+impl<G> Entry<G> {
+    fn new(run: i64, queue: Queue, game: G) -> Entry<G> {
+        Entry {
+            run,
+            queue,
+            game,
+            lease: None,
+            holders: HashSet::new(),
+            backup: None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LEASE: Duration = Duration::from_secs(30);
+
+    fn at(t0: Instant, seconds: u64) -> Instant {
+        t0 + Duration::from_secs(seconds)
+    }
+
+    /// One run of `n` games (named by their ids) and the given workers
+    /// (threads each), at time `t0`.
+    fn scheduler(n: i64, workers: &[(&str, u32)], t0: Instant) -> Scheduler<i64> {
+        let mut s = Scheduler::new(LEASE);
+        for (w, threads) in workers {
+            s.join(w, *threads, t0);
+        }
+        s.start_generation(1, None, (0..n).map(|id| (id, id)));
+        s
+    }
+
+    fn ids(lease: &Lease<i64>) -> Vec<i64> {
+        lease.games.iter().map(|(id, _)| *id).collect()
+    }
+
+    #[test]
+    fn an_expired_lease_goes_to_another_worker_and_both_may_report() {
+        let t0 = Instant::now();
+        let mut s = scheduler(1, &[("a", 1), ("b", 1)], t0);
+        assert_eq!(ids(&s.lease("a", 8, t0).unwrap()), [0]);
+        // Before the lease runs out, nothing is left for b but a copy.
+        let b = s.lease("b", 8, at(t0, 29)).unwrap();
+        assert_eq!(ids(&b), [0], "b is lent a copy");
+        let mut s = scheduler(1, &[("a", 1), ("b", 1)], t0);
+        s.lease("a", 8, t0).unwrap();
+        s.heartbeat("b", at(t0, 29));
+        assert_eq!(s.expire(at(t0, 29)), 0);
+        assert_eq!(
+            s.expire(at(t0, 30)),
+            1,
+            "it runs out after one lease length"
+        );
+        assert_eq!(ids(&s.lease("b", 8, at(t0, 31)).unwrap()), [0]);
+        assert_eq!(s.holding("a", 0), Holding::Held(&0), "a may still report");
+        let settled = s.accept("a", 0, at(t0, 32)).unwrap();
+        assert!(settled.generation_in);
+        assert_eq!(s.generations_in(), [1]);
+        assert_eq!(s.holding("b", 0), Holding::Unknown);
+        assert!(s.accept("b", 0, at(t0, 33)).is_none());
+        assert_eq!(s.lease("b", 8, at(t0, 34)).unwrap().cancelled, [0]);
+    }
+
+    #[test]
+    fn a_heartbeat_keeps_a_lease() {
+        let t0 = Instant::now();
+        let mut s = scheduler(1, &[("a", 1)], t0);
+        s.lease("a", 8, t0).unwrap();
+        for t in (20..200).step_by(20) {
+            assert!(s.heartbeat("a", at(t0, t)));
+            assert_eq!(s.expire(at(t0, t + 1)), 0);
+        }
+        assert!(!s.heartbeat("nobody", t0));
+        assert!(s.lease("nobody", 8, t0).is_none());
+    }
+
+    #[test]
+    fn a_game_is_reported_only_by_a_worker_that_held_it() {
+        let t0 = Instant::now();
+        let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
+        let a = ids(&s.lease("a", 1, t0).unwrap());
+        assert_eq!(s.holding("b", a[0]), Holding::NotHeld);
+        assert!(s.accept("b", a[0], t0).is_none());
+        assert_eq!(s.holding("a", 99), Holding::Unknown);
+        assert!(s.accept("a", a[0], t0).is_some());
+    }
+
+    #[test]
+    fn batches_shrink_and_no_worker_holds_more_than_its_share() {
+        let t0 = Instant::now();
+        let mut s = scheduler(100, &[("a", 1), ("b", 3)], t0);
+        // a's share: a quarter of what is left; the batch: the waiting games
+        // over twice the threads.
+        let a = s.lease("a", 1000, t0).unwrap();
+        assert_eq!(a.games.len(), 13, "100 waiting × 1 / (2 × 4), rounded up");
+        let b = s.lease("b", 1000, t0).unwrap();
+        assert_eq!(b.games.len(), 33, "87 × 3 / 8");
+        // a holds 13 of 100 left: its share is 25, so at most 12 more.
+        let again = s.lease("a", 1000, t0).unwrap();
+        assert_eq!(again.games.len(), 7, "54 × 1 / 8");
+        // The last games go one at a time.
+        let mut s = scheduler(3, &[("a", 1), ("b", 1)], t0);
+        assert_eq!(s.lease("a", 8, t0).unwrap().games.len(), 1);
+        assert_eq!(s.lease("b", 8, t0).unwrap().games.len(), 1);
+    }
+
+    #[test]
+    fn a_worker_not_seen_for_a_lease_length_does_not_count_in_the_split() {
+        let t0 = Instant::now();
+        let mut s = scheduler(40, &[("a", 1), ("gone", 7)], t0);
+        // At t0 + 31 s "gone" is not live: a's share is all of it.
+        assert_eq!(s.workers_seen(at(t0, 31)), 0);
+        assert_eq!(s.lease("a", 1000, at(t0, 31)).unwrap().games.len(), 20);
+        assert_eq!(s.workers_seen(at(t0, 31)), 1);
+    }
+
+    #[test]
+    fn concurrent_runs_take_turns_and_exhibitions_come_last() {
+        let t0 = Instant::now();
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        s.join("a", 1, t0);
+        s.start_generation(1, None, (0..4).map(|id| (id, id)));
+        s.start_generation(2, None, (10..14).map(|id| (id, id)));
+        assert!(s.queue_exhibition(1, -1, -1));
+        assert!(!s.queue_exhibition(1, -1, -1), "queued once");
+        let mut order = Vec::new();
+        for t in 0..9 {
+            let lease = s.lease("a", 1, at(t0, t)).unwrap();
+            for (id, _) in lease.games {
+                order.push(id);
+                s.accept("a", id, at(t0, t));
+            }
+        }
+        assert_eq!(order, [0, 10, 1, 11, 2, 12, 3, 13, -1]);
+        assert_eq!(s.generations_in(), [1, 2]);
+    }
+
+    #[test]
+    fn a_paused_run_is_not_leased_nor_lent_and_its_games_stay_queued() {
+        let t0 = Instant::now();
+        let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
+        assert_eq!(s.lease("a", 1, t0).unwrap().games.len(), 1);
+        s.set_paused(1, true);
+        assert!(
+            s.lease("b", 8, t0).unwrap().games.is_empty(),
+            "no copy either"
+        );
+        s.accept("a", 0, t0).unwrap();
+        assert!(s.generations_in().is_empty());
+        s.set_paused(1, false);
+        assert_eq!(ids(&s.lease("b", 8, t0).unwrap()), [1]);
+        // A new generation keeps the pause state.
+        s.set_paused(1, true);
+        s.start_generation(1, None, [(5, 5)]);
+        assert!(s.lease("b", 8, t0).unwrap().games.is_empty());
+    }
+
+    #[test]
+    fn an_idle_worker_is_lent_one_copy_of_the_game_queued_last() {
+        let t0 = Instant::now();
+        let mut s = scheduler(3, &[("a", 3)], t0);
+        assert_eq!(ids(&s.lease("a", 3, t0).unwrap()), [0, 1]);
+        assert_eq!(ids(&s.lease("a", 3, t0).unwrap()), [2]);
+        s.join("b", 1, t0);
+        s.join("c", 1, t0);
+        assert_eq!(
+            ids(&s.lease("b", 1, t0).unwrap()),
+            [2],
+            "a copy of the last"
+        );
+        assert!(
+            s.lease("b", 1, t0).unwrap().games.is_empty(),
+            "one at a time"
+        );
+        assert_eq!(ids(&s.lease("c", 1, t0).unwrap()), [1], "one copy a game");
+        // b's copy comes in first: a is told to drop its own.
+        assert!(s.accept("b", 2, t0).is_some());
+        assert_eq!(s.lease("a", 3, t0).unwrap().cancelled, [2]);
+    }
+
+    #[test]
+    fn a_removed_run_voids_its_tournament_games_not_its_exhibitions() {
+        let t0 = Instant::now();
+        let mut s = scheduler(2, &[("a", 1)], t0);
+        s.queue_exhibition(1, -7, -7);
+        s.remove_run(1);
+        assert_eq!(s.holding("a", 0), Holding::Unknown);
+        assert_eq!(ids(&s.lease("a", 8, t0).unwrap()), [-7]);
+        assert!(s.generations_in().is_empty());
+    }
+}
