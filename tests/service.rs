@@ -565,3 +565,176 @@ fn a_coordinator_open_to_the_network_needs_a_token() {
         assert!(said.contains(&addr) && said.contains("--token"), "{said}");
     }
 }
+
+/// Certificates for the TLS test, made with rcgen: a CA, a server
+/// certificate it signs (for `localhost` and 127.0.0.1), and a CA that
+/// signed nothing of ours.
+struct Certificates {
+    ca: String,
+    server: String,
+    key: String,
+    stranger: String,
+}
+
+fn certificates() -> Certificates {
+    use rcgen::{BasicConstraints, CertificateParams, IsCa, KeyPair};
+    let ca_key = KeyPair::generate().unwrap();
+    let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
+    ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    ca_params
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, "evoctf test CA");
+    let ca = ca_params.self_signed(&ca_key).unwrap();
+    let issuer = rcgen::Issuer::from_params(&ca_params, &ca_key);
+    let key = KeyPair::generate().unwrap();
+    let server = CertificateParams::new(vec!["localhost".to_string(), "127.0.0.1".to_string()])
+        .unwrap()
+        .signed_by(&key, &issuer)
+        .unwrap();
+    let stranger_key = KeyPair::generate().unwrap();
+    let mut stranger = CertificateParams::new(Vec::<String>::new()).unwrap();
+    stranger.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+    stranger
+        .distinguished_name
+        .push(rcgen::DnType::CommonName, "a stranger's CA");
+    let stranger = stranger.self_signed(&stranger_key).unwrap();
+    Certificates {
+        ca: ca.pem(),
+        server: server.pem(),
+        key: key.serialize_pem(),
+        stranger: stranger.pem(),
+    }
+}
+
+/// gRPC over TLS: a worker that trusts the coordinator's CA plays beside a
+/// local worker (which reaches the service on a loopback port of its own)
+/// and the run ends with the reference result; a worker that trusts
+/// another CA is refused and says why; a coordinator given a bad key does
+/// not start and names the files.
+#[test]
+fn workers_reach_a_tls_coordinator_and_a_wrong_ca_is_refused() {
+    let want = reference();
+    let dir = tempfile::tempdir().unwrap();
+    let certs = certificates();
+    let file = |name: &str, text: &str| {
+        let path = dir.path().join(name);
+        std::fs::write(&path, text).unwrap();
+        path.display().to_string()
+    };
+    let (ca, cert, key, stranger) = (
+        file("ca.pem", &certs.ca),
+        file("server.pem", &certs.server),
+        file("server.key", &certs.key),
+        file("stranger.pem", &certs.stranger),
+    );
+    let bad_key = file("bad.key", "-----BEGIN PRIVATE KEY-----\nnot a key\n");
+
+    // A bad key: the coordinator does not start, and says which files.
+    let ports = Ports::new();
+    let log = dir.path().join("bad-key.log");
+    let args: Vec<String> = [
+        "--db",
+        &dir.path().join("bad.db").display().to_string(),
+        "--http",
+        &format!("127.0.0.1:{}", ports.http),
+        "--grpc",
+        &format!("127.0.0.1:{}", ports.grpc),
+        "--tls-cert",
+        &cert,
+        "--tls-key",
+        &bad_key,
+        "--no-default-run",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut bad = spawn("coordinator", &args, &log);
+    wait_for(Duration::from_secs(60), || {
+        matches!(bad.child.try_wait(), Ok(Some(_)))
+    });
+    assert!(!bad.child.wait().unwrap().success());
+    let said = std::fs::read_to_string(&log).unwrap();
+    assert!(
+        said.contains("--tls-key") && said.contains("bad.key"),
+        "{said}"
+    );
+
+    let config = write_config(dir.path());
+    let ports = Ports::new();
+    let log = dir.path().join("run.log");
+    let _c = start_coordinator(
+        &dir.path().join("run.db"),
+        &ports,
+        &[
+            "--run-config",
+            &config,
+            "--local-workers",
+            "1",
+            "--tls-cert",
+            &cert,
+            "--tls-key",
+            &key,
+        ],
+        &log,
+    );
+    let https = format!("https://localhost:{}", ports.grpc);
+    // A worker that trusts another CA is refused, and says why.
+    let wrong_log = dir.path().join("wrong-ca.log");
+    let mut wrong = spawn(
+        "worker",
+        &[
+            "--coordinator".to_string(),
+            https.clone(),
+            "--tls-ca".into(),
+            stranger,
+            "--name".into(),
+            "wrong-ca".into(),
+        ],
+        &wrong_log,
+    );
+    wait_for(Duration::from_secs(60), || {
+        matches!(wrong.child.try_wait(), Ok(Some(_)))
+    });
+    assert!(!wrong.child.wait().unwrap().success());
+    let said = std::fs::read_to_string(&wrong_log).unwrap();
+    assert!(
+        said.contains("TLS certificate is refused: invalid peer certificate: UnknownIssuer")
+            && said.contains("--tls-ca"),
+        "{said}"
+    );
+    // --tls-ca with a plain-text address is a mistake, said at once.
+    let plain_log = dir.path().join("plain.log");
+    let mut plain = start_worker(&ports, &["--tls-ca", &ca], &plain_log);
+    wait_for(Duration::from_secs(60), || {
+        matches!(plain.child.try_wait(), Ok(Some(_)))
+    });
+    assert!(!plain.child.wait().unwrap().success());
+    let said = std::fs::read_to_string(&plain_log).unwrap();
+    assert!(said.contains("https://"), "{said}");
+
+    let _w = spawn(
+        "worker",
+        &[
+            "--coordinator".to_string(),
+            https,
+            "--tls-ca".into(),
+            ca,
+            "--name".into(),
+            "over-tls".into(),
+            "--threads".into(),
+            "1".into(),
+        ],
+        &dir.path().join("worker.log"),
+    );
+    wait_finished(ports.http);
+    assert_eq!(&results(ports.http, 1), want);
+    // The TLS worker took part.
+    let workers = json(ports.http, "/api/workers");
+    let over_tls = workers["workers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|w| w["name"] == "over-tls")
+        .unwrap_or_else(|| panic!("the TLS worker never joined: {workers}"));
+    assert!(over_tls["games"].as_i64().unwrap() > 0, "{workers}");
+}

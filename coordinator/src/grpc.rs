@@ -17,10 +17,16 @@ const LONG_POLL: Duration = Duration::from_secs(2);
 /// Most games one lease may hold.
 const MAX_BATCH: u32 = 256;
 
-/// Checks `authorization: Bearer TOKEN` on every call when a token is set.
-pub fn auth(token: Option<String>) -> impl Fn(Request<()>) -> Result<Request<()>, Status> + Clone {
-    move |req: Request<()>| {
-        let Some(token) = &token else {
+/// The gRPC service's interceptor: checks `authorization: Bearer TOKEN` on
+/// every call when a token is set.
+#[derive(Debug, Clone)]
+pub struct Auth {
+    token: Option<String>,
+}
+
+impl tonic::service::Interceptor for Auth {
+    fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
+        let Some(token) = &self.token else {
             return Ok(req);
         };
         let given = req
@@ -35,6 +41,11 @@ pub fn auth(token: Option<String>) -> impl Fn(Request<()>) -> Result<Request<()>
             ))
         }
     }
+}
+
+/// The interceptor that requires `token` (none: every call passes).
+pub fn auth(token: Option<String>) -> Auth {
+    Auth { token }
 }
 
 fn unknown_worker() -> Status {

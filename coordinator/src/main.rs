@@ -11,7 +11,7 @@ use coordinator::service::Coordinator;
 use coordinator::store::Store;
 use evolution::RunConfig;
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 #[derive(Debug, Parser)]
@@ -59,6 +59,24 @@ struct Cli {
     run_config: Option<PathBuf>,
     #[command(flatten)]
     token: worker::shell::TokenArg,
+    /// TLS for gRPC: the certificate chain (PEM) shown to workers, leaf
+    /// first. Workers then connect to https://… and check it against their
+    /// --tls-ca.
+    #[arg(
+        long,
+        env = "EVOCTF_TLS_CERT",
+        value_name = "FILE",
+        requires = "tls_key"
+    )]
+    tls_cert: Option<PathBuf>,
+    /// The private key (PEM) of --tls-cert.
+    #[arg(
+        long,
+        env = "EVOCTF_TLS_KEY",
+        value_name = "FILE",
+        requires = "tls_cert"
+    )]
+    tls_key: Option<PathBuf>,
     /// Seconds a lease lasts without a heartbeat.
     #[arg(
         long,
@@ -105,6 +123,10 @@ async fn run(cli: Cli) -> Result<()> {
             cli.grpc
         );
     }
+    let tls = match (&cli.tls_cert, &cli.tls_key) {
+        (Some(cert), Some(key)) => Some(read_tls(cert, key)?),
+        _ => None,
+    };
     let file_config = cli.run_config.as_ref().map(read_run_config).transpose()?;
     let store = Store::open(&cli.db).await?;
     let coordinator = Coordinator::load(store, Duration::from_secs(cli.lease_seconds)).await?;
@@ -155,19 +177,47 @@ async fn run(cli: Cli) -> Result<()> {
         tonic::service::interceptor::InterceptedService::new(server, auth(cli.token.token.clone()));
     // The gRPC server stops after the local workers, so that they can
     // report the batch in hand.
-    let (grpc_stop_tx, mut grpc_stop) = tokio::sync::watch::channel(false);
-    let grpc = tokio::spawn(
-        tonic::transport::Server::builder()
-            .add_service(service)
-            .serve_with_incoming_shutdown(
-                // Small request/response messages: without TCP_NODELAY,
-                // Nagle and delayed ACKs add ~40 ms to every round trip.
-                tonic::transport::server::TcpIncoming::from(grpc_listener).with_nodelay(Some(true)),
-                async move {
-                    let _ = grpc_stop.changed().await;
-                },
-            ),
-    );
+    let (grpc_stop_tx, grpc_stop) = tokio::sync::watch::channel(false);
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = tls {
+        builder = builder.tls_config(tls).with_context(|| {
+            format!(
+                "--tls-cert {} / --tls-key {}: not a usable certificate and key",
+                cli.tls_cert
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default(),
+                cli.tls_key
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default(),
+            )
+        })?;
+    }
+    let grpc = tokio::spawn(serve_grpc(
+        builder,
+        service.clone(),
+        grpc_listener,
+        grpc_stop.clone(),
+    ));
+    // With TLS, the local workers (in this process) reach the same service
+    // on a loopback port of their own, in plain text: it never leaves the
+    // machine, and the token, if any, is still checked.
+    let local_addr = if cli.tls_cert.is_some() {
+        let listener = tokio::net::TcpListener::bind((std::net::Ipv4Addr::LOCALHOST, 0))
+            .await
+            .context("cannot listen on a loopback port for the local workers")?;
+        let addr = listener.local_addr()?;
+        tokio::spawn(serve_grpc(
+            tonic::transport::Server::builder(),
+            service,
+            listener,
+            grpc_stop,
+        ));
+        addr
+    } else {
+        grpc_addr
+    };
 
     // HTTP.
     let http_listener = tokio::net::TcpListener::bind(cli.http)
@@ -185,7 +235,7 @@ async fn run(cli: Cli) -> Result<()> {
             })
             .await
     });
-    tracing::info!(http = %cli.http, grpc = %grpc_addr, db = %cli.db.display(), "coordinator ready");
+    tracing::info!(http = %cli.http, grpc = %grpc_addr, tls = cli.tls_cert.is_some(), db = %cli.db.display(), "coordinator ready");
 
     tokio::spawn(coordinator.clone().drive());
 
@@ -195,10 +245,12 @@ async fn run(cli: Cli) -> Result<()> {
     let mut workers = Vec::new();
     for i in 0..locals {
         let options = worker::client::WorkerOptions {
-            coordinator: format!("http://{grpc_addr}"),
+            coordinator: format!("http://{local_addr}"),
             threads: 1,
             token: cli.token.token.clone(),
             name: format!("local-{i}"),
+            tls_ca: None,
+            tls_domain: None,
         };
         workers.push(tokio::spawn(worker::client::run(options, stopped.clone())));
     }
@@ -219,4 +271,40 @@ async fn run(cli: Cli) -> Result<()> {
     }
     coordinator.store.close().await;
     Ok(())
+}
+
+/// The server TLS configuration from PEM files, each read with a clear error.
+fn read_tls(cert: &Path, key: &Path) -> Result<tonic::transport::ServerTlsConfig> {
+    let read = |what: &str, path: &Path| {
+        std::fs::read(path)
+            .with_context(|| format!("cannot read the TLS {what} {}", path.display()))
+    };
+    let identity =
+        tonic::transport::Identity::from_pem(read("certificate", cert)?, read("key", key)?);
+    Ok(tonic::transport::ServerTlsConfig::new().identity(identity))
+}
+
+type GrpcService = tonic::service::interceptor::InterceptedService<
+    proto::SchedulerServer<SchedulerService>,
+    coordinator::grpc::Auth,
+>;
+
+/// Serves the worker protocol on `listener` until `stop` changes.
+async fn serve_grpc(
+    mut builder: tonic::transport::Server,
+    service: GrpcService,
+    listener: tokio::net::TcpListener,
+    mut stop: tokio::sync::watch::Receiver<bool>,
+) -> std::result::Result<(), tonic::transport::Error> {
+    builder
+        .add_service(service)
+        .serve_with_incoming_shutdown(
+            // Small request/response messages: without TCP_NODELAY, Nagle
+            // and delayed ACKs add ~40 ms to every round trip.
+            tonic::transport::server::TcpIncoming::from(listener).with_nodelay(Some(true)),
+            async move {
+                let _ = stop.changed().await;
+            },
+        )
+        .await
 }

@@ -15,7 +15,7 @@ use std::time::Duration;
 use tokio::sync::watch;
 use tonic::codegen::InterceptedService;
 use tonic::service::Interceptor;
-use tonic::transport::{Channel, Endpoint};
+use tonic::transport::{Certificate, Channel, ClientTlsConfig, Endpoint};
 
 #[derive(Debug, Clone)]
 pub struct WorkerOptions {
@@ -26,6 +26,12 @@ pub struct WorkerOptions {
     pub token: Option<String>,
     /// Shown in the coordinator's logs.
     pub name: String,
+    /// For an `https://` coordinator: the CA certificates (PEM) its
+    /// certificate must chain to; `None`: the public roots (webpki).
+    pub tls_ca: Option<Vec<u8>>,
+    /// For an `https://` coordinator: the name its certificate must carry,
+    /// when it is not the address's host.
+    pub tls_domain: Option<String>,
 }
 
 #[derive(Clone)]
@@ -61,11 +67,22 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
     let pool = GameThreads::start(options.threads).context("cannot start the game threads")?;
     let mut cache: HashMap<String, Arc<Network>> = HashMap::new();
     let mut worlds: HashMap<String, Arc<World>> = HashMap::new();
+    let tls = tls_config(&options)?;
     let mut backoff = Duration::from_millis(100);
     while !*shutdown.borrow() {
-        let mut client = match connect(&options.coordinator, auth.clone()).await {
+        let mut client = match connect(&options.coordinator, tls.clone(), auth.clone()).await {
             Ok(c) => c,
             Err(e) => {
+                if let Some(refused) = certificate_refused(&e) {
+                    // A wrong CA or name does not get better by retrying.
+                    return Err(anyhow::anyhow!(
+                        "the coordinator's TLS certificate is refused: {refused}; it must chain to a CA of --tls-ca{}",
+                        match &options.tls_domain {
+                            Some(d) => format!(" and name {d}"),
+                            None => " and name the address's host (or --tls-domain)".into(),
+                        }
+                    ));
+                }
                 tracing::warn!(
                     error = format!("{e:#}"),
                     "coordinator unreachable; retrying in {backoff:?}"
@@ -108,9 +125,59 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
     Ok(())
 }
 
-async fn connect(address: &str, auth: Auth) -> Result<Client> {
-    let channel = Endpoint::from_shared(address.to_string())
-        .with_context(|| format!("invalid coordinator address {address:?}"))?
+/// The client TLS configuration an `https://` address needs (`None` for
+/// plain `http://`).
+fn tls_config(options: &WorkerOptions) -> Result<Option<ClientTlsConfig>> {
+    let address = &options.coordinator;
+    if !address.starts_with("https://") {
+        if options.tls_ca.is_some() || options.tls_domain.is_some() {
+            anyhow::bail!(
+                "--tls-ca and --tls-domain are for an https:// coordinator address; {address} is plain text"
+            );
+        }
+        return Ok(None);
+    }
+    let mut tls = ClientTlsConfig::new();
+    tls = match &options.tls_ca {
+        Some(pem) => tls.ca_certificate(Certificate::from_pem(pem)),
+        None => tls.with_webpki_roots(),
+    };
+    if let Some(domain) = &options.tls_domain {
+        tls = tls.domain_name(domain);
+    }
+    Ok(Some(tls))
+}
+
+/// The TLS error in `e`'s chain if the coordinator's certificate was
+/// refused (untrusted issuer, wrong name, expired, ...).
+fn certificate_refused(e: &anyhow::Error) -> Option<String> {
+    for cause in e.chain() {
+        let inner: Option<&(dyn std::error::Error + 'static)> =
+            match cause.downcast_ref::<std::io::Error>() {
+                Some(io) => io.get_ref().map(|i| i as _),
+                None => Some(cause),
+            };
+        if let Some(tls) = inner.and_then(|i| i.downcast_ref::<rustls::Error>()) {
+            if matches!(
+                tls,
+                rustls::Error::InvalidCertificate(_) | rustls::Error::NoCertificatesPresented
+            ) {
+                return Some(tls.to_string());
+            }
+        }
+    }
+    None
+}
+
+async fn connect(address: &str, tls: Option<ClientTlsConfig>, auth: Auth) -> Result<Client> {
+    let mut endpoint = Endpoint::from_shared(address.to_string())
+        .with_context(|| format!("invalid coordinator address {address:?}"))?;
+    if let Some(tls) = tls {
+        endpoint = endpoint
+            .tls_config(tls)
+            .context("invalid TLS configuration (--tls-ca)")?;
+    }
+    let channel = endpoint
         .connect_timeout(Duration::from_secs(5))
         // A lease call long-polls for up to 2 s; anything far slower means
         // the network is gone: fail, reconnect, join again.

@@ -31,11 +31,19 @@ struct Cli {
     /// Name shown in the coordinator's logs (default: the host name).
     #[arg(long, value_name = "NAME")]
     name: Option<String>,
+    /// For an https:// coordinator: the CA certificate(s), PEM, that its
+    /// certificate must chain to (default: the public roots).
+    #[arg(long, env = "EVOCTF_TLS_CA", value_name = "FILE")]
+    tls_ca: Option<std::path::PathBuf>,
+    /// For an https:// coordinator: the name its certificate must carry,
+    /// when it is not the address's host (e.g. connecting by IP address).
+    #[arg(long, env = "EVOCTF_TLS_DOMAIN", value_name = "NAME")]
+    tls_domain: Option<String>,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = serve(cli.coordinator, cli.threads, cli.token.token, cli.name);
+    let result = serve(cli);
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
@@ -46,17 +54,23 @@ fn main() -> ExitCode {
 }
 
 /// The worker service: the gRPC loop of `worker::client` on a tokio runtime.
-fn serve(
-    address: String,
-    threads: Option<usize>,
-    token: Option<String>,
-    name: Option<String>,
-) -> anyhow::Result<()> {
+fn serve(cli: Cli) -> anyhow::Result<()> {
+    use anyhow::Context;
     worker::shell::init_logging("info");
-    let threads = threads
+    let tls_ca = cli
+        .tls_ca
+        .as_ref()
+        .map(|path| {
+            std::fs::read(path)
+                .with_context(|| format!("cannot read the TLS CA file {}", path.display()))
+        })
+        .transpose()?;
+    let threads = cli
+        .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
-    let name = name
+    let name = cli
+        .name
         .or_else(|| std::env::var("HOSTNAME").ok())
         .unwrap_or_else(|| format!("worker-{}", std::process::id()));
     // The protocol needs little: one thread (games run on their own).
@@ -72,10 +86,12 @@ fn serve(
         });
         worker::client::run(
             worker::client::WorkerOptions {
-                coordinator: address,
+                coordinator: cli.coordinator,
                 threads,
-                token,
+                token: cli.token.token,
                 name,
+                tls_ca,
+                tls_domain: cli.tls_domain,
             },
             stopped,
         )
