@@ -108,10 +108,20 @@ fn results_do_not_depend_on_the_workers() {
         let config = write_config(dir.path());
         let ports = Ports::new();
         let log = dir.path().join("run.log");
+        // Two workers check each other until both are trusted; one alone
+        // has nobody to check it, so it is trusted from the start.
+        let trust_after = if workers == 1 { "0" } else { "10" };
         let _c = start_coordinator(
             &dir.path().join("run.db"),
             &ports,
-            &["--run-config", &config, "--local-workers", "0"],
+            &[
+                "--run-config",
+                &config,
+                "--local-workers",
+                "0",
+                "--trust-after",
+                trust_after,
+            ],
             &log,
         );
         let _w: Vec<Proc> = (0..workers)
@@ -222,6 +232,9 @@ fn wrong_tokens_and_foreign_results_are_refused() {
             "0",
             "--token",
             "s3cret",
+            // The one honest worker has nobody to check it.
+            "--trust-after",
+            "0",
         ],
         &log,
     );

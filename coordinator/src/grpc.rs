@@ -52,12 +52,33 @@ fn unknown_worker() -> Status {
     Status::not_found("unknown worker: join again")
 }
 
+impl SchedulerService {
+    /// Refuses a quarantined worker's call.
+    fn admit(&self, worker: &str) -> Result<(), Status> {
+        match self.coordinator.quarantined(worker) {
+            Some(reason) => Err(quarantined(worker, &reason)),
+            None => Ok(()),
+        }
+    }
+}
+
+fn quarantined(worker: &str, reason: &str) -> Status {
+    Status::permission_denied(format!(
+        "worker {worker} is quarantined: {reason}; its results are discarded (ask the operator)"
+    ))
+}
+
 #[tonic::async_trait]
 impl proto::Scheduler for SchedulerService {
     async fn join(
         &self,
         request: Request<v1::JoinRequest>,
     ) -> Result<Response<v1::JoinReply>, Status> {
+        let local_key = request
+            .metadata()
+            .get(proto::LOCAL_KEY_HEADER)
+            .and_then(|v| v.to_str().ok())
+            .map(str::to_string);
         let r = request.into_inner();
         if r.threads == 0 || r.threads > 4096 {
             return Err(Status::invalid_argument(format!(
@@ -83,13 +104,23 @@ impl proto::Scheduler for SchedulerService {
             )));
         }
         let name = r.name;
-        let id = self.coordinator.register_worker(r.threads);
+        if let Some(reason) = self
+            .coordinator
+            .store
+            .quarantined_name(&name)
+            .await
+            .map_err(|e| Status::internal(format!("{e:#}")))?
+        {
+            return Err(quarantined(&format!("named {name:?}"), &reason));
+        }
+        let rank = self.coordinator.rank_at_join(local_key.as_deref());
+        let id = self.coordinator.register_worker(r.threads, rank);
         self.coordinator
             .store
             .upsert_worker(&id, &name, r.threads)
             .await
             .map_err(|e| Status::internal(format!("{e:#}")))?;
-        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, "worker joined");
+        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, "worker joined");
         Ok(Response::new(v1::JoinReply {
             worker_id: id,
             lease_seconds: self.coordinator.lease.as_secs() as u32,
@@ -101,6 +132,7 @@ impl proto::Scheduler for SchedulerService {
         request: Request<v1::LeaseRequest>,
     ) -> Result<Response<v1::LeaseReply>, Status> {
         let r = request.into_inner();
+        self.admit(&r.worker_id)?;
         let max = r.max_games.clamp(1, MAX_BATCH) as usize;
         let lease = self
             .coordinator
@@ -147,6 +179,7 @@ impl proto::Scheduler for SchedulerService {
         request: Request<v1::ReportRequest>,
     ) -> Result<Response<v1::ReportReply>, Status> {
         let r = request.into_inner();
+        self.admit(&r.worker_id)?;
         if !self.coordinator.knows(&r.worker_id) {
             // Its leases died with the coordinator that gave them (or it
             // never joined): nothing it holds can count. It joins again.
@@ -183,7 +216,9 @@ impl proto::Scheduler for SchedulerService {
         &self,
         request: Request<v1::HeartbeatRequest>,
     ) -> Result<Response<v1::HeartbeatReply>, Status> {
-        let known = self.coordinator.heartbeat(&request.into_inner().worker_id);
+        let worker = request.into_inner().worker_id;
+        self.admit(&worker)?;
+        let known = self.coordinator.heartbeat(&worker);
         Ok(Response::new(v1::HeartbeatReply { known }))
     }
 }

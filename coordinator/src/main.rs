@@ -77,6 +77,24 @@ struct Cli {
         requires = "tls_cert"
     )]
     tls_key: Option<PathBuf>,
+    /// Results of an external worker that another worker must agree with
+    /// before its word counts alone (0: trust workers when they join).
+    #[arg(
+        long,
+        env = "EVOCTF_TRUST_AFTER",
+        default_value_t = coordinator::service::Verification::default().trust_after,
+        value_name = "N"
+    )]
+    trust_after: u32,
+    /// The share of a trusted external worker's results checked all the
+    /// same by another worker (0 to 1).
+    #[arg(
+        long,
+        env = "EVOCTF_SPOT_CHECK",
+        default_value_t = coordinator::service::Verification::default().spot_check,
+        value_name = "RATE"
+    )]
+    spot_check: f64,
     /// Seconds a lease lasts without a heartbeat.
     #[arg(
         long,
@@ -111,6 +129,12 @@ async fn run(cli: Cli) -> Result<()> {
     if cli.lease_seconds == 0 || cli.lease_seconds > 3600 {
         anyhow::bail!("--lease-seconds must be within 1..=3600");
     }
+    if !(0.0..=1.0).contains(&cli.spot_check) {
+        anyhow::bail!(
+            "--spot-check must be within 0..=1 (a share of results), found {}",
+            cli.spot_check
+        );
+    }
     if cli.token.token.is_none() && !cli.http.ip().is_loopback() {
         anyhow::bail!(
             "refusing to serve HTTP on the non-loopback address {} without a token: set --token (or EVOCTF_TOKEN)",
@@ -129,7 +153,12 @@ async fn run(cli: Cli) -> Result<()> {
     };
     let file_config = cli.run_config.as_ref().map(read_run_config).transpose()?;
     let store = Store::open(&cli.db).await?;
-    let coordinator = Coordinator::load(store, Duration::from_secs(cli.lease_seconds)).await?;
+    let verification = coordinator::service::Verification {
+        trust_after: cli.trust_after,
+        spot_check: cli.spot_check,
+    };
+    let coordinator =
+        Coordinator::load_with(store, Duration::from_secs(cli.lease_seconds), verification).await?;
     let existing = coordinator.store.runs().await?;
     if let Some(config) = file_config.filter(|c| {
         let known = existing.iter().find(|r| r.name == c.name);
@@ -251,6 +280,7 @@ async fn run(cli: Cli) -> Result<()> {
             name: format!("local-{i}"),
             tls_ca: None,
             tls_domain: None,
+            local_key: Some(coordinator.local_key().to_string()),
         };
         workers.push(tokio::spawn(worker::client::run(options, stopped.clone())));
     }

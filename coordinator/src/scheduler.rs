@@ -15,6 +15,20 @@
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
+/// How far the coordinator trusts a worker's word. A result that must be
+/// checked is held until another worker, of the best rank available, agrees
+/// with it; verification games are ordinary games to the workers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Rank {
+    /// Every result is checked; it gets no exhibition games.
+    Untrusted,
+    /// Its results count at once, but for a few spot checks.
+    Trusted,
+    /// The coordinator's own (in-process) workers: never checked, and
+    /// preferred as checkers.
+    Local,
+}
+
 /// Which queue a game waits in.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Queue {
@@ -23,8 +37,13 @@ pub enum Queue {
     /// the end of a generation an idle worker may be lent a copy.
     Tournament,
     /// A game played for watchers (a replay, an absolute-fitness game):
-    /// served when no tournament game waits, never holding evolution up.
+    /// served when no tournament game waits, never holding evolution up,
+    /// and only to workers whose word counts.
     Exhibition,
+    /// A tournament game played again to check a trusted worker's result
+    /// that already counts: served after the tournament games, to a worker
+    /// that has not played it.
+    Check,
 }
 
 #[derive(Debug)]
@@ -39,6 +58,9 @@ struct Entry<G> {
     /// The idle worker lent a copy at the end of its generation, if one
     /// was (one copy at most).
     backup: Option<String>,
+    /// Workers whose result for it is held, waiting for another worker's:
+    /// it is not leased to them again.
+    voted: HashSet<String>,
 }
 
 #[derive(Debug, Default)]
@@ -55,6 +77,7 @@ struct Worker {
     seen: Instant,
     /// Games it plays at once: its weight in the split of a generation.
     threads: u32,
+    rank: Rank,
     /// Games it holds that another worker's result settled: it is told
     /// with its next lease.
     cancelled: Vec<i64>,
@@ -96,6 +119,7 @@ pub struct Scheduler<G> {
     runs: BTreeMap<i64, RunQueue>,
     games: HashMap<i64, Entry<G>>,
     exhibitions: VecDeque<i64>,
+    checks: VecDeque<i64>,
     workers: HashMap<String, Worker>,
     /// The run served last, so concurrent runs share the workers.
     cursor: i64,
@@ -109,21 +133,90 @@ impl<G: Clone> Scheduler<G> {
             runs: BTreeMap::new(),
             games: HashMap::new(),
             exhibitions: VecDeque::new(),
+            checks: VecDeque::new(),
             workers: HashMap::new(),
             cursor: 0,
         }
     }
 
     /// A worker joins, playing `threads` games at once.
-    pub fn join(&mut self, worker: &str, threads: u32, now: Instant) {
+    pub fn join(&mut self, worker: &str, threads: u32, rank: Rank, now: Instant) {
         self.workers.insert(
             worker.to_string(),
             Worker {
                 seen: now,
                 threads: threads.max(1),
+                rank,
                 cancelled: Vec::new(),
             },
         );
+    }
+
+    /// A worker earned (or lost) trust.
+    pub fn set_rank(&mut self, worker: &str, rank: Rank) {
+        if let Some(w) = self.workers.get_mut(worker) {
+            w.rank = rank;
+        }
+    }
+
+    /// A quarantined worker: forgotten, its leases handed back to the
+    /// front of their queues, its held results void (the engine drops
+    /// them). It cannot lease or report again.
+    pub fn quarantine(&mut self, worker: &str) {
+        self.workers.remove(worker);
+        let mut back: Vec<(i64, i64, Queue)> = Vec::new();
+        for (id, e) in self.games.iter_mut() {
+            if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
+                e.lease = None;
+                back.push((e.run, *id, e.queue));
+            }
+            e.holders.remove(worker);
+            e.voted.remove(worker);
+            if e.backup.as_deref() == Some(worker) {
+                e.backup = None;
+            }
+        }
+        self.requeue_front(back);
+    }
+
+    /// `worker`'s result for `game` is held until another worker's agrees:
+    /// its lease ends, and the game waits at the front of its queue for a
+    /// worker that has not played it. `false` if `worker` does not hold it.
+    pub fn claim(&mut self, worker: &str, game: i64) -> bool {
+        let Some(e) = self.games.get_mut(&game) else {
+            return false;
+        };
+        if !e.holders.contains(worker) {
+            return false;
+        }
+        e.voted.insert(worker.to_string());
+        if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
+            e.lease = None;
+        }
+        let (run, queue, leased) = (e.run, e.queue, e.lease.is_some());
+        let waiting = match queue {
+            Queue::Tournament => self
+                .runs
+                .get(&run)
+                .is_some_and(|r| r.pending.contains(&game)),
+            Queue::Exhibition => self.exhibitions.contains(&game),
+            Queue::Check => self.checks.contains(&game),
+        };
+        if !waiting && !leased {
+            self.requeue_front(vec![(run, game, queue)]);
+        }
+        true
+    }
+
+    /// Forgets the queued games `drop` names (a rolled-back run's
+    /// exhibitions of generations that are played again).
+    pub fn forget(&mut self, mut drop: impl FnMut(i64, i64, &G) -> bool) {
+        self.games.retain(|id, e| !drop(*id, e.run, &e.game));
+    }
+
+    /// Forgets one queued game.
+    pub fn forget_game(&mut self, id: i64) {
+        self.games.remove(&id);
     }
 
     pub fn knows(&self, worker: &str) -> bool {
@@ -211,12 +304,33 @@ impl<G: Clone> Scheduler<G> {
         }
     }
 
-    /// Forgets a run that finished or failed; its tournament games are void
-    /// (its exhibition games stand).
+    /// Queues a check of `game`, whose result from `voter` already counts:
+    /// another worker plays it again. `false` if the game is queued still.
+    pub fn queue_check(&mut self, run: i64, id: i64, game: G, voter: &str) -> bool {
+        if self.games.contains_key(&id) {
+            return false;
+        }
+        let mut e = Entry::new(run, Queue::Check, game);
+        e.voted.insert(voter.to_string());
+        self.games.insert(id, e);
+        self.checks.push_back(id);
+        true
+    }
+
+    /// Checks queued or in play.
+    pub fn checks_pending(&self) -> usize {
+        self.games
+            .values()
+            .filter(|e| e.queue == Queue::Check)
+            .count()
+    }
+
+    /// Forgets a run that finished, failed or is rolled back; its tournament
+    /// games are void (its exhibition games and checks stand).
     pub fn remove_run(&mut self, run: i64) {
         self.runs.remove(&run);
         self.games
-            .retain(|_, e| e.run != run || e.queue == Queue::Exhibition);
+            .retain(|_, e| e.run != run || e.queue != Queue::Tournament);
     }
 
     /// The runs whose current generation has every result in (and that are
@@ -246,33 +360,50 @@ impl<G: Clone> Scheduler<G> {
             .filter(|(_, r)| !r.paused && !r.pending.is_empty())
             .map(|(id, _)| *id)
             .collect();
+        let rank = self.workers.get(worker).map_or(Rank::Untrusted, |w| w.rank);
         if !ids.is_empty() {
             // Start after the run served last; one game a run a round
             // until the batch is full.
             let start = ids.iter().position(|id| *id > self.cursor).unwrap_or(0);
             let mut order: Vec<i64> = ids[start..].iter().chain(&ids[..start]).copied().collect();
             while taken.len() < max && !order.is_empty() {
-                order.retain(|id| {
+                let mut next = Vec::with_capacity(order.len());
+                for id in order {
                     if taken.len() >= max {
-                        return true;
+                        next.push(id);
+                        continue;
                     }
-                    match self.runs.get_mut(id).and_then(|r| r.pending.pop_front()) {
-                        Some(game) => {
-                            taken.push((*id, game));
-                            true
-                        }
-                        None => false,
+                    if let Some(game) = self.next_for(id, worker, rank, now) {
+                        taken.push((id, game));
+                        next.push(id);
                     }
-                });
+                }
+                order = next;
             }
             if let Some((last, _)) = taken.last() {
                 self.cursor = *last;
             }
         }
         let mut games: Vec<i64> = taken.into_iter().map(|(_, game)| game).collect();
-        // Exhibition games fill what the tournaments leave (ids settled
-        // while they waited behind an expired lease are passed over).
+        // Checks next, to workers that have not played them.
+        let mut passed = Vec::new();
         while games.len() < max {
+            let Some(game) = self.checks.pop_front() else {
+                break;
+            };
+            match self.games.get(&game) {
+                Some(e) if self.may_check(e, worker, rank, now) => games.push(game),
+                Some(_) => passed.push(game),
+                None => {}
+            }
+        }
+        for game in passed.into_iter().rev() {
+            self.checks.push_front(game);
+        }
+        // Exhibition games fill what the tournaments leave, for workers
+        // whose word counts (ids settled while they waited behind an
+        // expired lease are passed over).
+        while games.len() < max && rank >= Rank::Trusted {
             let Some(game) = self.exhibitions.pop_front() else {
                 break;
             };
@@ -302,6 +433,61 @@ impl<G: Clone> Scheduler<G> {
             games: leased,
             cancelled,
         })
+    }
+
+    /// The first game of run `run`'s queue `worker` may play: not one whose
+    /// result it gave already, and a game held for a check goes to a worker
+    /// of the best rank among the live workers that have not played it.
+    fn next_for(&mut self, run: i64, worker: &str, rank: Rank, now: Instant) -> Option<i64> {
+        loop {
+            let pending = &self.runs.get(&run)?.pending;
+            let index = pending.iter().position(|id| {
+                // A game settled meanwhile is dropped below.
+                self.games
+                    .get(id)
+                    .is_none_or(|e| self.may_check(e, worker, rank, now))
+            })?;
+            let game = self.runs.get_mut(&run)?.pending.remove(index)?;
+            if self.games.contains_key(&game) {
+                return Some(game);
+            }
+        }
+    }
+
+    /// Whether `worker` (of `rank`) may play `e`: any game nobody gave a
+    /// result for yet; a game others gave results for only if it did not,
+    /// and it is of the best rank among the live workers that did not.
+    fn may_check(&self, e: &Entry<G>, worker: &str, rank: Rank, now: Instant) -> bool {
+        if e.voted.is_empty() {
+            return true;
+        }
+        if e.voted.contains(worker) {
+            return false;
+        }
+        let best = self
+            .workers
+            .iter()
+            .filter(|(w, k)| !e.voted.contains(*w) && self.live(k, now))
+            .map(|(_, k)| k.rank)
+            .max()
+            .unwrap_or(rank);
+        rank >= best
+    }
+
+    /// Puts games back at the front of their queues, in the order planned.
+    fn requeue_front(&mut self, mut back: Vec<(i64, i64, Queue)>) {
+        back.sort_by_key(|(run, id, _)| (*run, *id));
+        for (run, game, queue) in back.into_iter().rev() {
+            match queue {
+                Queue::Exhibition => self.exhibitions.push_front(game),
+                Queue::Check => self.checks.push_front(game),
+                Queue::Tournament => {
+                    if let Some(r) = self.runs.get_mut(&run) {
+                        r.pending.push_front(game);
+                    }
+                }
+            }
+        }
     }
 
     /// Whether `worker` may report `game`.
@@ -368,6 +554,7 @@ impl<G: Clone> Scheduler<G> {
         for (run, game, queue) in back.into_iter().rev() {
             match queue {
                 Queue::Exhibition => self.exhibitions.push_front(game),
+                Queue::Check => self.checks.push_front(game),
                 Queue::Tournament => match self.runs.get_mut(&run) {
                     Some(r) => r.pending.push_front(game),
                     None => continue,
@@ -426,7 +613,8 @@ impl<G: Clone> Scheduler<G> {
             .filter(|r| !r.paused)
             .map(|r| r.pending.len())
             .sum::<usize>()
-            + self.exhibitions.len();
+            + self.exhibitions.len()
+            + self.checks.len();
         let left = waiting as u64 + leased;
         // This worker's own threads count even if its last visit is old.
         let total_threads = total_threads.max(mine);
@@ -457,6 +645,7 @@ impl<G: Clone> Scheduler<G> {
             .filter(|(_, e)| {
                 e.queue == Queue::Tournament
                     && e.backup.is_none()
+                    && !e.voted.contains(worker)
                     && !runs.get(&e.run).is_some_and(|r| r.paused)
                     && !e.holders.contains(worker)
                     && e.lease.as_ref().is_some_and(|(w, _)| w != worker)
@@ -477,6 +666,7 @@ impl<G> Entry<G> {
             lease: None,
             holders: HashSet::new(),
             backup: None,
+            voted: HashSet::new(),
         }
     }
 }
@@ -496,7 +686,7 @@ mod tests {
     fn scheduler(n: i64, workers: &[(&str, u32)], t0: Instant) -> Scheduler<i64> {
         let mut s = Scheduler::new(LEASE);
         for (w, threads) in workers {
-            s.join(w, *threads, t0);
+            s.join(w, *threads, Rank::Local, t0);
         }
         s.start_generation(1, None, (0..n).map(|id| (id, id)));
         s
@@ -590,7 +780,7 @@ mod tests {
     fn concurrent_runs_take_turns_and_exhibitions_come_last() {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
-        s.join("a", 1, t0);
+        s.join("a", 1, Rank::Local, t0);
         s.start_generation(1, None, (0..4).map(|id| (id, id)));
         s.start_generation(2, None, (10..14).map(|id| (id, id)));
         assert!(s.queue_exhibition(1, -1, -1));
@@ -633,8 +823,8 @@ mod tests {
         let mut s = scheduler(3, &[("a", 3)], t0);
         assert_eq!(ids(&s.lease("a", 3, t0).unwrap()), [0, 1]);
         assert_eq!(ids(&s.lease("a", 3, t0).unwrap()), [2]);
-        s.join("b", 1, t0);
-        s.join("c", 1, t0);
+        s.join("b", 1, Rank::Local, t0);
+        s.join("c", 1, Rank::Local, t0);
         assert_eq!(
             ids(&s.lease("b", 1, t0).unwrap()),
             [2],

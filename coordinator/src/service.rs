@@ -7,7 +7,7 @@
 //! pending), so a restart at any moment loses nothing and repeats nothing
 //! that was stored.
 
-use crate::scheduler::{Holding, Scheduler};
+use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewPopulation, Recorded, RunRow, RunStatus, Store,
 };
@@ -34,6 +34,12 @@ pub struct Counters {
     pub rejected: AtomicU64,
     pub leases_expired: AtomicU64,
     pub generations: AtomicU64,
+    /// Results two workers agreed on before they counted.
+    pub verified: AtomicU64,
+    /// Games played again to check a result (the cost of verification).
+    pub check_plays: AtomicU64,
+    pub quarantined: AtomicU64,
+    pub rollbacks: AtomicU64,
     /// Sum of generation durations, for the average in `/metrics`.
     pub generation_ms: AtomicU64,
 }
@@ -42,6 +48,8 @@ pub struct Counters {
 #[derive(Debug, Clone)]
 struct Game {
     spec: v1::GameSpec,
+    /// The generation it belongs to.
+    generation: u32,
     /// For an exhibition game (protocol id < 0): its kind and generation.
     exhibition: Option<(String, u32)>,
     /// Where a tournament game stands in its run's `current.games`.
@@ -151,6 +159,70 @@ struct State {
     sent: HashMap<String, HashSet<String>>,
     /// The genomes of every current population, by id, ready to send.
     genomes: HashMap<String, Arc<v1::GenomeBody>>,
+    /// How far each worker's word counts.
+    trust: HashMap<String, Trust>,
+    /// Results held until another worker agrees, by game: (worker, result).
+    votes: HashMap<i64, Vec<(String, Outcome)>>,
+    /// Checks of results that count already, by game: the results given,
+    /// the accepted one first.
+    checks: HashMap<i64, Vec<(String, Outcome)>>,
+    /// Quarantined workers, with the reason.
+    quarantined: HashMap<String, String>,
+    /// Quarantines whose results the driver has still to discard.
+    quarantine_due: Vec<(String, String)>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Trust {
+    rank: Rank,
+    /// Results it gave that another worker agreed with.
+    agreed: u32,
+}
+
+/// How results are checked (docs/RELIABILITY.md, "Result verification").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verification {
+    /// Results of an external worker that another worker must agree with
+    /// before its word counts alone (0: trusted when it joins).
+    pub trust_after: u32,
+    /// The share of a trusted external worker's results that are checked
+    /// all the same, chosen by the coordinator (0..=1).
+    pub spot_check: f64,
+}
+
+impl Default for Verification {
+    fn default() -> Verification {
+        Verification {
+            trust_after: 10,
+            spot_check: 0.03,
+        }
+    }
+}
+
+/// Whether the result of `game` from `worker` is spot-checked: a keyed
+/// hash (SplitMix64 of the database's verification seed, the game and the
+/// worker), below `rate`. Reproducible for a database, unknown to workers,
+/// independent of arrival order.
+fn spot_checked(seed: u64, game: i64, worker: &str, rate: f64) -> bool {
+    fn mix(mut z: u64) -> u64 {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    let mut h = mix(seed ^ mix(game as u64));
+    for b in worker.bytes() {
+        h = mix(h ^ u64::from(b));
+    }
+    ((h >> 11) as f64 / (1u64 << 53) as f64) < rate
+}
+
+/// The result two of `votes` agree on, if two do.
+fn majority(votes: &[(String, Outcome)]) -> Option<Outcome> {
+    votes
+        .iter()
+        .find(|(_, o)| votes.iter().filter(|(_, p)| p == o).count() >= 2)
+        .map(|(_, o)| *o)
 }
 
 /// What the coordinator tells watchers (the dashboard, `/api/events`).
@@ -169,6 +241,14 @@ pub enum Event {
     },
     /// A run was created, paused, resumed, finished or failed.
     Run { run: i64, status: RunStatus },
+    /// A quarantined worker's results had fed closed generations of a run:
+    /// it went back from `from` generations done to generation `to`.
+    Rollback {
+        run: i64,
+        from: u32,
+        to: u32,
+        worker: String,
+    },
     /// A replay of one of the champion's games of `generation` is stored
     /// (`GET /api/runs/{run}/replay` has it).
     Replay { run: i64, generation: u32 },
@@ -218,6 +298,12 @@ pub struct Coordinator {
     stored: tokio::sync::watch::Sender<u64>,
     /// Whether a flush of accepted results is due (one at a time).
     flush_due: std::sync::atomic::AtomicBool,
+    pub verification: Verification,
+    /// The seed of the spot checks (kept in the database).
+    verification_seed: u64,
+    /// Presented by the coordinator's own local workers at join (they are
+    /// [`Rank::Local`]); random, never leaves the process.
+    local_key: String,
 }
 
 /// How long accepted results wait to be stored together with others (a
@@ -227,8 +313,28 @@ pub struct Coordinator {
 const RESULT_FLUSH: Duration = Duration::from_millis(250);
 
 impl Coordinator {
-    /// Loads every unfinished run from the store.
+    /// Loads every unfinished run from the store (verification as by
+    /// default).
     pub async fn load(store: Store, lease: Duration) -> Result<Arc<Coordinator>> {
+        Coordinator::load_with(store, lease, Verification::default()).await
+    }
+
+    /// Loads every unfinished run from the store.
+    pub async fn load_with(
+        store: Store,
+        lease: Duration,
+        verification: Verification,
+    ) -> Result<Arc<Coordinator>> {
+        let verification_seed = store.verification_seed().await?;
+        let local_key = {
+            use std::hash::{BuildHasher, Hasher};
+            let random = || {
+                std::collections::hash_map::RandomState::new()
+                    .build_hasher()
+                    .finish()
+            };
+            format!("{:016x}{:016x}", random(), random())
+        };
         let c = Arc::new(Coordinator {
             store,
             state: Mutex::new(State {
@@ -239,6 +345,11 @@ impl Coordinator {
                 accepted_seq: 0,
                 sent: HashMap::new(),
                 genomes: HashMap::new(),
+                trust: HashMap::new(),
+                votes: HashMap::new(),
+                checks: HashMap::new(),
+                quarantined: HashMap::new(),
+                quarantine_due: Vec::new(),
             }),
             wake: Notify::new(),
             available: Notify::new(),
@@ -250,6 +361,9 @@ impl Coordinator {
             writing: tokio::sync::Mutex::new(()),
             stored: tokio::sync::watch::channel(0).0,
             flush_due: std::sync::atomic::AtomicBool::new(false),
+            verification,
+            verification_seed,
+            local_key,
         });
         c.lock().next_game = c.store.next_game_id().await?;
         for run in c.store.runs().await? {
@@ -310,6 +424,7 @@ impl Coordinator {
                 game_id,
                 Game {
                     spec,
+                    generation: e.generation,
                     exhibition: Some((e.kind, e.generation)),
                     index: None,
                 },
@@ -372,7 +487,7 @@ impl Coordinator {
             }
             let (recorded, absolute) = self
                 .store
-                .record_exhibition(-r.game_id, &outcome, replay)
+                .record_exhibition(-r.game_id, worker, &outcome, replay)
                 .await?;
             match recorded {
                 Recorded::Accepted => {
@@ -525,6 +640,7 @@ impl Coordinator {
                 game.id,
                 Game {
                     spec,
+                    generation,
                     exhibition: None,
                     index: Some(index),
                 },
@@ -649,12 +765,57 @@ impl Coordinator {
             .collect()
     }
 
-    /// A new worker id, for a worker playing `threads` games at once.
-    pub fn register_worker(&self, threads: u32) -> String {
+    /// A new worker id, for a worker playing `threads` games at once whose
+    /// word counts as `rank` says.
+    pub fn register_worker(&self, threads: u32, rank: Rank) -> String {
         let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
         let id = format!("w{n}-{:x}", std::process::id());
-        self.lock().sched.join(&id, threads, Instant::now());
+        let mut s = self.lock();
+        s.sched.join(&id, threads, rank, Instant::now());
+        s.trust.insert(id.clone(), Trust { rank, agreed: 0 });
         id
+    }
+
+    /// The rank of a joining worker: local if it presents this process's
+    /// local key, else trusted only if verification trusts at join.
+    pub fn rank_at_join(&self, local_key: Option<&str>) -> Rank {
+        if local_key.is_some_and(|k| crate::token::same(k, &self.local_key)) {
+            Rank::Local
+        } else if self.verification.trust_after == 0 {
+            Rank::Trusted
+        } else {
+            Rank::Untrusted
+        }
+    }
+
+    /// The key local workers present at join.
+    pub fn local_key(&self) -> &str {
+        &self.local_key
+    }
+
+    /// Checks of accepted results not settled yet.
+    pub fn checks_pending(&self) -> usize {
+        self.lock().checks.len()
+    }
+
+    /// Why `worker` is quarantined, if it is.
+    pub fn quarantined(&self, worker: &str) -> Option<String> {
+        self.lock().quarantined.get(worker).cloned()
+    }
+
+    /// How far `worker`'s word counts now: `local`, `trusted`,
+    /// `untrusted` or `quarantined` (`None`: not seen since this
+    /// coordinator started).
+    pub fn trust_of(&self, worker: &str) -> Option<&'static str> {
+        let s = self.lock();
+        if s.quarantined.contains_key(worker) {
+            return Some("quarantined");
+        }
+        s.trust.get(worker).map(|t| match t.rank {
+            Rank::Local => "local",
+            Rank::Trusted => "trusted",
+            Rank::Untrusted => "untrusted",
+        })
     }
 
     /// Whether `worker` has joined (since this coordinator started).
@@ -811,8 +972,12 @@ impl Coordinator {
         let mut to_check: Vec<(usize, i64, Outcome)> = Vec::new();
         let mut finished_runs = Vec::new();
         let mut accepted = 0;
+        let quarantined;
+        let mut verified_later = Vec::new();
         let seq = {
-            let mut s = self.lock();
+            let mut guard = self.lock();
+            let s = &mut *guard;
+            let quarantines = s.quarantine_due.len();
             let now = Instant::now();
             s.sched.seen(worker, now);
             let seq = s.accepted_seq + 1;
@@ -843,11 +1008,83 @@ impl Coordinator {
                     }
                     continue;
                 }
+                // A check of a result that counts already: it settles who
+                // told the truth, and adds no result.
+                if let Some(check) = s.checks.get_mut(&r.game_id) {
+                    if check.iter().any(|(w, _)| w == worker) {
+                        continue; // said again
+                    }
+                    check.push((worker.to_string(), outcome));
+                    self.counters.check_plays.fetch_add(1, Ordering::Relaxed);
+                    let Some(agreed) = majority(check) else {
+                        tracing::warn!(
+                            game = r.game_id,
+                            "a check disagrees with an accepted result; another worker plays the game"
+                        );
+                        s.sched.claim(worker, r.game_id);
+                        continue;
+                    };
+                    let check = s.checks.remove(&r.game_id).unwrap_or_default();
+                    s.sched.accept(worker, r.game_id, now);
+                    if check.first().is_some_and(|(_, o)| *o == agreed) {
+                        self.counters.verified.fetch_add(1, Ordering::Relaxed);
+                        match s.unstored.get_mut(&r.game_id) {
+                            Some((_, a)) => a.verified = true,
+                            None => verified_later.push(r.game_id),
+                        }
+                    }
+                    settle_votes(s, &check, agreed, r.game_id, self);
+                    continue;
+                }
+                // An untrusted worker's result waits for another worker's.
+                let rank = s.trust.get(worker).map_or(Rank::Untrusted, |t| t.rank);
+                let mut verified = false;
+                if rank == Rank::Untrusted || s.votes.contains_key(&r.game_id) {
+                    let votes = s.votes.entry(r.game_id).or_default();
+                    if votes.iter().any(|(w, _)| w == worker) {
+                        continue; // said again: the same vote
+                    }
+                    votes.push((worker.to_string(), outcome));
+                    if votes.len() > 1 {
+                        self.counters.check_plays.fetch_add(1, Ordering::Relaxed);
+                    }
+                    let Some(agreed) = majority(votes) else {
+                        if votes.len() > 1 {
+                            tracing::warn!(
+                                game = r.game_id,
+                                votes = votes.len(),
+                                "workers disagree on a result; another worker plays the game"
+                            );
+                        }
+                        s.sched.claim(worker, r.game_id);
+                        continue;
+                    };
+                    let votes = s.votes.remove(&r.game_id).unwrap_or_default();
+                    settle_votes(s, &votes, agreed, r.game_id, self);
+                    verified = true;
+                    self.counters.verified.fetch_add(1, Ordering::Relaxed);
+                }
+                // A trusted worker's result counts at once; a few are
+                // checked by another worker all the same.
+                let check = rank == Rank::Trusted
+                    && !verified
+                    && spot_checked(
+                        self.verification_seed,
+                        r.game_id,
+                        worker,
+                        self.verification.spot_check,
+                    );
                 // Whoever else holds a copy is told it need not finish it.
                 let Some(settled) = s.sched.accept(worker, r.game_id, now) else {
                     continue;
                 };
                 accepted += 1;
+                if check {
+                    s.sched
+                        .queue_check(settled.run, r.game_id, settled.game.clone(), worker);
+                    s.checks
+                        .insert(r.game_id, vec![(worker.to_string(), outcome)]);
+                }
                 if let Some(run) = s.runs.get_mut(&settled.run) {
                     let index = settled.game.index;
                     if let Some(game) = index.and_then(|i| run.current.games.get_mut(i)) {
@@ -865,6 +1102,7 @@ impl Coordinator {
                             game: r.game_id,
                             worker: worker.to_string(),
                             outcome,
+                            verified,
                         },
                     ),
                 );
@@ -872,8 +1110,15 @@ impl Coordinator {
             if accepted > 0 {
                 s.accepted_seq = seq;
             }
+            quarantined = s.quarantine_due.len() > quarantines;
             seq
         };
+        if quarantined {
+            self.wake.notify_one();
+        }
+        if !verified_later.is_empty() {
+            self.store.mark_verified(&verified_later).await?;
+        }
         if accepted > 0 {
             self.counters
                 .games_accepted
@@ -1009,6 +1254,12 @@ impl Coordinator {
     /// expired leases back to the queue. Runs until the process ends.
     pub async fn drive(self: Arc<Self>) {
         loop {
+            if let Err(e) = self.settle_quarantines().await {
+                tracing::error!(
+                    error = format!("{e:#}"),
+                    "cannot discard a quarantined worker's results; will retry"
+                );
+            }
             let ready: Vec<i64> = {
                 let mut s = self.lock();
                 let expired = s.sched.expire(Instant::now());
@@ -1043,6 +1294,97 @@ impl Coordinator {
                 }
             }
             let _ = tokio::time::timeout(Duration::from_millis(500), self.wake.notified()).await;
+        }
+    }
+
+    /// For each worker quarantined since the last look: stores the
+    /// quarantine, discards every result that rests on its word alone (a
+    /// run whose closed generations held some goes back to the first of
+    /// them, recorded as a rollback) and queues what is to be played again.
+    /// Runs on the driver, so no generation closes meanwhile.
+    async fn settle_quarantines(&self) -> Result<()> {
+        loop {
+            let Some((worker, reason)) = self.lock().quarantine_due.first().cloned() else {
+                return Ok(());
+            };
+            let writing = self.writing.lock().await;
+            // Every accepted result is in the store first: the store is
+            // where they are discarded.
+            let (results, seq) = self.unstored();
+            self.store.store_results(&results).await?;
+            self.mark_stored(&results, seq);
+            self.store.quarantine_worker(&worker, &reason).await?;
+            let discarded = self.store.discard_worker(&worker, &reason).await?;
+            for d in &discarded {
+                let run = self
+                    .store
+                    .run(d.run)
+                    .await?
+                    .with_context(|| format!("run {} vanished", d.run))?;
+                {
+                    let mut s = self.lock();
+                    s.runs.remove(&d.run);
+                    s.sched.remove_run(d.run);
+                    if let Some((_, to)) = d.rollback {
+                        // Exhibitions of the generations played again, and
+                        // checks of games that are gone.
+                        let mut gone = Vec::new();
+                        s.sched.forget(|id, r, g| {
+                            let drop = r == d.run
+                                && match g.exhibition {
+                                    Some((_, at)) => at >= to,
+                                    None => g.generation > to,
+                                };
+                            if drop {
+                                gone.push(id);
+                            }
+                            drop
+                        });
+                        for id in gone {
+                            s.checks.remove(&id);
+                        }
+                    }
+                }
+                if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
+                    let current = self.read_generation(&run).await?;
+                    self.activate(
+                        run.id,
+                        &run.config,
+                        run.generations_done,
+                        Some(run.status == RunStatus::Paused),
+                        current,
+                    )?;
+                }
+                match d.rollback {
+                    Some((from, to)) => {
+                        self.counters.rollbacks.fetch_add(1, Ordering::Relaxed);
+                        tracing::warn!(
+                            run = d.run,
+                            from,
+                            to,
+                            worker = %worker,
+                            discarded = d.results,
+                            "run rolled back: a quarantined worker's results had fed its generations"
+                        );
+                        let _ = self.events.send(Event::Rollback {
+                            run: d.run,
+                            from,
+                            to,
+                            worker: worker.clone(),
+                        });
+                    }
+                    None => tracing::warn!(
+                        run = d.run,
+                        worker = %worker,
+                        discarded = d.results,
+                        "a quarantined worker's results discarded; they are played again"
+                    ),
+                }
+            }
+            drop(writing);
+            self.queue_exhibitions(None).await?;
+            self.lock().quarantine_due.remove(0);
+            self.available.notify_waiters();
         }
     }
 
@@ -1222,6 +1564,72 @@ impl Coordinator {
         }
         Ok(())
     }
+}
+
+/// Two of `votes` agree on `agreed`: whoever said so is credited, whoever
+/// said otherwise is quarantined.
+fn settle_votes(
+    s: &mut State,
+    votes: &[(String, Outcome)],
+    agreed: Outcome,
+    game: i64,
+    c: &Coordinator,
+) {
+    for (w, said) in votes {
+        if *said == agreed {
+            credit(s, w, c.verification.trust_after);
+        } else {
+            let reason = format!("its result for game {game} disagreed with two other workers'");
+            quarantine(s, w, reason, &c.counters);
+        }
+    }
+}
+
+/// `worker` gave a result another worker agreed with: after `trust_after`
+/// of them, an untrusted worker's word counts alone.
+fn credit(s: &mut State, worker: &str, trust_after: u32) {
+    let Some(t) = s.trust.get_mut(worker) else {
+        return;
+    };
+    t.agreed += 1;
+    if t.rank == Rank::Untrusted && t.agreed >= trust_after {
+        t.rank = Rank::Trusted;
+        s.sched.set_rank(worker, Rank::Trusted);
+        tracing::info!(worker, agreed = t.agreed, "worker trusted");
+    }
+}
+
+/// Quarantines `worker`: its calls are refused from now on, its leases
+/// and held results are void, and the driver discards what it said.
+fn quarantine(s: &mut State, worker: &str, reason: String, counters: &Counters) {
+    if s.quarantined.contains_key(worker) {
+        return;
+    }
+    tracing::error!(worker, reason = %reason, "worker quarantined");
+    counters.quarantined.fetch_add(1, Ordering::Relaxed);
+    s.trust.remove(worker);
+    s.sched.quarantine(worker);
+    for votes in s.votes.values_mut() {
+        votes.retain(|(w, _)| w != worker);
+    }
+    s.votes.retain(|_, v| !v.is_empty());
+    // A check of its own result is moot (the result is discarded); a check
+    // it gave no longer counts.
+    let moot: Vec<i64> = s
+        .checks
+        .iter()
+        .filter(|(_, c)| c.first().is_some_and(|(w, _)| w == worker))
+        .map(|(id, _)| *id)
+        .collect();
+    for id in moot {
+        s.checks.remove(&id);
+        s.sched.forget_game(id);
+    }
+    for check in s.checks.values_mut() {
+        check.retain(|(w, _)| w != worker);
+    }
+    s.quarantined.insert(worker.to_string(), reason.clone());
+    s.quarantine_due.push((worker.to_string(), reason));
 }
 
 /// The exhibition games of generation `g` (`evolution::exhibition`) with

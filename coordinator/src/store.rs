@@ -107,8 +107,12 @@ pub struct RunRow {
 #[derive(Debug, Clone)]
 pub struct AcceptedResult {
     pub game: i64,
+    /// The worker whose word it is (with `verified`, the last of the
+    /// workers that agreed).
     pub worker: String,
     pub outcome: Outcome,
+    /// Two workers agreed on it.
+    pub verified: bool,
 }
 
 /// A generation's population as stored: the genome id of each slot, and
@@ -159,6 +163,37 @@ pub struct WorkerRow {
     pub last_seen: String,
     /// Results accepted from this worker.
     pub games: i64,
+    /// When it was quarantined, and why (`None`: it is not).
+    pub quarantined_at: Option<String>,
+    pub quarantine_reason: Option<String>,
+}
+
+/// A run sent back to an earlier generation because a quarantined worker's
+/// results had fed it.
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
+pub struct RollbackRow {
+    #[sqlx(try_from = "i64")]
+    pub run: i64,
+    /// Generations done before the rollback.
+    #[sqlx(try_from = "i64")]
+    pub from_generation: u32,
+    /// The generation the run went back to (it plays it again).
+    #[sqlx(try_from = "i64")]
+    pub to_generation: u32,
+    pub worker: String,
+    pub reason: String,
+    pub at: String,
+}
+
+/// What discarding a quarantined worker's results changed in one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Discarded {
+    pub run: i64,
+    /// Tournament results discarded (to be played again).
+    pub results: u64,
+    /// `Some((from, to))` when closed generations held some of them: the
+    /// run went back from `from` generations done to generation `to`.
+    pub rollback: Option<(u32, u32)>,
 }
 
 /// What closing a generation stores about it (beside the next generation
@@ -741,6 +776,7 @@ impl Store {
     pub async fn record_exhibition(
         &self,
         id: i64,
+        worker: &str,
         outcome: &Outcome,
         replay: Option<&[u8]>,
     ) -> Result<(Recorded, Option<(i64, AbsoluteRow)>)> {
@@ -757,10 +793,11 @@ impl Store {
         };
         let mut tx = self.pool.begin().await?;
         let done = sqlx::query(
-            "UPDATE exhibitions SET result = ?, replay = ? WHERE id = ? AND result IS NULL",
+            "UPDATE exhibitions SET result = ?, replay = ?, worker = ? WHERE id = ? AND result IS NULL",
         )
         .bind(&json)
         .bind(compressed)
+        .bind(worker)
         .bind(id)
         .execute(&mut *tx)
         .await?
@@ -912,8 +949,166 @@ impl Store {
     /// Every worker that ever joined, most recent first.
     pub async fn workers(&self) -> Result<Vec<WorkerRow>> {
         Ok(sqlx::query_as(
-            "SELECT id, name, threads, joined_at, last_seen, games FROM workers ORDER BY joined_at DESC, id",
+            "SELECT id, name, threads, joined_at, last_seen, games, quarantined_at, quarantine_reason
+             FROM workers ORDER BY joined_at DESC, id",
         )
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
+    /// The seed of the coordinator's verification choices (which results of
+    /// trusted workers are checked): drawn once, when the database is new,
+    /// and kept, so the choices are reproducible for this database and
+    /// unknown to workers.
+    pub async fn verification_seed(&self) -> Result<u64> {
+        use std::hash::{BuildHasher, Hasher};
+        let fresh = std::collections::hash_map::RandomState::new()
+            .build_hasher()
+            .finish();
+        sqlx::query("INSERT OR IGNORE INTO settings (key, value) VALUES ('verification_seed', ?)")
+            .bind(fresh.to_string())
+            .execute(&self.pool)
+            .await?;
+        let value: String =
+            sqlx::query_scalar("SELECT value FROM settings WHERE key = 'verification_seed'")
+                .fetch_one(&self.pool)
+                .await?;
+        value
+            .parse()
+            .map_err(|e| StoreError::corrupt("settings.verification_seed", e))
+    }
+
+    /// Marks results as agreed on by two workers.
+    pub async fn mark_verified(&self, games: &[i64]) -> Result<()> {
+        let mut q = sqlx::QueryBuilder::new("UPDATE games SET verified = 1 WHERE id IN (");
+        let mut list = q.separated(", ");
+        for g in games {
+            list.push_bind(g);
+        }
+        q.push(")");
+        q.build().execute(&self.pool).await?;
+        Ok(())
+    }
+
+    /// Marks a worker quarantined (kept across restarts).
+    pub async fn quarantine_worker(&self, id: &str, reason: &str) -> Result<()> {
+        sqlx::query(
+            "UPDATE workers SET quarantined_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now'),
+             quarantine_reason = ? WHERE id = ? AND quarantined_at IS NULL",
+        )
+        .bind(reason)
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// Why a worker of this name was quarantined, if one was.
+    pub async fn quarantined_name(&self, name: &str) -> Result<Option<String>> {
+        Ok(sqlx::query_scalar(
+            "SELECT quarantine_reason FROM workers WHERE name = ? AND quarantined_at IS NOT NULL
+             ORDER BY quarantined_at LIMIT 1",
+        )
+        .bind(name)
+        .fetch_optional(&self.pool)
+        .await?)
+    }
+
+    /// Discards every result that rests on `worker`'s word alone (results
+    /// two workers agreed on stand), in one transaction. Where closed
+    /// generations held some, the run goes back to the first of them: that
+    /// generation and every later one are deleted (statistics, fitness,
+    /// populations, games, exhibitions, absolute fitness) and it is played
+    /// again; the rollback is recorded. Exhibition results the worker
+    /// reported are cleared (and the absolute-fitness measurements made of
+    /// them) to be played again.
+    pub async fn discard_worker(&self, worker: &str, reason: &str) -> Result<Vec<Discarded>> {
+        let mut tx = self.pool.begin().await?;
+        let runs: Vec<(i64, u32, u32)> = sqlx::query_as(
+            "SELECT g.run_id, MIN(g.generation), r.generations_done
+             FROM games g JOIN runs r ON r.id = g.run_id
+             WHERE g.worker = ? AND g.verified = 0 AND g.result IS NOT NULL
+             GROUP BY g.run_id ORDER BY g.run_id",
+        )
+        .bind(worker)
+        .fetch_all(&mut *tx)
+        .await?;
+        let mut out = Vec::new();
+        for (run, first, done) in runs {
+            let rollback = (first < done).then_some((done, first));
+            if rollback.is_some() {
+                for sql in [
+                    "DELETE FROM absolute_fitness WHERE run_id = ?1 AND generation >= ?2",
+                    "DELETE FROM exhibitions WHERE run_id = ?1 AND generation >= ?2",
+                    "DELETE FROM violations WHERE game_id IN
+                         (SELECT id FROM games WHERE run_id = ?1 AND generation > ?2)",
+                    "DELETE FROM games WHERE run_id = ?1 AND generation > ?2",
+                    "DELETE FROM population WHERE run_id = ?1 AND generation > ?2",
+                    "UPDATE population SET fitness = NULL WHERE run_id = ?1 AND generation = ?2",
+                    "DELETE FROM generations WHERE run_id = ?1 AND generation >= ?2",
+                    "UPDATE runs SET generations_done = ?2,
+                         status = CASE status WHEN 'finished' THEN 'running' ELSE status END,
+                         updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+                     WHERE id = ?1",
+                ] {
+                    sqlx::query(sql)
+                        .bind(run)
+                        .bind(first)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                sqlx::query(
+                    "INSERT INTO rollbacks (run_id, from_generation, to_generation, worker, reason)
+                     VALUES (?, ?, ?, ?, ?)",
+                )
+                .bind(run)
+                .bind(done)
+                .bind(first)
+                .bind(worker)
+                .bind(reason)
+                .execute(&mut *tx)
+                .await?;
+            }
+            let results = sqlx::query(
+                "UPDATE games SET result = NULL, worker = NULL, finished_at = NULL
+                 WHERE run_id = ? AND worker = ? AND verified = 0 AND result IS NOT NULL",
+            )
+            .bind(run)
+            .bind(worker)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+            out.push(Discarded {
+                run,
+                results,
+                rollback,
+            });
+        }
+        sqlx::query(
+            "DELETE FROM absolute_fitness WHERE EXISTS (
+                 SELECT 1 FROM exhibitions e WHERE e.worker = ? AND e.kind = 'absolute'
+                 AND e.run_id = absolute_fitness.run_id AND e.generation = absolute_fitness.generation)",
+        )
+        .bind(worker)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query(
+            "UPDATE exhibitions SET result = NULL, replay = NULL, worker = NULL WHERE worker = ?",
+        )
+        .bind(worker)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(out)
+    }
+
+    /// A run's rollbacks, oldest first.
+    pub async fn rollbacks(&self, run: i64) -> Result<Vec<RollbackRow>> {
+        Ok(sqlx::query_as(
+            "SELECT run_id AS run, from_generation, to_generation, worker, reason, at
+             FROM rollbacks WHERE run_id = ? ORDER BY id",
+        )
+        .bind(run)
         .fetch_all(&self.pool)
         .await?)
     }
@@ -1074,12 +1269,15 @@ where
         .iter()
         .map(|r| encode("result", &r.outcome))
         .collect::<Result<_>>()?;
-    let mut q = sqlx::QueryBuilder::new("WITH r (id, result, worker) AS (");
+    let mut q = sqlx::QueryBuilder::new("WITH r (id, result, worker, verified) AS (");
     q.push_values(results.iter().zip(&jsons), |mut b, (r, json)| {
-        b.push_bind(r.game).push_bind(json).push_bind(&r.worker);
+        b.push_bind(r.game)
+            .push_bind(json)
+            .push_bind(&r.worker)
+            .push_bind(i64::from(r.verified));
     });
     q.push(
-        ") UPDATE games SET result = r.result, worker = r.worker,
+        ") UPDATE games SET result = r.result, worker = r.worker, verified = r.verified,
          finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') FROM r
          WHERE games.id = r.id AND games.result IS NULL",
     );

@@ -8,6 +8,11 @@ pub fn bearer_carries(header: Option<&str>, token: &str) -> bool {
         .is_some_and(|given| constant_time_eq(given.as_bytes(), token.as_bytes()))
 }
 
+/// Whether two secrets are equal, compared in constant time.
+pub fn same(a: &str, b: &str) -> bool {
+    constant_time_eq(a.as_bytes(), b.as_bytes())
+}
+
 /// Compares two byte strings in a time that depends on their lengths only,
 /// not on where they first differ (a token must not leak a byte at a time).
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {

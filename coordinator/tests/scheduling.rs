@@ -1,6 +1,7 @@
 //! Leases, expiry, duplicates and fair sharing, through the coordinator's
 //! own API (no sockets), on a real store.
 
+use coordinator::scheduler::Rank;
 use coordinator::service::{Coordinator, Verdict};
 use coordinator::store::Store;
 use evolution::RunConfig;
@@ -46,14 +47,14 @@ fn result_of(spec: &v1::GameSpec, winner: v1::Winner) -> v1::GameResult {
 async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("a")).await.unwrap(); // 8 games
-    let a = c.register_worker(1);
+    let a = c.register_worker(1, Rank::Local);
     let mut held = Vec::new();
     while held.len() < 8 {
         let batch = c.lease(&a, 8).unwrap().games;
         assert!(!batch.is_empty(), "a alone leases every game");
         held.extend(batch);
     }
-    let b = c.register_worker(1);
+    let b = c.register_worker(1, Rank::Local);
     for w in [&a, &b] {
         c.store.upsert_worker(w, w, 1).await.unwrap();
     }
@@ -127,7 +128,7 @@ async fn concurrent_runs_share_the_workers() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     let r1 = c.create_run(small("one")).await.unwrap();
     let r2 = c.create_run(small("two")).await.unwrap();
-    let w = c.register_worker(1);
+    let w = c.register_worker(1, Rank::Local);
     let batch = c.lease(&w, 4).unwrap().games;
     let ids: Vec<i64> = batch.iter().map(|s| s.game_id).collect();
     // Game ids are allocated per run in order: the first run's 8 games, then the second's.
@@ -151,7 +152,7 @@ async fn concurrent_runs_share_the_workers() {
 async fn genomes_travel_to_each_worker_once() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("g")).await.unwrap();
-    let a = c.register_worker(1);
+    let a = c.register_worker(1, Rank::Local);
     let named = |games: &[v1::GameSpec]| {
         let mut h: Vec<String> = games
             .iter()
@@ -191,7 +192,7 @@ async fn genomes_travel_to_each_worker_once() {
     // Nothing is left for b (but a copy of one of a's games, at the end of
     // a generation), and what it asks for by name it gets, from the
     // population in memory or from the store alike.
-    let b = c.register_worker(1);
+    let b = c.register_worker(1, Rank::Local);
     assert!(c.lease(&b, 4).unwrap().games.len() <= 1);
     let all = known;
     let fetched = c.genomes(&all).await.unwrap();
@@ -209,7 +210,10 @@ async fn genomes_travel_to_each_worker_once() {
 async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("tail")).await.unwrap(); // 8 games
-    let (a, b) = (c.register_worker(1), c.register_worker(1));
+    let (a, b) = (
+        c.register_worker(1, Rank::Local),
+        c.register_worker(1, Rank::Local),
+    );
     let size = |w: &str| c.lease(w, 8).unwrap().games;
     // At most the waiting games over twice the threads: 8 / 4, then 6 / 4.
     let a1 = size(&a);
@@ -232,14 +236,14 @@ async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
 async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("backup")).await.unwrap(); // 8 games
-    let a = c.register_worker(1);
+    let a = c.register_worker(1, Rank::Local);
     let mut held = Vec::new();
     while held.len() < 8 {
         let batch = c.lease(&a, 8).unwrap().games;
         assert!(!batch.is_empty(), "a alone leases every game");
         held.extend(batch);
     }
-    let b = c.register_worker(1);
+    let b = c.register_worker(1, Rank::Local);
     // Nothing is waiting: b gets a copy of the game a leased last.
     let lent = c.lease(&b, 8).unwrap().games;
     let last = held.iter().map(|g| g.game_id).max().unwrap();

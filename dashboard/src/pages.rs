@@ -91,6 +91,17 @@ pub fn index_html(runs: &[RunCard]) -> String {
     page("evoctf — runs", body)
 }
 
+/// A rollback of a run, as the run page lists it: a quarantined worker's
+/// results had fed generations `to`..`from`, which are played again.
+#[derive(Debug, Clone)]
+pub struct RollbackLine {
+    pub from: u32,
+    pub to: u32,
+    pub worker: String,
+    pub reason: String,
+    pub at: String,
+}
+
 /// `/runs/{id}`: the paper's Fig. 5 as two charts, the champion's network
 /// (Fig. 2) with its download links, the workers. The charts and the
 /// network are SVG drawn by this crate, put in as they are.
@@ -100,6 +111,7 @@ pub fn run_html(
     wins_svg: &str,
     absolute_svg: &str,
     champion_svg: Option<&str>,
+    rollbacks: &[RollbackLine],
 ) -> String {
     let action = if run.status == "paused" {
         "resume"
@@ -124,6 +136,16 @@ pub fn run_html(
                 tr { th { "training option" } th { "in effect" } }
                 @for (option, what) in &run.training {
                     tr { td { code { (option) } } td { (what) } }
+                }
+            }
+        }
+        @if !rollbacks.is_empty() {
+            h2 { "Rollbacks" }
+            p { "A worker quarantined for a false result had fed these generations; they were discarded and played again without it." }
+            table #rollbacks {
+                tr { th { "when" } th { "back from" } th { "to generation" } th { "worker" } th { "why" } }
+                @for r in rollbacks {
+                    tr { td { (r.at) } td { (r.from) " done" } td { (r.to) } td { code { (r.worker) } } td { (r.reason) } }
                 }
             }
         }
@@ -190,7 +212,7 @@ mod tests {
 
     #[test]
     fn the_run_page_shows_the_training_options() {
-        let paper = run_html(&card(Vec::new()), "", "", "", None);
+        let paper = run_html(&card(Vec::new()), "", "", "", None, &[]);
         assert!(paper.contains("Training: the paper's cycle"), "{paper}");
         let strong = run_html(
             &card(vec![(
@@ -201,6 +223,7 @@ mod tests {
             "",
             "",
             None,
+            &[],
         );
         assert!(strong.contains("<td><code>training.opponents</code></td><td>6 opponents &lt;from&gt; the population</td>"), "{strong}");
         assert!(!strong.contains("the paper's cycle"));

@@ -132,8 +132,11 @@ async function refreshWorkers() {
     const s = (Date.parse(x.last_seen) - Date.parse(x.joined_at)) / 1000;
     return s > 0 ? (x.games / s).toFixed(1) + " games/s" : "";
   };
-  el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>threads</th><th>games</th><th>throughput</th><th>last seen</th></tr>` +
-    w.workers.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${x.id}</small></td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${x.last_seen}</td></tr>`).join("") +
+  const trust = (x) => x.trust === "quarantined"
+    ? `<span class="status failed" title="${escapeHtml(x.quarantine_reason || "")}">quarantined</span>`
+    : escapeHtml(x.trust || "");
+  el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>threads</th><th>games</th><th>throughput</th><th>trust</th><th>last seen</th></tr>` +
+    w.workers.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${escapeHtml(x.id)}</small></td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${trust(x)}</td><td>${escapeHtml(x.last_seen)}</td></tr>`).join("") +
     "</table>";
 }
 

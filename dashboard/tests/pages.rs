@@ -2,7 +2,7 @@
 //! HTML (`cargo insta review` after an intended change), and the escaping of
 //! every text that comes from a user.
 
-use dashboard::pages::{RunCard, index_html, run_html};
+use dashboard::pages::{RollbackLine, RunCard, index_html, run_html};
 
 fn card(name: &str, training: Vec<(String, String)>) -> RunCard {
     RunCard {
@@ -40,7 +40,14 @@ fn the_run_page() {
         "<svg id=\"f\"></svg>",
         "<svg id=\"w\"></svg>",
         "<svg id=\"a\"></svg>",
-        Some("<svg id=\"n\"></svg>")
+        Some("<svg id=\"n\"></svg>"),
+        &[RollbackLine {
+            from: 9,
+            to: 4,
+            worker: "w3-1f2e".into(),
+            reason: "its result for game 812 disagreed with two other workers'".into(),
+            at: "2026-12-14T04:00:00.000Z".into(),
+        }],
     ));
 }
 
@@ -52,7 +59,20 @@ fn user_text_is_escaped_everywhere() {
     run.world = evil.into();
     for page in [
         index_html(std::slice::from_ref(&run)),
-        run_html(&run, "", "", "", None),
+        run_html(
+            &run,
+            "",
+            "",
+            "",
+            None,
+            &[RollbackLine {
+                from: 2,
+                to: 1,
+                worker: evil.into(),
+                reason: evil.into(),
+                at: evil.into(),
+            }],
+        ),
     ] {
         assert!(!page.contains("<script>alert"), "{page}");
         assert!(

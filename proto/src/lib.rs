@@ -40,6 +40,10 @@ pub fn speaks(version: &str) -> bool {
 /// Longest worker name the coordinator accepts, in bytes.
 pub const MAX_WORKER_NAME: usize = 256;
 
+/// The metadata key under which the coordinator's own in-process workers
+/// present its local key at join (their results are not checked).
+pub const LOCAL_KEY_HEADER: &str = "x-evoctf-local-key";
+
 /// A wire message that does not convert to a valid domain value.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum WireError {

@@ -32,15 +32,28 @@ pub struct WorkerOptions {
     /// For an `https://` coordinator: the name its certificate must carry,
     /// when it is not the address's host.
     pub tls_domain: Option<String>,
+    /// The coordinator's local key: only its own in-process workers have
+    /// it (their results are not checked).
+    pub local_key: Option<String>,
 }
 
+type Ascii = tonic::metadata::MetadataValue<tonic::metadata::Ascii>;
+
+/// The token (and, for a local worker, the local key) on every call.
 #[derive(Clone)]
-struct Auth(Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
+struct Auth {
+    token: Option<Ascii>,
+    local_key: Option<Ascii>,
+}
 
 impl Interceptor for Auth {
     fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
-        if let Some(v) = &self.0 {
+        if let Some(v) = &self.token {
             req.metadata_mut().insert("authorization", v.clone());
+        }
+        if let Some(v) = &self.local_key {
+            req.metadata_mut()
+                .insert(proto::LOCAL_KEY_HEADER, v.clone());
         }
         Ok(req)
     }
@@ -56,14 +69,20 @@ const CACHE_LIMIT: usize = 4096;
 
 /// Runs until `shutdown` turns true (or the token is refused).
 pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) -> Result<()> {
-    let auth = Auth(match &options.token {
-        Some(t) => Some(
-            format!("Bearer {t}")
-                .parse()
-                .context("the token is not valid ASCII")?,
-        ),
-        None => None,
-    });
+    let auth = Auth {
+        token: match &options.token {
+            Some(t) => Some(
+                format!("Bearer {t}")
+                    .parse()
+                    .context("the token is not valid ASCII")?,
+            ),
+            None => None,
+        },
+        local_key: match &options.local_key {
+            Some(k) => Some(k.parse().context("the local key is not valid ASCII")?),
+            None => None,
+        },
+    };
     let pool = GameThreads::start(options.threads).context("cannot start the game threads")?;
     let mut cache: HashMap<String, Arc<Network>> = HashMap::new();
     let mut worlds: HashMap<String, Arc<World>> = HashMap::new();
@@ -107,7 +126,10 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
             Ok(()) => break,
             Err(e) => {
                 if let Some(status) = e.downcast_ref::<tonic::Status>() {
-                    if status.code() == tonic::Code::Unauthenticated {
+                    if matches!(
+                        status.code(),
+                        tonic::Code::Unauthenticated | tonic::Code::PermissionDenied
+                    ) {
                         return Err(anyhow::anyhow!(
                             "the coordinator refused this worker: {}",
                             status.message()

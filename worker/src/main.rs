@@ -92,6 +92,7 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
                 name,
                 tls_ca,
                 tls_domain: cli.tls_domain,
+                local_key: None,
             },
             stopped,
         )

@@ -10,13 +10,27 @@ pub(super) async fn healthz() -> Json<Value> {
     Json(json!({"status": "ok"}))
 }
 
-/// Every worker that ever joined, with the results accepted from it.
+/// Every worker that ever joined, with the results accepted from it and how
+/// far its word counts (`trust`: `local`, `untrusted`, `trusted`,
+/// `quarantined`, or null for a worker of an earlier coordinator process).
 pub(super) async fn workers(
     State(s): State<AppState>,
     ApiQuery(page): ApiQuery<Page>,
 ) -> Result<Json<Value>, ApiError> {
     let connected = s.coordinator.workers_connected();
     let list = page.apply(s.coordinator.store.workers().await?)?;
+    let list: Vec<Value> = list
+        .into_iter()
+        .map(|w| {
+            let trust = match (&w.quarantined_at, s.coordinator.trust_of(&w.id)) {
+                (Some(_), _) => Some("quarantined"),
+                (None, t) => t,
+            };
+            let mut v = serde_json::to_value(&w).unwrap_or(Value::Null);
+            v["trust"] = json!(trust);
+            v
+        })
+        .collect();
     Ok(Json(json!({"connected": connected, "workers": list})))
 }
 
@@ -30,7 +44,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     } else {
         0.0
     };
-    let metrics: [(&str, &str, &str, String); 10] = [
+    let metrics: [(&str, &str, &str, String); 15] = [
         (
             "evoctf_games_total",
             "counter",
@@ -54,6 +68,36 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "counter",
             "Results rejected.",
             c.rejected.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_results_verified_total",
+            "counter",
+            "Results two workers agreed on (untrusted workers' results, and checks).",
+            c.verified.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_check_plays_total",
+            "counter",
+            "Games played again to check a result (the cost of verification).",
+            c.check_plays.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_checks_pending",
+            "gauge",
+            "Checks of accepted results not settled yet.",
+            s.coordinator.checks_pending().to_string(),
+        ),
+        (
+            "evoctf_workers_quarantined_total",
+            "counter",
+            "Workers quarantined by this process (their results disagreed with the majority).",
+            c.quarantined.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_rollbacks_total",
+            "counter",
+            "Runs sent back to an earlier generation because a quarantined worker's results fed it.",
+            c.rollbacks.load(Relaxed).to_string(),
         ),
         (
             "evoctf_leases_expired_total",

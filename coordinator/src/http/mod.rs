@@ -49,6 +49,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/runs/{id}/generations", get(runs::generations))
         .route("/api/runs/{id}/generations.csv", get(runs::generations_csv))
         .route("/api/runs/{id}/absolute", get(runs::absolute))
+        .route("/api/runs/{id}/rollbacks", get(runs::rollbacks))
         .route("/api/runs/{id}/champion", get(champions::json))
         .route("/api/runs/{id}/champion.bin", get(champions::compact))
         .route("/api/runs/{id}/champion.dot", get(champions::dot))

@@ -34,12 +34,27 @@ pub(super) async fn run(
         .await?
         .map(|g| dashboard::draw::network_svg(&g));
     let absolute = absolute_points(&s, run.id).await?;
+    let rollbacks: Vec<dashboard::pages::RollbackLine> = s
+        .coordinator
+        .store
+        .rollbacks(run.id)
+        .await?
+        .into_iter()
+        .map(|r| dashboard::pages::RollbackLine {
+            from: r.from_generation,
+            to: r.to_generation,
+            worker: r.worker,
+            reason: r.reason,
+            at: r.at,
+        })
+        .collect();
     Ok(Html(dashboard::pages::run_html(
         &card(&run),
         &dashboard::charts::fitness_svg(&points)?,
         &dashboard::charts::wins_svg(&points, run.config.population)?,
         &dashboard::charts::absolute_svg(&absolute, run.config.generations)?,
         champion.as_deref(),
+        &rollbacks,
     )))
 }
 

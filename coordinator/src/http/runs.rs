@@ -166,6 +166,15 @@ pub(super) async fn generations_csv(
 }
 
 /// Absolute-fitness measurements (the champion against KB).
+/// The run's rollbacks, oldest first.
+pub(super) async fn rollbacks(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+) -> Result<Json<Value>, ApiError> {
+    let rows = s.coordinator.store.rollbacks(run.id).await?;
+    Ok(Json(serde_json::to_value(rows).unwrap_or(Value::Null)))
+}
+
 pub(super) async fn absolute(
     State(s): State<AppState>,
     RunPath(run): RunPath,
