@@ -60,6 +60,15 @@ impl SchedulerService {
             None => Ok(()),
         }
     }
+
+    /// The status for a worker the scheduler does not know: quarantined
+    /// (perhaps while its call waited), or else it must join again.
+    fn unknown(&self, worker: &str) -> Status {
+        match self.coordinator.quarantined(worker) {
+            Some(reason) => quarantined(worker, &reason),
+            None => unknown_worker(),
+        }
+    }
 }
 
 fn quarantined(worker: &str, reason: &str) -> Status {
@@ -138,7 +147,7 @@ impl proto::Scheduler for SchedulerService {
             .coordinator
             .lease_or_wait(&r.worker_id, max, LONG_POLL)
             .await
-            .ok_or_else(unknown_worker)?;
+            .ok_or_else(|| self.unknown(&r.worker_id))?;
         Ok(Response::new(v1::LeaseReply {
             // Nothing to play and nothing to drop: ask again a little later.
             retry_after_ms: if lease.games.is_empty() && lease.cancelled.is_empty() {
@@ -183,7 +192,7 @@ impl proto::Scheduler for SchedulerService {
         if !self.coordinator.knows(&r.worker_id) {
             // Its leases died with the coordinator that gave them (or it
             // never joined): nothing it holds can count. It joins again.
-            return Err(unknown_worker());
+            return Err(self.unknown(&r.worker_id));
         }
         if r.results.len() > 4096 {
             return Err(Status::invalid_argument(format!(

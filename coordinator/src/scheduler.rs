@@ -454,6 +454,15 @@ impl<G: Clone> Scheduler<G> {
         }
     }
 
+    /// The best rank among the live workers `voted` leaves out.
+    pub fn best_live_rank(&self, voted: &[&str], now: Instant) -> Option<Rank> {
+        self.workers
+            .iter()
+            .filter(|(w, k)| !voted.contains(&w.as_str()) && self.live(k, now))
+            .map(|(_, k)| k.rank)
+            .max()
+    }
+
     /// Whether `worker` (of `rank`) may play `e`: any game nobody gave a
     /// result for yet; a game others gave results for only if it did not,
     /// and it is of the best rank among the live workers that did not.

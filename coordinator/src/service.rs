@@ -217,8 +217,27 @@ fn spot_checked(seed: u64, game: i64, worker: &str, rate: f64) -> bool {
     ((h >> 11) as f64 / (1u64 << 53) as f64) < rate
 }
 
-/// The result two of `votes` agree on, if two do.
-fn majority(votes: &[(String, Outcome)]) -> Option<Outcome> {
+/// The result that stands among `votes`, if one does yet: a local
+/// worker's (the coordinator's own word), or else the one two workers
+/// agree on — but untrusted workers alone never decide while a worker of a
+/// better rank is live to play the game (two of them could be in league;
+/// they could also both hold the game before the first result came in, as
+/// a backup copy or after an expired lease).
+fn decide(s: &State, votes: &[(String, Outcome)], now: Instant) -> Option<Outcome> {
+    let rank = |w: &str| s.trust.get(w).map_or(Rank::Untrusted, |t| t.rank);
+    if let Some((_, o)) = votes.iter().find(|(w, _)| rank(w) == Rank::Local) {
+        // Alone it proves nothing new: it is a check only beside another.
+        return (votes.len() > 1).then_some(*o);
+    }
+    if votes.iter().all(|(w, _)| rank(w) == Rank::Untrusted) {
+        let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
+        if s.sched
+            .best_live_rank(&voters, now)
+            .is_some_and(|best| best > Rank::Untrusted)
+        {
+            return None;
+        }
+    }
     votes
         .iter()
         .find(|(_, o)| votes.iter().filter(|(_, p)| p == o).count() >= 2)
@@ -1016,7 +1035,8 @@ impl Coordinator {
                     }
                     check.push((worker.to_string(), outcome));
                     self.counters.check_plays.fetch_add(1, Ordering::Relaxed);
-                    let Some(agreed) = majority(check) else {
+                    let check = check.clone();
+                    let Some(agreed) = decide(s, &check, now) else {
                         tracing::warn!(
                             game = r.game_id,
                             "a check disagrees with an accepted result; another worker plays the game"
@@ -1048,7 +1068,8 @@ impl Coordinator {
                     if votes.len() > 1 {
                         self.counters.check_plays.fetch_add(1, Ordering::Relaxed);
                     }
-                    let Some(agreed) = majority(votes) else {
+                    let votes = votes.clone();
+                    let Some(agreed) = decide(s, &votes, now) else {
                         if votes.len() > 1 {
                             tracing::warn!(
                                 game = r.game_id,

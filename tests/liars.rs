@@ -1,0 +1,432 @@
+//! Result verification end to end: a real coordinator, an honest worker,
+//! and workers that lie (a gRPC client of this test: it plays every game
+//! honestly, then reports a false winner when its policy says so). Each run
+//! must end with exactly the generations and champion of the same run
+//! in-process (`evolution::Run`), and each liar that lied must end
+//! quarantined.
+
+use arena::{Controller, Game, World};
+use e2e::*;
+use neural::Network;
+use proto::v1;
+use std::collections::HashMap;
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Duration;
+
+const LIMIT: Duration = Duration::from_secs(300);
+
+/// Long enough for a liar to give a hundred honest results and then lie.
+const CONFIG: &str = r#"
+name = "liars"
+seed = 23
+population = 12
+generations = 30
+
+[game]
+max_ticks = 120
+
+[absolute_fitness]
+every = 8
+games = 4
+"#;
+
+/// When a liar lies.
+#[derive(Debug, Clone, Copy)]
+enum Policy {
+    /// On every tournament game.
+    Always,
+    /// After this many honest results.
+    After(u32),
+    /// On this share of tournament games (seeded).
+    Share(f64, u64),
+}
+
+/// What a liar did.
+#[derive(Debug, Default)]
+struct Told {
+    reported: u32,
+    lies: u32,
+    /// The coordinator refused it (PERMISSION_DENIED).
+    quarantined: bool,
+    refusal: String,
+}
+
+/// A false winner that every liar tells alike (so colluders agree).
+fn flip(winner: i32) -> i32 {
+    match v1::Winner::try_from(winner) {
+        Ok(v1::Winner::Red) => v1::Winner::Green as i32,
+        _ => v1::Winner::Red as i32,
+    }
+}
+
+fn splitmix(z: &mut u64) -> u64 {
+    *z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut x = *z;
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^ (x >> 31)
+}
+
+/// Plays `spec` honestly.
+fn play(spec: &v1::GameSpec, nets: &HashMap<String, Network>) -> v1::GameResult {
+    let world = World::from_spec(&spec.world_spec().unwrap()).unwrap();
+    let config = spec.game_config().unwrap();
+    let controller = |h: &str| {
+        if h == proto::KB {
+            Controller::KnowledgeBased
+        } else {
+            Controller::Network(&nets[h])
+        }
+    };
+    let game = Game::new(
+        &world,
+        &config,
+        controller(&spec.red),
+        controller(&spec.green),
+        spec.seed,
+    )
+    .unwrap();
+    if spec.record_replay {
+        let (outcome, replay) = game.run_with_replay(Some(spec.sensor_robot as usize));
+        v1::GameResult::from_outcome(spec.game_id, &outcome, serde_json::to_vec(&replay).unwrap())
+    } else {
+        v1::GameResult::from_outcome(spec.game_id, &game.run(), Vec::new())
+    }
+}
+
+/// A lying worker: leases, plays, lies as `policy` says, reports, until the
+/// coordinator refuses it or `stop` is set.
+async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) -> Told {
+    let mut told = Told::default();
+    let channel = loop {
+        match tonic::transport::Endpoint::from_shared(url.clone())
+            .unwrap()
+            .connect()
+            .await
+        {
+            Ok(c) => break c,
+            Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+        }
+    };
+    let mut client =
+        proto::SchedulerClient::new(channel).max_decoding_message_size(proto::MAX_MESSAGE_BYTES);
+    let id = match client
+        .join(v1::JoinRequest {
+            name,
+            threads: 1,
+            version: proto::PROTOCOL_VERSION.into(),
+        })
+        .await
+    {
+        Ok(joined) => joined.into_inner().worker_id,
+        Err(status) => {
+            told.quarantined = status.code() == tonic::Code::PermissionDenied;
+            told.refusal = status.message().to_string();
+            return told;
+        }
+    };
+    let mut nets: HashMap<String, Network> = HashMap::new();
+    let mut rng = match policy {
+        Policy::Share(_, seed) => seed,
+        _ => 0,
+    };
+    let refused = |told: &mut Told, status: tonic::Status| {
+        told.quarantined = status.code() == tonic::Code::PermissionDenied;
+        told.refusal = status.message().to_string();
+    };
+    while !stop.load(Ordering::Relaxed) {
+        let lease = match client
+            .lease(v1::LeaseRequest {
+                worker_id: id.clone(),
+                max_games: 2,
+            })
+            .await
+        {
+            Ok(l) => l.into_inner(),
+            Err(status) => {
+                refused(&mut told, status);
+                break;
+            }
+        };
+        for body in lease.genomes {
+            let genome = body.genome.unwrap().to_genome().unwrap();
+            nets.insert(body.hash, Network::new(&genome));
+        }
+        let missing: Vec<String> = lease
+            .games
+            .iter()
+            .flat_map(|g| [g.red.clone(), g.green.clone()])
+            .filter(|h| h != proto::KB && !nets.contains_key(h))
+            .collect();
+        if !missing.is_empty() {
+            let bodies = client
+                .fetch_genomes(v1::FetchGenomesRequest { hashes: missing })
+                .await
+                .unwrap()
+                .into_inner();
+            for body in bodies.genomes {
+                let genome = body.genome.unwrap().to_genome().unwrap();
+                nets.insert(body.hash, Network::new(&genome));
+            }
+        }
+        if lease.games.is_empty() {
+            tokio::time::sleep(Duration::from_millis(lease.retry_after_ms.max(20).into())).await;
+            continue;
+        }
+        let mut results = Vec::new();
+        for spec in &lease.games {
+            let mut result = play(spec, &nets);
+            let lie = spec.game_id >= 0
+                && match policy {
+                    Policy::Always => true,
+                    Policy::After(n) => told.reported >= n,
+                    Policy::Share(p, _) => {
+                        (splitmix(&mut rng) >> 11) as f64 / (1u64 << 53) as f64 <= p
+                    }
+                };
+            if lie {
+                result.winner = flip(result.winner);
+                told.lies += 1;
+            }
+            told.reported += 1;
+            results.push(result);
+        }
+        if let Err(status) = client
+            .report(v1::ReportRequest {
+                worker_id: id.clone(),
+                results,
+            })
+            .await
+        {
+            refused(&mut told, status);
+            break;
+        }
+    }
+    told
+}
+
+/// The run in-process: its statistics per generation and its champion, as
+/// the REST API gives them.
+fn in_process() -> (Vec<serde_json::Value>, neural::Genome) {
+    let config = evolution::RunConfig::parse(CONFIG, evolution::config::Format::Toml).unwrap();
+    let mut run = evolution::Run::new(config, &[]).unwrap();
+    run.run_to_end(2).unwrap();
+    let stats = run
+        .history()
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "generation": r.generation,
+                "best": r.stats.best,
+                "mean": r.stats.mean,
+                "poorest": r.stats.poorest,
+                "wins": r.stats.wins,
+                "positive": r.stats.positive,
+                "champion": r.champion_id,
+            })
+        })
+        .collect();
+    (stats, run.champion().unwrap().genome.clone())
+}
+
+fn metric(port: u16, name: &str) -> f64 {
+    let text = http_get(port, "/metrics").unwrap();
+    text.lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} ")))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no metric {name} in {text}"))
+}
+
+/// Runs CONFIG through a coordinator (with `extra` arguments) beside the
+/// given liars, and checks that it ends as in-process. Returns what each
+/// liar did, the coordinator's port, and the coordinator (still running).
+fn run_with_liars(
+    dir: &Path,
+    extra: &[&str],
+    liars: &[(&str, Policy)],
+) -> (Vec<Told>, Ports, Proc) {
+    let config = dir.join("liars.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let ports = Ports::new();
+    let log = dir.join("coordinator.log");
+    let mut args = vec!["--run-config", config.to_str().unwrap()];
+    args.extend_from_slice(extra);
+    let coordinator = start_coordinator(&dir.join("run.db"), &ports, &args, &log);
+    let stop = Arc::new(AtomicBool::new(false));
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let handles: Vec<_> = liars
+        .iter()
+        .map(|(name, policy)| {
+            rt.spawn(liar(
+                ports.grpc_url(),
+                name.to_string(),
+                *policy,
+                stop.clone(),
+            ))
+        })
+        .collect();
+    let finished = || {
+        http_get(ports.http, "/api/runs/1")
+            .ok()
+            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| v["status"] == "finished")
+    };
+    // Finished, with no check left that could still send it back.
+    wait_for(LIMIT, || {
+        finished() && metric(ports.http, "evoctf_checks_pending") == 0.0
+    });
+    stop.store(true, Ordering::Relaxed);
+    let told: Vec<Told> = handles
+        .into_iter()
+        .map(|h| rt.block_on(h).unwrap())
+        .collect();
+    let (want_stats, want_champion) = in_process();
+    let (stats, champion) = results(ports.http, 1);
+    let fields = [
+        "generation",
+        "best",
+        "mean",
+        "poorest",
+        "wins",
+        "positive",
+        "champion",
+    ];
+    let pick = |v: &serde_json::Value| -> Vec<serde_json::Value> {
+        fields.iter().map(|f| v[*f].clone()).collect()
+    };
+    assert_eq!(
+        stats.iter().map(pick).collect::<Vec<_>>(),
+        want_stats.iter().map(pick).collect::<Vec<_>>(),
+        "told: {told:?}; log: {}",
+        std::fs::read_to_string(&log).unwrap_or_default()
+    );
+    assert_eq!(
+        neural::Genome::from_json(&champion).unwrap(),
+        want_champion,
+        "the champion"
+    );
+    (told, ports, coordinator)
+}
+
+fn trust_of(port: u16, name: &str) -> String {
+    let workers = json(port, "/api/workers");
+    workers["workers"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|w| w["name"] == name)
+        .map(|w| w["trust"].as_str().unwrap_or("").to_string())
+        .unwrap_or_else(|| panic!("no worker {name}: {workers}"))
+}
+
+/// A liar from its first result never counts: every result of an untrusted
+/// worker waits for the local worker's, which decides.
+#[test]
+fn a_liar_from_its_first_result_is_quarantined_and_changes_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let (told, ports, _c) = run_with_liars(
+        dir.path(),
+        &["--local-workers", "1"],
+        &[("liar", Policy::Always)],
+    );
+    assert!(told[0].lies > 0 && told[0].quarantined, "{told:?}");
+    assert!(told[0].refusal.contains("quarantined"), "{told:?}");
+    assert_eq!(trust_of(ports.http, "liar"), "quarantined");
+    assert_eq!(metric(ports.http, "evoctf_workers_quarantined_total"), 1.0);
+    assert_eq!(
+        metric(ports.http, "evoctf_rollbacks_total"),
+        0.0,
+        "nothing of it counted"
+    );
+    // It cannot come back under its name.
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let again = rt.block_on(liar(
+        ports.grpc_url(),
+        "liar".into(),
+        Policy::Always,
+        Arc::new(AtomicBool::new(false)),
+    ));
+    assert!(again.quarantined && again.reported == 0, "{again:?}");
+}
+
+/// A worker that is honest for a hundred results earns trust, then lies:
+/// a spot check catches it, everything that rested on its word is
+/// discarded, the run goes back and ends as if it had never been there.
+#[test]
+fn a_worker_that_turns_bad_after_a_hundred_honest_results_is_rolled_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let (told, ports, _c) = run_with_liars(
+        dir.path(),
+        &[
+            "--local-workers",
+            "1",
+            "--trust-after",
+            "10",
+            "--spot-check",
+            "0.5",
+        ],
+        &[("turncoat", Policy::After(100))],
+    );
+    assert!(told[0].reported > 100, "it played long enough: {told:?}");
+    assert!(told[0].lies > 0 && told[0].quarantined, "{told:?}");
+    assert_eq!(trust_of(ports.http, "turncoat"), "quarantined");
+    let rollbacks = json(ports.http, "/api/runs/1/rollbacks");
+    let rollbacks = rollbacks.as_array().unwrap();
+    assert!(
+        !rollbacks.is_empty() && metric(ports.http, "evoctf_rollbacks_total") >= 1.0,
+        "its trusted results had fed closed generations: {rollbacks:?}"
+    );
+    assert!(
+        rollbacks[0]["to_generation"].as_u64() < rollbacks[0]["from_generation"].as_u64()
+            && rollbacks[0]["reason"]
+                .as_str()
+                .unwrap()
+                .contains("disagreed"),
+        "{rollbacks:?}"
+    );
+    // The run page says so.
+    let page = http_get(ports.http, "/runs/1").unwrap();
+    assert!(page.contains("Rollbacks"), "{page}");
+}
+
+/// A worker that lies on one result in twenty, and is never trusted
+/// (`--trust-after` beyond the run): each of its results waits for another
+/// worker's, so its first lie is its last.
+#[test]
+fn a_worker_that_lies_on_five_per_cent_is_caught_at_its_first_lie() {
+    let dir = tempfile::tempdir().unwrap();
+    let (told, ports, _c) = run_with_liars(
+        dir.path(),
+        &["--local-workers", "1", "--trust-after", "100000"],
+        &[("sometimes", Policy::Share(0.05, 7))],
+    );
+    if told[0].lies > 0 {
+        assert!(told[0].quarantined, "{told:?}");
+        assert_eq!(trust_of(ports.http, "sometimes"), "quarantined");
+    } else {
+        assert_eq!(trust_of(ports.http, "sometimes"), "untrusted");
+    }
+    assert_eq!(metric(ports.http, "evoctf_rollbacks_total"), 0.0);
+}
+
+/// Two liars that tell the same lie, beside one honest (local) worker: a
+/// result of an untrusted worker is checked by a worker of the best rank
+/// live, and a local worker's word decides, so the two never vouch for each
+/// other. (Without a local or trusted worker they could: see
+/// docs/RELIABILITY.md.)
+#[test]
+fn two_colluding_liars_against_one_honest_worker_are_both_quarantined() {
+    let dir = tempfile::tempdir().unwrap();
+    let (told, ports, _c) = run_with_liars(
+        dir.path(),
+        &["--local-workers", "1"],
+        &[("mallory", Policy::Always), ("trudy", Policy::Always)],
+    );
+    for (t, name) in told.iter().zip(["mallory", "trudy"]) {
+        assert!(t.lies > 0 && t.quarantined, "{name}: {told:?}");
+        assert_eq!(trust_of(ports.http, name), "quarantined");
+    }
+    assert_eq!(metric(ports.http, "evoctf_workers_quarantined_total"), 2.0);
+}
