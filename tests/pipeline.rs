@@ -10,6 +10,12 @@
 //! to the end of the last (the coordinator's own timestamps), which leaves
 //! out process start-up and the workers' first connection; the in-process
 //! side plays the same generations 1..N.
+//!
+//! Each round runs the service twice, in alternating order: with result
+//! verification as by default (the worker processes start untrusted, then
+//! a few per cent of their results are checked) and with it off
+//! (`--trust-after 0 --spot-check 0`), and reports what verification costs:
+//! the games played again to check a result, and the time.
 
 use arena::{Controller, GameConfig, World, WorldSpec};
 use e2e::*;
@@ -67,9 +73,21 @@ struct Service {
     /// The games of every generation, as the REST API gives them.
     generations: Vec<Vec<serde_json::Value>>,
     genomes: HashMap<String, Network>,
+    /// Games played again to check results, and results accepted.
+    check_plays: f64,
+    games: f64,
 }
 
-fn through_the_service(round: usize) -> Service {
+fn metric(port: u16, name: &str) -> f64 {
+    http_get(port, "/metrics")
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} ")))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0)
+}
+
+fn through_the_service(round: usize, verify: bool) -> Service {
     let dir = tempfile::tempdir().expect("temp dir");
     let config = dir.path().join("bench.toml");
     std::fs::write(
@@ -88,6 +106,10 @@ fn through_the_service(round: usize) -> Service {
             config.to_str().unwrap_or_default(),
             "--local-workers",
             "0",
+            "--trust-after",
+            if verify { "10" } else { "0" },
+            "--spot-check",
+            if verify { "0.03" } else { "0" },
         ],
         &log,
     );
@@ -101,6 +123,8 @@ fn through_the_service(round: usize) -> Service {
             .is_some_and(|v| v["status"] == "finished")
     });
     let stamps = json(ports.http, "/api/runs/1/generations");
+    let check_plays = metric(ports.http, "evoctf_check_plays_total");
+    let games = metric(ports.http, "evoctf_games_total");
     let coordinator_cpu = cpu_seconds(coordinator.child.id());
     let worker_cpu: f64 = workers.iter().map(|w| cpu_seconds(w.child.id())).sum();
     let mut generations = Vec::new();
@@ -138,6 +162,8 @@ fn through_the_service(round: usize) -> Service {
         worker_cpu,
         generations,
         genomes,
+        check_plays,
+        games,
     }
 }
 
@@ -190,28 +216,54 @@ fn main() {
     // `cargo bench` passes --bench; no other arguments are used.
     use_release();
     let mut rows = Vec::new();
+    let mut costs = Vec::new();
     let mut before: Option<f64> = None;
     for round in 0..rounds() {
-        let service = through_the_service(round);
-        let (after, mismatches) = in_process(&service);
-        assert_eq!(mismatches, 0, "a stored outcome differs from its replay");
-        let local = before.map_or(after, |b| (b + after) / 2.0);
-        before = Some(after);
-        let total: usize = service.generations[1..].iter().map(|g| g.len()).sum();
-        let all: usize = service.generations.iter().map(|g| g.len()).sum();
-        let efficiency = 100.0 * local / service.seconds;
-        let cpu_ms = 1000.0 * service.coordinator_cpu / all as f64;
+        // Verification on and off, in alternating order.
+        let order = if round % 2 == 0 {
+            [true, false]
+        } else {
+            [false, true]
+        };
+        let mut seconds = [0.0; 2];
+        let mut checked = None;
+        for verify in order {
+            let service = through_the_service(round, verify);
+            seconds[usize::from(verify)] = service.seconds;
+            if verify {
+                checked = Some((service.check_plays, service.games));
+                continue;
+            }
+            let (after, mismatches) = in_process(&service);
+            assert_eq!(mismatches, 0, "a stored outcome differs from its replay");
+            let local = before.map_or(after, |b| (b + after) / 2.0);
+            before = Some(after);
+            let total: usize = service.generations[1..].iter().map(|g| g.len()).sum();
+            let all: usize = service.generations.iter().map(|g| g.len()).sum();
+            let efficiency = 100.0 * local / service.seconds;
+            let cpu_ms = 1000.0 * service.coordinator_cpu / all as f64;
+            println!(
+                "round {}: {total} games; service {:.3} s ({:.1} games/s), in-process {:.3} s around it ({:.1} games/s): {efficiency:.1} %; coordinator CPU {:.3} s ({cpu_ms:.3} ms a game), workers' CPU {:.2} s; outcomes that differ: {mismatches}",
+                round + 1,
+                service.seconds,
+                total as f64 / service.seconds,
+                local,
+                total as f64 / local,
+                service.coordinator_cpu,
+                service.worker_cpu,
+            );
+            rows.push((service.seconds, local, efficiency, cpu_ms));
+        }
+        let (plays, games) = checked.unwrap_or((0.0, 1.0));
         println!(
-            "round {}: {total} games; service {:.3} s ({:.1} games/s), in-process {:.3} s around it ({:.1} games/s): {efficiency:.1} %; coordinator CPU {:.3} s ({cpu_ms:.3} ms a game), workers' CPU {:.2} s; outcomes that differ: {mismatches}",
+            "round {}: verification on: {plays} check plays for {games} results ({:.2} %), {:.3} s against {:.3} s off ({:+.1} %)",
             round + 1,
-            service.seconds,
-            total as f64 / service.seconds,
-            local,
-            total as f64 / local,
-            service.coordinator_cpu,
-            service.worker_cpu,
+            100.0 * plays / games.max(1.0),
+            seconds[1],
+            seconds[0],
+            100.0 * (seconds[1] / seconds[0] - 1.0)
         );
-        rows.push((service.seconds, local, efficiency, cpu_ms));
+        costs.push((100.0 * plays / games.max(1.0), seconds[1] / seconds[0]));
     }
     let service = median(rows.iter().map(|r| r.0).collect());
     let local = median(rows.iter().map(|r| r.1).collect());
@@ -229,5 +281,10 @@ fn main() {
     println!(
         "  median coordinator CPU {:.3} ms a game",
         median(rows.iter().map(|r| r.3).collect())
+    );
+    println!(
+        "  verification (untrusted until 10 agree, then 3 % spot checks): median {:.2} % of results played again, median time on/off {:.3}",
+        median(costs.iter().map(|c| c.0).collect()),
+        median(costs.iter().map(|c| c.1).collect())
     );
 }

@@ -859,4 +859,93 @@ mod tests {
         assert_eq!(ids(&s.lease("a", 8, t0).unwrap()), [-7]);
         assert!(s.generations_in().is_empty());
     }
+
+    #[test]
+    fn a_held_result_waits_for_a_worker_that_has_not_played_the_game() {
+        let t0 = Instant::now();
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        s.join("u", 1, Rank::Untrusted, t0);
+        s.join("v", 1, Rank::Untrusted, t0);
+        s.start_generation(1, None, [(0, 0)]);
+        assert_eq!(ids(&s.lease("u", 1, t0).unwrap()), [0]);
+        assert!(s.claim("u", 0), "u's result is held");
+        assert!(!s.claim("v", 0), "v does not hold it");
+        assert!(
+            s.lease("u", 1, t0).unwrap().games.is_empty(),
+            "not to u again"
+        );
+        assert_eq!(ids(&s.lease("v", 1, t0).unwrap()), [0]);
+        let settled = s.accept("v", 0, t0).unwrap();
+        assert!(settled.generation_in);
+    }
+
+    #[test]
+    fn a_check_goes_to_the_best_rank_live_and_exhibitions_to_trusted_workers() {
+        let t0 = Instant::now();
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        s.join("u", 1, Rank::Untrusted, t0);
+        s.join("v", 1, Rank::Untrusted, t0);
+        s.join("local", 1, Rank::Local, t0);
+        s.start_generation(1, None, [(0, 0)]);
+        s.lease("u", 1, t0).unwrap();
+        s.claim("u", 0);
+        // v is untrusted and a local worker is live: the check is not v's.
+        assert!(s.lease("v", 1, t0).unwrap().games.is_empty());
+        assert_eq!(s.best_live_rank(&["u"], t0), Some(Rank::Local));
+        assert_eq!(ids(&s.lease("local", 1, t0).unwrap()), [0]);
+        // Once the local worker is gone (not seen for a lease length), v may.
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        s.join("local", 1, Rank::Local, t0);
+        s.join("u", 1, Rank::Untrusted, at(t0, 40));
+        s.join("v", 1, Rank::Untrusted, at(t0, 40));
+        s.start_generation(1, None, [(0, 0)]);
+        s.lease("u", 1, at(t0, 40)).unwrap();
+        s.claim("u", 0);
+        assert_eq!(ids(&s.lease("v", 1, at(t0, 41)).unwrap()), [0]);
+        // Exhibitions: not for untrusted workers.
+        assert!(s.queue_exhibition(1, -1, -1));
+        assert!(s.lease("u", 8, at(t0, 42)).unwrap().games.is_empty());
+        s.set_rank("u", Rank::Trusted);
+        assert_eq!(ids(&s.lease("u", 8, at(t0, 42)).unwrap()), [-1]);
+    }
+
+    #[test]
+    fn a_check_of_an_accepted_result_is_played_by_another_worker() {
+        let t0 = Instant::now();
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        s.join("t", 1, Rank::Trusted, t0);
+        s.join("w", 1, Rank::Trusted, t0);
+        s.start_generation(1, None, [(0, 0), (1, 1)]);
+        assert_eq!(ids(&s.lease("t", 1, t0).unwrap()), [0]);
+        assert!(s.accept("t", 0, t0).is_some());
+        assert!(s.queue_check(1, 0, 0, "t"));
+        assert!(!s.queue_check(1, 0, 0, "t"), "once");
+        assert_eq!(s.checks_pending(), 1);
+        // Tournament games first; the check is not t's to play.
+        assert_eq!(ids(&s.lease("t", 2, t0).unwrap()), [1]);
+        assert_eq!(ids(&s.lease("w", 2, t0).unwrap()), [0]);
+        assert!(s.accept("w", 0, t0).is_some());
+        assert_eq!(s.checks_pending(), 0);
+        // A finished run's checks stand.
+        s.queue_check(1, 0, 0, "w");
+        s.remove_run(1);
+        assert_eq!(s.checks_pending(), 1);
+    }
+
+    #[test]
+    fn a_quarantined_worker_loses_its_leases_and_cannot_lease() {
+        let t0 = Instant::now();
+        let mut s = scheduler(2, &[("liar", 1), ("b", 1)], t0);
+        assert_eq!(ids(&s.lease("liar", 1, t0).unwrap()), [0]);
+        s.quarantine("liar");
+        assert!(!s.knows("liar"));
+        assert!(s.lease("liar", 1, t0).is_none());
+        assert_eq!(s.holding("liar", 0), Holding::NotHeld);
+        assert_eq!(s.leases_outstanding(), 0);
+        assert_eq!(
+            ids(&s.lease("b", 2, t0).unwrap()),
+            [0],
+            "its game comes back first"
+        );
+    }
 }

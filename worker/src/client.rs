@@ -90,7 +90,11 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
     let mut backoff = Duration::from_millis(100);
     while !*shutdown.borrow() {
         let mut client = match connect(&options.coordinator, tls.clone(), auth.clone()).await {
-            Ok(c) => c,
+            Ok(c) => {
+                // Reachable again: the next outage starts from a short wait.
+                backoff = Duration::from_millis(100);
+                c
+            }
             Err(e) => {
                 if let Some(refused) = certificate_refused(&e) {
                     // A wrong CA or name does not get better by retrying.
