@@ -12,13 +12,13 @@ const CONFIG: &str = r#"
 name = "chaos"
 seed = 31
 population = 6
-generations = 60
+generations = 200
 
 [game]
 max_ticks = 150
 
 [absolute_fitness]
-every = 15
+every = 50
 games = 4
 "#;
 
@@ -77,11 +77,11 @@ fn twenty_coordinator_kills_worker_kills_and_a_stopped_worker_change_nothing() {
     let mut next_worker = 3;
     let (mut worker_kills, mut stops) = (0, 0);
     let started = Instant::now();
-    let generations = 60u64;
+    let generations = 200u64;
     for kill in 1..=KILLS {
-        // Kill k lands after generation 2k, plus up to 0.6 s: spread over
+        // Kill k lands after generation 8k, plus up to 0.6 s: spread over
         // the run, and always before its end.
-        let after = 2 * u64::from(kill);
+        let after = 8 * u64::from(kill);
         wait_for(LIMIT, || {
             generations_done(ports.http, 1).is_some_and(|g| g >= after)
         });
@@ -156,6 +156,9 @@ fn twenty_coordinator_kills_worker_kills_and_a_stopped_worker_change_nothing() {
             .count();
     }
     assert_eq!(missing, 0, "games without a result");
+    // The stopped worker's leases ran out and went to others.
+    let said = std::fs::read_to_string(&log).unwrap_or_default();
+    assert!(said.contains("lease expired"), "no lease expired");
     let metrics = http_get(ports.http, "/metrics").unwrap();
     assert!(
         metrics.contains("evoctf_determinism_violations_total 0"),

@@ -11,11 +11,12 @@
 //! out process start-up and the workers' first connection; the in-process
 //! side plays the same generations 1..N.
 //!
-//! Each round runs the service twice, in alternating order: with result
-//! verification as by default (the worker processes start untrusted, then
-//! a few per cent of their results are checked) and with it off
-//! (`--trust-after 0 --spot-check 0`), and reports what verification costs:
-//! the games played again to check a result, and the time.
+//! Each round runs the service twice, in alternating order: with trusted
+//! workers spot-checked at the default rate (`--trust-after 0 --spot-check
+//! 0.03`) and with verification off (`--spot-check 0`), and reports what
+//! verification costs: the games played again to check a result, and the
+//! time. (Untrusted workers cost on top, once per coordinator start, about
+//! `--trust-after` games per worker.)
 
 use arena::{Controller, GameConfig, World, WorldSpec};
 use e2e::*;
@@ -107,7 +108,7 @@ fn through_the_service(round: usize, verify: bool) -> Service {
             "--local-workers",
             "0",
             "--trust-after",
-            if verify { "10" } else { "0" },
+            "0",
             "--spot-check",
             if verify { "0.03" } else { "0" },
         ],
@@ -283,7 +284,7 @@ fn main() {
         median(rows.iter().map(|r| r.3).collect())
     );
     println!(
-        "  verification (untrusted until 10 agree, then 3 % spot checks): median {:.2} % of results played again, median time on/off {:.3}",
+        "  verification (trusted workers, 3 % spot checks): median {:.2} % of results played again, median time on/off {:.3}",
         median(costs.iter().map(|c| c.0).collect()),
         median(costs.iter().map(|c| c.1).collect())
     );

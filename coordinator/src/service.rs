@@ -170,6 +170,8 @@ struct State {
     quarantined: HashMap<String, String>,
     /// Quarantines whose results the driver has still to discard.
     quarantine_due: Vec<(String, String)>,
+    /// When the log last said that a held result has nobody to check it.
+    alone_warned: Option<Instant>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -369,6 +371,7 @@ impl Coordinator {
                 checks: HashMap::new(),
                 quarantined: HashMap::new(),
                 quarantine_due: Vec::new(),
+                alone_warned: None,
             }),
             wake: Notify::new(),
             available: Notify::new(),
@@ -1070,7 +1073,7 @@ impl Coordinator {
                     }
                     let votes = votes.clone();
                     let Some(agreed) = decide(s, &votes, now) else {
-                        if votes.len() > 1 {
+                        if votes.iter().any(|(_, o)| *o != outcome) {
                             tracing::warn!(
                                 game = r.game_id,
                                 votes = votes.len(),
@@ -1078,6 +1081,19 @@ impl Coordinator {
                             );
                         }
                         s.sched.claim(worker, r.game_id);
+                        let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
+                        let alone = s.sched.best_live_rank(&voters, now).is_none();
+                        let quiet = s
+                            .alone_warned
+                            .is_some_and(|t| now.duration_since(t) < Duration::from_secs(60));
+                        if alone && !quiet {
+                            s.alone_warned = Some(now);
+                            tracing::warn!(
+                                game = r.game_id,
+                                worker,
+                                "an untrusted worker's result waits for another worker to check it, and no other worker is live: start one (or a local worker), or trust workers at join with --trust-after 0"
+                            );
+                        }
                         continue;
                     };
                     let votes = s.votes.remove(&r.game_id).unwrap_or_default();
