@@ -326,7 +326,7 @@ fn trust_of(port: u16, name: &str) -> String {
 #[test]
 fn a_liar_from_its_first_result_is_quarantined_and_changes_nothing() {
     let dir = tempfile::tempdir().unwrap();
-    let (told, ports, _c) = run_with_liars(
+    let (told, ports, mut coordinator) = run_with_liars(
         dir.path(),
         &["--local-workers", "1"],
         &[("liar", Policy::Always)],
@@ -340,15 +340,28 @@ fn a_liar_from_its_first_result_is_quarantined_and_changes_nothing() {
         0.0,
         "nothing of it counted"
     );
-    // It cannot come back under its name.
+    // It cannot come back under its name, also after a restart.
     let rt = tokio::runtime::Runtime::new().unwrap();
-    let again = rt.block_on(liar(
-        ports.grpc_url(),
-        "liar".into(),
-        Policy::Always,
-        Arc::new(AtomicBool::new(false)),
-    ));
+    let rejoin = || {
+        rt.block_on(liar(
+            ports.grpc_url(),
+            "liar".into(),
+            Policy::Always,
+            Arc::new(AtomicBool::new(false)),
+        ))
+    };
+    let again = rejoin();
     assert!(again.quarantined && again.reported == 0, "{again:?}");
+    coordinator.kill();
+    let _c = start_coordinator(
+        &dir.path().join("run.db"),
+        &ports,
+        &["--no-default-run", "--local-workers", "0"],
+        &dir.path().join("coordinator.log"),
+    );
+    let again = rejoin();
+    assert!(again.quarantined && again.reported == 0, "{again:?}");
+    assert!(again.refusal.contains("quarantined"), "{again:?}");
 }
 
 /// A worker that is honest for a hundred results earns trust, then lies:

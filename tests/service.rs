@@ -333,11 +333,11 @@ fn wrong_tokens_and_foreign_results_are_refused() {
         );
         let unknown = proto::v1::GameResult {
             game_id: 999_999,
-            ..forged
+            ..forged.clone()
         };
         let reply = client
             .report(proto::v1::ReportRequest {
-                worker_id: id,
+                worker_id: id.clone(),
                 results: vec![unknown],
             })
             .await
@@ -347,6 +347,28 @@ fn wrong_tokens_and_foreign_results_are_refused() {
             reply.rejected[0].reason.contains("unknown game"),
             "{:?}",
             reply.rejected
+        );
+        // A message over the limit (16 MiB), sent over the socket by a
+        // client that allows itself more, is refused before it is read.
+        let mut big = client.max_encoding_message_size(64 << 20);
+        let oversize = proto::v1::GameResult {
+            game_id: 1,
+            replay: vec![b' '; proto::MAX_MESSAGE_BYTES + 1024],
+            ..forged.clone()
+        };
+        let refused = big
+            .report(proto::v1::ReportRequest {
+                worker_id: id.clone(),
+                results: vec![oversize],
+            })
+            .await
+            .unwrap_err();
+        assert!(
+            matches!(
+                refused.code(),
+                tonic::Code::OutOfRange | tonic::Code::ResourceExhausted
+            ),
+            "{refused:?}"
         );
     });
 

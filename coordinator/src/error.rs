@@ -20,6 +20,9 @@ pub enum ApiError {
     Conflict(String),
     /// A mutating request without the right token.
     Unauthorized,
+    /// The service cannot do it now, and says why (the database's disk is
+    /// full); the same request can succeed later.
+    Unavailable(String),
     /// Our fault.
     Internal(anyhow::Error),
 }
@@ -35,6 +38,7 @@ impl ApiError {
             ApiError::Invalid(_) => "invalid_request",
             ApiError::Conflict(_) => "conflict",
             ApiError::Unauthorized => "unauthorized",
+            ApiError::Unavailable(_) => "unavailable",
             ApiError::Internal(_) => "internal",
         }
     }
@@ -45,6 +49,7 @@ impl ApiError {
             ApiError::Invalid(_) => StatusCode::BAD_REQUEST,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -55,13 +60,17 @@ impl ApiError {
             ApiError::Invalid(_) => tonic::Code::InvalidArgument,
             ApiError::Conflict(_) => tonic::Code::FailedPrecondition,
             ApiError::Unauthorized => tonic::Code::Unauthenticated,
+            ApiError::Unavailable(_) => tonic::Code::Unavailable,
             ApiError::Internal(_) => tonic::Code::Internal,
         }
     }
 
     fn message(&self) -> String {
         match self {
-            ApiError::NotFound(m) | ApiError::Invalid(m) | ApiError::Conflict(m) => m.clone(),
+            ApiError::NotFound(m)
+            | ApiError::Invalid(m)
+            | ApiError::Conflict(m)
+            | ApiError::Unavailable(m) => m.clone(),
             ApiError::Unauthorized => "this request needs `Authorization: Bearer TOKEN`".into(),
             ApiError::Internal(e) => format!("{e:#}"),
         }
@@ -76,6 +85,11 @@ impl From<dashboard::charts::ChartError> for ApiError {
 
 impl From<anyhow::Error> for ApiError {
     fn from(e: anyhow::Error) -> Self {
+        if crate::store::disk_full(&e) {
+            return ApiError::Unavailable(format!(
+                "the database's disk is full ({e:#}); reads still work, and writes resume when there is space"
+            ));
+        }
         ApiError::Internal(e)
     }
 }
@@ -98,6 +112,11 @@ impl IntoResponse for ApiError {
 
 impl From<crate::store::StoreError> for ApiError {
     fn from(e: crate::store::StoreError) -> Self {
+        if e.is_full() {
+            return ApiError::Unavailable(format!(
+                "the database's disk is full ({e}); reads still work, and writes resume when there is space"
+            ));
+        }
         ApiError::Internal(anyhow::Error::new(e))
     }
 }

@@ -118,7 +118,7 @@ impl proto::Scheduler for SchedulerService {
             .store
             .quarantined_name(&name)
             .await
-            .map_err(|e| Status::internal(format!("{e:#}")))?
+            .map_err(|e| Status::from(crate::error::ApiError::from(e)))?
         {
             return Err(quarantined(&format!("named {name:?}"), &reason));
         }
@@ -128,7 +128,7 @@ impl proto::Scheduler for SchedulerService {
             .store
             .upsert_worker(&id, &name, r.threads)
             .await
-            .map_err(|e| Status::internal(format!("{e:#}")))?;
+            .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
         tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, "worker joined");
         Ok(Response::new(v1::JoinReply {
             worker_id: id,
@@ -174,7 +174,7 @@ impl proto::Scheduler for SchedulerService {
             .coordinator
             .genomes(&r.hashes)
             .await
-            .map_err(|e| Status::internal(format!("{e:#}")))?;
+            .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
         let found: std::collections::HashSet<&str> =
             genomes.iter().map(|g| g.hash.as_str()).collect();
         if let Some(missing) = r.hashes.iter().find(|h| !found.contains(h.as_str())) {
@@ -204,7 +204,7 @@ impl proto::Scheduler for SchedulerService {
             .coordinator
             .report(&r.worker_id, &r.results)
             .await
-            .map_err(|e| Status::internal(format!("{e:#}")))?;
+            .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
         let mut reply = v1::ReportReply::default();
         for (result, verdict) in r.results.iter().zip(verdicts) {
             match verdict {

@@ -16,7 +16,7 @@ use arena::{Outcome, World};
 use evolution::exhibition::{self, Side};
 use evolution::{Origin, PlannedGame, Player, RunConfig, cycle};
 use proto::v1;
-use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -170,6 +170,9 @@ struct State {
     quarantined: HashMap<String, String>,
     /// Quarantines whose results the driver has still to discard.
     quarantine_due: Vec<(String, String)>,
+    /// Runs whose generation's close could not be stored (the disk was
+    /// full): read again from the store once there is space.
+    reload_due: BTreeSet<i64>,
     /// When the log last said that a held result has nobody to check it.
     alone_warned: Option<Instant>,
 }
@@ -320,6 +323,9 @@ pub struct Coordinator {
     /// Whether a flush of accepted results is due (one at a time).
     flush_due: std::sync::atomic::AtomicBool,
     pub verification: Verification,
+    /// The database's disk is full: nothing is leased, runs wait for
+    /// storage, reads go on; the driver tries again until writes succeed.
+    storage_full: std::sync::atomic::AtomicBool,
     /// The seed of the spot checks (kept in the database).
     verification_seed: u64,
     /// Presented by the coordinator's own local workers at join (they are
@@ -371,6 +377,7 @@ impl Coordinator {
                 checks: HashMap::new(),
                 quarantined: HashMap::new(),
                 quarantine_due: Vec::new(),
+                reload_due: BTreeSet::new(),
                 alone_warned: None,
             }),
             wake: Notify::new(),
@@ -384,6 +391,7 @@ impl Coordinator {
             stored: tokio::sync::watch::channel(0).0,
             flush_due: std::sync::atomic::AtomicBool::new(false),
             verification,
+            storage_full: std::sync::atomic::AtomicBool::new(false),
             verification_seed,
             local_key,
         });
@@ -815,6 +823,75 @@ impl Coordinator {
         &self.local_key
     }
 
+    /// Whether the database's disk is full (runs wait for storage).
+    pub fn storage_full(&self) -> bool {
+        self.storage_full.load(Ordering::SeqCst)
+    }
+
+    /// If `e` is the disk being full: notes it (leasing stops, runs wait
+    /// for storage) and says so once. Returns whether it was.
+    fn note_full(&self, e: &anyhow::Error) -> bool {
+        if !crate::store::disk_full(e) {
+            return false;
+        }
+        if !self.storage_full.swap(true, Ordering::SeqCst) {
+            tracing::error!(
+                error = format!("{e:#}"),
+                "the database's disk is full: no game is leased and every run waits for storage; reads go on, nothing acknowledged is lost, and the coordinator continues on its own when there is space"
+            );
+            self.available.notify_waiters();
+        }
+        true
+    }
+
+    /// While the disk is full: tries a small write and the results in
+    /// hand; when both succeed, reads again the runs whose close failed and
+    /// leases again.
+    async fn retry_storage(&self) -> Result<()> {
+        self.store.probe_write().await?;
+        self.flush().await?;
+        let due: Vec<i64> = std::mem::take(&mut self.lock().reload_due)
+            .into_iter()
+            .collect();
+        for id in due {
+            if let Err(e) = self.reload(id).await {
+                self.lock().reload_due.insert(id);
+                return Err(e);
+            }
+        }
+        self.storage_full.store(false, Ordering::SeqCst);
+        tracing::info!("the database can be written again: leasing goes on");
+        self.available.notify_waiters();
+        self.wake.notify_one();
+        Ok(())
+    }
+
+    /// Reads run `id` again from the store (its memory is dropped).
+    async fn reload(&self, id: i64) -> Result<()> {
+        let run = self
+            .store
+            .run(id)
+            .await?
+            .with_context(|| format!("run {id} vanished"))?;
+        {
+            let mut s = self.lock();
+            s.runs.remove(&id);
+            s.sched.remove_run(id);
+            refresh_genomes(&mut s);
+        }
+        if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
+            let current = self.read_generation(&run).await?;
+            self.activate(
+                run.id,
+                &run.config,
+                run.generations_done,
+                Some(run.status == RunStatus::Paused),
+                current,
+            )?;
+        }
+        Ok(())
+    }
+
     /// Checks of accepted results not settled yet.
     pub fn checks_pending(&self) -> usize {
         self.lock().checks.len()
@@ -901,6 +978,10 @@ impl Coordinator {
     pub fn lease(&self, worker: &str, max: usize) -> Option<Lease> {
         let mut s = self.lock();
         let now = Instant::now();
+        if self.storage_full() {
+            // Nothing could be stored: nothing is played.
+            return s.sched.seen(worker, now).then(Lease::default);
+        }
         let expired = s.sched.expire(now);
         self.counters
             .leases_expired
@@ -943,6 +1024,18 @@ impl Coordinator {
     /// Validates and stores reported results. A result acknowledged as
     /// accepted is committed.
     pub async fn report(
+        self: &Arc<Self>,
+        worker: &str,
+        all: &[v1::GameResult],
+    ) -> Result<Vec<Verdict>> {
+        let verdicts = self.report_all(worker, all).await;
+        if let Err(e) = &verdicts {
+            self.note_full(e);
+        }
+        verdicts
+    }
+
+    async fn report_all(
         self: &Arc<Self>,
         worker: &str,
         all: &[v1::GameResult],
@@ -1224,7 +1317,12 @@ impl Coordinator {
                 tokio::time::sleep(RESULT_FLUSH).await;
                 c.flush_due.store(false, Ordering::SeqCst);
                 if let Err(e) = c.flush().await {
-                    tracing::error!(error = format!("{e:#}"), "cannot store results; will retry");
+                    if !c.note_full(&e) {
+                        tracing::error!(
+                            error = format!("{e:#}"),
+                            "cannot store results; will retry"
+                        );
+                    }
                 }
             });
         }
@@ -1291,7 +1389,19 @@ impl Coordinator {
     /// expired leases back to the queue. Runs until the process ends.
     pub async fn drive(self: Arc<Self>) {
         loop {
+            if self.storage_full() {
+                if let Err(e) = self.retry_storage().await {
+                    if !self.note_full(&e) {
+                        tracing::error!(error = format!("{e:#}"), "storage still failing");
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                continue;
+            }
             if let Err(e) = self.settle_quarantines().await {
+                if self.note_full(&e) {
+                    continue;
+                }
                 tracing::error!(
                     error = format!("{e:#}"),
                     "cannot discard a quarantined worker's results; will retry"
@@ -1318,6 +1428,12 @@ impl Coordinator {
             };
             for id in ready {
                 if let Err(e) = self.close_generation(id).await {
+                    if self.note_full(&e) {
+                        // The close is in no part stored: read the run
+                        // again once there is space, and close it then.
+                        self.lock().reload_due.insert(id);
+                        continue;
+                    }
                     tracing::error!(run = id, error = format!("{e:#}"), "run failed");
                     let _ = self
                         .store

@@ -43,12 +43,34 @@ pub enum StoreError {
 }
 
 impl StoreError {
+    /// Whether the database's filesystem is full (SQLite's `SQLITE_FULL`,
+    /// or `ENOSPC`): the same write succeeds once there is space again.
+    pub fn is_full(&self) -> bool {
+        match self {
+            StoreError::Database(sqlx::Error::Database(db)) => db
+                .code()
+                .and_then(|c| c.parse::<i32>().ok())
+                .is_some_and(|code| code & 0xff == 13),
+            StoreError::Database(sqlx::Error::Io(io)) => io.raw_os_error() == Some(28),
+            _ => false,
+        }
+    }
+
     pub(crate) fn corrupt(what: impl Into<String>, why: impl std::fmt::Display) -> StoreError {
         StoreError::Corrupt {
             what: what.into(),
             why: why.to_string(),
         }
     }
+}
+
+/// Whether `e` (any error of the coordinator's) is the database's
+/// filesystem being full.
+pub fn disk_full(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<StoreError>()
+            .is_some_and(StoreError::is_full)
+    })
 }
 
 #[derive(Debug, Clone)]
@@ -976,6 +998,17 @@ impl Store {
         value
             .parse()
             .map_err(|e| StoreError::corrupt("settings.verification_seed", e))
+    }
+
+    /// A small write, to see whether the database can be written again.
+    pub async fn probe_write(&self) -> Result<()> {
+        sqlx::query(
+            "INSERT INTO settings (key, value) VALUES ('probe', strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+             ON CONFLICT (key) DO UPDATE SET value = excluded.value",
+        )
+        .execute(&self.pool)
+        .await?;
+        Ok(())
     }
 
     /// Marks results as agreed on by two workers.

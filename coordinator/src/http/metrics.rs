@@ -6,7 +6,16 @@ use axum::extract::State;
 use axum::response::Response;
 use serde_json::{Value, json};
 
-pub(super) async fn healthz() -> Json<Value> {
+/// Liveness: `ok`, or `degraded` with the reason while the database's disk
+/// is full (the process is well and serves reads; restarting it would not
+/// help).
+pub(super) async fn healthz(State(s): State<AppState>) -> Json<Value> {
+    if s.coordinator.storage_full() {
+        return Json(json!({
+            "status": "degraded",
+            "reason": "the database's disk is full: runs wait for storage, no game is leased; reads work",
+        }));
+    }
     Json(json!({"status": "ok"}))
 }
 

@@ -16,7 +16,9 @@ use serde_json::{Value, json};
 pub(super) struct RunView {
     id: i64,
     name: String,
-    status: RunStatus,
+    /// The stored status, or `waiting_for_storage` for a running run while
+    /// the database's disk is full.
+    status: Value,
     generations_done: u32,
     generations: u32,
     population: usize,
@@ -26,11 +28,16 @@ pub(super) struct RunView {
     config: RunConfig,
 }
 
-fn view(r: RunRow) -> RunView {
+fn view(r: RunRow, storage_full: bool) -> RunView {
+    let status = if storage_full && r.status == RunStatus::Running {
+        json!("waiting_for_storage")
+    } else {
+        json!(r.status)
+    };
     RunView {
         id: r.id,
         name: r.name,
-        status: r.status,
+        status,
         generations_done: r.generations_done,
         generations: r.config.generations,
         population: r.config.population,
@@ -46,7 +53,10 @@ pub(super) async fn list(
     ApiQuery(page): ApiQuery<Page>,
 ) -> Result<Json<Vec<RunView>>, ApiError> {
     let runs = s.coordinator.store.runs().await?;
-    Ok(Json(page.apply(runs.into_iter().map(view).collect())?))
+    let full = s.coordinator.storage_full();
+    Ok(Json(page.apply(
+        runs.into_iter().map(|r| view(r, full)).collect(),
+    )?))
 }
 
 pub(super) async fn create(
@@ -62,7 +72,10 @@ pub(super) async fn create(
         .run(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
-    Ok((StatusCode::CREATED, Json(view(run))))
+    Ok((
+        StatusCode::CREATED,
+        Json(view(run, s.coordinator.storage_full())),
+    ))
 }
 
 /// Reads a run configuration, naming the offending field.
@@ -83,8 +96,8 @@ fn run_config(value: Value) -> Result<RunConfig, ApiError> {
     })
 }
 
-pub(super) async fn get(RunPath(run): RunPath) -> Json<RunView> {
-    Json(view(run))
+pub(super) async fn get(State(s): State<AppState>, RunPath(run): RunPath) -> Json<RunView> {
+    Json(view(run, s.coordinator.storage_full()))
 }
 
 pub(super) async fn pause(
@@ -115,7 +128,8 @@ async fn set_paused(s: AppState, id: &str, paused: bool) -> Result<Json<RunView>
         }
         Some(_) => {
             let run = s.coordinator.store.run(id).await?;
-            run.map(|r| Json(view(r)))
+            let full = s.coordinator.storage_full();
+            run.map(|r| Json(view(r, full)))
                 .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))
         }
     }
