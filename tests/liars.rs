@@ -115,7 +115,13 @@ async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) 
     let id = match client
         .join(v1::JoinRequest {
             name,
-            threads: 1,
+            // A turncoat claims more threads: a bigger share of the games,
+            // so it reaches its hundred honest results early in the run.
+            threads: if matches!(policy, Policy::After(_)) {
+                4
+            } else {
+                1
+            },
             version: proto::PROTOCOL_VERSION.into(),
         })
         .await
@@ -140,7 +146,7 @@ async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) 
         let lease = match client
             .lease(v1::LeaseRequest {
                 worker_id: id.clone(),
-                max_games: 2,
+                max_games: 4,
             })
             .await
         {
@@ -282,6 +288,7 @@ fn run_with_liars(
         .into_iter()
         .map(|h| rt.block_on(h).unwrap())
         .collect();
+    eprintln!("the liars did: {told:?}");
     let (want_stats, want_champion) = in_process();
     let (stats, champion) = results(ports.http, 1);
     let fields = [
