@@ -126,23 +126,7 @@ fn twenty_coordinator_kills_worker_kills_and_a_stopped_worker_change_nothing() {
     });
     let elapsed = started.elapsed();
 
-    let run = evolution::RunConfig::parse(CONFIG, evolution::config::Format::Toml).unwrap();
-    let mut reference = evolution::Run::new(run, &[]).unwrap();
-    reference.run_to_end(2).unwrap();
-    let (stats, champion) = results(ports.http, 1);
-    assert_eq!(stats.len(), reference.history().len());
-    for (got, want) in stats.iter().zip(reference.history()) {
-        let g = want.generation;
-        assert_eq!(got["best"], want.stats.best, "generation {g}");
-        assert_eq!(got["mean"], want.stats.mean, "generation {g}");
-        assert_eq!(got["wins"], want.stats.wins, "generation {g}");
-        assert_eq!(got["positive"], want.stats.positive, "generation {g}");
-        assert_eq!(got["champion"], want.champion_id, "generation {g}");
-    }
-    assert_eq!(
-        neural::Genome::from_json(&champion).unwrap(),
-        reference.champion().unwrap().genome
-    );
+    assert_same_as_in_process(ports.http, 1, CONFIG);
     // Nothing lost, nothing counted twice: every game of every generation
     // has one result, and no two results for a game disagreed.
     let mut missing = 0;

@@ -130,22 +130,7 @@ fn a_full_disk_stops_leasing_loses_nothing_and_the_run_goes_on_when_space_return
     eprintln!("the disk filled after generation {done}");
     assert!(!said.contains("run failed"), "{said}");
 
-    let run = evolution::RunConfig::parse(CONFIG, evolution::config::Format::Toml).unwrap();
-    let mut reference = evolution::Run::new(run, &[]).unwrap();
-    reference.run_to_end(2).unwrap();
-    let (stats, champion) = results(ports.http, 1);
-    assert_eq!(stats.len(), reference.history().len());
-    for (got, want) in stats.iter().zip(reference.history()) {
-        let g = want.generation;
-        assert_eq!(got["best"], want.stats.best, "generation {g}");
-        assert_eq!(got["mean"], want.stats.mean, "generation {g}");
-        assert_eq!(got["wins"], want.stats.wins, "generation {g}");
-        assert_eq!(got["champion"], want.champion_id, "generation {g}");
-    }
-    assert_eq!(
-        neural::Genome::from_json(&champion).unwrap(),
-        reference.champion().unwrap().genome
-    );
+    assert_same_as_in_process(ports.http, 1, CONFIG);
     // The database is sound: a new coordinator opens it (its integrity
     // check passes) and finds the run finished.
     coordinator.kill();

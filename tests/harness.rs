@@ -348,3 +348,31 @@ pub fn results(port: u16, id: u32) -> (Vec<serde_json::Value>, String) {
     let champion = http_get(port, &format!("/api/runs/{id}/champion")).expect("champion");
     (stats.as_array().cloned().unwrap_or_default(), champion)
 }
+
+/// Asserts that run `id` of the coordinator at `port` ended with exactly
+/// the generations (statistics and champions) and the champion genome of
+/// `config` (TOML) run in-process by `evolution::Run`.
+pub fn assert_same_as_in_process(port: u16, id: u32, config: &str) {
+    let config = evolution::RunConfig::parse(config, evolution::config::Format::Toml)
+        .expect("a valid run configuration");
+    let mut reference = evolution::Run::new(config, &[]).expect("the run starts");
+    reference.run_to_end(2).expect("the run ends");
+    let (stats, champion) = results(port, id);
+    assert_eq!(stats.len(), reference.history().len(), "generations");
+    for (got, want) in stats.iter().zip(reference.history()) {
+        let g = want.generation;
+        assert_eq!(got["generation"], g);
+        assert_eq!(got["best"], want.stats.best, "generation {g}");
+        assert_eq!(got["mean"], want.stats.mean, "generation {g}");
+        assert_eq!(got["poorest"], want.stats.poorest, "generation {g}");
+        assert_eq!(got["wins"], want.stats.wins, "generation {g}");
+        assert_eq!(got["positive"], want.stats.positive, "generation {g}");
+        assert_eq!(got["champion"], want.champion_id, "generation {g}");
+    }
+    let genome = neural::Genome::from_json(&champion).expect("the champion reads");
+    assert_eq!(
+        &genome,
+        &reference.champion().expect("a champion").genome,
+        "the champion"
+    );
+}

@@ -213,30 +213,6 @@ async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) 
     told
 }
 
-/// The run in-process: its statistics per generation and its champion, as
-/// the REST API gives them.
-fn in_process() -> (Vec<serde_json::Value>, neural::Genome) {
-    let config = evolution::RunConfig::parse(CONFIG, evolution::config::Format::Toml).unwrap();
-    let mut run = evolution::Run::new(config, &[]).unwrap();
-    run.run_to_end(2).unwrap();
-    let stats = run
-        .history()
-        .iter()
-        .map(|r| {
-            serde_json::json!({
-                "generation": r.generation,
-                "best": r.stats.best,
-                "mean": r.stats.mean,
-                "poorest": r.stats.poorest,
-                "wins": r.stats.wins,
-                "positive": r.stats.positive,
-                "champion": r.champion_id,
-            })
-        })
-        .collect();
-    (stats, run.champion().unwrap().genome.clone())
-}
-
 fn metric(port: u16, name: &str) -> f64 {
     let text = http_get(port, "/metrics").unwrap();
     text.lines()
@@ -289,31 +265,15 @@ fn run_with_liars(
         .map(|h| rt.block_on(h).unwrap())
         .collect();
     eprintln!("the liars did: {told:?}");
-    let (want_stats, want_champion) = in_process();
-    let (stats, champion) = results(ports.http, 1);
-    let fields = [
-        "generation",
-        "best",
-        "mean",
-        "poorest",
-        "wins",
-        "positive",
-        "champion",
-    ];
-    let pick = |v: &serde_json::Value| -> Vec<serde_json::Value> {
-        fields.iter().map(|f| v[*f].clone()).collect()
-    };
-    assert_eq!(
-        stats.iter().map(pick).collect::<Vec<_>>(),
-        want_stats.iter().map(pick).collect::<Vec<_>>(),
-        "told: {told:?}; log: {}",
-        std::fs::read_to_string(&log).unwrap_or_default()
+    let said = std::fs::read_to_string(&log).unwrap_or_default();
+    eprintln!(
+        "{}",
+        said.lines()
+            .filter(|l| l.contains("quarantin") || l.contains("rolled back"))
+            .collect::<Vec<_>>()
+            .join("\n")
     );
-    assert_eq!(
-        neural::Genome::from_json(&champion).unwrap(),
-        want_champion,
-        "the champion"
-    );
+    assert_same_as_in_process(ports.http, 1, CONFIG);
     (told, ports, coordinator)
 }
 

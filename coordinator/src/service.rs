@@ -1469,45 +1469,27 @@ impl Coordinator {
             self.store.quarantine_worker(&worker, &reason).await?;
             let discarded = self.store.discard_worker(&worker, &reason).await?;
             for d in &discarded {
-                let run = self
-                    .store
-                    .run(d.run)
-                    .await?
-                    .with_context(|| format!("run {} vanished", d.run))?;
-                {
+                if let Some((_, to)) = d.rollback {
+                    // Exhibitions of the generations played again, and
+                    // checks of games that are gone.
                     let mut s = self.lock();
-                    s.runs.remove(&d.run);
-                    s.sched.remove_run(d.run);
-                    if let Some((_, to)) = d.rollback {
-                        // Exhibitions of the generations played again, and
-                        // checks of games that are gone.
-                        let mut gone = Vec::new();
-                        s.sched.forget(|id, r, g| {
-                            let drop = r == d.run
-                                && match g.exhibition {
-                                    Some((_, at)) => at >= to,
-                                    None => g.generation > to,
-                                };
-                            if drop {
-                                gone.push(id);
-                            }
-                            drop
-                        });
-                        for id in gone {
-                            s.checks.remove(&id);
+                    let mut gone = Vec::new();
+                    s.sched.forget(|id, r, g| {
+                        let drop = r == d.run
+                            && match g.exhibition {
+                                Some((_, at)) => at >= to,
+                                None => g.generation > to,
+                            };
+                        if drop {
+                            gone.push(id);
                         }
+                        drop
+                    });
+                    for id in gone {
+                        s.checks.remove(&id);
                     }
                 }
-                if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
-                    let current = self.read_generation(&run).await?;
-                    self.activate(
-                        run.id,
-                        &run.config,
-                        run.generations_done,
-                        Some(run.status == RunStatus::Paused),
-                        current,
-                    )?;
-                }
+                self.reload(d.run).await?;
                 match d.rollback {
                     Some((from, to)) => {
                         self.counters.rollbacks.fetch_add(1, Ordering::Relaxed);
