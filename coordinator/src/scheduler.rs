@@ -111,6 +111,8 @@ pub struct Settled<G> {
     /// Whether it was its run's last outstanding tournament game: the
     /// generation can close.
     pub generation_in: bool,
+    /// The other workers that held a copy (told to drop it).
+    pub others: Vec<String>,
 }
 
 #[derive(Debug)]
@@ -305,13 +307,23 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// Queues a check of `game`, whose result from `voter` already counts:
-    /// another worker plays it again. `false` if the game is queued still.
-    pub fn queue_check(&mut self, run: i64, id: i64, game: G, voter: &str) -> bool {
+    /// another worker plays it again. Workers that still hold a copy
+    /// (`holders`) may report it: their result is the check. `false` if the
+    /// game is queued still.
+    pub fn queue_check(
+        &mut self,
+        run: i64,
+        id: i64,
+        game: G,
+        voter: &str,
+        holders: &[String],
+    ) -> bool {
         if self.games.contains_key(&id) {
             return false;
         }
         let mut e = Entry::new(run, Queue::Check, game);
         e.voted.insert(voter.to_string());
+        e.holders.extend(holders.iter().cloned());
         self.games.insert(id, e);
         self.checks.push_back(id);
         true
@@ -534,11 +546,13 @@ impl<G: Clone> Scheduler<G> {
                 generation_in = r.outstanding == 0;
             }
         }
+        let others = e.holders.iter().filter(|h| *h != worker).cloned().collect();
         Some(Settled {
             run: e.run,
             queue: e.queue,
             game: e.game,
             generation_in,
+            others,
         })
     }
 
@@ -918,8 +932,8 @@ mod tests {
         s.start_generation(1, None, [(0, 0), (1, 1)]);
         assert_eq!(ids(&s.lease("t", 1, t0).unwrap()), [0]);
         assert!(s.accept("t", 0, t0).is_some());
-        assert!(s.queue_check(1, 0, 0, "t"));
-        assert!(!s.queue_check(1, 0, 0, "t"), "once");
+        assert!(s.queue_check(1, 0, 0, "t", &[]));
+        assert!(!s.queue_check(1, 0, 0, "t", &[]), "once");
         assert_eq!(s.checks_pending(), 1);
         // Tournament games first; the check is not t's to play.
         assert_eq!(ids(&s.lease("t", 2, t0).unwrap()), [1]);
@@ -927,7 +941,12 @@ mod tests {
         assert!(s.accept("w", 0, t0).is_some());
         assert_eq!(s.checks_pending(), 0);
         // A finished run's checks stand.
-        s.queue_check(1, 0, 0, "w");
+        s.queue_check(1, 0, 0, "w", &["late".to_string()]);
+        assert_eq!(
+            s.holding("late", 0),
+            Holding::Held(&0),
+            "a copy's holder may report"
+        );
         s.remove_run(1);
         assert_eq!(s.checks_pending(), 1);
     }

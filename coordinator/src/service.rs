@@ -1210,8 +1210,13 @@ impl Coordinator {
                 };
                 accepted += 1;
                 if check {
-                    s.sched
-                        .queue_check(settled.run, r.game_id, settled.game.clone(), worker);
+                    s.sched.queue_check(
+                        settled.run,
+                        r.game_id,
+                        settled.game.clone(),
+                        worker,
+                        &settled.others,
+                    );
                     s.checks
                         .insert(r.game_id, vec![(worker.to_string(), outcome)]);
                 }
