@@ -177,6 +177,27 @@ struct State {
     alone_warned: Option<Instant>,
 }
 
+impl State {
+    fn new(lease: Duration) -> State {
+        State {
+            sched: Scheduler::new(lease),
+            runs: BTreeMap::new(),
+            next_game: 0,
+            unstored: HashMap::new(),
+            accepted_seq: 0,
+            sent: HashMap::new(),
+            genomes: HashMap::new(),
+            trust: HashMap::new(),
+            votes: HashMap::new(),
+            checks: HashMap::new(),
+            quarantined: HashMap::new(),
+            quarantine_due: Vec::new(),
+            reload_due: BTreeSet::new(),
+            alone_warned: None,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Trust {
     rank: Rank,
@@ -223,29 +244,33 @@ fn spot_checked(seed: u64, game: i64, worker: &str, rate: f64) -> bool {
 }
 
 /// The result that stands among `votes`, if one does yet: a local
-/// worker's (the coordinator's own word), or else the one two workers
-/// agree on — but untrusted workers alone never decide while a worker of a
-/// better rank is live to play the game (two of them could be in league;
-/// they could also both hold the game before the first result came in, as
-/// a backup copy or after an expired lease).
+/// worker's (the coordinator's own word); else the one two workers agree
+/// on, provided the group includes a worker of the best rank among the
+/// voters (untrusted workers do not outvote a trusted one) and, if all are
+/// untrusted, no better-ranked worker is live to play the game (two of them
+/// could be in league, and could both have held the game before the first
+/// result came in, as a copy or after an expired lease). When no other
+/// worker is live to play it, plain majority decides.
 fn decide(s: &State, votes: &[(String, Outcome)], now: Instant) -> Option<Outcome> {
     let rank = |w: &str| s.trust.get(w).map_or(Rank::Untrusted, |t| t.rank);
     if let Some((_, o)) = votes.iter().find(|(w, _)| rank(w) == Rank::Local) {
         // Alone it proves nothing new: it is a check only beside another.
         return (votes.len() > 1).then_some(*o);
     }
-    if votes.iter().all(|(w, _)| rank(w) == Rank::Untrusted) {
-        let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
-        if s.sched
-            .best_live_rank(&voters, now)
-            .is_some_and(|best| best > Rank::Untrusted)
-        {
-            return None;
-        }
-    }
+    let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
+    let best_voter = votes.iter().map(|(w, _)| rank(w)).max()?;
+    let strict = match s.sched.best_live_rank(&voters, now) {
+        None => false,
+        Some(other) if best_voter == Rank::Untrusted && other > Rank::Untrusted => return None,
+        Some(_) => true,
+    };
     votes
         .iter()
-        .find(|(_, o)| votes.iter().filter(|(_, p)| p == o).count() >= 2)
+        .find(|(_, o)| {
+            let mut group = votes.iter().filter(|(_, p)| p == o);
+            let count = group.clone().count();
+            count >= 2 && (!strict || group.any(|(w, _)| rank(w) == best_voter))
+        })
         .map(|(_, o)| *o)
 }
 
@@ -364,22 +389,7 @@ impl Coordinator {
         };
         let c = Arc::new(Coordinator {
             store,
-            state: Mutex::new(State {
-                sched: Scheduler::new(lease),
-                runs: BTreeMap::new(),
-                next_game: 0,
-                unstored: HashMap::new(),
-                accepted_seq: 0,
-                sent: HashMap::new(),
-                genomes: HashMap::new(),
-                trust: HashMap::new(),
-                votes: HashMap::new(),
-                checks: HashMap::new(),
-                quarantined: HashMap::new(),
-                quarantine_due: Vec::new(),
-                reload_due: BTreeSet::new(),
-                alone_warned: None,
-            }),
+            state: Mutex::new(State::new(lease)),
             wake: Notify::new(),
             available: Notify::new(),
             lease,
@@ -1155,6 +1165,9 @@ impl Coordinator {
                 // An untrusted worker's result waits for another worker's.
                 let rank = s.trust.get(worker).map_or(Rank::Untrusted, |t| t.rank);
                 let mut verified = false;
+                // The result that counts, and on whose word.
+                let mut outcome = outcome;
+                let mut by = worker.to_string();
                 if rank == Rank::Untrusted || s.votes.contains_key(&r.game_id) {
                     let votes = s.votes.entry(r.game_id).or_default();
                     if votes.iter().any(|(w, _)| w == worker) {
@@ -1191,6 +1204,11 @@ impl Coordinator {
                     };
                     let votes = s.votes.remove(&r.game_id).unwrap_or_default();
                     settle_votes(s, &votes, agreed, r.game_id, self);
+                    // Decided, perhaps against this very report.
+                    outcome = agreed;
+                    if let Some((w, _)) = votes.iter().find(|(_, o)| *o == agreed) {
+                        by = w.clone();
+                    }
                     verified = true;
                     self.counters.verified.fetch_add(1, Ordering::Relaxed);
                 }
@@ -1235,7 +1253,7 @@ impl Coordinator {
                         seq,
                         AcceptedResult {
                             game: r.game_id,
-                            worker: worker.to_string(),
+                            worker: by,
                             outcome,
                             verified,
                         },
@@ -1837,4 +1855,128 @@ fn genomes_to_send(s: &mut State, worker: &str, specs: &[v1::GameSpec]) -> Vec<v
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn outcome(winner: arena::Winner) -> Outcome {
+        let team = arena::TeamStats {
+            best_distance: 1.0,
+            stuck: false,
+            saturated: false,
+        };
+        Outcome {
+            winner,
+            ticks: 10,
+            red: team,
+            green: team,
+        }
+    }
+
+    /// Workers of the given ranks, all live at `now`.
+    fn state(workers: &[(&str, Rank)], now: Instant) -> State {
+        let mut s = State::new(Duration::from_secs(30));
+        for (w, rank) in workers {
+            s.sched.join(w, 1, *rank, now);
+            s.trust.insert(
+                w.to_string(),
+                Trust {
+                    rank: *rank,
+                    agreed: 0,
+                },
+            );
+        }
+        s
+    }
+
+    fn votes(v: &[(&str, Outcome)]) -> Vec<(String, Outcome)> {
+        v.iter().map(|(w, o)| (w.to_string(), *o)).collect()
+    }
+
+    #[test]
+    fn who_decides_a_disagreement() {
+        use Rank::*;
+        let now = Instant::now();
+        let (truth, lie) = (outcome(arena::Winner::Red), outcome(arena::Winner::Green));
+        let s = state(
+            &[
+                ("u1", Untrusted),
+                ("u2", Untrusted),
+                ("t", Trusted),
+                ("l", Local),
+            ],
+            now,
+        );
+        // A local worker's word decides, but not alone.
+        assert_eq!(decide(&s, &votes(&[("l", truth)]), now), None);
+        assert_eq!(
+            decide(&s, &votes(&[("u1", lie), ("u2", lie), ("l", truth)]), now),
+            Some(truth)
+        );
+        // Two untrusted workers do not decide while a better one is live.
+        assert_eq!(decide(&s, &votes(&[("u1", lie), ("u2", lie)]), now), None);
+        // Untrusted workers do not outvote a trusted one while another
+        // worker is live to play the game.
+        assert_eq!(
+            decide(&s, &votes(&[("t", truth), ("u1", lie), ("u2", lie)]), now),
+            None
+        );
+        assert_eq!(
+            decide(&s, &votes(&[("t", truth), ("u1", truth)]), now),
+            Some(truth)
+        );
+        // Untrusted workers alone, nobody better: two that agree decide.
+        let alone = state(
+            &[("u1", Untrusted), ("u2", Untrusted), ("u3", Untrusted)],
+            now,
+        );
+        assert_eq!(
+            decide(&alone, &votes(&[("u1", lie), ("u2", truth)]), now),
+            None,
+            "no majority yet"
+        );
+        assert_eq!(
+            decide(
+                &alone,
+                &votes(&[("u1", lie), ("u2", truth), ("u3", truth)]),
+                now
+            ),
+            Some(truth)
+        );
+        // Once nobody else is live to play it, plain majority decides.
+        let last = state(&[("t", Trusted), ("u1", Untrusted), ("u2", Untrusted)], now);
+        assert_eq!(
+            decide(
+                &last,
+                &votes(&[("t", lie), ("u1", truth), ("u2", truth)]),
+                now
+            ),
+            Some(truth)
+        );
+    }
+
+    #[test]
+    fn spot_checks_come_at_the_rate_and_depend_on_the_seed() {
+        let share = |seed| {
+            (0..20_000)
+                .filter(|g| spot_checked(seed, *g, "w1-abc", 0.03))
+                .count() as f64
+                / 20_000.0
+        };
+        let (a, b) = (share(1), share(2));
+        assert!(
+            (0.025..0.035).contains(&a) && (0.025..0.035).contains(&b),
+            "{a} {b}"
+        );
+        let picks = |seed| -> Vec<i64> {
+            (0..2000)
+                .filter(|g| spot_checked(seed, *g, "w1-abc", 0.03))
+                .collect()
+        };
+        assert_eq!(picks(1), picks(1), "reproducible");
+        assert_ne!(picks(1), picks(2), "another database, other games");
+        assert!(!spot_checked(1, 5, "w", 0.0) && spot_checked(1, 5, "w", 1.0));
+    }
 }
