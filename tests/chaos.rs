@@ -25,14 +25,6 @@ games = 4
 const KILLS: u32 = 20;
 const LIMIT: Duration = Duration::from_secs(600);
 
-fn splitmix(z: &mut u64) -> u64 {
-    *z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut x = *z;
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
-}
-
 fn signal(p: &Proc, sig: &str) {
     let ok = std::process::Command::new("kill")
         .arg(format!("-{sig}"))
@@ -99,12 +91,6 @@ fn twenty_coordinator_kills_worker_kills_and_a_stopped_worker_change_nothing() {
             stops += 1;
             std::thread::sleep(Duration::from_secs(1));
             let after = http_get(ports.http, "/metrics").unwrap_or_default();
-            let count = |text: &str, name: &str| -> f64 {
-                text.lines()
-                    .find_map(|l| l.strip_prefix(&format!("{name} ")))
-                    .and_then(|v| v.parse().ok())
-                    .unwrap_or(0.0)
-            };
             for name in [
                 "evoctf_leases_expired_total",
                 "evoctf_duplicate_results_total",
@@ -112,7 +98,7 @@ fn twenty_coordinator_kills_worker_kills_and_a_stopped_worker_change_nothing() {
             ] {
                 eprintln!(
                     "while a worker was stopped: {name} +{}",
-                    count(&after, name) - count(&before, name)
+                    metric_in(&after, name) - metric_in(&before, name)
                 );
             }
         }

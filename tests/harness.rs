@@ -376,3 +376,25 @@ pub fn assert_same_as_in_process(port: u16, id: u32, config: &str) {
         "the champion"
     );
 }
+
+/// SplitMix64: the tests' seeded schedules (kill moments, lies).
+pub fn splitmix(z: &mut u64) -> u64 {
+    *z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut x = *z;
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    x ^ (x >> 31)
+}
+
+/// A value in a Prometheus text (`/metrics`), 0 if it is not there.
+pub fn metric_in(text: &str, name: &str) -> f64 {
+    text.lines()
+        .find_map(|l| l.strip_prefix(&format!("{name} ")))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0.0)
+}
+
+/// A value of the coordinator's `/metrics` at `port`, 0 if it is not there.
+pub fn metric(port: u16, name: &str) -> f64 {
+    metric_in(&http_get(port, "/metrics").unwrap_or_default(), name)
+}

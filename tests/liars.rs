@@ -61,14 +61,6 @@ fn flip(winner: i32) -> i32 {
     }
 }
 
-fn splitmix(z: &mut u64) -> u64 {
-    *z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut x = *z;
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
-}
-
 /// Plays `spec` honestly.
 fn play(spec: &v1::GameSpec, nets: &HashMap<String, Network>) -> v1::GameResult {
     let world = World::from_spec(&spec.world_spec().unwrap()).unwrap();
@@ -211,14 +203,6 @@ async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) 
         }
     }
     told
-}
-
-fn metric(port: u16, name: &str) -> f64 {
-    let text = http_get(port, "/metrics").unwrap();
-    text.lines()
-        .find_map(|l| l.strip_prefix(&format!("{name} ")))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| panic!("no metric {name} in {text}"))
 }
 
 /// Runs CONFIG through a coordinator (with `extra` arguments) beside the

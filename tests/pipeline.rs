@@ -79,15 +79,6 @@ struct Service {
     games: f64,
 }
 
-fn metric(port: u16, name: &str) -> f64 {
-    http_get(port, "/metrics")
-        .unwrap_or_default()
-        .lines()
-        .find_map(|l| l.strip_prefix(&format!("{name} ")))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.0)
-}
-
 fn through_the_service(round: usize, verify: bool) -> Service {
     let dir = tempfile::tempdir().expect("temp dir");
     let config = dir.path().join("bench.toml");
