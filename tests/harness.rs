@@ -357,6 +357,13 @@ pub fn assert_same_as_in_process(port: u16, id: u32, config: &str) {
         .expect("a valid run configuration");
     let mut reference = evolution::Run::new(config, &[]).expect("the run starts");
     reference.run_to_end(2).expect("the run ends");
+    assert_same_as_run(port, id, &reference);
+}
+
+/// Asserts that run `id` of the coordinator at `port` ended with exactly
+/// the generations (statistics and champions) and the champion genome of
+/// `reference`, a finished in-process run.
+pub fn assert_same_as_run(port: u16, id: u32, reference: &evolution::Run) {
     let (stats, champion) = results(port, id);
     assert_eq!(stats.len(), reference.history().len(), "generations");
     for (got, want) in stats.iter().zip(reference.history()) {

@@ -443,21 +443,8 @@ fn the_service_and_an_in_process_run_agree() {
         &log,
     );
     wait_finished(ports.http);
-    let (stats, champion) = results(ports.http, 1);
+    assert_same_as_run(ports.http, 1, &run);
     let history = run.history();
-    assert_eq!(stats.len(), history.len());
-    for (got, want) in stats.iter().zip(history) {
-        let g = want.generation;
-        assert_eq!(got["generation"], g);
-        assert_eq!(got["best"], want.stats.best, "generation {g}");
-        assert_eq!(got["mean"], want.stats.mean, "generation {g}");
-        assert_eq!(got["poorest"], want.stats.poorest, "generation {g}");
-        assert_eq!(got["wins"], want.stats.wins, "generation {g}");
-        assert_eq!(got["positive"], want.stats.positive, "generation {g}");
-        assert_eq!(got["champion"], want.champion_id, "generation {g}");
-    }
-    let genome = neural::Genome::from_json(&champion).unwrap();
-    assert_eq!(&genome, &run.champion().unwrap().genome);
     // Absolute fitness, measured through the workers, as in-process.
     wait_for(LIMIT, || {
         json(ports.http, "/api/runs/1/absolute")

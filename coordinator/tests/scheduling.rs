@@ -22,6 +22,17 @@ fn small(name: &str) -> RunConfig {
     c
 }
 
+/// Leases all `n` games of a run to `worker`, the only worker.
+fn lease_all(c: &Coordinator, worker: &str, n: usize) -> Vec<v1::GameSpec> {
+    let mut held = Vec::new();
+    while held.len() < n {
+        let batch = c.lease(worker, 8).unwrap().games;
+        assert!(!batch.is_empty(), "a lone worker leases every game");
+        held.extend(batch);
+    }
+    held
+}
+
 fn result_of(spec: &v1::GameSpec, winner: v1::Winner) -> v1::GameResult {
     v1::GameResult {
         game_id: spec.game_id,
@@ -48,12 +59,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("a")).await.unwrap(); // 8 games
     let a = c.register_worker(1, Rank::Local);
-    let mut held = Vec::new();
-    while held.len() < 8 {
-        let batch = c.lease(&a, 8).unwrap().games;
-        assert!(!batch.is_empty(), "a alone leases every game");
-        held.extend(batch);
-    }
+    let held = lease_all(&c, &a, 8);
     let b = c.register_worker(1, Rank::Local);
     for w in [&a, &b] {
         c.store.upsert_worker(w, w, 1).await.unwrap();
@@ -237,12 +243,7 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
     let (c, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("backup")).await.unwrap(); // 8 games
     let a = c.register_worker(1, Rank::Local);
-    let mut held = Vec::new();
-    while held.len() < 8 {
-        let batch = c.lease(&a, 8).unwrap().games;
-        assert!(!batch.is_empty(), "a alone leases every game");
-        held.extend(batch);
-    }
+    let held = lease_all(&c, &a, 8);
     let b = c.register_worker(1, Rank::Local);
     // Nothing is waiting: b gets a copy of the game a leased last.
     let lent = c.lease(&b, 8).unwrap().games;
