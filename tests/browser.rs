@@ -265,6 +265,46 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
         .unwrap_or_default();
     assert_eq!(seeds.len(), 1, "{run2}");
     assert_eq!(seeds[0].as_str().map(str::len), Some(64));
+
+    // Delete run 2 from the runs page: paused first, then its delete
+    // button, confirmed.
+    tokio::task::block_in_place(|| {
+        let (status, body) = http(ports.http, "POST", "/api/runs/2/pause", None).unwrap();
+        assert_eq!(status, 200, "{body}");
+    });
+    client
+        .goto(&format!("http://127.0.0.1:{}/", ports.http))
+        .await
+        .unwrap();
+    let button = client
+        .wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(fantoccini::Locator::Css(
+            r#"tr[data-run="2"] button.delete"#,
+        ))
+        .await
+        .expect("a delete button for the paused run");
+    client
+        .execute("window.confirm = () => true; return 0;", vec![])
+        .await
+        .unwrap();
+    button.click().await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while tokio::task::block_in_place(|| http(ports.http, "GET", "/api/runs/2", None).map(|r| r.0))
+        .ok()
+        != Some(404)
+    {
+        assert!(Instant::now() < deadline, "run 2 was not deleted");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let message = client
+        .find(fantoccini::Locator::Id("message"))
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(message.contains("run 2 deleted"), "{message}");
     client.close().await.unwrap();
     chromedriver.kill();
 }

@@ -523,8 +523,43 @@ fn a_database_of_the_first_release_opens_and_its_run_continues() {
     assert_eq!(games.as_array().unwrap().len(), 8);
     assert_eq!(games[0]["world"], serde_json::json!({"random": 5}));
     // The interrupted run: continued to the first release's result.
+    assert_continues_to(ports.http, 2, &expected);
+}
+
+/// A database written by release 0.2 (commit 9f8c27a: a run with every
+/// training option, killed at generation 12 of 30, and an imported genome)
+/// opens after the compact-storage migration and its run continues to
+/// exactly the generations and absolute fitness that release computed for
+/// the same run uninterrupted.
+#[test]
+fn a_database_of_release_0_2_opens_and_its_run_continues() {
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../coordinator/tests/fixtures");
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(fixtures.join("release-0.2.0-9f8c27a.db"), &db).unwrap();
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixtures.join("release-0.2.0-9f8c27a.expected.json")).unwrap(),
+    )
+    .unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("run.log");
+    let _c = start_coordinator(
+        &db,
+        &ports,
+        &["--no-default-run", "--local-workers", "2"],
+        &log,
+    );
+    let imported = "cd7506844011bce61faf4f6d807e873f211274f1ed81a7f3a99e210ee5b44b4f";
+    let genome = http_get(ports.http, &format!("/api/genomes/{imported}")).unwrap();
+    assert!(genome.contains("evoctf-genome/1"), "{genome}");
+    assert_continues_to(ports.http, 1, &expected);
+}
+
+/// Waits for run `id` to finish and checks its generations and absolute
+/// fitness against what an earlier release computed uninterrupted.
+fn assert_continues_to(port: u16, id: u32, expected: &serde_json::Value) {
     wait_for(LIMIT, || {
-        http_get(ports.http, "/api/runs/2")
+        http_get(port, &format!("/api/runs/{id}"))
             .ok()
             .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
             .is_some_and(|v| v["status"] == "finished")
@@ -538,7 +573,7 @@ fn a_database_of_the_first_release_opens_and_its_run_continues() {
         "positive",
         "champion",
     ];
-    let got: Vec<serde_json::Value> = json(ports.http, "/api/runs/2/generations")
+    let got: Vec<serde_json::Value> = json(port, &format!("/api/runs/{id}/generations"))
         .as_array()
         .unwrap()
         .iter()
@@ -546,12 +581,12 @@ fn a_database_of_the_first_release_opens_and_its_run_continues() {
         .collect();
     assert_eq!(&serde_json::Value::Array(got), &expected["generations"]);
     wait_for(LIMIT, || {
-        json(ports.http, "/api/runs/2/absolute")
+        json(port, &format!("/api/runs/{id}/absolute"))
             .as_array()
             .is_some_and(|a| a.len() == expected["absolute"].as_array().unwrap().len())
     });
     let keys = ["generation", "games", "wins", "losses", "draws"];
-    let got: Vec<serde_json::Value> = json(ports.http, "/api/runs/2/absolute")
+    let got: Vec<serde_json::Value> = json(port, &format!("/api/runs/{id}/absolute"))
         .as_array()
         .unwrap()
         .iter()

@@ -9,7 +9,8 @@
 
 use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
-    AcceptedResult, GameRow, GenerationClose, NewPopulation, Recorded, RunRow, RunStatus, Store,
+    AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, Recorded, RunRow,
+    RunStatus, Store,
 };
 use anyhow::{Context, Result};
 use arena::{Outcome, World};
@@ -72,11 +73,18 @@ impl std::borrow::Borrow<neural::Genome> for Member {
 }
 
 impl Member {
-    /// A genome new to the store: the member, and its (id, JSON) to store.
-    fn bred(genome: neural::Genome) -> (Member, (String, String)) {
-        let json = genome.to_json();
-        let hash = evolution::json_hash(&json);
-        (Member::new(hash.clone(), genome), (hash, json))
+    /// A genome new to the store (its id is the hash of its JSON).
+    fn bred(genome: neural::Genome) -> Member {
+        Member::new(evolution::genome_hash(&genome), genome)
+    }
+
+    /// This member as the store takes a genome that may be new to it.
+    fn to_store(&self, parent: Option<&Member>) -> NewGenome {
+        NewGenome::new(
+            &self.hash,
+            &self.genome,
+            parent.map(|p| (p.hash.as_str(), &p.genome)),
+        )
     }
 
     fn new(hash: String, genome: neural::Genome) -> Member {
@@ -290,6 +298,8 @@ pub enum Event {
     },
     /// A run was created, paused, resumed, finished or failed.
     Run { run: i64, status: RunStatus },
+    /// A run was deleted.
+    Deleted { run: i64 },
     /// A quarantined worker's results had fed closed generations of a run:
     /// it went back from `from` generations done to generation `to`.
     Rollback {
@@ -638,12 +648,12 @@ impl Coordinator {
             .generation(run, g)
             .await?
             .with_context(|| format!("run {run}: generation {g} is missing"))?;
-        let body = self
+        let genome = self
             .store
             .genome(&row.champion)
             .await?
             .with_context(|| format!("champion genome {} is missing", row.champion))?;
-        Ok(Member::new(row.champion, neural::Genome::from_json(&body)?))
+        Ok(Member::new(row.champion, genome))
     }
 
     /// Puts a run's current generation into the queue: its games without a
@@ -715,11 +725,9 @@ impl Coordinator {
         let mut seeds = Vec::with_capacity(config.seed_genomes.len());
         for (i, hash) in config.seed_genomes.iter().enumerate() {
             let field = format!("seed_genomes[{i}]");
-            let body = self.store.genome(hash).await?.ok_or_else(|| {
+            let genome = self.store.genome(hash).await?.ok_or_else(|| {
                 crate::error::ApiError::invalid(&field, &format!("no genome {hash}"))
             })?;
-            let genome = neural::Genome::from_json(&body)
-                .map_err(|e| crate::error::ApiError::Internal(e.into()))?;
             if genome.inputs() != config.game.inputs() || genome.outputs().len() != 2 {
                 return Err(crate::error::ApiError::invalid(
                     &field,
@@ -735,8 +743,8 @@ impl Coordinator {
         }
         let population = cycle::initial_population(&config, &seeds)
             .map_err(|e| crate::error::ApiError::invalid("init", &e.to_string()))?;
-        let (members, bodies): (Vec<Member>, Vec<(String, String)>) =
-            population.into_iter().map(Member::bred).unzip();
+        let members: Vec<Member> = population.into_iter().map(Member::bred).collect();
+        let genomes: Vec<NewGenome> = members.iter().map(|m| m.to_store(None)).collect();
         let mut current = Generation {
             population: members,
             planned: cycle::tournament(&config, 0, 0),
@@ -746,7 +754,7 @@ impl Coordinator {
         let hashes: Vec<String> = current.population.iter().map(|m| m.hash.clone()).collect();
         let stored = NewPopulation {
             hashes: &hashes,
-            bodies: &bodies,
+            genomes: &genomes,
         };
         let id = self
             .store
@@ -780,6 +788,59 @@ impl Coordinator {
         self.available.notify_waiters();
         let _ = self.events.send(Event::Run { run: id, status });
         Ok(Some(status))
+    }
+
+    /// Deletes a run that is paused, finished or failed, with everything
+    /// stored of it (`Store::delete_run`); a running run must be paused
+    /// first, so no generation closes while it goes. Workers still holding
+    /// its games are told to drop them at their next lease; a late result
+    /// for one is answered as a result for no game. `None` if there is no
+    /// such run.
+    pub async fn delete_run(
+        &self,
+        id: i64,
+    ) -> Result<Option<crate::store::DeletedRun>, crate::error::ApiError> {
+        // No generation close stores anything while the run goes.
+        let _writing = self.writing.lock().await;
+        let Some(run) = self.store.run(id).await? else {
+            return Ok(None);
+        };
+        if run.status == RunStatus::Running {
+            return Err(crate::error::ApiError::Conflict(format!(
+                "run {id} is running; pause it first (POST /api/runs/{id}/pause), then delete it"
+            )));
+        }
+        {
+            let mut s = self.lock();
+            if let Some(r) = s.runs.remove(&id) {
+                for game in &r.current.games {
+                    s.unstored.remove(&game.id);
+                    s.checks.remove(&game.id);
+                }
+            }
+            s.sched.remove_run(id);
+            s.sched.forget(|_, run, _| run == id);
+            refresh_genomes(&mut s);
+        }
+        let deleted = self.store.delete_run(id).await?;
+        if let Some(d) = &deleted {
+            tracing::info!(
+                run = id,
+                name = %run.name,
+                games = d.games,
+                genomes = d.genomes,
+                bytes_freed = d.bytes_freed,
+                "run deleted"
+            );
+            let _ = self.events.send(Event::Deleted { run: id });
+        }
+        Ok(deleted)
+    }
+
+    /// Whether run `id` was deleted after its close began (then the close
+    /// stores nothing).
+    fn deleted_while_closing(&self, id: i64) -> bool {
+        !self.lock().runs.contains_key(&id)
     }
 
     /// Numbers a generation's planned games.
@@ -1020,9 +1081,7 @@ impl Coordinator {
                 }
             }
         }
-        for (hash, json) in self.store.genomes(&rest).await? {
-            let genome = neural::Genome::from_json(&json)
-                .with_context(|| format!("stored genome {hash} does not read back"))?;
+        for (hash, genome) in self.store.genomes(&rest).await? {
             found.push(v1::GenomeBody {
                 hash,
                 genome: Some(v1::Genome::from(&genome)),
@@ -1553,7 +1612,10 @@ impl Coordinator {
         let closing = Instant::now();
         let (config, big_d, g, started, current) = {
             let mut s = self.lock();
-            let r = s.runs.get_mut(&id).context("run vanished")?;
+            let Some(r) = s.runs.get_mut(&id) else {
+                // Deleted while its last results came in.
+                return Ok(());
+            };
             let current = std::mem::replace(&mut r.current, Generation::empty());
             let big_d: Vec<f64> = r
                 .worlds
@@ -1610,15 +1672,19 @@ impl Coordinator {
             Some(next) => {
                 // Only offspring are new: survivors and the ancestor are
                 // stored already.
-                let mut bodies = Vec::new();
+                let mut offspring = Vec::new();
                 let mut members = Vec::with_capacity(next.len());
                 for (origin, genome) in next {
                     members.push(match (origin, &current.ancestor) {
                         (Origin::Survivor(i), _) => population[i].clone(),
                         (Origin::Ancestor, Some(a)) => a.clone(),
-                        _ => {
-                            let (member, body) = Member::bred(genome);
-                            bodies.push(body);
+                        (origin, _) => {
+                            let parent = match origin {
+                                Origin::Offspring(i) => Some(i),
+                                _ => None,
+                            };
+                            let member = Member::bred(genome);
+                            offspring.push(member.to_store(parent.map(|i| &population[i])));
                             member
                         }
                     });
@@ -1657,11 +1723,14 @@ impl Coordinator {
                 // The workers are waiting: queue the next generation at once,
                 // and store it while they play (no result is stored before).
                 let writing = self.writing.lock().await;
+                if self.deleted_while_closing(id) {
+                    return Ok(());
+                }
                 self.activate(id, &config, g + 1, None, next_generation)?;
                 let queued = closing.elapsed();
                 let stored = NewPopulation {
                     hashes: &hashes,
-                    bodies: &bodies,
+                    genomes: &offspring,
                 };
                 self.store_close(id, g, &close, Some((&stored, &next_games)))
                     .await?;
@@ -1677,6 +1746,9 @@ impl Coordinator {
             }
             None => {
                 let _writing = self.writing.lock().await;
+                if self.deleted_while_closing(id) {
+                    return Ok(());
+                }
                 self.store_close(id, g, &close, None).await?;
                 let mut s = self.lock();
                 s.runs.remove(&id);
@@ -1802,7 +1874,12 @@ fn plan_exhibitions(
         Side::Player(p) => generation.hash(p).to_string(),
         Side::Kb => proto::KB.to_string(),
     };
-    exhibition::exhibitions(config, g, champion, &generation.planned)
+    let champion_hash = &generation.population[champion].hash;
+    let changed = generation
+        .ancestor
+        .as_ref()
+        .is_none_or(|previous| previous.hash != *champion_hash);
+    exhibition::exhibitions(config, g, champion, changed, &generation.planned)
         .into_iter()
         .map(|e| crate::store::PlannedExhibition {
             kind: e.kind.name(),

@@ -7,12 +7,42 @@
 //! the state after it. Queries are checked at run time (no database is needed
 //! to build).
 
+mod codec;
+
 type Result<T, E = StoreError> = std::result::Result<T, E>;
-use arena::Outcome;
+
+/// The columns that hold an outcome, in the order [`bind_outcome`] and
+/// [`push_outcome`] bind them (all NULL: no result yet). Their names are
+/// unique among the tables, so they need no table prefix in a join.
+macro_rules! outcome_columns {
+    () => {
+        "winner, ticks, red_distance, red_stuck, red_saturated, green_distance, green_stuck, green_saturated"
+    };
+    (set) => {
+        "winner = ?, ticks = ?, red_distance = ?, red_stuck = ?, red_saturated = ?,
+         green_distance = ?, green_stuck = ?, green_saturated = ?"
+    };
+    (cleared) => {
+        "winner = NULL, ticks = NULL, red_distance = NULL, red_stuck = NULL, red_saturated = NULL,
+         green_distance = NULL, green_stuck = NULL, green_saturated = NULL"
+    };
+    (from $r:literal) => {
+        concat!(
+            "winner = ", $r, ".winner, ticks = ", $r, ".ticks, red_distance = ", $r, ".red_distance, ",
+            "red_stuck = ", $r, ".red_stuck, red_saturated = ", $r, ".red_saturated, ",
+            "green_distance = ", $r, ".green_distance, green_stuck = ", $r, ".green_stuck, ",
+            "green_saturated = ", $r, ".green_saturated"
+        )
+    };
+}
+
+use arena::{Outcome, TeamStats, Winner};
 use evolution::{GenerationStats, RunConfig, genome_hash};
 use neural::Genome;
 use sqlx::SqlitePool;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
+use sqlx::sqlite::{
+    SqliteAutoVacuum, SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous,
+};
 use std::path::Path;
 use std::time::Duration;
 
@@ -138,12 +168,32 @@ pub struct AcceptedResult {
 }
 
 /// A generation's population as stored: the genome id of each slot, and
-/// the bodies (id, `evoctf-genome/1` JSON) of those that may be new to the
-/// store (stored once; a body already there is left as it is).
+/// the genomes that may be new to the store (stored once; a genome already
+/// there is left as it is).
 #[derive(Debug, Clone, Copy)]
 pub struct NewPopulation<'a> {
     pub hashes: &'a [String],
-    pub bodies: &'a [(String, String)],
+    pub genomes: &'a [NewGenome],
+}
+
+/// A genome that may be new to the store, in its compact form, with the
+/// parent it was bred from (its body is then compressed against the
+/// parent's).
+#[derive(Debug, Clone)]
+pub struct NewGenome {
+    hash: String,
+    compact: Vec<u8>,
+    parent: Option<(String, Vec<u8>)>,
+}
+
+impl NewGenome {
+    pub fn new(hash: &str, genome: &Genome, parent: Option<(&str, &Genome)>) -> NewGenome {
+        NewGenome {
+            hash: hash.to_string(),
+            compact: proto::genome_to_compact(genome),
+            parent: parent.map(|(h, g)| (h.to_string(), proto::genome_to_compact(g))),
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -216,6 +266,17 @@ pub struct Discarded {
     /// `Some((from, to))` when closed generations held some of them: the
     /// run went back from `from` generations done to generation `to`.
     pub rollback: Option<(u32, u32)>,
+}
+
+/// What deleting a run gave back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+pub struct DeletedRun {
+    /// Its tournament games.
+    pub games: u64,
+    /// Genomes no other run (nor a user's import) needed.
+    pub genomes: u64,
+    /// Bytes the database file shrank by.
+    pub bytes_freed: u64,
 }
 
 /// What closing a generation stores about it (beside the next generation
@@ -293,19 +354,27 @@ async fn close_absolute(
     run: i64,
     generation: u32,
 ) -> Result<Option<AbsoluteRow>> {
-    let rows: Vec<(String, Option<String>)> = sqlx::query_as(
-        "SELECT side, result FROM exhibitions WHERE run_id = ? AND generation = ? AND kind = 'absolute'",
-    )
+    #[derive(sqlx::FromRow)]
+    struct Game {
+        side: String,
+        #[sqlx(flatten)]
+        result: OutcomeRecord,
+    }
+    let rows: Vec<Game> = sqlx::query_as(concat!(
+        "SELECT side, ",
+        outcome_columns!(),
+        " FROM exhibitions WHERE run_id = ? AND generation = ? AND kind = 'absolute'"
+    ))
     .bind(run)
     .bind(generation)
     .fetch_all(&mut *tx)
     .await?;
+    let empty = rows.is_empty();
     let mut tally = arena::evaluation::Tally::default();
-    for (side, result) in &rows {
-        let Some(result) = result else {
+    for Game { side, result } in rows {
+        let Some(outcome) = result.outcome("absolute-fitness result")? else {
             return Ok(None);
         };
-        let outcome: Outcome = decode("result", result)?;
         tally.add(
             &outcome,
             if side == "red" {
@@ -315,7 +384,7 @@ async fn close_absolute(
             },
         );
     }
-    if rows.is_empty() {
+    if empty {
         return Ok(None);
     }
     let (lo, hi) = tally.ci95();
@@ -343,6 +412,88 @@ async fn close_absolute(
         win_rate: tally.win_rate(),
         ci95: [lo, hi],
     }))
+}
+
+type Query<'q> = sqlx::query::Query<'q, sqlx::Sqlite, sqlx::sqlite::SqliteArguments>;
+
+fn winner_to_db(w: Winner) -> i64 {
+    match w {
+        Winner::Red => 0,
+        Winner::Green => 1,
+        Winner::Draw => 2,
+    }
+}
+
+fn bind_outcome<'q>(q: Query<'q>, o: &Outcome) -> Query<'q> {
+    q.bind(winner_to_db(o.winner))
+        .bind(o.ticks)
+        .bind(f64::from(o.red.best_distance))
+        .bind(o.red.stuck)
+        .bind(o.red.saturated)
+        .bind(f64::from(o.green.best_distance))
+        .bind(o.green.stuck)
+        .bind(o.green.saturated)
+}
+
+fn push_outcome<Sep: std::fmt::Display>(
+    b: &mut sqlx::query_builder::Separated<'_, sqlx::Sqlite, Sep>,
+    o: &Outcome,
+) {
+    b.push_bind(winner_to_db(o.winner))
+        .push_bind(o.ticks)
+        .push_bind(f64::from(o.red.best_distance))
+        .push_bind(o.red.stuck)
+        .push_bind(o.red.saturated)
+        .push_bind(f64::from(o.green.best_distance))
+        .push_bind(o.green.stuck)
+        .push_bind(o.green.saturated);
+}
+
+/// An outcome as its columns hold it.
+#[derive(Debug, Default, sqlx::FromRow)]
+struct OutcomeRecord {
+    winner: Option<i64>,
+    ticks: Option<i64>,
+    red_distance: Option<f64>,
+    red_stuck: Option<bool>,
+    red_saturated: Option<bool>,
+    green_distance: Option<f64>,
+    green_stuck: Option<bool>,
+    green_saturated: Option<bool>,
+}
+
+impl OutcomeRecord {
+    /// The outcome (`None`: no result yet); `what` names the row.
+    fn outcome(self, what: &str) -> Result<Option<Outcome>> {
+        let Some(winner) = self.winner else {
+            return Ok(None);
+        };
+        let winner = match winner {
+            0 => Winner::Red,
+            1 => Winner::Green,
+            2 => Winner::Draw,
+            w => return Err(StoreError::corrupt(what, format!("winner {w} is not one"))),
+        };
+        let team = |distance: Option<f64>, stuck: Option<bool>, saturated: Option<bool>| match (
+            distance, stuck, saturated,
+        ) {
+            (Some(d), Some(stuck), Some(saturated)) => Ok(TeamStats {
+                best_distance: d as f32,
+                stuck,
+                saturated,
+            }),
+            _ => Err(StoreError::corrupt(
+                what,
+                "a result column is NULL beside a winner",
+            )),
+        };
+        Ok(Some(Outcome {
+            winner,
+            ticks: int(what, self.ticks.unwrap_or(-1))?,
+            red: team(self.red_distance, self.red_stuck, self.red_saturated)?,
+            green: team(self.green_distance, self.green_stuck, self.green_saturated)?,
+        }))
+    }
 }
 
 fn seed_to_db(seed: u64) -> i64 {
@@ -412,6 +563,10 @@ impl Store {
             // process being killed (not a power cut), at far fewer fsyncs.
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
+            // Space freed by deleting a run goes back to the filesystem
+            // (`PRAGMA incremental_vacuum`); takes effect on a new file,
+            // and on an earlier release's file at its one VACUUM below.
+            .auto_vacuum(SqliteAutoVacuum::Incremental)
             .busy_timeout(Duration::from_secs(10));
         let pool = SqlitePoolOptions::new()
             .max_connections(4)
@@ -449,7 +604,27 @@ impl Store {
                 path: path.display().to_string(),
                 source,
             })?;
-        Ok(Store { pool })
+        let store = Store { pool };
+        let compacted = store.compact_genomes().await?;
+        let vacuum: i64 = sqlx::query_scalar("PRAGMA auto_vacuum")
+            .fetch_one(&store.pool)
+            .await?;
+        if compacted > 0 || vacuum != 2 {
+            // Once: gives back the space the compaction freed, and turns
+            // on incremental vacuum in a file of an earlier release.
+            let started = std::time::Instant::now();
+            sqlx::query("PRAGMA auto_vacuum = INCREMENTAL")
+                .execute(&store.pool)
+                .await?;
+            sqlx::query("VACUUM").execute(&store.pool).await?;
+            tracing::info!(
+                db = %path.display(),
+                genomes = compacted,
+                seconds = started.elapsed().as_secs_f64(),
+                "database compacted (genomes in the compact form, incremental vacuum on)"
+            );
+        }
+        Ok(store)
     }
 
     /// Creates a run with its generation 0 and that generation's games.
@@ -509,14 +684,16 @@ impl Store {
 
     /// The games of one generation, in (slot, leg) order.
     pub async fn games(&self, run: i64, generation: u32) -> Result<Vec<GameRow>> {
-        let rows: Vec<GameRecord> = sqlx::query_as(
-            "SELECT id, slot, leg, world, red, green, seed, result FROM games
-             WHERE run_id = ? AND generation = ? ORDER BY slot, leg",
-        )
-        .bind(run)
-        .bind(generation)
-        .fetch_all(&self.pool)
-        .await?;
+        let rows: Vec<GameRecord> = sqlx::query_as(concat!(
+            "SELECT g.id, g.slot, g.leg, g.world, lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
+            outcome_columns!(),
+            " FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
+             WHERE g.run_id = ? AND g.generation = ? ORDER BY g.slot, g.leg"
+        ))
+            .bind(run)
+            .bind(generation)
+            .fetch_all(&self.pool)
+            .await?;
         rows.into_iter().map(GameRow::try_from).collect()
     }
 
@@ -536,11 +713,14 @@ impl Store {
         worker: &str,
         outcome: &Outcome,
     ) -> Result<Recorded> {
-        let existing: Option<Option<String>> =
-            sqlx::query_scalar("SELECT result FROM games WHERE id = ?")
-                .bind(game)
-                .fetch_optional(&self.pool)
-                .await?;
+        let existing: Option<OutcomeRecord> = sqlx::query_as(concat!(
+            "SELECT ",
+            outcome_columns!(),
+            " FROM games WHERE id = ?"
+        ))
+        .bind(game)
+        .fetch_optional(&self.pool)
+        .await?;
         let verdict = compare(existing, outcome)?;
         if let Recorded::Conflict(accepted) = &verdict {
             self.record_violation(game, worker, outcome, accepted)
@@ -570,57 +750,105 @@ impl Store {
         Ok(())
     }
 
-    /// The bodies of the genomes named, those that exist.
-    pub async fn genomes(&self, hashes: &[String]) -> Result<Vec<(String, String)>> {
-        if hashes.is_empty() {
-            return Ok(Vec::new());
-        }
-        let mut q = sqlx::QueryBuilder::new("SELECT hash, body FROM genomes WHERE hash IN (");
-        let mut list = q.separated(", ");
-        for h in hashes {
-            list.push_bind(h);
-        }
-        q.push(")");
-        Ok(q.build_query_as().fetch_all(&self.pool).await?)
+    /// The genomes named (by id, their hash), those that exist.
+    pub async fn genomes(&self, hashes: &[String]) -> Result<Vec<(String, Genome)>> {
+        let mut found = load_genomes(&self.pool, hashes).await?;
+        Ok(hashes
+            .iter()
+            .filter_map(|h| found.remove(h).map(|g| (h.clone(), g)))
+            .collect())
     }
 
     /// The population of a generation, in slot order.
     pub async fn population(&self, run: i64, generation: u32) -> Result<Vec<(String, Genome)>> {
-        let rows: Vec<(String, String)> = sqlx::query_as(
-            "SELECT p.genome, g.body FROM population p JOIN genomes g ON g.hash = p.genome
+        let hashes: Vec<String> = sqlx::query_scalar(
+            "SELECT lower(hex(g.hash)) FROM population p JOIN genomes g ON g.id = p.genome
              WHERE p.run_id = ? AND p.generation = ? ORDER BY p.slot",
         )
         .bind(run)
         .bind(generation)
         .fetch_all(&self.pool)
         .await?;
-        rows.into_iter()
-            .map(|(hash, body)| {
-                let genome = Genome::from_json(&body)
-                    .map_err(|e| StoreError::corrupt(format!("genome {hash}"), e))?;
-                Ok((hash, genome))
+        let found = load_genomes(&self.pool, &hashes).await?;
+        hashes
+            .into_iter()
+            .map(|h| {
+                let genome = found
+                    .get(&h)
+                    .cloned()
+                    .ok_or_else(|| StoreError::corrupt(format!("genome {h}"), "it is missing"))?;
+                Ok((h, genome))
             })
             .collect()
     }
 
-    /// Stores a genome (idempotent: the id is its content hash).
+    /// Stores a genome a user imported (idempotent: the id is its content
+    /// hash); deleting runs never deletes it.
     pub async fn put_genome(&self, genome: &Genome) -> Result<String> {
         let hash = genome_hash(genome);
-        sqlx::query("INSERT OR IGNORE INTO genomes (hash, body) VALUES (?, ?)")
-            .bind(&hash)
-            .bind(genome.to_json())
-            .execute(&self.pool)
-            .await?;
+        let body = codec::encode(&proto::genome_to_compact(genome), None)
+            .map_err(|e| StoreError::corrupt(format!("genome {hash}"), e))?;
+        sqlx::query(
+            "INSERT INTO genomes (hash, body, imported) VALUES (unhex(?), ?, 1)
+             ON CONFLICT (hash) DO UPDATE SET imported = 1",
+        )
+        .bind(&hash)
+        .bind(body)
+        .execute(&self.pool)
+        .await?;
         Ok(hash)
     }
 
-    pub async fn genome(&self, hash: &str) -> Result<Option<String>> {
-        Ok(
-            sqlx::query_scalar("SELECT body FROM genomes WHERE hash = ?")
-                .bind(hash)
-                .fetch_optional(&self.pool)
-                .await?,
-        )
+    /// One genome, by its id (hash).
+    pub async fn genome(&self, hash: &str) -> Result<Option<Genome>> {
+        Ok(load_genomes(&self.pool, &[hash.to_string()])
+            .await?
+            .remove(hash))
+    }
+
+    /// Rewrites the genomes an earlier release stored as `evoctf-genome/1`
+    /// JSON in the compact form, in batches, each checked before it
+    /// replaces its JSON: the JSON must hash to the genome's id, and the
+    /// compact form must read back to exactly that JSON. A genome that
+    /// fails either check keeps its JSON (and is reported). Returns how many
+    /// were rewritten.
+    pub async fn compact_genomes(&self) -> Result<u64> {
+        let mut done = 0;
+        // The last id read: a genome kept as JSON is not read again.
+        let mut after = 0_i64;
+        loop {
+            let rows: Vec<(i64, String, String)> = sqlx::query_as(
+                "SELECT id, lower(hex(hash)), body FROM genomes
+                 WHERE typeof(body) = 'text' AND id > ? ORDER BY id LIMIT 256",
+            )
+            .bind(after)
+            .fetch_all(&self.pool)
+            .await?;
+            let Some(&(last, _, _)) = rows.last() else {
+                break;
+            };
+            let mut bodies = Vec::with_capacity(rows.len());
+            for (id, hash, json) in rows {
+                match compact_checked(&hash, &json) {
+                    Ok(body) => bodies.push((id, body)),
+                    Err(why) => {
+                        tracing::warn!(genome = %hash, %why, "genome kept as JSON: its compact form would not be the same genome");
+                    }
+                }
+            }
+            let mut tx = self.pool.begin().await?;
+            for (id, body) in &bodies {
+                sqlx::query("UPDATE genomes SET body = ? WHERE id = ?")
+                    .bind(body)
+                    .bind(id)
+                    .execute(&mut *tx)
+                    .await?;
+            }
+            tx.commit().await?;
+            done += bodies.len() as u64;
+            after = last;
+        }
+        Ok(done)
     }
 
     /// Closes generation `g`: stores the results accepted and not yet
@@ -647,12 +875,18 @@ impl Store {
                 "INSERT INTO exhibitions (run_id, generation, kind, idx, red, green, seed, side, sensor_robot, world) ",
             );
             q.push_values(exhibitions, |mut b, e| {
+                // The knowledge-based controller is NULL.
+                let genome = |name: &str| (name != proto::KB).then(|| name.to_string());
                 b.push_bind(run)
                     .push_bind(generation)
                     .push_bind(e.kind)
                     .push_bind(e.idx)
-                    .push_bind(&e.red)
-                    .push_bind(&e.green)
+                    .push("(SELECT id FROM genomes WHERE hash = unhex(")
+                    .push_bind_unseparated(genome(&e.red))
+                    .push_unseparated("))")
+                    .push("(SELECT id FROM genomes WHERE hash = unhex(")
+                    .push_bind_unseparated(genome(&e.green))
+                    .push_unseparated("))")
                     .push_bind(seed_to_db(e.seed))
                     .push_bind(if e.side == arena::Team::Red {
                         "red"
@@ -675,7 +909,7 @@ impl Store {
         q.build().execute(&mut *tx).await?;
         sqlx::query(
             "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms)
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+             VALUES (?, ?, ?, ?, ?, ?, ?, (SELECT id FROM genomes WHERE hash = unhex(?)), ?)",
         )
         .bind(run)
         .bind(generation)
@@ -729,7 +963,11 @@ impl Store {
     /// committed).
     pub async fn next_game_id(&self) -> Result<i64> {
         Ok(
-            sqlx::query_scalar("SELECT COALESCE(MAX(id), 0) + 1 FROM games")
+            // Never an id handed out before, even of a deleted run's game.
+            sqlx::query_scalar(
+                "SELECT max(COALESCE((SELECT MAX(id) FROM games), 0),
+                            COALESCE((SELECT seq FROM sqlite_sequence WHERE name = 'games'), 0)) + 1",
+            )
                 .fetch_one(&self.pool)
                 .await?,
         )
@@ -737,8 +975,10 @@ impl Store {
 
     pub async fn generations(&self, run: i64) -> Result<Vec<GenerationRow>> {
         Ok(sqlx::query_as(
-            "SELECT generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at
-             FROM generations WHERE run_id = ? ORDER BY generation",
+            "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
+                    lower(hex(c.hash)) AS champion, s.duration_ms, s.finished_at
+             FROM generations s JOIN genomes c ON c.id = s.champion
+             WHERE s.run_id = ? ORDER BY s.generation",
         )
         .bind(run)
         .fetch_all(&self.pool)
@@ -749,8 +989,10 @@ impl Store {
     /// driver asks for the ancestor at every close).
     pub async fn generation(&self, run: i64, generation: u32) -> Result<Option<GenerationRow>> {
         Ok(sqlx::query_as(
-            "SELECT generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at
-             FROM generations WHERE run_id = ? AND generation = ?",
+            "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
+                    lower(hex(c.hash)) AS champion, s.duration_ms, s.finished_at
+             FROM generations s JOIN genomes c ON c.id = s.champion
+             WHERE s.run_id = ? AND s.generation = ?",
         )
         .bind(run)
         .bind(generation)
@@ -777,9 +1019,13 @@ impl Store {
         only: Option<(i64, u32)>,
     ) -> Result<Vec<ExhibitionRow>> {
         let rows: Vec<ExhibitionRecord> = sqlx::query_as(
-            "SELECT e.id, e.run_id AS run, e.generation, e.kind, e.red, e.green, e.seed, e.sensor_robot, r.config, e.world
+            "SELECT e.id, e.run_id AS run, e.generation, e.kind,
+                    iif(e.red IS NULL, NULL, lower(hex(gr.hash))) AS red,
+                    iif(e.green IS NULL, NULL, lower(hex(gg.hash))) AS green,
+                    e.seed, e.sensor_robot, r.config, e.world
              FROM exhibitions e JOIN runs r ON r.id = e.run_id
-             WHERE e.result IS NULL AND (? IS NULL OR (e.run_id = ? AND e.generation = ?))
+             LEFT JOIN genomes gr ON gr.id = e.red LEFT JOIN genomes gg ON gg.id = e.green
+             WHERE e.winner IS NULL AND (? IS NULL OR (e.run_id = ? AND e.generation = ?))
              ORDER BY e.id",
         )
         .bind(only.map(|o| o.0))
@@ -802,28 +1048,33 @@ impl Store {
         outcome: &Outcome,
         replay: Option<&[u8]>,
     ) -> Result<(Recorded, Option<(i64, AbsoluteRow)>)> {
-        use std::io::Write;
-        let json = encode("result", outcome)?;
         let compressed = match replay {
+            // zstd's strongest level: a tenth of a second for the longest
+            // replays, off the async threads; a quarter smaller than deflate.
             Some(bytes) => {
-                let mut z =
-                    flate2::write::DeflateEncoder::new(Vec::new(), flate2::Compression::default());
-                z.write_all(bytes).map_err(StoreError::Compress)?;
-                Some(z.finish().map_err(StoreError::Compress)?)
+                let bytes = bytes.to_vec();
+                Some(
+                    tokio::task::spawn_blocking(move || zstd::bulk::compress(&bytes, 19))
+                        .await
+                        .map_err(|e| StoreError::Compress(std::io::Error::other(e)))?
+                        .map_err(StoreError::Compress)?,
+                )
             }
             None => None,
         };
         let mut tx = self.pool.begin().await?;
-        let done = sqlx::query(
-            "UPDATE exhibitions SET result = ?, replay = ?, worker = ? WHERE id = ? AND result IS NULL",
-        )
-        .bind(&json)
-        .bind(compressed)
-        .bind(worker)
-        .bind(id)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
+        let update = sqlx::query(concat!(
+            "UPDATE exhibitions SET ",
+            outcome_columns!(set),
+            ", replay = ?, worker = ? WHERE id = ? AND winner IS NULL"
+        ));
+        let done = bind_outcome(update, outcome)
+            .bind(compressed)
+            .bind(worker)
+            .bind(id)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
         if done == 1 {
             let of: (i64, u32, String) =
                 sqlx::query_as("SELECT run_id, generation, kind FROM exhibitions WHERE id = ?")
@@ -842,11 +1093,14 @@ impl Store {
             return Ok((Recorded::Accepted, absolute));
         }
         tx.rollback().await?;
-        let existing: Option<Option<String>> =
-            sqlx::query_scalar("SELECT result FROM exhibitions WHERE id = ?")
-                .bind(id)
-                .fetch_optional(&self.pool)
-                .await?;
+        let existing: Option<OutcomeRecord> = sqlx::query_as(concat!(
+            "SELECT ",
+            outcome_columns!(),
+            " FROM exhibitions WHERE id = ?"
+        ))
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await?;
         Ok((compare(existing, outcome)?, None))
     }
 
@@ -861,7 +1115,7 @@ impl Store {
                  SELECT 1 FROM absolute_fitness a
                  WHERE a.run_id = e.run_id AND a.generation = e.generation)
              GROUP BY e.run_id, e.generation
-             HAVING COUNT(e.result) = COUNT(*)",
+             HAVING COUNT(e.winner) = COUNT(*)",
         )
         .fetch_all(&self.pool)
         .await?;
@@ -922,9 +1176,18 @@ impl Store {
             return Ok(None);
         };
         let mut json = Vec::new();
-        flate2::read::DeflateDecoder::new(&compressed[..])
-            .read_to_end(&mut json)
-            .map_err(|e| StoreError::corrupt("replay", e))?;
+        // zstd since release 0.3 (its frame's magic number); raw deflate
+        // before, which never starts so (a deflate stream's first byte
+        // 0x28 would be a stored block with padding bits set).
+        if compressed.starts_with(&[0x28, 0xb5, 0x2f, 0xfd]) {
+            zstd::stream::read::Decoder::new(&compressed[..])
+                .and_then(|mut z| z.read_to_end(&mut json))
+                .map_err(|e| StoreError::corrupt("replay", e))?;
+        } else {
+            flate2::read::DeflateDecoder::new(&compressed[..])
+                .read_to_end(&mut json)
+                .map_err(|e| StoreError::corrupt("replay", e))?;
+        }
         Ok(Some((int("exhibitions.generation", g)?, json)))
     }
 
@@ -940,17 +1203,25 @@ impl Store {
             red: String,
             green: String,
             seed: i64,
-            result: Option<String>,
+            #[sqlx(flatten)]
+            result: OutcomeRecord,
             worker: Option<String>,
             finished_at: Option<String>,
             world: i64,
         }
-        let row: Option<Game> = sqlx::query_as(
-            "SELECT id, run_id AS run, generation, slot, leg, red, green, seed, result, worker, finished_at, world FROM games WHERE id = ?",
-        )
-        .bind(id)
-        .fetch_optional(&self.pool)
-        .await?;
+        let row: Option<Game> = sqlx::query_as(concat!(
+            "SELECT g.id, g.run_id AS run, g.generation, g.slot, g.leg,
+                    lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
+            outcome_columns!(),
+            ", g.worker,
+                    strftime('%Y-%m-%dT%H:%M:%fZ', g.finished_ms / 1000.0, 'unixepoch') AS finished_at,
+                    g.world
+             FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
+             WHERE g.id = ?"
+        ))
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
         let Some(g) = row else { return Ok(None) };
         Ok(Some(serde_json::json!({
             "id": g.id,
@@ -961,7 +1232,11 @@ impl Store {
             "red": g.red,
             "green": g.green,
             "seed": seed_from_db(g.seed).to_string(),
-            "result": g.result.map(|s| decode::<serde_json::Value>("result", &s)).transpose()?,
+            // Through its JSON text, as an earlier release served it: an
+            // f32 printed as the shortest text that reads back to it.
+            "result": g.result.outcome(&format!("result of game {}", g.id))?
+                .map(|o| encode("result", &o).and_then(|text| decode::<serde_json::Value>("result", &text)))
+                .transpose()?,
             "worker": g.worker,
             "finished_at": g.finished_at,
             "world_index": g.world,
@@ -1060,7 +1335,7 @@ impl Store {
         let runs: Vec<(i64, u32, u32)> = sqlx::query_as(
             "SELECT g.run_id, MIN(g.generation), r.generations_done
              FROM games g JOIN runs r ON r.id = g.run_id
-             WHERE g.worker = ? AND g.verified = 0 AND g.result IS NOT NULL
+             WHERE g.worker = ? AND g.verified = 0 AND g.winner IS NOT NULL
              GROUP BY g.run_id ORDER BY g.run_id",
         )
         .bind(worker)
@@ -1102,10 +1377,12 @@ impl Store {
                 .execute(&mut *tx)
                 .await?;
             }
-            let results = sqlx::query(
-                "UPDATE games SET result = NULL, worker = NULL, finished_at = NULL
-                 WHERE run_id = ? AND worker = ? AND verified = 0 AND result IS NOT NULL",
-            )
+            let results = sqlx::query(concat!(
+                "UPDATE games SET ",
+                outcome_columns!(cleared),
+                ", worker = NULL, finished_ms = NULL
+                 WHERE run_id = ? AND worker = ? AND verified = 0 AND winner IS NOT NULL"
+            ))
             .bind(run)
             .bind(worker)
             .execute(&mut *tx)
@@ -1125,14 +1402,92 @@ impl Store {
         .bind(worker)
         .execute(&mut *tx)
         .await?;
-        sqlx::query(
-            "UPDATE exhibitions SET result = NULL, replay = NULL, worker = NULL WHERE worker = ?",
-        )
+        sqlx::query(concat!(
+            "UPDATE exhibitions SET ",
+            outcome_columns!(cleared),
+            ", replay = NULL, worker = NULL WHERE worker = ?"
+        ))
         .bind(worker)
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
         Ok(out)
+    }
+
+    /// The size of the database's pages in use and free (the file, once
+    /// checkpointed).
+    pub async fn file_bytes(&self) -> Result<i64> {
+        let pages: i64 = sqlx::query_scalar("PRAGMA page_count")
+            .fetch_one(&self.pool)
+            .await?;
+        let size: i64 = sqlx::query_scalar("PRAGMA page_size")
+            .fetch_one(&self.pool)
+            .await?;
+        Ok(pages * size)
+    }
+
+    /// Deletes a run and everything stored of it, in one transaction, then
+    /// the genomes nothing needs any more: those in no population, game,
+    /// generation or exhibition of another run, not imported by a user,
+    /// and no base another kept genome's body is compressed against. The
+    /// space goes back to the filesystem (`PRAGMA incremental_vacuum`).
+    /// `None` if there is no such run.
+    pub async fn delete_run(&self, id: i64) -> Result<Option<DeletedRun>> {
+        let before = self.file_bytes().await?;
+        let mut tx = self.pool.begin().await?;
+        let games: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM games WHERE run_id = ?")
+            .bind(id)
+            .fetch_one(&mut *tx)
+            .await?;
+        for sql in [
+            "DELETE FROM violations WHERE game_id IN (SELECT id FROM games WHERE run_id = ?1)",
+            "DELETE FROM games WHERE run_id = ?1",
+            "DELETE FROM exhibitions WHERE run_id = ?1",
+            "DELETE FROM absolute_fitness WHERE run_id = ?1",
+            "DELETE FROM generations WHERE run_id = ?1",
+            "DELETE FROM population WHERE run_id = ?1",
+            "DELETE FROM rollbacks WHERE run_id = ?1",
+        ] {
+            sqlx::query(sql).bind(id).execute(&mut *tx).await?;
+        }
+        if sqlx::query("DELETE FROM runs WHERE id = ?")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+            == 0
+        {
+            tx.rollback().await?;
+            return Ok(None);
+        }
+        let genomes = sqlx::query(
+            "WITH RECURSIVE keep (id) AS (
+                 SELECT genome FROM population
+                 UNION SELECT red FROM games UNION SELECT green FROM games
+                 UNION SELECT champion FROM generations
+                 UNION SELECT red FROM exhibitions WHERE red IS NOT NULL
+                 UNION SELECT green FROM exhibitions WHERE green IS NOT NULL
+                 UNION SELECT id FROM genomes WHERE imported = 1
+                 UNION SELECT g.base FROM genomes g JOIN keep k ON g.id = k.id WHERE g.base IS NOT NULL)
+             DELETE FROM genomes WHERE id NOT IN (SELECT id FROM keep)",
+        )
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        sqlx::query("PRAGMA incremental_vacuum")
+            .execute(&self.pool)
+            .await?;
+        // The freed pages leave the file at the next checkpoint.
+        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&self.pool)
+            .await?;
+        let after = self.file_bytes().await?;
+        Ok(Some(DeletedRun {
+            games: games as u64,
+            genomes,
+            bytes_freed: (before - after).max(0) as u64,
+        }))
     }
 
     /// A run's rollbacks, oldest first.
@@ -1160,11 +1515,14 @@ impl Store {
 /// A second result for a game that already has one (`existing`: the
 /// stored result column, `None` if no such game): the same is a harmless
 /// duplicate, a different one a conflict.
-fn compare(existing: Option<Option<String>>, outcome: &Outcome) -> Result<Recorded> {
-    Ok(match existing {
-        None | Some(None) => Recorded::Unknown,
-        Some(Some(stored)) => {
-            let stored: Outcome = decode("result", &stored)?;
+fn compare(existing: Option<OutcomeRecord>, outcome: &Outcome) -> Result<Recorded> {
+    let stored = match existing {
+        Some(record) => record.outcome("result")?,
+        None => None,
+    };
+    Ok(match stored {
+        None => Recorded::Unknown,
+        Some(stored) => {
             if stored == *outcome {
                 Recorded::Duplicate
             } else {
@@ -1189,7 +1547,8 @@ struct GameRecord {
     red: String,
     green: String,
     seed: i64,
-    result: Option<String>,
+    #[sqlx(flatten)]
+    result: OutcomeRecord,
 }
 
 impl TryFrom<GameRecord> for GameRow {
@@ -1204,7 +1563,7 @@ impl TryFrom<GameRecord> for GameRow {
             red: r.red,
             green: r.green,
             seed: seed_from_db(r.seed),
-            result: r.result.map(|s| decode("game result", &s)).transpose()?,
+            result: r.result.outcome(&format!("result of game {}", r.id))?,
         })
     }
 }
@@ -1216,8 +1575,9 @@ struct ExhibitionRecord {
     run: i64,
     generation: i64,
     kind: String,
-    red: String,
-    green: String,
+    /// `None`: the knowledge-based controller.
+    red: Option<String>,
+    green: Option<String>,
     seed: i64,
     sensor_robot: i64,
     config: String,
@@ -1233,8 +1593,8 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
             run: r.run,
             generation: int("exhibitions.generation", r.generation)?,
             kind: r.kind,
-            red: r.red,
-            green: r.green,
+            red: r.red.unwrap_or_else(|| proto::KB.to_string()),
+            green: r.green.unwrap_or_else(|| proto::KB.to_string()),
             seed: seed_from_db(r.seed),
             sensor_robot: int("exhibitions.sensor_robot", r.sensor_robot)?,
             config: decode("run configuration", &r.config)?,
@@ -1298,23 +1658,126 @@ where
     if results.is_empty() {
         return Ok(0);
     }
-    let jsons: Vec<String> = results
-        .iter()
-        .map(|r| encode("result", &r.outcome))
-        .collect::<Result<_>>()?;
-    let mut q = sqlx::QueryBuilder::new("WITH r (id, result, worker, verified) AS (");
-    q.push_values(results.iter().zip(&jsons), |mut b, (r, json)| {
-        b.push_bind(r.game)
-            .push_bind(json)
-            .push_bind(&r.worker)
-            .push_bind(i64::from(r.verified));
+    let mut q = sqlx::QueryBuilder::new(concat!(
+        "WITH r (id, ",
+        outcome_columns!(),
+        ", worker, verified) AS ("
+    ));
+    q.push_values(results, |mut b, r| {
+        b.push_bind(r.game);
+        push_outcome(&mut b, &r.outcome);
+        b.push_bind(&r.worker).push_bind(i64::from(r.verified));
     });
-    q.push(
-        ") UPDATE games SET result = r.result, worker = r.worker, verified = r.verified,
-         finished_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') FROM r
-         WHERE games.id = r.id AND games.result IS NULL",
-    );
+    q.push(concat!(
+        ") UPDATE games SET ",
+        outcome_columns!(from "r"),
+        ", worker = r.worker, verified = r.verified,
+         finished_ms = CAST(unixepoch('subsec') * 1000 AS INTEGER) FROM r
+         WHERE games.id = r.id AND games.winner IS NULL"
+    ));
     Ok(q.build().execute(executor).await?.rows_affected())
+}
+
+/// A genome's body as an earlier release stored it (its canonical JSON),
+/// in the compact form, if that is exactly the same genome.
+fn compact_checked(hash: &str, json: &str) -> std::result::Result<Vec<u8>, String> {
+    if evolution::json_hash(json) != hash {
+        return Err("its JSON does not hash to its id".into());
+    }
+    let genome = Genome::from_json(json).map_err(|e| e.to_string())?;
+    let body =
+        codec::encode(&proto::genome_to_compact(&genome), None).map_err(|e| e.to_string())?;
+    let back = codec::decode(&body, None).map_err(|e| e.to_string())?;
+    let back = proto::genome_from_compact(&back).map_err(|e| e.to_string())?;
+    if back.to_json() != json {
+        return Err("its compact form reads back to another JSON".into());
+    }
+    Ok(body)
+}
+
+/// A genome's row, as [`load_genomes`] reads it.
+#[derive(sqlx::FromRow)]
+struct GenomeRecord {
+    id: i64,
+    hash: String,
+    base: Option<i64>,
+    /// JSON of an earlier release (not compacted yet).
+    legacy: bool,
+    body: Vec<u8>,
+}
+
+/// The genomes named, read with the bases they are compressed against (in
+/// one query), each checked against its id: the hash of its JSON.
+async fn load_genomes<'e, E>(
+    executor: E,
+    hashes: &[String],
+) -> Result<std::collections::HashMap<String, Genome>>
+where
+    E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
+{
+    use std::collections::HashMap;
+    if hashes.is_empty() {
+        return Ok(HashMap::new());
+    }
+    let mut q = sqlx::QueryBuilder::new(
+        "WITH RECURSIVE wanted (id) AS (SELECT id FROM genomes WHERE hash IN (",
+    );
+    let mut list = q.separated(", ");
+    for h in hashes {
+        list.push("unhex(")
+            .push_bind_unseparated(h)
+            .push_unseparated(")");
+    }
+    q.push(
+        ") UNION SELECT g.base FROM genomes g JOIN wanted w ON g.id = w.id WHERE g.base IS NOT NULL)
+         SELECT g.id, lower(hex(g.hash)) AS hash, g.base, typeof(g.body) = 'text' AS legacy,
+                CAST(g.body AS BLOB) AS body
+         FROM genomes g JOIN wanted w ON w.id = g.id",
+    );
+    let rows: Vec<GenomeRecord> = q.build_query_as().fetch_all(executor).await?;
+    let by_id: HashMap<i64, &GenomeRecord> = rows.iter().map(|r| (r.id, r)).collect();
+    let mut compact: HashMap<i64, Vec<u8>> = HashMap::new();
+    let mut out = HashMap::new();
+    let named: std::collections::HashSet<&str> = hashes.iter().map(String::as_str).collect();
+    for wanted in rows.iter().filter(|r| named.contains(r.hash.as_str())) {
+        // The chain down to a body that stands alone (or one decoded already).
+        let mut chain = vec![wanted];
+        while let Some(base) = chain.last().and_then(|r| r.base) {
+            if compact.contains_key(&base) || chain.len() > codec::MAX_DEPTH as usize + 1 {
+                break;
+            }
+            let row = by_id.get(&base).ok_or_else(|| {
+                StoreError::corrupt(format!("genome {}", wanted.hash), "its base is missing")
+            })?;
+            chain.push(row);
+        }
+        for row in chain.into_iter().rev() {
+            if compact.contains_key(&row.id) {
+                continue;
+            }
+            let what = || format!("genome {}", row.hash);
+            let bytes = if row.legacy {
+                let json =
+                    std::str::from_utf8(&row.body).map_err(|e| StoreError::corrupt(what(), e))?;
+                let genome = Genome::from_json(json).map_err(|e| StoreError::corrupt(what(), e))?;
+                proto::genome_to_compact(&genome)
+            } else {
+                let base = row.base.and_then(|b| compact.get(&b)).map(Vec::as_slice);
+                codec::decode(&row.body, base).map_err(|e| StoreError::corrupt(what(), e))?
+            };
+            compact.insert(row.id, bytes);
+        }
+        let genome = proto::genome_from_compact(&compact[&wanted.id])
+            .map_err(|e| StoreError::corrupt(format!("genome {}", wanted.hash), e))?;
+        if genome_hash(&genome) != wanted.hash {
+            return Err(StoreError::corrupt(
+                format!("genome {}", wanted.hash),
+                "it reads back as another genome",
+            ));
+        }
+        out.insert(wanted.hash.clone(), genome);
+    }
+    Ok(out)
 }
 
 async fn insert_population(
@@ -1325,10 +1788,53 @@ async fn insert_population(
 ) -> Result<()> {
     // Multi-row statements: each statement is a round trip to SQLite's
     // connection thread, so one per table, not one per row.
-    if !population.bodies.is_empty() {
-        let mut genomes = sqlx::QueryBuilder::new("INSERT OR IGNORE INTO genomes (hash, body) ");
-        genomes.push_values(population.bodies, |mut b, (hash, body)| {
-            b.push_bind(hash).push_bind(body);
+    if !population.genomes.is_empty() {
+        let parents: Vec<&str> = population
+            .genomes
+            .iter()
+            .filter_map(|g| g.parent.as_ref().map(|(hash, _)| hash.as_str()))
+            .collect();
+        let mut bases = std::collections::HashMap::new();
+        if !parents.is_empty() {
+            let mut q = sqlx::QueryBuilder::new(
+                "SELECT lower(hex(hash)), id, depth FROM genomes WHERE hash IN (",
+            );
+            let mut list = q.separated(", ");
+            for h in &parents {
+                list.push("unhex(")
+                    .push_bind_unseparated(*h)
+                    .push_unseparated(")");
+            }
+            q.push(")");
+            let rows: Vec<(String, i64, i64)> = q.build_query_as().fetch_all(&mut **tx).await?;
+            bases.extend(rows.into_iter().map(|(h, id, depth)| (h, (id, depth))));
+        }
+        let mut rows = Vec::with_capacity(population.genomes.len());
+        for g in population.genomes {
+            let base = g.parent.as_ref().and_then(|(hash, parent)| {
+                let &(id, depth) = bases.get(hash)?;
+                (depth < i64::from(codec::MAX_DEPTH)).then_some((id, depth + 1, parent))
+            });
+            let fail = |e| StoreError::corrupt(format!("genome {}", g.hash), e);
+            let (body, base, depth) = match base {
+                Some((id, depth, parent)) => (
+                    codec::encode(&g.compact, Some(parent)).map_err(fail)?,
+                    Some(id),
+                    depth,
+                ),
+                None => (codec::encode(&g.compact, None).map_err(fail)?, None, 0),
+            };
+            rows.push((g.hash.as_str(), body, base, depth));
+        }
+        let mut genomes =
+            sqlx::QueryBuilder::new("INSERT OR IGNORE INTO genomes (hash, body, base, depth) ");
+        genomes.push_values(rows, |mut b, (hash, body, base, depth)| {
+            b.push("unhex(")
+                .push_bind_unseparated(hash)
+                .push_unseparated(")")
+                .push_bind(body)
+                .push_bind(base)
+                .push_bind(depth);
         });
         genomes.build().execute(&mut **tx).await?;
     }
@@ -1340,7 +1846,9 @@ async fn insert_population(
             b.push_bind(run)
                 .push_bind(generation)
                 .push_bind(slot as i64)
-                .push_bind(hash);
+                .push("(SELECT id FROM genomes WHERE hash = unhex(")
+                .push_bind_unseparated(hash)
+                .push_unseparated("))");
         },
     );
     slots.build().execute(&mut **tx).await?;
@@ -1363,8 +1871,12 @@ async fn insert_games(
             .push_bind(g.slot as i64)
             .push_bind(i64::from(g.leg))
             .push_bind(g.world as i64)
-            .push_bind(&g.red)
-            .push_bind(&g.green)
+            .push("(SELECT id FROM genomes WHERE hash = unhex(")
+            .push_bind_unseparated(&g.red)
+            .push_unseparated("))")
+            .push("(SELECT id FROM genomes WHERE hash = unhex(")
+            .push_bind_unseparated(&g.green)
+            .push_unseparated("))")
             .push_bind(seed_to_db(g.seed));
     });
     q.build().execute(&mut **tx).await?;

@@ -410,3 +410,95 @@ async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() 
         assert_eq!(status, StatusCode::BAD_REQUEST, "{bad}: {v}");
     }
 }
+
+/// `DELETE /api/runs/{id}`: refused while the run runs, then everything of
+/// it goes, except the genomes another run uses or a user imported.
+#[tokio::test]
+async fn runs_are_deleted_and_shared_genomes_kept() {
+    use rand::SeedableRng;
+    let (app, _dir) = app(None).await;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let imported = neural::random_genome(150, 2, &neural::InitConfig::default(), &mut rng).unwrap();
+    let (_, v) = call(&app, "POST", "/api/genomes", Some(&imported.to_json())).await;
+    let imported = v["id"].as_str().unwrap().to_string();
+    let config = format!(
+        r#"{{"name": "a", "population": 4, "generations": 2, "seed_genomes": ["{imported}"]}}"#
+    );
+    let (status, _) = call(&app, "POST", "/api/runs", Some(&config)).await;
+    assert_eq!(status, StatusCode::CREATED);
+    let members = |games: &Value| -> Vec<String> {
+        let mut m: Vec<String> = games
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|g| {
+                [
+                    g["red"].as_str().unwrap().to_string(),
+                    g["green"].as_str().unwrap().to_string(),
+                ]
+            })
+            .collect();
+        m.sort();
+        m.dedup();
+        m
+    };
+    let (_, games) = call(&app, "GET", "/api/runs/1/games?generation=0", None).await;
+    let of_a = members(&games);
+    assert_eq!(of_a.len(), 4);
+    // Run 2 is seeded with one of run 1's random genomes.
+    let shared = of_a.iter().find(|h| **h != imported).unwrap().clone();
+    let config = format!(
+        r#"{{"name": "b", "seed": 7, "population": 4, "generations": 2, "seed_genomes": ["{shared}"]}}"#
+    );
+    let (status, _) = call(&app, "POST", "/api/runs", Some(&config)).await;
+    assert_eq!(status, StatusCode::CREATED);
+
+    let (status, v) = call(&app, "DELETE", "/api/runs/1", None).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{v}");
+    assert!(error(&v).1.contains("pause it first"), "{v}");
+    let (status, _) = call(&app, "POST", "/api/runs/1/pause", None).await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, v) = call(&app, "DELETE", "/api/runs/1", None).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    assert_eq!(v["deleted"], 1);
+    assert_eq!(v["games"], 8, "P = 4, two games each");
+    assert_eq!(
+        v["genomes"], 2,
+        "4 members, less the imported one and the shared one"
+    );
+
+    let (status, _) = call(&app, "GET", "/api/runs/1", None).await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    let (status, _) = call(&app, "GET", "/api/runs/1/games?generation=0", None).await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    for hash in &of_a {
+        let (status, _, _) = raw(&app, &format!("/api/genomes/{hash}")).await;
+        let kept = *hash == imported || *hash == shared;
+        assert_eq!(status == StatusCode::OK, kept, "genome {hash}");
+    }
+    // The other run is untouched, and so is its list entry.
+    let (_, list) = call(&app, "GET", "/api/runs", None).await;
+    assert_eq!(list.as_array().unwrap().len(), 1);
+    assert_eq!(list[0]["id"], 2);
+    let (_, games) = call(&app, "GET", "/api/runs/2/games?generation=0", None).await;
+    assert!(members(&games).contains(&shared));
+    // Deleting again, or a run that cannot exist: 404.
+    for uri in ["/api/runs/1", "/api/runs/x"] {
+        let (status, v) = call(&app, "DELETE", uri, None).await;
+        assert_eq!(
+            (status, error(&v).0),
+            (StatusCode::NOT_FOUND, "not_found"),
+            "{uri}"
+        );
+    }
+}
+
+#[tokio::test]
+async fn deleting_a_run_needs_the_token() {
+    let (app, _dir) = app(Some("t0k")).await;
+    let (status, v) = call(&app, "DELETE", "/api/runs/1", None).await;
+    assert_eq!(
+        (status, error(&v).0),
+        (StatusCode::UNAUTHORIZED, "unauthorized")
+    );
+}

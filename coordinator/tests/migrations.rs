@@ -136,3 +136,241 @@ async fn a_measurement_whose_games_are_all_in_is_stored_on_start() {
         serde_json::to_value(&before).unwrap()
     );
 }
+
+/// (id, red, green, seed, result JSON, worker, finished_at)
+type OldGame = (
+    i64,
+    String,
+    String,
+    i64,
+    Option<String>,
+    Option<String>,
+    Option<String>,
+);
+
+/// (id, red, green, winner, has a replay); `None` players are KB.
+type NewExhibition = (i64, Option<String>, Option<String>, Option<i64>, bool);
+
+/// Rows of an earlier release's database, read with its own schema: what
+/// every later release must read back exactly.
+#[derive(Debug, Default)]
+struct Old {
+    /// (hash, evoctf-genome/1 JSON)
+    genomes: Vec<(String, String)>,
+    /// (id, red, green, seed, result JSON, worker, finished_at)
+    games: Vec<OldGame>,
+    /// (run, generation, champion)
+    champions: Vec<(i64, i64, String)>,
+    /// (run, generation, slot, genome, fitness)
+    population: Vec<(i64, i64, i64, String, Option<f64>)>,
+    /// (id, red, green, result JSON, has a replay)
+    exhibitions: Vec<(i64, String, String, Option<String>, bool)>,
+}
+
+async fn read_old(db: &Path) -> Old {
+    let mut c = SqliteConnectOptions::new()
+        .filename(db)
+        .connect()
+        .await
+        .unwrap();
+    let old = Old {
+        genomes: sqlx::query_as("SELECT hash, body FROM genomes ORDER BY hash")
+            .fetch_all(&mut c)
+            .await
+            .unwrap(),
+        games: sqlx::query_as(
+            "SELECT id, red, green, seed, result, worker, finished_at FROM games ORDER BY id",
+        )
+        .fetch_all(&mut c)
+        .await
+        .unwrap(),
+        champions: sqlx::query_as(
+            "SELECT run_id, generation, champion FROM generations ORDER BY run_id, generation",
+        )
+        .fetch_all(&mut c)
+        .await
+        .unwrap(),
+        population: sqlx::query_as(
+            "SELECT run_id, generation, slot, genome, fitness FROM population ORDER BY run_id, generation, slot",
+        )
+        .fetch_all(&mut c)
+        .await
+        .unwrap(),
+        exhibitions: sqlx::query_as(
+            "SELECT id, red, green, result, replay IS NOT NULL FROM exhibitions ORDER BY id",
+        )
+        .fetch_all(&mut c)
+        .await
+        .unwrap(),
+    };
+    c.close().await.unwrap();
+    old
+}
+
+/// Every value an earlier release stored reads back exactly after the
+/// compact-storage migration: each genome's JSON byte for byte (now kept
+/// in the compact form), each game's players, seed, result, worker and
+/// time, each population and champion, each exhibition's players and
+/// result. And the file is smaller.
+async fn migrates_value_for_value(fixture: &str) {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/fixtures")
+            .join(fixture),
+        &db,
+    )
+    .unwrap();
+    let old = read_old(&db).await;
+    assert!(!old.genomes.is_empty() && !old.games.is_empty() && !old.exhibitions.is_empty());
+    let size_before = std::fs::metadata(&db).unwrap().len();
+    let store = Store::open(&db).await.unwrap();
+    for (hash, json) in &old.genomes {
+        let genome = store.genome(hash).await.unwrap().unwrap();
+        assert_eq!(&genome.to_json(), json, "genome {hash}");
+    }
+    for (id, red, green, seed, result, worker, finished_at) in &old.games {
+        let game = store.game(*id).await.unwrap().unwrap();
+        assert_eq!(game["red"], red.as_str(), "game {id}");
+        assert_eq!(game["green"], green.as_str(), "game {id}");
+        assert_eq!(game["seed"], (*seed as u64).to_string(), "game {id}");
+        let result: Option<serde_json::Value> =
+            result.as_ref().map(|r| serde_json::from_str(r).unwrap());
+        assert_eq!(game["result"], result.unwrap_or_default(), "game {id}");
+        assert_eq!(game["worker"].as_str(), worker.as_deref(), "game {id}");
+        assert_eq!(
+            game["finished_at"].as_str(),
+            finished_at.as_deref(),
+            "game {id}"
+        );
+    }
+    for (run, generation, champion) in &old.champions {
+        let row = store
+            .generation(*run, *generation as u32)
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(&row.champion, champion);
+    }
+    let mut population = Vec::new();
+    for run in store.runs().await.unwrap() {
+        for g in 0..=run.generations_done {
+            for (slot, (hash, _)) in store
+                .population(run.id, g)
+                .await
+                .unwrap()
+                .into_iter()
+                .enumerate()
+            {
+                population.push((run.id, i64::from(g), slot as i64, hash));
+            }
+        }
+    }
+    let old_population: Vec<_> = old
+        .population
+        .iter()
+        .map(|(r, g, s, h, _)| (*r, *g, *s, h.clone()))
+        .collect();
+    assert_eq!(population, old_population);
+    store.close().await;
+    let mut c = SqliteConnectOptions::new()
+        .filename(&db)
+        .connect()
+        .await
+        .unwrap();
+    let fitness: Vec<Option<f64>> =
+        sqlx::query_scalar("SELECT fitness FROM population ORDER BY run_id, generation, slot")
+            .fetch_all(&mut c)
+            .await
+            .unwrap();
+    assert_eq!(
+        fitness,
+        old.population.iter().map(|p| p.4).collect::<Vec<_>>()
+    );
+    let exhibitions: Vec<NewExhibition> = sqlx::query_as(
+        "SELECT e.id, iif(e.red IS NULL, NULL, lower(hex(r.hash))),
+                iif(e.green IS NULL, NULL, lower(hex(g.hash))), e.winner, e.replay IS NOT NULL
+         FROM exhibitions e LEFT JOIN genomes r ON r.id = e.red LEFT JOIN genomes g ON g.id = e.green
+         ORDER BY e.id",
+    )
+    .fetch_all(&mut c)
+    .await
+    .unwrap();
+    assert_eq!(exhibitions.len(), old.exhibitions.len());
+    for (new, (id, red, green, result, replay)) in exhibitions.iter().zip(&old.exhibitions) {
+        let name = |h: &Option<String>| h.clone().unwrap_or_else(|| "kb".into());
+        assert_eq!(
+            (new.0, name(&new.1), name(&new.2), new.4),
+            (*id, red.clone(), green.clone(), *replay)
+        );
+        let winner = result.as_ref().map(|r| {
+            let v: serde_json::Value = serde_json::from_str(r).unwrap();
+            match v["winner"].as_str().unwrap() {
+                "red" => 0,
+                "green" => 1,
+                _ => 2,
+            }
+        });
+        assert_eq!(new.3, winner, "exhibition {id}");
+    }
+    let text: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM genomes WHERE typeof(body) = 'text'")
+        .fetch_one(&mut c)
+        .await
+        .unwrap();
+    assert_eq!(text, 0, "every genome is compacted");
+    let vacuum: i64 = sqlx::query_scalar("PRAGMA auto_vacuum")
+        .fetch_one(&mut c)
+        .await
+        .unwrap();
+    assert_eq!(vacuum, 2, "incremental vacuum is on");
+    c.close().await.unwrap();
+    let size_after = std::fs::metadata(&db).unwrap().len();
+    assert!(
+        size_after < size_before,
+        "{fixture}: {size_before} bytes before, {size_after} after"
+    );
+}
+
+#[tokio::test]
+async fn the_first_releases_values_read_back_exactly() {
+    migrates_value_for_value("release-0.1.0-124c5d1.db").await;
+}
+
+/// The database of release 0.2 (commit 9f8c27a: a run with every training
+/// option, killed at generation 12 of 30, and a genome a user imported).
+#[tokio::test]
+async fn the_second_releases_values_read_back_exactly() {
+    migrates_value_for_value("release-0.2.0-9f8c27a.db").await;
+}
+
+/// Deleting runs never deletes a genome a user imported: the migration
+/// marks an earlier release's genomes that are in no population.
+#[tokio::test]
+async fn an_imported_genome_is_marked_so() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/release-0.2.0-9f8c27a.db"),
+        &db,
+    )
+    .unwrap();
+    Store::open(&db).await.unwrap().close().await;
+    let imported: Vec<String> = {
+        let mut c = SqliteConnectOptions::new()
+            .filename(&db)
+            .connect()
+            .await
+            .unwrap();
+        let rows = sqlx::query_scalar("SELECT lower(hex(hash)) FROM genomes WHERE imported = 1")
+            .fetch_all(&mut c)
+            .await
+            .unwrap();
+        c.close().await.unwrap();
+        rows
+    };
+    assert_eq!(
+        imported,
+        ["cd7506844011bce61faf4f6d807e873f211274f1ed81a7f3a99e210ee5b44b4f"]
+    );
+}

@@ -204,9 +204,10 @@ async fn genomes_travel_to_each_worker_once() {
     let fetched = c.genomes(&all).await.unwrap();
     assert_eq!(fetched.len(), all.len());
     let stored = c.store.genomes(&all).await.unwrap();
-    for (hash, json) in stored {
+    assert_eq!(stored.len(), all.len());
+    for (hash, genome) in stored {
         let body = fetched.iter().find(|g| g.hash == hash).unwrap();
-        let genome = neural::Genome::from_json(&json).unwrap();
+        assert_eq!(evolution::genome_hash(&genome), hash);
         assert_eq!(body.genome.as_ref().unwrap().to_genome().unwrap(), genome);
     }
     assert!(c.genomes(&["nope".to_string()]).await.unwrap().is_empty());

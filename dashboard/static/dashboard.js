@@ -52,6 +52,20 @@ async function refreshRuns() {
       b.onclick = () => api("POST", `/api/runs/${r.id}/${b.textContent}`).then(refreshRuns, (e) => say(e.message, true));
       actions.appendChild(b);
     }
+    if (r.status !== "running") {
+      // A running run is paused first (the API refuses it otherwise).
+      const d = document.createElement("button");
+      d.textContent = "delete";
+      d.className = "delete";
+      d.onclick = () => {
+        if (!confirm(`Delete run ${r.id} (${r.name}) and everything stored of it? This cannot be undone.`)) return;
+        api("DELETE", `/api/runs/${r.id}`).then((done) => {
+          say(`run ${r.id} deleted: ${done.games} games, ${done.genomes} genomes, ${Math.round(done.bytes_freed / 1024)} KiB given back`);
+          refreshRuns();
+        }, (e) => say(e.message, true));
+      };
+      actions.appendChild(d);
+    }
     body.appendChild(tr);
   }
 }

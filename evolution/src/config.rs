@@ -123,9 +123,17 @@ pub struct RunConfig {
     /// first places of the initial population; the rest is random. So a
     /// user can continue evolving from an exported champion.
     pub seed_genomes: Vec<String>,
-    /// Record the champion's two games of every generation as replays (for
-    /// the dashboard). Default true.
+    /// Record the champion's two games as replays (for the dashboard).
+    /// Default true.
     pub replays: bool,
+    /// With `replays`, which generations record them: the first, the last
+    /// and every `replays_every`-th (1: every generation). Default 20: a
+    /// replay is about 17 KB compressed, most of what a generation would
+    /// store (docs/BENCHMARKS.md, storage).
+    pub replays_every: u32,
+    /// With `replays`, also record every generation whose champion is not
+    /// the previous generation's. Default false.
+    pub replays_on_change: bool,
     /// Training options beyond the paper's cycle (all off by default).
     pub training: TrainingConfig,
 }
@@ -145,6 +153,8 @@ impl Default for RunConfig {
             absolute_fitness: AbsoluteFitnessConfig::default(),
             seed_genomes: Vec::new(),
             replays: true,
+            replays_every: 20,
+            replays_on_change: false,
             training: TrainingConfig::default(),
         }
     }
@@ -192,6 +202,12 @@ impl RunConfig {
             return Err(config_error(
                 "generations",
                 format!("must be within 1..=1000000, found {}", self.generations),
+            ));
+        }
+        if !(1..=1_000_000).contains(&self.replays_every) {
+            return Err(config_error(
+                "replays_every",
+                format!("must be within 1..=1000000, found {}", self.replays_every),
             ));
         }
         self.game

@@ -65,21 +65,35 @@ pub fn measures_absolute(config: &RunConfig, generation: u32) -> bool {
     every > 0 && (generation + 1) % every == 0
 }
 
+/// Whether generation `g` records its champion's games as replays
+/// (`replays`, `replays_every`, `replays_on_change`); `champion_changed`:
+/// its champion is not the previous generation's.
+pub fn records_replays(config: &RunConfig, generation: u32, champion_changed: bool) -> bool {
+    config.replays
+        && (generation == 0
+            || generation + 1 == config.generations
+            || generation % config.replays_every.max(1) == 0
+            || (config.replays_on_change && champion_changed))
+}
+
 /// The exhibition games of generation `g`, whose champion is in slot
-/// `champion` and whose tournament was `planned`: with `replays`, the
-/// champion's first reciprocal pair (legs 0 and 1); then, when
+/// `champion` and whose tournament was `planned`: when it
+/// [`records_replays`], the champion's first reciprocal pair (legs 0 and
+/// 1); then, when
 /// [`measures_absolute`], `absolute_fitness.games` games against KB in the
 /// run's `world`, new places each, half with each colour.
 pub fn exhibitions(
     config: &RunConfig,
     generation: u32,
     champion: usize,
+    champion_changed: bool,
     planned: &[PlannedGame],
 ) -> Vec<Exhibition> {
     let robots = config.game.robots_per_team as u32;
+    let replays = records_replays(config, generation, champion_changed);
     let mut out: Vec<Exhibition> = planned
         .iter()
-        .filter(|game| config.replays && game.slot == champion && game.leg < 2)
+        .filter(|game| replays && game.slot == champion && game.leg < 2)
         .map(|game| Exhibition {
             kind: ExhibitionKind::Replay,
             idx: game.leg,

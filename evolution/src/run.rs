@@ -180,7 +180,9 @@ impl Run {
 
         // The champion against KB, when this generation measures it.
         let absolute = if exhibition::measures_absolute(config, g) {
-            let games: Vec<_> = exhibition::exhibitions(config, g, stats.champion, &planned)
+            // Replays are not played here, so whether the champion changed
+            // does not matter.
+            let games: Vec<_> = exhibition::exhibitions(config, g, stats.champion, false, &planned)
                 .into_iter()
                 .filter(|e| e.kind == ExhibitionKind::Absolute)
                 .collect();

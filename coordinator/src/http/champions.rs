@@ -32,7 +32,7 @@ async fn champion_of(
             ApiError::NotFound(format!("run {} has not finished a generation yet", run.id))
         })?,
     };
-    let body = s
+    let genome = s
         .coordinator
         .store
         .genome(&row.champion)
@@ -40,7 +40,6 @@ async fn champion_of(
         .ok_or_else(|| {
             ApiError::Internal(anyhow::anyhow!("champion genome {} missing", row.champion))
         })?;
-    let genome = neural::Genome::from_json(&body).map_err(|e| ApiError::Internal(e.into()))?;
     Ok((row, genome))
 }
 

@@ -17,13 +17,13 @@ pub(super) async fn get(
             "no genome {hash:?} (ids are 64 hex digits)"
         )));
     }
-    let body = s
+    let genome = s
         .coordinator
         .store
         .genome(&hash)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no genome {hash}")))?;
-    Ok(typed("application/json", body))
+    Ok(typed("application/json", genome.to_json()))
 }
 
 /// Imports a genome (`evoctf-genome/1`, validated); answers its id.

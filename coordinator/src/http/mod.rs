@@ -43,7 +43,7 @@ pub fn router(state: AppState) -> Router {
     Router::new()
         .route("/healthz", get(metrics::healthz))
         .route("/api/runs", get(runs::list).post(runs::create))
-        .route("/api/runs/{id}", get(runs::get))
+        .route("/api/runs/{id}", get(runs::get).delete(runs::delete))
         .route("/api/runs/{id}/pause", post(runs::pause))
         .route("/api/runs/{id}/resume", post(runs::resume))
         .route("/api/runs/{id}/generations", get(runs::generations))

@@ -1,5 +1,5 @@
-//! Runs: list, create, read, pause and resume; their statistics and
-//! absolute fitness.
+//! Runs: list, create, read, pause, resume and delete; their statistics
+//! and absolute fitness.
 
 use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Page, RunPath, parse_id, typed};
 use crate::store::{RunRow, RunStatus};
@@ -114,6 +114,27 @@ pub(super) async fn resume(
     ApiPath(id): ApiPath<String>,
 ) -> Result<Json<RunView>, ApiError> {
     set_paused(s, &id, false).await
+}
+
+/// Deletes a paused, finished or failed run and what is stored of it; a
+/// running run must be paused first (409).
+pub(super) async fn delete(
+    State(s): State<AppState>,
+    _: Authorized,
+    ApiPath(id): ApiPath<String>,
+) -> Result<Json<Value>, ApiError> {
+    let id = parse_id(&id, "run")?;
+    let deleted = s
+        .coordinator
+        .delete_run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
+    Ok(Json(json!({
+        "deleted": id,
+        "games": deleted.games,
+        "genomes": deleted.genomes,
+        "bytes_freed": deleted.bytes_freed,
+    })))
 }
 
 async fn set_paused(s: AppState, id: &str, paused: bool) -> Result<Json<RunView>, ApiError> {

@@ -1,0 +1,336 @@
+//! `cargo bench -p e2e --bench capacity`
+//!
+//! The coordinator's capacity: how many results a second it takes over
+//! real gRPC from many workers. The workers are simulated: each is its own
+//! gRPC connection that joins, leases, and reports results recorded from
+//! genuine games of the very same run played before (so every result is
+//! correct, and the spot checks of verification pass). It plays nothing,
+//! so what limits the rate is the coordinator alone: leases, result checks,
+//! the result buffer, SQLite, generation closes.
+//!
+//! The run: P = `EVOCTF_CAPACITY_POPULATION` (default 1000, so 2000 games a
+//! generation), `EVOCTF_CAPACITY_GENERATIONS` generations (default 12),
+//! tournament games only, 20-tick games (the recording is quick; the
+//! coordinator's work for a result does not depend on a game's length).
+//! Workers trusted at join (`--trust-after 0`), results spot-checked at
+//! the default 3 %. Release binaries; the load generator runs on the same
+//! machine as the coordinator and competes with it for the cores.
+//!
+//! For 1, 8, 64 and 256 workers (`EVOCTF_CAPACITY_WORKERS`, comma-separated,
+//! overrides), each leasing up to `EVOCTF_CAPACITY_BATCH` games (default
+//! 64) at a time: results a second from the end of generation 0 to the end
+//! of the last (the coordinator's timestamps), leases a second, the time a
+//! report takes to be answered (median and 99th percentile), and the
+//! coordinator's CPU time per result.
+
+use e2e::*;
+use proto::v1;
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+fn run_config() -> String {
+    format!(
+        "name = \"capacity\"\nseed = 21\npopulation = {}\ngenerations = {}\nreplays = false\n\
+         [game]\nmax_ticks = 20\n[absolute_fitness]\nevery = 0\n",
+        env_or("EVOCTF_CAPACITY_POPULATION", 1000_usize),
+        env_or("EVOCTF_CAPACITY_GENERATIONS", 12_u32),
+    )
+}
+
+/// A game's identity in any run of this configuration.
+type Key = (String, String, u64);
+
+/// Plays the run once with the coordinator's own workers and records every
+/// game's result from the REST API.
+fn record(dir: &std::path::Path) -> HashMap<Key, serde_json::Value> {
+    let config = dir.join("record.toml");
+    std::fs::write(&config, run_config()).expect("write config");
+    let ports = Ports::new();
+    let log = dir.join("record.log");
+    let _c = start_coordinator(
+        &dir.join("record.db"),
+        &ports,
+        &[
+            "--no-default-run",
+            "--run-config",
+            config.to_str().unwrap_or_default(),
+        ],
+        &log,
+    );
+    wait_for(Duration::from_secs(1800), || {
+        http_get(ports.http, "/api/runs/1")
+            .ok()
+            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| v["status"] == "finished")
+    });
+    let generations = env_or("EVOCTF_CAPACITY_GENERATIONS", 12_u32);
+    let mut recorded = HashMap::new();
+    for g in 0..generations {
+        for game in json(
+            ports.http,
+            &format!("/api/runs/1/games?generation={g}&limit=10000"),
+        )
+        .as_array()
+        .cloned()
+        .unwrap_or_default()
+        {
+            let key = (
+                game["red"].as_str().unwrap_or_default().to_string(),
+                game["green"].as_str().unwrap_or_default().to_string(),
+                game["seed"]
+                    .as_str()
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(0),
+            );
+            recorded.insert(key, game["result"].clone());
+        }
+    }
+    recorded
+}
+
+/// A recorded result as a worker reports it.
+fn wire(game_id: i64, result: &serde_json::Value) -> v1::GameResult {
+    let outcome: arena::Outcome =
+        serde_json::from_value(result.clone()).expect("a recorded outcome");
+    v1::GameResult::from_outcome(game_id, &outcome, Vec::new())
+}
+
+#[derive(Default)]
+struct Counters {
+    results: AtomicU64,
+    leases: AtomicU64,
+    unknown: AtomicU64,
+}
+
+/// One simulated worker: leases until `done`, answering every game from
+/// the recording; returns how long each report took to be answered.
+async fn simulated_worker(
+    n: usize,
+    grpc: String,
+    batch: u32,
+    recorded: Arc<HashMap<Key, serde_json::Value>>,
+    counters: Arc<Counters>,
+    done: Arc<AtomicBool>,
+) -> Vec<Duration> {
+    let mut client = loop {
+        match proto::SchedulerClient::connect(grpc.clone()).await {
+            Ok(c) => break c.max_decoding_message_size(64 * 1024 * 1024),
+            Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
+        }
+    };
+    let joined = client
+        .join(v1::JoinRequest {
+            name: format!("simulated-{n}"),
+            threads: 1,
+            version: env!("CARGO_PKG_VERSION").to_string(),
+        })
+        .await
+        .expect("join")
+        .into_inner();
+    let id = joined.worker_id;
+    let mut latencies = Vec::new();
+    while !done.load(Ordering::Relaxed) {
+        let lease = match client
+            .lease(v1::LeaseRequest {
+                worker_id: id.clone(),
+                max_games: batch,
+            })
+            .await
+        {
+            Ok(r) => r.into_inner(),
+            Err(e) => panic!("lease: {e}"),
+        };
+        counters.leases.fetch_add(1, Ordering::Relaxed);
+        if lease.games.is_empty() {
+            tokio::time::sleep(Duration::from_millis(u64::from(
+                lease.retry_after_ms.clamp(1, 100),
+            )))
+            .await;
+            continue;
+        }
+        let results: Vec<v1::GameResult> = lease
+            .games
+            .iter()
+            .filter_map(|g| {
+                let found = recorded.get(&(g.red.clone(), g.green.clone(), g.seed));
+                if found.is_none() {
+                    counters.unknown.fetch_add(1, Ordering::Relaxed);
+                }
+                found.map(|r| wire(g.game_id, r))
+            })
+            .collect();
+        let started = Instant::now();
+        let reply = client
+            .report(v1::ReportRequest {
+                worker_id: id.clone(),
+                results,
+            })
+            .await
+            .expect("report")
+            .into_inner();
+        latencies.push(started.elapsed());
+        counters
+            .results
+            .fetch_add(u64::from(reply.accepted), Ordering::Relaxed);
+    }
+    latencies
+}
+
+struct Measured {
+    workers: usize,
+    results_per_second: f64,
+    leases_per_second: f64,
+    report_p50_ms: f64,
+    report_p99_ms: f64,
+    cpu_ms_per_result: f64,
+    unknown: u64,
+}
+
+fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    (ticks(11) + ticks(12)) / 100.0
+}
+
+fn seconds_of_day(stamp: &serde_json::Value) -> f64 {
+    let t = stamp.as_str().unwrap_or_default();
+    let hms = t.get(11..23).unwrap_or("00:00:00.000");
+    let p: Vec<f64> = hms.split(':').filter_map(|x| x.parse().ok()).collect();
+    p.first().copied().unwrap_or(0.0) * 3600.0
+        + p.get(1).copied().unwrap_or(0.0) * 60.0
+        + p.get(2).copied().unwrap_or(0.0)
+}
+
+fn load(
+    dir: &std::path::Path,
+    workers: usize,
+    batch: u32,
+    recorded: &Arc<HashMap<Key, serde_json::Value>>,
+) -> Measured {
+    let config = dir.join(format!("load-{workers}.toml"));
+    std::fs::write(&config, run_config()).expect("write config");
+    let ports = Ports::new();
+    let log = dir.join(format!("load-{workers}.log"));
+    let coordinator = start_coordinator(
+        &dir.join(format!("load-{workers}.db")),
+        &ports,
+        &[
+            "--no-default-run",
+            "--run-config",
+            config.to_str().unwrap_or_default(),
+            "--local-workers",
+            "0",
+            "--trust-after",
+            "0",
+        ],
+        &log,
+    );
+    let counters = Arc::new(Counters::default());
+    let done = Arc::new(AtomicBool::new(false));
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let started = Instant::now();
+    let latencies: Vec<Duration> = rt.block_on(async {
+        let tasks: Vec<_> = (0..workers)
+            .map(|n| {
+                tokio::spawn(simulated_worker(
+                    n,
+                    ports.grpc_url(),
+                    batch,
+                    recorded.clone(),
+                    counters.clone(),
+                    done.clone(),
+                ))
+            })
+            .collect();
+        let http = ports.http;
+        let watch = done.clone();
+        tokio::task::spawn_blocking(move || {
+            wait_for(Duration::from_secs(1800), || {
+                http_get(http, "/api/runs/1")
+                    .ok()
+                    .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+                    .is_some_and(|v| v["status"] == "finished")
+            });
+            watch.store(true, Ordering::Relaxed);
+        })
+        .await
+        .expect("watcher");
+        let mut all = Vec::new();
+        for t in tasks {
+            all.extend(t.await.expect("simulated worker"));
+        }
+        all
+    });
+    let wall = started.elapsed().as_secs_f64();
+    let stamps = json(ports.http, "/api/runs/1/generations");
+    let generations = stamps.as_array().map_or(0, Vec::len);
+    let span = seconds_of_day(&stamps[generations - 1]["finished_at"])
+        - seconds_of_day(&stamps[0]["finished_at"]);
+    let games_after_first =
+        (generations - 1) as f64 * 2.0 * env_or("EVOCTF_CAPACITY_POPULATION", 1000_usize) as f64;
+    let cpu = cpu_seconds(coordinator.child.id());
+    let results = counters.results.load(Ordering::Relaxed) as f64;
+    drop(coordinator);
+    let mut ms: Vec<f64> = latencies.iter().map(|d| d.as_secs_f64() * 1000.0).collect();
+    ms.sort_by(f64::total_cmp);
+    let at = |q: f64| {
+        ms.get(((ms.len() as f64 - 1.0) * q) as usize)
+            .copied()
+            .unwrap_or(0.0)
+    };
+    Measured {
+        workers,
+        results_per_second: games_after_first / span,
+        leases_per_second: counters.leases.load(Ordering::Relaxed) as f64 / wall,
+        report_p50_ms: at(0.5),
+        report_p99_ms: at(0.99),
+        cpu_ms_per_result: cpu * 1000.0 / results.max(1.0),
+        unknown: counters.unknown.load(Ordering::Relaxed),
+    }
+}
+
+fn main() {
+    use_release();
+    let dir = tempfile::tempdir().expect("temp dir");
+    let started = Instant::now();
+    let recorded = Arc::new(record(dir.path()));
+    eprintln!(
+        "recorded {} results in {:.1} s",
+        recorded.len(),
+        started.elapsed().as_secs_f64()
+    );
+    let workers: Vec<usize> = std::env::var("EVOCTF_CAPACITY_WORKERS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|w| w.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![1, 8, 64, 256]);
+    let batch = env_or("EVOCTF_CAPACITY_BATCH", 64_u32);
+    println!("workers  results/s  leases/s  report p50 ms  p99 ms  coordinator CPU ms/result");
+    for w in workers {
+        let m = load(dir.path(), w, batch, &recorded);
+        assert_eq!(m.unknown, 0, "a leased game was not in the recording");
+        println!(
+            "{:>7}  {:>9.0}  {:>8.0}  {:>13.2}  {:>6.2}  {:>25.4}",
+            m.workers,
+            m.results_per_second,
+            m.leases_per_second,
+            m.report_p50_ms,
+            m.report_p99_ms,
+            m.cpu_ms_per_result
+        );
+    }
+}
