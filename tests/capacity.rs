@@ -18,7 +18,8 @@
 //!
 //! For 1, 8, 64 and 256 workers (`EVOCTF_CAPACITY_WORKERS`, comma-separated,
 //! overrides), each leasing up to `EVOCTF_CAPACITY_BATCH` games (default
-//! 64) at a time: results a second from the end of generation 0 to the end
+//! 64) at a time and keeping up to 8 reports in flight (a real worker
+//! leases and plays on while its reports wait to be stored): results a second from the end of generation 0 to the end
 //! of the last (the coordinator's timestamps), leases a second, the time a
 //! report takes to be answered (median and 99th percentile), and the
 //! coordinator's CPU time per result.
@@ -111,8 +112,14 @@ struct Counters {
     unknown: AtomicU64,
 }
 
+/// Reports a worker keeps in flight, as a real worker does: the
+/// coordinator answers a report once its results are stored, at most
+/// `RESULT_FLUSH` (250 ms) later, and the worker leases and plays on.
+const IN_FLIGHT: usize = 8;
+
 /// One simulated worker: leases until `done`, answering every game from
-/// the recording; returns how long each report took to be answered.
+/// the recording, with up to [`IN_FLIGHT`] reports travelling; returns
+/// how long each report took to be answered.
 async fn simulated_worker(
     n: usize,
     grpc: String,
@@ -138,6 +145,8 @@ async fn simulated_worker(
         .into_inner();
     let id = joined.worker_id;
     let mut latencies = Vec::new();
+    let mut reporting: std::collections::VecDeque<tokio::task::JoinHandle<Duration>> =
+        std::collections::VecDeque::new();
     while !done.load(Ordering::Relaxed) {
         let lease = match client
             .lease(v1::LeaseRequest {
@@ -168,19 +177,28 @@ async fn simulated_worker(
                 found.map(|r| wire(g.game_id, r))
             })
             .collect();
-        let started = Instant::now();
-        let reply = client
-            .report(v1::ReportRequest {
-                worker_id: id.clone(),
-                results,
-            })
-            .await
-            .expect("report")
-            .into_inner();
-        latencies.push(started.elapsed());
-        counters
-            .results
-            .fetch_add(u64::from(reply.accepted), Ordering::Relaxed);
+        let mut c = client.clone();
+        let request = v1::ReportRequest {
+            worker_id: id.clone(),
+            results,
+        };
+        let counters = counters.clone();
+        reporting.push_back(tokio::spawn(async move {
+            let started = Instant::now();
+            let reply = c.report(request).await.expect("report").into_inner();
+            counters
+                .results
+                .fetch_add(u64::from(reply.accepted), Ordering::Relaxed);
+            started.elapsed()
+        }));
+        while reporting.len() >= IN_FLIGHT {
+            if let Some(oldest) = reporting.pop_front() {
+                latencies.push(oldest.await.expect("report task"));
+            }
+        }
+    }
+    for r in reporting {
+        latencies.push(r.await.expect("report task"));
     }
     latencies
 }

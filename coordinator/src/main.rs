@@ -49,8 +49,13 @@ struct Cli {
     /// (default: one per CPU; 0 for none).
     #[arg(long, env = "EVOCTF_LOCAL_WORKERS", value_name = "N")]
     local_workers: Option<usize>,
-    /// Do not start the default experiment when the database has no run.
-    #[arg(long, env = "EVOCTF_NO_DEFAULT_RUN")]
+    /// Do not start the default experiment when the database has no run
+    /// (in the environment: 1, true, yes or on; 0, false, no or off).
+    #[arg(
+        long,
+        env = "EVOCTF_NO_DEFAULT_RUN",
+        value_parser = clap::builder::BoolishValueParser::new()
+    )]
     no_default_run: bool,
     /// Start a run from this configuration file (TOML, or JSON if it ends in
     /// .json) — unless the database already holds a run of that name, so a
