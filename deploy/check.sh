@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # Offline checks of the deployment files (run by .ci/run). What they prove:
 # the Kubernetes manifests are valid against the Kubernetes API schemas, the
-# kustomization renders, and the compose file is a valid Compose file. What
-# they cannot prove here: that the image builds and the containers run — no
-# container engine or cluster is available on this machine.
+# kustomization renders, and the compose file is a valid Compose file. That
+# the image builds and the compose stack runs is proven by running it, in
+# tests/containers.rs; no cluster is available here for the manifests.
 set -euo pipefail
 cd "$(dirname "$0")"
 

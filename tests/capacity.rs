@@ -9,7 +9,7 @@
 //! the result buffer, SQLite, generation closes.
 //!
 //! The run: P = `EVOCTF_CAPACITY_POPULATION` (default 1000, so 2000 games a
-//! generation), `EVOCTF_CAPACITY_GENERATIONS` generations (default 12),
+//! generation), `EVOCTF_CAPACITY_GENERATIONS` generations (default 20),
 //! tournament games only, 20-tick games (the recording is quick; the
 //! coordinator's work for a result does not depend on a game's length).
 //! Workers trusted at join (`--trust-after 0`), results spot-checked at
@@ -43,7 +43,7 @@ fn run_config() -> String {
         "name = \"capacity\"\nseed = 21\npopulation = {}\ngenerations = {}\nreplays = false\n\
          [game]\nmax_ticks = 20\n[absolute_fitness]\nevery = 0\n",
         env_or("EVOCTF_CAPACITY_POPULATION", 1000_usize),
-        env_or("EVOCTF_CAPACITY_GENERATIONS", 12_u32),
+        env_or("EVOCTF_CAPACITY_GENERATIONS", 20_u32),
     )
 }
 
@@ -73,7 +73,7 @@ fn record(dir: &std::path::Path) -> HashMap<Key, serde_json::Value> {
             .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
             .is_some_and(|v| v["status"] == "finished")
     });
-    let generations = env_or("EVOCTF_CAPACITY_GENERATIONS", 12_u32);
+    let generations = env_or("EVOCTF_CAPACITY_GENERATIONS", 20_u32);
     let mut recorded = HashMap::new();
     for g in 0..generations {
         for game in json(

@@ -125,6 +125,10 @@ pub struct Scheduler<G> {
     workers: HashMap<String, Worker>,
     /// The run served last, so concurrent runs share the workers.
     cursor: i64,
+    /// No lease runs out before this (`None`: none is out). A lower bound:
+    /// heartbeats only push deadlines later. [`Scheduler::expire`] scans
+    /// the games only once it has passed, not at every lease.
+    earliest: Option<Instant>,
 }
 
 impl<G: Clone> Scheduler<G> {
@@ -138,6 +142,7 @@ impl<G: Clone> Scheduler<G> {
             checks: VecDeque::new(),
             workers: HashMap::new(),
             cursor: 0,
+            earliest: None,
         }
     }
 
@@ -429,6 +434,7 @@ impl<G: Clone> Scheduler<G> {
             .filter_map(|id| {
                 let e = self.games.get_mut(id)?;
                 e.lease = Some((worker.to_string(), deadline));
+                self.earliest = Some(self.earliest.map_or(deadline, |t| t.min(deadline)));
                 e.holders.insert(worker.to_string());
                 Some((*id, e.game.clone()))
             })
@@ -560,18 +566,26 @@ impl<G: Clone> Scheduler<G> {
     /// queues (in the order planned). Their holders may still report them.
     /// Returns how many ran out.
     pub fn expire(&mut self, now: Instant) -> usize {
+        if self.earliest.is_none_or(|t| now < t) {
+            return 0;
+        }
         let mut back: Vec<(i64, i64, Queue)> = Vec::new();
+        let mut earliest: Option<Instant> = None;
         for (id, e) in self.games.iter_mut() {
-            if e.lease
-                .as_ref()
-                .is_some_and(|(_, deadline)| *deadline <= now)
-            {
-                if let Some((worker, _)) = e.lease.take() {
-                    tracing::info!(game = id, %worker, "lease expired; the game goes back to the queue");
+            match &e.lease {
+                Some((_, deadline)) if *deadline <= now => {
+                    if let Some((worker, _)) = e.lease.take() {
+                        tracing::info!(game = id, %worker, "lease expired; the game goes back to the queue");
+                    }
+                    back.push((e.run, *id, e.queue));
                 }
-                back.push((e.run, *id, e.queue));
+                Some((_, deadline)) => {
+                    earliest = Some(earliest.map_or(*deadline, |t| t.min(*deadline)));
+                }
+                None => {}
             }
         }
+        self.earliest = earliest;
         back.sort_by_key(|(run, id, _)| (*run, *id));
         let mut expired = 0;
         for (run, game, queue) in back.into_iter().rev() {
@@ -757,6 +771,22 @@ mod tests {
         }
         assert!(!s.heartbeat("nobody", t0));
         assert!(s.lease("nobody", 8, t0).is_none());
+    }
+
+    /// `expire` scans only once the earliest deadline may have passed;
+    /// heartbeats push deadlines past that bound, and the scan finds them.
+    #[test]
+    fn expiry_is_exact_with_heartbeats_between_scans() {
+        let t0 = Instant::now();
+        let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
+        s.lease("a", 1, t0).unwrap();
+        s.lease("b", 1, at(t0, 10)).unwrap();
+        assert!(s.heartbeat("a", at(t0, 20)));
+        assert_eq!(s.expire(at(t0, 30)), 0, "a's lease runs to 50 now");
+        assert_eq!(s.expire(at(t0, 40)), 1, "b's, from 10, ran out at 40");
+        assert_eq!(s.expire(at(t0, 49)), 0);
+        assert_eq!(s.expire(at(t0, 50)), 1);
+        assert_eq!(s.expire(at(t0, 500)), 0, "nothing is leased");
     }
 
     #[test]

@@ -1810,6 +1810,8 @@ async fn insert_population(
             bases.extend(rows.into_iter().map(|(h, id, depth)| (h, (id, depth))));
         }
         let mut rows = Vec::with_capacity(population.genomes.len());
+        let mut encoder =
+            codec::Encoder::new().map_err(|e| StoreError::corrupt("a genome encoder", e))?;
         for g in population.genomes {
             let base = g.parent.as_ref().and_then(|(hash, parent)| {
                 let &(id, depth) = bases.get(hash)?;
@@ -1818,11 +1820,11 @@ async fn insert_population(
             let fail = |e| StoreError::corrupt(format!("genome {}", g.hash), e);
             let (body, base, depth) = match base {
                 Some((id, depth, parent)) => (
-                    codec::encode(&g.compact, Some(parent)).map_err(fail)?,
+                    encoder.encode(&g.compact, Some(parent)).map_err(fail)?,
                     Some(id),
                     depth,
                 ),
-                None => (codec::encode(&g.compact, None).map_err(fail)?, None, 0),
+                None => (encoder.encode(&g.compact, None).map_err(fail)?, None, 0),
             };
             rows.push((g.hash.as_str(), body, base, depth));
         }
@@ -1838,21 +1840,56 @@ async fn insert_population(
         });
         genomes.build().execute(&mut **tx).await?;
     }
+    let ids = genome_ids(tx, population.hashes.iter().map(String::as_str)).await?;
     let mut slots =
         sqlx::QueryBuilder::new("INSERT INTO population (run_id, generation, slot, genome) ");
-    slots.push_values(
-        population.hashes.iter().enumerate(),
-        |mut b, (slot, hash)| {
-            b.push_bind(run)
-                .push_bind(generation)
-                .push_bind(slot as i64)
-                .push("(SELECT id FROM genomes WHERE hash = unhex(")
-                .push_bind_unseparated(hash)
-                .push_unseparated("))");
-        },
-    );
+    let mut rows = Vec::with_capacity(population.hashes.len());
+    for (slot, hash) in population.hashes.iter().enumerate() {
+        rows.push((slot as i64, genome_id(&ids, hash)?));
+    }
+    slots.push_values(rows, |mut b, (slot, genome)| {
+        b.push_bind(run)
+            .push_bind(generation)
+            .push_bind(slot)
+            .push_bind(genome);
+    });
     slots.build().execute(&mut **tx).await?;
     Ok(())
+}
+
+/// The integer ids of stored genomes, by hash, in one query. (One
+/// statement with a sub-select a row opens a cursor per sub-select, and
+/// SQLite's cost of opening one grows with those already open: thousands
+/// of them made a generation's close quadratic.)
+async fn genome_ids<'h>(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    hashes: impl Iterator<Item = &'h str>,
+) -> Result<std::collections::HashMap<String, i64>> {
+    let mut wanted: Vec<&str> = hashes.collect();
+    wanted.sort_unstable();
+    wanted.dedup();
+    let mut ids = std::collections::HashMap::with_capacity(wanted.len());
+    // Within SQLite's limit of bound parameters.
+    for chunk in wanted.chunks(10_000) {
+        let mut q =
+            sqlx::QueryBuilder::new("SELECT lower(hex(hash)), id FROM genomes WHERE hash IN (");
+        let mut list = q.separated(", ");
+        for h in chunk {
+            list.push("unhex(")
+                .push_bind_unseparated(*h)
+                .push_unseparated(")");
+        }
+        q.push(")");
+        let rows: Vec<(String, i64)> = q.build_query_as().fetch_all(&mut **tx).await?;
+        ids.extend(rows);
+    }
+    Ok(ids)
+}
+
+fn genome_id(ids: &std::collections::HashMap<String, i64>, hash: &str) -> Result<i64> {
+    ids.get(hash)
+        .copied()
+        .ok_or_else(|| StoreError::corrupt(format!("genome {hash}"), "it is not stored"))
 }
 
 async fn insert_games(
@@ -1861,24 +1898,34 @@ async fn insert_games(
     generation: u32,
     games: &[GameRow],
 ) -> Result<()> {
-    let mut q = sqlx::QueryBuilder::new(
-        "INSERT INTO games (id, run_id, generation, slot, leg, world, red, green, seed) ",
-    );
-    q.push_values(games, |mut b, g| {
-        b.push_bind(g.id)
-            .push_bind(run)
-            .push_bind(generation)
-            .push_bind(g.slot as i64)
-            .push_bind(i64::from(g.leg))
-            .push_bind(g.world as i64)
-            .push("(SELECT id FROM genomes WHERE hash = unhex(")
-            .push_bind_unseparated(&g.red)
-            .push_unseparated("))")
-            .push("(SELECT id FROM genomes WHERE hash = unhex(")
-            .push_bind_unseparated(&g.green)
-            .push_unseparated("))")
-            .push_bind(seed_to_db(g.seed));
-    });
-    q.build().execute(&mut **tx).await?;
+    let ids = genome_ids(
+        tx,
+        games
+            .iter()
+            .flat_map(|g| [g.red.as_str(), g.green.as_str()]),
+    )
+    .await?;
+    let mut rows = Vec::with_capacity(games.len());
+    for g in games {
+        rows.push((g, genome_id(&ids, &g.red)?, genome_id(&ids, &g.green)?));
+    }
+    // In statements within SQLite's limit of bound parameters.
+    for chunk in rows.chunks(3000) {
+        let mut q = sqlx::QueryBuilder::new(
+            "INSERT INTO games (id, run_id, generation, slot, leg, world, red, green, seed) ",
+        );
+        q.push_values(chunk, |mut b, (g, red, green)| {
+            b.push_bind(g.id)
+                .push_bind(run)
+                .push_bind(generation)
+                .push_bind(g.slot as i64)
+                .push_bind(i64::from(g.leg))
+                .push_bind(g.world as i64)
+                .push_bind(*red)
+                .push_bind(*green)
+                .push_bind(seed_to_db(g.seed));
+        });
+        q.build().execute(&mut **tx).await?;
+    }
     Ok(())
 }

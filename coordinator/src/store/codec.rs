@@ -18,9 +18,10 @@ const AGAINST_BASE: u8 = 2;
 /// The longest chain of bases a body may rest on.
 pub const MAX_DEPTH: u32 = 64;
 
-/// zstd's level: the bodies are small, so the strongest levels cost tens
-/// of microseconds a genome.
-const LEVEL: i32 = 19;
+/// zstd's level. Measured on offspring of the default mutation: level 6
+/// gives 197 bytes in 29 µs a genome, level 19 199 bytes in 263 µs (its
+/// context alone is costly to make), level 3 206 bytes in 27 µs.
+const LEVEL: i32 = 6;
 
 /// The largest compact form read back (a genome at the neuron limit with
 /// every weight present is about 20 MiB as JSON, less in binary).
@@ -31,23 +32,50 @@ const MAX_COMPACT: usize = 32 * 1024 * 1024;
 #[error("{0}")]
 pub struct CodecError(String);
 
-/// Compresses a compact form, against `base`'s compact form when given.
-pub fn encode(compact: &[u8], base: Option<&[u8]>) -> Result<Vec<u8>, CodecError> {
-    let fail = |e: std::io::Error| CodecError(format!("zstd: {e}"));
-    let mut z = match base {
-        Some(dict) => zstd::bulk::Compressor::with_dictionary(LEVEL, dict),
-        None => zstd::bulk::Compressor::new(LEVEL),
+/// Compresses compact forms; one context serves many genomes (making a
+/// zstd context costs more than compressing one small body).
+pub struct Encoder {
+    z: zstd::bulk::Compressor<'static>,
+}
+
+impl std::fmt::Debug for Encoder {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Encoder")
     }
-    .map_err(fail)?;
-    z.include_checksum(true).map_err(fail)?;
-    let frame = z.compress(compact).map_err(fail)?;
-    let len = u32::try_from(compact.len())
-        .map_err(|_| CodecError(format!("{} bytes is too long", compact.len())))?;
-    let mut body = Vec::with_capacity(5 + frame.len());
-    body.push(if base.is_some() { AGAINST_BASE } else { ALONE });
-    body.extend_from_slice(&len.to_le_bytes());
-    body.extend_from_slice(&frame);
-    Ok(body)
+}
+
+impl Encoder {
+    pub fn new() -> Result<Encoder, CodecError> {
+        let mut z = zstd::bulk::Compressor::new(LEVEL).map_err(zstd_error)?;
+        z.include_checksum(true).map_err(zstd_error)?;
+        Ok(Encoder { z })
+    }
+
+    /// The body of a compact form, compressed against `base`'s compact
+    /// form when given.
+    pub fn encode(&mut self, compact: &[u8], base: Option<&[u8]>) -> Result<Vec<u8>, CodecError> {
+        // An empty dictionary is none.
+        self.z
+            .set_dictionary(LEVEL, base.unwrap_or_default())
+            .map_err(zstd_error)?;
+        let frame = self.z.compress(compact).map_err(zstd_error)?;
+        let len = u32::try_from(compact.len())
+            .map_err(|_| CodecError(format!("{} bytes is too long", compact.len())))?;
+        let mut body = Vec::with_capacity(5 + frame.len());
+        body.push(if base.is_some() { AGAINST_BASE } else { ALONE });
+        body.extend_from_slice(&len.to_le_bytes());
+        body.extend_from_slice(&frame);
+        Ok(body)
+    }
+}
+
+fn zstd_error(e: std::io::Error) -> CodecError {
+    CodecError(format!("zstd: {e}"))
+}
+
+/// Compresses one compact form, against `base`'s compact form when given.
+pub fn encode(compact: &[u8], base: Option<&[u8]>) -> Result<Vec<u8>, CodecError> {
+    Encoder::new()?.encode(compact, base)
 }
 
 /// Whether a body was compressed against a base.
@@ -110,6 +138,7 @@ mod tests {
         let genomes = lineage(20);
         let mut alone = 0;
         let mut against = 0;
+        let mut reused = Encoder::new().unwrap();
         for pair in genomes.windows(2) {
             let (parent, child) = (
                 proto::genome_to_compact(&pair[0]),
@@ -117,6 +146,9 @@ mod tests {
             );
             let a = encode(&child, None).unwrap();
             let d = encode(&child, Some(&parent)).unwrap();
+            // One context for many: the same bodies as a fresh one each.
+            assert_eq!(reused.encode(&child, Some(&parent)).unwrap(), d);
+            assert_eq!(reused.encode(&child, None).unwrap(), a);
             assert!(!needs_base(&a) && needs_base(&d));
             assert_eq!(decode(&a, None).unwrap(), child);
             assert_eq!(decode(&d, Some(&parent)).unwrap(), child);
