@@ -276,7 +276,7 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
         .goto(&format!("http://127.0.0.1:{}/", ports.http))
         .await
         .unwrap();
-    let button = client
+    client
         .wait()
         .at_most(Duration::from_secs(20))
         .for_element(fantoccini::Locator::Css(
@@ -284,17 +284,32 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
         ))
         .await
         .expect("a delete button for the paused run");
+    // Confirmed, and clicked in the same script: the table is drawn again
+    // as events arrive, so an element found earlier may be gone.
     client
-        .execute("window.confirm = () => true; return 0;", vec![])
+        .execute(
+            r#"window.confirm = () => true;
+               document.querySelector('tr[data-run="2"] button.delete').click();
+               return 0;"#,
+            vec![],
+        )
         .await
         .unwrap();
-    button.click().await.unwrap();
     let deadline = Instant::now() + Duration::from_secs(20);
     while tokio::task::block_in_place(|| http(ports.http, "GET", "/api/runs/2", None).map(|r| r.0))
         .ok()
         != Some(404)
     {
-        assert!(Instant::now() < deadline, "run 2 was not deleted");
+        if Instant::now() > deadline {
+            let message = client
+                .find(fantoccini::Locator::Id("message"))
+                .await
+                .unwrap()
+                .text()
+                .await
+                .unwrap();
+            panic!("run 2 was not deleted; the page says: {message:?}");
+        }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
     let message = client

@@ -1478,8 +1478,9 @@ impl Store {
         sqlx::query("PRAGMA incremental_vacuum")
             .execute(&self.pool)
             .await?;
-        // The freed pages leave the file at the next checkpoint.
-        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+        // The freed pages leave the file at a checkpoint; a passive one
+        // now (it waits for no reader).
+        sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
             .execute(&self.pool)
             .await?;
         let after = self.file_bytes().await?;
