@@ -301,25 +301,24 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
         != Some(404)
     {
         if Instant::now() > deadline {
-            let message = client
-                .find(fantoccini::Locator::Id("message"))
-                .await
-                .unwrap()
-                .text()
-                .await
-                .unwrap();
-            panic!("run 2 was not deleted; the page says: {message:?}");
+            let said = message(&client).await;
+            panic!("run 2 was not deleted; the page says: {said:?}");
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
-    let message = client
+    let said = message(&client).await;
+    assert!(said.contains("run 2 deleted"), "{said}");
+    client.close().await.unwrap();
+    chromedriver.kill();
+}
+
+/// What the page's message line says.
+async fn message(client: &fantoccini::Client) -> String {
+    client
         .find(fantoccini::Locator::Id("message"))
         .await
         .unwrap()
         .text()
         .await
-        .unwrap();
-    assert!(message.contains("run 2 deleted"), "{message}");
-    client.close().await.unwrap();
-    chromedriver.kill();
+        .unwrap()
 }

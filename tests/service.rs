@@ -490,22 +490,7 @@ fn the_service_and_an_in_process_run_agree() {
 /// the same run uninterrupted.
 #[test]
 fn a_database_of_the_first_release_opens_and_its_run_continues() {
-    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../coordinator/tests/fixtures");
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("old.db");
-    std::fs::copy(fixtures.join("release-0.1.0-124c5d1.db"), &db).unwrap();
-    let expected: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(fixtures.join("release-0.1.0-124c5d1.expected.json")).unwrap(),
-    )
-    .unwrap();
-    let ports = Ports::new();
-    let log = dir.path().join("run.log");
-    let _c = start_coordinator(
-        &db,
-        &ports,
-        &["--no-default-run", "--local-workers", "2"],
-        &log,
-    );
+    let (_dir, ports, _c, expected) = open_fixture("release-0.1.0-124c5d1");
     // The finished run: as it was.
     let finished = json(ports.http, "/api/runs/1");
     assert_eq!(finished["status"], "finished");
@@ -533,26 +518,34 @@ fn a_database_of_the_first_release_opens_and_its_run_continues() {
 /// the same run uninterrupted.
 #[test]
 fn a_database_of_release_0_2_opens_and_its_run_continues() {
+    let (_dir, ports, _c, expected) = open_fixture("release-0.2.0-9f8c27a");
+    let imported = "cd7506844011bce61faf4f6d807e873f211274f1ed81a7f3a99e210ee5b44b4f";
+    let genome = http_get(ports.http, &format!("/api/genomes/{imported}")).unwrap();
+    assert!(genome.contains("evoctf-genome/1"), "{genome}");
+    assert_continues_to(ports.http, 1, &expected);
+}
+
+/// A copy of a fixture database of an earlier release opened by a
+/// coordinator with two local workers, and what that release computed for
+/// its interrupted run uninterrupted (`NAME.expected.json`).
+fn open_fixture(name: &str) -> (tempfile::TempDir, Ports, Proc, serde_json::Value) {
     let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../coordinator/tests/fixtures");
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("old.db");
-    std::fs::copy(fixtures.join("release-0.2.0-9f8c27a.db"), &db).unwrap();
+    std::fs::copy(fixtures.join(format!("{name}.db")), &db).unwrap();
     let expected: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(fixtures.join("release-0.2.0-9f8c27a.expected.json")).unwrap(),
+        &std::fs::read_to_string(fixtures.join(format!("{name}.expected.json"))).unwrap(),
     )
     .unwrap();
     let ports = Ports::new();
     let log = dir.path().join("run.log");
-    let _c = start_coordinator(
+    let coordinator = start_coordinator(
         &db,
         &ports,
         &["--no-default-run", "--local-workers", "2"],
         &log,
     );
-    let imported = "cd7506844011bce61faf4f6d807e873f211274f1ed81a7f3a99e210ee5b44b4f";
-    let genome = http_get(ports.http, &format!("/api/genomes/{imported}")).unwrap();
-    assert!(genome.contains("evoctf-genome/1"), "{genome}");
-    assert_continues_to(ports.http, 1, &expected);
+    (dir, ports, coordinator, expected)
 }
 
 /// Waits for run `id` to finish and checks its generations and absolute

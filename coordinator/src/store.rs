@@ -449,6 +449,13 @@ fn push_outcome<Sep: std::fmt::Display>(
         .push_bind(o.green.saturated);
 }
 
+/// Which table a game is in.
+#[derive(Debug, Clone, Copy)]
+enum Played {
+    Tournament,
+    Exhibition,
+}
+
 /// An outcome as its columns hold it.
 #[derive(Debug, Default, sqlx::FromRow)]
 struct OutcomeRecord {
@@ -713,14 +720,7 @@ impl Store {
         worker: &str,
         outcome: &Outcome,
     ) -> Result<Recorded> {
-        let existing: Option<OutcomeRecord> = sqlx::query_as(concat!(
-            "SELECT ",
-            outcome_columns!(),
-            " FROM games WHERE id = ?"
-        ))
-        .bind(game)
-        .fetch_optional(&self.pool)
-        .await?;
+        let existing = self.stored_result(Played::Tournament, game).await?;
         let verdict = compare(existing, outcome)?;
         if let Recorded::Conflict(accepted) = &verdict {
             self.record_violation(game, worker, outcome, accepted)
@@ -1093,15 +1093,29 @@ impl Store {
             return Ok((Recorded::Accepted, absolute));
         }
         tx.rollback().await?;
-        let existing: Option<OutcomeRecord> = sqlx::query_as(concat!(
-            "SELECT ",
-            outcome_columns!(),
-            " FROM exhibitions WHERE id = ?"
-        ))
-        .bind(id)
-        .fetch_optional(&self.pool)
-        .await?;
+        let existing = self.stored_result(Played::Exhibition, id).await?;
         Ok((compare(existing, outcome)?, None))
+    }
+
+    /// The result columns of a tournament or exhibition game (`None`: no
+    /// such game).
+    async fn stored_result(&self, of: Played, id: i64) -> Result<Option<OutcomeRecord>> {
+        let sql = match of {
+            Played::Tournament => {
+                concat!("SELECT ", outcome_columns!(), " FROM games WHERE id = ?")
+            }
+            Played::Exhibition => {
+                concat!(
+                    "SELECT ",
+                    outcome_columns!(),
+                    " FROM exhibitions WHERE id = ?"
+                )
+            }
+        };
+        Ok(sqlx::query_as(sql)
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?)
     }
 
     /// Stores every absolute-fitness measurement whose games are all in but
