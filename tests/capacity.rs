@@ -213,23 +213,6 @@ struct Measured {
     unknown: u64,
 }
 
-fn cpu_seconds(pid: u32) -> f64 {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    (ticks(11) + ticks(12)) / 100.0
-}
-
-fn seconds_of_day(stamp: &serde_json::Value) -> f64 {
-    let t = stamp.as_str().unwrap_or_default();
-    let hms = t.get(11..23).unwrap_or("00:00:00.000");
-    let p: Vec<f64> = hms.split(':').filter_map(|x| x.parse().ok()).collect();
-    p.first().copied().unwrap_or(0.0) * 3600.0
-        + p.get(1).copied().unwrap_or(0.0) * 60.0
-        + p.get(2).copied().unwrap_or(0.0)
-}
-
 fn load(
     dir: &std::path::Path,
     workers: usize,

@@ -169,22 +169,25 @@ struct Stack {
 }
 
 impl Stack {
-    fn compose(&self, args: &[&str]) -> String {
-        let mut all: Vec<&str> = vec!["-p", &self.project];
+    /// `docker-compose` with this project, its files and environment.
+    fn command(&self, args: &[&str]) -> Command {
+        let mut c = Command::new("docker-compose");
+        c.args(["-p", &self.project]);
         for f in &self.files {
-            all.extend(["-f", f.as_str()]);
+            c.args(["-f", f]);
         }
-        all.extend(args);
-        let out = Command::new("docker-compose")
-            .args(&all)
+        c.args(args)
             .envs(self.env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
             .env(
                 "PATH",
                 format!("/usr/bin:{}", std::env::var("PATH").unwrap_or_default()),
             )
-            .stdin(Stdio::null())
-            .output()
-            .expect("docker-compose runs");
+            .stdin(Stdio::null());
+        c
+    }
+
+    fn compose(&self, args: &[&str]) -> String {
+        let out = self.command(args).output().expect("docker-compose runs");
         let text = format!(
             "{}{}",
             String::from_utf8_lossy(&out.stdout),
@@ -218,16 +221,7 @@ impl Stack {
 
 impl Drop for Stack {
     fn drop(&mut self) {
-        let mut all: Vec<&str> = vec!["-p", &self.project];
-        for f in &self.files {
-            all.extend(["-f", f.as_str()]);
-        }
-        all.extend(["down", "-v", "-t", "5"]);
-        let _ = Command::new("docker-compose")
-            .args(&all)
-            .envs(self.env.iter().map(|(k, v)| (k.as_str(), v.as_str())))
-            .stdin(Stdio::null())
-            .output();
+        let _ = self.command(&["down", "-v", "-t", "5"]).output();
     }
 }
 

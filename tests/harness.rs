@@ -405,3 +405,32 @@ pub fn metric_in(text: &str, name: &str) -> f64 {
 pub fn metric(port: u16, name: &str) -> f64 {
     metric_in(&http_get(port, "/metrics").unwrap_or_default(), name)
 }
+
+/// CPU seconds (user and system) a process has used, from `/proc`.
+pub fn cpu_seconds(pid: u32) -> f64 {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
+    // Fields after the command name (which is in parentheses).
+    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
+    // utime and stime are fields 14 and 15 of stat (11 and 12 after the name).
+    let hz = Command::new("getconf")
+        .arg("CLK_TCK")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8(o.stdout).ok())
+        .and_then(|s| s.trim().parse::<f64>().ok())
+        .unwrap_or(100.0);
+    (ticks(11) + ticks(12)) / hz
+}
+
+/// The seconds of the day of a coordinator timestamp
+/// ("YYYY-MM-DDTHH:MM:SS.fffZ"), enough to time a run within a day.
+pub fn seconds_of_day(stamp: &serde_json::Value) -> f64 {
+    let t = stamp.as_str().unwrap_or_default();
+    let hms = t.get(11..23).unwrap_or("00:00:00.000");
+    let p: Vec<f64> = hms.split(':').filter_map(|x| x.parse().ok()).collect();
+    p.first().copied().unwrap_or(0.0) * 3600.0
+        + p.get(1).copied().unwrap_or(0.0) * 60.0
+        + p.get(2).copied().unwrap_or(0.0)
+}

@@ -35,23 +35,6 @@ fn threads() -> usize {
         .unwrap_or(2)
 }
 
-fn cpu_seconds(pid: u32) -> f64 {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).unwrap_or_default();
-    // Fields after the command name (which is in parentheses).
-    let rest = stat.rsplit_once(')').map(|(_, r)| r).unwrap_or("");
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let ticks = |i: usize| f.get(i).and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0);
-    // utime and stime are fields 14 and 15 of stat (11 and 12 after the name).
-    let hz = std::process::Command::new("getconf")
-        .arg("CLK_TCK")
-        .output()
-        .ok()
-        .and_then(|o| String::from_utf8(o.stdout).ok())
-        .and_then(|s| s.trim().parse::<f64>().ok())
-        .unwrap_or(100.0);
-    (ticks(11) + ticks(12)) / hz
-}
-
 /// Rounds of (service, in-process) measured one after the other;
 /// `EVOCTF_BENCH_ROUNDS` overrides the default of 7. This machine is shared
 /// and its speed drifts from one second to the next: each service run is
@@ -139,15 +122,7 @@ fn through_the_service(round: usize, verify: bool) -> Service {
     }
     drop(workers);
     drop(coordinator);
-    let seconds = |g: usize| -> f64 {
-        // "YYYY-MM-DDTHH:MM:SS.fffZ": seconds of the day is enough here.
-        let t = stamps[g]["finished_at"].as_str().unwrap_or_default();
-        let hms = t.get(11..23).unwrap_or("00:00:00.000");
-        let p: Vec<f64> = hms.split(':').filter_map(|x| x.parse().ok()).collect();
-        p.first().copied().unwrap_or(0.0) * 3600.0
-            + p.get(1).copied().unwrap_or(0.0) * 60.0
-            + p.get(2).copied().unwrap_or(0.0)
-    };
+    let seconds = |g: usize| seconds_of_day(&stamps[g]["finished_at"]);
     Service {
         seconds: seconds(GENERATIONS as usize - 1) - seconds(0),
         coordinator_cpu,

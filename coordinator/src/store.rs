@@ -11,16 +11,12 @@ mod codec;
 
 type Result<T, E = StoreError> = std::result::Result<T, E>;
 
-/// The columns that hold an outcome, in the order [`bind_outcome`] and
-/// [`push_outcome`] bind them (all NULL: no result yet). Their names are
+/// The columns that hold an outcome, in the order [`push_outcome`] binds
+/// them (all NULL: no result yet). Their names are
 /// unique among the tables, so they need no table prefix in a join.
 macro_rules! outcome_columns {
     () => {
         "winner, ticks, red_distance, red_stuck, red_saturated, green_distance, green_stuck, green_saturated"
-    };
-    (set) => {
-        "winner = ?, ticks = ?, red_distance = ?, red_stuck = ?, red_saturated = ?,
-         green_distance = ?, green_stuck = ?, green_saturated = ?"
     };
     (cleared) => {
         "winner = NULL, ticks = NULL, red_distance = NULL, red_stuck = NULL, red_saturated = NULL,
@@ -414,25 +410,12 @@ async fn close_absolute(
     }))
 }
 
-type Query<'q> = sqlx::query::Query<'q, sqlx::Sqlite, sqlx::sqlite::SqliteArguments>;
-
 fn winner_to_db(w: Winner) -> i64 {
     match w {
         Winner::Red => 0,
         Winner::Green => 1,
         Winner::Draw => 2,
     }
-}
-
-fn bind_outcome<'q>(q: Query<'q>, o: &Outcome) -> Query<'q> {
-    q.bind(winner_to_db(o.winner))
-        .bind(o.ticks)
-        .bind(f64::from(o.red.best_distance))
-        .bind(o.red.stuck)
-        .bind(o.red.saturated)
-        .bind(f64::from(o.green.best_distance))
-        .bind(o.green.stuck)
-        .bind(o.green.saturated)
 }
 
 fn push_outcome<Sep: std::fmt::Display>(
@@ -1063,18 +1046,21 @@ impl Store {
             None => None,
         };
         let mut tx = self.pool.begin().await?;
-        let update = sqlx::query(concat!(
-            "UPDATE exhibitions SET ",
-            outcome_columns!(set),
-            ", replay = ?, worker = ? WHERE id = ? AND winner IS NULL"
+        let mut update = sqlx::QueryBuilder::new(concat!(
+            "UPDATE exhibitions SET (",
+            outcome_columns!(),
+            ") = ("
         ));
-        let done = bind_outcome(update, outcome)
-            .bind(compressed)
-            .bind(worker)
-            .bind(id)
-            .execute(&mut *tx)
-            .await?
-            .rows_affected();
+        push_outcome(&mut update.separated(", "), outcome);
+        update
+            .push("), replay = ")
+            .push_bind(compressed)
+            .push(", worker = ")
+            .push_bind(worker)
+            .push(" WHERE id = ")
+            .push_bind(id)
+            .push(" AND winner IS NULL");
+        let done = update.build().execute(&mut *tx).await?.rows_affected();
         if done == 1 {
             let of: (i64, u32, String) =
                 sqlx::query_as("SELECT run_id, generation, kind FROM exhibitions WHERE id = ?")
