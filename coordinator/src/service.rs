@@ -464,8 +464,9 @@ impl Coordinator {
                 game_id,
                 world,
                 config: &e.config.game,
-                red: &e.red,
-                green: &e.green,
+                // The wire names the knowledge-based controller `kb`.
+                red: e.red.as_deref().unwrap_or(proto::KB),
+                green: e.green.as_deref().unwrap_or(proto::KB),
                 seed: e.seed,
                 replay_of,
             });
@@ -1871,8 +1872,8 @@ fn plan_exhibitions(
     generation: &Generation,
 ) -> Vec<crate::store::PlannedExhibition> {
     let name = |side: Side| match side {
-        Side::Player(p) => generation.hash(p).to_string(),
-        Side::Kb => proto::KB.to_string(),
+        Side::Player(p) => Some(generation.hash(p).to_string()),
+        Side::Kb => None,
     };
     let champion_hash = &generation.population[champion].hash;
     let changed = generation

@@ -292,8 +292,9 @@ pub struct PlannedExhibition {
     /// `"replay"` or `"absolute"`.
     pub kind: &'static str,
     pub idx: u32,
-    pub red: String,
-    pub green: String,
+    /// Genome hashes; `None`: the knowledge-based controller.
+    pub red: Option<String>,
+    pub green: Option<String>,
     pub seed: u64,
     /// Index into the run's training worlds.
     pub world: usize,
@@ -309,8 +310,9 @@ pub struct ExhibitionRow {
     pub run: i64,
     pub generation: u32,
     pub kind: String,
-    pub red: String,
-    pub green: String,
+    /// Genome hashes; `None`: the knowledge-based controller.
+    pub red: Option<String>,
+    pub green: Option<String>,
     pub seed: u64,
     /// Index into the run's training worlds.
     pub world: usize,
@@ -854,22 +856,29 @@ impl Store {
         } = *close;
         let mut tx = self.pool.begin().await?;
         if !exhibitions.is_empty() {
+            let players: Vec<&str> = exhibitions
+                .iter()
+                .flat_map(|e| [e.red.as_deref(), e.green.as_deref()])
+                .flatten()
+                .collect();
+            let ids = genome_ids(&mut tx, players).await?;
+            // The knowledge-based controller is NULL.
+            let mut rows = Vec::with_capacity(exhibitions.len());
+            for e in exhibitions {
+                let red = e.red.as_deref().map(|h| genome_id(&ids, h)).transpose()?;
+                let green = e.green.as_deref().map(|h| genome_id(&ids, h)).transpose()?;
+                rows.push((e, red, green));
+            }
             let mut q = sqlx::QueryBuilder::new(
                 "INSERT INTO exhibitions (run_id, generation, kind, idx, red, green, seed, side, sensor_robot, world) ",
             );
-            q.push_values(exhibitions, |mut b, e| {
-                // The knowledge-based controller is NULL.
-                let genome = |name: &str| (name != proto::KB).then(|| name.to_string());
+            q.push_values(rows, |mut b, (e, red, green)| {
                 b.push_bind(run)
                     .push_bind(generation)
                     .push_bind(e.kind)
                     .push_bind(e.idx)
-                    .push("(SELECT id FROM genomes WHERE hash = unhex(")
-                    .push_bind_unseparated(genome(&e.red))
-                    .push_unseparated("))")
-                    .push("(SELECT id FROM genomes WHERE hash = unhex(")
-                    .push_bind_unseparated(genome(&e.green))
-                    .push_unseparated("))")
+                    .push_bind(red)
+                    .push_bind(green)
                     .push_bind(seed_to_db(e.seed))
                     .push_bind(if e.side == arena::Team::Red {
                         "red"
@@ -1594,8 +1603,8 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
             run: r.run,
             generation: int("exhibitions.generation", r.generation)?,
             kind: r.kind,
-            red: r.red.unwrap_or_else(|| proto::KB.to_string()),
-            green: r.green.unwrap_or_else(|| proto::KB.to_string()),
+            red: r.red,
+            green: r.green,
             seed: seed_from_db(r.seed),
             sensor_robot: int("exhibitions.sensor_robot", r.sensor_robot)?,
             config: decode("run configuration", &r.config)?,
@@ -1841,7 +1850,8 @@ async fn insert_population(
         });
         genomes.build().execute(&mut **tx).await?;
     }
-    let ids = genome_ids(tx, population.hashes.iter().map(String::as_str)).await?;
+    let hashes: Vec<&str> = population.hashes.iter().map(String::as_str).collect();
+    let ids = genome_ids(tx, hashes).await?;
     let mut slots =
         sqlx::QueryBuilder::new("INSERT INTO population (run_id, generation, slot, genome) ");
     let mut rows = Vec::with_capacity(population.hashes.len());
@@ -1862,11 +1872,10 @@ async fn insert_population(
 /// statement with a sub-select a row opens a cursor per sub-select, and
 /// SQLite's cost of opening one grows with those already open: thousands
 /// of them made a generation's close quadratic.)
-async fn genome_ids<'h>(
+async fn genome_ids(
     tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
-    hashes: impl Iterator<Item = &'h str>,
+    mut wanted: Vec<&str>,
 ) -> Result<std::collections::HashMap<String, i64>> {
-    let mut wanted: Vec<&str> = hashes.collect();
     wanted.sort_unstable();
     wanted.dedup();
     let mut ids = std::collections::HashMap::with_capacity(wanted.len());
@@ -1899,13 +1908,11 @@ async fn insert_games(
     generation: u32,
     games: &[GameRow],
 ) -> Result<()> {
-    let ids = genome_ids(
-        tx,
-        games
-            .iter()
-            .flat_map(|g| [g.red.as_str(), g.green.as_str()]),
-    )
-    .await?;
+    let players: Vec<&str> = games
+        .iter()
+        .flat_map(|g| [g.red.as_str(), g.green.as_str()])
+        .collect();
+    let ids = genome_ids(tx, players).await?;
     let mut rows = Vec::with_capacity(games.len());
     for g in games {
         rows.push((g, genome_id(&ids, &g.red)?, genome_id(&ids, &g.green)?));
