@@ -619,6 +619,17 @@ impl Store {
         Ok(store)
     }
 
+    /// A transaction that writes. `BEGIN IMMEDIATE` takes the write lock at
+    /// once (waiting up to the busy timeout for another writer): a deferred
+    /// transaction that reads first fails outright, `database is locked`,
+    /// when another connection commits before its first write (WAL's
+    /// `SQLITE_BUSY_SNAPSHOT`, which no busy timeout waits out). A generation
+    /// close that began by reading genome ids met that against the result
+    /// flusher, and its run failed.
+    async fn write(&self) -> Result<sqlx::Transaction<'static, sqlx::Sqlite>> {
+        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+    }
+
     /// Creates a run with its generation 0 and that generation's games.
     pub async fn create_run(
         &self,
@@ -626,7 +637,7 @@ impl Store {
         population: &NewPopulation<'_>,
         games: &[GameRow],
     ) -> Result<i64> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         let id: i64 = sqlx::query_scalar(
             "INSERT INTO runs (name, config, status) VALUES (?, ?, 'running') RETURNING id",
         )
@@ -821,7 +832,7 @@ impl Store {
                     }
                 }
             }
-            let mut tx = self.pool.begin().await?;
+            let mut tx = self.write().await?;
             for (id, body) in &bodies {
                 sqlx::query("UPDATE genomes SET body = ? WHERE id = ?")
                     .bind(body)
@@ -854,7 +865,7 @@ impl Store {
             duration_ms,
             exhibitions,
         } = *close;
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         if !exhibitions.is_empty() {
             let players: Vec<&str> = exhibitions
                 .iter()
@@ -1054,7 +1065,7 @@ impl Store {
             }
             None => None,
         };
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         let mut update = sqlx::QueryBuilder::new(concat!(
             "UPDATE exhibitions SET (",
             outcome_columns!(),
@@ -1128,7 +1139,7 @@ impl Store {
         )
         .fetch_all(&self.pool)
         .await?;
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         let mut closed = 0;
         for (run, generation) in open {
             if close_absolute(&mut tx, run, generation).await?.is_some() {
@@ -1340,7 +1351,7 @@ impl Store {
     /// reported are cleared (and the absolute-fitness measurements made of
     /// them) to be played again.
     pub async fn discard_worker(&self, worker: &str, reason: &str) -> Result<Vec<Discarded>> {
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         let runs: Vec<(i64, u32, u32)> = sqlx::query_as(
             "SELECT g.run_id, MIN(g.generation), r.generations_done
              FROM games g JOIN runs r ON r.id = g.run_id
@@ -1443,7 +1454,7 @@ impl Store {
     /// `None` if there is no such run.
     pub async fn delete_run(&self, id: i64) -> Result<Option<DeletedRun>> {
         let before = self.file_bytes().await?;
-        let mut tx = self.pool.begin().await?;
+        let mut tx = self.write().await?;
         let games: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM games WHERE run_id = ?")
             .bind(id)
             .fetch_one(&mut *tx)
