@@ -176,7 +176,10 @@ async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) 
         let mut results = Vec::new();
         for spec in &lease.games {
             let mut result = play(spec, &nets);
-            let lie = spec.game_id >= 0
+            // Tournament games only: an exhibition game records a replay
+            // or plays the knowledge-based controller.
+            let tournament = !spec.record_replay && spec.red != "kb" && spec.green != "kb";
+            let lie = tournament
                 && match policy {
                     Policy::Always => true,
                     Policy::After(n) => told.reported >= n,

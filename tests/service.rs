@@ -525,6 +525,29 @@ fn a_database_of_release_0_2_opens_and_its_run_continues() {
     assert_continues_to(ports.http, 1, &expected);
 }
 
+/// A database written by release 0.3 (commit 39d3af5: a run with every
+/// training option and replays every 4 generations, killed at generation
+/// 10 of 30 with exhibition games waiting, and an imported genome) opens
+/// after its two game tables become one, and its run continues to exactly
+/// the generations and absolute fitness that release computed for the same
+/// run uninterrupted; its waiting replays are played and shown.
+#[test]
+fn a_database_of_release_0_3_opens_and_its_run_continues() {
+    let (_dir, ports, _c, expected) = open_fixture("release-0.3.0-39d3af5");
+    let imported = "f5fd1c8d495334e8e15a60d4509a096885f89bf43568f462521bf79d642de522";
+    let genome = http_get(ports.http, &format!("/api/genomes/{imported}")).unwrap();
+    assert!(genome.contains("evoctf-genome/1"), "{genome}");
+    assert_continues_to(ports.http, 1, &expected);
+    // Generation 8 recorded replays (every 4th); the kill left them waiting.
+    for index in 0..2 {
+        let replay = json(
+            ports.http,
+            &format!("/api/runs/1/replay?generation=8&index={index}"),
+        );
+        assert!(replay["outcome"]["winner"].is_string(), "{replay}");
+    }
+}
+
 /// A copy of a fixture database of an earlier release opened by a
 /// coordinator with two local workers, and what that release computed for
 /// its interrupted run uninterrupted (`NAME.expected.json`).

@@ -80,7 +80,7 @@ fn measure(name: &'static str, config: Option<&str>, generations: u64, absolute:
         .await
         .expect("dbstat");
         let replays: i64 =
-            sqlx::query_scalar("SELECT COUNT(*) FROM exhibitions WHERE replay IS NOT NULL")
+            sqlx::query_scalar("SELECT COUNT(*) FROM games WHERE replay IS NOT NULL")
                 .fetch_one(&mut c)
                 .await
                 .expect("replays");

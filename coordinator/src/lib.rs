@@ -5,6 +5,8 @@
 //! The cycle itself is the `evolution` crate's (pure, no I/O); this crate
 //! drives it over the network.
 //!
+//! * [`game`] — what a game is played for ([`game::GameKind`]), the one
+//!   thing that tells a tournament game from one played for watchers.
 //! * [`store`] — SQLite through sqlx; the only module that speaks SQL.
 //! * [`scheduler`] — which games wait and who holds which; sans-I/O, time
 //!   passed in.
@@ -15,6 +17,7 @@
 //!   error type both speak, with its HTTP status and gRPC code.
 
 pub mod error;
+pub mod game;
 pub mod grpc;
 pub mod http;
 pub mod scheduler;

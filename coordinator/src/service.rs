@@ -7,10 +7,11 @@
 //! pending), so a restart at any moment loses nothing and repeats nothing
 //! that was stored.
 
+use crate::game::GameKind;
 use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
-    AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, Recorded, RunRow,
-    RunStatus, Store,
+    AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
+    Recorded, RunRow, RunStatus, Store, StoredResults,
 };
 use anyhow::{Context, Result};
 use arena::{Outcome, World};
@@ -49,10 +50,10 @@ pub struct Counters {
 #[derive(Debug, Clone)]
 struct Game {
     spec: v1::GameSpec,
-    /// The generation it belongs to.
+    /// The generation it belongs to (an exhibition game: whose champion
+    /// it plays).
     generation: u32,
-    /// For an exhibition game (protocol id < 0): its kind and generation.
-    exhibition: Option<(String, u32)>,
+    kind: GameKind,
     /// Where a tournament game stands in its run's `current.games`.
     index: Option<usize>,
 }
@@ -436,155 +437,93 @@ impl Coordinator {
                 "absolute-fitness measurements whose games were all in, stored"
             );
         }
-        c.queue_exhibitions(None).await?;
+        c.queue_stored_exhibitions().await?;
         Ok(c)
     }
 
-    /// Puts exhibition games without a result into the queue: all of them
-    /// (start-up) or those of one run's generation (just planned).
-    async fn queue_exhibitions(&self, only: Option<(i64, u32)>) -> Result<()> {
-        let rows = self.store.pending_exhibitions(only).await?;
+    /// Puts the exhibition games the store holds without a result into the
+    /// queue (at start-up, and after a quarantine cleared some).
+    async fn queue_stored_exhibitions(&self) -> Result<()> {
+        for e in self.store.pending_exhibitions(None).await? {
+            self.queue_exhibitions(
+                e.run,
+                e.generation,
+                &e.config,
+                std::slice::from_ref(&e.game),
+            );
+        }
+        Ok(())
+    }
+
+    /// Puts exhibition games of a run's generation into the queue (those
+    /// queued already stay as they are).
+    fn queue_exhibitions(
+        &self,
+        run: i64,
+        generation: u32,
+        config: &RunConfig,
+        games: &[PlannedExhibition],
+    ) {
         let mut s = self.lock();
-        for e in rows {
-            let game_id = -e.id;
-            if s.sched.queued(game_id) {
+        for e in games {
+            if s.sched.queued(e.id) {
                 continue;
             }
-            let replay_of = (e.kind == "replay").then_some(e.sensor_robot);
-            let Some(world) = e.config.world_spec(e.world) else {
+            let Some(world) = config.world_spec(e.world) else {
                 tracing::error!(
-                    run = e.run,
-                    exhibition = e.id,
+                    run,
+                    game = e.id,
                     world = e.world,
                     "exhibition game in a world the run does not have; left out"
                 );
                 continue;
             };
             let spec = v1::GameSpec::describe(&proto::PlannedGame {
-                game_id,
+                game_id: e.id,
                 world,
-                config: &e.config.game,
+                config: &config.game,
                 // The wire names the knowledge-based controller `kb`.
                 red: e.red.as_deref().unwrap_or(proto::KB),
                 green: e.green.as_deref().unwrap_or(proto::KB),
                 seed: e.seed,
-                replay_of,
+                replay_of: (e.kind == GameKind::Replay).then_some(e.sensor_robot),
             });
             s.sched.queue_exhibition(
-                e.run,
-                game_id,
+                run,
+                e.id,
                 Game {
                     spec,
-                    generation: e.generation,
-                    exhibition: Some((e.kind, e.generation)),
+                    generation,
+                    kind: e.kind,
                     index: None,
                 },
             );
         }
         drop(s);
         self.available.notify_waiters();
-        Ok(())
     }
 
-    /// Records exhibition results (negative protocol ids); closes an
-    /// absolute-fitness measurement when its last game is in.
-    async fn report_exhibitions(
-        &self,
-        worker: &str,
-        results: &[&v1::GameResult],
-    ) -> Result<Vec<Verdict>> {
-        let mut verdicts = Vec::with_capacity(results.len());
-        for r in results {
-            let held = match self.lock().sched.holding(worker, r.game_id) {
-                Holding::NotHeld => None,
-                Holding::Held(g) => Some(Some((g.spec.max_ticks, g.exhibition.clone()))),
-                Holding::Unknown => Some(None),
-            };
-            let (max_ticks, kind) = match held {
-                None => {
-                    verdicts.push(Verdict::Rejected(
-                        "this game is not leased to this worker".into(),
-                    ));
-                    continue;
-                }
-                Some(Some((max_ticks, info))) => (max_ticks, info.map(|(kind, _)| kind)),
-                Some(None) => (MAX_TICKS_LIMIT, None),
-            };
-            let outcome = match r.outcome(max_ticks) {
-                Ok(o) => o,
-                Err(e) => {
-                    verdicts.push(Verdict::Rejected(e.to_string()));
-                    continue;
-                }
-            };
-            // A replay must be a replay of this very game.
-            let replay = if r.replay.is_empty() {
-                None
-            } else {
-                match serde_json::from_slice::<arena::Replay>(&r.replay) {
-                    Ok(replay) if replay.outcome == outcome => Some(&r.replay[..]),
-                    _ => {
-                        verdicts.push(Verdict::Rejected(
-                            "the replay does not match the reported outcome".into(),
-                        ));
-                        continue;
-                    }
-                }
-            };
-            let wanted = kind.as_deref() == Some("replay");
-            if wanted && replay.is_none() {
-                verdicts.push(Verdict::Rejected("this game asked for a replay".into()));
-                continue;
-            }
-            let (recorded, absolute) = self
-                .store
-                .record_exhibition(-r.game_id, worker, &outcome, replay)
-                .await?;
-            match recorded {
-                Recorded::Accepted => {
-                    let settled = self.lock().sched.accept(worker, r.game_id, Instant::now());
-                    verdicts.push(Verdict::Accepted);
-                    if let Some(settled) = settled {
-                        if let Some((kind, generation)) = settled.game.exhibition {
-                            if kind == "replay" {
-                                let run = settled.run;
-                                let _ = self.events.send(Event::Replay { run, generation });
-                            }
-                        }
-                    }
-                    if let Some((run, a)) = absolute {
-                        tracing::info!(
-                            run,
-                            generation = a.generation,
-                            win_rate = a.win_rate,
-                            games = a.games,
-                            "absolute fitness against the KB controller"
-                        );
-                        let _ = self.events.send(Event::Absolute {
-                            run,
-                            generation: a.generation,
-                            win_rate: a.win_rate,
-                            ci95: a.ci95,
-                        });
-                    }
-                }
-                Recorded::Duplicate => verdicts.push(Verdict::Accepted),
-                Recorded::Conflict(stored) => {
-                    self.counters.violations.fetch_add(1, Ordering::Relaxed);
-                    tracing::error!(
-                        game = r.game_id,
-                        worker,
-                        ?stored,
-                        "determinism violation in an exhibition game"
-                    );
-                    verdicts.push(Verdict::Rejected(
-                        "disagrees with the result already accepted for this game".into(),
-                    ));
-                }
-                Recorded::Unknown => verdicts.push(Verdict::Rejected("unknown game".into())),
-            }
+    /// Tells watchers what stored results made ready to see: a replay, an
+    /// absolute-fitness measurement.
+    fn announce(&self, stored: &StoredResults) {
+        for &(run, generation) in &stored.replays {
+            let _ = self.events.send(Event::Replay { run, generation });
         }
-        Ok(verdicts)
+        for (run, a) in &stored.absolutes {
+            tracing::info!(
+                run,
+                generation = a.generation,
+                win_rate = a.win_rate,
+                games = a.games,
+                "absolute fitness against the KB controller"
+            );
+            let _ = self.events.send(Event::Absolute {
+                run: *run,
+                generation: a.generation,
+                win_rate: a.win_rate,
+                ci95: a.ci95,
+            });
+        }
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, State> {
@@ -692,7 +631,7 @@ impl Coordinator {
                 Game {
                     spec,
                     generation,
-                    exhibition: None,
+                    kind: GameKind::Tournament,
                     index: Some(index),
                 },
             ));
@@ -1110,30 +1049,7 @@ impl Coordinator {
         worker: &str,
         all: &[v1::GameResult],
     ) -> Result<Vec<Verdict>> {
-        // Exhibition games (negative ids) take their own path.
-        let exhibitions: Vec<&v1::GameResult> = all.iter().filter(|r| r.game_id < 0).collect();
-        let tournament: Vec<v1::GameResult> =
-            all.iter().filter(|r| r.game_id >= 0).cloned().collect();
-        let mut side = self
-            .report_exhibitions(worker, &exhibitions)
-            .await?
-            .into_iter();
-        let mut main = self
-            .report_tournament(worker, &tournament)
-            .await?
-            .into_iter();
-        let verdicts: Vec<Verdict> = all
-            .iter()
-            .map(|r| {
-                let v = if r.game_id < 0 {
-                    side.next()
-                } else {
-                    main.next()
-                };
-                v.unwrap_or(Verdict::Rejected("internal: lost verdict".into()))
-            })
-            .collect();
-        // Every refused result counts, exhibitions' included.
+        let verdicts = self.accept_results(worker, all).await?;
         let rejected = verdicts
             .iter()
             .filter(|v| matches!(v, Verdict::Rejected(_)))
@@ -1144,19 +1060,38 @@ impl Coordinator {
         Ok(verdicts)
     }
 
-    async fn report_tournament(
+    /// The one path of every result, whatever its game is played for: a
+    /// tournament result may wait for a second opinion or be spot-checked;
+    /// an exhibition game's (played only by workers whose word counts)
+    /// must bring the replay its game asked for. Accepted results are
+    /// buffered and acknowledged once stored.
+    async fn accept_results(
         self: &Arc<Self>,
         worker: &str,
         results: &[v1::GameResult],
     ) -> Result<Vec<Verdict>> {
         let mut verdicts = vec![Verdict::Accepted; results.len()];
+        // A replay is large: read before the state is locked.
+        let replays: Vec<Option<Option<Outcome>>> = results
+            .iter()
+            .map(|r| {
+                (!r.replay.is_empty()).then(|| {
+                    serde_json::from_slice::<arena::Replay>(&r.replay)
+                        .ok()
+                        .map(|replay| replay.outcome)
+                })
+            })
+            .collect();
         // Results for games not held any more: compared with the accepted
         // one in memory, or else in the store.
         // (index, game, reported, accepted, already recorded by the store)
         let mut conflicts: Vec<(usize, i64, Outcome, Outcome, bool)> = Vec::new();
         let mut to_check: Vec<(usize, i64, Outcome)> = Vec::new();
         let mut finished_runs = Vec::new();
+        // Tournament results accepted (the games a second in `/metrics`),
+        // and results of any kind.
         let mut accepted = 0;
+        let mut buffered = 0;
         let quarantined;
         let mut verified_later = Vec::new();
         let seq = {
@@ -1173,8 +1108,8 @@ impl Coordinator {
                             Verdict::Rejected("this game is not leased to this worker".into());
                         continue;
                     }
-                    Holding::Held(g) => (g.spec.max_ticks, true),
-                    Holding::Unknown => (MAX_TICKS_LIMIT, false),
+                    Holding::Held(g) => (g.spec.max_ticks, Some(g.kind)),
+                    Holding::Unknown => (MAX_TICKS_LIMIT, None),
                 };
                 let outcome = match r.outcome(max_ticks) {
                     Ok(o) => o,
@@ -1183,7 +1118,7 @@ impl Coordinator {
                         continue;
                     }
                 };
-                if !held {
+                let Some(kind) = held else {
                     match s.unstored.get(&r.game_id) {
                         Some((_, a)) if a.outcome == outcome => {
                             self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
@@ -1192,7 +1127,26 @@ impl Coordinator {
                         None => to_check.push((i, r.game_id, outcome)),
                     }
                     continue;
-                }
+                };
+                // An exhibition game's replay must be of this very game; a
+                // tournament game asks for none (one sent is not kept).
+                let replay = match (kind, &replays[i]) {
+                    (GameKind::Tournament, _) => None,
+                    (_, Some(Some(shown))) if *shown == outcome => {
+                        Some(std::sync::Arc::<[u8]>::from(&r.replay[..]))
+                    }
+                    (_, Some(_)) => {
+                        verdicts[i] = Verdict::Rejected(
+                            "the replay does not match the reported outcome".into(),
+                        );
+                        continue;
+                    }
+                    (GameKind::Replay, None) => {
+                        verdicts[i] = Verdict::Rejected("this game asked for a replay".into());
+                        continue;
+                    }
+                    (GameKind::Absolute, None) => None,
+                };
                 // A check of a result that counts already: it settles who
                 // told the truth, and adds no result.
                 if let Some(check) = s.checks.get_mut(&r.game_id) {
@@ -1228,7 +1182,9 @@ impl Coordinator {
                 // The result that counts, and on whose word.
                 let mut outcome = outcome;
                 let mut by = worker.to_string();
-                if rank == Rank::Untrusted || s.votes.contains_key(&r.game_id) {
+                if kind.is_tournament()
+                    && (rank == Rank::Untrusted || s.votes.contains_key(&r.game_id))
+                {
                     let votes = s.votes.entry(r.game_id).or_default();
                     if votes.iter().any(|(w, _)| w == worker) {
                         continue; // said again: the same vote
@@ -1275,6 +1231,7 @@ impl Coordinator {
                 // A trusted worker's result counts at once; a few are
                 // checked by another worker all the same.
                 let check = rank == Rank::Trusted
+                    && kind.is_tournament()
                     && !verified
                     && spot_checked(
                         self.verification_seed,
@@ -1286,7 +1243,10 @@ impl Coordinator {
                 let Some(settled) = s.sched.accept(worker, r.game_id, now) else {
                     continue;
                 };
-                accepted += 1;
+                buffered += 1;
+                if kind.is_tournament() {
+                    accepted += 1;
+                }
                 if check {
                     s.sched.queue_check(
                         settled.run,
@@ -1316,11 +1276,12 @@ impl Coordinator {
                             worker: by,
                             outcome,
                             verified,
+                            replay,
                         },
                     ),
                 );
             }
-            if accepted > 0 {
+            if buffered > 0 {
                 s.accepted_seq = seq;
             }
             quarantined = s.quarantine_due.len() > quarantines;
@@ -1345,13 +1306,13 @@ impl Coordinator {
         if !finished_runs.is_empty() {
             self.wake.notify_one();
         }
-        if accepted > 0 {
+        if buffered > 0 {
             // Shares changed: a worker waiting on its share may lease again.
             self.available.notify_waiters();
         }
         for (i, game, outcome) in to_check {
             match self.store.check_result(game, worker, &outcome).await? {
-                Recorded::Accepted | Recorded::Duplicate => {
+                Recorded::Duplicate => {
                     self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
                 }
                 Recorded::Conflict(stored) => conflicts.push((i, game, outcome, stored, true)),
@@ -1379,7 +1340,7 @@ impl Coordinator {
                 "disagrees with the result already accepted for this game".into(),
             );
         }
-        if accepted > 0 {
+        if buffered > 0 {
             // Acknowledged means stored.
             self.stored_by(seq).await?;
         }
@@ -1427,10 +1388,12 @@ impl Coordinator {
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
     ) -> Result<()> {
         let (results, seq) = self.unstored();
-        self.store
+        let stored = self
+            .store
             .finish_generation(id, g, close, next, &results)
             .await?;
         self.mark_stored(&results, seq);
+        self.announce(&stored);
         Ok(())
     }
 
@@ -1438,8 +1401,9 @@ impl Coordinator {
     pub async fn flush(&self) -> Result<()> {
         let _writing = self.writing.lock().await;
         let (results, seq) = self.unstored();
-        self.store.store_results(&results).await?;
+        let stored = self.store.store_results(&results).await?;
         self.mark_stored(&results, seq);
+        self.announce(&stored);
         Ok(())
     }
 
@@ -1547,8 +1511,9 @@ impl Coordinator {
             // Every accepted result is in the store first: the store is
             // where they are discarded.
             let (results, seq) = self.unstored();
-            self.store.store_results(&results).await?;
+            let stored = self.store.store_results(&results).await?;
             self.mark_stored(&results, seq);
+            self.announce(&stored);
             self.store.quarantine_worker(&worker, &reason).await?;
             let discarded = self.store.discard_worker(&worker, &reason).await?;
             for d in &discarded {
@@ -1559,10 +1524,8 @@ impl Coordinator {
                     let mut gone = Vec::new();
                     s.sched.forget(|id, r, g| {
                         let drop = r == d.run
-                            && match g.exhibition {
-                                Some((_, at)) => at >= to,
-                                None => g.generation > to,
-                            };
+                            && (g.generation > to
+                                || (g.generation == to && !g.kind.is_tournament()));
                         if drop {
                             gone.push(id);
                         }
@@ -1600,7 +1563,7 @@ impl Coordinator {
                 }
             }
             drop(writing);
-            self.queue_exhibitions(None).await?;
+            self.queue_stored_exhibitions().await?;
             self.lock().quarantine_due.remove(0);
             self.available.notify_waiters();
         }
@@ -1661,7 +1624,10 @@ impl Coordinator {
         });
         let elapsed = started.elapsed();
         let bred = closing.elapsed();
-        let exhibitions = plan_exhibitions(&config, g, stats.champion, &current);
+        let exhibitions = {
+            let mut s = self.lock();
+            plan_exhibitions(&config, g, stats.champion, &current, &mut s.next_game)
+        };
         let close = GenerationClose {
             fitness: &fitness,
             stats: &stats,
@@ -1757,9 +1723,8 @@ impl Coordinator {
                 refresh_genomes(&mut s);
             }
         }
-        if !exhibitions.is_empty() {
-            self.queue_exhibitions(Some((id, g))).await?;
-        }
+        // Stored with the close: queued from memory, like the next generation.
+        self.queue_exhibitions(id, g, &config, &exhibitions);
         tracing::info!(
             run = id,
             generation = g,
@@ -1864,13 +1829,14 @@ fn quarantine(s: &mut State, worker: &str, reason: String, counters: &Counters) 
 }
 
 /// The exhibition games of generation `g` (`evolution::exhibition`) with
-/// their players named as the store names them.
+/// their players named as the store names them, numbered from `next_id`.
 fn plan_exhibitions(
     config: &RunConfig,
     g: u32,
     champion: usize,
     generation: &Generation,
-) -> Vec<crate::store::PlannedExhibition> {
+    next_id: &mut i64,
+) -> Vec<PlannedExhibition> {
     let name = |side: Side| match side {
         Side::Player(p) => Some(generation.hash(p).to_string()),
         Side::Kb => None,
@@ -1882,8 +1848,13 @@ fn plan_exhibitions(
         .is_none_or(|previous| previous.hash != *champion_hash);
     exhibition::exhibitions(config, g, champion, changed, &generation.planned)
         .into_iter()
-        .map(|e| crate::store::PlannedExhibition {
-            kind: e.kind.name(),
+        .map(|e| PlannedExhibition {
+            id: {
+                let id = *next_id;
+                *next_id += 1;
+                id
+            },
+            kind: e.kind.into(),
             idx: e.idx,
             red: name(e.red),
             green: name(e.green),

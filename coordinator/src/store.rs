@@ -32,6 +32,7 @@ macro_rules! outcome_columns {
     };
 }
 
+use crate::game::GameKind;
 use arena::{Outcome, TeamStats, Winner};
 use evolution::{GenerationStats, RunConfig, genome_hash};
 use neural::Genome;
@@ -161,6 +162,22 @@ pub struct AcceptedResult {
     pub outcome: Outcome,
     /// Two workers agreed on it.
     pub verified: bool,
+    /// An exhibition game's replay, as the worker sent it (JSON): stored
+    /// compressed.
+    pub replay: Option<std::sync::Arc<[u8]>>,
+}
+
+/// What storing accepted results stored.
+#[derive(Debug, Clone, Default)]
+pub struct StoredResults {
+    /// Results written (a game that had one already keeps it).
+    pub count: u64,
+    /// (run, generation) of each replay stored: it can be watched.
+    pub replays: Vec<(i64, u32)>,
+    /// Each absolute-fitness measurement whose last game came in, with its
+    /// run: stored in the same transaction, so a kill never leaves every
+    /// game in and the measurement missing.
+    pub absolutes: Vec<(i64, AbsoluteRow)>,
 }
 
 /// A generation's population as stored: the genome id of each slot, and
@@ -286,11 +303,14 @@ pub struct GenerationClose<'a> {
     pub exhibitions: &'a [PlannedExhibition],
 }
 
-/// A game beside the tournament, to be inserted when a generation closes.
+/// A game beside the tournament, inserted when a generation closes.
 #[derive(Debug, Clone)]
 pub struct PlannedExhibition {
-    /// `"replay"` or `"absolute"`.
-    pub kind: &'static str,
+    /// Numbered by the coordinator, like a tournament game.
+    pub id: i64,
+    /// [`GameKind::Replay`] or [`GameKind::Absolute`].
+    pub kind: GameKind,
+    /// Its number among its generation's games of its kind.
     pub idx: u32,
     /// Genome hashes; `None`: the knowledge-based controller.
     pub red: Option<String>,
@@ -303,21 +323,13 @@ pub struct PlannedExhibition {
     pub sensor_robot: u32,
 }
 
-/// An exhibition game waiting for its result, with what a worker needs.
+/// An exhibition game waiting for its result, with its run's configuration.
 #[derive(Debug, Clone)]
 pub struct ExhibitionRow {
-    pub id: i64,
     pub run: i64,
     pub generation: u32,
-    pub kind: String,
-    /// Genome hashes; `None`: the knowledge-based controller.
-    pub red: Option<String>,
-    pub green: Option<String>,
-    pub seed: u64,
-    /// Index into the run's training worlds.
-    pub world: usize,
-    pub sensor_robot: u32,
     pub config: RunConfig,
+    pub game: PlannedExhibition,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -331,17 +343,16 @@ pub struct AbsoluteRow {
     pub ci95: [f64; 2],
 }
 
-/// What happened to one reported result.
+/// What the store says of a result for a game the coordinator no longer
+/// holds.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Recorded {
-    /// Stored: the first result for this game.
-    Accepted,
     /// The game already had this very result.
     Duplicate,
     /// The game already had a different result (kept); the new one is
     /// logged as a determinism violation.
     Conflict(Outcome),
-    /// No such game.
+    /// No such game, or it has no result yet.
     Unknown,
 }
 
@@ -361,7 +372,7 @@ async fn close_absolute(
     let rows: Vec<Game> = sqlx::query_as(concat!(
         "SELECT side, ",
         outcome_columns!(),
-        " FROM exhibitions WHERE run_id = ? AND generation = ? AND kind = 'absolute'"
+        " FROM games WHERE run_id = ? AND generation = ? AND purpose = 'absolute'"
     ))
     .bind(run)
     .bind(generation)
@@ -432,13 +443,6 @@ fn push_outcome<Sep: std::fmt::Display>(
         .push_bind(f64::from(o.green.best_distance))
         .push_bind(o.green.stuck)
         .push_bind(o.green.saturated);
-}
-
-/// Which table a game is in.
-#[derive(Debug, Clone, Copy)]
-enum Played {
-    Tournament,
-    Exhibition,
 }
 
 /// An outcome as its columns hold it.
@@ -691,7 +695,8 @@ impl Store {
             "SELECT g.id, g.slot, g.leg, g.world, lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
             outcome_columns!(),
             " FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
-             WHERE g.run_id = ? AND g.generation = ? ORDER BY g.slot, g.leg"
+             WHERE g.run_id = ? AND g.generation = ? AND g.purpose = 'tournament'
+             ORDER BY g.slot, g.leg"
         ))
             .bind(run)
             .bind(generation)
@@ -700,11 +705,18 @@ impl Store {
         rows.into_iter().map(GameRow::try_from).collect()
     }
 
-    /// Stores accepted results in one statement (SQLite commits it on its
-    /// own; a trigger credits each worker). Only games without a result are
-    /// written; returns how many were.
-    pub async fn store_results(&self, results: &[AcceptedResult]) -> Result<u64> {
-        store_results(&self.pool, results).await
+    /// Stores accepted results, of any kind of game, in one transaction
+    /// (a trigger credits each worker): only games without a result are
+    /// written. A replay is compressed first, off the async threads.
+    pub async fn store_results(&self, results: &[AcceptedResult]) -> Result<StoredResults> {
+        if results.is_empty() {
+            return Ok(StoredResults::default());
+        }
+        let replays = compress_replays(results).await?;
+        let mut tx = self.write().await?;
+        let stored = store_results(&mut tx, results, &replays).await?;
+        tx.commit().await?;
+        Ok(stored)
     }
 
     /// What the store says of a result for a game the coordinator no longer
@@ -716,7 +728,14 @@ impl Store {
         worker: &str,
         outcome: &Outcome,
     ) -> Result<Recorded> {
-        let existing = self.stored_result(Played::Tournament, game).await?;
+        let existing: Option<OutcomeRecord> = sqlx::query_as(concat!(
+            "SELECT ",
+            outcome_columns!(),
+            " FROM games WHERE id = ?"
+        ))
+        .bind(game)
+        .fetch_optional(&self.pool)
+        .await?;
         let verdict = compare(existing, outcome)?;
         if let Recorded::Conflict(accepted) = &verdict {
             self.record_violation(game, worker, outcome, accepted)
@@ -857,7 +876,8 @@ impl Store {
         close: &GenerationClose<'_>,
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
         results: &[AcceptedResult],
-    ) -> Result<()> {
+    ) -> Result<StoredResults> {
+        let replays = compress_replays(results).await?;
         let GenerationClose {
             fitness,
             stats,
@@ -881,12 +901,13 @@ impl Store {
                 rows.push((e, red, green));
             }
             let mut q = sqlx::QueryBuilder::new(
-                "INSERT INTO exhibitions (run_id, generation, kind, idx, red, green, seed, side, sensor_robot, world) ",
+                "INSERT INTO games (id, run_id, generation, purpose, idx, red, green, seed, side, sensor_robot, world) ",
             );
             q.push_values(rows, |mut b, (e, red, green)| {
-                b.push_bind(run)
+                b.push_bind(e.id)
+                    .push_bind(run)
                     .push_bind(generation)
-                    .push_bind(e.kind)
+                    .push_bind(e.kind.purpose())
                     .push_bind(e.idx)
                     .push_bind(red)
                     .push_bind(green)
@@ -948,17 +969,18 @@ impl Store {
                 .await?;
             }
         }
-        // Last: some may be for the next generation's games, stored above.
-        let stored = store_results(&mut *tx, results).await?;
-        if stored != results.len() as u64 {
+        // Last: some may be for the next generation's games, or this
+        // generation's exhibitions, stored above.
+        let stored = store_results(&mut tx, results, &replays).await?;
+        if stored.count != results.len() as u64 {
             tracing::error!(
                 results = results.len(),
-                stored,
+                stored = stored.count,
                 "some accepted results found their game already decided"
             );
         }
         tx.commit().await?;
-        Ok(())
+        Ok(stored)
     }
 
     /// The id the next game stored gets (the coordinator, the only writer,
@@ -1022,13 +1044,14 @@ impl Store {
         only: Option<(i64, u32)>,
     ) -> Result<Vec<ExhibitionRow>> {
         let rows: Vec<ExhibitionRecord> = sqlx::query_as(
-            "SELECT e.id, e.run_id AS run, e.generation, e.kind,
+            "SELECT e.id, e.run_id AS run, e.generation, e.purpose, e.idx,
                     iif(e.red IS NULL, NULL, lower(hex(gr.hash))) AS red,
                     iif(e.green IS NULL, NULL, lower(hex(gg.hash))) AS green,
-                    e.seed, e.sensor_robot, r.config, e.world
-             FROM exhibitions e JOIN runs r ON r.id = e.run_id
+                    e.seed, e.side, e.sensor_robot, r.config, e.world
+             FROM games e JOIN runs r ON r.id = e.run_id
              LEFT JOIN genomes gr ON gr.id = e.red LEFT JOIN genomes gg ON gg.id = e.green
-             WHERE e.winner IS NULL AND (? IS NULL OR (e.run_id = ? AND e.generation = ?))
+             WHERE e.winner IS NULL AND e.purpose <> 'tournament'
+               AND (? IS NULL OR (e.run_id = ? AND e.generation = ?))
              ORDER BY e.id",
         )
         .bind(only.map(|o| o.0))
@@ -1039,99 +1062,14 @@ impl Store {
         rows.into_iter().map(ExhibitionRow::try_from).collect()
     }
 
-    /// Stores an exhibition's result (and its replay, compressed); accepted
-    /// once, like a tournament game's. When it is the last game of an
-    /// absolute-fitness measurement, the measurement is stored in the same
-    /// transaction and returned with its run: a kill can never leave all the games in and
-    /// the measurement missing.
-    pub async fn record_exhibition(
-        &self,
-        id: i64,
-        worker: &str,
-        outcome: &Outcome,
-        replay: Option<&[u8]>,
-    ) -> Result<(Recorded, Option<(i64, AbsoluteRow)>)> {
-        let compressed = match replay {
-            // zstd's strongest level: a tenth of a second for the longest
-            // replays, off the async threads; a quarter smaller than deflate.
-            Some(bytes) => {
-                let bytes = bytes.to_vec();
-                Some(
-                    tokio::task::spawn_blocking(move || zstd::bulk::compress(&bytes, 19))
-                        .await
-                        .map_err(|e| StoreError::Compress(std::io::Error::other(e)))?
-                        .map_err(StoreError::Compress)?,
-                )
-            }
-            None => None,
-        };
-        let mut tx = self.write().await?;
-        let mut update = sqlx::QueryBuilder::new(concat!(
-            "UPDATE exhibitions SET (",
-            outcome_columns!(),
-            ") = ("
-        ));
-        push_outcome(&mut update.separated(", "), outcome);
-        update
-            .push("), replay = ")
-            .push_bind(compressed)
-            .push(", worker = ")
-            .push_bind(worker)
-            .push(" WHERE id = ")
-            .push_bind(id)
-            .push(" AND winner IS NULL");
-        let done = update.build().execute(&mut *tx).await?.rows_affected();
-        if done == 1 {
-            let of: (i64, u32, String) =
-                sqlx::query_as("SELECT run_id, generation, kind FROM exhibitions WHERE id = ?")
-                    .bind(id)
-                    .fetch_one(&mut *tx)
-                    .await?;
-            let absolute = match of {
-                (run, generation, kind) if kind == "absolute" => {
-                    close_absolute(&mut tx, run, generation)
-                        .await?
-                        .map(|a| (run, a))
-                }
-                _ => None,
-            };
-            tx.commit().await?;
-            return Ok((Recorded::Accepted, absolute));
-        }
-        tx.rollback().await?;
-        let existing = self.stored_result(Played::Exhibition, id).await?;
-        Ok((compare(existing, outcome)?, None))
-    }
-
-    /// The result columns of a tournament or exhibition game (`None`: no
-    /// such game).
-    async fn stored_result(&self, of: Played, id: i64) -> Result<Option<OutcomeRecord>> {
-        let sql = match of {
-            Played::Tournament => {
-                concat!("SELECT ", outcome_columns!(), " FROM games WHERE id = ?")
-            }
-            Played::Exhibition => {
-                concat!(
-                    "SELECT ",
-                    outcome_columns!(),
-                    " FROM exhibitions WHERE id = ?"
-                )
-            }
-        };
-        Ok(sqlx::query_as(sql)
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?)
-    }
-
     /// Stores every absolute-fitness measurement whose games are all in but
     /// which was never stored (a release before 0.2 recorded the last game
     /// and the measurement in two steps, and a kill between them left it
     /// out). Returns how many were stored.
     pub async fn close_absolutes(&self) -> Result<usize> {
         let open: Vec<(i64, u32)> = sqlx::query_as(
-            "SELECT e.run_id, e.generation FROM exhibitions e
-             WHERE e.kind = 'absolute' AND NOT EXISTS (
+            "SELECT e.run_id, e.generation FROM games e
+             WHERE e.purpose = 'absolute' AND NOT EXISTS (
                  SELECT 1 FROM absolute_fitness a
                  WHERE a.run_id = e.run_id AND a.generation = e.generation)
              GROUP BY e.run_id, e.generation
@@ -1182,8 +1120,8 @@ impl Store {
     ) -> Result<Option<(u32, Vec<u8>)>> {
         use std::io::Read;
         let row: Option<(i64, Vec<u8>)> = sqlx::query_as(
-            "SELECT generation, replay FROM exhibitions
-             WHERE run_id = ? AND kind = 'replay' AND idx = ? AND replay IS NOT NULL AND (? IS NULL OR generation = ?)
+            "SELECT generation, replay FROM games
+             WHERE run_id = ? AND purpose = 'replay' AND idx = ? AND replay IS NOT NULL AND (? IS NULL OR generation = ?)
              ORDER BY generation DESC LIMIT 1",
         )
         .bind(run)
@@ -1208,7 +1146,7 @@ impl Store {
                 .read_to_end(&mut json)
                 .map_err(|e| StoreError::corrupt("replay", e))?;
         }
-        Ok(Some((int("exhibitions.generation", g)?, json)))
+        Ok(Some((int("games.generation", g)?, json)))
     }
 
     /// One tournament game with its result.
@@ -1237,7 +1175,7 @@ impl Store {
                     strftime('%Y-%m-%dT%H:%M:%fZ', g.finished_ms / 1000.0, 'unixepoch') AS finished_at,
                     g.world
              FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
-             WHERE g.id = ?"
+             WHERE g.id = ? AND g.purpose = 'tournament'"
         ))
             .bind(id)
             .fetch_optional(&self.pool)
@@ -1356,6 +1294,7 @@ impl Store {
             "SELECT g.run_id, MIN(g.generation), r.generations_done
              FROM games g JOIN runs r ON r.id = g.run_id
              WHERE g.worker = ? AND g.verified = 0 AND g.winner IS NOT NULL
+               AND g.purpose = 'tournament'
              GROUP BY g.run_id ORDER BY g.run_id",
         )
         .bind(worker)
@@ -1366,11 +1305,14 @@ impl Store {
             let rollback = (first < done).then_some((done, first));
             if rollback.is_some() {
                 for sql in [
+                    // The tournaments after generation `first`, and every
+                    // exhibition from it on (planned at its close).
                     "DELETE FROM absolute_fitness WHERE run_id = ?1 AND generation >= ?2",
-                    "DELETE FROM exhibitions WHERE run_id = ?1 AND generation >= ?2",
                     "DELETE FROM violations WHERE game_id IN
-                         (SELECT id FROM games WHERE run_id = ?1 AND generation > ?2)",
-                    "DELETE FROM games WHERE run_id = ?1 AND generation > ?2",
+                         (SELECT id FROM games WHERE run_id = ?1 AND (generation > ?2
+                             OR (generation = ?2 AND purpose <> 'tournament')))",
+                    "DELETE FROM games WHERE run_id = ?1 AND (generation > ?2
+                         OR (generation = ?2 AND purpose <> 'tournament'))",
                     "DELETE FROM population WHERE run_id = ?1 AND generation > ?2",
                     "UPDATE population SET fitness = NULL WHERE run_id = ?1 AND generation = ?2",
                     "DELETE FROM generations WHERE run_id = ?1 AND generation >= ?2",
@@ -1401,7 +1343,8 @@ impl Store {
                 "UPDATE games SET ",
                 outcome_columns!(cleared),
                 ", worker = NULL, finished_ms = NULL
-                 WHERE run_id = ? AND worker = ? AND verified = 0 AND winner IS NOT NULL"
+                 WHERE run_id = ? AND worker = ? AND verified = 0 AND winner IS NOT NULL
+                   AND purpose = 'tournament'"
             ))
             .bind(run)
             .bind(worker)
@@ -1416,16 +1359,17 @@ impl Store {
         }
         sqlx::query(
             "DELETE FROM absolute_fitness WHERE EXISTS (
-                 SELECT 1 FROM exhibitions e WHERE e.worker = ? AND e.kind = 'absolute'
+                 SELECT 1 FROM games e WHERE e.worker = ? AND e.purpose = 'absolute'
                  AND e.run_id = absolute_fitness.run_id AND e.generation = absolute_fitness.generation)",
         )
         .bind(worker)
         .execute(&mut *tx)
         .await?;
         sqlx::query(concat!(
-            "UPDATE exhibitions SET ",
+            "UPDATE games SET ",
             outcome_columns!(cleared),
-            ", replay = NULL, worker = NULL WHERE worker = ?"
+            ", replay = NULL, worker = NULL, finished_ms = NULL
+             WHERE worker = ? AND purpose <> 'tournament'"
         ))
         .bind(worker)
         .execute(&mut *tx)
@@ -1455,14 +1399,15 @@ impl Store {
     pub async fn delete_run(&self, id: i64) -> Result<Option<DeletedRun>> {
         let before = self.file_bytes().await?;
         let mut tx = self.write().await?;
-        let games: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM games WHERE run_id = ?")
-            .bind(id)
-            .fetch_one(&mut *tx)
-            .await?;
+        let games: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM games WHERE run_id = ? AND purpose = 'tournament'",
+        )
+        .bind(id)
+        .fetch_one(&mut *tx)
+        .await?;
         for sql in [
             "DELETE FROM violations WHERE game_id IN (SELECT id FROM games WHERE run_id = ?1)",
             "DELETE FROM games WHERE run_id = ?1",
-            "DELETE FROM exhibitions WHERE run_id = ?1",
             "DELETE FROM absolute_fitness WHERE run_id = ?1",
             "DELETE FROM generations WHERE run_id = ?1",
             "DELETE FROM population WHERE run_id = ?1",
@@ -1483,10 +1428,9 @@ impl Store {
         let genomes = sqlx::query(
             "WITH RECURSIVE keep (id) AS (
                  SELECT genome FROM population
-                 UNION SELECT red FROM games UNION SELECT green FROM games
+                 UNION SELECT red FROM games WHERE red IS NOT NULL
+                 UNION SELECT green FROM games WHERE green IS NOT NULL
                  UNION SELECT champion FROM generations
-                 UNION SELECT red FROM exhibitions WHERE red IS NOT NULL
-                 UNION SELECT green FROM exhibitions WHERE green IS NOT NULL
                  UNION SELECT id FROM genomes WHERE imported = 1
                  UNION SELECT g.base FROM genomes g JOIN keep k ON g.id = k.id WHERE g.base IS NOT NULL)
              DELETE FROM genomes WHERE id NOT IN (SELECT id FROM keep)",
@@ -1589,18 +1533,21 @@ impl TryFrom<GameRecord> for GameRow {
     }
 }
 
-/// A waiting exhibition with its run's configuration, as SQLite holds it.
+/// A waiting exhibition game with its run's configuration, as SQLite
+/// holds it.
 #[derive(sqlx::FromRow)]
 struct ExhibitionRecord {
     id: i64,
     run: i64,
     generation: i64,
-    kind: String,
+    purpose: String,
+    idx: Option<i64>,
     /// `None`: the knowledge-based controller.
     red: Option<String>,
     green: Option<String>,
     seed: i64,
-    sensor_robot: i64,
+    side: Option<String>,
+    sensor_robot: Option<i64>,
     config: String,
     world: i64,
 }
@@ -1609,17 +1556,30 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
     type Error = StoreError;
 
     fn try_from(r: ExhibitionRecord) -> Result<ExhibitionRow> {
+        let what = format!("exhibition game {}", r.id);
+        let kind = GameKind::from_purpose(&r.purpose)
+            .filter(|k| !k.is_tournament())
+            .ok_or_else(|| StoreError::corrupt(&what, format!("purpose {:?}", r.purpose)))?;
+        let side = match r.side.as_deref() {
+            Some("red") => arena::Team::Red,
+            Some("green") => arena::Team::Green,
+            other => return Err(StoreError::corrupt(&what, format!("side {other:?}"))),
+        };
         Ok(ExhibitionRow {
-            id: r.id,
             run: r.run,
-            generation: int("exhibitions.generation", r.generation)?,
-            kind: r.kind,
-            red: r.red,
-            green: r.green,
-            seed: seed_from_db(r.seed),
-            sensor_robot: int("exhibitions.sensor_robot", r.sensor_robot)?,
+            generation: int("games.generation", r.generation)?,
             config: decode("run configuration", &r.config)?,
-            world: int("exhibitions.world", r.world)?,
+            game: PlannedExhibition {
+                id: r.id,
+                kind,
+                idx: int("games.idx", r.idx.unwrap_or(-1))?,
+                red: r.red,
+                green: r.green,
+                seed: seed_from_db(r.seed),
+                world: int("games.world", r.world)?,
+                side,
+                sensor_robot: int("games.sensor_robot", r.sensor_robot.unwrap_or(-1))?,
+            },
         })
     }
 }
@@ -1672,31 +1632,79 @@ impl TryFrom<RunRecord> for RunRow {
     }
 }
 
-async fn store_results<'e, E>(executor: E, results: &[AcceptedResult]) -> Result<u64>
-where
-    E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
-{
+/// Each result's replay compressed with zstd's strongest level (a tenth
+/// of a second for the longest replays, off the async threads; a quarter
+/// smaller than deflate), in the order of `results`.
+async fn compress_replays(results: &[AcceptedResult]) -> Result<Vec<Option<Vec<u8>>>> {
+    let mut out = Vec::with_capacity(results.len());
+    for r in results {
+        out.push(match &r.replay {
+            Some(json) => {
+                let json = json.clone();
+                Some(
+                    tokio::task::spawn_blocking(move || zstd::bulk::compress(&json, 19))
+                        .await
+                        .map_err(|e| StoreError::Compress(std::io::Error::other(e)))?
+                        .map_err(StoreError::Compress)?,
+                )
+            }
+            None => None,
+        });
+    }
+    Ok(out)
+}
+
+/// Writes results (with `replays`, compressed, in the same order) into
+/// the games that have none yet, in one statement; then, for each
+/// absolute-fitness measurement whose last game this was, the measurement.
+async fn store_results(
+    tx: &mut sqlx::SqliteConnection,
+    results: &[AcceptedResult],
+    replays: &[Option<Vec<u8>>],
+) -> Result<StoredResults> {
+    let mut stored = StoredResults::default();
     if results.is_empty() {
-        return Ok(0);
+        return Ok(stored);
     }
     let mut q = sqlx::QueryBuilder::new(concat!(
         "WITH r (id, ",
         outcome_columns!(),
-        ", worker, verified) AS ("
+        ", worker, verified, replay) AS ("
     ));
-    q.push_values(results, |mut b, r| {
+    q.push_values(results.iter().zip(replays), |mut b, (r, replay)| {
         b.push_bind(r.game);
         push_outcome(&mut b, &r.outcome);
-        b.push_bind(&r.worker).push_bind(i64::from(r.verified));
+        b.push_bind(&r.worker)
+            .push_bind(i64::from(r.verified))
+            .push_bind(replay.as_deref());
     });
     q.push(concat!(
         ") UPDATE games SET ",
         outcome_columns!(from "r"),
-        ", worker = r.worker, verified = r.verified,
+        ", worker = r.worker, verified = r.verified, replay = r.replay,
          finished_ms = CAST(unixepoch('subsec') * 1000 AS INTEGER) FROM r
-         WHERE games.id = r.id AND games.winner IS NULL"
+         WHERE games.id = r.id AND games.winner IS NULL
+         RETURNING games.run_id, games.generation, games.purpose"
     ));
-    Ok(q.build().execute(executor).await?.rows_affected())
+    let written: Vec<(i64, i64, String)> = q.build_query_as().fetch_all(&mut *tx).await?;
+    stored.count = written.len() as u64;
+    let mut measured = std::collections::BTreeSet::new();
+    for (run, generation, purpose) in written {
+        let generation: u32 = int("games.generation", generation)?;
+        match GameKind::from_purpose(&purpose) {
+            Some(GameKind::Replay) => stored.replays.push((run, generation)),
+            Some(GameKind::Absolute) => {
+                measured.insert((run, generation));
+            }
+            _ => {}
+        }
+    }
+    for (run, generation) in measured {
+        if let Some(a) = close_absolute(tx, run, generation).await? {
+            stored.absolutes.push((run, a));
+        }
+    }
+    Ok(stored)
 }
 
 /// A genome's body as an earlier release stored it (its canonical JSON),
@@ -1931,12 +1939,13 @@ async fn insert_games(
     // In statements within SQLite's limit of bound parameters.
     for chunk in rows.chunks(3000) {
         let mut q = sqlx::QueryBuilder::new(
-            "INSERT INTO games (id, run_id, generation, slot, leg, world, red, green, seed) ",
+            "INSERT INTO games (id, run_id, generation, purpose, slot, leg, world, red, green, seed) ",
         );
         q.push_values(chunk, |mut b, (g, red, green)| {
             b.push_bind(g.id)
                 .push_bind(run)
                 .push_bind(generation)
+                .push_bind(GameKind::Tournament.purpose())
                 .push_bind(g.slot as i64)
                 .push_bind(i64::from(g.leg))
                 .push_bind(g.world as i64)

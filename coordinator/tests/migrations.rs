@@ -73,11 +73,13 @@ async fn the_first_releases_database_migrates_without_loss() {
     assert!(games.iter().all(|g| g.world == 0 && g.leg < 2));
     store.close().await;
     for (t, n) in tables.iter().zip(before) {
-        assert_eq!(
-            count(&db, &format!("SELECT COUNT(*) FROM {t}")).await,
-            n,
-            "{t}"
-        );
+        // Exhibition games are in the one games table now.
+        let now = match *t {
+            "games" => "SELECT COUNT(*) FROM games WHERE purpose = 'tournament'".to_string(),
+            "exhibitions" => "SELECT COUNT(*) FROM games WHERE purpose <> 'tournament'".into(),
+            t => format!("SELECT COUNT(*) FROM {t}"),
+        };
+        assert_eq!(count(&db, &now).await, n, "{t}");
     }
     assert_eq!(
         count(
@@ -148,8 +150,15 @@ type OldGame = (
     Option<String>,
 );
 
-/// (id, red, green, winner, has a replay); `None` players are KB.
-type NewExhibition = (i64, Option<String>, Option<String>, Option<i64>, bool);
+/// (id, purpose, red, green, winner, has a replay); `None` players are KB.
+type NewExhibition = (
+    i64,
+    String,
+    Option<String>,
+    Option<String>,
+    Option<i64>,
+    bool,
+);
 
 /// Rows of an earlier release's database, read with its own schema: what
 /// every later release must read back exactly.
@@ -163,8 +172,8 @@ struct Old {
     champions: Vec<(i64, i64, String)>,
     /// (run, generation, slot, genome, fitness)
     population: Vec<(i64, i64, i64, String, Option<f64>)>,
-    /// (id, red, green, result JSON, has a replay)
-    exhibitions: Vec<(i64, String, String, Option<String>, bool)>,
+    /// (id, kind, red, green, result JSON, has a replay)
+    exhibitions: Vec<(i64, String, String, String, Option<String>, bool)>,
 }
 
 async fn read_old(db: &Path) -> Old {
@@ -197,7 +206,7 @@ async fn read_old(db: &Path) -> Old {
         .await
         .unwrap(),
         exhibitions: sqlx::query_as(
-            "SELECT id, red, green, result, replay IS NOT NULL FROM exhibitions ORDER BY id",
+            "SELECT id, kind, red, green, result, replay IS NOT NULL FROM exhibitions ORDER BY id",
         )
         .fetch_all(&mut c)
         .await
@@ -289,20 +298,28 @@ async fn migrates_value_for_value(fixture: &str) {
         old.population.iter().map(|p| p.4).collect::<Vec<_>>()
     );
     let exhibitions: Vec<NewExhibition> = sqlx::query_as(
-        "SELECT e.id, iif(e.red IS NULL, NULL, lower(hex(r.hash))),
+        "SELECT e.id, e.purpose, iif(e.red IS NULL, NULL, lower(hex(r.hash))),
                 iif(e.green IS NULL, NULL, lower(hex(g.hash))), e.winner, e.replay IS NOT NULL
-         FROM exhibitions e LEFT JOIN genomes r ON r.id = e.red LEFT JOIN genomes g ON g.id = e.green
-         ORDER BY e.id",
+         FROM games e LEFT JOIN genomes r ON r.id = e.red LEFT JOIN genomes g ON g.id = e.green
+         WHERE e.purpose <> 'tournament' ORDER BY e.id",
     )
     .fetch_all(&mut c)
     .await
     .unwrap();
     assert_eq!(exhibitions.len(), old.exhibitions.len());
-    for (new, (id, red, green, result, replay)) in exhibitions.iter().zip(&old.exhibitions) {
+    // Numbered after every tournament game, in their old order.
+    let after = old.games.iter().map(|g| g.0).max().unwrap();
+    for (k, (new, (id, kind, red, green, result, replay))) in
+        exhibitions.iter().zip(&old.exhibitions).enumerate()
+    {
         let name = |h: &Option<String>| h.clone().unwrap_or_else(|| "kb".into());
+        assert!(new.0 > after, "exhibition {id} is now game {}", new.0);
+        if k > 0 {
+            assert_eq!(new.0, exhibitions[k - 1].0 + 1, "exhibition {id}");
+        }
         assert_eq!(
-            (new.0, name(&new.1), name(&new.2), new.4),
-            (*id, red.clone(), green.clone(), *replay)
+            (&new.1, name(&new.2), name(&new.3), new.5),
+            (kind, red.clone(), green.clone(), *replay)
         );
         let winner = result.as_ref().map(|r| {
             let v: serde_json::Value = serde_json::from_str(r).unwrap();
@@ -312,7 +329,7 @@ async fn migrates_value_for_value(fixture: &str) {
                 _ => 2,
             }
         });
-        assert_eq!(new.3, winner, "exhibition {id}");
+        assert_eq!(new.4, winner, "exhibition {id}");
     }
     let text: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM genomes WHERE typeof(body) = 'text'")
         .fetch_one(&mut c)
@@ -372,5 +389,112 @@ async fn an_imported_genome_is_marked_so() {
     assert_eq!(
         imported,
         ["cd7506844011bce61faf4f6d807e873f211274f1ed81a7f3a99e210ee5b44b4f"]
+    );
+}
+
+/// Every column of a game row, as text (a BLOB as hex), for comparing a
+/// release's rows with the same rows after the migrations.
+const GAME_COLUMNS: &str =
+    "quote(run_id) || ' ' || quote(generation) || ' ' || quote(world) || ' ' ||
+     quote(red) || ' ' || quote(green) || ' ' || quote(seed) || ' ' || quote(winner) || ' ' ||
+     quote(ticks) || ' ' || quote(red_distance) || ' ' || quote(red_stuck) || ' ' ||
+     quote(red_saturated) || ' ' || quote(green_distance) || ' ' || quote(green_stuck) || ' ' ||
+     quote(green_saturated) || ' ' || quote(worker)";
+
+async fn rows(db: &Path, sql: &str) -> Vec<(i64, String)> {
+    let mut c = SqliteConnectOptions::new()
+        .filename(db)
+        .connect()
+        .await
+        .unwrap();
+    let rows = sqlx::query_as(sqlx::AssertSqlSafe(sql.to_string()))
+        .fetch_all(&mut c)
+        .await
+        .unwrap();
+    c.close().await.unwrap();
+    rows
+}
+
+/// The database of release 0.3 (commit 39d3af5: a run with every training
+/// option, replays every 4 generations, killed at generation 10 of 30 with
+/// exhibition games waiting, and an imported genome): its tournament and
+/// exhibition games become the one games table, every column carried over
+/// — tournament games keep their ids, exhibition games are numbered after
+/// every id handed out, in their order — and the high-water mark of ids
+/// covers both.
+#[tokio::test]
+async fn the_third_releases_games_become_one_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/release-0.3.0-39d3af5.db"),
+        &db,
+    )
+    .unwrap();
+    let games = rows(
+        &db,
+        &format!(
+            "SELECT id, {GAME_COLUMNS} || ' ' || quote(slot) || ' ' || quote(leg) || ' ' ||
+                 quote(finished_ms) || ' ' || quote(verified) FROM games ORDER BY id"
+        ),
+    )
+    .await;
+    let exhibitions = rows(
+        &db,
+        &format!(
+            "SELECT id, {GAME_COLUMNS} || ' ' || quote(kind) || ' ' || quote(idx) || ' ' ||
+                 quote(side) || ' ' || quote(sensor_robot) || ' ' || quote(replay) FROM exhibitions ORDER BY id"
+        ),
+    )
+    .await;
+    let waiting =
+        count(&db, "SELECT COUNT(*) FROM exhibitions WHERE winner IS NULL").await as usize;
+    assert!(
+        !games.is_empty() && exhibitions.len() > waiting && waiting > 0,
+        "the fixture has games, and exhibitions done and waiting"
+    );
+    let sequence = count(&db, "SELECT seq FROM sqlite_sequence WHERE name = 'games'").await;
+    let store = Store::open(&db).await.unwrap();
+    assert_eq!(
+        store.pending_exhibitions(None).await.unwrap().len(),
+        waiting
+    );
+    store.close().await;
+    let tournament = rows(
+        &db,
+        &format!(
+            "SELECT id, {GAME_COLUMNS} || ' ' || quote(slot) || ' ' || quote(leg) || ' ' ||
+                 quote(finished_ms) || ' ' || quote(verified) FROM games
+             WHERE purpose = 'tournament' ORDER BY id"
+        ),
+    )
+    .await;
+    assert_eq!(tournament, games);
+    let shown = rows(
+        &db,
+        &format!(
+            "SELECT id, {GAME_COLUMNS} || ' ' || quote(purpose) || ' ' || quote(idx) || ' ' ||
+                 quote(side) || ' ' || quote(sensor_robot) || ' ' || quote(replay) FROM games
+             WHERE purpose <> 'tournament' ORDER BY id"
+        ),
+    )
+    .await;
+    let renumbered: Vec<(i64, String)> = exhibitions
+        .iter()
+        .enumerate()
+        .map(|(k, (_, row))| (sequence + 1 + k as i64, row.clone()))
+        .collect();
+    assert_eq!(shown, renumbered);
+    assert_eq!(
+        count(&db, "SELECT seq FROM sqlite_sequence WHERE name = 'games'").await,
+        sequence + exhibitions.len() as i64
+    );
+    assert_eq!(
+        count(
+            &db,
+            "SELECT COUNT(*) FROM sqlite_master WHERE name = 'exhibitions'"
+        )
+        .await,
+        0
     );
 }
