@@ -70,6 +70,19 @@ pub struct ConfigError {
     pub reason: String,
 }
 
+/// The bounds [`GameConfig::validate`] checks (the API's document states
+/// the same ones).
+pub mod limits {
+    use std::ops::RangeInclusive;
+    pub const ROBOTS_PER_TEAM: RangeInclusive<usize> = 1..=8;
+    pub const SENSOR_SECTORS: RangeInclusive<usize> = 7..=30;
+    pub const MAX_TICKS: RangeInclusive<u32> = 1..=100_000;
+    /// Degrees.
+    pub const FIELD_OF_VIEW: RangeInclusive<f32> = 30.0..=180.0;
+    /// Metres.
+    pub const SENSOR_RANGE: RangeInclusive<f32> = 0.5..=100.0;
+}
+
 impl GameConfig {
     /// The number of network inputs this configuration's sensor produces.
     pub fn inputs(&self) -> usize {
@@ -83,38 +96,49 @@ impl GameConfig {
                 reason,
             })
         };
-        if !(1..=8).contains(&self.robots_per_team) {
+        use limits::*;
+        if !ROBOTS_PER_TEAM.contains(&self.robots_per_team) {
             return err(
                 "robots_per_team",
-                format!("must be within 1..=8, found {}", self.robots_per_team),
+                format!(
+                    "must be within {ROBOTS_PER_TEAM:?}, found {}",
+                    self.robots_per_team
+                ),
             );
         }
-        if !(7..=30).contains(&self.sensor_sectors) {
+        if !SENSOR_SECTORS.contains(&self.sensor_sectors) {
             return err(
                 "sensor_sectors",
-                format!("must be within 7..=30, found {}", self.sensor_sectors),
+                format!(
+                    "must be within {SENSOR_SECTORS:?}, found {}",
+                    self.sensor_sectors
+                ),
             );
         }
-        if !(1..=100_000).contains(&self.max_ticks) {
+        if !MAX_TICKS.contains(&self.max_ticks) {
             return err(
                 "max_ticks",
-                format!("must be within 1..=100000, found {}", self.max_ticks),
+                format!("must be within {MAX_TICKS:?}, found {}", self.max_ticks),
             );
         }
-        if !(30.0..=180.0).contains(&self.field_of_view) {
+        if !FIELD_OF_VIEW.contains(&self.field_of_view) {
             return err(
                 "field_of_view",
                 format!(
-                    "must be within 30..=180 degrees, found {}",
+                    "must be within {}..={} degrees, found {}",
+                    FIELD_OF_VIEW.start(),
+                    FIELD_OF_VIEW.end(),
                     self.field_of_view
                 ),
             );
         }
-        if !(0.5..=100.0).contains(&self.sensor_range) {
+        if !SENSOR_RANGE.contains(&self.sensor_range) {
             return err(
                 "sensor_range",
                 format!(
-                    "must be within 0.5..=100 metres, found {}",
+                    "must be within {}..={} metres, found {}",
+                    SENSOR_RANGE.start(),
+                    SENSOR_RANGE.end(),
                     self.sensor_range
                 ),
             );

@@ -6,7 +6,8 @@
 use axum::Json;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
-use serde_json::json;
+use serde::Serialize;
+use utoipa::ToSchema;
 
 /// An API error: one code, one HTTP status, one gRPC code.
 #[derive(Debug)]
@@ -32,14 +33,14 @@ impl ApiError {
         ApiError::Invalid(format!("{field}: {reason}"))
     }
 
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> ErrorCode {
         match self {
-            ApiError::NotFound(_) => "not_found",
-            ApiError::Invalid(_) => "invalid_request",
-            ApiError::Conflict(_) => "conflict",
-            ApiError::Unauthorized => "unauthorized",
-            ApiError::Unavailable(_) => "unavailable",
-            ApiError::Internal(_) => "internal",
+            ApiError::NotFound(_) => ErrorCode::NotFound,
+            ApiError::Invalid(_) => ErrorCode::InvalidRequest,
+            ApiError::Conflict(_) => ErrorCode::Conflict,
+            ApiError::Unauthorized => ErrorCode::Unauthorized,
+            ApiError::Unavailable(_) => ErrorCode::Unavailable,
+            ApiError::Internal(_) => ErrorCode::Internal,
         }
     }
 
@@ -100,12 +101,43 @@ impl From<ApiError> for tonic::Status {
     }
 }
 
+/// What kind of error an answer reports (`error.code`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    NotFound,
+    InvalidRequest,
+    Conflict,
+    Unauthorized,
+    Unavailable,
+    Internal,
+}
+
+/// The body of every error answer of the REST API.
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Error)]
+pub struct ErrorBody {
+    pub error: ErrorDetail,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ErrorDetail {
+    pub code: ErrorCode,
+    /// What is wrong, naming the field or the resource.
+    pub message: String,
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         if let ApiError::Internal(e) = &self {
             tracing::error!(error = format!("{e:#}"), "request failed");
         }
-        let body = json!({"error": {"code": self.code(), "message": self.message()}});
+        let body = ErrorBody {
+            error: ErrorDetail {
+                code: self.code(),
+                message: self.message(),
+            },
+        };
         (self.status(), Json(body)).into_response()
     }
 }

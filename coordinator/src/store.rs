@@ -222,7 +222,7 @@ pub struct GameRow {
     pub result: Option<Outcome>,
 }
 
-#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct GenerationRow {
     #[sqlx(try_from = "i64")]
     pub generation: u32,
@@ -255,7 +255,7 @@ pub struct WorkerRow {
 
 /// A run sent back to an earlier generation because a quarantined worker's
 /// results had fed it.
-#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
 pub struct RollbackRow {
     #[sqlx(try_from = "i64")]
     pub run: i64,
@@ -332,7 +332,7 @@ pub struct ExhibitionRow {
     pub game: PlannedExhibition,
 }
 
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
 pub struct AbsoluteRow {
     pub generation: u32,
     pub games: u32,

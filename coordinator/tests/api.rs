@@ -359,28 +359,65 @@ async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() 
             assert_ne!(v["error"]["message"], "no such endpoint", "{method} {path}");
         }
     }
-    // Every routed path is documented, but the HTML pages and their script
-    // (read from the router's source: axum cannot list its routes).
+    // Every route is documented, but the HTML pages and their script: the
+    // API's routes are registered only with their operation
+    // (`OpenApiRouter::routes`), so the only plain `.route(` calls are the
+    // pages' (read from the router's source: axum cannot list its routes).
     let source = include_str!("../src/http/mod.rs");
-    let routed: Vec<&str> = source
+    let plain: Vec<&str> = source
         .split(".route(\"")
         .skip(1)
         .map(|rest| rest.split('"').next().unwrap())
         .collect();
-    assert!(routed.len() >= 25, "{routed:?}");
-    let pages = ["/", "/runs/{id}", "/static/dashboard.js"];
-    for path in &routed {
-        assert!(
-            paths.contains_key(*path) || pages.contains(path),
-            "{path} is routed but not in the OpenAPI document"
-        );
+    assert_eq!(plain, ["/", "/runs/{id}", "/static/dashboard.js"]);
+    let registered = source.matches(".routes(routes!(").count();
+    assert_eq!(
+        registered,
+        paths.len(),
+        "one registration a documented path"
+    );
+    // Every operation has an id of its own.
+    let mut ids: Vec<&str> = paths
+        .values()
+        .flat_map(|ops| ops.as_object().unwrap().values())
+        .map(|op| op["operationId"].as_str().unwrap())
+        .collect();
+    let all = ids.len();
+    ids.sort();
+    ids.dedup();
+    assert_eq!(ids.len(), all, "{ids:?}");
+    // Every endpoint the README names is one the document has.
+    let readme = include_str!("../../README.md");
+    let mut named = std::collections::BTreeSet::new();
+    for span in readme.split('`').skip(1).step_by(2) {
+        // In a table a `|` inside code is written `\|`.
+        let span = span.replace("\\|", "|");
+        let inline = !span.contains('\n');
+        let Some(at) = span
+            .find("/api/")
+            .or(span.find("/healthz"))
+            .or(span.find("/metrics"))
+            .filter(|_| inline)
+        else {
+            continue;
+        };
+        let path = span[at..].split(['[', '?', ' ', ',']).next().unwrap();
+        let (base, last) = path.rsplit_once('/').unwrap();
+        for last in last.split('|') {
+            let path = format!("{base}/{last}");
+            assert!(
+                paths.contains_key(&path),
+                "the README names {path} (in `{span}`), which the API does not have"
+            );
+            named.insert(path);
+        }
     }
-    for path in paths.keys() {
-        assert!(
-            routed.contains(&path.as_str()),
-            "{path} is documented but not routed"
-        );
-    }
+    // And the README names every one.
+    let documented: std::collections::BTreeSet<String> = paths.keys().cloned().collect();
+    assert_eq!(
+        named, documented,
+        "the README's endpoints and the document's"
+    );
     // Pagination.
     for _ in 0..3 {
         call(

@@ -177,6 +177,22 @@ pub(crate) fn config_error(field: impl Into<String>, reason: impl Into<String>) 
 
 /// Most training worlds a run may name (`world` included).
 pub const MAX_WORLDS: usize = 64;
+
+/// The bounds [`RunConfig::validate`] checks that are not named above (the
+/// API's document states the same ones).
+pub mod limits {
+    use std::ops::RangeInclusive;
+    /// Characters of a run's name.
+    pub const NAME_LENGTH: RangeInclusive<usize> = 1..=200;
+    /// Members of the population (an even number).
+    pub const POPULATION: RangeInclusive<usize> = 2..=1000;
+    pub const GENERATIONS: RangeInclusive<u32> = 1..=1_000_000;
+    pub const REPLAYS_EVERY: RangeInclusive<u32> = 1..=1_000_000;
+    /// Each of the fitness weights (α and the two penalties).
+    pub const FITNESS_WEIGHT: RangeInclusive<f64> = 0.0..=1000.0;
+    /// Games of one absolute-fitness measurement.
+    pub const ABSOLUTE_GAMES: RangeInclusive<u32> = 0..=10_000;
+}
 /// Most opponents per individual per generation (population and hall).
 pub const MAX_OPPONENTS: u32 = 64;
 /// Most champions a hall of fame keeps.
@@ -186,28 +202,39 @@ impl RunConfig {
     /// Checks every field; every world must exist and have room for the
     /// game. Returns the training worlds, `world` first.
     pub fn validate(&self) -> Result<Vec<World>, ConfigError> {
-        if self.name.trim().is_empty() || self.name.len() > 200 {
-            return Err(config_error("name", "must be 1 to 200 characters"));
+        use limits::*;
+        if self.name.trim().is_empty() || !NAME_LENGTH.contains(&self.name.len()) {
+            return Err(config_error(
+                "name",
+                format!(
+                    "must be {} to {} characters",
+                    NAME_LENGTH.start(),
+                    NAME_LENGTH.end()
+                ),
+            ));
         }
-        if self.population < 2 || self.population > 1000 || self.population % 2 != 0 {
+        if !POPULATION.contains(&self.population) || self.population % 2 != 0 {
             return Err(config_error(
                 "population",
                 format!(
-                    "must be an even number within 2..=1000, found {}",
+                    "must be an even number within {POPULATION:?}, found {}",
                     self.population
                 ),
             ));
         }
-        if !(1..=1_000_000).contains(&self.generations) {
+        if !GENERATIONS.contains(&self.generations) {
             return Err(config_error(
                 "generations",
-                format!("must be within 1..=1000000, found {}", self.generations),
+                format!("must be within {GENERATIONS:?}, found {}", self.generations),
             ));
         }
-        if !(1..=1_000_000).contains(&self.replays_every) {
+        if !REPLAYS_EVERY.contains(&self.replays_every) {
             return Err(config_error(
                 "replays_every",
-                format!("must be within 1..=1000000, found {}", self.replays_every),
+                format!(
+                    "must be within {REPLAYS_EVERY:?}, found {}",
+                    self.replays_every
+                ),
             ));
         }
         self.game
@@ -221,10 +248,14 @@ impl RunConfig {
                 self.fitness.saturation_penalty,
             ),
         ] {
-            if !(0.0..=1000.0).contains(&v) {
+            if !FITNESS_WEIGHT.contains(&v) {
                 return Err(config_error(
                     field,
-                    format!("must be within 0..=1000, found {v}"),
+                    format!(
+                        "must be within {}..={}, found {v}",
+                        FITNESS_WEIGHT.start(),
+                        FITNESS_WEIGHT.end()
+                    ),
                 ));
             }
         }
@@ -234,11 +265,12 @@ impl RunConfig {
         self.init
             .validate()
             .map_err(|e| config_error(format!("init.{}", e.field), e.reason))?;
-        if self.absolute_fitness.games > 10_000 {
+        if !ABSOLUTE_GAMES.contains(&self.absolute_fitness.games) {
             return Err(config_error(
                 "absolute_fitness.games",
                 format!(
-                    "must be at most 10000, found {}",
+                    "must be at most {}, found {}",
+                    ABSOLUTE_GAMES.end(),
                     self.absolute_fitness.games
                 ),
             ));

@@ -1,6 +1,8 @@
 //! A run's champion: as `evoctf-genome/1`, in its compact form, as
 //! Graphviz and as the paper's Fig. 2.
 
+use super::openapi::{ErrorResponse, GenerationParam, RunId};
+use super::schemas::{Binary, GenomeSchema};
 use super::{ApiError, ApiQuery, AppState, RunPath, typed};
 use crate::store::{GenerationRow, RunRow};
 use axum::extract::State;
@@ -52,6 +54,19 @@ pub(super) async fn latest(s: &AppState, run: &RunRow) -> Result<Option<neural::
     }
 }
 
+/// The champion genome
+#[utoipa::path(
+    get,
+    operation_id = "champions_json",
+    path = "/api/runs/{id}/champion",
+    tag = "champions",
+    params(RunId, GenerationParam),
+    responses(
+        (status = 200, description = "evoctf-genome/1, with its meta", body = GenomeSchema),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn json(
     State(s): State<AppState>,
     RunPath(run): RunPath,
@@ -70,8 +85,22 @@ pub(super) async fn json(
     Ok(typed("application/json", doc.to_json()))
 }
 
-/// The champion in its compact form (`proto::genome_to_compact`), what
+/// The champion genome in its compact form, for libevoctf on a robot
+///
+/// Protobuf `evoctf.v1.Genome` (`proto::genome_to_compact`), what
 /// `libevoctf` loads on a robot (docs/ROBOT.md).
+#[utoipa::path(
+    get,
+    operation_id = "champions_compact",
+    path = "/api/runs/{id}/champion.bin",
+    tag = "champions",
+    params(RunId, GenerationParam),
+    responses(
+        (status = 200, description = "the compact genome", content_type = "application/x-evoctf-genome", body = Binary),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn compact(
     State(s): State<AppState>,
     RunPath(run): RunPath,
@@ -84,6 +113,19 @@ pub(super) async fn compact(
     ))
 }
 
+/// The latest champion drawn like the paper's Fig. 2
+#[utoipa::path(
+    get,
+    operation_id = "champions_svg",
+    path = "/api/runs/{id}/champion.svg",
+    tag = "champions",
+    params(RunId),
+    responses(
+        (status = 200, description = "the network", content_type = "image/svg+xml", body = String),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn svg(
     State(s): State<AppState>,
     RunPath(run): RunPath,
@@ -95,6 +137,19 @@ pub(super) async fn svg(
     ))
 }
 
+/// The latest champion as Graphviz
+#[utoipa::path(
+    get,
+    operation_id = "champions_dot",
+    path = "/api/runs/{id}/champion.dot",
+    tag = "champions",
+    params(RunId),
+    responses(
+        (status = 200, description = "the network", content_type = "text/vnd.graphviz", body = String),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn dot(
     State(s): State<AppState>,
     RunPath(run): RunPath,

@@ -1,5 +1,6 @@
 //! The run's charts as SVG: Fig. 5 (fitness, wins) and absolute fitness.
 
+use super::openapi::{ErrorResponse, RunId};
 use super::{ApiError, AppState, RunPath, typed};
 use axum::extract::State;
 use axum::response::Response;
@@ -40,6 +41,19 @@ pub(super) async fn absolute_points(
         .collect())
 }
 
+/// Fig. 5 top: fitness per generation
+#[utoipa::path(
+    get,
+    operation_id = "charts_fitness",
+    path = "/api/runs/{id}/charts/fitness.svg",
+    tag = "charts",
+    params(RunId),
+    responses(
+        (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn fitness(
     State(s): State<AppState>,
     RunPath(run): RunPath,
@@ -48,6 +62,19 @@ pub(super) async fn fitness(
     Ok(typed("image/svg+xml", svg))
 }
 
+/// Fig. 5 bottom: wins per generation with the P/2 threshold
+#[utoipa::path(
+    get,
+    operation_id = "charts_wins",
+    path = "/api/runs/{id}/charts/wins.svg",
+    tag = "charts",
+    params(RunId),
+    responses(
+        (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn wins(
     State(s): State<AppState>,
     RunPath(run): RunPath,
@@ -56,6 +83,19 @@ pub(super) async fn wins(
     Ok(typed("image/svg+xml", svg))
 }
 
+/// Absolute fitness: the champion's win rate against the KB controller
+#[utoipa::path(
+    get,
+    operation_id = "charts_absolute",
+    path = "/api/runs/{id}/charts/absolute.svg",
+    tag = "charts",
+    params(RunId),
+    responses(
+        (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn absolute(
     State(s): State<AppState>,
     RunPath(run): RunPath,

@@ -6,6 +6,18 @@ use super::AppState;
 use axum::extract::State;
 use axum::response::sse::{Event, KeepAlive, Sse};
 
+/// Server-sent events
+///
+/// One JSON object each, with a `type`: `generation` (a generation closed),
+/// `run` (a state change), `deleted`, `rollback`, `replay` (a champion replay
+/// is stored) and `absolute` (an absolute-fitness measurement finished).
+#[utoipa::path(
+    get,
+    operation_id = "events_stream",
+    path = "/api/events",
+    tag = "meta",
+    responses((status = 200, description = "an event stream that does not end", content_type = "text/event-stream"))
+)]
 pub(super) async fn stream(
     State(s): State<AppState>,
 ) -> Sse<impl tokio_stream::Stream<Item = Result<Event, std::convert::Infallible>>> {

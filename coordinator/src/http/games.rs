@@ -1,6 +1,9 @@
 //! Games: a generation's tournament games, one game, and the champion's
 //! recorded replays.
 
+use super::openapi::{
+    ErrorResponse, GameId, GenerationParam, PageParams, ReplayIndex, RequiredGeneration, RunId,
+};
 use super::{ApiError, ApiPath, ApiQuery, AppState, Page, RunPath, parse_id, typed};
 use axum::Json;
 use axum::extract::State;
@@ -16,7 +19,19 @@ pub(super) struct GamesQuery {
     offset: Option<usize>,
 }
 
-/// The tournament games of one generation, with their results once in.
+/// The tournament games of a generation with their results
+#[utoipa::path(
+    get,
+    operation_id = "games_of_generation",
+    path = "/api/runs/{id}/games",
+    tag = "games",
+    params(RunId, RequiredGeneration, PageParams),
+    responses(
+        (status = 200, description = "games, in (slot, leg) order"),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn of_generation(
     State(s): State<AppState>,
     RunPath(run): RunPath,
@@ -47,8 +62,21 @@ pub(super) async fn of_generation(
     )))
 }
 
-/// A tournament game with its result, and the world it was played in as
-/// the run's configuration names it.
+/// A tournament game with its result
+///
+/// With the world it was played in, as the run's configuration names it.
+#[utoipa::path(
+    get,
+    operation_id = "games_one",
+    path = "/api/games/{id}",
+    tag = "games",
+    params(GameId),
+    responses(
+        (status = 200, description = "the game, and the world it was played in as its run names it"),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn one(
     State(s): State<AppState>,
     ApiPath(id): ApiPath<String>,
@@ -75,8 +103,22 @@ pub(super) struct ReplayQuery {
     index: Option<u32>,
 }
 
-/// A recorded replay of one of the champion's two games (`index` 0: the
-/// champion red; 1: green) of `generation` (default: the latest recorded).
+/// A recorded replay of one of the champion's two games
+///
+/// `index` 0: the champion red; 1: green; of `generation` (default: the
+/// latest recorded).
+#[utoipa::path(
+    get,
+    operation_id = "games_replay",
+    path = "/api/runs/{id}/replay",
+    tag = "games",
+    params(RunId, GenerationParam, ReplayIndex),
+    responses(
+        (status = 200, description = "the replay (Fig. 6): every robot's track and, for one robot, its sensor readings", content_type = "application/json"),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn replay(
     State(s): State<AppState>,
     RunPath(run): RunPath,

@@ -1,5 +1,7 @@
 //! Genomes: import one (a run's `seed_genomes` can then name it), read one.
 
+use super::openapi::{ErrorResponse, GenomeHash};
+use super::schemas::GenomeSchema;
 use super::{ApiError, ApiPath, AppState, Authorized, typed};
 use axum::Json;
 use axum::extract::State;
@@ -8,6 +10,19 @@ use axum::http::StatusCode;
 use axum::response::Response;
 use serde_json::{Value, json};
 
+/// A stored genome
+#[utoipa::path(
+    get,
+    operation_id = "genomes_get",
+    path = "/api/genomes/{hash}",
+    tag = "genomes",
+    params(GenomeHash),
+    responses(
+        (status = 200, description = "evoctf-genome/1", body = GenomeSchema),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn get(
     State(s): State<AppState>,
     ApiPath(hash): ApiPath<String>,
@@ -26,7 +41,20 @@ pub(super) async fn get(
     Ok(typed("application/json", genome.to_json()))
 }
 
-/// Imports a genome (`evoctf-genome/1`, validated); answers its id.
+/// Import a genome (validated)
+#[utoipa::path(
+    post,
+    operation_id = "genomes_import",
+    path = "/api/genomes",
+    tag = "genomes",
+    security(("token" = [])),
+    request_body(content = GenomeSchema, content_type = "application/json"),
+    responses(
+        (status = 201, description = "its id, and its size"),
+        (status = 400, response = ErrorResponse),
+        (status = 401, response = ErrorResponse),
+    )
+)]
 pub(super) async fn import(
     State(s): State<AppState>,
     _: Authorized,

@@ -1,14 +1,23 @@
 //! Operations: liveness, the workers, Prometheus metrics.
 
+use super::openapi::{ErrorResponse, PageParams};
 use super::{ApiError, ApiQuery, AppState, Page, typed};
 use axum::Json;
 use axum::extract::State;
 use axum::response::Response;
 use serde_json::{Value, json};
 
-/// Liveness: `ok`, or `degraded` with the reason while the database's disk
-/// is full (the process is well and serves reads; restarting it would not
-/// help).
+/// Liveness
+///
+/// `ok`, or `degraded` with the reason while the database's disk is full
+/// (the process is well and serves reads; restarting it would not help).
+#[utoipa::path(
+    get,
+    operation_id = "metrics_healthz",
+    path = "/healthz",
+    tag = "meta",
+    responses((status = 200, description = "`{\"status\": \"ok\"}`, or `degraded` with its reason"))
+)]
 pub(super) async fn healthz(State(s): State<AppState>) -> Json<Value> {
     if s.coordinator.storage_full() {
         return Json(json!({
@@ -19,9 +28,22 @@ pub(super) async fn healthz(State(s): State<AppState>) -> Json<Value> {
     Json(json!({"status": "ok"}))
 }
 
+/// Workers, with the results accepted from each
+///
 /// Every worker that ever joined, with the results accepted from it and how
 /// far its word counts (`trust`: `local`, `untrusted`, `trusted`,
 /// `quarantined`, or null for a worker of an earlier coordinator process).
+#[utoipa::path(
+    get,
+    operation_id = "metrics_workers",
+    path = "/api/workers",
+    tag = "workers",
+    params(PageParams),
+    responses(
+        (status = 200, description = "workers, and how many are connected"),
+        (status = 400, response = ErrorResponse),
+    )
+)]
 pub(super) async fn workers(
     State(s): State<AppState>,
     ApiQuery(page): ApiQuery<Page>,
@@ -43,7 +65,16 @@ pub(super) async fn workers(
     Ok(Json(json!({"connected": connected, "workers": list})))
 }
 
-/// Prometheus metrics in the text exposition format.
+/// Prometheus metrics
+///
+/// In the text exposition format.
+#[utoipa::path(
+    get,
+    operation_id = "metrics_prometheus",
+    path = "/metrics",
+    tag = "meta",
+    responses((status = 200, description = "text exposition format", content_type = "text/plain", body = String))
+)]
 pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, ApiError> {
     use std::sync::atomic::Ordering::Relaxed;
     let c = &s.coordinator.counters;

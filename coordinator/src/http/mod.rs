@@ -17,18 +17,21 @@ mod metrics;
 mod openapi;
 mod pages;
 mod runs;
+pub mod schemas;
 
 pub use crate::error::ApiError;
-pub use openapi::OPENAPI;
 
 use crate::service::Coordinator;
 use crate::store::RunRow;
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, FromRequestParts, Path, Query};
 use axum::http::request::Parts;
-use axum::routing::{get, post};
+use axum::routing::get;
 use serde::Deserialize;
 use std::sync::Arc;
+use utoipa::OpenApi;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
 
 /// Largest request body accepted.
 pub const MAX_BODY_BYTES: usize = 4 * 1024 * 1024;
@@ -39,39 +42,49 @@ pub struct AppState {
     pub token: Option<String>,
 }
 
+/// The service: the REST API, each route registered together with its
+/// operation in the OpenAPI document (`#[utoipa::path]` on its handler), so
+/// no route goes undocumented and no documented path is left unrouted; and
+/// the dashboard's pages, which are not part of the API.
 pub fn router(state: AppState) -> Router {
-    Router::new()
-        .route("/healthz", get(metrics::healthz))
-        .route("/api/runs", get(runs::list).post(runs::create))
-        .route("/api/runs/{id}", get(runs::get).delete(runs::delete))
-        .route("/api/runs/{id}/pause", post(runs::pause))
-        .route("/api/runs/{id}/resume", post(runs::resume))
-        .route("/api/runs/{id}/generations", get(runs::generations))
-        .route("/api/runs/{id}/generations.csv", get(runs::generations_csv))
-        .route("/api/runs/{id}/absolute", get(runs::absolute))
-        .route("/api/runs/{id}/rollbacks", get(runs::rollbacks))
-        .route("/api/runs/{id}/champion", get(champions::json))
-        .route("/api/runs/{id}/champion.bin", get(champions::compact))
-        .route("/api/runs/{id}/champion.dot", get(champions::dot))
-        .route("/api/runs/{id}/champion.svg", get(champions::svg))
-        .route("/api/runs/{id}/charts/fitness.svg", get(charts::fitness))
-        .route("/api/runs/{id}/charts/wins.svg", get(charts::wins))
-        .route("/api/runs/{id}/charts/absolute.svg", get(charts::absolute))
-        .route("/api/runs/{id}/games", get(games::of_generation))
-        .route("/api/runs/{id}/replay", get(games::replay))
-        .route("/api/games/{id}", get(games::one))
-        .route("/api/genomes", post(genomes::import))
-        .route("/api/genomes/{hash}", get(genomes::get))
-        .route("/api/workers", get(metrics::workers))
-        .route("/api/events", get(events::stream))
-        .route("/api/openapi.json", get(openapi::document))
-        .route("/metrics", get(metrics::prometheus))
-        .route("/", get(pages::index))
+    let (api, document) = api().split_for_parts();
+    api.route("/", get(pages::index))
         .route("/runs/{id}", get(pages::run))
         .route("/static/dashboard.js", get(pages::script))
         .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
+        .layer(axum::Extension(Arc::new(document)))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .with_state(state)
+}
+
+/// The REST API's routes with the OpenAPI document they make.
+pub fn api() -> OpenApiRouter<AppState> {
+    OpenApiRouter::with_openapi(openapi::Document::openapi())
+        .routes(routes!(metrics::healthz))
+        .routes(routes!(runs::list, runs::create))
+        .routes(routes!(runs::get, runs::delete))
+        .routes(routes!(runs::pause))
+        .routes(routes!(runs::resume))
+        .routes(routes!(runs::generations))
+        .routes(routes!(runs::generations_csv))
+        .routes(routes!(runs::absolute))
+        .routes(routes!(runs::rollbacks))
+        .routes(routes!(champions::json))
+        .routes(routes!(champions::compact))
+        .routes(routes!(champions::dot))
+        .routes(routes!(champions::svg))
+        .routes(routes!(charts::fitness))
+        .routes(routes!(charts::wins))
+        .routes(routes!(charts::absolute))
+        .routes(routes!(games::of_generation))
+        .routes(routes!(games::replay))
+        .routes(routes!(games::one))
+        .routes(routes!(genomes::import))
+        .routes(routes!(genomes::get))
+        .routes(routes!(metrics::workers))
+        .routes(routes!(events::stream))
+        .routes(routes!(openapi::document))
+        .routes(routes!(metrics::prometheus))
 }
 
 /// A path parameter whose rejection (say, percent-encoded bytes that are not

@@ -1,12 +1,229 @@
-//! The OpenAPI document of this API. `coordinator/tests/api.rs` checks
-//! both ways that it lists exactly the routed paths, and `tests/contract.rs`
-//! has Schemathesis check the API against it.
+//! The OpenAPI document of this API, generated: its metadata and shared
+//! pieces are here, each operation is the `#[utoipa::path]` of its handler,
+//! and [`super::api`] registers route and operation together.
+//! `coordinator/tests/api.rs` checks that every documented operation is
+//! served, and `tests/contract.rs` has Schemathesis check the running API
+//! against the document.
 
-use super::typed;
-use axum::response::Response;
+use super::{ApiError, DEFAULT_PAGE, MAX_PAGE, typed};
+use crate::error::ErrorBody;
+use axum::Extension;
+use std::sync::Arc;
+use utoipa::Number;
+use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
+use utoipa::openapi::response::ResponseBuilder;
+use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
+use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
+use utoipa::openapi::{Content, RefOr, Required, Response};
+use utoipa::{IntoParams, Modify, OpenApi, ToResponse, ToSchema};
 
-pub const OPENAPI: &str = include_str!("openapi.json");
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "evoctf coordinator",
+        description = "Evolving neural controllers for robot teams playing Capture the Flag (Nelson, Grant and Lee, IRI 2003). Every error is {\"error\": {\"code\", \"message\"}} with a 4xx status (503 while the database's disk is full). Mutating endpoints need `Authorization: Bearer TOKEN` when the coordinator has a token. Lists take `limit` and `offset`.",
+    ),
+    components(
+        schemas(super::schemas::RunConfigSchema, super::schemas::GenomeSchema, ErrorBody),
+        responses(ErrorResponse)
+    ),
+    modifiers(&BearerToken)
+)]
+pub(super) struct Document;
 
-pub(super) async fn document() -> Response {
-    typed("application/json", OPENAPI)
+/// The security scheme of mutating calls (`security(("token" = []))`).
+struct BearerToken;
+
+impl Modify for BearerToken {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        if let Some(components) = openapi.components.as_mut() {
+            components.add_security_scheme(
+                "token",
+                SecurityScheme::Http(Http::new(HttpAuthScheme::Bearer)),
+            );
+        }
+    }
+}
+
+/// Every error answer: `{"error": {"code", "message"}}`.
+pub(super) struct ErrorResponse;
+
+impl<'r> ToResponse<'r> for ErrorResponse {
+    fn response() -> (&'r str, RefOr<Response>) {
+        (
+            "error",
+            ResponseBuilder::new()
+                .description("A problem with the request")
+                .content(
+                    "application/json",
+                    Content::new(Some(RefOr::Ref(utoipa::openapi::Ref::from_schema_name(
+                        ErrorBody::name(),
+                    )))),
+                )
+                .into(),
+        )
+    }
+}
+
+fn integer(min: impl Into<Number>, max: impl Into<Number>) -> Schema {
+    ObjectBuilder::new()
+        .schema_type(Type::Integer)
+        .minimum(Some(min))
+        .maximum(Some(max))
+        .into()
+}
+
+fn parameter(
+    name: &str,
+    at: ParameterIn,
+    required: bool,
+    description: &str,
+    schema: Schema,
+) -> Parameter {
+    ParameterBuilder::new()
+        .name(name)
+        .parameter_in(at)
+        .required(if required {
+            Required::True
+        } else {
+            Required::False
+        })
+        .description(Some(description))
+        .schema(Some(schema))
+        .build()
+}
+
+/// `{id}` of a run's path.
+pub(super) struct RunId;
+
+impl IntoParams for RunId {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![parameter(
+            "id",
+            ParameterIn::Path,
+            true,
+            "Run id",
+            integer(1, i64::MAX),
+        )]
+    }
+}
+
+/// `{id}` of a game's path.
+pub(super) struct GameId;
+
+impl IntoParams for GameId {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![parameter(
+            "id",
+            ParameterIn::Path,
+            true,
+            "Game id",
+            integer(1, i64::MAX),
+        )]
+    }
+}
+
+/// `{hash}` of a genome's path.
+pub(super) struct GenomeHash;
+
+impl IntoParams for GenomeHash {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![parameter(
+            "hash",
+            ParameterIn::Path,
+            true,
+            "Genome id: the SHA-256 of its canonical JSON, 64 hex digits",
+            ObjectBuilder::new()
+                .schema_type(Type::String)
+                .pattern(Some("^[0-9a-f]{64}$"))
+                .into(),
+        )]
+    }
+}
+
+/// `?limit=N&offset=M` of a list ([`super::Page`]).
+pub(super) struct PageParams;
+
+impl IntoParams for PageParams {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![
+            parameter(
+                "limit",
+                ParameterIn::Query,
+                false,
+                &format!("Items at most (default {DEFAULT_PAGE})"),
+                integer(1, MAX_PAGE),
+            ),
+            parameter(
+                "offset",
+                ParameterIn::Query,
+                false,
+                "Items skipped (default 0)",
+                integer(0, u64::MAX),
+            ),
+        ]
+    }
+}
+
+/// `?generation=G`: a finished generation, default the latest.
+pub(super) struct GenerationParam;
+
+impl IntoParams for GenerationParam {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![parameter(
+            "generation",
+            ParameterIn::Query,
+            false,
+            "A finished generation (default: the latest)",
+            integer(0, u32::MAX),
+        )]
+    }
+}
+
+/// `?generation=G`, required.
+pub(super) struct RequiredGeneration;
+
+impl IntoParams for RequiredGeneration {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![parameter(
+            "generation",
+            ParameterIn::Query,
+            true,
+            "A generation, finished or current",
+            integer(0, u32::MAX),
+        )]
+    }
+}
+
+/// `?index=I` of a replay: 0, the champion red; 1, green.
+pub(super) struct ReplayIndex;
+
+impl IntoParams for ReplayIndex {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        vec![parameter(
+            "index",
+            ParameterIn::Query,
+            false,
+            "Which of the champion's two games: 0, the champion red (default); 1, green",
+            ObjectBuilder::new()
+                .schema_type(Type::Integer)
+                .enum_values(Some([0, 1]))
+                .into(),
+        )]
+    }
+}
+
+/// This document.
+#[utoipa::path(
+    get,
+    operation_id = "openapi_document",
+    path = "/api/openapi.json",
+    tag = "meta",
+    responses((status = 200, description = "OpenAPI 3.1", content_type = "application/json"))
+)]
+pub(super) async fn document(
+    Extension(document): Extension<Arc<utoipa::openapi::OpenApi>>,
+) -> Result<axum::response::Response, ApiError> {
+    let text = serde_json::to_string(&*document).map_err(|e| ApiError::Internal(e.into()))?;
+    Ok(typed("application/json", text))
 }

@@ -1,8 +1,10 @@
 //! Runs: list, create, read, pause, resume and delete; their statistics
 //! and absolute fitness.
 
+use super::openapi::{ErrorResponse, PageParams, RunId};
+use super::schemas::RunConfigSchema;
 use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Page, RunPath, parse_id, typed};
-use crate::store::{RunRow, RunStatus};
+use crate::store::{AbsoluteRow, GenerationRow, RollbackRow, RunRow, RunStatus};
 use axum::Json;
 use axum::extract::State;
 use axum::extract::rejection::JsonRejection;
@@ -10,29 +12,45 @@ use axum::http::StatusCode;
 use axum::response::Response;
 use evolution::RunConfig;
 use serde::Serialize;
-use serde_json::{Value, json};
+use serde_json::Value;
+use utoipa::ToSchema;
 
-#[derive(Serialize)]
+/// A run as the API shows it.
+#[derive(Serialize, ToSchema)]
+#[schema(as = Run)]
 pub(super) struct RunView {
     id: i64,
     name: String,
-    /// The stored status, or `waiting_for_storage` for a running run while
-    /// the database's disk is full.
-    status: Value,
+    status: StatusView,
     generations_done: u32,
     generations: u32,
     population: usize,
     error: Option<String>,
     created_at: String,
     updated_at: String,
+    #[schema(value_type = RunConfigSchema)]
     config: RunConfig,
 }
 
+/// The stored status, or `waiting_for_storage` for a running run while the
+/// database's disk is full.
+#[derive(Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+enum StatusView {
+    Running,
+    Paused,
+    Finished,
+    Failed,
+    WaitingForStorage,
+}
+
 fn view(r: RunRow, storage_full: bool) -> RunView {
-    let status = if storage_full && r.status == RunStatus::Running {
-        json!("waiting_for_storage")
-    } else {
-        json!(r.status)
+    let status = match r.status {
+        RunStatus::Running if storage_full => StatusView::WaitingForStorage,
+        RunStatus::Running => StatusView::Running,
+        RunStatus::Paused => StatusView::Paused,
+        RunStatus::Finished => StatusView::Finished,
+        RunStatus::Failed => StatusView::Failed,
     };
     RunView {
         id: r.id,
@@ -48,6 +66,18 @@ fn view(r: RunRow, storage_full: bool) -> RunView {
     }
 }
 
+/// List runs
+#[utoipa::path(
+    get,
+    operation_id = "runs_list",
+    path = "/api/runs",
+    tag = "runs",
+    params(PageParams),
+    responses(
+        (status = 200, description = "runs, oldest first", body = Vec<RunView>),
+        (status = 400, response = ErrorResponse),
+    )
+)]
 pub(super) async fn list(
     State(s): State<AppState>,
     ApiQuery(page): ApiQuery<Page>,
@@ -59,6 +89,22 @@ pub(super) async fn list(
     )?))
 }
 
+/// Create a run
+///
+/// Its generation 0 is queued at once.
+#[utoipa::path(
+    post,
+    operation_id = "runs_create",
+    path = "/api/runs",
+    tag = "runs",
+    security(("token" = [])),
+    request_body(content = RunConfigSchema, content_type = "application/json"),
+    responses(
+        (status = 201, description = "created", body = RunView),
+        (status = 400, response = ErrorResponse),
+        (status = 401, response = ErrorResponse),
+    )
+)]
 pub(super) async fn create(
     State(s): State<AppState>,
     _: Authorized,
@@ -96,10 +142,39 @@ fn run_config(value: Value) -> Result<RunConfig, ApiError> {
     })
 }
 
+/// A run
+#[utoipa::path(
+    get,
+    operation_id = "runs_get",
+    path = "/api/runs/{id}",
+    tag = "runs",
+    params(RunId),
+    responses(
+        (status = 200, description = "the run", body = RunView),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn get(State(s): State<AppState>, RunPath(run): RunPath) -> Json<RunView> {
     Json(view(run, s.coordinator.storage_full()))
 }
 
+/// Pause a run (409 if the run is finished or failed)
+#[utoipa::path(
+    post,
+    operation_id = "runs_pause",
+    path = "/api/runs/{id}/pause",
+    tag = "runs",
+    security(("token" = [])),
+    params(RunId),
+    responses(
+        (status = 200, description = "the run", body = RunView),
+        (status = 400, response = ErrorResponse),
+        (status = 401, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+        (status = 409, response = ErrorResponse),
+    )
+)]
 pub(super) async fn pause(
     State(s): State<AppState>,
     _: Authorized,
@@ -108,6 +183,22 @@ pub(super) async fn pause(
     set_paused(s, &id, true).await
 }
 
+/// Resume a run (409 if the run is finished or failed)
+#[utoipa::path(
+    post,
+    operation_id = "runs_resume",
+    path = "/api/runs/{id}/resume",
+    tag = "runs",
+    security(("token" = [])),
+    params(RunId),
+    responses(
+        (status = 200, description = "the run", body = RunView),
+        (status = 400, response = ErrorResponse),
+        (status = 401, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+        (status = 409, response = ErrorResponse),
+    )
+)]
 pub(super) async fn resume(
     State(s): State<AppState>,
     _: Authorized,
@@ -116,25 +207,55 @@ pub(super) async fn resume(
     set_paused(s, &id, false).await
 }
 
-/// Deletes a paused, finished or failed run and what is stored of it; a
-/// running run must be paused first (409).
+/// What deleting a run gave back.
+#[derive(Serialize, ToSchema)]
+pub(super) struct Deleted {
+    /// The run's id.
+    deleted: i64,
+    /// Its tournament games.
+    games: u64,
+    /// Genomes nothing else needed.
+    genomes: u64,
+    bytes_freed: u64,
+}
+
+/// Delete a run
+///
+/// A paused, finished or failed run and everything stored of it (409 while
+/// it runs: pause it first); genomes another run uses or a user imported
+/// are kept, and the space goes back to the filesystem.
+#[utoipa::path(
+    delete,
+    operation_id = "runs_delete",
+    path = "/api/runs/{id}",
+    tag = "runs",
+    security(("token" = [])),
+    params(RunId),
+    responses(
+        (status = 200, description = "what was deleted", body = Deleted),
+        (status = 400, response = ErrorResponse),
+        (status = 401, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+        (status = 409, response = ErrorResponse),
+    )
+)]
 pub(super) async fn delete(
     State(s): State<AppState>,
     _: Authorized,
     ApiPath(id): ApiPath<String>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<Deleted>, ApiError> {
     let id = parse_id(&id, "run")?;
     let deleted = s
         .coordinator
         .delete_run(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
-    Ok(Json(json!({
-        "deleted": id,
-        "games": deleted.games,
-        "genomes": deleted.genomes,
-        "bytes_freed": deleted.bytes_freed,
-    })))
+    Ok(Json(Deleted {
+        deleted: id,
+        games: deleted.games,
+        genomes: deleted.genomes,
+        bytes_freed: deleted.bytes_freed,
+    }))
 }
 
 async fn set_paused(s: AppState, id: &str, paused: bool) -> Result<Json<RunView>, ApiError> {
@@ -156,27 +277,59 @@ async fn set_paused(s: AppState, id: &str, paused: bool) -> Result<Json<RunView>
     }
 }
 
+/// A generation's statistics (Fig. 5) as the API shows them.
+#[derive(Serialize, ToSchema)]
+#[schema(as = Generation)]
+pub(super) struct GenerationView {
+    #[serde(flatten)]
+    row: GenerationRow,
+    /// P / 2, the wins above which a generation counts as competent.
+    threshold: usize,
+}
+
+/// Per-generation statistics, oldest first
+#[utoipa::path(
+    get,
+    operation_id = "runs_generations",
+    path = "/api/runs/{id}/generations",
+    tag = "runs",
+    params(RunId, PageParams),
+    responses(
+        (status = 200, description = "statistics", body = Vec<GenerationView>),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn generations(
     State(s): State<AppState>,
     RunPath(run): RunPath,
     ApiQuery(page): ApiQuery<Page>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<Vec<GenerationView>>, ApiError> {
     let threshold = run.config.population / 2;
-    let list: Vec<Value> = s
+    let list = s
         .coordinator
         .store
         .generations(run.id)
         .await?
         .into_iter()
-        .map(|g| {
-            let mut v = serde_json::to_value(&g).unwrap_or(Value::Null);
-            v["threshold"] = json!(threshold);
-            v
-        })
+        .map(|row| GenerationView { row, threshold })
         .collect();
-    Ok(Json(Value::Array(page.apply(list)?)))
+    Ok(Json(page.apply(list)?))
 }
 
+/// Per-generation statistics as CSV
+#[utoipa::path(
+    get,
+    operation_id = "runs_generations_csv",
+    path = "/api/runs/{id}/generations.csv",
+    tag = "runs",
+    params(RunId),
+    responses(
+        (status = 200, description = "one line a generation, after a header", content_type = "text/csv", body = String),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn generations_csv(
     State(s): State<AppState>,
     RunPath(run): RunPath,
@@ -200,20 +353,45 @@ pub(super) async fn generations_csv(
     Ok(typed("text/csv", csv))
 }
 
-/// Absolute-fitness measurements (the champion against KB).
-/// The run's rollbacks, oldest first.
+/// Rollbacks
+///
+/// The times a quarantined worker's results had fed the run's closed
+/// generations and it went back to the first of them.
+#[utoipa::path(
+    get,
+    operation_id = "runs_rollbacks",
+    path = "/api/runs/{id}/rollbacks",
+    tag = "runs",
+    params(RunId),
+    responses(
+        (status = 200, description = "rollbacks, oldest first", body = Vec<RollbackRow>),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn rollbacks(
     State(s): State<AppState>,
     RunPath(run): RunPath,
-) -> Result<Json<Value>, ApiError> {
-    let rows = s.coordinator.store.rollbacks(run.id).await?;
-    Ok(Json(serde_json::to_value(rows).unwrap_or(Value::Null)))
+) -> Result<Json<Vec<RollbackRow>>, ApiError> {
+    Ok(Json(s.coordinator.store.rollbacks(run.id).await?))
 }
 
+/// Absolute-fitness measurements: the champion against the KB controller
+#[utoipa::path(
+    get,
+    operation_id = "runs_absolute",
+    path = "/api/runs/{id}/absolute",
+    tag = "runs",
+    params(RunId),
+    responses(
+        (status = 200, description = "measurements, oldest first", body = Vec<AbsoluteRow>),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
 pub(super) async fn absolute(
     State(s): State<AppState>,
     RunPath(run): RunPath,
-) -> Result<Json<Value>, ApiError> {
-    let rows = s.coordinator.store.absolute(run.id).await?;
-    Ok(Json(serde_json::to_value(rows).unwrap_or(Value::Null)))
+) -> Result<Json<Vec<AbsoluteRow>>, ApiError> {
+    Ok(Json(s.coordinator.store.absolute(run.id).await?))
 }
