@@ -19,12 +19,19 @@ fn colour(team: Team) -> &'static str {
 /// The paper's Fig. 6 for one game: the maze, both goals, every robot's
 /// path (red and green), where each started (hollow) and ended (filled, with
 /// its heading), and the winner.
+///
+/// The one drawing of a replay: the dashboard shows this very SVG and plays
+/// it by moving its marks. Inside `g.world` the units are the replay's own,
+/// millimetres with y up, so a tick's pose is written as it is stored:
+/// each `polyline.path` (its robot in `data-robot`) holds every position of
+/// the game, and each `g.robot` is placed by
+/// `translate(x_mm y_mm) rotate(heading°)`.
 pub fn replay_svg(replay: &Replay) -> String {
     let w = replay.world.width * SCALE + 2.0 * MARGIN;
     let h = replay.world.height * SCALE + 2.0 * MARGIN + TITLE;
-    // World (x right, y up) to SVG (y down), in pixels.
-    let px = |x: f32| MARGIN + x * SCALE;
-    let py = |y: f32| TITLE + MARGIN + (replay.world.height - y) * SCALE;
+    // Millimetres to pixels, y flipped (a stroke of `px(n)` is n pixels).
+    let px = |pixels: f32| pixels * 1000.0 / SCALE;
+    let mm = |metres: f32| (metres * 1000.0).round() as i64;
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -37,76 +44,88 @@ pub fn replay_svg(replay: &Replay) -> String {
     };
     let _ = writeln!(
         s,
-        r#"<text x="{MARGIN:.0}" y="20" font-size="16">{} — {winner} after {} ticks</text>"#,
+        r#"<text class="title" x="{MARGIN:.0}" y="20" font-size="16">{} — {winner} after {} ticks</text>"#,
         escape(&replay.world.name),
         replay.outcome.ticks
     );
     let _ = writeln!(
         s,
-        r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#fbfaf7" stroke="#222" stroke-width="4"/>"##,
-        px(0.0),
-        py(replay.world.height),
-        replay.world.width * SCALE,
-        replay.world.height * SCALE
+        r#"<g class="world" transform="translate({MARGIN:.0} {:.0}) scale({:.1} -{:.1})">"#,
+        TITLE + MARGIN + replay.world.height * SCALE,
+        SCALE / 1000.0,
+        SCALE / 1000.0
+    );
+    let _ = writeln!(
+        s,
+        r##"<rect x="0" y="0" width="{}" height="{}" fill="#fbfaf7" stroke="#222" stroke-width="{:.0}"/>"##,
+        mm(replay.world.width),
+        mm(replay.world.height),
+        px(4.0)
     );
     for wall in &replay.world.walls {
         let _ = writeln!(
             s,
-            r##"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="#222" stroke-width="4" stroke-linecap="round"/>"##,
-            px(wall.a[0]),
-            py(wall.a[1]),
-            px(wall.b[0]),
-            py(wall.b[1])
+            r##"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="#222" stroke-width="{:.0}" stroke-linecap="round"/>"##,
+            mm(wall.a[0]),
+            mm(wall.a[1]),
+            mm(wall.b[0]),
+            mm(wall.b[1]),
+            px(4.0)
         );
     }
     for (goal, team) in replay.goals.iter().zip([Team::Red, Team::Green]) {
         let _ = writeln!(
             s,
-            r##"<circle class="goal" cx="{:.1}" cy="{:.1}" r="{:.1}" fill="{}" stroke="#000" stroke-width="1.5"/>"##,
-            px(goal[0]),
-            py(goal[1]),
-            arena::config::GOAL_RADIUS * SCALE,
-            colour(team)
+            r##"<circle class="goal" cx="{}" cy="{}" r="{}" fill="{}" stroke="#000" stroke-width="{:.0}"/>"##,
+            mm(goal[0]),
+            mm(goal[1]),
+            mm(arena::config::GOAL_RADIUS),
+            colour(team),
+            px(1.5)
         );
     }
-    for track in &replay.robots {
+    let r = mm(arena::config::ROBOT_RADIUS);
+    let sensed = replay.sensor.as_ref().map(|t| t.robot);
+    for (i, track) in replay.robots.iter().enumerate() {
         let c = colour(track.team);
         let mut points = String::new();
         for (x, y) in track.x_mm.iter().zip(&track.y_mm) {
-            let _ = write!(
-                points,
-                "{:.1},{:.1} ",
-                px(*x as f32 / 1000.0),
-                py(*y as f32 / 1000.0)
-            );
+            let _ = write!(points, "{x},{y} ");
         }
         let _ = writeln!(
             s,
-            r#"<polyline class="path" points="{}" fill="none" stroke="{c}" stroke-width="2" stroke-opacity="0.8"/>"#,
-            points.trim_end()
+            r#"<polyline class="path" data-robot="{i}" points="{}" fill="none" stroke="{c}" stroke-width="{:.0}" stroke-opacity="0.8"/>"#,
+            points.trim_end(),
+            px(2.0)
         );
-        if let (Some(start), Some(end)) = (track.pose(0), track.pose(track.x_mm.len() - 1)) {
-            let r = arena::config::ROBOT_RADIUS * SCALE;
+        let last = track.x_mm.len().saturating_sub(1);
+        if let (Some(&x0), Some(&y0)) = (track.x_mm.first(), track.y_mm.first()) {
             let _ = writeln!(
                 s,
-                r#"<circle class="start" cx="{:.1}" cy="{:.1}" r="{r:.1}" fill="none" stroke="{c}" stroke-width="1.5"/>"#,
-                px(start.0),
-                py(start.1)
+                r#"<circle class="start" cx="{x0}" cy="{y0}" r="{r}" fill="none" stroke="{c}" stroke-width="{:.0}"/>"#,
+                px(1.5)
             );
-            let (ex, ey) = (px(end.0), py(end.1));
+        }
+        if let (Some(x), Some(y), Some(heading)) = (
+            track.x_mm.get(last),
+            track.y_mm.get(last),
+            track.heading_mrad.get(last),
+        ) {
+            // The robot whose sensor the replay records is ringed.
+            let ring = if sensed == Some(i) {
+                format!(r##" stroke="#000" stroke-width="{:.0}""##, px(2.0))
+            } else {
+                String::new()
+            };
             let _ = writeln!(
                 s,
-                r#"<circle class="robot" cx="{ex:.1}" cy="{ey:.1}" r="{r:.1}" fill="{c}"/>"#
-            );
-            let _ = writeln!(
-                s,
-                r##"<line x1="{ex:.1}" y1="{ey:.1}" x2="{:.1}" y2="{:.1}" stroke="#fff" stroke-width="2"/>"##,
-                ex + r * end.2.cos(),
-                ey - r * end.2.sin()
+                r##"<g class="robot" data-robot="{i}" transform="translate({x} {y}) rotate({:.1})"><circle r="{r}" fill="{c}"{ring}/><line x1="0" y1="0" x2="{r}" y2="0" stroke="#fff" stroke-width="{:.0}"/></g>"##,
+                f64::from(*heading) / 1000.0 * 180.0 / std::f64::consts::PI,
+                px(2.0)
             );
         }
     }
-    s.push_str("</svg>\n");
+    s.push_str("</g>\n</svg>\n");
     s
 }
 

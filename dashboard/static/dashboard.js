@@ -156,8 +156,11 @@ async function refreshWorkers() {
 
 // --- replays (Fig. 6) and the sensor view (Fig. 4b) ----------------------
 
+// The arena is drawn once, by the server (GET /api/runs/{id}/replay.svg,
+// dashboard::draw::replay_svg); playing it only moves its marks: inside
+// its g.world the units are the replay's own (millimetres, y up), so a
+// tick's pose is written as the replay stores it.
 const viewer = { replay: null, tick: 0, timer: null };
-const COLOURS = { red: "#c0392b", green: "#1e8449" };
 const CLASS_COLOURS = ["#555555", "#2e86c1", "#e67e22", "#f1c40f", "#8e44ad"];
 const CLASS_NAMES = ["wall", "teammate", "opponent", "own goal", "opponent goal"];
 
@@ -165,7 +168,15 @@ async function loadReplay(id) {
   const index = document.getElementById("replay-index").value;
   const r = await fetch(`/api/runs/${id}/replay?index=${index}`);
   if (!r.ok) return;
-  viewer.replay = await r.json();
+  // The drawing of the very replay read (a newer one may be stored meanwhile).
+  const generation = r.headers.get("x-evoctf-generation");
+  const [replay, drawing] = await Promise.all([
+    r.json(),
+    fetch(`/api/runs/${id}/replay.svg?index=${index}&generation=${generation}`).then((d) => (d.ok ? d.text() : null)),
+  ]);
+  if (drawing === null) return;
+  viewer.replay = replay;
+  document.getElementById("replay-arena").innerHTML = drawing;
   const slider = document.getElementById("replay-tick");
   slider.max = viewer.replay.outcome.ticks;
   viewer.tick = viewer.replay.outcome.ticks;
@@ -175,26 +186,17 @@ async function loadReplay(id) {
 
 function drawReplay() {
   const rp = viewer.replay;
-  if (!rp) return;
-  const S = 100, M = 10, W = rp.world.width * S + 2 * M, H = rp.world.height * S + 2 * M;
-  const X = (x) => (M + x * S).toFixed(1), Y = (y) => (M + (rp.world.height - y) * S).toFixed(1);
+  const arena = document.querySelector("#replay-arena svg");
+  if (!rp || !arena) return;
   const t = viewer.tick;
-  let svg = `<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 ${W} ${H}" width="${W}" height="${H}">`;
-  svg += `<rect x="${M}" y="${M}" width="${rp.world.width * S}" height="${rp.world.height * S}" fill="#fbfaf7" stroke="#222" stroke-width="4"/>`;
-  for (const w of rp.world.walls) svg += `<line x1="${X(w.a[0])}" y1="${Y(w.a[1])}" x2="${X(w.b[0])}" y2="${Y(w.b[1])}" stroke="#222" stroke-width="4"/>`;
-  rp.goals.forEach((g, i) => { svg += `<circle cx="${X(g[0])}" cy="${Y(g[1])}" r="15" fill="${i === 0 ? COLOURS.red : COLOURS.green}" stroke="#000"/>`; });
   rp.robots.forEach((r, i) => {
     const n = Math.min(t, r.x_mm.length - 1);
     let pts = "";
-    for (let k = 0; k <= n; k++) pts += `${X(r.x_mm[k] / 1000)},${Y(r.y_mm[k] / 1000)} `;
-    svg += `<polyline class="path" points="${pts}" fill="none" stroke="${COLOURS[r.team]}" stroke-width="2" stroke-opacity="0.7"/>`;
-    const x = r.x_mm[n] / 1000, y = r.y_mm[n] / 1000, h = r.heading_mrad[n] / 1000;
-    const marked = rp.sensor && rp.sensor.robot === i;
-    svg += `<circle class="robot" cx="${X(x)}" cy="${Y(y)}" r="10" fill="${COLOURS[r.team]}" stroke="${marked ? "#000" : "none"}" stroke-width="2"/>`;
-    svg += `<line x1="${X(x)}" y1="${Y(y)}" x2="${X(x + 0.1 * Math.cos(h))}" y2="${Y(y + 0.1 * Math.sin(h))}" stroke="#fff" stroke-width="2"/>`;
+    for (let k = 0; k <= n; k++) pts += `${r.x_mm[k]},${r.y_mm[k]} `;
+    arena.querySelector(`.path[data-robot="${i}"]`).setAttribute("points", pts.trimEnd());
+    const degrees = ((r.heading_mrad[n] / 1000) * 180) / Math.PI;
+    arena.querySelector(`.robot[data-robot="${i}"]`).setAttribute("transform", `translate(${r.x_mm[n]} ${r.y_mm[n]}) rotate(${degrees.toFixed(1)})`);
   });
-  svg += "</svg>";
-  document.getElementById("replay-arena").innerHTML = svg;
   const o = rp.outcome;
   document.getElementById("replay-info").textContent = `tick ${t} of ${o.ticks}; ${o.winner === "draw" ? "draw" : o.winner + " wins"}`;
   drawSensor();

@@ -21,6 +21,15 @@ fn replay_svg_snapshot() {
     assert_eq!(svg.matches("class=\"path\"").count(), 6);
     assert_eq!(svg.matches("class=\"goal\"").count(), 2);
     assert_eq!(svg.matches("<line").count(), world.walls.len() + 6);
+    // Each robot's mark stands where its track ends, in the track's units.
+    for (i, track) in replay.robots.iter().enumerate() {
+        let at = format!(
+            r#"class="robot" data-robot="{i}" transform="translate({} {}) rotate("#,
+            track.x_mm.last().unwrap(),
+            track.y_mm.last().unwrap()
+        );
+        assert!(svg.contains(&at), "{at}");
+    }
     insta::assert_snapshot!(svg);
 }
 

@@ -103,10 +103,13 @@ pub(super) struct ReplayQuery {
     index: Option<u32>,
 }
 
+/// The header that names the generation of a replay answered.
+const GENERATION_HEADER: &str = "x-evoctf-generation";
+
 /// A recorded replay of one of the champion's two games
 ///
 /// `index` 0: the champion red; 1: green; of `generation` (default: the
-/// latest recorded).
+/// latest recorded, named in the `x-evoctf-generation` header).
 #[utoipa::path(
     get,
     operation_id = "games_replay",
@@ -114,7 +117,8 @@ pub(super) struct ReplayQuery {
     tag = "games",
     params(RunId, GenerationParam, ReplayIndex),
     responses(
-        (status = 200, description = "the replay (Fig. 6): every robot's track and, for one robot, its sensor readings", content_type = "application/json"),
+        (status = 200, description = "the replay (Fig. 6): every robot's track and, for one robot, its sensor readings", content_type = "application/json",
+            headers(("x-evoctf-generation" = u32, description = "the generation whose champion played it"))),
         (status = 400, response = ErrorResponse),
         (status = 404, response = ErrorResponse),
     )
@@ -124,6 +128,55 @@ pub(super) async fn replay(
     RunPath(run): RunPath,
     ApiQuery(q): ApiQuery<ReplayQuery>,
 ) -> Result<Response, ApiError> {
+    let (generation, json) = recorded(&s, &run, &q).await?;
+    Ok(of_generation_header(
+        typed("application/json", json),
+        generation,
+    ))
+}
+
+/// A recorded replay drawn: the paper's Fig. 6, as the dashboard shows it
+///
+/// The one drawing of a replay (`dashboard::draw::replay_svg`): the run
+/// page plays it by moving its marks to each tick's pose. `index` and
+/// `generation` as for the replay itself.
+#[utoipa::path(
+    get,
+    operation_id = "games_replay_svg",
+    path = "/api/runs/{id}/replay.svg",
+    tag = "games",
+    params(RunId, GenerationParam, ReplayIndex),
+    responses(
+        (status = 200, description = "the drawing", content_type = "image/svg+xml", body = String,
+            headers(("x-evoctf-generation" = u32, description = "the generation whose champion played it"))),
+        (status = 400, response = ErrorResponse),
+        (status = 404, response = ErrorResponse),
+    )
+)]
+pub(super) async fn replay_svg(
+    State(s): State<AppState>,
+    RunPath(run): RunPath,
+    ApiQuery(q): ApiQuery<ReplayQuery>,
+) -> Result<Response, ApiError> {
+    let (generation, json) = recorded(&s, &run, &q).await?;
+    let replay: arena::Replay = serde_json::from_slice(&json).map_err(|e| {
+        ApiError::Internal(anyhow::anyhow!(
+            "run {}: the replay of generation {generation} does not read: {e}",
+            run.id
+        ))
+    })?;
+    Ok(of_generation_header(
+        typed("image/svg+xml", dashboard::draw::replay_svg(&replay)),
+        generation,
+    ))
+}
+
+/// The replay `q` names, with its generation.
+async fn recorded(
+    s: &AppState,
+    run: &crate::store::RunRow,
+    q: &ReplayQuery,
+) -> Result<(u32, Vec<u8>), ApiError> {
     let index = q.index.unwrap_or(0);
     if index > 1 {
         return Err(ApiError::invalid(
@@ -131,11 +184,16 @@ pub(super) async fn replay(
             "must be 0 or 1 (the champion's two games)",
         ));
     }
-    let (_, json) = s
-        .coordinator
+    s.coordinator
         .store
         .replay(run.id, q.generation, index)
         .await?
-        .ok_or_else(|| ApiError::NotFound(format!("run {} has no recorded replay yet", run.id)))?;
-    Ok(typed("application/json", json))
+        .ok_or_else(|| ApiError::NotFound(format!("run {} has no recorded replay yet", run.id)))
+}
+
+fn of_generation_header(mut response: Response, generation: u32) -> Response {
+    response
+        .headers_mut()
+        .insert(GENERATION_HEADER, axum::http::HeaderValue::from(generation));
+    response
 }

@@ -78,6 +78,7 @@ pub fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(charts::absolute))
         .routes(routes!(games::of_generation))
         .routes(routes!(games::replay))
+        .routes(routes!(games::replay_svg))
         .routes(routes!(games::one))
         .routes(routes!(genomes::import))
         .routes(routes!(genomes::get))
