@@ -6,9 +6,9 @@
 //! (in-process and in the coordinator), so all of them measure the same
 //! thing.
 
-use crate::game::{Controller, GameError};
+use crate::GameConfig;
+use crate::game::{Arena, Controller, GameError};
 use crate::outcome::{Outcome, Team, Winner};
-use crate::{GameConfig, World};
 use serde::Serialize;
 
 /// Game `index` of an evaluation seeded with `seed`: its game seed and the
@@ -26,7 +26,7 @@ pub fn evaluation_game(seed: u64, index: u64) -> (u64, Team) {
 /// colour [`evaluation_game`] gives it, `them` on the other. Returns that
 /// colour and the outcome.
 pub fn play_evaluation_game(
-    world: &World,
+    arena: &Arena,
     config: &GameConfig,
     me: Controller<'_>,
     them: Controller<'_>,
@@ -38,7 +38,7 @@ pub fn play_evaluation_game(
         Team::Red => (me, them),
         Team::Green => (them, me),
     };
-    Ok((side, crate::play(world, config, red, green, game_seed)?))
+    Ok((side, arena.play(config, red, green, game_seed)?))
 }
 
 /// Wins, losses and draws from one side's point of view.

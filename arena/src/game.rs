@@ -21,6 +21,7 @@ use parry2d::query::PointQuery;
 use parry2d::shape::{Ball, Segment as ParrySegment};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::borrow::Cow;
 
 /// Who drives a team.
 #[derive(Debug, Clone, Copy)]
@@ -139,12 +140,8 @@ pub struct Game<'a> {
     world: &'a World,
     config: GameConfig,
     sensor: Sensor,
-    walls: Vec<Segment>,
-    occluders: Vec<Segment>,
-    parry_walls: Vec<ParrySegment>,
-    /// Each wall's bounding box grown by the robot radius: a robot centre
-    /// outside it cannot touch the wall, so parry2d is not asked.
-    wall_reach: Vec<(Vec2, Vec2)>,
+    /// Built once per world when the game is played in an [`Arena`].
+    walls: Cow<'a, Walls>,
     goals: [Vec2; 2],
     controllers: [Controller<'a>; 2],
     states: Vec<Option<neural::State>>,
@@ -159,6 +156,79 @@ pub struct Game<'a> {
     before: Vec<Pose>,
 }
 
+/// What every game in a world needs of its walls, which never change: the
+/// segments the sensor sees and the parry2d shapes robots are pushed out
+/// of. Built once per world (in an [`Arena`]), not once per game.
+#[derive(Debug, Clone)]
+pub(crate) struct Walls {
+    /// Every wall, the outer ones included.
+    all: Vec<Segment>,
+    /// The interior walls (those that hide what is behind them).
+    occluders: Vec<Segment>,
+    parry: Vec<ParrySegment>,
+    /// Each wall's bounding box grown by the robot radius: a robot centre
+    /// outside it cannot touch the wall, so parry2d is not asked.
+    reach: Vec<(Vec2, Vec2)>,
+}
+
+impl Walls {
+    fn of(world: &World) -> Walls {
+        let segment = |w: &crate::world::Wall| Segment { a: w.a(), b: w.b() };
+        let all: Vec<Segment> = world.all_walls().iter().map(segment).collect();
+        let occluders = world.walls.iter().map(segment).collect();
+        let parry = all.iter().map(|s| ParrySegment::new(s.a, s.b)).collect();
+        let grow = Vec2::splat(ROBOT_RADIUS + SKIN);
+        let reach = all
+            .iter()
+            .map(|s| (s.a.min(s.b) - grow, s.a.max(s.b) + grow))
+            .collect();
+        Walls {
+            all,
+            occluders,
+            parry,
+            reach,
+        }
+    }
+}
+
+/// A world ready for many games: its walls' shapes are built once, here,
+/// and every game played in it ([`Game::in_arena`], [`Arena::play`])
+/// borrows them. Immutable, so the shapes always are the world's.
+#[derive(Debug, Clone)]
+pub struct Arena {
+    world: World,
+    walls: Walls,
+}
+
+impl Arena {
+    pub fn new(world: World) -> Arena {
+        let walls = Walls::of(&world);
+        Arena { world, walls }
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Plays one game in this arena to its end ([`crate::play`], with the
+    /// walls built once).
+    pub fn play(
+        &self,
+        config: &GameConfig,
+        red: Controller<'_>,
+        green: Controller<'_>,
+        seed: u64,
+    ) -> Result<Outcome, GameError> {
+        Ok(Game::in_arena(self, config, red, green, seed)?.run())
+    }
+}
+
+impl From<World> for Arena {
+    fn from(world: World) -> Arena {
+        Arena::new(world)
+    }
+}
+
 /// Nudge kept between touching bodies after a collision is resolved (m), so
 /// that rounding never leaves them overlapping.
 const SKIN: f32 = 1e-4;
@@ -168,9 +238,45 @@ const PASSES: usize = 4;
 
 impl<'a> Game<'a> {
     /// Sets up a game: checks the configuration and the controllers, draws
-    /// the places from `seed`.
+    /// the places from `seed`. (Many games in one world: [`Game::in_arena`].)
     pub fn new(
         world: &'a World,
+        config: &GameConfig,
+        red: Controller<'a>,
+        green: Controller<'a>,
+        seed: u64,
+    ) -> Result<Game<'a>, GameError> {
+        Game::seeded(
+            world,
+            Cow::Owned(Walls::of(world)),
+            config,
+            red,
+            green,
+            seed,
+        )
+    }
+
+    /// [`Game::new`] in an arena's world, with the walls it built once.
+    pub fn in_arena(
+        arena: &'a Arena,
+        config: &GameConfig,
+        red: Controller<'a>,
+        green: Controller<'a>,
+        seed: u64,
+    ) -> Result<Game<'a>, GameError> {
+        Game::seeded(
+            &arena.world,
+            Cow::Borrowed(&arena.walls),
+            config,
+            red,
+            green,
+            seed,
+        )
+    }
+
+    fn seeded(
+        world: &'a World,
+        walls: Cow<'a, Walls>,
         config: &GameConfig,
         red: Controller<'a>,
         green: Controller<'a>,
@@ -179,7 +285,7 @@ impl<'a> Game<'a> {
         config.validate()?;
         check_controllers(config, red, green)?;
         let placement = Placement::draw(world, config.robots_per_team, seed)?;
-        Game::with_placement(world, config, red, green, placement)
+        Game::placed(world, walls, config, red, green, placement)
     }
 
     /// Sets up a game from given places instead of a seed (for hand-built
@@ -187,6 +293,24 @@ impl<'a> Game<'a> {
     /// none overlapping a wall, a goal or another robot.
     pub fn with_placement(
         world: &'a World,
+        config: &GameConfig,
+        red: Controller<'a>,
+        green: Controller<'a>,
+        placement: Placement,
+    ) -> Result<Game<'a>, GameError> {
+        Game::placed(
+            world,
+            Cow::Owned(Walls::of(world)),
+            config,
+            red,
+            green,
+            placement,
+        )
+    }
+
+    fn placed(
+        world: &'a World,
+        walls: Cow<'a, Walls>,
         config: &GameConfig,
         red: Controller<'a>,
         green: Controller<'a>,
@@ -248,15 +372,6 @@ impl<'a> Game<'a> {
                 Controller::KnowledgeBased => None,
             })
             .collect();
-        let segment = |w: &crate::world::Wall| Segment { a: w.a(), b: w.b() };
-        let walls: Vec<Segment> = world.all_walls().iter().map(segment).collect();
-        let occluders: Vec<Segment> = world.walls.iter().map(segment).collect();
-        let parry_walls = walls.iter().map(|s| ParrySegment::new(s.a, s.b)).collect();
-        let grow = Vec2::splat(ROBOT_RADIUS + SKIN);
-        let wall_reach = walls
-            .iter()
-            .map(|s| (s.a.min(s.b) - grow, s.a.max(s.b) + grow))
-            .collect();
         let fresh = TeamStats {
             best_distance: 0.0,
             stuck: false,
@@ -271,9 +386,6 @@ impl<'a> Game<'a> {
             ),
             config: config.clone(),
             walls,
-            occluders,
-            parry_walls,
-            wall_reach,
             goals: placement.goals,
             controllers,
             states,
@@ -350,8 +462,8 @@ impl<'a> Game<'a> {
         self.sensor.sense(
             me.pose.position,
             me.pose.heading,
-            &self.walls,
-            &self.occluders,
+            &self.walls.all,
+            &self.walls.occluders,
             &self.discs,
             &mut self.readings,
         );
@@ -519,7 +631,7 @@ impl<'a> Game<'a> {
     fn push_out_of_statics(&mut self, i: usize) -> bool {
         let mut moved = false;
         let mut p = self.robots[i].pose.position;
-        for (wall, (lo, hi)) in self.parry_walls.iter().zip(&self.wall_reach) {
+        for (wall, (lo, hi)) in self.walls.parry.iter().zip(&self.walls.reach) {
             if p.cmplt(*lo).any() || p.cmpgt(*hi).any() {
                 continue;
             }
@@ -546,7 +658,8 @@ impl<'a> Game<'a> {
 
     fn overlaps_static(&self, i: usize) -> bool {
         let p = self.robots[i].pose.position;
-        self.parry_walls
+        self.walls
+            .parry
             .iter()
             .any(|w| w.project_local_point(p, true).point.distance(p) < ROBOT_RADIUS)
             || self

@@ -17,7 +17,7 @@ pub mod sensor;
 pub mod world;
 
 pub use config::{ConfigError, GameConfig};
-pub use game::{Controller, Game, GameError, Placement};
+pub use game::{Arena, Controller, Game, GameError, Placement};
 pub use geom::Pose;
 pub use outcome::{Outcome, Team, TeamStats, Winner};
 pub use replay::{Replay, SensorTrack, Track};
@@ -36,7 +36,8 @@ pub fn derive_seed(seed: u64, index: u64) -> u64 {
     z ^ (z >> 31)
 }
 
-/// Plays one game to its end.
+/// Plays one game to its end. (Many games in one world:
+/// [`Arena::play`], which builds the world's walls once for all of them.)
 pub fn play(
     world: &World,
     config: &GameConfig,

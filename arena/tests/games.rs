@@ -45,6 +45,30 @@ fn same_inputs_same_game_bit_for_bit() {
     )
     .unwrap();
     assert_eq!(plain, o1);
+    // In an arena (the world's walls built once for many games): the same
+    // game, replay and all.
+    let shared = Arena::new(world.clone());
+    for _ in 0..2 {
+        let (o, r) = Game::in_arena(
+            &shared,
+            &config,
+            Controller::Network(&a),
+            Controller::Network(&b),
+            42,
+        )
+        .unwrap()
+        .run_with_replay(Some(0));
+        assert_eq!((o, &r), (o1, &r1));
+    }
+    let in_arena = shared
+        .play(
+            &config,
+            Controller::Network(&a),
+            Controller::Network(&b),
+            42,
+        )
+        .unwrap();
+    assert_eq!(in_arena, o1);
     // Different seeds: different places, different games.
     let (_, r3) = play(43);
     assert_ne!(r1.goals, r3.goals);

@@ -5,7 +5,7 @@
 
 use anyhow::{Context, Result, bail};
 use arena::evaluation::{Tally, play_evaluation_game};
-use arena::{Controller, World, WorldSpec};
+use arena::{Arena, Controller, World, WorldSpec};
 use evolution::config::{Format, world_name};
 use evolution::run::par_map;
 use evolution::{GenerationRecord, Run, RunConfig};
@@ -228,7 +228,7 @@ fn parse_seeds(list: &str) -> Result<Vec<u64>> {
     Ok(seeds)
 }
 
-fn parse_worlds(list: &str) -> Result<Vec<(WorldSpec, World)>> {
+fn parse_worlds(list: &str) -> Result<Vec<(WorldSpec, Arena)>> {
     if list.trim() == "none" {
         return Ok(Vec::new());
     }
@@ -236,7 +236,7 @@ fn parse_worlds(list: &str) -> Result<Vec<(WorldSpec, World)>> {
     for part in list.split(',').map(str::trim).filter(|p| !p.is_empty()) {
         let spec: WorldSpec = part.parse().with_context(|| format!("--unseen: {part}"))?;
         let world = World::from_spec(&spec).with_context(|| format!("--unseen: {part}"))?;
-        worlds.push((spec, world));
+        worlds.push((spec, Arena::new(world)));
     }
     Ok(worlds)
 }
@@ -246,19 +246,19 @@ fn parse_worlds(list: &str) -> Result<Vec<(WorldSpec, World)>> {
 fn evaluate_champion(
     run: &Run,
     args: &ExperimentArgs,
-    unseen: &[(WorldSpec, World)],
+    unseen: &[(WorldSpec, Arena)],
     threads: usize,
 ) -> Result<SeedResult> {
     let config = run.config();
     let champion = run.champion().context("the run played no generation")?;
     let network = Network::new(&champion.genome);
-    let own = World::from_spec(&config.world)?;
-    let measure = |world: &World| -> Result<Tally> {
+    let own = Arena::new(World::from_spec(&config.world)?);
+    let measure = |arena: &Arena| -> Result<Tally> {
         let indices: Vec<u64> = (0..u64::from(args.games)).collect();
         let mut tally = Tally::default();
         for r in par_map(&indices, threads, |&i| {
             play_evaluation_game(
-                world,
+                arena,
                 &config.game,
                 Controller::Network(&network),
                 Controller::KnowledgeBased,

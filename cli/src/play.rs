@@ -173,6 +173,7 @@ pub fn evaluate(
     let (me, them) = (Player::load(genome)?, Player::load(opponent)?);
     // Fail on a mismatched controller now, not in a worker thread.
     Game::new(&world, &config, me.controller(), them.controller(), seed)?;
+    let arena = arena::Arena::new(world);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.unwrap_or(0))
         .build()
@@ -191,7 +192,7 @@ pub fn evaluate(
             .into_par_iter()
             .map(|i| {
                 let (side, outcome) = play_evaluation_game(
-                    &world,
+                    &arena,
                     &config,
                     me.controller(),
                     them.controller(),
@@ -227,7 +228,7 @@ pub fn evaluate(
         as_green,
         genome: me.name(),
         opponent: them.name(),
-        world: world.name.clone(),
+        world: arena.world().name.clone(),
         seed,
     };
     if json {

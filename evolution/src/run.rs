@@ -9,7 +9,7 @@ use crate::cycle::{self, GenerationStats, Origin, PlannedGame, Player};
 use crate::exhibition::{self, ExhibitionKind, Side};
 use crate::genome_hash;
 use arena::evaluation::Tally;
-use arena::{Controller, Outcome, World};
+use arena::{Arena, Controller, Outcome};
 use neural::{Genome, Network};
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -64,7 +64,8 @@ pub struct GenerationRecord {
 #[derive(Debug)]
 pub struct Run {
     config: RunConfig,
-    worlds: Vec<World>,
+    /// The training worlds, each ready for its games.
+    worlds: Vec<Arena>,
     big_d: Vec<f64>,
     generation: u32,
     population: Vec<Member>,
@@ -100,6 +101,7 @@ impl Run {
             .iter()
             .map(|w| f64::from(w.minimal_competence_distance()))
             .collect();
+        let worlds = worlds.into_iter().map(Arena::new).collect();
         Ok(Run {
             config,
             worlds,
@@ -160,8 +162,7 @@ impl Run {
         let config = &self.config;
         let worlds = &self.worlds;
         let outcomes = par_map(&planned, threads, |game: &PlannedGame| {
-            arena::play(
-                &worlds[game.world],
+            worlds[game.world].play(
                 &config.game,
                 controller(game.red),
                 controller(game.green),
@@ -191,14 +192,14 @@ impl Run {
                 Side::Kb => Controller::KnowledgeBased,
             };
             let results = par_map(&games, threads, |e| {
-                arena::play(
-                    &worlds[e.world],
-                    &config.game,
-                    side_controller(e.red),
-                    side_controller(e.green),
-                    e.seed,
-                )
-                .map(|o| (e.side, o))
+                worlds[e.world]
+                    .play(
+                        &config.game,
+                        side_controller(e.red),
+                        side_controller(e.green),
+                        e.seed,
+                    )
+                    .map(|o| (e.side, o))
             });
             let mut tally = Tally::default();
             for r in results {

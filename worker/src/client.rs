@@ -5,7 +5,7 @@
 
 use crate::games::GameThreads;
 use anyhow::{Context, Result};
-use arena::{Controller, Game, World};
+use arena::{Arena, Controller, Game, World};
 use neural::Network;
 use proto::SchedulerClient;
 use proto::v1;
@@ -85,7 +85,8 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
     };
     let pool = GameThreads::start(options.threads).context("cannot start the game threads")?;
     let mut cache: HashMap<String, Arc<Network>> = HashMap::new();
-    let mut worlds: HashMap<String, Arc<World>> = HashMap::new();
+    // Each world once, its walls' shapes built once for all its games.
+    let mut worlds: HashMap<String, Arc<Arena>> = HashMap::new();
     let tls = tls_config(&options)?;
     let mut backoff = Duration::from_millis(100);
     while !*shutdown.borrow() {
@@ -235,7 +236,7 @@ async fn session(
     client: &mut Client,
     pool: &GameThreads,
     cache: &mut HashMap<String, Arc<Network>>,
-    worlds: &mut HashMap<String, Arc<World>>,
+    worlds: &mut HashMap<String, Arc<Arena>>,
     shutdown: &mut watch::Receiver<bool>,
 ) -> Result<()> {
     let joined = client
@@ -278,7 +279,7 @@ async fn lease_loop(
     id: &str,
     pool: &GameThreads,
     cache: &mut HashMap<String, Arc<Network>>,
-    worlds: &mut HashMap<String, Arc<World>>,
+    worlds: &mut HashMap<String, Arc<Arena>>,
     shutdown: &mut watch::Receiver<bool>,
 ) -> Result<()> {
     let request = || v1::LeaseRequest {
@@ -366,7 +367,7 @@ async fn lease_loop(
                         .map_err(anyhow::Error::from)
                         .and_then(|s| World::from_spec(&s).map_err(anyhow::Error::from))
                         .with_context(|| format!("game {}", spec.game_id))?;
-                    let world = Arc::new(world);
+                    let world = Arc::new(Arena::new(world));
                     worlds.insert(spec.world.clone(), world.clone());
                     world
                 }
@@ -504,7 +505,7 @@ const CANCEL_CHECK_TICKS: u32 = 32;
 fn play(
     red: Option<&Network>,
     green: Option<&Network>,
-    world: &World,
+    arena: &Arena,
     spec: &v1::GameSpec,
     cancelled: &Cancelled,
 ) -> Result<Option<v1::GameResult>> {
@@ -512,8 +513,8 @@ fn play(
         return Ok(None);
     }
     let config = spec.game_config()?;
-    let mut game = Game::new(
-        world,
+    let mut game = Game::in_arena(
+        arena,
         &config,
         controller(red, &spec.red)?,
         controller(green, &spec.green)?,
