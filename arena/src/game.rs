@@ -229,6 +229,14 @@ impl From<World> for Arena {
     }
 }
 
+/// Where a game's robots and goals start.
+enum Places {
+    /// Drawn from the game's seed.
+    Seed(u64),
+    /// Given (a hand-built scene), to be checked.
+    Given(Placement),
+}
+
 /// Nudge kept between touching bodies after a collision is resolved (m), so
 /// that rounding never leaves them overlapping.
 const SKIN: f32 = 1e-4;
@@ -246,14 +254,8 @@ impl<'a> Game<'a> {
         green: Controller<'a>,
         seed: u64,
     ) -> Result<Game<'a>, GameError> {
-        Game::seeded(
-            world,
-            Cow::Owned(Walls::of(world)),
-            config,
-            red,
-            green,
-            seed,
-        )
+        let walls = Cow::Owned(Walls::of(world));
+        Game::set_up(world, walls, config, [red, green], Places::Seed(seed))
     }
 
     /// [`Game::new`] in an arena's world, with the walls it built once.
@@ -264,28 +266,14 @@ impl<'a> Game<'a> {
         green: Controller<'a>,
         seed: u64,
     ) -> Result<Game<'a>, GameError> {
-        Game::seeded(
+        let walls = Cow::Borrowed(&arena.walls);
+        Game::set_up(
             &arena.world,
-            Cow::Borrowed(&arena.walls),
+            walls,
             config,
-            red,
-            green,
-            seed,
+            [red, green],
+            Places::Seed(seed),
         )
-    }
-
-    fn seeded(
-        world: &'a World,
-        walls: Cow<'a, Walls>,
-        config: &GameConfig,
-        red: Controller<'a>,
-        green: Controller<'a>,
-        seed: u64,
-    ) -> Result<Game<'a>, GameError> {
-        config.validate()?;
-        check_controllers(config, red, green)?;
-        let placement = Placement::draw(world, config.robots_per_team, seed)?;
-        Game::placed(world, walls, config, red, green, placement)
     }
 
     /// Sets up a game from given places instead of a seed (for hand-built
@@ -298,25 +286,25 @@ impl<'a> Game<'a> {
         green: Controller<'a>,
         placement: Placement,
     ) -> Result<Game<'a>, GameError> {
-        Game::placed(
-            world,
-            Cow::Owned(Walls::of(world)),
-            config,
-            red,
-            green,
-            placement,
-        )
+        let walls = Cow::Owned(Walls::of(world));
+        Game::set_up(world, walls, config, [red, green], Places::Given(placement))
     }
 
-    fn placed(
+    fn set_up(
         world: &'a World,
         walls: Cow<'a, Walls>,
         config: &GameConfig,
-        red: Controller<'a>,
-        green: Controller<'a>,
-        placement: Placement,
+        [red, green]: [Controller<'a>; 2],
+        places: Places,
     ) -> Result<Game<'a>, GameError> {
         config.validate()?;
+        let placement = match places {
+            Places::Seed(seed) => {
+                check_controllers(config, red, green)?;
+                Placement::draw(world, config.robots_per_team, seed)?
+            }
+            Places::Given(placement) => placement,
+        };
         let n = config.robots_per_team;
         if placement.robots.len() != 2 * n {
             return Err(GameError::InvalidPlacement(format!(

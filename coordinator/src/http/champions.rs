@@ -1,7 +1,7 @@
 //! A run's champion: as `evoctf-genome/1`, in its compact form, as
 //! Graphviz and as the paper's Fig. 2.
 
-use super::openapi::{ErrorResponse, GenerationParam, RunId};
+use super::openapi::{GenerationParam, ReadErrors, RunId};
 use super::schemas::{Binary, GenomeSchema};
 use super::{ApiError, ApiQuery, AppState, RunPath, typed};
 use crate::store::{GenerationRow, RunRow};
@@ -63,8 +63,7 @@ pub(super) async fn latest(s: &AppState, run: &RunRow) -> Result<Option<neural::
     params(RunId, GenerationParam),
     responses(
         (status = 200, description = "evoctf-genome/1, with its meta", body = GenomeSchema),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn json(
@@ -97,8 +96,7 @@ pub(super) async fn json(
     params(RunId, GenerationParam),
     responses(
         (status = 200, description = "the compact genome", content_type = "application/x-evoctf-genome", body = Binary),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn compact(
@@ -122,8 +120,7 @@ pub(super) async fn compact(
     params(RunId),
     responses(
         (status = 200, description = "the network", content_type = "image/svg+xml", body = String),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn svg(
@@ -146,8 +143,7 @@ pub(super) async fn svg(
     params(RunId),
     responses(
         (status = 200, description = "the network", content_type = "text/vnd.graphviz", body = String),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn dot(

@@ -1,6 +1,6 @@
 //! The run's charts as SVG: Fig. 5 (fitness, wins) and absolute fitness.
 
-use super::openapi::{ErrorResponse, RunId};
+use super::openapi::{ReadErrors, RunId};
 use super::{ApiError, AppState, RunPath, typed};
 use axum::extract::State;
 use axum::response::Response;
@@ -50,8 +50,7 @@ pub(super) async fn absolute_points(
     params(RunId),
     responses(
         (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn fitness(
@@ -71,8 +70,7 @@ pub(super) async fn fitness(
     params(RunId),
     responses(
         (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn wins(
@@ -92,8 +90,7 @@ pub(super) async fn wins(
     params(RunId),
     responses(
         (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn absolute(

@@ -2,7 +2,7 @@
 //! recorded replays.
 
 use super::openapi::{
-    ErrorResponse, GameId, GenerationParam, PageParams, ReplayIndex, RequiredGeneration, RunId,
+    GameId, GenerationParam, PageParams, ReadErrors, ReplayIndex, RequiredGeneration, RunId,
 };
 use super::{ApiError, ApiPath, ApiQuery, AppState, Page, RunPath, parse_id, typed};
 use axum::Json;
@@ -28,8 +28,7 @@ pub(super) struct GamesQuery {
     params(RunId, RequiredGeneration, PageParams),
     responses(
         (status = 200, description = "games, in (slot, leg) order"),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn of_generation(
@@ -73,8 +72,7 @@ pub(super) async fn of_generation(
     params(GameId),
     responses(
         (status = 200, description = "the game, and the world it was played in as its run names it"),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn one(
@@ -119,8 +117,7 @@ const GENERATION_HEADER: &str = "x-evoctf-generation";
     responses(
         (status = 200, description = "the replay (Fig. 6): every robot's track and, for one robot, its sensor readings", content_type = "application/json",
             headers(("x-evoctf-generation" = u32, description = "the generation whose champion played it"))),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn replay(
@@ -149,8 +146,7 @@ pub(super) async fn replay(
     responses(
         (status = 200, description = "the drawing", content_type = "image/svg+xml", body = String,
             headers(("x-evoctf-generation" = u32, description = "the generation whose champion played it"))),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn replay_svg(

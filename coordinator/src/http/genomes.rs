@@ -1,6 +1,6 @@
 //! Genomes: import one (a run's `seed_genomes` can then name it), read one.
 
-use super::openapi::{ErrorResponse, GenomeHash};
+use super::openapi::{CreateErrors, GenomeHash, ReadErrors};
 use super::schemas::GenomeSchema;
 use super::{ApiError, ApiPath, AppState, Authorized, typed};
 use axum::Json;
@@ -19,8 +19,7 @@ use serde_json::{Value, json};
     params(GenomeHash),
     responses(
         (status = 200, description = "evoctf-genome/1", body = GenomeSchema),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn get(
@@ -51,8 +50,7 @@ pub(super) async fn get(
     request_body(content = GenomeSchema, content_type = "application/json"),
     responses(
         (status = 201, description = "its id, and its size"),
-        (status = 400, response = ErrorResponse),
-        (status = 401, response = ErrorResponse),
+        CreateErrors,
     )
 )]
 pub(super) async fn import(

@@ -1,6 +1,6 @@
 //! Operations: liveness, the workers, Prometheus metrics.
 
-use super::openapi::{ErrorResponse, PageParams};
+use super::openapi::{ListErrors, PageParams};
 use super::{ApiError, ApiQuery, AppState, Page, typed};
 use axum::Json;
 use axum::extract::State;
@@ -41,7 +41,7 @@ pub(super) async fn healthz(State(s): State<AppState>) -> Json<Value> {
     params(PageParams),
     responses(
         (status = 200, description = "workers, and how many are connected"),
-        (status = 400, response = ErrorResponse),
+        ListErrors,
     )
 )]
 pub(super) async fn workers(

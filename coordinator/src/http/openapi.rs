@@ -8,6 +8,7 @@
 use super::{ApiError, DEFAULT_PAGE, MAX_PAGE, typed};
 use crate::error::ErrorBody;
 use axum::Extension;
+use std::collections::BTreeMap;
 use std::sync::Arc;
 use utoipa::Number;
 use utoipa::openapi::path::{Parameter, ParameterBuilder, ParameterIn};
@@ -15,7 +16,7 @@ use utoipa::openapi::response::ResponseBuilder;
 use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
 use utoipa::openapi::security::{Http, HttpAuthScheme, SecurityScheme};
 use utoipa::openapi::{Content, RefOr, Required, Response};
-use utoipa::{IntoParams, Modify, OpenApi, ToResponse, ToSchema};
+use utoipa::{IntoParams, IntoResponses, Modify, OpenApi, ToResponse, ToSchema};
 
 #[derive(OpenApi)]
 #[openapi(
@@ -62,6 +63,55 @@ impl<'r> ToResponse<'r> for ErrorResponse {
                 )
                 .into(),
         )
+    }
+}
+
+/// The error answers an operation has, each the [`ErrorResponse`].
+fn errors(statuses: &[u16]) -> BTreeMap<String, RefOr<Response>> {
+    statuses
+        .iter()
+        .map(|status| {
+            (
+                status.to_string(),
+                RefOr::Ref(utoipa::openapi::Ref::from_response_name("error")),
+            )
+        })
+        .collect()
+}
+
+/// Reading something that may not exist: 400 (a bad path or query), 404.
+pub(super) struct ReadErrors;
+
+impl IntoResponses for ReadErrors {
+    fn responses() -> BTreeMap<String, RefOr<Response>> {
+        errors(&[400, 404])
+    }
+}
+
+/// A list: 400 (a bad page).
+pub(super) struct ListErrors;
+
+impl IntoResponses for ListErrors {
+    fn responses() -> BTreeMap<String, RefOr<Response>> {
+        errors(&[400])
+    }
+}
+
+/// Creating: 400 (a bad body), 401 (no token).
+pub(super) struct CreateErrors;
+
+impl IntoResponses for CreateErrors {
+    fn responses() -> BTreeMap<String, RefOr<Response>> {
+        errors(&[400, 401])
+    }
+}
+
+/// Changing a run: 400, 401, 404, and 409 when its state does not allow it.
+pub(super) struct ChangeErrors;
+
+impl IntoResponses for ChangeErrors {
+    fn responses() -> BTreeMap<String, RefOr<Response>> {
+        errors(&[400, 401, 404, 409])
     }
 }
 

@@ -1,7 +1,7 @@
 //! Runs: list, create, read, pause, resume and delete; their statistics
 //! and absolute fitness.
 
-use super::openapi::{ErrorResponse, PageParams, RunId};
+use super::openapi::{ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors, RunId};
 use super::schemas::RunConfigSchema;
 use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Page, RunPath, parse_id, typed};
 use crate::store::{AbsoluteRow, GenerationRow, RollbackRow, RunRow, RunStatus};
@@ -75,7 +75,7 @@ fn view(r: RunRow, storage_full: bool) -> RunView {
     params(PageParams),
     responses(
         (status = 200, description = "runs, oldest first", body = Vec<RunView>),
-        (status = 400, response = ErrorResponse),
+        ListErrors,
     )
 )]
 pub(super) async fn list(
@@ -101,8 +101,7 @@ pub(super) async fn list(
     request_body(content = RunConfigSchema, content_type = "application/json"),
     responses(
         (status = 201, description = "created", body = RunView),
-        (status = 400, response = ErrorResponse),
-        (status = 401, response = ErrorResponse),
+        CreateErrors,
     )
 )]
 pub(super) async fn create(
@@ -151,8 +150,7 @@ fn run_config(value: Value) -> Result<RunConfig, ApiError> {
     params(RunId),
     responses(
         (status = 200, description = "the run", body = RunView),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn get(State(s): State<AppState>, RunPath(run): RunPath) -> Json<RunView> {
@@ -169,10 +167,7 @@ pub(super) async fn get(State(s): State<AppState>, RunPath(run): RunPath) -> Jso
     params(RunId),
     responses(
         (status = 200, description = "the run", body = RunView),
-        (status = 400, response = ErrorResponse),
-        (status = 401, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
-        (status = 409, response = ErrorResponse),
+        ChangeErrors,
     )
 )]
 pub(super) async fn pause(
@@ -193,10 +188,7 @@ pub(super) async fn pause(
     params(RunId),
     responses(
         (status = 200, description = "the run", body = RunView),
-        (status = 400, response = ErrorResponse),
-        (status = 401, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
-        (status = 409, response = ErrorResponse),
+        ChangeErrors,
     )
 )]
 pub(super) async fn resume(
@@ -233,10 +225,7 @@ pub(super) struct Deleted {
     params(RunId),
     responses(
         (status = 200, description = "what was deleted", body = Deleted),
-        (status = 400, response = ErrorResponse),
-        (status = 401, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
-        (status = 409, response = ErrorResponse),
+        ChangeErrors,
     )
 )]
 pub(super) async fn delete(
@@ -296,8 +285,7 @@ pub(super) struct GenerationView {
     params(RunId, PageParams),
     responses(
         (status = 200, description = "statistics", body = Vec<GenerationView>),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn generations(
@@ -326,8 +314,7 @@ pub(super) async fn generations(
     params(RunId),
     responses(
         (status = 200, description = "one line a generation, after a header", content_type = "text/csv", body = String),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn generations_csv(
@@ -365,8 +352,7 @@ pub(super) async fn generations_csv(
     params(RunId),
     responses(
         (status = 200, description = "rollbacks, oldest first", body = Vec<RollbackRow>),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn rollbacks(
@@ -385,8 +371,7 @@ pub(super) async fn rollbacks(
     params(RunId),
     responses(
         (status = 200, description = "measurements, oldest first", body = Vec<AbsoluteRow>),
-        (status = 400, response = ErrorResponse),
-        (status = 404, response = ErrorResponse),
+        ReadErrors,
     )
 )]
 pub(super) async fn absolute(
