@@ -1,0 +1,586 @@
+//! The driver: a run's current generation, read from the store or carried
+//! over, queued, and closed when its last tournament game is in (fitness,
+//! breeding, the next generation stored in one transaction and queued from
+//! memory); its exhibition games planned and queued; quarantines settled
+//! between closes.
+
+use super::*;
+
+impl Coordinator {
+    /// Puts the exhibition games the store holds without a result into the
+    /// queue (at start-up, and after a quarantine cleared some).
+    pub(super) async fn queue_stored_exhibitions(&self) -> Result<()> {
+        for e in self.store.pending_exhibitions(None).await? {
+            self.queue_exhibitions(
+                e.run,
+                e.generation,
+                &e.config,
+                std::slice::from_ref(&e.game),
+            );
+        }
+        Ok(())
+    }
+
+    /// Puts exhibition games of a run's generation into the queue (those
+    /// queued already stay as they are).
+    pub(super) fn queue_exhibitions(
+        &self,
+        run: i64,
+        generation: u32,
+        config: &RunConfig,
+        games: &[PlannedExhibition],
+    ) {
+        let mut s = self.lock();
+        for e in games {
+            if s.sched.queued(e.id) {
+                continue;
+            }
+            let Some(world) = config.world_spec(e.world) else {
+                tracing::error!(
+                    run,
+                    game = e.id,
+                    world = e.world,
+                    "exhibition game in a world the run does not have; left out"
+                );
+                continue;
+            };
+            let spec = v1::GameSpec::describe(&proto::PlannedGame {
+                game_id: e.id,
+                world,
+                config: &config.game,
+                // The wire names the knowledge-based controller `kb`.
+                red: e.red.as_deref().unwrap_or(proto::KB),
+                green: e.green.as_deref().unwrap_or(proto::KB),
+                seed: e.seed,
+                replay_of: (e.kind == GameKind::Replay).then_some(e.sensor_robot),
+            });
+            s.sched.queue_exhibition(
+                run,
+                e.id,
+                Game {
+                    spec,
+                    generation,
+                    kind: e.kind,
+                    index: None,
+                },
+            );
+        }
+        drop(s);
+        self.available.notify_waiters();
+    }
+
+    /// Reads a run's current generation from the store (at start-up): its
+    /// population, its hall of fame (the champions of the generations the
+    /// configuration names), its games — checked against the tournament
+    /// planned again from the configuration — and its ancestor.
+    pub(super) async fn read_generation(&self, run: &RunRow) -> Result<Generation> {
+        let g = run.generations_done;
+        let population = self
+            .store
+            .population(run.id, g)
+            .await?
+            .into_iter()
+            .map(|(hash, genome)| Member::new(hash, genome))
+            .collect();
+        let mut hall = Vec::new();
+        for h in cycle::hall_generations(&run.config, g) {
+            hall.push((h, self.champion_of(run.id, h).await?));
+        }
+        let games = self.store.games(run.id, g).await?;
+        let ancestor = match g.checked_sub(1) {
+            Some(previous) => Some(self.champion_of(run.id, previous).await?),
+            None => None,
+        };
+        let planned = cycle::tournament(&run.config, g, hall.len());
+        let current = Generation {
+            population,
+            hall,
+            planned,
+            games,
+            ancestor,
+        };
+        let matches = current.games.len() == current.planned.len()
+            && current
+                .games
+                .iter()
+                .zip(&current.planned)
+                .all(|(game, plan)| {
+                    (game.slot, game.leg, game.world, game.seed)
+                        == (plan.slot, plan.leg, plan.world, plan.seed)
+                        && game.red == current.hash(plan.red)
+                        && game.green == current.hash(plan.green)
+                });
+        if !matches {
+            anyhow::bail!(
+                "run {}: the stored games of generation {g} are not the tournament its configuration plans",
+                run.id
+            );
+        }
+        Ok(current)
+    }
+
+    /// The champion of generation `g` of a run, from the store.
+    pub(super) async fn champion_of(&self, run: i64, g: u32) -> Result<Member> {
+        let row = self
+            .store
+            .generation(run, g)
+            .await?
+            .with_context(|| format!("run {run}: generation {g} is missing"))?;
+        let genome = self
+            .store
+            .genome(&row.champion)
+            .await?
+            .with_context(|| format!("champion genome {} is missing", row.champion))?;
+        Ok(Member::new(row.champion, genome))
+    }
+
+    /// Puts a run's current generation into the queue: its games without a
+    /// result become pending. `paused: None` keeps the run's pause state.
+    pub(super) fn activate(
+        &self,
+        id: i64,
+        config: &RunConfig,
+        generation: u32,
+        paused: Option<bool>,
+        current: Generation,
+    ) -> Result<()> {
+        let worlds = config
+            .validate()
+            .map_err(|e| anyhow::anyhow!("run {id}: stored configuration is invalid: {e}"))?;
+        let mut entries = Vec::new();
+        for (index, game) in current.games.iter().enumerate() {
+            if game.result.is_some() {
+                continue;
+            }
+            let world = config
+                .world_spec(game.world)
+                .with_context(|| format!("game {}: no training world {}", game.id, game.world))?;
+            let spec = v1::GameSpec::describe(&proto::PlannedGame {
+                game_id: game.id,
+                world,
+                config: &config.game,
+                red: &game.red,
+                green: &game.green,
+                seed: game.seed,
+                replay_of: None,
+            });
+            entries.push((
+                game.id,
+                Game {
+                    spec,
+                    generation,
+                    kind: GameKind::Tournament,
+                    index: Some(index),
+                },
+            ));
+        }
+        let mut s = self.lock();
+        s.sched.start_generation(id, paused, entries);
+        s.runs.insert(
+            id,
+            RunState {
+                config: config.clone(),
+                worlds,
+                generation,
+                finalizing: false,
+                started: Instant::now(),
+                current,
+            },
+        );
+        refresh_genomes(&mut s);
+        drop(s);
+        self.wake.notify_one();
+        self.available.notify_waiters();
+        Ok(())
+    }
+
+    /// Numbers a generation's planned games.
+    pub(super) fn number_games(&self, generation: &Generation) -> Vec<GameRow> {
+        let mut s = self.lock();
+        generation
+            .planned
+            .iter()
+            .map(|g: &PlannedGame| {
+                let id = s.next_game;
+                s.next_game += 1;
+                GameRow {
+                    id,
+                    slot: g.slot,
+                    leg: g.leg,
+                    world: g.world,
+                    red: generation.hash(g.red).to_string(),
+                    green: generation.hash(g.green).to_string(),
+                    seed: g.seed,
+                    result: None,
+                }
+            })
+            .collect()
+    }
+
+    /// The driver: closes every generation whose games are all in, and hands
+    /// expired leases back to the queue. Runs until the process ends.
+    pub async fn drive(self: Arc<Self>) {
+        loop {
+            if self.storage_full() {
+                if let Err(e) = self.retry_storage().await {
+                    if !self.note_full(&e) {
+                        tracing::error!(error = format!("{e:#}"), "storage still failing");
+                    }
+                }
+                tokio::time::sleep(Duration::from_millis(500)).await;
+                continue;
+            }
+            if let Err(e) = self.settle_quarantines().await {
+                if self.note_full(&e) {
+                    continue;
+                }
+                tracing::error!(
+                    error = format!("{e:#}"),
+                    "cannot discard a quarantined worker's results; will retry"
+                );
+            }
+            let ready: Vec<i64> = {
+                let mut s = self.lock();
+                let expired = s.sched.expire(Instant::now());
+                self.counters
+                    .leases_expired
+                    .fetch_add(expired as u64, Ordering::Relaxed);
+                let ready: Vec<i64> = s
+                    .sched
+                    .generations_in()
+                    .into_iter()
+                    .filter(|id| s.runs.get(id).is_some_and(|r| !r.finalizing))
+                    .collect();
+                for id in &ready {
+                    if let Some(r) = s.runs.get_mut(id) {
+                        r.finalizing = true;
+                    }
+                }
+                ready
+            };
+            for id in ready {
+                if let Err(e) = self.close_generation(id).await {
+                    if self.note_full(&e) {
+                        // The close is in no part stored: read the run
+                        // again once there is space, and close it then.
+                        self.lock().reload_due.insert(id);
+                        continue;
+                    }
+                    tracing::error!(run = id, error = format!("{e:#}"), "run failed");
+                    let _ = self
+                        .store
+                        .set_status(id, RunStatus::Failed, Some(&format!("{e:#}")))
+                        .await;
+                    let mut s = self.lock();
+                    s.runs.remove(&id);
+                    // Its tournament games are void (exhibitions stand).
+                    s.sched.remove_run(id);
+                    refresh_genomes(&mut s);
+                }
+            }
+            let _ = tokio::time::timeout(Duration::from_millis(500), self.wake.notified()).await;
+        }
+    }
+
+    /// For each worker quarantined since the last look: stores the
+    /// quarantine, discards every result that rests on its word alone (a
+    /// run whose closed generations held some goes back to the first of
+    /// them, recorded as a rollback) and queues what is to be played again.
+    /// Runs on the driver, so no generation closes meanwhile.
+    pub(super) async fn settle_quarantines(&self) -> Result<()> {
+        loop {
+            let Some((worker, reason)) = self.lock().quarantine_due.first().cloned() else {
+                return Ok(());
+            };
+            let writing = self.writing.lock().await;
+            // Every accepted result is in the store first: the store is
+            // where they are discarded.
+            let (results, seq) = self.unstored();
+            let stored = self.store.store_results(&results).await?;
+            self.mark_stored(&results, seq);
+            self.announce(&stored);
+            self.store.quarantine_worker(&worker, &reason).await?;
+            let discarded = self.store.discard_worker(&worker, &reason).await?;
+            for d in &discarded {
+                if let Some((_, to)) = d.rollback {
+                    // Exhibitions of the generations played again, and
+                    // checks of games that are gone.
+                    let mut s = self.lock();
+                    let mut gone = Vec::new();
+                    s.sched.forget(|id, r, g| {
+                        let drop = r == d.run
+                            && (g.generation > to
+                                || (g.generation == to && !g.kind.is_tournament()));
+                        if drop {
+                            gone.push(id);
+                        }
+                        drop
+                    });
+                    for id in gone {
+                        s.checks.remove(&id);
+                    }
+                }
+                self.reload(d.run).await?;
+                match d.rollback {
+                    Some((from, to)) => {
+                        self.counters.rollbacks.fetch_add(1, Ordering::Relaxed);
+                        tracing::warn!(
+                            run = d.run,
+                            from,
+                            to,
+                            worker = %worker,
+                            discarded = d.results,
+                            "run rolled back: a quarantined worker's results had fed its generations"
+                        );
+                        let _ = self.events.send(Event::Rollback {
+                            run: d.run,
+                            from,
+                            to,
+                            worker: worker.clone(),
+                        });
+                    }
+                    None => tracing::warn!(
+                        run = d.run,
+                        worker = %worker,
+                        discarded = d.results,
+                        "a quarantined worker's results discarded; they are played again"
+                    ),
+                }
+            }
+            drop(writing);
+            self.queue_stored_exhibitions().await?;
+            self.lock().quarantine_due.remove(0);
+            self.available.notify_waiters();
+        }
+    }
+
+    /// Closes a generation whose games are all in: fitness, statistics,
+    /// the next generation bred and stored in one transaction, then queued
+    /// straight from memory.
+    pub(super) async fn close_generation(&self, id: i64) -> Result<()> {
+        let closing = Instant::now();
+        let (config, big_d, g, started, current) = {
+            let mut s = self.lock();
+            let Some(r) = s.runs.get_mut(&id) else {
+                // Deleted while its last results came in.
+                return Ok(());
+            };
+            let current = std::mem::replace(&mut r.current, Generation::empty());
+            let big_d: Vec<f64> = r
+                .worlds
+                .iter()
+                .map(|w| f64::from(w.minimal_competence_distance()))
+                .collect();
+            (r.config.clone(), big_d, r.generation, r.started, current)
+        };
+        let outcomes = current
+            .games
+            .iter()
+            .map(|game| {
+                game.result
+                    .with_context(|| format!("game {} has no result", game.id))
+            })
+            .collect::<Result<Vec<Outcome>>>()?;
+        if outcomes.len() != current.planned.len() {
+            anyhow::bail!(
+                "generation {g} has {} games, its tournament {}",
+                outcomes.len(),
+                current.planned.len()
+            );
+        }
+        let planned = &current.planned;
+        let fitness = cycle::population_fitness(&config, &big_d, planned, &outcomes);
+        let stats = cycle::statistics(&fitness, planned, &outcomes);
+        let population = &current.population;
+        let champion = population
+            .get(stats.champion)
+            .context("the champion is not in the population")?
+            .clone();
+        let next = (g + 1 < config.generations).then(|| {
+            // Ancestor elitism: the fittest of generation (g + 1) − 2.
+            cycle::next_generation(
+                config.seed,
+                g,
+                population,
+                &fitness,
+                &config.mutation,
+                current.ancestor.as_ref().map(|m| &m.genome),
+            )
+        });
+        let elapsed = started.elapsed();
+        let bred = closing.elapsed();
+        let exhibitions = {
+            let mut s = self.lock();
+            plan_exhibitions(&config, g, stats.champion, &current, &mut s.next_game)
+        };
+        let close = GenerationClose {
+            fitness: &fitness,
+            stats: &stats,
+            champion: &champion.hash,
+            duration_ms: elapsed.as_millis() as i64,
+            exhibitions: &exhibitions,
+        };
+        match next {
+            Some(next) => {
+                // Only offspring are new: survivors and the ancestor are
+                // stored already.
+                let mut offspring = Vec::new();
+                let mut members = Vec::with_capacity(next.len());
+                for (origin, genome) in next {
+                    members.push(match (origin, &current.ancestor) {
+                        (Origin::Survivor(i), _) => population[i].clone(),
+                        (Origin::Ancestor, Some(a)) => a.clone(),
+                        (origin, _) => {
+                            let parent = match origin {
+                                Origin::Offspring(i) => Some(i),
+                                _ => None,
+                            };
+                            let member = Member::bred(genome);
+                            offspring.push(member.to_store(parent.map(|i| &population[i])));
+                            member
+                        }
+                    });
+                }
+                // The hall of fame of g + 1: what it keeps of this one's,
+                // and this generation's champion if it joins.
+                let hall: Vec<(u32, Member)> = cycle::hall_generations(&config, g + 1)
+                    .into_iter()
+                    .map(|h| {
+                        current
+                            .hall
+                            .iter()
+                            .find(|(k, _)| *k == h)
+                            .map(|(_, m)| m.clone())
+                            .or_else(|| (h == g).then(|| champion.clone()))
+                            .map(|m| (h, m))
+                            .with_context(|| {
+                                format!("the champion of generation {h} is not at hand")
+                            })
+                    })
+                    .collect::<Result<_>>()?;
+                let mut next_generation = Generation {
+                    planned: cycle::tournament(&config, g + 1, hall.len()),
+                    population: members,
+                    hall,
+                    games: Vec::new(),
+                    ancestor: Some(champion.clone()),
+                };
+                next_generation.games = self.number_games(&next_generation);
+                let next_games = next_generation.games.clone();
+                let hashes: Vec<String> = next_generation
+                    .population
+                    .iter()
+                    .map(|m| m.hash.clone())
+                    .collect();
+                // The workers are waiting: queue the next generation at once,
+                // and store it while they play (no result is stored before).
+                let writing = self.writing.lock().await;
+                if self.deleted_while_closing(id) {
+                    return Ok(());
+                }
+                self.activate(id, &config, g + 1, None, next_generation)?;
+                let queued = closing.elapsed();
+                let stored = NewPopulation {
+                    hashes: &hashes,
+                    genomes: &offspring,
+                };
+                self.store_close(id, g, &close, Some((&stored, &next_games)))
+                    .await?;
+                drop(writing);
+                tracing::debug!(
+                    run = id,
+                    generation = g,
+                    bred_ms = bred.as_secs_f64() * 1000.0,
+                    queued_ms = queued.as_secs_f64() * 1000.0,
+                    stored_ms = closing.elapsed().as_secs_f64() * 1000.0,
+                    "next generation queued and stored"
+                );
+            }
+            None => {
+                let _writing = self.writing.lock().await;
+                if self.deleted_while_closing(id) {
+                    return Ok(());
+                }
+                self.store_close(id, g, &close, None).await?;
+                let mut s = self.lock();
+                s.runs.remove(&id);
+                s.sched.remove_run(id);
+                refresh_genomes(&mut s);
+            }
+        }
+        // Stored with the close: queued from memory, like the next generation.
+        self.queue_exhibitions(id, g, &config, &exhibitions);
+        tracing::info!(
+            run = id,
+            generation = g,
+            best = stats.best,
+            mean = format!("{:.3}", stats.mean),
+            wins = stats.wins,
+            positive = stats.positive,
+            games_per_s = format!(
+                "{:.1}",
+                outcomes.len() as f64 / elapsed.as_secs_f64().max(1e-9)
+            ),
+            "generation finished"
+        );
+        let _ = self.events.send(Event::Generation {
+            run: id,
+            generation: g,
+            best: stats.best,
+            mean: stats.mean,
+            poorest: stats.poorest,
+            wins: stats.wins,
+            positive: stats.positive,
+        });
+        self.counters.generations.fetch_add(1, Ordering::Relaxed);
+        self.counters
+            .generation_ms
+            .fetch_add(elapsed.as_millis() as u64, Ordering::Relaxed);
+        if g + 1 >= config.generations {
+            tracing::info!(run = id, generations = config.generations, "run finished");
+            let _ = self.events.send(Event::Run {
+                run: id,
+                status: RunStatus::Finished,
+            });
+        }
+        Ok(())
+    }
+}
+
+/// The exhibition games of generation `g` (`evolution::exhibition`) with
+/// their players named as the store names them, numbered from `next_id`.
+pub(super) fn plan_exhibitions(
+    config: &RunConfig,
+    g: u32,
+    champion: usize,
+    generation: &Generation,
+    next_id: &mut i64,
+) -> Vec<PlannedExhibition> {
+    let name = |side: Side| match side {
+        Side::Player(p) => Some(generation.hash(p).to_string()),
+        Side::Kb => None,
+    };
+    let champion_hash = &generation.population[champion].hash;
+    let changed = generation
+        .ancestor
+        .as_ref()
+        .is_none_or(|previous| previous.hash != *champion_hash);
+    exhibition::exhibitions(config, g, champion, changed, &generation.planned)
+        .into_iter()
+        .map(|e| PlannedExhibition {
+            id: {
+                let id = *next_id;
+                *next_id += 1;
+                id
+            },
+            kind: e.kind.into(),
+            idx: e.idx,
+            red: name(e.red),
+            green: name(e.green),
+            seed: e.seed,
+            world: e.world,
+            side: e.side,
+            sensor_robot: e.sensor_robot,
+        })
+        .collect()
+}

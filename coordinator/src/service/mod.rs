@@ -1,0 +1,777 @@
+//! The coordinator's engine: around the sans-I/O [`crate::scheduler`] (which
+//! games wait, who holds which lease), the results and their storage, and
+//! the driver that closes each generation and breeds the next.
+//!
+//! The database is the truth; this in-memory state is rebuilt from it at
+//! start-up (every game of a current generation without a result is
+//! pending), so a restart at any moment loses nothing and repeats nothing
+//! that was stored.
+//!
+//! Here: the engine's state and the calls of the API and the workers
+//! (runs, leases, genomes). Beside it, `results` (the one accept path of
+//! every result, its buffer and storage), `generations` (the driver: a
+//! generation read, queued, closed and the next one bred; exhibitions
+//! planned and queued) and `trust` (whose word counts, spot checks, who
+//! decides a disagreement, quarantine).
+
+use crate::game::GameKind;
+use crate::scheduler::{Holding, Rank, Scheduler};
+use crate::store::{
+    AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
+    Recorded, RunRow, RunStatus, Store, StoredResults,
+};
+use anyhow::{Context, Result};
+use arena::{Outcome, World};
+use evolution::exhibition::{self, Side};
+use evolution::{Origin, PlannedGame, Player, RunConfig, cycle};
+use proto::v1;
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::Notify;
+
+mod generations;
+mod results;
+mod trust;
+
+use trust::Trust;
+pub use trust::Verification;
+
+/// The largest tick limit any configuration allows (`game.max_ticks`).
+const MAX_TICKS_LIMIT: u32 = *arena::config::limits::MAX_TICKS.end();
+
+/// Counters for logs and metrics.
+#[derive(Debug, Default)]
+pub struct Counters {
+    pub games_accepted: AtomicU64,
+    pub duplicates: AtomicU64,
+    pub violations: AtomicU64,
+    pub rejected: AtomicU64,
+    pub leases_expired: AtomicU64,
+    pub generations: AtomicU64,
+    /// Results two workers agreed on before they counted.
+    pub verified: AtomicU64,
+    /// Games played again to check a result (the cost of verification).
+    pub check_plays: AtomicU64,
+    pub quarantined: AtomicU64,
+    pub rollbacks: AtomicU64,
+    /// Sum of generation durations, for the average in `/metrics`.
+    pub generation_ms: AtomicU64,
+}
+
+/// A game as the scheduler holds it for the engine.
+#[derive(Debug, Clone)]
+struct Game {
+    spec: v1::GameSpec,
+    /// The generation it belongs to (an exhibition game: whose champion
+    /// it plays).
+    generation: u32,
+    kind: GameKind,
+    /// Where a tournament game stands in its run's `current.games`.
+    index: Option<usize>,
+}
+
+/// One genome of a current population, in the forms the coordinator uses.
+#[derive(Debug, Clone)]
+struct Member {
+    hash: String,
+    genome: neural::Genome,
+    /// As it travels to workers: encoded once per generation, not per lease.
+    wire: Arc<v1::GenomeBody>,
+}
+
+impl std::borrow::Borrow<neural::Genome> for Member {
+    fn borrow(&self) -> &neural::Genome {
+        &self.genome
+    }
+}
+
+impl Member {
+    /// A genome new to the store (its id is the hash of its JSON).
+    fn bred(genome: neural::Genome) -> Member {
+        Member::new(evolution::genome_hash(&genome), genome)
+    }
+
+    /// This member as the store takes a genome that may be new to it.
+    fn to_store(&self, parent: Option<&Member>) -> NewGenome {
+        NewGenome::new(
+            &self.hash,
+            &self.genome,
+            parent.map(|p| (p.hash.as_str(), &p.genome)),
+        )
+    }
+
+    fn new(hash: String, genome: neural::Genome) -> Member {
+        let wire = Arc::new(v1::GenomeBody {
+            hash: hash.clone(),
+            genome: Some(v1::Genome::from(&genome)),
+        });
+        Member { hash, genome, wire }
+    }
+}
+
+/// What a current generation is made of, read from the store at start-up
+/// or carried over from the close of the previous generation (then nothing
+/// is read back: the database is written, not consulted, on the hot path).
+#[derive(Debug)]
+struct Generation {
+    population: Vec<Member>,
+    /// The champions it plays beside its own members (the hall of fame),
+    /// with the generation each was champion of.
+    hall: Vec<(u32, Member)>,
+    /// Its tournament as planned, in (slot, leg) order.
+    planned: Vec<PlannedGame>,
+    /// Its games, one per planned game and in the same order; results fill
+    /// in as they are accepted.
+    games: Vec<GameRow>,
+    /// The champion of the previous generation (ancestor elitism at the
+    /// close of this one); `None` in generation 0.
+    ancestor: Option<Member>,
+}
+
+impl Generation {
+    fn empty() -> Generation {
+        Generation {
+            population: Vec::new(),
+            hall: Vec::new(),
+            planned: Vec::new(),
+            games: Vec::new(),
+            ancestor: None,
+        }
+    }
+
+    /// The genome id playing `player`.
+    fn hash(&self, player: Player) -> &str {
+        match player {
+            Player::Member(s) => &self.population[s].hash,
+            Player::Hall(h) => &self.hall[h].1.hash,
+        }
+    }
+}
+
+#[derive(Debug)]
+struct RunState {
+    config: RunConfig,
+    /// Its training worlds, `world` first.
+    worlds: Vec<World>,
+    generation: u32,
+    /// Its generation is being closed (its games are all in).
+    finalizing: bool,
+    started: Instant,
+    current: Generation,
+}
+
+/// Most genome ids remembered as sent to one worker (a worker's cache is
+/// about this size); past it the set starts again, which costs a resend.
+const SENT_LIMIT: usize = 4096;
+
+#[derive(Debug)]
+struct State {
+    /// Which games wait and who holds which.
+    sched: Scheduler<Game>,
+    runs: BTreeMap<i64, RunState>,
+    /// The id of the next game planned (the coordinator numbers games).
+    next_game: i64,
+    /// Results accepted and not yet stored, by game, with the sequence
+    /// number of their report (a report is acknowledged once every result
+    /// it brought is stored).
+    unstored: HashMap<i64, (u64, AcceptedResult)>,
+    accepted_seq: u64,
+    /// Genomes already sent to each worker (with a lease): not sent again.
+    sent: HashMap<String, HashSet<String>>,
+    /// The genomes of every current population, by id, ready to send.
+    genomes: HashMap<String, Arc<v1::GenomeBody>>,
+    /// How far each worker's word counts.
+    trust: HashMap<String, Trust>,
+    /// Results held until another worker agrees, by game: (worker, result).
+    votes: HashMap<i64, Vec<(String, Outcome)>>,
+    /// Checks of results that count already, by game: the results given,
+    /// the accepted one first.
+    checks: HashMap<i64, Vec<(String, Outcome)>>,
+    /// Quarantined workers, with the reason.
+    quarantined: HashMap<String, String>,
+    /// Quarantines whose results the driver has still to discard.
+    quarantine_due: Vec<(String, String)>,
+    /// Runs whose generation's close could not be stored (the disk was
+    /// full): read again from the store once there is space.
+    reload_due: BTreeSet<i64>,
+    /// When the log last said that a held result has nobody to check it.
+    alone_warned: Option<Instant>,
+}
+
+impl State {
+    fn new(lease: Duration) -> State {
+        State {
+            sched: Scheduler::new(lease),
+            runs: BTreeMap::new(),
+            next_game: 0,
+            unstored: HashMap::new(),
+            accepted_seq: 0,
+            sent: HashMap::new(),
+            genomes: HashMap::new(),
+            trust: HashMap::new(),
+            votes: HashMap::new(),
+            checks: HashMap::new(),
+            quarantined: HashMap::new(),
+            quarantine_due: Vec::new(),
+            reload_due: BTreeSet::new(),
+            alone_warned: None,
+        }
+    }
+}
+
+/// What the coordinator tells watchers (the dashboard, `/api/events`).
+#[derive(Debug, Clone, serde::Serialize)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum Event {
+    /// A generation closed: its statistics are stored.
+    Generation {
+        run: i64,
+        generation: u32,
+        best: f64,
+        mean: f64,
+        poorest: f64,
+        wins: u32,
+        positive: u32,
+    },
+    /// A run was created, paused, resumed, finished or failed.
+    Run { run: i64, status: RunStatus },
+    /// A run was deleted.
+    Deleted { run: i64 },
+    /// A quarantined worker's results had fed closed generations of a run:
+    /// it went back from `from` generations done to generation `to`.
+    Rollback {
+        run: i64,
+        from: u32,
+        to: u32,
+        worker: String,
+    },
+    /// A replay of one of the champion's games of `generation` is stored
+    /// (`GET /api/runs/{run}/replay` has it).
+    Replay { run: i64, generation: u32 },
+    /// An absolute-fitness measurement against the KB controller finished.
+    Absolute {
+        run: i64,
+        generation: u32,
+        win_rate: f64,
+        ci95: [f64; 2],
+    },
+}
+
+/// Games leased to a worker, and the genomes it was not sent before.
+#[derive(Debug, Default)]
+pub struct Lease {
+    pub games: Vec<v1::GameSpec>,
+    pub genomes: Vec<v1::GenomeBody>,
+    /// Games of this worker's earlier leases it need not play any more.
+    pub cancelled: Vec<i64>,
+}
+
+/// One reported result's fate, for the worker.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    Accepted,
+    Rejected(String),
+}
+
+#[derive(Debug)]
+pub struct Coordinator {
+    pub store: Store,
+    state: Mutex<State>,
+    wake: Notify,
+    /// Woken when games become available to lease (long-polling workers).
+    available: Notify,
+    pub lease: Duration,
+    pub counters: Counters,
+    next_worker: AtomicU64,
+    pub events: tokio::sync::broadcast::Sender<Event>,
+    /// (when, how many) results were accepted, for the games/s gauge.
+    recent: Mutex<VecDeque<(Instant, usize)>>,
+    /// Held by whoever writes results or a generation's close: a close
+    /// holds it from queuing the next generation until that is stored, so
+    /// no result is written for a game the store does not have yet.
+    writing: tokio::sync::Mutex<()>,
+    /// The last result sequence number stored (results wait for it).
+    stored: tokio::sync::watch::Sender<u64>,
+    /// Whether a flush of accepted results is due (one at a time).
+    flush_due: std::sync::atomic::AtomicBool,
+    pub verification: Verification,
+    /// The database's disk is full: nothing is leased, runs wait for
+    /// storage, reads go on; the driver tries again until writes succeed.
+    storage_full: std::sync::atomic::AtomicBool,
+    /// The seed of the spot checks (kept in the database).
+    verification_seed: u64,
+    /// Presented by the coordinator's own local workers at join (they are
+    /// [`Rank::Local`]); random, never leaves the process.
+    local_key: String,
+}
+
+/// How long accepted results wait to be stored together with others (a
+/// generation's close stores those in hand at once). A worker does not wait
+/// for its reports' replies, so this costs it nothing; a coordinator killed
+/// loses at most this much of unacknowledged work, which is played again.
+const RESULT_FLUSH: Duration = Duration::from_millis(250);
+
+impl Coordinator {
+    /// Loads every unfinished run from the store (verification as by
+    /// default).
+    pub async fn load(store: Store, lease: Duration) -> Result<Arc<Coordinator>> {
+        Coordinator::load_with(store, lease, Verification::default()).await
+    }
+
+    /// Loads every unfinished run from the store.
+    pub async fn load_with(
+        store: Store,
+        lease: Duration,
+        verification: Verification,
+    ) -> Result<Arc<Coordinator>> {
+        let verification_seed = store.verification_seed().await?;
+        let local_key = {
+            use std::hash::{BuildHasher, Hasher};
+            let random = || {
+                std::collections::hash_map::RandomState::new()
+                    .build_hasher()
+                    .finish()
+            };
+            format!("{:016x}{:016x}", random(), random())
+        };
+        let c = Arc::new(Coordinator {
+            store,
+            state: Mutex::new(State::new(lease)),
+            wake: Notify::new(),
+            available: Notify::new(),
+            lease,
+            counters: Counters::default(),
+            next_worker: AtomicU64::new(1),
+            events: tokio::sync::broadcast::channel(256).0,
+            recent: Mutex::new(VecDeque::new()),
+            writing: tokio::sync::Mutex::new(()),
+            stored: tokio::sync::watch::channel(0).0,
+            flush_due: std::sync::atomic::AtomicBool::new(false),
+            verification,
+            storage_full: std::sync::atomic::AtomicBool::new(false),
+            verification_seed,
+            local_key,
+        });
+        c.lock().next_game = c.store.next_game_id().await?;
+        for run in c.store.runs().await? {
+            if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
+                let current = c.read_generation(&run).await?;
+                let paused = run.status == RunStatus::Paused;
+                c.activate(
+                    run.id,
+                    &run.config,
+                    run.generations_done,
+                    Some(paused),
+                    current,
+                )?;
+            }
+        }
+        let closed = c.store.close_absolutes().await?;
+        if closed > 0 {
+            tracing::info!(
+                closed,
+                "absolute-fitness measurements whose games were all in, stored"
+            );
+        }
+        c.queue_stored_exhibitions().await?;
+        Ok(c)
+    }
+
+    fn lock(&self) -> std::sync::MutexGuard<'_, State> {
+        // A panic while holding the lock is a bug; the state is still usable.
+        self.state.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Creates a run from a (validated here) configuration and queues its
+    /// first generation.
+    pub async fn create_run(&self, config: RunConfig) -> Result<i64, crate::error::ApiError> {
+        config
+            .validate()
+            .map_err(|e| crate::error::ApiError::invalid(&e.field, &e.reason))?;
+        let mut seeds = Vec::with_capacity(config.seed_genomes.len());
+        for (i, hash) in config.seed_genomes.iter().enumerate() {
+            let field = format!("seed_genomes[{i}]");
+            let genome = self.store.genome(hash).await?.ok_or_else(|| {
+                crate::error::ApiError::invalid(&field, &format!("no genome {hash}"))
+            })?;
+            if genome.inputs() != config.game.inputs() || genome.outputs().len() != 2 {
+                return Err(crate::error::ApiError::invalid(
+                    &field,
+                    &format!(
+                        "genome {hash} has {} inputs and {} outputs; this run's controllers need {} and 2",
+                        genome.inputs(),
+                        genome.outputs().len(),
+                        config.game.inputs()
+                    ),
+                ));
+            }
+            seeds.push(genome);
+        }
+        let population = cycle::initial_population(&config, &seeds)
+            .map_err(|e| crate::error::ApiError::invalid("init", &e.to_string()))?;
+        let members: Vec<Member> = population.into_iter().map(Member::bred).collect();
+        let genomes: Vec<NewGenome> = members.iter().map(|m| m.to_store(None)).collect();
+        let mut current = Generation {
+            population: members,
+            planned: cycle::tournament(&config, 0, 0),
+            ..Generation::empty()
+        };
+        current.games = self.number_games(&current);
+        let hashes: Vec<String> = current.population.iter().map(|m| m.hash.clone()).collect();
+        let stored = NewPopulation {
+            hashes: &hashes,
+            genomes: &genomes,
+        };
+        let id = self
+            .store
+            .create_run(&config, &stored, &current.games)
+            .await?;
+        self.activate(id, &config, 0, Some(false), current)?;
+        tracing::info!(run = id, name = %config.name, population = config.population, generations = config.generations, "run created");
+        let _ = self.events.send(Event::Run {
+            run: id,
+            status: RunStatus::Running,
+        });
+        Ok(id)
+    }
+
+    /// Pauses or resumes a run. Finished and failed runs stay as they are.
+    pub async fn set_paused(&self, id: i64, paused: bool) -> Result<Option<RunStatus>> {
+        let Some(run) = self.store.run(id).await? else {
+            return Ok(None);
+        };
+        if !matches!(run.status, RunStatus::Running | RunStatus::Paused) {
+            return Ok(Some(run.status));
+        }
+        let status = if paused {
+            RunStatus::Paused
+        } else {
+            RunStatus::Running
+        };
+        self.store.set_status(id, status, None).await?;
+        self.lock().sched.set_paused(id, paused);
+        self.wake.notify_one();
+        self.available.notify_waiters();
+        let _ = self.events.send(Event::Run { run: id, status });
+        Ok(Some(status))
+    }
+
+    /// Deletes a run that is paused, finished or failed, with everything
+    /// stored of it (`Store::delete_run`); a running run must be paused
+    /// first, so no generation closes while it goes. Workers still holding
+    /// its games are told to drop them at their next lease; a late result
+    /// for one is answered as a result for no game. `None` if there is no
+    /// such run.
+    pub async fn delete_run(
+        &self,
+        id: i64,
+    ) -> Result<Option<crate::store::DeletedRun>, crate::error::ApiError> {
+        // No generation close stores anything while the run goes.
+        let _writing = self.writing.lock().await;
+        let Some(run) = self.store.run(id).await? else {
+            return Ok(None);
+        };
+        if run.status == RunStatus::Running {
+            return Err(crate::error::ApiError::Conflict(format!(
+                "run {id} is running; pause it first (POST /api/runs/{id}/pause), then delete it"
+            )));
+        }
+        {
+            let mut s = self.lock();
+            if let Some(r) = s.runs.remove(&id) {
+                for game in &r.current.games {
+                    s.unstored.remove(&game.id);
+                    s.checks.remove(&game.id);
+                }
+            }
+            s.sched.remove_run(id);
+            s.sched.forget(|_, run, _| run == id);
+            refresh_genomes(&mut s);
+        }
+        let deleted = self.store.delete_run(id).await?;
+        if let Some(d) = &deleted {
+            tracing::info!(
+                run = id,
+                name = %run.name,
+                games = d.games,
+                genomes = d.genomes,
+                bytes_freed = d.bytes_freed,
+                "run deleted"
+            );
+            let _ = self.events.send(Event::Deleted { run: id });
+        }
+        Ok(deleted)
+    }
+
+    /// Whether run `id` was deleted after its close began (then the close
+    /// stores nothing).
+    fn deleted_while_closing(&self, id: i64) -> bool {
+        !self.lock().runs.contains_key(&id)
+    }
+
+    /// A new worker id, for a worker playing `threads` games at once whose
+    /// word counts as `rank` says.
+    pub fn register_worker(&self, threads: u32, rank: Rank) -> String {
+        let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
+        let id = format!("w{n}-{:x}", std::process::id());
+        let mut s = self.lock();
+        s.sched.join(&id, threads, rank, Instant::now());
+        s.trust.insert(id.clone(), Trust { rank, agreed: 0 });
+        id
+    }
+
+    /// The rank of a joining worker: local if it presents this process's
+    /// local key, else trusted only if verification trusts at join.
+    pub fn rank_at_join(&self, local_key: Option<&str>) -> Rank {
+        if local_key.is_some_and(|k| crate::token::same(k, &self.local_key)) {
+            Rank::Local
+        } else if self.verification.trust_after == 0 {
+            Rank::Trusted
+        } else {
+            Rank::Untrusted
+        }
+    }
+
+    /// The key local workers present at join.
+    pub fn local_key(&self) -> &str {
+        &self.local_key
+    }
+
+    /// Whether the database's disk is full (runs wait for storage).
+    pub fn storage_full(&self) -> bool {
+        self.storage_full.load(Ordering::SeqCst)
+    }
+
+    /// If `e` is the disk being full: notes it (leasing stops, runs wait
+    /// for storage) and says so once. Returns whether it was.
+    fn note_full(&self, e: &anyhow::Error) -> bool {
+        if !crate::store::disk_full(e) {
+            return false;
+        }
+        if !self.storage_full.swap(true, Ordering::SeqCst) {
+            tracing::error!(
+                error = format!("{e:#}"),
+                "the database's disk is full: no game is leased and every run waits for storage; reads go on, nothing acknowledged is lost, and the coordinator continues on its own when there is space"
+            );
+            self.available.notify_waiters();
+        }
+        true
+    }
+
+    /// While the disk is full: tries a small write and the results in
+    /// hand; when both succeed, reads again the runs whose close failed and
+    /// leases again.
+    async fn retry_storage(&self) -> Result<()> {
+        self.store.probe_write().await?;
+        self.flush().await?;
+        let due: Vec<i64> = std::mem::take(&mut self.lock().reload_due)
+            .into_iter()
+            .collect();
+        for id in due {
+            if let Err(e) = self.reload(id).await {
+                self.lock().reload_due.insert(id);
+                return Err(e);
+            }
+        }
+        self.storage_full.store(false, Ordering::SeqCst);
+        tracing::info!("the database can be written again: leasing goes on");
+        self.available.notify_waiters();
+        self.wake.notify_one();
+        Ok(())
+    }
+
+    /// Reads run `id` again from the store (its memory is dropped).
+    async fn reload(&self, id: i64) -> Result<()> {
+        let run = self
+            .store
+            .run(id)
+            .await?
+            .with_context(|| format!("run {id} vanished"))?;
+        {
+            let mut s = self.lock();
+            s.runs.remove(&id);
+            s.sched.remove_run(id);
+            refresh_genomes(&mut s);
+        }
+        if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
+            let current = self.read_generation(&run).await?;
+            self.activate(
+                run.id,
+                &run.config,
+                run.generations_done,
+                Some(run.status == RunStatus::Paused),
+                current,
+            )?;
+        }
+        Ok(())
+    }
+
+    /// Checks of accepted results not settled yet.
+    pub fn checks_pending(&self) -> usize {
+        self.lock().checks.len()
+    }
+
+    /// Why `worker` is quarantined, if it is.
+    pub fn quarantined(&self, worker: &str) -> Option<String> {
+        self.lock().quarantined.get(worker).cloned()
+    }
+
+    /// How far `worker`'s word counts now: `local`, `trusted`,
+    /// `untrusted` or `quarantined` (`None`: not seen since this
+    /// coordinator started).
+    pub fn trust_of(&self, worker: &str) -> Option<&'static str> {
+        let s = self.lock();
+        if s.quarantined.contains_key(worker) {
+            return Some("quarantined");
+        }
+        s.trust.get(worker).map(|t| match t.rank {
+            Rank::Local => "local",
+            Rank::Trusted => "trusted",
+            Rank::Untrusted => "untrusted",
+        })
+    }
+
+    /// Whether `worker` has joined (since this coordinator started).
+    pub fn knows(&self, worker: &str) -> bool {
+        self.lock().sched.knows(worker)
+    }
+
+    /// Whether `worker` is known; refreshes its heartbeat and its leases.
+    pub fn heartbeat(&self, worker: &str) -> bool {
+        self.lock().sched.heartbeat(worker, Instant::now())
+    }
+
+    /// Results accepted per second over the last minute.
+    pub fn games_per_second(&self) -> f64 {
+        let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
+        let cutoff = ago(Duration::from_secs(60));
+        while recent.front().is_some_and(|(t, _)| *t < cutoff) {
+            recent.pop_front();
+        }
+        let games: usize = recent.iter().map(|(_, n)| n).sum();
+        match recent.front() {
+            Some((first, _)) => games as f64 / first.elapsed().as_secs_f64().max(1.0),
+            None => 0.0,
+        }
+    }
+
+    pub fn workers_connected(&self) -> usize {
+        self.lock().sched.workers_seen(Instant::now())
+    }
+
+    pub fn leases_outstanding(&self) -> usize {
+        self.lock().sched.leases_outstanding()
+    }
+
+    /// Like [`Coordinator::lease`], but when nothing is waiting, waits up to
+    /// `wait` for games to appear (a long poll: no worker sleeps while work
+    /// is ready).
+    pub async fn lease_or_wait(&self, worker: &str, max: usize, wait: Duration) -> Option<Lease> {
+        let deadline = tokio::time::Instant::now() + wait;
+        loop {
+            let ready = self.available.notified();
+            let lease = self.lease(worker, max)?;
+            if !lease.games.is_empty()
+                || !lease.cancelled.is_empty()
+                || tokio::time::Instant::now() >= deadline
+            {
+                return Some(lease);
+            }
+            // Expired leases are only noticed by polling; look again soon.
+            let _ = tokio::time::timeout_at(
+                deadline.min(tokio::time::Instant::now() + Duration::from_millis(250)),
+                ready,
+            )
+            .await;
+        }
+    }
+
+    /// Leases up to `max` games to `worker`, taking them from the running
+    /// runs in turn, with the genomes they need that this worker was not
+    /// sent before. `None` if the worker is unknown (it must join again).
+    pub fn lease(&self, worker: &str, max: usize) -> Option<Lease> {
+        let mut s = self.lock();
+        let now = Instant::now();
+        if self.storage_full() {
+            // Nothing could be stored: nothing is played.
+            return s.sched.seen(worker, now).then(Lease::default);
+        }
+        let expired = s.sched.expire(now);
+        self.counters
+            .leases_expired
+            .fetch_add(expired as u64, Ordering::Relaxed);
+        let lease = s.sched.lease(worker, max, now)?;
+        let games: Vec<v1::GameSpec> = lease.games.into_iter().map(|(_, g)| g.spec).collect();
+        let genomes = genomes_to_send(&mut s, worker, &games);
+        Some(Lease {
+            games,
+            genomes,
+            cancelled: lease.cancelled,
+        })
+    }
+
+    /// The genomes named, from the current populations or else the store.
+    /// Names that match no genome are left out.
+    pub async fn genomes(&self, hashes: &[String]) -> Result<Vec<v1::GenomeBody>> {
+        let mut found = Vec::with_capacity(hashes.len());
+        let mut rest = Vec::new();
+        {
+            let s = self.lock();
+            for h in hashes {
+                match s.genomes.get(h) {
+                    Some(body) => found.push(v1::GenomeBody::clone(body)),
+                    None => rest.push(h.clone()),
+                }
+            }
+        }
+        for (hash, genome) in self.store.genomes(&rest).await? {
+            found.push(v1::GenomeBody {
+                hash,
+                genome: Some(v1::Genome::from(&genome)),
+            });
+        }
+        Ok(found)
+    }
+}
+
+/// The instant `d` ago (now, if the monotonic clock is younger than `d`).
+fn ago(d: Duration) -> Instant {
+    let now = Instant::now();
+    now.checked_sub(d).unwrap_or(now)
+}
+
+/// Rebuilds the table of genomes ready to send from the current
+/// populations (a population changes once a generation).
+fn refresh_genomes(s: &mut State) {
+    let genomes: HashMap<String, Arc<v1::GenomeBody>> = s
+        .runs
+        .values()
+        .flat_map(|r| {
+            let hall = r.current.hall.iter().map(|(_, m)| m);
+            r.current.population.iter().chain(hall)
+        })
+        .map(|m| (m.hash.clone(), m.wire.clone()))
+        .collect();
+    s.genomes = genomes;
+}
+
+/// The genomes of `specs` that `worker` was not sent before and that are at
+/// hand (any other it lacks, it fetches), marked as sent.
+fn genomes_to_send(s: &mut State, worker: &str, specs: &[v1::GameSpec]) -> Vec<v1::GenomeBody> {
+    let State { sent, genomes, .. } = s;
+    let sent = sent.entry(worker.to_string()).or_default();
+    if sent.len() > SENT_LIMIT {
+        sent.clear();
+    }
+    let mut out = Vec::new();
+    for hash in specs.iter().flat_map(|g| [&g.red, &g.green]) {
+        if let Some(body) = genomes.get(hash.as_str()) {
+            if sent.insert(hash.clone()) {
+                out.push(v1::GenomeBody::clone(body));
+            }
+        }
+    }
+    out
+}

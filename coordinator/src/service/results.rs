@@ -1,0 +1,433 @@
+//! Results: the one accept path of every reported result, the buffer of
+//! accepted results and their storage (acknowledged once stored), and what
+//! stored results make ready to watch.
+
+use super::trust::{decide, settle_votes, spot_checked};
+use super::*;
+
+impl Coordinator {
+    /// Validates and stores reported results. A result acknowledged as
+    /// accepted is committed.
+    pub async fn report(
+        self: &Arc<Self>,
+        worker: &str,
+        all: &[v1::GameResult],
+    ) -> Result<Vec<Verdict>> {
+        let verdicts = self.report_all(worker, all).await;
+        if let Err(e) = &verdicts {
+            self.note_full(e);
+        }
+        verdicts
+    }
+
+    pub(super) async fn report_all(
+        self: &Arc<Self>,
+        worker: &str,
+        all: &[v1::GameResult],
+    ) -> Result<Vec<Verdict>> {
+        let verdicts = self.accept_results(worker, all).await?;
+        let rejected = verdicts
+            .iter()
+            .filter(|v| matches!(v, Verdict::Rejected(_)))
+            .count();
+        self.counters
+            .rejected
+            .fetch_add(rejected as u64, Ordering::Relaxed);
+        Ok(verdicts)
+    }
+
+    /// The one path of every result, whatever its game is played for: a
+    /// tournament result may wait for a second opinion or be spot-checked;
+    /// an exhibition game's (played only by workers whose word counts)
+    /// must bring the replay its game asked for. Accepted results are
+    /// buffered and acknowledged once stored.
+    pub(super) async fn accept_results(
+        self: &Arc<Self>,
+        worker: &str,
+        results: &[v1::GameResult],
+    ) -> Result<Vec<Verdict>> {
+        let mut verdicts = vec![Verdict::Accepted; results.len()];
+        // A replay is large: read before the state is locked.
+        let replays: Vec<Option<Option<Outcome>>> = results
+            .iter()
+            .map(|r| {
+                (!r.replay.is_empty()).then(|| {
+                    serde_json::from_slice::<arena::Replay>(&r.replay)
+                        .ok()
+                        .map(|replay| replay.outcome)
+                })
+            })
+            .collect();
+        // Results for games not held any more: compared with the accepted
+        // one in memory, or else in the store.
+        // (index, game, reported, accepted, already recorded by the store)
+        let mut conflicts: Vec<(usize, i64, Outcome, Outcome, bool)> = Vec::new();
+        let mut to_check: Vec<(usize, i64, Outcome)> = Vec::new();
+        let mut finished_runs = Vec::new();
+        // Tournament results accepted (the games a second in `/metrics`),
+        // and results of any kind.
+        let mut accepted = 0;
+        let mut buffered = 0;
+        let quarantined;
+        let mut verified_later = Vec::new();
+        let seq = {
+            let mut guard = self.lock();
+            let s = &mut *guard;
+            let quarantines = s.quarantine_due.len();
+            let now = Instant::now();
+            s.sched.seen(worker, now);
+            let seq = s.accepted_seq + 1;
+            for (i, r) in results.iter().enumerate() {
+                let (max_ticks, held) = match s.sched.holding(worker, r.game_id) {
+                    Holding::NotHeld => {
+                        verdicts[i] =
+                            Verdict::Rejected("this game is not leased to this worker".into());
+                        continue;
+                    }
+                    Holding::Held(g) => (g.spec.max_ticks, Some(g.kind)),
+                    Holding::Unknown => (MAX_TICKS_LIMIT, None),
+                };
+                let outcome = match r.outcome(max_ticks) {
+                    Ok(o) => o,
+                    Err(e) => {
+                        verdicts[i] = Verdict::Rejected(e.to_string());
+                        continue;
+                    }
+                };
+                let Some(kind) = held else {
+                    match s.unstored.get(&r.game_id) {
+                        Some((_, a)) if a.outcome == outcome => {
+                            self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Some((_, a)) => conflicts.push((i, r.game_id, outcome, a.outcome, false)),
+                        None => to_check.push((i, r.game_id, outcome)),
+                    }
+                    continue;
+                };
+                // An exhibition game's replay must be of this very game; a
+                // tournament game asks for none (one sent is not kept).
+                let replay = match (kind, &replays[i]) {
+                    (GameKind::Tournament, _) => None,
+                    (_, Some(Some(shown))) if *shown == outcome => {
+                        Some(std::sync::Arc::<[u8]>::from(&r.replay[..]))
+                    }
+                    (_, Some(_)) => {
+                        verdicts[i] = Verdict::Rejected(
+                            "the replay does not match the reported outcome".into(),
+                        );
+                        continue;
+                    }
+                    (GameKind::Replay, None) => {
+                        verdicts[i] = Verdict::Rejected("this game asked for a replay".into());
+                        continue;
+                    }
+                    (GameKind::Absolute, None) => None,
+                };
+                // A check of a result that counts already: it settles who
+                // told the truth, and adds no result.
+                if let Some(check) = s.checks.get_mut(&r.game_id) {
+                    if check.iter().any(|(w, _)| w == worker) {
+                        continue; // said again
+                    }
+                    check.push((worker.to_string(), outcome));
+                    self.counters.check_plays.fetch_add(1, Ordering::Relaxed);
+                    let check = check.clone();
+                    let Some(agreed) = decide(s, &check, now) else {
+                        tracing::warn!(
+                            game = r.game_id,
+                            "a check disagrees with an accepted result; another worker plays the game"
+                        );
+                        s.sched.claim(worker, r.game_id);
+                        continue;
+                    };
+                    let check = s.checks.remove(&r.game_id).unwrap_or_default();
+                    s.sched.accept(worker, r.game_id, now);
+                    if check.first().is_some_and(|(_, o)| *o == agreed) {
+                        self.counters.verified.fetch_add(1, Ordering::Relaxed);
+                        match s.unstored.get_mut(&r.game_id) {
+                            Some((_, a)) => a.verified = true,
+                            None => verified_later.push(r.game_id),
+                        }
+                    }
+                    settle_votes(s, &check, agreed, r.game_id, self);
+                    continue;
+                }
+                // An untrusted worker's result waits for another worker's.
+                let rank = s.trust.get(worker).map_or(Rank::Untrusted, |t| t.rank);
+                let mut verified = false;
+                // The result that counts, and on whose word.
+                let mut outcome = outcome;
+                let mut by = worker.to_string();
+                if kind.is_tournament()
+                    && (rank == Rank::Untrusted || s.votes.contains_key(&r.game_id))
+                {
+                    let votes = s.votes.entry(r.game_id).or_default();
+                    if votes.iter().any(|(w, _)| w == worker) {
+                        continue; // said again: the same vote
+                    }
+                    votes.push((worker.to_string(), outcome));
+                    if votes.len() > 1 {
+                        self.counters.check_plays.fetch_add(1, Ordering::Relaxed);
+                    }
+                    let votes = votes.clone();
+                    let Some(agreed) = decide(s, &votes, now) else {
+                        if votes.iter().any(|(_, o)| *o != outcome) {
+                            tracing::warn!(
+                                game = r.game_id,
+                                votes = votes.len(),
+                                "workers disagree on a result; another worker plays the game"
+                            );
+                        }
+                        s.sched.claim(worker, r.game_id);
+                        let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
+                        let alone = s.sched.best_live_rank(&voters, now).is_none();
+                        let quiet = s
+                            .alone_warned
+                            .is_some_and(|t| now.duration_since(t) < Duration::from_secs(60));
+                        if alone && !quiet {
+                            s.alone_warned = Some(now);
+                            tracing::warn!(
+                                game = r.game_id,
+                                worker,
+                                "an untrusted worker's result waits for another worker to check it, and no other worker is live: start one (or a local worker), or trust workers at join with --trust-after 0"
+                            );
+                        }
+                        continue;
+                    };
+                    let votes = s.votes.remove(&r.game_id).unwrap_or_default();
+                    settle_votes(s, &votes, agreed, r.game_id, self);
+                    // Decided, perhaps against this very report.
+                    outcome = agreed;
+                    if let Some((w, _)) = votes.iter().find(|(_, o)| *o == agreed) {
+                        by = w.clone();
+                    }
+                    verified = true;
+                    self.counters.verified.fetch_add(1, Ordering::Relaxed);
+                }
+                // A trusted worker's result counts at once; a few are
+                // checked by another worker all the same.
+                let check = rank == Rank::Trusted
+                    && kind.is_tournament()
+                    && !verified
+                    && spot_checked(
+                        self.verification_seed,
+                        r.game_id,
+                        worker,
+                        self.verification.spot_check,
+                    );
+                // Whoever else holds a copy is told it need not finish it.
+                let Some(settled) = s.sched.accept(worker, r.game_id, now) else {
+                    continue;
+                };
+                buffered += 1;
+                if kind.is_tournament() {
+                    accepted += 1;
+                }
+                if check {
+                    s.sched.queue_check(
+                        settled.run,
+                        r.game_id,
+                        settled.game.clone(),
+                        worker,
+                        &settled.others,
+                    );
+                    s.checks
+                        .insert(r.game_id, vec![(worker.to_string(), outcome)]);
+                }
+                if let Some(run) = s.runs.get_mut(&settled.run) {
+                    let index = settled.game.index;
+                    if let Some(game) = index.and_then(|i| run.current.games.get_mut(i)) {
+                        game.result = Some(outcome);
+                    }
+                }
+                if settled.generation_in {
+                    finished_runs.push(settled.run);
+                }
+                s.unstored.insert(
+                    r.game_id,
+                    (
+                        seq,
+                        AcceptedResult {
+                            game: r.game_id,
+                            worker: by,
+                            outcome,
+                            verified,
+                            replay,
+                        },
+                    ),
+                );
+            }
+            if buffered > 0 {
+                s.accepted_seq = seq;
+            }
+            quarantined = s.quarantine_due.len() > quarantines;
+            seq
+        };
+        if quarantined {
+            self.wake.notify_one();
+        }
+        if !verified_later.is_empty() {
+            self.store.mark_verified(&verified_later).await?;
+        }
+        if accepted > 0 {
+            self.counters
+                .games_accepted
+                .fetch_add(accepted, Ordering::Relaxed);
+            let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
+            recent.push_back((Instant::now(), accepted as usize));
+            if recent.len() > 100_000 {
+                recent.pop_front();
+            }
+        }
+        if !finished_runs.is_empty() {
+            self.wake.notify_one();
+        }
+        if buffered > 0 {
+            // Shares changed: a worker waiting on its share may lease again.
+            self.available.notify_waiters();
+        }
+        for (i, game, outcome) in to_check {
+            match self.store.check_result(game, worker, &outcome).await? {
+                Recorded::Duplicate => {
+                    self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
+                }
+                Recorded::Conflict(stored) => conflicts.push((i, game, outcome, stored, true)),
+                Recorded::Unknown => {
+                    verdicts[i] =
+                        Verdict::Rejected("unknown game or not leased to this worker".into());
+                }
+            }
+        }
+        for (i, game, reported, stored, recorded) in conflicts {
+            self.counters.violations.fetch_add(1, Ordering::Relaxed);
+            tracing::error!(
+                game,
+                worker,
+                ?stored,
+                ?reported,
+                "determinism violation: a duplicate result disagrees with the accepted one"
+            );
+            if !recorded {
+                self.store
+                    .record_violation(game, worker, &reported, &stored)
+                    .await?;
+            }
+            verdicts[i] = Verdict::Rejected(
+                "disagrees with the result already accepted for this game".into(),
+            );
+        }
+        if buffered > 0 {
+            // Acknowledged means stored.
+            self.stored_by(seq).await?;
+        }
+        Ok(verdicts)
+    }
+
+    /// Waits until results up to sequence number `seq` are stored, seeing
+    /// that a flush is due.
+    pub(super) async fn stored_by(self: &Arc<Self>, seq: u64) -> Result<()> {
+        let mut stored = self.stored.subscribe();
+        if *stored.borrow() >= seq {
+            return Ok(());
+        }
+        if !self.flush_due.swap(true, Ordering::SeqCst) {
+            // A task of its own: a flush must not die with a cancelled call.
+            let c = self.clone();
+            tokio::spawn(async move {
+                tokio::time::sleep(RESULT_FLUSH).await;
+                c.flush_due.store(false, Ordering::SeqCst);
+                if let Err(e) = c.flush().await {
+                    if !c.note_full(&e) {
+                        tracing::error!(
+                            error = format!("{e:#}"),
+                            "cannot store results; will retry"
+                        );
+                    }
+                }
+            });
+        }
+        stored
+            .wait_for(|s| *s >= seq)
+            .await
+            .context("the coordinator is shutting down")?;
+        Ok(())
+    }
+
+    /// Stores the close of generation `g` (and the next generation, if
+    /// any) with every result accepted and not stored yet. Only under
+    /// `writing`.
+    pub(super) async fn store_close(
+        &self,
+        id: i64,
+        g: u32,
+        close: &GenerationClose<'_>,
+        next: Option<(&NewPopulation<'_>, &[GameRow])>,
+    ) -> Result<()> {
+        let (results, seq) = self.unstored();
+        let stored = self
+            .store
+            .finish_generation(id, g, close, next, &results)
+            .await?;
+        self.mark_stored(&results, seq);
+        self.announce(&stored);
+        Ok(())
+    }
+
+    /// Stores every accepted result not stored yet (also at shutdown).
+    pub async fn flush(&self) -> Result<()> {
+        let _writing = self.writing.lock().await;
+        let (results, seq) = self.unstored();
+        let stored = self.store.store_results(&results).await?;
+        self.mark_stored(&results, seq);
+        self.announce(&stored);
+        Ok(())
+    }
+
+    /// The results accepted and not stored, and the last sequence number
+    /// among them. Only under `writing`.
+    pub(super) fn unstored(&self) -> (Vec<AcceptedResult>, u64) {
+        let s = self.lock();
+        let results = s.unstored.values().map(|(_, r)| r.clone()).collect();
+        (results, s.accepted_seq)
+    }
+
+    /// After `results` were committed: forgets them and acknowledges every
+    /// report up to `seq`.
+    pub(super) fn mark_stored(&self, results: &[AcceptedResult], seq: u64) {
+        let mut s = self.lock();
+        for r in results {
+            s.unstored.remove(&r.game);
+        }
+        drop(s);
+        self.stored.send_if_modified(|stored| {
+            let newer = seq > *stored;
+            if newer {
+                *stored = seq;
+            }
+            newer
+        });
+    }
+
+    /// Tells watchers what stored results made ready to see: a replay, an
+    /// absolute-fitness measurement.
+    pub(super) fn announce(&self, stored: &StoredResults) {
+        for &(run, generation) in &stored.replays {
+            let _ = self.events.send(Event::Replay { run, generation });
+        }
+        for (run, a) in &stored.absolutes {
+            tracing::info!(
+                run,
+                generation = a.generation,
+                win_rate = a.win_rate,
+                games = a.games,
+                "absolute fitness against the KB controller"
+            );
+            let _ = self.events.send(Event::Absolute {
+                run: *run,
+                generation: a.generation,
+                win_rate: a.win_rate,
+                ci95: a.ci95,
+            });
+        }
+    }
+}
