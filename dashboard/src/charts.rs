@@ -2,6 +2,7 @@
 //! generation (best, mean, poorest), and wins per generation with the
 //! individuals of positive fitness and the dashed P/2 threshold.
 
+use plotters::coord::ranged1d::{AsRangedCoord, ValueFormatter};
 use plotters::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -44,6 +45,58 @@ fn render(draw: impl FnOnce(&mut String) -> Result<(), String>) -> Result<String
     Ok(svg)
 }
 
+/// A chart in our house style on `area`: its caption, the axes' label
+/// areas, and a light grid with `generation` below and `y_desc` beside.
+pub(crate) fn framed<'a, DB, X, Y>(
+    area: &'a DrawingArea<DB, plotters::coord::Shift>,
+    caption: &str,
+    x: X,
+    y: Y,
+    y_desc: &str,
+) -> Result<ChartContext<'a, DB, Cartesian2d<X::CoordDescType, Y::CoordDescType>>, String>
+where
+    DB: DrawingBackend,
+    X: AsRangedCoord,
+    Y: AsRangedCoord,
+    X::CoordDescType: ValueFormatter<<X::CoordDescType as Ranged>::ValueType>,
+    Y::CoordDescType: ValueFormatter<<Y::CoordDescType as Ranged>::ValueType>,
+{
+    let mut chart = ChartBuilder::on(area)
+        .caption(caption, ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(30)
+        .y_label_area_size(40)
+        .build_cartesian_2d(x, y)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc("generation")
+        .y_desc(y_desc)
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
+/// The legend of `chart`'s labelled series, in our house style, at `at`.
+pub(crate) fn legend<'a, DB, X, Y>(
+    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    at: SeriesLabelPosition,
+) -> Result<(), String>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged,
+    Y: Ranged,
+{
+    chart
+        .configure_series_labels()
+        .position(at)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(|e| e.to_string())
+}
+
 /// The fitness axis for `points`: from the poorest (at most 0) to the best
 /// (at least 1), in whole units.
 pub(crate) fn fitness_range<'a>(
@@ -81,20 +134,7 @@ pub(crate) fn draw_fitness<DB: DrawingBackend>(
     generations: std::ops::Range<u32>,
     y: std::ops::Range<f64>,
 ) -> Result<(), String> {
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, ("sans-serif", 16))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(40)
-        .build_cartesian_2d(generations, y)
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc("generation")
-        .y_desc("fitness")
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    let mut chart = framed(area, caption, generations, y, "fitness")?;
     let series: [(&str, RGBColor, Value); 3] = [
         ("best", RGBColor(192, 57, 43), |p| p.best),
         ("mean", RGBColor(41, 128, 185), |p| p.mean),
@@ -112,13 +152,7 @@ pub(crate) fn draw_fitness<DB: DrawingBackend>(
                 PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
             });
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())
+    legend(&mut chart, SeriesLabelPosition::LowerRight)
 }
 
 /// Fig. 5, bottom, into `area`: games won per generation, individuals with
@@ -132,20 +166,7 @@ pub(crate) fn draw_wins<DB: DrawingBackend>(
     top: u32,
 ) -> Result<(), String> {
     let end = generations.end;
-    let mut chart = ChartBuilder::on(area)
-        .caption(caption, ("sans-serif", 16))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(40)
-        .build_cartesian_2d(generations, 0u32..top)
-        .map_err(|e| e.to_string())?;
-    chart
-        .configure_mesh()
-        .x_desc("generation")
-        .y_desc("count")
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()
-        .map_err(|e| e.to_string())?;
+    let mut chart = framed(area, caption, generations, 0u32..top, "count")?;
     let wins = RGBColor(192, 57, 43);
     chart
         .draw_series(LineSeries::new(
@@ -182,13 +203,7 @@ pub(crate) fn draw_wins<DB: DrawingBackend>(
         .legend(|(x, y)| {
             PathElement::new(vec![(x, y), (x + 6, y), (x + 12, y)], BLACK.stroke_width(1))
         });
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()
-        .map_err(|e| e.to_string())
+    legend(&mut chart, SeriesLabelPosition::UpperLeft)
 }
 
 /// Best, mean and poorest fitness per generation (Fig. 5, top).
@@ -250,20 +265,13 @@ pub fn absolute_svg(points: &[AbsolutePoint], generations: u32) -> Result<String
             .unwrap_or(0)
             .max(generations.min(10))
             .max(1);
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Champion vs knowledge-based controller", ("sans-serif", 16))
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(40)
-            .build_cartesian_2d(0u32..end, 0.0f64..1.0)
-            .map_err(|e| e.to_string())?;
-        chart
-            .configure_mesh()
-            .x_desc("generation")
-            .y_desc("win rate")
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(|e| e.to_string())?;
+        let mut chart = framed(
+            &root,
+            "Champion vs knowledge-based controller",
+            0u32..end,
+            0.0f64..1.0,
+            "win rate",
+        )?;
         let colour = RGBColor(142, 68, 173);
         chart
             .draw_series(points.iter().map(|p| {
@@ -294,13 +302,7 @@ pub fn absolute_svg(points: &[AbsolutePoint], generations: u32) -> Result<String
                     .map(|p| Circle::new((p.generation, p.win_rate), 3, colour.filled())),
             )
             .map_err(|e| e.to_string())?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| e.to_string())?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         root.present().map_err(|e| e.to_string())
     })
 }

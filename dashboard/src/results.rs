@@ -91,23 +91,14 @@ pub fn absolute_recipes_svg(recipes: &[AbsoluteSeries]) -> Result<String, ChartE
     {
         let root = SVGBackend::with_string(&mut svg, (900, 400)).into_drawing_area();
         root.fill(&WHITE).map_err(drawing)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption(
-                "Champion vs knowledge-based controller during evolution",
-                ("sans-serif", 16),
-            )
-            .margin(10)
-            .x_label_area_size(30)
-            .y_label_area_size(44)
-            .build_cartesian_2d(0u32..end, 0.0f64..1.0)
-            .map_err(drawing)?;
-        chart
-            .configure_mesh()
-            .x_desc("generation")
-            .y_desc("win rate")
-            .light_line_style(RGBColor(235, 235, 235))
-            .draw()
-            .map_err(drawing)?;
+        let mut chart = charts::framed(
+            &root,
+            "Champion vs knowledge-based controller during evolution",
+            0u32..end,
+            0.0f64..1.0,
+            "win rate",
+        )
+        .map_err(ChartError::Drawing)?;
         for (r, colour) in recipes.iter().zip(PALETTE.iter().cycle()) {
             let colour = *colour;
             for seed in &r.seeds {
@@ -149,13 +140,7 @@ pub fn absolute_recipes_svg(recipes: &[AbsoluteSeries]) -> Result<String, ChartE
                 BLACK.mix(0.5).stroke_width(1),
             ))
             .map_err(drawing)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(drawing)?;
+        charts::legend(&mut chart, SeriesLabelPosition::UpperLeft).map_err(ChartError::Drawing)?;
         root.present().map_err(drawing)?;
     }
     Ok(svg)
@@ -251,13 +236,7 @@ pub fn fig8_svg(groups: &[Fig8Group]) -> Result<String, ChartError> {
             );
             root.draw(&text).map_err(drawing)?;
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(drawing)?;
+        charts::legend(&mut chart, SeriesLabelPosition::UpperRight).map_err(ChartError::Drawing)?;
         root.present().map_err(drawing)?;
     }
     Ok(svg)
