@@ -32,7 +32,7 @@ macro_rules! outcome_columns {
     };
 }
 
-use crate::game::GameKind;
+use crate::game::{GameKind, GenomeId, Player};
 use arena::{Outcome, TeamStats, Winner};
 use evolution::{GenerationStats, RunConfig, genome_hash};
 use neural::Genome;
@@ -185,7 +185,7 @@ pub struct StoredResults {
 /// there is left as it is).
 #[derive(Debug, Clone, Copy)]
 pub struct NewPopulation<'a> {
-    pub hashes: &'a [String],
+    pub hashes: &'a [GenomeId],
     pub genomes: &'a [NewGenome],
 }
 
@@ -194,17 +194,21 @@ pub struct NewPopulation<'a> {
 /// parent's).
 #[derive(Debug, Clone)]
 pub struct NewGenome {
-    hash: String,
+    hash: GenomeId,
     compact: Vec<u8>,
-    parent: Option<(String, Vec<u8>)>,
+    parent: Option<(GenomeId, Vec<u8>)>,
 }
 
 impl NewGenome {
-    pub fn new(hash: &str, genome: &Genome, parent: Option<(&str, &Genome)>) -> NewGenome {
+    pub fn new(
+        hash: &GenomeId,
+        genome: &Genome,
+        parent: Option<(&GenomeId, &Genome)>,
+    ) -> NewGenome {
         NewGenome {
-            hash: hash.to_string(),
+            hash: hash.clone(),
             compact: proto::genome_to_compact(genome),
-            parent: parent.map(|(h, g)| (h.to_string(), proto::genome_to_compact(g))),
+            parent: parent.map(|(h, g)| (h.clone(), proto::genome_to_compact(g))),
         }
     }
 }
@@ -216,8 +220,8 @@ pub struct GameRow {
     pub leg: u32,
     /// Index into the run's training worlds.
     pub world: usize,
-    pub red: String,
-    pub green: String,
+    pub red: GenomeId,
+    pub green: GenomeId,
     pub seed: u64,
     pub result: Option<Outcome>,
 }
@@ -233,7 +237,9 @@ pub struct GenerationRow {
     pub wins: u32,
     #[sqlx(try_from = "i64")]
     pub positive: u32,
-    pub champion: String,
+    #[sqlx(try_from = "String")]
+    #[schema(value_type = String)]
+    pub champion: GenomeId,
     pub duration_ms: i64,
     pub finished_at: String,
 }
@@ -298,7 +304,7 @@ pub struct DeletedRun {
 pub struct GenerationClose<'a> {
     pub fitness: &'a [f64],
     pub stats: &'a GenerationStats,
-    pub champion: &'a str,
+    pub champion: &'a GenomeId,
     pub duration_ms: i64,
     pub exhibitions: &'a [PlannedExhibition],
 }
@@ -312,9 +318,8 @@ pub struct PlannedExhibition {
     pub kind: GameKind,
     /// Its number among its generation's games of its kind.
     pub idx: u32,
-    /// Genome hashes; `None`: the knowledge-based controller.
-    pub red: Option<String>,
-    pub green: Option<String>,
+    pub red: Player,
+    pub green: Player,
     pub seed: u64,
     /// Index into the run's training worlds.
     pub world: usize,
@@ -766,16 +771,17 @@ impl Store {
     }
 
     /// The genomes named (by id, their hash), those that exist.
-    pub async fn genomes(&self, hashes: &[String]) -> Result<Vec<(String, Genome)>> {
-        let mut found = load_genomes(&self.pool, hashes).await?;
-        Ok(hashes
+    pub async fn genomes(&self, ids: &[GenomeId]) -> Result<Vec<(GenomeId, Genome)>> {
+        let hashes: Vec<&str> = ids.iter().map(GenomeId::as_str).collect();
+        let mut found = load_genomes(&self.pool, &hashes).await?;
+        Ok(ids
             .iter()
-            .filter_map(|h| found.remove(h).map(|g| (h.clone(), g)))
+            .filter_map(|h| found.remove(h.as_str()).map(|g| (h.clone(), g)))
             .collect())
     }
 
     /// The population of a generation, in slot order.
-    pub async fn population(&self, run: i64, generation: u32) -> Result<Vec<(String, Genome)>> {
+    pub async fn population(&self, run: i64, generation: u32) -> Result<Vec<(GenomeId, Genome)>> {
         let hashes: Vec<String> = sqlx::query_scalar(
             "SELECT lower(hex(g.hash)) FROM population p JOIN genomes g ON g.id = p.genome
              WHERE p.run_id = ? AND p.generation = ? ORDER BY p.slot",
@@ -784,41 +790,42 @@ impl Store {
         .bind(generation)
         .fetch_all(&self.pool)
         .await?;
-        let found = load_genomes(&self.pool, &hashes).await?;
+        let wanted: Vec<&str> = hashes.iter().map(String::as_str).collect();
+        let found = load_genomes(&self.pool, &wanted).await?;
         hashes
-            .into_iter()
+            .iter()
             .map(|h| {
                 let genome = found
-                    .get(&h)
+                    .get(h)
                     .cloned()
                     .ok_or_else(|| StoreError::corrupt(format!("genome {h}"), "it is missing"))?;
-                Ok((h, genome))
+                Ok((stored_id(h)?, genome))
             })
             .collect()
     }
 
     /// Stores a genome a user imported (idempotent: the id is its content
     /// hash); deleting runs never deletes it.
-    pub async fn put_genome(&self, genome: &Genome) -> Result<String> {
-        let hash = genome_hash(genome);
+    pub async fn put_genome(&self, genome: &Genome) -> Result<GenomeId> {
+        let hash = GenomeId::of(genome);
         let body = codec::encode(&proto::genome_to_compact(genome), None)
             .map_err(|e| StoreError::corrupt(format!("genome {hash}"), e))?;
         sqlx::query(
             "INSERT INTO genomes (hash, body, imported) VALUES (unhex(?), ?, 1)
              ON CONFLICT (hash) DO UPDATE SET imported = 1",
         )
-        .bind(&hash)
+        .bind(hash.as_str())
         .bind(body)
         .execute(&self.pool)
         .await?;
         Ok(hash)
     }
 
-    /// One genome, by its id (hash).
-    pub async fn genome(&self, hash: &str) -> Result<Option<Genome>> {
-        Ok(load_genomes(&self.pool, &[hash.to_string()])
+    /// One genome, by its id.
+    pub async fn genome(&self, id: &GenomeId) -> Result<Option<Genome>> {
+        Ok(load_genomes(&self.pool, &[id.as_str()])
             .await?
-            .remove(hash))
+            .remove(id.as_str()))
     }
 
     /// Rewrites the genomes an earlier release stored as `evoctf-genome/1`
@@ -889,16 +896,16 @@ impl Store {
         if !exhibitions.is_empty() {
             let players: Vec<&str> = exhibitions
                 .iter()
-                .flat_map(|e| [e.red.as_deref(), e.green.as_deref()])
+                .flat_map(|e| [e.red.genome(), e.green.genome()])
                 .flatten()
+                .map(GenomeId::as_str)
                 .collect();
             let ids = genome_ids(&mut tx, players).await?;
             // The knowledge-based controller is NULL.
             let mut rows = Vec::with_capacity(exhibitions.len());
             for e in exhibitions {
-                let red = e.red.as_deref().map(|h| genome_id(&ids, h)).transpose()?;
-                let green = e.green.as_deref().map(|h| genome_id(&ids, h)).transpose()?;
-                rows.push((e, red, green));
+                let id = |p: &Player| p.genome().map(|h| genome_id(&ids, h.as_str())).transpose();
+                rows.push((e, id(&e.red)?, id(&e.green)?));
             }
             let mut q = sqlx::QueryBuilder::new(
                 "INSERT INTO games (id, run_id, generation, purpose, idx, red, green, seed, side, sensor_robot, world) ",
@@ -942,7 +949,7 @@ impl Store {
         .bind(stats.poorest)
         .bind(stats.wins)
         .bind(stats.positive)
-        .bind(champion)
+        .bind(champion.as_str())
         .bind(duration_ms)
         .execute(&mut *tx)
         .await?;
@@ -1497,6 +1504,12 @@ fn compare(existing: Option<OutcomeRecord>, outcome: &Outcome) -> Result<Recorde
     })
 }
 
+/// A genome id as the store reads it (`lower(hex(hash))`).
+fn stored_id(hash: &str) -> Result<GenomeId> {
+    GenomeId::parse(hash)
+        .ok_or_else(|| StoreError::corrupt(format!("genome id {hash:?}"), "not 64 hex digits"))
+}
+
 /// A count or index as SQLite holds it (i64), in the type we use.
 fn int<T: TryFrom<i64>>(what: &str, v: i64) -> Result<T> {
     T::try_from(v).map_err(|_| StoreError::corrupt(what, format!("{v} is out of range")))
@@ -1525,8 +1538,8 @@ impl TryFrom<GameRecord> for GameRow {
             slot: int("games.slot", r.slot)?,
             leg: int("games.leg", r.leg)?,
             world: int("games.world", r.world)?,
-            red: r.red,
-            green: r.green,
+            red: stored_id(&r.red)?,
+            green: stored_id(&r.green)?,
             seed: seed_from_db(r.seed),
             result: r.result.outcome(&format!("result of game {}", r.id))?,
         })
@@ -1565,6 +1578,10 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
             Some("green") => arena::Team::Green,
             other => return Err(StoreError::corrupt(&what, format!("side {other:?}"))),
         };
+        let player = |h: Option<String>| match h {
+            Some(h) => stored_id(&h).map(Player::Genome),
+            None => Ok(Player::Kb),
+        };
         Ok(ExhibitionRow {
             run: r.run,
             generation: int("games.generation", r.generation)?,
@@ -1573,8 +1590,8 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
                 id: r.id,
                 kind,
                 idx: int("games.idx", r.idx.unwrap_or(-1))?,
-                red: r.red,
-                green: r.green,
+                red: player(r.red)?,
+                green: player(r.green)?,
                 seed: seed_from_db(r.seed),
                 world: int("games.world", r.world)?,
                 side,
@@ -1739,7 +1756,7 @@ struct GenomeRecord {
 /// one query), each checked against its id: the hash of its JSON.
 async fn load_genomes<'e, E>(
     executor: E,
-    hashes: &[String],
+    hashes: &[&str],
 ) -> Result<std::collections::HashMap<String, Genome>>
 where
     E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
@@ -1767,7 +1784,7 @@ where
     let by_id: HashMap<i64, &GenomeRecord> = rows.iter().map(|r| (r.id, r)).collect();
     let mut compact: HashMap<i64, Vec<u8>> = HashMap::new();
     let mut out = HashMap::new();
-    let named: std::collections::HashSet<&str> = hashes.iter().map(String::as_str).collect();
+    let named: std::collections::HashSet<&str> = hashes.iter().copied().collect();
     for wanted in rows.iter().filter(|r| named.contains(r.hash.as_str())) {
         // The chain down to a body that stands alone (or one decoded already).
         let mut chain = vec![wanted];
@@ -1843,7 +1860,7 @@ async fn insert_population(
             codec::Encoder::new().map_err(|e| StoreError::corrupt("a genome encoder", e))?;
         for g in population.genomes {
             let base = g.parent.as_ref().and_then(|(hash, parent)| {
-                let &(id, depth) = bases.get(hash)?;
+                let &(id, depth) = bases.get(hash.as_str())?;
                 (depth < i64::from(codec::MAX_DEPTH)).then_some((id, depth + 1, parent))
             });
             let fail = |e| StoreError::corrupt(format!("genome {}", g.hash), e);
@@ -1869,13 +1886,13 @@ async fn insert_population(
         });
         genomes.build().execute(&mut **tx).await?;
     }
-    let hashes: Vec<&str> = population.hashes.iter().map(String::as_str).collect();
+    let hashes: Vec<&str> = population.hashes.iter().map(GenomeId::as_str).collect();
     let ids = genome_ids(tx, hashes).await?;
     let mut slots =
         sqlx::QueryBuilder::new("INSERT INTO population (run_id, generation, slot, genome) ");
     let mut rows = Vec::with_capacity(population.hashes.len());
     for (slot, hash) in population.hashes.iter().enumerate() {
-        rows.push((slot as i64, genome_id(&ids, hash)?));
+        rows.push((slot as i64, genome_id(&ids, hash.as_str())?));
     }
     slots.push_values(rows, |mut b, (slot, genome)| {
         b.push_bind(run)
@@ -1934,7 +1951,11 @@ async fn insert_games(
     let ids = genome_ids(tx, players).await?;
     let mut rows = Vec::with_capacity(games.len());
     for g in games {
-        rows.push((g, genome_id(&ids, &g.red)?, genome_id(&ids, &g.green)?));
+        rows.push((
+            g,
+            genome_id(&ids, g.red.as_str())?,
+            genome_id(&ids, g.green.as_str())?,
+        ));
     }
     // In statements within SQLite's limit of bound parameters.
     for chunk in rows.chunks(3000) {

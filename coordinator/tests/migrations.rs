@@ -3,6 +3,7 @@
 //! `games` table still do. (`tests/service.rs` continues the fixture's
 //! interrupted run to the first release's result.)
 
+use coordinator::game::GenomeId;
 use coordinator::store::Store;
 use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{ConnectOptions, Connection};
@@ -236,7 +237,8 @@ async fn migrates_value_for_value(fixture: &str) {
     let size_before = std::fs::metadata(&db).unwrap().len();
     let store = Store::open(&db).await.unwrap();
     for (hash, json) in &old.genomes {
-        let genome = store.genome(hash).await.unwrap().unwrap();
+        let id = GenomeId::parse(hash).unwrap();
+        let genome = store.genome(&id).await.unwrap().unwrap();
         assert_eq!(&genome.to_json(), json, "genome {hash}");
     }
     for (id, red, green, seed, result, worker, finished_at) in &old.games {
@@ -260,7 +262,7 @@ async fn migrates_value_for_value(fixture: &str) {
             .await
             .unwrap()
             .unwrap();
-        assert_eq!(&row.champion, champion);
+        assert_eq!(row.champion.as_str(), champion);
     }
     let mut population = Vec::new();
     for run in store.runs().await.unwrap() {
@@ -272,7 +274,7 @@ async fn migrates_value_for_value(fixture: &str) {
                 .into_iter()
                 .enumerate()
             {
-                population.push((run.id, i64::from(g), slot as i64, hash));
+                population.push((run.id, i64::from(g), slot as i64, hash.to_string()));
             }
         }
     }

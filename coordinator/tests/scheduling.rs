@@ -1,6 +1,7 @@
 //! Leases, expiry, duplicates and fair sharing, through the coordinator's
 //! own API (no sockets), on a real store.
 
+use coordinator::game::GenomeId;
 use coordinator::scheduler::Rank;
 use coordinator::service::{Coordinator, Verdict};
 use coordinator::store::Store;
@@ -203,11 +204,12 @@ async fn genomes_travel_to_each_worker_once() {
     let all = known;
     let fetched = c.genomes(&all).await.unwrap();
     assert_eq!(fetched.len(), all.len());
-    let stored = c.store.genomes(&all).await.unwrap();
+    let ids: Vec<GenomeId> = all.iter().map(|h| GenomeId::parse(h).unwrap()).collect();
+    let stored = c.store.genomes(&ids).await.unwrap();
     assert_eq!(stored.len(), all.len());
     for (hash, genome) in stored {
-        let body = fetched.iter().find(|g| g.hash == hash).unwrap();
-        assert_eq!(evolution::genome_hash(&genome), hash);
+        let body = fetched.iter().find(|g| g.hash == hash.as_str()).unwrap();
+        assert_eq!(evolution::genome_hash(&genome), hash.as_str());
         assert_eq!(body.genome.as_ref().unwrap().to_genome().unwrap(), genome);
     }
     assert!(c.genomes(&["nope".to_string()]).await.unwrap().is_empty());

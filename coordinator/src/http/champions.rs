@@ -75,7 +75,7 @@ pub(super) async fn json(
     let doc = neural::GenomeDocument {
         genome,
         meta: Some(neural::Meta {
-            id: Some(row.champion.clone()),
+            id: Some(row.champion.to_string()),
             run: Some(run.id.to_string()),
             generation: Some(u64::from(row.generation)),
             fitness: Some(row.best),

@@ -3,6 +3,7 @@
 use super::openapi::{CreateErrors, GenomeHash, ReadErrors};
 use super::schemas::GenomeSchema;
 use super::{ApiError, ApiPath, AppState, Authorized, typed};
+use crate::game::GenomeId;
 use axum::Json;
 use axum::extract::State;
 use axum::extract::rejection::BytesRejection;
@@ -26,15 +27,15 @@ pub(super) async fn get(
     State(s): State<AppState>,
     ApiPath(hash): ApiPath<String>,
 ) -> Result<Response, ApiError> {
-    if hash.len() != 64 || !hash.bytes().all(|b| b.is_ascii_hexdigit()) {
+    let Some(id) = GenomeId::parse(&hash.to_ascii_lowercase()) else {
         return Err(ApiError::NotFound(format!(
             "no genome {hash:?} (ids are 64 hex digits)"
         )));
-    }
+    };
     let genome = s
         .coordinator
         .store
-        .genome(&hash)
+        .genome(&id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no genome {hash}")))?;
     Ok(typed("application/json", genome.to_json()))

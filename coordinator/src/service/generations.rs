@@ -48,9 +48,8 @@ impl Coordinator {
                 game_id: e.id,
                 world,
                 config: &config.game,
-                // The wire names the knowledge-based controller `kb`.
-                red: e.red.as_deref().unwrap_or(proto::KB),
-                green: e.green.as_deref().unwrap_or(proto::KB),
+                red: e.red.wire(),
+                green: e.green.wire(),
                 seed: e.seed,
                 replay_of: (e.kind == GameKind::Replay).then_some(e.sensor_robot),
             });
@@ -107,8 +106,8 @@ impl Coordinator {
                 .all(|(game, plan)| {
                     (game.slot, game.leg, game.world, game.seed)
                         == (plan.slot, plan.leg, plan.world, plan.seed)
-                        && game.red == current.hash(plan.red)
-                        && game.green == current.hash(plan.green)
+                        && game.red == *current.hash(plan.red)
+                        && game.green == *current.hash(plan.green)
                 });
         if !matches {
             anyhow::bail!(
@@ -159,8 +158,8 @@ impl Coordinator {
                 game_id: game.id,
                 world,
                 config: &config.game,
-                red: &game.red,
-                green: &game.green,
+                red: game.red.as_str(),
+                green: game.green.as_str(),
                 seed: game.seed,
                 replay_of: None,
             });
@@ -208,8 +207,8 @@ impl Coordinator {
                     slot: g.slot,
                     leg: g.leg,
                     world: g.world,
-                    red: generation.hash(g.red).to_string(),
-                    green: generation.hash(g.green).to_string(),
+                    red: generation.hash(g.red).clone(),
+                    green: generation.hash(g.green).clone(),
                     seed: g.seed,
                     result: None,
                 }
@@ -467,7 +466,7 @@ impl Coordinator {
                 };
                 next_generation.games = self.number_games(&next_generation);
                 let next_games = next_generation.games.clone();
-                let hashes: Vec<String> = next_generation
+                let hashes: Vec<GenomeId> = next_generation
                     .population
                     .iter()
                     .map(|m| m.hash.clone())
@@ -557,8 +556,8 @@ pub(super) fn plan_exhibitions(
     next_id: &mut i64,
 ) -> Vec<PlannedExhibition> {
     let name = |side: Side| match side {
-        Side::Player(p) => Some(generation.hash(p).to_string()),
-        Side::Kb => None,
+        Side::Player(p) => crate::game::Player::Genome(generation.hash(p).clone()),
+        Side::Kb => crate::game::Player::Kb,
     };
     let champion_hash = &generation.population[champion].hash;
     let changed = generation

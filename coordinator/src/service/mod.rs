@@ -14,7 +14,7 @@
 //! planned and queued) and `trust` (whose word counts, spot checks, who
 //! decides a disagreement, quarantine).
 
-use crate::game::GameKind;
+use crate::game::{GameKind, GenomeId};
 use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
@@ -75,7 +75,7 @@ struct Game {
 /// One genome of a current population, in the forms the coordinator uses.
 #[derive(Debug, Clone)]
 struct Member {
-    hash: String,
+    hash: GenomeId,
     genome: neural::Genome,
     /// As it travels to workers: encoded once per generation, not per lease.
     wire: Arc<v1::GenomeBody>,
@@ -90,7 +90,7 @@ impl std::borrow::Borrow<neural::Genome> for Member {
 impl Member {
     /// A genome new to the store (its id is the hash of its JSON).
     fn bred(genome: neural::Genome) -> Member {
-        Member::new(evolution::genome_hash(&genome), genome)
+        Member::new(GenomeId::of(&genome), genome)
     }
 
     /// This member as the store takes a genome that may be new to it.
@@ -98,13 +98,13 @@ impl Member {
         NewGenome::new(
             &self.hash,
             &self.genome,
-            parent.map(|p| (p.hash.as_str(), &p.genome)),
+            parent.map(|p| (&p.hash, &p.genome)),
         )
     }
 
-    fn new(hash: String, genome: neural::Genome) -> Member {
+    fn new(hash: GenomeId, genome: neural::Genome) -> Member {
         let wire = Arc::new(v1::GenomeBody {
-            hash: hash.clone(),
+            hash: hash.to_string(),
             genome: Some(v1::Genome::from(&genome)),
         });
         Member { hash, genome, wire }
@@ -142,7 +142,7 @@ impl Generation {
     }
 
     /// The genome id playing `player`.
-    fn hash(&self, player: Player) -> &str {
+    fn hash(&self, player: Player) -> &GenomeId {
         match player {
             Player::Member(s) => &self.population[s].hash,
             Player::Hall(h) => &self.hall[h].1.hash,
@@ -393,9 +393,9 @@ impl Coordinator {
         let mut seeds = Vec::with_capacity(config.seed_genomes.len());
         for (i, hash) in config.seed_genomes.iter().enumerate() {
             let field = format!("seed_genomes[{i}]");
-            let genome = self.store.genome(hash).await?.ok_or_else(|| {
-                crate::error::ApiError::invalid(&field, &format!("no genome {hash}"))
-            })?;
+            let missing = || crate::error::ApiError::invalid(&field, &format!("no genome {hash}"));
+            let id = GenomeId::parse(&hash.to_ascii_lowercase()).ok_or_else(missing)?;
+            let genome = self.store.genome(&id).await?.ok_or_else(missing)?;
             if genome.inputs() != config.game.inputs() || genome.outputs().len() != 2 {
                 return Err(crate::error::ApiError::invalid(
                     &field,
@@ -419,7 +419,7 @@ impl Coordinator {
             ..Generation::empty()
         };
         current.games = self.number_games(&current);
-        let hashes: Vec<String> = current.population.iter().map(|m| m.hash.clone()).collect();
+        let hashes: Vec<GenomeId> = current.population.iter().map(|m| m.hash.clone()).collect();
         let stored = NewPopulation {
             hashes: &hashes,
             genomes: &genomes,
@@ -720,15 +720,16 @@ impl Coordinator {
         {
             let s = self.lock();
             for h in hashes {
-                match s.genomes.get(h) {
-                    Some(body) => found.push(v1::GenomeBody::clone(body)),
-                    None => rest.push(h.clone()),
+                match (s.genomes.get(h), GenomeId::parse(h)) {
+                    (Some(body), _) => found.push(v1::GenomeBody::clone(body)),
+                    (None, Some(id)) => rest.push(id),
+                    (None, None) => {} // no genome has that name
                 }
             }
         }
         for (hash, genome) in self.store.genomes(&rest).await? {
             found.push(v1::GenomeBody {
-                hash,
+                hash: hash.to_string(),
                 genome: Some(v1::Genome::from(&genome)),
             });
         }
@@ -752,7 +753,7 @@ fn refresh_genomes(s: &mut State) {
             let hall = r.current.hall.iter().map(|(_, m)| m);
             r.current.population.iter().chain(hall)
         })
-        .map(|m| (m.hash.clone(), m.wire.clone()))
+        .map(|m| (m.hash.to_string(), m.wire.clone()))
         .collect();
     s.genomes = genomes;
 }
