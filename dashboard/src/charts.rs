@@ -45,6 +45,9 @@ fn render(draw: impl FnOnce(&mut String) -> Result<(), String>) -> Result<String
     Ok(svg)
 }
 
+/// A chart of two numeric axes, as plotters draws into it.
+pub(crate) type Chart<'a, DB, X, Y> = ChartContext<'a, DB, Cartesian2d<X, Y>>;
+
 /// A chart in our house style on `area`: its caption, the axes' label
 /// areas, and a light grid with `generation` below and `y_desc` beside.
 pub(crate) fn framed<'a, DB, X, Y>(
@@ -53,7 +56,7 @@ pub(crate) fn framed<'a, DB, X, Y>(
     x: X,
     y: Y,
     y_desc: &str,
-) -> Result<ChartContext<'a, DB, Cartesian2d<X::CoordDescType, Y::CoordDescType>>, String>
+) -> Result<Chart<'a, DB, X::CoordDescType, Y::CoordDescType>, String>
 where
     DB: DrawingBackend,
     X: AsRangedCoord,
@@ -80,7 +83,7 @@ where
 
 /// The legend of `chart`'s labelled series, in our house style, at `at`.
 pub(crate) fn legend<'a, DB, X, Y>(
-    chart: &mut ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    chart: &mut Chart<'a, DB, X, Y>,
     at: SeriesLabelPosition,
 ) -> Result<(), String>
 where
