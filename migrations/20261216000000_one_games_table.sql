@@ -22,10 +22,11 @@ CREATE TABLE games_new (
     id              INTEGER PRIMARY KEY AUTOINCREMENT,
     run_id          INTEGER NOT NULL REFERENCES runs (id),
     generation      INTEGER NOT NULL,
-    -- 'tournament': counts towards its generation's fitness. 'replay': one
-    -- of the champion's games, recorded for the dashboard. 'absolute': the
+    -- 0, tournament: counts towards its generation's fitness. 1, replay: one
+    -- of the champion's games, recorded for the dashboard. 2, absolute: the
     -- champion against the knowledge-based controller (docs/MODEL.md §4.6).
-    purpose         TEXT    NOT NULL CHECK (purpose IN ('tournament', 'replay', 'absolute')),
+    -- (`game::GameKind::code`; a 0 costs a row no byte beside its header.)
+    purpose         INTEGER NOT NULL CHECK (purpose IN (0, 1, 2)),
     -- A tournament game's slot, and its leg: pair k, colour c: 2k + c; the
     -- slot's member is red on even legs.
     slot            INTEGER,
@@ -59,7 +60,7 @@ CREATE TABLE games_new (
     -- A replay's JSON, zstd-compressed (deflate before release 0.3).
     replay          BLOB,
     CHECK (CASE purpose
-        WHEN 'tournament' THEN slot IS NOT NULL AND leg IS NOT NULL AND idx IS NULL
+        WHEN 0 THEN slot IS NOT NULL AND leg IS NOT NULL AND idx IS NULL
             AND red IS NOT NULL AND green IS NOT NULL AND side IS NULL
             AND sensor_robot IS NULL AND replay IS NULL
         ELSE slot IS NULL AND leg IS NULL AND idx IS NOT NULL AND side IS NOT NULL
@@ -70,7 +71,7 @@ CREATE TABLE games_new (
 INSERT INTO games_new (id, run_id, generation, purpose, slot, leg, world, red, green, seed,
     winner, ticks, red_distance, red_stuck, red_saturated, green_distance, green_stuck,
     green_saturated, worker, finished_ms, verified)
-SELECT id, run_id, generation, 'tournament', slot, leg, world, red, green, seed,
+SELECT id, run_id, generation, 0, slot, leg, world, red, green, seed,
     winner, ticks, red_distance, red_stuck, red_saturated, green_distance, green_stuck,
     green_saturated, worker, finished_ms, verified
 FROM games ORDER BY id;
@@ -84,7 +85,8 @@ INSERT INTO games_new (id, run_id, generation, purpose, idx, world, red, green, 
     sensor_robot, winner, ticks, red_distance, red_stuck, red_saturated, green_distance,
     green_stuck, green_saturated, worker, replay)
 SELECT (SELECT n FROM exhibition_offset) + ROW_NUMBER() OVER (ORDER BY e.id),
-    e.run_id, e.generation, e.kind, e.idx, e.world, e.red, e.green, e.seed, e.side,
+    e.run_id, e.generation, CASE e.kind WHEN 'replay' THEN 1 WHEN 'absolute' THEN 2 END,
+    e.idx, e.world, e.red, e.green, e.seed, e.side,
     e.sensor_robot, e.winner, e.ticks, e.red_distance, e.red_stuck, e.red_saturated,
     e.green_distance, e.green_stuck, e.green_saturated, e.worker, e.replay
 FROM exhibitions e ORDER BY e.id;
@@ -116,16 +118,16 @@ SELECT id, game_id, worker, detail, at FROM violations_kept;
 DROP TABLE violations_kept;
 
 CREATE UNIQUE INDEX games_tournament ON games (run_id, generation, slot, leg)
-WHERE purpose = 'tournament';
+WHERE purpose = 0;
 CREATE UNIQUE INDEX games_exhibition ON games (run_id, generation, purpose, idx)
-WHERE purpose <> 'tournament';
+WHERE purpose <> 0;
 CREATE INDEX games_waiting_exhibitions ON games (run_id)
-WHERE winner IS NULL AND purpose <> 'tournament';
+WHERE winner IS NULL AND purpose <> 0;
 
 -- A worker is credited with the tournament games it played, as before.
 CREATE TRIGGER games_count_for_worker AFTER UPDATE OF winner ON games
 WHEN OLD.winner IS NULL AND NEW.winner IS NOT NULL AND NEW.worker IS NOT NULL
-    AND NEW.purpose = 'tournament'
+    AND NEW.purpose = 0
 BEGIN
     UPDATE workers
     SET games = games + 1, last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')

@@ -20,21 +20,22 @@ pub enum GameKind {
 }
 
 impl GameKind {
-    /// Its name in the store's `purpose` column.
-    pub fn purpose(self) -> &'static str {
+    /// Its code in the store's `purpose` column: 0, 1, 2 (a small integer
+    /// costs a tournament row nothing beside the column's header byte).
+    pub fn code(self) -> i64 {
         match self {
-            GameKind::Tournament => "tournament",
-            GameKind::Replay => "replay",
-            GameKind::Absolute => "absolute",
+            GameKind::Tournament => 0,
+            GameKind::Replay => 1,
+            GameKind::Absolute => 2,
         }
     }
 
-    /// The kind a `purpose` column names.
-    pub fn from_purpose(purpose: &str) -> Option<GameKind> {
-        match purpose {
-            "tournament" => Some(GameKind::Tournament),
-            "replay" => Some(GameKind::Replay),
-            "absolute" => Some(GameKind::Absolute),
+    /// The kind a `purpose` column's code names.
+    pub fn from_code(code: i64) -> Option<GameKind> {
+        match code {
+            0 => Some(GameKind::Tournament),
+            1 => Some(GameKind::Replay),
+            2 => Some(GameKind::Absolute),
             _ => None,
         }
     }
@@ -140,11 +141,11 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_kind_reads_back_from_its_purpose() {
+    fn a_kind_reads_back_from_its_code() {
         for kind in [GameKind::Tournament, GameKind::Replay, GameKind::Absolute] {
-            assert_eq!(GameKind::from_purpose(kind.purpose()), Some(kind));
+            assert_eq!(GameKind::from_code(kind.code()), Some(kind));
         }
-        assert_eq!(GameKind::from_purpose("kb"), None);
+        assert_eq!(GameKind::from_code(3), None);
     }
 
     #[test]

@@ -377,7 +377,7 @@ async fn close_absolute(
     let rows: Vec<Game> = sqlx::query_as(concat!(
         "SELECT side, ",
         outcome_columns!(),
-        " FROM games WHERE run_id = ? AND generation = ? AND purpose = 'absolute'"
+        " FROM games WHERE run_id = ? AND generation = ? AND purpose = 2"
     ))
     .bind(run)
     .bind(generation)
@@ -700,7 +700,7 @@ impl Store {
             "SELECT g.id, g.slot, g.leg, g.world, lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
             outcome_columns!(),
             " FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
-             WHERE g.run_id = ? AND g.generation = ? AND g.purpose = 'tournament'
+             WHERE g.run_id = ? AND g.generation = ? AND g.purpose = 0
              ORDER BY g.slot, g.leg"
         ))
             .bind(run)
@@ -914,7 +914,7 @@ impl Store {
                 b.push_bind(e.id)
                     .push_bind(run)
                     .push_bind(generation)
-                    .push_bind(e.kind.purpose())
+                    .push_bind(e.kind.code())
                     .push_bind(e.idx)
                     .push_bind(red)
                     .push_bind(green)
@@ -1057,7 +1057,7 @@ impl Store {
                     e.seed, e.side, e.sensor_robot, r.config, e.world
              FROM games e JOIN runs r ON r.id = e.run_id
              LEFT JOIN genomes gr ON gr.id = e.red LEFT JOIN genomes gg ON gg.id = e.green
-             WHERE e.winner IS NULL AND e.purpose <> 'tournament'
+             WHERE e.winner IS NULL AND e.purpose <> 0
                AND (? IS NULL OR (e.run_id = ? AND e.generation = ?))
              ORDER BY e.id",
         )
@@ -1076,7 +1076,7 @@ impl Store {
     pub async fn close_absolutes(&self) -> Result<usize> {
         let open: Vec<(i64, u32)> = sqlx::query_as(
             "SELECT e.run_id, e.generation FROM games e
-             WHERE e.purpose = 'absolute' AND NOT EXISTS (
+             WHERE e.purpose = 2 AND NOT EXISTS (
                  SELECT 1 FROM absolute_fitness a
                  WHERE a.run_id = e.run_id AND a.generation = e.generation)
              GROUP BY e.run_id, e.generation
@@ -1128,7 +1128,7 @@ impl Store {
         use std::io::Read;
         let row: Option<(i64, Vec<u8>)> = sqlx::query_as(
             "SELECT generation, replay FROM games
-             WHERE run_id = ? AND purpose = 'replay' AND idx = ? AND replay IS NOT NULL AND (? IS NULL OR generation = ?)
+             WHERE run_id = ? AND purpose = 1 AND idx = ? AND replay IS NOT NULL AND (? IS NULL OR generation = ?)
              ORDER BY generation DESC LIMIT 1",
         )
         .bind(run)
@@ -1182,7 +1182,7 @@ impl Store {
                     strftime('%Y-%m-%dT%H:%M:%fZ', g.finished_ms / 1000.0, 'unixepoch') AS finished_at,
                     g.world
              FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
-             WHERE g.id = ? AND g.purpose = 'tournament'"
+             WHERE g.id = ? AND g.purpose = 0"
         ))
             .bind(id)
             .fetch_optional(&self.pool)
@@ -1301,7 +1301,7 @@ impl Store {
             "SELECT g.run_id, MIN(g.generation), r.generations_done
              FROM games g JOIN runs r ON r.id = g.run_id
              WHERE g.worker = ? AND g.verified = 0 AND g.winner IS NOT NULL
-               AND g.purpose = 'tournament'
+               AND g.purpose = 0
              GROUP BY g.run_id ORDER BY g.run_id",
         )
         .bind(worker)
@@ -1317,9 +1317,9 @@ impl Store {
                     "DELETE FROM absolute_fitness WHERE run_id = ?1 AND generation >= ?2",
                     "DELETE FROM violations WHERE game_id IN
                          (SELECT id FROM games WHERE run_id = ?1 AND (generation > ?2
-                             OR (generation = ?2 AND purpose <> 'tournament')))",
+                             OR (generation = ?2 AND purpose <> 0)))",
                     "DELETE FROM games WHERE run_id = ?1 AND (generation > ?2
-                         OR (generation = ?2 AND purpose <> 'tournament'))",
+                         OR (generation = ?2 AND purpose <> 0))",
                     "DELETE FROM population WHERE run_id = ?1 AND generation > ?2",
                     "UPDATE population SET fitness = NULL WHERE run_id = ?1 AND generation = ?2",
                     "DELETE FROM generations WHERE run_id = ?1 AND generation >= ?2",
@@ -1351,7 +1351,7 @@ impl Store {
                 outcome_columns!(cleared),
                 ", worker = NULL, finished_ms = NULL
                  WHERE run_id = ? AND worker = ? AND verified = 0 AND winner IS NOT NULL
-                   AND purpose = 'tournament'"
+                   AND purpose = 0"
             ))
             .bind(run)
             .bind(worker)
@@ -1366,7 +1366,7 @@ impl Store {
         }
         sqlx::query(
             "DELETE FROM absolute_fitness WHERE EXISTS (
-                 SELECT 1 FROM games e WHERE e.worker = ? AND e.purpose = 'absolute'
+                 SELECT 1 FROM games e WHERE e.worker = ? AND e.purpose = 2
                  AND e.run_id = absolute_fitness.run_id AND e.generation = absolute_fitness.generation)",
         )
         .bind(worker)
@@ -1376,7 +1376,7 @@ impl Store {
             "UPDATE games SET ",
             outcome_columns!(cleared),
             ", replay = NULL, worker = NULL, finished_ms = NULL
-             WHERE worker = ? AND purpose <> 'tournament'"
+             WHERE worker = ? AND purpose <> 0"
         ))
         .bind(worker)
         .execute(&mut *tx)
@@ -1406,12 +1406,11 @@ impl Store {
     pub async fn delete_run(&self, id: i64) -> Result<Option<DeletedRun>> {
         let before = self.file_bytes().await?;
         let mut tx = self.write().await?;
-        let games: i64 = sqlx::query_scalar(
-            "SELECT COUNT(*) FROM games WHERE run_id = ? AND purpose = 'tournament'",
-        )
-        .bind(id)
-        .fetch_one(&mut *tx)
-        .await?;
+        let games: i64 =
+            sqlx::query_scalar("SELECT COUNT(*) FROM games WHERE run_id = ? AND purpose = 0")
+                .bind(id)
+                .fetch_one(&mut *tx)
+                .await?;
         for sql in [
             "DELETE FROM violations WHERE game_id IN (SELECT id FROM games WHERE run_id = ?1)",
             "DELETE FROM games WHERE run_id = ?1",
@@ -1553,7 +1552,7 @@ struct ExhibitionRecord {
     id: i64,
     run: i64,
     generation: i64,
-    purpose: String,
+    purpose: i64,
     idx: Option<i64>,
     /// `None`: the knowledge-based controller.
     red: Option<String>,
@@ -1570,9 +1569,9 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
 
     fn try_from(r: ExhibitionRecord) -> Result<ExhibitionRow> {
         let what = format!("exhibition game {}", r.id);
-        let kind = GameKind::from_purpose(&r.purpose)
+        let kind = GameKind::from_code(r.purpose)
             .filter(|k| !k.is_tournament())
-            .ok_or_else(|| StoreError::corrupt(&what, format!("purpose {:?}", r.purpose)))?;
+            .ok_or_else(|| StoreError::corrupt(&what, format!("purpose {}", r.purpose)))?;
         let side = match r.side.as_deref() {
             Some("red") => arena::Team::Red,
             Some("green") => arena::Team::Green,
@@ -1703,12 +1702,12 @@ async fn store_results(
          WHERE games.id = r.id AND games.winner IS NULL
          RETURNING games.run_id, games.generation, games.purpose"
     ));
-    let written: Vec<(i64, i64, String)> = q.build_query_as().fetch_all(&mut *tx).await?;
+    let written: Vec<(i64, i64, i64)> = q.build_query_as().fetch_all(&mut *tx).await?;
     stored.count = written.len() as u64;
     let mut measured = std::collections::BTreeSet::new();
     for (run, generation, purpose) in written {
         let generation: u32 = int("games.generation", generation)?;
-        match GameKind::from_purpose(&purpose) {
+        match GameKind::from_code(purpose) {
             Some(GameKind::Replay) => stored.replays.push((run, generation)),
             Some(GameKind::Absolute) => {
                 measured.insert((run, generation));
@@ -1966,7 +1965,7 @@ async fn insert_games(
             b.push_bind(g.id)
                 .push_bind(run)
                 .push_bind(generation)
-                .push_bind(GameKind::Tournament.purpose())
+                .push_bind(GameKind::Tournament.code())
                 .push_bind(g.slot as i64)
                 .push_bind(i64::from(g.leg))
                 .push_bind(g.world as i64)

@@ -76,8 +76,8 @@ async fn the_first_releases_database_migrates_without_loss() {
     for (t, n) in tables.iter().zip(before) {
         // Exhibition games are in the one games table now.
         let now = match *t {
-            "games" => "SELECT COUNT(*) FROM games WHERE purpose = 'tournament'".to_string(),
-            "exhibitions" => "SELECT COUNT(*) FROM games WHERE purpose <> 'tournament'".into(),
+            "games" => "SELECT COUNT(*) FROM games WHERE purpose = 0".to_string(),
+            "exhibitions" => "SELECT COUNT(*) FROM games WHERE purpose <> 0".into(),
             t => format!("SELECT COUNT(*) FROM {t}"),
         };
         assert_eq!(count(&db, &now).await, n, "{t}");
@@ -300,10 +300,10 @@ async fn migrates_value_for_value(fixture: &str) {
         old.population.iter().map(|p| p.4).collect::<Vec<_>>()
     );
     let exhibitions: Vec<NewExhibition> = sqlx::query_as(
-        "SELECT e.id, e.purpose, iif(e.red IS NULL, NULL, lower(hex(r.hash))),
+        "SELECT e.id, CASE e.purpose WHEN 1 THEN 'replay' WHEN 2 THEN 'absolute' END, iif(e.red IS NULL, NULL, lower(hex(r.hash))),
                 iif(e.green IS NULL, NULL, lower(hex(g.hash))), e.winner, e.replay IS NOT NULL
          FROM games e LEFT JOIN genomes r ON r.id = e.red LEFT JOIN genomes g ON g.id = e.green
-         WHERE e.purpose <> 'tournament' ORDER BY e.id",
+         WHERE e.purpose <> 0 ORDER BY e.id",
     )
     .fetch_all(&mut c)
     .await
@@ -444,7 +444,8 @@ async fn the_third_releases_games_become_one_table() {
     let exhibitions = rows(
         &db,
         &format!(
-            "SELECT id, {GAME_COLUMNS} || ' ' || quote(kind) || ' ' || quote(idx) || ' ' ||
+            "SELECT id, {GAME_COLUMNS} || ' ' ||
+                 quote(CASE kind WHEN 'replay' THEN 1 WHEN 'absolute' THEN 2 END) || ' ' || quote(idx) || ' ' ||
                  quote(side) || ' ' || quote(sensor_robot) || ' ' || quote(replay) FROM exhibitions ORDER BY id"
         ),
     )
@@ -467,7 +468,7 @@ async fn the_third_releases_games_become_one_table() {
         &format!(
             "SELECT id, {GAME_COLUMNS} || ' ' || quote(slot) || ' ' || quote(leg) || ' ' ||
                  quote(finished_ms) || ' ' || quote(verified) FROM games
-             WHERE purpose = 'tournament' ORDER BY id"
+             WHERE purpose = 0 ORDER BY id"
         ),
     )
     .await;
@@ -477,7 +478,7 @@ async fn the_third_releases_games_become_one_table() {
         &format!(
             "SELECT id, {GAME_COLUMNS} || ' ' || quote(purpose) || ' ' || quote(idx) || ' ' ||
                  quote(side) || ' ' || quote(sensor_robot) || ' ' || quote(replay) FROM games
-             WHERE purpose <> 'tournament' ORDER BY id"
+             WHERE purpose <> 0 ORDER BY id"
         ),
     )
     .await;
