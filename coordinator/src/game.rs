@@ -54,6 +54,18 @@ impl From<ExhibitionKind> for GameKind {
     }
 }
 
+/// A game's id: one id space for every kind of game, numbered by the
+/// coordinator (`games.id` in the store, `game_id` on the wire).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(transparent)]
+pub struct GameId(pub i64);
+
+impl std::fmt::Display for GameId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
 /// A genome's id: the SHA-256 of its canonical `evoctf-genome/1` JSON,
 /// as 64 lowercase hex digits (`evolution::genome_hash`). Made only from a
 /// genome or from text checked to be one, so a value of this type always

@@ -12,6 +12,7 @@
 //! Tournament games of a run's current generation are served first, one run
 //! after another; exhibition games fill what the tournaments leave.
 
+use crate::game::GameId;
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -66,7 +67,7 @@ struct Entry<G> {
 #[derive(Debug, Default)]
 struct RunQueue {
     /// Its tournament games waiting for a worker, in the order planned.
-    pending: VecDeque<i64>,
+    pending: VecDeque<GameId>,
     /// Its tournament games without an accepted result.
     outstanding: usize,
     paused: bool,
@@ -80,15 +81,15 @@ struct Worker {
     rank: Rank,
     /// Games it holds that another worker's result settled: it is told
     /// with its next lease.
-    cancelled: Vec<i64>,
+    cancelled: Vec<GameId>,
 }
 
 /// Games leased to a worker, and the games of its earlier leases it need
 /// not play any more.
 #[derive(Debug)]
 pub struct Lease<G> {
-    pub games: Vec<(i64, G)>,
-    pub cancelled: Vec<i64>,
+    pub games: Vec<(GameId, G)>,
+    pub cancelled: Vec<GameId>,
 }
 
 /// Whether a worker may report a game.
@@ -119,9 +120,9 @@ pub struct Settled<G> {
 pub struct Scheduler<G> {
     lease: Duration,
     runs: BTreeMap<i64, RunQueue>,
-    games: HashMap<i64, Entry<G>>,
-    exhibitions: VecDeque<i64>,
-    checks: VecDeque<i64>,
+    games: HashMap<GameId, Entry<G>>,
+    exhibitions: VecDeque<GameId>,
+    checks: VecDeque<GameId>,
     workers: HashMap<String, Worker>,
     /// The run served last, so concurrent runs share the workers.
     cursor: i64,
@@ -171,7 +172,7 @@ impl<G: Clone> Scheduler<G> {
     /// them). It cannot lease or report again.
     pub fn quarantine(&mut self, worker: &str) {
         self.workers.remove(worker);
-        let mut back: Vec<(i64, i64, Queue)> = Vec::new();
+        let mut back: Vec<(i64, GameId, Queue)> = Vec::new();
         for (id, e) in self.games.iter_mut() {
             if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
                 e.lease = None;
@@ -189,7 +190,7 @@ impl<G: Clone> Scheduler<G> {
     /// `worker`'s result for `game` is held until another worker's agrees:
     /// its lease ends, and the game waits at the front of its queue for a
     /// worker that has not played it. `false` if `worker` does not hold it.
-    pub fn claim(&mut self, worker: &str, game: i64) -> bool {
+    pub fn claim(&mut self, worker: &str, game: GameId) -> bool {
         let Some(e) = self.games.get_mut(&game) else {
             return false;
         };
@@ -217,12 +218,12 @@ impl<G: Clone> Scheduler<G> {
 
     /// Forgets the queued games `drop` names (a rolled-back run's
     /// exhibitions of generations that are played again).
-    pub fn forget(&mut self, mut drop: impl FnMut(i64, i64, &G) -> bool) {
+    pub fn forget(&mut self, mut drop: impl FnMut(GameId, i64, &G) -> bool) {
         self.games.retain(|id, e| !drop(*id, e.run, &e.game));
     }
 
     /// Forgets one queued game.
-    pub fn forget_game(&mut self, id: i64) {
+    pub fn forget_game(&mut self, id: GameId) {
         self.games.remove(&id);
     }
 
@@ -243,7 +244,7 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// Whether game `id` is queued (or leased) and not settled.
-    pub fn queued(&self, id: i64) -> bool {
+    pub fn queued(&self, id: GameId) -> bool {
         self.games.contains_key(&id)
     }
 
@@ -273,7 +274,7 @@ impl<G: Clone> Scheduler<G> {
         &mut self,
         run: i64,
         paused: Option<bool>,
-        games: impl IntoIterator<Item = (i64, G)>,
+        games: impl IntoIterator<Item = (GameId, G)>,
     ) {
         let paused = paused.unwrap_or_else(|| self.runs.get(&run).is_some_and(|r| r.paused));
         let mut pending = VecDeque::new();
@@ -294,7 +295,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// Queues an exhibition game of `run` behind the others. A game queued
     /// already is left as it is (`false`).
-    pub fn queue_exhibition(&mut self, run: i64, id: i64, game: G) -> bool {
+    pub fn queue_exhibition(&mut self, run: i64, id: GameId, game: G) -> bool {
         if self.games.contains_key(&id) {
             return false;
         }
@@ -318,7 +319,7 @@ impl<G: Clone> Scheduler<G> {
     pub fn queue_check(
         &mut self,
         run: i64,
-        id: i64,
+        id: GameId,
         game: G,
         voter: &str,
         holders: &[String],
@@ -401,7 +402,7 @@ impl<G: Clone> Scheduler<G> {
                 self.cursor = *last;
             }
         }
-        let mut games: Vec<i64> = taken.into_iter().map(|(_, game)| game).collect();
+        let mut games: Vec<GameId> = taken.into_iter().map(|(_, game)| game).collect();
         // Checks next, to workers that have not played them.
         let mut passed = Vec::new();
         while games.len() < max {
@@ -429,7 +430,7 @@ impl<G: Clone> Scheduler<G> {
             }
         }
         let deadline = now + self.lease;
-        let mut leased: Vec<(i64, G)> = games
+        let mut leased: Vec<(GameId, G)> = games
             .iter()
             .filter_map(|id| {
                 let e = self.games.get_mut(id)?;
@@ -456,7 +457,7 @@ impl<G: Clone> Scheduler<G> {
     /// The first game of run `run`'s queue `worker` may play: not one whose
     /// result it gave already, and a game held for a check goes to a worker
     /// of the best rank among the live workers that have not played it.
-    fn next_for(&mut self, run: i64, worker: &str, rank: Rank, now: Instant) -> Option<i64> {
+    fn next_for(&mut self, run: i64, worker: &str, rank: Rank, now: Instant) -> Option<GameId> {
         loop {
             let pending = &self.runs.get(&run)?.pending;
             let index = pending.iter().position(|id| {
@@ -502,7 +503,7 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// Puts games back at the front of their queues, in the order planned.
-    fn requeue_front(&mut self, mut back: Vec<(i64, i64, Queue)>) {
+    fn requeue_front(&mut self, mut back: Vec<(i64, GameId, Queue)>) {
         back.sort_by_key(|(run, id, _)| (*run, *id));
         for (run, game, queue) in back.into_iter().rev() {
             match queue {
@@ -518,7 +519,7 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// Whether `worker` may report `game`.
-    pub fn holding(&self, worker: &str, game: i64) -> Holding<'_, G> {
+    pub fn holding(&self, worker: &str, game: GameId) -> Holding<'_, G> {
         match self.games.get(&game) {
             Some(e) if e.holders.contains(worker) => Holding::Held(&e.game),
             Some(_) => Holding::NotHeld,
@@ -529,7 +530,7 @@ impl<G: Clone> Scheduler<G> {
     /// Accepts `worker`'s result for `game`, which it holds: the game is
     /// settled, and whoever else holds a copy is told to drop it. `None` if
     /// the worker does not hold it (see [`Scheduler::holding`]).
-    pub fn accept(&mut self, worker: &str, game: i64, now: Instant) -> Option<Settled<G>> {
+    pub fn accept(&mut self, worker: &str, game: GameId, now: Instant) -> Option<Settled<G>> {
         self.seen(worker, now);
         if !self
             .games
@@ -569,13 +570,13 @@ impl<G: Clone> Scheduler<G> {
         if self.earliest.is_none_or(|t| now < t) {
             return 0;
         }
-        let mut back: Vec<(i64, i64, Queue)> = Vec::new();
+        let mut back: Vec<(i64, GameId, Queue)> = Vec::new();
         let mut earliest: Option<Instant> = None;
         for (id, e) in self.games.iter_mut() {
             match &e.lease {
                 Some((_, deadline)) if *deadline <= now => {
                     if let Some((worker, _)) = e.lease.take() {
-                        tracing::info!(game = id, %worker, "lease expired; the game goes back to the queue");
+                        tracing::info!(game = id.0, %worker, "lease expired; the game goes back to the queue");
                     }
                     back.push((e.run, *id, e.queue));
                 }
@@ -667,7 +668,7 @@ impl<G: Clone> Scheduler<G> {
     /// comes first is accepted; the other holder is told to drop its copy.
     /// A generation then ends when its last game could end on any worker,
     /// not when one worker's queue does.
-    fn lend_backup(&mut self, worker: &str) -> Option<(i64, G)> {
+    fn lend_backup(&mut self, worker: &str) -> Option<(GameId, G)> {
         if self
             .games
             .values()
@@ -712,6 +713,10 @@ impl<G> Entry<G> {
 mod tests {
     use super::*;
 
+    fn g(id: i64) -> GameId {
+        GameId(id)
+    }
+
     const LEASE: Duration = Duration::from_secs(30);
 
     fn at(t0: Instant, seconds: u64) -> Instant {
@@ -725,12 +730,12 @@ mod tests {
         for (w, threads) in workers {
             s.join(w, *threads, Rank::Local, t0);
         }
-        s.start_generation(1, None, (0..n).map(|id| (id, id)));
+        s.start_generation(1, None, (0..n).map(|id| (g(id), id)));
         s
     }
 
     fn ids(lease: &Lease<i64>) -> Vec<i64> {
-        lease.games.iter().map(|(id, _)| *id).collect()
+        lease.games.iter().map(|(id, _)| id.0).collect()
     }
 
     #[test]
@@ -751,13 +756,17 @@ mod tests {
             "it runs out after one lease length"
         );
         assert_eq!(ids(&s.lease("b", 8, at(t0, 31)).unwrap()), [0]);
-        assert_eq!(s.holding("a", 0), Holding::Held(&0), "a may still report");
-        let settled = s.accept("a", 0, at(t0, 32)).unwrap();
+        assert_eq!(
+            s.holding("a", g(0)),
+            Holding::Held(&0),
+            "a may still report"
+        );
+        let settled = s.accept("a", g(0), at(t0, 32)).unwrap();
         assert!(settled.generation_in);
         assert_eq!(s.generations_in(), [1]);
-        assert_eq!(s.holding("b", 0), Holding::Unknown);
-        assert!(s.accept("b", 0, at(t0, 33)).is_none());
-        assert_eq!(s.lease("b", 8, at(t0, 34)).unwrap().cancelled, [0]);
+        assert_eq!(s.holding("b", g(0)), Holding::Unknown);
+        assert!(s.accept("b", g(0), at(t0, 33)).is_none());
+        assert_eq!(s.lease("b", 8, at(t0, 34)).unwrap().cancelled, [g(0)]);
     }
 
     #[test]
@@ -794,10 +803,10 @@ mod tests {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
         let a = ids(&s.lease("a", 1, t0).unwrap());
-        assert_eq!(s.holding("b", a[0]), Holding::NotHeld);
-        assert!(s.accept("b", a[0], t0).is_none());
-        assert_eq!(s.holding("a", 99), Holding::Unknown);
-        assert!(s.accept("a", a[0], t0).is_some());
+        assert_eq!(s.holding("b", g(a[0])), Holding::NotHeld);
+        assert!(s.accept("b", g(a[0]), t0).is_none());
+        assert_eq!(s.holding("a", g(99)), Holding::Unknown);
+        assert!(s.accept("a", g(a[0]), t0).is_some());
     }
 
     #[test]
@@ -834,19 +843,19 @@ mod tests {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
         s.join("a", 1, Rank::Local, t0);
-        s.start_generation(1, None, (0..4).map(|id| (id, id)));
-        s.start_generation(2, None, (10..14).map(|id| (id, id)));
-        assert!(s.queue_exhibition(1, -1, -1));
-        assert!(!s.queue_exhibition(1, -1, -1), "queued once");
+        s.start_generation(1, None, (0..4).map(|id| (g(id), id)));
+        s.start_generation(2, None, (10..14).map(|id| (g(id), id)));
+        assert!(s.queue_exhibition(1, g(99), 99));
+        assert!(!s.queue_exhibition(1, g(99), 99), "queued once");
         let mut order = Vec::new();
         for t in 0..9 {
             let lease = s.lease("a", 1, at(t0, t)).unwrap();
             for (id, _) in lease.games {
-                order.push(id);
+                order.push(id.0);
                 s.accept("a", id, at(t0, t));
             }
         }
-        assert_eq!(order, [0, 10, 1, 11, 2, 12, 3, 13, -1]);
+        assert_eq!(order, [0, 10, 1, 11, 2, 12, 3, 13, 99]);
         assert_eq!(s.generations_in(), [1, 2]);
     }
 
@@ -860,13 +869,13 @@ mod tests {
             s.lease("b", 8, t0).unwrap().games.is_empty(),
             "no copy either"
         );
-        s.accept("a", 0, t0).unwrap();
+        s.accept("a", g(0), t0).unwrap();
         assert!(s.generations_in().is_empty());
         s.set_paused(1, false);
         assert_eq!(ids(&s.lease("b", 8, t0).unwrap()), [1]);
         // A new generation keeps the pause state.
         s.set_paused(1, true);
-        s.start_generation(1, None, [(5, 5)]);
+        s.start_generation(1, None, [(g(5), 5)]);
         assert!(s.lease("b", 8, t0).unwrap().games.is_empty());
     }
 
@@ -889,18 +898,18 @@ mod tests {
         );
         assert_eq!(ids(&s.lease("c", 1, t0).unwrap()), [1], "one copy a game");
         // b's copy comes in first: a is told to drop its own.
-        assert!(s.accept("b", 2, t0).is_some());
-        assert_eq!(s.lease("a", 3, t0).unwrap().cancelled, [2]);
+        assert!(s.accept("b", g(2), t0).is_some());
+        assert_eq!(s.lease("a", 3, t0).unwrap().cancelled, [g(2)]);
     }
 
     #[test]
     fn a_removed_run_voids_its_tournament_games_not_its_exhibitions() {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("a", 1)], t0);
-        s.queue_exhibition(1, -7, -7);
+        s.queue_exhibition(1, g(97), 97);
         s.remove_run(1);
-        assert_eq!(s.holding("a", 0), Holding::Unknown);
-        assert_eq!(ids(&s.lease("a", 8, t0).unwrap()), [-7]);
+        assert_eq!(s.holding("a", g(0)), Holding::Unknown);
+        assert_eq!(ids(&s.lease("a", 8, t0).unwrap()), [97]);
         assert!(s.generations_in().is_empty());
     }
 
@@ -910,16 +919,16 @@ mod tests {
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
         s.join("u", 1, Rank::Untrusted, t0);
         s.join("v", 1, Rank::Untrusted, t0);
-        s.start_generation(1, None, [(0, 0)]);
+        s.start_generation(1, None, [(g(0), 0)]);
         assert_eq!(ids(&s.lease("u", 1, t0).unwrap()), [0]);
-        assert!(s.claim("u", 0), "u's result is held");
-        assert!(!s.claim("v", 0), "v does not hold it");
+        assert!(s.claim("u", g(0)), "u's result is held");
+        assert!(!s.claim("v", g(0)), "v does not hold it");
         assert!(
             s.lease("u", 1, t0).unwrap().games.is_empty(),
             "not to u again"
         );
         assert_eq!(ids(&s.lease("v", 1, t0).unwrap()), [0]);
-        let settled = s.accept("v", 0, t0).unwrap();
+        let settled = s.accept("v", g(0), t0).unwrap();
         assert!(settled.generation_in);
     }
 
@@ -930,9 +939,9 @@ mod tests {
         s.join("u", 1, Rank::Untrusted, t0);
         s.join("v", 1, Rank::Untrusted, t0);
         s.join("local", 1, Rank::Local, t0);
-        s.start_generation(1, None, [(0, 0)]);
+        s.start_generation(1, None, [(g(0), 0)]);
         s.lease("u", 1, t0).unwrap();
-        s.claim("u", 0);
+        s.claim("u", g(0));
         // v is untrusted and a local worker is live: the check is not v's.
         assert!(s.lease("v", 1, t0).unwrap().games.is_empty());
         assert_eq!(s.best_live_rank(&["u"], t0), Some(Rank::Local));
@@ -942,15 +951,15 @@ mod tests {
         s.join("local", 1, Rank::Local, t0);
         s.join("u", 1, Rank::Untrusted, at(t0, 40));
         s.join("v", 1, Rank::Untrusted, at(t0, 40));
-        s.start_generation(1, None, [(0, 0)]);
+        s.start_generation(1, None, [(g(0), 0)]);
         s.lease("u", 1, at(t0, 40)).unwrap();
-        s.claim("u", 0);
+        s.claim("u", g(0));
         assert_eq!(ids(&s.lease("v", 1, at(t0, 41)).unwrap()), [0]);
         // Exhibitions: not for untrusted workers.
-        assert!(s.queue_exhibition(1, -1, -1));
+        assert!(s.queue_exhibition(1, g(99), 99));
         assert!(s.lease("u", 8, at(t0, 42)).unwrap().games.is_empty());
         s.set_rank("u", Rank::Trusted);
-        assert_eq!(ids(&s.lease("u", 8, at(t0, 42)).unwrap()), [-1]);
+        assert_eq!(ids(&s.lease("u", 8, at(t0, 42)).unwrap()), [99]);
     }
 
     #[test]
@@ -959,21 +968,21 @@ mod tests {
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
         s.join("t", 1, Rank::Trusted, t0);
         s.join("w", 1, Rank::Trusted, t0);
-        s.start_generation(1, None, [(0, 0), (1, 1)]);
+        s.start_generation(1, None, [(g(0), 0), (g(1), 1)]);
         assert_eq!(ids(&s.lease("t", 1, t0).unwrap()), [0]);
-        assert!(s.accept("t", 0, t0).is_some());
-        assert!(s.queue_check(1, 0, 0, "t", &[]));
-        assert!(!s.queue_check(1, 0, 0, "t", &[]), "once");
+        assert!(s.accept("t", g(0), t0).is_some());
+        assert!(s.queue_check(1, g(0), 0, "t", &[]));
+        assert!(!s.queue_check(1, g(0), 0, "t", &[]), "once");
         assert_eq!(s.checks_pending(), 1);
         // Tournament games first; the check is not t's to play.
         assert_eq!(ids(&s.lease("t", 2, t0).unwrap()), [1]);
         assert_eq!(ids(&s.lease("w", 2, t0).unwrap()), [0]);
-        assert!(s.accept("w", 0, t0).is_some());
+        assert!(s.accept("w", g(0), t0).is_some());
         assert_eq!(s.checks_pending(), 0);
         // A finished run's checks stand.
-        s.queue_check(1, 0, 0, "w", &["late".to_string()]);
+        s.queue_check(1, g(0), 0, "w", &["late".to_string()]);
         assert_eq!(
-            s.holding("late", 0),
+            s.holding("late", g(0)),
             Holding::Held(&0),
             "a copy's holder may report"
         );
@@ -989,7 +998,7 @@ mod tests {
         s.quarantine("liar");
         assert!(!s.knows("liar"));
         assert!(s.lease("liar", 1, t0).is_none());
-        assert_eq!(s.holding("liar", 0), Holding::NotHeld);
+        assert_eq!(s.holding("liar", g(0)), Holding::NotHeld);
         assert_eq!(s.leases_outstanding(), 0);
         assert_eq!(
             ids(&s.lease("b", 2, t0).unwrap()),

@@ -32,7 +32,7 @@ macro_rules! outcome_columns {
     };
 }
 
-use crate::game::{GameKind, GenomeId, Player};
+use crate::game::{GameId, GameKind, GenomeId, Player};
 use arena::{Outcome, TeamStats, Winner};
 use evolution::{GenerationStats, RunConfig, genome_hash};
 use neural::Genome;
@@ -155,7 +155,7 @@ pub struct RunRow {
 /// A result the coordinator accepted, to be stored.
 #[derive(Debug, Clone)]
 pub struct AcceptedResult {
-    pub game: i64,
+    pub game: GameId,
     /// The worker whose word it is (with `verified`, the last of the
     /// workers that agreed).
     pub worker: String,
@@ -215,7 +215,7 @@ impl NewGenome {
 
 #[derive(Debug, Clone)]
 pub struct GameRow {
-    pub id: i64,
+    pub id: GameId,
     pub slot: usize,
     pub leg: u32,
     /// Index into the run's training worlds.
@@ -313,7 +313,7 @@ pub struct GenerationClose<'a> {
 #[derive(Debug, Clone)]
 pub struct PlannedExhibition {
     /// Numbered by the coordinator, like a tournament game.
-    pub id: i64,
+    pub id: GameId,
     /// [`GameKind::Replay`] or [`GameKind::Absolute`].
     pub kind: GameKind,
     /// Its number among its generation's games of its kind.
@@ -729,7 +729,7 @@ impl Store {
     /// is recorded as a determinism violation.
     pub async fn check_result(
         &self,
-        game: i64,
+        game: GameId,
         worker: &str,
         outcome: &Outcome,
     ) -> Result<Recorded> {
@@ -738,7 +738,7 @@ impl Store {
             outcome_columns!(),
             " FROM games WHERE id = ?"
         ))
-        .bind(game)
+        .bind(game.0)
         .fetch_optional(&self.pool)
         .await?;
         let verdict = compare(existing, outcome)?;
@@ -752,13 +752,13 @@ impl Store {
     /// Records a result that disagreed with the one accepted for its game.
     pub async fn record_violation(
         &self,
-        game: i64,
+        game: GameId,
         worker: &str,
         reported: &Outcome,
         accepted: &Outcome,
     ) -> Result<()> {
         sqlx::query("INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)")
-            .bind(game)
+            .bind(game.0)
             .bind(worker)
             .bind(format!(
                 "reported {}, accepted {}",
@@ -911,7 +911,7 @@ impl Store {
                 "INSERT INTO games (id, run_id, generation, purpose, idx, red, green, seed, side, sensor_robot, world) ",
             );
             q.push_values(rows, |mut b, (e, red, green)| {
-                b.push_bind(e.id)
+                b.push_bind(e.id.0)
                     .push_bind(run)
                     .push_bind(generation)
                     .push_bind(e.kind.code())
@@ -1252,11 +1252,11 @@ impl Store {
     }
 
     /// Marks results as agreed on by two workers.
-    pub async fn mark_verified(&self, games: &[i64]) -> Result<()> {
+    pub async fn mark_verified(&self, games: &[GameId]) -> Result<()> {
         let mut q = sqlx::QueryBuilder::new("UPDATE games SET verified = 1 WHERE id IN (");
         let mut list = q.separated(", ");
         for g in games {
-            list.push_bind(g);
+            list.push_bind(g.0);
         }
         q.push(")");
         q.build().execute(&self.pool).await?;
@@ -1533,7 +1533,7 @@ impl TryFrom<GameRecord> for GameRow {
 
     fn try_from(r: GameRecord) -> Result<GameRow> {
         Ok(GameRow {
-            id: r.id,
+            id: GameId(r.id),
             slot: int("games.slot", r.slot)?,
             leg: int("games.leg", r.leg)?,
             world: int("games.world", r.world)?,
@@ -1586,7 +1586,7 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
             generation: int("games.generation", r.generation)?,
             config: decode("run configuration", &r.config)?,
             game: PlannedExhibition {
-                id: r.id,
+                id: GameId(r.id),
                 kind,
                 idx: int("games.idx", r.idx.unwrap_or(-1))?,
                 red: player(r.red)?,
@@ -1688,7 +1688,7 @@ async fn store_results(
         ", worker, verified, replay) AS ("
     ));
     q.push_values(results.iter().zip(replays), |mut b, (r, replay)| {
-        b.push_bind(r.game);
+        b.push_bind(r.game.0);
         push_outcome(&mut b, &r.outcome);
         b.push_bind(&r.worker)
             .push_bind(i64::from(r.verified))
@@ -1962,7 +1962,7 @@ async fn insert_games(
             "INSERT INTO games (id, run_id, generation, purpose, slot, leg, world, red, green, seed) ",
         );
         q.push_values(chunk, |mut b, (g, red, green)| {
-            b.push_bind(g.id)
+            b.push_bind(g.id.0)
                 .push_bind(run)
                 .push_bind(generation)
                 .push_bind(GameKind::Tournament.code())

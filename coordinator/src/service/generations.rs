@@ -38,14 +38,14 @@ impl Coordinator {
             let Some(world) = config.world_spec(e.world) else {
                 tracing::error!(
                     run,
-                    game = e.id,
+                    game = e.id.0,
                     world = e.world,
                     "exhibition game in a world the run does not have; left out"
                 );
                 continue;
             };
             let spec = v1::GameSpec::describe(&proto::PlannedGame {
-                game_id: e.id,
+                game_id: e.id.0,
                 world,
                 config: &config.game,
                 red: e.red.wire(),
@@ -155,7 +155,7 @@ impl Coordinator {
                 .world_spec(game.world)
                 .with_context(|| format!("game {}: no training world {}", game.id, game.world))?;
             let spec = v1::GameSpec::describe(&proto::PlannedGame {
-                game_id: game.id,
+                game_id: game.id.0,
                 world,
                 config: &config.game,
                 red: game.red.as_str(),
@@ -200,7 +200,7 @@ impl Coordinator {
             .planned
             .iter()
             .map(|g: &PlannedGame| {
-                let id = s.next_game;
+                let id = GameId(s.next_game);
                 s.next_game += 1;
                 GameRow {
                     id,
@@ -568,7 +568,7 @@ pub(super) fn plan_exhibitions(
         .into_iter()
         .map(|e| PlannedExhibition {
             id: {
-                let id = *next_id;
+                let id = GameId(*next_id);
                 *next_id += 1;
                 id
             },

@@ -14,7 +14,7 @@
 //! planned and queued) and `trust` (whose word counts, spot checks, who
 //! decides a disagreement, quarantine).
 
-use crate::game::{GameKind, GenomeId};
+use crate::game::{GameId, GameKind, GenomeId};
 use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
@@ -176,7 +176,7 @@ struct State {
     /// Results accepted and not yet stored, by game, with the sequence
     /// number of their report (a report is acknowledged once every result
     /// it brought is stored).
-    unstored: HashMap<i64, (u64, AcceptedResult)>,
+    unstored: HashMap<GameId, (u64, AcceptedResult)>,
     accepted_seq: u64,
     /// Genomes already sent to each worker (with a lease): not sent again.
     sent: HashMap<String, HashSet<String>>,
@@ -185,10 +185,10 @@ struct State {
     /// How far each worker's word counts.
     trust: HashMap<String, Trust>,
     /// Results held until another worker agrees, by game: (worker, result).
-    votes: HashMap<i64, Vec<(String, Outcome)>>,
+    votes: HashMap<GameId, Vec<(String, Outcome)>>,
     /// Checks of results that count already, by game: the results given,
     /// the accepted one first.
-    checks: HashMap<i64, Vec<(String, Outcome)>>,
+    checks: HashMap<GameId, Vec<(String, Outcome)>>,
     /// Quarantined workers, with the reason.
     quarantined: HashMap<String, String>,
     /// Quarantines whose results the driver has still to discard.
@@ -708,7 +708,7 @@ impl Coordinator {
         Some(Lease {
             games,
             genomes,
-            cancelled: lease.cancelled,
+            cancelled: lease.cancelled.into_iter().map(|g| g.0).collect(),
         })
     }
 

@@ -61,8 +61,8 @@ impl Coordinator {
         // Results for games not held any more: compared with the accepted
         // one in memory, or else in the store.
         // (index, game, reported, accepted, already recorded by the store)
-        let mut conflicts: Vec<(usize, i64, Outcome, Outcome, bool)> = Vec::new();
-        let mut to_check: Vec<(usize, i64, Outcome)> = Vec::new();
+        let mut conflicts: Vec<(usize, GameId, Outcome, Outcome, bool)> = Vec::new();
+        let mut to_check: Vec<(usize, GameId, Outcome)> = Vec::new();
         let mut finished_runs = Vec::new();
         // Tournament results accepted (the games a second in `/metrics`),
         // and results of any kind.
@@ -78,7 +78,8 @@ impl Coordinator {
             s.sched.seen(worker, now);
             let seq = s.accepted_seq + 1;
             for (i, r) in results.iter().enumerate() {
-                let (max_ticks, held) = match s.sched.holding(worker, r.game_id) {
+                let id = GameId(r.game_id);
+                let (max_ticks, held) = match s.sched.holding(worker, id) {
                     Holding::NotHeld => {
                         verdicts[i] =
                             Verdict::Rejected("this game is not leased to this worker".into());
@@ -95,12 +96,12 @@ impl Coordinator {
                     }
                 };
                 let Some(kind) = held else {
-                    match s.unstored.get(&r.game_id) {
+                    match s.unstored.get(&id) {
                         Some((_, a)) if a.outcome == outcome => {
                             self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
                         }
-                        Some((_, a)) => conflicts.push((i, r.game_id, outcome, a.outcome, false)),
-                        None => to_check.push((i, r.game_id, outcome)),
+                        Some((_, a)) => conflicts.push((i, id, outcome, a.outcome, false)),
+                        None => to_check.push((i, id, outcome)),
                     }
                     continue;
                 };
@@ -125,7 +126,7 @@ impl Coordinator {
                 };
                 // A check of a result that counts already: it settles who
                 // told the truth, and adds no result.
-                if let Some(check) = s.checks.get_mut(&r.game_id) {
+                if let Some(check) = s.checks.get_mut(&id) {
                     if check.iter().any(|(w, _)| w == worker) {
                         continue; // said again
                     }
@@ -134,22 +135,22 @@ impl Coordinator {
                     let check = check.clone();
                     let Some(agreed) = decide(s, &check, now) else {
                         tracing::warn!(
-                            game = r.game_id,
+                            game = id.0,
                             "a check disagrees with an accepted result; another worker plays the game"
                         );
-                        s.sched.claim(worker, r.game_id);
+                        s.sched.claim(worker, id);
                         continue;
                     };
-                    let check = s.checks.remove(&r.game_id).unwrap_or_default();
-                    s.sched.accept(worker, r.game_id, now);
+                    let check = s.checks.remove(&id).unwrap_or_default();
+                    s.sched.accept(worker, id, now);
                     if check.first().is_some_and(|(_, o)| *o == agreed) {
                         self.counters.verified.fetch_add(1, Ordering::Relaxed);
-                        match s.unstored.get_mut(&r.game_id) {
+                        match s.unstored.get_mut(&id) {
                             Some((_, a)) => a.verified = true,
-                            None => verified_later.push(r.game_id),
+                            None => verified_later.push(id),
                         }
                     }
-                    settle_votes(s, &check, agreed, r.game_id, self);
+                    settle_votes(s, &check, agreed, id, self);
                     continue;
                 }
                 // An untrusted worker's result waits for another worker's.
@@ -158,10 +159,8 @@ impl Coordinator {
                 // The result that counts, and on whose word.
                 let mut outcome = outcome;
                 let mut by = worker.to_string();
-                if kind.is_tournament()
-                    && (rank == Rank::Untrusted || s.votes.contains_key(&r.game_id))
-                {
-                    let votes = s.votes.entry(r.game_id).or_default();
+                if kind.is_tournament() && (rank == Rank::Untrusted || s.votes.contains_key(&id)) {
+                    let votes = s.votes.entry(id).or_default();
                     if votes.iter().any(|(w, _)| w == worker) {
                         continue; // said again: the same vote
                     }
@@ -173,12 +172,12 @@ impl Coordinator {
                     let Some(agreed) = decide(s, &votes, now) else {
                         if votes.iter().any(|(_, o)| *o != outcome) {
                             tracing::warn!(
-                                game = r.game_id,
+                                game = id.0,
                                 votes = votes.len(),
                                 "workers disagree on a result; another worker plays the game"
                             );
                         }
-                        s.sched.claim(worker, r.game_id);
+                        s.sched.claim(worker, id);
                         let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
                         let alone = s.sched.best_live_rank(&voters, now).is_none();
                         let quiet = s
@@ -187,15 +186,15 @@ impl Coordinator {
                         if alone && !quiet {
                             s.alone_warned = Some(now);
                             tracing::warn!(
-                                game = r.game_id,
+                                game = id.0,
                                 worker,
                                 "an untrusted worker's result waits for another worker to check it, and no other worker is live: start one (or a local worker), or trust workers at join with --trust-after 0"
                             );
                         }
                         continue;
                     };
-                    let votes = s.votes.remove(&r.game_id).unwrap_or_default();
-                    settle_votes(s, &votes, agreed, r.game_id, self);
+                    let votes = s.votes.remove(&id).unwrap_or_default();
+                    settle_votes(s, &votes, agreed, id, self);
                     // Decided, perhaps against this very report.
                     outcome = agreed;
                     if let Some((w, _)) = votes.iter().find(|(_, o)| *o == agreed) {
@@ -211,12 +210,12 @@ impl Coordinator {
                     && !verified
                     && spot_checked(
                         self.verification_seed,
-                        r.game_id,
+                        id.0,
                         worker,
                         self.verification.spot_check,
                     );
                 // Whoever else holds a copy is told it need not finish it.
-                let Some(settled) = s.sched.accept(worker, r.game_id, now) else {
+                let Some(settled) = s.sched.accept(worker, id, now) else {
                     continue;
                 };
                 buffered += 1;
@@ -226,13 +225,12 @@ impl Coordinator {
                 if check {
                     s.sched.queue_check(
                         settled.run,
-                        r.game_id,
+                        id,
                         settled.game.clone(),
                         worker,
                         &settled.others,
                     );
-                    s.checks
-                        .insert(r.game_id, vec![(worker.to_string(), outcome)]);
+                    s.checks.insert(id, vec![(worker.to_string(), outcome)]);
                 }
                 if let Some(run) = s.runs.get_mut(&settled.run) {
                     let index = settled.game.index;
@@ -244,11 +242,11 @@ impl Coordinator {
                     finished_runs.push(settled.run);
                 }
                 s.unstored.insert(
-                    r.game_id,
+                    id,
                     (
                         seq,
                         AcceptedResult {
-                            game: r.game_id,
+                            game: id,
                             worker: by,
                             outcome,
                             verified,
@@ -301,7 +299,7 @@ impl Coordinator {
         for (i, game, reported, stored, recorded) in conflicts {
             self.counters.violations.fetch_add(1, Ordering::Relaxed);
             tracing::error!(
-                game,
+                game = game.0,
                 worker,
                 ?stored,
                 ?reported,

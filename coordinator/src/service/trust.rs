@@ -86,7 +86,7 @@ pub(super) fn settle_votes(
     s: &mut State,
     votes: &[(String, Outcome)],
     agreed: Outcome,
-    game: i64,
+    game: GameId,
     c: &Coordinator,
 ) {
     for (w, said) in votes {
@@ -129,7 +129,7 @@ fn quarantine(s: &mut State, worker: &str, reason: String, counters: &Counters) 
     s.votes.retain(|_, v| !v.is_empty());
     // A check of its own result is moot (the result is discarded); a check
     // it gave no longer counts.
-    let moot: Vec<i64> = s
+    let moot: Vec<GameId> = s
         .checks
         .iter()
         .filter(|(_, c)| c.first().is_some_and(|(w, _)| w == worker))
