@@ -162,6 +162,8 @@ pub struct AcceptedResult {
     pub outcome: Outcome,
     /// Two workers agreed on it.
     pub verified: bool,
+    /// What its game is played for.
+    pub kind: GameKind,
     /// An exhibition game's replay, as the worker sent it (JSON): stored
     /// compressed.
     pub replay: Option<std::sync::Arc<[u8]>>,
@@ -718,6 +720,12 @@ impl Store {
             return Ok(StoredResults::default());
         }
         let replays = compress_replays(results).await?;
+        if results.iter().all(|r| r.kind.is_tournament()) {
+            // One statement, which SQLite commits on its own (the bulk of
+            // results: no transaction to open and close).
+            let mut c = self.pool.acquire().await?;
+            return store_results(&mut c, results, &replays).await;
+        }
         let mut tx = self.write().await?;
         let stored = store_results(&mut tx, results, &replays).await?;
         tx.commit().await?;
@@ -1670,40 +1678,67 @@ async fn compress_replays(results: &[AcceptedResult]) -> Result<Vec<Option<Vec<u
     Ok(out)
 }
 
-/// Writes results (with `replays`, compressed, in the same order) into
-/// the games that have none yet, in one statement; then, for each
-/// absolute-fitness measurement whose last game this was, the measurement.
-async fn store_results(
-    tx: &mut sqlx::SqliteConnection,
-    results: &[AcceptedResult],
-    replays: &[Option<Vec<u8>>],
-) -> Result<StoredResults> {
-    let mut stored = StoredResults::default();
-    if results.is_empty() {
-        return Ok(stored);
-    }
+/// The statement that writes results into the games that have none yet:
+/// with `returning`, it names each game written (run, generation, purpose).
+fn update_results<'a>(
+    rows: impl Iterator<Item = (&'a AcceptedResult, Option<&'a [u8]>)>,
+    returning: bool,
+) -> sqlx::QueryBuilder<sqlx::Sqlite> {
     let mut q = sqlx::QueryBuilder::new(concat!(
         "WITH r (id, ",
         outcome_columns!(),
         ", worker, verified, replay) AS ("
     ));
-    q.push_values(results.iter().zip(replays), |mut b, (r, replay)| {
+    q.push_values(rows, |mut b, (r, replay)| {
         b.push_bind(r.game.0);
         push_outcome(&mut b, &r.outcome);
         b.push_bind(&r.worker)
             .push_bind(i64::from(r.verified))
-            .push_bind(replay.as_deref());
+            .push_bind(replay);
     });
     q.push(concat!(
         ") UPDATE games SET ",
         outcome_columns!(from "r"),
         ", worker = r.worker, verified = r.verified, replay = r.replay,
          finished_ms = CAST(unixepoch('subsec') * 1000 AS INTEGER) FROM r
-         WHERE games.id = r.id AND games.winner IS NULL
-         RETURNING games.run_id, games.generation, games.purpose"
+         WHERE games.id = r.id AND games.winner IS NULL"
     ));
-    let written: Vec<(i64, i64, i64)> = q.build_query_as().fetch_all(&mut *tx).await?;
-    stored.count = written.len() as u64;
+    if returning {
+        q.push(" RETURNING games.run_id, games.generation, games.purpose");
+    }
+    q
+}
+
+/// Writes results (with `replays`, compressed, in the same order) into
+/// the games that have none yet: the tournament games' in one statement
+/// (the bulk: nothing is read back), the exhibition games' in another,
+/// which names the games written; then, for each absolute-fitness
+/// measurement whose last game this was, the measurement.
+async fn store_results(
+    tx: &mut sqlx::SqliteConnection,
+    results: &[AcceptedResult],
+    replays: &[Option<Vec<u8>>],
+) -> Result<StoredResults> {
+    let mut stored = StoredResults::default();
+    let (tournament, exhibition): (Vec<_>, Vec<_>) = results
+        .iter()
+        .zip(replays.iter().map(Option::as_deref))
+        .partition(|(r, _)| r.kind.is_tournament());
+    if !tournament.is_empty() {
+        stored.count += update_results(tournament.into_iter(), false)
+            .build()
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+    }
+    if exhibition.is_empty() {
+        return Ok(stored);
+    }
+    let written: Vec<(i64, i64, i64)> = update_results(exhibition.into_iter(), true)
+        .build_query_as()
+        .fetch_all(&mut *tx)
+        .await?;
+    stored.count += written.len() as u64;
     let mut measured = std::collections::BTreeSet::new();
     for (run, generation, purpose) in written {
         let generation: u32 = int("games.generation", generation)?;

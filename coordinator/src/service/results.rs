@@ -250,6 +250,7 @@ impl Coordinator {
                             worker: by,
                             outcome,
                             verified,
+                            kind,
                             replay,
                         },
                     ),
