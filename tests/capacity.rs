@@ -138,7 +138,8 @@ async fn simulated_worker(
         .join(v1::JoinRequest {
             name: format!("simulated-{n}"),
             threads: 1,
-            version: env!("CARGO_PKG_VERSION").to_string(),
+            version: proto::RELEASE.into(),
+            protocol: proto::PROTOCOL,
         })
         .await
         .expect("join")

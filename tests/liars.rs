@@ -114,7 +114,8 @@ async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) 
             } else {
                 1
             },
-            version: proto::PROTOCOL_VERSION.into(),
+            version: proto::RELEASE.into(),
+            protocol: proto::PROTOCOL,
         })
         .await
     {

@@ -267,7 +267,8 @@ fn wrong_tokens_and_foreign_results_are_refused() {
             .join(proto::v1::JoinRequest {
                 name: "rogue".into(),
                 threads: 1,
-                version: proto::PROTOCOL_VERSION.into(),
+                version: proto::RELEASE.into(),
+                protocol: proto::PROTOCOL,
             })
             .await
             .unwrap()
@@ -275,16 +276,16 @@ fn wrong_tokens_and_foreign_results_are_refused() {
             .worker_id;
         // A worker of another protocol version, or with a name past the
         // bound, is refused at join with a status that says why.
-        for (name, version, code, says) in [
+        for (name, protocol, code, says) in [
             (
                 "old".to_string(),
-                "99.0.0",
-                tonic::Code::FailedPrecondition,
-                "version",
+                1,
+                tonic::Code::PermissionDenied,
+                "protocol",
             ),
             (
                 "x".repeat(10_000),
-                proto::PROTOCOL_VERSION,
+                proto::PROTOCOL,
                 tonic::Code::InvalidArgument,
                 "name",
             ),
@@ -293,7 +294,8 @@ fn wrong_tokens_and_foreign_results_are_refused() {
                 .join(proto::v1::JoinRequest {
                     name,
                     threads: 1,
-                    version: version.into(),
+                    version: proto::RELEASE.into(),
+                    protocol,
                 })
                 .await
                 .unwrap_err();
@@ -390,6 +392,7 @@ generations = 12
 
 [game]
 max_ticks = 150
+placement = "home"
 
 [absolute_fitness]
 every = 4
@@ -407,8 +410,12 @@ opponents = 1
 
 /// The coordinator and `evolution::Run` (the in-process run the
 /// `experiment` command makes) compute the same generations, absolute
-/// fitness and champion — also with every training option on, and across
-/// a SIGKILL of the coordinator (the hall of fame is rebuilt from the store).
+/// fitness and champion — also with every training option on, robots
+/// starting by their goals (the placement travels to the workers in the
+/// game spec, the champion is measured against KB in the run's own game),
+/// and across a SIGKILL of the coordinator (the hall of fame is rebuilt
+/// from the store). A `--run-config` that names the run but differs from
+/// its stored configuration is refused, naming the field.
 #[test]
 fn the_service_and_an_in_process_run_agree() {
     let config = evolution::RunConfig::parse(TRAINING, evolution::config::Format::Toml).unwrap();
@@ -436,14 +443,57 @@ fn the_service_and_an_in_process_run_agree() {
         generations_done(ports.http, 1).is_some_and(|g| g >= 5)
     });
     coordinator.kill();
+    let other = dir.path().join("other.toml");
+    std::fs::write(
+        &other,
+        TRAINING.replace("placement = \"home\"", "placement = \"anywhere\""),
+    )
+    .unwrap();
+    let refused = std::process::Command::new(bin_dir().join("coordinator"))
+        .args([
+            "--db",
+            db.to_str().unwrap(),
+            "--run-config",
+            other.to_str().unwrap(),
+        ])
+        .args([
+            "--http",
+            "127.0.0.1:0",
+            "--grpc",
+            "127.0.0.1:0",
+            "--local-workers",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("game.placement: \"home\" stored, \"anywhere\" in the file"),
+        "{stderr}"
+    );
     let _c = start_coordinator(
         &db,
         &ports,
-        &["--no-default-run", "--local-workers", "2"],
+        &[
+            "--run-config",
+            path.to_str().unwrap(),
+            "--local-workers",
+            "2",
+        ],
         &log,
     );
+    let stored = json(ports.http, "/api/runs/1");
+    assert_eq!(stored["config"]["game"]["placement"], "home");
+    assert_eq!(stored["config"]["game"]["home_radius"], 1.0);
     wait_finished(ports.http);
     assert_same_as_run(ports.http, 1, &run);
+    // The champion's replay shows where the robots started.
+    wait_for(LIMIT, || {
+        http_get(ports.http, "/api/runs/1/replay?generation=11&index=0").is_ok()
+    });
+    let replay = json(ports.http, "/api/runs/1/replay?generation=11&index=0");
+    assert_eq!(replay["placement"], "home");
     let history = run.history();
     // Absolute fitness, measured through the workers, as in-process.
     wait_for(LIMIT, || {

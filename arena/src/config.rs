@@ -34,6 +34,51 @@ pub const START_GOAL_SEPARATION: f32 = 1.0;
 /// least the world's minimal-competence distance `D` apart.
 pub const GOAL_WALL_CLEARANCE: f32 = 0.4;
 
+/// Where robots start (docs/MODEL.md §3.4).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlacementRule {
+    /// Anywhere in free space at least `START_GOAL_SEPARATION` from both
+    /// goals: the rule of every release before the option existed, and the
+    /// yardstick game of `evoctf evaluate`.
+    #[default]
+    Anywhere,
+    /// By their own goal, as the paper's Fig. 4a shows them ("clustered
+    /// around their respective goal objects"): each robot at a straight-line
+    /// distance within `home_min..=home_radius` of its own team's goal
+    /// centre, and at least `START_GOAL_SEPARATION` from the opponent's.
+    Home,
+}
+
+impl PlacementRule {
+    /// The name configurations and the wire use: `anywhere`, `home`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlacementRule::Anywhere => "anywhere",
+            PlacementRule::Home => "home",
+        }
+    }
+}
+
+impl std::fmt::Display for PlacementRule {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for PlacementRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "anywhere" => Ok(PlacementRule::Anywhere),
+            "home" => Ok(PlacementRule::Home),
+            other => Err(format!(
+                "{other:?} is not a placement: `anywhere` or `home`"
+            )),
+        }
+    }
+}
+
 /// What varies between experiments. Every field is optional in JSON.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -48,6 +93,15 @@ pub struct GameConfig {
     pub field_of_view: f32,
     /// Sensor range in metres, 0.5..=100. Default 4.
     pub sensor_range: f32,
+    /// Where robots start: `anywhere` (default) or `home`.
+    pub placement: PlacementRule,
+    /// With `home`: the least distance from a robot's centre to its own
+    /// goal's centre, in metres, 0.3..=5. Default 0.4. Checked with
+    /// `anywhere` too (the value is stored and shown).
+    pub home_min: f32,
+    /// With `home`: the greatest such distance, in metres, above
+    /// `home_min` and at most 10. Default 1.
+    pub home_radius: f32,
 }
 
 impl Default for GameConfig {
@@ -58,6 +112,9 @@ impl Default for GameConfig {
             max_ticks: 1000,
             field_of_view: 180.0,
             sensor_range: 4.0,
+            placement: PlacementRule::Anywhere,
+            home_min: 0.4,
+            home_radius: 1.0,
         }
     }
 }
@@ -81,9 +138,38 @@ pub mod limits {
     pub const FIELD_OF_VIEW: RangeInclusive<f32> = 30.0..=180.0;
     /// Metres.
     pub const SENSOR_RANGE: RangeInclusive<f32> = 0.5..=100.0;
+    /// Metres: `home_min`. A robot this close to its goal's centre is
+    /// clear of the goal (0.25 m would touch it).
+    pub const HOME_MIN: RangeInclusive<f32> = 0.3..=5.0;
+    /// Metres: `home_radius`, which must also exceed `home_min` by
+    /// [`HOME_WIDTH`] at least.
+    pub const HOME_RADIUS: RangeInclusive<f32> = 0.4..=10.0;
+    /// Metres: the least width of the ring robots start in.
+    pub const HOME_WIDTH: f32 = 0.1;
 }
 
 impl GameConfig {
+    /// The game in one line, for people (the run page).
+    pub fn summary(&self) -> String {
+        let start = match self.placement {
+            PlacementRule::Anywhere => format!(
+                "robots start anywhere (at least {START_GOAL_SEPARATION} m from both goals)"
+            ),
+            PlacementRule::Home => format!(
+                "robots start by their own goal ({}–{} m from it)",
+                self.home_min, self.home_radius
+            ),
+        };
+        format!(
+            "{} robots a side, {start}; at most {} ticks; {} sectors over {}°, range {} m",
+            self.robots_per_team,
+            self.max_ticks,
+            self.sensor_sectors,
+            self.field_of_view,
+            self.sensor_range
+        )
+    }
+
     /// The number of network inputs this configuration's sensor produces.
     pub fn inputs(&self) -> usize {
         crate::sensor::CLASSES * self.sensor_sectors
@@ -140,6 +226,37 @@ impl GameConfig {
                     SENSOR_RANGE.start(),
                     SENSOR_RANGE.end(),
                     self.sensor_range
+                ),
+            );
+        }
+        if !HOME_MIN.contains(&self.home_min) {
+            return err(
+                "home_min",
+                format!(
+                    "must be within {}..={} metres, found {}",
+                    HOME_MIN.start(),
+                    HOME_MIN.end(),
+                    self.home_min
+                ),
+            );
+        }
+        if !HOME_RADIUS.contains(&self.home_radius) {
+            return err(
+                "home_radius",
+                format!(
+                    "must be within {}..={} metres, found {}",
+                    HOME_RADIUS.start(),
+                    HOME_RADIUS.end(),
+                    self.home_radius
+                ),
+            );
+        }
+        if self.home_radius < self.home_min + HOME_WIDTH {
+            return err(
+                "home_radius",
+                format!(
+                    "must exceed home_min ({}) by {HOME_WIDTH} m at least, found {}",
+                    self.home_min, self.home_radius
                 ),
             );
         }

@@ -46,12 +46,14 @@ pub enum GameError {
     #[error("invalid placement: {0}")]
     InvalidPlacement(String),
     #[error(
-        "world {world}: no room to place {what} (seed {seed}); the world is too cramped for this configuration"
+        "world {world}: no room to place {what} (seed {seed}, {rule}); the world is too cramped for this configuration"
     )]
     Placement {
         world: String,
         what: &'static str,
         seed: u64,
+        /// The placement rule, as people read it.
+        rule: String,
     },
 }
 
@@ -65,65 +67,172 @@ pub struct Placement {
 }
 
 impl Placement {
-    /// Draws goals, then robots, uniformly in free space by rejection, with
-    /// the separations documented in [`crate::config`].
-    pub fn draw(world: &World, robots_per_team: usize, seed: u64) -> Result<Placement, GameError> {
+    /// Draws goals, then robots, uniformly by rejection, with the
+    /// separations documented in [`crate::config`] and the configuration's
+    /// [`PlacementRule`]: `anywhere` draws robots in all free space, `home`
+    /// in the ring around their own goal (where a ring has no room for
+    /// them, the goals are drawn again, up to [`HOME_GOAL_DRAWS`] times).
+    pub fn draw(world: &World, config: &GameConfig, seed: u64) -> Result<Placement, GameError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let fail = |what| GameError::Placement {
             world: world.name.clone(),
             what,
             seed,
+            rule: placement_rule_text(config),
         };
-        let sample = |clearance: f32, rng: &mut ChaCha8Rng| -> Option<Vec2> {
-            for _ in 0..2000 {
-                let p = Vec2::new(
-                    rng.random_range(clearance..world.width - clearance),
-                    rng.random_range(clearance..world.height - clearance),
-                );
-                if world.clearance(p) >= clearance {
-                    return Some(p);
-                }
+        let n = config.robots_per_team;
+        match config.placement {
+            PlacementRule::Anywhere => {
+                // Exactly the draws of every release before the option.
+                let goals = draw_goals(world, &mut rng).ok_or_else(|| fail("the goals"))?;
+                let robots = draw_robots(n, &goals, Apart::BothGoals, &mut rng, |rng, _| {
+                    sample(world, START_WALL_CLEARANCE, rng)
+                })
+                .ok_or_else(|| fail("the robots"))?;
+                Ok(Placement { goals, robots })
             }
-            None
-        };
-        let goal_gap = world.minimal_competence_distance();
-        let mut goals = None;
-        for _ in 0..200 {
-            let a = sample(GOAL_WALL_CLEARANCE, &mut rng).ok_or_else(|| fail("the goals"))?;
-            let b = sample(GOAL_WALL_CLEARANCE, &mut rng).ok_or_else(|| fail("the goals"))?;
-            if a.distance(b) >= goal_gap {
-                goals = Some([a, b]);
-                break;
-            }
-        }
-        let goals = goals.ok_or_else(|| fail("the goals"))?;
-        let mut robots: Vec<Pose> = Vec::with_capacity(2 * robots_per_team);
-        for _ in 0..2 * robots_per_team {
-            let mut placed = false;
-            for _ in 0..500 {
-                let p = sample(START_WALL_CLEARANCE, &mut rng).ok_or_else(|| fail("the robots"))?;
-                let heading = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
-                if goals.iter().all(|g| g.distance(p) >= START_GOAL_SEPARATION)
-                    && robots
-                        .iter()
-                        .all(|r| r.position.distance(p) >= START_ROBOT_SEPARATION)
-                {
-                    robots.push(Pose {
-                        position: p,
-                        heading,
+            PlacementRule::Home => {
+                let (near, far) = (config.home_min, config.home_radius);
+                for _ in 0..HOME_GOAL_DRAWS {
+                    let goals = draw_goals(world, &mut rng).ok_or_else(|| fail("the goals"))?;
+                    let robots = draw_robots(n, &goals, Apart::OpponentGoal, &mut rng, |rng, i| {
+                        let home = goals[usize::from(i >= n)];
+                        sample_ring(world, home, near, far, rng)
                     });
-                    placed = true;
-                    break;
+                    if let Some(robots) = robots {
+                        return Ok(Placement { goals, robots });
+                    }
                 }
-            }
-            if !placed {
-                return Err(fail("the robots"));
+                Err(fail("the robots"))
             }
         }
-        Ok(Placement { goals, robots })
     }
 }
 
+/// The goals a robot starts `START_GOAL_SEPARATION` away from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Apart {
+    /// Both (`anywhere`).
+    BothGoals,
+    /// The opponent's only: the ring keeps the own goal at its distance
+    /// (`home`).
+    OpponentGoal,
+}
+
+/// How often a `home` placement draws the goals again when a ring has no
+/// room for its robots.
+pub const HOME_GOAL_DRAWS: usize = 50;
+
+/// The placement rule as an error message states it.
+fn placement_rule_text(config: &GameConfig) -> String {
+    match config.placement {
+        PlacementRule::Anywhere => format!(
+            "placement anywhere: robots at least {START_WALL_CLEARANCE} m from walls, {START_ROBOT_SEPARATION} m apart and {START_GOAL_SEPARATION} m from both goals"
+        ),
+        PlacementRule::Home => format!(
+            "placement home: robots {}–{} m from their own goal, at least {START_GOAL_SEPARATION} m from the other, {START_WALL_CLEARANCE} m from walls and {START_ROBOT_SEPARATION} m apart",
+            config.home_min, config.home_radius
+        ),
+    }
+}
+
+/// A point uniformly in the world with at least `clearance` to every wall,
+/// by rejection (2000 tries).
+fn sample(world: &World, clearance: f32, rng: &mut ChaCha8Rng) -> Option<Vec2> {
+    for _ in 0..2000 {
+        let p = Vec2::new(
+            rng.random_range(clearance..world.width - clearance),
+            rng.random_range(clearance..world.height - clearance),
+        );
+        if world.clearance(p) >= clearance {
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// A point uniformly (by area) in the ring `near..far` around `centre`,
+/// inside the world and at least `START_WALL_CLEARANCE` from every wall, by
+/// rejection (2000 tries).
+fn sample_ring(
+    world: &World,
+    centre: Vec2,
+    near: f32,
+    far: f32,
+    rng: &mut ChaCha8Rng,
+) -> Option<Vec2> {
+    let (near2, far2) = (near * near, far * far);
+    for _ in 0..2000 {
+        let r = rng.random_range(near2..far2).sqrt();
+        let angle = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+        let p = centre + unit(angle) * r;
+        let inside = p.x >= START_WALL_CLEARANCE
+            && p.y >= START_WALL_CLEARANCE
+            && p.x <= world.width - START_WALL_CLEARANCE
+            && p.y <= world.height - START_WALL_CLEARANCE;
+        let distance = p.distance(centre);
+        if inside && (near..=far).contains(&distance) && world.clearance(p) >= START_WALL_CLEARANCE
+        {
+            return Some(p);
+        }
+    }
+    None
+}
+
+/// Two goals at least `GOAL_WALL_CLEARANCE` from walls and `D` apart.
+fn draw_goals(world: &World, rng: &mut ChaCha8Rng) -> Option<[Vec2; 2]> {
+    let goal_gap = world.minimal_competence_distance();
+    for _ in 0..200 {
+        let a = sample(world, GOAL_WALL_CLEARANCE, rng)?;
+        let b = sample(world, GOAL_WALL_CLEARANCE, rng)?;
+        if a.distance(b) >= goal_gap {
+            return Some([a, b]);
+        }
+    }
+    None
+}
+
+/// `2n` robots, red first, each at a point `candidate` draws (given the
+/// robot's index) and a uniform heading, at least `START_GOAL_SEPARATION`
+/// from the goals `apart_from` names for it and `START_ROBOT_SEPARATION`
+/// from the others (500 tries each).
+fn draw_robots(
+    n: usize,
+    goals: &[Vec2; 2],
+    apart_from: Apart,
+    rng: &mut ChaCha8Rng,
+    mut candidate: impl FnMut(&mut ChaCha8Rng, usize) -> Option<Vec2>,
+) -> Option<Vec<Pose>> {
+    let mut robots: Vec<Pose> = Vec::with_capacity(2 * n);
+    for i in 0..2 * n {
+        let own = usize::from(i >= n);
+        let mut placed = false;
+        for _ in 0..500 {
+            let p = candidate(rng, i)?;
+            let heading = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
+            let far_enough = goals.iter().enumerate().all(|(g, goal)| {
+                (apart_from == Apart::OpponentGoal && g == own)
+                    || goal.distance(p) >= START_GOAL_SEPARATION
+            });
+            if far_enough
+                && robots
+                    .iter()
+                    .all(|r| r.position.distance(p) >= START_ROBOT_SEPARATION)
+            {
+                robots.push(Pose {
+                    position: p,
+                    heading,
+                });
+                placed = true;
+                break;
+            }
+        }
+        if !placed {
+            return None;
+        }
+    }
+    Some(robots)
+}
 #[derive(Debug, Clone)]
 struct Robot {
     team: Team,
@@ -301,7 +410,7 @@ impl<'a> Game<'a> {
         let placement = match places {
             Places::Seed(seed) => {
                 check_controllers(config, red, green)?;
-                Placement::draw(world, config.robots_per_team, seed)?
+                Placement::draw(world, config, seed)?
             }
             Places::Given(placement) => placement,
         };

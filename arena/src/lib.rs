@@ -16,7 +16,7 @@ pub mod replay;
 pub mod sensor;
 pub mod world;
 
-pub use config::{ConfigError, GameConfig};
+pub use config::{ConfigError, GameConfig, PlacementRule};
 pub use game::{Arena, Controller, Game, GameError, Placement};
 pub use geom::Pose;
 pub use outcome::{Outcome, Team, TeamStats, Winner};

@@ -5,7 +5,7 @@
 //! (optional, one robot) are quantised to 0–255. A 1000-tick game of six
 //! robots is about 100 KB of JSON before compression.
 
-use crate::config::GameConfig;
+use crate::config::{GameConfig, PlacementRule};
 use crate::geom::Pose;
 use crate::geom::Vec2;
 use crate::outcome::{Outcome, Team};
@@ -52,6 +52,10 @@ pub struct SensorTrack {
 pub struct Replay {
     pub world: World,
     pub robots_per_team: usize,
+    /// Where the robots started by rule (absent in replays recorded before
+    /// the option: `anywhere`, the only rule then).
+    #[serde(default)]
+    pub placement: PlacementRule,
     /// Red's goal, then green's, in metres.
     pub goals: [[f32; 2]; 2],
     pub robots: Vec<Track>,
@@ -64,6 +68,7 @@ pub struct Replay {
 pub(crate) struct ReplayRecorder {
     world: World,
     robots_per_team: usize,
+    placement: PlacementRule,
     goals: [[f32; 2]; 2],
     robots: Vec<Track>,
     sensor: Option<SensorTrack>,
@@ -103,6 +108,7 @@ impl ReplayRecorder {
         ReplayRecorder {
             world: world.clone(),
             robots_per_team: config.robots_per_team,
+            placement: config.placement,
             goals: goals.map(|g| [g.x, g.y]),
             robots,
             sensor: sensor_robot.map(|robot| SensorTrack {
@@ -140,6 +146,7 @@ impl ReplayRecorder {
         Replay {
             world: self.world,
             robots_per_team: self.robots_per_team,
+            placement: self.placement,
             goals: self.goals,
             robots: self.robots,
             outcome,

@@ -224,7 +224,15 @@ fn worlds_are_valid_and_connected() {
         assert!(w.is_connected(config_radius(), 0.05), "random:{seed}");
         assert_eq!(World::random(seed), w, "a pure function of the seed");
         // Every seed gives a placeable game.
-        assert!(Placement::draw(&w, 3, seed).is_ok(), "random:{seed}");
+        assert!(
+            Placement::draw(&w, &GameConfig::default(), seed).is_ok(),
+            "random:{seed}"
+        );
+        let home = GameConfig {
+            placement: PlacementRule::Home,
+            ..GameConfig::default()
+        };
+        assert!(Placement::draw(&w, &home, seed).is_ok(), "random:{seed}");
     }
     assert_ne!(World::random(1), World::random(2));
 }
@@ -278,7 +286,7 @@ fn placements_keep_their_separations() {
     use arena::config::*;
     let world = World::builtin("fig6").unwrap();
     for seed in 0..50 {
-        let p = Placement::draw(&world, 3, seed).unwrap();
+        let p = Placement::draw(&world, &GameConfig::default(), seed).unwrap();
         assert!(p.goals[0].distance(p.goals[1]) >= world.minimal_competence_distance());
         for g in p.goals {
             assert!(world.clearance(g) >= GOAL_WALL_CLEARANCE);
@@ -293,4 +301,160 @@ fn placements_keep_their_separations() {
             }
         }
     }
+}
+
+/// A digest of the places `anywhere` draws for 200 seeds in four worlds
+/// and three team sizes, computed with the code of release 0.3 (before the
+/// placement option): the rule every earlier run was played with.
+#[test]
+fn anywhere_draws_the_places_of_every_earlier_release() {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |v: f32| {
+        for b in v.to_bits().to_le_bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for w in [
+        World::builtin("fig6").unwrap(),
+        World::builtin("open").unwrap(),
+        World::random(9001),
+        World::random(101),
+    ] {
+        for n in [1usize, 3, 5] {
+            let config = GameConfig {
+                robots_per_team: n,
+                ..GameConfig::default()
+            };
+            for seed in 0..200u64 {
+                let p = Placement::draw(&w, &config, seed).unwrap();
+                for g in p.goals {
+                    eat(g.x);
+                    eat(g.y);
+                }
+                for r in p.robots {
+                    eat(r.position.x);
+                    eat(r.position.y);
+                    eat(r.heading);
+                }
+            }
+        }
+    }
+    assert_eq!(h, ANYWHERE_DIGEST, "{h:#018x}");
+}
+
+const ANYWHERE_DIGEST: u64 = 0x9b55_ac46_7f34_ddf6;
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig::with_cases(256))]
+
+    /// `home` places every robot in the ring around its own goal, clear of
+    /// the opponent's goal, the walls and the other robots; goals as ever.
+    #[test]
+    fn home_placements_obey_their_rules(
+        seed in proptest::prelude::any::<u64>(),
+        world in 0u64..12,
+        robots in 1usize..=4,
+        near in 0.3f32..0.8,
+        width in 0.1f32..1.5,
+    ) {
+        use arena::config::*;
+        let world = match world {
+            0 => World::builtin("fig6").unwrap(),
+            1 => World::builtin("open").unwrap(),
+            k => World::random(9000 + k),
+        };
+        let config = GameConfig {
+            robots_per_team: robots,
+            placement: PlacementRule::Home,
+            home_min: near,
+            home_radius: near + width,
+            ..GameConfig::default()
+        };
+        proptest::prop_assert!(config.validate().is_ok());
+        // A ring may have no room in a cramped maze: then the error names
+        // the world, the seed and the rule.
+        let p = match Placement::draw(&world, &config, seed) {
+            Ok(p) => p,
+            Err(e) => {
+                let text = e.to_string();
+                proptest::prop_assert!(
+                    text.contains(&world.name) && text.contains(&seed.to_string())
+                        && text.contains("placement home"),
+                    "{}", text
+                );
+                return Ok(());
+            }
+        };
+        proptest::prop_assert_eq!(&Placement::draw(&world, &config, seed).unwrap(), &p);
+        proptest::prop_assert!(p.goals[0].distance(p.goals[1]) >= world.minimal_competence_distance());
+        for g in p.goals {
+            proptest::prop_assert!(world.clearance(g) >= GOAL_WALL_CLEARANCE);
+        }
+        proptest::prop_assert_eq!(p.robots.len(), 2 * robots);
+        for (i, r) in p.robots.iter().enumerate() {
+            let (own, other) = if i < robots { (0, 1) } else { (1, 0) };
+            let home = r.position.distance(p.goals[own]);
+            proptest::prop_assert!(home >= near && home <= near + width, "robot {} at {} m from its goal", i, home);
+            proptest::prop_assert!(r.position.distance(p.goals[other]) >= START_GOAL_SEPARATION);
+            proptest::prop_assert!(world.clearance(r.position) >= START_WALL_CLEARANCE);
+            proptest::prop_assert!(r.heading.is_finite() && r.heading.abs() <= std::f32::consts::PI);
+            for o in &p.robots[..i] {
+                proptest::prop_assert!(o.position.distance(r.position) >= START_ROBOT_SEPARATION);
+            }
+        }
+        // The game starts from those places.
+        let game = arena::Game::new(&world, &config, Controller::KnowledgeBased, Controller::KnowledgeBased, seed).unwrap();
+        let poses: Vec<_> = game.poses().collect();
+        proptest::prop_assert_eq!(poses, p.robots);
+    }
+}
+
+#[test]
+fn home_placement_that_cannot_be_drawn_is_an_error_naming_world_seed_and_rule() {
+    // Eight robots a side within 0.3–0.4 m of a goal cannot stand 0.4 m apart.
+    let config = GameConfig {
+        robots_per_team: 8,
+        placement: PlacementRule::Home,
+        home_min: 0.3,
+        home_radius: 0.4,
+        ..GameConfig::default()
+    };
+    let world = World::builtin("fig6").unwrap();
+    let err = Placement::draw(&world, &config, 7).unwrap_err().to_string();
+    assert_eq!(
+        err,
+        "world fig6: no room to place the robots (seed 7, placement home: robots 0.3–0.4 m from their own goal, at least 1 m from the other, 0.2 m from walls and 0.4 m apart); the world is too cramped for this configuration"
+    );
+}
+
+#[test]
+fn home_bounds_are_validated() {
+    let home = |near: f32, far: f32| GameConfig {
+        placement: PlacementRule::Home,
+        home_min: near,
+        home_radius: far,
+        ..GameConfig::default()
+    };
+    assert!(home(0.4, 1.0).validate().is_ok());
+    for (near, far, field) in [
+        (0.2, 1.0, "game.home_min"),
+        (f32::NAN, 1.0, "game.home_min"),
+        (0.4, 0.45, "game.home_radius"),
+        (0.4, 11.0, "game.home_radius"),
+        (2.0, 1.0, "game.home_radius"),
+    ] {
+        assert_eq!(
+            home(near, far).validate().unwrap_err().field,
+            field,
+            "{near} {far}"
+        );
+    }
+    assert_eq!("home".parse::<PlacementRule>(), Ok(PlacementRule::Home));
+    assert!(
+        "near"
+            .parse::<PlacementRule>()
+            .unwrap_err()
+            .contains("`anywhere` or `home`")
+    );
 }

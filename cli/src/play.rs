@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use arena::evaluation::{Tally, play_evaluation_game};
-use arena::{Controller, Game, GameConfig, Team, World, WorldSpec};
+use arena::{Controller, Game, GameConfig, PlacementRule, Team, World, WorldSpec};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use neural::Network;
 use rayon::prelude::*;
@@ -59,6 +59,20 @@ pub struct GameArgs {
     /// Ticks before a game is a draw.
     #[arg(long, default_value_t = GameConfig::default().max_ticks)]
     pub max_ticks: u32,
+    /// Where robots start: `anywhere` (in all free space, at least 1 m
+    /// from both goals: the yardstick game of every figure in
+    /// docs/RESULTS.md) or `home` (by their own goal, as in the paper's
+    /// Fig. 4a).
+    #[arg(long, value_name = "RULE", default_value_t = PlacementRule::Anywhere)]
+    pub placement: PlacementRule,
+    /// With `--placement home`: the least distance of a robot from its own
+    /// goal's centre (m).
+    #[arg(long, value_name = "M", default_value_t = GameConfig::default().home_min)]
+    pub home_min: f32,
+    /// With `--placement home`: the greatest distance of a robot from its
+    /// own goal's centre (m).
+    #[arg(long, value_name = "M", default_value_t = GameConfig::default().home_radius)]
+    pub home_radius: f32,
 }
 
 impl GameArgs {
@@ -69,6 +83,9 @@ impl GameArgs {
             robots_per_team: self.robots_per_team,
             sensor_sectors: self.sensor_sectors,
             max_ticks: self.max_ticks,
+            placement: self.placement,
+            home_min: self.home_min,
+            home_radius: self.home_radius,
             ..GameConfig::default()
         };
         config.validate()?;
@@ -82,6 +99,7 @@ struct PlayReport<'a> {
     outcome: arena::Outcome,
     seed: u64,
     world: &'a str,
+    placement: PlacementRule,
     controllers: Controllers,
 }
 
@@ -132,6 +150,7 @@ pub fn play(
         outcome,
         seed,
         world: &world.name,
+        placement: config.placement,
         controllers: Controllers {
             red: red.name(),
             green: green.name(),
@@ -154,6 +173,7 @@ struct EvaluationReport {
     genome: String,
     opponent: String,
     world: String,
+    placement: PlacementRule,
     seed: u64,
 }
 
@@ -229,16 +249,18 @@ pub fn evaluate(
         genome: me.name(),
         opponent: them.name(),
         world: arena.world().name.clone(),
+        placement: config.placement,
         seed,
     };
     if json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
         println!(
-            "{} vs {} on {}: {} games, {} wins, {} losses, {} draws",
+            "{} vs {} on {} (placement {}): {} games, {} wins, {} losses, {} draws",
             report.genome,
             report.opponent,
             report.world,
+            report.placement,
             report.games,
             report.wins,
             report.losses,

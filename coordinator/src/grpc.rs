@@ -95,14 +95,19 @@ impl proto::Scheduler for SchedulerService {
                 r.threads
             )));
         }
-        if !proto::speaks(&r.version) {
-            return Err(Status::failed_precondition(format!(
-                "version: this coordinator speaks protocol {} (workers {}.x); the worker is {:?}: run a matching worker",
-                proto::PROTOCOL_VERSION,
-                proto::PROTOCOL_VERSION
-                    .rsplit_once('.')
-                    .map_or("", |(mm, _)| mm),
-                r.version.chars().take(40).collect::<String>()
+        let protocol = proto::protocol_of(r.protocol);
+        if protocol != proto::PROTOCOL {
+            // PermissionDenied: a worker of any release stops on it rather
+            // than joining again and again.
+            return Err(Status::permission_denied(format!(
+                "protocol: this coordinator speaks worker protocol {}, the worker (version {:?}) protocol {protocol}; {}: run a worker built from the coordinator's release",
+                proto::PROTOCOL,
+                r.version.chars().take(40).collect::<String>(),
+                if protocol < proto::PROTOCOL {
+                    "its game specs say less than this coordinator's games need (protocol 2 added where robots start), so it would play some games wrongly"
+                } else {
+                    "it is newer than this coordinator"
+                }
             )));
         }
         if r.name.len() > proto::MAX_WORKER_NAME {

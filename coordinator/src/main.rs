@@ -165,13 +165,37 @@ async fn run(cli: Cli) -> Result<()> {
     let coordinator =
         Coordinator::load_with(store, Duration::from_secs(cli.lease_seconds), verification).await?;
     let existing = coordinator.store.runs().await?;
-    if let Some(config) = file_config.filter(|c| {
-        let known = existing.iter().find(|r| r.name == c.name);
-        if let Some(r) = known {
-            tracing::info!(run = r.id, name = %c.name, "a run of this name exists; --run-config starts none");
+    // A run of the file's name continues; its stored configuration (filled
+    // in: every earlier release's run reads as the game it was) must be
+    // the file's, or the file does not describe the run it would continue.
+    let known = file_config
+        .as_ref()
+        .and_then(|c| existing.iter().find(|r| r.name == c.name).map(|r| (c, r)));
+    let continues = known.is_some();
+    if let Some((config, r)) = known {
+        let differences = r.config.differences(config);
+        if !differences.is_empty() {
+            let list: Vec<String> = differences
+                .iter()
+                .map(|(field, stored, file)| {
+                    format!("{field}: {stored} stored, {file} in the file")
+                })
+                .collect();
+            anyhow::bail!(
+                "--run-config {}: run {} is named {:?} too but has another configuration ({}); name the file's run differently to start a new one, or use the stored configuration (GET /api/runs/{})",
+                cli.run_config
+                    .as_ref()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default(),
+                r.id,
+                r.name,
+                list.join("; "),
+                r.id
+            );
         }
-        known.is_none()
-    }) {
+        tracing::info!(run = r.id, name = %r.name, "a run of this name and configuration exists; --run-config starts none");
+    }
+    if let Some(config) = file_config.filter(|_| !continues) {
         let id = coordinator
             .create_run(config)
             .await

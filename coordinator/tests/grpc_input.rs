@@ -29,7 +29,8 @@ async fn join(s: &SchedulerService, name: &str) -> String {
     s.join(Request::new(v1::JoinRequest {
         name: name.into(),
         threads: 1,
-        version: proto::PROTOCOL_VERSION.into(),
+        version: proto::RELEASE.into(),
+        protocol: proto::PROTOCOL,
     }))
     .await
     .unwrap()
@@ -99,32 +100,31 @@ async fn unknown_workers_are_told_to_join_again() {
 #[tokio::test]
 async fn bad_joins_are_refused_naming_the_field() {
     let (s, _dir) = service().await;
-    for (threads, version, name, code, want) in [
+    for (threads, protocol, name, code, want) in [
         (
             0,
-            proto::PROTOCOL_VERSION,
+            proto::PROTOCOL,
             "a",
             Code::InvalidArgument,
             "threads: must be within 1..=4096",
         ),
         (
             u32::MAX,
-            proto::PROTOCOL_VERSION,
+            proto::PROTOCOL,
             "a",
             Code::InvalidArgument,
             "threads",
         ),
         (
             1,
-            "99.0.0",
+            99,
             "a",
-            Code::FailedPrecondition,
-            "version: this coordinator speaks",
+            Code::PermissionDenied,
+            "protocol: this coordinator speaks worker protocol 2, the worker (version \"0.1.0\") protocol 99; it is newer",
         ),
-        (1, "", "a", Code::FailedPrecondition, "version"),
         (
             1,
-            proto::PROTOCOL_VERSION,
+            proto::PROTOCOL,
             &"n".repeat(10_000),
             Code::InvalidArgument,
             "name: at most 256 bytes",
@@ -134,13 +134,36 @@ async fn bad_joins_are_refused_naming_the_field() {
             .join(Request::new(v1::JoinRequest {
                 name: name.into(),
                 threads,
-                version: version.into(),
+                version: proto::RELEASE.into(),
+                protocol,
             }))
             .await
             .unwrap_err();
         assert_eq!(e.code(), code, "{e:?}");
         assert!(e.message().starts_with(want), "{}", e.message());
     }
+}
+
+/// What a worker of release 0.3 (commit 8be344e) sends when it joins, byte
+/// for byte: its JoinRequest has no protocol field (name "old", 2 threads,
+/// version "0.1.0"). It speaks protocol 1 and is refused, with a status its
+/// client stops on (PermissionDenied: it printed "the coordinator refused
+/// this worker: …" and exited, run by hand against this coordinator).
+#[tokio::test]
+async fn a_worker_of_the_previous_release_is_refused_at_join() {
+    use prost::Message;
+    const RELEASE_0_3_JOIN: &[u8] = b"\x0a\x03old\x10\x02\x1a\x050.1.0";
+    let (s, _dir) = service().await;
+    let old = v1::JoinRequest::decode(RELEASE_0_3_JOIN).unwrap();
+    assert_eq!(old.protocol, 0, "release 0.3 sent no protocol");
+    let e = s.join(Request::new(old)).await.unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+    assert_eq!(
+        e.message(),
+        "protocol: this coordinator speaks worker protocol 2, the worker (version \"0.1.0\") protocol 1; its game specs say less than this coordinator's games need (protocol 2 added where robots start), so it would play some games wrongly: run a worker built from the coordinator's release"
+    );
+    // This release's worker joins.
+    join(&s, "new").await;
 }
 
 #[tokio::test]

@@ -501,3 +501,56 @@ async fn the_third_releases_games_become_one_table() {
         0
     );
 }
+
+/// Every run stored by an earlier release was played with robots placed
+/// anywhere: after the placement migration its stored configuration says
+/// so in full (`placement`, and the ring's bounds at their defaults), and
+/// every other value is what that release stored.
+#[tokio::test]
+async fn earlier_releases_runs_are_stored_with_their_placement_filled_in() {
+    for fixture in [
+        "release-0.1.0-124c5d1.db",
+        "release-0.2.0-9f8c27a.db",
+        "release-0.3.0-39d3af5.db",
+    ] {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("old.db");
+        std::fs::copy(
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/fixtures")
+                .join(fixture),
+            &db,
+        )
+        .unwrap();
+        let before = rows(&db, "SELECT id, config FROM runs ORDER BY id").await;
+        assert!(!before.is_empty(), "{fixture}");
+        let store = Store::open(&db).await.unwrap();
+        for run in store.runs().await.unwrap() {
+            assert_eq!(
+                run.config.game.placement,
+                arena::PlacementRule::Anywhere,
+                "{fixture}"
+            );
+        }
+        store.close().await;
+        let after = rows(&db, "SELECT id, config FROM runs ORDER BY id").await;
+        assert_eq!(after.len(), before.len());
+        for ((id, old), (id_after, new)) in before.iter().zip(&after) {
+            assert_eq!(id, id_after);
+            let old: serde_json::Value = serde_json::from_str(old).unwrap();
+            let mut new: serde_json::Value = serde_json::from_str(new).unwrap();
+            assert!(old["game"].get("placement").is_none(), "{fixture}");
+            let game = new["game"].as_object_mut().unwrap();
+            assert_eq!(game.remove("placement"), Some("anywhere".into()));
+            assert_eq!(game.remove("home_min"), Some(0.4.into()));
+            assert_eq!(game.remove("home_radius"), Some(1.0.into()));
+            if old.get("replays_every").is_none() {
+                // Releases 0.1 and 0.2: the compact-storage migration keeps
+                // their runs recording a replay every generation.
+                let top = new.as_object_mut().unwrap();
+                assert_eq!(top.remove("replays_every"), Some(1.into()));
+            }
+            assert_eq!(new, old, "{fixture}: run {id}");
+        }
+    }
+}

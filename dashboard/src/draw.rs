@@ -44,8 +44,9 @@ pub fn replay_svg(replay: &Replay) -> String {
     };
     let _ = writeln!(
         s,
-        r#"<text class="title" x="{MARGIN:.0}" y="20" font-size="16">{} — {winner} after {} ticks</text>"#,
+        r#"<text class="title" x="{MARGIN:.0}" y="20" font-size="16">{}, placement {} — {winner} after {} ticks</text>"#,
         escape(&replay.world.name),
+        replay.placement,
         replay.outcome.ticks
     );
     let _ = writeln!(

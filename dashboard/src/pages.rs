@@ -19,6 +19,9 @@ pub struct RunCard {
     pub generations: u32,
     pub population: usize,
     pub world: String,
+    /// The game in one line: where robots start, how long games last
+    /// (`GameConfig::summary`).
+    pub game: String,
     /// The training options in effect beyond the paper's cycle, as
     /// (option, what it does); empty for the paper's cycle.
     pub training: Vec<(String, String)>,
@@ -129,6 +132,7 @@ pub fn run_html(
             "; population " (run.population) "; world " (run.world) ". "
             button #toggle { (action) }
         }
+        p #game { "Game: " (run.game) "." }
         @if run.training.is_empty() {
             p #training { "Training: the paper's cycle (one opponent per individual, two reciprocal games)." }
         } @else {
@@ -206,6 +210,7 @@ mod tests {
             generations: 10,
             population: 60,
             world: "fig6".into(),
+            game: arena::GameConfig::default().summary(),
             training,
         }
     }

@@ -13,6 +13,11 @@ fn card(name: &str, training: Vec<(String, String)>) -> RunCard {
         generations: 10,
         population: 60,
         world: "fig6".into(),
+        game: arena::GameConfig {
+            placement: arena::PlacementRule::Home,
+            ..arena::GameConfig::default()
+        }
+        .summary(),
         training,
     }
 }

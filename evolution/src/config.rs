@@ -303,7 +303,7 @@ impl RunConfig {
                 .map(|(i, w)| (format!("training.worlds[{i}]"), w)),
         ) {
             let world = World::from_spec(spec).map_err(|e| config_error(&field, e.to_string()))?;
-            arena::Placement::draw(&world, self.game.robots_per_team, self.seed)
+            arena::Placement::draw(&world, &self.game, self.seed)
                 .map_err(|e| config_error(&field, e.to_string()))?;
             worlds.push(world);
         }
@@ -401,6 +401,39 @@ impl RunConfig {
             ));
         }
         lines
+    }
+
+    /// Where this configuration and `other` differ, filled in (every field
+    /// with its value, defaults written out): each differing value's dotted
+    /// path with both values as JSON, `(path, mine, other)`, sorted by path.
+    pub fn differences(&self, other: &RunConfig) -> Vec<(String, String, String)> {
+        fn walk(
+            path: &str,
+            a: &serde_json::Value,
+            b: &serde_json::Value,
+            out: &mut Vec<(String, String, String)>,
+        ) {
+            match (a, b) {
+                (serde_json::Value::Object(x), serde_json::Value::Object(y)) => {
+                    for (k, v) in x {
+                        let p = if path.is_empty() {
+                            k.clone()
+                        } else {
+                            format!("{path}.{k}")
+                        };
+                        walk(&p, v, y.get(k).unwrap_or(&serde_json::Value::Null), out);
+                    }
+                }
+                _ if a != b => out.push((path.to_string(), a.to_string(), b.to_string())),
+                _ => {}
+            }
+        }
+        let mut out = Vec::new();
+        // A configuration always serialises (plain data, string keys).
+        if let (Ok(a), Ok(b)) = (serde_json::to_value(self), serde_json::to_value(other)) {
+            walk("", &a, &b, &mut out);
+        }
+        out
     }
 
     /// Hall-of-fame opponents per individual per generation (0 when off).
@@ -564,6 +597,34 @@ mod tests {
             "{summary:?}"
         );
         assert!(RunConfig::default().training_summary().is_empty());
+    }
+
+    #[test]
+    fn differences_name_every_field_that_differs_filled_in() {
+        let a = RunConfig::default();
+        assert!(a.differences(&a.clone()).is_empty());
+        // Absent is the default: a file that leaves a field out is the
+        // configuration with the default written in.
+        let b = RunConfig::parse("[game]\nplacement = \"anywhere\"", Format::Toml).unwrap();
+        assert!(a.differences(&b).is_empty());
+        let c =
+            RunConfig::parse("population = 6\n[game]\nplacement = \"home\"", Format::Toml).unwrap();
+        assert_eq!(
+            a.differences(&c),
+            vec![
+                (
+                    "game.placement".into(),
+                    "\"anywhere\"".into(),
+                    "\"home\"".into()
+                ),
+                ("population".into(), "20".into(), "6".into()),
+            ]
+        );
+        let stored = serde_json::to_string(&a).unwrap();
+        assert!(
+            stored.contains(r#""placement":"anywhere","home_min":0.4,"home_radius":1.0"#),
+            "a configuration is stored with every field written out: {stored}"
+        );
     }
 
     #[test]

@@ -10,7 +10,7 @@ pub mod v1 {
 pub use v1::scheduler_client::SchedulerClient;
 pub use v1::scheduler_server::{Scheduler, SchedulerServer};
 
-use arena::{GameConfig, Outcome, TeamStats, WorldSpec};
+use arena::{GameConfig, Outcome, PlacementRule, TeamStats, WorldSpec};
 use neural::{Genome, Kind, MAX_INPUTS, MAX_NEURONS, Neuron};
 
 /// The controller name that stands for the knowledge-based controller.
@@ -19,22 +19,26 @@ pub const KB: &str = "kb";
 /// Largest message either side accepts (a batch of results with replays).
 pub const MAX_MESSAGE_BYTES: usize = 16 * 1024 * 1024;
 
-/// The version of the protocol this build speaks, sent by a worker when it
-/// joins: the workspace version.
-pub const PROTOCOL_VERSION: &str = env!("CARGO_PKG_VERSION");
+/// This build's release, sent by a worker when it joins (for people and
+/// logs; what decides whether a worker may join is [`PROTOCOL`]).
+pub const RELEASE: &str = env!("CARGO_PKG_VERSION");
 
-/// Whether a worker of `version` speaks this build's protocol: the same
-/// major and minor version (before 1.0, a minor version may change the
-/// wire), any patch.
-pub fn speaks(version: &str) -> bool {
-    let major_minor = |v: &str| {
-        let mut parts = v.trim().split('.');
-        let major: u64 = parts.next()?.parse().ok()?;
-        let minor: u64 = parts.next()?.parse().ok()?;
-        let patch = parts.next()?;
-        (parts.next().is_none() && patch.parse::<u64>().is_ok()).then_some((major, minor))
-    };
-    major_minor(version).is_some_and(|v| Some(v) == major_minor(PROTOCOL_VERSION))
+/// The protocol this build speaks: a number of its own, bumped with every
+/// change to what a message means — above all what a game spec asks a
+/// worker to play — so that a worker never plays a game it would read
+/// differently. prost drops fields it does not know, so without it a
+/// worker of an earlier release would play a `home` game as `anywhere`.
+///
+/// | protocol | releases | what changed |
+/// |---|---|---|
+/// | 1 | 0.1–0.3 (sends no protocol: 0 on the wire) | — |
+/// | 2 | 0.4 | `GameSpec.placement`, `home_min`, `home_radius` |
+pub const PROTOCOL: u32 = 2;
+
+/// The protocol a worker that sends `protocol` speaks: 0 (absent) is the
+/// first protocol, the only one before the field existed.
+pub fn protocol_of(protocol: u32) -> u32 {
+    protocol.max(1)
 }
 
 /// Longest worker name the coordinator accepts, in bytes.
@@ -99,6 +103,12 @@ impl v1::GameSpec {
             seed,
             record_replay: replay_of.is_some(),
             sensor_robot: replay_of.unwrap_or(0),
+            placement: match config.placement {
+                PlacementRule::Anywhere => v1::Placement::Anywhere,
+                PlacementRule::Home => v1::Placement::Home,
+            } as i32,
+            home_min: config.home_min,
+            home_radius: config.home_radius,
         }
     }
 
@@ -114,12 +124,31 @@ impl v1::GameSpec {
             max_ticks: self.max_ticks,
             field_of_view: self.field_of_view,
             sensor_range: self.sensor_range,
+            placement: match v1::Placement::try_from(self.placement) {
+                Ok(v1::Placement::Anywhere) => PlacementRule::Anywhere,
+                Ok(v1::Placement::Home) => PlacementRule::Home,
+                Err(_) => {
+                    return Err(invalid(
+                        "placement",
+                        format!("{} is not a placement this worker knows", self.placement),
+                    ));
+                }
+            },
+            // Absent (0) in a spec of protocol 1, which had only `anywhere`:
+            // the defaults, as a stored configuration reads them.
+            home_min: present_or(self.home_min, GameConfig::default().home_min),
+            home_radius: present_or(self.home_radius, GameConfig::default().home_radius),
         };
         config
             .validate()
             .map_err(|e| invalid("game", e.to_string()))?;
         Ok(config)
     }
+}
+
+/// `value`, or `default` where the wire left it out (proto3 sends no 0).
+fn present_or(value: f32, default: f32) -> f32 {
+    if value == 0.0 { default } else { value }
 }
 
 fn stats_to_wire(s: &TeamStats) -> v1::TeamStats {
@@ -339,19 +368,69 @@ impl v1::Genome {
 #[cfg(test)]
 mod tests {
 
+    use super::*;
+
     #[test]
-    fn versions_speak_the_protocol_by_major_and_minor() {
-        assert!(speaks(PROTOCOL_VERSION));
-        let (mm, _) = PROTOCOL_VERSION.rsplit_once('.').unwrap();
-        assert!(speaks(&format!("{mm}.99")));
-        for other in [
-            "99.0.0", "0", "", "0.1", "0.1.0.0", "a.b.c", "0.1.x", "1.0.0",
-        ] {
-            assert!(!speaks(other), "{other}");
-        }
+    fn a_worker_that_sends_no_protocol_speaks_the_first() {
+        assert_eq!(protocol_of(0), 1);
+        assert_eq!(protocol_of(1), 1);
+        assert_eq!(protocol_of(PROTOCOL), PROTOCOL);
+        const {
+            assert!(
+                PROTOCOL >= 2,
+                "the placement changed what a game spec means"
+            )
+        };
     }
 
-    use super::*;
+    #[test]
+    fn a_game_spec_carries_the_placement() {
+        let world = WorldSpec::Named("fig6".into());
+        for config in [
+            GameConfig::default(),
+            GameConfig {
+                placement: PlacementRule::Home,
+                home_min: 0.5,
+                home_radius: 1.25,
+                ..GameConfig::default()
+            },
+        ] {
+            let spec = v1::GameSpec::describe(&PlannedGame {
+                game_id: 3,
+                world: &world,
+                config: &config,
+                red: KB,
+                green: KB,
+                seed: 9,
+                replay_of: None,
+            });
+            assert_eq!(spec.game_config(), Ok(config));
+        }
+        // What a coordinator of protocol 1 sent (no placement) is the
+        // game it meant: `anywhere`.
+        use prost::Message;
+        let mut old = v1::GameSpec::describe(&PlannedGame {
+            game_id: 3,
+            world: &world,
+            config: &GameConfig::default(),
+            red: KB,
+            green: KB,
+            seed: 9,
+            replay_of: None,
+        });
+        old.home_min = 0.0;
+        old.home_radius = 0.0;
+        let bytes = old.encode_to_vec();
+        let read = v1::GameSpec::decode(bytes.as_slice()).unwrap();
+        assert_eq!(read.placement, v1::Placement::Anywhere as i32);
+        assert_eq!(read.game_config(), Ok(GameConfig::default()));
+        let mut bad = read;
+        bad.placement = 7;
+        assert_eq!(
+            bad.game_config().unwrap_err().to_string(),
+            "placement: 7 is not a placement this worker knows"
+        );
+    }
 
     fn genome(seed: u64, inputs: usize, density: f64, mutations: usize) -> Genome {
         use rand::SeedableRng;

@@ -243,7 +243,8 @@ async fn session(
         .join(v1::JoinRequest {
             name: options.name.clone(),
             threads: options.threads.max(1) as u32,
-            version: proto::PROTOCOL_VERSION.into(),
+            version: proto::RELEASE.into(),
+            protocol: proto::PROTOCOL,
         })
         .await?
         .into_inner();

@@ -16,6 +16,7 @@ fn card(r: &RunRow) -> RunCard {
         generations: r.config.generations,
         population: r.config.population,
         world: evolution::config::world_name(&r.config.world),
+        game: r.config.game.summary(),
         training: r.config.training_summary(),
     }
 }

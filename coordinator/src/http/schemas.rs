@@ -44,6 +44,12 @@ fn integer(min: impl Into<Number>, max: impl Into<Number>) -> ObjectBuilder {
         .maximum(Some(max))
 }
 
+/// An `f32` bound as the decimal it is written as (0.3, not
+/// 0.30000001192092896).
+fn decimal(x: f32) -> f64 {
+    x.to_string().parse().unwrap_or(f64::from(x))
+}
+
 fn number(min: impl Into<Number>, max: impl Into<Number>) -> ObjectBuilder {
     ObjectBuilder::new()
         .schema_type(Type::Number)
@@ -101,6 +107,35 @@ impl PartialSchema for RunConfigSchema {
             (
                 "sensor_range",
                 number(*game::SENSOR_RANGE.start(), *game::SENSOR_RANGE.end()).into(),
+            ),
+            (
+                "placement",
+                described(
+                    ObjectBuilder::new()
+                        .schema_type(Type::String)
+                        .enum_values(Some(["anywhere", "home"])),
+                    "Where robots start: anywhere in free space at least 1 m from both goals (default; every run before the option), or home, by their own goal as in the paper's Fig. 4a",
+                ),
+            ),
+            (
+                "home_min",
+                described(
+                    number(
+                        decimal(*game::HOME_MIN.start()),
+                        decimal(*game::HOME_MIN.end()),
+                    ),
+                    "With placement home: the least distance of a robot from its own goal's centre, metres (default 0.4)",
+                ),
+            ),
+            (
+                "home_radius",
+                described(
+                    number(
+                        decimal(*game::HOME_RADIUS.start()),
+                        decimal(*game::HOME_RADIUS.end()),
+                    ),
+                    "With placement home: the greatest distance of a robot from its own goal's centre, metres, at least home_min + 0.1 (default 1)",
+                ),
             ),
         ]);
         let weight = || number(*run::FITNESS_WEIGHT.start(), *run::FITNESS_WEIGHT.end()).into();
