@@ -30,6 +30,36 @@ pub enum Controller<'a> {
     Network(&'a Network),
     /// The hand-written knowledge-based controller ([`crate::kb`]).
     KnowledgeBased,
+    /// A scripted pilot that sees the whole game ([`Pilot`]).
+    Pilot(&'a dyn Pilot),
+}
+
+/// A controller that sees the whole game, not only its sensor — the map,
+/// the goals, every robot — for references and tests (the ceiling of
+/// docs/RESULTS.md: an oracle that knows the shortest path, a team that
+/// stands still). Never a tournament player: a tournament's players are
+/// genomes (`evolution::Player` has no other kind), and nothing on the wire
+/// can name a pilot.
+pub trait Pilot: Sync + std::fmt::Debug {
+    /// Wheel commands `[left, right]` for robot `view.robot` this tick.
+    fn command(&self, view: &PilotView<'_>) -> [f32; 2];
+}
+
+/// What a [`Pilot`] sees when it drives one robot for one tick.
+#[derive(Debug, Clone, Copy)]
+pub struct PilotView<'a> {
+    /// The robot driven (index into `poses`: red robots first).
+    pub robot: usize,
+    pub team: Team,
+    /// Ticks played so far.
+    pub tick: u32,
+    pub world: &'a World,
+    /// Red's goal, then green's.
+    pub goals: [Vec2; 2],
+    /// Every robot's pose at the start of this tick, red first.
+    pub poses: &'a [Pose],
+    /// The robot's own sensor readings this tick.
+    pub readings: &'a [f32],
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -263,6 +293,8 @@ pub struct Game<'a> {
     discs: Vec<Disc>,
     commands: Vec<[f32; 2]>,
     before: Vec<Pose>,
+    /// What a [`Pilot`] is shown (unused by other controllers).
+    poses: Vec<Pose>,
 }
 
 /// What every game in a world needs of its walls, which never change: the
@@ -466,7 +498,7 @@ impl<'a> Game<'a> {
             .iter()
             .map(|r| match controllers[r.team.index()] {
                 Controller::Network(net) => Some(net.new_state()),
-                Controller::KnowledgeBased => None,
+                Controller::KnowledgeBased | Controller::Pilot(_) => None,
             })
             .collect();
         let fresh = TeamStats {
@@ -494,6 +526,7 @@ impl<'a> Game<'a> {
             discs: Vec::with_capacity(2 * n + 2),
             commands: vec![[0.0; 2]; 2 * n],
             before: Vec::with_capacity(2 * n),
+            poses: Vec::new(),
         })
     }
 
@@ -599,6 +632,19 @@ impl<'a> Game<'a> {
                     [out[0] as f32, out[1] as f32]
                 }
                 Controller::KnowledgeBased => kb::command(&self.readings, &self.sensor),
+                Controller::Pilot(pilot) => {
+                    self.poses.clear();
+                    self.poses.extend(self.robots.iter().map(|r| r.pose));
+                    pilot.command(&PilotView {
+                        robot: i,
+                        team,
+                        tick: self.tick,
+                        world: self.world,
+                        goals: self.goals,
+                        poses: &self.poses,
+                        readings: &self.readings,
+                    })
+                }
             };
             // Clipping to the actuator range counts as saturation (penalty m).
             let mut clipped = [0.0f32; 2];

@@ -25,8 +25,25 @@ const AVOID: f32 = 0.45;
 const FOLLOW_NEAR: f32 = 0.2;
 const FOLLOW_FAR: f32 = 0.45;
 
+/// Which of its three rules the controller follows on a tick.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rule {
+    /// 1: the opponent's goal is in view; robots and walls are ignored.
+    GoalSeeking,
+    /// 2: something is nearer than 0.45 m ahead; the side it turns to is
+    /// chosen by what is within 0.9 m on either half of its view.
+    Avoidance,
+    /// 3: right-hand wall following, by what is within 0.45 m on its right.
+    WallFollowing,
+}
+
 /// Wheel commands `[left, right]` for one tick.
 pub fn command(readings: &[f32], sensor: &Sensor) -> [f32; 2] {
+    decide(readings, sensor).1
+}
+
+/// The rule followed on a tick with these readings, and the commands.
+pub fn decide(readings: &[f32], sensor: &Sensor) -> (Rule, [f32; 2]) {
     let s = sensor.sectors();
     let range = sensor.range();
     let at = |k: usize, c: Class| readings[k * CLASSES + c as usize];
@@ -50,10 +67,13 @@ pub fn command(readings: &[f32], sensor: &Sensor) -> [f32; 2] {
     if let Some((k, _)) = best {
         let turn = (sensor.sector_angle(k) / half).clamp(-1.0, 1.0);
         let forward = 1.0 - 0.6 * turn.abs();
-        return [
-            (forward - 0.5 * turn).clamp(-1.0, 1.0),
-            (forward + 0.5 * turn).clamp(-1.0, 1.0),
-        ];
+        return (
+            Rule::GoalSeeking,
+            [
+                (forward - 0.5 * turn).clamp(-1.0, 1.0),
+                (forward + 0.5 * turn).clamp(-1.0, 1.0),
+            ],
+        );
     }
 
     // Nearest obstacle (wall, robot, own goal) per sector.
@@ -77,20 +97,22 @@ pub fn command(readings: &[f32], sensor: &Sensor) -> [f32; 2] {
             ks.map(|k| (AVOID * 2.0 - obstacle(k)).max(0.0)).sum()
         };
         let left_crowded = crowd(s / 2..s) > crowd(0..s / 2) + 0.5;
-        return if left_crowded {
+        let turn = if left_crowded {
             [0.6, -0.6]
         } else {
             [-0.6, 0.6]
         };
+        return (Rule::Avoidance, turn);
     }
 
     // 3. Follow the wall on the right.
     let right = nearest(0..third.max(1));
-    if right > FOLLOW_FAR {
+    let bear = if right > FOLLOW_FAR {
         [1.0, 0.55]
     } else if right < FOLLOW_NEAR {
         [0.55, 1.0]
     } else {
         [1.0, 1.0]
-    }
+    };
+    (Rule::WallFollowing, bear)
 }

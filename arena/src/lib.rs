@@ -17,7 +17,7 @@ pub mod sensor;
 pub mod world;
 
 pub use config::{ConfigError, GameConfig, PlacementRule};
-pub use game::{Arena, Controller, Game, GameError, Placement};
+pub use game::{Arena, Controller, Game, GameError, Pilot, PilotView, Placement};
 pub use geom::Pose;
 pub use outcome::{Outcome, Team, TeamStats, Winner};
 pub use replay::{Replay, SensorTrack, Track};

@@ -458,3 +458,40 @@ fn home_bounds_are_validated() {
             .contains("`anywhere` or `home`")
     );
 }
+
+/// A pilot sees the whole game: its robot, the goals and every pose; a
+/// team whose pilot stands still never moves, and KB captures against it.
+#[test]
+fn a_pilot_drives_its_team_with_the_whole_game_in_view() {
+    #[derive(Debug)]
+    struct Still;
+    impl Pilot for Still {
+        fn command(&self, view: &PilotView<'_>) -> [f32; 2] {
+            assert_eq!(view.poses.len(), 6);
+            assert_eq!(view.team, Team::Green);
+            assert!(view.robot >= 3);
+            assert_eq!(view.readings.len(), 150);
+            [0.0, 0.0]
+        }
+    }
+    let world = World::builtin("open").unwrap();
+    let config = GameConfig::default();
+    let mut game = Game::new(
+        &world,
+        &config,
+        Controller::KnowledgeBased,
+        Controller::Pilot(&Still),
+        4,
+    )
+    .unwrap();
+    let start: Vec<Pose> = game.poses().collect();
+    let outcome = loop {
+        if let Some(o) = game.step() {
+            break o;
+        }
+    };
+    assert_eq!(outcome.winner, Winner::Red, "{outcome:?}");
+    let end: Vec<Pose> = game.poses().collect();
+    assert_eq!(&start[3..], &end[3..], "the still team stayed put");
+    assert_ne!(&start[..3], &end[..3]);
+}
