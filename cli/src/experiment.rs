@@ -8,7 +8,7 @@ use arena::evaluation::{Tally, play_evaluation_game};
 use arena::{Arena, Controller, World, WorldSpec};
 use evolution::config::{Format, world_name};
 use evolution::run::par_map;
-use evolution::{GenerationRecord, Run, RunConfig};
+use evolution::{GenerationRecord, Landmarks, Run, RunConfig};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use neural::{Meta, Network};
 use serde::Serialize;
@@ -89,6 +89,8 @@ struct SeedResult {
     unseen: Vec<WorldResult>,
     /// The unseen worlds pooled.
     unseen_pooled: WorldResult,
+    /// When the run passed the landmarks of the paper's Fig. 5.
+    landmarks: Landmarks,
 }
 
 #[derive(Debug, Serialize)]
@@ -279,7 +281,10 @@ fn evaluate_champion(
         pooled = add(pooled, t);
         per_world.push(WorldResult::new(world_name(spec), false, t));
     }
+    let stats: Vec<evolution::GenerationStats> =
+        run.history().iter().map(|r| r.stats.clone()).collect();
     Ok(SeedResult {
+        landmarks: Landmarks::of(&stats, config.population),
         seed: config.seed,
         champion: champion.hash.clone(),
         generation: run.generations_done().saturating_sub(1),
@@ -384,7 +389,7 @@ fn write_summary(
         &serde_json::to_string_pretty(&summary)?,
     )?;
     let mut md = format!(
-        "# {} — champions against the knowledge-based controller\n\n{} games per world (§V-C: new random places, half with each colour; evaluation seed {}). W / L / D from the champion's side; 95 % Wilson intervals.\n\n| seed | champion | {} | unseen worlds (pooled) |\n|---|---|---|---|\n",
+        "# {} — champions against the knowledge-based controller\n\n{} games per world (§V-C: new random places, half with each colour; evaluation seed {}). W / L / D from the champion's side; 95 % Wilson intervals.\n\n| seed | champion | {} | unseen worlds (pooled) | first win, first fitness 3, mode 2 from (generation) |\n|---|---|---|---|---|\n",
         config.name,
         args.games,
         args.eval_seed,
@@ -401,19 +406,23 @@ fn write_summary(
             w.ci95[1]
         )
     };
+    let landmark = |g: Option<u32>| g.map_or("never".to_string(), |g| g.to_string());
     for r in results {
         let _ = writeln!(
             md,
-            "| {} | `{}` | {} | {} |",
+            "| {} | `{}` | {} | {} | {}, {}, {} |",
             r.seed,
             &r.champion[..12],
             cell(&r.trained),
-            cell(&r.unseen_pooled)
+            cell(&r.unseen_pooled),
+            landmark(r.landmarks.first_win),
+            landmark(r.landmarks.first_fitness_3),
+            landmark(r.landmarks.mode2_from)
         );
     }
     let _ = writeln!(
         md,
-        "| all | | {} | {} |",
+        "| all | | {} | {} | |",
         cell(&summary.trained_pooled),
         cell(&summary.unseen_pooled)
     );

@@ -17,6 +17,11 @@ pub struct FitnessConfig {
     /// `m` of Eq. 7: penalty per game in which the controller commanded a
     /// wheel beyond its range. Default 1.
     pub saturation_penalty: f64,
+    /// Beyond the paper (0 = off, the default): a tie-break inside mode 2
+    /// for capturing sooner. Each win of a pair adds `speed_bonus · (1 −
+    /// ticks / max_ticks)` to the pair's Table 1 points. At most
+    /// `MAX_SPEED_BONUS`, so the table's order of results is kept.
+    pub speed_bonus: f64,
 }
 
 impl Default for FitnessConfig {
@@ -25,6 +30,7 @@ impl Default for FitnessConfig {
             alpha: 1.0,
             stuck_penalty: 1.0,
             saturation_penalty: 1.0,
+            speed_bonus: 0.0,
         }
     }
 }
@@ -88,6 +94,12 @@ pub struct TrainingConfig {
     /// games is played in a world drawn uniformly from `world` and these.
     /// Default none.
     pub worlds: Vec<WorldSpec>,
+    /// Every individual meets the same panel each generation: the same
+    /// `opponents` members of the population (a panel member meets one
+    /// more member in its own place), the same hall members, each on the
+    /// same seed and in the same world — so individuals are ranked on the
+    /// same games (common random numbers). Default false.
+    pub panel: bool,
 }
 
 impl Default for TrainingConfig {
@@ -96,6 +108,7 @@ impl Default for TrainingConfig {
             opponents: 1,
             hall_of_fame: HallOfFameConfig::default(),
             worlds: Vec::new(),
+            panel: false,
         }
     }
 }
@@ -193,6 +206,10 @@ pub mod limits {
     /// Games of one absolute-fitness measurement.
     pub const ABSOLUTE_GAMES: RangeInclusive<u32> = 0..=10_000;
 }
+/// The largest `fitness.speed_bonus`: two fast wins add less than 0.5, the
+/// smallest step of Table 1 (a win and a loss, 0.5, stays below a win and a
+/// draw, 1).
+pub const MAX_SPEED_BONUS: f64 = 0.2;
 /// Most opponents per individual per generation (population and hall).
 pub const MAX_OPPONENTS: u32 = 64;
 /// Most champions a hall of fame keeps.
@@ -259,6 +276,15 @@ impl RunConfig {
                 ));
             }
         }
+        if !(0.0..=MAX_SPEED_BONUS).contains(&self.fitness.speed_bonus) {
+            return Err(config_error(
+                "fitness.speed_bonus",
+                format!(
+                    "must be within 0..={MAX_SPEED_BONUS}, found {}",
+                    self.fitness.speed_bonus
+                ),
+            ));
+        }
         self.mutation
             .validate()
             .map_err(|e| config_error(format!("mutation.{}", e.field), e.reason))?;
@@ -312,7 +338,8 @@ impl RunConfig {
 
     fn validate_training(&self) -> Result<(), ConfigError> {
         let t = &self.training;
-        let most = (self.population - 1).min(MAX_OPPONENTS as usize);
+        // With a panel, a panel member meets one member more in its place.
+        let most = (self.population - 1 - usize::from(t.panel)).min(MAX_OPPONENTS as usize);
         if t.opponents == 0 || t.opponents as usize > most {
             return Err(config_error(
                 "training.opponents",
@@ -384,6 +411,12 @@ impl RunConfig {
                     "the last {} champions (one every {} generations) as opponents; {} of them per individual, two reciprocal games each",
                     h.size, h.every, h.opponents
                 ),
+            ));
+        }
+        if t.panel {
+            lines.push((
+                "training.panel".into(),
+                "every individual meets the same opponents on the same seeds and worlds each generation".into(),
             ));
         }
         if !t.worlds.is_empty() {

@@ -122,6 +122,16 @@ pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<Plann
     let mut hall_draw = rng(config.seed, generation, Stream::HallOpponents);
     let mut world_draw = rng(config.seed, generation, Stream::Worlds);
     let mut games = Vec::with_capacity(2 * population * (opponents + hall_opponents));
+    if config.training.panel {
+        panel_tournament(
+            config,
+            hall,
+            hall_opponents,
+            [&mut draw, &mut seeds, &mut hall_draw, &mut world_draw],
+            &mut games,
+        );
+        return games;
+    }
     let mut chosen: Vec<usize> = Vec::with_capacity(opponents);
     for p in 0..population {
         // Distinct opponents: rejection among the P − 1 others.
@@ -174,6 +184,78 @@ pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<Plann
     games
 }
 
+/// The tournament of `training.panel`: one panel for every individual — the
+/// same `opponents + 1` members of the population drawn distinct (each
+/// individual meets the first `opponents` of them that are not itself),
+/// the same hall members, and one seed and world per place of the panel.
+fn panel_tournament(
+    config: &RunConfig,
+    hall: usize,
+    hall_opponents: usize,
+    [draw, seeds, hall_draw, world_draw]: [&mut ChaCha8Rng; 4],
+    games: &mut Vec<PlannedGame>,
+) {
+    let population = config.population;
+    let opponents = config.training.opponents as usize;
+    let worlds = 1 + config.training.worlds.len();
+    let mut members: Vec<usize> = Vec::with_capacity(opponents + 1);
+    while members.len() < (opponents + 1).min(population) {
+        let q = draw.random_range(0..population);
+        if !members.contains(&q) {
+            members.push(q);
+        }
+    }
+    let hall_members: Vec<usize> = (0..hall_opponents)
+        .map(|_| hall_draw.random_range(0..hall))
+        .collect();
+    // A seed and a world for each place: the k-th member place, then the
+    // hall places.
+    let places = members.len() + hall_members.len();
+    let seed_of: Vec<u64> = (0..places).map(|_| seeds.random::<u64>()).collect();
+    let world_of: Vec<usize> = (0..places)
+        .map(|_| {
+            if worlds > 1 {
+                world_draw.random_range(0..worlds)
+            } else {
+                0
+            }
+        })
+        .collect();
+    for p in 0..population {
+        let mine = members
+            .iter()
+            .enumerate()
+            .filter(|(_, q)| **q != p)
+            .take(opponents)
+            .map(|(place, &q)| (place, Player::Member(q)));
+        let hall_places = hall_members
+            .iter()
+            .enumerate()
+            .map(|(h, &m)| (members.len() + h, Player::Hall(m)));
+        for (k, (place, opponent)) in mine.chain(hall_places).enumerate() {
+            let me = Player::Member(p);
+            let leg = 2 * k as u32;
+            let (seed, world) = (seed_of[place], world_of[place]);
+            games.push(PlannedGame {
+                slot: p,
+                leg,
+                red: me,
+                green: opponent,
+                world,
+                seed,
+            });
+            games.push(PlannedGame {
+                slot: p,
+                leg: leg + 1,
+                red: opponent,
+                green: me,
+                world,
+                seed,
+            });
+        }
+    }
+}
+
 /// `F_mode2` (Table 1, as `docs/MODEL.md` §4 reads it) from `p`'s two
 /// results of one reciprocal pair.
 pub fn mode2(wins: u32, draws: u32, losses: u32) -> f64 {
@@ -187,9 +269,15 @@ pub fn mode2(wins: u32, draws: u32, losses: u32) -> f64 {
 
 /// `F(p) = F_mode2(p) ⊕ F_mode1(p)` (Eq. 6–8) from the two games of one
 /// reciprocal pair: `as_red` (`p` red) and `as_green` (`p` green). `big_d`
-/// is the world's `D`.
-pub fn fitness(config: &FitnessConfig, big_d: f64, as_red: &Outcome, as_green: &Outcome) -> f64 {
-    let pair = PairScore::of(config, big_d, as_red, as_green);
+/// is the world's `D`, `max_ticks` the games' limit (for the speed bonus).
+pub fn fitness(
+    config: &FitnessConfig,
+    big_d: f64,
+    max_ticks: u32,
+    as_red: &Outcome,
+    as_green: &Outcome,
+) -> f64 {
+    let pair = PairScore::of(config, big_d, max_ticks, as_red, as_green);
     if pair.mode2 > 0.0 {
         pair.mode2
     } else {
@@ -205,11 +293,30 @@ struct PairScore {
 }
 
 impl PairScore {
-    fn of(config: &FitnessConfig, big_d: f64, as_red: &Outcome, as_green: &Outcome) -> PairScore {
+    fn of(
+        config: &FitnessConfig,
+        big_d: f64,
+        max_ticks: u32,
+        as_red: &Outcome,
+        as_green: &Outcome,
+    ) -> PairScore {
         let mut tally = Tally::default();
         tally.add(as_red, Team::Red);
         tally.add(as_green, Team::Green);
-        let mode2 = mode2(tally.wins, tally.draws, tally.losses);
+        let mut mode2 = mode2(tally.wins, tally.draws, tally.losses);
+        if config.speed_bonus > 0.0 {
+            // The tie-break for capturing sooner (docs/MODEL.md §5).
+            for (game, side) in [(as_red, Team::Red), (as_green, Team::Green)] {
+                let won = matches!(
+                    (game.winner, side),
+                    (Winner::Red, Team::Red) | (Winner::Green, Team::Green)
+                );
+                if won {
+                    let early = 1.0 - f64::from(game.ticks) / f64::from(max_ticks.max(1));
+                    mode2 += config.speed_bonus * early.clamp(0.0, 1.0);
+                }
+            }
+        }
         // Mode 1 (Eq. 7): d is the best robot's largest distance from its
         // start, averaged over the two games (`docs/MODEL.md` §4).
         let red = as_red.team(Team::Red);
@@ -247,7 +354,13 @@ pub fn population_fitness(
         let (a, b) = (&games[0], &games[1]);
         debug_assert!(a.slot == b.slot && a.leg + 1 == b.leg && a.leg % 2 == 0);
         let d = big_d.get(a.world).copied().unwrap_or(big_d[0]);
-        let score = PairScore::of(&config.fitness, d, &results[0], &results[1]);
+        let score = PairScore::of(
+            &config.fitness,
+            d,
+            config.game.max_ticks,
+            &results[0],
+            &results[1],
+        );
         mode2[a.slot] += score.mode2;
         mode1[a.slot] += score.mode1;
         pairs[a.slot] += 1;
@@ -311,6 +424,43 @@ pub fn statistics(
         wins,
         positive: fitness.iter().filter(|f| **f > 0.0).count() as u32,
         champion: order[0],
+    }
+}
+
+/// When a run passes the landmarks of the paper's Fig. 5 (its text: "the
+/// highest relative selection value (3 …) is not achieved by any controller
+/// before the 50th generation. Early in training, no controller … is able to
+/// win any game"; "after the 300th generation … the second purely
+/// competitive mode of the fitness function dominates").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Landmarks {
+    /// The first generation in which a member of the population won a game.
+    pub first_win: Option<u32>,
+    /// The first generation whose best fitness is 3 (two wins of a pair).
+    pub first_fitness_3: Option<u32>,
+    /// The first generation from which at least half the population has
+    /// positive fitness for `MODE2_SPAN` generations in a row: from there
+    /// on, selection is purely win/lose based.
+    pub mode2_from: Option<u32>,
+}
+
+/// Generations in a row [`Landmarks::mode2_from`] asks for.
+pub const MODE2_SPAN: usize = 10;
+
+impl Landmarks {
+    /// The landmarks of a run's statistics, generation 0 first, for a
+    /// population of `population`.
+    pub fn of(stats: &[GenerationStats], population: usize) -> Landmarks {
+        let half = (population / 2) as u32;
+        let g = |i: usize| i as u32;
+        Landmarks {
+            first_win: stats.iter().position(|s| s.wins > 0).map(g),
+            first_fitness_3: stats.iter().position(|s| s.best >= 3.0).map(g),
+            mode2_from: stats
+                .windows(MODE2_SPAN)
+                .position(|w| w.iter().all(|s| s.positive >= half))
+                .map(g),
+        }
     }
 }
 
@@ -411,6 +561,7 @@ mod tests {
         alpha: 1.0,
         stuck_penalty: 0.5,
         saturation_penalty: 0.25,
+        speed_bonus: 0.0,
     };
 
     fn config(population: usize, seed: u64) -> RunConfig {
@@ -433,13 +584,50 @@ mod tests {
             ((Green, Green), 0.5),
         ];
         for ((a, b), want) in cases {
-            assert_eq!(fitness(&CFG, 2.5, &game(a), &game(b)), want, "{a:?} {b:?}");
+            assert_eq!(
+                fitness(&CFG, 2.5, 1000, &game(a), &game(b)),
+                want,
+                "{a:?} {b:?}"
+            );
         }
         // No win: mode 1 decides (d = 1, D = 2.5).
         for (a, b) in [(Draw, Draw), (Green, Draw), (Green, Red)] {
-            assert_eq!(fitness(&CFG, 2.5, &game(a), &game(b)), -1.5, "{a:?} {b:?}");
+            assert_eq!(
+                fitness(&CFG, 2.5, 1000, &game(a), &game(b)),
+                -1.5,
+                "{a:?} {b:?}"
+            );
         }
         assert_eq!(mode2(0, 2, 0), 0.0);
+    }
+
+    #[test]
+    fn the_speed_bonus_breaks_ties_inside_mode_2_only() {
+        use Winner::*;
+        let fast = FitnessConfig {
+            speed_bonus: 0.2,
+            ..CFG
+        };
+        let at = |winner, ticks| Outcome {
+            ticks,
+            ..game(winner)
+        };
+        // Two wins, at ticks 250 and 500 of 1000: 3 + 0.2 · (0.75 + 0.5).
+        let f = fitness(&fast, 2.5, 1000, &at(Red, 250), &at(Green, 500));
+        assert!((f - 3.25).abs() < 1e-12, "{f}");
+        // A win and a loss stays below a win and a draw however fast.
+        let win_loss = fitness(&fast, 2.5, 1000, &at(Red, 1), &at(Red, 1));
+        let win_draw = fitness(&fast, 2.5, 1000, &at(Red, 999), &at(Draw, 1000));
+        assert!(
+            win_loss < 1.0 && win_loss > 0.5 && win_draw < 1.01,
+            "{win_loss} {win_draw}"
+        );
+        assert!(win_loss < win_draw);
+        // No win: mode 1, untouched.
+        assert_eq!(
+            fitness(&fast, 2.5, 1000, &at(Green, 10), &at(Draw, 1000)),
+            fitness(&CFG, 2.5, 1000, &at(Green, 10), &at(Draw, 1000))
+        );
     }
 
     #[test]
@@ -452,20 +640,20 @@ mod tests {
         green_game.green = stats(1.0, false, false);
         green_game.red = stats(9.0, true, true);
         // d = (2 + 1) / 2 = 1.5, F_dist = −1 · (2.5 − 1.5).
-        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -1.0);
+        assert_eq!(fitness(&CFG, 2.5, 1000, &red_game, &green_game), -1.0);
         red_game.red.stuck = true;
-        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -1.5);
+        assert_eq!(fitness(&CFG, 2.5, 1000, &red_game, &green_game), -1.5);
         green_game.green.stuck = true;
-        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -2.0);
+        assert_eq!(fitness(&CFG, 2.5, 1000, &red_game, &green_game), -2.0);
         green_game.green.saturated = true;
-        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -2.25);
+        assert_eq!(fitness(&CFG, 2.5, 1000, &red_game, &green_game), -2.25);
         // Far enough: F_dist = 0, only the penalties remain.
         red_game.red.best_distance = 3.0;
         green_game.green.best_distance = 3.0;
-        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), -1.25);
+        assert_eq!(fitness(&CFG, 2.5, 1000, &red_game, &green_game), -1.25);
         // ⊕: a win (and here a draw) discards every mode-1 penalty.
         red_game.winner = Winner::Red;
-        assert_eq!(fitness(&CFG, 2.5, &red_game, &green_game), 1.0);
+        assert_eq!(fitness(&CFG, 2.5, 1000, &red_game, &green_game), 1.0);
     }
 
     #[test]
@@ -535,6 +723,7 @@ mod tests {
                 arena::WorldSpec::Named("open".into()),
                 arena::WorldSpec::Random { random: 3 },
             ],
+            panel: false,
         };
         assert_eq!(games_per_individual(&c), 10);
         let games = tournament(&c, 7, 3);
@@ -583,6 +772,60 @@ mod tests {
     }
 
     #[test]
+    fn a_panel_gives_every_individual_the_same_games() {
+        let mut c = config(8, 5);
+        c.training.opponents = 3;
+        c.training.panel = true;
+        c.training.hall_of_fame = HallOfFameConfig {
+            size: 4,
+            every: 1,
+            opponents: 2,
+        };
+        c.training.worlds = vec![arena::WorldSpec::Named("open".into())];
+        let games = tournament(&c, 7, 3);
+        assert_eq!(games.len(), 8 * 10);
+        // The panel: the opponents every individual meets, with their seeds
+        // and worlds; a member meets the panel's others and one more.
+        let mut panel = std::collections::HashMap::new();
+        for (p, mine) in games.chunks(10).enumerate() {
+            let opponents: Vec<(Player, u64, usize)> = mine
+                .iter()
+                .step_by(2)
+                .map(|g| (g.opponent(), g.seed, g.world))
+                .collect();
+            assert!(opponents.iter().all(|(o, _, _)| *o != Player::Member(p)));
+            for (o, seed, world) in &opponents {
+                assert_eq!(
+                    *panel.entry(*o).or_insert((*seed, *world)),
+                    (*seed, *world),
+                    "{o:?}: the same seed and world for everyone"
+                );
+            }
+            let members = opponents
+                .iter()
+                .filter(|(o, _, _)| matches!(o, Player::Member(_)))
+                .count();
+            assert_eq!(members, 3);
+            for pair in mine.chunks(2) {
+                assert_eq!(
+                    (pair[0].red, pair[1].green),
+                    (Player::Member(p), Player::Member(p))
+                );
+                assert_eq!(pair[0].seed, pair[1].seed);
+            }
+        }
+        let members = panel
+            .keys()
+            .filter(|o| matches!(o, Player::Member(_)))
+            .count();
+        assert_eq!(members, 4, "three opponents and one in a member's place");
+        assert_eq!(games, tournament(&c, 7, 3), "a function of (seed, g)");
+        // Without it, the paper's draws.
+        c.training.panel = false;
+        assert_ne!(games, tournament(&c, 7, 3));
+    }
+
+    #[test]
     fn fitness_over_several_pairs_keeps_the_exclusive_or() {
         use Winner::*;
         let mut c = config(2, 1);
@@ -607,8 +850,8 @@ mod tests {
         assert_eq!(
             population_fitness(&c, &[2.5], &plan(1), &one),
             vec![
-                fitness(&CFG, 2.5, &one[0], &one[1]),
-                fitness(&CFG, 2.5, &one[2], &one[3])
+                fitness(&CFG, 2.5, 1000, &one[0], &one[1]),
+                fitness(&CFG, 2.5, 1000, &one[2], &one[3])
             ]
         );
         // Two pairs: slot 0 wins twice then nothing (mode 2: (3 + 0) / 2);
@@ -688,6 +931,38 @@ mod tests {
 
     fn genomes(n: usize) -> Vec<Genome> {
         initial_population(&config(n, 1), &[]).unwrap()
+    }
+
+    #[test]
+    fn landmarks_of_fig_5() {
+        let stat = |best: f64, wins: u32, positive: u32| GenerationStats {
+            best,
+            mean: 0.0,
+            poorest: 0.0,
+            wins,
+            positive,
+            champion: 0,
+        };
+        let mut stats = vec![stat(-1.0, 0, 0), stat(0.5, 2, 3), stat(3.0, 4, 10)];
+        // Half of 20 positive in generations 2 and 3, not in 4, then from
+        // generation 5 on for 10 generations.
+        stats.push(stat(3.0, 9, 10));
+        stats.push(stat(3.0, 9, 9));
+        stats.extend((0..10).map(|_| stat(3.0, 12, 11)));
+        let l = Landmarks::of(&stats, 20);
+        assert_eq!(
+            l,
+            Landmarks {
+                first_win: Some(1),
+                first_fitness_3: Some(2),
+                mode2_from: Some(5)
+            }
+        );
+        let none = Landmarks::of(&stats[..1], 20);
+        assert_eq!(
+            (none.first_win, none.first_fitness_3, none.mode2_from),
+            (None, None, None)
+        );
     }
 
     #[test]

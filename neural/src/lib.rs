@@ -41,8 +41,8 @@ pub use genome::{
 pub use json::{FORMAT, GenomeDocument, Meta};
 #[cfg(feature = "std")]
 pub use mutation::{
-    ConfigError, InitConfig, MutationConfig, mutate, mutate_connections, mutate_structure,
-    mutate_weights, random_genome,
+    ConfigError, InitConfig, MutationConfig, mutate, mutate_connections, mutate_patterns,
+    mutate_structure, mutate_weights, random_genome,
 };
 pub use network::{Network, STATE_LIMIT, State, StepError};
 

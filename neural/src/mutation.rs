@@ -81,6 +81,17 @@ pub struct MutationConfig {
     /// `M_s` adds no neuron to a genome that already has this many (inputs
     /// included). Default 400, at most `MAX_NEURONS`.
     pub max_neurons: usize,
+    /// `M_p` (beyond the paper; 0 = off, the default): probability, for each
+    /// non-input neuron, of adding a smooth pattern across the sensor's
+    /// sectors to its weights from one input channel (docs/MODEL.md §2.3).
+    pub pattern_rate: f64,
+    /// `M_p`: standard deviation of each of a pattern's three coefficients
+    /// (level, slope, curvature). Default 1.0.
+    pub pattern_sigma: f64,
+    /// `M_p`: input channels per sector (inputs are sector-major: channel
+    /// `c` of sector `k` is input `k · channels + c`). Default 5, the
+    /// sensor's classes.
+    pub pattern_channels: usize,
 }
 
 impl Default for MutationConfig {
@@ -97,6 +108,9 @@ impl Default for MutationConfig {
             kind_rate: 0.01,
             delay_rate: 0.01,
             max_neurons: 400,
+            pattern_rate: 0.0,
+            pattern_sigma: 1.0,
+            pattern_channels: 5,
         }
     }
 }
@@ -125,6 +139,18 @@ impl MutationConfig {
             return Err(config_error(
                 "max_neurons",
                 format!("must be at most {MAX_NEURONS}, found {}", self.max_neurons),
+            ));
+        }
+        check_probability("pattern_rate", self.pattern_rate)?;
+        check_sigma("pattern_sigma", self.pattern_sigma)?;
+        if !(1..=crate::MAX_INPUTS).contains(&self.pattern_channels) {
+            return Err(config_error(
+                "pattern_channels",
+                format!(
+                    "must be within 1..={}, found {}",
+                    crate::MAX_INPUTS,
+                    self.pattern_channels
+                ),
             ));
         }
         Ok(())
@@ -250,13 +276,51 @@ pub fn random_genome<R: Rng + ?Sized>(
     Ok(genome)
 }
 
-/// `C' = M_s(M_c(M_w(C)))` (Eq. 10) on a copy of `parent`.
+/// `C' = M_s(M_c(M_w(C)))` (Eq. 10) on a copy of `parent`, then `M_p`
+/// when `pattern_rate` is above 0 (with it 0, no draw is made: the paper's
+/// mutation, exactly).
 pub fn mutate<R: Rng + ?Sized>(parent: &Genome, config: &MutationConfig, rng: &mut R) -> Genome {
     let mut child = parent.clone();
     mutate_weights(&mut child, config, rng);
     mutate_connections(&mut child, config, rng);
     mutate_structure(&mut child, config, rng);
+    if config.pattern_rate > 0.0 {
+        mutate_patterns(&mut child, config, rng);
+    }
     child
+}
+
+/// `M_p`: each non-input neuron, with probability `pattern_rate`, gets a
+/// smooth pattern added to its weights from one input channel `c` (drawn
+/// uniformly) across all `S = inputs / channels` sectors: sector `k`, at
+/// `u = (2k + 1) / S − 1` (−1 the rightmost, +1 the leftmost), gains
+/// `a + b·u + q·(u² − 1/3)` with `a`, `b`, `q` ~ N(0, `pattern_sigma`²) —
+/// a response to the channel anywhere (`a`), a turn towards or away from it
+/// (`b`), ahead against aside (`q`). Weights that were 0 become
+/// connections. Nothing happens to a genome whose inputs are not a whole
+/// number of sectors.
+pub fn mutate_patterns<R: Rng + ?Sized>(genome: &mut Genome, config: &MutationConfig, rng: &mut R) {
+    let channels = config.pattern_channels;
+    let inputs = genome.inputs();
+    if channels == 0 || inputs == 0 || inputs % channels != 0 {
+        return;
+    }
+    let sectors = inputs / channels;
+    let rate = prob(config.pattern_rate);
+    let dist = normal(config.pattern_sigma);
+    let cols = genome.columns();
+    for row in genome.weights_mut().chunks_exact_mut(cols) {
+        if !rng.random_bool(rate) {
+            continue;
+        }
+        let c = rng.random_range(0..channels);
+        let (a, b, q) = (dist.sample(rng), dist.sample(rng), dist.sample(rng));
+        for k in 0..sectors {
+            let u = (2 * k + 1) as f64 / sectors as f64 - 1.0;
+            let w = &mut row[k * channels + c];
+            *w = (*w + a + b * u + q * (u * u - 1.0 / 3.0)).clamp(-MAX_WEIGHT, MAX_WEIGHT);
+        }
+    }
 }
 
 /// `M_w`: each existing weight is perturbed with probability `weight_rate`

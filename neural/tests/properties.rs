@@ -19,6 +19,8 @@ fn aggressive() -> MutationConfig {
         add_neuron_rate: 0.5,
         kind_rate: 0.3,
         delay_rate: 0.3,
+        pattern_rate: 0.3,
+        pattern_channels: 2,
         ..MutationConfig::default()
     }
 }
@@ -204,4 +206,55 @@ fn mutation_with_defaults_changes_something_over_a_lineage() {
     }
     assert_ne!(g, parent);
     assert_ne!(g.neuron_count(), parent.neuron_count());
+}
+
+/// `M_p` adds `a + b·u + q·(u² − 1/3)` across the sectors of one channel of
+/// a row, and nothing else; with its rate 0 it draws nothing, so a mutation
+/// is the paper's exactly.
+#[test]
+fn pattern_mutation_adds_a_smooth_pattern_to_one_channel() {
+    let init = InitConfig {
+        density: 0.0,
+        ..InitConfig::default()
+    };
+    let parent = random_genome(12, 2, &init, &mut ChaCha8Rng::seed_from_u64(3)).unwrap();
+    let config = MutationConfig {
+        pattern_rate: 1.0,
+        pattern_channels: 3,
+        ..MutationConfig::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let mut child = parent.clone();
+    neural::mutate_patterns(&mut child, &config, &mut rng);
+    for row in child.rows() {
+        // Four sectors of three channels: one channel changed, by a
+        // quadratic in u = -0.75, -0.25, 0.25, 0.75.
+        let changed: Vec<usize> = (0..3)
+            .filter(|c| (0..4).any(|k| row[k * 3 + c] != 0.0))
+            .collect();
+        assert_eq!(changed.len(), 1, "{row:?}");
+        let c = changed[0];
+        let w: Vec<f64> = (0..4).map(|k| row[k * 3 + c]).collect();
+        // A quadratic has a constant second difference over equal steps…
+        let d2a = w[2] - 2.0 * w[1] + w[0];
+        let d2b = w[3] - 2.0 * w[2] + w[1];
+        assert!((d2a - d2b).abs() < 1e-12, "{w:?}");
+        // …and the hidden columns and the bias are untouched.
+        assert!(row[12..].iter().all(|x| *x == 0.0), "{row:?}");
+    }
+    let plain = MutationConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let a = mutate(&parent, &plain, &mut rng);
+    let after: u64 = rand::Rng::random(&mut rng);
+    let mut paper = ChaCha8Rng::seed_from_u64(5);
+    let mut b = parent.clone();
+    neural::mutate_weights(&mut b, &plain, &mut paper);
+    neural::mutate_connections(&mut b, &plain, &mut paper);
+    neural::mutate_structure(&mut b, &plain, &mut paper);
+    assert_eq!(a, b, "rate 0: the paper's M_s(M_c(M_w))");
+    assert_eq!(
+        after,
+        rand::Rng::random::<u64>(&mut paper),
+        "and not one draw more"
+    );
 }

@@ -143,6 +143,13 @@ impl PartialSchema for RunConfigSchema {
             ("alpha", weight()),
             ("stuck_penalty", weight()),
             ("saturation_penalty", weight()),
+            (
+                "speed_bonus",
+                described(
+                    number(0.0, evolution::config::MAX_SPEED_BONUS),
+                    "Beyond the paper: each win of a pair adds speed_bonus * (1 - ticks / max_ticks) to its Table 1 points (default 0: off)",
+                ),
+            ),
         ]);
         let absolute = closed([
             ("every", integer(0u32, u32::MAX).into()),
@@ -175,6 +182,13 @@ impl PartialSchema for RunConfigSchema {
                     .items(world_spec())
                     .max_items(Some(MAX_WORLDS - 1))
                     .into(),
+            ),
+            (
+                "panel",
+                described(
+                    ObjectBuilder::new().schema_type(Type::Boolean),
+                    "Every individual meets the same opponents on the same seeds and worlds each generation (default false)",
+                ),
             ),
         ]);
         closed([
