@@ -401,6 +401,7 @@ games = 6
 [training]
 opponents = 2
 worlds = ["open", { random = 5 }]
+max_ticks = 100
 
 [training.hall_of_fame]
 size = 3
@@ -413,6 +414,7 @@ opponents = 1
 /// fitness and champion — also with every training option on, robots
 /// starting by their goals (the placement travels to the workers in the
 /// game spec, the champion is measured against KB in the run's own game),
+/// tournament games shorter than the games against KB,
 /// and across a SIGKILL of the coordinator (the hall of fame is rebuilt
 /// from the store). A `--run-config` that names the run but differs from
 /// its stored configuration is refused, naming the field.

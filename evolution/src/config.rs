@@ -100,6 +100,10 @@ pub struct TrainingConfig {
     /// same seed and in the same world — so individuals are ranked on the
     /// same games (common random numbers). Default false.
     pub panel: bool,
+    /// Ticks before a tournament game is a draw: shorter training games
+    /// than the games that measure (the absolute fitness against KB keeps
+    /// `game.max_ticks`). 0, the default, is `game.max_ticks`.
+    pub max_ticks: u32,
 }
 
 impl Default for TrainingConfig {
@@ -109,6 +113,7 @@ impl Default for TrainingConfig {
             hall_of_fame: HallOfFameConfig::default(),
             worlds: Vec::new(),
             panel: false,
+            max_ticks: 0,
         }
     }
 }
@@ -368,6 +373,15 @@ impl RunConfig {
                 format!("must be within 1..={MAX_OPPONENTS}, found {}", h.opponents),
             ));
         }
+        if t.max_ticks > self.game.max_ticks {
+            return Err(config_error(
+                "training.max_ticks",
+                format!(
+                    "must be within 0..={} (game.max_ticks; 0 is game.max_ticks), found {}",
+                    self.game.max_ticks, t.max_ticks
+                ),
+            ));
+        }
         if t.worlds.len() + 1 > MAX_WORLDS {
             return Err(config_error(
                 "training.worlds",
@@ -410,6 +424,15 @@ impl RunConfig {
                 format!(
                     "the last {} champions (one every {} generations) as opponents; {} of them per individual, two reciprocal games each",
                     h.size, h.every, h.opponents
+                ),
+            ));
+        }
+        if t.max_ticks != 0 {
+            lines.push((
+                "training.max_ticks".into(),
+                format!(
+                    "tournament games last at most {} ticks (games against KB {})",
+                    t.max_ticks, self.game.max_ticks
                 ),
             ));
         }
@@ -467,6 +490,19 @@ impl RunConfig {
             walk("", &a, &b, &mut out);
         }
         out
+    }
+
+    /// The game of the tournament (and of the replays of its games): the
+    /// run's game with `training.max_ticks`, when set. The absolute fitness
+    /// against KB is measured in `game` itself.
+    pub fn tournament_game(&self) -> GameConfig {
+        match self.training.max_ticks {
+            0 => self.game.clone(),
+            ticks => GameConfig {
+                max_ticks: ticks,
+                ..self.game.clone()
+            },
+        }
     }
 
     /// Hall-of-fame opponents per individual per generation (0 when off).
@@ -608,6 +644,14 @@ mod tests {
                 "training.hall_of_fame.opponents",
             ),
             ("[training]\nworlds = [\"moon\"]", "training.worlds[0]"),
+            (
+                "[game]\nmax_ticks = 300\n[training]\nmax_ticks = 301",
+                "training.max_ticks",
+            ),
+            (
+                "population = 4\n[training]\npanel = true\nopponents = 3",
+                "training.opponents",
+            ),
         ];
         for (text, field) in cases {
             assert_eq!(field_of(text, Format::Toml), field, "{text}");
@@ -630,6 +674,16 @@ mod tests {
             "{summary:?}"
         );
         assert!(RunConfig::default().training_summary().is_empty());
+        let short = RunConfig::parse("[training]\nmax_ticks = 200", Format::Toml).unwrap();
+        assert_eq!(short.tournament_game().max_ticks, 200);
+        assert_eq!(
+            short.game.max_ticks, 1000,
+            "KB is met in the run's own game"
+        );
+        assert_eq!(
+            RunConfig::default().tournament_game(),
+            GameConfig::default()
+        );
     }
 
     #[test]

@@ -357,7 +357,7 @@ pub fn population_fitness(
         let score = PairScore::of(
             &config.fitness,
             d,
-            config.game.max_ticks,
+            config.tournament_game().max_ticks,
             &results[0],
             &results[1],
         );
@@ -724,6 +724,7 @@ mod tests {
                 arena::WorldSpec::Random { random: 3 },
             ],
             panel: false,
+            max_ticks: 0,
         };
         assert_eq!(games_per_individual(&c), 10);
         let games = tournament(&c, 7, 3);

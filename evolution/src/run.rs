@@ -161,9 +161,10 @@ impl Run {
         };
         let config = &self.config;
         let worlds = &self.worlds;
+        let tournament_game = config.tournament_game();
         let outcomes = par_map(&planned, threads, |game: &PlannedGame| {
             worlds[game.world].play(
-                &config.game,
+                &tournament_game,
                 controller(game.red),
                 controller(game.green),
                 game.seed,

@@ -54,7 +54,7 @@ pub(super) async fn of_generation(
                 json!({
                     "id": g.id, "generation": q.generation, "slot": g.slot, "leg": g.leg,
                     "red": g.red, "green": g.green, "seed": g.seed.to_string(),
-                    "world": run.config.world_spec(g.world), "game": run.config.game, "result": g.result,
+                    "world": run.config.world_spec(g.world), "game": run.config.tournament_game(), "result": g.result,
                 })
             })
             .collect(),

@@ -190,6 +190,13 @@ impl PartialSchema for RunConfigSchema {
                     "Every individual meets the same opponents on the same seeds and worlds each generation (default false)",
                 ),
             ),
+            (
+                "max_ticks",
+                described(
+                    integer(0u32, *game::MAX_TICKS.end()),
+                    "Ticks before a tournament game is a draw, at most game.max_ticks; 0 (default) is game.max_ticks. Games against KB keep game.max_ticks",
+                ),
+            ),
         ]);
         closed([
             (

@@ -44,10 +44,16 @@ impl Coordinator {
                 );
                 continue;
             };
+            // A replay plays a tournament game again; KB is met in the
+            // run's own game.
+            let game = match e.kind {
+                GameKind::Replay => config.tournament_game(),
+                _ => config.game.clone(),
+            };
             let spec = v1::GameSpec::describe(&proto::PlannedGame {
                 game_id: e.id.0,
                 world,
-                config: &config.game,
+                config: &game,
                 red: e.red.wire(),
                 green: e.green.wire(),
                 seed: e.seed,
@@ -147,6 +153,7 @@ impl Coordinator {
             .validate()
             .map_err(|e| anyhow::anyhow!("run {id}: stored configuration is invalid: {e}"))?;
         let mut entries = Vec::new();
+        let tournament_game = config.tournament_game();
         for (index, game) in current.games.iter().enumerate() {
             if game.result.is_some() {
                 continue;
@@ -157,7 +164,7 @@ impl Coordinator {
             let spec = v1::GameSpec::describe(&proto::PlannedGame {
                 game_id: game.id.0,
                 world,
-                config: &config.game,
+                config: &tournament_game,
                 red: game.red.as_str(),
                 green: game.green.as_str(),
                 seed: game.seed,
