@@ -24,6 +24,14 @@ pub struct ReportArgs {
     /// `evoctf experiment` output of the strong recipe.
     #[arg(long, value_name = "DIR")]
     strong: PathBuf,
+    /// `evoctf experiment` output of the paper's recipe in the `home` game
+    /// (robots start by their own goals): Fig. 5 for it, and its bars in
+    /// Fig. 8 beside the `anywhere` game's.
+    #[arg(long, value_name = "DIR")]
+    paper_home: Option<PathBuf>,
+    /// `evoctf experiment` output of the strong recipe of the `home` game.
+    #[arg(long, value_name = "DIR")]
+    strong_home: Option<PathBuf>,
     /// Further recipes for the options table, as LABEL=DIR (repeatable).
     #[arg(long = "option", value_name = "LABEL=DIR")]
     options: Vec<String>,
@@ -151,6 +159,16 @@ fn percent(t: &Tally) -> String {
 pub fn run(args: &ReportArgs) -> Result<()> {
     let paper = Experiment::load("paper recipe", &args.paper)?;
     let strong = Experiment::load("strong recipe", &args.strong)?;
+    let paper_home = args
+        .paper_home
+        .as_deref()
+        .map(|d| Experiment::load("paper recipe, home", d))
+        .transpose()?;
+    let strong_home = args
+        .strong_home
+        .as_deref()
+        .map(|d| Experiment::load("strong recipe, home", d))
+        .transpose()?;
     let mut options = Vec::new();
     for o in &args.options {
         // At the last '=': a label may hold one (`opponents = 4`), a path rarely.
@@ -162,21 +180,33 @@ pub fn run(args: &ReportArgs) -> Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
 
-    let seeds: Vec<SeedSeries> = paper
-        .generations
-        .iter()
-        .map(|(seed, gens)| SeedSeries {
-            seed: *seed,
-            points: gens.iter().map(|g| g.point.clone()).collect(),
-        })
+    let fig5 = |e: &Experiment, file: &str| -> Result<()> {
+        let seeds: Vec<SeedSeries> = e
+            .generations
+            .iter()
+            .map(|(seed, gens)| SeedSeries {
+                seed: *seed,
+                points: gens.iter().map(|g| g.point.clone()).collect(),
+            })
+            .collect();
+        write(
+            &args.out.join(file),
+            &dashboard::results::fig5_seeds_svg(&seeds, e.summary.config.population)?,
+        )
+    };
+    fig5(&paper, "fig5-paper.svg")?;
+    if let Some(e) = &paper_home {
+        fig5(e, "fig5-paper-home.svg")?;
+    }
+    let home: Vec<&Experiment> = paper_home.iter().chain(&strong_home).collect();
+    let series: Vec<AbsoluteSeries> = [&paper, &strong]
+        .into_iter()
+        .chain(home.iter().copied())
+        .map(Experiment::absolute)
         .collect();
     write(
-        &args.out.join("fig5-paper.svg"),
-        &dashboard::results::fig5_seeds_svg(&seeds, paper.summary.config.population)?,
-    )?;
-    write(
         &args.out.join("absolute.svg"),
-        &dashboard::results::absolute_recipes_svg(&[paper.absolute(), strong.absolute()])?,
+        &dashboard::results::absolute_recipes_svg(&series)?,
     )?;
     let group = |label: &str, t: &Tally| Fig8Group {
         label: label.to_string(),
@@ -185,7 +215,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         draws: t.draws,
     };
     let (w, l, d) = PAPER_FIG8;
-    let groups = [
+    let mut groups = vec![
         Fig8Group {
             label: "Nelson et al. 2003".into(),
             wins: w,
@@ -196,15 +226,26 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         group("strong recipe, fig6", &strong.summary.trained_pooled),
         group("strong recipe, unseen", &strong.summary.unseen_pooled),
     ];
+    if let Some(e) = &paper_home {
+        groups.push(group("paper recipe, home, fig6", &e.summary.trained_pooled));
+    }
+    if let Some(e) = &strong_home {
+        groups.push(group("strong, home, fig6", &e.summary.trained_pooled));
+        groups.push(group("strong, home, unseen", &e.summary.unseen_pooled));
+    }
     write(
         &args.out.join("fig8.svg"),
         &dashboard::results::fig8_svg(&groups)?,
     )?;
 
     let mut md = String::from(
-        "| recipe | tournament games per run | champion vs KB in fig6 (W / L / D, win rate [95 % CI]) | mean of seeds | per seed (%) | unseen worlds, pooled |\n|---|---|---|---|---|---|\n",
+        "| recipe | game | tournament games per run | champion vs KB in fig6 (W / L / D, win rate [95 % CI]) | mean of seeds | per seed (%) | unseen worlds, pooled |\n|---|---|---|---|---|---|---|\n",
     );
-    for e in std::iter::once(&paper).chain(&options).chain([&strong]) {
+    for e in std::iter::once(&paper)
+        .chain(&options)
+        .chain([&strong])
+        .chain(home.iter().copied())
+    {
         let s = &e.summary;
         let per_seed: Vec<String> = s
             .per_seed
@@ -215,8 +256,9 @@ pub fn run(args: &ReportArgs) -> Result<()> {
             s.per_seed.iter().map(|r| r.trained.win_rate).sum::<f64>() / s.per_seed.len() as f64;
         let _ = writeln!(
             md,
-            "| {} | {} | {} / {} / {}: {} | {:.1} % | {} | {} |",
+            "| {} | {} | {} | {} / {} / {}: {} | {:.1} % | {} | {} |",
             e.label,
+            e.summary.config.game.placement,
             e.games_per_run(),
             s.trained_pooled.wins,
             s.trained_pooled.losses,

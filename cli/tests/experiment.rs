@@ -102,6 +102,14 @@ fn an_experiment_writes_the_same_files_whatever_the_threads() {
     let summary: serde_json::Value = serde_json::from_str(&one[8].1).unwrap();
     assert_eq!(games(&summary["trained_pooled"]), 12, "two seeds");
     assert!(one[9].1.contains("| all |"), "{}", one[9].1);
+    // When each seed passed the paper's Fig. 5 landmarks.
+    let landmarks = &summary["per_seed"][0]["landmarks"];
+    for key in ["first_win", "first_fitness_3", "mode2_from"] {
+        assert!(
+            landmarks[key].is_u64() || landmarks[key].is_null(),
+            "{key}: {landmarks}"
+        );
+    }
 
     // The report draws from these files.
     let charts = a.path().join("charts");
@@ -116,10 +124,23 @@ fn an_experiment_writes_the_same_files_whatever_the_threads() {
         out.to_str().unwrap(),
         "--option",
         &format!("same again={}", out.display()),
+        "--paper-home",
+        out.to_str().unwrap(),
+        "--strong-home",
+        out.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
-    assert_eq!(table.lines().count(), 5, "{table}");
-    for svg in ["fig5-paper.svg", "absolute.svg", "fig8.svg"] {
+    assert_eq!(table.lines().count(), 7, "{table}");
+    assert!(
+        table.contains("| strong recipe, home | anywhere |"),
+        "{table}"
+    );
+    for svg in [
+        "fig5-paper.svg",
+        "fig5-paper-home.svg",
+        "absolute.svg",
+        "fig8.svg",
+    ] {
         let text = std::fs::read_to_string(charts.join(svg)).unwrap();
         assert!(text.starts_with("<svg") && text.len() > 1000, "{svg}");
     }
