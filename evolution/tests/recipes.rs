@@ -18,25 +18,35 @@ fn the_paper_recipe_is_the_default_run() {
 }
 
 #[test]
-fn the_strong_recipe_trains_in_none_of_the_unseen_worlds() {
-    let strong = recipe("strong.toml");
-    assert_eq!(strong.world, arena::WorldSpec::Named("fig6".into()));
-    for w in &strong.training.worlds {
-        let name = evolution::config::world_name(w);
-        assert!(
-            ![
-                "open",
-                "random:9001",
-                "random:9002",
-                "random:9003",
-                "random:9004",
-                "random:9005"
-            ]
-            .contains(&name.as_str()),
-            "{name} is one of `evoctf experiment`'s unseen worlds"
+fn the_strong_recipes_train_in_none_of_the_unseen_worlds() {
+    for (file, placement) in [
+        ("strong.toml", arena::PlacementRule::Anywhere),
+        ("strong-home.toml", arena::PlacementRule::Home),
+    ] {
+        let strong = recipe(file);
+        assert_eq!(strong.world, arena::WorldSpec::Named("fig6".into()));
+        assert_eq!(strong.game.placement, placement, "{file}");
+        for w in &strong.training.worlds {
+            let name = evolution::config::world_name(w);
+            assert!(
+                ![
+                    "open",
+                    "random:9001",
+                    "random:9002",
+                    "random:9003",
+                    "random:9004",
+                    "random:9005"
+                ]
+                .contains(&name.as_str()),
+                "{file}: {name} is one of `evoctf experiment`'s unseen worlds"
+            );
+        }
+        assert!(strong.validate().is_ok());
+        assert_eq!(
+            strong.game.max_ticks, 1000,
+            "{file}: measured against KB in the yardstick's 1000-tick games"
         );
     }
-    assert!(strong.validate().is_ok());
 }
 
 #[test]
