@@ -137,9 +137,9 @@ impl Experiment {
     /// Tournament games one run of this recipe plays.
     fn games_per_run(&self) -> u64 {
         let c = &self.summary.config;
-        c.population as u64
-            * evolution::cycle::games_per_individual(c) as u64
-            * u64::from(c.generations)
+        (0..c.generations)
+            .map(|g| c.population as u64 * evolution::cycle::games_per_individual(c, g) as u64)
+            .sum()
     }
 }
 

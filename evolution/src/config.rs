@@ -100,6 +100,12 @@ pub struct TrainingConfig {
     /// same seed and in the same world — so individuals are ranked on the
     /// same games (common random numbers). Default false.
     pub panel: bool,
+    /// Opponents from the population in the last generation instead of
+    /// `opponents` (0, the default: `opponents`): a last tournament of many
+    /// more games, so that the champion — the fittest of the last
+    /// generation — is chosen on a long record rather than on a few lucky
+    /// games.
+    pub final_opponents: u32,
     /// Ticks before a tournament game is a draw: shorter training games
     /// than the games that measure (the absolute fitness against KB keeps
     /// `game.max_ticks`). 0, the default, is `game.max_ticks`.
@@ -113,6 +119,7 @@ impl Default for TrainingConfig {
             hall_of_fame: HallOfFameConfig::default(),
             worlds: Vec::new(),
             panel: false,
+            final_opponents: 0,
             max_ticks: 0,
         }
     }
@@ -354,6 +361,15 @@ impl RunConfig {
                 ),
             ));
         }
+        if t.final_opponents as usize > most {
+            return Err(config_error(
+                "training.final_opponents",
+                format!(
+                    "must be within 0..={most} (0: as training.opponents), found {}",
+                    t.final_opponents
+                ),
+            ));
+        }
         let h = &t.hall_of_fame;
         if h.size > MAX_HALL {
             return Err(config_error(
@@ -427,6 +443,15 @@ impl RunConfig {
                 ),
             ));
         }
+        if t.final_opponents != 0 {
+            lines.push((
+                "training.final_opponents".into(),
+                format!(
+                    "in the last generation {} opponents from the population per individual, so that the champion is chosen on a long record",
+                    t.final_opponents
+                ),
+            ));
+        }
         if t.max_ticks != 0 {
             lines.push((
                 "training.max_ticks".into(),
@@ -490,6 +515,18 @@ impl RunConfig {
             walk("", &a, &b, &mut out);
         }
         out
+    }
+
+    /// Opponents from the population each individual meets in generation
+    /// `g`: `training.opponents`, or `training.final_opponents` in the last
+    /// generation when that is set.
+    pub fn opponents_in(&self, g: u32) -> u32 {
+        let t = &self.training;
+        if t.final_opponents > 0 && g + 1 == self.generations {
+            t.final_opponents
+        } else {
+            t.opponents
+        }
     }
 
     /// The game of the tournament (and of the replays of its games): the

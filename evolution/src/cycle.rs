@@ -96,9 +96,10 @@ impl PlannedGame {
     }
 }
 
-/// Games each individual plays per generation under `config`.
-pub fn games_per_individual(config: &RunConfig) -> usize {
-    2 * (config.training.opponents + config.hall_opponents()) as usize
+/// Games each individual plays in generation `g` under `config` (once the
+/// hall of fame has members).
+pub fn games_per_individual(config: &RunConfig, g: u32) -> usize {
+    2 * (config.opponents_in(g) + config.hall_opponents()) as usize
 }
 
 /// The tournament of generation `g` (`docs/MODEL.md` §4, step 1). Each
@@ -110,7 +111,7 @@ pub fn games_per_individual(config: &RunConfig) -> usize {
 /// one opponent, `2P` games. Games are listed by slot, then leg.
 pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<PlannedGame> {
     let population = config.population;
-    let opponents = config.training.opponents as usize;
+    let opponents = config.opponents_in(generation) as usize;
     let hall_opponents = if hall > 0 {
         config.hall_opponents() as usize
     } else {
@@ -125,6 +126,7 @@ pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<Plann
     if config.training.panel {
         panel_tournament(
             config,
+            opponents,
             hall,
             hall_opponents,
             [&mut draw, &mut seeds, &mut hall_draw, &mut world_draw],
@@ -190,13 +192,13 @@ pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<Plann
 /// the same hall members, and one seed and world per place of the panel.
 fn panel_tournament(
     config: &RunConfig,
+    opponents: usize,
     hall: usize,
     hall_opponents: usize,
     [draw, seeds, hall_draw, world_draw]: [&mut ChaCha8Rng; 4],
     games: &mut Vec<PlannedGame>,
 ) {
     let population = config.population;
-    let opponents = config.training.opponents as usize;
     let worlds = 1 + config.training.worlds.len();
     let mut members: Vec<usize> = Vec::with_capacity(opponents + 1);
     while members.len() < (opponents + 1).min(population) {
@@ -724,9 +726,10 @@ mod tests {
                 arena::WorldSpec::Random { random: 3 },
             ],
             panel: false,
+            final_opponents: 0,
             max_ticks: 0,
         };
-        assert_eq!(games_per_individual(&c), 10);
+        assert_eq!(games_per_individual(&c, 7), 10);
         let games = tournament(&c, 7, 3);
         assert_eq!(games.len(), 8 * 10);
         let mut worlds_seen = [false; 3];
@@ -770,6 +773,33 @@ mod tests {
             assert_eq!(games[10 * p].red, without[6 * p].red);
             assert_eq!(games[10 * p].green, without[6 * p].green);
         }
+    }
+
+    #[test]
+    fn the_last_generation_can_meet_more_opponents() {
+        let mut c = config(10, 3);
+        c.generations = 20;
+        c.training.opponents = 2;
+        c.training.final_opponents = 8;
+        assert_eq!(tournament(&c, 18, 0).len(), 10 * 4);
+        let last = tournament(&c, 19, 0);
+        assert_eq!(last.len(), 10 * 16);
+        assert_eq!(games_per_individual(&c, 19), 16);
+        for (p, mine) in last.chunks(16).enumerate() {
+            let mut met: Vec<Player> = mine.iter().step_by(2).map(|g| g.opponent()).collect();
+            met.sort_by_key(|o| match o {
+                Player::Member(q) | Player::Hall(q) => *q,
+            });
+            met.dedup();
+            assert_eq!(met.len(), 8, "distinct");
+            assert!(!met.contains(&Player::Member(p)));
+        }
+        // Off: every generation alike, the first draws unchanged.
+        c.training.final_opponents = 0;
+        assert_eq!(tournament(&c, 19, 0).len(), 10 * 4);
+        c.training.final_opponents = 8;
+        c.training.panel = true;
+        assert_eq!(tournament(&c, 19, 0).len(), 10 * 16);
     }
 
     #[test]
