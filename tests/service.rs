@@ -402,6 +402,7 @@ games = 6
 opponents = 2
 worlds = ["open", { random = 5 }]
 max_ticks = 100
+final_opponents = 4
 
 [training.hall_of_fame]
 size = 3
@@ -414,7 +415,8 @@ opponents = 1
 /// fitness and champion — also with every training option on, robots
 /// starting by their goals (the placement travels to the workers in the
 /// game spec, the champion is measured against KB in the run's own game),
-/// tournament games shorter than the games against KB,
+/// tournament games shorter than the games against KB, a last generation of
+/// more games,
 /// and across a SIGKILL of the coordinator (the hall of fame is rebuilt
 /// from the store). A `--run-config` that names the run but differs from
 /// its stored configuration is refused, naming the field.
@@ -527,7 +529,13 @@ fn the_service_and_an_in_process_run_agree() {
     }
     // Games name the world they were played in, and hall-of-fame games
     // are among them.
-    let games = json(ports.http, "/api/runs/1/games?generation=11");
+    let last = json(ports.http, "/api/runs/1/games?generation=11");
+    assert_eq!(
+        last.as_array().unwrap().len(),
+        6 * 10,
+        "the last generation: four members and the hall"
+    );
+    let games = json(ports.http, "/api/runs/1/games?generation=10");
     let games = games.as_array().unwrap();
     assert_eq!(games.len(), 6 * 6);
     let worlds: std::collections::BTreeSet<String> =
