@@ -157,3 +157,72 @@ fn evaluate_reports_the_tally_and_a_wilson_interval() {
     ]);
     assert_eq!(one_thread, out);
 }
+
+/// `--placement` chooses where robots start; the default is `anywhere`,
+/// the yardstick game; bad values and radii are refused, naming them.
+#[test]
+fn evaluate_and_play_take_the_placement() {
+    let evaluate = |extra: &[&str]| {
+        let mut args = vec![
+            "evaluate",
+            "--genome",
+            "kb",
+            "--opponent",
+            "kb",
+            "--games",
+            "6",
+            "--seed",
+            "2",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        evoctf(&args)
+    };
+    let (ok, default, err) = evaluate(&[]);
+    assert!(ok, "{err}");
+    let (ok, anywhere, _) = evaluate(&["--placement", "anywhere"]);
+    assert!(ok);
+    assert_eq!(default, anywhere, "anywhere is the default");
+    let v: serde_json::Value = serde_json::from_str(&default).unwrap();
+    assert_eq!(v["placement"], "anywhere");
+    let (ok, home, err) = evaluate(&["--placement", "home", "--home-radius", "1.2"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&home).unwrap();
+    assert_eq!(v["placement"], "home");
+    for (args, want) in [
+        (vec!["--placement", "near"], "`anywhere` or `home`"),
+        (
+            vec!["--placement", "home", "--home-min", "0.1"],
+            "game.home_min",
+        ),
+        (
+            vec![
+                "--placement",
+                "home",
+                "--home-min",
+                "1",
+                "--home-radius",
+                "0.5",
+            ],
+            "game.home_radius",
+        ),
+    ] {
+        let (ok, _, err) = evaluate(&args);
+        assert!(!ok, "{args:?} should fail");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    let (ok, out, err) = evoctf(&[
+        "play",
+        "--red",
+        "kb",
+        "--green",
+        "kb",
+        "--seed",
+        "3",
+        "--placement",
+        "home",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["placement"], "home");
+}
