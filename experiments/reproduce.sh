@@ -39,6 +39,8 @@ $E report --out docs/results --paper $R/paper --strong $R/strong \
   --option "mutation.pattern_rate = 0.1=$R/pattern010" \
   --option "fitness.speed_bonus = 0.2=$R/speed-bonus02" \
   --option "training.opponents = 4 as a panel=$R/panel-opponents4" \
+  --option "training.final_opponents = 18=$R/final-opponents18" \
+  --option "paper recipe, home, training.final_opponents = 18=$R/paper-home-final-opponents18" \
   --option "strong recipe of release 0.3=$R/strong-0.3" \
   --option "paper recipe, home, one robot a side=$R/paper-home-1robot" \
   --option "paper recipe, home, 0.3–0.6 m from the goal=$R/paper-home-ring06"
