@@ -110,10 +110,12 @@ enum Command {
     /// always write the same files.
     Experiment(experiment::ExperimentArgs),
     /// Draw the charts and the options table of docs/RESULTS.md from
-    /// `evoctf experiment` output directories: fig5-paper.svg (Fig. 5 for
-    /// every seed of the paper's recipe), absolute.svg (both recipes' win
-    /// rate against KB during evolution), fig8.svg (Fig. 8 with the paper's
-    /// numbers beside ours) and options.md.
+    /// `evoctf experiment` output directories: fig5-paper.svg and
+    /// fig5-strong.svg (Fig. 5 for every seed of each recipe; with
+    /// --paper-home and --strong-home also those of the `home` game),
+    /// absolute.svg (the recipes' win rate against KB during evolution),
+    /// fig8.svg (Fig. 8 with the paper's numbers beside ours) and
+    /// options.md.
     Report(report::ReportArgs),
 }
 

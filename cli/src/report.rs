@@ -195,8 +195,12 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         )
     };
     fig5(&paper, "fig5-paper.svg")?;
+    fig5(&strong, "fig5-strong.svg")?;
     if let Some(e) = &paper_home {
         fig5(e, "fig5-paper-home.svg")?;
+    }
+    if let Some(e) = &strong_home {
+        fig5(e, "fig5-strong-home.svg")?;
     }
     let home: Vec<&Experiment> = paper_home.iter().chain(&strong_home).collect();
     let series: Vec<AbsoluteSeries> = [&paper, &strong]

@@ -137,7 +137,9 @@ fn an_experiment_writes_the_same_files_whatever_the_threads() {
     );
     for svg in [
         "fig5-paper.svg",
+        "fig5-strong.svg",
         "fig5-paper-home.svg",
+        "fig5-strong-home.svg",
         "absolute.svg",
         "fig8.svg",
     ] {
