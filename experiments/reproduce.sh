@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Makes every figure of docs/RESULTS.md: the ceiling, the recipes and every
 # option tried, five seeds each, then the charts and the options table.
-# About four hours on two cores (each strong recipe is 45 minutes of it).
+# About five hours on two cores (each of the four strong recipes is 40 minutes of it).
 # Outputs go to results/ (not committed); the charts to docs/results/.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -42,5 +42,6 @@ $E report --out docs/results --paper $R/paper --strong $R/strong \
   --option "training.final_opponents = 18=$R/final-opponents18" \
   --option "paper recipe, home, training.final_opponents = 18=$R/paper-home-final-opponents18" \
   --option "strong recipe of release 0.3=$R/strong-0.3" \
+  --option "strong recipe of release 0.3, pattern mutation, final_opponents = 58=$R/strong-pattern-final58" \
   --option "paper recipe, home, one robot a side=$R/paper-home-1robot" \
   --option "paper recipe, home, 0.3–0.6 m from the goal=$R/paper-home-ring06"
