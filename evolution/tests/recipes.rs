@@ -68,3 +68,15 @@ fn every_recipe_tried_is_a_valid_run_configuration() {
     }
     assert!(n >= 10, "{n} recipes");
 }
+
+/// `strong.toml` is `strong-home.toml` played from anywhere, with more
+/// generations (docs/RESULTS.md §5.2): the two files may not drift apart.
+#[test]
+fn the_anywhere_recipe_is_the_home_recipe_but_for_placement_and_length() {
+    let mut home = recipe("strong-home.toml");
+    let anywhere = recipe("strong.toml");
+    home.name = anywhere.name.clone();
+    home.generations = anywhere.generations;
+    home.game.placement = anywhere.game.placement;
+    assert_eq!(home, anywhere);
+}
