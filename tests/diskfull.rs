@@ -108,8 +108,13 @@ fn a_full_disk_stops_leasing_loses_nothing_and_the_run_goes_on_when_space_return
     let (status, body) = http(ports.http, "POST", "/api/runs", Some("{}")).unwrap();
     assert_eq!(status, 503, "{body}");
     assert!(body.contains("disk is full"), "{body}");
-    // Nothing is played while nothing can be stored.
-    std::thread::sleep(Duration::from_secs(3));
+    // Nothing is played while nothing can be stored: the coordinator
+    // tries to write again (the counter says it did, and failed) and the
+    // run stays where it was.
+    let tried = metric(ports.http, "evoctf_storage_retries_failed_total");
+    wait_for(LIMIT, || {
+        metric(ports.http, "evoctf_storage_retries_failed_total") >= tried + 3.0
+    });
     assert_eq!(generations_done(ports.http, 1), Some(done), "no progress");
     assert_eq!(health(ports.http)["status"], "degraded");
 

@@ -84,7 +84,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     } else {
         0.0
     };
-    let metrics: [(&str, &str, &str, String); 15] = [
+    let metrics: [(&str, &str, &str, String); 16] = [
         (
             "evoctf_games_total",
             "counter",
@@ -138,6 +138,12 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "counter",
             "Runs sent back to an earlier generation because a quarantined worker's results fed it.",
             c.rollbacks.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_storage_retries_failed_total",
+            "counter",
+            "Tries to write again while the database's disk was full that failed (one about every 500 ms while it is).",
+            c.storage_retries_failed.load(Relaxed).to_string(),
         ),
         (
             "evoctf_leases_expired_total",

@@ -229,6 +229,9 @@ impl Coordinator {
         loop {
             if self.storage_full() {
                 if let Err(e) = self.retry_storage().await {
+                    self.counters
+                        .storage_retries_failed
+                        .fetch_add(1, Ordering::Relaxed);
                     if !self.note_full(&e) {
                         tracing::error!(error = format!("{e:#}"), "storage still failing");
                     }

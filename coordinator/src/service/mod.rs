@@ -56,6 +56,8 @@ pub struct Counters {
     pub check_plays: AtomicU64,
     pub quarantined: AtomicU64,
     pub rollbacks: AtomicU64,
+    /// Tries to write again while the disk was full that failed.
+    pub storage_retries_failed: AtomicU64,
     /// Sum of generation durations, for the average in `/metrics`.
     pub generation_ms: AtomicU64,
 }
@@ -561,17 +563,34 @@ impl Coordinator {
     }
 
     /// While the disk is full: tries a small write and the results in
-    /// hand; when both succeed, reads again the runs whose close failed and
-    /// leases again.
+    /// hand; when both succeed, reads again each run whose close failed and
+    /// closes its generation again. Only when the write that failed has
+    /// succeeded is the disk said to be writable and leasing goes on (a
+    /// small probe may fit in free pages where a close does not).
     async fn retry_storage(&self) -> Result<()> {
         self.store.probe_write().await?;
         self.flush().await?;
         let due: Vec<i64> = std::mem::take(&mut self.lock().reload_due)
             .into_iter()
             .collect();
-        for id in due {
-            if let Err(e) = self.reload(id).await {
-                self.lock().reload_due.insert(id);
+        for (i, &id) in due.iter().enumerate() {
+            let again = async {
+                self.reload(id).await?;
+                let complete = {
+                    let mut s = self.lock();
+                    let complete = s.sched.generations_in().contains(&id);
+                    if let Some(r) = s.runs.get_mut(&id).filter(|_| complete) {
+                        r.finalizing = true;
+                    }
+                    complete && s.runs.contains_key(&id)
+                };
+                if complete {
+                    self.close_generation(id).await?;
+                }
+                Ok::<(), anyhow::Error>(())
+            };
+            if let Err(e) = again.await {
+                self.lock().reload_due.extend(&due[i..]);
                 return Err(e);
             }
         }
