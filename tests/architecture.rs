@@ -1,61 +1,154 @@
 //! Architecture invariants that a test can check (ARCHITECTURE.md,
-//! *Invariants*): the pure core depends on no I/O crate, and only the
-//! coordinator's store speaks SQL.
+//! *Invariants*): the pure core and the scheduler and referee are built
+//! with no I/O crate (read from `cargo metadata`, as Cargo resolves them,
+//! not from the manifests' text), and only the coordinator's store speaks
+//! SQL.
 
+use serde_json::Value;
+use std::collections::{BTreeSet, HashMap};
 use std::path::Path;
+use std::process::Command;
 
 fn root() -> &'static Path {
     Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/.."))
 }
 
-/// The `[dependencies]` of a crate of the workspace (not dev- or build-).
-fn dependencies(krate: &str) -> Vec<String> {
-    let text = std::fs::read_to_string(root().join(krate).join("Cargo.toml")).unwrap();
-    let mut deps = Vec::new();
-    let mut inside = false;
-    for line in text.lines() {
-        let line = line.trim();
-        if line.starts_with('[') {
-            inside = line == "[dependencies]";
-            continue;
-        }
-        if inside && !line.is_empty() && !line.starts_with('#') {
-            if let Some((name, _)) = line.split_once(['=', '.']) {
-                deps.push(name.trim().to_string());
+/// The workspace as Cargo sees it: `cargo metadata`, read once.
+fn metadata() -> &'static Value {
+    static METADATA: std::sync::OnceLock<Value> = std::sync::OnceLock::new();
+    METADATA.get_or_init(|| {
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let out = Command::new(cargo)
+            .args(["metadata", "--format-version", "1"])
+            .current_dir(root())
+            .output()
+            .expect("cargo metadata runs");
+        assert!(
+            out.status.success(),
+            "cargo metadata failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).expect("cargo metadata prints JSON")
+    })
+}
+
+/// Every crate `krate` (a member of the workspace) is built with, directly
+/// or through others, when it is built on its own: the closure of its
+/// normal dependencies (not dev-, not build-), where a workspace member's
+/// optional dependency counts only if the dependent turns on the feature
+/// of its name, and an outside crate brings what Cargo resolved for it.
+fn built_with(krate: &str) -> BTreeSet<String> {
+    let m = metadata();
+    let packages = m["packages"].as_array().unwrap();
+    let members: HashMap<&str, &Value> = m["workspace_members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|id| packages.iter().find(|p| p["id"] == *id))
+        .map(|p| (p["name"].as_str().unwrap(), p))
+        .collect();
+    // The resolved graph of outside crates: name -> the names it uses.
+    let ids: HashMap<&str, &str> = packages
+        .iter()
+        .map(|p| (p["id"].as_str().unwrap(), p["name"].as_str().unwrap()))
+        .collect();
+    let mut resolved: HashMap<&str, Vec<&str>> = HashMap::new();
+    for node in m["resolve"]["nodes"].as_array().unwrap() {
+        let name = ids[node["id"].as_str().unwrap()];
+        let deps = node["deps"].as_array().unwrap().iter().filter(|d| {
+            d["dep_kinds"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .any(|k| k["kind"].is_null())
+        });
+        resolved
+            .entry(name)
+            .or_default()
+            .extend(deps.map(|d| ids[d["pkg"].as_str().unwrap()]));
+    }
+    let mut seen = BTreeSet::new();
+    // (crate, the features its dependent asked for)
+    let mut todo: Vec<(String, Vec<String>)> = vec![(krate.to_string(), Vec::new())];
+    while let Some((name, features)) = todo.pop() {
+        if let Some(member) = members.get(name.as_str()) {
+            let enabled = |dep: &str| {
+                let defaults = member["features"]["default"].as_array();
+                features.iter().any(|f| f == dep)
+                    || defaults.is_some_and(|d| d.iter().any(|f| f == &format!("dep:{dep}")))
+            };
+            for dep in member["dependencies"].as_array().unwrap() {
+                let dep_name = dep["name"].as_str().unwrap();
+                if !dep["kind"].is_null() || (dep["optional"] == true && !enabled(dep_name)) {
+                    continue;
+                }
+                let asked = dep["features"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|f| f.as_str().unwrap().to_string())
+                    .collect();
+                if seen.insert(dep_name.to_string()) {
+                    todo.push((dep_name.to_string(), asked));
+                }
+            }
+        } else {
+            for dep in resolved.get(name.as_str()).into_iter().flatten() {
+                if seen.insert(dep.to_string()) {
+                    todo.push((dep.to_string(), Vec::new()));
+                }
             }
         }
     }
-    deps
+    seen
 }
+
+/// The I/O and wire crates: a runtime, a database, HTTP, gRPC.
+const IO: [&str; 10] = [
+    "tokio", "sqlx", "tonic", "prost", "proto", "axum", "hyper", "utoipa", "mio", "tower",
+];
 
 #[test]
 fn the_pure_core_depends_on_no_io_crate() {
-    // What the core may use: the numeric and data crates, and each other.
-    let allowed = [
-        "neural",
-        "arena",
-        "rand",
-        "rand_chacha",
-        "rand_distr",
-        "serde",
-        "serde_json",
-        "serde_path_to_error",
-        "toml",
-        "thiserror",
-        "sha2",
-        "parry2d",
-        "libm",
-    ];
-    for krate in ["neural", "arena", "evolution"] {
-        let deps = dependencies(krate);
+    for krate in ["neural", "arena", "evolution", "ids"] {
+        let deps = built_with(krate);
         assert!(!deps.is_empty(), "{krate} has dependencies");
-        for d in &deps {
+        for banned in IO {
             assert!(
-                allowed.contains(&d.as_str()),
-                "{krate} depends on {d}, which is not one of the pure core's crates"
+                !deps.contains(banned),
+                "{krate} is built with {banned}, an I/O crate: the core does no I/O"
             );
         }
     }
+    // The core's own order: neural below arena below evolution.
+    assert!(!built_with("neural").contains("arena"));
+    assert!(!built_with("arena").contains("evolution"));
+}
+
+#[test]
+fn the_scheduler_and_referee_need_no_runtime_store_or_wire() {
+    let deps = built_with("dispatch");
+    for banned in IO {
+        assert!(
+            !deps.contains(banned),
+            "dispatch (scheduler and referee) is built with {banned}"
+        );
+    }
+    assert!(deps.contains("ids") && deps.contains("arena"));
+    // The coordinator's engine is built on them, and the ids reach SQL
+    // only through the coordinator's feature.
+    let engine = built_with("coordinator");
+    assert!(engine.contains("dispatch") && engine.contains("sqlx"));
+}
+
+#[test]
+fn the_check_itself_sees_what_a_crate_is_built_with() {
+    // So that the rules above cannot pass by seeing nothing: the worker is
+    // built with a runtime and gRPC; the ids are built without SQL unless
+    // asked.
+    let worker = built_with("worker");
+    assert!(worker.contains("tokio") && worker.contains("tonic") && worker.contains("proto"));
+    assert!(!built_with("ids").contains("sqlx"));
 }
 
 #[test]
@@ -69,6 +162,7 @@ fn only_the_store_speaks_sql() {
         "worker/src",
         "cli/src",
         "proto/src",
+        "dispatch/src",
         "coordinator/src",
     ] {
         let mut dirs = vec![root().join(dir)];
@@ -91,11 +185,17 @@ fn only_the_store_speaks_sql() {
     assert!(offenders.is_empty(), "SQL outside the store: {offenders:?}");
 }
 
-/// The coordinator's scheduler is sans-I/O: it names no runtime, no store,
-/// no wire type and no clock (time is its callers' argument).
+/// The scheduler and the referee read no clock: time is their callers'
+/// argument (that they use no I/O crate, Cargo holds: see above).
 #[test]
-fn the_scheduler_does_no_io_and_reads_no_clock() {
-    let text = std::fs::read_to_string(root().join("coordinator/src/scheduler.rs")).unwrap();
+fn the_scheduler_and_referee_read_no_clock() {
+    for file in ["dispatch/src/scheduler.rs", "dispatch/src/referee.rs"] {
+        reads_no_clock(file);
+    }
+}
+
+fn reads_no_clock(file: &str) {
+    let text = std::fs::read_to_string(root().join(file)).unwrap();
     let code: String = text
         .lines()
         .filter(|l| !l.trim_start().starts_with("//"))
@@ -114,10 +214,7 @@ fn the_scheduler_does_no_io_and_reads_no_clock() {
     ] {
         // Its tests may read the clock once, as the origin of virtual time.
         let outside_tests = code.split("#[cfg(test)]").next().unwrap();
-        assert!(
-            !outside_tests.contains(banned),
-            "coordinator/src/scheduler.rs uses {banned}"
-        );
+        assert!(!outside_tests.contains(banned), "{file} uses {banned}");
     }
 }
 

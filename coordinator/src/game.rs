@@ -1,70 +1,9 @@
-//! What a game is played for: the one thing that tells games apart. Every
-//! game — of a tournament, or played beside it for watchers — is one row
-//! of the store's `games` table, one entry of the scheduler and one wire
-//! `GameSpec`, numbered from one id space; its kind decides what its
-//! result feeds.
+//! The names of a game's parts as the coordinator speaks them: what a
+//! game is played for ([`GameKind`], defined in `dispatch`), its id
+//! ([`GameId`], defined in `ids`), a genome's id and who plays a side.
 
-use evolution::exhibition::ExhibitionKind;
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum GameKind {
-    /// A game of a generation's tournament: its result feeds the fitness
-    /// (docs/MODEL.md §4.2), and the generation closes when its last one is in.
-    Tournament,
-    /// One of a champion's tournament games played again with its replay
-    /// recorded, for the dashboard.
-    Replay,
-    /// One game of a champion's absolute-fitness measurement against the
-    /// knowledge-based controller (docs/MODEL.md §4.6).
-    Absolute,
-}
-
-impl GameKind {
-    /// Its code in the store's `purpose` column: 0, 1, 2 (a small integer
-    /// costs a tournament row nothing beside the column's header byte).
-    pub fn code(self) -> i64 {
-        match self {
-            GameKind::Tournament => 0,
-            GameKind::Replay => 1,
-            GameKind::Absolute => 2,
-        }
-    }
-
-    /// The kind a `purpose` column's code names.
-    pub fn from_code(code: i64) -> Option<GameKind> {
-        match code {
-            0 => Some(GameKind::Tournament),
-            1 => Some(GameKind::Replay),
-            2 => Some(GameKind::Absolute),
-            _ => None,
-        }
-    }
-
-    pub fn is_tournament(self) -> bool {
-        self == GameKind::Tournament
-    }
-}
-
-impl From<ExhibitionKind> for GameKind {
-    fn from(kind: ExhibitionKind) -> GameKind {
-        match kind {
-            ExhibitionKind::Replay => GameKind::Replay,
-            ExhibitionKind::Absolute => GameKind::Absolute,
-        }
-    }
-}
-
-/// A game's id: one id space for every kind of game, numbered by the
-/// coordinator (`games.id` in the store, `game_id` on the wire).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
-#[serde(transparent)]
-pub struct GameId(pub i64);
-
-impl std::fmt::Display for GameId {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        self.0.fmt(f)
-    }
-}
+pub use dispatch::GameKind;
+pub use ids::GameId;
 
 /// A genome's id: the SHA-256 of its canonical `evoctf-genome/1` JSON,
 /// as 64 lowercase hex digits (`evolution::genome_hash`). Made only from a

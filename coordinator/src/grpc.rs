@@ -213,7 +213,9 @@ impl proto::Scheduler for SchedulerService {
         let mut reply = v1::ReportReply::default();
         for (result, verdict) in r.results.iter().zip(verdicts) {
             match verdict {
-                Verdict::Accepted => reply.accepted += 1,
+                // The wire counts every result the worker need not send
+                // again (`accepted`); the kinds differ for the engine.
+                Verdict::Committed | Verdict::Held | Verdict::Duplicate => reply.accepted += 1,
                 Verdict::Rejected(reason) => {
                     tracing::warn!(worker = %r.worker_id, game = result.game_id, %reason, "result rejected");
                     reply.rejected.push(v1::Rejection {

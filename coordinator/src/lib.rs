@@ -8,8 +8,9 @@
 //! * [`game`] — what a game is played for ([`game::GameKind`]), the one
 //!   thing that tells a tournament game from one played for watchers.
 //! * [`store`] — SQLite through sqlx; the only module that speaks SQL.
-//! * [`scheduler`] — which games wait and who holds which; sans-I/O, time
-//!   passed in.
+//! * [`scheduler`] and [`referee`] — which games wait and who holds which,
+//!   and whose word counts; sans-I/O, time passed in (the `dispatch`
+//!   crate, re-exported).
 //! * [`service`] — the engine around it: results, their storage, and the
 //!   driver that closes generations.
 //! * [`grpc`] — the worker protocol; [`http`] — REST and the dashboard's
@@ -20,7 +21,7 @@ pub mod error;
 pub mod game;
 pub mod grpc;
 pub mod http;
-pub mod scheduler;
+pub use dispatch::{referee, scheduler};
 pub mod service;
 pub mod store;
 pub mod token;

@@ -746,7 +746,7 @@ impl Store {
             outcome_columns!(),
             " FROM games WHERE id = ?"
         ))
-        .bind(game.0)
+        .bind(game)
         .fetch_optional(&self.pool)
         .await?;
         let verdict = compare(existing, outcome)?;
@@ -766,7 +766,7 @@ impl Store {
         accepted: &Outcome,
     ) -> Result<()> {
         sqlx::query("INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)")
-            .bind(game.0)
+            .bind(game)
             .bind(worker)
             .bind(format!(
                 "reported {}, accepted {}",
@@ -919,7 +919,7 @@ impl Store {
                 "INSERT INTO games (id, run_id, generation, purpose, idx, red, green, seed, side, sensor_robot, world) ",
             );
             q.push_values(rows, |mut b, (e, red, green)| {
-                b.push_bind(e.id.0)
+                b.push_bind(e.id)
                     .push_bind(run)
                     .push_bind(generation)
                     .push_bind(e.kind.code())
@@ -1264,7 +1264,7 @@ impl Store {
         let mut q = sqlx::QueryBuilder::new("UPDATE games SET verified = 1 WHERE id IN (");
         let mut list = q.separated(", ");
         for g in games {
-            list.push_bind(g.0);
+            list.push_bind(g);
         }
         q.push(")");
         q.build().execute(&self.pool).await?;
@@ -1541,7 +1541,7 @@ impl TryFrom<GameRecord> for GameRow {
 
     fn try_from(r: GameRecord) -> Result<GameRow> {
         Ok(GameRow {
-            id: GameId(r.id),
+            id: GameId::new(r.id),
             slot: int("games.slot", r.slot)?,
             leg: int("games.leg", r.leg)?,
             world: int("games.world", r.world)?,
@@ -1594,7 +1594,7 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
             generation: int("games.generation", r.generation)?,
             config: decode("run configuration", &r.config)?,
             game: PlannedExhibition {
-                id: GameId(r.id),
+                id: GameId::new(r.id),
                 kind,
                 idx: int("games.idx", r.idx.unwrap_or(-1))?,
                 red: player(r.red)?,
@@ -1690,7 +1690,7 @@ fn update_results<'a>(
         ", worker, verified, replay) AS ("
     ));
     q.push_values(rows, |mut b, (r, replay)| {
-        b.push_bind(r.game.0);
+        b.push_bind(r.game);
         push_outcome(&mut b, &r.outcome);
         b.push_bind(&r.worker)
             .push_bind(i64::from(r.verified))
@@ -1997,7 +1997,7 @@ async fn insert_games(
             "INSERT INTO games (id, run_id, generation, purpose, slot, leg, world, red, green, seed) ",
         );
         q.push_values(chunk, |mut b, (g, red, green)| {
-            b.push_bind(g.id.0)
+            b.push_bind(g.id)
                 .push_bind(run)
                 .push_bind(generation)
                 .push_bind(GameKind::Tournament.code())

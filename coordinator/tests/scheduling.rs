@@ -85,14 +85,14 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
         c.report(&b, &[result_of(&again[0], v1::Winner::Red)])
             .await
             .unwrap(),
-        vec![Verdict::Accepted]
+        vec![Verdict::Committed]
     );
     // a wakes up: the same result is harmless, a different one is a violation.
     assert_eq!(
         c.report(&a, &[result_of(&first[0], v1::Winner::Red)])
             .await
             .unwrap(),
-        vec![Verdict::Accepted]
+        vec![Verdict::Duplicate]
     );
     let v = c
         .report(&a, &[result_of(&first[0], v1::Winner::Green)])
@@ -235,7 +235,7 @@ async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
         .report(&a, &[result_of(&a1[0], v1::Winner::Red)])
         .await
         .unwrap();
-    assert_eq!(v, vec![Verdict::Accepted]);
+    assert_eq!(v, vec![Verdict::Committed]);
     // 7 left, a holds 3 of its 4: one more.
     assert_eq!(size(&a).len(), 1);
     assert!(size(&a).is_empty());
@@ -262,7 +262,7 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
         .report(&b, &[result_of(&lent[0], v1::Winner::Red)])
         .await
         .unwrap();
-    assert_eq!(v, vec![Verdict::Accepted]);
+    assert_eq!(v, vec![Verdict::Committed]);
     let next = c.lease(&a, 8).unwrap();
     assert_eq!(next.cancelled, vec![last]);
     // Had a finished it anyway, the same result would be a harmless duplicate.
@@ -271,7 +271,7 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
         .report(&a, &[result_of(spec, v1::Winner::Red)])
         .await
         .unwrap();
-    assert_eq!(v, vec![Verdict::Accepted]);
+    assert_eq!(v, vec![Verdict::Duplicate]);
     // b may be lent the next one.
     let again = c.lease(&b, 8).unwrap().games;
     assert_eq!(again.len(), 1);

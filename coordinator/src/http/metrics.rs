@@ -78,6 +78,7 @@ pub(super) async fn workers(
 pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, ApiError> {
     use std::sync::atomic::Ordering::Relaxed;
     let c = &s.coordinator.counters;
+    let tally = s.coordinator.tally();
     let generations = c.generations.load(Relaxed);
     let mean = if generations > 0 {
         c.generation_ms.load(Relaxed) as f64 / generations as f64 / 1000.0
@@ -113,13 +114,13 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "evoctf_results_verified_total",
             "counter",
             "Results two workers agreed on (untrusted workers' results, and checks).",
-            c.verified.load(Relaxed).to_string(),
+            tally.verified.to_string(),
         ),
         (
             "evoctf_check_plays_total",
             "counter",
             "Games played again to check a result (the cost of verification).",
-            c.check_plays.load(Relaxed).to_string(),
+            tally.check_plays.to_string(),
         ),
         (
             "evoctf_checks_pending",
@@ -131,7 +132,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "evoctf_workers_quarantined_total",
             "counter",
             "Workers quarantined by this process (their results disagreed with the majority).",
-            c.quarantined.load(Relaxed).to_string(),
+            tally.quarantined.to_string(),
         ),
         (
             "evoctf_rollbacks_total",

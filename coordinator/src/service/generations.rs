@@ -38,7 +38,7 @@ impl Coordinator {
             let Some(world) = config.world_spec(e.world) else {
                 tracing::error!(
                     run,
-                    game = e.id.0,
+                    game = e.id.get(),
                     world = e.world,
                     "exhibition game in a world the run does not have; left out"
                 );
@@ -51,7 +51,7 @@ impl Coordinator {
                 _ => config.game.clone(),
             };
             let spec = v1::GameSpec::describe(&proto::PlannedGame {
-                game_id: e.id.0,
+                game_id: e.id.get(),
                 world,
                 config: &game,
                 red: e.red.wire(),
@@ -162,7 +162,7 @@ impl Coordinator {
                 .world_spec(game.world)
                 .with_context(|| format!("game {}: no training world {}", game.id, game.world))?;
             let spec = v1::GameSpec::describe(&proto::PlannedGame {
-                game_id: game.id.0,
+                game_id: game.id.get(),
                 world,
                 config: &tournament_game,
                 red: game.red.as_str(),
@@ -207,7 +207,7 @@ impl Coordinator {
             .planned
             .iter()
             .map(|g: &PlannedGame| {
-                let id = GameId(s.next_game);
+                let id = GameId::new(s.next_game);
                 s.next_game += 1;
                 GameRow {
                     id,
@@ -223,10 +223,18 @@ impl Coordinator {
             .collect()
     }
 
+    /// How soon the driver tries again what failed (a write while the disk
+    /// is full, a quarantine it could not settle).
+    const RETRY: Duration = Duration::from_millis(500);
+
     /// The driver: closes every generation whose games are all in, and hands
-    /// expired leases back to the queue. Runs until the process ends.
+    /// expired leases back to the queue. Runs until the process ends. It
+    /// does not poll: it sleeps until it is woken (results in, a
+    /// quarantine, a pause, the disk full) or the next lease runs out; only
+    /// a failure is tried again on a timer.
     pub async fn drive(self: Arc<Self>) {
         loop {
+            let mut retry = false;
             if self.storage_full() {
                 if let Err(e) = self.retry_storage().await {
                     self.counters
@@ -236,7 +244,7 @@ impl Coordinator {
                         tracing::error!(error = format!("{e:#}"), "storage still failing");
                     }
                 }
-                tokio::time::sleep(Duration::from_millis(500)).await;
+                tokio::time::sleep(Self::RETRY).await;
                 continue;
             }
             if let Err(e) = self.settle_quarantines().await {
@@ -247,6 +255,7 @@ impl Coordinator {
                     error = format!("{e:#}"),
                     "cannot discard a quarantined worker's results; will retry"
                 );
+                retry = true;
             }
             let ready: Vec<i64> = {
                 let mut s = self.lock();
@@ -254,6 +263,9 @@ impl Coordinator {
                 self.counters
                     .leases_expired
                     .fetch_add(expired as u64, Ordering::Relaxed);
+                if expired > 0 {
+                    self.available.notify_waiters();
+                }
                 let ready: Vec<i64> = s
                     .sched
                     .generations_in()
@@ -287,7 +299,18 @@ impl Coordinator {
                     refresh_genomes(&mut s);
                 }
             }
-            let _ = tokio::time::timeout(Duration::from_millis(500), self.wake.notified()).await;
+            let woken = self.wake.notified();
+            let deadline = self.lock().sched.poll_timeout();
+            let deadline = match (retry, deadline) {
+                (true, _) => Some(Instant::now() + Self::RETRY),
+                (false, d) => d,
+            };
+            match deadline {
+                Some(t) => {
+                    let _ = tokio::time::timeout_at(t.into(), woken).await;
+                }
+                None => woken.await,
+            }
         }
     }
 
@@ -326,7 +349,7 @@ impl Coordinator {
                         drop
                     });
                     for id in gone {
-                        s.checks.remove(&id);
+                        s.referee.forget(id);
                     }
                 }
                 self.reload(d.run).await?;
@@ -578,7 +601,7 @@ pub(super) fn plan_exhibitions(
         .into_iter()
         .map(|e| PlannedExhibition {
             id: {
-                let id = GameId(*next_id);
+                let id = GameId::new(*next_id);
                 *next_id += 1;
                 id
             },

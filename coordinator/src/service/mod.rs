@@ -33,10 +33,9 @@ use tokio::sync::Notify;
 
 mod generations;
 mod results;
-mod trust;
 
-use trust::Trust;
-pub use trust::Verification;
+use dispatch::referee::Referee;
+pub use dispatch::referee::{Tally, Verification};
 
 /// The largest tick limit any configuration allows (`game.max_ticks`).
 const MAX_TICKS_LIMIT: u32 = *arena::config::limits::MAX_TICKS.end();
@@ -50,11 +49,6 @@ pub struct Counters {
     pub rejected: AtomicU64,
     pub leases_expired: AtomicU64,
     pub generations: AtomicU64,
-    /// Results two workers agreed on before they counted.
-    pub verified: AtomicU64,
-    /// Games played again to check a result (the cost of verification).
-    pub check_plays: AtomicU64,
-    pub quarantined: AtomicU64,
     pub rollbacks: AtomicU64,
     /// Tries to write again while the disk was full that failed.
     pub storage_retries_failed: AtomicU64,
@@ -184,41 +178,29 @@ struct State {
     sent: HashMap<String, HashSet<String>>,
     /// The genomes of every current population, by id, ready to send.
     genomes: HashMap<String, Arc<v1::GenomeBody>>,
-    /// How far each worker's word counts.
-    trust: HashMap<String, Trust>,
-    /// Results held until another worker agrees, by game: (worker, result).
-    votes: HashMap<GameId, Vec<(String, Outcome)>>,
-    /// Checks of results that count already, by game: the results given,
-    /// the accepted one first.
-    checks: HashMap<GameId, Vec<(String, Outcome)>>,
-    /// Quarantined workers, with the reason.
-    quarantined: HashMap<String, String>,
+    /// Whose word counts: votes, checks, quarantines (ranks are the
+    /// scheduler's).
+    referee: Referee,
     /// Quarantines whose results the driver has still to discard.
     quarantine_due: Vec<(String, String)>,
     /// Runs whose generation's close could not be stored (the disk was
     /// full): read again from the store once there is space.
     reload_due: BTreeSet<i64>,
-    /// When the log last said that a held result has nobody to check it.
-    alone_warned: Option<Instant>,
 }
 
 impl State {
-    fn new(lease: Duration) -> State {
+    fn new(lease: Duration, verification: Verification, seed: u64) -> State {
         State {
             sched: Scheduler::new(lease),
+            referee: Referee::new(verification, seed),
             runs: BTreeMap::new(),
             next_game: 0,
             unstored: HashMap::new(),
             accepted_seq: 0,
             sent: HashMap::new(),
             genomes: HashMap::new(),
-            trust: HashMap::new(),
-            votes: HashMap::new(),
-            checks: HashMap::new(),
-            quarantined: HashMap::new(),
             quarantine_due: Vec::new(),
             reload_due: BTreeSet::new(),
-            alone_warned: None,
         }
     }
 }
@@ -270,10 +252,19 @@ pub struct Lease {
     pub cancelled: Vec<i64>,
 }
 
-/// One reported result's fate, for the worker.
+/// One reported result's fate, for the worker: what an acknowledgement
+/// means, said exactly.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Verdict {
-    Accepted,
+    /// It counts, and is committed to the store.
+    Committed,
+    /// It waits for another worker's word (nothing is stored yet; the
+    /// worker need not send it again).
+    Held,
+    /// Nothing new to store: the result that counts is stored already (or
+    /// this was a check of it).
+    Duplicate,
+    /// Refused, with the reason.
     Rejected(String),
 }
 
@@ -302,8 +293,6 @@ pub struct Coordinator {
     /// The database's disk is full: nothing is leased, runs wait for
     /// storage, reads go on; the driver tries again until writes succeed.
     storage_full: std::sync::atomic::AtomicBool,
-    /// The seed of the spot checks (kept in the database).
-    verification_seed: u64,
     /// Presented by the coordinator's own local workers at join (they are
     /// [`Rank::Local`]); random, never leaves the process.
     local_key: String,
@@ -340,7 +329,7 @@ impl Coordinator {
         };
         let c = Arc::new(Coordinator {
             store,
-            state: Mutex::new(State::new(lease)),
+            state: Mutex::new(State::new(lease, verification, verification_seed)),
             wake: Notify::new(),
             available: Notify::new(),
             lease,
@@ -353,7 +342,6 @@ impl Coordinator {
             flush_due: std::sync::atomic::AtomicBool::new(false),
             verification,
             storage_full: std::sync::atomic::AtomicBool::new(false),
-            verification_seed,
             local_key,
         });
         c.lock().next_game = c.store.next_game_id().await?;
@@ -485,7 +473,7 @@ impl Coordinator {
             if let Some(r) = s.runs.remove(&id) {
                 for game in &r.current.games {
                     s.unstored.remove(&game.id);
-                    s.checks.remove(&game.id);
+                    s.referee.forget(game.id);
                 }
             }
             s.sched.remove_run(id);
@@ -519,8 +507,8 @@ impl Coordinator {
         let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
         let id = format!("w{n}-{:x}", std::process::id());
         let mut s = self.lock();
-        s.sched.join(&id, threads, rank, Instant::now());
-        s.trust.insert(id.clone(), Trust { rank, agreed: 0 });
+        let State { sched, referee, .. } = &mut *s;
+        referee.join(sched, &id, threads, rank, Instant::now());
         id
     }
 
@@ -558,6 +546,8 @@ impl Coordinator {
                 "the database's disk is full: no game is leased and every run waits for storage; reads go on, nothing acknowledged is lost, and the coordinator continues on its own when there is space"
             );
             self.available.notify_waiters();
+            // The driver tries to write again until it can.
+            self.wake.notify_one();
         }
         true
     }
@@ -629,12 +619,18 @@ impl Coordinator {
 
     /// Checks of accepted results not settled yet.
     pub fn checks_pending(&self) -> usize {
-        self.lock().checks.len()
+        self.lock().referee.checks_pending()
+    }
+
+    /// What the referee counted: results verified, games played again to
+    /// check one, workers quarantined.
+    pub fn tally(&self) -> Tally {
+        self.lock().referee.tally()
     }
 
     /// Why `worker` is quarantined, if it is.
     pub fn quarantined(&self, worker: &str) -> Option<String> {
-        self.lock().quarantined.get(worker).cloned()
+        self.lock().referee.quarantined(worker).map(str::to_string)
     }
 
     /// How far `worker`'s word counts now: `local`, `trusted`,
@@ -642,10 +638,10 @@ impl Coordinator {
     /// coordinator started).
     pub fn trust_of(&self, worker: &str) -> Option<&'static str> {
         let s = self.lock();
-        if s.quarantined.contains_key(worker) {
+        if s.referee.quarantined(worker).is_some() {
             return Some("quarantined");
         }
-        s.trust.get(worker).map(|t| match t.rank {
+        s.sched.rank(worker).map(|rank| match rank {
             Rank::Local => "local",
             Rank::Trusted => "trusted",
             Rank::Untrusted => "untrusted",
@@ -698,12 +694,11 @@ impl Coordinator {
             {
                 return Some(lease);
             }
-            // Expired leases are only noticed by polling; look again soon.
-            let _ = tokio::time::timeout_at(
-                deadline.min(tokio::time::Instant::now() + Duration::from_millis(250)),
-                ready,
-            )
-            .await;
+            // Woken when games are queued or leases expire; else at the
+            // next lease's deadline (it may expire into this lease).
+            let expiry = self.lock().sched.poll_timeout().map(Into::into);
+            let _ =
+                tokio::time::timeout_at(expiry.map_or(deadline, |t| deadline.min(t)), ready).await;
         }
     }
 
@@ -727,7 +722,7 @@ impl Coordinator {
         Some(Lease {
             games,
             genomes,
-            cancelled: lease.cancelled.into_iter().map(|g| g.0).collect(),
+            cancelled: lease.cancelled.into_iter().map(GameId::get).collect(),
         })
     }
 

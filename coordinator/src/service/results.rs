@@ -2,8 +2,8 @@
 //! accepted results and their storage (acknowledged once stored), and what
 //! stored results make ready to watch.
 
-use super::trust::{decide, settle_votes, spot_checked};
 use super::*;
+use dispatch::referee::{Counted, Effect, Judgement};
 
 impl Coordinator {
     /// Validates and stores reported results. A result acknowledged as
@@ -46,7 +46,7 @@ impl Coordinator {
         worker: &str,
         results: &[v1::GameResult],
     ) -> Result<Vec<Verdict>> {
-        let mut verdicts = vec![Verdict::Accepted; results.len()];
+        let mut verdicts = vec![Verdict::Duplicate; results.len()];
         // A replay is large: read before the state is locked.
         let replays: Vec<Option<Option<Outcome>>> = results
             .iter()
@@ -69,7 +69,7 @@ impl Coordinator {
         let mut accepted = 0;
         let mut buffered = 0;
         let quarantined;
-        let mut verified_later = Vec::new();
+        let verified_later;
         let seq = {
             let mut guard = self.lock();
             let s = &mut *guard;
@@ -78,7 +78,7 @@ impl Coordinator {
             s.sched.seen(worker, now);
             let seq = s.accepted_seq + 1;
             for (i, r) in results.iter().enumerate() {
-                let id = GameId(r.game_id);
+                let id = GameId::new(r.game_id);
                 let (max_ticks, held) = match s.sched.holding(worker, id) {
                     Holding::NotHeld => {
                         verdicts[i] =
@@ -124,113 +124,34 @@ impl Coordinator {
                     }
                     (GameKind::Absolute, None) => None,
                 };
-                // A check of a result that counts already: it settles who
-                // told the truth, and adds no result.
-                if let Some(check) = s.checks.get_mut(&id) {
-                    if check.iter().any(|(w, _)| w == worker) {
-                        continue; // said again
-                    }
-                    check.push((worker.to_string(), outcome));
-                    self.counters.check_plays.fetch_add(1, Ordering::Relaxed);
-                    let check = check.clone();
-                    let Some(agreed) = decide(s, &check, now) else {
-                        tracing::warn!(
-                            game = id.0,
-                            "a check disagrees with an accepted result; another worker plays the game"
-                        );
-                        s.sched.claim(worker, id);
-                        continue;
-                    };
-                    let check = s.checks.remove(&id).unwrap_or_default();
-                    s.sched.accept(worker, id, now);
-                    if check.first().is_some_and(|(_, o)| *o == agreed) {
-                        self.counters.verified.fetch_add(1, Ordering::Relaxed);
-                        match s.unstored.get_mut(&id) {
-                            Some((_, a)) => a.verified = true,
-                            None => verified_later.push(id),
-                        }
-                    }
-                    settle_votes(s, &check, agreed, id, self);
-                    continue;
-                }
-                // An untrusted worker's result waits for another worker's.
-                let rank = s.trust.get(worker).map_or(Rank::Untrusted, |t| t.rank);
-                let mut verified = false;
-                // The result that counts, and on whose word.
-                let mut outcome = outcome;
-                let mut by = worker.to_string();
-                if kind.is_tournament() && (rank == Rank::Untrusted || s.votes.contains_key(&id)) {
-                    let votes = s.votes.entry(id).or_default();
-                    if votes.iter().any(|(w, _)| w == worker) {
-                        continue; // said again: the same vote
-                    }
-                    votes.push((worker.to_string(), outcome));
-                    if votes.len() > 1 {
-                        self.counters.check_plays.fetch_add(1, Ordering::Relaxed);
-                    }
-                    let votes = votes.clone();
-                    let Some(agreed) = decide(s, &votes, now) else {
-                        if votes.iter().any(|(_, o)| *o != outcome) {
-                            tracing::warn!(
-                                game = id.0,
-                                votes = votes.len(),
-                                "workers disagree on a result; another worker plays the game"
-                            );
-                        }
-                        s.sched.claim(worker, id);
-                        let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
-                        let alone = s.sched.best_live_rank(&voters, now).is_none();
-                        let quiet = s
-                            .alone_warned
-                            .is_some_and(|t| now.duration_since(t) < Duration::from_secs(60));
-                        if alone && !quiet {
-                            s.alone_warned = Some(now);
-                            tracing::warn!(
-                                game = id.0,
-                                worker,
-                                "an untrusted worker's result waits for another worker to check it, and no other worker is live: start one (or a local worker), or trust workers at join with --trust-after 0"
-                            );
-                        }
-                        continue;
-                    };
-                    let votes = s.votes.remove(&id).unwrap_or_default();
-                    settle_votes(s, &votes, agreed, id, self);
-                    // Decided, perhaps against this very report.
-                    outcome = agreed;
-                    if let Some((w, _)) = votes.iter().find(|(_, o)| *o == agreed) {
-                        by = w.clone();
-                    }
-                    verified = true;
-                    self.counters.verified.fetch_add(1, Ordering::Relaxed);
-                }
-                // A trusted worker's result counts at once; a few are
-                // checked by another worker all the same.
-                let check = rank == Rank::Trusted
-                    && kind.is_tournament()
-                    && !verified
-                    && spot_checked(
-                        self.verification_seed,
-                        id.0,
-                        worker,
-                        self.verification.spot_check,
-                    );
-                // Whoever else holds a copy is told it need not finish it.
-                let Some(settled) = s.sched.accept(worker, id, now) else {
-                    continue;
+                let judgement = {
+                    let State { sched, referee, .. } = &mut *s;
+                    referee.judge(sched, worker, id, kind, outcome, now)
                 };
+                let Counted {
+                    outcome,
+                    by,
+                    verified,
+                    settled,
+                } = match judgement {
+                    Judgement::Counts(counted) => counted,
+                    Judgement::Held => {
+                        verdicts[i] = Verdict::Held;
+                        continue;
+                    }
+                    Judgement::Duplicate => {
+                        verdicts[i] = Verdict::Duplicate;
+                        continue;
+                    }
+                    Judgement::Rejected(reason) => {
+                        verdicts[i] = Verdict::Rejected(reason);
+                        continue;
+                    }
+                };
+                verdicts[i] = Verdict::Committed;
                 buffered += 1;
                 if kind.is_tournament() {
                     accepted += 1;
-                }
-                if check {
-                    s.sched.queue_check(
-                        settled.run,
-                        id,
-                        settled.game.clone(),
-                        worker,
-                        &settled.others,
-                    );
-                    s.checks.insert(id, vec![(worker.to_string(), outcome)]);
                 }
                 if let Some(run) = s.runs.get_mut(&settled.run) {
                     let index = settled.game.index;
@@ -259,6 +180,7 @@ impl Coordinator {
             if buffered > 0 {
                 s.accepted_seq = seq;
             }
+            verified_later = apply_effects(s);
             quarantined = s.quarantine_due.len() > quarantines;
             seq
         };
@@ -300,7 +222,7 @@ impl Coordinator {
         for (i, game, reported, stored, recorded) in conflicts {
             self.counters.violations.fetch_add(1, Ordering::Relaxed);
             tracing::error!(
-                game = game.0,
+                game = game.get(),
                 worker,
                 ?stored,
                 ?reported,
@@ -429,4 +351,42 @@ impl Coordinator {
             });
         }
     }
+}
+
+/// Carries out what the referee decided (under the state's lock): a
+/// quarantine is queued for the driver, which discards what the worker
+/// said; a check that agreed marks its result verified, in memory if it is
+/// not stored yet. Returns the stored results to mark verified.
+fn apply_effects(s: &mut State) -> Vec<GameId> {
+    let mut verified_later = Vec::new();
+    for effect in s.referee.take_effects() {
+        match effect {
+            Effect::Verified { game } => match s.unstored.get_mut(&game) {
+                Some((_, a)) => a.verified = true,
+                None => verified_later.push(game),
+            },
+            Effect::Quarantined { worker, reason } => {
+                tracing::error!(worker, reason = %reason, "worker quarantined");
+                s.quarantine_due.push((worker, reason));
+            }
+            Effect::Trusted { worker, agreed } => {
+                tracing::info!(worker, agreed, "worker trusted");
+            }
+            Effect::Disagreement { game, votes } => tracing::warn!(
+                game = game.get(),
+                votes,
+                "workers disagree on a result; another worker plays the game"
+            ),
+            Effect::CheckDisagrees { game } => tracing::warn!(
+                game = game.get(),
+                "a check disagrees with an accepted result; another worker plays the game"
+            ),
+            Effect::Alone { game, worker } => tracing::warn!(
+                game = game.get(),
+                worker,
+                "an untrusted worker's result waits for another worker to check it, and no other worker is live: start one (or a local worker), or trust workers at join with --trust-after 0"
+            ),
+        }
+    }
+    verified_later
 }

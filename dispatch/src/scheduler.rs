@@ -3,16 +3,16 @@
 //!
 //! Sans-I/O, in the manner of quinn-proto: no tokio, no store, no wire
 //! types, and the time is an argument (`now`). It decides; the engine
-//! ([`crate::service`]) keeps it behind a mutex, stores what it accepts and
+//! (the coordinator's `service`) keeps it behind a mutex, stores what it accepts and
 //! wakes whoever waits. What a game *is* (for the engine, its wire
 //! description) is the type parameter `G`, which the scheduler only hands
 //! back. Its tests run on virtual time: no sleeps, no real lease lengths.
 //!
-//! Games are numbered by the engine (`i64` ids, unique while queued).
+//! Games are numbered by the engine ([`GameId`]s, unique while queued).
 //! Tournament games of a run's current generation are served first, one run
 //! after another; exhibition games fill what the tournaments leave.
 
-use crate::game::GameId;
+use ids::GameId;
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -158,6 +158,20 @@ impl<G: Clone> Scheduler<G> {
                 cancelled: Vec::new(),
             },
         );
+    }
+
+    /// How far `worker`'s word counts (`None`: it never joined, or is
+    /// quarantined). The one place a worker's rank is kept.
+    pub fn rank(&self, worker: &str) -> Option<Rank> {
+        self.workers.get(worker).map(|w| w.rank)
+    }
+
+    /// When the next lease runs out, if one is out: the engine sleeps until
+    /// then (or until something happens) and calls [`Scheduler::expire`],
+    /// instead of polling. A lower bound (a heartbeat may have pushed that
+    /// lease later): at worst one wake-up finds nothing to expire.
+    pub fn poll_timeout(&self) -> Option<Instant> {
+        self.earliest
     }
 
     /// A worker earned (or lost) trust.
@@ -576,7 +590,7 @@ impl<G: Clone> Scheduler<G> {
             match &e.lease {
                 Some((_, deadline)) if *deadline <= now => {
                     if let Some((worker, _)) = e.lease.take() {
-                        tracing::info!(game = id.0, %worker, "lease expired; the game goes back to the queue");
+                        tracing::info!(game = id.get(), %worker, "lease expired; the game goes back to the queue");
                     }
                     back.push((e.run, *id, e.queue));
                 }
@@ -714,7 +728,7 @@ mod tests {
     use super::*;
 
     fn g(id: i64) -> GameId {
-        GameId(id)
+        GameId::new(id)
     }
 
     const LEASE: Duration = Duration::from_secs(30);
@@ -735,7 +749,7 @@ mod tests {
     }
 
     fn ids(lease: &Lease<i64>) -> Vec<i64> {
-        lease.games.iter().map(|(id, _)| id.0).collect()
+        lease.games.iter().map(|(id, _)| id.get()).collect()
     }
 
     #[test]
@@ -851,7 +865,7 @@ mod tests {
         for t in 0..9 {
             let lease = s.lease("a", 1, at(t0, t)).unwrap();
             for (id, _) in lease.games {
-                order.push(id.0);
+                order.push(id.get());
                 s.accept("a", id, at(t0, t));
             }
         }

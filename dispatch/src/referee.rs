@@ -1,0 +1,703 @@
+//! The referee: whose word counts. It judges every reported result —
+//! a vote of an untrusted worker held until another worker agrees, a
+//! trusted worker's result spot-checked, a disagreement decided — and
+//! credits or quarantines the workers who gave them
+//! (docs/RELIABILITY.md, "Result verification").
+//!
+//! Sans-I/O like the [`Scheduler`] beside it, whose leases and ranks it
+//! moves: no tokio, no store, no wire types, the time an argument. It
+//! returns a [`Judgement`] for each result and queues [`Effect`]s (a worker
+//! trusted or quarantined, a disagreement to log) that the engine carries
+//! out: it stores what counts, and only then tells the worker its result
+//! is committed. A worker's rank is kept once, by the scheduler.
+
+use crate::GameKind;
+use crate::scheduler::{Rank, Scheduler, Settled};
+use arena::Outcome;
+use ids::GameId;
+use std::collections::HashMap;
+use std::time::{Duration, Instant};
+
+/// How results are checked (docs/RELIABILITY.md, "Result verification").
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Verification {
+    /// Results of an external worker that another worker must agree with
+    /// before its word counts alone (0: trusted when it joins).
+    pub trust_after: u32,
+    /// The share of a trusted external worker's results that are checked
+    /// all the same, chosen by the coordinator (0..=1).
+    pub spot_check: f64,
+}
+
+impl Default for Verification {
+    fn default() -> Verification {
+        Verification {
+            trust_after: 10,
+            spot_check: 0.03,
+        }
+    }
+}
+
+/// What the referee made of one reported result.
+#[derive(Debug, PartialEq)]
+pub enum Judgement<G> {
+    /// It counts: the engine stores it, and acknowledges it once committed.
+    Counts(Counted<G>),
+    /// It waits for another worker's word (an untrusted worker's vote, or
+    /// a check that disagrees with the result that counts): nothing is
+    /// stored yet, and the worker need not send it again.
+    Held,
+    /// Nothing new to store: said before, or a check of a result that
+    /// counts already (if it agreed, [`Effect::Verified`] says so).
+    Duplicate,
+    /// Refused, with the reason (the worker was quarantined by it).
+    Rejected(String),
+}
+
+/// A result that counts.
+#[derive(Debug, PartialEq)]
+pub struct Counted<G> {
+    /// The result that stands (after a vote, perhaps not the one reported).
+    pub outcome: Outcome,
+    /// On whose word it stands.
+    pub by: String,
+    /// Whether two workers agreed on it before it counted.
+    pub verified: bool,
+    /// The game it settled, as the scheduler held it.
+    pub settled: Settled<G>,
+}
+
+/// What the engine is to do beside storing what counts: act on a
+/// quarantine, and say what happened.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Effect {
+    /// A check agreed with `game`'s result, which counted already: it is
+    /// verified (the engine marks it so, in memory or in the store).
+    Verified { game: GameId },
+    /// `worker`'s word counts alone from now on.
+    Trusted { worker: String, agreed: u32 },
+    /// `worker` lied: its calls are refused from now on, its leases and
+    /// held results are void; the engine discards what it said.
+    Quarantined { worker: String, reason: String },
+    /// Workers disagree on `game`'s result; another worker plays it.
+    Disagreement { game: GameId, votes: usize },
+    /// A check of `game` disagrees with the accepted result; another
+    /// worker plays it.
+    CheckDisagrees { game: GameId },
+    /// An untrusted worker's result for `game` waits for another worker to
+    /// check it and no other worker is live (said at most once a minute).
+    Alone { game: GameId, worker: String },
+}
+
+/// What the referee counted since it started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Tally {
+    /// Results two workers agreed on before they counted (votes), and
+    /// checks that agreed with a result that counted.
+    pub verified: u64,
+    /// Games played again to check a result: the cost of verification.
+    pub check_plays: u64,
+    pub quarantined: u64,
+}
+
+/// The referee's state. See the module's documentation.
+#[derive(Debug)]
+pub struct Referee {
+    verification: Verification,
+    /// The database's verification seed: which results are spot-checked.
+    seed: u64,
+    /// Results each worker gave that another worker agreed with.
+    agreed: HashMap<String, u32>,
+    /// Results held until another worker agrees, by game: (worker, result).
+    votes: HashMap<GameId, Vec<(String, Outcome)>>,
+    /// Checks of results that count already, by game: the results given,
+    /// the accepted one first.
+    checks: HashMap<GameId, Vec<(String, Outcome)>>,
+    /// Quarantined workers, with the reason.
+    quarantined: HashMap<String, String>,
+    /// When [`Effect::Alone`] was last said.
+    alone_warned: Option<Instant>,
+    effects: Vec<Effect>,
+    tally: Tally,
+}
+
+impl Referee {
+    /// A referee checking as `verification` says, its spot checks keyed by
+    /// the database's `seed`.
+    pub fn new(verification: Verification, seed: u64) -> Referee {
+        Referee {
+            verification,
+            seed,
+            agreed: HashMap::new(),
+            votes: HashMap::new(),
+            checks: HashMap::new(),
+            quarantined: HashMap::new(),
+            alone_warned: None,
+            effects: Vec::new(),
+            tally: Tally::default(),
+        }
+    }
+
+    pub fn verification(&self) -> Verification {
+        self.verification
+    }
+
+    /// A worker joins the scheduler, its word counting as `rank` says.
+    pub fn join<G: Clone>(
+        &mut self,
+        sched: &mut Scheduler<G>,
+        worker: &str,
+        threads: u32,
+        rank: Rank,
+        now: Instant,
+    ) {
+        sched.join(worker, threads, rank, now);
+        self.agreed.insert(worker.to_string(), 0);
+    }
+
+    /// Why `worker` is quarantined, if it is.
+    pub fn quarantined(&self, worker: &str) -> Option<&str> {
+        self.quarantined.get(worker).map(String::as_str)
+    }
+
+    /// Checks of accepted results not settled yet.
+    pub fn checks_pending(&self) -> usize {
+        self.checks.len()
+    }
+
+    pub fn tally(&self) -> Tally {
+        self.tally
+    }
+
+    /// The effects of the judgements since the last call, in order.
+    pub fn take_effects(&mut self) -> Vec<Effect> {
+        std::mem::take(&mut self.effects)
+    }
+
+    /// Forgets what it held of `game` (its run was deleted, or rolled back
+    /// past it).
+    pub fn forget(&mut self, game: GameId) {
+        self.checks.remove(&game);
+        self.votes.remove(&game);
+    }
+
+    /// Judges `worker`'s result `outcome` for `game` (a game of `kind`
+    /// that the scheduler says `worker` holds), moving the scheduler's
+    /// state: a result that counts settles its game there, a held one
+    /// hands the game to another worker.
+    #[allow(clippy::too_many_arguments)]
+    pub fn judge<G: Clone>(
+        &mut self,
+        sched: &mut Scheduler<G>,
+        worker: &str,
+        game: GameId,
+        kind: GameKind,
+        outcome: Outcome,
+        now: Instant,
+    ) -> Judgement<G> {
+        // A check of a result that counts already: it settles who told the
+        // truth, and adds no result.
+        if let Some(check) = self.checks.get_mut(&game) {
+            if check.iter().any(|(w, _)| w == worker) {
+                return Judgement::Duplicate; // said again
+            }
+            check.push((worker.to_string(), outcome));
+            self.tally.check_plays += 1;
+            let check = check.clone();
+            let Some(agreed) = self.decide(sched, &check, now) else {
+                self.effects.push(Effect::CheckDisagrees { game });
+                sched.claim(worker, game);
+                return Judgement::Held;
+            };
+            self.checks.remove(&game);
+            sched.accept(worker, game, now);
+            let verified = check.first().is_some_and(|(_, o)| *o == agreed);
+            self.settle(sched, &check, agreed, game);
+            if verified {
+                self.tally.verified += 1;
+                self.effects.push(Effect::Verified { game });
+            }
+            return match self.quarantined.get(worker) {
+                Some(reason) => Judgement::Rejected(reason.clone()),
+                None => Judgement::Duplicate,
+            };
+        }
+        let rank = sched.rank(worker).unwrap_or(Rank::Untrusted);
+        let mut verified = false;
+        // The result that counts, and on whose word.
+        let mut outcome = outcome;
+        let mut by = worker.to_string();
+        // An untrusted worker's result waits for another worker's.
+        if kind.is_tournament() && (rank == Rank::Untrusted || self.votes.contains_key(&game)) {
+            let votes = self.votes.entry(game).or_default();
+            if votes.iter().any(|(w, _)| w == worker) {
+                return Judgement::Held; // said again: the same vote
+            }
+            votes.push((worker.to_string(), outcome));
+            if votes.len() > 1 {
+                self.tally.check_plays += 1;
+            }
+            let votes = votes.clone();
+            let Some(agreed) = self.decide(sched, &votes, now) else {
+                if votes.iter().any(|(_, o)| *o != outcome) {
+                    self.effects.push(Effect::Disagreement {
+                        game,
+                        votes: votes.len(),
+                    });
+                }
+                sched.claim(worker, game);
+                let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
+                let alone = sched.best_live_rank(&voters, now).is_none();
+                let quiet = self
+                    .alone_warned
+                    .is_some_and(|t| now.duration_since(t) < Duration::from_secs(60));
+                if alone && !quiet {
+                    self.alone_warned = Some(now);
+                    self.effects.push(Effect::Alone {
+                        game,
+                        worker: worker.to_string(),
+                    });
+                }
+                return Judgement::Held;
+            };
+            let votes = self.votes.remove(&game).unwrap_or_default();
+            self.settle(sched, &votes, agreed, game);
+            // Decided, perhaps against this very report.
+            outcome = agreed;
+            if let Some((w, _)) = votes.iter().find(|(_, o)| *o == agreed) {
+                by = w.clone();
+            }
+            verified = true;
+            self.tally.verified += 1;
+        }
+        // A trusted worker's result counts at once; a few are checked by
+        // another worker all the same.
+        let check = rank == Rank::Trusted
+            && kind.is_tournament()
+            && !verified
+            && spot_checked(self.seed, game, worker, self.verification.spot_check);
+        // Whoever else holds a copy is told it need not finish it. (A
+        // worker quarantined by its own vote holds the game no more: it is
+        // played again.)
+        let Some(settled) = sched.accept(worker, game, now) else {
+            return Judgement::Duplicate;
+        };
+        if check {
+            sched.queue_check(
+                settled.run,
+                game,
+                settled.game.clone(),
+                worker,
+                &settled.others,
+            );
+            self.checks
+                .insert(game, vec![(worker.to_string(), outcome)]);
+        }
+        Judgement::Counts(Counted {
+            outcome,
+            by,
+            verified,
+            settled,
+        })
+    }
+
+    /// The result that stands among `votes`, if one does yet: a local
+    /// worker's (the coordinator's own word); else the one two workers
+    /// agree on, provided the group includes a worker of the best rank
+    /// among the voters (untrusted workers do not outvote a trusted one)
+    /// and, if all are untrusted, no better-ranked worker is live to play
+    /// the game (two of them could be in league, and could both have held
+    /// the game before the first result came in, as a copy or after an
+    /// expired lease). When no other worker is live to play it, plain
+    /// majority decides.
+    pub fn decide<G: Clone>(
+        &self,
+        sched: &Scheduler<G>,
+        votes: &[(String, Outcome)],
+        now: Instant,
+    ) -> Option<Outcome> {
+        let rank = |w: &str| sched.rank(w).unwrap_or(Rank::Untrusted);
+        if let Some((_, o)) = votes.iter().find(|(w, _)| rank(w) == Rank::Local) {
+            // Alone it proves nothing new: it is a check only beside another.
+            return (votes.len() > 1).then_some(*o);
+        }
+        let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
+        let best_voter = votes.iter().map(|(w, _)| rank(w)).max()?;
+        let strict = match sched.best_live_rank(&voters, now) {
+            None => false,
+            Some(other) if best_voter == Rank::Untrusted && other > Rank::Untrusted => {
+                return None;
+            }
+            Some(_) => true,
+        };
+        votes
+            .iter()
+            .find(|(_, o)| {
+                let mut group = votes.iter().filter(|(_, p)| p == o);
+                let count = group.clone().count();
+                count >= 2 && (!strict || group.any(|(w, _)| rank(w) == best_voter))
+            })
+            .map(|(_, o)| *o)
+    }
+
+    /// Two of `votes` agree on `agreed`: whoever said so is credited,
+    /// whoever said otherwise is quarantined.
+    fn settle<G: Clone>(
+        &mut self,
+        sched: &mut Scheduler<G>,
+        votes: &[(String, Outcome)],
+        agreed: Outcome,
+        game: GameId,
+    ) {
+        for (w, said) in votes {
+            if *said == agreed {
+                self.credit(sched, w);
+            } else {
+                let reason =
+                    format!("its result for game {game} disagreed with two other workers'");
+                self.quarantine(sched, w, reason);
+            }
+        }
+    }
+
+    /// `worker` gave a result another worker agreed with: after
+    /// `trust_after` of them, an untrusted worker's word counts alone.
+    fn credit<G: Clone>(&mut self, sched: &mut Scheduler<G>, worker: &str) {
+        let Some(agreed) = self.agreed.get_mut(worker) else {
+            return;
+        };
+        *agreed += 1;
+        if sched.rank(worker) == Some(Rank::Untrusted) && *agreed >= self.verification.trust_after {
+            sched.set_rank(worker, Rank::Trusted);
+            self.effects.push(Effect::Trusted {
+                worker: worker.to_string(),
+                agreed: *agreed,
+            });
+        }
+    }
+
+    /// Quarantines `worker`: its calls are refused from now on, its leases
+    /// and held results are void, and the engine discards what it said
+    /// ([`Effect::Quarantined`]).
+    fn quarantine<G: Clone>(&mut self, sched: &mut Scheduler<G>, worker: &str, reason: String) {
+        if self.quarantined.contains_key(worker) {
+            return;
+        }
+        self.tally.quarantined += 1;
+        self.agreed.remove(worker);
+        sched.quarantine(worker);
+        for votes in self.votes.values_mut() {
+            votes.retain(|(w, _)| w != worker);
+        }
+        self.votes.retain(|_, v| !v.is_empty());
+        // A check of its own result is moot (the result is discarded); a
+        // check it gave no longer counts.
+        let moot: Vec<GameId> = self
+            .checks
+            .iter()
+            .filter(|(_, c)| c.first().is_some_and(|(w, _)| w == worker))
+            .map(|(id, _)| *id)
+            .collect();
+        for id in moot {
+            self.checks.remove(&id);
+            sched.forget_game(id);
+        }
+        for check in self.checks.values_mut() {
+            check.retain(|(w, _)| w != worker);
+        }
+        self.quarantined.insert(worker.to_string(), reason.clone());
+        self.effects.push(Effect::Quarantined {
+            worker: worker.to_string(),
+            reason,
+        });
+    }
+}
+
+/// Whether the result of `game` from `worker` is spot-checked: a keyed
+/// hash (SplitMix64 of the database's verification seed, the game and the
+/// worker), below `rate`. Reproducible for a database, unknown to workers,
+/// independent of arrival order.
+pub fn spot_checked(seed: u64, game: GameId, worker: &str, rate: f64) -> bool {
+    fn mix(mut z: u64) -> u64 {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    let mut h = mix(seed ^ mix(game.get() as u64));
+    for b in worker.bytes() {
+        h = mix(h ^ u64::from(b));
+    }
+    ((h >> 11) as f64 / (1u64 << 53) as f64) < rate
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arena::Winner;
+
+    const LEASE: Duration = Duration::from_secs(30);
+
+    fn outcome(winner: Winner) -> Outcome {
+        let team = arena::TeamStats {
+            best_distance: 1.0,
+            stuck: false,
+            saturated: false,
+        };
+        Outcome {
+            winner,
+            ticks: 10,
+            red: team,
+            green: team,
+        }
+    }
+
+    fn truth() -> Outcome {
+        outcome(Winner::Red)
+    }
+
+    fn lie() -> Outcome {
+        outcome(Winner::Green)
+    }
+
+    /// Workers of the given ranks, all joined at `now`, and one run of
+    /// `games` tournament games.
+    fn setup(
+        workers: &[(&str, Rank)],
+        games: i64,
+        verification: Verification,
+        now: Instant,
+    ) -> (Referee, Scheduler<i64>) {
+        let mut sched = Scheduler::new(LEASE);
+        let mut referee = Referee::new(verification, 7);
+        for (w, rank) in workers {
+            referee.join(&mut sched, w, 1, *rank, now);
+        }
+        sched.start_generation(1, None, (0..games).map(|id| (GameId::new(id), id)));
+        (referee, sched)
+    }
+
+    fn votes(v: &[(&str, Outcome)]) -> Vec<(String, Outcome)> {
+        v.iter().map(|(w, o)| (w.to_string(), *o)).collect()
+    }
+
+    /// Leases `worker` exactly the game it is given next, and returns it.
+    fn lease_one(sched: &mut Scheduler<i64>, worker: &str, now: Instant) -> GameId {
+        let lease = sched.lease(worker, 1, now).expect("a known worker");
+        assert_eq!(lease.games.len(), 1, "{worker} was leased a game");
+        lease.games[0].0
+    }
+
+    #[test]
+    fn who_decides_a_disagreement() {
+        use Rank::*;
+        let now = Instant::now();
+        let (truth, lie) = (truth(), lie());
+        let workers = [
+            ("u1", Untrusted),
+            ("u2", Untrusted),
+            ("t", Trusted),
+            ("l", Local),
+        ];
+        let (r, s) = setup(&workers, 0, Verification::default(), now);
+        // A local worker's word decides, but not alone.
+        assert_eq!(r.decide(&s, &votes(&[("l", truth)]), now), None);
+        assert_eq!(
+            r.decide(&s, &votes(&[("u1", lie), ("u2", lie), ("l", truth)]), now),
+            Some(truth)
+        );
+        // Two untrusted workers do not decide while a better one is live.
+        assert_eq!(r.decide(&s, &votes(&[("u1", lie), ("u2", lie)]), now), None);
+        // Untrusted workers do not outvote a trusted one while another
+        // worker is live to play the game.
+        assert_eq!(
+            r.decide(&s, &votes(&[("t", truth), ("u1", lie), ("u2", lie)]), now),
+            None
+        );
+        assert_eq!(
+            r.decide(&s, &votes(&[("t", truth), ("u1", truth)]), now),
+            Some(truth)
+        );
+        // Untrusted workers alone, nobody better: two that agree decide.
+        let alone = [("u1", Untrusted), ("u2", Untrusted), ("u3", Untrusted)];
+        let (r, s) = setup(&alone, 0, Verification::default(), now);
+        assert_eq!(
+            r.decide(&s, &votes(&[("u1", lie), ("u2", truth)]), now),
+            None,
+            "no majority yet"
+        );
+        assert_eq!(
+            r.decide(
+                &s,
+                &votes(&[("u1", lie), ("u2", truth), ("u3", truth)]),
+                now
+            ),
+            Some(truth)
+        );
+        // Once nobody else is live to play it, plain majority decides.
+        let last = [("t", Trusted), ("u1", Untrusted), ("u2", Untrusted)];
+        let (r, s) = setup(&last, 0, Verification::default(), now);
+        assert_eq!(
+            r.decide(&s, &votes(&[("t", lie), ("u1", truth), ("u2", truth)]), now),
+            Some(truth)
+        );
+    }
+
+    #[test]
+    fn an_untrusted_result_is_held_until_another_worker_agrees_then_counts_and_earns_trust() {
+        let t0 = Instant::now();
+        let verification = Verification {
+            trust_after: 2,
+            spot_check: 0.0,
+        };
+        let workers = [("u1", Rank::Untrusted), ("u2", Rank::Untrusted)];
+        let (mut r, mut s) = setup(&workers, 2, verification, t0);
+        for round in 1..=2 {
+            let game = lease_one(&mut s, "u1", t0);
+            let first = r.judge(&mut s, "u1", game, GameKind::Tournament, truth(), t0);
+            assert_eq!(first, Judgement::Held, "round {round}");
+            // Said again, it is the same vote.
+            let again = r.judge(&mut s, "u1", game, GameKind::Tournament, truth(), t0);
+            assert_eq!(again, Judgement::Held);
+            // The game goes to the other worker, whose agreeing word makes
+            // it count, on the first voter's word.
+            assert_eq!(lease_one(&mut s, "u2", t0), game);
+            let Judgement::Counts(c) =
+                r.judge(&mut s, "u2", game, GameKind::Tournament, truth(), t0)
+            else {
+                panic!("two untrusted workers alone agree: it counts");
+            };
+            assert_eq!(
+                (c.outcome, c.by.as_str(), c.verified),
+                (truth(), "u1", true)
+            );
+            assert_eq!(c.settled.generation_in, round == 2);
+        }
+        assert_eq!(r.tally().verified, 2);
+        assert_eq!(r.tally().check_plays, 2);
+        let trusted: Vec<Effect> = r.take_effects();
+        assert_eq!(
+            trusted,
+            [
+                Effect::Trusted {
+                    worker: "u1".into(),
+                    agreed: 2
+                },
+                Effect::Trusted {
+                    worker: "u2".into(),
+                    agreed: 2
+                },
+            ]
+        );
+        assert_eq!(
+            s.rank("u1"),
+            Some(Rank::Trusted),
+            "the rank is the scheduler's"
+        );
+        assert!(r.take_effects().is_empty(), "effects are taken once");
+    }
+
+    #[test]
+    fn a_spot_check_that_catches_a_liar_quarantines_it_and_one_that_agrees_verifies() {
+        let t0 = Instant::now();
+        let every = Verification {
+            trust_after: 0,
+            spot_check: 1.0,
+        };
+        let workers = [
+            ("liar", Rank::Trusted),
+            ("honest", Rank::Trusted),
+            ("third", Rank::Trusted),
+        ];
+        let (mut r, mut s) = setup(&workers, 1, every, t0);
+        // The liar's result counts at once, and is checked.
+        let game = lease_one(&mut s, "liar", t0);
+        let Judgement::Counts(c) = r.judge(&mut s, "liar", game, GameKind::Tournament, lie(), t0)
+        else {
+            panic!("a trusted worker's result counts at once");
+        };
+        assert!(!c.verified);
+        assert_eq!(r.checks_pending(), 1);
+        // Another worker plays the check and disagrees: nobody decides
+        // yet, and the game goes to a third worker.
+        assert_eq!(lease_one(&mut s, "honest", t0), game);
+        let held = r.judge(&mut s, "honest", game, GameKind::Tournament, truth(), t0);
+        assert_eq!(held, Judgement::Held);
+        assert_eq!(r.take_effects(), [Effect::CheckDisagrees { game }]);
+        // The third agrees with the second: the liar is quarantined.
+        assert_eq!(lease_one(&mut s, "third", t0), game);
+        let decided = r.judge(&mut s, "third", game, GameKind::Tournament, truth(), t0);
+        assert_eq!(decided, Judgement::Duplicate, "the check adds no result");
+        let reason = format!("its result for game {game} disagreed with two other workers'");
+        assert_eq!(
+            r.take_effects(),
+            [Effect::Quarantined {
+                worker: "liar".into(),
+                reason: reason.clone()
+            }]
+        );
+        assert_eq!(r.quarantined("liar"), Some(reason.as_str()));
+        assert_eq!(s.rank("liar"), None, "the scheduler forgot it");
+        assert!(s.lease("liar", 1, t0).is_none(), "it cannot lease");
+        assert_eq!(r.tally().quarantined, 1);
+        assert_eq!(r.checks_pending(), 0);
+        // An honest result's check agrees: it is verified.
+        let other = GameId::new(1);
+        s.start_generation(1, None, [(other, 1)]);
+        assert_eq!(lease_one(&mut s, "honest", t0), other);
+        let Judgement::Counts(_) =
+            r.judge(&mut s, "honest", other, GameKind::Tournament, truth(), t0)
+        else {
+            panic!("counts");
+        };
+        assert_eq!(lease_one(&mut s, "third", t0), other);
+        let agreed = r.judge(&mut s, "third", other, GameKind::Tournament, truth(), t0);
+        assert_eq!(agreed, Judgement::Duplicate);
+        assert_eq!(r.take_effects(), [Effect::Verified { game: other }]);
+        assert_eq!(r.tally().verified, 1);
+        assert_eq!(r.tally().check_plays, 3);
+    }
+
+    #[test]
+    fn exhibition_results_of_workers_whose_word_counts_are_never_held_or_checked() {
+        let t0 = Instant::now();
+        let every = Verification {
+            trust_after: 0,
+            spot_check: 1.0,
+        };
+        let (mut r, mut s) = setup(&[("t", Rank::Trusted)], 0, every, t0);
+        let game = GameId::new(100);
+        s.queue_exhibition(1, game, 100);
+        assert_eq!(lease_one(&mut s, "t", t0), game);
+        let Judgement::Counts(c) = r.judge(&mut s, "t", game, GameKind::Absolute, truth(), t0)
+        else {
+            panic!("counts");
+        };
+        assert!(!c.verified);
+        assert_eq!(r.checks_pending(), 0, "no check of an exhibition game");
+    }
+
+    #[test]
+    fn spot_checks_come_at_the_rate_and_depend_on_the_seed() {
+        let share = |seed| {
+            (0..20_000)
+                .filter(|g| spot_checked(seed, GameId::new(*g), "w1-abc", 0.03))
+                .count() as f64
+                / 20_000.0
+        };
+        let (a, b) = (share(1), share(2));
+        assert!(
+            (0.025..0.035).contains(&a) && (0.025..0.035).contains(&b),
+            "{a} {b}"
+        );
+        let picks = |seed| -> Vec<i64> {
+            (0..2000)
+                .filter(|g| spot_checked(seed, GameId::new(*g), "w1-abc", 0.03))
+                .collect()
+        };
+        assert_eq!(picks(1), picks(1), "reproducible");
+        assert_ne!(picks(1), picks(2), "another database, other games");
+        let five = GameId::new(5);
+        assert!(!spot_checked(1, five, "w", 0.0) && spot_checked(1, five, "w", 1.0));
+    }
+}
