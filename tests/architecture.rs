@@ -151,6 +151,68 @@ fn the_check_itself_sees_what_a_crate_is_built_with() {
     assert!(!built_with("ids").contains("sqlx"));
 }
 
+/// The crates a workspace member names itself as normal dependencies.
+fn direct(krate: &str) -> BTreeSet<String> {
+    let m = metadata();
+    let p = m["packages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == krate && p["source"].is_null())
+        .unwrap_or_else(|| panic!("{krate} is a member of the workspace"));
+    p["dependencies"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|d| d["kind"].is_null())
+        .map(|d| d["name"].as_str().unwrap().to_string())
+        .collect()
+}
+
+#[test]
+fn the_dashboard_serves_nothing_and_the_worker_draws_nothing() {
+    // `dashboard` renders plain data: no runtime, no HTTP, no database.
+    let dashboard = built_with("dashboard");
+    for banned in IO {
+        assert!(
+            !dashboard.contains(banned),
+            "dashboard is built with {banned}: it renders plain data only"
+        );
+    }
+    // `worker` is the service only: the local tools (and their drawing)
+    // are `cli`'s.
+    assert!(
+        !built_with("worker").contains("dashboard"),
+        "worker is built with dashboard"
+    );
+}
+
+#[test]
+fn wire_types_are_made_in_proto_alone() {
+    // Only `proto` generates and names the protobuf types (the others
+    // reach prost through it or through tonic, never define messages).
+    let members: Vec<String> = metadata()["packages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["source"].is_null())
+        .map(|p| p["name"].as_str().unwrap().to_string())
+        .collect();
+    let makers: Vec<&String> = members
+        .iter()
+        .filter(|m| {
+            direct(m)
+                .iter()
+                .any(|d| d == "prost" || d.ends_with("prost-build"))
+        })
+        .collect();
+    assert_eq!(
+        makers,
+        [&"proto".to_string()],
+        "crates that make wire types"
+    );
+}
+
 #[test]
 fn only_the_store_speaks_sql() {
     let mut offenders = Vec::new();

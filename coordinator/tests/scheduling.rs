@@ -263,6 +263,9 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
         .await
         .unwrap();
     assert_eq!(v, vec![Verdict::Committed]);
+    // Committed means in the store, when the reply comes.
+    let stored = c.store.game(lent[0].game_id).await.unwrap().unwrap();
+    assert!(stored["result"].is_object(), "{stored}");
     let next = c.lease(&a, 8).unwrap();
     assert_eq!(next.cancelled, vec![last]);
     // Had a finished it anyway, the same result would be a harmless duplicate.
