@@ -35,8 +35,9 @@ fn metadata() -> &'static Value {
 /// Every crate `krate` (a member of the workspace) is built with, directly
 /// or through others, when it is built on its own: the closure of its
 /// normal dependencies (not dev-, not build-), where a workspace member's
-/// optional dependency counts only if the dependent turns on the feature
-/// of its name, and an outside crate brings what Cargo resolved for it.
+/// optional dependency counts only if a feature turned on (by its
+/// dependent, or by default unless the dependent turns defaults off)
+/// turns it on, and an outside crate brings what Cargo resolved for it.
 fn built_with(krate: &str) -> BTreeSet<String> {
     let m = metadata();
     let packages = m["packages"].as_array().unwrap();
@@ -68,14 +69,29 @@ fn built_with(krate: &str) -> BTreeSet<String> {
             .extend(deps.map(|d| ids[d["pkg"].as_str().unwrap()]));
     }
     let mut seen = BTreeSet::new();
-    // (crate, the features its dependent asked for)
-    let mut todo: Vec<(String, Vec<String>)> = vec![(krate.to_string(), Vec::new())];
-    while let Some((name, features)) = todo.pop() {
+    // (crate, the features its dependent turned on, with its defaults?)
+    let mut todo: Vec<(String, Vec<String>, bool)> = vec![(krate.to_string(), Vec::new(), true)];
+    while let Some((name, asked, defaults)) = todo.pop() {
         if let Some(member) = members.get(name.as_str()) {
+            let table = &member["features"];
+            // Its features turned on, each expanded into what it turns on.
+            let mut on: BTreeSet<String> = asked.into_iter().collect();
+            if defaults {
+                on.insert("default".into());
+            }
+            let mut grow: Vec<String> = on.iter().cloned().collect();
+            while let Some(f) = grow.pop() {
+                for g in table[f.as_str()].as_array().into_iter().flatten() {
+                    let g = g.as_str().unwrap().to_string();
+                    if on.insert(g.clone()) {
+                        grow.push(g);
+                    }
+                }
+            }
             let enabled = |dep: &str| {
-                let defaults = member["features"]["default"].as_array();
-                features.iter().any(|f| f == dep)
-                    || defaults.is_some_and(|d| d.iter().any(|f| f == &format!("dep:{dep}")))
+                on.iter().any(|f| {
+                    f == dep || *f == format!("dep:{dep}") || f.starts_with(&format!("{dep}/"))
+                })
             };
             for dep in member["dependencies"].as_array().unwrap() {
                 let dep_name = dep["name"].as_str().unwrap();
@@ -88,14 +104,15 @@ fn built_with(krate: &str) -> BTreeSet<String> {
                     .iter()
                     .map(|f| f.as_str().unwrap().to_string())
                     .collect();
+                let defaults = dep["uses_default_features"] != false;
                 if seen.insert(dep_name.to_string()) {
-                    todo.push((dep_name.to_string(), asked));
+                    todo.push((dep_name.to_string(), asked, defaults));
                 }
             }
         } else {
             for dep in resolved.get(name.as_str()).into_iter().flatten() {
                 if seen.insert(dep.to_string()) {
-                    todo.push((dep.to_string(), Vec::new()));
+                    todo.push((dep.to_string(), Vec::new(), true));
                 }
             }
         }
@@ -142,6 +159,25 @@ fn the_scheduler_and_referee_need_no_runtime_store_or_wire() {
 }
 
 #[test]
+fn the_store_knows_nothing_of_http_or_the_api_schema() {
+    let deps = built_with("store");
+    for banned in ["axum", "utoipa", "utoipa-axum", "tower-http", "dashboard"] {
+        assert!(
+            !deps.contains(banned),
+            "store is built with {banned}: its rows are not the API's views"
+        );
+    }
+    assert!(deps.contains("sqlx"));
+    // Nothing below the engine reaches the store.
+    for krate in ["neural", "arena", "evolution", "ids", "dispatch", "worker"] {
+        assert!(
+            !built_with(krate).contains("store"),
+            "{krate} is built with store"
+        );
+    }
+}
+
+#[test]
 fn the_check_itself_sees_what_a_crate_is_built_with() {
     // So that the rules above cannot pass by seeing nothing: the worker is
     // built with a runtime and gRPC; the ids are built without SQL unless
@@ -149,6 +185,10 @@ fn the_check_itself_sees_what_a_crate_is_built_with() {
     let worker = built_with("worker");
     assert!(worker.contains("tokio") && worker.contains("tonic") && worker.contains("proto"));
     assert!(!built_with("ids").contains("sqlx"));
+    // Features count: proto by default has its gRPC service, but the
+    // store asks for the messages alone.
+    assert!(built_with("proto").contains("tonic"));
+    assert!(built_with("store").contains("proto") && !built_with("store").contains("tonic"));
 }
 
 /// The crates a workspace member names itself as normal dependencies.
@@ -234,7 +274,7 @@ fn only_the_store_speaks_sql() {
                 if path.is_dir() {
                     dirs.push(path);
                 } else if path.extension().is_some_and(|e| e == "rs")
-                    && !path.ends_with("coordinator/src/store.rs")
+                    && !path.starts_with(root().join("store/src"))
                 {
                     let text = std::fs::read_to_string(&path).unwrap();
                     if text.contains("sqlx::") {

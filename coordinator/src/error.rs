@@ -84,9 +84,18 @@ impl From<dashboard::charts::ChartError> for ApiError {
     }
 }
 
+/// Whether `e` (any error of the coordinator's) is the database's
+/// filesystem being full.
+pub fn disk_full(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<crate::store::StoreError>()
+            .is_some_and(crate::store::StoreError::is_full)
+    })
+}
+
 impl From<anyhow::Error> for ApiError {
     fn from(e: anyhow::Error) -> Self {
-        if crate::store::disk_full(&e) {
+        if disk_full(&e) {
             return ApiError::Unavailable(format!(
                 "the database's disk is full ({e:#}); reads still work, and writes resume when there is space"
             ));

@@ -1,89 +1,16 @@
 //! The names of a game's parts as the coordinator speaks them: what a
-//! game is played for ([`GameKind`], defined in `dispatch`), its id
-//! ([`GameId`], defined in `ids`), a genome's id and who plays a side.
+//! game is played for ([`GameKind`], defined in `dispatch`), its id and a
+//! genome's ([`GameId`], [`GenomeId`]) and who plays a side ([`Player`]),
+//! defined in `ids`; and how the wire names a player.
 
 pub use dispatch::GameKind;
-pub use ids::GameId;
+pub use ids::{GameId, GenomeId, NotAGenomeId, Player};
 
-/// A genome's id: the SHA-256 of its canonical `evoctf-genome/1` JSON,
-/// as 64 lowercase hex digits (`evolution::genome_hash`). Made only from a
-/// genome or from text checked to be one, so a value of this type always
-/// names a genome in the right form.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
-#[serde(transparent)]
-pub struct GenomeId(String);
-
-impl GenomeId {
-    /// The id of `genome`.
-    pub fn of(genome: &neural::Genome) -> GenomeId {
-        GenomeId(evolution::genome_hash(genome))
-    }
-
-    /// `text` as a genome id, if it is one (64 lowercase hex digits).
-    pub fn parse(text: &str) -> Option<GenomeId> {
-        (text.len() == 64 && text.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')))
-            .then(|| GenomeId(text.to_string()))
-    }
-
-    pub fn as_str(&self) -> &str {
-        &self.0
-    }
-}
-
-/// Text that is not a genome id.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{0:?} is not a genome id (64 lowercase hex digits)")]
-pub struct NotAGenomeId(pub String);
-
-impl TryFrom<String> for GenomeId {
-    type Error = NotAGenomeId;
-
-    fn try_from(text: String) -> Result<GenomeId, NotAGenomeId> {
-        GenomeId::parse(&text).ok_or(NotAGenomeId(text))
-    }
-}
-
-impl std::fmt::Display for GenomeId {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::borrow::Borrow<str> for GenomeId {
-    fn borrow(&self) -> &str {
-        &self.0
-    }
-}
-
-impl AsRef<str> for GenomeId {
-    fn as_ref(&self) -> &str {
-        &self.0
-    }
-}
-
-/// Who plays one side of a game: a genome, or the knowledge-based
-/// controller (only in exhibition games; the wire names it `kb`).
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum Player {
-    Genome(GenomeId),
-    Kb,
-}
-
-impl Player {
-    /// Its genome, if it is one.
-    pub fn genome(&self) -> Option<&GenomeId> {
-        match self {
-            Player::Genome(id) => Some(id),
-            Player::Kb => None,
-        }
-    }
-
-    /// How the wire names it.
-    pub fn wire(&self) -> &str {
-        match self {
-            Player::Genome(id) => id.as_str(),
-            Player::Kb => proto::KB,
-        }
+/// How the wire names `player`: its genome's id, or `kb`.
+pub fn wire(player: &Player) -> &str {
+    match player {
+        Player::Genome(id) => id.as_str(),
+        Player::Kb => proto::KB,
     }
 }
 
@@ -100,27 +27,13 @@ mod tests {
     }
 
     #[test]
-    fn a_genome_id_is_64_lowercase_hex_digits() {
+    fn the_id_of_a_genome_is_the_hash_of_its_json() {
         use rand::SeedableRng;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let genome = neural::random_genome(5, 2, &neural::InitConfig::default(), &mut rng).unwrap();
-        let of = GenomeId::of(&genome);
-        assert_eq!(GenomeId::parse(of.as_str()), Some(of));
-        let id = "ab".repeat(32);
-        assert_eq!(
-            GenomeId::parse(&id).map(|g| g.to_string()),
-            Some(id.clone())
-        );
-        for bad in [
-            "",
-            "kb",
-            &"AB".repeat(32),
-            &"ab".repeat(31),
-            &format!("{}g", "a".repeat(63)),
-        ] {
-            assert_eq!(GenomeId::parse(bad), None, "{bad:?}");
-        }
-        assert_eq!(Player::Kb.wire(), proto::KB);
-        assert_eq!(Player::Genome(GenomeId::parse(&id).unwrap()).wire(), id);
+        let id = evolution::genome_id(&genome);
+        assert_eq!(id.as_str(), evolution::genome_hash(&genome));
+        assert_eq!(wire(&Player::Kb), proto::KB);
+        assert_eq!(wire(&Player::Genome(id.clone())), id.as_str());
     }
 }

@@ -7,7 +7,8 @@
 //!
 //! * [`game`] — what a game is played for ([`game::GameKind`]), the one
 //!   thing that tells a tournament game from one played for watchers.
-//! * [`store`] — SQLite through sqlx; the only module that speaks SQL.
+//! * [`store`] — SQLite through sqlx, the only crate that speaks SQL (the
+//!   `store` crate, re-exported).
 //! * [`scheduler`] and [`referee`] — which games wait and who holds which,
 //!   and whose word counts; sans-I/O, time passed in (the `dispatch`
 //!   crate, re-exported).
@@ -23,5 +24,5 @@ pub mod grpc;
 pub mod http;
 pub use dispatch::{referee, scheduler};
 pub mod service;
-pub mod store;
+pub use ::store;
 pub mod token;

@@ -31,6 +31,13 @@ pub fn genome_hash(genome: &Genome) -> String {
     json_hash(&genome.to_json())
 }
 
+/// A genome's id: the SHA-256 of its canonical JSON, as the typed id
+/// the service speaks (`genome_hash` is its text).
+pub fn genome_id(genome: &Genome) -> ids::GenomeId {
+    let digest: [u8; 32] = Sha256::digest(genome.to_json().as_bytes()).into();
+    ids::GenomeId::from_digest(&digest)
+}
+
 /// The content hash of a genome's canonical JSON (`Genome::to_json`), for
 /// callers that have the JSON already.
 pub fn json_hash(canonical: &str) -> String {

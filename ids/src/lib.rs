@@ -1,6 +1,7 @@
 //! The identities evoctf's parts share, defined once: the core, the
 //! scheduler, the store and the wire all speak these types, and only the
-//! edges (a wire message, a SQL row, a URL) see the number inside.
+//! edges (a wire message, a SQL row, a URL) see the number or the text
+//! inside: [`GameId`], [`GenomeId`], and [`Player`] (who plays a side).
 //!
 //! No I/O and no dependency beside `serde`; with the `sqlx` feature, each
 //! id encodes to and decodes from SQLite as the integer it is (the store
@@ -70,6 +71,111 @@ impl FromStr for GameId {
     }
 }
 
+/// A genome's id: the SHA-256 of its canonical `evoctf-genome/1` JSON,
+/// as 64 lowercase hex digits (`evolution::genome_id` computes it). Made
+/// only from a digest or from text checked to be one, so a value of this
+/// type always names a genome in the right form.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(transparent)]
+pub struct GenomeId(String);
+
+impl GenomeId {
+    /// The id of the SHA-256 digest `digest`.
+    pub fn from_digest(digest: &[u8; 32]) -> GenomeId {
+        use fmt::Write;
+        let mut hex = String::with_capacity(64);
+        for b in digest {
+            let _ = write!(hex, "{b:02x}");
+        }
+        GenomeId(hex)
+    }
+
+    /// `text` as a genome id, if it is one (64 lowercase hex digits).
+    pub fn parse(text: &str) -> Option<GenomeId> {
+        (text.len() == 64 && text.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')))
+            .then(|| GenomeId(text.to_string()))
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+/// Text that is not a genome id.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NotAGenomeId(pub String);
+
+impl fmt::Display for NotAGenomeId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "{:?} is not a genome id (64 lowercase hex digits)",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for NotAGenomeId {}
+
+impl TryFrom<String> for GenomeId {
+    type Error = NotAGenomeId;
+
+    fn try_from(text: String) -> Result<GenomeId, NotAGenomeId> {
+        GenomeId::parse(&text).ok_or(NotAGenomeId(text))
+    }
+}
+
+impl FromStr for GenomeId {
+    type Err = NotAGenomeId;
+
+    fn from_str(text: &str) -> Result<GenomeId, NotAGenomeId> {
+        GenomeId::parse(text).ok_or_else(|| NotAGenomeId(text.to_string()))
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for GenomeId {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<GenomeId, D::Error> {
+        let text = <String as serde::Deserialize>::deserialize(d)?;
+        GenomeId::try_from(text).map_err(serde::de::Error::custom)
+    }
+}
+
+impl fmt::Display for GenomeId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::borrow::Borrow<str> for GenomeId {
+    fn borrow(&self) -> &str {
+        &self.0
+    }
+}
+
+impl AsRef<str> for GenomeId {
+    fn as_ref(&self) -> &str {
+        &self.0
+    }
+}
+
+/// Who plays one side of a stored game: a genome, or the knowledge-based
+/// controller (only in exhibition games).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Player {
+    Genome(GenomeId),
+    Kb,
+}
+
+impl Player {
+    /// Its genome, if it is one.
+    pub fn genome(&self) -> Option<&GenomeId> {
+        match self {
+            Player::Genome(id) => Some(id),
+            Player::Kb => None,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -83,5 +189,31 @@ mod tests {
         assert_eq!(id.next().get(), 43);
         let bad = "4x2".parse::<GameId>().unwrap_err();
         assert_eq!(bad.to_string(), "\"4x2\" is not a game id (a whole number)");
+    }
+
+    #[test]
+    fn a_genome_id_is_64_lowercase_hex_digits() {
+        let id = GenomeId::from_digest(&[0xab; 32]);
+        assert_eq!(id.as_str(), "ab".repeat(32));
+        assert_eq!(GenomeId::parse(id.as_str()), Some(id.clone()));
+        assert_eq!(id.to_string().parse::<GenomeId>(), Ok(id.clone()));
+        let json = serde_json::to_string(&id).unwrap();
+        assert_eq!(serde_json::from_str::<GenomeId>(&json).unwrap(), id);
+        for bad in [
+            "",
+            "kb",
+            &"AB".repeat(32),
+            &"ab".repeat(31),
+            &format!("{}g", "a".repeat(63)),
+        ] {
+            assert_eq!(GenomeId::parse(bad), None, "{bad:?}");
+            assert!(serde_json::from_str::<GenomeId>(&format!("{bad:?}")).is_err());
+        }
+        assert_eq!(
+            "kb".parse::<GenomeId>().unwrap_err().to_string(),
+            "\"kb\" is not a genome id (64 lowercase hex digits)"
+        );
+        assert_eq!(Player::Kb.genome(), None);
+        assert_eq!(Player::Genome(id.clone()).genome(), Some(&id));
     }
 }

@@ -4,6 +4,7 @@
 use super::openapi::{ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors, RunId};
 use super::schemas::RunConfigSchema;
 use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Page, RunPath, parse_id, typed};
+use crate::game::GenomeId;
 use crate::store::{AbsoluteRow, GenerationRow, RollbackRow, RunRow, RunStatus};
 use axum::Json;
 use axum::extract::State;
@@ -270,10 +271,126 @@ async fn set_paused(s: AppState, id: &str, paused: bool) -> Result<Json<RunView>
 #[derive(Serialize, ToSchema)]
 #[schema(as = Generation)]
 pub(super) struct GenerationView {
-    #[serde(flatten)]
-    row: GenerationRow,
+    generation: u32,
+    /// The best fitness of the generation (Fig. 5), then the mean and the
+    /// poorest.
+    best: f64,
+    mean: f64,
+    poorest: f64,
+    /// Members that won at least one of their games, and members whose
+    /// fitness is positive.
+    wins: u32,
+    positive: u32,
+    /// The champion's genome id.
+    #[schema(value_type = String)]
+    champion: GenomeId,
+    duration_ms: i64,
+    finished_at: String,
     /// P / 2, the wins above which a generation counts as competent.
     threshold: usize,
+}
+
+impl GenerationView {
+    fn new(row: GenerationRow, threshold: usize) -> GenerationView {
+        let GenerationRow {
+            generation,
+            best,
+            mean,
+            poorest,
+            wins,
+            positive,
+            champion,
+            duration_ms,
+            finished_at,
+        } = row;
+        GenerationView {
+            generation,
+            best,
+            mean,
+            poorest,
+            wins,
+            positive,
+            champion,
+            duration_ms,
+            finished_at,
+            threshold,
+        }
+    }
+}
+
+/// A run sent back to an earlier generation because a quarantined worker's
+/// results had fed it.
+#[derive(Serialize, ToSchema)]
+#[schema(as = Rollback)]
+pub(super) struct RollbackView {
+    run: i64,
+    /// Generations done before the rollback.
+    from_generation: u32,
+    /// The generation the run went back to (it plays it again).
+    to_generation: u32,
+    /// The quarantined worker, and why it was.
+    worker: String,
+    reason: String,
+    at: String,
+}
+
+impl From<RollbackRow> for RollbackView {
+    fn from(r: RollbackRow) -> RollbackView {
+        let RollbackRow {
+            run,
+            from_generation,
+            to_generation,
+            worker,
+            reason,
+            at,
+        } = r;
+        RollbackView {
+            run,
+            from_generation,
+            to_generation,
+            worker,
+            reason,
+            at,
+        }
+    }
+}
+
+/// One absolute-fitness measurement: the champion of `generation` against
+/// the knowledge-based controller (docs/MODEL.md §4.6).
+#[derive(Serialize, ToSchema)]
+#[schema(as = Absolute)]
+pub(super) struct AbsoluteView {
+    generation: u32,
+    games: u32,
+    wins: u32,
+    losses: u32,
+    draws: u32,
+    win_rate: f64,
+    /// The 95 % Wilson interval of the win rate.
+    ci95: [f64; 2],
+}
+
+impl From<AbsoluteRow> for AbsoluteView {
+    fn from(a: AbsoluteRow) -> AbsoluteView {
+        let AbsoluteRow {
+            generation,
+            games,
+            wins,
+            losses,
+            draws,
+            win_rate,
+            ci95,
+        } = a;
+        AbsoluteView {
+            generation,
+            games,
+            wins,
+            losses,
+            draws,
+            win_rate,
+            ci95,
+        }
+    }
 }
 
 /// Per-generation statistics, oldest first
@@ -300,7 +417,7 @@ pub(super) async fn generations(
         .generations(run.id)
         .await?
         .into_iter()
-        .map(|row| GenerationView { row, threshold })
+        .map(|row| GenerationView::new(row, threshold))
         .collect();
     Ok(Json(page.apply(list)?))
 }
@@ -351,15 +468,16 @@ pub(super) async fn generations_csv(
     tag = "runs",
     params(RunId),
     responses(
-        (status = 200, description = "rollbacks, oldest first", body = Vec<RollbackRow>),
+        (status = 200, description = "rollbacks, oldest first", body = Vec<RollbackView>),
         ReadErrors,
     )
 )]
 pub(super) async fn rollbacks(
     State(s): State<AppState>,
     RunPath(run): RunPath,
-) -> Result<Json<Vec<RollbackRow>>, ApiError> {
-    Ok(Json(s.coordinator.store.rollbacks(run.id).await?))
+) -> Result<Json<Vec<RollbackView>>, ApiError> {
+    let rows = s.coordinator.store.rollbacks(run.id).await?;
+    Ok(Json(rows.into_iter().map(RollbackView::from).collect()))
 }
 
 /// Absolute-fitness measurements: the champion against the KB controller
@@ -370,13 +488,14 @@ pub(super) async fn rollbacks(
     tag = "runs",
     params(RunId),
     responses(
-        (status = 200, description = "measurements, oldest first", body = Vec<AbsoluteRow>),
+        (status = 200, description = "measurements, oldest first", body = Vec<AbsoluteView>),
         ReadErrors,
     )
 )]
 pub(super) async fn absolute(
     State(s): State<AppState>,
     RunPath(run): RunPath,
-) -> Result<Json<Vec<AbsoluteRow>>, ApiError> {
-    Ok(Json(s.coordinator.store.absolute(run.id).await?))
+) -> Result<Json<Vec<AbsoluteView>>, ApiError> {
+    let rows = s.coordinator.store.absolute(run.id).await?;
+    Ok(Json(rows.into_iter().map(AbsoluteView::from).collect()))
 }

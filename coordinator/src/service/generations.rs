@@ -54,8 +54,8 @@ impl Coordinator {
                 game_id: e.id.get(),
                 world,
                 config: &game,
-                red: e.red.wire(),
-                green: e.green.wire(),
+                red: crate::game::wire(&e.red),
+                green: crate::game::wire(&e.green),
                 seed: e.seed,
                 replay_of: (e.kind == GameKind::Replay).then_some(e.sensor_robot),
             });

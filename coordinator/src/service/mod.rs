@@ -86,7 +86,7 @@ impl std::borrow::Borrow<neural::Genome> for Member {
 impl Member {
     /// A genome new to the store (its id is the hash of its JSON).
     fn bred(genome: neural::Genome) -> Member {
-        Member::new(GenomeId::of(&genome), genome)
+        Member::new(evolution::genome_id(&genome), genome)
     }
 
     /// This member as the store takes a genome that may be new to it.
@@ -537,7 +537,7 @@ impl Coordinator {
     /// If `e` is the disk being full: notes it (leasing stops, runs wait
     /// for storage) and says so once. Returns whether it was.
     fn note_full(&self, e: &anyhow::Error) -> bool {
-        if !crate::store::disk_full(e) {
+        if !crate::error::disk_full(e) {
             return false;
         }
         if !self.storage_full.swap(true, Ordering::SeqCst) {

@@ -1,4 +1,4 @@
-//! The SQLite store: the only module that speaks SQL.
+//! The SQLite store: the only crate that speaks SQL.
 //!
 //! WAL mode, foreign keys on, the coordinator the only writer. Every change
 //! that must happen together (a run and its first generation; a generation's
@@ -32,9 +32,10 @@ macro_rules! outcome_columns {
     };
 }
 
-use crate::game::{GameId, GameKind, GenomeId, Player};
 use arena::{Outcome, TeamStats, Winner};
+use dispatch::GameKind;
 use evolution::{GenerationStats, RunConfig, genome_hash};
+use ids::{GameId, GenomeId, Player};
 use neural::Genome;
 use sqlx::SqlitePool;
 use sqlx::sqlite::{
@@ -89,15 +90,6 @@ impl StoreError {
             why: why.to_string(),
         }
     }
-}
-
-/// Whether `e` (any error of the coordinator's) is the database's
-/// filesystem being full.
-pub fn disk_full(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| {
-        c.downcast_ref::<StoreError>()
-            .is_some_and(StoreError::is_full)
-    })
 }
 
 #[derive(Debug, Clone)]
@@ -228,7 +220,7 @@ pub struct GameRow {
     pub result: Option<Outcome>,
 }
 
-#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct GenerationRow {
     #[sqlx(try_from = "i64")]
     pub generation: u32,
@@ -240,7 +232,6 @@ pub struct GenerationRow {
     #[sqlx(try_from = "i64")]
     pub positive: u32,
     #[sqlx(try_from = "String")]
-    #[schema(value_type = String)]
     pub champion: GenomeId,
     pub duration_ms: i64,
     pub finished_at: String,
@@ -263,7 +254,7 @@ pub struct WorkerRow {
 
 /// A run sent back to an earlier generation because a quarantined worker's
 /// results had fed it.
-#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct RollbackRow {
     #[sqlx(try_from = "i64")]
     pub run: i64,
@@ -339,7 +330,7 @@ pub struct ExhibitionRow {
     pub game: PlannedExhibition,
 }
 
-#[derive(Debug, Clone, serde::Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, serde::Serialize)]
 pub struct AbsoluteRow {
     pub generation: u32,
     pub games: u32,
@@ -815,7 +806,7 @@ impl Store {
     /// Stores a genome a user imported (idempotent: the id is its content
     /// hash); deleting runs never deletes it.
     pub async fn put_genome(&self, genome: &Genome) -> Result<GenomeId> {
-        let hash = GenomeId::of(genome);
+        let hash = evolution::genome_id(genome);
         let body = codec::encode(&proto::genome_to_compact(genome), None)
             .map_err(|e| StoreError::corrupt(format!("genome {hash}"), e))?;
         sqlx::query(
