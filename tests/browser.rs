@@ -215,14 +215,21 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
         )
         .await
         .unwrap();
-    tokio::time::sleep(Duration::from_millis(600)).await;
-    let state: serde_json::Value = client
-        .execute(
-            "return [Number(document.getElementById('replay-tick').value), document.getElementById('replay-play').textContent, document.querySelectorAll('#replay-sensor svg .sector').length];",
-            vec![],
-        )
-        .await
-        .unwrap();
+    // It plays: its tick moves on (looked at until it does, 10 s at most).
+    let playing = Instant::now() + Duration::from_secs(10);
+    let state = loop {
+        let state: serde_json::Value = client
+            .execute(
+                "return [Number(document.getElementById('replay-tick').value), document.getElementById('replay-play').textContent, document.querySelectorAll('#replay-sensor svg .sector').length];",
+                vec![],
+            )
+            .await
+            .unwrap();
+        if state[0].as_u64().unwrap_or(0) > 0 || Instant::now() > playing {
+            break state;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
     let tick = state[0].as_u64().unwrap_or(0);
     assert!(tick > 0, "the replay plays: {state}");
     assert_eq!(

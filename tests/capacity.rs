@@ -128,9 +128,13 @@ async fn simulated_worker(
     counters: Arc<Counters>,
     done: Arc<AtomicBool>,
 ) -> Vec<Duration> {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
     let mut client = loop {
         match proto::SchedulerClient::connect(grpc.clone()).await {
             Ok(c) => break c.max_decoding_message_size(64 * 1024 * 1024),
+            Err(e) if tokio::time::Instant::now() >= deadline => {
+                panic!("simulated worker {n} cannot reach {grpc} in 60 s: {e}")
+            }
             Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
         }
     };

@@ -384,13 +384,12 @@ pub fn assert_same_as_run(port: u16, id: u32, reference: &evolution::Run) {
     );
 }
 
-/// SplitMix64: the tests' seeded schedules (kill moments, lies).
+/// SplitMix64: the tests' seeded schedules (kill moments, lies). One step
+/// is `arena::derive_seed(state, 0)`, then the state moves on by γ.
 pub fn splitmix(z: &mut u64) -> u64 {
+    let out = arena::derive_seed(*z, 0);
     *z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut x = *z;
-    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    x ^ (x >> 31)
+    out
 }
 
 /// A value in a Prometheus text (`/metrics`), 0 if it is not there.

@@ -92,6 +92,9 @@ fn play(spec: &v1::GameSpec, nets: &HashMap<String, Network>) -> v1::GameResult 
 /// coordinator refuses it or `stop` is set.
 async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) -> Told {
     let mut told = Told::default();
+    // The coordinator is up (its /healthz answered); give its gRPC door
+    // a minute, then say why not.
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
     let channel = loop {
         match tonic::transport::Endpoint::from_shared(url.clone())
             .unwrap()
@@ -99,6 +102,9 @@ async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) 
             .await
         {
             Ok(c) => break c,
+            Err(e) if tokio::time::Instant::now() >= deadline => {
+                panic!("the liar cannot reach the coordinator at {url} in 60 s: {e}")
+            }
             Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
         }
     };

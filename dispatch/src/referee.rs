@@ -418,12 +418,8 @@ impl Referee {
 /// worker), below `rate`. Reproducible for a database, unknown to workers,
 /// independent of arrival order.
 pub fn spot_checked(seed: u64, game: GameId, worker: &str, rate: f64) -> bool {
-    fn mix(mut z: u64) -> u64 {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
+    // One SplitMix64 step: `derive_seed(z, 0)` is the finaliser of z + γ.
+    let mix = |z: u64| arena::derive_seed(z, 0);
     let mut h = mix(seed ^ mix(game.get() as u64));
     for b in worker.bytes() {
         h = mix(h ^ u64::from(b));
@@ -677,6 +673,10 @@ mod tests {
         assert_eq!(r.checks_pending(), 0, "no check of an exhibition game");
     }
 
+    /// The first games of 0..2000 that seed 1 checks for worker `w1-abc`
+    /// at 3 %, as release 0.3 computed them.
+    const PICKED_BY_SEED_1: &[i64] = &[22, 24, 25, 37, 40];
+
     #[test]
     fn spot_checks_come_at_the_rate_and_depend_on_the_seed() {
         let share = |seed| {
@@ -696,6 +696,9 @@ mod tests {
                 .collect()
         };
         assert_eq!(picks(1), picks(1), "reproducible");
+        // What earlier releases picked (the hash must not change: it is
+        // the database's, and which results were checked is history).
+        assert_eq!(&picks(1)[..5], PICKED_BY_SEED_1);
         assert_ne!(picks(1), picks(2), "another database, other games");
         let five = GameId::new(5);
         assert!(!spot_checked(1, five, "w", 0.0) && spot_checked(1, five, "w", 1.0));

@@ -517,19 +517,23 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// Puts games back at the front of their queues, in the order planned.
-    fn requeue_front(&mut self, mut back: Vec<(i64, GameId, Queue)>) {
+    /// Returns how many went back (a tournament game of a run removed
+    /// meanwhile does not).
+    fn requeue_front(&mut self, mut back: Vec<(i64, GameId, Queue)>) -> usize {
         back.sort_by_key(|(run, id, _)| (*run, *id));
+        let mut requeued = 0;
         for (run, game, queue) in back.into_iter().rev() {
             match queue {
                 Queue::Exhibition => self.exhibitions.push_front(game),
                 Queue::Check => self.checks.push_front(game),
-                Queue::Tournament => {
-                    if let Some(r) = self.runs.get_mut(&run) {
-                        r.pending.push_front(game);
-                    }
-                }
+                Queue::Tournament => match self.runs.get_mut(&run) {
+                    Some(r) => r.pending.push_front(game),
+                    None => continue,
+                },
             }
+            requeued += 1;
         }
+        requeued
     }
 
     /// Whether `worker` may report `game`.
@@ -601,20 +605,7 @@ impl<G: Clone> Scheduler<G> {
             }
         }
         self.earliest = earliest;
-        back.sort_by_key(|(run, id, _)| (*run, *id));
-        let mut expired = 0;
-        for (run, game, queue) in back.into_iter().rev() {
-            match queue {
-                Queue::Exhibition => self.exhibitions.push_front(game),
-                Queue::Check => self.checks.push_front(game),
-                Queue::Tournament => match self.runs.get_mut(&run) {
-                    Some(r) => r.pending.push_front(game),
-                    None => continue,
-                },
-            }
-            expired += 1;
-        }
-        expired
+        self.requeue_front(back)
     }
 
     /// Workers seen within a lease length of `now`.

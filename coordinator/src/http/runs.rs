@@ -292,27 +292,16 @@ pub(super) struct GenerationView {
 
 impl GenerationView {
     fn new(row: GenerationRow, threshold: usize) -> GenerationView {
-        let GenerationRow {
-            generation,
-            best,
-            mean,
-            poorest,
-            wins,
-            positive,
-            champion,
-            duration_ms,
-            finished_at,
-        } = row;
         GenerationView {
-            generation,
-            best,
-            mean,
-            poorest,
-            wins,
-            positive,
-            champion,
-            duration_ms,
-            finished_at,
+            generation: row.generation,
+            best: row.best,
+            mean: row.mean,
+            poorest: row.poorest,
+            wins: row.wins,
+            positive: row.positive,
+            champion: row.champion,
+            duration_ms: row.duration_ms,
+            finished_at: row.finished_at,
             threshold,
         }
     }
@@ -336,21 +325,13 @@ pub(super) struct RollbackView {
 
 impl From<RollbackRow> for RollbackView {
     fn from(r: RollbackRow) -> RollbackView {
-        let RollbackRow {
-            run,
-            from_generation,
-            to_generation,
-            worker,
-            reason,
-            at,
-        } = r;
         RollbackView {
-            run,
-            from_generation,
-            to_generation,
-            worker,
-            reason,
-            at,
+            run: r.run,
+            from_generation: r.from_generation,
+            to_generation: r.to_generation,
+            worker: r.worker,
+            reason: r.reason,
+            at: r.at,
         }
     }
 }
@@ -372,23 +353,14 @@ pub(super) struct AbsoluteView {
 
 impl From<AbsoluteRow> for AbsoluteView {
     fn from(a: AbsoluteRow) -> AbsoluteView {
-        let AbsoluteRow {
-            generation,
-            games,
-            wins,
-            losses,
-            draws,
-            win_rate,
-            ci95,
-        } = a;
         AbsoluteView {
-            generation,
-            games,
-            wins,
-            losses,
-            draws,
-            win_rate,
-            ci95,
+            generation: a.generation,
+            games: a.games,
+            wins: a.wins,
+            losses: a.losses,
+            draws: a.draws,
+            win_rate: a.win_rate,
+            ci95: a.ci95,
         }
     }
 }

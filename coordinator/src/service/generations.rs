@@ -292,11 +292,8 @@ impl Coordinator {
                         .store
                         .set_status(id, RunStatus::Failed, Some(&format!("{e:#}")))
                         .await;
-                    let mut s = self.lock();
-                    s.runs.remove(&id);
                     // Its tournament games are void (exhibitions stand).
-                    s.sched.remove_run(id);
-                    refresh_genomes(&mut s);
+                    forget_run(&mut self.lock(), id);
                 }
             }
             let woken = self.wake.notified();
@@ -327,10 +324,7 @@ impl Coordinator {
             let writing = self.writing.lock().await;
             // Every accepted result is in the store first: the store is
             // where they are discarded.
-            let (results, seq) = self.unstored();
-            let stored = self.store.store_results(&results).await?;
-            self.mark_stored(&results, seq);
-            self.announce(&stored);
+            self.store_in_hand().await?;
             self.store.quarantine_worker(&worker, &reason).await?;
             let discarded = self.store.discard_worker(&worker, &reason).await?;
             for d in &discarded {
@@ -534,10 +528,7 @@ impl Coordinator {
                     return Ok(());
                 }
                 self.store_close(id, g, &close, None).await?;
-                let mut s = self.lock();
-                s.runs.remove(&id);
-                s.sched.remove_run(id);
-                refresh_genomes(&mut s);
+                forget_run(&mut self.lock(), id);
             }
         }
         // Stored with the close: queued from memory, like the next generation.

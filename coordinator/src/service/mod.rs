@@ -470,15 +470,13 @@ impl Coordinator {
         }
         {
             let mut s = self.lock();
-            if let Some(r) = s.runs.remove(&id) {
+            if let Some(r) = forget_run(&mut s, id) {
                 for game in &r.current.games {
                     s.unstored.remove(&game.id);
                     s.referee.forget(game.id);
                 }
             }
-            s.sched.remove_run(id);
             s.sched.forget(|_, run, _| run == id);
-            refresh_genomes(&mut s);
         }
         let deleted = self.store.delete_run(id).await?;
         if let Some(d) = &deleted {
@@ -599,10 +597,7 @@ impl Coordinator {
             .await?
             .with_context(|| format!("run {id} vanished"))?;
         {
-            let mut s = self.lock();
-            s.runs.remove(&id);
-            s.sched.remove_run(id);
-            refresh_genomes(&mut s);
+            forget_run(&mut self.lock(), id);
         }
         if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
             let current = self.read_generation(&run).await?;
@@ -755,6 +750,15 @@ impl Coordinator {
 fn ago(d: Duration) -> Instant {
     let now = Instant::now();
     now.checked_sub(d).unwrap_or(now)
+}
+
+/// Forgets run `id`'s memory: its state, its tournament games in the
+/// scheduler (its exhibitions stand), and its genomes ready to send.
+fn forget_run(s: &mut State, id: i64) -> Option<RunState> {
+    let run = s.runs.remove(&id);
+    s.sched.remove_run(id);
+    refresh_genomes(s);
+    run
 }
 
 /// Rebuilds the table of genomes ready to send from the current

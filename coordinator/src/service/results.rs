@@ -297,6 +297,13 @@ impl Coordinator {
     /// Stores every accepted result not stored yet (also at shutdown).
     pub async fn flush(&self) -> Result<()> {
         let _writing = self.writing.lock().await;
+        self.store_in_hand().await
+    }
+
+    /// Stores the results accepted and not stored yet, acknowledges the
+    /// reports they came with and announces what they made ready. Only
+    /// under `writing`.
+    pub(super) async fn store_in_hand(&self) -> Result<()> {
         let (results, seq) = self.unstored();
         let stored = self.store.store_results(&results).await?;
         self.mark_stored(&results, seq);
