@@ -9,6 +9,8 @@ use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 use utoipa::ToSchema;
 
+use crate::service::EngineError;
+
 /// An API error: one code, one HTTP status, one gRPC code.
 #[derive(Debug)]
 pub enum ApiError {
@@ -84,24 +86,30 @@ impl From<dashboard::charts::ChartError> for ApiError {
     }
 }
 
-/// Whether `e` (any error of the coordinator's) is the database's
-/// filesystem being full.
-pub fn disk_full(e: &anyhow::Error) -> bool {
-    e.chain().any(|c| {
-        c.downcast_ref::<crate::store::StoreError>()
-            .is_some_and(crate::store::StoreError::is_full)
-    })
+/// The one mapping of the engine's errors to the API's (and so to an HTTP
+/// status and a gRPC code).
+impl From<EngineError> for ApiError {
+    fn from(e: EngineError) -> Self {
+        match e {
+            EngineError::Invalid { field, reason } => ApiError::invalid(&field, &reason),
+            EngineError::NotFound(m) => ApiError::NotFound(m),
+            EngineError::Conflict(m) => ApiError::Conflict(m),
+            EngineError::Unavailable(m) => ApiError::Unavailable(m),
+            EngineError::Storage { what, source } if source.is_full() => {
+                ApiError::Unavailable(full_disk(&format!("{what}: {source}")))
+            }
+            e @ (EngineError::Storage { .. } | EngineError::Broken(_)) => {
+                ApiError::Internal(anyhow::anyhow!("{e}"))
+            }
+        }
+    }
 }
 
-impl From<anyhow::Error> for ApiError {
-    fn from(e: anyhow::Error) -> Self {
-        if disk_full(&e) {
-            return ApiError::Unavailable(format!(
-                "the database's disk is full ({e:#}); reads still work, and writes resume when there is space"
-            ));
-        }
-        ApiError::Internal(e)
-    }
+/// What a write refused for a full disk says.
+fn full_disk(cause: &str) -> String {
+    format!(
+        "the database's disk is full ({cause}); reads still work, and writes resume when there is space"
+    )
 }
 
 impl From<ApiError> for tonic::Status {
@@ -154,9 +162,7 @@ impl IntoResponse for ApiError {
 impl From<crate::store::StoreError> for ApiError {
     fn from(e: crate::store::StoreError) -> Self {
         if e.is_full() {
-            return ApiError::Unavailable(format!(
-                "the database's disk is full ({e}); reads still work, and writes resume when there is space"
-            ));
+            return ApiError::Unavailable(full_disk(&e.to_string()));
         }
         ApiError::Internal(anyhow::Error::new(e))
     }

@@ -116,10 +116,10 @@ impl Coordinator {
                         && game.green == *current.hash(plan.green)
                 });
         if !matches {
-            anyhow::bail!(
+            return Err(EngineError::Broken(format!(
                 "run {}: the stored games of generation {g} are not the tournament its configuration plans",
                 run.id
-            );
+            )));
         }
         Ok(current)
     }
@@ -130,12 +130,12 @@ impl Coordinator {
             .store
             .generation(run, g)
             .await?
-            .with_context(|| format!("run {run}: generation {g} is missing"))?;
+            .or_broken(|| format!("run {run}: generation {g} is missing"))?;
         let genome = self
             .store
             .genome(&row.champion)
             .await?
-            .with_context(|| format!("champion genome {} is missing", row.champion))?;
+            .or_broken(|| format!("champion genome {} is missing", row.champion))?;
         Ok(Member::new(row.champion, genome))
     }
 
@@ -149,9 +149,9 @@ impl Coordinator {
         paused: Option<bool>,
         current: Generation,
     ) -> Result<()> {
-        let worlds = config
-            .validate()
-            .map_err(|e| anyhow::anyhow!("run {id}: stored configuration is invalid: {e}"))?;
+        let worlds = config.validate().map_err(|e| {
+            EngineError::Broken(format!("run {id}: stored configuration is invalid: {e}"))
+        })?;
         let mut entries = Vec::new();
         let tournament_game = config.tournament_game();
         for (index, game) in current.games.iter().enumerate() {
@@ -160,7 +160,7 @@ impl Coordinator {
             }
             let world = config
                 .world_spec(game.world)
-                .with_context(|| format!("game {}: no training world {}", game.id, game.world))?;
+                .or_broken(|| format!("game {}: no training world {}", game.id, game.world))?;
             let spec = v1::GameSpec::describe(&proto::PlannedGame {
                 game_id: game.id.get(),
                 world,
@@ -404,15 +404,15 @@ impl Coordinator {
             .iter()
             .map(|game| {
                 game.result
-                    .with_context(|| format!("game {} has no result", game.id))
+                    .or_broken(|| format!("game {} has no result", game.id))
             })
             .collect::<Result<Vec<Outcome>>>()?;
         if outcomes.len() != current.planned.len() {
-            anyhow::bail!(
+            return Err(EngineError::Broken(format!(
                 "generation {g} has {} games, its tournament {}",
                 outcomes.len(),
                 current.planned.len()
-            );
+            )));
         }
         let planned = &current.planned;
         let fitness = cycle::population_fitness(&config, &big_d, planned, &outcomes);
@@ -420,7 +420,7 @@ impl Coordinator {
         let population = &current.population;
         let champion = population
             .get(stats.champion)
-            .context("the champion is not in the population")?
+            .or_broken(|| "the champion is not in the population".into())?
             .clone();
         let next = (g + 1 < config.generations).then(|| {
             // Ancestor elitism: the fittest of generation (g + 1) − 2.
@@ -479,9 +479,7 @@ impl Coordinator {
                             .map(|(_, m)| m.clone())
                             .or_else(|| (h == g).then(|| champion.clone()))
                             .map(|m| (h, m))
-                            .with_context(|| {
-                                format!("the champion of generation {h} is not at hand")
-                            })
+                            .or_broken(|| format!("the champion of generation {h} is not at hand"))
                     })
                     .collect::<Result<_>>()?;
                 let mut next_generation = Generation {

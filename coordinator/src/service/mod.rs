@@ -20,7 +20,6 @@ use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
     Recorded, RunRow, RunStatus, Store, StoredResults,
 };
-use anyhow::{Context, Result};
 use arena::{Outcome, World};
 use evolution::exhibition::{self, Side};
 use evolution::{Origin, PlannedGame, Player, RunConfig, cycle};
@@ -31,11 +30,17 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 
+mod error;
 mod generations;
 mod results;
 
 use dispatch::referee::Referee;
 pub use dispatch::referee::{Tally, Verification};
+pub use error::EngineError;
+use error::Present;
+
+/// What the engine's calls return.
+pub type Result<T, E = EngineError> = std::result::Result<T, E>;
 
 /// The largest tick limit any configuration allows (`game.max_ticks`).
 const MAX_TICKS_LIMIT: u32 = *arena::config::limits::MAX_TICKS.end();
@@ -376,20 +381,20 @@ impl Coordinator {
 
     /// Creates a run from a (validated here) configuration and queues its
     /// first generation.
-    pub async fn create_run(&self, config: RunConfig) -> Result<i64, crate::error::ApiError> {
+    pub async fn create_run(&self, config: RunConfig) -> Result<i64> {
         config
             .validate()
-            .map_err(|e| crate::error::ApiError::invalid(&e.field, &e.reason))?;
+            .map_err(|e| EngineError::invalid(e.field, e.reason))?;
         let mut seeds = Vec::with_capacity(config.seed_genomes.len());
         for (i, hash) in config.seed_genomes.iter().enumerate() {
             let field = format!("seed_genomes[{i}]");
-            let missing = || crate::error::ApiError::invalid(&field, &format!("no genome {hash}"));
+            let missing = || EngineError::invalid(&field, format!("no genome {hash}"));
             let id = GenomeId::parse(&hash.to_ascii_lowercase()).ok_or_else(missing)?;
             let genome = self.store.genome(&id).await?.ok_or_else(missing)?;
             if genome.inputs() != config.game.inputs() || genome.outputs().len() != 2 {
-                return Err(crate::error::ApiError::invalid(
+                return Err(EngineError::invalid(
                     &field,
-                    &format!(
+                    format!(
                         "genome {hash} has {} inputs and {} outputs; this run's controllers need {} and 2",
                         genome.inputs(),
                         genome.outputs().len(),
@@ -400,7 +405,7 @@ impl Coordinator {
             seeds.push(genome);
         }
         let population = cycle::initial_population(&config, &seeds)
-            .map_err(|e| crate::error::ApiError::invalid("init", &e.to_string()))?;
+            .map_err(|e| EngineError::invalid("init", e.to_string()))?;
         let members: Vec<Member> = population.into_iter().map(Member::bred).collect();
         let genomes: Vec<NewGenome> = members.iter().map(|m| m.to_store(None)).collect();
         let mut current = Generation {
@@ -454,17 +459,14 @@ impl Coordinator {
     /// its games are told to drop them at their next lease; a late result
     /// for one is answered as a result for no game. `None` if there is no
     /// such run.
-    pub async fn delete_run(
-        &self,
-        id: i64,
-    ) -> Result<Option<crate::store::DeletedRun>, crate::error::ApiError> {
+    pub async fn delete_run(&self, id: i64) -> Result<Option<crate::store::DeletedRun>> {
         // No generation close stores anything while the run goes.
         let _writing = self.writing.lock().await;
         let Some(run) = self.store.run(id).await? else {
             return Ok(None);
         };
         if run.status == RunStatus::Running {
-            return Err(crate::error::ApiError::Conflict(format!(
+            return Err(EngineError::Conflict(format!(
                 "run {id} is running; pause it first (POST /api/runs/{id}/pause), then delete it"
             )));
         }
@@ -534,8 +536,8 @@ impl Coordinator {
 
     /// If `e` is the disk being full: notes it (leasing stops, runs wait
     /// for storage) and says so once. Returns whether it was.
-    fn note_full(&self, e: &anyhow::Error) -> bool {
-        if !crate::error::disk_full(e) {
+    fn note_full(&self, e: &EngineError) -> bool {
+        if !e.is_full() {
             return false;
         }
         if !self.storage_full.swap(true, Ordering::SeqCst) {
@@ -575,7 +577,7 @@ impl Coordinator {
                 if complete {
                     self.close_generation(id).await?;
                 }
-                Ok::<(), anyhow::Error>(())
+                Ok::<(), EngineError>(())
             };
             if let Err(e) = again.await {
                 self.lock().reload_due.extend(&due[i..]);
@@ -595,7 +597,7 @@ impl Coordinator {
             .store
             .run(id)
             .await?
-            .with_context(|| format!("run {id} vanished"))?;
+            .or_broken(|| format!("run {id} vanished"))?;
         {
             forget_run(&mut self.lock(), id);
         }

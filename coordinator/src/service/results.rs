@@ -2,6 +2,7 @@
 //! accepted results and their storage (acknowledged once stored), and what
 //! stored results make ready to watch.
 
+use super::error::Doing;
 use super::*;
 use dispatch::referee::{Counted, Effect, Judgement};
 
@@ -270,7 +271,7 @@ impl Coordinator {
         stored
             .wait_for(|s| *s >= seq)
             .await
-            .context("the coordinator is shutting down")?;
+            .map_err(|_| EngineError::Unavailable("the coordinator is shutting down".into()))?;
         Ok(())
     }
 
@@ -288,7 +289,8 @@ impl Coordinator {
         let stored = self
             .store
             .finish_generation(id, g, close, next, &results)
-            .await?;
+            .await
+            .doing(|| format!("storing the close of generation {g} of run {id}"))?;
         self.mark_stored(&results, seq);
         self.announce(&stored);
         Ok(())
@@ -305,7 +307,11 @@ impl Coordinator {
     /// under `writing`.
     pub(super) async fn store_in_hand(&self) -> Result<()> {
         let (results, seq) = self.unstored();
-        let stored = self.store.store_results(&results).await?;
+        let stored = self
+            .store
+            .store_results(&results)
+            .await
+            .doing(|| format!("storing {} results", results.len()))?;
         self.mark_stored(&results, seq);
         self.announce(&stored);
         Ok(())
