@@ -1,6 +1,6 @@
 //! The gRPC service workers talk to (`evoctf.proto`).
 
-use crate::service::{Coordinator, Verdict};
+use crate::service::{Coordinator, Reported, Verdict};
 use proto::v1;
 use std::sync::Arc;
 use std::time::Duration;
@@ -205,9 +205,10 @@ impl proto::Scheduler for SchedulerService {
                 r.results.len()
             )));
         }
+        let reported: Vec<Reported> = r.results.iter().map(Reported::from).collect();
         let verdicts = self
             .coordinator
-            .report(&r.worker_id, &r.results)
+            .report(&r.worker_id, &reported)
             .await
             .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
         let mut reply = v1::ReportReply::default();
@@ -236,5 +237,16 @@ impl proto::Scheduler for SchedulerService {
         self.admit(&worker)?;
         let known = self.coordinator.heartbeat(&worker);
         Ok(Response::new(v1::HeartbeatReply { known }))
+    }
+}
+
+/// The one conversion of a reported result from the wire.
+impl From<&v1::GameResult> for Reported {
+    fn from(r: &v1::GameResult) -> Reported {
+        Reported {
+            game: crate::game::GameId::new(r.game_id),
+            outcome: r.claimed_outcome().map_err(|e| e.to_string()),
+            replay: r.replay.clone(),
+        }
     }
 }

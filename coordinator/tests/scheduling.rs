@@ -1,9 +1,11 @@
 //! Leases, expiry, duplicates and fair sharing, through the coordinator's
 //! own API (no sockets), on a real store.
 
+use arena::{Outcome, TeamStats, Winner};
+use coordinator::game::GameId;
 use coordinator::game::GenomeId;
 use coordinator::scheduler::Rank;
-use coordinator::service::{Coordinator, Verdict};
+use coordinator::service::{Coordinator, Reported, Verdict};
 use coordinator::store::Store;
 use evolution::RunConfig;
 use proto::v1;
@@ -34,20 +36,20 @@ fn lease_all(c: &Coordinator, worker: &str, n: usize) -> Vec<v1::GameSpec> {
     held
 }
 
-fn result_of(spec: &v1::GameSpec, winner: v1::Winner) -> v1::GameResult {
-    v1::GameResult {
-        game_id: spec.game_id,
-        winner: winner as i32,
-        ticks: 50,
-        red: Some(v1::TeamStats {
-            best_distance: 0.5,
-            stuck: false,
-            saturated: false,
-        }),
-        green: Some(v1::TeamStats {
-            best_distance: 0.5,
-            stuck: false,
-            saturated: false,
+/// A result for the leased game `spec`, as the engine takes it.
+fn result_of(spec: &v1::GameSpec, winner: Winner) -> Reported {
+    let team = TeamStats {
+        best_distance: 0.5,
+        stuck: false,
+        saturated: false,
+    };
+    Reported {
+        game: GameId::new(spec.game_id),
+        outcome: Ok(Outcome {
+            winner,
+            ticks: 50,
+            red: team,
+            green: team,
         }),
         replay: vec![],
     }
@@ -67,7 +69,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     }
     // b cannot report a's game.
     let v = c
-        .report(&b, &[result_of(&held[0], v1::Winner::Red)])
+        .report(&b, &[result_of(&held[0], Winner::Red)])
         .await
         .unwrap();
     assert!(
@@ -82,20 +84,20 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
         .cloned()
         .collect::<Vec<_>>();
     assert_eq!(
-        c.report(&b, &[result_of(&again[0], v1::Winner::Red)])
+        c.report(&b, &[result_of(&again[0], Winner::Red)])
             .await
             .unwrap(),
         vec![Verdict::Committed]
     );
     // a wakes up: the same result is harmless, a different one is a violation.
     assert_eq!(
-        c.report(&a, &[result_of(&first[0], v1::Winner::Red)])
+        c.report(&a, &[result_of(&first[0], Winner::Red)])
             .await
             .unwrap(),
         vec![Verdict::Duplicate]
     );
     let v = c
-        .report(&a, &[result_of(&first[0], v1::Winner::Green)])
+        .report(&a, &[result_of(&first[0], Winner::Green)])
         .await
         .unwrap();
     assert!(
@@ -105,8 +107,10 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     assert_eq!(c.store.violations().await.unwrap(), 1);
     // Invalid values are refused before they reach the store.
     let next = c.lease(&b, 1).unwrap().games;
-    let mut bad = result_of(&next[0], v1::Winner::Red);
-    bad.ticks = 51;
+    let mut bad = result_of(&next[0], Winner::Red);
+    if let Ok(o) = &mut bad.outcome {
+        o.ticks = 51;
+    }
     let v = c.report(&b, &[bad]).await.unwrap();
     assert!(
         matches!(&v[0], Verdict::Rejected(r) if r.starts_with("ticks")),
@@ -232,7 +236,7 @@ async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
     assert!(size(&a).is_empty());
     assert_eq!(size(&b).len(), 1); // 4 waiting: one at a time now
     let v = c
-        .report(&a, &[result_of(&a1[0], v1::Winner::Red)])
+        .report(&a, &[result_of(&a1[0], Winner::Red)])
         .await
         .unwrap();
     assert_eq!(v, vec![Verdict::Committed]);
@@ -259,7 +263,7 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
     assert!(c.lease(&b, 8).unwrap().games.is_empty());
     // b's result comes first and is accepted; a is told to drop its copy.
     let v = c
-        .report(&b, &[result_of(&lent[0], v1::Winner::Red)])
+        .report(&b, &[result_of(&lent[0], Winner::Red)])
         .await
         .unwrap();
     assert_eq!(v, vec![Verdict::Committed]);
@@ -270,10 +274,7 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
     assert_eq!(next.cancelled, vec![last]);
     // Had a finished it anyway, the same result would be a harmless duplicate.
     let spec = held.iter().find(|g| g.game_id == last).unwrap();
-    let v = c
-        .report(&a, &[result_of(spec, v1::Winner::Red)])
-        .await
-        .unwrap();
+    let v = c.report(&a, &[result_of(spec, Winner::Red)]).await.unwrap();
     assert_eq!(v, vec![Verdict::Duplicate]);
     // b may be lent the next one.
     let again = c.lease(&b, 8).unwrap().games;

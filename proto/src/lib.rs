@@ -199,23 +199,34 @@ impl v1::GameResult {
     /// The outcome this result reports, checked against the game's tick
     /// limit.
     pub fn outcome(&self, max_ticks: u32) -> Result<Outcome, WireError> {
-        let winner = match v1::Winner::try_from(self.winner) {
-            Ok(v1::Winner::Red) => arena::Winner::Red,
-            Ok(v1::Winner::Green) => arena::Winner::Green,
-            Ok(v1::Winner::Draw) => arena::Winner::Draw,
-            _ => {
-                return Err(invalid(
-                    "winner",
-                    format!("{} is not red, green or draw", self.winner),
-                ));
-            }
-        };
+        let winner = self.reported_winner()?;
         if self.ticks == 0 || self.ticks > max_ticks {
-            return Err(invalid(
-                "ticks",
-                format!("{} is outside 1..={max_ticks}", self.ticks),
-            ));
+            return Err(ticks_outside(self.ticks, max_ticks));
         }
+        self.with_teams(winner)
+    }
+
+    /// The outcome this result reports, checked in itself (a winner, both
+    /// teams' values); its ticks are for whoever knows the game to check
+    /// ([`within_ticks`]).
+    pub fn claimed_outcome(&self) -> Result<Outcome, WireError> {
+        let winner = self.reported_winner()?;
+        self.with_teams(winner)
+    }
+
+    fn reported_winner(&self) -> Result<arena::Winner, WireError> {
+        match v1::Winner::try_from(self.winner) {
+            Ok(v1::Winner::Red) => Ok(arena::Winner::Red),
+            Ok(v1::Winner::Green) => Ok(arena::Winner::Green),
+            Ok(v1::Winner::Draw) => Ok(arena::Winner::Draw),
+            _ => Err(invalid(
+                "winner",
+                format!("{} is not red, green or draw", self.winner),
+            )),
+        }
+    }
+
+    fn with_teams(&self, winner: arena::Winner) -> Result<Outcome, WireError> {
         Ok(Outcome {
             winner,
             ticks: self.ticks,
@@ -223,6 +234,18 @@ impl v1::GameResult {
             green: stats_from_wire(self.green.as_ref(), "green")?,
         })
     }
+}
+
+fn ticks_outside(ticks: u32, max_ticks: u32) -> WireError {
+    invalid("ticks", format!("{ticks} is outside 1..={max_ticks}"))
+}
+
+/// Whether `outcome` fits a game of at most `max_ticks` ticks.
+pub fn within_ticks(outcome: &Outcome, max_ticks: u32) -> Result<(), WireError> {
+    if outcome.ticks == 0 || outcome.ticks > max_ticks {
+        return Err(ticks_outside(outcome.ticks, max_ticks));
+    }
+    Ok(())
 }
 
 /// The media type of a genome's compact form (the REST API's `.bin`).

@@ -257,6 +257,19 @@ pub struct Lease {
     pub cancelled: Vec<i64>,
 }
 
+/// A result as a worker reported it, in the engine's terms (`grpc`
+/// converts the wire's `GameResult` into it, once).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reported {
+    pub game: GameId,
+    /// The outcome it claims, checked in itself (a winner, both teams'
+    /// values), or why it is none; the engine checks its ticks against
+    /// the game's limit.
+    pub outcome: std::result::Result<Outcome, String>,
+    /// The replay it brought (empty: none).
+    pub replay: Vec<u8>,
+}
+
 /// One reported result's fate, for the worker: what an acknowledgement
 /// means, said exactly.
 #[derive(Debug, Clone, PartialEq)]

@@ -9,11 +9,7 @@ use dispatch::referee::{Counted, Effect, Judgement};
 impl Coordinator {
     /// Validates and stores reported results. A result acknowledged as
     /// accepted is committed.
-    pub async fn report(
-        self: &Arc<Self>,
-        worker: &str,
-        all: &[v1::GameResult],
-    ) -> Result<Vec<Verdict>> {
+    pub async fn report(self: &Arc<Self>, worker: &str, all: &[Reported]) -> Result<Vec<Verdict>> {
         let verdicts = self.report_all(worker, all).await;
         if let Err(e) = &verdicts {
             self.note_full(e);
@@ -24,7 +20,7 @@ impl Coordinator {
     pub(super) async fn report_all(
         self: &Arc<Self>,
         worker: &str,
-        all: &[v1::GameResult],
+        all: &[Reported],
     ) -> Result<Vec<Verdict>> {
         let verdicts = self.accept_results(worker, all).await?;
         let rejected = verdicts
@@ -45,7 +41,7 @@ impl Coordinator {
     pub(super) async fn accept_results(
         self: &Arc<Self>,
         worker: &str,
-        results: &[v1::GameResult],
+        results: &[Reported],
     ) -> Result<Vec<Verdict>> {
         let mut verdicts = vec![Verdict::Duplicate; results.len()];
         // A replay is large: read before the state is locked.
@@ -79,7 +75,7 @@ impl Coordinator {
             s.sched.seen(worker, now);
             let seq = s.accepted_seq + 1;
             for (i, r) in results.iter().enumerate() {
-                let id = GameId::new(r.game_id);
+                let id = r.game;
                 let (max_ticks, held) = match s.sched.holding(worker, id) {
                     Holding::NotHeld => {
                         verdicts[i] =
@@ -89,10 +85,15 @@ impl Coordinator {
                     Holding::Held(g) => (g.spec.max_ticks, Some(g.kind)),
                     Holding::Unknown => (MAX_TICKS_LIMIT, None),
                 };
-                let outcome = match r.outcome(max_ticks) {
+                let checked = r.outcome.as_ref().map_err(String::clone).and_then(|o| {
+                    proto::within_ticks(o, max_ticks)
+                        .map(|()| *o)
+                        .map_err(|e| e.to_string())
+                });
+                let outcome = match checked {
                     Ok(o) => o,
-                    Err(e) => {
-                        verdicts[i] = Verdict::Rejected(e.to_string());
+                    Err(reason) => {
+                        verdicts[i] = Verdict::Rejected(reason);
                         continue;
                     }
                 };
