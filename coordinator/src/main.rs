@@ -193,15 +193,15 @@ async fn run(cli: Cli) -> Result<()> {
                 r.id
             );
         }
-        tracing::info!(run = r.id, name = %r.name, "a run of this name and configuration exists; --run-config starts none");
+        tracing::info!(run = %r.id, name = %r.name, "a run of this name and configuration exists; --run-config starts none");
     }
     if let Some(config) = file_config.filter(|_| !continues) {
         let id = coordinator
             .create_run(config)
             .await
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("cannot start the run: {e}"))?;
         tracing::info!(
-            run = id,
+            run = %id,
             "started the run from {}",
             cli.run_config
                 .as_ref()
@@ -212,9 +212,9 @@ async fn run(cli: Cli) -> Result<()> {
         let id = coordinator
             .create_run(RunConfig::default())
             .await
-            .map_err(|e| anyhow::anyhow!("{e:?}"))?;
+            .map_err(|e| anyhow::anyhow!("cannot start the run: {e}"))?;
         tracing::info!(
-            run = id,
+            run = %id,
             "started the default experiment (the paper's: P = 20, 500 generations)"
         );
     }

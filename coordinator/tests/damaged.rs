@@ -1,6 +1,7 @@
 //! A damaged database file is reported at start, naming the file and what
 //! to do, and is left exactly as it was.
 
+use coordinator::game::RunId;
 use coordinator::store::Store;
 use std::path::{Path, PathBuf};
 
@@ -101,14 +102,14 @@ async fn a_stored_value_that_does_not_read_back_is_a_typed_error_naming_it() {
         c.close().await.unwrap();
     }
     let store = Store::open(&db).await.unwrap();
-    match store.run(2).await {
+    match store.run(RunId::new(2)).await {
         Err(StoreError::Corrupt { what, why }) => {
             assert_eq!(what, "run configuration");
             assert!(why.contains("expected usize"), "{why}");
         }
         other => panic!("{other:?}"),
     }
-    let e = store.run(1).await.unwrap_err();
+    let e = store.run(RunId::new(1)).await.unwrap_err();
     assert_eq!(
         e.to_string(),
         "stored runs.generations_done does not read back: -1 is out of range"

@@ -4,6 +4,7 @@
 //! interrupted run to the first release's result.)
 
 use coordinator::game::GenomeId;
+use coordinator::game::RunId;
 use coordinator::store::Store;
 use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{ConnectOptions, Connection};
@@ -69,7 +70,10 @@ async fn the_first_releases_database_migrates_without_loss() {
     assert_eq!(store.violations().await.unwrap(), 1);
     let runs = store.runs().await.unwrap();
     assert_eq!(runs.len(), 2);
-    let games = store.games(2, runs[1].generations_done).await.unwrap();
+    let games = store
+        .games(RunId::new(2), runs[1].generations_done)
+        .await
+        .unwrap();
     assert_eq!(games.len(), 12, "P = 6, two games each");
     assert!(games.iter().all(|g| g.world == 0 && g.leg < 2));
     store.close().await;
@@ -108,7 +112,7 @@ async fn the_first_releases_database_migrates_without_loss() {
 async fn a_measurement_whose_games_are_all_in_is_stored_on_start() {
     let (_dir, db) = fixture();
     let store = Store::open(&db).await.unwrap();
-    let before = store.absolute(1).await.unwrap();
+    let before = store.absolute(RunId::new(1)).await.unwrap();
     assert!(!before.is_empty());
     assert_eq!(
         store.close_absolutes().await.unwrap(),
@@ -131,9 +135,12 @@ async fn a_measurement_whose_games_are_all_in_is_stored_on_start() {
         c.close().await.unwrap();
     }
     let store = Store::open(&db).await.unwrap();
-    assert_eq!(store.absolute(1).await.unwrap().len(), before.len() - 1);
+    assert_eq!(
+        store.absolute(RunId::new(1)).await.unwrap().len(),
+        before.len() - 1
+    );
     assert_eq!(store.close_absolutes().await.unwrap(), 1);
-    let after = store.absolute(1).await.unwrap();
+    let after = store.absolute(RunId::new(1)).await.unwrap();
     assert_eq!(
         serde_json::to_value(&after).unwrap(),
         serde_json::to_value(&before).unwrap()
@@ -258,7 +265,7 @@ async fn migrates_value_for_value(fixture: &str) {
     }
     for (run, generation, champion) in &old.champions {
         let row = store
-            .generation(*run, *generation as u32)
+            .generation(RunId::new(*run), *generation as u32)
             .await
             .unwrap()
             .unwrap();
@@ -281,7 +288,7 @@ async fn migrates_value_for_value(fixture: &str) {
     let old_population: Vec<_> = old
         .population
         .iter()
-        .map(|(r, g, s, h, _)| (*r, *g, *s, h.clone()))
+        .map(|(r, g, s, h, _)| (RunId::new(*r), *g, *s, h.clone()))
         .collect();
     assert_eq!(population, old_population);
     store.close().await;

@@ -431,6 +431,7 @@ pub fn spot_checked(seed: u64, game: GameId, worker: &str, rate: f64) -> bool {
 mod tests {
     use super::*;
     use arena::Winner;
+    use ids::RunId;
 
     const LEASE: Duration = Duration::from_secs(30);
 
@@ -469,7 +470,11 @@ mod tests {
         for (w, rank) in workers {
             referee.join(&mut sched, w, 1, *rank, now);
         }
-        sched.start_generation(1, None, (0..games).map(|id| (GameId::new(id), id)));
+        sched.start_generation(
+            RunId::new(1),
+            None,
+            (0..games).map(|id| (GameId::new(id), id)),
+        );
         (referee, sched)
     }
 
@@ -639,7 +644,7 @@ mod tests {
         assert_eq!(r.checks_pending(), 0);
         // An honest result's check agrees: it is verified.
         let other = GameId::new(1);
-        s.start_generation(1, None, [(other, 1)]);
+        s.start_generation(RunId::new(1), None, [(other, 1)]);
         assert_eq!(lease_one(&mut s, "honest", t0), other);
         let Judgement::Counts(_) =
             r.judge(&mut s, "honest", other, GameKind::Tournament, truth(), t0)
@@ -663,7 +668,7 @@ mod tests {
         };
         let (mut r, mut s) = setup(&[("t", Rank::Trusted)], 0, every, t0);
         let game = GameId::new(100);
-        s.queue_exhibition(1, game, 100);
+        s.queue_exhibition(RunId::new(1), game, 100);
         assert_eq!(lease_one(&mut s, "t", t0), game);
         let Judgement::Counts(c) = r.judge(&mut s, "t", game, GameKind::Absolute, truth(), t0)
         else {

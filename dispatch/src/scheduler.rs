@@ -12,7 +12,7 @@
 //! Tournament games of a run's current generation are served first, one run
 //! after another; exhibition games fill what the tournaments leave.
 
-use ids::GameId;
+use ids::{GameId, RunId};
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -49,7 +49,7 @@ pub enum Queue {
 
 #[derive(Debug)]
 struct Entry<G> {
-    run: i64,
+    run: RunId,
     queue: Queue,
     game: G,
     /// Its current holder and when that lease runs out.
@@ -106,7 +106,7 @@ pub enum Holding<'a, G> {
 /// A game settled by an accepted result.
 #[derive(Debug, PartialEq)]
 pub struct Settled<G> {
-    pub run: i64,
+    pub run: RunId,
     pub queue: Queue,
     pub game: G,
     /// Whether it was its run's last outstanding tournament game: the
@@ -119,13 +119,14 @@ pub struct Settled<G> {
 #[derive(Debug)]
 pub struct Scheduler<G> {
     lease: Duration,
-    runs: BTreeMap<i64, RunQueue>,
+    runs: BTreeMap<RunId, RunQueue>,
     games: HashMap<GameId, Entry<G>>,
     exhibitions: VecDeque<GameId>,
     checks: VecDeque<GameId>,
     workers: HashMap<String, Worker>,
-    /// The run served last, so concurrent runs share the workers.
-    cursor: i64,
+    /// The run served last, so concurrent runs share the workers (`None`:
+    /// none yet).
+    cursor: Option<RunId>,
     /// No lease runs out before this (`None`: none is out). A lower bound:
     /// heartbeats only push deadlines later. [`Scheduler::expire`] scans
     /// the games only once it has passed, not at every lease.
@@ -142,7 +143,7 @@ impl<G: Clone> Scheduler<G> {
             exhibitions: VecDeque::new(),
             checks: VecDeque::new(),
             workers: HashMap::new(),
-            cursor: 0,
+            cursor: None,
             earliest: None,
         }
     }
@@ -186,7 +187,7 @@ impl<G: Clone> Scheduler<G> {
     /// them). It cannot lease or report again.
     pub fn quarantine(&mut self, worker: &str) {
         self.workers.remove(worker);
-        let mut back: Vec<(i64, GameId, Queue)> = Vec::new();
+        let mut back: Vec<(RunId, GameId, Queue)> = Vec::new();
         for (id, e) in self.games.iter_mut() {
             if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
                 e.lease = None;
@@ -232,7 +233,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// Forgets the queued games `drop` names (a rolled-back run's
     /// exhibitions of generations that are played again).
-    pub fn forget(&mut self, mut drop: impl FnMut(GameId, i64, &G) -> bool) {
+    pub fn forget(&mut self, mut drop: impl FnMut(GameId, RunId, &G) -> bool) {
         self.games.retain(|id, e| !drop(*id, e.run, &e.game));
     }
 
@@ -286,7 +287,7 @@ impl<G: Clone> Scheduler<G> {
     /// state (a new run starts running).
     pub fn start_generation(
         &mut self,
-        run: i64,
+        run: RunId,
         paused: Option<bool>,
         games: impl IntoIterator<Item = (GameId, G)>,
     ) {
@@ -309,7 +310,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// Queues an exhibition game of `run` behind the others. A game queued
     /// already is left as it is (`false`).
-    pub fn queue_exhibition(&mut self, run: i64, id: GameId, game: G) -> bool {
+    pub fn queue_exhibition(&mut self, run: RunId, id: GameId, game: G) -> bool {
         if self.games.contains_key(&id) {
             return false;
         }
@@ -320,7 +321,7 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// Stops (or resumes) leasing a run's tournament games.
-    pub fn set_paused(&mut self, run: i64, paused: bool) {
+    pub fn set_paused(&mut self, run: RunId, paused: bool) {
         if let Some(r) = self.runs.get_mut(&run) {
             r.paused = paused;
         }
@@ -332,7 +333,7 @@ impl<G: Clone> Scheduler<G> {
     /// game is queued still.
     pub fn queue_check(
         &mut self,
-        run: i64,
+        run: RunId,
         id: GameId,
         game: G,
         voter: &str,
@@ -359,7 +360,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// Forgets a run that finished, failed or is rolled back; its tournament
     /// games are void (its exhibition games and checks stand).
-    pub fn remove_run(&mut self, run: i64) {
+    pub fn remove_run(&mut self, run: RunId) {
         self.runs.remove(&run);
         self.games
             .retain(|_, e| e.run != run || e.queue != Queue::Tournament);
@@ -367,7 +368,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// The runs whose current generation has every result in (and that are
     /// not paused): the engine closes them.
-    pub fn generations_in(&self) -> Vec<i64> {
+    pub fn generations_in(&self) -> Vec<RunId> {
         self.runs
             .iter()
             .filter(|(_, r)| r.outstanding == 0 && !r.paused)
@@ -386,7 +387,7 @@ impl<G: Clone> Scheduler<G> {
         let (allowed, held) = self.allowance(worker, now);
         let max = max.min(allowed);
         let mut taken = Vec::new();
-        let ids: Vec<i64> = self
+        let ids: Vec<RunId> = self
             .runs
             .iter()
             .filter(|(_, r)| !r.paused && !r.pending.is_empty())
@@ -396,8 +397,11 @@ impl<G: Clone> Scheduler<G> {
         if !ids.is_empty() {
             // Start after the run served last; one game a run a round
             // until the batch is full.
-            let start = ids.iter().position(|id| *id > self.cursor).unwrap_or(0);
-            let mut order: Vec<i64> = ids[start..].iter().chain(&ids[..start]).copied().collect();
+            let start = ids
+                .iter()
+                .position(|id| Some(*id) > self.cursor)
+                .unwrap_or(0);
+            let mut order: Vec<RunId> = ids[start..].iter().chain(&ids[..start]).copied().collect();
             while taken.len() < max && !order.is_empty() {
                 let mut next = Vec::with_capacity(order.len());
                 for id in order {
@@ -413,7 +417,7 @@ impl<G: Clone> Scheduler<G> {
                 order = next;
             }
             if let Some((last, _)) = taken.last() {
-                self.cursor = *last;
+                self.cursor = Some(*last);
             }
         }
         let mut games: Vec<GameId> = taken.into_iter().map(|(_, game)| game).collect();
@@ -471,7 +475,7 @@ impl<G: Clone> Scheduler<G> {
     /// The first game of run `run`'s queue `worker` may play: not one whose
     /// result it gave already, and a game held for a check goes to a worker
     /// of the best rank among the live workers that have not played it.
-    fn next_for(&mut self, run: i64, worker: &str, rank: Rank, now: Instant) -> Option<GameId> {
+    fn next_for(&mut self, run: RunId, worker: &str, rank: Rank, now: Instant) -> Option<GameId> {
         loop {
             let pending = &self.runs.get(&run)?.pending;
             let index = pending.iter().position(|id| {
@@ -519,7 +523,7 @@ impl<G: Clone> Scheduler<G> {
     /// Puts games back at the front of their queues, in the order planned.
     /// Returns how many went back (a tournament game of a run removed
     /// meanwhile does not).
-    fn requeue_front(&mut self, mut back: Vec<(i64, GameId, Queue)>) -> usize {
+    fn requeue_front(&mut self, mut back: Vec<(RunId, GameId, Queue)>) -> usize {
         back.sort_by_key(|(run, id, _)| (*run, *id));
         let mut requeued = 0;
         for (run, game, queue) in back.into_iter().rev() {
@@ -588,7 +592,7 @@ impl<G: Clone> Scheduler<G> {
         if self.earliest.is_none_or(|t| now < t) {
             return 0;
         }
-        let mut back: Vec<(i64, GameId, Queue)> = Vec::new();
+        let mut back: Vec<(RunId, GameId, Queue)> = Vec::new();
         let mut earliest: Option<Instant> = None;
         for (id, e) in self.games.iter_mut() {
             match &e.lease {
@@ -701,7 +705,7 @@ impl<G: Clone> Scheduler<G> {
 }
 
 impl<G> Entry<G> {
-    fn new(run: i64, queue: Queue, game: G) -> Entry<G> {
+    fn new(run: RunId, queue: Queue, game: G) -> Entry<G> {
         Entry {
             run,
             queue,
@@ -735,7 +739,7 @@ mod tests {
         for (w, threads) in workers {
             s.join(w, *threads, Rank::Local, t0);
         }
-        s.start_generation(1, None, (0..n).map(|id| (g(id), id)));
+        s.start_generation(RunId::new(1), None, (0..n).map(|id| (g(id), id)));
         s
     }
 
@@ -768,7 +772,7 @@ mod tests {
         );
         let settled = s.accept("a", g(0), at(t0, 32)).unwrap();
         assert!(settled.generation_in);
-        assert_eq!(s.generations_in(), [1]);
+        assert_eq!(s.generations_in(), [RunId::new(1)]);
         assert_eq!(s.holding("b", g(0)), Holding::Unknown);
         assert!(s.accept("b", g(0), at(t0, 33)).is_none());
         assert_eq!(s.lease("b", 8, at(t0, 34)).unwrap().cancelled, [g(0)]);
@@ -848,10 +852,10 @@ mod tests {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
         s.join("a", 1, Rank::Local, t0);
-        s.start_generation(1, None, (0..4).map(|id| (g(id), id)));
-        s.start_generation(2, None, (10..14).map(|id| (g(id), id)));
-        assert!(s.queue_exhibition(1, g(99), 99));
-        assert!(!s.queue_exhibition(1, g(99), 99), "queued once");
+        s.start_generation(RunId::new(1), None, (0..4).map(|id| (g(id), id)));
+        s.start_generation(RunId::new(2), None, (10..14).map(|id| (g(id), id)));
+        assert!(s.queue_exhibition(RunId::new(1), g(99), 99));
+        assert!(!s.queue_exhibition(RunId::new(1), g(99), 99), "queued once");
         let mut order = Vec::new();
         for t in 0..9 {
             let lease = s.lease("a", 1, at(t0, t)).unwrap();
@@ -861,7 +865,7 @@ mod tests {
             }
         }
         assert_eq!(order, [0, 10, 1, 11, 2, 12, 3, 13, 99]);
-        assert_eq!(s.generations_in(), [1, 2]);
+        assert_eq!(s.generations_in(), [RunId::new(1), RunId::new(2)]);
     }
 
     #[test]
@@ -869,18 +873,18 @@ mod tests {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
         assert_eq!(s.lease("a", 1, t0).unwrap().games.len(), 1);
-        s.set_paused(1, true);
+        s.set_paused(RunId::new(1), true);
         assert!(
             s.lease("b", 8, t0).unwrap().games.is_empty(),
             "no copy either"
         );
         s.accept("a", g(0), t0).unwrap();
         assert!(s.generations_in().is_empty());
-        s.set_paused(1, false);
+        s.set_paused(RunId::new(1), false);
         assert_eq!(ids(&s.lease("b", 8, t0).unwrap()), [1]);
         // A new generation keeps the pause state.
-        s.set_paused(1, true);
-        s.start_generation(1, None, [(g(5), 5)]);
+        s.set_paused(RunId::new(1), true);
+        s.start_generation(RunId::new(1), None, [(g(5), 5)]);
         assert!(s.lease("b", 8, t0).unwrap().games.is_empty());
     }
 
@@ -911,8 +915,8 @@ mod tests {
     fn a_removed_run_voids_its_tournament_games_not_its_exhibitions() {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("a", 1)], t0);
-        s.queue_exhibition(1, g(97), 97);
-        s.remove_run(1);
+        s.queue_exhibition(RunId::new(1), g(97), 97);
+        s.remove_run(RunId::new(1));
         assert_eq!(s.holding("a", g(0)), Holding::Unknown);
         assert_eq!(ids(&s.lease("a", 8, t0).unwrap()), [97]);
         assert!(s.generations_in().is_empty());
@@ -924,7 +928,7 @@ mod tests {
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
         s.join("u", 1, Rank::Untrusted, t0);
         s.join("v", 1, Rank::Untrusted, t0);
-        s.start_generation(1, None, [(g(0), 0)]);
+        s.start_generation(RunId::new(1), None, [(g(0), 0)]);
         assert_eq!(ids(&s.lease("u", 1, t0).unwrap()), [0]);
         assert!(s.claim("u", g(0)), "u's result is held");
         assert!(!s.claim("v", g(0)), "v does not hold it");
@@ -944,7 +948,7 @@ mod tests {
         s.join("u", 1, Rank::Untrusted, t0);
         s.join("v", 1, Rank::Untrusted, t0);
         s.join("local", 1, Rank::Local, t0);
-        s.start_generation(1, None, [(g(0), 0)]);
+        s.start_generation(RunId::new(1), None, [(g(0), 0)]);
         s.lease("u", 1, t0).unwrap();
         s.claim("u", g(0));
         // v is untrusted and a local worker is live: the check is not v's.
@@ -956,12 +960,12 @@ mod tests {
         s.join("local", 1, Rank::Local, t0);
         s.join("u", 1, Rank::Untrusted, at(t0, 40));
         s.join("v", 1, Rank::Untrusted, at(t0, 40));
-        s.start_generation(1, None, [(g(0), 0)]);
+        s.start_generation(RunId::new(1), None, [(g(0), 0)]);
         s.lease("u", 1, at(t0, 40)).unwrap();
         s.claim("u", g(0));
         assert_eq!(ids(&s.lease("v", 1, at(t0, 41)).unwrap()), [0]);
         // Exhibitions: not for untrusted workers.
-        assert!(s.queue_exhibition(1, g(99), 99));
+        assert!(s.queue_exhibition(RunId::new(1), g(99), 99));
         assert!(s.lease("u", 8, at(t0, 42)).unwrap().games.is_empty());
         s.set_rank("u", Rank::Trusted);
         assert_eq!(ids(&s.lease("u", 8, at(t0, 42)).unwrap()), [99]);
@@ -973,11 +977,11 @@ mod tests {
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
         s.join("t", 1, Rank::Trusted, t0);
         s.join("w", 1, Rank::Trusted, t0);
-        s.start_generation(1, None, [(g(0), 0), (g(1), 1)]);
+        s.start_generation(RunId::new(1), None, [(g(0), 0), (g(1), 1)]);
         assert_eq!(ids(&s.lease("t", 1, t0).unwrap()), [0]);
         assert!(s.accept("t", g(0), t0).is_some());
-        assert!(s.queue_check(1, g(0), 0, "t", &[]));
-        assert!(!s.queue_check(1, g(0), 0, "t", &[]), "once");
+        assert!(s.queue_check(RunId::new(1), g(0), 0, "t", &[]));
+        assert!(!s.queue_check(RunId::new(1), g(0), 0, "t", &[]), "once");
         assert_eq!(s.checks_pending(), 1);
         // Tournament games first; the check is not t's to play.
         assert_eq!(ids(&s.lease("t", 2, t0).unwrap()), [1]);
@@ -985,13 +989,13 @@ mod tests {
         assert!(s.accept("w", g(0), t0).is_some());
         assert_eq!(s.checks_pending(), 0);
         // A finished run's checks stand.
-        s.queue_check(1, g(0), 0, "w", &["late".to_string()]);
+        s.queue_check(RunId::new(1), g(0), 0, "w", &["late".to_string()]);
         assert_eq!(
             s.holding("late", g(0)),
             Holding::Held(&0),
             "a copy's holder may report"
         );
-        s.remove_run(1);
+        s.remove_run(RunId::new(1));
         assert_eq!(s.checks_pending(), 1);
     }
 

@@ -1,7 +1,8 @@
 //! The identities evoctf's parts share, defined once: the core, the
 //! scheduler, the store and the wire all speak these types, and only the
 //! edges (a wire message, a SQL row, a URL) see the number or the text
-//! inside: [`GameId`], [`GenomeId`], and [`Player`] (who plays a side).
+//! inside: [`GameId`], [`RunId`], [`GenomeId`], and [`Player`] (who plays
+//! a side).
 //!
 //! No I/O and no dependency beside `serde`; with the `sqlx` feature, each
 //! id encodes to and decodes from SQLite as the integer it is (the store
@@ -41,6 +42,44 @@ impl GameId {
 impl fmt::Display for GameId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         self.0.fmt(f)
+    }
+}
+
+/// A run's id: `runs.id` in the store, `{id}` in the API's paths, `run`
+/// in its events.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(transparent)]
+#[cfg_attr(feature = "sqlx", derive(sqlx::Type), sqlx(transparent))]
+pub struct RunId(i64);
+
+impl RunId {
+    /// The run numbered `n` (the store numbers runs).
+    pub const fn new(n: i64) -> RunId {
+        RunId(n)
+    }
+
+    /// Its number, for the edges that speak numbers (a URL, a log line).
+    pub const fn get(self) -> i64 {
+        self.0
+    }
+}
+
+impl fmt::Display for RunId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        self.0.fmt(f)
+    }
+}
+
+impl FromStr for RunId {
+    type Err = BadId;
+
+    fn from_str(text: &str) -> Result<RunId, BadId> {
+        text.parse().map(RunId).map_err(|_| BadId {
+            kind: "run id",
+            text: text.to_string(),
+        })
     }
 }
 

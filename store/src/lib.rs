@@ -35,7 +35,7 @@ macro_rules! outcome_columns {
 use arena::{Outcome, TeamStats, Winner};
 use dispatch::GameKind;
 use evolution::{GenerationStats, RunConfig, genome_hash};
-use ids::{GameId, GenomeId, Player};
+use ids::{GameId, GenomeId, Player, RunId};
 use neural::Genome;
 use sqlx::SqlitePool;
 use sqlx::sqlite::{
@@ -134,7 +134,7 @@ impl RunStatus {
 
 #[derive(Debug, Clone)]
 pub struct RunRow {
-    pub id: i64,
+    pub id: RunId,
     pub name: String,
     pub config: RunConfig,
     pub status: RunStatus,
@@ -167,11 +167,11 @@ pub struct StoredResults {
     /// Results written (a game that had one already keeps it).
     pub count: u64,
     /// (run, generation) of each replay stored: it can be watched.
-    pub replays: Vec<(i64, u32)>,
+    pub replays: Vec<(RunId, u32)>,
     /// Each absolute-fitness measurement whose last game came in, with its
     /// run: stored in the same transaction, so a kill never leaves every
     /// game in and the measurement missing.
-    pub absolutes: Vec<(i64, AbsoluteRow)>,
+    pub absolutes: Vec<(RunId, AbsoluteRow)>,
 }
 
 /// A generation's population as stored: the genome id of each slot, and
@@ -256,8 +256,7 @@ pub struct WorkerRow {
 /// results had fed it.
 #[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct RollbackRow {
-    #[sqlx(try_from = "i64")]
-    pub run: i64,
+    pub run: RunId,
     /// Generations done before the rollback.
     #[sqlx(try_from = "i64")]
     pub from_generation: u32,
@@ -272,7 +271,7 @@ pub struct RollbackRow {
 /// What discarding a quarantined worker's results changed in one run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Discarded {
-    pub run: i64,
+    pub run: RunId,
     /// Tournament results discarded (to be played again).
     pub results: u64,
     /// `Some((from, to))` when closed generations held some of them: the
@@ -324,7 +323,7 @@ pub struct PlannedExhibition {
 /// An exhibition game waiting for its result, with its run's configuration.
 #[derive(Debug, Clone)]
 pub struct ExhibitionRow {
-    pub run: i64,
+    pub run: RunId,
     pub generation: u32,
     pub config: RunConfig,
     pub game: PlannedExhibition,
@@ -358,7 +357,7 @@ pub enum Recorded {
 /// measurement (once) and returns it.
 async fn close_absolute(
     tx: &mut sqlx::SqliteConnection,
-    run: i64,
+    run: RunId,
     generation: u32,
 ) -> Result<Option<AbsoluteRow>> {
     #[derive(sqlx::FromRow)]
@@ -638,9 +637,9 @@ impl Store {
         config: &RunConfig,
         population: &NewPopulation<'_>,
         games: &[GameRow],
-    ) -> Result<i64> {
+    ) -> Result<RunId> {
         let mut tx = self.write().await?;
-        let id: i64 = sqlx::query_scalar(
+        let id: RunId = sqlx::query_scalar(
             "INSERT INTO runs (name, config, status) VALUES (?, ?, 'running') RETURNING id",
         )
         .bind(&config.name)
@@ -663,7 +662,7 @@ impl Store {
         rows.into_iter().map(RunRow::try_from).collect()
     }
 
-    pub async fn run(&self, id: i64) -> Result<Option<RunRow>> {
+    pub async fn run(&self, id: RunId) -> Result<Option<RunRow>> {
         let row: Option<RunRecord> = sqlx::query_as(
             "SELECT id, name, config, status, generations_done, error, created_at, updated_at
              FROM runs WHERE id = ?",
@@ -674,7 +673,12 @@ impl Store {
         row.map(RunRow::try_from).transpose()
     }
 
-    pub async fn set_status(&self, id: i64, status: RunStatus, error: Option<&str>) -> Result<()> {
+    pub async fn set_status(
+        &self,
+        id: RunId,
+        status: RunStatus,
+        error: Option<&str>,
+    ) -> Result<()> {
         sqlx::query(
             "UPDATE runs SET status = ?, error = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
              WHERE id = ?",
@@ -688,7 +692,7 @@ impl Store {
     }
 
     /// The games of one generation, in (slot, leg) order.
-    pub async fn games(&self, run: i64, generation: u32) -> Result<Vec<GameRow>> {
+    pub async fn games(&self, run: RunId, generation: u32) -> Result<Vec<GameRow>> {
         let rows: Vec<GameRecord> = sqlx::query_as(concat!(
             "SELECT g.id, g.slot, g.leg, g.world, lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
             outcome_columns!(),
@@ -780,7 +784,7 @@ impl Store {
     }
 
     /// The population of a generation, in slot order.
-    pub async fn population(&self, run: i64, generation: u32) -> Result<Vec<(GenomeId, Genome)>> {
+    pub async fn population(&self, run: RunId, generation: u32) -> Result<Vec<(GenomeId, Genome)>> {
         let hashes: Vec<String> = sqlx::query_scalar(
             "SELECT lower(hex(g.hash)) FROM population p JOIN genomes g ON g.id = p.genome
              WHERE p.run_id = ? AND p.generation = ? ORDER BY p.slot",
@@ -877,7 +881,7 @@ impl Store {
     /// with its games or the run's end — in one transaction.
     pub async fn finish_generation(
         &self,
-        run: i64,
+        run: RunId,
         generation: u32,
         close: &GenerationClose<'_>,
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
@@ -1004,7 +1008,7 @@ impl Store {
         )
     }
 
-    pub async fn generations(&self, run: i64) -> Result<Vec<GenerationRow>> {
+    pub async fn generations(&self, run: RunId) -> Result<Vec<GenerationRow>> {
         Ok(sqlx::query_as(
             "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
                     lower(hex(c.hash)) AS champion, s.duration_ms, s.finished_at
@@ -1018,7 +1022,7 @@ impl Store {
 
     /// One generation's statistics (one row, not the whole history: the
     /// driver asks for the ancestor at every close).
-    pub async fn generation(&self, run: i64, generation: u32) -> Result<Option<GenerationRow>> {
+    pub async fn generation(&self, run: RunId, generation: u32) -> Result<Option<GenerationRow>> {
         Ok(sqlx::query_as(
             "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
                     lower(hex(c.hash)) AS champion, s.duration_ms, s.finished_at
@@ -1073,7 +1077,7 @@ impl Store {
     /// and the measurement in two steps, and a kill between them left it
     /// out). Returns how many were stored.
     pub async fn close_absolutes(&self) -> Result<usize> {
-        let open: Vec<(i64, u32)> = sqlx::query_as(
+        let open: Vec<(RunId, u32)> = sqlx::query_as(
             "SELECT e.run_id, e.generation FROM games e
              WHERE e.purpose = 2 AND NOT EXISTS (
                  SELECT 1 FROM absolute_fitness a
@@ -1094,7 +1098,7 @@ impl Store {
         Ok(closed)
     }
 
-    pub async fn absolute(&self, run: i64) -> Result<Vec<AbsoluteRow>> {
+    pub async fn absolute(&self, run: RunId) -> Result<Vec<AbsoluteRow>> {
         let rows: Vec<AbsoluteRecord> = sqlx::query_as(
             "SELECT generation, games, wins, losses, draws, win_rate, ci_low, ci_high
              FROM absolute_fitness WHERE run_id = ? ORDER BY generation",
@@ -1120,7 +1124,7 @@ impl Store {
     /// one) and game `index` (0 or 1, the champion's two games).
     pub async fn replay(
         &self,
-        run: i64,
+        run: RunId,
         generation: Option<u32>,
         index: u32,
     ) -> Result<Option<(u32, Vec<u8>)>> {
@@ -1160,7 +1164,7 @@ impl Store {
         #[derive(sqlx::FromRow)]
         struct Game {
             id: i64,
-            run: i64,
+            run: RunId,
             generation: i64,
             slot: i64,
             leg: i64,
@@ -1296,7 +1300,7 @@ impl Store {
     /// them) to be played again.
     pub async fn discard_worker(&self, worker: &str, reason: &str) -> Result<Vec<Discarded>> {
         let mut tx = self.write().await?;
-        let runs: Vec<(i64, u32, u32)> = sqlx::query_as(
+        let runs: Vec<(RunId, u32, u32)> = sqlx::query_as(
             "SELECT g.run_id, MIN(g.generation), r.generations_done
              FROM games g JOIN runs r ON r.id = g.run_id
              WHERE g.worker = ? AND g.verified = 0 AND g.winner IS NOT NULL
@@ -1402,7 +1406,7 @@ impl Store {
     /// and no base another kept genome's body is compressed against. The
     /// space goes back to the filesystem (`PRAGMA incremental_vacuum`).
     /// `None` if there is no such run.
-    pub async fn delete_run(&self, id: i64) -> Result<Option<DeletedRun>> {
+    pub async fn delete_run(&self, id: RunId) -> Result<Option<DeletedRun>> {
         let before = self.file_bytes().await?;
         let mut tx = self.write().await?;
         let games: i64 =
@@ -1461,7 +1465,7 @@ impl Store {
     }
 
     /// A run's rollbacks, oldest first.
-    pub async fn rollbacks(&self, run: i64) -> Result<Vec<RollbackRow>> {
+    pub async fn rollbacks(&self, run: RunId) -> Result<Vec<RollbackRow>> {
         Ok(sqlx::query_as(
             "SELECT run_id AS run, from_generation, to_generation, worker, reason, at
              FROM rollbacks WHERE run_id = ? ORDER BY id",
@@ -1549,7 +1553,7 @@ impl TryFrom<GameRecord> for GameRow {
 #[derive(sqlx::FromRow)]
 struct ExhibitionRecord {
     id: i64,
-    run: i64,
+    run: RunId,
     generation: i64,
     purpose: i64,
     idx: Option<i64>,
@@ -1620,7 +1624,7 @@ struct AbsoluteRecord {
 /// A row of `runs` as SQLite holds it.
 #[derive(sqlx::FromRow)]
 struct RunRecord {
-    id: i64,
+    id: RunId,
     name: String,
     config: String,
     status: String,
@@ -1725,7 +1729,7 @@ async fn store_results(
     if exhibition.is_empty() {
         return Ok(stored);
     }
-    let written: Vec<(i64, i64, i64)> = update_results(exhibition.into_iter(), true)
+    let written: Vec<(RunId, i64, i64)> = update_results(exhibition.into_iter(), true)
         .build_query_as()
         .fetch_all(&mut *tx)
         .await?;
@@ -1853,7 +1857,7 @@ where
 
 async fn insert_population(
     tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
-    run: i64,
+    run: RunId,
     generation: u32,
     population: &NewPopulation<'_>,
 ) -> Result<()> {
@@ -1965,7 +1969,7 @@ fn genome_id(ids: &std::collections::HashMap<String, i64>, hash: &str) -> Result
 
 async fn insert_games(
     tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
-    run: i64,
+    run: RunId,
     generation: u32,
     games: &[GameRow],
 ) -> Result<()> {

@@ -1,7 +1,7 @@
 //! A run's champion: as `evoctf-genome/1`, in its compact form, as
 //! Graphviz and as the paper's Fig. 2.
 
-use super::openapi::{GenerationParam, ReadErrors, RunId};
+use super::openapi::{GenerationParam, ReadErrors, RunIdParam};
 use super::schemas::{Binary, GenomeSchema};
 use super::{ApiError, ApiQuery, AppState, RunPath, typed};
 use crate::store::{GenerationRow, RunRow};
@@ -60,7 +60,7 @@ pub(super) async fn latest(s: &AppState, run: &RunRow) -> Result<Option<neural::
     operation_id = "champions_json",
     path = "/api/runs/{id}/champion",
     tag = "champions",
-    params(RunId, GenerationParam),
+    params(RunIdParam, GenerationParam),
     responses(
         (status = 200, description = "evoctf-genome/1, with its meta", body = GenomeSchema),
         ReadErrors,
@@ -93,7 +93,7 @@ pub(super) async fn json(
     operation_id = "champions_compact",
     path = "/api/runs/{id}/champion.bin",
     tag = "champions",
-    params(RunId, GenerationParam),
+    params(RunIdParam, GenerationParam),
     responses(
         (status = 200, description = "the compact genome", content_type = "application/x-evoctf-genome", body = Binary),
         ReadErrors,
@@ -117,7 +117,7 @@ pub(super) async fn compact(
     operation_id = "champions_svg",
     path = "/api/runs/{id}/champion.svg",
     tag = "champions",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "the network", content_type = "image/svg+xml", body = String),
         ReadErrors,
@@ -140,7 +140,7 @@ pub(super) async fn svg(
     operation_id = "champions_dot",
     path = "/api/runs/{id}/champion.dot",
     tag = "champions",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "the network", content_type = "text/vnd.graphviz", body = String),
         ReadErrors,

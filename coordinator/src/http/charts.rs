@@ -1,12 +1,13 @@
 //! The run's charts as SVG: Fig. 5 (fitness, wins) and absolute fitness.
 
-use super::openapi::{ReadErrors, RunId};
+use super::openapi::{ReadErrors, RunIdParam};
 use super::{ApiError, AppState, RunPath, typed};
+use crate::game::RunId;
 use axum::extract::State;
 use axum::response::Response;
 use dashboard::charts::{AbsolutePoint, GenerationPoint};
 
-pub(super) async fn points(s: &AppState, run: i64) -> Result<Vec<GenerationPoint>, ApiError> {
+pub(super) async fn points(s: &AppState, run: RunId) -> Result<Vec<GenerationPoint>, ApiError> {
     Ok(s.coordinator
         .store
         .generations(run)
@@ -25,7 +26,7 @@ pub(super) async fn points(s: &AppState, run: i64) -> Result<Vec<GenerationPoint
 
 pub(super) async fn absolute_points(
     s: &AppState,
-    run: i64,
+    run: RunId,
 ) -> Result<Vec<AbsolutePoint>, ApiError> {
     Ok(s.coordinator
         .store
@@ -47,7 +48,7 @@ pub(super) async fn absolute_points(
     operation_id = "charts_fitness",
     path = "/api/runs/{id}/charts/fitness.svg",
     tag = "charts",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
         ReadErrors,
@@ -67,7 +68,7 @@ pub(super) async fn fitness(
     operation_id = "charts_wins",
     path = "/api/runs/{id}/charts/wins.svg",
     tag = "charts",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
         ReadErrors,
@@ -87,7 +88,7 @@ pub(super) async fn wins(
     operation_id = "charts_absolute",
     path = "/api/runs/{id}/charts/absolute.svg",
     tag = "charts",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "the chart", content_type = "image/svg+xml", body = String),
         ReadErrors,

@@ -2,9 +2,10 @@
 //! recorded replays.
 
 use super::openapi::{
-    GameId, GenerationParam, PageParams, ReadErrors, ReplayIndex, RequiredGeneration, RunId,
+    GameId, GenerationParam, PageParams, ReadErrors, ReplayIndex, RequiredGeneration, RunIdParam,
 };
 use super::{ApiError, ApiPath, ApiQuery, AppState, Page, RunPath, parse_id, typed};
+use crate::game::RunId;
 use axum::Json;
 use axum::extract::State;
 use axum::response::Response;
@@ -25,7 +26,7 @@ pub(super) struct GamesQuery {
     operation_id = "games_of_generation",
     path = "/api/runs/{id}/games",
     tag = "games",
-    params(RunId, RequiredGeneration, PageParams),
+    params(RunIdParam, RequiredGeneration, PageParams),
     responses(
         (status = 200, description = "games, in (slot, leg) order"),
         ReadErrors,
@@ -88,7 +89,7 @@ pub(super) async fn one(
         .ok_or_else(|| ApiError::NotFound(format!("no game {id}")))?;
     let run = game["run"].as_i64().unwrap_or_default();
     let index = game["world_index"].as_u64().unwrap_or_default() as usize;
-    if let Some(run) = s.coordinator.store.run(run).await? {
+    if let Some(run) = s.coordinator.store.run(RunId::new(run)).await? {
         game["world"] = json!(run.config.world_spec(index));
     }
     Ok(Json(game))
@@ -113,7 +114,7 @@ const GENERATION_HEADER: &str = "x-evoctf-generation";
     operation_id = "games_replay",
     path = "/api/runs/{id}/replay",
     tag = "games",
-    params(RunId, GenerationParam, ReplayIndex),
+    params(RunIdParam, GenerationParam, ReplayIndex),
     responses(
         (status = 200, description = "the replay (Fig. 6): every robot's track and, for one robot, its sensor readings", content_type = "application/json",
             headers(("x-evoctf-generation" = u32, description = "the generation whose champion played it"))),
@@ -142,7 +143,7 @@ pub(super) async fn replay(
     operation_id = "games_replay_svg",
     path = "/api/runs/{id}/replay.svg",
     tag = "games",
-    params(RunId, GenerationParam, ReplayIndex),
+    params(RunIdParam, GenerationParam, ReplayIndex),
     responses(
         (status = 200, description = "the drawing", content_type = "image/svg+xml", body = String,
             headers(("x-evoctf-generation" = u32, description = "the generation whose champion played it"))),

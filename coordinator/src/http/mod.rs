@@ -19,7 +19,8 @@ mod pages;
 mod runs;
 pub mod schemas;
 
-pub use crate::error::ApiError;
+use crate::error::ApiError;
+pub use crate::game::RunId;
 
 use crate::service::Coordinator;
 use crate::store::RunRow;
@@ -139,7 +140,7 @@ impl FromRequestParts<AppState> for RunPath {
         state: &AppState,
     ) -> Result<Self, Self::Rejection> {
         let ApiPath(raw) = ApiPath::<String>::from_request_parts(parts, state).await?;
-        let id = parse_id(&raw, "run")?;
+        let id = parse_id(&raw, "run").map(RunId::new)?;
         state
             .coordinator
             .store

@@ -144,9 +144,9 @@ fn parameter(
 }
 
 /// `{id}` of a run's path.
-pub(super) struct RunId;
+pub(super) struct RunIdParam;
 
-impl IntoParams for RunId {
+impl IntoParams for RunIdParam {
     fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
         vec![parameter(
             "id",

@@ -9,7 +9,7 @@ use dashboard::pages::RunCard;
 
 fn card(r: &RunRow) -> RunCard {
     RunCard {
-        id: r.id,
+        id: r.id.get(),
         name: r.name.clone(),
         status: r.status.as_str().into(),
         generations_done: r.generations_done,

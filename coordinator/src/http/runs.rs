@@ -1,10 +1,10 @@
 //! Runs: list, create, read, pause, resume and delete; their statistics
 //! and absolute fitness.
 
-use super::openapi::{ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors, RunId};
+use super::openapi::{ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors, RunIdParam};
 use super::schemas::RunConfigSchema;
 use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Page, RunPath, parse_id, typed};
-use crate::game::GenomeId;
+use crate::game::{GenomeId, RunId};
 use crate::store::{AbsoluteRow, GenerationRow, RollbackRow, RunRow, RunStatus};
 use axum::Json;
 use axum::extract::State;
@@ -54,7 +54,7 @@ fn view(r: RunRow, storage_full: bool) -> RunView {
         RunStatus::Failed => StatusView::Failed,
     };
     RunView {
-        id: r.id,
+        id: r.id.get(),
         name: r.name,
         status,
         generations_done: r.generations_done,
@@ -148,7 +148,7 @@ fn run_config(value: Value) -> Result<RunConfig, ApiError> {
     operation_id = "runs_get",
     path = "/api/runs/{id}",
     tag = "runs",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "the run", body = RunView),
         ReadErrors,
@@ -165,7 +165,7 @@ pub(super) async fn get(State(s): State<AppState>, RunPath(run): RunPath) -> Jso
     path = "/api/runs/{id}/pause",
     tag = "runs",
     security(("token" = [])),
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "the run", body = RunView),
         ChangeErrors,
@@ -186,7 +186,7 @@ pub(super) async fn pause(
     path = "/api/runs/{id}/resume",
     tag = "runs",
     security(("token" = [])),
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "the run", body = RunView),
         ChangeErrors,
@@ -223,7 +223,7 @@ pub(super) struct Deleted {
     path = "/api/runs/{id}",
     tag = "runs",
     security(("token" = [])),
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "what was deleted", body = Deleted),
         ChangeErrors,
@@ -234,14 +234,14 @@ pub(super) async fn delete(
     _: Authorized,
     ApiPath(id): ApiPath<String>,
 ) -> Result<Json<Deleted>, ApiError> {
-    let id = parse_id(&id, "run")?;
+    let id = parse_id(&id, "run").map(RunId::new)?;
     let deleted = s
         .coordinator
         .delete_run(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
     Ok(Json(Deleted {
-        deleted: id,
+        deleted: id.get(),
         games: deleted.games,
         genomes: deleted.genomes,
         bytes_freed: deleted.bytes_freed,
@@ -249,7 +249,7 @@ pub(super) async fn delete(
 }
 
 async fn set_paused(s: AppState, id: &str, paused: bool) -> Result<Json<RunView>, ApiError> {
-    let id = parse_id(id, "run")?;
+    let id = parse_id(id, "run").map(RunId::new)?;
     match s.coordinator.set_paused(id, paused).await? {
         None => Err(ApiError::NotFound(format!("no run {id}"))),
         Some(status) if !matches!(status, RunStatus::Running | RunStatus::Paused) => {
@@ -312,7 +312,8 @@ impl GenerationView {
 #[derive(Serialize, ToSchema)]
 #[schema(as = Rollback)]
 pub(super) struct RollbackView {
-    run: i64,
+    #[schema(value_type = i64)]
+    run: RunId,
     /// Generations done before the rollback.
     from_generation: u32,
     /// The generation the run went back to (it plays it again).
@@ -371,7 +372,7 @@ impl From<AbsoluteRow> for AbsoluteView {
     operation_id = "runs_generations",
     path = "/api/runs/{id}/generations",
     tag = "runs",
-    params(RunId, PageParams),
+    params(RunIdParam, PageParams),
     responses(
         (status = 200, description = "statistics", body = Vec<GenerationView>),
         ReadErrors,
@@ -400,7 +401,7 @@ pub(super) async fn generations(
     operation_id = "runs_generations_csv",
     path = "/api/runs/{id}/generations.csv",
     tag = "runs",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "one line a generation, after a header", content_type = "text/csv", body = String),
         ReadErrors,
@@ -438,7 +439,7 @@ pub(super) async fn generations_csv(
     operation_id = "runs_rollbacks",
     path = "/api/runs/{id}/rollbacks",
     tag = "runs",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "rollbacks, oldest first", body = Vec<RollbackView>),
         ReadErrors,
@@ -458,7 +459,7 @@ pub(super) async fn rollbacks(
     operation_id = "runs_absolute",
     path = "/api/runs/{id}/absolute",
     tag = "runs",
-    params(RunId),
+    params(RunIdParam),
     responses(
         (status = 200, description = "measurements, oldest first", body = Vec<AbsoluteView>),
         ReadErrors,

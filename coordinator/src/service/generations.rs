@@ -25,7 +25,7 @@ impl Coordinator {
     /// queued already stay as they are).
     pub(super) fn queue_exhibitions(
         &self,
-        run: i64,
+        run: RunId,
         generation: u32,
         config: &RunConfig,
         games: &[PlannedExhibition],
@@ -37,7 +37,7 @@ impl Coordinator {
             }
             let Some(world) = config.world_spec(e.world) else {
                 tracing::error!(
-                    run,
+                    run = %run,
                     game = e.id.get(),
                     world = e.world,
                     "exhibition game in a world the run does not have; left out"
@@ -125,7 +125,7 @@ impl Coordinator {
     }
 
     /// The champion of generation `g` of a run, from the store.
-    pub(super) async fn champion_of(&self, run: i64, g: u32) -> Result<Member> {
+    pub(super) async fn champion_of(&self, run: RunId, g: u32) -> Result<Member> {
         let row = self
             .store
             .generation(run, g)
@@ -143,7 +143,7 @@ impl Coordinator {
     /// result become pending. `paused: None` keeps the run's pause state.
     pub(super) fn activate(
         &self,
-        id: i64,
+        id: RunId,
         config: &RunConfig,
         generation: u32,
         paused: Option<bool>,
@@ -257,7 +257,7 @@ impl Coordinator {
                 );
                 retry = true;
             }
-            let ready: Vec<i64> = {
+            let ready: Vec<RunId> = {
                 let mut s = self.lock();
                 let expired = s.sched.expire(Instant::now());
                 self.counters
@@ -266,7 +266,7 @@ impl Coordinator {
                 if expired > 0 {
                     self.available.notify_waiters();
                 }
-                let ready: Vec<i64> = s
+                let ready: Vec<RunId> = s
                     .sched
                     .generations_in()
                     .into_iter()
@@ -287,7 +287,7 @@ impl Coordinator {
                         self.lock().reload_due.insert(id);
                         continue;
                     }
-                    tracing::error!(run = id, error = format!("{e:#}"), "run failed");
+                    tracing::error!(run = %id, error = format!("{e:#}"), "run failed");
                     let _ = self
                         .store
                         .set_status(id, RunStatus::Failed, Some(&format!("{e:#}")))
@@ -351,7 +351,7 @@ impl Coordinator {
                     Some((from, to)) => {
                         self.counters.rollbacks.fetch_add(1, Ordering::Relaxed);
                         tracing::warn!(
-                            run = d.run,
+                            run = %d.run,
                             from,
                             to,
                             worker = %worker,
@@ -366,7 +366,7 @@ impl Coordinator {
                         });
                     }
                     None => tracing::warn!(
-                        run = d.run,
+                        run = %d.run,
                         worker = %worker,
                         discarded = d.results,
                         "a quarantined worker's results discarded; they are played again"
@@ -383,7 +383,7 @@ impl Coordinator {
     /// Closes a generation whose games are all in: fitness, statistics,
     /// the next generation bred and stored in one transaction, then queued
     /// straight from memory.
-    pub(super) async fn close_generation(&self, id: i64) -> Result<()> {
+    pub(super) async fn close_generation(&self, id: RunId) -> Result<()> {
         let closing = Instant::now();
         let (config, big_d, g, started, current) = {
             let mut s = self.lock();
@@ -512,7 +512,7 @@ impl Coordinator {
                     .await?;
                 drop(writing);
                 tracing::debug!(
-                    run = id,
+                    run = %id,
                     generation = g,
                     bred_ms = bred.as_secs_f64() * 1000.0,
                     queued_ms = queued.as_secs_f64() * 1000.0,
@@ -532,7 +532,7 @@ impl Coordinator {
         // Stored with the close: queued from memory, like the next generation.
         self.queue_exhibitions(id, g, &config, &exhibitions);
         tracing::info!(
-            run = id,
+            run = %id,
             generation = g,
             best = stats.best,
             mean = format!("{:.3}", stats.mean),
@@ -558,7 +558,7 @@ impl Coordinator {
             .generation_ms
             .fetch_add(elapsed.as_millis() as u64, Ordering::Relaxed);
         if g + 1 >= config.generations {
-            tracing::info!(run = id, generations = config.generations, "run finished");
+            tracing::info!(run = %id, generations = config.generations, "run finished");
             let _ = self.events.send(Event::Run {
                 run: id,
                 status: RunStatus::Finished,

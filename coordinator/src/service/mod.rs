@@ -14,7 +14,7 @@
 //! planned and queued) and `trust` (whose word counts, spot checks, who
 //! decides a disagreement, quarantine).
 
-use crate::game::{GameId, GameKind, GenomeId};
+use crate::game::{GameId, GameKind, GenomeId, RunId};
 use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
@@ -171,7 +171,7 @@ const SENT_LIMIT: usize = 4096;
 struct State {
     /// Which games wait and who holds which.
     sched: Scheduler<Game>,
-    runs: BTreeMap<i64, RunState>,
+    runs: BTreeMap<RunId, RunState>,
     /// The id of the next game planned (the coordinator numbers games).
     next_game: i64,
     /// Results accepted and not yet stored, by game, with the sequence
@@ -190,7 +190,7 @@ struct State {
     quarantine_due: Vec<(String, String)>,
     /// Runs whose generation's close could not be stored (the disk was
     /// full): read again from the store once there is space.
-    reload_due: BTreeSet<i64>,
+    reload_due: BTreeSet<RunId>,
 }
 
 impl State {
@@ -216,7 +216,7 @@ impl State {
 pub enum Event {
     /// A generation closed: its statistics are stored.
     Generation {
-        run: i64,
+        run: RunId,
         generation: u32,
         best: f64,
         mean: f64,
@@ -225,23 +225,23 @@ pub enum Event {
         positive: u32,
     },
     /// A run was created, paused, resumed, finished or failed.
-    Run { run: i64, status: RunStatus },
+    Run { run: RunId, status: RunStatus },
     /// A run was deleted.
-    Deleted { run: i64 },
+    Deleted { run: RunId },
     /// A quarantined worker's results had fed closed generations of a run:
     /// it went back from `from` generations done to generation `to`.
     Rollback {
-        run: i64,
+        run: RunId,
         from: u32,
         to: u32,
         worker: String,
     },
     /// A replay of one of the champion's games of `generation` is stored
     /// (`GET /api/runs/{run}/replay` has it).
-    Replay { run: i64, generation: u32 },
+    Replay { run: RunId, generation: u32 },
     /// An absolute-fitness measurement against the KB controller finished.
     Absolute {
-        run: i64,
+        run: RunId,
         generation: u32,
         win_rate: f64,
         ci95: [f64; 2],
@@ -394,7 +394,7 @@ impl Coordinator {
 
     /// Creates a run from a (validated here) configuration and queues its
     /// first generation.
-    pub async fn create_run(&self, config: RunConfig) -> Result<i64> {
+    pub async fn create_run(&self, config: RunConfig) -> Result<RunId> {
         config
             .validate()
             .map_err(|e| EngineError::invalid(e.field, e.reason))?;
@@ -437,7 +437,7 @@ impl Coordinator {
             .create_run(&config, &stored, &current.games)
             .await?;
         self.activate(id, &config, 0, Some(false), current)?;
-        tracing::info!(run = id, name = %config.name, population = config.population, generations = config.generations, "run created");
+        tracing::info!(run = %id, name = %config.name, population = config.population, generations = config.generations, "run created");
         let _ = self.events.send(Event::Run {
             run: id,
             status: RunStatus::Running,
@@ -446,7 +446,7 @@ impl Coordinator {
     }
 
     /// Pauses or resumes a run. Finished and failed runs stay as they are.
-    pub async fn set_paused(&self, id: i64, paused: bool) -> Result<Option<RunStatus>> {
+    pub async fn set_paused(&self, id: RunId, paused: bool) -> Result<Option<RunStatus>> {
         let Some(run) = self.store.run(id).await? else {
             return Ok(None);
         };
@@ -472,7 +472,7 @@ impl Coordinator {
     /// its games are told to drop them at their next lease; a late result
     /// for one is answered as a result for no game. `None` if there is no
     /// such run.
-    pub async fn delete_run(&self, id: i64) -> Result<Option<crate::store::DeletedRun>> {
+    pub async fn delete_run(&self, id: RunId) -> Result<Option<crate::store::DeletedRun>> {
         // No generation close stores anything while the run goes.
         let _writing = self.writing.lock().await;
         let Some(run) = self.store.run(id).await? else {
@@ -496,7 +496,7 @@ impl Coordinator {
         let deleted = self.store.delete_run(id).await?;
         if let Some(d) = &deleted {
             tracing::info!(
-                run = id,
+                run = %id,
                 name = %run.name,
                 games = d.games,
                 genomes = d.genomes,
@@ -510,7 +510,7 @@ impl Coordinator {
 
     /// Whether run `id` was deleted after its close began (then the close
     /// stores nothing).
-    fn deleted_while_closing(&self, id: i64) -> bool {
+    fn deleted_while_closing(&self, id: RunId) -> bool {
         !self.lock().runs.contains_key(&id)
     }
 
@@ -573,7 +573,7 @@ impl Coordinator {
     async fn retry_storage(&self) -> Result<()> {
         self.store.probe_write().await?;
         self.flush().await?;
-        let due: Vec<i64> = std::mem::take(&mut self.lock().reload_due)
+        let due: Vec<RunId> = std::mem::take(&mut self.lock().reload_due)
             .into_iter()
             .collect();
         for (i, &id) in due.iter().enumerate() {
@@ -605,7 +605,7 @@ impl Coordinator {
     }
 
     /// Reads run `id` again from the store (its memory is dropped).
-    async fn reload(&self, id: i64) -> Result<()> {
+    async fn reload(&self, id: RunId) -> Result<()> {
         let run = self
             .store
             .run(id)
@@ -769,7 +769,7 @@ fn ago(d: Duration) -> Instant {
 
 /// Forgets run `id`'s memory: its state, its tournament games in the
 /// scheduler (its exhibitions stand), and its genomes ready to send.
-fn forget_run(s: &mut State, id: i64) -> Option<RunState> {
+fn forget_run(s: &mut State, id: RunId) -> Option<RunState> {
     let run = s.runs.remove(&id);
     s.sched.remove_run(id);
     refresh_genomes(s);

@@ -281,7 +281,7 @@ impl Coordinator {
     /// `writing`.
     pub(super) async fn store_close(
         &self,
-        id: i64,
+        id: RunId,
         g: u32,
         close: &GenerationClose<'_>,
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
@@ -351,7 +351,7 @@ impl Coordinator {
         }
         for (run, a) in &stored.absolutes {
             tracing::info!(
-                run,
+                run = %run,
                 generation = a.generation,
                 win_rate = a.win_rate,
                 games = a.games,
