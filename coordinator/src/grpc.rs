@@ -1,5 +1,6 @@
 //! The gRPC service workers talk to (`evoctf.proto`).
 
+use crate::game::WorkerId;
 use crate::service::{Coordinator, Reported, Verdict};
 use proto::v1;
 use std::sync::Arc;
@@ -54,18 +55,18 @@ fn unknown_worker() -> Status {
 
 impl SchedulerService {
     /// Refuses a quarantined worker's call.
-    fn admit(&self, worker: &str) -> Result<(), Status> {
+    fn admit(&self, worker: &WorkerId) -> Result<(), Status> {
         match self.coordinator.quarantined(worker) {
-            Some(reason) => Err(quarantined(worker, &reason)),
+            Some(reason) => Err(quarantined(worker.as_str(), &reason)),
             None => Ok(()),
         }
     }
 
     /// The status for a worker the scheduler does not know: quarantined
     /// (perhaps while its call waited), or else it must join again.
-    fn unknown(&self, worker: &str) -> Status {
+    fn unknown(&self, worker: &WorkerId) -> Status {
         match self.coordinator.quarantined(worker) {
-            Some(reason) => quarantined(worker, &reason),
+            Some(reason) => quarantined(worker.as_str(), &reason),
             None => unknown_worker(),
         }
     }
@@ -136,7 +137,7 @@ impl proto::Scheduler for SchedulerService {
             .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
         tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, "worker joined");
         Ok(Response::new(v1::JoinReply {
-            worker_id: id,
+            worker_id: id.to_string(),
             lease_seconds: self.coordinator.lease.as_secs() as u32,
         }))
     }
@@ -146,13 +147,14 @@ impl proto::Scheduler for SchedulerService {
         request: Request<v1::LeaseRequest>,
     ) -> Result<Response<v1::LeaseReply>, Status> {
         let r = request.into_inner();
-        self.admit(&r.worker_id)?;
+        let worker = WorkerId::new(r.worker_id);
+        self.admit(&worker)?;
         let max = r.max_games.clamp(1, MAX_BATCH) as usize;
         let lease = self
             .coordinator
-            .lease_or_wait(&r.worker_id, max, LONG_POLL)
+            .lease_or_wait(&worker, max, LONG_POLL)
             .await
-            .ok_or_else(|| self.unknown(&r.worker_id))?;
+            .ok_or_else(|| self.unknown(&worker))?;
         Ok(Response::new(v1::LeaseReply {
             // Nothing to play and nothing to drop: ask again a little later.
             retry_after_ms: if lease.games.is_empty() && lease.cancelled.is_empty() {
@@ -193,11 +195,12 @@ impl proto::Scheduler for SchedulerService {
         request: Request<v1::ReportRequest>,
     ) -> Result<Response<v1::ReportReply>, Status> {
         let r = request.into_inner();
-        self.admit(&r.worker_id)?;
-        if !self.coordinator.knows(&r.worker_id) {
+        let worker = WorkerId::new(r.worker_id.clone());
+        self.admit(&worker)?;
+        if !self.coordinator.knows(&worker) {
             // Its leases died with the coordinator that gave them (or it
             // never joined): nothing it holds can count. It joins again.
-            return Err(self.unknown(&r.worker_id));
+            return Err(self.unknown(&worker));
         }
         if r.results.len() > 4096 {
             return Err(Status::invalid_argument(format!(
@@ -208,7 +211,7 @@ impl proto::Scheduler for SchedulerService {
         let reported: Vec<Reported> = r.results.iter().map(Reported::from).collect();
         let verdicts = self
             .coordinator
-            .report(&r.worker_id, &reported)
+            .report(&worker, &reported)
             .await
             .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
         let mut reply = v1::ReportReply::default();
@@ -218,7 +221,7 @@ impl proto::Scheduler for SchedulerService {
                 // again (`accepted`); the kinds differ for the engine.
                 Verdict::Committed | Verdict::Held | Verdict::Duplicate => reply.accepted += 1,
                 Verdict::Rejected(reason) => {
-                    tracing::warn!(worker = %r.worker_id, game = result.game_id, %reason, "result rejected");
+                    tracing::warn!(worker = %worker, game = result.game_id, %reason, "result rejected");
                     reply.rejected.push(v1::Rejection {
                         game_id: result.game_id,
                         reason,
@@ -233,7 +236,7 @@ impl proto::Scheduler for SchedulerService {
         &self,
         request: Request<v1::HeartbeatRequest>,
     ) -> Result<Response<v1::HeartbeatReply>, Status> {
-        let worker = request.into_inner().worker_id;
+        let worker = WorkerId::new(request.into_inner().worker_id);
         self.admit(&worker)?;
         let known = self.coordinator.heartbeat(&worker);
         Ok(Response::new(v1::HeartbeatReply { known }))

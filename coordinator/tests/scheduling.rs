@@ -2,8 +2,8 @@
 //! own API (no sockets), on a real store.
 
 use arena::{Outcome, TeamStats, Winner};
-use coordinator::game::GameId;
 use coordinator::game::GenomeId;
+use coordinator::game::{GameId, WorkerId};
 use coordinator::scheduler::Rank;
 use coordinator::service::{Coordinator, Reported, Verdict};
 use coordinator::store::Store;
@@ -26,7 +26,7 @@ fn small(name: &str) -> RunConfig {
 }
 
 /// Leases all `n` games of a run to `worker`, the only worker.
-fn lease_all(c: &Coordinator, worker: &str, n: usize) -> Vec<v1::GameSpec> {
+fn lease_all(c: &Coordinator, worker: &WorkerId, n: usize) -> Vec<v1::GameSpec> {
     let mut held = Vec::new();
     while held.len() < n {
         let batch = c.lease(worker, 8).unwrap().games;
@@ -65,7 +65,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     let held = lease_all(&c, &a, 8);
     let b = c.register_worker(1, Rank::Local);
     for w in [&a, &b] {
-        c.store.upsert_worker(w, w, 1).await.unwrap();
+        c.store.upsert_worker(w, w.as_str(), 1).await.unwrap();
     }
     // b cannot report a's game.
     let v = c
@@ -117,10 +117,10 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
         "{v:?}"
     );
     // An unknown worker must join again.
-    assert!(c.lease("nobody", 1).is_none());
+    assert!(c.lease(&WorkerId::new("nobody"), 1).is_none());
     // Each worker is credited with the results accepted from it, and
     // duplicates count for nobody.
-    let counts: Vec<(String, i64)> = c
+    let counts: Vec<(WorkerId, i64)> = c
         .store
         .workers()
         .await
@@ -227,7 +227,7 @@ async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
         c.register_worker(1, Rank::Local),
         c.register_worker(1, Rank::Local),
     );
-    let size = |w: &str| c.lease(w, 8).unwrap().games;
+    let size = |w: &WorkerId| c.lease(w, 8).unwrap().games;
     // At most the waiting games over twice the threads: 8 / 4, then 6 / 4.
     let a1 = size(&a);
     let a2 = size(&a);

@@ -14,7 +14,7 @@
 use crate::GameKind;
 use crate::scheduler::{Rank, Scheduler, Settled};
 use arena::Outcome;
-use ids::GameId;
+use ids::{GameId, WorkerId};
 use std::collections::HashMap;
 use std::time::{Duration, Instant};
 
@@ -60,7 +60,7 @@ pub struct Counted<G> {
     /// The result that stands (after a vote, perhaps not the one reported).
     pub outcome: Outcome,
     /// On whose word it stands.
-    pub by: String,
+    pub by: WorkerId,
     /// Whether two workers agreed on it before it counted.
     pub verified: bool,
     /// The game it settled, as the scheduler held it.
@@ -75,10 +75,10 @@ pub enum Effect {
     /// verified (the engine marks it so, in memory or in the store).
     Verified { game: GameId },
     /// `worker`'s word counts alone from now on.
-    Trusted { worker: String, agreed: u32 },
+    Trusted { worker: WorkerId, agreed: u32 },
     /// `worker` lied: its calls are refused from now on, its leases and
     /// held results are void; the engine discards what it said.
-    Quarantined { worker: String, reason: String },
+    Quarantined { worker: WorkerId, reason: String },
     /// Workers disagree on `game`'s result; another worker plays it.
     Disagreement { game: GameId, votes: usize },
     /// A check of `game` disagrees with the accepted result; another
@@ -86,7 +86,7 @@ pub enum Effect {
     CheckDisagrees { game: GameId },
     /// An untrusted worker's result for `game` waits for another worker to
     /// check it and no other worker is live (said at most once a minute).
-    Alone { game: GameId, worker: String },
+    Alone { game: GameId, worker: WorkerId },
 }
 
 /// What the referee counted since it started.
@@ -107,14 +107,14 @@ pub struct Referee {
     /// The database's verification seed: which results are spot-checked.
     seed: u64,
     /// Results each worker gave that another worker agreed with.
-    agreed: HashMap<String, u32>,
+    agreed: HashMap<WorkerId, u32>,
     /// Results held until another worker agrees, by game: (worker, result).
-    votes: HashMap<GameId, Vec<(String, Outcome)>>,
+    votes: HashMap<GameId, Vec<(WorkerId, Outcome)>>,
     /// Checks of results that count already, by game: the results given,
     /// the accepted one first.
-    checks: HashMap<GameId, Vec<(String, Outcome)>>,
+    checks: HashMap<GameId, Vec<(WorkerId, Outcome)>>,
     /// Quarantined workers, with the reason.
-    quarantined: HashMap<String, String>,
+    quarantined: HashMap<WorkerId, String>,
     /// When [`Effect::Alone`] was last said.
     alone_warned: Option<Instant>,
     effects: Vec<Effect>,
@@ -146,17 +146,17 @@ impl Referee {
     pub fn join<G: Clone>(
         &mut self,
         sched: &mut Scheduler<G>,
-        worker: &str,
+        worker: &WorkerId,
         threads: u32,
         rank: Rank,
         now: Instant,
     ) {
         sched.join(worker, threads, rank, now);
-        self.agreed.insert(worker.to_string(), 0);
+        self.agreed.insert(worker.clone(), 0);
     }
 
     /// Why `worker` is quarantined, if it is.
-    pub fn quarantined(&self, worker: &str) -> Option<&str> {
+    pub fn quarantined(&self, worker: &WorkerId) -> Option<&str> {
         self.quarantined.get(worker).map(String::as_str)
     }
 
@@ -189,7 +189,7 @@ impl Referee {
     pub fn judge<G: Clone>(
         &mut self,
         sched: &mut Scheduler<G>,
-        worker: &str,
+        worker: &WorkerId,
         game: GameId,
         kind: GameKind,
         outcome: Outcome,
@@ -201,7 +201,7 @@ impl Referee {
             if check.iter().any(|(w, _)| w == worker) {
                 return Judgement::Duplicate; // said again
             }
-            check.push((worker.to_string(), outcome));
+            check.push((worker.clone(), outcome));
             self.tally.check_plays += 1;
             let check = check.clone();
             let Some(agreed) = self.decide(sched, &check, now) else {
@@ -226,14 +226,14 @@ impl Referee {
         let mut verified = false;
         // The result that counts, and on whose word.
         let mut outcome = outcome;
-        let mut by = worker.to_string();
+        let mut by = worker.clone();
         // An untrusted worker's result waits for another worker's.
         if kind.is_tournament() && (rank == Rank::Untrusted || self.votes.contains_key(&game)) {
             let votes = self.votes.entry(game).or_default();
             if votes.iter().any(|(w, _)| w == worker) {
                 return Judgement::Held; // said again: the same vote
             }
-            votes.push((worker.to_string(), outcome));
+            votes.push((worker.clone(), outcome));
             if votes.len() > 1 {
                 self.tally.check_plays += 1;
             }
@@ -246,7 +246,7 @@ impl Referee {
                     });
                 }
                 sched.claim(worker, game);
-                let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
+                let voters: Vec<&WorkerId> = votes.iter().map(|(w, _)| w).collect();
                 let alone = sched.best_live_rank(&voters, now).is_none();
                 let quiet = self
                     .alone_warned
@@ -255,7 +255,7 @@ impl Referee {
                     self.alone_warned = Some(now);
                     self.effects.push(Effect::Alone {
                         game,
-                        worker: worker.to_string(),
+                        worker: worker.clone(),
                     });
                 }
                 return Judgement::Held;
@@ -290,8 +290,7 @@ impl Referee {
                 worker,
                 &settled.others,
             );
-            self.checks
-                .insert(game, vec![(worker.to_string(), outcome)]);
+            self.checks.insert(game, vec![(worker.clone(), outcome)]);
         }
         Judgement::Counts(Counted {
             outcome,
@@ -313,15 +312,15 @@ impl Referee {
     pub fn decide<G: Clone>(
         &self,
         sched: &Scheduler<G>,
-        votes: &[(String, Outcome)],
+        votes: &[(WorkerId, Outcome)],
         now: Instant,
     ) -> Option<Outcome> {
-        let rank = |w: &str| sched.rank(w).unwrap_or(Rank::Untrusted);
+        let rank = |w: &WorkerId| sched.rank(w).unwrap_or(Rank::Untrusted);
         if let Some((_, o)) = votes.iter().find(|(w, _)| rank(w) == Rank::Local) {
             // Alone it proves nothing new: it is a check only beside another.
             return (votes.len() > 1).then_some(*o);
         }
-        let voters: Vec<&str> = votes.iter().map(|(w, _)| w.as_str()).collect();
+        let voters: Vec<&WorkerId> = votes.iter().map(|(w, _)| w).collect();
         let best_voter = votes.iter().map(|(w, _)| rank(w)).max()?;
         let strict = match sched.best_live_rank(&voters, now) {
             None => false,
@@ -345,7 +344,7 @@ impl Referee {
     fn settle<G: Clone>(
         &mut self,
         sched: &mut Scheduler<G>,
-        votes: &[(String, Outcome)],
+        votes: &[(WorkerId, Outcome)],
         agreed: Outcome,
         game: GameId,
     ) {
@@ -362,7 +361,7 @@ impl Referee {
 
     /// `worker` gave a result another worker agreed with: after
     /// `trust_after` of them, an untrusted worker's word counts alone.
-    fn credit<G: Clone>(&mut self, sched: &mut Scheduler<G>, worker: &str) {
+    fn credit<G: Clone>(&mut self, sched: &mut Scheduler<G>, worker: &WorkerId) {
         let Some(agreed) = self.agreed.get_mut(worker) else {
             return;
         };
@@ -370,7 +369,7 @@ impl Referee {
         if sched.rank(worker) == Some(Rank::Untrusted) && *agreed >= self.verification.trust_after {
             sched.set_rank(worker, Rank::Trusted);
             self.effects.push(Effect::Trusted {
-                worker: worker.to_string(),
+                worker: worker.clone(),
                 agreed: *agreed,
             });
         }
@@ -379,7 +378,12 @@ impl Referee {
     /// Quarantines `worker`: its calls are refused from now on, its leases
     /// and held results are void, and the engine discards what it said
     /// ([`Effect::Quarantined`]).
-    fn quarantine<G: Clone>(&mut self, sched: &mut Scheduler<G>, worker: &str, reason: String) {
+    fn quarantine<G: Clone>(
+        &mut self,
+        sched: &mut Scheduler<G>,
+        worker: &WorkerId,
+        reason: String,
+    ) {
         if self.quarantined.contains_key(worker) {
             return;
         }
@@ -405,9 +409,9 @@ impl Referee {
         for check in self.checks.values_mut() {
             check.retain(|(w, _)| w != worker);
         }
-        self.quarantined.insert(worker.to_string(), reason.clone());
+        self.quarantined.insert(worker.clone(), reason.clone());
         self.effects.push(Effect::Quarantined {
-            worker: worker.to_string(),
+            worker: worker.clone(),
             reason,
         });
     }
@@ -417,11 +421,11 @@ impl Referee {
 /// hash (SplitMix64 of the database's verification seed, the game and the
 /// worker), below `rate`. Reproducible for a database, unknown to workers,
 /// independent of arrival order.
-pub fn spot_checked(seed: u64, game: GameId, worker: &str, rate: f64) -> bool {
+pub fn spot_checked(seed: u64, game: GameId, worker: &WorkerId, rate: f64) -> bool {
     // One SplitMix64 step: `derive_seed(z, 0)` is the finaliser of z + γ.
     let mix = |z: u64| arena::derive_seed(z, 0);
     let mut h = mix(seed ^ mix(game.get() as u64));
-    for b in worker.bytes() {
+    for b in worker.as_str().bytes() {
         h = mix(h ^ u64::from(b));
     }
     ((h >> 11) as f64 / (1u64 << 53) as f64) < rate
@@ -430,6 +434,10 @@ pub fn spot_checked(seed: u64, game: GameId, worker: &str, rate: f64) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn w(name: &str) -> WorkerId {
+        WorkerId::new(name)
+    }
     use arena::Winner;
     use ids::RunId;
 
@@ -467,8 +475,8 @@ mod tests {
     ) -> (Referee, Scheduler<i64>) {
         let mut sched = Scheduler::new(LEASE);
         let mut referee = Referee::new(verification, 7);
-        for (w, rank) in workers {
-            referee.join(&mut sched, w, 1, *rank, now);
+        for (name, rank) in workers {
+            referee.join(&mut sched, &w(name), 1, *rank, now);
         }
         sched.start_generation(
             RunId::new(1),
@@ -478,13 +486,13 @@ mod tests {
         (referee, sched)
     }
 
-    fn votes(v: &[(&str, Outcome)]) -> Vec<(String, Outcome)> {
-        v.iter().map(|(w, o)| (w.to_string(), *o)).collect()
+    fn votes(v: &[(&str, Outcome)]) -> Vec<(WorkerId, Outcome)> {
+        v.iter().map(|(name, o)| (w(name), *o)).collect()
     }
 
     /// Leases `worker` exactly the game it is given next, and returns it.
     fn lease_one(sched: &mut Scheduler<i64>, worker: &str, now: Instant) -> GameId {
-        let lease = sched.lease(worker, 1, now).expect("a known worker");
+        let lease = sched.lease(&w(worker), 1, now).expect("a known worker");
         assert_eq!(lease.games.len(), 1, "{worker} was leased a game");
         lease.games[0].0
     }
@@ -555,16 +563,16 @@ mod tests {
         let (mut r, mut s) = setup(&workers, 2, verification, t0);
         for round in 1..=2 {
             let game = lease_one(&mut s, "u1", t0);
-            let first = r.judge(&mut s, "u1", game, GameKind::Tournament, truth(), t0);
+            let first = r.judge(&mut s, &w("u1"), game, GameKind::Tournament, truth(), t0);
             assert_eq!(first, Judgement::Held, "round {round}");
             // Said again, it is the same vote.
-            let again = r.judge(&mut s, "u1", game, GameKind::Tournament, truth(), t0);
+            let again = r.judge(&mut s, &w("u1"), game, GameKind::Tournament, truth(), t0);
             assert_eq!(again, Judgement::Held);
             // The game goes to the other worker, whose agreeing word makes
             // it count, on the first voter's word.
             assert_eq!(lease_one(&mut s, "u2", t0), game);
             let Judgement::Counts(c) =
-                r.judge(&mut s, "u2", game, GameKind::Tournament, truth(), t0)
+                r.judge(&mut s, &w("u2"), game, GameKind::Tournament, truth(), t0)
             else {
                 panic!("two untrusted workers alone agree: it counts");
             };
@@ -591,7 +599,7 @@ mod tests {
             ]
         );
         assert_eq!(
-            s.rank("u1"),
+            s.rank(&w("u1")),
             Some(Rank::Trusted),
             "the rank is the scheduler's"
         );
@@ -613,7 +621,8 @@ mod tests {
         let (mut r, mut s) = setup(&workers, 1, every, t0);
         // The liar's result counts at once, and is checked.
         let game = lease_one(&mut s, "liar", t0);
-        let Judgement::Counts(c) = r.judge(&mut s, "liar", game, GameKind::Tournament, lie(), t0)
+        let Judgement::Counts(c) =
+            r.judge(&mut s, &w("liar"), game, GameKind::Tournament, lie(), t0)
         else {
             panic!("a trusted worker's result counts at once");
         };
@@ -622,12 +631,19 @@ mod tests {
         // Another worker plays the check and disagrees: nobody decides
         // yet, and the game goes to a third worker.
         assert_eq!(lease_one(&mut s, "honest", t0), game);
-        let held = r.judge(&mut s, "honest", game, GameKind::Tournament, truth(), t0);
+        let held = r.judge(
+            &mut s,
+            &w("honest"),
+            game,
+            GameKind::Tournament,
+            truth(),
+            t0,
+        );
         assert_eq!(held, Judgement::Held);
         assert_eq!(r.take_effects(), [Effect::CheckDisagrees { game }]);
         // The third agrees with the second: the liar is quarantined.
         assert_eq!(lease_one(&mut s, "third", t0), game);
-        let decided = r.judge(&mut s, "third", game, GameKind::Tournament, truth(), t0);
+        let decided = r.judge(&mut s, &w("third"), game, GameKind::Tournament, truth(), t0);
         assert_eq!(decided, Judgement::Duplicate, "the check adds no result");
         let reason = format!("its result for game {game} disagreed with two other workers'");
         assert_eq!(
@@ -637,22 +653,34 @@ mod tests {
                 reason: reason.clone()
             }]
         );
-        assert_eq!(r.quarantined("liar"), Some(reason.as_str()));
-        assert_eq!(s.rank("liar"), None, "the scheduler forgot it");
-        assert!(s.lease("liar", 1, t0).is_none(), "it cannot lease");
+        assert_eq!(r.quarantined(&w("liar")), Some(reason.as_str()));
+        assert_eq!(s.rank(&w("liar")), None, "the scheduler forgot it");
+        assert!(s.lease(&w("liar"), 1, t0).is_none(), "it cannot lease");
         assert_eq!(r.tally().quarantined, 1);
         assert_eq!(r.checks_pending(), 0);
         // An honest result's check agrees: it is verified.
         let other = GameId::new(1);
         s.start_generation(RunId::new(1), None, [(other, 1)]);
         assert_eq!(lease_one(&mut s, "honest", t0), other);
-        let Judgement::Counts(_) =
-            r.judge(&mut s, "honest", other, GameKind::Tournament, truth(), t0)
-        else {
+        let Judgement::Counts(_) = r.judge(
+            &mut s,
+            &w("honest"),
+            other,
+            GameKind::Tournament,
+            truth(),
+            t0,
+        ) else {
             panic!("counts");
         };
         assert_eq!(lease_one(&mut s, "third", t0), other);
-        let agreed = r.judge(&mut s, "third", other, GameKind::Tournament, truth(), t0);
+        let agreed = r.judge(
+            &mut s,
+            &w("third"),
+            other,
+            GameKind::Tournament,
+            truth(),
+            t0,
+        );
         assert_eq!(agreed, Judgement::Duplicate);
         assert_eq!(r.take_effects(), [Effect::Verified { game: other }]);
         assert_eq!(r.tally().verified, 1);
@@ -670,7 +698,7 @@ mod tests {
         let game = GameId::new(100);
         s.queue_exhibition(RunId::new(1), game, 100);
         assert_eq!(lease_one(&mut s, "t", t0), game);
-        let Judgement::Counts(c) = r.judge(&mut s, "t", game, GameKind::Absolute, truth(), t0)
+        let Judgement::Counts(c) = r.judge(&mut s, &w("t"), game, GameKind::Absolute, truth(), t0)
         else {
             panic!("counts");
         };
@@ -686,7 +714,7 @@ mod tests {
     fn spot_checks_come_at_the_rate_and_depend_on_the_seed() {
         let share = |seed| {
             (0..20_000)
-                .filter(|g| spot_checked(seed, GameId::new(*g), "w1-abc", 0.03))
+                .filter(|g| spot_checked(seed, GameId::new(*g), &w("w1-abc"), 0.03))
                 .count() as f64
                 / 20_000.0
         };
@@ -697,7 +725,7 @@ mod tests {
         );
         let picks = |seed| -> Vec<i64> {
             (0..2000)
-                .filter(|g| spot_checked(seed, GameId::new(*g), "w1-abc", 0.03))
+                .filter(|g| spot_checked(seed, GameId::new(*g), &w("w1-abc"), 0.03))
                 .collect()
         };
         assert_eq!(picks(1), picks(1), "reproducible");
@@ -706,6 +734,6 @@ mod tests {
         assert_eq!(&picks(1)[..5], PICKED_BY_SEED_1);
         assert_ne!(picks(1), picks(2), "another database, other games");
         let five = GameId::new(5);
-        assert!(!spot_checked(1, five, "w", 0.0) && spot_checked(1, five, "w", 1.0));
+        assert!(!spot_checked(1, five, &w("w"), 0.0) && spot_checked(1, five, &w("w"), 1.0));
     }
 }

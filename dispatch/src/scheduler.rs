@@ -12,7 +12,7 @@
 //! Tournament games of a run's current generation are served first, one run
 //! after another; exhibition games fill what the tournaments leave.
 
-use ids::{GameId, RunId};
+use ids::{GameId, RunId, WorkerId};
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -53,15 +53,15 @@ struct Entry<G> {
     queue: Queue,
     game: G,
     /// Its current holder and when that lease runs out.
-    lease: Option<(String, Instant)>,
+    lease: Option<(WorkerId, Instant)>,
     /// Every worker this game was ever leased to: they may report it.
-    holders: HashSet<String>,
+    holders: HashSet<WorkerId>,
     /// The idle worker lent a copy at the end of its generation, if one
     /// was (one copy at most).
-    backup: Option<String>,
+    backup: Option<WorkerId>,
     /// Workers whose result for it is held, waiting for another worker's:
     /// it is not leased to them again.
-    voted: HashSet<String>,
+    voted: HashSet<WorkerId>,
 }
 
 #[derive(Debug, Default)]
@@ -113,7 +113,7 @@ pub struct Settled<G> {
     /// generation can close.
     pub generation_in: bool,
     /// The other workers that held a copy (told to drop it).
-    pub others: Vec<String>,
+    pub others: Vec<WorkerId>,
 }
 
 #[derive(Debug)]
@@ -123,7 +123,7 @@ pub struct Scheduler<G> {
     games: HashMap<GameId, Entry<G>>,
     exhibitions: VecDeque<GameId>,
     checks: VecDeque<GameId>,
-    workers: HashMap<String, Worker>,
+    workers: HashMap<WorkerId, Worker>,
     /// The run served last, so concurrent runs share the workers (`None`:
     /// none yet).
     cursor: Option<RunId>,
@@ -149,9 +149,9 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// A worker joins, playing `threads` games at once.
-    pub fn join(&mut self, worker: &str, threads: u32, rank: Rank, now: Instant) {
+    pub fn join(&mut self, worker: &WorkerId, threads: u32, rank: Rank, now: Instant) {
         self.workers.insert(
-            worker.to_string(),
+            worker.clone(),
             Worker {
                 seen: now,
                 threads: threads.max(1),
@@ -163,7 +163,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// How far `worker`'s word counts (`None`: it never joined, or is
     /// quarantined). The one place a worker's rank is kept.
-    pub fn rank(&self, worker: &str) -> Option<Rank> {
+    pub fn rank(&self, worker: &WorkerId) -> Option<Rank> {
         self.workers.get(worker).map(|w| w.rank)
     }
 
@@ -176,7 +176,7 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// A worker earned (or lost) trust.
-    pub fn set_rank(&mut self, worker: &str, rank: Rank) {
+    pub fn set_rank(&mut self, worker: &WorkerId, rank: Rank) {
         if let Some(w) = self.workers.get_mut(worker) {
             w.rank = rank;
         }
@@ -185,7 +185,7 @@ impl<G: Clone> Scheduler<G> {
     /// A quarantined worker: forgotten, its leases handed back to the
     /// front of their queues, its held results void (the engine drops
     /// them). It cannot lease or report again.
-    pub fn quarantine(&mut self, worker: &str) {
+    pub fn quarantine(&mut self, worker: &WorkerId) {
         self.workers.remove(worker);
         let mut back: Vec<(RunId, GameId, Queue)> = Vec::new();
         for (id, e) in self.games.iter_mut() {
@@ -195,7 +195,7 @@ impl<G: Clone> Scheduler<G> {
             }
             e.holders.remove(worker);
             e.voted.remove(worker);
-            if e.backup.as_deref() == Some(worker) {
+            if e.backup.as_ref() == Some(worker) {
                 e.backup = None;
             }
         }
@@ -205,14 +205,14 @@ impl<G: Clone> Scheduler<G> {
     /// `worker`'s result for `game` is held until another worker's agrees:
     /// its lease ends, and the game waits at the front of its queue for a
     /// worker that has not played it. `false` if `worker` does not hold it.
-    pub fn claim(&mut self, worker: &str, game: GameId) -> bool {
+    pub fn claim(&mut self, worker: &WorkerId, game: GameId) -> bool {
         let Some(e) = self.games.get_mut(&game) else {
             return false;
         };
         if !e.holders.contains(worker) {
             return false;
         }
-        e.voted.insert(worker.to_string());
+        e.voted.insert(worker.clone());
         if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
             e.lease = None;
         }
@@ -242,13 +242,13 @@ impl<G: Clone> Scheduler<G> {
         self.games.remove(&id);
     }
 
-    pub fn knows(&self, worker: &str) -> bool {
+    pub fn knows(&self, worker: &WorkerId) -> bool {
         self.workers.contains_key(worker)
     }
 
     /// `worker` was heard from (its leases are not extended: that is
     /// [`Scheduler::heartbeat`]). `false` if it is unknown.
-    pub fn seen(&mut self, worker: &str, now: Instant) -> bool {
+    pub fn seen(&mut self, worker: &WorkerId, now: Instant) -> bool {
         match self.workers.get_mut(worker) {
             Some(w) => {
                 w.seen = now;
@@ -265,7 +265,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// A sign of life: every lease `worker` holds runs for another full
     /// lease length. `false` if the worker is unknown.
-    pub fn heartbeat(&mut self, worker: &str, now: Instant) -> bool {
+    pub fn heartbeat(&mut self, worker: &WorkerId, now: Instant) -> bool {
         match self.workers.get_mut(worker) {
             Some(w) => w.seen = now,
             None => return false,
@@ -336,14 +336,14 @@ impl<G: Clone> Scheduler<G> {
         run: RunId,
         id: GameId,
         game: G,
-        voter: &str,
-        holders: &[String],
+        voter: &WorkerId,
+        holders: &[WorkerId],
     ) -> bool {
         if self.games.contains_key(&id) {
             return false;
         }
         let mut e = Entry::new(run, Queue::Check, game);
-        e.voted.insert(voter.to_string());
+        e.voted.insert(voter.clone());
         e.holders.extend(holders.iter().cloned());
         self.games.insert(id, e);
         self.checks.push_back(id);
@@ -379,7 +379,7 @@ impl<G: Clone> Scheduler<G> {
     /// Leases up to `max` games to `worker`, taking them from the running
     /// runs in turn, then from the exhibitions. `None` if the worker is
     /// unknown (it must join again).
-    pub fn lease(&mut self, worker: &str, max: usize, now: Instant) -> Option<Lease<G>> {
+    pub fn lease(&mut self, worker: &WorkerId, max: usize, now: Instant) -> Option<Lease<G>> {
         if !self.seen(worker, now) {
             return None;
         }
@@ -452,9 +452,9 @@ impl<G: Clone> Scheduler<G> {
             .iter()
             .filter_map(|id| {
                 let e = self.games.get_mut(id)?;
-                e.lease = Some((worker.to_string(), deadline));
+                e.lease = Some((worker.clone(), deadline));
                 self.earliest = Some(self.earliest.map_or(deadline, |t| t.min(deadline)));
-                e.holders.insert(worker.to_string());
+                e.holders.insert(worker.clone());
                 Some((*id, e.game.clone()))
             })
             .collect();
@@ -475,7 +475,13 @@ impl<G: Clone> Scheduler<G> {
     /// The first game of run `run`'s queue `worker` may play: not one whose
     /// result it gave already, and a game held for a check goes to a worker
     /// of the best rank among the live workers that have not played it.
-    fn next_for(&mut self, run: RunId, worker: &str, rank: Rank, now: Instant) -> Option<GameId> {
+    fn next_for(
+        &mut self,
+        run: RunId,
+        worker: &WorkerId,
+        rank: Rank,
+        now: Instant,
+    ) -> Option<GameId> {
         loop {
             let pending = &self.runs.get(&run)?.pending;
             let index = pending.iter().position(|id| {
@@ -492,10 +498,10 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// The best rank among the live workers `voted` leaves out.
-    pub fn best_live_rank(&self, voted: &[&str], now: Instant) -> Option<Rank> {
+    pub fn best_live_rank(&self, voted: &[&WorkerId], now: Instant) -> Option<Rank> {
         self.workers
             .iter()
-            .filter(|(w, k)| !voted.contains(&w.as_str()) && self.live(k, now))
+            .filter(|(w, k)| !voted.contains(&w) && self.live(k, now))
             .map(|(_, k)| k.rank)
             .max()
     }
@@ -503,7 +509,7 @@ impl<G: Clone> Scheduler<G> {
     /// Whether `worker` (of `rank`) may play `e`: any game nobody gave a
     /// result for yet; a game others gave results for only if it did not,
     /// and it is of the best rank among the live workers that did not.
-    fn may_check(&self, e: &Entry<G>, worker: &str, rank: Rank, now: Instant) -> bool {
+    fn may_check(&self, e: &Entry<G>, worker: &WorkerId, rank: Rank, now: Instant) -> bool {
         if e.voted.is_empty() {
             return true;
         }
@@ -541,7 +547,7 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// Whether `worker` may report `game`.
-    pub fn holding(&self, worker: &str, game: GameId) -> Holding<'_, G> {
+    pub fn holding(&self, worker: &WorkerId, game: GameId) -> Holding<'_, G> {
         match self.games.get(&game) {
             Some(e) if e.holders.contains(worker) => Holding::Held(&e.game),
             Some(_) => Holding::NotHeld,
@@ -552,7 +558,7 @@ impl<G: Clone> Scheduler<G> {
     /// Accepts `worker`'s result for `game`, which it holds: the game is
     /// settled, and whoever else holds a copy is told to drop it. `None` if
     /// the worker does not hold it (see [`Scheduler::holding`]).
-    pub fn accept(&mut self, worker: &str, game: GameId, now: Instant) -> Option<Settled<G>> {
+    pub fn accept(&mut self, worker: &WorkerId, game: GameId, now: Instant) -> Option<Settled<G>> {
         self.seen(worker, now);
         if !self
             .games
@@ -636,7 +642,7 @@ impl<G: Clone> Scheduler<G> {
     /// ones one at a time), and no worker holds more than its share, by
     /// threads, of the games left, leased or not (a batch it has not started
     /// is a batch another worker cannot play).
-    fn allowance(&self, worker: &str, now: Instant) -> (usize, usize) {
+    fn allowance(&self, worker: &WorkerId, now: Instant) -> (usize, usize) {
         let total_threads: u64 = self
             .workers
             .values()
@@ -677,11 +683,11 @@ impl<G: Clone> Scheduler<G> {
     /// comes first is accepted; the other holder is told to drop its copy.
     /// A generation then ends when its last game could end on any worker,
     /// not when one worker's queue does.
-    fn lend_backup(&mut self, worker: &str) -> Option<(GameId, G)> {
+    fn lend_backup(&mut self, worker: &WorkerId) -> Option<(GameId, G)> {
         if self
             .games
             .values()
-            .any(|e| e.backup.as_deref() == Some(worker))
+            .any(|e| e.backup.as_ref() == Some(worker))
         {
             return None;
         }
@@ -698,8 +704,8 @@ impl<G: Clone> Scheduler<G> {
                     && e.lease.as_ref().is_some_and(|(w, _)| w != worker)
             })
             .max_by_key(|(id, _)| **id)?;
-        e.backup = Some(worker.to_string());
-        e.holders.insert(worker.to_string());
+        e.backup = Some(worker.clone());
+        e.holders.insert(worker.clone());
         Some((*id, e.game.clone()))
     }
 }
@@ -722,6 +728,10 @@ impl<G> Entry<G> {
 mod tests {
     use super::*;
 
+    fn w(name: &str) -> WorkerId {
+        WorkerId::new(name)
+    }
+
     fn g(id: i64) -> GameId {
         GameId::new(id)
     }
@@ -736,8 +746,8 @@ mod tests {
     /// (threads each), at time `t0`.
     fn scheduler(n: i64, workers: &[(&str, u32)], t0: Instant) -> Scheduler<i64> {
         let mut s = Scheduler::new(LEASE);
-        for (w, threads) in workers {
-            s.join(w, *threads, Rank::Local, t0);
+        for (name, threads) in workers {
+            s.join(&w(name), *threads, Rank::Local, t0);
         }
         s.start_generation(RunId::new(1), None, (0..n).map(|id| (g(id), id)));
         s
@@ -751,44 +761,44 @@ mod tests {
     fn an_expired_lease_goes_to_another_worker_and_both_may_report() {
         let t0 = Instant::now();
         let mut s = scheduler(1, &[("a", 1), ("b", 1)], t0);
-        assert_eq!(ids(&s.lease("a", 8, t0).unwrap()), [0]);
+        assert_eq!(ids(&s.lease(&w("a"), 8, t0).unwrap()), [0]);
         // Before the lease runs out, nothing is left for b but a copy.
-        let b = s.lease("b", 8, at(t0, 29)).unwrap();
+        let b = s.lease(&w("b"), 8, at(t0, 29)).unwrap();
         assert_eq!(ids(&b), [0], "b is lent a copy");
         let mut s = scheduler(1, &[("a", 1), ("b", 1)], t0);
-        s.lease("a", 8, t0).unwrap();
-        s.heartbeat("b", at(t0, 29));
+        s.lease(&w("a"), 8, t0).unwrap();
+        s.heartbeat(&w("b"), at(t0, 29));
         assert_eq!(s.expire(at(t0, 29)), 0);
         assert_eq!(
             s.expire(at(t0, 30)),
             1,
             "it runs out after one lease length"
         );
-        assert_eq!(ids(&s.lease("b", 8, at(t0, 31)).unwrap()), [0]);
+        assert_eq!(ids(&s.lease(&w("b"), 8, at(t0, 31)).unwrap()), [0]);
         assert_eq!(
-            s.holding("a", g(0)),
+            s.holding(&w("a"), g(0)),
             Holding::Held(&0),
             "a may still report"
         );
-        let settled = s.accept("a", g(0), at(t0, 32)).unwrap();
+        let settled = s.accept(&w("a"), g(0), at(t0, 32)).unwrap();
         assert!(settled.generation_in);
         assert_eq!(s.generations_in(), [RunId::new(1)]);
-        assert_eq!(s.holding("b", g(0)), Holding::Unknown);
-        assert!(s.accept("b", g(0), at(t0, 33)).is_none());
-        assert_eq!(s.lease("b", 8, at(t0, 34)).unwrap().cancelled, [g(0)]);
+        assert_eq!(s.holding(&w("b"), g(0)), Holding::Unknown);
+        assert!(s.accept(&w("b"), g(0), at(t0, 33)).is_none());
+        assert_eq!(s.lease(&w("b"), 8, at(t0, 34)).unwrap().cancelled, [g(0)]);
     }
 
     #[test]
     fn a_heartbeat_keeps_a_lease() {
         let t0 = Instant::now();
         let mut s = scheduler(1, &[("a", 1)], t0);
-        s.lease("a", 8, t0).unwrap();
+        s.lease(&w("a"), 8, t0).unwrap();
         for t in (20..200).step_by(20) {
-            assert!(s.heartbeat("a", at(t0, t)));
+            assert!(s.heartbeat(&w("a"), at(t0, t)));
             assert_eq!(s.expire(at(t0, t + 1)), 0);
         }
-        assert!(!s.heartbeat("nobody", t0));
-        assert!(s.lease("nobody", 8, t0).is_none());
+        assert!(!s.heartbeat(&w("nobody"), t0));
+        assert!(s.lease(&w("nobody"), 8, t0).is_none());
     }
 
     /// `expire` scans only once the earliest deadline may have passed;
@@ -797,9 +807,9 @@ mod tests {
     fn expiry_is_exact_with_heartbeats_between_scans() {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
-        s.lease("a", 1, t0).unwrap();
-        s.lease("b", 1, at(t0, 10)).unwrap();
-        assert!(s.heartbeat("a", at(t0, 20)));
+        s.lease(&w("a"), 1, t0).unwrap();
+        s.lease(&w("b"), 1, at(t0, 10)).unwrap();
+        assert!(s.heartbeat(&w("a"), at(t0, 20)));
         assert_eq!(s.expire(at(t0, 30)), 0, "a's lease runs to 50 now");
         assert_eq!(s.expire(at(t0, 40)), 1, "b's, from 10, ran out at 40");
         assert_eq!(s.expire(at(t0, 49)), 0);
@@ -811,11 +821,11 @@ mod tests {
     fn a_game_is_reported_only_by_a_worker_that_held_it() {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
-        let a = ids(&s.lease("a", 1, t0).unwrap());
-        assert_eq!(s.holding("b", g(a[0])), Holding::NotHeld);
-        assert!(s.accept("b", g(a[0]), t0).is_none());
-        assert_eq!(s.holding("a", g(99)), Holding::Unknown);
-        assert!(s.accept("a", g(a[0]), t0).is_some());
+        let a = ids(&s.lease(&w("a"), 1, t0).unwrap());
+        assert_eq!(s.holding(&w("b"), g(a[0])), Holding::NotHeld);
+        assert!(s.accept(&w("b"), g(a[0]), t0).is_none());
+        assert_eq!(s.holding(&w("a"), g(99)), Holding::Unknown);
+        assert!(s.accept(&w("a"), g(a[0]), t0).is_some());
     }
 
     #[test]
@@ -824,17 +834,17 @@ mod tests {
         let mut s = scheduler(100, &[("a", 1), ("b", 3)], t0);
         // a's share: a quarter of what is left; the batch: the waiting games
         // over twice the threads.
-        let a = s.lease("a", 1000, t0).unwrap();
+        let a = s.lease(&w("a"), 1000, t0).unwrap();
         assert_eq!(a.games.len(), 13, "100 waiting × 1 / (2 × 4), rounded up");
-        let b = s.lease("b", 1000, t0).unwrap();
+        let b = s.lease(&w("b"), 1000, t0).unwrap();
         assert_eq!(b.games.len(), 33, "87 × 3 / 8");
         // a holds 13 of 100 left: its share is 25, so at most 12 more.
-        let again = s.lease("a", 1000, t0).unwrap();
+        let again = s.lease(&w("a"), 1000, t0).unwrap();
         assert_eq!(again.games.len(), 7, "54 × 1 / 8");
         // The last games go one at a time.
         let mut s = scheduler(3, &[("a", 1), ("b", 1)], t0);
-        assert_eq!(s.lease("a", 8, t0).unwrap().games.len(), 1);
-        assert_eq!(s.lease("b", 8, t0).unwrap().games.len(), 1);
+        assert_eq!(s.lease(&w("a"), 8, t0).unwrap().games.len(), 1);
+        assert_eq!(s.lease(&w("b"), 8, t0).unwrap().games.len(), 1);
     }
 
     #[test]
@@ -843,7 +853,7 @@ mod tests {
         let mut s = scheduler(40, &[("a", 1), ("gone", 7)], t0);
         // At t0 + 31 s "gone" is not live: a's share is all of it.
         assert_eq!(s.workers_seen(at(t0, 31)), 0);
-        assert_eq!(s.lease("a", 1000, at(t0, 31)).unwrap().games.len(), 20);
+        assert_eq!(s.lease(&w("a"), 1000, at(t0, 31)).unwrap().games.len(), 20);
         assert_eq!(s.workers_seen(at(t0, 31)), 1);
     }
 
@@ -851,17 +861,17 @@ mod tests {
     fn concurrent_runs_take_turns_and_exhibitions_come_last() {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
-        s.join("a", 1, Rank::Local, t0);
+        s.join(&w("a"), 1, Rank::Local, t0);
         s.start_generation(RunId::new(1), None, (0..4).map(|id| (g(id), id)));
         s.start_generation(RunId::new(2), None, (10..14).map(|id| (g(id), id)));
         assert!(s.queue_exhibition(RunId::new(1), g(99), 99));
         assert!(!s.queue_exhibition(RunId::new(1), g(99), 99), "queued once");
         let mut order = Vec::new();
         for t in 0..9 {
-            let lease = s.lease("a", 1, at(t0, t)).unwrap();
+            let lease = s.lease(&w("a"), 1, at(t0, t)).unwrap();
             for (id, _) in lease.games {
                 order.push(id.get());
-                s.accept("a", id, at(t0, t));
+                s.accept(&w("a"), id, at(t0, t));
             }
         }
         assert_eq!(order, [0, 10, 1, 11, 2, 12, 3, 13, 99]);
@@ -872,43 +882,47 @@ mod tests {
     fn a_paused_run_is_not_leased_nor_lent_and_its_games_stay_queued() {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
-        assert_eq!(s.lease("a", 1, t0).unwrap().games.len(), 1);
+        assert_eq!(s.lease(&w("a"), 1, t0).unwrap().games.len(), 1);
         s.set_paused(RunId::new(1), true);
         assert!(
-            s.lease("b", 8, t0).unwrap().games.is_empty(),
+            s.lease(&w("b"), 8, t0).unwrap().games.is_empty(),
             "no copy either"
         );
-        s.accept("a", g(0), t0).unwrap();
+        s.accept(&w("a"), g(0), t0).unwrap();
         assert!(s.generations_in().is_empty());
         s.set_paused(RunId::new(1), false);
-        assert_eq!(ids(&s.lease("b", 8, t0).unwrap()), [1]);
+        assert_eq!(ids(&s.lease(&w("b"), 8, t0).unwrap()), [1]);
         // A new generation keeps the pause state.
         s.set_paused(RunId::new(1), true);
         s.start_generation(RunId::new(1), None, [(g(5), 5)]);
-        assert!(s.lease("b", 8, t0).unwrap().games.is_empty());
+        assert!(s.lease(&w("b"), 8, t0).unwrap().games.is_empty());
     }
 
     #[test]
     fn an_idle_worker_is_lent_one_copy_of_the_game_queued_last() {
         let t0 = Instant::now();
         let mut s = scheduler(3, &[("a", 3)], t0);
-        assert_eq!(ids(&s.lease("a", 3, t0).unwrap()), [0, 1]);
-        assert_eq!(ids(&s.lease("a", 3, t0).unwrap()), [2]);
-        s.join("b", 1, Rank::Local, t0);
-        s.join("c", 1, Rank::Local, t0);
+        assert_eq!(ids(&s.lease(&w("a"), 3, t0).unwrap()), [0, 1]);
+        assert_eq!(ids(&s.lease(&w("a"), 3, t0).unwrap()), [2]);
+        s.join(&w("b"), 1, Rank::Local, t0);
+        s.join(&w("c"), 1, Rank::Local, t0);
         assert_eq!(
-            ids(&s.lease("b", 1, t0).unwrap()),
+            ids(&s.lease(&w("b"), 1, t0).unwrap()),
             [2],
             "a copy of the last"
         );
         assert!(
-            s.lease("b", 1, t0).unwrap().games.is_empty(),
+            s.lease(&w("b"), 1, t0).unwrap().games.is_empty(),
             "one at a time"
         );
-        assert_eq!(ids(&s.lease("c", 1, t0).unwrap()), [1], "one copy a game");
+        assert_eq!(
+            ids(&s.lease(&w("c"), 1, t0).unwrap()),
+            [1],
+            "one copy a game"
+        );
         // b's copy comes in first: a is told to drop its own.
-        assert!(s.accept("b", g(2), t0).is_some());
-        assert_eq!(s.lease("a", 3, t0).unwrap().cancelled, [g(2)]);
+        assert!(s.accept(&w("b"), g(2), t0).is_some());
+        assert_eq!(s.lease(&w("a"), 3, t0).unwrap().cancelled, [g(2)]);
     }
 
     #[test]
@@ -917,8 +931,8 @@ mod tests {
         let mut s = scheduler(2, &[("a", 1)], t0);
         s.queue_exhibition(RunId::new(1), g(97), 97);
         s.remove_run(RunId::new(1));
-        assert_eq!(s.holding("a", g(0)), Holding::Unknown);
-        assert_eq!(ids(&s.lease("a", 8, t0).unwrap()), [97]);
+        assert_eq!(s.holding(&w("a"), g(0)), Holding::Unknown);
+        assert_eq!(ids(&s.lease(&w("a"), 8, t0).unwrap()), [97]);
         assert!(s.generations_in().is_empty());
     }
 
@@ -926,18 +940,18 @@ mod tests {
     fn a_held_result_waits_for_a_worker_that_has_not_played_the_game() {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
-        s.join("u", 1, Rank::Untrusted, t0);
-        s.join("v", 1, Rank::Untrusted, t0);
+        s.join(&w("u"), 1, Rank::Untrusted, t0);
+        s.join(&w("v"), 1, Rank::Untrusted, t0);
         s.start_generation(RunId::new(1), None, [(g(0), 0)]);
-        assert_eq!(ids(&s.lease("u", 1, t0).unwrap()), [0]);
-        assert!(s.claim("u", g(0)), "u's result is held");
-        assert!(!s.claim("v", g(0)), "v does not hold it");
+        assert_eq!(ids(&s.lease(&w("u"), 1, t0).unwrap()), [0]);
+        assert!(s.claim(&w("u"), g(0)), "u's result is held");
+        assert!(!s.claim(&w("v"), g(0)), "v does not hold it");
         assert!(
-            s.lease("u", 1, t0).unwrap().games.is_empty(),
+            s.lease(&w("u"), 1, t0).unwrap().games.is_empty(),
             "not to u again"
         );
-        assert_eq!(ids(&s.lease("v", 1, t0).unwrap()), [0]);
-        let settled = s.accept("v", g(0), t0).unwrap();
+        assert_eq!(ids(&s.lease(&w("v"), 1, t0).unwrap()), [0]);
+        let settled = s.accept(&w("v"), g(0), t0).unwrap();
         assert!(settled.generation_in);
     }
 
@@ -945,53 +959,53 @@ mod tests {
     fn a_check_goes_to_the_best_rank_live_and_exhibitions_to_trusted_workers() {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
-        s.join("u", 1, Rank::Untrusted, t0);
-        s.join("v", 1, Rank::Untrusted, t0);
-        s.join("local", 1, Rank::Local, t0);
+        s.join(&w("u"), 1, Rank::Untrusted, t0);
+        s.join(&w("v"), 1, Rank::Untrusted, t0);
+        s.join(&w("local"), 1, Rank::Local, t0);
         s.start_generation(RunId::new(1), None, [(g(0), 0)]);
-        s.lease("u", 1, t0).unwrap();
-        s.claim("u", g(0));
+        s.lease(&w("u"), 1, t0).unwrap();
+        s.claim(&w("u"), g(0));
         // v is untrusted and a local worker is live: the check is not v's.
-        assert!(s.lease("v", 1, t0).unwrap().games.is_empty());
-        assert_eq!(s.best_live_rank(&["u"], t0), Some(Rank::Local));
-        assert_eq!(ids(&s.lease("local", 1, t0).unwrap()), [0]);
+        assert!(s.lease(&w("v"), 1, t0).unwrap().games.is_empty());
+        assert_eq!(s.best_live_rank(&[&w("u")], t0), Some(Rank::Local));
+        assert_eq!(ids(&s.lease(&w("local"), 1, t0).unwrap()), [0]);
         // Once the local worker is gone (not seen for a lease length), v may.
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
-        s.join("local", 1, Rank::Local, t0);
-        s.join("u", 1, Rank::Untrusted, at(t0, 40));
-        s.join("v", 1, Rank::Untrusted, at(t0, 40));
+        s.join(&w("local"), 1, Rank::Local, t0);
+        s.join(&w("u"), 1, Rank::Untrusted, at(t0, 40));
+        s.join(&w("v"), 1, Rank::Untrusted, at(t0, 40));
         s.start_generation(RunId::new(1), None, [(g(0), 0)]);
-        s.lease("u", 1, at(t0, 40)).unwrap();
-        s.claim("u", g(0));
-        assert_eq!(ids(&s.lease("v", 1, at(t0, 41)).unwrap()), [0]);
+        s.lease(&w("u"), 1, at(t0, 40)).unwrap();
+        s.claim(&w("u"), g(0));
+        assert_eq!(ids(&s.lease(&w("v"), 1, at(t0, 41)).unwrap()), [0]);
         // Exhibitions: not for untrusted workers.
         assert!(s.queue_exhibition(RunId::new(1), g(99), 99));
-        assert!(s.lease("u", 8, at(t0, 42)).unwrap().games.is_empty());
-        s.set_rank("u", Rank::Trusted);
-        assert_eq!(ids(&s.lease("u", 8, at(t0, 42)).unwrap()), [99]);
+        assert!(s.lease(&w("u"), 8, at(t0, 42)).unwrap().games.is_empty());
+        s.set_rank(&w("u"), Rank::Trusted);
+        assert_eq!(ids(&s.lease(&w("u"), 8, at(t0, 42)).unwrap()), [99]);
     }
 
     #[test]
     fn a_check_of_an_accepted_result_is_played_by_another_worker() {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
-        s.join("t", 1, Rank::Trusted, t0);
-        s.join("w", 1, Rank::Trusted, t0);
+        s.join(&w("t"), 1, Rank::Trusted, t0);
+        s.join(&w("w"), 1, Rank::Trusted, t0);
         s.start_generation(RunId::new(1), None, [(g(0), 0), (g(1), 1)]);
-        assert_eq!(ids(&s.lease("t", 1, t0).unwrap()), [0]);
-        assert!(s.accept("t", g(0), t0).is_some());
-        assert!(s.queue_check(RunId::new(1), g(0), 0, "t", &[]));
-        assert!(!s.queue_check(RunId::new(1), g(0), 0, "t", &[]), "once");
+        assert_eq!(ids(&s.lease(&w("t"), 1, t0).unwrap()), [0]);
+        assert!(s.accept(&w("t"), g(0), t0).is_some());
+        assert!(s.queue_check(RunId::new(1), g(0), 0, &w("t"), &[]));
+        assert!(!s.queue_check(RunId::new(1), g(0), 0, &w("t"), &[]), "once");
         assert_eq!(s.checks_pending(), 1);
         // Tournament games first; the check is not t's to play.
-        assert_eq!(ids(&s.lease("t", 2, t0).unwrap()), [1]);
-        assert_eq!(ids(&s.lease("w", 2, t0).unwrap()), [0]);
-        assert!(s.accept("w", g(0), t0).is_some());
+        assert_eq!(ids(&s.lease(&w("t"), 2, t0).unwrap()), [1]);
+        assert_eq!(ids(&s.lease(&w("w"), 2, t0).unwrap()), [0]);
+        assert!(s.accept(&w("w"), g(0), t0).is_some());
         assert_eq!(s.checks_pending(), 0);
         // A finished run's checks stand.
-        s.queue_check(RunId::new(1), g(0), 0, "w", &["late".to_string()]);
+        s.queue_check(RunId::new(1), g(0), 0, &w("w"), &[w("late")]);
         assert_eq!(
-            s.holding("late", g(0)),
+            s.holding(&w("late"), g(0)),
             Holding::Held(&0),
             "a copy's holder may report"
         );
@@ -1003,14 +1017,14 @@ mod tests {
     fn a_quarantined_worker_loses_its_leases_and_cannot_lease() {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("liar", 1), ("b", 1)], t0);
-        assert_eq!(ids(&s.lease("liar", 1, t0).unwrap()), [0]);
-        s.quarantine("liar");
-        assert!(!s.knows("liar"));
-        assert!(s.lease("liar", 1, t0).is_none());
-        assert_eq!(s.holding("liar", g(0)), Holding::NotHeld);
+        assert_eq!(ids(&s.lease(&w("liar"), 1, t0).unwrap()), [0]);
+        s.quarantine(&w("liar"));
+        assert!(!s.knows(&w("liar")));
+        assert!(s.lease(&w("liar"), 1, t0).is_none());
+        assert_eq!(s.holding(&w("liar"), g(0)), Holding::NotHeld);
         assert_eq!(s.leases_outstanding(), 0);
         assert_eq!(
-            ids(&s.lease("b", 2, t0).unwrap()),
+            ids(&s.lease(&w("b"), 2, t0).unwrap()),
             [0],
             "its game comes back first"
         );

@@ -1,8 +1,8 @@
 //! The identities evoctf's parts share, defined once: the core, the
 //! scheduler, the store and the wire all speak these types, and only the
 //! edges (a wire message, a SQL row, a URL) see the number or the text
-//! inside: [`GameId`], [`RunId`], [`GenomeId`], and [`Player`] (who plays
-//! a side).
+//! inside: [`GameId`], [`RunId`], [`WorkerId`], [`GenomeId`], and
+//! [`Player`] (who plays a side).
 //!
 //! No I/O and no dependency beside `serde`; with the `sqlx` feature, each
 //! id encodes to and decodes from SQLite as the integer it is (the store
@@ -80,6 +80,45 @@ impl FromStr for RunId {
             kind: "run id",
             text: text.to_string(),
         })
+    }
+}
+
+/// A worker's id: given by the coordinator at join (`w<n>-<pid>`), sent
+/// back by the worker with every call (`worker_id` on the wire),
+/// `workers.id` and `games.worker` in the store. Any text may name one;
+/// only those the coordinator gave name a worker it knows.
+#[derive(
+    Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
+)]
+#[serde(transparent)]
+#[cfg_attr(feature = "sqlx", derive(sqlx::Type), sqlx(transparent))]
+pub struct WorkerId(String);
+
+impl WorkerId {
+    pub fn new(id: impl Into<String>) -> WorkerId {
+        WorkerId(id.into())
+    }
+
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl fmt::Display for WorkerId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::borrow::Borrow<str> for WorkerId {
+    fn borrow(&self) -> &str {
+        &self.0
+    }
+}
+
+impl From<&str> for WorkerId {
+    fn from(id: &str) -> WorkerId {
+        WorkerId(id.to_string())
     }
 }
 

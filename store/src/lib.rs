@@ -35,7 +35,7 @@ macro_rules! outcome_columns {
 use arena::{Outcome, TeamStats, Winner};
 use dispatch::GameKind;
 use evolution::{GenerationStats, RunConfig, genome_hash};
-use ids::{GameId, GenomeId, Player, RunId};
+use ids::{GameId, GenomeId, Player, RunId, WorkerId};
 use neural::Genome;
 use sqlx::SqlitePool;
 use sqlx::sqlite::{
@@ -150,7 +150,7 @@ pub struct AcceptedResult {
     pub game: GameId,
     /// The worker whose word it is (with `verified`, the last of the
     /// workers that agreed).
-    pub worker: String,
+    pub worker: WorkerId,
     pub outcome: Outcome,
     /// Two workers agreed on it.
     pub verified: bool,
@@ -239,7 +239,7 @@ pub struct GenerationRow {
 
 #[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct WorkerRow {
-    pub id: String,
+    pub id: WorkerId,
     pub name: String,
     #[sqlx(try_from = "i64")]
     pub threads: u32,
@@ -263,7 +263,7 @@ pub struct RollbackRow {
     /// The generation the run went back to (it plays it again).
     #[sqlx(try_from = "i64")]
     pub to_generation: u32,
-    pub worker: String,
+    pub worker: WorkerId,
     pub reason: String,
     pub at: String,
 }
@@ -733,7 +733,7 @@ impl Store {
     pub async fn check_result(
         &self,
         game: GameId,
-        worker: &str,
+        worker: &WorkerId,
         outcome: &Outcome,
     ) -> Result<Recorded> {
         let existing: Option<OutcomeRecord> = sqlx::query_as(concat!(
@@ -756,7 +756,7 @@ impl Store {
     pub async fn record_violation(
         &self,
         game: GameId,
-        worker: &str,
+        worker: &WorkerId,
         reported: &Outcome,
         accepted: &Outcome,
     ) -> Result<()> {
@@ -1035,7 +1035,7 @@ impl Store {
         .await?)
     }
 
-    pub async fn upsert_worker(&self, id: &str, name: &str, threads: u32) -> Result<()> {
+    pub async fn upsert_worker(&self, id: &WorkerId, name: &str, threads: u32) -> Result<()> {
         sqlx::query(
             "INSERT INTO workers (id, name, threads) VALUES (?, ?, ?)
              ON CONFLICT (id) DO UPDATE SET last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
@@ -1267,7 +1267,7 @@ impl Store {
     }
 
     /// Marks a worker quarantined (kept across restarts).
-    pub async fn quarantine_worker(&self, id: &str, reason: &str) -> Result<()> {
+    pub async fn quarantine_worker(&self, id: &WorkerId, reason: &str) -> Result<()> {
         sqlx::query(
             "UPDATE workers SET quarantined_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now'),
              quarantine_reason = ? WHERE id = ? AND quarantined_at IS NULL",
@@ -1298,7 +1298,7 @@ impl Store {
     /// again; the rollback is recorded. Exhibition results the worker
     /// reported are cleared (and the absolute-fitness measurements made of
     /// them) to be played again.
-    pub async fn discard_worker(&self, worker: &str, reason: &str) -> Result<Vec<Discarded>> {
+    pub async fn discard_worker(&self, worker: &WorkerId, reason: &str) -> Result<Vec<Discarded>> {
         let mut tx = self.write().await?;
         let runs: Vec<(RunId, u32, u32)> = sqlx::query_as(
             "SELECT g.run_id, MIN(g.generation), r.generations_done

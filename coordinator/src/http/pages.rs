@@ -44,7 +44,7 @@ pub(super) async fn run(
         .map(|r| dashboard::pages::RollbackLine {
             from: r.from_generation,
             to: r.to_generation,
-            worker: r.worker,
+            worker: r.worker.to_string(),
             reason: r.reason,
             at: r.at,
         })

@@ -330,7 +330,7 @@ impl From<RollbackRow> for RollbackView {
             run: r.run,
             from_generation: r.from_generation,
             to_generation: r.to_generation,
-            worker: r.worker,
+            worker: r.worker.to_string(),
             reason: r.reason,
             at: r.at,
         }

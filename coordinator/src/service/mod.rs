@@ -14,7 +14,7 @@
 //! planned and queued) and `trust` (whose word counts, spot checks, who
 //! decides a disagreement, quarantine).
 
-use crate::game::{GameId, GameKind, GenomeId, RunId};
+use crate::game::{GameId, GameKind, GenomeId, RunId, WorkerId};
 use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
@@ -180,14 +180,14 @@ struct State {
     unstored: HashMap<GameId, (u64, AcceptedResult)>,
     accepted_seq: u64,
     /// Genomes already sent to each worker (with a lease): not sent again.
-    sent: HashMap<String, HashSet<String>>,
+    sent: HashMap<WorkerId, HashSet<String>>,
     /// The genomes of every current population, by id, ready to send.
     genomes: HashMap<String, Arc<v1::GenomeBody>>,
     /// Whose word counts: votes, checks, quarantines (ranks are the
     /// scheduler's).
     referee: Referee,
     /// Quarantines whose results the driver has still to discard.
-    quarantine_due: Vec<(String, String)>,
+    quarantine_due: Vec<(WorkerId, String)>,
     /// Runs whose generation's close could not be stored (the disk was
     /// full): read again from the store once there is space.
     reload_due: BTreeSet<RunId>,
@@ -234,7 +234,7 @@ pub enum Event {
         run: RunId,
         from: u32,
         to: u32,
-        worker: String,
+        worker: WorkerId,
     },
     /// A replay of one of the champion's games of `generation` is stored
     /// (`GET /api/runs/{run}/replay` has it).
@@ -516,9 +516,9 @@ impl Coordinator {
 
     /// A new worker id, for a worker playing `threads` games at once whose
     /// word counts as `rank` says.
-    pub fn register_worker(&self, threads: u32, rank: Rank) -> String {
+    pub fn register_worker(&self, threads: u32, rank: Rank) -> WorkerId {
         let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
-        let id = format!("w{n}-{:x}", std::process::id());
+        let id = WorkerId::new(format!("w{n}-{:x}", std::process::id()));
         let mut s = self.lock();
         let State { sched, referee, .. } = &mut *s;
         referee.join(sched, &id, threads, rank, Instant::now());
@@ -639,14 +639,14 @@ impl Coordinator {
     }
 
     /// Why `worker` is quarantined, if it is.
-    pub fn quarantined(&self, worker: &str) -> Option<String> {
+    pub fn quarantined(&self, worker: &WorkerId) -> Option<String> {
         self.lock().referee.quarantined(worker).map(str::to_string)
     }
 
     /// How far `worker`'s word counts now: `local`, `trusted`,
     /// `untrusted` or `quarantined` (`None`: not seen since this
     /// coordinator started).
-    pub fn trust_of(&self, worker: &str) -> Option<&'static str> {
+    pub fn trust_of(&self, worker: &WorkerId) -> Option<&'static str> {
         let s = self.lock();
         if s.referee.quarantined(worker).is_some() {
             return Some("quarantined");
@@ -659,12 +659,12 @@ impl Coordinator {
     }
 
     /// Whether `worker` has joined (since this coordinator started).
-    pub fn knows(&self, worker: &str) -> bool {
+    pub fn knows(&self, worker: &WorkerId) -> bool {
         self.lock().sched.knows(worker)
     }
 
     /// Whether `worker` is known; refreshes its heartbeat and its leases.
-    pub fn heartbeat(&self, worker: &str) -> bool {
+    pub fn heartbeat(&self, worker: &WorkerId) -> bool {
         self.lock().sched.heartbeat(worker, Instant::now())
     }
 
@@ -693,7 +693,12 @@ impl Coordinator {
     /// Like [`Coordinator::lease`], but when nothing is waiting, waits up to
     /// `wait` for games to appear (a long poll: no worker sleeps while work
     /// is ready).
-    pub async fn lease_or_wait(&self, worker: &str, max: usize, wait: Duration) -> Option<Lease> {
+    pub async fn lease_or_wait(
+        &self,
+        worker: &WorkerId,
+        max: usize,
+        wait: Duration,
+    ) -> Option<Lease> {
         let deadline = tokio::time::Instant::now() + wait;
         loop {
             let ready = self.available.notified();
@@ -715,7 +720,7 @@ impl Coordinator {
     /// Leases up to `max` games to `worker`, taking them from the running
     /// runs in turn, with the genomes they need that this worker was not
     /// sent before. `None` if the worker is unknown (it must join again).
-    pub fn lease(&self, worker: &str, max: usize) -> Option<Lease> {
+    pub fn lease(&self, worker: &WorkerId, max: usize) -> Option<Lease> {
         let mut s = self.lock();
         let now = Instant::now();
         if self.storage_full() {
@@ -793,9 +798,13 @@ fn refresh_genomes(s: &mut State) {
 
 /// The genomes of `specs` that `worker` was not sent before and that are at
 /// hand (any other it lacks, it fetches), marked as sent.
-fn genomes_to_send(s: &mut State, worker: &str, specs: &[v1::GameSpec]) -> Vec<v1::GenomeBody> {
+fn genomes_to_send(
+    s: &mut State,
+    worker: &WorkerId,
+    specs: &[v1::GameSpec],
+) -> Vec<v1::GenomeBody> {
     let State { sent, genomes, .. } = s;
-    let sent = sent.entry(worker.to_string()).or_default();
+    let sent = sent.entry(worker.clone()).or_default();
     if sent.len() > SENT_LIMIT {
         sent.clear();
     }

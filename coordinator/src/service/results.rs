@@ -9,7 +9,11 @@ use dispatch::referee::{Counted, Effect, Judgement};
 impl Coordinator {
     /// Validates and stores reported results. A result acknowledged as
     /// accepted is committed.
-    pub async fn report(self: &Arc<Self>, worker: &str, all: &[Reported]) -> Result<Vec<Verdict>> {
+    pub async fn report(
+        self: &Arc<Self>,
+        worker: &WorkerId,
+        all: &[Reported],
+    ) -> Result<Vec<Verdict>> {
         let verdicts = self.report_all(worker, all).await;
         if let Err(e) = &verdicts {
             self.note_full(e);
@@ -19,7 +23,7 @@ impl Coordinator {
 
     pub(super) async fn report_all(
         self: &Arc<Self>,
-        worker: &str,
+        worker: &WorkerId,
         all: &[Reported],
     ) -> Result<Vec<Verdict>> {
         let verdicts = self.accept_results(worker, all).await?;
@@ -40,7 +44,7 @@ impl Coordinator {
     /// buffered and acknowledged once stored.
     pub(super) async fn accept_results(
         self: &Arc<Self>,
-        worker: &str,
+        worker: &WorkerId,
         results: &[Reported],
     ) -> Result<Vec<Verdict>> {
         let mut verdicts = vec![Verdict::Duplicate; results.len()];
@@ -225,7 +229,7 @@ impl Coordinator {
             self.counters.violations.fetch_add(1, Ordering::Relaxed);
             tracing::error!(
                 game = game.get(),
-                worker,
+                worker = %worker,
                 ?stored,
                 ?reported,
                 "determinism violation: a duplicate result disagrees with the accepted one"
@@ -380,11 +384,11 @@ fn apply_effects(s: &mut State) -> Vec<GameId> {
                 None => verified_later.push(game),
             },
             Effect::Quarantined { worker, reason } => {
-                tracing::error!(worker, reason = %reason, "worker quarantined");
+                tracing::error!(worker = %worker, reason = %reason, "worker quarantined");
                 s.quarantine_due.push((worker, reason));
             }
             Effect::Trusted { worker, agreed } => {
-                tracing::info!(worker, agreed, "worker trusted");
+                tracing::info!(worker = %worker, agreed, "worker trusted");
             }
             Effect::Disagreement { game, votes } => tracing::warn!(
                 game = game.get(),
@@ -397,7 +401,7 @@ fn apply_effects(s: &mut State) -> Vec<GameId> {
             ),
             Effect::Alone { game, worker } => tracing::warn!(
                 game = game.get(),
-                worker,
+                worker = %worker,
                 "an untrusted worker's result waits for another worker to check it, and no other worker is live: start one (or a local worker), or trust workers at join with --trust-after 0"
             ),
         }
