@@ -501,7 +501,7 @@ impl<G: Clone> Scheduler<G> {
     pub fn best_live_rank(&self, voted: &[&WorkerId], now: Instant) -> Option<Rank> {
         self.workers
             .iter()
-            .filter(|(w, k)| !voted.contains(&w) && self.live(k, now))
+            .filter(|(w, k)| !voted.contains(w) && self.live(k, now))
             .map(|(_, k)| k.rank)
             .max()
     }
