@@ -11,77 +11,66 @@
 use std::fmt;
 use std::str::FromStr;
 
-/// A game's id: one id space for every kind of game (a tournament's, a
-/// replay's, an absolute-fitness measurement's), numbered by the
-/// coordinator: `games.id` in the store, `game_id` on the wire.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
-)]
-#[serde(transparent)]
-#[cfg_attr(feature = "sqlx", derive(sqlx::Type), sqlx(transparent))]
-pub struct GameId(i64);
+/// A numbered id: a newtype over `i64` with a private field, made with
+/// `new` and read with `get` at the edges, shown and parsed as its number,
+/// serialised transparently and (with `sqlx`) stored as the integer.
+macro_rules! numbered_id {
+    ($(#[$doc:meta])* $name:ident, $kind:literal) => {
+        $(#[$doc])*
+        #[derive(
+            Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize,
+            serde::Deserialize,
+        )]
+        #[serde(transparent)]
+        #[cfg_attr(feature = "sqlx", derive(sqlx::Type), sqlx(transparent))]
+        pub struct $name(i64);
 
-impl GameId {
-    /// The game numbered `n` (the coordinator numbers games; a wire
-    /// message or a row names one by its number).
-    pub const fn new(n: i64) -> GameId {
-        GameId(n)
-    }
+        impl $name {
+            #[doc = concat!("The ", $kind, " numbered `n`.")]
+            pub const fn new(n: i64) -> $name {
+                $name(n)
+            }
 
-    /// Its number, for the edges that speak numbers (the wire, a URL).
-    pub const fn get(self) -> i64 {
-        self.0
-    }
+            /// Its number, for the edges that speak numbers (the wire, a
+            /// URL, a log line).
+            pub const fn get(self) -> i64 {
+                self.0
+            }
+        }
 
-    /// The id after this one.
-    pub const fn next(self) -> GameId {
-        GameId(self.0 + 1)
-    }
+        impl fmt::Display for $name {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                self.0.fmt(f)
+            }
+        }
+
+        impl FromStr for $name {
+            type Err = BadId;
+
+            fn from_str(text: &str) -> Result<$name, BadId> {
+                text.parse().map($name).map_err(|_| BadId {
+                    kind: concat!($kind, " id"),
+                    text: text.to_string(),
+                })
+            }
+        }
+    };
 }
 
-impl fmt::Display for GameId {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        self.0.fmt(f)
-    }
-}
+numbered_id!(
+    /// A game's id: one id space for every kind of game (a tournament's, a
+    /// replay's, an absolute-fitness measurement's), numbered by the
+    /// coordinator: `games.id` in the store, `game_id` on the wire.
+    GameId,
+    "game"
+);
 
-/// A run's id: `runs.id` in the store, `{id}` in the API's paths, `run`
-/// in its events.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize, serde::Deserialize,
-)]
-#[serde(transparent)]
-#[cfg_attr(feature = "sqlx", derive(sqlx::Type), sqlx(transparent))]
-pub struct RunId(i64);
-
-impl RunId {
-    /// The run numbered `n` (the store numbers runs).
-    pub const fn new(n: i64) -> RunId {
-        RunId(n)
-    }
-
-    /// Its number, for the edges that speak numbers (a URL, a log line).
-    pub const fn get(self) -> i64 {
-        self.0
-    }
-}
-
-impl fmt::Display for RunId {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        self.0.fmt(f)
-    }
-}
-
-impl FromStr for RunId {
-    type Err = BadId;
-
-    fn from_str(text: &str) -> Result<RunId, BadId> {
-        text.parse().map(RunId).map_err(|_| BadId {
-            kind: "run id",
-            text: text.to_string(),
-        })
-    }
-}
+numbered_id!(
+    /// A run's id, numbered by the store: `runs.id`, `{id}` in the API's
+    /// paths, `run` in its events.
+    RunId,
+    "run"
+);
 
 /// A worker's id: given by the coordinator at join (`w<n>-<pid>`), sent
 /// back by the worker with every call (`worker_id` on the wire),
@@ -137,17 +126,6 @@ impl fmt::Display for BadId {
 }
 
 impl std::error::Error for BadId {}
-
-impl FromStr for GameId {
-    type Err = BadId;
-
-    fn from_str(text: &str) -> Result<GameId, BadId> {
-        text.parse().map(GameId).map_err(|_| BadId {
-            kind: "game id",
-            text: text.to_string(),
-        })
-    }
-}
 
 /// A genome's id: the SHA-256 of its canonical `evoctf-genome/1` JSON,
 /// as 64 lowercase hex digits (`evolution::genome_id` computes it). Made
@@ -259,12 +237,19 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_game_id_reads_back_from_its_text_and_its_json() {
+    fn numbered_ids_read_back_from_their_text_and_their_json() {
         let id = GameId::new(42);
         assert_eq!(id.to_string().parse::<GameId>(), Ok(id));
         assert_eq!(serde_json::to_string(&id).unwrap(), "42");
         assert_eq!(serde_json::from_str::<GameId>("42").unwrap(), id);
-        assert_eq!(id.next().get(), 43);
+        assert_eq!(id.get(), 42);
+        let run = RunId::new(7);
+        assert_eq!(run.to_string().parse::<RunId>(), Ok(run));
+        assert_eq!(serde_json::to_string(&run).unwrap(), "7");
+        assert_eq!(
+            "x".parse::<RunId>().unwrap_err().to_string(),
+            "\"x\" is not a run id (a whole number)"
+        );
         let bad = "4x2".parse::<GameId>().unwrap_err();
         assert_eq!(bad.to_string(), "\"4x2\" is not a game id (a whole number)");
     }
