@@ -711,7 +711,11 @@ impl Coordinator {
             }
             // Woken when games are queued or leases expire; else at the
             // next lease's deadline (it may expire into this lease).
-            let expiry = self.lock().sched.poll_timeout().map(Into::into);
+            // (While the disk is full nothing expires: no deadline then.)
+            let expiry = match self.storage_full() {
+                true => None,
+                false => self.lock().sched.poll_timeout().map(Into::into),
+            };
             let _ =
                 tokio::time::timeout_at(expiry.map_or(deadline, |t| deadline.min(t)), ready).await;
         }
@@ -731,7 +735,13 @@ impl Coordinator {
         self.counters
             .leases_expired
             .fetch_add(expired as u64, Ordering::Relaxed);
+        let idle = s.sched.poll_timeout().is_none();
         let lease = s.sched.lease(worker, max, now)?;
+        if idle && s.sched.poll_timeout().is_some() {
+            // The driver sleeps without a deadline while no lease is out:
+            // it is to expire this one if it runs out.
+            self.wake.notify_one();
+        }
         let games: Vec<v1::GameSpec> = lease.games.into_iter().map(|(_, g)| g.spec).collect();
         let genomes = genomes_to_send(&mut s, worker, &games);
         Some(Lease {

@@ -69,6 +69,9 @@ impl Coordinator {
         // and results of any kind.
         let mut accepted = 0;
         let mut buffered = 0;
+        // Whether a judgement other than a result that counts moved the
+        // scheduler's queues.
+        let mut moved = false;
         let quarantined;
         let verified_later;
         let seq = {
@@ -141,16 +144,22 @@ impl Coordinator {
                     settled,
                 } = match judgement {
                     Judgement::Counts(counted) => counted,
+                    // Each of these may have handed a game to another
+                    // worker (a held vote, a check that disagrees) or
+                    // settled one (a check): waiting workers look again.
                     Judgement::Held => {
                         verdicts[i] = Verdict::Held;
+                        moved = true;
                         continue;
                     }
                     Judgement::Duplicate => {
                         verdicts[i] = Verdict::Duplicate;
+                        moved = true;
                         continue;
                     }
                     Judgement::Rejected(reason) => {
                         verdicts[i] = Verdict::Rejected(reason);
+                        moved = true;
                         continue;
                     }
                 };
@@ -209,8 +218,8 @@ impl Coordinator {
         if !finished_runs.is_empty() {
             self.wake.notify_one();
         }
-        if buffered > 0 {
-            // Shares changed: a worker waiting on its share may lease again.
+        if buffered > 0 || moved || quarantined {
+            // Shares or queues changed: a worker waiting may lease again.
             self.available.notify_waiters();
         }
         for (i, game, outcome) in to_check {
