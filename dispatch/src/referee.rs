@@ -276,10 +276,17 @@ impl Referee {
             && kind.is_tournament()
             && !verified
             && spot_checked(self.seed, game, worker, self.verification.spot_check);
-        // Whoever else holds a copy is told it need not finish it. (A
-        // worker quarantined by its own vote holds the game no more: it is
-        // played again.)
-        let Some(settled) = sched.accept(worker, game, now) else {
+        // Whoever else holds a copy is told it need not finish it. A
+        // worker quarantined by its own vote holds the game no more: the
+        // result that was agreed on settles it on the word of whoever gave
+        // it (else it would be lost, and the game go back to a queue that
+        // the agreeing voters may no longer lease it from).
+        let holder = if self.quarantined.contains_key(worker) {
+            &by
+        } else {
+            worker
+        };
+        let Some(settled) = sched.accept(holder, game, now) else {
             return Judgement::Duplicate;
         };
         if check {
@@ -685,6 +692,72 @@ mod tests {
         assert_eq!(r.take_effects(), [Effect::Verified { game: other }]);
         assert_eq!(r.tally().verified, 1);
         assert_eq!(r.tally().check_plays, 3);
+    }
+
+    #[test]
+    fn a_vote_that_quarantines_its_own_reporter_still_settles_the_game() {
+        let t0 = Instant::now();
+        let at = |s: u64| t0 + Duration::from_secs(s);
+        let workers = [
+            ("liar", Rank::Trusted),
+            ("u1", Rank::Untrusted),
+            ("u2", Rank::Untrusted),
+        ];
+        let none = Verification {
+            trust_after: 10,
+            spot_check: 0.0,
+        };
+        let (mut r, mut s) = setup(&workers, 1, none, t0);
+        let game = lease_one(&mut s, "liar", t0);
+        // The liar's lease runs out (it may still report the game); u1
+        // plays it while the liar is live, so its vote is held.
+        s.seen(&w("liar"), at(31));
+        s.expire(at(31));
+        s.seen(&w("u1"), at(31));
+        assert_eq!(lease_one(&mut s, "u1", at(31)), game);
+        let held = r.judge(
+            &mut s,
+            &w("u1"),
+            game,
+            GameKind::Tournament,
+            truth(),
+            at(31),
+        );
+        assert_eq!(held, Judgement::Held);
+        // Once the liar has gone quiet, u2 plays it; the liar is heard
+        // from again before u2 reports, so u2's agreeing vote is held too.
+        s.seen(&w("u1"), at(62));
+        s.seen(&w("u2"), at(62));
+        assert_eq!(lease_one(&mut s, "u2", at(62)), game);
+        s.seen(&w("liar"), at(63));
+        let held = r.judge(
+            &mut s,
+            &w("u2"),
+            game,
+            GameKind::Tournament,
+            truth(),
+            at(63),
+        );
+        assert_eq!(held, Judgement::Held);
+        // The liar's own report is outvoted: it is quarantined, and the
+        // game is settled on u1's word, not lost.
+        let Judgement::Counts(c) = r.judge(
+            &mut s,
+            &w("liar"),
+            game,
+            GameKind::Tournament,
+            lie(),
+            at(63),
+        ) else {
+            panic!("the agreed result counts");
+        };
+        assert_eq!(
+            (c.outcome, c.by.as_str(), c.verified),
+            (truth(), "u1", true)
+        );
+        assert!(c.settled.generation_in, "its generation can close");
+        assert!(r.quarantined(&w("liar")).is_some());
+        assert!(!s.queued(game), "the game is settled");
     }
 
     #[test]
