@@ -370,10 +370,17 @@ impl<G: Clone> Scheduler<G> {
     /// not paused): the engine closes them.
     pub fn generations_in(&self) -> Vec<RunId> {
         self.runs
-            .iter()
-            .filter(|(_, r)| r.outstanding == 0 && !r.paused)
-            .map(|(id, _)| *id)
+            .keys()
+            .copied()
+            .filter(|id| self.generation_in(*id))
             .collect()
+    }
+
+    /// Whether run `run`'s generation is in (see [`Scheduler::generations_in`]).
+    pub fn generation_in(&self, run: RunId) -> bool {
+        self.runs
+            .get(&run)
+            .is_some_and(|r| r.outstanding == 0 && !r.paused)
     }
 
     /// Leases up to `max` games to `worker`, taking them from the running

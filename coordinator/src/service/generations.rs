@@ -266,18 +266,11 @@ impl Coordinator {
                 if expired > 0 {
                     self.available.notify_waiters();
                 }
-                let ready: Vec<RunId> = s
-                    .sched
-                    .generations_in()
-                    .into_iter()
-                    .filter(|id| s.runs.get(id).is_some_and(|r| !r.finalizing))
-                    .collect();
-                for id in &ready {
-                    if let Some(r) = s.runs.get_mut(id) {
-                        r.finalizing = true;
-                    }
-                }
+                let ready = s.sched.generations_in();
                 ready
+                    .into_iter()
+                    .filter(|id| start_closing(&mut s, *id))
+                    .collect()
             };
             for id in ready {
                 if let Err(e) = self.close_generation(id).await {
@@ -604,4 +597,18 @@ pub(super) fn plan_exhibitions(
             sensor_robot: e.sensor_robot,
         })
         .collect()
+}
+
+/// Marks run `id`'s generation as being closed if its games are all in
+/// and no close of it is under way; says whether it did (then the caller
+/// closes it).
+pub(super) fn start_closing(s: &mut State, id: RunId) -> bool {
+    let State { sched, runs, .. } = s;
+    match runs.get_mut(&id) {
+        Some(r) if !r.finalizing && sched.generation_in(id) => {
+            r.finalizing = true;
+            true
+        }
+        _ => false,
+    }
 }

@@ -307,7 +307,6 @@ pub struct Coordinator {
     stored: tokio::sync::watch::Sender<u64>,
     /// Whether a flush of accepted results is due (one at a time).
     flush_due: std::sync::atomic::AtomicBool,
-    pub verification: Verification,
     /// The database's disk is full: nothing is leased, runs wait for
     /// storage, reads go on; the driver tries again until writes succeed.
     storage_full: std::sync::atomic::AtomicBool,
@@ -358,7 +357,6 @@ impl Coordinator {
             writing: tokio::sync::Mutex::new(()),
             stored: tokio::sync::watch::channel(0).0,
             flush_due: std::sync::atomic::AtomicBool::new(false),
-            verification,
             storage_full: std::sync::atomic::AtomicBool::new(false),
             local_key,
         });
@@ -530,7 +528,7 @@ impl Coordinator {
     pub fn rank_at_join(&self, local_key: Option<&str>) -> Rank {
         if local_key.is_some_and(|k| crate::token::same(k, &self.local_key)) {
             Rank::Local
-        } else if self.verification.trust_after == 0 {
+        } else if self.lock().referee.verification().trust_after == 0 {
             Rank::Trusted
         } else {
             Rank::Untrusted
@@ -579,14 +577,7 @@ impl Coordinator {
         for (i, &id) in due.iter().enumerate() {
             let again = async {
                 self.reload(id).await?;
-                let complete = {
-                    let mut s = self.lock();
-                    let complete = s.sched.generations_in().contains(&id);
-                    if let Some(r) = s.runs.get_mut(&id).filter(|_| complete) {
-                        r.finalizing = true;
-                    }
-                    complete && s.runs.contains_key(&id)
-                };
+                let complete = generations::start_closing(&mut self.lock(), id);
                 if complete {
                     self.close_generation(id).await?;
                 }
