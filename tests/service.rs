@@ -612,7 +612,7 @@ fn a_database_of_release_0_3_opens_and_its_run_continues() {
 /// coordinator with two local workers, and what that release computed for
 /// its interrupted run uninterrupted (`NAME.expected.json`).
 fn open_fixture(name: &str) -> (tempfile::TempDir, Ports, Proc, serde_json::Value) {
-    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../coordinator/tests/fixtures");
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../store/tests/fixtures");
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("old.db");
     std::fs::copy(fixtures.join(format!("{name}.db")), &db).unwrap();

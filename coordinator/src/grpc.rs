@@ -1,5 +1,6 @@
 //! The gRPC service workers talk to (`evoctf.proto`).
 
+use crate::error::ApiError;
 use crate::game::WorkerId;
 use crate::service::{Coordinator, Reported, Verdict};
 use proto::v1;
@@ -121,20 +122,18 @@ impl proto::Scheduler for SchedulerService {
         let name = r.name;
         if let Some(reason) = self
             .coordinator
-            .store
             .quarantined_name(&name)
             .await
-            .map_err(|e| Status::from(crate::error::ApiError::from(e)))?
+            .map_err(|e| Status::from(ApiError::from(e)))?
         {
             return Err(quarantined(&format!("named {name:?}"), &reason));
         }
         let rank = self.coordinator.rank_at_join(local_key.as_deref());
-        let id = self.coordinator.register_worker(r.threads, rank);
-        self.coordinator
-            .store
-            .upsert_worker(&id, &name, r.threads)
+        let id = self
+            .coordinator
+            .join(&name, r.threads, rank)
             .await
-            .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
+            .map_err(|e| Status::from(ApiError::from(e)))?;
         tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, "worker joined");
         Ok(Response::new(v1::JoinReply {
             worker_id: id.to_string(),
@@ -181,7 +180,7 @@ impl proto::Scheduler for SchedulerService {
             .coordinator
             .genomes(&r.hashes)
             .await
-            .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
+            .map_err(|e| Status::from(ApiError::from(e)))?;
         let found: std::collections::HashSet<&str> =
             genomes.iter().map(|g| g.hash.as_str()).collect();
         if let Some(missing) = r.hashes.iter().find(|h| !found.contains(h.as_str())) {
@@ -213,7 +212,7 @@ impl proto::Scheduler for SchedulerService {
             .coordinator
             .report(&worker, &reported)
             .await
-            .map_err(|e| Status::from(crate::error::ApiError::from(e)))?;
+            .map_err(|e| Status::from(ApiError::from(e)))?;
         let mut reply = v1::ReportReply::default();
         for (result, verdict) in r.results.iter().zip(verdicts) {
             match verdict {

@@ -164,7 +164,7 @@ async fn run(cli: Cli) -> Result<()> {
     };
     let coordinator =
         Coordinator::load_with(store, Duration::from_secs(cli.lease_seconds), verification).await?;
-    let existing = coordinator.store.runs().await?;
+    let existing = coordinator.runs().await?;
     // A run of the file's name continues; its stored configuration (filled
     // in: every earlier release's run reads as the game it was) must be
     // the file's, or the file does not describe the run it would continue.
@@ -328,7 +328,7 @@ async fn run(cli: Cli) -> Result<()> {
     if let Err(e) = coordinator.flush().await {
         tracing::error!(error = format!("{e:#}"), "cannot store the last results");
     }
-    coordinator.store.close().await;
+    coordinator.close_store().await;
     Ok(())
 }
 

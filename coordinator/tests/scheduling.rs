@@ -11,10 +11,16 @@ use evolution::RunConfig;
 use proto::v1;
 use std::time::Duration;
 
-async fn coordinator(lease: Duration) -> (std::sync::Arc<Coordinator>, tempfile::TempDir) {
+/// A coordinator on a fresh store, and a handle on that store of the
+/// test's own, to check what the engine wrote.
+async fn coordinator(lease: Duration) -> (std::sync::Arc<Coordinator>, Store, tempfile::TempDir) {
     let dir = tempfile::tempdir().unwrap();
     let store = Store::open(&dir.path().join("s.db")).await.unwrap();
-    (Coordinator::load(store, lease).await.unwrap(), dir)
+    (
+        Coordinator::load(store.clone(), lease).await.unwrap(),
+        store,
+        dir,
+    )
 }
 
 fn small(name: &str) -> RunConfig {
@@ -59,13 +65,13 @@ fn result_of(spec: &v1::GameSpec, winner: Winner) -> Reported {
 /// here, on a real store, a second holder (an idle worker lent a copy).
 #[tokio::test]
 async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
-    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, store, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("a")).await.unwrap(); // 8 games
     let a = c.register_worker(1, Rank::Local);
     let held = lease_all(&c, &a, 8);
     let b = c.register_worker(1, Rank::Local);
     for w in [&a, &b] {
-        c.store.upsert_worker(w, w.as_str(), 1).await.unwrap();
+        store.upsert_worker(w, w.as_str(), 1).await.unwrap();
     }
     // b cannot report a's game.
     let v = c
@@ -104,7 +110,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
         matches!(&v[0], Verdict::Rejected(r) if r.contains("disagrees")),
         "{v:?}"
     );
-    assert_eq!(c.store.violations().await.unwrap(), 1);
+    assert_eq!(store.violations().await.unwrap(), 1);
     // Invalid values are refused before they reach the store.
     let next = c.lease(&b, 1).unwrap().games;
     let mut bad = result_of(&next[0], Winner::Red);
@@ -120,8 +126,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     assert!(c.lease(&WorkerId::new("nobody"), 1).is_none());
     // Each worker is credited with the results accepted from it, and
     // duplicates count for nobody.
-    let counts: Vec<(WorkerId, i64)> = c
-        .store
+    let counts: Vec<(WorkerId, i64)> = store
         .workers()
         .await
         .unwrap()
@@ -136,7 +141,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
 
 #[tokio::test]
 async fn concurrent_runs_share_the_workers() {
-    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, _store, _dir) = coordinator(Duration::from_secs(30)).await;
     let r1 = c.create_run(small("one")).await.unwrap();
     let r2 = c.create_run(small("two")).await.unwrap();
     let w = c.register_worker(1, Rank::Local);
@@ -161,7 +166,7 @@ async fn concurrent_runs_share_the_workers() {
 
 #[tokio::test]
 async fn genomes_travel_to_each_worker_once() {
-    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, store, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("g")).await.unwrap();
     let a = c.register_worker(1, Rank::Local);
     let named = |games: &[v1::GameSpec]| {
@@ -209,7 +214,7 @@ async fn genomes_travel_to_each_worker_once() {
     let fetched = c.genomes(&all).await.unwrap();
     assert_eq!(fetched.len(), all.len());
     let ids: Vec<GenomeId> = all.iter().map(|h| GenomeId::parse(h).unwrap()).collect();
-    let stored = c.store.genomes(&ids).await.unwrap();
+    let stored = store.genomes(&ids).await.unwrap();
     assert_eq!(stored.len(), all.len());
     for (hash, genome) in stored {
         let body = fetched.iter().find(|g| g.hash == hash.as_str()).unwrap();
@@ -221,7 +226,7 @@ async fn genomes_travel_to_each_worker_once() {
 
 #[tokio::test]
 async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
-    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, _store, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("tail")).await.unwrap(); // 8 games
     let (a, b) = (
         c.register_worker(1, Rank::Local),
@@ -247,7 +252,7 @@ async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
 
 #[tokio::test]
 async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
-    let (c, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, store, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("backup")).await.unwrap(); // 8 games
     let a = c.register_worker(1, Rank::Local);
     let held = lease_all(&c, &a, 8);
@@ -268,8 +273,12 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
         .unwrap();
     assert_eq!(v, vec![Verdict::Committed]);
     // Committed means in the store, when the reply comes.
-    let stored = c.store.game(lent[0].game_id).await.unwrap().unwrap();
-    assert!(stored["result"].is_object(), "{stored}");
+    let stored = store
+        .game(GameId::new(lent[0].game_id))
+        .await
+        .unwrap()
+        .unwrap();
+    assert!(stored.game.result.is_some(), "{stored:?}");
     let next = c.lease(&a, 8).unwrap();
     assert_eq!(next.cancelled, vec![last]);
     // Had a finished it anyway, the same result would be a harmless duplicate.

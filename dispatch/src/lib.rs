@@ -35,25 +35,42 @@ pub enum GameKind {
     Absolute,
 }
 
+/// A [`GameKind`]'s code in the store's `purpose` column, as a literal:
+/// `purpose!(tournament)`, `purpose!(replay)`, `purpose!(absolute)`. The
+/// one definition of the codes: [`GameKind::code`] reads it, and the
+/// store writes its SQL with it (`concat!("… purpose = ",
+/// purpose!(tournament))`) — a literal, not a bound parameter, because
+/// SQLite serves a query from a partial index (`WHERE purpose = 0`) only
+/// when the query names that literal.
+#[macro_export]
+macro_rules! purpose {
+    (tournament) => {
+        0
+    };
+    (replay) => {
+        1
+    };
+    (absolute) => {
+        2
+    };
+}
+
 impl GameKind {
     /// Its code in the store's `purpose` column: 0, 1, 2 (a small integer
     /// costs a tournament row nothing beside the column's header byte).
     pub fn code(self) -> i64 {
         match self {
-            GameKind::Tournament => 0,
-            GameKind::Replay => 1,
-            GameKind::Absolute => 2,
+            GameKind::Tournament => purpose!(tournament),
+            GameKind::Replay => purpose!(replay),
+            GameKind::Absolute => purpose!(absolute),
         }
     }
 
     /// The kind a `purpose` column's code names.
     pub fn from_code(code: i64) -> Option<GameKind> {
-        match code {
-            0 => Some(GameKind::Tournament),
-            1 => Some(GameKind::Replay),
-            2 => Some(GameKind::Absolute),
-            _ => None,
-        }
+        [GameKind::Tournament, GameKind::Replay, GameKind::Absolute]
+            .into_iter()
+            .find(|k| k.code() == code)
     }
 
     pub fn is_tournament(self) -> bool {
@@ -67,5 +84,29 @@ impl From<ExhibitionKind> for GameKind {
             ExhibitionKind::Replay => GameKind::Replay,
             ExhibitionKind::Absolute => GameKind::Absolute,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_kind_has_its_own_code_and_reads_back_from_it() {
+        let kinds = [GameKind::Tournament, GameKind::Replay, GameKind::Absolute];
+        // The codes the store writes since the games became one table:
+        // they are in every database and its partial indexes (and the
+        // migrations), so they never change.
+        assert_eq!(kinds.map(GameKind::code), [0, 1, 2]);
+        for k in kinds {
+            assert_eq!(GameKind::from_code(k.code()), Some(k));
+        }
+        assert_eq!(GameKind::from_code(3), None);
+        assert_eq!(GameKind::from_code(-1), None);
+        // The literal the SQL is written with is the code.
+        assert_eq!(
+            concat!("purpose = ", purpose!(absolute)),
+            format!("purpose = {}", GameKind::Absolute.code())
+        );
     }
 }

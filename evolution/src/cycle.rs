@@ -52,10 +52,12 @@ pub fn initial_population(
     Ok(population)
 }
 
-/// Who plays a side of a tournament game.
+/// Where the controller playing a side of a tournament game sits in its
+/// generation: by place, not by identity (`ids::Player` names who plays
+/// — a genome or KB — once the places are filled).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "snake_case")]
-pub enum Player {
+pub enum Seat {
     /// The member of the population in this slot.
     Member(usize),
     /// The champion in this place of the generation's hall of fame.
@@ -70,8 +72,8 @@ pub enum Player {
 pub struct PlannedGame {
     pub slot: usize,
     pub leg: u32,
-    pub red: Player,
-    pub green: Player,
+    pub red: Seat,
+    pub green: Seat,
     /// Index into the run's training worlds (`world` is 0).
     pub world: usize,
     pub seed: u64,
@@ -88,7 +90,7 @@ impl PlannedGame {
     }
 
     /// The opponent of `slot` in this game.
-    pub fn opponent(&self) -> Player {
+    pub fn opponent(&self) -> Seat {
         match self.side() {
             Team::Red => self.green,
             Team::Green => self.red,
@@ -152,8 +154,8 @@ pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<Plann
             .collect();
         let all = chosen
             .iter()
-            .map(|&q| Player::Member(q))
-            .chain(hall_chosen.into_iter().map(Player::Hall));
+            .map(|&q| Seat::Member(q))
+            .chain(hall_chosen.into_iter().map(Seat::Hall));
         for (k, opponent) in all.enumerate() {
             // The paper's draws come first and in its order, so the default
             // configuration plays the paper's games.
@@ -163,7 +165,7 @@ pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<Plann
             } else {
                 0
             };
-            let me = Player::Member(p);
+            let me = Seat::Member(p);
             let leg = 2 * k as u32;
             games.push(PlannedGame {
                 slot: p,
@@ -229,13 +231,13 @@ fn panel_tournament(
             .enumerate()
             .filter(|(_, q)| **q != p)
             .take(opponents)
-            .map(|(place, &q)| (place, Player::Member(q)));
+            .map(|(place, &q)| (place, Seat::Member(q)));
         let hall_places = hall_members
             .iter()
             .enumerate()
-            .map(|(h, &m)| (members.len() + h, Player::Hall(m)));
+            .map(|(h, &m)| (members.len() + h, Seat::Hall(m)));
         for (k, (place, opponent)) in mine.chain(hall_places).enumerate() {
-            let me = Player::Member(p);
+            let me = Seat::Member(p);
             let leg = 2 * k as u32;
             let (seed, world) = (seed_of[place], world_of[place]);
             games.push(PlannedGame {
@@ -414,8 +416,8 @@ pub fn statistics(
         .iter()
         .zip(outcomes)
         .filter(|(g, o)| match o.winner {
-            Winner::Red => matches!(g.red, Player::Member(_)),
-            Winner::Green => matches!(g.green, Player::Member(_)),
+            Winner::Red => matches!(g.red, Seat::Member(_)),
+            Winner::Green => matches!(g.green, Seat::Member(_)),
             Winner::Draw => false,
         })
         .count() as u32;
@@ -693,7 +695,7 @@ mod tests {
             for (pair, (p, q, s)) in games.chunks(2).zip(old) {
                 let (a, b) = (pair[0], pair[1]);
                 assert_eq!((a.slot, a.leg, b.slot, b.leg), (p, 0, p, 1));
-                assert_eq!((a.red, a.green), (Player::Member(p), Player::Member(q)));
+                assert_eq!((a.red, a.green), (Seat::Member(p), Seat::Member(q)));
                 assert_eq!((a.red, a.green), (b.green, b.red), "reciprocal");
                 assert_eq!((a.seed, b.seed), (s, s), "same places");
                 assert_eq!((a.world, b.world), (0, 0));
@@ -734,12 +736,12 @@ mod tests {
         assert_eq!(games.len(), 8 * 10);
         let mut worlds_seen = [false; 3];
         for (p, mine) in games.chunks(10).enumerate() {
-            let opponents: Vec<Player> = mine.iter().step_by(2).map(|g| g.opponent()).collect();
+            let opponents: Vec<Seat> = mine.iter().step_by(2).map(|g| g.opponent()).collect();
             let members: Vec<usize> = opponents
                 .iter()
                 .filter_map(|o| match o {
-                    Player::Member(q) => Some(*q),
-                    Player::Hall(_) => None,
+                    Seat::Member(q) => Some(*q),
+                    Seat::Hall(_) => None,
                 })
                 .collect();
             assert_eq!(members.len(), 3);
@@ -751,13 +753,13 @@ mod tests {
             assert!(
                 opponents[3..]
                     .iter()
-                    .all(|o| matches!(o, Player::Hall(h) if *h < 3))
+                    .all(|o| matches!(o, Seat::Hall(h) if *h < 3))
             );
             for (k, pair) in mine.chunks(2).enumerate() {
                 assert_eq!(pair[0].slot, p);
                 assert_eq!((pair[0].leg, pair[1].leg), (2 * k as u32, 2 * k as u32 + 1));
-                assert_eq!(pair[0].red, Player::Member(p));
-                assert_eq!(pair[1].green, Player::Member(p));
+                assert_eq!(pair[0].red, Seat::Member(p));
+                assert_eq!(pair[1].green, Seat::Member(p));
                 assert_eq!(pair[0].side(), Team::Red);
                 assert_eq!(pair[1].side(), Team::Green);
                 assert_eq!((pair[0].seed, pair[0].world), (pair[1].seed, pair[1].world));
@@ -786,13 +788,13 @@ mod tests {
         assert_eq!(last.len(), 10 * 16);
         assert_eq!(games_per_individual(&c, 19), 16);
         for (p, mine) in last.chunks(16).enumerate() {
-            let mut met: Vec<Player> = mine.iter().step_by(2).map(|g| g.opponent()).collect();
+            let mut met: Vec<Seat> = mine.iter().step_by(2).map(|g| g.opponent()).collect();
             met.sort_by_key(|o| match o {
-                Player::Member(q) | Player::Hall(q) => *q,
+                Seat::Member(q) | Seat::Hall(q) => *q,
             });
             met.dedup();
             assert_eq!(met.len(), 8, "distinct");
-            assert!(!met.contains(&Player::Member(p)));
+            assert!(!met.contains(&Seat::Member(p)));
         }
         // Off: every generation alike, the first draws unchanged.
         c.training.final_opponents = 0;
@@ -819,12 +821,12 @@ mod tests {
         // and worlds; a member meets the panel's others and one more.
         let mut panel = std::collections::HashMap::new();
         for (p, mine) in games.chunks(10).enumerate() {
-            let opponents: Vec<(Player, u64, usize)> = mine
+            let opponents: Vec<(Seat, u64, usize)> = mine
                 .iter()
                 .step_by(2)
                 .map(|g| (g.opponent(), g.seed, g.world))
                 .collect();
-            assert!(opponents.iter().all(|(o, _, _)| *o != Player::Member(p)));
+            assert!(opponents.iter().all(|(o, _, _)| *o != Seat::Member(p)));
             for (o, seed, world) in &opponents {
                 assert_eq!(
                     *panel.entry(*o).or_insert((*seed, *world)),
@@ -834,20 +836,20 @@ mod tests {
             }
             let members = opponents
                 .iter()
-                .filter(|(o, _, _)| matches!(o, Player::Member(_)))
+                .filter(|(o, _, _)| matches!(o, Seat::Member(_)))
                 .count();
             assert_eq!(members, 3);
             for pair in mine.chunks(2) {
                 assert_eq!(
                     (pair[0].red, pair[1].green),
-                    (Player::Member(p), Player::Member(p))
+                    (Seat::Member(p), Seat::Member(p))
                 );
                 assert_eq!(pair[0].seed, pair[1].seed);
             }
         }
         let members = panel
             .keys()
-            .filter(|o| matches!(o, Player::Member(_)))
+            .filter(|o| matches!(o, Seat::Member(_)))
             .count();
         assert_eq!(members, 4, "three opponents and one in a member's place");
         assert_eq!(games, tournament(&c, 7, 3), "a function of (seed, g)");
@@ -868,8 +870,8 @@ mod tests {
                     (0..2 * pairs).map(move |leg| PlannedGame {
                         slot,
                         leg: leg as u32,
-                        red: Player::Member(if leg % 2 == 0 { slot } else { 1 - slot }),
-                        green: Player::Member(if leg % 2 == 0 { 1 - slot } else { slot }),
+                        red: Seat::Member(if leg % 2 == 0 { slot } else { 1 - slot }),
+                        green: Seat::Member(if leg % 2 == 0 { 1 - slot } else { slot }),
                         world: 0,
                         seed: 0,
                     })
@@ -909,24 +911,24 @@ mod tests {
             PlannedGame {
                 slot: 0,
                 leg: 0,
-                red: Player::Member(0),
-                green: Player::Hall(0),
+                red: Seat::Member(0),
+                green: Seat::Hall(0),
                 world: 0,
                 seed: 1,
             },
             PlannedGame {
                 slot: 0,
                 leg: 1,
-                red: Player::Hall(0),
-                green: Player::Member(0),
+                red: Seat::Hall(0),
+                green: Seat::Member(0),
                 world: 0,
                 seed: 1,
             },
             PlannedGame {
                 slot: 1,
                 leg: 0,
-                red: Player::Member(1),
-                green: Player::Member(0),
+                red: Seat::Member(1),
+                green: Seat::Member(0),
                 world: 0,
                 seed: 2,
             },

@@ -5,7 +5,7 @@
 //! feed fitness, selection, the hall of fame or the choice of a champion.
 
 use crate::config::RunConfig;
-use crate::cycle::{PlannedGame, Player};
+use crate::cycle::{PlannedGame, Seat};
 use arena::Team;
 use arena::evaluation::evaluation_game;
 
@@ -28,10 +28,11 @@ impl ExhibitionKind {
     }
 }
 
-/// Who plays a side of an exhibition game.
+/// Who plays a side of an exhibition game: a seat of the generation, or
+/// the knowledge-based controller.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Side {
-    Player(Player),
+    Seat(Seat),
     /// The knowledge-based controller.
     Kb,
 }
@@ -97,8 +98,8 @@ pub fn exhibitions(
         .map(|game| Exhibition {
             kind: ExhibitionKind::Replay,
             idx: game.leg,
-            red: Side::Player(game.red),
-            green: Side::Player(game.green),
+            red: Side::Seat(game.red),
+            green: Side::Seat(game.green),
             world: game.world,
             seed: game.seed,
             side: game.side(),
@@ -107,7 +108,7 @@ pub fn exhibitions(
         .collect();
     if measures_absolute(config, generation) {
         let seed = absolute_seed(config, generation);
-        let me = Side::Player(Player::Member(champion));
+        let me = Side::Seat(Seat::Member(champion));
         for i in 0..config.absolute_fitness.games {
             let (game_seed, side) = evaluation_game(seed, u64::from(i));
             let (red, green) = match side {

@@ -19,7 +19,7 @@ pub mod run;
 pub use config::{
     AbsoluteFitnessConfig, ConfigError, FitnessConfig, HallOfFameConfig, RunConfig, TrainingConfig,
 };
-pub use cycle::{GenerationStats, Landmarks, Origin, PlannedGame, Player};
+pub use cycle::{GenerationStats, Landmarks, Origin, PlannedGame, Seat};
 pub use run::{GenerationRecord, Member, Run, RunError};
 
 use neural::Genome;

@@ -5,7 +5,7 @@
 //! the same code and the results are matched to games by position).
 
 use crate::config::{ConfigError, RunConfig};
-use crate::cycle::{self, GenerationStats, Origin, PlannedGame, Player};
+use crate::cycle::{self, GenerationStats, Origin, PlannedGame, Seat};
 use crate::exhibition::{self, ExhibitionKind, Side};
 use crate::genome_hash;
 use arena::evaluation::Tally;
@@ -155,9 +155,9 @@ impl Run {
             .iter()
             .map(|m| Network::new(&m.genome))
             .collect();
-        let controller = |p: Player| match p {
-            Player::Member(s) => Controller::Network(&networks[s]),
-            Player::Hall(h) => Controller::Network(&hall_networks[h]),
+        let controller = |p: Seat| match p {
+            Seat::Member(s) => Controller::Network(&networks[s]),
+            Seat::Hall(h) => Controller::Network(&hall_networks[h]),
         };
         let config = &self.config;
         let worlds = &self.worlds;
@@ -189,7 +189,7 @@ impl Run {
                 .filter(|e| e.kind == ExhibitionKind::Absolute)
                 .collect();
             let side_controller = |s: Side| match s {
-                Side::Player(p) => controller(p),
+                Side::Seat(p) => controller(p),
                 Side::Kb => Controller::KnowledgeBased,
             };
             let results = par_map(&games, threads, |e| {

@@ -4,7 +4,7 @@
 use super::openapi::{GenerationParam, ReadErrors, RunIdParam};
 use super::schemas::{Binary, GenomeSchema};
 use super::{ApiError, ApiQuery, AppState, RunPath, typed};
-use crate::store::{GenerationRow, RunRow};
+use crate::service::read::{GenerationRow, RunRow};
 use axum::extract::State;
 use axum::response::Response;
 use serde::Deserialize;
@@ -22,7 +22,7 @@ async fn champion_of(
     run: &RunRow,
     generation: Option<u32>,
 ) -> Result<(GenerationRow, neural::Genome), ApiError> {
-    let rows = s.coordinator.store.generations(run.id).await?;
+    let rows = s.coordinator.generations(run.id).await?;
     let row = match generation {
         Some(g) => rows
             .into_iter()
@@ -34,14 +34,9 @@ async fn champion_of(
             ApiError::NotFound(format!("run {} has not finished a generation yet", run.id))
         })?,
     };
-    let genome = s
-        .coordinator
-        .store
-        .genome(&row.champion)
-        .await?
-        .ok_or_else(|| {
-            ApiError::Internal(anyhow::anyhow!("champion genome {} missing", row.champion))
-        })?;
+    let genome = s.coordinator.genome(&row.champion).await?.ok_or_else(|| {
+        ApiError::Internal(anyhow::anyhow!("champion genome {} missing", row.champion))
+    })?;
     Ok((row, genome))
 }
 

@@ -9,7 +9,6 @@ use dashboard::charts::{AbsolutePoint, GenerationPoint};
 
 pub(super) async fn points(s: &AppState, run: RunId) -> Result<Vec<GenerationPoint>, ApiError> {
     Ok(s.coordinator
-        .store
         .generations(run)
         .await?
         .into_iter()
@@ -29,7 +28,6 @@ pub(super) async fn absolute_points(
     run: RunId,
 ) -> Result<Vec<AbsolutePoint>, ApiError> {
     Ok(s.coordinator
-        .store
         .absolute(run)
         .await?
         .iter()

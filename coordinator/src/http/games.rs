@@ -5,7 +5,6 @@ use super::openapi::{
     GameId, GenerationParam, PageParams, ReadErrors, ReplayIndex, RequiredGeneration, RunIdParam,
 };
 use super::{ApiError, ApiPath, ApiQuery, AppState, Page, RunPath, parse_id, typed};
-use crate::game::RunId;
 use axum::Json;
 use axum::extract::State;
 use axum::response::Response;
@@ -47,7 +46,7 @@ pub(super) async fn of_generation(
         limit: q.limit,
         offset: q.offset,
     };
-    let games = page.apply(s.coordinator.store.games(run.id, q.generation).await?)?;
+    let games = page.apply(s.coordinator.games(run.id, q.generation).await?)?;
     Ok(Json(Value::Array(
         games
             .into_iter()
@@ -81,16 +80,27 @@ pub(super) async fn one(
     ApiPath(id): ApiPath<String>,
 ) -> Result<Json<Value>, ApiError> {
     let id = parse_id(&id, "game")?;
-    let mut game = s
+    let detail = s
         .coordinator
-        .store
-        .game(id)
+        .game(crate::game::GameId::new(id))
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no game {id}")))?;
-    let run = game["run"].as_i64().unwrap_or_default();
-    let index = game["world_index"].as_u64().unwrap_or_default() as usize;
-    if let Some(run) = s.coordinator.store.run(RunId::new(run)).await? {
-        game["world"] = json!(run.config.world_spec(index));
+    let g = &detail.game;
+    // Through its JSON text, as an earlier release served it: an f32
+    // printed as the shortest text that reads back to it.
+    let result = g
+        .result
+        .map(|o| serde_json::to_string(&o).and_then(|text| serde_json::from_str::<Value>(&text)))
+        .transpose()
+        .map_err(|e| ApiError::Internal(anyhow::Error::new(e).context("the game's result")))?;
+    let mut game = json!({
+        "id": g.id, "run": detail.run, "generation": detail.generation,
+        "slot": g.slot, "leg": g.leg, "red": g.red, "green": g.green,
+        "seed": g.seed.to_string(), "result": result, "worker": detail.worker,
+        "finished_at": detail.finished_at, "world_index": g.world,
+    });
+    if let Some(run) = s.coordinator.run(detail.run).await? {
+        game["world"] = json!(run.config.world_spec(g.world));
     }
     Ok(Json(game))
 }
@@ -171,7 +181,7 @@ pub(super) async fn replay_svg(
 /// The replay `q` names, with its generation.
 async fn recorded(
     s: &AppState,
-    run: &crate::store::RunRow,
+    run: &crate::service::read::RunRow,
     q: &ReplayQuery,
 ) -> Result<(u32, Vec<u8>), ApiError> {
     let index = q.index.unwrap_or(0);
@@ -182,7 +192,6 @@ async fn recorded(
         ));
     }
     s.coordinator
-        .store
         .replay(run.id, q.generation, index)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("run {} has no recorded replay yet", run.id)))

@@ -34,7 +34,6 @@ pub(super) async fn get(
     };
     let genome = s
         .coordinator
-        .store
         .genome(&id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no genome {hash}")))?;
@@ -64,7 +63,7 @@ pub(super) async fn import(
         .map_err(|_| ApiError::Invalid("genome: the body is not UTF-8 text".into()))?;
     let doc = neural::GenomeDocument::from_json(body)
         .map_err(|e| ApiError::Invalid(format!("genome: {e}")))?;
-    let id = s.coordinator.store.put_genome(&doc.genome).await?;
+    let id = s.coordinator.import_genome(&doc.genome).await?;
     let g = &doc.genome;
     Ok((
         StatusCode::CREATED,

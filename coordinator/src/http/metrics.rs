@@ -49,7 +49,7 @@ pub(super) async fn workers(
     ApiQuery(page): ApiQuery<Page>,
 ) -> Result<Json<Value>, ApiError> {
     let connected = s.coordinator.workers_connected();
-    let list = page.apply(s.coordinator.store.workers().await?)?;
+    let list = page.apply(s.coordinator.workers().await?)?;
     let list: Vec<Value> = list
         .into_iter()
         .map(|w| {

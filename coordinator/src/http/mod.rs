@@ -23,7 +23,7 @@ use crate::error::ApiError;
 pub use crate::game::RunId;
 
 use crate::service::Coordinator;
-use crate::store::RunRow;
+use crate::service::read::RunRow;
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, FromRequestParts, Path, Query};
 use axum::http::request::Parts;
@@ -143,7 +143,6 @@ impl FromRequestParts<AppState> for RunPath {
         let id = parse_id(&raw, "run").map(RunId::new)?;
         state
             .coordinator
-            .store
             .run(id)
             .await?
             .map(RunPath)

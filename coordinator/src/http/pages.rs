@@ -2,7 +2,7 @@
 
 use super::charts::{absolute_points, points};
 use super::{ApiError, AppState, RunPath, champions, typed};
-use crate::store::RunRow;
+use crate::service::read::RunRow;
 use axum::extract::State;
 use axum::response::{Html, Response};
 use dashboard::pages::RunCard;
@@ -22,7 +22,7 @@ fn card(r: &RunRow) -> RunCard {
 }
 
 pub(super) async fn index(State(s): State<AppState>) -> Result<Html<String>, ApiError> {
-    let runs: Vec<RunCard> = s.coordinator.store.runs().await?.iter().map(card).collect();
+    let runs: Vec<RunCard> = s.coordinator.runs().await?.iter().map(card).collect();
     Ok(Html(dashboard::pages::index_html(&runs)))
 }
 
@@ -37,7 +37,6 @@ pub(super) async fn run(
     let absolute = absolute_points(&s, run.id).await?;
     let rollbacks: Vec<dashboard::pages::RollbackLine> = s
         .coordinator
-        .store
         .rollbacks(run.id)
         .await?
         .into_iter()

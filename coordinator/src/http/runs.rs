@@ -5,7 +5,7 @@ use super::openapi::{ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErr
 use super::schemas::RunConfigSchema;
 use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Page, RunPath, parse_id, typed};
 use crate::game::{GenomeId, RunId};
-use crate::store::{AbsoluteRow, GenerationRow, RollbackRow, RunRow, RunStatus};
+use crate::service::read::{AbsoluteRow, GenerationRow, RollbackRow, RunRow, RunStatus};
 use axum::Json;
 use axum::extract::State;
 use axum::extract::rejection::JsonRejection;
@@ -83,7 +83,7 @@ pub(super) async fn list(
     State(s): State<AppState>,
     ApiQuery(page): ApiQuery<Page>,
 ) -> Result<Json<Vec<RunView>>, ApiError> {
-    let runs = s.coordinator.store.runs().await?;
+    let runs = s.coordinator.runs().await?;
     let full = s.coordinator.storage_full();
     Ok(Json(page.apply(
         runs.into_iter().map(|r| view(r, full)).collect(),
@@ -114,7 +114,6 @@ pub(super) async fn create(
     let id = s.coordinator.create_run(run_config(value)?).await?;
     let run = s
         .coordinator
-        .store
         .run(id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
@@ -259,7 +258,7 @@ async fn set_paused(s: AppState, id: &str, paused: bool) -> Result<Json<RunView>
             )))
         }
         Some(_) => {
-            let run = s.coordinator.store.run(id).await?;
+            let run = s.coordinator.run(id).await?;
             let full = s.coordinator.storage_full();
             run.map(|r| Json(view(r, full)))
                 .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))
@@ -386,7 +385,6 @@ pub(super) async fn generations(
     let threshold = run.config.population / 2;
     let list = s
         .coordinator
-        .store
         .generations(run.id)
         .await?
         .into_iter()
@@ -413,7 +411,7 @@ pub(super) async fn generations_csv(
 ) -> Result<Response, ApiError> {
     let mut csv =
         String::from("generation,best,mean,poorest,wins,positive,threshold,champion,duration_ms\n");
-    for g in s.coordinator.store.generations(run.id).await? {
+    for g in s.coordinator.generations(run.id).await? {
         csv.push_str(&format!(
             "{},{},{},{},{},{},{},{},{}\n",
             g.generation,
@@ -449,7 +447,7 @@ pub(super) async fn rollbacks(
     State(s): State<AppState>,
     RunPath(run): RunPath,
 ) -> Result<Json<Vec<RollbackView>>, ApiError> {
-    let rows = s.coordinator.store.rollbacks(run.id).await?;
+    let rows = s.coordinator.rollbacks(run.id).await?;
     Ok(Json(rows.into_iter().map(RollbackView::from).collect()))
 }
 
@@ -469,6 +467,6 @@ pub(super) async fn absolute(
     State(s): State<AppState>,
     RunPath(run): RunPath,
 ) -> Result<Json<Vec<AbsoluteView>>, ApiError> {
-    let rows = s.coordinator.store.absolute(run.id).await?;
+    let rows = s.coordinator.absolute(run.id).await?;
     Ok(Json(rows.into_iter().map(AbsoluteView::from).collect()))
 }

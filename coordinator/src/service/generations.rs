@@ -571,7 +571,7 @@ pub(super) fn plan_exhibitions(
     next_id: &mut i64,
 ) -> Vec<PlannedExhibition> {
     let name = |side: Side| match side {
-        Side::Player(p) => crate::game::Player::Genome(generation.hash(p).clone()),
+        Side::Seat(p) => crate::game::Player::Genome(generation.hash(p).clone()),
         Side::Kb => crate::game::Player::Kb,
     };
     let champion_hash = &generation.population[champion].hash;

@@ -22,7 +22,7 @@ use crate::store::{
 };
 use arena::{Outcome, World};
 use evolution::exhibition::{self, Side};
-use evolution::{Origin, PlannedGame, Player, RunConfig, cycle};
+use evolution::{Origin, PlannedGame, RunConfig, Seat, cycle};
 use proto::v1;
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -32,6 +32,7 @@ use tokio::sync::Notify;
 
 mod error;
 mod generations;
+pub mod read;
 mod results;
 
 use dispatch::referee::Referee;
@@ -142,11 +143,11 @@ impl Generation {
         }
     }
 
-    /// The genome id playing `player`.
-    fn hash(&self, player: Player) -> &GenomeId {
-        match player {
-            Player::Member(s) => &self.population[s].hash,
-            Player::Hall(h) => &self.hall[h].1.hash,
+    /// The genome id in `seat`.
+    fn hash(&self, seat: Seat) -> &GenomeId {
+        match seat {
+            Seat::Member(s) => &self.population[s].hash,
+            Seat::Hall(h) => &self.hall[h].1.hash,
         }
     }
 }
@@ -288,7 +289,7 @@ pub enum Verdict {
 
 #[derive(Debug)]
 pub struct Coordinator {
-    pub store: Store,
+    store: Store,
     state: Mutex<State>,
     wake: Notify,
     /// Woken when games become available to lease (long-polling workers).

@@ -3,12 +3,12 @@
 //! `games` table still do. (`tests/service.rs` continues the fixture's
 //! interrupted run to the first release's result.)
 
-use coordinator::game::GenomeId;
-use coordinator::game::RunId;
-use coordinator::store::Store;
+use ids::GenomeId;
+use ids::{GameId, RunId};
 use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{ConnectOptions, Connection};
 use std::path::Path;
+use store::Store;
 
 fn fixture() -> (tempfile::TempDir, std::path::PathBuf) {
     let dir = tempfile::tempdir().unwrap();
@@ -249,16 +249,16 @@ async fn migrates_value_for_value(fixture: &str) {
         assert_eq!(&genome.to_json(), json, "genome {hash}");
     }
     for (id, red, green, seed, result, worker, finished_at) in &old.games {
-        let game = store.game(*id).await.unwrap().unwrap();
-        assert_eq!(game["red"], red.as_str(), "game {id}");
-        assert_eq!(game["green"], green.as_str(), "game {id}");
-        assert_eq!(game["seed"], (*seed as u64).to_string(), "game {id}");
-        let result: Option<serde_json::Value> =
+        let game = store.game(GameId::new(*id)).await.unwrap().unwrap();
+        assert_eq!(game.game.red.as_str(), red.as_str(), "game {id}");
+        assert_eq!(game.game.green.as_str(), green.as_str(), "game {id}");
+        assert_eq!(game.game.seed, *seed as u64, "game {id}");
+        let result: Option<arena::Outcome> =
             result.as_ref().map(|r| serde_json::from_str(r).unwrap());
-        assert_eq!(game["result"], result.unwrap_or_default(), "game {id}");
-        assert_eq!(game["worker"].as_str(), worker.as_deref(), "game {id}");
+        assert_eq!(game.game.result, result, "game {id}");
+        assert_eq!(game.worker.as_deref(), worker.as_deref(), "game {id}");
         assert_eq!(
-            game["finished_at"].as_str(),
+            game.finished_at.as_deref(),
             finished_at.as_deref(),
             "game {id}"
         );

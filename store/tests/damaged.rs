@@ -1,9 +1,9 @@
 //! A damaged database file is reported at start, naming the file and what
 //! to do, and is left exactly as it was.
 
-use coordinator::game::RunId;
-use coordinator::store::Store;
+use ids::RunId;
 use std::path::{Path, PathBuf};
+use store::Store;
 
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -81,8 +81,8 @@ async fn a_file_that_is_not_a_database_is_refused() {
 
 #[tokio::test]
 async fn a_stored_value_that_does_not_read_back_is_a_typed_error_naming_it() {
-    use coordinator::store::StoreError;
     use sqlx::{ConnectOptions, Connection};
+    use store::StoreError;
     let dir = tempfile::tempdir().unwrap();
     let db = copy(dir.path());
     {

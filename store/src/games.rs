@@ -1,0 +1,499 @@
+//! Games and their results: a generation's tournament, results stored in
+//! batches, duplicates and determinism violations.
+
+use super::*;
+
+/// A result the coordinator accepted, to be stored.
+#[derive(Debug, Clone)]
+pub struct AcceptedResult {
+    pub game: GameId,
+    /// The worker whose word it is (with `verified`, the last of the
+    /// workers that agreed).
+    pub worker: WorkerId,
+    pub outcome: Outcome,
+    /// Two workers agreed on it.
+    pub verified: bool,
+    /// What its game is played for.
+    pub kind: GameKind,
+    /// An exhibition game's replay, as the worker sent it (JSON): stored
+    /// compressed.
+    pub replay: Option<std::sync::Arc<[u8]>>,
+}
+
+/// What storing accepted results stored.
+#[derive(Debug, Clone, Default)]
+pub struct StoredResults {
+    /// Results written (a game that had one already keeps it).
+    pub count: u64,
+    /// (run, generation) of each replay stored: it can be watched.
+    pub replays: Vec<(RunId, u32)>,
+    /// Each absolute-fitness measurement whose last game came in, with its
+    /// run: stored in the same transaction, so a kill never leaves every
+    /// game in and the measurement missing.
+    pub absolutes: Vec<(RunId, AbsoluteRow)>,
+}
+
+#[derive(Debug, Clone)]
+pub struct GameRow {
+    pub id: GameId,
+    pub slot: usize,
+    pub leg: u32,
+    /// Index into the run's training worlds.
+    pub world: usize,
+    pub red: GenomeId,
+    pub green: GenomeId,
+    pub seed: u64,
+    pub result: Option<Outcome>,
+}
+
+/// A tournament game as `GET /api/games/{id}` shows it: the game, where it
+/// belongs, and who played it when.
+#[derive(Debug, Clone)]
+pub struct GameDetail {
+    pub run: RunId,
+    pub generation: u32,
+    pub game: GameRow,
+    /// The worker whose result counts, once there is one.
+    pub worker: Option<String>,
+    /// When that result was stored (RFC 3339, UTC).
+    pub finished_at: Option<String>,
+}
+
+/// What the store says of a result for a game the coordinator no longer
+/// holds.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Recorded {
+    /// The game already had this very result.
+    Duplicate,
+    /// The game already had a different result (kept); the new one is
+    /// logged as a determinism violation.
+    Conflict(Outcome),
+    /// No such game, or it has no result yet.
+    Unknown,
+}
+
+pub(crate) fn winner_to_db(w: Winner) -> i64 {
+    match w {
+        Winner::Red => 0,
+        Winner::Green => 1,
+        Winner::Draw => 2,
+    }
+}
+
+pub(crate) fn push_outcome<Sep: std::fmt::Display>(
+    b: &mut sqlx::query_builder::Separated<'_, sqlx::Sqlite, Sep>,
+    o: &Outcome,
+) {
+    b.push_bind(winner_to_db(o.winner))
+        .push_bind(o.ticks)
+        .push_bind(f64::from(o.red.best_distance))
+        .push_bind(o.red.stuck)
+        .push_bind(o.red.saturated)
+        .push_bind(f64::from(o.green.best_distance))
+        .push_bind(o.green.stuck)
+        .push_bind(o.green.saturated);
+}
+
+/// An outcome as its columns hold it.
+#[derive(Debug, Default, sqlx::FromRow)]
+pub(crate) struct OutcomeRecord {
+    winner: Option<i64>,
+    ticks: Option<i64>,
+    red_distance: Option<f64>,
+    red_stuck: Option<bool>,
+    red_saturated: Option<bool>,
+    green_distance: Option<f64>,
+    green_stuck: Option<bool>,
+    green_saturated: Option<bool>,
+}
+
+impl OutcomeRecord {
+    /// The outcome (`None`: no result yet); `what` names the row.
+    pub(crate) fn outcome(self, what: &str) -> Result<Option<Outcome>> {
+        let Some(winner) = self.winner else {
+            return Ok(None);
+        };
+        let winner = match winner {
+            0 => Winner::Red,
+            1 => Winner::Green,
+            2 => Winner::Draw,
+            w => return Err(StoreError::corrupt(what, format!("winner {w} is not one"))),
+        };
+        let team = |distance: Option<f64>, stuck: Option<bool>, saturated: Option<bool>| match (
+            distance, stuck, saturated,
+        ) {
+            (Some(d), Some(stuck), Some(saturated)) => Ok(TeamStats {
+                best_distance: d as f32,
+                stuck,
+                saturated,
+            }),
+            _ => Err(StoreError::corrupt(
+                what,
+                "a result column is NULL beside a winner",
+            )),
+        };
+        Ok(Some(Outcome {
+            winner,
+            ticks: int(what, self.ticks.unwrap_or(-1))?,
+            red: team(self.red_distance, self.red_stuck, self.red_saturated)?,
+            green: team(self.green_distance, self.green_stuck, self.green_saturated)?,
+        }))
+    }
+}
+
+/// A second result for a game that already has one (`existing`: the
+/// stored result column, `None` if no such game): the same is a harmless
+/// duplicate, a different one a conflict.
+pub(crate) fn compare(existing: Option<OutcomeRecord>, outcome: &Outcome) -> Result<Recorded> {
+    let stored = match existing {
+        Some(record) => record.outcome("result")?,
+        None => None,
+    };
+    Ok(match stored {
+        None => Recorded::Unknown,
+        Some(stored) => {
+            if stored == *outcome {
+                Recorded::Duplicate
+            } else {
+                Recorded::Conflict(stored)
+            }
+        }
+    })
+}
+
+/// A row of `games` as SQLite holds it.
+#[derive(sqlx::FromRow)]
+pub(crate) struct GameRecord {
+    id: i64,
+    slot: i64,
+    leg: i64,
+    world: i64,
+    red: String,
+    green: String,
+    seed: i64,
+    #[sqlx(flatten)]
+    result: OutcomeRecord,
+}
+
+impl TryFrom<GameRecord> for GameRow {
+    type Error = StoreError;
+
+    fn try_from(r: GameRecord) -> Result<GameRow> {
+        Ok(GameRow {
+            id: GameId::new(r.id),
+            slot: int("games.slot", r.slot)?,
+            leg: int("games.leg", r.leg)?,
+            world: int("games.world", r.world)?,
+            red: stored_id(&r.red)?,
+            green: stored_id(&r.green)?,
+            seed: seed_from_db(r.seed),
+            result: r.result.outcome(&format!("result of game {}", r.id))?,
+        })
+    }
+}
+
+/// Each result's replay compressed with zstd's strongest level (a tenth
+/// of a second for the longest replays, off the async threads; a quarter
+/// smaller than deflate), in the order of `results`.
+pub(crate) async fn compress_replays(results: &[AcceptedResult]) -> Result<Vec<Option<Vec<u8>>>> {
+    let mut out = Vec::with_capacity(results.len());
+    for r in results {
+        out.push(match &r.replay {
+            Some(json) => {
+                let json = json.clone();
+                Some(
+                    tokio::task::spawn_blocking(move || zstd::bulk::compress(&json, 19))
+                        .await
+                        .map_err(|e| StoreError::Compress(std::io::Error::other(e)))?
+                        .map_err(StoreError::Compress)?,
+                )
+            }
+            None => None,
+        });
+    }
+    Ok(out)
+}
+
+/// The statement that writes results into the games that have none yet:
+/// with `returning`, it names each game written (run, generation, purpose).
+pub(crate) fn update_results<'a>(
+    rows: impl Iterator<Item = (&'a AcceptedResult, Option<&'a [u8]>)>,
+    returning: bool,
+) -> sqlx::QueryBuilder<sqlx::Sqlite> {
+    let mut q = sqlx::QueryBuilder::new(concat!(
+        "WITH r (id, ",
+        outcome_columns!(),
+        ", worker, verified, replay) AS ("
+    ));
+    q.push_values(rows, |mut b, (r, replay)| {
+        b.push_bind(r.game);
+        push_outcome(&mut b, &r.outcome);
+        b.push_bind(&r.worker)
+            .push_bind(i64::from(r.verified))
+            .push_bind(replay);
+    });
+    q.push(concat!(
+        ") UPDATE games SET ",
+        outcome_columns!(from "r"),
+        ", worker = r.worker, verified = r.verified, replay = r.replay,
+         finished_ms = CAST(unixepoch('subsec') * 1000 AS INTEGER) FROM r
+         WHERE games.id = r.id AND games.winner IS NULL"
+    ));
+    if returning {
+        q.push(" RETURNING games.run_id, games.generation, games.purpose");
+    }
+    q
+}
+
+/// Writes results (with `replays`, compressed, in the same order) into
+/// the games that have none yet: the tournament games' in one statement
+/// (the bulk: nothing is read back), the exhibition games' in another,
+/// which names the games written; then, for each absolute-fitness
+/// measurement whose last game this was, the measurement.
+pub(crate) async fn store_results(
+    tx: &mut sqlx::SqliteConnection,
+    results: &[AcceptedResult],
+    replays: &[Option<Vec<u8>>],
+) -> Result<StoredResults> {
+    let mut stored = StoredResults::default();
+    let (tournament, exhibition): (Vec<_>, Vec<_>) = results
+        .iter()
+        .zip(replays.iter().map(Option::as_deref))
+        .partition(|(r, _)| r.kind.is_tournament());
+    if !tournament.is_empty() {
+        stored.count += update_results(tournament.into_iter(), false)
+            .build()
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+    }
+    if exhibition.is_empty() {
+        return Ok(stored);
+    }
+    #[derive(sqlx::FromRow)]
+    struct Written {
+        run_id: RunId,
+        generation: i64,
+        purpose: i64,
+    }
+    let written: Vec<Written> = update_results(exhibition.into_iter(), true)
+        .build_query_as()
+        .fetch_all(&mut *tx)
+        .await?;
+    stored.count += written.len() as u64;
+    let mut measured = std::collections::BTreeSet::new();
+    for Written {
+        run_id: run,
+        generation,
+        purpose,
+    } in written
+    {
+        let generation: u32 = int("games.generation", generation)?;
+        match GameKind::from_code(purpose) {
+            Some(GameKind::Replay) => stored.replays.push((run, generation)),
+            Some(GameKind::Absolute) => {
+                measured.insert((run, generation));
+            }
+            _ => {}
+        }
+    }
+    for (run, generation) in measured {
+        if let Some(a) = close_absolute(tx, run, generation).await? {
+            stored.absolutes.push((run, a));
+        }
+    }
+    Ok(stored)
+}
+
+pub(crate) async fn insert_games(
+    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    run: RunId,
+    generation: u32,
+    games: &[GameRow],
+) -> Result<()> {
+    let players: Vec<&str> = games
+        .iter()
+        .flat_map(|g| [g.red.as_str(), g.green.as_str()])
+        .collect();
+    let ids = genome_ids(tx, players).await?;
+    let mut rows = Vec::with_capacity(games.len());
+    for g in games {
+        rows.push((
+            g,
+            genome_id(&ids, g.red.as_str())?,
+            genome_id(&ids, g.green.as_str())?,
+        ));
+    }
+    // In statements within SQLite's limit of bound parameters.
+    for chunk in rows.chunks(3000) {
+        let mut q = sqlx::QueryBuilder::new(
+            "INSERT INTO games (id, run_id, generation, purpose, slot, leg, world, red, green, seed) ",
+        );
+        q.push_values(chunk, |mut b, (g, red, green)| {
+            b.push_bind(g.id)
+                .push_bind(run)
+                .push_bind(generation)
+                .push_bind(GameKind::Tournament.code())
+                .push_bind(g.slot as i64)
+                .push_bind(i64::from(g.leg))
+                .push_bind(g.world as i64)
+                .push_bind(*red)
+                .push_bind(*green)
+                .push_bind(seed_to_db(g.seed));
+        });
+        q.build().execute(&mut **tx).await?;
+    }
+    Ok(())
+}
+
+impl Store {
+    /// The games of one generation, in (slot, leg) order.
+    pub async fn games(&self, run: RunId, generation: u32) -> Result<Vec<GameRow>> {
+        let rows: Vec<GameRecord> = sqlx::query_as(concat!(
+            "SELECT g.id, g.slot, g.leg, g.world, lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
+            outcome_columns!(),
+            " FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
+             WHERE g.run_id = ? AND g.generation = ? AND g.purpose = ",
+            purpose!(tournament),
+            " ORDER BY g.slot, g.leg"
+        ))
+            .bind(run)
+            .bind(generation)
+            .fetch_all(&self.pool)
+            .await?;
+        rows.into_iter().map(GameRow::try_from).collect()
+    }
+
+    /// Stores accepted results, of any kind of game, in one transaction
+    /// (a trigger credits each worker): only games without a result are
+    /// written. A replay is compressed first, off the async threads.
+    pub async fn store_results(&self, results: &[AcceptedResult]) -> Result<StoredResults> {
+        if results.is_empty() {
+            return Ok(StoredResults::default());
+        }
+        let replays = compress_replays(results).await?;
+        if results.iter().all(|r| r.kind.is_tournament()) {
+            // One statement, which SQLite commits on its own (the bulk of
+            // results: no transaction to open and close).
+            let mut c = self.pool.acquire().await?;
+            return store_results(&mut c, results, &replays).await;
+        }
+        let mut tx = self.write().await?;
+        let stored = store_results(&mut tx, results, &replays).await?;
+        tx.commit().await?;
+        Ok(stored)
+    }
+
+    /// What the store says of a result for a game the coordinator no longer
+    /// holds (a late duplicate, or no game at all). A disagreeing duplicate
+    /// is recorded as a determinism violation.
+    pub async fn check_result(
+        &self,
+        game: GameId,
+        worker: &WorkerId,
+        outcome: &Outcome,
+    ) -> Result<Recorded> {
+        let existing: Option<OutcomeRecord> = sqlx::query_as(concat!(
+            "SELECT ",
+            outcome_columns!(),
+            " FROM games WHERE id = ?"
+        ))
+        .bind(game)
+        .fetch_optional(&self.pool)
+        .await?;
+        let verdict = compare(existing, outcome)?;
+        if let Recorded::Conflict(accepted) = &verdict {
+            self.record_violation(game, worker, outcome, accepted)
+                .await?;
+        }
+        Ok(verdict)
+    }
+
+    /// Records a result that disagreed with the one accepted for its game.
+    pub async fn record_violation(
+        &self,
+        game: GameId,
+        worker: &WorkerId,
+        reported: &Outcome,
+        accepted: &Outcome,
+    ) -> Result<()> {
+        sqlx::query("INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)")
+            .bind(game)
+            .bind(worker)
+            .bind(format!(
+                "reported {}, accepted {}",
+                encode("result", reported)?,
+                encode("result", accepted)?
+            ))
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// The id the next game stored gets (the coordinator, the only writer,
+    /// numbers games itself, so that it can hand them out before they are
+    /// committed).
+    pub async fn next_game_id(&self) -> Result<i64> {
+        Ok(
+            // Never an id handed out before, even of a deleted run's game.
+            sqlx::query_scalar(
+                "SELECT max(COALESCE((SELECT MAX(id) FROM games), 0),
+                            COALESCE((SELECT seq FROM sqlite_sequence WHERE name = 'games'), 0)) + 1",
+            )
+                .fetch_one(&self.pool)
+                .await?,
+        )
+    }
+
+    /// One tournament game, with its result if it has one.
+    pub async fn game(&self, id: GameId) -> Result<Option<GameDetail>> {
+        #[derive(sqlx::FromRow)]
+        struct Record {
+            run: RunId,
+            generation: i64,
+            #[sqlx(flatten)]
+            game: GameRecord,
+            worker: Option<String>,
+            finished_at: Option<String>,
+        }
+        let row: Option<Record> = sqlx::query_as(concat!(
+            "SELECT g.id, g.run_id AS run, g.generation, g.slot, g.leg, g.world,
+                    lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
+            outcome_columns!(),
+            ", g.worker,
+                    strftime('%Y-%m-%dT%H:%M:%fZ', g.finished_ms / 1000.0, 'unixepoch') AS finished_at
+             FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
+             WHERE g.id = ? AND g.purpose = ",
+            purpose!(tournament)
+        ))
+        .bind(id)
+        .fetch_optional(&self.pool)
+        .await?;
+        let Some(r) = row else { return Ok(None) };
+        Ok(Some(GameDetail {
+            run: r.run,
+            generation: int("games.generation", r.generation)?,
+            game: GameRow::try_from(r.game)?,
+            worker: r.worker,
+            finished_at: r.finished_at,
+        }))
+    }
+
+    /// Marks results as agreed on by two workers.
+    pub async fn mark_verified(&self, games: &[GameId]) -> Result<()> {
+        let mut q = sqlx::QueryBuilder::new("UPDATE games SET verified = 1 WHERE id IN (");
+        let mut list = q.separated(", ");
+        for g in games {
+            list.push_bind(g);
+        }
+        q.push(")");
+        q.build().execute(&self.pool).await?;
+        Ok(())
+    }
+
+    pub async fn violations(&self) -> Result<i64> {
+        Ok(sqlx::query_scalar("SELECT COUNT(*) FROM violations")
+            .fetch_one(&self.pool)
+            .await?)
+    }
+}

@@ -1,0 +1,205 @@
+//! Generations: a generation's close (fitness, statistics, the next
+//! population and its games, in one transaction) and what was recorded of it.
+
+use super::*;
+
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
+pub struct GenerationRow {
+    #[sqlx(try_from = "i64")]
+    pub generation: u32,
+    pub best: f64,
+    pub mean: f64,
+    pub poorest: f64,
+    #[sqlx(try_from = "i64")]
+    pub wins: u32,
+    #[sqlx(try_from = "i64")]
+    pub positive: u32,
+    #[sqlx(try_from = "String")]
+    pub champion: GenomeId,
+    pub duration_ms: i64,
+    pub finished_at: String,
+}
+
+/// A run sent back to an earlier generation because a quarantined worker's
+/// results had fed it.
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
+pub struct RollbackRow {
+    pub run: RunId,
+    /// Generations done before the rollback.
+    #[sqlx(try_from = "i64")]
+    pub from_generation: u32,
+    /// The generation the run went back to (it plays it again).
+    #[sqlx(try_from = "i64")]
+    pub to_generation: u32,
+    pub worker: WorkerId,
+    pub reason: String,
+    pub at: String,
+}
+
+/// What closing a generation stores about it (beside the next generation
+/// and the results not stored yet).
+#[derive(Debug, Clone, Copy)]
+pub struct GenerationClose<'a> {
+    pub fitness: &'a [f64],
+    pub stats: &'a GenerationStats,
+    pub champion: &'a GenomeId,
+    pub duration_ms: i64,
+    pub exhibitions: &'a [PlannedExhibition],
+}
+
+impl Store {
+    /// Closes generation `g`: stores the results accepted and not yet
+    /// stored, its fitness and statistics, and either the next generation
+    /// with its games or the run's end — in one transaction.
+    pub async fn finish_generation(
+        &self,
+        run: RunId,
+        generation: u32,
+        close: &GenerationClose<'_>,
+        next: Option<(&NewPopulation<'_>, &[GameRow])>,
+        results: &[AcceptedResult],
+    ) -> Result<StoredResults> {
+        let replays = compress_replays(results).await?;
+        let GenerationClose {
+            fitness,
+            stats,
+            champion,
+            duration_ms,
+            exhibitions,
+        } = *close;
+        let mut tx = self.write().await?;
+        if !exhibitions.is_empty() {
+            let players: Vec<&str> = exhibitions
+                .iter()
+                .flat_map(|e| [e.red.genome(), e.green.genome()])
+                .flatten()
+                .map(GenomeId::as_str)
+                .collect();
+            let ids = genome_ids(&mut tx, players).await?;
+            // The knowledge-based controller is NULL.
+            let mut rows = Vec::with_capacity(exhibitions.len());
+            for e in exhibitions {
+                let id = |p: &Player| p.genome().map(|h| genome_id(&ids, h.as_str())).transpose();
+                rows.push((e, id(&e.red)?, id(&e.green)?));
+            }
+            let mut q = sqlx::QueryBuilder::new(
+                "INSERT INTO games (id, run_id, generation, purpose, idx, red, green, seed, side, sensor_robot, world) ",
+            );
+            q.push_values(rows, |mut b, (e, red, green)| {
+                b.push_bind(e.id)
+                    .push_bind(run)
+                    .push_bind(generation)
+                    .push_bind(e.kind.code())
+                    .push_bind(e.idx)
+                    .push_bind(red)
+                    .push_bind(green)
+                    .push_bind(seed_to_db(e.seed))
+                    .push_bind(if e.side == arena::Team::Red {
+                        "red"
+                    } else {
+                        "green"
+                    })
+                    .push_bind(e.sensor_robot)
+                    .push_bind(e.world as i64);
+            });
+            q.build().execute(&mut *tx).await?;
+        }
+        let mut q = sqlx::QueryBuilder::new("WITH f (slot, fitness) AS (");
+        q.push_values(fitness.iter().enumerate(), |mut b, (slot, f)| {
+            b.push_bind(slot as i64).push_bind(*f);
+        });
+        q.push(") UPDATE population SET fitness = (SELECT f.fitness FROM f WHERE f.slot = population.slot) WHERE run_id = ")
+            .push_bind(run)
+            .push(" AND generation = ")
+            .push_bind(generation);
+        q.build().execute(&mut *tx).await?;
+        sqlx::query(
+            "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms)
+             VALUES (?, ?, ?, ?, ?, ?, ?, (SELECT id FROM genomes WHERE hash = unhex(?)), ?)",
+        )
+        .bind(run)
+        .bind(generation)
+        .bind(stats.best)
+        .bind(stats.mean)
+        .bind(stats.poorest)
+        .bind(stats.wins)
+        .bind(stats.positive)
+        .bind(champion.as_str())
+        .bind(duration_ms)
+        .execute(&mut *tx)
+        .await?;
+        match next {
+            Some((population, games)) => {
+                insert_population(&mut tx, run, generation + 1, population).await?;
+                insert_games(&mut tx, run, generation + 1, games).await?;
+                sqlx::query(
+                    "UPDATE runs SET generations_done = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
+                )
+                .bind(generation + 1)
+                .bind(run)
+                .execute(&mut *tx)
+                .await?;
+            }
+            None => {
+                sqlx::query(
+                    "UPDATE runs SET generations_done = ?, status = 'finished',
+                     updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
+                )
+                .bind(generation + 1)
+                .bind(run)
+                .execute(&mut *tx)
+                .await?;
+            }
+        }
+        // Last: some may be for the next generation's games, or this
+        // generation's exhibitions, stored above.
+        let stored = store_results(&mut tx, results, &replays).await?;
+        if stored.count != results.len() as u64 {
+            tracing::error!(
+                results = results.len(),
+                stored = stored.count,
+                "some accepted results found their game already decided"
+            );
+        }
+        tx.commit().await?;
+        Ok(stored)
+    }
+
+    pub async fn generations(&self, run: RunId) -> Result<Vec<GenerationRow>> {
+        Ok(sqlx::query_as(
+            "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
+                    lower(hex(c.hash)) AS champion, s.duration_ms, s.finished_at
+             FROM generations s JOIN genomes c ON c.id = s.champion
+             WHERE s.run_id = ? ORDER BY s.generation",
+        )
+        .bind(run)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
+    /// One generation's statistics (one row, not the whole history: the
+    /// driver asks for the ancestor at every close).
+    pub async fn generation(&self, run: RunId, generation: u32) -> Result<Option<GenerationRow>> {
+        Ok(sqlx::query_as(
+            "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
+                    lower(hex(c.hash)) AS champion, s.duration_ms, s.finished_at
+             FROM generations s JOIN genomes c ON c.id = s.champion
+             WHERE s.run_id = ? AND s.generation = ?",
+        )
+        .bind(run)
+        .bind(generation)
+        .fetch_optional(&self.pool)
+        .await?)
+    }
+
+    /// A run's rollbacks, oldest first.
+    pub async fn rollbacks(&self, run: RunId) -> Result<Vec<RollbackRow>> {
+        Ok(sqlx::query_as(
+            "SELECT run_id AS run, from_generation, to_generation, worker, reason, at
+             FROM rollbacks WHERE run_id = ? ORDER BY id",
+        )
+        .bind(run)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+}

@@ -1,0 +1,201 @@
+//! Workers: who joined, who was quarantined, and the rollback of what a
+//! quarantined worker reported.
+
+use super::*;
+
+#[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
+pub struct WorkerRow {
+    pub id: WorkerId,
+    pub name: String,
+    #[sqlx(try_from = "i64")]
+    pub threads: u32,
+    pub joined_at: String,
+    pub last_seen: String,
+    /// Results accepted from this worker.
+    pub games: i64,
+    /// When it was quarantined, and why (`None`: it is not).
+    pub quarantined_at: Option<String>,
+    pub quarantine_reason: Option<String>,
+}
+
+/// What discarding a quarantined worker's results changed in one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Discarded {
+    pub run: RunId,
+    /// Tournament results discarded (to be played again).
+    pub results: u64,
+    /// `Some((from, to))` when closed generations held some of them: the
+    /// run went back from `from` generations done to generation `to`.
+    pub rollback: Option<(u32, u32)>,
+}
+
+impl Store {
+    pub async fn upsert_worker(&self, id: &WorkerId, name: &str, threads: u32) -> Result<()> {
+        sqlx::query(
+            "INSERT INTO workers (id, name, threads) VALUES (?, ?, ?)
+             ON CONFLICT (id) DO UPDATE SET last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
+        )
+        .bind(id)
+        .bind(name)
+        .bind(threads)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// Every worker that ever joined, most recent first.
+    pub async fn workers(&self) -> Result<Vec<WorkerRow>> {
+        Ok(sqlx::query_as(
+            "SELECT id, name, threads, joined_at, last_seen, games, quarantined_at, quarantine_reason
+             FROM workers ORDER BY joined_at DESC, id",
+        )
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
+    /// Marks a worker quarantined (kept across restarts).
+    pub async fn quarantine_worker(&self, id: &WorkerId, reason: &str) -> Result<()> {
+        sqlx::query(
+            "UPDATE workers SET quarantined_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now'),
+             quarantine_reason = ? WHERE id = ? AND quarantined_at IS NULL",
+        )
+        .bind(reason)
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
+        Ok(())
+    }
+
+    /// Why a worker of this name was quarantined, if one was.
+    pub async fn quarantined_name(&self, name: &str) -> Result<Option<String>> {
+        Ok(sqlx::query_scalar(
+            "SELECT quarantine_reason FROM workers WHERE name = ? AND quarantined_at IS NOT NULL
+             ORDER BY quarantined_at LIMIT 1",
+        )
+        .bind(name)
+        .fetch_optional(&self.pool)
+        .await?)
+    }
+
+    /// Discards every result that rests on `worker`'s word alone (results
+    /// two workers agreed on stand), in one transaction. Where closed
+    /// generations held some, the run goes back to the first of them: that
+    /// generation and every later one are deleted (statistics, fitness,
+    /// populations, games, exhibitions, absolute fitness) and it is played
+    /// again; the rollback is recorded. Exhibition results the worker
+    /// reported are cleared (and the absolute-fitness measurements made of
+    /// them) to be played again.
+    pub async fn discard_worker(&self, worker: &WorkerId, reason: &str) -> Result<Vec<Discarded>> {
+        let mut tx = self.write().await?;
+        #[derive(sqlx::FromRow)]
+        struct Reported {
+            run_id: RunId,
+            /// The first generation the worker's unverified results are in.
+            first: u32,
+            generations_done: u32,
+        }
+        let runs: Vec<Reported> = sqlx::query_as(concat!(
+            "SELECT g.run_id, MIN(g.generation) AS first, r.generations_done
+             FROM games g JOIN runs r ON r.id = g.run_id
+             WHERE g.worker = ? AND g.verified = 0 AND g.winner IS NOT NULL
+               AND g.purpose = ",
+            purpose!(tournament),
+            " GROUP BY g.run_id ORDER BY g.run_id"
+        ))
+        .bind(worker)
+        .fetch_all(&mut *tx)
+        .await?;
+        let mut out = Vec::new();
+        for Reported {
+            run_id: run,
+            first,
+            generations_done: done,
+        } in runs
+        {
+            let rollback = (first < done).then_some((done, first));
+            if rollback.is_some() {
+                for sql in [
+                    // The tournaments after generation `first`, and every
+                    // exhibition from it on (planned at its close).
+                    "DELETE FROM absolute_fitness WHERE run_id = ?1 AND generation >= ?2",
+                    concat!(
+                        "DELETE FROM violations WHERE game_id IN
+                         (SELECT id FROM games WHERE run_id = ?1 AND (generation > ?2
+                             OR (generation = ?2 AND purpose <> ",
+                        purpose!(tournament),
+                        ")))"
+                    ),
+                    concat!(
+                        "DELETE FROM games WHERE run_id = ?1 AND (generation > ?2
+                         OR (generation = ?2 AND purpose <> ",
+                        purpose!(tournament),
+                        "))"
+                    ),
+                    "DELETE FROM population WHERE run_id = ?1 AND generation > ?2",
+                    "UPDATE population SET fitness = NULL WHERE run_id = ?1 AND generation = ?2",
+                    "DELETE FROM generations WHERE run_id = ?1 AND generation >= ?2",
+                    "UPDATE runs SET generations_done = ?2,
+                         status = CASE status WHEN 'finished' THEN 'running' ELSE status END,
+                         updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+                     WHERE id = ?1",
+                ] {
+                    sqlx::query(sql)
+                        .bind(run)
+                        .bind(first)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                sqlx::query(
+                    "INSERT INTO rollbacks (run_id, from_generation, to_generation, worker, reason)
+                     VALUES (?, ?, ?, ?, ?)",
+                )
+                .bind(run)
+                .bind(done)
+                .bind(first)
+                .bind(worker)
+                .bind(reason)
+                .execute(&mut *tx)
+                .await?;
+            }
+            let results = sqlx::query(concat!(
+                "UPDATE games SET ",
+                outcome_columns!(cleared),
+                ", worker = NULL, finished_ms = NULL
+                 WHERE run_id = ? AND worker = ? AND verified = 0 AND winner IS NOT NULL
+                   AND purpose = ",
+                purpose!(tournament)
+            ))
+            .bind(run)
+            .bind(worker)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+            out.push(Discarded {
+                run,
+                results,
+                rollback,
+            });
+        }
+        sqlx::query(concat!(
+            "DELETE FROM absolute_fitness WHERE EXISTS (
+                 SELECT 1 FROM games e WHERE e.worker = ? AND e.purpose = ",
+            purpose!(absolute),
+            " AND e.run_id = absolute_fitness.run_id AND e.generation = absolute_fitness.generation)"
+        ))
+        .bind(worker)
+        .execute(&mut *tx)
+        .await?;
+        sqlx::query(concat!(
+            "UPDATE games SET ",
+            outcome_columns!(cleared),
+            ", replay = NULL, worker = NULL, finished_ms = NULL
+             WHERE worker = ? AND purpose <> ",
+            purpose!(tournament)
+        ))
+        .bind(worker)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(out)
+    }
+}
