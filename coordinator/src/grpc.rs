@@ -1,8 +1,8 @@
 //! The gRPC service workers talk to (`evoctf.proto`).
 
 use crate::error::ApiError;
-use crate::game::WorkerId;
-use crate::service::{Coordinator, Reported, Verdict};
+use crate::game::{GameId, GenomeId, WorkerId, wire};
+use crate::service::{Assignment, Coordinator, Reported, Verdict};
 use proto::v1;
 use std::sync::Arc;
 use std::time::Duration;
@@ -162,9 +162,9 @@ impl proto::Scheduler for SchedulerService {
                 0
             },
             lease_ms: self.coordinator.lease.as_millis() as u32,
-            games: lease.games,
-            genomes: lease.genomes,
-            cancelled: lease.cancelled,
+            games: lease.games.iter().map(describe).collect(),
+            genomes: lease.genomes.iter().map(|(id, g)| body(id, g)).collect(),
+            cancelled: lease.cancelled.into_iter().map(GameId::get).collect(),
         }))
     }
 
@@ -176,17 +176,26 @@ impl proto::Scheduler for SchedulerService {
         if r.hashes.len() > 4096 {
             return Err(Status::invalid_argument("hashes: at most 4096 per call"));
         }
+        let mut ids = Vec::with_capacity(r.hashes.len());
+        for h in &r.hashes {
+            match GenomeId::parse(h) {
+                Some(id) => ids.push(id),
+                None => return Err(Status::not_found(format!("no genome {h}"))),
+            }
+        }
         let genomes = self
             .coordinator
-            .genomes(&r.hashes)
+            .genomes(&ids)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
-        let found: std::collections::HashSet<&str> =
-            genomes.iter().map(|g| g.hash.as_str()).collect();
-        if let Some(missing) = r.hashes.iter().find(|h| !found.contains(h.as_str())) {
+        let found: std::collections::HashSet<&GenomeId> =
+            genomes.iter().map(|(id, _)| id).collect();
+        if let Some(missing) = ids.iter().find(|id| !found.contains(id)) {
             return Err(Status::not_found(format!("no genome {missing}")));
         }
-        Ok(Response::new(v1::FetchGenomesReply { genomes }))
+        Ok(Response::new(v1::FetchGenomesReply {
+            genomes: genomes.iter().map(|(id, g)| body(id, g)).collect(),
+        }))
     }
 
     async fn report(
@@ -250,5 +259,26 @@ impl From<&v1::GameResult> for Reported {
             outcome: r.claimed_outcome().map_err(|e| e.to_string()),
             replay: r.replay.clone(),
         }
+    }
+}
+
+/// A leased game as the wire describes it (the one place it is).
+fn describe(a: &Assignment) -> v1::GameSpec {
+    v1::GameSpec::describe(&proto::PlannedGame {
+        game_id: a.id.get(),
+        world: &a.world,
+        config: &a.game,
+        red: wire(&a.red),
+        green: wire(&a.green),
+        seed: a.seed,
+        replay_of: a.replay_of,
+    })
+}
+
+/// A genome as the wire carries it.
+fn body(id: &GenomeId, genome: &neural::Genome) -> v1::GenomeBody {
+    v1::GenomeBody {
+        hash: id.to_string(),
+        genome: Some(v1::Genome::from(genome)),
     }
 }

@@ -3,12 +3,11 @@
 
 use arena::{Outcome, TeamStats, Winner};
 use coordinator::game::GenomeId;
-use coordinator::game::{GameId, WorkerId};
+use coordinator::game::{Player, WorkerId};
 use coordinator::scheduler::Rank;
-use coordinator::service::{Coordinator, Reported, Verdict};
+use coordinator::service::{Assignment, Coordinator, Reported, Verdict};
 use coordinator::store::Store;
 use evolution::RunConfig;
-use proto::v1;
 use std::time::Duration;
 
 /// A coordinator on a fresh store, and a handle on that store of the
@@ -32,7 +31,7 @@ fn small(name: &str) -> RunConfig {
 }
 
 /// Leases all `n` games of a run to `worker`, the only worker.
-fn lease_all(c: &Coordinator, worker: &WorkerId, n: usize) -> Vec<v1::GameSpec> {
+fn lease_all(c: &Coordinator, worker: &WorkerId, n: usize) -> Vec<Assignment> {
     let mut held = Vec::new();
     while held.len() < n {
         let batch = c.lease(worker, 8).unwrap().games;
@@ -42,15 +41,15 @@ fn lease_all(c: &Coordinator, worker: &WorkerId, n: usize) -> Vec<v1::GameSpec> 
     held
 }
 
-/// A result for the leased game `spec`, as the engine takes it.
-fn result_of(spec: &v1::GameSpec, winner: Winner) -> Reported {
+/// A result for the leased game `game`, as the engine takes it.
+fn result_of(game: &Assignment, winner: Winner) -> Reported {
     let team = TeamStats {
         best_distance: 0.5,
         stuck: false,
         saturated: false,
     };
     Reported {
-        game: GameId::new(spec.game_id),
+        game: game.id,
         outcome: Ok(Outcome {
             winner,
             ticks: 50,
@@ -86,7 +85,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     let again = c.lease(&b, 1).unwrap().games;
     let first = held
         .iter()
-        .filter(|g| g.game_id == again[0].game_id)
+        .filter(|g| g.id == again[0].id)
         .cloned()
         .collect::<Vec<_>>();
     assert_eq!(
@@ -146,7 +145,7 @@ async fn concurrent_runs_share_the_workers() {
     let r2 = c.create_run(small("two")).await.unwrap();
     let w = c.register_worker(1, Rank::Local);
     let batch = c.lease(&w, 4).unwrap().games;
-    let ids: Vec<i64> = batch.iter().map(|s| s.game_id).collect();
+    let ids: Vec<i64> = batch.iter().map(|s| s.id.get()).collect();
     // Game ids are allocated per run in order: the first run's 8 games, then the second's.
     let from_first = ids.iter().filter(|id| **id <= 8).count();
     assert_eq!(
@@ -158,9 +157,9 @@ async fn concurrent_runs_share_the_workers() {
     c.set_paused(r1, true).await.unwrap();
     let batch = c.lease(&w, 4).unwrap().games;
     assert!(
-        batch.iter().all(|s| s.game_id > 8),
+        batch.iter().all(|s| s.id.get() > 8),
         "{:?}",
-        batch.iter().map(|s| s.game_id).collect::<Vec<_>>()
+        batch.iter().map(|s| s.id).collect::<Vec<_>>()
     );
 }
 
@@ -169,23 +168,25 @@ async fn genomes_travel_to_each_worker_once() {
     let (c, store, _dir) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("g")).await.unwrap();
     let a = c.register_worker(1, Rank::Local);
-    let named = |games: &[v1::GameSpec]| {
-        let mut h: Vec<String> = games
+    let named = |games: &[Assignment]| {
+        let mut h: Vec<GenomeId> = games
             .iter()
-            .flat_map(|g| [g.red.clone(), g.green.clone()])
+            .flat_map(|g| [&g.red, &g.green])
+            .filter_map(Player::genome)
+            .cloned()
             .collect();
         h.sort();
         h.dedup();
         h
     };
     let sent = |l: &coordinator::service::Lease| {
-        let mut h: Vec<String> = l.genomes.iter().map(|g| g.hash.clone()).collect();
+        let mut h: Vec<GenomeId> = l.genomes.iter().map(|(id, _)| id.clone()).collect();
         h.sort();
         h
     };
     // Lease everything, a batch at a time: each lease brings exactly the
     // genomes of its games this worker has not been sent yet.
-    let mut known: Vec<String> = Vec::new();
+    let mut known: Vec<GenomeId> = Vec::new();
     let mut leased = 0;
     loop {
         let lease = c.lease(&a, 8).unwrap();
@@ -193,14 +194,13 @@ async fn genomes_travel_to_each_worker_once() {
             break;
         }
         leased += lease.games.len();
-        let new: Vec<String> = named(&lease.games)
+        let new: Vec<GenomeId> = named(&lease.games)
             .into_iter()
             .filter(|h| !known.contains(h))
             .collect();
         assert_eq!(sent(&lease), new, "only genomes this worker lacks");
-        for body in &lease.genomes {
-            let genome = body.genome.as_ref().unwrap().to_genome().unwrap();
-            assert_eq!(evolution::genome_hash(&genome), body.hash);
+        for (id, genome) in &lease.genomes {
+            assert_eq!(&evolution::genome_id(genome), id);
         }
         known.extend(new);
     }
@@ -213,15 +213,15 @@ async fn genomes_travel_to_each_worker_once() {
     let all = known;
     let fetched = c.genomes(&all).await.unwrap();
     assert_eq!(fetched.len(), all.len());
-    let ids: Vec<GenomeId> = all.iter().map(|h| GenomeId::parse(h).unwrap()).collect();
-    let stored = store.genomes(&ids).await.unwrap();
+    let stored = store.genomes(&all).await.unwrap();
     assert_eq!(stored.len(), all.len());
-    for (hash, genome) in stored {
-        let body = fetched.iter().find(|g| g.hash == hash.as_str()).unwrap();
-        assert_eq!(evolution::genome_hash(&genome), hash.as_str());
-        assert_eq!(body.genome.as_ref().unwrap().to_genome().unwrap(), genome);
+    for (id, genome) in stored {
+        let (_, at_hand) = fetched.iter().find(|(f, _)| *f == id).unwrap();
+        assert_eq!(evolution::genome_id(&genome), id);
+        assert_eq!(**at_hand, genome);
     }
-    assert!(c.genomes(&["nope".to_string()]).await.unwrap().is_empty());
+    let none = GenomeId::parse(&"0".repeat(64)).unwrap();
+    assert!(c.genomes(&[none]).await.unwrap().is_empty());
 }
 
 #[tokio::test]
@@ -259,11 +259,8 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
     let b = c.register_worker(1, Rank::Local);
     // Nothing is waiting: b gets a copy of the game a leased last.
     let lent = c.lease(&b, 8).unwrap().games;
-    let last = held.iter().map(|g| g.game_id).max().unwrap();
-    assert_eq!(
-        lent.iter().map(|g| g.game_id).collect::<Vec<_>>(),
-        vec![last]
-    );
+    let last = held.iter().map(|g| g.id).max().unwrap();
+    assert_eq!(lent.iter().map(|g| g.id).collect::<Vec<_>>(), vec![last]);
     // One copy at a time.
     assert!(c.lease(&b, 8).unwrap().games.is_empty());
     // b's result comes first and is accepted; a is told to drop its copy.
@@ -273,20 +270,16 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
         .unwrap();
     assert_eq!(v, vec![Verdict::Committed]);
     // Committed means in the store, when the reply comes.
-    let stored = store
-        .game(GameId::new(lent[0].game_id))
-        .await
-        .unwrap()
-        .unwrap();
+    let stored = store.game(lent[0].id).await.unwrap().unwrap();
     assert!(stored.game.result.is_some(), "{stored:?}");
     let next = c.lease(&a, 8).unwrap();
     assert_eq!(next.cancelled, vec![last]);
     // Had a finished it anyway, the same result would be a harmless duplicate.
-    let spec = held.iter().find(|g| g.game_id == last).unwrap();
+    let spec = held.iter().find(|g| g.id == last).unwrap();
     let v = c.report(&a, &[result_of(spec, Winner::Red)]).await.unwrap();
     assert_eq!(v, vec![Verdict::Duplicate]);
     // b may be lent the next one.
     let again = c.lease(&b, 8).unwrap().games;
     assert_eq!(again.len(), 1);
-    assert_ne!(again[0].game_id, last);
+    assert_ne!(again[0].id, last);
 }

@@ -50,20 +50,20 @@ impl Coordinator {
                 GameKind::Replay => config.tournament_game(),
                 _ => config.game.clone(),
             };
-            let spec = v1::GameSpec::describe(&proto::PlannedGame {
-                game_id: e.id.get(),
-                world,
-                config: &game,
-                red: crate::game::wire(&e.red),
-                green: crate::game::wire(&e.green),
+            let assignment = Assignment {
+                id: e.id,
+                world: Arc::new(world.clone()),
+                game: Arc::new(game),
+                red: e.red.clone(),
+                green: e.green.clone(),
                 seed: e.seed,
                 replay_of: (e.kind == GameKind::Replay).then_some(e.sensor_robot),
-            });
+            };
             s.sched.queue_exhibition(
                 run,
                 e.id,
                 Game {
-                    spec,
+                    assignment,
                     generation,
                     kind: e.kind,
                     index: None,
@@ -153,27 +153,35 @@ impl Coordinator {
             EngineError::Broken(format!("run {id}: stored configuration is invalid: {e}"))
         })?;
         let mut entries = Vec::new();
-        let tournament_game = config.tournament_game();
+        // Shared by every game of the generation.
+        let tournament_game = Arc::new(config.tournament_game());
+        let mut specs = HashMap::new();
         for (index, game) in current.games.iter().enumerate() {
             if game.result.is_some() {
                 continue;
             }
-            let world = config
-                .world_spec(game.world)
-                .or_broken(|| format!("game {}: no training world {}", game.id, game.world))?;
-            let spec = v1::GameSpec::describe(&proto::PlannedGame {
-                game_id: game.id.get(),
+            let world = match specs.entry(game.world) {
+                std::collections::hash_map::Entry::Occupied(w) => Arc::clone(w.get()),
+                std::collections::hash_map::Entry::Vacant(v) => {
+                    let spec = config.world_spec(game.world).or_broken(|| {
+                        format!("game {}: no training world {}", game.id, game.world)
+                    })?;
+                    Arc::clone(v.insert(Arc::new(spec.clone())))
+                }
+            };
+            let assignment = Assignment {
+                id: game.id,
                 world,
-                config: &tournament_game,
-                red: game.red.as_str(),
-                green: game.green.as_str(),
+                game: Arc::clone(&tournament_game),
+                red: Player::Genome(game.red.clone()),
+                green: Player::Genome(game.green.clone()),
                 seed: game.seed,
                 replay_of: None,
-            });
+            };
             entries.push((
                 game.id,
                 Game {
-                    spec,
+                    assignment,
                     generation,
                     kind: GameKind::Tournament,
                     index: Some(index),
@@ -423,7 +431,7 @@ impl Coordinator {
                 population,
                 &fitness,
                 &config.mutation,
-                current.ancestor.as_ref().map(|m| &m.genome),
+                current.ancestor.as_ref().map(|m| &*m.genome),
             )
         });
         let elapsed = started.elapsed();

@@ -8,22 +8,22 @@
 //! that was stored.
 //!
 //! Here: the engine's state and the calls of the API and the workers
-//! (runs, leases, genomes). Beside it, `results` (the one accept path of
-//! every result, its buffer and storage), `generations` (the driver: a
-//! generation read, queued, closed and the next one bred; exhibitions
-//! planned and queued) and `trust` (whose word counts, spot checks, who
-//! decides a disagreement, quarantine).
+//! (runs, leases, genomes), in domain types (`grpc` speaks the wire).
+//! Beside it, `results` (the one accept path of every result, its buffer
+//! and storage, and the referee's judgement carried out), `generations`
+//! (the driver: a generation read, queued, closed and the next one bred;
+//! exhibitions planned and queued), `read` (what the API reads, through
+//! the engine) and `error` (the engine's one error).
 
-use crate::game::{GameId, GameKind, GenomeId, RunId, WorkerId};
+use crate::game::{GameId, GameKind, GenomeId, Player, RunId, WorkerId};
 use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
     Recorded, RunRow, RunStatus, Store, StoredResults,
 };
-use arena::{Outcome, World};
+use arena::{GameConfig, Outcome, World, WorldSpec};
 use evolution::exhibition::{self, Side};
 use evolution::{Origin, PlannedGame, RunConfig, Seat, cycle};
-use proto::v1;
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -38,7 +38,7 @@ mod results;
 use dispatch::referee::Referee;
 pub use dispatch::referee::{Tally, Verification};
 pub use error::EngineError;
-use error::Present;
+use error::{Doing, Present};
 
 /// What the engine's calls return.
 pub type Result<T, E = EngineError> = std::result::Result<T, E>;
@@ -62,10 +62,28 @@ pub struct Counters {
     pub generation_ms: AtomicU64,
 }
 
+/// A game as a worker is given it, in the engine's terms: everything it
+/// needs to play the game exactly (`grpc` describes it for the wire, a
+/// `v1::GameSpec`, in one place).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Assignment {
+    pub id: GameId,
+    /// The world, as the run's configuration names it.
+    pub world: Arc<WorldSpec>,
+    /// The game as it is played (a tournament game may be shorter than
+    /// the games that measure against KB).
+    pub game: Arc<GameConfig>,
+    pub red: Player,
+    pub green: Player,
+    pub seed: u64,
+    /// Record a replay with this robot's sensor readings.
+    pub replay_of: Option<u32>,
+}
+
 /// A game as the scheduler holds it for the engine.
 #[derive(Debug, Clone)]
 struct Game {
-    spec: v1::GameSpec,
+    assignment: Assignment,
     /// The generation it belongs to (an exhibition game: whose champion
     /// it plays).
     generation: u32,
@@ -74,13 +92,12 @@ struct Game {
     index: Option<usize>,
 }
 
-/// One genome of a current population, in the forms the coordinator uses.
+/// One genome of a current population (shared: survivors, the hall of
+/// fame and leases hold it without copying).
 #[derive(Debug, Clone)]
 struct Member {
     hash: GenomeId,
-    genome: neural::Genome,
-    /// As it travels to workers: encoded once per generation, not per lease.
-    wire: Arc<v1::GenomeBody>,
+    genome: Arc<neural::Genome>,
 }
 
 impl std::borrow::Borrow<neural::Genome> for Member {
@@ -100,16 +117,15 @@ impl Member {
         NewGenome::new(
             &self.hash,
             &self.genome,
-            parent.map(|p| (&p.hash, &p.genome)),
+            parent.map(|p| (&p.hash, &*p.genome)),
         )
     }
 
     fn new(hash: GenomeId, genome: neural::Genome) -> Member {
-        let wire = Arc::new(v1::GenomeBody {
-            hash: hash.to_string(),
-            genome: Some(v1::Genome::from(&genome)),
-        });
-        Member { hash, genome, wire }
+        Member {
+            hash,
+            genome: Arc::new(genome),
+        }
     }
 }
 
@@ -181,9 +197,9 @@ struct State {
     unstored: HashMap<GameId, (u64, AcceptedResult)>,
     accepted_seq: u64,
     /// Genomes already sent to each worker (with a lease): not sent again.
-    sent: HashMap<WorkerId, HashSet<String>>,
+    sent: HashMap<WorkerId, HashSet<GenomeId>>,
     /// The genomes of every current population, by id, ready to send.
-    genomes: HashMap<String, Arc<v1::GenomeBody>>,
+    genomes: HashMap<GenomeId, Arc<neural::Genome>>,
     /// Whose word counts: votes, checks, quarantines (ranks are the
     /// scheduler's).
     referee: Referee,
@@ -252,10 +268,10 @@ pub enum Event {
 /// Games leased to a worker, and the genomes it was not sent before.
 #[derive(Debug, Default)]
 pub struct Lease {
-    pub games: Vec<v1::GameSpec>,
-    pub genomes: Vec<v1::GenomeBody>,
+    pub games: Vec<Assignment>,
+    pub genomes: Vec<(GenomeId, Arc<neural::Genome>)>,
     /// Games of this worker's earlier leases it need not play any more.
-    pub cancelled: Vec<i64>,
+    pub cancelled: Vec<GameId>,
 }
 
 /// A result as a worker reported it, in the engine's terms (`grpc`
@@ -734,36 +750,35 @@ impl Coordinator {
             // it is to expire this one if it runs out.
             self.wake.notify_one();
         }
-        let games: Vec<v1::GameSpec> = lease.games.into_iter().map(|(_, g)| g.spec).collect();
+        let games: Vec<Assignment> = lease.games.into_iter().map(|(_, g)| g.assignment).collect();
         let genomes = genomes_to_send(&mut s, worker, &games);
         Some(Lease {
             games,
             genomes,
-            cancelled: lease.cancelled.into_iter().map(GameId::get).collect(),
+            cancelled: lease.cancelled,
         })
     }
 
     /// The genomes named, from the current populations or else the store.
-    /// Names that match no genome are left out.
-    pub async fn genomes(&self, hashes: &[String]) -> Result<Vec<v1::GenomeBody>> {
-        let mut found = Vec::with_capacity(hashes.len());
+    /// Ids that name no genome are left out.
+    pub async fn genomes(&self, ids: &[GenomeId]) -> Result<Vec<(GenomeId, Arc<neural::Genome>)>> {
+        let mut found = Vec::with_capacity(ids.len());
         let mut rest = Vec::new();
         {
             let s = self.lock();
-            for h in hashes {
-                match (s.genomes.get(h), GenomeId::parse(h)) {
-                    (Some(body), _) => found.push(v1::GenomeBody::clone(body)),
-                    (None, Some(id)) => rest.push(id),
-                    (None, None) => {} // no genome has that name
+            for id in ids {
+                match s.genomes.get(id) {
+                    Some(genome) => found.push((id.clone(), genome.clone())),
+                    None => rest.push(id.clone()),
                 }
             }
         }
-        for (hash, genome) in self.store.genomes(&rest).await? {
-            found.push(v1::GenomeBody {
-                hash: hash.to_string(),
-                genome: Some(v1::Genome::from(&genome)),
-            });
-        }
+        let stored = self
+            .store
+            .genomes(&rest)
+            .await
+            .doing(|| format!("reading {} genomes", rest.len()))?;
+        found.extend(stored.into_iter().map(|(id, g)| (id, Arc::new(g))));
         Ok(found)
     }
 }
@@ -786,35 +801,39 @@ fn forget_run(s: &mut State, id: RunId) -> Option<RunState> {
 /// Rebuilds the table of genomes ready to send from the current
 /// populations (a population changes once a generation).
 fn refresh_genomes(s: &mut State) {
-    let genomes: HashMap<String, Arc<v1::GenomeBody>> = s
+    let genomes: HashMap<GenomeId, Arc<neural::Genome>> = s
         .runs
         .values()
         .flat_map(|r| {
             let hall = r.current.hall.iter().map(|(_, m)| m);
             r.current.population.iter().chain(hall)
         })
-        .map(|m| (m.hash.to_string(), m.wire.clone()))
+        .map(|m| (m.hash.clone(), m.genome.clone()))
         .collect();
     s.genomes = genomes;
 }
 
-/// The genomes of `specs` that `worker` was not sent before and that are at
-/// hand (any other it lacks, it fetches), marked as sent.
+/// The genomes of `games` that `worker` was not sent before and that are
+/// at hand (any other it lacks, it fetches), marked as sent.
 fn genomes_to_send(
     s: &mut State,
     worker: &WorkerId,
-    specs: &[v1::GameSpec],
-) -> Vec<v1::GenomeBody> {
+    games: &[Assignment],
+) -> Vec<(GenomeId, Arc<neural::Genome>)> {
     let State { sent, genomes, .. } = s;
     let sent = sent.entry(worker.clone()).or_default();
     if sent.len() > SENT_LIMIT {
         sent.clear();
     }
     let mut out = Vec::new();
-    for hash in specs.iter().flat_map(|g| [&g.red, &g.green]) {
-        if let Some(body) = genomes.get(hash.as_str()) {
-            if sent.insert(hash.clone()) {
-                out.push(v1::GenomeBody::clone(body));
+    for id in games
+        .iter()
+        .flat_map(|g| [&g.red, &g.green])
+        .filter_map(Player::genome)
+    {
+        if let Some(genome) = genomes.get(id) {
+            if sent.insert(id.clone()) {
+                out.push((id.clone(), genome.clone()));
             }
         }
     }

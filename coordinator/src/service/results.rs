@@ -89,7 +89,7 @@ impl Coordinator {
                             Verdict::Rejected("this game is not leased to this worker".into());
                         continue;
                     }
-                    Holding::Held(g) => (g.spec.max_ticks, Some(g.kind)),
+                    Holding::Held(g) => (g.assignment.game.max_ticks, Some(g.kind)),
                     Holding::Unknown => (MAX_TICKS_LIMIT, None),
                 };
                 let checked = r.outcome.as_ref().map_err(String::clone).and_then(|o| {
