@@ -1,0 +1,90 @@
+//! What the store refuses to hold, or to hand out: a body that is not the
+//! genome of its id, and a tournament game without two genomes.
+
+use rand::SeedableRng;
+use sqlx::sqlite::SqliteConnectOptions;
+use sqlx::{ConnectOptions, Connection};
+use store::Store;
+
+fn genome(seed: u64) -> neural::Genome {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    neural::random_genome(150, 2, &neural::InitConfig::default(), &mut rng).unwrap()
+}
+
+#[tokio::test]
+async fn a_body_that_is_not_the_genome_of_its_id_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.db");
+    let store = Store::open(&db).await.unwrap();
+    let a = store.put_genome(&genome(1)).await.unwrap();
+    let b = store.put_genome(&genome(2)).await.unwrap();
+    assert_ne!(a, b);
+    assert_eq!(store.genome(&a).await.unwrap().unwrap(), genome(1));
+    store.close().await;
+    // Another genome's body under a's id (a damaged or tampered file).
+    let mut c = SqliteConnectOptions::new()
+        .filename(&db)
+        .connect()
+        .await
+        .unwrap();
+    sqlx::query(
+        "UPDATE genomes SET body = (SELECT body FROM genomes WHERE hash = unhex(?))
+         WHERE hash = unhex(?)",
+    )
+    .bind(b.as_str())
+    .bind(a.as_str())
+    .execute(&mut c)
+    .await
+    .unwrap();
+    c.close().await.unwrap();
+    let store = Store::open(&db).await.unwrap();
+    let err = store.genome(&a).await.unwrap_err().to_string();
+    assert!(err.contains(a.as_str()), "names the genome: {err}");
+    assert!(err.contains("another genome"), "says why: {err}");
+    // The other genome still reads back, and the lookup of many refuses
+    // the whole answer rather than hand out the wrong genome.
+    assert_eq!(store.genome(&b).await.unwrap().unwrap(), genome(2));
+    assert!(store.genomes(&[a.clone(), b.clone()]).await.is_err());
+}
+
+#[tokio::test]
+async fn a_tournament_game_needs_two_genomes() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.db");
+    let store = Store::open(&db).await.unwrap();
+    let g = store.put_genome(&genome(3)).await.unwrap();
+    store.close().await;
+    let mut c = SqliteConnectOptions::new()
+        .filename(&db)
+        .connect()
+        .await
+        .unwrap();
+    // Foreign keys off, so that only the games table's own CHECK decides.
+    sqlx::query("PRAGMA foreign_keys = OFF")
+        .execute(&mut c)
+        .await
+        .unwrap();
+    let insert = |red: Option<&str>, green: Option<&str>| {
+        format!(
+            "INSERT INTO games (id, run_id, generation, purpose, slot, leg, world, red, green, seed)
+             VALUES (1, 1, 0, {}, 0, 0, 0, {}, {}, 7)",
+            dispatch::purpose!(tournament),
+            red.map_or("NULL".into(), |_| "(SELECT id FROM genomes)".to_string()),
+            green.map_or("NULL".into(), |_| "(SELECT id FROM genomes)".to_string()),
+        )
+    };
+    let some = Some(g.as_str());
+    for (red, green) in [(None, some), (some, None), (None, None)] {
+        let err = sqlx::query(sqlx::AssertSqlSafe(insert(red, green)))
+            .execute(&mut c)
+            .await
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("CHECK constraint failed"), "{err}");
+    }
+    // With two genomes the same row is taken: the CHECK is what refused.
+    sqlx::query(sqlx::AssertSqlSafe(insert(some, some)))
+        .execute(&mut c)
+        .await
+        .unwrap();
+}
