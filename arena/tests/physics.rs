@@ -152,6 +152,41 @@ fn a_robot_driven_into_a_wall_stays_outside_it() {
 }
 
 #[test]
+fn a_robot_driven_into_its_own_goal_stays_outside_it() {
+    // Goals are static discs: a robot that drives into its own goal (which
+    // it cannot capture) slides round it, and is never inside it.
+    let world = World::builtin("open").unwrap();
+    let config = one_a_side();
+    let go = constant(1.0, 1.0, &config);
+    let stop = constant(0.0, 0.0, &config);
+    // Red's goal just ahead of red, a little off its line so that it also
+    // slides; green's far away.
+    let goals = [Vec2::new(3.0, 2.55), Vec2::new(4.6, 0.4)];
+    let mut g = scene(
+        &world,
+        &config,
+        Controller::Network(&go),
+        Controller::Network(&stop),
+        vec![pose(2.0, 2.5, 0.0), pose(0.5, 4.5, 0.0)],
+        goals,
+    );
+    let mut touched = false;
+    for _ in 0..120 {
+        if g.step().is_some() {
+            break;
+        }
+        let red = g.poses().next().unwrap();
+        let d = red.position.distance(goals[0]);
+        assert!(
+            d >= GOAL_RADIUS + ROBOT_RADIUS - 1e-4,
+            "{red:?} overlaps its goal ({d} m from its centre)"
+        );
+        touched |= d < GOAL_RADIUS + ROBOT_RADIUS + 0.01;
+    }
+    assert!(touched, "the robot reached its goal and was held off");
+}
+
+#[test]
 fn two_robots_driven_into_each_other_do_not_overlap() {
     let world = World::builtin("open").unwrap();
     let config = one_a_side();
