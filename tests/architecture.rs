@@ -267,24 +267,110 @@ fn only_the_store_speaks_sql() {
         "dispatch/src",
         "coordinator/src",
     ] {
-        let mut dirs = vec![root().join(dir)];
-        while let Some(d) = dirs.pop() {
-            for entry in std::fs::read_dir(d).unwrap() {
-                let path = entry.unwrap().path();
-                if path.is_dir() {
-                    dirs.push(path);
-                } else if path.extension().is_some_and(|e| e == "rs")
-                    && !path.starts_with(root().join("store/src"))
-                {
-                    let text = std::fs::read_to_string(&path).unwrap();
-                    if text.contains("sqlx::") {
-                        offenders.push(path.display().to_string());
+        for (file, code) in sources(dir) {
+            if code.contains("sqlx::") {
+                offenders.push(file);
+            }
+        }
+    }
+    assert!(offenders.is_empty(), "SQL outside the store: {offenders:?}");
+}
+
+/// The Rust files under `dir` (relative to the workspace root), with their
+/// text outside comments.
+fn sources(dir: &str) -> Vec<(String, String)> {
+    let mut out = Vec::new();
+    let mut dirs = vec![root().join(dir)];
+    while let Some(d) = dirs.pop() {
+        for entry in std::fs::read_dir(d).unwrap() {
+            let path = entry.unwrap().path();
+            if path.is_dir() {
+                dirs.push(path);
+            } else if path.extension().is_some_and(|e| e == "rs") {
+                let text = std::fs::read_to_string(&path).unwrap();
+                let code = text
+                    .lines()
+                    .filter(|l| !l.trim_start().starts_with("//"))
+                    .collect::<Vec<_>>()
+                    .join("\n");
+                let name = path.strip_prefix(root()).unwrap().display().to_string();
+                out.push((name, code));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Every source directory of the workspace's crates.
+const CRATE_SOURCES: [&str; 14] = [
+    "ids/src",
+    "neural/src",
+    "arena/src",
+    "evolution/src",
+    "dispatch/src",
+    "store/src",
+    "proto/src",
+    "dashboard/src",
+    "worker/src",
+    "coordinator/src",
+    "cli/src",
+    "runtime/src",
+    "tests",
+    "arena/examples",
+];
+
+#[test]
+fn the_genome_type_is_defined_in_neural_alone() {
+    // Others convert to and from `neural::Genome` (the wire's `v1::Genome`
+    // is generated into `proto`'s build output, not its sources).
+    let mut defined = Vec::new();
+    for dir in CRATE_SOURCES {
+        // (Not this file, which names the definition it expects.)
+        for (file, code) in sources(dir)
+            .into_iter()
+            .filter(|(f, _)| f != "tests/architecture.rs")
+        {
+            for line in code.lines() {
+                let words: Vec<&str> = line.split_whitespace().collect();
+                for pair in words.windows(2) {
+                    let named = pair[1].trim_end_matches(['{', '(', '<', ';']);
+                    if ["struct", "enum", "type", "union"].contains(&pair[0]) && named == "Genome" {
+                        defined.push(format!("{file}: {}", line.trim()));
                     }
                 }
             }
         }
     }
-    assert!(offenders.is_empty(), "SQL outside the store: {offenders:?}");
+    assert_eq!(
+        defined,
+        ["neural/src/genome.rs: pub struct Genome {"],
+        "where a type named Genome is defined"
+    );
+}
+
+#[test]
+fn in_the_core_only_a_run_starts_threads() {
+    // neural and arena never start a thread; evolution only in `Run`
+    // (scoped threads that play a generation's games), whose results do
+    // not depend on their number (cli/tests/experiment.rs).
+    let mut starts = Vec::new();
+    for dir in [
+        "neural/src",
+        "arena/src",
+        "evolution/src",
+        "ids/src",
+        "dispatch/src",
+    ] {
+        for (file, code) in sources(dir) {
+            for banned in ["thread::spawn", "thread::scope", "thread::Builder", "rayon"] {
+                if code.contains(banned) {
+                    starts.push(format!("{file}: {banned}"));
+                }
+            }
+        }
+    }
+    assert_eq!(starts, ["evolution/src/run.rs: thread::scope"]);
 }
 
 /// The scheduler and the referee read no clock: time is their callers'
@@ -348,5 +434,23 @@ fn only_the_c_interface_may_write_unsafe_code() {
     assert!(
         !lib.contains("allow(unsafe_code)"),
         "unsafe code outside runtime's ffi"
+    );
+    // What the lints say: forbidden in the workspace (no crate can allow
+    // it again), and in runtime every unsafe block documented.
+    let lints = |manifest: &str, table: &str| -> Vec<String> {
+        manifest
+            .split_once(&format!("{table}]\n"))
+            .map(|(_, rest)| rest.split("\n[").next().unwrap_or_default())
+            .unwrap_or_default()
+            .lines()
+            .map(|l| l.split_whitespace().collect::<String>())
+            .collect()
+    };
+    assert!(lints(&text, "[workspace.lints.rust").contains(&"unsafe_code=\"forbid\"".to_string()));
+    let runtime = std::fs::read_to_string(root().join("runtime/Cargo.toml")).unwrap();
+    assert!(
+        lints(&runtime, "[lints.clippy")
+            .contains(&"undocumented_unsafe_blocks=\"deny\"".to_string()),
+        "runtime's unsafe blocks must say why they are sound"
     );
 }

@@ -6,6 +6,15 @@ use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{ConnectOptions, Connection};
 use store::Store;
 
+/// A connection of the test's own to the database file, past the store.
+async fn raw(db: &std::path::Path) -> sqlx::SqliteConnection {
+    SqliteConnectOptions::new()
+        .filename(db)
+        .connect()
+        .await
+        .unwrap()
+}
+
 fn genome(seed: u64) -> neural::Genome {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     neural::random_genome(150, 2, &neural::InitConfig::default(), &mut rng).unwrap()
@@ -22,11 +31,7 @@ async fn a_body_that_is_not_the_genome_of_its_id_is_refused() {
     assert_eq!(store.genome(&a).await.unwrap().unwrap(), genome(1));
     store.close().await;
     // Another genome's body under a's id (a damaged or tampered file).
-    let mut c = SqliteConnectOptions::new()
-        .filename(&db)
-        .connect()
-        .await
-        .unwrap();
+    let mut c = raw(&db).await;
     sqlx::query(
         "UPDATE genomes SET body = (SELECT body FROM genomes WHERE hash = unhex(?))
          WHERE hash = unhex(?)",
@@ -54,11 +59,7 @@ async fn a_tournament_game_needs_two_genomes() {
     let store = Store::open(&db).await.unwrap();
     let g = store.put_genome(&genome(3)).await.unwrap();
     store.close().await;
-    let mut c = SqliteConnectOptions::new()
-        .filename(&db)
-        .connect()
-        .await
-        .unwrap();
+    let mut c = raw(&db).await;
     // Foreign keys off, so that only the games table's own CHECK decides.
     sqlx::query("PRAGMA foreign_keys = OFF")
         .execute(&mut c)
