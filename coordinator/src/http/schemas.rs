@@ -194,7 +194,7 @@ impl PartialSchema for RunConfigSchema {
                 "final_opponents",
                 described(
                     integer(0u32, MAX_OPPONENTS),
-                    "Opponents from the population in the last generation instead of opponents (0, default: as opponents), so that the champion is chosen on a long record",
+                    "Opponents from the population in the last generation instead of opponents (0, default: as opponents; at most population - 1), so that the champion is chosen on a long record",
                 ),
             ),
             (
