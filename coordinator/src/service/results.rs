@@ -305,8 +305,9 @@ impl Coordinator {
             .finish_generation(id, g, close, next, &results)
             .await
             .doing(|| format!("storing the close of generation {g} of run {id}"))?;
-        self.mark_stored(&results, seq);
+        let verified = self.mark_stored(&results, seq);
         self.announce(&stored);
+        self.mark_verified_late(&verified).await;
         Ok(())
     }
 
@@ -326,8 +327,9 @@ impl Coordinator {
             .store_results(&results)
             .await
             .doing(|| format!("storing {} results", results.len()))?;
-        self.mark_stored(&results, seq);
+        let verified = self.mark_stored(&results, seq);
         self.announce(&stored);
+        self.mark_verified_late(&verified).await;
         Ok(())
     }
 
@@ -340,11 +342,18 @@ impl Coordinator {
     }
 
     /// After `results` were committed: forgets them and acknowledges every
-    /// report up to `seq`.
-    pub(super) fn mark_stored(&self, results: &[AcceptedResult], seq: u64) {
+    /// report up to `seq`. Returns the games among them that a check
+    /// verified while they were being written (the copy written was not
+    /// marked yet; the one in memory was).
+    pub(super) fn mark_stored(&self, results: &[AcceptedResult], seq: u64) -> Vec<GameId> {
         let mut s = self.lock();
+        let mut verified = Vec::new();
         for r in results {
-            s.unstored.remove(&r.game);
+            if let Some((_, kept)) = s.unstored.remove(&r.game) {
+                if kept.verified && !r.verified {
+                    verified.push(r.game);
+                }
+            }
         }
         drop(s);
         self.stored.send_if_modified(|stored| {
@@ -354,6 +363,24 @@ impl Coordinator {
             }
             newer
         });
+        verified
+    }
+
+    /// Marks verified in the store results a check verified while they were
+    /// being written. Their results stand either way, so a failure is only
+    /// logged: an unmarked result counts as unverified, which a quarantine
+    /// of its worker would play again (more work, the same result).
+    async fn mark_verified_late(&self, games: &[GameId]) {
+        if games.is_empty() {
+            return;
+        }
+        if let Err(e) = self.store.mark_verified(games).await {
+            tracing::warn!(
+                error = %e,
+                games = games.len(),
+                "cannot mark results verified that a check verified while they were stored"
+            );
+        }
     }
 
     /// Tells watchers what stored results made ready to see: a replay, an
