@@ -302,48 +302,49 @@ fn sources(dir: &str) -> Vec<(String, String)> {
     out
 }
 
-/// Every source directory of the workspace's crates.
-const CRATE_SOURCES: [&str; 14] = [
-    "ids/src",
-    "neural/src",
-    "arena/src",
-    "evolution/src",
-    "dispatch/src",
-    "store/src",
-    "proto/src",
-    "dashboard/src",
-    "worker/src",
-    "coordinator/src",
-    "cli/src",
-    "runtime/src",
-    "tests",
-    "arena/examples",
-];
+/// Every workspace member's directory (sources, tests, benches and
+/// examples alike), from the workspace manifest.
+fn member_dirs() -> Vec<String> {
+    let text = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    text.split_once("members = [")
+        .and_then(|(_, rest)| rest.split_once(']'))
+        .map(|(list, _)| list)
+        .unwrap()
+        .split(',')
+        .map(|m| m.trim().trim_matches('"').to_string())
+        .filter(|m| !m.is_empty())
+        .collect()
+}
 
 #[test]
 fn the_genome_type_is_defined_in_neural_alone() {
     // Others convert to and from `neural::Genome` (the wire's `v1::Genome`
     // is generated into `proto`'s build output, not its sources).
-    let mut defined = Vec::new();
-    for dir in CRATE_SOURCES {
+    let mut defined = BTreeSet::new();
+    for dir in member_dirs() {
         // (Not this file, which names the definition it expects.)
-        for (file, code) in sources(dir)
+        for (file, code) in sources(&dir)
             .into_iter()
             .filter(|(f, _)| f != "tests/architecture.rs")
         {
             for line in code.lines() {
                 let words: Vec<&str> = line.split_whitespace().collect();
                 for pair in words.windows(2) {
-                    let named = pair[1].trim_end_matches(['{', '(', '<', ';']);
-                    if ["struct", "enum", "type", "union"].contains(&pair[0]) && named == "Genome" {
-                        defined.push(format!("{file}: {}", line.trim()));
+                    let named = pair[1]
+                        .split(|c: char| !(c.is_alphanumeric() || c == '_'))
+                        .next()
+                        .unwrap_or_default();
+                    if ["struct", "enum", "type", "union", "trait"].contains(&pair[0])
+                        && named == "Genome"
+                    {
+                        defined.insert(format!("{file}: {}", line.trim()));
                     }
                 }
             }
         }
     }
     assert_eq!(
-        defined,
+        defined.into_iter().collect::<Vec<_>>(),
         ["neural/src/genome.rs: pub struct Genome {"],
         "where a type named Genome is defined"
     );
@@ -363,7 +364,13 @@ fn in_the_core_only_a_run_starts_threads() {
         "dispatch/src",
     ] {
         for (file, code) in sources(dir) {
-            for banned in ["thread::spawn", "thread::scope", "thread::Builder", "rayon"] {
+            for banned in [
+                "thread::spawn",
+                "thread::scope",
+                "thread::Builder",
+                "thread::{",
+                "rayon",
+            ] {
                 if code.contains(banned) {
                     starts.push(format!("{file}: {banned}"));
                 }

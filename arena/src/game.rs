@@ -38,7 +38,7 @@ pub enum Controller<'a> {
 /// the goals, every robot — for references and tests (the ceiling of
 /// docs/RESULTS.md: an oracle that knows the shortest path, a team that
 /// stands still). Never a tournament player: a tournament's players are
-/// genomes (`evolution::Player` has no other kind), and nothing on the wire
+/// genomes (`evolution::Seat` has no other kind), and nothing on the wire
 /// can name a pilot.
 pub trait Pilot: Sync + std::fmt::Debug {
     /// Wheel commands `[left, right]` for robot `view.robot` this tick.

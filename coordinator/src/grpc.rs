@@ -176,21 +176,18 @@ impl proto::Scheduler for SchedulerService {
         if r.hashes.len() > 4096 {
             return Err(Status::invalid_argument("hashes: at most 4096 per call"));
         }
-        let mut ids = Vec::with_capacity(r.hashes.len());
-        for h in &r.hashes {
-            match GenomeId::parse(h) {
-                Some(id) => ids.push(id),
-                None => return Err(Status::not_found(format!("no genome {h}"))),
-            }
-        }
+        // A name that is no genome id names no genome: it is missing like
+        // any other, and the first missing name (in the request's order)
+        // is the one reported.
+        let ids: Vec<GenomeId> = r.hashes.iter().filter_map(|h| GenomeId::parse(h)).collect();
         let genomes = self
             .coordinator
             .genomes(&ids)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
-        let found: std::collections::HashSet<&GenomeId> =
-            genomes.iter().map(|(id, _)| id).collect();
-        if let Some(missing) = ids.iter().find(|id| !found.contains(id)) {
+        let found: std::collections::HashSet<&str> =
+            genomes.iter().map(|(id, _)| id.as_str()).collect();
+        if let Some(missing) = r.hashes.iter().find(|h| !found.contains(h.as_str())) {
             return Err(Status::not_found(format!("no genome {missing}")));
         }
         Ok(Response::new(v1::FetchGenomesReply {

@@ -193,6 +193,19 @@ async fn oversized_repeated_fields_are_refused_before_any_work() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::NotFound, "{e:?}");
+    // The first name missing in the request's order is the one named,
+    // whether it is a well-formed id of no genome or no id at all.
+    let absent = "0".repeat(64);
+    let e = s
+        .fetch_genomes(Request::new(v1::FetchGenomesRequest {
+            hashes: vec![absent.clone(), "not a hash".into()],
+        }))
+        .await
+        .unwrap_err();
+    assert_eq!(
+        (e.code(), e.message()),
+        (Code::NotFound, format!("no genome {absent}").as_str())
+    );
 }
 
 #[tokio::test]

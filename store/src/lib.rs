@@ -8,9 +8,10 @@
 //! to build).
 //!
 //! One file per table group: `runs.rs`, `games.rs` (and their results),
-//! `genomes.rs` (and populations), `generations.rs` (a generation's
-//! close), `exhibitions.rs` (replays, absolute fitness) and `workers.rs`
-//! (and the rollback a quarantine brings); this one opens the database.
+//! `genomes.rs` (and populations), `generations.rs` (a generation's close,
+//! the rollbacks recorded), `exhibitions.rs` (replays, absolute fitness)
+//! and `workers.rs` (and discarding a quarantined worker's results); this
+//! one opens the database.
 
 mod codec;
 
