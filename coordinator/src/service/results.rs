@@ -444,3 +444,77 @@ fn apply_effects(s: &mut State) -> Vec<GameId> {
     }
     verified_later
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use arena::{TeamStats, Winner};
+
+    /// A check can agree with a result while that result is being written:
+    /// the copy written is unmarked, the one in memory marked. The store
+    /// ends with the mark all the same. (The interleaving is made here by
+    /// hand: the snapshot the write takes, then the check, then the commit.)
+    #[tokio::test]
+    async fn a_result_verified_while_it_is_written_is_stored_verified() {
+        let dir = tempfile::tempdir().unwrap();
+        let db = dir.path().join("v.db");
+        let store = Store::open(&db).await.unwrap();
+        let c = Coordinator::load(store.clone(), Duration::from_secs(30))
+            .await
+            .unwrap();
+        let config: RunConfig = serde_json::from_str(
+            r#"{"name": "v", "population": 4, "generations": 2, "game": {"max_ticks": 50}}"#,
+        )
+        .unwrap();
+        c.create_run(config).await.unwrap();
+        let worker = c.join("w", 1, Rank::Local).await.unwrap();
+        let game = c.lease(&worker, 1).unwrap().games[0].id;
+        let team = TeamStats {
+            best_distance: 0.5,
+            stuck: false,
+            saturated: false,
+        };
+        let result = AcceptedResult {
+            game,
+            worker: worker.clone(),
+            outcome: Outcome {
+                winner: Winner::Red,
+                ticks: 50,
+                red: team,
+                green: team,
+            },
+            verified: false,
+            kind: GameKind::Tournament,
+            replay: None,
+        };
+        {
+            let mut s = c.lock();
+            s.accepted_seq += 1;
+            let seq = s.accepted_seq;
+            s.unstored.insert(game, (seq, result));
+        }
+        let _writing = c.writing.lock().await;
+        // The write takes its copy ...
+        let (results, seq) = c.unstored();
+        assert!(!results[0].verified);
+        // ... a check agrees before it commits ...
+        c.lock().unstored.get_mut(&game).unwrap().1.verified = true;
+        c.store.store_results(&results).await.unwrap();
+        // ... and the commit's bookkeeping finds the mark the copy lacked.
+        let late = c.mark_stored(&results, seq);
+        assert_eq!(late, vec![game]);
+        c.mark_verified_late(&late).await;
+        use sqlx::ConnectOptions;
+        let mut conn = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(&db)
+            .connect()
+            .await
+            .unwrap();
+        let verified: i64 = sqlx::query_scalar("SELECT verified FROM games WHERE id = ?")
+            .bind(game.get())
+            .fetch_one(&mut conn)
+            .await
+            .unwrap();
+        assert_eq!(verified, 1, "the store has the check's mark");
+    }
+}
