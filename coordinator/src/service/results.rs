@@ -453,7 +453,8 @@ mod tests {
     /// A check can agree with a result while that result is being written:
     /// the copy written is unmarked, the one in memory marked. The store
     /// ends with the mark all the same. (The interleaving is made here by
-    /// hand: the snapshot the write takes, then the check, then the commit.)
+    /// hand: the snapshot the write takes, then the check, then the commit;
+    /// the mark is read back as the store acts on it, through a quarantine.)
     #[tokio::test]
     async fn a_result_verified_while_it_is_written_is_stored_verified() {
         let dir = tempfile::tempdir().unwrap();
@@ -504,17 +505,11 @@ mod tests {
         let late = c.mark_stored(&results, seq);
         assert_eq!(late, vec![game]);
         c.mark_verified_late(&late).await;
-        use sqlx::ConnectOptions;
-        let mut conn = sqlx::sqlite::SqliteConnectOptions::new()
-            .filename(&db)
-            .connect()
-            .await
-            .unwrap();
-        let verified: i64 = sqlx::query_scalar("SELECT verified FROM games WHERE id = ?")
-            .bind(game.get())
-            .fetch_one(&mut conn)
-            .await
-            .unwrap();
-        assert_eq!(verified, 1, "the store has the check's mark");
+        // Stored verified, it survives its worker's quarantine: nothing of
+        // the worker's is discarded, and the game keeps its result.
+        let discarded = store.discard_worker(&worker, "a test").await.unwrap();
+        assert!(discarded.is_empty(), "{discarded:?}");
+        let stored = store.game(game).await.unwrap().unwrap();
+        assert!(stored.game.result.is_some(), "the check's mark is stored");
     }
 }
