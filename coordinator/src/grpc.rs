@@ -213,22 +213,23 @@ impl proto::Scheduler for SchedulerService {
                 r.results.len()
             )));
         }
-        let reported: Vec<Reported> = r.results.iter().map(Reported::from).collect();
+        // The replays move into the engine's terms: no copy.
+        let reported: Vec<Reported> = r.results.into_iter().map(Reported::from).collect();
         let verdicts = self
             .coordinator
             .report(&worker, &reported)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
         let mut reply = v1::ReportReply::default();
-        for (result, verdict) in r.results.iter().zip(verdicts) {
+        for (result, verdict) in reported.iter().zip(verdicts) {
             match verdict {
                 // The wire counts every result the worker need not send
                 // again (`accepted`); the kinds differ for the engine.
                 Verdict::Committed | Verdict::Held | Verdict::Duplicate => reply.accepted += 1,
                 Verdict::Rejected(reason) => {
-                    tracing::warn!(worker = %worker, game = result.game_id, %reason, "result rejected");
+                    tracing::warn!(worker = %worker, game = result.game.get(), %reason, "result rejected");
                     reply.rejected.push(v1::Rejection {
-                        game_id: result.game_id,
+                        game_id: result.game.get(),
                         reason,
                     });
                 }
@@ -249,12 +250,12 @@ impl proto::Scheduler for SchedulerService {
 }
 
 /// The one conversion of a reported result from the wire.
-impl From<&v1::GameResult> for Reported {
-    fn from(r: &v1::GameResult) -> Reported {
+impl From<v1::GameResult> for Reported {
+    fn from(r: v1::GameResult) -> Reported {
         Reported {
             game: crate::game::GameId::new(r.game_id),
             outcome: r.claimed_outcome().map_err(|e| e.to_string()),
-            replay: r.replay.clone(),
+            replay: r.replay,
         }
     }
 }
