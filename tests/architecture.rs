@@ -255,25 +255,37 @@ fn wire_types_are_made_in_proto_alone() {
 
 #[test]
 fn only_the_store_speaks_sql() {
-    let mut offenders = Vec::new();
-    for dir in [
-        "neural/src",
-        "arena/src",
-        "evolution/src",
-        "dashboard/src",
-        "worker/src",
-        "cli/src",
-        "proto/src",
-        "dispatch/src",
-        "coordinator/src",
-    ] {
+    let offenders = mentions(
+        &[
+            "neural/src",
+            "arena/src",
+            "evolution/src",
+            "dashboard/src",
+            "worker/src",
+            "cli/src",
+            "proto/src",
+            "dispatch/src",
+            "coordinator/src",
+        ],
+        &["sqlx::"],
+    );
+    assert!(offenders.is_empty(), "SQL outside the store: {offenders:?}");
+}
+
+/// `file: needle` for every Rust file under `dirs` whose code (outside
+/// comments) contains one of `needles`.
+fn mentions(dirs: &[&str], needles: &[&str]) -> Vec<String> {
+    let mut found = Vec::new();
+    for dir in dirs {
         for (file, code) in sources(dir) {
-            if code.contains("sqlx::") {
-                offenders.push(file);
+            for needle in needles {
+                if code.contains(needle) {
+                    found.push(format!("{file}: {needle}"));
+                }
             }
         }
     }
-    assert!(offenders.is_empty(), "SQL outside the store: {offenders:?}");
+    found
 }
 
 /// The Rust files under `dir` (relative to the workspace root), with their
@@ -355,28 +367,22 @@ fn in_the_core_only_a_run_starts_threads() {
     // neural and arena never start a thread; evolution only in `Run`
     // (scoped threads that play a generation's games), whose results do
     // not depend on their number (cli/tests/experiment.rs).
-    let mut starts = Vec::new();
-    for dir in [
-        "neural/src",
-        "arena/src",
-        "evolution/src",
-        "ids/src",
-        "dispatch/src",
-    ] {
-        for (file, code) in sources(dir) {
-            for banned in [
-                "thread::spawn",
-                "thread::scope",
-                "thread::Builder",
-                "thread::{",
-                "rayon",
-            ] {
-                if code.contains(banned) {
-                    starts.push(format!("{file}: {banned}"));
-                }
-            }
-        }
-    }
+    let starts = mentions(
+        &[
+            "neural/src",
+            "arena/src",
+            "evolution/src",
+            "ids/src",
+            "dispatch/src",
+        ],
+        &[
+            "thread::spawn",
+            "thread::scope",
+            "thread::Builder",
+            "thread::{",
+            "rayon",
+        ],
+    );
     assert_eq!(starts, ["evolution/src/run.rs: thread::scope"]);
 }
 
