@@ -374,7 +374,11 @@ pub fn assert_same_as_run(port: u16, id: u32, reference: &evolution::Run) {
         assert_eq!(got["poorest"], want.stats.poorest, "generation {g}");
         assert_eq!(got["wins"], want.stats.wins, "generation {g}");
         assert_eq!(got["positive"], want.stats.positive, "generation {g}");
-        assert_eq!(got["champion"], want.champion_id, "generation {g}");
+        assert_eq!(
+            got["champion"],
+            want.champion_id.to_string(),
+            "generation {g}"
+        );
     }
     let genome = neural::Genome::from_json(&champion).expect("the champion reads");
     assert_eq!(

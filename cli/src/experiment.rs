@@ -286,7 +286,7 @@ fn evaluate_champion(
     Ok(SeedResult {
         landmarks: Landmarks::of(&stats, config.population),
         seed: config.seed,
-        champion: champion.hash.clone(),
+        champion: champion.hash.to_string(),
         generation: run.generations_done().saturating_sub(1),
         eval_seed: args.eval_seed,
         trained,
@@ -316,7 +316,7 @@ fn write_seed(dir: &Path, run: &Run, result: &SeedResult) -> Result<()> {
     write(&dir.join("generations.csv"), &generations_csv(history))?;
     let champion = run.champion().context("the run played no generation")?;
     let meta = Meta {
-        id: Some(champion.hash.clone()),
+        id: Some(champion.hash.to_string()),
         run: Some(run.config().name.clone()),
         generation: Some(u64::from(result.generation)),
         fitness: None,

@@ -7,10 +7,10 @@ pub use dispatch::GameKind;
 pub use ids::{GameId, GenomeId, NotAGenomeId, Player, RunId, WorkerId};
 
 /// How the wire names `player`: its genome's id, or `kb`.
-pub fn wire(player: &Player) -> &str {
+pub fn wire(player: &Player) -> String {
     match player {
-        Player::Genome(id) => id.as_str(),
-        Player::Kb => proto::KB,
+        Player::Genome(id) => id.to_string(),
+        Player::Kb => proto::KB.to_string(),
     }
 }
 
@@ -31,9 +31,10 @@ mod tests {
         use rand::SeedableRng;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
         let genome = neural::random_genome(5, 2, &neural::InitConfig::default(), &mut rng).unwrap();
-        let id = evolution::genome_id(&genome);
-        assert_eq!(id.as_str(), evolution::genome_hash(&genome));
+        let id = evolution::genome_hash(&genome);
+        assert_eq!(id, evolution::json_hash(&genome.to_json()));
         assert_eq!(wire(&Player::Kb), proto::KB);
-        assert_eq!(wire(&Player::Genome(id.clone())), id.as_str());
+        assert_eq!(wire(&Player::Genome(id)), id.to_string());
+        assert_eq!(wire(&Player::Genome(id)).parse(), Ok(id));
     }
 }

@@ -185,9 +185,10 @@ impl proto::Scheduler for SchedulerService {
             .genomes(&ids)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
-        let found: std::collections::HashSet<&str> =
-            genomes.iter().map(|(id, _)| id.as_str()).collect();
-        if let Some(missing) = r.hashes.iter().find(|h| !found.contains(h.as_str())) {
+        let found: std::collections::HashSet<&GenomeId> =
+            genomes.iter().map(|(id, _)| id).collect();
+        let known = |h: &str| GenomeId::parse(h).is_some_and(|id| found.contains(&id));
+        if let Some(missing) = r.hashes.iter().find(|h| !known(h)) {
             return Err(Status::not_found(format!("no genome {missing}")));
         }
         Ok(Response::new(v1::FetchGenomesReply {
@@ -266,8 +267,8 @@ fn describe(a: &Assignment) -> v1::GameSpec {
         game_id: a.id.get(),
         world: &a.world,
         config: &a.game,
-        red: wire(&a.red),
-        green: wire(&a.green),
+        red: &wire(&a.red),
+        green: &wire(&a.green),
         seed: a.seed,
         replay_of: a.replay_of,
     })

@@ -180,7 +180,7 @@ async fn genomes_travel_to_each_worker_once() {
         h
     };
     let sent = |l: &coordinator::service::Lease| {
-        let mut h: Vec<GenomeId> = l.genomes.iter().map(|(id, _)| id.clone()).collect();
+        let mut h: Vec<GenomeId> = l.genomes.iter().map(|(id, _)| *id).collect();
         h.sort();
         h
     };
@@ -200,7 +200,7 @@ async fn genomes_travel_to_each_worker_once() {
             .collect();
         assert_eq!(sent(&lease), new, "only genomes this worker lacks");
         for (id, genome) in &lease.genomes {
-            assert_eq!(&evolution::genome_id(genome), id);
+            assert_eq!(&evolution::genome_hash(genome), id);
         }
         known.extend(new);
     }
@@ -217,7 +217,7 @@ async fn genomes_travel_to_each_worker_once() {
     assert_eq!(stored.len(), all.len());
     for (id, genome) in stored {
         let (_, at_hand) = fetched.iter().find(|(f, _)| *f == id).unwrap();
-        assert_eq!(evolution::genome_id(&genome), id);
+        assert_eq!(evolution::genome_hash(&genome), id);
         assert_eq!(**at_hand, genome);
     }
     let none = GenomeId::parse(&"0".repeat(64)).unwrap();

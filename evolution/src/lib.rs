@@ -22,25 +22,18 @@ pub use config::{
 pub use cycle::{GenerationStats, Landmarks, Origin, PlannedGame, Seat};
 pub use run::{GenerationRecord, Member, Run, RunError};
 
+use ids::GenomeId;
 use neural::Genome;
 use sha2::{Digest, Sha256};
 
-/// The content hash naming a genome: SHA-256 of its canonical
-/// `evoctf-genome/1` JSON (without metadata), in hex.
-pub fn genome_hash(genome: &Genome) -> String {
+/// A genome's id, the content hash naming it: the SHA-256 of its
+/// canonical `evoctf-genome/1` JSON (without metadata).
+pub fn genome_hash(genome: &Genome) -> GenomeId {
     json_hash(&genome.to_json())
 }
 
-/// A genome's id: the SHA-256 of its canonical JSON, as the typed id
-/// the service speaks (`genome_hash` is its text).
-pub fn genome_id(genome: &Genome) -> ids::GenomeId {
-    let digest: [u8; 32] = Sha256::digest(genome.to_json().as_bytes()).into();
-    ids::GenomeId::from_digest(&digest)
-}
-
-/// The content hash of a genome's canonical JSON (`Genome::to_json`), for
-/// callers that have the JSON already.
-pub fn json_hash(canonical: &str) -> String {
-    let digest = Sha256::digest(canonical.as_bytes());
-    digest.iter().map(|b| format!("{b:02x}")).collect()
+/// The id of a genome whose canonical JSON (`Genome::to_json`) is
+/// `canonical`, for callers that have the JSON already.
+pub fn json_hash(canonical: &str) -> GenomeId {
+    GenomeId::from_digest(Sha256::digest(canonical.as_bytes()).into())
 }

@@ -10,6 +10,7 @@ use crate::exhibition::{self, ExhibitionKind, Side};
 use crate::genome_hash;
 use arena::evaluation::Tally;
 use arena::{Arena, Controller, Outcome};
+use ids::GenomeId;
 use neural::{Genome, Network};
 use serde::Serialize;
 use std::collections::VecDeque;
@@ -33,7 +34,7 @@ pub enum RunError {
 /// A genome of a population with its content hash.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Member {
-    pub hash: String,
+    pub hash: GenomeId,
     pub genome: Genome,
 }
 
@@ -55,7 +56,7 @@ pub struct GenerationRecord {
     /// Fitness by slot.
     pub fitness: Vec<f64>,
     /// The champion's genome id (the fittest individual).
-    pub champion_id: String,
+    pub champion_id: GenomeId,
     /// The champion against KB, when this generation measured it.
     pub absolute: Option<Tally>,
 }

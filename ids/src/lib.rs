@@ -127,33 +127,45 @@ impl fmt::Display for BadId {
 
 impl std::error::Error for BadId {}
 
-/// A genome's id: the SHA-256 of its canonical `evoctf-genome/1` JSON,
-/// as 64 lowercase hex digits (`evolution::genome_id` computes it). Made
-/// only from a digest or from text checked to be one, so a value of this
-/// type always names a genome in the right form.
-#[derive(Debug, Clone, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
-#[serde(transparent)]
-pub struct GenomeId(String);
+/// A genome's id: the SHA-256 of its canonical `evoctf-genome/1` JSON
+/// (`evolution::genome_hash` computes it), held as its 32 bytes and shown,
+/// parsed and serialised as 64 lowercase hex digits; with `sqlx`, stored as
+/// the 32-byte blob `genomes.hash` is. Made only from a digest or from text
+/// checked to be one, so a value of this type always names a genome in the
+/// right form.
+#[derive(Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+#[cfg_attr(feature = "sqlx", derive(sqlx::Type), sqlx(transparent))]
+pub struct GenomeId([u8; 32]);
 
 impl GenomeId {
     /// The id of the SHA-256 digest `digest`.
-    pub fn from_digest(digest: &[u8; 32]) -> GenomeId {
-        use fmt::Write;
-        let mut hex = String::with_capacity(64);
-        for b in digest {
-            let _ = write!(hex, "{b:02x}");
-        }
-        GenomeId(hex)
+    pub const fn from_digest(digest: [u8; 32]) -> GenomeId {
+        GenomeId(digest)
+    }
+
+    /// The digest's 32 bytes.
+    pub const fn as_bytes(&self) -> &[u8; 32] {
+        &self.0
     }
 
     /// `text` as a genome id, if it is one (64 lowercase hex digits).
     pub fn parse(text: &str) -> Option<GenomeId> {
-        (text.len() == 64 && text.bytes().all(|b| matches!(b, b'0'..=b'9' | b'a'..=b'f')))
-            .then(|| GenomeId(text.to_string()))
-    }
-
-    pub fn as_str(&self) -> &str {
-        &self.0
+        fn digit(b: u8) -> Option<u8> {
+            match b {
+                b'0'..=b'9' => Some(b - b'0'),
+                b'a'..=b'f' => Some(b - b'a' + 10),
+                _ => None,
+            }
+        }
+        let text = text.as_bytes();
+        if text.len() != 64 {
+            return None;
+        }
+        let mut bytes = [0u8; 32];
+        for (byte, pair) in bytes.iter_mut().zip(text.chunks_exact(2)) {
+            *byte = digit(pair[0])? << 4 | digit(pair[1])?;
+        }
+        Some(GenomeId(bytes))
     }
 }
 
@@ -189,34 +201,37 @@ impl FromStr for GenomeId {
     }
 }
 
+impl serde::Serialize for GenomeId {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
 impl<'de> serde::Deserialize<'de> for GenomeId {
     fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<GenomeId, D::Error> {
-        let text = <String as serde::Deserialize>::deserialize(d)?;
-        GenomeId::try_from(text).map_err(serde::de::Error::custom)
+        let text = <std::borrow::Cow<'de, str> as serde::Deserialize>::deserialize(d)?;
+        GenomeId::parse(&text).ok_or_else(|| serde::de::Error::custom(NotAGenomeId(text.into())))
     }
 }
 
 impl fmt::Display for GenomeId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        for b in &self.0 {
+            write!(f, "{b:02x}")?;
+        }
+        Ok(())
     }
 }
 
-impl std::borrow::Borrow<str> for GenomeId {
-    fn borrow(&self) -> &str {
-        &self.0
-    }
-}
-
-impl AsRef<str> for GenomeId {
-    fn as_ref(&self) -> &str {
-        &self.0
+impl fmt::Debug for GenomeId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "GenomeId({self})")
     }
 }
 
 /// Who plays one side of a stored game: a genome, or the knowledge-based
 /// controller (only in exhibition games).
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Player {
     Genome(GenomeId),
     Kb,
@@ -256,11 +271,18 @@ mod tests {
 
     #[test]
     fn a_genome_id_is_64_lowercase_hex_digits() {
-        let id = GenomeId::from_digest(&[0xab; 32]);
-        assert_eq!(id.as_str(), "ab".repeat(32));
-        assert_eq!(GenomeId::parse(id.as_str()), Some(id.clone()));
-        assert_eq!(id.to_string().parse::<GenomeId>(), Ok(id.clone()));
+        let mut digest = [0xab; 32];
+        digest[0] = 0x01;
+        digest[31] = 0xf0;
+        let id = GenomeId::from_digest(digest);
+        let hex = format!("01{}f0", "ab".repeat(30));
+        assert_eq!(id.to_string(), hex);
+        assert_eq!(format!("{id:?}"), format!("GenomeId({hex})"));
+        assert_eq!(id.as_bytes(), &digest);
+        assert_eq!(GenomeId::parse(&hex), Some(id));
+        assert_eq!(hex.parse::<GenomeId>(), Ok(id));
         let json = serde_json::to_string(&id).unwrap();
+        assert_eq!(json, format!("{hex:?}"));
         assert_eq!(serde_json::from_str::<GenomeId>(&json).unwrap(), id);
         for bad in [
             "",
@@ -277,6 +299,6 @@ mod tests {
             "\"kb\" is not a genome id (64 lowercase hex digits)"
         );
         assert_eq!(Player::Kb.genome(), None);
-        assert_eq!(Player::Genome(id.clone()).genome(), Some(&id));
+        assert_eq!(Player::Genome(id).genome(), Some(&id));
     }
 }

@@ -120,8 +120,8 @@ pub(crate) struct ExhibitionRecord {
     purpose: i64,
     idx: Option<i64>,
     /// `None`: the knowledge-based controller.
-    red: Option<String>,
-    green: Option<String>,
+    red: Option<GenomeId>,
+    green: Option<GenomeId>,
     seed: i64,
     side: Option<String>,
     sensor_robot: Option<i64>,
@@ -142,10 +142,7 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
             Some("green") => arena::Team::Green,
             other => return Err(StoreError::corrupt(&what, format!("side {other:?}"))),
         };
-        let player = |h: Option<String>| match h {
-            Some(h) => stored_id(&h).map(Player::Genome),
-            None => Ok(Player::Kb),
-        };
+        let player = |h: Option<GenomeId>| h.map_or(Player::Kb, Player::Genome);
         Ok(ExhibitionRow {
             run: r.run,
             generation: int("games.generation", r.generation)?,
@@ -154,8 +151,8 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
                 id: GameId::new(r.id),
                 kind,
                 idx: int("games.idx", r.idx.unwrap_or(-1))?,
-                red: player(r.red)?,
-                green: player(r.green)?,
+                red: player(r.red),
+                green: player(r.green),
                 seed: seed_from_db(r.seed),
                 world: int("games.world", r.world)?,
                 side,
@@ -191,8 +188,7 @@ impl Store {
     ) -> Result<Vec<ExhibitionRow>> {
         let rows: Vec<ExhibitionRecord> = sqlx::query_as(concat!(
             "SELECT e.id, e.run_id AS run, e.generation, e.purpose, e.idx,
-                    iif(e.red IS NULL, NULL, lower(hex(gr.hash))) AS red,
-                    iif(e.green IS NULL, NULL, lower(hex(gg.hash))) AS green,
+                    gr.hash AS red, gg.hash AS green,
                     e.seed, e.side, e.sensor_robot, r.config, e.world
              FROM games e JOIN runs r ON r.id = e.run_id
              LEFT JOIN genomes gr ON gr.id = e.red LEFT JOIN genomes gg ON gg.id = e.green

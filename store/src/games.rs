@@ -168,8 +168,8 @@ pub(crate) struct GameRecord {
     slot: i64,
     leg: i64,
     world: i64,
-    red: String,
-    green: String,
+    red: GenomeId,
+    green: GenomeId,
     seed: i64,
     #[sqlx(flatten)]
     result: OutcomeRecord,
@@ -184,8 +184,8 @@ impl TryFrom<GameRecord> for GameRow {
             slot: int("games.slot", r.slot)?,
             leg: int("games.leg", r.leg)?,
             world: int("games.world", r.world)?,
-            red: stored_id(&r.red)?,
-            green: stored_id(&r.green)?,
+            red: r.red,
+            green: r.green,
             seed: seed_from_db(r.seed),
             result: r.result.outcome(&format!("result of game {}", r.id))?,
         })
@@ -311,18 +311,11 @@ pub(crate) async fn insert_games(
     generation: u32,
     games: &[GameRow],
 ) -> Result<()> {
-    let players: Vec<&str> = games
-        .iter()
-        .flat_map(|g| [g.red.as_str(), g.green.as_str()])
-        .collect();
+    let players: Vec<GenomeId> = games.iter().flat_map(|g| [g.red, g.green]).collect();
     let ids = genome_ids(tx, players).await?;
     let mut rows = Vec::with_capacity(games.len());
     for g in games {
-        rows.push((
-            g,
-            genome_id(&ids, g.red.as_str())?,
-            genome_id(&ids, g.green.as_str())?,
-        ));
+        rows.push((g, genome_id(&ids, &g.red)?, genome_id(&ids, &g.green)?));
     }
     // In statements within SQLite's limit of bound parameters.
     for chunk in rows.chunks(3000) {
@@ -350,17 +343,17 @@ impl Store {
     /// The games of one generation, in (slot, leg) order.
     pub async fn games(&self, run: RunId, generation: u32) -> Result<Vec<GameRow>> {
         let rows: Vec<GameRecord> = sqlx::query_as(concat!(
-            "SELECT g.id, g.slot, g.leg, g.world, lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
+            "SELECT g.id, g.slot, g.leg, g.world, r.hash AS red, n.hash AS green, g.seed, ",
             outcome_columns!(),
             " FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
              WHERE g.run_id = ? AND g.generation = ? AND g.purpose = ",
             purpose!(tournament),
             " ORDER BY g.slot, g.leg"
         ))
-            .bind(run)
-            .bind(generation)
-            .fetch_all(&self.pool)
-            .await?;
+        .bind(run)
+        .bind(generation)
+        .fetch_all(&self.pool)
+        .await?;
         rows.into_iter().map(GameRow::try_from).collect()
     }
 
@@ -458,7 +451,7 @@ impl Store {
         }
         let row: Option<Record> = sqlx::query_as(concat!(
             "SELECT g.id, g.run_id AS run, g.generation, g.slot, g.leg, g.world,
-                    lower(hex(r.hash)) AS red, lower(hex(n.hash)) AS green, g.seed, ",
+                    r.hash AS red, n.hash AS green, g.seed, ",
             outcome_columns!(),
             ", g.worker,
                     strftime('%Y-%m-%dT%H:%M:%fZ', g.finished_ms / 1000.0, 'unixepoch') AS finished_at

@@ -14,7 +14,6 @@ pub struct GenerationRow {
     pub wins: u32,
     #[sqlx(try_from = "i64")]
     pub positive: u32,
-    #[sqlx(try_from = "String")]
     pub champion: GenomeId,
     pub duration_ms: i64,
     pub finished_at: String,
@@ -69,17 +68,17 @@ impl Store {
         } = *close;
         let mut tx = self.write().await?;
         if !exhibitions.is_empty() {
-            let players: Vec<&str> = exhibitions
+            let players: Vec<GenomeId> = exhibitions
                 .iter()
                 .flat_map(|e| [e.red.genome(), e.green.genome()])
                 .flatten()
-                .map(GenomeId::as_str)
+                .copied()
                 .collect();
             let ids = genome_ids(&mut tx, players).await?;
             // The knowledge-based controller is NULL.
             let mut rows = Vec::with_capacity(exhibitions.len());
             for e in exhibitions {
-                let id = |p: &Player| p.genome().map(|h| genome_id(&ids, h.as_str())).transpose();
+                let id = |p: &Player| p.genome().map(|h| genome_id(&ids, h)).transpose();
                 rows.push((e, id(&e.red)?, id(&e.green)?));
             }
             let mut q = sqlx::QueryBuilder::new(
@@ -115,7 +114,7 @@ impl Store {
         q.build().execute(&mut *tx).await?;
         sqlx::query(
             "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms)
-             VALUES (?, ?, ?, ?, ?, ?, ?, (SELECT id FROM genomes WHERE hash = unhex(?)), ?)",
+             VALUES (?, ?, ?, ?, ?, ?, ?, (SELECT id FROM genomes WHERE hash = ?), ?)",
         )
         .bind(run)
         .bind(generation)
@@ -124,7 +123,7 @@ impl Store {
         .bind(stats.poorest)
         .bind(stats.wins)
         .bind(stats.positive)
-        .bind(champion.as_str())
+        .bind(champion)
         .bind(duration_ms)
         .execute(&mut *tx)
         .await?;
@@ -168,7 +167,7 @@ impl Store {
     pub async fn generations(&self, run: RunId) -> Result<Vec<GenerationRow>> {
         Ok(sqlx::query_as(
             "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
-                    lower(hex(c.hash)) AS champion, s.duration_ms, s.finished_at
+                    c.hash AS champion, s.duration_ms, s.finished_at
              FROM generations s JOIN genomes c ON c.id = s.champion
              WHERE s.run_id = ? ORDER BY s.generation",
         )
@@ -182,7 +181,7 @@ impl Store {
     pub async fn generation(&self, run: RunId, generation: u32) -> Result<Option<GenerationRow>> {
         Ok(sqlx::query_as(
             "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
-                    lower(hex(c.hash)) AS champion, s.duration_ms, s.finished_at
+                    c.hash AS champion, s.duration_ms, s.finished_at
              FROM generations s JOIN genomes c ON c.id = s.champion
              WHERE s.run_id = ? AND s.generation = ?",
         )

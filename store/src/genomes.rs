@@ -29,16 +29,16 @@ impl NewGenome {
         parent: Option<(&GenomeId, &Genome)>,
     ) -> NewGenome {
         NewGenome {
-            hash: hash.clone(),
+            hash: *hash,
             compact: proto::genome_to_compact(genome),
-            parent: parent.map(|(h, g)| (h.clone(), proto::genome_to_compact(g))),
+            parent: parent.map(|(h, g)| (*h, proto::genome_to_compact(g))),
         }
     }
 }
 
 /// A genome's body as an earlier release stored it (its canonical JSON),
 /// in the compact form, if that is exactly the same genome.
-pub(crate) fn compact_checked(hash: &str, json: &str) -> std::result::Result<Vec<u8>, String> {
+pub(crate) fn compact_checked(hash: GenomeId, json: &str) -> std::result::Result<Vec<u8>, String> {
     if evolution::json_hash(json) != hash {
         return Err("its JSON does not hash to its id".into());
     }
@@ -57,7 +57,7 @@ pub(crate) fn compact_checked(hash: &str, json: &str) -> std::result::Result<Vec
 #[derive(sqlx::FromRow)]
 pub(crate) struct GenomeRecord {
     id: i64,
-    hash: String,
+    hash: GenomeId,
     base: Option<i64>,
     /// JSON of an earlier release (not compacted yet).
     legacy: bool,
@@ -68,8 +68,8 @@ pub(crate) struct GenomeRecord {
 /// one query), each checked against its id: the hash of its JSON.
 pub(crate) async fn load_genomes<'e, E>(
     executor: E,
-    hashes: &[&str],
-) -> Result<std::collections::HashMap<String, Genome>>
+    hashes: &[GenomeId],
+) -> Result<std::collections::HashMap<GenomeId, Genome>>
 where
     E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
 {
@@ -82,13 +82,11 @@ where
     );
     let mut list = q.separated(", ");
     for h in hashes {
-        list.push("unhex(")
-            .push_bind_unseparated(h)
-            .push_unseparated(")");
+        list.push_bind(*h);
     }
     q.push(
         ") UNION SELECT g.base FROM genomes g JOIN wanted w ON g.id = w.id WHERE g.base IS NOT NULL)
-         SELECT g.id, lower(hex(g.hash)) AS hash, g.base, typeof(g.body) = 'text' AS legacy,
+         SELECT g.id, g.hash, g.base, typeof(g.body) = 'text' AS legacy,
                 CAST(g.body AS BLOB) AS body
          FROM genomes g JOIN wanted w ON w.id = g.id",
     );
@@ -96,8 +94,8 @@ where
     let by_id: HashMap<i64, &GenomeRecord> = rows.iter().map(|r| (r.id, r)).collect();
     let mut compact: HashMap<i64, Vec<u8>> = HashMap::new();
     let mut out = HashMap::new();
-    let named: std::collections::HashSet<&str> = hashes.iter().copied().collect();
-    for wanted in rows.iter().filter(|r| named.contains(r.hash.as_str())) {
+    let named: std::collections::HashSet<&GenomeId> = hashes.iter().collect();
+    for wanted in rows.iter().filter(|r| named.contains(&r.hash)) {
         // The chain down to a body that stands alone (or one decoded already).
         let mut chain = vec![wanted];
         while let Some(base) = chain.last().and_then(|r| r.base) {
@@ -133,7 +131,7 @@ where
                 "it reads back as another genome",
             ));
         }
-        out.insert(wanted.hash.clone(), genome);
+        out.insert(wanted.hash, genome);
     }
     Ok(out)
 }
@@ -147,26 +145,23 @@ pub(crate) async fn insert_population(
     // Multi-row statements: each statement is a round trip to SQLite's
     // connection thread, so one per table, not one per row.
     if !population.genomes.is_empty() {
-        let parents: Vec<&str> = population
+        let parents: Vec<GenomeId> = population
             .genomes
             .iter()
-            .filter_map(|g| g.parent.as_ref().map(|(hash, _)| hash.as_str()))
+            .filter_map(|g| g.parent.as_ref().map(|(hash, _)| *hash))
             .collect();
         let mut bases = std::collections::HashMap::new();
         if !parents.is_empty() {
-            let mut q = sqlx::QueryBuilder::new(
-                "SELECT lower(hex(hash)) AS hash, id, depth FROM genomes WHERE hash IN (",
-            );
+            let mut q =
+                sqlx::QueryBuilder::new("SELECT hash, id, depth FROM genomes WHERE hash IN (");
             let mut list = q.separated(", ");
             for h in &parents {
-                list.push("unhex(")
-                    .push_bind_unseparated(*h)
-                    .push_unseparated(")");
+                list.push_bind(*h);
             }
             q.push(")");
             #[derive(sqlx::FromRow)]
             struct Base {
-                hash: String,
+                hash: GenomeId,
                 id: i64,
                 depth: i64,
             }
@@ -178,7 +173,7 @@ pub(crate) async fn insert_population(
             codec::Encoder::new().map_err(|e| StoreError::corrupt("a genome encoder", e))?;
         for g in population.genomes {
             let base = g.parent.as_ref().and_then(|(hash, parent)| {
-                let &(id, depth) = bases.get(hash.as_str())?;
+                let &(id, depth) = bases.get(hash)?;
                 (depth < i64::from(codec::MAX_DEPTH)).then_some((id, depth + 1, parent))
             });
             let fail = |e| StoreError::corrupt(format!("genome {}", g.hash), e);
@@ -190,27 +185,24 @@ pub(crate) async fn insert_population(
                 ),
                 None => (encoder.encode(&g.compact, None).map_err(fail)?, None, 0),
             };
-            rows.push((g.hash.as_str(), body, base, depth));
+            rows.push((g.hash, body, base, depth));
         }
         let mut genomes =
             sqlx::QueryBuilder::new("INSERT OR IGNORE INTO genomes (hash, body, base, depth) ");
         genomes.push_values(rows, |mut b, (hash, body, base, depth)| {
-            b.push("unhex(")
-                .push_bind_unseparated(hash)
-                .push_unseparated(")")
+            b.push_bind(hash)
                 .push_bind(body)
                 .push_bind(base)
                 .push_bind(depth);
         });
         genomes.build().execute(&mut **tx).await?;
     }
-    let hashes: Vec<&str> = population.hashes.iter().map(GenomeId::as_str).collect();
-    let ids = genome_ids(tx, hashes).await?;
+    let ids = genome_ids(tx, population.hashes.to_vec()).await?;
     let mut slots =
         sqlx::QueryBuilder::new("INSERT INTO population (run_id, generation, slot, genome) ");
     let mut rows = Vec::with_capacity(population.hashes.len());
     for (slot, hash) in population.hashes.iter().enumerate() {
-        rows.push((slot as i64, genome_id(&ids, hash.as_str())?));
+        rows.push((slot as i64, genome_id(&ids, hash)?));
     }
     slots.push_values(rows, |mut b, (slot, genome)| {
         b.push_bind(run)
@@ -228,26 +220,22 @@ pub(crate) async fn insert_population(
 /// of them made a generation's close quadratic.)
 pub(crate) async fn genome_ids(
     tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
-    mut wanted: Vec<&str>,
-) -> Result<std::collections::HashMap<String, i64>> {
+    mut wanted: Vec<GenomeId>,
+) -> Result<std::collections::HashMap<GenomeId, i64>> {
     wanted.sort_unstable();
     wanted.dedup();
     let mut ids = std::collections::HashMap::with_capacity(wanted.len());
     // Within SQLite's limit of bound parameters.
     for chunk in wanted.chunks(10_000) {
-        let mut q = sqlx::QueryBuilder::new(
-            "SELECT lower(hex(hash)) AS hash, id FROM genomes WHERE hash IN (",
-        );
+        let mut q = sqlx::QueryBuilder::new("SELECT hash, id FROM genomes WHERE hash IN (");
         let mut list = q.separated(", ");
         for h in chunk {
-            list.push("unhex(")
-                .push_bind_unseparated(*h)
-                .push_unseparated(")");
+            list.push_bind(*h);
         }
         q.push(")");
         #[derive(sqlx::FromRow)]
         struct Known {
-            hash: String,
+            hash: GenomeId,
             id: i64,
         }
         let rows: Vec<Known> = q.build_query_as().fetch_all(&mut **tx).await?;
@@ -256,7 +244,10 @@ pub(crate) async fn genome_ids(
     Ok(ids)
 }
 
-pub(crate) fn genome_id(ids: &std::collections::HashMap<String, i64>, hash: &str) -> Result<i64> {
+pub(crate) fn genome_id(
+    ids: &std::collections::HashMap<GenomeId, i64>,
+    hash: &GenomeId,
+) -> Result<i64> {
     ids.get(hash)
         .copied()
         .ok_or_else(|| StoreError::corrupt(format!("genome {hash}"), "it is not stored"))
@@ -265,26 +256,24 @@ pub(crate) fn genome_id(ids: &std::collections::HashMap<String, i64>, hash: &str
 impl Store {
     /// The genomes named (by id, their hash), those that exist.
     pub async fn genomes(&self, ids: &[GenomeId]) -> Result<Vec<(GenomeId, Genome)>> {
-        let hashes: Vec<&str> = ids.iter().map(GenomeId::as_str).collect();
-        let mut found = load_genomes(&self.pool, &hashes).await?;
+        let mut found = load_genomes(&self.pool, ids).await?;
         Ok(ids
             .iter()
-            .filter_map(|h| found.remove(h.as_str()).map(|g| (h.clone(), g)))
+            .filter_map(|h| found.remove(h).map(|g| (*h, g)))
             .collect())
     }
 
     /// The population of a generation, in slot order.
     pub async fn population(&self, run: RunId, generation: u32) -> Result<Vec<(GenomeId, Genome)>> {
-        let hashes: Vec<String> = sqlx::query_scalar(
-            "SELECT lower(hex(g.hash)) FROM population p JOIN genomes g ON g.id = p.genome
+        let hashes: Vec<GenomeId> = sqlx::query_scalar(
+            "SELECT g.hash FROM population p JOIN genomes g ON g.id = p.genome
              WHERE p.run_id = ? AND p.generation = ? ORDER BY p.slot",
         )
         .bind(run)
         .bind(generation)
         .fetch_all(&self.pool)
         .await?;
-        let wanted: Vec<&str> = hashes.iter().map(String::as_str).collect();
-        let found = load_genomes(&self.pool, &wanted).await?;
+        let found = load_genomes(&self.pool, &hashes).await?;
         hashes
             .iter()
             .map(|h| {
@@ -292,7 +281,7 @@ impl Store {
                     .get(h)
                     .cloned()
                     .ok_or_else(|| StoreError::corrupt(format!("genome {h}"), "it is missing"))?;
-                Ok((stored_id(h)?, genome))
+                Ok((*h, genome))
             })
             .collect()
     }
@@ -300,14 +289,14 @@ impl Store {
     /// Stores a genome a user imported (idempotent: the id is its content
     /// hash); deleting runs never deletes it.
     pub async fn put_genome(&self, genome: &Genome) -> Result<GenomeId> {
-        let hash = evolution::genome_id(genome);
+        let hash = genome_hash(genome);
         let body = codec::encode(&proto::genome_to_compact(genome), None)
             .map_err(|e| StoreError::corrupt(format!("genome {hash}"), e))?;
         sqlx::query(
-            "INSERT INTO genomes (hash, body, imported) VALUES (unhex(?), ?, 1)
+            "INSERT INTO genomes (hash, body, imported) VALUES (?, ?, 1)
              ON CONFLICT (hash) DO UPDATE SET imported = 1",
         )
-        .bind(hash.as_str())
+        .bind(hash)
         .bind(body)
         .execute(&self.pool)
         .await?;
@@ -316,9 +305,7 @@ impl Store {
 
     /// One genome, by its id.
     pub async fn genome(&self, id: &GenomeId) -> Result<Option<Genome>> {
-        Ok(load_genomes(&self.pool, &[id.as_str()])
-            .await?
-            .remove(id.as_str()))
+        Ok(load_genomes(&self.pool, &[*id]).await?.remove(id))
     }
 
     /// Rewrites the genomes an earlier release stored as `evoctf-genome/1`
@@ -335,11 +322,11 @@ impl Store {
             #[derive(sqlx::FromRow)]
             struct AsJson {
                 id: i64,
-                hash: String,
+                hash: GenomeId,
                 body: String,
             }
             let rows: Vec<AsJson> = sqlx::query_as(
-                "SELECT id, lower(hex(hash)) AS hash, body FROM genomes
+                "SELECT id, hash, body FROM genomes
                  WHERE typeof(body) = 'text' AND id > ? ORDER BY id LIMIT 256",
             )
             .bind(after)
@@ -350,7 +337,7 @@ impl Store {
             };
             let mut bodies = Vec::with_capacity(rows.len());
             for AsJson { id, hash, body } in rows {
-                match compact_checked(&hash, &body) {
+                match compact_checked(hash, &body) {
                     Ok(body) => bodies.push((id, body)),
                     Err(why) => {
                         tracing::warn!(genome = %hash, %why, "genome kept as JSON: its compact form would not be the same genome");

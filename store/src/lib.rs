@@ -163,12 +163,6 @@ fn check_header(path: &Path) -> Result<()> {
     }
 }
 
-/// A genome id as the store reads it (`lower(hex(hash))`).
-fn stored_id(hash: &str) -> Result<GenomeId> {
-    GenomeId::parse(hash)
-        .ok_or_else(|| StoreError::corrupt(format!("genome id {hash:?}"), "not 64 hex digits"))
-}
-
 /// A count or index as SQLite holds it (i64), in the type we use.
 fn int<T: TryFrom<i64>>(what: &str, v: i64) -> Result<T> {
     T::try_from(v).map_err(|_| StoreError::corrupt(what, format!("{v} is out of range")))

@@ -33,23 +33,23 @@ async fn a_body_that_is_not_the_genome_of_its_id_is_refused() {
     // Another genome's body under a's id (a damaged or tampered file).
     let mut c = raw(&db).await;
     sqlx::query(
-        "UPDATE genomes SET body = (SELECT body FROM genomes WHERE hash = unhex(?))
-         WHERE hash = unhex(?)",
+        "UPDATE genomes SET body = (SELECT body FROM genomes WHERE hash = ?)
+         WHERE hash = ?",
     )
-    .bind(b.as_str())
-    .bind(a.as_str())
+    .bind(b)
+    .bind(a)
     .execute(&mut c)
     .await
     .unwrap();
     c.close().await.unwrap();
     let store = Store::open(&db).await.unwrap();
     let err = store.genome(&a).await.unwrap_err().to_string();
-    assert!(err.contains(a.as_str()), "names the genome: {err}");
+    assert!(err.contains(&a.to_string()), "names the genome: {err}");
     assert!(err.contains("another genome"), "says why: {err}");
     // The other genome still reads back, and the lookup of many refuses
     // the whole answer rather than hand out the wrong genome.
     assert_eq!(store.genome(&b).await.unwrap().unwrap(), genome(2));
-    assert!(store.genomes(&[a.clone(), b.clone()]).await.is_err());
+    assert!(store.genomes(&[a, b]).await.is_err());
 }
 
 #[tokio::test]
@@ -65,7 +65,7 @@ async fn a_tournament_game_needs_two_genomes() {
         .execute(&mut c)
         .await
         .unwrap();
-    let insert = |red: Option<&str>, green: Option<&str>| {
+    let insert = |red: Option<ids::GenomeId>, green: Option<ids::GenomeId>| {
         format!(
             "INSERT INTO games (id, run_id, generation, purpose, slot, leg, world, red, green, seed)
              VALUES (1, 1, 0, {}, 0, 0, 0, {}, {}, 7)",
@@ -74,7 +74,7 @@ async fn a_tournament_game_needs_two_genomes() {
             green.map_or("NULL".into(), |_| "(SELECT id FROM genomes)".to_string()),
         )
     };
-    let some = Some(g.as_str());
+    let some = Some(g);
     for (red, green) in [(None, some), (some, None), (None, None)] {
         let err = sqlx::query(sqlx::AssertSqlSafe(insert(red, green)))
             .execute(&mut c)

@@ -250,8 +250,8 @@ async fn migrates_value_for_value(fixture: &str) {
     }
     for (id, red, green, seed, result, worker, finished_at) in &old.games {
         let game = store.game(GameId::new(*id)).await.unwrap().unwrap();
-        assert_eq!(game.game.red.as_str(), red.as_str(), "game {id}");
-        assert_eq!(game.game.green.as_str(), green.as_str(), "game {id}");
+        assert_eq!(game.game.red.to_string(), red.as_str(), "game {id}");
+        assert_eq!(game.game.green.to_string(), green.as_str(), "game {id}");
         assert_eq!(game.game.seed, *seed as u64, "game {id}");
         let result: Option<arena::Outcome> =
             result.as_ref().map(|r| serde_json::from_str(r).unwrap());
@@ -269,7 +269,7 @@ async fn migrates_value_for_value(fixture: &str) {
             .await
             .unwrap()
             .unwrap();
-        assert_eq!(row.champion.as_str(), champion);
+        assert_eq!(&row.champion.to_string(), champion);
     }
     let mut population = Vec::new();
     for run in store.runs().await.unwrap() {

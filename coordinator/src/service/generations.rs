@@ -54,8 +54,8 @@ impl Coordinator {
                 id: e.id,
                 world: Arc::new(world.clone()),
                 game: Arc::new(game),
-                red: e.red.clone(),
-                green: e.green.clone(),
+                red: e.red,
+                green: e.green,
                 seed: e.seed,
                 replay_of: (e.kind == GameKind::Replay).then_some(e.sensor_robot),
             };
@@ -173,8 +173,8 @@ impl Coordinator {
                 id: game.id,
                 world,
                 game: Arc::clone(&tournament_game),
-                red: Player::Genome(game.red.clone()),
-                green: Player::Genome(game.green.clone()),
+                red: Player::Genome(game.red),
+                green: Player::Genome(game.green),
                 seed: game.seed,
                 replay_of: None,
             };
@@ -222,8 +222,8 @@ impl Coordinator {
                     slot: g.slot,
                     leg: g.leg,
                     world: g.world,
-                    red: generation.hash(g.red).clone(),
-                    green: generation.hash(g.green).clone(),
+                    red: *generation.hash(g.red),
+                    green: *generation.hash(g.green),
                     seed: g.seed,
                     result: None,
                 }
@@ -492,11 +492,8 @@ impl Coordinator {
                 };
                 next_generation.games = self.number_games(&next_generation);
                 let next_games = next_generation.games.clone();
-                let hashes: Vec<GenomeId> = next_generation
-                    .population
-                    .iter()
-                    .map(|m| m.hash.clone())
-                    .collect();
+                let hashes: Vec<GenomeId> =
+                    next_generation.population.iter().map(|m| m.hash).collect();
                 // The workers are waiting: queue the next generation at once,
                 // and store it while they play (no result is stored before).
                 let writing = self.writing.lock().await;
@@ -579,7 +576,7 @@ pub(super) fn plan_exhibitions(
     next_id: &mut i64,
 ) -> Vec<PlannedExhibition> {
     let name = |side: Side| match side {
-        Side::Seat(p) => crate::game::Player::Genome(generation.hash(p).clone()),
+        Side::Seat(p) => crate::game::Player::Genome(*generation.hash(p)),
         Side::Kb => crate::game::Player::Kb,
     };
     let champion_hash = &generation.population[champion].hash;

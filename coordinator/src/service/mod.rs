@@ -109,7 +109,7 @@ impl std::borrow::Borrow<neural::Genome> for Member {
 impl Member {
     /// A genome new to the store (its id is the hash of its JSON).
     fn bred(genome: neural::Genome) -> Member {
-        Member::new(evolution::genome_id(&genome), genome)
+        Member::new(evolution::genome_hash(&genome), genome)
     }
 
     /// This member as the store takes a genome that may be new to it.
@@ -442,7 +442,7 @@ impl Coordinator {
             ..Generation::empty()
         };
         current.games = self.number_games(&current);
-        let hashes: Vec<GenomeId> = current.population.iter().map(|m| m.hash.clone()).collect();
+        let hashes: Vec<GenomeId> = current.population.iter().map(|m| m.hash).collect();
         let stored = NewPopulation {
             hashes: &hashes,
             genomes: &genomes,
@@ -768,8 +768,8 @@ impl Coordinator {
             let s = self.lock();
             for id in ids {
                 match s.genomes.get(id) {
-                    Some(genome) => found.push((id.clone(), genome.clone())),
-                    None => rest.push(id.clone()),
+                    Some(genome) => found.push((*id, genome.clone())),
+                    None => rest.push(*id),
                 }
             }
         }
@@ -808,7 +808,7 @@ fn refresh_genomes(s: &mut State) {
             let hall = r.current.hall.iter().map(|(_, m)| m);
             r.current.population.iter().chain(hall)
         })
-        .map(|m| (m.hash.clone(), m.genome.clone()))
+        .map(|m| (m.hash, m.genome.clone()))
         .collect();
     s.genomes = genomes;
 }
@@ -832,8 +832,8 @@ fn genomes_to_send(
         .filter_map(Player::genome)
     {
         if let Some(genome) = genomes.get(id) {
-            if sent.insert(id.clone()) {
-                out.push((id.clone(), genome.clone()));
+            if sent.insert(*id) {
+                out.push((*id, genome.clone()));
             }
         }
     }
