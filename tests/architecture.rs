@@ -395,6 +395,24 @@ fn the_scheduler_and_referee_read_no_clock() {
     }
 }
 
+/// The engine reads the time and waits through the clock it is given
+/// (`service/clock.rs`), so its tests run on a clock they move: nothing
+/// else in the service reads the monotonic clock or sets a timer of tokio's.
+#[test]
+fn the_engine_reads_time_only_from_its_clock() {
+    let found = mentions(
+        &["coordinator/src/service"],
+        &["Instant::now", "tokio::time", ".elapsed()"],
+    );
+    assert_eq!(
+        found,
+        [
+            "coordinator/src/service/clock.rs: Instant::now",
+            "coordinator/src/service/clock.rs: tokio::time",
+        ]
+    );
+}
+
 fn reads_no_clock(file: &str) {
     let text = std::fs::read_to_string(root().join(file)).unwrap();
     let code: String = text

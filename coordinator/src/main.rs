@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use clap::Parser;
 use coordinator::grpc::{SchedulerService, auth};
 use coordinator::http::{AppState, router};
-use coordinator::service::Coordinator;
+use coordinator::service::{Coordinator, SystemClock};
 use coordinator::store::Store;
 use evolution::RunConfig;
 use std::net::SocketAddr;
@@ -162,8 +162,13 @@ async fn run(cli: Cli) -> Result<()> {
         trust_after: cli.trust_after,
         spot_check: cli.spot_check,
     };
-    let coordinator =
-        Coordinator::load_with(store, Duration::from_secs(cli.lease_seconds), verification).await?;
+    let coordinator = Coordinator::load_with(
+        store,
+        Duration::from_secs(cli.lease_seconds),
+        verification,
+        std::sync::Arc::new(SystemClock),
+    )
+    .await?;
     let existing = coordinator.runs().await?;
     // A run of the file's name continues; its stored configuration (filled
     // in: every earlier release's run reads as the game it was) must be

@@ -5,21 +5,55 @@ use arena::{Outcome, TeamStats, Winner};
 use coordinator::game::GenomeId;
 use coordinator::game::{Player, WorkerId};
 use coordinator::scheduler::Rank;
-use coordinator::service::{Assignment, Coordinator, Reported, Verdict};
+use coordinator::service::{
+    Assignment, Clock, Coordinator, ManualClock, Reported, Verdict, Verification,
+};
 use coordinator::store::Store;
 use evolution::RunConfig;
 use std::time::Duration;
 
-/// A coordinator on a fresh store, and a handle on that store of the
-/// test's own, to check what the engine wrote.
-async fn coordinator(lease: Duration) -> (std::sync::Arc<Coordinator>, Store, tempfile::TempDir) {
+/// A coordinator on a fresh store and a clock that moves only when told,
+/// and a handle on that store of the test's own, to check what the engine
+/// wrote.
+async fn coordinator(
+    lease: Duration,
+) -> (
+    std::sync::Arc<Coordinator>,
+    Store,
+    tempfile::TempDir,
+    ManualClock,
+) {
     let dir = tempfile::tempdir().unwrap();
     let store = Store::open(&dir.path().join("s.db")).await.unwrap();
-    (
-        Coordinator::load(store.clone(), lease).await.unwrap(),
-        store,
-        dir,
+    let clock = ManualClock::new();
+    let c = Coordinator::load_with(
+        store.clone(),
+        lease,
+        Verification::default(),
+        std::sync::Arc::new(clock.clone()),
     )
+    .await
+    .unwrap();
+    (c, store, dir, clock)
+}
+
+/// `worker` reports `results` and waits for its answer, moving the clock
+/// on to whatever the engine waits for meanwhile (the flush that stores
+/// results together), so that no test waits it out in real time.
+async fn report(
+    c: &std::sync::Arc<Coordinator>,
+    clock: &ManualClock,
+    worker: &WorkerId,
+    results: &[Reported],
+) -> Vec<Verdict> {
+    let answer = c.report(worker, results);
+    tokio::pin!(answer);
+    loop {
+        tokio::select! {
+            verdicts = &mut answer => return verdicts.unwrap(),
+            _ = clock.advance_to_next() => {}
+        }
+    }
 }
 
 fn small(name: &str) -> RunConfig {
@@ -64,7 +98,7 @@ fn result_of(game: &Assignment, winner: Winner) -> Reported {
 /// here, on a real store, a second holder (an idle worker lent a copy).
 #[tokio::test]
 async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
-    let (c, store, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, store, _dir, clock) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("a")).await.unwrap(); // 8 games
     let a = c.register_worker(1, Rank::Local);
     let held = lease_all(&c, &a, 8);
@@ -73,10 +107,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
         store.upsert_worker(w, w.as_str(), 1).await.unwrap();
     }
     // b cannot report a's game.
-    let v = c
-        .report(&b, &[result_of(&held[0], Winner::Red)])
-        .await
-        .unwrap();
+    let v = report(&c, &clock, &b, &[result_of(&held[0], Winner::Red)]).await;
     assert!(
         matches!(&v[0], Verdict::Rejected(r) if r.contains("not leased")),
         "{v:?}"
@@ -89,22 +120,15 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
         .cloned()
         .collect::<Vec<_>>();
     assert_eq!(
-        c.report(&b, &[result_of(&again[0], Winner::Red)])
-            .await
-            .unwrap(),
+        report(&c, &clock, &b, &[result_of(&again[0], Winner::Red)]).await,
         vec![Verdict::Committed]
     );
     // a wakes up: the same result is harmless, a different one is a violation.
     assert_eq!(
-        c.report(&a, &[result_of(&first[0], Winner::Red)])
-            .await
-            .unwrap(),
+        report(&c, &clock, &a, &[result_of(&first[0], Winner::Red)]).await,
         vec![Verdict::Duplicate]
     );
-    let v = c
-        .report(&a, &[result_of(&first[0], Winner::Green)])
-        .await
-        .unwrap();
+    let v = report(&c, &clock, &a, &[result_of(&first[0], Winner::Green)]).await;
     assert!(
         matches!(&v[0], Verdict::Rejected(r) if r.contains("disagrees")),
         "{v:?}"
@@ -116,7 +140,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     if let Ok(o) = &mut bad.outcome {
         o.ticks = 51;
     }
-    let v = c.report(&b, &[bad]).await.unwrap();
+    let v = report(&c, &clock, &b, &[bad]).await;
     assert!(
         matches!(&v[0], Verdict::Rejected(r) if r.starts_with("ticks")),
         "{v:?}"
@@ -140,7 +164,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
 
 #[tokio::test]
 async fn concurrent_runs_share_the_workers() {
-    let (c, _store, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, _store, _dir, _clock) = coordinator(Duration::from_secs(30)).await;
     let r1 = c.create_run(small("one")).await.unwrap();
     let r2 = c.create_run(small("two")).await.unwrap();
     let w = c.register_worker(1, Rank::Local);
@@ -165,7 +189,7 @@ async fn concurrent_runs_share_the_workers() {
 
 #[tokio::test]
 async fn genomes_travel_to_each_worker_once() {
-    let (c, store, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, store, _dir, _clock) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("g")).await.unwrap();
     let a = c.register_worker(1, Rank::Local);
     let named = |games: &[Assignment]| {
@@ -226,7 +250,7 @@ async fn genomes_travel_to_each_worker_once() {
 
 #[tokio::test]
 async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
-    let (c, _store, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, _store, _dir, clock) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("tail")).await.unwrap(); // 8 games
     let (a, b) = (
         c.register_worker(1, Rank::Local),
@@ -240,10 +264,7 @@ async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
     // a holds 4 of the 8 left, its share: nothing more until it reports.
     assert!(size(&a).is_empty());
     assert_eq!(size(&b).len(), 1); // 4 waiting: one at a time now
-    let v = c
-        .report(&a, &[result_of(&a1[0], Winner::Red)])
-        .await
-        .unwrap();
+    let v = report(&c, &clock, &a, &[result_of(&a1[0], Winner::Red)]).await;
     assert_eq!(v, vec![Verdict::Committed]);
     // 7 left, a holds 3 of its 4: one more.
     assert_eq!(size(&a).len(), 1);
@@ -252,7 +273,7 @@ async fn batches_shrink_and_no_worker_holds_more_than_its_share() {
 
 #[tokio::test]
 async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
-    let (c, store, _dir) = coordinator(Duration::from_secs(30)).await;
+    let (c, store, _dir, clock) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("backup")).await.unwrap(); // 8 games
     let a = c.register_worker(1, Rank::Local);
     let held = lease_all(&c, &a, 8);
@@ -264,10 +285,7 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
     // One copy at a time.
     assert!(c.lease(&b, 8).unwrap().games.is_empty());
     // b's result comes first and is accepted; a is told to drop its copy.
-    let v = c
-        .report(&b, &[result_of(&lent[0], Winner::Red)])
-        .await
-        .unwrap();
+    let v = report(&c, &clock, &b, &[result_of(&lent[0], Winner::Red)]).await;
     assert_eq!(v, vec![Verdict::Committed]);
     // Committed means in the store, when the reply comes.
     let stored = store.game(lent[0].id).await.unwrap().unwrap();
@@ -276,10 +294,40 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
     assert_eq!(next.cancelled, vec![last]);
     // Had a finished it anyway, the same result would be a harmless duplicate.
     let spec = held.iter().find(|g| g.id == last).unwrap();
-    let v = c.report(&a, &[result_of(spec, Winner::Red)]).await.unwrap();
+    let v = report(&c, &clock, &a, &[result_of(spec, Winner::Red)]).await;
     assert_eq!(v, vec![Verdict::Duplicate]);
     // b may be lent the next one.
     let again = c.lease(&b, 8).unwrap().games;
     assert_eq!(again.len(), 1);
     assert_ne!(again[0].id, last);
+}
+
+/// The engine waits on the clock it is given: a result that counts is
+/// answered once the flush that stores it with others has run, which is
+/// due `RESULT_FLUSH` (250 ms) after it came in, on that clock, and not
+/// before.
+#[tokio::test]
+async fn a_result_is_answered_when_the_flush_on_the_engines_clock_has_stored_it() {
+    let (c, store, _dir, clock) = coordinator(Duration::from_secs(30)).await;
+    c.create_run(small("flush")).await.unwrap();
+    let a = c.register_worker(1, Rank::Local);
+    let game = c.lease(&a, 1).unwrap().games.remove(0);
+    let start = clock.now();
+    let answer = tokio::spawn({
+        let (c, a, result) = (c.clone(), a.clone(), result_of(&game, Winner::Red));
+        async move { c.report(&a, &[result]).await.unwrap() }
+    });
+    // The flush is due 250 ms on, and until the clock gets there nothing
+    // is stored or answered.
+    assert_eq!(
+        clock.until_sleeping().await,
+        vec![start + Duration::from_millis(250)]
+    );
+    assert!(!answer.is_finished());
+    let waiting = store.game(game.id).await.unwrap().unwrap();
+    assert!(waiting.game.result.is_none(), "{waiting:?}");
+    clock.advance(Duration::from_millis(250));
+    assert_eq!(answer.await.unwrap(), vec![Verdict::Committed]);
+    let stored = store.game(game.id).await.unwrap().unwrap();
+    assert!(stored.game.result.is_some(), "{stored:?}");
 }

@@ -197,7 +197,7 @@ impl Coordinator {
                 worlds,
                 generation,
                 finalizing: false,
-                started: Instant::now(),
+                started: self.clock.now(),
                 current,
             },
         );
@@ -252,7 +252,7 @@ impl Coordinator {
                         tracing::error!(error = format!("{e:#}"), "storage still failing");
                     }
                 }
-                tokio::time::sleep(Self::RETRY).await;
+                self.clock.sleep(Self::RETRY).await;
                 continue;
             }
             if let Err(e) = self.settle_quarantines().await {
@@ -267,7 +267,7 @@ impl Coordinator {
             }
             let ready: Vec<RunId> = {
                 let mut s = self.lock();
-                let expired = s.sched.expire(Instant::now());
+                let expired = s.sched.expire(self.clock.now());
                 self.counters
                     .leases_expired
                     .fetch_add(expired as u64, Ordering::Relaxed);
@@ -300,12 +300,12 @@ impl Coordinator {
             let woken = self.wake.notified();
             let deadline = self.lock().sched.poll_timeout();
             let deadline = match (retry, deadline) {
-                (true, _) => Some(Instant::now() + Self::RETRY),
+                (true, _) => Some(self.clock.now() + Self::RETRY),
                 (false, d) => d,
             };
             match deadline {
                 Some(t) => {
-                    let _ = tokio::time::timeout_at(t.into(), woken).await;
+                    clock::timeout_at(&*self.clock, t, woken).await;
                 }
                 None => woken.await,
             }
@@ -385,7 +385,7 @@ impl Coordinator {
     /// the next generation bred and stored in one transaction, then queued
     /// straight from memory.
     pub(super) async fn close_generation(&self, id: RunId) -> Result<()> {
-        let closing = Instant::now();
+        let closing = self.clock.now();
         let (config, big_d, g, started, current) = {
             let mut s = self.lock();
             let Some(r) = s.runs.get_mut(&id) else {
@@ -434,8 +434,8 @@ impl Coordinator {
                 current.ancestor.as_ref().map(|m| &*m.genome),
             )
         });
-        let elapsed = started.elapsed();
-        let bred = closing.elapsed();
+        let elapsed = self.clock.now().saturating_duration_since(started);
+        let bred = self.clock.now().saturating_duration_since(closing);
         let exhibitions = {
             let mut s = self.lock();
             plan_exhibitions(&config, g, stats.champion, &current, &mut s.next_game)
@@ -501,7 +501,7 @@ impl Coordinator {
                     return Ok(());
                 }
                 self.activate(id, &config, g + 1, None, next_generation)?;
-                let queued = closing.elapsed();
+                let queued = self.clock.now().saturating_duration_since(closing);
                 let stored = NewPopulation {
                     hashes: &hashes,
                     genomes: &offspring,
@@ -514,7 +514,7 @@ impl Coordinator {
                     generation = g,
                     bred_ms = bred.as_secs_f64() * 1000.0,
                     queued_ms = queued.as_secs_f64() * 1000.0,
-                    stored_ms = closing.elapsed().as_secs_f64() * 1000.0,
+                    stored_ms = self.clock.now().saturating_duration_since(closing).as_secs_f64() * 1000.0,
                     "next generation queued and stored"
                 );
             }

@@ -30,11 +30,13 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 
+pub mod clock;
 mod error;
 mod generations;
 pub mod read;
 mod results;
 
+pub use clock::{Clock, ManualClock, SystemClock};
 use dispatch::referee::Referee;
 pub use dispatch::referee::{Tally, Verification};
 pub use error::EngineError;
@@ -330,6 +332,8 @@ pub struct Coordinator {
     /// Presented by the coordinator's own local workers at join (they are
     /// [`Rank::Local`]); random, never leaves the process.
     local_key: String,
+    /// Every instant the engine reads, and every wait it makes.
+    clock: Arc<dyn Clock>,
 }
 
 /// How long accepted results wait to be stored together with others (a
@@ -342,14 +346,15 @@ impl Coordinator {
     /// Loads every unfinished run from the store (verification as by
     /// default).
     pub async fn load(store: Store, lease: Duration) -> Result<Arc<Coordinator>> {
-        Coordinator::load_with(store, lease, Verification::default()).await
+        Coordinator::load_with(store, lease, Verification::default(), Arc::new(SystemClock)).await
     }
 
-    /// Loads every unfinished run from the store.
+    /// Loads every unfinished run from the store, to run on `clock`.
     pub async fn load_with(
         store: Store,
         lease: Duration,
         verification: Verification,
+        clock: Arc<dyn Clock>,
     ) -> Result<Arc<Coordinator>> {
         let verification_seed = store.verification_seed().await?;
         let local_key = {
@@ -376,6 +381,7 @@ impl Coordinator {
             flush_due: std::sync::atomic::AtomicBool::new(false),
             storage_full: std::sync::atomic::AtomicBool::new(false),
             local_key,
+            clock,
         });
         c.lock().next_game = c.store.next_game_id().await?;
         for run in c.store.runs().await? {
@@ -536,7 +542,7 @@ impl Coordinator {
         let id = WorkerId::new(format!("w{n}-{:x}", std::process::id()));
         let mut s = self.lock();
         let State { sched, referee, .. } = &mut *s;
-        referee.join(sched, &id, threads, rank, Instant::now());
+        referee.join(sched, &id, threads, rank, self.clock.now());
         id
     }
 
@@ -673,25 +679,26 @@ impl Coordinator {
 
     /// Whether `worker` is known; refreshes its heartbeat and its leases.
     pub fn heartbeat(&self, worker: &WorkerId) -> bool {
-        self.lock().sched.heartbeat(worker, Instant::now())
+        self.lock().sched.heartbeat(worker, self.clock.now())
     }
 
     /// Results accepted per second over the last minute.
     pub fn games_per_second(&self) -> f64 {
         let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
-        let cutoff = ago(Duration::from_secs(60));
+        let now = self.clock.now();
+        let cutoff = now.checked_sub(Duration::from_secs(60)).unwrap_or(now);
         while recent.front().is_some_and(|(t, _)| *t < cutoff) {
             recent.pop_front();
         }
         let games: usize = recent.iter().map(|(_, n)| n).sum();
         match recent.front() {
-            Some((first, _)) => games as f64 / first.elapsed().as_secs_f64().max(1.0),
+            Some((first, _)) => games as f64 / (now - *first).as_secs_f64().max(1.0),
             None => 0.0,
         }
     }
 
     pub fn workers_connected(&self) -> usize {
-        self.lock().sched.workers_seen(Instant::now())
+        self.lock().sched.workers_seen(self.clock.now())
     }
 
     pub fn leases_outstanding(&self) -> usize {
@@ -707,13 +714,13 @@ impl Coordinator {
         max: usize,
         wait: Duration,
     ) -> Option<Lease> {
-        let deadline = tokio::time::Instant::now() + wait;
+        let deadline = self.clock.now() + wait;
         loop {
             let ready = self.available.notified();
             let lease = self.lease(worker, max)?;
             if !lease.games.is_empty()
                 || !lease.cancelled.is_empty()
-                || tokio::time::Instant::now() >= deadline
+                || self.clock.now() >= deadline
             {
                 return Some(lease);
             }
@@ -722,10 +729,10 @@ impl Coordinator {
             // (While the disk is full nothing expires: no deadline then.)
             let expiry = match self.storage_full() {
                 true => None,
-                false => self.lock().sched.poll_timeout().map(Into::into),
+                false => self.lock().sched.poll_timeout(),
             };
-            let _ =
-                tokio::time::timeout_at(expiry.map_or(deadline, |t| deadline.min(t)), ready).await;
+            let until = expiry.map_or(deadline, |t| deadline.min(t));
+            clock::timeout_at(&*self.clock, until, ready).await;
         }
     }
 
@@ -734,7 +741,7 @@ impl Coordinator {
     /// sent before. `None` if the worker is unknown (it must join again).
     pub fn lease(&self, worker: &WorkerId, max: usize) -> Option<Lease> {
         let mut s = self.lock();
-        let now = Instant::now();
+        let now = self.clock.now();
         if self.storage_full() {
             // Nothing could be stored: nothing is played.
             return s.sched.seen(worker, now).then(Lease::default);
@@ -781,12 +788,6 @@ impl Coordinator {
         found.extend(stored.into_iter().map(|(id, g)| (id, Arc::new(g))));
         Ok(found)
     }
-}
-
-/// The instant `d` ago (now, if the monotonic clock is younger than `d`).
-fn ago(d: Duration) -> Instant {
-    let now = Instant::now();
-    now.checked_sub(d).unwrap_or(now)
 }
 
 /// Forgets run `id`'s memory: its state, its tournament games in the

@@ -78,7 +78,7 @@ impl Coordinator {
             let mut guard = self.lock();
             let s = &mut *guard;
             let quarantines = s.quarantine_due.len();
-            let now = Instant::now();
+            let now = self.clock.now();
             s.sched.seen(worker, now);
             let seq = s.accepted_seq + 1;
             for (i, r) in results.iter().enumerate() {
@@ -210,7 +210,7 @@ impl Coordinator {
                 .games_accepted
                 .fetch_add(accepted, Ordering::Relaxed);
             let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
-            recent.push_back((Instant::now(), accepted as usize));
+            recent.push_back((self.clock.now(), accepted as usize));
             if recent.len() > 100_000 {
                 recent.pop_front();
             }
@@ -269,8 +269,9 @@ impl Coordinator {
         if !self.flush_due.swap(true, Ordering::SeqCst) {
             // A task of its own: a flush must not die with a cancelled call.
             let c = self.clone();
+            let due = self.clock.sleep(RESULT_FLUSH);
             tokio::spawn(async move {
-                tokio::time::sleep(RESULT_FLUSH).await;
+                due.await;
                 c.flush_due.store(false, Ordering::SeqCst);
                 if let Err(e) = c.flush().await {
                     if !c.note_full(&e) {
