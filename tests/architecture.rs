@@ -395,6 +395,23 @@ fn the_scheduler_and_referee_read_no_clock() {
     }
 }
 
+/// A pilot (`arena::Pilot`, the ceiling's oracle: it sees the whole game)
+/// is a trait object borrowed for one game: nothing outside `arena` (its
+/// own examples and tests) names one, so none is planned, sent, stored or
+/// played for a run, and none leaves the process that made it.
+#[test]
+fn pilots_never_leave_the_arena() {
+    let dirs: Vec<String> = member_dirs().into_iter().filter(|m| m != "arena").collect();
+    let dirs: Vec<&str> = dirs.iter().map(String::as_str).collect();
+    let found: Vec<String> = mentions(&dirs, &["Pilot"])
+        .into_iter()
+        .filter(|f| !f.starts_with("tests/architecture.rs"))
+        .collect();
+    assert!(found.is_empty(), "pilots outside arena: {found:?}");
+    // The check sees them where they are.
+    assert!(!mentions(&["arena/examples"], &["Pilot"]).is_empty());
+}
+
 /// The engine reads the time and waits through the clock it is given
 /// (`service/clock.rs`), so its tests run on a clock they move: nothing
 /// else in the service reads the monotonic clock or sets a timer of tokio's.

@@ -38,8 +38,9 @@ async fn coordinator(
 }
 
 /// `worker` reports `results` and waits for its answer, moving the clock
-/// on to whatever the engine waits for meanwhile (the flush that stores
-/// results together), so that no test waits it out in real time.
+/// on to the short waits the engine makes meanwhile (the flush that stores
+/// results together, 250 ms), so that no test waits it out in real time;
+/// never as far as a lease's end.
 async fn report(
     c: &std::sync::Arc<Coordinator>,
     clock: &ManualClock,
@@ -50,8 +51,9 @@ async fn report(
     tokio::pin!(answer);
     loop {
         tokio::select! {
+            biased;
             verdicts = &mut answer => return verdicts.unwrap(),
-            _ = clock.advance_to_next() => {}
+            _ = clock.advance_to_next_within(Some(Duration::from_millis(250))) => {}
         }
     }
 }
@@ -330,4 +332,89 @@ async fn a_result_is_answered_when_the_flush_on_the_engines_clock_has_stored_it(
     assert_eq!(answer.await.unwrap(), vec![Verdict::Committed]);
     let stored = store.game(game.id).await.unwrap().unwrap();
     assert!(stored.game.result.is_some(), "{stored:?}");
+}
+
+/// A close queues the next generation before it is stored (the workers
+/// are waiting), and holds the writer lock until it is: a result of the
+/// next generation that comes in meanwhile is written after its game, so
+/// the `Committed` it is answered with is true. Each close is caught in
+/// that window by a write lock on the database file of the test's own;
+/// five closes, since which of two writers waiting on the file goes first
+/// is SQLite's choice (without the writer lock, a close and a flush race
+/// for the file when it is let go).
+#[tokio::test]
+async fn a_result_of_a_generation_queued_but_not_yet_stored_is_committed_after_it() {
+    use sqlx::{ConnectOptions, Connection};
+    let (c, store, dir, clock) = coordinator(Duration::from_secs(30)).await;
+    let mut config = small("window");
+    config.generations = 6;
+    let run = c.create_run(config).await.unwrap(); // 8 games a generation
+    let a = c.register_worker(1, Rank::Local);
+    tokio::spawn(c.clone().drive());
+    let mut held = lease_all(&c, &a, 8);
+    for g in 0..5_u32 {
+        // Every result but the last in; then the file is locked, and the
+        // last one lets the driver close generation g.
+        let (last, rest) = held.split_last().unwrap();
+        let rest: Vec<Reported> = rest.iter().map(|g| result_of(g, Winner::Red)).collect();
+        let verdicts = report(&c, &clock, &a, &rest).await;
+        assert!(
+            verdicts.iter().all(|v| *v == Verdict::Committed),
+            "{verdicts:?}"
+        );
+        let mut lock = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(dir.path().join("s.db"))
+            .connect()
+            .await
+            .unwrap();
+        sqlx::query("BEGIN IMMEDIATE")
+            .execute(&mut lock)
+            .await
+            .unwrap();
+        let last_answer = tokio::spawn({
+            let (c, a, last) = (c.clone(), a.clone(), result_of(last, Winner::Red));
+            async move { c.report(&a, &[last]).await.unwrap() }
+        });
+        // The driver closes generation g once the last result is accepted,
+        // and queues generation g + 1 at once.
+        let deadline = std::time::Instant::now() + Duration::from_secs(5);
+        let next = loop {
+            let games = c.lease(&a, 1).unwrap().games;
+            // (An exhibition of an earlier close may come first: it is left
+            // unplayed, its lease far from its end on this clock.)
+            let tournament = |g: &Assignment| {
+                g.replay_of.is_none() && g.red.genome().is_some() && g.green.genome().is_some()
+            };
+            if games.first().is_some_and(tournament) {
+                break games;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "generation {} was never queued",
+                g + 1
+            );
+            tokio::task::yield_now().await;
+        };
+        // Queued, not stored: the close waits for the file.
+        assert!(store.games(run, g + 1).await.unwrap().is_empty());
+        // A result of generation g + 1 comes in now, and its flush comes
+        // due while the close still waits.
+        let answer = tokio::spawn({
+            let (c, a, result) = (c.clone(), a.clone(), result_of(&next[0], Winner::Green));
+            async move { c.report(&a, &[result]).await.unwrap() }
+        });
+        clock.advance(Duration::from_millis(250));
+        sqlx::query("ROLLBACK").execute(&mut lock).await.unwrap();
+        lock.close().await.unwrap();
+        assert_eq!(last_answer.await.unwrap(), vec![Verdict::Committed]);
+        assert_eq!(answer.await.unwrap(), vec![Verdict::Committed]);
+        let stored = store.game(next[0].id).await.unwrap().unwrap();
+        assert_eq!(stored.generation, g + 1);
+        assert_eq!(
+            stored.game.result.map(|o| o.winner),
+            Some(Winner::Green),
+            "committed means stored: {stored:?}"
+        );
+        held = lease_all(&c, &a, 7);
+    }
 }

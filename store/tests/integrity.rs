@@ -89,3 +89,69 @@ async fn a_tournament_game_needs_two_genomes() {
         .await
         .unwrap();
 }
+
+/// A genome whose body another kept genome's is compressed against stays
+/// while that one stays, though the run that named it is deleted; and goes
+/// with the last one that needs it.
+#[tokio::test]
+async fn a_genome_another_is_compressed_against_is_kept_while_that_one_is() {
+    use store::{NewGenome, NewPopulation};
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.db");
+    let store = Store::open(&db).await.unwrap();
+    let (a, b) = (genome(4), genome(5));
+    let (ia, ib) = (evolution::genome_hash(&a), evolution::genome_hash(&b));
+    let config = |name: &str| -> evolution::RunConfig {
+        serde_json::from_value(serde_json::json!({"name": name, "population": 1})).unwrap()
+    };
+    let first = store
+        .create_run(
+            &config("first"),
+            &NewPopulation {
+                hashes: &[ia],
+                genomes: &[NewGenome::new(&ia, &a, None)],
+            },
+            &[],
+        )
+        .await
+        .unwrap();
+    // b bred from a: its body is stored as a difference from a's.
+    let second = store
+        .create_run(
+            &config("second"),
+            &NewPopulation {
+                hashes: &[ib],
+                genomes: &[NewGenome::new(&ib, &b, Some((&ia, &a)))],
+            },
+            &[],
+        )
+        .await
+        .unwrap();
+    let stored = || async {
+        let mut c = raw(&db).await;
+        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM genomes")
+            .fetch_one(&mut c)
+            .await
+            .unwrap();
+        let based: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM genomes g JOIN genomes p ON p.id = g.base WHERE g.hash = ? AND p.hash = ?",
+        )
+        .bind(ib)
+        .bind(ia)
+        .fetch_one(&mut c)
+        .await
+        .unwrap();
+        (n, based)
+    };
+    assert_eq!(stored().await, (2, 1), "b is compressed against a");
+    // The run that named a goes; a stays, for b.
+    let deleted = store.delete_run(first).await.unwrap().unwrap();
+    assert_eq!(deleted.genomes, 0);
+    assert_eq!(stored().await, (2, 1));
+    assert_eq!(store.genome(&ib).await.unwrap().unwrap(), b);
+    assert_eq!(store.population(second, 0).await.unwrap(), vec![(ib, b)]);
+    // With the last run that needs either, both go.
+    let deleted = store.delete_run(second).await.unwrap().unwrap();
+    assert_eq!(deleted.genomes, 2);
+    assert_eq!(stored().await.0, 0);
+}

@@ -115,6 +115,12 @@ impl ManualClock {
     /// come; returns the deadlines of those sleeps, earliest first. (A sleep
     /// due already is being woken: it is not waited for.)
     pub async fn until_sleeping(&self) -> Vec<Instant> {
+        self.until_sleeping_within(None).await
+    }
+
+    /// Like [`ManualClock::until_sleeping`], for sleeps that end within
+    /// `within` of now (all of them: `None`).
+    async fn until_sleeping_within(&self, within: Option<Duration>) -> Vec<Instant> {
         loop {
             let started = self.inner.started.notified();
             tokio::pin!(started);
@@ -122,7 +128,12 @@ impl ManualClock {
             // look and the wait is not missed.
             started.as_mut().enable();
             let now = self.now();
-            let ahead: Vec<Instant> = self.sleeping().into_iter().filter(|&t| t > now).collect();
+            let horizon = within.and_then(|d| now.checked_add(d));
+            let ahead: Vec<Instant> = self
+                .sleeping()
+                .into_iter()
+                .filter(|&t| t > now && horizon.is_none_or(|h| t <= h))
+                .collect();
             if !ahead.is_empty() {
                 return ahead;
             }
@@ -134,7 +145,14 @@ impl ManualClock {
     /// come, then moves the clock to the earliest such deadline (waking that
     /// sleep and any due with it). Returns how far the clock moved.
     pub async fn advance_to_next(&self) -> Duration {
-        let next = self.until_sleeping().await[0];
+        self.advance_to_next_within(None).await
+    }
+
+    /// Like [`ManualClock::advance_to_next`], for a sleep that ends within
+    /// `within` of now (any: `None`): a test that means to let a short wait
+    /// pass (a flush) does not move the clock past a long one (a lease).
+    pub async fn advance_to_next_within(&self, within: Option<Duration>) -> Duration {
+        let next = self.until_sleeping_within(within).await[0];
         let now = self.now();
         self.inner.now.send_modify(|now| *now = (*now).max(next));
         next.saturating_duration_since(now)
@@ -146,32 +164,35 @@ impl Clock for ManualClock {
         *self.inner.now.borrow()
     }
 
+    /// The sleep counts as going on from this call (not from its first
+    /// poll), so a test that looks for it finds it once it is made.
     fn sleep_until(&self, deadline: Instant) -> Sleep {
+        /// Ends the sleep's entry however it ends (done or dropped).
+        struct Entry(Arc<Inner>, u64);
+        impl Drop for Entry {
+            fn drop(&mut self) {
+                let mut sleeping = self.0.sleeping.lock().unwrap_or_else(|e| e.into_inner());
+                sleeping.retain(|&(ticket, _)| ticket != self.1);
+            }
+        }
         let inner = self.inner.clone();
+        let mut now = inner.now.subscribe();
+        if *now.borrow() >= deadline {
+            return Box::pin(std::future::ready(()));
+        }
+        let ticket = inner
+            .next_ticket
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        inner
+            .sleeping
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push((ticket, deadline));
+        let entry = Entry(inner.clone(), ticket);
+        inner.started.notify_waiters();
         Box::pin(async move {
-            /// Ends the sleep's entry however it ends (done or dropped).
-            struct Entry(Arc<Inner>, u64);
-            impl Drop for Entry {
-                fn drop(&mut self) {
-                    let mut sleeping = self.0.sleeping.lock().unwrap_or_else(|e| e.into_inner());
-                    sleeping.retain(|&(ticket, _)| ticket != self.1);
-                }
-            }
-            let mut now = inner.now.subscribe();
-            if *now.borrow() >= deadline {
-                return;
-            }
-            let ticket = inner
-                .next_ticket
-                .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            inner
-                .sleeping
-                .lock()
-                .unwrap_or_else(|e| e.into_inner())
-                .push((ticket, deadline));
-            let _entry = Entry(inner.clone(), ticket);
-            inner.started.notify_waiters();
-            // The sender lives as long as `inner`, which this future holds.
+            let _entry = entry;
+            // The sender lives as long as `inner`, which the entry holds.
             let _ = now.wait_for(|now| *now >= deadline).await;
         })
     }
@@ -201,9 +222,12 @@ mod tests {
             clock.now(),
             start + Duration::from_millis(250) + Duration::from_secs(60)
         );
-        // A sleep already due does not wait; a dropped one leaves no entry.
+        // A sleep already due does not wait; one goes on from when it is
+        // made, and a dropped one leaves no entry.
         clock.sleep_until(start).await;
-        drop(clock.sleep(Duration::from_secs(1)));
+        let made = clock.sleep(Duration::from_secs(1));
+        assert_eq!(clock.sleeping(), vec![clock.now() + Duration::from_secs(1)]);
+        drop(made);
         assert!(clock.sleeping().is_empty());
         assert_eq!(
             timeout_at(&clock, clock.now(), std::future::pending::<()>()).await,
