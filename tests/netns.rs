@@ -128,6 +128,22 @@ impl Net {
         .expect("link state changes");
     }
 
+    /// Whether worker `i`'s link has a carrier at the coordinator's end
+    /// (a veth has none while its other end is down): the kernel's word
+    /// that nothing can arrive over it.
+    fn coordinator_end_has_carrier(&self, i: usize) -> bool {
+        let id = std::process::id() % 100_000;
+        let out = Command::new("ip")
+            .args(["-n", &self.coordinator, "-j", "link", "show", "dev"])
+            .arg(format!("w{}c{id}", i + 1))
+            .output()
+            .expect("ip runs");
+        let links: serde_json::Value =
+            serde_json::from_slice(&out.stdout).expect("ip -j prints JSON");
+        let flags = links[0]["flags"].as_array().expect("a link has flags");
+        !flags.iter().any(|f| f == "NO-CARRIER") && links[0]["operstate"] == "UP"
+    }
+
     fn remove(&self) {
         let _ = ip(&["link", "del", &self.root_link]);
         for ns in self.workers.iter().chain([&self.coordinator]) {
@@ -174,6 +190,13 @@ fn games_of(addr: &str, name: &str) -> i64 {
                 .unwrap_or(0)
         })
         .unwrap_or(0)
+}
+
+/// The value of a metric of the coordinator's `/metrics`.
+fn metric(addr: &str, name: &str) -> Option<f64> {
+    let (_, body) = http_to(addr, "GET", "/metrics", None).ok()?;
+    body.lines()
+        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
 }
 
 fn wait(limit: Duration, what: &str, mut ready: impl FnMut() -> bool) {
@@ -320,19 +343,27 @@ fn a_cut_link_expires_leases_and_changes_no_result() {
         assert_eq!(status, 200, "{action}: {body}");
     };
     pause("pause");
-    // Whatever worker 1 reported before the cut is stored by now (results
-    // wait at most 250 ms), and nothing more can arrive over a cut link.
-    std::thread::sleep(Duration::from_secs(1));
-    let w1_before = games_of(http, "w1");
-    std::thread::sleep(Duration::from_secs(1));
-    assert_eq!(
-        games_of(http, "w1"),
-        w1_before,
-        "nothing arrives over a cut link"
+    // Nothing can arrive over the cut link: the kernel says its
+    // coordinator end has no carrier. And whatever worker 1 reported
+    // before the cut is stored: the coordinator holds no result unstored.
+    assert!(
+        !net.coordinator_end_has_carrier(0),
+        "worker 1's link is cut"
     );
+    wait(
+        Duration::from_secs(10),
+        "every accepted result to be stored",
+        || metric(http, "evoctf_results_unstored") == Some(0.0),
+    );
+    let w1_before = games_of(http, "w1");
     // Restore the link and resume: worker 1 (on its old connection, or a
     // new one if it gave the old up) plays again.
     net.set_worker_link(0, true);
+    wait(
+        Duration::from_secs(10),
+        "worker 1's link to come up",
+        || net.coordinator_end_has_carrier(0),
+    );
     pause("resume");
     wait(Duration::from_secs(120), "worker 1 to report again", || {
         games_of(http, "w1") > w1_before || finished(http)

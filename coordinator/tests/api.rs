@@ -261,6 +261,7 @@ async fn dashboard_pages_charts_exports_and_metrics() {
         "evoctf_games_total",
         "evoctf_games_per_second",
         "evoctf_leases_outstanding",
+        "evoctf_results_unstored",
         "evoctf_workers_connected",
         "evoctf_generation_duration_seconds_mean",
     ] {

@@ -85,7 +85,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     } else {
         0.0
     };
-    let metrics: [(&str, &str, &str, String); 16] = [
+    let metrics: [(&str, &str, &str, String); 17] = [
         (
             "evoctf_games_total",
             "counter",
@@ -157,6 +157,12 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "gauge",
             "Games leased and not yet reported.",
             s.coordinator.leases_outstanding().to_string(),
+        ),
+        (
+            "evoctf_results_unstored",
+            "gauge",
+            "Results accepted and not yet stored (their reports are answered once they are).",
+            s.coordinator.results_unstored().to_string(),
         ),
         (
             "evoctf_workers_connected",

@@ -705,6 +705,12 @@ impl Coordinator {
         self.lock().sched.leases_outstanding()
     }
 
+    /// Results accepted and not stored yet (their reports wait for the
+    /// flush or the close that stores them).
+    pub fn results_unstored(&self) -> usize {
+        self.lock().unstored.len()
+    }
+
     /// Like [`Coordinator::lease`], but when nothing is waiting, waits up to
     /// `wait` for games to appear (a long poll: no worker sleeps while work
     /// is ready).
