@@ -438,9 +438,41 @@ pub fn spot_checked(seed: u64, game: GameId, worker: &WorkerId, rate: f64) -> bo
     ((h >> 11) as f64 / (1u64 << 53) as f64) < rate
 }
 
+/// A run sent back to an earlier generation: it had closed `from`
+/// generations, and plays again from generation `to` on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rollback {
+    pub from: u32,
+    pub to: u32,
+}
+
+/// Where a run goes when a quarantined worker's unconfirmed results are
+/// discarded: `first` is the first generation that held one of them, and
+/// `done` the generations the run had closed. A closed generation that
+/// held one was computed from a result that no longer counts, so the run
+/// goes back to that generation (its tournament kept but for the results
+/// discarded, every later generation played again); if none was closed,
+/// the results are played again where they are and nothing goes back.
+pub fn rollback(first: u32, done: u32) -> Option<Rollback> {
+    (first < done).then_some(Rollback {
+        from: done,
+        to: first,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_run_goes_back_to_the_first_closed_generation_a_discarded_result_fed() {
+        // Results in generation 3 of a run that closed 5: back to 3.
+        assert_eq!(rollback(3, 5), Some(Rollback { from: 5, to: 3 }));
+        assert_eq!(rollback(0, 1), Some(Rollback { from: 1, to: 0 }));
+        // Results only in the generation being played: nothing goes back.
+        assert_eq!(rollback(5, 5), None);
+        assert_eq!(rollback(0, 0), None);
+    }
 
     fn w(name: &str) -> WorkerId {
         WorkerId::new(name)

@@ -2,6 +2,7 @@
 //! quarantined worker reported.
 
 use super::*;
+use dispatch::referee::Rollback;
 
 #[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct WorkerRow {
@@ -24,9 +25,9 @@ pub struct Discarded {
     pub run: RunId,
     /// Tournament results discarded (to be played again).
     pub results: u64,
-    /// `Some((from, to))` when closed generations held some of them: the
-    /// run went back from `from` generations done to generation `to`.
-    pub rollback: Option<(u32, u32)>,
+    /// When closed generations held some of them, where the run went back
+    /// to (`dispatch::referee::rollback` decides).
+    pub rollback: Option<Rollback>,
 }
 
 impl Store {
@@ -112,8 +113,8 @@ impl Store {
             generations_done: done,
         } in runs
         {
-            let rollback = (first < done).then_some((done, first));
-            if rollback.is_some() {
+            let rollback = dispatch::referee::rollback(first, done);
+            if let Some(Rollback { from, to }) = rollback {
                 for sql in [
                     // The tournaments after generation `first`, and every
                     // exhibition from it on (planned at its close).
@@ -141,7 +142,7 @@ impl Store {
                 ] {
                     sqlx::query(sql)
                         .bind(run)
-                        .bind(first)
+                        .bind(to)
                         .execute(&mut *tx)
                         .await?;
                 }
@@ -150,8 +151,8 @@ impl Store {
                      VALUES (?, ?, ?, ?, ?)",
                 )
                 .bind(run)
-                .bind(done)
-                .bind(first)
+                .bind(from)
+                .bind(to)
                 .bind(worker)
                 .bind(reason)
                 .execute(&mut *tx)

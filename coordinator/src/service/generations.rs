@@ -5,6 +5,7 @@
 //! between closes.
 
 use super::*;
+use dispatch::referee::Rollback;
 
 impl Coordinator {
     /// Puts the exhibition games the store holds without a result into the
@@ -329,7 +330,7 @@ impl Coordinator {
             self.store.quarantine_worker(&worker, &reason).await?;
             let discarded = self.store.discard_worker(&worker, &reason).await?;
             for d in &discarded {
-                if let Some((_, to)) = d.rollback {
+                if let Some(Rollback { to, .. }) = d.rollback {
                     // Exhibitions of the generations played again, and
                     // checks of games that are gone.
                     let mut s = self.lock();
@@ -349,7 +350,7 @@ impl Coordinator {
                 }
                 self.reload(d.run).await?;
                 match d.rollback {
-                    Some((from, to)) => {
+                    Some(Rollback { from, to }) => {
                         self.counters.rollbacks.fetch_add(1, Ordering::Relaxed);
                         tracing::warn!(
                             run = %d.run,
