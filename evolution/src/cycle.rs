@@ -165,27 +165,41 @@ pub fn tournament(config: &RunConfig, generation: u32, hall: usize) -> Vec<Plann
             } else {
                 0
             };
-            let me = Seat::Member(p);
-            let leg = 2 * k as u32;
-            games.push(PlannedGame {
-                slot: p,
-                leg,
-                red: me,
-                green: opponent,
-                world,
-                seed,
-            });
-            games.push(PlannedGame {
-                slot: p,
-                leg: leg + 1,
-                red: opponent,
-                green: me,
-                world,
-                seed,
-            });
+            push_legs(&mut games, p, k, opponent, world, seed);
         }
     }
     games
+}
+
+/// The `k`-th pair of `slot`'s games, against `opponent`: leg `2k` with
+/// `slot` red, leg `2k + 1` with the colours swapped, in the same world
+/// with the same seed.
+fn push_legs(
+    games: &mut Vec<PlannedGame>,
+    slot: usize,
+    k: usize,
+    opponent: Seat,
+    world: usize,
+    seed: u64,
+) {
+    let me = Seat::Member(slot);
+    let leg = 2 * k as u32;
+    games.push(PlannedGame {
+        slot,
+        leg,
+        red: me,
+        green: opponent,
+        world,
+        seed,
+    });
+    games.push(PlannedGame {
+        slot,
+        leg: leg + 1,
+        red: opponent,
+        green: me,
+        world,
+        seed,
+    });
 }
 
 /// The tournament of `training.panel`: one panel for every individual — the
@@ -237,25 +251,7 @@ fn panel_tournament(
             .enumerate()
             .map(|(h, &m)| (members.len() + h, Seat::Hall(m)));
         for (k, (place, opponent)) in mine.chain(hall_places).enumerate() {
-            let me = Seat::Member(p);
-            let leg = 2 * k as u32;
-            let (seed, world) = (seed_of[place], world_of[place]);
-            games.push(PlannedGame {
-                slot: p,
-                leg,
-                red: me,
-                green: opponent,
-                world,
-                seed,
-            });
-            games.push(PlannedGame {
-                slot: p,
-                leg: leg + 1,
-                red: opponent,
-                green: me,
-                world,
-                seed,
-            });
+            push_legs(games, p, k, opponent, world_of[place], seed_of[place]);
         }
     }
 }
