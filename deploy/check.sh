@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Offline checks of the deployment files (run by .ci/run). What they prove:
 # the Kubernetes manifests are valid against the Kubernetes API schemas, the
-# kustomization renders, and the compose file is a valid Compose file. That
+# kustomization renders, the compose file is a valid Compose file, and the
+# Prometheus scrape configurations are valid Prometheus configurations. That
 # the image builds and the compose stack runs is proven by running it, in
 # tests/containers.rs; no cluster is available here for the manifests.
 set -euo pipefail
@@ -18,6 +19,11 @@ if command -v kubectl > /dev/null; then
 else
   echo "== kustomize build: SKIPPED (kubectl not installed)"
 fi
+
+echo "== Prometheus scrape configurations (promtool check config)"
+for config in prometheus/*.yml; do
+  promtool check config "$config"
+done
 
 echo "== compose file (docker-compose config)"
 tmp_env=$(mktemp)

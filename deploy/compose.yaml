@@ -40,6 +40,11 @@ services:
     env_file: ${EVOCTF_ENV_FILE:-evoctf.env}
     environment:
       EVOCTF_COORDINATOR: http://coordinator:50051
+      # Each worker's /metrics, on the stack's network only (scraped by
+      # deploy/prometheus/compose.yml, which finds every replica by name).
+      EVOCTF_WORKER_METRICS: 0.0.0.0:9100
+    expose:
+      - "9100"
     healthcheck:
       disable: true
     depends_on:

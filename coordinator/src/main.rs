@@ -315,6 +315,7 @@ async fn run(cli: Cli) -> Result<()> {
             tls_ca: None,
             tls_domain: None,
             local_key: Some(coordinator.local_key().to_string()),
+            metrics: std::sync::Arc::new(worker::metrics::Metrics::new(1)),
         };
         workers.push(tokio::spawn(worker::client::run(options, stopped.clone())));
     }

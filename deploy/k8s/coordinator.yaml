@@ -18,6 +18,12 @@ spec:
       labels:
         app.kubernetes.io/name: evoctf
         app.kubernetes.io/component: coordinator
+      # Scraped by deploy/prometheus/kubernetes.yml: the coordinator's
+      # /metrics is on its HTTP port.
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "8080"
+        prometheus.io/path: /metrics
     spec:
       # SIGTERM: the coordinator stops serving and closes the database;
       # every acknowledged result is already committed.

@@ -43,3 +43,20 @@ spec:
     - name: grpc
       port: 50051
       targetPort: grpc
+---
+# Every worker pod's /metrics: a headless service, so its DNS name answers
+# with each ready worker's address (deploy/prometheus/kubernetes.yml).
+apiVersion: v1
+kind: Service
+metadata:
+  name: worker-metrics
+  namespace: evoctf
+spec:
+  clusterIP: None
+  selector:
+    app.kubernetes.io/name: evoctf
+    app.kubernetes.io/component: worker
+  ports:
+    - name: metrics
+      port: 9100
+      targetPort: metrics

@@ -17,6 +17,12 @@ spec:
       labels:
         app.kubernetes.io/name: evoctf
         app.kubernetes.io/component: worker
+      # Scraped by deploy/prometheus/kubernetes.yml (or any Prometheus that
+      # follows these annotations).
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "9100"
+        prometheus.io/path: /metrics
     spec:
       # SIGTERM: a worker finishes and reports the batch in hand (a batch is
       # seconds of work), then exits.
@@ -34,6 +40,10 @@ spec:
               value: http://coordinator.evoctf.svc:50051
             - name: EVOCTF_THREADS
               value: "2"
+            # The worker's own /metrics (games by winner, game seconds,
+            # leases, reconnects, build info).
+            - name: EVOCTF_WORKER_METRICS
+              value: 0.0.0.0:9100
             - name: EVOCTF_TOKEN
               valueFrom:
                 secretKeyRef:
@@ -44,6 +54,9 @@ spec:
                 configMapKeyRef:
                   name: evoctf-config
                   key: RUST_LOG
+          ports:
+            - name: metrics
+              containerPort: 9100
           resources:
             requests:
               cpu: "2"

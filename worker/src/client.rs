@@ -4,6 +4,7 @@
 //! finishes and reports the batch in hand, then stops.
 
 use crate::games::GameThreads;
+use crate::metrics::{Metrics, Played};
 use anyhow::{Context, Result};
 use arena::{Arena, Controller, Game, World};
 use neural::Network;
@@ -35,6 +36,8 @@ pub struct WorkerOptions {
     /// The coordinator's local key: only its own in-process workers have
     /// it (their results are not checked).
     pub local_key: Option<String>,
+    /// What this worker counts (served by the binary's `--metrics`).
+    pub metrics: Arc<Metrics>,
 }
 
 type Ascii = tonic::metadata::MetadataValue<tonic::metadata::Ascii>;
@@ -249,6 +252,7 @@ async fn session(
         .await?
         .into_inner();
     let id = joined.worker_id;
+    options.metrics.joined();
     tracing::info!(worker = %id, "joined {}", options.coordinator);
     // Heartbeats keep our leases alive while a batch is being played.
     let beat = {
@@ -307,7 +311,7 @@ async fn lease_loop(
             }
             // What was finished is reported before stopping.
             for r in reporting.drain(..) {
-                settle(r).await?;
+                settle(r, &options.metrics).await?;
             }
             return Ok(());
         }
@@ -332,6 +336,9 @@ async fn lease_loop(
             continue; // the top of the loop reports and stops on shutdown
         }
         let leased = std::time::Instant::now();
+        options
+            .metrics
+            .leased(lease.games.len(), lease.genomes.len());
         // Genomes travel once: the lease brings those this worker was not
         // sent before; any other not cached (say, after the cache was
         // emptied) is fetched.
@@ -354,6 +361,7 @@ async fn lease_loop(
                 .fetch_genomes(v1::FetchGenomesRequest { hashes: missing })
                 .await?
                 .into_inner();
+            options.metrics.fetched(bodies.genomes.len());
             for body in bodies.genomes {
                 add_genome(cache, body)?;
             }
@@ -387,8 +395,21 @@ async fn lease_loop(
         let tasks: Vec<_> = jobs
             .into_iter()
             .map(|(r, g, w, s)| {
-                let cancelled = cancelled.clone();
-                move || play(r.as_deref(), g.as_deref(), &w, &s, &cancelled)
+                let (cancelled, metrics) = (cancelled.clone(), options.metrics.clone());
+                move || {
+                    let start = std::time::Instant::now();
+                    let played = play(r.as_deref(), g.as_deref(), &w, &s, &cancelled);
+                    let how = match &played {
+                        Ok(Some(result)) => match result.claimed_outcome() {
+                            Ok(outcome) => Played::Won(outcome.winner),
+                            Err(_) => Played::Failed,
+                        },
+                        Ok(None) => Played::Cancelled,
+                        Err(_) => Played::Failed,
+                    };
+                    metrics.game(how, start.elapsed());
+                    played
+                }
             })
             .collect();
         let playing = pool.run(tasks);
@@ -424,9 +445,10 @@ async fn lease_loop(
             .is_some_and(|r| r.is_finished() || reporting.len() >= MAX_REPORTS_IN_FLIGHT)
         {
             if let Some(r) = reporting.pop_front() {
-                settle(r).await?;
+                settle(r, &options.metrics).await?;
             }
         }
+        options.metrics.reported(batch.len(), 0);
         let mut c = client.clone();
         let request = v1::ReportRequest {
             worker_id: id.to_string(),
@@ -451,11 +473,12 @@ fn add_genome(cache: &mut HashMap<String, Arc<Network>>, body: v1::GenomeBody) -
 type Reporting = tokio::task::JoinHandle<Result<tonic::Response<v1::ReportReply>, tonic::Status>>;
 
 /// Waits for a report's reply and logs what the coordinator rejected.
-async fn settle(report: Reporting) -> Result<()> {
+async fn settle(report: Reporting, metrics: &Metrics) -> Result<()> {
     let reply = report
         .await
         .context("the report task failed")??
         .into_inner();
+    metrics.reported(0, reply.rejected.len());
     for r in reply.rejected {
         tracing::warn!(game = r.game_id, reason = %r.reason, "result rejected");
     }

@@ -4,4 +4,5 @@
 
 pub mod client;
 pub mod games;
+pub mod metrics;
 pub mod shell;

@@ -39,6 +39,10 @@ struct Cli {
     /// when it is not the address's host (e.g. connecting by IP address).
     #[arg(long, env = "EVOCTF_TLS_DOMAIN", value_name = "NAME")]
     tls_domain: Option<String>,
+    /// Serve Prometheus metrics at http://ADDR/metrics (games by winner,
+    /// game seconds, leases, reconnects, build info); off by default.
+    #[arg(long, env = "EVOCTF_WORKER_METRICS", value_name = "ADDR")]
+    metrics: Option<std::net::SocketAddr>,
 }
 
 fn main() -> ExitCode {
@@ -77,8 +81,24 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
+    let metrics = std::sync::Arc::new(worker::metrics::Metrics::new(threads));
     runtime.block_on(async move {
         let (stop, stopped) = tokio::sync::watch::channel(false);
+        if let Some(addr) = cli.metrics {
+            let listener = tokio::net::TcpListener::bind(addr)
+                .await
+                .with_context(|| format!("cannot listen for --metrics on {addr}"))?;
+            tracing::info!(
+                "metrics at http://{}/metrics",
+                listener.local_addr().unwrap_or(addr)
+            );
+            let (metrics, stopped) = (metrics.clone(), stopped.clone());
+            tokio::spawn(async move {
+                if let Err(e) = worker::metrics::serve(listener, metrics, stopped).await {
+                    tracing::error!(error = %e, "the metrics server stopped");
+                }
+            });
+        }
         tokio::spawn(async move {
             worker::shell::shutdown_signal().await;
             tracing::info!("shutting down after the batch in hand");
@@ -93,6 +113,7 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
                 tls_ca,
                 tls_domain: cli.tls_domain,
                 local_key: None,
+                metrics,
             },
             stopped,
         )

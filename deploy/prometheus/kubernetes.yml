@@ -1,0 +1,23 @@
+# Prometheus for the Kubernetes manifests (deploy/k8s), run in the cluster:
+# the coordinator's /metrics through its HTTP service, and every worker
+# pod's /metrics on 9100, found through the headless service
+# worker-metrics (its DNS name answers with each ready worker's address;
+# no RBAC needed). The pods also carry the prometheus.io/scrape, /port
+# and /path annotations, for a Prometheus that discovers pods itself.
+# Checked by deploy/check.sh with `promtool check config`.
+global:
+  scrape_interval: 15s
+
+scrape_configs:
+  - job_name: evoctf-coordinator
+    metrics_path: /metrics
+    static_configs:
+      - targets: ["coordinator-http.evoctf.svc:8080"]
+
+  - job_name: evoctf-workers
+    metrics_path: /metrics
+    dns_sd_configs:
+      - names: ["worker-metrics.evoctf.svc.cluster.local"]
+        type: A
+        port: 9100
+        refresh_interval: 30s

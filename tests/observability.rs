@@ -1,0 +1,144 @@
+//! What the processes tell an operator: a worker's own `/metrics`
+//! (`worker --metrics ADDR`) counts what it played, and both it and the
+//! coordinator's `/metrics` are valid Prometheus text (`promtool check
+//! metrics`, in CI).
+
+use e2e::*;
+use std::time::Duration;
+
+const CONFIG: &str = r#"
+name = "observed"
+seed = 3
+population = 6
+generations = 4
+
+[game]
+max_ticks = 120
+"#;
+
+/// A finished run played by one worker process that serves its metrics:
+/// (the coordinator's and the worker's texts, the coordinator's HTTP port;
+/// the directory and the processes, kept alive).
+struct Observed {
+    coordinator: String,
+    worker: String,
+    _procs: (Proc, Proc),
+    _dir: tempfile::TempDir,
+}
+
+fn observed() -> Observed {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("run.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("run.log");
+    let c = start_coordinator(
+        &dir.path().join("o.db"),
+        &ports,
+        &[
+            "--run-config",
+            config.to_str().unwrap(),
+            "--local-workers",
+            "0",
+            "--trust-after",
+            "0",
+        ],
+        &log,
+    );
+    let metrics_port = free_port();
+    let w = start_worker(
+        &ports,
+        &[
+            "--threads",
+            "1",
+            "--metrics",
+            &format!("127.0.0.1:{metrics_port}"),
+        ],
+        &log,
+    );
+    wait_for(Duration::from_secs(240), || {
+        generations_done(ports.http, 1) == Some(4)
+    });
+    // The last results are answered once stored, and the worker counts a
+    // report when it sends it: by the time the run is finished, it has.
+    let worker = http_get(metrics_port, "/metrics").unwrap_or_else(|e| {
+        panic!(
+            "the worker serves no metrics ({e}); log:\n{}",
+            std::fs::read_to_string(&log).unwrap_or_default()
+        )
+    });
+    let coordinator = http_get(ports.http, "/metrics").unwrap();
+    Observed {
+        coordinator,
+        worker,
+        _procs: (c, w),
+        _dir: dir,
+    }
+}
+
+#[test]
+fn a_worker_counts_what_it_played() {
+    let o = observed();
+    let w = |name: &str| metric_in(&o.worker, name);
+    let by_winner: f64 = ["red", "green", "draw"]
+        .iter()
+        .map(|winner| w(&format!("evoctf_worker_games_total{{winner=\"{winner}\"}}")))
+        .sum();
+    // The coordinator accepted every result from this worker, which played
+    // each game it reported to the end (it is the only worker: no copy of
+    // a game was lent, none was cancelled).
+    let accepted = metric_in(&o.coordinator, "evoctf_games_total");
+    assert!(accepted > 0.0, "{}", o.coordinator);
+    assert!(
+        by_winner >= accepted,
+        "played {by_winner}, accepted {accepted}"
+    );
+    assert_eq!(w("evoctf_worker_results_reported_total"), by_winner);
+    assert_eq!(w("evoctf_worker_results_rejected_total"), 0.0);
+    assert_eq!(w("evoctf_worker_game_seconds_count"), by_winner);
+    assert!(w("evoctf_worker_game_seconds_sum") > 0.0);
+    assert!(w("evoctf_worker_games_leased_total") >= by_winner);
+    assert!(w("evoctf_worker_leases_total") >= 1.0);
+    assert!(w("evoctf_worker_genomes_received_total") >= 6.0);
+    assert_eq!(w("evoctf_worker_joins_total"), 1.0);
+    assert_eq!(w("evoctf_worker_reconnects_total"), 0.0);
+    assert_eq!(w("evoctf_worker_threads"), 1.0);
+    assert!(
+        o.worker.contains(&format!(
+            "evoctf_worker_build_info{{version=\"{}\",protocol=\"{}\"}} 1",
+            proto::RELEASE,
+            proto::PROTOCOL
+        )),
+        "{}",
+        o.worker
+    );
+}
+
+#[test]
+#[ignore = "needs promtool (Debian's prometheus); CI installs it and runs this with --ignored"]
+fn the_metrics_pass_promtool() {
+    use std::io::Write;
+    let o = observed();
+    for (who, text) in [("worker", &o.worker), ("coordinator", &o.coordinator)] {
+        let mut check = std::process::Command::new("promtool")
+            .args(["check", "metrics"])
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .expect("promtool runs (apt-get install prometheus)");
+        check
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(text.as_bytes())
+            .unwrap();
+        let out = check.wait_with_output().unwrap();
+        assert!(
+            out.status.success(),
+            "the {who}'s metrics fail promtool:\n{}{}\n{text}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
