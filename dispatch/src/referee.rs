@@ -155,6 +155,27 @@ impl Referee {
         self.agreed.insert(worker.clone(), 0);
     }
 
+    /// Forgets the workers that departed without a word
+    /// ([`Scheduler::forget_departed`]), and what it counted of them; the
+    /// results they gave that wait for a second opinion stay, and count if
+    /// another worker agrees. Returns those forgotten.
+    pub fn forget_departed<G: Clone>(
+        &mut self,
+        sched: &mut Scheduler<G>,
+        now: Instant,
+    ) -> Vec<WorkerId> {
+        let gone = sched.forget_departed(now);
+        for w in &gone {
+            self.agreed.remove(w);
+        }
+        gone
+    }
+
+    /// Workers it keeps a count of (joined and not forgotten).
+    pub fn workers_counted(&self) -> usize {
+        self.agreed.len()
+    }
+
     /// Why `worker` is quarantined, if it is.
     pub fn quarantined(&self, worker: &WorkerId) -> Option<&str> {
         self.quarantined.get(worker).map(String::as_str)
@@ -643,6 +664,36 @@ mod tests {
             "the rank is the scheduler's"
         );
         assert!(r.take_effects().is_empty(), "effects are taken once");
+    }
+
+    /// A worker that leaves without a word is forgotten two lease lengths
+    /// on; a result of its that waited for a second opinion still counts
+    /// when another worker agrees, credited to it.
+    #[test]
+    fn a_departed_workers_held_result_counts_when_another_agrees() {
+        let t0 = Instant::now();
+        let verification = Verification {
+            trust_after: 10,
+            spot_check: 0.0,
+        };
+        let workers = [("gone", Rank::Untrusted), ("u2", Rank::Untrusted)];
+        let (mut r, mut s) = setup(&workers, 2, verification, t0);
+        let game = lease_one(&mut s, "gone", t0);
+        let held = r.judge(&mut s, &w("gone"), game, GameKind::Tournament, truth(), t0);
+        assert_eq!(held, Judgement::Held);
+        assert_eq!(r.workers_counted(), 2);
+        let later = t0 + LEASE * 2;
+        assert!(s.heartbeat(&w("u2"), later - Duration::from_secs(1)));
+        assert_eq!(r.forget_departed(&mut s, later), [w("gone")]);
+        assert_eq!(r.workers_counted(), 1);
+        assert!(!s.knows(&w("gone")));
+        assert_eq!(lease_one(&mut s, "u2", later), game);
+        let Judgement::Counts(c) =
+            r.judge(&mut s, &w("u2"), game, GameKind::Tournament, truth(), later)
+        else {
+            panic!("the departed worker's vote and u2's agree: it counts");
+        };
+        assert_eq!((c.by.as_str(), c.verified), ("gone", true));
     }
 
     #[test]

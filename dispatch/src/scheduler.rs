@@ -47,6 +47,12 @@ pub enum Queue {
     Check,
 }
 
+/// Lease lengths without a word after which a worker counts as departed
+/// and is forgotten ([`Scheduler::forget_departed`]): a live worker is
+/// heard from every third of a lease (heartbeats), and its leases ran out
+/// one lease length after it was last heard from.
+pub const DEPARTED_AFTER: u32 = 2;
+
 #[derive(Debug)]
 struct Entry<G> {
     run: RunId,
@@ -186,16 +192,59 @@ impl<G: Clone> Scheduler<G> {
     /// front of their queues, its held results void (the engine drops
     /// them). It cannot lease or report again.
     pub fn quarantine(&mut self, worker: &WorkerId) {
-        self.workers.remove(worker);
+        self.drop_workers(&HashSet::from([worker.clone()]), true);
+    }
+
+    /// Forgets the workers not heard from for [`DEPARTED_AFTER`] lease
+    /// lengths (they left without a word: their leases ran out long ago),
+    /// so that workers that come and go leave nothing behind. A held
+    /// result of one still waits for a second opinion (the referee keeps
+    /// it); a departed worker that calls again is unknown and must join
+    /// again. Returns those forgotten, in order.
+    pub fn forget_departed(&mut self, now: Instant) -> Vec<WorkerId> {
+        let Some(cutoff) = now.checked_sub(self.lease * DEPARTED_AFTER) else {
+            return Vec::new();
+        };
+        let gone: HashSet<WorkerId> = self
+            .workers
+            .iter()
+            .filter(|(_, w)| w.seen <= cutoff)
+            .map(|(id, _)| id.clone())
+            .collect();
+        if gone.is_empty() {
+            return Vec::new();
+        }
+        self.drop_workers(&gone, false);
+        let mut gone: Vec<WorkerId> = gone.into_iter().collect();
+        gone.sort();
+        gone
+    }
+
+    /// When the worker heard from longest ago will count as departed
+    /// (`None`: no worker).
+    pub fn next_departure(&self) -> Option<Instant> {
+        let oldest = self.workers.values().map(|w| w.seen).min()?;
+        Some(oldest + self.lease * DEPARTED_AFTER)
+    }
+
+    /// Forgets `gone`: their leases go back to the front of their queues,
+    /// they hold no game and no copy, and (`votes`) their held results no
+    /// longer keep a game from them.
+    fn drop_workers(&mut self, gone: &HashSet<WorkerId>, votes: bool) {
+        for w in gone {
+            self.workers.remove(w);
+        }
         let mut back: Vec<(RunId, GameId, Queue)> = Vec::new();
         for (id, e) in self.games.iter_mut() {
-            if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
+            if e.lease.as_ref().is_some_and(|(w, _)| gone.contains(w)) {
                 e.lease = None;
                 back.push((e.run, *id, e.queue));
             }
-            e.holders.remove(worker);
-            e.voted.remove(worker);
-            if e.backup.as_ref() == Some(worker) {
+            e.holders.retain(|w| !gone.contains(w));
+            if votes {
+                e.voted.retain(|w| !gone.contains(w));
+            }
+            if e.backup.as_ref().is_some_and(|w| gone.contains(w)) {
                 e.backup = None;
             }
         }
@@ -630,6 +679,12 @@ impl<G: Clone> Scheduler<G> {
         self.workers.values().filter(|w| self.live(w, now)).count()
     }
 
+    /// Workers joined and not forgotten (quarantined or departed), live
+    /// or not.
+    pub fn workers_known(&self) -> usize {
+        self.workers.len()
+    }
+
     /// Games leased and not reported.
     pub fn leases_outstanding(&self) -> usize {
         self.games.values().filter(|e| e.lease.is_some()).count()
@@ -1018,6 +1073,35 @@ mod tests {
         );
         s.remove_run(RunId::new(1));
         assert_eq!(s.checks_pending(), 1);
+    }
+
+    #[test]
+    fn a_worker_silent_for_two_lease_lengths_is_forgotten_and_its_games_go_to_others() {
+        let t0 = Instant::now();
+        let mut s = scheduler(4, &[("gone", 1), ("b", 1)], t0);
+        let held = ids(&s.lease(&w("gone"), 1, t0).unwrap());
+        assert_eq!(held, [0]);
+        assert_eq!(s.next_departure(), Some(at(t0, 60)));
+        // b keeps in touch; "gone" says nothing more.
+        for t in [20, 40, 59] {
+            assert!(s.heartbeat(&w("b"), at(t0, t)));
+            assert!(s.forget_departed(at(t0, t)).is_empty());
+        }
+        assert_eq!(s.forget_departed(at(t0, 60)), [w("gone")]);
+        assert!(!s.knows(&w("gone")));
+        assert_eq!(s.holding(&w("gone"), g(0)), Holding::NotHeld);
+        assert_eq!(s.next_departure(), Some(at(t0, 59 + 60)));
+        // Its game is waiting at the front, for b.
+        assert_eq!(s.leases_outstanding(), 0);
+        assert_eq!(ids(&s.lease(&w("b"), 1, at(t0, 60)).unwrap()), [0]);
+        // A thousand workers that come and go leave none behind.
+        for i in 0..1000 {
+            s.join(&w(&format!("c{i}")), 1, Rank::Trusted, at(t0, 100));
+        }
+        assert!(s.heartbeat(&w("b"), at(t0, 150)));
+        assert_eq!(s.forget_departed(at(t0, 160)).len(), 1000);
+        assert_eq!(s.workers_seen(at(t0, 160)), 1);
+        assert!(s.knows(&w("b")));
     }
 
     #[test]

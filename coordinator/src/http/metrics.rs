@@ -85,7 +85,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     } else {
         0.0
     };
-    let metrics: [(&str, &str, &str, String); 17] = [
+    let metrics: [(&str, &str, &str, String); 18] = [
         (
             "evoctf_games_total",
             "counter",
@@ -169,6 +169,12 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "gauge",
             "Workers seen within a lease period.",
             s.coordinator.workers_connected().to_string(),
+        ),
+        (
+            "evoctf_workers_known",
+            "gauge",
+            "Workers joined and not forgotten (one that leaves without a word is forgotten two lease lengths on).",
+            s.coordinator.workers_known().to_string(),
         ),
         (
             "evoctf_generations_total",

@@ -267,18 +267,32 @@ impl Coordinator {
                 retry = true;
             }
             let ready: Vec<RunId> = {
-                let mut s = self.lock();
-                let expired = s.sched.expire(self.clock.now());
+                let mut guard = self.lock();
+                let s = &mut *guard;
+                let now = self.clock.now();
+                let expired = s.sched.expire(now);
                 self.counters
                     .leases_expired
                     .fetch_add(expired as u64, Ordering::Relaxed);
                 if expired > 0 {
                     self.available.notify_waiters();
                 }
+                // Workers that left without a word leave nothing behind.
+                let gone = s.referee.forget_departed(&mut s.sched, now);
+                for w in &gone {
+                    s.sent.remove(w);
+                }
+                if !gone.is_empty() {
+                    tracing::info!(
+                        workers = gone.len(),
+                        "workers not heard from for two lease lengths forgotten (they must join again)"
+                    );
+                    self.available.notify_waiters();
+                }
                 let ready = s.sched.generations_in();
                 ready
                     .into_iter()
-                    .filter(|id| start_closing(&mut s, *id))
+                    .filter(|id| start_closing(&mut *s, *id))
                     .collect()
             };
             for id in ready {
@@ -299,7 +313,15 @@ impl Coordinator {
                 }
             }
             let woken = self.wake.notified();
-            let deadline = self.lock().sched.poll_timeout();
+            // The next lease to run out, or the next worker to count as
+            // departed, whichever comes first.
+            let deadline = {
+                let s = self.lock();
+                match (s.sched.poll_timeout(), s.sched.next_departure()) {
+                    (Some(a), Some(b)) => Some(a.min(b)),
+                    (a, b) => a.or(b),
+                }
+            };
             let deadline = match (retry, deadline) {
                 (true, _) => Some(self.clock.now() + Self::RETRY),
                 (false, d) => d,

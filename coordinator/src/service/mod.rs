@@ -697,6 +697,12 @@ impl Coordinator {
         }
     }
 
+    /// Workers joined and not forgotten: those that left without a word
+    /// are forgotten two lease lengths on.
+    pub fn workers_known(&self) -> usize {
+        self.lock().sched.workers_known()
+    }
+
     pub fn workers_connected(&self) -> usize {
         self.lock().sched.workers_seen(self.clock.now())
     }
