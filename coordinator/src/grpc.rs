@@ -112,12 +112,8 @@ impl proto::Scheduler for SchedulerService {
                 }
             )));
         }
-        if r.name.len() > proto::MAX_WORKER_NAME {
-            return Err(Status::invalid_argument(format!(
-                "name: at most {} bytes, found {}",
-                proto::MAX_WORKER_NAME,
-                r.name.len()
-            )));
+        if let Some(problem) = proto::worker_name_problem(&r.name) {
+            return Err(Status::invalid_argument(problem));
         }
         let name = r.name;
         if let Some(reason) = self

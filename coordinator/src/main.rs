@@ -130,6 +130,27 @@ fn read_run_config(path: &PathBuf) -> Result<RunConfig> {
         .with_context(|| format!("invalid run configuration in {}", path.display()))
 }
 
+/// What to warn of at start: a token that crosses a non-loopback address
+/// in plain text, where anyone on the path can read it (and then join as
+/// a worker, or call the API's mutating operations).
+fn plain_text_tokens(http: &SocketAddr, grpc: &SocketAddr, token: bool, tls: bool) -> Vec<String> {
+    let mut warnings = Vec::new();
+    if !token {
+        return warnings;
+    }
+    if !grpc.ip().is_loopback() && !tls {
+        warnings.push(format!(
+            "workers send the token to {grpc} in plain text: anyone on the network path can read it; give the coordinator --tls-cert and --tls-key (deploy/README.md, \"TLS for gRPC\")"
+        ));
+    }
+    if !http.ip().is_loopback() {
+        warnings.push(format!(
+            "the REST API on {http} is plain HTTP: a token sent to it crosses the network in plain text; put it behind a TLS-terminating proxy, or keep it on loopback"
+        ));
+    }
+    warnings
+}
+
 async fn run(cli: Cli) -> Result<()> {
     if cli.lease_seconds == 0 || cli.lease_seconds > 3600 {
         anyhow::bail!("--lease-seconds must be within 1..=3600");
@@ -156,6 +177,14 @@ async fn run(cli: Cli) -> Result<()> {
         (Some(cert), Some(key)) => Some(read_tls(cert, key)?),
         _ => None,
     };
+    for warning in plain_text_tokens(
+        &cli.http,
+        &cli.grpc,
+        cli.token.token.is_some(),
+        tls.is_some(),
+    ) {
+        tracing::warn!("{warning}");
+    }
     let file_config = cli.run_config.as_ref().map(read_run_config).transpose()?;
     let store = Store::open(&cli.db).await?;
     let verification = coordinator::service::Verification {
@@ -372,4 +401,27 @@ async fn serve_grpc(
             },
         )
         .await
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_token_crossing_the_network_in_plain_text_is_warned_of() {
+        let local: SocketAddr = "127.0.0.1:8080".parse().unwrap();
+        let open: SocketAddr = "0.0.0.0:50051".parse().unwrap();
+        // No token, or loopback only: nothing to warn of.
+        assert!(plain_text_tokens(&open, &open, false, false).is_empty());
+        assert!(plain_text_tokens(&local, &local, true, false).is_empty());
+        // gRPC beyond loopback without TLS.
+        let w = plain_text_tokens(&local, &open, true, false);
+        assert_eq!(w.len(), 1);
+        assert!(w[0].contains("0.0.0.0:50051 in plain text"), "{w:?}");
+        assert!(plain_text_tokens(&local, &open, true, true).is_empty());
+        // HTTP beyond loopback is plain HTTP, TLS for gRPC or not.
+        let w = plain_text_tokens(&open, &local, true, true);
+        assert_eq!(w.len(), 1);
+        assert!(w[0].contains("plain HTTP"), "{w:?}");
+    }
 }

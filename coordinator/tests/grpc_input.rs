@@ -129,6 +129,34 @@ async fn bad_joins_are_refused_naming_the_field() {
             Code::InvalidArgument,
             "name: at most 256 bytes",
         ),
+        (
+            1,
+            proto::PROTOCOL,
+            "",
+            Code::InvalidArgument,
+            "name: must not be empty",
+        ),
+        (
+            1,
+            proto::PROTOCOL,
+            "  ",
+            Code::InvalidArgument,
+            "name: must not be empty",
+        ),
+        (
+            1,
+            proto::PROTOCOL,
+            "rack-1\nERROR forged",
+            Code::InvalidArgument,
+            "name: must be printable, found the control character '\\n'",
+        ),
+        (
+            1,
+            proto::PROTOCOL,
+            "bell\u{7}",
+            Code::InvalidArgument,
+            "name: must be printable",
+        ),
     ] {
         let e = s
             .join(Request::new(v1::JoinRequest {

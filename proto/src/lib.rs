@@ -47,6 +47,25 @@ pub fn protocol_of(protocol: u32) -> u32 {
 /// Longest worker name the coordinator accepts, in bytes.
 pub const MAX_WORKER_NAME: usize = 256;
 
+/// What is wrong with `name` as a worker's name, if anything: a name is
+/// shown in logs, the API and the dashboard, and stored, so it is not
+/// empty (nor only spaces), at most [`MAX_WORKER_NAME`] bytes, and
+/// printable (no control character: no newline to forge a log line with).
+pub fn worker_name_problem(name: &str) -> Option<String> {
+    if name.trim().is_empty() {
+        return Some("name: must not be empty".into());
+    }
+    if name.len() > MAX_WORKER_NAME {
+        return Some(format!(
+            "name: at most {MAX_WORKER_NAME} bytes, found {}",
+            name.len()
+        ));
+    }
+    name.chars()
+        .find(|c| c.is_control())
+        .map(|c| format!("name: must be printable, found the control character {c:?}"))
+}
+
 /// The metadata key under which the coordinator's own in-process workers
 /// present its local key at join (their results are not checked).
 pub const LOCAL_KEY_HEADER: &str = "x-evoctf-local-key";

@@ -73,9 +73,13 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
         .max(1);
+    if let Some(problem) = cli.name.as_deref().and_then(proto::worker_name_problem) {
+        anyhow::bail!("--{problem}");
+    }
     let name = cli
         .name
         .or_else(|| std::env::var("HOSTNAME").ok())
+        .filter(|n| proto::worker_name_problem(n).is_none())
         .unwrap_or_else(|| format!("worker-{}", std::process::id()));
     // The protocol needs little: one thread (games run on their own).
     let runtime = tokio::runtime::Builder::new_current_thread()
