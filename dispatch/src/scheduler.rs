@@ -1075,6 +1075,55 @@ mod tests {
         assert_eq!(s.checks_pending(), 1);
     }
 
+    /// One worker that plays and reports a hundred times as fast as two
+    /// others (a game every 10 ms against one a second) takes most of the
+    /// games, but never the others' turn: whenever a slow worker asks while
+    /// games wait it is leased one. (That no worker holds more than its
+    /// share: `batches_shrink_and_no_worker_holds_more_than_its_share`.)
+    #[test]
+    fn a_worker_a_hundred_times_faster_does_not_starve_the_others() {
+        let t0 = Instant::now();
+        let mut s = scheduler(4000, &[("fast", 1), ("slow1", 1), ("slow2", 1)], t0);
+        let slow = [w("slow1"), w("slow2")];
+        let mut held: [Vec<GameId>; 2] = [Vec::new(), Vec::new()];
+        let (mut by_fast, mut by_slow) = (0, [0; 2]);
+        let waiting = |s: &Scheduler<i64>| s.runs.values().map(|r| r.pending.len()).sum::<usize>();
+        for second in 0..100 {
+            let now = at(t0, second);
+            // A slow worker reports its game each second, and asks again.
+            for (k, worker) in slow.iter().enumerate() {
+                for game in held[k].drain(..) {
+                    if s.accept(worker, game, now).is_some() {
+                        by_slow[k] += 1;
+                    }
+                }
+                let before = waiting(&s);
+                let lease = s.lease(worker, 1, now).unwrap();
+                assert!(
+                    before == 0 || lease.games.len() == 1,
+                    "{worker} asked at {second} s with {before} games waiting and got none"
+                );
+                held[k].extend(lease.games.iter().map(|(id, _)| *id));
+            }
+            // The fast one: a hundred games a second, one at a time.
+            for _ in 0..100 {
+                let lease = s.lease(&w("fast"), 1, now).unwrap();
+                for (game, _) in lease.games {
+                    if s.accept(&w("fast"), game, now).is_some() {
+                        by_fast += 1;
+                    }
+                }
+            }
+            if s.generation_in(RunId::new(1)) {
+                break;
+            }
+        }
+        assert!(s.generation_in(RunId::new(1)));
+        assert_eq!(by_fast + by_slow[0] + by_slow[1], 4000);
+        assert!(by_fast > by_slow[0] + by_slow[1], "{by_fast} {by_slow:?}");
+        assert!(by_slow.iter().all(|&n| n > 0), "{by_slow:?}");
+    }
+
     #[test]
     fn a_worker_silent_for_two_lease_lengths_is_forgotten_and_its_games_go_to_others() {
         let t0 = Instant::now();
