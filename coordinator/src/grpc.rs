@@ -2,6 +2,7 @@
 
 use crate::error::ApiError;
 use crate::game::{GameId, GenomeId, WorkerId, wire};
+use crate::service::credentials::{Credential, Credentials};
 use crate::service::{Assignment, Coordinator, Reported, Verdict};
 use proto::v1;
 use std::sync::Arc;
@@ -20,34 +21,51 @@ const LONG_POLL: Duration = Duration::from_secs(2);
 const MAX_BATCH: u32 = 256;
 
 /// The gRPC service's interceptor: checks `authorization: Bearer TOKEN` on
-/// every call when a token is set.
+/// every call. The operator's token passes; so does a worker credential's
+/// (issued by `POST /api/workers`), which the call then carries as its
+/// [`Identity`]; a revoked one is refused at once. Without an operator
+/// token every call passes (a credential still names its worker).
 #[derive(Debug, Clone)]
 pub struct Auth {
     token: Option<String>,
+    credentials: Arc<Credentials>,
 }
 
+/// The credential a call was made with (in the request's extensions).
+#[derive(Debug, Clone)]
+pub struct Identity(pub Credential);
+
 impl tonic::service::Interceptor for Auth {
-    fn call(&mut self, req: Request<()>) -> Result<Request<()>, Status> {
-        let Some(token) = &self.token else {
-            return Ok(req);
-        };
+    fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
         let given = req
             .metadata()
             .get("authorization")
             .and_then(|v| v.to_str().ok());
-        if crate::token::bearer_carries(given, token) {
-            Ok(req)
-        } else {
-            Err(Status::unauthenticated(
-                "a valid token is required (--token / EVOCTF_TOKEN)",
-            ))
+        if let Some(token) = &self.token {
+            if crate::token::bearer_carries(given, token) {
+                return Ok(req);
+            }
+        }
+        let credential = given
+            .and_then(|v| v.strip_prefix("Bearer "))
+            .and_then(|t| self.credentials.of_token(t));
+        match credential {
+            Some(c) => {
+                req.extensions_mut().insert(Identity(c));
+                Ok(req)
+            }
+            None if self.token.is_none() => Ok(req),
+            None => Err(Status::unauthenticated(
+                "a valid token is required: the operator's (--token / EVOCTF_TOKEN) or a worker credential's (POST /api/workers); a revoked credential's is refused",
+            )),
         }
     }
 }
 
-/// The interceptor that requires `token` (none: every call passes).
-pub fn auth(token: Option<String>) -> Auth {
-    Auth { token }
+/// The interceptor that requires `token` or a credential of
+/// `credentials` (no token: every call passes).
+pub fn auth(token: Option<String>, credentials: Arc<Credentials>) -> Auth {
+    Auth { token, credentials }
 }
 
 fn unknown_worker() -> Status {
@@ -90,6 +108,7 @@ impl proto::Scheduler for SchedulerService {
             .get(proto::LOCAL_KEY_HEADER)
             .and_then(|v| v.to_str().ok())
             .map(str::to_string);
+        let identity = request.extensions().get::<Identity>().cloned();
         let r = request.into_inner();
         if r.threads == 0 || r.threads > 4096 {
             return Err(Status::invalid_argument(format!(
@@ -115,7 +134,18 @@ impl proto::Scheduler for SchedulerService {
         if let Some(problem) = proto::worker_name_problem(&r.name) {
             return Err(Status::invalid_argument(problem));
         }
-        let name = r.name;
+        // A worker with a credential joins under its name (a pool's member
+        // under the next number); the name it gave is only its host's.
+        let (name, credential) = match &identity {
+            Some(Identity(c)) => (
+                self.coordinator
+                    .identity_name(c)
+                    .await
+                    .map_err(|e| Status::from(ApiError::from(e)))?,
+                Some(c.name.clone()),
+            ),
+            None => (r.name, None),
+        };
         if let Some(reason) = self
             .coordinator
             .quarantined_name(&name)
@@ -130,7 +160,10 @@ impl proto::Scheduler for SchedulerService {
             .join(&name, r.threads, rank)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
-        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, "worker joined");
+        if let Some(credential) = &credential {
+            self.coordinator.joined_with(&id, credential);
+        }
+        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, credential = credential.is_some(), "worker joined");
         Ok(Response::new(v1::JoinReply {
             worker_id: id.to_string(),
             lease_seconds: self.coordinator.lease.as_secs() as u32,

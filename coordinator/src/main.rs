@@ -24,11 +24,14 @@ struct Cli {
     /// SQLite database file (created if missing).
     #[arg(
         long,
+        global = true,
         env = "EVOCTF_DB",
         default_value = "evoctf.db",
         value_name = "FILE"
     )]
     db: PathBuf,
+    #[command(subcommand)]
+    command: Option<Command>,
     /// HTTP address (REST API).
     #[arg(
         long,
@@ -110,8 +113,71 @@ struct Cli {
     lease_seconds: u64,
 }
 
+#[derive(Debug, clap::Subcommand)]
+enum Command {
+    /// Worker credentials in the database file (`--db`); a coordinator
+    /// running on that file notices a change within a second.
+    #[command(subcommand)]
+    Workers(WorkersCommand),
+}
+
+#[derive(Debug, clap::Subcommand)]
+enum WorkersCommand {
+    /// Issue a credential; prints its token, once (only its hash is
+    /// stored). A worker given it (`--token`) joins as NAME.
+    Add {
+        name: String,
+        /// Shared by many workers, which join as NAME/1, NAME/2, ...
+        #[arg(long)]
+        pool: bool,
+    },
+    /// Revoke a credential: its token is refused, its workers cut off.
+    Revoke { name: String },
+    /// Give a credential a new token (printed once); the old one is
+    /// refused from now on.
+    Rotate { name: String },
+    /// List the credentials (never a token).
+    List,
+}
+
+/// `coordinator workers ...`: on the database file, no server.
+async fn workers_command(db: &Path, command: WorkersCommand) -> Result<()> {
+    use coordinator::service::credentials;
+    let store = Store::open(db).await?;
+    let done: Result<()> = async {
+        match command {
+            WorkersCommand::Add { name, pool } => {
+                println!("{}", credentials::issue(&store, &name, pool).await?);
+            }
+            WorkersCommand::Rotate { name } => {
+                println!("{}", credentials::rotate(&store, &name).await?);
+            }
+            WorkersCommand::Revoke { name } => {
+                credentials::revoke(&store, &name).await?;
+                eprintln!("revoked {name:?}");
+            }
+            WorkersCommand::List => {
+                for c in store.credentials().await? {
+                    let rotated = c.rotated_at.map(|r| format!(", rotated {r}"));
+                    println!(
+                        "{}\t{}\tcreated {}{}",
+                        c.name,
+                        if c.pool { "pool" } else { "worker" },
+                        c.created_at,
+                        rotated.unwrap_or_default()
+                    );
+                }
+            }
+        }
+        Ok(())
+    }
+    .await;
+    store.close().await;
+    done
+}
+
 fn main() -> Result<()> {
-    let cli = Cli::parse();
+    let mut cli = Cli::parse();
     worker::shell::init_logging("info,sqlx=warn");
     // One async thread is plenty for the protocol, the store and HTTP, and
     // a single-threaded runtime wakes no other thread to run a task; the
@@ -119,6 +185,9 @@ fn main() -> Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
+    if let Some(Command::Workers(command)) = cli.command.take() {
+        return runtime.block_on(workers_command(&cli.db, command));
+    }
     runtime.block_on(run(cli))
 }
 
@@ -265,8 +334,10 @@ async fn run(cli: Cli) -> Result<()> {
     })
     .max_decoding_message_size(proto::MAX_MESSAGE_BYTES)
     .max_encoding_message_size(proto::MAX_MESSAGE_BYTES);
-    let service =
-        tonic::service::interceptor::InterceptedService::new(server, auth(cli.token.token.clone()));
+    let service = tonic::service::interceptor::InterceptedService::new(
+        server,
+        auth(cli.token.token.clone(), coordinator.credentials()),
+    );
     // The gRPC server stops after the local workers, so that they can
     // report the batch in hand.
     let (grpc_stop_tx, grpc_stop) = tokio::sync::watch::channel(false);
@@ -330,6 +401,20 @@ async fn run(cli: Cli) -> Result<()> {
     tracing::info!(http = %cli.http, grpc = %grpc_addr, tls = cli.tls_cert.is_some(), db = %cli.db.display(), "coordinator ready");
 
     tokio::spawn(coordinator.clone().drive());
+    // A credential added, rotated or revoked on the database file by
+    // `coordinator workers ...` is noticed within a second.
+    tokio::spawn({
+        let c = coordinator.clone();
+        async move {
+            let mut every = tokio::time::interval(Duration::from_secs(1));
+            loop {
+                every.tick().await;
+                if let Err(e) = c.refresh_credentials().await {
+                    tracing::warn!(error = %e, "cannot read the worker credentials; will retry");
+                }
+            }
+        }
+    });
 
     let locals = cli
         .local_workers

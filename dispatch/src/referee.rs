@@ -171,6 +171,18 @@ impl Referee {
         gone
     }
 
+    /// A worker whose credential was revoked: cut off in the scheduler,
+    /// its results that wait for a second opinion dropped (those that
+    /// count stay: revoking is not quarantine, which rolls back).
+    pub fn revoke<G: Clone>(&mut self, sched: &mut Scheduler<G>, worker: &WorkerId) {
+        sched.revoke(worker);
+        self.agreed.remove(worker);
+        self.votes.retain(|_, votes| {
+            votes.retain(|(w, _)| w != worker);
+            !votes.is_empty()
+        });
+    }
+
     /// Workers it keeps a count of (joined and not forgotten).
     pub fn workers_counted(&self) -> usize {
         self.agreed.len()
@@ -694,6 +706,50 @@ mod tests {
             panic!("the departed worker's vote and u2's agree: it counts");
         };
         assert_eq!((c.by.as_str(), c.verified), ("gone", true));
+    }
+
+    /// A worker whose credential is revoked is cut off: a result of its
+    /// that waited for a second opinion no longer counts toward one (the
+    /// next worker's result is the first vote again), and it is not judged
+    /// a liar.
+    #[test]
+    fn a_revoked_workers_held_result_is_dropped_not_judged() {
+        let t0 = Instant::now();
+        let verification = Verification {
+            trust_after: 10,
+            spot_check: 0.0,
+        };
+        let workers = [
+            ("revoked", Rank::Untrusted),
+            ("u2", Rank::Untrusted),
+            ("u3", Rank::Untrusted),
+        ];
+        let (mut r, mut s) = setup(&workers, 2, verification, t0);
+        let game = lease_one(&mut s, "revoked", t0);
+        let held = r.judge(
+            &mut s,
+            &w("revoked"),
+            game,
+            GameKind::Tournament,
+            truth(),
+            t0,
+        );
+        assert_eq!(held, Judgement::Held);
+        r.revoke(&mut s, &w("revoked"));
+        assert!(!s.knows(&w("revoked")));
+        assert_eq!(r.quarantined(&w("revoked")), None);
+        // u2's word alone is the first vote now, held; u3's agreeing makes
+        // it count, on u2's word.
+        assert_eq!(lease_one(&mut s, "u2", t0), game);
+        let first = r.judge(&mut s, &w("u2"), game, GameKind::Tournament, truth(), t0);
+        assert_eq!(first, Judgement::Held);
+        assert_eq!(lease_one(&mut s, "u3", t0), game);
+        let Judgement::Counts(c) =
+            r.judge(&mut s, &w("u3"), game, GameKind::Tournament, truth(), t0)
+        else {
+            panic!("u2 and u3 agree: it counts");
+        };
+        assert_eq!(c.by.as_str(), "u2");
     }
 
     #[test]

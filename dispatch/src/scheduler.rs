@@ -195,6 +195,13 @@ impl<G: Clone> Scheduler<G> {
         self.drop_workers(&HashSet::from([worker.clone()]), true);
     }
 
+    /// A worker cut off (its credential revoked): forgotten like a
+    /// quarantined one, its leases back at the front of their queues, but
+    /// nothing it reported is judged a lie.
+    pub fn revoke(&mut self, worker: &WorkerId) {
+        self.drop_workers(&HashSet::from([worker.clone()]), true);
+    }
+
     /// Forgets the workers not heard from for [`DEPARTED_AFTER`] lease
     /// lengths (they left without a word: their leases ran out long ago),
     /// so that workers that come and go leave nothing behind. A held

@@ -39,6 +39,7 @@ macro_rules! outcome_columns {
 }
 
 // After the macro: the table groups use it.
+mod credentials;
 mod exhibitions;
 mod games;
 mod generations;
@@ -46,6 +47,7 @@ mod genomes;
 mod runs;
 mod workers;
 
+pub use credentials::*;
 pub use exhibitions::*;
 pub use games::*;
 pub use generations::*;

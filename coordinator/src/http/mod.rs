@@ -10,6 +10,7 @@
 
 mod champions;
 mod charts;
+mod credentials;
 mod events;
 mod games;
 mod genomes;
@@ -83,7 +84,10 @@ pub fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(games::one))
         .routes(routes!(genomes::import))
         .routes(routes!(genomes::get))
-        .routes(routes!(metrics::workers))
+        .routes(routes!(metrics::workers, credentials::issue))
+        .routes(routes!(credentials::list))
+        .routes(routes!(credentials::revoke))
+        .routes(routes!(credentials::rotate))
         .routes(routes!(events::stream))
         .routes(routes!(openapi::document))
         .routes(routes!(metrics::prometheus))

@@ -281,6 +281,7 @@ impl Coordinator {
                 let gone = s.referee.forget_departed(&mut s.sched, now);
                 for w in &gone {
                     s.sent.remove(w);
+                    s.identities.remove(w);
                 }
                 if !gone.is_empty() {
                     tracing::info!(

@@ -31,6 +31,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 
 pub mod clock;
+pub mod credentials;
 mod error;
 mod generations;
 pub mod read;
@@ -207,6 +208,9 @@ struct State {
     referee: Referee,
     /// Quarantines whose results the driver has still to discard.
     quarantine_due: Vec<(WorkerId, String)>,
+    /// The credential each worker joined with, by name (workers that
+    /// joined with the operator's token have none).
+    identities: HashMap<WorkerId, String>,
     /// Runs whose generation's close could not be stored (the disk was
     /// full): read again from the store once there is space.
     reload_due: BTreeSet<RunId>,
@@ -224,6 +228,7 @@ impl State {
             sent: HashMap::new(),
             genomes: HashMap::new(),
             quarantine_due: Vec::new(),
+            identities: HashMap::new(),
             reload_due: BTreeSet::new(),
         }
     }
@@ -334,6 +339,8 @@ pub struct Coordinator {
     local_key: String,
     /// Every instant the engine reads, and every wait it makes.
     clock: Arc<dyn Clock>,
+    /// The workers' credentials, as the gRPC door checks them.
+    credentials: Arc<credentials::Credentials>,
 }
 
 /// How long accepted results wait to be stored together with others (a
@@ -382,7 +389,9 @@ impl Coordinator {
             storage_full: std::sync::atomic::AtomicBool::new(false),
             local_key,
             clock,
+            credentials: Arc::default(),
         });
+        c.refresh_credentials().await?;
         c.lock().next_game = c.store.next_game_id().await?;
         for run in c.store.runs().await? {
             if matches!(run.status, RunStatus::Running | RunStatus::Paused) {

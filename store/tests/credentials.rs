@@ -1,0 +1,59 @@
+//! Worker credentials: stored by the hash of their token, every change
+//! counted, a pool's members numbered.
+
+use store::Store;
+
+#[tokio::test]
+async fn credentials_are_added_rotated_and_revoked_and_each_change_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("c.db")).await.unwrap();
+    assert_eq!(store.credentials_version().await.unwrap(), 0);
+    assert!(
+        store
+            .add_credential("rack-1", false, &[1; 32])
+            .await
+            .unwrap()
+    );
+    assert!(store.add_credential("k8s", true, &[2; 32]).await.unwrap());
+    // A name is one credential's: the second is refused, the first kept.
+    assert!(
+        !store
+            .add_credential("rack-1", true, &[3; 32])
+            .await
+            .unwrap()
+    );
+    assert_eq!(store.credentials_version().await.unwrap(), 2);
+    let all = store.credentials().await.unwrap();
+    let names: Vec<(&str, bool, &[u8])> = all
+        .iter()
+        .map(|c| (c.name.as_str(), c.pool, c.token_hash.as_slice()))
+        .collect();
+    assert_eq!(
+        names,
+        [("k8s", true, &[2; 32][..]), ("rack-1", false, &[1; 32][..])]
+    );
+    // The token is never in what the API shows.
+    let shown = serde_json::to_value(&all[0]).unwrap();
+    assert!(shown.get("token_hash").is_none(), "{shown}");
+    // A pool's members are numbered from 1; a lone worker's credential is
+    // no pool.
+    assert_eq!(store.next_pool_member("k8s").await.unwrap(), Some(1));
+    assert_eq!(store.next_pool_member("k8s").await.unwrap(), Some(2));
+    assert_eq!(store.next_pool_member("rack-1").await.unwrap(), None);
+    assert!(store.rotate_credential("rack-1", &[4; 32]).await.unwrap());
+    assert!(!store.rotate_credential("nobody", &[5; 32]).await.unwrap());
+    let rotated = store.credentials().await.unwrap();
+    assert_eq!(rotated[1].token_hash, vec![4; 32]);
+    assert!(rotated[1].rotated_at.is_some());
+    assert!(store.revoke_credential("rack-1").await.unwrap());
+    assert!(!store.revoke_credential("rack-1").await.unwrap());
+    assert_eq!(store.credentials().await.unwrap().len(), 1);
+    assert_eq!(store.credentials_version().await.unwrap(), 4);
+    // Two credentials cannot share a token.
+    assert!(
+        store
+            .add_credential("other", false, &[2; 32])
+            .await
+            .is_err()
+    );
+}

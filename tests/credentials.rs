@@ -1,0 +1,204 @@
+//! Workers with their own identity, end to end: a credential issued over
+//! REST, a worker that joins with it under its name, a pool whose members
+//! are numbered, a revocation from the command line on the running
+//! coordinator's file that cuts the worker off within a second or two, a
+//! restart that keeps what was issued and what was revoked, a rotation
+//! that refuses the old token.
+
+use e2e::*;
+use std::time::{Duration, Instant};
+
+const TOKEN: &str = "operator-s3cret";
+
+const CONFIG: &str = r#"
+name = "identities"
+seed = 9
+population = 6
+generations = 100000
+replays = false
+
+[game]
+max_ticks = 60
+
+[absolute_fitness]
+every = 0
+"#;
+
+/// The names of the workers the coordinator lists that played a game.
+fn names_that_played(http: u16) -> Vec<String> {
+    let mut names: Vec<String> = json(http, "/api/workers")["workers"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|w| w["games"].as_i64().unwrap_or(0) > 0)
+        .filter_map(|w| w["name"].as_str().map(str::to_string))
+        .collect();
+    names.sort();
+    names.dedup();
+    names
+}
+
+/// Waits until `worker` exits; returns its code.
+fn exits(worker: &mut Proc, limit: Duration, what: &str) -> Option<i32> {
+    let start = Instant::now();
+    loop {
+        if let Ok(Some(status)) = worker.child.try_wait() {
+            return status.code();
+        }
+        assert!(
+            start.elapsed() < limit,
+            "{what}: still running after {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+fn issue(addr: &str, body: &str, token: Option<&str>) -> (u16, serde_json::Value) {
+    let (status, body) = http_with_token(addr, "POST", "/api/workers", Some(body), token).unwrap();
+    (status, serde_json::from_str(&body).unwrap_or_default())
+}
+
+#[test]
+fn a_worker_joins_with_its_credential_and_is_cut_off_when_it_is_revoked() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("run.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let db = dir.path().join("id.db");
+    let ports = Ports::new();
+    let log = dir.path().join("run.log");
+    let args = [
+        "--no-default-run",
+        "--run-config",
+        config.to_str().unwrap(),
+        "--local-workers",
+        "0",
+        "--trust-after",
+        "0",
+        "--token",
+        TOKEN,
+    ];
+    let mut coordinator = start_coordinator(&db, &ports, &args, &log);
+    let addr = format!("127.0.0.1:{}", ports.http);
+    // Issued with the operator's token only, a name once, a name that is one.
+    let (status, rack) = issue(&addr, r#"{"name": "rack-1"}"#, Some(TOKEN));
+    assert_eq!(status, 201, "{rack}");
+    let rack_token = rack["token"].as_str().unwrap().to_string();
+    assert_eq!(rack_token.len(), 64);
+    assert_eq!(issue(&addr, r#"{"name": "rack-2"}"#, None).0, 401);
+    let (status, again) = issue(&addr, r#"{"name": "rack-1"}"#, Some(TOKEN));
+    assert_eq!(status, 409, "{again}");
+    for bad in [
+        r#"{"name": ""}"#,
+        r#"{"name": "a/b"}"#,
+        r#"{"name": "x\ny"}"#,
+        r#"{"nom": "x"}"#,
+    ] {
+        let (status, e) = issue(&addr, bad, Some(TOKEN));
+        assert_eq!(status, 400, "{bad}: {e}");
+    }
+    let (status, pool) = issue(&addr, r#"{"name": "k8s", "pool": true}"#, Some(TOKEN));
+    assert_eq!(status, 201, "{pool}");
+    let pool_token = pool["token"].as_str().unwrap().to_string();
+    // Listed, never with a token.
+    let listed = json(ports.http, "/api/workers/credentials");
+    let names: Vec<&str> = listed
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["k8s", "rack-1"]);
+    assert!(!listed.to_string().contains(&rack_token), "{listed}");
+    assert!(!listed.to_string().contains("token"), "{listed}");
+    // A worker joins under its credential's name, whatever it calls
+    // itself; a pool's members are numbered.
+    let wlog = dir.path().join("workers.log");
+    let mut rack_worker = start_worker(
+        &ports,
+        &["--threads", "1", "--token", &rack_token, "--name", "host-a"],
+        &wlog,
+    );
+    let _members: Vec<Proc> = (0..2)
+        .map(|_| start_worker(&ports, &["--threads", "1", "--token", &pool_token], &wlog))
+        .collect();
+    wait_for(Duration::from_secs(60), || {
+        names_that_played(ports.http) == ["k8s/1", "k8s/2", "rack-1"]
+    });
+    // Revoked on the file, from the command line, while the coordinator
+    // runs: the worker is refused at its next call and stops.
+    let out = std::process::Command::new(bin_dir().join("coordinator"))
+        .args(["workers", "revoke", "rack-1", "--db"])
+        .arg(&db)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let revoked_at = Instant::now();
+    let code = exits(
+        &mut rack_worker,
+        Duration::from_secs(15),
+        "the revoked worker",
+    );
+    eprintln!(
+        "the revoked worker stopped {:.1} s after the revocation (exit {code:?})",
+        revoked_at.elapsed().as_secs_f64()
+    );
+    assert_ne!(code, Some(0));
+    let wtext = std::fs::read_to_string(&wlog).unwrap_or_default();
+    assert!(wtext.contains("refused this worker"), "{wtext}");
+    // The run goes on with the pool's members.
+    let done = generations_done(ports.http, 1).unwrap_or(0);
+    wait_for(Duration::from_secs(60), || {
+        generations_done(ports.http, 1).unwrap_or(0) > done + 1
+    });
+    // A restart keeps what was issued and what was revoked.
+    coordinator.kill();
+    let _coordinator = start_coordinator(&db, &ports, &args, &log);
+    let listed = json(ports.http, "/api/workers/credentials");
+    assert_eq!(listed.as_array().unwrap().len(), 1, "{listed}");
+    let mut again = start_worker(&ports, &["--threads", "1", "--token", &rack_token], &wlog);
+    assert_ne!(
+        exits(
+            &mut again,
+            Duration::from_secs(15),
+            "a worker with a revoked token"
+        ),
+        Some(0)
+    );
+    // Rotated: the old token is refused from now on, the new one joins.
+    let (status, body) =
+        http_with_token(&addr, "POST", "/api/workers/k8s/rotate", None, Some(TOKEN)).unwrap();
+    assert_eq!(status, 200, "{body}");
+    let rotated: serde_json::Value = serde_json::from_str(&body).unwrap();
+    let new_token = rotated["token"].as_str().unwrap();
+    assert_ne!(new_token, pool_token);
+    let mut old = start_worker(&ports, &["--threads", "1", "--token", &pool_token], &wlog);
+    assert_ne!(
+        exits(
+            &mut old,
+            Duration::from_secs(15),
+            "a worker with the old token"
+        ),
+        Some(0)
+    );
+    let _new = start_worker(&ports, &["--threads", "1", "--token", new_token], &wlog);
+    let before = json(ports.http, "/api/workers")["workers"]
+        .as_array()
+        .map_or(0, |w| w.len());
+    wait_for(Duration::from_secs(60), || {
+        json(ports.http, "/api/workers")["workers"]
+            .as_array()
+            .is_some_and(|w| w.len() > before)
+    });
+    // Revoked over REST: gone, and a second revocation finds nothing.
+    let (status, _) =
+        http_with_token(&addr, "DELETE", "/api/workers/k8s", None, Some(TOKEN)).unwrap();
+    assert_eq!(status, 200);
+    let (status, _) =
+        http_with_token(&addr, "DELETE", "/api/workers/k8s", None, Some(TOKEN)).unwrap();
+    assert_eq!(status, 404);
+}
