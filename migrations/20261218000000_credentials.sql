@@ -14,3 +14,12 @@ CREATE TABLE credentials (
 );
 
 INSERT OR IGNORE INTO settings (key, value) VALUES ('credentials_version', '0');
+
+-- Identities (a credential's name, or a pool member's NAME/N) whose word
+-- counts alone: trust earned once (docs/RELIABILITY.md §3a) is kept across
+-- restarts. A quarantine is kept on the workers' rows, by name, until an
+-- operator clears it.
+CREATE TABLE trusted_identities (
+    name       TEXT PRIMARY KEY,
+    trusted_at TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
+);

@@ -202,3 +202,86 @@ fn a_worker_joins_with_its_credential_and_is_cut_off_when_it_is_revoked() {
         http_with_token(&addr, "DELETE", "/api/workers/k8s", None, Some(TOKEN)).unwrap();
     assert_eq!(status, 404);
 }
+
+/// The trust of `name`'s workers of this coordinator process (those it
+/// knows: a null trust is a worker of an earlier process).
+fn trust_of(http: u16, name: &str) -> Vec<String> {
+    json(http, "/api/workers")["workers"]
+        .as_array()
+        .cloned()
+        .unwrap_or_default()
+        .into_iter()
+        .filter(|w| w["name"] == name)
+        .filter_map(|w| w["trust"].as_str().map(str::to_string))
+        .collect()
+}
+
+#[test]
+fn trust_a_credential_earned_is_kept_across_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("run.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let db = dir.path().join("trust.db");
+    let ports = Ports::new();
+    let log = dir.path().join("run.log");
+    let args = |trust_after: &'static str| {
+        vec![
+            "--no-default-run".to_string(),
+            "--run-config".into(),
+            config.to_str().unwrap().into(),
+            "--local-workers".into(),
+            "0".into(),
+            "--trust-after".into(),
+            trust_after.into(),
+            "--token".into(),
+            TOKEN.into(),
+        ]
+    };
+    let first = args("2");
+    let first: Vec<&str> = first.iter().map(String::as_str).collect();
+    let mut coordinator = start_coordinator(&db, &ports, &first, &log);
+    let addr = format!("127.0.0.1:{}", ports.http);
+    let tokens: Vec<String> = ["a", "b"]
+        .iter()
+        .map(|name| {
+            let (status, v) = issue(&addr, &format!(r#"{{"name": "{name}"}}"#), Some(TOKEN));
+            assert_eq!(status, 201, "{v}");
+            v["token"].as_str().unwrap().to_string()
+        })
+        .collect();
+    let wlog = dir.path().join("workers.log");
+    let _workers: Vec<Proc> = tokens
+        .iter()
+        .map(|t| start_worker(&ports, &["--threads", "1", "--token", t], &wlog))
+        .collect();
+    // Untrusted at first; two agreeing results each and both are trusted.
+    wait_for(Duration::from_secs(120), || {
+        trust_of(ports.http, "a") == ["trusted"] && trust_of(ports.http, "b") == ["trusted"]
+    });
+    // After a restart that would trust nobody before a thousand agreeing
+    // results, they join trusted: the trust they earned was kept.
+    coordinator.kill();
+    let second = args("1000");
+    let second: Vec<&str> = second.iter().map(String::as_str).collect();
+    let _coordinator = start_coordinator(&db, &ports, &second, &log);
+    wait_for(Duration::from_secs(60), || {
+        !trust_of(ports.http, "a").is_empty() && !trust_of(ports.http, "b").is_empty()
+    });
+    assert_eq!(trust_of(ports.http, "a"), ["trusted"]);
+    assert_eq!(trust_of(ports.http, "b"), ["trusted"]);
+    // Revoked, a credential's trust goes with it: issued again under the
+    // same name, it starts untrusted.
+    let (status, _) =
+        http_with_token(&addr, "DELETE", "/api/workers/a", None, Some(TOKEN)).unwrap();
+    assert_eq!(status, 200);
+    let (status, v) = issue(&addr, r#"{"name": "a"}"#, Some(TOKEN));
+    assert_eq!(status, 201, "{v}");
+    let _again = start_worker(
+        &ports,
+        &["--threads", "1", "--token", v["token"].as_str().unwrap()],
+        &wlog,
+    );
+    wait_for(Duration::from_secs(60), || {
+        trust_of(ports.http, "a").contains(&"untrusted".to_string())
+    });
+}

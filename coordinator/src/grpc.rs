@@ -154,14 +154,21 @@ impl proto::Scheduler for SchedulerService {
         {
             return Err(quarantined(&format!("named {name:?}"), &reason));
         }
-        let rank = self.coordinator.rank_at_join(local_key.as_deref());
+        let mut rank = self.coordinator.rank_at_join(local_key.as_deref());
+        if credential.is_some() {
+            rank = self
+                .coordinator
+                .rank_of_identity(&name, rank)
+                .await
+                .map_err(|e| Status::from(ApiError::from(e)))?;
+        }
         let id = self
             .coordinator
             .join(&name, r.threads, rank)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
-        if let Some(credential) = &credential {
-            self.coordinator.joined_with(&id, credential);
+        if credential.is_some() {
+            self.coordinator.joined_with(&id, &name);
         }
         tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, credential = credential.is_some(), "worker joined");
         Ok(Response::new(v1::JoinReply {

@@ -138,6 +138,9 @@ enum WorkersCommand {
     Rotate { name: String },
     /// List the credentials (never a token).
     List,
+    /// Clear the quarantine of the workers named NAME: they may join
+    /// again, untrusted (what they reported stays discarded).
+    Clear { name: String },
 }
 
 /// `coordinator workers ...`: on the database file, no server.
@@ -155,6 +158,11 @@ async fn workers_command(db: &Path, command: WorkersCommand) -> Result<()> {
             WorkersCommand::Revoke { name } => {
                 credentials::revoke(&store, &name).await?;
                 eprintln!("revoked {name:?}");
+            }
+            WorkersCommand::Clear { name } => {
+                let cleared = store.clear_quarantine(&name).await?;
+                anyhow::ensure!(cleared > 0, "no quarantined worker named {name:?}");
+                eprintln!("cleared the quarantine of {name:?} ({cleared} workers' rows)");
             }
             WorkersCommand::List => {
                 for c in store.credentials().await? {

@@ -540,3 +540,35 @@ async fn deleting_a_run_needs_the_token() {
         (StatusCode::UNAUTHORIZED, "unauthorized")
     );
 }
+
+/// A quarantine stays until the operator clears it: the name may join
+/// again, and a second clear finds nothing.
+#[tokio::test]
+async fn a_quarantine_is_cleared_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("q.db")).await.unwrap();
+    let coordinator = Coordinator::load(store.clone(), Duration::from_secs(30))
+        .await
+        .unwrap();
+    let app = router(AppState {
+        coordinator,
+        token: None,
+    });
+    let liar = coordinator::game::WorkerId::new("w1-1");
+    store.upsert_worker(&liar, "rack-9", 1).await.unwrap();
+    store.quarantine_worker(&liar, "it lied").await.unwrap();
+    assert_eq!(
+        store.quarantined_name("rack-9").await.unwrap().as_deref(),
+        Some("it lied")
+    );
+    let (status, v) = call(&app, "POST", "/api/workers/rack-9/clear", None).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
+    assert_eq!(v, json!({"cleared": "rack-9", "workers": 1}));
+    assert_eq!(store.quarantined_name("rack-9").await.unwrap(), None);
+    let (status, v) = call(&app, "POST", "/api/workers/rack-9/clear", None).await;
+    assert_eq!(status, StatusCode::NOT_FOUND, "{v}");
+    assert!(
+        v["error"]["message"].as_str().unwrap().contains("rack-9"),
+        "{v}"
+    );
+}

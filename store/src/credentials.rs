@@ -66,7 +66,9 @@ impl Store {
         Ok(rotated)
     }
 
-    /// Revokes (deletes) credential `name`; `false` if there is none.
+    /// Revokes (deletes) credential `name`, and the trust its identities
+    /// earned (a credential issued again under the name starts untrusted);
+    /// `false` if there is none.
     pub async fn revoke_credential(&self, name: &str) -> Result<bool> {
         let mut tx = self.write().await?;
         let revoked = sqlx::query("DELETE FROM credentials WHERE name = ?")
@@ -76,6 +78,12 @@ impl Store {
             .rows_affected()
             == 1;
         if revoked {
+            sqlx::query(
+                "DELETE FROM trusted_identities WHERE name = ?1 OR substr(name, 1, length(?1) + 1) = ?1 || '/'",
+            )
+            .bind(name)
+            .execute(&mut *tx)
+            .await?;
             bump_version(&mut tx).await?;
         }
         tx.commit().await?;
@@ -112,6 +120,42 @@ impl Store {
         .fetch_optional(&self.pool)
         .await?;
         n.map(|n| int("credentials.members", n)).transpose()
+    }
+}
+
+impl Store {
+    /// Identity `name` earned trust: kept across restarts.
+    pub async fn trust_identity(&self, name: &str) -> Result<()> {
+        sqlx::query("INSERT OR IGNORE INTO trusted_identities (name) VALUES (?)")
+            .bind(name)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Whether identity `name` earned trust before.
+    pub async fn identity_trusted(&self, name: &str) -> Result<bool> {
+        Ok(
+            sqlx::query_scalar::<_, i64>("SELECT COUNT(*) FROM trusted_identities WHERE name = ?")
+                .bind(name)
+                .fetch_one(&self.pool)
+                .await?
+                > 0,
+        )
+    }
+
+    /// Clears the quarantine of the workers named `name` (an operator's
+    /// decision: they may join again; what they reported stays
+    /// discarded). Returns how many workers' rows it cleared.
+    pub async fn clear_quarantine(&self, name: &str) -> Result<u64> {
+        Ok(sqlx::query(
+            "UPDATE workers SET quarantined_at = NULL, quarantine_reason = NULL
+             WHERE name = ? AND quarantined_at IS NOT NULL",
+        )
+        .bind(name)
+        .execute(&self.pool)
+        .await?
+        .rows_affected())
     }
 }
 

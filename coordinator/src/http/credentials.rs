@@ -139,6 +139,34 @@ pub(super) async fn revoke(
     Ok(Json(serde_json::json!({ "revoked": name })))
 }
 
+/// Clear a quarantine
+///
+/// The workers named `name` (a credential's name, a pool member's
+/// `NAME/N` written `NAME%2FN`, or any worker's name) were quarantined;
+/// they may join again, untrusted. What they reported stays discarded.
+#[utoipa::path(
+    post,
+    operation_id = "workers_clear_quarantine",
+    path = "/api/workers/{name}/clear",
+    tag = "workers",
+    security(("token" = [])),
+    params(CredentialName),
+    responses(
+        (status = 200, description = "`{\"cleared\": name, \"workers\": n}`"),
+        ChangeErrors,
+    )
+)]
+pub(super) async fn clear(
+    State(s): State<AppState>,
+    _: Authorized,
+    ApiPath(CredentialName { name }): ApiPath<CredentialName>,
+) -> Result<Json<serde_json::Value>, ApiError> {
+    let workers = s.coordinator.clear_quarantine(&name).await?;
+    Ok(Json(
+        serde_json::json!({ "cleared": name, "workers": workers }),
+    ))
+}
+
 /// Rotate a worker credential's token
 ///
 /// A new token (shown this once); the old one is refused from now on.

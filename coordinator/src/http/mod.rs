@@ -88,6 +88,7 @@ pub fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(credentials::list))
         .routes(routes!(credentials::revoke))
         .routes(routes!(credentials::rotate))
+        .routes(routes!(credentials::clear))
         .routes(routes!(events::stream))
         .routes(routes!(openapi::document))
         .routes(routes!(metrics::prometheus))

@@ -206,7 +206,14 @@ impl Coordinator {
         let cut: Vec<WorkerId> = s
             .identities
             .iter()
-            .filter(|(_, name)| gone.contains(name))
+            .filter(|(_, name)| {
+                gone.iter().any(|g| {
+                    *name == g
+                        || name
+                            .strip_prefix(g.as_str())
+                            .is_some_and(|m| m.starts_with('/'))
+                })
+            })
             .map(|(w, _)| w.clone())
             .collect();
         for w in &cut {
@@ -239,11 +246,58 @@ impl Coordinator {
         Ok(format!("{}/{n}", credential.name))
     }
 
-    /// Records that `worker` joined with the credential named `name`.
+    /// Records that `worker` joined as identity `name` (a credential's
+    /// name, or a pool member's).
     pub fn joined_with(&self, worker: &WorkerId, name: &str) {
         self.lock()
             .identities
             .insert(worker.clone(), name.to_string());
+    }
+
+    /// The rank identity `name` joins with: trusted if it earned trust
+    /// before (kept across restarts), else `rank`.
+    pub async fn rank_of_identity(&self, name: &str, rank: Rank) -> Result<Rank> {
+        if rank != Rank::Untrusted {
+            return Ok(rank);
+        }
+        let trusted = self
+            .store
+            .identity_trusted(name)
+            .await
+            .doing(|| format!("reading whether {name:?} is trusted"))?;
+        Ok(if trusted { Rank::Trusted } else { rank })
+    }
+
+    /// Keeps the trust the identities in `names` earned.
+    pub(super) async fn keep_trust(&self, names: &[String]) -> Result<()> {
+        for name in names {
+            self.store
+                .trust_identity(name)
+                .await
+                .doing(|| format!("keeping the trust {name:?} earned"))?;
+        }
+        Ok(())
+    }
+
+    /// Clears the quarantine of the workers named `name`: they may join
+    /// again (what they reported stays discarded).
+    pub async fn clear_quarantine(&self, name: &str) -> Result<u64> {
+        let cleared = self
+            .store
+            .clear_quarantine(name)
+            .await
+            .doing(|| format!("clearing the quarantine of {name:?}"))?;
+        if cleared == 0 {
+            return Err(EngineError::NotFound(format!(
+                "no quarantined worker named {name:?}"
+            )));
+        }
+        tracing::warn!(
+            name,
+            workers = cleared,
+            "quarantine cleared by the operator"
+        );
+        Ok(cleared)
     }
 }
 

@@ -74,6 +74,7 @@ impl Coordinator {
         let mut moved = false;
         let quarantined;
         let verified_later;
+        let trusted;
         let seq = {
             let mut guard = self.lock();
             let s = &mut *guard;
@@ -195,7 +196,7 @@ impl Coordinator {
             if buffered > 0 {
                 s.accepted_seq = seq;
             }
-            verified_later = apply_effects(s);
+            (verified_later, trusted) = apply_effects(s);
             quarantined = s.quarantine_due.len() > quarantines;
             seq
         };
@@ -204,6 +205,9 @@ impl Coordinator {
         }
         if !verified_later.is_empty() {
             self.store.mark_verified(&verified_later).await?;
+        }
+        if !trusted.is_empty() {
+            self.keep_trust(&trusted).await?;
         }
         if accepted > 0 {
             self.counters
@@ -411,9 +415,11 @@ impl Coordinator {
 /// Carries out what the referee decided (under the state's lock): a
 /// quarantine is queued for the driver, which discards what the worker
 /// said; a check that agreed marks its result verified, in memory if it is
-/// not stored yet. Returns the stored results to mark verified.
-fn apply_effects(s: &mut State) -> Vec<GameId> {
+/// not stored yet. Returns the stored results to mark verified, and the
+/// identities (of workers with a credential) that earned trust, to keep.
+fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>) {
     let mut verified_later = Vec::new();
+    let mut trusted = Vec::new();
     for effect in s.referee.take_effects() {
         match effect {
             Effect::Verified { game } => match s.unstored.get_mut(&game) {
@@ -426,6 +432,7 @@ fn apply_effects(s: &mut State) -> Vec<GameId> {
             }
             Effect::Trusted { worker, agreed } => {
                 tracing::info!(worker = %worker, agreed, "worker trusted");
+                trusted.extend(s.identities.get(&worker).cloned());
             }
             Effect::Disagreement { game, votes } => tracing::warn!(
                 game = game.get(),
@@ -443,7 +450,7 @@ fn apply_effects(s: &mut State) -> Vec<GameId> {
             ),
         }
     }
-    verified_later
+    (verified_later, trusted)
 }
 
 #[cfg(test)]
