@@ -140,3 +140,272 @@ fn ten_thousand_workers_that_come_and_go_leave_nothing_behind() {
     );
     assert_eq!(metric(ports.http, "evoctf_workers_known"), 1.0);
 }
+
+/// A run for the thousand workers: short games, no exhibitions.
+const PLAYED: &str = r#"
+name = "crowd"
+seed = 17
+population = 12
+generations = 8
+replays = false
+
+[game]
+max_ticks = 40
+
+[absolute_fitness]
+every = 0
+"#;
+
+/// What the simulated workers did, together.
+#[derive(Default)]
+struct Plays {
+    /// Games played and reported (late ones included).
+    played: std::sync::atomic::AtomicU64,
+    /// Reports sent after the lease had run out.
+    late: std::sync::atomic::AtomicU64,
+    joins: std::sync::atomic::AtomicU64,
+}
+
+/// One simulated worker: joins, leases, plays what it is leased (for real:
+/// the genomes it is sent, in the worlds named), and reports, until it is
+/// aborted (it leaves without a word). A slow one reports each batch
+/// `slow` after its lease ran out.
+async fn playing_worker(
+    channel: tonic::transport::Channel,
+    n: usize,
+    slow: Option<Duration>,
+    plays: std::sync::Arc<Plays>,
+) {
+    use std::collections::HashMap;
+    use std::sync::Arc;
+    use std::sync::atomic::Ordering::Relaxed;
+    let mut client =
+        proto::SchedulerClient::new(channel).max_decoding_message_size(proto::MAX_MESSAGE_BYTES);
+    let mut networks: HashMap<String, Arc<neural::Network>> = HashMap::new();
+    'join: loop {
+        let Ok(joined) = client
+            .join(v1::JoinRequest {
+                name: format!("crowd-{n}"),
+                threads: 1,
+                version: proto::RELEASE.into(),
+                protocol: proto::PROTOCOL,
+            })
+            .await
+        else {
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            continue;
+        };
+        plays.joins.fetch_add(1, Relaxed);
+        let id = joined.into_inner().worker_id;
+        loop {
+            let Ok(lease) = client
+                .lease(v1::LeaseRequest {
+                    worker_id: id.clone(),
+                    max_games: 4,
+                })
+                .await
+            else {
+                continue 'join;
+            };
+            let lease = lease.into_inner();
+            if lease.games.is_empty() {
+                tokio::time::sleep(Duration::from_millis(u64::from(
+                    lease.retry_after_ms.max(20),
+                )))
+                .await;
+                continue;
+            }
+            let mut bodies = lease.genomes;
+            let missing: Vec<String> = lease
+                .games
+                .iter()
+                .flat_map(|g| [g.red.clone(), g.green.clone()])
+                .filter(|h| !networks.contains_key(h) && !bodies.iter().any(|b| &b.hash == h))
+                .collect();
+            if !missing.is_empty() {
+                match client
+                    .fetch_genomes(v1::FetchGenomesRequest { hashes: missing })
+                    .await
+                {
+                    Ok(r) => bodies.extend(r.into_inner().genomes),
+                    Err(_) => continue 'join,
+                }
+            }
+            for b in bodies {
+                let genome = b
+                    .genome
+                    .expect("a body")
+                    .to_genome()
+                    .expect("a valid genome");
+                networks.insert(b.hash, Arc::new(neural::Network::new(&genome)));
+            }
+            let jobs: Vec<(v1::GameSpec, Arc<neural::Network>, Arc<neural::Network>)> = lease
+                .games
+                .into_iter()
+                .map(|g| {
+                    let (r, n) = (networks[&g.red].clone(), networks[&g.green].clone());
+                    (g, r, n)
+                })
+                .collect();
+            let results = tokio::task::spawn_blocking(move || {
+                jobs.iter()
+                    .map(|(spec, red, green)| {
+                        let world = arena::World::from_spec(&spec.world_spec().unwrap()).unwrap();
+                        let arena = arena::Arena::new(world);
+                        let config = spec.game_config().unwrap();
+                        let outcome = arena::Game::in_arena(
+                            &arena,
+                            &config,
+                            arena::Controller::Network(red),
+                            arena::Controller::Network(green),
+                            spec.seed,
+                        )
+                        .unwrap()
+                        .run();
+                        v1::GameResult::from_outcome(spec.game_id, &outcome, Vec::new())
+                    })
+                    .collect::<Vec<_>>()
+            })
+            .await
+            .expect("the games");
+            if let Some(late) = slow {
+                tokio::time::sleep(Duration::from_millis(u64::from(lease.lease_ms)) + late).await;
+                plays.late.fetch_add(1, Relaxed);
+            }
+            plays.played.fetch_add(results.len() as u64, Relaxed);
+            if client
+                .report(v1::ReportRequest {
+                    worker_id: id.clone(),
+                    results,
+                })
+                .await
+                .is_err()
+            {
+                continue 'join;
+            }
+        }
+    }
+}
+
+/// A thousand workers over a run: every second 5 % of them leave without a
+/// word and as many new ones join, and a tenth report past their lease.
+/// The run ends exactly as in-process; every game played beyond one a game
+/// is a re-lease of a vanished or late worker's game, a backup copy or a
+/// spot check (each counted); and the coordinator's CPU a result while the
+/// crowd churns stays within twice that of its first, steady generations.
+#[test]
+fn a_thousand_workers_that_come_and_go_change_no_result() {
+    use std::sync::Arc;
+    use std::sync::atomic::Ordering::Relaxed;
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("run.toml");
+    std::fs::write(&config, PLAYED).unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("crowd.log");
+    let coordinator = start_coordinator(
+        &dir.path().join("crowd.db"),
+        &ports,
+        &[
+            "--no-default-run",
+            "--run-config",
+            config.to_str().unwrap(),
+            "--local-workers",
+            "0",
+            "--trust-after",
+            "0",
+            "--lease-seconds",
+            "2",
+        ],
+        &log,
+    );
+    let pid = coordinator.child.id();
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let plays = Arc::new(Plays::default());
+    let grpc = ports.grpc_url();
+    let started = Instant::now();
+    let (steady, churning) = runtime.block_on(async {
+        let mut channels = Vec::new();
+        for _ in 0..16 {
+            channels.push(
+                tonic::transport::Endpoint::from_shared(grpc.clone())
+                    .unwrap()
+                    .connect()
+                    .await
+                    .unwrap(),
+            );
+        }
+        let spawn = |n: usize| {
+            let slow = (n % 10 == 0).then_some(Duration::from_millis(500));
+            tokio::spawn(playing_worker(
+                channels[n % channels.len()].clone(),
+                n,
+                slow,
+                plays.clone(),
+            ))
+        };
+        let mut crowd: Vec<tokio::task::JoinHandle<()>> = (0..1000).map(spawn).collect();
+        let mut next = crowd.len();
+        // Steady for the first generations, then the churn begins.
+        let cpu_results = || (cpu_seconds(pid), metric(ports.http, "evoctf_games_total"));
+        let mut marks = vec![cpu_results()];
+        let mut seed = 23_u64;
+        let mut churned = false;
+        loop {
+            tokio::time::sleep(Duration::from_secs(1)).await;
+            let done = generations_done(ports.http, 1).unwrap_or(0);
+            if done >= 8 {
+                break;
+            }
+            assert!(
+                started.elapsed() < Duration::from_secs(600),
+                "the run stalled at generation {done}"
+            );
+            if done >= 3 {
+                if !churned {
+                    marks.push(cpu_results());
+                    churned = true;
+                }
+                for _ in 0..50 {
+                    let k = (splitmix(&mut seed) % crowd.len() as u64) as usize;
+                    crowd[k].abort();
+                    crowd[k] = spawn(next);
+                    next += 1;
+                }
+            }
+        }
+        marks.push(cpu_results());
+        for w in &crowd {
+            w.abort();
+        }
+        let per_result = |a: (f64, f64), b: (f64, f64)| (b.0 - a.0) / (b.1 - a.1).max(1.0);
+        (
+            per_result(marks[0], marks[1]),
+            per_result(marks[1], marks[2]),
+        )
+    });
+    let games = 8 * 12 * 2;
+    let played = plays.played.load(Relaxed) as f64;
+    let expired = metric(ports.http, "evoctf_leases_expired_total");
+    let backups = metric(ports.http, "evoctf_backup_copies_total");
+    let checks = metric(ports.http, "evoctf_check_plays_total");
+    eprintln!(
+        "{} joins, {} late reports; {played} games played for {games}: {expired} leases expired, {backups} backup copies, {checks} checks; coordinator CPU a result {:.3} ms steady, {:.3} ms churning; {:.1} s",
+        plays.joins.load(Relaxed),
+        plays.late.load(Relaxed),
+        steady * 1e3,
+        churning * 1e3,
+        started.elapsed().as_secs_f64()
+    );
+    assert_same_as_in_process(ports.http, 1, PLAYED);
+    // A lease holds at most 4 games: each expiry or copy is a game at most
+    // that often played again (and a worker aborted mid-game plays none).
+    assert!(played >= games as f64);
+    assert!(
+        played <= games as f64 + 4.0 * expired + backups + checks,
+        "{played} plays for {games} games"
+    );
+    assert!(
+        churning <= 2.0 * steady,
+        "CPU a result {churning} churning against {steady} steady"
+    );
+}

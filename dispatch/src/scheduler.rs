@@ -137,6 +137,8 @@ pub struct Scheduler<G> {
     /// heartbeats only push deadlines later. [`Scheduler::expire`] scans
     /// the games only once it has passed, not at every lease.
     earliest: Option<Instant>,
+    /// Copies lent to idle workers at the end of a generation, ever.
+    backups: u64,
 }
 
 impl<G: Clone> Scheduler<G> {
@@ -151,6 +153,7 @@ impl<G: Clone> Scheduler<G> {
             workers: HashMap::new(),
             cursor: None,
             earliest: None,
+            backups: 0,
         }
     }
 
@@ -686,6 +689,12 @@ impl<G: Clone> Scheduler<G> {
         self.workers.values().filter(|w| self.live(w, now)).count()
     }
 
+    /// Copies of games lent to idle workers at the end of a generation
+    /// (backup copies), since it started.
+    pub fn backups_lent(&self) -> u64 {
+        self.backups
+    }
+
     /// Workers joined and not forgotten (quarantined or departed), live
     /// or not.
     pub fn workers_known(&self) -> usize {
@@ -775,6 +784,7 @@ impl<G: Clone> Scheduler<G> {
             .max_by_key(|(id, _)| **id)?;
         e.backup = Some(worker.clone());
         e.holders.insert(worker.clone());
+        self.backups += 1;
         Some((*id, e.game.clone()))
     }
 }
@@ -975,11 +985,13 @@ mod tests {
         assert_eq!(ids(&s.lease(&w("a"), 3, t0).unwrap()), [2]);
         s.join(&w("b"), 1, Rank::Local, t0);
         s.join(&w("c"), 1, Rank::Local, t0);
+        assert_eq!(s.backups_lent(), 0);
         assert_eq!(
             ids(&s.lease(&w("b"), 1, t0).unwrap()),
             [2],
             "a copy of the last"
         );
+        assert_eq!(s.backups_lent(), 1);
         assert!(
             s.lease(&w("b"), 1, t0).unwrap().games.is_empty(),
             "one at a time"

@@ -85,7 +85,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     } else {
         0.0
     };
-    let metrics: [(&str, &str, &str, String); 18] = [
+    let metrics: [(&str, &str, &str, String); 19] = [
         (
             "evoctf_games_total",
             "counter",
@@ -151,6 +151,12 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "counter",
             "Leases that expired.",
             c.leases_expired.load(Relaxed).to_string(),
+        ),
+        (
+            "evoctf_backup_copies_total",
+            "counter",
+            "Copies of a game another worker holds, lent to an idle worker at a generation's end (the first result settles it).",
+            s.coordinator.backups_lent().to_string(),
         ),
         (
             "evoctf_leases_outstanding",

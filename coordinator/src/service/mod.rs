@@ -706,6 +706,11 @@ impl Coordinator {
         }
     }
 
+    /// Copies of games lent to idle workers at a generation's end.
+    pub fn backups_lent(&self) -> u64 {
+        self.lock().sched.backups_lent()
+    }
+
     /// Workers joined and not forgotten: those that left without a word
     /// are forgotten two lease lengths on.
     pub fn workers_known(&self) -> usize {
