@@ -22,6 +22,11 @@ max_ticks = 30
 every = 0
 "#;
 
+/// The tests of this file, one at a time: each loads the machine with a
+/// crowd, and what they measure (memory, CPU a result) is the
+/// coordinator's alone.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Resident memory of process `pid`, in KiB (`/proc`).
 fn rss_kib(pid: u32) -> u64 {
     std::fs::read_to_string(format!("/proc/{pid}/status"))
@@ -62,15 +67,19 @@ async fn wave(grpc: &str, first: usize, n: usize) -> u64 {
                 .await
                 .expect("join")
                 .into_inner();
-            let lease = client
+            // A worker so slow to lease that it counts as departed is
+            // forgotten (`NOT_FOUND`: join again): it leased nothing.
+            match client
                 .lease(v1::LeaseRequest {
                     worker_id: joined.worker_id,
                     max_games: 4,
                 })
                 .await
-                .expect("lease")
-                .into_inner();
-            lease.games.len() as u64
+            {
+                Ok(lease) => lease.into_inner().games.len() as u64,
+                Err(s) if s.code() == tonic::Code::NotFound => 0,
+                Err(s) => panic!("lease: {s}"),
+            }
         });
     }
     let mut leased = 0;
@@ -82,6 +91,7 @@ async fn wave(grpc: &str, first: usize, n: usize) -> u64 {
 
 #[test]
 fn ten_thousand_workers_that_come_and_go_leave_nothing_behind() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("run.toml");
     std::fs::write(&config, CONFIG).unwrap();
@@ -295,6 +305,7 @@ async fn playing_worker(
 /// crowd churns stays within twice that of its first, steady generations.
 #[test]
 fn a_thousand_workers_that_come_and_go_change_no_result() {
+    let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use std::sync::Arc;
     use std::sync::atomic::Ordering::Relaxed;
     let dir = tempfile::tempdir().unwrap();

@@ -54,7 +54,10 @@ impl tonic::service::Interceptor for Auth {
                 req.extensions_mut().insert(Identity(c));
                 Ok(req)
             }
-            None if self.token.is_none() => Ok(req),
+            // Without an operator token a call needs none; one that
+            // presents a token no credential has (revoked, rotated, made
+            // up) is refused all the same, so that revoking works here too.
+            None if self.token.is_none() && given.is_none() => Ok(req),
             None => Err(Status::unauthenticated(
                 "a valid token is required: the operator's (--token / EVOCTF_TOKEN) or a worker credential's (POST /api/workers); a revoked credential's is refused",
             )),
@@ -73,12 +76,20 @@ fn unknown_worker() -> Status {
 }
 
 impl SchedulerService {
-    /// Refuses a quarantined worker's call.
-    fn admit(&self, worker: &WorkerId) -> Result<(), Status> {
-        match self.coordinator.quarantined(worker) {
-            Some(reason) => Err(quarantined(worker.as_str(), &reason)),
-            None => Ok(()),
+    /// Refuses a quarantined worker's call, and a call for a worker that
+    /// joined with another credential than the call's (a worker speaks
+    /// only for itself: worker ids are no secret).
+    fn admit(&self, worker: &WorkerId, identity: Option<&Identity>) -> Result<(), Status> {
+        if let Some(reason) = self.coordinator.quarantined(worker) {
+            return Err(quarantined(worker.as_str(), &reason));
         }
+        let credential = identity.map(|Identity(c)| c.name.as_str());
+        if !self.coordinator.speaks_for(worker, credential) {
+            return Err(Status::permission_denied(format!(
+                "worker {worker} joined with another credential: a worker may only call for itself"
+            )));
+        }
+        Ok(())
     }
 
     /// The status for a worker the scheduler does not know: quarantined
@@ -167,8 +178,13 @@ impl proto::Scheduler for SchedulerService {
             .join(&name, r.threads, rank)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
-        if credential.is_some() {
-            self.coordinator.joined_with(&id, &name);
+        if let Some(credential) = &credential {
+            // Revoked while it joined: it is cut off at once.
+            if !self.coordinator.joined_with(&id, credential, &name) {
+                return Err(Status::unauthenticated(format!(
+                    "the credential {credential:?} was revoked"
+                )));
+            }
         }
         tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, credential = credential.is_some(), "worker joined");
         Ok(Response::new(v1::JoinReply {
@@ -181,9 +197,10 @@ impl proto::Scheduler for SchedulerService {
         &self,
         request: Request<v1::LeaseRequest>,
     ) -> Result<Response<v1::LeaseReply>, Status> {
+        let identity = request.extensions().get::<Identity>().cloned();
         let r = request.into_inner();
         let worker = WorkerId::new(r.worker_id);
-        self.admit(&worker)?;
+        self.admit(&worker, identity.as_ref())?;
         let max = r.max_games.clamp(1, MAX_BATCH) as usize;
         let lease = self
             .coordinator
@@ -236,9 +253,10 @@ impl proto::Scheduler for SchedulerService {
         &self,
         request: Request<v1::ReportRequest>,
     ) -> Result<Response<v1::ReportReply>, Status> {
+        let identity = request.extensions().get::<Identity>().cloned();
         let r = request.into_inner();
         let worker = WorkerId::new(r.worker_id.clone());
-        self.admit(&worker)?;
+        self.admit(&worker, identity.as_ref())?;
         if !self.coordinator.knows(&worker) {
             // Its leases died with the coordinator that gave them (or it
             // never joined): nothing it holds can count. It joins again.
@@ -279,8 +297,9 @@ impl proto::Scheduler for SchedulerService {
         &self,
         request: Request<v1::HeartbeatRequest>,
     ) -> Result<Response<v1::HeartbeatReply>, Status> {
+        let identity = request.extensions().get::<Identity>().cloned();
         let worker = WorkerId::new(request.into_inner().worker_id);
-        self.admit(&worker)?;
+        self.admit(&worker, identity.as_ref())?;
         let known = self.coordinator.heartbeat(&worker);
         Ok(Response::new(v1::HeartbeatReply { known }))
     }

@@ -311,3 +311,66 @@ async fn bad_results_are_rejected_counted_and_change_nothing() {
     let reply = report(&s, &liar, vec![result(game)]).await.unwrap();
     assert_eq!((reply.accepted, reply.rejected.len()), (1, 0), "{reply:?}");
 }
+
+/// A worker speaks only for itself: worker ids are no secret (the API
+/// lists them), so a call for a worker that joined with another
+/// credential (or with none) is refused, and a revoked credential's worker
+/// is cut off.
+#[tokio::test]
+async fn a_call_for_a_worker_of_another_credential_is_refused() {
+    use coordinator::grpc::Identity;
+    use coordinator::service::credentials::Credential;
+    let (s, _dir) = service().await;
+    s.coordinator
+        .issue_credential("rack-1", false)
+        .await
+        .unwrap();
+    let rack = || {
+        Identity(Credential {
+            name: "rack-1".into(),
+            pool: false,
+        })
+    };
+    let with = |identity: Option<Identity>, worker: &str| {
+        let mut r = Request::new(v1::LeaseRequest {
+            worker_id: worker.into(),
+            max_games: 1,
+        });
+        if let Some(i) = identity {
+            r.extensions_mut().insert(i);
+        }
+        r
+    };
+    let mut joined = Request::new(v1::JoinRequest {
+        name: "whatever-it-says".into(),
+        threads: 1,
+        version: proto::RELEASE.into(),
+        protocol: proto::PROTOCOL,
+    });
+    joined.extensions_mut().insert(rack());
+    let a = s.join(joined).await.unwrap().into_inner().worker_id;
+    let b = join(&s, "shared-token").await;
+    // Each for itself, and no other.
+    assert!(s.lease(with(Some(rack()), &a)).await.is_ok());
+    assert!(s.lease(with(None, &b)).await.is_ok());
+    for (identity, worker) in [(None, &a), (Some(rack()), &b)] {
+        let e = s.lease(with(identity, worker)).await.unwrap_err();
+        assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+        assert!(e.message().contains("only call for itself"), "{e:?}");
+    }
+    // Stored under its credential's name, whatever it called itself.
+    let names: Vec<String> = s
+        .coordinator
+        .workers()
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|w| w.name)
+        .collect();
+    assert!(names.contains(&"rack-1".to_string()), "{names:?}");
+    // Revoked: its worker is cut off.
+    s.coordinator.revoke_credential("rack-1").await.unwrap();
+    let e = s.lease(with(Some(rack()), &a)).await.unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+    assert!(!s.coordinator.knows(&coordinator::game::WorkerId::new(a)));
+}

@@ -181,6 +181,12 @@ impl Referee {
             votes.retain(|(w, _)| w != worker);
             !votes.is_empty()
         });
+        // A check it gave no longer counts (a check of its own result,
+        // which still counts, goes on).
+        for check in self.checks.values_mut() {
+            let mut first = true;
+            check.retain(|(w, _)| std::mem::take(&mut first) || w != worker);
+        }
     }
 
     /// Workers it keeps a count of (joined and not forgotten).

@@ -72,7 +72,7 @@ numbered_id!(
     "run"
 );
 
-/// A worker's id: given by the coordinator at join (`w<n>-<pid>`), sent
+/// A worker's id: given by the coordinator at join (`w<n>-<nonce>`, the nonce drawn at random by each coordinator process), sent
 /// back by the worker with every call (`worker_id` on the wire),
 /// `workers.id` and `games.worker` in the store. Any text may name one;
 /// only those the coordinator gave name a worker it knows.

@@ -124,12 +124,18 @@ impl Store {
 }
 
 impl Store {
-    /// Identity `name` earned trust: kept across restarts.
+    /// Identity `name` (a credential's name, or a pool member's `NAME/N`)
+    /// earned trust: kept across restarts, if its credential is still
+    /// there (a revocation may have come between).
     pub async fn trust_identity(&self, name: &str) -> Result<()> {
-        sqlx::query("INSERT OR IGNORE INTO trusted_identities (name) VALUES (?)")
-            .bind(name)
-            .execute(&self.pool)
-            .await?;
+        sqlx::query(
+            "INSERT OR IGNORE INTO trusted_identities (name)
+             SELECT ?1 WHERE EXISTS (SELECT 1 FROM credentials
+                 WHERE name = ?1 OR substr(?1, 1, length(name) + 1) = name || '/')",
+        )
+        .bind(name)
+        .execute(&self.pool)
+        .await?;
         Ok(())
     }
 

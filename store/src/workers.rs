@@ -56,6 +56,14 @@ impl Store {
 
     /// Marks a worker quarantined (kept across restarts).
     pub async fn quarantine_worker(&self, id: &WorkerId, reason: &str) -> Result<()> {
+        // Trust its identity earned goes with it: cleared, it starts
+        // untrusted.
+        sqlx::query(
+            "DELETE FROM trusted_identities WHERE name = (SELECT name FROM workers WHERE id = ?)",
+        )
+        .bind(id)
+        .execute(&self.pool)
+        .await?;
         sqlx::query(
             "UPDATE workers SET quarantined_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now'),
              quarantine_reason = ? WHERE id = ? AND quarantined_at IS NULL",

@@ -57,3 +57,22 @@ async fn credentials_are_added_rotated_and_revoked_and_each_change_counted() {
             .is_err()
     );
 }
+
+/// Trust is kept only for an identity whose credential is current, and a
+/// quarantine takes it away.
+#[tokio::test]
+async fn trust_needs_a_current_credential_and_goes_with_a_quarantine() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("t.db")).await.unwrap();
+    store.trust_identity("nobody").await.unwrap();
+    assert!(!store.identity_trusted("nobody").await.unwrap());
+    assert!(store.add_credential("k8s", true, &[7; 32]).await.unwrap());
+    store.trust_identity("k8s/2").await.unwrap();
+    store.trust_identity("k8s-other/1").await.unwrap();
+    assert!(store.identity_trusted("k8s/2").await.unwrap());
+    assert!(!store.identity_trusted("k8s-other/1").await.unwrap());
+    let w = ids::WorkerId::new("w1-abc");
+    store.upsert_worker(&w, "k8s/2", 1).await.unwrap();
+    store.quarantine_worker(&w, "it lied").await.unwrap();
+    assert!(!store.identity_trusted("k8s/2").await.unwrap());
+}

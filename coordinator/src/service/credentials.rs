@@ -15,6 +15,14 @@ pub struct Credential {
     pub pool: bool,
 }
 
+/// The credential a worker joined with, and the identity it joined as.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Joined {
+    pub credential: String,
+    /// The credential's name, or a pool member's `NAME/N`.
+    pub name: String,
+}
+
 /// The credentials by the hash of their token, as the gRPC door checks
 /// them on every call (a read lock and a hash lookup), and the store's
 /// version they were read at.
@@ -23,9 +31,21 @@ pub struct Credentials {
     by_hash: RwLock<HashMap<[u8; 32], Credential>>,
     /// The store's version they were read at, plus one (0: never read).
     read_at: AtomicU64,
+    /// Held by a refresh: one at a time, so that one that read the store
+    /// before a change never replaces what one after it read.
+    refreshing: tokio::sync::Mutex<()>,
 }
 
 impl Credentials {
+    /// Whether a credential of that name is current.
+    pub fn has(&self, name: &str) -> bool {
+        self.by_hash
+            .read()
+            .unwrap_or_else(|e| e.into_inner())
+            .values()
+            .any(|c| c.name == name)
+    }
+
     /// The credential whose token is `token`, if one is.
     pub fn of_token(&self, token: &str) -> Option<Credential> {
         let hash = token_hash(token);
@@ -188,6 +208,7 @@ impl Coordinator {
     /// revoked: their leases go back to the queue and their results that
     /// wait for a second opinion are dropped (results that count stay).
     pub async fn refresh_credentials(&self) -> Result<()> {
+        let _one_at_a_time = self.credentials.refreshing.lock().await;
         let version = self
             .store
             .credentials_version()
@@ -206,14 +227,7 @@ impl Coordinator {
         let cut: Vec<WorkerId> = s
             .identities
             .iter()
-            .filter(|(_, name)| {
-                gone.iter().any(|g| {
-                    *name == g
-                        || name
-                            .strip_prefix(g.as_str())
-                            .is_some_and(|m| m.starts_with('/'))
-                })
-            })
+            .filter(|(_, j)| gone.contains(&j.credential))
             .map(|(w, _)| w.clone())
             .collect();
         for w in &cut {
@@ -246,12 +260,38 @@ impl Coordinator {
         Ok(format!("{}/{n}", credential.name))
     }
 
-    /// Records that `worker` joined as identity `name` (a credential's
-    /// name, or a pool member's).
-    pub fn joined_with(&self, worker: &WorkerId, name: &str) {
+    /// Records that `worker` joined with `credential` as identity `name`
+    /// (the credential's name, or a pool member's). `false` if the
+    /// credential was revoked meanwhile: the worker is cut off then.
+    pub fn joined_with(&self, worker: &WorkerId, credential: &str, name: &str) -> bool {
+        // Under the state's lock, which a revocation's cut-off takes too:
+        // either this sees the credential gone, or the cut-off sees this
+        // worker.
+        let mut guard = self.lock();
+        let s = &mut *guard;
+        if !self.credentials.has(credential) {
+            s.referee.revoke(&mut s.sched, worker);
+            return false;
+        }
+        s.identities.insert(
+            worker.clone(),
+            Joined {
+                credential: credential.to_string(),
+                name: name.to_string(),
+            },
+        );
+        true
+    }
+
+    /// Whether a call made with `credential` (`None`: the operator's token,
+    /// or none) may speak for `worker`: only for a worker that joined with
+    /// the same.
+    pub fn speaks_for(&self, worker: &WorkerId, credential: Option<&str>) -> bool {
         self.lock()
             .identities
-            .insert(worker.clone(), name.to_string());
+            .get(worker)
+            .map(|j| j.credential.as_str())
+            == credential
     }
 
     /// The rank identity `name` joins with: trusted if it earned trust

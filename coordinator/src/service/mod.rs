@@ -208,9 +208,10 @@ struct State {
     referee: Referee,
     /// Quarantines whose results the driver has still to discard.
     quarantine_due: Vec<(WorkerId, String)>,
-    /// The credential each worker joined with, by name (workers that
-    /// joined with the operator's token have none).
-    identities: HashMap<WorkerId, String>,
+    /// The credential each worker joined with, and the identity it joined
+    /// as (a credential's name, or a pool member's); workers that joined
+    /// with the operator's token (or none) have none.
+    identities: HashMap<WorkerId, credentials::Joined>,
     /// Runs whose generation's close could not be stored (the disk was
     /// full): read again from the store once there is space.
     reload_due: BTreeSet<RunId>,
@@ -337,6 +338,8 @@ pub struct Coordinator {
     /// Presented by the coordinator's own local workers at join (they are
     /// [`Rank::Local`]); random, never leaves the process.
     local_key: String,
+    /// The second part of this process's worker ids.
+    worker_nonce: u32,
     /// Every instant the engine reads, and every wait it makes.
     clock: Arc<dyn Clock>,
     /// The workers' credentials, as the gRPC door checks them.
@@ -364,15 +367,13 @@ impl Coordinator {
         clock: Arc<dyn Clock>,
     ) -> Result<Arc<Coordinator>> {
         let verification_seed = store.verification_seed().await?;
-        let local_key = {
-            use std::hash::{BuildHasher, Hasher};
-            let random = || {
-                std::collections::hash_map::RandomState::new()
-                    .build_hasher()
-                    .finish()
-            };
-            format!("{:016x}{:016x}", random(), random())
-        };
+        // From the operating system's randomness, like a credential's token.
+        let local_key = credentials::new_token()?;
+        // Worker ids are `w<n>-<this process's nonce>`: unique across
+        // restarts (a process id is not: it is 1 in every container), so a
+        // stored worker's row, results and quarantine are never another's.
+        let nonce = getrandom::u32()
+            .map_err(|e| EngineError::Unavailable(format!("no randomness for worker ids: {e}")))?;
         let c = Arc::new(Coordinator {
             store,
             state: Mutex::new(State::new(lease, verification, verification_seed)),
@@ -388,6 +389,7 @@ impl Coordinator {
             flush_due: std::sync::atomic::AtomicBool::new(false),
             storage_full: std::sync::atomic::AtomicBool::new(false),
             local_key,
+            worker_nonce: nonce,
             clock,
             credentials: Arc::default(),
         });
@@ -548,7 +550,7 @@ impl Coordinator {
     /// word counts as `rank` says.
     pub fn register_worker(&self, threads: u32, rank: Rank) -> WorkerId {
         let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
-        let id = WorkerId::new(format!("w{n}-{:x}", std::process::id()));
+        let id = WorkerId::new(format!("w{n}-{:08x}", self.worker_nonce));
         let mut s = self.lock();
         let State { sched, referee, .. } = &mut *s;
         referee.join(sched, &id, threads, rank, self.clock.now());

@@ -120,6 +120,9 @@ impl Coordinator {
             .upsert_worker(&id, name, threads)
             .await
             .doing(|| format!("storing worker {id} ({name:?})"))?;
+        // Heard from when its join is answered, however long the store took.
+        let now = self.clock.now();
+        self.lock().sched.seen(&id, now);
         Ok(id)
     }
 

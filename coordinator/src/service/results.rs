@@ -432,7 +432,7 @@ fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>) {
             }
             Effect::Trusted { worker, agreed } => {
                 tracing::info!(worker = %worker, agreed, "worker trusted");
-                trusted.extend(s.identities.get(&worker).cloned());
+                trusted.extend(s.identities.get(&worker).map(|j| j.name.clone()));
             }
             Effect::Disagreement { game, votes } => tracing::warn!(
                 game = game.get(),
