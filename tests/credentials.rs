@@ -258,6 +258,20 @@ fn trust_a_credential_earned_is_kept_across_a_restart() {
     wait_for(Duration::from_secs(120), || {
         trust_of(ports.http, "a") == ["trusted"] && trust_of(ports.http, "b") == ["trusted"]
     });
+    // The list says with which credential each joined, and how often
+    // another worker agreed with it.
+    for name in ["a", "b"] {
+        let listed = json(ports.http, "/api/workers");
+        let w = listed["workers"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|w| w["name"] == name && w["trust"] == "trusted")
+            .cloned()
+            .unwrap_or_default();
+        assert_eq!(w["credential"], name, "{listed}");
+        assert!(w["agreed"].as_u64().unwrap_or(0) >= 2, "{listed}");
+    }
     // After a restart that would trust nobody before a thousand agreeing
     // results, they join trusted: the trust they earned was kept.
     coordinator.kill();

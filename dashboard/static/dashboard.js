@@ -149,8 +149,11 @@ async function refreshWorkers() {
   const trust = (x) => x.trust === "quarantined"
     ? `<span class="status failed" title="${escapeHtml(x.quarantine_reason || "")}">quarantined</span>`
     : escapeHtml(x.trust || "");
-  el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>threads</th><th>games</th><th>throughput</th><th>trust</th><th>last seen</th></tr>` +
-    w.workers.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${escapeHtml(x.id)}</small></td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${trust(x)}</td><td>${escapeHtml(x.last_seen)}</td></tr>`).join("") +
+  // Agreed: its results another worker agreed with (this process);
+  // credential: the one it joined with (none: the shared token).
+  const agreed = (x) => x.agreed === null || x.agreed === undefined ? "" : String(x.agreed);
+  el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>credential</th><th>threads</th><th>games</th><th>throughput</th><th>trust</th><th>agreed</th><th>last seen</th></tr>` +
+    w.workers.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${escapeHtml(x.id)}</small></td><td>${escapeHtml(x.credential || "")}</td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${trust(x)}</td><td>${agreed(x)}</td><td>${escapeHtml(x.last_seen)}</td></tr>`).join("") +
     "</table>";
 }
 

@@ -189,6 +189,12 @@ impl Referee {
         }
     }
 
+    /// How many of `worker`'s results another worker agreed with (`None`:
+    /// a worker it does not know).
+    pub fn agreed(&self, worker: &WorkerId) -> Option<u32> {
+        self.agreed.get(worker).copied()
+    }
+
     /// Workers it keeps a count of (joined and not forgotten).
     pub fn workers_counted(&self) -> usize {
         self.agreed.len()

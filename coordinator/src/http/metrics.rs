@@ -32,7 +32,10 @@ pub(super) async fn healthz(State(s): State<AppState>) -> Json<Value> {
 ///
 /// Every worker that ever joined, with the results accepted from it and how
 /// far its word counts (`trust`: `local`, `untrusted`, `trusted`,
-/// `quarantined`, or null for a worker of an earlier coordinator process).
+/// `quarantined`, or null for a worker of an earlier coordinator process),
+/// the credential it joined with (`credential`, null for the shared token)
+/// and how many of its results another worker agreed with (`agreed`, in
+/// this process; null for a worker of an earlier one).
 #[utoipa::path(
     get,
     operation_id = "metrics_workers",
@@ -57,8 +60,11 @@ pub(super) async fn workers(
                 (Some(_), _) => Some("quarantined"),
                 (None, t) => t,
             };
+            let (credential, agreed) = s.coordinator.standing_of(&w.id);
             let mut v = serde_json::to_value(&w).unwrap_or(Value::Null);
             v["trust"] = json!(trust);
+            v["credential"] = json!(credential);
+            v["agreed"] = json!(agreed);
             v
         })
         .collect();

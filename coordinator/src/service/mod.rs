@@ -671,6 +671,18 @@ impl Coordinator {
     /// How far `worker`'s word counts now: `local`, `trusted`,
     /// `untrusted` or `quarantined` (`None`: not seen since this
     /// coordinator started).
+    /// What this process knows of `worker` beside its stored row: the
+    /// credential it joined with (`None`: the shared token, or none), and
+    /// how many of its results another worker agreed with (`None`: a
+    /// worker of an earlier process, or one forgotten).
+    pub fn standing_of(&self, worker: &WorkerId) -> (Option<String>, Option<u32>) {
+        let s = self.lock();
+        (
+            s.identities.get(worker).map(|j| j.credential.clone()),
+            s.referee.agreed(worker),
+        )
+    }
+
     pub fn trust_of(&self, worker: &WorkerId) -> Option<&'static str> {
         let s = self.lock();
         if s.referee.quarantined(worker).is_some() {
