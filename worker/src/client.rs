@@ -400,15 +400,12 @@ async fn lease_loop(
                     let start = std::time::Instant::now();
                     let played = play(r.as_deref(), g.as_deref(), &w, &s, &cancelled);
                     let how = match &played {
-                        Ok(Some(result)) => match result.claimed_outcome() {
-                            Ok(outcome) => Played::Won(outcome.winner),
-                            Err(_) => Played::Failed,
-                        },
+                        Ok(Some((winner, _))) => Played::Won(*winner),
                         Ok(None) => Played::Cancelled,
                         Err(_) => Played::Failed,
                     };
                     metrics.game(how, start.elapsed());
-                    played
+                    played.map(|p| p.map(|(_, result)| result))
                 }
             })
             .collect();
@@ -525,14 +522,15 @@ const MAX_GAMES_PER_THREAD: usize = 64;
 /// How often (in ticks) a game in play looks whether it was cancelled.
 const CANCEL_CHECK_TICKS: u32 = 32;
 
-/// Plays one leased game; `None` if it was cancelled before or during play.
+/// Plays one leased game: who won, and the result to report; `None` if it
+/// was cancelled before or during play.
 fn play(
     red: Option<&Network>,
     green: Option<&Network>,
     arena: &Arena,
     spec: &v1::GameSpec,
     cancelled: &Cancelled,
-) -> Result<Option<v1::GameResult>> {
+) -> Result<Option<(arena::Winner, v1::GameResult)>> {
     if is_cancelled(cancelled, spec.game_id) {
         return Ok(None);
     }
@@ -546,19 +544,17 @@ fn play(
     )?;
     if spec.record_replay {
         let (outcome, replay) = game.run_with_replay(Some(spec.sensor_robot as usize));
-        return Ok(Some(v1::GameResult::from_outcome(
-            spec.game_id,
-            &outcome,
-            serde_json::to_vec(&replay)?,
+        return Ok(Some((
+            outcome.winner,
+            v1::GameResult::from_outcome(spec.game_id, &outcome, serde_json::to_vec(&replay)?),
         )));
     }
     // `Game::run`, with a look at the cancelled games now and then.
     loop {
         if let Some(outcome) = game.step() {
-            return Ok(Some(v1::GameResult::from_outcome(
-                spec.game_id,
-                &outcome,
-                Vec::new(),
+            return Ok(Some((
+                outcome.winner,
+                v1::GameResult::from_outcome(spec.game_id, &outcome, Vec::new()),
             )));
         }
         if game.tick() % CANCEL_CHECK_TICKS == 0 && is_cancelled(cancelled, spec.game_id) {
