@@ -313,8 +313,20 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
-    let said = message(&client).await;
-    assert!(said.contains("run 2 deleted"), "{said}");
+    // The store answers 404 as soon as the delete commits; the page says so
+    // when its own request's answer arrives, a moment later.
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let said = message(&client).await;
+        if said.contains("run 2 deleted") {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "run 2 is deleted but the page does not say so: {said:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
     client.close().await.unwrap();
     chromedriver.kill();
 }
