@@ -38,12 +38,24 @@ fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
         .unwrap_or(default)
 }
 
+/// Opponents each individual meets a generation, two games each
+/// (`EVOCTF_CAPACITY_OPPONENTS`: 1, the paper's tournament; 8 is the strong
+/// recipe's shape, 16 games an individual).
+fn opponents() -> u32 {
+    env_or("EVOCTF_CAPACITY_OPPONENTS", 1_u32)
+}
+
+fn population() -> usize {
+    env_or("EVOCTF_CAPACITY_POPULATION", 1000_usize)
+}
+
 fn run_config() -> String {
     format!(
         "name = \"capacity\"\nseed = 21\npopulation = {}\ngenerations = {}\nreplays = false\n\
-         [game]\nmax_ticks = 20\n[absolute_fitness]\nevery = 0\n",
-        env_or("EVOCTF_CAPACITY_POPULATION", 1000_usize),
+         [game]\nmax_ticks = 20\n[training]\nopponents = {}\n[absolute_fitness]\nevery = 0\n",
+        population(),
         env_or("EVOCTF_CAPACITY_GENERATIONS", 20_u32),
+        opponents(),
     )
 }
 
@@ -215,6 +227,10 @@ struct Measured {
     report_p50_ms: f64,
     report_p99_ms: f64,
     cpu_ms_per_result: f64,
+    /// The part of it spent closing generations (wall time of the closes).
+    close_ms_per_result: f64,
+    /// The coordinator's resident memory at the end.
+    rss_mb: f64,
     unknown: u64,
 }
 
@@ -223,25 +239,27 @@ fn load(
     workers: usize,
     batch: u32,
     recorded: &Arc<HashMap<Key, serde_json::Value>>,
+    trusted: bool,
 ) -> Measured {
-    let config = dir.join(format!("load-{workers}.toml"));
+    let name = format!(
+        "load-{workers}-{}",
+        if trusted { "trusted" } else { "untrusted" }
+    );
+    let config = dir.join(format!("{name}.toml"));
     std::fs::write(&config, run_config()).expect("write config");
     let ports = Ports::new();
-    let log = dir.join(format!("load-{workers}.log"));
-    let coordinator = start_coordinator(
-        &dir.join(format!("load-{workers}.db")),
-        &ports,
-        &[
-            "--no-default-run",
-            "--run-config",
-            config.to_str().unwrap_or_default(),
-            "--local-workers",
-            "0",
-            "--trust-after",
-            "0",
-        ],
-        &log,
-    );
+    let log = dir.join(format!("{name}.log"));
+    let mut args = vec![
+        "--no-default-run",
+        "--run-config",
+        config.to_str().unwrap_or_default(),
+        "--local-workers",
+        "0",
+    ];
+    if trusted {
+        args.extend(["--trust-after", "0"]);
+    }
+    let coordinator = start_coordinator(&dir.join(format!("{name}.db")), &ports, &args, &log);
     let counters = Arc::new(Counters::default());
     let done = Arc::new(AtomicBool::new(false));
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -288,8 +306,10 @@ fn load(
     let span = seconds_of_day(&stamps[generations - 1]["finished_at"])
         - seconds_of_day(&stamps[0]["finished_at"]);
     let games_after_first =
-        (generations - 1) as f64 * 2.0 * env_or("EVOCTF_CAPACITY_POPULATION", 1000_usize) as f64;
+        (generations - 1) as f64 * 2.0 * f64::from(opponents()) * population() as f64;
     let cpu = cpu_seconds(coordinator.child.id());
+    let close = metric(ports.http, "evoctf_close_seconds_total");
+    let rss_mb = rss_kib(coordinator.child.id()) as f64 / 1024.0;
     let results = counters.results.load(Ordering::Relaxed) as f64;
     drop(coordinator);
     let mut ms: Vec<f64> = latencies.iter().map(|d| d.as_secs_f64() * 1000.0).collect();
@@ -306,6 +326,8 @@ fn load(
         report_p50_ms: at(0.5),
         report_p99_ms: at(0.99),
         cpu_ms_per_result: cpu * 1000.0 / results.max(1.0),
+        close_ms_per_result: close * 1000.0 / results.max(1.0),
+        rss_mb,
         unknown: counters.unknown.load(Ordering::Relaxed),
     }
 }
@@ -313,6 +335,8 @@ fn load(
 fn main() {
     use_release();
     let dir = tempfile::tempdir().expect("temp dir");
+    // EVOCTF_CAPACITY_KEEP=1 keeps the databases and logs (for a profile).
+    let kept = std::env::var_os("EVOCTF_CAPACITY_KEEP").map(|_| dir.path().to_path_buf());
     let started = Instant::now();
     let recorded = Arc::new(record(dir.path()));
     eprintln!(
@@ -325,18 +349,41 @@ fn main() {
         .map(|v| v.split(',').filter_map(|w| w.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![1, 8, 64, 256]);
     let batch = env_or("EVOCTF_CAPACITY_BATCH", 64_u32);
-    println!("workers  results/s  leases/s  report p50 ms  p99 ms  coordinator CPU ms/result");
+    // EVOCTF_CAPACITY_UNTRUSTED=1 adds a line per count with workers
+    // untrusted at join (every result waits for a second opinion until the
+    // worker has earned trust: docs/RELIABILITY.md §3a).
+    let untrusted = std::env::var_os("EVOCTF_CAPACITY_UNTRUSTED").is_some();
+    println!(
+        "P = {}, {} games an individual, batches of {batch}",
+        population(),
+        2 * opponents()
+    );
+    println!(
+        "workers  trusted  results/s  leases/s  report p50 ms  p99 ms  CPU ms/result  close ms/result  RSS MB"
+    );
     for w in workers {
-        let m = load(dir.path(), w, batch, &recorded);
-        assert_eq!(m.unknown, 0, "a leased game was not in the recording");
-        println!(
-            "{:>7}  {:>9.0}  {:>8.0}  {:>13.2}  {:>6.2}  {:>25.4}",
-            m.workers,
-            m.results_per_second,
-            m.leases_per_second,
-            m.report_p50_ms,
-            m.report_p99_ms,
-            m.cpu_ms_per_result
-        );
+        for trusted in [true, false] {
+            if !trusted && !untrusted {
+                continue;
+            }
+            let m = load(dir.path(), w, batch, &recorded, trusted);
+            assert_eq!(m.unknown, 0, "a leased game was not in the recording");
+            println!(
+                "{:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>13.2}  {:>6.2}  {:>13.4}  {:>15.4}  {:>6.1}",
+                m.workers,
+                if trusted { "at join" } else { "no" },
+                m.results_per_second,
+                m.leases_per_second,
+                m.report_p50_ms,
+                m.report_p99_ms,
+                m.cpu_ms_per_result,
+                m.close_ms_per_result,
+                m.rss_mb,
+            );
+        }
+    }
+    if let Some(path) = kept {
+        let _ = dir.keep();
+        eprintln!("kept: {}", path.display());
     }
 }

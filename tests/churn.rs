@@ -27,16 +27,6 @@ every = 0
 /// coordinator's alone.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
-/// Resident memory of process `pid`, in KiB (`/proc`).
-fn rss_kib(pid: u32) -> u64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .unwrap_or_default()
-        .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap_or(0)
-}
-
 /// `n` workers join at once, over ten connections, each leases up to 4
 /// games and says nothing more; returns the games they were leased. (A
 /// lease that finds nothing waiting long-polls for 2 s: they wait

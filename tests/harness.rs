@@ -132,7 +132,12 @@ pub fn spawn_in(netns: Option<&str>, binary: &str, args: &[String], log: &Path) 
     };
     let child = command
         .args(args)
-        .env("RUST_LOG", "info,sqlx=warn")
+        // EVOCTF_TEST_LOG sets the binaries' filter (e.g. `info,sqlx=debug`
+        // logs every statement with its time, for a profile).
+        .env(
+            "RUST_LOG",
+            std::env::var("EVOCTF_TEST_LOG").unwrap_or_else(|_| "info,sqlx=warn".into()),
+        )
         .stdout(Stdio::null())
         .stderr(file)
         .spawn()
@@ -407,6 +412,16 @@ pub fn metric_in(text: &str, name: &str) -> f64 {
 /// A value of the coordinator's `/metrics` at `port`, 0 if it is not there.
 pub fn metric(port: u16, name: &str) -> f64 {
     metric_in(&http_get(port, "/metrics").unwrap_or_default(), name)
+}
+
+/// Resident memory of process `pid`, in KiB (`/proc`), 0 if unknown.
+pub fn rss_kib(pid: u32) -> u64 {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .unwrap_or_default()
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
+        .unwrap_or(0)
 }
 
 /// CPU seconds (user and system) a process has used, from `/proc`.

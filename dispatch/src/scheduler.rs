@@ -139,6 +139,8 @@ pub struct Scheduler<G> {
     earliest: Option<Instant>,
     /// Copies lent to idle workers at the end of a generation, ever.
     backups: u64,
+    /// Games put in a queue since the start ([`Scheduler::queued_total`]).
+    queued: u64,
 }
 
 impl<G: Clone> Scheduler<G> {
@@ -154,6 +156,7 @@ impl<G: Clone> Scheduler<G> {
             cursor: None,
             earliest: None,
             backups: 0,
+            queued: 0,
         }
     }
 
@@ -357,6 +360,7 @@ impl<G: Clone> Scheduler<G> {
             self.games
                 .insert(id, Entry::new(run, Queue::Tournament, game));
         }
+        self.queued += pending.len() as u64;
         self.runs.insert(
             run,
             RunQueue {
@@ -376,6 +380,7 @@ impl<G: Clone> Scheduler<G> {
         self.games
             .insert(id, Entry::new(run, Queue::Exhibition, game));
         self.exhibitions.push_back(id);
+        self.queued += 1;
         true
     }
 
@@ -406,6 +411,7 @@ impl<G: Clone> Scheduler<G> {
         e.holders.extend(holders.iter().cloned());
         self.games.insert(id, e);
         self.checks.push_back(id);
+        self.queued += 1;
         true
     }
 
@@ -609,7 +615,16 @@ impl<G: Clone> Scheduler<G> {
             }
             requeued += 1;
         }
+        self.queued += requeued as u64;
         requeued
+    }
+
+    /// Games put in a queue since the start (a generation's, an exhibition,
+    /// a check, a game back from a lease, a vote or a worker gone): while it
+    /// stays the same, no worker can lease more than before except by
+    /// giving results of its own.
+    pub fn queued_total(&self) -> u64 {
+        self.queued
     }
 
     /// Whether `worker` may report `game`.
@@ -642,7 +657,14 @@ impl<G: Clone> Scheduler<G> {
         let mut generation_in = false;
         if e.queue == Queue::Tournament {
             if let Some(r) = self.runs.get_mut(&e.run) {
-                r.pending.retain(|g| *g != game);
+                // A leased game is never also queued (a lease that ends puts
+                // it back): only a game not leased can wait in the queue, and
+                // the queue is searched only then (a search a result was a
+                // scan of every game waiting).
+                debug_assert!(e.lease.is_none() || !r.pending.contains(&game));
+                if e.lease.is_none() {
+                    r.pending.retain(|g| *g != game);
+                }
                 r.outstanding = r.outstanding.saturating_sub(1);
                 generation_in = r.outstanding == 0;
             }

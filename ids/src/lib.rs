@@ -214,12 +214,26 @@ impl<'de> serde::Deserialize<'de> for GenomeId {
     }
 }
 
+impl GenomeId {
+    /// The 64 lowercase hex digits, written into a buffer (what `Display`
+    /// writes, without a formatting call per byte: ids are written for
+    /// every game leased).
+    pub fn to_hex(&self) -> [u8; 64] {
+        const DIGITS: &[u8; 16] = b"0123456789abcdef";
+        let mut out = [0u8; 64];
+        for (i, b) in self.0.iter().enumerate() {
+            out[2 * i] = DIGITS[usize::from(b >> 4)];
+            out[2 * i + 1] = DIGITS[usize::from(b & 0x0f)];
+        }
+        out
+    }
+}
+
 impl fmt::Display for GenomeId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        for b in &self.0 {
-            write!(f, "{b:02x}")?;
-        }
-        Ok(())
+        let hex = self.to_hex();
+        // Hex digits are ASCII.
+        f.write_str(std::str::from_utf8(&hex).map_err(|_| fmt::Error)?)
     }
 }
 
@@ -300,5 +314,11 @@ mod tests {
         );
         assert_eq!(Player::Kb.genome(), None);
         assert_eq!(Player::Genome(id).genome(), Some(&id));
+        // Every byte value, as `{:02x}` writes it.
+        for b in 0..=255u8 {
+            let id = GenomeId::from_digest([b; 32]);
+            assert_eq!(id.to_string(), format!("{b:02x}").repeat(32));
+            assert_eq!(GenomeId::parse(&id.to_string()), Some(id));
+        }
     }
 }

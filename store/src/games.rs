@@ -260,8 +260,11 @@ pub(crate) async fn store_results(
         .iter()
         .zip(replays.iter().map(Option::as_deref))
         .partition(|(r, _)| r.kind.is_tournament());
-    if !tournament.is_empty() {
-        stored.count += update_results(tournament.into_iter(), false)
+    // In statements within SQLite's limit of bound parameters (13 a row),
+    // of lengths that are prepared once.
+    for chunk in crate::batches(&tournament, RESULTS_PER_STATEMENT) {
+        credit_workers(tx, chunk).await?;
+        stored.count += update_results(chunk.iter().copied(), false)
             .build()
             .execute(&mut *tx)
             .await?
@@ -303,6 +306,35 @@ pub(crate) async fn store_results(
         }
     }
     Ok(stored)
+}
+
+/// Results written by one statement: at 13 bound parameters a row, well
+/// within SQLite's limit of 250,000 (libsqlite3-sys's bundled build).
+const RESULTS_PER_STATEMENT: usize = 4096;
+
+/// Credits each worker with the tournament results of `results` that are
+/// about to be written (their games have none yet), and marks it seen:
+/// one statement for the batch, before the results are written and in the
+/// same transaction (a trigger did this a row at a time, at about three
+/// times the cost of the row's own update).
+async fn credit_workers(
+    tx: &mut sqlx::SqliteConnection,
+    results: &[(&AcceptedResult, Option<&[u8]>)],
+) -> Result<()> {
+    let mut q = sqlx::QueryBuilder::new("WITH r (id, worker) AS (");
+    q.push_values(results, |mut b, (r, _)| {
+        b.push_bind(r.game).push_bind(&r.worker);
+    });
+    q.push(
+        ") UPDATE workers SET games = games + c.n,
+             last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+         FROM (SELECT r.worker, count(*) AS n FROM r JOIN games g ON g.id = r.id
+               WHERE g.winner IS NULL AND g.purpose = ",
+    );
+    q.push(purpose!(tournament))
+        .push(" GROUP BY r.worker) AS c WHERE workers.id = c.worker");
+    q.build().execute(&mut *tx).await?;
+    Ok(())
 }
 
 pub(crate) async fn insert_games(
@@ -358,19 +390,14 @@ impl Store {
     }
 
     /// Stores accepted results, of any kind of game, in one transaction
-    /// (a trigger credits each worker): only games without a result are
-    /// written. A replay is compressed first, off the async threads.
+    /// (each worker credited with its tournament results): only games
+    /// without a result are written. A replay is compressed first, off the
+    /// async threads.
     pub async fn store_results(&self, results: &[AcceptedResult]) -> Result<StoredResults> {
         if results.is_empty() {
             return Ok(StoredResults::default());
         }
         let replays = compress_replays(results).await?;
-        if results.iter().all(|r| r.kind.is_tournament()) {
-            // One statement, which SQLite commits on its own (the bulk of
-            // results: no transaction to open and close).
-            let mut c = self.pool.acquire().await?;
-            return store_results(&mut c, results, &replays).await;
-        }
         let mut tx = self.write().await?;
         let stored = store_results(&mut tx, results, &replays).await?;
         tx.commit().await?;

@@ -107,10 +107,13 @@ impl Store {
         q.push_values(fitness.iter().enumerate(), |mut b, (slot, f)| {
             b.push_bind(slot as i64).push_bind(*f);
         });
-        q.push(") UPDATE population SET fitness = (SELECT f.fitness FROM f WHERE f.slot = population.slot) WHERE run_id = ")
+        // A join (each slot's row found by its key), not a subquery per
+        // row (which scans the list for every member: quadratic in P).
+        q.push(") UPDATE population SET fitness = f.fitness FROM f WHERE population.run_id = ")
             .push_bind(run)
-            .push(" AND generation = ")
-            .push_bind(generation);
+            .push(" AND population.generation = ")
+            .push_bind(generation)
+            .push(" AND population.slot = f.slot");
         q.build().execute(&mut *tx).await?;
         sqlx::query(
             "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms)

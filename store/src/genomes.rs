@@ -225,8 +225,8 @@ pub(crate) async fn genome_ids(
     wanted.sort_unstable();
     wanted.dedup();
     let mut ids = std::collections::HashMap::with_capacity(wanted.len());
-    // Within SQLite's limit of bound parameters.
-    for chunk in wanted.chunks(10_000) {
+    // Within SQLite's limit of bound parameters, in lengths prepared once.
+    for chunk in crate::batches(&wanted, 8192) {
         let mut q = sqlx::QueryBuilder::new("SELECT hash, id FROM genomes WHERE hash IN (");
         let mut list = q.separated(", ");
         for h in chunk {

@@ -120,6 +120,26 @@ pub struct Store {
     pool: SqlitePool,
 }
 
+/// `rows` in pieces whose lengths are powers of two, at most `max` (a
+/// power of two), longest first. A statement with a list of values is
+/// parsed anew for every length it is built with; with lengths drawn from
+/// a dozen, each is parsed once and then found in the connection's cache
+/// of prepared statements (parsing was a twentieth of the coordinator's
+/// time under load: docs/BENCHMARKS.md).
+fn batches<T>(rows: &[T], max: usize) -> impl Iterator<Item = &[T]> {
+    debug_assert!(max.is_power_of_two());
+    let mut rest = rows;
+    std::iter::from_fn(move || {
+        if rest.is_empty() {
+            return None;
+        }
+        let n = max.min(1 << rest.len().ilog2());
+        let (piece, after) = rest.split_at(n);
+        rest = after;
+        Some(piece)
+    })
+}
+
 fn seed_to_db(seed: u64) -> i64 {
     i64::from_ne_bytes(seed.to_ne_bytes())
 }
@@ -314,5 +334,31 @@ impl Store {
 
     pub async fn close(&self) {
         self.pool.close().await;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::batches;
+
+    #[test]
+    fn batches_are_powers_of_two_longest_first_and_cover_every_row() {
+        for len in 0..600 {
+            let rows: Vec<usize> = (0..len).collect();
+            let pieces: Vec<&[usize]> = batches(&rows, 128).collect();
+            assert_eq!(pieces.concat(), rows, "{len}");
+            assert!(
+                pieces
+                    .iter()
+                    .all(|p| p.len().is_power_of_two() && p.len() <= 128)
+            );
+            assert!(pieces.windows(2).all(|w| w[0].len() >= w[1].len()));
+        }
+        // 1,000 rows: 512 + 256 + 128 + 64 + 32 + 8 with no cap; capped,
+        // seven of 128 and then 64 + 32 + 8.
+        let rows = vec![0u8; 1000];
+        let lengths = |max| batches(&rows, max).map(<[u8]>::len).collect::<Vec<_>>();
+        assert_eq!(lengths(1024), [512, 256, 128, 64, 32, 8]);
+        assert_eq!(lengths(128), [128, 128, 128, 128, 128, 128, 128, 64, 32, 8]);
     }
 }

@@ -95,10 +95,15 @@ async fn the_first_releases_database_migrates_without_loss() {
         1,
         "the violation still points at its game"
     );
-    // The trigger that credits workers was made again on the new table.
+    // The store credits workers a batch at a time now (store_results), not
+    // a trigger a row at a time.
     assert_eq!(
-        count(&db, "SELECT COUNT(*) FROM sqlite_master WHERE type = 'trigger' AND name = 'games_count_for_worker'").await,
-        1
+        count(
+            &db,
+            "SELECT COUNT(*) FROM sqlite_master WHERE type = 'trigger'"
+        )
+        .await,
+        0
     );
     // Opening again applies nothing twice.
     Store::open(&db).await.unwrap().close().await;

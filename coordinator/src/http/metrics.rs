@@ -91,7 +91,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     } else {
         0.0
     };
-    let metrics: [(&str, &str, &str, String); 19] = [
+    let metrics: [(&str, &str, &str, String); 20] = [
         (
             "evoctf_games_total",
             "counter",
@@ -193,6 +193,12 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "counter",
             "Generations closed by this process.",
             generations.to_string(),
+        ),
+        (
+            "evoctf_close_seconds_total",
+            "counter",
+            "Time spent closing generations (fitness, breeding, hashing, storing the next) by this process.",
+            (c.close_us.load(Relaxed) as f64 / 1e6).to_string(),
         ),
         (
             "evoctf_generation_duration_seconds_mean",

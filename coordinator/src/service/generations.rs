@@ -579,6 +579,13 @@ impl Coordinator {
         self.counters
             .generation_ms
             .fetch_add(elapsed.as_millis() as u64, Ordering::Relaxed);
+        self.counters.close_us.fetch_add(
+            self.clock
+                .now()
+                .saturating_duration_since(closing)
+                .as_micros() as u64,
+            Ordering::Relaxed,
+        );
         if g + 1 >= config.generations {
             tracing::info!(run = %id, generations = config.generations, "run finished");
             let _ = self.events.send(Event::Run {

@@ -63,6 +63,9 @@ pub struct Counters {
     pub storage_retries_failed: AtomicU64,
     /// Sum of generation durations, for the average in `/metrics`.
     pub generation_ms: AtomicU64,
+    /// Time spent closing generations (fitness, breeding, hashing and
+    /// storing the next), in microseconds.
+    pub close_us: AtomicU64,
 }
 
 /// A game as a worker is given it, in the engine's terms: everything it
@@ -201,6 +204,12 @@ struct State {
     accepted_seq: u64,
     /// Genomes already sent to each worker (with a lease): not sent again.
     sent: HashMap<WorkerId, HashSet<GenomeId>>,
+    /// Workers waiting in a long poll, each woken by what can give it
+    /// games when the queues did not change: its own results (which free
+    /// its share) and a copy it held settled by another worker. (Waking
+    /// every waiter on every report made a thousand workers lease again
+    /// for each report that changed nothing for them.)
+    waiting: HashMap<WorkerId, Arc<Notify>>,
     /// The genomes of every current population, by id, ready to send.
     genomes: HashMap<GenomeId, Arc<neural::Genome>>,
     /// Whose word counts: votes, checks, quarantines (ranks are the
@@ -227,6 +236,7 @@ impl State {
             unstored: HashMap::new(),
             accepted_seq: 0,
             sent: HashMap::new(),
+            waiting: HashMap::new(),
             genomes: HashMap::new(),
             quarantine_due: Vec::new(),
             identities: HashMap::new(),
@@ -755,14 +765,23 @@ impl Coordinator {
         wait: Duration,
     ) -> Option<Lease> {
         let deadline = self.clock.now() + wait;
-        loop {
+        let mine = self
+            .lock()
+            .waiting
+            .entry(worker.clone())
+            .or_default()
+            .clone();
+        let lease = loop {
             let ready = self.available.notified();
-            let lease = self.lease(worker, max)?;
+            let own = mine.notified();
+            let Some(lease) = self.lease(worker, max) else {
+                break None;
+            };
             if !lease.games.is_empty()
                 || !lease.cancelled.is_empty()
                 || self.clock.now() >= deadline
             {
-                return Some(lease);
+                break Some(lease);
             }
             // Woken when games are queued or leases expire; else at the
             // next lease's deadline (it may expire into this lease).
@@ -772,7 +791,28 @@ impl Coordinator {
                 false => self.lock().sched.poll_timeout(),
             };
             let until = expiry.map_or(deadline, |t| deadline.min(t));
-            clock::timeout_at(&*self.clock, until, ready).await;
+            let woken = async {
+                tokio::select! {
+                    () = ready => {}
+                    () = own => {}
+                }
+            };
+            clock::timeout_at(&*self.clock, until, woken).await;
+        };
+        let mut s = self.lock();
+        // The map's and this call's: no other poll of this worker waits.
+        if Arc::strong_count(&mine) == 2 {
+            s.waiting.remove(worker);
+        }
+        lease
+    }
+
+    /// Wakes the long polls of `workers` (see `State::waiting`).
+    fn wake_waiting<'a>(s: &State, workers: impl IntoIterator<Item = &'a WorkerId>) {
+        for w in workers {
+            if let Some(n) = s.waiting.get(w) {
+                n.notify_waiters();
+            }
         }
     }
 

@@ -72,6 +72,9 @@ impl Coordinator {
         // Whether a judgement other than a result that counts moved the
         // scheduler's queues.
         let mut moved = false;
+        // Other workers whose copies of the games settled here were taken
+        // back.
+        let mut woken: Vec<WorkerId> = Vec::new();
         let quarantined;
         let verified_later;
         let trusted;
@@ -79,6 +82,7 @@ impl Coordinator {
             let mut guard = self.lock();
             let s = &mut *guard;
             let quarantines = s.quarantine_due.len();
+            let queued = s.sched.queued_total();
             let now = self.clock.now();
             s.sched.seen(worker, now);
             let seq = s.accepted_seq + 1;
@@ -178,6 +182,8 @@ impl Coordinator {
                 if settled.generation_in {
                     finished_runs.push(settled.run);
                 }
+                // Their copies are settled: their shares are free again.
+                woken.extend(settled.others);
                 s.unstored.insert(
                     id,
                     (
@@ -198,6 +204,14 @@ impl Coordinator {
             }
             (verified_later, trusted) = apply_effects(s);
             quarantined = s.quarantine_due.len() > quarantines;
+            // A check queued, a vote's game back in its queue.
+            moved |= s.sched.queued_total() != queued;
+            if buffered > 0 && !moved && !quarantined {
+                // Only this worker's share and the shares of those whose
+                // copies were settled changed: only their long polls can
+                // find games now (the queues are as they were).
+                Coordinator::wake_waiting(s, std::iter::once(worker).chain(&woken));
+            }
             seq
         };
         if quarantined {
@@ -222,8 +236,8 @@ impl Coordinator {
         if !finished_runs.is_empty() {
             self.wake.notify_one();
         }
-        if buffered > 0 || moved || quarantined {
-            // Shares or queues changed: a worker waiting may lease again.
+        if moved || quarantined {
+            // Queues changed: any worker waiting may lease again.
             self.available.notify_waiters();
         }
         for (i, game, outcome) in to_check {
