@@ -87,15 +87,23 @@ fn record(dir: &std::path::Path) -> HashMap<Key, serde_json::Value> {
     });
     let generations = env_or("EVOCTF_CAPACITY_GENERATIONS", 20_u32);
     let mut recorded = HashMap::new();
+    let per_generation = 2 * opponents() as usize * population();
     for g in 0..generations {
-        for game in json(
-            ports.http,
-            &format!("/api/runs/1/games?generation={g}&limit=10000"),
-        )
-        .as_array()
-        .cloned()
-        .unwrap_or_default()
-        {
+        // In pages (the API's limit is 10,000 a page).
+        let games: Vec<serde_json::Value> = (0..per_generation)
+            .step_by(10_000)
+            .flat_map(|offset| {
+                json(
+                    ports.http,
+                    &format!("/api/runs/1/games?generation={g}&limit=10000&offset={offset}"),
+                )
+                .as_array()
+                .cloned()
+                .unwrap_or_default()
+            })
+            .collect();
+        assert_eq!(games.len(), per_generation, "generation {g} recorded");
+        for game in games {
             let key = (
                 game["red"].as_str().unwrap_or_default().to_string(),
                 game["green"].as_str().unwrap_or_default().to_string(),
@@ -338,7 +346,26 @@ fn main() {
     // EVOCTF_CAPACITY_KEEP=1 keeps the databases and logs (for a profile).
     let kept = std::env::var_os("EVOCTF_CAPACITY_KEEP").map(|_| dir.path().to_path_buf());
     let started = Instant::now();
-    let recorded = Arc::new(record(dir.path()));
+    // EVOCTF_CAPACITY_RECORDING=FILE keeps the recording in FILE and
+    // reads it from there next time (an A/B of two trees plays the same
+    // games: record once). It must be of the same configuration.
+    let recorded = Arc::new(match std::env::var_os("EVOCTF_CAPACITY_RECORDING") {
+        Some(file) => match std::fs::read(&file) {
+            Ok(bytes) => {
+                let rows: Vec<(Key, serde_json::Value)> =
+                    serde_json::from_slice(&bytes).expect("a recording of this bench");
+                rows.into_iter().collect()
+            }
+            Err(_) => {
+                let recorded = record(dir.path());
+                let rows: Vec<(&Key, &serde_json::Value)> = recorded.iter().collect();
+                std::fs::write(&file, serde_json::to_vec(&rows).expect("a recording"))
+                    .expect("write the recording");
+                recorded
+            }
+        },
+        None => record(dir.path()),
+    });
     eprintln!(
         "recorded {} results in {:.1} s",
         recorded.len(),
