@@ -19,14 +19,11 @@ services:
     image: ${EVOCTF_IMAGE:-evoctf:latest}
     env_file: ${EVOCTF_ENV_FILE:-evoctf.env}
     environment:
-      # Workers run in their own containers.
+      # Workers run in their own containers. They hold the operator's
+      # token (the env file), so they join trusted and are spot-checked
+      # (docs/RELIABILITY.md §3a): a stack scaled to one worker never waits
+      # for a second opinion.
       EVOCTF_LOCAL_WORKERS: "0"
-      # The workers of this stack are yours (they hold the token): trusted
-      # at join, still spot-checked. With the coordinator's default (10
-      # agreeing results first), a stack scaled to one worker would wait
-      # forever after each coordinator restart, for want of a second
-      # opinion (docs/RELIABILITY.md §3a).
-      EVOCTF_TRUST_AFTER: ${EVOCTF_TRUST_AFTER:-0}
     volumes:
       - evoctf-data:/data
     ports:

@@ -232,9 +232,8 @@ fn wrong_tokens_and_foreign_results_are_refused() {
             "0",
             "--token",
             "s3cret",
-            // The one honest worker has nobody to check it.
-            "--trust-after",
-            "0",
+            // The one honest worker has nobody to check it: it holds the
+            // operator's token, so it joins trusted (no --trust-after 0).
         ],
         &log,
     );
@@ -378,6 +377,18 @@ fn wrong_tokens_and_foreign_results_are_refused() {
     let _w = start_worker(&ports, &["--token", "s3cret"], &log);
     wait_finished(ports.http);
     assert_eq!(&results(ports.http, 1), want);
+    // It played the run alone, its word counting at once: trusted at join.
+    let workers = json(ports.http, "/api/workers")["workers"].clone();
+    let played: Vec<&serde_json::Value> = workers
+        .as_array()
+        .into_iter()
+        .flatten()
+        .filter(|w| w["games"].as_i64().unwrap_or(0) > 0)
+        .collect();
+    assert!(
+        played.len() == 1 && played[0]["trust"] == "trusted",
+        "{workers}"
+    );
     // Mutating REST calls need the token too.
     let (status, body) = http(ports.http, "POST", "/api/runs", Some("{}")).unwrap();
     assert_eq!(status, 401, "{body}");

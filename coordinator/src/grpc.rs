@@ -2,6 +2,7 @@
 
 use crate::error::ApiError;
 use crate::game::{GameId, GenomeId, WorkerId, wire};
+use crate::scheduler::Rank;
 use crate::service::credentials::{Credential, Credentials};
 use crate::service::{Assignment, Coordinator, Reported, Verdict};
 use proto::v1;
@@ -35,6 +36,12 @@ pub struct Auth {
 #[derive(Debug, Clone)]
 pub struct Identity(pub Credential);
 
+/// A call made with the operator's own token (in the request's
+/// extensions): a worker that holds it is the operator's and joins trusted
+/// (still spot-checked), as a local worker's word counts.
+#[derive(Debug, Clone, Copy)]
+pub struct Operator;
+
 impl tonic::service::Interceptor for Auth {
     fn call(&mut self, mut req: Request<()>) -> Result<Request<()>, Status> {
         let given = req
@@ -43,6 +50,7 @@ impl tonic::service::Interceptor for Auth {
             .and_then(|v| v.to_str().ok());
         if let Some(token) = &self.token {
             if crate::token::bearer_carries(given, token) {
+                req.extensions_mut().insert(Operator);
                 return Ok(req);
             }
         }
@@ -120,6 +128,7 @@ impl proto::Scheduler for SchedulerService {
             .and_then(|v| v.to_str().ok())
             .map(str::to_string);
         let identity = request.extensions().get::<Identity>().cloned();
+        let operator = request.extensions().get::<Operator>().is_some();
         let r = request.into_inner();
         if r.threads == 0 || r.threads > 4096 {
             return Err(Status::invalid_argument(format!(
@@ -166,6 +175,10 @@ impl proto::Scheduler for SchedulerService {
             return Err(quarantined(&format!("named {name:?}"), &reason));
         }
         let mut rank = self.coordinator.rank_at_join(local_key.as_deref());
+        if operator && rank == Rank::Untrusted {
+            // The operator's token: the operator's own machine.
+            rank = Rank::Trusted;
+        }
         if credential.is_some() {
             rank = self
                 .coordinator

@@ -141,6 +141,9 @@ pub struct Scheduler<G> {
     backups: u64,
     /// Games put in a queue since the start ([`Scheduler::queued_total`]).
     queued: u64,
+    /// The leases out, in all and by worker: kept as leases are given and
+    /// taken back, so that a lease's allowance does not count every game.
+    tally: Tally,
 }
 
 impl<G: Clone> Scheduler<G> {
@@ -157,6 +160,7 @@ impl<G: Clone> Scheduler<G> {
             earliest: None,
             backups: 0,
             queued: 0,
+            tally: Tally::default(),
         }
     }
 
@@ -248,9 +252,10 @@ impl<G: Clone> Scheduler<G> {
             self.workers.remove(w);
         }
         let mut back: Vec<(RunId, GameId, Queue)> = Vec::new();
-        for (id, e) in self.games.iter_mut() {
+        let Scheduler { games, tally, .. } = self;
+        for (id, e) in games.iter_mut() {
             if e.lease.as_ref().is_some_and(|(w, _)| gone.contains(w)) {
-                e.lease = None;
+                tally.take(e);
                 back.push((e.run, *id, e.queue));
             }
             e.holders.retain(|w| !gone.contains(w));
@@ -276,7 +281,7 @@ impl<G: Clone> Scheduler<G> {
         }
         e.voted.insert(worker.clone());
         if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
-            e.lease = None;
+            self.tally.take(e);
         }
         let (run, queue, leased) = (e.run, e.queue, e.lease.is_some());
         let waiting = match queue {
@@ -296,12 +301,21 @@ impl<G: Clone> Scheduler<G> {
     /// Forgets the queued games `drop` names (a rolled-back run's
     /// exhibitions of generations that are played again).
     pub fn forget(&mut self, mut drop: impl FnMut(GameId, RunId, &G) -> bool) {
-        self.games.retain(|id, e| !drop(*id, e.run, &e.game));
+        let Scheduler { games, tally, .. } = self;
+        games.retain(|id, e| {
+            let keep = !drop(*id, e.run, &e.game);
+            if !keep {
+                tally.removed(e);
+            }
+            keep
+        });
     }
 
     /// Forgets one queued game.
     pub fn forget_game(&mut self, id: GameId) {
-        self.games.remove(&id);
+        if let Some(e) = self.games.remove(&id) {
+            self.tally.removed(&e);
+        }
     }
 
     pub fn knows(&self, worker: &WorkerId) -> bool {
@@ -357,8 +371,12 @@ impl<G: Clone> Scheduler<G> {
         let mut pending = VecDeque::new();
         for (id, game) in games {
             pending.push_back(id);
-            self.games
-                .insert(id, Entry::new(run, Queue::Tournament, game));
+            if let Some(old) = self
+                .games
+                .insert(id, Entry::new(run, Queue::Tournament, game))
+            {
+                self.tally.removed(&old);
+            }
         }
         self.queued += pending.len() as u64;
         self.runs.insert(
@@ -427,8 +445,14 @@ impl<G: Clone> Scheduler<G> {
     /// games are void (its exhibition games and checks stand).
     pub fn remove_run(&mut self, run: RunId) {
         self.runs.remove(&run);
-        self.games
-            .retain(|_, e| e.run != run || e.queue != Queue::Tournament);
+        let Scheduler { games, tally, .. } = self;
+        games.retain(|_, e| {
+            let keep = e.run != run || e.queue != Queue::Tournament;
+            if !keep {
+                tally.removed(e);
+            }
+            keep
+        });
     }
 
     /// The runs whose current generation has every result in (and that are
@@ -524,7 +548,7 @@ impl<G: Clone> Scheduler<G> {
             .iter()
             .filter_map(|id| {
                 let e = self.games.get_mut(id)?;
-                e.lease = Some((worker.clone(), deadline));
+                self.tally.give(e, worker, deadline);
                 self.earliest = Some(self.earliest.map_or(deadline, |t| t.min(deadline)));
                 e.holders.insert(worker.clone());
                 Some((*id, e.game.clone()))
@@ -649,6 +673,7 @@ impl<G: Clone> Scheduler<G> {
             return None;
         }
         let e = self.games.remove(&game)?;
+        self.tally.removed(&e);
         for other in e.holders.iter().filter(|h| *h != worker) {
             if let Some(w) = self.workers.get_mut(other) {
                 w.cancelled.push(game);
@@ -688,10 +713,11 @@ impl<G: Clone> Scheduler<G> {
         }
         let mut back: Vec<(RunId, GameId, Queue)> = Vec::new();
         let mut earliest: Option<Instant> = None;
-        for (id, e) in self.games.iter_mut() {
+        let Scheduler { games, tally, .. } = self;
+        for (id, e) in games.iter_mut() {
             match &e.lease {
                 Some((_, deadline)) if *deadline <= now => {
-                    if let Some((worker, _)) = e.lease.take() {
+                    if let Some((worker, _)) = tally.take(e) {
                         tracing::info!(game = id.get(), %worker, "lease expired; the game goes back to the queue");
                     }
                     back.push((e.run, *id, e.queue));
@@ -725,7 +751,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// Games leased and not reported.
     pub fn leases_outstanding(&self) -> usize {
-        self.games.values().filter(|e| e.lease.is_some()).count()
+        self.tally.leased
     }
 
     fn live(&self, w: &Worker, now: Instant) -> bool {
@@ -751,14 +777,17 @@ impl<G: Clone> Scheduler<G> {
             .sum::<u64>()
             .max(1);
         let mine = self.workers.get(worker).map_or(1, |w| u64::from(w.threads));
-        let (mut leased, mut held) = (0u64, 0u64);
-        for e in self.games.values() {
-            if let Some((w, _)) = &e.lease {
-                leased += 1;
-                if w == worker {
-                    held += 1;
-                }
-            }
+        let (leased, held) = (self.tally.leased as u64, self.tally.held_by(worker) as u64);
+        #[cfg(debug_assertions)]
+        {
+            // The tally is what counting every game would give.
+            let counted = self.games.values().filter(|e| e.lease.is_some()).count();
+            let mine = self
+                .games
+                .values()
+                .filter(|e| e.lease.as_ref().is_some_and(|(w, _)| w == worker))
+                .count();
+            debug_assert_eq!((leased, held), (counted as u64, mine as u64));
         }
         let waiting: usize = self
             .runs
@@ -808,6 +837,52 @@ impl<G: Clone> Scheduler<G> {
         e.holders.insert(worker.clone());
         self.backups += 1;
         Some((*id, e.game.clone()))
+    }
+}
+
+/// Leases out, in all and by worker ([`Scheduler`]'s `tally`).
+#[derive(Debug, Default)]
+struct Tally {
+    leased: usize,
+    held: HashMap<WorkerId, usize>,
+}
+
+impl Tally {
+    /// `e` is leased to `worker` until `deadline` (a lease it had ends).
+    fn give<G>(&mut self, e: &mut Entry<G>, worker: &WorkerId, deadline: Instant) {
+        self.take(e);
+        e.lease = Some((worker.clone(), deadline));
+        self.leased += 1;
+        *self.held.entry(worker.clone()).or_default() += 1;
+    }
+
+    /// `e`'s lease, if it has one, ends.
+    fn take<G>(&mut self, e: &mut Entry<G>) -> Option<(WorkerId, Instant)> {
+        let lease = e.lease.take()?;
+        self.forget(&lease.0);
+        Some(lease)
+    }
+
+    /// One lease of `worker` ended (its entry is gone or lost the lease).
+    fn forget(&mut self, worker: &WorkerId) {
+        self.leased = self.leased.saturating_sub(1);
+        if let Some(n) = self.held.get_mut(worker) {
+            *n -= 1;
+            if *n == 0 {
+                self.held.remove(worker);
+            }
+        }
+    }
+
+    /// `e` leaves the scheduler: its lease, if any, with it.
+    fn removed<G>(&mut self, e: &Entry<G>) {
+        if let Some((w, _)) = &e.lease {
+            self.forget(w);
+        }
+    }
+
+    fn held_by(&self, worker: &WorkerId) -> usize {
+        self.held.get(worker).copied().unwrap_or(0)
     }
 }
 
@@ -1209,5 +1284,97 @@ mod tests {
             [0],
             "its game comes back first"
         );
+    }
+
+    #[derive(Debug, Clone)]
+    enum Op {
+        Lease(usize, usize),
+        Report(usize, usize),
+        Claim(usize, usize),
+        Wait(u64),
+        Heartbeat(usize),
+        Revoke(usize),
+        Join(usize),
+        Forget(i64),
+        NextGeneration,
+    }
+
+    fn op() -> impl proptest::strategy::Strategy<Value = Op> {
+        use proptest::prelude::*;
+        prop_oneof![
+            4 => (0..4usize, 1..6usize).prop_map(|(w, n)| Op::Lease(w, n)),
+            4 => (0..4usize, 0..8usize).prop_map(|(w, i)| Op::Report(w, i)),
+            1 => (0..4usize, 0..8usize).prop_map(|(w, i)| Op::Claim(w, i)),
+            2 => (1..40u64).prop_map(Op::Wait),
+            1 => (0..4usize).prop_map(Op::Heartbeat),
+            1 => (0..4usize).prop_map(Op::Revoke),
+            1 => (0..4usize).prop_map(Op::Join),
+            1 => (0..12i64).prop_map(Op::Forget),
+            1 => Just(Op::NextGeneration),
+        ]
+    }
+
+    proptest::proptest! {
+        /// Whatever happens to leases (given, reported, claimed, expired,
+        /// lent as copies, their workers revoked or departed, their games
+        /// forgotten or replaced by a new generation), the tally the
+        /// allowance reads is what counting every game gives.
+        #[test]
+        fn the_lease_tally_is_what_counting_the_games_gives(ops in proptest::collection::vec(op(), 1..120)) {
+            let t0 = Instant::now();
+            let names = ["a", "b", "c", "d"];
+            let mut s = scheduler(12, &[("a", 1), ("b", 2), ("c", 1), ("d", 3)], t0);
+            let mut now = t0;
+            let mut next_id = 12;
+            for op in ops {
+                match op {
+                    Op::Lease(i, n) => {
+                        s.lease(&w(names[i]), n, now);
+                    }
+                    Op::Report(i, k) => {
+                        let held: Vec<GameId> = s
+                            .games
+                            .iter()
+                            .filter(|(_, e)| e.holders.contains(&w(names[i])))
+                            .map(|(id, _)| *id)
+                            .collect();
+                        if let Some(game) = held.get(k % held.len().max(1)) {
+                            s.accept(&w(names[i]), *game, now);
+                        }
+                    }
+                    Op::Claim(i, k) => {
+                        let ids: Vec<GameId> = s.games.keys().copied().collect();
+                        if let Some(game) = ids.get(k % ids.len().max(1)) {
+                            s.claim(&w(names[i]), *game);
+                        }
+                    }
+                    Op::Wait(secs) => {
+                        now += Duration::from_secs(secs);
+                        s.expire(now);
+                        s.forget_departed(now);
+                    }
+                    Op::Heartbeat(i) => {
+                        s.heartbeat(&w(names[i]), now);
+                    }
+                    Op::Revoke(i) => s.revoke(&w(names[i])),
+                    Op::Join(i) => s.join(&w(names[i]), 1, Rank::Trusted, now),
+                    Op::Forget(id) => s.forget_game(g(id)),
+                    Op::NextGeneration => {
+                        s.start_generation(RunId::new(1), None, (next_id..next_id + 6).map(|id| (g(id), id)));
+                        next_id += 6;
+                    }
+                }
+                let counted = s.games.values().filter(|e| e.lease.is_some()).count();
+                proptest::prop_assert_eq!(s.tally.leased, counted);
+                for name in names {
+                    let mine = s
+                        .games
+                        .values()
+                        .filter(|e| e.lease.as_ref().is_some_and(|(x, _)| *x == w(name)))
+                        .count();
+                    proptest::prop_assert_eq!(s.tally.held_by(&w(name)), mine);
+                }
+            }
+        }
     }
 }

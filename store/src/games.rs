@@ -308,9 +308,10 @@ pub(crate) async fn store_results(
     Ok(stored)
 }
 
-/// Results written by one statement: at 13 bound parameters a row, well
-/// within SQLite's limit of 250,000 (libsqlite3-sys's bundled build).
-const RESULTS_PER_STATEMENT: usize = 4096;
+/// Results written by one statement: 13 bound parameters a row, within
+/// SQLite's limit of 32,766 a statement (its default, which the bundled
+/// build keeps). A flush of more than 2,520 results in one statement failed.
+const RESULTS_PER_STATEMENT: usize = 2048;
 
 /// Credits each worker with the tournament results of `results` that are
 /// about to be written (their games have none yet), and marks it seen:

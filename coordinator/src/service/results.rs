@@ -534,4 +534,67 @@ mod tests {
         let stored = store.game(game).await.unwrap().unwrap();
         assert!(stored.game.result.is_some(), "the check's mark is stored");
     }
+
+    /// A flush holds as many results as a quarter of a second brings:
+    /// thousands at once, more than one statement may bind (a flush of
+    /// 2,521 tournament results or more failed and was retried forever).
+    /// Each is written once, and each worker is credited with exactly the
+    /// results that were written.
+    #[tokio::test]
+    async fn thousands_of_results_are_stored_at_once_and_credited_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&dir.path().join("many.db")).await.unwrap();
+        let c = Coordinator::load(store.clone(), Duration::from_secs(30))
+            .await
+            .unwrap();
+        let config: RunConfig = serde_json::from_str(
+            r#"{"name": "many", "population": 1000, "generations": 2,
+                "game": {"max_ticks": 50}, "training": {"opponents": 2}}"#,
+        )
+        .unwrap();
+        c.create_run(config).await.unwrap();
+        let a = c.join("a", 1, Rank::Local).await.unwrap();
+        let mut games = Vec::new();
+        while let Some(lease) = c.lease(&a, 10_000).filter(|l| !l.games.is_empty()) {
+            games.extend(lease.games.iter().map(|g| g.id));
+        }
+        let b = c.join("b", 1, Rank::Local).await.unwrap();
+        assert_eq!(games.len(), 4000, "P = 1000, four games each");
+        let team = TeamStats {
+            best_distance: 0.5,
+            stuck: false,
+            saturated: false,
+        };
+        // Three in four from a, the rest from b.
+        let results: Vec<AcceptedResult> = games
+            .iter()
+            .enumerate()
+            .map(|(i, &game)| AcceptedResult {
+                game,
+                worker: if i % 4 == 3 { b.clone() } else { a.clone() },
+                outcome: Outcome {
+                    winner: Winner::Green,
+                    ticks: 50,
+                    red: team,
+                    green: team,
+                },
+                verified: false,
+                kind: GameKind::Tournament,
+                replay: None,
+            })
+            .collect();
+        let stored = store.store_results(&results).await.unwrap();
+        assert_eq!(stored.count, 4000);
+        // Written again (a retry after a commit whose answer was lost):
+        // nothing is written or credited twice.
+        assert_eq!(store.store_results(&results).await.unwrap().count, 0);
+        let credited: std::collections::HashMap<WorkerId, i64> = store
+            .workers()
+            .await
+            .unwrap()
+            .into_iter()
+            .map(|w| (w.id, w.games))
+            .collect();
+        assert_eq!((credited[&a], credited[&b]), (3000, 1000));
+    }
 }
