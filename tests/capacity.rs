@@ -134,7 +134,7 @@ struct Counters {
 
 /// Reports a worker keeps in flight, as a real worker does: the
 /// coordinator answers a report once its results are stored, at most
-/// `RESULT_FLUSH` (250 ms) later, and the worker leases and plays on.
+/// `RESULT_FLUSH` (25 ms) later, and the worker leases and plays on.
 const IN_FLIGHT: usize = 8;
 
 /// One simulated worker: leases until `done`, answering every game from

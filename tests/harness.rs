@@ -452,3 +452,40 @@ pub fn seconds_of_day(stamp: &serde_json::Value) -> f64 {
         + p.get(1).copied().unwrap_or(0.0) * 60.0
         + p.get(2).copied().unwrap_or(0.0)
 }
+
+/// Plays a leased game honestly, as a worker does, with the networks of
+/// the genomes it names (by id), and gives the result as a worker reports
+/// it (with the replay, if the game asked for one).
+pub fn play(
+    spec: &proto::v1::GameSpec,
+    nets: &std::collections::HashMap<String, neural::Network>,
+) -> proto::v1::GameResult {
+    use arena::{Controller, Game, World};
+    let world = World::from_spec(&spec.world_spec().expect("a world")).expect("a world");
+    let config = spec.game_config().expect("a game");
+    let controller = |h: &str| {
+        if h == proto::KB {
+            Controller::KnowledgeBased
+        } else {
+            Controller::Network(&nets[h])
+        }
+    };
+    let game = Game::new(
+        &world,
+        &config,
+        controller(&spec.red),
+        controller(&spec.green),
+        spec.seed,
+    )
+    .expect("a game");
+    if spec.record_replay {
+        let (outcome, replay) = game.run_with_replay(Some(spec.sensor_robot as usize));
+        proto::v1::GameResult::from_outcome(
+            spec.game_id,
+            &outcome,
+            serde_json::to_vec(&replay).expect("a replay"),
+        )
+    } else {
+        proto::v1::GameResult::from_outcome(spec.game_id, &game.run(), Vec::new())
+    }
+}

@@ -5,7 +5,6 @@
 //! in-process (`evolution::Run`), and each liar that lied must end
 //! quarantined.
 
-use arena::{Controller, Game, World};
 use e2e::*;
 use neural::Network;
 use proto::v1;
@@ -58,33 +57,6 @@ fn flip(winner: i32) -> i32 {
     match v1::Winner::try_from(winner) {
         Ok(v1::Winner::Red) => v1::Winner::Green as i32,
         _ => v1::Winner::Red as i32,
-    }
-}
-
-/// Plays `spec` honestly.
-fn play(spec: &v1::GameSpec, nets: &HashMap<String, Network>) -> v1::GameResult {
-    let world = World::from_spec(&spec.world_spec().unwrap()).unwrap();
-    let config = spec.game_config().unwrap();
-    let controller = |h: &str| {
-        if h == proto::KB {
-            Controller::KnowledgeBased
-        } else {
-            Controller::Network(&nets[h])
-        }
-    };
-    let game = Game::new(
-        &world,
-        &config,
-        controller(&spec.red),
-        controller(&spec.green),
-        spec.seed,
-    )
-    .unwrap();
-    if spec.record_replay {
-        let (outcome, replay) = game.run_with_replay(Some(spec.sensor_robot as usize));
-        v1::GameResult::from_outcome(spec.game_id, &outcome, serde_json::to_vec(&replay).unwrap())
-    } else {
-        v1::GameResult::from_outcome(spec.game_id, &game.run(), Vec::new())
     }
 }
 

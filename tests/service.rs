@@ -882,3 +882,103 @@ fn workers_reach_a_tls_coordinator_and_a_wrong_ca_is_refused() {
         .unwrap_or_else(|| panic!("the TLS worker never joined: {workers}"));
     assert!(over_tls["games"].as_i64().unwrap() > 0, "{workers}");
 }
+
+/// A result acknowledged to a worker is committed: a worker's report is
+/// answered, the coordinator is SIGKILLed at once, and after a restart
+/// every game the answer counted has that worker's result in the store
+/// (none is played again).
+#[test]
+fn a_result_acknowledged_survives_a_kill_right_after_the_ack() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write_config(dir.path());
+    let db = dir.path().join("ack.db");
+    let ports = Ports::new();
+    let log = dir.path().join("ack.log");
+    // No worker of its own: only this test's worker plays. It holds the
+    // operator's token, so its word counts at once.
+    let args = [
+        "--run-config",
+        &config,
+        "--local-workers",
+        "0",
+        "--token",
+        "ack-token",
+    ];
+    let mut coordinator = start_coordinator(&db, &ports, &args, &log);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let (reported, accepted) = rt.block_on(async {
+        let channel = tonic::transport::Endpoint::from_shared(ports.grpc_url())
+            .unwrap()
+            .connect()
+            .await
+            .unwrap();
+        let token: tonic::metadata::MetadataValue<_> = "Bearer ack-token".parse().unwrap();
+        let mut client =
+            proto::SchedulerClient::with_interceptor(channel, move |mut req: tonic::Request<()>| {
+                req.metadata_mut().insert("authorization", token.clone());
+                Ok(req)
+            })
+            .max_decoding_message_size(proto::MAX_MESSAGE_BYTES);
+        let id = client
+            .join(proto::v1::JoinRequest {
+                name: "acked".into(),
+                threads: 1,
+                version: proto::RELEASE.into(),
+                protocol: proto::PROTOCOL,
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .worker_id;
+        let lease = client
+            .lease(proto::v1::LeaseRequest {
+                worker_id: id.clone(),
+                max_games: 8,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(!lease.games.is_empty(), "games to play");
+        let nets: std::collections::HashMap<String, neural::Network> = lease
+            .genomes
+            .into_iter()
+            .map(|b| {
+                let genome = b.genome.unwrap().to_genome().unwrap();
+                (b.hash, neural::Network::new(&genome))
+            })
+            .collect();
+        let results: Vec<proto::v1::GameResult> =
+            lease.games.iter().map(|spec| play(spec, &nets)).collect();
+        let reply = client
+            .report(proto::v1::ReportRequest {
+                worker_id: id,
+                results: results.clone(),
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        (results, reply.accepted)
+    });
+    // Killed the moment the answer arrived.
+    coordinator.kill();
+    assert_eq!(accepted as usize, reported.len(), "every result counted");
+    let _again = start_coordinator(&db, &ports, &args, &log);
+    let stored: Vec<serde_json::Value> = json(ports.http, "/api/runs/1/games?generation=0")
+        .as_array()
+        .cloned()
+        .unwrap_or_default();
+    for r in &reported {
+        let outcome = r.claimed_outcome().unwrap();
+        let game = stored
+            .iter()
+            .find(|g| g["id"] == r.game_id)
+            .unwrap_or_else(|| panic!("game {} is stored", r.game_id));
+        let kept: Option<arena::Outcome> = serde_json::from_value(game["result"].clone()).ok();
+        assert_eq!(
+            kept,
+            Some(outcome),
+            "game {}: the result acknowledged is the one stored",
+            r.game_id
+        );
+    }
+}

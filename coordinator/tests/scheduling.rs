@@ -6,7 +6,7 @@ use coordinator::game::GenomeId;
 use coordinator::game::{Player, WorkerId};
 use coordinator::scheduler::Rank;
 use coordinator::service::{
-    Assignment, Clock, Coordinator, ManualClock, Reported, Verdict, Verification,
+    Assignment, Clock, Coordinator, ManualClock, RESULT_FLUSH, Reported, Verdict, Verification,
 };
 use coordinator::store::Store;
 use evolution::RunConfig;
@@ -39,7 +39,7 @@ async fn coordinator(
 
 /// `worker` reports `results` and waits for its answer, moving the clock
 /// on to the short waits the engine makes meanwhile (the flush that stores
-/// results together, 250 ms), so that no test waits it out in real time;
+/// results together, `RESULT_FLUSH`), so that no test waits it out in real time;
 /// never as far as a lease's end.
 async fn report(
     c: &std::sync::Arc<Coordinator>,
@@ -306,8 +306,7 @@ async fn an_idle_worker_is_lent_a_copy_and_the_first_result_settles_it() {
 
 /// The engine waits on the clock it is given: a result that counts is
 /// answered once the flush that stores it with others has run, which is
-/// due `RESULT_FLUSH` (250 ms) after it came in, on that clock, and not
-/// before.
+/// due `RESULT_FLUSH` after it came in, on that clock, and not before.
 #[tokio::test]
 async fn a_result_is_answered_when_the_flush_on_the_engines_clock_has_stored_it() {
     let (c, store, _dir, clock) = coordinator(Duration::from_secs(30)).await;
@@ -319,16 +318,13 @@ async fn a_result_is_answered_when_the_flush_on_the_engines_clock_has_stored_it(
         let (c, a, result) = (c.clone(), a.clone(), result_of(&game, Winner::Red));
         async move { c.report(&a, &[result]).await.unwrap() }
     });
-    // The flush is due 250 ms on, and until the clock gets there nothing
-    // is stored or answered.
-    assert_eq!(
-        clock.until_sleeping().await,
-        vec![start + Duration::from_millis(250)]
-    );
+    // The flush is due RESULT_FLUSH on, and until the clock gets there
+    // nothing is stored or answered.
+    assert_eq!(clock.until_sleeping().await, vec![start + RESULT_FLUSH]);
     assert!(!answer.is_finished());
     let waiting = store.game(game.id).await.unwrap().unwrap();
     assert!(waiting.game.result.is_none(), "{waiting:?}");
-    clock.advance(Duration::from_millis(250));
+    clock.advance(RESULT_FLUSH);
     assert_eq!(answer.await.unwrap(), vec![Verdict::Committed]);
     let stored = store.game(game.id).await.unwrap().unwrap();
     assert!(stored.game.result.is_some(), "{stored:?}");

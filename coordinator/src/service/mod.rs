@@ -360,7 +360,11 @@ pub struct Coordinator {
 /// generation's close stores those in hand at once). A worker does not wait
 /// for its reports' replies, so this costs it nothing; a coordinator killed
 /// loses at most this much of unacknowledged work, which is played again.
-const RESULT_FLUSH: Duration = Duration::from_millis(250);
+/// A flush is one transaction of a few statements (of lengths prepared
+/// once), so 40 a second cost little; a report is answered within about
+/// this long (it was 250 ms, which alone kept a report's answer from
+/// ever coming within 100 ms).
+pub const RESULT_FLUSH: Duration = Duration::from_millis(25);
 
 impl Coordinator {
     /// Loads every unfinished run from the store (verification as by
