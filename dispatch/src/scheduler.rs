@@ -144,6 +144,11 @@ pub struct Scheduler<G> {
     /// The leases out, in all and by worker: kept as leases are given and
     /// taken back, so that a lease's allowance does not count every game.
     tally: Tally,
+    /// The threads of the live workers, counted at the time given: counted
+    /// again once the time has moved on by [`LIVE_RECOUNT`], or at once
+    /// when a worker joins, leaves or is heard from after a silence (a
+    /// lease's allowance read it by counting every worker).
+    live_threads: Option<(Instant, u64)>,
 }
 
 impl<G: Clone> Scheduler<G> {
@@ -161,11 +166,13 @@ impl<G: Clone> Scheduler<G> {
             backups: 0,
             queued: 0,
             tally: Tally::default(),
+            live_threads: None,
         }
     }
 
     /// A worker joins, playing `threads` games at once.
     pub fn join(&mut self, worker: &WorkerId, threads: u32, rank: Rank, now: Instant) {
+        self.live_threads = None;
         self.workers.insert(
             worker.clone(),
             Worker {
@@ -248,6 +255,7 @@ impl<G: Clone> Scheduler<G> {
     /// they hold no game and no copy, and (`votes`) their held results no
     /// longer keep a game from them.
     fn drop_workers(&mut self, gone: &HashSet<WorkerId>, votes: bool) {
+        self.live_threads = None;
         for w in gone {
             self.workers.remove(w);
         }
@@ -325,8 +333,13 @@ impl<G: Clone> Scheduler<G> {
     /// `worker` was heard from (its leases are not extended: that is
     /// [`Scheduler::heartbeat`]). `false` if it is unknown.
     pub fn seen(&mut self, worker: &WorkerId, now: Instant) -> bool {
+        let lease = self.lease;
         match self.workers.get_mut(worker) {
             Some(w) => {
+                if !live_at(w, lease, now) {
+                    // Back after a silence: it counts among the live again.
+                    self.live_threads = None;
+                }
                 w.seen = now;
                 true
             }
@@ -342,9 +355,8 @@ impl<G: Clone> Scheduler<G> {
     /// A sign of life: every lease `worker` holds runs for another full
     /// lease length. `false` if the worker is unknown.
     pub fn heartbeat(&mut self, worker: &WorkerId, now: Instant) -> bool {
-        match self.workers.get_mut(worker) {
-            Some(w) => w.seen = now,
-            None => return false,
+        if !self.seen(worker, now) {
+            return false;
         }
         let deadline = now + self.lease;
         for e in self.games.values_mut() {
@@ -755,8 +767,27 @@ impl<G: Clone> Scheduler<G> {
     }
 
     fn live(&self, w: &Worker, now: Instant) -> bool {
-        now.checked_sub(self.lease)
-            .is_none_or(|cutoff| w.seen > cutoff)
+        live_at(w, self.lease, now)
+    }
+
+    /// The threads of the workers live at `now` (at least 1), recounted at
+    /// most every [`LIVE_RECOUNT`] unless a worker came or went.
+    fn live_threads(&mut self, now: Instant) -> u64 {
+        if let Some((at, threads)) = self.live_threads {
+            if now >= at && now.saturating_duration_since(at) < LIVE_RECOUNT {
+                return threads;
+            }
+        }
+        let cutoff = now.checked_sub(self.lease);
+        let threads = self
+            .workers
+            .values()
+            .filter(|w| cutoff.is_none_or(|c| w.seen > c))
+            .map(|w| u64::from(w.threads))
+            .sum::<u64>()
+            .max(1);
+        self.live_threads = Some((now, threads));
+        threads
     }
 
     /// How many games `worker` may lease now, and how many it holds.
@@ -768,14 +799,8 @@ impl<G: Clone> Scheduler<G> {
     /// ones one at a time), and no worker holds more than its share, by
     /// threads, of the games left, leased or not (a batch it has not started
     /// is a batch another worker cannot play).
-    fn allowance(&self, worker: &WorkerId, now: Instant) -> (usize, usize) {
-        let total_threads: u64 = self
-            .workers
-            .values()
-            .filter(|w| self.live(w, now))
-            .map(|w| u64::from(w.threads))
-            .sum::<u64>()
-            .max(1);
+    fn allowance(&mut self, worker: &WorkerId, now: Instant) -> (usize, usize) {
+        let total_threads = self.live_threads(now);
         let mine = self.workers.get(worker).map_or(1, |w| u64::from(w.threads));
         let (leased, held) = (self.tally.leased as u64, self.tally.held_by(worker) as u64);
         #[cfg(debug_assertions)]
@@ -885,6 +910,15 @@ impl Tally {
         self.held.get(worker).copied().unwrap_or(0)
     }
 }
+
+/// Whether `w` was heard from within a lease length of `now`.
+fn live_at(w: &Worker, lease: Duration, now: Instant) -> bool {
+    now.checked_sub(lease).is_none_or(|cutoff| w.seen > cutoff)
+}
+
+/// How stale the count of live workers' threads may be (it sizes batches:
+/// a worker gone silent a moment ago still counts until the next recount).
+const LIVE_RECOUNT: Duration = Duration::from_millis(10);
 
 impl<G> Entry<G> {
     fn new(run: RunId, queue: Queue, game: G) -> Entry<G> {
