@@ -267,6 +267,9 @@ fn load(
     if trusted {
         args.extend(["--trust-after", "0"]);
     }
+    // EVOCTF_CAPACITY_ASYNC_THREADS: the coordinator's --async-threads.
+    let threads = std::env::var("EVOCTF_CAPACITY_ASYNC_THREADS").unwrap_or_else(|_| "1".into());
+    args.extend(["--async-threads", &threads]);
     let coordinator = start_coordinator(&dir.join(format!("{name}.db")), &ports, &args, &log);
     let counters = Arc::new(Counters::default());
     let done = Arc::new(AtomicBool::new(false));

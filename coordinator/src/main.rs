@@ -52,6 +52,13 @@ struct Cli {
     /// (default: one per CPU; 0 for none).
     #[arg(long, env = "EVOCTF_LOCAL_WORKERS", value_name = "N")]
     local_workers: Option<usize>,
+    /// Threads that serve the workers, the API and the store (default 1:
+    /// the cores are for the games of the local workers). A coordinator
+    /// with many remote workers and no local ones can use more
+    /// (docs/BENCHMARKS.md, "Coordinator capacity").
+    #[arg(long, env = "EVOCTF_ASYNC_THREADS", value_name = "N", default_value_t = 1,
+          value_parser = clap::value_parser!(u16).range(1..=1024))]
+    async_threads: u16,
     /// Do not start the default experiment when the database has no run
     /// (in the environment: 1, true, yes or on; 0, false, no or off).
     #[arg(
@@ -190,9 +197,15 @@ fn main() -> Result<()> {
     // One async thread is plenty for the protocol, the store and HTTP, and
     // a single-threaded runtime wakes no other thread to run a task; the
     // cores are for the games (local workers play on their game threads).
-    let runtime = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
+    let runtime = match cli.async_threads {
+        1 => tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?,
+        n => tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(usize::from(n))
+            .enable_all()
+            .build()?,
+    };
     if let Some(Command::Workers(command)) = cli.command.take() {
         return runtime.block_on(workers_command(&cli.db, command));
     }
@@ -333,9 +346,8 @@ async fn run(cli: Cli) -> Result<()> {
     let (stop, stopped) = tokio::sync::watch::channel(false);
 
     // gRPC for workers.
-    let grpc_listener = tokio::net::TcpListener::bind(cli.grpc)
-        .await
-        .with_context(|| format!("cannot listen on {} (gRPC)", cli.grpc))?;
+    let grpc_listener =
+        listen(cli.grpc).with_context(|| format!("cannot listen on {} (gRPC)", cli.grpc))?;
     let grpc_addr = grpc_listener.local_addr()?;
     let server = proto::SchedulerServer::new(SchedulerService {
         coordinator: coordinator.clone(),
@@ -477,6 +489,26 @@ type GrpcService = tonic::service::interceptor::InterceptedService<
 >;
 
 /// Serves the worker protocol on `listener` until `stop` changes.
+/// Connections a listener holds before they are accepted. A thousand
+/// workers that start at once connect at once: with tokio's 1,024 the
+/// queue overflowed while the one async thread was busy, and the kernel
+/// reset the connections it had dropped (the capacity bench's joins at
+/// 1,024 connections). The kernel caps it at `net.core.somaxconn`.
+const LISTEN_BACKLOG: u32 = 8192;
+
+/// A listening socket on `addr` with [`LISTEN_BACKLOG`].
+fn listen(addr: SocketAddr) -> std::io::Result<tokio::net::TcpListener> {
+    let socket = match addr {
+        SocketAddr::V4(_) => tokio::net::TcpSocket::new_v4()?,
+        SocketAddr::V6(_) => tokio::net::TcpSocket::new_v6()?,
+    };
+    // As std's and tokio's bind do: a restarted coordinator need not wait
+    // out its old connections' TIME_WAIT.
+    socket.set_reuseaddr(true)?;
+    socket.bind(addr)?;
+    socket.listen(LISTEN_BACKLOG)
+}
+
 async fn serve_grpc(
     mut builder: tonic::transport::Server,
     service: GrpcService,
