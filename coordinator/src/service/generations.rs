@@ -447,17 +447,26 @@ impl Coordinator {
             .get(stats.champion)
             .or_broken(|| "the champion is not in the population".into())?
             .clone();
-        let next = (g + 1 < config.generations).then(|| {
-            // Ancestor elitism: the fittest of generation (g + 1) − 2.
-            cycle::next_generation(
-                config.seed,
-                g,
-                population,
-                &fitness,
-                &config.mutation,
-                current.ancestor.as_ref().map(|m| &*m.genome),
+        // Breeding (mutation, then each offspring hashed and encoded for
+        // the store) is the close's computation: on a blocking thread, so
+        // that the async thread serves the workers meanwhile.
+        let next = if g + 1 < config.generations {
+            let (config, population, fitness, ancestor) = (
+                config.clone(),
+                population.clone(),
+                fitness.clone(),
+                current.ancestor.clone(),
+            );
+            Some(
+                tokio::task::spawn_blocking(move || {
+                    breed(&config, g, &population, &fitness, ancestor.as_ref())
+                })
+                .await
+                .map_err(|e| EngineError::Broken(format!("breeding generation {g}: {e}")))?,
             )
-        });
+        } else {
+            None
+        };
         let elapsed = self.clock.now().saturating_duration_since(started);
         let bred = self.clock.now().saturating_duration_since(closing);
         let exhibitions = {
@@ -472,26 +481,7 @@ impl Coordinator {
             exhibitions: &exhibitions,
         };
         match next {
-            Some(next) => {
-                // Only offspring are new: survivors and the ancestor are
-                // stored already.
-                let mut offspring = Vec::new();
-                let mut members = Vec::with_capacity(next.len());
-                for (origin, genome) in next {
-                    members.push(match (origin, &current.ancestor) {
-                        (Origin::Survivor(i), _) => population[i].clone(),
-                        (Origin::Ancestor, Some(a)) => a.clone(),
-                        (origin, _) => {
-                            let parent = match origin {
-                                Origin::Offspring(i) => Some(i),
-                                _ => None,
-                            };
-                            let member = Member::bred(genome);
-                            offspring.push(member.to_store(parent.map(|i| &population[i])));
-                            member
-                        }
-                    });
-                }
+            Some((members, offspring)) => {
                 // The hall of fame of g + 1: what it keeps of this one's,
                 // and this generation's champion if it joins.
                 let hall: Vec<(u32, Member)> = cycle::hall_generations(&config, g + 1)
@@ -595,6 +585,45 @@ impl Coordinator {
         }
         Ok(())
     }
+}
+
+/// Generation `g + 1` bred from generation `g` (`population` with its
+/// `fitness`; ancestor elitism keeps the fittest of generation `g − 1`),
+/// and its offspring as the store takes them: only offspring are new
+/// (survivors and the ancestor are stored already).
+fn breed(
+    config: &RunConfig,
+    g: u32,
+    population: &[Member],
+    fitness: &[f64],
+    ancestor: Option<&Member>,
+) -> (Vec<Member>, Vec<NewGenome>) {
+    let next = cycle::next_generation(
+        config.seed,
+        g,
+        population,
+        fitness,
+        &config.mutation,
+        ancestor.map(|m| &*m.genome),
+    );
+    let mut offspring = Vec::new();
+    let mut members = Vec::with_capacity(next.len());
+    for (origin, genome) in next {
+        members.push(match (origin, ancestor) {
+            (Origin::Survivor(i), _) => population[i].clone(),
+            (Origin::Ancestor, Some(a)) => a.clone(),
+            (origin, _) => {
+                let parent = match origin {
+                    Origin::Offspring(i) => Some(i),
+                    _ => None,
+                };
+                let member = Member::bred(genome);
+                offspring.push(member.to_store(parent.map(|i| &population[i])));
+                member
+            }
+        });
+    }
+    (members, offspring)
 }
 
 /// The exhibition games of generation `g` (`evolution::exhibition`) with
