@@ -488,7 +488,6 @@ type GrpcService = tonic::service::interceptor::InterceptedService<
     coordinator::grpc::Auth,
 >;
 
-/// Serves the worker protocol on `listener` until `stop` changes.
 /// Connections a listener holds before they are accepted. A thousand
 /// workers that start at once connect at once: with tokio's 1,024 the
 /// queue overflowed while the one async thread was busy, and the kernel
@@ -509,6 +508,7 @@ fn listen(addr: SocketAddr) -> std::io::Result<tokio::net::TcpListener> {
     socket.listen(LISTEN_BACKLOG)
 }
 
+/// Serves the worker protocol on `listener` until `stop` changes.
 async fn serve_grpc(
     mut builder: tonic::transport::Server,
     service: GrpcService,

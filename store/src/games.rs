@@ -260,7 +260,7 @@ pub(crate) async fn store_results(
         .iter()
         .zip(replays.iter().map(Option::as_deref))
         .partition(|(r, _)| r.kind.is_tournament());
-    // In statements within SQLite's limit of bound parameters (13 a row),
+    // In statements within SQLite's limit of bound parameters (12 a row),
     // of lengths that are prepared once.
     for chunk in crate::batches(&tournament, RESULTS_PER_STATEMENT) {
         credit_workers(tx, chunk).await?;
@@ -279,10 +279,15 @@ pub(crate) async fn store_results(
         generation: i64,
         purpose: i64,
     }
-    let written: Vec<Written> = update_results(exhibition.into_iter(), true)
-        .build_query_as()
-        .fetch_all(&mut *tx)
-        .await?;
+    let mut written: Vec<Written> = Vec::with_capacity(exhibition.len());
+    for chunk in crate::batches(&exhibition, RESULTS_PER_STATEMENT) {
+        written.extend(
+            update_results(chunk.iter().copied(), true)
+                .build_query_as::<Written>()
+                .fetch_all(&mut *tx)
+                .await?,
+        );
+    }
     stored.count += written.len() as u64;
     let mut measured = std::collections::BTreeSet::new();
     for Written {
@@ -308,9 +313,9 @@ pub(crate) async fn store_results(
     Ok(stored)
 }
 
-/// Results written by one statement: 13 bound parameters a row, within
+/// Results written by one statement: 12 bound parameters a row, within
 /// SQLite's limit of 32,766 a statement (its default, which the bundled
-/// build keeps). A flush of more than 2,520 results in one statement failed.
+/// build keeps). A flush of more than 2,730 results in one statement failed.
 const RESULTS_PER_STATEMENT: usize = 2048;
 
 /// Credits each worker with the tournament results of `results` that are

@@ -366,6 +366,52 @@ pub struct Coordinator {
 /// ever coming within 100 ms).
 pub const RESULT_FLUSH: Duration = Duration::from_millis(25);
 
+/// A long poll's place in `State::waiting`, given up when the poll ends in
+/// any way (a worker that hangs up drops its call mid-wait): the entry goes
+/// with the last poll of its worker.
+struct Waiting<'a> {
+    coordinator: &'a Coordinator,
+    worker: WorkerId,
+    notify: Option<Arc<Notify>>,
+}
+
+impl<'a> Waiting<'a> {
+    fn new(coordinator: &'a Coordinator, worker: &WorkerId) -> Waiting<'a> {
+        let notify = coordinator
+            .lock()
+            .waiting
+            .entry(worker.clone())
+            .or_default()
+            .clone();
+        Waiting {
+            coordinator,
+            worker: worker.clone(),
+            notify: Some(notify),
+        }
+    }
+
+    /// Woken when this worker's share frees (see `State::waiting`); made
+    /// at once, so that a wake-up after this call is not missed.
+    fn notified(&self) -> Option<tokio::sync::futures::Notified<'_>> {
+        self.notify.as_deref().map(Notify::notified)
+    }
+}
+
+impl Drop for Waiting<'_> {
+    fn drop(&mut self) {
+        let mut s = self.coordinator.lock();
+        // Let go of this poll's share under the lock, so that of two polls
+        // ending at once the second sees the first gone.
+        if let Some(notify) = self.notify.take() {
+            // The map's and this poll's: no other poll of this worker waits.
+            if Arc::strong_count(&notify) == 2 {
+                s.waiting.remove(&self.worker);
+            }
+            drop(notify);
+        }
+    }
+}
+
 impl Coordinator {
     /// Loads every unfinished run from the store (verification as by
     /// default).
@@ -769,15 +815,10 @@ impl Coordinator {
         wait: Duration,
     ) -> Option<Lease> {
         let deadline = self.clock.now() + wait;
-        let mine = self
-            .lock()
-            .waiting
-            .entry(worker.clone())
-            .or_default()
-            .clone();
+        let waiting = Waiting::new(self, worker);
         let lease = loop {
             let ready = self.available.notified();
-            let own = mine.notified();
+            let own = waiting.notified();
             let Some(lease) = self.lease(worker, max) else {
                 break None;
             };
@@ -798,16 +839,17 @@ impl Coordinator {
             let woken = async {
                 tokio::select! {
                     () = ready => {}
-                    () = own => {}
+                    () = async {
+                        match own {
+                            Some(own) => own.await,
+                            None => std::future::pending().await,
+                        }
+                    } => {}
                 }
             };
             clock::timeout_at(&*self.clock, until, woken).await;
         };
-        let mut s = self.lock();
-        // The map's and this call's: no other poll of this worker waits.
-        if Arc::strong_count(&mine) == 2 {
-            s.waiting.remove(worker);
-        }
+        drop(waiting);
         lease
     }
 

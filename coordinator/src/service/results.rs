@@ -537,7 +537,7 @@ mod tests {
 
     /// A flush holds as many results as a quarter of a second brings:
     /// thousands at once, more than one statement may bind (a flush of
-    /// 2,521 tournament results or more failed and was retried forever).
+    /// 2,731 tournament results or more failed and was retried forever).
     /// Each is written once, and each worker is credited with exactly the
     /// results that were written.
     #[tokio::test]
@@ -596,5 +596,45 @@ mod tests {
             .map(|w| (w.id, w.games))
             .collect();
         assert_eq!((credited[&a], credited[&b]), (3000, 1000));
+    }
+
+    /// A long poll that ends any way, also cut off mid-wait (a worker that
+    /// hangs up), takes its place among the waiting with it: workers that
+    /// come and go leave nothing behind.
+    #[tokio::test]
+    async fn a_long_poll_given_up_leaves_nothing_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&dir.path().join("poll.db")).await.unwrap();
+        let c = Arc::new(
+            Coordinator::load(store, Duration::from_secs(30))
+                .await
+                .unwrap(),
+        );
+        let config: RunConfig = serde_json::from_str(
+            r#"{"name": "poll", "population": 4, "generations": 2, "game": {"max_ticks": 50}}"#,
+        )
+        .unwrap();
+        let run = c.create_run(config).await.unwrap();
+        // Nothing to lease: the poll waits.
+        c.set_paused(run, true).await.unwrap();
+        let w = c.join("w", 1, Rank::Local).await.unwrap();
+        let polls: Vec<_> = (0..3)
+            .map(|_| {
+                let (c, w) = (c.clone(), w.clone());
+                tokio::spawn(async move { c.lease_or_wait(&w, 4, Duration::from_secs(600)).await })
+            })
+            .collect();
+        tokio::time::timeout(Duration::from_secs(10), async {
+            while c.lock().waiting.get(&w).map_or(0, Arc::strong_count) < 4 {
+                tokio::task::yield_now().await;
+            }
+        })
+        .await
+        .expect("the three polls wait");
+        for poll in polls {
+            poll.abort();
+            assert!(poll.await.unwrap_err().is_cancelled());
+        }
+        assert!(c.lock().waiting.is_empty(), "{:?}", c.lock().waiting);
     }
 }
