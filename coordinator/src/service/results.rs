@@ -624,13 +624,14 @@ mod tests {
                 tokio::spawn(async move { c.lease_or_wait(&w, 4, Duration::from_secs(600)).await })
             })
             .collect();
-        tokio::time::timeout(Duration::from_secs(10), async {
-            while c.lock().waiting.get(&w).map_or(0, Arc::strong_count) < 4 {
-                tokio::task::yield_now().await;
-            }
-        })
-        .await
-        .expect("the three polls wait");
+        // (The engine's code reads no timer but its clock's: a bound on
+        // the yields instead of a timeout.)
+        let mut yields = 0;
+        while c.lock().waiting.get(&w).map_or(0, Arc::strong_count) < 4 {
+            yields += 1;
+            assert!(yields < 1_000_000, "the three polls wait");
+            tokio::task::yield_now().await;
+        }
         for poll in polls {
             poll.abort();
             assert!(poll.await.unwrap_err().is_cancelled());
