@@ -351,8 +351,11 @@ fn a_thousand_workers_that_come_and_go_change_no_result() {
         let mut marks = vec![cpu_results()];
         let mut seed = 23_u64;
         let mut churned = false;
+        // A look every 100 ms (the run takes seconds: the windows of the
+        // CPU figures must start and end with their generations), and 5 %
+        // of the crowd replaced every second, 5 of them each look.
         loop {
-            tokio::time::sleep(Duration::from_secs(1)).await;
+            tokio::time::sleep(Duration::from_millis(100)).await;
             let done = generations_done(ports.http, 1).unwrap_or(0);
             if done >= 8 {
                 break;
@@ -366,7 +369,7 @@ fn a_thousand_workers_that_come_and_go_change_no_result() {
                     marks.push(cpu_results());
                     churned = true;
                 }
-                for _ in 0..50 {
+                for _ in 0..5 {
                     let k = (splitmix(&mut seed) % crowd.len() as u64) as usize;
                     crowd[k].abort();
                     crowd[k] = spawn(next);
