@@ -59,14 +59,36 @@ fn observed() -> Observed {
     wait_for(Duration::from_secs(240), || {
         generations_done(ports.http, 1) == Some(4)
     });
-    // The last results are answered once stored, and the worker counts a
-    // report when it sends it: by the time the run is finished, it has.
-    let worker = http_get(metrics_port, "/metrics").unwrap_or_else(|e| {
-        panic!(
-            "the worker serves no metrics ({e}); log:\n{}",
-            std::fs::read_to_string(&log).unwrap_or_default()
-        )
-    });
+    // The worker counts a report when it sends it; a game it played as the
+    // run finished (a replay, a check) may still be on its way: wait for
+    // every game it played to be reported.
+    let read = || {
+        http_get(metrics_port, "/metrics").unwrap_or_else(|e| {
+            panic!(
+                "the worker serves no metrics ({e}); log:\n{}",
+                std::fs::read_to_string(&log).unwrap_or_default()
+            )
+        })
+    };
+    let played = |text: &str| -> f64 {
+        ["red", "green", "draw"]
+            .iter()
+            .map(|w| {
+                metric_in(
+                    text,
+                    &format!("evoctf_worker_games_total{{winner=\"{w}\"}}"),
+                )
+            })
+            .sum()
+    };
+    let mut worker = read();
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while metric_in(&worker, "evoctf_worker_results_reported_total") < played(&worker)
+        && std::time::Instant::now() < deadline
+    {
+        std::thread::sleep(Duration::from_millis(50));
+        worker = read();
+    }
     let coordinator = http_get(ports.http, "/metrics").unwrap();
     Observed {
         coordinator,
