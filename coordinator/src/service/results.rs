@@ -472,6 +472,28 @@ mod tests {
     use super::*;
     use arena::{TeamStats, Winner};
 
+    /// An unverified tournament result of a 50-tick game won by `winner`.
+    fn tournament_result(game: GameId, worker: &WorkerId, winner: Winner) -> AcceptedResult {
+        let team = TeamStats {
+            best_distance: 0.5,
+            stuck: false,
+            saturated: false,
+        };
+        AcceptedResult {
+            game,
+            worker: worker.clone(),
+            outcome: Outcome {
+                winner,
+                ticks: 50,
+                red: team,
+                green: team,
+            },
+            verified: false,
+            kind: GameKind::Tournament,
+            replay: None,
+        }
+    }
+
     /// A check can agree with a result while that result is being written:
     /// the copy written is unmarked, the one in memory marked. The store
     /// ends with the mark all the same. (The interleaving is made here by
@@ -492,24 +514,7 @@ mod tests {
         c.create_run(config).await.unwrap();
         let worker = c.join("w", 1, Rank::Local).await.unwrap();
         let game = c.lease(&worker, 1).unwrap().games[0].id;
-        let team = TeamStats {
-            best_distance: 0.5,
-            stuck: false,
-            saturated: false,
-        };
-        let result = AcceptedResult {
-            game,
-            worker: worker.clone(),
-            outcome: Outcome {
-                winner: Winner::Red,
-                ticks: 50,
-                red: team,
-                green: team,
-            },
-            verified: false,
-            kind: GameKind::Tournament,
-            replay: None,
-        };
+        let result = tournament_result(game, &worker, Winner::Red);
         {
             let mut s = c.lock();
             s.accepted_seq += 1;
@@ -560,27 +565,12 @@ mod tests {
         }
         let b = c.join("b", 1, Rank::Local).await.unwrap();
         assert_eq!(games.len(), 4000, "P = 1000, four games each");
-        let team = TeamStats {
-            best_distance: 0.5,
-            stuck: false,
-            saturated: false,
-        };
         // Three in four from a, the rest from b.
         let results: Vec<AcceptedResult> = games
             .iter()
             .enumerate()
-            .map(|(i, &game)| AcceptedResult {
-                game,
-                worker: if i % 4 == 3 { b.clone() } else { a.clone() },
-                outcome: Outcome {
-                    winner: Winner::Green,
-                    ticks: 50,
-                    red: team,
-                    green: team,
-                },
-                verified: false,
-                kind: GameKind::Tournament,
-                replay: None,
+            .map(|(i, &game)| {
+                tournament_result(game, if i % 4 == 3 { &b } else { &a }, Winner::Green)
             })
             .collect();
         let stored = store.store_results(&results).await.unwrap();
