@@ -164,6 +164,7 @@ async fn simulated_worker(
             threads: 1,
             version: proto::RELEASE.into(),
             protocol: proto::PROTOCOL,
+            engines: vec![1, 2],
         })
         .await
         .expect("join")

@@ -53,6 +53,7 @@ async fn wave(grpc: &str, first: usize, n: usize) -> u64 {
                     threads: 1,
                     version: proto::RELEASE.into(),
                     protocol: proto::PROTOCOL,
+                    engines: vec![1, 2],
                 })
                 .await
                 .expect("join")
@@ -189,6 +190,7 @@ async fn playing_worker(
                 threads: 1,
                 version: proto::RELEASE.into(),
                 protocol: proto::PROTOCOL,
+                engines: vec![1, 2],
             })
             .await
         else {

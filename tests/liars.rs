@@ -94,6 +94,7 @@ async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) 
             },
             version: proto::RELEASE.into(),
             protocol: proto::PROTOCOL,
+            engines: vec![1, 2],
         })
         .await
     {

@@ -268,6 +268,7 @@ fn wrong_tokens_and_foreign_results_are_refused() {
                 threads: 1,
                 version: proto::RELEASE.into(),
                 protocol: proto::PROTOCOL,
+                engines: vec![1, 2],
             })
             .await
             .unwrap()
@@ -295,6 +296,7 @@ fn wrong_tokens_and_foreign_results_are_refused() {
                     threads: 1,
                     version: proto::RELEASE.into(),
                     protocol,
+                    engines: vec![1, 2],
                 })
                 .await
                 .unwrap_err();
@@ -619,6 +621,19 @@ fn a_database_of_release_0_3_opens_and_its_run_continues() {
     }
 }
 
+/// A database of release 0.4 (commit f0afaac: robots placed by their own
+/// goals, interrupted at generation 10 of 30, before engines were named)
+/// opens, reads as engine 1, and its run continues to exactly the
+/// generations and absolute fitness that release computed uninterrupted.
+#[test]
+fn a_database_of_release_0_4_opens_and_its_run_continues() {
+    let (_dir, ports, _c, expected) = open_fixture("release-0.4.0-f0afaac");
+    let run = json(ports.http, "/api/runs/1");
+    assert_eq!(run["config"]["game"]["engine"], 1, "{run}");
+    assert_eq!(run["config"]["game"]["placement"], "home", "{run}");
+    assert_continues_to(ports.http, 1, &expected);
+}
+
 /// A copy of a fixture database of an earlier release opened by a
 /// coordinator with two local workers, and what that release computed for
 /// its interrupted run uninterrupted (`NAME.expected.json`).
@@ -925,6 +940,7 @@ fn a_result_acknowledged_survives_a_kill_right_after_the_ack() {
                 threads: 1,
                 version: proto::RELEASE.into(),
                 protocol: proto::PROTOCOL,
+                engines: vec![1, 2],
             })
             .await
             .unwrap()

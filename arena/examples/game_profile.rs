@@ -9,6 +9,8 @@
 //! * `game_profile arena-setup GENOME N`: the same set-up in one
 //!   [`arena::Arena`] (the world's walls built once, as the worker and the
 //!   in-process run do).
+//!
+//! `EVOCTF_ENGINE=2` plays them on engine 2 (docs/MODEL.md §7; default 1).
 use arena::{Arena, Controller, Game, GameConfig, World};
 use neural::Network;
 
@@ -19,7 +21,12 @@ use common::controller;
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let world = World::builtin("fig6").unwrap();
-    let config = GameConfig::default();
+    let config = GameConfig {
+        engine: std::env::var("EVOCTF_ENGINE").map_or(arena::Engine::V1, |e| {
+            e.parse().expect("EVOCTF_ENGINE is 1 or 2")
+        }),
+        ..GameConfig::default()
+    };
     let (a, b, n) = match args.get(1).map(String::as_str) {
         Some("bench") => (controller(0.1, 1), controller(0.1, 2), &args[2]),
         Some("champion" | "setup" | "arena-setup") => {

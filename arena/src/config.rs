@@ -2,6 +2,8 @@
 
 use serde::{Deserialize, Serialize};
 
+pub use neural::Engine;
+
 /// Robot radius (m). Robots are discs.
 pub const ROBOT_RADIUS: f32 = 0.1;
 /// Distance between the two wheels (m).
@@ -102,6 +104,11 @@ pub struct GameConfig {
     /// With `home`: the greatest such distance, in metres, above
     /// `home_min` and at most 10. Default 1.
     pub home_radius: f32,
+    /// The engine that computes the game (docs/MODEL.md §7): 1 or 2. A
+    /// document that leaves it out asks for [`Engine::FOR_NEW_RUNS`]; a
+    /// `GameConfig::default()` in code is engine 1, the yardstick's.
+    #[serde(default = "Engine::for_new_runs")]
+    pub engine: Engine,
 }
 
 impl Default for GameConfig {
@@ -115,6 +122,7 @@ impl Default for GameConfig {
             placement: PlacementRule::Anywhere,
             home_min: 0.4,
             home_radius: 1.0,
+            engine: Engine::V1,
         }
     }
 }
@@ -161,12 +169,13 @@ impl GameConfig {
             ),
         };
         format!(
-            "{} robots a side, {start}; at most {} ticks; {} sectors over {}°, range {} m",
+            "{} robots a side, {start}; at most {} ticks; {} sectors over {}°, range {} m; engine {}",
             self.robots_per_team,
             self.max_ticks,
             self.sensor_sectors,
             self.field_of_view,
-            self.sensor_range
+            self.sensor_range,
+            self.engine
         )
     }
 

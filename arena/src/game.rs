@@ -9,7 +9,7 @@
 //! and with the colour the other had.
 
 use crate::config::*;
-use crate::geom::{Pose, Vec2, unit};
+use crate::geom::{Pose, Vec2, unit_in};
 use crate::kb;
 pub use crate::outcome::{Outcome, Team, TeamStats, Winner};
 use crate::replay::{Replay, ReplayRecorder};
@@ -127,7 +127,7 @@ impl Placement {
                     let goals = draw_goals(world, &mut rng).ok_or_else(|| fail("the goals"))?;
                     let robots = draw_robots(n, &goals, Apart::OpponentGoal, &mut rng, |rng, i| {
                         let home = goals[usize::from(i >= n)];
-                        sample_ring(world, home, near, far, rng)
+                        sample_ring(config.engine, world, home, near, far, rng)
                     });
                     if let Some(robots) = robots {
                         return Ok(Placement { goals, robots });
@@ -185,6 +185,7 @@ fn sample(world: &World, clearance: f32, rng: &mut ChaCha8Rng) -> Option<Vec2> {
 /// inside the world and at least `START_WALL_CLEARANCE` from every wall, by
 /// rejection (2000 tries).
 fn sample_ring(
+    engine: neural::Engine,
     world: &World,
     centre: Vec2,
     near: f32,
@@ -195,7 +196,7 @@ fn sample_ring(
     for _ in 0..2000 {
         let r = rng.random_range(near2..far2).sqrt();
         let angle = rng.random_range(-std::f32::consts::PI..std::f32::consts::PI);
-        let p = centre + unit(angle) * r;
+        let p = centre + unit_in(engine, angle) * r;
         let inside = p.x >= START_WALL_CLEARANCE
             && p.y >= START_WALL_CLEARANCE
             && p.x <= world.width - START_WALL_CLEARANCE
@@ -508,7 +509,8 @@ impl<'a> Game<'a> {
         };
         Ok(Game {
             world,
-            sensor: Sensor::new(
+            sensor: Sensor::for_engine(
+                config.engine,
                 config.sensor_sectors,
                 config.field_of_view.to_radians(),
                 config.sensor_range,
@@ -625,7 +627,10 @@ impl<'a> Game<'a> {
                     // Shapes were checked in `new`, inputs are finite: cannot fail.
                     let state = self.states[i].as_mut();
                     if let Some(state) = state {
-                        if net.step_f32(state, &self.readings, &mut out).is_err() {
+                        if net
+                            .step_engine(self.config.engine, state, &self.readings, &mut out)
+                            .is_err()
+                        {
                             out = [0.0; 2];
                         }
                     }
@@ -660,12 +665,13 @@ impl<'a> Game<'a> {
         let mut before = std::mem::take(&mut self.before);
         before.clear();
         before.extend(self.robots.iter().map(|r| r.pose));
+        let engine = self.config.engine;
         for (robot, cmd) in self.robots.iter_mut().zip(&self.commands) {
             let (vl, vr) = (cmd[0] * MAX_SPEED, cmd[1] * MAX_SPEED);
             let v = 0.5 * (vl + vr);
             let omega = (vr - vl) / WHEEL_BASE;
             let mid = robot.pose.heading + 0.5 * omega * TICK;
-            robot.pose.position += unit(mid) * (v * TICK);
+            robot.pose.position += unit_in(engine, mid) * (v * TICK);
             robot.pose.heading = wrap_angle(robot.pose.heading + omega * TICK);
         }
         self.resolve(&before);

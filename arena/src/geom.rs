@@ -35,10 +35,24 @@ pub fn segments_cross(p1: Vec2, p2: Vec2, q1: Vec2, q2: Vec2) -> bool {
     !((d3 > 0.0 && d4 > 0.0) || (d3 < 0.0 && d4 < 0.0))
 }
 
-/// The unit vector at `angle` radians from +x.
+/// The unit vector at `angle` radians from +x (engine 1: the platform's
+/// `cos` and `sin`).
 #[inline]
 pub fn unit(angle: f32) -> Vec2 {
     Vec2::new(angle.cos(), angle.sin())
+}
+
+/// The unit vector at `angle` radians from +x, as `engine` computes it
+/// (engine 2: [`neural::det::sin_cos`], the same bits on every CPU).
+#[inline]
+pub fn unit_in(engine: neural::Engine, angle: f32) -> Vec2 {
+    match engine {
+        neural::Engine::V1 => unit(angle),
+        neural::Engine::V2 => {
+            let (sin, cos) = neural::det::sin_cos(angle);
+            Vec2::new(cos, sin)
+        }
+    }
 }
 
 /// A robot's pose.

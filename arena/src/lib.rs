@@ -16,7 +16,7 @@ pub mod replay;
 pub mod sensor;
 pub mod world;
 
-pub use config::{ConfigError, GameConfig, PlacementRule};
+pub use config::{ConfigError, Engine, GameConfig, PlacementRule};
 pub use game::{Arena, Controller, Game, GameError, Pilot, PilotView, Placement};
 pub use geom::Pose;
 pub use outcome::{Outcome, Team, TeamStats, Winner};

@@ -31,7 +31,8 @@
 //! on cross products. No trigonometry runs per tick except one `sin`/`cos`
 //! of the robot's heading.
 
-use crate::geom::{Vec2, cross, segments_cross, unit};
+use crate::geom::{Vec2, cross, segments_cross, unit_in};
+use neural::Engine;
 
 /// Number of object classes per sector.
 pub const CLASSES: usize = 5;
@@ -75,16 +76,25 @@ pub struct Sensor {
     half_fov: f32,
     /// Sectors per radian.
     inv_width: f32,
+    /// Whose trigonometry (docs/MODEL.md §7).
+    engine: Engine,
 }
 
 impl Sensor {
     /// `sectors` in `1..=MAX_SECTORS`, `fov` in radians (at most π), `range`
     /// in metres. The configuration is validated by [`crate::GameConfig`].
     pub fn new(sectors: usize, fov: f32, range: f32) -> Sensor {
+        Sensor::for_engine(Engine::V1, sectors, fov, range)
+    }
+
+    /// [`Sensor::new`] as `engine` computes it: engine 2 takes its `sin`
+    /// and `cos` from [`neural::det`] and a sector's centre angle from the
+    /// sector's number, not from `atan2`.
+    pub fn for_engine(engine: Engine, sectors: usize, fov: f32, range: f32) -> Sensor {
         let sectors = sectors.clamp(1, MAX_SECTORS);
         let fov = fov.clamp(0.01, std::f32::consts::PI);
         let bounds: Vec<Vec2> = (0..=sectors)
-            .map(|k| unit(-fov / 2.0 + fov * k as f32 / sectors as f32))
+            .map(|k| unit_in(engine, -fov / 2.0 + fov * k as f32 / sectors as f32))
             .collect();
         Sensor {
             sectors,
@@ -92,6 +102,7 @@ impl Sensor {
             bounds,
             half_fov: fov / 2.0,
             inv_width: sectors as f32 / fov,
+            engine,
         }
     }
 
@@ -106,6 +117,9 @@ impl Sensor {
     /// The centre angle of sector `k` relative to the heading (radians,
     /// positive to the left).
     pub fn sector_angle(&self, k: usize) -> f32 {
+        if self.engine == Engine::V2 {
+            return -self.half_fov + (k as f32 + 0.5) / self.inv_width;
+        }
         let a = self.bounds[k];
         let b = self.bounds[k + 1];
         let m = a + b;
@@ -158,7 +172,10 @@ impl Sensor {
         let s = self.sectors;
         let out = &mut out[..s * CLASSES];
         out.fill(0.0);
-        let (sin, cos) = heading.sin_cos();
+        let (sin, cos) = match self.engine {
+            Engine::V1 => heading.sin_cos(),
+            Engine::V2 => neural::det::sin_cos(heading),
+        };
         let local = |p: Vec2| {
             let d = p - position;
             Vec2::new(d.x * cos + d.y * sin, d.y * cos - d.x * sin)

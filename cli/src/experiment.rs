@@ -49,6 +49,10 @@ pub struct ExperimentArgs {
     /// training world of the run is refused.
     #[arg(long, value_name = "LIST", default_value = DEFAULT_UNSEEN)]
     unseen: String,
+    /// The engine that computes the runs and their evaluation (docs/MODEL.md
+    /// §6), in place of the configuration's `game.engine`.
+    #[arg(long, value_name = "N")]
+    engine: Option<arena::Engine>,
 }
 
 /// The champion against KB in one world.
@@ -108,10 +112,13 @@ struct Summary<'a> {
 }
 
 pub fn run(args: &ExperimentArgs) -> Result<()> {
-    let base = match &args.config {
+    let mut base = match &args.config {
         Some(path) => read_config(path)?,
         None => RunConfig::default(),
     };
+    if let Some(engine) = args.engine {
+        base.game.engine = engine;
+    }
     let seeds = parse_seeds(&args.seeds)?;
     if args.games == 0 {
         bail!("--games must be at least 1");

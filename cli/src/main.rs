@@ -41,6 +41,10 @@ enum Command {
         /// Genome file in the `evoctf-genome/1` JSON format.
         #[arg(long, value_name = "FILE")]
         genome: PathBuf,
+        /// The engine that computes each step (docs/MODEL.md §7): 1 (`f64`)
+        /// or 2 (`f32`; inputs are rounded to `f32` first).
+        #[arg(long, value_name = "N", default_value_t = arena::Engine::V1)]
+        engine: arena::Engine,
     },
     /// Play one game and print its outcome as JSON.
     ///
@@ -122,9 +126,12 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Step { genome } => {
-            step::run(&genome, std::io::stdin().lock(), std::io::stdout().lock())
-        }
+        Command::Step { genome, engine } => step::run(
+            &genome,
+            engine,
+            std::io::stdin().lock(),
+            std::io::stdout().lock(),
+        ),
         Command::Play {
             red,
             green,

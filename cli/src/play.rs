@@ -13,7 +13,10 @@ use std::path::{Path, PathBuf};
 /// A controller named on the command line: a genome file or `kb`.
 pub enum Player {
     Kb,
-    Net { path: PathBuf, network: Network },
+    Net {
+        path: PathBuf,
+        network: Box<Network>,
+    },
 }
 
 impl Player {
@@ -24,7 +27,7 @@ impl Player {
         let path = PathBuf::from(arg);
         let genome = crate::step::read_genome(&path)?;
         Ok(Player::Net {
-            network: Network::new(&genome),
+            network: Box::new(Network::new(&genome)),
             path,
         })
     }
@@ -73,6 +76,11 @@ pub struct GameArgs {
     /// own goal's centre (m).
     #[arg(long, value_name = "M", default_value_t = GameConfig::default().home_radius)]
     pub home_radius: f32,
+    /// The engine that computes the games (docs/MODEL.md §7): 1, the
+    /// yardstick of every figure in docs/RESULTS.md, or 2 (`f32`, the same
+    /// bits on every CPU).
+    #[arg(long, value_name = "N", default_value_t = arena::Engine::V1)]
+    pub engine: arena::Engine,
 }
 
 impl GameArgs {
@@ -86,6 +94,7 @@ impl GameArgs {
             placement: self.placement,
             home_min: self.home_min,
             home_radius: self.home_radius,
+            engine: self.engine,
             ..GameConfig::default()
         };
         config.validate()?;
@@ -100,6 +109,7 @@ struct PlayReport<'a> {
     seed: u64,
     world: &'a str,
     placement: PlacementRule,
+    engine: arena::Engine,
     controllers: Controllers,
 }
 
@@ -151,6 +161,7 @@ pub fn play(
         seed,
         world: &world.name,
         placement: config.placement,
+        engine: config.engine,
         controllers: Controllers {
             red: red.name(),
             green: green.name(),
@@ -174,6 +185,7 @@ struct EvaluationReport {
     opponent: String,
     world: String,
     placement: PlacementRule,
+    engine: arena::Engine,
     seed: u64,
 }
 
@@ -250,13 +262,19 @@ pub fn evaluate(
         opponent: them.name(),
         world: arena.world().name.clone(),
         placement: config.placement,
+        engine: config.engine,
         seed,
     };
     if json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
+        // Engine 1 (the yardstick's) goes unsaid, as before engines existed.
+        let engine = match report.engine {
+            arena::Engine::V1 => String::new(),
+            other => format!(", engine {other}"),
+        };
         println!(
-            "{} vs {} on {} (placement {}): {} games, {} wins, {} losses, {} draws",
+            "{} vs {} on {} (placement {}{engine}): {} games, {} wins, {} losses, {} draws",
             report.genome,
             report.opponent,
             report.world,

@@ -12,7 +12,12 @@ pub fn read_genome(path: &Path) -> Result<Genome> {
     Genome::from_json(&text).with_context(|| format!("invalid genome in {}", path.display()))
 }
 
-pub fn run(genome: &Path, input: impl BufRead, mut output: impl Write) -> Result<()> {
+pub fn run(
+    genome: &Path,
+    engine: neural::Engine,
+    input: impl BufRead,
+    mut output: impl Write,
+) -> Result<()> {
     let genome = read_genome(genome)?;
     let net = Network::new(&genome);
     let mut state = net.new_state();
@@ -36,7 +41,7 @@ pub fn run(genome: &Path, input: impl BufRead, mut output: impl Write) -> Result
                 inputs.len()
             );
         }
-        net.step(&mut state, &inputs, &mut out)
+        net.step_engine_f64(engine, &mut state, &inputs, &mut out)
             .with_context(|| format!("line {number}"))?;
         serde_json::to_writer(&mut output, &out).context("cannot write to stdout")?;
         writeln!(output).context("cannot write to stdout")?;

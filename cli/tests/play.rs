@@ -226,3 +226,46 @@ fn evaluate_and_play_take_the_placement() {
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["placement"], "home");
 }
+
+/// `--engine` chooses the engine (docs/MODEL.md §7); the default is engine
+/// 1, the yardstick's; a number that names no engine is refused, naming it.
+#[test]
+fn evaluate_and_play_take_the_engine() {
+    let evaluate = |extra: &[&str]| {
+        let mut args = vec![
+            "evaluate",
+            "--genome",
+            "../runtime/examples/champion.json",
+            "--opponent",
+            "kb",
+            "--games",
+            "40",
+            "--seed",
+            "1",
+            "--json",
+        ];
+        args.extend_from_slice(extra);
+        evoctf(&args)
+    };
+    let (ok, default, err) = evaluate(&[]);
+    assert!(ok, "{err}");
+    let (ok, one, _) = evaluate(&["--engine", "1"]);
+    assert!(ok);
+    assert_eq!(default, one, "engine 1 is the default");
+    let v: serde_json::Value = serde_json::from_str(&default).unwrap();
+    assert_eq!(v["engine"], 1);
+    let (ok, two, err) = evaluate(&["--engine", "2"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&two).unwrap();
+    assert_eq!(v["engine"], 2);
+    assert_eq!(v["games"], 40);
+    let (ok, _, err) = evaluate(&["--engine", "3"]);
+    assert!(!ok);
+    assert!(err.contains("3 is not an engine this build has"), "{err}");
+    let (ok, out, err) = evoctf(&[
+        "play", "--red", "kb", "--green", "kb", "--seed", "3", "--engine", "2",
+    ]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["engine"], 2);
+}

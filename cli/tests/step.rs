@@ -7,12 +7,17 @@ use std::io::Write;
 use std::process::{Command, Stdio};
 
 fn run_step(genome_json: &str, stdin: &str) -> (bool, String, String) {
+    run_step_with(genome_json, stdin, &[])
+}
+
+fn run_step_with(genome_json: &str, stdin: &str, extra: &[&str]) -> (bool, String, String) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("genome.json");
     std::fs::write(&path, genome_json).unwrap();
     let mut child = Command::new(env!("CARGO_BIN_EXE_evoctf"))
         .args(["step", "--genome"])
         .arg(&path)
+        .args(extra)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -58,6 +63,38 @@ fn step_reproduces_the_library_on_random_controllers() {
             assert_eq!(got, want, "seed {seed}");
         }
     }
+}
+
+/// `--engine 2` steps as the library's engine 2 does (inputs rounded to
+/// `f32`), bit for bit; `--engine 7` is refused, naming it.
+#[test]
+fn step_takes_the_engine() {
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let genome = random_genome(150, 2, &InitConfig::default(), &mut rng).unwrap();
+    let frames: Vec<Vec<f64>> = (0..20)
+        .map(|_| (0..150).map(|_| rng.random_range(0.0..1.0)).collect())
+        .collect();
+    let stdin: String = frames
+        .iter()
+        .map(|f| serde_json::to_string(f).unwrap() + "\n")
+        .collect();
+    let (ok, stdout, stderr) = run_step_with(&genome.to_json(), &stdin, &["--engine", "2"]);
+    assert!(ok, "{stderr}");
+    let net = Network::new(&genome);
+    let mut state = net.new_state();
+    let mut want = vec![0.0; 2];
+    for (frame, line) in frames.iter().zip(stdout.lines()) {
+        net.step_engine_f64(neural::Engine::V2, &mut state, frame, &mut want)
+            .unwrap();
+        let got: Vec<f64> = serde_json::from_str(line).unwrap();
+        assert_eq!(got, want);
+    }
+    let (ok, _, stderr) = run_step_with(&genome.to_json(), "", &["--engine", "7"]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("7 is not an engine this build has"),
+        "{stderr}"
+    );
 }
 
 const TINY: &str = r#"{"format":"evoctf-genome/1","inputs":1,"max_delay":1,"neurons":[{"kind":"input"},{"kind":"linear","delay":1}],"outputs":[1],"weights":[[1.0,1.0,0.0]]}"#;

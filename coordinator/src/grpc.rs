@@ -136,21 +136,14 @@ impl proto::Scheduler for SchedulerService {
                 r.threads
             )));
         }
-        let protocol = proto::protocol_of(r.protocol);
-        if protocol != proto::PROTOCOL {
-            // PermissionDenied: a worker of any release stops on it rather
-            // than joining again and again.
-            return Err(Status::permission_denied(format!(
-                "protocol: this coordinator speaks worker protocol {}, the worker (version {:?}) protocol {protocol}; {}: run a worker built from the coordinator's release",
-                proto::PROTOCOL,
-                r.version.chars().take(40).collect::<String>(),
-                if protocol < proto::PROTOCOL {
-                    "its game specs say less than this coordinator's games need (protocol 2 added where robots start), so it would play some games wrongly"
-                } else {
-                    "it is newer than this coordinator"
-                }
-            )));
-        }
+        // PermissionDenied: a worker of any release stops on it rather than
+        // joining again and again.
+        let engines = proto::engines_of(r.protocol, &r.engines).map_err(|e| {
+            Status::permission_denied(format!(
+                "{e} (the worker's version {:?}); run a worker built from the coordinator's release",
+                r.version.chars().take(40).collect::<String>()
+            ))
+        })?;
         if let Some(problem) = proto::worker_name_problem(&r.name) {
             return Err(Status::invalid_argument(problem));
         }
@@ -191,6 +184,7 @@ impl proto::Scheduler for SchedulerService {
             .join(&name, r.threads, rank)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
+        self.coordinator.set_engines(&id, engines);
         if let Some(credential) = &credential {
             // Revoked while it joined: it is cut off at once.
             if !self.coordinator.joined_with(&id, credential, &name) {
@@ -199,7 +193,7 @@ impl proto::Scheduler for SchedulerService {
                 )));
             }
         }
-        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, ?rank, credential = credential.is_some(), "worker joined");
+        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, %engines, ?rank, credential = credential.is_some(), "worker joined");
         Ok(Response::new(v1::JoinReply {
             worker_id: id.to_string(),
             lease_seconds: self.coordinator.lease.as_secs() as u32,

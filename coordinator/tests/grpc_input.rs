@@ -31,6 +31,7 @@ async fn join(s: &SchedulerService, name: &str) -> String {
         threads: 1,
         version: proto::RELEASE.into(),
         protocol: proto::PROTOCOL,
+        engines: vec![1, 2],
     }))
     .await
     .unwrap()
@@ -120,7 +121,7 @@ async fn bad_joins_are_refused_naming_the_field() {
             99,
             "a",
             Code::PermissionDenied,
-            "protocol: this coordinator speaks worker protocol 2, the worker (version \"0.1.0\") protocol 99; it is newer",
+            "protocol: this coordinator speaks worker protocols 2..=3, the worker protocol 99: it is newer than this coordinator (the worker's version \"0.1.0\")",
         ),
         (
             1,
@@ -164,12 +165,32 @@ async fn bad_joins_are_refused_naming_the_field() {
                 threads,
                 version: proto::RELEASE.into(),
                 protocol,
+                engines: vec![1, 2],
             }))
             .await
             .unwrap_err();
         assert_eq!(e.code(), code, "{e:?}");
         assert!(e.message().starts_with(want), "{}", e.message());
     }
+    // A worker of this protocol that names no engine this coordinator has.
+    let e = s
+        .join(Request::new(v1::JoinRequest {
+            name: "future".into(),
+            threads: 1,
+            version: proto::RELEASE.into(),
+            protocol: proto::PROTOCOL,
+            engines: vec![7],
+        }))
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+    assert!(
+        e.message().starts_with(
+            "engines: the worker names none that this coordinator has (1, 2), found [7]"
+        ),
+        "{}",
+        e.message()
+    );
 }
 
 /// What a worker of release 0.3 (commit 8be344e) sends when it joins, byte
@@ -178,7 +199,7 @@ async fn bad_joins_are_refused_naming_the_field() {
 /// client stops on (PermissionDenied: it printed "the coordinator refused
 /// this worker: …" and exited, run by hand against this coordinator).
 #[tokio::test]
-async fn a_worker_of_the_previous_release_is_refused_at_join() {
+async fn a_worker_of_release_0_3_is_refused_at_join() {
     use prost::Message;
     const RELEASE_0_3_JOIN: &[u8] = b"\x0a\x03old\x10\x02\x1a\x050.1.0";
     let (s, _dir) = service().await;
@@ -188,10 +209,58 @@ async fn a_worker_of_the_previous_release_is_refused_at_join() {
     assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
     assert_eq!(
         e.message(),
-        "protocol: this coordinator speaks worker protocol 2, the worker (version \"0.1.0\") protocol 1; its game specs say less than this coordinator's games need (protocol 2 added where robots start), so it would play some games wrongly: run a worker built from the coordinator's release"
+        "protocol: this coordinator speaks worker protocols 2..=3, the worker protocol 1: its game specs say less than this coordinator's games need (protocol 2 added where robots start), so it would play some games wrongly (the worker's version \"0.1.0\"); run a worker built from the coordinator's release"
     );
     // This release's worker joins.
     join(&s, "new").await;
+}
+
+/// What a worker of release 0.4 (commit f0afaac, protocol 2) sends when it
+/// joins, byte for byte (name "old", 2 threads, version "0.1.0", protocol
+/// 2, and no engines: it has engine 1 alone). It joins, and is leased
+/// engine-1 games only, while a worker of this release is leased the
+/// engine-2 run's games too. (Run by hand with that release's worker binary
+/// against this coordinator, it played run "g" and never a game of "g2".)
+#[tokio::test]
+async fn a_worker_of_release_0_4_is_leased_only_engine_1_games() {
+    use prost::Message;
+    const RELEASE_0_4_JOIN: &[u8] = b"\x0a\x03old\x10\x02\x1a\x050.1.0\x20\x02";
+    let (s, _dir) = service().await;
+    let config = serde_json::from_str(
+        r#"{"name": "g2", "population": 4, "generations": 2, "game": {"max_ticks": 50, "engine": 2}}"#,
+    )
+    .unwrap();
+    s.coordinator.create_run(config).await.unwrap();
+    let old = v1::JoinRequest::decode(RELEASE_0_4_JOIN).unwrap();
+    assert_eq!((old.protocol, old.engines.len()), (2, 0));
+    let old = s
+        .join(Request::new(old))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let new = join(&s, "new").await;
+    let engines = |worker: String| {
+        let s = &s;
+        async move {
+            let lease = s
+                .lease(Request::new(v1::LeaseRequest {
+                    worker_id: worker,
+                    max_games: 8,
+                }))
+                .await
+                .unwrap()
+                .into_inner();
+            lease.games.iter().map(|g| g.engine).collect::<Vec<_>>()
+        }
+    };
+    let of_old = engines(old).await;
+    assert!(
+        !of_old.is_empty() && of_old.iter().all(|&e| e == 1),
+        "{of_old:?}"
+    );
+    let of_new = engines(new).await;
+    assert!(of_new.contains(&2), "{of_new:?}");
 }
 
 #[tokio::test]
@@ -346,6 +415,7 @@ async fn a_call_for_a_worker_of_another_credential_is_refused() {
         threads: 1,
         version: proto::RELEASE.into(),
         protocol: proto::PROTOCOL,
+        engines: vec![1, 2],
     });
     joined.extensions_mut().insert(rack());
     let a = s.join(joined).await.unwrap().into_inner().worker_id;

@@ -12,7 +12,9 @@
 //! Tournament games of a run's current generation are served first, one run
 //! after another; exhibition games fill what the tournaments leave.
 
+use arena::Engine;
 use ids::{GameId, RunId, WorkerId};
+use neural::EngineSet;
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
@@ -58,6 +60,10 @@ struct Entry<G> {
     run: RunId,
     queue: Queue,
     game: G,
+    /// The engine that computes it (its run's, when it was queued): only
+    /// workers that have it are leased it. `None`: its run's engine was
+    /// never set, so only a worker with every engine is.
+    engine: Option<Engine>,
     /// Its current holder and when that lease runs out.
     lease: Option<(WorkerId, Instant)>,
     /// Every worker this game was ever leased to: they may report it.
@@ -85,6 +91,8 @@ struct Worker {
     /// Games it plays at once: its weight in the split of a generation.
     threads: u32,
     rank: Rank,
+    /// The engines it has: it is leased only games of those.
+    engines: EngineSet,
     /// Games it holds that another worker's result settled: it is told
     /// with its next lease.
     cancelled: Vec<GameId>,
@@ -149,6 +157,9 @@ pub struct Scheduler<G> {
     /// when a worker joins, leaves or is heard from after a silence (a
     /// lease's allowance read it by counting every worker).
     live_threads: Option<(Instant, u64)>,
+    /// Each run's engine ([`Scheduler::set_engine`]), given to its games as
+    /// they are queued.
+    engines: HashMap<RunId, Engine>,
 }
 
 impl<G: Clone> Scheduler<G> {
@@ -167,6 +178,38 @@ impl<G: Clone> Scheduler<G> {
             queued: 0,
             tally: Tally::default(),
             live_threads: None,
+            engines: HashMap::new(),
+        }
+    }
+
+    /// Run `run`'s games are computed by `engine`: set before its games are
+    /// queued (a game queued before is leased only to workers with every
+    /// engine).
+    pub fn set_engine(&mut self, run: RunId, engine: Engine) {
+        self.engines.insert(run, engine);
+    }
+
+    /// `worker` has only `engines` (a worker joins with every engine of
+    /// this build): it is leased games of those alone.
+    pub fn set_engines(&mut self, worker: &WorkerId, engines: EngineSet) {
+        if let Some(w) = self.workers.get_mut(worker) {
+            w.engines = engines;
+        }
+    }
+
+    fn entry(&self, run: RunId, queue: Queue, game: G) -> Entry<G> {
+        Entry::new(run, queue, game, self.engines.get(&run).copied())
+    }
+
+    /// Whether `worker` has the engine of `e`.
+    fn can_play(&self, worker: &WorkerId, e: &Entry<G>) -> bool {
+        let has = self
+            .workers
+            .get(worker)
+            .map_or(EngineSet::ALL, |w| w.engines);
+        match e.engine {
+            Some(engine) => has.contains(engine),
+            None => has == EngineSet::ALL,
         }
     }
 
@@ -179,6 +222,7 @@ impl<G: Clone> Scheduler<G> {
                 seen: now,
                 threads: threads.max(1),
                 rank,
+                engines: EngineSet::ALL,
                 cancelled: Vec::new(),
             },
         );
@@ -383,10 +427,8 @@ impl<G: Clone> Scheduler<G> {
         let mut pending = VecDeque::new();
         for (id, game) in games {
             pending.push_back(id);
-            if let Some(old) = self
-                .games
-                .insert(id, Entry::new(run, Queue::Tournament, game))
-            {
+            let entry = self.entry(run, Queue::Tournament, game);
+            if let Some(old) = self.games.insert(id, entry) {
                 self.tally.removed(&old);
             }
         }
@@ -407,8 +449,8 @@ impl<G: Clone> Scheduler<G> {
         if self.games.contains_key(&id) {
             return false;
         }
-        self.games
-            .insert(id, Entry::new(run, Queue::Exhibition, game));
+        let entry = self.entry(run, Queue::Exhibition, game);
+        self.games.insert(id, entry);
         self.exhibitions.push_back(id);
         self.queued += 1;
         true
@@ -436,7 +478,7 @@ impl<G: Clone> Scheduler<G> {
         if self.games.contains_key(&id) {
             return false;
         }
-        let mut e = Entry::new(run, Queue::Check, game);
+        let mut e = self.entry(run, Queue::Check, game);
         e.voted.insert(voter.clone());
         e.holders.extend(holders.iter().cloned());
         self.games.insert(id, e);
@@ -536,7 +578,9 @@ impl<G: Clone> Scheduler<G> {
                 break;
             };
             match self.games.get(&game) {
-                Some(e) if self.may_check(e, worker, rank, now) => games.push(game),
+                Some(e) if self.can_play(worker, e) && self.may_check(e, worker, rank, now) => {
+                    games.push(game)
+                }
                 Some(_) => passed.push(game),
                 None => {}
             }
@@ -547,13 +591,19 @@ impl<G: Clone> Scheduler<G> {
         // Exhibition games fill what the tournaments leave, for workers
         // whose word counts (ids settled while they waited behind an
         // expired lease are passed over).
+        let mut passed = Vec::new();
         while games.len() < max && rank >= Rank::Trusted {
             let Some(game) = self.exhibitions.pop_front() else {
                 break;
             };
-            if self.games.contains_key(&game) {
-                games.push(game);
+            match self.games.get(&game) {
+                Some(e) if self.can_play(worker, e) => games.push(game),
+                Some(_) => passed.push(game),
+                None => {}
             }
+        }
+        for game in passed.into_iter().rev() {
+            self.exhibitions.push_front(game);
         }
         let deadline = now + self.lease;
         let mut leased: Vec<(GameId, G)> = games
@@ -594,9 +644,9 @@ impl<G: Clone> Scheduler<G> {
             let pending = &self.runs.get(&run)?.pending;
             let index = pending.iter().position(|id| {
                 // A game settled meanwhile is dropped below.
-                self.games
-                    .get(id)
-                    .is_none_or(|e| self.may_check(e, worker, rank, now))
+                self.games.get(id).is_none_or(|e| {
+                    self.can_play(worker, e) && self.may_check(e, worker, rank, now)
+                })
             })?;
             let game = self.runs.get_mut(&run)?.pending.remove(index)?;
             if self.games.contains_key(&game) {
@@ -846,11 +896,17 @@ impl<G: Clone> Scheduler<G> {
             return None;
         }
         let runs = &self.runs;
+        let engines = self
+            .workers
+            .get(worker)
+            .map_or(EngineSet::ALL, |w| w.engines);
         let (id, e) = self
             .games
             .iter_mut()
             .filter(|(_, e)| {
                 e.queue == Queue::Tournament
+                    && e.engine
+                        .map_or(engines == EngineSet::ALL, |en| engines.contains(en))
                     && e.backup.is_none()
                     && !e.voted.contains(worker)
                     && !runs.get(&e.run).is_some_and(|r| r.paused)
@@ -921,11 +977,12 @@ fn live_at(w: &Worker, lease: Duration, now: Instant) -> bool {
 const LIVE_RECOUNT: Duration = Duration::from_millis(10);
 
 impl<G> Entry<G> {
-    fn new(run: RunId, queue: Queue, game: G) -> Entry<G> {
+    fn new(run: RunId, queue: Queue, game: G, engine: Option<Engine>) -> Entry<G> {
         Entry {
             run,
             queue,
             game,
+            engine,
             lease: None,
             holders: HashSet::new(),
             backup: None,
@@ -996,6 +1053,45 @@ mod tests {
         assert_eq!(s.holding(&w("b"), g(0)), Holding::Unknown);
         assert!(s.accept(&w("b"), g(0), at(t0, 33)).is_none());
         assert_eq!(s.lease(&w("b"), 8, at(t0, 34)).unwrap().cancelled, [g(0)]);
+    }
+
+    #[test]
+    fn a_worker_is_leased_only_games_of_the_engines_it_has() {
+        let t0 = Instant::now();
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        s.join(&w("old"), 4, Rank::Trusted, t0);
+        s.set_engines(&w("old"), EngineSet::only(Engine::V1));
+        s.join(&w("new"), 1, Rank::Trusted, t0);
+        s.set_engine(RunId::new(1), Engine::V1);
+        s.set_engine(RunId::new(2), Engine::V2);
+        s.start_generation(RunId::new(1), None, (0..2).map(|id| (g(id), id)));
+        s.start_generation(RunId::new(2), None, (10..13).map(|id| (g(id), id)));
+        s.queue_exhibition(RunId::new(2), g(20), 20);
+        // A run whose engine was never set: only a worker with every engine.
+        s.start_generation(RunId::new(3), None, [(g(30), 30)]);
+        let old = ids(&s.lease(&w("old"), 8, t0).unwrap());
+        assert_eq!(old, [0, 1], "the old worker gets engine 1's games alone");
+        // Idle with games of engine 2 out to nobody: it is lent no copy of
+        // them, nor of the exhibition.
+        let again = s.lease(&w("old"), 8, at(t0, 1)).unwrap();
+        assert!(ids(&again).is_empty(), "{:?}", ids(&again));
+        // (One thread: a game at a time while others wait.)
+        let mut new = Vec::new();
+        for _ in 0..6 {
+            for id in ids(&s.lease(&w("new"), 8, at(t0, 2)).unwrap()) {
+                s.accept(&w("new"), g(id), at(t0, 2));
+                new.push(id);
+            }
+        }
+        new.sort();
+        // (And a copy of a game the old worker holds, which it may play.)
+        assert_eq!(new, [1, 10, 11, 12, 20, 30]);
+        // A check of an engine-2 game waits for a worker that has it.
+        assert!(s.queue_check(RunId::new(2), g(10), 10, &w("new"), &[]));
+        assert!(ids(&s.lease(&w("old"), 8, at(t0, 4)).unwrap()).is_empty());
+        // Even once its first lease runs out: nothing of engine 2.
+        let late = s.lease(&w("old"), 8, at(t0, 40)).unwrap();
+        assert!(ids(&late).iter().all(|id| *id < 10), "{:?}", ids(&late));
     }
 
     #[test]

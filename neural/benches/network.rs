@@ -4,7 +4,7 @@
 //! mutating one genome. Figures go to docs/BENCHMARKS.md.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use neural::{Genome, MutationConfig, Network, mutate};
+use neural::{Engine, Genome, MutationConfig, Network, mutate};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use std::hint::black_box;
@@ -15,6 +15,10 @@ use common::{controller, sensor_frames};
 
 fn step(c: &mut Criterion) {
     let frames = sensor_frames(64);
+    let frames32: Vec<Vec<f32>> = frames
+        .iter()
+        .map(|f| f.iter().map(|&x| x as f32).collect())
+        .collect();
     let mut group = c.benchmark_group("network_step");
     for density in [0.1, 0.3, 1.0] {
         let genome = controller(density, 1);
@@ -37,6 +41,18 @@ fn step(c: &mut Criterion) {
                 })
             },
         );
+        // Both engines on the same frames, as a sensor gives them (f32).
+        for engine in Engine::ALL {
+            let mut state = net.new_state();
+            group.bench_function(format!("engine{engine}_{:.0}pct", density * 100.0), |b| {
+                b.iter(|| {
+                    t = (t + 1) % frames32.len();
+                    net.step_engine(engine, &mut state, black_box(&frames32[t]), &mut out)
+                        .unwrap();
+                    black_box(out)
+                })
+            });
+        }
     }
     group.finish();
 }

@@ -28,6 +28,8 @@
 
 extern crate alloc;
 
+pub mod det;
+mod engine;
 mod genome;
 pub mod json;
 mod math;
@@ -35,6 +37,7 @@ mod math;
 mod mutation;
 mod network;
 
+pub use engine::{Engine, EngineNumberError, EngineSet};
 pub use genome::{
     Genome, GenomeError, Kind, MAX_DELAY, MAX_INPUTS, MAX_NEURONS, MAX_OUTPUTS, MAX_WEIGHT, Neuron,
 };

@@ -12,6 +12,7 @@
 //! what the dense definition does: zero terms add nothing, and the remaining
 //! terms are summed in a fixed grouping (see `sparse_sum`).
 
+use crate::engine::Engine;
 use crate::genome::{Genome, Kind};
 use crate::math::exp;
 use alloc::{vec, vec::Vec};
@@ -69,18 +70,82 @@ pub struct Network {
     compiled: Vec<Compiled>,
     cols: Vec<u32>,
     weights: Vec<f64>,
+    /// The same network compiled for engine 2.
+    v2: Compiled2,
+}
+
+/// A network compiled for engine 2 (docs/MODEL.md §7): engine 1's rows
+/// (each neuron's nonzero columns, summed in four interleaved partial sums)
+/// with `f32` weights, over an `f32` state.
+#[derive(Debug, Clone, Default)]
+struct Compiled2 {
+    /// Per non-input neuron, in order.
+    neurons: Vec<Neuron2>,
+    cols: Vec<u32>,
+    weights: Vec<f32>,
+}
+
+#[derive(Debug, Clone)]
+struct Neuron2 {
+    kind: Kind,
+    lag: usize,
+    /// Its terms are `cols[start..end]`, `weights[start..end]`.
+    start: usize,
+    end: usize,
+    bias: f32,
+}
+
+/// `STATE_LIMIT` in `f32` (1e12 rounds to 999,999,995,904).
+const STATE_LIMIT_F32: f32 = STATE_LIMIT as f32;
+
+impl Compiled2 {
+    fn new(network: &Network) -> Compiled2 {
+        Compiled2 {
+            neurons: network
+                .compiled
+                .iter()
+                .map(|c| Neuron2 {
+                    kind: c.kind,
+                    lag: c.lag,
+                    start: c.start,
+                    end: c.end,
+                    bias: c.bias as f32,
+                })
+                .collect(),
+            cols: network.cols.clone(),
+            weights: network.weights.iter().map(|&w| w as f32).collect(),
+        }
+    }
+
+    fn heap_bytes(&self) -> usize {
+        self.neurons.capacity() * core::mem::size_of::<Neuron2>()
+            + self.cols.capacity() * 4
+            + self.weights.capacity() * 4
+    }
 }
 
 /// The state matrix I of one robot: δ rows of N values (the constant bias
 /// element of every row is implicit). Rows form a ring, so the shift of
 /// Eq. 5 moves an index instead of δ·N values.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct State {
     neurons: usize,
     delay: usize,
     /// Physical slot of row 1 (the newest); row k is at `(head + k − 1) % δ`.
     head: usize,
     values: Vec<f64>,
+    /// Engine 2's matrix I: δ rows of N `f32` values, in the ring slots
+    /// of `values` (a state serves one engine; allocated at its first
+    /// engine-2 step).
+    values32: Vec<f32>,
+}
+
+impl PartialEq for State {
+    fn eq(&self, other: &State) -> bool {
+        (self.neurons, self.delay, self.head) == (other.neurons, other.delay, other.head)
+            && self.values == other.values
+            && self.values32 == other.values32
+    }
 }
 
 impl State {
@@ -88,11 +153,13 @@ impl State {
     pub fn reset(&mut self) {
         self.head = 0;
         self.values.fill(0.0);
+        self.values32.fill(0.0);
     }
 
     /// Bytes of heap this state holds (δ·N values).
     pub fn heap_bytes(&self) -> usize {
         self.values.capacity() * core::mem::size_of::<f64>()
+            + self.values32.capacity() * core::mem::size_of::<f32>()
     }
 
     /// Row `k` of I (1 = newest), N values, without the bias element.
@@ -136,7 +203,14 @@ impl Network {
             compiled,
             cols,
             weights,
+            v2: Compiled2::default(),
         }
+        .with_v2()
+    }
+
+    fn with_v2(mut self) -> Network {
+        self.v2 = Compiled2::new(&self);
+        self
     }
 
     pub fn inputs(&self) -> usize {
@@ -160,6 +234,7 @@ impl Network {
             + self.compiled.capacity() * core::mem::size_of::<Compiled>()
             + self.cols.capacity() * core::mem::size_of::<u32>()
             + self.weights.capacity() * core::mem::size_of::<f64>()
+            + self.v2.heap_bytes()
     }
 
     /// A fresh state in the initial condition (all zeros).
@@ -169,6 +244,7 @@ impl Network {
             delay: self.delay,
             head: 0,
             values: vec![0.0; self.delay * self.neurons],
+            values32: Vec::new(),
         }
     }
 
@@ -197,6 +273,48 @@ impl Network {
         out: &mut [f64],
     ) -> Result<(), StepError> {
         self.step_widening(state, inputs, out)
+    }
+
+    /// One step computed by `engine` (docs/MODEL.md §7): engine 1 is
+    /// [`Network::step_f32`]; engine 2 computes in `f32` (the state holds
+    /// `f32` values, widened) and gives the same bits on every CPU. A state
+    /// serves one engine for its whole life: the engines round differently.
+    pub fn step_engine(
+        &self,
+        engine: Engine,
+        state: &mut State,
+        inputs: &[f32],
+        out: &mut [f64],
+    ) -> Result<(), StepError> {
+        match engine {
+            Engine::V1 => self.step_widening(state, inputs, out),
+            Engine::V2 => {
+                self.check(state, inputs, out)?;
+                self.update2(state, inputs);
+                self.write_outputs2(state, out);
+                Ok(())
+            }
+        }
+    }
+
+    /// [`Network::step_engine`] with `f64` inputs; engine 2 rounds each to
+    /// `f32` first. Allocates nothing.
+    pub fn step_engine_f64(
+        &self,
+        engine: Engine,
+        state: &mut State,
+        inputs: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), StepError> {
+        match engine {
+            Engine::V1 => self.step_widening(state, inputs, out),
+            Engine::V2 => {
+                self.check(state, inputs, out)?;
+                self.update2(state, inputs);
+                self.write_outputs2(state, out);
+                Ok(())
+            }
+        }
     }
 
     fn step_widening<T: Copy + Into<f64>>(
@@ -337,6 +455,105 @@ impl Network {
             state.values[row1 + self.inputs + i] = value.clamp(-STATE_LIMIT, STATE_LIMIT);
         }
     }
+}
+
+impl Network {
+    /// Engine 2's update: the same equations as [`Network::update`], in
+    /// `f32` (see [`Compiled2`]).
+    /// Engine 2's update; each input is rounded to `f32` (exactly itself
+    /// if it is one).
+    fn update2<T: Copy + Into<f64>>(&self, state: &mut State, inputs: &[T]) {
+        let n = self.neurons;
+        let d = self.delay;
+        let l = self.inputs;
+        if state.values32.len() != d * n {
+            state.values32 = vec![0.0; d * n];
+        }
+        let State {
+            head,
+            values32: values,
+            ..
+        } = state;
+        // 1. Shift (Eq. 5), as engine 1 does.
+        if d > 1 {
+            let old = *head;
+            let new = (old + d - 1) % d;
+            values.copy_within(old * n + l..(old + 1) * n, new * n + l);
+            *head = new;
+        }
+        let head = *head;
+        let row1 = head * n;
+        // 2. The inputs go into row 1.
+        for (slot, &x) in values[row1..row1 + l].iter_mut().zip(inputs) {
+            *slot = (x.into() as f32).clamp(-STATE_LIMIT_F32, STATE_LIMIT_F32);
+        }
+        // 3. Neurons in order, each reading row τ(n) as it stands now (see
+        //    `update`).
+        let v2 = &self.v2;
+        for (i, c) in v2.neurons.iter().enumerate() {
+            let slot = if c.lag == 0 { head } else { (head + c.lag) % d };
+            let row = &values[slot * n..(slot + 1) * n];
+            let cols = &v2.cols[c.start..c.end];
+            let ws = &v2.weights[c.start..c.end];
+            let value = match c.kind {
+                Kind::Gaussian => {
+                    let mut sq = sparse_sum_f32(cols, ws, row, |w, x| {
+                        let e = w - x;
+                        e * e
+                    });
+                    if c.bias != 0.0 {
+                        let e = c.bias - 1.0;
+                        sq += e * e;
+                    }
+                    crate::det::exp(-sq)
+                }
+                kind => {
+                    let u = sparse_sum_f32(cols, ws, row, |w, x| w * x) + c.bias;
+                    match kind {
+                        Kind::Sigmoid => 1.0 / (1.0 + crate::det::exp(-u)),
+                        Kind::Step => {
+                            if u > 0.0 {
+                                1.0
+                            } else {
+                                0.0
+                            }
+                        }
+                        _ => u,
+                    }
+                }
+            };
+            values[row1 + l + i] = value.clamp(-STATE_LIMIT_F32, STATE_LIMIT_F32);
+        }
+    }
+
+    fn write_outputs2(&self, state: &State, out: &mut [f64]) {
+        let row1 = state.head * self.neurons;
+        for (o, &n) in out.iter_mut().zip(&self.outputs) {
+            *o = f64::from(state.values32[row1 + n]);
+        }
+    }
+}
+
+/// [`sparse_sum`] in `f32`: the same grouping (four interleaved partial
+/// sums, then the tail), over a state whose values are `f32`s widened.
+#[inline(always)]
+fn sparse_sum_f32(cols: &[u32], ws: &[f32], row: &[f32], term: impl Fn(f32, f32) -> f32) -> f32 {
+    let mut acc = [0.0f32; 4];
+    let cc = cols.chunks_exact(4);
+    let wc = ws.chunks_exact(4);
+    let (c_tail, w_tail) = (cc.remainder(), wc.remainder());
+    let x = |c: u32| row[c as usize];
+    for (c, w) in cc.zip(wc) {
+        acc[0] += term(w[0], x(c[0]));
+        acc[1] += term(w[1], x(c[1]));
+        acc[2] += term(w[2], x(c[2]));
+        acc[3] += term(w[3], x(c[3]));
+    }
+    let mut tail = 0.0;
+    for (&c, &w) in c_tail.iter().zip(w_tail) {
+        tail += term(w, x(c));
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
 }
 
 /// `Σ term(w_k, row[col_k])` over a neuron's connections, in four

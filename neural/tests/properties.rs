@@ -4,7 +4,9 @@
 mod common;
 
 use common::{genome_strategy, reference_run};
-use neural::{Genome, InitConfig, Kind, MutationConfig, Network, Neuron, mutate, random_genome};
+use neural::{
+    Engine, Genome, InitConfig, Kind, MutationConfig, Network, Neuron, mutate, random_genome,
+};
 use proptest::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -126,6 +128,30 @@ proptest! {
     }
 
     #[test]
+    fn engine_2_agrees_with_the_definition_within_its_tolerance(
+        genome in genome_strategy().prop_filter("no step neuron (a threshold flips on any rounding)",
+            |g| g.neurons().iter().all(|n| n.kind != Kind::Step)),
+        steps in prop::collection::vec(prop::collection::vec(-2.0f64..2.0, 8), 1..6),
+    ) {
+        // Engine 2 computes in f32 (docs/MODEL.md §7): its tolerance
+        // against the f64 definition is 1e-4 relative, as engine 1's.
+        let inputs: Vec<Vec<f64>> = steps
+            .iter()
+            .map(|x| x[..genome.inputs()].iter().map(|&v| f64::from(v as f32)).collect())
+            .collect();
+        let want = reference_run(&genome, &inputs);
+        let net = Network::new(&genome);
+        let mut state = net.new_state();
+        let mut got = vec![0.0; genome.outputs().len()];
+        for (t, x) in inputs.iter().enumerate() {
+            net.step_engine_f64(Engine::V2, &mut state, x, &mut got).unwrap();
+            for (g, w) in got.iter().zip(&want[t]) {
+                prop_assert!((g - w).abs() <= 1e-4 * w.abs().max(1.0), "step {}: {} vs {}", t, g, w);
+            }
+        }
+    }
+
+    #[test]
     fn evaluation_never_produces_nan(
         genome in genome_strategy(),
         scale in prop::sample::select(vec![1.0, 1e3, 1e6]),
@@ -141,9 +167,13 @@ proptest! {
         }
         let net = Network::new(&g);
         let mut state = net.new_state();
+        let mut state2 = net.new_state();
+        let mut out2 = vec![0.0; g.outputs().len()];
         for x in &steps {
             let out = net.step_vec(&mut state, &x[..g.inputs()]).unwrap();
             prop_assert!(out.iter().all(|v| v.is_finite()), "{:?}", out);
+            net.step_engine_f64(Engine::V2, &mut state2, &x[..g.inputs()], &mut out2).unwrap();
+            prop_assert!(out2.iter().all(|v| v.is_finite()), "engine 2: {:?}", out2);
         }
     }
 

@@ -13,7 +13,8 @@ pub use v1::scheduler_client::SchedulerClient;
 #[cfg(feature = "grpc")]
 pub use v1::scheduler_server::{Scheduler, SchedulerServer};
 
-use arena::{GameConfig, Outcome, PlacementRule, TeamStats, WorldSpec};
+use arena::{Engine, GameConfig, Outcome, PlacementRule, TeamStats, WorldSpec};
+use neural::EngineSet;
 use neural::{Genome, Kind, MAX_INPUTS, MAX_NEURONS, Neuron};
 
 /// The controller name that stands for the knowledge-based controller.
@@ -36,7 +37,39 @@ pub const RELEASE: &str = env!("CARGO_PKG_VERSION");
 /// |---|---|---|
 /// | 1 | 0.1–0.3 (sends no protocol: 0 on the wire) | — |
 /// | 2 | 0.4 | `GameSpec.placement`, `home_min`, `home_radius` |
-pub const PROTOCOL: u32 = 2;
+/// | 3 | 0.5 | `GameSpec.engine`, `JoinRequest.engines` |
+pub const PROTOCOL: u32 = 3;
+
+/// The oldest protocol a coordinator still takes workers of: a worker of
+/// protocol 2 reads every engine-1 game right, and is leased only those.
+pub const OLDEST_PROTOCOL: u32 = 2;
+
+/// The engines a worker of `protocol` that names `engines` at join may be
+/// leased games of, or why it may not join.
+pub fn engines_of(protocol: u32, engines: &[u32]) -> Result<EngineSet, String> {
+    let protocol = protocol_of(protocol);
+    if protocol < OLDEST_PROTOCOL {
+        return Err(format!(
+            "protocol: this coordinator speaks worker protocols {OLDEST_PROTOCOL}..={PROTOCOL}, the worker protocol {protocol}: its game specs say less than this coordinator's games need (protocol 2 added where robots start), so it would play some games wrongly"
+        ));
+    }
+    if protocol > PROTOCOL {
+        return Err(format!(
+            "protocol: this coordinator speaks worker protocols {OLDEST_PROTOCOL}..={PROTOCOL}, the worker protocol {protocol}: it is newer than this coordinator"
+        ));
+    }
+    if protocol == 2 {
+        return Ok(EngineSet::only(Engine::V1));
+    }
+    let set = EngineSet::of_numbers(engines.iter().copied());
+    if set.is_empty() {
+        return Err(format!(
+            "engines: the worker names none that this coordinator has ({}), found {engines:?}",
+            EngineSet::ALL
+        ));
+    }
+    Ok(set)
+}
 
 /// The protocol a worker that sends `protocol` speaks: 0 (absent) is the
 /// first protocol, the only one before the field existed.
@@ -131,6 +164,7 @@ impl v1::GameSpec {
             } as i32,
             home_min: config.home_min,
             home_radius: config.home_radius,
+            engine: config.engine.number(),
         }
     }
 
@@ -160,6 +194,16 @@ impl v1::GameSpec {
             // the defaults, as a stored configuration reads them.
             home_min: present_or(self.home_min, GameConfig::default().home_min),
             home_radius: present_or(self.home_radius, GameConfig::default().home_radius),
+            // Absent (0) in a spec of protocol 2 or before: engine 1.
+            engine: match self.engine {
+                0 => Engine::V1,
+                n => Engine::from_number(n).ok_or_else(|| {
+                    invalid(
+                        "engine",
+                        format!("{n} is not an engine this worker has ({})", EngineSet::ALL),
+                    )
+                })?,
+            },
         };
         config
             .validate()
@@ -280,10 +324,38 @@ pub fn genome_to_compact(genome: &Genome) -> Vec<u8> {
 
 /// Reads a genome's compact form, checking every rule a genome obeys.
 pub fn genome_from_compact(bytes: &[u8]) -> Result<Genome, WireError> {
+    Ok(champion_from_compact(bytes)?.0)
+}
+
+/// A champion's compact form: its genome and the engine it runs on
+/// (engine 1 is written as the field's absence, so an engine-1 champion's
+/// bytes are a genome's).
+pub fn champion_to_compact(genome: &Genome, engine: Engine) -> Vec<u8> {
     use prost::Message;
-    v1::Genome::decode(bytes)
-        .map_err(|e| invalid("genome", format!("not a compact genome: {e}")))?
-        .to_genome()
+    let mut message = v1::Genome::from(genome);
+    message.engine = if engine == Engine::V1 {
+        0
+    } else {
+        engine.number()
+    };
+    message.encode_to_vec()
+}
+
+/// Reads a champion's compact form: the genome, checked, and its engine.
+pub fn champion_from_compact(bytes: &[u8]) -> Result<(Genome, Engine), WireError> {
+    use prost::Message;
+    let message = v1::Genome::decode(bytes)
+        .map_err(|e| invalid("genome", format!("not a compact genome: {e}")))?;
+    let engine = match message.engine {
+        0 => Engine::V1,
+        n => Engine::from_number(n).ok_or_else(|| {
+            invalid(
+                "genome.engine",
+                format!("{n} is not an engine this build has ({})", EngineSet::ALL),
+            )
+        })?,
+    };
+    Ok((message.to_genome()?, engine))
 }
 
 impl From<&Genome> for v1::Genome {
@@ -309,6 +381,8 @@ impl From<&Genome> for v1::Genome {
             outputs: g.outputs().iter().map(|&o| o as u32).collect(),
             weight_index,
             weight_value,
+            // A genome is no engine's (a champion's form sets it).
+            engine: 0,
         }
     }
 }
@@ -424,8 +498,68 @@ mod tests {
             assert!(
                 PROTOCOL >= 2,
                 "the placement changed what a game spec means"
-            )
+            );
+            assert!(PROTOCOL >= 3, "the engine changed what a game spec means");
         };
+    }
+
+    #[test]
+    fn a_worker_has_the_engines_its_protocol_and_its_join_say() {
+        assert_eq!(engines_of(2, &[]), Ok(EngineSet::only(Engine::V1)));
+        // A protocol-2 worker cannot name engines; if it did, it could not
+        // read them.
+        assert_eq!(engines_of(2, &[2]), Ok(EngineSet::only(Engine::V1)));
+        assert_eq!(engines_of(3, &[1, 2]), Ok(EngineSet::ALL));
+        assert_eq!(engines_of(3, &[2, 5]), Ok(EngineSet::only(Engine::V2)));
+        let none = engines_of(3, &[]).unwrap_err();
+        assert!(none.starts_with("engines: the worker names none"), "{none}");
+        assert!(engines_of(0, &[]).unwrap_err().contains("protocol 1"));
+        assert!(engines_of(4, &[1]).unwrap_err().contains("newer"));
+    }
+
+    #[test]
+    fn a_champion_says_its_engine_and_an_engine_1_champion_is_a_genome() {
+        let g = genome(1, 10, 0.3, 2);
+        assert_eq!(champion_to_compact(&g, Engine::V1), genome_to_compact(&g));
+        let two = champion_to_compact(&g, Engine::V2);
+        assert_eq!(champion_from_compact(&two), Ok((g.clone(), Engine::V2)));
+        use prost::Message;
+        let mut bad = v1::Genome::decode(two.as_slice()).unwrap();
+        bad.engine = 9;
+        assert_eq!(
+            champion_from_compact(&bad.encode_to_vec())
+                .unwrap_err()
+                .to_string(),
+            "genome.engine: 9 is not an engine this build has (1, 2)"
+        );
+    }
+
+    #[test]
+    fn a_game_spec_carries_the_engine() {
+        let world = WorldSpec::Named("fig6".into());
+        let config = GameConfig {
+            engine: Engine::V2,
+            ..GameConfig::default()
+        };
+        let mut spec = v1::GameSpec::describe(&PlannedGame {
+            game_id: 3,
+            world: &world,
+            config: &config,
+            red: KB,
+            green: KB,
+            seed: 9,
+            replay_of: None,
+        });
+        assert_eq!(spec.engine, 2);
+        assert_eq!(spec.game_config(), Ok(config));
+        // A spec of protocol 2 says nothing of the engine: engine 1.
+        spec.engine = 0;
+        assert_eq!(spec.game_config().unwrap().engine, Engine::V1);
+        spec.engine = 9;
+        assert_eq!(
+            spec.game_config().unwrap_err().to_string(),
+            "engine: 9 is not an engine this worker has (1, 2)"
+        );
     }
 
     #[test]

@@ -68,6 +68,15 @@ size_t evoctf_controller_inputs(const struct EvoctfController *c);
 // `c` must be NULL or a live controller.
 size_t evoctf_controller_outputs(const struct EvoctfController *c);
 
+// The engine the controller runs on (docs/MODEL.md §7): the one its
+// champion's run computed it with, as the compact form says (1 for a JSON
+// genome); 0 for NULL. A champion must run on its own engine to act as it
+// did in the simulator.
+//
+// # Safety
+// `c` must be NULL or a live controller.
+uint32_t evoctf_controller_engine(const struct EvoctfController *c);
+
 // Bytes of memory the controller holds (its network and its state); 0 for
 // NULL.
 //

@@ -207,6 +207,19 @@ pub unsafe extern "C" fn evoctf_controller_outputs(c: *const EvoctfController) -
     unsafe { c.as_ref() }.map_or(0, |c| c.0.outputs())
 }
 
+/// The engine the controller runs on (docs/MODEL.md §7): the one its
+/// champion's run computed it with, as the compact form says (1 for a JSON
+/// genome); 0 for NULL. A champion must run on its own engine to act as it
+/// did in the simulator.
+///
+/// # Safety
+/// `c` must be NULL or a live controller.
+#[unsafe(no_mangle)]
+pub unsafe extern "C" fn evoctf_controller_engine(c: *const EvoctfController) -> u32 {
+    // SAFETY: the caller promises a live controller or NULL.
+    unsafe { c.as_ref() }.map_or(0, |c| c.0.engine().number())
+}
+
 /// Bytes of memory the controller holds (its network and its state); 0 for
 /// NULL.
 ///

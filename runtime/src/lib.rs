@@ -11,10 +11,14 @@
 //! `evoctf-genome/1` JSON (`GET /api/runs/{id}/champion`) or the compact form
 //! (`GET /api/runs/{id}/champion.bin`, the protobuf encoding of
 //! `evoctf.v1.Genome`). See docs/ROBOT.md.
+//!
+//! A controller runs on the engine its champion was evolved on
+//! (docs/MODEL.md §7): the compact form says which; a JSON genome runs on
+//! engine 1 unless told ([`Controller::with_engine`]).
 
 pub mod ffi;
 
-use neural::{Genome, GenomeDocument, Network, State, StepError};
+use neural::{Engine, Genome, GenomeDocument, Network, State, StepError};
 
 /// Why a genome could not be loaded or a step could not be taken.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -32,13 +36,29 @@ pub enum Error {
 pub struct Controller {
     network: Network,
     state: State,
+    engine: Engine,
 }
 
 impl Controller {
+    /// A controller of `genome` on engine 1.
     pub fn new(genome: &Genome) -> Controller {
+        Controller::with_engine(genome, Engine::V1)
+    }
+
+    /// A controller of `genome` on `engine`.
+    pub fn with_engine(genome: &Genome, engine: Engine) -> Controller {
         let network = Network::new(genome);
         let state = network.new_state();
-        Controller { network, state }
+        Controller {
+            network,
+            state,
+            engine,
+        }
+    }
+
+    /// The engine it runs on (the one its champion's run computed it with).
+    pub fn engine(&self) -> Engine {
+        self.engine
     }
 
     /// From an `evoctf-genome/1` document (its metadata is ignored).
@@ -46,9 +66,11 @@ impl Controller {
         Ok(Controller::new(&GenomeDocument::from_json(text)?.genome))
     }
 
-    /// From the compact form ([`proto::genome_to_compact`]).
+    /// From the compact form ([`proto::champion_to_compact`]), on the
+    /// engine it names.
     pub fn from_compact(bytes: &[u8]) -> Result<Controller, Error> {
-        Ok(Controller::new(&proto::genome_from_compact(bytes)?))
+        let (genome, engine) = proto::champion_from_compact(bytes)?;
+        Ok(Controller::with_engine(&genome, engine))
     }
 
     /// How many sensor readings a step takes.
@@ -63,13 +85,17 @@ impl Controller {
 
     /// One control step: the readings in, the outputs written to `out`.
     pub fn step(&mut self, inputs: &[f64], out: &mut [f64]) -> Result<(), Error> {
-        Ok(self.network.step(&mut self.state, inputs, out)?)
+        Ok(self
+            .network
+            .step_engine_f64(self.engine, &mut self.state, inputs, out)?)
     }
 
     /// One control step from `f32` readings (the sensor's own type),
-    /// widened to `f64` exactly as `arena::Game` does.
+    /// exactly as `arena::Game` steps a robot on this engine.
     pub fn step_f32(&mut self, inputs: &[f32], out: &mut [f64]) -> Result<(), Error> {
-        Ok(self.network.step_f32(&mut self.state, inputs, out)?)
+        Ok(self
+            .network
+            .step_engine(self.engine, &mut self.state, inputs, out)?)
     }
 
     /// Back to the state of a robot at the start of a game.
@@ -124,6 +150,35 @@ mod tests {
             assert_eq!(oa.map(f64::to_bits), ob.map(f64::to_bits));
             assert_eq!(oa.to_vec(), or);
         }
+    }
+
+    /// An engine-2 champion's compact form makes an engine-2 controller that
+    /// steps bit for bit as the simulator's engine 2 does.
+    #[test]
+    fn a_compact_champion_runs_on_its_engine() {
+        let g = genome(4);
+        let mut c = Controller::from_compact(&proto::champion_to_compact(&g, Engine::V2)).unwrap();
+        assert_eq!(c.engine(), Engine::V2);
+        let reference = Network::new(&g);
+        let mut state = reference.new_state();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut differ = false;
+        for _ in 0..50 {
+            let x: Vec<f32> = (0..150).map(|_| rand::Rng::random(&mut rng)).collect();
+            let (mut got, mut want, mut one) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+            c.step_f32(&x, &mut got).unwrap();
+            reference
+                .step_engine(Engine::V2, &mut state, &x, &mut want)
+                .unwrap();
+            assert_eq!(got.map(f64::to_bits), want.map(f64::to_bits));
+            Controller::new(&g).step_f32(&x, &mut one).unwrap();
+            differ |= one != got;
+        }
+        assert!(differ, "engine 1 rounds otherwise somewhere");
+        assert_eq!(
+            Controller::from_json(&g.to_json()).unwrap().engine(),
+            Engine::V1
+        );
     }
 
     #[test]

@@ -515,9 +515,10 @@ async fn the_third_releases_games_become_one_table() {
 }
 
 /// Every run stored by an earlier release was played with robots placed
-/// anywhere: after the placement migration its stored configuration says
-/// so in full (`placement`, and the ring's bounds at their defaults), and
-/// every other value is what that release stored.
+/// anywhere, by engine 1: after the placement and engine migrations its
+/// stored configuration says so in full (`placement`, the ring's bounds at
+/// their defaults, `engine`), and every other value is what that release
+/// stored.
 #[tokio::test]
 async fn earlier_releases_runs_are_stored_with_their_placement_filled_in() {
     for fixture in [
@@ -543,6 +544,7 @@ async fn earlier_releases_runs_are_stored_with_their_placement_filled_in() {
                 arena::PlacementRule::Anywhere,
                 "{fixture}"
             );
+            assert_eq!(run.config.game.engine, arena::Engine::V1, "{fixture}");
         }
         store.close().await;
         let after = rows(&db, "SELECT id, config FROM runs ORDER BY id").await;
@@ -556,6 +558,7 @@ async fn earlier_releases_runs_are_stored_with_their_placement_filled_in() {
             assert_eq!(game.remove("placement"), Some("anywhere".into()));
             assert_eq!(game.remove("home_min"), Some(0.4.into()));
             assert_eq!(game.remove("home_radius"), Some(1.0.into()));
+            assert_eq!(game.remove("engine"), Some(1.into()));
             if old.get("replays_every").is_none() {
                 // Releases 0.1 and 0.2: the compact-storage migration keeps
                 // their runs recording a replay every generation.
@@ -565,4 +568,33 @@ async fn earlier_releases_runs_are_stored_with_their_placement_filled_in() {
             assert_eq!(new, old, "{fixture}: run {id}");
         }
     }
+}
+
+/// Release 0.4 (commit f0afaac) stored its runs filled in, but before
+/// engines were named: after the engine migration a run reads as engine 1
+/// and every other value is what that release stored (its placement
+/// `home` included).
+#[tokio::test]
+async fn release_0_4s_runs_read_as_engine_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/release-0.4.0-f0afaac.db"),
+        &db,
+    )
+    .unwrap();
+    let before = rows(&db, "SELECT id, config FROM runs ORDER BY id").await;
+    assert_eq!(before.len(), 1);
+    let store = Store::open(&db).await.unwrap();
+    let runs = store.runs().await.unwrap();
+    assert_eq!(runs[0].config.game.engine, arena::Engine::V1);
+    assert_eq!(runs[0].config.game.placement, arena::PlacementRule::Home);
+    store.close().await;
+    let after = rows(&db, "SELECT id, config FROM runs ORDER BY id").await;
+    let old: serde_json::Value = serde_json::from_str(&before[0].1).unwrap();
+    let mut new: serde_json::Value = serde_json::from_str(&after[0].1).unwrap();
+    assert!(old["game"].get("engine").is_none());
+    let game = new["game"].as_object_mut().unwrap();
+    assert_eq!(game.remove("engine"), Some(1.into()));
+    assert_eq!(new, old);
 }

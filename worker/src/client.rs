@@ -248,6 +248,7 @@ async fn session(
             threads: options.threads.max(1) as u32,
             version: proto::RELEASE.into(),
             protocol: proto::PROTOCOL,
+            engines: neural::EngineSet::ALL.iter().map(|e| e.number()).collect(),
         })
         .await?
         .into_inner();

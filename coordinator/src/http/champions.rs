@@ -81,8 +81,9 @@ pub(super) async fn json(
 
 /// The champion genome in its compact form, for libevoctf on a robot
 ///
-/// Protobuf `evoctf.v1.Genome` (`proto::genome_to_compact`), what
-/// `libevoctf` loads on a robot (docs/ROBOT.md).
+/// Protobuf `evoctf.v1.Genome` (`proto::champion_to_compact`), what
+/// `libevoctf` loads on a robot (docs/ROBOT.md), with the engine of the
+/// run (absent for engine 1).
 #[utoipa::path(
     get,
     operation_id = "champions_compact",
@@ -102,7 +103,7 @@ pub(super) async fn compact(
     let (_, genome) = champion_of(&s, &run, q.generation).await?;
     Ok(typed(
         proto::COMPACT_GENOME_MEDIA_TYPE,
-        proto::genome_to_compact(&genome),
+        proto::champion_to_compact(&genome, run.config.game.engine),
     ))
 }
 

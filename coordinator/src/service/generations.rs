@@ -60,6 +60,7 @@ impl Coordinator {
                 seed: e.seed,
                 replay_of: (e.kind == GameKind::Replay).then_some(e.sensor_robot),
             };
+            s.sched.set_engine(run, config.game.engine);
             s.sched.queue_exhibition(
                 run,
                 e.id,
@@ -190,6 +191,7 @@ impl Coordinator {
             ));
         }
         let mut s = self.lock();
+        s.sched.set_engine(id, config.game.engine);
         s.sched.start_generation(id, paused, entries);
         s.runs.insert(
             id,

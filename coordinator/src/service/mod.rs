@@ -617,6 +617,12 @@ impl Coordinator {
         id
     }
 
+    /// Worker `id` has only `engines` (it joined with every engine of this
+    /// build): it is leased games of those alone.
+    pub fn set_engines(&self, id: &WorkerId, engines: neural::EngineSet) {
+        self.lock().sched.set_engines(id, engines);
+    }
+
     /// The rank of a joining worker: local if it presents this process's
     /// local key, else trusted only if verification trusts at join.
     pub fn rank_at_join(&self, local_key: Option<&str>) -> Rank {
