@@ -46,18 +46,14 @@ pub fn exp(x: f32) -> f32 {
     // for |n| ≤ 150: the f64 rounding of LN_2 is 1e-17 relative).
     let n = round_to_i32(x * LOG2_E);
     let r = x - f64::from(n) * LN_2;
-    // e^r by its Taylor series to r¹⁰/10!: the first term left out is
-    // below 2.7e-13 for |r| ≤ 0.35, far under f32's half unit (3e-8).
-    let p = 1.0
-        + r * (1.0
-            + r * (1.0 / 2.0
-                + r * (1.0 / 6.0
-                    + r * (1.0 / 24.0
-                        + r * (1.0 / 120.0
-                            + r * (1.0 / 720.0
-                                + r * (1.0 / 5040.0
-                                    + r * (1.0 / 40320.0
-                                        + r * (1.0 / 362_880.0 + r * (1.0 / 3_628_800.0))))))))));
+    // e^r by its Taylor series to r⁷/7!: the first term left out is below
+    // 5.2e-9 (relative) for |r| ≤ 0.347, under f32's half unit (6e-8). In
+    // Estrin's form, so the multiplications overlap instead of waiting on
+    // each other.
+    let r2 = r * r;
+    let p = (1.0 + r)
+        + r2 * ((1.0 / 2.0 + r * (1.0 / 6.0))
+            + r2 * ((1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0 + r * (1.0 / 5040.0))));
     (p * pow2(n)) as f32
 }
 
@@ -78,26 +74,16 @@ pub fn sin_cos(x: f32) -> (f32, f32) {
     let kf = f64::from(k);
     let r = (x - kf * PIO2_HI) - kf * PIO2_LO;
     let r2 = r * r;
-    // Taylor series to r¹⁵ (sin) and r¹⁶ (cos): the terms left out are
-    // below 1e-15 for |r| ≤ π/4.
+    // Taylor series to r⁹ (sin) and r¹⁰ (cos): the terms left out are
+    // below 2e-9 and 2e-10 for |r| ≤ π/4, under f32's half unit. In
+    // Estrin's form (powers of r² side by side).
+    let r4 = r2 * r2;
     let s = r
-        * (1.0
-            + r2 * (-1.0 / 6.0
-                + r2 * (1.0 / 120.0
-                    + r2 * (-1.0 / 5040.0
-                        + r2 * (1.0 / 362_880.0
-                            + r2 * (-1.0 / 39_916_800.0
-                                + r2 * (1.0 / 6_227_020_800.0
-                                    + r2 * (-1.0 / 1_307_674_368_000.0))))))));
-    let c = 1.0
-        + r2 * (-1.0 / 2.0
-            + r2 * (1.0 / 24.0
-                + r2 * (-1.0 / 720.0
-                    + r2 * (1.0 / 40_320.0
-                        + r2 * (-1.0 / 3_628_800.0
-                            + r2 * (1.0 / 479_001_600.0
-                                + r2 * (-1.0 / 87_178_291_200.0
-                                    + r2 * (1.0 / 20_922_789_888_000.0))))))));
+        * ((1.0 - r2 * (1.0 / 6.0))
+            + r4 * ((1.0 / 120.0 - r2 * (1.0 / 5040.0)) + r4 * (1.0 / 362_880.0)));
+    let c = (1.0 - r2 * 0.5)
+        + r4 * ((1.0 / 24.0 - r2 * (1.0 / 720.0))
+            + r4 * (1.0 / 40_320.0 - r2 * (1.0 / 3_628_800.0)));
     let (s, c) = match k & 3 {
         0 => (s, c),
         1 => (c, -s),

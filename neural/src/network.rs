@@ -98,6 +98,15 @@ struct Neuron2 {
 /// `STATE_LIMIT` in `f32` (1e12 rounds to 999,999,995,904).
 const STATE_LIMIT_F32: f32 = STATE_LIMIT as f32;
 
+/// Engine 2 keeps each row of I in a slot of this many values (every
+/// genome has at most `MAX_NEURONS` neurons): a row is then a fixed-size
+/// array, and a column index masked to it needs no bounds check.
+const STRIDE: usize = crate::MAX_NEURONS;
+
+/// One row of engine 2's state.
+type Row = [f32; STRIDE];
+const _: () = assert!(STRIDE.is_power_of_two(), "a column is masked to a row");
+
 impl Compiled2 {
     fn new(network: &Network) -> Compiled2 {
         Compiled2 {
@@ -135,8 +144,8 @@ pub struct State {
     head: usize,
     values: Vec<f64>,
     /// Engine 2's matrix I: δ rows of N `f32` values, in the ring slots
-    /// of `values` (a state serves one engine; allocated at its first
-    /// engine-2 step).
+    /// of `values`, each row in a slot of [`STRIDE`] values (a state serves
+    /// one engine; allocated at its first engine-2 step).
     values32: Vec<f32>,
 }
 
@@ -466,8 +475,8 @@ impl Network {
         let n = self.neurons;
         let d = self.delay;
         let l = self.inputs;
-        if state.values32.len() != d * n {
-            state.values32 = vec![0.0; d * n];
+        if state.values32.len() != d * STRIDE {
+            state.values32 = vec![0.0; d * STRIDE];
         }
         let State {
             head,
@@ -478,11 +487,11 @@ impl Network {
         if d > 1 {
             let old = *head;
             let new = (old + d - 1) % d;
-            values.copy_within(old * n + l..(old + 1) * n, new * n + l);
+            values.copy_within(old * STRIDE + l..old * STRIDE + n, new * STRIDE + l);
             *head = new;
         }
         let head = *head;
-        let row1 = head * n;
+        let row1 = head * STRIDE;
         // 2. The inputs go into row 1.
         for (slot, &x) in values[row1..row1 + l].iter_mut().zip(inputs) {
             *slot = (x.into() as f32).clamp(-STATE_LIMIT_F32, STATE_LIMIT_F32);
@@ -492,7 +501,9 @@ impl Network {
         let v2 = &self.v2;
         for (i, c) in v2.neurons.iter().enumerate() {
             let slot = if c.lag == 0 { head } else { (head + c.lag) % d };
-            let row = &values[slot * n..(slot + 1) * n];
+            let Ok(row) = <&Row>::try_from(&values[slot * STRIDE..(slot + 1) * STRIDE]) else {
+                continue; // (the slice is STRIDE long)
+            };
             let cols = &v2.cols[c.start..c.end];
             let ws = &v2.weights[c.start..c.end];
             let value = match c.kind {
@@ -527,7 +538,7 @@ impl Network {
     }
 
     fn write_outputs2(&self, state: &State, out: &mut [f64]) {
-        let row1 = state.head * self.neurons;
+        let row1 = state.head * STRIDE;
         for (o, &n) in out.iter_mut().zip(&self.outputs) {
             *o = f64::from(state.values32[row1 + n]);
         }
@@ -537,12 +548,13 @@ impl Network {
 /// [`sparse_sum`] in `f32`: the same grouping (four interleaved partial
 /// sums, then the tail), over a state whose values are `f32`s widened.
 #[inline(always)]
-fn sparse_sum_f32(cols: &[u32], ws: &[f32], row: &[f32], term: impl Fn(f32, f32) -> f32) -> f32 {
+fn sparse_sum_f32(cols: &[u32], ws: &[f32], row: &Row, term: impl Fn(f32, f32) -> f32) -> f32 {
+    // Columns are below N ≤ STRIDE: the mask changes none, and proves it.
+    let x = |c: u32| row[c as usize & (STRIDE - 1)];
     let mut acc = [0.0f32; 4];
     let cc = cols.chunks_exact(4);
     let wc = ws.chunks_exact(4);
     let (c_tail, w_tail) = (cc.remainder(), wc.remainder());
-    let x = |c: u32| row[c as usize];
     for (c, w) in cc.zip(wc) {
         acc[0] += term(w[0], x(c[0]));
         acc[1] += term(w[1], x(c[1]));
