@@ -157,6 +157,15 @@ pub mod limits {
 }
 
 impl GameConfig {
+    /// The default game on [`Engine::FOR_NEW_RUNS`]: what a configuration
+    /// document that leaves the game (or its engine) out reads as.
+    pub fn for_new_runs() -> GameConfig {
+        GameConfig {
+            engine: Engine::FOR_NEW_RUNS,
+            ..GameConfig::default()
+        }
+    }
+
     /// The game in one line, for people (the run page).
     pub fn summary(&self) -> String {
         let start = match self.placement {

@@ -498,7 +498,7 @@ impl<'a> Game<'a> {
         let states = robots
             .iter()
             .map(|r| match controllers[r.team.index()] {
-                Controller::Network(net) => Some(net.new_state()),
+                Controller::Network(net) => Some(net.new_state_for(config.engine)),
                 Controller::KnowledgeBased | Controller::Pilot(_) => None,
             })
             .collect();

@@ -327,6 +327,7 @@ fn write_seed(dir: &Path, run: &Run, result: &SeedResult) -> Result<()> {
         run: Some(run.config().name.clone()),
         generation: Some(u64::from(result.generation)),
         fitness: None,
+        engine: Some(run.config().game.engine).filter(|&e| e != arena::Engine::V1),
     };
     write(
         &dir.join("champion.json"),

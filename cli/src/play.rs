@@ -16,6 +16,8 @@ pub enum Player {
     Net {
         path: PathBuf,
         network: Box<Network>,
+        /// The engine its metadata says it was evolved on.
+        engine: Option<arena::Engine>,
     },
 }
 
@@ -25,11 +27,30 @@ impl Player {
             return Ok(Player::Kb);
         }
         let path = PathBuf::from(arg);
-        let genome = crate::step::read_genome(&path)?;
+        let doc = crate::step::read_document(&path)?;
         Ok(Player::Net {
-            network: Box::new(Network::new(&genome)),
+            network: Box::new(Network::new(&doc.genome)),
+            engine: doc.meta.and_then(|m| m.engine),
             path,
         })
+    }
+
+    /// Warns (on stderr) when the genome was evolved on another engine than
+    /// the one it is about to play on: it may then act otherwise.
+    pub fn warn_if_evolved_on_another_engine(&self, engine: arena::Engine) {
+        if let Player::Net {
+            path,
+            engine: Some(evolved),
+            ..
+        } = self
+        {
+            if *evolved != engine {
+                eprintln!(
+                    "evoctf: warning: {} was evolved on engine {evolved}, and plays on engine {engine} here (--engine {evolved} plays it as it was evolved)",
+                    path.display()
+                );
+            }
+        }
     }
 
     pub fn controller(&self) -> Controller<'_> {
@@ -129,6 +150,9 @@ pub fn play(
 ) -> Result<()> {
     let (world, config) = game.resolve()?;
     let (red, green) = (Player::load(red)?, Player::load(green)?);
+    for p in [&red, &green] {
+        p.warn_if_evolved_on_another_engine(config.engine);
+    }
     // Check the replay destination before spending time on the game.
     let format = match replay {
         None => None,
@@ -203,6 +227,9 @@ pub fn evaluate(
     }
     let (world, config) = game.resolve()?;
     let (me, them) = (Player::load(genome)?, Player::load(opponent)?);
+    for p in [&me, &them] {
+        p.warn_if_evolved_on_another_engine(config.engine);
+    }
     // Fail on a mismatched controller now, not in a worker thread.
     Game::new(&world, &config, me.controller(), them.controller(), seed)?;
     let arena = arena::Arena::new(world);

@@ -7,9 +7,15 @@ use std::path::Path;
 
 /// Reads a genome file, naming the file in every error.
 pub fn read_genome(path: &Path) -> Result<Genome> {
+    Ok(read_document(path)?.genome)
+}
+
+/// Reads a genome file with its metadata, naming the file in every error.
+pub fn read_document(path: &Path) -> Result<neural::GenomeDocument> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("cannot read genome file {}", path.display()))?;
-    Genome::from_json(&text).with_context(|| format!("invalid genome in {}", path.display()))
+    neural::GenomeDocument::from_json(&text)
+        .with_context(|| format!("invalid genome in {}", path.display()))
 }
 
 pub fn run(

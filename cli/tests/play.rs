@@ -268,4 +268,28 @@ fn evaluate_and_play_take_the_engine() {
     assert!(ok, "{err}");
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["engine"], 2);
+    // A genome whose metadata says it was evolved on engine 2, played on
+    // engine 1 (the default): it plays, with a warning that says so.
+    let dir = tempfile::tempdir().unwrap();
+    let mut doc: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string("../runtime/examples/champion.json").unwrap(),
+    )
+    .unwrap();
+    doc["meta"]["engine"] = 2.into();
+    let path = dir.path().join("engine2.json");
+    std::fs::write(&path, doc.to_string()).unwrap();
+    let path = path.to_str().unwrap();
+    let play = |engine: &str| {
+        evoctf(&[
+            "play", "--red", path, "--green", "kb", "--seed", "3", "--engine", engine,
+        ])
+    };
+    let (ok, _, err) = play("1");
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("was evolved on engine 2, and plays on engine 1 here"),
+        "{err}"
+    );
+    let (ok, _, err) = play("2");
+    assert!(ok && !err.contains("warning"), "{err}");
 }

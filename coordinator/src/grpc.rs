@@ -181,10 +181,9 @@ impl proto::Scheduler for SchedulerService {
         }
         let id = self
             .coordinator
-            .join(&name, r.threads, rank)
+            .join(&name, r.threads, rank, engines)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
-        self.coordinator.set_engines(&id, engines);
         if let Some(credential) = &credential {
             // Revoked while it joined: it is cut off at once.
             if !self.coordinator.joined_with(&id, credential, &name) {

@@ -249,7 +249,7 @@ impl Referee {
             check.push((worker.clone(), outcome));
             self.tally.check_plays += 1;
             let check = check.clone();
-            let Some(agreed) = self.decide(sched, &check, now) else {
+            let Some(agreed) = self.decide(sched, game, &check, now) else {
                 self.effects.push(Effect::CheckDisagrees { game });
                 sched.claim(worker, game);
                 return Judgement::Held;
@@ -283,7 +283,7 @@ impl Referee {
                 self.tally.check_plays += 1;
             }
             let votes = votes.clone();
-            let Some(agreed) = self.decide(sched, &votes, now) else {
+            let Some(agreed) = self.decide(sched, game, &votes, now) else {
                 if votes.iter().any(|(_, o)| *o != outcome) {
                     self.effects.push(Effect::Disagreement {
                         game,
@@ -292,7 +292,7 @@ impl Referee {
                 }
                 sched.claim(worker, game);
                 let voters: Vec<&WorkerId> = votes.iter().map(|(w, _)| w).collect();
-                let alone = sched.best_live_rank(&voters, now).is_none();
+                let alone = sched.best_live_rank(game, &voters, now).is_none();
                 let quiet = self
                     .alone_warned
                     .is_some_and(|t| now.duration_since(t) < Duration::from_secs(60));
@@ -364,6 +364,7 @@ impl Referee {
     pub fn decide<G: Clone>(
         &self,
         sched: &Scheduler<G>,
+        game: GameId,
         votes: &[(WorkerId, Outcome)],
         now: Instant,
     ) -> Option<Outcome> {
@@ -374,7 +375,7 @@ impl Referee {
         }
         let voters: Vec<&WorkerId> = votes.iter().map(|(w, _)| w).collect();
         let best_voter = votes.iter().map(|(w, _)| rank(w)).max()?;
-        let strict = match sched.best_live_rank(&voters, now) {
+        let strict = match sched.best_live_rank(game, &voters, now) {
             None => false,
             Some(other) if best_voter == Rank::Untrusted && other > Rank::Untrusted => {
                 return None;
@@ -594,34 +595,61 @@ mod tests {
         ];
         let (r, s) = setup(&workers, 0, Verification::default(), now);
         // A local worker's word decides, but not alone.
-        assert_eq!(r.decide(&s, &votes(&[("l", truth)]), now), None);
         assert_eq!(
-            r.decide(&s, &votes(&[("u1", lie), ("u2", lie), ("l", truth)]), now),
-            Some(truth)
-        );
-        // Two untrusted workers do not decide while a better one is live.
-        assert_eq!(r.decide(&s, &votes(&[("u1", lie), ("u2", lie)]), now), None);
-        // Untrusted workers do not outvote a trusted one while another
-        // worker is live to play the game.
-        assert_eq!(
-            r.decide(&s, &votes(&[("t", truth), ("u1", lie), ("u2", lie)]), now),
+            r.decide(&s, GameId::new(0), &votes(&[("l", truth)]), now),
             None
         );
         assert_eq!(
-            r.decide(&s, &votes(&[("t", truth), ("u1", truth)]), now),
+            r.decide(
+                &s,
+                GameId::new(0),
+                &votes(&[("u1", lie), ("u2", lie), ("l", truth)]),
+                now
+            ),
+            Some(truth)
+        );
+        // Two untrusted workers do not decide while a better one is live.
+        assert_eq!(
+            r.decide(&s, GameId::new(0), &votes(&[("u1", lie), ("u2", lie)]), now),
+            None
+        );
+        // Untrusted workers do not outvote a trusted one while another
+        // worker is live to play the game.
+        assert_eq!(
+            r.decide(
+                &s,
+                GameId::new(0),
+                &votes(&[("t", truth), ("u1", lie), ("u2", lie)]),
+                now
+            ),
+            None
+        );
+        assert_eq!(
+            r.decide(
+                &s,
+                GameId::new(0),
+                &votes(&[("t", truth), ("u1", truth)]),
+                now
+            ),
             Some(truth)
         );
         // Untrusted workers alone, nobody better: two that agree decide.
         let alone = [("u1", Untrusted), ("u2", Untrusted), ("u3", Untrusted)];
         let (r, s) = setup(&alone, 0, Verification::default(), now);
         assert_eq!(
-            r.decide(&s, &votes(&[("u1", lie), ("u2", truth)]), now),
+            r.decide(
+                &s,
+                GameId::new(0),
+                &votes(&[("u1", lie), ("u2", truth)]),
+                now
+            ),
             None,
             "no majority yet"
         );
         assert_eq!(
             r.decide(
                 &s,
+                GameId::new(0),
                 &votes(&[("u1", lie), ("u2", truth), ("u3", truth)]),
                 now
             ),
@@ -631,7 +659,12 @@ mod tests {
         let last = [("t", Trusted), ("u1", Untrusted), ("u2", Untrusted)];
         let (r, s) = setup(&last, 0, Verification::default(), now);
         assert_eq!(
-            r.decide(&s, &votes(&[("t", lie), ("u1", truth), ("u2", truth)]), now),
+            r.decide(
+                &s,
+                GameId::new(0),
+                &votes(&[("t", lie), ("u1", truth), ("u2", truth)]),
+                now
+            ),
             Some(truth)
         );
     }

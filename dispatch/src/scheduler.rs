@@ -207,10 +207,7 @@ impl<G: Clone> Scheduler<G> {
             .workers
             .get(worker)
             .map_or(EngineSet::ALL, |w| w.engines);
-        match e.engine {
-            Some(engine) => has.contains(engine),
-            None => has == EngineSet::ALL,
-        }
+        has_engine(has, e.engine)
     }
 
     /// A worker joins, playing `threads` games at once.
@@ -655,11 +652,18 @@ impl<G: Clone> Scheduler<G> {
         }
     }
 
-    /// The best rank among the live workers `voted` leaves out.
-    pub fn best_live_rank(&self, voted: &[&WorkerId], now: Instant) -> Option<Rank> {
+    /// The best rank among the live workers `voted` leaves out that could
+    /// play `game` (that have its engine; any worker, if the scheduler no
+    /// longer holds the game).
+    pub fn best_live_rank(&self, game: GameId, voted: &[&WorkerId], now: Instant) -> Option<Rank> {
+        let engine = self.games.get(&game).map(|e| e.engine);
         self.workers
             .iter()
-            .filter(|(w, k)| !voted.contains(w) && self.live(k, now))
+            .filter(|(w, k)| {
+                !voted.contains(w)
+                    && self.live(k, now)
+                    && engine.is_none_or(|en| has_engine(k.engines, en))
+            })
             .map(|(_, k)| k.rank)
             .max()
     }
@@ -674,10 +678,14 @@ impl<G: Clone> Scheduler<G> {
         if e.voted.contains(worker) {
             return false;
         }
+        // Of the workers that could play it (a better-ranked worker
+        // without its engine must not hold it back).
         let best = self
             .workers
             .iter()
-            .filter(|(w, k)| !e.voted.contains(*w) && self.live(k, now))
+            .filter(|(w, k)| {
+                !e.voted.contains(*w) && self.live(k, now) && has_engine(k.engines, e.engine)
+            })
             .map(|(_, k)| k.rank)
             .max()
             .unwrap_or(rank);
@@ -905,8 +913,7 @@ impl<G: Clone> Scheduler<G> {
             .iter_mut()
             .filter(|(_, e)| {
                 e.queue == Queue::Tournament
-                    && e.engine
-                        .map_or(engines == EngineSet::ALL, |en| engines.contains(en))
+                    && has_engine(engines, e.engine)
                     && e.backup.is_none()
                     && !e.voted.contains(worker)
                     && !runs.get(&e.run).is_some_and(|r| r.paused)
@@ -918,6 +925,15 @@ impl<G: Clone> Scheduler<G> {
         e.holders.insert(worker.clone());
         self.backups += 1;
         Some((*id, e.game.clone()))
+    }
+}
+
+/// Whether a worker with `engines` may play a game of `engine` (`None`: its
+/// run's engine was never set, so only a worker with every engine may).
+fn has_engine(engines: EngineSet, engine: Option<Engine>) -> bool {
+    match engine {
+        Some(engine) => engines.contains(engine),
+        None => engines == EngineSet::ALL,
     }
 }
 
@@ -1092,6 +1108,32 @@ mod tests {
         // Even once its first lease runs out: nothing of engine 2.
         let late = s.lease(&w("old"), 8, at(t0, 40)).unwrap();
         assert!(ids(&late).iter().all(|id| *id < 10), "{:?}", ids(&late));
+    }
+
+    /// A held engine-2 result goes to another worker that has engine 2,
+    /// even when a better-ranked worker is live that lacks it (it would
+    /// otherwise wait for that worker forever); and an idle worker without
+    /// a game's engine is lent no copy of it.
+    #[test]
+    fn a_worker_without_the_engine_holds_nothing_back() {
+        let t0 = Instant::now();
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        s.join(&w("u1"), 1, Rank::Untrusted, t0);
+        s.join(&w("u2"), 1, Rank::Untrusted, t0);
+        s.join(&w("old"), 1, Rank::Trusted, t0);
+        s.set_engines(&w("old"), EngineSet::only(Engine::V1));
+        s.set_engine(RunId::new(1), Engine::V2);
+        s.start_generation(RunId::new(1), None, [(g(0), 0)]);
+        assert_eq!(ids(&s.lease(&w("u1"), 8, t0).unwrap()), [0]);
+        // The old worker is idle while u1 plays: no copy for it.
+        assert!(ids(&s.lease(&w("old"), 8, at(t0, 1)).unwrap()).is_empty());
+        // u1's result is held: the game waits for a second opinion.
+        assert!(s.claim(&w("u1"), g(0)));
+        assert_eq!(
+            s.best_live_rank(g(0), &[&w("u1")], at(t0, 2)),
+            Some(Rank::Untrusted)
+        );
+        assert_eq!(ids(&s.lease(&w("u2"), 8, at(t0, 2)).unwrap()), [0]);
     }
 
     #[test]
@@ -1275,7 +1317,7 @@ mod tests {
         s.claim(&w("u"), g(0));
         // v is untrusted and a local worker is live: the check is not v's.
         assert!(s.lease(&w("v"), 1, t0).unwrap().games.is_empty());
-        assert_eq!(s.best_live_rank(&[&w("u")], t0), Some(Rank::Local));
+        assert_eq!(s.best_live_rank(g(0), &[&w("u")], t0), Some(Rank::Local));
         assert_eq!(ids(&s.lease(&w("local"), 1, t0).unwrap()), [0]);
         // Once the local worker is gone (not seen for a lease length), v may.
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);

@@ -138,6 +138,10 @@ pub struct RunConfig {
     /// Generations to evolve, 1..=1000000. Default 500.
     pub generations: u32,
     pub world: WorldSpec,
+    /// Left out of a document: the default game on
+    /// [`arena::Engine::FOR_NEW_RUNS`], as a `game` table that names no
+    /// engine reads.
+    #[serde(default = "GameConfig::for_new_runs")]
     pub game: GameConfig,
     pub fitness: FitnessConfig,
     pub mutation: MutationConfig,
@@ -749,6 +753,22 @@ mod tests {
             stored.contains(r#""placement":"anywhere","home_min":0.4,"home_radius":1.0"#),
             "a configuration is stored with every field written out: {stored}"
         );
+    }
+
+    /// A document that names no engine gets the engine for new runs,
+    /// whether it has a `game` table or not.
+    #[test]
+    fn a_document_without_an_engine_gets_the_engine_for_new_runs() {
+        for text in ["", "population = 6", "[game]\nmax_ticks = 50"] {
+            let c = RunConfig::parse(text, Format::Toml).unwrap();
+            assert_eq!(c.game.engine, arena::Engine::FOR_NEW_RUNS, "{text:?}");
+        }
+        let c: RunConfig = serde_json::from_str(r#"{"name": "x"}"#).unwrap();
+        assert_eq!(c.game.engine, arena::Engine::FOR_NEW_RUNS);
+        let c = RunConfig::parse("[game]\nengine = 2", Format::Toml).unwrap();
+        assert_eq!(c.game.engine, arena::Engine::V2);
+        let e = RunConfig::parse("[game]\nengine = 5", Format::Toml).unwrap_err();
+        assert!(e.to_string().contains("5 is not an engine"), "{e}");
     }
 
     #[test]

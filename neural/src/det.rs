@@ -147,6 +147,27 @@ mod tests {
         assert!(sin_cos(f32::INFINITY).0.is_nan());
     }
 
+    /// The bits of 2,000,000 values of each, pinned by a hash: any change
+    /// to these functions (a shorter series, another reduction) changes
+    /// some engine-2 game, so it must fail here first, even where a corpus
+    /// of games does not notice.
+    #[test]
+    fn the_bits_of_a_dense_grid_are_pinned() {
+        let fnv = |h: u64, bits: u64| (h ^ bits).wrapping_mul(0x0000_0100_0000_01b3);
+        let (mut e, mut t) = (0xcbf2_9ce4_8422_2325u64, 0xcbf2_9ce4_8422_2325u64);
+        for i in 0..2_000_000 {
+            let x = (-20.0 + f64::from(i) * 0.000_021_3) as f32;
+            e = fnv(e, u64::from(exp(x).to_bits()));
+            let (s, c) = sin_cos((-7.0 + f64::from(i) * 0.000_007_13) as f32);
+            t = fnv(t, u64::from(s.to_bits()) | u64::from(c.to_bits()) << 32);
+        }
+        assert_eq!(
+            (e, t),
+            (0xef23_d490_dd85_b7db, 0x0baf_df81_38d6_7a36),
+            "{e:016x} {t:016x}"
+        );
+    }
+
     /// The bits of a few values, pinned: any change to these functions
     /// changes every engine-2 game, so it must show here first.
     #[test]

@@ -9,10 +9,9 @@
 //! * **Engine 1** is the first release's arithmetic, frozen: networks in
 //!   `f64`, each neuron's terms in four interleaved partial sums, the
 //!   platform's `exp`, `sin` and `cos`. Its results never change.
-//! * **Engine 2** computes the same model in `f32`, with its inputs'
-//!   contributions gathered input by input into every neuron at once (zero
-//!   inputs skipped), and with its own `exp`, `sin` and `cos` made of basic
-//!   IEEE operations only ([`crate::det`]). No fused multiply-add and no call
+//! * **Engine 2** computes the same model, in the same order of sums, in
+//!   `f32`, with its own `exp`, `sin` and `cos` made of basic IEEE
+//!   operations only ([`crate::det`]). No fused multiply-add and no call
 //!   into the platform's math library, so it gives the same bits on every
 //!   CPU, in debug and release builds.
 
@@ -30,8 +29,7 @@ pub enum Engine {
     /// engine versions existed is an engine-1 run).
     #[default]
     V1 = 1,
-    /// `f32`, gathered by input, its own `exp`, `sin` and `cos`: the same
-    /// bits on every CPU.
+    /// `f32`, its own `exp`, `sin` and `cos`: the same bits on every CPU.
     V2 = 2,
 }
 
@@ -40,9 +38,11 @@ impl Engine {
     pub const ALL: [Engine; 2] = [Engine::V1, Engine::V2];
     /// The newest engine.
     pub const NEWEST: Engine = Engine::V2;
-    /// The engine of a run whose configuration names none (a run created
-    /// through the API, the coordinator's `--run-config` or `evoctf
-    /// experiment`). A stored run always names its engine.
+    /// The engine of a run whose configuration document names none (a run
+    /// created through the API, the coordinator's `--run-config` or
+    /// `evoctf experiment --config`). A stored run always names its engine;
+    /// `GameConfig::default()` in code, and the paper's experiment that
+    /// `evoctf experiment` runs without a file, are engine 1.
     pub const FOR_NEW_RUNS: Engine = Engine::V1;
 
     /// [`Engine::FOR_NEW_RUNS`], for serde's `default`.

@@ -33,6 +33,10 @@ pub struct Meta {
     pub generation: Option<u64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fitness: Option<f64>,
+    /// The engine its run computed it with (docs/MODEL.md §7), which it
+    /// acts as evolved on; absent: engine 1.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub engine: Option<crate::Engine>,
 }
 
 /// A genome with its optional metadata: what one `evoctf-genome/1` file holds.

@@ -1,8 +1,10 @@
 //! Evaluation of a genome: `I(t+1) = Network(I(t), N, W)` (paper Eq. 1–5,
 //! docs/MODEL.md §2).
 //!
-//! Values are `f64` throughout, so evaluation is the definition of docs/MODEL.md §2
-//! itself, not an approximation of it.
+//! Engine 1's values are `f64` throughout, so evaluation is the definition
+//! of docs/MODEL.md §2 itself, not an approximation of it. Engine 2
+//! (docs/MODEL.md §7, [`Network::step_engine`]) computes the same sums in
+//! the same grouping in `f32`.
 //!
 //! W is the genome's canonical form, but it is mostly zeros: a robot
 //! controller has 150 inputs and only a fraction of the possible connections.
@@ -165,7 +167,8 @@ impl State {
         self.values32.fill(0.0);
     }
 
-    /// Bytes of heap this state holds (δ·N values).
+    /// Bytes of heap this state holds (δ·N values; an engine-2 state also
+    /// δ rows of 1,024 `f32`s).
     pub fn heap_bytes(&self) -> usize {
         self.values.capacity() * core::mem::size_of::<f64>()
             + self.values32.capacity() * core::mem::size_of::<f32>()
@@ -257,6 +260,17 @@ impl Network {
         }
     }
 
+    /// A fresh state for `engine`: engine 2's rows are allocated now, so
+    /// that no step allocates (a state from [`Network::new_state`] gets
+    /// them at its first engine-2 step).
+    pub fn new_state_for(&self, engine: Engine) -> State {
+        let mut state = self.new_state();
+        if engine == Engine::V2 {
+            state.values32 = vec![0.0; self.delay * STRIDE];
+        }
+        state
+    }
+
     /// One update `I(t+1) = Network(I(t), N, W)` (Eq. 3, 5), then the outputs
     /// (Eq. 4) written into `out`, in the genome's output order.
     ///
@@ -285,9 +299,10 @@ impl Network {
     }
 
     /// One step computed by `engine` (docs/MODEL.md §7): engine 1 is
-    /// [`Network::step_f32`]; engine 2 computes in `f32` (the state holds
-    /// `f32` values, widened) and gives the same bits on every CPU. A state
-    /// serves one engine for its whole life: the engines round differently.
+    /// [`Network::step_f32`]; engine 2 computes in `f32` (over the state's
+    /// own `f32` rows) and gives the same bits on every CPU. A state serves
+    /// one engine for its whole life (make it with
+    /// [`Network::new_state_for`]): the engines round differently.
     pub fn step_engine(
         &self,
         engine: Engine,
@@ -307,7 +322,8 @@ impl Network {
     }
 
     /// [`Network::step_engine`] with `f64` inputs; engine 2 rounds each to
-    /// `f32` first. Allocates nothing.
+    /// `f32` first. Allocates nothing (on a state from
+    /// [`Network::new_state_for`] the engine).
     pub fn step_engine_f64(
         &self,
         engine: Engine,
@@ -468,9 +484,8 @@ impl Network {
 
 impl Network {
     /// Engine 2's update: the same equations as [`Network::update`], in
-    /// `f32` (see [`Compiled2`]).
-    /// Engine 2's update; each input is rounded to `f32` (exactly itself
-    /// if it is one).
+    /// `f32` over the state's `f32` rows (see [`Compiled2`]); each input is
+    /// rounded to `f32` (exactly itself if it is one).
     fn update2<T: Copy + Into<f64>>(&self, state: &mut State, inputs: &[T]) {
         let n = self.neurons;
         let d = self.delay;
@@ -501,8 +516,9 @@ impl Network {
         let v2 = &self.v2;
         for (i, c) in v2.neurons.iter().enumerate() {
             let slot = if c.lag == 0 { head } else { (head + c.lag) % d };
+            // (A slice of STRIDE values is a Row: the conversion cannot fail.)
             let Ok(row) = <&Row>::try_from(&values[slot * STRIDE..(slot + 1) * STRIDE]) else {
-                continue; // (the slice is STRIDE long)
+                unreachable!("a row slot is STRIDE values long")
             };
             let cols = &v2.cols[c.start..c.end];
             let ws = &v2.weights[c.start..c.end];
@@ -546,7 +562,7 @@ impl Network {
 }
 
 /// [`sparse_sum`] in `f32`: the same grouping (four interleaved partial
-/// sums, then the tail), over a state whose values are `f32`s widened.
+/// sums, then the tail), over a row of engine 2's `f32` state.
 #[inline(always)]
 fn sparse_sum_f32(cols: &[u32], ws: &[f32], row: &Row, term: impl Fn(f32, f32) -> f32) -> f32 {
     // Columns are below N ≤ STRIDE: the mask changes none, and proves it.

@@ -34,6 +34,7 @@ fn reads_the_spec_example_shape() {
             run: Some("r1".into()),
             generation: Some(41),
             fitness: Some(3.0),
+            engine: None,
         })
     );
     // Round trip, metadata included.

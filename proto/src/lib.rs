@@ -63,9 +63,12 @@ pub fn engines_of(protocol: u32, engines: &[u32]) -> Result<EngineSet, String> {
     }
     let set = EngineSet::of_numbers(engines.iter().copied());
     if set.is_empty() {
+        // (At most eight of what it named, however many it sent.)
+        let named: Vec<u32> = engines.iter().copied().take(8).collect();
         return Err(format!(
-            "engines: the worker names none that this coordinator has ({}), found {engines:?}",
-            EngineSet::ALL
+            "engines: the worker names none that this coordinator has ({}), found {named:?}{}",
+            EngineSet::ALL,
+            if engines.len() > 8 { " and more" } else { "" }
         ));
     }
     Ok(set)

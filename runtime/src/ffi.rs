@@ -414,7 +414,41 @@ mod tests {
             EVOCTF_STATUS_NULL_ARGUMENT
         );
         assert_eq!(unsafe { evoctf_controller_inputs(null()) }, 0);
+        assert_eq!(unsafe { evoctf_controller_engine(null()) }, 0);
         unsafe { evoctf_controller_free(null_mut()) };
+    }
+
+    /// A compact champion of engine 2 loads as an engine-2 controller, and
+    /// C is told so; a JSON genome runs on engine 1.
+    #[test]
+    fn a_controller_says_its_engine() {
+        let genome = neural::Genome::new(
+            1,
+            1,
+            vec![
+                neural::Neuron::INPUT,
+                neural::Neuron::new(neural::Kind::Sigmoid, 1),
+            ],
+            vec![1],
+            vec![vec![0.5, 0.0, 0.1]],
+        )
+        .unwrap();
+        for (bytes, want) in [
+            (proto::champion_to_compact(&genome, neural::Engine::V2), 2),
+            (proto::champion_to_compact(&genome, neural::Engine::V1), 1),
+        ] {
+            let mut c = null_mut();
+            let s = unsafe { evoctf_controller_from_compact(bytes.as_ptr(), bytes.len(), &mut c) };
+            assert_eq!(s, EVOCTF_STATUS_OK, "{}", last_error());
+            assert_eq!(unsafe { evoctf_controller_engine(c) }, want);
+            unsafe { evoctf_controller_free(c) };
+        }
+        let text = genome.to_json();
+        let mut c = null_mut();
+        let s = unsafe { evoctf_controller_from_json(text.as_ptr().cast(), text.len(), &mut c) };
+        assert_eq!(s, EVOCTF_STATUS_OK);
+        assert_eq!(unsafe { evoctf_controller_engine(c) }, 1);
+        unsafe { evoctf_controller_free(c) };
     }
 
     #[test]

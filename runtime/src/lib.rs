@@ -48,7 +48,7 @@ impl Controller {
     /// A controller of `genome` on `engine`.
     pub fn with_engine(genome: &Genome, engine: Engine) -> Controller {
         let network = Network::new(genome);
-        let state = network.new_state();
+        let state = network.new_state_for(engine);
         Controller {
             network,
             state,
@@ -61,9 +61,12 @@ impl Controller {
         self.engine
     }
 
-    /// From an `evoctf-genome/1` document (its metadata is ignored).
+    /// From an `evoctf-genome/1` document, on the engine its metadata
+    /// names (engine 1 if it names none).
     pub fn from_json(text: &str) -> Result<Controller, Error> {
-        Ok(Controller::new(&GenomeDocument::from_json(text)?.genome))
+        let doc = GenomeDocument::from_json(text)?;
+        let engine = doc.meta.and_then(|m| m.engine).unwrap_or(Engine::V1);
+        Ok(Controller::with_engine(&doc.genome, engine))
     }
 
     /// From the compact form ([`proto::champion_to_compact`]), on the
@@ -179,6 +182,12 @@ mod tests {
             Controller::from_json(&g.to_json()).unwrap().engine(),
             Engine::V1
         );
+        let meta = neural::Meta {
+            engine: Some(Engine::V2),
+            ..neural::Meta::default()
+        };
+        let text = neural::json::to_json(&g, Some(&meta));
+        assert_eq!(Controller::from_json(&text).unwrap().engine(), Engine::V2);
     }
 
     #[test]

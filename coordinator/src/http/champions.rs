@@ -74,6 +74,8 @@ pub(super) async fn json(
             run: Some(run.id.to_string()),
             generation: Some(u64::from(row.generation)),
             fitness: Some(row.best),
+            // Engine 1 goes unsaid, as before engines existed.
+            engine: Some(run.config.game.engine).filter(|&e| e != arena::Engine::V1),
         }),
     };
     Ok(typed("application/json", doc.to_json()))

@@ -137,6 +137,13 @@ impl PartialSchema for RunConfigSchema {
                     "With placement home: the greatest distance of a robot from its own goal's centre, metres, at least home_min + 0.1 (default 1)",
                 ),
             ),
+            (
+                "engine",
+                described(
+                    integer(arena::Engine::V1.number(), arena::Engine::NEWEST.number()),
+                    "The engine that computes the run's games (docs/MODEL.md section 7): 1 (the first release's arithmetic, every figure of docs/RESULTS.md) or 2 (f32, the same bits on every CPU); a configuration that names none gets engine 1",
+                ),
+            ),
         ]);
         let weight = || number(*run::FITNESS_WEIGHT.start(), *run::FITNESS_WEIGHT.end()).into();
         let fitness = closed([
@@ -310,6 +317,13 @@ impl PartialSchema for GenomeSchema {
             (
                 "fitness",
                 ObjectBuilder::new().schema_type(Type::Number).into(),
+            ),
+            (
+                "engine",
+                described(
+                    integer(arena::Engine::V1.number(), arena::Engine::NEWEST.number()),
+                    "The engine its run computed it with (docs/MODEL.md section 7); absent: engine 1",
+                ),
             ),
         ]);
         let number_list =

@@ -609,18 +609,24 @@ impl Coordinator {
     /// A new worker id, for a worker playing `threads` games at once whose
     /// word counts as `rank` says.
     pub fn register_worker(&self, threads: u32, rank: Rank) -> WorkerId {
+        self.register_worker_with(threads, rank, neural::EngineSet::ALL)
+    }
+
+    /// [`Coordinator::register_worker`] for a worker that has only
+    /// `engines` (it is leased games of those alone, from its first lease).
+    pub fn register_worker_with(
+        &self,
+        threads: u32,
+        rank: Rank,
+        engines: neural::EngineSet,
+    ) -> WorkerId {
         let n = self.next_worker.fetch_add(1, Ordering::Relaxed);
         let id = WorkerId::new(format!("w{n}-{:08x}", self.worker_nonce));
         let mut s = self.lock();
         let State { sched, referee, .. } = &mut *s;
         referee.join(sched, &id, threads, rank, self.clock.now());
+        sched.set_engines(&id, engines);
         id
-    }
-
-    /// Worker `id` has only `engines` (it joined with every engine of this
-    /// build): it is leased games of those alone.
-    pub fn set_engines(&self, id: &WorkerId, engines: neural::EngineSet) {
-        self.lock().sched.set_engines(id, engines);
     }
 
     /// The rank of a joining worker: local if it presents this process's

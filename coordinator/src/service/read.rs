@@ -114,8 +114,14 @@ impl Coordinator {
     }
 
     /// A worker joins: it gets an id and `rank`, and is stored under `name`.
-    pub async fn join(&self, name: &str, threads: u32, rank: Rank) -> Result<WorkerId> {
-        let id = self.register_worker(threads, rank);
+    pub async fn join(
+        &self,
+        name: &str,
+        threads: u32,
+        rank: Rank,
+        engines: neural::EngineSet,
+    ) -> Result<WorkerId> {
+        let id = self.register_worker_with(threads, rank, engines);
         self.store
             .upsert_worker(&id, name, threads)
             .await

@@ -512,7 +512,10 @@ mod tests {
         )
         .unwrap();
         c.create_run(config).await.unwrap();
-        let worker = c.join("w", 1, Rank::Local).await.unwrap();
+        let worker = c
+            .join("w", 1, Rank::Local, neural::EngineSet::ALL)
+            .await
+            .unwrap();
         let game = c.lease(&worker, 1).unwrap().games[0].id;
         let result = tournament_result(game, &worker, Winner::Red);
         {
@@ -558,12 +561,18 @@ mod tests {
         )
         .unwrap();
         c.create_run(config).await.unwrap();
-        let a = c.join("a", 1, Rank::Local).await.unwrap();
+        let a = c
+            .join("a", 1, Rank::Local, neural::EngineSet::ALL)
+            .await
+            .unwrap();
         let mut games = Vec::new();
         while let Some(lease) = c.lease(&a, 10_000).filter(|l| !l.games.is_empty()) {
             games.extend(lease.games.iter().map(|g| g.id));
         }
-        let b = c.join("b", 1, Rank::Local).await.unwrap();
+        let b = c
+            .join("b", 1, Rank::Local, neural::EngineSet::ALL)
+            .await
+            .unwrap();
         assert_eq!(games.len(), 4000, "P = 1000, four games each");
         // Three in four from a, the rest from b.
         let results: Vec<AcceptedResult> = games
@@ -607,7 +616,10 @@ mod tests {
         let run = c.create_run(config).await.unwrap();
         // Nothing to lease: the poll waits.
         c.set_paused(run, true).await.unwrap();
-        let w = c.join("w", 1, Rank::Local).await.unwrap();
+        let w = c
+            .join("w", 1, Rank::Local, neural::EngineSet::ALL)
+            .await
+            .unwrap();
         let polls: Vec<_> = (0..3)
             .map(|_| {
                 let (c, w) = (c.clone(), w.clone());
