@@ -310,15 +310,7 @@ impl Network {
         inputs: &[f32],
         out: &mut [f64],
     ) -> Result<(), StepError> {
-        match engine {
-            Engine::V1 => self.step_widening(state, inputs, out),
-            Engine::V2 => {
-                self.check(state, inputs, out)?;
-                self.update2(state, inputs);
-                self.write_outputs2(state, out);
-                Ok(())
-            }
-        }
+        self.step_on(engine, state, inputs, out)
     }
 
     /// [`Network::step_engine`] with `f64` inputs; engine 2 rounds each to
@@ -329,6 +321,16 @@ impl Network {
         engine: Engine,
         state: &mut State,
         inputs: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), StepError> {
+        self.step_on(engine, state, inputs, out)
+    }
+
+    fn step_on<T: Copy + Into<f64>>(
+        &self,
+        engine: Engine,
+        state: &mut State,
+        inputs: &[T],
         out: &mut [f64],
     ) -> Result<(), StepError> {
         match engine {

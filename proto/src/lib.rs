@@ -198,20 +198,27 @@ impl v1::GameSpec {
             home_min: present_or(self.home_min, GameConfig::default().home_min),
             home_radius: present_or(self.home_radius, GameConfig::default().home_radius),
             // Absent (0) in a spec of protocol 2 or before: engine 1.
-            engine: match self.engine {
-                0 => Engine::V1,
-                n => Engine::from_number(n).ok_or_else(|| {
-                    invalid(
-                        "engine",
-                        format!("{n} is not an engine this worker has ({})", EngineSet::ALL),
-                    )
-                })?,
-            },
+            engine: engine_from_wire(self.engine, "engine", "this worker has")?,
         };
         config
             .validate()
             .map_err(|e| invalid("game", e.to_string()))?;
         Ok(config)
+    }
+}
+
+/// The engine a wire field names: 0 (absent, as every message of protocol
+/// 2 or before has it) is engine 1; a number `holder` has no engine of is
+/// refused, naming `field`.
+fn engine_from_wire(n: u32, field: &'static str, holder: &str) -> Result<Engine, WireError> {
+    match n {
+        0 => Ok(Engine::V1),
+        n => Engine::from_number(n).ok_or_else(|| {
+            invalid(
+                field,
+                format!("{n} is not an engine {holder} ({})", EngineSet::ALL),
+            )
+        }),
     }
 }
 
@@ -349,15 +356,7 @@ pub fn champion_from_compact(bytes: &[u8]) -> Result<(Genome, Engine), WireError
     use prost::Message;
     let message = v1::Genome::decode(bytes)
         .map_err(|e| invalid("genome", format!("not a compact genome: {e}")))?;
-    let engine = match message.engine {
-        0 => Engine::V1,
-        n => Engine::from_number(n).ok_or_else(|| {
-            invalid(
-                "genome.engine",
-                format!("{n} is not an engine this build has ({})", EngineSet::ALL),
-            )
-        })?,
-    };
+    let engine = engine_from_wire(message.engine, "genome.engine", "this build has")?;
     Ok((message.to_genome()?, engine))
 }
 
