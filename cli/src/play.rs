@@ -30,7 +30,9 @@ impl Player {
         let doc = crate::step::read_document(&path)?;
         Ok(Player::Net {
             network: Box::new(Network::new(&doc.genome)),
-            engine: doc.meta.and_then(|m| m.engine),
+            // A genome with metadata that names no engine was evolved on
+            // engine 1 (its JSON leaves engine 1 unsaid).
+            engine: doc.meta.map(|m| m.engine.unwrap_or(arena::Engine::V1)),
             path,
         })
     }

@@ -292,4 +292,22 @@ fn evaluate_and_play_take_the_engine() {
     );
     let (ok, _, err) = play("2");
     assert!(ok && !err.contains("warning"), "{err}");
+    // And the other way: a champion of engine 1 (its metadata names no
+    // engine) played on engine 2.
+    let (ok, _, err) = evoctf(&[
+        "play",
+        "--red",
+        "../runtime/examples/champion.json",
+        "--green",
+        "kb",
+        "--seed",
+        "3",
+        "--engine",
+        "2",
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("was evolved on engine 1, and plays on engine 2 here"),
+        "{err}"
+    );
 }

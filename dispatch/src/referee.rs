@@ -85,7 +85,8 @@ pub enum Effect {
     /// worker plays it.
     CheckDisagrees { game: GameId },
     /// An untrusted worker's result for `game` waits for another worker to
-    /// check it and no other worker is live (said at most once a minute).
+    /// check it and no other live worker has the game's engine (said at
+    /// most once a minute).
     Alone { game: GameId, worker: WorkerId },
 }
 
@@ -580,6 +581,31 @@ mod tests {
         let lease = sched.lease(&w(worker), 1, now).expect("a known worker");
         assert_eq!(lease.games.len(), 1, "{worker} was leased a game");
         lease.games[0].0
+    }
+
+    /// A trusted worker without a game's engine does not hold two agreeing
+    /// untrusted workers back (it could never check the game), and the
+    /// referee does not wait for it; one with the engine does.
+    #[test]
+    fn a_better_worker_without_the_engine_decides_nothing() {
+        use Rank::*;
+        let now = Instant::now();
+        let mut sched: Scheduler<i64> = Scheduler::new(LEASE);
+        let mut r = Referee::new(Verification::default(), 7);
+        for (name, rank) in [("u1", Untrusted), ("u2", Untrusted), ("old", Trusted)] {
+            r.join(&mut sched, &w(name), 1, rank, now);
+        }
+        sched.set_engines(&w("old"), neural::EngineSet::only(arena::Engine::V1));
+        sched.set_engine(RunId::new(1), arena::Engine::V2);
+        sched.start_generation(RunId::new(1), None, [(GameId::new(0), 0)]);
+        let agreed = votes(&[("u1", truth()), ("u2", truth())]);
+        assert_eq!(
+            r.decide(&sched, GameId::new(0), &agreed, now),
+            Some(truth())
+        );
+        // The same trusted worker with engine 2 is waited for.
+        sched.set_engines(&w("old"), neural::EngineSet::ALL);
+        assert_eq!(r.decide(&sched, GameId::new(0), &agreed, now), None);
     }
 
     #[test]

@@ -21,7 +21,9 @@ pub const FORMAT: &str = "evoctf-genome/1";
 /// with every weight present at full precision is about 20 MiB.
 pub const MAX_DOCUMENT_BYTES: usize = 32 * 1024 * 1024;
 
-/// Where a genome came from. Optional, and ignored by evaluation.
+/// Where a genome came from. Optional, and ignored by evaluation, but for
+/// `engine`, which says what its run computed it with (a robot runs it on
+/// that engine).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Meta {

@@ -208,8 +208,8 @@ pub unsafe extern "C" fn evoctf_controller_outputs(c: *const EvoctfController) -
 }
 
 /// The engine the controller runs on (docs/MODEL.md §7): the one its
-/// champion's run computed it with, as the compact form says (1 for a JSON
-/// genome); 0 for NULL. A champion must run on its own engine to act as it
+/// champion's run computed it with, as the compact form or the JSON's
+/// `meta.engine` says (1 where it says none); 0 for NULL. A champion must run on its own engine to act as it
 /// did in the simulator.
 ///
 /// # Safety

@@ -13,8 +13,9 @@
 //! `evoctf.v1.Genome`). See docs/ROBOT.md.
 //!
 //! A controller runs on the engine its champion was evolved on
-//! (docs/MODEL.md §7): the compact form says which; a JSON genome runs on
-//! engine 1 unless told ([`Controller::with_engine`]).
+//! (docs/MODEL.md §7), as the compact form or the JSON's `meta.engine`
+//! says (engine 1 where it says none; [`Controller::with_engine`] to
+//! choose).
 
 pub mod ffi;
 

@@ -141,7 +141,10 @@ impl PartialSchema for RunConfigSchema {
                 "engine",
                 described(
                     integer(arena::Engine::V1.number(), arena::Engine::NEWEST.number()),
-                    "The engine that computes the run's games (docs/MODEL.md section 7): 1 (the first release's arithmetic, every figure of docs/RESULTS.md) or 2 (f32, the same bits on every CPU); a configuration that names none gets engine 1",
+                    &format!(
+                        "The engine that computes the run's games (docs/MODEL.md section 7): 1 (the first release's arithmetic, every figure of docs/RESULTS.md) or 2 (f32, the same bits on every CPU); a configuration that names none gets engine {}",
+                        arena::Engine::FOR_NEW_RUNS
+                    ),
                 ),
             ),
         ]);

@@ -460,7 +460,7 @@ fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>) {
             Effect::Alone { game, worker } => tracing::warn!(
                 game = game.get(),
                 worker = %worker,
-                "an untrusted worker's result waits for another worker to check it, and no other worker is live: start one (or a local worker), or trust workers at join with --trust-after 0"
+                "an untrusted worker's result waits for another worker to check it, and no other live worker has the game's engine: start one of this release (or a local worker), or trust workers at join with --trust-after 0"
             ),
         }
     }
