@@ -36,6 +36,19 @@ fn run_step_with(genome_json: &str, stdin: &str, extra: &[&str]) -> (bool, Strin
     )
 }
 
+/// `n` random sensor frames of 150 readings, and the stdin that feeds them
+/// to `evoctf step` (one JSON array a line).
+fn frames(n: usize, rng: &mut ChaCha8Rng) -> (Vec<Vec<f64>>, String) {
+    let frames: Vec<Vec<f64>> = (0..n)
+        .map(|_| (0..150).map(|_| rng.random_range(0.0..1.0)).collect())
+        .collect();
+    let stdin = frames
+        .iter()
+        .map(|f| serde_json::to_string(f).unwrap() + "\n")
+        .collect();
+    (frames, stdin)
+}
+
 #[test]
 fn step_reproduces_the_library_on_random_controllers() {
     for seed in 0..5u64 {
@@ -44,13 +57,7 @@ fn step_reproduces_the_library_on_random_controllers() {
         for _ in 0..20 {
             genome = mutate(&genome, &MutationConfig::default(), &mut rng);
         }
-        let frames: Vec<Vec<f64>> = (0..30)
-            .map(|_| (0..150).map(|_| rng.random_range(0.0..1.0)).collect())
-            .collect();
-        let stdin: String = frames
-            .iter()
-            .map(|f| serde_json::to_string(f).unwrap() + "\n")
-            .collect();
+        let (frames, stdin) = frames(30, &mut rng);
         let (ok, stdout, stderr) = run_step(&genome.to_json(), &stdin);
         assert!(ok, "seed {seed}: {stderr}");
         let net = Network::new(&genome);
@@ -71,13 +78,7 @@ fn step_reproduces_the_library_on_random_controllers() {
 fn step_takes_the_engine() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let genome = random_genome(150, 2, &InitConfig::default(), &mut rng).unwrap();
-    let frames: Vec<Vec<f64>> = (0..20)
-        .map(|_| (0..150).map(|_| rng.random_range(0.0..1.0)).collect())
-        .collect();
-    let stdin: String = frames
-        .iter()
-        .map(|f| serde_json::to_string(f).unwrap() + "\n")
-        .collect();
+    let (frames, stdin) = frames(20, &mut rng);
     let (ok, stdout, stderr) = run_step_with(&genome.to_json(), &stdin, &["--engine", "2"]);
     assert!(ok, "{stderr}");
     let net = Network::new(&genome);

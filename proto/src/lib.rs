@@ -491,6 +491,19 @@ mod tests {
 
     use super::*;
 
+    /// The spec of game 3 (seed 9) between two KB teams in `world`.
+    fn kb_spec(world: &WorldSpec, config: &GameConfig) -> v1::GameSpec {
+        v1::GameSpec::describe(&PlannedGame {
+            game_id: 3,
+            world,
+            config,
+            red: KB,
+            green: KB,
+            seed: 9,
+            replay_of: None,
+        })
+    }
+
     #[test]
     fn a_worker_that_sends_no_protocol_speaks_the_first() {
         assert_eq!(protocol_of(0), 1);
@@ -543,15 +556,7 @@ mod tests {
             engine: Engine::V2,
             ..GameConfig::default()
         };
-        let mut spec = v1::GameSpec::describe(&PlannedGame {
-            game_id: 3,
-            world: &world,
-            config: &config,
-            red: KB,
-            green: KB,
-            seed: 9,
-            replay_of: None,
-        });
+        let mut spec = kb_spec(&world, &config);
         assert_eq!(spec.engine, 2);
         assert_eq!(spec.game_config(), Ok(config));
         // A spec of protocol 2 says nothing of the engine: engine 1.
@@ -576,29 +581,13 @@ mod tests {
                 ..GameConfig::default()
             },
         ] {
-            let spec = v1::GameSpec::describe(&PlannedGame {
-                game_id: 3,
-                world: &world,
-                config: &config,
-                red: KB,
-                green: KB,
-                seed: 9,
-                replay_of: None,
-            });
+            let spec = kb_spec(&world, &config);
             assert_eq!(spec.game_config(), Ok(config));
         }
         // What a coordinator of protocol 1 sent (no placement) is the
         // game it meant: `anywhere`.
         use prost::Message;
-        let mut old = v1::GameSpec::describe(&PlannedGame {
-            game_id: 3,
-            world: &world,
-            config: &GameConfig::default(),
-            red: KB,
-            green: KB,
-            seed: 9,
-            replay_of: None,
-        });
+        let mut old = kb_spec(&world, &GameConfig::default());
         old.home_min = 0.0;
         old.home_radius = 0.0;
         let bytes = old.encode_to_vec();
