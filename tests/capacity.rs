@@ -90,18 +90,10 @@ fn record(dir: &std::path::Path) -> HashMap<Key, serde_json::Value> {
     let per_generation = 2 * opponents() as usize * population();
     for g in 0..generations {
         // In pages (the API's limit is 10,000 a page).
-        let games: Vec<serde_json::Value> = (0..per_generation)
-            .step_by(10_000)
-            .flat_map(|offset| {
-                json(
-                    ports.http,
-                    &format!("/api/runs/1/games?generation={g}&limit=10000&offset={offset}"),
-                )
-                .as_array()
-                .cloned()
-                .unwrap_or_default()
-            })
-            .collect();
+        let games = items(
+            ports.http,
+            &format!("/api/runs/1/games?generation={g}&limit=10000"),
+        );
         assert_eq!(games.len(), per_generation, "generation {g} recorded");
         for game in games {
             let key = (
@@ -313,8 +305,8 @@ fn load(
         all
     });
     let wall = started.elapsed().as_secs_f64();
-    let stamps = json(ports.http, "/api/runs/1/generations");
-    let generations = stamps.as_array().map_or(0, Vec::len);
+    let stamps = items(ports.http, "/api/runs/1/generations");
+    let generations = stamps.len();
     let span = seconds_of_day(&stamps[generations - 1]["finished_at"])
         - seconds_of_day(&stamps[0]["finished_at"]);
     let games_after_first =

@@ -137,13 +137,8 @@ fn twenty_coordinator_kills_worker_kills_and_a_stopped_worker_change_nothing() {
     // has one result, and no two results for a game disagreed.
     let mut missing = 0;
     for g in 0..generations {
-        let games = json(ports.http, &format!("/api/runs/1/games?generation={g}"));
-        missing += games
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter(|game| game["result"].is_null())
-            .count();
+        let games = items(ports.http, &format!("/api/runs/1/games?generation={g}"));
+        missing += games.iter().filter(|game| game["result"].is_null()).count();
     }
     assert_eq!(missing, 0, "games without a result");
     let metrics = http_get(ports.http, "/metrics").unwrap();

@@ -355,7 +355,7 @@ fn the_compose_stack_survives_a_kill_and_scaling_and_ends_as_in_process() {
             .is_some_and(|v| v["status"] == "finished")
     });
     let workers = json(port, "/api/workers");
-    let names: std::collections::BTreeSet<String> = workers["workers"]
+    let names: std::collections::BTreeSet<String> = workers["items"]
         .as_array()
         .unwrap()
         .iter()

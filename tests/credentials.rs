@@ -26,7 +26,7 @@ every = 0
 
 /// The names of the workers the coordinator lists that played a game.
 fn names_that_played(http: u16) -> Vec<String> {
-    let mut names: Vec<String> = json(http, "/api/workers")["workers"]
+    let mut names: Vec<String> = json(http, "/api/workers")["items"]
         .as_array()
         .cloned()
         .unwrap_or_default()
@@ -186,11 +186,11 @@ fn a_worker_joins_with_its_credential_and_is_cut_off_when_it_is_revoked() {
         Some(0)
     );
     let _new = start_worker(&ports, &["--threads", "1", "--token", new_token], &wlog);
-    let before = json(ports.http, "/api/workers")["workers"]
+    let before = json(ports.http, "/api/workers")["items"]
         .as_array()
         .map_or(0, |w| w.len());
     wait_for(Duration::from_secs(60), || {
-        json(ports.http, "/api/workers")["workers"]
+        json(ports.http, "/api/workers")["items"]
             .as_array()
             .is_some_and(|w| w.len() > before)
     });
@@ -206,7 +206,7 @@ fn a_worker_joins_with_its_credential_and_is_cut_off_when_it_is_revoked() {
 /// The trust of `name`'s workers of this coordinator process (those it
 /// knows: a null trust is a worker of an earlier process).
 fn trust_of(http: u16, name: &str) -> Vec<String> {
-    json(http, "/api/workers")["workers"]
+    json(http, "/api/workers")["items"]
         .as_array()
         .cloned()
         .unwrap_or_default()
@@ -262,7 +262,7 @@ fn trust_a_credential_earned_is_kept_across_a_restart() {
     // another worker agreed with it.
     for name in ["a", "b"] {
         let listed = json(ports.http, "/api/workers");
-        let w = listed["workers"]
+        let w = listed["items"]
             .as_array()
             .unwrap()
             .iter()

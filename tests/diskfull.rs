@@ -104,7 +104,7 @@ fn a_full_disk_stops_leasing_loses_nothing_and_the_run_goes_on_when_space_return
     let done = run["generations_done"].as_u64().unwrap();
     assert!(done > 0 && done < 80, "the disk filled mid-run: {run}");
     // Reads go on; writes say why they cannot be done.
-    assert!(json(ports.http, "/api/runs/1/generations").is_array());
+    assert!(json(ports.http, "/api/runs/1/generations")["items"].is_array());
     let (status, body) = http(ports.http, "POST", "/api/runs", Some("{}")).unwrap();
     assert_eq!(status, 503, "{body}");
     assert!(body.contains("disk is full"), "{body}");

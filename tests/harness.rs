@@ -326,6 +326,32 @@ pub fn json(port: u16, path: &str) -> serde_json::Value {
     serde_json::from_str(&http_get(port, path).expect("GET succeeds")).expect("JSON")
 }
 
+/// Every item of a list of the coordinator's API at `port` (`{items, total,
+/// next}`), its pages followed to the end; the total checked.
+pub fn items(port: u16, path: &str) -> Vec<serde_json::Value> {
+    let mut out = Vec::new();
+    let mut next = Some(path.to_string());
+    let mut total = None;
+    while let Some(path) = next {
+        let page = json(port, &path);
+        out.extend(
+            page["items"]
+                .as_array()
+                .expect("a list's items")
+                .iter()
+                .cloned(),
+        );
+        total = page["total"].as_u64();
+        next = page["next"].as_str().map(String::from);
+    }
+    assert_eq!(
+        Some(out.len() as u64),
+        total,
+        "the items of {path} add up to its total"
+    );
+    out
+}
+
 pub fn wait_for(limit: Duration, mut ready: impl FnMut() -> bool) {
     let start = Instant::now();
     while !ready() {
@@ -344,14 +370,14 @@ pub fn generations_done(port: u16, id: u32) -> Option<u64> {
 /// The run's statistics without the timing fields, and its champion genome
 /// — what must be identical between runs of the same configuration.
 pub fn results(port: u16, id: u32) -> (Vec<serde_json::Value>, String) {
-    let mut stats = json(port, &format!("/api/runs/{id}/generations"));
-    for g in stats.as_array_mut().expect("a list") {
+    let mut stats = items(port, &format!("/api/runs/{id}/generations"));
+    for g in &mut stats {
         let g = g.as_object_mut().expect("an object");
         g.remove("duration_ms");
         g.remove("finished_at");
     }
     let champion = http_get(port, &format!("/api/runs/{id}/champion")).expect("champion");
-    (stats.as_array().cloned().unwrap_or_default(), champion)
+    (stats, champion)
 }
 
 /// Asserts that run `id` of the coordinator at `port` ended with exactly

@@ -246,7 +246,7 @@ fn run_with_liars(
 
 fn trust_of(port: u16, name: &str) -> String {
     let workers = json(port, "/api/workers");
-    workers["workers"]
+    workers["items"]
         .as_array()
         .unwrap()
         .iter()

@@ -179,7 +179,7 @@ fn games_of(addr: &str, name: &str) -> i64 {
         .ok()
         .and_then(|(_, b)| serde_json::from_str::<serde_json::Value>(&b).ok())
         .map(|v| {
-            v["workers"]
+            v["items"]
                 .as_array()
                 .map(|ws| {
                     ws.iter()
@@ -383,7 +383,9 @@ fn a_cut_link_expires_leases_and_changes_no_result() {
     // Identical to the undisturbed run.
     let (status, body) = http_to(http, "GET", "/api/runs/1/generations", None).unwrap();
     assert_eq!(status, 200);
-    let mut got: Vec<serde_json::Value> = serde_json::from_str(&body).unwrap();
+    let page: serde_json::Value = serde_json::from_str(&body).unwrap();
+    assert!(page["next"].is_null(), "one page: {page}");
+    let mut got: Vec<serde_json::Value> = serde_json::from_value(page["items"].clone()).unwrap();
     for g in &mut got {
         let g = g.as_object_mut().unwrap();
         g.remove("duration_ms");

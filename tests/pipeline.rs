@@ -97,7 +97,7 @@ fn through_the_service(round: usize, verify: bool) -> Service {
             .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
             .is_some_and(|v| v["status"] == "finished")
     });
-    let stamps = json(ports.http, "/api/runs/1/generations");
+    let stamps = items(ports.http, "/api/runs/1/generations");
     let check_plays = metric(ports.http, "evoctf_check_plays_total");
     let games = metric(ports.http, "evoctf_games_total");
     let coordinator_cpu = cpu_seconds(coordinator.child.id());
@@ -105,8 +105,7 @@ fn through_the_service(round: usize, verify: bool) -> Service {
     let mut generations = Vec::new();
     let mut genomes: HashMap<String, Network> = HashMap::new();
     for g in 0..GENERATIONS {
-        let games = json(ports.http, &format!("/api/runs/1/games?generation={g}"));
-        let games = games.as_array().cloned().unwrap_or_default();
+        let games = items(ports.http, &format!("/api/runs/1/games?generation={g}"));
         for game in &games {
             for side in ["red", "green"] {
                 let hash = game[side].as_str().unwrap_or_default().to_string();

@@ -77,11 +77,9 @@ fn reference() -> &'static (Vec<serde_json::Value>, String) {
             http_get(ports.http, "/api/runs/1/replay?generation=19&index=1").is_ok()
         });
         let replay = json(ports.http, "/api/runs/1/replay?generation=19&index=1");
-        let games = json(ports.http, "/api/runs/1/games?generation=19");
+        let games = items(ports.http, "/api/runs/1/games?generation=19");
         let champion_hash = r.0[19]["champion"].clone();
         let played = games
-            .as_array()
-            .unwrap()
             .iter()
             .find(|g| g["leg"] == 1 && g["green"] == champion_hash)
             .expect("the champion's game as green");
@@ -210,7 +208,7 @@ fn kills_and_restarts_change_nothing() {
         std::fs::read_to_string(&log).unwrap_or_default()
     );
     let runs = json(ports.http, "/api/runs");
-    assert_eq!(runs.as_array().unwrap().len(), 1, "restarts created no run");
+    assert_eq!(runs["total"], 1, "restarts created no run");
     // SIGTERM: a clean exit.
     assert_eq!(coordinator.terminate(Duration::from_secs(20)), Some(0));
 }
@@ -380,7 +378,7 @@ fn wrong_tokens_and_foreign_results_are_refused() {
     wait_finished(ports.http);
     assert_eq!(&results(ports.http, 1), want);
     // It played the run alone, its word counting at once: trusted at join.
-    let workers = json(ports.http, "/api/workers")["workers"].clone();
+    let workers = json(ports.http, "/api/workers")["items"].clone();
     let played: Vec<&serde_json::Value> = workers
         .as_array()
         .into_iter()
@@ -542,14 +540,13 @@ fn the_service_and_an_in_process_run_agree() {
     }
     // Games name the world they were played in, and hall-of-fame games
     // are among them.
-    let last = json(ports.http, "/api/runs/1/games?generation=11");
+    let last = items(ports.http, "/api/runs/1/games?generation=11");
     assert_eq!(
-        last.as_array().unwrap().len(),
+        last.len(),
         6 * 10,
         "the last generation: four members and the hall"
     );
-    let games = json(ports.http, "/api/runs/1/games?generation=10");
-    let games = games.as_array().unwrap();
+    let games = items(ports.http, "/api/runs/1/games?generation=10");
     assert_eq!(games.len(), 6 * 6);
     let worlds: std::collections::BTreeSet<String> =
         games.iter().map(|g| g["world"].to_string()).collect();
@@ -568,17 +565,11 @@ fn a_database_of_the_first_release_opens_and_its_run_continues() {
     let finished = json(ports.http, "/api/runs/1");
     assert_eq!(finished["status"], "finished");
     assert_eq!(finished["generations_done"], 6);
-    assert_eq!(
-        json(ports.http, "/api/runs/1/generations")
-            .as_array()
-            .unwrap()
-            .len(),
-        6
-    );
+    assert_eq!(items(ports.http, "/api/runs/1/generations").len(), 6);
     let replay = json(ports.http, "/api/runs/1/replay?generation=5&index=0");
     assert!(replay["outcome"]["winner"].is_string(), "{replay}");
-    let games = json(ports.http, "/api/runs/1/games?generation=5");
-    assert_eq!(games.as_array().unwrap().len(), 8);
+    let games = items(ports.http, "/api/runs/1/games?generation=5");
+    assert_eq!(games.len(), 8);
     assert_eq!(games[0]["world"], serde_json::json!({"random": 5}));
     // The interrupted run: continued to the first release's result.
     assert_continues_to(ports.http, 2, &expected);
@@ -675,9 +666,7 @@ fn assert_continues_to(port: u16, id: u32, expected: &serde_json::Value) {
         "positive",
         "champion",
     ];
-    let got: Vec<serde_json::Value> = json(port, &format!("/api/runs/{id}/generations"))
-        .as_array()
-        .unwrap()
+    let got: Vec<serde_json::Value> = items(port, &format!("/api/runs/{id}/generations"))
         .iter()
         .map(|g| keys.iter().map(|k| (k.to_string(), g[k].clone())).collect())
         .collect();
@@ -889,7 +878,7 @@ fn workers_reach_a_tls_coordinator_and_a_wrong_ca_is_refused() {
     assert_eq!(&results(ports.http, 1), want);
     // The TLS worker took part.
     let workers = json(ports.http, "/api/workers");
-    let over_tls = workers["workers"]
+    let over_tls = workers["items"]
         .as_array()
         .unwrap()
         .iter()
@@ -979,10 +968,7 @@ fn a_result_acknowledged_survives_a_kill_right_after_the_ack() {
     coordinator.kill();
     assert_eq!(accepted as usize, reported.len(), "every result counted");
     let _again = start_coordinator(&db, &ports, &args, &log);
-    let stored: Vec<serde_json::Value> = json(ports.http, "/api/runs/1/games?generation=0")
-        .as_array()
-        .cloned()
-        .unwrap_or_default();
+    let stored = items(ports.http, "/api/runs/1/games?generation=0");
     for r in &reported {
         let outcome = r.claimed_outcome().unwrap();
         let game = stored
@@ -996,5 +982,102 @@ fn a_result_acknowledged_survives_a_kill_right_after_the_ack() {
             "game {}: the result acknowledged is the one stored",
             r.game_id
         );
+    }
+}
+
+/// Extending a finished run (`PATCH /api/runs/{id} {"generations": N}`)
+/// goes on as if it had been planned that long: 4 + 3 generations give the
+/// statistics, champions and absolute fitness of a run planned for 7, also
+/// with the coordinator killed the moment the extension was answered.
+#[test]
+fn an_extended_run_ends_as_one_planned_that_long() {
+    use_release();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("extend.db");
+    let ports = Ports::new();
+    let log = dir.path().join("extend.log");
+    let args = ["--no-default-run", "--local-workers", "2"];
+    let mut coordinator = start_coordinator(&db, &ports, &args, &log);
+    let config = |generations: u32| {
+        serde_json::json!({
+            "name": format!("planned {generations}"), "seed": 5, "population": 4,
+            "generations": generations, "replays_every": 2,
+            "absolute_fitness": {"every": 2, "games": 4},
+            "training": {"hall_of_fame": {"size": 2, "every": 1, "opponents": 1}},
+        })
+        .to_string()
+    };
+    let create = |body: String| {
+        let (status, body) = http(ports.http, "POST", "/api/runs", Some(&body)).unwrap();
+        assert_eq!(status, 201, "{body}");
+    };
+    create(config(4));
+    let status = |id: u32| json(ports.http, &format!("/api/runs/{id}"))["status"].clone();
+    let absolute = |id: u32| -> Vec<serde_json::Value> {
+        let keys = ["generation", "games", "wins", "losses", "draws"];
+        json(ports.http, &format!("/api/runs/{id}/absolute"))
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| keys.iter().map(|k| (k.to_string(), a[k].clone())).collect())
+            .collect()
+    };
+    wait_for(LIMIT, || status(1) == "finished" && absolute(1).len() == 2);
+    let (code, body) = http(
+        ports.http,
+        "PATCH",
+        "/api/runs/1",
+        Some(r#"{"generations": 7}"#),
+    )
+    .unwrap();
+    assert_eq!(code, 200, "{body}");
+    coordinator.kill();
+    let _coordinator = start_coordinator(&db, &ports, &args, &log);
+    let run = json(ports.http, "/api/runs/1");
+    assert_eq!(
+        (
+            &run["generations"],
+            &run["extended_from"],
+            &run["config"]["generations"]
+        ),
+        (
+            &serde_json::json!(7),
+            &serde_json::json!(4),
+            &serde_json::json!(4)
+        ),
+        "{run}"
+    );
+    create(config(7));
+    wait_for(LIMIT, || {
+        status(1) == "finished"
+            && status(2) == "finished"
+            && absolute(1).len() == 3
+            && absolute(2).len() == 3
+    });
+    let (extended, planned) = (results(ports.http, 1), results(ports.http, 2));
+    assert!(
+        extended.0 == planned.0,
+        "the generations of the extended run and the planned one differ"
+    );
+    let genome = |json: &str| neural::Genome::from_json(json).expect("a champion");
+    assert!(
+        genome(&extended.1) == genome(&planned.1),
+        "the champions differ"
+    );
+    assert_eq!(absolute(1), absolute(2));
+    let reference = evolution::RunConfig::parse(&config(7), evolution::config::Format::Json)
+        .expect("a valid configuration");
+    let mut reference = evolution::Run::new(reference, &[]).unwrap();
+    reference.run_to_end(2).unwrap();
+    assert_same_as_run(ports.http, 1, &reference);
+    // A finished run is extended, not shortened; a planned length is
+    // checked as a created one.
+    for (body, want) in [
+        (r#"{"generations": 7}"#, "more than the 7 planned"),
+        (r#"{"generations": 0}"#, "generations"),
+    ] {
+        let (code, text) = http(ports.http, "PATCH", "/api/runs/1", Some(body)).unwrap();
+        assert_eq!(code, 400, "{text}");
+        assert!(text.contains(want), "{text}");
     }
 }

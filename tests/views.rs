@@ -126,10 +126,9 @@ fn every_endpoint_says_what_it_said_byte_for_byte() {
     let hash = champion["meta"]["id"]
         .as_str()
         .expect("the champion names its genome");
-    let game = json(ports.http, "/api/runs/1/games?generation=0");
+    let game = items(ports.http, "/api/runs/1/games?generation=0");
     let first = game
-        .as_array()
-        .and_then(|g| g.first())
+        .first()
         .map(|g| g["id"].to_string())
         .expect("the run has games");
     let mut said = String::new();

@@ -297,7 +297,8 @@ async fn run(cli: Cli) -> Result<()> {
         .and_then(|c| existing.iter().find(|r| r.name == c.name).map(|r| (c, r)));
     let continues = known.is_some();
     if let Some((config, r)) = known {
-        let differences = r.config.differences(config);
+        // As created: an extension is not part of the configuration.
+        let differences = r.created_config().differences(config);
         if !differences.is_empty() {
             let list: Vec<String> = differences
                 .iter()

@@ -83,7 +83,13 @@ async fn bad_run_configurations_are_rejected_naming_the_field() {
     }
     // Nothing was stored.
     let (status, v) = call(&app, "GET", "/api/runs", None).await;
-    assert_eq!((status, v), (StatusCode::OK, json!([])));
+    assert_eq!(
+        (status, v),
+        (
+            StatusCode::OK,
+            json!({"items": [], "total": 0, "next": null})
+        )
+    );
 }
 
 #[tokio::test]
@@ -106,7 +112,8 @@ async fn runs_are_created_listed_paused_and_resumed() {
         "defaults are filled in"
     );
     let (_, list) = call(&app, "GET", "/api/runs", None).await;
-    assert_eq!(list.as_array().unwrap().len(), 1);
+    assert_eq!(list["items"].as_array().unwrap().len(), 1);
+    assert_eq!(list["total"], 1);
     let (status, paused) = call(&app, "POST", "/api/runs/1/pause", None).await;
     assert_eq!(
         (status, paused["status"].as_str()),
@@ -115,7 +122,13 @@ async fn runs_are_created_listed_paused_and_resumed() {
     let (_, resumed) = call(&app, "POST", "/api/runs/1/resume", None).await;
     assert_eq!(resumed["status"], "running");
     let (status, gens) = call(&app, "GET", "/api/runs/1/generations", None).await;
-    assert_eq!((status, gens), (StatusCode::OK, json!([])));
+    assert_eq!(
+        (status, gens),
+        (
+            StatusCode::OK,
+            json!({"items": [], "total": 0, "next": null})
+        )
+    );
     // No generation finished yet: no champion.
     let (status, v) = call(&app, "GET", "/api/runs/1/champion", None).await;
     assert_eq!(status, StatusCode::NOT_FOUND, "{v}");
@@ -181,6 +194,12 @@ async fn a_token_guards_the_mutating_endpoints() {
     assert_eq!(
         app.clone().oneshot(req).await.unwrap().status(),
         StatusCode::CREATED
+    );
+    // Tagging, noting and extending a run are changes too.
+    let (status, v) = call(&app, "PATCH", "/api/runs/1", Some(r#"{"tags": ["x"]}"#)).await;
+    assert_eq!(
+        (status, error(&v).0),
+        (StatusCode::UNAUTHORIZED, "unauthorized")
     );
     // Reading stays open.
     assert_eq!(call(&app, "GET", "/api/runs", None).await.0, StatusCode::OK);
@@ -293,7 +312,7 @@ async fn imported_genomes_seed_new_runs() {
     let (status, run) = call(&app, "POST", "/api/runs", Some(&config)).await;
     assert_eq!(status, StatusCode::CREATED, "{run}");
     let (_, games) = call(&app, "GET", "/api/runs/1/games?generation=0", None).await;
-    let slot0 = games
+    let slot0 = games["items"]
         .as_array()
         .unwrap()
         .iter()
@@ -332,7 +351,7 @@ async fn imported_genomes_seed_new_runs() {
         assert!(error(&v).1.contains(want), "{body}: {v}");
     }
     let (_, runs) = call(&app, "GET", "/api/runs", None).await;
-    assert_eq!(runs.as_array().unwrap().len(), 1);
+    assert_eq!(runs["total"], 1);
 }
 
 #[tokio::test]
@@ -430,14 +449,18 @@ async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() 
         .await;
     }
     let (_, runs) = call(&app, "GET", "/api/runs?limit=2&offset=1", None).await;
-    let ids: Vec<i64> = runs
+    let ids: Vec<i64> = runs["items"]
         .as_array()
         .unwrap()
         .iter()
         .map(|r| r["id"].as_i64().unwrap())
         .collect();
     assert_eq!(ids.len(), 2);
-    assert!(ids[0] < ids[1]);
+    assert!(ids[0] > ids[1], "newest first");
+    let total = runs["total"].as_u64().unwrap();
+    assert!(total >= 4, "{runs}");
+    let next = (total > 3).then(|| "/api/runs?limit=2&offset=3".to_string());
+    assert_eq!(runs["next"].as_str().map(String::from), next);
     for bad in [
         "/api/runs?limit=0",
         "/api/runs?limit=20000",
@@ -465,7 +488,7 @@ async fn runs_are_deleted_and_shared_genomes_kept() {
     let (status, _) = call(&app, "POST", "/api/runs", Some(&config)).await;
     assert_eq!(status, StatusCode::CREATED);
     let members = |games: &Value| -> Vec<String> {
-        let mut m: Vec<String> = games
+        let mut m: Vec<String> = games["items"]
             .as_array()
             .unwrap()
             .iter()
@@ -516,8 +539,9 @@ async fn runs_are_deleted_and_shared_genomes_kept() {
     }
     // The other run is untouched, and so is its list entry.
     let (_, list) = call(&app, "GET", "/api/runs", None).await;
-    assert_eq!(list.as_array().unwrap().len(), 1);
-    assert_eq!(list[0]["id"], 2);
+    assert_eq!(list["items"].as_array().unwrap().len(), 1);
+    assert_eq!(list["total"], 1);
+    assert_eq!(list["items"][0]["id"], 2);
     let (_, games) = call(&app, "GET", "/api/runs/2/games?generation=0", None).await;
     assert!(members(&games).contains(&shared));
     // Deleting again, or a run that cannot exist: 404.
@@ -571,4 +595,208 @@ async fn a_quarantine_is_cleared_by_name() {
         v["error"]["message"].as_str().unwrap().contains("rack-9"),
         "{v}"
     );
+}
+
+/// Every list answers `{items, total, next}`; `next` walks the pages to the
+/// end, keeping the other parameters.
+#[tokio::test]
+async fn lists_answer_items_total_and_the_next_page() {
+    let (app, _dir) = app(None).await;
+    for _ in 0..5 {
+        let (status, _) = call(
+            &app,
+            "POST",
+            "/api/runs",
+            Some(r#"{"population": 4, "generations": 1}"#),
+        )
+        .await;
+        assert_eq!(status, StatusCode::CREATED);
+    }
+    let mut seen = Vec::new();
+    let mut next = Some("/api/runs?sort=oldest&limit=2".to_string());
+    while let Some(uri) = next {
+        let (status, page) = call(&app, "GET", &uri, None).await;
+        assert_eq!(status, StatusCode::OK, "{uri}: {page}");
+        assert_eq!(page["total"], 5, "{uri}");
+        seen.extend(
+            page["items"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|r| r["id"].as_i64().unwrap()),
+        );
+        next = page["next"].as_str().map(String::from);
+        if let Some(n) = &next {
+            assert!(
+                n.starts_with("/api/runs?") && n.contains("sort=oldest") && n.contains("limit=2"),
+                "{n}"
+            );
+        }
+    }
+    assert_eq!(seen, [1, 2, 3, 4, 5]);
+    // Past the end: no items, no next page, the total still told.
+    let (_, page) = call(&app, "GET", "/api/runs?offset=9", None).await;
+    assert_eq!(page, json!({"items": [], "total": 5, "next": null}));
+    // A run's games (P = 4: 8 games), paged the same way.
+    let (_, games) = call(&app, "GET", "/api/runs/1/games?generation=0&limit=3", None).await;
+    assert_eq!(games["total"], 8, "{games}");
+    assert_eq!(games["items"].as_array().unwrap().len(), 3);
+    assert_eq!(
+        games["next"],
+        "/api/runs/1/games?generation=0&limit=3&offset=3"
+    );
+    let (_, more) = call(&app, "GET", games["next"].as_str().unwrap(), None).await;
+    assert_eq!(
+        more["next"],
+        "/api/runs/1/games?generation=0&limit=3&offset=6"
+    );
+    let (_, rest) = call(&app, "GET", more["next"].as_str().unwrap(), None).await;
+    assert_eq!(rest["items"].as_array().unwrap().len(), 2);
+    assert!(rest["next"].is_null());
+    // The workers list keeps its connected count beside the page.
+    let (_, workers) = call(&app, "GET", "/api/workers", None).await;
+    assert_eq!(
+        workers,
+        json!({"items": [], "total": 0, "next": null, "connected": 0})
+    );
+}
+
+/// Runs carry tags and a note (`PATCH`), and the runs list filters by
+/// status, tag, name and configuration value; anything else is refused,
+/// naming it.
+#[tokio::test]
+async fn runs_are_tagged_noted_and_filtered() {
+    let (app, _dir) = app(None).await;
+    for body in [
+        r#"{"name": "paper a", "population": 4, "generations": 3}"#,
+        r#"{"name": "strong b", "population": 6, "generations": 3, "game": {"placement": "home"}}"#,
+        r#"{"name": "Paper c", "population": 6, "generations": 3, "mutation": {"weight_rate": 0.05}}"#,
+    ] {
+        let (status, v) = call(&app, "POST", "/api/runs", Some(body)).await;
+        assert_eq!(status, StatusCode::CREATED, "{v}");
+    }
+    let (status, run) = call(
+        &app,
+        "PATCH",
+        "/api/runs/2",
+        Some(
+            r#"{"tags": ["sweep", "home", "sweep"], "note": "**best** so far <script>x</script>"}"#,
+        ),
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{run}");
+    assert_eq!(
+        run["tags"],
+        json!(["sweep", "home"]),
+        "a tag given twice is kept once"
+    );
+    assert_eq!(run["note"], "**best** so far <script>x</script>");
+    let (_, run) = call(&app, "PATCH", "/api/runs/3", Some(r#"{"tags": ["sweep"]}"#)).await;
+    assert_eq!(run["tags"], json!(["sweep"]));
+    assert_eq!(run["note"], "", "a note not given is left as it was");
+    pause(&app, 1).await;
+    let ids = |v: &Value| -> Vec<i64> {
+        v["items"]
+            .as_array()
+            .unwrap_or_else(|| panic!("{v}"))
+            .iter()
+            .map(|r| r["id"].as_i64().unwrap())
+            .collect()
+    };
+    for (query, want) in [
+        ("", vec![3, 2, 1]),
+        ("?sort=oldest", vec![1, 2, 3]),
+        ("?tag=sweep", vec![3, 2]),
+        ("?tag=home", vec![2]),
+        ("?tag=nothing", vec![]),
+        ("?status=paused", vec![1]),
+        ("?status=running&tag=sweep", vec![3, 2]),
+        ("?q=PAPER", vec![3, 1]),
+        ("?config.population=6", vec![3, 2]),
+        ("?config.game.placement=home", vec![2]),
+        ("?config.mutation.weight_rate=0.05", vec![3]),
+        (
+            "?config.population=6&config.game.placement=anywhere",
+            vec![3],
+        ),
+        ("?config.replays=true", vec![3, 2, 1]),
+    ] {
+        let (status, v) = call(&app, "GET", &format!("/api/runs{query}"), None).await;
+        assert_eq!(status, StatusCode::OK, "{query}: {v}");
+        assert_eq!(ids(&v), want, "{query}");
+        assert_eq!(v["total"], want.len(), "{query}");
+    }
+    // The runs page filters by tag too, and shows the note rendered, its
+    // HTML as text.
+    let (_, _, index) = raw(&app, "/?tag=home").await;
+    assert!(
+        index.contains("strong b") && !index.contains("paper a"),
+        "{index}"
+    );
+    let (_, _, page) = raw(&app, "/runs/2").await;
+    assert!(
+        page.contains("<strong>best</strong> so far &lt;script&gt;x&lt;/script&gt;"),
+        "{page}"
+    );
+    for (query, names) in [
+        ("?colour=red", "colour"),
+        ("?status=done", "status"),
+        ("?sort=up", "sort"),
+        ("?tag=a&tag=b", "tag"),
+        ("?config.populaton=6", "config.populaton"),
+        ("?config.game=home", "config.game"),
+        ("?config.population=six", "config.population"),
+        ("?config.replays=yes", "config.replays"),
+        ("?config.=1", "config."),
+    ] {
+        let (status, v) = call(&app, "GET", &format!("/api/runs{query}"), None).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{query}: {v}");
+        assert!(error(&v).1.contains(names), "{query}: {v}");
+    }
+    for (body, names) in [
+        (r#"{"tags": [""]}"#, "tags[0]"),
+        (r#"{"tags": ["ok", " padded"]}"#, "tags[1]"),
+        (r#"{"tags": ["a\nb"]}"#, "tags[0]"),
+        (r#"{"tags": "one"}"#, "tags"),
+        (r#"{"colour": "red"}"#, "colour"),
+        (r#"{"generations": 2}"#, "generations"),
+        (r#"{"generations": 2000000}"#, "generations"),
+    ] {
+        let (status, v) = call(&app, "PATCH", "/api/runs/1", Some(body)).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{body}: {v}");
+        assert!(error(&v).1.contains(names), "{body}: {v}");
+    }
+    let long = format!(r#"{{"note": "{}"}}"#, "x".repeat(64 * 1024 + 1));
+    let (status, v) = call(&app, "PATCH", "/api/runs/1", Some(&long)).await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{v}");
+    assert!(error(&v).1.contains("note"), "{v}");
+    let (status, _) = call(&app, "PATCH", "/api/runs/9", Some(r#"{"tags": []}"#)).await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
+    // Nothing refused was stored.
+    let (_, run) = call(&app, "GET", "/api/runs/1", None).await;
+    assert_eq!(
+        (
+            run["tags"].clone(),
+            run["note"].clone(),
+            run["generations"].clone()
+        ),
+        (json!([]), json!(""), json!(3))
+    );
+    // An extension of a run that has not finished: its length, not its
+    // configuration as created.
+    let (status, run) = call(&app, "PATCH", "/api/runs/1", Some(r#"{"generations": 5}"#)).await;
+    assert_eq!(status, StatusCode::OK, "{run}");
+    assert_eq!(
+        (
+            run["generations"].clone(),
+            run["extended_from"].clone(),
+            run["config"]["generations"].clone()
+        ),
+        (json!(5), json!(3), json!(3))
+    );
+}
+
+async fn pause(app: &axum::Router, id: i64) {
+    let (status, v) = call(app, "POST", &format!("/api/runs/{id}/pause"), None).await;
+    assert_eq!(status, StatusCode::OK, "{v}");
 }

@@ -25,6 +25,61 @@ pub struct RunCard {
     /// The training options in effect beyond the paper's cycle, as
     /// (option, what it does); empty for the paper's cycle.
     pub training: Vec<(String, String)>,
+    pub tags: Vec<String>,
+    /// The user's note, markdown.
+    pub note: String,
+}
+
+/// A note's markdown as HTML, without raw HTML: HTML in the note is shown
+/// as its text (no script can ride in a note), and a link or image goes
+/// only to `http(s):`, `mailto:` or a path of this site.
+pub fn note_html(markdown: &str) -> String {
+    use pulldown_cmark::{CowStr, Event, Options, Parser, Tag};
+    fn safe(url: CowStr<'_>) -> CowStr<'_> {
+        let lower = url.trim().to_ascii_lowercase();
+        let scheme = lower.split_once(':').map(|(s, _)| s);
+        let relative = match scheme {
+            // A colon after a slash, a query or a fragment is no scheme.
+            Some(s) => s.contains(['/', '?', '#']),
+            None => true,
+        };
+        if relative || matches!(scheme, Some("http" | "https" | "mailto")) {
+            url
+        } else {
+            CowStr::Borrowed("#")
+        }
+    }
+    let options =
+        Options::ENABLE_TABLES | Options::ENABLE_STRIKETHROUGH | Options::ENABLE_TASKLISTS;
+    let events = Parser::new_ext(markdown, options).map(|event| match event {
+        Event::Html(html) | Event::InlineHtml(html) => Event::Text(html),
+        Event::Start(Tag::Link {
+            link_type,
+            dest_url,
+            title,
+            id,
+        }) => Event::Start(Tag::Link {
+            link_type,
+            dest_url: safe(dest_url),
+            title,
+            id,
+        }),
+        Event::Start(Tag::Image {
+            link_type,
+            dest_url,
+            title,
+            id,
+        }) => Event::Start(Tag::Image {
+            link_type,
+            dest_url: safe(dest_url),
+            title,
+            id,
+        }),
+        other => other,
+    });
+    let mut out = String::new();
+    pulldown_cmark::html::push_html(&mut out, events);
+    out
 }
 
 const STYLE: &str = r#"
@@ -36,6 +91,8 @@ a { color: #1f618d; } table { border-collapse: collapse; } td, th { padding: .3r
 .bad { color: #c0392b; } .good { color: #1e8449; }
 form label { display: inline-block; margin: .2rem .8rem .2rem 0; } input { width: 8rem; }
 svg { max-width: 100%; height: auto; }
+.tag { background: #eaf2f8; border-radius: .6rem; padding: 0 .45rem; font-size: .9em; text-decoration: none; }
+#note { max-width: 60rem; }
 "#;
 
 fn page(title: &str, body: Markup) -> String {
@@ -55,18 +112,44 @@ fn page(title: &str, body: Markup) -> String {
     .into_string()
 }
 
-/// `/`: every run, with status and progress, and a form to start one.
-pub fn index_html(runs: &[RunCard]) -> String {
+/// A run's tags, each a link to the runs that carry it.
+fn tag_links(tags: &[String]) -> Markup {
+    html! {
+        @for t in tags {
+            a.tag href={ "/?tag=" (encode_query(t)) } { (t) } " "
+        }
+    }
+}
+
+/// `text` as a query value (RFC 3986: what is not unreserved, escaped).
+fn encode_query(text: &str) -> String {
+    text.bytes()
+        .map(|b| match b {
+            b'A'..=b'Z' | b'a'..=b'z' | b'0'..=b'9' | b'-' | b'.' | b'_' | b'~' => {
+                (b as char).to_string()
+            }
+            _ => format!("%{b:02X}"),
+        })
+        .collect()
+}
+
+/// `/`: the runs (newest first; those with tag `tag` when it is given),
+/// with status and progress, and a form to start one.
+pub fn index_html(runs: &[RunCard], tag: Option<&str>) -> String {
     let body = html! {
         h1 { "evoctf — evolving Capture the Flag controllers" }
         p #message {}
-        table #runs {
-            thead { tr { th { "run" } th { "name" } th { "status" } th { "progress" } th { "speed" } th {} } }
+        @if let Some(tag) = tag {
+            p #filter { "Runs tagged " span.tag { (tag) } " · " a href="/" { "all runs" } }
+        }
+        table #runs data-tag=[tag] {
+            thead { tr { th { "run" } th { "name" } th { "tags" } th { "status" } th { "progress" } th { "speed" } th {} } }
             tbody {
                 @for r in runs {
                     tr data-run=(r.id) {
                         td { a href={ "/runs/" (r.id) } { (r.id) } }
                         td { (r.name) }
+                        td.tags { (tag_links(&r.tags)) }
                         td class={ "status " (r.status) } { (r.status) }
                         td { progress max=(r.generations) value=(r.generations_done) {} " " (r.generations_done) "/" (r.generations) }
                         td.rate data-run=(r.id) {}
@@ -121,6 +204,8 @@ pub fn run_html(
     } else {
         "pause"
     };
+    // Only a running or paused run can be paused or resumed.
+    let toggles = matches!(run.status.as_str(), "running" | "paused");
     let id = run.id;
     let body = html! {
         p { a href="/" { "← all runs" } }
@@ -130,7 +215,19 @@ pub fn run_html(
             "Status " span #status class={ "status " (run.status) } { (run.status) }
             "; generation " span #done { (run.generations_done) } " of " (run.generations)
             "; population " (run.population) "; world " (run.world) ". "
-            button #toggle { (action) }
+            button #toggle hidden[!toggles] { (action) }
+        }
+        p #tags { "Tags: " (tag_links(&run.tags)) }
+        div #note { (PreEscaped(note_html(&run.note))) }
+        details #annotate {
+            summary { "edit tags and note" }
+            form #annotate-form {
+                label { "tags (comma-separated) " input #tags-input name="tags" style="width: 30rem" value=(run.tags.join(", ")); }
+                br;
+                textarea #note-input name="note" rows="8" cols="100" placeholder="a note, in markdown" { (run.note) }
+                br;
+                button type="submit" { "save" }
+            }
         }
         p #game { "Game: " (run.game) "." }
         @if run.training.is_empty() {
@@ -212,7 +309,57 @@ mod tests {
             world: "fig6".into(),
             game: arena::GameConfig::default().summary(),
             training,
+            tags: vec!["sweep <1>".into()],
+            note: String::new(),
         }
+    }
+
+    #[test]
+    fn a_note_is_markdown_without_raw_html() {
+        let html = note_html(
+            "# Result\n\n*better* than [the paper](https://example.org/p.pdf)\n\n\
+             <script>alert(1)</script>\n\n<img src=x onerror=alert(2)> \
+             [click](javascript:alert(3)) ![x](data:text/html,boo) [run 2](/runs/2)",
+        );
+        assert!(html.contains("<h1>Result</h1>"), "{html}");
+        assert!(html.contains("<em>better</em>"), "{html}");
+        assert!(
+            html.contains(r#"<a href="https://example.org/p.pdf">the paper</a>"#),
+            "{html}"
+        );
+        assert!(html.contains(r#"<a href="/runs/2">run 2</a>"#), "{html}");
+        assert!(
+            html.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),
+            "{html}"
+        );
+        assert!(
+            html.contains("&lt;img src=x onerror=alert(2)&gt;"),
+            "{html}"
+        );
+        assert!(!html.contains("<script"), "{html}");
+        assert!(!html.contains("<img src=\"x"), "{html}");
+        assert!(!html.to_ascii_lowercase().contains("javascript:"), "{html}");
+        assert!(!html.contains("data:"), "{html}");
+    }
+
+    #[test]
+    fn a_finished_run_offers_no_pause_and_shows_its_tags() {
+        let mut finished = card(Vec::new());
+        finished.status = "finished".into();
+        let page = run_html(&finished, "", "", "", None, &[]);
+        assert!(
+            page.contains(r#"<button id="toggle" hidden>pause</button>"#),
+            "{page}"
+        );
+        assert!(
+            page.contains(r#"<a class="tag" href="/?tag=sweep%20%3C1%3E">sweep &lt;1&gt;</a>"#),
+            "{page}"
+        );
+        let running = run_html(&card(Vec::new()), "", "", "", None, &[]);
+        assert!(
+            running.contains(r#"<button id="toggle">pause</button>"#),
+            "{running}"
+        );
     }
 
     #[test]

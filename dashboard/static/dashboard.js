@@ -31,17 +31,23 @@ function events(handler) {
 
 // --- the runs page -------------------------------------------------------
 
+function tagLinks(tags) {
+  return (tags || []).map((t) => `<a class="tag" href="/?tag=${encodeURIComponent(t)}">${escapeHtml(t)}</a>`).join(" ");
+}
+
 async function refreshRuns() {
-  const runs = await api("GET", "/api/runs");
-  const body = document.querySelector("#runs tbody");
-  if (!body) return;
+  const table = document.getElementById("runs");
+  if (!table) return;
+  const tag = table.dataset.tag;
+  const runs = await api("GET", "/api/runs" + (tag ? `?tag=${encodeURIComponent(tag)}` : ""));
+  const body = table.querySelector("tbody");
   body.innerHTML = "";
-  for (const r of runs) {
+  for (const r of runs.items) {
     const tr = document.createElement("tr");
     tr.dataset.run = r.id;
     const pct = Math.round((100 * r.generations_done) / r.generations);
     tr.innerHTML =
-      `<td><a href="/runs/${r.id}">${r.id}</a></td><td>${escapeHtml(r.name)}</td>` +
+      `<td><a href="/runs/${r.id}">${r.id}</a></td><td>${escapeHtml(r.name)}</td><td class="tags">${tagLinks(r.tags)}</td>` +
       `<td class="status ${r.status}">${r.status}</td>` +
       `<td><progress max="${r.generations}" value="${r.generations_done}"></progress> ${r.generations_done}/${r.generations} (${pct}%)</td>` +
       `<td class="rate" data-run="${r.id}"></td><td></td>`;
@@ -153,7 +159,7 @@ async function refreshWorkers() {
   // credential: the one it joined with (none: the shared token).
   const agreed = (x) => x.agreed === null || x.agreed === undefined ? "" : String(x.agreed);
   el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>credential</th><th>threads</th><th>games</th><th>throughput</th><th>trust</th><th>agreed</th><th>last seen</th></tr>` +
-    w.workers.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${escapeHtml(x.id)}</small></td><td>${escapeHtml(x.credential || "")}</td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${trust(x)}</td><td>${agreed(x)}</td><td>${escapeHtml(x.last_seen)}</td></tr>`).join("") +
+    w.items.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${escapeHtml(x.id)}</small></td><td>${escapeHtml(x.credential || "")}</td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${trust(x)}</td><td>${agreed(x)}</td><td>${escapeHtml(x.last_seen)}</td></tr>`).join("") +
     "</table>";
 }
 
@@ -260,6 +266,14 @@ async function continueFromChampion(id) {
 
 function initRun(id) {
   initReplay(id);
+  const annotate = document.getElementById("annotate-form");
+  if (annotate) annotate.onsubmit = (e) => {
+    e.preventDefault();
+    const tags = document.getElementById("tags-input").value.split(",").map((t) => t.trim()).filter((t) => t !== "");
+    const note = document.getElementById("note-input").value;
+    // The page renders the note's markdown: load it again.
+    api("PATCH", `/api/runs/${id}`, { tags, note }).then(() => window.location.reload(), (err) => say(err.message, true));
+  };
   const cont = document.getElementById("continue");
   if (cont) cont.onclick = () => continueFromChampion(id).catch((e) => say(e.message, true));
   const button = document.getElementById("toggle");

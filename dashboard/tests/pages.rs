@@ -19,6 +19,8 @@ fn card(name: &str, training: Vec<(String, String)>) -> RunCard {
         }
         .summary(),
         training,
+        tags: vec!["sweep".into(), "home start".into()],
+        note: "Seed 3 of the **home** sweep.".into(),
     }
 }
 
@@ -28,7 +30,7 @@ fn the_index_page() {
         card("paper", vec![]),
         card("<b>bold</b> & \"quoted\"", vec![]),
     ];
-    insta::assert_snapshot!(index_html(&runs));
+    insta::assert_snapshot!(index_html(&runs, None));
 }
 
 #[test]
@@ -62,8 +64,10 @@ fn user_text_is_escaped_everywhere() {
     let mut run = card(evil, vec![(evil.into(), evil.into())]);
     run.status = evil.into();
     run.world = evil.into();
+    run.tags = vec![evil.into()];
+    run.note = evil.into();
     for page in [
-        index_html(std::slice::from_ref(&run)),
+        index_html(std::slice::from_ref(&run), Some(evil)),
         run_html(
             &run,
             "",

@@ -380,19 +380,44 @@ pub(crate) async fn insert_games(
 impl Store {
     /// The games of one generation, in (slot, leg) order.
     pub async fn games(&self, run: RunId, generation: u32) -> Result<Vec<GameRow>> {
+        Ok(self.games_page(run, generation, Window::ALL).await?.items)
+    }
+
+    /// A page of the games of one generation, in (slot, leg) order.
+    pub async fn games_page(
+        &self,
+        run: RunId,
+        generation: u32,
+        window: Window,
+    ) -> Result<Paged<GameRow>> {
+        let total: i64 = sqlx::query_scalar(concat!(
+            "SELECT COUNT(*) FROM games WHERE run_id = ? AND generation = ? AND purpose = ",
+            purpose!(tournament)
+        ))
+        .bind(run)
+        .bind(generation)
+        .fetch_one(&self.pool)
+        .await?;
+        let (limit, offset) = window.sql();
         let rows: Vec<GameRecord> = sqlx::query_as(concat!(
             "SELECT g.id, g.slot, g.leg, g.world, r.hash AS red, n.hash AS green, g.seed, ",
             outcome_columns!(),
             " FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
              WHERE g.run_id = ? AND g.generation = ? AND g.purpose = ",
             purpose!(tournament),
-            " ORDER BY g.slot, g.leg"
+            " ORDER BY g.slot, g.leg LIMIT ? OFFSET ?"
         ))
         .bind(run)
         .bind(generation)
+        .bind(limit)
+        .bind(offset)
         .fetch_all(&self.pool)
         .await?;
-        rows.into_iter().map(GameRow::try_from).collect()
+        let items = rows
+            .into_iter()
+            .map(GameRow::try_from)
+            .collect::<Result<_>>()?;
+        Ok(Paged::new(items, total))
     }
 
     /// Stores accepted results, of any kind of game, in one transaction

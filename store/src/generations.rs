@@ -179,6 +179,31 @@ impl Store {
         .await?)
     }
 
+    /// A page of a run's generations, oldest first.
+    pub async fn generations_page(
+        &self,
+        run: RunId,
+        window: Window,
+    ) -> Result<Paged<GenerationRow>> {
+        let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM generations WHERE run_id = ?")
+            .bind(run)
+            .fetch_one(&self.pool)
+            .await?;
+        let (limit, offset) = window.sql();
+        let items = sqlx::query_as(
+            "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
+                    c.hash AS champion, s.duration_ms, s.finished_at
+             FROM generations s JOIN genomes c ON c.id = s.champion
+             WHERE s.run_id = ? ORDER BY s.generation LIMIT ? OFFSET ?",
+        )
+        .bind(run)
+        .bind(limit)
+        .bind(offset)
+        .fetch_all(&self.pool)
+        .await?;
+        Ok(Paged::new(items, total))
+    }
+
     /// One generation's statistics (one row, not the whole history: the
     /// driver asks for the ancestor at every close).
     pub async fn generation(&self, run: RunId, generation: u32) -> Result<Option<GenerationRow>> {

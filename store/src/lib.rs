@@ -115,6 +115,45 @@ impl StoreError {
     }
 }
 
+/// A page of a list: at most `limit` items after the first `offset`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Window {
+    pub limit: u32,
+    pub offset: u64,
+}
+
+impl Window {
+    /// Every item.
+    pub const ALL: Window = Window {
+        limit: u32::MAX,
+        offset: 0,
+    };
+
+    /// `LIMIT ? OFFSET ?` as SQLite binds them.
+    fn sql(self) -> (i64, i64) {
+        (
+            i64::from(self.limit),
+            i64::try_from(self.offset).unwrap_or(i64::MAX),
+        )
+    }
+}
+
+/// One page of a list, and how many items the whole list holds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Paged<T> {
+    pub items: Vec<T>,
+    pub total: u64,
+}
+
+impl<T> Paged<T> {
+    fn new(items: Vec<T>, total: i64) -> Paged<T> {
+        Paged {
+            items,
+            total: total.max(0) as u64,
+        }
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,

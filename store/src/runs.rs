@@ -41,12 +41,53 @@ impl RunStatus {
 pub struct RunRow {
     pub id: RunId,
     pub name: String,
+    /// The configuration the run runs: as it was created, with its
+    /// `generations` raised by an extension, if it had one.
     pub config: RunConfig,
+    /// The `generations` it was created with, when an extension raised it.
+    pub extended_from: Option<u32>,
     pub status: RunStatus,
     pub generations_done: u32,
     pub error: Option<String>,
+    pub tags: Vec<String>,
+    /// Markdown, as the user wrote it.
+    pub note: String,
     pub created_at: String,
     pub updated_at: String,
+}
+
+impl RunRow {
+    /// The configuration as the run was created (before any extension).
+    pub fn created_config(&self) -> RunConfig {
+        let mut config = self.config.clone();
+        if let Some(planned) = self.extended_from {
+            config.generations = planned;
+        }
+        config
+    }
+}
+
+/// Which runs a list holds, and in which order.
+#[derive(Debug, Clone, Default)]
+pub struct RunFilter {
+    pub status: Option<RunStatus>,
+    /// Runs carrying this tag.
+    pub tag: Option<String>,
+    /// Runs whose name contains this (ASCII case ignored).
+    pub name: Option<String>,
+    /// Runs whose configuration (as created) holds these values: an SQLite
+    /// JSON path (`$.game.engine`) and the JSON scalar there.
+    pub config: Vec<(String, serde_json::Value)>,
+    /// Oldest first (the default is newest first).
+    pub oldest_first: bool,
+}
+
+/// What extending a run changed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Extended {
+    /// A finished run's last generation, opened again to be closed as a
+    /// generation that has successors.
+    pub reopened: Option<u32>,
 }
 
 /// What deleting a run gave back.
@@ -69,21 +110,42 @@ pub(crate) struct RunRecord {
     status: String,
     generations_done: i64,
     error: Option<String>,
+    tags: String,
+    note: String,
+    extended_to: Option<i64>,
     created_at: String,
     updated_at: String,
+}
+
+/// The columns of a [`RunRecord`].
+macro_rules! run_columns {
+    () => {
+        "id, name, config, status, generations_done, error, tags, note, extended_to, created_at, updated_at"
+    };
 }
 
 impl TryFrom<RunRecord> for RunRow {
     type Error = StoreError;
 
     fn try_from(r: RunRecord) -> Result<RunRow> {
+        let mut config: RunConfig = decode("run configuration", &r.config)?;
+        let extended_from = match r.extended_to {
+            Some(to) => Some(std::mem::replace(
+                &mut config.generations,
+                int("runs.extended_to", to)?,
+            )),
+            None => None,
+        };
         Ok(RunRow {
             id: r.id,
             name: r.name,
-            config: decode("run configuration", &r.config)?,
+            config,
+            extended_from,
             status: RunStatus::parse(&r.status)?,
             generations_done: int("runs.generations_done", r.generations_done)?,
             error: r.error,
+            tags: decode("run tags", &r.tags)?,
+            note: r.note,
             created_at: r.created_at,
             updated_at: r.updated_at,
         })
@@ -112,21 +174,150 @@ impl Store {
         Ok(id)
     }
 
+    /// Every run, oldest first.
     pub async fn runs(&self) -> Result<Vec<RunRow>> {
-        let rows: Vec<RunRecord> = sqlx::query_as(
-            "SELECT id, name, config, status, generations_done, error, created_at, updated_at
-             FROM runs ORDER BY id",
-        )
-        .fetch_all(&self.pool)
-        .await?;
+        let rows: Vec<RunRecord> =
+            sqlx::query_as(concat!("SELECT ", run_columns!(), " FROM runs ORDER BY id"))
+                .fetch_all(&self.pool)
+                .await?;
         rows.into_iter().map(RunRow::try_from).collect()
     }
 
-    pub async fn run(&self, id: RunId) -> Result<Option<RunRow>> {
-        let row: Option<RunRecord> = sqlx::query_as(
-            "SELECT id, name, config, status, generations_done, error, created_at, updated_at
-             FROM runs WHERE id = ?",
+    /// A page of the runs `filter` selects, in its order.
+    pub async fn runs_page(&self, filter: &RunFilter, window: Window) -> Result<Paged<RunRow>> {
+        fn conditions(q: &mut sqlx::QueryBuilder<sqlx::Sqlite>, f: &RunFilter) {
+            q.push(" WHERE 1 = 1");
+            if let Some(status) = f.status {
+                q.push(" AND status = ").push_bind(status.as_str());
+            }
+            if let Some(tag) = &f.tag {
+                q.push(" AND EXISTS (SELECT 1 FROM json_each(runs.tags) t WHERE t.value = ")
+                    .push_bind(tag)
+                    .push(")");
+            }
+            if let Some(name) = &f.name {
+                q.push(" AND instr(lower(name), lower(")
+                    .push_bind(name)
+                    .push(")) > 0");
+            }
+            for (path, value) in &f.config {
+                // A JSON scalar read back by SQLite is the SQL value it
+                // stores for the same field: 60 is 60, "fig6" 'fig6',
+                // true 1.
+                q.push(" AND json_extract(config, ")
+                    .push_bind(path)
+                    .push(") IS json_extract(")
+                    .push_bind(value.to_string())
+                    .push(", '$')");
+            }
+        }
+        let mut count = sqlx::QueryBuilder::new("SELECT COUNT(*) FROM runs");
+        conditions(&mut count, filter);
+        let total: i64 = count.build_query_scalar().fetch_one(&self.pool).await?;
+        let mut q = sqlx::QueryBuilder::new(concat!("SELECT ", run_columns!(), " FROM runs"));
+        conditions(&mut q, filter);
+        let (limit, offset) = window.sql();
+        q.push(if filter.oldest_first {
+            " ORDER BY id"
+        } else {
+            " ORDER BY id DESC"
+        })
+        .push(" LIMIT ")
+        .push_bind(limit)
+        .push(" OFFSET ")
+        .push_bind(offset);
+        let rows: Vec<RunRecord> = q.build_query_as().fetch_all(&self.pool).await?;
+        let items = rows
+            .into_iter()
+            .map(RunRow::try_from)
+            .collect::<Result<_>>()?;
+        Ok(Paged::new(items, total))
+    }
+
+    /// Sets a run's tags and note (each when given). `false` if there is
+    /// no such run.
+    pub async fn annotate_run(
+        &self,
+        id: RunId,
+        tags: Option<&[String]>,
+        note: Option<&str>,
+    ) -> Result<bool> {
+        let tags = tags.map(|t| encode("run tags", t)).transpose()?;
+        Ok(sqlx::query(
+            "UPDATE runs SET tags = COALESCE(?, tags), note = COALESCE(?, note),
+                 updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+             WHERE id = ?",
         )
+        .bind(tags)
+        .bind(note)
+        .bind(id)
+        .execute(&self.pool)
+        .await?
+        .rows_affected()
+            > 0)
+    }
+
+    /// Raises run `id`'s planned length to `generations` (the caller checks
+    /// that it is longer, and that the run is not failed). A finished run's
+    /// last generation is opened again as a rollback to it would: its
+    /// statistics, fitness, exhibitions and absolute fitness go, its
+    /// tournament games and their results stay, and the run is running
+    /// again, at that generation, to close it as one with successors. One
+    /// transaction.
+    pub async fn extend_run(&self, id: RunId, generations: u32) -> Result<Extended> {
+        let mut tx = self.write().await?;
+        let (status, done): (String, i64) =
+            sqlx::query_as("SELECT status, generations_done FROM runs WHERE id = ?")
+                .bind(id)
+                .fetch_one(&mut *tx)
+                .await?;
+        let reopened = match RunStatus::parse(&status)? {
+            RunStatus::Finished => {
+                let last: u32 = int("runs.generations_done", done - 1)?;
+                for sql in [
+                    "DELETE FROM absolute_fitness WHERE run_id = ?1 AND generation >= ?2",
+                    concat!(
+                        "DELETE FROM violations WHERE game_id IN
+                         (SELECT id FROM games WHERE run_id = ?1 AND generation = ?2 AND purpose <> ",
+                        purpose!(tournament),
+                        ")"
+                    ),
+                    concat!(
+                        "DELETE FROM games WHERE run_id = ?1 AND generation = ?2 AND purpose <> ",
+                        purpose!(tournament)
+                    ),
+                    "UPDATE population SET fitness = NULL WHERE run_id = ?1 AND generation = ?2",
+                    "DELETE FROM generations WHERE run_id = ?1 AND generation >= ?2",
+                    "UPDATE runs SET generations_done = ?2, status = 'running' WHERE id = ?1",
+                ] {
+                    sqlx::query(sql)
+                        .bind(id)
+                        .bind(last)
+                        .execute(&mut *tx)
+                        .await?;
+                }
+                Some(last)
+            }
+            _ => None,
+        };
+        sqlx::query(
+            "UPDATE runs SET extended_to = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+             WHERE id = ?",
+        )
+        .bind(generations)
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(Extended { reopened })
+    }
+
+    pub async fn run(&self, id: RunId) -> Result<Option<RunRow>> {
+        let row: Option<RunRecord> = sqlx::query_as(concat!(
+            "SELECT ",
+            run_columns!(),
+            " FROM runs WHERE id = ?"
+        ))
         .bind(id)
         .fetch_optional(&self.pool)
         .await?;

@@ -46,12 +46,24 @@ impl Store {
 
     /// Every worker that ever joined, most recent first.
     pub async fn workers(&self) -> Result<Vec<WorkerRow>> {
-        Ok(sqlx::query_as(
+        Ok(self.workers_page(Window::ALL).await?.items)
+    }
+
+    /// A page of the workers that ever joined, most recent first.
+    pub async fn workers_page(&self, window: Window) -> Result<Paged<WorkerRow>> {
+        let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM workers")
+            .fetch_one(&self.pool)
+            .await?;
+        let (limit, offset) = window.sql();
+        let items = sqlx::query_as(
             "SELECT id, name, threads, joined_at, last_seen, games, quarantined_at, quarantine_reason
-             FROM workers ORDER BY joined_at DESC, id",
+             FROM workers ORDER BY joined_at DESC, id LIMIT ? OFFSET ?",
         )
+        .bind(limit)
+        .bind(offset)
         .fetch_all(&self.pool)
-        .await?)
+        .await?;
+        Ok(Paged::new(items, total))
     }
 
     /// Marks a worker quarantined (kept across restarts).

@@ -589,6 +589,10 @@ async fn release_0_4s_runs_read_as_engine_1() {
     let runs = store.runs().await.unwrap();
     assert_eq!(runs[0].config.game.engine, arena::Engine::V1);
     assert_eq!(runs[0].config.game.placement, arena::PlacementRule::Home);
+    // No tags, no note, no extension: it runs the length it was created with.
+    assert!(runs[0].tags.is_empty() && runs[0].note.is_empty());
+    assert_eq!(runs[0].extended_from, None);
+    assert_eq!(runs[0].created_config(), runs[0].config);
     store.close().await;
     let after = rows(&db, "SELECT id, config FROM runs ORDER BY id").await;
     let old: serde_json::Value = serde_json::from_str(&before[0].1).unwrap();

@@ -4,9 +4,9 @@
 use super::openapi::{
     GameId, GenerationParam, PageParams, ReadErrors, ReplayIndex, RequiredGeneration, RunIdParam,
 };
-use super::{ApiError, ApiPath, ApiQuery, AppState, Page, RunPath, parse_id, typed};
+use super::{ApiError, ApiPath, ApiQuery, AppState, Listed, Page, RunPath, parse_id, typed};
 use axum::Json;
-use axum::extract::State;
+use axum::extract::{OriginalUri, State};
 use axum::response::Response;
 use serde::Deserialize;
 use serde_json::{Value, json};
@@ -16,7 +16,7 @@ use serde_json::{Value, json};
 pub(super) struct GamesQuery {
     generation: u32,
     limit: Option<usize>,
-    offset: Option<usize>,
+    offset: Option<u64>,
 }
 
 /// The tournament games of a generation with their results
@@ -27,15 +27,16 @@ pub(super) struct GamesQuery {
     tag = "games",
     params(RunIdParam, RequiredGeneration, PageParams),
     responses(
-        (status = 200, description = "games, in (slot, leg) order"),
+        (status = 200, description = "a page of games, in (slot, leg) order: {items, total, next}"),
         ReadErrors,
     )
 )]
 pub(super) async fn of_generation(
     State(s): State<AppState>,
     RunPath(run): RunPath,
+    OriginalUri(uri): OriginalUri,
     ApiQuery(q): ApiQuery<GamesQuery>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<Listed<Value>>, ApiError> {
     if q.generation > run.generations_done {
         return Err(ApiError::NotFound(format!(
             "run {} has no generation {} yet (it is at {})",
@@ -46,19 +47,19 @@ pub(super) async fn of_generation(
         limit: q.limit,
         offset: q.offset,
     };
-    let games = page.apply(s.coordinator.games(run.id, q.generation).await?)?;
-    Ok(Json(Value::Array(
-        games
-            .into_iter()
-            .map(|g| {
-                json!({
-                    "id": g.id, "generation": q.generation, "slot": g.slot, "leg": g.leg,
-                    "red": g.red, "green": g.green, "seed": g.seed.to_string(),
-                    "world": run.config.world_spec(g.world), "game": run.config.tournament_game(), "result": g.result,
-                })
-            })
-            .collect(),
-    )))
+    let window = page.window()?;
+    let games = s
+        .coordinator
+        .games_page(run.id, q.generation, window)
+        .await?;
+    let game = run.config.tournament_game();
+    Ok(Json(Listed::new(games, window, &uri, |g| {
+        json!({
+            "id": g.id, "generation": q.generation, "slot": g.slot, "leg": g.leg,
+            "red": g.red, "green": g.green, "seed": g.seed.to_string(),
+            "world": run.config.world_spec(g.world), "game": game, "result": g.result,
+        })
+    })))
 }
 
 /// A tournament game with its result

@@ -1,9 +1,9 @@
 //! Operations: liveness, the workers, Prometheus metrics.
 
 use super::openapi::{ListErrors, PageParams};
-use super::{ApiError, ApiQuery, AppState, Page, typed};
+use super::{ApiError, ApiQuery, AppState, Listed, Page, typed};
 use axum::Json;
-use axum::extract::State;
+use axum::extract::{OriginalUri, State};
 use axum::response::Response;
 use serde_json::{Value, json};
 
@@ -43,32 +43,33 @@ pub(super) async fn healthz(State(s): State<AppState>) -> Json<Value> {
     tag = "workers",
     params(PageParams),
     responses(
-        (status = 200, description = "workers, and how many are connected"),
+        (status = 200, description = "a page of workers ({items, total, next}), and how many are connected (`connected`)"),
         ListErrors,
     )
 )]
 pub(super) async fn workers(
     State(s): State<AppState>,
+    OriginalUri(uri): OriginalUri,
     ApiQuery(page): ApiQuery<Page>,
 ) -> Result<Json<Value>, ApiError> {
     let connected = s.coordinator.workers_connected();
-    let list = page.apply(s.coordinator.workers().await?)?;
-    let list: Vec<Value> = list
-        .into_iter()
-        .map(|w| {
-            let trust = match (&w.quarantined_at, s.coordinator.trust_of(&w.id)) {
-                (Some(_), _) => Some("quarantined"),
-                (None, t) => t,
-            };
-            let (credential, agreed) = s.coordinator.standing_of(&w.id);
-            let mut v = serde_json::to_value(&w).unwrap_or(Value::Null);
-            v["trust"] = json!(trust);
-            v["credential"] = json!(credential);
-            v["agreed"] = json!(agreed);
-            v
-        })
-        .collect();
-    Ok(Json(json!({"connected": connected, "workers": list})))
+    let window = page.window()?;
+    let rows = s.coordinator.workers_page(window).await?;
+    let list = Listed::new(rows, window, &uri, |w| {
+        let trust = match (&w.quarantined_at, s.coordinator.trust_of(&w.id)) {
+            (Some(_), _) => Some("quarantined"),
+            (None, t) => t,
+        };
+        let (credential, agreed) = s.coordinator.standing_of(&w.id);
+        let mut v = serde_json::to_value(&w).unwrap_or(Value::Null);
+        v["trust"] = json!(trust);
+        v["credential"] = json!(credential);
+        v["agreed"] = json!(agreed);
+        v
+    });
+    let mut body = serde_json::to_value(list).unwrap_or(Value::Null);
+    body["connected"] = json!(connected);
+    Ok(Json(body))
 }
 
 /// Prometheus metrics

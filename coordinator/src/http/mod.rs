@@ -24,14 +24,16 @@ use crate::error::ApiError;
 pub use crate::game::RunId;
 
 use crate::service::Coordinator;
-use crate::service::read::RunRow;
+use crate::service::read::{Paged, RunRow, Window};
 use axum::Router;
 use axum::extract::{DefaultBodyLimit, FromRequestParts, Path, Query};
+use axum::http::Uri;
 use axum::http::request::Parts;
 use axum::routing::get;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use utoipa::OpenApi;
+use utoipa::ToSchema;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
@@ -64,7 +66,7 @@ pub fn api() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(openapi::Document::openapi())
         .routes(routes!(metrics::healthz))
         .routes(routes!(runs::list, runs::create))
-        .routes(routes!(runs::get, runs::delete))
+        .routes(routes!(runs::get, runs::delete, runs::patch))
         .routes(routes!(runs::pause))
         .routes(routes!(runs::resume))
         .routes(routes!(runs::generations))
@@ -191,19 +193,20 @@ fn parse_id(raw: &str, what: &str) -> Result<i64, ApiError> {
 }
 
 /// Lists are paginated: `?limit=N&offset=M` (default limit 1000, at most
-/// 10000), oldest first.
+/// 10000).
 #[derive(Deserialize, Default)]
 #[serde(deny_unknown_fields)]
 struct Page {
     limit: Option<usize>,
-    offset: Option<usize>,
+    offset: Option<u64>,
 }
 
 pub const DEFAULT_PAGE: usize = 1000;
 pub const MAX_PAGE: usize = 10_000;
 
 impl Page {
-    fn apply<T>(&self, items: Vec<T>) -> Result<Vec<T>, ApiError> {
+    /// The page asked for, as the store reads it.
+    fn window(&self) -> Result<Window, ApiError> {
         let limit = self.limit.unwrap_or(DEFAULT_PAGE);
         if limit == 0 || limit > MAX_PAGE {
             return Err(ApiError::invalid(
@@ -211,12 +214,46 @@ impl Page {
                 &format!("must be within 1..={MAX_PAGE}, found {limit}"),
             ));
         }
-        Ok(items
-            .into_iter()
-            .skip(self.offset.unwrap_or(0))
-            .take(limit)
-            .collect())
+        Ok(Window {
+            limit: limit as u32,
+            offset: self.offset.unwrap_or(0),
+        })
     }
+}
+
+/// A page of a list as the API answers it: the items, how many the whole
+/// list holds, and the path and query of the next page (`None` on the
+/// last).
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Listed<T> {
+    items: Vec<T>,
+    total: u64,
+    next: Option<String>,
+}
+
+impl<T> Listed<T> {
+    /// The page `window` of a list, asked for by `uri`.
+    fn new<S>(paged: Paged<S>, window: Window, uri: &Uri, view: impl FnMut(S) -> T) -> Listed<T> {
+        let end = window.offset.saturating_add(paged.items.len() as u64);
+        let next = (!paged.items.is_empty() && end < paged.total).then(|| next_page(uri, end));
+        Listed {
+            items: paged.items.into_iter().map(view).collect(),
+            total: paged.total,
+            next,
+        }
+    }
+}
+
+/// `uri` with its `offset` set to `offset` (every other parameter kept).
+fn next_page(uri: &Uri, offset: u64) -> String {
+    let mut pairs: Vec<(String, String)> = uri
+        .query()
+        .and_then(|q| serde_urlencoded::from_str(q).ok())
+        .unwrap_or_default();
+    pairs.retain(|(k, _)| k != "offset");
+    pairs.push(("offset".into(), offset.to_string()));
+    let query = serde_urlencoded::to_string(&pairs).unwrap_or_default();
+    format!("{}?{query}", uri.path())
 }
 
 /// A body with its content type.

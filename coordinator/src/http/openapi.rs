@@ -22,7 +22,7 @@ use utoipa::{IntoParams, IntoResponses, Modify, OpenApi, ToResponse, ToSchema};
 #[openapi(
     info(
         title = "evoctf coordinator",
-        description = "Evolving neural controllers for robot teams playing Capture the Flag (Nelson, Grant and Lee, IRI 2003). Every error is {\"error\": {\"code\", \"message\"}} with a 4xx status (503 while the database's disk is full). Mutating endpoints need `Authorization: Bearer TOKEN` when the coordinator has a token. Lists take `limit` and `offset`.",
+        description = "Evolving neural controllers for robot teams playing Capture the Flag (Nelson, Grant and Lee, IRI 2003). Every error is {\"error\": {\"code\", \"message\"}} with a 4xx status (503 while the database's disk is full). Mutating endpoints need `Authorization: Bearer TOKEN` when the coordinator has a token. Lists take `limit` and `offset` and answer {items, total, next}: `next` is the path and query of the next page, null on the last.",
     ),
     components(
         schemas(super::schemas::RunConfigSchema, super::schemas::GenomeSchema, ErrorBody),
@@ -210,6 +210,58 @@ impl IntoParams for PageParams {
                 false,
                 "Items skipped (default 0)",
                 integer(0, u64::MAX),
+            ),
+        ]
+    }
+}
+
+/// The filters and order of the runs list (beside `config.KEY=VALUE`,
+/// which no schema of a fixed name can hold: a dotted key of the run
+/// configuration and the value it must have).
+pub(super) struct RunListParams;
+
+impl IntoParams for RunListParams {
+    fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
+        let text = |max: usize| -> Schema {
+            ObjectBuilder::new()
+                .schema_type(Type::String)
+                .max_length(Some(max))
+                .into()
+        };
+        let one_of = |values: &[&str]| -> Schema {
+            ObjectBuilder::new()
+                .schema_type(Type::String)
+                .enum_values(Some(values.iter().copied()))
+                .into()
+        };
+        vec![
+            parameter(
+                "status",
+                ParameterIn::Query,
+                false,
+                "Only runs of this status",
+                one_of(&["running", "paused", "finished", "failed"]),
+            ),
+            parameter(
+                "tag",
+                ParameterIn::Query,
+                false,
+                "Only runs carrying this tag",
+                text(super::runs::MAX_TAG),
+            ),
+            parameter(
+                "q",
+                ParameterIn::Query,
+                false,
+                "Only runs whose name contains this (case ignored)",
+                text(200),
+            ),
+            parameter(
+                "sort",
+                ParameterIn::Query,
+                false,
+                "`newest` first (the default) or `oldest` first",
+                one_of(&["newest", "oldest"]),
             ),
         ]
     }

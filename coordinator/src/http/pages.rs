@@ -1,8 +1,8 @@
 //! The dashboard's HTML pages and their script (rendered by `dashboard`).
 
 use super::charts::{absolute_points, points};
-use super::{ApiError, AppState, RunPath, champions, typed};
-use crate::service::read::RunRow;
+use super::{ApiError, ApiQuery, AppState, RunPath, champions, typed};
+use crate::service::read::{RunFilter, RunRow, Window};
 use axum::extract::State;
 use axum::response::{Html, Response};
 use dashboard::pages::RunCard;
@@ -18,12 +18,33 @@ fn card(r: &RunRow) -> RunCard {
         world: evolution::config::world_name(&r.config.world),
         game: r.config.game.summary(),
         training: r.config.training_summary(),
+        tags: r.tags.clone(),
+        note: r.note.clone(),
     }
 }
 
-pub(super) async fn index(State(s): State<AppState>) -> Result<Html<String>, ApiError> {
-    let runs: Vec<RunCard> = s.coordinator.runs().await?.iter().map(card).collect();
-    Ok(Html(dashboard::pages::index_html(&runs)))
+/// `/?tag=T`: the runs page, of the runs carrying tag `T` if it is given.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct IndexQuery {
+    tag: Option<String>,
+}
+
+pub(super) async fn index(
+    State(s): State<AppState>,
+    ApiQuery(q): ApiQuery<IndexQuery>,
+) -> Result<Html<String>, ApiError> {
+    let filter = RunFilter {
+        tag: q.tag.clone(),
+        ..RunFilter::default()
+    };
+    let window = Window {
+        limit: super::DEFAULT_PAGE as u32,
+        offset: 0,
+    };
+    let runs = s.coordinator.runs_page(&filter, window).await?;
+    let cards: Vec<RunCard> = runs.items.iter().map(card).collect();
+    Ok(Html(dashboard::pages::index_html(&cards, q.tag.as_deref())))
 }
 
 pub(super) async fn run(

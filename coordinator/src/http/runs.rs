@@ -1,20 +1,33 @@
 //! Runs: list, create, read, pause, resume and delete; their statistics
 //! and absolute fitness.
 
-use super::openapi::{ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors, RunIdParam};
+use super::openapi::{
+    ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors, RunIdParam, RunListParams,
+};
 use super::schemas::RunConfigSchema;
-use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Page, RunPath, parse_id, typed};
+use super::{
+    ApiError, ApiPath, ApiQuery, AppState, Authorized, Listed, Page, RunPath, parse_id, typed,
+};
 use crate::game::{GenomeId, RunId};
-use crate::service::read::{AbsoluteRow, GenerationRow, RollbackRow, RunRow, RunStatus};
+use crate::service::read::{
+    AbsoluteRow, GenerationRow, RollbackRow, RunFilter, RunRow, RunStatus, Window,
+};
 use axum::Json;
-use axum::extract::State;
 use axum::extract::rejection::JsonRejection;
+use axum::extract::{OriginalUri, State};
 use axum::http::StatusCode;
 use axum::response::Response;
 use evolution::RunConfig;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::ToSchema;
+
+/// The longest tag, in characters.
+pub(super) const MAX_TAG: usize = 64;
+/// Tags a run may carry.
+pub(super) const MAX_TAGS: usize = 32;
+/// The longest note, in bytes.
+pub(super) const MAX_NOTE: usize = 64 * 1024;
 
 /// A run as the API shows it.
 #[derive(Serialize, ToSchema)]
@@ -27,8 +40,15 @@ pub(super) struct RunView {
     generations: u32,
     population: usize,
     error: Option<String>,
+    tags: Vec<String>,
+    /// Markdown (the run page renders it, raw HTML shown as text).
+    note: String,
+    /// The `generations` the run was created with, when an extension
+    /// raised it (`generations` is the length it now runs to).
+    extended_from: Option<u32>,
     created_at: String,
     updated_at: String,
+    /// The configuration as the run was created.
     #[schema(value_type = RunConfigSchema)]
     config: RunConfig,
 }
@@ -53,6 +73,7 @@ fn view(r: RunRow, storage_full: bool) -> RunView {
         RunStatus::Finished => StatusView::Finished,
         RunStatus::Failed => StatusView::Failed,
     };
+    let config = r.created_config();
     RunView {
         id: r.id.get(),
         name: r.name,
@@ -61,33 +82,144 @@ fn view(r: RunRow, storage_full: bool) -> RunView {
         generations: r.config.generations,
         population: r.config.population,
         error: r.error,
+        tags: r.tags,
+        note: r.note,
+        extended_from: r.extended_from,
         created_at: r.created_at,
         updated_at: r.updated_at,
-        config: r.config,
+        config,
     }
 }
 
 /// List runs
+///
+/// Newest first unless `sort=oldest`; filtered by `status`, `tag`, a part
+/// of the name (`q`) and configuration values (`config.KEY=VALUE`, a dotted
+/// key of the configuration as created: `config.population=60`,
+/// `config.game.placement=home`). Any other parameter is refused.
 #[utoipa::path(
     get,
     operation_id = "runs_list",
     path = "/api/runs",
     tag = "runs",
-    params(PageParams),
+    params(RunListParams, PageParams),
     responses(
-        (status = 200, description = "runs, oldest first", body = Vec<RunView>),
+        (status = 200, description = "a page of runs", body = Listed<RunView>),
         ListErrors,
     )
 )]
 pub(super) async fn list(
     State(s): State<AppState>,
-    ApiQuery(page): ApiQuery<Page>,
-) -> Result<Json<Vec<RunView>>, ApiError> {
-    let runs = s.coordinator.runs().await?;
+    OriginalUri(uri): OriginalUri,
+    ApiQuery(pairs): ApiQuery<Vec<(String, String)>>,
+) -> Result<Json<Listed<RunView>>, ApiError> {
+    let (filter, window) = runs_query(pairs)?;
+    let runs = s.coordinator.runs_page(&filter, window).await?;
     let full = s.coordinator.storage_full();
-    Ok(Json(page.apply(
-        runs.into_iter().map(|r| view(r, full)).collect(),
-    )?))
+    Ok(Json(Listed::new(runs, window, &uri, |r| view(r, full))))
+}
+
+/// The filter, order and page of a runs list's query.
+fn runs_query(pairs: Vec<(String, String)>) -> Result<(RunFilter, Window), ApiError> {
+    let mut filter = RunFilter::default();
+    let mut page = Page::default();
+    let mut seen = std::collections::BTreeSet::new();
+    for (key, value) in pairs {
+        if !seen.insert(key.clone()) {
+            return Err(ApiError::invalid(&key, "is given twice"));
+        }
+        let number = |v: &str| {
+            v.parse::<u64>().map_err(|_| {
+                ApiError::invalid(&key, &format!("expected a whole number, found {v:?}"))
+            })
+        };
+        match key.as_str() {
+            "limit" => page.limit = Some(number(&value)?.min(usize::MAX as u64) as usize),
+            "offset" => page.offset = Some(number(&value)?),
+            "status" => {
+                filter.status = Some(match value.as_str() {
+                    "running" => RunStatus::Running,
+                    "paused" => RunStatus::Paused,
+                    "finished" => RunStatus::Finished,
+                    "failed" => RunStatus::Failed,
+                    other => {
+                        return Err(ApiError::invalid(
+                            "status",
+                            &format!(
+                                "expected running, paused, finished or failed, found {other:?}"
+                            ),
+                        ));
+                    }
+                })
+            }
+            "tag" => filter.tag = Some(value),
+            "q" => filter.name = Some(value),
+            "sort" => {
+                filter.oldest_first = match value.as_str() {
+                    "newest" => false,
+                    "oldest" => true,
+                    other => {
+                        return Err(ApiError::invalid(
+                            "sort",
+                            &format!("expected newest or oldest, found {other:?}"),
+                        ));
+                    }
+                }
+            }
+            _ => match key.strip_prefix("config.") {
+                Some(path) => filter.config.push(config_filter(path, &value)?),
+                None => {
+                    return Err(ApiError::Invalid(format!(
+                        "unknown query parameter {key:?}: expected limit, offset, status, tag, q, sort or config.KEY"
+                    )));
+                }
+            },
+        }
+    }
+    Ok((filter, page.window()?))
+}
+
+/// A `config.KEY=VALUE` filter as the store takes it: the JSON path of a
+/// key the configuration has, and the value read as that key's type.
+fn config_filter(path: &str, raw: &str) -> Result<(String, Value), ApiError> {
+    let field = format!("config.{path}");
+    // Every key a configuration has is in the default one, filled in.
+    let defaults = serde_json::to_value(RunConfig::default()).unwrap_or(Value::Null);
+    let mut at = &defaults;
+    for part in path.split('.') {
+        at = at
+            .get(part)
+            .filter(|_| !part.is_empty())
+            .ok_or_else(|| ApiError::invalid(&field, "the run configuration has no such key"))?;
+    }
+    let value = match at {
+        Value::Object(_) | Value::Array(_) => {
+            return Err(ApiError::invalid(
+                &field,
+                "is a table or a list, not one value; filter on a key inside it",
+            ));
+        }
+        Value::String(_) => Value::String(raw.to_string()),
+        Value::Number(_) => raw
+            .parse::<serde_json::Number>()
+            .map(Value::Number)
+            .map_err(|_| ApiError::invalid(&field, &format!("expected a number, found {raw:?}")))?,
+        Value::Bool(_) => match raw {
+            "true" => Value::Bool(true),
+            "false" => Value::Bool(false),
+            _ => {
+                return Err(ApiError::invalid(
+                    &field,
+                    &format!("expected true or false, found {raw:?}"),
+                ));
+            }
+        },
+        Value::Null => serde_json::from_str::<Value>(raw)
+            .ok()
+            .filter(|v| !v.is_object() && !v.is_array())
+            .unwrap_or_else(|| Value::String(raw.to_string())),
+    };
+    Ok((format!("$.{path}"), value))
 }
 
 /// Create a run
@@ -155,6 +287,100 @@ fn run_config(value: Value) -> Result<RunConfig, ApiError> {
 )]
 pub(super) async fn get(State(s): State<AppState>, RunPath(run): RunPath) -> Json<RunView> {
     Json(view(run, s.coordinator.storage_full()))
+}
+
+/// What `PATCH /api/runs/{id}` changes: each field when given.
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RunChange {
+    /// The run's tags (replacing its tags): each 1–64 characters, no
+    /// control characters, at most 32; a tag given twice is kept once.
+    tags: Option<Vec<String>>,
+    /// A markdown note (replacing the note), at most 64 KiB.
+    note: Option<String>,
+    /// A longer planned length: the run goes on as if it had been planned
+    /// that long (a finished run runs again). Not for a failed run, nor
+    /// while or after a last generation against `training.final_opponents`.
+    generations: Option<u32>,
+}
+
+/// Tag, note or extend a run
+#[utoipa::path(
+    patch,
+    operation_id = "runs_patch",
+    path = "/api/runs/{id}",
+    tag = "runs",
+    security(("token" = [])),
+    params(RunIdParam),
+    request_body(content = RunChange, content_type = "application/json"),
+    responses(
+        (status = 200, description = "the run", body = RunView),
+        ChangeErrors,
+    )
+)]
+pub(super) async fn patch(
+    State(s): State<AppState>,
+    _: Authorized,
+    ApiPath(id): ApiPath<String>,
+    body: Result<Json<RunChange>, JsonRejection>,
+) -> Result<Json<RunView>, ApiError> {
+    let id = parse_id(&id, "run").map(RunId::new)?;
+    let Json(change) = body.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    let tags = change.tags.map(checked_tags).transpose()?;
+    if let Some(note) = &change.note
+        && note.len() > MAX_NOTE
+    {
+        return Err(ApiError::invalid(
+            "note",
+            &format!("is {} bytes; at most {MAX_NOTE}", note.len()),
+        ));
+    }
+    let missing = || ApiError::NotFound(format!("no run {id}"));
+    if tags.is_some() || change.note.is_some() {
+        s.coordinator
+            .annotate_run(id, tags.as_deref(), change.note.as_deref())
+            .await?
+            .ok_or_else(missing)?;
+    }
+    if let Some(generations) = change.generations {
+        s.coordinator
+            .extend_run(id, generations)
+            .await?
+            .ok_or_else(missing)?;
+    }
+    let run = s.coordinator.run(id).await?.ok_or_else(missing)?;
+    Ok(Json(view(run, s.coordinator.storage_full())))
+}
+
+/// Tags as a run keeps them: each checked, each once, in the order given.
+fn checked_tags(tags: Vec<String>) -> Result<Vec<String>, ApiError> {
+    let mut kept: Vec<String> = Vec::new();
+    for (i, tag) in tags.into_iter().enumerate() {
+        let field = format!("tags[{i}]");
+        let chars = tag.chars().count();
+        if chars == 0 || chars > MAX_TAG {
+            return Err(ApiError::invalid(
+                &field,
+                &format!("must be 1 to {MAX_TAG} characters, found {chars}"),
+            ));
+        }
+        if tag.chars().any(char::is_control) || tag.trim() != tag {
+            return Err(ApiError::invalid(
+                &field,
+                "must hold no control characters nor leading or trailing spaces",
+            ));
+        }
+        if !kept.contains(&tag) {
+            kept.push(tag);
+        }
+    }
+    if kept.len() > MAX_TAGS {
+        return Err(ApiError::invalid(
+            "tags",
+            &format!("{} tags; at most {MAX_TAGS}", kept.len()),
+        ));
+    }
+    Ok(kept)
 }
 
 /// Pause a run (409 if the run is finished or failed)
@@ -373,24 +599,22 @@ impl From<AbsoluteRow> for AbsoluteView {
     tag = "runs",
     params(RunIdParam, PageParams),
     responses(
-        (status = 200, description = "statistics", body = Vec<GenerationView>),
+        (status = 200, description = "a page of statistics", body = Listed<GenerationView>),
         ReadErrors,
     )
 )]
 pub(super) async fn generations(
     State(s): State<AppState>,
     RunPath(run): RunPath,
+    OriginalUri(uri): OriginalUri,
     ApiQuery(page): ApiQuery<Page>,
-) -> Result<Json<Vec<GenerationView>>, ApiError> {
+) -> Result<Json<Listed<GenerationView>>, ApiError> {
     let threshold = run.config.population / 2;
-    let list = s
-        .coordinator
-        .generations(run.id)
-        .await?
-        .into_iter()
-        .map(|row| GenerationView::new(row, threshold))
-        .collect();
-    Ok(Json(page.apply(list)?))
+    let window = page.window()?;
+    let rows = s.coordinator.generations_page(run.id, window).await?;
+    Ok(Json(Listed::new(rows, window, &uri, |row| {
+        GenerationView::new(row, threshold)
+    })))
 }
 
 /// Per-generation statistics as CSV

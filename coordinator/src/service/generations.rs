@@ -541,6 +541,14 @@ impl Coordinator {
                 }
                 self.store_close(id, g, &close, None).await?;
                 forget_run(&mut self.lock(), id);
+                // Extended while this close was under way (it decided on
+                // the length before): the last generation is opened again.
+                let planned = self.store.run(id).await?.map(|r| r.config.generations);
+                if let Some(longer) = planned.filter(|n| *n > g + 1) {
+                    let extended = self.store.extend_run(id, longer).await?;
+                    self.apply_extension(id, longer, extended.reopened).await?;
+                    return Ok(());
+                }
             }
         }
         // Stored with the close: queued from memory, like the next generation.

@@ -558,6 +558,119 @@ impl Coordinator {
         Ok(Some(status))
     }
 
+    /// Sets a run's tags and note (each when given). `None` if there is no
+    /// such run.
+    pub async fn annotate_run(
+        &self,
+        id: RunId,
+        tags: Option<&[String]>,
+        note: Option<&str>,
+    ) -> Result<Option<()>> {
+        let found = self
+            .store
+            .annotate_run(id, tags, note)
+            .await
+            .doing(|| format!("storing the tags and note of run {id}"))?;
+        Ok(found.then_some(()))
+    }
+
+    /// Raises run `id`'s planned length to `generations`: it goes on as if
+    /// it had been planned that long (a finished run's last generation is
+    /// closed again, as one with successors). `None` if there is no such
+    /// run. Refused for a failed run, for a length not above the planned
+    /// one, and while or after a last generation played against
+    /// `training.final_opponents` (its tournament would have been another).
+    pub async fn extend_run(&self, id: RunId, generations: u32) -> Result<Option<()>> {
+        let writing = self.writing.lock().await;
+        let Some(run) = self.store.run(id).await? else {
+            return Ok(None);
+        };
+        let planned = run.config.generations;
+        if run.status == RunStatus::Failed {
+            return Err(EngineError::Conflict(format!(
+                "run {id} failed; a failed run is not extended"
+            )));
+        }
+        if generations <= planned {
+            return Err(EngineError::invalid(
+                "generations",
+                format!(
+                    "must be more than the {planned} planned (a run is extended, not shortened)"
+                ),
+            ));
+        }
+        let mut config = run.config.clone();
+        config.generations = generations;
+        config
+            .validate()
+            .map_err(|e| EngineError::invalid(e.field, e.reason))?;
+        let finals = run.config.training.final_opponents;
+        if finals > 0 && run.generations_done + 1 >= planned {
+            return Err(EngineError::Conflict(format!(
+                "run {id}'s last generation is played against training.final_opponents = {finals} opponents; \
+                 a run planned {generations} generations long would have played it against training.opponents"
+            )));
+        }
+        // What workers reported is stored first: the store is where a
+        // reopened generation's exhibitions go.
+        self.store_in_hand().await?;
+        let extended = self
+            .store
+            .extend_run(id, generations)
+            .await
+            .doing(|| format!("extending run {id}"))?;
+        self.apply_extension(id, generations, extended.reopened)
+            .await?;
+        drop(writing);
+        tracing::info!(run = %id, from = planned, to = generations, reopened = ?extended.reopened, "run extended");
+        if extended.reopened.is_some() {
+            let _ = self.events.send(Event::Run {
+                run: id,
+                status: RunStatus::Running,
+            });
+        }
+        Ok(Some(()))
+    }
+
+    /// Brings an extension of run `id` into memory: a reopened last
+    /// generation's exhibitions are forgotten and the run is read again;
+    /// an active run's configuration gets its new length.
+    async fn apply_extension(
+        &self,
+        id: RunId,
+        generations: u32,
+        reopened: Option<u32>,
+    ) -> Result<()> {
+        match reopened {
+            Some(last) => {
+                {
+                    let mut s = self.lock();
+                    let mut gone = Vec::new();
+                    s.sched.forget(|game, r, g| {
+                        let drop = r == id && g.generation >= last && !g.kind.is_tournament();
+                        if drop {
+                            gone.push(game);
+                        }
+                        drop
+                    });
+                    for game in gone {
+                        s.referee.forget(game);
+                    }
+                }
+                self.reload(id).await?;
+                self.queue_stored_exhibitions().await?;
+                self.wake.notify_one();
+                self.available.notify_waiters();
+            }
+            None => {
+                if let Some(r) = self.lock().runs.get_mut(&id) {
+                    r.config.generations = generations;
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Deletes a run that is paused, finished or failed, with everything
     /// stored of it (`Store::delete_run`); a running run must be paused
     /// first, so no generation closes while it goes. Workers still holding

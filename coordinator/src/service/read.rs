@@ -7,14 +7,22 @@
 use super::error::Doing;
 use super::*;
 pub use crate::store::{
-    AbsoluteRow, DeletedRun, GameDetail, GameRow, GenerationRow, RollbackRow, RunRow, RunStatus,
-    WorkerRow,
+    AbsoluteRow, DeletedRun, GameDetail, GameRow, GenerationRow, Paged, RollbackRow, RunFilter,
+    RunRow, RunStatus, Window, WorkerRow,
 };
 
 impl Coordinator {
     /// Every run, oldest first.
     pub async fn runs(&self) -> Result<Vec<RunRow>> {
         self.store.runs().await.doing(|| "reading the runs".into())
+    }
+
+    /// A page of the runs `filter` selects.
+    pub async fn runs_page(&self, filter: &RunFilter, window: Window) -> Result<Paged<RunRow>> {
+        self.store
+            .runs_page(filter, window)
+            .await
+            .doing(|| "reading the runs".into())
     }
 
     /// Run `id`, if there is one.
@@ -31,6 +39,32 @@ impl Coordinator {
             .generations(id)
             .await
             .doing(|| format!("reading the generations of run {id}"))
+    }
+
+    /// A page of the finished generations of run `id`, in order.
+    pub async fn generations_page(
+        &self,
+        id: RunId,
+        window: Window,
+    ) -> Result<Paged<GenerationRow>> {
+        self.store
+            .generations_page(id, window)
+            .await
+            .doing(|| format!("reading the generations of run {id}"))
+    }
+
+    /// A page of the tournament games of one generation, in (slot, leg)
+    /// order.
+    pub async fn games_page(
+        &self,
+        id: RunId,
+        generation: u32,
+        window: Window,
+    ) -> Result<Paged<GameRow>> {
+        self.store
+            .games_page(id, generation, window)
+            .await
+            .doing(|| format!("reading the games of generation {generation} of run {id}"))
     }
 
     /// The tournament games of one generation, in (slot, leg) order.
@@ -83,6 +117,14 @@ impl Coordinator {
     pub async fn workers(&self) -> Result<Vec<WorkerRow>> {
         self.store
             .workers()
+            .await
+            .doing(|| "reading the workers".into())
+    }
+
+    /// A page of the workers that ever joined, most recent first.
+    pub async fn workers_page(&self, window: Window) -> Result<Paged<WorkerRow>> {
+        self.store
+            .workers_page(window)
             .await
             .doing(|| "reading the workers".into())
     }
