@@ -32,4 +32,25 @@ cleanup() { rm -f evoctf.env "$tmp_env"; }
 trap cleanup EXIT
 cp "$tmp_env" evoctf.env
 docker-compose -f compose.yaml config -q
+echo "== compose file with monitoring (docker-compose config)"
+docker-compose -f compose.yaml -f monitoring.yaml config -q
+
+echo "== Grafana provisioning and dashboard (they parse)"
+python3 - <<'PY'
+import json, pathlib
+dash = json.loads(pathlib.Path("grafana/dashboards/evoctf.json").read_text())
+assert dash["uid"] == "evoctf" and dash["panels"], "a dashboard with panels"
+for p in dash["panels"]:
+    assert p["targets"] and all(t["expr"] for t in p["targets"]), p["title"]
+print(f"grafana/dashboards/evoctf.json: {len(dash['panels'])} panels")
+try:
+    import yaml
+except ImportError:
+    yaml = None
+for f in pathlib.Path("grafana/provisioning").rglob("*.yml"):
+    if yaml:
+        doc = yaml.safe_load(f.read_text())
+        assert doc["apiVersion"] == 1, f
+    print(f"{f}: {'parses' if yaml else 'not parsed (no PyYAML)'}")
+PY
 echo "deploy checks passed"

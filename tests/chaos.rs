@@ -93,8 +93,8 @@ fn twenty_coordinator_kills_worker_kills_and_a_stopped_worker_change_nothing() {
             let after = http_get(ports.http, "/metrics").unwrap_or_default();
             for name in [
                 "evoctf_leases_expired_total",
-                "evoctf_duplicate_results_total",
-                "evoctf_rejected_results_total",
+                r#"evoctf_results_total{outcome="duplicate"}"#,
+                r#"evoctf_results_total{outcome="rejected"}"#,
             ] {
                 eprintln!(
                     "while a worker was stopped: {name} +{}",
@@ -142,9 +142,10 @@ fn twenty_coordinator_kills_worker_kills_and_a_stopped_worker_change_nothing() {
     }
     assert_eq!(missing, 0, "games without a result");
     let metrics = http_get(ports.http, "/metrics").unwrap();
-    assert!(
-        metrics.contains("evoctf_determinism_violations_total 0"),
-        "{metrics}"
+    assert_eq!(
+        metric_in(&metrics, r#"evoctf_results_total{outcome="disagreed"}"#),
+        0.0,
+        "determinism violations"
     );
     eprintln!(
         "chaos: {KILLS} coordinator kills, {worker_kills} worker kills, {stops} stopped worker; \

@@ -349,7 +349,12 @@ fn a_thousand_workers_that_come_and_go_change_no_result() {
         let mut crowd: Vec<tokio::task::JoinHandle<()>> = (0..1000).map(spawn).collect();
         let mut next = crowd.len();
         // Steady for the first generations, then the churn begins.
-        let cpu_results = || (cpu_seconds(pid), metric(ports.http, "evoctf_games_total"));
+        let cpu_results = || {
+            (
+                cpu_seconds(pid),
+                metric(ports.http, r#"evoctf_results_total{outcome="accepted"}"#),
+            )
+        };
         let mut marks = vec![cpu_results()];
         let mut seed = 23_u64;
         let mut churned = false;

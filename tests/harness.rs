@@ -427,17 +427,23 @@ pub fn splitmix(z: &mut u64) -> u64 {
     out
 }
 
-/// A value in a Prometheus text (`/metrics`), 0 if it is not there.
+/// A sample of a Prometheus text (`/metrics`): `name` with its labels as
+/// they are written (`evoctf_results_total{outcome="accepted"}`). A sample
+/// that is not there is a failure, not a 0: an assertion on a renamed
+/// metric would otherwise hold without checking anything.
 pub fn metric_in(text: &str, name: &str) -> f64 {
-    text.lines()
+    let value = text
+        .lines()
         .find_map(|l| l.strip_prefix(&format!("{name} ")))
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(0.0)
+        .unwrap_or_else(|| panic!("no sample {name} in the metrics:\n{text}"));
+    value
+        .parse()
+        .unwrap_or_else(|_| panic!("the sample {name} is {value:?}, not a number"))
 }
 
-/// A value of the coordinator's `/metrics` at `port`, 0 if it is not there.
+/// A sample of the coordinator's `/metrics` at `port` (see [`metric_in`]).
 pub fn metric(port: u16, name: &str) -> f64 {
-    metric_in(&http_get(port, "/metrics").unwrap_or_default(), name)
+    metric_in(&http_get(port, "/metrics").expect("GET /metrics"), name)
 }
 
 /// Resident memory of process `pid`, in KiB (`/proc`), 0 if unknown.

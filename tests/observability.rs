@@ -109,7 +109,10 @@ fn a_worker_counts_what_it_played() {
     // The coordinator accepted every result from this worker, which played
     // each game it reported to the end (it is the only worker: no copy of
     // a game was lent, none was cancelled).
-    let accepted = metric_in(&o.coordinator, "evoctf_games_total");
+    let accepted = metric_in(
+        &o.coordinator,
+        r#"evoctf_results_total{outcome="accepted"}"#,
+    );
     assert!(accepted > 0.0, "{}", o.coordinator);
     assert!(
         by_winner >= accepted,
@@ -163,4 +166,55 @@ fn the_metrics_pass_promtool() {
             String::from_utf8_lossy(&out.stderr)
         );
     }
+}
+
+/// The Grafana dashboard of the compose stack (deploy/grafana) names only
+/// metrics the coordinator or a worker serves: every `evoctf_*` and
+/// `process_*` name in its queries is a family of their texts (a
+/// histogram's `_bucket`, `_sum` and `_count` its own).
+#[test]
+fn the_grafana_dashboard_names_only_metrics_there_are() {
+    let o = observed();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../deploy/grafana/dashboards/evoctf.json");
+    let dashboard: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).unwrap())
+            .expect("the dashboard parses");
+    let families = |text: &str| -> Vec<(String, String)> {
+        text.lines()
+            .filter_map(|l| l.strip_prefix("# TYPE "))
+            .filter_map(|l| l.split_once(' '))
+            .map(|(name, kind)| (name.to_string(), kind.to_string()))
+            .collect()
+    };
+    let served: Vec<(String, String)> = [&o.coordinator, &o.worker]
+        .into_iter()
+        .flat_map(|t| families(t))
+        .collect();
+    let exists = |name: &str| {
+        served.iter().any(|(family, kind)| {
+            family == name
+                || (kind == "histogram"
+                    && ["_bucket", "_sum", "_count"]
+                        .iter()
+                        .any(|s| name.strip_suffix(s) == Some(family)))
+        })
+    };
+    let mut named = std::collections::BTreeSet::new();
+    for panel in dashboard["panels"].as_array().expect("panels") {
+        for target in panel["targets"].as_array().expect("targets") {
+            let expr = target["expr"].as_str().expect("a query");
+            for word in expr.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')) {
+                if word.starts_with("evoctf_") || word.starts_with("process_") {
+                    named.insert(word.to_string());
+                }
+            }
+        }
+    }
+    assert!(named.len() >= 20, "the dashboard's metrics: {named:?}");
+    let missing: Vec<&String> = named.iter().filter(|n| !exists(n)).collect();
+    assert!(
+        missing.is_empty(),
+        "the dashboard names metrics no process serves: {missing:?}"
+    );
 }

@@ -99,7 +99,7 @@ fn through_the_service(round: usize, verify: bool) -> Service {
     });
     let stamps = items(ports.http, "/api/runs/1/generations");
     let check_plays = metric(ports.http, "evoctf_check_plays_total");
-    let games = metric(ports.http, "evoctf_games_total");
+    let games = metric(ports.http, r#"evoctf_results_total{outcome="accepted"}"#);
     let coordinator_cpu = cpu_seconds(coordinator.child.id());
     let worker_cpu: f64 = workers.iter().map(|w| cpu_seconds(w.child.id())).sum();
     let mut generations = Vec::new();

@@ -276,15 +276,43 @@ async fn dashboard_pages_charts_exports_and_metrics() {
     assert!(js.contains("EventSource"));
     let (status, _, metrics) = raw(&app, "/metrics").await;
     assert_eq!(status, StatusCode::OK);
-    for name in [
-        "evoctf_games_total",
-        "evoctf_games_per_second",
-        "evoctf_leases_outstanding",
-        "evoctf_results_unstored",
-        "evoctf_workers_connected",
-        "evoctf_generation_duration_seconds_mean",
+    for (name, kind) in [
+        ("evoctf_results_total", "counter"),
+        ("evoctf_leases_outstanding", "gauge"),
+        ("evoctf_results_unstored", "gauge"),
+        ("evoctf_workers_connected", "gauge"),
+        ("evoctf_generation_duration_seconds", "histogram"),
+        ("evoctf_run_generations_done", "gauge"),
+        ("evoctf_build_info", "gauge"),
+        ("process_resident_memory_bytes", "gauge"),
+        ("process_open_fds", "gauge"),
     ] {
-        assert!(metrics.contains(&format!("# TYPE {name}")), "{name}");
+        assert!(
+            metrics.contains(&format!("# TYPE {name} {kind}\n")),
+            "{name}: {metrics}"
+        );
+    }
+    for sample in [
+        r#"evoctf_results_total{outcome="accepted"} 0"#,
+        r#"evoctf_results_total{outcome="disagreed"} 0"#,
+        r#"evoctf_generation_duration_seconds_bucket{le="+Inf"} 0"#,
+        "evoctf_generation_duration_seconds_count 0",
+    ] {
+        assert!(metrics.lines().any(|l| l == sample), "{sample}: {metrics}");
+    }
+    // A running run's series, labelled by run; nothing pre-computed.
+    assert!(
+        metrics.contains("evoctf_run_generations_done{run=\"1\"} 0\n"),
+        "{metrics}"
+    );
+    assert!(metrics.contains(&format!(
+        "evoctf_build_info{{version=\"{}\",engine=\"{}\",protocol=\"{}\"}} 1\n",
+        proto::RELEASE,
+        neural::Engine::FOR_NEW_RUNS.number(),
+        proto::PROTOCOL
+    )));
+    for gone in ["_per_second", "_mean ", "evoctf_games_total"] {
+        assert!(!metrics.contains(gone), "{gone}: {metrics}");
     }
     let (status, v) = call(&app, "GET", "/api/workers", None).await;
     assert_eq!((status, v["connected"].as_u64()), (StatusCode::OK, Some(0)));

@@ -82,6 +82,19 @@ pub struct RunFilter {
     pub oldest_first: bool,
 }
 
+/// Where a running run stands, for its gauges: generations done, the
+/// latest generation's best and mean fitness, and the latest absolute
+/// fitness (each `None` until there is one).
+#[derive(Debug, Clone, PartialEq, sqlx::FromRow)]
+pub struct RunProgress {
+    pub id: RunId,
+    #[sqlx(try_from = "i64")]
+    pub generations_done: u32,
+    pub best: Option<f64>,
+    pub mean: Option<f64>,
+    pub win_rate: Option<f64>,
+}
+
 /// What extending a run changed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Extended {
@@ -232,6 +245,21 @@ impl Store {
             .map(RunRow::try_from)
             .collect::<Result<_>>()?;
         Ok(Paged::new(items, total))
+    }
+
+    /// Where each running run stands (one query, one row a running run:
+    /// `/metrics` reads it at every scrape).
+    pub async fn progress_of_running(&self) -> Result<Vec<RunProgress>> {
+        Ok(sqlx::query_as(
+            "SELECT r.id, r.generations_done, g.best, g.mean,
+                    (SELECT a.win_rate FROM absolute_fitness a WHERE a.run_id = r.id
+                     ORDER BY a.generation DESC LIMIT 1) AS win_rate
+             FROM runs r
+             LEFT JOIN generations g ON g.run_id = r.id AND g.generation = r.generations_done - 1
+             WHERE r.status = 'running' ORDER BY r.id",
+        )
+        .fetch_all(&self.pool)
+        .await?)
     }
 
     /// Sets a run's tags and note (each when given). `false` if there is

@@ -24,7 +24,7 @@ pub struct Metrics {
     cancelled: AtomicU64,
     /// Leased games this worker could not play (an invalid spec).
     failed: AtomicU64,
-    game_seconds: Histogram,
+    game_seconds: GameSeconds,
     /// Lease replies that brought games, and the games they brought.
     leases: AtomicU64,
     games_leased: AtomicU64,
@@ -39,24 +39,71 @@ pub struct Metrics {
     threads: AtomicU64,
 }
 
-#[derive(Debug, Default)]
-struct Histogram {
+/// A Prometheus histogram of durations over fixed bucket bounds
+/// (seconds), kept in atomics; the coordinator's generation durations are
+/// one too.
+#[derive(Debug)]
+pub struct Histogram {
+    bounds: &'static [f64],
     /// Counts per bucket (not cumulative), then the overflow.
-    buckets: [AtomicU64; GAME_SECONDS_BUCKETS.len() + 1],
+    buckets: Vec<AtomicU64>,
     /// The sum of the observations, in nanoseconds.
     sum_ns: AtomicU64,
 }
 
 impl Histogram {
-    fn observe(&self, d: Duration) {
+    /// A histogram with buckets up to each of `bounds` (ascending), and
+    /// `+Inf`.
+    pub fn new(bounds: &'static [f64]) -> Histogram {
+        Histogram {
+            bounds,
+            buckets: (0..=bounds.len()).map(|_| AtomicU64::new(0)).collect(),
+            sum_ns: AtomicU64::new(0),
+        }
+    }
+
+    pub fn observe(&self, d: Duration) {
         let s = d.as_secs_f64();
-        let i = GAME_SECONDS_BUCKETS
+        let i = self
+            .bounds
             .iter()
             .position(|&le| s <= le)
-            .unwrap_or(GAME_SECONDS_BUCKETS.len());
+            .unwrap_or(self.bounds.len());
         self.buckets[i].fetch_add(1, Relaxed);
         self.sum_ns
             .fetch_add(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX), Relaxed);
+    }
+
+    /// Observations so far.
+    pub fn count(&self) -> u64 {
+        self.buckets.iter().map(|b| b.load(Relaxed)).sum()
+    }
+
+    /// The family `name` in the text format: its header, cumulative
+    /// buckets, sum and count.
+    pub fn render(&self, name: &str, help: &str, out: &mut String) {
+        let _ = write!(out, "# HELP {name} {help}\n# TYPE {name} histogram\n");
+        let mut cumulative = 0;
+        for (i, le) in self.bounds.iter().enumerate() {
+            cumulative += self.buckets[i].load(Relaxed);
+            let _ = writeln!(out, "{name}_bucket{{le=\"{le}\"}} {cumulative}");
+        }
+        cumulative += self.buckets[self.bounds.len()].load(Relaxed);
+        let sum = self.sum_ns.load(Relaxed) as f64 / 1e9;
+        let _ = write!(
+            out,
+            "{name}_bucket{{le=\"+Inf\"}} {cumulative}\n{name}_sum {sum}\n{name}_count {cumulative}\n"
+        );
+    }
+}
+
+/// The game-seconds histogram.
+#[derive(Debug)]
+struct GameSeconds(Histogram);
+
+impl Default for GameSeconds {
+    fn default() -> GameSeconds {
+        GameSeconds(Histogram::new(&GAME_SECONDS_BUCKETS))
     }
 }
 
@@ -85,7 +132,7 @@ impl Metrics {
                     arena::Winner::Draw => 2,
                 };
                 self.games[i].fetch_add(1, Relaxed);
-                self.game_seconds.observe(took);
+                self.game_seconds.0.observe(took);
             }
             Played::Cancelled => {
                 self.cancelled.fetch_add(1, Relaxed);
@@ -197,21 +244,10 @@ impl Metrics {
                 value.load(Relaxed)
             );
         }
-        let name = "evoctf_worker_game_seconds";
-        let _ = write!(
-            out,
-            "# HELP {name} Seconds a game took to play, played to the end.\n# TYPE {name} histogram\n"
-        );
-        let mut cumulative = 0;
-        for (i, le) in GAME_SECONDS_BUCKETS.iter().enumerate() {
-            cumulative += self.game_seconds.buckets[i].load(Relaxed);
-            let _ = writeln!(out, "{name}_bucket{{le=\"{le}\"}} {cumulative}");
-        }
-        cumulative += self.game_seconds.buckets[GAME_SECONDS_BUCKETS.len()].load(Relaxed);
-        let sum = self.game_seconds.sum_ns.load(Relaxed) as f64 / 1e9;
-        let _ = write!(
-            out,
-            "{name}_bucket{{le=\"+Inf\"}} {cumulative}\n{name}_sum {sum}\n{name}_count {cumulative}\n"
+        self.game_seconds.0.render(
+            "evoctf_worker_game_seconds",
+            "Seconds a game took to play, played to the end.",
+            &mut out,
         );
         let _ = write!(
             out,

@@ -2,10 +2,12 @@
 
 use super::openapi::{ListErrors, PageParams};
 use super::{ApiError, ApiQuery, AppState, Listed, Page, typed};
+use crate::service::read::RunProgress;
 use axum::Json;
 use axum::extract::{OriginalUri, State};
 use axum::response::Response;
 use serde_json::{Value, json};
+use std::fmt::Display;
 
 /// Liveness
 ///
@@ -86,139 +88,201 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     use std::sync::atomic::Ordering::Relaxed;
     let c = &s.coordinator.counters;
     let tally = s.coordinator.tally();
-    let generations = c.generations.load(Relaxed);
-    let mean = if generations > 0 {
-        c.generation_ms.load(Relaxed) as f64 / generations as f64 / 1000.0
-    } else {
-        0.0
-    };
-    let metrics: [(&str, &str, &str, String); 20] = [
+    let mut out = Exposition::default();
+    let violations = c.violations.load(Relaxed);
+    out.family(
+        "evoctf_results_total",
+        "counter",
+        "Game results reported by workers, by what became of them: accepted (it counts for its game), duplicate (it agreed with the result accepted for its game), disagreed (a duplicate that disagreed: a determinism violation, refused), rejected (refused for any other reason).",
+    );
+    for (outcome, value) in [
+        ("accepted", c.games_accepted.load(Relaxed)),
+        ("duplicate", c.duplicates.load(Relaxed)),
+        ("disagreed", violations),
         (
-            "evoctf_games_total",
-            "counter",
-            "Game results accepted.",
-            c.games_accepted.load(Relaxed).to_string(),
+            "rejected",
+            c.rejected.load(Relaxed).saturating_sub(violations),
         ),
-        (
-            "evoctf_duplicate_results_total",
-            "counter",
-            "Duplicate results that agreed.",
-            c.duplicates.load(Relaxed).to_string(),
-        ),
-        (
-            "evoctf_determinism_violations_total",
-            "counter",
-            "Duplicate results that disagreed.",
-            c.violations.load(Relaxed).to_string(),
-        ),
-        (
-            "evoctf_rejected_results_total",
-            "counter",
-            "Results rejected.",
-            c.rejected.load(Relaxed).to_string(),
-        ),
+    ] {
+        out.sample("evoctf_results_total", &[("outcome", outcome)], value);
+    }
+    let integers: [(&str, &str, u64); 10] = [
         (
             "evoctf_results_verified_total",
-            "counter",
-            "Results two workers agreed on (untrusted workers' results, and checks).",
-            tally.verified.to_string(),
+            "Accepted results another worker agreed with (untrusted workers' results, and checks); counted in evoctf_results_total{outcome=\"accepted\"} as well.",
+            tally.verified,
         ),
         (
             "evoctf_check_plays_total",
-            "counter",
             "Games played again to check a result (the cost of verification).",
-            tally.check_plays.to_string(),
-        ),
-        (
-            "evoctf_checks_pending",
-            "gauge",
-            "Checks of accepted results not settled yet.",
-            s.coordinator.checks_pending().to_string(),
+            tally.check_plays,
         ),
         (
             "evoctf_workers_quarantined_total",
-            "counter",
             "Workers quarantined by this process (their results disagreed with the majority).",
-            tally.quarantined.to_string(),
+            tally.quarantined,
         ),
         (
             "evoctf_rollbacks_total",
-            "counter",
             "Runs sent back to an earlier generation because a quarantined worker's results fed it.",
-            c.rollbacks.load(Relaxed).to_string(),
+            c.rollbacks.load(Relaxed),
         ),
         (
             "evoctf_storage_retries_failed_total",
-            "counter",
             "Tries to write again while the database's disk was full that failed (one about every 500 ms while it is).",
-            c.storage_retries_failed.load(Relaxed).to_string(),
+            c.storage_retries_failed.load(Relaxed),
         ),
         (
             "evoctf_leases_expired_total",
-            "counter",
             "Leases that expired.",
-            c.leases_expired.load(Relaxed).to_string(),
+            c.leases_expired.load(Relaxed),
         ),
         (
             "evoctf_backup_copies_total",
-            "counter",
             "Copies of a game another worker holds, lent to an idle worker at a generation's end (the first result settles it).",
-            s.coordinator.backups_lent().to_string(),
-        ),
-        (
-            "evoctf_leases_outstanding",
-            "gauge",
-            "Games leased and not yet reported.",
-            s.coordinator.leases_outstanding().to_string(),
-        ),
-        (
-            "evoctf_results_unstored",
-            "gauge",
-            "Results accepted and not yet stored (their reports are answered once they are).",
-            s.coordinator.results_unstored().to_string(),
-        ),
-        (
-            "evoctf_workers_connected",
-            "gauge",
-            "Workers seen within a lease period.",
-            s.coordinator.workers_connected().to_string(),
-        ),
-        (
-            "evoctf_workers_known",
-            "gauge",
-            "Workers joined and not forgotten (one that leaves without a word is forgotten two lease lengths on).",
-            s.coordinator.workers_known().to_string(),
+            s.coordinator.backups_lent(),
         ),
         (
             "evoctf_generations_total",
-            "counter",
             "Generations closed by this process.",
-            generations.to_string(),
+            c.generations.load(Relaxed),
         ),
         (
-            "evoctf_close_seconds_total",
-            "counter",
-            "Time spent closing generations (fitness, breeding, hashing, storing the next) by this process.",
-            (c.close_us.load(Relaxed) as f64 / 1e6).to_string(),
+            "evoctf_checks_pending",
+            "Checks of accepted results not settled yet.",
+            s.coordinator.checks_pending() as u64,
         ),
         (
-            "evoctf_generation_duration_seconds_mean",
-            "gauge",
-            "Mean generation duration in this process.",
-            mean.to_string(),
-        ),
-        (
-            "evoctf_games_per_second",
-            "gauge",
-            "Results accepted per second over the last minute.",
-            s.coordinator.games_per_second().to_string(),
+            "evoctf_leases_outstanding",
+            "Games leased and not yet reported.",
+            s.coordinator.leases_outstanding() as u64,
         ),
     ];
-    let mut out = String::new();
-    for (name, kind, help, value) in metrics {
-        out.push_str(&format!(
-            "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}\n"
-        ));
+    for (name, help, value) in integers {
+        let kind = if name.ends_with("_total") {
+            "counter"
+        } else {
+            "gauge"
+        };
+        out.one(name, kind, help, value);
     }
-    Ok(typed("text/plain; version=0.0.4", out))
+    out.one(
+        "evoctf_close_seconds_total",
+        "counter",
+        "Time spent closing generations (fitness, breeding, hashing, storing the next) by this process.",
+        c.close_us.load(Relaxed) as f64 / 1e6,
+    );
+    for (name, help, value) in [
+        (
+            "evoctf_results_unstored",
+            "Results accepted and not yet stored (their reports are answered once they are).",
+            s.coordinator.results_unstored(),
+        ),
+        (
+            "evoctf_workers_connected",
+            "Workers seen within a lease period.",
+            s.coordinator.workers_connected(),
+        ),
+        (
+            "evoctf_workers_known",
+            "Workers joined and not forgotten (one that leaves without a word is forgotten two lease lengths on).",
+            s.coordinator.workers_known(),
+        ),
+    ] {
+        out.one(name, "gauge", help, value as u64);
+    }
+    c.generation_seconds.0.render(
+        "evoctf_generation_duration_seconds",
+        "Generations closed by this process, by how long they took from their queueing to their close.",
+        &mut out.0,
+    );
+    // The running runs, a series each.
+    let runs = s.coordinator.progress_of_running().await?;
+    let series: [(&str, &str, RunValue); 4] = [
+        (
+            "evoctf_run_generations_done",
+            "Generations a running run has finished.",
+            |r| Some(f64::from(r.generations_done)),
+        ),
+        (
+            "evoctf_run_best_fitness",
+            "The best fitness of a running run's latest generation (Fig. 5).",
+            |r| r.best,
+        ),
+        (
+            "evoctf_run_mean_fitness",
+            "The mean fitness of a running run's latest generation.",
+            |r| r.mean,
+        ),
+        (
+            "evoctf_run_absolute_fitness",
+            "A running run's latest absolute fitness: its champion's win rate against the knowledge-based controller.",
+            |r| r.win_rate,
+        ),
+    ];
+    for (name, help, value) in series {
+        out.family(name, "gauge", help);
+        for r in &runs {
+            if let Some(v) = value(r) {
+                out.sample(name, &[("run", &r.id.to_string())], v);
+            }
+        }
+    }
+    out.family(
+        "evoctf_build_info",
+        "gauge",
+        "The coordinator's release, the engine new runs get, and its wire protocol.",
+    );
+    out.sample(
+        "evoctf_build_info",
+        &[
+            ("version", proto::RELEASE),
+            ("engine", &neural::Engine::FOR_NEW_RUNS.number().to_string()),
+            ("protocol", &proto::PROTOCOL.to_string()),
+        ],
+        1,
+    );
+    super::process::write(&mut out);
+    Ok(typed("text/plain; version=0.0.4; charset=utf-8", out.0))
+}
+
+/// A value of a running run's series, if it has one yet.
+type RunValue = fn(&RunProgress) -> Option<f64>;
+
+/// The text exposition format, written a family at a time.
+#[derive(Debug, Default)]
+pub(super) struct Exposition(pub(super) String);
+
+impl Exposition {
+    /// A family's header.
+    pub(super) fn family(&mut self, name: &str, kind: &str, help: &str) {
+        let help = help.replace('\\', "\\\\").replace('\n', "\\n");
+        self.0
+            .push_str(&format!("# HELP {name} {help}\n# TYPE {name} {kind}\n"));
+    }
+
+    /// A sample of the current family, with its labels.
+    pub(super) fn sample(&mut self, name: &str, labels: &[(&str, &str)], value: impl Display) {
+        self.0.push_str(name);
+        if !labels.is_empty() {
+            let pairs: Vec<String> = labels
+                .iter()
+                .map(|(k, v)| {
+                    let v = v
+                        .replace('\\', "\\\\")
+                        .replace('"', "\\\"")
+                        .replace('\n', "\\n");
+                    format!("{k}=\"{v}\"")
+                })
+                .collect();
+            self.0.push_str(&format!("{{{}}}", pairs.join(",")));
+        }
+        self.0.push_str(&format!(" {value}\n"));
+    }
+
+    /// A family of one sample without labels.
+    pub(super) fn one(&mut self, name: &str, kind: &str, help: &str, value: impl Display) {
+        self.family(name, kind, help);
+        self.sample(name, &[], value);
+    }
 }

@@ -17,6 +17,7 @@ mod genomes;
 mod metrics;
 mod openapi;
 mod pages;
+mod process;
 mod runs;
 pub mod schemas;
 

@@ -576,9 +576,7 @@ impl Coordinator {
             positive: stats.positive,
         });
         self.counters.generations.fetch_add(1, Ordering::Relaxed);
-        self.counters
-            .generation_ms
-            .fetch_add(elapsed.as_millis() as u64, Ordering::Relaxed);
+        self.counters.generation_seconds.0.observe(elapsed);
         self.counters.close_us.fetch_add(
             self.clock
                 .now()

@@ -24,7 +24,7 @@ use crate::store::{
 use arena::{GameConfig, Outcome, World, WorldSpec};
 use evolution::exhibition::{self, Side};
 use evolution::{Origin, PlannedGame, RunConfig, Seat, cycle};
-use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -49,6 +49,23 @@ pub type Result<T, E = EngineError> = std::result::Result<T, E>;
 /// The largest tick limit any configuration allows (`game.max_ticks`).
 const MAX_TICKS_LIMIT: u32 = *arena::config::limits::MAX_TICKS.end();
 
+/// The upper bounds (seconds) of the generation-duration histogram: the
+/// paper's run takes a tenth of a second a generation on two cores, a
+/// strong recipe's a few seconds, a large population's minutes.
+pub const GENERATION_SECONDS_BUCKETS: [f64; 13] = [
+    0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 25.0, 60.0, 150.0, 300.0, 900.0,
+];
+
+/// The generation-duration histogram.
+#[derive(Debug)]
+pub struct GenerationSeconds(pub worker::metrics::Histogram);
+
+impl Default for GenerationSeconds {
+    fn default() -> GenerationSeconds {
+        GenerationSeconds(worker::metrics::Histogram::new(&GENERATION_SECONDS_BUCKETS))
+    }
+}
+
 /// Counters for logs and metrics.
 #[derive(Debug, Default)]
 pub struct Counters {
@@ -61,8 +78,8 @@ pub struct Counters {
     pub rollbacks: AtomicU64,
     /// Tries to write again while the disk was full that failed.
     pub storage_retries_failed: AtomicU64,
-    /// Sum of generation durations, for the average in `/metrics`.
-    pub generation_ms: AtomicU64,
+    /// How long generations took, from their first lease to their close.
+    pub generation_seconds: GenerationSeconds,
     /// Time spent closing generations (fitness, breeding, hashing and
     /// storing the next), in microseconds.
     pub close_us: AtomicU64,
@@ -332,8 +349,6 @@ pub struct Coordinator {
     pub counters: Counters,
     next_worker: AtomicU64,
     pub events: tokio::sync::broadcast::Sender<Event>,
-    /// (when, how many) results were accepted, for the games/s gauge.
-    recent: Mutex<VecDeque<(Instant, usize)>>,
     /// Held by whoever writes results or a generation's close: a close
     /// holds it from queuing the next generation until that is stored, so
     /// no result is written for a game the store does not have yet.
@@ -443,7 +458,6 @@ impl Coordinator {
             counters: Counters::default(),
             next_worker: AtomicU64::new(1),
             events: tokio::sync::broadcast::channel(256).0,
-            recent: Mutex::new(VecDeque::new()),
             writing: tokio::sync::Mutex::new(()),
             stored: tokio::sync::watch::channel(0).0,
             flush_due: std::sync::atomic::AtomicBool::new(false),
@@ -888,21 +902,6 @@ impl Coordinator {
     /// Whether `worker` is known; refreshes its heartbeat and its leases.
     pub fn heartbeat(&self, worker: &WorkerId) -> bool {
         self.lock().sched.heartbeat(worker, self.clock.now())
-    }
-
-    /// Results accepted per second over the last minute.
-    pub fn games_per_second(&self) -> f64 {
-        let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
-        let now = self.clock.now();
-        let cutoff = now.checked_sub(Duration::from_secs(60)).unwrap_or(now);
-        while recent.front().is_some_and(|(t, _)| *t < cutoff) {
-            recent.pop_front();
-        }
-        let games: usize = recent.iter().map(|(_, n)| n).sum();
-        match recent.front() {
-            Some((first, _)) => games as f64 / (now - *first).as_secs_f64().max(1.0),
-            None => 0.0,
-        }
     }
 
     /// Copies of games lent to idle workers at a generation's end.

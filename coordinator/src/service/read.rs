@@ -8,7 +8,7 @@ use super::error::Doing;
 use super::*;
 pub use crate::store::{
     AbsoluteRow, DeletedRun, GameDetail, GameRow, GenerationRow, Paged, RollbackRow, RunFilter,
-    RunRow, RunStatus, Window, WorkerRow,
+    RunProgress, RunRow, RunStatus, Window, WorkerRow,
 };
 
 impl Coordinator {
@@ -23,6 +23,15 @@ impl Coordinator {
             .runs_page(filter, window)
             .await
             .doing(|| "reading the runs".into())
+    }
+
+    /// Where each running run stands (generations done, the latest
+    /// fitness and absolute fitness).
+    pub async fn progress_of_running(&self) -> Result<Vec<RunProgress>> {
+        self.store
+            .progress_of_running()
+            .await
+            .doing(|| "reading the progress of the running runs".into())
     }
 
     /// Run `id`, if there is one.

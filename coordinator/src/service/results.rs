@@ -227,11 +227,6 @@ impl Coordinator {
             self.counters
                 .games_accepted
                 .fetch_add(accepted, Ordering::Relaxed);
-            let mut recent = self.recent.lock().unwrap_or_else(|e| e.into_inner());
-            recent.push_back((self.clock.now(), accepted as usize));
-            if recent.len() > 100_000 {
-                recent.pop_front();
-            }
         }
         if !finished_runs.is_empty() {
             self.wake.notify_one();
