@@ -9,10 +9,6 @@ use serde::Deserialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// The paper's Fig. 8: its best evolved controller against its
-/// knowledge-based controller, 240 games.
-const PAPER_FIG8: (u32, u32, u32) = (108, 103, 29);
-
 #[derive(Debug, clap::Args)]
 pub struct ReportArgs {
     /// Directory to write the charts and tables into.
@@ -218,14 +214,8 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         losses: t.losses,
         draws: t.draws,
     };
-    let (w, l, d) = PAPER_FIG8;
     let mut groups = vec![
-        Fig8Group {
-            label: "Nelson et al. 2003".into(),
-            wins: w,
-            losses: l,
-            draws: d,
-        },
+        dashboard::results::paper_fig8(),
         group("paper recipe, fig6", &paper.summary.trained_pooled),
         group("strong recipe, fig6", &strong.summary.trained_pooled),
         group("strong recipe, unseen", &strong.summary.unseen_pooled),

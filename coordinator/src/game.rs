@@ -4,7 +4,7 @@
 //! defined in `ids`; and how the wire names a player.
 
 pub use dispatch::GameKind;
-pub use ids::{GameId, GenomeId, NotAGenomeId, Player, RunId, WorkerId};
+pub use ids::{ExperimentId, GameId, GenomeId, NotAGenomeId, Player, RunId, WorkerId};
 
 /// How the wire names `player`: its genome's id, or `kb`.
 pub fn wire(player: &Player) -> String {

@@ -72,6 +72,13 @@ struct Cli {
     /// restarted container does not start it twice.
     #[arg(long, env = "EVOCTF_RUN_CONFIG", value_name = "FILE")]
     run_config: Option<PathBuf>,
+    /// Start an experiment from this file (TOML, or JSON if it ends in
+    /// .json: `name`, `seeds`, `config`, `sweep`, `unseen`, `games`) —
+    /// unless the database holds it already (then its runs go on, and any
+    /// a crash left uncreated are created); one of that name asked for
+    /// otherwise is refused. Repeatable.
+    #[arg(long, value_name = "FILE")]
+    experiment: Vec<PathBuf>,
     #[command(flatten)]
     token: worker::shell::TokenArg,
     /// TLS for gRPC: the certificate chain (PEM) shown to workers, leaf
@@ -212,6 +219,14 @@ fn main() -> Result<()> {
     runtime.block_on(run(cli))
 }
 
+fn read_experiment(path: &PathBuf) -> Result<evolution::experiment::ExperimentSpec> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let format = evolution::config::Format::of_file_name(&path.to_string_lossy());
+    evolution::experiment::ExperimentSpec::parse(&text, format)
+        .with_context(|| format!("invalid experiment in {}", path.display()))
+}
+
 fn read_run_config(path: &PathBuf) -> Result<RunConfig> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -276,6 +291,13 @@ async fn run(cli: Cli) -> Result<()> {
         tracing::warn!("{warning}");
     }
     let file_config = cli.run_config.as_ref().map(read_run_config).transpose()?;
+    let experiments = cli
+        .experiment
+        .iter()
+        .map(|p| read_experiment(p).map(|e| (p, e)))
+        .collect::<Result<Vec<_>>>()?;
+    // A run or an experiment asked for: no default run.
+    let asked = file_config.is_some() || !experiments.is_empty();
     let store = Store::open(&cli.db).await?;
     let verification = coordinator::service::Verification {
         trust_after: cli.trust_after,
@@ -333,7 +355,17 @@ async fn run(cli: Cli) -> Result<()> {
                 .map(|p| p.display().to_string())
                 .unwrap_or_default()
         );
-    } else if !cli.no_default_run && existing.is_empty() {
+    }
+    for (path, spec) in experiments.iter().cloned() {
+        let name = spec.name.clone();
+        let (id, runs, created) = coordinator
+            .experiment_from_file(spec)
+            .await
+            .map_err(|e| anyhow::anyhow!("--experiment {}: {e}", path.display()))?;
+        let doing = if created { "started" } else { "continues" };
+        tracing::info!(experiment = %id, name = %name, runs = runs.len(), "{doing}: the experiment of {}", path.display());
+    }
+    if !asked && !cli.no_default_run && existing.is_empty() {
         let id = coordinator
             .create_run(RunConfig::default())
             .await

@@ -417,7 +417,15 @@ async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() 
         .skip(1)
         .map(|rest| rest.split('"').next().unwrap())
         .collect();
-    assert_eq!(plain, ["/", "/runs/{id}", "/static/dashboard.js"]);
+    assert_eq!(
+        plain,
+        [
+            "/",
+            "/runs/{id}",
+            "/experiments/{id}",
+            "/static/dashboard.js"
+        ]
+    );
     let registered = source.matches(".routes(routes!(").count();
     assert_eq!(
         registered,
@@ -827,4 +835,207 @@ async fn runs_are_tagged_noted_and_filtered() {
 async fn pause(app: &axum::Router, id: i64) {
     let (status, v) = call(app, "POST", &format!("/api/runs/{id}/pause"), None).await;
     assert_eq!(status, StatusCode::OK, "{v}");
+}
+
+/// `POST /api/experiments` creates an experiment's runs (arms × seeds, each
+/// named after its arm and seed); it is listed, read by arm, paused and
+/// resumed as one, drawn on its page, exported, and deleted with its runs.
+#[tokio::test]
+async fn experiments_are_created_with_their_runs_and_handled_as_one() {
+    let (app, _dir) = app(None).await;
+    let body = r#"{"name": "wr", "seeds": [1, 2],
+        "config": {"population": 4, "generations": 3},
+        "sweep": {"mutation.weight_rate": [0.05, 0.1]}, "unseen": ["open"], "games": 40}"#;
+    let (status, created) = call(&app, "POST", "/api/experiments", Some(body)).await;
+    assert_eq!(status, StatusCode::CREATED, "{created}");
+    assert_eq!(created, json!({"id": 1, "runs": [1, 2, 3, 4]}));
+    let (_, run) = call(&app, "GET", "/api/runs/4", None).await;
+    assert_eq!(run["name"], "wr/mutation.weight_rate=0.1/seed-2");
+    assert_eq!(run["config"]["mutation"]["weight_rate"], 0.1);
+    assert_eq!(run["config"]["seed"], 2);
+    // The same name again: refused, nothing stored.
+    let (status, v) = call(&app, "POST", "/api/experiments", Some(body)).await;
+    assert_eq!(
+        (status, error(&v).0),
+        (StatusCode::CONFLICT, "conflict"),
+        "{v}"
+    );
+    let (_, runs) = call(&app, "GET", "/api/runs", None).await;
+    assert_eq!(runs["total"], 4);
+    let (status, list) = call(&app, "GET", "/api/experiments", None).await;
+    assert_eq!(status, StatusCode::OK);
+    assert_eq!(
+        (list["total"].clone(), list["items"][0]["planned"].clone()),
+        (json!(1), json!(4))
+    );
+    let (_, e) = call(&app, "GET", "/api/experiments/1", None).await;
+    let arms: Vec<(String, Vec<i64>)> = e["arms"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| {
+            let runs = a["runs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|r| r["id"].as_i64().unwrap())
+                .collect();
+            (a["arm"].as_str().unwrap().to_string(), runs)
+        })
+        .collect();
+    assert_eq!(
+        arms,
+        [
+            ("mutation.weight_rate=0.05".to_string(), vec![1, 2]),
+            ("mutation.weight_rate=0.1".to_string(), vec![3, 4]),
+        ]
+    );
+    // Paused and resumed as one.
+    let (status, e) = call(&app, "POST", "/api/experiments/1/pause", None).await;
+    assert_eq!(status, StatusCode::OK, "{e}");
+    let statuses = |e: &Value| -> Vec<String> {
+        e["arms"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|a| {
+                a["runs"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|r| r["status"].as_str().unwrap().to_string())
+            })
+            .collect()
+    };
+    assert_eq!(statuses(&e), ["paused"; 4]);
+    let (_, e) = call(&app, "POST", "/api/experiments/1/resume", None).await;
+    assert_eq!(statuses(&e), ["running"; 4]);
+    // Its page, and the runs page's list of experiments.
+    let (status, _, page) = raw(&app, "/experiments/1").await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(
+        page.contains("Experiment 1: wr") && page.contains("<code>mutation.weight_rate=0.1</code>"),
+        "{page}"
+    );
+    assert!(
+        page.contains("Nelson et al.") || page.contains("No measurement yet"),
+        "{page}"
+    );
+    let (_, _, index) = raw(&app, "/").await;
+    assert!(
+        index.contains(r#"<a href="/experiments/1">1</a>"#),
+        "{index}"
+    );
+    let (_, export) = call(&app, "GET", "/api/experiments/1/export.json", None).await;
+    assert_eq!(export["format"], "evoctf-experiment/1");
+    assert_eq!(export["arms"][1]["runs"][0]["seed"], 1);
+    let (status, kind, csv) = raw(&app, "/api/experiments/1/export.csv").await;
+    assert_eq!((status, kind.as_str()), (StatusCode::OK, "text/csv"));
+    assert_eq!(
+        csv, "arm,seed,run,generation,best,mean,poorest,wins,positive\n",
+        "no generation finished yet"
+    );
+    // Deleted with its runs.
+    let (status, d) = call(&app, "DELETE", "/api/experiments/1", None).await;
+    assert_eq!(status, StatusCode::OK, "{d}");
+    assert_eq!(
+        (d["deleted"].clone(), d["runs"].clone()),
+        (json!(1), json!(4))
+    );
+    let (_, runs) = call(&app, "GET", "/api/runs", None).await;
+    assert_eq!(runs["total"], 0);
+    for (method, uri) in [
+        ("GET", "/api/experiments/1"),
+        ("DELETE", "/api/experiments/1"),
+        ("GET", "/api/experiments/x"),
+    ] {
+        let (status, v) = call(&app, method, uri, None).await;
+        assert_eq!(status, StatusCode::NOT_FOUND, "{method} {uri}: {v}");
+    }
+}
+
+#[tokio::test]
+async fn bad_experiments_are_refused_naming_the_field() {
+    let (app, _dir) = app(Some("t0k")).await;
+    let (status, v) = call(
+        &app,
+        "POST",
+        "/api/experiments",
+        Some(r#"{"name": "a", "seeds": [1]}"#),
+    )
+    .await;
+    assert_eq!(
+        (status, error(&v).0),
+        (StatusCode::UNAUTHORIZED, "unauthorized")
+    );
+    let post = |body: &'static str| {
+        let app = app.clone();
+        async move {
+            let req = Request::builder()
+                .method("POST")
+                .uri("/api/experiments")
+                .header("content-type", "application/json")
+                .header("authorization", "Bearer t0k")
+                .body(Body::from(body))
+                .unwrap();
+            let res = app.oneshot(req).await.unwrap();
+            let status = res.status();
+            let bytes = res.into_body().collect().await.unwrap().to_bytes();
+            (status, serde_json::from_slice::<Value>(&bytes).unwrap())
+        }
+    };
+    for (body, field) in [
+        ("[]", "expected a JSON object"),
+        (r#"{"seeds": [1]}"#, "name"),
+        (
+            r#"{"name": "a", "seeds": [1], "config": {"populaton": 4}}"#,
+            "config.populaton",
+        ),
+        (
+            r#"{"name": "a", "seeds": [1], "sweep": {"mutation.weight_rat": [0.1]}}"#,
+            "sweep.mutation.weight_rat",
+        ),
+        (
+            r#"{"name": "a", "seeds": [1], "unseen": ["fig6"]}"#,
+            "unseen[0]",
+        ),
+        (
+            r#"{"name": "a", "seeds": [1], "config": {"seed_genomes": ["00"]}}"#,
+            "seed_genomes[0]",
+        ),
+    ] {
+        let (status, v) = post(body).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{body}: {v}");
+        assert!(error(&v).1.contains(field), "{body}: {v}");
+    }
+    let (_, list) = call(&app, "GET", "/api/experiments", None).await;
+    assert_eq!(list["total"], 0, "nothing refused was stored");
+}
+
+/// An experiment stored without all its runs (the coordinator died while
+/// it created them) gets the rest when the coordinator starts again.
+#[tokio::test]
+async fn an_experiment_a_crash_left_incomplete_is_completed_at_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("e.db");
+    let spec = evolution::experiment::ExperimentSpec::parse(
+        r#"{"name": "half", "seeds": [1, 2, 3], "config": {"population": 4, "generations": 2}}"#,
+        evolution::config::Format::Json,
+    )
+    .unwrap();
+    {
+        let store = Store::open(&db).await.unwrap();
+        store.create_experiment(&spec).await.unwrap();
+        store.close().await;
+    }
+    let store = Store::open(&db).await.unwrap();
+    let coordinator = Coordinator::load(store, Duration::from_secs(30))
+        .await
+        .unwrap();
+    let runs = coordinator
+        .experiment_runs(coordinator::game::ExperimentId::new(1))
+        .await
+        .unwrap();
+    let names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
+    assert_eq!(names, ["half/seed-1", "half/seed-2", "half/seed-3"]);
 }

@@ -135,10 +135,25 @@ fn encode_query(text: &str) -> String {
 
 /// `/`: the runs (newest first; those with tag `tag` when it is given),
 /// with status and progress, and a form to start one.
-pub fn index_html(runs: &[RunCard], tag: Option<&str>) -> String {
+pub fn index_html(runs: &[RunCard], tag: Option<&str>, experiments: &[ExperimentLine]) -> String {
     let body = html! {
         h1 { "evoctf — evolving Capture the Flag controllers" }
         p #message {}
+        @if !experiments.is_empty() {
+            h2 { "Experiments" }
+            table #experiments {
+                tr { th { "experiment" } th { "name" } th { "runs" } th { "created" } }
+                @for e in experiments {
+                    tr {
+                        td { a href={ "/experiments/" (e.id) } { (e.id) } }
+                        td { (e.name) }
+                        td { (e.finished) "/" (e.runs) " finished" }
+                        td { (e.created_at) }
+                    }
+                }
+            }
+            h2 { "Runs" }
+        }
         @if let Some(tag) = tag {
             p #filter { "Runs tagged " span.tag { (tag) } " · " a href="/" { "all runs" } }
         }
@@ -175,6 +190,130 @@ pub fn index_html(runs: &[RunCard], tag: Option<&str>) -> String {
         script { "initRuns();" }
     };
     page("evoctf — runs", body)
+}
+
+/// An experiment as the pages list it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExperimentLine {
+    pub id: i64,
+    pub name: String,
+    /// Its runs (created so far), and those finished.
+    pub runs: u64,
+    pub finished: u64,
+    pub created_at: String,
+}
+
+/// A run of an arm, as the experiment page lists it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmRun {
+    pub id: i64,
+    pub seed: u64,
+    pub status: String,
+    pub generations_done: u32,
+    pub generations: u32,
+}
+
+/// One arm of an experiment, as its table shows it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmLine {
+    /// The sweep's settings (`key=value,…`; empty without a sweep).
+    pub label: String,
+    pub runs: Vec<ArmRun>,
+    /// The mean over its seeds of the latest generation's best and mean
+    /// fitness (`None` before any generation).
+    pub best: Option<f64>,
+    pub mean: Option<f64>,
+    /// Each seed's latest absolute-fitness measurement, pooled: wins,
+    /// losses, draws, and the win rate's 95 % Wilson interval.
+    pub absolute: Option<(u32, u32, u32, f64, [f64; 2])>,
+}
+
+/// `/experiments/{id}`: every arm's Fig. 5 curves overlaid (the mean of its
+/// seeds in the band of their spread), absolute fitness likewise, Fig. 8
+/// as bars with the paper's beside them, and a table of the arms. The
+/// charts are SVG drawn by this crate, put in as they are.
+#[allow(clippy::too_many_arguments)]
+pub fn experiment_html(
+    e: &ExperimentLine,
+    spec_json: &str,
+    arms: &[ArmLine],
+    best_svg: Option<&str>,
+    mean_svg: Option<&str>,
+    absolute_svg: Option<&str>,
+    fig8_svg: Option<&str>,
+    seeds_shown: bool,
+) -> String {
+    let id = e.id;
+    let chart = |svg: Option<&str>, what: &str| -> Markup {
+        match svg {
+            Some(svg) => html! { (PreEscaped(svg)) },
+            None => html! { p { "No " (what) " yet." } },
+        }
+    };
+    let body = html! {
+        p { a href="/" { "← all runs" } }
+        h1 { "Experiment " (id) ": " (e.name) }
+        p #message {}
+        p {
+            (e.runs) " runs, " span #finished { (e.finished) } " finished; created " (e.created_at) ". "
+            button #pause-all { "pause all" } " " button #resume-all { "resume all" } " "
+            button.delete #delete-experiment data-name=(e.name) { "delete" } " · "
+            a href={ "/api/experiments/" (id) "/export.json" } { "export (JSON)" } " · "
+            a href={ "/api/experiments/" (id) "/export.csv" } { "generations (CSV)" } " · "
+            @if seeds_shown {
+                a href={ "/experiments/" (id) } { "hide the seeds" }
+            } @else {
+                a href={ "/experiments/" (id) "?seeds=1" } { "show every seed" }
+            }
+        }
+        h2 { "Arms" }
+        table #arms {
+            tr {
+                th { "arm" } th { "runs" } th { "generations" } th { "best fitness (mean of seeds)" }
+                th { "mean fitness" } th { "latest absolute fitness, pooled: W / L / D" } th { "win rate (95 % interval)" }
+            }
+            @for a in arms {
+                tr {
+                    td { @if a.label.is_empty() { "all runs" } @else { code { (a.label) } } }
+                    td {
+                        @for r in &a.runs {
+                            a href={ "/runs/" (r.id) } title={ "seed " (r.seed) ", " (r.status) } class={ "status " (r.status) } { "seed " (r.seed) }
+                            " "
+                        }
+                    }
+                    td {
+                        @let done = a.runs.iter().map(|r| r.generations_done).min().unwrap_or(0);
+                        @let planned = a.runs.iter().map(|r| r.generations).max().unwrap_or(0);
+                        (done) "/" (planned)
+                    }
+                    td { @if let Some(b) = a.best { (format!("{b:.3}")) } }
+                    td { @if let Some(m) = a.mean { (format!("{m:.3}")) } }
+                    @match a.absolute {
+                        Some((w, l, d, rate, [lo, hi])) => {
+                            td { (w) " / " (l) " / " (d) }
+                            td { (format!("{:.1} % ({:.1}–{:.1} %)", rate * 100.0, lo * 100.0, hi * 100.0)) }
+                        }
+                        None => { td {} td {} }
+                    }
+                }
+            }
+        }
+        h2 { "Fitness (Fig. 5), every arm" }
+        div.grid {
+            div #best { (chart(best_svg, "generation")) }
+            div #mean { (chart(mean_svg, "generation")) }
+        }
+        h2 { "Absolute fitness" }
+        p { "Each run's champion against the knowledge-based controller every few generations (the run's " code { "absolute_fitness" } "): the mean of the arm's seeds, bold, and each seed, thin." }
+        div #absolute { (chart(absolute_svg, "measurement")) }
+        h2 { "Against the knowledge-based controller (Fig. 8)" }
+        p { "Each seed's latest absolute-fitness measurement, pooled per arm, with 95 % Wilson intervals; the paper's Fig. 8 beside them." }
+        div #fig8 { (chart(fig8_svg, "measurement")) }
+        h2 { "What was asked for" }
+        pre #spec { (spec_json) }
+        script { (PreEscaped(format!("initExperiment({id});"))) }
+    };
+    page(&format!("evoctf — experiment {} ({})", e.id, e.name), body)
 }
 
 /// A rollback of a run, as the run page lists it: a quarantined worker's

@@ -68,6 +68,105 @@ pub fn fig5_seeds_svg(seeds: &[SeedSeries], population: usize) -> Result<String,
     Ok(svg)
 }
 
+/// One arm of an experiment: its label and every seed's generations.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArmSeries {
+    pub label: String,
+    pub seeds: Vec<Vec<GenerationPoint>>,
+}
+
+/// A statistic of a generation that an arm's chart follows.
+pub type Statistic = fn(&GenerationPoint) -> f64;
+
+/// One statistic of Fig. 5 (`best` or `mean` fitness) for several arms:
+/// for each, at every generation, the mean over its seeds (a line) inside
+/// the band of its seeds' spread (lowest to highest); with `seeds`, every
+/// seed as a thin line too.
+pub fn arms_svg(
+    arms: &[ArmSeries],
+    caption: &str,
+    statistic: Statistic,
+    seeds: bool,
+) -> Result<String, ChartError> {
+    if arms.is_empty() || arms.iter().all(|a| a.seeds.iter().all(Vec::is_empty)) {
+        return Err(ChartError::Empty("no generation finished"));
+    }
+    let all = || arms.iter().flat_map(|a| a.seeds.iter().flatten());
+    let end = all().map(|p| p.generation + 1).max().unwrap_or(1);
+    let lo = all().map(statistic).fold(0.0f64, f64::min).floor();
+    let hi = all().map(statistic).fold(1.0f64, f64::max).ceil();
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 400)).into_drawing_area();
+        root.fill(&WHITE).map_err(drawing)?;
+        let mut chart = charts::framed(&root, caption, 0u32..end, lo..hi, "fitness")
+            .map_err(ChartError::Drawing)?;
+        for (arm, colour) in arms.iter().zip(PALETTE.iter().cycle()) {
+            let colour = *colour;
+            // Generation by generation: (g, mean, lowest, highest) over the
+            // seeds that finished it.
+            let mut by_generation: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
+            for p in arm.seeds.iter().flatten() {
+                by_generation
+                    .entry(p.generation)
+                    .or_default()
+                    .push(statistic(p));
+            }
+            let spread: Vec<(u32, f64, f64, f64)> = by_generation
+                .iter()
+                .map(|(&g, v)| {
+                    let mean = v.iter().sum::<f64>() / v.len() as f64;
+                    let low = v.iter().copied().fold(f64::INFINITY, f64::min);
+                    let high = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    (g, mean, low, high)
+                })
+                .collect();
+            let band: Vec<(u32, f64)> = spread
+                .iter()
+                .map(|&(g, _, _, high)| (g, high))
+                .chain(spread.iter().rev().map(|&(g, _, low, _)| (g, low)))
+                .collect();
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    band,
+                    colour.mix(0.18).filled(),
+                )))
+                .map_err(drawing)?;
+            if seeds {
+                for seed in &arm.seeds {
+                    chart
+                        .draw_series(LineSeries::new(
+                            seed.iter().map(|p| (p.generation, statistic(p))),
+                            colour.mix(0.4).stroke_width(1),
+                        ))
+                        .map_err(drawing)?;
+                }
+            }
+            chart
+                .draw_series(LineSeries::new(
+                    spread.iter().map(|&(g, mean, _, _)| (g, mean)),
+                    colour.stroke_width(2),
+                ))
+                .map_err(drawing)?
+                .label(format!(
+                    "{} (mean of {} seeds; band: their spread)",
+                    if arm.label.is_empty() {
+                        "all runs"
+                    } else {
+                        &arm.label
+                    },
+                    arm.seeds.len()
+                ))
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                });
+        }
+        charts::legend(&mut chart, SeriesLabelPosition::LowerRight).map_err(ChartError::Drawing)?;
+        root.present().map_err(drawing)?;
+    }
+    Ok(svg)
+}
+
 /// One recipe's absolute fitness: a series of measurements per seed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct AbsoluteSeries {
@@ -153,6 +252,21 @@ pub struct Fig8Group {
     pub wins: u32,
     pub losses: u32,
     pub draws: u32,
+}
+
+/// The paper's Fig. 8: its best evolved controller against its
+/// knowledge-based controller, 240 games (wins, losses, draws).
+pub const PAPER_FIG8: (u32, u32, u32) = (108, 103, 29);
+
+/// The paper's Fig. 8 as a group of the chart.
+pub fn paper_fig8() -> Fig8Group {
+    let (wins, losses, draws) = PAPER_FIG8;
+    Fig8Group {
+        label: "Nelson et al. 2003".into(),
+        wins,
+        losses,
+        draws,
+    }
 }
 
 /// Fig. 8: for each group, the evolved controller's wins, KB's wins and the

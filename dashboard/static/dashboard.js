@@ -302,6 +302,41 @@ function initRun(id) {
   });
 }
 
+// --- an experiment's page -------------------------------------------------
+
+// The page is drawn by the server; live, its parts are fetched again (at
+// most every two seconds) when one of its runs moves on.
+async function refreshExperiment(id) {
+  const r = await fetch(`/experiments/${id}${window.location.search}`);
+  if (!r.ok) return;
+  const fresh = new DOMParser().parseFromString(await r.text(), "text/html");
+  for (const part of ["finished", "arms", "best", "mean", "absolute", "fig8"]) {
+    const now = document.getElementById(part);
+    const next = fresh.getElementById(part);
+    if (now && next) now.innerHTML = next.innerHTML;
+  }
+}
+
+function initExperiment(id) {
+  const act = (what) => api("POST", `/api/experiments/${id}/${what}`).then(() => { say(`experiment ${id}: ${what}d`); refreshExperiment(id); }, (e) => say(e.message, true));
+  document.getElementById("pause-all").onclick = () => act("pause");
+  document.getElementById("resume-all").onclick = () => act("resume");
+  const del = document.getElementById("delete-experiment");
+  del.onclick = () => {
+    if (!confirm(`Delete experiment ${id} (${del.dataset.name}) and every run of it, with everything stored of them? This cannot be undone.`)) return;
+    api("DELETE", `/api/experiments/${id}`).then((done) => {
+      say(`experiment ${id} deleted: ${done.runs} runs, ${done.games} games, ${Math.round(done.bytes_freed / 1024)} KiB given back`);
+      setTimeout(() => { window.location.href = "/"; }, 1500);
+    }, (e) => say(e.message, true));
+  };
+  const runs = () => new Set(Array.from(document.querySelectorAll("#arms a[href^='/runs/']")).map((a) => Number(a.getAttribute("href").slice(6))));
+  let pending = null;
+  events((e) => {
+    if (!runs().has(e.run) || pending) return;
+    pending = setTimeout(() => { pending = null; refreshExperiment(id).catch(() => {}); }, 2000);
+  });
+}
+
 function escapeHtml(s) {
   return String(s).replace(/[&<>"']/g, (c) => ({ "&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;" })[c]);
 }

@@ -30,7 +30,7 @@ fn the_index_page() {
         card("paper", vec![]),
         card("<b>bold</b> & \"quoted\"", vec![]),
     ];
-    insta::assert_snapshot!(index_html(&runs, None));
+    insta::assert_snapshot!(index_html(&runs, None, &[]));
 }
 
 #[test]
@@ -67,7 +67,7 @@ fn user_text_is_escaped_everywhere() {
     run.tags = vec![evil.into()];
     run.note = evil.into();
     for page in [
-        index_html(std::slice::from_ref(&run), Some(evil)),
+        index_html(std::slice::from_ref(&run), Some(evil), &[]),
         run_html(
             &run,
             "",

@@ -9,11 +9,14 @@
 //!   ranking, selection and replacement, ancestor elitism, statistics.
 //! * [`exhibition`] — the plan of the games played beside the tournament
 //!   (replays, absolute fitness against KB), which never feed evolution.
+//! * [`experiment`] — an experiment's runs: a configuration, seeds, and
+//!   the arms of a sweep over its keys.
 //! * [`run`] — a whole run in memory on a few threads.
 
 pub mod config;
 pub mod cycle;
 pub mod exhibition;
+pub mod experiment;
 pub mod run;
 
 pub use config::{

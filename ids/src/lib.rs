@@ -72,6 +72,13 @@ numbered_id!(
     "run"
 );
 
+numbered_id!(
+    /// An experiment's id, numbered by the store: `experiments.id`, `{id}`
+    /// of `/api/experiments/{id}`.
+    ExperimentId,
+    "experiment"
+);
+
 /// A worker's id: given by the coordinator at join (`w<n>-<nonce>`, the nonce drawn at random by each coordinator process), sent
 /// back by the worker with every call (`worker_id` on the wire),
 /// `workers.id` and `games.worker` in the store. Any text may name one;

@@ -38,9 +38,17 @@ macro_rules! outcome_columns {
     };
 }
 
-// After the macro: the table groups use it.
+/// The columns of a `runs` row as `runs::RunRecord` reads them.
+macro_rules! run_columns {
+    () => {
+        "id, name, config, status, generations_done, error, tags, note, extended_to, experiment_id, arm, created_at, updated_at"
+    };
+}
+
+// After the macros: the table groups use them.
 mod credentials;
 mod exhibitions;
+mod experiments;
 mod games;
 mod generations;
 mod genomes;
@@ -49,6 +57,7 @@ mod workers;
 
 pub use credentials::*;
 pub use exhibitions::*;
+pub use experiments::*;
 pub use games::*;
 pub use generations::*;
 pub use genomes::*;
@@ -58,7 +67,7 @@ pub use workers::*;
 use arena::{Outcome, TeamStats, Winner};
 use dispatch::{GameKind, purpose};
 use evolution::{GenerationStats, RunConfig, genome_hash};
-use ids::{GameId, GenomeId, Player, RunId, WorkerId};
+use ids::{ExperimentId, GameId, GenomeId, Player, RunId, WorkerId};
 use neural::Genome;
 use sqlx::SqlitePool;
 use sqlx::sqlite::{

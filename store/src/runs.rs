@@ -52,6 +52,9 @@ pub struct RunRow {
     pub tags: Vec<String>,
     /// Markdown, as the user wrote it.
     pub note: String,
+    /// The experiment it is a run of, with its arm (`key=value,…`; empty
+    /// without a sweep).
+    pub experiment: Option<(ExperimentId, String)>,
     pub created_at: String,
     pub updated_at: String,
 }
@@ -126,15 +129,10 @@ pub(crate) struct RunRecord {
     tags: String,
     note: String,
     extended_to: Option<i64>,
+    experiment_id: Option<ExperimentId>,
+    arm: Option<String>,
     created_at: String,
     updated_at: String,
-}
-
-/// The columns of a [`RunRecord`].
-macro_rules! run_columns {
-    () => {
-        "id, name, config, status, generations_done, error, tags, note, extended_to, created_at, updated_at"
-    };
 }
 
 impl TryFrom<RunRecord> for RunRow {
@@ -159,6 +157,7 @@ impl TryFrom<RunRecord> for RunRow {
             error: r.error,
             tags: decode("run tags", &r.tags)?,
             note: r.note,
+            experiment: r.experiment_id.map(|e| (e, r.arm.unwrap_or_default())),
             created_at: r.created_at,
             updated_at: r.updated_at,
         })
@@ -166,19 +165,24 @@ impl TryFrom<RunRecord> for RunRow {
 }
 
 impl Store {
-    /// Creates a run with its generation 0 and that generation's games.
+    /// Creates a run with its generation 0 and that generation's games; a
+    /// run of an experiment with its arm.
     pub async fn create_run(
         &self,
         config: &RunConfig,
         population: &NewPopulation<'_>,
         games: &[GameRow],
+        experiment: Option<(ExperimentId, &str)>,
     ) -> Result<RunId> {
         let mut tx = self.write().await?;
         let id: RunId = sqlx::query_scalar(
-            "INSERT INTO runs (name, config, status) VALUES (?, ?, 'running') RETURNING id",
+            "INSERT INTO runs (name, config, status, experiment_id, arm)
+             VALUES (?, ?, 'running', ?, ?) RETURNING id",
         )
         .bind(&config.name)
         .bind(encode("run configuration", config)?)
+        .bind(experiment.map(|(e, _)| e))
+        .bind(experiment.map(|(_, arm)| arm))
         .fetch_one(&mut *tx)
         .await?;
         insert_population(&mut tx, id, 0, population).await?;

@@ -112,6 +112,7 @@ async fn a_genome_another_is_compressed_against_is_kept_while_that_one_is() {
                 genomes: &[NewGenome::new(&ia, &a, None)],
             },
             &[],
+            None,
         )
         .await
         .unwrap();
@@ -124,6 +125,7 @@ async fn a_genome_another_is_compressed_against_is_kept_while_that_one_is() {
                 genomes: &[NewGenome::new(&ib, &b, Some((&ia, &a)))],
             },
             &[],
+            None,
         )
         .await
         .unwrap();

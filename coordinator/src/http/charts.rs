@@ -3,23 +3,39 @@
 use super::openapi::{ReadErrors, RunIdParam};
 use super::{ApiError, AppState, RunPath, typed};
 use crate::game::RunId;
+use crate::service::read::{AbsoluteRow, GenerationRow};
 use axum::extract::State;
 use axum::response::Response;
 use dashboard::charts::{AbsolutePoint, GenerationPoint};
+
+/// A generation's statistics as the charts take them.
+pub(super) fn point(g: &GenerationRow) -> GenerationPoint {
+    GenerationPoint {
+        generation: g.generation,
+        best: g.best,
+        mean: g.mean,
+        poorest: g.poorest,
+        wins: g.wins,
+        positive: g.positive,
+    }
+}
+
+/// An absolute-fitness measurement as the charts take it.
+pub(super) fn absolute_point(a: &AbsoluteRow) -> AbsolutePoint {
+    AbsolutePoint {
+        generation: a.generation,
+        win_rate: a.win_rate,
+        low: a.ci95[0],
+        high: a.ci95[1],
+    }
+}
 
 pub(super) async fn points(s: &AppState, run: RunId) -> Result<Vec<GenerationPoint>, ApiError> {
     Ok(s.coordinator
         .generations(run)
         .await?
-        .into_iter()
-        .map(|g| GenerationPoint {
-            generation: g.generation,
-            best: g.best,
-            mean: g.mean,
-            poorest: g.poorest,
-            wins: g.wins,
-            positive: g.positive,
-        })
+        .iter()
+        .map(point)
         .collect())
 }
 
@@ -31,12 +47,7 @@ pub(super) async fn absolute_points(
         .absolute(run)
         .await?
         .iter()
-        .map(|a| AbsolutePoint {
-            generation: a.generation,
-            win_rate: a.win_rate,
-            low: a.ci95[0],
-            high: a.ci95[1],
-        })
+        .map(absolute_point)
         .collect())
 }
 

@@ -12,6 +12,7 @@ mod champions;
 mod charts;
 mod credentials;
 mod events;
+mod experiments;
 mod games;
 mod genomes;
 mod metrics;
@@ -55,6 +56,7 @@ pub fn router(state: AppState) -> Router {
     let (api, document) = api().split_for_parts();
     api.route("/", get(pages::index))
         .route("/runs/{id}", get(pages::run))
+        .route("/experiments/{id}", get(pages::experiment))
         .route("/static/dashboard.js", get(pages::script))
         .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
         .layer(axum::Extension(Arc::new(document)))
@@ -92,6 +94,12 @@ pub fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(credentials::revoke))
         .routes(routes!(credentials::rotate))
         .routes(routes!(credentials::clear))
+        .routes(routes!(experiments::list, experiments::create))
+        .routes(routes!(experiments::get, experiments::delete))
+        .routes(routes!(experiments::pause))
+        .routes(routes!(experiments::resume))
+        .routes(routes!(experiments::export_json))
+        .routes(routes!(experiments::export_csv))
         .routes(routes!(events::stream))
         .routes(routes!(openapi::document))
         .routes(routes!(metrics::prometheus))

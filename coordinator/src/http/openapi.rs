@@ -143,18 +143,23 @@ fn parameter(
         .build()
 }
 
+/// `{id}` of a path: a positive integer.
+pub(super) fn id_param(description: &str) -> Vec<Parameter> {
+    vec![parameter(
+        "id",
+        ParameterIn::Path,
+        true,
+        description,
+        integer(1, i64::MAX),
+    )]
+}
+
 /// `{id}` of a run's path.
 pub(super) struct RunIdParam;
 
 impl IntoParams for RunIdParam {
     fn into_params(_: impl Fn() -> Option<ParameterIn>) -> Vec<Parameter> {
-        vec![parameter(
-            "id",
-            ParameterIn::Path,
-            true,
-            "Run id",
-            integer(1, i64::MAX),
-        )]
+        id_param("Run id")
     }
 }
 

@@ -1,7 +1,7 @@
 //! The dashboard's HTML pages and their script (rendered by `dashboard`).
 
 use super::charts::{absolute_points, points};
-use super::{ApiError, ApiQuery, AppState, RunPath, champions, typed};
+use super::{ApiError, ApiPath, ApiQuery, AppState, RunPath, champions, typed};
 use crate::service::read::{RunFilter, RunRow, Window};
 use axum::extract::State;
 use axum::response::{Html, Response};
@@ -20,6 +20,156 @@ fn card(r: &RunRow) -> RunCard {
         training: r.config.training_summary(),
         tags: r.tags.clone(),
         note: r.note.clone(),
+    }
+}
+
+/// `/experiments/{id}?seeds=1`: the experiment page, every seed drawn
+/// with `seeds`.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ExperimentQuery {
+    seeds: Option<u8>,
+}
+
+pub(super) async fn experiment(
+    State(s): State<AppState>,
+    ApiPath(id): ApiPath<String>,
+    ApiQuery(q): ApiQuery<ExperimentQuery>,
+) -> Result<Html<String>, ApiError> {
+    use dashboard::results::{AbsoluteSeries, ArmSeries, Fig8Group};
+    let e = super::experiments::find(&s, &id).await?;
+    let c = super::experiments::curves(&s, &e).await?;
+    let seeds_shown = q.seeds.unwrap_or(0) > 0;
+    let mut lines = Vec::new();
+    let mut series = Vec::new();
+    let mut absolute = Vec::new();
+    let mut fig8 = vec![dashboard::results::paper_fig8()];
+    for (label, runs) in &c.arms {
+        let latest = |f: fn(&crate::service::read::GenerationRow) -> f64| {
+            let at: Vec<f64> = runs
+                .iter()
+                .filter_map(|(_, g, _)| g.last().map(f))
+                .collect();
+            (!at.is_empty()).then(|| at.iter().sum::<f64>() / at.len() as f64)
+        };
+        // Each seed's latest measurement, pooled.
+        let mut tally = arena::evaluation::Tally::default();
+        for (_, _, a) in runs {
+            if let Some(a) = a.last() {
+                tally.wins += a.wins;
+                tally.losses += a.losses;
+                tally.draws += a.draws;
+            }
+        }
+        let pooled = (tally.games() > 0).then(|| {
+            let (lo, hi) = tally.ci95();
+            (
+                tally.wins,
+                tally.losses,
+                tally.draws,
+                tally.win_rate(),
+                [lo, hi],
+            )
+        });
+        if tally.games() > 0 {
+            fig8.push(Fig8Group {
+                label: if label.is_empty() {
+                    e.name.clone()
+                } else {
+                    label.clone()
+                },
+                wins: tally.wins,
+                losses: tally.losses,
+                draws: tally.draws,
+            });
+        }
+        lines.push(dashboard::pages::ArmLine {
+            label: label.clone(),
+            runs: runs
+                .iter()
+                .map(|(r, _, _)| dashboard::pages::ArmRun {
+                    id: r.id.get(),
+                    seed: r.config.seed,
+                    status: r.status.as_str().into(),
+                    generations_done: r.generations_done,
+                    generations: r.config.generations,
+                })
+                .collect(),
+            best: latest(|g| g.best),
+            mean: latest(|g| g.mean),
+            absolute: pooled,
+        });
+        series.push(ArmSeries {
+            label: label.clone(),
+            seeds: runs
+                .iter()
+                .map(|(_, g, _)| g.iter().map(super::charts::point).collect())
+                .collect(),
+        });
+        absolute.push(AbsoluteSeries {
+            label: if label.is_empty() {
+                e.name.clone()
+            } else {
+                label.clone()
+            },
+            seeds: runs
+                .iter()
+                .map(|(_, _, a)| a.iter().map(super::charts::absolute_point).collect())
+                .collect(),
+        });
+    }
+    // A chart with nothing to draw yet says so instead.
+    let best = dashboard::results::arms_svg(
+        &series,
+        "Best fitness per generation",
+        |p| p.best,
+        seeds_shown,
+    )
+    .ok();
+    let mean = dashboard::results::arms_svg(
+        &series,
+        "Mean fitness per generation",
+        |p| p.mean,
+        seeds_shown,
+    )
+    .ok();
+    let absolute = dashboard::results::absolute_recipes_svg(&absolute).ok();
+    let fig8 = (fig8.len() > 1)
+        .then(|| dashboard::results::fig8_svg(&fig8).ok())
+        .flatten();
+    let all: Vec<&RunRow> = c
+        .arms
+        .iter()
+        .flat_map(|(_, r)| r.iter().map(|(run, _, _)| run))
+        .collect();
+    let line = experiment_line(&e, &all);
+    let spec = serde_json::to_string_pretty(&e.spec).unwrap_or_default();
+    Ok(Html(dashboard::pages::experiment_html(
+        &line,
+        &spec,
+        &lines,
+        best.as_deref(),
+        mean.as_deref(),
+        absolute.as_deref(),
+        fig8.as_deref(),
+        seeds_shown,
+    )))
+}
+
+/// An experiment as the pages list it, from its runs.
+fn experiment_line(
+    e: &crate::service::read::ExperimentRow,
+    runs: &[&RunRow],
+) -> dashboard::pages::ExperimentLine {
+    dashboard::pages::ExperimentLine {
+        id: e.id.get(),
+        name: e.name.clone(),
+        runs: runs.len() as u64,
+        finished: runs
+            .iter()
+            .filter(|r| super::experiments::finished(r))
+            .count() as u64,
+        created_at: e.created_at.clone(),
     }
 }
 
@@ -44,7 +194,17 @@ pub(super) async fn index(
     };
     let runs = s.coordinator.runs_page(&filter, window).await?;
     let cards: Vec<RunCard> = runs.items.iter().map(card).collect();
-    Ok(Html(dashboard::pages::index_html(&cards, q.tag.as_deref())))
+    let mut experiments = Vec::new();
+    for e in s.coordinator.experiments_page(window).await?.items {
+        let runs = s.coordinator.experiment_runs(e.id).await?;
+        let runs: Vec<&RunRow> = runs.iter().collect();
+        experiments.push(experiment_line(&e, &runs));
+    }
+    Ok(Html(dashboard::pages::index_html(
+        &cards,
+        q.tag.as_deref(),
+        &experiments,
+    )))
 }
 
 pub(super) async fn run(

@@ -15,7 +15,7 @@
 //! exhibitions planned and queued), `read` (what the API reads, through
 //! the engine) and `error` (the engine's one error).
 
-use crate::game::{GameId, GameKind, GenomeId, Player, RunId, WorkerId};
+use crate::game::{ExperimentId, GameId, GameKind, GenomeId, Player, RunId, WorkerId};
 use crate::scheduler::{Holding, Rank, Scheduler};
 use crate::store::{
     AcceptedResult, GameRow, GenerationClose, NewGenome, NewPopulation, PlannedExhibition,
@@ -33,6 +33,7 @@ use tokio::sync::Notify;
 pub mod clock;
 pub mod credentials;
 mod error;
+mod experiments;
 mod generations;
 pub mod read;
 mod results;
@@ -42,6 +43,7 @@ use dispatch::referee::Referee;
 pub use dispatch::referee::{Tally, Verification};
 pub use error::EngineError;
 use error::{Doing, Present};
+pub use experiments::DeletedExperiment;
 
 /// What the engine's calls return.
 pub type Result<T, E = EngineError> = std::result::Result<T, E>;
@@ -490,6 +492,7 @@ impl Coordinator {
             );
         }
         c.queue_stored_exhibitions().await?;
+        c.complete_experiments().await?;
         Ok(c)
     }
 
@@ -501,9 +504,12 @@ impl Coordinator {
     /// Creates a run from a (validated here) configuration and queues its
     /// first generation.
     pub async fn create_run(&self, config: RunConfig) -> Result<RunId> {
-        config
-            .validate()
-            .map_err(|e| EngineError::invalid(e.field, e.reason))?;
+        self.create_run_in(config, None).await
+    }
+
+    /// The seed genomes a configuration names, each checked to exist and
+    /// to fit the run's controllers.
+    async fn seed_genomes(&self, config: &RunConfig) -> Result<Vec<neural::Genome>> {
         let mut seeds = Vec::with_capacity(config.seed_genomes.len());
         for (i, hash) in config.seed_genomes.iter().enumerate() {
             let field = format!("seed_genomes[{i}]");
@@ -523,6 +529,20 @@ impl Coordinator {
             }
             seeds.push(genome);
         }
+        Ok(seeds)
+    }
+
+    /// Creates a run (of an experiment, with its arm, if one is named) and
+    /// queues its first generation.
+    pub(super) async fn create_run_in(
+        &self,
+        config: RunConfig,
+        experiment: Option<(ExperimentId, &str)>,
+    ) -> Result<RunId> {
+        config
+            .validate()
+            .map_err(|e| EngineError::invalid(e.field, e.reason))?;
+        let seeds = self.seed_genomes(&config).await?;
         let population = cycle::initial_population(&config, &seeds)
             .map_err(|e| EngineError::invalid("init", e.to_string()))?;
         let members: Vec<Member> = population.into_iter().map(Member::bred).collect();
@@ -540,7 +560,7 @@ impl Coordinator {
         };
         let id = self
             .store
-            .create_run(&config, &stored, &current.games)
+            .create_run(&config, &stored, &current.games, experiment)
             .await?;
         self.activate(id, &config, 0, Some(false), current)?;
         tracing::info!(run = %id, name = %config.name, population = config.population, generations = config.generations, "run created");

@@ -7,8 +7,8 @@
 use super::error::Doing;
 use super::*;
 pub use crate::store::{
-    AbsoluteRow, DeletedRun, GameDetail, GameRow, GenerationRow, Paged, RollbackRow, RunFilter,
-    RunProgress, RunRow, RunStatus, Window, WorkerRow,
+    AbsoluteRow, DeletedRun, ExperimentRow, GameDetail, GameRow, GenerationRow, Paged, RollbackRow,
+    RunFilter, RunProgress, RunRow, RunStatus, Window, WorkerRow,
 };
 
 impl Coordinator {

@@ -1,0 +1,218 @@
+//! Experiments: created with their runs, completed after a crash, paused,
+//! resumed and deleted as one.
+
+use super::error::Doing;
+use super::*;
+use crate::store::{DeletedRun, ExperimentRow, Paged, Window};
+use evolution::experiment::ExperimentSpec;
+
+/// What deleting an experiment gave back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct DeletedExperiment {
+    pub runs: u64,
+    pub games: u64,
+    pub genomes: u64,
+    pub bytes_freed: u64,
+}
+
+impl Coordinator {
+    /// Creates an experiment and every run it plans (all of them checked
+    /// first: a problem with any stores nothing); its id and its runs.
+    /// Refused if an experiment of that name exists.
+    pub async fn create_experiment(
+        &self,
+        spec: ExperimentSpec,
+    ) -> Result<(ExperimentId, Vec<RunId>)> {
+        let planned = self.check_experiment(&spec).await?;
+        if let Some(existing) = self.store.experiment_named(&spec.name).await? {
+            return Err(EngineError::Conflict(format!(
+                "an experiment named {:?} exists (GET /api/experiments/{}); give this one another name",
+                spec.name, existing.id
+            )));
+        }
+        let id = self
+            .store
+            .create_experiment(&spec)
+            .await
+            .doing(|| format!("storing experiment {:?}", spec.name))?;
+        tracing::info!(experiment = %id, name = %spec.name, runs = planned.len(), "experiment created");
+        let runs = self.complete_experiment(id, &spec).await?;
+        Ok((id, runs))
+    }
+
+    /// An experiment from a file (`coordinator --experiment`): created the
+    /// first time; afterwards, the same experiment (its runs completed if
+    /// some were never created), or refused if the stored one of that name
+    /// is another. Its id, its runs, and whether it was created now.
+    pub async fn experiment_from_file(
+        &self,
+        spec: ExperimentSpec,
+    ) -> Result<(ExperimentId, Vec<RunId>, bool)> {
+        match self.store.experiment_named(&spec.name).await? {
+            None => {
+                let (id, runs) = self.create_experiment(spec).await?;
+                Ok((id, runs, true))
+            }
+            Some(stored) if stored.spec == spec => {
+                let runs = self.complete_experiment(stored.id, &spec).await?;
+                Ok((stored.id, runs, false))
+            }
+            Some(stored) => {
+                let mut differ = Vec::new();
+                let (a, b) = (
+                    serde_json::to_value(&stored.spec).unwrap_or_default(),
+                    serde_json::to_value(&spec).unwrap_or_default(),
+                );
+                if let (Some(a), Some(b)) = (a.as_object(), b.as_object()) {
+                    for (key, value) in a {
+                        if b.get(key) != Some(value) {
+                            differ.push(key.as_str());
+                        }
+                    }
+                }
+                Err(EngineError::Conflict(format!(
+                    "experiment {} is named {:?} too but was asked for otherwise ({} differ); name the file's experiment differently to start a new one, or use the stored one (GET /api/experiments/{})",
+                    stored.id,
+                    spec.name,
+                    differ.join(", "),
+                    stored.id
+                )))
+            }
+        }
+    }
+
+    /// Every run `spec` plans, each checked as a run's configuration is
+    /// (its seed genomes included).
+    async fn check_experiment(
+        &self,
+        spec: &ExperimentSpec,
+    ) -> Result<Vec<evolution::experiment::PlannedRun>> {
+        let planned = spec
+            .runs()
+            .map_err(|e| EngineError::invalid(e.field, e.reason))?;
+        for run in &planned {
+            self.seed_genomes(&run.config).await?;
+        }
+        Ok(planned)
+    }
+
+    /// Creates the runs of experiment `id` that are not stored yet (all of
+    /// them just after it is created; those a crash left out, at start-up);
+    /// every run of it, in its plan's order.
+    pub(super) async fn complete_experiment(
+        &self,
+        id: ExperimentId,
+        spec: &ExperimentSpec,
+    ) -> Result<Vec<RunId>> {
+        let stored: HashMap<String, RunId> = self
+            .store
+            .experiment_runs(id)
+            .await
+            .doing(|| format!("reading the runs of experiment {id}"))?
+            .into_iter()
+            .map(|r| (r.name, r.id))
+            .collect();
+        let planned = spec.runs().map_err(|e| {
+            EngineError::Broken(format!("experiment {id} no longer plans its runs: {e}"))
+        })?;
+        let mut runs = Vec::with_capacity(planned.len());
+        for run in planned {
+            let run_id = match stored.get(&run.config.name) {
+                Some(run_id) => *run_id,
+                None => self.create_run_in(run.config, Some((id, &run.arm))).await?,
+            };
+            runs.push(run_id);
+        }
+        Ok(runs)
+    }
+
+    /// At start-up: every experiment's runs that a crash left uncreated.
+    pub(super) async fn complete_experiments(&self) -> Result<()> {
+        for e in self.store.experiments().await? {
+            if e.runs < (e.spec.seeds.len() * e.spec.arms().len()) as u64 {
+                let runs = self.complete_experiment(e.id, &e.spec).await?;
+                tracing::info!(experiment = %e.id, runs = runs.len(), "experiment's runs completed");
+            }
+        }
+        Ok(())
+    }
+
+    /// Pauses or resumes every running or paused run of experiment `id`.
+    /// `None` if there is no such experiment.
+    pub async fn set_experiment_paused(
+        &self,
+        id: ExperimentId,
+        paused: bool,
+    ) -> Result<Option<()>> {
+        if self.store.experiment(id).await?.is_none() {
+            return Ok(None);
+        }
+        for run in self.store.experiment_runs(id).await? {
+            if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
+                self.set_paused(run.id, paused).await?;
+            }
+        }
+        Ok(Some(()))
+    }
+
+    /// Deletes experiment `id` and every run of it (a running run is
+    /// paused first). `None` if there is no such experiment.
+    pub async fn delete_experiment(&self, id: ExperimentId) -> Result<Option<DeletedExperiment>> {
+        if self.store.experiment(id).await?.is_none() {
+            return Ok(None);
+        }
+        let mut deleted = DeletedExperiment::default();
+        for run in self.store.experiment_runs(id).await? {
+            if run.status == RunStatus::Running {
+                self.set_paused(run.id, true).await?;
+            }
+            if let Some(DeletedRun {
+                games,
+                genomes,
+                bytes_freed,
+            }) = self.delete_run(run.id).await?
+            {
+                deleted.runs += 1;
+                deleted.games += games;
+                deleted.genomes += genomes;
+                deleted.bytes_freed += bytes_freed;
+            }
+        }
+        let gone = self
+            .store
+            .delete_experiment(id)
+            .await
+            .doing(|| format!("deleting experiment {id}"))?;
+        if !gone {
+            return Err(EngineError::Conflict(format!(
+                "experiment {id} gained a run while it was deleted; delete it again"
+            )));
+        }
+        tracing::info!(experiment = %id, runs = deleted.runs, "experiment deleted");
+        Ok(Some(deleted))
+    }
+
+    /// Experiment `id`, if there is one.
+    pub async fn experiment(&self, id: ExperimentId) -> Result<Option<ExperimentRow>> {
+        self.store
+            .experiment(id)
+            .await
+            .doing(|| format!("reading experiment {id}"))
+    }
+
+    /// A page of the experiments, newest first.
+    pub async fn experiments_page(&self, window: Window) -> Result<Paged<ExperimentRow>> {
+        self.store
+            .experiments_page(window)
+            .await
+            .doing(|| "reading the experiments".into())
+    }
+
+    /// The runs of experiment `id`, in the order they were created.
+    pub async fn experiment_runs(&self, id: ExperimentId) -> Result<Vec<RunRow>> {
+        self.store
+            .experiment_runs(id)
+            .await
+            .doing(|| format!("reading the runs of experiment {id}"))
+    }
+}
