@@ -1081,3 +1081,121 @@ fn an_extended_run_ends_as_one_planned_that_long() {
         assert!(text.contains(want), "{text}");
     }
 }
+
+/// An experiment from a file (`coordinator --experiment`): its runs end as
+/// in-process runs of their configurations do, each champion's §V-C
+/// evaluation (own world and unseen, as exhibition games through the
+/// workers) is the tally `evoctf experiment` computes with the same
+/// evaluation seed, and starting again on the same file starts nothing
+/// new; a file asking for it otherwise is refused.
+#[test]
+fn an_experiment_from_a_file_evaluates_its_champions_as_in_process() {
+    use_release();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("experiment.db");
+    let file = dir.path().join("tiny.toml");
+    let text = "name = \"tiny\"\nseeds = [1, 2]\nunseen = [\"open\"]\ngames = 10\n\
+                [config]\npopulation = 4\ngenerations = 3\n[config.game]\nmax_ticks = 120\n";
+    std::fs::write(&file, text).unwrap();
+    let spec = evolution::experiment::ExperimentSpec::parse(text, evolution::config::Format::Toml)
+        .unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("experiment.log");
+    let args = [
+        "--experiment",
+        file.to_str().unwrap(),
+        "--local-workers",
+        "2",
+    ];
+    let mut coordinator = start_coordinator(&db, &ports, &args, &log);
+    let export = || json(ports.http, "/api/experiments/1/export.json");
+    wait_for(LIMIT, || {
+        let e = export();
+        let runs: Vec<serde_json::Value> =
+            e["arms"][0]["runs"].as_array().cloned().unwrap_or_default();
+        runs.len() == 2
+            && runs
+                .iter()
+                .all(|r| r["evaluation"].as_array().is_some_and(|v| v.len() == 2))
+    });
+    let e = export();
+    for (i, planned) in spec.runs().unwrap().into_iter().enumerate() {
+        let run = &e["arms"][0]["runs"][i];
+        assert_eq!(run["name"], planned.config.name);
+        let id = run["id"].as_u64().unwrap() as u32;
+        let config = planned.config.clone();
+        let mut reference = evolution::Run::new(config.clone(), &[]).unwrap();
+        reference.run_to_end(2).unwrap();
+        assert_same_as_run(ports.http, id, &reference);
+        let champion = neural::Network::new(&reference.champion().unwrap().genome);
+        let worlds = [config.world.clone(), "open".parse().unwrap()];
+        for (k, world) in worlds.iter().enumerate() {
+            let arena = arena::Arena::new(arena::World::from_spec(world).unwrap());
+            let mut tally = arena::evaluation::Tally::default();
+            for g in 0..10 {
+                let (side, outcome) = arena::evaluation::play_evaluation_game(
+                    &arena,
+                    &config.game,
+                    arena::Controller::Network(&champion),
+                    arena::Controller::KnowledgeBased,
+                    spec.eval_seed,
+                    g,
+                )
+                .unwrap();
+                tally.add(&outcome, side);
+            }
+            let got = &run["evaluation"][k];
+            assert_eq!(got["trained"], k == 0);
+            assert_eq!(
+                (
+                    got["wins"].as_u64(),
+                    got["losses"].as_u64(),
+                    got["draws"].as_u64()
+                ),
+                (
+                    Some(u64::from(tally.wins)),
+                    Some(u64::from(tally.losses)),
+                    Some(u64::from(tally.draws))
+                ),
+                "run {id}, world {k}"
+            );
+        }
+    }
+    // Again on the same file: the same experiment, nothing new.
+    coordinator.kill();
+    let _again = start_coordinator(&db, &ports, &args, &log);
+    assert_eq!(json(ports.http, "/api/experiments")["total"], 1);
+    assert_eq!(json(ports.http, "/api/runs")["total"], 2);
+    // The page draws its arms and Fig. 8 with the evaluation.
+    let page = http_get(ports.http, "/experiments/1").unwrap();
+    assert!(
+        page.contains("tiny, own world") && page.contains("tiny, unseen"),
+        "{page}"
+    );
+    // The same name asked for otherwise: refused, naming what differs.
+    let other = dir.path().join("other.toml");
+    std::fs::write(&other, text.replace("games = 10", "games = 20")).unwrap();
+    let refused = std::process::Command::new(bin_dir().join("coordinator"))
+        .args([
+            "--db",
+            db.to_str().unwrap(),
+            "--experiment",
+            other.to_str().unwrap(),
+        ])
+        .args([
+            "--http",
+            "127.0.0.1:0",
+            "--grpc",
+            "127.0.0.1:0",
+            "--local-workers",
+            "0",
+        ])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("asked for otherwise (games differ)"),
+        "{stderr}"
+    );
+}

@@ -20,10 +20,10 @@ mod tests {
 
     #[test]
     fn a_kind_reads_back_from_its_code() {
-        for kind in [GameKind::Tournament, GameKind::Replay, GameKind::Absolute] {
+        for kind in GameKind::ALL {
             assert_eq!(GameKind::from_code(kind.code()), Some(kind));
         }
-        assert_eq!(GameKind::from_code(3), None);
+        assert_eq!(GameKind::from_code(4), None);
     }
 
     #[test]

@@ -223,9 +223,38 @@ pub struct ArmLine {
     /// fitness (`None` before any generation).
     pub best: Option<f64>,
     pub mean: Option<f64>,
-    /// Each seed's latest absolute-fitness measurement, pooled: wins,
-    /// losses, draws, and the win rate's 95 % Wilson interval.
-    pub absolute: Option<(u32, u32, u32, f64, [f64; 2])>,
+    /// Each seed's latest absolute-fitness measurement, pooled.
+    pub absolute: Option<Pooled>,
+    /// Runs whose §V-C evaluation is in, and their evaluations pooled: in
+    /// the runs' own world, and in the unseen worlds.
+    pub evaluated: usize,
+    pub own: Option<Pooled>,
+    pub unseen: Option<Pooled>,
+}
+
+/// Games against the knowledge-based controller, pooled: the evolved
+/// side's wins, losses and draws, its win rate and the rate's 95 % Wilson
+/// interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pooled {
+    pub wins: u32,
+    pub losses: u32,
+    pub draws: u32,
+    pub win_rate: f64,
+    pub ci95: [f64; 2],
+}
+
+/// A pooled tally's two cells: W / L / D, and the rate with its interval.
+fn pooled_cells(p: Option<Pooled>) -> Markup {
+    html! {
+        @match p {
+            Some(p) => {
+                td { (p.wins) " / " (p.losses) " / " (p.draws) }
+                td { (format!("{:.1} % ({:.1}–{:.1} %)", p.win_rate * 100.0, p.ci95[0] * 100.0, p.ci95[1] * 100.0)) }
+            }
+            None => { td {} td {} }
+        }
+    }
 }
 
 /// `/experiments/{id}`: every arm's Fig. 5 curves overlaid (the mean of its
@@ -271,6 +300,8 @@ pub fn experiment_html(
             tr {
                 th { "arm" } th { "runs" } th { "generations" } th { "best fitness (mean of seeds)" }
                 th { "mean fitness" } th { "latest absolute fitness, pooled: W / L / D" } th { "win rate (95 % interval)" }
+                th { "evaluated" } th { "§V-C, own world: W / L / D" } th { "win rate" }
+                th { "§V-C, unseen worlds: W / L / D" } th { "win rate" }
             }
             @for a in arms {
                 tr {
@@ -288,13 +319,10 @@ pub fn experiment_html(
                     }
                     td { @if let Some(b) = a.best { (format!("{b:.3}")) } }
                     td { @if let Some(m) = a.mean { (format!("{m:.3}")) } }
-                    @match a.absolute {
-                        Some((w, l, d, rate, [lo, hi])) => {
-                            td { (w) " / " (l) " / " (d) }
-                            td { (format!("{:.1} % ({:.1}–{:.1} %)", rate * 100.0, lo * 100.0, hi * 100.0)) }
-                        }
-                        None => { td {} td {} }
-                    }
+                    (pooled_cells(a.absolute))
+                    td { (a.evaluated) "/" (a.runs.len()) }
+                    (pooled_cells(a.own))
+                    (pooled_cells(a.unseen))
                 }
             }
         }
@@ -307,7 +335,7 @@ pub fn experiment_html(
         p { "Each run's champion against the knowledge-based controller every few generations (the run's " code { "absolute_fitness" } "): the mean of the arm's seeds, bold, and each seed, thin." }
         div #absolute { (chart(absolute_svg, "measurement")) }
         h2 { "Against the knowledge-based controller (Fig. 8)" }
-        p { "Each seed's latest absolute-fitness measurement, pooled per arm, with 95 % Wilson intervals; the paper's Fig. 8 beside them." }
+        p { "Each finished run's champion is measured by §V-C (the experiment's " code { "games" } " games from new places, half with each colour) in its own world and in the unseen worlds; the arm's runs pooled, with 95 % Wilson intervals, the paper's Fig. 8 beside them. Until an arm's evaluations are in, its runs' latest absolute-fitness measurements stand in." }
         div #fig8 { (chart(fig8_svg, "measurement")) }
         h2 { "What was asked for" }
         pre #spec { (spec_json) }

@@ -2,7 +2,10 @@
 //! HTML (`cargo insta review` after an intended change), and the escaping of
 //! every text that comes from a user.
 
-use dashboard::pages::{RollbackLine, RunCard, index_html, run_html};
+use dashboard::pages::{
+    ArmLine, ArmRun, ExperimentLine, Pooled, RollbackLine, RunCard, experiment_html, index_html,
+    run_html,
+};
 
 fn card(name: &str, training: Vec<(String, String)>) -> RunCard {
     RunCard {
@@ -89,4 +92,77 @@ fn user_text_is_escaped_everywhere() {
             "{page}"
         );
     }
+}
+
+fn experiment(name: &str, arm: &str) -> (ExperimentLine, Vec<ArmLine>) {
+    let pooled = Pooled {
+        wins: 30,
+        losses: 40,
+        draws: 10,
+        win_rate: 0.375,
+        ci95: [0.28, 0.48],
+    };
+    (
+        ExperimentLine {
+            id: 2,
+            name: name.into(),
+            runs: 2,
+            finished: 1,
+            created_at: "2026-12-18T02:00:00.000Z".into(),
+        },
+        vec![ArmLine {
+            label: arm.into(),
+            runs: vec![
+                ArmRun {
+                    id: 5,
+                    seed: 1,
+                    status: "finished".into(),
+                    generations_done: 10,
+                    generations: 10,
+                },
+                ArmRun {
+                    id: 6,
+                    seed: 2,
+                    status: "running".into(),
+                    generations_done: 4,
+                    generations: 10,
+                },
+            ],
+            best: Some(2.5),
+            mean: Some(0.75),
+            absolute: Some(pooled),
+            evaluated: 1,
+            own: Some(pooled),
+            unseen: None,
+        }],
+    )
+}
+
+#[test]
+fn the_experiment_page() {
+    let (e, arms) = experiment("placement", "game.placement=home");
+    insta::assert_snapshot!(experiment_html(
+        &e,
+        "{\"name\": \"placement\"}",
+        &arms,
+        Some("<svg id=\"b\"></svg>"),
+        Some("<svg id=\"m\"></svg>"),
+        None,
+        Some("<svg id=\"8\"></svg>"),
+        false,
+    ));
+}
+
+#[test]
+fn an_experiments_text_is_escaped() {
+    let evil = "<script>alert(1)</script>";
+    let (e, arms) = experiment(evil, evil);
+    let page = experiment_html(&e, evil, &arms, None, None, None, None, true);
+    assert!(!page.contains("<script>alert"), "{page}");
+    assert!(
+        page.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),
+        "{page}"
+    );
+    let index = index_html(&[], None, &[e]);
+    assert!(!index.contains("<script>alert"), "{index}");
 }

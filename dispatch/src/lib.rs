@@ -33,6 +33,10 @@ pub enum GameKind {
     /// One game of a champion's absolute-fitness measurement against the
     /// knowledge-based controller (docs/MODEL.md §4.6).
     Absolute,
+    /// One game of the §V-C evaluation of an experiment's run's final
+    /// champion against the knowledge-based controller, in its world or an
+    /// unseen one.
+    Evaluation,
 }
 
 /// A [`GameKind`]'s code in the store's `purpose` column, as a literal:
@@ -53,6 +57,9 @@ macro_rules! purpose {
     (absolute) => {
         2
     };
+    (evaluation) => {
+        3
+    };
 }
 
 impl GameKind {
@@ -63,15 +70,22 @@ impl GameKind {
             GameKind::Tournament => purpose!(tournament),
             GameKind::Replay => purpose!(replay),
             GameKind::Absolute => purpose!(absolute),
+            GameKind::Evaluation => purpose!(evaluation),
         }
     }
 
     /// The kind a `purpose` column's code names.
     pub fn from_code(code: i64) -> Option<GameKind> {
-        [GameKind::Tournament, GameKind::Replay, GameKind::Absolute]
-            .into_iter()
-            .find(|k| k.code() == code)
+        GameKind::ALL.into_iter().find(|k| k.code() == code)
     }
+
+    /// Every kind.
+    pub const ALL: [GameKind; 4] = [
+        GameKind::Tournament,
+        GameKind::Replay,
+        GameKind::Absolute,
+        GameKind::Evaluation,
+    ];
 
     pub fn is_tournament(self) -> bool {
         self == GameKind::Tournament
@@ -93,15 +107,15 @@ mod tests {
 
     #[test]
     fn each_kind_has_its_own_code_and_reads_back_from_it() {
-        let kinds = [GameKind::Tournament, GameKind::Replay, GameKind::Absolute];
+        let kinds = GameKind::ALL;
         // The codes the store writes since the games became one table:
         // they are in every database and its partial indexes (and the
         // migrations), so they never change.
-        assert_eq!(kinds.map(GameKind::code), [0, 1, 2]);
+        assert_eq!(kinds.map(GameKind::code), [0, 1, 2, 3]);
         for k in kinds {
             assert_eq!(GameKind::from_code(k.code()), Some(k));
         }
-        assert_eq!(GameKind::from_code(3), None);
+        assert_eq!(GameKind::from_code(4), None);
         assert_eq!(GameKind::from_code(-1), None);
         // The literal the SQL is written with is the code.
         assert_eq!(

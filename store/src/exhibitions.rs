@@ -29,6 +29,9 @@ pub struct ExhibitionRow {
     pub generation: u32,
     pub config: RunConfig,
     pub game: PlannedExhibition,
+    /// The unseen worlds of the run's experiment (an evaluation game's
+    /// world 1 is the first): empty for a run of no experiment.
+    pub unseen: Vec<arena::WorldSpec>,
 }
 
 #[derive(Debug, Clone, serde::Serialize)]
@@ -40,6 +43,132 @@ pub struct AbsoluteRow {
     pub draws: u32,
     pub win_rate: f64,
     pub ci95: [f64; 2],
+}
+
+/// Inserts exhibition games of a run's generation (in pieces: a statement
+/// binds at most `EXHIBITIONS_PER_STATEMENT` rows).
+pub(crate) async fn insert_exhibitions(
+    tx: &mut sqlx::SqliteConnection,
+    run: RunId,
+    generation: u32,
+    exhibitions: &[PlannedExhibition],
+) -> Result<()> {
+    if exhibitions.is_empty() {
+        return Ok(());
+    }
+    let players: Vec<GenomeId> = exhibitions
+        .iter()
+        .flat_map(|e| [e.red.genome(), e.green.genome()])
+        .flatten()
+        .copied()
+        .collect();
+    let ids = genome_ids(&mut *tx, players).await?;
+    // The knowledge-based controller is NULL.
+    let mut rows = Vec::with_capacity(exhibitions.len());
+    for e in exhibitions {
+        let id = |p: &Player| p.genome().map(|h| genome_id(&ids, h)).transpose();
+        rows.push((e, id(&e.red)?, id(&e.green)?));
+    }
+    for chunk in rows.chunks(EXHIBITIONS_PER_STATEMENT) {
+        let mut q = sqlx::QueryBuilder::new(
+            "INSERT INTO games (id, run_id, generation, purpose, idx, red, green, seed, side, sensor_robot, world) ",
+        );
+        q.push_values(chunk, |mut b, (e, red, green)| {
+            b.push_bind(e.id)
+                .push_bind(run)
+                .push_bind(generation)
+                .push_bind(e.kind.code())
+                .push_bind(e.idx)
+                .push_bind(*red)
+                .push_bind(*green)
+                .push_bind(seed_to_db(e.seed))
+                .push_bind(if e.side == arena::Team::Red {
+                    "red"
+                } else {
+                    "green"
+                })
+                .push_bind(e.sensor_robot)
+                .push_bind(e.world as i64);
+        });
+        q.build().execute(&mut *tx).await?;
+    }
+    Ok(())
+}
+
+/// Exhibition rows a statement inserts at most: 11 bound parameters a row,
+/// within SQLite's 32,766.
+const EXHIBITIONS_PER_STATEMENT: usize = 2048;
+
+/// One world's tally of a run's §V-C evaluation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, sqlx::FromRow)]
+pub struct EvaluationRow {
+    /// 0: the run's own world; 1, 2, ...: its experiment's unseen worlds.
+    #[sqlx(try_from = "i64")]
+    pub world: u32,
+    #[sqlx(try_from = "i64")]
+    pub games: u32,
+    #[sqlx(try_from = "i64")]
+    pub wins: u32,
+    #[sqlx(try_from = "i64")]
+    pub losses: u32,
+    #[sqlx(try_from = "i64")]
+    pub draws: u32,
+}
+
+/// If every evaluation game of `run` is in, stores its tallies (once, a
+/// world each) and says so.
+pub(crate) async fn close_evaluation(tx: &mut sqlx::SqliteConnection, run: RunId) -> Result<bool> {
+    #[derive(sqlx::FromRow)]
+    struct Game {
+        world: i64,
+        side: String,
+        #[sqlx(flatten)]
+        result: OutcomeRecord,
+    }
+    let rows: Vec<Game> = sqlx::query_as(concat!(
+        "SELECT world, side, ",
+        outcome_columns!(),
+        " FROM games WHERE run_id = ? AND purpose = ",
+        purpose!(evaluation)
+    ))
+    .bind(run)
+    .fetch_all(&mut *tx)
+    .await?;
+    if rows.is_empty() {
+        return Ok(false);
+    }
+    let mut tallies: std::collections::BTreeMap<i64, arena::evaluation::Tally> = Default::default();
+    for Game {
+        world,
+        side,
+        result,
+    } in rows
+    {
+        let Some(outcome) = result.outcome("evaluation result")? else {
+            return Ok(false);
+        };
+        let side = if side == "red" {
+            arena::Team::Red
+        } else {
+            arena::Team::Green
+        };
+        tallies.entry(world).or_default().add(&outcome, side);
+    }
+    for (world, t) in tallies {
+        sqlx::query(
+            "INSERT OR IGNORE INTO evaluations (run_id, world, games, wins, losses, draws)
+             VALUES (?, ?, ?, ?, ?, ?)",
+        )
+        .bind(run)
+        .bind(world)
+        .bind(t.games())
+        .bind(t.wins)
+        .bind(t.losses)
+        .bind(t.draws)
+        .execute(&mut *tx)
+        .await?;
+    }
+    Ok(true)
 }
 
 /// If every absolute-fitness game of (run, generation) is in, stores the
@@ -127,6 +256,8 @@ pub(crate) struct ExhibitionRecord {
     sensor_robot: Option<i64>,
     config: String,
     world: i64,
+    /// The spec of the run's experiment, if it has one.
+    experiment: Option<String>,
 }
 
 impl TryFrom<ExhibitionRecord> for ExhibitionRow {
@@ -143,7 +274,14 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
             other => return Err(StoreError::corrupt(&what, format!("side {other:?}"))),
         };
         let player = |h: Option<GenomeId>| h.map_or(Player::Kb, Player::Genome);
+        let unseen = match &r.experiment {
+            Some(text) => decode::<evolution::experiment::ExperimentSpec>("experiment spec", text)?
+                .unseen_worlds()
+                .map_err(|e| StoreError::corrupt("experiment spec", e.to_string()))?,
+            None => Vec::new(),
+        };
         Ok(ExhibitionRow {
+            unseen,
             run: r.run,
             generation: int("games.generation", r.generation)?,
             config: decode("run configuration", &r.config)?,
@@ -181,6 +319,53 @@ pub(crate) struct AbsoluteRecord {
 }
 
 impl Store {
+    /// Inserts a run's evaluation games (at its last generation).
+    pub async fn plan_evaluation(
+        &self,
+        run: RunId,
+        generation: u32,
+        games: &[PlannedExhibition],
+    ) -> Result<()> {
+        let mut tx = self.write().await?;
+        insert_exhibitions(&mut tx, run, generation, games).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// The finished runs of experiments whose evaluation is not planned
+    /// yet (just finished, or a crash came between the finish and the
+    /// plan), with their last generation.
+    pub async fn runs_awaiting_evaluation(&self) -> Result<Vec<(RunId, u32)>> {
+        #[derive(sqlx::FromRow)]
+        struct Awaiting {
+            id: RunId,
+            generations_done: i64,
+        }
+        let rows: Vec<Awaiting> = sqlx::query_as(concat!(
+            "SELECT r.id, r.generations_done FROM runs r
+             WHERE r.experiment_id IS NOT NULL AND r.status = 'finished'
+               AND NOT EXISTS (SELECT 1 FROM games g WHERE g.run_id = r.id AND g.purpose = ",
+            purpose!(evaluation),
+            ") ORDER BY r.id"
+        ))
+        .fetch_all(&self.pool)
+        .await?;
+        rows.into_iter()
+            .map(|r| Ok((r.id, int("runs.generations_done", r.generations_done - 1)?)))
+            .collect()
+    }
+
+    /// A run's evaluation tallies, by world (none until all its games are
+    /// in).
+    pub async fn evaluations(&self, run: RunId) -> Result<Vec<EvaluationRow>> {
+        Ok(sqlx::query_as(
+            "SELECT world, games, wins, losses, draws FROM evaluations WHERE run_id = ? ORDER BY world",
+        )
+        .bind(run)
+        .fetch_all(&self.pool)
+        .await?)
+    }
+
     /// Exhibition games without a result (of one run's generation, or all).
     pub async fn pending_exhibitions(
         &self,
@@ -189,8 +374,9 @@ impl Store {
         let rows: Vec<ExhibitionRecord> = sqlx::query_as(concat!(
             "SELECT e.id, e.run_id AS run, e.generation, e.purpose, e.idx,
                     gr.hash AS red, gg.hash AS green,
-                    e.seed, e.side, e.sensor_robot, r.config, e.world
+                    e.seed, e.side, e.sensor_robot, r.config, e.world, x.spec AS experiment
              FROM games e JOIN runs r ON r.id = e.run_id
+             LEFT JOIN experiments x ON x.id = r.experiment_id
              LEFT JOIN genomes gr ON gr.id = e.red LEFT JOIN genomes gg ON gg.id = e.green
              WHERE e.winner IS NULL AND e.purpose <> ",
             purpose!(tournament),

@@ -31,6 +31,8 @@ pub struct StoredResults {
     /// run: stored in the same transaction, so a kill never leaves every
     /// game in and the measurement missing.
     pub absolutes: Vec<(RunId, AbsoluteRow)>,
+    /// The runs whose §V-C evaluation was completed (and stored with it).
+    pub evaluated: Vec<RunId>,
 }
 
 #[derive(Debug, Clone)]
@@ -290,6 +292,7 @@ pub(crate) async fn store_results(
     }
     stored.count += written.len() as u64;
     let mut measured = std::collections::BTreeSet::new();
+    let mut evaluated = std::collections::BTreeSet::new();
     for Written {
         run_id: run,
         generation,
@@ -302,7 +305,15 @@ pub(crate) async fn store_results(
             Some(GameKind::Absolute) => {
                 measured.insert((run, generation));
             }
+            Some(GameKind::Evaluation) => {
+                evaluated.insert(run);
+            }
             _ => {}
+        }
+    }
+    for run in evaluated {
+        if close_evaluation(tx, run).await? {
+            stored.evaluated.push(run);
         }
     }
     for (run, generation) in measured {

@@ -67,42 +67,7 @@ impl Store {
             exhibitions,
         } = *close;
         let mut tx = self.write().await?;
-        if !exhibitions.is_empty() {
-            let players: Vec<GenomeId> = exhibitions
-                .iter()
-                .flat_map(|e| [e.red.genome(), e.green.genome()])
-                .flatten()
-                .copied()
-                .collect();
-            let ids = genome_ids(&mut tx, players).await?;
-            // The knowledge-based controller is NULL.
-            let mut rows = Vec::with_capacity(exhibitions.len());
-            for e in exhibitions {
-                let id = |p: &Player| p.genome().map(|h| genome_id(&ids, h)).transpose();
-                rows.push((e, id(&e.red)?, id(&e.green)?));
-            }
-            let mut q = sqlx::QueryBuilder::new(
-                "INSERT INTO games (id, run_id, generation, purpose, idx, red, green, seed, side, sensor_robot, world) ",
-            );
-            q.push_values(rows, |mut b, (e, red, green)| {
-                b.push_bind(e.id)
-                    .push_bind(run)
-                    .push_bind(generation)
-                    .push_bind(e.kind.code())
-                    .push_bind(e.idx)
-                    .push_bind(red)
-                    .push_bind(green)
-                    .push_bind(seed_to_db(e.seed))
-                    .push_bind(if e.side == arena::Team::Red {
-                        "red"
-                    } else {
-                        "green"
-                    })
-                    .push_bind(e.sensor_robot)
-                    .push_bind(e.world as i64);
-            });
-            q.build().execute(&mut *tx).await?;
-        }
+        insert_exhibitions(&mut tx, run, generation, exhibitions).await?;
         let mut q = sqlx::QueryBuilder::new("WITH f (slot, fitness) AS (");
         q.push_values(fitness.iter().enumerate(), |mut b, (slot, f)| {
             b.push_bind(slot as i64).push_bind(*f);

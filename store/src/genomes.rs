@@ -219,7 +219,7 @@ pub(crate) async fn insert_population(
 /// SQLite's cost of opening one grows with those already open: thousands
 /// of them made a generation's close quadratic.)
 pub(crate) async fn genome_ids(
-    tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+    tx: &mut sqlx::SqliteConnection,
     mut wanted: Vec<GenomeId>,
 ) -> Result<std::collections::HashMap<GenomeId, i64>> {
     wanted.sort_unstable();
@@ -238,7 +238,7 @@ pub(crate) async fn genome_ids(
             hash: GenomeId,
             id: i64,
         }
-        let rows: Vec<Known> = q.build_query_as().fetch_all(&mut **tx).await?;
+        let rows: Vec<Known> = q.build_query_as().fetch_all(&mut *tx).await?;
         ids.extend(rows.into_iter().map(|k| (k.hash, k.id)));
     }
     Ok(ids)

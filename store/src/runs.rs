@@ -308,6 +308,9 @@ impl Store {
                 let last: u32 = int("runs.generations_done", done - 1)?;
                 for sql in [
                     "DELETE FROM absolute_fitness WHERE run_id = ?1 AND generation >= ?2",
+                    // Its evaluation goes with its finish (the games, below,
+                    // are at the last generation).
+                    "DELETE FROM evaluations WHERE run_id = ?1",
                     concat!(
                         "DELETE FROM violations WHERE game_id IN
                          (SELECT id FROM games WHERE run_id = ?1 AND generation = ?2 AND purpose <> ",
@@ -394,6 +397,7 @@ impl Store {
             "DELETE FROM violations WHERE game_id IN (SELECT id FROM games WHERE run_id = ?1)",
             "DELETE FROM games WHERE run_id = ?1",
             "DELETE FROM absolute_fitness WHERE run_id = ?1",
+            "DELETE FROM evaluations WHERE run_id = ?1",
             "DELETE FROM generations WHERE run_id = ?1",
             "DELETE FROM population WHERE run_id = ?1",
             "DELETE FROM rollbacks WHERE run_id = ?1",

@@ -206,6 +206,17 @@ impl Store {
         .bind(worker)
         .execute(&mut *tx)
         .await?;
+        // An evaluation the worker played a game of is tallied again once
+        // its games are played again.
+        sqlx::query(concat!(
+            "DELETE FROM evaluations WHERE run_id IN (
+                 SELECT e.run_id FROM games e WHERE e.worker = ? AND e.purpose = ",
+            purpose!(evaluation),
+            ")"
+        ))
+        .bind(worker)
+        .execute(&mut *tx)
+        .await?;
         sqlx::query(concat!(
             "UPDATE games SET ",
             outcome_columns!(cleared),

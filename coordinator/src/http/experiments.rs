@@ -4,7 +4,9 @@
 use super::openapi::{ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors};
 use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Listed, Page, parse_id, typed};
 use crate::game::{ExperimentId, RunId};
-use crate::service::read::{AbsoluteRow, ExperimentRow, GenerationRow, RunRow, RunStatus};
+use crate::service::read::{
+    AbsoluteRow, EvaluationRow, ExperimentRow, GenerationRow, RunRow, RunStatus,
+};
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{OriginalUri, State};
@@ -354,8 +356,28 @@ pub(super) struct Curves {
     pub arms: Vec<(String, Vec<RunCurves>)>,
 }
 
-/// A run with its generations and absolute-fitness measurements.
-pub(super) type RunCurves = (RunRow, Vec<GenerationRow>, Vec<AbsoluteRow>);
+/// A run with its generations, absolute-fitness measurements and §V-C
+/// evaluation (by world; empty until it is in).
+pub(super) type RunCurves = (
+    RunRow,
+    Vec<GenerationRow>,
+    Vec<AbsoluteRow>,
+    Vec<EvaluationRow>,
+);
+
+/// The name of an evaluation's world `k`: the run's own (0), then the
+/// experiment's unseen worlds.
+pub(super) fn evaluation_world(e: &ExperimentRow, run: &RunRow, k: u32) -> String {
+    match k {
+        0 => evolution::config::world_name(&run.config.world),
+        k => e
+            .spec
+            .unseen
+            .get(k as usize - 1)
+            .cloned()
+            .unwrap_or_else(|| format!("world {k}")),
+    }
+}
 
 pub(super) async fn curves(s: &AppState, e: &ExperimentRow) -> Result<Curves, ApiError> {
     let runs = s.coordinator.experiment_runs(e.id).await?;
@@ -365,7 +387,8 @@ pub(super) async fn curves(s: &AppState, e: &ExperimentRow) -> Result<Curves, Ap
         for run in of_arm {
             let generations = s.coordinator.generations(run.id).await?;
             let absolute = s.coordinator.absolute(run.id).await?;
-            with.push((run.clone(), generations, absolute));
+            let evaluations = s.coordinator.evaluations(run.id).await?;
+            with.push((run.clone(), generations, absolute, evaluations));
         }
         arms.push((label, with));
     }
@@ -400,7 +423,7 @@ pub(super) async fn export_json(
         .map(|(label, runs)| {
             let runs: Vec<Value> = runs
                 .iter()
-                .map(|(run, generations, absolute)| {
+                .map(|(run, generations, absolute, evaluations)| {
                     json!({
                         "id": run.id.get(), "name": run.name, "seed": run.config.seed,
                         "status": run.status.as_str(), "population": run.config.population,
@@ -413,6 +436,10 @@ pub(super) async fn export_json(
                         "absolute": absolute.iter().map(|a| json!({
                             "generation": a.generation, "games": a.games, "wins": a.wins,
                             "losses": a.losses, "draws": a.draws,
+                        })).collect::<Vec<_>>(),
+                        "evaluation": evaluations.iter().map(|v| json!({
+                            "world": evaluation_world(&e, run, v.world), "trained": v.world == 0,
+                            "games": v.games, "wins": v.wins, "losses": v.losses, "draws": v.draws,
                         })).collect::<Vec<_>>(),
                     })
                 })
@@ -449,7 +476,7 @@ pub(super) async fn export_csv(
     for (label, runs) in &c.arms {
         // An arm's settings hold commas: quoted, as RFC 4180 has it.
         let arm = format!("\"{}\"", label.replace('"', "\"\""));
-        for (run, generations, _) in runs {
+        for (run, generations, _, _) in runs {
             for g in generations {
                 csv.push_str(&format!(
                     "{arm},{},{},{},{},{},{},{},{}\n",

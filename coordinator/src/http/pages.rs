@@ -36,58 +36,80 @@ pub(super) async fn experiment(
     ApiPath(id): ApiPath<String>,
     ApiQuery(q): ApiQuery<ExperimentQuery>,
 ) -> Result<Html<String>, ApiError> {
+    use arena::evaluation::Tally;
+    use dashboard::pages::{ArmLine, ArmRun, Pooled};
     use dashboard::results::{AbsoluteSeries, ArmSeries, Fig8Group};
     let e = super::experiments::find(&s, &id).await?;
     let c = super::experiments::curves(&s, &e).await?;
     let seeds_shown = q.seeds.unwrap_or(0) > 0;
+    let pooled = |t: Tally| -> Option<Pooled> {
+        (t.games() > 0).then(|| {
+            let (lo, hi) = t.ci95();
+            Pooled {
+                wins: t.wins,
+                losses: t.losses,
+                draws: t.draws,
+                win_rate: t.win_rate(),
+                ci95: [lo, hi],
+            }
+        })
+    };
+    let add = |t: &mut Tally, wins: u32, losses: u32, draws: u32| {
+        t.wins += wins;
+        t.losses += losses;
+        t.draws += draws;
+    };
     let mut lines = Vec::new();
     let mut series = Vec::new();
     let mut absolute = Vec::new();
     let mut fig8 = vec![dashboard::results::paper_fig8()];
     for (label, runs) in &c.arms {
+        let name = if label.is_empty() {
+            e.name.clone()
+        } else {
+            label.clone()
+        };
         let latest = |f: fn(&crate::service::read::GenerationRow) -> f64| {
             let at: Vec<f64> = runs
                 .iter()
-                .filter_map(|(_, g, _)| g.last().map(f))
+                .filter_map(|(_, g, _, _)| g.last().map(f))
                 .collect();
             (!at.is_empty()).then(|| at.iter().sum::<f64>() / at.len() as f64)
         };
-        // Each seed's latest measurement, pooled.
-        let mut tally = arena::evaluation::Tally::default();
-        for (_, _, a) in runs {
+        // Each seed's latest absolute-fitness measurement, pooled; and the
+        // §V-C evaluations that are in, pooled (own world; unseen worlds).
+        let (mut latest_absolute, mut own, mut unseen) =
+            (Tally::default(), Tally::default(), Tally::default());
+        let mut evaluated = 0;
+        for (_, _, a, v) in runs {
             if let Some(a) = a.last() {
-                tally.wins += a.wins;
-                tally.losses += a.losses;
-                tally.draws += a.draws;
+                add(&mut latest_absolute, a.wins, a.losses, a.draws);
+            }
+            evaluated += usize::from(!v.is_empty());
+            for w in v {
+                let into = if w.world == 0 { &mut own } else { &mut unseen };
+                add(into, w.wins, w.losses, w.draws);
             }
         }
-        let pooled = (tally.games() > 0).then(|| {
-            let (lo, hi) = tally.ci95();
-            (
-                tally.wins,
-                tally.losses,
-                tally.draws,
-                tally.win_rate(),
-                [lo, hi],
-            )
-        });
-        if tally.games() > 0 {
-            fig8.push(Fig8Group {
-                label: if label.is_empty() {
-                    e.name.clone()
-                } else {
-                    label.clone()
-                },
-                wins: tally.wins,
-                losses: tally.losses,
-                draws: tally.draws,
-            });
+        let group = |label: String, t: Tally| Fig8Group {
+            label,
+            wins: t.wins,
+            losses: t.losses,
+            draws: t.draws,
+        };
+        if own.games() > 0 {
+            fig8.push(group(format!("{name}, own world"), own));
+            if unseen.games() > 0 {
+                fig8.push(group(format!("{name}, unseen"), unseen));
+            }
+        } else if latest_absolute.games() > 0 {
+            fig8.push(group(format!("{name} (latest absolute)"), latest_absolute));
         }
-        lines.push(dashboard::pages::ArmLine {
+        lines.push(ArmLine {
             label: label.clone(),
             runs: runs
                 .iter()
-                .map(|(r, _, _)| dashboard::pages::ArmRun {
+                .map(|(r, _, _, _)| ArmRun {
                     id: r.id.get(),
                     seed: r.config.seed,
                     status: r.status.as_str().into(),
@@ -97,24 +119,23 @@ pub(super) async fn experiment(
                 .collect(),
             best: latest(|g| g.best),
             mean: latest(|g| g.mean),
-            absolute: pooled,
+            absolute: pooled(latest_absolute),
+            evaluated,
+            own: pooled(own),
+            unseen: pooled(unseen),
         });
         series.push(ArmSeries {
             label: label.clone(),
             seeds: runs
                 .iter()
-                .map(|(_, g, _)| g.iter().map(super::charts::point).collect())
+                .map(|(_, g, _, _)| g.iter().map(super::charts::point).collect())
                 .collect(),
         });
         absolute.push(AbsoluteSeries {
-            label: if label.is_empty() {
-                e.name.clone()
-            } else {
-                label.clone()
-            },
+            label: name,
             seeds: runs
                 .iter()
-                .map(|(_, _, a)| a.iter().map(super::charts::absolute_point).collect())
+                .map(|(_, _, a, _)| a.iter().map(super::charts::absolute_point).collect())
                 .collect(),
         });
     }
@@ -140,7 +161,7 @@ pub(super) async fn experiment(
     let all: Vec<&RunRow> = c
         .arms
         .iter()
-        .flat_map(|(_, r)| r.iter().map(|(run, _, _)| run))
+        .flat_map(|(_, r)| r.iter().map(|(run, _, _, _)| run))
         .collect();
     let line = experiment_line(&e, &all);
     let spec = serde_json::to_string_pretty(&e.spec).unwrap_or_default();

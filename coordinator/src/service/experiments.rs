@@ -2,8 +2,9 @@
 //! resumed and deleted as one.
 
 use super::error::Doing;
+use super::error::Present;
 use super::*;
-use crate::store::{DeletedRun, ExperimentRow, Paged, Window};
+use crate::store::{DeletedRun, ExperimentRow, Paged, PlannedExhibition, Window};
 use evolution::experiment::ExperimentSpec;
 
 /// What deleting an experiment gave back.
@@ -124,6 +125,74 @@ impl Coordinator {
             runs.push(run_id);
         }
         Ok(runs)
+    }
+
+    /// Plans and queues the §V-C evaluation of every finished run of an
+    /// experiment that has none yet: its final champion against the
+    /// knowledge-based controller, `games` games in its own world and in
+    /// each of the experiment's unseen worlds, the games and colours of
+    /// `evoctf experiment --eval-seed` (`arena::evaluation`). They are
+    /// exhibition games: played and trusted as the absolute-fitness games
+    /// are.
+    pub(super) async fn plan_evaluations(&self) -> Result<()> {
+        for (run_id, last) in self.store.runs_awaiting_evaluation().await? {
+            let Some(run) = self.store.run(run_id).await? else {
+                continue;
+            };
+            let Some((experiment, _)) = &run.experiment else {
+                continue;
+            };
+            let e = self
+                .store
+                .experiment(*experiment)
+                .await?
+                .or_broken(|| format!("run {run_id}'s experiment {experiment} is missing"))?;
+            let unseen = e
+                .spec
+                .unseen_worlds()
+                .map_err(|err| EngineError::Broken(format!("experiment {experiment}: {err}")))?;
+            let champion = self
+                .store
+                .generation(run_id, last)
+                .await?
+                .or_broken(|| format!("run {run_id}: generation {last} is missing"))?
+                .champion;
+            let games = e.spec.games;
+            let mut planned = Vec::with_capacity((unseen.len() + 1) * games as usize);
+            {
+                let mut s = self.lock();
+                for world in 0..=unseen.len() {
+                    for i in 0..games {
+                        let (seed, side) =
+                            arena::evaluation::evaluation_game(e.spec.eval_seed, u64::from(i));
+                        let me = Player::Genome(champion);
+                        let (red, green) = match side {
+                            arena::Team::Red => (me, Player::Kb),
+                            arena::Team::Green => (Player::Kb, me),
+                        };
+                        planned.push(PlannedExhibition {
+                            id: GameId::new(s.next_game),
+                            kind: GameKind::Evaluation,
+                            idx: world as u32 * games + i,
+                            red,
+                            green,
+                            seed,
+                            world,
+                            side,
+                            sensor_robot: 0,
+                        });
+                        s.next_game += 1;
+                    }
+                }
+            }
+            self.store
+                .plan_evaluation(run_id, last, &planned)
+                .await
+                .doing(|| format!("planning the evaluation of run {run_id}"))?;
+            self.queue_exhibitions(run_id, last, &run.config, &planned, &unseen);
+            tracing::info!(run = %run_id, games = planned.len(), worlds = unseen.len() + 1, "the run's champion is to be evaluated against the KB controller");
+        }
+        Ok(())
     }
 
     /// At start-up: every experiment's runs that a crash left uncreated.

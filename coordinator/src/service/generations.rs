@@ -17,26 +17,34 @@ impl Coordinator {
                 e.generation,
                 &e.config,
                 std::slice::from_ref(&e.game),
+                &e.unseen,
             );
         }
         Ok(())
     }
 
     /// Puts exhibition games of a run's generation into the queue (those
-    /// queued already stay as they are).
+    /// queued already stay as they are). An evaluation game's world is the
+    /// run's own (0) or one of `unseen`, its experiment's.
     pub(super) fn queue_exhibitions(
         &self,
         run: RunId,
         generation: u32,
         config: &RunConfig,
         games: &[PlannedExhibition],
+        unseen: &[WorldSpec],
     ) {
         let mut s = self.lock();
         for e in games {
             if s.sched.queued(e.id) {
                 continue;
             }
-            let Some(world) = config.world_spec(e.world) else {
+            let world = match (e.kind, e.world) {
+                (GameKind::Evaluation, 0) => Some(&config.world),
+                (GameKind::Evaluation, k) => unseen.get(k - 1),
+                (_, k) => config.world_spec(k),
+            };
+            let Some(world) = world else {
                 tracing::error!(
                     run = %run,
                     game = e.id.get(),
@@ -549,10 +557,16 @@ impl Coordinator {
                     self.apply_extension(id, longer, extended.reopened).await?;
                     return Ok(());
                 }
+                // A run of an experiment: its champion's §V-C evaluation.
+                // The run is finished whatever becomes of it: a plan that
+                // cannot be stored now is made at the next finish or start.
+                if let Err(e) = self.plan_evaluations().await {
+                    tracing::error!(run = %id, error = format!("{e:#}"), "cannot plan the evaluation of the run's champion now; it is planned at the next run's finish or start-up");
+                }
             }
         }
         // Stored with the close: queued from memory, like the next generation.
-        self.queue_exhibitions(id, g, &config, &exhibitions);
+        self.queue_exhibitions(id, g, &config, &exhibitions, &[]);
         tracing::info!(
             run = %id,
             generation = g,

@@ -293,6 +293,9 @@ pub enum Event {
     /// A replay of one of the champion's games of `generation` is stored
     /// (`GET /api/runs/{run}/replay` has it).
     Replay { run: RunId, generation: u32 },
+    /// The §V-C evaluation of a run of an experiment is in
+    /// (`GET /api/experiments/{id}` has its tallies).
+    Evaluated { run: RunId },
     /// An absolute-fitness measurement against the KB controller finished.
     Absolute {
         run: RunId,
@@ -492,6 +495,7 @@ impl Coordinator {
             );
         }
         c.queue_stored_exhibitions().await?;
+        c.plan_evaluations().await?;
         c.complete_experiments().await?;
         Ok(c)
     }

@@ -7,8 +7,8 @@
 use super::error::Doing;
 use super::*;
 pub use crate::store::{
-    AbsoluteRow, DeletedRun, ExperimentRow, GameDetail, GameRow, GenerationRow, Paged, RollbackRow,
-    RunFilter, RunProgress, RunRow, RunStatus, Window, WorkerRow,
+    AbsoluteRow, DeletedRun, EvaluationRow, ExperimentRow, GameDetail, GameRow, GenerationRow,
+    Paged, RollbackRow, RunFilter, RunProgress, RunRow, RunStatus, Window, WorkerRow,
 };
 
 impl Coordinator {
@@ -120,6 +120,15 @@ impl Coordinator {
             .absolute(id)
             .await
             .doing(|| format!("reading the absolute fitness of run {id}"))
+    }
+
+    /// The §V-C evaluation of run `id` (of an experiment), by world: none
+    /// until every game of it is in.
+    pub async fn evaluations(&self, id: RunId) -> Result<Vec<EvaluationRow>> {
+        self.store
+            .evaluations(id)
+            .await
+            .doing(|| format!("reading the evaluation of run {id}"))
     }
 
     /// Every worker that ever joined, most recent first.

@@ -136,7 +136,7 @@ impl Coordinator {
                         verdicts[i] = Verdict::Rejected("this game asked for a replay".into());
                         continue;
                     }
-                    (GameKind::Absolute, None) => None,
+                    (GameKind::Absolute | GameKind::Evaluation, None) => None,
                 };
                 let judgement = {
                     let State { sched, referee, .. } = &mut *s;
@@ -402,6 +402,10 @@ impl Coordinator {
     pub(super) fn announce(&self, stored: &StoredResults) {
         for &(run, generation) in &stored.replays {
             let _ = self.events.send(Event::Replay { run, generation });
+        }
+        for &run in &stored.evaluated {
+            tracing::info!(run = %run, "the run's champion is evaluated against the KB controller");
+            let _ = self.events.send(Event::Evaluated { run });
         }
         for (run, a) in &stored.absolutes {
             tracing::info!(
