@@ -1199,3 +1199,71 @@ fn an_experiment_from_a_file_evaluates_its_champions_as_in_process() {
         "{stderr}"
     );
 }
+
+/// `coordinator --run-config FILE --set KEY=VALUE`: the run is created with
+/// the value set; the same file without it describes another run, which is
+/// refused with the difference named. `--set` with both kinds of file, or
+/// a key the configuration lacks, is refused before anything starts.
+#[test]
+fn a_run_config_takes_overrides_and_is_compared_with_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("set.db");
+    let file = dir.path().join("small.toml");
+    std::fs::write(&file, "name = \"small\"\npopulation = 4\ngenerations = 2\n").unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("set.log");
+    let path = file.to_str().unwrap();
+    let c = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--run-config",
+            path,
+            "--set",
+            "population=6",
+            "--set",
+            "game.placement=home",
+            "--local-workers",
+            "0",
+        ],
+        &log,
+    );
+    let run = json(ports.http, "/api/runs/1");
+    assert_eq!(
+        (
+            &run["config"]["population"],
+            &run["config"]["game"]["placement"]
+        ),
+        (&serde_json::json!(6), &serde_json::json!("home"))
+    );
+    drop(c);
+    let start = |args: &[&str]| {
+        let out = std::process::Command::new(bin_dir().join("coordinator"))
+            .args(["--db", db.to_str().unwrap()])
+            .args(args)
+            .args([
+                "--http",
+                "127.0.0.1:0",
+                "--grpc",
+                "127.0.0.1:0",
+                "--local-workers",
+                "0",
+            ])
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).to_string()
+    };
+    let stderr = start(&["--run-config", path]);
+    assert!(
+        stderr.contains("population: 6 stored, 4 in the file"),
+        "{stderr}"
+    );
+    let stderr = start(&["--run-config", path, "--set", "populaton=6"]);
+    assert!(stderr.contains("populaton"), "{stderr}");
+    let stderr = start(&["--set", "population=6"]);
+    assert!(
+        stderr.contains("--set overrides a value of one kind of file"),
+        "{stderr}"
+    );
+}

@@ -53,6 +53,10 @@ pub struct ExperimentArgs {
     /// §6), in place of the configuration's `game.engine`.
     #[arg(long, value_name = "N")]
     engine: Option<arena::Engine>,
+    /// Override a value of the configuration: a dotted key and a value
+    /// (JSON, or text), e.g. `--set mutation.weight_rate=0.05`. Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
 }
 
 /// The champion against KB in one world.
@@ -113,8 +117,12 @@ struct Summary<'a> {
 
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let mut base = match &args.config {
-        Some(path) => read_config(path)?,
-        None => RunConfig::default(),
+        Some(path) => read_config(path, &args.sets)?,
+        None => RunConfig::parse(
+            &evolution::config::with_overrides("{}", Format::Json, &args.sets)?,
+            Format::Json,
+        )
+        .context("--set")?,
     };
     if let Some(engine) = args.engine {
         base.game.engine = engine;
@@ -199,10 +207,18 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     write_summary(args, &base, &seeds, &results)
 }
 
-fn read_config(path: &Path) -> Result<RunConfig> {
+fn read_config(path: &Path, sets: &[String]) -> Result<RunConfig> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let format = Format::of_file_name(&path.to_string_lossy());
+    let mut format = Format::of_file_name(&path.to_string_lossy());
+    let text = if sets.is_empty() {
+        text
+    } else {
+        let json = evolution::config::with_overrides(&text, format, sets)
+            .with_context(|| format!("--set on {}", path.display()))?;
+        format = Format::Json;
+        json
+    };
     RunConfig::parse(&text, format)
         .with_context(|| format!("invalid run configuration in {}", path.display()))
 }

@@ -168,9 +168,69 @@ fn bad_experiments_are_refused_naming_the_problem() {
             vec!["experiment", "--config", "/nonexistent.toml", "--out", o],
             "/nonexistent.toml",
         ),
+        // An override is checked as the file's own keys are: it may mend
+        // the file, or name what it breaks.
+        (
+            vec![
+                "experiment",
+                "--config",
+                c,
+                "--set",
+                "populaton=4",
+                "--out",
+                o,
+            ],
+            "populaton",
+        ),
+        (
+            vec!["experiment", "--set", "population=3", "--out", o],
+            "population",
+        ),
+        (
+            vec!["experiment", "--set", "population", "--out", o],
+            "--set",
+        ),
     ] {
         let (ok, _, err) = evoctf(&args);
         assert!(!ok, "{args:?} should fail");
         assert!(err.contains(want), "{args:?}: {err}");
     }
+}
+
+/// `--set` overrides a value of the configuration file: the experiment runs
+/// what the file says with it (its summary shows the configuration run).
+#[test]
+fn an_override_changes_what_is_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("tiny.toml");
+    std::fs::write(
+        &config,
+        CONFIG.replace("generations = 6", "generations = 2"),
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let (ok, _, err) = evoctf(&[
+        "experiment",
+        "--config",
+        config.to_str().unwrap(),
+        "--set",
+        "population=6",
+        "--set",
+        "game.placement=home",
+        "--games",
+        "2",
+        "--unseen",
+        "none",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["config"]["population"], 6);
+    assert_eq!(summary["config"]["game"]["placement"], "home");
+    assert_eq!(
+        summary["config"]["generations"], 2,
+        "the file's own values stay"
+    );
 }

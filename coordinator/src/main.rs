@@ -79,6 +79,12 @@ struct Cli {
     /// otherwise is refused. Repeatable.
     #[arg(long, value_name = "FILE")]
     experiment: Vec<PathBuf>,
+    /// Override a value of the `--run-config` or `--experiment` file: a
+    /// dotted key of it and a value (JSON, or text), e.g. `--set
+    /// population=60` or `--set config.game.placement=home`. Repeatable;
+    /// the run or experiment is stored with the values set.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
     #[command(flatten)]
     token: worker::shell::TokenArg,
     /// TLS for gRPC: the certificate chain (PEM) shown to workers, leaf
@@ -219,18 +225,35 @@ fn main() -> Result<()> {
     runtime.block_on(run(cli))
 }
 
-fn read_experiment(path: &PathBuf) -> Result<evolution::experiment::ExperimentSpec> {
+/// A file's document with the `--set` overrides applied, and the format
+/// it is now in.
+fn read_with_overrides(
+    path: &PathBuf,
+    sets: &[String],
+) -> Result<(String, evolution::config::Format)> {
+    use evolution::config::{Format, with_overrides};
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let format = evolution::config::Format::of_file_name(&path.to_string_lossy());
+    let format = Format::of_file_name(&path.to_string_lossy());
+    if sets.is_empty() {
+        return Ok((text, format));
+    }
+    let json = with_overrides(&text, format, sets)
+        .with_context(|| format!("--set on {}", path.display()))?;
+    Ok((json, Format::Json))
+}
+
+fn read_experiment(
+    path: &PathBuf,
+    sets: &[String],
+) -> Result<evolution::experiment::ExperimentSpec> {
+    let (text, format) = read_with_overrides(path, sets)?;
     evolution::experiment::ExperimentSpec::parse(&text, format)
         .with_context(|| format!("invalid experiment in {}", path.display()))
 }
 
-fn read_run_config(path: &PathBuf) -> Result<RunConfig> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let format = evolution::config::Format::of_file_name(&path.to_string_lossy());
+fn read_run_config(path: &PathBuf, sets: &[String]) -> Result<RunConfig> {
+    let (text, format) = read_with_overrides(path, sets)?;
     RunConfig::parse(&text, format)
         .with_context(|| format!("invalid run configuration in {}", path.display()))
 }
@@ -290,11 +313,20 @@ async fn run(cli: Cli) -> Result<()> {
     ) {
         tracing::warn!("{warning}");
     }
-    let file_config = cli.run_config.as_ref().map(read_run_config).transpose()?;
+    if !cli.sets.is_empty() && cli.run_config.is_some() == !cli.experiment.is_empty() {
+        anyhow::bail!(
+            "--set overrides a value of one kind of file: give it with --run-config or with --experiment, not both or neither"
+        );
+    }
+    let file_config = cli
+        .run_config
+        .as_ref()
+        .map(|p| read_run_config(p, &cli.sets))
+        .transpose()?;
     let experiments = cli
         .experiment
         .iter()
-        .map(|p| read_experiment(p).map(|e| (p, e)))
+        .map(|p| read_experiment(p, &cli.sets).map(|e| (p, e)))
         .collect::<Result<Vec<_>>>()?;
     // A run or an experiment asked for: no default run.
     let asked = file_config.is_some() || !experiments.is_empty();

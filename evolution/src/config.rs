@@ -612,6 +612,41 @@ impl RunConfig {
     }
 }
 
+/// A document (a run configuration or an experiment, TOML or JSON) as
+/// JSON text, with the command line's `--set KEY=VALUE` overrides applied:
+/// each a dotted key of the document (tables made on the way) and a value
+/// read as JSON (`60`, `true`, `"x"`, `{"random": 5}`) or, if it is not,
+/// as text (`home`). What the key names is checked when the document is
+/// read (an unknown key is an error naming it).
+pub fn with_overrides(text: &str, format: Format, sets: &[String]) -> Result<String, ConfigError> {
+    if sets.is_empty() {
+        return Ok(text.to_string());
+    }
+    let mut doc: serde_json::Value = match format {
+        Format::Json => {
+            serde_json::from_str(text).map_err(|e| config_error("(file)", e.to_string()))?
+        }
+        Format::Toml => toml::from_str(text)
+            .map_err(|e| config_error("(file)", e.to_string().trim_end().to_string()))?,
+    };
+    for set in sets {
+        let (key, raw) = set
+            .split_once('=')
+            .ok_or_else(|| config_error("--set", format!("{set:?}: expected KEY=VALUE")))?;
+        let key = key.trim();
+        if key.is_empty() || key.split('.').any(str::is_empty) {
+            return Err(config_error(
+                "--set",
+                format!("{set:?}: {key:?} is not a dotted key"),
+            ));
+        }
+        let value = serde_json::from_str(raw.trim())
+            .unwrap_or_else(|_| serde_json::Value::String(raw.trim().to_string()));
+        crate::experiment::set_dotted(&mut doc, key, value);
+    }
+    Ok(doc.to_string())
+}
+
 fn path_or_top(path: String) -> String {
     if path == "." {
         "(top level)".into()
@@ -626,6 +661,38 @@ mod tests {
 
     fn field_of(text: &str, format: Format) -> String {
         RunConfig::parse(text, format).unwrap_err().field
+    }
+
+    #[test]
+    fn overrides_set_dotted_keys_of_either_format() {
+        let toml = "name = \"a\"\npopulation = 6\n[game]\nmax_ticks = 100\n";
+        let sets = [
+            "population=60".to_string(),
+            "game.placement=home".into(),
+            "world={\"random\": 5}".into(),
+            "training.hall_of_fame.size = 2".into(),
+        ];
+        let json = with_overrides(toml, Format::Toml, &sets).unwrap();
+        let c = RunConfig::parse(&json, Format::Json).unwrap();
+        assert_eq!((c.population, c.game.max_ticks), (60, 100));
+        assert_eq!(c.game.placement, arena::PlacementRule::Home);
+        assert_eq!(c.world, WorldSpec::Random { random: 5 });
+        assert_eq!(c.training.hall_of_fame.size, 2);
+        // What a key names is checked as the file's own keys are.
+        let json = with_overrides("{}", Format::Json, &["populaton=4".into()]).unwrap();
+        assert_eq!(
+            RunConfig::parse(&json, Format::Json).unwrap_err().field,
+            "populaton"
+        );
+        for bad in ["population", "=4", "game..x=1"] {
+            let e = with_overrides("{}", Format::Json, &[bad.into()]).unwrap_err();
+            assert_eq!(e.field, "--set", "{bad}");
+        }
+        assert_eq!(
+            with_overrides("x", Format::Json, &[]).unwrap(),
+            "x",
+            "no override: as it was"
+        );
     }
 
     #[test]

@@ -391,7 +391,7 @@ pub(crate) async fn insert_games(
 impl Store {
     /// The games of one generation, in (slot, leg) order.
     pub async fn games(&self, run: RunId, generation: u32) -> Result<Vec<GameRow>> {
-        Ok(self.games_page(run, generation, Window::ALL).await?.items)
+        self.select_games(run, generation, Window::ALL).await
     }
 
     /// A page of the games of one generation, in (slot, leg) order.
@@ -409,6 +409,18 @@ impl Store {
         .bind(generation)
         .fetch_one(&self.pool)
         .await?;
+        let items = self.select_games(run, generation, window).await?;
+        Ok(Paged::new(items, total))
+    }
+
+    /// The games of one generation in `window`, one statement (the driver
+    /// reads a generation's games while a close may hold the write lock).
+    async fn select_games(
+        &self,
+        run: RunId,
+        generation: u32,
+        window: Window,
+    ) -> Result<Vec<GameRow>> {
         let (limit, offset) = window.sql();
         let rows: Vec<GameRecord> = sqlx::query_as(concat!(
             "SELECT g.id, g.slot, g.leg, g.world, r.hash AS red, n.hash AS green, g.seed, ",
@@ -424,11 +436,7 @@ impl Store {
         .bind(offset)
         .fetch_all(&self.pool)
         .await?;
-        let items = rows
-            .into_iter()
-            .map(GameRow::try_from)
-            .collect::<Result<_>>()?;
-        Ok(Paged::new(items, total))
+        rows.into_iter().map(GameRow::try_from).collect()
     }
 
     /// Stores accepted results, of any kind of game, in one transaction

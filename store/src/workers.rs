@@ -46,7 +46,7 @@ impl Store {
 
     /// Every worker that ever joined, most recent first.
     pub async fn workers(&self) -> Result<Vec<WorkerRow>> {
-        Ok(self.workers_page(Window::ALL).await?.items)
+        self.select_workers(Window::ALL).await
     }
 
     /// A page of the workers that ever joined, most recent first.
@@ -54,16 +54,20 @@ impl Store {
         let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM workers")
             .fetch_one(&self.pool)
             .await?;
+        let items = self.select_workers(window).await?;
+        Ok(Paged::new(items, total))
+    }
+
+    async fn select_workers(&self, window: Window) -> Result<Vec<WorkerRow>> {
         let (limit, offset) = window.sql();
-        let items = sqlx::query_as(
+        Ok(sqlx::query_as(
             "SELECT id, name, threads, joined_at, last_seen, games, quarantined_at, quarantine_reason
              FROM workers ORDER BY joined_at DESC, id LIMIT ? OFFSET ?",
         )
         .bind(limit)
         .bind(offset)
         .fetch_all(&self.pool)
-        .await?;
-        Ok(Paged::new(items, total))
+        .await?)
     }
 
     /// Marks a worker quarantined (kept across restarts).
@@ -139,6 +143,10 @@ impl Store {
                     // The tournaments after generation `first`, and every
                     // exhibition from it on (planned at its close).
                     "DELETE FROM absolute_fitness WHERE run_id = ?1 AND generation >= ?2",
+                    // A finished run's evaluation (its games are exhibitions
+                    // of its last generation, deleted below): of a champion
+                    // that may change.
+                    "DELETE FROM evaluations WHERE run_id = ?1",
                     concat!(
                         "DELETE FROM violations WHERE game_id IN
                          (SELECT id FROM games WHERE run_id = ?1 AND (generation > ?2
