@@ -313,7 +313,7 @@ async fn run(cli: Cli) -> Result<()> {
     ) {
         tracing::warn!("{warning}");
     }
-    if !cli.sets.is_empty() && cli.run_config.is_some() == !cli.experiment.is_empty() {
+    if !cli.sets.is_empty() && cli.run_config.is_some() != cli.experiment.is_empty() {
         anyhow::bail!(
             "--set overrides a value of one kind of file: give it with --run-config or with --experiment, not both or neither"
         );
