@@ -1,5 +1,7 @@
 //! `evoctf report`: the charts and the options table of `docs/RESULTS.md`,
-//! drawn from `evoctf experiment` output directories.
+//! drawn from `evoctf experiment` output directories; or, with
+//! `--experiment`, the same figures for every arm of an experiment the
+//! service ran (its `GET /api/experiments/{id}/export.json`).
 
 use anyhow::{Context, Result, bail};
 use dashboard::charts::{AbsolutePoint, GenerationPoint};
@@ -15,11 +17,17 @@ pub struct ReportArgs {
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
     /// `evoctf experiment` output of the paper's recipe.
-    #[arg(long, value_name = "DIR")]
-    paper: PathBuf,
+    #[arg(long, value_name = "DIR", required_unless_present = "experiment")]
+    paper: Option<PathBuf>,
     /// `evoctf experiment` output of the strong recipe.
-    #[arg(long, value_name = "DIR")]
-    strong: PathBuf,
+    #[arg(long, value_name = "DIR", required_unless_present = "experiment")]
+    strong: Option<PathBuf>,
+    /// An experiment's export (`GET /api/experiments/{id}/export.json`):
+    /// its arms' Fig. 5 (mean of the seeds in the band of their spread),
+    /// absolute fitness, Fig. 8 of their §V-C evaluations and a table of
+    /// the arms, in place of the recipes' report.
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["paper", "strong", "paper_home", "strong_home", "options"])]
+    experiment: Option<PathBuf>,
     /// `evoctf experiment` output of the paper's recipe in the `home` game
     /// (robots start by their own goals): Fig. 5 for it, and its bars in
     /// Fig. 8 beside the `anywhere` game's.
@@ -153,8 +161,14 @@ fn percent(t: &Tally) -> String {
 }
 
 pub fn run(args: &ReportArgs) -> Result<()> {
-    let paper = Experiment::load("paper recipe", &args.paper)?;
-    let strong = Experiment::load("strong recipe", &args.strong)?;
+    if let Some(export) = &args.experiment {
+        return experiment_report(export, &args.out);
+    }
+    let (Some(paper), Some(strong)) = (&args.paper, &args.strong) else {
+        bail!("give --paper and --strong, or --experiment");
+    };
+    let paper = Experiment::load("paper recipe", paper)?;
+    let strong = Experiment::load("strong recipe", strong)?;
     let paper_home = args
         .paper_home
         .as_deref()
@@ -265,5 +279,201 @@ pub fn run(args: &ReportArgs) -> Result<()> {
     }
     write(&args.out.join("options.md"), &md)?;
     print!("{md}");
+    Ok(())
+}
+
+/// An experiment's export (`evoctf-experiment/1`), as far as the report
+/// reads it.
+#[derive(Debug, Deserialize)]
+struct Export {
+    format: String,
+    experiment: ExportHead,
+    arms: Vec<ExportArm>,
+}
+
+#[derive(Debug, Deserialize)]
+struct ExportHead {
+    name: String,
+}
+
+#[derive(Debug, Deserialize)]
+struct ExportArm {
+    arm: String,
+    runs: Vec<ExportRun>,
+}
+
+#[derive(Debug, Deserialize)]
+struct ExportRun {
+    statistics: Vec<GenerationPoint>,
+    absolute: Vec<AbsoluteAt>,
+    evaluation: Vec<ExportEvaluation>,
+}
+
+#[derive(Debug, Deserialize)]
+struct ExportEvaluation {
+    trained: bool,
+    wins: u32,
+    losses: u32,
+    draws: u32,
+}
+
+/// The absolute-fitness measurements of the export with their generation.
+#[derive(Debug, Deserialize)]
+struct AbsoluteAt {
+    generation: u32,
+    #[serde(flatten)]
+    tally: Absolute,
+}
+
+/// `evoctf report --experiment FILE`: the figures of every arm.
+fn experiment_report(path: &Path, out: &Path) -> Result<()> {
+    use dashboard::results::{ArmSeries, absolute_recipes_svg, arms_svg, fig8_svg, paper_fig8};
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let export: Export = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not an experiment's export", path.display()))?;
+    if export.format != "evoctf-experiment/1" {
+        bail!(
+            "{}: format {:?}, expected \"evoctf-experiment/1\" (GET /api/experiments/{{id}}/export.json)",
+            path.display(),
+            export.format
+        );
+    }
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let name = &export.experiment.name;
+    let label = |arm: &str| {
+        if arm.is_empty() {
+            name.clone()
+        } else {
+            arm.to_string()
+        }
+    };
+    let mut series = Vec::new();
+    let mut absolute = Vec::new();
+    let mut fig8 = vec![paper_fig8()];
+    let mut md = format!(
+        "# {name}: the arms\n\nW / L / D from the champions' side against the knowledge-based controller (§V-C), the arm's runs pooled; 95 % Wilson intervals.\n\n| arm | seeds | best fitness, last generation (mean) | own world: W / L / D | win rate | unseen worlds: W / L / D | win rate |\n|---|---|---|---|---|---|---|\n"
+    );
+    for arm in &export.arms {
+        series.push(ArmSeries {
+            label: arm.arm.clone(),
+            seeds: arm.runs.iter().map(|r| r.statistics.clone()).collect(),
+        });
+        let mut seeds_absolute = Vec::new();
+        for run in &arm.runs {
+            seeds_absolute.push(
+                run.absolute
+                    .iter()
+                    .map(|m| {
+                        let t = arena::evaluation::Tally {
+                            wins: m.tally.wins,
+                            losses: m.tally.losses,
+                            draws: m.tally.draws,
+                        };
+                        let (low, high) = t.ci95();
+                        AbsolutePoint {
+                            generation: m.generation,
+                            win_rate: t.win_rate(),
+                            low,
+                            high,
+                        }
+                    })
+                    .collect(),
+            );
+        }
+        absolute.push(AbsoluteSeries {
+            label: label(&arm.arm),
+            seeds: seeds_absolute,
+        });
+        let (mut own, mut unseen) = (
+            arena::evaluation::Tally::default(),
+            arena::evaluation::Tally::default(),
+        );
+        for run in &arm.runs {
+            for e in &run.evaluation {
+                let t = if e.trained { &mut own } else { &mut unseen };
+                t.wins += e.wins;
+                t.losses += e.losses;
+                t.draws += e.draws;
+            }
+        }
+        let cell = |t: &arena::evaluation::Tally| -> (String, String) {
+            if t.games() == 0 {
+                return ("–".into(), "–".into());
+            }
+            let (lo, hi) = t.ci95();
+            (
+                format!("{} / {} / {}", t.wins, t.losses, t.draws),
+                format!(
+                    "{:.1} % [{:.1}, {:.1}]",
+                    100.0 * t.win_rate(),
+                    100.0 * lo,
+                    100.0 * hi
+                ),
+            )
+        };
+        for (what, t) in [("own world", &own), ("unseen", &unseen)] {
+            if t.games() > 0 {
+                fig8.push(Fig8Group {
+                    label: format!("{}, {what}", label(&arm.arm)),
+                    wins: t.wins,
+                    losses: t.losses,
+                    draws: t.draws,
+                });
+            }
+        }
+        let best: Vec<f64> = arm
+            .runs
+            .iter()
+            .filter_map(|r| r.statistics.last().map(|g| g.best))
+            .collect();
+        let best = if best.is_empty() {
+            "–".to_string()
+        } else {
+            format!("{:.2}", best.iter().sum::<f64>() / best.len() as f64)
+        };
+        let ((own_wld, own_rate), (unseen_wld, unseen_rate)) = (cell(&own), cell(&unseen));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {best} | {own_wld} | {own_rate} | {unseen_wld} | {unseen_rate} |",
+            label(&arm.arm),
+            arm.runs.len()
+        );
+    }
+    let mut written = Vec::new();
+    for (file, svg) in [
+        (
+            "arms-best.svg",
+            arms_svg(&series, "Best fitness per generation", |p| p.best, false),
+        ),
+        (
+            "arms-mean.svg",
+            arms_svg(&series, "Mean fitness per generation", |p| p.mean, false),
+        ),
+        ("absolute.svg", absolute_recipes_svg(&absolute)),
+        (
+            "fig8.svg",
+            if fig8.len() > 1 {
+                fig8_svg(&fig8)
+            } else {
+                Err(dashboard::results::ChartError::Empty("no evaluation is in"))
+            },
+        ),
+    ] {
+        match svg {
+            Ok(svg) => {
+                write(&out.join(file), &svg)?;
+                written.push(file);
+            }
+            Err(e) => eprintln!("{file}: not drawn ({e})"),
+        }
+    }
+    write(&out.join("arms.md"), &md)?;
+    print!("{md}");
+    eprintln!(
+        "wrote {} and arms.md into {}",
+        written.join(", "),
+        out.display()
+    );
     Ok(())
 }

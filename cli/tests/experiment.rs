@@ -234,3 +234,54 @@ fn an_override_changes_what_is_run() {
         "the file's own values stay"
     );
 }
+
+/// `evoctf report --experiment EXPORT`: every arm's figures and a table of
+/// the arms from an experiment the service ran (tests/data holds the export
+/// of a 2 × 2 experiment: `mutation.weight_rate` swept, two seeds).
+#[test]
+fn a_report_draws_an_experiments_arms() {
+    let dir = tempfile::tempdir().unwrap();
+    let export = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/experiment-export.json");
+    let out = dir.path().join("report");
+    let (ok, stdout, err) = evoctf(&[
+        "report",
+        "--experiment",
+        export.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    for file in ["arms-best.svg", "arms-mean.svg", "absolute.svg", "fig8.svg"] {
+        let svg = std::fs::read_to_string(out.join(file)).unwrap();
+        assert!(svg.starts_with("<svg"), "{file}");
+    }
+    let best = std::fs::read_to_string(out.join("arms-best.svg")).unwrap();
+    assert!(
+        best.contains("mutation.weight_rate=0.05 (mean of 2 seeds"),
+        "{best}"
+    );
+    let fig8 = std::fs::read_to_string(out.join("fig8.svg")).unwrap();
+    assert!(
+        fig8.contains("Nelson et al. 2003") && fig8.contains("mutation.weight_rate=0.2, unseen")
+    );
+    // Each arm's two runs pooled: 0 / 3 / 3 in fig6 and 0 / 6 / 0 in the
+    // open arena each.
+    let md = std::fs::read_to_string(out.join("arms.md")).unwrap();
+    assert_eq!(stdout, md);
+    assert!(md.contains("| mutation.weight_rate=0.05 | 2 |"), "{md}");
+    assert!(
+        md.contains("| 0 / 6 / 6 | 0.0 % [0.0, 24.2] | 0 / 12 / 0 |"),
+        "{md}"
+    );
+    // Not an export: refused, naming the file.
+    let (ok, _, err) = evoctf(&[
+        "report",
+        "--experiment",
+        "/nonexistent.json",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(!ok && err.contains("/nonexistent.json"), "{err}");
+    let (ok, _, err) = evoctf(&["report", "--out", out.to_str().unwrap()]);
+    assert!(!ok && err.contains("--paper"), "{err}");
+}
