@@ -423,6 +423,7 @@ async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() 
             "/",
             "/runs/{id}",
             "/experiments/{id}",
+            "/compare",
             "/static/dashboard.js"
         ]
     );
@@ -1038,4 +1039,46 @@ async fn an_experiment_a_crash_left_incomplete_is_completed_at_start() {
         .unwrap();
     let names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
     assert_eq!(names, ["half/seed-1", "half/seed-2", "half/seed-3"]);
+}
+
+/// `/compare?runs=…`: two to six runs, their configurations' differences
+/// named key by key and their curves drawn together.
+#[tokio::test]
+async fn runs_are_compared_key_by_key() {
+    let (app, _dir) = app(None).await;
+    for body in [
+        r#"{"name": "a", "population": 4, "generations": 2}"#,
+        r#"{"name": "b", "population": 6, "generations": 2, "game": {"placement": "home"}}"#,
+        r#"{"name": "c", "population": 4, "generations": 2}"#,
+    ] {
+        let (status, v) = call(&app, "POST", "/api/runs", Some(body)).await;
+        assert_eq!(status, StatusCode::CREATED, "{v}");
+    }
+    let (status, _, page) = raw(&app, "/compare?runs=1,2").await;
+    assert_eq!(status, StatusCode::OK, "{page}");
+    for row in [
+        "<tr><td><code>population</code></td><td><code>4</code></td><td><code>6</code></td></tr>",
+        "<tr><td><code>game.placement</code></td><td><code>&quot;anywhere&quot;</code></td><td><code>&quot;home&quot;</code></td></tr>",
+    ] {
+        assert!(page.contains(row), "{row}: {page}");
+    }
+    assert!(
+        !page.contains("<code>generations</code>"),
+        "the same in both: {page}"
+    );
+    let (_, _, same) = raw(&app, "/compare?runs=1,3").await;
+    assert!(same.contains("Nowhere but their names"), "{same}");
+    for bad in [
+        "/compare?runs=1",
+        "/compare?runs=1,1",
+        "/compare?runs=1,x",
+        "/compare?runs=1,2,3,4,5,6,7",
+        "/compare",
+        "/compare?runs=1,2&colour=red",
+    ] {
+        let (status, _, body) = raw(&app, bad).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{bad}: {body}");
+    }
+    let (status, _, _) = raw(&app, "/compare?runs=1,9").await;
+    assert_eq!(status, StatusCode::NOT_FOUND);
 }

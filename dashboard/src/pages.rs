@@ -157,11 +157,13 @@ pub fn index_html(runs: &[RunCard], tag: Option<&str>, experiments: &[Experiment
         @if let Some(tag) = tag {
             p #filter { "Runs tagged " span.tag { (tag) } " · " a href="/" { "all runs" } }
         }
+        p { button #compare disabled { "compare the runs ticked" } " (two to six)" }
         table #runs data-tag=[tag] {
-            thead { tr { th { "run" } th { "name" } th { "tags" } th { "status" } th { "progress" } th { "speed" } th {} } }
+            thead { tr { th {} th { "run" } th { "name" } th { "tags" } th { "status" } th { "progress" } th { "speed" } th {} } }
             tbody {
                 @for r in runs {
                     tr data-run=(r.id) {
+                        td { input.pick type="checkbox" value=(r.id); }
                         td { a href={ "/runs/" (r.id) } { (r.id) } }
                         td { (r.name) }
                         td.tags { (tag_links(&r.tags)) }
@@ -342,6 +344,52 @@ pub fn experiment_html(
         script { (PreEscaped(format!("initExperiment({id});"))) }
     };
     page(&format!("evoctf — experiment {} ({})", e.id, e.name), body)
+}
+
+/// `/compare?runs=…`: two to six runs side by side: their Fig. 5 curves and
+/// absolute fitness overlaid, and the keys of their configurations that
+/// differ (`diff`: a key and its value in each run, in the runs' order).
+pub fn compare_html(
+    runs: &[(i64, String)],
+    diff: &[(String, Vec<String>)],
+    best_svg: Option<&str>,
+    mean_svg: Option<&str>,
+    absolute_svg: Option<&str>,
+) -> String {
+    let chart = |svg: Option<&str>, what: &str| -> Markup {
+        match svg {
+            Some(svg) => html! { (PreEscaped(svg)) },
+            None => html! { p { "No " (what) " yet." } },
+        }
+    };
+    let body = html! {
+        p { a href="/" { "← all runs" } }
+        h1 { "Runs compared" }
+        p {
+            @for (id, name) in runs {
+                a href={ "/runs/" (id) } { "run " (id) } ": " (name) "; "
+            }
+        }
+        h2 { "Where their configurations differ" }
+        @if diff.is_empty() {
+            p #diff { "Nowhere but their names: the same configuration." }
+        } @else {
+            table #diff {
+                tr { th { "key" } @for (id, _) in runs { th { "run " (id) } } }
+                @for (key, values) in diff {
+                    tr { td { code { (key) } } @for v in values { td { code { (v) } } } }
+                }
+            }
+        }
+        h2 { "Fitness (Fig. 5)" }
+        div.grid {
+            div #best { (chart(best_svg, "generation")) }
+            div #mean { (chart(mean_svg, "generation")) }
+        }
+        h2 { "Absolute fitness" }
+        div #absolute { (chart(absolute_svg, "measurement")) }
+    };
+    page("evoctf — runs compared", body)
 }
 
 /// A rollback of a run, as the run page lists it: a quarantined worker's

@@ -148,15 +148,17 @@ pub fn arms_svg(
                     colour.stroke_width(2),
                 ))
                 .map_err(drawing)?
-                .label(format!(
-                    "{} (mean of {} seeds; band: their spread)",
-                    if arm.label.is_empty() {
+                .label({
+                    let label = if arm.label.is_empty() {
                         "all runs"
                     } else {
                         &arm.label
-                    },
-                    arm.seeds.len()
-                ))
+                    };
+                    match arm.seeds.len() {
+                        1 => label.to_string(),
+                        n => format!("{label} (mean of {n} seeds; band: their spread)"),
+                    }
+                })
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
                 });

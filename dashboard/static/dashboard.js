@@ -46,8 +46,9 @@ async function refreshRuns() {
     const tr = document.createElement("tr");
     tr.dataset.run = r.id;
     const pct = Math.round((100 * r.generations_done) / r.generations);
+    const ticked = picked.has(r.id) ? " checked" : "";
     tr.innerHTML =
-      `<td><a href="/runs/${r.id}">${r.id}</a></td><td>${escapeHtml(r.name)}</td><td class="tags">${tagLinks(r.tags)}</td>` +
+      `<td><input class="pick" type="checkbox" value="${r.id}"${ticked}></td><td><a href="/runs/${r.id}">${r.id}</a></td><td>${escapeHtml(r.name)}</td><td class="tags">${tagLinks(r.tags)}</td>` +
       `<td class="status ${r.status}">${r.status}</td>` +
       `<td><progress max="${r.generations}" value="${r.generations_done}"></progress> ${r.generations_done}/${r.generations} (${pct}%)</td>` +
       `<td class="rate" data-run="${r.id}"></td><td></td>`;
@@ -86,7 +87,20 @@ function rate(run) {
   return s.length > 1 ? ((s.length - 1) * 1000) / (now - s[0]) : null;
 }
 
+// Runs ticked for comparison (kept across the table's refreshes).
+const picked = new Set();
+
 function initRuns() {
+  const compare = document.getElementById("compare");
+  const table = document.getElementById("runs");
+  const sync = () => { compare.disabled = picked.size < 2 || picked.size > 6; };
+  table.addEventListener("change", (e) => {
+    if (!e.target.classList.contains("pick")) return;
+    const id = Number(e.target.value);
+    if (e.target.checked) picked.add(id); else picked.delete(id);
+    sync();
+  });
+  compare.onclick = () => { window.location.href = `/compare?runs=${Array.from(picked).sort((a, b) => a - b).join(",")}`; };
   refreshRuns().catch((e) => say(e.message, true));
   const form = document.getElementById("create");
   form.onsubmit = async (e) => {

@@ -57,6 +57,7 @@ pub fn router(state: AppState) -> Router {
     api.route("/", get(pages::index))
         .route("/runs/{id}", get(pages::run))
         .route("/experiments/{id}", get(pages::experiment))
+        .route("/compare", get(pages::compare))
         .route("/static/dashboard.js", get(pages::script))
         .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
         .layer(axum::Extension(Arc::new(document)))

@@ -177,6 +177,124 @@ pub(super) async fn experiment(
     )))
 }
 
+/// `/compare?runs=1,2,3`: two to six runs.
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct CompareQuery {
+    runs: String,
+}
+
+/// Most runs a comparison shows.
+const MAX_COMPARED: usize = 6;
+
+pub(super) async fn compare(
+    State(s): State<AppState>,
+    ApiQuery(q): ApiQuery<CompareQuery>,
+) -> Result<Html<String>, ApiError> {
+    use dashboard::results::{AbsoluteSeries, ArmSeries};
+    let mut ids = Vec::new();
+    for part in q.runs.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let id = super::parse_id(part, "run")
+            .map_err(|_| ApiError::invalid("runs", &format!("{part:?} is not a run id")))?;
+        if !ids.contains(&id) {
+            ids.push(id);
+        }
+    }
+    if ids.len() < 2 || ids.len() > MAX_COMPARED {
+        return Err(ApiError::invalid(
+            "runs",
+            &format!("compare 2 to {MAX_COMPARED} runs, found {}", ids.len()),
+        ));
+    }
+    let mut runs = Vec::with_capacity(ids.len());
+    for id in ids {
+        let id = crate::game::RunId::new(id);
+        let run = s
+            .coordinator
+            .run(id)
+            .await?
+            .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
+        runs.push(run);
+    }
+    // Every key of each configuration (as created) with its value, dotted.
+    fn flatten(
+        prefix: &str,
+        v: &serde_json::Value,
+        out: &mut std::collections::BTreeMap<String, String>,
+    ) {
+        match v {
+            serde_json::Value::Object(map) => {
+                for (k, v) in map {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    flatten(&key, v, out);
+                }
+            }
+            other => {
+                out.insert(prefix.to_string(), other.to_string());
+            }
+        }
+    }
+    let flat: Vec<std::collections::BTreeMap<String, String>> = runs
+        .iter()
+        .map(|r| {
+            let mut out = Default::default();
+            flatten(
+                "",
+                &serde_json::to_value(r.created_config()).unwrap_or_default(),
+                &mut out,
+            );
+            out.remove("name");
+            out
+        })
+        .collect();
+    let keys: std::collections::BTreeSet<&String> = flat.iter().flat_map(|f| f.keys()).collect();
+    let diff: Vec<(String, Vec<String>)> = keys
+        .into_iter()
+        .filter_map(|k| {
+            let values: Vec<String> = flat
+                .iter()
+                .map(|f| f.get(k).cloned().unwrap_or_else(|| "–".into()))
+                .collect();
+            values
+                .iter()
+                .any(|v| *v != values[0])
+                .then(|| (k.clone(), values))
+        })
+        .collect();
+    let mut series = Vec::new();
+    let mut absolute = Vec::new();
+    for r in &runs {
+        let label = format!("run {}: {}", r.id, r.name);
+        series.push(ArmSeries {
+            label: label.clone(),
+            seeds: vec![points(&s, r.id).await?],
+        });
+        absolute.push(AbsoluteSeries {
+            label,
+            seeds: vec![absolute_points(&s, r.id).await?],
+        });
+    }
+    let best =
+        dashboard::results::arms_svg(&series, "Best fitness per generation", |p| p.best, false)
+            .ok();
+    let mean =
+        dashboard::results::arms_svg(&series, "Mean fitness per generation", |p| p.mean, false)
+            .ok();
+    let absolute = dashboard::results::absolute_recipes_svg(&absolute).ok();
+    let names: Vec<(i64, String)> = runs.iter().map(|r| (r.id.get(), r.name.clone())).collect();
+    Ok(Html(dashboard::pages::compare_html(
+        &names,
+        &diff,
+        best.as_deref(),
+        mean.as_deref(),
+        absolute.as_deref(),
+    )))
+}
+
 /// An experiment as the pages list it, from its runs.
 fn experiment_line(
     e: &crate::service::read::ExperimentRow,
