@@ -40,14 +40,6 @@ return [done, points, wins, network, document.getElementById('status').textConte
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 #[ignore = "needs Debian's chromium and chromium-driver; CI runs it with --ignored"]
 async fn the_run_page_draws_the_charts_and_updates_live() {
-    let (chromium, driver) = (
-        Path::new("/usr/bin/chromium"),
-        Path::new("/usr/bin/chromedriver"),
-    );
-    assert!(
-        chromium.exists() && driver.exists(),
-        "the browser test cannot run: /usr/bin/chromium or /usr/bin/chromedriver is missing (apt-get install chromium chromium-driver; .ci/run does)"
-    );
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("run.toml");
     std::fs::write(&config, CONFIG).unwrap();
@@ -66,44 +58,7 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
             &log,
         )
     });
-    let driver_port = free_port();
-    let mut chromedriver = Proc {
-        child: std::process::Command::new(driver)
-            .arg(format!("--port={driver_port}"))
-            .stdout(std::process::Stdio::null())
-            .stderr(std::process::Stdio::null())
-            .spawn()
-            .expect("chromedriver starts"),
-        name: "chromedriver".into(),
-    };
-    let profile = dir.path().join("profile");
-    let caps: serde_json::Map<String, serde_json::Value> = serde_json::from_value(serde_json::json!({
-        "goog:chromeOptions": {
-            "binary": chromium,
-            "args": [
-                "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                "--disable-background-networking", "--disable-component-update", "--disable-sync",
-                "--window-size=1400,2300", format!("--user-data-dir={}", profile.display()),
-            ]
-        }
-    }))
-    .unwrap();
-    let url = format!("http://127.0.0.1:{driver_port}");
-    let start = Instant::now();
-    let client = loop {
-        let mut builder = fantoccini::ClientBuilder::new(
-            hyper_util::client::legacy::connect::HttpConnector::new(),
-        );
-        builder.capabilities(caps.clone());
-        match builder.connect(&url).await {
-            Ok(c) => break c,
-            Err(e) if start.elapsed() < Duration::from_secs(30) => {
-                let _ = e;
-                tokio::time::sleep(Duration::from_millis(200)).await;
-            }
-            Err(e) => panic!("cannot start a WebDriver session: {e}"),
-        }
-    };
+    let (mut chromedriver, client) = browser(dir.path()).await;
 
     // Let a few generations finish, then open the page.
     tokio::task::block_in_place(|| {
@@ -239,10 +194,12 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
     );
 
     let png = client.screenshot().await.unwrap();
-    let out = std::env::var_os("EVOCTF_SCREENSHOT").map_or_else(
-        || Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard-run.png"),
-        std::path::PathBuf::from,
-    );
+    let out = std::env::var_os("EVOCTF_SCREENSHOT_DIR")
+        .map_or_else(
+            || Path::new(env!("CARGO_TARGET_TMPDIR")).to_path_buf(),
+            std::path::PathBuf::from,
+        )
+        .join("dashboard-run.png");
     std::fs::write(&out, &png).unwrap();
     eprintln!("screenshot: {}", out.display());
     assert!(png.len() > 10_000, "a real screenshot");
@@ -331,6 +288,59 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
     chromedriver.kill();
 }
 
+/// Chromedriver and a WebDriver session of headless Chromium, its profile
+/// in `dir`.
+async fn browser(dir: &Path) -> (Proc, fantoccini::Client) {
+    let (chromium, driver) = (
+        Path::new("/usr/bin/chromium"),
+        Path::new("/usr/bin/chromedriver"),
+    );
+    assert!(
+        chromium.exists() && driver.exists(),
+        "the browser test cannot run: /usr/bin/chromium or /usr/bin/chromedriver is missing (apt-get install chromium chromium-driver; .ci/run does)"
+    );
+    let driver_port = free_port();
+    let chromedriver = Proc {
+        child: std::process::Command::new(driver)
+            .arg(format!("--port={driver_port}"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .expect("chromedriver starts"),
+        name: "chromedriver".into(),
+    };
+    let profile = dir.join("profile");
+    let caps: serde_json::Map<String, serde_json::Value> = serde_json::from_value(serde_json::json!({
+        "goog:chromeOptions": {
+            "binary": chromium,
+            "args": [
+                "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                "--window-size=1400,2300", format!("--user-data-dir={}", profile.display()),
+            ]
+        }
+    }))
+    .unwrap();
+    let url = format!("http://127.0.0.1:{driver_port}");
+    let start = Instant::now();
+    let client = loop {
+        let mut builder = fantoccini::ClientBuilder::new(
+            hyper_util::client::legacy::connect::HttpConnector::new(),
+        );
+        builder.capabilities(caps.clone());
+        match builder.connect(&url).await {
+            Ok(c) => break c,
+            Err(e) if start.elapsed() < Duration::from_secs(30) => {
+                let _ = e;
+                tokio::time::sleep(Duration::from_millis(200)).await;
+            }
+            Err(e) => panic!("cannot start a WebDriver session: {e}"),
+        }
+    };
+
+    (chromedriver, client)
+}
+
 /// What the page's message line says.
 async fn message(client: &fantoccini::Client) -> String {
     client
@@ -340,4 +350,188 @@ async fn message(client: &fantoccini::Client) -> String {
         .text()
         .await
         .unwrap()
+}
+
+/// An experiment of two arms × two seeds in the browser: its page overlays
+/// the arms' curves (a band and a mean line an arm) and draws Fig. 8 with
+/// the §V-C evaluations; two runs ticked on the runs page are compared
+/// key by key; a tag given on a run's page filters the runs page. The
+/// screenshots are kept (`EVOCTF_SCREENSHOT_DIR`, default the target's
+/// temporary directory) as CI artefacts.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+#[ignore = "needs Debian's chromium and chromium-driver; CI runs it with --ignored"]
+async fn an_experiment_is_watched_compared_and_filtered_in_the_browser() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sweep.toml");
+    std::fs::write(
+        &file,
+        "name = \"sweep\"\nseeds = [1, 2]\nunseen = [\"open\"]\ngames = 6\n\
+         [config]\npopulation = 4\ngenerations = 4\n[config.game]\nmax_ticks = 120\n\
+         [config.absolute_fitness]\nevery = 2\ngames = 4\n\
+         [sweep]\n\"mutation.weight_rate\" = [0.05, 0.2]\n",
+    )
+    .unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("coordinator.log");
+    let _coordinator = tokio::task::block_in_place(|| {
+        start_coordinator(
+            &dir.path().join("e.db"),
+            &ports,
+            &[
+                "--experiment",
+                file.to_str().unwrap(),
+                "--local-workers",
+                "2",
+            ],
+            &log,
+        )
+    });
+    let (mut chromedriver, client) = browser(dir.path()).await;
+    let shots = std::env::var_os("EVOCTF_SCREENSHOT_DIR").map_or_else(
+        || Path::new(env!("CARGO_TARGET_TMPDIR")).to_path_buf(),
+        std::path::PathBuf::from,
+    );
+    // Every run evaluated.
+    tokio::task::block_in_place(|| {
+        wait_for(Duration::from_secs(180), || {
+            let e = json(ports.http, "/api/experiments/1/export.json");
+            let runs: Vec<serde_json::Value> = e["arms"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .flat_map(|a| a["runs"].as_array().cloned().unwrap_or_default())
+                .collect();
+            runs.len() == 4
+                && runs
+                    .iter()
+                    .all(|r| r["evaluation"].as_array().is_some_and(|v| v.len() == 2))
+        })
+    });
+    let base = format!("http://127.0.0.1:{}", ports.http);
+    client.goto(&format!("{base}/experiments/1")).await.unwrap();
+    let page = client
+        .execute(
+            r#"const count = (q) => document.querySelectorAll(q).length;
+               const text = (id) => document.getElementById(id).textContent;
+               return [count('#arms tr') - 1, count('#best svg polygon'), count('#best svg polyline'),
+                       text('best'), text('fig8'), text('finished')];"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    let get = |i: usize| page[i].clone();
+    assert_eq!(get(0), 2, "a row an arm: {page}");
+    assert!(get(1).as_u64().unwrap_or(0) >= 2, "a band an arm: {page}");
+    assert!(
+        get(2).as_u64().unwrap_or(0) >= 2,
+        "a mean line an arm: {page}"
+    );
+    let legend = get(3).as_str().unwrap_or_default().to_string();
+    assert!(
+        legend.contains("mutation.weight_rate=0.05 (mean of 2 seeds")
+            && legend.contains("mutation.weight_rate=0.2 (mean of 2 seeds"),
+        "{legend}"
+    );
+    let fig8 = get(4).as_str().unwrap_or_default().to_string();
+    assert!(
+        fig8.contains("Nelson et al. 2003") && fig8.contains("mutation.weight_rate=0.2, unseen"),
+        "{fig8}"
+    );
+    assert_eq!(get(5), "4");
+    let png = client.screenshot().await.unwrap();
+    assert!(png.len() > 10_000, "a real screenshot");
+    std::fs::write(shots.join("dashboard-experiment.png"), &png).unwrap();
+
+    // A tag given on a run's page: the run page shows it, and its link
+    // opens the runs page filtered by it.
+    client.goto(&format!("{base}/runs/3")).await.unwrap();
+    client
+        .execute(
+            r#"document.getElementById('tags-input').value = 'picked, sweep';
+               document.getElementById('note-input').value = 'The **best** arm.';
+               document.getElementById('annotate-form').requestSubmit();
+               return 0;"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    let tag = client
+        .wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(fantoccini::Locator::Css(
+            r#"#tags a.tag[href="/?tag=picked"]"#,
+        ))
+        .await
+        .expect("the run page shows the tag after saving");
+    let note = client
+        .find(fantoccini::Locator::Css("#note strong"))
+        .await
+        .expect("the note is rendered")
+        .text()
+        .await
+        .unwrap();
+    assert_eq!(note, "best");
+    tag.click().await.unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    loop {
+        let rows = client
+            .execute(
+                r#"return [...document.querySelectorAll('#runs tbody tr')].map((r) => Number(r.dataset.run));"#,
+                vec![],
+            )
+            .await
+            .unwrap();
+        if rows == serde_json::json!([3]) {
+            break;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "the runs page filtered by the tag shows {rows}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+
+    // Two runs ticked on the runs page, compared.
+    client.goto(&format!("{base}/")).await.unwrap();
+    client
+        .wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(fantoccini::Locator::Css(r#"tr[data-run="2"] input.pick"#))
+        .await
+        .unwrap();
+    client
+        .execute(
+            r#"for (const id of [1, 3]) document.querySelector(`tr[data-run="${id}"] input.pick`).click();
+               document.getElementById('compare').click();
+               return 0;"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    let diff = client
+        .wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(fantoccini::Locator::Css("table#diff"))
+        .await
+        .expect("the comparison names where the runs differ")
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        diff.contains("mutation.weight_rate") && diff.contains("0.05") && diff.contains("0.2"),
+        "{diff}"
+    );
+    assert!(!diff.contains("population"), "the same in both: {diff}");
+    assert!(
+        client
+            .current_url()
+            .await
+            .unwrap()
+            .as_str()
+            .ends_with("/compare?runs=1,3")
+    );
+    let png = client.screenshot().await.unwrap();
+    std::fs::write(shots.join("dashboard-compare.png"), &png).unwrap();
+    client.close().await.unwrap();
+    chromedriver.kill();
 }

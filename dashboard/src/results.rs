@@ -230,7 +230,10 @@ pub fn absolute_recipes_svg(recipes: &[AbsoluteSeries]) -> Result<String, ChartE
             chart
                 .draw_series(LineSeries::new(mean, colour.stroke_width(3)))
                 .map_err(drawing)?
-                .label(format!("{} (mean of {} seeds)", r.label, r.seeds.len()))
+                .label(match r.seeds.len() {
+                    1 => r.label.clone(),
+                    n => format!("{} (mean of {n} seeds)", r.label),
+                })
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))
                 });
