@@ -1072,12 +1072,13 @@ fn an_extended_run_ends_as_one_planned_that_long() {
     assert_same_as_run(ports.http, 1, &reference);
     // A finished run is extended, not shortened; a planned length is
     // checked as a created one.
-    for (body, want) in [
-        (r#"{"generations": 7}"#, "more than the 7 planned"),
-        (r#"{"generations": 0}"#, "generations"),
+    for (body, code_wanted, want) in [
+        (r#"{"generations": 7}"#, 409, "not shortened"),
+        (r#"{"generations": 0}"#, 409, "not shortened"),
+        (r#"{"generations": 2000000}"#, 400, "generations"),
     ] {
         let (code, text) = http(ports.http, "PATCH", "/api/runs/1", Some(body)).unwrap();
-        assert_eq!(code, 400, "{text}");
+        assert_eq!(code, code_wanted, "{text}");
         assert!(text.contains(want), "{text}");
     }
 }

@@ -271,6 +271,25 @@ async fn dashboard_pages_charts_exports_and_metrics() {
         csv,
         "generation,best,mean,poorest,wins,positive,threshold,champion,duration_ms\n"
     );
+    // The charts seen smoothed and over a range of generations; a view
+    // out of bounds is refused, naming what.
+    let (status, kind, svg) =
+        raw(&app, "/api/runs/1/charts/fitness.svg?smooth=5&from=0&to=40").await;
+    assert_eq!((status, kind.as_str()), (StatusCode::OK, "image/svg+xml"));
+    assert!(svg.contains("moving average of 5"), "{svg}");
+    let (status, _, svg) = raw(&app, "/api/runs/1/charts/wins.svg?smooth=3").await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(svg.contains("moving average of 3"), "{svg}");
+    for (uri, names) in [
+        ("/api/runs/1/charts/fitness.svg?smooth=0", "smooth"),
+        ("/api/runs/1/charts/wins.svg?smooth=1001", "smooth"),
+        ("/api/runs/1/charts/fitness.svg?to=2000000", "to"),
+        ("/api/runs/1/charts/fitness.svg?zoom=2", "zoom"),
+    ] {
+        let (status, _, body) = raw(&app, uri).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{uri}: {body}");
+        assert!(body.contains(names), "{uri}: {body}");
+    }
     let (status, _, js) = raw(&app, "/static/dashboard.js").await;
     assert_eq!(status, StatusCode::OK);
     assert!(js.contains("EventSource"));
@@ -796,13 +815,24 @@ async fn runs_are_tagged_noted_and_filtered() {
         (r#"{"tags": ["a\nb"]}"#, "tags[0]"),
         (r#"{"tags": "one"}"#, "tags"),
         (r#"{"colour": "red"}"#, "colour"),
-        (r#"{"generations": 2}"#, "generations"),
         (r#"{"generations": 2000000}"#, "generations"),
     ] {
         let (status, v) = call(&app, "PATCH", "/api/runs/1", Some(body)).await;
         assert_eq!(status, StatusCode::BAD_REQUEST, "{body}: {v}");
         assert!(error(&v).1.contains(names), "{body}: {v}");
     }
+    // Not longer than planned: the run's state refuses it (409).
+    let (status, v) = call(&app, "PATCH", "/api/runs/1", Some(r#"{"generations": 2}"#)).await;
+    assert_eq!(status, StatusCode::CONFLICT, "{v}");
+    assert!(error(&v).1.contains("not shortened"), "{v}");
+    let (status, v) = call(
+        &app,
+        "GET",
+        &format!("/api/runs?tag={}", "t".repeat(65)),
+        None,
+    )
+    .await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "{v}");
     let long = format!(r#"{{"note": "{}"}}"#, "x".repeat(64 * 1024 + 1));
     let (status, v) = call(&app, "PATCH", "/api/runs/1", Some(&long)).await;
     assert_eq!(status, StatusCode::BAD_REQUEST, "{v}");

@@ -209,6 +209,206 @@ pub(crate) fn draw_wins<DB: DrawingBackend>(
     legend(&mut chart, SeriesLabelPosition::UpperLeft)
 }
 
+/// How a run's charts are looked at: a moving average over `smooth`
+/// generations (1: none), with the raw values faint behind it, and the
+/// generations `from..=to` only (each end open when `None`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct View {
+    pub smooth: u32,
+    pub from: Option<u32>,
+    pub to: Option<u32>,
+}
+
+impl Default for View {
+    fn default() -> View {
+        View {
+            smooth: 1,
+            from: None,
+            to: None,
+        }
+    }
+}
+
+impl View {
+    /// The generations in view, and their moving averages (each point the
+    /// mean of itself and the `smooth - 1` before it, as far as there are
+    /// any in view).
+    fn apply(&self, points: &[GenerationPoint]) -> (Vec<GenerationPoint>, Vec<SmoothPoint>) {
+        let shown: Vec<GenerationPoint> = points
+            .iter()
+            .filter(|p| {
+                self.from.is_none_or(|f| p.generation >= f)
+                    && self.to.is_none_or(|t| p.generation <= t)
+            })
+            .cloned()
+            .collect();
+        let k = self.smooth.max(1) as usize;
+        let smooth = (0..shown.len())
+            .map(|i| {
+                let window = &shown[i.saturating_sub(k - 1)..=i];
+                let n = window.len() as f64;
+                let mean = |f: fn(&GenerationPoint) -> f64| window.iter().map(f).sum::<f64>() / n;
+                SmoothPoint {
+                    generation: shown[i].generation,
+                    best: mean(|p| p.best),
+                    mean: mean(|p| p.mean),
+                    poorest: mean(|p| p.poorest),
+                    wins: mean(|p| f64::from(p.wins)),
+                    positive: mean(|p| f64::from(p.positive)),
+                }
+            })
+            .collect();
+        (shown, smooth)
+    }
+
+    /// The generation axis of what is in view.
+    fn axis(&self, shown: &[GenerationPoint]) -> std::ops::Range<u32> {
+        let first = self.from.unwrap_or(0);
+        let last = shown.iter().map(|p| p.generation).max().unwrap_or(first);
+        first..last.max(first + 1)
+    }
+}
+
+/// Which averaged statistic a line shows.
+type Averaged = fn(&SmoothPoint) -> f64;
+
+/// A generation's statistics averaged over a window.
+#[derive(Debug, Clone, Copy)]
+struct SmoothPoint {
+    generation: u32,
+    best: f64,
+    mean: f64,
+    poorest: f64,
+    wins: f64,
+    positive: f64,
+}
+
+/// Fig. 5 top as [`fitness_svg`], seen through `view`.
+pub fn fitness_svg_in(points: &[GenerationPoint], view: View) -> Result<String, ChartError> {
+    if view.smooth <= 1 && view.from.is_none() && view.to.is_none() {
+        return fitness_svg(points);
+    }
+    let (shown, smooth) = view.apply(points);
+    render(|svg| {
+        let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let caption = smoothed_caption("Fitness per generation", view.smooth);
+        let mut chart = framed(
+            &root,
+            &caption,
+            view.axis(&shown),
+            fitness_range(shown.iter()),
+            "fitness",
+        )?;
+        let series: [(&str, RGBColor, Value, Averaged); 3] = [
+            ("best", RGBColor(192, 57, 43), |p| p.best, |p| p.best),
+            ("mean", RGBColor(41, 128, 185), |p| p.mean, |p| p.mean),
+            (
+                "poorest",
+                RGBColor(127, 140, 141),
+                |p| p.poorest,
+                |p| p.poorest,
+            ),
+        ];
+        for (name, colour, raw, averaged) in series {
+            if view.smooth > 1 {
+                chart
+                    .draw_series(LineSeries::new(
+                        shown.iter().map(|p| (p.generation, raw(p))),
+                        colour.mix(0.2).stroke_width(1),
+                    ))
+                    .map_err(|e| e.to_string())?;
+            }
+            chart
+                .draw_series(LineSeries::new(
+                    smooth.iter().map(|p| (p.generation, averaged(p))),
+                    colour.stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                });
+        }
+        legend(&mut chart, SeriesLabelPosition::LowerRight)?;
+        root.present().map_err(|e| e.to_string())
+    })
+}
+
+/// Fig. 5 bottom as [`wins_svg`], seen through `view`.
+pub fn wins_svg_in(
+    points: &[GenerationPoint],
+    population: usize,
+    view: View,
+) -> Result<String, ChartError> {
+    if view.smooth <= 1 && view.from.is_none() && view.to.is_none() {
+        return wins_svg(points, population);
+    }
+    let (shown, smooth) = view.apply(points);
+    let top = f64::from(wins_top(shown.iter(), population));
+    let half = (population / 2) as f64;
+    render(|svg| {
+        let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let caption = smoothed_caption("Wins per generation", view.smooth);
+        let axis = view.axis(&shown);
+        let (start, end) = (axis.start, axis.end);
+        let mut chart = framed(&root, &caption, axis, 0.0..top, "count")?;
+        let series: [(&str, RGBColor, Value, Averaged); 2] = [
+            (
+                "games won",
+                RGBColor(192, 57, 43),
+                |p| f64::from(p.wins),
+                |p| p.wins,
+            ),
+            (
+                "positive fitness",
+                RGBColor(39, 174, 96),
+                |p| f64::from(p.positive),
+                |p| p.positive,
+            ),
+        ];
+        for (name, colour, raw, averaged) in series {
+            if view.smooth > 1 {
+                chart
+                    .draw_series(LineSeries::new(
+                        shown.iter().map(|p| (p.generation, raw(p))),
+                        colour.mix(0.2).stroke_width(1),
+                    ))
+                    .map_err(|e| e.to_string())?;
+            }
+            chart
+                .draw_series(LineSeries::new(
+                    smooth.iter().map(|p| (p.generation, averaged(p))),
+                    colour.stroke_width(2),
+                ))
+                .map_err(|e| e.to_string())?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+                });
+        }
+        chart
+            .draw_series(LineSeries::new(
+                [(start, half), (end, half)],
+                BLACK.stroke_width(1),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(format!("P/2 = {half}"))
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 12, y)], BLACK.stroke_width(1)));
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
+        root.present().map_err(|e| e.to_string())
+    })
+}
+
+fn smoothed_caption(caption: &str, smooth: u32) -> String {
+    if smooth > 1 {
+        format!("{caption} (moving average of {smooth})")
+    } else {
+        caption.to_string()
+    }
+}
+
 /// Best, mean and poorest fitness per generation (Fig. 5, top).
 pub fn fitness_svg(points: &[GenerationPoint]) -> Result<String, ChartError> {
     render(|svg| {
@@ -308,4 +508,52 @@ pub fn absolute_svg(points: &[AbsolutePoint], generations: u32) -> Result<String
         legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         root.present().map_err(|e| e.to_string())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn point(generation: u32, best: f64, wins: u32) -> GenerationPoint {
+        GenerationPoint {
+            generation,
+            best,
+            mean: best / 2.0,
+            poorest: -best,
+            wins,
+            positive: wins,
+        }
+    }
+
+    #[test]
+    fn a_view_averages_over_its_window_within_its_generations() {
+        let points: Vec<GenerationPoint> = (0..10).map(|g| point(g, f64::from(g), g)).collect();
+        let view = View {
+            smooth: 3,
+            from: Some(2),
+            to: Some(6),
+        };
+        let (shown, smooth) = view.apply(&points);
+        assert_eq!(
+            shown.iter().map(|p| p.generation).collect::<Vec<_>>(),
+            [2, 3, 4, 5, 6]
+        );
+        // Trailing means over what is in view: (2), (2+3)/2, (2+3+4)/3, ...
+        let best: Vec<f64> = smooth.iter().map(|p| p.best).collect();
+        assert_eq!(best, [2.0, 2.5, 3.0, 4.0, 5.0]);
+        assert_eq!(smooth[4].wins, 5.0);
+        assert_eq!(view.axis(&shown), 2..6);
+        // No smoothing, no range: the plain chart, byte for byte.
+        assert_eq!(
+            fitness_svg_in(&points, View::default()).unwrap(),
+            fitness_svg(&points).unwrap()
+        );
+        let smoothed = fitness_svg_in(&points, view).unwrap();
+        assert!(smoothed.contains("moving average of 3"), "{smoothed}");
+        let wins = wins_svg_in(&points, 10, view).unwrap();
+        assert!(
+            wins.contains("moving average of 3") && wins.contains("P/2 = 5"),
+            "{wins}"
+        );
+    }
 }

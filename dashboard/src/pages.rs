@@ -465,6 +465,13 @@ pub fn run_html(
                 }
             }
         }
+        p #view {
+            label { "smoothing " input #smooth type="range" min="1" max="101" step="2" value="1" style="width: 10rem"; }
+            " " span #smooth-value { "off" }
+            " · generations " input #from type="number" min="0" placeholder="first";
+            " to " input #to type="number" min="0" placeholder="last";
+            " " span #readout {}
+        }
         div.grid {
             div #fitness { (PreEscaped(fitness_svg)) }
             div #wins { (PreEscaped(wins_svg)) }

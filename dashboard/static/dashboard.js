@@ -134,11 +134,56 @@ function initRuns() {
 
 // --- a run's page --------------------------------------------------------
 
+// How the charts are looked at: the smoothing and the generations shown
+// (the page's controls), as the charts' query.
+function chartQuery() {
+  const q = new URLSearchParams();
+  const smooth = Number(document.getElementById("smooth").value);
+  if (smooth > 1) q.set("smooth", smooth);
+  for (const end of ["from", "to"]) {
+    const v = document.getElementById(end).value;
+    if (v !== "") q.set(end, v);
+  }
+  const s = q.toString();
+  return s ? "?" + s : "";
+}
+
+// Every finished generation's statistics, for the hover readout (read once,
+// then kept up from the events).
+const history = [];
+async function loadHistory(id) {
+  let next = `/api/runs/${id}/generations?limit=10000`;
+  history.length = 0;
+  while (next) {
+    const page = await api("GET", next);
+    history.push(...page.items);
+    next = page.next;
+  }
+}
+
+// The generation under the pointer on a chart: its plot spans x 50..630 of
+// the chart's 640, from the first generation shown to the last.
+function readout(e) {
+  const svg = e.currentTarget.querySelector("svg");
+  if (!svg || history.length === 0) return;
+  const box = svg.getBoundingClientRect();
+  const x = ((e.clientX - box.left) * 640) / box.width;
+  const from = Number(document.getElementById("from").value || 0);
+  const lastShown = Number(document.getElementById("to").value || history[history.length - 1].generation);
+  const to = Math.max(from + 1, Math.min(lastShown, history[history.length - 1].generation));
+  const g = Math.round(from + ((x - 50) / 580) * (to - from));
+  const h = history.find((p) => p.generation === g);
+  document.getElementById("readout").textContent = h
+    ? `generation ${g}: best ${h.best.toFixed(3)}, mean ${h.mean.toFixed(3)}, poorest ${h.poorest.toFixed(3)}, ${h.wins} won, ${h.positive} positive`
+    : "";
+}
+
 async function refreshRun(id) {
+  const view = chartQuery();
   const [run, fitness, wins] = await Promise.all([
     api("GET", `/api/runs/${id}`),
-    fetch(`/api/runs/${id}/charts/fitness.svg`).then((r) => r.text()),
-    fetch(`/api/runs/${id}/charts/wins.svg`).then((r) => r.text()),
+    fetch(`/api/runs/${id}/charts/fitness.svg${view}`).then((r) => r.text()),
+    fetch(`/api/runs/${id}/charts/wins.svg${view}`).then((r) => r.text()),
   ]);
   document.getElementById("status").textContent = run.status;
   document.getElementById("status").className = "status " + run.status;
@@ -280,6 +325,16 @@ async function continueFromChampion(id) {
 
 function initRun(id) {
   initReplay(id);
+  const smooth = document.getElementById("smooth");
+  const redraw = () => {
+    const k = Number(smooth.value);
+    document.getElementById("smooth-value").textContent = k > 1 ? `moving average of ${k}` : "off";
+    refreshRun(id).catch((err) => say(err.message, true));
+  };
+  for (const control of ["smooth", "from", "to"]) document.getElementById(control).onchange = redraw;
+  smooth.oninput = () => { document.getElementById("smooth-value").textContent = Number(smooth.value) > 1 ? `moving average of ${smooth.value}` : "off"; };
+  loadHistory(id).catch(() => {});
+  for (const chart of ["fitness", "wins"]) document.getElementById(chart).onmousemove = readout;
   const annotate = document.getElementById("annotate-form");
   if (annotate) annotate.onsubmit = (e) => {
     e.preventDefault();
@@ -298,6 +353,8 @@ function initRun(id) {
   let replay = null;
   events((e) => {
     if (e.run !== id) return;
+    if (e.type === "generation") history.push(e);
+    if (e.type === "rollback") loadHistory(id).catch(() => {});
     if (!charts) charts = setTimeout(() => { charts = null; refreshRun(id).catch((err) => say(err.message, true)); }, 100);
     if (e.type === "generation" && !champion) champion = setTimeout(() => {
       champion = null;

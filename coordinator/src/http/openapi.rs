@@ -259,7 +259,7 @@ impl IntoParams for RunListParams {
                 ParameterIn::Query,
                 false,
                 "Only runs whose name contains this (case ignored)",
-                text(200),
+                text(super::runs::MAX_QUERY),
             ),
             parameter(
                 "sort",

@@ -28,6 +28,8 @@ pub(super) const MAX_TAG: usize = 64;
 pub(super) const MAX_TAGS: usize = 32;
 /// The longest note, in bytes.
 pub(super) const MAX_NOTE: usize = 64 * 1024;
+/// The longest part of a name the runs list searches for (`q`).
+pub(super) const MAX_QUERY: usize = 200;
 
 /// A run as the API shows it.
 #[derive(Serialize, ToSchema)]
@@ -152,8 +154,21 @@ fn runs_query(pairs: Vec<(String, String)>) -> Result<(RunFilter, Window), ApiEr
                     }
                 })
             }
-            "tag" => filter.tag = Some(value),
-            "q" => filter.name = Some(value),
+            "tag" | "q" => {
+                let most = if key == "tag" { MAX_TAG } else { MAX_QUERY };
+                let chars = value.chars().count();
+                if chars > most {
+                    return Err(ApiError::invalid(
+                        &key,
+                        &format!("at most {most} characters, found {chars}"),
+                    ));
+                }
+                if key == "tag" {
+                    filter.tag = Some(value);
+                } else {
+                    filter.name = Some(value);
+                }
+            }
             "sort" => {
                 filter.oldest_first = match value.as_str() {
                     "newest" => false,
@@ -299,8 +314,10 @@ pub(super) struct RunChange {
     /// A markdown note (replacing the note), at most 64 KiB.
     note: Option<String>,
     /// A longer planned length: the run goes on as if it had been planned
-    /// that long (a finished run runs again). Not for a failed run, nor
-    /// while or after a last generation against `training.final_opponents`.
+    /// that long (a finished run runs again); 409 if it is not longer than
+    /// the planned one, for a failed run, or while or after a last
+    /// generation against `training.final_opponents`.
+    #[schema(minimum = 1, maximum = 1_000_000)]
     generations: Option<u32>,
 }
 

@@ -630,12 +630,9 @@ impl Coordinator {
             )));
         }
         if generations <= planned {
-            return Err(EngineError::invalid(
-                "generations",
-                format!(
-                    "must be more than the {planned} planned (a run is extended, not shortened)"
-                ),
-            ));
+            return Err(EngineError::Conflict(format!(
+                "generations: run {id} is planned {planned} generations long; it can be extended (more than {planned}), not shortened"
+            )));
         }
         let mut config = run.config.clone();
         config.generations = generations;
