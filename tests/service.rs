@@ -1268,3 +1268,99 @@ fn a_run_config_takes_overrides_and_is_compared_with_them() {
         "{stderr}"
     );
 }
+
+/// `POST /api/runs/{id}/fork`: a fork at generation 3 with no change goes
+/// on exactly as its run did (its inherited generations included); one
+/// with a change inherits the history before it and goes its own way; what
+/// would make the population meaningless is refused.
+#[test]
+fn a_fork_goes_on_from_its_generation() {
+    use_release();
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("fork.db");
+    let ports = Ports::new();
+    let log = dir.path().join("fork.log");
+    let _c = start_coordinator(
+        &db,
+        &ports,
+        &["--no-default-run", "--local-workers", "2"],
+        &log,
+    );
+    let body = r#"{"name": "source", "seed": 6, "population": 4, "generations": 6,
+        "absolute_fitness": {"every": 2, "games": 4},
+        "training": {"hall_of_fame": {"size": 2, "every": 1, "opponents": 1}}}"#;
+    let (status, text) = http(ports.http, "POST", "/api/runs", Some(body)).unwrap();
+    assert_eq!(status, 201, "{text}");
+    let finished = |id: u32| json(ports.http, &format!("/api/runs/{id}"))["status"] == "finished";
+    let absolute = |id: u32| -> Vec<serde_json::Value> {
+        json(ports.http, &format!("/api/runs/{id}/absolute"))
+            .as_array()
+            .cloned()
+            .unwrap_or_default()
+    };
+    wait_for(LIMIT, || finished(1) && absolute(1).len() == 3);
+    let fork = |body: &str| http(ports.http, "POST", "/api/runs/1/fork", Some(body)).unwrap();
+    let (status, text) = fork(r#"{"generation": 3}"#);
+    assert_eq!(status, 201, "{text}");
+    let same: serde_json::Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(
+        same["forked_from"],
+        serde_json::json!({"run": 1, "generation": 3})
+    );
+    assert_eq!(
+        same["generations_done"], 3,
+        "the generations before 3 are inherited"
+    );
+    let (status, text) = fork(
+        r#"{"generation": 2, "config": {"mutation": {"weight_rate": 0.4}}, "name": "wilder"}"#,
+    );
+    assert_eq!(status, 201, "{text}");
+    wait_for(LIMIT, || {
+        finished(2) && finished(3) && absolute(2).len() == 3
+    });
+    let (source, copy) = (results(ports.http, 1), results(ports.http, 2));
+    assert!(
+        source.0 == copy.0,
+        "a fork without a change is its run again"
+    );
+    let genome = |json: &str| neural::Genome::from_json(json).expect("a champion");
+    assert!(genome(&source.1) == genome(&copy.1));
+    assert_eq!(absolute(1), absolute(2));
+    let wilder = results(ports.http, 3);
+    assert_eq!(wilder.0.len(), 6);
+    assert!(
+        wilder.0[..2] == source.0[..2],
+        "the history before generation 2 is inherited"
+    );
+    assert_eq!(
+        json(ports.http, "/api/runs/3")["config"]["mutation"]["weight_rate"],
+        0.4
+    );
+    for (body, code, names) in [
+        (
+            r#"{"generation": 2, "config": {"population": 6}}"#,
+            400,
+            "population",
+        ),
+        (
+            r#"{"generation": 2, "config": {"game": {"sensor_sectors": 10}}}"#,
+            400,
+            "game.sensor_sectors",
+        ),
+        (r#"{"generation": 6}"#, 400, "generations"),
+        (
+            r#"{"generation": 6, "config": {"generations": 10}}"#,
+            409,
+            "no population of generation 6",
+        ),
+        (
+            r#"{"generation": 1, "config": {"populaton": 4}}"#,
+            400,
+            "populaton",
+        ),
+    ] {
+        let (status, text) = fork(body);
+        assert_eq!(status, code, "{body}: {text}");
+        assert!(text.contains(names), "{body}: {text}");
+    }
+}

@@ -28,6 +28,8 @@ pub struct RunCard {
     pub tags: Vec<String>,
     /// The user's note, markdown.
     pub note: String,
+    /// The run and generation it was forked from.
+    pub forked_from: Option<(i64, u32)>,
 }
 
 /// A note's markdown as HTML, without raw HTML: HTML in the note is shown
@@ -444,6 +446,9 @@ pub fn run_html(
                 button type="submit" { "save" }
             }
         }
+        @if let Some((from, g)) = run.forked_from {
+            p #fork { "Forked from " a href={ "/runs/" (from) } { "run " (from) } " at generation " (g) ": generations 0–" (g.saturating_sub(1)) " are that run's, inherited." }
+        }
         p #game { "Game: " (run.game) "." }
         @if run.training.is_empty() {
             p #training { "Training: the paper's cycle (one opponent per individual, two reciprocal games)." }
@@ -533,6 +538,7 @@ mod tests {
             training,
             tags: vec!["sweep <1>".into()],
             note: String::new(),
+            forked_from: Some((2, 40)),
         }
     }
 
@@ -578,6 +584,10 @@ mod tests {
             "{page}"
         );
         let running = run_html(&card(Vec::new()), "", "", "", None, &[]);
+        assert!(
+            running.contains(r#"Forked from <a href="/runs/2">run 2</a> at generation 40: generations 0–39 are that run's, inherited."#),
+            "{running}"
+        );
         assert!(
             running.contains(r#"<button id="toggle">pause</button>"#),
             "{running}"

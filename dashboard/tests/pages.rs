@@ -24,6 +24,7 @@ fn card(name: &str, training: Vec<(String, String)>) -> RunCard {
         training,
         tags: vec!["sweep".into(), "home start".into()],
         note: "Seed 3 of the **home** sweep.".into(),
+        forked_from: None,
     }
 }
 

@@ -41,7 +41,7 @@ macro_rules! outcome_columns {
 /// The columns of a `runs` row as `runs::RunRecord` reads them.
 macro_rules! run_columns {
     () => {
-        "id, name, config, status, generations_done, error, tags, note, extended_to, experiment_id, arm, created_at, updated_at"
+        "id, name, config, status, generations_done, error, tags, note, extended_to, experiment_id, arm, forked_from, forked_at, created_at, updated_at"
     };
 }
 

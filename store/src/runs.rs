@@ -55,6 +55,9 @@ pub struct RunRow {
     /// The experiment it is a run of, with its arm (`key=value,…`; empty
     /// without a sweep).
     pub experiment: Option<(ExperimentId, String)>,
+    /// The run and generation it was forked from (its history before that
+    /// generation is that run's, inherited).
+    pub forked_from: Option<(RunId, u32)>,
     pub created_at: String,
     pub updated_at: String,
 }
@@ -131,6 +134,8 @@ pub(crate) struct RunRecord {
     extended_to: Option<i64>,
     experiment_id: Option<ExperimentId>,
     arm: Option<String>,
+    forked_from: Option<RunId>,
+    forked_at: Option<i64>,
     created_at: String,
     updated_at: String,
 }
@@ -158,6 +163,10 @@ impl TryFrom<RunRecord> for RunRow {
             tags: decode("run tags", &r.tags)?,
             note: r.note,
             experiment: r.experiment_id.map(|e| (e, r.arm.unwrap_or_default())),
+            forked_from: match (r.forked_from, r.forked_at) {
+                (Some(run), Some(g)) => Some((run, int("runs.forked_at", g)?)),
+                _ => None,
+            },
             created_at: r.created_at,
             updated_at: r.updated_at,
         })
@@ -264,6 +273,52 @@ impl Store {
         )
         .fetch_all(&self.pool)
         .await?)
+    }
+
+    /// Creates a fork of run `source` at `generation`: a run of `config`
+    /// whose generations before `generation` (statistics, champions,
+    /// absolute fitness) are copied from the source, and whose generation
+    /// `generation` is the source's population of it with `games` to play.
+    /// One transaction.
+    pub async fn fork_run(
+        &self,
+        source: RunId,
+        generation: u32,
+        config: &RunConfig,
+        games: &[GameRow],
+    ) -> Result<RunId> {
+        let mut tx = self.write().await?;
+        let id: RunId = sqlx::query_scalar(
+            "INSERT INTO runs (name, config, status, generations_done, forked_from, forked_at)
+             VALUES (?, ?, 'running', ?, ?, ?) RETURNING id",
+        )
+        .bind(&config.name)
+        .bind(encode("run configuration", config)?)
+        .bind(generation)
+        .bind(source)
+        .bind(generation)
+        .fetch_one(&mut *tx)
+        .await?;
+        for sql in [
+            "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at)
+             SELECT ?1, generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at
+             FROM generations WHERE run_id = ?2 AND generation < ?3",
+            "INSERT INTO absolute_fitness (run_id, generation, games, wins, losses, draws, win_rate, ci_low, ci_high)
+             SELECT ?1, generation, games, wins, losses, draws, win_rate, ci_low, ci_high
+             FROM absolute_fitness WHERE run_id = ?2 AND generation < ?3",
+            "INSERT INTO population (run_id, generation, slot, genome, fitness)
+             SELECT ?1, generation, slot, genome, NULL FROM population WHERE run_id = ?2 AND generation = ?3",
+        ] {
+            sqlx::query(sql)
+                .bind(id)
+                .bind(source)
+                .bind(generation)
+                .execute(&mut *tx)
+                .await?;
+        }
+        insert_games(&mut tx, id, generation, games).await?;
+        tx.commit().await?;
+        Ok(id)
     }
 
     /// Sets a run's tags and note (each when given). `false` if there is

@@ -72,6 +72,7 @@ pub fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(runs::list, runs::create))
         .routes(routes!(runs::get, runs::delete, runs::patch))
         .routes(routes!(runs::pause))
+        .routes(routes!(runs::fork))
         .routes(routes!(runs::resume))
         .routes(routes!(runs::generations))
         .routes(routes!(runs::generations_csv))

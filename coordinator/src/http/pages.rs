@@ -20,6 +20,7 @@ fn card(r: &RunRow) -> RunCard {
         training: r.config.training_summary(),
         tags: r.tags.clone(),
         note: r.note.clone(),
+        forked_from: r.forked_from.map(|(run, g)| (run.get(), g)),
     }
 }
 

@@ -48,11 +48,21 @@ pub(super) struct RunView {
     /// The `generations` the run was created with, when an extension
     /// raised it (`generations` is the length it now runs to).
     extended_from: Option<u32>,
+    /// The run and generation it was forked from: its generations before
+    /// that one are that run's, inherited.
+    forked_from: Option<ForkedFrom>,
     created_at: String,
     updated_at: String,
     /// The configuration as the run was created.
     #[schema(value_type = RunConfigSchema)]
     config: RunConfig,
+}
+
+/// Where a fork came from.
+#[derive(Serialize, ToSchema)]
+pub(super) struct ForkedFrom {
+    run: i64,
+    generation: u32,
 }
 
 /// The stored status, or `waiting_for_storage` for a running run while the
@@ -87,6 +97,10 @@ fn view(r: RunRow, storage_full: bool) -> RunView {
         tags: r.tags,
         note: r.note,
         extended_from: r.extended_from,
+        forked_from: r.forked_from.map(|(run, generation)| ForkedFrom {
+            run: run.get(),
+            generation,
+        }),
         created_at: r.created_at,
         updated_at: r.updated_at,
         config,
@@ -398,6 +412,93 @@ fn checked_tags(tags: Vec<String>) -> Result<Vec<String>, ApiError> {
         ));
     }
     Ok(kept)
+}
+
+/// What `POST /api/runs/{id}/fork` asks for.
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub(super) struct ForkRequest {
+    /// The generation whose population the fork starts from.
+    #[schema(minimum = 0, maximum = 1_000_000)]
+    generation: u32,
+    /// Changes to the run's configuration (merged into it, table by
+    /// table): training, mutation, fitness, worlds, placement, engine,
+    /// `max_ticks`, the length...; not the population size, sensor sectors
+    /// or team size.
+    #[schema(value_type = Object)]
+    config: Option<Value>,
+    /// Its name (default: the run's, marked as a fork).
+    name: Option<String>,
+}
+
+/// Fork a run
+///
+/// A new run from one generation of this one: that generation's
+/// population, its hall of fame and its ancestor, with this run's history
+/// before it inherited, going on under the configuration with the changes
+/// given.
+#[utoipa::path(
+    post,
+    operation_id = "runs_fork",
+    path = "/api/runs/{id}/fork",
+    tag = "runs",
+    security(("token" = [])),
+    params(RunIdParam),
+    request_body(content = ForkRequest, content_type = "application/json"),
+    responses(
+        (status = 201, description = "the fork", body = RunView),
+        ChangeErrors,
+    )
+)]
+pub(super) async fn fork(
+    State(s): State<AppState>,
+    _: Authorized,
+    RunPath(run): RunPath,
+    body: Result<Json<ForkRequest>, JsonRejection>,
+) -> Result<(StatusCode, Json<RunView>), ApiError> {
+    let Json(request) = body.map_err(|e| ApiError::Invalid(e.body_text()))?;
+    fn merge(into: &mut Value, changes: Value) {
+        match (into, changes) {
+            (Value::Object(a), Value::Object(b)) => {
+                for (k, v) in b {
+                    merge(a.entry(k).or_insert(Value::Null), v);
+                }
+            }
+            (slot, v) => *slot = v,
+        }
+    }
+    let mut doc = serde_json::to_value(&run.config).unwrap_or(Value::Null);
+    if let Some(changes) = request.config {
+        if !changes.is_object() {
+            return Err(ApiError::invalid(
+                "config",
+                "expected a JSON object of changes",
+            ));
+        }
+        merge(&mut doc, changes);
+    }
+    let name = request.name.unwrap_or_else(|| {
+        format!(
+            "{} (fork of run {} at generation {})",
+            run.name, run.id, request.generation
+        )
+    });
+    doc["name"] = Value::String(name);
+    let config = run_config(doc)?;
+    let id = s
+        .coordinator
+        .fork_run(run.id, request.generation, config)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {}", run.id)))?;
+    let fork = s
+        .coordinator
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
+    Ok((
+        StatusCode::CREATED,
+        Json(view(fork, s.coordinator.storage_full())),
+    ))
 }
 
 /// Pause a run (409 if the run is finished or failed)

@@ -596,6 +596,100 @@ impl Coordinator {
         Ok(Some(status))
     }
 
+    /// Forks run `source` at `generation` into a new run of `config` (the
+    /// source's configuration with the caller's changes): it starts from
+    /// that generation's population, its hall of fame and its ancestor,
+    /// with the source's history before it as its own, and goes on under
+    /// its configuration. What would make the population meaningless is
+    /// refused with the reason: another population size, sensor sectors
+    /// or team size, or a generation the source has no population of.
+    /// `None` if there is no such run.
+    pub async fn fork_run(
+        &self,
+        source: RunId,
+        generation: u32,
+        config: RunConfig,
+    ) -> Result<Option<RunId>> {
+        let Some(run) = self.store.run(source).await? else {
+            return Ok(None);
+        };
+        config
+            .validate()
+            .map_err(|e| EngineError::invalid(e.field, e.reason))?;
+        let was = &run.config;
+        for (field, from, to) in [
+            ("population", was.population, config.population),
+            (
+                "game.sensor_sectors",
+                was.game.sensor_sectors,
+                config.game.sensor_sectors,
+            ),
+            (
+                "game.robots_per_team",
+                was.game.robots_per_team,
+                config.game.robots_per_team,
+            ),
+        ] {
+            if from != to {
+                return Err(EngineError::invalid(
+                    field,
+                    format!(
+                        "a fork keeps it ({from} in run {source}): its population is made for it"
+                    ),
+                ));
+            }
+        }
+        if generation >= config.generations {
+            return Err(EngineError::invalid(
+                "generations",
+                format!(
+                    "a fork at generation {generation} must plan more than {generation} generations"
+                ),
+            ));
+        }
+        let population: Vec<Member> = self
+            .store
+            .population(source, generation)
+            .await?
+            .into_iter()
+            .map(|(hash, genome)| Member::new(hash, genome))
+            .collect();
+        if population.is_empty() {
+            return Err(EngineError::Conflict(format!(
+                "run {source} has no population of generation {generation} (it has {} generations done)",
+                run.generations_done
+            )));
+        }
+        let mut hall = Vec::new();
+        for h in cycle::hall_generations(&config, generation) {
+            hall.push((h, self.champion_of(source, h).await?));
+        }
+        let ancestor = match generation.checked_sub(1) {
+            Some(previous) => Some(self.champion_of(source, previous).await?),
+            None => None,
+        };
+        let mut current = Generation {
+            planned: cycle::tournament(&config, generation, hall.len()),
+            population,
+            hall,
+            games: Vec::new(),
+            ancestor,
+        };
+        current.games = self.number_games(&current);
+        let id = self
+            .store
+            .fork_run(source, generation, &config, &current.games)
+            .await
+            .doing(|| format!("forking run {source} at generation {generation}"))?;
+        self.activate(id, &config, generation, Some(false), current)?;
+        tracing::info!(run = %id, from = %source, generation, name = %config.name, "run forked");
+        let _ = self.events.send(Event::Run {
+            run: id,
+            status: RunStatus::Running,
+        });
+        Ok(Some(id))
+    }
+
     /// Sets a run's tags and note (each when given). `None` if there is no
     /// such run.
     pub async fn annotate_run(
