@@ -491,6 +491,39 @@ async fn an_experiment_is_watched_compared_and_filtered_in_the_browser() {
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 
+    // A run forked from its page: the fork opens, says where it came from,
+    // and its inherited generations are there at once.
+    client.goto(&format!("{base}/runs/1")).await.unwrap();
+    client
+        .execute(
+            r#"document.getElementById('fork-generation').value = '2';
+               document.getElementById('fork-config').value = '{"generations": 6}';
+               document.getElementById('fork-form').requestSubmit();
+               return 0;"#,
+            vec![],
+        )
+        .await
+        .unwrap();
+    let forked = client
+        .wait()
+        .at_most(Duration::from_secs(20))
+        .for_element(fantoccini::Locator::Id("fork"))
+        .await
+        .expect("the fork's page says where it came from")
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        forked.contains("Forked from run 1 at generation 2"),
+        "{forked}"
+    );
+    let url = client.current_url().await.unwrap();
+    let fork_id: u32 = url.path().trim_start_matches("/runs/").parse().unwrap();
+    let inherited = tokio::task::block_in_place(|| {
+        items(ports.http, &format!("/api/runs/{fork_id}/generations"))
+    });
+    assert!(inherited.len() >= 2, "{inherited:?}");
+
     // Two runs ticked on the runs page, compared.
     client.goto(&format!("{base}/")).await.unwrap();
     client

@@ -436,6 +436,14 @@ pub fn run_html(
         }
         p #tags { "Tags: " (tag_links(&run.tags)) }
         div #note { (PreEscaped(note_html(&run.note))) }
+        details #fork-run {
+            summary { "fork this run" }
+            form #fork-form {
+                label { "from generation " input #fork-generation name="generation" type="number" min="0" value=(run.generations_done.saturating_sub(1)); }
+                label { "changes to the configuration (JSON) " input #fork-config name="config" style="width: 30rem" placeholder=r#"{"mutation": {"weight_rate": 0.05}}"#; }
+                button type="submit" { "fork" }
+            }
+        }
         details #annotate {
             summary { "edit tags and note" }
             form #annotate-form {

@@ -335,6 +335,19 @@ function initRun(id) {
   smooth.oninput = () => { document.getElementById("smooth-value").textContent = Number(smooth.value) > 1 ? `moving average of ${smooth.value}` : "off"; };
   loadHistory(id).catch(() => {});
   for (const chart of ["fitness", "wins"]) document.getElementById(chart).onmousemove = readout;
+  const fork = document.getElementById("fork-form");
+  if (fork) fork.onsubmit = (e) => {
+    e.preventDefault();
+    const body = { generation: Number(document.getElementById("fork-generation").value) };
+    const changes = document.getElementById("fork-config").value.trim();
+    try {
+      if (changes !== "") body.config = JSON.parse(changes);
+    } catch (err) {
+      say(`the changes are not JSON: ${err.message}`, true);
+      return;
+    }
+    api("POST", `/api/runs/${id}/fork`, body).then((run) => { window.location.href = `/runs/${run.id}`; }, (err) => say(err.message, true));
+  };
   const annotate = document.getElementById("annotate-form");
   if (annotate) annotate.onsubmit = (e) => {
     e.preventDefault();
