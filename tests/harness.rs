@@ -202,6 +202,31 @@ pub fn start_coordinator(db: &Path, ports: &Ports, extra: &[&str], log: &Path) -
     p
 }
 
+/// Runs the coordinator on `db` with `args` (on loopback ports of the
+/// system's choosing, no local workers), which must refuse to start; what
+/// it said on stderr.
+pub fn coordinator_refuses(db: &Path, args: &[&str]) -> String {
+    let out = Command::new(bin_dir().join("coordinator"))
+        .args(["--db", &db.display().to_string()])
+        .args(args)
+        .args([
+            "--http",
+            "127.0.0.1:0",
+            "--grpc",
+            "127.0.0.1:0",
+            "--local-workers",
+            "0",
+        ])
+        .output()
+        .expect("the coordinator runs");
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert!(
+        !out.status.success(),
+        "the coordinator started with {args:?}: {stderr}"
+    );
+    stderr
+}
+
 pub fn start_worker(ports: &Ports, extra: &[&str], log: &Path) -> Proc {
     let mut args = vec!["--coordinator".to_string(), ports.grpc_url()];
     args.extend(extra.iter().map(|s| s.to_string()));

@@ -464,25 +464,7 @@ fn the_service_and_an_in_process_run_agree() {
         TRAINING.replace("placement = \"home\"", "placement = \"anywhere\""),
     )
     .unwrap();
-    let refused = std::process::Command::new(bin_dir().join("coordinator"))
-        .args([
-            "--db",
-            db.to_str().unwrap(),
-            "--run-config",
-            other.to_str().unwrap(),
-        ])
-        .args([
-            "--http",
-            "127.0.0.1:0",
-            "--grpc",
-            "127.0.0.1:0",
-            "--local-workers",
-            "0",
-        ])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&refused.stderr);
-    assert!(!refused.status.success(), "{stderr}");
+    let stderr = coordinator_refuses(&db, &["--run-config", other.to_str().unwrap()]);
     assert!(
         stderr.contains("game.placement: \"home\" stored, \"anywhere\" in the file"),
         "{stderr}"
@@ -991,7 +973,6 @@ fn a_result_acknowledged_survives_a_kill_right_after_the_ack() {
 /// with the coordinator killed the moment the extension was answered.
 #[test]
 fn an_extended_run_ends_as_one_planned_that_long() {
-    use_release();
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("extend.db");
     let ports = Ports::new();
@@ -1001,7 +982,7 @@ fn an_extended_run_ends_as_one_planned_that_long() {
     let config = |generations: u32| {
         serde_json::json!({
             "name": format!("planned {generations}"), "seed": 5, "population": 4,
-            "generations": generations, "replays_every": 2,
+            "generations": generations, "replays_every": 2, "game": {"max_ticks": 150},
             "absolute_fitness": {"every": 2, "games": 4},
             "training": {"hall_of_fame": {"size": 2, "every": 1, "opponents": 1}},
         })
@@ -1091,7 +1072,6 @@ fn an_extended_run_ends_as_one_planned_that_long() {
 /// new; a file asking for it otherwise is refused.
 #[test]
 fn an_experiment_from_a_file_evaluates_its_champions_as_in_process() {
-    use_release();
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("experiment.db");
     let file = dir.path().join("tiny.toml");
@@ -1176,25 +1156,7 @@ fn an_experiment_from_a_file_evaluates_its_champions_as_in_process() {
     // The same name asked for otherwise: refused, naming what differs.
     let other = dir.path().join("other.toml");
     std::fs::write(&other, text.replace("games = 10", "games = 20")).unwrap();
-    let refused = std::process::Command::new(bin_dir().join("coordinator"))
-        .args([
-            "--db",
-            db.to_str().unwrap(),
-            "--experiment",
-            other.to_str().unwrap(),
-        ])
-        .args([
-            "--http",
-            "127.0.0.1:0",
-            "--grpc",
-            "127.0.0.1:0",
-            "--local-workers",
-            "0",
-        ])
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&refused.stderr);
-    assert!(!refused.status.success(), "{stderr}");
+    let stderr = coordinator_refuses(&db, &["--experiment", other.to_str().unwrap()]);
     assert!(
         stderr.contains("asked for otherwise (games differ)"),
         "{stderr}"
@@ -1238,23 +1200,7 @@ fn a_run_config_takes_overrides_and_is_compared_with_them() {
         (&serde_json::json!(6), &serde_json::json!("home"))
     );
     drop(c);
-    let start = |args: &[&str]| {
-        let out = std::process::Command::new(bin_dir().join("coordinator"))
-            .args(["--db", db.to_str().unwrap()])
-            .args(args)
-            .args([
-                "--http",
-                "127.0.0.1:0",
-                "--grpc",
-                "127.0.0.1:0",
-                "--local-workers",
-                "0",
-            ])
-            .output()
-            .unwrap();
-        assert!(!out.status.success());
-        String::from_utf8_lossy(&out.stderr).to_string()
-    };
+    let start = |args: &[&str]| coordinator_refuses(&db, args);
     let stderr = start(&["--run-config", path]);
     assert!(
         stderr.contains("population: 6 stored, 4 in the file"),
@@ -1275,7 +1221,6 @@ fn a_run_config_takes_overrides_and_is_compared_with_them() {
 /// would make the population meaningless is refused.
 #[test]
 fn a_fork_goes_on_from_its_generation() {
-    use_release();
     let dir = tempfile::tempdir().unwrap();
     let db = dir.path().join("fork.db");
     let ports = Ports::new();
@@ -1286,7 +1231,7 @@ fn a_fork_goes_on_from_its_generation() {
         &["--no-default-run", "--local-workers", "2"],
         &log,
     );
-    let body = r#"{"name": "source", "seed": 6, "population": 4, "generations": 6,
+    let body = r#"{"name": "source", "seed": 6, "population": 4, "generations": 6, "game": {"max_ticks": 150},
         "absolute_fitness": {"every": 2, "games": 4},
         "training": {"hall_of_fame": {"size": 2, "every": 1, "opponents": 1}}}"#;
     let (status, text) = http(ports.http, "POST", "/api/runs", Some(body)).unwrap();

@@ -310,26 +310,7 @@ pub fn fitness_svg_in(points: &[GenerationPoint], view: View) -> Result<String, 
                 |p| p.poorest,
             ),
         ];
-        for (name, colour, raw, averaged) in series {
-            if view.smooth > 1 {
-                chart
-                    .draw_series(LineSeries::new(
-                        shown.iter().map(|p| (p.generation, raw(p))),
-                        colour.mix(0.2).stroke_width(1),
-                    ))
-                    .map_err(|e| e.to_string())?;
-            }
-            chart
-                .draw_series(LineSeries::new(
-                    smooth.iter().map(|p| (p.generation, averaged(p))),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| e.to_string())?
-                .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
-        }
+        draw_smoothed(&mut chart, &series, &shown, &smooth, view.smooth)?;
         legend(&mut chart, SeriesLabelPosition::LowerRight)?;
         root.present().map_err(|e| e.to_string())
     })
@@ -368,26 +349,7 @@ pub fn wins_svg_in(
                 |p| p.positive,
             ),
         ];
-        for (name, colour, raw, averaged) in series {
-            if view.smooth > 1 {
-                chart
-                    .draw_series(LineSeries::new(
-                        shown.iter().map(|p| (p.generation, raw(p))),
-                        colour.mix(0.2).stroke_width(1),
-                    ))
-                    .map_err(|e| e.to_string())?;
-            }
-            chart
-                .draw_series(LineSeries::new(
-                    smooth.iter().map(|p| (p.generation, averaged(p))),
-                    colour.stroke_width(2),
-                ))
-                .map_err(|e| e.to_string())?
-                .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
-                });
-        }
+        draw_smoothed(&mut chart, &series, &shown, &smooth, view.smooth)?;
         chart
             .draw_series(LineSeries::new(
                 [(start, half), (end, half)],
@@ -399,6 +361,43 @@ pub fn wins_svg_in(
         legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         root.present().map_err(|e| e.to_string())
     })
+}
+
+/// Lines of `series` through the points in view: each its moving average,
+/// and with smoothing its raw values faint behind.
+fn draw_smoothed<DB: DrawingBackend>(
+    chart: &mut Chart<
+        '_,
+        DB,
+        plotters::coord::types::RangedCoordu32,
+        plotters::coord::types::RangedCoordf64,
+    >,
+    series: &[(&str, RGBColor, Value, Averaged)],
+    shown: &[GenerationPoint],
+    smooth: &[SmoothPoint],
+    window: u32,
+) -> Result<(), String> {
+    for &(name, colour, raw, averaged) in series {
+        if window > 1 {
+            chart
+                .draw_series(LineSeries::new(
+                    shown.iter().map(|p| (p.generation, raw(p))),
+                    colour.mix(0.2).stroke_width(1),
+                ))
+                .map_err(|e| e.to_string())?;
+        }
+        chart
+            .draw_series(LineSeries::new(
+                smooth.iter().map(|p| (p.generation, averaged(p))),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| e.to_string())?
+            .label(name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(2))
+            });
+    }
+    Ok(())
 }
 
 fn smoothed_caption(caption: &str, smooth: u32) -> String {
