@@ -7,6 +7,9 @@ CREATE TABLE experiments (
     id         INTEGER PRIMARY KEY AUTOINCREMENT,
     name       TEXT NOT NULL UNIQUE,
     spec       TEXT NOT NULL,
+    -- 1 once every run it plans was created: a run deleted afterwards is
+    -- not created again.
+    complete   INTEGER NOT NULL DEFAULT 0 CHECK (complete IN (0, 1)),
     created_at TEXT NOT NULL DEFAULT (strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
 );
 ALTER TABLE runs ADD COLUMN experiment_id INTEGER REFERENCES experiments (id);

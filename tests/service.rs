@@ -1055,7 +1055,7 @@ fn an_extended_run_ends_as_one_planned_that_long() {
     // checked as a created one.
     for (body, code_wanted, want) in [
         (r#"{"generations": 7}"#, 409, "not shortened"),
-        (r#"{"generations": 0}"#, 409, "not shortened"),
+        (r#"{"generations": 0}"#, 400, "generations"),
         (r#"{"generations": 2000000}"#, 400, "generations"),
     ] {
         let (code, text) = http(ports.http, "PATCH", "/api/runs/1", Some(body)).unwrap();

@@ -821,8 +821,15 @@ async fn runs_are_tagged_noted_and_filtered() {
         assert_eq!(status, StatusCode::BAD_REQUEST, "{body}: {v}");
         assert!(error(&v).1.contains(names), "{body}: {v}");
     }
-    // Not longer than planned: the run's state refuses it (409).
-    let (status, v) = call(&app, "PATCH", "/api/runs/1", Some(r#"{"generations": 2}"#)).await;
+    // Not longer than planned: the run's state refuses it (409), and the
+    // tags asked for with it are not set either.
+    let (status, v) = call(
+        &app,
+        "PATCH",
+        "/api/runs/1",
+        Some(r#"{"generations": 2, "tags": ["kept-out"]}"#),
+    )
+    .await;
     assert_eq!(status, StatusCode::CONFLICT, "{v}");
     assert!(error(&v).1.contains("not shortened"), "{v}");
     let (status, v) = call(
@@ -1069,6 +1076,21 @@ async fn an_experiment_a_crash_left_incomplete_is_completed_at_start() {
         .unwrap();
     let names: Vec<&str> = runs.iter().map(|r| r.name.as_str()).collect();
     assert_eq!(names, ["half/seed-1", "half/seed-2", "half/seed-3"]);
+    // Complete now: a run deleted from it is not made again at a start.
+    let one = runs[0].id;
+    coordinator.set_paused(one, true).await.unwrap();
+    coordinator.delete_run(one).await.unwrap().unwrap();
+    coordinator.close_store().await;
+    drop(coordinator);
+    let store = Store::open(&db).await.unwrap();
+    let coordinator = Coordinator::load(store, Duration::from_secs(30))
+        .await
+        .unwrap();
+    let runs = coordinator
+        .experiment_runs(coordinator::game::ExperimentId::new(1))
+        .await
+        .unwrap();
+    assert_eq!(runs.len(), 2, "the deleted run stays deleted");
 }
 
 /// `/compare?runs=…`: two to six runs, their configurations' differences

@@ -455,7 +455,12 @@ pub fn run_html(
             }
         }
         @if let Some((from, g)) = run.forked_from {
-            p #fork { "Forked from " a href={ "/runs/" (from) } { "run " (from) } " at generation " (g) ": generations 0–" (g.saturating_sub(1)) " are that run's, inherited." }
+            p #fork {
+                "Forked from " a href={ "/runs/" (from) } { "run " (from) } " at generation " (g)
+                @if g == 1 { ": generation 0 is that run's, inherited." }
+                @else if g > 1 { ": generations 0–" (g - 1) " are that run's, inherited." }
+                @else { " (its population at the start)." }
+            }
         }
         p #game { "Game: " (run.game) "." }
         @if run.training.is_empty() {

@@ -18,6 +18,8 @@ pub const MAX_RUNS: usize = 1000;
 pub const MAX_NAME: usize = 120;
 /// Evaluation games per world, at most.
 pub const MAX_GAMES: u32 = 100_000;
+/// Unseen worlds an experiment may name.
+pub const MAX_UNSEEN: usize = 16;
 
 /// What an experiment is, as it is written (`POST /api/experiments`, or
 /// `coordinator --experiment FILE.toml`) and stored.
@@ -219,6 +221,12 @@ impl ExperimentSpec {
                 ),
             ));
         }
+        if self.unseen.len() > MAX_UNSEEN {
+            return Err(config_error(
+                "unseen",
+                format!("{} worlds; at most {MAX_UNSEEN}", self.unseen.len()),
+            ));
+        }
         let unseen = self.unseen_worlds()?;
         let mut runs = Vec::with_capacity(planned);
         for (label, settings) in &arms {
@@ -415,6 +423,10 @@ mod tests {
             (
                 r#"{"name": "a", "seeds": [1], "unseen": ["open", "fig6"]}"#,
                 "unseen[1]",
+            ),
+            (
+                r#"{"name": "a", "seeds": [1], "unseen": ["open","open","open","open","open","open","open","open","open","open","open","open","open","open","open","open","open"]}"#,
+                "unseen",
             ),
         ] {
             assert_eq!(field(json), want, "{json}");

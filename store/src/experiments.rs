@@ -13,6 +13,9 @@ pub struct ExperimentRow {
     /// Its runs (stored so far: an experiment's runs are created one by
     /// one after it).
     pub runs: u64,
+    /// Whether every run it plans was created (then a run deleted since is
+    /// not created again).
+    pub complete: bool,
 }
 
 #[derive(sqlx::FromRow)]
@@ -22,6 +25,7 @@ struct ExperimentRecord {
     spec: String,
     created_at: String,
     runs: i64,
+    complete: bool,
 }
 
 impl TryFrom<ExperimentRecord> for ExperimentRow {
@@ -34,13 +38,14 @@ impl TryFrom<ExperimentRecord> for ExperimentRow {
             spec: decode("experiment spec", &r.spec)?,
             created_at: r.created_at,
             runs: r.runs.max(0) as u64,
+            complete: r.complete,
         })
     }
 }
 
 macro_rules! experiment_select {
     () => {
-        "SELECT e.id, e.name, e.spec, e.created_at,
+        "SELECT e.id, e.name, e.spec, e.created_at, e.complete,
                 (SELECT COUNT(*) FROM runs r WHERE r.experiment_id = e.id) AS runs
          FROM experiments e"
     };
@@ -57,6 +62,15 @@ impl Store {
                 .fetch_one(&self.pool)
                 .await?,
         )
+    }
+
+    /// Marks an experiment complete: every run it plans was created.
+    pub async fn mark_experiment_complete(&self, id: ExperimentId) -> Result<()> {
+        sqlx::query("UPDATE experiments SET complete = 1 WHERE id = ?")
+            .bind(id)
+            .execute(&self.pool)
+            .await?;
+        Ok(())
     }
 
     pub async fn experiment(&self, id: ExperimentId) -> Result<Option<ExperimentRow>> {

@@ -28,6 +28,11 @@ pub struct Discarded {
     /// When closed generations held some of them, where the run went back
     /// to (`dispatch::referee::rollback` decides).
     pub rollback: Option<Rollback>,
+    /// Forks (and their forks) that inherited a generation the rollback
+    /// plays again: their history rested on the worker's word, and they
+    /// are failed (a fork has no games of its inherited generations to
+    /// play again).
+    pub failed_forks: Vec<RunId>,
 }
 
 impl Store {
@@ -138,6 +143,7 @@ impl Store {
         } in runs
         {
             let rollback = dispatch::referee::rollback(first, done);
+            let mut failed_forks = Vec::new();
             if let Some(Rollback { from, to }) = rollback {
                 for sql in [
                     // The tournaments after generation `first`, and every
@@ -174,6 +180,21 @@ impl Store {
                         .execute(&mut *tx)
                         .await?;
                 }
+                failed_forks = sqlx::query_scalar(
+                    "WITH RECURSIVE f (id) AS (
+                         SELECT id FROM runs WHERE forked_from = ?1 AND forked_at > ?2
+                         UNION SELECT r.id FROM runs r JOIN f ON r.forked_from = f.id)
+                     UPDATE runs SET status = 'failed',
+                         error = 'its inherited history rested on the results of a quarantined worker (run '
+                             || ?1 || ' went back to generation ' || ?2 || '); fork it again',
+                         updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+                     WHERE id IN (SELECT id FROM f) AND status <> 'failed'
+                     RETURNING id",
+                )
+                .bind(run)
+                .bind(to)
+                .fetch_all(&mut *tx)
+                .await?;
                 sqlx::query(
                     "INSERT INTO rollbacks (run_id, from_generation, to_generation, worker, reason)
                      VALUES (?, ?, ?, ?, ?)",
@@ -203,6 +224,7 @@ impl Store {
                 run,
                 results,
                 rollback,
+                failed_forks,
             });
         }
         sqlx::query(concat!(

@@ -245,7 +245,7 @@ pub(super) async fn compare(
             let mut out = Default::default();
             flatten(
                 "",
-                &serde_json::to_value(r.created_config()).unwrap_or_default(),
+                &serde_json::to_value(&r.config).unwrap_or_default(),
                 &mut out,
             );
             out.remove("name");

@@ -367,15 +367,16 @@ pub(super) async fn patch(
         ));
     }
     let missing = || ApiError::NotFound(format!("no run {id}"));
-    if tags.is_some() || change.note.is_some() {
-        s.coordinator
-            .annotate_run(id, tags.as_deref(), change.note.as_deref())
-            .await?
-            .ok_or_else(missing)?;
-    }
+    // The extension first: the change it may refuse leaves nothing changed.
     if let Some(generations) = change.generations {
         s.coordinator
             .extend_run(id, generations)
+            .await?
+            .ok_or_else(missing)?;
+    }
+    if tags.is_some() || change.note.is_some() {
+        s.coordinator
+            .annotate_run(id, tags.as_deref(), change.note.as_deref())
             .await?
             .ok_or_else(missing)?;
     }

@@ -37,7 +37,7 @@ impl Coordinator {
             .await
             .doing(|| format!("storing experiment {:?}", spec.name))?;
         tracing::info!(experiment = %id, name = %spec.name, runs = planned.len(), "experiment created");
-        let runs = self.complete_experiment(id, &spec).await?;
+        let runs = self.complete_experiment(id, &spec, false).await?;
         Ok((id, runs))
     }
 
@@ -55,7 +55,9 @@ impl Coordinator {
                 Ok((id, runs, true))
             }
             Some(stored) if stored.spec == spec => {
-                let runs = self.complete_experiment(stored.id, &spec).await?;
+                let runs = self
+                    .complete_experiment(stored.id, &spec, stored.complete)
+                    .await?;
                 Ok((stored.id, runs, false))
             }
             Some(stored) => {
@@ -98,12 +100,14 @@ impl Coordinator {
     }
 
     /// Creates the runs of experiment `id` that are not stored yet (all of
-    /// them just after it is created; those a crash left out, at start-up);
-    /// every run of it, in its plan's order.
+    /// them just after it is created; those a crash left out, at start-up),
+    /// unless it is `complete` already (a run deleted since is not made
+    /// again); every run of it there is, in its plan's order.
     pub(super) async fn complete_experiment(
         &self,
         id: ExperimentId,
         spec: &ExperimentSpec,
+        complete: bool,
     ) -> Result<Vec<RunId>> {
         let stored: HashMap<String, RunId> = self
             .store
@@ -118,11 +122,17 @@ impl Coordinator {
         })?;
         let mut runs = Vec::with_capacity(planned.len());
         for run in planned {
-            let run_id = match stored.get(&run.config.name) {
-                Some(run_id) => *run_id,
-                None => self.create_run_in(run.config, Some((id, &run.arm))).await?,
-            };
-            runs.push(run_id);
+            match stored.get(&run.config.name) {
+                Some(run_id) => runs.push(*run_id),
+                None if complete => {}
+                None => runs.push(self.create_run_in(run.config, Some((id, &run.arm))).await?),
+            }
+        }
+        if !complete {
+            self.store
+                .mark_experiment_complete(id)
+                .await
+                .doing(|| format!("marking experiment {id} complete"))?;
         }
         Ok(runs)
     }
@@ -198,8 +208,8 @@ impl Coordinator {
     /// At start-up: every experiment's runs that a crash left uncreated.
     pub(super) async fn complete_experiments(&self) -> Result<()> {
         for e in self.store.experiments().await? {
-            if e.runs < (e.spec.seeds.len() * e.spec.arms().len()) as u64 {
-                let runs = self.complete_experiment(e.id, &e.spec).await?;
+            if !e.complete {
+                let runs = self.complete_experiment(e.id, &e.spec, false).await?;
                 tracing::info!(experiment = %e.id, runs = runs.len(), "experiment's runs completed");
             }
         }

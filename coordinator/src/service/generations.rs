@@ -382,6 +382,15 @@ impl Coordinator {
                     }
                 }
                 self.reload(d.run).await?;
+                for &fork in &d.failed_forks {
+                    // Failed in the store: gone from the queues.
+                    self.reload(fork).await?;
+                    tracing::warn!(run = %fork, source = %d.run, worker = %worker, "fork failed: its inherited history rested on a quarantined worker's results");
+                    let _ = self.events.send(Event::Run {
+                        run: fork,
+                        status: RunStatus::Failed,
+                    });
+                }
                 match d.rollback {
                     Some(Rollback { from, to }) => {
                         self.counters.rollbacks.fetch_add(1, Ordering::Relaxed);
@@ -492,6 +501,17 @@ impl Coordinator {
         };
         match next {
             Some((members, offspring)) => {
+                // No extension lands between here and the store: it takes
+                // the same lock. One that landed while this close bred is
+                // in memory: the next generation is planned with it.
+                let writing = self.writing.lock().await;
+                let config = {
+                    let mut config = config.clone();
+                    if let Some(r) = self.lock().runs.get(&id) {
+                        config.generations = config.generations.max(r.config.generations);
+                    }
+                    config
+                };
                 // The hall of fame of g + 1: what it keeps of this one's,
                 // and this generation's champion if it joins.
                 let hall: Vec<(u32, Member)> = cycle::hall_generations(&config, g + 1)
@@ -520,7 +540,6 @@ impl Coordinator {
                     next_generation.population.iter().map(|m| m.hash).collect();
                 // The workers are waiting: queue the next generation at once,
                 // and store it while they play (no result is stored before).
-                let writing = self.writing.lock().await;
                 if self.deleted_while_closing(id) {
                     return Ok(());
                 }
@@ -551,11 +570,24 @@ impl Coordinator {
                 forget_run(&mut self.lock(), id);
                 // Extended while this close was under way (it decided on
                 // the length before): the last generation is opened again.
-                let planned = self.store.run(id).await?.map(|r| r.config.generations);
-                if let Some(longer) = planned.filter(|n| *n > g + 1) {
-                    let extended = self.store.extend_run(id, longer).await?;
-                    self.apply_extension(id, longer, extended.reopened).await?;
-                    return Ok(());
+                // The run is finished and stored whatever comes of it: one
+                // that cannot be opened now is opened at the next start.
+                let reopen = async {
+                    let planned = self.store.run(id).await?.map(|r| r.config.generations);
+                    if let Some(longer) = planned.filter(|n| *n > g + 1) {
+                        let extended = self.store.extend_run(id, longer).await?;
+                        self.apply_extension(id, longer, extended.reopened).await?;
+                        return Ok::<bool, EngineError>(true);
+                    }
+                    Ok(false)
+                };
+                match reopen.await {
+                    Ok(true) => return Ok(()),
+                    Ok(false) => {}
+                    Err(e) => {
+                        tracing::error!(run = %id, error = format!("{e:#}"), "the run was extended as it finished; it goes on at the next start");
+                        return Ok(());
+                    }
                 }
                 // A run of an experiment: its champion's §V-C evaluation.
                 // The run is finished whatever becomes of it: a plan that

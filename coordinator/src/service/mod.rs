@@ -474,6 +474,14 @@ impl Coordinator {
         });
         c.refresh_credentials().await?;
         c.lock().next_game = c.store.next_game_id().await?;
+        // A run extended as it finished, whose last generation a crash
+        // kept from being opened again: opened now.
+        for run in c.store.runs().await? {
+            if run.status == RunStatus::Finished && run.generations_done < run.config.generations {
+                c.store.extend_run(run.id, run.config.generations).await?;
+                tracing::info!(run = %run.id, generations = run.config.generations, "a run extended as it finished goes on");
+            }
+        }
         for run in c.store.runs().await? {
             if matches!(run.status, RunStatus::Running | RunStatus::Paused) {
                 let current = c.read_generation(&run).await?;
@@ -495,7 +503,13 @@ impl Coordinator {
             );
         }
         c.queue_stored_exhibitions().await?;
-        c.plan_evaluations().await?;
+        // An evaluation that cannot be planned keeps no run from going on.
+        if let Err(e) = c.plan_evaluations().await {
+            tracing::error!(
+                error = format!("{e:#}"),
+                "cannot plan the evaluations of finished runs now; they are planned at the next run's finish or start-up"
+            );
+        }
         c.complete_experiments().await?;
         Ok(c)
     }
@@ -610,6 +624,8 @@ impl Coordinator {
         generation: u32,
         config: RunConfig,
     ) -> Result<Option<RunId>> {
+        // No rollback or deletion of the source while it is copied.
+        let _writing = self.writing.lock().await;
         let Some(run) = self.store.run(source).await? else {
             return Ok(None);
         };
@@ -723,16 +739,16 @@ impl Coordinator {
                 "run {id} failed; a failed run is not extended"
             )));
         }
-        if generations <= planned {
-            return Err(EngineError::Conflict(format!(
-                "generations: run {id} is planned {planned} generations long; it can be extended (more than {planned}), not shortened"
-            )));
-        }
         let mut config = run.config.clone();
         config.generations = generations;
         config
             .validate()
             .map_err(|e| EngineError::invalid(e.field, e.reason))?;
+        if generations <= planned {
+            return Err(EngineError::Conflict(format!(
+                "generations: run {id} is planned {planned} generations long; it can be extended (more than {planned}), not shortened"
+            )));
+        }
         let finals = run.config.training.final_opponents;
         if finals > 0 && run.generations_done + 1 >= planned {
             return Err(EngineError::Conflict(format!(
