@@ -426,7 +426,7 @@ pub(super) struct ForkRequest {
     /// table): training, mutation, fitness, worlds, placement, engine,
     /// `max_ticks`, the length...; not the population size, sensor sectors
     /// or team size.
-    #[schema(value_type = Object)]
+    #[schema(value_type = Option<Object>)]
     config: Option<Value>,
     /// Its name (default: the run's, marked as a fork).
     name: Option<String>,
