@@ -157,3 +157,87 @@ async fn a_genome_another_is_compressed_against_is_kept_while_that_one_is() {
     assert_eq!(deleted.genomes, 2);
     assert_eq!(stored().await.0, 0);
 }
+
+/// A rollback of a run below the generation a fork was made at fails the
+/// fork and the forks of it, with the reason: their inherited history
+/// rested on the discarded results and they have no games of it to play
+/// again. A fork made at or before the generation gone back to stays.
+#[tokio::test]
+async fn a_rollback_below_a_forks_generation_fails_the_fork() {
+    use store::{NewGenome, NewPopulation, RunStatus};
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("f.db");
+    let store = Store::open(&db).await.unwrap();
+    let a = genome(7);
+    let ia = evolution::genome_hash(&a);
+    let config = |name: &str| -> evolution::RunConfig {
+        serde_json::from_value(serde_json::json!({"name": name, "population": 2, "generations": 9}))
+            .unwrap()
+    };
+    let source = store
+        .create_run(
+            &config("source"),
+            &NewPopulation {
+                hashes: &[ia, ia],
+                genomes: &[NewGenome::new(&ia, &a, None)],
+            },
+            &[],
+            None,
+        )
+        .await
+        .unwrap();
+    // Five generations done; generation 2 holds a result of worker w1 no
+    // one confirmed; populations of generations 1 and 4 to fork from.
+    let mut c = raw(&db).await;
+    for sql in [
+        "UPDATE runs SET generations_done = 5 WHERE id = 1",
+        "INSERT INTO population (run_id, generation, slot, genome)
+         SELECT 1, g.value, s.value, (SELECT id FROM genomes LIMIT 1)
+         FROM json_each('[1, 4]') g, json_each('[0, 1]') s",
+        "INSERT INTO games (run_id, generation, purpose, slot, leg, world, red, green, seed,
+                            winner, ticks, red_distance, red_stuck, red_saturated,
+                            green_distance, green_stuck, green_saturated, worker, verified)
+         SELECT 1, 2, 0, 0, 0, 0, id, id, 7, 0, 10, 1.0, 0, 0, 1.0, 0, 0, 'w1', 0
+         FROM genomes LIMIT 1",
+    ] {
+        sqlx::query(sql).execute(&mut c).await.unwrap();
+    }
+    c.close().await.unwrap();
+    let late = store
+        .fork_run(source, 4, &config("late"), &[])
+        .await
+        .unwrap();
+    let early = store
+        .fork_run(source, 1, &config("early"), &[])
+        .await
+        .unwrap();
+    let of_late = store
+        .fork_run(late, 4, &config("of late"), &[])
+        .await
+        .unwrap();
+    let discarded = store
+        .discard_worker(&ids::WorkerId::new("w1"), "lied")
+        .await
+        .unwrap();
+    assert_eq!(discarded.len(), 1);
+    let rollback = discarded[0].rollback.expect("back to generation 2");
+    assert_eq!((rollback.from, rollback.to), (5, 2));
+    let mut failed = discarded[0].failed_forks.clone();
+    failed.sort();
+    assert_eq!(failed, [late, of_late]);
+    for (id, status) in [
+        (late, RunStatus::Failed),
+        (of_late, RunStatus::Failed),
+        (early, RunStatus::Running),
+    ] {
+        let run = store.run(id).await.unwrap().unwrap();
+        assert_eq!(run.status, status, "run {id}");
+        if status == RunStatus::Failed {
+            let why = run.error.unwrap_or_default();
+            assert!(
+                why.contains("quarantined worker") && why.contains("generation 2"),
+                "{why}"
+            );
+        }
+    }
+}
