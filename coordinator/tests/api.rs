@@ -868,6 +868,27 @@ async fn runs_are_tagged_noted_and_filtered() {
         ),
         (json!(5), json!(3), json!(3))
     );
+    // A run whose generation being played is its last, against
+    // training.final_opponents: that tournament would have been another in
+    // a longer run, so it is not extended.
+    let (status, v) = call(
+        &app,
+        "POST",
+        "/api/runs",
+        Some(r#"{"name": "finals", "population": 6, "generations": 1, "training": {"final_opponents": 2}}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{v}");
+    let id = v["id"].as_i64().unwrap();
+    let (status, v) = call(
+        &app,
+        "PATCH",
+        &format!("/api/runs/{id}"),
+        Some(r#"{"generations": 4}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CONFLICT, "{v}");
+    assert!(error(&v).1.contains("final_opponents"), "{v}");
 }
 
 async fn pause(app: &axum::Router, id: i64) {
