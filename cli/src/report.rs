@@ -80,6 +80,25 @@ struct Generation {
     absolute: Option<Absolute>,
 }
 
+impl Absolute {
+    /// The measurement at `generation` as the charts take it: the win rate
+    /// and its 95 % Wilson interval.
+    fn point(&self, generation: u32) -> AbsolutePoint {
+        let t = arena::evaluation::Tally {
+            wins: self.wins,
+            losses: self.losses,
+            draws: self.draws,
+        };
+        let (low, high) = t.ci95();
+        AbsolutePoint {
+            generation,
+            win_rate: t.win_rate(),
+            low,
+            high,
+        }
+    }
+}
+
 fn read<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -117,21 +136,7 @@ impl Experiment {
                 .iter()
                 .map(|(_, gens)| {
                     gens.iter()
-                        .filter_map(|g| {
-                            let a = g.absolute.as_ref()?;
-                            let t = arena::evaluation::Tally {
-                                wins: a.wins,
-                                losses: a.losses,
-                                draws: a.draws,
-                            };
-                            let (low, high) = t.ci95();
-                            Some(AbsolutePoint {
-                                generation: g.point.generation,
-                                win_rate: t.win_rate(),
-                                low,
-                                high,
-                            })
-                        })
+                        .filter_map(|g| Some(g.absolute.as_ref()?.point(g.point.generation)))
                         .collect()
                 })
                 .collect(),
@@ -364,20 +369,7 @@ fn experiment_report(path: &Path, out: &Path) -> Result<()> {
             seeds_absolute.push(
                 run.absolute
                     .iter()
-                    .map(|m| {
-                        let t = arena::evaluation::Tally {
-                            wins: m.tally.wins,
-                            losses: m.tally.losses,
-                            draws: m.tally.draws,
-                        };
-                        let (low, high) = t.ci95();
-                        AbsolutePoint {
-                            generation: m.generation,
-                            win_rate: t.win_rate(),
-                            low,
-                            high,
-                        }
-                    })
+                    .map(|m| m.tally.point(m.generation))
                     .collect(),
             );
         }

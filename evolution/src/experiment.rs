@@ -282,7 +282,7 @@ impl ExperimentSpec {
 }
 
 /// The value at a dotted key of a configuration document, if it has one.
-fn leaf<'a>(doc: &'a Value, key: &str) -> Option<&'a Value> {
+pub fn leaf<'a>(doc: &'a Value, key: &str) -> Option<&'a Value> {
     key.split('.').try_fold(doc, |at, part| {
         (!part.is_empty()).then(|| at.get(part)).flatten()
     })

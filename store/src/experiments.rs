@@ -16,6 +16,8 @@ pub struct ExperimentRow {
     /// Whether every run it plans was created (then a run deleted since is
     /// not created again).
     pub complete: bool,
+    /// Its runs that finished.
+    pub finished: u64,
 }
 
 #[derive(sqlx::FromRow)]
@@ -26,6 +28,7 @@ struct ExperimentRecord {
     created_at: String,
     runs: i64,
     complete: bool,
+    finished: i64,
 }
 
 impl TryFrom<ExperimentRecord> for ExperimentRow {
@@ -39,6 +42,7 @@ impl TryFrom<ExperimentRecord> for ExperimentRow {
             created_at: r.created_at,
             runs: r.runs.max(0) as u64,
             complete: r.complete,
+            finished: r.finished.max(0) as u64,
         })
     }
 }
@@ -46,7 +50,8 @@ impl TryFrom<ExperimentRecord> for ExperimentRow {
 macro_rules! experiment_select {
     () => {
         "SELECT e.id, e.name, e.spec, e.created_at, e.complete,
-                (SELECT COUNT(*) FROM runs r WHERE r.experiment_id = e.id) AS runs
+                (SELECT COUNT(*) FROM runs r WHERE r.experiment_id = e.id) AS runs,
+                (SELECT COUNT(*) FROM runs r WHERE r.experiment_id = e.id AND r.status = 'finished') AS finished
          FROM experiments e"
     };
 }

@@ -4,9 +4,7 @@
 use super::openapi::{ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors};
 use super::{ApiError, ApiPath, ApiQuery, AppState, Authorized, Listed, Page, parse_id, typed};
 use crate::game::{ExperimentId, RunId};
-use crate::service::read::{
-    AbsoluteRow, EvaluationRow, ExperimentRow, GenerationRow, RunRow, RunStatus,
-};
+use crate::service::read::{AbsoluteRow, EvaluationRow, ExperimentRow, GenerationRow, RunRow};
 use axum::Json;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{OriginalUri, State};
@@ -493,9 +491,4 @@ pub(super) async fn export_csv(
         }
     }
     Ok(typed("text/csv", csv))
-}
-
-/// Whether a run of the experiment page's table counts as finished.
-pub(super) fn finished(r: &RunRow) -> bool {
-    r.status == RunStatus::Finished
 }

@@ -159,12 +159,7 @@ pub(super) async fn experiment(
     let fig8 = (fig8.len() > 1)
         .then(|| dashboard::results::fig8_svg(&fig8).ok())
         .flatten();
-    let all: Vec<&RunRow> = c
-        .arms
-        .iter()
-        .flat_map(|(_, r)| r.iter().map(|(run, _, _, _)| run))
-        .collect();
-    let line = experiment_line(&e, &all);
+    let line = experiment_line(&e);
     let spec = serde_json::to_string_pretty(&e.spec).unwrap_or_default();
     Ok(Html(dashboard::pages::experiment_html(
         &line,
@@ -217,53 +212,34 @@ pub(super) async fn compare(
             .ok_or_else(|| ApiError::NotFound(format!("no run {id}")))?;
         runs.push(run);
     }
-    // Every key of each configuration (as created) with its value, dotted.
-    fn flatten(
-        prefix: &str,
-        v: &serde_json::Value,
-        out: &mut std::collections::BTreeMap<String, String>,
-    ) {
-        match v {
-            serde_json::Value::Object(map) => {
-                for (k, v) in map {
-                    let key = if prefix.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    flatten(&key, v, out);
-                }
-            }
-            other => {
-                out.insert(prefix.to_string(), other.to_string());
-            }
-        }
-    }
-    let flat: Vec<std::collections::BTreeMap<String, String>> = runs
+    // Where each run differs from the first (RunConfig::differences, as
+    // `--run-config` is compared), key by key, with every run's value.
+    let against: Vec<std::collections::BTreeMap<String, (String, String)>> = runs[1..]
         .iter()
         .map(|r| {
-            let mut out = Default::default();
-            flatten(
-                "",
-                &serde_json::to_value(&r.config).unwrap_or_default(),
-                &mut out,
-            );
-            out.remove("name");
-            out
+            runs[0]
+                .config
+                .differences(&r.config)
+                .into_iter()
+                .filter(|(key, _, _)| key != "name")
+                .map(|(key, first, this)| (key, (first, this)))
+                .collect()
         })
         .collect();
-    let keys: std::collections::BTreeSet<&String> = flat.iter().flat_map(|f| f.keys()).collect();
+    let keys: std::collections::BTreeSet<&String> = against.iter().flat_map(|d| d.keys()).collect();
     let diff: Vec<(String, Vec<String>)> = keys
         .into_iter()
-        .filter_map(|k| {
-            let values: Vec<String> = flat
+        .map(|k| {
+            let first = against
                 .iter()
-                .map(|f| f.get(k).cloned().unwrap_or_else(|| "–".into()))
-                .collect();
-            values
-                .iter()
-                .any(|v| *v != values[0])
-                .then(|| (k.clone(), values))
+                .find_map(|d| d.get(k).map(|(first, _)| first.clone()))
+                .unwrap_or_default();
+            let mut values = vec![first.clone()];
+            values.extend(against.iter().map(|d| {
+                d.get(k)
+                    .map_or_else(|| first.clone(), |(_, this)| this.clone())
+            }));
+            (k.clone(), values)
         })
         .collect();
     let mut series = Vec::new();
@@ -296,19 +272,13 @@ pub(super) async fn compare(
     )))
 }
 
-/// An experiment as the pages list it, from its runs.
-fn experiment_line(
-    e: &crate::service::read::ExperimentRow,
-    runs: &[&RunRow],
-) -> dashboard::pages::ExperimentLine {
+/// An experiment as the pages list it.
+fn experiment_line(e: &crate::service::read::ExperimentRow) -> dashboard::pages::ExperimentLine {
     dashboard::pages::ExperimentLine {
         id: e.id.get(),
         name: e.name.clone(),
-        runs: runs.len() as u64,
-        finished: runs
-            .iter()
-            .filter(|r| super::experiments::finished(r))
-            .count() as u64,
+        runs: e.runs,
+        finished: e.finished,
         created_at: e.created_at.clone(),
     }
 }
@@ -334,12 +304,14 @@ pub(super) async fn index(
     };
     let runs = s.coordinator.runs_page(&filter, window).await?;
     let cards: Vec<RunCard> = runs.items.iter().map(card).collect();
-    let mut experiments = Vec::new();
-    for e in s.coordinator.experiments_page(window).await?.items {
-        let runs = s.coordinator.experiment_runs(e.id).await?;
-        let runs: Vec<&RunRow> = runs.iter().collect();
-        experiments.push(experiment_line(&e, &runs));
-    }
+    let experiments: Vec<_> = s
+        .coordinator
+        .experiments_page(window)
+        .await?
+        .items
+        .iter()
+        .map(experiment_line)
+        .collect();
     Ok(Html(dashboard::pages::index_html(
         &cards,
         q.tag.as_deref(),

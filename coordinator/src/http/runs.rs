@@ -214,13 +214,8 @@ fn config_filter(path: &str, raw: &str) -> Result<(String, Value), ApiError> {
     let field = format!("config.{path}");
     // Every key a configuration has is in the default one, filled in.
     let defaults = serde_json::to_value(RunConfig::default()).unwrap_or(Value::Null);
-    let mut at = &defaults;
-    for part in path.split('.') {
-        at = at
-            .get(part)
-            .filter(|_| !part.is_empty())
-            .ok_or_else(|| ApiError::invalid(&field, "the run configuration has no such key"))?;
-    }
+    let at = evolution::experiment::leaf(&defaults, path)
+        .ok_or_else(|| ApiError::invalid(&field, "the run configuration has no such key"))?;
     let value = match at {
         Value::Object(_) | Value::Array(_) => {
             return Err(ApiError::invalid(
