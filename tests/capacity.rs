@@ -263,6 +263,10 @@ fn load(
     // EVOCTF_CAPACITY_ASYNC_THREADS: the coordinator's --async-threads.
     let threads = std::env::var("EVOCTF_CAPACITY_ASYNC_THREADS").unwrap_or_else(|_| "1".into());
     args.extend(["--async-threads", &threads]);
+    // EVOCTF_CAPACITY_SYNCHRONOUS: the coordinator's --synchronous.
+    let synchronous =
+        std::env::var("EVOCTF_CAPACITY_SYNCHRONOUS").unwrap_or_else(|_| "normal".into());
+    args.extend(["--synchronous", &synchronous]);
     let coordinator = start_coordinator(&dir.join(format!("{name}.db")), &ports, &args, &log);
     let counters = Arc::new(Counters::default());
     let done = Arc::new(AtomicBool::new(false));

@@ -15,14 +15,24 @@ pub fn bin_dir() -> &'static Path {
     DIR.get_or_init(|| build(false))
 }
 
-/// Builds `coordinator` and `worker` (release or debug) and returns where.
+/// Builds `coordinator`, `worker` and `powercut` (the power-loss tests'
+/// file system), release or debug, and returns where.
 pub fn build(release: bool) -> PathBuf {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .expect("workspace root")
         .to_path_buf();
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let mut args = vec!["build", "-q", "-p", "coordinator", "-p", "worker"];
+    let mut args = vec![
+        "build",
+        "-q",
+        "-p",
+        "coordinator",
+        "-p",
+        "worker",
+        "-p",
+        "powercut",
+    ];
     if release {
         args.push("--release");
     }
@@ -117,6 +127,18 @@ pub fn spawn(binary: &str, args: &[String], log: &Path) -> Proc {
 /// Starts a binary, inside network namespace `netns` if given (`ip netns
 /// exec`), with its logs in `log`.
 pub fn spawn_in(netns: Option<&str>, binary: &str, args: &[String], log: &Path) -> Proc {
+    spawn_with(netns, binary, args, &[], log)
+}
+
+/// Starts a binary as [`spawn_in`] does, with `env` added to its
+/// environment.
+pub fn spawn_with(
+    netns: Option<&str>,
+    binary: &str,
+    args: &[String],
+    env: &[(&str, &str)],
+    log: &Path,
+) -> Proc {
     let file = std::fs::OpenOptions::new()
         .create(true)
         .append(true)
@@ -138,6 +160,7 @@ pub fn spawn_in(netns: Option<&str>, binary: &str, args: &[String], log: &Path) 
             "RUST_LOG",
             std::env::var("EVOCTF_TEST_LOG").unwrap_or_else(|_| "info,sqlx=warn".into()),
         )
+        .envs(env.iter().copied())
         .stdout(Stdio::null())
         .stderr(file)
         .spawn()
@@ -175,6 +198,17 @@ impl Default for Ports {
 }
 
 pub fn start_coordinator(db: &Path, ports: &Ports, extra: &[&str], log: &Path) -> Proc {
+    start_coordinator_with(db, ports, extra, &[], log)
+}
+
+/// [`start_coordinator`] with `env` added to the coordinator's environment.
+pub fn start_coordinator_with(
+    db: &Path,
+    ports: &Ports,
+    extra: &[&str],
+    env: &[(&str, &str)],
+    log: &Path,
+) -> Proc {
     let mut args = vec![
         "--db".to_string(),
         db.display().to_string(),
@@ -184,7 +218,7 @@ pub fn start_coordinator(db: &Path, ports: &Ports, extra: &[&str], log: &Path) -
         format!("127.0.0.1:{}", ports.grpc),
     ];
     args.extend(extra.iter().map(|s| s.to_string()));
-    let mut p = spawn("coordinator", &args, log);
+    let mut p = spawn_with(None, "coordinator", &args, env, log);
     let start = Instant::now();
     while http_get(ports.http, "/healthz").is_err() {
         let exited = p.child.try_wait().ok().flatten();

@@ -85,6 +85,9 @@ fn through_the_service(round: usize, verify: bool) -> Service {
             "0",
             "--spot-check",
             if verify { "0.03" } else { "0" },
+            // EVOCTF_BENCH_SYNCHRONOUS: the coordinator's --synchronous.
+            "--synchronous",
+            &std::env::var("EVOCTF_BENCH_SYNCHRONOUS").unwrap_or_else(|_| "normal".into()),
         ],
         &log,
     );

@@ -123,6 +123,13 @@ struct Cli {
         value_name = "RATE"
     )]
     spot_check: f64,
+    /// When a commit reaches the disk: `normal` (at the next checkpoint; a
+    /// power cut may take the commits since the last one, which are played
+    /// and computed again identically) or `full` (at every commit).
+    /// Quarantines and credential changes are synced either way
+    /// (docs/RELIABILITY.md §2a).
+    #[arg(long, env = "EVOCTF_SYNCHRONOUS", value_enum, default_value_t = SyncMode::Normal)]
+    synchronous: SyncMode,
     /// Seconds a lease lasts without a heartbeat.
     #[arg(
         long,
@@ -133,12 +140,34 @@ struct Cli {
     lease_seconds: u64,
 }
 
+/// `--synchronous`, as the command line spells it.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum SyncMode {
+    Normal,
+    Full,
+}
+
+impl From<SyncMode> for coordinator::store::Synchronous {
+    fn from(m: SyncMode) -> Self {
+        match m {
+            SyncMode::Normal => coordinator::store::Synchronous::Normal,
+            SyncMode::Full => coordinator::store::Synchronous::Full,
+        }
+    }
+}
+
 #[derive(Debug, clap::Subcommand)]
 enum Command {
     /// Worker credentials in the database file (`--db`); a coordinator
     /// running on that file notices a change within a second.
     #[command(subcommand)]
     Workers(WorkersCommand),
+    /// Copy the database file (`--db`) to FILE, a new file, while a
+    /// coordinator may go on running on it: one consistent snapshot,
+    /// checked and synced before it gets its name. To restore, start a
+    /// coordinator with `--db FILE` (docs/RELIABILITY.md, "Backup and
+    /// restore").
+    Backup { file: PathBuf },
 }
 
 #[derive(Debug, clap::Subcommand)]
@@ -219,8 +248,24 @@ fn main() -> Result<()> {
             .enable_all()
             .build()?,
     };
-    if let Some(Command::Workers(command)) = cli.command.take() {
-        return runtime.block_on(workers_command(&cli.db, command));
+    match cli.command.take() {
+        Some(Command::Workers(command)) => {
+            return runtime.block_on(workers_command(&cli.db, command));
+        }
+        Some(Command::Backup { file }) => {
+            let made = runtime
+                .block_on(coordinator::store::backup(&cli.db, &file))
+                .with_context(|| format!("backing up {}", cli.db.display()))?;
+            eprintln!(
+                "backed up {} to {}: {} runs, {} bytes, integrity check passed",
+                cli.db.display(),
+                file.display(),
+                made.runs,
+                made.bytes
+            );
+            return Ok(());
+        }
+        None => {}
     }
     runtime.block_on(run(cli))
 }
@@ -330,7 +375,7 @@ async fn run(cli: Cli) -> Result<()> {
         .collect::<Result<Vec<_>>>()?;
     // A run or an experiment asked for: no default run.
     let asked = file_config.is_some() || !experiments.is_empty();
-    let store = Store::open(&cli.db).await?;
+    let store = Store::open_with(&cli.db, cli.synchronous.into()).await?;
     let verification = coordinator::service::Verification {
         trust_after: cli.trust_after,
         spot_check: cli.spot_check,

@@ -4,6 +4,7 @@
 //! Tokens themselves are never stored; the caller hashes them.
 
 use super::*;
+use crate::wall::stamp;
 
 /// A credential as stored (never its token).
 #[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, sqlx::FromRow)]
@@ -26,51 +27,59 @@ impl Store {
         pool: bool,
         token_hash: &[u8; 32],
     ) -> Result<bool> {
-        let mut tx = self.write().await?;
-        let added = sqlx::query(
-            "INSERT INTO credentials (name, token_hash, pool) VALUES (?, ?, ?)
-             ON CONFLICT (name) DO NOTHING",
-        )
-        .bind(name)
-        .bind(&token_hash[..])
-        .bind(pool)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected()
-            == 1;
-        if added {
-            bump_version(&mut tx).await?;
-        }
-        tx.commit().await?;
-        Ok(added)
+        self.durably(async |tx| {
+            let added = sqlx::query(concat!(
+                "INSERT INTO credentials (name, token_hash, pool, created_at) VALUES (?, ?, ?, ",
+                stamp!(),
+                ") ON CONFLICT (name) DO NOTHING"
+            ))
+            .bind(name)
+            .bind(&token_hash[..])
+            .bind(pool)
+            .bind(self.now_ms())
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+                == 1;
+            if added {
+                bump_version(tx).await?;
+            }
+            Ok(added)
+        })
+        .await
     }
 
     /// Gives credential `name` a new token; `false` if there is none.
     pub async fn rotate_credential(&self, name: &str, token_hash: &[u8; 32]) -> Result<bool> {
-        let mut tx = self.write().await?;
-        let rotated = sqlx::query(
-            "UPDATE credentials SET token_hash = ?,
-                 rotated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-             WHERE name = ?",
-        )
-        .bind(&token_hash[..])
-        .bind(name)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected()
-            == 1;
-        if rotated {
-            bump_version(&mut tx).await?;
-        }
-        tx.commit().await?;
-        Ok(rotated)
+        self.durably(async |tx| {
+            let rotated = sqlx::query(concat!(
+                "UPDATE credentials SET token_hash = ?, rotated_at = ",
+                stamp!(),
+                " WHERE name = ?"
+            ))
+            .bind(&token_hash[..])
+            .bind(self.now_ms())
+            .bind(name)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+                == 1;
+            if rotated {
+                bump_version(tx).await?;
+            }
+            Ok(rotated)
+        })
+        .await
     }
 
     /// Revokes (deletes) credential `name`, and the trust its identities
     /// earned (a credential issued again under the name starts untrusted);
     /// `false` if there is none.
     pub async fn revoke_credential(&self, name: &str) -> Result<bool> {
-        let mut tx = self.write().await?;
+        // Durable before the caller says it is done (as every change of
+        // credentials is): a revocation a power cut undid would let the
+        // worker back in.
+        self.durably(async |tx| {
         let revoked = sqlx::query("DELETE FROM credentials WHERE name = ?")
             .bind(name)
             .execute(&mut *tx)
@@ -84,10 +93,11 @@ impl Store {
             .bind(name)
             .execute(&mut *tx)
             .await?;
-            bump_version(&mut tx).await?;
+            bump_version(tx).await?;
         }
-        tx.commit().await?;
         Ok(revoked)
+        })
+        .await
     }
 
     /// Every credential, by name.
@@ -165,11 +175,11 @@ impl Store {
     }
 }
 
-async fn bump_version(tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>) -> Result<()> {
+async fn bump_version(tx: &mut sqlx::SqliteConnection) -> Result<()> {
     sqlx::query(
         "UPDATE settings SET value = CAST(value AS INTEGER) + 1 WHERE key = 'credentials_version'",
     )
-    .execute(&mut **tx)
+    .execute(&mut *tx)
     .await?;
     Ok(())
 }

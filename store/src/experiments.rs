@@ -60,13 +60,16 @@ impl Store {
     /// Stores an experiment (its runs are created after it, each with
     /// [`Store::create_run`] naming it).
     pub async fn create_experiment(&self, spec: &ExperimentSpec) -> Result<ExperimentId> {
-        Ok(
-            sqlx::query_scalar("INSERT INTO experiments (name, spec) VALUES (?, ?) RETURNING id")
-                .bind(&spec.name)
-                .bind(encode("experiment spec", spec)?)
-                .fetch_one(&self.pool)
-                .await?,
-        )
+        Ok(sqlx::query_scalar(concat!(
+            "INSERT INTO experiments (name, spec, created_at) VALUES (?, ?, ",
+            crate::wall::stamp!(),
+            ") RETURNING id"
+        ))
+        .bind(&spec.name)
+        .bind(encode("experiment spec", spec)?)
+        .bind(self.now_ms())
+        .fetch_one(&self.pool)
+        .await?)
     }
 
     /// Marks an experiment complete: every run it plans was created.

@@ -221,6 +221,7 @@ pub(crate) async fn compress_replays(results: &[AcceptedResult]) -> Result<Vec<O
 pub(crate) fn update_results<'a>(
     rows: impl Iterator<Item = (&'a AcceptedResult, Option<&'a [u8]>)>,
     returning: bool,
+    now: i64,
 ) -> sqlx::QueryBuilder<sqlx::Sqlite> {
     let mut q = sqlx::QueryBuilder::new(concat!(
         "WITH r (id, ",
@@ -238,9 +239,10 @@ pub(crate) fn update_results<'a>(
         ") UPDATE games SET ",
         outcome_columns!(from "r"),
         ", worker = r.worker, verified = r.verified, replay = r.replay,
-         finished_ms = CAST(unixepoch('subsec') * 1000 AS INTEGER) FROM r
-         WHERE games.id = r.id AND games.winner IS NULL"
+         finished_ms = "
     ));
+    q.push_bind(now)
+        .push(" FROM r WHERE games.id = r.id AND games.winner IS NULL");
     if returning {
         q.push(" RETURNING games.run_id, games.generation, games.purpose");
     }
@@ -256,8 +258,14 @@ pub(crate) async fn store_results(
     tx: &mut sqlx::SqliteConnection,
     results: &[AcceptedResult],
     replays: &[Option<Vec<u8>>],
+    now: i64,
 ) -> Result<StoredResults> {
     let mut stored = StoredResults::default();
+    // The latest time written, for the next start (`wall.rs`).
+    sqlx::query(crate::wall::RECORD_SQL)
+        .bind(now)
+        .execute(&mut *tx)
+        .await?;
     let (tournament, exhibition): (Vec<_>, Vec<_>) = results
         .iter()
         .zip(replays.iter().map(Option::as_deref))
@@ -265,8 +273,8 @@ pub(crate) async fn store_results(
     // In statements within SQLite's limit of bound parameters (12 a row),
     // of lengths that are prepared once.
     for chunk in crate::batches(&tournament, RESULTS_PER_STATEMENT) {
-        credit_workers(tx, chunk).await?;
-        stored.count += update_results(chunk.iter().copied(), false)
+        credit_workers(tx, chunk, now).await?;
+        stored.count += update_results(chunk.iter().copied(), false, now)
             .build()
             .execute(&mut *tx)
             .await?
@@ -284,7 +292,7 @@ pub(crate) async fn store_results(
     let mut written: Vec<Written> = Vec::with_capacity(exhibition.len());
     for chunk in crate::batches(&exhibition, RESULTS_PER_STATEMENT) {
         written.extend(
-            update_results(chunk.iter().copied(), true)
+            update_results(chunk.iter().copied(), true, now)
                 .build_query_as::<Written>()
                 .fetch_all(&mut *tx)
                 .await?,
@@ -337,6 +345,7 @@ const RESULTS_PER_STATEMENT: usize = 2048;
 async fn credit_workers(
     tx: &mut sqlx::SqliteConnection,
     results: &[(&AcceptedResult, Option<&[u8]>)],
+    now: i64,
 ) -> Result<()> {
     let mut q = sqlx::QueryBuilder::new("WITH r (id, worker) AS (");
     q.push_values(results, |mut b, (r, _)| {
@@ -344,7 +353,10 @@ async fn credit_workers(
     });
     q.push(
         ") UPDATE workers SET games = games + c.n,
-             last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
+             last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', ",
+    );
+    q.push_bind(now).push(
+        " / 1000.0, 'unixepoch')
          FROM (SELECT r.worker, count(*) AS n FROM r JOIN games g ON g.id = r.id
                WHERE g.winner IS NULL AND g.purpose = ",
     );
@@ -449,7 +461,7 @@ impl Store {
         }
         let replays = compress_replays(results).await?;
         let mut tx = self.write().await?;
-        let stored = store_results(&mut tx, results, &replays).await?;
+        let stored = store_results(&mut tx, results, &replays, self.now_ms()).await?;
         tx.commit().await?;
         Ok(stored)
     }

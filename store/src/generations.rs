@@ -2,6 +2,7 @@
 //! population and its games, in one transaction) and what was recorded of it.
 
 use super::*;
+use crate::wall::stamp;
 
 #[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
 pub struct GenerationRow {
@@ -80,10 +81,13 @@ impl Store {
             .push_bind(generation)
             .push(" AND population.slot = f.slot");
         q.build().execute(&mut *tx).await?;
-        sqlx::query(
-            "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms)
-             VALUES (?, ?, ?, ?, ?, ?, ?, (SELECT id FROM genomes WHERE hash = ?), ?)",
-        )
+        let now = self.now_ms();
+        sqlx::query(concat!(
+            "INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive, champion, duration_ms, finished_at)
+             VALUES (?, ?, ?, ?, ?, ?, ?, (SELECT id FROM genomes WHERE hash = ?), ?, ",
+            stamp!(),
+            ")"
+        ))
         .bind(run)
         .bind(generation)
         .bind(stats.best)
@@ -93,26 +97,32 @@ impl Store {
         .bind(stats.positive)
         .bind(champion)
         .bind(duration_ms)
+        .bind(now)
         .execute(&mut *tx)
         .await?;
         match next {
             Some((population, games)) => {
                 insert_population(&mut tx, run, generation + 1, population).await?;
                 insert_games(&mut tx, run, generation + 1, games).await?;
-                sqlx::query(
-                    "UPDATE runs SET generations_done = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
-                )
+                sqlx::query(concat!(
+                    "UPDATE runs SET generations_done = ?, updated_at = ",
+                    stamp!(),
+                    " WHERE id = ?"
+                ))
                 .bind(generation + 1)
+                .bind(now)
                 .bind(run)
                 .execute(&mut *tx)
                 .await?;
             }
             None => {
-                sqlx::query(
-                    "UPDATE runs SET generations_done = ?, status = 'finished',
-                     updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now') WHERE id = ?",
-                )
+                sqlx::query(concat!(
+                    "UPDATE runs SET generations_done = ?, status = 'finished', updated_at = ",
+                    stamp!(),
+                    " WHERE id = ?"
+                ))
                 .bind(generation + 1)
+                .bind(now)
                 .bind(run)
                 .execute(&mut *tx)
                 .await?;
@@ -120,7 +130,7 @@ impl Store {
         }
         // Last: some may be for the next generation's games, or this
         // generation's exhibitions, stored above.
-        let stored = store_results(&mut tx, results, &replays).await?;
+        let stored = store_results(&mut tx, results, &replays, now).await?;
         if stored.count != results.len() as u64 {
             tracing::error!(
                 results = results.len(),

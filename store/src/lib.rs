@@ -13,7 +13,9 @@
 //! and `workers.rs` (and discarding a quarantined worker's results); this
 //! one opens the database.
 
+mod backup;
 mod codec;
+mod wall;
 
 type Result<T, E = StoreError> = std::result::Result<T, E>;
 
@@ -55,6 +57,7 @@ mod genomes;
 mod runs;
 mod workers;
 
+pub use backup::{Backup, backup};
 pub use credentials::*;
 pub use exhibitions::*;
 pub use experiments::*;
@@ -90,6 +93,9 @@ pub enum StoreError {
     /// The database file cannot be used as it is (see `Store::open`).
     #[error("{0}")]
     Damaged(String),
+    /// A backup could not be made (see [`backup`]); names the file and why.
+    #[error("{0}")]
+    Backup(String),
     /// A stored value does not read back; names what and why.
     #[error("stored {what} does not read back: {why}")]
     Corrupt { what: String, why: String },
@@ -163,9 +169,23 @@ impl<T> Paged<T> {
     }
 }
 
+/// When a commit reaches the disk (SQLite's `synchronous`, in WAL mode).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Synchronous {
+    /// At the next checkpoint: a power cut may take the commits since the
+    /// last one (a process kill takes none). The default.
+    #[default]
+    Normal,
+    /// At every commit: the WAL is synced before a commit returns.
+    Full,
+}
+
 #[derive(Debug, Clone)]
 pub struct Store {
     pool: SqlitePool,
+    /// The wall-clock times written never go back (`wall.rs`).
+    wall: std::sync::Arc<wall::Wall>,
+    synchronous: Synchronous,
 }
 
 /// `rows` in pieces whose lengths are powers of two, at most `max` (a
@@ -248,6 +268,12 @@ impl Store {
     /// disk; docs/RELIABILITY.md §4) must find it whole. A damaged file is reported with its name and what to do,
     /// and left exactly as it was: never repaired, replaced or reset.
     pub async fn open(path: &Path) -> Result<Store> {
+        Store::open_with(path, Synchronous::Normal).await
+    }
+
+    /// [`Store::open`] with the durability of its commits chosen
+    /// (`coordinator --synchronous`).
+    pub async fn open_with(path: &Path, synchronous: Synchronous) -> Result<Store> {
         let existing = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0) > 0;
         if existing {
             check_header(path)?;
@@ -257,8 +283,14 @@ impl Store {
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             // NORMAL in WAL mode: a committed transaction survives the
-            // process being killed (not a power cut), at far fewer fsyncs.
-            .synchronous(SqliteSynchronous::Normal)
+            // process being killed; a power cut may take the commits since
+            // the last checkpoint (docs/RELIABILITY.md §2a). Decisions acted
+            // on outside the database are synced regardless
+            // (`Store::durably`).
+            .synchronous(match synchronous {
+                Synchronous::Normal => SqliteSynchronous::Normal,
+                Synchronous::Full => SqliteSynchronous::Full,
+            })
             .foreign_keys(true)
             // Space freed by deleting a run goes back to the filesystem
             // (`PRAGMA incremental_vacuum`); takes effect on a new file,
@@ -301,7 +333,14 @@ impl Store {
                 path: path.display().to_string(),
                 source,
             })?;
-        let store = Store { pool };
+        let latest: Option<i64> = sqlx::query_scalar(wall::LATEST_SQL)
+            .fetch_one(&pool)
+            .await?;
+        let store = Store {
+            pool,
+            wall: std::sync::Arc::new(wall::Wall::starting_at(latest.unwrap_or(0))),
+            synchronous,
+        };
         let compacted = store.compact_genomes().await?;
         let vacuum: i64 = sqlx::query_scalar("PRAGMA auto_vacuum")
             .fetch_one(&store.pool)
@@ -335,6 +374,39 @@ impl Store {
         Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
     }
 
+    /// Runs `work` in a transaction (`BEGIN IMMEDIATE`) whose commit is
+    /// synced to the disk before this returns (`synchronous = FULL` on its
+    /// connection, for it alone): for the decisions a power cut must not
+    /// undo once they are acted on. The store's other writes run with
+    /// `NORMAL`, which a power cut may roll back to an earlier commit
+    /// (docs/RELIABILITY.md §2a).
+    pub(crate) async fn durably<T>(
+        &self,
+        work: impl AsyncFnOnce(&mut sqlx::SqliteConnection) -> Result<T>,
+    ) -> Result<T> {
+        use sqlx::Connection;
+        let mut conn = self.pool.acquire().await?;
+        sqlx::query("PRAGMA synchronous = FULL")
+            .execute(&mut *conn)
+            .await?;
+        let done = async {
+            let mut tx = conn.begin_with("BEGIN IMMEDIATE").await?;
+            let out = work(&mut tx).await?;
+            tx.commit().await?;
+            Ok(out)
+        }
+        .await;
+        let back = match self.synchronous {
+            Synchronous::Normal => "PRAGMA synchronous = NORMAL",
+            Synchronous::Full => "PRAGMA synchronous = FULL",
+        };
+        if sqlx::query(back).execute(&mut *conn).await.is_err() {
+            // Not back in the pool with FULL: every write would pay for it.
+            conn.detach();
+        }
+        done
+    }
+
     /// The seed of the coordinator's verification choices (which results of
     /// trusted workers are checked): drawn once, when the database is new,
     /// and kept, so the choices are reproducible for this database and
@@ -355,6 +427,12 @@ impl Store {
         value
             .parse()
             .map_err(|e| StoreError::corrupt("settings.verification_seed", e))
+    }
+
+    /// The time to write as now, in milliseconds since the Unix epoch:
+    /// the wall clock's, or the latest written if that is later.
+    pub(crate) fn now_ms(&self) -> i64 {
+        self.wall.now_ms()
     }
 
     /// A small write, to see whether the database can be written again.

@@ -1,6 +1,7 @@
 //! Runs: their configuration, status and deletion.
 
 use super::*;
+use crate::wall::stamp;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -184,14 +185,19 @@ impl Store {
         experiment: Option<(ExperimentId, &str)>,
     ) -> Result<RunId> {
         let mut tx = self.write().await?;
-        let id: RunId = sqlx::query_scalar(
-            "INSERT INTO runs (name, config, status, experiment_id, arm)
-             VALUES (?, ?, 'running', ?, ?) RETURNING id",
-        )
+        let id: RunId = sqlx::query_scalar(concat!(
+            "INSERT INTO runs (name, config, status, experiment_id, arm, created_at, updated_at)
+                 VALUES (?1, ?2, 'running', ?3, ?4, ",
+            stamp!(5),
+            ", ",
+            stamp!(5),
+            ") RETURNING id"
+        ))
         .bind(&config.name)
         .bind(encode("run configuration", config)?)
         .bind(experiment.map(|(e, _)| e))
         .bind(experiment.map(|(_, arm)| arm))
+        .bind(self.now_ms())
         .fetch_one(&mut *tx)
         .await?;
         insert_population(&mut tx, id, 0, population).await?;
@@ -288,15 +294,19 @@ impl Store {
         games: &[GameRow],
     ) -> Result<RunId> {
         let mut tx = self.write().await?;
-        let id: RunId = sqlx::query_scalar(
-            "INSERT INTO runs (name, config, status, generations_done, forked_from, forked_at)
-             VALUES (?, ?, 'running', ?, ?, ?) RETURNING id",
-        )
+        let id: RunId = sqlx::query_scalar(concat!(
+            "INSERT INTO runs (name, config, status, generations_done, forked_from, forked_at, created_at, updated_at)
+             VALUES (?1, ?2, 'running', ?3, ?4, ?3, ",
+            stamp!(5),
+            ", ",
+            stamp!(5),
+            ") RETURNING id"
+        ))
         .bind(&config.name)
         .bind(encode("run configuration", config)?)
         .bind(generation)
         .bind(source)
-        .bind(generation)
+        .bind(self.now_ms())
         .fetch_one(&mut *tx)
         .await?;
         for sql in [
@@ -330,13 +340,14 @@ impl Store {
         note: Option<&str>,
     ) -> Result<bool> {
         let tags = tags.map(|t| encode("run tags", t)).transpose()?;
-        Ok(sqlx::query(
-            "UPDATE runs SET tags = COALESCE(?, tags), note = COALESCE(?, note),
-                 updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-             WHERE id = ?",
-        )
+        Ok(sqlx::query(concat!(
+            "UPDATE runs SET tags = COALESCE(?, tags), note = COALESCE(?, note), updated_at = ",
+            stamp!(),
+            " WHERE id = ?"
+        ))
         .bind(tags)
         .bind(note)
+        .bind(self.now_ms())
         .bind(id)
         .execute(&self.pool)
         .await?
@@ -390,11 +401,13 @@ impl Store {
             }
             _ => None,
         };
-        sqlx::query(
-            "UPDATE runs SET extended_to = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-             WHERE id = ?",
-        )
+        sqlx::query(concat!(
+            "UPDATE runs SET extended_to = ?, updated_at = ",
+            stamp!(),
+            " WHERE id = ?"
+        ))
         .bind(generations)
+        .bind(self.now_ms())
         .bind(id)
         .execute(&mut *tx)
         .await?;
@@ -420,12 +433,14 @@ impl Store {
         status: RunStatus,
         error: Option<&str>,
     ) -> Result<()> {
-        sqlx::query(
-            "UPDATE runs SET status = ?, error = ?, updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-             WHERE id = ?",
-        )
+        sqlx::query(concat!(
+            "UPDATE runs SET status = ?, error = ?, updated_at = ",
+            stamp!(),
+            " WHERE id = ?"
+        ))
         .bind(status.as_str())
         .bind(error)
+        .bind(self.now_ms())
         .bind(id)
         .execute(&self.pool)
         .await?;

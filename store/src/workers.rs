@@ -2,6 +2,7 @@
 //! quarantined worker reported.
 
 use super::*;
+use crate::wall::stamp;
 use dispatch::referee::Rollback;
 
 #[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
@@ -37,13 +38,17 @@ pub struct Discarded {
 
 impl Store {
     pub async fn upsert_worker(&self, id: &WorkerId, name: &str, threads: u32) -> Result<()> {
-        sqlx::query(
-            "INSERT INTO workers (id, name, threads) VALUES (?, ?, ?)
-             ON CONFLICT (id) DO UPDATE SET last_seen = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')",
-        )
+        sqlx::query(concat!(
+            "INSERT INTO workers (id, name, threads, joined_at, last_seen) VALUES (?1, ?2, ?3, ",
+            stamp!(4),
+            ", ",
+            stamp!(4),
+            ") ON CONFLICT (id) DO UPDATE SET last_seen = excluded.last_seen"
+        ))
         .bind(id)
         .bind(name)
         .bind(threads)
+        .bind(self.now_ms())
         .execute(&self.pool)
         .await?;
         Ok(())
@@ -77,23 +82,54 @@ impl Store {
 
     /// Marks a worker quarantined (kept across restarts).
     pub async fn quarantine_worker(&self, id: &WorkerId, reason: &str) -> Result<()> {
+        let mut tx = self.write().await?;
+        self.quarantine_in(&mut tx, id, reason).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    async fn quarantine_in(
+        &self,
+        tx: &mut sqlx::SqliteConnection,
+        id: &WorkerId,
+        reason: &str,
+    ) -> Result<()> {
         // Trust its identity earned goes with it: cleared, it starts
         // untrusted.
         sqlx::query(
             "DELETE FROM trusted_identities WHERE name = (SELECT name FROM workers WHERE id = ?)",
         )
         .bind(id)
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
-        sqlx::query(
-            "UPDATE workers SET quarantined_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now'),
-             quarantine_reason = ? WHERE id = ? AND quarantined_at IS NULL",
-        )
+        sqlx::query(concat!(
+            "UPDATE workers SET quarantined_at = ",
+            stamp!(),
+            ", quarantine_reason = ? WHERE id = ? AND quarantined_at IS NULL"
+        ))
+        .bind(self.now_ms())
         .bind(reason)
         .bind(id)
-        .execute(&self.pool)
+        .execute(&mut *tx)
         .await?;
         Ok(())
+    }
+
+    /// Quarantines `worker` and discards what rests on its word alone
+    /// ([`Store::discard_worker`]), in one transaction that is on the disk
+    /// before this returns: a power cut after it cannot undo the decision
+    /// (and let the liar's results back in), whatever `synchronous` the
+    /// store's other writes run with (docs/RELIABILITY.md §2a).
+    pub async fn quarantine_and_discard(
+        &self,
+        worker: &WorkerId,
+        reason: &str,
+    ) -> Result<Vec<Discarded>> {
+        self.durably(async |tx| {
+            self.quarantine_in(tx, worker, reason).await?;
+            self.discard_in(tx, worker, reason).await
+        })
+        .await
     }
 
     /// Why a worker of this name was quarantined, if one was.
@@ -117,6 +153,17 @@ impl Store {
     /// them) to be played again.
     pub async fn discard_worker(&self, worker: &WorkerId, reason: &str) -> Result<Vec<Discarded>> {
         let mut tx = self.write().await?;
+        let out = self.discard_in(&mut tx, worker, reason).await?;
+        tx.commit().await?;
+        Ok(out)
+    }
+
+    async fn discard_in(
+        &self,
+        tx: &mut sqlx::SqliteConnection,
+        worker: &WorkerId,
+        reason: &str,
+    ) -> Result<Vec<Discarded>> {
         #[derive(sqlx::FromRow)]
         struct Reported {
             run_id: RunId,
@@ -169,10 +216,6 @@ impl Store {
                     "DELETE FROM population WHERE run_id = ?1 AND generation > ?2",
                     "UPDATE population SET fitness = NULL WHERE run_id = ?1 AND generation = ?2",
                     "DELETE FROM generations WHERE run_id = ?1 AND generation >= ?2",
-                    "UPDATE runs SET generations_done = ?2,
-                         status = CASE status WHEN 'finished' THEN 'running' ELSE status END,
-                         updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-                     WHERE id = ?1",
                 ] {
                     sqlx::query(sql)
                         .bind(run)
@@ -180,30 +223,48 @@ impl Store {
                         .execute(&mut *tx)
                         .await?;
                 }
-                failed_forks = sqlx::query_scalar(
+                let now = self.now_ms();
+                sqlx::query(concat!(
+                    "UPDATE runs SET generations_done = ?2,
+                         status = CASE status WHEN 'finished' THEN 'running' ELSE status END,
+                         updated_at = ",
+                    stamp!(3),
+                    " WHERE id = ?1"
+                ))
+                .bind(run)
+                .bind(to)
+                .bind(now)
+                .execute(&mut *tx)
+                .await?;
+                failed_forks = sqlx::query_scalar(concat!(
                     "WITH RECURSIVE f (id) AS (
                          SELECT id FROM runs WHERE forked_from = ?1 AND forked_at > ?2
                          UNION SELECT r.id FROM runs r JOIN f ON r.forked_from = f.id)
                      UPDATE runs SET status = 'failed',
                          error = 'its inherited history rested on the results of a quarantined worker (run '
                              || ?1 || ' went back to generation ' || ?2 || '); fork it again',
-                         updated_at = strftime('%Y-%m-%dT%H:%M:%fZ', 'now')
-                     WHERE id IN (SELECT id FROM f) AND status <> 'failed'
-                     RETURNING id",
-                )
+                         updated_at = ",
+                    stamp!(3),
+                    " WHERE id IN (SELECT id FROM f) AND status <> 'failed'
+                     RETURNING id"
+                ))
                 .bind(run)
                 .bind(to)
+                .bind(now)
                 .fetch_all(&mut *tx)
                 .await?;
-                sqlx::query(
-                    "INSERT INTO rollbacks (run_id, from_generation, to_generation, worker, reason)
-                     VALUES (?, ?, ?, ?, ?)",
-                )
+                sqlx::query(concat!(
+                    "INSERT INTO rollbacks (run_id, from_generation, to_generation, worker, reason, at)
+                     VALUES (?, ?, ?, ?, ?, ",
+                    stamp!(),
+                    ")"
+                ))
                 .bind(run)
                 .bind(from)
                 .bind(to)
                 .bind(worker)
                 .bind(reason)
+                .bind(now)
                 .execute(&mut *tx)
                 .await?;
             }
@@ -257,7 +318,6 @@ impl Store {
         .bind(worker)
         .execute(&mut *tx)
         .await?;
-        tx.commit().await?;
         Ok(out)
     }
 }

@@ -360,8 +360,8 @@ impl Coordinator {
             // Every accepted result is in the store first: the store is
             // where they are discarded.
             self.store_in_hand().await?;
-            self.store.quarantine_worker(&worker, &reason).await?;
-            let discarded = self.store.discard_worker(&worker, &reason).await?;
+            // One transaction, synced before anything acts on it.
+            let discarded = self.store.quarantine_and_discard(&worker, &reason).await?;
             for d in &discarded {
                 if let Some(Rollback { to, .. }) = d.rollback {
                     // Exhibitions of the generations played again, and

@@ -1,0 +1,234 @@
+//! Faults a process kill does not reach (docs/RELIABILITY.md): a backup
+//! taken while a run goes on, restored after the original is lost; and the
+//! wall clock jumping an hour forward and back under a running coordinator.
+//! Each run must end identical to the same run in-process.
+
+use e2e::*;
+use std::process::Command;
+use std::time::Duration;
+
+const CONFIG: &str = r#"
+name = "faults"
+seed = 41
+population = 6
+generations = 80
+
+[game]
+max_ticks = 150
+
+[absolute_fitness]
+every = 20
+games = 4
+"#;
+
+const LIMIT: Duration = Duration::from_secs(600);
+
+fn finished(port: u16) -> bool {
+    http_get(port, "/api/runs/1")
+        .ok()
+        .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+        .is_some_and(|v| v["status"] == "finished")
+}
+
+/// `coordinator --db DB backup TO`: its exit status and stderr.
+fn backup(db: &std::path::Path, to: &std::path::Path) -> (bool, String) {
+    let out = Command::new(bin_dir().join("coordinator"))
+        .arg("--db")
+        .arg(db)
+        .arg("backup")
+        .arg(to)
+        .output()
+        .expect("the coordinator runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn a_backup_taken_mid_run_restores_and_continues_to_the_same_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("faults.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let config = config.display().to_string();
+    let db = dir.path().join("live.db");
+    let log = dir.path().join("coordinator.log");
+    let ports = Ports::new();
+    let mut live = start_coordinator(
+        &db,
+        &ports,
+        &["--run-config", &config, "--local-workers", "1"],
+        &log,
+    );
+    wait_for(LIMIT, || {
+        generations_done(ports.http, 1).is_some_and(|g| g >= 20)
+    });
+    // While the run goes on.
+    let copy = dir.path().join("backup.db");
+    let (ok, said) = backup(&db, &copy);
+    assert!(ok, "the backup failed: {said}");
+    assert!(said.contains("integrity check passed"), "{said}");
+    let after = generations_done(ports.http, 1).unwrap();
+    assert!(!finished(ports.http), "the run ended before the backup");
+
+    // A backup never overwrites a file, a backup among them.
+    let before = std::fs::read(&copy).unwrap();
+    let (ok, said) = backup(&db, &copy);
+    assert!(!ok && said.contains("exists"), "{said}");
+    assert_eq!(std::fs::read(&copy).unwrap(), before);
+
+    // The original goes on a little, and is then lost with its machine.
+    wait_for(LIMIT, || {
+        generations_done(ports.http, 1).is_some_and(|g| g >= after + 5)
+    });
+    live.kill();
+    std::fs::remove_file(&db).unwrap();
+
+    // Restored: a coordinator on the copy continues from where the copy
+    // was taken, to the result the run would have had.
+    let ports = Ports::new();
+    let log = dir.path().join("restored.log");
+    let _restored = start_coordinator(
+        &copy,
+        &ports,
+        &["--no-default-run", "--local-workers", "1"],
+        &log,
+    );
+    let resumed = generations_done(ports.http, 1).unwrap();
+    assert!(
+        (20..=after).contains(&resumed),
+        "the copy holds generation {resumed}; it was taken between 20 and {after}"
+    );
+    wait_for(LIMIT, || finished(ports.http));
+    assert_same_as_in_process(ports.http, 1, CONFIG);
+    eprintln!("backup: taken at generation {resumed} (of 80), restored and finished identical");
+}
+
+/// Seconds since the Unix epoch of a time as the API writes it
+/// (`2026-12-18T04:08:26.123Z`).
+fn epoch_seconds(stamp: &serde_json::Value) -> f64 {
+    let t = stamp.as_str().expect("a time");
+    let num = |r: std::ops::Range<usize>| -> i64 { t[r].parse().expect("a time") };
+    let (y, m, d) = (num(0..4), num(5..7), num(8..10));
+    // Days from the civil date (Howard Hinnant's algorithm).
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    let days = era * 146_097 + doe - 719_468;
+    days as f64 * 86_400.0 + seconds_of_day(stamp)
+}
+
+const FAKETIME: &str = "/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1";
+
+#[test]
+#[ignore = "needs Debian's faketime (.ci/run installs it); run with --ignored"]
+fn the_wall_clock_jumping_an_hour_either_way_changes_no_lease_and_no_result() {
+    assert!(
+        std::path::Path::new(FAKETIME).exists(),
+        "{FAKETIME} is missing: apt-get install faketime"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("faults.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let config = config.display().to_string();
+    let db = dir.path().join("clock.db");
+    let log = dir.path().join("clock.log");
+    // The coordinator's wall clock is the real one plus the offset in this
+    // file, read at every call; its monotonic clock is left alone.
+    let offset = dir.path().join("faketime.rc");
+    std::fs::write(&offset, "+0\n").unwrap();
+    let offset_path = offset.display().to_string();
+    let env = [
+        ("LD_PRELOAD", FAKETIME),
+        ("FAKETIME_TIMESTAMP_FILE", offset_path.as_str()),
+        ("FAKETIME_NO_CACHE", "1"),
+        ("FAKETIME_DONT_FAKE_MONOTONIC", "1"),
+    ];
+    let ports = Ports::new();
+    let _coordinator = start_coordinator_with(
+        &db,
+        &ports,
+        &[
+            "--run-config",
+            &config,
+            "--local-workers",
+            "0",
+            "--lease-seconds",
+            "2",
+        ],
+        &env,
+        &log,
+    );
+    let worker = |i: u32| {
+        start_worker(
+            &ports,
+            &["--threads", "1", "--name", &format!("clock-{i}")],
+            &log,
+        )
+    };
+    let mut workers: Vec<Proc> = (0..2).map(worker).collect();
+    let expired = || metric(ports.http, "evoctf_leases_expired_total");
+
+    wait_for(LIMIT, || {
+        generations_done(ports.http, 1).is_some_and(|g| g >= 20)
+    });
+    std::fs::write(&offset, "+1h\n").unwrap();
+    wait_for(LIMIT, || {
+        generations_done(ports.http, 1).is_some_and(|g| g >= 40)
+    });
+    // An hour on: no lease of 2 s ran out for it.
+    assert_eq!(expired(), 0.0, "leases expired when the clock jumped on");
+    std::fs::write(&offset, "-1h\n").unwrap();
+    wait_for(LIMIT, || {
+        generations_done(ports.http, 1).is_some_and(|g| g >= 50)
+    });
+    assert_eq!(expired(), 0.0, "leases expired when the clock jumped back");
+    // Two hours back: a lease does not live on for them. The worker killed
+    // now holds leases that must run out in 2 s of the monotonic clock, or
+    // the run stalls here.
+    workers[0].kill();
+    workers[0] = worker(2);
+    wait_for(LIMIT, || finished(ports.http));
+    assert!(
+        !std::fs::read_to_string(&log)
+            .unwrap_or_default()
+            .contains("panicked"),
+        "a panic in the log"
+    );
+
+    assert_same_as_in_process(ports.http, 1, CONFIG);
+    // What the API shows never goes back: the generations' times rise,
+    // with the hour's jump in them, and then stand still until the clock
+    // catches up.
+    let generations = items(ports.http, "/api/runs/1/generations");
+    let times: Vec<f64> = generations
+        .iter()
+        .map(|g| epoch_seconds(&g["finished_at"]))
+        .collect();
+    for (g, w) in times.windows(2).enumerate() {
+        assert!(w[1] >= w[0], "generation {} finished before {g}", g + 1);
+    }
+    let jump = times.windows(2).map(|w| w[1] - w[0]).fold(0.0, f64::max);
+    assert!(
+        jump >= 3500.0,
+        "the hour's jump is not in the times: {jump} s"
+    );
+    let last = times.last().copied().unwrap();
+    for w in items(ports.http, "/api/workers") {
+        let seen = epoch_seconds(&w["last_seen"]);
+        assert!(
+            seen >= times[20],
+            "worker {} last seen at {seen}, before generation 20",
+            w["name"]
+        );
+    }
+    let run = json(ports.http, "/api/runs/1");
+    assert!(epoch_seconds(&run["updated_at"]) >= last, "{run}");
+    eprintln!(
+        "clock: +1 h at generation 20, -1 h at 40; {} leases expired (the killed worker's); times rise, the largest step {jump:.0} s",
+        expired()
+    );
+}

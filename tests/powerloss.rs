@@ -1,0 +1,277 @@
+//! Power loss: the coordinator's database on `powercut`, a FUSE file system
+//! that keeps every write in memory until it is fsynced (LazyFS's
+//! semantics). Killing it is a power cut: what is left is what a disk
+//! would hold. Needs root and /dev/fuse (ignored otherwise; CI runs it with
+//! `--ignored`).
+//!
+//! The store runs SQLite in WAL mode with `synchronous = NORMAL`: a commit
+//! is in the WAL, not yet synced, so a power cut may take the last commits
+//! with it (never a part of one, never one without those before it). That
+//! is harmless by design (a lost result is played again, a lost close is
+//! computed again, identically), except for decisions that are acted on
+//! outside the database: a quarantine, a credential's change. Those are
+//! synced before they are acted on.
+
+use e2e::*;
+use ids::WorkerId;
+use powercut::Mounted;
+use std::path::Path;
+use std::time::Duration;
+use store::Store;
+
+const LIMIT: Duration = Duration::from_secs(900);
+
+fn mount(dir: &Path) -> Mounted {
+    Mounted::start(
+        &bin_dir().join("powercut"),
+        &dir.join("disk"),
+        &dir.join("mnt"),
+        &dir.join("powercut.log"),
+    )
+    .expect("powercut mounts (root and /dev/fuse are needed)")
+}
+
+/// The store's view of worker `id`: seen at all, and quarantined.
+async fn worker(store: &Store, id: &str) -> (bool, bool) {
+    let rows = store.workers().await.unwrap();
+    match rows.iter().find(|w| w.id.as_str() == id) {
+        Some(w) => (true, w.quarantined_at.is_some()),
+        None => (false, false),
+    }
+}
+
+#[test]
+#[ignore = "needs root and /dev/fuse; run with --ignored"]
+fn a_quarantine_is_on_the_disk_before_it_is_acted_on_and_a_plain_write_may_not_be() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut fs = mount(dir.path());
+    let db = fs.path().join("evoctf.db");
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let store = Store::open(&db).await.unwrap();
+        for w in ["honest", "liar", "plain-liar"] {
+            store.upsert_worker(&WorkerId::new(w), w, 1).await.unwrap();
+        }
+        // Closing checkpoints the WAL into the database, synced: the
+        // workers are on the disk.
+        store.close().await;
+
+        // A quarantine written as every other write is (NORMAL), and the
+        // power cut right after it: gone.
+        let store = Store::open(&db).await.unwrap();
+        store
+            .quarantine_worker(&WorkerId::new("plain-liar"), "lied")
+            .await
+            .unwrap();
+        assert_eq!(worker(&store, "plain-liar").await, (true, true));
+        fs.cut().unwrap();
+        std::mem::forget(store);
+        fs.restart().unwrap();
+        let store = Store::open(&db).await.unwrap();
+        assert_eq!(
+            worker(&store, "plain-liar").await,
+            (true, false),
+            "an unsynced commit survived the cut: the file system does not cut"
+        );
+
+        // The coordinator's quarantine (with the discard of what the liar
+        // said), then a plain write after it, then the cut: the quarantine
+        // stands, the write after it is lost.
+        store
+            .quarantine_and_discard(&WorkerId::new("liar"), "lied")
+            .await
+            .unwrap();
+        store
+            .upsert_worker(&WorkerId::new("after"), "after", 1)
+            .await
+            .unwrap();
+        assert_eq!(worker(&store, "after").await, (true, false));
+        fs.cut().unwrap();
+        std::mem::forget(store);
+        fs.restart().unwrap();
+        let store = Store::open(&db).await.unwrap();
+        assert_eq!(worker(&store, "liar").await, (true, true), "the quarantine");
+        assert_eq!(worker(&store, "honest").await, (true, false));
+        assert_eq!(
+            worker(&store, "after").await,
+            (false, false),
+            "the plain write after the quarantine"
+        );
+        let problems: Vec<String> = {
+            use sqlx::{ConnectOptions, Connection};
+            let mut c = sqlx::sqlite::SqliteConnectOptions::new()
+                .filename(&db)
+                .connect()
+                .await
+                .unwrap();
+            let p = sqlx::query_scalar("PRAGMA integrity_check")
+                .fetch_all(&mut c)
+                .await
+                .unwrap();
+            c.close().await.unwrap();
+            p
+        };
+        assert_eq!(problems, ["ok"]);
+        store.close().await;
+    });
+    eprintln!(
+        "power cuts: {}; a plain commit lost, a quarantine kept",
+        fs.cuts
+    );
+}
+
+const CONFIG: &str = r#"
+name = "powerloss"
+seed = 43
+population = 6
+generations = 120
+
+[game]
+max_ticks = 150
+
+[absolute_fitness]
+every = 30
+games = 4
+"#;
+
+const CUTS: u32 = 20;
+
+/// A power cut under a running coordinator: it dies (SIGKILL) with the
+/// file system, which loses every write not yet synced; the power comes
+/// back, and the coordinator starts again on what the disk kept. Returns
+/// the generations done before the cut and after the restart.
+fn cut(
+    coordinator: &mut Proc,
+    fs: &mut Mounted,
+    db: &Path,
+    ports: &Ports,
+    log: &Path,
+) -> (u64, u64) {
+    let before = generations_done(ports.http, 1).unwrap_or(0);
+    coordinator.kill();
+    fs.cut().unwrap();
+    fs.restart().unwrap();
+    *coordinator = start_coordinator(
+        db,
+        ports,
+        &[
+            "--no-default-run",
+            "--local-workers",
+            "0",
+            "--lease-seconds",
+            "2",
+        ],
+        log,
+    );
+    let after = generations_done(ports.http, 1).unwrap_or(0);
+    (before, after)
+}
+
+#[test]
+#[ignore = "needs root and /dev/fuse; run with --ignored"]
+fn twenty_power_cuts_under_a_run_change_nothing() {
+    let seed: u64 = match std::env::var("EVOCTF_POWERLOSS_SEED") {
+        Ok(s) => s.parse().expect("EVOCTF_POWERLOSS_SEED is a number"),
+        Err(_) => std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_nanos() as u64,
+    };
+    eprintln!("power-loss seed: {seed} (replay with EVOCTF_POWERLOSS_SEED={seed})");
+    let mut rng = seed;
+    let dir = tempfile::tempdir().unwrap();
+    let mut fs = mount(dir.path());
+    let db = fs.path().join("evoctf.db");
+    let config = dir.path().join("powerloss.toml");
+    std::fs::write(&config, CONFIG).unwrap();
+    let config = config.display().to_string();
+    let log = dir.path().join("powerloss.log");
+    let ports = Ports::new();
+    let mut coordinator = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--run-config",
+            &config,
+            "--local-workers",
+            "0",
+            "--lease-seconds",
+            "2",
+        ],
+        &log,
+    );
+    // The workers are other machines: the cut does not reach them.
+    let _workers: Vec<Proc> = (0..2)
+        .map(|i| {
+            start_worker(
+                &ports,
+                &["--threads", "1", "--name", &format!("power-{i}")],
+                &log,
+            )
+        })
+        .collect();
+    let (mut lost, mut lost_generations) = (0, 0);
+    for k in 1..=CUTS {
+        // Cut k lands after generation 5k: at an odd k a seeded moment
+        // within the generation (results are acknowledged all the while),
+        // at an even k right after a generation's close.
+        let after = 5 * u64::from(k);
+        wait_for(LIMIT, || {
+            generations_done(ports.http, 1).is_some_and(|g| g >= after)
+        });
+        if k % 2 == 1 {
+            std::thread::sleep(Duration::from_millis(splitmix(&mut rng) % 400));
+        } else {
+            let at = generations_done(ports.http, 1).unwrap();
+            wait_for(LIMIT, || {
+                generations_done(ports.http, 1).is_some_and(|g| g > at)
+            });
+        }
+        assert!(
+            !std::fs::read_to_string(&log)
+                .unwrap_or_default()
+                .contains("run finished"),
+            "the run finished before cut {k}; make it longer"
+        );
+        let (before, restarted) = cut(&mut coordinator, &mut fs, &db, &ports, &log);
+        assert!(restarted <= before, "{restarted} after {before}");
+        if restarted < before {
+            lost += 1;
+            lost_generations += before - restarted;
+        }
+    }
+    wait_for(LIMIT, || {
+        http_get(ports.http, "/api/runs/1")
+            .ok()
+            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| v["status"] == "finished")
+    });
+    assert_same_as_in_process(ports.http, 1, CONFIG);
+    let metrics = http_get(ports.http, "/metrics").unwrap();
+    assert_eq!(
+        metric_in(&metrics, r#"evoctf_results_total{outcome="disagreed"}"#),
+        0.0,
+        "determinism violations"
+    );
+    // One more cut after the end: the finished run is on the disk, whole.
+    let (before, after) = cut(&mut coordinator, &mut fs, &db, &ports, &log);
+    assert_eq!((before, after), (120, 120));
+    assert_same_as_in_process(ports.http, 1, CONFIG);
+    coordinator.kill();
+    let ok = std::process::Command::new(bin_dir().join("coordinator"))
+        .arg("--db")
+        .arg(&db)
+        .arg("backup")
+        .arg(dir.path().join("checked.db"))
+        .output()
+        .unwrap();
+    let said = String::from_utf8_lossy(&ok.stderr);
+    assert!(
+        ok.status.success() && said.contains("integrity check passed"),
+        "{said}"
+    );
+    eprintln!(
+        "power loss: {} cuts ({CUTS} under the run, one after it); {lost} of them took closed generations with them ({lost_generations} generations, computed again); the run identical to in-process",
+        fs.cuts
+    );
+}
