@@ -250,9 +250,19 @@ impl proto::Scheduler for SchedulerService {
         if let Some(missing) = r.hashes.iter().find(|h| !known(h)) {
             return Err(Status::not_found(format!("no genome {missing}")));
         }
-        Ok(Response::new(v1::FetchGenomesReply {
-            genomes: genomes.iter().map(|(id, g)| body(id, g)).collect(),
-        }))
+        // As many as fit one message (at least one): the worker asks again
+        // for the rest.
+        let mut bodies = Vec::with_capacity(genomes.len());
+        let mut bytes = 0;
+        for (id, g) in &genomes {
+            let size = proto::genome_wire_bytes(g);
+            if !bodies.is_empty() && bytes + size > proto::MAX_GENOME_BYTES_PER_MESSAGE {
+                break;
+            }
+            bytes += size;
+            bodies.push(body(id, g));
+        }
+        Ok(Response::new(v1::FetchGenomesReply { genomes: bodies }))
     }
 
     async fn report(

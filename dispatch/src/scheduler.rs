@@ -98,6 +98,14 @@ struct Worker {
     cancelled: Vec<GameId>,
 }
 
+/// What a run's queue has for a worker (`Scheduler::next_for`).
+enum Next {
+    Game(GameId),
+    /// A game, which the lease's bound has no room for: it stays queued.
+    Full,
+    None,
+}
+
 /// Games leased to a worker, and the games of its earlier leases it need
 /// not play any more.
 #[derive(Debug)]
@@ -527,6 +535,22 @@ impl<G: Clone> Scheduler<G> {
     /// runs in turn, then from the exhibitions. `None` if the worker is
     /// unknown (it must join again).
     pub fn lease(&mut self, worker: &WorkerId, max: usize, now: Instant) -> Option<Lease<G>> {
+        self.lease_within(worker, max, now, &mut |_| true)
+    }
+
+    /// [`Scheduler::lease`], taking a game only while `fits` says it does
+    /// (it is asked once a game, in the order they are taken, and may
+    /// count what it was shown): the caller's bound on what one lease may
+    /// carry, such as its genomes' bytes. The first game is always taken,
+    /// whatever `fits` says, so a game too big for the bound is still
+    /// played. A game that does not fit stays queued, in its place.
+    pub fn lease_within(
+        &mut self,
+        worker: &WorkerId,
+        max: usize,
+        now: Instant,
+        fits: &mut dyn FnMut(&G) -> bool,
+    ) -> Option<Lease<G>> {
         if !self.seen(worker, now) {
             return None;
         }
@@ -534,6 +558,8 @@ impl<G: Clone> Scheduler<G> {
         let (allowed, held) = self.allowance(worker, now);
         let max = max.min(allowed);
         let mut taken = Vec::new();
+        // `fits` said no: nothing more is taken.
+        let mut full = false;
         let ids: Vec<RunId> = self
             .runs
             .iter()
@@ -549,16 +575,28 @@ impl<G: Clone> Scheduler<G> {
                 .position(|id| Some(*id) > self.cursor)
                 .unwrap_or(0);
             let mut order: Vec<RunId> = ids[start..].iter().chain(&ids[..start]).copied().collect();
-            while taken.len() < max && !order.is_empty() {
+            while taken.len() < max && !order.is_empty() && !full {
                 let mut next = Vec::with_capacity(order.len());
                 for id in order {
-                    if taken.len() >= max {
+                    if taken.len() >= max || full {
                         next.push(id);
                         continue;
                     }
-                    if let Some(game) = self.next_for(id, worker, rank, now) {
-                        taken.push((id, game));
-                        next.push(id);
+                    let first = taken.is_empty();
+                    let mut fits_first = |g: &G| {
+                        let ok = fits(g);
+                        first || ok
+                    };
+                    match self.next_for(id, worker, rank, now, &mut fits_first) {
+                        Next::Game(game) => {
+                            taken.push((id, game));
+                            next.push(id);
+                        }
+                        Next::Full => {
+                            full = true;
+                            next.push(id);
+                        }
+                        Next::None => {}
                     }
                 }
                 order = next;
@@ -570,13 +608,19 @@ impl<G: Clone> Scheduler<G> {
         let mut games: Vec<GameId> = taken.into_iter().map(|(_, game)| game).collect();
         // Checks next, to workers that have not played them.
         let mut passed = Vec::new();
-        while games.len() < max {
+        while games.len() < max && !full {
             let Some(game) = self.checks.pop_front() else {
                 break;
             };
             match self.games.get(&game) {
                 Some(e) if self.can_play(worker, e) && self.may_check(e, worker, rank, now) => {
-                    games.push(game)
+                    let ok = fits(&e.game);
+                    if games.is_empty() || ok {
+                        games.push(game)
+                    } else {
+                        full = true;
+                        passed.push(game);
+                    }
                 }
                 Some(_) => passed.push(game),
                 None => {}
@@ -589,12 +633,20 @@ impl<G: Clone> Scheduler<G> {
         // whose word counts (ids settled while they waited behind an
         // expired lease are passed over).
         let mut passed = Vec::new();
-        while games.len() < max && rank >= Rank::Trusted {
+        while games.len() < max && rank >= Rank::Trusted && !full {
             let Some(game) = self.exhibitions.pop_front() else {
                 break;
             };
             match self.games.get(&game) {
-                Some(e) if self.can_play(worker, e) => games.push(game),
+                Some(e) if self.can_play(worker, e) => {
+                    let ok = fits(&e.game);
+                    if games.is_empty() || ok {
+                        games.push(game)
+                    } else {
+                        full = true;
+                        passed.push(game);
+                    }
+                }
                 Some(_) => passed.push(game),
                 None => {}
             }
@@ -636,18 +688,35 @@ impl<G: Clone> Scheduler<G> {
         worker: &WorkerId,
         rank: Rank,
         now: Instant,
-    ) -> Option<GameId> {
+        fits: &mut dyn FnMut(&G) -> bool,
+    ) -> Next {
         loop {
-            let pending = &self.runs.get(&run)?.pending;
-            let index = pending.iter().position(|id| {
+            let Some(r) = self.runs.get(&run) else {
+                return Next::None;
+            };
+            let Some(index) = r.pending.iter().position(|id| {
                 // A game settled meanwhile is dropped below.
                 self.games.get(id).is_none_or(|e| {
                     self.can_play(worker, e) && self.may_check(e, worker, rank, now)
                 })
-            })?;
-            let game = self.runs.get_mut(&run)?.pending.remove(index)?;
+            }) else {
+                return Next::None;
+            };
+            let id = r.pending[index];
+            if let Some(e) = self.games.get(&id) {
+                if !fits(&e.game) {
+                    return Next::Full;
+                }
+            }
+            let Some(game) = self
+                .runs
+                .get_mut(&run)
+                .and_then(|r| r.pending.remove(index))
+            else {
+                return Next::None;
+            };
             if self.games.contains_key(&game) {
-                return Some(game);
+                return Next::Game(game);
             }
         }
     }
@@ -1038,6 +1107,29 @@ mod tests {
 
     fn ids(lease: &Lease<i64>) -> Vec<i64> {
         lease.games.iter().map(|(id, _)| id.get()).collect()
+    }
+
+    #[test]
+    fn a_bounded_lease_stops_at_its_bound_and_leaves_the_rest_queued_in_order() {
+        let t0 = Instant::now();
+        let mut s = scheduler(20, &[("a", 1)], t0);
+        // A bound of 10 "bytes", each game weighing its id + 1.
+        let bounded = |s: &mut Scheduler<i64>, worker: &str, bound: i64| {
+            let mut used = 0;
+            let lease = s.lease_within(&w(worker), 8, t0, &mut |game: &i64| {
+                used += game + 1;
+                used <= bound
+            });
+            ids(&lease.unwrap())
+        };
+        // 1 + 2 + 3 + 4 = 10 fit; the fifth would not.
+        assert_eq!(bounded(&mut s, "a", 10), [0, 1, 2, 3]);
+        // The first game is taken whatever the bound says.
+        assert_eq!(bounded(&mut s, "a", 0), [4]);
+        // What did not fit is next, in its place.
+        assert_eq!(ids(&s.lease(&w("a"), 2, t0).unwrap()), [5, 6]);
+        // Within its share (7 of the 13 left), a roomy bound holds back none.
+        assert_eq!(bounded(&mut s, "a", 100), [7, 8, 9, 10, 11, 12, 13]);
     }
 
     #[test]

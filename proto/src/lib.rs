@@ -360,6 +360,23 @@ pub fn champion_from_compact(bytes: &[u8]) -> Result<(Genome, Engine), WireError
     Ok((message.to_genome()?, engine))
 }
 
+/// The bytes `genome` takes in a message (its `GenomeBody`, with its
+/// hash): what a lease's or a fetch's bound on genome bytes counts.
+pub fn genome_wire_bytes(genome: &Genome) -> usize {
+    use prost::Message;
+    let body = v1::GenomeBody {
+        hash: "0".repeat(64),
+        genome: Some(v1::Genome::from(genome)),
+    };
+    // The field's tag and length prefix in the enclosing message.
+    let len = body.encoded_len();
+    len + prost::length_delimiter_len(len) + 1
+}
+
+/// Most genome bytes one lease or fetch reply carries: room is left in
+/// [`MAX_MESSAGE_BYTES`] for the games' specs (a lease holds at most 256).
+pub const MAX_GENOME_BYTES_PER_MESSAGE: usize = 12 * 1024 * 1024;
+
 impl From<&Genome> for v1::Genome {
     fn from(g: &Genome) -> v1::Genome {
         let non_inputs = &g.neurons()[g.inputs()..];

@@ -70,6 +70,12 @@ const MAX_REPORTS_IN_FLIGHT: usize = 16;
 /// Most genomes kept; the cache is emptied when it grows past this.
 const CACHE_LIMIT: usize = 4096;
 
+/// Most bytes of networks the cache keeps between leases: a lease's own
+/// genomes are bounded by the coordinator (`proto::MAX_GENOME_BYTES_PER_MESSAGE`
+/// on the wire, about twice that as networks), so a worker given the
+/// largest genomes stays within a few hundred MB.
+const CACHE_BYTES: usize = 64 << 20;
+
 /// Runs until `shutdown` turns true (or the token is refused).
 pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) -> Result<()> {
     let auth = Auth {
@@ -343,7 +349,9 @@ async fn lease_loop(
         // Genomes travel once: the lease brings those this worker was not
         // sent before; any other not cached (say, after the cache was
         // emptied) is fetched.
-        if cache.len() + lease.genomes.len() > CACHE_LIMIT {
+        if cache.len() + lease.genomes.len() > CACHE_LIMIT
+            || cache.values().map(|n| n.heap_bytes()).sum::<usize>() > CACHE_BYTES
+        {
             cache.clear();
         }
         for body in lease.genomes {
@@ -357,15 +365,24 @@ async fn lease_loop(
             .collect();
         missing.sort();
         missing.dedup();
-        if !missing.is_empty() {
+        // A reply holds as many as fit one message: ask again for the rest.
+        while !missing.is_empty() {
             let bodies = client
-                .fetch_genomes(v1::FetchGenomesRequest { hashes: missing })
+                .fetch_genomes(v1::FetchGenomesRequest {
+                    hashes: missing.clone(),
+                })
                 .await?
                 .into_inner();
             options.metrics.fetched(bodies.genomes.len());
             for body in bodies.genomes {
                 add_genome(cache, body)?;
             }
+            let asked = missing.len();
+            missing.retain(|h| !cache.contains_key(h));
+            anyhow::ensure!(
+                missing.len() < asked,
+                "the coordinator sent none of the {asked} genomes asked for"
+            );
         }
         let mut jobs = Vec::with_capacity(lease.games.len());
         for spec in lease.games {

@@ -231,6 +231,9 @@ struct State {
     waiting: HashMap<WorkerId, Arc<Notify>>,
     /// The genomes of every current population, by id, ready to send.
     genomes: HashMap<GenomeId, Arc<neural::Genome>>,
+    /// Their bytes on the wire (`proto::genome_wire_bytes`), by which a
+    /// lease is bounded.
+    genome_bytes: HashMap<GenomeId, usize>,
     /// Whose word counts: votes, checks, quarantines (ranks are the
     /// scheduler's).
     referee: Referee,
@@ -257,6 +260,7 @@ impl State {
             sent: HashMap::new(),
             waiting: HashMap::new(),
             genomes: HashMap::new(),
+            genome_bytes: HashMap::new(),
             quarantine_due: Vec::new(),
             identities: HashMap::new(),
             reload_due: BTreeSet::new(),
@@ -1132,7 +1136,27 @@ impl Coordinator {
             .leases_expired
             .fetch_add(expired as u64, Ordering::Relaxed);
         let idle = s.sched.poll_timeout().is_none();
-        let lease = s.sched.lease(worker, max, now)?;
+        // The genomes a lease's games name fit one message, with room for
+        // the games (a game whose own genomes do not is leased alone; its
+        // genomes then travel one fetch each).
+        let State {
+            sched,
+            genome_bytes,
+            ..
+        } = &mut *s;
+        let mut named: HashSet<GenomeId> = HashSet::new();
+        let mut bytes = 0;
+        let lease = sched.lease_within(worker, max, now, &mut |g: &Game| {
+            for id in [&g.assignment.red, &g.assignment.green]
+                .into_iter()
+                .filter_map(Player::genome)
+            {
+                if named.insert(*id) {
+                    bytes += genome_bytes.get(id).copied().unwrap_or(0);
+                }
+            }
+            bytes <= proto::MAX_GENOME_BYTES_PER_MESSAGE
+        })?;
         if idle && s.sched.poll_timeout().is_some() {
             // The driver sleeps without a deadline while no lease is out:
             // it is to expire this one if it runs out.
@@ -1192,6 +1216,15 @@ fn refresh_genomes(s: &mut State) {
         })
         .map(|m| (m.hash, m.genome.clone()))
         .collect();
+    // A size is computed once a genome: most of a population lives on.
+    let mut bytes = std::mem::take(&mut s.genome_bytes);
+    bytes.retain(|id, _| genomes.contains_key(id));
+    for (id, genome) in &genomes {
+        bytes
+            .entry(*id)
+            .or_insert_with(|| proto::genome_wire_bytes(genome));
+    }
+    s.genome_bytes = bytes;
     s.genomes = genomes;
 }
 
@@ -1202,21 +1235,35 @@ fn genomes_to_send(
     worker: &WorkerId,
     games: &[Assignment],
 ) -> Vec<(GenomeId, Arc<neural::Genome>)> {
-    let State { sent, genomes, .. } = s;
+    let State {
+        sent,
+        genomes,
+        genome_bytes,
+        ..
+    } = s;
     let sent = sent.entry(worker.clone()).or_default();
     if sent.len() > SENT_LIMIT {
         sent.clear();
     }
     let mut out = Vec::new();
+    let mut bytes = 0;
     for id in games
         .iter()
         .flat_map(|g| [&g.red, &g.green])
         .filter_map(Player::genome)
     {
         if let Some(genome) = genomes.get(id) {
-            if sent.insert(*id) {
-                out.push((*id, genome.clone()));
+            let size = genome_bytes.get(id).copied().unwrap_or(0);
+            if sent.contains(id)
+                || (!out.is_empty() && bytes + size > proto::MAX_GENOME_BYTES_PER_MESSAGE)
+            {
+                // Sent before; or no room in this message: not marked
+                // sent, so it is fetched (or comes with a later lease).
+                continue;
             }
+            sent.insert(*id);
+            bytes += size;
+            out.push((*id, genome.clone()));
         }
     }
     out
