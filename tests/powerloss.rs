@@ -5,12 +5,12 @@
 //! `--ignored`).
 //!
 //! The store runs SQLite in WAL mode with `synchronous = NORMAL`: a commit
-//! is in the WAL, not yet synced, so a power cut may take the last commits
-//! with it (never a part of one, never one without those before it). That
-//! is harmless by design (a lost result is played again, a lost close is
-//! computed again, identically), except for decisions that are acted on
-//! outside the database: a quarantine, a credential's change. Those are
-//! synced before they are acted on.
+//! of results is in the WAL, not yet synced, so a power cut may take the
+//! results stored since the last synced commit (never a part of a commit,
+//! never one without those before it); they are played again, to the same
+//! results. What is acted on or shown is synced before it is: a
+//! generation's close, a run's creation and changes, a quarantine, a
+//! credential's change (`Store::durable`).
 
 use e2e::*;
 use ids::WorkerId;
@@ -210,7 +210,6 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
             )
         })
         .collect();
-    let (mut lost, mut lost_generations) = (0, 0);
     for k in 1..=CUTS {
         // Cut k lands after generation 5k: at an odd k a seeded moment
         // within the generation (results are acknowledged all the while),
@@ -234,10 +233,18 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
             "the run finished before cut {k}; make it longer"
         );
         let (before, restarted) = cut(&mut coordinator, &mut fs, &db, &ports, &log);
-        assert!(restarted <= before, "{restarted} after {before}");
+        // A generation's close is synced before it is shown: no cut takes
+        // one back (results since the last close it may take: they are
+        // played again).
+        // (A close may land between the look and the cut: more is fine.)
         if restarted < before {
-            lost += 1;
-            lost_generations += before - restarted;
+            let text = std::fs::read_to_string(&log).unwrap_or_default();
+            let tail: Vec<&str> = text.lines().rev().take(40).collect();
+            let tail: Vec<&str> = tail.into_iter().rev().collect();
+            panic!(
+                "cut {k} took closed generations back: {before} before, {restarted} after; the log's end:\n{}",
+                tail.join("\n")
+            );
         }
     }
     wait_for(LIMIT, || {
@@ -271,7 +278,7 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
         "{said}"
     );
     eprintln!(
-        "power loss: {} cuts ({CUTS} under the run, one after it); {lost} of them took closed generations with them ({lost_generations} generations, computed again); the run identical to in-process",
+        "power loss: {} cuts ({CUTS} under the run, one after it); none took a closed generation back; the run identical to in-process",
         fs.cuts
     );
 }

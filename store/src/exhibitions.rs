@@ -326,9 +326,11 @@ impl Store {
         generation: u32,
         games: &[PlannedExhibition],
     ) -> Result<()> {
-        let mut tx = self.write().await?;
+        let mut durable = self.durable().await?;
+        let mut tx = durable.begin().await?;
         insert_exhibitions(&mut tx, run, generation, games).await?;
         tx.commit().await?;
+        durable.done().await;
         Ok(())
     }
 

@@ -67,7 +67,8 @@ impl Store {
             duration_ms,
             exhibitions,
         } = *close;
-        let mut tx = self.write().await?;
+        let mut durable = self.durable().await?;
+        let mut tx = durable.begin().await?;
         insert_exhibitions(&mut tx, run, generation, exhibitions).await?;
         let mut q = sqlx::QueryBuilder::new("WITH f (slot, fitness) AS (");
         q.push_values(fitness.iter().enumerate(), |mut b, (slot, f)| {
@@ -139,6 +140,7 @@ impl Store {
             );
         }
         tx.commit().await?;
+        durable.done().await;
         Ok(stored)
     }
 

@@ -169,6 +169,47 @@ impl<T> Paged<T> {
     }
 }
 
+/// A connection set to sync its commits (`Store::durable`). Given back
+/// with [`Durable::done`]; dropped without (an error on the way), the
+/// connection is closed rather than returned to the pool still syncing.
+pub(crate) struct Durable {
+    conn: Option<sqlx::pool::PoolConnection<sqlx::Sqlite>>,
+    back: &'static str,
+}
+
+impl Durable {
+    pub(crate) async fn begin(&mut self) -> Result<sqlx::Transaction<'_, sqlx::Sqlite>> {
+        use sqlx::Connection;
+        let conn = self.conn.as_mut().ok_or_else(|| {
+            StoreError::corrupt("a durable connection", "used after it was given back")
+        })?;
+        Ok(conn.begin_with("BEGIN IMMEDIATE").await?)
+    }
+
+    /// Back to the pool with the store's own `synchronous`.
+    pub(crate) async fn done(mut self) {
+        if let Some(mut conn) = self.conn.take() {
+            if sqlx::query(self.back).execute(&mut *conn).await.is_err() {
+                drop(conn.detach());
+            }
+        }
+    }
+}
+
+impl Drop for Durable {
+    fn drop(&mut self) {
+        if let Some(conn) = self.conn.take() {
+            drop(conn.detach());
+        }
+    }
+}
+
+impl std::fmt::Debug for Durable {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Durable")
+    }
+}
+
 /// When a commit reaches the disk (SQLite's `synchronous`, in WAL mode).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Synchronous {
@@ -374,37 +415,41 @@ impl Store {
         Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
     }
 
-    /// Runs `work` in a transaction (`BEGIN IMMEDIATE`) whose commit is
-    /// synced to the disk before this returns (`synchronous = FULL` on its
-    /// connection, for it alone): for the decisions a power cut must not
-    /// undo once they are acted on. The store's other writes run with
-    /// `NORMAL`, which a power cut may roll back to an earlier commit
-    /// (docs/RELIABILITY.md §2a).
-    pub(crate) async fn durably<T>(
-        &self,
-        work: impl AsyncFnOnce(&mut sqlx::SqliteConnection) -> Result<T>,
-    ) -> Result<T> {
-        use sqlx::Connection;
+    /// A connection for a transaction whose commit is synced to the disk
+    /// before it returns (`synchronous = FULL` on it, for that transaction
+    /// alone): for what a power cut must not undo once it is acted on or
+    /// answered (a generation's close, a run's creation or change, a
+    /// quarantine, a credential's change). The results' flushes, the bulk
+    /// of the writes, run with the store's `synchronous` (NORMAL by
+    /// default), which a power cut may roll back to the last synced commit
+    /// (docs/RELIABILITY.md §2a). Begin the transaction with
+    /// [`Durable::begin`], and give the connection back with
+    /// [`Durable::done`] after the commit.
+    pub(crate) async fn durable(&self) -> Result<Durable> {
         let mut conn = self.pool.acquire().await?;
         sqlx::query("PRAGMA synchronous = FULL")
             .execute(&mut *conn)
             .await?;
-        let done = async {
-            let mut tx = conn.begin_with("BEGIN IMMEDIATE").await?;
-            let out = work(&mut tx).await?;
-            tx.commit().await?;
-            Ok(out)
-        }
-        .await;
-        let back = match self.synchronous {
-            Synchronous::Normal => "PRAGMA synchronous = NORMAL",
-            Synchronous::Full => "PRAGMA synchronous = FULL",
-        };
-        if sqlx::query(back).execute(&mut *conn).await.is_err() {
-            // Not back in the pool with FULL: every write would pay for it.
-            conn.detach();
-        }
-        done
+        Ok(Durable {
+            conn: Some(conn),
+            back: match self.synchronous {
+                Synchronous::Normal => "PRAGMA synchronous = NORMAL",
+                Synchronous::Full => "PRAGMA synchronous = FULL",
+            },
+        })
+    }
+
+    /// Runs `work` in a [`Store::durable`] transaction.
+    pub(crate) async fn durably<T>(
+        &self,
+        work: impl AsyncFnOnce(&mut sqlx::SqliteConnection) -> Result<T>,
+    ) -> Result<T> {
+        let mut d = self.durable().await?;
+        let mut tx = d.begin().await?;
+        let out = work(&mut tx).await?;
+        tx.commit().await?;
+        d.done().await;
+        Ok(out)
     }
 
     /// The seed of the coordinator's verification choices (which results of

@@ -184,7 +184,8 @@ impl Store {
         games: &[GameRow],
         experiment: Option<(ExperimentId, &str)>,
     ) -> Result<RunId> {
-        let mut tx = self.write().await?;
+        let mut durable = self.durable().await?;
+        let mut tx = durable.begin().await?;
         let id: RunId = sqlx::query_scalar(concat!(
             "INSERT INTO runs (name, config, status, experiment_id, arm, created_at, updated_at)
                  VALUES (?1, ?2, 'running', ?3, ?4, ",
@@ -203,6 +204,7 @@ impl Store {
         insert_population(&mut tx, id, 0, population).await?;
         insert_games(&mut tx, id, 0, games).await?;
         tx.commit().await?;
+        durable.done().await;
         Ok(id)
     }
 
@@ -293,7 +295,8 @@ impl Store {
         config: &RunConfig,
         games: &[GameRow],
     ) -> Result<RunId> {
-        let mut tx = self.write().await?;
+        let mut durable = self.durable().await?;
+        let mut tx = durable.begin().await?;
         let id: RunId = sqlx::query_scalar(concat!(
             "INSERT INTO runs (name, config, status, generations_done, forked_from, forked_at, created_at, updated_at)
              VALUES (?1, ?2, 'running', ?3, ?4, ?3, ",
@@ -328,6 +331,7 @@ impl Store {
         }
         insert_games(&mut tx, id, generation, games).await?;
         tx.commit().await?;
+        durable.done().await;
         Ok(id)
     }
 
@@ -340,19 +344,23 @@ impl Store {
         note: Option<&str>,
     ) -> Result<bool> {
         let tags = tags.map(|t| encode("run tags", t)).transpose()?;
-        Ok(sqlx::query(concat!(
-            "UPDATE runs SET tags = COALESCE(?, tags), note = COALESCE(?, note), updated_at = ",
-            stamp!(),
-            " WHERE id = ?"
-        ))
-        .bind(tags)
-        .bind(note)
-        .bind(self.now_ms())
-        .bind(id)
-        .execute(&self.pool)
-        .await?
-        .rows_affected()
-            > 0)
+        let now = self.now_ms();
+        self.durably(async |tx| {
+            Ok(sqlx::query(concat!(
+                "UPDATE runs SET tags = COALESCE(?, tags), note = COALESCE(?, note), updated_at = ",
+                stamp!(),
+                " WHERE id = ?"
+            ))
+            .bind(tags)
+            .bind(note)
+            .bind(now)
+            .bind(id)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected()
+                > 0)
+        })
+        .await
     }
 
     /// Raises run `id`'s planned length to `generations` (the caller checks
@@ -363,7 +371,8 @@ impl Store {
     /// again, at that generation, to close it as one with successors. One
     /// transaction.
     pub async fn extend_run(&self, id: RunId, generations: u32) -> Result<Extended> {
-        let mut tx = self.write().await?;
+        let mut durable = self.durable().await?;
+        let mut tx = durable.begin().await?;
         let (status, done): (String, i64) =
             sqlx::query_as("SELECT status, generations_done FROM runs WHERE id = ?")
                 .bind(id)
@@ -412,6 +421,7 @@ impl Store {
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
+        durable.done().await;
         Ok(Extended { reopened })
     }
 
@@ -433,18 +443,22 @@ impl Store {
         status: RunStatus,
         error: Option<&str>,
     ) -> Result<()> {
-        sqlx::query(concat!(
-            "UPDATE runs SET status = ?, error = ?, updated_at = ",
-            stamp!(),
-            " WHERE id = ?"
-        ))
-        .bind(status.as_str())
-        .bind(error)
-        .bind(self.now_ms())
-        .bind(id)
-        .execute(&self.pool)
-        .await?;
-        Ok(())
+        let now = self.now_ms();
+        self.durably(async |tx| {
+            sqlx::query(concat!(
+                "UPDATE runs SET status = ?, error = ?, updated_at = ",
+                stamp!(),
+                " WHERE id = ?"
+            ))
+            .bind(status.as_str())
+            .bind(error)
+            .bind(now)
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+            Ok(())
+        })
+        .await
     }
 
     /// Deletes a run and everything stored of it, in one transaction, then
@@ -455,7 +469,8 @@ impl Store {
     /// `None` if there is no such run.
     pub async fn delete_run(&self, id: RunId) -> Result<Option<DeletedRun>> {
         let before = self.file_bytes().await?;
-        let mut tx = self.write().await?;
+        let mut durable = self.durable().await?;
+        let mut tx = durable.begin().await?;
         let games: i64 = sqlx::query_scalar(concat!(
             "SELECT COUNT(*) FROM games WHERE run_id = ? AND purpose = ",
             purpose!(tournament)
@@ -498,6 +513,7 @@ impl Store {
         .await?
         .rows_affected();
         tx.commit().await?;
+        durable.done().await;
         sqlx::query("PRAGMA incremental_vacuum")
             .execute(&self.pool)
             .await?;
