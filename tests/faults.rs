@@ -232,3 +232,72 @@ fn the_wall_clock_jumping_an_hour_either_way_changes_no_lease_and_no_result() {
         expired()
     );
 }
+
+#[test]
+#[ignore = "a few minutes; CI runs it with --ignored"]
+fn a_short_soak_keeps_memory_descriptors_and_growth_flat() {
+    let soak = Soak {
+        generations: 2_000,
+        population: 20,
+        max_ticks: 20,
+        churn: Duration::from_secs(10),
+        rate: 50,
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let report = e2e::soak(&soak, dir.path());
+    let table = report.table(10, soak.generations);
+    eprintln!(
+        "short soak: {} worker kills, {} requests\n{table}",
+        report.worker_kills,
+        report.requests.len()
+    );
+    assert!(
+        report.failed.is_empty(),
+        "requests failed: {:?}",
+        &report.failed[..report.failed.len().min(5)]
+    );
+    assert!(
+        report.worker_kills >= 3,
+        "churn: {} kills",
+        report.worker_kills
+    );
+    // Flat, from the second tenth (warmed up) to the last.
+    let part = |k| report.part(k, 10, soak.generations).0;
+    let (early, late) = (part(1), part(9));
+    assert!(
+        !early.is_empty() && !late.is_empty(),
+        "samples in every part"
+    );
+    let median = |s: &[SoakSample], f: fn(&SoakSample) -> u64| {
+        let mut v: Vec<u64> = s.iter().map(f).collect();
+        v.sort_unstable();
+        v[v.len() / 2]
+    };
+    let (rss0, rss1) = (
+        median(&early, |s| s.coordinator_rss_kib),
+        median(&late, |s| s.coordinator_rss_kib),
+    );
+    assert!(
+        rss1 <= rss0 + rss0 / 2 + 16 * 1024,
+        "the coordinator's RSS grew from {rss0} KiB to {rss1} KiB\n{table}"
+    );
+    let most = |s: &[SoakSample], f: fn(&SoakSample) -> u64| s.iter().map(f).max().unwrap_or(0);
+    assert!(
+        most(&late, |s| s.fds) <= most(&early, |s| s.fds) + 8,
+        "file descriptors grew\n{table}"
+    );
+    // The database grows by about the same bytes a generation throughout.
+    let growth = |s: &[SoakSample]| {
+        let (a, b) = (s[0], s[s.len() - 1]);
+        (b.db_bytes as f64 - a.db_bytes as f64)
+            / (b.generation.saturating_sub(a.generation).max(1)) as f64
+    };
+    let first_half: Vec<SoakSample> = (1..5).flat_map(part).collect();
+    let second_half: Vec<SoakSample> = (5..10).flat_map(part).collect();
+    let (g0, g1) = (growth(&first_half), growth(&second_half));
+    assert!(
+        g1 <= 1.5 * g0 + 1024.0,
+        "the database grew {g0:.0} bytes a generation, then {g1:.0}\n{table}"
+    );
+    assert_same_as_in_process(report.http, 1, &report.config);
+}

@@ -296,7 +296,14 @@ pub fn http_with_token(
     token: Option<&str>,
 ) -> std::io::Result<(u16, String)> {
     let mut s = TcpStream::connect(addr)?;
-    s.set_read_timeout(Some(Duration::from_secs(10)))?;
+    // A large body (a genome at the neuron limit), or a run seeded with
+    // such genomes, takes a debug build longer to read and store.
+    let limit = if body.map_or(0, str::len) > 1 << 20 || method != "GET" {
+        300
+    } else {
+        10
+    };
+    s.set_read_timeout(Some(Duration::from_secs(limit)))?;
     let body = body.unwrap_or("");
     let auth = token.map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
     write!(
@@ -578,5 +585,305 @@ pub fn play(
         )
     } else {
         proto::v1::GameResult::from_outcome(spec.game_id, &game.run(), Vec::new())
+    }
+}
+
+/// A long run through the service under churn and load (issue 25's soak):
+/// what [`soak`] is told.
+#[derive(Debug, Clone)]
+pub struct Soak {
+    pub generations: u32,
+    pub population: u32,
+    pub max_ticks: u32,
+    /// A worker is killed and a new one joins this often.
+    pub churn: Duration,
+    /// Requests a second the load generator makes against the run's pages
+    /// and JSON.
+    pub rate: u32,
+}
+
+/// One second of a soak, as sampled.
+#[derive(Debug, Clone, Copy)]
+pub struct SoakSample {
+    pub seconds: f64,
+    pub generation: u64,
+    pub coordinator_rss_kib: u64,
+    pub workers_rss_kib: u64,
+    pub fds: u64,
+    pub sockets: u64,
+    pub db_bytes: u64,
+    /// `evoctf_checks_pending` and `evoctf_workers_known`: what the
+    /// coordinator holds that grows with games or workers if it leaks.
+    pub checks_pending: u64,
+    pub workers_known: u64,
+}
+
+/// What a soak measured: the samples, each request's latency (with the
+/// generation it was made at), and the requests that failed.
+#[derive(Debug, Default)]
+pub struct SoakReport {
+    pub samples: Vec<SoakSample>,
+    pub requests: Vec<(u64, f64)>,
+    pub failed: Vec<String>,
+    pub worker_kills: u32,
+    pub config: String,
+    /// The coordinator, still up on the finished run, and its HTTP port.
+    pub coordinator: Option<Proc>,
+    pub http: u16,
+}
+
+fn open_fds(pid: u32) -> (u64, u64) {
+    let Ok(dir) = std::fs::read_dir(format!("/proc/{pid}/fd")) else {
+        return (0, 0);
+    };
+    let (mut fds, mut sockets) = (0, 0);
+    for e in dir.flatten() {
+        fds += 1;
+        if std::fs::read_link(e.path()).is_ok_and(|t| t.to_string_lossy().starts_with("socket:")) {
+            sockets += 1;
+        }
+    }
+    (fds, sockets)
+}
+
+fn file_bytes(db: &Path) -> u64 {
+    let len = |p: PathBuf| std::fs::metadata(p).map_or(0, |m| m.len());
+    let wal = PathBuf::from(format!("{}-wal", db.display()));
+    len(db.to_path_buf()) + len(wal)
+}
+
+/// Runs `soak`: a coordinator with one run, two workers of which one is
+/// killed and replaced every `churn`, a load generator at `rate` requests
+/// a second, and a sampler every second, until the run ends.
+pub fn soak(soak: &Soak, dir: &Path) -> SoakReport {
+    use std::sync::atomic::{AtomicBool, AtomicU64, Ordering::Relaxed};
+    use std::sync::{Arc, Mutex};
+    let config = format!(
+        "name = \"soak\"\nseed = 47\npopulation = {}\ngenerations = {}\n[game]\nmax_ticks = {}\n[absolute_fitness]\nevery = 0\n",
+        soak.population, soak.generations, soak.max_ticks
+    );
+    let path = dir.join("soak.toml");
+    std::fs::write(&path, &config).expect("config");
+    let db = dir.join("soak.db");
+    let log = dir.join("soak.log");
+    let ports = Ports::new();
+    let coordinator = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--run-config",
+            &path.display().to_string(),
+            "--local-workers",
+            "0",
+            "--lease-seconds",
+            "5",
+        ],
+        &log,
+    );
+    let pid = coordinator.child.id();
+    let worker = |i: u32| {
+        start_worker(
+            &ports,
+            &["--threads", "1", "--name", &format!("soak-{i}")],
+            &log,
+        )
+    };
+    let workers = Arc::new(Mutex::new(vec![worker(0), worker(1)]));
+    let done = Arc::new(AtomicBool::new(false));
+    let generation = Arc::new(AtomicU64::new(0));
+    let started = Instant::now();
+
+    // The load: the run's page, its JSON, its charts, a page of its games.
+    let load = {
+        let (done, generation, port, rate) =
+            (done.clone(), generation.clone(), ports.http, soak.rate);
+        std::thread::spawn(move || {
+            let mut requests = Vec::new();
+            let mut failed = Vec::new();
+            let every = Duration::from_secs_f64(1.0 / f64::from(rate.max(1)));
+            let mut next = Instant::now();
+            let mut i = 0u64;
+            while !done.load(Relaxed) {
+                let g = generation.load(Relaxed);
+                let path = match i % 7 {
+                    0 => "/runs/1".to_string(),
+                    1 => "/api/runs/1".to_string(),
+                    2 => "/api/runs/1/generations?limit=100".to_string(),
+                    3 => "/api/runs/1/charts/fitness.svg".to_string(),
+                    4 => "/api/runs/1/charts/wins.svg".to_string(),
+                    5 => format!(
+                        "/api/runs/1/games?generation={}&limit=50",
+                        g.saturating_sub(1)
+                    ),
+                    _ => "/api/workers".to_string(),
+                };
+                let t = Instant::now();
+                match http(port, "GET", &path, None) {
+                    Ok((200, _)) => requests.push((g, t.elapsed().as_secs_f64() * 1e3)),
+                    Ok((status, body)) => failed.push(format!("{path}: {status} {body}")),
+                    Err(e) => failed.push(format!("{path}: {e}")),
+                }
+                i += 1;
+                next += every;
+                let now = Instant::now();
+                if next > now {
+                    std::thread::sleep(next - now);
+                } else {
+                    next = now;
+                }
+            }
+            (requests, failed)
+        })
+    };
+    // The sampler.
+    let sampler = {
+        let (done, generation, workers, db) = (
+            done.clone(),
+            generation.clone(),
+            workers.clone(),
+            db.clone(),
+        );
+        let port = ports.http;
+        std::thread::spawn(move || {
+            let mut samples = Vec::new();
+            while !done.load(Relaxed) {
+                if let Some(g) = generations_done(port, 1) {
+                    generation.store(g, Relaxed);
+                }
+                let (fds, sockets) = open_fds(pid);
+                let workers_rss = workers
+                    .lock()
+                    .map(|w| w.iter().map(|p| rss_kib(p.child.id())).sum())
+                    .unwrap_or(0);
+                let metrics = http_get(port, "/metrics").unwrap_or_default();
+                let gauge = |name: &str| -> u64 {
+                    metrics
+                        .lines()
+                        .find_map(|l| l.strip_prefix(&format!("{name} ")))
+                        .and_then(|v| v.trim().parse::<f64>().ok())
+                        .map_or(0, |v| v as u64)
+                };
+                samples.push(SoakSample {
+                    checks_pending: gauge("evoctf_checks_pending"),
+                    workers_known: gauge("evoctf_workers_known"),
+                    seconds: started.elapsed().as_secs_f64(),
+                    generation: generation.load(Relaxed),
+                    coordinator_rss_kib: rss_kib(pid),
+                    workers_rss_kib: workers_rss,
+                    fds,
+                    sockets,
+                    db_bytes: file_bytes(&db),
+                });
+                std::thread::sleep(Duration::from_secs(1));
+            }
+            samples
+        })
+    };
+    // The churn, until the run ends.
+    let mut kills = 0;
+    let mut last_churn = Instant::now();
+    let finished = || {
+        http_get(ports.http, "/api/runs/1")
+            .ok()
+            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| v["status"] == "finished")
+    };
+    while !finished() {
+        assert!(
+            started.elapsed() < Duration::from_secs(6 * 3600),
+            "the soak did not end in 6 h"
+        );
+        if last_churn.elapsed() >= soak.churn {
+            let mut w = workers.lock().unwrap_or_else(|e| e.into_inner());
+            let victim = (kills % 2) as usize;
+            w[victim].kill();
+            kills += 1;
+            w[victim] = worker(kills + 1);
+            last_churn = Instant::now();
+        }
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    done.store(true, Relaxed);
+    let (requests, failed) = load.join().expect("the load generator");
+    let samples = sampler.join().expect("the sampler");
+    SoakReport {
+        samples,
+        requests,
+        failed,
+        worker_kills: kills,
+        config,
+        coordinator: Some(coordinator),
+        http: ports.http,
+    }
+}
+
+impl SoakReport {
+    /// The samples and requests of the `k`-th of `n` parts of the run (by
+    /// generation), for curves.
+    pub fn part(&self, k: u32, n: u32, generations: u32) -> (Vec<SoakSample>, Vec<f64>) {
+        let lo = u64::from(generations) * u64::from(k) / u64::from(n);
+        let hi = u64::from(generations) * u64::from(k + 1) / u64::from(n);
+        let samples = self
+            .samples
+            .iter()
+            .filter(|s| s.generation >= lo && s.generation < hi)
+            .copied()
+            .collect();
+        let mut latency: Vec<f64> = self
+            .requests
+            .iter()
+            .filter(|(g, _)| *g >= lo && *g < hi)
+            .map(|(_, ms)| *ms)
+            .collect();
+        latency.sort_by(f64::total_cmp);
+        (samples, latency)
+    }
+
+    /// A table of the run in `n` parts: generations, coordinator and
+    /// worker RSS (medians), file descriptors and sockets (most), database
+    /// bytes a generation, request latency p50 and p99.
+    pub fn table(&self, n: u32, generations: u32) -> String {
+        let mut out = String::from(
+            "| generations | coordinator RSS MB | workers RSS MB | fds (sockets) | checks pending, workers known (most) | DB bytes/generation | requests | p50 ms | p99 ms |\n|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for k in 0..n {
+            let (s, lat) = self.part(k, n, generations);
+            if s.is_empty() {
+                continue;
+            }
+            let median = |f: fn(&SoakSample) -> u64| {
+                let mut v: Vec<u64> = s.iter().map(f).collect();
+                v.sort_unstable();
+                v[v.len() / 2]
+            };
+            let growth = {
+                let (a, b) = (s[0], s[s.len() - 1]);
+                let dg = b.generation.saturating_sub(a.generation).max(1);
+                (b.db_bytes as f64 - a.db_bytes as f64) / dg as f64
+            };
+            let q = |p: f64| {
+                if lat.is_empty() {
+                    0.0
+                } else {
+                    lat[((lat.len() - 1) as f64 * p).round() as usize]
+                }
+            };
+            out += &format!(
+                "| {}–{} | {:.1} | {:.1} | {} ({}) | {}, {} | {:.0} | {} | {:.1} | {:.1} |\n",
+                s[0].generation,
+                s[s.len() - 1].generation,
+                median(|x| x.coordinator_rss_kib) as f64 / 1024.0,
+                median(|x| x.workers_rss_kib) as f64 / 1024.0,
+                s.iter().map(|x| x.fds).max().unwrap_or(0),
+                s.iter().map(|x| x.sockets).max().unwrap_or(0),
+                s.iter().map(|x| x.checks_pending).max().unwrap_or(0),
+                s.iter().map(|x| x.workers_known).max().unwrap_or(0),
+                growth,
+                lat.len(),
+                q(0.5),
+                q(0.99),
+            );
+        }
+        out
     }
 }

@@ -269,6 +269,66 @@ impl View {
     }
 }
 
+/// Most points a line is drawn through: about one a pixel of the plot. A
+/// longer run is drawn thinned ([`thin`]): a chart of 20,000 generations
+/// drawn point by point was a 2 MB SVG that took a debug build seconds.
+pub const MAX_DRAWN: usize = 600;
+
+/// Consecutive generations drawn as one point when there are more than
+/// [`MAX_DRAWN`].
+fn bucket(len: usize) -> usize {
+    len.div_ceil(MAX_DRAWN).max(1)
+}
+
+/// `points` thinned to at most [`MAX_DRAWN`]: each bucket of consecutive
+/// generations becomes one point at its first generation, with its
+/// highest best, lowest poorest, most wins and most positive (the envelope
+/// a line through every point shows at this width) and the mean of its
+/// means.
+fn thin(points: &[GenerationPoint]) -> std::borrow::Cow<'_, [GenerationPoint]> {
+    if points.len() <= MAX_DRAWN {
+        return std::borrow::Cow::Borrowed(points);
+    }
+    let k = bucket(points.len());
+    std::borrow::Cow::Owned(
+        points
+            .chunks(k)
+            .map(|b| GenerationPoint {
+                generation: b[0].generation,
+                best: b.iter().map(|p| p.best).fold(f64::NEG_INFINITY, f64::max),
+                mean: b.iter().map(|p| p.mean).sum::<f64>() / b.len() as f64,
+                poorest: b.iter().map(|p| p.poorest).fold(f64::INFINITY, f64::min),
+                wins: b.iter().map(|p| p.wins).max().unwrap_or(0),
+                positive: b.iter().map(|p| p.positive).max().unwrap_or(0),
+            })
+            .collect(),
+    )
+}
+
+/// Moving averages thinned as [`thin`] does, each bucket its mean (they are
+/// smooth already).
+fn thin_smooth(points: Vec<SmoothPoint>) -> Vec<SmoothPoint> {
+    if points.len() <= MAX_DRAWN {
+        return points;
+    }
+    let k = bucket(points.len());
+    points
+        .chunks(k)
+        .map(|b| {
+            let n = b.len() as f64;
+            let mean = |f: Averaged| b.iter().map(f).sum::<f64>() / n;
+            SmoothPoint {
+                generation: b[0].generation,
+                best: mean(|p| p.best),
+                mean: mean(|p| p.mean),
+                poorest: mean(|p| p.poorest),
+                wins: mean(|p| p.wins),
+                positive: mean(|p| p.positive),
+            }
+        })
+        .collect()
+}
+
 /// Which averaged statistic a line shows.
 type Averaged = fn(&SmoothPoint) -> f64;
 
@@ -289,6 +349,8 @@ pub fn fitness_svg_in(points: &[GenerationPoint], view: View) -> Result<String, 
         return fitness_svg(points);
     }
     let (shown, smooth) = view.apply(points);
+    let axis = view.axis(&shown);
+    let (shown, smooth) = (thin(&shown).into_owned(), thin_smooth(smooth));
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -296,7 +358,7 @@ pub fn fitness_svg_in(points: &[GenerationPoint], view: View) -> Result<String, 
         let mut chart = framed(
             &root,
             &caption,
-            view.axis(&shown),
+            axis.clone(),
             fitness_range(shown.iter()),
             "fitness",
         )?;
@@ -328,11 +390,13 @@ pub fn wins_svg_in(
     let (shown, smooth) = view.apply(points);
     let top = f64::from(wins_top(shown.iter(), population));
     let half = (population / 2) as f64;
+    let axis = view.axis(&shown);
+    let (shown, smooth) = (thin(&shown).into_owned(), thin_smooth(smooth));
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         let caption = smoothed_caption("Wins per generation", view.smooth);
-        let axis = view.axis(&shown);
+        let axis = axis.clone();
         let (start, end) = (axis.start, axis.end);
         let mut chart = framed(&root, &caption, axis, 0.0..top, "count")?;
         let series: [(&str, RGBColor, Value, Averaged); 2] = [
@@ -410,14 +474,16 @@ fn smoothed_caption(caption: &str, smooth: u32) -> String {
 
 /// Best, mean and poorest fitness per generation (Fig. 5, top).
 pub fn fitness_svg(points: &[GenerationPoint]) -> Result<String, ChartError> {
+    let generations = range(points);
+    let points = thin(points);
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         draw_fitness(
             &root,
             "Fitness per generation",
-            points,
-            range(points),
+            &points,
+            generations.clone(),
             fitness_range(points.iter()),
         )?;
         root.present().map_err(|e| e.to_string())
@@ -428,15 +494,17 @@ pub fn fitness_svg(points: &[GenerationPoint]) -> Result<String, ChartError> {
 /// dashed `P/2` threshold at which selection becomes purely win/lose based
 /// (Fig. 5, bottom).
 pub fn wins_svg(points: &[GenerationPoint], population: usize) -> Result<String, ChartError> {
+    let generations = range(points);
+    let points = thin(points);
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
         draw_wins(
             &root,
             "Wins per generation",
-            points,
+            &points,
             population,
-            range(points),
+            generations.clone(),
             wins_top(points.iter(), population),
         )?;
         root.present().map_err(|e| e.to_string())
@@ -522,6 +590,43 @@ mod tests {
             wins,
             positive: wins,
         }
+    }
+
+    #[test]
+    fn a_long_run_is_drawn_thinned_to_its_envelope() {
+        // 20,000 generations; one spike in best and one dip in poorest.
+        let mut points: Vec<GenerationPoint> = (0..20_000)
+            .map(|g| point(g, f64::from(g % 7), g % 5))
+            .collect();
+        points[12_345].best = 99.0;
+        points[777].poorest = -50.0;
+        let thinned = thin(&points);
+        assert!(thinned.len() <= MAX_DRAWN, "{}", thinned.len());
+        assert!(
+            thinned
+                .windows(2)
+                .all(|w| w[0].generation < w[1].generation)
+        );
+        let best = thinned.iter().map(|p| p.best).fold(f64::MIN, f64::max);
+        let poorest = thinned.iter().map(|p| p.poorest).fold(f64::MAX, f64::min);
+        assert_eq!((best, poorest), (99.0, -50.0), "the extremes stay");
+        assert_eq!(thinned.iter().map(|p| p.wins).max(), Some(4));
+        // A short run is drawn point by point.
+        assert!(matches!(
+            thin(&points[..MAX_DRAWN]),
+            std::borrow::Cow::Borrowed(_)
+        ));
+        // The SVG is no bigger than a run of MAX_DRAWN generations'.
+        let long = fitness_svg(&points).unwrap().len();
+        let short = fitness_svg(&points[..MAX_DRAWN]).unwrap().len();
+        assert!(long < short * 2, "{long} bytes against {short}");
+        let view = View {
+            smooth: 50,
+            from: Some(100),
+            to: None,
+        };
+        let long = wins_svg_in(&points, 20, view).unwrap().len();
+        assert!(long < short * 3, "{long} bytes");
     }
 
     #[test]
