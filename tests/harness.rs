@@ -612,6 +612,8 @@ pub struct SoakSample {
     pub fds: u64,
     pub sockets: u64,
     pub db_bytes: u64,
+    /// Of which the write-ahead log (`-wal`).
+    pub wal_bytes: u64,
     /// `evoctf_checks_pending` and `evoctf_workers_known`: what the
     /// coordinator holds that grows with games or workers if it leaks.
     pub checks_pending: u64,
@@ -773,6 +775,8 @@ pub fn soak(soak: &Soak, dir: &Path) -> SoakReport {
                     fds,
                     sockets,
                     db_bytes: file_bytes(&db),
+                    wal_bytes: std::fs::metadata(format!("{}-wal", db.display()))
+                        .map_or(0, |m| m.len()),
                 });
                 std::thread::sleep(Duration::from_secs(1));
             }
@@ -844,7 +848,7 @@ impl SoakReport {
     /// bytes a generation, request latency p50 and p99.
     pub fn table(&self, n: u32, generations: u32) -> String {
         let mut out = String::from(
-            "| generations | coordinator RSS MB | workers RSS MB | fds (sockets) | checks pending, workers known (most) | DB bytes/generation | requests | p50 ms | p99 ms |\n|---|---|---|---|---|---|---|---|---|\n",
+            "| generations | coordinator RSS MB | workers RSS MB | fds (sockets) | checks pending, workers known (most) | DB bytes/generation | WAL MB (most) | requests | p50 ms | p99 ms |\n|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for k in 0..n {
             let (s, lat) = self.part(k, n, generations);
@@ -869,7 +873,7 @@ impl SoakReport {
                 }
             };
             out += &format!(
-                "| {}–{} | {:.1} | {:.1} | {} ({}) | {}, {} | {:.0} | {} | {:.1} | {:.1} |\n",
+                "| {}–{} | {:.1} | {:.1} | {} ({}) | {}, {} | {:.0} | {:.1} | {} | {:.1} | {:.1} |\n",
                 s[0].generation,
                 s[s.len() - 1].generation,
                 median(|x| x.coordinator_rss_kib) as f64 / 1024.0,
@@ -879,6 +883,7 @@ impl SoakReport {
                 s.iter().map(|x| x.checks_pending).max().unwrap_or(0),
                 s.iter().map(|x| x.workers_known).max().unwrap_or(0),
                 growth,
+                s.iter().map(|x| x.wal_bytes).max().unwrap_or(0) as f64 / (1 << 20) as f64,
                 lat.len(),
                 q(0.5),
                 q(0.99),
