@@ -266,7 +266,11 @@ impl Filesystem for PowerCut {
         };
         if let Some(size) = size {
             // A truncation is data: it reaches the directory at a sync.
+            let old = n.data.len() as u64;
             n.data.resize(size as usize, 0);
+            // Grown: the new zeros are written (the disk may hold older
+            // bytes there).
+            n.dirty.extend(pages(old, size.saturating_sub(old)));
             n.dirty.retain(|p| p * PAGE < size);
             if size % PAGE != 0 {
                 // The last page's tail is zero now.
@@ -410,9 +414,12 @@ impl Filesystem for PowerCut {
             return reply.error(Errno::ENOENT);
         };
         let end = offset as usize + data.len();
+        let old = n.data.len() as u64;
         if end > n.data.len() {
             n.data.resize(end, 0);
             n.resized = true;
+            // The gap's zeros too: the disk may still hold older bytes there.
+            n.dirty.extend(pages(old, offset.saturating_sub(old)));
         }
         n.data[offset as usize..end].copy_from_slice(data);
         n.dirty.extend(pages(offset, data.len() as u64));

@@ -426,17 +426,21 @@ impl Store {
     /// [`Durable::begin`], and give the connection back with
     /// [`Durable::done`] after the commit.
     pub(crate) async fn durable(&self) -> Result<Durable> {
-        let mut conn = self.pool.acquire().await?;
-        sqlx::query("PRAGMA synchronous = FULL")
-            .execute(&mut *conn)
-            .await?;
-        Ok(Durable {
-            conn: Some(conn),
+        // The guard first: a caller dropped during the PRAGMA (a request
+        // whose client went away) must not return a syncing connection.
+        let mut durable = Durable {
+            conn: Some(self.pool.acquire().await?),
             back: match self.synchronous {
                 Synchronous::Normal => "PRAGMA synchronous = NORMAL",
                 Synchronous::Full => "PRAGMA synchronous = FULL",
             },
-        })
+        };
+        if let Some(conn) = durable.conn.as_mut() {
+            sqlx::query("PRAGMA synchronous = FULL")
+                .execute(&mut **conn)
+                .await?;
+        }
+        Ok(durable)
     }
 
     /// Runs `work` in a [`Store::durable`] transaction.

@@ -344,8 +344,9 @@ impl Store {
         note: Option<&str>,
     ) -> Result<bool> {
         let tags = tags.map(|t| encode("run tags", t)).transpose()?;
-        let now = self.now_ms();
         self.durably(async |tx| {
+            // Read once the write lock is held: no later time is then in.
+            let now = self.now_ms();
             Ok(sqlx::query(concat!(
                 "UPDATE runs SET tags = COALESCE(?, tags), note = COALESCE(?, note), updated_at = ",
                 stamp!(),
@@ -443,8 +444,8 @@ impl Store {
         status: RunStatus,
         error: Option<&str>,
     ) -> Result<()> {
-        let now = self.now_ms();
         self.durably(async |tx| {
+            let now = self.now_ms();
             sqlx::query(concat!(
                 "UPDATE runs SET status = ?, error = ?, updated_at = ",
                 stamp!(),
@@ -497,6 +498,7 @@ impl Store {
             == 0
         {
             tx.rollback().await?;
+            durable.done().await;
             return Ok(None);
         }
         let genomes = sqlx::query(
