@@ -4,7 +4,6 @@
 //! Each run must end identical to the same run in-process.
 
 use e2e::*;
-use std::process::Command;
 use std::time::Duration;
 
 const CONFIG: &str = r#"
@@ -22,28 +21,6 @@ games = 4
 "#;
 
 const LIMIT: Duration = Duration::from_secs(600);
-
-fn finished(port: u16) -> bool {
-    http_get(port, "/api/runs/1")
-        .ok()
-        .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-        .is_some_and(|v| v["status"] == "finished")
-}
-
-/// `coordinator --db DB backup TO`: its exit status and stderr.
-fn backup(db: &std::path::Path, to: &std::path::Path) -> (bool, String) {
-    let out = Command::new(bin_dir().join("coordinator"))
-        .arg("--db")
-        .arg(db)
-        .arg("backup")
-        .arg(to)
-        .output()
-        .expect("the coordinator runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
 
 #[test]
 fn a_backup_taken_mid_run_restores_and_continues_to_the_same_result() {
@@ -65,15 +42,18 @@ fn a_backup_taken_mid_run_restores_and_continues_to_the_same_result() {
     });
     // While the run goes on.
     let copy = dir.path().join("backup.db");
-    let (ok, said) = backup(&db, &copy);
+    let (ok, said) = coordinator_backup(&db, &copy);
     assert!(ok, "the backup failed: {said}");
     assert!(said.contains("integrity check passed"), "{said}");
     let after = generations_done(ports.http, 1).unwrap();
-    assert!(!finished(ports.http), "the run ended before the backup");
+    assert!(
+        !run_finished(ports.http, 1),
+        "the run ended before the backup"
+    );
 
     // A backup never overwrites a file, a backup among them.
     let before = std::fs::read(&copy).unwrap();
-    let (ok, said) = backup(&db, &copy);
+    let (ok, said) = coordinator_backup(&db, &copy);
     assert!(!ok && said.contains("exists"), "{said}");
     assert_eq!(std::fs::read(&copy).unwrap(), before);
 
@@ -99,7 +79,7 @@ fn a_backup_taken_mid_run_restores_and_continues_to_the_same_result() {
         (20..=after).contains(&resumed),
         "the copy holds generation {resumed}; it was taken between 20 and {after}"
     );
-    wait_for(LIMIT, || finished(ports.http));
+    wait_for(LIMIT, || run_finished(ports.http, 1));
     assert_same_as_in_process(ports.http, 1, CONFIG);
     eprintln!("backup: taken at generation {resumed} (of 80), restored and finished identical");
 }
@@ -191,7 +171,7 @@ fn the_wall_clock_jumping_an_hour_either_way_changes_no_lease_and_no_result() {
     // the run stalls here.
     workers[0].kill();
     workers[0] = worker(2);
-    wait_for(LIMIT, || finished(ports.http));
+    wait_for(LIMIT, || run_finished(ports.http, 1));
     assert!(
         !std::fs::read_to_string(&log)
             .unwrap_or_default()

@@ -514,12 +514,42 @@ pub fn metric(port: u16, name: &str) -> f64 {
 
 /// Resident memory of process `pid`, in KiB (`/proc`), 0 if unknown.
 pub fn rss_kib(pid: u32) -> u64 {
+    status_kib(pid, "VmRSS")
+}
+
+/// A field in KiB of `/proc/PID/status` (`VmRSS`, `VmHWM`: the peak), 0
+/// if unknown.
+pub fn status_kib(pid: u32, field: &str) -> u64 {
     std::fs::read_to_string(format!("/proc/{pid}/status"))
         .unwrap_or_default()
         .lines()
-        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .find_map(|l| l.strip_prefix(field)?.strip_prefix(':'))
         .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
         .unwrap_or(0)
+}
+
+/// Whether run `id` of the coordinator at `port` has finished (false while
+/// the coordinator is away).
+pub fn run_finished(port: u16, id: u32) -> bool {
+    http_get(port, &format!("/api/runs/{id}"))
+        .ok()
+        .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+        .is_some_and(|v| v["status"] == "finished")
+}
+
+/// `coordinator --db DB backup TO`: whether it succeeded, and its stderr.
+pub fn coordinator_backup(db: &Path, to: &Path) -> (bool, String) {
+    let out = Command::new(bin_dir().join("coordinator"))
+        .arg("--db")
+        .arg(db)
+        .arg("backup")
+        .arg(to)
+        .output()
+        .expect("the coordinator runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 /// CPU seconds (user and system) a process has used, from `/proc`.
@@ -786,13 +816,7 @@ pub fn soak(soak: &Soak, dir: &Path) -> SoakReport {
     // The churn, until the run ends.
     let mut kills = 0;
     let mut last_churn = Instant::now();
-    let finished = || {
-        http_get(ports.http, "/api/runs/1")
-            .ok()
-            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v["status"] == "finished")
-    };
-    while !finished() {
+    while !run_finished(ports.http, 1) {
         assert!(
             started.elapsed() < Duration::from_secs(6 * 3600),
             "the soak did not end in 6 h"

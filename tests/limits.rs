@@ -31,16 +31,6 @@ fn largest(k: usize) -> Genome {
     Genome::new(INPUTS, 1, neurons, vec![INPUTS, INPUTS + 1], weights).expect("a valid genome")
 }
 
-/// The peak resident set of process `pid` (`VmHWM`), in KiB.
-fn peak_rss_kib(pid: u32) -> u64 {
-    std::fs::read_to_string(format!("/proc/{pid}/status"))
-        .unwrap_or_default()
-        .lines()
-        .find_map(|l| l.strip_prefix("VmHWM:"))
-        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-        .unwrap_or(0)
-}
-
 #[test]
 fn a_worker_plays_the_largest_genomes_the_api_takes_within_256_mb() {
     let dir = tempfile::tempdir().unwrap();
@@ -109,13 +99,10 @@ fn a_worker_plays_the_largest_genomes_the_api_takes_within_256_mb() {
     let pid = worker.child.id();
     let mut peak = 0;
     wait_for(Duration::from_secs(900), || {
-        peak = peak.max(peak_rss_kib(pid));
-        http_get(ports.http, "/api/runs/1")
-            .ok()
-            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v["status"] == "finished")
+        peak = peak.max(status_kib(pid, "VmHWM"));
+        run_finished(ports.http, 1)
     });
-    peak = peak.max(peak_rss_kib(pid));
+    peak = peak.max(status_kib(pid, "VmHWM"));
 
     let config = evolution::RunConfig::parse(&config, evolution::config::Format::Json).unwrap();
     let mut reference = evolution::Run::new(config, &genomes).expect("the run starts");
@@ -238,10 +225,7 @@ fn the_coordinator_runs_a_population_of_1000_within_256_mb() {
                 limit.peak()
             );
         }
-        http_get(ports.http, "/api/runs/1")
-            .ok()
-            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v["status"] == "finished")
+        run_finished(ports.http, 1)
     });
     let peak = limit.peak().unwrap_or(0);
     eprintln!(

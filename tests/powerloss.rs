@@ -247,12 +247,7 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
             );
         }
     }
-    wait_for(LIMIT, || {
-        http_get(ports.http, "/api/runs/1")
-            .ok()
-            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v["status"] == "finished")
-    });
+    wait_for(LIMIT, || run_finished(ports.http, 1));
     assert_same_as_in_process(ports.http, 1, CONFIG);
     let metrics = http_get(ports.http, "/metrics").unwrap();
     assert_eq!(
@@ -265,18 +260,8 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
     assert_eq!((before, after), (120, 120));
     assert_same_as_in_process(ports.http, 1, CONFIG);
     coordinator.kill();
-    let ok = std::process::Command::new(bin_dir().join("coordinator"))
-        .arg("--db")
-        .arg(&db)
-        .arg("backup")
-        .arg(dir.path().join("checked.db"))
-        .output()
-        .unwrap();
-    let said = String::from_utf8_lossy(&ok.stderr);
-    assert!(
-        ok.status.success() && said.contains("integrity check passed"),
-        "{said}"
-    );
+    let (ok, said) = coordinator_backup(&db, &dir.path().join("checked.db"));
+    assert!(ok && said.contains("integrity check passed"), "{said}");
     eprintln!(
         "power loss: {} cuts ({CUTS} under the run, one after it); none took a closed generation back; the run identical to in-process",
         fs.cuts

@@ -255,12 +255,13 @@ impl proto::Scheduler for SchedulerService {
         let mut bodies = Vec::with_capacity(genomes.len());
         let mut bytes = 0;
         for (id, g) in &genomes {
-            let size = proto::genome_wire_bytes(g);
+            let body = body(id, g);
+            let size = proto::body_wire_bytes(&body);
             if !bodies.is_empty() && bytes + size > proto::MAX_GENOME_BYTES_PER_MESSAGE {
                 break;
             }
             bytes += size;
-            bodies.push(body(id, g));
+            bodies.push(body);
         }
         Ok(Response::new(v1::FetchGenomesReply { genomes: bodies }))
     }

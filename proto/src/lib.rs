@@ -363,11 +363,15 @@ pub fn champion_from_compact(bytes: &[u8]) -> Result<(Genome, Engine), WireError
 /// The bytes `genome` takes in a message (its `GenomeBody`, with its
 /// hash): what a lease's or a fetch's bound on genome bytes counts.
 pub fn genome_wire_bytes(genome: &Genome) -> usize {
-    use prost::Message;
-    let body = v1::GenomeBody {
+    body_wire_bytes(&v1::GenomeBody {
         hash: "0".repeat(64),
         genome: Some(v1::Genome::from(genome)),
-    };
+    })
+}
+
+/// The bytes a `GenomeBody` takes in the message that carries it.
+pub fn body_wire_bytes(body: &v1::GenomeBody) -> usize {
+    use prost::Message;
     // The field's tag and length prefix in the enclosing message.
     let len = body.encoded_len();
     len + prost::length_delimiter_len(len) + 1
