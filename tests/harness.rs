@@ -418,12 +418,31 @@ pub fn items(port: u16, path: &str) -> Vec<serde_json::Value> {
     out
 }
 
-pub fn wait_for(limit: Duration, mut ready: impl FnMut() -> bool) {
+pub fn wait_for(limit: Duration, ready: impl FnMut() -> bool) {
+    wait_for_or(limit, ready, String::new);
+}
+
+/// [`wait_for`], saying what `explain` finds when it times out (the state
+/// a failure in CI leaves no other trace of).
+pub fn wait_for_or(
+    limit: Duration,
+    mut ready: impl FnMut() -> bool,
+    explain: impl FnOnce() -> String,
+) {
     let start = Instant::now();
     while !ready() {
-        assert!(start.elapsed() < limit, "timed out after {limit:?}");
+        if start.elapsed() >= limit {
+            panic!("timed out after {limit:?}\n{}", explain());
+        }
         std::thread::sleep(Duration::from_millis(100));
     }
+}
+
+/// The last `n` lines of a log file, for a failure's message.
+pub fn log_tail(path: &Path, n: usize) -> String {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..].join("\n")
 }
 
 /// Generations done by run `id`, or None while the coordinator is away.

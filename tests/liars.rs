@@ -223,9 +223,24 @@ fn run_with_liars(
             .is_some_and(|v| v["status"] == "finished")
     };
     // Finished, with no check left that could still send it back.
-    wait_for(LIMIT, || {
-        finished() && metric(ports.http, "evoctf_checks_pending") == 0.0
-    });
+    wait_for_or(
+        LIMIT,
+        || finished() && metric(ports.http, "evoctf_checks_pending") == 0.0,
+        || {
+            let get = |path: &str| http_get(ports.http, path).unwrap_or_else(|e| e.to_string());
+            let metrics: String = get("/metrics")
+                .lines()
+                .filter(|l| !l.starts_with('#'))
+                .collect::<Vec<_>>()
+                .join("\n");
+            format!(
+                "run: {}\nworkers: {}\nmetrics:\n{metrics}\nthe coordinator's log ends:\n{}",
+                get("/api/runs/1"),
+                get("/api/workers"),
+                log_tail(&log, 60)
+            )
+        },
+    );
     stop.store(true, Ordering::Relaxed);
     let told: Vec<Told> = handles
         .into_iter()
