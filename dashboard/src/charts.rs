@@ -23,8 +23,12 @@ type Value = fn(&GenerationPoint) -> f64;
 const WIDTH: u32 = 640;
 const HEIGHT: u32 = 300;
 
-fn range(points: &[GenerationPoint]) -> std::ops::Range<u32> {
-    let last = points.iter().map(|p| p.generation).max().unwrap_or(0);
+fn last_generation(points: &[GenerationPoint]) -> Option<u32> {
+    points.iter().map(|p| p.generation).max()
+}
+
+/// The generation axis of a run whose last generation is `last`.
+fn axis_to(last: u32) -> std::ops::Range<u32> {
     0..last.max(1)
 }
 
@@ -217,6 +221,10 @@ pub struct View {
     pub smooth: u32,
     pub from: Option<u32>,
     pub to: Option<u32>,
+    /// The last generation in view when the points given are thinned
+    /// already (their last stands at its bucket's first); `None`: the last
+    /// point's.
+    pub last: Option<u32>,
 }
 
 impl Default for View {
@@ -225,6 +233,7 @@ impl Default for View {
             smooth: 1,
             from: None,
             to: None,
+            last: None,
         }
     }
 }
@@ -261,10 +270,45 @@ impl View {
         (shown, smooth)
     }
 
+    /// What is drawn of [`View::apply`]'s points, at most [`MAX_DRAWN`]:
+    /// the raw values' envelope ([`thin`]) and the moving averages' means,
+    /// or without a moving average, the envelope alone (as the plain chart
+    /// draws it: a view of every generation is that chart).
+    fn thinned(
+        &self,
+        shown: Vec<GenerationPoint>,
+        smooth: Vec<SmoothPoint>,
+    ) -> (Vec<GenerationPoint>, Vec<SmoothPoint>) {
+        let shown = thin(&shown).into_owned();
+        if self.smooth > 1 {
+            return (shown, thin_smooth(smooth));
+        }
+        let same = shown
+            .iter()
+            .map(|p| SmoothPoint {
+                generation: p.generation,
+                best: p.best,
+                mean: p.mean,
+                poorest: p.poorest,
+                wins: f64::from(p.wins),
+                positive: f64::from(p.positive),
+            })
+            .collect();
+        (shown, same)
+    }
+
+    /// The last generation of `points` in view.
+    fn last_of(&self, points: &[GenerationPoint]) -> u32 {
+        self.last.or_else(|| last_generation(points)).unwrap_or(0)
+    }
+
     /// The generation axis of what is in view.
     fn axis(&self, shown: &[GenerationPoint]) -> std::ops::Range<u32> {
         let first = self.from.unwrap_or(0);
-        let last = shown.iter().map(|p| p.generation).max().unwrap_or(first);
+        let last = self
+            .last
+            .or_else(|| last_generation(shown))
+            .unwrap_or(first);
         first..last.max(first + 1)
     }
 }
@@ -346,11 +390,11 @@ struct SmoothPoint {
 /// Fig. 5 top as [`fitness_svg`], seen through `view`.
 pub fn fitness_svg_in(points: &[GenerationPoint], view: View) -> Result<String, ChartError> {
     if view.smooth <= 1 && view.from.is_none() && view.to.is_none() {
-        return fitness_svg(points);
+        return fitness_svg_to(points, view.last_of(points));
     }
     let (shown, smooth) = view.apply(points);
     let axis = view.axis(&shown);
-    let (shown, smooth) = (thin(&shown).into_owned(), thin_smooth(smooth));
+    let (shown, smooth) = view.thinned(shown, smooth);
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -385,13 +429,13 @@ pub fn wins_svg_in(
     view: View,
 ) -> Result<String, ChartError> {
     if view.smooth <= 1 && view.from.is_none() && view.to.is_none() {
-        return wins_svg(points, population);
+        return wins_svg_to(points, population, view.last_of(points));
     }
     let (shown, smooth) = view.apply(points);
     let top = f64::from(wins_top(shown.iter(), population));
     let half = (population / 2) as f64;
     let axis = view.axis(&shown);
-    let (shown, smooth) = (thin(&shown).into_owned(), thin_smooth(smooth));
+    let (shown, smooth) = view.thinned(shown, smooth);
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
         root.fill(&WHITE).map_err(|e| e.to_string())?;
@@ -474,7 +518,15 @@ fn smoothed_caption(caption: &str, smooth: u32) -> String {
 
 /// Best, mean and poorest fitness per generation (Fig. 5, top).
 pub fn fitness_svg(points: &[GenerationPoint]) -> Result<String, ChartError> {
-    let generations = range(points);
+    fitness_svg_to(points, last_generation(points).unwrap_or(0))
+}
+
+/// [`fitness_svg`] of points that may be thinned already (as the store
+/// thins them, to at most [`MAX_DRAWN`]) of generations that run to
+/// `last`: a thinned series' last point stands at its bucket's first
+/// generation, the axis still ends at the run's last.
+pub fn fitness_svg_to(points: &[GenerationPoint], last: u32) -> Result<String, ChartError> {
+    let generations = axis_to(last);
     let points = thin(points);
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
@@ -494,7 +546,17 @@ pub fn fitness_svg(points: &[GenerationPoint]) -> Result<String, ChartError> {
 /// dashed `P/2` threshold at which selection becomes purely win/lose based
 /// (Fig. 5, bottom).
 pub fn wins_svg(points: &[GenerationPoint], population: usize) -> Result<String, ChartError> {
-    let generations = range(points);
+    wins_svg_to(points, population, last_generation(points).unwrap_or(0))
+}
+
+/// [`wins_svg`] of points that may be thinned already, as
+/// [`fitness_svg_to`].
+pub fn wins_svg_to(
+    points: &[GenerationPoint],
+    population: usize,
+    last: u32,
+) -> Result<String, ChartError> {
+    let generations = axis_to(last);
     let points = thin(points);
     render(|svg| {
         let root = SVGBackend::with_string(svg, (WIDTH, HEIGHT)).into_drawing_area();
@@ -620,10 +682,54 @@ mod tests {
         let long = fitness_svg(&points).unwrap().len();
         let short = fitness_svg(&points[..MAX_DRAWN]).unwrap().len();
         assert!(long < short * 2, "{long} bytes against {short}");
+        // Points thinned elsewhere (the store thins in SQL), with the
+        // run's last generation: the same chart, byte for byte.
+        let last = Some(19_999);
+        assert!(fitness_svg_to(&thinned, 19_999).unwrap() == fitness_svg(&points).unwrap());
+        assert!(wins_svg_to(&thinned, 20, 19_999).unwrap() == wins_svg(&points, 20).unwrap());
+        let zoom = View {
+            from: Some(1_000),
+            to: Some(19_000),
+            ..View::default()
+        };
+        let zoomed: Vec<GenerationPoint> = points[1_000..=19_000].to_vec();
+        assert!(
+            fitness_svg_in(
+                &thin(&zoomed),
+                View {
+                    last: Some(19_000),
+                    ..zoom
+                }
+            )
+            .unwrap()
+                == fitness_svg_in(&points, zoom).unwrap(),
+            "a zoom of points thinned elsewhere draws as a zoom of all of them"
+        );
+        // A view of every generation is the plain chart.
+        let whole = View {
+            from: Some(0),
+            ..View::default()
+        };
+        assert!(
+            fitness_svg_in(&points, whole).unwrap() == fitness_svg(&points).unwrap(),
+            "a view of everything draws as the plain chart"
+        );
+        assert!(
+            fitness_svg_in(
+                &thinned,
+                View {
+                    last,
+                    ..View::default()
+                }
+            )
+            .unwrap()
+                == fitness_svg(&points).unwrap(),
+            "points thinned elsewhere draw as all of them"
+        );
         let view = View {
             smooth: 50,
             from: Some(100),
-            to: None,
+            ..View::default()
         };
         let long = wins_svg_in(&points, 20, view).unwrap().len();
         assert!(long < short * 3, "{long} bytes");
@@ -636,6 +742,7 @@ mod tests {
             smooth: 3,
             from: Some(2),
             to: Some(6),
+            ..View::default()
         };
         let (shown, smooth) = view.apply(&points);
         assert_eq!(

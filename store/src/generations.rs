@@ -20,6 +20,36 @@ pub struct GenerationRow {
     pub finished_at: String,
 }
 
+/// A generation's statistics as a chart draws them (no champion, no times:
+/// the columns of the primary key's range alone).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, sqlx::FromRow)]
+pub struct PointRow {
+    #[sqlx(try_from = "i64")]
+    pub generation: u32,
+    pub best: f64,
+    pub mean: f64,
+    pub poorest: f64,
+    #[sqlx(try_from = "i64")]
+    pub wins: u32,
+    #[sqlx(try_from = "i64")]
+    pub positive: u32,
+}
+
+/// A run's statistics for a chart ([`Store::generation_points`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Points {
+    /// At most the number asked for: where the generations in range were
+    /// more, each bucket of `bucket` consecutive ones is one point at its
+    /// first generation, with its highest best, its mean of means, its
+    /// lowest poorest and its most wins and positive.
+    pub points: Vec<PointRow>,
+    /// Generations each point stands for (1: none thinned).
+    pub bucket: u32,
+    /// The last generation in range, if any (a thinned series' last point
+    /// stands at its bucket's first).
+    pub last: Option<u32>,
+}
+
 /// A run sent back to an earlier generation because a quarantined worker's
 /// results had fed it.
 #[derive(Debug, Clone, serde::Serialize, sqlx::FromRow)]
@@ -153,6 +183,89 @@ impl Store {
         )
         .bind(run)
         .fetch_all(&self.pool)
+        .await?)
+    }
+
+    /// The statistics of run `run`'s generations `from..=to` for a chart,
+    /// thinned in SQL to at most `most` points (0: all), so a chart of a
+    /// long run reads a few hundred rows, not every one.
+    pub async fn generation_points(
+        &self,
+        run: RunId,
+        from: u32,
+        to: u32,
+        most: u32,
+    ) -> Result<Points> {
+        let (count, first, last): (i64, Option<i64>, Option<i64>) = sqlx::query_as(
+            "SELECT COUNT(*), MIN(generation), MAX(generation) FROM generations
+             WHERE run_id = ? AND generation BETWEEN ? AND ?",
+        )
+        .bind(run)
+        .bind(from)
+        .bind(to)
+        .fetch_one(&self.pool)
+        .await?;
+        let generation = |g: i64| {
+            u32::try_from(g).map_err(|_| {
+                StoreError::corrupt("a generation number", format!("{g} is out of range"))
+            })
+        };
+        let last = last.map(generation).transpose()?;
+        let first = first.map(generation).transpose()?.unwrap_or(from);
+        let count = u32::try_from(count).unwrap_or(u32::MAX);
+        let bucket = if most == 0 {
+            1
+        } else {
+            count.div_ceil(most).max(1)
+        };
+        let points = if bucket == 1 {
+            sqlx::query_as(
+                "SELECT generation, best, mean, poorest, wins, positive FROM generations
+                 WHERE run_id = ? AND generation BETWEEN ? AND ? ORDER BY generation",
+            )
+            .bind(run)
+            .bind(from)
+            .bind(to)
+            .fetch_all(&self.pool)
+            .await?
+        } else {
+            // Buckets of consecutive generations from the first in range: a
+            // run's generations have no gaps (a rollback deletes every
+            // later one), so these are the charts' buckets by position.
+            // (A window function numbering the rows took three times as
+            // long on 20,000 of them.)
+            sqlx::query_as(
+                "SELECT MIN(generation) AS generation, MAX(best) AS best, AVG(mean) AS mean,
+                        MIN(poorest) AS poorest, MAX(wins) AS wins, MAX(positive) AS positive
+                 FROM generations
+                 WHERE run_id = ? AND generation BETWEEN ? AND ?
+                 GROUP BY (generation - ?) / ? ORDER BY 1",
+            )
+            .bind(run)
+            .bind(first)
+            .bind(to)
+            .bind(first)
+            .bind(bucket)
+            .fetch_all(&self.pool)
+            .await?
+        };
+        Ok(Points {
+            points,
+            bucket,
+            last,
+        })
+    }
+
+    /// The latest finished generation of a run, if one has finished.
+    pub async fn latest_generation(&self, run: RunId) -> Result<Option<GenerationRow>> {
+        Ok(sqlx::query_as(
+            "SELECT s.generation, s.best, s.mean, s.poorest, s.wins, s.positive,
+                    c.hash AS champion, s.duration_ms, s.finished_at
+             FROM generations s JOIN genomes c ON c.id = s.champion
+             WHERE s.run_id = ? ORDER BY s.generation DESC LIMIT 1",
+        )
+        .bind(run)
+        .fetch_optional(&self.pool)
         .await?)
     }
 

@@ -22,17 +22,18 @@ async fn champion_of(
     run: &RunRow,
     generation: Option<u32>,
 ) -> Result<(GenerationRow, neural::Genome), ApiError> {
-    let rows = s.coordinator.generations(run.id).await?;
+    // One row, not the run's history: the run page asks at every view.
     let row = match generation {
-        Some(g) => rows
-            .into_iter()
-            .find(|r| r.generation == g)
-            .ok_or_else(|| {
-                ApiError::NotFound(format!("run {} has no finished generation {g}", run.id))
-            })?,
-        None => rows.into_iter().last().ok_or_else(|| {
-            ApiError::NotFound(format!("run {} has not finished a generation yet", run.id))
+        Some(g) => s.coordinator.generation(run.id, g).await?.ok_or_else(|| {
+            ApiError::NotFound(format!("run {} has no finished generation {g}", run.id))
         })?,
+        None => s
+            .coordinator
+            .latest_generation(run.id)
+            .await?
+            .ok_or_else(|| {
+                ApiError::NotFound(format!("run {} has not finished a generation yet", run.id))
+            })?,
     };
     let genome = s.coordinator.genome(&row.champion).await?.ok_or_else(|| {
         ApiError::Internal(anyhow::anyhow!("champion genome {} missing", row.champion))

@@ -4,6 +4,7 @@ use super::openapi::{ReadErrors, RunIdParam};
 use super::{ApiError, ApiQuery, AppState, RunPath, typed};
 use crate::game::RunId;
 use crate::service::read::{AbsoluteRow, GenerationRow};
+use crate::store::PointRow;
 use axum::extract::State;
 use axum::response::Response;
 use dashboard::charts::{AbsolutePoint, GenerationPoint};
@@ -30,13 +31,58 @@ pub(super) fn absolute_point(a: &AbsoluteRow) -> AbsolutePoint {
     }
 }
 
+fn point_of(g: &PointRow) -> GenerationPoint {
+    GenerationPoint {
+        generation: g.generation,
+        best: g.best,
+        mean: g.mean,
+        poorest: g.poorest,
+        wins: g.wins,
+        positive: g.positive,
+    }
+}
+
+/// Every finished generation's statistics.
 pub(super) async fn points(s: &AppState, run: RunId) -> Result<Vec<GenerationPoint>, ApiError> {
     Ok(s.coordinator
-        .generations(run)
+        .generation_points(run, 0, u32::MAX, 0)
         .await?
+        .points
         .iter()
-        .map(point)
+        .map(point_of)
         .collect())
+}
+
+/// The statistics of generations `from..=to` as a chart draws them:
+/// thinned by the store to at most [`dashboard::charts::MAX_DRAWN`], with
+/// the last generation they cover. A long run's chart reads a few hundred
+/// rows, not one a generation.
+pub(super) async fn drawn(
+    s: &AppState,
+    run: RunId,
+    from: u32,
+    to: u32,
+) -> Result<(Vec<GenerationPoint>, Option<u32>), ApiError> {
+    let most = dashboard::charts::MAX_DRAWN as u32;
+    let p = s.coordinator.generation_points(run, from, to, most).await?;
+    Ok((p.points.iter().map(point_of).collect(), p.last))
+}
+
+/// What a view of a run's chart draws: the points thinned in the store,
+/// or, for a moving average (over every generation in view), all of them.
+async fn viewed(
+    s: &AppState,
+    run: RunId,
+    view: &mut dashboard::charts::View,
+) -> Result<Vec<GenerationPoint>, ApiError> {
+    let (from, to) = (view.from.unwrap_or(0), view.to.unwrap_or(u32::MAX));
+    if view.smooth > 1 {
+        let p = s.coordinator.generation_points(run, from, to, 0).await?;
+        return Ok(p.points.iter().map(point_of).collect());
+    }
+    let (points, last) = drawn(s, run, from, to).await?;
+    view.last = last;
+    Ok(points)
 }
 
 pub(super) async fn absolute_points(
@@ -68,7 +114,9 @@ pub(super) async fn fitness(
     RunPath(run): RunPath,
     ApiQuery(view): ApiQuery<ViewQuery>,
 ) -> Result<Response, ApiError> {
-    let svg = dashboard::charts::fitness_svg_in(&points(&s, run.id).await?, view.view()?)?;
+    let mut view = view.view()?;
+    let points = viewed(&s, run.id, &mut view).await?;
+    let svg = dashboard::charts::fitness_svg_in(&points, view)?;
     Ok(typed("image/svg+xml", svg))
 }
 
@@ -111,6 +159,7 @@ impl ViewQuery {
             smooth,
             from: self.from,
             to: self.to,
+            last: None,
         })
     }
 }
@@ -132,11 +181,9 @@ pub(super) async fn wins(
     RunPath(run): RunPath,
     ApiQuery(view): ApiQuery<ViewQuery>,
 ) -> Result<Response, ApiError> {
-    let svg = dashboard::charts::wins_svg_in(
-        &points(&s, run.id).await?,
-        run.config.population,
-        view.view()?,
-    )?;
+    let mut view = view.view()?;
+    let points = viewed(&s, run.id, &mut view).await?;
+    let svg = dashboard::charts::wins_svg_in(&points, run.config.population, view)?;
     Ok(typed("image/svg+xml", svg))
 }
 

@@ -323,7 +323,8 @@ pub(super) async fn run(
     State(s): State<AppState>,
     RunPath(run): RunPath,
 ) -> Result<Html<String>, ApiError> {
-    let points = points(&s, run.id).await?;
+    let (points, last) = super::charts::drawn(&s, run.id, 0, u32::MAX).await?;
+    let last = last.unwrap_or(0);
     let champion = champions::latest(&s, &run)
         .await?
         .map(|g| dashboard::draw::network_svg(&g));
@@ -343,8 +344,8 @@ pub(super) async fn run(
         .collect();
     Ok(Html(dashboard::pages::run_html(
         &card(&run),
-        &dashboard::charts::fitness_svg(&points)?,
-        &dashboard::charts::wins_svg(&points, run.config.population)?,
+        &dashboard::charts::fitness_svg_to(&points, last)?,
+        &dashboard::charts::wins_svg_to(&points, run.config.population, last)?,
         &dashboard::charts::absolute_svg(&absolute, run.config.generations)?,
         champion.as_deref(),
         &rollbacks,

@@ -8,7 +8,7 @@ use super::error::Doing;
 use super::*;
 pub use crate::store::{
     AbsoluteRow, DeletedRun, EvaluationRow, ExperimentRow, GameDetail, GameRow, GenerationRow,
-    Paged, RollbackRow, RunFilter, RunProgress, RunRow, RunStatus, Window, WorkerRow,
+    Paged, Points, RollbackRow, RunFilter, RunProgress, RunRow, RunStatus, Window, WorkerRow,
 };
 
 impl Coordinator {
@@ -48,6 +48,37 @@ impl Coordinator {
             .generations(id)
             .await
             .doing(|| format!("reading the generations of run {id}"))
+    }
+
+    /// The statistics of run `id`'s generations `from..=to` for a chart,
+    /// thinned to at most `most` points (0: all).
+    pub async fn generation_points(
+        &self,
+        id: RunId,
+        from: u32,
+        to: u32,
+        most: u32,
+    ) -> Result<Points> {
+        self.store
+            .generation_points(id, from, to, most)
+            .await
+            .doing(|| format!("reading the statistics of run {id} for a chart"))
+    }
+
+    /// Generation `generation` of run `id`, if it has finished.
+    pub async fn generation(&self, id: RunId, generation: u32) -> Result<Option<GenerationRow>> {
+        self.store
+            .generation(id, generation)
+            .await
+            .doing(|| format!("reading generation {generation} of run {id}"))
+    }
+
+    /// The latest finished generation of run `id`, if one has.
+    pub async fn latest_generation(&self, id: RunId) -> Result<Option<GenerationRow>> {
+        self.store
+            .latest_generation(id)
+            .await
+            .doing(|| format!("reading the latest generation of run {id}"))
     }
 
     /// A page of the finished generations of run `id`, in order.
