@@ -138,12 +138,14 @@ impl Store {
     /// earned trust: kept across restarts, if its credential is still
     /// there (a revocation may have come between).
     pub async fn trust_identity(&self, name: &str) -> Result<()> {
-        sqlx::query(
-            "INSERT OR IGNORE INTO trusted_identities (name)
-             SELECT ?1 WHERE EXISTS (SELECT 1 FROM credentials
-                 WHERE name = ?1 OR substr(?1, 1, length(name) + 1) = name || '/')",
-        )
+        sqlx::query(concat!(
+            "INSERT OR IGNORE INTO trusted_identities (name, trusted_at) SELECT ?1, ",
+            stamp!(2),
+            " WHERE EXISTS (SELECT 1 FROM credentials
+                     WHERE name = ?1 OR substr(?1, 1, length(name) + 1) = name || '/')"
+        ))
         .bind(name)
+        .bind(self.now_ms())
         .execute(&self.pool)
         .await?;
         Ok(())

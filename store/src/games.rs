@@ -499,16 +499,21 @@ impl Store {
         reported: &Outcome,
         accepted: &Outcome,
     ) -> Result<()> {
-        sqlx::query("INSERT INTO violations (game_id, worker, detail) VALUES (?, ?, ?)")
-            .bind(game)
-            .bind(worker)
-            .bind(format!(
-                "reported {}, accepted {}",
-                encode("result", reported)?,
-                encode("result", accepted)?
-            ))
-            .execute(&self.pool)
-            .await?;
+        sqlx::query(concat!(
+            "INSERT INTO violations (game_id, worker, detail, at) VALUES (?, ?, ?, ",
+            crate::wall::stamp!(),
+            ")"
+        ))
+        .bind(game)
+        .bind(worker)
+        .bind(format!(
+            "reported {}, accepted {}",
+            encode("result", reported)?,
+            encode("result", accepted)?
+        ))
+        .bind(self.now_ms())
+        .execute(&self.pool)
+        .await?;
         Ok(())
     }
 

@@ -65,16 +65,35 @@ macro_rules! stamp {
 }
 pub(crate) use stamp;
 
+/// `UNION ALL` the latest `column` of `table` in milliseconds.
+macro_rules! latest {
+    ($column:ident, $table:ident) => {
+        concat!(
+            " UNION ALL SELECT CAST(round((julianday(MAX(",
+            stringify!($column),
+            ")) - 2440587.5) * 86400000.0) AS INTEGER) FROM ",
+            stringify!($table)
+        )
+    };
+}
+
 /// The latest time the database holds, in milliseconds: the one recorded
 /// in `settings` (`wall_ms`, written with every batch of results and every
-/// generation close) and the latest of the small tables' times.
-pub(crate) const LATEST_SQL: &str = "
-    SELECT MAX(v) FROM (
-        SELECT CAST(value AS INTEGER) AS v FROM settings WHERE key = 'wall_ms'
-        UNION ALL SELECT CAST(round((julianday(MAX(finished_at)) - 2440587.5) * 86400000.0) AS INTEGER) FROM generations
-        UNION ALL SELECT CAST(round((julianday(MAX(updated_at)) - 2440587.5) * 86400000.0) AS INTEGER) FROM runs
-        UNION ALL SELECT CAST(round((julianday(MAX(last_seen)) - 2440587.5) * 86400000.0) AS INTEGER) FROM workers
-    )";
+/// generation close) and the latest of every other table's times (each
+/// read once, at open).
+pub(crate) const LATEST_SQL: &str = concat!(
+    "SELECT MAX(v) FROM (
+        SELECT CAST(value AS INTEGER) AS v FROM settings WHERE key = 'wall_ms'",
+    latest!(finished_at, generations),
+    latest!(updated_at, runs),
+    latest!(last_seen, workers),
+    latest!(at, rollbacks),
+    latest!(at, violations),
+    latest!(created_at, credentials),
+    latest!(trusted_at, trusted_identities),
+    latest!(created_at, experiments),
+    ")"
+);
 
 /// Records `ms` as the latest time written, unless a later one is.
 pub(crate) const RECORD_SQL: &str = "

@@ -51,3 +51,42 @@ async fn a_restart_after_the_clock_went_back_writes_no_earlier_time() {
     assert_eq!(again, "2100-01-01T00:00:00.000Z", "after {first}");
     store.close().await;
 }
+
+/// The floor at open is the latest time of any table, not only of those
+/// written most: here a rollback's.
+#[tokio::test]
+async fn the_floor_at_open_is_the_latest_time_of_any_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("evoctf.db");
+    std::fs::copy(FIXTURE, &db).unwrap();
+    Store::open(&db).await.unwrap().close().await;
+    {
+        use sqlx::{ConnectOptions, Connection};
+        let mut c = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(&db)
+            .connect()
+            .await
+            .unwrap();
+        sqlx::query(
+            "INSERT INTO rollbacks (run_id, from_generation, to_generation, worker, reason, at)
+             VALUES (1, 3, 2, 'w-0', 'a test', '2099-01-01T00:00:00.000Z')",
+        )
+        .execute(&mut c)
+        .await
+        .unwrap();
+        c.close().await.unwrap();
+    }
+    let store = Store::open(&db).await.unwrap();
+    let worker = WorkerId::new("w-2".to_string());
+    store.upsert_worker(&worker, "w", 1).await.unwrap();
+    let seen = store
+        .workers()
+        .await
+        .unwrap()
+        .into_iter()
+        .find(|w| w.id == worker)
+        .map(|w| w.last_seen)
+        .unwrap();
+    assert_eq!(seen, "2099-01-01T00:00:00.000Z");
+    store.close().await;
+}
