@@ -606,53 +606,14 @@ impl<G: Clone> Scheduler<G> {
             }
         }
         let mut games: Vec<GameId> = taken.into_iter().map(|(_, game)| game).collect();
-        // Checks next, to workers that have not played them.
-        let mut passed = Vec::new();
-        while games.len() < max && !full {
-            let Some(game) = self.checks.pop_front() else {
-                break;
-            };
-            match self.games.get(&game) {
-                Some(e) if self.can_play(worker, e) && self.may_check(e, worker, rank, now) => {
-                    let ok = fits(&e.game);
-                    if games.is_empty() || ok {
-                        games.push(game)
-                    } else {
-                        full = true;
-                        passed.push(game);
-                    }
-                }
-                Some(_) => passed.push(game),
-                None => {}
-            }
+        // Checks next, to workers that have not played them; then
+        // exhibition games fill what the tournaments leave, for workers
+        // whose word counts.
+        if !full {
+            full = self.take_queued(Queue::Check, worker, rank, now, max, &mut games, fits);
         }
-        for game in passed.into_iter().rev() {
-            self.checks.push_front(game);
-        }
-        // Exhibition games fill what the tournaments leave, for workers
-        // whose word counts (ids settled while they waited behind an
-        // expired lease are passed over).
-        let mut passed = Vec::new();
-        while games.len() < max && rank >= Rank::Trusted && !full {
-            let Some(game) = self.exhibitions.pop_front() else {
-                break;
-            };
-            match self.games.get(&game) {
-                Some(e) if self.can_play(worker, e) => {
-                    let ok = fits(&e.game);
-                    if games.is_empty() || ok {
-                        games.push(game)
-                    } else {
-                        full = true;
-                        passed.push(game);
-                    }
-                }
-                Some(_) => passed.push(game),
-                None => {}
-            }
-        }
-        for game in passed.into_iter().rev() {
-            self.exhibitions.push_front(game);
+        if !full && rank >= Rank::Trusted {
+            self.take_queued(Queue::Exhibition, worker, rank, now, max, &mut games, fits);
         }
         let deadline = now + self.lease;
         let mut leased: Vec<(GameId, G)> = games
@@ -677,6 +638,63 @@ impl<G: Clone> Scheduler<G> {
             games: leased,
             cancelled,
         })
+    }
+
+    /// Takes games from the checks' or the exhibitions' queue onto
+    /// `games`, in order, while there are fewer than `max` and `fits` says
+    /// the next one fits (the first game of a lease always does). What
+    /// `worker` may not play, or has no room for, stays queued in its
+    /// place; ids settled while they waited are dropped. Returns whether
+    /// `fits` said no.
+    #[allow(clippy::too_many_arguments)]
+    fn take_queued(
+        &mut self,
+        from: Queue,
+        worker: &WorkerId,
+        rank: Rank,
+        now: Instant,
+        max: usize,
+        games: &mut Vec<GameId>,
+        fits: &mut dyn FnMut(&G) -> bool,
+    ) -> bool {
+        let checks = from == Queue::Check;
+        let mut queue = std::mem::take(if checks {
+            &mut self.checks
+        } else {
+            &mut self.exhibitions
+        });
+        let mut passed = Vec::new();
+        let mut full = false;
+        while games.len() < max && !full {
+            let Some(game) = queue.pop_front() else {
+                break;
+            };
+            match self.games.get(&game) {
+                Some(e)
+                    if self.can_play(worker, e)
+                        && (!checks || self.may_check(e, worker, rank, now)) =>
+                {
+                    // Asked of every game taken: it may count them.
+                    if fits(&e.game) || games.is_empty() {
+                        games.push(game);
+                    } else {
+                        full = true;
+                        passed.push(game);
+                    }
+                }
+                Some(_) => passed.push(game),
+                None => {}
+            }
+        }
+        for game in passed.into_iter().rev() {
+            queue.push_front(game);
+        }
+        *(if checks {
+            &mut self.checks
+        } else {
+            &mut self.exhibitions
+        }) = queue;
+        full
     }
 
     /// The first game of run `run`'s queue `worker` may play: not one whose
