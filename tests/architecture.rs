@@ -458,31 +458,8 @@ fn reads_no_clock(file: &str) {
 fn only_the_c_interface_may_write_unsafe_code() {
     // Every crate takes the workspace lints (`unsafe_code = "forbid"`) but
     // `runtime`, whose C interface needs raw pointers; it denies unsafe
-    // code outside its `ffi` module.
-    let text = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
-    let members = text
-        .split_once("members = [")
-        .and_then(|(_, rest)| rest.split_once(']'))
-        .map(|(list, _)| list)
-        .unwrap();
-    for member in members.split(',').map(|m| m.trim().trim_matches('"')) {
-        let manifest = std::fs::read_to_string(root().join(member).join("Cargo.toml")).unwrap();
-        let inherits = manifest.contains("[lints]\nworkspace = true");
-        if member == "runtime" {
-            assert!(!inherits, "runtime sets its own lints");
-            assert!(
-                manifest.contains("unsafe_code = \"deny\""),
-                "runtime denies unsafe code"
-            );
-        } else {
-            assert!(inherits, "{member} does not take the workspace lints");
-        }
-    }
-    let lib = std::fs::read_to_string(root().join("runtime/src/lib.rs")).unwrap();
-    assert!(
-        !lib.contains("allow(unsafe_code)"),
-        "unsafe code outside runtime's ffi"
-    );
+    // code outside its `ffi` module. And `coordinator`, whose one unsafe
+    // call is `mallopt` at start (`fewer_malloc_arenas` in its main.rs).
     // What the lints say: forbidden in the workspace (no crate can allow
     // it again), and in runtime every unsafe block documented.
     let lints = |manifest: &str, table: &str| -> Vec<String> {
@@ -494,6 +471,50 @@ fn only_the_c_interface_may_write_unsafe_code() {
             .map(|l| l.split_whitespace().collect::<String>())
             .collect()
     };
+    let text = std::fs::read_to_string(root().join("Cargo.toml")).unwrap();
+    let members = text
+        .split_once("members = [")
+        .and_then(|(_, rest)| rest.split_once(']'))
+        .map(|(list, _)| list)
+        .unwrap();
+    for member in members.split(',').map(|m| m.trim().trim_matches('"')) {
+        let manifest = std::fs::read_to_string(root().join(member).join("Cargo.toml")).unwrap();
+        let inherits = manifest.contains("[lints]\nworkspace = true");
+        if member == "runtime" || member == "coordinator" {
+            assert!(!inherits, "{member} sets its own lints");
+            assert!(
+                manifest.contains("unsafe_code = \"deny\""),
+                "{member} denies unsafe code"
+            );
+            assert!(
+                lints(&manifest, "[lints.clippy")
+                    .contains(&"undocumented_unsafe_blocks=\"deny\"".to_string()),
+                "{member}'s unsafe blocks must say why they are sound"
+            );
+        } else {
+            assert!(inherits, "{member} does not take the workspace lints");
+        }
+    }
+    let lib = std::fs::read_to_string(root().join("runtime/src/lib.rs")).unwrap();
+    assert!(
+        !lib.contains("allow(unsafe_code)"),
+        "unsafe code outside runtime's ffi"
+    );
+    // The coordinator's: one function, one block.
+    let mut allowed = Vec::new();
+    let mut blocks = 0;
+    for (name, code) in sources("coordinator/src") {
+        if code.contains("allow(unsafe_code)") {
+            allowed.push(name);
+        }
+        blocks += code.matches("unsafe {").count();
+    }
+    assert_eq!(
+        allowed,
+        ["coordinator/src/main.rs"],
+        "the coordinator allows unsafe code in its main.rs alone"
+    );
+    assert_eq!(blocks, 1, "the coordinator's one unsafe block is mallopt's");
     assert!(lints(&text, "[workspace.lints.rust").contains(&"unsafe_code=\"forbid\"".to_string()));
     let runtime = std::fs::read_to_string(root().join("runtime/Cargo.toml")).unwrap();
     assert!(

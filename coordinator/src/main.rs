@@ -14,6 +14,28 @@ use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+/// At most two malloc arenas, unless the environment says
+/// (`MALLOC_ARENA_MAX`). glibc gives threads that allocate at once arenas
+/// of their own, up to eight a core, and keeps in each what was freed
+/// there: over a long run, as the genomes grew, the coordinator's RSS grew
+/// to several times its live heap (docs/RELIABILITY.md, "The long soak":
+/// at 8,000 generations 13 MB of heap at most by heaptrack, 26 MB of
+/// anonymous memory with glibc's arenas, 17 MB with two; mimalloc held
+/// 75 MB). The coordinator's threads (one async, the store's, the ones
+/// that breed) rarely allocate at once.
+#[allow(unsafe_code)]
+fn fewer_malloc_arenas() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    if std::env::var_os("MALLOC_ARENA_MAX").is_none() {
+        // SAFETY: mallopt only sets a limit malloc reads when it next
+        // picks an arena; it is called before any thread of ours starts
+        // and takes no pointer.
+        unsafe {
+            libc::mallopt(libc::M_ARENA_MAX, 2);
+        }
+    }
+}
+
 #[derive(Debug, Parser)]
 #[command(
     name = "coordinator",
@@ -234,6 +256,7 @@ async fn workers_command(db: &Path, command: WorkersCommand) -> Result<()> {
 }
 
 fn main() -> Result<()> {
+    fewer_malloc_arenas();
     let mut cli = Cli::parse();
     worker::shell::init_logging("info,sqlx=warn");
     // One async thread is plenty for the protocol, the store and HTTP, and
