@@ -503,7 +503,7 @@ fn only_the_c_interface_may_write_unsafe_code() {
     // The coordinator's: one function, one block.
     let mut allowed = Vec::new();
     let mut blocks = 0;
-    for (name, code) in sources("coordinator/src") {
+    for (name, code) in sources("coordinator") {
         if code.contains("allow(unsafe_code)") {
             allowed.push(name);
         }
@@ -512,7 +512,7 @@ fn only_the_c_interface_may_write_unsafe_code() {
     assert_eq!(
         allowed,
         ["coordinator/src/main.rs"],
-        "the coordinator allows unsafe code in its main.rs alone"
+        "the coordinator (its tests and benches too) allows unsafe code in its main.rs alone"
     );
     assert_eq!(blocks, 1, "the coordinator's one unsafe block is mallopt's");
     assert!(lints(&text, "[workspace.lints.rust").contains(&"unsafe_code=\"forbid\"".to_string()));

@@ -196,6 +196,9 @@ impl Store {
         to: u32,
         most: u32,
     ) -> Result<Points> {
+        // One read transaction: its count and its rows are of one snapshot,
+        // though a generation may close between them.
+        let mut tx = self.pool.begin().await?;
         let (count, first, last): (i64, Option<i64>, Option<i64>) = sqlx::query_as(
             "SELECT COUNT(*), MIN(generation), MAX(generation) FROM generations
              WHERE run_id = ? AND generation BETWEEN ? AND ?",
@@ -203,7 +206,7 @@ impl Store {
         .bind(run)
         .bind(from)
         .bind(to)
-        .fetch_one(&self.pool)
+        .fetch_one(&mut *tx)
         .await?;
         let generation = |g: i64| {
             u32::try_from(g).map_err(|_| {
@@ -226,7 +229,7 @@ impl Store {
             .bind(run)
             .bind(from)
             .bind(to)
-            .fetch_all(&self.pool)
+            .fetch_all(&mut *tx)
             .await?
         } else {
             // Buckets of consecutive generations from the first in range: a
@@ -246,9 +249,10 @@ impl Store {
             .bind(to)
             .bind(first)
             .bind(bucket)
-            .fetch_all(&self.pool)
+            .fetch_all(&mut *tx)
             .await?
         };
+        tx.commit().await?;
         Ok(Points {
             points,
             bucket,

@@ -87,9 +87,11 @@ pub(crate) const LATEST_SQL: &str = concat!(
     latest!(finished_at, generations),
     latest!(updated_at, runs),
     latest!(last_seen, workers),
+    latest!(quarantined_at, workers),
     latest!(at, rollbacks),
     latest!(at, violations),
     latest!(created_at, credentials),
+    latest!(rotated_at, credentials),
     latest!(trusted_at, trusted_identities),
     latest!(created_at, experiments),
     ")"
