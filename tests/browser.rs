@@ -123,6 +123,37 @@ async fn the_run_page_draws_the_charts_and_updates_live() {
     assert_eq!(still, 42, "the page was updated in place, not reloaded");
     assert!(later > done && later_points == later);
 
+    // The hover readout: the generation under the pointer, read when the
+    // pointer comes to it (the page does not load the run's history).
+    let readout_by = Instant::now() + Duration::from_secs(10);
+    let said = loop {
+        let text: serde_json::Value = client
+            .execute(
+                "const chart = document.getElementById('fitness');
+                 const box = chart.querySelector('svg').getBoundingClientRect();
+                 chart.dispatchEvent(new MouseEvent('mousemove', {
+                   clientX: box.left + box.width / 2, clientY: box.top + box.height / 2,
+                   bubbles: true }));
+                 return document.getElementById('readout').textContent;",
+                vec![],
+            )
+            .await
+            .unwrap();
+        let text = text.as_str().unwrap_or_default().to_string();
+        if text.starts_with("generation ") {
+            break text;
+        }
+        assert!(
+            Instant::now() < readout_by,
+            "no readout within 10 s: {text:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    assert!(
+        said.contains(": best ") && said.contains(" won, "),
+        "{said}"
+    );
+
     // Play the champion's game: the tick advances, the paths grow, the
     // sensor view is drawn.
     let replay_ready = Instant::now() + Duration::from_secs(20);

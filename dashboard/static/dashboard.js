@@ -148,34 +148,56 @@ function chartQuery() {
   return s ? "?" + s : "";
 }
 
-// Every finished generation's statistics, for the hover readout (read once,
-// then kept up from the events).
-const history = [];
-async function loadHistory(id) {
-  let next = `/api/runs/${id}/generations?limit=10000`;
-  history.length = 0;
-  while (next) {
-    const page = await api("GET", next);
-    history.push(...page.items);
-    next = page.next;
-  }
+// The hover readout: each generation's statistics are read when the
+// pointer first comes to it, one row (a long run's history is not read
+// whole), and kept until a rollback changes them.
+const readouts = new Map();
+// The run's last finished generation (-1: none yet).
+let lastGeneration = -1;
+// The generation under the pointer, and whether a read is on its way.
+let pointed = -1;
+let reading = false;
+
+function showReadout(g, h) {
+  document.getElementById("readout").textContent = h
+    ? `generation ${g}: best ${h.best.toFixed(3)}, mean ${h.mean.toFixed(3)}, poorest ${h.poorest.toFixed(3)}, ${h.wins} won, ${h.positive} positive`
+    : "";
+}
+
+// Reads the generation under the pointer, then the next one it moved to
+// meanwhile: one request at a time, however fast the pointer moves.
+function readPointed(id) {
+  const g = pointed;
+  if (reading || g < 0 || readouts.has(g)) return;
+  reading = true;
+  api("GET", `/api/runs/${id}/generations?offset=${g}&limit=1`)
+    .then((page) => {
+      const h = page.items[0];
+      if (h && h.generation === g) readouts.set(g, h);
+      if (pointed === g) showReadout(g, readouts.get(g));
+    })
+    .catch(() => {})
+    .finally(() => {
+      reading = false;
+      if (pointed !== g) readPointed(id);
+    });
 }
 
 // The generation under the pointer on a chart: its plot spans x 50..630 of
 // the chart's 640, from the first generation shown to the last.
-function readout(e) {
+function readout(id, e) {
   const svg = e.currentTarget.querySelector("svg");
-  if (!svg || history.length === 0) return;
+  if (!svg || lastGeneration < 0) return;
   const box = svg.getBoundingClientRect();
   const x = ((e.clientX - box.left) * 640) / box.width;
   const from = Number(document.getElementById("from").value || 0);
-  const lastShown = Number(document.getElementById("to").value || history[history.length - 1].generation);
-  const to = Math.max(from + 1, Math.min(lastShown, history[history.length - 1].generation));
+  const lastShown = Number(document.getElementById("to").value || lastGeneration);
+  const to = Math.max(from + 1, Math.min(lastShown, lastGeneration));
   const g = Math.round(from + ((x - 50) / 580) * (to - from));
-  const h = history.find((p) => p.generation === g);
-  document.getElementById("readout").textContent = h
-    ? `generation ${g}: best ${h.best.toFixed(3)}, mean ${h.mean.toFixed(3)}, poorest ${h.poorest.toFixed(3)}, ${h.wins} won, ${h.positive} positive`
-    : "";
+  pointed = g >= 0 && g <= lastGeneration ? g : -1;
+  if (pointed < 0) return showReadout(g, null);
+  if (readouts.has(g)) return showReadout(g, readouts.get(g));
+  readPointed(id);
 }
 
 async function refreshRun(id) {
@@ -188,6 +210,7 @@ async function refreshRun(id) {
   document.getElementById("status").textContent = run.status;
   document.getElementById("status").className = "status " + run.status;
   document.getElementById("done").textContent = run.generations_done;
+  lastGeneration = run.generations_done - 1;
   document.getElementById("fitness").innerHTML = fitness;
   document.getElementById("wins").innerHTML = wins;
   const button = document.getElementById("toggle");
@@ -333,8 +356,8 @@ function initRun(id) {
   };
   for (const control of ["smooth", "from", "to"]) document.getElementById(control).onchange = redraw;
   smooth.oninput = () => { document.getElementById("smooth-value").textContent = Number(smooth.value) > 1 ? `moving average of ${smooth.value}` : "off"; };
-  loadHistory(id).catch(() => {});
-  for (const chart of ["fitness", "wins"]) document.getElementById(chart).onmousemove = readout;
+  lastGeneration = Number(document.getElementById("done").textContent) - 1;
+  for (const chart of ["fitness", "wins"]) document.getElementById(chart).onmousemove = (e) => readout(id, e);
   const fork = document.getElementById("fork-form");
   if (fork) fork.onsubmit = (e) => {
     e.preventDefault();
@@ -366,8 +389,8 @@ function initRun(id) {
   let replay = null;
   events((e) => {
     if (e.run !== id) return;
-    if (e.type === "generation") history.push(e);
-    if (e.type === "rollback") loadHistory(id).catch(() => {});
+    if (e.type === "generation") lastGeneration = Math.max(lastGeneration, e.generation);
+    if (e.type === "rollback") readouts.clear();
     if (!charts) charts = setTimeout(() => { charts = null; refreshRun(id).catch((err) => say(err.message, true)); }, 100);
     if (e.type === "generation" && !champion) champion = setTimeout(() => {
       champion = null;
