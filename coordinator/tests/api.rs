@@ -1155,3 +1155,104 @@ async fn runs_are_compared_key_by_key() {
     let (status, _, _) = raw(&app, "/compare?runs=1,9").await;
     assert_eq!(status, StatusCode::NOT_FOUND);
 }
+
+/// A long run's charts, thinned by the store in SQL, are the charts of all
+/// its generations thinned by `dashboard::charts`, byte for byte: the plain
+/// view and a zoom (the release-0.4 fixture's run grown to 1,237
+/// generations whose statistics differ from one to the next).
+#[tokio::test]
+async fn a_long_runs_charts_are_the_charts_of_every_generation() {
+    use dashboard::charts::{self, GenerationPoint, View};
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("long.db");
+    std::fs::copy(
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../store/tests/fixtures/release-0.4.0-f0afaac.db"
+        ),
+        &db,
+    )
+    .unwrap();
+    Store::open(&db).await.unwrap().close().await;
+    {
+        use sqlx::{ConnectOptions, Connection};
+        let mut c = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(&db)
+            .connect()
+            .await
+            .unwrap();
+        for sql in [
+            "WITH RECURSIVE n(g) AS (SELECT 10 UNION ALL SELECT g + 1 FROM n WHERE g + 1 < 1237)
+             INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive,
+                                      champion, duration_ms, finished_at)
+             SELECT 1, g, 0, 0, 0, 0, 0, champion, duration_ms, finished_at
+             FROM n, generations WHERE run_id = 1 AND generation = 9",
+            "UPDATE generations SET best = ((generation * 37) % 101) / 7.0,
+                                    mean = ((generation * 13) % 17) / 3.0 - 2.0,
+                                    poorest = -((generation * 7) % 23) / 5.0,
+                                    wins = (generation * 11) % 13,
+                                    positive = (generation * 5) % 9
+             WHERE run_id = 1",
+            "UPDATE runs SET status = 'finished', generations_done = 1237 WHERE id = 1",
+        ] {
+            sqlx::query(sql).execute(&mut c).await.unwrap();
+        }
+        c.close().await.unwrap();
+    }
+    let store = Store::open(&db).await.unwrap();
+    let all: Vec<GenerationPoint> = store
+        .generation_points(ids::RunId::new(1), 0, u32::MAX, 0)
+        .await
+        .unwrap()
+        .points
+        .iter()
+        .map(|p| GenerationPoint {
+            generation: p.generation,
+            best: p.best,
+            mean: p.mean,
+            poorest: p.poorest,
+            wins: p.wins,
+            positive: p.positive,
+        })
+        .collect();
+    assert_eq!(all.len(), 1237);
+    let coordinator = Coordinator::load(store, Duration::from_secs(30))
+        .await
+        .unwrap();
+    let app = router(AppState {
+        coordinator,
+        token: None,
+    });
+    // The fixture's run is of population 6.
+    let population = 6;
+    let zoom = View {
+        from: Some(100),
+        to: Some(1000),
+        ..View::default()
+    };
+    for (uri, want) in [
+        (
+            "/api/runs/1/charts/fitness.svg",
+            charts::fitness_svg(&all).unwrap(),
+        ),
+        (
+            "/api/runs/1/charts/wins.svg",
+            charts::wins_svg(&all, population).unwrap(),
+        ),
+        (
+            "/api/runs/1/charts/fitness.svg?from=100&to=1000",
+            charts::fitness_svg_in(&all, zoom).unwrap(),
+        ),
+        (
+            "/api/runs/1/charts/wins.svg?from=100&to=1000",
+            charts::wins_svg_in(&all, population, zoom).unwrap(),
+        ),
+    ] {
+        let (status, _, body) = raw(&app, uri).await;
+        assert_eq!(status, StatusCode::OK, "{uri}");
+        assert!(
+            body == want,
+            "{uri} differs from the chart of every generation"
+        );
+    }
+}
