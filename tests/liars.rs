@@ -233,9 +233,14 @@ fn run_with_liars(
                 .filter(|l| !l.starts_with('#'))
                 .collect::<Vec<_>>()
                 .join("\n");
+            let run = get("/api/runs/1");
+            let done = serde_json::from_str::<serde_json::Value>(&run)
+                .ok()
+                .and_then(|v| v["generations_done"].as_u64())
+                .unwrap_or(0);
             format!(
-                "run: {}\nworkers: {}\nmetrics:\n{metrics}\nthe coordinator's log ends:\n{}",
-                get("/api/runs/1"),
+                "run: {run}\nits current generation's games: {}\nworkers: {}\nmetrics:\n{metrics}\nthe coordinator's log ends:\n{}",
+                get(&format!("/api/runs/1/games?generation={done}&limit=100")),
                 get("/api/workers"),
                 log_tail(&log, 60)
             )
