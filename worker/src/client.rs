@@ -334,6 +334,8 @@ async fn lease_loop(
         if lease.games.is_empty() && lease.retry_after_ms == 0 {
             continue; // it only told of cancelled games: ask again
         }
+        // The batch before is done: its cancellations with it.
+        hold(&cancelled, lease.games.iter().map(|g| g.game_id));
         if lease.games.is_empty() {
             let _ = sleep_or_shutdown(
                 Duration::from_millis(u64::from(lease.retry_after_ms.max(50))),
@@ -508,27 +510,43 @@ fn controller<'a>(n: Option<&'a Network>, name: &str) -> Result<Controller<'a>> 
     }
 }
 
-/// Ids of games this worker need not play any more.
-type Cancelled = Arc<std::sync::Mutex<HashSet<i64>>>;
+/// The games of the batch in play, and those of them that another
+/// worker's result settled (the worker need not finish them).
+#[derive(Debug, Default)]
+struct InPlay {
+    held: HashSet<i64>,
+    cancelled: HashSet<i64>,
+}
 
-/// Most cancelled ids remembered (they are dropped as their games are).
-const CANCELLED_LIMIT: usize = 4096;
+type Cancelled = Arc<std::sync::Mutex<InPlay>>;
 
+/// Marks the games of the batch in play among `games` as cancelled. A
+/// cancellation of any other game is stale and dropped: the copy it named
+/// was finished already (a backup copy reported just before another
+/// worker's result settled the game), and a game may come back under the
+/// same id (played again after a rollback) — remembered, it would be
+/// dropped unplayed while the lease, kept alive by heartbeats, never ran
+/// out.
 fn cancel(cancelled: &Cancelled, games: &[i64]) {
     if games.is_empty() {
         return;
     }
     let mut set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
-    if set.len() + games.len() > CANCELLED_LIMIT {
-        set.clear();
-    }
-    set.extend(games);
+    let InPlay { held, cancelled } = &mut *set;
+    cancelled.extend(games.iter().filter(|g| held.contains(g)));
 }
 
-/// Whether `game` was cancelled; forgets it if so.
-fn is_cancelled(cancelled: &Cancelled, game: i64) -> bool {
+/// The next batch is in play: `games`, none of them cancelled.
+fn hold(cancelled: &Cancelled, games: impl IntoIterator<Item = i64>) {
     let mut set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
-    set.remove(&game)
+    set.held = games.into_iter().collect();
+    set.cancelled.clear();
+}
+
+/// Whether `game` of the batch in play was cancelled.
+fn is_cancelled(cancelled: &Cancelled, game: i64) -> bool {
+    let set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
+    set.cancelled.contains(&game)
 }
 
 /// Most games a lease asks for per game thread. Large generations (a
@@ -578,5 +596,30 @@ fn play(
         if game.tick() % CANCEL_CHECK_TICKS == 0 && is_cancelled(cancelled, spec.game_id) {
             return Ok(None);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cancellation_reaches_only_the_batch_in_play() {
+        let c = Cancelled::default();
+        hold(&c, [1, 2]);
+        // 2 is in play; 7 was this worker's once (a backup copy it finished
+        // before another worker's result settled it): stale.
+        cancel(&c, &[2, 7]);
+        assert!(is_cancelled(&c, 2));
+        assert!(!is_cancelled(&c, 7));
+        // Asked again, still cancelled (a game thread looks now and then).
+        assert!(is_cancelled(&c, 2));
+        // The next batch: 7 again (played again after a rollback, under
+        // its id) and 2 again, leased anew: both are played.
+        hold(&c, [7, 2]);
+        assert!(!is_cancelled(&c, 7) && !is_cancelled(&c, 2));
+        // A cancellation while this batch plays reaches it.
+        cancel(&c, &[7]);
+        assert!(is_cancelled(&c, 7) && !is_cancelled(&c, 2));
     }
 }
