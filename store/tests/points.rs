@@ -6,6 +6,9 @@
 use ids::RunId;
 use store::{PointRow, Store};
 
+mod common;
+use common::raw_sql;
+
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/fixtures/release-0.4.0-f0afaac.db"
@@ -20,37 +23,26 @@ async fn long_run(dir: &std::path::Path) -> Store {
     let db = dir.join("evoctf.db");
     std::fs::copy(FIXTURE, &db).unwrap();
     Store::open(&db).await.unwrap().close().await;
-    {
-        use sqlx::{ConnectOptions, Connection};
-        let mut c = sqlx::sqlite::SqliteConnectOptions::new()
-            .filename(&db)
-            .connect()
-            .await
-            .unwrap();
-        sqlx::query(
-            "WITH RECURSIVE n(g) AS (SELECT 10 UNION ALL SELECT g + 1 FROM n WHERE g + 1 < ?)
+    let grow = format!(
+        "WITH RECURSIVE n(g) AS (SELECT 10 UNION ALL SELECT g + 1 FROM n WHERE g + 1 < {GENERATIONS})
              INSERT INTO generations (run_id, generation, best, mean, poorest, wins, positive,
                                       champion, duration_ms, finished_at)
              SELECT 1, g, 0, 0, 0, 0, 0, champion, duration_ms, finished_at
-             FROM n, generations WHERE run_id = 1 AND generation = 9",
-        )
-        .bind(GENERATIONS)
-        .execute(&mut c)
-        .await
-        .unwrap();
-        sqlx::query(
+             FROM n, generations WHERE run_id = 1 AND generation = 9"
+    );
+    raw_sql(
+        &db,
+        &[
+            &grow,
             "UPDATE generations SET best = ((generation * 37) % 101) / 7.0,
                                     mean = ((generation * 13) % 17) / 3.0 - 2.0,
                                     poorest = -((generation * 7) % 23) / 5.0,
                                     wins = (generation * 11) % 13,
                                     positive = (generation * 5) % 9
              WHERE run_id = 1",
-        )
-        .execute(&mut c)
-        .await
-        .unwrap();
-        c.close().await.unwrap();
-    }
+        ],
+    )
+    .await;
     Store::open(&db).await.unwrap()
 }
 

@@ -5,6 +5,9 @@
 use ids::WorkerId;
 use store::Store;
 
+mod common;
+use common::raw_sql;
+
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/fixtures/release-0.1.0-124c5d1.db"
@@ -30,21 +33,11 @@ async fn a_restart_after_the_clock_went_back_writes_no_earlier_time() {
 
     // The latest time written, as a coordinator whose clock was an hour
     // (here: many years) ahead left it.
-    {
-        use sqlx::{ConnectOptions, Connection};
-        let mut c = sqlx::sqlite::SqliteConnectOptions::new()
-            .filename(&db)
-            .connect()
-            .await
-            .unwrap();
-        sqlx::query(
-            "INSERT OR REPLACE INTO settings (key, value) VALUES ('wall_ms', '4102444800000')",
-        )
-        .execute(&mut c)
-        .await
-        .unwrap();
-        c.close().await.unwrap();
-    }
+    raw_sql(
+        &db,
+        &["INSERT OR REPLACE INTO settings (key, value) VALUES ('wall_ms', '4102444800000')"],
+    )
+    .await;
     let store = Store::open(&db).await.unwrap();
     store.upsert_worker(&worker, "w", 1).await.unwrap();
     let again = seen(store.workers().await.unwrap());
@@ -60,22 +53,14 @@ async fn the_floor_at_open_is_the_latest_time_of_any_table() {
     let db = dir.path().join("evoctf.db");
     std::fs::copy(FIXTURE, &db).unwrap();
     Store::open(&db).await.unwrap().close().await;
-    {
-        use sqlx::{ConnectOptions, Connection};
-        let mut c = sqlx::sqlite::SqliteConnectOptions::new()
-            .filename(&db)
-            .connect()
-            .await
-            .unwrap();
-        sqlx::query(
+    raw_sql(
+        &db,
+        &[
             "INSERT INTO rollbacks (run_id, from_generation, to_generation, worker, reason, at)
-             VALUES (1, 3, 2, 'w-0', 'a test', '2099-01-01T00:00:00.000Z')",
-        )
-        .execute(&mut c)
-        .await
-        .unwrap();
-        c.close().await.unwrap();
-    }
+                     VALUES (1, 3, 2, 'w-0', 'a test', '2099-01-01T00:00:00.000Z')",
+        ],
+    )
+    .await;
     let store = Store::open(&db).await.unwrap();
     let worker = WorkerId::new("w-2".to_string());
     store.upsert_worker(&worker, "w", 1).await.unwrap();
