@@ -445,7 +445,8 @@ async fn an_experiment_is_watched_compared_and_filtered_in_the_browser() {
             r#"const count = (q) => document.querySelectorAll(q).length;
                const text = (id) => document.getElementById(id).textContent;
                return [count('#arms tr') - 1, count('#best svg polygon'), count('#best svg polyline'),
-                       text('best'), text('fig8'), text('finished')];"#,
+                       text('best'), text('fig8'), text('finished'), count('#wins svg polygon'),
+                       count('#fig8 svg rect')];"#,
             vec![],
         )
         .await
@@ -469,6 +470,14 @@ async fn an_experiment_is_watched_compared_and_filtered_in_the_browser() {
         "{fig8}"
     );
     assert_eq!(get(5), "4");
+    assert!(
+        get(6).as_u64().unwrap_or(0) >= 2,
+        "games won: a band an arm: {page}"
+    );
+    // Fig. 8: three bars (evolved wins, KB wins, draws) for each of five
+    // groups (the paper's; each arm in its own world and unseen), beside
+    // the legend's swatches and the background.
+    assert!(get(7).as_u64().unwrap_or(0) >= 15, "Fig. 8's bars: {page}");
     let png = client.screenshot().await.unwrap();
     assert!(png.len() > 10_000, "a real screenshot");
     std::fs::write(shots.join("dashboard-experiment.png"), &png).unwrap();
@@ -596,6 +605,42 @@ async fn an_experiment_is_watched_compared_and_filtered_in_the_browser() {
     );
     let png = client.screenshot().await.unwrap();
     std::fs::write(shots.join("dashboard-compare.png"), &png).unwrap();
+
+    // The experiment deleted from its page: it asks first, and a dismissed
+    // question deletes nothing; an accepted one deletes it with its runs.
+    let runs_of = || {
+        tokio::task::block_in_place(|| items(ports.http, "/api/runs"))
+            .iter()
+            // The experiment's runs were made first: 1 to 4 (the fork is
+            // not one of them).
+            .filter(|r| r["id"].as_u64().is_some_and(|id| id <= 4))
+            .count()
+    };
+    assert_eq!(runs_of(), 4);
+    client.goto(&format!("{base}/experiments/1")).await.unwrap();
+    let delete = fantoccini::Locator::Id("delete-experiment");
+    client.find(delete).await.unwrap().click().await.unwrap();
+    client
+        .dismiss_alert()
+        .await
+        .expect("a question before deleting");
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    assert_eq!(runs_of(), 4, "dismissed: nothing deleted");
+    client.find(delete).await.unwrap().click().await.unwrap();
+    client
+        .accept_alert()
+        .await
+        .expect("a question before deleting");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while runs_of() > 0 {
+        assert!(
+            Instant::now() < deadline,
+            "the experiment's runs are deleted"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let left = tokio::task::block_in_place(|| items(ports.http, "/api/experiments"));
+    assert!(left.is_empty(), "{left:?}");
     client.close().await.unwrap();
     chromedriver.kill();
 }

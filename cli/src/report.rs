@@ -225,7 +225,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
         .collect();
     write(
         &args.out.join("absolute.svg"),
-        &dashboard::results::absolute_recipes_svg(&series)?,
+        &dashboard::results::absolute_recipes_svg(&series, true)?,
     )?;
     let group = |label: &str, t: &Tally| Fig8Group {
         label: label.to_string(),
@@ -332,7 +332,9 @@ struct AbsoluteAt {
 
 /// `evoctf report --experiment FILE`: the figures of every arm.
 fn experiment_report(path: &Path, out: &Path) -> Result<()> {
-    use dashboard::results::{ArmSeries, absolute_recipes_svg, arms_svg, fig8_svg, paper_fig8};
+    use dashboard::results::{
+        ArmSeries, absolute_recipes_svg, arms_svg, arms_wins_svg, fig8_svg, paper_fig8,
+    };
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let export: Export = serde_json::from_str(&text)
@@ -442,7 +444,8 @@ fn experiment_report(path: &Path, out: &Path) -> Result<()> {
             "arms-mean.svg",
             arms_svg(&series, "Mean fitness per generation", |p| p.mean, false),
         ),
-        ("absolute.svg", absolute_recipes_svg(&absolute)),
+        ("arms-wins.svg", arms_wins_svg(&series, false)),
+        ("absolute.svg", absolute_recipes_svg(&absolute, true)),
         (
             "fig8.svg",
             if fig8.len() > 1 {

@@ -251,7 +251,13 @@ fn a_report_draws_an_experiments_arms() {
         out.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
-    for file in ["arms-best.svg", "arms-mean.svg", "absolute.svg", "fig8.svg"] {
+    for file in [
+        "arms-best.svg",
+        "arms-mean.svg",
+        "arms-wins.svg",
+        "absolute.svg",
+        "fig8.svg",
+    ] {
         let svg = std::fs::read_to_string(out.join(file)).unwrap();
         assert!(svg.starts_with("<svg"), "{file}");
     }
@@ -259,6 +265,12 @@ fn a_report_draws_an_experiments_arms() {
     assert!(
         best.contains("mutation.weight_rate=0.05 (mean of 2 seeds"),
         "{best}"
+    );
+    let wins = std::fs::read_to_string(out.join("arms-wins.svg")).unwrap();
+    assert!(
+        wins.contains("Games won per generation")
+            && wins.contains("mutation.weight_rate=0.2 (mean of 2 seeds"),
+        "{wins}"
     );
     let fig8 = std::fs::read_to_string(out.join("fig8.svg")).unwrap();
     assert!(

@@ -190,6 +190,38 @@ async fn concurrent_runs_share_the_workers() {
 }
 
 #[tokio::test]
+async fn an_experiments_runs_share_the_workers_with_each_other_and_other_runs() {
+    let (c, _store, _dir, _clock) = coordinator(Duration::from_secs(30)).await;
+    // Two arms of two seeds: four runs, made first (games 1 to 32), then a
+    // run of its own (games 33 to 40).
+    let spec: evolution::experiment::ExperimentSpec = serde_json::from_str(
+        r#"{"name": "e", "seeds": [1, 2],
+            "config": {"population": 4, "generations": 3, "game": {"max_ticks": 50}},
+            "sweep": {"mutation.weight_rate": [0.05, 0.1]}}"#,
+    )
+    .unwrap();
+    let (experiment, runs) = c.create_experiment(spec).await.unwrap();
+    assert_eq!(runs.len(), 4);
+    c.create_run(small("alone")).await.unwrap();
+    let w = c.register_worker(1, Rank::Local);
+    let run_of = |id: i64| (id - 1) / 8;
+    let mut per_run = [0usize; 5];
+    for game in c.lease(&w, 10).unwrap().games {
+        per_run[run_of(game.id.get()) as usize] += 1;
+    }
+    assert_eq!(per_run, [2; 5], "every run its share, experiment or not");
+    // The experiment paused: the run of its own has the worker.
+    c.set_experiment_paused(experiment, true).await.unwrap();
+    let batch = c.lease(&w, 4).unwrap().games;
+    assert!(!batch.is_empty());
+    assert!(
+        batch.iter().all(|g| run_of(g.id.get()) == 4),
+        "{:?}",
+        batch.iter().map(|g| g.id).collect::<Vec<_>>()
+    );
+}
+
+#[tokio::test]
 async fn genomes_travel_to_each_worker_once() {
     let (c, store, _dir, _clock) = coordinator(Duration::from_secs(30)).await;
     c.create_run(small("g")).await.unwrap();

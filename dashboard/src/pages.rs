@@ -261,19 +261,27 @@ fn pooled_cells(p: Option<Pooled>) -> Markup {
     }
 }
 
+/// The charts of an experiment's page, each drawn already (`None`: nothing
+/// to draw yet): every arm's best and mean fitness and games won per
+/// generation (Fig. 5), absolute fitness, and Fig. 8.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct ExperimentCharts<'a> {
+    pub best: Option<&'a str>,
+    pub mean: Option<&'a str>,
+    pub wins: Option<&'a str>,
+    pub absolute: Option<&'a str>,
+    pub fig8: Option<&'a str>,
+}
+
 /// `/experiments/{id}`: every arm's Fig. 5 curves overlaid (the mean of its
 /// seeds in the band of their spread), absolute fitness likewise, Fig. 8
 /// as bars with the paper's beside them, and a table of the arms. The
 /// charts are SVG drawn by this crate, put in as they are.
-#[allow(clippy::too_many_arguments)]
 pub fn experiment_html(
     e: &ExperimentLine,
     spec_json: &str,
     arms: &[ArmLine],
-    best_svg: Option<&str>,
-    mean_svg: Option<&str>,
-    absolute_svg: Option<&str>,
-    fig8_svg: Option<&str>,
+    charts: &ExperimentCharts,
     seeds_shown: bool,
 ) -> String {
     let id = e.id;
@@ -332,15 +340,20 @@ pub fn experiment_html(
         }
         h2 { "Fitness (Fig. 5), every arm" }
         div.grid {
-            div #best { (chart(best_svg, "generation")) }
-            div #mean { (chart(mean_svg, "generation")) }
+            div #best { (chart(charts.best, "generation")) }
+            div #mean { (chart(charts.mean, "generation")) }
+            div #wins { (chart(charts.wins, "generation")) }
         }
         h2 { "Absolute fitness" }
-        p { "Each run's champion against the knowledge-based controller every few generations (the run's " code { "absolute_fitness" } "): the mean of the arm's seeds, bold, and each seed, thin." }
-        div #absolute { (chart(absolute_svg, "measurement")) }
+        p {
+            "Each run's champion against the knowledge-based controller every few generations (the run's " code { "absolute_fitness" } "): the mean of the arm's seeds, bold, in the band of their spread"
+            @if seeds_shown { ", and each seed, thin" }
+            "."
+        }
+        div #absolute { (chart(charts.absolute, "measurement")) }
         h2 { "Against the knowledge-based controller (Fig. 8)" }
         p { "Each finished run's champion is measured by §V-C (the experiment's " code { "games" } " games from new places, half with each colour) in its own world and in the unseen worlds; the arm's runs pooled, with 95 % Wilson intervals, the paper's Fig. 8 beside them. Until an arm's evaluations are in, its runs' latest absolute-fitness measurements stand in." }
-        div #fig8 { (chart(fig8_svg, "measurement")) }
+        div #fig8 { (chart(charts.fig8, "measurement")) }
         h2 { "What was asked for" }
         pre #spec { (spec_json) }
         script { (PreEscaped(format!("initExperiment({id});"))) }

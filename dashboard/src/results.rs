@@ -88,6 +88,54 @@ pub fn arms_svg(
     statistic: Statistic,
     seeds: bool,
 ) -> Result<String, ChartError> {
+    arms_chart(arms, caption, "fitness", statistic, seeds)
+}
+
+/// Fig. 5's other panel for several arms: games won against the
+/// generation's opponents, per generation, as [`arms_svg`] draws fitness.
+pub fn arms_wins_svg(arms: &[ArmSeries], seeds: bool) -> Result<String, ChartError> {
+    arms_chart(
+        arms,
+        "Games won per generation",
+        "games won",
+        |p| f64::from(p.wins),
+        seeds,
+    )
+}
+
+/// `(x, mean, lowest, highest)` of the values at each `x`, in order of `x`.
+fn spread_of(values: impl Iterator<Item = (u32, f64)>) -> Vec<(u32, f64, f64, f64)> {
+    let mut by_x: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
+    for (x, v) in values {
+        by_x.entry(x).or_default().push(v);
+    }
+    by_x.iter()
+        .map(|(&x, v)| {
+            let mean = v.iter().sum::<f64>() / v.len() as f64;
+            let low = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let high = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            (x, mean, low, high)
+        })
+        .collect()
+}
+
+/// The polygon around a spread: its highest values forwards, its lowest
+/// back.
+fn band_of(spread: &[(u32, f64, f64, f64)]) -> Vec<(u32, f64)> {
+    spread
+        .iter()
+        .map(|&(g, _, _, high)| (g, high))
+        .chain(spread.iter().rev().map(|&(g, _, low, _)| (g, low)))
+        .collect()
+}
+
+fn arms_chart(
+    arms: &[ArmSeries],
+    caption: &str,
+    axis: &str,
+    statistic: Statistic,
+    seeds: bool,
+) -> Result<String, ChartError> {
     if arms.is_empty() || arms.iter().all(|a| a.seeds.iter().all(Vec::is_empty)) {
         return Err(ChartError::Empty("no generation finished"));
     }
@@ -99,36 +147,21 @@ pub fn arms_svg(
     {
         let root = SVGBackend::with_string(&mut svg, (900, 400)).into_drawing_area();
         root.fill(&WHITE).map_err(drawing)?;
-        let mut chart = charts::framed(&root, caption, 0u32..end, lo..hi, "fitness")
-            .map_err(ChartError::Drawing)?;
+        let mut chart =
+            charts::framed(&root, caption, 0u32..end, lo..hi, axis).map_err(ChartError::Drawing)?;
         for (arm, colour) in arms.iter().zip(PALETTE.iter().cycle()) {
             let colour = *colour;
             // Generation by generation: (g, mean, lowest, highest) over the
             // seeds that finished it.
-            let mut by_generation: std::collections::BTreeMap<u32, Vec<f64>> = Default::default();
-            for p in arm.seeds.iter().flatten() {
-                by_generation
-                    .entry(p.generation)
-                    .or_default()
-                    .push(statistic(p));
-            }
-            let spread: Vec<(u32, f64, f64, f64)> = by_generation
-                .iter()
-                .map(|(&g, v)| {
-                    let mean = v.iter().sum::<f64>() / v.len() as f64;
-                    let low = v.iter().copied().fold(f64::INFINITY, f64::min);
-                    let high = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    (g, mean, low, high)
-                })
-                .collect();
-            let band: Vec<(u32, f64)> = spread
-                .iter()
-                .map(|&(g, _, _, high)| (g, high))
-                .chain(spread.iter().rev().map(|&(g, _, low, _)| (g, low)))
-                .collect();
+            let spread = spread_of(
+                arm.seeds
+                    .iter()
+                    .flatten()
+                    .map(|p| (p.generation, statistic(p))),
+            );
             chart
                 .draw_series(std::iter::once(Polygon::new(
-                    band,
+                    band_of(&spread),
                     colour.mix(0.18).filled(),
                 )))
                 .map_err(drawing)?;
@@ -177,8 +210,9 @@ pub struct AbsoluteSeries {
 }
 
 /// Win rate against KB per measured generation: for each recipe the mean
-/// over its seeds (bold) and every seed (thin).
-pub fn absolute_recipes_svg(recipes: &[AbsoluteSeries]) -> Result<String, ChartError> {
+/// over its seeds (bold) inside the band of their spread (lowest to
+/// highest); with `seeds`, every seed as a thin line too.
+pub fn absolute_recipes_svg(recipes: &[AbsoluteSeries], seeds: bool) -> Result<String, ChartError> {
     if recipes.is_empty() || recipes.iter().all(|r| r.seeds.iter().all(Vec::is_empty)) {
         return Err(ChartError::Empty("no absolute-fitness measurement"));
     }
@@ -202,37 +236,35 @@ pub fn absolute_recipes_svg(recipes: &[AbsoluteSeries]) -> Result<String, ChartE
         .map_err(ChartError::Drawing)?;
         for (r, colour) in recipes.iter().zip(PALETTE.iter().cycle()) {
             let colour = *colour;
-            for seed in &r.seeds {
+            // The seeds measured at each generation: their mean and spread.
+            let spread = spread_of(r.seeds.iter().flatten().map(|p| (p.generation, p.win_rate)));
+            if r.seeds.len() > 1 {
                 chart
-                    .draw_series(LineSeries::new(
-                        seed.iter().map(|p| (p.generation, p.win_rate)),
-                        colour.mix(0.25).stroke_width(1),
-                    ))
+                    .draw_series(std::iter::once(Polygon::new(
+                        band_of(&spread),
+                        colour.mix(0.18).filled(),
+                    )))
                     .map_err(drawing)?;
             }
-            // The mean over the seeds measured at each generation.
-            let mut generations: Vec<u32> =
-                r.seeds.iter().flatten().map(|p| p.generation).collect();
-            generations.sort_unstable();
-            generations.dedup();
-            let mean: Vec<(u32, f64)> = generations
-                .iter()
-                .map(|&g| {
-                    let at: Vec<f64> = r
-                        .seeds
-                        .iter()
-                        .filter_map(|s| s.iter().find(|p| p.generation == g))
-                        .map(|p| p.win_rate)
-                        .collect();
-                    (g, at.iter().sum::<f64>() / at.len() as f64)
-                })
-                .collect();
+            if seeds {
+                for seed in &r.seeds {
+                    chart
+                        .draw_series(LineSeries::new(
+                            seed.iter().map(|p| (p.generation, p.win_rate)),
+                            colour.mix(0.25).stroke_width(1),
+                        ))
+                        .map_err(drawing)?;
+                }
+            }
             chart
-                .draw_series(LineSeries::new(mean, colour.stroke_width(3)))
+                .draw_series(LineSeries::new(
+                    spread.iter().map(|&(g, mean, _, _)| (g, mean)),
+                    colour.stroke_width(3),
+                ))
                 .map_err(drawing)?
                 .label(match r.seeds.len() {
                     1 => r.label.clone(),
-                    n => format!("{} (mean of {n} seeds)", r.label),
+                    n => format!("{} (mean of {n} seeds; band: their spread)", r.label),
                 })
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(3))

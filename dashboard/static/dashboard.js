@@ -417,7 +417,7 @@ async function refreshExperiment(id) {
   const r = await fetch(`/experiments/${id}${window.location.search}`);
   if (!r.ok) return;
   const fresh = new DOMParser().parseFromString(await r.text(), "text/html");
-  for (const part of ["finished", "arms", "best", "mean", "absolute", "fig8"]) {
+  for (const part of ["finished", "arms", "best", "mean", "wins", "absolute", "fig8"]) {
     const now = document.getElementById(part);
     const next = fresh.getElementById(part);
     if (now && next) now.innerHTML = next.innerHTML;

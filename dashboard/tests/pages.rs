@@ -3,8 +3,8 @@
 //! every text that comes from a user.
 
 use dashboard::pages::{
-    ArmLine, ArmRun, ExperimentLine, Pooled, RollbackLine, RunCard, experiment_html, index_html,
-    run_html,
+    ArmLine, ArmRun, ExperimentCharts, ExperimentLine, Pooled, RollbackLine, RunCard,
+    experiment_html, index_html, run_html,
 };
 
 fn card(name: &str, training: Vec<(String, String)>) -> RunCard {
@@ -146,10 +146,13 @@ fn the_experiment_page() {
         &e,
         "{\"name\": \"placement\"}",
         &arms,
-        Some("<svg id=\"b\"></svg>"),
-        Some("<svg id=\"m\"></svg>"),
-        None,
-        Some("<svg id=\"8\"></svg>"),
+        &ExperimentCharts {
+            best: Some("<svg id=\"b\"></svg>"),
+            mean: Some("<svg id=\"m\"></svg>"),
+            wins: Some("<svg id=\"w\"></svg>"),
+            absolute: None,
+            fig8: Some("<svg id=\"8\"></svg>"),
+        },
         false,
     ));
 }
@@ -158,7 +161,7 @@ fn the_experiment_page() {
 fn an_experiments_text_is_escaped() {
     let evil = "<script>alert(1)</script>";
     let (e, arms) = experiment(evil, evil);
-    let page = experiment_html(&e, evil, &arms, None, None, None, None, true);
+    let page = experiment_html(&e, evil, &arms, &ExperimentCharts::default(), true);
     assert!(!page.contains("<script>alert"), "{page}");
     assert!(
         page.contains("&lt;script&gt;alert(1)&lt;/script&gt;"),

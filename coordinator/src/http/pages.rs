@@ -155,7 +155,8 @@ pub(super) async fn experiment(
         seeds_shown,
     )
     .ok();
-    let absolute = dashboard::results::absolute_recipes_svg(&absolute).ok();
+    let wins = dashboard::results::arms_wins_svg(&series, seeds_shown).ok();
+    let absolute = dashboard::results::absolute_recipes_svg(&absolute, seeds_shown).ok();
     let fig8 = (fig8.len() > 1)
         .then(|| dashboard::results::fig8_svg(&fig8).ok())
         .flatten();
@@ -165,10 +166,13 @@ pub(super) async fn experiment(
         &line,
         &spec,
         &lines,
-        best.as_deref(),
-        mean.as_deref(),
-        absolute.as_deref(),
-        fig8.as_deref(),
+        &dashboard::pages::ExperimentCharts {
+            best: best.as_deref(),
+            mean: mean.as_deref(),
+            wins: wins.as_deref(),
+            absolute: absolute.as_deref(),
+            fig8: fig8.as_deref(),
+        },
         seeds_shown,
     )))
 }
@@ -261,7 +265,8 @@ pub(super) async fn compare(
     let mean =
         dashboard::results::arms_svg(&series, "Mean fitness per generation", |p| p.mean, false)
             .ok();
-    let absolute = dashboard::results::absolute_recipes_svg(&absolute).ok();
+    // One seed a run: each run's own line, no band.
+    let absolute = dashboard::results::absolute_recipes_svg(&absolute, false).ok();
     let names: Vec<(i64, String)> = runs.iter().map(|r| (r.id.get(), r.name.clone())).collect();
     Ok(Html(dashboard::pages::compare_html(
         &names,
