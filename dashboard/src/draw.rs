@@ -154,9 +154,10 @@ pub fn network_svg(genome: &neural::Genome) -> String {
     let mut layer = vec![0usize; n];
     for m in inputs..n {
         let row = genome.row(m).unwrap_or(&[]);
-        let deepest = (0..m)
-            .filter(|&k| row.get(k).is_some_and(|w| *w != 0.0))
-            .map(|k| layer[k])
+        let deepest = row
+            .iter()
+            .filter(|&&(k, w)| k < m && w != 0.0)
+            .map(|&(k, _)| layer[k])
             .max();
         layer[m] = deepest.map_or(1, |d| d + 1);
     }
@@ -206,12 +207,12 @@ pub fn network_svg(genome: &neural::Genome) -> String {
     );
     let max_w = (inputs..n)
         .filter_map(|m| genome.row(m))
-        .flat_map(|r| r.iter().map(|v| v.abs()))
+        .flat_map(|r| r.iter().map(|(_, v)| v.abs()))
         .fold(1e-9f64, f64::max);
     // Connections first, so neurons are drawn over them.
     for m in inputs..n {
         let Some(row) = genome.row(m) else { continue };
-        for (k, &weight) in row.iter().enumerate() {
+        for &(k, weight) in row {
             if weight == 0.0 {
                 continue;
             }
@@ -327,7 +328,7 @@ pub fn network_dot(genome: &neural::Genome) -> String {
     }
     for m in genome.inputs()..n {
         let Some(row) = genome.row(m) else { continue };
-        for (k, &w) in row.iter().enumerate() {
+        for &(k, w) in row {
             if w != 0.0 {
                 let from = if k == n {
                     "bias".to_string()

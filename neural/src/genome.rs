@@ -100,16 +100,50 @@ pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Ge
 
 /// A validated controller genome (docs/MODEL.md §2).
 ///
-/// `W` is stored row-major: one row per non-input neuron (neuron `n` is row
-/// `n − inputs`), `N + 1` columns, column `m < N` the weight from neuron `m`,
-/// column `N` the bias. A weight of exactly zero means "no connection".
+/// `W` has one row per non-input neuron (neuron `n` is row `n − inputs`)
+/// and `N + 1` columns: column `m < N` the weight from neuron `m`, column
+/// `N` the bias. A weight of zero means "no connection". W is held sparse:
+/// each row lists the columns that hold a weight, in increasing order, so
+/// a genome takes memory for its connections, not for `(N − L)(N + 1)`
+/// numbers. A column not listed holds +0.0; a listed weight is never
+/// +0.0, and may be −0.0 (no connection, but kept as written, so a
+/// genome's document and its hash are those of the dense matrix it was
+/// read from).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Genome {
     inputs: usize,
     max_delay: u8,
     neurons: Vec<Neuron>,
     outputs: Vec<usize>,
-    weights: Vec<f64>,
+    rows: Vec<Vec<Weight>>,
+}
+
+/// One weight of a row of W: `(column, value)`.
+pub type Weight = (usize, f64);
+
+/// Whether a weight is held in a sparse row: anything but +0.0.
+#[inline]
+fn held(w: f64) -> bool {
+    w.to_bits() != 0
+}
+
+/// Sets column `m` of a sparse row to `w` (+0.0 removes it).
+pub(crate) fn put(row: &mut Vec<Weight>, m: usize, w: f64) {
+    match row.binary_search_by_key(&m, |&(c, _)| c) {
+        Ok(i) if held(w) => row[i].1 = w,
+        Ok(i) => {
+            row.remove(i);
+        }
+        Err(i) if held(w) => row.insert(i, (m, w)),
+        Err(_) => {}
+    }
+}
+
+/// The value of column `m` of a sparse row.
+#[inline]
+pub(crate) fn get(row: &[Weight], m: usize) -> f64 {
+    row.binary_search_by_key(&m, |&(c, _)| c)
+        .map_or(0.0, |i| row[i].1)
 }
 
 impl Genome {
@@ -134,7 +168,7 @@ impl Genome {
                 ),
             ));
         }
-        let mut flat = Vec::with_capacity(rows * (n + 1));
+        let mut sparse = Vec::with_capacity(rows);
         for (r, row) in weights.iter().enumerate() {
             if row.len() != n + 1 {
                 return Err(invalid(
@@ -149,7 +183,13 @@ impl Genome {
             for (c, &w) in row.iter().enumerate() {
                 check_weight(w).map_err(|reason| invalid(format!("weights[{r}][{c}]"), reason))?;
             }
-            flat.extend_from_slice(row);
+            sparse.push(
+                row.iter()
+                    .enumerate()
+                    .filter(|(_, w)| held(**w))
+                    .map(|(c, &w)| (c, w))
+                    .collect(),
+            );
         }
         check_outputs(inputs, n, &outputs)?;
         Ok(Genome {
@@ -157,7 +197,54 @@ impl Genome {
             max_delay,
             neurons,
             outputs,
-            weights: flat,
+            rows: sparse,
+        })
+    }
+
+    /// Builds a genome from sparse rows of W, checking every rule of
+    /// docs/MODEL.md §2: one row per non-input neuron, each listing
+    /// `(column, weight)` in strictly increasing columns below `N + 1`. A
+    /// listed +0.0 is no connection and is dropped.
+    pub fn from_rows(
+        inputs: usize,
+        max_delay: u8,
+        neurons: Vec<Neuron>,
+        outputs: Vec<usize>,
+        mut rows: Vec<Vec<Weight>>,
+    ) -> Result<Genome, GenomeError> {
+        check_header(inputs, max_delay, &neurons)?;
+        let n = neurons.len();
+        if rows.len() != n - inputs {
+            return Err(invalid(
+                "weights",
+                format!(
+                    "expected {} rows (one per non-input neuron: {n} neurons − {inputs} inputs), found {}",
+                    n - inputs,
+                    rows.len()
+                ),
+            ));
+        }
+        for (r, row) in rows.iter_mut().enumerate() {
+            let mut last = None;
+            for &(c, w) in row.iter() {
+                if c > n || last.is_some_and(|l| c <= l) {
+                    return Err(invalid(
+                        format!("weights[{r}]"),
+                        format!("column {c} is not increasing within 0..{}", n + 1),
+                    ));
+                }
+                last = Some(c);
+                check_weight(w).map_err(|reason| invalid(format!("weights[{r}][{c}]"), reason))?;
+            }
+            row.retain(|&(_, w)| held(w));
+        }
+        check_outputs(inputs, n, &outputs)?;
+        Ok(Genome {
+            inputs,
+            max_delay,
+            neurons,
+            outputs,
+            rows,
         })
     }
 
@@ -171,14 +258,12 @@ impl Genome {
     ) -> Result<Genome, GenomeError> {
         let mut neurons = vec![Neuron::INPUT; inputs];
         neurons.extend_from_slice(non_inputs);
-        let n = neurons.len();
-        let rows = non_inputs.len();
-        Genome::new(
+        Genome::from_rows(
             inputs,
             max_delay,
             neurons,
             outputs,
-            vec![vec![0.0; n + 1]; rows],
+            vec![Vec::new(); non_inputs.len()],
         )
     }
 
@@ -220,38 +305,56 @@ impl Genome {
         (self.inputs..self.neurons.len()).filter(|n| !self.outputs.contains(n))
     }
 
-    /// The row of W of non-input neuron `n` (`N + 1` numbers, bias last), or
-    /// `None` for an input or an index out of range.
-    pub fn row(&self, n: usize) -> Option<&[f64]> {
+    /// The row of W of non-input neuron `n`, sparse (the columns that hold
+    /// a weight, in order, with it), or `None` for an input or an index out
+    /// of range.
+    pub fn row(&self, n: usize) -> Option<&[Weight]> {
         if n < self.inputs || n >= self.neurons.len() {
             return None;
         }
-        let cols = self.columns();
-        let start = (n - self.inputs) * cols;
-        Some(&self.weights[start..start + cols])
+        Some(&self.rows[n - self.inputs])
     }
 
-    /// All rows of W, in neuron order.
-    pub fn rows(&self) -> impl Iterator<Item = &[f64]> + '_ {
-        self.weights.chunks_exact(self.columns())
+    /// All rows of W, sparse, in neuron order.
+    pub fn rows(&self) -> impl ExactSizeIterator<Item = &[Weight]> + '_ {
+        self.rows.iter().map(Vec::as_slice)
+    }
+
+    /// The row of W of non-input neuron `n` as `N + 1` numbers, bias last.
+    pub fn dense_row(&self, n: usize) -> Option<Vec<f64>> {
+        let row = self.row(n)?;
+        let mut dense = vec![0.0; self.columns()];
+        for &(c, w) in row {
+            dense[c] = w;
+        }
+        Some(dense)
     }
 
     /// The weight from column `m` into non-input neuron `n` (0 for "no
     /// connection"), or `None` when `(n, m)` is outside W.
     pub fn weight(&self, n: usize, m: usize) -> Option<f64> {
-        self.row(n).and_then(|row| row.get(m).copied())
+        if m >= self.columns() {
+            return None;
+        }
+        self.row(n).map(|row| get(row, m))
     }
 
     /// Number of connections: non-zero weights, bias included.
     pub fn connection_count(&self) -> usize {
-        self.weights.iter().filter(|w| **w != 0.0).count()
+        self.rows
+            .iter()
+            .flatten()
+            .filter(|(_, w)| *w != 0.0)
+            .count()
     }
 
-    /// All of W, row-major, for the mutation operators of this crate. Callers
-    /// keep every weight finite and within [`MAX_WEIGHT`].
+    /// The sparse rows of W, for the mutation operators of this crate.
+    /// Callers keep every row's columns increasing and below `N + 1`, every
+    /// weight finite and within [`MAX_WEIGHT`], and no +0.0 listed (see
+    /// [`put`]).
     #[cfg(feature = "std")]
-    pub(crate) fn weights_mut(&mut self) -> &mut [f64] {
-        &mut self.weights
+    pub(crate) fn rows_mut(&mut self) -> &mut [Vec<Weight>] {
+        &mut self.rows
     }
 
     /// Sets the weight from column `m` into non-input neuron `n`. Zero removes
@@ -276,7 +379,7 @@ impl Genome {
         }
         check_weight(w)
             .map_err(|reason| invalid(format!("weights[{}][{m}]", n - self.inputs), reason))?;
-        self.weights[(n - self.inputs) * cols + m] = w;
+        put(&mut self.rows[n - self.inputs], m, w);
         Ok(())
     }
 
@@ -312,24 +415,16 @@ impl Genome {
             ));
         }
         check_non_input(&neuron, self.max_delay, &format!("neurons[{at}]"))?;
-        let old_cols = n + 1;
-        let new_cols = n + 2;
-        let old_rows = n - self.inputs;
-        let new_row = at - self.inputs;
-        let mut w = Vec::with_capacity((old_rows + 1) * new_cols);
-        for r in 0..=old_rows {
-            if r == new_row {
-                w.extend(core::iter::repeat_n(0.0, new_cols));
+        // Columns at or after `at` (the bias too) move right by one.
+        for row in &mut self.rows {
+            for (c, _) in row.iter_mut().rev() {
+                if *c < at {
+                    break;
+                }
+                *c += 1;
             }
-            if r == old_rows {
-                break;
-            }
-            let row = &self.weights[r * old_cols..(r + 1) * old_cols];
-            w.extend_from_slice(&row[..at]);
-            w.push(0.0);
-            w.extend_from_slice(&row[at..]);
         }
-        self.weights = w;
+        self.rows.insert(at - self.inputs, Vec::new());
         self.neurons.insert(at, neuron);
         for o in &mut self.outputs {
             if *o >= at {
@@ -356,19 +451,16 @@ impl Genome {
                 format!("{n} is an output; outputs are never deleted"),
             ));
         }
-        let old_cols = count + 1;
-        let old_rows = count - self.inputs;
-        let gone_row = n - self.inputs;
-        let mut w = Vec::with_capacity((old_rows - 1) * (old_cols - 1));
-        for r in 0..old_rows {
-            if r == gone_row {
-                continue;
+        self.rows.remove(n - self.inputs);
+        for row in &mut self.rows {
+            row.retain(|&(c, _)| c != n);
+            for (c, _) in row.iter_mut().rev() {
+                if *c < n {
+                    break;
+                }
+                *c -= 1;
             }
-            let row = &self.weights[r * old_cols..(r + 1) * old_cols];
-            w.extend_from_slice(&row[..n]);
-            w.extend_from_slice(&row[n + 1..]);
         }
-        self.weights = w;
         self.neurons.remove(n);
         for o in &mut self.outputs {
             if *o > n {

@@ -76,9 +76,50 @@ struct OutDocument<'a> {
     max_delay: u8,
     neurons: Vec<RawNeuron>,
     outputs: &'a [usize],
-    weights: Vec<&'a [f64]>,
+    weights: DenseRows<'a>,
     #[serde(skip_serializing_if = "Option::is_none")]
     meta: Option<&'a Meta>,
+}
+
+/// W as the document writes it: every row dense, `N + 1` numbers, written
+/// from the sparse rows as they are serialised (no dense copy is made).
+struct DenseRows<'a>(&'a Genome);
+
+/// One sparse row written dense, `columns` numbers.
+struct DenseRow<'a> {
+    row: &'a [crate::Weight],
+    columns: usize,
+}
+
+impl Serialize for DenseRows<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let columns = self.0.columns();
+        let mut seq = s.serialize_seq(Some(self.0.rows().len()))?;
+        for row in self.0.rows() {
+            seq.serialize_element(&DenseRow { row, columns })?;
+        }
+        seq.end()
+    }
+}
+
+impl Serialize for DenseRow<'_> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut seq = s.serialize_seq(Some(self.columns))?;
+        let mut listed = self.row.iter().peekable();
+        for m in 0..self.columns {
+            let w = match listed.peek() {
+                Some(&&(c, w)) if c == m => {
+                    listed.next();
+                    w
+                }
+                _ => 0.0,
+            };
+            seq.serialize_element(&w)?;
+        }
+        seq.end()
+    }
 }
 
 impl GenomeDocument {
@@ -212,7 +253,21 @@ impl RawDocument {
 
 /// Writes `genome` (and `meta`, if any) as an `evoctf-genome/1` document.
 pub fn to_json(genome: &Genome, meta: Option<&Meta>) -> String {
-    let doc = OutDocument {
+    // Serialising plain data with finite floats cannot fail.
+    serde_json::to_string(&out_document(genome, meta))
+        .unwrap_or_else(|e| unreachable!("genome JSON: {e}"))
+}
+
+/// Writes `genome`'s `evoctf-genome/1` document without metadata to
+/// `out` as it is serialised: the bytes of [`Genome::to_json`], without the
+/// whole document in memory at once (a genome's id hashes them).
+#[cfg(feature = "std")]
+pub fn write_json<W: std::io::Write>(genome: &Genome, out: W) -> std::io::Result<()> {
+    serde_json::to_writer(out, &out_document(genome, None)).map_err(std::io::Error::other)
+}
+
+fn out_document<'a>(genome: &'a Genome, meta: Option<&'a Meta>) -> OutDocument<'a> {
+    OutDocument {
         format: FORMAT,
         inputs: genome.inputs(),
         max_delay: genome.max_delay(),
@@ -225,11 +280,9 @@ pub fn to_json(genome: &Genome, meta: Option<&Meta>) -> String {
             })
             .collect(),
         outputs: genome.outputs(),
-        weights: genome.rows().collect(),
+        weights: DenseRows(genome),
         meta,
-    };
-    // Serialising plain data with finite floats cannot fail.
-    serde_json::to_string(&doc).unwrap_or_else(|e| unreachable!("genome JSON: {e}"))
+    }
 }
 
 impl Genome {

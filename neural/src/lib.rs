@@ -40,7 +40,10 @@ mod network;
 pub use engine::{Engine, EngineNumberError, EngineSet};
 pub use genome::{
     Genome, GenomeError, Kind, MAX_DELAY, MAX_INPUTS, MAX_NEURONS, MAX_OUTPUTS, MAX_WEIGHT, Neuron,
+    Weight,
 };
+#[cfg(feature = "std")]
+pub use json::write_json;
 pub use json::{FORMAT, GenomeDocument, Meta};
 #[cfg(feature = "std")]
 pub use mutation::{

@@ -243,6 +243,28 @@ fn new_weight<R: Rng + ?Sized>(dist: &Normal<f64>, rng: &mut R) -> f64 {
     if w == 0.0 { f64::MIN_POSITIVE } else { w }
 }
 
+/// The `k`-th column (from 0) of a sparse row of `cols` columns that holds
+/// no connection.
+fn nth_free(row: &[crate::Weight], cols: usize, mut k: usize) -> Option<usize> {
+    let mut next = 0;
+    for &(c, w) in row {
+        // Columns next..c are free; a listed −0.0 at c is free too.
+        let gap = c - next;
+        if k < gap {
+            return Some(next + k);
+        }
+        k -= gap;
+        if w == 0.0 {
+            if k == 0 {
+                return Some(c);
+            }
+            k -= 1;
+        }
+        next = c + 1;
+    }
+    (next + k < cols).then_some(next + k)
+}
+
 fn random_kind<R: Rng + ?Sized>(rng: &mut R) -> Kind {
     Kind::EVOLVABLE[rng.random_range(0..Kind::EVOLVABLE.len())]
 }
@@ -268,9 +290,14 @@ pub fn random_genome<R: Rng + ?Sized>(
     let mut genome = Genome::unconnected(inputs, delay, &non_inputs, (n - outputs..n).collect())?;
     let dist = normal(config.weight_sigma);
     let density = config.density;
-    for w in genome.weights_mut() {
-        if rng.random_bool(density) {
-            *w = new_weight(&dist, rng);
+    // Every entry of W in row-major order draws whether it is connected.
+    let cols = genome.columns();
+    for row in genome.rows_mut() {
+        for m in 0..cols {
+            if rng.random_bool(density) {
+                // new_weight is never +0.0: the row stays increasing.
+                row.push((m, new_weight(&dist, rng)));
+            }
         }
     }
     Ok(genome)
@@ -308,8 +335,7 @@ pub fn mutate_patterns<R: Rng + ?Sized>(genome: &mut Genome, config: &MutationCo
     let sectors = inputs / channels;
     let rate = prob(config.pattern_rate);
     let dist = normal(config.pattern_sigma);
-    let cols = genome.columns();
-    for row in genome.weights_mut().chunks_exact_mut(cols) {
+    for row in genome.rows_mut() {
         if !rng.random_bool(rate) {
             continue;
         }
@@ -317,8 +343,10 @@ pub fn mutate_patterns<R: Rng + ?Sized>(genome: &mut Genome, config: &MutationCo
         let (a, b, q) = (dist.sample(rng), dist.sample(rng), dist.sample(rng));
         for k in 0..sectors {
             let u = (2 * k + 1) as f64 / sectors as f64 - 1.0;
-            let w = &mut row[k * channels + c];
-            *w = (*w + a + b * u + q * (u * u - 1.0 / 3.0)).clamp(-MAX_WEIGHT, MAX_WEIGHT);
+            let m = k * channels + c;
+            let w = crate::genome::get(row, m);
+            let w = (w + a + b * u + q * (u * u - 1.0 / 3.0)).clamp(-MAX_WEIGHT, MAX_WEIGHT);
+            crate::genome::put(row, m, w);
         }
     }
 }
@@ -329,10 +357,15 @@ pub fn mutate_patterns<R: Rng + ?Sized>(genome: &mut Genome, config: &MutationCo
 pub fn mutate_weights<R: Rng + ?Sized>(genome: &mut Genome, config: &MutationConfig, rng: &mut R) {
     let dist = normal(config.weight_sigma);
     let rate = prob(config.weight_rate);
-    for w in genome.weights_mut() {
-        if *w != 0.0 && rng.random_bool(rate) {
-            *w = (*w + dist.sample(rng)).clamp(-MAX_WEIGHT, MAX_WEIGHT);
-        }
+    for row in genome.rows_mut() {
+        // In column order, as the dense matrix was walked; a weight that
+        // lands on +0.0 leaves the row.
+        row.retain_mut(|(_, w)| {
+            if *w != 0.0 && rng.random_bool(rate) {
+                *w = (*w + dist.sample(rng)).clamp(-MAX_WEIGHT, MAX_WEIGHT);
+            }
+            w.to_bits() != 0
+        });
     }
 }
 
@@ -349,22 +382,22 @@ pub fn mutate_connections<R: Rng + ?Sized>(
     let add = prob(config.add_connection_rate);
     let dist = normal(config.new_weight_sigma);
     let cols = genome.columns();
-    for w in genome.weights_mut() {
-        if *w != 0.0 && rng.random_bool(remove) {
-            *w = 0.0;
-        }
+    for row in genome.rows_mut() {
+        row.retain(|&(_, w)| !(w != 0.0 && rng.random_bool(remove)));
     }
-    for row in genome.weights_mut().chunks_exact_mut(cols) {
+    for row in genome.rows_mut() {
         if !rng.random_bool(add) {
             continue;
         }
-        let free = row.iter().filter(|w| **w == 0.0).count();
+        // Free columns: those without a connection (a listed −0.0 is one).
+        let connected = row.iter().filter(|(_, w)| *w != 0.0).count();
+        let free = cols - connected;
         if free == 0 {
             continue;
         }
         let k = rng.random_range(0..free);
-        if let Some(w) = row.iter_mut().filter(|w| **w == 0.0).nth(k) {
-            *w = new_weight(&dist, rng);
+        if let Some(m) = nth_free(row, cols, k) {
+            crate::genome::put(row, m, new_weight(&dist, rng));
         }
     }
 }

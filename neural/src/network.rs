@@ -193,8 +193,11 @@ impl Network {
         let mut weights = Vec::new();
         for (row, neuron) in genome.rows().zip(&genome.neurons()[genome.inputs()..]) {
             let start = cols.len();
-            for (m, &w) in row[..bias_col].iter().enumerate() {
-                if w != 0.0 {
+            let mut bias = 0.0;
+            for &(m, w) in row {
+                if m == bias_col {
+                    bias = w;
+                } else if w != 0.0 {
                     cols.push(m as u32);
                     weights.push(w);
                 }
@@ -204,7 +207,7 @@ impl Network {
                 lag: usize::from(neuron.delay) - 1,
                 start,
                 end: cols.len(),
-                bias: row[bias_col],
+                bias,
             });
         }
         Network {

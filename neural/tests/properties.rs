@@ -96,7 +96,7 @@ proptest! {
             }
         }
         // The new neuron is unconnected both ways.
-        prop_assert!(after.row(at).unwrap().iter().all(|w| *w == 0.0));
+        prop_assert!(after.dense_row(at).unwrap().iter().all(|w| *w == 0.0));
         for n in after.inputs()..after.neuron_count() {
             prop_assert_eq!(after.weight(n, at), Some(0.0));
         }
@@ -256,7 +256,8 @@ fn pattern_mutation_adds_a_smooth_pattern_to_one_channel() {
     let mut rng = ChaCha8Rng::seed_from_u64(9);
     let mut child = parent.clone();
     neural::mutate_patterns(&mut child, &config, &mut rng);
-    for row in child.rows() {
+    for n in child.inputs()..child.neuron_count() {
+        let row = child.dense_row(n).unwrap();
         // Four sectors of three channels: one channel changed, by a
         // quadratic in u = -0.75, -0.25, 0.25, 0.75.
         let changed: Vec<usize> = (0..3)

@@ -386,11 +386,14 @@ impl From<&Genome> for v1::Genome {
         let non_inputs = &g.neurons()[g.inputs()..];
         let mut weight_index = Vec::new();
         let mut weight_value = Vec::new();
-        for (i, &w) in g.rows().flatten().enumerate() {
-            if w != 0.0 {
-                // A genome has at most MAX_NEURONS² weights: they fit u32.
-                weight_index.push(i as u32);
-                weight_value.push(w);
+        let columns = g.columns();
+        for (r, row) in g.rows().enumerate() {
+            for &(c, w) in row {
+                if w != 0.0 {
+                    // A genome has at most MAX_NEURONS² weights: they fit u32.
+                    weight_index.push((r * columns + c) as u32);
+                    weight_value.push(w);
+                }
             }
         }
         v1::Genome {
@@ -488,7 +491,7 @@ impl v1::Genome {
             ));
         }
         let columns = n + 1;
-        let mut weights = vec![vec![0.0; columns]; rows];
+        let mut weights = vec![Vec::new(); rows];
         let mut last = None;
         for (&index, &w) in self.weight_index.iter().zip(&self.weight_value) {
             let i = index as usize;
@@ -499,10 +502,11 @@ impl v1::Genome {
                 ));
             }
             last = Some(i);
-            weights[i / columns][i % columns] = w;
+            // Increasing indices are increasing columns within a row.
+            weights[i / columns].push((i % columns, w));
         }
         let outputs = self.outputs.iter().map(|&o| o as usize).collect();
-        Genome::new(inputs, max_delay, neurons, outputs, weights)
+        Genome::from_rows(inputs, max_delay, neurons, outputs, weights)
             .map_err(|e| invalid("genome", e.to_string()))
     }
 }

@@ -27,7 +27,7 @@ pub fn reference_run(g: &Genome, inputs: &[Vec<f64>]) -> Vec<Vec<f64>> {
         for nn in l..n {
             let neuron = g.neurons()[nn];
             let r = usize::from(neuron.delay) - 1;
-            let w = g.row(nn).unwrap();
+            let w = g.dense_row(nn).unwrap();
             let value = match neuron.kind {
                 Kind::Gaussian => {
                     let u = (0..=n)
