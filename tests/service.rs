@@ -607,6 +607,63 @@ fn a_database_of_release_0_4_opens_and_its_run_continues() {
     assert_continues_to(ports.http, 1, &expected);
 }
 
+/// A database of the release before engine 2 became the default for new
+/// runs (commit d8d4ce4): an experiment of two seeds (`FIXTURE_EXPERIMENT`,
+/// which names no engine) killed with both runs at generation 2 or later.
+/// Started again with the same file, it is not refused: the stored
+/// experiment reads as engine 1 (migration), its runs continue on engine 1
+/// to exactly what that release computed uninterrupted, statistics,
+/// absolute fitness and §V-C evaluations alike.
+#[test]
+fn an_experiment_of_the_release_before_engine_2_continues_on_engine_1() {
+    let name = "release-d8d4ce4-experiment";
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("../store/tests/fixtures");
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(fixtures.join(format!("{name}.db")), &db).unwrap();
+    let expected: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixtures.join(format!("{name}.expected.json"))).unwrap(),
+    )
+    .unwrap();
+    let file = fixtures.join(format!("{name}.toml"));
+    let ports = Ports::new();
+    let _c = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--experiment",
+            file.to_str().unwrap(),
+            "--local-workers",
+            "2",
+        ],
+        &dir.path().join("run.log"),
+    );
+    let e = json(ports.http, "/api/experiments/1");
+    assert_eq!(
+        e["experiment"]["spec"]["config"]["game"]["engine"], 1,
+        "{e}"
+    );
+    let done = || {
+        let x = json(ports.http, "/api/experiments/1/export.json");
+        let all = x["arms"].as_array().cloned().unwrap_or_default();
+        let finished = all
+            .iter()
+            .flat_map(|a| a["runs"].as_array().cloned().unwrap_or_default())
+            .filter(|r| {
+                r["status"] == "finished"
+                    && r["evaluation"].as_array().is_some_and(|v| v.len() == 2)
+            })
+            .count();
+        (finished == 2).then_some(x)
+    };
+    wait_for(LIMIT, || done().is_some());
+    let got = done().unwrap();
+    assert_eq!(got["arms"], expected["arms"]);
+    for r in items(ports.http, "/api/runs") {
+        assert_eq!(r["config"]["game"]["engine"], 1, "{r}");
+    }
+}
+
 /// A copy of a fixture database of an earlier release opened by a
 /// coordinator with two local workers, and what that release computed for
 /// its interrupted run uninterrupted (`NAME.expected.json`).
@@ -1215,6 +1272,99 @@ fn a_run_config_takes_overrides_and_is_compared_with_them() {
     );
 }
 
+/// A `--run-config` file that leaves the engine unsaid continues a stored
+/// run on the engine it was created with (a run of an earlier release is
+/// engine 1, while a new run gets engine 2); one that names another engine
+/// is refused, naming it.
+#[test]
+fn a_file_without_an_engine_continues_its_run_on_its_engine() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("engine.db");
+    let file = dir.path().join("e.toml");
+    let text = "name = \"e\"\npopulation = 4\ngenerations = 2\n[game]\nmax_ticks = 50\n";
+    std::fs::write(&file, format!("{text}engine = 1\n")).unwrap();
+    let path = file.to_str().unwrap();
+    let ports = Ports::new();
+    let args = ["--run-config", path, "--local-workers", "0"];
+    let c = start_coordinator(&db, &ports, &args, &dir.path().join("1.log"));
+    assert_eq!(
+        json(ports.http, "/api/runs/1")["config"]["game"]["engine"],
+        1
+    );
+    drop(c);
+    // The engine left out: the stored run goes on, on engine 1.
+    std::fs::write(&file, text).unwrap();
+    let ports = Ports::new();
+    let c = start_coordinator(&db, &ports, &args, &dir.path().join("2.log"));
+    let runs = items(ports.http, "/api/runs");
+    assert_eq!(runs.len(), 1, "{runs:?}");
+    assert_eq!(runs[0]["config"]["game"]["engine"], 1);
+    // A run of another name from a file without an engine: engine 2.
+    let (status, body) = http(
+        ports.http,
+        "POST",
+        "/api/runs",
+        Some(r#"{"name": "new", "population": 4, "generations": 2}"#),
+    )
+    .unwrap();
+    assert_eq!(status, 201, "{body}");
+    assert_eq!(
+        json(ports.http, "/api/runs/2")["config"]["game"]["engine"],
+        2
+    );
+    drop(c);
+    std::fs::write(&file, format!("{text}engine = 2\n")).unwrap();
+    let stderr = coordinator_refuses(&db, &["--run-config", path]);
+    assert!(
+        stderr.contains("game.engine: 1 stored, 2 in the file"),
+        "{stderr}"
+    );
+}
+
+/// `coordinator --experiment FILE --set KEY=VALUE`: the override changes
+/// every run of the experiment, as if the file said it; the same file
+/// without it afterwards is another experiment of that name, and refused.
+#[test]
+fn an_experiment_file_takes_overrides() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("xset.db");
+    let file = dir.path().join("x.toml");
+    std::fs::write(
+        &file,
+        "name = \"x\"\nseeds = [1, 2]\n[config]\npopulation = 4\ngenerations = 2\n",
+    )
+    .unwrap();
+    let ports = Ports::new();
+    let log = dir.path().join("xset.log");
+    let path = file.to_str().unwrap();
+    let c = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--experiment",
+            path,
+            "--set",
+            "config.population=6",
+            "--local-workers",
+            "0",
+        ],
+        &log,
+    );
+    let runs = items(ports.http, "/api/runs");
+    assert_eq!(runs.len(), 2, "{runs:?}");
+    for r in &runs {
+        assert_eq!(r["config"]["population"], 6, "{r}");
+    }
+    drop(c);
+    let stderr = coordinator_refuses(&db, &["--experiment", path]);
+    assert!(
+        stderr.contains(path) && stderr.contains("(config.population differ)"),
+        "{stderr}"
+    );
+    let stderr = coordinator_refuses(&db, &["--experiment", path, "--set", "config.populaton=6"]);
+    assert!(stderr.contains("populaton"), "{stderr}");
+}
+
 /// `POST /api/runs/{id}/fork`: a fork at generation 3 with no change goes
 /// on exactly as its run did (its inherited generations included); one
 /// with a change inherits the history before it and goes its own way; what
@@ -1291,6 +1441,11 @@ fn a_fork_goes_on_from_its_generation() {
             r#"{"generation": 2, "config": {"game": {"sensor_sectors": 10}}}"#,
             400,
             "game.sensor_sectors",
+        ),
+        (
+            r#"{"generation": 2, "config": {"game": {"robots_per_team": 2}}}"#,
+            400,
+            "game.robots_per_team",
         ),
         (r#"{"generation": 6}"#, 400, "generations"),
         (

@@ -19,6 +19,8 @@ replays_every = 1
 
 [game]
 max_ticks = 120
+# The golden file was taken on engine 1.
+engine = 1
 
 [absolute_fitness]
 every = 1

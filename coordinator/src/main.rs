@@ -320,10 +320,16 @@ fn read_experiment(
         .with_context(|| format!("invalid experiment in {}", path.display()))
 }
 
-fn read_run_config(path: &PathBuf, sets: &[String]) -> Result<RunConfig> {
+/// The file's run configuration, and whether it names the run's engine
+/// (one that does not continues a stored run on its engine).
+fn read_run_config(path: &PathBuf, sets: &[String]) -> Result<(RunConfig, bool)> {
     let (text, format) = read_with_overrides(path, sets)?;
-    RunConfig::parse(&text, format)
-        .with_context(|| format!("invalid run configuration in {}", path.display()))
+    let config = RunConfig::parse(&text, format)
+        .with_context(|| format!("invalid run configuration in {}", path.display()))?;
+    Ok((
+        config,
+        evolution::config::names(&text, format, "game.engine"),
+    ))
 }
 
 /// What to warn of at start: a token that crosses a non-loopback address
@@ -414,13 +420,24 @@ async fn run(cli: Cli) -> Result<()> {
     // A run of the file's name continues; its stored configuration (filled
     // in: every earlier release's run reads as the game it was) must be
     // the file's, or the file does not describe the run it would continue.
-    let known = file_config
-        .as_ref()
-        .and_then(|c| existing.iter().find(|r| r.name == c.name).map(|r| (c, r)));
+    let known = file_config.as_ref().and_then(|(c, named)| {
+        existing
+            .iter()
+            .find(|r| r.name == c.name)
+            .map(|r| (c, *named, r))
+    });
     let continues = known.is_some();
-    if let Some((config, r)) = known {
-        // As created: an extension is not part of the configuration.
-        let differences = r.created_config().differences(config);
+    if let Some((config, engine_named, r)) = known {
+        // As created: an extension is not part of the configuration. A
+        // file that leaves the engine unsaid continues the run on its own
+        // (a run of an earlier release is engine 1, whatever engine a new
+        // run gets now).
+        let stored = r.created_config();
+        let mut config = config.clone();
+        if !engine_named {
+            config.game.engine = stored.game.engine;
+        }
+        let differences = stored.differences(&config);
         if !differences.is_empty() {
             let list: Vec<String> = differences
                 .iter()
@@ -442,7 +459,7 @@ async fn run(cli: Cli) -> Result<()> {
         }
         tracing::info!(run = %r.id, name = %r.name, "a run of this name and configuration exists; --run-config starts none");
     }
-    if let Some(config) = file_config.filter(|_| !continues) {
+    if let Some((config, _)) = file_config.filter(|_| !continues) {
         let id = coordinator
             .create_run(config)
             .await

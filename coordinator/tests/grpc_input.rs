@@ -18,7 +18,7 @@ async fn service() -> (SchedulerService, tempfile::TempDir) {
         .await
         .unwrap();
     let config = serde_json::from_str(
-        r#"{"name": "g", "population": 4, "generations": 2, "game": {"max_ticks": 50}}"#,
+        r#"{"name": "g", "population": 4, "generations": 2, "game": {"max_ticks": 50, "engine": 1}}"#,
     )
     .unwrap();
     coordinator.create_run(config).await.unwrap();

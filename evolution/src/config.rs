@@ -612,6 +612,18 @@ impl RunConfig {
     }
 }
 
+/// Whether a document (TOML or JSON) writes the dotted `key`, e.g.
+/// `game.engine`: a file that leaves a run's engine unsaid continues a
+/// stored run on the engine it was created with. A document that cannot be
+/// read writes nothing (reading it reports why).
+pub fn names(text: &str, format: Format, key: &str) -> bool {
+    let doc: Option<serde_json::Value> = match format {
+        Format::Json => serde_json::from_str(text).ok(),
+        Format::Toml => toml::from_str(text).ok(),
+    };
+    doc.is_some_and(|doc| crate::experiment::leaf(&doc, key).is_some())
+}
+
 /// A document (a run configuration or an experiment, TOML or JSON) as
 /// JSON text, with the command line's `--set KEY=VALUE` overrides applied:
 /// each a dotted key of the document (tables made on the way) and a value
@@ -799,11 +811,21 @@ mod tests {
         let a = RunConfig::default();
         assert!(a.differences(&a.clone()).is_empty());
         // Absent is the default: a file that leaves a field out is the
-        // configuration with the default written in.
+        // configuration with the default written in (the engine's for new
+        // runs).
         let b = RunConfig::parse("[game]\nplacement = \"anywhere\"", Format::Toml).unwrap();
+        assert_eq!(
+            a.differences(&b),
+            vec![("game.engine".into(), "1".into(), "2".into())]
+        );
+        let b =
+            RunConfig::parse("[game]\nplacement = \"anywhere\"\nengine = 1", Format::Toml).unwrap();
         assert!(a.differences(&b).is_empty());
-        let c =
-            RunConfig::parse("population = 6\n[game]\nplacement = \"home\"", Format::Toml).unwrap();
+        let c = RunConfig::parse(
+            "population = 6\n[game]\nplacement = \"home\"\nengine = 1",
+            Format::Toml,
+        )
+        .unwrap();
         assert_eq!(
             a.differences(&c),
             vec![
@@ -820,6 +842,24 @@ mod tests {
             stored.contains(r#""placement":"anywhere","home_min":0.4,"home_radius":1.0"#),
             "a configuration is stored with every field written out: {stored}"
         );
+    }
+
+    #[test]
+    fn a_document_says_whether_it_names_a_key() {
+        assert!(names("[game]\nengine = 1\n", Format::Toml, "game.engine"));
+        assert!(!names(
+            "[game]\nmax_ticks = 9\n",
+            Format::Toml,
+            "game.engine"
+        ));
+        assert!(!names("name = \"x\"\n", Format::Toml, "game.engine"));
+        assert!(names(
+            r#"{"game": {"engine": 2}}"#,
+            Format::Json,
+            "game.engine"
+        ));
+        assert!(!names(r#"{"game": 3}"#, Format::Json, "game.engine"));
+        assert!(!names("not [ toml", Format::Toml, "game.engine"));
     }
 
     /// A document that names no engine gets the engine for new runs,
@@ -840,7 +880,11 @@ mod tests {
 
     #[test]
     fn the_default_configuration_is_the_papers() {
-        let c = RunConfig::parse("", Format::Toml).unwrap();
+        // The paper's experiment, on the engine for new runs (the paper's
+        // experiment in code names engine 1, its figures' engine).
+        let mut c = RunConfig::parse("", Format::Toml).unwrap();
+        assert_eq!(c.game.engine, arena::Engine::FOR_NEW_RUNS);
+        c.game.engine = arena::Engine::V1;
         assert_eq!(c, RunConfig::default());
         assert_eq!((c.population, c.generations, c.seed), (20, 500, 1));
         assert_eq!(c.training, TrainingConfig::default());

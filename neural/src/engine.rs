@@ -39,11 +39,14 @@ impl Engine {
     /// The newest engine.
     pub const NEWEST: Engine = Engine::V2;
     /// The engine of a run whose configuration document names none (a run
-    /// created through the API, the coordinator's `--run-config` or
-    /// `evoctf experiment --config`). A stored run always names its engine;
-    /// `GameConfig::default()` in code, and the paper's experiment that
-    /// `evoctf experiment` runs without a file, are engine 1.
-    pub const FOR_NEW_RUNS: Engine = Engine::V1;
+    /// created through the API, the coordinator's `--run-config`, an
+    /// experiment or `evoctf experiment --config`): engine 2, the same bits
+    /// on every CPU, so that workers of any kind agree game for game. A
+    /// stored run always names its engine; `GameConfig::default()` in code,
+    /// the paper's experiment (the coordinator's default run, `evoctf
+    /// experiment` without a file) and the committed recipes are engine 1,
+    /// the engine their published figures were computed on.
+    pub const FOR_NEW_RUNS: Engine = Engine::V2;
 
     /// [`Engine::FOR_NEW_RUNS`], for serde's `default`.
     pub fn for_new_runs() -> Engine {

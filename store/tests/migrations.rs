@@ -602,3 +602,32 @@ async fn release_0_4s_runs_read_as_engine_1() {
     assert_eq!(game.remove("engine"), Some(1.into()));
     assert_eq!(new, old);
 }
+
+/// An experiment stored by the release before engine 2 became the
+/// default for new runs (d8d4ce4) names no engine; its runs were created on
+/// engine 1. After the migration its spec says engine 1, and changes in
+/// nothing else.
+#[tokio::test]
+async fn an_earlier_releases_experiment_reads_as_engine_1() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("old.db");
+    std::fs::copy(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/release-d8d4ce4-experiment.db"),
+        &db,
+    )
+    .unwrap();
+    let before = rows(&db, "SELECT id, spec FROM experiments ORDER BY id").await;
+    assert_eq!(before.len(), 1);
+    let store = Store::open(&db).await.unwrap();
+    for run in store.runs().await.unwrap() {
+        assert_eq!(run.config.game.engine, arena::Engine::V1);
+    }
+    store.close().await;
+    let after = rows(&db, "SELECT id, spec FROM experiments ORDER BY id").await;
+    let old: serde_json::Value = serde_json::from_str(&before[0].1).unwrap();
+    let mut new: serde_json::Value = serde_json::from_str(&after[0].1).unwrap();
+    assert!(old["config"]["game"].get("engine").is_none(), "{old}");
+    let game = new["config"]["game"].as_object_mut().unwrap();
+    assert_eq!(game.remove("engine"), Some(1.into()));
+    assert_eq!(new, old);
+}

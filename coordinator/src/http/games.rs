@@ -27,7 +27,7 @@ pub(super) struct GamesQuery {
     tag = "games",
     params(RunIdParam, RequiredGeneration, PageParams),
     responses(
-        (status = 200, description = "a page of games, in (slot, leg) order: {items, total, next}"),
+        (status = 200, description = "a page of games, in (slot, leg) order: {items, total, next}", body = Listed<Value>),
         ReadErrors,
     )
 )]

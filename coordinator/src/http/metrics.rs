@@ -45,7 +45,7 @@ pub(super) async fn healthz(State(s): State<AppState>) -> Json<Value> {
     tag = "workers",
     params(PageParams),
     responses(
-        (status = 200, description = "a page of workers ({items, total, next}), and how many are connected (`connected`)"),
+        (status = 200, description = "a page of workers ({items, total, next}), and how many are connected (`connected`)", body = WorkersPage),
         ListErrors,
     )
 )]
@@ -285,4 +285,17 @@ impl Exposition {
         self.family(name, kind, help);
         self.sample(name, &[], value);
     }
+}
+
+/// The workers list's body, for the schema: a page of workers beside how
+/// many are connected now.
+#[derive(utoipa::ToSchema)]
+#[allow(dead_code)]
+pub(super) struct WorkersPage {
+    items: Vec<Value>,
+    total: u64,
+    /// The path and query of the next page, or null on the last.
+    next: Option<String>,
+    /// Workers connected now (of every page).
+    connected: u64,
 }

@@ -49,7 +49,21 @@ impl Coordinator {
         &self,
         spec: ExperimentSpec,
     ) -> Result<(ExperimentId, Vec<RunId>, bool)> {
-        match self.store.experiment_named(&spec.name).await? {
+        let stored = self.store.experiment_named(&spec.name).await?;
+        // A file that leaves the engine unsaid continues a stored
+        // experiment on the engine its runs were created with.
+        let mut spec = spec;
+        if let Some(stored) = &stored {
+            use evolution::experiment::{leaf, set_dotted};
+            const ENGINE: &str = "game.engine";
+            if let (None, Some(engine)) = (
+                leaf(&spec.config, ENGINE),
+                leaf(&stored.spec.config, ENGINE),
+            ) {
+                set_dotted(&mut spec.config, ENGINE, engine.clone());
+            }
+        }
+        match stored {
             None => {
                 let (id, runs) = self.create_experiment(spec).await?;
                 Ok((id, runs, true))
@@ -62,17 +76,12 @@ impl Coordinator {
             }
             Some(stored) => {
                 let mut differ = Vec::new();
-                let (a, b) = (
-                    serde_json::to_value(&stored.spec).unwrap_or_default(),
-                    serde_json::to_value(&spec).unwrap_or_default(),
+                differing_keys(
+                    &serde_json::to_value(&stored.spec).unwrap_or_default(),
+                    &serde_json::to_value(&spec).unwrap_or_default(),
+                    "",
+                    &mut differ,
                 );
-                if let (Some(a), Some(b)) = (a.as_object(), b.as_object()) {
-                    for (key, value) in a {
-                        if b.get(key) != Some(value) {
-                            differ.push(key.as_str());
-                        }
-                    }
-                }
                 Err(EngineError::Conflict(format!(
                     "experiment {} is named {:?} too but was asked for otherwise ({} differ); name the file's experiment differently to start a new one, or use the stored one (GET /api/experiments/{})",
                     stored.id,
@@ -293,5 +302,52 @@ impl Coordinator {
             .experiment_runs(id)
             .await
             .doing(|| format!("reading the runs of experiment {id}"))
+    }
+}
+
+/// The dotted keys at which two documents differ (a key in one only
+/// counts; values that are not both tables are compared whole).
+fn differing_keys(
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    prefix: &str,
+    out: &mut Vec<String>,
+) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(a), Value::Object(b)) => {
+            let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+            for key in keys {
+                let path = if prefix.is_empty() {
+                    key.clone()
+                } else {
+                    format!("{prefix}.{key}")
+                };
+                match (a.get(key), b.get(key)) {
+                    (Some(x), Some(y)) => differing_keys(x, y, &path, out),
+                    _ => out.push(path),
+                }
+            }
+        }
+        _ if a != b => out.push(prefix.to_string()),
+        _ => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::differing_keys;
+    use serde_json::json;
+
+    #[test]
+    fn documents_differ_at_dotted_keys() {
+        let a = json!({"name": "x", "config": {"population": 4, "game": {"placement": "home"}}, "seeds": [1, 2]});
+        let b = json!({"name": "x", "config": {"population": 6, "game": {}}, "seeds": [1, 3]});
+        let mut out = Vec::new();
+        differing_keys(&a, &b, "", &mut out);
+        assert_eq!(out, ["config.game.placement", "config.population", "seeds"]);
+        let mut none = Vec::new();
+        differing_keys(&a, &a, "", &mut none);
+        assert!(none.is_empty());
     }
 }
