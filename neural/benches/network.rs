@@ -71,6 +71,41 @@ fn mutation(c: &mut Criterion) {
     c.bench_function("json_read_150in_20hid_30pct", |b| {
         b.iter(|| black_box(Genome::from_json(black_box(&text)).unwrap()))
     });
+    // A long run's genome: 400 mutants of a random one (232 neurons, 8,860
+    // connections: the lineage of neural/tests/lineage.rs, seed 2).
+    let evolved = evolved();
+    c.bench_function("mutate_evolved_232neurons", |b| {
+        b.iter(|| black_box(mutate(black_box(&evolved), &config, &mut rng)))
+    });
+    c.bench_function("compile_evolved_232neurons", |b| {
+        b.iter(|| black_box(Network::new(black_box(&evolved))))
+    });
+    c.bench_function("json_write_evolved_232neurons", |b| {
+        b.iter(|| black_box(black_box(&evolved).to_json()))
+    });
+}
+
+fn evolved() -> Genome {
+    let mut rng = ChaCha8Rng::seed_from_u64(2);
+    let init = neural::InitConfig {
+        density: 0.1,
+        ..neural::InitConfig::default()
+    };
+    let mut genome = neural::random_genome(150, 2, &init, &mut rng).unwrap();
+    let config = MutationConfig {
+        add_neuron_rate: 0.3,
+        delete_neuron_rate: 0.1,
+        add_connection_rate: 0.3,
+        remove_connection_rate: 0.02,
+        pattern_rate: 0.2,
+        pattern_channels: 5,
+        ..MutationConfig::default()
+    };
+    for _ in 0..400 {
+        genome = mutate(&genome, &config, &mut rng);
+    }
+    assert_eq!(genome.neuron_count(), 232);
+    genome
 }
 
 criterion_group!(benches, step, mutation);
