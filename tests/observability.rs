@@ -21,6 +21,9 @@ max_ticks = 120
 /// the directory and the processes, kept alive).
 struct Observed {
     coordinator: String,
+    /// The coordinator's text while a second run is running (its per-run
+    /// gauges are there), read after the others.
+    coordinator_running: String,
     worker: String,
     _procs: (Proc, Proc),
     _dir: tempfile::TempDir,
@@ -90,8 +93,22 @@ fn observed() -> Observed {
         worker = read();
     }
     let coordinator = http_get(ports.http, "/metrics").unwrap();
+    // A second, long run, read while it runs: its per-run gauges.
+    let (status, body) = http(
+        ports.http,
+        "POST",
+        "/api/runs",
+        Some(r#"{"name": "long", "population": 4, "generations": 10000, "game": {"max_ticks": 50}}"#),
+    )
+    .unwrap();
+    assert_eq!(status, 201, "{body}");
+    wait_for(Duration::from_secs(120), || {
+        generations_done(ports.http, 2).is_some_and(|g| g >= 1)
+    });
+    let coordinator_running = http_get(ports.http, "/metrics").unwrap();
     Observed {
         coordinator,
+        coordinator_running,
         worker,
         _procs: (c, w),
         _dir: dir,
@@ -144,7 +161,17 @@ fn a_worker_counts_what_it_played() {
 fn the_metrics_pass_promtool() {
     use std::io::Write;
     let o = observed();
-    for (who, text) in [("worker", &o.worker), ("coordinator", &o.coordinator)] {
+    assert!(
+        o.coordinator_running
+            .contains("evoctf_run_generations_done{run=\"2\"}"),
+        "a running run's gauges: {}",
+        o.coordinator_running
+    );
+    for (who, text) in [
+        ("worker", &o.worker),
+        ("coordinator", &o.coordinator),
+        ("coordinator, a run running", &o.coordinator_running),
+    ] {
         let mut check = std::process::Command::new("promtool")
             .args(["check", "metrics"])
             .stdin(std::process::Stdio::piped())
