@@ -98,7 +98,9 @@ fn observed() -> Observed {
         ports.http,
         "POST",
         "/api/runs",
-        Some(r#"{"name": "long", "population": 4, "generations": 10000, "game": {"max_ticks": 50}}"#),
+        Some(
+            r#"{"name": "long", "population": 4, "generations": 10000, "game": {"max_ticks": 50}}"#,
+        ),
     )
     .unwrap();
     assert_eq!(status, 201, "{body}");

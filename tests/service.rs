@@ -643,18 +643,28 @@ fn an_experiment_of_the_release_before_engine_2_continues_on_engine_1() {
         e["experiment"]["spec"]["config"]["game"]["engine"], 1,
         "{e}"
     );
-    let done = || {
-        let x = json(ports.http, "/api/experiments/1/export.json");
-        let all = x["arms"].as_array().cloned().unwrap_or_default();
-        let finished = all
+    // Every run finished, with its evaluations and as many absolute-fitness
+    // measurements as that release's (the last may be stored after the
+    // run's last generation closes).
+    let measured = |arms: &serde_json::Value| -> Vec<(String, usize, usize)> {
+        let runs = arms.as_array().cloned().unwrap_or_default();
+        let mut v: Vec<(String, usize, usize)> = runs
             .iter()
             .flat_map(|a| a["runs"].as_array().cloned().unwrap_or_default())
-            .filter(|r| {
-                r["status"] == "finished"
-                    && r["evaluation"].as_array().is_some_and(|v| v.len() == 2)
+            .filter(|r| r["status"] == "finished")
+            .map(|r| {
+                let n = |k: &str| r[k].as_array().map_or(0, Vec::len);
+                (r["name"].to_string(), n("absolute"), n("evaluation"))
             })
-            .count();
-        (finished == 2).then_some(x)
+            .collect();
+        v.sort();
+        v
+    };
+    let want = measured(&expected["arms"]);
+    assert_eq!(want.len(), 2, "{want:?}");
+    let done = || {
+        let x = json(ports.http, "/api/experiments/1/export.json");
+        (measured(&x["arms"]) == want).then_some(x)
     };
     wait_for(LIMIT, || done().is_some());
     let got = done().unwrap();
