@@ -157,18 +157,9 @@ impl Genome {
         weights: Vec<Vec<f64>>,
     ) -> Result<Genome, GenomeError> {
         check_header(inputs, max_delay, &neurons)?;
+        // The number of rows is checked with the rows' contents, by
+        // from_rows; their lengths only a dense row has.
         let n = neurons.len();
-        let rows = n - inputs;
-        if weights.len() != rows {
-            return Err(invalid(
-                "weights",
-                format!(
-                    "expected {rows} rows (one per non-input neuron: {n} neurons − {inputs} inputs), found {}",
-                    weights.len()
-                ),
-            ));
-        }
-        let mut sparse = Vec::with_capacity(rows);
         for (r, row) in weights.iter().enumerate() {
             if row.len() != n + 1 {
                 return Err(invalid(
@@ -180,25 +171,20 @@ impl Genome {
                     ),
                 ));
             }
-            for (c, &w) in row.iter().enumerate() {
-                check_weight(w).map_err(|reason| invalid(format!("weights[{r}][{c}]"), reason))?;
-            }
-            sparse.push(
+        }
+        // Every weight but +0.0 is listed, so every one that could break a
+        // rule is checked there.
+        let sparse = weights
+            .iter()
+            .map(|row| {
                 row.iter()
                     .enumerate()
                     .filter(|(_, w)| held(**w))
                     .map(|(c, &w)| (c, w))
-                    .collect(),
-            );
-        }
-        check_outputs(inputs, n, &outputs)?;
-        Ok(Genome {
-            inputs,
-            max_delay,
-            neurons,
-            outputs,
-            rows: sparse,
-        })
+                    .collect()
+            })
+            .collect();
+        Genome::from_rows(inputs, max_delay, neurons, outputs, sparse)
     }
 
     /// Builds a genome from sparse rows of W, checking every rule of
