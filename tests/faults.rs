@@ -205,6 +205,24 @@ fn the_wall_clock_jumping_an_hour_either_way_changes_no_lease_and_no_result() {
             w["name"]
         );
     }
+    // A game's time too: each generation's games finished after the
+    // generation before it closed, and before their own closed.
+    let mut games = 0;
+    for g in 1..times.len() {
+        for game in items(ports.http, &format!("/api/runs/1/games?generation={g}")) {
+            let at = json(ports.http, &format!("/api/games/{}", game["id"]))["finished_at"].clone();
+            let at = epoch_seconds(&at);
+            assert!(
+                times[g - 1] <= at && at <= times[g],
+                "game {} of generation {g} finished at {at}, outside {}..={}",
+                game["id"],
+                times[g - 1],
+                times[g]
+            );
+            games += 1;
+        }
+    }
+    assert!(games > 0);
     let run = json(ports.http, "/api/runs/1");
     assert!(epoch_seconds(&run["updated_at"]) >= last, "{run}");
     eprintln!(
