@@ -50,7 +50,7 @@ pub struct ExperimentArgs {
     #[arg(long, value_name = "LIST", default_value = DEFAULT_UNSEEN)]
     unseen: String,
     /// The engine that computes the runs and their evaluation (docs/MODEL.md
-    /// §6), in place of the configuration's `game.engine`.
+    /// §7), in place of the configuration's `game.engine`.
     #[arg(long, value_name = "N")]
     engine: Option<arena::Engine>,
     /// Override a value of the configuration: a dotted key and a value
@@ -118,8 +118,14 @@ struct Summary<'a> {
 pub fn run(args: &ExperimentArgs) -> Result<()> {
     let mut base = match &args.config {
         Some(path) => read_config(path, &args.sets)?,
+        // The paper's experiment as the code has it (engine 1, its
+        // figures' engine), written out, with the overrides on it.
         None => RunConfig::parse(
-            &evolution::config::with_overrides("{}", Format::Json, &args.sets)?,
+            &evolution::config::with_overrides(
+                &serde_json::to_string(&RunConfig::default())?,
+                Format::Json,
+                &args.sets,
+            )?,
             Format::Json,
         )
         .context("--set")?,

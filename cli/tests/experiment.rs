@@ -233,6 +233,34 @@ fn an_override_changes_what_is_run() {
         summary["config"]["generations"], 2,
         "the file's own values stay"
     );
+    // A file that names no engine: the engine for new runs.
+    assert_eq!(summary["config"]["game"]["engine"], 2);
+    // No file: the paper's experiment, engine 1 (its figures' engine), with
+    // the overrides on it.
+    let out = dir.path().join("paper");
+    let (ok, _, err) = evoctf(&[
+        "experiment",
+        "--set",
+        "population=4",
+        "--set",
+        "generations=1",
+        "--set",
+        "game.max_ticks=50",
+        "--set",
+        "absolute_fitness.every=0",
+        "--games",
+        "2",
+        "--unseen",
+        "none",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["config"]["game"]["engine"], 1, "{summary}");
+    assert_eq!(summary["config"]["name"], "paper");
+    assert_eq!(summary["config"]["population"], 4);
 }
 
 /// `evoctf report --experiment EXPORT`: every arm's figures and a table of

@@ -928,6 +928,12 @@ async fn experiments_are_created_with_their_runs_and_handled_as_one() {
         (json!(1), json!(4))
     );
     let (_, e) = call(&app, "GET", "/api/experiments/1", None).await;
+    // Stored with the engine it was created with written in.
+    assert_eq!(
+        e["experiment"]["spec"]["config"]["game"]["engine"],
+        json!(neural::Engine::FOR_NEW_RUNS.number()),
+        "{e}"
+    );
     let arms: Vec<(String, Vec<i64>)> = e["arms"]
         .as_array()
         .unwrap()

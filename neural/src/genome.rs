@@ -105,10 +105,10 @@ pub(crate) fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Ge
 /// `N` the bias. A weight of zero means "no connection". W is held sparse:
 /// each row lists the columns that hold a weight, in increasing order, so
 /// a genome takes memory for its connections, not for `(N − L)(N + 1)`
-/// numbers. A column not listed holds +0.0; a listed weight is never
-/// +0.0, and may be −0.0 (no connection, but kept as written, so a
-/// genome's document and its hash are those of the dense matrix it was
-/// read from).
+/// numbers. A listed weight is never zero: a −0.0 read from a document is
+/// no connection either, and is held (and written) as 0.0. (No stored
+/// genome can hold one: the wire and the store's compact form never
+/// carried it, so such a genome read back as another and was refused.)
 #[derive(Debug, Clone, PartialEq)]
 pub struct Genome {
     inputs: usize,
@@ -121,13 +121,13 @@ pub struct Genome {
 /// One weight of a row of W: `(column, value)`.
 pub type Weight = (usize, f64);
 
-/// Whether a weight is held in a sparse row: anything but +0.0.
+/// Whether a weight is held in a sparse row: a connection, not zero.
 #[inline]
 fn held(w: f64) -> bool {
-    w.to_bits() != 0
+    w != 0.0
 }
 
-/// Sets column `m` of a sparse row to `w` (+0.0 removes it).
+/// Sets column `m` of a sparse row to `w` (zero removes it).
 pub(crate) fn put(row: &mut Vec<Weight>, m: usize, w: f64) {
     match row.binary_search_by_key(&m, |&(c, _)| c) {
         Ok(i) if held(w) => row[i].1 = w,
@@ -157,9 +157,10 @@ impl Genome {
         weights: Vec<Vec<f64>>,
     ) -> Result<Genome, GenomeError> {
         check_header(inputs, max_delay, &neurons)?;
-        // The number of rows is checked with the rows' contents, by
-        // from_rows; their lengths only a dense row has.
+        // In the order a reader of the document meets them: the number of
+        // rows, then row by row its length and its weights.
         let n = neurons.len();
+        check_row_count(inputs, n, weights.len())?;
         for (r, row) in weights.iter().enumerate() {
             if row.len() != n + 1 {
                 return Err(invalid(
@@ -171,9 +172,10 @@ impl Genome {
                     ),
                 ));
             }
+            for (c, &w) in row.iter().enumerate() {
+                check_weight(w).map_err(|reason| invalid(format!("weights[{r}][{c}]"), reason))?;
+            }
         }
-        // Every weight but +0.0 is listed, so every one that could break a
-        // rule is checked there.
         let sparse = weights
             .iter()
             .map(|row| {
@@ -190,7 +192,7 @@ impl Genome {
     /// Builds a genome from sparse rows of W, checking every rule of
     /// docs/MODEL.md §2: one row per non-input neuron, each listing
     /// `(column, weight)` in strictly increasing columns below `N + 1`. A
-    /// listed +0.0 is no connection and is dropped.
+    /// listed zero is no connection and is dropped.
     pub fn from_rows(
         inputs: usize,
         max_delay: u8,
@@ -200,16 +202,7 @@ impl Genome {
     ) -> Result<Genome, GenomeError> {
         check_header(inputs, max_delay, &neurons)?;
         let n = neurons.len();
-        if rows.len() != n - inputs {
-            return Err(invalid(
-                "weights",
-                format!(
-                    "expected {} rows (one per non-input neuron: {n} neurons − {inputs} inputs), found {}",
-                    n - inputs,
-                    rows.len()
-                ),
-            ));
-        }
+        check_row_count(inputs, n, rows.len())?;
         for (r, row) in rows.iter_mut().enumerate() {
             let mut last = None;
             for &(c, w) in row.iter() {
@@ -327,16 +320,12 @@ impl Genome {
 
     /// Number of connections: non-zero weights, bias included.
     pub fn connection_count(&self) -> usize {
-        self.rows
-            .iter()
-            .flatten()
-            .filter(|(_, w)| *w != 0.0)
-            .count()
+        self.rows.iter().map(Vec::len).sum()
     }
 
     /// The sparse rows of W, for the mutation operators of this crate.
     /// Callers keep every row's columns increasing and below `N + 1`, every
-    /// weight finite and within [`MAX_WEIGHT`], and no +0.0 listed (see
+    /// weight finite and within [`MAX_WEIGHT`], and no zero listed (see
     /// [`put`]).
     #[cfg(feature = "std")]
     pub(crate) fn rows_mut(&mut self) -> &mut [Vec<Weight>] {
@@ -455,6 +444,20 @@ impl Genome {
         }
         Ok(())
     }
+}
+
+/// W has one row per non-input neuron.
+fn check_row_count(inputs: usize, n: usize, rows: usize) -> Result<(), GenomeError> {
+    if rows != n - inputs {
+        return Err(invalid(
+            "weights",
+            format!(
+                "expected {} rows (one per non-input neuron: {n} neurons − {inputs} inputs), found {rows}",
+                n - inputs
+            ),
+        ));
+    }
+    Ok(())
 }
 
 fn check_header(inputs: usize, max_delay: u8, neurons: &[Neuron]) -> Result<(), GenomeError> {

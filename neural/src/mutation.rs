@@ -244,22 +244,16 @@ fn new_weight<R: Rng + ?Sized>(dist: &Normal<f64>, rng: &mut R) -> f64 {
 }
 
 /// The `k`-th column (from 0) of a sparse row of `cols` columns that holds
-/// no connection.
+/// no connection: not listed.
 fn nth_free(row: &[crate::Weight], cols: usize, mut k: usize) -> Option<usize> {
     let mut next = 0;
-    for &(c, w) in row {
-        // Columns next..c are free; a listed −0.0 at c is free too.
+    for &(c, _) in row {
+        // Columns next..c are free.
         let gap = c - next;
         if k < gap {
             return Some(next + k);
         }
         k -= gap;
-        if w == 0.0 {
-            if k == 0 {
-                return Some(c);
-            }
-            k -= 1;
-        }
         next = c + 1;
     }
     (next + k < cols).then_some(next + k)
@@ -358,13 +352,14 @@ pub fn mutate_weights<R: Rng + ?Sized>(genome: &mut Genome, config: &MutationCon
     let dist = normal(config.weight_sigma);
     let rate = prob(config.weight_rate);
     for row in genome.rows_mut() {
-        // In column order, as the dense matrix was walked; a weight that
-        // lands on +0.0 leaves the row.
+        // In column order, as the dense matrix was walked (every listed
+        // weight is a connection); a weight that lands on zero leaves the
+        // row.
         row.retain_mut(|(_, w)| {
-            if *w != 0.0 && rng.random_bool(rate) {
+            if rng.random_bool(rate) {
                 *w = (*w + dist.sample(rng)).clamp(-MAX_WEIGHT, MAX_WEIGHT);
             }
-            w.to_bits() != 0
+            *w != 0.0
         });
     }
 }
@@ -383,15 +378,14 @@ pub fn mutate_connections<R: Rng + ?Sized>(
     let dist = normal(config.new_weight_sigma);
     let cols = genome.columns();
     for row in genome.rows_mut() {
-        row.retain(|&(_, w)| !(w != 0.0 && rng.random_bool(remove)));
+        row.retain(|_| !rng.random_bool(remove));
     }
     for row in genome.rows_mut() {
         if !rng.random_bool(add) {
             continue;
         }
-        // Free columns: those without a connection (a listed −0.0 is one).
-        let connected = row.iter().filter(|(_, w)| *w != 0.0).count();
-        let free = cols - connected;
+        // Free columns: those not listed.
+        let free = cols - row.len();
         if free == 0 {
             continue;
         }

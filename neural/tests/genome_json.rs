@@ -58,7 +58,7 @@ fn weights_round_trip_bit_for_bit() {
         -2.5e-300,
         999_999.999_999_9,
         f64::MIN_POSITIVE,
-        -0.0,
+        // (−0.0 is no connection: a_negative_zero_weight_is_no_connection.)
     ];
     let mut g = Genome::unconnected(1, 1, &[Neuron::new(Kind::Linear, 1)], vec![1]).unwrap();
     for (i, w) in tricky.iter().enumerate() {
@@ -209,4 +209,26 @@ fn meta_is_optional() {
     let doc = GenomeDocument::from_json(&text).unwrap();
     assert_eq!(doc.meta, None);
     assert_eq!(doc.genome, Genome::from_json(GOOD).unwrap());
+}
+
+/// A −0.0 weight in a document is no connection, as 0.0 is: it is not
+/// held, and the genome writes and compares as the one with 0.0 there
+/// (the wire and the store never carried a −0.0, so a genome holding one
+/// read back as another).
+#[test]
+fn a_negative_zero_weight_is_no_connection() {
+    let doc = |w: &str| {
+        format!(
+            r#"{{"format":"evoctf-genome/1","inputs":2,"max_delay":1,
+               "neurons":[{{"kind":"input"}},{{"kind":"input"}},{{"kind":"linear","delay":1}}],
+               "outputs":[2],"weights":[[{w},0.5,0.0,{w}]]}}"#
+        )
+    };
+    let negative = Genome::from_json(&doc("-0.0")).unwrap();
+    let positive = Genome::from_json(&doc("0.0")).unwrap();
+    assert_eq!(negative, positive);
+    assert_eq!(negative.connection_count(), 1);
+    assert_eq!(negative.row(2).unwrap(), &[(1, 0.5)]);
+    assert_eq!(negative.to_json(), positive.to_json());
+    assert!(!negative.to_json().contains("-0"), "{}", negative.to_json());
 }

@@ -22,8 +22,18 @@ impl Coordinator {
     /// Refused if an experiment of that name exists.
     pub async fn create_experiment(
         &self,
-        spec: ExperimentSpec,
+        mut spec: ExperimentSpec,
     ) -> Result<(ExperimentId, Vec<RunId>)> {
+        // Stored with its engine written in, as a run's configuration is:
+        // the engine for new runs may change, the experiment's may not.
+        const ENGINE: &str = "game.engine";
+        if evolution::experiment::leaf(&spec.config, ENGINE).is_none() {
+            evolution::experiment::set_dotted(
+                &mut spec.config,
+                ENGINE,
+                serde_json::json!(arena::Engine::FOR_NEW_RUNS.number()),
+            );
+        }
         let planned = self.check_experiment(&spec).await?;
         if let Some(existing) = self.store.experiment_named(&spec.name).await? {
             return Err(EngineError::Conflict(format!(
@@ -56,6 +66,8 @@ impl Coordinator {
         if let Some(stored) = &stored {
             use evolution::experiment::{leaf, set_dotted};
             const ENGINE: &str = "game.engine";
+            // (Every stored experiment names its engine: created so, or
+            // by the migration that made engine 2 the engine for new runs.)
             if let (None, Some(engine)) = (
                 leaf(&spec.config, ENGINE),
                 leaf(&stored.spec.config, ENGINE),
