@@ -16,7 +16,7 @@ use e2e::*;
 use ids::WorkerId;
 use powercut::Mounted;
 use std::path::Path;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use store::Store;
 
 const LIMIT: Duration = Duration::from_secs(900);
@@ -210,9 +210,13 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
             )
         })
         .collect();
+    let mut after_ack = 0;
     for k in 1..=CUTS {
         // Cut k lands after generation 5k: at an odd k a seeded moment
         // within the generation (results are acknowledged all the while),
+        // and at k = 3, 7, 11, ... the first acknowledgement after it seen
+        // within 2 s (a result newly accepted and none waiting to be
+        // stored: its report was answered, the worker told it is stored);
         // at an even k right after a generation's close.
         let after = 5 * u64::from(k);
         wait_for(LIMIT, || {
@@ -220,6 +224,19 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
         });
         if k % 2 == 1 {
             std::thread::sleep(Duration::from_millis(splitmix(&mut rng) % 400));
+            if k % 4 == 3 {
+                let accepted =
+                    |m: &str| metric_in(m, r#"evoctf_results_total{outcome="accepted"}"#);
+                let was = accepted(&http_get(ports.http, "/metrics").unwrap_or_default());
+                let deadline = Instant::now() + Duration::from_secs(2);
+                while Instant::now() < deadline {
+                    let m = http_get(ports.http, "/metrics").unwrap_or_default();
+                    if accepted(&m) > was && metric_in(&m, "evoctf_results_unstored") == 0.0 {
+                        after_ack += 1;
+                        break;
+                    }
+                }
+            }
         } else {
             let at = generations_done(ports.http, 1).unwrap();
             wait_for(LIMIT, || {
@@ -247,6 +264,10 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
             );
         }
     }
+    assert!(
+        after_ack > 0,
+        "no cut landed right after an acknowledgement"
+    );
     wait_for(LIMIT, || run_finished(ports.http, 1));
     assert_same_as_in_process(ports.http, 1, CONFIG);
     let metrics = http_get(ports.http, "/metrics").unwrap();
@@ -263,7 +284,7 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
     let (ok, said) = coordinator_backup(&db, &dir.path().join("checked.db"));
     assert!(ok && said.contains("integrity check passed"), "{said}");
     eprintln!(
-        "power loss: {} cuts ({CUTS} under the run, one after it); none took a closed generation back; the run identical to in-process",
+        "power loss: {} cuts ({CUTS} under the run, one after it; {after_ack} right after an acknowledgement); none took a closed generation back; the run identical to in-process",
         fs.cuts
     );
 }
