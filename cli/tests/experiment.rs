@@ -209,24 +209,34 @@ fn an_override_changes_what_is_run() {
     )
     .unwrap();
     let out = dir.path().join("out");
-    let (ok, _, err) = evoctf(&[
-        "experiment",
-        "--config",
-        config.to_str().unwrap(),
-        "--set",
-        "population=6",
-        "--set",
-        "game.placement=home",
-        "--games",
-        "2",
-        "--unseen",
-        "none",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    // `evoctf experiment ARGS --games 2 --unseen none --out OUT`: its
+    // summary.
+    let summary_of = |args: &[&str], out: &Path| -> serde_json::Value {
+        let mut all = vec!["experiment"];
+        all.extend_from_slice(args);
+        all.extend([
+            "--games",
+            "2",
+            "--unseen",
+            "none",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let (ok, _, err) = evoctf(&all);
+        assert!(ok, "{err}");
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap()
+    };
+    let summary = summary_of(
+        &[
+            "--config",
+            config.to_str().unwrap(),
+            "--set",
+            "population=6",
+            "--set",
+            "game.placement=home",
+        ],
+        &out,
+    );
     assert_eq!(summary["config"]["population"], 6);
     assert_eq!(summary["config"]["game"]["placement"], "home");
     assert_eq!(
@@ -237,27 +247,19 @@ fn an_override_changes_what_is_run() {
     assert_eq!(summary["config"]["game"]["engine"], 2);
     // No file: the paper's experiment, engine 1 (its figures' engine), with
     // the overrides on it.
-    let out = dir.path().join("paper");
-    let (ok, _, err) = evoctf(&[
-        "experiment",
-        "--set",
-        "population=4",
-        "--set",
-        "generations=1",
-        "--set",
-        "game.max_ticks=50",
-        "--set",
-        "absolute_fitness.every=0",
-        "--games",
-        "2",
-        "--unseen",
-        "none",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(ok, "{err}");
-    let summary: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let summary = summary_of(
+        &[
+            "--set",
+            "population=4",
+            "--set",
+            "generations=1",
+            "--set",
+            "game.max_ticks=50",
+            "--set",
+            "absolute_fitness.every=0",
+        ],
+        &dir.path().join("paper"),
+    );
     assert_eq!(summary["config"]["game"]["engine"], 1, "{summary}");
     assert_eq!(summary["config"]["name"], "paper");
     assert_eq!(summary["config"]["population"], 4);
