@@ -156,7 +156,7 @@ pub fn network_svg(genome: &neural::Genome) -> String {
         let row = genome.row(m).unwrap_or(&[]);
         let deepest = row
             .iter()
-            .filter(|&&(k, w)| k < m && w != 0.0)
+            .filter(|&&(k, _)| k < m)
             .map(|&(k, _)| layer[k])
             .max();
         layer[m] = deepest.map_or(1, |d| d + 1);
@@ -213,9 +213,6 @@ pub fn network_svg(genome: &neural::Genome) -> String {
     for m in inputs..n {
         let Some(row) = genome.row(m) else { continue };
         for &(k, weight) in row {
-            if weight == 0.0 {
-                continue;
-            }
             let (x1, y1) = pos[k];
             let (x2, y2) = pos[m];
             let colour = if weight > 0.0 { "#2471a3" } else { "#c0392b" };
@@ -329,15 +326,13 @@ pub fn network_dot(genome: &neural::Genome) -> String {
     for m in genome.inputs()..n {
         let Some(row) = genome.row(m) else { continue };
         for &(k, w) in row {
-            if w != 0.0 {
-                let from = if k == n {
-                    "bias".to_string()
-                } else {
-                    format!("n{k}")
-                };
-                let colour = if w > 0.0 { "blue" } else { "red" };
-                let _ = writeln!(s, "  {from} -> n{m} [label=\"{w:.3}\", color={colour}];");
-            }
+            let from = if k == n {
+                "bias".to_string()
+            } else {
+                format!("n{k}")
+            };
+            let colour = if w > 0.0 { "blue" } else { "red" };
+            let _ = writeln!(s, "  {from} -> n{m} [label=\"{w:.3}\", color={colour}];");
         }
     }
     s.push_str("}\n");

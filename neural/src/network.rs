@@ -195,9 +195,10 @@ impl Network {
             let start = cols.len();
             let mut bias = 0.0;
             for &(m, w) in row {
+                // A sparse row lists connections only.
                 if m == bias_col {
                     bias = w;
-                } else if w != 0.0 {
+                } else {
                     cols.push(m as u32);
                     weights.push(w);
                 }

@@ -388,12 +388,11 @@ impl From<&Genome> for v1::Genome {
         let mut weight_value = Vec::new();
         let columns = g.columns();
         for (r, row) in g.rows().enumerate() {
+            // A sparse row lists connections only.
             for &(c, w) in row {
-                if w != 0.0 {
-                    // A genome has at most MAX_NEURONS² weights: they fit u32.
-                    weight_index.push((r * columns + c) as u32);
-                    weight_value.push(w);
-                }
+                // A genome has at most MAX_NEURONS² weights: they fit u32.
+                weight_index.push((r * columns + c) as u32);
+                weight_value.push(w);
             }
         }
         v1::Genome {

@@ -16,6 +16,9 @@ pub struct DeletedExperiment {
     pub bytes_freed: u64,
 }
 
+/// The key of a run's engine in an experiment's configuration.
+const ENGINE: &str = "game.engine";
+
 impl Coordinator {
     /// Creates an experiment and every run it plans (all of them checked
     /// first: a problem with any stores nothing); its id and its runs.
@@ -26,7 +29,6 @@ impl Coordinator {
     ) -> Result<(ExperimentId, Vec<RunId>)> {
         // Stored with its engine written in, as a run's configuration is:
         // the engine for new runs may change, the experiment's may not.
-        const ENGINE: &str = "game.engine";
         if evolution::experiment::leaf(&spec.config, ENGINE).is_none() {
             evolution::experiment::set_dotted(
                 &mut spec.config,
@@ -65,7 +67,6 @@ impl Coordinator {
         let mut spec = spec;
         if let Some(stored) = &stored {
             use evolution::experiment::{leaf, set_dotted};
-            const ENGINE: &str = "game.engine";
             // (Every stored experiment names its engine: created so, or
             // by the migration that made engine 2 the engine for new runs.)
             if let (None, Some(engine)) = (
