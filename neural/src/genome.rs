@@ -218,13 +218,16 @@ impl Genome {
             row.retain(|&(_, w)| held(w));
         }
         check_outputs(inputs, n, &outputs)?;
-        Ok(Genome {
+        let mut genome = Genome {
             inputs,
             max_delay,
             neurons,
             outputs,
             rows,
-        })
+        };
+        // As long as it holds, no more: a coordinator holds thousands.
+        genome.shrink_to_fit();
+        Ok(genome)
     }
 
     /// A genome with no connections at all: `inputs` inputs followed by the
@@ -321,6 +324,31 @@ impl Genome {
     /// Number of connections: non-zero weights, bias included.
     pub fn connection_count(&self) -> usize {
         self.rows.iter().map(Vec::len).sum()
+    }
+
+    /// Bytes this genome holds on the heap: its vectors' capacities (what
+    /// keeping it in memory costs beside the struct itself). A coordinator
+    /// sums it over its populations to keep within a memory limit.
+    pub fn heap_bytes(&self) -> usize {
+        use core::mem::size_of;
+        self.neurons.capacity() * size_of::<Neuron>()
+            + self.outputs.capacity() * size_of::<usize>()
+            + self.rows.capacity() * size_of::<Vec<Weight>>()
+            + self
+                .rows
+                .iter()
+                .map(|r| r.capacity() * size_of::<Weight>())
+                .sum::<usize>()
+    }
+
+    /// Gives back what its vectors hold beyond their lengths.
+    pub(crate) fn shrink_to_fit(&mut self) {
+        self.neurons.shrink_to_fit();
+        self.outputs.shrink_to_fit();
+        self.rows.shrink_to_fit();
+        for row in &mut self.rows {
+            row.shrink_to_fit();
+        }
     }
 
     /// The sparse rows of W, for the mutation operators of this crate.

@@ -308,6 +308,9 @@ pub fn mutate<R: Rng + ?Sized>(parent: &Genome, config: &MutationConfig, rng: &m
     if config.pattern_rate > 0.0 {
         mutate_patterns(&mut child, config, rng);
     }
+    // Rows grown by insertion hold no more than they list: a coordinator
+    // holds populations of thousands.
+    child.shrink_to_fit();
     child
 }
 

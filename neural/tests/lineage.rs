@@ -83,3 +83,22 @@ fn a_mutants_network_steps_as_its_document_read_back_does() {
         assert_eq!(x, y);
     }
 }
+
+#[test]
+fn a_genomes_heap_bytes_count_its_neurons_outputs_rows_and_connections() {
+    let (_, grown) = lineage(2, 400, true);
+    // Read back from its document, every vector is exactly as long as
+    // what it holds.
+    let read = Genome::from_json(&grown.to_json()).unwrap();
+    let rows = read.neuron_count() - read.inputs();
+    let exact = read.neuron_count() * std::mem::size_of::<neural::Neuron>()
+        + std::mem::size_of_val(read.outputs())
+        + rows * std::mem::size_of::<Vec<neural::Weight>>()
+        + read.connection_count() * std::mem::size_of::<neural::Weight>();
+    assert_eq!(read.heap_bytes(), exact);
+    // 232 neurons, 8,860 connections: 16 bytes a connection dominate.
+    assert_eq!(exact, 232 * 2 + 2 * 8 + 82 * 24 + 8860 * 16);
+    // A mutant holds no more than it uses either (rows grown by insertion
+    // are shrunk).
+    assert_eq!(grown.heap_bytes(), exact);
+}
