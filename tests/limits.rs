@@ -236,3 +236,159 @@ fn the_coordinator_runs_a_population_of_1000_within_256_mb() {
     assert!(coordinator.child.try_wait().unwrap().is_none(), "it lives");
     coordinator.kill();
 }
+
+/// A genome as long runs grow them: the 400th mutant of a random genome,
+/// with structure changing often (`neural/tests/lineage.rs`' second
+/// lineage: 232 neurons, 8,860 connections, 144 KB in memory).
+fn grown() -> Genome {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2);
+    let init = neural::InitConfig {
+        density: 0.1,
+        ..neural::InitConfig::default()
+    };
+    let config = neural::MutationConfig {
+        add_neuron_rate: 0.3,
+        delete_neuron_rate: 0.1,
+        add_connection_rate: 0.3,
+        remove_connection_rate: 0.02,
+        pattern_rate: 0.2,
+        pattern_channels: 5,
+        ..neural::MutationConfig::default()
+    };
+    let mut genome = neural::random_genome(INPUTS, 2, &init, &mut rng).expect("a valid genome");
+    for _ in 0..400 {
+        genome = neural::mutate(&genome, &config, &mut rng);
+    }
+    genome
+}
+
+/// `POST /api/genomes`: the id of `genome`, imported.
+fn import(port: u16, genome: &Genome) -> String {
+    let (status, body) = http(port, "POST", "/api/genomes", Some(&genome.to_json())).unwrap();
+    assert_eq!(status, 201, "{body}");
+    let v: serde_json::Value = serde_json::from_str(&body).unwrap();
+    v["id"].as_str().unwrap().to_string()
+}
+
+/// A population of 1,000 grown genomes is 138 MiB, and a close holds two
+/// generations: under 256 MB it cannot be closed. The coordinator reads
+/// its cgroup's limit and keeps within it: a run whose close would not fit
+/// is refused at creation, naming the limit (before all its seeds are
+/// read); one that grows past it is paused after the close that grew it,
+/// with the reason, and is not resumed. The kernel never has to kill it.
+#[test]
+#[ignore = "needs root (a memory cgroup); run with --ignored"]
+fn a_population_of_1000_grown_genomes_is_refused_or_paused_within_256_mb_never_killed() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("grown.db");
+    let log = dir.path().join("grown.log");
+    let ports = Ports::new();
+    let mut coordinator = start_coordinator(
+        &db,
+        &ports,
+        &["--no-default-run", "--local-workers", "0"],
+        &log,
+    );
+    let limit = MemoryLimit::new(&format!("evoctf-grown-{}", std::process::id()), 256 << 20);
+    limit.add(coordinator.child.id());
+
+    // Seven genomes at the neuron limit hold 97 MiB: their close, 194 MiB,
+    // is more than the 192 MiB the limit leaves for genomes.
+    let largest_ids: Vec<String> = (0..7).map(|k| import(ports.http, &largest(k))).collect();
+    let seeded = |name: &str, seeds: &[String]| {
+        serde_json::json!({
+            "name": name, "seed": 5, "population": 1000, "generations": 3,
+            "replays": false, "seed_genomes": seeds,
+            "game": {"max_ticks": 20}, "absolute_fitness": {"every": 0},
+        })
+        .to_string()
+    };
+    let (status, body) = http(
+        ports.http,
+        "POST",
+        "/api/runs",
+        Some(&seeded("largest", &largest_ids)),
+    )
+    .unwrap();
+    assert_eq!(status, 400, "{body}");
+    for part in [
+        "population: a close of this run would hold",
+        "256.0 MiB (the memory cgroup's memory.",
+        "less 64.0 MiB kept for the coordinator",
+    ] {
+        assert!(body.contains(part), "{part:?} not in {body}");
+    }
+    let (_, runs) = http(ports.http, "GET", "/api/runs", None).unwrap();
+    assert!(runs.contains("\"total\":0"), "nothing stored: {runs}");
+
+    // One grown genome in every place is held once (144 KB): the run is
+    // created. Its first close breeds 500 mutants of it (70 MiB), and a
+    // close of that generation fits; the second close's generation holds
+    // about 720 distinct genomes (over 100 MiB), whose close would not.
+    let grown_id = import(ports.http, &grown());
+    let seeds = vec![grown_id; 1000];
+    let (status, body) = http(
+        ports.http,
+        "POST",
+        "/api/runs",
+        Some(&seeded("grown", &seeds)),
+    )
+    .unwrap();
+    assert_eq!(status, 201, "{body}");
+    let run: serde_json::Value = serde_json::from_str(&body).unwrap();
+    let run = run["id"].as_i64().unwrap();
+    let _workers: Vec<Proc> = (0..2)
+        .map(|i| {
+            start_worker(
+                &ports,
+                &["--threads", "1", "--name", &format!("g{i}")],
+                &log,
+            )
+        })
+        .collect();
+    let mut view = serde_json::Value::Null;
+    wait_for(Duration::from_secs(900), || {
+        if let Ok(Some(status)) = coordinator.child.try_wait() {
+            panic!(
+                "the coordinator died under the limit ({status}); peak {:?} bytes",
+                limit.peak()
+            );
+        }
+        // (A request may time out while a close of 1,000 genomes keeps
+        // the debug build's one async thread busy.)
+        let Ok((200, body)) = http(ports.http, "GET", &format!("/api/runs/{run}"), None) else {
+            return false;
+        };
+        view = serde_json::from_str(&body).unwrap();
+        view["status"] == "paused"
+    });
+    assert_eq!(view["generations_done"], 2, "{}", view["error"]);
+    let reason = view["error"].as_str().unwrap();
+    assert!(
+        reason.starts_with(&format!("paused: a close of run {run} would hold"))
+            && reason.contains("the memory cgroup's memory."),
+        "{reason}"
+    );
+    let (status, body) =
+        http(ports.http, "POST", &format!("/api/runs/{run}/resume"), None).unwrap();
+    assert_eq!(status, 409, "{body}");
+    assert!(body.contains(&format!("run {run} stays paused")), "{body}");
+    let (_, metrics) = http(ports.http, "GET", "/metrics", None).unwrap();
+    let held: f64 = metrics
+        .lines()
+        .find_map(|l| l.strip_prefix("evoctf_genome_bytes "))
+        .and_then(|v| v.parse().ok())
+        .unwrap();
+    assert!(held > 100e6, "{held} bytes held after the close");
+    assert!(metrics.contains(&format!("evoctf_memory_limit_bytes {}", 256u64 << 20)));
+    let peak = limit.peak().unwrap_or(0);
+    eprintln!(
+        "cgroup: 1,000 grown genomes ({:.1} MiB held after the second close); the coordinator's peak {:.1} MiB of 256 (limit hit {} times); {reason}",
+        held / f64::from(1 << 20),
+        peak as f64 / (1 << 20) as f64,
+        limit.hits()
+    );
+    assert!(coordinator.child.try_wait().unwrap().is_none(), "it lives");
+    coordinator.kill();
+}

@@ -17,11 +17,14 @@
 //! * [`grpc`] — the worker protocol; [`http`] — REST and the dashboard's
 //!   pages, one module a resource; [`error`] — the one
 //!   error type both speak, with its HTTP status and gRPC code.
+//! * [`memory`] — the memory limit (a cgroup's, or the operator's) and
+//!   what it leaves for the genomes of the runs.
 
 pub mod error;
 pub mod game;
 pub mod grpc;
 pub mod http;
+pub mod memory;
 pub use dispatch::{referee, scheduler};
 pub mod service;
 pub use ::store;

@@ -152,6 +152,20 @@ struct Cli {
     /// (docs/RELIABILITY.md §2a).
     #[arg(long, env = "EVOCTF_SYNCHRONOUS", value_enum, default_value_t = SyncMode::Normal)]
     synchronous: SyncMode,
+    /// The memory the coordinator may use: `auto` (its memory cgroup's
+    /// limit, read at every look, if it has one), `none`, or a size
+    /// (`256M`, `2G`). Genomes may hold it less 64 MiB, and less 64 MiB
+    /// for each local worker's cache; a run whose next generation's close
+    /// would not fit is refused, or paused when it grows past it, naming
+    /// the limit (docs/RELIABILITY.md, "Resource limits").
+    #[arg(
+        long,
+        env = "EVOCTF_MEMORY_LIMIT",
+        default_value = "auto",
+        value_name = "SIZE",
+        value_parser = memory_limit
+    )]
+    memory_limit: MemoryLimit,
     /// Seconds a lease lasts without a heartbeat.
     #[arg(
         long,
@@ -160,6 +174,19 @@ struct Cli {
         value_name = "S"
     )]
     lease_seconds: u64,
+}
+
+/// `--memory-limit`: none, or where the limit comes from.
+#[derive(Debug, Clone)]
+struct MemoryLimit(Option<coordinator::memory::Limit>);
+
+fn memory_limit(text: &str) -> std::result::Result<MemoryLimit, String> {
+    use coordinator::memory::{Limit, parse_size};
+    Ok(MemoryLimit(match text.trim() {
+        "auto" => Some(Limit::Cgroup),
+        "none" => None,
+        size => Some(Limit::Bytes(parse_size(size)?)),
+    }))
 }
 
 /// `--synchronous`, as the command line spells it.
@@ -416,6 +443,21 @@ async fn run(cli: Cli) -> Result<()> {
         std::sync::Arc::new(SystemClock),
     )
     .await?;
+    let locals = cli
+        .local_workers
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    if let Some(limit) = cli.memory_limit.0.clone() {
+        let budget =
+            coordinator::memory::Budget::new(limit, locals, worker::client::CACHE_BYTES as u64);
+        if let Some((0, limit, source)) = budget.for_genomes() {
+            anyhow::bail!(
+                "the memory limit of {} ({source}) leaves nothing for genomes: the coordinator keeps {} for itself and its {locals} local workers' caches of networks (64 MiB each); give it more memory, or fewer local workers (--local-workers)",
+                coordinator::memory::mb(limit),
+                coordinator::memory::mb(budget.reserve)
+            );
+        }
+        coordinator.set_memory(budget).await?;
+    }
     let existing = coordinator.runs().await?;
     // A run of the file's name continues; its stored configuration (filled
     // in: every earlier release's run reads as the game it was) must be
@@ -586,9 +628,6 @@ async fn run(cli: Cli) -> Result<()> {
         }
     });
 
-    let locals = cli
-        .local_workers
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let mut workers = Vec::new();
     for i in 0..locals {
         let options = worker::client::WorkerOptions {

@@ -446,3 +446,135 @@ async fn a_result_of_a_generation_queued_but_not_yet_stored_is_committed_after_i
         held = lease_all(&c, &a, 7);
     }
 }
+
+/// A budget that leaves `genomes` bytes for genomes (no local workers).
+fn budget(genomes: u64) -> coordinator::memory::Budget {
+    coordinator::memory::Budget::new(
+        coordinator::memory::Limit::Bytes(coordinator::memory::RESERVE + genomes),
+        0,
+        0,
+    )
+}
+
+/// A close holds a run's generation twice: a run that would not fit beside
+/// the others is refused, naming the limit, and fits once another is gone.
+#[tokio::test]
+async fn a_run_whose_close_would_not_fit_the_memory_limit_is_refused_naming_it() {
+    let (c, store, _dir, _clock) = coordinator(Duration::from_secs(30)).await;
+    let a = c.create_run(small("a")).await.unwrap();
+    let held = c.genome_bytes_held();
+    assert!(held > 4 * 150, "four genomes of 150 inputs: {held} bytes");
+    // Room for one run's close (twice its genomes) and half a run more.
+    c.set_memory(budget(held * 5 / 2)).await.unwrap();
+    assert_eq!(
+        c.memory_limit().map(|(_, s)| s),
+        Some("--memory-limit".to_string())
+    );
+    let err = c.create_run(small("b")).await.unwrap_err().to_string();
+    assert!(
+        err.starts_with("population: a close of this run would hold")
+            && err.contains("more than the")
+            && err.contains("(--memory-limit) less 64.0 MiB kept for the coordinator"),
+        "{err}"
+    );
+    assert_eq!(store.runs().await.unwrap().len(), 1, "nothing stored of it");
+    assert_eq!(c.genome_bytes_held(), held);
+    // Paused, a run still holds its genomes.
+    c.set_paused(a, true).await.unwrap();
+    assert!(c.create_run(small("b")).await.is_err());
+    c.delete_run(a).await.unwrap();
+    assert_eq!(c.genome_bytes_held(), 0);
+    c.create_run(small("b")).await.unwrap();
+}
+
+/// A run whose genomes grow past what its next close needs is paused after
+/// the close that grew them, with the reason, and is not resumed while it
+/// would not fit; given more memory (`Limit::Cgroup` is read at every
+/// look; here a second budget cannot be set, so another run makes room),
+/// it goes on.
+#[tokio::test]
+async fn a_run_that_grows_past_the_memory_limit_is_paused_after_its_close_with_the_reason() {
+    let (c, store, _dir, clock) = coordinator(Duration::from_secs(30)).await;
+    let mut config = small("grows");
+    config.generations = 40;
+    // Tournament games only.
+    config.replays = false;
+    config.absolute_fitness.every = 0;
+    // Structure changes every generation: 30 connections a neuron from
+    // the pattern mutation, and a neuron more.
+    config.mutation.pattern_rate = 1.0;
+    config.mutation.add_neuron_rate = 1.0;
+    let run = c.create_run(config).await.unwrap();
+    let own = c.genome_bytes_held();
+    // A paused run four times its size.
+    let mut big = small("ballast");
+    big.population = 16;
+    let ballast = c.create_run(big).await.unwrap();
+    c.set_paused(ballast, true).await.unwrap();
+    let start = c.genome_bytes_held();
+    assert!(start > 4 * own, "{start} {own}");
+    // The growing run's next close fits, with a fifth of it to spare.
+    c.set_memory(budget(start + own + own / 5)).await.unwrap();
+    let a = c.register_worker(1, Rank::Local);
+    tokio::spawn(c.clone().drive());
+    // Every game it is leased played, until it is paused.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let paused = loop {
+        let row = store.run(run).await.unwrap().unwrap();
+        if row.status == store::RunStatus::Paused {
+            break row;
+        }
+        assert!(
+            std::time::Instant::now() < deadline && row.generations_done < 30,
+            "never paused: {} generations done, {} bytes held",
+            row.generations_done,
+            c.genome_bytes_held()
+        );
+        let games = c.lease(&a, 8).unwrap().games;
+        let results: Vec<Reported> = games.iter().map(|g| result_of(g, Winner::Red)).collect();
+        if results.is_empty() {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        } else {
+            report(&c, &clock, &a, &results).await;
+        }
+    };
+    let grown = c.genome_bytes_held();
+    eprintln!(
+        "paused after {} closes, holding {grown} bytes (from {start})",
+        paused.generations_done
+    );
+    assert!(paused.generations_done >= 1 && grown > start + own / 5);
+    let reason = paused.error.unwrap();
+    assert!(
+        reason.starts_with(&format!("paused: a close of run {run} would hold"))
+            && reason.contains("(--memory-limit)")
+            && reason.ends_with(
+                "give the coordinator more memory and resume it, or pause or delete other runs"
+            ),
+        "{reason}"
+    );
+    // Paused: nothing of it is leased; resuming is refused while it would
+    // not fit.
+    assert!(c.lease(&a, 8).unwrap().games.is_empty());
+    let err = c.set_paused(run, false).await.unwrap_err();
+    assert!(
+        matches!(&err, coordinator::service::EngineError::Conflict(m) if m.starts_with(&format!("run {run} stays paused: a close of run {run} would hold"))),
+        "{err}"
+    );
+    // The paused ballast's genomes make the difference: gone, it fits.
+    c.delete_run(ballast).await.unwrap();
+    c.set_paused(run, false).await.unwrap();
+    assert_eq!(store.run(run).await.unwrap().unwrap().error, None);
+    // It goes on: games to lease, or (every game of the generation was
+    // played before the pause) its next close.
+    let deadline = std::time::Instant::now() + Duration::from_secs(10);
+    while c.lease(&a, 8).unwrap().games.is_empty()
+        && store.run(run).await.unwrap().unwrap().generations_done == paused.generations_done
+    {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "resumed, it never went on"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}

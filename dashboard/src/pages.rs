@@ -30,6 +30,9 @@ pub struct RunCard {
     pub note: String,
     /// The run and generation it was forked from.
     pub forked_from: Option<(i64, u32)>,
+    /// Why it failed, or was paused by the coordinator (not enough memory
+    /// for its next close).
+    pub error: Option<String>,
 }
 
 /// A note's markdown as HTML, without raw HTML: HTML in the note is shown
@@ -443,6 +446,7 @@ pub fn run_html(
         p #message {}
         p {
             "Status " span #status class={ "status " (run.status) } { (run.status) }
+            span #run-error { @if let Some(e) = &run.error { " (" (e) ")" } }
             "; generation " span #done { (run.generations_done) } " of " (run.generations)
             "; population " (run.population) "; world " (run.world) ". "
             button #toggle hidden[!toggles] { (action) }
@@ -565,6 +569,7 @@ mod tests {
             tags: vec!["sweep <1>".into()],
             note: String::new(),
             forked_from: Some((2, 40)),
+            error: None,
         }
     }
 
@@ -594,6 +599,22 @@ mod tests {
         assert!(!html.contains("<img src=\"x"), "{html}");
         assert!(!html.to_ascii_lowercase().contains("javascript:"), "{html}");
         assert!(!html.contains("data:"), "{html}");
+    }
+
+    #[test]
+    fn a_run_paused_by_the_coordinator_says_why() {
+        let mut paused = card(Vec::new());
+        paused.status = "paused".into();
+        paused.error = Some("paused: a close of run 3 would hold <300 MB>".into());
+        let page = run_html(&paused, "", "", "", None, &[]);
+        assert!(
+            page.contains(r#"<span id="run-error"> (paused: a close of run 3 would hold &lt;300 MB&gt;)</span>"#),
+            "{page}"
+        );
+        assert!(
+            page.contains(r#"<button id="toggle">resume</button>"#),
+            "{page}"
+        );
     }
 
     #[test]

@@ -209,6 +209,7 @@ async function refreshRun(id) {
   ]);
   document.getElementById("status").textContent = run.status;
   document.getElementById("status").className = "status " + run.status;
+  document.getElementById("run-error").textContent = run.error ? ` (${run.error})` : "";
   document.getElementById("done").textContent = run.generations_done;
   lastGeneration = run.generations_done - 1;
   document.getElementById("fitness").innerHTML = fitness;

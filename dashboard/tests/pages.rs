@@ -25,6 +25,7 @@ fn card(name: &str, training: Vec<(String, String)>) -> RunCard {
         tags: vec!["sweep".into(), "home start".into()],
         note: "Seed 3 of the **home** sweep.".into(),
         forked_from: None,
+        error: None,
     }
 }
 

@@ -468,6 +468,12 @@ impl<G: Clone> Scheduler<G> {
         }
     }
 
+    /// Whether a run's tournament games are held back (`false` for a run
+    /// it does not know).
+    pub fn is_paused(&self, run: RunId) -> bool {
+        self.runs.get(&run).is_some_and(|r| r.paused)
+    }
+
     /// Queues a check of `game`, whose result from `voter` already counts:
     /// another worker plays it again. Workers that still hold a copy
     /// (`holders`) may report it: their result is the check. `false` if the
@@ -1341,7 +1347,9 @@ mod tests {
         let t0 = Instant::now();
         let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
         assert_eq!(s.lease(&w("a"), 1, t0).unwrap().games.len(), 1);
+        assert!(!s.is_paused(RunId::new(1)));
         s.set_paused(RunId::new(1), true);
+        assert!(s.is_paused(RunId::new(1)) && !s.is_paused(RunId::new(9)));
         assert!(
             s.lease(&w("b"), 8, t0).unwrap().games.is_empty(),
             "no copy either"
@@ -1353,6 +1361,7 @@ mod tests {
         // A new generation keeps the pause state.
         s.set_paused(RunId::new(1), true);
         s.start_generation(RunId::new(1), None, [(g(5), 5)]);
+        assert!(s.is_paused(RunId::new(1)));
         assert!(s.lease(&w("b"), 8, t0).unwrap().games.is_empty());
     }
 

@@ -38,16 +38,21 @@ fn rng(run_seed: u64, generation: u32, stream: Stream) -> ChaCha8Rng {
 /// The initial population (generation 0): the `seeds` first (the genomes
 /// named by `seed_genomes`), then random genomes. The random ones are the
 /// same whether or not there are seeds (slot i always draws the i-th
-/// genome of the stream), so seeding changes only the seeded slots.
-pub fn initial_population(
+/// genome of the stream), so seeding changes only the seeded slots. A
+/// population is of genomes, or of anything made from one (a coordinator's
+/// shared handles: a seed in many slots is held once).
+pub fn initial_population<S: Clone + From<Genome>>(
     config: &RunConfig,
-    seeds: &[Genome],
-) -> Result<Vec<Genome>, neural::GenomeError> {
+    seeds: &[S],
+) -> Result<Vec<S>, neural::GenomeError> {
     let mut rng = rng(config.seed, 0, Stream::Initial);
     let mut population = Vec::with_capacity(config.population);
     for slot in 0..config.population {
         let random = random_genome(config.game.inputs(), 2, &config.init, &mut rng)?;
-        population.push(seeds.get(slot).cloned().unwrap_or(random));
+        population.push(match seeds.get(slot) {
+            Some(seed) => seed.clone(),
+            None => S::from(random),
+        });
     }
     Ok(population)
 }
@@ -480,30 +485,33 @@ pub enum Origin {
 /// offspring, in the same order; the offspring replace the least fit half.
 /// Then the `ancestor` (the fittest of generation `g − 2`, when there is
 /// one) takes the place of the least fit offspring unless it is already in
-/// the new population. Each new member comes with its origin.
-pub fn next_generation<G: Borrow<Genome>>(
+/// the new population. Each new member comes with its origin. Members are
+/// genomes, or anything holding one: a caller's shared handles make a
+/// survivor and the ancestor no copy (a population of a thousand grown
+/// genomes is over a hundred megabytes).
+pub fn next_generation<G: Borrow<Genome> + Clone + From<Genome>>(
     run_seed: u64,
     generation: u32,
     population: &[G],
     fitness: &[f64],
     mutation: &MutationConfig,
-    ancestor: Option<&Genome>,
-) -> Vec<(Origin, Genome)> {
+    ancestor: Option<&G>,
+) -> Vec<(Origin, G)> {
     let order = rank(fitness);
     let half = population.len() / 2;
     let mut rng = rng(run_seed, generation, Stream::Mutation);
-    let mut next: Vec<(Origin, Genome)> = order[..half]
+    let mut next: Vec<(Origin, G)> = order[..half]
         .iter()
-        .map(|&i| (Origin::Survivor(i), population[i].borrow().clone()))
+        .map(|&i| (Origin::Survivor(i), population[i].clone()))
         .collect();
     for &i in &order[..half] {
         next.push((
             Origin::Offspring(i),
-            mutate(population[i].borrow(), mutation, &mut rng),
+            G::from(mutate(population[i].borrow(), mutation, &mut rng)),
         ));
     }
     if let Some(ancestor) = ancestor {
-        if !next.iter().any(|(_, g)| g == ancestor) {
+        if !next.iter().any(|(_, g)| g.borrow() == ancestor.borrow()) {
             let last = next.len() - 1;
             next[last] = (Origin::Ancestor, ancestor.clone());
         }
@@ -1021,6 +1029,30 @@ mod tests {
         let again = next_generation(1, 0, &pop, &fitness, &MutationConfig::default(), None);
         assert_eq!(next, again.into_iter().map(|(_, g)| g).collect::<Vec<_>>());
         assert!(next[3..].iter().all(|c| !pop.contains(c)));
+    }
+
+    #[test]
+    fn survivors_and_the_ancestor_are_the_callers_handles_not_copies() {
+        let pop: Vec<std::sync::Arc<Genome>> =
+            genomes(6).into_iter().map(std::sync::Arc::new).collect();
+        let ancestor = std::sync::Arc::new(genomes(8).pop().unwrap());
+        let fitness = [0.0, 3.0, -1.0, 0.5, -2.0, 1.0];
+        let cfg = MutationConfig::default();
+        let next = next_generation(1, 0, &pop, &fitness, &cfg, Some(&ancestor));
+        for (origin, member) in &next {
+            match origin {
+                Origin::Survivor(i) => assert!(std::sync::Arc::ptr_eq(member, &pop[*i])),
+                Origin::Ancestor => assert!(std::sync::Arc::ptr_eq(member, &ancestor)),
+                Origin::Offspring(i) => assert!(!std::sync::Arc::ptr_eq(member, &pop[*i])),
+            }
+        }
+        // The same generation as of plain genomes.
+        let plain = next_generation(1, 0, &genomes(6), &fitness, &cfg, Some(&*ancestor));
+        assert!(
+            next.iter()
+                .zip(&plain)
+                .all(|((o, a), (p, b))| o == p && **a == *b)
+        );
     }
 
     #[test]

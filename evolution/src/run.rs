@@ -5,7 +5,7 @@
 //! the same code and the results are matched to games by position).
 
 use crate::config::{ConfigError, RunConfig};
-use crate::cycle::{self, GenerationStats, Origin, PlannedGame, Seat};
+use crate::cycle::{self, GenerationStats, PlannedGame, Seat};
 use crate::exhibition::{self, ExhibitionKind, Side};
 use crate::genome_hash;
 use arena::evaluation::Tally;
@@ -36,6 +36,18 @@ pub enum RunError {
 pub struct Member {
     pub hash: GenomeId,
     pub genome: Genome,
+}
+
+impl std::borrow::Borrow<Genome> for Member {
+    fn borrow(&self) -> &Genome {
+        &self.genome
+    }
+}
+
+impl From<Genome> for Member {
+    fn from(genome: Genome) -> Member {
+        Member::new(genome)
+    }
 }
 
 impl Member {
@@ -220,28 +232,17 @@ impl Run {
 
         let champion = self.population[stats.champion].clone();
         if g + 1 < self.config.generations {
-            let next = cycle::next_generation(
+            let population = cycle::next_generation(
                 self.config.seed,
                 g,
-                &self
-                    .population
-                    .iter()
-                    .map(|m| &m.genome)
-                    .collect::<Vec<_>>(),
+                &self.population,
                 &fitness,
                 &self.config.mutation,
-                self.ancestor.as_ref().map(|m| &m.genome),
-            );
-            let population = next
-                .into_iter()
-                .map(|(origin, genome)| match origin {
-                    Origin::Survivor(i) => self.population[i].clone(),
-                    Origin::Ancestor => {
-                        self.ancestor.clone().unwrap_or_else(|| Member::new(genome))
-                    }
-                    Origin::Offspring(_) => Member::new(genome),
-                })
-                .collect();
+                self.ancestor.as_ref(),
+            )
+            .into_iter()
+            .map(|(_, member)| member)
+            .collect();
             self.population = population;
             self.ancestor = Some(champion.clone());
         }

@@ -12,26 +12,28 @@ pub struct NewPopulation<'a> {
     pub genomes: &'a [NewGenome],
 }
 
-/// A genome that may be new to the store, in its compact form, with the
-/// parent it was bred from (its body is then compressed against the
-/// parent's).
+/// A genome that may be new to the store, with the parent it was bred from
+/// (its body is then compressed against the parent's). Both are shared
+/// with whoever holds them: the compact forms are made one genome at a
+/// time as it is stored, so a close of a thousand grown genomes holds no
+/// second copy of its generation.
 #[derive(Debug, Clone)]
 pub struct NewGenome {
     hash: GenomeId,
-    compact: Vec<u8>,
-    parent: Option<(GenomeId, Vec<u8>)>,
+    genome: Arc<Genome>,
+    parent: Option<(GenomeId, Arc<Genome>)>,
 }
 
 impl NewGenome {
     pub fn new(
         hash: &GenomeId,
-        genome: &Genome,
-        parent: Option<(&GenomeId, &Genome)>,
+        genome: Arc<Genome>,
+        parent: Option<(&GenomeId, Arc<Genome>)>,
     ) -> NewGenome {
         NewGenome {
             hash: *hash,
-            compact: proto::genome_to_compact(genome),
-            parent: parent.map(|(h, g)| (*h, proto::genome_to_compact(g))),
+            genome,
+            parent: parent.map(|(h, g)| (*h, g)),
         }
     }
 }
@@ -177,13 +179,16 @@ pub(crate) async fn insert_population(
                 (depth < i64::from(codec::MAX_DEPTH)).then_some((id, depth + 1, parent))
             });
             let fail = |e| StoreError::corrupt(format!("genome {}", g.hash), e);
+            let compact = proto::genome_to_compact(&g.genome);
             let (body, base, depth) = match base {
                 Some((id, depth, parent)) => (
-                    encoder.encode(&g.compact, Some(parent)).map_err(fail)?,
+                    encoder
+                        .encode(&compact, Some(&proto::genome_to_compact(parent)))
+                        .map_err(fail)?,
                     Some(id),
                     depth,
                 ),
-                None => (encoder.encode(&g.compact, None).map_err(fail)?, None, 0),
+                None => (encoder.encode(&compact, None).map_err(fail)?, None, 0),
             };
             rows.push((g.hash, body, base, depth));
         }

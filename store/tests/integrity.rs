@@ -4,6 +4,7 @@
 use rand::SeedableRng;
 use sqlx::sqlite::SqliteConnectOptions;
 use sqlx::{ConnectOptions, Connection};
+use std::sync::Arc;
 use store::Store;
 
 /// A connection of the test's own to the database file, past the store.
@@ -109,7 +110,7 @@ async fn a_genome_another_is_compressed_against_is_kept_while_that_one_is() {
             &config("first"),
             &NewPopulation {
                 hashes: &[ia],
-                genomes: &[NewGenome::new(&ia, &a, None)],
+                genomes: &[NewGenome::new(&ia, Arc::new(a.clone()), None)],
             },
             &[],
             None,
@@ -122,7 +123,11 @@ async fn a_genome_another_is_compressed_against_is_kept_while_that_one_is() {
             &config("second"),
             &NewPopulation {
                 hashes: &[ib],
-                genomes: &[NewGenome::new(&ib, &b, Some((&ia, &a)))],
+                genomes: &[NewGenome::new(
+                    &ib,
+                    Arc::new(b.clone()),
+                    Some((&ia, Arc::new(a.clone()))),
+                )],
             },
             &[],
             None,
@@ -179,7 +184,7 @@ async fn a_rollback_below_a_forks_generation_fails_the_fork() {
             &config("source"),
             &NewPopulation {
                 hashes: &[ia, ia],
-                genomes: &[NewGenome::new(&ia, &a, None)],
+                genomes: &[NewGenome::new(&ia, Arc::new(a.clone()), None)],
             },
             &[],
             None,

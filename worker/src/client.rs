@@ -74,7 +74,7 @@ const CACHE_LIMIT: usize = 4096;
 /// genomes are bounded by the coordinator (`proto::MAX_GENOME_BYTES_PER_MESSAGE`
 /// on the wire, about twice that as networks), so a worker given the
 /// largest genomes stays within a few hundred MB.
-const CACHE_BYTES: usize = 64 << 20;
+pub const CACHE_BYTES: usize = 64 << 20;
 
 /// Runs until `shutdown` turns true (or the token is refused).
 pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) -> Result<()> {

@@ -106,7 +106,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     ] {
         out.sample("evoctf_results_total", &[("outcome", outcome)], value);
     }
-    let integers: [(&str, &str, u64); 10] = [
+    let integers: [(&str, &str, u64); 11] = [
         (
             "evoctf_results_verified_total",
             "Accepted results another worker agreed with (untrusted workers' results, and checks); counted in evoctf_results_total{outcome=\"accepted\"} as well.",
@@ -157,6 +157,11 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "Games leased and not yet reported.",
             s.coordinator.leases_outstanding() as u64,
         ),
+        (
+            "evoctf_genome_bytes",
+            "Bytes the genomes of the runs' current generations hold in memory (a generation's close holds its run's twice).",
+            s.coordinator.genome_bytes_held(),
+        ),
     ];
     for (name, help, value) in integers {
         let kind = if name.ends_with("_total") {
@@ -190,6 +195,14 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
         ),
     ] {
         out.one(name, "gauge", help, value as u64);
+    }
+    if let Some((limit, _)) = s.coordinator.memory_limit() {
+        out.one(
+            "evoctf_memory_limit_bytes",
+            "gauge",
+            "The memory limit the runs' genomes are kept within (--memory-limit, or the memory cgroup's).",
+            limit,
+        );
     }
     c.generation_seconds.0.render(
         "evoctf_generation_duration_seconds",

@@ -21,6 +21,7 @@ fn card(r: &RunRow) -> RunCard {
         tags: r.tags.clone(),
         note: r.note.clone(),
         forked_from: r.forked_from.map(|(run, g)| (run.get(), g)),
+        error: r.error.clone(),
     }
 }
 

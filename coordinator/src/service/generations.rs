@@ -198,6 +198,7 @@ impl Coordinator {
                 },
             ));
         }
+        let held = held_bytes(&current);
         let mut s = self.lock();
         s.sched.set_engine(id, config.game.engine);
         s.sched.start_generation(id, paused, entries);
@@ -210,6 +211,7 @@ impl Coordinator {
                 finalizing: false,
                 started: self.clock.now(),
                 current,
+                held,
             },
         );
         refresh_genomes(&mut s);
@@ -552,6 +554,12 @@ impl Coordinator {
                 self.store_close(id, g, &close, Some((&stored, &next_games)))
                     .await?;
                 drop(writing);
+                // Its next close may not fit now that it has grown. The
+                // close is stored whatever comes of this: one not paused
+                // now is looked at again after its next close.
+                if let Err(e) = self.pause_over_memory().await {
+                    tracing::error!(run = %id, error = format!("{e:#}"), "cannot pause the runs whose next close would not fit the memory limit now");
+                }
                 tracing::debug!(
                     run = %id,
                     generation = g,
@@ -658,26 +666,18 @@ fn breed(
         population,
         fitness,
         &config.mutation,
-        ancestor.map(|m| &*m.genome),
+        ancestor,
     );
-    let mut offspring = Vec::new();
-    let mut members = Vec::with_capacity(next.len());
-    for (origin, genome) in next {
-        members.push(match (origin, ancestor) {
-            (Origin::Survivor(i), _) => population[i].clone(),
-            (Origin::Ancestor, Some(a)) => a.clone(),
-            (origin, _) => {
-                let parent = match origin {
-                    Origin::Offspring(i) => Some(i),
-                    _ => None,
-                };
-                let member = Member::bred(genome);
-                offspring.push(member.to_store(parent.map(|i| &population[i])));
-                member
-            }
-        });
-    }
-    (members, offspring)
+    // Only offspring are new to the store; survivors and the ancestor are
+    // the members they were (shared, not copied).
+    let offspring = next
+        .iter()
+        .filter_map(|(origin, member)| match origin {
+            Origin::Offspring(i) => Some(member.to_store(Some(&population[*i]))),
+            _ => None,
+        })
+        .collect();
+    (next.into_iter().map(|(_, m)| m).collect(), offspring)
 }
 
 /// The exhibition games of generation `g` (`evolution::exhibition`) with

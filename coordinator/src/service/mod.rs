@@ -35,6 +35,7 @@ pub mod credentials;
 mod error;
 mod experiments;
 mod generations;
+mod memory;
 pub mod read;
 mod results;
 
@@ -44,6 +45,7 @@ pub use dispatch::referee::{Tally, Verification};
 pub use error::EngineError;
 use error::{Doing, Present};
 pub use experiments::DeletedExperiment;
+use memory::held_bytes;
 
 /// What the engine's calls return.
 pub type Result<T, E = EngineError> = std::result::Result<T, E>;
@@ -131,6 +133,12 @@ impl std::borrow::Borrow<neural::Genome> for Member {
     }
 }
 
+impl From<neural::Genome> for Member {
+    fn from(genome: neural::Genome) -> Member {
+        Member::bred(genome)
+    }
+}
+
 impl Member {
     /// A genome new to the store (its id is the hash of its JSON).
     fn bred(genome: neural::Genome) -> Member {
@@ -141,8 +149,8 @@ impl Member {
     fn to_store(&self, parent: Option<&Member>) -> NewGenome {
         NewGenome::new(
             &self.hash,
-            &self.genome,
-            parent.map(|p| (&p.hash, &*p.genome)),
+            Arc::clone(&self.genome),
+            parent.map(|p| (&p.hash, Arc::clone(&p.genome))),
         )
     }
 
@@ -203,6 +211,8 @@ struct RunState {
     finalizing: bool,
     started: Instant,
     current: Generation,
+    /// The bytes its genomes hold (`held_bytes` of `current`).
+    held: u64,
 }
 
 /// Most genome ids remembered as sent to one worker (a worker's cache is
@@ -378,6 +388,8 @@ pub struct Coordinator {
     clock: Arc<dyn Clock>,
     /// The workers' credentials, as the gRPC door checks them.
     credentials: Arc<credentials::Credentials>,
+    /// What the genomes of the runs may hold (none set: no limit).
+    memory: std::sync::OnceLock<crate::memory::Budget>,
 }
 
 /// How long accepted results wait to be stored together with others (a
@@ -475,6 +487,7 @@ impl Coordinator {
             worker_nonce: nonce,
             clock,
             credentials: Arc::default(),
+            memory: std::sync::OnceLock::new(),
         });
         c.refresh_credentials().await?;
         c.lock().next_game = c.store.next_game_id().await?;
@@ -530,13 +543,21 @@ impl Coordinator {
     }
 
     /// The seed genomes a configuration names, each checked to exist and
-    /// to fit the run's controllers.
-    async fn seed_genomes(&self, config: &RunConfig) -> Result<Vec<neural::Genome>> {
-        let mut seeds = Vec::with_capacity(config.seed_genomes.len());
+    /// to fit the run's controllers; a genome named in several places is
+    /// read once and held once. Reading stops at the first that would take
+    /// the run past the memory limit.
+    async fn seed_genomes(&self, config: &RunConfig) -> Result<Vec<Member>> {
+        let mut seeds: Vec<Member> = Vec::with_capacity(config.seed_genomes.len());
+        let mut read: HashMap<GenomeId, Member> = HashMap::new();
+        let mut bytes = 0;
         for (i, hash) in config.seed_genomes.iter().enumerate() {
             let field = format!("seed_genomes[{i}]");
             let missing = || EngineError::invalid(&field, format!("no genome {hash}"));
             let id = GenomeId::parse(&hash.to_ascii_lowercase()).ok_or_else(missing)?;
+            if let Some(member) = read.get(&id) {
+                seeds.push(member.clone());
+                continue;
+            }
             let genome = self.store.genome(&id).await?.ok_or_else(missing)?;
             if genome.inputs() != config.game.inputs() || genome.outputs().len() != 2 {
                 return Err(EngineError::invalid(
@@ -549,7 +570,11 @@ impl Coordinator {
                     ),
                 ));
             }
-            seeds.push(genome);
+            let member = Member::new(id, genome);
+            bytes += memory::member_bytes(&member);
+            self.check_seeds(bytes)?;
+            read.insert(id, member.clone());
+            seeds.push(member);
         }
         Ok(seeds)
     }
@@ -565,15 +590,20 @@ impl Coordinator {
             .validate()
             .map_err(|e| EngineError::invalid(e.field, e.reason))?;
         let seeds = self.seed_genomes(&config).await?;
-        let population = cycle::initial_population(&config, &seeds)
+        let members: Vec<Member> = cycle::initial_population(&config, &seeds)
             .map_err(|e| EngineError::invalid("init", e.to_string()))?;
-        let members: Vec<Member> = population.into_iter().map(Member::bred).collect();
-        let genomes: Vec<NewGenome> = members.iter().map(|m| m.to_store(None)).collect();
+        let mut distinct = HashSet::new();
+        let genomes: Vec<NewGenome> = members
+            .iter()
+            .filter(|m| distinct.insert(m.hash))
+            .map(|m| m.to_store(None))
+            .collect();
         let mut current = Generation {
             population: members,
             planned: cycle::tournament(&config, 0, 0),
             ..Generation::empty()
         };
+        self.check_new_run(&current)?;
         current.games = self.number_games(&current);
         let hashes: Vec<GenomeId> = current.population.iter().map(|m| m.hash).collect();
         let stored = NewPopulation {
@@ -604,6 +634,7 @@ impl Coordinator {
         let status = if paused {
             RunStatus::Paused
         } else {
+            self.check_resume(id)?;
             RunStatus::Running
         };
         self.store.set_status(id, status, None).await?;
@@ -695,6 +726,7 @@ impl Coordinator {
             games: Vec::new(),
             ancestor,
         };
+        self.check_new_run(&current)?;
         current.games = self.number_games(&current);
         let id = self
             .store
