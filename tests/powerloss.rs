@@ -12,6 +12,9 @@
 //! generation's close, a run's creation and changes, a quarantine, a
 //! credential's change (`Store::durable`).
 
+#[path = "liar.rs"]
+mod liar;
+
 use e2e::*;
 use ids::WorkerId;
 use powercut::Mounted;
@@ -286,5 +289,149 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
     eprintln!(
         "power loss: {} cuts ({CUTS} under the run, one after it; {after_ack} right after an acknowledgement); none took a closed generation back; the run identical to in-process",
         fs.cuts
+    );
+}
+
+/// Long enough for a worker to give a hundred honest results, earn trust,
+/// lie, and be caught by a spot check (`tests/liars.rs`' run).
+const TURNCOAT: &str = r#"
+name = "turncoat"
+seed = 23
+population = 12
+generations = 30
+
+[game]
+max_ticks = 120
+
+[absolute_fitness]
+every = 8
+games = 4
+"#;
+
+/// A power cut right after a liar's quarantine: the worker earned trust,
+/// lied, and a spot check caught it; the quarantine with the discard of
+/// everything that rested on its word (and the rollback of the generations
+/// they fed) is one transaction, synced before anything acts on it. The
+/// cut comes the moment the coordinator has acted on it (its log says the
+/// results are discarded). After the restart the quarantine and the
+/// rollback are on the disk, none of the liar's results is back, and the
+/// run ends identical to in-process.
+#[test]
+#[ignore = "needs root and /dev/fuse; run with --ignored"]
+fn a_power_cut_right_after_a_liars_quarantine_undoes_none_of_it() {
+    use std::sync::Arc;
+    use std::sync::atomic::AtomicBool;
+    let dir = tempfile::tempdir().unwrap();
+    let mut fs = mount(dir.path());
+    let db = fs.path().join("evoctf.db");
+    let config = dir.path().join("turncoat.toml");
+    std::fs::write(&config, TURNCOAT).unwrap();
+    let config = config.display().to_string();
+    let log = dir.path().join("turncoat.log");
+    let ports = Ports::new();
+    let mut coordinator = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--run-config",
+            &config,
+            "--local-workers",
+            "0",
+            "--lease-seconds",
+            "2",
+            "--trust-after",
+            "10",
+            "--spot-check",
+            "0.5",
+        ],
+        &log,
+    );
+    let _workers: Vec<Proc> = (0..2)
+        .map(|i| {
+            start_worker(
+                &ports,
+                &["--threads", "1", "--name", &format!("honest-{i}")],
+                &log,
+            )
+        })
+        .collect();
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let turncoat = rt.spawn(liar::liar(
+        ports.grpc_url(),
+        "turncoat".into(),
+        liar::Policy::After(100),
+        Arc::new(AtomicBool::new(false)),
+    ));
+    // Acted on: the discard (and any rollback) is logged after its
+    // transaction. The log is watched every millisecond and the power cut
+    // the moment the line is there, before the next synced write (the
+    // generation the rollback reopened is played again first).
+    let deadline = Instant::now() + LIMIT;
+    let mut seen = 0;
+    loop {
+        let text = std::fs::read(&log).unwrap_or_default();
+        let new = String::from_utf8_lossy(&text[seen.min(text.len())..]).into_owned();
+        if new.contains("run rolled back: a quarantined worker")
+            || new.contains("a quarantined worker's results discarded")
+        {
+            break;
+        }
+        seen = text.len().saturating_sub(200);
+        assert!(
+            Instant::now() < deadline,
+            "no quarantine: {}",
+            log_tail(&log, 40)
+        );
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    let before = generations_done(ports.http, 1).unwrap_or(0);
+    coordinator.kill();
+    fs.cut().unwrap();
+    fs.restart().unwrap();
+    coordinator = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--no-default-run",
+            "--local-workers",
+            "0",
+            "--lease-seconds",
+            "2",
+        ],
+        &log,
+    );
+    let after = generations_done(ports.http, 1).unwrap_or(0);
+    let rollbacks = json(ports.http, "/api/runs/1/rollbacks");
+    assert!(
+        after >= before,
+        "the cut took closed generations back: {before} → {after}"
+    );
+    assert!(
+        rollbacks.as_array().is_some_and(|r| !r.is_empty())
+            || log_tail(&log, 400).contains("a quarantined worker's results discarded"),
+        "the rollback is on the disk: {rollbacks}"
+    );
+    let told = rt.block_on(turncoat).unwrap();
+    assert!(told.lies > 0 && told.quarantined, "{told:?}");
+    wait_for(LIMIT, || run_finished(ports.http, 1));
+    assert_same_as_in_process(ports.http, 1, TURNCOAT);
+    coordinator.kill();
+    rt.block_on(async {
+        let store = Store::open(&db).await.unwrap();
+        let rows = store.workers().await.unwrap();
+        let row = rows.iter().find(|w| w.name == "turncoat").unwrap();
+        assert!(
+            row.quarantine_reason
+                .as_deref()
+                .is_some_and(|r| r.contains("disagreed")),
+            "{row:?}"
+        );
+        store.close().await;
+    });
+    eprintln!(
+        "power cut right after a quarantine: {} rollback(s) kept, the liar told {} lies of {} results; the run identical to in-process",
+        rollbacks.as_array().map_or(0, Vec::len),
+        told.lies,
+        told.reported
     );
 }
