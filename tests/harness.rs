@@ -657,6 +657,11 @@ pub struct SoakSample {
     pub seconds: f64,
     pub generation: u64,
     pub coordinator_rss_kib: u64,
+    /// Of which anonymous memory (the heap; the rest is mostly the
+    /// binary's pages).
+    pub coordinator_anon_kib: u64,
+    /// `evoctf_genome_bytes`: what the current generation's genomes hold.
+    pub genome_bytes: u64,
     pub workers_rss_kib: u64,
     pub fds: u64,
     pub sockets: u64,
@@ -820,6 +825,8 @@ pub fn soak(soak: &Soak, dir: &Path) -> SoakReport {
                     seconds: started.elapsed().as_secs_f64(),
                     generation: generation.load(Relaxed),
                     coordinator_rss_kib: rss_kib(pid),
+                    coordinator_anon_kib: status_kib(pid, "RssAnon"),
+                    genome_bytes: gauge("evoctf_genome_bytes"),
                     workers_rss_kib: workers_rss,
                     fds,
                     sockets,
@@ -886,12 +893,13 @@ impl SoakReport {
         (samples, latency)
     }
 
-    /// A table of the run in `n` parts: generations, coordinator and
-    /// worker RSS (medians), file descriptors and sockets (most), database
+    /// A table of the run in `n` parts: generations, coordinator RSS (its
+    /// anonymous part, and what the genomes hold of it) and worker RSS
+    /// (medians), file descriptors and sockets (most), database
     /// bytes a generation, request latency p50 and p99.
     pub fn table(&self, n: u32, generations: u32) -> String {
         let mut out = String::from(
-            "| generations | coordinator RSS MB | workers RSS MB | fds (sockets) | checks pending, workers known (most) | DB bytes/generation | WAL MB (most) | requests | p50 ms | p99 ms |\n|---|---|---|---|---|---|---|---|---|---|\n",
+            "| generations | coordinator RSS MB | of it anonymous MB | genomes held MB | workers RSS MB | fds (sockets) | checks pending, workers known (most) | DB bytes/generation | WAL MB (most) | requests | p50 ms | p99 ms |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
         );
         for k in 0..n {
             let (s, lat) = self.part(k, n, generations);
@@ -916,10 +924,12 @@ impl SoakReport {
                 }
             };
             out += &format!(
-                "| {}–{} | {:.1} | {:.1} | {} ({}) | {}, {} | {:.0} | {:.1} | {} | {:.1} | {:.1} |\n",
+                "| {}–{} | {:.1} | {:.1} | {:.2} | {:.1} | {} ({}) | {}, {} | {:.0} | {:.1} | {} | {:.1} | {:.1} |\n",
                 s[0].generation,
                 s[s.len() - 1].generation,
                 median(|x| x.coordinator_rss_kib) as f64 / 1024.0,
+                median(|x| x.coordinator_anon_kib) as f64 / 1024.0,
+                median(|x| x.genome_bytes) as f64 / (1 << 20) as f64,
                 median(|x| x.workers_rss_kib) as f64 / 1024.0,
                 s.iter().map(|x| x.fds).max().unwrap_or(0),
                 s.iter().map(|x| x.sockets).max().unwrap_or(0),
