@@ -15,8 +15,8 @@ use std::time::Duration;
 /// The sensor's inputs with the default game (5 classes × 30 sectors).
 const INPUTS: usize = 150;
 
-/// A genome at the neuron limit, every weight present; `k` makes it one of
-/// its own.
+/// A genome at the neuron limit, every weight present; `k` (below 13)
+/// makes it one of its own.
 fn largest(k: usize) -> Genome {
     let n = neural::MAX_NEURONS;
     let mut neurons = vec![Neuron::INPUT; INPUTS];
@@ -24,7 +24,7 @@ fn largest(k: usize) -> Genome {
     let weights: Vec<Vec<f64>> = (INPUTS..n)
         .map(|r| {
             (0..=n)
-                .map(|c| if (r + c + k) % 7 == 0 { -0.5 } else { 0.5 })
+                .map(|c| if (r + c + k) % 13 == 0 { -0.5 } else { 0.5 })
                 .collect()
         })
         .collect();
@@ -274,8 +274,8 @@ fn import(port: u16, genome: &Genome) -> String {
 /// A population of 1,000 grown genomes is 138 MiB, and a close holds two
 /// generations: under 256 MB it cannot be closed. The coordinator reads
 /// its cgroup's limit and keeps within it: a run whose close would not fit
-/// is refused at creation, naming the limit (before all its seeds are
-/// read); one that grows past it is paused after the close that grew it,
+/// is refused at creation, naming the limit (its seeds read only up to the
+/// first that does not fit); one that grows past it is paused after the close that grew it,
 /// with the reason, and is not resumed. The kernel never has to kill it.
 #[test]
 #[ignore = "needs root (a memory cgroup); run with --ignored"]
@@ -293,12 +293,16 @@ fn a_population_of_1000_grown_genomes_is_refused_or_paused_within_256_mb_never_k
     let limit = MemoryLimit::new(&format!("evoctf-grown-{}", std::process::id()), 256 << 20);
     limit.add(coordinator.child.id());
 
-    // Seven genomes at the neuron limit hold 97 MiB: their close, 194 MiB,
-    // is more than the 192 MiB the limit leaves for genomes.
-    let largest_ids: Vec<String> = (0..7).map(|k| import(ports.http, &largest(k))).collect();
+    // Eight genomes at the neuron limit hold 109 MiB: their close, 218 MiB,
+    // is more than the 192 MiB the limit leaves for genomes (seven, 191
+    // MiB, would fit).
+    let mut largest_ids: Vec<String> = (0..8).map(|k| import(ports.http, &largest(k))).collect();
+    // A ninth names no genome: reading stops before it, at the eighth
+    // (else the answer would be "no genome").
+    largest_ids.push("0".repeat(64));
     let seeded = |name: &str, seeds: &[String]| {
         serde_json::json!({
-            "name": name, "seed": 5, "population": 1000, "generations": 3,
+            "name": name, "seed": 5, "population": 1000, "generations": 5,
             "replays": false, "seed_genomes": seeds,
             "game": {"max_ticks": 20}, "absolute_fitness": {"every": 0},
         })
@@ -361,6 +365,7 @@ fn a_population_of_1000_grown_genomes_is_refused_or_paused_within_256_mb_never_k
             return false;
         };
         view = serde_json::from_str(&body).unwrap();
+        assert_ne!(view["status"], "finished", "never paused: {view}");
         view["status"] == "paused"
     });
     assert_eq!(view["generations_done"], 2, "{}", view["error"]);

@@ -368,13 +368,14 @@ fn a_power_cut_right_after_a_liars_quarantine_undoes_none_of_it() {
     // generation the rollback reopened is played again first).
     let deadline = Instant::now() + LIMIT;
     let mut seen = 0;
-    loop {
+    let rolled_back = loop {
         let text = std::fs::read(&log).unwrap_or_default();
         let new = String::from_utf8_lossy(&text[seen.min(text.len())..]).into_owned();
-        if new.contains("run rolled back: a quarantined worker")
-            || new.contains("a quarantined worker's results discarded")
-        {
-            break;
+        if new.contains("run rolled back: a quarantined worker") {
+            break true;
+        }
+        if new.contains("a quarantined worker's results discarded") {
+            break false;
         }
         seen = text.len().saturating_sub(200);
         assert!(
@@ -383,7 +384,7 @@ fn a_power_cut_right_after_a_liars_quarantine_undoes_none_of_it() {
             log_tail(&log, 40)
         );
         std::thread::sleep(Duration::from_millis(1));
-    }
+    };
     let before = generations_done(ports.http, 1).unwrap_or(0);
     coordinator.kill();
     fs.cut().unwrap();
@@ -406,13 +407,15 @@ fn a_power_cut_right_after_a_liars_quarantine_undoes_none_of_it() {
         after >= before,
         "the cut took closed generations back: {before} → {after}"
     );
+    // (Without a rollback, the discarded results coming back would show
+    // in the run's result, and a lost quarantine in the liar's row.)
     assert!(
-        rollbacks.as_array().is_some_and(|r| !r.is_empty())
-            || log_tail(&log, 400).contains("a quarantined worker's results discarded"),
+        !rolled_back || rollbacks.as_array().is_some_and(|r| !r.is_empty()),
         "the rollback is on the disk: {rollbacks}"
     );
+    // (Refused, or cut off by the power cut: it stops either way.)
     let told = rt.block_on(turncoat).unwrap();
-    assert!(told.lies > 0 && told.quarantined, "{told:?}");
+    assert!(told.lies > 0, "{told:?}");
     wait_for(LIMIT, || run_finished(ports.http, 1));
     assert_same_as_in_process(ports.http, 1, TURNCOAT);
     coordinator.kill();

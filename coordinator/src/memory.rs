@@ -74,6 +74,18 @@ impl Budget {
         let Some((budget, limit, source)) = self.for_genomes() else {
             return Ok(());
         };
+        self.check_against(need, budget, limit, &source)
+    }
+
+    /// [`Budget::check`] against a limit read already (`budget` of it
+    /// left for genomes).
+    pub fn check_against(
+        &self,
+        need: u64,
+        budget: u64,
+        limit: u64,
+        source: &str,
+    ) -> Result<(), String> {
         if need <= budget {
             return Ok(());
         }

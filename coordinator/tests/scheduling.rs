@@ -470,13 +470,26 @@ async fn a_run_whose_close_would_not_fit_the_memory_limit_is_refused_naming_it()
         c.memory_limit().map(|(_, s)| s),
         Some("--memory-limit".to_string())
     );
-    let err = c.create_run(small("b")).await.unwrap_err().to_string();
+    // Beside run a: a conflict (it would fit alone).
+    let err = c.create_run(small("b")).await.unwrap_err();
     assert!(
-        err.starts_with("population: a close of this run would hold")
-            && err.contains("more than the")
-            && err.contains("(--memory-limit) less 64.0 MiB kept for the coordinator"),
+        matches!(&err, coordinator::service::EngineError::Conflict(m)
+            if m.starts_with("a close of this run would hold")
+                && m.contains("more than the")
+                && m.contains("(--memory-limit) less 64.0 MiB kept for the coordinator")
+                && m.ends_with("pause or delete other runs, or give the coordinator more memory")),
         "{err}"
     );
+    // Too big by itself: the request is at fault, and says which field.
+    let mut big = small("big");
+    big.population = 40;
+    let err = c.create_run(big).await.unwrap_err().to_string();
+    assert!(
+        err.starts_with("population: a close of this run would hold")
+            && err.ends_with("make it smaller, or give the coordinator more memory"),
+        "{err}"
+    );
+
     assert_eq!(store.runs().await.unwrap().len(), 1, "nothing stored of it");
     assert_eq!(c.genome_bytes_held(), held);
     // Paused, a run still holds its genomes.
@@ -484,6 +497,21 @@ async fn a_run_whose_close_would_not_fit_the_memory_limit_is_refused_naming_it()
     assert!(c.create_run(small("b")).await.is_err());
     c.delete_run(a).await.unwrap();
     assert_eq!(c.genome_bytes_held(), 0);
+    // Twice run a's genomes: too big to breed beside itself, but a run of
+    // one generation breeds none, and its genomes count once.
+    let mut twice = small("twice");
+    twice.population = 8;
+    assert!(
+        c.create_run(twice.clone())
+            .await
+            .unwrap_err()
+            .to_string()
+            .starts_with("population: ")
+    );
+    twice.generations = 1;
+    let once = c.create_run(twice).await.unwrap();
+    c.set_paused(once, true).await.unwrap();
+    c.delete_run(once).await.unwrap();
     c.create_run(small("b")).await.unwrap();
 }
 

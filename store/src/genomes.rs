@@ -268,8 +268,13 @@ impl Store {
             .collect())
     }
 
-    /// The population of a generation, in slot order.
-    pub async fn population(&self, run: RunId, generation: u32) -> Result<Vec<(GenomeId, Genome)>> {
+    /// The population of a generation, in slot order; a genome in several
+    /// slots is one shared genome.
+    pub async fn population(
+        &self,
+        run: RunId,
+        generation: u32,
+    ) -> Result<Vec<(GenomeId, Arc<Genome>)>> {
         let hashes: Vec<GenomeId> = sqlx::query_scalar(
             "SELECT g.hash FROM population p JOIN genomes g ON g.id = p.genome
              WHERE p.run_id = ? AND p.generation = ? ORDER BY p.slot",
@@ -278,7 +283,12 @@ impl Store {
         .bind(generation)
         .fetch_all(&self.pool)
         .await?;
-        let found = load_genomes(&self.pool, &hashes).await?;
+        let found: std::collections::HashMap<GenomeId, Arc<Genome>> =
+            load_genomes(&self.pool, &hashes)
+                .await?
+                .into_iter()
+                .map(|(h, g)| (h, Arc::new(g)))
+                .collect();
         hashes
             .iter()
             .map(|h| {

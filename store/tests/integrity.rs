@@ -156,7 +156,10 @@ async fn a_genome_another_is_compressed_against_is_kept_while_that_one_is() {
     assert_eq!(deleted.genomes, 0);
     assert_eq!(stored().await, (2, 1));
     assert_eq!(store.genome(&ib).await.unwrap().unwrap(), b);
-    assert_eq!(store.population(second, 0).await.unwrap(), vec![(ib, b)]);
+    assert_eq!(
+        store.population(second, 0).await.unwrap(),
+        vec![(ib, Arc::new(b))]
+    );
     // With the last run that needs either, both go.
     let deleted = store.delete_run(second).await.unwrap().unwrap();
     assert_eq!(deleted.genomes, 2);

@@ -159,7 +159,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
         ),
         (
             "evoctf_genome_bytes",
-            "Bytes the genomes of the runs' current generations hold in memory (a generation's close holds its run's twice).",
+            "Bytes the genomes of the runs' current generations hold in memory (the memory limit counts a run's twice for its close: the next generation is bred beside them).",
             s.coordinator.genome_bytes_held(),
         ),
     ];

@@ -90,20 +90,23 @@ impl Coordinator {
     /// planned again from the configuration — and its ancestor.
     pub(super) async fn read_generation(&self, run: &RunRow) -> Result<Generation> {
         let g = run.generations_done;
-        let population = self
+        let population: Vec<Member> = self
             .store
             .population(run.id, g)
             .await?
             .into_iter()
-            .map(|(hash, genome)| Member::new(hash, genome))
+            .map(|(hash, genome)| Member { hash, genome })
             .collect();
         let mut hall = Vec::new();
         for h in cycle::hall_generations(&run.config, g) {
-            hall.push((h, self.champion_of(run.id, h).await?));
+            hall.push((h, shared(&population, self.champion_of(run.id, h).await?)));
         }
         let games = self.store.games(run.id, g).await?;
         let ancestor = match g.checked_sub(1) {
-            Some(previous) => Some(self.champion_of(run.id, previous).await?),
+            Some(previous) => Some(shared(
+                &population,
+                self.champion_of(run.id, previous).await?,
+            )),
             None => None,
         };
         let planned = cycle::tournament(&run.config, g, hall.len());
@@ -468,9 +471,11 @@ impl Coordinator {
             .get(stats.champion)
             .or_broken(|| "the champion is not in the population".into())?
             .clone();
-        // Breeding (mutation, then each offspring hashed and encoded for
-        // the store) is the close's computation: on a blocking thread, so
-        // that the async thread serves the workers meanwhile.
+        // Breeding (mutation, then each offspring hashed) is the close's
+        // computation: on a blocking thread, so that the async thread
+        // serves the workers meanwhile. (Each offspring's compact form is
+        // made as it is stored, one at a time, so that a close of a
+        // thousand grown genomes holds no second copy of them.)
         let next = if g + 1 < config.generations {
             let (config, population, fitness, ancestor) = (
                 config.clone(),
@@ -647,6 +652,17 @@ impl Coordinator {
         }
         Ok(())
     }
+}
+
+/// `member`, or the member of `population` that holds the same genome (the
+/// hall of fame and the ancestor are often in the population too: held
+/// once, as a close holds them).
+pub(super) fn shared(population: &[Member], member: Member) -> Member {
+    population
+        .iter()
+        .find(|m| m.hash == member.hash)
+        .cloned()
+        .unwrap_or(member)
 }
 
 /// Generation `g + 1` bred from generation `g` (`population` with its

@@ -30,25 +30,29 @@ pub(super) fn member_bytes(m: &Member) -> u64 {
 
 impl Coordinator {
     /// Sets what the runs' genomes may hold (once: a later budget is
-    /// ignored), and pauses every running run whose next close would not
+    /// refused), and pauses every running run whose next close would not
     /// fit it.
     pub async fn set_memory(&self, budget: crate::memory::Budget) -> Result<()> {
-        if let Some((genomes, limit, source)) = budget.for_genomes() {
+        let said = budget.for_genomes();
+        if self.memory.set(budget).is_err() {
+            return Err(EngineError::Conflict(
+                "the memory limit is set already".into(),
+            ));
+        }
+        if let Some((genomes, limit, source)) = said {
             tracing::info!(
                 limit = mb(limit),
                 source,
-                reserve = mb(budget.reserve),
                 genomes = mb(genomes),
                 held = mb(self.genome_bytes_held()),
                 "memory limit: runs whose next close would not fit are refused or paused"
             );
         }
-        let _ = self.memory.set(budget);
         self.pause_over_memory().await
     }
 
-    /// Bytes the current generations' genomes hold (a close holds its
-    /// run's twice).
+    /// Bytes the current generations' genomes hold (a close of a run
+    /// counts its genomes twice: the next generation is bred beside them).
     pub fn genome_bytes_held(&self) -> u64 {
         self.lock().runs.values().map(|r| r.held).sum()
     }
@@ -59,92 +63,123 @@ impl Coordinator {
         self.memory.get().and_then(|b| b.limit.read())
     }
 
-    /// Whether a close of a run holding `run` bytes fits beside `total`
-    /// held in all; why not, naming the limit, if not.
-    fn close_fits(&self, total: u64, run: u64, whose: &str) -> std::result::Result<(), String> {
-        let Some(budget) = self.memory.get() else {
-            return Ok(());
-        };
-        let need = total.saturating_add(run);
-        budget.check(need).map_err(|why| {
-            format!(
-                "a close of {whose} would hold {} of genomes (its generation's {}, as much again for the next one bred from it, and {} of other runs'); {why}",
-                mb(need),
-                mb(run),
-                mb(total.saturating_sub(run))
-            )
+    /// The budget as it is now (the cgroup's files read once, outside the
+    /// state's lock); `None` without a limit.
+    fn budget_now(&self) -> Option<Budget<'_>> {
+        let budget = self.memory.get()?;
+        let (genomes, limit, source) = budget.for_genomes()?;
+        Some(Budget {
+            of: budget,
+            genomes,
+            limit,
+            source,
         })
     }
 
     /// Refuses a new run whose seeds alone, `bytes` of them read so far,
     /// would not fit its close (so that no more of them is read).
-    pub(super) fn check_seeds(&self, bytes: u64) -> Result<()> {
-        let total = self.genome_bytes_held() + bytes;
-        self.close_fits(total, bytes, "this run")
-            .map_err(refuse_new_run)
+    pub(super) fn check_seeds(&self, bytes: u64, breeds: bool) -> Result<()> {
+        let Some(budget) = self.budget_now() else {
+            return Ok(());
+        };
+        budget
+            .fits(bytes, breeds.then_some(bytes), "this run")
+            .map_err(refuse_own)?;
+        let others = self.genome_bytes_held();
+        budget
+            .fits(others + bytes, breeds.then_some(bytes), "this run")
+            .map_err(refuse_beside)
     }
 
-    /// Refuses a new run whose generation `current` would not fit: its own
-    /// close, or another running run's with it.
-    pub(super) fn check_new_run(&self, current: &Generation) -> Result<()> {
+    /// Refuses a new run (its generation `current`, of `config`) that would
+    /// not fit: its own close, or another running run's with it.
+    pub(super) fn check_new_run(&self, config: &RunConfig, current: &Generation) -> Result<()> {
+        let Some(budget) = self.budget_now() else {
+            return Ok(());
+        };
         let held = held_bytes(current);
+        let breeds = config.generations > 1;
+        budget
+            .fits(held, breeds.then_some(held), "this run")
+            .map_err(refuse_own)?;
         let (total, largest) = {
             let s = self.lock();
-            let total: u64 = s.runs.values().map(|r| r.held).sum();
-            let largest = s
-                .runs
-                .iter()
-                .filter(|(id, _)| !s.sched.is_paused(**id))
-                .max_by_key(|(_, r)| r.held)
-                .map(|(id, r)| (*id, r.held));
-            (total + held, largest)
+            (
+                s.runs.values().map(|r| r.held).sum::<u64>() + held,
+                largest_close(&s, None),
+            )
         };
-        self.close_fits(total, held, "this run")
-            .map_err(refuse_new_run)?;
+        budget
+            .fits(total, breeds.then_some(held), "this run")
+            .map_err(refuse_beside)?;
         if let Some((other, bytes)) = largest.filter(|(_, b)| *b > held) {
-            self.close_fits(total, bytes, &format!("run {other} beside this one"))
-                .map_err(refuse_new_run)?;
+            budget
+                .fits(total, Some(bytes), &format!("run {other} beside this one"))
+                .map_err(refuse_beside)?;
         }
         Ok(())
     }
 
     /// Whether paused run `id` may run again: a conflict naming the limit
-    /// if its next close would not fit.
+    /// if its next close, or another running run's beside it, would not
+    /// fit.
     pub(super) fn check_resume(&self, id: RunId) -> Result<()> {
-        let (total, held) = {
+        let Some(budget) = self.budget_now() else {
+            return Ok(());
+        };
+        let (total, own, largest) = {
             let s = self.lock();
             let Some(run) = s.runs.get(&id) else {
                 return Ok(());
             };
-            (s.runs.values().map(|r| r.held).sum(), run.held)
+            (
+                s.runs.values().map(|r| r.held).sum::<u64>(),
+                breeds(run).then_some(run.held),
+                largest_close(&s, Some(id)),
+            )
         };
-        self.close_fits(total, held, &format!("run {id}"))
-            .map_err(|why| {
-                EngineError::Conflict(format!(
-                    "run {id} stays paused: {why}; give the coordinator more memory, or pause or delete other runs"
-                ))
-            })
+        let stays = |why: String| {
+            EngineError::Conflict(format!(
+                "run {id} stays paused: {why}; give the coordinator more memory, or pause or delete other runs"
+            ))
+        };
+        budget
+            .fits(total, own, &format!("run {id}"))
+            .map_err(stays)?;
+        if let Some((other, bytes)) = largest.filter(|(_, b)| Some(*b) > own) {
+            budget
+                .fits(total, Some(bytes), &format!("run {other} beside it"))
+                .map_err(stays)?;
+        }
+        Ok(())
     }
 
     /// Pauses every running run whose next close would not fit, with the
-    /// reason stored as its error (after a close, and when the budget is
-    /// set).
+    /// reason stored as its error (after a close, when a run is read again
+    /// from the store, and when the budget is set).
     pub(super) async fn pause_over_memory(&self) -> Result<()> {
-        if self.memory.get().is_none() {
+        let Some(budget) = self.budget_now() else {
             return Ok(());
-        }
+        };
         let over: Vec<(RunId, String)> = {
-            let s = self.lock();
+            let mut s = self.lock();
             let total: u64 = s.runs.values().map(|r| r.held).sum();
-            s.runs
+            let over: Vec<(RunId, String)> = s
+                .runs
                 .iter()
                 .filter(|(id, _)| !s.sched.is_paused(**id))
                 .filter_map(|(id, r)| {
-                    self.close_fits(total, r.held, &format!("run {id}"))
+                    budget
+                        .fits(total, breeds(r).then_some(r.held), &format!("run {id}"))
                         .err()
                         .map(|why| (*id, why))
                 })
-                .collect()
+                .collect();
+            // Nothing of them is leased from here on.
+            for (id, _) in &over {
+                s.sched.set_paused(*id, true);
+            }
+            over
         };
         for (id, why) in over {
             let reason = format!(
@@ -154,7 +189,6 @@ impl Coordinator {
             self.store
                 .set_status(id, RunStatus::Paused, Some(&reason))
                 .await?;
-            self.lock().sched.set_paused(id, true);
             let _ = self.events.send(Event::Run {
                 run: id,
                 status: RunStatus::Paused,
@@ -164,10 +198,60 @@ impl Coordinator {
     }
 }
 
-/// A new run refused for `why` (a close that would not fit).
-fn refuse_new_run(why: String) -> EngineError {
+/// A budget read once, with what it leaves for genomes.
+struct Budget<'a> {
+    of: &'a crate::memory::Budget,
+    genomes: u64,
+    limit: u64,
+    source: String,
+}
+
+impl Budget<'_> {
+    /// Whether `total` held in all fits with a close of `whose`, which
+    /// breeds a generation beside its `run` bytes (`None`: its next close
+    /// breeds none, its run's last); why not, naming the limit, if not.
+    fn fits(&self, total: u64, run: Option<u64>, whose: &str) -> std::result::Result<(), String> {
+        let need = total.saturating_add(run.unwrap_or(0));
+        self.of
+            .check_against(need, self.genomes, self.limit, &self.source)
+            .map_err(|why| match run {
+                Some(run) => format!(
+                    "a close of {whose} would hold {} of genomes (its generation's {}, as much again counted for the next one bred from it, and {} of other runs'); {why}",
+                    mb(need),
+                    mb(run),
+                    mb(total.saturating_sub(run))
+                ),
+                None => format!("{whose} would hold {} of genomes with the other runs'; {why}", mb(need)),
+            })
+    }
+}
+
+/// Whether `run`'s next close breeds a generation (its last breeds none).
+fn breeds(run: &RunState) -> bool {
+    run.generation + 1 < run.config.generations
+}
+
+/// The running run (other than `except`) whose next close needs the most
+/// beside what is held: its genomes, if it breeds.
+fn largest_close(s: &State, except: Option<RunId>) -> Option<(RunId, u64)> {
+    s.runs
+        .iter()
+        .filter(|(id, r)| Some(**id) != except && !s.sched.is_paused(**id) && breeds(r))
+        .max_by_key(|(_, r)| r.held)
+        .map(|(id, r)| (*id, r.held))
+}
+
+/// A new run refused because it is too big for the limit by itself.
+fn refuse_own(why: String) -> EngineError {
     EngineError::invalid(
         "population",
         format!("{why}: make it smaller, or give the coordinator more memory"),
     )
+}
+
+/// A new run refused because of what other runs hold now.
+fn refuse_beside(why: String) -> EngineError {
+    EngineError::Conflict(format!(
+        "{why}: pause or delete other runs, or give the coordinator more memory"
+    ))
 }

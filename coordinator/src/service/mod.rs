@@ -572,7 +572,7 @@ impl Coordinator {
             }
             let member = Member::new(id, genome);
             bytes += memory::member_bytes(&member);
-            self.check_seeds(bytes)?;
+            self.check_seeds(bytes, config.generations > 1)?;
             read.insert(id, member.clone());
             seeds.push(member);
         }
@@ -603,7 +603,7 @@ impl Coordinator {
             planned: cycle::tournament(&config, 0, 0),
             ..Generation::empty()
         };
-        self.check_new_run(&current)?;
+        self.check_new_run(&config, &current)?;
         current.games = self.number_games(&current);
         let hashes: Vec<GenomeId> = current.population.iter().map(|m| m.hash).collect();
         let stored = NewPopulation {
@@ -703,7 +703,7 @@ impl Coordinator {
             .population(source, generation)
             .await?
             .into_iter()
-            .map(|(hash, genome)| Member::new(hash, genome))
+            .map(|(hash, genome)| Member { hash, genome })
             .collect();
         if population.is_empty() {
             return Err(EngineError::Conflict(format!(
@@ -713,10 +713,16 @@ impl Coordinator {
         }
         let mut hall = Vec::new();
         for h in cycle::hall_generations(&config, generation) {
-            hall.push((h, self.champion_of(source, h).await?));
+            hall.push((
+                h,
+                generations::shared(&population, self.champion_of(source, h).await?),
+            ));
         }
         let ancestor = match generation.checked_sub(1) {
-            Some(previous) => Some(self.champion_of(source, previous).await?),
+            Some(previous) => Some(generations::shared(
+                &population,
+                self.champion_of(source, previous).await?,
+            )),
             None => None,
         };
         let mut current = Generation {
@@ -726,7 +732,7 @@ impl Coordinator {
             games: Vec::new(),
             ancestor,
         };
-        self.check_new_run(&current)?;
+        self.check_new_run(&config, &current)?;
         current.games = self.number_games(&current);
         let id = self
             .store
@@ -1014,6 +1020,8 @@ impl Coordinator {
                 Some(run.status == RunStatus::Paused),
                 current,
             )?;
+            // Rolled back or reopened, it may hold more than before.
+            self.pause_over_memory().await?;
         }
         Ok(())
     }
