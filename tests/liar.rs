@@ -12,6 +12,22 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Duration;
 
+/// Long enough for a liar to give a hundred honest results, earn trust
+/// and then lie.
+pub const RUN: &str = r#"
+name = "liars"
+seed = 23
+population = 12
+generations = 30
+
+[game]
+max_ticks = 120
+
+[absolute_fitness]
+every = 8
+games = 4
+"#;
+
 /// When a liar lies.
 #[derive(Debug, Clone, Copy)]
 pub enum Policy {

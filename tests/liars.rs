@@ -17,20 +17,8 @@ use std::time::Duration;
 
 const LIMIT: Duration = Duration::from_secs(300);
 
-/// Long enough for a liar to give a hundred honest results and then lie.
-const CONFIG: &str = r#"
-name = "liars"
-seed = 23
-population = 12
-generations = 30
-
-[game]
-max_ticks = 120
-
-[absolute_fitness]
-every = 8
-games = 4
-"#;
+/// The liars' run (`liar::RUN`).
+const CONFIG: &str = liar::RUN;
 
 /// Runs CONFIG through a coordinator (with `extra` arguments) beside the
 /// given liars, and checks that it ends as in-process. Returns what each

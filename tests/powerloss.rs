@@ -292,22 +292,6 @@ fn twenty_power_cuts_under_a_run_change_nothing() {
     );
 }
 
-/// Long enough for a worker to give a hundred honest results, earn trust,
-/// lie, and be caught by a spot check (`tests/liars.rs`' run).
-const TURNCOAT: &str = r#"
-name = "turncoat"
-seed = 23
-population = 12
-generations = 30
-
-[game]
-max_ticks = 120
-
-[absolute_fitness]
-every = 8
-games = 4
-"#;
-
 /// A power cut right after a liar's quarantine: the worker earned trust,
 /// lied, and a spot check caught it; the quarantine with the discard of
 /// everything that rested on its word (and the rollback of the generations
@@ -325,7 +309,7 @@ fn a_power_cut_right_after_a_liars_quarantine_undoes_none_of_it() {
     let mut fs = mount(dir.path());
     let db = fs.path().join("evoctf.db");
     let config = dir.path().join("turncoat.toml");
-    std::fs::write(&config, TURNCOAT).unwrap();
+    std::fs::write(&config, liar::RUN).unwrap();
     let config = config.display().to_string();
     let log = dir.path().join("turncoat.log");
     let ports = Ports::new();
@@ -417,7 +401,7 @@ fn a_power_cut_right_after_a_liars_quarantine_undoes_none_of_it() {
     let told = rt.block_on(turncoat).unwrap();
     assert!(told.lies > 0, "{told:?}");
     wait_for(LIMIT, || run_finished(ports.http, 1));
-    assert_same_as_in_process(ports.http, 1, TURNCOAT);
+    assert_same_as_in_process(ports.http, 1, liar::RUN);
     coordinator.kill();
     rt.block_on(async {
         let store = Store::open(&db).await.unwrap();
