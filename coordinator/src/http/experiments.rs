@@ -199,7 +199,7 @@ pub(super) struct ExperimentBody {
     request_body(content = ExperimentBody, content_type = "application/json"),
     responses(
         (status = 201, description = "created, with its runs", body = Created),
-        (status = 409, description = "an experiment of that name exists"),
+        (status = 409, description = "an experiment of that name exists, or its runs would not fit the memory limit beside the runs held now"),
         CreateErrors,
     )
 )]

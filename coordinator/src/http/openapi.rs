@@ -106,6 +106,17 @@ impl IntoResponses for CreateErrors {
     }
 }
 
+/// Creating runs: 400 (a bad body, or a run too big for the memory limit
+/// by itself), 401 (no token), 409 (it would not fit the memory limit
+/// beside the runs held now).
+pub(super) struct RunCreateErrors;
+
+impl IntoResponses for RunCreateErrors {
+    fn responses() -> BTreeMap<String, RefOr<Response>> {
+        errors(&[400, 401, 409])
+    }
+}
+
 /// Changing a run: 400, 401, 404, and 409 when its state does not allow it.
 pub(super) struct ChangeErrors;
 

@@ -2,7 +2,7 @@
 //! and absolute fitness.
 
 use super::openapi::{
-    ChangeErrors, CreateErrors, ListErrors, PageParams, ReadErrors, RunIdParam, RunListParams,
+    ChangeErrors, ListErrors, PageParams, ReadErrors, RunCreateErrors, RunIdParam, RunListParams,
 };
 use super::schemas::RunConfigSchema;
 use super::{
@@ -258,7 +258,7 @@ fn config_filter(path: &str, raw: &str) -> Result<(String, Value), ApiError> {
     request_body(content = RunConfigSchema, content_type = "application/json"),
     responses(
         (status = 201, description = "created", body = RunView),
-        CreateErrors,
+        RunCreateErrors,
     )
 )]
 pub(super) async fn create(
