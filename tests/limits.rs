@@ -190,21 +190,32 @@ impl Drop for MemoryLimit {
     }
 }
 
+/// A coordinator (no default run, no local workers) moved into a memory
+/// cgroup of 256 MB of its own, named for `tag`.
+fn limited_coordinator(
+    dir: &std::path::Path,
+    tag: &str,
+    ports: &Ports,
+    log: &std::path::Path,
+) -> (Proc, MemoryLimit) {
+    let coordinator = start_coordinator(
+        &dir.join(format!("{tag}.db")),
+        ports,
+        &["--no-default-run", "--local-workers", "0"],
+        log,
+    );
+    let limit = MemoryLimit::new(&format!("evoctf-{tag}-{}", std::process::id()), 256 << 20);
+    limit.add(coordinator.child.id());
+    (coordinator, limit)
+}
+
 #[test]
 #[ignore = "needs root (a memory cgroup); run with --ignored"]
 fn the_coordinator_runs_a_population_of_1000_within_256_mb() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("cgroup.db");
     let log = dir.path().join("cgroup.log");
     let ports = Ports::new();
-    let mut coordinator = start_coordinator(
-        &db,
-        &ports,
-        &["--no-default-run", "--local-workers", "0"],
-        &log,
-    );
-    let limit = MemoryLimit::new(&format!("evoctf-limits-{}", std::process::id()), 256 << 20);
-    limit.add(coordinator.child.id());
+    let (mut coordinator, limit) = limited_coordinator(dir.path(), "limits", &ports, &log);
     let config = r#"{"name": "thousand", "seed": 8, "population": 1000, "generations": 3,
         "replays": false, "game": {"max_ticks": 20}, "absolute_fitness": {"every": 0}}"#;
     let (status, body) = http(ports.http, "POST", "/api/runs", Some(config)).unwrap();
@@ -281,17 +292,9 @@ fn import(port: u16, genome: &Genome) -> String {
 #[ignore = "needs root (a memory cgroup); run with --ignored"]
 fn a_population_of_1000_grown_genomes_is_refused_or_paused_within_256_mb_never_killed() {
     let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("grown.db");
     let log = dir.path().join("grown.log");
     let ports = Ports::new();
-    let mut coordinator = start_coordinator(
-        &db,
-        &ports,
-        &["--no-default-run", "--local-workers", "0"],
-        &log,
-    );
-    let limit = MemoryLimit::new(&format!("evoctf-grown-{}", std::process::id()), 256 << 20);
-    limit.add(coordinator.child.id());
+    let (mut coordinator, limit) = limited_coordinator(dir.path(), "grown", &ports, &log);
 
     // Eight genomes at the neuron limit hold 109 MiB: their close, 218 MiB,
     // is more than the 192 MiB the limit leaves for genomes (seven, 191

@@ -369,23 +369,7 @@ fn a_power_cut_right_after_a_liars_quarantine_undoes_none_of_it() {
         );
         std::thread::sleep(Duration::from_millis(1));
     };
-    let before = generations_done(ports.http, 1).unwrap_or(0);
-    coordinator.kill();
-    fs.cut().unwrap();
-    fs.restart().unwrap();
-    coordinator = start_coordinator(
-        &db,
-        &ports,
-        &[
-            "--no-default-run",
-            "--local-workers",
-            "0",
-            "--lease-seconds",
-            "2",
-        ],
-        &log,
-    );
-    let after = generations_done(ports.http, 1).unwrap_or(0);
+    let (before, after) = cut(&mut coordinator, &mut fs, &db, &ports, &log);
     let rollbacks = json(ports.http, "/api/runs/1/rollbacks");
     assert!(
         after >= before,

@@ -54,7 +54,7 @@ impl Coordinator {
     /// Bytes the current generations' genomes hold (a close of a run
     /// counts its genomes twice: the next generation is bred beside them).
     pub fn genome_bytes_held(&self) -> u64 {
-        self.lock().runs.values().map(|r| r.held).sum()
+        held_total(&self.lock())
     }
 
     /// The memory limit now, and where it comes from; `None` if there is
@@ -104,10 +104,7 @@ impl Coordinator {
             .map_err(refuse_own)?;
         let (total, largest) = {
             let s = self.lock();
-            (
-                s.runs.values().map(|r| r.held).sum::<u64>() + held,
-                largest_close(&s, None),
-            )
+            (held_total(&s) + held, largest_close(&s, None))
         };
         budget
             .fits(total, breeds.then_some(held), "this run")
@@ -133,7 +130,7 @@ impl Coordinator {
                 return Ok(());
             };
             (
-                s.runs.values().map(|r| r.held).sum::<u64>(),
+                held_total(&s),
                 breeds(run).then_some(run.held),
                 largest_close(&s, Some(id)),
             )
@@ -163,7 +160,7 @@ impl Coordinator {
         };
         let over: Vec<(RunId, String)> = {
             let mut s = self.lock();
-            let total: u64 = s.runs.values().map(|r| r.held).sum();
+            let total: u64 = held_total(&s);
             let over: Vec<(RunId, String)> = s
                 .runs
                 .iter()
@@ -224,6 +221,11 @@ impl Budget<'_> {
                 None => format!("{whose} would hold {} of genomes with the other runs'; {why}", mb(need)),
             })
     }
+}
+
+/// The bytes every current generation's genomes hold.
+fn held_total(s: &State) -> u64 {
+    s.runs.values().map(|r| r.held).sum()
 }
 
 /// Whether `run`'s next close breeds a generation (its last breeds none).
