@@ -12,8 +12,13 @@
 //! generation), `EVOCTF_CAPACITY_GENERATIONS` generations (default 20),
 //! tournament games only, 20-tick games (the recording is quick; the
 //! coordinator's work for a result does not depend on a game's length).
-//! Workers trusted at join (`--trust-after 0`), results spot-checked at
-//! the default 3 %. Release binaries; the load generator runs on the same
+//! Workers trusted at join (`--trust-after 0`: the operator's own, whose
+//! results are spot-checked at the flat 3 %); `EVOCTF_CAPACITY_UNTRUSTED=1`
+//! adds a line with workers that earn trust (after 10 agreeing results),
+//! whose results are then audited (docs/RELIABILITY.md §3a), and
+//! `EVOCTF_CAPACITY_OPERATOR=1` has the workers join with the operator's
+//! token. The `checks` column: games played again as a share of the run's
+//! tournament games. Release binaries; the load generator runs on the same
 //! machine as the coordinator and competes with it for the cores.
 //!
 //! For 1, 8, 64 and 256 workers (`EVOCTF_CAPACITY_WORKERS`, comma-separated,
@@ -44,6 +49,15 @@ fn env_or<T: std::str::FromStr>(name: &str, default: T) -> T {
 fn opponents() -> u32 {
     env_or("EVOCTF_CAPACITY_OPPONENTS", 1_u32)
 }
+
+/// Whether the simulated workers join with the operator's token
+/// (`EVOCTF_CAPACITY_OPERATOR`): then they are the operator's own, whose
+/// results are spot-checked at the flat rate and not audited.
+fn operator() -> bool {
+    std::env::var_os("EVOCTF_CAPACITY_OPERATOR").is_some()
+}
+
+const OPERATOR_TOKEN: &str = "capacity-bench-operator-token";
 
 fn population() -> usize {
     env_or("EVOCTF_CAPACITY_POPULATION", 1000_usize)
@@ -141,9 +155,28 @@ async fn simulated_worker(
     done: Arc<AtomicBool>,
 ) -> Vec<Duration> {
     let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+    let bearer: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>> =
+        operator().then(|| {
+            format!("Bearer {OPERATOR_TOKEN}")
+                .parse()
+                .expect("a header")
+        });
     let mut client = loop {
-        match proto::SchedulerClient::connect(grpc.clone()).await {
-            Ok(c) => break c.max_decoding_message_size(64 * 1024 * 1024),
+        let endpoint = tonic::transport::Endpoint::from_shared(grpc.clone()).expect("a URL");
+        match endpoint.connect().await {
+            Ok(channel) => {
+                let bearer = bearer.clone();
+                break proto::SchedulerClient::with_interceptor(
+                    channel,
+                    move |mut req: tonic::Request<()>| {
+                        if let Some(b) = &bearer {
+                            req.metadata_mut().insert("authorization", b.clone());
+                        }
+                        Ok(req)
+                    },
+                )
+                .max_decoding_message_size(64 * 1024 * 1024);
+            }
             Err(e) if tokio::time::Instant::now() >= deadline => {
                 panic!("simulated worker {n} cannot reach {grpc} in 60 s: {e}")
             }
@@ -232,6 +265,9 @@ struct Measured {
     close_ms_per_result: f64,
     /// The coordinator's resident memory at the end.
     rss_mb: f64,
+    /// Games played again to check a result, as a share of tournament
+    /// results accepted.
+    checks: f64,
     unknown: u64,
 }
 
@@ -259,6 +295,15 @@ fn load(
     ];
     if trusted {
         args.extend(["--trust-after", "0"]);
+    }
+    if operator() {
+        args.extend(["--token", OPERATOR_TOKEN]);
+    }
+    // EVOCTF_CAPACITY_AUDIT_SHARE: the coordinator's --audit-share (0: no
+    // audit, the flat spot check alone).
+    let audit_share = std::env::var("EVOCTF_CAPACITY_AUDIT_SHARE").ok();
+    if let Some(share) = &audit_share {
+        args.extend(["--audit-share", share]);
     }
     // EVOCTF_CAPACITY_ASYNC_THREADS: the coordinator's --async-threads.
     let threads = std::env::var("EVOCTF_CAPACITY_ASYNC_THREADS").unwrap_or_else(|_| "1".into());
@@ -319,6 +364,8 @@ fn load(
     let close = metric(ports.http, "evoctf_close_seconds_total");
     let rss_mb = rss_kib(coordinator.child.id()) as f64 / 1024.0;
     let results = counters.results.load(Ordering::Relaxed) as f64;
+    let checks = metric(ports.http, "evoctf_check_plays_total")
+        / metric(ports.http, r#"evoctf_results_total{outcome="accepted"}"#).max(1.0);
     drop(coordinator);
     let mut ms: Vec<f64> = latencies.iter().map(|d| d.as_secs_f64() * 1000.0).collect();
     ms.sort_by(f64::total_cmp);
@@ -336,6 +383,7 @@ fn load(
         cpu_ms_per_result: cpu * 1000.0 / results.max(1.0),
         close_ms_per_result: close * 1000.0 / results.max(1.0),
         rss_mb,
+        checks,
         unknown: counters.unknown.load(Ordering::Relaxed),
     }
 }
@@ -386,7 +434,7 @@ fn main() {
         2 * opponents()
     );
     println!(
-        "workers  trusted  results/s  leases/s  report p50 ms  p99 ms  CPU ms/result  close ms/result  RSS MB"
+        "workers  trusted  results/s  leases/s  report p50 ms  p99 ms  CPU ms/result  close ms/result  RSS MB  checks"
     );
     for w in workers {
         for trusted in [true, false] {
@@ -396,9 +444,13 @@ fn main() {
             let m = load(dir.path(), w, batch, &recorded, trusted);
             assert_eq!(m.unknown, 0, "a leased game was not in the recording");
             println!(
-                "{:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>13.2}  {:>6.2}  {:>13.4}  {:>15.4}  {:>6.1}",
+                "{:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>13.2}  {:>6.2}  {:>13.4}  {:>15.4}  {:>6.1}  {:>5.1} %",
                 m.workers,
-                if trusted { "at join" } else { "no" },
+                match (trusted, operator()) {
+                    (_, true) => "token",
+                    (true, false) => "at join",
+                    (false, false) => "no",
+                },
                 m.results_per_second,
                 m.leases_per_second,
                 m.report_p50_ms,
@@ -406,6 +458,7 @@ fn main() {
                 m.cpu_ms_per_result,
                 m.close_ms_per_result,
                 m.rss_mb,
+                100.0 * m.checks,
             );
         }
     }

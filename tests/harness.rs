@@ -480,28 +480,41 @@ pub fn assert_same_as_in_process(port: u16, id: u32, config: &str) {
 /// the generations (statistics and champions) and the champion genome of
 /// `reference`, a finished in-process run.
 pub fn assert_same_as_run(port: u16, id: u32, reference: &evolution::Run) {
+    if let Some(difference) = differs_from_run(port, id, reference) {
+        panic!("run {id} is not the in-process run: {difference}");
+    }
+}
+
+/// Where run `id` of the coordinator at `port` differs from `reference`, a
+/// finished in-process run (its generations' statistics and champions, and
+/// the champion genome), if it does.
+pub fn differs_from_run(port: u16, id: u32, reference: &evolution::Run) -> Option<String> {
     let (stats, champion) = results(port, id);
-    assert_eq!(stats.len(), reference.history().len(), "generations");
+    if stats.len() != reference.history().len() {
+        return Some(format!(
+            "{} generations, in-process {}",
+            stats.len(),
+            reference.history().len()
+        ));
+    }
     for (got, want) in stats.iter().zip(reference.history()) {
         let g = want.generation;
-        assert_eq!(got["generation"], g);
-        assert_eq!(got["best"], want.stats.best, "generation {g}");
-        assert_eq!(got["mean"], want.stats.mean, "generation {g}");
-        assert_eq!(got["poorest"], want.stats.poorest, "generation {g}");
-        assert_eq!(got["wins"], want.stats.wins, "generation {g}");
-        assert_eq!(got["positive"], want.stats.positive, "generation {g}");
-        assert_eq!(
-            got["champion"],
-            want.champion_id.to_string(),
-            "generation {g}"
-        );
+        let fields = [
+            ("generation", got["generation"] == g),
+            ("best", got["best"] == want.stats.best),
+            ("mean", got["mean"] == want.stats.mean),
+            ("poorest", got["poorest"] == want.stats.poorest),
+            ("wins", got["wins"] == want.stats.wins),
+            ("positive", got["positive"] == want.stats.positive),
+            ("champion", got["champion"] == want.champion_id.to_string()),
+        ];
+        if let Some((field, _)) = fields.iter().find(|(_, same)| !same) {
+            return Some(format!("generation {g}'s {field}: {got}"));
+        }
     }
     let genome = neural::Genome::from_json(&champion).expect("the champion reads");
-    assert_eq!(
-        &genome,
-        &reference.champion().expect("a champion").genome,
-        "the champion"
-    );
+    (genome != reference.champion().expect("a champion").genome)
+        .then(|| "the champion genome".to_string())
 }
 
 /// SplitMix64: the tests' seeded schedules (kill moments, lies). One step

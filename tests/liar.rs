@@ -37,6 +37,11 @@ pub enum Policy {
     After(u32),
     /// On this share of tournament games (seeded).
     Share(f64, u64),
+    /// Honest for its first `after` results, then on this share of
+    /// tournament games (seeded): a turncoat.
+    Turncoat { after: u32, share: f64, seed: u64 },
+    /// Never: an honest worker of the test's own.
+    Never,
 }
 
 /// What a liar did.
@@ -104,12 +109,23 @@ pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBoo
     };
     let mut nets: HashMap<String, Network> = HashMap::new();
     let mut rng = match policy {
-        Policy::Share(_, seed) => seed,
+        Policy::Share(_, seed) | Policy::Turncoat { seed, .. } => seed,
         _ => 0,
     };
-    let refused = |told: &mut Told, status: tonic::Status| {
+    // Refused (quarantined, revoked, unknown): it stops. Any other error
+    // it takes as a real worker does (which reconnects): it goes on; what
+    // it held is played again once its leases run out.
+    let refused = |told: &mut Told, status: tonic::Status| -> bool {
+        let stops = matches!(
+            status.code(),
+            tonic::Code::PermissionDenied | tonic::Code::Unauthenticated | tonic::Code::NotFound
+        );
         told.quarantined = status.code() == tonic::Code::PermissionDenied;
         told.refusal = status.message().to_string();
+        if !told.quarantined {
+            eprintln!("a test worker's call failed: {status}");
+        }
+        stops
     };
     while !stop.load(Ordering::Relaxed) {
         let lease = match client
@@ -121,8 +137,11 @@ pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBoo
         {
             Ok(l) => l.into_inner(),
             Err(status) => {
-                refused(&mut told, status);
-                break;
+                if refused(&mut told, status) {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                continue;
             }
         };
         for body in lease.genomes {
@@ -163,6 +182,11 @@ pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBoo
                     Policy::Share(p, _) => {
                         (splitmix(&mut rng) >> 11) as f64 / (1u64 << 53) as f64 <= p
                     }
+                    Policy::Turncoat { after, share, .. } => {
+                        told.reported >= after
+                            && (splitmix(&mut rng) >> 11) as f64 / (1u64 << 53) as f64 <= share
+                    }
+                    Policy::Never => false,
                 };
             if lie {
                 result.winner = flip(result.winner);
@@ -178,9 +202,151 @@ pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBoo
             })
             .await
         {
-            refused(&mut told, status);
-            break;
+            if refused(&mut told, status) {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
         }
     }
     told
+}
+
+/// The turncoat's runs (issue "A worker that turns bad"): P = 10 (20
+/// games a generation), 300-tick games, `generations` long.
+pub fn turncoat_run(generations: u32) -> String {
+    format!(
+        "name = \"turncoat\"\nseed = 29\npopulation = 10\ngenerations = {generations}\n\n[game]\nmax_ticks = 300\n"
+    )
+}
+
+/// How one trial of a turncoat went.
+#[derive(Debug)]
+pub struct Trial {
+    pub told: Told,
+    /// Where the run differs from the in-process run, if it does.
+    pub difference: Option<String>,
+    /// Tournament results accepted, and games played again to check one.
+    pub games: f64,
+    pub check_plays: f64,
+    pub rollbacks: f64,
+    /// Audits decided (`evoctf_audits_total`).
+    pub audits: f64,
+    /// `GET /api/workers` at the end.
+    pub workers: serde_json::Value,
+    pub seconds: f64,
+}
+
+impl Trial {
+    /// The run ended as in-process, and the turncoat is quarantined if it
+    /// flipped a result.
+    pub fn ok(&self) -> bool {
+        self.difference.is_none() && (self.told.lies == 0 || self.told.quarantined)
+    }
+}
+
+/// One trial: `config` through a coordinator of its own in `dir` (no local
+/// worker; `--trust-after 10 --spot-check 0.03` and the audit by default,
+/// `extra` beside), played by two honest workers and a turncoat that is
+/// honest for its first 30 results and then flips the winner of `share` of
+/// them (seeded by `seed`); the run compared with `reference`, the same
+/// configuration in-process.
+pub fn turncoat_trial(
+    dir: &std::path::Path,
+    config: &str,
+    reference: &evolution::Run,
+    seed: u64,
+    share: f64,
+    extra: &[&str],
+) -> Trial {
+    let started = std::time::Instant::now();
+    let file = dir.join("turncoat.toml");
+    std::fs::write(&file, config).unwrap();
+    let ports = Ports::new();
+    let log = dir.join("coordinator.log");
+    let mut args = vec![
+        "--run-config",
+        file.to_str().unwrap(),
+        "--local-workers",
+        "0",
+    ];
+    args.extend_from_slice(extra);
+    let mut coordinator = start_coordinator(&dir.join("run.db"), &ports, &args, &log);
+    let stop = Arc::new(AtomicBool::new(false));
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let workers = [
+        ("honest-1", Policy::Never),
+        (
+            "turncoat",
+            Policy::Turncoat {
+                after: 30,
+                share,
+                seed,
+            },
+        ),
+        ("honest-2", Policy::Never),
+    ];
+    let handles: Vec<_> = workers
+        .iter()
+        .map(|(name, policy)| {
+            rt.spawn(liar(
+                ports.grpc_url(),
+                name.to_string(),
+                *policy,
+                stop.clone(),
+            ))
+        })
+        .collect();
+    let finished = || {
+        http_get(ports.http, "/api/runs/1")
+            .ok()
+            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
+            .is_some_and(|v| v["status"] == "finished")
+    };
+    wait_for_or(
+        Duration::from_secs(300),
+        || finished() && metric(ports.http, "evoctf_checks_pending") == 0.0,
+        || {
+            format!(
+                "run: {}\nworkers: {}\nthe coordinator's log ends:\n{}",
+                http_get(ports.http, "/api/runs/1").unwrap_or_default(),
+                http_get(ports.http, "/api/workers").unwrap_or_default(),
+                log_tail(&log, 40)
+            )
+        },
+    );
+    stop.store(true, Ordering::Relaxed);
+    let mut told: Vec<Told> = handles
+        .into_iter()
+        .map(|h| rt.block_on(h).unwrap())
+        .collect();
+    for honest in [&told[0], &told[2]] {
+        assert!(
+            !honest.quarantined,
+            "an honest worker was quarantined: {honest:?}"
+        );
+    }
+    let trial = Trial {
+        difference: differs_from_run(ports.http, 1, reference),
+        games: metric_in(
+            &http_get(ports.http, "/metrics").unwrap(),
+            "evoctf_results_total{outcome=\"accepted\"}",
+        ),
+        check_plays: metric(ports.http, "evoctf_check_plays_total"),
+        rollbacks: metric(ports.http, "evoctf_rollbacks_total"),
+        audits: metric(ports.http, "evoctf_audits_total"),
+        workers: json(ports.http, "/api/workers"),
+        told: told.swap_remove(1),
+        seconds: started.elapsed().as_secs_f64(),
+    };
+    coordinator.kill();
+    trial
+}
+
+/// The in-process run of `config` that a trial is compared with.
+pub fn reference_run(config: &str) -> evolution::Run {
+    let config = evolution::RunConfig::parse(config, evolution::config::Format::Toml)
+        .expect("a valid run configuration");
+    let mut reference = evolution::Run::new(config, &[]).expect("the run starts");
+    reference.run_to_end(2).expect("the run ends");
+    reference
 }

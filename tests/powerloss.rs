@@ -53,7 +53,10 @@ fn a_quarantine_is_on_the_disk_before_it_is_acted_on_and_a_plain_write_may_not_b
     runtime.block_on(async {
         let store = Store::open(&db).await.unwrap();
         for w in ["honest", "liar", "plain-liar"] {
-            store.upsert_worker(&WorkerId::new(w), w, 1).await.unwrap();
+            store
+                .upsert_worker(&WorkerId::new(w), w, 1, true)
+                .await
+                .unwrap();
         }
         // Closing checkpoints the WAL into the database, synced: the
         // workers are on the disk.
@@ -85,7 +88,7 @@ fn a_quarantine_is_on_the_disk_before_it_is_acted_on_and_a_plain_write_may_not_b
             .await
             .unwrap();
         store
-            .upsert_worker(&WorkerId::new("after"), "after", 1)
+            .upsert_worker(&WorkerId::new("after"), "after", 1, true)
             .await
             .unwrap();
         assert_eq!(worker(&store, "after").await, (true, false));

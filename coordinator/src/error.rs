@@ -99,6 +99,8 @@ impl From<EngineError> for ApiError {
                 ApiError::Unavailable(full_disk(&format!("{what}: {source}")))
             }
             e @ (EngineError::Storage { .. } | EngineError::Broken(_)) => {
+                // Our fault: said here, whichever door it goes out of.
+                tracing::error!(error = %e, "a request failed on the coordinator's side");
                 ApiError::Internal(anyhow::anyhow!("{e}"))
             }
         }

@@ -168,6 +168,9 @@ impl proto::Scheduler for SchedulerService {
             return Err(quarantined(&format!("named {name:?}"), &reason));
         }
         let mut rank = self.coordinator.rank_at_join(local_key.as_deref());
+        // Trusted by the operator's word (`--trust-after 0`): one of the
+        // operator's own, like a worker with its token.
+        let trusted_at_join = rank == Rank::Trusted;
         if operator && rank == Rank::Untrusted {
             // The operator's token: the operator's own machine.
             rank = Rank::Trusted;
@@ -181,7 +184,7 @@ impl proto::Scheduler for SchedulerService {
         }
         let id = self
             .coordinator
-            .join(&name, r.threads, rank, engines)
+            .join(&name, r.threads, rank, engines, operator || trusted_at_join)
             .await
             .map_err(|e| Status::from(ApiError::from(e)))?;
         if let Some(credential) = &credential {

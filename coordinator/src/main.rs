@@ -145,6 +145,28 @@ struct Cli {
         value_name = "RATE"
     )]
     spot_check: f64,
+    /// The audit (docs/RELIABILITY.md §3a): a worker that flips this share
+    /// of its results in a run after earning trust is caught before the
+    /// run ends but for a probability of --audit-miss (0: no audit, the
+    /// flat --spot-check alone). The operator's own workers (the token's,
+    /// and every worker with --trust-after 0) are spot-checked at the flat
+    /// rate only.
+    #[arg(
+        long,
+        env = "EVOCTF_AUDIT_SHARE",
+        default_value_t = coordinator::service::Verification::default().audit.share,
+        value_name = "SHARE"
+    )]
+    audit_share: f64,
+    /// The most probability with which the audit misses a worker that flips
+    /// --audit-share of its results (above 0, below 1).
+    #[arg(
+        long,
+        env = "EVOCTF_AUDIT_MISS",
+        default_value_t = coordinator::service::Verification::default().audit.miss,
+        value_name = "PROBABILITY"
+    )]
+    audit_miss: f64,
     /// When a commit reaches the disk: `normal` (at the next checkpoint; a
     /// power cut may take the commits since the last one, which are played
     /// and computed again identically) or `full` (at every commit).
@@ -390,6 +412,13 @@ async fn run(cli: Cli) -> Result<()> {
             cli.spot_check
         );
     }
+    let audit = dispatch::audit::Audit {
+        share: cli.audit_share,
+        miss: cli.audit_miss,
+    };
+    if let Some(problem) = audit.problem() {
+        anyhow::bail!("--audit-share and --audit-miss: {problem}");
+    }
     if cli.token.token.is_none() && !cli.http.ip().is_loopback() {
         anyhow::bail!(
             "refusing to serve HTTP on the non-loopback address {} without a token: set --token (or EVOCTF_TOKEN)",
@@ -435,6 +464,7 @@ async fn run(cli: Cli) -> Result<()> {
     let verification = coordinator::service::Verification {
         trust_after: cli.trust_after,
         spot_check: cli.spot_check,
+        audit,
     };
     let coordinator = Coordinator::load_with(
         store,

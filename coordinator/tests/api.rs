@@ -635,7 +635,7 @@ async fn a_quarantine_is_cleared_by_name() {
         token: None,
     });
     let liar = coordinator::game::WorkerId::new("w1-1");
-    store.upsert_worker(&liar, "rack-9", 1).await.unwrap();
+    store.upsert_worker(&liar, "rack-9", 1, true).await.unwrap();
     store.quarantine_worker(&liar, "it lied").await.unwrap();
     assert_eq!(
         store.quarantined_name("rack-9").await.unwrap().as_deref(),

@@ -106,7 +106,7 @@ async fn only_holders_report_and_disagreeing_duplicates_are_flagged() {
     let held = lease_all(&c, &a, 8);
     let b = c.register_worker(1, Rank::Local);
     for w in [&a, &b] {
-        store.upsert_worker(w, w.as_str(), 1).await.unwrap();
+        store.upsert_worker(w, w.as_str(), 1, true).await.unwrap();
     }
     // b cannot report a's game.
     let v = report(&c, &clock, &b, &[result_of(&held[0], Winner::Red)]).await;

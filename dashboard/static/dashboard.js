@@ -239,10 +239,12 @@ async function refreshWorkers() {
     ? `<span class="status failed" title="${escapeHtml(x.quarantine_reason || "")}">quarantined</span>`
     : escapeHtml(x.trust || "");
   // Agreed: its results another worker agreed with (this process);
-  // credential: the one it joined with (none: the shared token).
-  const agreed = (x) => x.agreed === null || x.agreed === undefined ? "" : String(x.agreed);
-  el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>credential</th><th>threads</th><th>games</th><th>throughput</th><th>trust</th><th>agreed</th><th>last seen</th></tr>` +
-    w.items.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${escapeHtml(x.id)}</small></td><td>${escapeHtml(x.credential || "")}</td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${trust(x)}</td><td>${agreed(x)}</td><td>${escapeHtml(x.last_seen)}</td></tr>`).join("") +
+  // checks passed: checks of its results it passed since it was trusted
+  // (this process); credential: the one it joined with (none: the shared
+  // token).
+  const count = (v) => v === null || v === undefined ? "" : String(v);
+  el.innerHTML = `<p>${w.connected} connected</p><table><tr><th>worker</th><th>credential</th><th>threads</th><th>games</th><th>throughput</th><th>trust</th><th>agreed</th><th title="checks of its results passed since it was trusted">checks passed</th><th>last seen</th></tr>` +
+    w.items.slice(0, 20).map((x) => `<tr><td>${escapeHtml(x.name)} <small>${escapeHtml(x.id)}</small></td><td>${escapeHtml(x.credential || "")}</td><td>${x.threads}</td><td>${x.games}</td><td>${rate(x)}</td><td>${trust(x)}</td><td>${count(x.agreed)}</td><td>${count(x.checks_passed)}</td><td>${escapeHtml(x.last_seen)}</td></tr>`).join("") +
     "</table>";
 }
 

@@ -6,10 +6,12 @@
 //! * [`scheduler`] — which games wait, which worker holds which, and when
 //!   a lease runs out.
 //! * [`referee`] — every reported result judged: votes, spot checks,
-//!   ranks earned, liars quarantined.
+//!   ranks earned, liars quarantined; [`audit`], how many of a trusted
+//!   worker's results are checked so that a run ends with none of a liar's.
 //! * [`GameKind`] — what a game is played for, the one thing that tells
 //!   games apart.
 
+pub mod audit;
 pub mod referee;
 pub mod scheduler;
 

@@ -12,10 +12,11 @@
 //! is committed. A worker's rank is kept once, by the scheduler.
 
 use crate::GameKind;
+use crate::audit::{Audit, RunRecord};
 use crate::scheduler::{Rank, Scheduler, Settled};
 use arena::Outcome;
-use ids::{GameId, WorkerId};
-use std::collections::HashMap;
+use ids::{GameId, RunId, WorkerId};
+use std::collections::{HashMap, HashSet};
 use std::time::{Duration, Instant};
 
 /// How results are checked (docs/RELIABILITY.md, "Result verification").
@@ -25,8 +26,12 @@ pub struct Verification {
     /// before its word counts alone (0: trusted when it joins).
     pub trust_after: u32,
     /// The share of a trusted external worker's results that are checked
-    /// all the same, chosen by the coordinator (0..=1).
+    /// all the same, chosen by the coordinator (0..=1): the least rate, and
+    /// the only one for the operator's own workers.
     pub spot_check: f64,
+    /// How many more of a trusted worker's results are checked so that a
+    /// worker that turns bad is caught before a run ends ([`crate::audit`]).
+    pub audit: Audit,
 }
 
 impl Default for Verification {
@@ -34,6 +39,7 @@ impl Default for Verification {
         Verification {
             trust_after: 10,
             spot_check: 0.03,
+            audit: Audit::default(),
         }
     }
 }
@@ -88,6 +94,9 @@ pub enum Effect {
     /// check it and no other live worker has the game's engine (said at
     /// most once a minute).
     Alone { game: GameId, worker: WorkerId },
+    /// The audit of `run` ([`Referee::start_audit`]) has every check it
+    /// waited for decided: its last generation may close.
+    Audited { run: RunId },
 }
 
 /// What the referee counted since it started.
@@ -99,6 +108,10 @@ pub struct Tally {
     /// Games played again to check a result: the cost of verification.
     pub check_plays: u64,
     pub quarantined: u64,
+    /// Runs' audits decided (every check they waited for decided).
+    pub audits: u64,
+    /// Checks an audit queued beyond those queued as results counted.
+    pub audit_checks: u64,
 }
 
 /// The referee's state. See the module's documentation.
@@ -116,6 +129,15 @@ pub struct Referee {
     checks: HashMap<GameId, Vec<(WorkerId, Outcome)>>,
     /// Quarantined workers, with the reason.
     quarantined: HashMap<WorkerId, String>,
+    /// Workers whose results are checked at the flat spot-check rate alone
+    /// and never audited: the operator's own ([`Referee::check_at_flat_rate`]).
+    flat: HashSet<WorkerId>,
+    /// Checks each trusted worker's results passed since it was trusted.
+    passed: HashMap<WorkerId, u32>,
+    /// Each run's results counted, to project each worker's count.
+    runs: HashMap<RunId, RunRecord>,
+    /// The checks each run's audit waits for.
+    audits: HashMap<RunId, HashSet<GameId>>,
     /// When [`Effect::Alone`] was last said.
     alone_warned: Option<Instant>,
     effects: Vec<Effect>,
@@ -133,6 +155,10 @@ impl Referee {
             votes: HashMap::new(),
             checks: HashMap::new(),
             quarantined: HashMap::new(),
+            flat: HashSet::new(),
+            passed: HashMap::new(),
+            runs: HashMap::new(),
+            audits: HashMap::new(),
             alone_warned: None,
             effects: Vec::new(),
             tally: Tally::default(),
@@ -154,6 +180,9 @@ impl Referee {
     ) {
         sched.join(worker, threads, rank, now);
         self.agreed.insert(worker.clone(), 0);
+        if rank == Rank::Trusted {
+            self.passed.insert(worker.clone(), 0);
+        }
     }
 
     /// Forgets the workers that departed without a word
@@ -168,6 +197,8 @@ impl Referee {
         let gone = sched.forget_departed(now);
         for w in &gone {
             self.agreed.remove(w);
+            self.passed.remove(w);
+            self.flat.remove(w);
         }
         gone
     }
@@ -178,6 +209,7 @@ impl Referee {
     pub fn revoke<G: Clone>(&mut self, sched: &mut Scheduler<G>, worker: &WorkerId) {
         sched.revoke(worker);
         self.agreed.remove(worker);
+        self.passed.remove(worker);
         self.votes.retain(|_, votes| {
             votes.retain(|(w, _)| w != worker);
             !votes.is_empty()
@@ -194,6 +226,152 @@ impl Referee {
     /// a worker it does not know).
     pub fn agreed(&self, worker: &WorkerId) -> Option<u32> {
         self.agreed.get(worker).copied()
+    }
+
+    /// Checks of `worker`'s results passed since it was trusted (`None`: it
+    /// is not trusted, or not known).
+    pub fn checks_passed(&self, worker: &WorkerId) -> Option<u32> {
+        self.passed.get(worker).copied()
+    }
+
+    /// `worker` is the operator's own (it joined with the operator's
+    /// token, or the operator trusts every worker at join): its results are
+    /// spot-checked at the flat rate, never audited, as in the releases
+    /// before the audit.
+    pub fn check_at_flat_rate(&mut self, worker: &WorkerId) {
+        self.flat.insert(worker.clone());
+    }
+
+    /// Whether `worker`'s results are audited once its word counts (not the
+    /// operator's own; a local worker's are never checked at all).
+    pub fn audited(&self, worker: &WorkerId) -> bool {
+        !self.verification.audit.is_off() && !self.flat.contains(worker)
+    }
+
+    /// Plans `run`'s rest: `to_come` tournament results still to be counted
+    /// (its current generation's outstanding games and every later
+    /// generation's). What was counted of it stays.
+    pub fn plan_run(&mut self, run: RunId, to_come: u64) {
+        self.runs
+            .entry(run)
+            .or_insert_with(|| RunRecord::planned(to_come))
+            .plan(to_come);
+    }
+
+    /// Forgets what it counted of `run` and what its audit waited for (it
+    /// finished, failed, was deleted, or is read again after a rollback).
+    pub fn forget_run(&mut self, run: RunId) {
+        self.runs.remove(&run);
+        self.audits.remove(&run);
+    }
+
+    /// The rate at which `worker`'s result in `run` is checked as it
+    /// counts: the spot-check rate, or the audit's rate for the count the
+    /// worker is projected to reach in the run if that is higher.
+    pub fn check_rate(&self, worker: &WorkerId, run: RunId) -> f64 {
+        let flat = self.verification.spot_check;
+        if !self.audited(worker) {
+            return flat;
+        }
+        let m = self
+            .runs
+            .get(&run)
+            .map_or(1, |r| r.projected(worker).max(1));
+        flat.max(self.verification.audit.rate(m))
+    }
+
+    /// The results of `results` (a run's results that count on one worker's
+    /// word alone, with that worker) that the run's audit must have checked
+    /// and that no check in play covers: each whose draw falls below the
+    /// audit's rate for its worker's count of them in the run. By index.
+    /// The operator's own workers' results are not audited.
+    pub fn audit_picks(&self, results: &[(GameId, WorkerId)]) -> Vec<usize> {
+        let audit = self.verification.audit;
+        let mut counts: HashMap<&WorkerId, u64> = HashMap::new();
+        for (_, w) in results {
+            if self.audited(w) {
+                *counts.entry(w).or_default() += 1;
+            }
+        }
+        let rates: HashMap<&WorkerId, f64> = counts
+            .into_iter()
+            .map(|(w, m)| (w, audit.rate(m)))
+            .collect();
+        results
+            .iter()
+            .enumerate()
+            .filter(|(_, (game, w))| {
+                !self.checks.contains_key(game)
+                    && rates
+                        .get(w)
+                        .is_some_and(|rate| check_draw(self.seed, *game, w) < *rate)
+            })
+            .map(|(i, _)| i)
+            .collect()
+    }
+
+    /// Starts `run`'s audit: queues `checks` (each a game whose result from
+    /// a worker counts, with that result and the game to play again: the
+    /// [`Referee::audit_picks`] of its results) and waits for them and for
+    /// every check in play of an audited worker's result in the run. `true` if there is nothing
+    /// to wait for (the audit is decided now, and no [`Effect::Audited`]
+    /// follows); else [`Effect::Audited`] says when it is.
+    pub fn start_audit<G: Clone>(
+        &mut self,
+        sched: &mut Scheduler<G>,
+        run: RunId,
+        checks: Vec<(GameId, WorkerId, Outcome, G)>,
+    ) -> bool {
+        // The checks in play of results of audited workers (the operator's
+        // own workers' spot checks never held a run back, and do not now).
+        let mut waiting: HashSet<GameId> = sched
+            .checks_of(run)
+            .into_iter()
+            .filter(|g| {
+                self.checks
+                    .get(g)
+                    .and_then(|c| c.first())
+                    .is_some_and(|(w, _)| self.audited(w))
+            })
+            .collect();
+        for (game, worker, outcome, play) in checks {
+            if self.checks.contains_key(&game) || !sched.queue_check(run, game, play, &worker, &[])
+            {
+                continue;
+            }
+            self.checks.insert(game, vec![(worker, outcome)]);
+            self.tally.audit_checks += 1;
+            waiting.insert(game);
+        }
+        if waiting.is_empty() {
+            self.tally.audits += 1;
+            self.audits.remove(&run);
+            return true;
+        }
+        self.audits.insert(run, waiting);
+        false
+    }
+
+    /// Whether `run`'s audit waits for checks.
+    pub fn auditing(&self, run: RunId) -> bool {
+        self.audits.contains_key(&run)
+    }
+
+    /// A check of `game` is decided, or gone: an audit that waited for it
+    /// alone is decided.
+    fn check_decided(&mut self, game: GameId) {
+        let mut done = None;
+        for (run, waiting) in &mut self.audits {
+            if waiting.remove(&game) && waiting.is_empty() {
+                done = Some(*run);
+                break;
+            }
+        }
+        if let Some(run) = done {
+            self.audits.remove(&run);
+            self.tally.audits += 1;
+            self.effects.push(Effect::Audited { run });
+        }
     }
 
     /// Workers it keeps a count of (joined and not forgotten).
@@ -225,6 +403,7 @@ impl Referee {
     pub fn forget(&mut self, game: GameId) {
         self.checks.remove(&game);
         self.votes.remove(&game);
+        self.check_decided(game);
     }
 
     /// Judges `worker`'s result `outcome` for `game` (a game of `kind`
@@ -262,7 +441,13 @@ impl Referee {
             if verified {
                 self.tally.verified += 1;
                 self.effects.push(Effect::Verified { game });
+                if let Some((checked, _)) = check.first() {
+                    if let Some(passed) = self.passed.get_mut(checked) {
+                        *passed += 1;
+                    }
+                }
             }
+            self.check_decided(game);
             return match self.quarantined.get(worker) {
                 Some(reason) => Judgement::Rejected(reason.clone()),
                 None => Judgement::Duplicate,
@@ -316,12 +501,6 @@ impl Referee {
             verified = true;
             self.tally.verified += 1;
         }
-        // A trusted worker's result counts at once; a few are checked by
-        // another worker all the same.
-        let check = rank == Rank::Trusted
-            && kind.is_tournament()
-            && !verified
-            && spot_checked(self.seed, game, worker, self.verification.spot_check);
         // Whoever else holds a copy is told it need not finish it. A
         // worker quarantined by its own vote holds the game no more: the
         // result that was agreed on settles it on the word of whoever gave
@@ -335,6 +514,27 @@ impl Referee {
         let Some(settled) = sched.accept(holder, game, now) else {
             return Judgement::Duplicate;
         };
+        // A trusted worker's result counts at once; some are checked by
+        // another worker all the same, at a rate that falls as its record
+        // in the run grows (the audit), never below the spot-check rate.
+        let alone = rank == Rank::Trusted && kind.is_tournament() && !verified;
+        if kind.is_tournament() {
+            let audited = alone && self.audited(worker);
+            if let Some(record) = self.runs.get_mut(&settled.run) {
+                record.count(audited.then_some(worker));
+            } else {
+                let mut record = RunRecord::default();
+                record.count(audited.then_some(worker));
+                self.runs.insert(settled.run, record);
+            }
+        }
+        let check = alone
+            && spot_checked(
+                self.seed,
+                game,
+                worker,
+                self.check_rate(worker, settled.run),
+            );
         if check {
             sched.queue_check(
                 settled.run,
@@ -422,6 +622,7 @@ impl Referee {
         *agreed += 1;
         if sched.rank(worker) == Some(Rank::Untrusted) && *agreed >= self.verification.trust_after {
             sched.set_rank(worker, Rank::Trusted);
+            self.passed.insert(worker.clone(), 0);
             self.effects.push(Effect::Trusted {
                 worker: worker.clone(),
                 agreed: *agreed,
@@ -443,6 +644,7 @@ impl Referee {
         }
         self.tally.quarantined += 1;
         self.agreed.remove(worker);
+        self.passed.remove(worker);
         sched.quarantine(worker);
         for votes in self.votes.values_mut() {
             votes.retain(|(w, _)| w != worker);
@@ -459,6 +661,7 @@ impl Referee {
         for id in moot {
             self.checks.remove(&id);
             sched.forget_game(id);
+            self.check_decided(id);
         }
         for check in self.checks.values_mut() {
             check.retain(|(w, _)| w != worker);
@@ -476,13 +679,22 @@ impl Referee {
 /// worker), below `rate`. Reproducible for a database, unknown to workers,
 /// independent of arrival order.
 pub fn spot_checked(seed: u64, game: GameId, worker: &WorkerId, rate: f64) -> bool {
+    check_draw(seed, game, worker) < rate
+}
+
+/// The uniform draw in [0, 1) that decides whether `worker`'s result for
+/// `game` is checked: checked at any rate above it. One draw a result, so a
+/// result checked as it counted is among those an audit's higher rate
+/// checks, and the draws of a worker's results are independent of each
+/// other and of anything the worker sees.
+pub fn check_draw(seed: u64, game: GameId, worker: &WorkerId) -> f64 {
     // One SplitMix64 step: `derive_seed(z, 0)` is the finaliser of z + γ.
     let mix = |z: u64| arena::derive_seed(z, 0);
     let mut h = mix(seed ^ mix(game.get() as u64));
     for b in worker.as_str().bytes() {
         h = mix(h ^ u64::from(b));
     }
-    ((h >> 11) as f64 / (1u64 << 53) as f64) < rate
+    (h >> 11) as f64 / (1u64 << 53) as f64
 }
 
 /// A run sent back to an earlier generation: it had closed `from`
@@ -701,6 +913,7 @@ mod tests {
         let verification = Verification {
             trust_after: 2,
             spot_check: 0.0,
+            audit: Audit::OFF,
         };
         let workers = [("u1", Rank::Untrusted), ("u2", Rank::Untrusted)];
         let (mut r, mut s) = setup(&workers, 2, verification, t0);
@@ -758,6 +971,7 @@ mod tests {
         let verification = Verification {
             trust_after: 10,
             spot_check: 0.0,
+            audit: Audit::OFF,
         };
         let workers = [("gone", Rank::Untrusted), ("u2", Rank::Untrusted)];
         let (mut r, mut s) = setup(&workers, 2, verification, t0);
@@ -789,6 +1003,7 @@ mod tests {
         let verification = Verification {
             trust_after: 10,
             spot_check: 0.0,
+            audit: Audit::OFF,
         };
         let workers = [
             ("revoked", Rank::Untrusted),
@@ -829,6 +1044,7 @@ mod tests {
         let every = Verification {
             trust_after: 0,
             spot_check: 1.0,
+            audit: Audit::OFF,
         };
         let workers = [
             ("liar", Rank::Trusted),
@@ -916,6 +1132,7 @@ mod tests {
         let none = Verification {
             trust_after: 10,
             spot_check: 0.0,
+            audit: Audit::OFF,
         };
         let (mut r, mut s) = setup(&workers, 1, none, t0);
         let game = lease_one(&mut s, "liar", t0);
@@ -976,6 +1193,7 @@ mod tests {
         let every = Verification {
             trust_after: 0,
             spot_check: 1.0,
+            audit: Audit::OFF,
         };
         let (mut r, mut s) = setup(&[("t", Rank::Trusted)], 0, every, t0);
         let game = GameId::new(100);

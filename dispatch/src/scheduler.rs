@@ -506,6 +506,15 @@ impl<G: Clone> Scheduler<G> {
             .count()
     }
 
+    /// The checks of `run`'s results queued or in play.
+    pub fn checks_of(&self, run: RunId) -> Vec<GameId> {
+        self.games
+            .iter()
+            .filter(|(_, e)| e.queue == Queue::Check && e.run == run)
+            .map(|(id, _)| *id)
+            .collect()
+    }
+
     /// Forgets a run that finished, failed or is rolled back; its tournament
     /// games are void (its exhibition games and checks stand).
     pub fn remove_run(&mut self, run: RunId) {

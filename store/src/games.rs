@@ -48,6 +48,17 @@ pub struct GameRow {
     pub result: Option<Outcome>,
 }
 
+/// A tournament result that counts on one worker's word alone
+/// ([`Store::unverified_results`]).
+#[derive(Debug, Clone)]
+pub struct Unverified {
+    pub generation: u32,
+    /// Who gave it.
+    pub worker: WorkerId,
+    /// The game, with its result.
+    pub game: GameRow,
+}
+
 /// A tournament game as `GET /api/games/{id}` shows it: the game, where it
 /// belongs, and who played it when.
 #[derive(Debug, Clone)]
@@ -492,17 +503,19 @@ impl Store {
     }
 
     /// Records a result that disagreed with the one accepted for its game.
+    /// A game that is gone meanwhile (its generation rolled back, its run
+    /// deleted) records nothing: `false`.
     pub async fn record_violation(
         &self,
         game: GameId,
         worker: &WorkerId,
         reported: &Outcome,
         accepted: &Outcome,
-    ) -> Result<()> {
-        sqlx::query(concat!(
-            "INSERT INTO violations (game_id, worker, detail, at) VALUES (?, ?, ?, ",
-            crate::wall::stamp!(),
-            ")"
+    ) -> Result<bool> {
+        let done = sqlx::query(concat!(
+            "INSERT INTO violations (game_id, worker, detail, at) SELECT ?1, ?2, ?3, ",
+            crate::wall::stamp!(4),
+            " WHERE EXISTS (SELECT 1 FROM games WHERE id = ?1)"
         ))
         .bind(game)
         .bind(worker)
@@ -514,7 +527,7 @@ impl Store {
         .bind(self.now_ms())
         .execute(&self.pool)
         .await?;
-        Ok(())
+        Ok(done.rows_affected() == 1)
     }
 
     /// The id the next game stored gets (the coordinator, the only writer,
@@ -564,6 +577,45 @@ impl Store {
             worker: r.worker,
             finished_at: r.finished_at,
         }))
+    }
+
+    /// The results of run `run`'s tournament games that count on one
+    /// worker's word alone (`verified = 0`), of the workers a run's audit
+    /// checks (all but the local workers and the operator's own, as they
+    /// joined; a worker of an earlier release counts as audited), in the
+    /// order of their ids.
+    pub async fn unverified_results(&self, run: RunId) -> Result<Vec<Unverified>> {
+        #[derive(sqlx::FromRow)]
+        struct Record {
+            generation: i64,
+            worker: WorkerId,
+            #[sqlx(flatten)]
+            game: GameRecord,
+        }
+        let rows: Vec<Record> = sqlx::query_as(concat!(
+            "SELECT g.generation, g.worker, g.id, g.slot, g.leg, g.world,
+                    r.hash AS red, n.hash AS green, g.seed, ",
+            outcome_columns!(),
+            " FROM games g JOIN genomes r ON r.id = g.red JOIN genomes n ON n.id = g.green
+             LEFT JOIN workers w ON w.id = g.worker
+             WHERE g.run_id = ? AND g.purpose = ",
+            purpose!(tournament),
+            " AND g.verified = 0 AND g.winner IS NOT NULL AND g.worker IS NOT NULL
+               AND (w.audited IS NULL OR w.audited = 1)
+             ORDER BY g.id"
+        ))
+        .bind(run)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.into_iter()
+            .map(|r| {
+                Ok(Unverified {
+                    generation: int("games.generation", r.generation)?,
+                    worker: r.worker,
+                    game: GameRow::try_from(r.game)?,
+                })
+            })
+            .collect()
     }
 
     /// Marks results as agreed on by two workers.

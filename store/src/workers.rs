@@ -37,18 +37,28 @@ pub struct Discarded {
 }
 
 impl Store {
-    pub async fn upsert_worker(&self, id: &WorkerId, name: &str, threads: u32) -> Result<()> {
+    /// Stores a worker that joined (or, known, that it was seen again);
+    /// `audited`: whether a run's audit checks its results (not a local
+    /// worker's, nor one of the operator's own: docs/RELIABILITY.md §3a).
+    pub async fn upsert_worker(
+        &self,
+        id: &WorkerId,
+        name: &str,
+        threads: u32,
+        audited: bool,
+    ) -> Result<()> {
         sqlx::query(concat!(
-            "INSERT INTO workers (id, name, threads, joined_at, last_seen) VALUES (?1, ?2, ?3, ",
+            "INSERT INTO workers (id, name, threads, joined_at, last_seen, audited) VALUES (?1, ?2, ?3, ",
             stamp!(4),
             ", ",
             stamp!(4),
-            ") ON CONFLICT (id) DO UPDATE SET last_seen = excluded.last_seen"
+            ", ?5) ON CONFLICT (id) DO UPDATE SET last_seen = excluded.last_seen"
         ))
         .bind(id)
         .bind(name)
         .bind(threads)
         .bind(self.now_ms())
+        .bind(audited)
         .execute(&self.pool)
         .await?;
         Ok(())

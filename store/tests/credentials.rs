@@ -72,7 +72,7 @@ async fn trust_needs_a_current_credential_and_goes_with_a_quarantine() {
     assert!(store.identity_trusted("k8s/2").await.unwrap());
     assert!(!store.identity_trusted("k8s-other/1").await.unwrap());
     let w = ids::WorkerId::new("w1-abc");
-    store.upsert_worker(&w, "k8s/2", 1).await.unwrap();
+    store.upsert_worker(&w, "k8s/2", 1, true).await.unwrap();
     store.quarantine_worker(&w, "it lied").await.unwrap();
     assert!(!store.identity_trusted("k8s/2").await.unwrap());
 }

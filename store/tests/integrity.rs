@@ -249,3 +249,36 @@ async fn a_rollback_below_a_forks_generation_fails_the_fork() {
         }
     }
 }
+
+/// A disagreeing duplicate whose game is gone by the time it is recorded
+/// (its generation rolled back, its run deleted) records nothing and is no
+/// error: the violations table refers to games. (A report failed with a
+/// foreign key error when a rollback came between the look-up and the
+/// insert.)
+#[tokio::test]
+async fn a_violation_of_a_game_that_is_gone_records_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("s.db")).await.unwrap();
+    let team = arena::TeamStats {
+        best_distance: 1.0,
+        stuck: false,
+        saturated: false,
+    };
+    let outcome = |winner| arena::Outcome {
+        winner,
+        ticks: 10,
+        red: team,
+        green: team,
+    };
+    let recorded = store
+        .record_violation(
+            ids::GameId::new(12345),
+            &ids::WorkerId::new("w1-abc"),
+            &outcome(arena::Winner::Red),
+            &outcome(arena::Winner::Green),
+        )
+        .await
+        .unwrap();
+    assert!(!recorded);
+    assert_eq!(store.violations().await.unwrap(), 0);
+}

@@ -20,7 +20,7 @@ async fn a_restart_after_the_clock_went_back_writes_no_earlier_time() {
     std::fs::copy(FIXTURE, &db).unwrap();
     let store = Store::open(&db).await.unwrap();
     let worker = WorkerId::new("w-1".to_string());
-    store.upsert_worker(&worker, "w", 1).await.unwrap();
+    store.upsert_worker(&worker, "w", 1, true).await.unwrap();
     let seen = |rows: Vec<store::WorkerRow>| {
         rows.into_iter()
             .find(|w| w.id == worker)
@@ -39,7 +39,7 @@ async fn a_restart_after_the_clock_went_back_writes_no_earlier_time() {
     )
     .await;
     let store = Store::open(&db).await.unwrap();
-    store.upsert_worker(&worker, "w", 1).await.unwrap();
+    store.upsert_worker(&worker, "w", 1, true).await.unwrap();
     let again = seen(store.workers().await.unwrap());
     assert_eq!(again, "2100-01-01T00:00:00.000Z", "after {first}");
     store.close().await;
@@ -63,7 +63,7 @@ async fn the_floor_at_open_is_the_latest_time_of_any_table() {
     .await;
     let store = Store::open(&db).await.unwrap();
     let worker = WorkerId::new("w-2".to_string());
-    store.upsert_worker(&worker, "w", 1).await.unwrap();
+    store.upsert_worker(&worker, "w", 1, true).await.unwrap();
     let seen = store
         .workers()
         .await

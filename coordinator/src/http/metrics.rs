@@ -35,9 +35,11 @@ pub(super) async fn healthz(State(s): State<AppState>) -> Json<Value> {
 /// Every worker that ever joined, with the results accepted from it and how
 /// far its word counts (`trust`: `local`, `untrusted`, `trusted`,
 /// `quarantined`, or null for a worker of an earlier coordinator process),
-/// the credential it joined with (`credential`, null for the shared token)
-/// and how many of its results another worker agreed with (`agreed`, in
-/// this process; null for a worker of an earlier one).
+/// the credential it joined with (`credential`, null for the shared token),
+/// how many of its results another worker agreed with (`agreed`, in this
+/// process; null for a worker of an earlier one) and how many checks of its
+/// results it passed since it was trusted (`checks_passed`, in this process;
+/// null for a worker not trusted in it).
 #[utoipa::path(
     get,
     operation_id = "metrics_workers",
@@ -62,11 +64,12 @@ pub(super) async fn workers(
             (Some(_), _) => Some("quarantined"),
             (None, t) => t,
         };
-        let (credential, agreed) = s.coordinator.standing_of(&w.id);
+        let standing = s.coordinator.standing_of(&w.id);
         let mut v = serde_json::to_value(&w).unwrap_or(Value::Null);
         v["trust"] = json!(trust);
-        v["credential"] = json!(credential);
-        v["agreed"] = json!(agreed);
+        v["credential"] = json!(standing.credential);
+        v["agreed"] = json!(standing.agreed);
+        v["checks_passed"] = json!(standing.checks_passed);
         v
     });
     let mut body = serde_json::to_value(list).unwrap_or(Value::Null);
@@ -106,7 +109,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     ] {
         out.sample("evoctf_results_total", &[("outcome", outcome)], value);
     }
-    let integers: [(&str, &str, u64); 11] = [
+    let integers: [(&str, &str, u64); 13] = [
         (
             "evoctf_results_verified_total",
             "Accepted results another worker agreed with (untrusted workers' results, and checks); counted in evoctf_results_total{outcome=\"accepted\"} as well.",
@@ -116,6 +119,16 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "evoctf_check_plays_total",
             "Games played again to check a result (the cost of verification).",
             tally.check_plays,
+        ),
+        (
+            "evoctf_audits_total",
+            "Runs' audits decided: a run's last generation closes once every check of its results that the audit asks for is decided (docs/RELIABILITY.md §3a).",
+            tally.audits,
+        ),
+        (
+            "evoctf_audit_checks_total",
+            "Checks a run's audit queued beyond those queued as results counted (counted in evoctf_check_plays_total once played).",
+            tally.audit_checks,
         ),
         (
             "evoctf_workers_quarantined_total",

@@ -160,11 +160,30 @@ impl Coordinator {
         config: &RunConfig,
         generation: u32,
         paused: Option<bool>,
-        current: Generation,
+        mut current: Generation,
     ) -> Result<()> {
         let worlds = config.validate().map_err(|e| {
             EngineError::Broken(format!("run {id}: stored configuration is invalid: {e}"))
         })?;
+        let mut s = self.lock();
+        // A generation read from the store (a restart, a rollback, an
+        // extension) lacks the results accepted since the read and not
+        // stored yet: they count, and their games are not played again
+        // (their checks in play check them). Any other check of a game
+        // that is to be played again is of a result that is gone.
+        for game in &mut current.games {
+            if game.result.is_none() {
+                if let Some((_, accepted)) = s.unstored.get(&game.id) {
+                    if accepted.kind.is_tournament() {
+                        game.result = Some(accepted.outcome);
+                    }
+                }
+            }
+            if game.result.is_none() && s.sched.queued(game.id) {
+                s.sched.forget_game(game.id);
+                s.referee.forget(game.id);
+            }
+        }
         let mut entries = Vec::new();
         // Shared by every game of the generation.
         let tournament_game = Arc::new(config.tournament_game());
@@ -202,9 +221,14 @@ impl Coordinator {
             ));
         }
         let held = held_bytes(&current);
-        let mut s = self.lock();
+        // The results still to come in the run, as planned now: the audit
+        // projects each worker's count from its share of them.
+        let to_come = entries.len() as u64
+            + u64::from(config.generations.saturating_sub(generation + 1))
+                * current.planned.len() as u64;
         s.sched.set_engine(id, config.game.engine);
         s.sched.start_generation(id, paused, entries);
+        s.referee.plan_run(id, to_come);
         s.runs.insert(
             id,
             RunState {
@@ -215,6 +239,7 @@ impl Coordinator {
                 started: self.clock.now(),
                 current,
                 held,
+                audit: AuditStage::NotBegun,
             },
         );
         refresh_genomes(&mut s);
@@ -281,6 +306,7 @@ impl Coordinator {
                 );
                 retry = true;
             }
+            let mut audit = Vec::new();
             let ready: Vec<RunId> = {
                 let mut guard = self.lock();
                 let s = &mut *guard;
@@ -305,12 +331,27 @@ impl Coordinator {
                     );
                     self.available.notify_waiters();
                 }
-                let ready = s.sched.generations_in();
+                let mut ready = Vec::new();
+                for id in s.sched.generations_in() {
+                    match start_closing(&mut *s, id) {
+                        Step::Close => ready.push(id),
+                        Step::Audit => audit.push(id),
+                        Step::Wait => {}
+                    }
+                }
                 ready
-                    .into_iter()
-                    .filter(|id| start_closing(&mut *s, *id))
-                    .collect()
             };
+            for id in audit {
+                if let Err(e) = self.audit_run(id).await {
+                    if !self.note_full(&e) {
+                        tracing::error!(run = %id, error = format!("{e:#}"), "cannot begin the run's audit; will retry");
+                    }
+                    if let Some(r) = self.lock().runs.get_mut(&id) {
+                        r.audit = AuditStage::NotBegun;
+                    }
+                    retry = true;
+                }
+            }
             for id in ready {
                 if let Err(e) = self.close_generation(id).await {
                     if self.note_full(&e) {
@@ -427,6 +468,81 @@ impl Coordinator {
             self.lock().quarantine_due.remove(0);
             self.available.notify_waiters();
         }
+    }
+
+    /// Begins run `id`'s audit, now that its last generation's games are
+    /// all in: every result that counts on an audited worker's word alone
+    /// whose draw falls below the audit's rate for that worker's count is
+    /// checked (those not checked already are queued), and the last close
+    /// waits until every check of the run is decided (docs/RELIABILITY.md
+    /// §3a, "The audit"). A check that disagrees quarantines the liar and
+    /// rolls the run back, as any check does.
+    pub(super) async fn audit_run(&self, id: RunId) -> Result<()> {
+        let writing = self.writing.lock().await;
+        // Every result accepted is in the store, where the audit reads them.
+        self.store_in_hand().await?;
+        let results = self
+            .store
+            .unverified_results(id)
+            .await
+            .doing(|| format!("reading the results run {id}'s audit checks"))?;
+        drop(writing);
+        let pairs: Vec<(GameId, WorkerId)> = results
+            .iter()
+            .map(|r| (r.game.id, r.worker.clone()))
+            .collect();
+        let mut s = self.lock();
+        let Some(run) = s.runs.get(&id) else {
+            return Ok(()); // deleted meanwhile
+        };
+        let config = run.config.clone();
+        let tournament_game = Arc::new(config.tournament_game());
+        let picks = s.referee.audit_picks(&pairs);
+        let mut checks = Vec::with_capacity(picks.len());
+        for i in picks {
+            let r = &results[i];
+            let (Some(outcome), Some(world)) = (r.game.result, config.world_spec(r.game.world))
+            else {
+                continue;
+            };
+            let game = Game {
+                assignment: Assignment {
+                    id: r.game.id,
+                    world: Arc::new(world.clone()),
+                    game: Arc::clone(&tournament_game),
+                    red: Player::Genome(r.game.red),
+                    green: Player::Genome(r.game.green),
+                    seed: r.game.seed,
+                    replay_of: None,
+                },
+                generation: r.generation,
+                kind: GameKind::Tournament,
+                index: None,
+            };
+            checks.push((r.game.id, r.worker.clone(), outcome, game));
+        }
+        let queued = checks.len();
+        let State {
+            sched,
+            referee,
+            runs,
+            ..
+        } = &mut *s;
+        let decided = referee.start_audit(sched, id, checks);
+        if let Some(r) = runs.get_mut(&id) {
+            r.audit = if decided {
+                AuditStage::Done
+            } else {
+                AuditStage::Waiting
+            };
+        }
+        drop(s);
+        tracing::info!(run = %id, results = results.len(), queued, decided, "run's audit begun: its last generation closes once every check of it is decided");
+        if decided {
+            self.wake.notify_one();
+        }
+        self.available.notify_waiters();
+        Ok(())
     }
 
     /// Closes a generation whose games are all in: fitness, statistics,
@@ -737,13 +853,42 @@ pub(super) fn plan_exhibitions(
 /// Marks run `id`'s generation as being closed if its games are all in
 /// and no close of it is under way; says whether it did (then the caller
 /// closes it).
-pub(super) fn start_closing(s: &mut State, id: RunId) -> bool {
-    let State { sched, runs, .. } = s;
+pub(super) fn start_closing(s: &mut State, id: RunId) -> Step {
+    let State {
+        sched,
+        runs,
+        referee,
+        ..
+    } = s;
     match runs.get_mut(&id) {
         Some(r) if !r.finalizing && sched.generation_in(id) => {
-            r.finalizing = true;
-            true
+            let last = r.generation + 1 >= r.config.generations;
+            if last && r.audit == AuditStage::Waiting && !referee.auditing(id) {
+                r.audit = AuditStage::Done;
+            }
+            match (last, r.audit) {
+                (true, AuditStage::NotBegun) => {
+                    r.audit = AuditStage::Beginning;
+                    Step::Audit
+                }
+                (true, AuditStage::Beginning | AuditStage::Waiting) => Step::Wait,
+                _ => {
+                    r.finalizing = true;
+                    Step::Close
+                }
+            }
         }
-        _ => false,
+        _ => Step::Wait,
     }
+}
+
+/// What the driver does with a run whose generation's games are all in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) enum Step {
+    /// Close the generation.
+    Close,
+    /// Its last generation: audit it first.
+    Audit,
+    /// Nothing yet (its audit waits for checks, or it is closing).
+    Wait,
 }

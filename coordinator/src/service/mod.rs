@@ -213,6 +213,24 @@ struct RunState {
     current: Generation,
     /// The bytes its genomes hold (`held_bytes` of `current`).
     held: u64,
+    /// Where the audit that comes before its last close stands.
+    audit: AuditStage,
+}
+
+/// Where a run's audit stands (docs/RELIABILITY.md §3a, "The audit"): its
+/// last generation closes once every worker whose results it rests on has
+/// been checked as the audit's rule says.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum AuditStage {
+    /// Not begun (the run is not in its last generation, or its games are
+    /// not all in yet).
+    NotBegun,
+    /// Being begun: its results are read and its checks queued.
+    Beginning,
+    /// Checks queued; the referee says when they are decided.
+    Waiting,
+    /// Decided: the last generation may close.
+    Done,
 }
 
 /// Most genome ids remembered as sent to one worker (a worker's cache is
@@ -326,6 +344,20 @@ pub struct Lease {
     pub genomes: Vec<(GenomeId, Arc<neural::Genome>)>,
     /// Games of this worker's earlier leases it need not play any more.
     pub cancelled: Vec<GameId>,
+}
+
+/// What this process knows of a worker beside its stored row
+/// ([`Coordinator::standing_of`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Standing {
+    /// The credential it joined with (`None`: the shared token, or none).
+    pub credential: Option<String>,
+    /// How many of its results another worker agreed with (`None`: a
+    /// worker of an earlier process, or one forgotten).
+    pub agreed: Option<u32>,
+    /// Checks its results passed since it was trusted (`None`: not trusted
+    /// in this process).
+    pub checks_passed: Option<u32>,
 }
 
 /// A result as a worker reported it, in the engine's terms (`grpc`
@@ -983,9 +1015,11 @@ impl Coordinator {
         for (i, &id) in due.iter().enumerate() {
             let again = async {
                 self.reload(id).await?;
-                let complete = generations::start_closing(&mut self.lock(), id);
-                if complete {
-                    self.close_generation(id).await?;
+                let step = generations::start_closing(&mut self.lock(), id);
+                match step {
+                    generations::Step::Close => self.close_generation(id).await?,
+                    generations::Step::Audit => self.audit_run(id).await?,
+                    generations::Step::Wait => {}
                 }
                 Ok::<(), EngineError>(())
             };
@@ -1042,21 +1076,19 @@ impl Coordinator {
         self.lock().referee.quarantined(worker).map(str::to_string)
     }
 
+    /// What this process knows of `worker` beside its stored row.
+    pub fn standing_of(&self, worker: &WorkerId) -> Standing {
+        let s = self.lock();
+        Standing {
+            credential: s.identities.get(worker).map(|j| j.credential.clone()),
+            agreed: s.referee.agreed(worker),
+            checks_passed: s.referee.checks_passed(worker),
+        }
+    }
+
     /// How far `worker`'s word counts now: `local`, `trusted`,
     /// `untrusted` or `quarantined` (`None`: not seen since this
     /// coordinator started).
-    /// What this process knows of `worker` beside its stored row: the
-    /// credential it joined with (`None`: the shared token, or none), and
-    /// how many of its results another worker agreed with (`None`: a
-    /// worker of an earlier process, or one forgotten).
-    pub fn standing_of(&self, worker: &WorkerId) -> (Option<String>, Option<u32>) {
-        let s = self.lock();
-        (
-            s.identities.get(worker).map(|j| j.credential.clone()),
-            s.referee.agreed(worker),
-        )
-    }
-
     pub fn trust_of(&self, worker: &WorkerId) -> Option<&'static str> {
         let s = self.lock();
         if s.referee.quarantined(worker).is_some() {
@@ -1240,6 +1272,7 @@ impl Coordinator {
 fn forget_run(s: &mut State, id: RunId) -> Option<RunState> {
     let run = s.runs.remove(&id);
     s.sched.remove_run(id);
+    s.referee.forget_run(id);
     refresh_genomes(s);
     run
 }

@@ -205,16 +205,25 @@ impl Coordinator {
     }
 
     /// A worker joins: it gets an id and `rank`, and is stored under `name`.
+    /// `operator`: it is the operator's own machine (it holds the
+    /// operator's token, or the operator trusts every worker at join),
+    /// whose results are spot-checked at the flat rate and never audited
+    /// (docs/RELIABILITY.md §3a).
     pub async fn join(
         &self,
         name: &str,
         threads: u32,
         rank: Rank,
         engines: neural::EngineSet,
+        operator: bool,
     ) -> Result<WorkerId> {
         let id = self.register_worker_with(threads, rank, engines);
+        if operator {
+            self.lock().referee.check_at_flat_rate(&id);
+        }
+        let audited = rank != Rank::Local && !operator;
         self.store
-            .upsert_worker(&id, name, threads)
+            .upsert_worker(&id, name, threads, audited)
             .await
             .doing(|| format!("storing worker {id} ({name:?})"))?;
         // Heard from when its join is answered, however long the store took.

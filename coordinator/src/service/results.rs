@@ -78,6 +78,7 @@ impl Coordinator {
         let quarantined;
         let verified_later;
         let trusted;
+        let audited;
         let seq = {
             let mut guard = self.lock();
             let s = &mut *guard;
@@ -202,7 +203,7 @@ impl Coordinator {
             if buffered > 0 {
                 s.accepted_seq = seq;
             }
-            (verified_later, trusted) = apply_effects(s);
+            (verified_later, trusted, audited) = apply_effects(s);
             quarantined = s.quarantine_due.len() > quarantines;
             // A check queued, a vote's game back in its queue.
             moved |= s.sched.queued_total() != queued;
@@ -228,7 +229,7 @@ impl Coordinator {
                 .games_accepted
                 .fetch_add(accepted, Ordering::Relaxed);
         }
-        if !finished_runs.is_empty() {
+        if !finished_runs.is_empty() || audited {
             self.wake.notify_one();
         }
         if moved || quarantined {
@@ -430,9 +431,10 @@ impl Coordinator {
 /// said; a check that agreed marks its result verified, in memory if it is
 /// not stored yet. Returns the stored results to mark verified, and the
 /// identities (of workers with a credential) that earned trust, to keep.
-fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>) {
+fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>, bool) {
     let mut verified_later = Vec::new();
     let mut trusted = Vec::new();
+    let mut audited = false;
     for effect in s.referee.take_effects() {
         match effect {
             Effect::Verified { game } => match s.unstored.get_mut(&game) {
@@ -456,6 +458,15 @@ fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>) {
                 game = game.get(),
                 "a check disagrees with an accepted result; another worker plays the game"
             ),
+            Effect::Audited { run } => {
+                tracing::info!(run = %run, "run's audit decided: its last generation closes");
+                if let Some(r) = s.runs.get_mut(&run) {
+                    if r.audit == AuditStage::Waiting {
+                        r.audit = AuditStage::Done;
+                        audited = true;
+                    }
+                }
+            }
             Effect::Alone { game, worker } => tracing::warn!(
                 game = game.get(),
                 worker = %worker,
@@ -463,7 +474,7 @@ fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>) {
             ),
         }
     }
-    (verified_later, trusted)
+    (verified_later, trusted, audited)
 }
 
 #[cfg(test)]
@@ -512,7 +523,7 @@ mod tests {
         .unwrap();
         c.create_run(config).await.unwrap();
         let worker = c
-            .join("w", 1, Rank::Local, neural::EngineSet::ALL)
+            .join("w", 1, Rank::Local, neural::EngineSet::ALL, false)
             .await
             .unwrap();
         let game = c.lease(&worker, 1).unwrap().games[0].id;
@@ -561,7 +572,7 @@ mod tests {
         .unwrap();
         c.create_run(config).await.unwrap();
         let a = c
-            .join("a", 1, Rank::Local, neural::EngineSet::ALL)
+            .join("a", 1, Rank::Local, neural::EngineSet::ALL, false)
             .await
             .unwrap();
         let mut games = Vec::new();
@@ -569,7 +580,7 @@ mod tests {
             games.extend(lease.games.iter().map(|g| g.id));
         }
         let b = c
-            .join("b", 1, Rank::Local, neural::EngineSet::ALL)
+            .join("b", 1, Rank::Local, neural::EngineSet::ALL, false)
             .await
             .unwrap();
         assert_eq!(games.len(), 4000, "P = 1000, four games each");
@@ -616,7 +627,7 @@ mod tests {
         // Nothing to lease: the poll waits.
         c.set_paused(run, true).await.unwrap();
         let w = c
-            .join("w", 1, Rank::Local, neural::EngineSet::ALL)
+            .join("w", 1, Rank::Local, neural::EngineSet::ALL, false)
             .await
             .unwrap();
         let polls: Vec<_> = (0..3)
