@@ -19,13 +19,17 @@
 //!   error type both speak, with its HTTP status and gRPC code.
 //! * [`memory`] — the memory limit (a cgroup's, or the operator's) and
 //!   what it leaves for the genomes of the runs.
+//! * [`serve`] — the whole service as one call on listeners it is given;
+//!   [`cli`] — the command line that makes its configuration.
 
+pub mod cli;
 pub mod error;
 pub mod game;
 pub mod grpc;
 pub mod http;
 pub mod memory;
 pub use dispatch::{referee, scheduler};
+pub mod serve;
 pub mod service;
 pub use ::store;
 pub mod token;

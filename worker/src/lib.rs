@@ -5,4 +5,3 @@
 pub mod client;
 pub mod games;
 pub mod metrics;
-pub mod shell;

@@ -27,7 +27,7 @@ struct Cli {
     #[arg(long, env = "EVOCTF_THREADS", value_name = "N")]
     threads: Option<usize>,
     #[command(flatten)]
-    token: worker::shell::TokenArg,
+    token: shell::TokenArg,
     /// Name shown in the coordinator's logs (default: the host name).
     #[arg(long, value_name = "NAME")]
     name: Option<String>,
@@ -60,7 +60,7 @@ fn main() -> ExitCode {
 /// The worker service: the gRPC loop of `worker::client` on a tokio runtime.
 fn serve(cli: Cli) -> anyhow::Result<()> {
     use anyhow::Context;
-    worker::shell::init_logging("info");
+    shell::init_logging("info");
     let tls_ca = cli
         .tls_ca
         .as_ref()
@@ -104,7 +104,7 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
             });
         }
         tokio::spawn(async move {
-            worker::shell::shutdown_signal().await;
+            shell::shutdown_signal().await;
             tracing::info!("shutting down after the batch in hand");
             let _ = stop.send(true);
         });

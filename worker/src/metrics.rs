@@ -4,6 +4,7 @@
 //! whether or not anyone reads them (a few atomic additions a game); the
 //! `worker` binary serves them at `--metrics ADDR` (`serve`).
 
+use shell::Histogram;
 use std::fmt::Write;
 use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
 use std::time::Duration;
@@ -37,64 +38,6 @@ pub struct Metrics {
     reconnects: AtomicU64,
     joins: AtomicU64,
     threads: AtomicU64,
-}
-
-/// A Prometheus histogram of durations over fixed bucket bounds
-/// (seconds), kept in atomics; the coordinator's generation durations are
-/// one too.
-#[derive(Debug)]
-pub struct Histogram {
-    bounds: &'static [f64],
-    /// Counts per bucket (not cumulative), then the overflow.
-    buckets: Vec<AtomicU64>,
-    /// The sum of the observations, in nanoseconds.
-    sum_ns: AtomicU64,
-}
-
-impl Histogram {
-    /// A histogram with buckets up to each of `bounds` (ascending), and
-    /// `+Inf`.
-    pub fn new(bounds: &'static [f64]) -> Histogram {
-        Histogram {
-            bounds,
-            buckets: (0..=bounds.len()).map(|_| AtomicU64::new(0)).collect(),
-            sum_ns: AtomicU64::new(0),
-        }
-    }
-
-    pub fn observe(&self, d: Duration) {
-        let s = d.as_secs_f64();
-        let i = self
-            .bounds
-            .iter()
-            .position(|&le| s <= le)
-            .unwrap_or(self.bounds.len());
-        self.buckets[i].fetch_add(1, Relaxed);
-        self.sum_ns
-            .fetch_add(u64::try_from(d.as_nanos()).unwrap_or(u64::MAX), Relaxed);
-    }
-
-    /// Observations so far.
-    pub fn count(&self) -> u64 {
-        self.buckets.iter().map(|b| b.load(Relaxed)).sum()
-    }
-
-    /// The family `name` in the text format: its header, cumulative
-    /// buckets, sum and count.
-    pub fn render(&self, name: &str, help: &str, out: &mut String) {
-        let _ = write!(out, "# HELP {name} {help}\n# TYPE {name} histogram\n");
-        let mut cumulative = 0;
-        for (i, le) in self.bounds.iter().enumerate() {
-            cumulative += self.buckets[i].load(Relaxed);
-            let _ = writeln!(out, "{name}_bucket{{le=\"{le}\"}} {cumulative}");
-        }
-        cumulative += self.buckets[self.bounds.len()].load(Relaxed);
-        let sum = self.sum_ns.load(Relaxed) as f64 / 1e9;
-        let _ = write!(
-            out,
-            "{name}_bucket{{le=\"+Inf\"}} {cumulative}\n{name}_sum {sum}\n{name}_count {cumulative}\n"
-        );
-    }
 }
 
 /// The game-seconds histogram.

@@ -62,11 +62,11 @@ pub const GENERATION_SECONDS_BUCKETS: [f64; 13] = [
 
 /// The generation-duration histogram.
 #[derive(Debug)]
-pub struct GenerationSeconds(pub worker::metrics::Histogram);
+pub struct GenerationSeconds(pub shell::Histogram);
 
 impl Default for GenerationSeconds {
     fn default() -> GenerationSeconds {
-        GenerationSeconds(worker::metrics::Histogram::new(&GENERATION_SECONDS_BUCKETS))
+        GenerationSeconds(shell::Histogram::new(&GENERATION_SECONDS_BUCKETS))
     }
 }
 

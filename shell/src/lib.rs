@@ -1,6 +1,12 @@
-//! What both binaries' shells need, written once: the log set-up, the
-//! shutdown signal and the shared-token argument. (The coordinator runs
-//! local workers through this crate, so it depends on it already.)
+//! What evoctf's binaries (the coordinator and the worker) share around
+//! their cores, written once: the log set-up, the shutdown signal, the
+//! shared-token argument and the Prometheus histogram both expose.
+//!
+//! Nothing here knows of games, runs or the protocol.
+
+mod histogram;
+
+pub use histogram::Histogram;
 
 /// Logs to stderr, filtered by `RUST_LOG` or else `default_filter`; colours
 /// on a terminal, plain text for files and log collectors.
@@ -29,7 +35,11 @@ pub async fn shutdown_signal() {
             return;
         }
     }
-    let _ = tokio::signal::ctrl_c().await;
+    // No signal can be waited for: this process then stops only when it is
+    // killed.
+    if tokio::signal::ctrl_c().await.is_err() {
+        std::future::pending::<()>().await;
+    }
 }
 
 /// The shared token of a deployment, as both binaries take it.
