@@ -59,6 +59,44 @@ fn operator() -> bool {
 
 const OPERATOR_TOKEN: &str = "capacity-bench-operator-token";
 
+/// Pins `pid` (every thread of it, and those it starts later) to `cpus`
+/// (`taskset`'s list), when pinning is on (`EVOCTF_CAPACITY_PIN`, on by
+/// default on a machine of two CPUs or more): the coordinator gets CPU 0,
+/// the load generator the others, so that the load it makes does not set
+/// the coordinator's figure.
+fn pin(pid: u32, cpus: &str) {
+    if !pinning() {
+        return;
+    }
+    let status = std::process::Command::new("taskset")
+        .args(["-a", "-c", "-p", cpus, &pid.to_string()])
+        .stdout(std::process::Stdio::null())
+        .status();
+    assert!(
+        status.is_ok_and(|s| s.success()),
+        "taskset -a -c -p {cpus} {pid} failed (util-linux's taskset; EVOCTF_CAPACITY_PIN=0 runs unpinned)"
+    );
+}
+
+fn pinning() -> bool {
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    match std::env::var("EVOCTF_CAPACITY_PIN").as_deref() {
+        Ok("0") => false,
+        Ok(_) => true,
+        Err(_) => cpus >= 2,
+    }
+}
+
+/// The load generator's CPUs when pinned: all but CPU 0.
+fn load_cpus() -> String {
+    let cpus = std::thread::available_parallelism().map_or(2, |n| n.get());
+    if cpus <= 2 {
+        "1".into()
+    } else {
+        format!("1-{}", cpus - 1)
+    }
+}
+
 fn population() -> usize {
     env_or("EVOCTF_CAPACITY_POPULATION", 1000_usize)
 }
@@ -124,11 +162,46 @@ fn record(dir: &std::path::Path) -> HashMap<Key, serde_json::Value> {
     recorded
 }
 
-/// A recorded result as a worker reports it.
-fn wire(game_id: i64, result: &serde_json::Value) -> v1::GameResult {
-    let outcome: arena::Outcome =
-        serde_json::from_value(result.clone()).expect("a recorded outcome");
-    v1::GameResult::from_outcome(game_id, &outcome, Vec::new())
+/// A player as the load generator keys it: a genome's digest, or `None`
+/// for the knowledge-based controller.
+type Player = Option<[u8; 32]>;
+
+/// The recording, decoded once: each game's result as a worker reports it
+/// (its game id set per lease), keyed by digests (what protocol 4 sends;
+/// protocol 3's hex ids are parsed into them without allocating).
+type Prepared = HashMap<(Player, Player, u64), v1::GameResult>;
+
+fn prepare(recorded: &HashMap<Key, serde_json::Value>) -> Prepared {
+    let player = |id: &str| ids::GenomeId::parse(id).map(|g| *g.as_bytes());
+    recorded
+        .iter()
+        .map(|((red, green, seed), result)| {
+            let outcome: arena::Outcome =
+                serde_json::from_value(result.clone()).expect("a recorded outcome");
+            (
+                (player(red), player(green), *seed),
+                v1::GameResult::from_outcome(0, &outcome, Vec::new()),
+            )
+        })
+        .collect()
+}
+
+/// The recorded result of a game, as a worker reports it.
+fn answer(
+    prepared: &Prepared,
+    counters: &Counters,
+    game_id: i64,
+    red: Player,
+    green: Player,
+    seed: u64,
+) -> Option<v1::GameResult> {
+    let Some(found) = prepared.get(&(red, green, seed)) else {
+        counters.unknown.fetch_add(1, Ordering::Relaxed);
+        return None;
+    };
+    let mut result = found.clone();
+    result.game_id = game_id;
+    Some(result)
 }
 
 #[derive(Default)]
@@ -143,17 +216,25 @@ struct Counters {
 /// `RESULT_FLUSH` (25 ms) later, and the worker leases and plays on.
 const IN_FLIGHT: usize = 8;
 
-/// One simulated worker: leases until `done`, answering every game from
-/// the recording, with up to [`IN_FLIGHT`] reports travelling; returns
-/// how long each report took to be answered.
-async fn simulated_worker(
-    n: usize,
-    grpc: String,
-    batch: u32,
-    recorded: Arc<HashMap<Key, serde_json::Value>>,
-    counters: Arc<Counters>,
-    done: Arc<AtomicBool>,
-) -> Vec<Duration> {
+/// The operator's token on every call, if the workers join with it.
+#[derive(Clone)]
+struct Auth(Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>>);
+
+impl tonic::service::Interceptor for Auth {
+    fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        if let Some(b) = &self.0 {
+            req.metadata_mut().insert("authorization", b.clone());
+        }
+        Ok(req)
+    }
+}
+
+type Client = proto::SchedulerClient<
+    tonic::service::interceptor::InterceptedService<tonic::transport::Channel, Auth>,
+>;
+
+/// A simulated worker's client (with the operator's token, if asked).
+async fn connect(n: usize, grpc: &str) -> Client {
     let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
     let bearer: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>> =
         operator().then(|| {
@@ -161,34 +242,40 @@ async fn simulated_worker(
                 .parse()
                 .expect("a header")
         });
-    let mut client = loop {
-        let endpoint = tonic::transport::Endpoint::from_shared(grpc.clone()).expect("a URL");
+    loop {
+        let endpoint = tonic::transport::Endpoint::from_shared(grpc.to_string()).expect("a URL");
         match endpoint.connect().await {
             Ok(channel) => {
-                let bearer = bearer.clone();
-                break proto::SchedulerClient::with_interceptor(
-                    channel,
-                    move |mut req: tonic::Request<()>| {
-                        if let Some(b) = &bearer {
-                            req.metadata_mut().insert("authorization", b.clone());
-                        }
-                        Ok(req)
-                    },
-                )
-                .max_decoding_message_size(64 * 1024 * 1024);
+                return proto::SchedulerClient::with_interceptor(channel, Auth(bearer))
+                    .max_decoding_message_size(64 * 1024 * 1024);
             }
             Err(e) if tokio::time::Instant::now() >= deadline => {
                 panic!("simulated worker {n} cannot reach {grpc} in 60 s: {e}")
             }
             Err(_) => tokio::time::sleep(Duration::from_millis(50)).await,
         }
-    };
+    }
+}
+
+/// One simulated worker on protocol 3 (the unary calls): leases until
+/// `done`, answering every game from the recording, with up to
+/// [`IN_FLIGHT`] reports travelling; returns how long each report took to
+/// be answered.
+async fn simulated_worker(
+    n: usize,
+    grpc: String,
+    batch: u32,
+    recorded: Arc<Prepared>,
+    counters: Arc<Counters>,
+    done: Arc<AtomicBool>,
+) -> Vec<Duration> {
+    let mut client = connect(n, &grpc).await;
     let joined = client
         .join(v1::JoinRequest {
             name: format!("simulated-{n}"),
             threads: 1,
             version: proto::RELEASE.into(),
-            protocol: proto::PROTOCOL,
+            protocol: 3,
             engines: vec![1, 2],
         })
         .await
@@ -217,15 +304,19 @@ async fn simulated_worker(
             .await;
             continue;
         }
+        let player = |id: &str| ids::GenomeId::parse(id).map(|g| *g.as_bytes());
         let results: Vec<v1::GameResult> = lease
             .games
             .iter()
             .filter_map(|g| {
-                let found = recorded.get(&(g.red.clone(), g.green.clone(), g.seed));
-                if found.is_none() {
-                    counters.unknown.fetch_add(1, Ordering::Relaxed);
-                }
-                found.map(|r| wire(g.game_id, r))
+                answer(
+                    &recorded,
+                    &counters,
+                    g.game_id,
+                    player(&g.red),
+                    player(&g.green),
+                    g.seed,
+                )
             })
             .collect();
         let mut c = client.clone();
@@ -254,6 +345,116 @@ async fn simulated_worker(
     latencies
 }
 
+/// One simulated worker on protocol 4 (one stream), as this release's
+/// worker speaks it (worker/src/stream.rs): it joins granting `batch`
+/// credit, answers each pushed batch of games from the recording at once
+/// as one batch of results that grants the credit back, keeps at most
+/// [`IN_FLIGHT`] batches unacknowledged (past that it holds the credit
+/// back until acknowledgements come), until `done`; returns how long each
+/// batch waited for its acknowledgement.
+async fn stream_worker(
+    n: usize,
+    grpc: String,
+    batch: u32,
+    recorded: Arc<Prepared>,
+    counters: Arc<Counters>,
+    done: Arc<AtomicBool>,
+) -> Vec<Duration> {
+    use proto::session::Digest;
+    use v1::coordinator_message::Body as From;
+    use v1::worker_message::Body as To;
+    let mut client = connect(n, &grpc).await;
+    let (tx, rx) = tokio::sync::mpsc::channel::<v1::WorkerMessage>(IN_FLIGHT + 2);
+    let send = |body| v1::WorkerMessage { body: Some(body) };
+    tx.send(send(To::Join(v1::SessionJoin {
+        name: format!("simulated-{n}"),
+        threads: 1,
+        version: proto::RELEASE.into(),
+        protocol: 4,
+        engines: vec![1, 2],
+        // A recording's genomes are not played: the cache is never full.
+        cache_genomes: 4096,
+        cache_bytes: 1 << 30,
+        credit: batch,
+    })))
+    .await
+    .expect("the join goes out");
+    let mut inbound = client
+        .session(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+        .expect("session")
+        .into_inner();
+    let mut latencies = Vec::new();
+    let mut unacked: std::collections::VecDeque<Instant> = std::collections::VecDeque::new();
+    let mut number = 0;
+    let mut owed = 0;
+    let player = |d: &[u8]| -> Player { <Digest>::try_from(d).ok() };
+    while !done.load(Ordering::Relaxed) {
+        let message =
+            match tokio::time::timeout(Duration::from_millis(100), inbound.message()).await {
+                Err(_) => continue,
+                Ok(Ok(Some(m))) => m.body.expect("a message with a body"),
+                Ok(Ok(None)) => break,
+                Ok(Err(status)) => panic!("simulated worker {n}'s stream: {status}"),
+            };
+        match message {
+            From::Games(games) => {
+                counters.leases.fetch_add(1, Ordering::Relaxed);
+                let results: Vec<v1::GameResult> = games
+                    .games
+                    .iter()
+                    .filter_map(|g| {
+                        answer(
+                            &recorded,
+                            &counters,
+                            g.id,
+                            player(&g.red),
+                            player(&g.green),
+                            g.seed,
+                        )
+                    })
+                    .collect();
+                owed += games.games.len() as u32;
+                number += 1;
+                let credit = if unacked.len() < IN_FLIGHT {
+                    std::mem::take(&mut owed)
+                } else {
+                    0
+                };
+                unacked.push_back(Instant::now());
+                let sent = tx
+                    .send(send(To::Results(v1::ResultBatch {
+                        batch: number,
+                        results,
+                        credit,
+                    })))
+                    .await;
+                if sent.is_err() {
+                    break;
+                }
+            }
+            From::Ack(ack) => {
+                if let Some(at) = unacked.pop_front() {
+                    latencies.push(at.elapsed());
+                }
+                counters
+                    .results
+                    .fetch_add(u64::from(ack.committed + ack.held), Ordering::Relaxed);
+                if owed > 0 && unacked.len() < IN_FLIGHT {
+                    let credit = std::mem::take(&mut owed);
+                    if tx.send(send(To::Credit(credit))).await.is_err() {
+                        break;
+                    }
+                }
+            }
+            // The games need no setup, genome or cancellation to be
+            // answered from the recording.
+            From::Joined(_) | From::Setup(_) | From::Genome(_) | From::Cancel(_) => {}
+        }
+    }
+    latencies
+}
+
 struct Measured {
     workers: usize,
     results_per_second: f64,
@@ -263,6 +464,8 @@ struct Measured {
     cpu_ms_per_result: f64,
     /// The part of it spent closing generations (wall time of the closes).
     close_ms_per_result: f64,
+    /// The load generator's CPU time a result (this process's).
+    load_ms_per_result: f64,
     /// The coordinator's resident memory at the end.
     rss_mb: f64,
     /// Games played again to check a result, as a share of tournament
@@ -271,16 +474,60 @@ struct Measured {
     unknown: u64,
 }
 
+/// A coordinator to measure and the protocol its simulated workers speak:
+/// this tree's binary on protocol 4 or 3 (`EVOCTF_CAPACITY_PROTOCOLS`,
+/// default `4,3`: both lines in one run, of one recording), or another
+/// tree's binary (`EVOCTF_CAPACITY_BASELINE`, on protocol 3: an A/B in one
+/// run).
+#[derive(Debug, Clone)]
+struct Variant {
+    name: String,
+    binary: String,
+    protocol: u32,
+}
+
+fn variants() -> Vec<Variant> {
+    let mut out: Vec<Variant> = std::env::var("EVOCTF_CAPACITY_PROTOCOLS")
+        .unwrap_or_else(|_| "4,3".into())
+        .split(',')
+        .map(|p| {
+            let protocol = p.trim().parse().expect("EVOCTF_CAPACITY_PROTOCOLS: 3 or 4");
+            assert!(
+                matches!(protocol, 3 | 4),
+                "EVOCTF_CAPACITY_PROTOCOLS: 3 or 4"
+            );
+            Variant {
+                name: format!("proto-{protocol}"),
+                binary: "coordinator".into(),
+                protocol,
+            }
+        })
+        .collect();
+    if let Ok(path) = std::env::var("EVOCTF_CAPACITY_BASELINE") {
+        out.insert(
+            0,
+            Variant {
+                name: "baseline".into(),
+                binary: path,
+                protocol: 3,
+            },
+        );
+    }
+    out
+}
+
 fn load(
     dir: &std::path::Path,
     workers: usize,
     batch: u32,
-    recorded: &Arc<HashMap<Key, serde_json::Value>>,
+    recorded: &Arc<Prepared>,
     trusted: bool,
+    variant: &Variant,
 ) -> Measured {
     let name = format!(
-        "load-{workers}-{}",
-        if trusted { "trusted" } else { "untrusted" }
+        "load-{workers}-{}-{}",
+        if trusted { "trusted" } else { "untrusted" },
+        variant.name
     );
     let config = dir.join(format!("{name}.toml"));
     std::fs::write(&config, run_config()).expect("write config");
@@ -312,7 +559,13 @@ fn load(
     let synchronous =
         std::env::var("EVOCTF_CAPACITY_SYNCHRONOUS").unwrap_or_else(|_| "normal".into());
     args.extend(["--synchronous", &synchronous]);
-    let coordinator = start_coordinator(&dir.join(format!("{name}.db")), &ports, &args, &log);
+    let coordinator = start_variant(
+        variant,
+        &dir.join(format!("{name}.db")),
+        &ports,
+        &args,
+        &log,
+    );
     let counters = Arc::new(Counters::default());
     let done = Arc::new(AtomicBool::new(false));
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -321,17 +574,21 @@ fn load(
         .build()
         .expect("runtime");
     let started = Instant::now();
+    let load_cpu_before = cpu_seconds(std::process::id());
     let latencies: Vec<Duration> = rt.block_on(async {
         let tasks: Vec<_> = (0..workers)
             .map(|n| {
-                tokio::spawn(simulated_worker(
-                    n,
+                let (grpc, recorded, counters, done) = (
                     ports.grpc_url(),
-                    batch,
                     recorded.clone(),
                     counters.clone(),
                     done.clone(),
-                ))
+                );
+                if variant.protocol == 4 {
+                    tokio::spawn(stream_worker(n, grpc, batch, recorded, counters, done))
+                } else {
+                    tokio::spawn(simulated_worker(n, grpc, batch, recorded, counters, done))
+                }
             })
             .collect();
         let http = ports.http;
@@ -361,6 +618,7 @@ fn load(
     let games_after_first =
         (generations - 1) as f64 * 2.0 * f64::from(opponents()) * population() as f64;
     let cpu = cpu_seconds(coordinator.child.id());
+    let load_cpu = cpu_seconds(std::process::id()) - load_cpu_before;
     let close = metric(ports.http, "evoctf_close_seconds_total");
     let rss_mb = rss_kib(coordinator.child.id()) as f64 / 1024.0;
     let results = counters.results.load(Ordering::Relaxed) as f64;
@@ -382,14 +640,43 @@ fn load(
         report_p99_ms: at(0.99),
         cpu_ms_per_result: cpu * 1000.0 / results.max(1.0),
         close_ms_per_result: close * 1000.0 / results.max(1.0),
+        load_ms_per_result: load_cpu * 1000.0 / results.max(1.0),
         rss_mb,
         checks,
         unknown: counters.unknown.load(Ordering::Relaxed),
     }
 }
 
+/// [`start_coordinator`] of `variant`'s binary.
+fn start_variant(
+    variant: &Variant,
+    db: &std::path::Path,
+    ports: &Ports,
+    extra: &[&str],
+    log: &std::path::Path,
+) -> Proc {
+    let mut args = vec![
+        "--db".to_string(),
+        db.display().to_string(),
+        "--http".into(),
+        format!("127.0.0.1:{}", ports.http),
+        "--grpc".into(),
+        format!("127.0.0.1:{}", ports.grpc),
+    ];
+    args.extend(extra.iter().map(|s| s.to_string()));
+    let p = spawn_with(None, &variant.binary, &args, &[], log);
+    pin(p.child.id(), "0");
+    wait_for(Duration::from_secs(60), || {
+        http_get(ports.http, "/healthz").is_ok()
+    });
+    p
+}
+
 fn main() {
     use_release();
+    // The load generator (this process) on the CPUs the coordinator is not
+    // pinned to; its CPU time is counted apart.
+    pin(std::process::id(), &load_cpus());
     let dir = tempfile::tempdir().expect("temp dir");
     // EVOCTF_CAPACITY_KEEP=1 keeps the databases and logs (for a profile).
     let kept = std::env::var_os("EVOCTF_CAPACITY_KEEP").map(|_| dir.path().to_path_buf());
@@ -419,6 +706,7 @@ fn main() {
         recorded.len(),
         started.elapsed().as_secs_f64()
     );
+    let recorded = Arc::new(prepare(&recorded));
     let workers: Vec<usize> = std::env::var("EVOCTF_CAPACITY_WORKERS")
         .ok()
         .map(|v| v.split(',').filter_map(|w| w.trim().parse().ok()).collect())
@@ -434,32 +722,41 @@ fn main() {
         2 * opponents()
     );
     println!(
-        "workers  trusted  results/s  leases/s  report p50 ms  p99 ms  CPU ms/result  close ms/result  RSS MB  checks"
+        "variant   workers  trusted  results/s  leases/s  report/ack p50 ms  p99 ms  CPU ms/result  close ms/result  load ms/result  RSS MB  checks"
     );
-    for w in workers {
+    let variants = variants();
+    for (i, w) in workers.into_iter().enumerate() {
         for trusted in [true, false] {
             if !trusted && !untrusted {
                 continue;
             }
-            let m = load(dir.path(), w, batch, &recorded, trusted);
-            assert_eq!(m.unknown, 0, "a leased game was not in the recording");
-            println!(
-                "{:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>13.2}  {:>6.2}  {:>13.4}  {:>15.4}  {:>6.1}  {:>5.1} %",
-                m.workers,
-                match (trusted, operator()) {
-                    (_, true) => "token",
-                    (true, false) => "at join",
-                    (false, false) => "no",
-                },
-                m.results_per_second,
-                m.leases_per_second,
-                m.report_p50_ms,
-                m.report_p99_ms,
-                m.cpu_ms_per_result,
-                m.close_ms_per_result,
-                m.rss_mb,
-                100.0 * m.checks,
-            );
+            // The variants one after the other, in an order that turns
+            // with the count, so that none is always measured first.
+            let mut order = variants.clone();
+            order.rotate_left(i % variants.len().max(1));
+            for variant in &order {
+                let m = load(dir.path(), w, batch, &recorded, trusted, variant);
+                assert_eq!(m.unknown, 0, "a leased game was not in the recording");
+                println!(
+                    "{:<8}  {:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>17.2}  {:>6.2}  {:>13.4}  {:>15.4}  {:>14.4}  {:>6.1}  {:>5.1} %",
+                    variant.name,
+                    m.workers,
+                    match (trusted, operator()) {
+                        (_, true) => "token",
+                        (true, false) => "at join",
+                        (false, false) => "no",
+                    },
+                    m.results_per_second,
+                    m.leases_per_second,
+                    m.report_p50_ms,
+                    m.report_p99_ms,
+                    m.cpu_ms_per_result,
+                    m.close_ms_per_result,
+                    m.load_ms_per_result,
+                    m.rss_mb,
+                    100.0 * m.checks,
+                );
+            }
         }
     }
     if let Some(path) = kept {

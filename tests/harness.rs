@@ -34,7 +34,11 @@ pub fn build(release: bool) -> PathBuf {
         "powercut",
     ];
     if release {
-        args.push("--release");
+        // The benches' own profile (it is release's): the binaries and the
+        // bench that starts them share their dependencies' builds, where
+        // `--release` and `cargo bench` would build them over each other
+        // in turn.
+        args.extend(["--profile", "bench"]);
     }
     let status = Command::new(cargo)
         .args(&args)
@@ -55,6 +59,10 @@ pub fn use_release() {
 }
 
 fn binary(name: &str) -> PathBuf {
+    // A path names a binary of another tree (a benchmark's A/B).
+    if name.contains('/') {
+        return PathBuf::from(name);
+    }
     if RELEASE.get().copied().unwrap_or(false) {
         static DIR: OnceLock<PathBuf> = OnceLock::new();
         DIR.get_or_init(|| build(true)).join(name)

@@ -54,6 +54,58 @@ pub struct Told {
     pub refusal: String,
 }
 
+impl Policy {
+    fn seed(self) -> u64 {
+        match self {
+            Policy::Share(_, seed) | Policy::Turncoat { seed, .. } => seed,
+            _ => 0,
+        }
+    }
+}
+
+impl Told {
+    /// Reports `result`, a lie if `policy` says so (tournament games only:
+    /// an exhibition game records a replay or plays the knowledge-based
+    /// controller).
+    fn tell(
+        &mut self,
+        policy: Policy,
+        rng: &mut u64,
+        tournament: bool,
+        result: &mut v1::GameResult,
+    ) {
+        let mut draw = || (splitmix(rng) >> 11) as f64 / (1u64 << 53) as f64;
+        let lie = tournament
+            && match policy {
+                Policy::Always => true,
+                Policy::After(n) => self.reported >= n,
+                Policy::Share(p, _) => draw() <= p,
+                Policy::Turncoat { after, share, .. } => self.reported >= after && draw() <= share,
+                Policy::Never => false,
+            };
+        if lie {
+            result.winner = flip(result.winner);
+            self.lies += 1;
+        }
+        self.reported += 1;
+    }
+
+    /// The coordinator refused the liar (quarantined, revoked, unknown):
+    /// it stops. Whether it did.
+    fn refused(&mut self, status: &tonic::Status) -> bool {
+        let stops = matches!(
+            status.code(),
+            tonic::Code::PermissionDenied | tonic::Code::Unauthenticated | tonic::Code::NotFound
+        );
+        self.quarantined = status.code() == tonic::Code::PermissionDenied;
+        self.refusal = status.message().to_string();
+        if !self.quarantined {
+            eprintln!("a test worker's call failed: {status}");
+        }
+        stops
+    }
+}
+
 /// A false winner that every liar tells alike (so colluders agree).
 fn flip(winner: i32) -> i32 {
     match v1::Winner::try_from(winner) {
@@ -65,25 +117,23 @@ fn flip(winner: i32) -> i32 {
 /// A lying worker: leases, plays, lies as `policy` says, reports, until the
 /// coordinator refuses it or `stop` is set.
 pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) -> Told {
+    liar_on(3, url, name, policy, stop).await
+}
+
+/// [`liar`] speaking `protocol`: 3 (the unary calls, as the worker of the
+/// release before) or 4 (one stream, as this release's worker).
+pub async fn liar_on(
+    protocol: u32,
+    url: String,
+    name: String,
+    policy: Policy,
+    stop: Arc<AtomicBool>,
+) -> Told {
+    if protocol == 4 {
+        return stream_liar(url, name, policy, stop).await;
+    }
     let mut told = Told::default();
-    // The coordinator is up (its /healthz answered); give its gRPC door
-    // a minute, then say why not.
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
-    let channel = loop {
-        match tonic::transport::Endpoint::from_shared(url.clone())
-            .unwrap()
-            .connect()
-            .await
-        {
-            Ok(c) => break c,
-            Err(e) if tokio::time::Instant::now() >= deadline => {
-                panic!("the liar cannot reach the coordinator at {url} in 60 s: {e}")
-            }
-            Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
-        }
-    };
-    let mut client =
-        proto::SchedulerClient::new(channel).max_decoding_message_size(proto::MAX_MESSAGE_BYTES);
+    let mut client = connect(&url).await;
     let id = match client
         .join(v1::JoinRequest {
             name,
@@ -95,7 +145,7 @@ pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBoo
                 1
             },
             version: proto::RELEASE.into(),
-            protocol: proto::PROTOCOL,
+            protocol: 3,
             engines: vec![1, 2],
         })
         .await
@@ -108,25 +158,11 @@ pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBoo
         }
     };
     let mut nets: HashMap<String, Network> = HashMap::new();
-    let mut rng = match policy {
-        Policy::Share(_, seed) | Policy::Turncoat { seed, .. } => seed,
-        _ => 0,
-    };
+    let mut rng = policy.seed();
     // Refused (quarantined, revoked, unknown): it stops. Any other error
     // it takes as a real worker does (which reconnects): it goes on; what
     // it held is played again once its leases run out.
-    let refused = |told: &mut Told, status: tonic::Status| -> bool {
-        let stops = matches!(
-            status.code(),
-            tonic::Code::PermissionDenied | tonic::Code::Unauthenticated | tonic::Code::NotFound
-        );
-        told.quarantined = status.code() == tonic::Code::PermissionDenied;
-        told.refusal = status.message().to_string();
-        if !told.quarantined {
-            eprintln!("a test worker's call failed: {status}");
-        }
-        stops
-    };
+    let refused = |told: &mut Told, status: tonic::Status| told.refused(&status);
     while !stop.load(Ordering::Relaxed) {
         let lease = match client
             .lease(v1::LeaseRequest {
@@ -175,24 +211,7 @@ pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBoo
             // Tournament games only: an exhibition game records a replay
             // or plays the knowledge-based controller.
             let tournament = !spec.record_replay && spec.red != "kb" && spec.green != "kb";
-            let lie = tournament
-                && match policy {
-                    Policy::Always => true,
-                    Policy::After(n) => told.reported >= n,
-                    Policy::Share(p, _) => {
-                        (splitmix(&mut rng) >> 11) as f64 / (1u64 << 53) as f64 <= p
-                    }
-                    Policy::Turncoat { after, share, .. } => {
-                        told.reported >= after
-                            && (splitmix(&mut rng) >> 11) as f64 / (1u64 << 53) as f64 <= share
-                    }
-                    Policy::Never => false,
-                };
-            if lie {
-                result.winner = flip(result.winner);
-                told.lies += 1;
-            }
-            told.reported += 1;
+            told.tell(policy, &mut rng, tournament, &mut result);
             results.push(result);
         }
         if let Err(status) = client
@@ -206,6 +225,155 @@ pub async fn liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBoo
                 break;
             }
             tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+    }
+    told
+}
+
+/// A client of the coordinator at `url`. The coordinator is up (its
+/// /healthz answered); its gRPC door is given a minute, then the test says
+/// why not.
+async fn connect(url: &str) -> proto::SchedulerClient<tonic::transport::Channel> {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+    let channel = loop {
+        match tonic::transport::Endpoint::from_shared(url.to_string())
+            .unwrap()
+            .connect()
+            .await
+        {
+            Ok(c) => break c,
+            Err(e) if tokio::time::Instant::now() >= deadline => {
+                panic!("the liar cannot reach the coordinator at {url} in 60 s: {e}")
+            }
+            Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
+        }
+    };
+    proto::SchedulerClient::new(channel).max_decoding_message_size(proto::MAX_MESSAGE_BYTES)
+}
+
+/// The liar on protocol 4: one stream, as this release's worker speaks it
+/// (worker/src/stream.rs), playing each pushed batch at once and reporting
+/// it as one batch of results with the credit it frees.
+async fn stream_liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) -> Told {
+    use proto::session::{Assembler, Digest};
+    use v1::coordinator_message::Body as From;
+    use v1::worker_message::Body as To;
+    let mut told = Told::default();
+    let mut client = connect(&url).await;
+    let (tx, rx) = tokio::sync::mpsc::channel::<v1::WorkerMessage>(64);
+    let send = |body| v1::WorkerMessage { body: Some(body) };
+    let threads = if matches!(policy, Policy::After(_)) {
+        4
+    } else {
+        1
+    };
+    tx.send(send(To::Join(v1::SessionJoin {
+        name,
+        threads,
+        version: proto::RELEASE.into(),
+        protocol: 4,
+        engines: vec![1, 2],
+        cache_genomes: 1024,
+        cache_bytes: 32 << 20,
+        credit: 2 * threads,
+    })))
+    .await
+    .unwrap();
+    let mut inbound = match client
+        .session(tokio_stream::wrappers::ReceiverStream::new(rx))
+        .await
+    {
+        Ok(r) => r.into_inner(),
+        Err(status) => {
+            told.refused(&status);
+            return told;
+        }
+    };
+    let mut rng = policy.seed();
+    let mut setups: HashMap<u32, (arena::World, arena::GameConfig)> = HashMap::new();
+    let mut nets: HashMap<Digest, Network> = HashMap::new();
+    let mut assembler = Assembler::default();
+    let mut batch = 0;
+    while !stop.load(Ordering::Relaxed) {
+        let message =
+            match tokio::time::timeout(Duration::from_millis(100), inbound.message()).await {
+                Err(_) => continue, // nothing yet: look at `stop` again
+                Ok(Err(status)) => {
+                    // The stream is closed on a refusal; any other error
+                    // ends this test worker's session (what it held is
+                    // re-queued at once).
+                    told.refused(&status);
+                    break;
+                }
+                Ok(Ok(None)) => break,
+                Ok(Ok(Some(m))) => m.body.expect("a message with a body"),
+            };
+        match message {
+            From::Joined(_) | From::Cancel(_) => {} // games are played as they come
+            From::Ack(ack) => {
+                for r in ack.rejected {
+                    eprintln!("a test worker's result was rejected: {}", r.reason);
+                }
+            }
+            From::Setup(setup) => {
+                let (spec, config) = setup.to_domain().unwrap();
+                setups.insert(setup.id, (arena::World::from_spec(&spec).unwrap(), config));
+            }
+            From::Genome(chunk) => {
+                if let Some(done) = assembler.add(chunk).unwrap() {
+                    for gone in &done.evict {
+                        nets.remove(gone);
+                    }
+                    nets.insert(done.digest, Network::new(&done.genome));
+                }
+            }
+            From::Games(games) => {
+                let mut results = Vec::new();
+                for wire in &games.games {
+                    let game = wire.to_domain().unwrap();
+                    let (world, config) = &setups[&game.setup];
+                    let side = |d: &Option<Digest>| match d {
+                        None => arena::Controller::KnowledgeBased,
+                        Some(d) => arena::Controller::Network(&nets[d]),
+                    };
+                    let played = arena::Game::new(
+                        world,
+                        config,
+                        side(&game.red),
+                        side(&game.green),
+                        game.seed,
+                    )
+                    .unwrap();
+                    let mut result = match game.replay_of {
+                        Some(robot) => {
+                            let (outcome, replay) = played.run_with_replay(Some(robot as usize));
+                            v1::GameResult::from_outcome(
+                                game.id,
+                                &outcome,
+                                serde_json::to_vec(&replay).unwrap(),
+                            )
+                        }
+                        None => v1::GameResult::from_outcome(game.id, &played.run(), Vec::new()),
+                    };
+                    let tournament =
+                        game.replay_of.is_none() && game.red.is_some() && game.green.is_some();
+                    told.tell(policy, &mut rng, tournament, &mut result);
+                    results.push(result);
+                }
+                batch += 1;
+                let credit = games.games.len() as u32;
+                if tx
+                    .send(send(To::Results(v1::ResultBatch {
+                        batch,
+                        results,
+                        credit,
+                    })))
+                    .await
+                    .is_err()
+                {
+                    break;
+                }
+            }
         }
     }
     told
@@ -288,7 +456,8 @@ pub fn turncoat_trial(
     let handles: Vec<_> = workers
         .iter()
         .map(|(name, policy)| {
-            rt.spawn(liar(
+            rt.spawn(liar_on(
+                4,
                 ports.grpc_url(),
                 name.to_string(),
                 *policy,
@@ -314,6 +483,9 @@ pub fn turncoat_trial(
             )
         },
     );
+    // Read while the workers are connected: a worker whose stream ends is
+    // forgotten at once (its standing with it).
+    let workers = json(ports.http, "/api/workers");
     stop.store(true, Ordering::Relaxed);
     let mut told: Vec<Told> = handles
         .into_iter()
@@ -334,7 +506,7 @@ pub fn turncoat_trial(
         check_plays: metric(ports.http, "evoctf_check_plays_total"),
         rollbacks: metric(ports.http, "evoctf_rollbacks_total"),
         audits: metric(ports.http, "evoctf_audits_total"),
-        workers: json(ports.http, "/api/workers"),
+        workers,
         told: told.swap_remove(1),
         seconds: started.elapsed().as_secs_f64(),
     };

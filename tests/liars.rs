@@ -9,7 +9,7 @@
 mod liar;
 
 use e2e::*;
-use liar::{Policy, Told, liar};
+use liar::{Policy, Told, liar_on};
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -21,12 +21,14 @@ const LIMIT: Duration = Duration::from_secs(300);
 const CONFIG: &str = liar::RUN;
 
 /// Runs CONFIG through a coordinator (with `extra` arguments) beside the
-/// given liars, and checks that it ends as in-process. Returns what each
-/// liar did, the coordinator's port, and the coordinator (still running).
+/// given liars (each speaking its protocol: 3, the unary calls of the
+/// release before's worker, or 4, this release's one stream), and checks
+/// that it ends as in-process. Returns what each liar did, the
+/// coordinator's port, and the coordinator (still running).
 fn run_with_liars(
     dir: &Path,
     extra: &[&str],
-    liars: &[(&str, Policy)],
+    liars: &[(&str, Policy, u32)],
 ) -> (Vec<Told>, Ports, Proc) {
     let config = dir.join("liars.toml");
     std::fs::write(&config, CONFIG).unwrap();
@@ -39,8 +41,9 @@ fn run_with_liars(
     let rt = tokio::runtime::Runtime::new().unwrap();
     let handles: Vec<_> = liars
         .iter()
-        .map(|(name, policy)| {
-            rt.spawn(liar(
+        .map(|(name, policy, protocol)| {
+            rt.spawn(liar_on(
+                *protocol,
                 ports.grpc_url(),
                 name.to_string(),
                 *policy,
@@ -107,15 +110,38 @@ fn trust_of(port: u16, name: &str) -> String {
         .unwrap_or_else(|| panic!("no worker {name}: {workers}"))
 }
 
+/// Each case runs twice: its liars speak protocol 3 (`protocol_3`), then
+/// protocol 4 (`protocol_4`).
+macro_rules! on_both_protocols {
+    ($($case:ident),* $(,)?) => {$(
+        mod $case {
+            #[test]
+            fn protocol_3() {
+                super::$case(3)
+            }
+            #[test]
+            fn protocol_4() {
+                super::$case(4)
+            }
+        }
+    )*};
+}
+
+on_both_protocols!(
+    a_liar_from_its_first_result_is_quarantined_and_changes_nothing,
+    a_worker_that_turns_bad_after_a_hundred_honest_results_is_rolled_back,
+    a_worker_that_lies_on_five_per_cent_is_caught_at_its_first_lie,
+    two_colluding_liars_against_one_honest_worker_are_both_quarantined,
+);
+
 /// A liar from its first result never counts: every result of an untrusted
 /// worker waits for the local worker's, which decides.
-#[test]
-fn a_liar_from_its_first_result_is_quarantined_and_changes_nothing() {
+fn a_liar_from_its_first_result_is_quarantined_and_changes_nothing(protocol: u32) {
     let dir = tempfile::tempdir().unwrap();
     let (told, ports, mut coordinator) = run_with_liars(
         dir.path(),
         &["--local-workers", "1"],
-        &[("liar", Policy::Always)],
+        &[("liar", Policy::Always, protocol)],
     );
     assert!(told[0].lies > 0 && told[0].quarantined, "{told:?}");
     assert!(told[0].refusal.contains("quarantined"), "{told:?}");
@@ -129,7 +155,8 @@ fn a_liar_from_its_first_result_is_quarantined_and_changes_nothing() {
     // It cannot come back under its name, also after a restart.
     let rt = tokio::runtime::Runtime::new().unwrap();
     let rejoin = || {
-        rt.block_on(liar(
+        rt.block_on(liar_on(
+            protocol,
             ports.grpc_url(),
             "liar".into(),
             Policy::Always,
@@ -153,8 +180,7 @@ fn a_liar_from_its_first_result_is_quarantined_and_changes_nothing() {
 /// A worker that is honest for a hundred results earns trust, then lies:
 /// a spot check catches it, everything that rested on its word is
 /// discarded, the run goes back and ends as if it had never been there.
-#[test]
-fn a_worker_that_turns_bad_after_a_hundred_honest_results_is_rolled_back() {
+fn a_worker_that_turns_bad_after_a_hundred_honest_results_is_rolled_back(protocol: u32) {
     let dir = tempfile::tempdir().unwrap();
     let (told, ports, _c) = run_with_liars(
         dir.path(),
@@ -166,7 +192,7 @@ fn a_worker_that_turns_bad_after_a_hundred_honest_results_is_rolled_back() {
             "--spot-check",
             "0.5",
         ],
-        &[("turncoat", Policy::After(100))],
+        &[("turncoat", Policy::After(100), protocol)],
     );
     assert!(told[0].reported > 100, "it played long enough: {told:?}");
     assert!(told[0].lies > 0 && told[0].quarantined, "{told:?}");
@@ -193,13 +219,12 @@ fn a_worker_that_turns_bad_after_a_hundred_honest_results_is_rolled_back() {
 /// A worker that lies on one result in twenty, and is never trusted
 /// (`--trust-after` beyond the run): each of its results waits for another
 /// worker's, so its first lie is its last.
-#[test]
-fn a_worker_that_lies_on_five_per_cent_is_caught_at_its_first_lie() {
+fn a_worker_that_lies_on_five_per_cent_is_caught_at_its_first_lie(protocol: u32) {
     let dir = tempfile::tempdir().unwrap();
     let (told, ports, _c) = run_with_liars(
         dir.path(),
         &["--local-workers", "1", "--trust-after", "100000"],
-        &[("sometimes", Policy::Share(0.05, 7))],
+        &[("sometimes", Policy::Share(0.05, 7), protocol)],
     );
     if told[0].lies > 0 {
         assert!(told[0].quarantined, "{told:?}");
@@ -214,14 +239,17 @@ fn a_worker_that_lies_on_five_per_cent_is_caught_at_its_first_lie() {
 /// result of an untrusted worker is checked by a worker of the best rank
 /// live, and a local worker's word decides, so the two never vouch for each
 /// other. (Without a local or trusted worker they could: see
-/// docs/RELIABILITY.md.)
-#[test]
-fn two_colluding_liars_against_one_honest_worker_are_both_quarantined() {
+/// docs/RELIABILITY.md.) On protocol 4, trudy speaks protocol 3: workers
+/// of both releases on one coordinator.
+fn two_colluding_liars_against_one_honest_worker_are_both_quarantined(protocol: u32) {
     let dir = tempfile::tempdir().unwrap();
     let (told, ports, _c) = run_with_liars(
         dir.path(),
         &["--local-workers", "1"],
-        &[("mallory", Policy::Always), ("trudy", Policy::Always)],
+        &[
+            ("mallory", Policy::Always, protocol),
+            ("trudy", Policy::Always, 3),
+        ],
     );
     for (t, name) in told.iter().zip(["mallory", "trudy"]) {
         assert!(t.lies > 0 && t.quarantined, "{name}: {told:?}");

@@ -19,14 +19,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_kind_reads_back_from_its_code() {
-        for kind in GameKind::ALL {
-            assert_eq!(GameKind::from_code(kind.code()), Some(kind));
-        }
-        assert_eq!(GameKind::from_code(4), None);
-    }
-
-    #[test]
     fn the_id_of_a_genome_is_the_hash_of_its_json() {
         use rand::SeedableRng;
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);

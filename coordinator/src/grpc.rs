@@ -13,6 +13,8 @@ use tonic::{Request, Response, Status};
 #[derive(Debug, Clone)]
 pub struct SchedulerService {
     pub coordinator: Arc<Coordinator>,
+    /// Turns true when the coordinator stops: streams drain and end.
+    pub stopping: tokio::sync::watch::Receiver<bool>,
 }
 
 /// How long a lease call waits for work before answering empty.
@@ -79,11 +81,137 @@ pub fn auth(token: Option<String>, credentials: Arc<Credentials>) -> Auth {
     Auth { token, credentials }
 }
 
+/// Who made a call, from its metadata and what the interceptor found.
+#[derive(Debug, Clone)]
+pub(crate) struct Caller {
+    /// The key the coordinator's own local workers present.
+    pub local_key: Option<String>,
+    /// The credential the call was made with.
+    pub identity: Option<Identity>,
+    /// Made with the operator's token.
+    pub operator: bool,
+}
+
+impl Caller {
+    pub(crate) fn of<T>(request: &Request<T>) -> Caller {
+        Caller {
+            local_key: request
+                .metadata()
+                .get(proto::LOCAL_KEY_HEADER)
+                .and_then(|v| v.to_str().ok())
+                .map(str::to_string),
+            identity: request.extensions().get::<Identity>().cloned(),
+            operator: request.extensions().get::<Operator>().is_some(),
+        }
+    }
+}
+
+/// What a joining worker says of itself.
+#[derive(Debug)]
+pub(crate) struct Joining<'a> {
+    pub name: String,
+    pub threads: u32,
+    pub version: &'a str,
+    pub protocol: u32,
+    pub engines: &'a [u32],
+}
+
+/// A worker admitted: its id, and the credential it joined with.
+#[derive(Debug)]
+pub(crate) struct Joined {
+    pub id: WorkerId,
+    pub credential: Option<String>,
+}
+
 fn unknown_worker() -> Status {
     Status::not_found("unknown worker: join again")
 }
 
 impl SchedulerService {
+    /// Admits a joining worker (the unary `Join` and a stream's first
+    /// message): its values checked, its name the credential's if it has
+    /// one, refused if quarantined, its rank and whether it is audited
+    /// decided, and registered. The one path of every join.
+    pub(crate) async fn admit_join(
+        &self,
+        caller: &Caller,
+        r: Joining<'_>,
+    ) -> Result<Joined, Status> {
+        if r.threads == 0 || r.threads > 4096 {
+            return Err(Status::invalid_argument(format!(
+                "threads: must be within 1..=4096, found {}",
+                r.threads
+            )));
+        }
+        // PermissionDenied: a worker of any release stops on it rather than
+        // joining again and again.
+        let engines = proto::engines_of(r.protocol, r.engines).map_err(|e| {
+            Status::permission_denied(format!(
+                "{e} (the worker's version {:?}); run a worker built from the coordinator's release",
+                r.version.chars().take(40).collect::<String>()
+            ))
+        })?;
+        if let Some(problem) = proto::worker_name_problem(&r.name) {
+            return Err(Status::invalid_argument(problem));
+        }
+        // A worker with a credential joins under its name (a pool's member
+        // under the next number); the name it gave is only its host's.
+        let (name, credential) = match &caller.identity {
+            Some(Identity(c)) => (
+                self.coordinator
+                    .identity_name(c)
+                    .await
+                    .map_err(|e| Status::from(ApiError::from(e)))?,
+                Some(c.name.clone()),
+            ),
+            None => (r.name, None),
+        };
+        if let Some(reason) = self
+            .coordinator
+            .quarantined_name(&name)
+            .await
+            .map_err(|e| Status::from(ApiError::from(e)))?
+        {
+            return Err(quarantined(&format!("named {name:?}"), &reason));
+        }
+        let mut rank = self.coordinator.rank_at_join(caller.local_key.as_deref());
+        // Trusted by the operator's word (`--trust-after 0`): one of the
+        // operator's own, like a worker with its token.
+        let trusted_at_join = rank == Rank::Trusted;
+        if caller.operator && rank == Rank::Untrusted {
+            // The operator's token: the operator's own machine.
+            rank = Rank::Trusted;
+        }
+        if credential.is_some() {
+            rank = self
+                .coordinator
+                .rank_of_identity(&name, rank)
+                .await
+                .map_err(|e| Status::from(ApiError::from(e)))?;
+        }
+        let id = self
+            .coordinator
+            .join(
+                &name,
+                r.threads,
+                rank,
+                engines,
+                caller.operator || trusted_at_join,
+            )
+            .await
+            .map_err(|e| Status::from(ApiError::from(e)))?;
+        if let Some(credential) = &credential {
+            // Revoked while it joined: it is cut off at once.
+            if !self.coordinator.joined_with(&id, credential, &name) {
+                return Err(Status::unauthenticated(format!(
+                    "the credential {credential:?} was revoked"
+                )));
+            }
+        }
+        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, protocol = proto::protocol_of(r.protocol), %engines, ?rank, credential = credential.is_some(), "worker joined");
+        Ok(Joined { id, credential })
+    }
+
     /// Refuses a quarantined worker's call, and a call for a worker that
     /// joined with another credential than the call's (a worker speaks
     /// only for itself: worker ids are no secret).
@@ -110,7 +238,7 @@ impl SchedulerService {
     }
 }
 
-fn quarantined(worker: &str, reason: &str) -> Status {
+pub(crate) fn quarantined(worker: &str, reason: &str) -> Status {
     Status::permission_denied(format!(
         "worker {worker} is quarantined: {reason}; its results are discarded (ask the operator)"
     ))
@@ -122,82 +250,22 @@ impl proto::Scheduler for SchedulerService {
         &self,
         request: Request<v1::JoinRequest>,
     ) -> Result<Response<v1::JoinReply>, Status> {
-        let local_key = request
-            .metadata()
-            .get(proto::LOCAL_KEY_HEADER)
-            .and_then(|v| v.to_str().ok())
-            .map(str::to_string);
-        let identity = request.extensions().get::<Identity>().cloned();
-        let operator = request.extensions().get::<Operator>().is_some();
+        let caller = Caller::of(&request);
         let r = request.into_inner();
-        if r.threads == 0 || r.threads > 4096 {
-            return Err(Status::invalid_argument(format!(
-                "threads: must be within 1..=4096, found {}",
-                r.threads
-            )));
-        }
-        // PermissionDenied: a worker of any release stops on it rather than
-        // joining again and again.
-        let engines = proto::engines_of(r.protocol, &r.engines).map_err(|e| {
-            Status::permission_denied(format!(
-                "{e} (the worker's version {:?}); run a worker built from the coordinator's release",
-                r.version.chars().take(40).collect::<String>()
-            ))
-        })?;
-        if let Some(problem) = proto::worker_name_problem(&r.name) {
-            return Err(Status::invalid_argument(problem));
-        }
-        // A worker with a credential joins under its name (a pool's member
-        // under the next number); the name it gave is only its host's.
-        let (name, credential) = match &identity {
-            Some(Identity(c)) => (
-                self.coordinator
-                    .identity_name(c)
-                    .await
-                    .map_err(|e| Status::from(ApiError::from(e)))?,
-                Some(c.name.clone()),
-            ),
-            None => (r.name, None),
-        };
-        if let Some(reason) = self
-            .coordinator
-            .quarantined_name(&name)
-            .await
-            .map_err(|e| Status::from(ApiError::from(e)))?
-        {
-            return Err(quarantined(&format!("named {name:?}"), &reason));
-        }
-        let mut rank = self.coordinator.rank_at_join(local_key.as_deref());
-        // Trusted by the operator's word (`--trust-after 0`): one of the
-        // operator's own, like a worker with its token.
-        let trusted_at_join = rank == Rank::Trusted;
-        if operator && rank == Rank::Untrusted {
-            // The operator's token: the operator's own machine.
-            rank = Rank::Trusted;
-        }
-        if credential.is_some() {
-            rank = self
-                .coordinator
-                .rank_of_identity(&name, rank)
-                .await
-                .map_err(|e| Status::from(ApiError::from(e)))?;
-        }
-        let id = self
-            .coordinator
-            .join(&name, r.threads, rank, engines, operator || trusted_at_join)
-            .await
-            .map_err(|e| Status::from(ApiError::from(e)))?;
-        if let Some(credential) = &credential {
-            // Revoked while it joined: it is cut off at once.
-            if !self.coordinator.joined_with(&id, credential, &name) {
-                return Err(Status::unauthenticated(format!(
-                    "the credential {credential:?} was revoked"
-                )));
-            }
-        }
-        tracing::info!(worker = %id, name = %name, threads = r.threads, version = %r.version, %engines, ?rank, credential = credential.is_some(), "worker joined");
+        let joined = self
+            .admit_join(
+                &caller,
+                Joining {
+                    name: r.name,
+                    threads: r.threads,
+                    version: &r.version,
+                    protocol: r.protocol,
+                    engines: &r.engines,
+                },
+            )
+            .await?;
         Ok(Response::new(v1::JoinReply {
-            worker_id: id.to_string(),
+            worker_id: joined.id.to_string(),
             lease_seconds: self.coordinator.lease.as_secs() as u32,
         }))
     }
@@ -311,6 +379,15 @@ impl proto::Scheduler for SchedulerService {
             }
         }
         Ok(Response::new(reply))
+    }
+
+    type SessionStream = crate::session::SessionStream;
+
+    async fn session(
+        &self,
+        request: Request<tonic::Streaming<v1::WorkerMessage>>,
+    ) -> Result<Response<Self::SessionStream>, Status> {
+        crate::session::open(self, request).await
     }
 
     async fn heartbeat(

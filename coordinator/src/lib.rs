@@ -14,7 +14,8 @@
 //!   crate, re-exported).
 //! * [`service`] — the engine around it: results, their storage, and the
 //!   driver that closes generations.
-//! * [`grpc`] — the worker protocol; [`http`] — REST and the dashboard's
+//! * [`grpc`] — the worker protocol (protocol 3's unary calls, and the
+//!   stream of protocol 4 in [`session`]); [`http`] — REST and the dashboard's
 //!   pages, one module a resource; [`error`] — the one
 //!   error type both speak, with its HTTP status and gRPC code.
 //! * [`memory`] — the memory limit (a cgroup's, or the operator's) and
@@ -31,5 +32,6 @@ pub mod memory;
 pub use dispatch::{referee, scheduler};
 pub mod serve;
 pub mod service;
+pub mod session;
 pub use ::store;
 pub mod token;

@@ -34,6 +34,7 @@ fn fewer_malloc_arenas() {
 fn main() -> Result<()> {
     fewer_malloc_arenas();
     let mut cli = Cli::parse();
+    shell::stop_on_panic("the coordinator");
     shell::init_logging("info,sqlx=warn");
     // One async thread is plenty for the protocol, the store and HTTP, and
     // a single-threaded runtime wakes no other thread to run a task; the

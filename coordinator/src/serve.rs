@@ -140,13 +140,14 @@ pub async fn serve(
     let service = tonic::service::interceptor::InterceptedService::new(
         proto::SchedulerServer::new(SchedulerService {
             coordinator: coordinator.clone(),
+            stopping: stopped.clone(),
         })
         .max_decoding_message_size(proto::MAX_MESSAGE_BYTES)
         .max_encoding_message_size(proto::MAX_MESSAGE_BYTES),
         auth(config.token.clone(), coordinator.credentials()),
     );
     let tls = config.tls.is_some();
-    let mut builder = tonic::transport::Server::builder();
+    let mut builder = server();
     if let Some(tls) = config.tls {
         builder = builder
             .tls_config(tls.config)
@@ -166,12 +167,7 @@ pub async fn serve(
             .await
             .context("cannot listen on a loopback port for the local workers")?;
         let addr = listener.local_addr()?;
-        tokio::spawn(serve_grpc(
-            tonic::transport::Server::builder(),
-            service,
-            listener,
-            grpc_stop,
-        ));
+        tokio::spawn(serve_grpc(server(), service, listener, grpc_stop));
         addr
     } else {
         grpc_addr
@@ -218,6 +214,7 @@ pub async fn serve(
                 tls_domain: None,
                 local_key: Some(coordinator.local_key().to_string()),
                 metrics: Arc::new(worker::metrics::Metrics::new(1)),
+                protocol: proto::PROTOCOL,
             };
             tokio::spawn(worker::client::run(options, stopped.clone()))
         })
@@ -367,6 +364,20 @@ fn listen(addr: SocketAddr) -> std::io::Result<TcpListener> {
     socket.set_reuseaddr(true)?;
     socket.bind(addr)?;
     socket.listen(LISTEN_BACKLOG)
+}
+
+/// How often the worker protocol's server pings a connection that is
+/// quiet, and how long it waits for the answer before it closes it: a
+/// worker stopped (SIGSTOP) or cut off is a stream that ends within about
+/// this long, its games back in their queues (protocol 4's streams have no
+/// heartbeat of their own).
+pub const KEEPALIVE: (Duration, Duration) = (Duration::from_secs(10), Duration::from_secs(20));
+
+/// A gRPC server with [`KEEPALIVE`].
+fn server() -> tonic::transport::Server {
+    tonic::transport::Server::builder()
+        .http2_keepalive_interval(Some(KEEPALIVE.0))
+        .http2_keepalive_timeout(Some(KEEPALIVE.1))
 }
 
 /// Serves the worker protocol on `listener` until `stop` changes.

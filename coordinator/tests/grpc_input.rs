@@ -22,7 +22,15 @@ async fn service() -> (SchedulerService, tempfile::TempDir) {
     )
     .unwrap();
     coordinator.create_run(config).await.unwrap();
-    (SchedulerService { coordinator }, dir)
+    // The unary calls never read `stopping` (only a session drains on it).
+    let stopping = tokio::sync::watch::channel(false).1;
+    (
+        SchedulerService {
+            coordinator,
+            stopping,
+        },
+        dir,
+    )
 }
 
 async fn join(s: &SchedulerService, name: &str) -> String {
@@ -121,7 +129,7 @@ async fn bad_joins_are_refused_naming_the_field() {
             99,
             "a",
             Code::PermissionDenied,
-            "protocol: this coordinator speaks worker protocols 2..=3, the worker protocol 99: it is newer than this coordinator (the worker's version \"0.1.0\")",
+            "protocol: this coordinator speaks worker protocols 2..=4, the worker protocol 99: it is newer than this coordinator (the worker's version \"0.1.0\")",
         ),
         (
             1,
@@ -209,7 +217,7 @@ async fn a_worker_of_release_0_3_is_refused_at_join() {
     assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
     assert_eq!(
         e.message(),
-        "protocol: this coordinator speaks worker protocols 2..=3, the worker protocol 1: its game specs say less than this coordinator's games need (protocol 2 added where robots start), so it would play some games wrongly (the worker's version \"0.1.0\"); run a worker built from the coordinator's release"
+        "protocol: this coordinator speaks worker protocols 2..=4, the worker protocol 1: its game specs say less than this coordinator's games need (protocol 2 added where robots start), so it would play some games wrongly (the worker's version \"0.1.0\"); run a worker built from the coordinator's release"
     );
     // This release's worker joins.
     join(&s, "new").await;

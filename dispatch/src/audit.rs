@@ -122,12 +122,22 @@ impl Audit {
 
 /// What the referee counts of one run to project each audited worker's
 /// count of results in it: the run's results counted since it was planned,
-/// those still to come, and each worker's counted on its word alone.
+/// those still to come, and each worker's counted on its word alone, with
+/// the run's count when its first one did.
 #[derive(Debug, Clone, Default)]
 pub struct RunRecord {
     counted: u64,
     to_come: u64,
-    alone: HashMap<WorkerId, u64>,
+    alone: HashMap<WorkerId, Alone>,
+}
+
+/// One worker's results counted on its word alone in a run.
+#[derive(Debug, Clone, Copy)]
+struct Alone {
+    /// How many.
+    m: u64,
+    /// The run's count just before the first of them.
+    since: u64,
 }
 
 impl RunRecord {
@@ -148,27 +158,33 @@ impl RunRecord {
 
     /// One tournament result counted, on `alone`'s word alone if `Some`.
     pub fn count(&mut self, alone: Option<&WorkerId>) {
+        if let Some(w) = alone {
+            let since = self.counted;
+            self.alone
+                .entry(w.clone())
+                .or_insert(Alone { m: 0, since })
+                .m += 1;
+        }
         self.counted += 1;
         self.to_come = self.to_come.saturating_sub(1);
-        if let Some(w) = alone {
-            *self.alone.entry(w.clone()).or_default() += 1;
-        }
     }
 
     /// `worker`'s results counted on its word alone so far.
     pub fn alone(&self, worker: &WorkerId) -> u64 {
-        self.alone.get(worker).copied().unwrap_or(0)
+        self.alone.get(worker).map_or(0, |a| a.m)
     }
 
     /// The count `worker` will have reached when the run ends if it goes on
-    /// taking the share of the run's results it has taken so far.
+    /// taking the share of the run's results it has taken since its first
+    /// that counted on its word alone (not since the run began: a worker
+    /// that earned trust late, or joined late, takes its share from then).
     pub fn projected(&self, worker: &WorkerId) -> u64 {
-        let m = self.alone(worker);
-        if self.counted == 0 {
-            return m;
-        }
-        let share = m as f64 / self.counted as f64;
-        m + (share * self.to_come as f64).round() as u64
+        let Some(a) = self.alone.get(worker) else {
+            return 0;
+        };
+        let since = self.counted - a.since;
+        let share = a.m as f64 / since.max(1) as f64;
+        a.m + (share * self.to_come as f64).round() as u64
     }
 }
 
@@ -248,15 +264,19 @@ mod tests {
     #[test]
     fn a_workers_count_is_projected_from_its_share_of_the_run() {
         let (a, b) = (WorkerId::new("a"), WorkerId::new("b"));
-        let mut r = RunRecord::planned(100);
+        let mut r = RunRecord::planned(120);
         assert_eq!(r.projected(&a), 0);
+        // 20 results before a's word counts alone (it was earning trust).
+        for _ in 0..20 {
+            r.count(None);
+        }
         for i in 0..20 {
-            // a gives one result in four on its word alone; b the others,
-            // verified.
+            // Then a gives one result in four on its word alone; b the
+            // others, verified.
             r.count((i % 4 == 0).then_some(&a));
         }
         assert_eq!(r.alone(&a), 5);
-        // 80 to come, a's share 1/4: 5 + 20.
+        // 80 to come, a's share since its first 1/4: 5 + 20.
         assert_eq!(r.projected(&a), 25);
         assert_eq!(r.projected(&b), 0);
         r.plan(180);

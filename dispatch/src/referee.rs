@@ -203,6 +203,17 @@ impl Referee {
         gone
     }
 
+    /// A worker that left (its stream ended): forgotten at once, as one
+    /// that departed without a word is two lease lengths on
+    /// ([`Referee::forget_departed`]): its leases go back to their queues
+    /// now, and a result of it that waits for another worker's word stays.
+    pub fn leave<G: Clone>(&mut self, sched: &mut Scheduler<G>, worker: &WorkerId) {
+        sched.leave(worker);
+        self.agreed.remove(worker);
+        self.passed.remove(worker);
+        self.flat.remove(worker);
+    }
+
     /// A worker whose credential was revoked: cut off in the scheduler,
     /// its results that wait for a second opinion dropped (those that
     /// count stay: revoking is not quarantine, which rolls back).
@@ -344,7 +355,10 @@ impl Referee {
             waiting.insert(game);
         }
         if waiting.is_empty() {
-            self.tally.audits += 1;
+            // (With no audit there was nothing to decide.)
+            if !self.verification.audit.is_off() {
+                self.tally.audits += 1;
+            }
             self.audits.remove(&run);
             return true;
         }

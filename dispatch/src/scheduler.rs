@@ -138,6 +138,10 @@ pub struct Settled<G> {
     pub others: Vec<WorkerId>,
 }
 
+/// The live workers of each rank (`Rank as usize`), for each engine a game
+/// may ask for (`None`: any).
+type RankCounts = HashMap<Option<Engine>, [usize; 3]>;
+
 #[derive(Debug)]
 pub struct Scheduler<G> {
     lease: Duration,
@@ -165,6 +169,12 @@ pub struct Scheduler<G> {
     /// when a worker joins, leaves or is heard from after a silence (a
     /// lease's allowance read it by counting every worker).
     live_threads: Option<(Instant, u64)>,
+    /// The live workers by rank, for each engine a game may ask for
+    /// (`Rank as usize`), counted with the live threads: whether a held
+    /// game may go to a worker is then a look at its voters, not a walk
+    /// over every worker (which made a lease of a thousand workers' held
+    /// games cost a thousand looks a game).
+    live_ranks: Option<(Instant, RankCounts)>,
     /// Each run's engine ([`Scheduler::set_engine`]), given to its games as
     /// they are queued.
     engines: HashMap<RunId, Engine>,
@@ -186,6 +196,7 @@ impl<G: Clone> Scheduler<G> {
             queued: 0,
             tally: Tally::default(),
             live_threads: None,
+            live_ranks: None,
             engines: HashMap::new(),
         }
     }
@@ -194,12 +205,14 @@ impl<G: Clone> Scheduler<G> {
     /// queued (a game queued before is leased only to workers with every
     /// engine).
     pub fn set_engine(&mut self, run: RunId, engine: Engine) {
+        self.live_ranks = None;
         self.engines.insert(run, engine);
     }
 
     /// `worker` has only `engines` (a worker joins with every engine of
     /// this build): it is leased games of those alone.
     pub fn set_engines(&mut self, worker: &WorkerId, engines: EngineSet) {
+        self.live_ranks = None;
         if let Some(w) = self.workers.get_mut(worker) {
             w.engines = engines;
         }
@@ -221,6 +234,7 @@ impl<G: Clone> Scheduler<G> {
     /// A worker joins, playing `threads` games at once.
     pub fn join(&mut self, worker: &WorkerId, threads: u32, rank: Rank, now: Instant) {
         self.live_threads = None;
+        self.live_ranks = None;
         self.workers.insert(
             worker.clone(),
             Worker {
@@ -249,6 +263,7 @@ impl<G: Clone> Scheduler<G> {
 
     /// A worker earned (or lost) trust.
     pub fn set_rank(&mut self, worker: &WorkerId, rank: Rank) {
+        self.live_ranks = None;
         if let Some(w) = self.workers.get_mut(worker) {
             w.rank = rank;
         }
@@ -259,6 +274,23 @@ impl<G: Clone> Scheduler<G> {
     /// them). It cannot lease or report again.
     pub fn quarantine(&mut self, worker: &WorkerId) {
         self.drop_workers(&HashSet::from([worker.clone()]), true);
+    }
+
+    /// The games `worker` holds that another worker's result settled since
+    /// it was last told (a lease tells them too): a stream pushes them as
+    /// they come, not with its next lease.
+    pub fn take_cancelled(&mut self, worker: &WorkerId) -> Vec<GameId> {
+        self.workers
+            .get_mut(worker)
+            .map(|w| std::mem::take(&mut w.cancelled))
+            .unwrap_or_default()
+    }
+
+    /// A worker that left (its stream ended): forgotten at once, its leases
+    /// back at the front of their queues; a result it gave that waits for
+    /// another worker's word stays, and counts if another agrees.
+    pub fn leave(&mut self, worker: &WorkerId) {
+        self.drop_workers(&HashSet::from([worker.clone()]), false);
     }
 
     /// A worker cut off (its credential revoked): forgotten like a
@@ -305,6 +337,7 @@ impl<G: Clone> Scheduler<G> {
     /// longer keep a game from them.
     fn drop_workers(&mut self, gone: &HashSet<WorkerId>, votes: bool) {
         self.live_threads = None;
+        self.live_ranks = None;
         for w in gone {
             self.workers.remove(w);
         }
@@ -312,7 +345,7 @@ impl<G: Clone> Scheduler<G> {
         let Scheduler { games, tally, .. } = self;
         for (id, e) in games.iter_mut() {
             if e.lease.as_ref().is_some_and(|(w, _)| gone.contains(w)) {
-                tally.take(e);
+                tally.take(*id, e);
                 back.push((e.run, *id, e.queue));
             }
             e.holders.retain(|w| !gone.contains(w));
@@ -338,7 +371,7 @@ impl<G: Clone> Scheduler<G> {
         }
         e.voted.insert(worker.clone());
         if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
-            self.tally.take(e);
+            self.tally.take(game, e);
         }
         let (run, queue, leased) = (e.run, e.queue, e.lease.is_some());
         let waiting = match queue {
@@ -362,7 +395,7 @@ impl<G: Clone> Scheduler<G> {
         games.retain(|id, e| {
             let keep = !drop(*id, e.run, &e.game);
             if !keep {
-                tally.removed(e);
+                tally.removed(*id, e);
             }
             keep
         });
@@ -371,7 +404,7 @@ impl<G: Clone> Scheduler<G> {
     /// Forgets one queued game.
     pub fn forget_game(&mut self, id: GameId) {
         if let Some(e) = self.games.remove(&id) {
-            self.tally.removed(&e);
+            self.tally.removed(id, &e);
         }
     }
 
@@ -388,6 +421,7 @@ impl<G: Clone> Scheduler<G> {
                 if !live_at(w, lease, now) {
                     // Back after a silence: it counts among the live again.
                     self.live_threads = None;
+                    self.live_ranks = None;
                 }
                 w.seen = now;
                 true
@@ -408,10 +442,13 @@ impl<G: Clone> Scheduler<G> {
             return false;
         }
         let deadline = now + self.lease;
-        for e in self.games.values_mut() {
-            if let Some((w, d)) = &mut e.lease {
-                if w == worker {
-                    *d = deadline;
+        let Scheduler { games, tally, .. } = self;
+        for id in tally.games_of(worker) {
+            if let Some(e) = games.get_mut(&id) {
+                if let Some((w, d)) = &mut e.lease {
+                    if w == worker {
+                        *d = deadline;
+                    }
                 }
             }
         }
@@ -434,7 +471,7 @@ impl<G: Clone> Scheduler<G> {
             pending.push_back(id);
             let entry = self.entry(run, Queue::Tournament, game);
             if let Some(old) = self.games.insert(id, entry) {
-                self.tally.removed(&old);
+                self.tally.removed(id, &old);
             }
         }
         self.queued += pending.len() as u64;
@@ -520,10 +557,10 @@ impl<G: Clone> Scheduler<G> {
     pub fn remove_run(&mut self, run: RunId) {
         self.runs.remove(&run);
         let Scheduler { games, tally, .. } = self;
-        games.retain(|_, e| {
+        games.retain(|id, e| {
             let keep = e.run != run || e.queue != Queue::Tournament;
             if !keep {
-                tally.removed(e);
+                tally.removed(*id, e);
             }
             keep
         });
@@ -570,6 +607,7 @@ impl<G: Clone> Scheduler<G> {
             return None;
         }
         self.expire(now);
+        self.count_live_ranks(now);
         let (allowed, held) = self.allowance(worker, now);
         let max = max.min(allowed);
         let mut taken = Vec::new();
@@ -635,7 +673,7 @@ impl<G: Clone> Scheduler<G> {
             .iter()
             .filter_map(|id| {
                 let e = self.games.get_mut(id)?;
-                self.tally.give(e, worker, deadline);
+                self.tally.give(*id, e, worker, deadline);
                 self.earliest = Some(self.earliest.map_or(deadline, |t| t.min(deadline)));
                 e.holders.insert(worker.clone());
                 Some((*id, e.game.clone()))
@@ -780,6 +818,29 @@ impl<G: Clone> Scheduler<G> {
         if e.voted.contains(worker) {
             return false;
         }
+        // With the live workers counted by rank: a worker of a better rank
+        // that did not play the game is one of those counted beyond the
+        // voters.
+        if let Some(counts) = self
+            .live_ranks
+            .as_ref()
+            .and_then(|(_, by)| by.get(&e.engine))
+        {
+            let better: usize = counts[rank as usize + 1..].iter().sum();
+            if better == 0 {
+                return true;
+            }
+            let better_voters = e
+                .voted
+                .iter()
+                .filter(|v| {
+                    self.workers.get(*v).is_some_and(|k| {
+                        k.rank > rank && self.live(k, now) && has_engine(k.engines, e.engine)
+                    })
+                })
+                .count();
+            return better_voters >= better;
+        }
         // Of the workers that could play it (a better-ranked worker
         // without its engine must not hold it back).
         let best = self
@@ -845,7 +906,7 @@ impl<G: Clone> Scheduler<G> {
             return None;
         }
         let e = self.games.remove(&game)?;
-        self.tally.removed(&e);
+        self.tally.removed(game, &e);
         for other in e.holders.iter().filter(|h| *h != worker) {
             if let Some(w) = self.workers.get_mut(other) {
                 w.cancelled.push(game);
@@ -889,7 +950,7 @@ impl<G: Clone> Scheduler<G> {
         for (id, e) in games.iter_mut() {
             match &e.lease {
                 Some((_, deadline)) if *deadline <= now => {
-                    if let Some((worker, _)) = tally.take(e) {
+                    if let Some((worker, _)) = tally.take(*id, e) {
                         tracing::info!(game = id.get(), %worker, "lease expired; the game goes back to the queue");
                     }
                     back.push((e.run, *id, e.queue));
@@ -948,6 +1009,29 @@ impl<G: Clone> Scheduler<G> {
             .max(1);
         self.live_threads = Some((now, threads));
         threads
+    }
+
+    /// Counts the live workers by rank for each engine a queued game asks
+    /// for (at most every [`LIVE_RECOUNT`], or at once when a worker came,
+    /// went or changed rank).
+    fn count_live_ranks(&mut self, now: Instant) {
+        if let Some((at, _)) = &self.live_ranks {
+            if now >= *at && now.saturating_duration_since(*at) < LIVE_RECOUNT {
+                return;
+            }
+        }
+        let asked: HashSet<Option<Engine>> = self.engines.values().map(|e| Some(*e)).collect();
+        let mut by: HashMap<Option<Engine>, [usize; 3]> = HashMap::new();
+        for key in asked.into_iter().chain([None]) {
+            let mut counts = [0; 3];
+            for w in self.workers.values() {
+                if self.live(w, now) && has_engine(w.engines, key) {
+                    counts[w.rank as usize] += 1;
+                }
+            }
+            by.insert(key, counts);
+        }
+        self.live_ranks = Some((now, by));
     }
 
     /// How many games `worker` may lease now, and how many it holds.
@@ -1043,45 +1127,53 @@ fn has_engine(engines: EngineSet, engine: Option<Engine>) -> bool {
 #[derive(Debug, Default)]
 struct Tally {
     leased: usize,
-    held: HashMap<WorkerId, usize>,
+    /// The games each worker holds a lease of (so that a heartbeat touches
+    /// its own, not every game).
+    held: HashMap<WorkerId, HashSet<GameId>>,
 }
 
 impl Tally {
     /// `e` is leased to `worker` until `deadline` (a lease it had ends).
-    fn give<G>(&mut self, e: &mut Entry<G>, worker: &WorkerId, deadline: Instant) {
-        self.take(e);
+    fn give<G>(&mut self, id: GameId, e: &mut Entry<G>, worker: &WorkerId, deadline: Instant) {
+        self.take(id, e);
         e.lease = Some((worker.clone(), deadline));
         self.leased += 1;
-        *self.held.entry(worker.clone()).or_default() += 1;
+        self.held.entry(worker.clone()).or_default().insert(id);
     }
 
-    /// `e`'s lease, if it has one, ends.
-    fn take<G>(&mut self, e: &mut Entry<G>) -> Option<(WorkerId, Instant)> {
+    /// `e`'s lease (of game `id`), if it has one, ends.
+    fn take<G>(&mut self, id: GameId, e: &mut Entry<G>) -> Option<(WorkerId, Instant)> {
         let lease = e.lease.take()?;
-        self.forget(&lease.0);
+        self.forget(id, &lease.0);
         Some(lease)
     }
 
-    /// One lease of `worker` ended (its entry is gone or lost the lease).
-    fn forget(&mut self, worker: &WorkerId) {
+    /// `worker`'s lease of game `id` ended (its entry is gone or lost the
+    /// lease).
+    fn forget(&mut self, id: GameId, worker: &WorkerId) {
         self.leased = self.leased.saturating_sub(1);
-        if let Some(n) = self.held.get_mut(worker) {
-            *n -= 1;
-            if *n == 0 {
+        if let Some(games) = self.held.get_mut(worker) {
+            games.remove(&id);
+            if games.is_empty() {
                 self.held.remove(worker);
             }
         }
     }
 
-    /// `e` leaves the scheduler: its lease, if any, with it.
-    fn removed<G>(&mut self, e: &Entry<G>) {
+    /// `e` (game `id`) leaves the scheduler: its lease, if any, with it.
+    fn removed<G>(&mut self, id: GameId, e: &Entry<G>) {
         if let Some((w, _)) = &e.lease {
-            self.forget(w);
+            self.forget(id, w);
         }
     }
 
     fn held_by(&self, worker: &WorkerId) -> usize {
-        self.held.get(worker).copied().unwrap_or(0)
+        self.held.get(worker).map_or(0, HashSet::len)
+    }
+
+    /// The games `worker` holds a lease of.
+    fn games_of(&self, worker: &WorkerId) -> impl Iterator<Item = GameId> + '_ {
+        self.held.get(worker).into_iter().flatten().copied()
     }
 }
 
@@ -1674,6 +1766,49 @@ mod tests {
                         .count();
                     proptest::prop_assert_eq!(s.tally.held_by(&w(name)), mine);
                 }
+            }
+        }
+    }
+
+    proptest::proptest! {
+        /// Whether a held game may go to a worker is the same, counted by
+        /// rank or found by walking every worker: some workers live and
+        /// some silent, of every rank, with one engine or both, some of
+        /// them voters.
+        #[test]
+        fn the_count_by_rank_decides_as_the_walk_over_workers_does(
+            workers in proptest::collection::vec((0_usize..3, proptest::bool::ANY, 0_usize..3, proptest::bool::ANY), 1..12),
+            engine_v2 in proptest::bool::ANY,
+        ) {
+            let t0 = Instant::now();
+            let now = t0 + Duration::from_secs(120);
+            let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+            let ranks = [Rank::Untrusted, Rank::Trusted, Rank::Local];
+            let engines = [
+                EngineSet::ALL,
+                EngineSet::only(Engine::V1),
+                EngineSet::only(Engine::V2),
+            ];
+            let mut voted = HashSet::new();
+            for (i, (rank, live, engine, voter)) in workers.iter().enumerate() {
+                let name = w(&format!("w{i}"));
+                s.join(&name, 1, ranks[*rank], if *live { now } else { t0 });
+                s.set_engines(&name, engines[*engine]);
+                if *voter {
+                    voted.insert(name);
+                }
+            }
+            let run = RunId::new(1);
+            s.set_engine(run, if engine_v2 { Engine::V2 } else { Engine::V1 });
+            let mut e = s.entry(run, Queue::Tournament, 0);
+            e.voted = voted;
+            for (i, (rank, _, _, _)) in workers.iter().enumerate() {
+                let name = w(&format!("w{i}"));
+                s.live_ranks = None;
+                let walked = s.may_check(&e, &name, ranks[*rank], now);
+                s.count_live_ranks(now);
+                let counted = s.may_check(&e, &name, ranks[*rank], now);
+                proptest::prop_assert_eq!(walked, counted, "worker {}", i);
             }
         }
     }

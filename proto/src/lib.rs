@@ -13,6 +13,8 @@ pub use v1::scheduler_client::SchedulerClient;
 #[cfg(feature = "grpc")]
 pub use v1::scheduler_server::{Scheduler, SchedulerServer};
 
+pub mod session;
+
 use arena::{Engine, GameConfig, Outcome, PlacementRule, TeamStats, WorldSpec};
 use neural::EngineSet;
 use neural::{Genome, Kind, MAX_INPUTS, MAX_NEURONS, Neuron};
@@ -38,10 +40,15 @@ pub const RELEASE: &str = env!("CARGO_PKG_VERSION");
 /// | 1 | 0.1–0.3 (sends no protocol: 0 on the wire) | — |
 /// | 2 | 0.4 | `GameSpec.placement`, `home_min`, `home_radius` |
 /// | 3 | 0.5 | `GameSpec.engine`, `JoinRequest.engines` |
-pub const PROTOCOL: u32 = 3;
+/// | 4 | 0.6 | `Session`: one stream a worker ([`session`]); the unary calls stay for protocol 3 |
+pub const PROTOCOL: u32 = 4;
 
-/// The oldest protocol a coordinator still takes workers of: a worker of
-/// protocol 2 reads every engine-1 game right, and is leased only those.
+/// The oldest protocol a coordinator still takes workers of. The policy: a
+/// protocol stays while every game the coordinator leases to its workers
+/// can be described to them truthfully, and at least the release before
+/// always stays. A worker of protocol 2 reads every engine-1 game right,
+/// and is leased only those; workers of protocols 2 and 3 speak the unary
+/// calls, protocol 4 the session.
 pub const OLDEST_PROTOCOL: u32 = 2;
 
 /// The engines a worker of `protocol` that names `engines` at join may be
@@ -177,34 +184,63 @@ impl v1::GameSpec {
 
     /// The game configuration, validated.
     pub fn game_config(&self) -> Result<GameConfig, WireError> {
-        let config = GameConfig {
-            robots_per_team: self.robots_per_team as usize,
-            sensor_sectors: self.sensor_sectors as usize,
+        game_config_of(WireGame {
+            robots_per_team: self.robots_per_team,
+            sensor_sectors: self.sensor_sectors,
             max_ticks: self.max_ticks,
             field_of_view: self.field_of_view,
             sensor_range: self.sensor_range,
-            placement: match v1::Placement::try_from(self.placement) {
-                Ok(v1::Placement::Anywhere) => PlacementRule::Anywhere,
-                Ok(v1::Placement::Home) => PlacementRule::Home,
-                Err(_) => {
-                    return Err(invalid(
-                        "placement",
-                        format!("{} is not a placement this worker knows", self.placement),
-                    ));
-                }
-            },
-            // Absent (0) in a spec of protocol 1, which had only `anywhere`:
-            // the defaults, as a stored configuration reads them.
-            home_min: present_or(self.home_min, GameConfig::default().home_min),
-            home_radius: present_or(self.home_radius, GameConfig::default().home_radius),
-            // Absent (0) in a spec of protocol 2 or before: engine 1.
-            engine: engine_from_wire(self.engine, "engine", "this worker has")?,
-        };
-        config
-            .validate()
-            .map_err(|e| invalid("game", e.to_string()))?;
-        Ok(config)
+            placement: self.placement,
+            home_min: self.home_min,
+            home_radius: self.home_radius,
+            engine: self.engine,
+        })
     }
+}
+
+/// A game configuration's fields as a `GameSpec` (protocol 3) and a
+/// `GameSetup` (protocol 4) carry them.
+pub(crate) struct WireGame {
+    pub robots_per_team: u32,
+    pub sensor_sectors: u32,
+    pub max_ticks: u32,
+    pub field_of_view: f32,
+    pub sensor_range: f32,
+    pub placement: i32,
+    pub home_min: f32,
+    pub home_radius: f32,
+    pub engine: u32,
+}
+
+/// The game configuration of wire fields, validated.
+pub(crate) fn game_config_of(w: WireGame) -> Result<GameConfig, WireError> {
+    let config = GameConfig {
+        robots_per_team: w.robots_per_team as usize,
+        sensor_sectors: w.sensor_sectors as usize,
+        max_ticks: w.max_ticks,
+        field_of_view: w.field_of_view,
+        sensor_range: w.sensor_range,
+        placement: match v1::Placement::try_from(w.placement) {
+            Ok(v1::Placement::Anywhere) => PlacementRule::Anywhere,
+            Ok(v1::Placement::Home) => PlacementRule::Home,
+            Err(_) => {
+                return Err(invalid(
+                    "placement",
+                    format!("{} is not a placement this worker knows", w.placement),
+                ));
+            }
+        },
+        // Absent (0) in a spec of protocol 1, which had only `anywhere`:
+        // the defaults, as a stored configuration reads them.
+        home_min: present_or(w.home_min, GameConfig::default().home_min),
+        home_radius: present_or(w.home_radius, GameConfig::default().home_radius),
+        // Absent (0) in a spec of protocol 2 or before: engine 1.
+        engine: engine_from_wire(w.engine, "engine", "this worker has")?,
+    };
+    config
+        .validate()
+        .map_err(|e| invalid("game", e.to_string()))?;
+    Ok(config)
 }
 
 /// The engine a wire field names: 0 (absent, as every message of protocol
@@ -548,12 +584,14 @@ mod tests {
         // A protocol-2 worker cannot name engines; if it did, it could not
         // read them.
         assert_eq!(engines_of(2, &[2]), Ok(EngineSet::only(Engine::V1)));
+        // Protocol 3 (the release before) and 4 name their engines.
         assert_eq!(engines_of(3, &[1, 2]), Ok(EngineSet::ALL));
+        assert_eq!(engines_of(4, &[1, 2]), Ok(EngineSet::ALL));
         assert_eq!(engines_of(3, &[2, 5]), Ok(EngineSet::only(Engine::V2)));
-        let none = engines_of(3, &[]).unwrap_err();
+        let none = engines_of(4, &[]).unwrap_err();
         assert!(none.starts_with("engines: the worker names none"), "{none}");
         assert!(engines_of(0, &[]).unwrap_err().contains("protocol 1"));
-        assert!(engines_of(4, &[1]).unwrap_err().contains("newer"));
+        assert!(engines_of(5, &[1]).unwrap_err().contains("newer"));
     }
 
     #[test]

@@ -21,6 +21,25 @@ pub fn init_logging(default_filter: &str) {
         .init();
 }
 
+/// Makes any panic stop the process, after saying so: a panic is a bug,
+/// and a process that went on with one of its tasks dead, or with its state
+/// half changed under a lock, would go on answering from it. (So no lock is
+/// ever taken back from a panic: none survives one.) The coordinator
+/// started again resumes exactly where its database stands; a worker joins
+/// again and its unreported games are played again.
+pub fn stop_on_panic(program: &'static str) {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        // The message, where, and the backtrace if RUST_BACKTRACE asks.
+        default(info);
+        tracing::error!(
+            panic = %info,
+            "{program} stops: a panic is a bug; started again it resumes where its database stands"
+        );
+        std::process::abort();
+    }));
+}
+
 /// Resolves on SIGTERM or Ctrl-C (Ctrl-C only where there is no SIGTERM).
 pub async fn shutdown_signal() {
     #[cfg(unix)]

@@ -77,7 +77,7 @@ pub(crate) async fn insert_exhibitions(
             b.push_bind(e.id)
                 .push_bind(run)
                 .push_bind(generation)
-                .push_bind(e.kind.code())
+                .push_bind(crate::purpose::code(e.kind))
                 .push_bind(e.idx)
                 .push_bind(*red)
                 .push_bind(*green)
@@ -265,7 +265,7 @@ impl TryFrom<ExhibitionRecord> for ExhibitionRow {
 
     fn try_from(r: ExhibitionRecord) -> Result<ExhibitionRow> {
         let what = format!("exhibition game {}", r.id);
-        let kind = GameKind::from_code(r.purpose)
+        let kind = crate::purpose::kind(r.purpose)
             .filter(|k| !k.is_tournament())
             .ok_or_else(|| StoreError::corrupt(&what, format!("purpose {}", r.purpose)))?;
         let side = match r.side.as_deref() {

@@ -319,7 +319,7 @@ pub(crate) async fn store_results(
     } in written
     {
         let generation: u32 = int("games.generation", generation)?;
-        match GameKind::from_code(purpose) {
+        match crate::purpose::kind(purpose) {
             Some(GameKind::Replay) => stored.replays.push((run, generation)),
             Some(GameKind::Absolute) => {
                 measured.insert((run, generation));
@@ -398,7 +398,7 @@ pub(crate) async fn insert_games(
             b.push_bind(g.id)
                 .push_bind(run)
                 .push_bind(generation)
-                .push_bind(GameKind::Tournament.code())
+                .push_bind(crate::purpose::code(GameKind::Tournament))
                 .push_bind(g.slot as i64)
                 .push_bind(i64::from(g.leg))
                 .push_bind(g.world as i64)

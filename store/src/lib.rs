@@ -15,6 +15,7 @@
 
 mod backup;
 mod codec;
+pub mod purpose;
 mod wall;
 
 type Result<T, E = StoreError> = std::result::Result<T, E>;
@@ -68,7 +69,7 @@ pub use runs::*;
 pub use workers::*;
 
 use arena::{Outcome, TeamStats, Winner};
-use dispatch::{GameKind, purpose};
+use dispatch::GameKind;
 use evolution::{GenerationStats, RunConfig, genome_hash};
 use ids::{ExperimentId, GameId, GenomeId, Player, RunId, WorkerId};
 use neural::Genome;

@@ -70,7 +70,7 @@ async fn a_tournament_game_needs_two_genomes() {
         format!(
             "INSERT INTO games (id, run_id, generation, purpose, slot, leg, world, red, green, seed)
              VALUES (1, 1, 0, {}, 0, 0, 0, {}, {}, 7)",
-            dispatch::purpose!(tournament),
+            store::purpose!(tournament),
             red.map_or("NULL".into(), |_| "(SELECT id FROM genomes)".to_string()),
             green.map_or("NULL".into(), |_| "(SELECT id FROM genomes)".to_string()),
         )

@@ -38,13 +38,16 @@ pub struct WorkerOptions {
     pub local_key: Option<String>,
     /// What this worker counts (served by the binary's `--metrics`).
     pub metrics: Arc<Metrics>,
+    /// The protocol to speak: [`proto::PROTOCOL`] (one stream), or 3 (the
+    /// unary calls).
+    pub protocol: u32,
 }
 
 type Ascii = tonic::metadata::MetadataValue<tonic::metadata::Ascii>;
 
 /// The token (and, for a local worker, the local key) on every call.
 #[derive(Clone)]
-struct Auth {
+pub(crate) struct Auth {
     token: Option<Ascii>,
     local_key: Option<Ascii>,
 }
@@ -62,7 +65,11 @@ impl Interceptor for Auth {
     }
 }
 
-type Client = SchedulerClient<InterceptedService<Channel, Auth>>;
+pub(crate) type Client = SchedulerClient<InterceptedService<Channel, Auth>>;
+
+/// The protocol of the unary calls (a coordinator of the release before
+/// speaks only it).
+const UNARY_PROTOCOL: u32 = 3;
 
 /// Reports sent and not answered yet, at most; past this the worker waits.
 const MAX_REPORTS_IN_FLIGHT: usize = 16;
@@ -98,6 +105,12 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
     let mut worlds: HashMap<String, Arc<Arena>> = HashMap::new();
     let tls = tls_config(&options)?;
     let mut backoff = Duration::from_millis(100);
+    // Whether to speak protocol 3 (the unary calls): asked for, or the
+    // coordinator speaks only it.
+    let mut unary = options.protocol < proto::PROTOCOL;
+    if unary {
+        tracing::info!("this worker speaks protocol {UNARY_PROTOCOL} (the unary calls), as asked");
+    }
     while !*shutdown.borrow() {
         let mut client = match connect(&options.coordinator, tls.clone(), auth.clone()).await {
             Ok(c) => {
@@ -127,16 +140,35 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
                 continue;
             }
         };
-        match session(
-            &options,
-            &mut client,
-            &pool,
-            &mut cache,
-            &mut worlds,
-            &mut shutdown,
-        )
-        .await
-        {
+        // Protocol 4 (one stream), unless this coordinator is of the
+        // release before: then protocol 3's unary calls, on this
+        // connection and the next.
+        let ended = if unary {
+            session(
+                &options,
+                &mut client,
+                &pool,
+                &mut cache,
+                &mut worlds,
+                &mut shutdown,
+            )
+            .await
+        } else {
+            match crate::stream::session(&options, &mut client, &pool, &mut worlds, &mut shutdown)
+                .await
+            {
+                Ok(crate::stream::Ended::Shutdown) => Ok(()),
+                Ok(crate::stream::Ended::Unimplemented) => {
+                    tracing::info!(
+                        "the coordinator does not speak protocol 4 (one stream): this worker speaks protocol 3 with it"
+                    );
+                    unary = true;
+                    continue;
+                }
+                Err(e) => Err(e),
+            }
+        };
+        match ended {
             Ok(()) => break,
             Err(e) => {
                 if let Some(status) = e.downcast_ref::<tonic::Status>() {
@@ -253,13 +285,13 @@ async fn session(
             name: options.name.clone(),
             threads: options.threads.max(1) as u32,
             version: proto::RELEASE.into(),
-            protocol: proto::PROTOCOL,
+            protocol: UNARY_PROTOCOL,
             engines: neural::EngineSet::ALL.iter().map(|e| e.number()).collect(),
         })
         .await?
         .into_inner();
     let id = joined.worker_id;
-    options.metrics.joined();
+    options.metrics.joined(UNARY_PROTOCOL);
     tracing::info!(worker = %id, "joined {}", options.coordinator);
     // Heartbeats keep our leases alive while a batch is being played.
     let beat = {
@@ -531,21 +563,27 @@ fn cancel(cancelled: &Cancelled, games: &[i64]) {
     if games.is_empty() {
         return;
     }
-    let mut set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
+    let mut set = cancelled.lock().expect(
+        "a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)",
+    );
     let InPlay { held, cancelled } = &mut *set;
     cancelled.extend(games.iter().filter(|g| held.contains(g)));
 }
 
 /// The next batch is in play: `games`, none of them cancelled.
 fn hold(cancelled: &Cancelled, games: impl IntoIterator<Item = i64>) {
-    let mut set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
+    let mut set = cancelled.lock().expect(
+        "a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)",
+    );
     set.held = games.into_iter().collect();
     set.cancelled.clear();
 }
 
 /// Whether `game` of the batch in play was cancelled.
 fn is_cancelled(cancelled: &Cancelled, game: i64) -> bool {
-    let set = cancelled.lock().unwrap_or_else(|e| e.into_inner());
+    let set = cancelled.lock().expect(
+        "a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)",
+    );
     set.cancelled.contains(&game)
 }
 
@@ -556,7 +594,7 @@ fn is_cancelled(cancelled: &Cancelled, game: i64) -> bool {
 const MAX_GAMES_PER_THREAD: usize = 64;
 
 /// How often (in ticks) a game in play looks whether it was cancelled.
-const CANCEL_CHECK_TICKS: u32 = 32;
+pub(crate) const CANCEL_CHECK_TICKS: u32 = 32;
 
 /// Plays one leased game: who won, and the result to report; `None` if it
 /// was cancelled before or during play.

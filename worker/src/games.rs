@@ -86,6 +86,70 @@ impl GameThreads {
     }
 }
 
+/// Where games played one by one leave their results ([`GameThreads::play`]):
+/// the async side takes what is there when it is woken, so a burst of
+/// results that finish together costs one wake-up, not one a game.
+#[derive(Debug)]
+pub struct Sink<T> {
+    items: Mutex<Vec<T>>,
+    notify: tokio::sync::Notify,
+}
+
+impl<T> Default for Sink<T> {
+    fn default() -> Sink<T> {
+        Sink {
+            items: Mutex::new(Vec::new()),
+            notify: tokio::sync::Notify::new(),
+        }
+    }
+}
+
+impl<T> Sink<T> {
+    fn put(&self, item: T) {
+        let first = match self.items.lock() {
+            Ok(mut items) => {
+                items.push(item);
+                items.len() == 1
+            }
+            Err(_) => false,
+        };
+        // One wake-up while results wait to be taken.
+        if first {
+            self.notify.notify_one();
+        }
+    }
+
+    /// Everything there now.
+    pub fn take(&self) -> Vec<T> {
+        self.items
+            .lock()
+            .map(|mut items| std::mem::take(&mut *items))
+            .unwrap_or_default()
+    }
+
+    /// Resolves when something was put since the last take (at once if
+    /// something is there).
+    pub async fn ready(&self) {
+        if self.items.lock().is_ok_and(|items| !items.is_empty()) {
+            return;
+        }
+        self.notify.notified().await;
+    }
+}
+
+impl GameThreads {
+    /// Plays `task` on a game thread; its result goes to `sink`. `false` if
+    /// the game threads are gone.
+    pub fn play<T, F>(&self, task: F, sink: &Arc<Sink<T>>) -> bool
+    where
+        T: Send + 'static,
+        F: FnOnce() -> T + Send + 'static,
+    {
+        let sink = Arc::clone(sink);
+        self.queue.send(Box::new(move || sink.put(task()))).is_ok()
+    }
+}
+
 /// The results of one batch as its tasks finish.
 struct Batch<T> {
     results: Mutex<Vec<Option<T>>>,
@@ -161,6 +225,24 @@ mod tests {
                 assert_eq!(done, Some((0..i % 3 + 1).map(|j| i + j).collect()));
             }
         });
+    }
+
+    #[tokio::test]
+    async fn games_played_one_by_one_leave_every_result_in_the_sink() {
+        let games = GameThreads::start(2).unwrap();
+        let sink = Arc::new(Sink::default());
+        for i in 0..200u64 {
+            assert!(games.play(move || i * 2, &sink));
+        }
+        let mut got = Vec::new();
+        while got.len() < 200 {
+            tokio::time::timeout(std::time::Duration::from_secs(10), sink.ready())
+                .await
+                .expect("results come");
+            got.extend(sink.take());
+        }
+        got.sort_unstable();
+        assert_eq!(got, (0..200u64).map(|i| i * 2).collect::<Vec<_>>());
     }
 
     #[tokio::test]

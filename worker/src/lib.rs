@@ -5,3 +5,4 @@
 pub mod client;
 pub mod games;
 pub mod metrics;
+pub mod stream;

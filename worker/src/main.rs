@@ -43,6 +43,13 @@ struct Cli {
     /// game seconds, leases, reconnects, build info); off by default.
     #[arg(long, env = "EVOCTF_WORKER_METRICS", value_name = "ADDR")]
     metrics: Option<std::net::SocketAddr>,
+    /// The protocol to speak: 4, one stream (the default), or 3, the unary
+    /// calls of the release before (e.g. through a proxy that breaks
+    /// long-lived streams). A worker speaking 4 falls back to 3 by itself
+    /// when the coordinator is of the release before.
+    #[arg(long, env = "EVOCTF_PROTOCOL", value_name = "N", default_value_t = proto::PROTOCOL,
+          value_parser = clap::value_parser!(u32).range(3..=4))]
+    protocol: u32,
 }
 
 fn main() -> ExitCode {
@@ -60,6 +67,7 @@ fn main() -> ExitCode {
 /// The worker service: the gRPC loop of `worker::client` on a tokio runtime.
 fn serve(cli: Cli) -> anyhow::Result<()> {
     use anyhow::Context;
+    shell::stop_on_panic("the worker");
     shell::init_logging("info");
     let tls_ca = cli
         .tls_ca
@@ -118,6 +126,7 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
                 tls_domain: cli.tls_domain,
                 local_key: None,
                 metrics,
+                protocol: cli.protocol,
             },
             stopped,
         )

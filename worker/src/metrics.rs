@@ -38,6 +38,8 @@ pub struct Metrics {
     reconnects: AtomicU64,
     joins: AtomicU64,
     threads: AtomicU64,
+    /// The protocol of its last join (4, or 3 against an older coordinator).
+    protocol: AtomicU64,
 }
 
 /// The game-seconds histogram.
@@ -101,8 +103,10 @@ impl Metrics {
         self.rejected.fetch_add(rejected as u64, Relaxed);
     }
 
-    /// A join succeeded (the first, or one after a lost connection).
-    pub fn joined(&self) {
+    /// A join succeeded (the first, or one after a lost connection), in
+    /// `protocol`.
+    pub fn joined(&self, protocol: u32) {
+        self.protocol.store(u64::from(protocol), Relaxed);
         if self.joins.fetch_add(1, Relaxed) > 0 {
             self.reconnects.fetch_add(1, Relaxed);
         }
@@ -199,9 +203,12 @@ impl Metrics {
         );
         let _ = write!(
             out,
-            "# HELP evoctf_worker_build_info The worker's release and protocol.\n# TYPE evoctf_worker_build_info gauge\nevoctf_worker_build_info{{version=\"{}\",protocol=\"{}\"}} 1\n",
+            "# HELP evoctf_worker_build_info The worker's release, and the protocol it speaks with the coordinator (4, or 3 with a coordinator of the release before; the newest it has before it joined).\n# TYPE evoctf_worker_build_info gauge\nevoctf_worker_build_info{{version=\"{}\",protocol=\"{}\"}} 1\n",
             proto::RELEASE,
-            proto::PROTOCOL
+            match self.protocol.load(Relaxed) {
+                0 => u64::from(proto::PROTOCOL),
+                p => p,
+            }
         );
         out
     }
@@ -244,8 +251,8 @@ mod tests {
     #[test]
     fn the_text_counts_what_was_played_in_cumulative_buckets() {
         let m = Metrics::new(4);
-        m.joined();
-        m.joined();
+        m.joined(4);
+        m.joined(4);
         m.leased(3, 2);
         m.game(Played::Won(arena::Winner::Red), Duration::from_micros(800));
         m.game(Played::Won(arena::Winner::Draw), Duration::from_millis(40));

@@ -109,7 +109,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     ] {
         out.sample("evoctf_results_total", &[("outcome", outcome)], value);
     }
-    let integers: [(&str, &str, u64); 13] = [
+    let integers: [(&str, &str, u64); 14] = [
         (
             "evoctf_results_verified_total",
             "Accepted results another worker agreed with (untrusted workers' results, and checks); counted in evoctf_results_total{outcome=\"accepted\"} as well.",
@@ -144,6 +144,11 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             "evoctf_storage_retries_failed_total",
             "Tries to write again while the database's disk was full that failed (one about every 500 ms while it is).",
             c.storage_retries_failed.load(Relaxed),
+        ),
+        (
+            "evoctf_store_errors_total",
+            "Store writes that failed and were not tried again at once (each is logged; what they would have stored is stored by a later write or at the next start).",
+            c.store_errors.load(Relaxed),
         ),
         (
             "evoctf_leases_expired_total",

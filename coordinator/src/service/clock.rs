@@ -105,10 +105,9 @@ impl ManualClock {
     }
 
     fn sleeping_now(&self) -> std::sync::MutexGuard<'_, Vec<(u64, Instant)>> {
-        self.inner
-            .sleeping
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
+        self.inner.sleeping.lock().expect(
+            "a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)",
+        )
     }
 
     /// Waits until something sleeps on this clock for a time still to
@@ -171,7 +170,7 @@ impl Clock for ManualClock {
         struct Entry(Arc<Inner>, u64);
         impl Drop for Entry {
             fn drop(&mut self) {
-                let mut sleeping = self.0.sleeping.lock().unwrap_or_else(|e| e.into_inner());
+                let mut sleeping = self.0.sleeping.lock().expect("a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)");
                 sleeping.retain(|&(ticket, _)| ticket != self.1);
             }
         }
@@ -186,7 +185,7 @@ impl Clock for ManualClock {
         inner
             .sleeping
             .lock()
-            .unwrap_or_else(|e| e.into_inner())
+            .expect("a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)")
             .push((ticket, deadline));
         let entry = Entry(inner.clone(), ticket);
         inner.started.notify_waiters();

@@ -41,7 +41,7 @@ impl Credentials {
     pub fn has(&self, name: &str) -> bool {
         self.by_hash
             .read()
-            .unwrap_or_else(|e| e.into_inner())
+            .expect("a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)")
             .values()
             .any(|c| c.name == name)
     }
@@ -51,13 +51,15 @@ impl Credentials {
         let hash = token_hash(token);
         self.by_hash
             .read()
-            .unwrap_or_else(|e| e.into_inner())
+            .expect("a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)")
             .get(&hash)
             .cloned()
     }
 
     fn replace(&self, rows: &[store::CredentialRow], version: u64) -> Vec<String> {
-        let mut by_hash = self.by_hash.write().unwrap_or_else(|e| e.into_inner());
+        let mut by_hash = self.by_hash.write().expect(
+            "a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)",
+        );
         let fresh: HashMap<[u8; 32], Credential> = rows
             .iter()
             .filter_map(|r| {

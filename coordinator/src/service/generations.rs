@@ -361,12 +361,22 @@ impl Coordinator {
                         continue;
                     }
                     tracing::error!(run = %id, error = format!("{e:#}"), "run failed");
-                    let _ = self
+                    if let Err(stored) = self
                         .store
                         .set_status(id, RunStatus::Failed, Some(&format!("{e:#}")))
-                        .await;
+                        .await
+                    {
+                        // It stays running in the store: the next start
+                        // reads it again and meets the same failure.
+                        self.counters.store_errors.fetch_add(1, Ordering::Relaxed);
+                        tracing::error!(run = %id, error = %stored, "cannot store that the run failed; it is failed until the coordinator starts again");
+                    }
                     // Its tournament games are void (exhibitions stand).
                     forget_run(&mut self.lock(), id);
+                    let _ = self.events.send(Event::Run {
+                        run: id,
+                        status: RunStatus::Failed,
+                    });
                 }
             }
             let woken = self.wake.notified();
@@ -679,6 +689,7 @@ impl Coordinator {
                 // close is stored whatever comes of this: one not paused
                 // now is looked at again after its next close.
                 if let Err(e) = self.pause_over_memory().await {
+                    self.counters.store_errors.fetch_add(1, Ordering::Relaxed);
                     tracing::error!(run = %id, error = format!("{e:#}"), "cannot pause the runs whose next close would not fit the memory limit now");
                 }
                 tracing::debug!(
@@ -714,6 +725,7 @@ impl Coordinator {
                     Ok(true) => return Ok(()),
                     Ok(false) => {}
                     Err(e) => {
+                        self.counters.store_errors.fetch_add(1, Ordering::Relaxed);
                         tracing::error!(run = %id, error = format!("{e:#}"), "the run was extended as it finished; it goes on at the next start");
                         return Ok(());
                     }
@@ -722,6 +734,7 @@ impl Coordinator {
                 // The run is finished whatever becomes of it: a plan that
                 // cannot be stored now is made at the next finish or start.
                 if let Err(e) = self.plan_evaluations().await {
+                    self.counters.store_errors.fetch_add(1, Ordering::Relaxed);
                     tracing::error!(run = %id, error = format!("{e:#}"), "cannot plan the evaluation of the run's champion now; it is planned at the next run's finish or start-up");
                 }
             }

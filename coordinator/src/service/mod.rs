@@ -38,6 +38,7 @@ mod generations;
 mod memory;
 pub mod read;
 mod results;
+mod sessions;
 
 pub use clock::{Clock, ManualClock, SystemClock};
 use dispatch::referee::Referee;
@@ -46,6 +47,7 @@ pub use error::EngineError;
 use error::{Doing, Present};
 pub use experiments::DeletedExperiment;
 use memory::held_bytes;
+pub use sessions::StreamWake;
 
 /// What the engine's calls return.
 pub type Result<T, E = EngineError> = std::result::Result<T, E>;
@@ -82,6 +84,9 @@ pub struct Counters {
     pub rollbacks: AtomicU64,
     /// Tries to write again while the disk was full that failed.
     pub storage_retries_failed: AtomicU64,
+    /// Writes that failed and are not tried again now (each one logged):
+    /// what they would have stored is stored at a later write or start.
+    pub store_errors: AtomicU64,
     /// How long generations took, from their first lease to their close.
     pub generation_seconds: GenerationSeconds,
     /// Time spent closing generations (fitness, breeding, hashing and
@@ -262,6 +267,9 @@ struct State {
     /// Their bytes on the wire (`proto::genome_wire_bytes`), by which a
     /// lease is bounded.
     genome_bytes: HashMap<GenomeId, usize>,
+    /// Those of them a stream carried, encoded once for every stream
+    /// (`proto::session::encode_genome`).
+    encoded: HashMap<GenomeId, Arc<[u8]>>,
     /// Whose word counts: votes, checks, quarantines (ranks are the
     /// scheduler's).
     referee: Referee,
@@ -289,6 +297,7 @@ impl State {
             waiting: HashMap::new(),
             genomes: HashMap::new(),
             genome_bytes: HashMap::new(),
+            encoded: HashMap::new(),
             quarantine_due: Vec::new(),
             identities: HashMap::new(),
             reload_due: BTreeSet::new(),
@@ -564,8 +573,11 @@ impl Coordinator {
     }
 
     fn lock(&self) -> std::sync::MutexGuard<'_, State> {
-        // A panic while holding the lock is a bug; the state is still usable.
-        self.state.lock().unwrap_or_else(|e| e.into_inner())
+        // A panic while it is held is a bug, and stops the process
+        // (`shell::stop_on_panic`): the state is never taken back from one.
+        self.state
+            .lock()
+            .expect("the state is never held across a panic: a panic stops the process")
     }
 
     /// Creates a run from a (validated here) configuration and queues its
@@ -1197,7 +1209,10 @@ impl Coordinator {
     /// runs in turn, with the genomes they need that this worker was not
     /// sent before. `None` if the worker is unknown (it must join again).
     pub fn lease(&self, worker: &WorkerId, max: usize) -> Option<Lease> {
-        let mut s = self.lock();
+        self.lease_in(&mut self.lock(), worker, max)
+    }
+
+    fn lease_in(&self, s: &mut State, worker: &WorkerId, max: usize) -> Option<Lease> {
         let now = self.clock.now();
         if self.storage_full() {
             // Nothing could be stored: nothing is played.
@@ -1235,7 +1250,7 @@ impl Coordinator {
             self.wake.notify_one();
         }
         let games: Vec<Assignment> = lease.games.into_iter().map(|(_, g)| g.assignment).collect();
-        let genomes = genomes_to_send(&mut s, worker, &games);
+        let genomes = genomes_to_send(s, worker, &games);
         Some(Lease {
             games,
             genomes,
@@ -1298,6 +1313,7 @@ fn refresh_genomes(s: &mut State) {
             .or_insert_with(|| proto::genome_wire_bytes(genome));
     }
     s.genome_bytes = bytes;
+    s.encoded.retain(|id, _| genomes.contains_key(id));
     s.genomes = genomes;
 }
 

@@ -47,7 +47,6 @@ impl Coordinator {
         worker: &WorkerId,
         results: &[Reported],
     ) -> Result<Vec<Verdict>> {
-        let mut verdicts = vec![Verdict::Duplicate; results.len()];
         // A replay is large: read before the state is locked.
         let replays: Vec<Option<Option<Outcome>>> = results
             .iter()
@@ -59,162 +58,20 @@ impl Coordinator {
                 })
             })
             .collect();
-        // Results for games not held any more: compared with the accepted
-        // one in memory, or else in the store.
-        // (index, game, reported, accepted, already recorded by the store)
-        let mut conflicts: Vec<(usize, GameId, Outcome, Outcome, bool)> = Vec::new();
-        let mut to_check: Vec<(usize, GameId, Outcome)> = Vec::new();
-        let mut finished_runs = Vec::new();
-        // Tournament results accepted (the games a second in `/metrics`),
-        // and results of any kind.
-        let mut accepted = 0;
-        let mut buffered = 0;
-        // Whether a judgement other than a result that counts moved the
-        // scheduler's queues.
-        let mut moved = false;
-        // Other workers whose copies of the games settled here were taken
-        // back.
-        let mut woken: Vec<WorkerId> = Vec::new();
-        let quarantined;
-        let verified_later;
-        let trusted;
-        let audited;
-        let seq = {
-            let mut guard = self.lock();
-            let s = &mut *guard;
-            let quarantines = s.quarantine_due.len();
-            let queued = s.sched.queued_total();
-            let now = self.clock.now();
-            s.sched.seen(worker, now);
-            let seq = s.accepted_seq + 1;
-            for (i, r) in results.iter().enumerate() {
-                let id = r.game;
-                let (max_ticks, held) = match s.sched.holding(worker, id) {
-                    Holding::NotHeld => {
-                        verdicts[i] =
-                            Verdict::Rejected("this game is not leased to this worker".into());
-                        continue;
-                    }
-                    Holding::Held(g) => (g.assignment.game.max_ticks, Some(g.kind)),
-                    Holding::Unknown => (MAX_TICKS_LIMIT, None),
-                };
-                let checked = r.outcome.as_ref().map_err(String::clone).and_then(|o| {
-                    proto::within_ticks(o, max_ticks)
-                        .map(|()| *o)
-                        .map_err(|e| e.to_string())
-                });
-                let outcome = match checked {
-                    Ok(o) => o,
-                    Err(reason) => {
-                        verdicts[i] = Verdict::Rejected(reason);
-                        continue;
-                    }
-                };
-                let Some(kind) = held else {
-                    match s.unstored.get(&id) {
-                        Some((_, a)) if a.outcome == outcome => {
-                            self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
-                        }
-                        Some((_, a)) => conflicts.push((i, id, outcome, a.outcome, false)),
-                        None => to_check.push((i, id, outcome)),
-                    }
-                    continue;
-                };
-                // An exhibition game's replay must be of this very game; a
-                // tournament game asks for none (one sent is not kept).
-                let replay = match (kind, &replays[i]) {
-                    (GameKind::Tournament, _) => None,
-                    (_, Some(Some(shown))) if *shown == outcome => {
-                        Some(std::sync::Arc::<[u8]>::from(&r.replay[..]))
-                    }
-                    (_, Some(_)) => {
-                        verdicts[i] = Verdict::Rejected(
-                            "the replay does not match the reported outcome".into(),
-                        );
-                        continue;
-                    }
-                    (GameKind::Replay, None) => {
-                        verdicts[i] = Verdict::Rejected("this game asked for a replay".into());
-                        continue;
-                    }
-                    (GameKind::Absolute | GameKind::Evaluation, None) => None,
-                };
-                let judgement = {
-                    let State { sched, referee, .. } = &mut *s;
-                    referee.judge(sched, worker, id, kind, outcome, now)
-                };
-                let Counted {
-                    outcome,
-                    by,
-                    verified,
-                    settled,
-                } = match judgement {
-                    Judgement::Counts(counted) => counted,
-                    // Each of these may have handed a game to another
-                    // worker (a held vote, a check that disagrees) or
-                    // settled one (a check): waiting workers look again.
-                    Judgement::Held => {
-                        verdicts[i] = Verdict::Held;
-                        moved = true;
-                        continue;
-                    }
-                    Judgement::Duplicate => {
-                        verdicts[i] = Verdict::Duplicate;
-                        moved = true;
-                        continue;
-                    }
-                    Judgement::Rejected(reason) => {
-                        verdicts[i] = Verdict::Rejected(reason);
-                        moved = true;
-                        continue;
-                    }
-                };
-                verdicts[i] = Verdict::Committed;
-                buffered += 1;
-                if kind.is_tournament() {
-                    accepted += 1;
-                }
-                if let Some(run) = s.runs.get_mut(&settled.run) {
-                    let index = settled.game.index;
-                    if let Some(game) = index.and_then(|i| run.current.games.get_mut(i)) {
-                        game.result = Some(outcome);
-                    }
-                }
-                if settled.generation_in {
-                    finished_runs.push(settled.run);
-                }
-                // Their copies are settled: their shares are free again.
-                woken.extend(settled.others);
-                s.unstored.insert(
-                    id,
-                    (
-                        seq,
-                        AcceptedResult {
-                            game: id,
-                            worker: by,
-                            outcome,
-                            verified,
-                            kind,
-                            replay,
-                        },
-                    ),
-                );
-            }
-            if buffered > 0 {
-                s.accepted_seq = seq;
-            }
-            (verified_later, trusted, audited) = apply_effects(s);
-            quarantined = s.quarantine_due.len() > quarantines;
-            // A check queued, a vote's game back in its queue.
-            moved |= s.sched.queued_total() != queued;
-            if buffered > 0 && !moved && !quarantined {
-                // Only this worker's share and the shares of those whose
-                // copies were settled changed: only their long polls can
-                // find games now (the queues are as they were).
-                Coordinator::wake_waiting(s, std::iter::once(worker).chain(&woken));
-            }
-            seq
-        };
+        let Judged {
+            mut verdicts,
+            mut conflicts,
+            to_check,
+            finished_runs,
+            accepted,
+            buffered,
+            moved,
+            quarantined,
+            verified_later,
+            trusted,
+            audited,
+            seq,
+        } = self.judge_batch(&mut self.lock(), worker, results, &replays);
         if quarantined {
             self.wake.notify_one();
         }
@@ -271,6 +128,177 @@ impl Coordinator {
             self.stored_by(seq).await?;
         }
         Ok(verdicts)
+    }
+
+    /// Judges a batch of `worker`'s results under the state (the part of
+    /// [`Coordinator::accept_results`] that needs it, in one hold).
+    fn judge_batch(
+        &self,
+        s: &mut State,
+        worker: &WorkerId,
+        results: &[Reported],
+        replays: &[Option<Option<Outcome>>],
+    ) -> Judged {
+        let mut verdicts = vec![Verdict::Duplicate; results.len()];
+        // Results for games not held any more: compared with the accepted
+        // one in memory, or else in the store.
+        let mut conflicts: Vec<Conflict> = Vec::new();
+        let mut to_check: Vec<(usize, GameId, Outcome)> = Vec::new();
+        let mut finished_runs = Vec::new();
+        // Tournament results accepted (the games a second in `/metrics`),
+        // and results of any kind.
+        let mut accepted = 0;
+        let mut buffered = 0;
+        // Whether a judgement other than a result that counts moved the
+        // scheduler's queues.
+        let mut moved = false;
+        // Other workers whose copies of the games settled here were taken
+        // back.
+        let mut woken: Vec<WorkerId> = Vec::new();
+        let quarantines = s.quarantine_due.len();
+        let queued = s.sched.queued_total();
+        let now = self.clock.now();
+        s.sched.seen(worker, now);
+        let seq = s.accepted_seq + 1;
+        for (i, r) in results.iter().enumerate() {
+            let id = r.game;
+            let (max_ticks, held) = match s.sched.holding(worker, id) {
+                Holding::NotHeld => {
+                    verdicts[i] =
+                        Verdict::Rejected("this game is not leased to this worker".into());
+                    continue;
+                }
+                Holding::Held(g) => (g.assignment.game.max_ticks, Some(g.kind)),
+                Holding::Unknown => (MAX_TICKS_LIMIT, None),
+            };
+            let checked = r.outcome.as_ref().map_err(String::clone).and_then(|o| {
+                proto::within_ticks(o, max_ticks)
+                    .map(|()| *o)
+                    .map_err(|e| e.to_string())
+            });
+            let outcome = match checked {
+                Ok(o) => o,
+                Err(reason) => {
+                    verdicts[i] = Verdict::Rejected(reason);
+                    continue;
+                }
+            };
+            let Some(kind) = held else {
+                match s.unstored.get(&id) {
+                    Some((_, a)) if a.outcome == outcome => {
+                        self.counters.duplicates.fetch_add(1, Ordering::Relaxed);
+                    }
+                    Some((_, a)) => conflicts.push((i, id, outcome, a.outcome, false)),
+                    None => to_check.push((i, id, outcome)),
+                }
+                continue;
+            };
+            // An exhibition game's replay must be of this very game; a
+            // tournament game asks for none (one sent is not kept).
+            let replay = match (kind, &replays[i]) {
+                (GameKind::Tournament, _) => None,
+                (_, Some(Some(shown))) if *shown == outcome => {
+                    Some(std::sync::Arc::<[u8]>::from(&r.replay[..]))
+                }
+                (_, Some(_)) => {
+                    verdicts[i] =
+                        Verdict::Rejected("the replay does not match the reported outcome".into());
+                    continue;
+                }
+                (GameKind::Replay, None) => {
+                    verdicts[i] = Verdict::Rejected("this game asked for a replay".into());
+                    continue;
+                }
+                (GameKind::Absolute | GameKind::Evaluation, None) => None,
+            };
+            let judgement = {
+                let State { sched, referee, .. } = &mut *s;
+                referee.judge(sched, worker, id, kind, outcome, now)
+            };
+            let Counted {
+                outcome,
+                by,
+                verified,
+                settled,
+            } = match judgement {
+                Judgement::Counts(counted) => counted,
+                // Each of these may have handed a game to another
+                // worker (a held vote, a check that disagrees) or
+                // settled one (a check): waiting workers look again.
+                Judgement::Held => {
+                    verdicts[i] = Verdict::Held;
+                    moved = true;
+                    continue;
+                }
+                Judgement::Duplicate => {
+                    verdicts[i] = Verdict::Duplicate;
+                    moved = true;
+                    continue;
+                }
+                Judgement::Rejected(reason) => {
+                    verdicts[i] = Verdict::Rejected(reason);
+                    moved = true;
+                    continue;
+                }
+            };
+            verdicts[i] = Verdict::Committed;
+            buffered += 1;
+            if kind.is_tournament() {
+                accepted += 1;
+            }
+            if let Some(run) = s.runs.get_mut(&settled.run) {
+                let index = settled.game.index;
+                if let Some(game) = index.and_then(|i| run.current.games.get_mut(i)) {
+                    game.result = Some(outcome);
+                }
+            }
+            if settled.generation_in {
+                finished_runs.push(settled.run);
+            }
+            // Their copies are settled: their shares are free again.
+            woken.extend(settled.others);
+            s.unstored.insert(
+                id,
+                (
+                    seq,
+                    AcceptedResult {
+                        game: id,
+                        worker: by,
+                        outcome,
+                        verified,
+                        kind,
+                        replay,
+                    },
+                ),
+            );
+        }
+        if buffered > 0 {
+            s.accepted_seq = seq;
+        }
+        let (verified_later, trusted, audited) = apply_effects(s);
+        let quarantined = s.quarantine_due.len() > quarantines;
+        // A check queued, a vote's game back in its queue.
+        moved |= s.sched.queued_total() != queued;
+        if buffered > 0 && !moved && !quarantined {
+            // Only this worker's share and the shares of those whose
+            // copies were settled changed: only their long polls can
+            // find games now (the queues are as they were).
+            Coordinator::wake_waiting(s, std::iter::once(worker).chain(&woken));
+        }
+        Judged {
+            verdicts,
+            conflicts,
+            to_check,
+            finished_runs,
+            accepted,
+            buffered,
+            moved,
+            quarantined,
+            verified_later,
+            trusted,
+            audited,
+            seq,
+        }
     }
 
     /// Waits until results up to sequence number `seq` are stored, seeing
@@ -390,6 +418,7 @@ impl Coordinator {
             return;
         }
         if let Err(e) = self.store.mark_verified(games).await {
+            self.counters.store_errors.fetch_add(1, Ordering::Relaxed);
             tracing::warn!(
                 error = %e,
                 games = games.len(),
@@ -426,11 +455,36 @@ impl Coordinator {
     }
 }
 
+/// A result for a game not held any more that disagrees with the one
+/// accepted: (index, game, reported, accepted, already recorded by the
+/// store).
+type Conflict = (usize, GameId, Outcome, Outcome, bool);
+
+/// What judging a batch under the state decided, for the rest of
+/// [`Coordinator::accept_results`] to carry out.
+struct Judged {
+    verdicts: Vec<Verdict>,
+    conflicts: Vec<Conflict>,
+    /// Results for games the scheduler no longer holds, to compare with
+    /// the store's.
+    to_check: Vec<(usize, GameId, Outcome)>,
+    finished_runs: Vec<RunId>,
+    accepted: u64,
+    buffered: u64,
+    moved: bool,
+    quarantined: bool,
+    verified_later: Vec<GameId>,
+    trusted: Vec<String>,
+    audited: bool,
+    seq: u64,
+}
+
 /// Carries out what the referee decided (under the state's lock): a
 /// quarantine is queued for the driver, which discards what the worker
 /// said; a check that agreed marks its result verified, in memory if it is
 /// not stored yet. Returns the stored results to mark verified, and the
-/// identities (of workers with a credential) that earned trust, to keep.
+/// identities (of workers with a credential) that earned trust, to keep,
+/// and whether a run's audit was decided.
 fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>, bool) {
     let mut verified_later = Vec::new();
     let mut trusted = Vec::new();

@@ -1,0 +1,142 @@
+//! What a worker's stream (protocol 4) asks of the engine beside what the
+//! unary calls do: games leased under the session's own bound (its copy of
+//! the worker's genome cache decides what fits), cancellations taken as
+//! they come, genomes as the stream carries them (encoded once, shared by
+//! every session), and a worker that left forgotten at once.
+
+use super::*;
+
+/// A worker's stream, as the engine keeps track of it: woken when it may
+/// find games (its own results freed its share, a copy it held was
+/// settled) as a long poll is; its place is given up when it is dropped.
+pub struct StreamWake<'a>(Waiting<'a>);
+
+impl std::fmt::Debug for StreamWake<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("StreamWake")
+    }
+}
+
+impl StreamWake<'_> {
+    /// Resolves when games may have become available to this worker:
+    /// queued for anyone, or freed for it, or a copy it holds settled (its
+    /// cancellations are then to be taken). Made at once, so that a wake-up
+    /// after this call is not missed.
+    pub fn notified(&self) -> impl Future<Output = ()> + '_ {
+        let mine = self.0.notified();
+        let any = self.0.coordinator.available.notified();
+        async move {
+            tokio::select! {
+                () = any => {}
+                () = async {
+                    match mine {
+                        Some(own) => own.await,
+                        None => std::future::pending().await,
+                    }
+                } => {}
+            }
+        }
+    }
+}
+
+impl Coordinator {
+    /// The stream of `worker` starts waiting for work.
+    pub fn stream_wake(&self, worker: &WorkerId) -> StreamWake<'_> {
+        StreamWake(Waiting::new(self, worker))
+    }
+
+    /// Leases up to `max` games to `worker` for its stream, taking each
+    /// only while `fits` says it does (asked a game at a time, in order;
+    /// the first game is taken whatever it says), and the games of its
+    /// earlier pushes it need not play any more. The genomes travel as the
+    /// stream decides ([`Coordinator::encoded_genomes`]). `None` if the
+    /// worker is unknown.
+    pub fn lease_for_stream(
+        &self,
+        worker: &WorkerId,
+        max: usize,
+        fits: &mut dyn FnMut(&Assignment) -> bool,
+    ) -> Option<(Vec<Assignment>, Vec<GameId>)> {
+        let mut s = self.lock();
+        let now = self.clock.now();
+        if self.storage_full() {
+            // Nothing could be stored: nothing is played.
+            return s.sched.seen(worker, now).then(Default::default);
+        }
+        let expired = s.sched.expire(now);
+        self.counters
+            .leases_expired
+            .fetch_add(expired as u64, Ordering::Relaxed);
+        let idle = s.sched.poll_timeout().is_none();
+        let lease = s
+            .sched
+            .lease_within(worker, max, now, &mut |g: &Game| fits(&g.assignment))?;
+        if idle && s.sched.poll_timeout().is_some() {
+            // The driver sleeps without a deadline while no lease is out:
+            // it is to expire this one if it runs out.
+            self.wake.notify_one();
+        }
+        let games = lease.games.into_iter().map(|(_, g)| g.assignment).collect();
+        Some((games, lease.cancelled))
+    }
+
+    /// The games `worker` holds that another worker's result settled since
+    /// it was last told.
+    pub fn take_cancelled(&self, worker: &WorkerId) -> Vec<GameId> {
+        self.lock().sched.take_cancelled(worker)
+    }
+
+    /// `worker`'s stream ended: it left. Its games go back to their queues
+    /// at once (not when their leases run out), and it is forgotten; a
+    /// result of it that waits for another worker's word stays.
+    pub fn leave(&self, worker: &WorkerId) {
+        {
+            let mut s = self.lock();
+            let State { sched, referee, .. } = &mut *s;
+            referee.leave(sched, worker);
+            s.sent.remove(worker);
+            s.identities.remove(worker);
+        }
+        self.available.notify_waiters();
+    }
+
+    /// The genomes named, encoded as a stream carries them
+    /// (`proto::session::encode_genome`), with their bytes as a worker's
+    /// cache counts them: from the current populations (encoded once, for
+    /// every stream) or else the store. Ids that name no genome are left
+    /// out.
+    pub async fn encoded_genomes(&self, ids: &[GenomeId]) -> Result<Vec<(GenomeId, Arc<[u8]>)>> {
+        let mut found = Vec::with_capacity(ids.len());
+        let mut rest = Vec::new();
+        {
+            let mut s = self.lock();
+            let State {
+                genomes, encoded, ..
+            } = &mut *s;
+            for id in ids {
+                if let Some(bytes) = encoded.get(id) {
+                    found.push((*id, Arc::clone(bytes)));
+                } else if let Some(genome) = genomes.get(id) {
+                    let bytes: Arc<[u8]> = proto::session::encode_genome(genome).into();
+                    encoded.insert(*id, Arc::clone(&bytes));
+                    found.push((*id, bytes));
+                } else {
+                    rest.push(*id);
+                }
+            }
+        }
+        if !rest.is_empty() {
+            let stored = self
+                .store
+                .genomes(&rest)
+                .await
+                .doing(|| format!("reading {} genomes", rest.len()))?;
+            found.extend(
+                stored
+                    .into_iter()
+                    .map(|(id, g)| (id, proto::session::encode_genome(&g).into())),
+            );
+        }
+        Ok(found)
+    }
+}

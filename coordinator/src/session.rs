@@ -1,0 +1,738 @@
+//! Protocol 4: a worker's one stream (`Scheduler::Session`).
+//!
+//! The worker's first message joins (the unary `Join`'s checks, in
+//! `SchedulerService::admit_join`). Then the session pushes, while the
+//! worker's credit lasts and never beyond its fair share (the scheduler's
+//! lease bound), games with what they need that the worker lacks: each
+//! game setup once a session under a small id, each genome once, before
+//! the first game that needs it, in chunks (`proto::session`). It keeps a
+//! copy of the worker's genome cache (at most the count and bytes the
+//! worker declared, [`MAX_CACHED`] genomes at most) and evicts from it: the
+//! first chunk of a genome names the genomes the worker drops to make
+//! room; a genome of a game in flight is never evicted. Cancellations come
+//! on the same stream, in order: a cancelled game that is still waiting to
+//! go out is taken out of the queue instead (its credit comes back at
+//! once); one that went out is cancelled, and the worker grants its credit
+//! again as it drops it.
+//!
+//! Results come in batches; each batch is judged at once (the engine's
+//! one accept path) and acknowledged once what it counts is stored, in
+//! order, on the control queue, which goes out before setups, chunks and
+//! games, so an acknowledgement never waits behind a large push.
+//!
+//! What the session holds is bounded: its credit (at most [`MAX_CREDIT`]
+//! games), the games in flight (within the credit), its copy of the cache,
+//! its setups (a run's worlds) and the acknowledgements of the batches in
+//! flight (the worker bounds those). Nothing that owns the coordinator's
+//! state waits on a session: the state's lock is taken and let go inside
+//! the engine's calls; a worker that reads nothing fills only its own
+//! queues, which its credit bounds.
+//!
+//! A stream that ends is a worker that left: its games go back to their
+//! queues at once. The session closes the stream with
+//! `PERMISSION_DENIED` within [`TICK`] of the worker's quarantine, and with
+//! `UNAUTHENTICATED` within it of its credential's revocation. While the
+//! coordinator stops, a session pushes nothing more, acknowledges what
+//! comes, and ends the stream once nothing is in flight, or after
+//! [`DRAIN`].
+
+use crate::error::ApiError;
+use crate::game::{GameId, GenomeId, WorkerId};
+use crate::grpc::{Caller, Joined, Joining, SchedulerService};
+use crate::service::{Assignment, Coordinator, Reported, Verdict};
+use arena::{GameConfig, WorldSpec};
+use futures_util::stream::{FuturesOrdered, StreamExt};
+use proto::v1;
+use std::collections::{HashMap, HashSet, VecDeque};
+use std::pin::Pin;
+use std::sync::{Arc, Mutex};
+use std::task::{Context, Poll, Waker};
+use std::time::Duration;
+use tokio::sync::watch;
+use tonic::{Request, Response, Status, Streaming};
+
+/// How often a session looks whether its worker was quarantined or its
+/// credential revoked.
+pub const TICK: Duration = Duration::from_millis(500);
+
+/// How long a stopping coordinator waits for a session's games in flight.
+pub const DRAIN: Duration = Duration::from_secs(5);
+
+/// Most genomes of a worker's cache a session keeps a copy of (whatever
+/// the worker declares): a session's bound. A worker plays a few games at
+/// once, each of two genomes.
+pub const MAX_CACHED: usize = 256;
+
+/// Most credit a worker holds at once: more than this is not kept.
+pub const MAX_CREDIT: u64 = 4096;
+
+/// Most games one push carries.
+const MAX_PUSH: usize = 256;
+
+/// The stream a session answers with (what tonic sends, in order).
+pub type SessionStream = OutboxStream;
+
+/// Opens a worker's session: reads its join, admits it, and starts the
+/// session's task; the stream it answers with is the session's outbox.
+pub(crate) async fn open(
+    service: &SchedulerService,
+    request: Request<Streaming<v1::WorkerMessage>>,
+) -> Result<Response<SessionStream>, Status> {
+    let caller = Caller::of(&request);
+    let mut inbound = request.into_inner();
+    let first = inbound.message().await?;
+    let Some(v1::WorkerMessage {
+        body: Some(v1::worker_message::Body::Join(join)),
+    }) = first
+    else {
+        return Err(Status::invalid_argument(
+            "a session's first message is its join",
+        ));
+    };
+    if join.protocol != 4 {
+        return Err(Status::permission_denied(format!(
+            "protocol: a session is protocol 4, the worker says {}",
+            join.protocol
+        )));
+    }
+    let Joined { id, credential } = service
+        .admit_join(
+            &caller,
+            Joining {
+                name: join.name.clone(),
+                threads: join.threads,
+                version: &join.version,
+                protocol: join.protocol,
+                engines: &join.engines,
+            },
+        )
+        .await?;
+    let outbox = Outbox::default();
+    outbox.control(body(v1::coordinator_message::Body::Joined(v1::Joined {
+        worker_id: id.to_string(),
+        lease_seconds: service.coordinator.lease.as_secs() as u32,
+    })));
+    let session = Session {
+        coordinator: service.coordinator.clone(),
+        worker: id,
+        credential,
+        credit: u64::from(join.credit).min(MAX_CREDIT),
+        cache: Cache::new(join.cache_genomes, join.cache_bytes),
+        setups: HashMap::new(),
+        recent_setups: Vec::with_capacity(RECENT_SETUPS),
+        in_flight: HashMap::new(),
+        outbox: outbox.clone(),
+    };
+    tokio::spawn(session.run(inbound, service.stopping.clone()));
+    Ok(Response::new(OutboxStream(outbox)))
+}
+
+fn body(b: v1::coordinator_message::Body) -> v1::CoordinatorMessage {
+    v1::CoordinatorMessage { body: Some(b) }
+}
+
+/// One worker's session.
+struct Session {
+    coordinator: Arc<Coordinator>,
+    worker: WorkerId,
+    /// The credential it joined with (`None`: the operator's token, or none).
+    credential: Option<String>,
+    /// Games it may still be pushed.
+    credit: u64,
+    cache: Cache,
+    /// The setups sent, by their description (without an id).
+    setups: HashMap<Vec<u8>, u32>,
+    /// The last setups used, by the address of their world and game.
+    recent_setups: Vec<(Arc<WorldSpec>, Arc<GameConfig>, u32)>,
+    /// Games pushed (or queued to be) and not reported or cancelled, with
+    /// their genomes (kept in the worker's cache while they are).
+    in_flight: HashMap<GameId, [Option<GenomeId>; 2]>,
+    outbox: Outbox,
+}
+
+/// The acknowledgement of a batch, once what it counts is stored.
+type Acking = Pin<Box<dyn Future<Output = Result<v1::Ack, Status>> + Send>>;
+
+impl Session {
+    async fn run(
+        mut self,
+        mut inbound: Streaming<v1::WorkerMessage>,
+        mut stopping: watch::Receiver<bool>,
+    ) {
+        let coordinator = self.coordinator.clone();
+        let wake = coordinator.stream_wake(&self.worker);
+        let mut acks: FuturesOrdered<Acking> = FuturesOrdered::new();
+        let mut tick = tokio::time::interval(TICK);
+        tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        let beat = coordinator.lease / 3;
+        let mut beaten = tokio::time::Instant::now();
+        let mut drain: Option<tokio::time::Instant> =
+            (*stopping.borrow()).then(|| tokio::time::Instant::now() + DRAIN);
+        let end: Option<Status> = loop {
+            // Made first: a wake-up while it pushes is not missed.
+            let woken = wake.notified();
+            if drain.is_none() {
+                if let Err(status) = self.push().await {
+                    break Some(status);
+                }
+            } else {
+                self.cancel(self.coordinator.take_cancelled(&self.worker));
+                if self.in_flight.is_empty() && acks.is_empty() {
+                    break None;
+                }
+            }
+            tokio::select! {
+                biased;
+                message = inbound.message() => match message {
+                    Ok(Some(m)) => match self.take(m) {
+                        Ok(Some(acking)) => acks.push_back(acking),
+                        Ok(None) => {}
+                        Err(status) => break Some(status),
+                    },
+                    // The worker closed its side, or the stream broke.
+                    Ok(None) | Err(_) => break None,
+                },
+                Some(ack) = acks.next(), if !acks.is_empty() => match ack {
+                    Ok(ack) => self.outbox.control(body(v1::coordinator_message::Body::Ack(ack))),
+                    // (A worker quarantined by this very batch hears why.)
+                    Err(status) => break Some(self.refused().unwrap_or(status)),
+                },
+                () = woken => {}
+                _ = tick.tick() => {
+                    if let Some(status) = self.refused() {
+                        break Some(status);
+                    }
+                    if beaten.elapsed() >= beat {
+                        beaten = tokio::time::Instant::now();
+                        self.coordinator.heartbeat(&self.worker);
+                    }
+                    if drain.is_some_and(|d| tokio::time::Instant::now() >= d) {
+                        break None;
+                    }
+                }
+                changed = stopping.changed() => {
+                    if changed.is_err() || *stopping.borrow() {
+                        drain.get_or_insert(tokio::time::Instant::now() + DRAIN);
+                    }
+                }
+            }
+        };
+        drop(wake);
+        // Gone: its games go back to their queues at once.
+        self.coordinator.leave(&self.worker);
+        self.outbox.close(end);
+        tracing::info!(worker = %self.worker, "the worker's session ended");
+    }
+
+    /// Why the worker may not go on, if it may not: quarantined, its
+    /// credential revoked, or forgotten.
+    fn refused(&self) -> Option<Status> {
+        let c = &self.coordinator;
+        if let Some(reason) = c.quarantined(&self.worker) {
+            return Some(crate::grpc::quarantined(self.worker.as_str(), &reason));
+        }
+        if let Some(name) = &self.credential {
+            if !c.credentials().has(name) || !c.knows(&self.worker) {
+                return Some(Status::unauthenticated(format!(
+                    "the credential {name:?} was revoked"
+                )));
+            }
+        }
+        (!c.knows(&self.worker)).then(|| Status::not_found("unknown worker: join again"))
+    }
+
+    /// Takes one message of the worker's: more credit, or a batch of
+    /// results (judged now, acknowledged once stored).
+    fn take(&mut self, message: v1::WorkerMessage) -> Result<Option<Acking>, Status> {
+        use v1::worker_message::Body;
+        match message.body {
+            Some(Body::Credit(n)) => {
+                self.grant(n);
+                Ok(None)
+            }
+            Some(Body::Results(batch)) => {
+                if batch.results.len() > 4096 {
+                    return Err(Status::invalid_argument(format!(
+                        "results: at most 4096 a batch, found {}",
+                        batch.results.len()
+                    )));
+                }
+                self.grant(batch.credit);
+                let reported: Vec<Reported> =
+                    batch.results.into_iter().map(Reported::from).collect();
+                for r in &reported {
+                    self.in_flight.remove(&r.game);
+                }
+                let (c, worker, number) =
+                    (self.coordinator.clone(), self.worker.clone(), batch.batch);
+                Ok(Some(Box::pin(async move {
+                    let verdicts = c
+                        .report(&worker, &reported)
+                        .await
+                        .map_err(|e| Status::from(ApiError::from(e)))?;
+                    Ok(ack(number, &worker, &reported, verdicts))
+                })))
+            }
+            Some(Body::Join(_)) => Err(Status::invalid_argument(
+                "a session joins once, with its first message",
+            )),
+            None => Err(Status::invalid_argument("an empty message")),
+        }
+    }
+
+    fn grant(&mut self, n: u32) {
+        self.credit = (self.credit + u64::from(n)).min(MAX_CREDIT);
+    }
+
+    /// Cancels `games` of this worker's: one still queued to go out is
+    /// taken out (its credit back at once), one that went out is cancelled
+    /// on the stream.
+    fn cancel(&mut self, games: Vec<GameId>) {
+        let mut told = Vec::new();
+        for game in games {
+            if self.in_flight.remove(&game).is_none() {
+                continue;
+            }
+            if self.outbox.unqueue(game.get()) {
+                self.credit += 1;
+            } else {
+                told.push(game.get());
+            }
+        }
+        if !told.is_empty() {
+            self.outbox
+                .control(body(v1::coordinator_message::Body::Cancel(v1::Cancel {
+                    games: told,
+                })));
+        }
+    }
+
+    /// Pushes what the worker's credit allows: games, with the setups and
+    /// genomes they need that the worker lacks, and the cancellations that
+    /// came meanwhile.
+    async fn push(&mut self) -> Result<(), Status> {
+        let cancelled = self.coordinator.take_cancelled(&self.worker);
+        self.cancel(cancelled);
+        if self.credit == 0 {
+            return Ok(());
+        }
+        let max = (self.credit as usize).min(MAX_PUSH);
+        let pinned: HashSet<GenomeId> = self
+            .in_flight
+            .values()
+            .flatten()
+            .flatten()
+            .copied()
+            .collect();
+        let mut planned = self.cache.plan(pinned);
+        let Some((games, cancelled)) =
+            self.coordinator
+                .lease_for_stream(&self.worker, max, &mut |a: &Assignment| {
+                    planned.admit(genomes_of(a))
+                })
+        else {
+            // Forgotten: quarantined or revoked meanwhile (say so), or
+            // silent past its lease.
+            drop(planned);
+            return Err(self
+                .refused()
+                .unwrap_or_else(|| Status::not_found("unknown worker: join again")));
+        };
+        if games.is_empty() {
+            drop(planned);
+            self.cancel(cancelled);
+            return Ok(());
+        }
+        // The first game of a lease is taken whatever the plan said: what
+        // it needs that the plan did not add is added now (past the count,
+        // if nothing can go: one game's two genomes).
+        for a in &games {
+            planned.force(genomes_of(a));
+        }
+        let (wanted, evictions, pinned) = planned.into_changes();
+        self.cancel(cancelled);
+        // Genomes first, then the setups and games that need them.
+        if !wanted.is_empty() {
+            let bodies = self
+                .coordinator
+                .encoded_genomes(&wanted)
+                .await
+                .map_err(|e| Status::from(ApiError::from(e)))?;
+            let by_id: HashMap<GenomeId, Arc<[u8]>> = bodies.into_iter().collect();
+            let mut evictions = evictions.into_iter();
+            for id in &wanted {
+                let Some(bytes) = by_id.get(id) else {
+                    return Err(Status::internal(format!("genome {id} is missing")));
+                };
+                if bytes.len() as u64 > self.cache.max_bytes {
+                    return Err(Status::failed_precondition(format!(
+                        "genome {id} takes {} bytes; the worker's cache holds {} (its cache_bytes): give the worker a larger cache",
+                        bytes.len(),
+                        self.cache.max_bytes
+                    )));
+                }
+                // Room by bytes too: the least recently used genomes of no
+                // game in flight go first.
+                let size = bytes.len() as u64;
+                let mut evict = evictions.next().unwrap_or_default();
+                while self.cache.bytes + size > self.cache.max_bytes {
+                    let Some(g) = self.cache.least_used(&pinned) else {
+                        break;
+                    };
+                    self.cache.remove(&g);
+                    evict.push(g);
+                }
+                let evict: Vec<proto::session::Digest> =
+                    evict.iter().map(|g| *g.as_bytes()).collect();
+                self.cache.insert(*id, size);
+                for chunk in proto::session::chunks_of(id.as_bytes(), bytes, &evict) {
+                    self.outbox
+                        .bulk(Bulk::Message(body(v1::coordinator_message::Body::Genome(
+                            chunk,
+                        ))));
+                }
+            }
+        }
+        let mut batch = Vec::with_capacity(games.len());
+        for a in &games {
+            let setup = self.setup_of(a);
+            let genomes = genomes_of(a);
+            for g in genomes.iter().flatten() {
+                self.cache.touch(g);
+            }
+            self.in_flight.insert(a.id, genomes);
+            batch.push(v1::Game::from(&proto::session::SessionGame {
+                id: a.id.get(),
+                setup,
+                red: a.red.genome().map(|g| *g.as_bytes()),
+                green: a.green.genome().map(|g| *g.as_bytes()),
+                seed: a.seed,
+                replay_of: a.replay_of,
+            }));
+        }
+        self.credit -= batch.len() as u64;
+        self.outbox.bulk(Bulk::Games(batch));
+        Ok(())
+    }
+
+    /// The id of `a`'s setup in this session, sent first if it is new.
+    fn setup_of(&mut self, a: &Assignment) -> u32 {
+        // The games of one generation share their world's and game's `Arc`s:
+        // most games find their setup here without describing it again.
+        if let Some(&(_, _, id)) = self
+            .recent_setups
+            .iter()
+            .find(|(w, g, _)| Arc::ptr_eq(w, &a.world) && Arc::ptr_eq(g, &a.game))
+        {
+            return id;
+        }
+        let key = v1::GameSetup::key(&a.world, &a.game);
+        let id = match self.setups.get(&key) {
+            Some(id) => *id,
+            None => {
+                let id = self.setups.len() as u32 + 1;
+                self.setups.insert(key, id);
+                self.outbox
+                    .bulk(Bulk::Message(body(v1::coordinator_message::Body::Setup(
+                        v1::GameSetup::describe(id, &a.world, &a.game),
+                    ))));
+                id
+            }
+        };
+        // (Held here, an `Arc` cannot be freed and its address reused.)
+        if self.recent_setups.len() == RECENT_SETUPS {
+            self.recent_setups.remove(0);
+        }
+        self.recent_setups
+            .push((Arc::clone(&a.world), Arc::clone(&a.game), id));
+        id
+    }
+}
+
+/// How many (world, game) pairs a session remembers by address.
+const RECENT_SETUPS: usize = 8;
+
+fn genomes_of(a: &Assignment) -> [Option<GenomeId>; 2] {
+    [a.red.genome().copied(), a.green.genome().copied()]
+}
+
+/// A batch's acknowledgement from its verdicts.
+fn ack(batch: u64, worker: &WorkerId, reported: &[Reported], verdicts: Vec<Verdict>) -> v1::Ack {
+    let mut ack = v1::Ack {
+        batch,
+        ..v1::Ack::default()
+    };
+    for (r, v) in reported.iter().zip(verdicts) {
+        match v {
+            Verdict::Committed => ack.committed += 1,
+            Verdict::Held => ack.held += 1,
+            Verdict::Duplicate => ack.duplicates += 1,
+            Verdict::Rejected(reason) => {
+                tracing::warn!(worker = %worker, game = r.game.get(), %reason, "result rejected");
+                ack.rejected.push(v1::Rejection {
+                    game_id: r.game.get(),
+                    reason,
+                });
+            }
+        }
+    }
+    ack
+}
+
+/// The session's copy of its worker's genome cache: which genomes the
+/// worker holds (the coordinator decides, and says what to drop), in the
+/// order they were last used.
+struct Cache {
+    max_count: usize,
+    max_bytes: u64,
+    /// Each genome's bytes, and when it was last used.
+    held: HashMap<GenomeId, (u64, u64)>,
+    bytes: u64,
+    clock: u64,
+}
+
+impl Cache {
+    fn new(count: u32, bytes: u64) -> Cache {
+        Cache {
+            max_count: (count as usize).clamp(4, MAX_CACHED),
+            max_bytes: bytes.max(1),
+            held: HashMap::new(),
+            bytes: 0,
+            clock: 0,
+        }
+    }
+
+    fn touch(&mut self, id: &GenomeId) {
+        self.clock += 1;
+        if let Some((_, used)) = self.held.get_mut(id) {
+            *used = self.clock;
+        }
+    }
+
+    fn insert(&mut self, id: GenomeId, bytes: u64) {
+        self.clock += 1;
+        if let Some((old, _)) = self.held.insert(id, (bytes, self.clock)) {
+            self.bytes -= old;
+        }
+        self.bytes += bytes;
+    }
+
+    fn remove(&mut self, id: &GenomeId) {
+        if let Some((bytes, _)) = self.held.remove(id) {
+            self.bytes -= bytes;
+        }
+    }
+
+    /// The least recently used genome not in `pinned`.
+    fn least_used(&self, pinned: &HashSet<GenomeId>) -> Option<GenomeId> {
+        self.held
+            .iter()
+            .filter(|(g, _)| !pinned.contains(g))
+            .min_by_key(|(_, (_, used))| *used)
+            .map(|(g, _)| *g)
+    }
+
+    /// A plan for a push: which genomes it adds, and which it evicts to
+    /// make room by count (bytes are made room for as the bodies come),
+    /// never one in `pinned` (of a game in flight).
+    fn plan(&mut self, pinned: HashSet<GenomeId>) -> Plan<'_> {
+        Plan {
+            cache: self,
+            pinned,
+            wanted: Vec::new(),
+            evict: Vec::new(),
+        }
+    }
+}
+
+/// What a push adds to the cache and evicts from it ([`Cache::plan`]).
+struct Plan<'a> {
+    cache: &'a mut Cache,
+    pinned: HashSet<GenomeId>,
+    wanted: Vec<GenomeId>,
+    /// For each wanted genome, what to evict before it.
+    evict: Vec<Vec<GenomeId>>,
+}
+
+impl Plan<'_> {
+    /// Whether a game of these genomes fits: those the worker lacks can be
+    /// added, evicting the least recently used genomes of no game in
+    /// flight (nor of this push).
+    fn admit(&mut self, genomes: [Option<GenomeId>; 2]) -> bool {
+        let new: Vec<GenomeId> = genomes
+            .iter()
+            .flatten()
+            .filter(|g| !self.cache.held.contains_key(g) && !self.wanted.contains(g))
+            .copied()
+            .collect();
+        for g in genomes.iter().flatten() {
+            self.pinned.insert(*g);
+        }
+        if new.is_empty() {
+            return true;
+        }
+        let free = self
+            .cache
+            .max_count
+            .saturating_sub(self.cache.held.len() + self.wanted.len());
+        let evictable = self
+            .cache
+            .held
+            .keys()
+            .filter(|g| !self.pinned.contains(g))
+            .count();
+        if free + evictable < new.len() {
+            return false;
+        }
+        for g in new {
+            self.add(g);
+        }
+        true
+    }
+
+    /// Adds what `genomes` lack to the push, whether it fits or not.
+    fn force(&mut self, genomes: [Option<GenomeId>; 2]) {
+        for g in genomes.iter().flatten() {
+            self.pinned.insert(*g);
+        }
+        for g in genomes.into_iter().flatten() {
+            if !self.cache.held.contains_key(&g) && !self.wanted.contains(&g) {
+                self.add(g);
+            }
+        }
+    }
+
+    /// `g` joins the push, evicting the least recently used genome of no
+    /// game in flight if the cache is full by count.
+    fn add(&mut self, g: GenomeId) {
+        let mut evict = Vec::new();
+        if self.cache.held.len() + self.wanted.len() >= self.cache.max_count {
+            evict.extend(self.cache.least_used(&self.pinned));
+        }
+        for e in &evict {
+            self.cache.remove(e);
+        }
+        self.wanted.push(g);
+        self.evict.push(evict);
+    }
+
+    /// The genomes to push, for each what the worker drops before it (by
+    /// count; by bytes, the least recently used of no game in flight are
+    /// added as the bodies' sizes are known), and the genomes no push may
+    /// evict.
+    fn into_changes(self) -> (Vec<GenomeId>, Vec<Vec<GenomeId>>, HashSet<GenomeId>) {
+        (self.wanted, self.evict, self.pinned)
+    }
+}
+
+/// What goes out on a session's stream, in order: acknowledgements and
+/// cancellations first, then setups, genome chunks and games.
+#[derive(Clone, Default)]
+struct Outbox(Arc<Mutex<Queues>>);
+
+#[derive(Default)]
+struct Queues {
+    control: VecDeque<v1::CoordinatorMessage>,
+    bulk: VecDeque<Bulk>,
+    /// The stream ends (with this status, if any) once the queues are out.
+    end: Option<Option<Status>>,
+    waker: Option<Waker>,
+}
+
+enum Bulk {
+    Message(v1::CoordinatorMessage),
+    /// Games, kept apart so that a cancelled one can be taken out.
+    Games(Vec<v1::Game>),
+}
+
+impl Outbox {
+    fn queues(&self) -> std::sync::MutexGuard<'_, Queues> {
+        self.0
+            .lock()
+            .expect("a lock is never held across a panic: a panic stops the process")
+    }
+
+    fn control(&self, m: v1::CoordinatorMessage) {
+        let mut q = self.queues();
+        q.control.push_back(m);
+        if let Some(w) = q.waker.take() {
+            w.wake();
+        }
+    }
+
+    fn bulk(&self, b: Bulk) {
+        let mut q = self.queues();
+        q.bulk.push_back(b);
+        if let Some(w) = q.waker.take() {
+            w.wake();
+        }
+    }
+
+    /// Takes game `id` out of the queue if it has not gone out yet.
+    fn unqueue(&self, id: i64) -> bool {
+        let mut q = self.queues();
+        for b in q.bulk.iter_mut() {
+            if let Bulk::Games(games) = b {
+                if let Some(i) = games.iter().position(|g| g.id == id) {
+                    games.remove(i);
+                    return true;
+                }
+            }
+        }
+        false
+    }
+
+    /// Ends the stream once what is queued is out (with `status`, if any).
+    fn close(&self, status: Option<Status>) {
+        let mut q = self.queues();
+        q.end = Some(status);
+        if let Some(w) = q.waker.take() {
+            w.wake();
+        }
+    }
+}
+
+/// The stream tonic sends a session's messages from.
+pub struct OutboxStream(Outbox);
+
+impl std::fmt::Debug for OutboxStream {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("OutboxStream")
+    }
+}
+
+impl futures_util::Stream for OutboxStream {
+    type Item = Result<v1::CoordinatorMessage, Status>;
+
+    fn poll_next(self: Pin<&mut Self>, cx: &mut Context<'_>) -> Poll<Option<Self::Item>> {
+        let mut q = self.0.queues();
+        if let Some(m) = q.control.pop_front() {
+            return Poll::Ready(Some(Ok(m)));
+        }
+        while let Some(b) = q.bulk.pop_front() {
+            match b {
+                Bulk::Message(m) => return Poll::Ready(Some(Ok(m))),
+                Bulk::Games(games) if games.is_empty() => continue,
+                Bulk::Games(games) => {
+                    return Poll::Ready(Some(Ok(body(v1::coordinator_message::Body::Games(
+                        v1::GameBatch { games },
+                    )))));
+                }
+            }
+        }
+        match q.end.take() {
+            Some(Some(status)) => {
+                q.end = Some(None);
+                Poll::Ready(Some(Err(status)))
+            }
+            Some(None) => {
+                q.end = Some(None);
+                Poll::Ready(None)
+            }
+            None => {
+                q.waker = Some(cx.waker().clone());
+                Poll::Pending
+            }
+        }
+    }
+}
