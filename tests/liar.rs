@@ -4,6 +4,9 @@
 //! a part of it.
 #![allow(dead_code)]
 
+#[path = "stream.rs"]
+mod stream;
+
 use e2e::*;
 use neural::Network;
 use proto::v1;
@@ -255,125 +258,58 @@ async fn connect(url: &str) -> proto::SchedulerClient<tonic::transport::Channel>
 /// (worker/src/stream.rs), playing each pushed batch at once and reporting
 /// it as one batch of results with the credit it frees.
 async fn stream_liar(url: String, name: String, policy: Policy, stop: Arc<AtomicBool>) -> Told {
-    use proto::session::{Assembler, Digest};
-    use v1::coordinator_message::Body as From;
-    use v1::worker_message::Body as To;
+    use stream::{Pushed, StreamClient};
     let mut told = Told::default();
-    let mut client = connect(&url).await;
-    let (tx, rx) = tokio::sync::mpsc::channel::<v1::WorkerMessage>(64);
-    let send = |body| v1::WorkerMessage { body: Some(body) };
+    // The coordinator is up (its /healthz answered); its gRPC door is
+    // given a minute.
     let threads = if matches!(policy, Policy::After(_)) {
         4
     } else {
         1
     };
-    tx.send(send(To::Join(v1::SessionJoin {
-        name,
-        threads,
-        version: proto::RELEASE.into(),
-        protocol: 4,
-        engines: vec![1, 2],
-        cache_genomes: 1024,
-        cache_bytes: 32 << 20,
-        credit: 2 * threads,
-    })))
-    .await
-    .unwrap();
-    let mut inbound = match client
-        .session(tokio_stream::wrappers::ReceiverStream::new(rx))
-        .await
-    {
-        Ok(r) => r.into_inner(),
-        Err(status) => {
-            told.refused(&status);
-            return told;
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(60);
+    let mut client = loop {
+        match StreamClient::open(&url, None, &name, threads, 2 * threads).await {
+            Ok(c) => break c,
+            Err(s) if s.code() == tonic::Code::Unavailable => {
+                assert!(
+                    tokio::time::Instant::now() < deadline,
+                    "the liar cannot reach the coordinator at {url} in 60 s: {s}"
+                );
+                tokio::time::sleep(Duration::from_millis(100)).await;
+            }
+            Err(status) => {
+                told.refused(&status);
+                return told;
+            }
         }
     };
     let mut rng = policy.seed();
-    let mut setups: HashMap<u32, (arena::World, arena::GameConfig)> = HashMap::new();
-    let mut nets: HashMap<Digest, Network> = HashMap::new();
-    let mut assembler = Assembler::default();
-    let mut batch = 0;
     while !stop.load(Ordering::Relaxed) {
-        let message =
-            match tokio::time::timeout(Duration::from_millis(100), inbound.message()).await {
-                Err(_) => continue, // nothing yet: look at `stop` again
-                Ok(Err(status)) => {
-                    // The stream is closed on a refusal; any other error
-                    // ends this test worker's session (what it held is
-                    // re-queued at once).
-                    told.refused(&status);
-                    break;
-                }
-                Ok(Ok(None)) => break,
-                Ok(Ok(Some(m))) => m.body.expect("a message with a body"),
-            };
-        match message {
-            From::Joined(_) | From::Cancel(_) => {} // games are played as they come
-            From::Ack(ack) => {
-                for r in ack.rejected {
-                    eprintln!("a test worker's result was rejected: {}", r.reason);
-                }
+        let pushed = match tokio::time::timeout(Duration::from_millis(100), client.next()).await {
+            Err(_) => continue, // nothing yet: look at `stop` again
+            Ok(Ok(Some(pushed))) => pushed,
+            Ok(Ok(None)) => break,
+            Ok(Err(status)) => {
+                // The stream is closed on a refusal; any other error ends
+                // this test worker's session (what it held is re-queued at
+                // once).
+                told.refused(&status);
+                break;
             }
-            From::Setup(setup) => {
-                let (spec, config) = setup.to_domain().unwrap();
-                setups.insert(setup.id, (arena::World::from_spec(&spec).unwrap(), config));
-            }
-            From::Genome(chunk) => {
-                if let Some(done) = assembler.add(chunk).unwrap() {
-                    for gone in &done.evict {
-                        nets.remove(gone);
-                    }
-                    nets.insert(done.digest, Network::new(&done.genome));
-                }
-            }
-            From::Games(games) => {
-                let mut results = Vec::new();
-                for wire in &games.games {
-                    let game = wire.to_domain().unwrap();
-                    let (world, config) = &setups[&game.setup];
-                    let side = |d: &Option<Digest>| match d {
-                        None => arena::Controller::KnowledgeBased,
-                        Some(d) => arena::Controller::Network(&nets[d]),
-                    };
-                    let played = arena::Game::new(
-                        world,
-                        config,
-                        side(&game.red),
-                        side(&game.green),
-                        game.seed,
-                    )
-                    .unwrap();
-                    let mut result = match game.replay_of {
-                        Some(robot) => {
-                            let (outcome, replay) = played.run_with_replay(Some(robot as usize));
-                            v1::GameResult::from_outcome(
-                                game.id,
-                                &outcome,
-                                serde_json::to_vec(&replay).unwrap(),
-                            )
-                        }
-                        None => v1::GameResult::from_outcome(game.id, &played.run(), Vec::new()),
-                    };
-                    let tournament =
-                        game.replay_of.is_none() && game.red.is_some() && game.green.is_some();
-                    told.tell(policy, &mut rng, tournament, &mut result);
-                    results.push(result);
-                }
-                batch += 1;
-                let credit = games.games.len() as u32;
-                if tx
-                    .send(send(To::Results(v1::ResultBatch {
-                        batch,
-                        results,
-                        credit,
-                    })))
-                    .await
-                    .is_err()
-                {
-                    break;
-                }
-            }
+        };
+        let Pushed::Games(games) = pushed else {
+            continue;
+        };
+        let mut results = Vec::with_capacity(games.len());
+        for game in &games {
+            let mut result = client.play(game);
+            let tournament = game.replay_of.is_none() && game.red.is_some() && game.green.is_some();
+            told.tell(policy, &mut rng, tournament, &mut result);
+            results.push(result);
+        }
+        if client.report(results, games.len() as u32).await.is_none() {
+            break;
         }
     }
     told

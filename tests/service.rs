@@ -1,6 +1,9 @@
 //! The service end to end: real `coordinator` and `worker` processes,
 //! killed and restarted, must give exactly the results of an undisturbed run.
 
+#[path = "stream.rs"]
+mod stream;
+
 use e2e::*;
 use std::path::Path;
 use std::sync::OnceLock;
@@ -1028,6 +1031,65 @@ fn a_result_acknowledged_survives_a_kill_right_after_the_ack() {
         assert_eq!(
             kept,
             Some(outcome),
+            "game {}: the result acknowledged is the one stored",
+            r.game_id
+        );
+    }
+}
+
+/// The same on protocol 4: a batch of results sent on the stream and
+/// acknowledged as committed survives a kill of the coordinator the moment
+/// the acknowledgement arrived.
+#[test]
+fn a_batch_acknowledged_on_the_stream_survives_a_kill_right_after_the_ack() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write_config(dir.path());
+    let db = dir.path().join("ack.db");
+    let ports = Ports::new();
+    let log = dir.path().join("ack.log");
+    let args = [
+        "--run-config",
+        &config,
+        "--local-workers",
+        "0",
+        "--token",
+        "ack-token",
+    ];
+    let mut coordinator = start_coordinator(&db, &ports, &args, &log);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let (reported, ack) = rt.block_on(async {
+        let mut client =
+            stream::StreamClient::open(&ports.grpc_url(), Some("ack-token"), "acked", 1, 8)
+                .await
+                .unwrap();
+        let games = match client.next().await.unwrap() {
+            Some(stream::Pushed::Games(games)) => games,
+            _ => panic!("games to play first"),
+        };
+        let results: Vec<proto::v1::GameResult> = games.iter().map(|g| client.play(g)).collect();
+        let batch = client.report(results.clone(), 0).await.unwrap();
+        let ack = client.ack().await.unwrap();
+        assert_eq!(ack.batch, batch);
+        (results, ack)
+    });
+    // Killed the moment the acknowledgement arrived.
+    coordinator.kill();
+    assert_eq!(
+        (ack.committed as usize, ack.rejected.len()),
+        (reported.len(), 0),
+        "every result committed: {ack:?}"
+    );
+    let _again = start_coordinator(&db, &ports, &args, &log);
+    let stored = items(ports.http, "/api/runs/1/games?generation=0");
+    for r in &reported {
+        let game = stored
+            .iter()
+            .find(|g| g["id"] == r.game_id)
+            .unwrap_or_else(|| panic!("game {} is stored", r.game_id));
+        let kept: Option<arena::Outcome> = serde_json::from_value(game["result"].clone()).ok();
+        assert_eq!(
+            kept,
+            Some(r.claimed_outcome().unwrap()),
             "game {}: the result acknowledged is the one stored",
             r.game_id
         );

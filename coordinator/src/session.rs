@@ -736,3 +736,92 @@ impl futures_util::Stream for OutboxStream {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use futures_util::StreamExt;
+
+    fn genome(n: u8) -> GenomeId {
+        GenomeId::from_digest([n; 32])
+    }
+
+    fn held(cache: &Cache) -> Vec<u8> {
+        let mut v: Vec<u8> = cache.held.keys().map(|g| g.as_bytes()[0]).collect();
+        v.sort_unstable();
+        v
+    }
+
+    #[test]
+    fn a_full_cache_evicts_the_least_used_genome_of_no_game_in_flight() {
+        let mut cache = Cache::new(4, 1 << 20);
+        for n in 1..=4 {
+            cache.insert(genome(n), 10);
+        }
+        cache.touch(&genome(1));
+        // Genome 2 is the least used, but a game in flight holds it: 3 goes.
+        let mut plan = cache.plan(HashSet::from([genome(2)]));
+        assert!(plan.admit([Some(genome(5)), None]));
+        let (wanted, evict, _) = plan.into_changes();
+        assert_eq!(wanted, [genome(5)]);
+        assert_eq!(evict, [vec![genome(3)]]);
+        assert_eq!(held(&cache), [1, 2, 4]);
+    }
+
+    #[test]
+    fn a_game_whose_genomes_cannot_fit_is_not_admitted() {
+        let mut cache = Cache::new(4, 1 << 20);
+        for n in 1..=4 {
+            cache.insert(genome(n), 10);
+        }
+        // Every genome held is of a game in flight: nothing can go.
+        let pinned: HashSet<GenomeId> = (1..=4).map(genome).collect();
+        let mut plan = cache.plan(pinned);
+        assert!(!plan.admit([Some(genome(5)), Some(genome(6))]));
+        // A game of genomes held fits without a change.
+        assert!(plan.admit([Some(genome(1)), Some(genome(2))]));
+        let (wanted, _, _) = plan.into_changes();
+        assert!(wanted.is_empty());
+        assert_eq!(held(&cache), [1, 2, 3, 4]);
+    }
+
+    fn game(id: i64) -> v1::Game {
+        v1::Game {
+            id,
+            ..v1::Game::default()
+        }
+    }
+
+    #[tokio::test]
+    async fn acknowledgements_overtake_what_is_queued_and_a_cancelled_game_never_goes_out() {
+        let outbox = Outbox::default();
+        outbox.bulk(Bulk::Games(vec![game(1), game(2)]));
+        outbox.bulk(Bulk::Games(vec![game(3)]));
+        outbox.control(body(v1::coordinator_message::Body::Ack(v1::Ack {
+            batch: 7,
+            ..v1::Ack::default()
+        })));
+        assert!(outbox.unqueue(2), "game 2 had not gone out");
+        assert!(outbox.unqueue(3));
+        assert!(!outbox.unqueue(3), "nor twice");
+        outbox.close(Some(Status::permission_denied("quarantined")));
+        let out: Vec<Result<v1::CoordinatorMessage, Status>> =
+            OutboxStream(outbox.clone()).collect().await;
+        use v1::coordinator_message::Body;
+        assert!(
+            matches!(&out[0], Ok(v1::CoordinatorMessage { body: Some(Body::Ack(a)) }) if a.batch == 7)
+        );
+        match &out[1] {
+            Ok(v1::CoordinatorMessage {
+                body: Some(Body::Games(b)),
+            }) => assert_eq!(b.games.iter().map(|g| g.id).collect::<Vec<_>>(), [1]),
+            other => panic!("{other:?}"),
+        }
+        // The emptied batch is skipped; the stream ends with the status.
+        assert_eq!(out.len(), 3, "{out:?}");
+        assert_eq!(
+            out[2].as_ref().unwrap_err().code(),
+            tonic::Code::PermissionDenied
+        );
+    }
+}

@@ -1289,6 +1289,28 @@ mod tests {
     }
 
     #[test]
+    fn a_worker_that_leaves_gives_its_games_back_at_once_not_at_expiry() {
+        let t0 = Instant::now();
+        let mut s = scheduler(2, &[("a", 1), ("b", 1)], t0);
+        assert_eq!(ids(&s.lease(&w("a"), 1, t0).unwrap()), [0]);
+        // Its stream ended a second later: long before its lease ran out,
+        // the game is b's (a whole game, not a copy), and nothing expires.
+        s.leave(&w("a"));
+        let first = ids(&s.lease(&w("b"), 8, at(t0, 1)).unwrap());
+        assert_eq!(first[0], 0, "a's game first: {first:?}");
+        let mut all = first;
+        all.extend(ids(&s.lease(&w("b"), 8, at(t0, 1)).unwrap()));
+        assert_eq!(all, [0, 1], "then the rest");
+        // a's lease would have run out at 30 s (b's, a second later).
+        assert_eq!(s.expire(at(t0, 30)), 0, "nothing of a's is left to expire");
+        assert_eq!(s.holding(&w("a"), g(0)), Holding::NotHeld);
+        assert!(
+            s.lease(&w("a"), 8, at(t0, 2)).is_none(),
+            "a must join again"
+        );
+    }
+
+    #[test]
     fn a_worker_is_leased_only_games_of_the_engines_it_has() {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
