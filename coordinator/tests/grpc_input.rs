@@ -271,6 +271,82 @@ async fn a_worker_of_release_0_4_is_leased_only_engine_1_games() {
     assert!(of_new.contains(&2), "{of_new:?}");
 }
 
+/// What a worker of release 0.5 (commit aeb776d, protocol 3, the release
+/// before this one) sends when it joins, byte for byte (name "old", 2
+/// threads, version "0.1.0", protocol 3, engines 1 and 2). It joins with
+/// the unary calls, is leased games of both engines, and its results are
+/// taken. (Run by hand, that release's worker binary played a run of this
+/// coordinator to its end with the same generations as this release's
+/// worker, and this release's worker against that release's coordinator
+/// fell back to protocol 3 and did the same.)
+#[tokio::test]
+async fn a_worker_of_the_release_before_joins_with_the_unary_calls_and_plays() {
+    use prost::Message;
+    const RELEASE_0_5_JOIN: &[u8] = b"\x0a\x03old\x10\x02\x1a\x050.1.0\x20\x03\x2a\x02\x01\x02";
+    let (s, _dir) = service().await;
+    let config = serde_json::from_str(
+        r#"{"name": "g2", "population": 4, "generations": 2, "game": {"max_ticks": 50, "engine": 2}}"#,
+    )
+    .unwrap();
+    s.coordinator.create_run(config).await.unwrap();
+    let old = v1::JoinRequest::decode(RELEASE_0_5_JOIN).unwrap();
+    assert_eq!((old.protocol, old.engines.as_slice()), (3, &[1, 2][..]));
+    let old = s
+        .join(Request::new(old))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let lease = s
+        .lease(Request::new(v1::LeaseRequest {
+            worker_id: old.clone(),
+            max_games: 64,
+        }))
+        .await
+        .unwrap()
+        .into_inner();
+    let engines: std::collections::BTreeSet<u32> = lease.games.iter().map(|g| g.engine).collect();
+    assert_eq!(engines.into_iter().collect::<Vec<_>>(), [1, 2]);
+    let nets: std::collections::HashMap<String, neural::Network> = lease
+        .genomes
+        .into_iter()
+        .map(|b| {
+            let genome = b.genome.unwrap().to_genome().unwrap();
+            (b.hash, neural::Network::new(&genome))
+        })
+        .collect();
+    let results: Vec<v1::GameResult> = lease
+        .games
+        .iter()
+        .map(|spec| {
+            let world = arena::World::from_spec(&spec.world_spec().unwrap()).unwrap();
+            let side = |h: &str| match nets.get(h) {
+                Some(n) => arena::Controller::Network(n),
+                None => arena::Controller::KnowledgeBased,
+            };
+            let game = arena::Game::new(
+                &world,
+                &spec.game_config().unwrap(),
+                side(&spec.red),
+                side(&spec.green),
+                spec.seed,
+            )
+            .unwrap();
+            v1::GameResult::from_outcome(spec.game_id, &game.run(), Vec::new())
+        })
+        .collect();
+    let reply = s
+        .report(Request::new(v1::ReportRequest {
+            worker_id: old,
+            results: results.clone(),
+        }))
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(reply.rejected.is_empty(), "{:?}", reply.rejected);
+    assert_eq!(reply.accepted as usize, results.len(), "{reply:?}");
+}
+
 #[tokio::test]
 async fn oversized_repeated_fields_are_refused_before_any_work() {
     let (s, _dir) = service().await;
