@@ -124,12 +124,7 @@ fn paper_run(audit: bool, generations: u32) -> Cost {
             )
         })
         .collect();
-    wait_for(Duration::from_secs(3600), || {
-        http_get(ports.http, "/api/runs/1")
-            .ok()
-            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v["status"] == "finished")
-    });
+    wait_for(Duration::from_secs(3600), || run_finished(ports.http, 1));
     let run = json(ports.http, "/api/runs/1");
     let stamps = items(ports.http, "/api/runs/1/generations");
     let last = generations - 1;

@@ -131,12 +131,7 @@ fn record(dir: &std::path::Path) -> HashMap<Key, serde_json::Value> {
         ],
         &log,
     );
-    wait_for(Duration::from_secs(1800), || {
-        http_get(ports.http, "/api/runs/1")
-            .ok()
-            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v["status"] == "finished")
-    });
+    wait_for(Duration::from_secs(1800), || run_finished(ports.http, 1));
     let generations = env_or("EVOCTF_CAPACITY_GENERATIONS", 20_u32);
     let mut recorded = HashMap::new();
     let per_generation = 2 * opponents() as usize * population();
@@ -594,12 +589,7 @@ fn load(
         let http = ports.http;
         let watch = done.clone();
         tokio::task::spawn_blocking(move || {
-            wait_for(Duration::from_secs(1800), || {
-                http_get(http, "/api/runs/1")
-                    .ok()
-                    .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-                    .is_some_and(|v| v["status"] == "finished")
-            });
+            wait_for(Duration::from_secs(1800), || run_finished(http, 1));
             watch.store(true, Ordering::Relaxed);
         })
         .await
@@ -647,7 +637,7 @@ fn load(
     }
 }
 
-/// [`start_coordinator`] of `variant`'s binary.
+/// [`start_coordinator`] of `variant`'s binary, pinned to CPU 0.
 fn start_variant(
     variant: &Variant,
     db: &std::path::Path,
@@ -655,20 +645,8 @@ fn start_variant(
     extra: &[&str],
     log: &std::path::Path,
 ) -> Proc {
-    let mut args = vec![
-        "--db".to_string(),
-        db.display().to_string(),
-        "--http".into(),
-        format!("127.0.0.1:{}", ports.http),
-        "--grpc".into(),
-        format!("127.0.0.1:{}", ports.grpc),
-    ];
-    args.extend(extra.iter().map(|s| s.to_string()));
-    let p = spawn_with(None, &variant.binary, &args, &[], log);
+    let p = start_coordinator_binary(&variant.binary, db, ports, extra, &[], log);
     pin(p.child.id(), "0");
-    wait_for(Duration::from_secs(60), || {
-        http_get(ports.http, "/healthz").is_ok()
-    });
     p
 }
 

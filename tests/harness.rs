@@ -217,6 +217,19 @@ pub fn start_coordinator_with(
     env: &[(&str, &str)],
     log: &Path,
 ) -> Proc {
+    start_coordinator_binary("coordinator", db, ports, extra, env, log)
+}
+
+/// [`start_coordinator_with`] of `binary` (a path, or a name in the build's
+/// directory): another tree's coordinator, for an A/B.
+pub fn start_coordinator_binary(
+    binary: &str,
+    db: &Path,
+    ports: &Ports,
+    extra: &[&str],
+    env: &[(&str, &str)],
+    log: &Path,
+) -> Proc {
     let mut args = vec![
         "--db".to_string(),
         db.display().to_string(),
@@ -226,7 +239,7 @@ pub fn start_coordinator_with(
         format!("127.0.0.1:{}", ports.grpc),
     ];
     args.extend(extra.iter().map(|s| s.to_string()));
-    let mut p = spawn_with(None, "coordinator", &args, env, log);
+    let mut p = spawn_with(None, binary, &args, env, log);
     let start = Instant::now();
     while http_get(ports.http, "/healthz").is_err() {
         let exited = p.child.try_wait().ok().flatten();

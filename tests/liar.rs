@@ -401,12 +401,7 @@ pub fn turncoat_trial(
             ))
         })
         .collect();
-    let finished = || {
-        http_get(ports.http, "/api/runs/1")
-            .ok()
-            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v["status"] == "finished")
-    };
+    let finished = || run_finished(ports.http, 1);
     wait_for_or(
         Duration::from_secs(300),
         || finished() && metric(ports.http, "evoctf_checks_pending") == 0.0,

@@ -51,12 +51,7 @@ fn run_with_liars(
             ))
         })
         .collect();
-    let finished = || {
-        http_get(ports.http, "/api/runs/1")
-            .ok()
-            .and_then(|b| serde_json::from_str::<serde_json::Value>(&b).ok())
-            .is_some_and(|v| v["status"] == "finished")
-    };
+    let finished = || run_finished(ports.http, 1);
     // Finished, with no check left that could still send it back.
     wait_for_or(
         LIMIT,

@@ -1020,9 +1020,13 @@ fn a_result_acknowledged_survives_a_kill_right_after_the_ack() {
     coordinator.kill();
     assert_eq!(accepted as usize, reported.len(), "every result counted");
     let _again = start_coordinator(&db, &ports, &args, &log);
-    let stored = items(ports.http, "/api/runs/1/games?generation=0");
-    for r in &reported {
-        let outcome = r.claimed_outcome().unwrap();
+    assert_stored(ports.http, &reported);
+}
+
+/// Each of `reported` is stored, with the result it claimed.
+fn assert_stored(port: u16, reported: &[proto::v1::GameResult]) {
+    let stored = items(port, "/api/runs/1/games?generation=0");
+    for r in reported {
         let game = stored
             .iter()
             .find(|g| g["id"] == r.game_id)
@@ -1030,7 +1034,7 @@ fn a_result_acknowledged_survives_a_kill_right_after_the_ack() {
         let kept: Option<arena::Outcome> = serde_json::from_value(game["result"].clone()).ok();
         assert_eq!(
             kept,
-            Some(outcome),
+            Some(r.claimed_outcome().unwrap()),
             "game {}: the result acknowledged is the one stored",
             r.game_id
         );
@@ -1080,20 +1084,7 @@ fn a_batch_acknowledged_on_the_stream_survives_a_kill_right_after_the_ack() {
         "every result committed: {ack:?}"
     );
     let _again = start_coordinator(&db, &ports, &args, &log);
-    let stored = items(ports.http, "/api/runs/1/games?generation=0");
-    for r in &reported {
-        let game = stored
-            .iter()
-            .find(|g| g["id"] == r.game_id)
-            .unwrap_or_else(|| panic!("game {} is stored", r.game_id));
-        let kept: Option<arena::Outcome> = serde_json::from_value(game["result"].clone()).ok();
-        assert_eq!(
-            kept,
-            Some(r.claimed_outcome().unwrap()),
-            "game {}: the result acknowledged is the one stored",
-            r.game_id
-        );
-    }
+    assert_stored(ports.http, &reported);
 }
 
 /// Extending a finished run (`PATCH /api/runs/{id} {"generations": N}`)

@@ -154,32 +154,39 @@ impl v1::GameSpec {
             seed,
             replay_of,
         } = *game;
+        let WireGame {
+            robots_per_team,
+            sensor_sectors,
+            max_ticks,
+            field_of_view,
+            sensor_range,
+            placement,
+            home_min,
+            home_radius,
+            engine,
+        } = WireGame::of(config);
         v1::GameSpec {
             game_id,
-            // A WorldSpec always serialises.
-            world: serde_json::to_string(world).unwrap_or_default(),
-            robots_per_team: config.robots_per_team as u32,
-            sensor_sectors: config.sensor_sectors as u32,
-            max_ticks: config.max_ticks,
-            field_of_view: config.field_of_view,
-            sensor_range: config.sensor_range,
+            world: world_to_wire(world),
+            robots_per_team,
+            sensor_sectors,
+            max_ticks,
+            field_of_view,
+            sensor_range,
             red: red.into(),
             green: green.into(),
             seed,
             record_replay: replay_of.is_some(),
             sensor_robot: replay_of.unwrap_or(0),
-            placement: match config.placement {
-                PlacementRule::Anywhere => v1::Placement::Anywhere,
-                PlacementRule::Home => v1::Placement::Home,
-            } as i32,
-            home_min: config.home_min,
-            home_radius: config.home_radius,
-            engine: config.engine.number(),
+            placement,
+            home_min,
+            home_radius,
+            engine,
         }
     }
 
     pub fn world_spec(&self) -> Result<WorldSpec, WireError> {
-        serde_json::from_str(&self.world).map_err(|e| invalid("world", e.to_string()))
+        world_from_wire(&self.world)
     }
 
     /// The game configuration, validated.
@@ -210,6 +217,38 @@ pub(crate) struct WireGame {
     pub home_min: f32,
     pub home_radius: f32,
     pub engine: u32,
+}
+
+impl WireGame {
+    /// `config`'s fields as the wire carries them.
+    pub fn of(config: &GameConfig) -> WireGame {
+        WireGame {
+            robots_per_team: config.robots_per_team as u32,
+            sensor_sectors: config.sensor_sectors as u32,
+            max_ticks: config.max_ticks,
+            field_of_view: config.field_of_view,
+            sensor_range: config.sensor_range,
+            placement: match config.placement {
+                PlacementRule::Anywhere => v1::Placement::Anywhere,
+                PlacementRule::Home => v1::Placement::Home,
+            } as i32,
+            home_min: config.home_min,
+            home_radius: config.home_radius,
+            engine: config.engine.number(),
+        }
+    }
+}
+
+/// A world spec as the wire carries it (JSON, as a run configuration
+/// names it).
+pub(crate) fn world_to_wire(world: &WorldSpec) -> String {
+    // A WorldSpec always serialises.
+    serde_json::to_string(world).unwrap_or_default()
+}
+
+/// A world spec from the wire.
+pub(crate) fn world_from_wire(world: &str) -> Result<WorldSpec, WireError> {
+    serde_json::from_str(world).map_err(|e| invalid("world", e.to_string()))
 }
 
 /// The game configuration of wire fields, validated.

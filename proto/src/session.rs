@@ -4,7 +4,7 @@
 //! types convert to and from the domain's.
 
 use crate::{WireError, invalid, v1};
-use arena::{GameConfig, PlacementRule, WorldSpec};
+use arena::{GameConfig, WorldSpec};
 use neural::Genome;
 
 /// A genome's id on the wire of protocol 4: the SHA-256 of its canonical
@@ -20,22 +20,29 @@ impl v1::GameSetup {
     /// The setup of games in `world` under `config`, numbered `id` in its
     /// session.
     pub fn describe(id: u32, world: &WorldSpec, config: &GameConfig) -> v1::GameSetup {
+        let crate::WireGame {
+            robots_per_team,
+            sensor_sectors,
+            max_ticks,
+            field_of_view,
+            sensor_range,
+            placement,
+            home_min,
+            home_radius,
+            engine,
+        } = crate::WireGame::of(config);
         v1::GameSetup {
             id,
-            // A WorldSpec always serialises.
-            world: serde_json::to_string(world).unwrap_or_default(),
-            robots_per_team: config.robots_per_team as u32,
-            sensor_sectors: config.sensor_sectors as u32,
-            max_ticks: config.max_ticks,
-            field_of_view: config.field_of_view,
-            sensor_range: config.sensor_range,
-            placement: match config.placement {
-                PlacementRule::Anywhere => v1::Placement::Anywhere,
-                PlacementRule::Home => v1::Placement::Home,
-            } as i32,
-            home_min: config.home_min,
-            home_radius: config.home_radius,
-            engine: config.engine.number(),
+            world: crate::world_to_wire(world),
+            robots_per_team,
+            sensor_sectors,
+            max_ticks,
+            field_of_view,
+            sensor_range,
+            placement,
+            home_min,
+            home_radius,
+            engine,
         }
     }
 
@@ -48,8 +55,7 @@ impl v1::GameSetup {
 
     /// The world and the game configuration, validated.
     pub fn to_domain(&self) -> Result<(WorldSpec, GameConfig), WireError> {
-        let world: WorldSpec =
-            serde_json::from_str(&self.world).map_err(|e| invalid("world", e.to_string()))?;
+        let world = crate::world_from_wire(&self.world)?;
         let config = crate::game_config_of(crate::WireGame {
             robots_per_team: self.robots_per_team,
             sensor_sectors: self.sensor_sectors,
@@ -270,6 +276,7 @@ impl Assembler {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use arena::PlacementRule;
     use rand::SeedableRng;
 
     fn genome(hidden: usize) -> Genome {

@@ -609,18 +609,35 @@ fn play(
         return Ok(None);
     }
     let config = spec.game_config()?;
-    let mut game = Game::in_arena(
+    let game = Game::in_arena(
         arena,
         &config,
         controller(red, &spec.red)?,
         controller(green, &spec.green)?,
         spec.seed,
     )?;
-    if spec.record_replay {
-        let (outcome, replay) = game.run_with_replay(Some(spec.sensor_robot as usize));
+    play_out(
+        game,
+        spec.game_id,
+        spec.record_replay.then_some(spec.sensor_robot),
+        || is_cancelled(cancelled, spec.game_id),
+    )
+}
+
+/// Plays `game` (game `id`) to its end, with a replay of robot
+/// `replay_of`'s sensor readings if asked: who won, and the result to
+/// report; `None` if `cancelled` says so at a look now and then.
+pub(crate) fn play_out(
+    mut game: Game<'_>,
+    id: i64,
+    replay_of: Option<u32>,
+    cancelled: impl Fn() -> bool,
+) -> Result<Option<(arena::Winner, v1::GameResult)>> {
+    if let Some(robot) = replay_of {
+        let (outcome, replay) = game.run_with_replay(Some(robot as usize));
         return Ok(Some((
             outcome.winner,
-            v1::GameResult::from_outcome(spec.game_id, &outcome, serde_json::to_vec(&replay)?),
+            v1::GameResult::from_outcome(id, &outcome, serde_json::to_vec(&replay)?),
         )));
     }
     // `Game::run`, with a look at the cancelled games now and then.
@@ -628,10 +645,10 @@ fn play(
         if let Some(outcome) = game.step() {
             return Ok(Some((
                 outcome.winner,
-                v1::GameResult::from_outcome(spec.game_id, &outcome, Vec::new()),
+                v1::GameResult::from_outcome(id, &outcome, Vec::new()),
             )));
         }
-        if game.tick() % CANCEL_CHECK_TICKS == 0 && is_cancelled(cancelled, spec.game_id) {
+        if game.tick() % CANCEL_CHECK_TICKS == 0 && cancelled() {
             return Ok(None);
         }
     }

@@ -10,7 +10,7 @@
 //! past that it grants no credit, so the coordinator pushes no more games
 //! until acknowledgements come.
 
-use crate::client::{CANCEL_CHECK_TICKS, Client, WorkerOptions};
+use crate::client::{Client, WorkerOptions, play_out};
 use crate::games::{GameThreads, Sink};
 use crate::metrics::Played;
 use anyhow::{Context, Result};
@@ -400,23 +400,8 @@ fn play(
             None => Controller::KnowledgeBased,
         }
     }
-    let mut g = Game::in_arena(arena, config, side(red), side(green), game.seed)?;
-    if let Some(robot) = game.replay_of {
-        let (outcome, replay) = g.run_with_replay(Some(robot as usize));
-        return Ok(Some((
-            outcome.winner,
-            v1::GameResult::from_outcome(game.id, &outcome, serde_json::to_vec(&replay)?),
-        )));
-    }
-    loop {
-        if let Some(outcome) = g.step() {
-            return Ok(Some((
-                outcome.winner,
-                v1::GameResult::from_outcome(game.id, &outcome, Vec::new()),
-            )));
-        }
-        if g.tick() % CANCEL_CHECK_TICKS == 0 && is_cancelled(in_play, game.id) {
-            return Ok(None);
-        }
-    }
+    let g = Game::in_arena(arena, config, side(red), side(green), game.seed)?;
+    play_out(g, game.id, game.replay_of, || {
+        is_cancelled(in_play, game.id)
+    })
 }

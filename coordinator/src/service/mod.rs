@@ -1213,16 +1213,6 @@ impl Coordinator {
     }
 
     fn lease_in(&self, s: &mut State, worker: &WorkerId, max: usize) -> Option<Lease> {
-        let now = self.clock.now();
-        if self.storage_full() {
-            // Nothing could be stored: nothing is played.
-            return s.sched.seen(worker, now).then(Lease::default);
-        }
-        let expired = s.sched.expire(now);
-        self.counters
-            .leases_expired
-            .fetch_add(expired as u64, Ordering::Relaxed);
-        let idle = s.sched.poll_timeout().is_none();
         // The genomes a lease's games name fit one message, with room for
         // the games (a game whose own genomes do not is leased alone; its
         // genomes then travel one fetch each).
@@ -1233,29 +1223,53 @@ impl Coordinator {
         } = &mut *s;
         let mut named: HashSet<GenomeId> = HashSet::new();
         let mut bytes = 0;
-        let lease = sched.lease_within(worker, max, now, &mut |g: &Game| {
-            for id in [&g.assignment.red, &g.assignment.green]
-                .into_iter()
-                .filter_map(Player::genome)
-            {
+        let (games, cancelled) = self.lease_games(sched, worker, max, &mut |a: &Assignment| {
+            for id in [&a.red, &a.green].into_iter().filter_map(Player::genome) {
                 if named.insert(*id) {
                     bytes += genome_bytes.get(id).copied().unwrap_or(0);
                 }
             }
             bytes <= proto::MAX_GENOME_BYTES_PER_MESSAGE
         })?;
-        if idle && s.sched.poll_timeout().is_some() {
-            // The driver sleeps without a deadline while no lease is out:
-            // it is to expire this one if it runs out.
-            self.wake.notify_one();
-        }
-        let games: Vec<Assignment> = lease.games.into_iter().map(|(_, g)| g.assignment).collect();
         let genomes = genomes_to_send(s, worker, &games);
         Some(Lease {
             games,
             genomes,
-            cancelled: lease.cancelled,
+            cancelled,
         })
+    }
+
+    /// Leases up to `max` games to `worker`, taking each only while `fits`
+    /// says it does (asked a game at a time, in order; the first game is
+    /// taken whatever it says), and the games of its earlier leases it need
+    /// not play any more: the one path of both protocols. While the disk is
+    /// full nothing is leased; leases run out first; the driver is woken
+    /// for the first lease out. `None` if the worker is unknown.
+    fn lease_games(
+        &self,
+        sched: &mut Scheduler<Game>,
+        worker: &WorkerId,
+        max: usize,
+        fits: &mut dyn FnMut(&Assignment) -> bool,
+    ) -> Option<(Vec<Assignment>, Vec<GameId>)> {
+        let now = self.clock.now();
+        if self.storage_full() {
+            // Nothing could be stored: nothing is played.
+            return sched.seen(worker, now).then(Default::default);
+        }
+        let expired = sched.expire(now);
+        self.counters
+            .leases_expired
+            .fetch_add(expired as u64, Ordering::Relaxed);
+        let idle = sched.poll_timeout().is_none();
+        let lease = sched.lease_within(worker, max, now, &mut |g: &Game| fits(&g.assignment))?;
+        if idle && sched.poll_timeout().is_some() {
+            // The driver sleeps without a deadline while no lease is out:
+            // it is to expire this one if it runs out.
+            self.wake.notify_one();
+        }
+        let games = lease.games.into_iter().map(|(_, g)| g.assignment).collect();
+        Some((games, lease.cancelled))
     }
 
     /// The genomes named, from the current populations or else the store.

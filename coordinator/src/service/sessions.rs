@@ -57,27 +57,7 @@ impl Coordinator {
         max: usize,
         fits: &mut dyn FnMut(&Assignment) -> bool,
     ) -> Option<(Vec<Assignment>, Vec<GameId>)> {
-        let mut s = self.lock();
-        let now = self.clock.now();
-        if self.storage_full() {
-            // Nothing could be stored: nothing is played.
-            return s.sched.seen(worker, now).then(Default::default);
-        }
-        let expired = s.sched.expire(now);
-        self.counters
-            .leases_expired
-            .fetch_add(expired as u64, Ordering::Relaxed);
-        let idle = s.sched.poll_timeout().is_none();
-        let lease = s
-            .sched
-            .lease_within(worker, max, now, &mut |g: &Game| fits(&g.assignment))?;
-        if idle && s.sched.poll_timeout().is_some() {
-            // The driver sleeps without a deadline while no lease is out:
-            // it is to expire this one if it runs out.
-            self.wake.notify_one();
-        }
-        let games = lease.games.into_iter().map(|(_, g)| g.assignment).collect();
-        Some((games, lease.cancelled))
+        self.lease_games(&mut self.lock().sched, worker, max, fits)
     }
 
     /// The games `worker` holds that another worker's result settled since
