@@ -1087,6 +1087,50 @@ fn a_batch_acknowledged_on_the_stream_survives_a_kill_right_after_the_ack() {
     assert_stored(ports.http, &reported);
 }
 
+/// A worker that keeps its stream open but says nothing (wedged, or
+/// SIGSTOPped while its connection lives) loses its games when its leases
+/// run out, as on protocol 3: the session renews them only while it hears
+/// from the worker.
+#[test]
+fn a_silent_worker_on_an_open_stream_loses_its_games_when_its_leases_run_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = write_config(dir.path());
+    let ports = Ports::new();
+    let log = dir.path().join("silent.log");
+    let args = [
+        "--run-config",
+        &config,
+        "--local-workers",
+        "0",
+        "--token",
+        "silent-token",
+        "--lease-seconds",
+        "2",
+    ];
+    let _coordinator = start_coordinator(&dir.path().join("silent.db"), &ports, &args, &log);
+    let rt = tokio::runtime::Runtime::new().unwrap();
+    let (held, expired) = rt.block_on(async {
+        let mut silent =
+            stream::StreamClient::open(&ports.grpc_url(), Some("silent-token"), "silent", 1, 4)
+                .await
+                .unwrap();
+        let held = match silent.next().await.unwrap() {
+            Some(stream::Pushed::Games(games)) => games.len(),
+            _ => panic!("games pushed first"),
+        };
+        // Three seconds of silence on an open stream: past its 2 s lease.
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        let expired = metric(ports.http, "evoctf_leases_expired_total");
+        drop(silent);
+        (held, expired)
+    });
+    assert!(held > 0);
+    assert_eq!(
+        expired as usize, held,
+        "each game it held ran out while its stream was open"
+    );
+}
+
 /// Extending a finished run (`PATCH /api/runs/{id} {"generations": N}`)
 /// goes on as if it had been planned that long: 4 + 3 generations give the
 /// statistics, champions and absolute fitness of a run planned for 7, also

@@ -164,8 +164,11 @@ impl Session {
         let mut acks: FuturesOrdered<Acking> = FuturesOrdered::new();
         let mut tick = tokio::time::interval(TICK);
         tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-        let beat = coordinator.lease / 3;
-        let mut beaten = tokio::time::Instant::now();
+        // Whether the worker said anything since the last look: only then
+        // are its leases renewed (a worker that keeps its connection but
+        // falls silent loses its games when they run out, as on protocol
+        // 3; an idle worker says `credit 0` every third of a lease).
+        let mut heard = false;
         let mut drain: Option<tokio::time::Instant> =
             (*stopping.borrow()).then(|| tokio::time::Instant::now() + DRAIN);
         let end: Option<Status> = loop {
@@ -184,11 +187,14 @@ impl Session {
             tokio::select! {
                 biased;
                 message = inbound.message() => match message {
-                    Ok(Some(m)) => match self.take(m) {
-                        Ok(Some(acking)) => acks.push_back(acking),
-                        Ok(None) => {}
-                        Err(status) => break Some(status),
-                    },
+                    Ok(Some(m)) => {
+                        heard = true;
+                        match self.take(m) {
+                            Ok(Some(acking)) => acks.push_back(acking),
+                            Ok(None) => {}
+                            Err(status) => break Some(status),
+                        }
+                    }
                     // The worker closed its side, or the stream broke.
                     Ok(None) | Err(_) => break None,
                 },
@@ -202,8 +208,7 @@ impl Session {
                     if let Some(status) = self.refused() {
                         break Some(status);
                     }
-                    if beaten.elapsed() >= beat {
-                        beaten = tokio::time::Instant::now();
+                    if std::mem::take(&mut heard) {
                         self.coordinator.heartbeat(&self.worker);
                     }
                     if drain.is_some_and(|d| tokio::time::Instant::now() >= d) {

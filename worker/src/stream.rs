@@ -86,10 +86,13 @@ pub(crate) async fn session(
         }
         Err(status) => return Err(status.into()),
     };
-    let id = match inbound.message().await? {
+    let (id, lease) = match inbound.message().await? {
         Some(v1::CoordinatorMessage {
             body: Some(v1::coordinator_message::Body::Joined(j)),
-        }) => j.worker_id,
+        }) => (
+            j.worker_id,
+            Duration::from_secs(j.lease_seconds.max(1).into()),
+        ),
         other => anyhow::bail!("the coordinator's first message is not Joined: {other:?}"),
     };
     options.metrics.joined(4);
@@ -109,6 +112,12 @@ pub(crate) async fn session(
     let sink: Arc<Sink<Finished>> = Arc::default();
     let mut draining = *shutdown.borrow();
     let mut deadline: Option<tokio::time::Instant> = None;
+    // The coordinator renews this worker's leases only while it hears from
+    // it: a worker with nothing else to say says `credit 0` every third of
+    // a lease.
+    let mut alive = tokio::time::interval(lease / 3);
+    alive.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut said = false;
     loop {
         // Send what is due: a batch that is full, or whose wait is over,
         // or the last results of what was in hand; credit beside.
@@ -119,11 +128,13 @@ pub(crate) async fn session(
         if due {
             s.flush(&tx, draining, options).await?;
             deadline = None;
+            said = true;
         } else if s.owed > 0 && s.unacked.len() < MAX_UNACKED && !draining && s.pending.is_empty() {
             let owed = std::mem::take(&mut s.owed);
             tx.send(send(v1::worker_message::Body::Credit(owed)))
                 .await
                 .context("the stream closed")?;
+            said = true;
         }
         if draining && s.unfinished == 0 && s.pending.is_empty() && s.unacked.is_empty() {
             return Ok(Ended::Shutdown);
@@ -150,6 +161,13 @@ pub(crate) async fn session(
                     None => std::future::pending().await,
                 }
             } => {}
+            _ = alive.tick() => {
+                if !std::mem::take(&mut said) {
+                    tx.send(send(v1::worker_message::Body::Credit(0)))
+                        .await
+                        .context("the stream closed")?;
+                }
+            }
             changed = shutdown.changed(), if !draining => {
                 if changed.is_err() || *shutdown.borrow() {
                     // No more credit: what was pushed is finished and sent.
