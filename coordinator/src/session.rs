@@ -150,7 +150,12 @@ struct Session {
     outbox: Outbox,
 }
 
-/// The acknowledgement of a batch, once what it counts is stored.
+/// The acknowledgement of a batch, once what it counts is stored: the
+/// batch's report runs as a task of its own. (Polled only by the session's
+/// loop, a report that had taken one of the store's few connections kept
+/// it while the session waited in `push` for a connection to read genomes:
+/// four such sessions held the whole pool, and every session waited out
+/// the pool's 30 s timeout. docs/BENCHMARKS.md, "Workers that earn trust".)
 type Acking = Pin<Box<dyn Future<Output = Result<v1::Ack, Status>> + Send>>;
 
 impl Session {
@@ -270,12 +275,17 @@ impl Session {
                 }
                 let (c, worker, number) =
                     (self.coordinator.clone(), self.worker.clone(), batch.batch);
-                Ok(Some(Box::pin(async move {
+                let report = tokio::spawn(async move {
                     let verdicts = c
                         .report(&worker, &reported)
                         .await
                         .map_err(|e| Status::from(ApiError::from(e)))?;
                     Ok(ack(number, &worker, &reported, verdicts))
+                });
+                Ok(Some(Box::pin(async move {
+                    report.await.unwrap_or_else(|e| {
+                        Err(Status::internal(format!("storing a batch failed: {e}")))
+                    })
                 })))
             }
             Some(Body::Join(_)) => Err(Status::invalid_argument(
