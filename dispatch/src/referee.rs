@@ -183,6 +183,9 @@ impl Referee {
         if rank == Rank::Trusted {
             self.passed.insert(worker.clone(), 0);
         }
+        if rank == Rank::Untrusted {
+            sched.set_probation(worker, Some(self.verification.trust_after));
+        }
     }
 
     /// Forgets the workers that departed without a word
@@ -634,13 +637,21 @@ impl Referee {
             return;
         };
         *agreed += 1;
-        if sched.rank(worker) == Some(Rank::Untrusted) && *agreed >= self.verification.trust_after {
+        let agreed = *agreed;
+        if sched.rank(worker) != Some(Rank::Untrusted) {
+            return;
+        }
+        if agreed >= self.verification.trust_after {
             sched.set_rank(worker, Rank::Trusted);
+            sched.set_probation(worker, None);
             self.passed.insert(worker.clone(), 0);
             self.effects.push(Effect::Trusted {
                 worker: worker.clone(),
-                agreed: *agreed,
+                agreed,
             });
+        } else {
+            let left = self.verification.trust_after - agreed;
+            sched.set_probation(worker, Some(left));
         }
     }
 

@@ -96,6 +96,10 @@ struct Worker {
     /// Games it holds that another worker's result settled: it is told
     /// with its next lease.
     cancelled: Vec<GameId>,
+    /// An untrusted worker's probation ([`Scheduler::set_probation`]):
+    /// how many more of its results must be agreed with before it is
+    /// trusted. `None`: no bound.
+    probation: Option<u32>,
 }
 
 /// What a run's queue has for a worker (`Scheduler::next_for`).
@@ -243,8 +247,44 @@ impl<G: Clone> Scheduler<G> {
                 rank,
                 engines: EngineSet::ALL,
                 cancelled: Vec::new(),
+                probation: None,
             },
         );
+    }
+
+    /// `worker` is on probation (`Some(n)`: n more of its results must be
+    /// agreed with before its word counts alone) or not (`None`). A worker
+    /// on probation is leased no game nobody has played yet beyond n less
+    /// the games it holds and those where its result waits for another
+    /// worker's: its first results wait for second opinions, so a worker
+    /// handed a full batch before it earns trust makes as many games to
+    /// play again (64 workers taking 64 games each made a fifth of a run's
+    /// games second plays: docs/RELIABILITY.md §3a). Games that wait for a
+    /// second opinion it may still play, as any worker may.
+    pub fn set_probation(&mut self, worker: &WorkerId, probation: Option<u32>) {
+        if let Some(w) = self.workers.get_mut(worker) {
+            w.probation = probation;
+        }
+    }
+
+    /// How many games nobody has played yet `worker` may still be leased
+    /// (`None`: no bound).
+    fn fresh_allowed(&self, worker: &WorkerId) -> Option<usize> {
+        let w = self.workers.get(worker)?;
+        if w.rank != Rank::Untrusted {
+            return None;
+        }
+        let voting = self.tally.voting_of(worker);
+        debug_assert_eq!(
+            voting,
+            self.games
+                .values()
+                .filter(|e| e.voted.contains(worker))
+                .count(),
+            "the tally of {worker}'s results waiting is what counting them would give"
+        );
+        let waiting = voting + self.tally.held_by(worker);
+        w.probation.map(|p| (p as usize).saturating_sub(waiting))
     }
 
     /// How far `worker`'s word counts (`None`: it never joined, or is
@@ -356,6 +396,11 @@ impl<G: Clone> Scheduler<G> {
                 e.backup = None;
             }
         }
+        if votes {
+            for w in gone {
+                tally.voting.remove(w);
+            }
+        }
         self.requeue_front(back);
     }
 
@@ -369,7 +414,9 @@ impl<G: Clone> Scheduler<G> {
         if !e.holders.contains(worker) {
             return false;
         }
-        e.voted.insert(worker.clone());
+        if e.voted.insert(worker.clone()) {
+            self.tally.vote(worker);
+        }
         if e.lease.as_ref().is_some_and(|(w, _)| w == worker) {
             self.tally.take(game, e);
         }
@@ -528,6 +575,7 @@ impl<G: Clone> Scheduler<G> {
         }
         let mut e = self.entry(run, Queue::Check, game);
         e.voted.insert(voter.clone());
+        self.tally.vote(voter);
         e.holders.extend(holders.iter().cloned());
         self.games.insert(id, e);
         self.checks.push_back(id);
@@ -610,6 +658,7 @@ impl<G: Clone> Scheduler<G> {
         self.count_live_ranks(now);
         let (allowed, held) = self.allowance(worker, now);
         let max = max.min(allowed);
+        let mut fresh = self.fresh_allowed(worker);
         let mut taken = Vec::new();
         // `fits` said no: nothing more is taken.
         let mut full = false;
@@ -640,7 +689,7 @@ impl<G: Clone> Scheduler<G> {
                         let ok = fits(g);
                         first || ok
                     };
-                    match self.next_for(id, worker, rank, now, &mut fits_first) {
+                    match self.next_for(id, worker, rank, now, &mut fresh, &mut fits_first) {
                         Next::Game(game) => {
                             taken.push((id, game));
                             next.push(id);
@@ -679,7 +728,7 @@ impl<G: Clone> Scheduler<G> {
                 Some((*id, e.game.clone()))
             })
             .collect();
-        if leased.is_empty() && max > 0 && held == 0 {
+        if leased.is_empty() && max > 0 && held == 0 && fresh != Some(0) {
             leased.extend(self.lend_backup(worker));
         }
         let cancelled = self
@@ -759,6 +808,7 @@ impl<G: Clone> Scheduler<G> {
         worker: &WorkerId,
         rank: Rank,
         now: Instant,
+        fresh: &mut Option<usize>,
         fits: &mut dyn FnMut(&G) -> bool,
     ) -> Next {
         loop {
@@ -768,7 +818,9 @@ impl<G: Clone> Scheduler<G> {
             let Some(index) = r.pending.iter().position(|id| {
                 // A game settled meanwhile is dropped below.
                 self.games.get(id).is_none_or(|e| {
-                    self.can_play(worker, e) && self.may_check(e, worker, rank, now)
+                    self.can_play(worker, e)
+                        && self.may_check(e, worker, rank, now)
+                        && (*fresh != Some(0) || !e.voted.is_empty())
                 })
             }) else {
                 return Next::None;
@@ -786,7 +838,12 @@ impl<G: Clone> Scheduler<G> {
             else {
                 return Next::None;
             };
-            if self.games.contains_key(&game) {
+            if let Some(e) = self.games.get(&game) {
+                if e.voted.is_empty() {
+                    if let Some(n) = fresh {
+                        *n = n.saturating_sub(1);
+                    }
+                }
                 return Next::Game(game);
             }
         }
@@ -1130,6 +1187,9 @@ struct Tally {
     /// The games each worker holds a lease of (so that a heartbeat touches
     /// its own, not every game).
     held: HashMap<WorkerId, HashSet<GameId>>,
+    /// How many games each worker gave a result for that are still here
+    /// (waiting for another worker's, or checked).
+    voting: HashMap<WorkerId, usize>,
 }
 
 impl Tally {
@@ -1165,6 +1225,23 @@ impl Tally {
         if let Some((w, _)) = &e.lease {
             self.forget(id, w);
         }
+        for w in &e.voted {
+            if let Some(n) = self.voting.get_mut(w) {
+                *n = n.saturating_sub(1);
+                if *n == 0 {
+                    self.voting.remove(w);
+                }
+            }
+        }
+    }
+
+    /// `worker` gave a result for a game still here.
+    fn vote(&mut self, worker: &WorkerId) {
+        *self.voting.entry(worker.clone()).or_default() += 1;
+    }
+
+    fn voting_of(&self, worker: &WorkerId) -> usize {
+        self.voting.get(worker).copied().unwrap_or(0)
     }
 
     fn held_by(&self, worker: &WorkerId) -> usize {
@@ -1308,6 +1385,52 @@ mod tests {
             s.lease(&w("a"), 8, at(t0, 2)).is_none(),
             "a must join again"
         );
+    }
+
+    #[test]
+    fn a_worker_on_probation_is_leased_only_what_it_needs_to_earn_trust_and_plays_others_games() {
+        let t0 = Instant::now();
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        for name in ["u", "v"] {
+            s.join(&w(name), 1, Rank::Untrusted, t0);
+            s.set_probation(&w(name), Some(3));
+        }
+        s.start_generation(RunId::new(1), None, (0..100).map(|id| (g(id), id)));
+        // Three results to earn trust: three games, whatever it asks for.
+        let first = ids(&s.lease(&w("u"), 64, t0).unwrap());
+        assert_eq!(first, [0, 1, 2]);
+        assert!(ids(&s.lease(&w("u"), 64, t0).unwrap()).is_empty());
+        // Its results wait for another worker's: still nothing new.
+        for id in &first {
+            assert!(s.claim(&w("u"), g(*id)));
+        }
+        assert!(ids(&s.lease(&w("u"), 64, at(t0, 1)).unwrap()).is_empty());
+        // v plays u's games first (they wait at the front), then three of
+        // its own.
+        let mut v = ids(&s.lease(&w("v"), 64, at(t0, 1)).unwrap());
+        v[..3].sort();
+        assert_eq!(v, [0, 1, 2, 3, 4, 5], "{v:?}");
+        for id in &v[3..] {
+            assert!(s.claim(&w("v"), g(*id)));
+        }
+        // u plays v's: games with a result waiting are not bounded.
+        let mut replicas = ids(&s.lease(&w("u"), 64, at(t0, 2)).unwrap());
+        replicas.sort();
+        assert_eq!(replicas, [3, 4, 5]);
+        // u's first three settled, one agreed with so far (two to go):
+        // two new games.
+        for id in &first {
+            assert!(s.accept(&w("v"), g(*id), at(t0, 2)).is_some());
+        }
+        s.set_probation(&w("u"), Some(2));
+        for id in [3, 4, 5] {
+            assert!(s.accept(&w("u"), g(id), at(t0, 2)).is_some());
+        }
+        assert_eq!(ids(&s.lease(&w("u"), 64, at(t0, 3)).unwrap()), [6, 7]);
+        // Trusted: a worker's share, as any.
+        s.set_rank(&w("u"), Rank::Trusted);
+        s.set_probation(&w("u"), None);
+        assert!(s.lease(&w("u"), 64, at(t0, 3)).unwrap().games.len() > 10);
     }
 
     #[test]

@@ -188,6 +188,31 @@ fn trial(
     share: f64,
     audit: Audit,
 ) -> Trial {
+    fleet_trial(
+        seed,
+        generations,
+        per_generation,
+        honest,
+        share,
+        audit,
+        3,
+        2,
+    )
+}
+
+/// [`trial`] with `count` workers (the second the turncoat), each leasing
+/// up to `lease` games at a time.
+#[allow(clippy::too_many_arguments)]
+fn fleet_trial(
+    seed: u64,
+    generations: u32,
+    per_generation: i64,
+    honest: u32,
+    share: f64,
+    audit: Audit,
+    count: usize,
+    lease: usize,
+) -> Trial {
     let t0 = Instant::now();
     let mut now = t0;
     let verification = Verification {
@@ -197,11 +222,13 @@ fn trial(
     };
     let mut sched: Scheduler<i64> = Scheduler::new(Duration::from_secs(30));
     let mut referee = Referee::new(verification, arena::derive_seed(seed, 7));
-    let workers = [
-        WorkerId::new("honest-1"),
-        WorkerId::new("turncoat"),
-        WorkerId::new("honest-2"),
-    ];
+    let workers: Vec<WorkerId> = (0..count)
+        .map(|i| match i {
+            1 => WorkerId::new("turncoat"),
+            0 => WorkerId::new("honest-1"),
+            i => WorkerId::new(format!("honest-{i}")),
+        })
+        .collect();
     for w in &workers {
         referee.join(&mut sched, w, 1, Rank::Untrusted, now);
     }
@@ -221,14 +248,14 @@ fn trial(
     };
     run.queue_next(&mut sched, &mut referee);
     let mut turn = 0_usize;
-    let mut held: [Vec<GameId>; 3] = Default::default();
+    let mut held: Vec<Vec<GameId>> = vec![Vec::new(); count];
     // A quarantine decided and not settled yet, and in how many turns it is.
     let mut due: Option<(WorkerId, u64)> = None;
     let mut audit_state = 0; // 0 not begun, 1 waiting, 2 decided
     let mut steps = 0_u64;
     loop {
         steps += 1;
-        assert!(steps < 2_000_000, "the run never ends");
+        assert!(steps < 200_000_000, "the run never ends");
         now += Duration::from_millis(1);
         // The driver: a quarantine settled, then a generation whose games
         // are all in closed (its last one after its audit).
@@ -291,8 +318,8 @@ fn trial(
             continue;
         }
         delays = arena::derive_seed(delays, 2);
-        if held[i].len() < 4 && delays % 3 != 0 {
-            if let Some(lease) = sched.lease(w, 2, now) {
+        if held[i].len() < 2 * lease && delays % 3 != 0 {
+            if let Some(lease) = sched.lease(w, lease, now) {
                 held[i].retain(|id| !lease.cancelled.contains(id));
                 held[i].extend(lease.games.into_iter().map(|(id, _)| id));
             }
@@ -411,4 +438,29 @@ fn a_turncoat_flipping_one_per_cent() {
         );
         assert!(missed * 10 <= lied.max(10), "{missed} of {lied}");
     }
+}
+
+/// What verification costs an honest fleet of 64 workers that earn trust,
+/// each asking for 64 games at a time, in a run of the capacity bench's
+/// strong shape (P = 1000, 16 games an individual, 6 generations): checks
+/// played as a share of the run's tournament games. Without the audit the
+/// flat 3 % spot check and the workers' probation (each plays no more new
+/// games than it needs to earn trust: handed full batches before, they made
+/// 19.6 % of the run's games second plays); with it, about ln(1/δ)/f = 138
+/// checks a worker (docs/RELIABILITY.md §3a: 9.2 % of a worker's 1,500).
+#[test]
+fn what_verification_costs_an_honest_fleet() {
+    let share = |audit| {
+        let t = fleet_trial(1, 6, 16_000, u32::MAX, 0.0, audit, 64, 64);
+        assert!(!t.quarantined && t.rollbacks == 0, "{t:?}");
+        t.check_plays as f64 / t.games as f64
+    };
+    let (off, on) = (share(Audit::OFF), share(Audit::default()));
+    eprintln!(
+        "64 workers: checks {:.2} % of the run's games, {:.2} % with the audit",
+        100.0 * off,
+        100.0 * on
+    );
+    assert!(off <= 0.05, "without the audit: {off}");
+    assert!(on <= 0.12, "with the audit: {on}");
 }
