@@ -127,7 +127,7 @@ impl Store {
              RETURNING members",
         )
         .bind(name)
-        .fetch_optional(&self.pool)
+        .fetch_optional(&self.writer)
         .await?;
         n.map(|n| int("credentials.members", n)).transpose()
     }
@@ -146,7 +146,7 @@ impl Store {
         ))
         .bind(name)
         .bind(self.now_ms())
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await?;
         Ok(())
     }
@@ -171,7 +171,7 @@ impl Store {
              WHERE name = ? AND quarantined_at IS NOT NULL",
         )
         .bind(name)
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await?
         .rows_affected())
     }

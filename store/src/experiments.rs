@@ -68,7 +68,7 @@ impl Store {
         .bind(&spec.name)
         .bind(encode("experiment spec", spec)?)
         .bind(self.now_ms())
-        .fetch_one(&self.pool)
+        .fetch_one(&self.writer)
         .await?)
     }
 
@@ -76,7 +76,7 @@ impl Store {
     pub async fn mark_experiment_complete(&self, id: ExperimentId) -> Result<()> {
         sqlx::query("UPDATE experiments SET complete = 1 WHERE id = ?")
             .bind(id)
-            .execute(&self.pool)
+            .execute(&self.writer)
             .await?;
         Ok(())
     }
@@ -152,7 +152,7 @@ impl Store {
         )
         .bind(id)
         .bind(id)
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await?
         .rows_affected()
             > 0)

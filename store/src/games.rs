@@ -260,14 +260,31 @@ pub(crate) fn update_results<'a>(
     q
 }
 
+/// Marks `games`' results as agreed on by two workers.
+async fn mark_verified_in(tx: &mut sqlx::SqliteConnection, games: &[GameId]) -> Result<()> {
+    for chunk in crate::batches(games, 4096) {
+        let mut q = sqlx::QueryBuilder::new("UPDATE games SET verified = 1 WHERE id IN (");
+        let mut list = q.separated(", ");
+        for g in chunk {
+            list.push_bind(*g);
+        }
+        q.push(")");
+        q.build().execute(&mut *tx).await?;
+    }
+    Ok(())
+}
+
 /// Writes results (with `replays`, compressed, in the same order) into
 /// the games that have none yet: the tournament games' in one statement
 /// (the bulk: nothing is read back), the exhibition games' in another,
 /// which names the games written; then, for each absolute-fitness
-/// measurement whose last game this was, the measurement.
+/// measurement whose last game this was, the measurement. `verified`:
+/// games stored before whose results a check has since agreed with, marked
+/// in the same transaction.
 pub(crate) async fn store_results(
     tx: &mut sqlx::SqliteConnection,
     results: &[AcceptedResult],
+    verified: &[GameId],
     replays: &[Option<Vec<u8>>],
     now: i64,
 ) -> Result<StoredResults> {
@@ -291,6 +308,7 @@ pub(crate) async fn store_results(
             .await?
             .rows_affected();
     }
+    mark_verified_in(tx, verified).await?;
     if exhibition.is_empty() {
         return Ok(stored);
     }
@@ -466,13 +484,19 @@ impl Store {
     /// (each worker credited with its tournament results): only games
     /// without a result are written. A replay is compressed first, off the
     /// async threads.
-    pub async fn store_results(&self, results: &[AcceptedResult]) -> Result<StoredResults> {
-        if results.is_empty() {
+    /// Stores accepted results, and marks `verified` the stored results a
+    /// check has agreed with since they were written, in one transaction.
+    pub async fn store_results(
+        &self,
+        results: &[AcceptedResult],
+        verified: &[GameId],
+    ) -> Result<StoredResults> {
+        if results.is_empty() && verified.is_empty() {
             return Ok(StoredResults::default());
         }
         let replays = compress_replays(results).await?;
         let mut tx = self.write().await?;
-        let stored = store_results(&mut tx, results, &replays, self.now_ms()).await?;
+        let stored = store_results(&mut tx, results, verified, &replays, self.now_ms()).await?;
         tx.commit().await?;
         Ok(stored)
     }
@@ -525,7 +549,7 @@ impl Store {
             encode("result", accepted)?
         ))
         .bind(self.now_ms())
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await?;
         Ok(done.rows_affected() == 1)
     }
@@ -620,13 +644,9 @@ impl Store {
 
     /// Marks results as agreed on by two workers.
     pub async fn mark_verified(&self, games: &[GameId]) -> Result<()> {
-        let mut q = sqlx::QueryBuilder::new("UPDATE games SET verified = 1 WHERE id IN (");
-        let mut list = q.separated(", ");
-        for g in games {
-            list.push_bind(g);
-        }
-        q.push(")");
-        q.build().execute(&self.pool).await?;
+        let mut tx = self.write().await?;
+        mark_verified_in(&mut tx, games).await?;
+        tx.commit().await?;
         Ok(())
     }
 

@@ -88,6 +88,7 @@ impl Store {
         close: &GenerationClose<'_>,
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
         results: &[AcceptedResult],
+        verified: &[GameId],
     ) -> Result<StoredResults> {
         let replays = compress_replays(results).await?;
         let GenerationClose {
@@ -161,7 +162,7 @@ impl Store {
         }
         // Last: some may be for the next generation's games, or this
         // generation's exhibitions, stored above.
-        let stored = store_results(&mut tx, results, &replays, now).await?;
+        let stored = store_results(&mut tx, results, verified, &replays, now).await?;
         if stored.count != results.len() as u64 {
             tracing::error!(
                 results = results.len(),

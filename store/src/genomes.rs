@@ -313,7 +313,7 @@ impl Store {
         )
         .bind(hash)
         .bind(body)
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await?;
         Ok(hash)
     }

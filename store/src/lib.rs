@@ -225,7 +225,16 @@ pub enum Synchronous {
 
 #[derive(Debug, Clone)]
 pub struct Store {
+    /// Connections that read.
     pool: SqlitePool,
+    /// The one connection that writes. Every write goes through it, so
+    /// writers wait their turn here, in order, and never in SQLite's busy
+    /// handler, which sleeps up to 100 ms between tries while the lock is
+    /// free: with four connections writing, 1,024 workers joining at once
+    /// (a row each) and their first reports waited out the pool's 30 s
+    /// acquire timeout (docs/BENCHMARKS.md, "Workers that earn trust").
+    /// Readers of the WAL never wait for it.
+    writer: SqlitePool,
     /// The wall-clock times written never go back (`wall.rs`).
     wall: std::sync::Arc<wall::Wall>,
     synchronous: Synchronous,
@@ -342,7 +351,7 @@ impl Store {
             .busy_timeout(Duration::from_secs(10));
         let pool = SqlitePoolOptions::new()
             .max_connections(4)
-            .connect_with(options)
+            .connect_with(options.clone())
             .await
             .map_err(|e| damaged(path, &e.to_string()))?;
         if existing {
@@ -379,8 +388,14 @@ impl Store {
         let latest: Option<i64> = sqlx::query_scalar(wall::LATEST_SQL)
             .fetch_one(&pool)
             .await?;
+        let writer = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(options)
+            .await
+            .map_err(|e| damaged(path, &e.to_string()))?;
         let store = Store {
             pool,
+            writer,
             wall: std::sync::Arc::new(wall::Wall::starting_at(latest.unwrap_or(0))),
             synchronous,
         };
@@ -414,7 +429,7 @@ impl Store {
     /// close that began by reading genome ids met that against the result
     /// flusher, and its run failed.
     pub(crate) async fn write(&self) -> Result<sqlx::Transaction<'static, sqlx::Sqlite>> {
-        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+        Ok(self.writer.begin_with("BEGIN IMMEDIATE").await?)
     }
 
     /// A connection for a transaction whose commit is synced to the disk
@@ -431,7 +446,7 @@ impl Store {
         // The guard first: a caller dropped during the PRAGMA (a request
         // whose client went away) must not return a syncing connection.
         let mut durable = Durable {
-            conn: Some(self.pool.acquire().await?),
+            conn: Some(self.writer.acquire().await?),
             back: match self.synchronous {
                 Synchronous::Normal => "PRAGMA synchronous = NORMAL",
                 Synchronous::Full => "PRAGMA synchronous = FULL",
@@ -469,7 +484,7 @@ impl Store {
             .finish();
         sqlx::query("INSERT OR IGNORE INTO settings (key, value) VALUES ('verification_seed', ?)")
             .bind(fresh.to_string())
-            .execute(&self.pool)
+            .execute(&self.writer)
             .await?;
         let value: String =
             sqlx::query_scalar("SELECT value FROM settings WHERE key = 'verification_seed'")
@@ -492,7 +507,7 @@ impl Store {
             "INSERT INTO settings (key, value) VALUES ('probe', strftime('%Y-%m-%dT%H:%M:%fZ', 'now'))
              ON CONFLICT (key) DO UPDATE SET value = excluded.value",
         )
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await?;
         Ok(())
     }
@@ -510,6 +525,7 @@ impl Store {
     }
 
     pub async fn close(&self) {
+        self.writer.close().await;
         self.pool.close().await;
     }
 }

@@ -517,12 +517,12 @@ impl Store {
         tx.commit().await?;
         durable.done().await;
         sqlx::query("PRAGMA incremental_vacuum")
-            .execute(&self.pool)
+            .execute(&self.writer)
             .await?;
         // The freed pages leave the file at a checkpoint; a passive one
         // now (it waits for no reader).
         sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
-            .execute(&self.pool)
+            .execute(&self.writer)
             .await?;
         let after = self.file_bytes().await?;
         Ok(Some(DeletedRun {

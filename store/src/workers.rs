@@ -59,7 +59,7 @@ impl Store {
         .bind(threads)
         .bind(self.now_ms())
         .bind(audited)
-        .execute(&self.pool)
+        .execute(&self.writer)
         .await?;
         Ok(())
     }

@@ -253,6 +253,12 @@ struct State {
     /// number of their report (a report is acknowledged once every result
     /// it brought is stored).
     unstored: HashMap<GameId, (u64, AcceptedResult)>,
+    /// Stored results a check agreed with since, to be marked verified by
+    /// the next flush (their reports acknowledged once it is stored, as
+    /// results are). One `UPDATE` a report, on the store's one writer,
+    /// queued behind every flush and close: at 1,024 workers whose results
+    /// were nearly all checked, reports waited up to 27 s for the writer.
+    marks: Vec<GameId>,
     accepted_seq: u64,
     /// Genomes already sent to each worker (with a lease): not sent again.
     sent: HashMap<WorkerId, HashSet<GenomeId>>,
@@ -292,6 +298,7 @@ impl State {
             runs: BTreeMap::new(),
             next_game: 0,
             unstored: HashMap::new(),
+            marks: Vec::new(),
             accepted_seq: 0,
             sent: HashMap::new(),
             waiting: HashMap::new(),

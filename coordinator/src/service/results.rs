@@ -67,16 +67,13 @@ impl Coordinator {
             buffered,
             moved,
             quarantined,
-            verified_later,
+            marked,
             trusted,
             audited,
             seq,
         } = self.judge_batch(&mut self.lock(), worker, results, &replays);
         if quarantined {
             self.wake.notify_one();
-        }
-        if !verified_later.is_empty() {
-            self.store.mark_verified(&verified_later).await?;
         }
         if !trusted.is_empty() {
             self.keep_trust(&trusted).await?;
@@ -123,8 +120,8 @@ impl Coordinator {
                 "disagrees with the result already accepted for this game".into(),
             );
         }
-        if buffered > 0 {
-            // Acknowledged means stored.
+        if buffered > 0 || marked {
+            // Acknowledged means stored (and what it verified marked).
             self.stored_by(seq).await?;
         }
         Ok(verdicts)
@@ -272,10 +269,12 @@ impl Coordinator {
                 ),
             );
         }
-        if buffered > 0 {
+        let (verified_later, trusted, audited) = apply_effects(s);
+        let marked = !verified_later.is_empty();
+        s.marks.extend(verified_later);
+        if buffered > 0 || marked {
             s.accepted_seq = seq;
         }
-        let (verified_later, trusted, audited) = apply_effects(s);
         let quarantined = s.quarantine_due.len() > quarantines;
         // A check queued, a vote's game back in its queue.
         moved |= s.sched.queued_total() != queued;
@@ -294,7 +293,7 @@ impl Coordinator {
             buffered,
             moved,
             quarantined,
-            verified_later,
+            marked,
             trusted,
             audited,
             seq,
@@ -342,12 +341,13 @@ impl Coordinator {
         close: &GenerationClose<'_>,
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
     ) -> Result<()> {
-        let (results, seq) = self.unstored();
+        let (results, marks, seq) = self.unstored();
         let stored = self
             .store
-            .finish_generation(id, g, close, next, &results)
+            .finish_generation(id, g, close, next, &results, &marks)
             .await
-            .doing(|| format!("storing the close of generation {g} of run {id}"))?;
+            .doing(|| format!("storing the close of generation {g} of run {id}"));
+        let stored = self.or_keep_marks(stored, marks)?;
         let verified = self.mark_stored(&results, seq);
         self.announce(&stored);
         self.mark_verified_late(&verified).await;
@@ -364,24 +364,35 @@ impl Coordinator {
     /// reports they came with and announces what they made ready. Only
     /// under `writing`.
     pub(super) async fn store_in_hand(&self) -> Result<()> {
-        let (results, seq) = self.unstored();
+        let (results, marks, seq) = self.unstored();
         let stored = self
             .store
-            .store_results(&results)
+            .store_results(&results, &marks)
             .await
-            .doing(|| format!("storing {} results", results.len()))?;
+            .doing(|| format!("storing {} results", results.len()));
+        let stored = self.or_keep_marks(stored, marks)?;
         let verified = self.mark_stored(&results, seq);
         self.announce(&stored);
         self.mark_verified_late(&verified).await;
         Ok(())
     }
 
-    /// The results accepted and not stored, and the last sequence number
-    /// among them. Only under `writing`.
-    pub(super) fn unstored(&self) -> (Vec<AcceptedResult>, u64) {
-        let s = self.lock();
+    /// The results accepted and not stored, the stored results to mark
+    /// verified (taken: [`Coordinator::or_keep_marks`] puts them back if
+    /// the write fails), and the last sequence number among them. Only
+    /// under `writing`.
+    pub(super) fn unstored(&self) -> (Vec<AcceptedResult>, Vec<GameId>, u64) {
+        let mut s = self.lock();
         let results = s.unstored.values().map(|(_, r)| r.clone()).collect();
-        (results, s.accepted_seq)
+        (results, std::mem::take(&mut s.marks), s.accepted_seq)
+    }
+
+    /// `stored`, or its error with `marks` kept for the next flush.
+    fn or_keep_marks<T>(&self, stored: Result<T>, marks: Vec<GameId>) -> Result<T> {
+        if stored.is_err() {
+            self.lock().marks.extend(marks);
+        }
+        stored
     }
 
     /// After `results` were committed: forgets them and acknowledges every
@@ -473,7 +484,9 @@ struct Judged {
     buffered: u64,
     moved: bool,
     quarantined: bool,
-    verified_later: Vec<GameId>,
+    /// Stored results this batch's checks verified, to be marked by the
+    /// next flush.
+    marked: bool,
     trusted: Vec<String>,
     audited: bool,
     seq: u64,
@@ -590,11 +603,11 @@ mod tests {
         }
         let _writing = c.writing.lock().await;
         // The write takes its copy ...
-        let (results, seq) = c.unstored();
+        let (results, _, seq) = c.unstored();
         assert!(!results[0].verified);
         // ... a check agrees before it commits ...
         c.lock().unstored.get_mut(&game).unwrap().1.verified = true;
-        c.store.store_results(&results).await.unwrap();
+        c.store.store_results(&results, &[]).await.unwrap();
         // ... and the commit's bookkeeping finds the mark the copy lacked.
         let late = c.mark_stored(&results, seq);
         assert_eq!(late, vec![game]);
@@ -646,11 +659,11 @@ mod tests {
                 tournament_result(game, if i % 4 == 3 { &b } else { &a }, Winner::Green)
             })
             .collect();
-        let stored = store.store_results(&results).await.unwrap();
+        let stored = store.store_results(&results, &[]).await.unwrap();
         assert_eq!(stored.count, 4000);
         // Written again (a retry after a commit whose answer was lost):
         // nothing is written or credited twice.
-        assert_eq!(store.store_results(&results).await.unwrap().count, 0);
+        assert_eq!(store.store_results(&results, &[]).await.unwrap().count, 0);
         let credited: std::collections::HashMap<WorkerId, i64> = store
             .workers()
             .await
