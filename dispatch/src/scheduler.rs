@@ -283,7 +283,20 @@ impl<G: Clone> Scheduler<G> {
                 .count(),
             "the tally of {worker}'s results waiting is what counting them would give"
         );
-        let waiting = voting + self.tally.held_by(worker);
+        // Results it gave in a paused run wait for nobody can play them
+        // while it is paused: they do not hold the worker back (else a
+        // fleet on probation would stand still beside a paused run).
+        let paused = if voting > 0 && self.runs.values().any(|r| r.paused) {
+            self.games
+                .values()
+                .filter(|e| {
+                    e.voted.contains(worker) && self.runs.get(&e.run).is_some_and(|r| r.paused)
+                })
+                .count()
+        } else {
+            0
+        };
+        let waiting = voting - paused + self.tally.held_by(worker);
         w.probation.map(|p| (p as usize).saturating_sub(waiting))
     }
 
@@ -1427,6 +1440,17 @@ mod tests {
             assert!(s.accept(&w("u"), g(id), at(t0, 2)).is_some());
         }
         assert_eq!(ids(&s.lease(&w("u"), 64, at(t0, 3)).unwrap()), [6, 7]);
+        // Its results in a paused run do not hold it back: a second run's
+        // games go to it while the first is paused.
+        for id in [6, 7] {
+            assert!(s.claim(&w("u"), g(id)));
+        }
+        s.set_probation(&w("u"), Some(2));
+        assert!(ids(&s.lease(&w("u"), 64, at(t0, 3)).unwrap()).is_empty());
+        s.set_paused(RunId::new(1), true);
+        s.start_generation(RunId::new(2), None, (200..210).map(|id| (g(id), id)));
+        assert_eq!(ids(&s.lease(&w("u"), 64, at(t0, 3)).unwrap()), [200, 201]);
+        s.set_paused(RunId::new(1), false);
         // Trusted: a worker's share, as any.
         s.set_rank(&w("u"), Rank::Trusted);
         s.set_probation(&w("u"), None);

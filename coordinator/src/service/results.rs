@@ -342,12 +342,13 @@ impl Coordinator {
         next: Option<(&NewPopulation<'_>, &[GameRow])>,
     ) -> Result<()> {
         let (results, marks, seq) = self.unstored();
+        let marks = KeptMarks::new(self, marks);
         let stored = self
             .store
-            .finish_generation(id, g, close, next, &results, &marks)
+            .finish_generation(id, g, close, next, &results, marks.games())
             .await
-            .doing(|| format!("storing the close of generation {g} of run {id}"));
-        let stored = self.or_keep_marks(stored, marks)?;
+            .doing(|| format!("storing the close of generation {g} of run {id}"))?;
+        marks.written();
         let verified = self.mark_stored(&results, seq);
         self.announce(&stored);
         self.mark_verified_late(&verified).await;
@@ -365,12 +366,13 @@ impl Coordinator {
     /// under `writing`.
     pub(super) async fn store_in_hand(&self) -> Result<()> {
         let (results, marks, seq) = self.unstored();
+        let marks = KeptMarks::new(self, marks);
         let stored = self
             .store
-            .store_results(&results, &marks)
+            .store_results(&results, marks.games())
             .await
-            .doing(|| format!("storing {} results", results.len()));
-        let stored = self.or_keep_marks(stored, marks)?;
+            .doing(|| format!("storing {} results", results.len()))?;
+        marks.written();
         let verified = self.mark_stored(&results, seq);
         self.announce(&stored);
         self.mark_verified_late(&verified).await;
@@ -378,21 +380,13 @@ impl Coordinator {
     }
 
     /// The results accepted and not stored, the stored results to mark
-    /// verified (taken: [`Coordinator::or_keep_marks`] puts them back if
-    /// the write fails), and the last sequence number among them. Only
-    /// under `writing`.
+    /// verified (taken: [`KeptMarks`] puts them back unless they were
+    /// written), and the last sequence number among them. Only under
+    /// `writing`.
     pub(super) fn unstored(&self) -> (Vec<AcceptedResult>, Vec<GameId>, u64) {
         let mut s = self.lock();
         let results = s.unstored.values().map(|(_, r)| r.clone()).collect();
         (results, std::mem::take(&mut s.marks), s.accepted_seq)
-    }
-
-    /// `stored`, or its error with `marks` kept for the next flush.
-    fn or_keep_marks<T>(&self, stored: Result<T>, marks: Vec<GameId>) -> Result<T> {
-        if stored.is_err() {
-            self.lock().marks.extend(marks);
-        }
-        stored
     }
 
     /// After `results` were committed: forgets them and acknowledges every
@@ -490,6 +484,42 @@ struct Judged {
     trusted: Vec<String>,
     audited: bool,
     seq: u64,
+}
+
+/// Verified marks taken for a write: put back for the next flush unless
+/// the write committed them, whether it failed or was dropped half-way (a
+/// request whose client went away drops its flush).
+struct KeptMarks<'a> {
+    coordinator: &'a Coordinator,
+    marks: Vec<GameId>,
+    written: bool,
+}
+
+impl<'a> KeptMarks<'a> {
+    fn new(coordinator: &'a Coordinator, marks: Vec<GameId>) -> KeptMarks<'a> {
+        KeptMarks {
+            coordinator,
+            marks,
+            written: false,
+        }
+    }
+
+    fn games(&self) -> &[GameId] {
+        &self.marks
+    }
+
+    fn written(mut self) {
+        self.written = true;
+    }
+}
+
+impl Drop for KeptMarks<'_> {
+    fn drop(&mut self) {
+        if !self.written && !self.marks.is_empty() {
+            let marks = std::mem::take(&mut self.marks);
+            self.coordinator.lock().marks.extend(marks);
+        }
+    }
 }
 
 /// Carries out what the referee decided (under the state's lock): a
@@ -618,6 +648,26 @@ mod tests {
         assert!(discarded.is_empty(), "{discarded:?}");
         let stored = store.game(game).await.unwrap().unwrap();
         assert!(stored.game.result.is_some(), "the check's mark is stored");
+    }
+
+    /// Verified marks taken for a write that did not commit them (it
+    /// failed, or a request whose client went away dropped it) wait for
+    /// the next flush; those written are gone.
+    #[tokio::test]
+    async fn verified_marks_a_write_did_not_commit_wait_for_the_next() {
+        let dir = tempfile::tempdir().unwrap();
+        let store = Store::open(&dir.path().join("m.db")).await.unwrap();
+        let c = Coordinator::load(store, Duration::from_secs(30))
+            .await
+            .unwrap();
+        c.lock().marks.push(GameId::new(7));
+        let (_, marks, _) = c.unstored();
+        assert!(c.lock().marks.is_empty(), "taken by the write");
+        drop(KeptMarks::new(&c, marks));
+        assert_eq!(c.lock().marks, [GameId::new(7)], "back for the next");
+        let (_, marks, _) = c.unstored();
+        KeptMarks::new(&c, marks).written();
+        assert!(c.lock().marks.is_empty(), "written: gone");
     }
 
     /// A flush holds as many results as a quarter of a second brings:
