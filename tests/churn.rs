@@ -4,6 +4,9 @@
 //! it was last heard from (its leases long run out and played by others),
 //! with the genomes it was sent, so the coordinator's memory stays flat.
 
+#[path = "stream.rs"]
+mod stream;
+
 use e2e::*;
 use proto::v1;
 use std::time::{Duration, Instant};
@@ -80,8 +83,57 @@ async fn wave(grpc: &str, first: usize, n: usize) -> u64 {
     leased
 }
 
+/// [`wave`] on protocol 4: `n` workers each open a stream (a hundred at a
+/// time, each on a connection of its own), take what is pushed first and
+/// close it; returns the games pushed to them. (A stream that closes is a
+/// worker that left: its games go back to their queues at once.)
+async fn stream_wave(grpc: &str, first: usize, n: usize) -> u64 {
+    let mut leased = 0;
+    let mut i = first;
+    while i < first + n {
+        let mut tasks = tokio::task::JoinSet::new();
+        for j in i..(i + 100).min(first + n) {
+            let grpc = grpc.to_string();
+            tasks.spawn(async move {
+                let mut client =
+                    stream::StreamClient::open(&grpc, None, &format!("passing-{j}"), 1, 4)
+                        .await
+                        .expect("a stream opens");
+                match tokio::time::timeout(Duration::from_secs(2), client.next()).await {
+                    Ok(Ok(Some(stream::Pushed::Games(games)))) => games.len() as u64,
+                    Ok(Err(status)) => panic!("stream: {status}"),
+                    _ => 0,
+                }
+            });
+        }
+        while let Some(n) = tasks.join_next().await {
+            leased += n.expect("a worker's stream");
+        }
+        i += 100;
+    }
+    leased
+}
+
 #[test]
 fn ten_thousand_workers_that_come_and_go_leave_nothing_behind() {
+    come_and_go(3);
+}
+
+/// The same on protocol 4: ten thousand streams that open, take a push
+/// and close leave nothing behind either (a session's caches go with it).
+#[test]
+fn ten_thousand_streams_that_come_and_go_leave_nothing_behind() {
+    come_and_go(4);
+}
+
+fn come_and_go(protocol: u32) {
+    let wave = |grpc: String, first, n| async move {
+        if protocol == 4 {
+            stream_wave(&grpc, first, n).await
+        } else {
+            wave(&grpc, first, n).await
+        }
+    };
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     let dir = tempfile::tempdir().unwrap();
     let config = dir.path().join("run.toml");
@@ -113,12 +165,13 @@ fn ten_thousand_workers_that_come_and_go_leave_nothing_behind() {
         eprintln!("{what}: coordinator RSS {} KiB", rss_kib(pid));
     };
     let started = Instant::now();
-    let mut leased = runtime.block_on(wave(&grpc, 0, 1000));
+    let mut leased = runtime.block_on(wave(grpc.clone(), 0, 1000));
+    eprintln!("protocol {protocol}");
     settled("after 1,000 joins and leaves");
     let generations_then = generations_done(ports.http, 1).unwrap_or(0);
     let after_first = rss_kib(pid);
     for w in 1..10 {
-        leased += runtime.block_on(wave(&grpc, w * 1000, 1000));
+        leased += runtime.block_on(wave(grpc.clone(), w * 1000, 1000));
     }
     settled("after 10,000");
     let after_all = rss_kib(pid);
