@@ -33,6 +33,17 @@ async fn service() -> (SchedulerService, tempfile::TempDir) {
     )
 }
 
+/// [`service`] with a second run, "g2", on engine 2 beside "g" on engine 1.
+async fn service_with_both_engines() -> (SchedulerService, tempfile::TempDir) {
+    let (s, dir) = service().await;
+    let config = serde_json::from_str(
+        r#"{"name": "g2", "population": 4, "generations": 2, "game": {"max_ticks": 50, "engine": 2}}"#,
+    )
+    .unwrap();
+    s.coordinator.create_run(config).await.unwrap();
+    (s, dir)
+}
+
 async fn join(s: &SchedulerService, name: &str) -> String {
     s.join(Request::new(v1::JoinRequest {
         name: name.into(),
@@ -233,12 +244,7 @@ async fn a_worker_of_release_0_3_is_refused_at_join() {
 async fn a_worker_of_release_0_4_is_leased_only_engine_1_games() {
     use prost::Message;
     const RELEASE_0_4_JOIN: &[u8] = b"\x0a\x03old\x10\x02\x1a\x050.1.0\x20\x02";
-    let (s, _dir) = service().await;
-    let config = serde_json::from_str(
-        r#"{"name": "g2", "population": 4, "generations": 2, "game": {"max_ticks": 50, "engine": 2}}"#,
-    )
-    .unwrap();
-    s.coordinator.create_run(config).await.unwrap();
+    let (s, _dir) = service_with_both_engines().await;
     let old = v1::JoinRequest::decode(RELEASE_0_4_JOIN).unwrap();
     assert_eq!((old.protocol, old.engines.len()), (2, 0));
     let old = s
@@ -283,12 +289,7 @@ async fn a_worker_of_release_0_4_is_leased_only_engine_1_games() {
 async fn a_worker_of_the_release_before_joins_with_the_unary_calls_and_plays() {
     use prost::Message;
     const RELEASE_0_5_JOIN: &[u8] = b"\x0a\x03old\x10\x02\x1a\x050.1.0\x20\x03\x2a\x02\x01\x02";
-    let (s, _dir) = service().await;
-    let config = serde_json::from_str(
-        r#"{"name": "g2", "population": 4, "generations": 2, "game": {"max_ticks": 50, "engine": 2}}"#,
-    )
-    .unwrap();
-    s.coordinator.create_run(config).await.unwrap();
+    let (s, _dir) = service_with_both_engines().await;
     let old = v1::JoinRequest::decode(RELEASE_0_5_JOIN).unwrap();
     assert_eq!((old.protocol, old.engines.as_slice()), (3, &[1, 2][..]));
     let old = s

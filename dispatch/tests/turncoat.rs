@@ -173,8 +173,19 @@ impl Run {
     }
 }
 
+/// The workers of a trial: `count` of them (the second the turncoat),
+/// each leasing up to `lease` games at a time.
+#[derive(Debug, Clone, Copy)]
+struct Fleet {
+    count: usize,
+    lease: usize,
+}
+
+/// Two honest workers and the turncoat, leasing two games at a time.
+const THREE: Fleet = Fleet { count: 3, lease: 2 };
+
 /// One run of `generations` generations of `per_generation` games, played
-/// by two honest workers and a turncoat that is honest for its first
+/// by `fleet`: honest workers and a turncoat that is honest for its first
 /// `honest` results and then flips each with probability `share`
 /// (external workers all, trusted after 10 agreeing results, spot checks
 /// at 3 % and the audit as `audit` says). A quarantine is settled a few
@@ -187,32 +198,9 @@ fn trial(
     honest: u32,
     share: f64,
     audit: Audit,
+    fleet: Fleet,
 ) -> Trial {
-    fleet_trial(
-        seed,
-        generations,
-        per_generation,
-        honest,
-        share,
-        audit,
-        3,
-        2,
-    )
-}
-
-/// [`trial`] with `count` workers (the second the turncoat), each leasing
-/// up to `lease` games at a time.
-#[allow(clippy::too_many_arguments)]
-fn fleet_trial(
-    seed: u64,
-    generations: u32,
-    per_generation: i64,
-    honest: u32,
-    share: f64,
-    audit: Audit,
-    count: usize,
-    lease: usize,
-) -> Trial {
+    let Fleet { count, lease } = fleet;
     let t0 = Instant::now();
     let mut now = t0;
     let verification = Verification {
@@ -394,7 +382,7 @@ fn fleet_trial(
 fn a_turncoat_is_caught_before_the_run_ends() {
     for generations in [15, 50] {
         let trials: Vec<Trial> = (0..100)
-            .map(|seed| trial(seed, generations, 20, 30, 0.05, Audit::default()))
+            .map(|seed| trial(seed, generations, 20, 30, 0.05, Audit::default(), THREE))
             .collect();
         let missed = trials.iter().filter(|t| t.missed()).count();
         let lied = trials.iter().filter(|t| t.lies > 0).count();
@@ -416,7 +404,7 @@ fn a_turncoat_is_caught_before_the_run_ends() {
 #[test]
 fn without_the_audit_the_turncoat_is_mostly_missed() {
     let trials: Vec<Trial> = (0..100)
-        .map(|seed| trial(seed, 15, 20, 30, 0.05, Audit::OFF))
+        .map(|seed| trial(seed, 15, 20, 30, 0.05, Audit::OFF, THREE))
         .collect();
     let missed = trials.iter().filter(|t| t.missed()).count();
     eprintln!("flat 3 %: {missed} of 100 trials missed");
@@ -429,7 +417,17 @@ fn without_the_audit_the_turncoat_is_mostly_missed() {
 fn a_turncoat_flipping_one_per_cent() {
     for generations in [15, 50] {
         let trials: Vec<Trial> = (0..100)
-            .map(|seed| trial(1000 + seed, generations, 20, 30, 0.01, Audit::default()))
+            .map(|seed| {
+                trial(
+                    1000 + seed,
+                    generations,
+                    20,
+                    30,
+                    0.01,
+                    Audit::default(),
+                    THREE,
+                )
+            })
             .collect();
         let missed = trials.iter().filter(|t| t.missed()).count();
         let lied = trials.iter().filter(|t| t.lies > 0).count();
@@ -451,7 +449,11 @@ fn a_turncoat_flipping_one_per_cent() {
 #[test]
 fn what_verification_costs_an_honest_fleet() {
     let share = |audit| {
-        let t = fleet_trial(1, 6, 16_000, u32::MAX, 0.0, audit, 64, 64);
+        let fleet = Fleet {
+            count: 64,
+            lease: 64,
+        };
+        let t = trial(1, 6, 16_000, u32::MAX, 0.0, audit, fleet);
         assert!(!t.quarantined && t.rollbacks == 0, "{t:?}");
         t.check_plays as f64 / t.games as f64
     };
