@@ -15,7 +15,7 @@
 use arena::Engine;
 use ids::{GameId, RunId, WorkerId};
 use neural::EngineSet;
-use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet, VecDeque};
 use std::time::{Duration, Instant};
 
 /// How far the coordinator trusts a worker's word. A result that must be
@@ -406,7 +406,7 @@ impl<G: Clone> Scheduler<G> {
                 e.voted.retain(|w| !gone.contains(w));
             }
             if e.backup.as_ref().is_some_and(|w| gone.contains(w)) {
-                e.backup = None;
+                tally.unlend(*id, e);
             }
         }
         if votes {
@@ -1151,12 +1151,22 @@ impl<G: Clone> Scheduler<G> {
     /// comes first is accepted; the other holder is told to drop its copy.
     /// A generation then ends when its last game could end on any worker,
     /// not when one worker's queue does.
+    ///
+    /// The candidates are the tally's index of leased tournament games
+    /// without a copy, newest first, and the workers lent one are the
+    /// tally's too: an idle worker's ask takes the first candidate it may
+    /// play, not a walk over every game (which, asked by thousands of idle
+    /// workers at a generation's end, was a quarter of the coordinator's
+    /// CPU at 4,096 connections).
     fn lend_backup(&mut self, worker: &WorkerId) -> Option<(GameId, G)> {
-        if self
-            .games
-            .values()
-            .any(|e| e.backup.as_ref() == Some(worker))
-        {
+        debug_assert_eq!(
+            self.tally.lent.contains(worker),
+            self.games
+                .values()
+                .any(|e| e.backup.as_ref() == Some(worker)),
+            "the workers lent a copy are those the games name"
+        );
+        if self.tally.lent.contains(worker) {
             return None;
         }
         let runs = &self.runs;
@@ -1164,23 +1174,41 @@ impl<G: Clone> Scheduler<G> {
             .workers
             .get(worker)
             .map_or(EngineSet::ALL, |w| w.engines);
-        let (id, e) = self
-            .games
-            .iter_mut()
-            .filter(|(_, e)| {
-                e.queue == Queue::Tournament
-                    && has_engine(engines, e.engine)
-                    && e.backup.is_none()
-                    && !e.voted.contains(worker)
-                    && !runs.get(&e.run).is_some_and(|r| r.paused)
-                    && !e.holders.contains(worker)
-                    && e.lease.as_ref().is_some_and(|(w, _)| w != worker)
-            })
-            .max_by_key(|(id, _)| **id)?;
-        e.backup = Some(worker.clone());
+        let may_lend = |e: &Entry<G>| {
+            has_engine(engines, e.engine)
+                && !e.voted.contains(worker)
+                && !runs.get(&e.run).is_some_and(|r| r.paused)
+                && !e.holders.contains(worker)
+                && e.lease.as_ref().is_some_and(|(w, _)| w != worker)
+        };
+        #[cfg(debug_assertions)]
+        {
+            // The index holds exactly the leased tournament games without
+            // a copy.
+            let mut walked: Vec<GameId> = self
+                .games
+                .iter()
+                .filter(|(_, e)| {
+                    e.queue == Queue::Tournament && e.backup.is_none() && e.lease.is_some()
+                })
+                .map(|(id, _)| *id)
+                .collect();
+            walked.sort();
+            let indexed: Vec<GameId> = self.tally.lendable.iter().copied().collect();
+            debug_assert_eq!(walked, indexed, "the index of games a copy may be lent of");
+        }
+        let id = self
+            .tally
+            .lendable
+            .iter()
+            .rev()
+            .copied()
+            .find(|id| self.games.get(id).is_some_and(&may_lend))?;
+        let e = self.games.get_mut(&id)?;
+        self.tally.lend(id, e, worker);
         e.holders.insert(worker.clone());
         self.backups += 1;
-        Some((*id, e.game.clone()))
+        Some((id, e.game.clone()))
     }
 }
 
@@ -1203,6 +1231,11 @@ struct Tally {
     /// How many games each worker gave a result for that are still here
     /// (waiting for another worker's, or checked).
     voting: HashMap<WorkerId, usize>,
+    /// The leased tournament games no idle worker was lent a copy of:
+    /// those [`Scheduler::lend_backup`] may lend, newest last.
+    lendable: BTreeSet<GameId>,
+    /// The workers lent a copy of a game still here (one at a time each).
+    lent: HashSet<WorkerId>,
 }
 
 impl Tally {
@@ -1212,12 +1245,16 @@ impl Tally {
         e.lease = Some((worker.clone(), deadline));
         self.leased += 1;
         self.held.entry(worker.clone()).or_default().insert(id);
+        if e.queue == Queue::Tournament && e.backup.is_none() {
+            self.lendable.insert(id);
+        }
     }
 
     /// `e`'s lease (of game `id`), if it has one, ends.
     fn take<G>(&mut self, id: GameId, e: &mut Entry<G>) -> Option<(WorkerId, Instant)> {
         let lease = e.lease.take()?;
         self.forget(id, &lease.0);
+        self.lendable.remove(&id);
         Some(lease)
     }
 
@@ -1237,6 +1274,10 @@ impl Tally {
     fn removed<G>(&mut self, id: GameId, e: &Entry<G>) {
         if let Some((w, _)) = &e.lease {
             self.forget(id, w);
+            self.lendable.remove(&id);
+        }
+        if let Some(w) = &e.backup {
+            self.lent.remove(w);
         }
         for w in &e.voted {
             if let Some(n) = self.voting.get_mut(w) {
@@ -1245,6 +1286,24 @@ impl Tally {
                     self.voting.remove(w);
                 }
             }
+        }
+    }
+
+    /// `worker` is lent a copy of `e` (game `id`), which another holds.
+    fn lend<G>(&mut self, id: GameId, e: &mut Entry<G>, worker: &WorkerId) {
+        e.backup = Some(worker.clone());
+        self.lendable.remove(&id);
+        self.lent.insert(worker.clone());
+    }
+
+    /// `e`'s copy (of game `id`) is no longer lent: its worker is gone, and
+    /// a copy may be lent again while the game is leased.
+    fn unlend<G>(&mut self, id: GameId, e: &mut Entry<G>) {
+        if let Some(w) = e.backup.take() {
+            self.lent.remove(&w);
+        }
+        if e.queue == Queue::Tournament && e.lease.is_some() {
+            self.lendable.insert(id);
         }
     }
 
@@ -1879,7 +1938,9 @@ mod tests {
         /// Whatever happens to leases (given, reported, claimed, expired,
         /// lent as copies, their workers revoked or departed, their games
         /// forgotten or replaced by a new generation), the tally the
-        /// allowance reads is what counting every game gives.
+        /// allowance reads is what counting every game gives, and so are
+        /// the index of games a copy may be lent of and the workers lent
+        /// one.
         #[test]
         fn the_lease_tally_is_what_counting_the_games_gives(ops in proptest::collection::vec(op(), 1..120)) {
             let t0 = Instant::now();
@@ -1934,7 +1995,16 @@ mod tests {
                         .filter(|e| e.lease.as_ref().is_some_and(|(x, _)| *x == w(name)))
                         .count();
                     proptest::prop_assert_eq!(s.tally.held_by(&w(name)), mine);
+                    let lent = s.games.values().any(|e| e.backup == Some(w(name)));
+                    proptest::prop_assert_eq!(s.tally.lent.contains(&w(name)), lent);
                 }
+                let lendable: BTreeSet<GameId> = s
+                    .games
+                    .iter()
+                    .filter(|(_, e)| e.queue == Queue::Tournament && e.backup.is_none() && e.lease.is_some())
+                    .map(|(id, _)| *id)
+                    .collect();
+                proptest::prop_assert_eq!(&s.tally.lendable, &lendable);
             }
         }
     }
