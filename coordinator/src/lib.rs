@@ -20,6 +20,8 @@
 //!   error type both speak, with its HTTP status and gRPC code.
 //! * [`memory`] — the memory limit (a cgroup's, or the operator's) and
 //!   what it leaves for the genomes of the runs.
+//! * [`threads`] — the CPU time of the coordinator's threads, each named
+//!   for what it does (the close's, the store's writer's).
 //! * [`serve`] — the whole service as one call on listeners it is given;
 //!   [`cli`] — the command line that makes its configuration.
 
@@ -34,4 +36,5 @@ pub mod serve;
 pub mod service;
 pub mod session;
 pub use ::store;
+pub mod threads;
 pub mod token;

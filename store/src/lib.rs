@@ -223,6 +223,14 @@ pub enum Synchronous {
     Full,
 }
 
+/// The name of the thread of the store's writer connection (SQLite runs
+/// each connection's statements on a thread of its own): its CPU time is
+/// the database's writes' (`coordinator`'s thread metrics).
+pub const WRITER_THREAD: &str = "evoctf-writer";
+
+/// The names of the read connections' threads, numbered.
+pub const READER_THREAD: &str = "evoctf-read";
+
 #[derive(Debug, Clone)]
 pub struct Store {
     /// Connections that read.
@@ -351,7 +359,11 @@ impl Store {
             .busy_timeout(Duration::from_secs(10));
         let pool = SqlitePoolOptions::new()
             .max_connections(4)
-            .connect_with(options.clone())
+            .connect_with(
+                options
+                    .clone()
+                    .thread_name(|id| format!("{READER_THREAD}-{id}")),
+            )
             .await
             .map_err(|e| damaged(path, &e.to_string()))?;
         if existing {
@@ -390,7 +402,7 @@ impl Store {
             .await?;
         let writer = SqlitePoolOptions::new()
             .max_connections(1)
-            .connect_with(options)
+            .connect_with(options.thread_name(|_| WRITER_THREAD.to_string()))
             .await
             .map_err(|e| damaged(path, &e.to_string()))?;
         let store = Store {

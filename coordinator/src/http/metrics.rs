@@ -109,7 +109,7 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
     ] {
         out.sample("evoctf_results_total", &[("outcome", outcome)], value);
     }
-    let integers: [(&str, &str, u64); 14] = [
+    let integers: [(&str, &str, u64); 15] = [
         (
             "evoctf_results_verified_total",
             "Accepted results another worker agreed with (untrusted workers' results, and checks); counted in evoctf_results_total{outcome=\"accepted\"} as well.",
@@ -156,6 +156,11 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
             c.leases_expired.load(Relaxed),
         ),
         (
+            "evoctf_leases_returned_total",
+            "Leases handed back to the queue at once because their worker left (a protocol-4 stream that closed), was revoked or quarantined; each such game is leased again.",
+            s.coordinator.leases_returned(),
+        ),
+        (
             "evoctf_backup_copies_total",
             "Copies of a game another worker holds, lent to an idle worker at a generation's end (the first result settles it).",
             s.coordinator.backups_lent(),
@@ -195,6 +200,29 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
         "Time spent closing generations (fitness, breeding, hashing, storing the next) by this process.",
         c.close_us.load(Relaxed) as f64 / 1e6,
     );
+    if let Some(cpu) = s.coordinator.close_cpu() {
+        out.one(
+            "evoctf_close_cpu_seconds_total",
+            "counter",
+            "CPU time spent closing generations: the close's own thread's, and the database writer's while it stored them.",
+            cpu.as_secs_f64(),
+        );
+    }
+    let threads = crate::threads::by_name();
+    if !threads.is_empty() {
+        out.family(
+            "evoctf_thread_cpu_seconds_total",
+            "counter",
+            "CPU time of this process's threads, by name (evoctf-close: closes; evoctf-writer: every database write; evoctf-read: the reads; the rest: serving and the runtime).",
+        );
+        for (name, cpu) in &threads {
+            out.sample(
+                "evoctf_thread_cpu_seconds_total",
+                &[("thread", name)],
+                cpu.as_secs_f64(),
+            );
+        }
+    }
     for (name, help, value) in [
         (
             "evoctf_results_unstored",

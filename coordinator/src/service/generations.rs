@@ -558,7 +558,15 @@ impl Coordinator {
     /// Closes a generation whose games are all in: fitness, statistics,
     /// the next generation bred and stored in one transaction, then queued
     /// straight from memory.
-    pub(super) async fn close_generation(&self, id: RunId) -> Result<()> {
+    /// Closes run `id`'s generation, whose results are all in, on the
+    /// close's own thread (`closer`).
+    pub(super) async fn close_generation(self: &Arc<Self>, id: RunId) -> Result<()> {
+        let c = Arc::clone(self);
+        self.closer.run(async move { c.close_here(id).await }).await
+    }
+
+    /// [`Coordinator::close_generation`], on the close's thread.
+    async fn close_here(&self, id: RunId) -> Result<()> {
         let closing = self.clock.now();
         let (config, big_d, g, started, current) = {
             let mut s = self.lock();
@@ -598,27 +606,12 @@ impl Coordinator {
             .or_broken(|| "the champion is not in the population".into())?
             .clone();
         // Breeding (mutation, then each offspring hashed) is the close's
-        // computation: on a blocking thread, so that the async thread
-        // serves the workers meanwhile. (Each offspring's compact form is
-        // made as it is stored, one at a time, so that a close of a
-        // thousand grown genomes holds no second copy of them.)
-        let next = if g + 1 < config.generations {
-            let (config, population, fitness, ancestor) = (
-                config.clone(),
-                population.clone(),
-                fitness.clone(),
-                current.ancestor.clone(),
-            );
-            Some(
-                tokio::task::spawn_blocking(move || {
-                    breed(&config, g, &population, &fitness, ancestor.as_ref())
-                })
-                .await
-                .map_err(|e| EngineError::Broken(format!("breeding generation {g}: {e}")))?,
-            )
-        } else {
-            None
-        };
+        // computation, here on its own thread: the workers are served
+        // meanwhile. (Each offspring's compact form is made as it is
+        // stored, one at a time, so that a close of a thousand grown
+        // genomes holds no second copy of them.)
+        let next = (g + 1 < config.generations)
+            .then(|| breed(&config, g, population, &fitness, current.ancestor.as_ref()));
         let elapsed = self.clock.now().saturating_duration_since(started);
         let bred = self.clock.now().saturating_duration_since(closing);
         let exhibitions = {

@@ -31,6 +31,7 @@ use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 
 pub mod clock;
+mod closer;
 pub mod credentials;
 mod error;
 mod experiments;
@@ -92,6 +93,10 @@ pub struct Counters {
     /// Time spent closing generations (fitness, breeding, hashing and
     /// storing the next), in microseconds.
     pub close_us: AtomicU64,
+    /// The CPU time the writer connection's thread spent storing closes
+    /// (and the results in hand they store with them), in nanoseconds:
+    /// with the close's own thread's, the CPU a close costs.
+    pub close_store_cpu_ns: AtomicU64,
 }
 
 /// A game as a worker is given it, in the engine's terms: everything it
@@ -438,6 +443,8 @@ pub struct Coordinator {
     credentials: Arc<credentials::Credentials>,
     /// What the genomes of the runs may hold (none set: no limit).
     memory: std::sync::OnceLock<crate::memory::Budget>,
+    /// The thread generations are closed on.
+    closer: closer::Closer,
 }
 
 /// How long accepted results wait to be stored together with others (a
@@ -536,6 +543,7 @@ impl Coordinator {
             clock,
             credentials: Arc::default(),
             memory: std::sync::OnceLock::new(),
+            closer: closer::Closer::start()?,
         });
         c.refresh_credentials().await?;
         c.lock().next_game = c.store.next_game_id().await?;
@@ -1020,12 +1028,19 @@ impl Coordinator {
         true
     }
 
+    /// The CPU time closes took since the start: the close's thread's,
+    /// and the writer's while it stored them (`None`: not on Linux).
+    pub fn close_cpu(&self) -> Option<Duration> {
+        let stores = Duration::from_nanos(self.counters.close_store_cpu_ns.load(Ordering::Relaxed));
+        Some(self.closer.cpu()? + stores)
+    }
+
     /// While the disk is full: tries a small write and the results in
     /// hand; when both succeed, reads again each run whose close failed and
     /// closes its generation again. Only when the write that failed has
     /// succeeded is the disk said to be writable and leasing goes on (a
     /// small probe may fit in free pages where a close does not).
-    async fn retry_storage(&self) -> Result<()> {
+    async fn retry_storage(self: &Arc<Self>) -> Result<()> {
         self.store.probe_write().await?;
         self.flush().await?;
         let due: Vec<RunId> = std::mem::take(&mut self.lock().reload_due)
@@ -1135,6 +1150,12 @@ impl Coordinator {
         self.lock().sched.backups_lent()
     }
 
+    /// Leases handed back at once because their worker left (its stream
+    /// closed), was revoked or quarantined: each such game is played again.
+    pub fn leases_returned(&self) -> u64 {
+        self.lock().sched.leases_returned()
+    }
+
     /// Workers joined and not forgotten: those that left without a word
     /// are forgotten two lease lengths on.
     pub fn workers_known(&self) -> usize {
@@ -1213,8 +1234,8 @@ impl Coordinator {
     }
 
     /// Leases up to `max` games to `worker`, taking them from the running
-    /// runs in turn, with the genomes they need that this worker was not
-    /// sent before. `None` if the worker is unknown (it must join again).
+    /// runs (the one nearest its barrier first: `Scheduler::lease`), with
+    /// the genomes they need that this worker was not sent before. `None` if the worker is unknown (it must join again).
     pub fn lease(&self, worker: &WorkerId, max: usize) -> Option<Lease> {
         self.lease_in(&mut self.lock(), worker, max)
     }

@@ -343,11 +343,23 @@ impl Coordinator {
     ) -> Result<()> {
         let (results, marks, seq) = self.unstored();
         let marks = KeptMarks::new(self, marks);
+        // Under `writing`, no flush runs meanwhile: what the writer's
+        // thread's CPU time grows by is this close's writes (and any
+        // worker's row written at join meanwhile).
+        let writer_before = crate::threads::named(crate::threads::WRITER);
         let stored = self
             .store
             .finish_generation(id, g, close, next, &results, marks.games())
             .await
             .doing(|| format!("storing the close of generation {g} of run {id}"))?;
+        if let (Some(before), Some(after)) =
+            (writer_before, crate::threads::named(crate::threads::WRITER))
+        {
+            self.counters.close_store_cpu_ns.fetch_add(
+                after.saturating_sub(before).as_nanos() as u64,
+                Ordering::Relaxed,
+            );
+        }
         marks.written();
         let verified = self.mark_stored(&results, seq);
         self.announce(&stored);
