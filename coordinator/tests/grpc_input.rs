@@ -254,24 +254,18 @@ async fn a_worker_of_release_0_4_is_leased_only_engine_1_games() {
         .into_inner()
         .worker_id;
     let new = join(&s, "new").await;
-    // Two leases each: a lease is taken from one run while it has games
-    // (the run of the smallest finish tag first), the second from the other.
     let engines = |worker: String| {
         let s = &s;
         async move {
-            let mut engines = Vec::new();
-            for _ in 0..2 {
-                let lease = s
-                    .lease(Request::new(v1::LeaseRequest {
-                        worker_id: worker.clone(),
-                        max_games: 8,
-                    }))
-                    .await
-                    .unwrap()
-                    .into_inner();
-                engines.extend(lease.games.iter().map(|g| g.engine));
-            }
-            engines
+            let lease = s
+                .lease(Request::new(v1::LeaseRequest {
+                    worker_id: worker,
+                    max_games: 8,
+                }))
+                .await
+                .unwrap()
+                .into_inner();
+            lease.games.iter().map(|g| g.engine).collect::<Vec<_>>()
         }
     };
     let of_old = engines(old).await;
@@ -304,21 +298,14 @@ async fn a_worker_of_the_release_before_joins_with_the_unary_calls_and_plays() {
         .unwrap()
         .into_inner()
         .worker_id;
-    // Two leases: a lease is taken from one run while it has games (the
-    // run of the smallest finish tag first), the second from the other.
-    let mut lease = v1::LeaseReply::default();
-    for _ in 0..2 {
-        let more = s
-            .lease(Request::new(v1::LeaseRequest {
-                worker_id: old.clone(),
-                max_games: 64,
-            }))
-            .await
-            .unwrap()
-            .into_inner();
-        lease.games.extend(more.games);
-        lease.genomes.extend(more.genomes);
-    }
+    let lease = s
+        .lease(Request::new(v1::LeaseRequest {
+            worker_id: old.clone(),
+            max_games: 64,
+        }))
+        .await
+        .unwrap()
+        .into_inner();
     let engines: std::collections::BTreeSet<u32> = lease.games.iter().map(|g| g.engine).collect();
     assert_eq!(engines.into_iter().collect::<Vec<_>>(), [1, 2]);
     let nets: std::collections::HashMap<String, neural::Network> = lease

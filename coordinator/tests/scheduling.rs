@@ -170,13 +170,15 @@ async fn concurrent_runs_share_the_workers() {
     let r1 = c.create_run(small("one")).await.unwrap();
     let r2 = c.create_run(small("two")).await.unwrap();
     let w = c.register_worker(1, Rank::Local);
-    // Game ids are allocated per run in order: the first run's 8 games,
-    // then the second's. Generations of one size queued together are
-    // served one after the other (by finish tag, then run id), so that
-    // one run's barrier is filled with the other's games.
     let batch = c.lease(&w, 4).unwrap().games;
     let ids: Vec<i64> = batch.iter().map(|s| s.id.get()).collect();
-    assert_eq!(ids, [1, 2, 3, 4], "{ids:?} ({r1}, {r2})");
+    // Game ids are allocated per run in order: the first run's 8 games, then the second's.
+    let from_first = ids.iter().filter(|id| **id <= 8).count();
+    assert_eq!(
+        (from_first, ids.len() - from_first),
+        (2, 2),
+        "{ids:?} ({r1}, {r2})"
+    );
     // A paused run gets no workers.
     c.set_paused(r1, true).await.unwrap();
     let batch = c.lease(&w, 4).unwrap().games;
@@ -203,25 +205,11 @@ async fn an_experiments_runs_share_the_workers_with_each_other_and_other_runs() 
     c.create_run(small("alone")).await.unwrap();
     let w = c.register_worker(1, Rank::Local);
     let run_of = |id: i64| (id - 1) / 8;
-    // Every run its generation in turn, experiment or not: a run's games
-    // all leased before the next run's (their generations, of one size,
-    // queued together, are served by finish tag, then run id).
-    let mut runs = Vec::new();
-    loop {
-        let batch = c.lease(&w, 10).unwrap().games;
-        if batch.is_empty() {
-            break;
-        }
-        runs.extend(batch.iter().map(|g| run_of(g.id.get())));
+    let mut per_run = [0usize; 5];
+    for game in c.lease(&w, 10).unwrap().games {
+        per_run[run_of(game.id.get()) as usize] += 1;
     }
-    assert_eq!(runs.len(), 40, "every game of the five runs is leased");
-    assert!(
-        runs.is_sorted(),
-        "one run's games after another's: {runs:?}"
-    );
-    // It leaves: its games go back to their queues at once.
-    c.leave(&w);
-    let w = c.register_worker(1, Rank::Local);
+    assert_eq!(per_run, [2; 5], "every run its share, experiment or not");
     // The experiment paused: the run of its own has the worker.
     c.set_experiment_paused(experiment, true).await.unwrap();
     let batch = c.lease(&w, 4).unwrap().games;

@@ -83,10 +83,6 @@ struct RunQueue {
     /// Its tournament games without an accepted result.
     outstanding: usize,
     paused: bool,
-    /// Its generation's finish tag: the scheduler's count of games leased
-    /// when it was queued, plus its games. The run of the smallest tag is
-    /// served first ([`Scheduler::lease`]).
-    tag: u64,
 }
 
 #[derive(Debug)]
@@ -158,6 +154,9 @@ pub struct Scheduler<G> {
     exhibitions: VecDeque<GameId>,
     checks: VecDeque<GameId>,
     workers: HashMap<WorkerId, Worker>,
+    /// The run served last, so concurrent runs share the workers (`None`:
+    /// none yet).
+    cursor: Option<RunId>,
     /// No lease runs out before this (`None`: none is out). A lower bound:
     /// heartbeats only push deadlines later. [`Scheduler::expire`] scans
     /// the games only once it has passed, not at every lease.
@@ -169,9 +168,6 @@ pub struct Scheduler<G> {
     returned: u64,
     /// Games put in a queue since the start ([`Scheduler::queued_total`]).
     queued: u64,
-    /// Games leased since the start (copies lent not counted): the clock
-    /// of the runs' finish tags.
-    served: u64,
     /// The leases out, in all and by worker: kept as leases are given and
     /// taken back, so that a lease's allowance does not count every game.
     tally: Tally,
@@ -201,11 +197,11 @@ impl<G: Clone> Scheduler<G> {
             exhibitions: VecDeque::new(),
             checks: VecDeque::new(),
             workers: HashMap::new(),
+            cursor: None,
             earliest: None,
             backups: 0,
             returned: 0,
             queued: 0,
-            served: 0,
             tally: Tally::default(),
             live_threads: None,
             live_ranks: None,
@@ -547,7 +543,6 @@ impl<G: Clone> Scheduler<G> {
             run,
             RunQueue {
                 outstanding: pending.len(),
-                tag: self.served + pending.len() as u64,
                 pending,
                 paused,
             },
@@ -654,23 +649,11 @@ impl<G: Clone> Scheduler<G> {
     }
 
     /// Leases up to `max` games to `worker`, taking them from the running
-    /// runs, the run of the smallest finish tag first, then from the
-    /// checks and the exhibitions. `None` if the worker is unknown (it must
-    /// join again).
-    ///
-    /// A generation's finish tag is the count of games leased when it was
-    /// queued plus its games (fair queuing's finish time, in games): of
-    /// runs of one size queued together, one is served to its end first,
-    /// then the next, and a run's next generation queues behind the others'
-    /// current ones. So while one run waits for its last games and closes,
-    /// the workers play the others' (the runs of an experiment fill each
-    /// other's barriers instead of reaching them together, as runs served
-    /// in turn do); a small run's generations beside a large one go first,
-    /// and no run waits for ever (a tag is fixed when its generation is
-    /// queued, and every later generation's is larger than the count
-    /// then). A run's waiting games come before any copy lent at another
-    /// run's barrier ([`Scheduler::lend_backup`]: only a worker given
-    /// nothing is lent one).
+    /// runs in turn, then from the exhibitions. `None` if the worker is
+    /// unknown (it must join again). A run's waiting games come before any
+    /// copy lent at another run's barrier ([`Scheduler::lend_backup`]: only
+    /// a worker given nothing is lent one), so that concurrent runs fill
+    /// each other's barriers.
     pub fn lease(&mut self, worker: &WorkerId, max: usize, now: Instant) -> Option<Lease<G>> {
         self.lease_within(worker, max, now, &mut |_| true)
     }
@@ -699,31 +682,52 @@ impl<G: Clone> Scheduler<G> {
         let mut taken = Vec::new();
         // `fits` said no: nothing more is taken.
         let mut full = false;
-        // The runs with games waiting, by finish tag (then by id).
-        let mut order: Vec<(u64, RunId)> = self
+        let ids: Vec<RunId> = self
             .runs
             .iter()
             .filter(|(_, r)| !r.paused && !r.pending.is_empty())
-            .map(|(id, r)| (r.tag, *id))
+            .map(|(id, _)| *id)
             .collect();
-        order.sort_unstable();
         let rank = self.workers.get(worker).map_or(Rank::Untrusted, |w| w.rank);
-        for (_, id) in order {
-            while taken.len() < max && !full {
-                let first = taken.is_empty();
-                let mut fits_first = |g: &G| {
-                    let ok = fits(g);
-                    first || ok
-                };
-                match self.next_for(id, worker, rank, now, &mut fresh, &mut fits_first) {
-                    Next::Game(game) => taken.push(game),
-                    Next::Full => full = true,
-                    Next::None => break,
+        if !ids.is_empty() {
+            // Start after the run served last; one game a run a round
+            // until the batch is full.
+            let start = ids
+                .iter()
+                .position(|id| Some(*id) > self.cursor)
+                .unwrap_or(0);
+            let mut order: Vec<RunId> = ids[start..].iter().chain(&ids[..start]).copied().collect();
+            while taken.len() < max && !order.is_empty() && !full {
+                let mut next = Vec::with_capacity(order.len());
+                for id in order {
+                    if taken.len() >= max || full {
+                        next.push(id);
+                        continue;
+                    }
+                    let first = taken.is_empty();
+                    let mut fits_first = |g: &G| {
+                        let ok = fits(g);
+                        first || ok
+                    };
+                    match self.next_for(id, worker, rank, now, &mut fresh, &mut fits_first) {
+                        Next::Game(game) => {
+                            taken.push((id, game));
+                            next.push(id);
+                        }
+                        Next::Full => {
+                            full = true;
+                            next.push(id);
+                        }
+                        Next::None => {}
+                    }
                 }
+                order = next;
+            }
+            if let Some((last, _)) = taken.last() {
+                self.cursor = Some(*last);
             }
         }
-        self.served += taken.len() as u64;
-        let mut games: Vec<GameId> = taken;
+        let mut games: Vec<GameId> = taken.into_iter().map(|(_, game)| game).collect();
         // Checks next, to workers that have not played them; then
         // exhibition games fill what the tournaments leave, for workers
         // whose word counts.
@@ -1663,72 +1667,24 @@ mod tests {
     }
 
     #[test]
-    fn the_smaller_generation_goes_first_and_exhibitions_come_last() {
+    fn concurrent_runs_take_turns_and_exhibitions_come_last() {
         let t0 = Instant::now();
         let mut s: Scheduler<i64> = Scheduler::new(LEASE);
         s.join(&w("a"), 1, Rank::Local, t0);
         s.start_generation(RunId::new(1), None, (0..4).map(|id| (g(id), id)));
-        s.start_generation(RunId::new(2), None, (10..13).map(|id| (g(id), id)));
+        s.start_generation(RunId::new(2), None, (10..14).map(|id| (g(id), id)));
         assert!(s.queue_exhibition(RunId::new(1), g(99), 99));
         assert!(!s.queue_exhibition(RunId::new(1), g(99), 99), "queued once");
         let mut order = Vec::new();
-        for t in 0..5 {
-            let lease = s.lease(&w("a"), 2, at(t0, t)).unwrap();
+        for t in 0..9 {
+            let lease = s.lease(&w("a"), 1, at(t0, t)).unwrap();
             for (id, _) in lease.games {
                 order.push(id.get());
                 s.accept(&w("a"), id, at(t0, t));
             }
         }
-        // Run 2's generation is smaller (its finish tag 3, run 1's 4): it
-        // goes first, and run 1 after it.
-        assert_eq!(order, [10, 11, 12, 0, 1, 2, 3, 99]);
+        assert_eq!(order, [0, 10, 1, 11, 2, 12, 3, 13, 99]);
         assert_eq!(s.generations_in(), [RunId::new(1), RunId::new(2)]);
-    }
-
-    #[test]
-    fn a_generation_queued_again_goes_behind_the_others_and_none_waits_for_ever() {
-        let t0 = Instant::now();
-        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
-        s.join(&w("a"), 1, Rank::Local, t0);
-        let (one, two, small) = (RunId::new(1), RunId::new(2), RunId::new(3));
-        let play = |s: &mut Scheduler<i64>| {
-            let lease = s.lease(&w("a"), 1, t0).unwrap();
-            let id = lease.games[0].0;
-            s.accept(&w("a"), id, t0);
-            id.get()
-        };
-        // Two runs of one size: run 1 to its end first (tags 4 and 4, the
-        // lower id), then run 2; run 1's next generation (tag 4 + 4) waits
-        // behind run 2's, which fills run 1's barrier.
-        s.start_generation(one, None, (0..4).map(|id| (g(id), id)));
-        s.start_generation(two, None, (10..14).map(|id| (g(id), id)));
-        let first: Vec<i64> = (0..4).map(|_| play(&mut s)).collect();
-        assert_eq!(first, [0, 1, 2, 3]);
-        s.start_generation(one, None, (4..8).map(|id| (g(id), id)));
-        let next: Vec<i64> = (0..8).map(|_| play(&mut s)).collect();
-        assert_eq!(next, [10, 11, 12, 13, 4, 5, 6, 7]);
-        // A small run whose generations come one after another goes first
-        // while its tags are smaller, but not for ever: the large run's
-        // generation (tag 12 + 6 = 18) is served once the small run's next
-        // would end later.
-        s.start_generation(one, None, (20..26).map(|id| (g(id), id)));
-        let mut order = Vec::new();
-        let mut small_next = 100;
-        s.start_generation(small, None, [(g(small_next), small_next)]);
-        while order.len() < 12 {
-            let id = play(&mut s);
-            order.push(id);
-            if id >= 100 {
-                small_next += 1;
-                s.start_generation(small, None, [(g(small_next), small_next)]);
-            }
-        }
-        // Tags of the small run's generations: 13, 14, …, 18 (ties go to
-        // the lower run id), then 19 and on.
-        assert_eq!(
-            order,
-            [100, 101, 102, 103, 104, 20, 21, 22, 23, 24, 25, 105]
-        );
     }
 
     #[test]

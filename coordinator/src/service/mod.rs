@@ -1234,8 +1234,8 @@ impl Coordinator {
     }
 
     /// Leases up to `max` games to `worker`, taking them from the running
-    /// runs (the one nearest its barrier first: `Scheduler::lease`), with
-    /// the genomes they need that this worker was not sent before. `None` if the worker is unknown (it must join again).
+    /// runs in turn, with the genomes they need that this worker was not
+    /// sent before. `None` if the worker is unknown (it must join again).
     pub fn lease(&self, worker: &WorkerId, max: usize) -> Option<Lease> {
         self.lease_in(&mut self.lock(), worker, max)
     }
