@@ -21,13 +21,23 @@
 //! tournament games. Release binaries; the load generator runs on the same
 //! machine as the coordinator and competes with it for the cores.
 //!
+//! `EVOCTF_CAPACITY_RUNS=N` plays N runs of the configuration at once (an
+//! experiment's runs), and `EVOCTF_CAPACITY_PLAY_MS=T` has each simulated
+//! worker on protocol 4 take T ms to play a game, one at a time: the
+//! `idle` column is then the share of the workers' time, from the first
+//! game pushed to the last run's end, that they had nothing to play (the
+//! barriers: a generation's last games, then its close).
+//!
 //! For 1, 8, 64 and 256 workers (`EVOCTF_CAPACITY_WORKERS`, comma-separated,
 //! overrides), each leasing up to `EVOCTF_CAPACITY_BATCH` games (default
 //! 64) at a time and keeping up to 8 reports in flight (a real worker
 //! leases and plays on while its reports wait to be stored): results a second from the end of generation 0 to the end
 //! of the last (the coordinator's timestamps), leases a second, the time a
 //! report takes to be answered (median and 99th percentile), and the
-//! coordinator's CPU time per result.
+//! coordinator's CPU time per result: in all, outside the closes, and the
+//! closes' (the CPU time of the close's own thread and of the database
+//! writer storing the closes, `evoctf_close_cpu_seconds_total`), beside the
+//! closes' wall time.
 
 use e2e::*;
 use proto::v1;
@@ -199,11 +209,49 @@ fn answer(
     Some(result)
 }
 
-#[derive(Default)]
 struct Counters {
     results: AtomicU64,
     leases: AtomicU64,
     unknown: AtomicU64,
+    /// Microseconds the simulated workers spent playing
+    /// (`EVOCTF_CAPACITY_PLAY_MS`).
+    busy_us: AtomicU64,
+    /// When the first game was pushed to any of them, in microseconds
+    /// since `began` (`u64::MAX`: not yet).
+    first_push_us: AtomicU64,
+    /// When the load began.
+    began: Instant,
+}
+
+impl Default for Counters {
+    fn default() -> Counters {
+        Counters {
+            results: AtomicU64::new(0),
+            leases: AtomicU64::new(0),
+            unknown: AtomicU64::new(0),
+            busy_us: AtomicU64::new(0),
+            first_push_us: AtomicU64::new(u64::MAX),
+            began: Instant::now(),
+        }
+    }
+}
+
+/// How long a simulated worker on protocol 4 takes to play one game, one
+/// game at a time (`EVOCTF_CAPACITY_PLAY_MS`; 0, the default: it answers
+/// at once, so that the coordinator alone sets the pace). With workers
+/// that play, the time they sit idle is what the generations' barriers
+/// cost them (§3 of "One stream per worker": the last games, then the
+/// close, while the workers wait).
+fn play() -> Duration {
+    Duration::from_secs_f64(env_or("EVOCTF_CAPACITY_PLAY_MS", 0.0_f64) / 1000.0)
+}
+
+/// Runs of the configuration played at once (`EVOCTF_CAPACITY_RUNS`,
+/// default 1): the first from `--run-config`, the others created over REST
+/// before any worker joins (the same configuration, so the same games:
+/// the recording answers them all), as an experiment's runs are.
+fn runs() -> u32 {
+    env_or("EVOCTF_CAPACITY_RUNS", 1_u32).max(1)
 }
 
 /// Reports a worker keeps in flight, as a real worker does: the
@@ -384,6 +432,7 @@ async fn stream_worker(
     let mut number = 0;
     let mut owed = 0;
     let player = |d: &[u8]| -> Player { <Digest>::try_from(d).ok() };
+    let play = play();
     while !done.load(Ordering::Relaxed) {
         let message =
             match tokio::time::timeout(Duration::from_millis(100), inbound.message()).await {
@@ -395,6 +444,17 @@ async fn stream_worker(
         match message {
             From::Games(games) => {
                 counters.leases.fetch_add(1, Ordering::Relaxed);
+                counters.first_push_us.fetch_min(
+                    counters.began.elapsed().as_micros() as u64,
+                    Ordering::Relaxed,
+                );
+                if !play.is_zero() {
+                    let playing = play * games.games.len() as u32;
+                    tokio::time::sleep(playing).await;
+                    counters
+                        .busy_us
+                        .fetch_add(playing.as_micros() as u64, Ordering::Relaxed);
+                }
                 let results: Vec<v1::GameResult> = games
                     .games
                     .iter()
@@ -457,12 +517,21 @@ struct Measured {
     report_p50_ms: f64,
     report_p99_ms: f64,
     cpu_ms_per_result: f64,
-    /// The part of it spent closing generations (wall time of the closes).
+    /// The part of it spent closing generations: the CPU time of the
+    /// close's thread and of the writer storing the closes
+    /// (`evoctf_close_cpu_seconds_total`), `None` from a coordinator that
+    /// does not count it.
+    close_cpu_ms_per_result: Option<f64>,
+    /// The wall time of the closes a result (which holds whatever else the
+    /// coordinator did meanwhile).
     close_ms_per_result: f64,
     /// The load generator's CPU time a result (this process's).
     load_ms_per_result: f64,
     /// The coordinator's resident memory at the end.
     rss_mb: f64,
+    /// The share of the workers' time they sat idle (with workers that
+    /// play, `EVOCTF_CAPACITY_PLAY_MS`, on protocol 4).
+    idle: Option<f64>,
     /// Games played again to check a result, as a share of tournament
     /// results accepted.
     checks: f64,
@@ -472,8 +541,8 @@ struct Measured {
 /// A coordinator to measure and the protocol its simulated workers speak:
 /// this tree's binary on protocol 4 or 3 (`EVOCTF_CAPACITY_PROTOCOLS`,
 /// default `4,3`: both lines in one run, of one recording), or another
-/// tree's binary (`EVOCTF_CAPACITY_BASELINE`, on protocol 3: an A/B in one
-/// run).
+/// tree's binary (`EVOCTF_CAPACITY_BASELINE=PATH`, on protocol 3, or
+/// `PATH:4` on protocol 4: an A/B in one run).
 #[derive(Debug, Clone)]
 struct Variant {
     name: String,
@@ -498,13 +567,18 @@ fn variants() -> Vec<Variant> {
             }
         })
         .collect();
-    if let Ok(path) = std::env::var("EVOCTF_CAPACITY_BASELINE") {
+    // EVOCTF_CAPACITY_BASELINE=PATH, or PATH:4 for a baseline of protocol 4.
+    if let Ok(spec) = std::env::var("EVOCTF_CAPACITY_BASELINE") {
+        let (path, protocol) = match spec.rsplit_once(':') {
+            Some((path, p)) if matches!(p, "3" | "4") => (path.to_string(), p.parse().unwrap_or(3)),
+            _ => (spec, 3),
+        };
         out.insert(
             0,
             Variant {
-                name: "baseline".into(),
+                name: format!("base-{protocol}"),
                 binary: path,
-                protocol: 3,
+                protocol,
             },
         );
     }
@@ -561,6 +635,22 @@ fn load(
         &args,
         &log,
     );
+    let runs = runs();
+    for k in 2..=runs {
+        let body = serde_json::json!({
+            "name": format!("capacity-{k}"),
+            "seed": 21,
+            "population": population(),
+            "generations": env_or("EVOCTF_CAPACITY_GENERATIONS", 20_u32),
+            "replays": false,
+            "game": {"max_ticks": 20},
+            "training": {"opponents": opponents()},
+            "absolute_fitness": {"every": 0},
+        });
+        let (status, text) =
+            http(ports.http, "POST", "/api/runs", Some(&body.to_string())).expect("POST /api/runs");
+        assert_eq!(status, 201, "creating run {k}: {text}");
+    }
     let counters = Arc::new(Counters::default());
     let done = Arc::new(AtomicBool::new(false));
     let rt = tokio::runtime::Builder::new_multi_thread()
@@ -570,7 +660,7 @@ fn load(
         .expect("runtime");
     let started = Instant::now();
     let load_cpu_before = cpu_seconds(std::process::id());
-    let latencies: Vec<Duration> = rt.block_on(async {
+    let (latencies, finished): (Vec<Duration>, Instant) = rt.block_on(async {
         let tasks: Vec<_> = (0..workers)
             .map(|n| {
                 let (grpc, recorded, counters, done) = (
@@ -588,9 +678,13 @@ fn load(
             .collect();
         let http = ports.http;
         let watch = done.clone();
-        tokio::task::spawn_blocking(move || {
-            wait_for(Duration::from_secs(1800), || run_finished(http, 1));
+        let finished = tokio::task::spawn_blocking(move || {
+            for id in 1..=runs {
+                wait_for(Duration::from_secs(1800), || run_finished(http, id));
+            }
+            let at = Instant::now();
             watch.store(true, Ordering::Relaxed);
+            at
         })
         .await
         .expect("watcher");
@@ -598,18 +692,39 @@ fn load(
         for t in tasks {
             all.extend(t.await.expect("simulated worker"));
         }
-        all
+        (all, finished)
     });
     let wall = started.elapsed().as_secs_f64();
-    let stamps = items(ports.http, "/api/runs/1/generations");
-    let generations = stamps.len();
-    let span = seconds_of_day(&stamps[generations - 1]["finished_at"])
-        - seconds_of_day(&stamps[0]["finished_at"]);
-    let games_after_first =
-        (generations - 1) as f64 * 2.0 * f64::from(opponents()) * population() as f64;
+    // Every run's games after its first generation, from the first run's
+    // end of generation 0 to the last run's end.
+    let (mut first, mut last, mut games_after_first) = (f64::MAX, f64::MIN, 0.0);
+    for id in 1..=runs {
+        let stamps = items(ports.http, &format!("/api/runs/{id}/generations"));
+        let generations = stamps.len();
+        first = first.min(seconds_of_day(&stamps[0]["finished_at"]));
+        last = last.max(seconds_of_day(&stamps[generations - 1]["finished_at"]));
+        games_after_first +=
+            (generations - 1) as f64 * 2.0 * f64::from(opponents()) * population() as f64;
+    }
+    let span = last - first;
+    // The share of the workers' time from the first push to the last
+    // run's end that they did not play (with workers that play).
+    let first_push = counters.first_push_us.load(Ordering::Relaxed);
+    let idle = (!play().is_zero() && variant.protocol == 4 && first_push != u64::MAX).then(|| {
+        let playing = finished
+            .saturating_duration_since(counters.began + Duration::from_micros(first_push))
+            .as_secs_f64()
+            * workers as f64;
+        1.0 - counters.busy_us.load(Ordering::Relaxed) as f64 / 1e6 / playing.max(1e-9)
+    });
     let cpu = cpu_seconds(coordinator.child.id());
     let load_cpu = cpu_seconds(std::process::id()) - load_cpu_before;
-    let close = metric(ports.http, "evoctf_close_seconds_total");
+    let metrics = http_get(ports.http, "/metrics").expect("GET /metrics");
+    let close = metric_in(&metrics, "evoctf_close_seconds_total");
+    let close_cpu = metrics
+        .lines()
+        .find_map(|l| l.strip_prefix("evoctf_close_cpu_seconds_total "))
+        .and_then(|v| v.trim().parse::<f64>().ok());
     let rss_mb = rss_kib(coordinator.child.id()) as f64 / 1024.0;
     let results = counters.results.load(Ordering::Relaxed) as f64;
     let checks = metric(ports.http, "evoctf_check_plays_total")
@@ -629,9 +744,11 @@ fn load(
         report_p50_ms: at(0.5),
         report_p99_ms: at(0.99),
         cpu_ms_per_result: cpu * 1000.0 / results.max(1.0),
+        close_cpu_ms_per_result: close_cpu.map(|c| c * 1000.0 / results.max(1.0)),
         close_ms_per_result: close * 1000.0 / results.max(1.0),
         load_ms_per_result: load_cpu * 1000.0 / results.max(1.0),
         rss_mb,
+        idle,
         checks,
         unknown: counters.unknown.load(Ordering::Relaxed),
     }
@@ -695,12 +812,14 @@ fn main() {
     // worker has earned trust: docs/RELIABILITY.md §3a).
     let untrusted = std::env::var_os("EVOCTF_CAPACITY_UNTRUSTED").is_some();
     println!(
-        "P = {}, {} games an individual, batches of {batch}",
+        "P = {}, {} games an individual, batches of {batch}, {} run(s) at once, {} ms a game played",
         population(),
-        2 * opponents()
+        2 * opponents(),
+        runs(),
+        play().as_secs_f64() * 1000.0,
     );
     println!(
-        "variant   workers  trusted  results/s  leases/s  report/ack p50 ms  p99 ms  CPU ms/result  close ms/result  load ms/result  RSS MB  checks"
+        "variant   workers  trusted  results/s  leases/s  report/ack p50 ms  p99 ms  CPU ms/result  outside close  close CPU  close wall  load ms/result  RSS MB  checks  idle"
     );
     let variants = variants();
     for (i, w) in workers.into_iter().enumerate() {
@@ -715,8 +834,14 @@ fn main() {
             for variant in &order {
                 let m = load(dir.path(), w, batch, &recorded, trusted, variant);
                 assert_eq!(m.unknown, 0, "a leased game was not in the recording");
+                // The close's CPU, and the rest (`-` from a coordinator
+                // that does not count it).
+                let (outside, close_cpu) = match m.close_cpu_ms_per_result {
+                    Some(c) => (format!("{:.4}", m.cpu_ms_per_result - c), format!("{c:.4}")),
+                    None => ("-".into(), "-".into()),
+                };
                 println!(
-                    "{:<8}  {:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>17.2}  {:>6.2}  {:>13.4}  {:>15.4}  {:>14.4}  {:>6.1}  {:>5.1} %",
+                    "{:<8}  {:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>17.2}  {:>6.2}  {:>13.4}  {:>13}  {:>9}  {:>10.4}  {:>14.4}  {:>6.1}  {:>5.1} %  {:>5}",
                     variant.name,
                     m.workers,
                     match (trusted, operator()) {
@@ -729,10 +854,13 @@ fn main() {
                     m.report_p50_ms,
                     m.report_p99_ms,
                     m.cpu_ms_per_result,
+                    outside,
+                    close_cpu,
                     m.close_ms_per_result,
                     m.load_ms_per_result,
                     m.rss_mb,
                     100.0 * m.checks,
+                    m.idle.map_or("-".into(), |i| format!("{:.1} %", 100.0 * i)),
                 );
             }
         }

@@ -342,6 +342,56 @@ async fn playing_worker(
     }
 }
 
+/// [`playing_worker`] on protocol 4: one stream, granting 4 credit (so it
+/// holds at most 4 games, as a protocol-3 lease of 4 does), playing each
+/// pushed batch and reporting it with its credit back. A slow one reports
+/// each batch `slow` after its lease ran out, its stream open and silent.
+/// Aborted, its stream breaks: the coordinator hands its games back at
+/// once.
+async fn playing_stream_worker(
+    channel: tonic::transport::Channel,
+    n: usize,
+    slow: Option<Duration>,
+    plays: std::sync::Arc<Plays>,
+) {
+    use std::sync::atomic::Ordering::Relaxed;
+    use stream::{Pushed, StreamClient};
+    'join: loop {
+        let Ok(mut client) =
+            StreamClient::open_on(channel.clone(), None, &format!("crowd-{n}"), 1, 4).await
+        else {
+            tokio::time::sleep(Duration::from_millis(200)).await;
+            continue;
+        };
+        plays.joins.fetch_add(1, Relaxed);
+        loop {
+            match client.next().await {
+                Ok(Some(Pushed::Games(games))) => {
+                    // Short games, played where the stream is read (as
+                    // the protocol-3 worker plays them on a blocking
+                    // thread).
+                    let results: Vec<v1::GameResult> = tokio::task::block_in_place(|| {
+                        games.iter().map(|g| client.play(g)).collect()
+                    });
+                    if let Some(late) = slow {
+                        tokio::time::sleep(CROWD_LEASE + late).await;
+                        plays.late.fetch_add(1, Relaxed);
+                    }
+                    plays.played.fetch_add(results.len() as u64, Relaxed);
+                    if client.report(results, games.len() as u32).await.is_none() {
+                        continue 'join;
+                    }
+                }
+                Ok(Some(Pushed::Ack(_))) => {}
+                Ok(None) | Err(_) => continue 'join,
+            }
+        }
+    }
+}
+
+/// The crowd's lease (`--lease-seconds 2`).
+const CROWD_LEASE: Duration = Duration::from_secs(2);
+
 /// A thousand workers over a run: every second 5 % of them leave without a
 /// word and as many new ones join, and a tenth report past their lease.
 /// The run ends exactly as in-process; every game played beyond one a game
@@ -350,6 +400,20 @@ async fn playing_worker(
 /// crowd churns stays within twice that of its first, steady generations.
 #[test]
 fn a_thousand_workers_that_come_and_go_change_no_result() {
+    thousand(3);
+}
+
+/// [`a_thousand_workers_that_come_and_go_change_no_result`] on protocol 4:
+/// one stream a worker (sixty-odd on each of 16 connections). A worker
+/// that leaves breaks its stream, and its games go back to the queue at
+/// once instead of at expiry: counted by `evoctf_leases_returned_total`,
+/// each such game is one played again at most.
+#[test]
+fn a_thousand_streams_that_come_and_go_change_no_result() {
+    thousand(4);
+}
+
+fn thousand(protocol: u32) {
     let _serial = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use std::sync::Arc;
     use std::sync::atomic::Ordering::Relaxed;
@@ -392,12 +456,12 @@ fn a_thousand_workers_that_come_and_go_change_no_result() {
         }
         let spawn = |n: usize| {
             let slow = (n % 10 == 0).then_some(Duration::from_millis(500));
-            tokio::spawn(playing_worker(
-                channels[n % channels.len()].clone(),
-                n,
-                slow,
-                plays.clone(),
-            ))
+            let channel = channels[n % channels.len()].clone();
+            if protocol == 4 {
+                tokio::spawn(playing_stream_worker(channel, n, slow, plays.clone()))
+            } else {
+                tokio::spawn(playing_worker(channel, n, slow, plays.clone()))
+            }
         };
         let mut crowd: Vec<tokio::task::JoinHandle<()>> = (0..1000).map(spawn).collect();
         let mut next = crowd.len();
@@ -452,8 +516,9 @@ fn a_thousand_workers_that_come_and_go_change_no_result() {
     let expired = metric(ports.http, "evoctf_leases_expired_total");
     let backups = metric(ports.http, "evoctf_backup_copies_total");
     let checks = metric(ports.http, "evoctf_check_plays_total");
+    let returned = metric(ports.http, "evoctf_leases_returned_total");
     eprintln!(
-        "{} joins, {} late reports; {played} games played for {games}: {expired} leases expired, {backups} backup copies, {checks} checks; coordinator CPU a result {:.3} ms steady, {:.3} ms churning; {:.1} s",
+        "protocol {protocol}: {} joins, {} late reports; {played} games played for {games}: {expired} leases expired, {returned} handed back by workers that left, {backups} backup copies, {checks} checks; coordinator CPU a result {:.3} ms steady, {:.3} ms churning; {:.1} s",
         plays.joins.load(Relaxed),
         plays.late.load(Relaxed),
         steady * 1e3,
@@ -462,12 +527,20 @@ fn a_thousand_workers_that_come_and_go_change_no_result() {
     );
     assert_same_as_in_process(ports.http, 1, PLAYED);
     // A lease holds at most 4 games: each expiry or copy is a game at most
-    // that often played again (and a worker aborted mid-game plays none).
+    // that often played again (and a worker aborted mid-game plays none);
+    // so is each game handed back by a worker that left (protocol 4: its
+    // stream broke), counted a game at a time.
     assert!(played >= games as f64);
     assert!(
-        played <= games as f64 + 4.0 * expired + backups + checks,
+        played <= games as f64 + 4.0 * expired + returned + backups + checks,
         "{played} plays for {games} games"
     );
+    if protocol == 3 {
+        assert_eq!(
+            returned, 0.0,
+            "a protocol-3 worker that leaves says nothing"
+        );
+    }
     assert!(
         churning <= 2.0 * steady,
         "CPU a result {churning} churning against {steady} steady"

@@ -47,6 +47,18 @@ impl StreamClient {
             .connect()
             .await
             .map_err(|e| tonic::Status::unavailable(e.to_string()))?;
+        StreamClient::open_on(channel, token, name, threads, credit).await
+    }
+
+    /// [`StreamClient::open`] on a connection made already (streams of many
+    /// workers may share one HTTP/2 connection).
+    pub async fn open_on(
+        channel: tonic::transport::Channel,
+        token: Option<&str>,
+        name: &str,
+        threads: u32,
+        credit: u32,
+    ) -> Result<StreamClient, tonic::Status> {
         let bearer: Option<tonic::metadata::MetadataValue<tonic::metadata::Ascii>> =
             token.map(|t| format!("Bearer {t}").parse().expect("a header"));
         let mut client =
