@@ -176,12 +176,24 @@ impl Session {
         let mut heard = false;
         let mut drain: Option<tokio::time::Instant> =
             (*stopping.borrow()).then(|| tokio::time::Instant::now() + DRAIN);
+        // Whether to look for games at the top of the loop: after anything
+        // but a tick, and at a tick only if games were queued since the
+        // last look (`looked_at`: the scheduler's count of games queued,
+        // then). Every idle session tried a lease at each of its ticks,
+        // 2,048 a second at 1,024 connections, each under the state's
+        // lock (with workers that play, a quarter of the coordinator's
+        // samples were in its pushes: docs/BENCHMARKS.md, "Three cuts").
+        let mut look = true;
+        let mut looked_at = 0;
         let end: Option<Status> = loop {
             // Made first: a wake-up while it pushes is not missed.
             let woken = wake.notified();
             if drain.is_none() {
-                if let Err(status) = self.push().await {
-                    break Some(status);
+                if look {
+                    looked_at = self.coordinator.queued_total();
+                    if let Err(status) = self.push().await {
+                        break Some(status);
+                    }
                 }
             } else {
                 self.cancel(self.coordinator.take_cancelled(&self.worker));
@@ -189,6 +201,7 @@ impl Session {
                     break None;
                 }
             }
+            look = true;
             tokio::select! {
                 biased;
                 message = inbound.message() => match message {
@@ -219,6 +232,7 @@ impl Session {
                     if drain.is_some_and(|d| tokio::time::Instant::now() >= d) {
                         break None;
                     }
+                    look = self.coordinator.queued_total() != looked_at;
                 }
                 changed = stopping.changed() => {
                     if changed.is_err() || *stopping.borrow() {
@@ -332,20 +346,21 @@ impl Session {
             return Ok(());
         }
         let max = (self.credit as usize).min(MAX_PUSH);
-        let pinned: HashSet<GenomeId> = self
-            .in_flight
-            .values()
-            .flatten()
-            .flatten()
-            .copied()
-            .collect();
-        let mut planned = self.cache.plan(pinned);
-        let Some((games, cancelled)) =
-            self.coordinator
-                .lease_for_stream(&self.worker, max, &mut |a: &Assignment| {
-                    planned.admit(genomes_of(a))
-                })
-        else {
+        // The cache's plan (and the genomes of the games in flight, which
+        // it keeps) is made when the first game is offered, not before: a
+        // session woken when nothing is left for it hashes nothing.
+        let in_flight = &self.in_flight;
+        let mut cache = Some(&mut self.cache);
+        let mut planned: Option<Plan<'_>> = None;
+        let leased = self
+            .coordinator
+            .lease_for_stream(&self.worker, max, &mut |a: &Assignment| {
+                if planned.is_none() {
+                    planned = cache.take().map(|c| c.plan(pinned_of(in_flight)));
+                }
+                planned.as_mut().is_some_and(|p| p.admit(genomes_of(a)))
+            });
+        let Some((games, cancelled)) = leased else {
             // Forgotten: quarantined or revoked meanwhile (say so), or
             // silent past its lease.
             drop(planned);
@@ -358,6 +373,12 @@ impl Session {
             self.cancel(cancelled);
             return Ok(());
         }
+        // (Asked of every game taken, the plan is made: made here if not.)
+        let mut planned = match (planned, cache) {
+            (Some(p), _) => p,
+            (None, Some(c)) => c.plan(pinned_of(in_flight)),
+            (None, None) => return Err(Status::internal("a push lost its cache's plan")),
+        };
         // The first game of a lease is taken whatever the plan said: what
         // it needs that the plan did not add is added now (past the count,
         // if nothing can go: one game's two genomes).
@@ -466,6 +487,11 @@ impl Session {
 
 /// How many (world, game) pairs a session remembers by address.
 const RECENT_SETUPS: usize = 8;
+
+/// The genomes of the games in flight: a push evicts none of them.
+fn pinned_of(in_flight: &HashMap<GameId, [Option<GenomeId>; 2]>) -> HashSet<GenomeId> {
+    in_flight.values().flatten().flatten().copied().collect()
+}
 
 fn genomes_of(a: &Assignment) -> [Option<GenomeId>; 2] {
     [a.red.genome().copied(), a.green.genome().copied()]

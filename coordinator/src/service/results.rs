@@ -276,13 +276,24 @@ impl Coordinator {
             s.accepted_seq = seq;
         }
         let quarantined = s.quarantine_due.len() > quarantines;
-        // A check queued, a vote's game back in its queue.
-        moved |= s.sched.queued_total() != queued;
-        if buffered > 0 && !moved && !quarantined {
-            // Only this worker's share and the shares of those whose
-            // copies were settled changed: only their long polls can
-            // find games now (the queues are as they were).
-            Coordinator::wake_waiting(s, std::iter::once(worker).chain(&woken));
+        // Games this batch put in a queue: checks of the results it
+        // brought, a vote's game back in its queue.
+        let queued_here = s.sched.queued_total() - queued;
+        if !moved && !quarantined && (buffered > 0 || queued_here > 0) {
+            // This worker's share and the shares of those whose copies
+            // were settled changed: their long polls and streams may find
+            // games now. Each game queued here is one game for one other
+            // worker: a few more of the waiting are woken than there are
+            // such games (one woken may not play it: it played it, or
+            // another is of a better rank), not every worker waiting. (A
+            // report with a spot-checked result, most reports of 64, woke
+            // all 1,024 sessions, each of which then tried a lease under
+            // the lock.) A stream looks again at its tick in any case.
+            let others = waiting_in_turn(s, worker, (2 * queued_here + 1) as usize, seq);
+            Coordinator::wake_waiting(
+                s,
+                std::iter::once(worker).chain(&woken).chain(others.iter()),
+            );
         }
         Judged {
             verdicts,
@@ -488,6 +499,9 @@ struct Judged {
     finished_runs: Vec<RunId>,
     accepted: u64,
     buffered: u64,
+    /// A judgement other than a result that counts (held, duplicate,
+    /// rejected) may have handed a game to any worker: every worker
+    /// waiting looks again (games this batch queued wake only a few).
     moved: bool,
     quarantined: bool,
     /// Stored results this batch's checks verified, to be marked by the
@@ -584,6 +598,26 @@ fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>, bool) {
         }
     }
     (verified_later, trusted, audited)
+}
+
+/// Up to `n` workers waiting (long polls and streams) other than `not`,
+/// taken in turn from a place that moves with `turn`, so that the same
+/// few are not always the ones woken.
+fn waiting_in_turn(s: &State, not: &WorkerId, n: usize, turn: u64) -> Vec<WorkerId> {
+    let len = s.waiting.len();
+    if len == 0 || n == 0 {
+        return Vec::new();
+    }
+    let start = (turn % len as u64) as usize;
+    s.waiting
+        .keys()
+        .chain(s.waiting.keys())
+        .skip(start)
+        .take(len)
+        .filter(|w| *w != not)
+        .take(n)
+        .cloned()
+        .collect()
 }
 
 #[cfg(test)]

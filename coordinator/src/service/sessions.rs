@@ -40,6 +40,14 @@ impl StreamWake<'_> {
 }
 
 impl Coordinator {
+    /// Games put in a queue since the start (the scheduler's count): while
+    /// it stays the same, a worker finds no game it did not find before
+    /// except by reporting (a stream looks again at its tick only once it
+    /// has moved).
+    pub fn queued_total(&self) -> u64 {
+        self.lock().sched.queued_total()
+    }
+
     /// The stream of `worker` starts waiting for work.
     pub fn stream_wake(&self, worker: &WorkerId) -> StreamWake<'_> {
         StreamWake(Waiting::new(self, worker))
