@@ -637,18 +637,15 @@ fn load(
     );
     let runs = runs();
     for k in 2..=runs {
-        let body = serde_json::json!({
-            "name": format!("capacity-{k}"),
-            "seed": 21,
-            "population": population(),
-            "generations": env_or("EVOCTF_CAPACITY_GENERATIONS", 20_u32),
-            "replays": false,
-            "game": {"max_ticks": 20},
-            "training": {"opponents": opponents()},
-            "absolute_fitness": {"every": 0},
-        });
+        // The same configuration as JSON, renamed (as `--set` reads it).
+        let body = evolution::config::with_overrides(
+            &run_config(),
+            evolution::config::Format::Toml,
+            &[format!("name=capacity-{k}")],
+        )
+        .expect("the run configuration as JSON");
         let (status, text) =
-            http(ports.http, "POST", "/api/runs", Some(&body.to_string())).expect("POST /api/runs");
+            http(ports.http, "POST", "/api/runs", Some(&body)).expect("POST /api/runs");
         assert_eq!(status, 201, "creating run {k}: {text}");
     }
     let counters = Arc::new(Counters::default());

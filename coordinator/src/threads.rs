@@ -37,7 +37,7 @@ pub fn this_id() -> Option<u32> {
 /// one line), sorted by name.
 pub fn by_name() -> Vec<(String, Duration)> {
     let mut out: std::collections::BTreeMap<String, Duration> = Default::default();
-    for (name, _, cpu) in threads() {
+    for (name, cpu) in threads() {
         *out.entry(name).or_default() += cpu;
     }
     out.into_iter().collect()
@@ -46,17 +46,16 @@ pub fn by_name() -> Vec<(String, Duration)> {
 /// The CPU time of the threads named `name` (summed; `None` if there is
 /// none, or no `/proc`).
 pub fn named(name: &str) -> Option<Duration> {
-    let found: Vec<Duration> = threads()
+    threads()
         .into_iter()
-        .filter(|(n, _, _)| n == name)
-        .map(|(_, _, cpu)| cpu)
-        .collect();
-    (!found.is_empty()).then(|| found.into_iter().sum())
+        .filter(|(n, _)| n == name)
+        .map(|(_, cpu)| cpu)
+        .reduce(|a, b| a + b)
 }
 
-/// Every thread of this process: its name (trailing number dropped), id
-/// and CPU time.
-fn threads() -> Vec<(String, u32, Duration)> {
+/// Every thread of this process: its name (trailing number dropped) and
+/// CPU time.
+fn threads() -> Vec<(String, Duration)> {
     let Ok(tasks) = std::fs::read_dir("/proc/self/task") else {
         return Vec::new();
     };
@@ -66,7 +65,7 @@ fn threads() -> Vec<(String, u32, Duration)> {
             let tid: u32 = t.file_name().to_str()?.parse().ok()?;
             let comm = std::fs::read_to_string(t.path().join("comm")).ok()?;
             let cpu = of(tid)?;
-            Some((pool_name(comm.trim_end()), tid, cpu))
+            Some((pool_name(comm.trim_end()), cpu))
         })
         .collect()
 }

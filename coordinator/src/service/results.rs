@@ -289,11 +289,8 @@ impl Coordinator {
             // report with a spot-checked result, most reports of 64, woke
             // all 1,024 sessions, each of which then tried a lease under
             // the lock.) A stream looks again at its tick in any case.
-            let others = waiting_in_turn(s, worker, (2 * queued_here + 1) as usize, seq);
-            Coordinator::wake_waiting(
-                s,
-                std::iter::once(worker).chain(&woken).chain(others.iter()),
-            );
+            Coordinator::wake_waiting(s, std::iter::once(worker).chain(&woken));
+            wake_in_turn(s, worker, (2 * queued_here + 1) as usize, seq);
         }
         Judged {
             verdicts,
@@ -600,24 +597,23 @@ fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>, bool) {
     (verified_later, trusted, audited)
 }
 
-/// Up to `n` workers waiting (long polls and streams) other than `not`,
-/// taken in turn from a place that moves with `turn`, so that the same
-/// few are not always the ones woken.
-fn waiting_in_turn(s: &State, not: &WorkerId, n: usize, turn: u64) -> Vec<WorkerId> {
+/// Wakes up to `n` workers waiting (long polls and streams) other than
+/// `not`, taken in turn from a place that moves with `turn`, so that the
+/// same few are not always the ones woken.
+fn wake_in_turn(s: &State, not: &WorkerId, n: usize, turn: u64) {
     let len = s.waiting.len();
     if len == 0 || n == 0 {
-        return Vec::new();
+        return;
     }
     let start = (turn % len as u64) as usize;
     s.waiting
-        .keys()
-        .chain(s.waiting.keys())
+        .iter()
+        .chain(s.waiting.iter())
         .skip(start)
         .take(len)
-        .filter(|w| *w != not)
+        .filter(|(w, _)| *w != not)
         .take(n)
-        .cloned()
-        .collect()
+        .for_each(|(_, notify)| notify.notify_waiters());
 }
 
 #[cfg(test)]
