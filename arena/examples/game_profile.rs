@@ -10,7 +10,8 @@
 //!   [`arena::Arena`] (the world's walls built once, as the worker and the
 //!   in-process run do).
 //!
-//! `EVOCTF_ENGINE=2` plays them on engine 2 (docs/MODEL.md §7; default 1).
+//! `EVOCTF_ENGINE=2` (or 3) plays them on that engine (docs/MODEL.md §7;
+//! default 1).
 use arena::{Arena, Controller, Game, GameConfig, World};
 use neural::Network;
 
@@ -23,7 +24,7 @@ fn main() {
     let world = World::builtin("fig6").unwrap();
     let config = GameConfig {
         engine: std::env::var("EVOCTF_ENGINE").map_or(arena::Engine::V1, |e| {
-            e.parse().expect("EVOCTF_ENGINE is 1 or 2")
+            e.parse().expect("EVOCTF_ENGINE is 1, 2 or 3")
         }),
         ..GameConfig::default()
     };

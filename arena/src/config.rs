@@ -104,7 +104,7 @@ pub struct GameConfig {
     /// With `home`: the greatest such distance, in metres, above
     /// `home_min` and at most 10. Default 1.
     pub home_radius: f32,
-    /// The engine that computes the game (docs/MODEL.md §7): 1 or 2. A
+    /// The engine that computes the game (docs/MODEL.md §7): 1, 2 or 3. A
     /// document that leaves it out asks for [`Engine::FOR_NEW_RUNS`]; a
     /// `GameConfig::default()` in code is engine 1, the yardstick's.
     #[serde(default = "Engine::for_new_runs")]

@@ -14,6 +14,7 @@ use crate::kb;
 pub use crate::outcome::{Outcome, Team, TeamStats, Winner};
 use crate::replay::{Replay, ReplayRecorder};
 use crate::sensor::{Class, Disc, Segment, Sensor};
+use crate::sensor3::{self, Body, Sensing, Walls3};
 use crate::world::World;
 use neural::Network;
 use parry2d::math::Pose2;
@@ -292,6 +293,8 @@ pub struct Game<'a> {
     // Scratch buffers, reused every tick.
     readings: Vec<f32>,
     discs: Vec<Disc>,
+    /// Engine 3: every robot and goal, once a tick, for every sensor.
+    bodies: Vec<Body>,
     commands: Vec<[f32; 2]>,
     before: Vec<Pose>,
     /// What a [`Pilot`] is shown (unused by other controllers).
@@ -311,24 +314,28 @@ pub(crate) struct Walls {
     /// Each wall's bounding box grown by the robot radius: a robot centre
     /// outside it cannot touch the wall, so parry2d is not asked.
     reach: Vec<(Vec2, Vec2)>,
+    /// The same walls as engine 3's sensor reads them.
+    lanes: Walls3,
 }
 
 impl Walls {
     fn of(world: &World) -> Walls {
         let segment = |w: &crate::world::Wall| Segment { a: w.a(), b: w.b() };
         let all: Vec<Segment> = world.all_walls().iter().map(segment).collect();
-        let occluders = world.walls.iter().map(segment).collect();
+        let occluders: Vec<Segment> = world.walls.iter().map(segment).collect();
         let parry = all.iter().map(|s| ParrySegment::new(s.a, s.b)).collect();
         let grow = Vec2::splat(ROBOT_RADIUS + SKIN);
         let reach = all
             .iter()
             .map(|s| (s.a.min(s.b) - grow, s.a.max(s.b) + grow))
             .collect();
+        let lanes = Walls3::new(&all, &occluders);
         Walls {
             all,
             occluders,
             parry,
             reach,
+            lanes,
         }
     }
 }
@@ -526,6 +533,7 @@ impl<'a> Game<'a> {
             outcome: None,
             readings: vec![0.0; config.inputs()],
             discs: Vec::with_capacity(2 * n + 2),
+            bodies: Vec::with_capacity(2 * n + 2),
             commands: vec![[0.0; 2]; 2 * n],
             before: Vec::with_capacity(2 * n),
             poses: Vec::new(),
@@ -560,12 +568,52 @@ impl<'a> Game<'a> {
 
     /// The sensor readings robot `i` would get now (`5 · S` values).
     pub fn sense(&mut self, i: usize) -> &[f32] {
+        self.place_bodies();
         self.sense_into(i);
         &self.readings
     }
 
+    /// Engine 3: what every sensor sees of the robots and goals this tick.
+    fn place_bodies(&mut self) {
+        if self.config.engine != neural::Engine::V3 {
+            return;
+        }
+        self.bodies.clear();
+        self.bodies.extend(self.robots.iter().map(|r| Body {
+            centre: r.pose.position,
+            radius: ROBOT_RADIUS,
+            team: r.team.index(),
+            goal: false,
+        }));
+        self.bodies
+            .extend(self.goals.iter().enumerate().map(|(team, &centre)| Body {
+                centre,
+                radius: GOAL_RADIUS,
+                team,
+                goal: true,
+            }));
+    }
+
     fn sense_into(&mut self, i: usize) {
         let me = &self.robots[i];
+        if self.config.engine == neural::Engine::V3 {
+            let (sin, cos) = neural::det::sin_cos(me.pose.heading);
+            let sensing = Sensing {
+                position: me.pose.position,
+                cos,
+                sin,
+                sensor: &self.sensor,
+                me: i,
+                team: me.team.index(),
+            };
+            sensor3::sense(
+                &sensing,
+                &self.walls.lanes,
+                &self.bodies,
+                &mut self.readings,
+            );
+            return;
+        }
         self.discs.clear();
         for (j, r) in self.robots.iter().enumerate() {
             if j != i {
@@ -615,6 +663,7 @@ impl<'a> Game<'a> {
             return self.outcome;
         }
         // 1. Sense and decide, in robot order, all from the same state.
+        self.place_bodies();
         for i in 0..self.robots.len() {
             self.sense_into(i);
             if let Some(rec) = recorder.as_deref_mut() {

@@ -43,12 +43,12 @@ pub fn unit(angle: f32) -> Vec2 {
 }
 
 /// The unit vector at `angle` radians from +x, as `engine` computes it
-/// (engine 2: [`neural::det::sin_cos`], the same bits on every CPU).
+/// (engines 2 and 3: [`neural::det::sin_cos`], the same bits on every CPU).
 #[inline]
 pub fn unit_in(engine: neural::Engine, angle: f32) -> Vec2 {
     match engine {
         neural::Engine::V1 => unit(angle),
-        neural::Engine::V2 => {
+        neural::Engine::V2 | neural::Engine::V3 => {
             let (sin, cos) = neural::det::sin_cos(angle);
             Vec2::new(cos, sin)
         }

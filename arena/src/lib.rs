@@ -14,6 +14,7 @@ pub mod kb;
 pub mod outcome;
 pub mod replay;
 pub mod sensor;
+mod sensor3;
 pub mod world;
 
 pub use config::{ConfigError, Engine, GameConfig, PlacementRule};

@@ -78,6 +78,8 @@ pub struct Sensor {
     inv_width: f32,
     /// Whose trigonometry (docs/MODEL.md §7).
     engine: Engine,
+    /// `bounds` in engine 3's lanes (`crate::sensor3`).
+    lanes: crate::sensor3::BoundLanes,
 }
 
 impl Sensor {
@@ -87,15 +89,17 @@ impl Sensor {
         Sensor::for_engine(Engine::V1, sectors, fov, range)
     }
 
-    /// [`Sensor::new`] as `engine` computes it: engine 2 takes its `sin`
-    /// and `cos` from [`neural::det`] and a sector's centre angle from the
-    /// sector's number, not from `atan2`.
+    /// [`Sensor::new`] as `engine` computes it: engines 2 and 3 take their
+    /// `sin` and `cos` from [`neural::det`] and a sector's centre angle
+    /// from the sector's number, not from `atan2`. (Engine 3's readings are
+    /// computed by the game, in lanes: `crate::sensor3`.)
     pub fn for_engine(engine: Engine, sectors: usize, fov: f32, range: f32) -> Sensor {
         let sectors = sectors.clamp(1, MAX_SECTORS);
         let fov = fov.clamp(0.01, std::f32::consts::PI);
         let bounds: Vec<Vec2> = (0..=sectors)
             .map(|k| unit_in(engine, -fov / 2.0 + fov * k as f32 / sectors as f32))
             .collect();
+        let lanes = crate::sensor3::BoundLanes::new(&bounds);
         Sensor {
             sectors,
             range,
@@ -103,6 +107,7 @@ impl Sensor {
             half_fov: fov / 2.0,
             inv_width: sectors as f32 / fov,
             engine,
+            lanes,
         }
     }
 
@@ -114,10 +119,25 @@ impl Sensor {
         self.range
     }
 
+    /// The engine whose arithmetic this sensor uses.
+    pub fn engine(&self) -> Engine {
+        self.engine
+    }
+
+    /// The `sectors + 1` boundary directions in the robot frame.
+    pub(crate) fn bounds(&self) -> &[Vec2] {
+        &self.bounds
+    }
+
+    /// The boundary directions in engine 3's lanes.
+    pub(crate) fn lanes(&self) -> &crate::sensor3::BoundLanes {
+        &self.lanes
+    }
+
     /// The centre angle of sector `k` relative to the heading (radians,
     /// positive to the left).
     pub fn sector_angle(&self, k: usize) -> f32 {
-        if self.engine == Engine::V2 {
+        if self.engine != Engine::V1 {
             return -self.half_fov + (k as f32 + 0.5) / self.inv_width;
         }
         let a = self.bounds[k];
@@ -174,7 +194,7 @@ impl Sensor {
         out.fill(0.0);
         let (sin, cos) = match self.engine {
             Engine::V1 => heading.sin_cos(),
-            Engine::V2 => neural::det::sin_cos(heading),
+            Engine::V2 | Engine::V3 => neural::det::sin_cos(heading),
         };
         let local = |p: Vec2| {
             let d = p - position;

@@ -1,15 +1,15 @@
-//! Engine 2 gives the same bits everywhere (docs/MODEL.md §7): a fixed
+//! Engines 2 and 3 give the same bits everywhere (docs/MODEL.md §7): a fixed
 //! corpus of games — random and evolved controllers and KB, every kind of
 //! world, both placements — each played with a replay of robot 0's sensor,
 //! and a hash of every outcome and replay compared with
-//! `tests/golden/engine2.txt`.
+//! `tests/golden/engine2.txt` (engine 3: `engine3.txt`).
 //!
 //! The file was written once and is checked unchanged on every build that
 //! runs this test: debug (`cargo test`) and release, baseline x86-64 and
 //! `-C target-cpu=x86-64-v3` (AVX2 and FMA), and with glibc's FMA and AVX2
 //! variants masked (`GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA`): `.ci/run`
-//! runs all of them. A change to what engine 2 computes fails it; such a
-//! change is a new engine, not an edit of engine 2. `EVOCTF_BLESS=1`
+//! runs all of them. A change to what engine 2 or 3 computes fails it;
+//! such a change is a new engine, not an edit of an old one. `EVOCTF_BLESS=1`
 //! rewrites the file (for a new corpus only).
 //!
 //! `EVOCTF_ENGINE_CORPUS=1` plays the corpus on engine 1 instead and only
@@ -113,18 +113,15 @@ fn corpus(engine: Engine) -> String {
     lines
 }
 
-#[test]
-fn engine_2_plays_the_golden_corpus_bit_for_bit() {
-    if std::env::var_os("EVOCTF_ENGINE_CORPUS").is_some() {
-        print!("{}", corpus(Engine::V1));
-        return;
-    }
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/golden/engine2.txt");
-    let got = corpus(Engine::V2);
+/// The corpus played on `engine`, compared with (or, with `EVOCTF_BLESS`,
+/// written to) `tests/golden/{file}`.
+fn golden(engine: Engine, file: &str) {
+    let path = format!("{}/tests/golden/{file}", env!("CARGO_MANIFEST_DIR"));
+    let got = corpus(engine);
     if std::env::var_os("EVOCTF_BLESS").is_some() {
-        std::fs::write(path, &got).unwrap();
+        std::fs::write(&path, &got).unwrap();
     }
-    let want = std::fs::read_to_string(path).unwrap();
+    let want = std::fs::read_to_string(&path).unwrap();
     let differ: Vec<(&str, &str)> = want
         .lines()
         .zip(got.lines())
@@ -132,8 +129,24 @@ fn engine_2_plays_the_golden_corpus_bit_for_bit() {
         .collect();
     assert!(
         differ.is_empty() && want.lines().count() == got.lines().count(),
-        "{} of {} games differ from the golden file (want, got): {differ:#?}",
+        "engine {engine}: {} of {} games differ from the golden file (want, got): {differ:#?}",
         differ.len(),
         want.lines().count()
     );
+}
+
+#[test]
+fn engine_2_plays_the_golden_corpus_bit_for_bit() {
+    if std::env::var_os("EVOCTF_ENGINE_CORPUS").is_some() {
+        print!("{}", corpus(Engine::V1));
+        return;
+    }
+    golden(Engine::V2, "engine2.txt");
+}
+
+/// Engine 3 is held the same way, by its own file (written once, when
+/// engine 3 was made).
+#[test]
+fn engine_3_plays_the_golden_corpus_bit_for_bit() {
+    golden(Engine::V3, "engine3.txt");
 }

@@ -41,8 +41,8 @@ enum Command {
         /// Genome file in the `evoctf-genome/1` JSON format.
         #[arg(long, value_name = "FILE")]
         genome: PathBuf,
-        /// The engine that computes each step (docs/MODEL.md §7): 1 (`f64`)
-        /// or 2 (`f32`; inputs are rounded to `f32` first).
+        /// The engine that computes each step (docs/MODEL.md §7): 1 (`f64`),
+        /// 2 or 3 (`f32`; inputs are rounded to `f32` first).
         #[arg(long, value_name = "N", default_value_t = arena::Engine::V1)]
         engine: arena::Engine,
     },

@@ -100,8 +100,8 @@ pub struct GameArgs {
     #[arg(long, value_name = "M", default_value_t = GameConfig::default().home_radius)]
     pub home_radius: f32,
     /// The engine that computes the games (docs/MODEL.md §7): 1, the
-    /// yardstick of every figure in docs/RESULTS.md, or 2 (`f32`, the same
-    /// bits on every CPU).
+    /// yardstick of every figure in docs/RESULTS.md, 2 or 3 (`f32`, the
+    /// same bits on every CPU).
     #[arg(long, value_name = "N", default_value_t = arena::Engine::V1)]
     pub engine: arena::Engine,
 }

@@ -259,9 +259,13 @@ fn evaluate_and_play_take_the_engine() {
     let v: serde_json::Value = serde_json::from_str(&two).unwrap();
     assert_eq!(v["engine"], 2);
     assert_eq!(v["games"], 40);
-    let (ok, _, err) = evaluate(&["--engine", "3"]);
+    let (ok, three, err) = evaluate(&["--engine", "3"]);
+    assert!(ok, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&three).unwrap();
+    assert_eq!(v["engine"], 3);
+    let (ok, _, err) = evaluate(&["--engine", "4"]);
     assert!(!ok);
-    assert!(err.contains("3 is not an engine this build has"), "{err}");
+    assert!(err.contains("4 is not an engine this build has"), "{err}");
     let (ok, out, err) = evoctf(&[
         "play", "--red", "kb", "--green", "kb", "--seed", "3", "--engine", "2",
     ]);

@@ -205,7 +205,7 @@ async fn bad_joins_are_refused_naming_the_field() {
     assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
     assert!(
         e.message().starts_with(
-            "engines: the worker names none that this coordinator has (1, 2), found [7]"
+            "engines: the worker names none that this coordinator has (1, 2, 3), found [7]"
         ),
         "{}",
         e.message()

@@ -1571,6 +1571,25 @@ mod tests {
         assert!(ids(&late).iter().all(|id| *id < 10), "{:?}", ids(&late));
     }
 
+    /// A worker of the release before engine 3 (engines 1 and 2) is
+    /// leased no engine-3 game; one with every engine is.
+    #[test]
+    fn a_worker_without_engine_3_is_leased_no_engine_3_game() {
+        let t0 = Instant::now();
+        let mut s: Scheduler<i64> = Scheduler::new(LEASE);
+        s.join(&w("before"), 4, Rank::Trusted, t0);
+        s.set_engines(
+            &w("before"),
+            EngineSet::of_numbers([Engine::V1.number(), Engine::V2.number()]),
+        );
+        s.join(&w("now"), 4, Rank::Trusted, t0);
+        s.set_engine(RunId::new(1), Engine::V3);
+        s.start_generation(RunId::new(1), None, (0..3).map(|id| (g(id), id)));
+        assert!(ids(&s.lease(&w("before"), 8, t0).unwrap()).is_empty());
+        let now = ids(&s.lease(&w("now"), 8, t0).unwrap());
+        assert!(!now.is_empty() && now.iter().all(|id| *id < 3), "{now:?}");
+    }
+
     /// A held engine-2 result goes to another worker that has engine 2,
     /// even when a better-ranked worker is live that lacks it (it would
     /// otherwise wait for that worker forever); and an idle worker without

@@ -22,8 +22,8 @@ fn main() {
         .collect();
     let engine: Engine = std::env::args()
         .nth(3)
-        .map_or(Engine::V1, |a| a.parse().expect("ENGINE is 1 or 2"));
-    let mut state = net.new_state();
+        .map_or(Engine::V1, |a| a.parse().expect("ENGINE is 1, 2 or 3"));
+    let mut state = net.new_state_for(engine);
     let mut out = [0.0; 2];
     let mut sum = 0.0;
     let steps: usize = std::env::args()

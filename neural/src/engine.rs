@@ -14,11 +14,17 @@
 //!   operations only ([`crate::det`]). No fused multiply-add and no call
 //!   into the platform's math library, so it gives the same bits on every
 //!   CPU, in debug and release builds.
+//! * **Engine 3** computes the same model faster, with the same bits on
+//!   every CPU as engine 2 (basic IEEE operations only): its sensor tests
+//!   every wall and disc against every sector boundary at once in
+//!   fixed-width lanes, and its network adds each nonzero input into the
+//!   neurons that read it, so that a sensor's zeros cost nothing. It rounds
+//!   differently from engine 2 (docs/MODEL.md §7 says where).
 
 use core::fmt;
 use serde::{Deserialize, Serialize};
 
-/// A numerical engine. Written as its number (`1`, `2`) in configurations
+/// A numerical engine. Written as its number (`1`, `2`, `3`) in configurations
 /// and on the wire.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize,
@@ -31,13 +37,16 @@ pub enum Engine {
     V1 = 1,
     /// `f32`, its own `exp`, `sin` and `cos`: the same bits on every CPU.
     V2 = 2,
+    /// Engine 2's arithmetic, shaped for speed: lane loops in the sensor, a
+    /// network that skips zero inputs; the same bits on every CPU.
+    V3 = 3,
 }
 
 impl Engine {
     /// Every engine this build has, oldest first.
-    pub const ALL: [Engine; 2] = [Engine::V1, Engine::V2];
+    pub const ALL: [Engine; 3] = [Engine::V1, Engine::V2, Engine::V3];
     /// The newest engine.
-    pub const NEWEST: Engine = Engine::V2;
+    pub const NEWEST: Engine = Engine::V3;
     /// The engine of a run whose configuration document names none (a run
     /// created through the API, the coordinator's `--run-config`, an
     /// experiment or `evoctf experiment --config`): engine 2, the same bits
@@ -83,7 +92,8 @@ pub struct EngineSet(u32);
 
 impl EngineSet {
     /// Every engine this build has.
-    pub const ALL: EngineSet = EngineSet((1 << Engine::V1 as u32) | (1 << Engine::V2 as u32));
+    pub const ALL: EngineSet =
+        EngineSet((1 << Engine::V1 as u32) | (1 << Engine::V2 as u32) | (1 << Engine::V3 as u32));
 
     /// `engine` alone.
     pub const fn only(engine: Engine) -> EngineSet {
@@ -129,7 +139,7 @@ impl fmt::Display for EngineSet {
 
 /// A number that names no engine of this build.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
-#[error("{0} is not an engine this build has (it has 1 and 2)")]
+#[error("{0} is not an engine this build has (it has 1, 2 and 3)")]
 pub struct EngineNumberError(pub u32);
 
 impl fmt::Display for Engine {
@@ -144,7 +154,7 @@ impl core::str::FromStr for Engine {
         let n: u32 = s
             .trim()
             .parse()
-            .map_err(|_| alloc::format!("{s:?} is not an engine: 1 or 2"))?;
+            .map_err(|_| alloc::format!("{s:?} is not an engine: 1, 2 or 3"))?;
         Engine::try_from(n).map_err(|e| alloc::format!("{e}"))
     }
 }
@@ -157,8 +167,9 @@ mod tests {
     fn engines_are_written_and_read_as_their_numbers() {
         assert_eq!(serde_json::to_string(&Engine::V2).unwrap(), "2");
         assert_eq!(serde_json::from_str::<Engine>("1").unwrap(), Engine::V1);
-        let err = serde_json::from_str::<Engine>("3").unwrap_err().to_string();
-        assert!(err.contains("3 is not an engine this build has"), "{err}");
+        let err = serde_json::from_str::<Engine>("4").unwrap_err().to_string();
+        assert!(err.contains("4 is not an engine this build has"), "{err}");
+        assert_eq!("3".parse::<Engine>().unwrap(), Engine::V3);
         assert_eq!("2".parse::<Engine>().unwrap(), Engine::V2);
         assert!(
             "two"

@@ -36,6 +36,7 @@ mod math;
 #[cfg(feature = "std")]
 mod mutation;
 mod network;
+mod network3;
 
 pub use engine::{Engine, EngineNumberError, EngineSet};
 pub use genome::{

@@ -17,7 +17,9 @@
 use crate::engine::Engine;
 use crate::genome::{Genome, Kind};
 use crate::math::exp;
-use alloc::{vec, vec::Vec};
+use crate::network3::Compiled3;
+use alloc::{boxed::Box, vec, vec::Vec};
+use once_cell::race::OnceBox;
 
 /// Every value written into the state matrix I — inputs and activations —
 /// is clamped to `[−STATE_LIMIT, STATE_LIMIT]`.
@@ -72,8 +74,52 @@ pub struct Network {
     compiled: Vec<Compiled>,
     cols: Vec<u32>,
     weights: Vec<f64>,
-    /// The same network compiled for engine 2.
-    v2: Compiled2,
+    /// The same network compiled for engine 2 and engine 3, each at its
+    /// engine's first step (most networks only ever meet one engine).
+    v2: Lazy<Compiled2>,
+    v3: Lazy<Compiled3>,
+}
+
+/// A compiled form made at its first use, by whichever thread needs it
+/// first (two threads racing compile the same value; one is kept).
+struct Lazy<T>(OnceBox<T>);
+
+impl<T> Lazy<T> {
+    fn new() -> Lazy<T> {
+        Lazy(OnceBox::new())
+    }
+
+    #[inline(always)]
+    fn get_or_init(&self, make: impl FnOnce() -> T) -> &T {
+        self.0.get_or_init(|| Box::new(make()))
+    }
+
+    fn heap_bytes(&self, of: impl Fn(&T) -> usize) -> usize {
+        self.0
+            .get()
+            .map_or(0, |t| core::mem::size_of::<T>() + of(t))
+    }
+}
+
+impl<T: Clone> Clone for Lazy<T> {
+    fn clone(&self) -> Lazy<T> {
+        let copy = OnceBox::new();
+        if let Some(t) = self.0.get() {
+            // A fresh cell: setting it cannot fail.
+            copy.set(Box::new(t.clone())).ok();
+        }
+        Lazy(copy)
+    }
+}
+
+impl<T> core::fmt::Debug for Lazy<T> {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(if self.0.get().is_some() {
+            "compiled"
+        } else {
+            "not yet compiled"
+        })
+    }
 }
 
 /// A network compiled for engine 2 (docs/MODEL.md §7): engine 1's rows
@@ -104,6 +150,41 @@ const STATE_LIMIT_F32: f32 = STATE_LIMIT as f32;
 /// genome has at most `MAX_NEURONS` neurons): a row is then a fixed-size
 /// array, and a column index masked to it needs no bounds check.
 const STRIDE: usize = crate::MAX_NEURONS;
+
+/// A step's input value: `f32` (a sensor's readings) or `f64`.
+pub(crate) trait Input: Copy + Into<f64> {
+    /// Whether every value is finite (for `f32`, from the bits: a pass
+    /// over a sensor's readings is a few vector instructions).
+    fn all_finite(values: &[Self]) -> bool;
+    /// Rounded to `f32` (exactly itself if it is one).
+    fn to_f32(self) -> f32;
+}
+
+impl Input for f32 {
+    #[inline(always)]
+    fn all_finite(values: &[f32]) -> bool {
+        // An all-ones exponent (∞ or NaN) plus one carries into bit 31.
+        let carries = values.iter().fold(0u32, |acc, &v| {
+            acc | (v.to_bits() & 0x7f80_0000).wrapping_add(0x0080_0000)
+        });
+        carries & 0x8000_0000 == 0
+    }
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self
+    }
+}
+
+impl Input for f64 {
+    #[inline(always)]
+    fn all_finite(values: &[f64]) -> bool {
+        values.iter().fold(true, |ok, &v| ok & v.is_finite())
+    }
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self as f32
+    }
+}
 
 /// One row of engine 2's state.
 type Row = [f32; STRIDE];
@@ -149,6 +230,9 @@ pub struct State {
     /// of `values`, each row in a slot of [`STRIDE`] values (a state serves
     /// one engine; allocated at its first engine-2 step).
     values32: Vec<f32>,
+    /// Engine 3's rings: δ rows of neuron values, then δ rows of input
+    /// parts (see `network3`; allocated at its first engine-3 step).
+    values3: Vec<f32>,
 }
 
 impl PartialEq for State {
@@ -156,6 +240,7 @@ impl PartialEq for State {
         (self.neurons, self.delay, self.head) == (other.neurons, other.delay, other.head)
             && self.values == other.values
             && self.values32 == other.values32
+            && self.values3 == other.values3
     }
 }
 
@@ -165,13 +250,15 @@ impl State {
         self.head = 0;
         self.values.fill(0.0);
         self.values32.fill(0.0);
+        self.values3.fill(0.0);
     }
 
     /// Bytes of heap this state holds (δ·N values; an engine-2 state also
-    /// δ rows of 1,024 `f32`s).
+    /// δ rows of 1,024 `f32`s, an engine-3 state 2δ such rows).
     pub fn heap_bytes(&self) -> usize {
         self.values.capacity() * core::mem::size_of::<f64>()
             + self.values32.capacity() * core::mem::size_of::<f32>()
+            + self.values3.capacity() * core::mem::size_of::<f32>()
     }
 
     /// Row `k` of I (1 = newest), N values, without the bias element.
@@ -219,14 +306,32 @@ impl Network {
             compiled,
             cols,
             weights,
-            v2: Compiled2::default(),
+            v2: Lazy::new(),
+            v3: Lazy::new(),
         }
-        .with_v2()
     }
 
-    fn with_v2(mut self) -> Network {
-        self.v2 = Compiled2::new(&self);
-        self
+    #[inline(always)]
+    fn v2(&self) -> &Compiled2 {
+        self.v2.get_or_init(|| Compiled2::new(self))
+    }
+
+    #[inline(always)]
+    fn v3(&self) -> &Compiled3 {
+        self.v3.get_or_init(|| {
+            Compiled3::new(
+                self.inputs,
+                self.compiled.iter().map(|c| {
+                    (
+                        c.kind,
+                        c.lag,
+                        &self.cols[c.start..c.end],
+                        &self.weights[c.start..c.end],
+                        c.bias,
+                    )
+                }),
+            )
+        })
     }
 
     pub fn inputs(&self) -> usize {
@@ -244,13 +349,15 @@ impl Network {
     }
 
     /// Bytes of heap this network holds (its compiled rows, columns and
-    /// weights), for sizing a controller on a robot.
+    /// weights, and the forms compiled for engines 2 and 3 once a step has
+    /// needed them), for sizing a controller on a robot.
     pub fn heap_bytes(&self) -> usize {
         self.outputs.capacity() * core::mem::size_of::<usize>()
             + self.compiled.capacity() * core::mem::size_of::<Compiled>()
             + self.cols.capacity() * core::mem::size_of::<u32>()
             + self.weights.capacity() * core::mem::size_of::<f64>()
-            + self.v2.heap_bytes()
+            + self.v2.heap_bytes(Compiled2::heap_bytes)
+            + self.v3.heap_bytes(Compiled3::heap_bytes)
     }
 
     /// A fresh state in the initial condition (all zeros).
@@ -261,16 +368,19 @@ impl Network {
             head: 0,
             values: vec![0.0; self.delay * self.neurons],
             values32: Vec::new(),
+            values3: Vec::new(),
         }
     }
 
-    /// A fresh state for `engine`: engine 2's rows are allocated now, so
-    /// that no step allocates (a state from [`Network::new_state`] gets
-    /// them at its first engine-2 step).
+    /// A fresh state for `engine`: engine 2's or 3's rows are allocated
+    /// now, so that no step allocates (a state from [`Network::new_state`]
+    /// gets them at its first step on that engine).
     pub fn new_state_for(&self, engine: Engine) -> State {
         let mut state = self.new_state();
-        if engine == Engine::V2 {
-            state.values32 = vec![0.0; self.delay * STRIDE];
+        match engine {
+            Engine::V1 => {}
+            Engine::V2 => state.values32 = vec![0.0; self.delay * STRIDE],
+            Engine::V3 => state.values3 = vec![0.0; Compiled3::state_len(self.delay)],
         }
         state
     }
@@ -303,8 +413,8 @@ impl Network {
     }
 
     /// One step computed by `engine` (docs/MODEL.md §7): engine 1 is
-    /// [`Network::step_f32`]; engine 2 computes in `f32` (over the state's
-    /// own `f32` rows) and gives the same bits on every CPU. A state serves
+    /// [`Network::step_f32`]; engines 2 and 3 compute in `f32` (over the
+    /// state's own `f32` rows) and give the same bits on every CPU. A state serves
     /// one engine for its whole life (make it with
     /// [`Network::new_state_for`]): the engines round differently.
     pub fn step_engine(
@@ -317,8 +427,8 @@ impl Network {
         self.step_on(engine, state, inputs, out)
     }
 
-    /// [`Network::step_engine`] with `f64` inputs; engine 2 rounds each to
-    /// `f32` first. Allocates nothing (on a state from
+    /// [`Network::step_engine`] with `f64` inputs; engines 2 and 3 round
+    /// each to `f32` first. Allocates nothing (on a state from
     /// [`Network::new_state_for`] the engine).
     pub fn step_engine_f64(
         &self,
@@ -330,7 +440,7 @@ impl Network {
         self.step_on(engine, state, inputs, out)
     }
 
-    fn step_on<T: Copy + Into<f64>>(
+    fn step_on<T: Input>(
         &self,
         engine: Engine,
         state: &mut State,
@@ -345,10 +455,27 @@ impl Network {
                 self.write_outputs2(state, out);
                 Ok(())
             }
+            Engine::V3 => {
+                self.check(state, inputs, out)?;
+                let v3 = self.v3();
+                let len = Compiled3::state_len(self.delay);
+                if state.values3.len() != len {
+                    state.values3 = vec![0.0; len];
+                }
+                v3.update(self.delay, &mut state.head, &mut state.values3, inputs);
+                for (o, &n) in out.iter_mut().zip(&self.outputs) {
+                    *o = f64::from(Compiled3::output(
+                        state.head,
+                        &state.values3,
+                        n - self.inputs,
+                    ));
+                }
+                Ok(())
+            }
         }
     }
 
-    fn step_widening<T: Copy + Into<f64>>(
+    fn step_widening<T: Input>(
         &self,
         state: &mut State,
         inputs: &[T],
@@ -362,12 +489,7 @@ impl Network {
 
     /// The checks of a step, in this order: input count, finite inputs,
     /// output count, the state's shape.
-    fn check<T: Copy + Into<f64>>(
-        &self,
-        state: &State,
-        inputs: &[T],
-        out: &[f64],
-    ) -> Result<(), StepError> {
+    fn check<T: Input>(&self, state: &State, inputs: &[T], out: &[f64]) -> Result<(), StepError> {
         if inputs.len() != self.inputs {
             return Err(StepError::InputCount {
                 expected: self.inputs,
@@ -375,10 +497,7 @@ impl Network {
             });
         }
         // A branch-free pass (it vectorises); find the culprit only on failure.
-        if !inputs
-            .iter()
-            .fold(true, |ok, &v| ok & Into::<f64>::into(v).is_finite())
-        {
+        if !T::all_finite(inputs) {
             if let Some((index, value)) = inputs
                 .iter()
                 .map(|&v| Into::<f64>::into(v))
@@ -420,7 +539,7 @@ impl Network {
     }
 
     #[inline(always)]
-    fn update<T: Copy + Into<f64>>(&self, state: &mut State, inputs: &[T]) {
+    fn update<T: Input>(&self, state: &mut State, inputs: &[T]) {
         let n = self.neurons;
         let d = self.delay;
         // 1. Shift (Eq. 5): row k+1 ← row k. In the ring, the slot of the
@@ -492,7 +611,7 @@ impl Network {
     /// Engine 2's update: the same equations as [`Network::update`], in
     /// `f32` over the state's `f32` rows (see [`Compiled2`]); each input is
     /// rounded to `f32` (exactly itself if it is one).
-    fn update2<T: Copy + Into<f64>>(&self, state: &mut State, inputs: &[T]) {
+    fn update2<T: Input>(&self, state: &mut State, inputs: &[T]) {
         let n = self.neurons;
         let d = self.delay;
         let l = self.inputs;
@@ -519,7 +638,7 @@ impl Network {
         }
         // 3. Neurons in order, each reading row τ(n) as it stands now (see
         //    `update`).
-        let v2 = &self.v2;
+        let v2 = self.v2();
         for (i, c) in v2.neurons.iter().enumerate() {
             let slot = if c.lag == 0 { head } else { (head + c.lag) % d };
             // (A slice of STRIDE values is a Row: the conversion cannot fail.)

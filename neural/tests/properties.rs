@@ -152,6 +152,39 @@ proptest! {
     }
 
     #[test]
+    fn engine_3_agrees_with_the_definition_within_its_tolerance(
+        genome in genome_strategy().prop_filter("no step neuron (a threshold flips on any rounding)",
+            |g| g.neurons().iter().all(|n| n.kind != Kind::Step)),
+        steps in prop::collection::vec(prop::collection::vec(
+            prop_oneof![Just(0.0f64), -2.0f64..2.0], 8), 1..6),
+    ) {
+        // Engine 3 sums the input part input-major over nonzero inputs
+        // (neural/src/network3.rs): the same tolerance as engine 2's, on
+        // inputs half of which are zeros, as a sensor's are.
+        let inputs: Vec<Vec<f64>> = steps
+            .iter()
+            .map(|x| x[..genome.inputs()].iter().map(|&v| f64::from(v as f32)).collect())
+            .collect();
+        let want = reference_run(&genome, &inputs);
+        let net = Network::new(&genome);
+        let mut state = net.new_state_for(Engine::V3);
+        let mut got = vec![0.0; genome.outputs().len()];
+        for (t, x) in inputs.iter().enumerate() {
+            net.step_engine_f64(Engine::V3, &mut state, x, &mut got).unwrap();
+            for (g, w) in got.iter().zip(&want[t]) {
+                prop_assert!((g - w).abs() <= 1e-4 * w.abs().max(1.0), "step {}: {} vs {}", t, g, w);
+            }
+        }
+        // A reset state starts again from the initial condition.
+        state.reset();
+        let mut fresh = net.new_state_for(Engine::V3);
+        let mut again = vec![0.0; genome.outputs().len()];
+        net.step_engine_f64(Engine::V3, &mut state, &inputs[0], &mut got).unwrap();
+        net.step_engine_f64(Engine::V3, &mut fresh, &inputs[0], &mut again).unwrap();
+        prop_assert_eq!(got, again);
+    }
+
+    #[test]
     fn evaluation_never_produces_nan(
         genome in genome_strategy(),
         scale in prop::sample::select(vec![1.0, 1e3, 1e6]),
@@ -168,12 +201,15 @@ proptest! {
         let net = Network::new(&g);
         let mut state = net.new_state();
         let mut state2 = net.new_state();
+        let mut state3 = net.new_state();
         let mut out2 = vec![0.0; g.outputs().len()];
         for x in &steps {
             let out = net.step_vec(&mut state, &x[..g.inputs()]).unwrap();
             prop_assert!(out.iter().all(|v| v.is_finite()), "{:?}", out);
             net.step_engine_f64(Engine::V2, &mut state2, &x[..g.inputs()], &mut out2).unwrap();
             prop_assert!(out2.iter().all(|v| v.is_finite()), "engine 2: {:?}", out2);
+            net.step_engine_f64(Engine::V3, &mut state3, &x[..g.inputs()], &mut out2).unwrap();
+            prop_assert!(out2.iter().all(|v| v.is_finite()), "engine 3: {:?}", out2);
         }
     }
 

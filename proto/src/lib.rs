@@ -624,9 +624,13 @@ mod tests {
         // read them.
         assert_eq!(engines_of(2, &[2]), Ok(EngineSet::only(Engine::V1)));
         // Protocol 3 (the release before) and 4 name their engines.
-        assert_eq!(engines_of(3, &[1, 2]), Ok(EngineSet::ALL));
-        assert_eq!(engines_of(4, &[1, 2]), Ok(EngineSet::ALL));
+        assert_eq!(engines_of(3, &[1, 2, 3]), Ok(EngineSet::ALL));
+        assert_eq!(engines_of(4, &[1, 2, 3]), Ok(EngineSet::ALL));
         assert_eq!(engines_of(3, &[2, 5]), Ok(EngineSet::only(Engine::V2)));
+        // The worker of the release before engine 3 has engines 1 and 2.
+        let before = engines_of(3, &[1, 2]).unwrap();
+        assert!(before.contains(Engine::V2) && !before.contains(Engine::V3));
+        assert!(engines_of(4, &[1, 2, 3]).unwrap().contains(Engine::V3));
         let none = engines_of(4, &[]).unwrap_err();
         assert!(none.starts_with("engines: the worker names none"), "{none}");
         assert!(engines_of(0, &[]).unwrap_err().contains("protocol 1"));
@@ -646,7 +650,7 @@ mod tests {
             champion_from_compact(&bad.encode_to_vec())
                 .unwrap_err()
                 .to_string(),
-            "genome.engine: 9 is not an engine this build has (1, 2)"
+            "genome.engine: 9 is not an engine this build has (1, 2, 3)"
         );
     }
 
@@ -666,7 +670,7 @@ mod tests {
         spec.engine = 9;
         assert_eq!(
             spec.game_config().unwrap_err().to_string(),
-            "engine: 9 is not an engine this worker has (1, 2)"
+            "engine: 9 is not an engine this worker has (1, 2, 3)"
         );
     }
 
