@@ -119,11 +119,6 @@ impl Sensor {
         self.range
     }
 
-    /// The engine whose arithmetic this sensor uses.
-    pub fn engine(&self) -> Engine {
-        self.engine
-    }
-
     /// The `sectors + 1` boundary directions in the robot frame.
     pub(crate) fn bounds(&self) -> &[Vec2] {
         &self.bounds

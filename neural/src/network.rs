@@ -661,17 +661,7 @@ impl Network {
                 }
                 kind => {
                     let u = sparse_sum_f32(cols, ws, row, |w, x| w * x) + c.bias;
-                    match kind {
-                        Kind::Sigmoid => 1.0 / (1.0 + crate::det::exp(-u)),
-                        Kind::Step => {
-                            if u > 0.0 {
-                                1.0
-                            } else {
-                                0.0
-                            }
-                        }
-                        _ => u,
-                    }
+                    activate_f32(kind, u)
                 }
             };
             values[row1 + l + i] = value.clamp(-STATE_LIMIT_F32, STATE_LIMIT_F32);
@@ -683,6 +673,23 @@ impl Network {
         for (o, &n) in out.iter_mut().zip(&self.outputs) {
             *o = f64::from(state.values32[row1 + n]);
         }
+    }
+}
+
+/// Engines 2 and 3: the activation of a linear-sum neuron (sigmoid, step,
+/// linear) whose sum is `u`.
+#[inline(always)]
+pub(crate) fn activate_f32(kind: Kind, u: f32) -> f32 {
+    match kind {
+        Kind::Sigmoid => 1.0 / (1.0 + crate::det::exp(-u)),
+        Kind::Step => {
+            if u > 0.0 {
+                1.0
+            } else {
+                0.0
+            }
+        }
+        _ => u,
     }
 }
 

@@ -25,7 +25,7 @@
 //! on every CPU: only `+ − × ÷`, comparisons and [`crate::det::exp`].
 
 use crate::genome::Kind;
-use crate::network::Input;
+use crate::network::{Input, activate_f32};
 use alloc::{vec, vec::Vec};
 
 /// Engine 3 keeps each row of its state in a slot of this many values, as
@@ -246,17 +246,7 @@ impl Compiled3 {
                 }
                 kind => {
                     let u = (part + sum4(terms, row, |w, x| w * x)) + c.bias;
-                    match kind {
-                        Kind::Sigmoid => 1.0 / (1.0 + crate::det::exp(-u)),
-                        Kind::Step => {
-                            if u > 0.0 {
-                                1.0
-                            } else {
-                                0.0
-                            }
-                        }
-                        _ => u,
-                    }
+                    activate_f32(kind, u)
                 }
             };
             rows[head * STRIDE + i] = value.clamp(-STATE_LIMIT, STATE_LIMIT);
