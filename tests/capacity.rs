@@ -33,7 +33,10 @@
 //! 64) at a time and keeping up to 8 reports in flight (a real worker
 //! leases and plays on while its reports wait to be stored): results a second from the end of generation 0 to the end
 //! of the last (the coordinator's timestamps), leases a second, the time a
-//! report takes to be answered (median and 99th percentile), and the
+//! report takes to be answered (median and 99th percentile; and the 99th
+//! percentile of those sent after generation 0 closed, the rate's window),
+//! the share of reports the coordinator itself took more than 100 ms to
+//! answer from their arrival (its `evoctf_report_duration_seconds`), and the
 //! coordinator's CPU time per result: in all, outside the closes, and the
 //! closes' (the CPU time of the close's own thread and of the database
 //! writer storing the closes, `evoctf_close_cpu_seconds_total`), beside the
@@ -302,8 +305,8 @@ async fn connect(n: usize, grpc: &str) -> Client {
 
 /// One simulated worker on protocol 3 (the unary calls): leases until
 /// `done`, answering every game from the recording, with up to
-/// [`IN_FLIGHT`] reports travelling; returns how long each report took to
-/// be answered.
+/// [`IN_FLIGHT`] reports travelling; returns when each report was sent and
+/// how long it took to be answered.
 async fn simulated_worker(
     n: usize,
     grpc: String,
@@ -311,7 +314,7 @@ async fn simulated_worker(
     recorded: Arc<Prepared>,
     counters: Arc<Counters>,
     done: Arc<AtomicBool>,
-) -> Vec<Duration> {
+) -> Vec<(Instant, Duration)> {
     let mut client = connect(n, &grpc).await;
     let joined = client
         .join(v1::JoinRequest {
@@ -326,7 +329,7 @@ async fn simulated_worker(
         .into_inner();
     let id = joined.worker_id;
     let mut latencies = Vec::new();
-    let mut reporting: std::collections::VecDeque<tokio::task::JoinHandle<Duration>> =
+    let mut reporting: std::collections::VecDeque<tokio::task::JoinHandle<(Instant, Duration)>> =
         std::collections::VecDeque::new();
     while !done.load(Ordering::Relaxed) {
         let lease = match client
@@ -374,7 +377,7 @@ async fn simulated_worker(
             counters
                 .results
                 .fetch_add(u64::from(reply.accepted), Ordering::Relaxed);
-            started.elapsed()
+            (started, started.elapsed())
         }));
         while reporting.len() >= IN_FLIGHT {
             if let Some(oldest) = reporting.pop_front() {
@@ -391,10 +394,11 @@ async fn simulated_worker(
 /// One simulated worker on protocol 4 (one stream), as this release's
 /// worker speaks it (worker/src/stream.rs): it joins granting `batch`
 /// credit, answers each pushed batch of games from the recording at once
-/// as one batch of results that grants the credit back, keeps at most
-/// [`IN_FLIGHT`] batches unacknowledged (past that it holds the credit
-/// back until acknowledgements come), until `done`; returns how long each
-/// batch waited for its acknowledgement.
+/// (or, with `EVOCTF_CAPACITY_PLAY_MS`, once it has played them, reading
+/// its stream meanwhile) as one batch of results that grants the credit
+/// back, keeps at most [`IN_FLIGHT`] batches unacknowledged (past that it holds the credit
+/// back until acknowledgements come), until `done`; returns when each
+/// batch was sent and how long it waited for its acknowledgement.
 async fn stream_worker(
     n: usize,
     grpc: String,
@@ -402,7 +406,7 @@ async fn stream_worker(
     recorded: Arc<Prepared>,
     counters: Arc<Counters>,
     done: Arc<AtomicBool>,
-) -> Vec<Duration> {
+) -> Vec<(Instant, Duration)> {
     use proto::session::Digest;
     use v1::coordinator_message::Body as From;
     use v1::worker_message::Body as To;
@@ -433,14 +437,79 @@ async fn stream_worker(
     let mut owed = 0;
     let player = |d: &[u8]| -> Player { <Digest>::try_from(d).ok() };
     let play = play();
+    // The batches pushed and not answered yet, and when the one being
+    // played is done: a worker that plays reads its acknowledgements (and
+    // its next pushes) while it plays, as this release's worker does, so
+    // that a batch's wait for its acknowledgement is timed when it comes.
+    let mut pushed: std::collections::VecDeque<v1::GameBatch> = std::collections::VecDeque::new();
+    let mut playing: Option<std::pin::Pin<Box<tokio::time::Sleep>>> = None;
     while !done.load(Ordering::Relaxed) {
-        let message =
-            match tokio::time::timeout(Duration::from_millis(100), inbound.message()).await {
-                Err(_) => continue,
-                Ok(Ok(Some(m))) => m.body.expect("a message with a body"),
-                Ok(Ok(None)) => break,
-                Ok(Err(status)) => panic!("simulated worker {n}'s stream: {status}"),
+        if playing.is_none()
+            && let Some(head) = pushed.front()
+        {
+            let time = play * head.games.len() as u32;
+            counters
+                .busy_us
+                .fetch_add(time.as_micros() as u64, Ordering::Relaxed);
+            playing = Some(Box::pin(tokio::time::sleep(time)));
+        }
+        let received = {
+            let played = async {
+                match playing.as_mut() {
+                    Some(sleep) => sleep.await,
+                    None => std::future::pending().await,
+                }
             };
+            tokio::select! {
+                () = played => None,
+                m = tokio::time::timeout(Duration::from_millis(100), inbound.message()) => Some(m),
+            }
+        };
+        let message = match received {
+            None => None,
+            Some(Err(_)) => continue,
+            Some(Ok(Ok(Some(m)))) => Some(m.body.expect("a message with a body")),
+            Some(Ok(Ok(None))) => break,
+            Some(Ok(Err(status))) => panic!("simulated worker {n}'s stream: {status}"),
+        };
+        let Some(message) = message else {
+            // The batch at the head is played: answer it.
+            playing = None;
+            let games = pushed.pop_front().expect("a batch was being played");
+            let results: Vec<v1::GameResult> = games
+                .games
+                .iter()
+                .filter_map(|g| {
+                    answer(
+                        &recorded,
+                        &counters,
+                        g.id,
+                        player(&g.red),
+                        player(&g.green),
+                        g.seed,
+                    )
+                })
+                .collect();
+            owed += games.games.len() as u32;
+            number += 1;
+            let credit = if unacked.len() < IN_FLIGHT {
+                std::mem::take(&mut owed)
+            } else {
+                0
+            };
+            unacked.push_back(Instant::now());
+            let sent = tx
+                .send(send(To::Results(v1::ResultBatch {
+                    batch: number,
+                    results,
+                    credit,
+                })))
+                .await;
+            if sent.is_err() {
+                break;
+            }
+            continue;
+        };
         match message {
             From::Games(games) => {
                 counters.leases.fetch_add(1, Ordering::Relaxed);
@@ -448,49 +517,11 @@ async fn stream_worker(
                     counters.began.elapsed().as_micros() as u64,
                     Ordering::Relaxed,
                 );
-                if !play.is_zero() {
-                    let playing = play * games.games.len() as u32;
-                    tokio::time::sleep(playing).await;
-                    counters
-                        .busy_us
-                        .fetch_add(playing.as_micros() as u64, Ordering::Relaxed);
-                }
-                let results: Vec<v1::GameResult> = games
-                    .games
-                    .iter()
-                    .filter_map(|g| {
-                        answer(
-                            &recorded,
-                            &counters,
-                            g.id,
-                            player(&g.red),
-                            player(&g.green),
-                            g.seed,
-                        )
-                    })
-                    .collect();
-                owed += games.games.len() as u32;
-                number += 1;
-                let credit = if unacked.len() < IN_FLIGHT {
-                    std::mem::take(&mut owed)
-                } else {
-                    0
-                };
-                unacked.push_back(Instant::now());
-                let sent = tx
-                    .send(send(To::Results(v1::ResultBatch {
-                        batch: number,
-                        results,
-                        credit,
-                    })))
-                    .await;
-                if sent.is_err() {
-                    break;
-                }
+                pushed.push_back(games);
             }
             From::Ack(ack) => {
                 if let Some(at) = unacked.pop_front() {
-                    latencies.push(at.elapsed());
+                    latencies.push((at, at.elapsed()));
                 }
                 counters
                     .results
@@ -516,6 +547,12 @@ struct Measured {
     leases_per_second: f64,
     report_p50_ms: f64,
     report_p99_ms: f64,
+    /// The 99th percentile of the reports sent after the first run's
+    /// generation 0 closed.
+    steady_p99_ms: f64,
+    /// The share of reports the coordinator took more than 100 ms to
+    /// answer, from their arrival (`evoctf_report_duration_seconds`).
+    coordinator_slow: Option<f64>,
     cpu_ms_per_result: f64,
     /// The part of it spent closing generations: the CPU time of the
     /// close's thread and of the writer storing the closes
@@ -656,8 +693,13 @@ fn load(
         .build()
         .expect("runtime");
     let started = Instant::now();
+    // `started` as a time of day (UTC), to place each report beside the
+    // coordinator's timestamps.
+    let started_of_day = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64() % 86_400.0);
     let load_cpu_before = cpu_seconds(std::process::id());
-    let (latencies, finished): (Vec<Duration>, Instant) = rt.block_on(async {
+    let (latencies, finished): (Vec<(Instant, Duration)>, Instant) = rt.block_on(async {
         let tasks: Vec<_> = (0..workers)
             .map(|n| {
                 let (grpc, recorded, counters, done) = (
@@ -726,20 +768,57 @@ fn load(
     let results = counters.results.load(Ordering::Relaxed) as f64;
     let checks = metric(ports.http, "evoctf_check_plays_total")
         / metric(ports.http, r#"evoctf_results_total{outcome="accepted"}"#).max(1.0);
-    drop(coordinator);
-    let mut ms: Vec<f64> = latencies.iter().map(|d| d.as_secs_f64() * 1000.0).collect();
-    ms.sort_by(f64::total_cmp);
-    let at = |q: f64| {
-        ms.get(((ms.len() as f64 - 1.0) * q) as usize)
-            .copied()
-            .unwrap_or(0.0)
+    // The coordinator's own count of the reports it took more than 100 ms
+    // to answer (`None` from a coordinator that does not count them).
+    let sample = |name: &str| {
+        metrics
+            .lines()
+            .find_map(|l| l.strip_prefix(name))
+            .and_then(|v| v.trim().parse::<f64>().ok())
     };
+    let coordinator_slow = match (
+        sample(r#"evoctf_report_duration_seconds_bucket{le="0.1"} "#),
+        sample("evoctf_report_duration_seconds_count "),
+    ) {
+        (Some(fast), Some(all)) if all > 0.0 => Some(1.0 - fast / all),
+        _ => None,
+    };
+    drop(coordinator);
+    // All reports, and those sent after the first run's generation 0
+    // closed (the window of the rate: the first generation's start-up, every
+    // worker joining and filling its cache at once, left out).
+    let quantiles = |mut ms: Vec<f64>| {
+        ms.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            ms.get(((ms.len() as f64 - 1.0) * q) as usize)
+                .copied()
+                .unwrap_or(0.0)
+        };
+        (at(0.5), at(0.99))
+    };
+    let (p50, p99) = quantiles(
+        latencies
+            .iter()
+            .map(|(_, d)| d.as_secs_f64() * 1000.0)
+            .collect(),
+    );
+    let (_, steady_p99) = quantiles(
+        latencies
+            .iter()
+            .filter(|(sent, _)| {
+                started_of_day + sent.saturating_duration_since(started).as_secs_f64() >= first
+            })
+            .map(|(_, d)| d.as_secs_f64() * 1000.0)
+            .collect(),
+    );
     Measured {
         workers,
         results_per_second: games_after_first / span,
         leases_per_second: counters.leases.load(Ordering::Relaxed) as f64 / wall,
-        report_p50_ms: at(0.5),
-        report_p99_ms: at(0.99),
+        report_p50_ms: p50,
+        report_p99_ms: p99,
+        steady_p99_ms: steady_p99,
+        coordinator_slow,
         cpu_ms_per_result: cpu * 1000.0 / results.max(1.0),
         close_cpu_ms_per_result: close_cpu.map(|c| c * 1000.0 / results.max(1.0)),
         close_ms_per_result: close * 1000.0 / results.max(1.0),
@@ -816,7 +895,7 @@ fn main() {
         play().as_secs_f64() * 1000.0,
     );
     println!(
-        "variant   workers  trusted  results/s  leases/s  report/ack p50 ms  p99 ms  CPU ms/result  outside close  close CPU  close wall  load ms/result  RSS MB  checks  idle"
+        "variant   workers  trusted  results/s  leases/s  report/ack p50 ms  p99 ms  p99 after g0  coord >100ms  CPU ms/result  outside close  close CPU  close wall  load ms/result  RSS MB  checks  idle"
     );
     let variants = variants();
     for (i, w) in workers.into_iter().enumerate() {
@@ -838,7 +917,7 @@ fn main() {
                     None => ("-".into(), "-".into()),
                 };
                 println!(
-                    "{:<8}  {:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>17.2}  {:>6.2}  {:>13.4}  {:>13}  {:>9}  {:>10.4}  {:>14.4}  {:>6.1}  {:>5.1} %  {:>5}",
+                    "{:<8}  {:>7}  {:>7}  {:>9.0}  {:>8.0}  {:>17.2}  {:>6.2}  {:>12.2}  {:>12}  {:>13.4}  {:>13}  {:>9}  {:>10.4}  {:>14.4}  {:>6.1}  {:>5.1} %  {:>5}",
                     variant.name,
                     m.workers,
                     match (trusted, operator()) {
@@ -850,6 +929,9 @@ fn main() {
                     m.leases_per_second,
                     m.report_p50_ms,
                     m.report_p99_ms,
+                    m.steady_p99_ms,
+                    m.coordinator_slow
+                        .map_or("-".into(), |s| format!("{:.1} %", 100.0 * s)),
                     m.cpu_ms_per_result,
                     outside,
                     close_cpu,

@@ -14,6 +14,14 @@ use std::path::Path;
 /// requests, leases in flight) beside its genomes.
 pub const RESERVE: u64 = 64 << 20;
 
+/// Kept for each worker's stream open (protocol 4) beside the genomes: its
+/// connection's buffers (HTTP/2 windows, TLS) and its session's queues and
+/// copy of the worker's genome cache. The coordinator's resident memory
+/// grows by about 50–60 KiB a connection in the capacity bench (68.7 MB
+/// at 64 connections, 128.8 at 1,024, 261.2 at 4,096: docs/BENCHMARKS.md),
+/// rounded up.
+pub const SESSION_BYTES: u64 = 64 << 10;
+
 /// Where the limit comes from.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Limit {
@@ -74,7 +82,7 @@ impl Budget {
         let Some((budget, limit, source)) = self.for_genomes() else {
             return Ok(());
         };
-        self.check_against(need, budget, limit, &source)
+        self.check_against(need, budget, limit, &source, 0)
     }
 
     /// [`Budget::check`] against a limit read already (`budget` of it
@@ -85,6 +93,7 @@ impl Budget {
         budget: u64,
         limit: u64,
         source: &str,
+        streams: usize,
     ) -> Result<(), String> {
         if need <= budget {
             return Ok(());
@@ -94,8 +103,15 @@ impl Budget {
             1 => " and its local worker's cache of networks".to_string(),
             n => format!(" and its {n} local workers' caches of networks"),
         };
+        let streams = match streams {
+            0 => String::new(),
+            n => format!(
+                ", less {} for the {n} workers' streams open",
+                mb(n as u64 * SESSION_BYTES)
+            ),
+        };
         Err(format!(
-            "that is more than the {} the memory limit leaves for genomes: {} ({source}) less {} kept for the coordinator{workers}",
+            "that is more than the {} the memory limit leaves for genomes: {} ({source}) less {} kept for the coordinator{workers}{streams}",
             mb(budget),
             mb(limit),
             mb(self.reserve)

@@ -113,6 +113,7 @@ pub(crate) async fn open(
         lease_seconds: service.coordinator.lease.as_secs() as u32,
     })));
     let session = Session {
+        _open: service.coordinator.stream_opened(),
         coordinator: service.coordinator.clone(),
         worker: id,
         credential,
@@ -133,6 +134,8 @@ fn body(b: v1::coordinator_message::Body) -> v1::CoordinatorMessage {
 
 /// One worker's session.
 struct Session {
+    /// Counted in the memory budget while the session lives.
+    _open: crate::service::OpenStream,
     coordinator: Arc<Coordinator>,
     worker: WorkerId,
     /// The credential it joined with (`None`: the operator's token, or none).
@@ -255,12 +258,12 @@ impl Session {
         if let Some(reason) = c.quarantined(&self.worker) {
             return Some(crate::grpc::quarantined(self.worker.as_str(), &reason));
         }
-        if let Some(name) = &self.credential {
-            if !c.credentials().has(name) || !c.knows(&self.worker) {
-                return Some(Status::unauthenticated(format!(
-                    "the credential {name:?} was revoked"
-                )));
-            }
+        if let Some(name) = &self.credential
+            && (!c.credentials().has(name) || !c.knows(&self.worker))
+        {
+            return Some(Status::unauthenticated(format!(
+                "the credential {name:?} was revoked"
+            )));
         }
         (!c.knows(&self.worker)).then(|| Status::not_found("unknown worker: join again"))
     }
@@ -713,11 +716,11 @@ impl Outbox {
     fn unqueue(&self, id: i64) -> bool {
         let mut q = self.queues();
         for b in q.bulk.iter_mut() {
-            if let Bulk::Games(games) = b {
-                if let Some(i) = games.iter().position(|g| g.id == id) {
-                    games.remove(i);
-                    return true;
-                }
+            if let Bulk::Games(games) = b
+                && let Some(i) = games.iter().position(|g| g.id == id)
+            {
+                games.remove(i);
+                return true;
             }
         }
         false

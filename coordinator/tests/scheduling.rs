@@ -515,6 +515,39 @@ async fn a_run_whose_close_would_not_fit_the_memory_limit_is_refused_naming_it()
     c.create_run(small("b")).await.unwrap();
 }
 
+/// What the workers' streams hold is counted beside the genomes: with more
+/// streams open than the limit leaves room for, a run's close does not fit
+/// (and a paused run may not resume, naming the streams); once they close,
+/// it fits again.
+#[tokio::test]
+async fn the_workers_streams_are_counted_in_the_memory_budget() {
+    use coordinator::memory::SESSION_BYTES;
+    let (c, _store, _dir, _clock) = coordinator(Duration::from_secs(30)).await;
+    let a = c.create_run(small("a")).await.unwrap();
+    let held = c.genome_bytes_held();
+    // Room for run a's close and fifteen streams.
+    c.set_memory(budget(2 * held + 15 * SESSION_BYTES))
+        .await
+        .unwrap();
+    let fifteen: Vec<_> = (0..15).map(|_| c.stream_opened()).collect();
+    c.set_paused(a, true).await.unwrap();
+    c.set_paused(a, false).await.unwrap();
+    let sixteenth = c.stream_opened();
+    assert_eq!(c.streams_open(), 16);
+    c.set_paused(a, true).await.unwrap();
+    let err = c.set_paused(a, false).await.unwrap_err().to_string();
+    assert!(
+        err.starts_with(&format!(
+            "run {a} stays paused: a close of run {a} would hold"
+        )) && err.contains("less 1.0 MiB for the 16 workers' streams open"),
+        "{err}"
+    );
+    drop(sixteenth);
+    c.set_paused(a, false).await.unwrap();
+    drop(fifteen);
+    assert_eq!(c.streams_open(), 0);
+}
+
 /// A run whose genomes grow past what its next close needs is paused after
 /// the close that grew them, with the reason, and is not resumed while it
 /// would not fit; given more memory (`Limit::Cgroup` is read at every

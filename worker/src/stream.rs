@@ -1,6 +1,6 @@
 //! Protocol 4: the worker's one stream. It joins with its first message,
-//! grants credit (twice its threads to start, then one for each game it
-//! finishes or drops), takes what the coordinator pushes — game setups,
+//! grants credit ([`CREDIT_PER_THREAD`] games a thread to start, then one
+//! for each game it finishes or drops), takes what the coordinator pushes — game setups,
 //! genomes in chunks (it keeps them, and drops those the coordinator says
 //! to), games, cancellations — plays the games on its game threads as they
 //! come, and sends their results in batches: a batch closes at
@@ -22,6 +22,16 @@ use std::collections::{HashMap, HashSet, VecDeque};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::sync::watch;
+
+/// The credit a worker joins with, a game thread: games in hand enough
+/// that no thread runs dry while a batch waits ([`BATCH_WAIT`]) and its
+/// credit comes back with the next push. A strong recipe's game takes
+/// about a millisecond: with two games a thread (the first choice), a
+/// thread played two, then waited a round trip, and a run through the
+/// service took twice its in-process time (docs/BENCHMARKS.md). The
+/// coordinator pushes no more than a worker's fair share, so a deep credit
+/// does not take a generation's last games from the others.
+pub const CREDIT_PER_THREAD: u32 = 32;
 
 /// Most results in one batch.
 pub const BATCH_RESULTS: usize = 64;
@@ -72,7 +82,7 @@ pub(crate) async fn session(
         engines: neural::EngineSet::ALL.iter().map(|e| e.number()).collect(),
         cache_genomes: CACHE_GENOMES,
         cache_bytes: CACHE_ENCODED_BYTES,
-        credit: 2 * threads as u32,
+        credit: CREDIT_PER_THREAD * threads as u32,
     })))
     .await
     .context("the stream closed before the join")?;

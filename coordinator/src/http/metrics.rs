@@ -255,6 +255,11 @@ pub(super) async fn prometheus(State(s): State<AppState>) -> Result<Response, Ap
         "Generations closed by this process, by how long they took from their queueing to their close.",
         &mut out.0,
     );
+    c.report_seconds.0.render(
+        "evoctf_report_duration_seconds",
+        "Reports of results (a batch on protocol 4, a call on 3), by how long the coordinator took from their arrival to their answer: judged, and what they committed stored.",
+        &mut out.0,
+    );
     // The running runs, a series each.
     let runs = s.coordinator.progress_of_running().await?;
     let series: [(&str, &str, RunValue); 4] = [

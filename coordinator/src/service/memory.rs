@@ -28,7 +28,31 @@ pub(super) fn member_bytes(m: &Member) -> u64 {
     (m.genome.heap_bytes() + std::mem::size_of::<neural::Genome>()) as u64
 }
 
+/// A worker's stream counted in the memory budget while it is open
+/// ([`Coordinator::stream_opened`]).
+#[derive(Debug)]
+pub struct OpenStream(Arc<Coordinator>);
+
+impl Drop for OpenStream {
+    fn drop(&mut self) {
+        self.0.streams.fetch_sub(1, Ordering::Relaxed);
+    }
+}
+
 impl Coordinator {
+    /// Counts a worker's stream (protocol 4) in the memory budget until
+    /// the value returned is dropped: what a stream holds
+    /// ([`crate::memory::SESSION_BYTES`]) is not the genomes'.
+    pub fn stream_opened(self: &Arc<Self>) -> OpenStream {
+        self.streams.fetch_add(1, Ordering::Relaxed);
+        OpenStream(Arc::clone(self))
+    }
+
+    /// Workers' streams open now.
+    pub fn streams_open(&self) -> usize {
+        self.streams.load(Ordering::Relaxed)
+    }
+
     /// Sets what the runs' genomes may hold (once: a later budget is
     /// refused), and pauses every running run whose next close would not
     /// fit it.
@@ -68,11 +92,13 @@ impl Coordinator {
     fn budget_now(&self) -> Option<Budget<'_>> {
         let budget = self.memory.get()?;
         let (genomes, limit, source) = budget.for_genomes()?;
+        let streams = self.streams_open();
         Some(Budget {
             of: budget,
-            genomes,
+            genomes: genomes.saturating_sub(streams as u64 * crate::memory::SESSION_BYTES),
             limit,
             source,
+            streams,
         })
     }
 
@@ -198,9 +224,12 @@ impl Coordinator {
 /// A budget read once, with what it leaves for genomes.
 struct Budget<'a> {
     of: &'a crate::memory::Budget,
+    /// What genomes may hold now: the budget's, less what the open
+    /// streams hold.
     genomes: u64,
     limit: u64,
     source: String,
+    streams: usize,
 }
 
 impl Budget<'_> {
@@ -210,7 +239,7 @@ impl Budget<'_> {
     fn fits(&self, total: u64, run: Option<u64>, whose: &str) -> std::result::Result<(), String> {
         let need = total.saturating_add(run.unwrap_or(0));
         self.of
-            .check_against(need, self.genomes, self.limit, &self.source)
+            .check_against(need, self.genomes, self.limit, &self.source, self.streams)
             .map_err(|why| match run {
                 Some(run) => format!(
                     "a close of {whose} would hold {} of genomes (its generation's {}, as much again counted for the next one bred from it, and {} of other runs'); {why}",

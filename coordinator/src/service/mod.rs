@@ -25,7 +25,7 @@ use arena::{GameConfig, Outcome, World, WorldSpec};
 use evolution::exhibition::{self, Side};
 use evolution::{Origin, PlannedGame, RunConfig, Seat, cycle};
 use std::collections::{BTreeMap, BTreeSet, HashMap, HashSet};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::Notify;
@@ -47,6 +47,7 @@ pub use dispatch::referee::{Tally, Verification};
 pub use error::EngineError;
 use error::{Doing, Present};
 pub use experiments::DeletedExperiment;
+pub use memory::OpenStream;
 use memory::held_bytes;
 pub use sessions::StreamWake;
 
@@ -73,6 +74,23 @@ impl Default for GenerationSeconds {
     }
 }
 
+/// The upper bounds (seconds) of the report histogram: a batch of
+/// results waits for the next flush (`RESULT_FLUSH`, 25 ms) and its
+/// commit; the goal is its acknowledgement within 100 ms.
+pub const REPORT_SECONDS_BUCKETS: [f64; 11] = [
+    0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,
+];
+
+/// The report histogram.
+#[derive(Debug)]
+pub struct ReportSeconds(pub shell::Histogram);
+
+impl Default for ReportSeconds {
+    fn default() -> ReportSeconds {
+        ReportSeconds(shell::Histogram::new(&REPORT_SECONDS_BUCKETS))
+    }
+}
+
 /// Counters for logs and metrics.
 #[derive(Debug, Default)]
 pub struct Counters {
@@ -90,6 +108,10 @@ pub struct Counters {
     pub store_errors: AtomicU64,
     /// How long generations took, from their first lease to their close.
     pub generation_seconds: GenerationSeconds,
+    /// How long reports took, from their arrival to their answer (a batch
+    /// of results judged and what it committed stored): the coordinator's
+    /// share of the wait for an acknowledgement.
+    pub report_seconds: ReportSeconds,
     /// Time spent closing generations (fitness, breeding, hashing and
     /// storing the next), in microseconds.
     pub close_us: AtomicU64,
@@ -443,6 +465,9 @@ pub struct Coordinator {
     credentials: Arc<credentials::Credentials>,
     /// What the genomes of the runs may hold (none set: no limit).
     memory: std::sync::OnceLock<crate::memory::Budget>,
+    /// Workers' streams (protocol 4) open now: each is counted in the
+    /// memory budget ([`crate::memory::SESSION_BYTES`]).
+    streams: AtomicUsize,
     /// The thread generations are closed on.
     closer: closer::Closer,
 }
@@ -543,6 +568,7 @@ impl Coordinator {
             clock,
             credentials: Arc::default(),
             memory: std::sync::OnceLock::new(),
+            streams: AtomicUsize::new(0),
             closer: closer::Closer::start()?,
         });
         c.refresh_credentials().await?;

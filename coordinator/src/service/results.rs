@@ -14,10 +14,15 @@ impl Coordinator {
         worker: &WorkerId,
         all: &[Reported],
     ) -> Result<Vec<Verdict>> {
+        let arrived = self.clock.now();
         let verdicts = self.report_all(worker, all).await;
         if let Err(e) = &verdicts {
             self.note_full(e);
         }
+        self.counters
+            .report_seconds
+            .0
+            .observe(self.clock.now().saturating_duration_since(arrived));
         verdicts
     }
 
@@ -322,13 +327,10 @@ impl Coordinator {
             tokio::spawn(async move {
                 due.await;
                 c.flush_due.store(false, Ordering::SeqCst);
-                if let Err(e) = c.flush().await {
-                    if !c.note_full(&e) {
-                        tracing::error!(
-                            error = format!("{e:#}"),
-                            "cannot store results; will retry"
-                        );
-                    }
+                if let Err(e) = c.flush().await
+                    && !c.note_full(&e)
+                {
+                    tracing::error!(error = format!("{e:#}"), "cannot store results; will retry");
                 }
             });
         }
@@ -417,10 +419,11 @@ impl Coordinator {
         let mut s = self.lock();
         let mut verified = Vec::new();
         for r in results {
-            if let Some((_, kept)) = s.unstored.remove(&r.game) {
-                if kept.verified && !r.verified {
-                    verified.push(r.game);
-                }
+            if let Some((_, kept)) = s.unstored.remove(&r.game)
+                && kept.verified
+                && !r.verified
+            {
+                verified.push(r.game);
             }
         }
         drop(s);
@@ -580,11 +583,11 @@ fn apply_effects(s: &mut State) -> (Vec<GameId>, Vec<String>, bool) {
             ),
             Effect::Audited { run } => {
                 tracing::info!(run = %run, "run's audit decided: its last generation closes");
-                if let Some(r) = s.runs.get_mut(&run) {
-                    if r.audit == AuditStage::Waiting {
-                        r.audit = AuditStage::Done;
-                        audited = true;
-                    }
+                if let Some(r) = s.runs.get_mut(&run)
+                    && r.audit == AuditStage::Waiting
+                {
+                    r.audit = AuditStage::Done;
+                    audited = true;
                 }
             }
             Effect::Alone { game, worker } => tracing::warn!(
