@@ -455,7 +455,7 @@ fn thousand(protocol: u32) {
             );
         }
         let spawn = |n: usize| {
-            let slow = (n % 10 == 0).then_some(Duration::from_millis(500));
+            let slow = n.is_multiple_of(10).then_some(Duration::from_millis(500));
             let channel = channels[n % channels.len()].clone();
             if protocol == 4 {
                 tokio::spawn(playing_stream_worker(channel, n, slow, plays.clone()))

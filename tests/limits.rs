@@ -24,7 +24,13 @@ fn largest(k: usize) -> Genome {
     let weights: Vec<Vec<f64>> = (INPUTS..n)
         .map(|r| {
             (0..=n)
-                .map(|c| if (r + c + k) % 13 == 0 { -0.5 } else { 0.5 })
+                .map(|c| {
+                    if (r + c + k).is_multiple_of(13) {
+                        -0.5
+                    } else {
+                        0.5
+                    }
+                })
                 .collect()
         })
         .collect();

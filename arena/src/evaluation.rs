@@ -14,7 +14,7 @@ use serde::Serialize;
 /// Game `index` of an evaluation seeded with `seed`: its game seed and the
 /// colour the evaluated controller plays (red on even games, green on odd).
 pub fn evaluation_game(seed: u64, index: u64) -> (u64, Team) {
-    let team = if index % 2 == 0 {
+    let team = if index.is_multiple_of(2) {
         Team::Red
     } else {
         Team::Green

@@ -675,13 +675,12 @@ impl<'a> Game<'a> {
                     let mut out = [0.0f64; 2];
                     // Shapes were checked in `new`, inputs are finite: cannot fail.
                     let state = self.states[i].as_mut();
-                    if let Some(state) = state {
-                        if net
+                    if let Some(state) = state
+                        && net
                             .step_engine(self.config.engine, state, &self.readings, &mut out)
                             .is_err()
-                        {
-                            out = [0.0; 2];
-                        }
+                    {
+                        out = [0.0; 2];
                     }
                     [out[0] as f32, out[1] as f32]
                 }

@@ -122,15 +122,15 @@ impl ReplayRecorder {
     }
 
     pub(crate) fn sensed(&mut self, robot: usize, readings: &[f32]) {
-        if let Some(s) = &mut self.sensor {
-            if s.robot == robot {
-                s.readings.push(
-                    readings
-                        .iter()
-                        .map(|r| (r.clamp(0.0, 1.0) * 255.0).round() as u8)
-                        .collect(),
-                );
-            }
+        if let Some(s) = &mut self.sensor
+            && s.robot == robot
+        {
+            s.readings.push(
+                readings
+                    .iter()
+                    .map(|r| (r.clamp(0.0, 1.0) * 255.0).round() as u8)
+                    .collect(),
+            );
         }
     }
 

@@ -50,11 +50,11 @@ impl tonic::service::Interceptor for Auth {
             .metadata()
             .get("authorization")
             .and_then(|v| v.to_str().ok());
-        if let Some(token) = &self.token {
-            if crate::token::bearer_carries(given, token) {
-                req.extensions_mut().insert(Operator);
-                return Ok(req);
-            }
+        if let Some(token) = &self.token
+            && crate::token::bearer_carries(given, token)
+        {
+            req.extensions_mut().insert(Operator);
+            return Ok(req);
         }
         let credential = given
             .and_then(|v| v.strip_prefix("Bearer "))

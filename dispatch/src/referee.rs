@@ -458,10 +458,10 @@ impl Referee {
             if verified {
                 self.tally.verified += 1;
                 self.effects.push(Effect::Verified { game });
-                if let Some((checked, _)) = check.first() {
-                    if let Some(passed) = self.passed.get_mut(checked) {
-                        *passed += 1;
-                    }
+                if let Some((checked, _)) = check.first()
+                    && let Some(passed) = self.passed.get_mut(checked)
+                {
+                    *passed += 1;
                 }
             }
             self.check_decided(game);

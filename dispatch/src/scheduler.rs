@@ -508,12 +508,11 @@ impl<G: Clone> Scheduler<G> {
         let deadline = now + self.lease;
         let Scheduler { games, tally, .. } = self;
         for id in tally.games_of(worker) {
-            if let Some(e) = games.get_mut(&id) {
-                if let Some((w, d)) = &mut e.lease {
-                    if w == worker {
-                        *d = deadline;
-                    }
-                }
+            if let Some(e) = games.get_mut(&id)
+                && let Some((w, d)) = &mut e.lease
+                && w == worker
+            {
+                *d = deadline;
             }
         }
         true
@@ -846,10 +845,10 @@ impl<G: Clone> Scheduler<G> {
                 return Next::None;
             };
             let id = r.pending[index];
-            if let Some(e) = self.games.get(&id) {
-                if !fits(&e.game) {
-                    return Next::Full;
-                }
+            if let Some(e) = self.games.get(&id)
+                && !fits(&e.game)
+            {
+                return Next::Full;
             }
             let Some(game) = self
                 .runs
@@ -859,10 +858,10 @@ impl<G: Clone> Scheduler<G> {
                 return Next::None;
             };
             if let Some(e) = self.games.get(&game) {
-                if e.voted.is_empty() {
-                    if let Some(n) = fresh {
-                        *n = n.saturating_sub(1);
-                    }
+                if e.voted.is_empty()
+                    && let Some(n) = fresh
+                {
+                    *n = n.saturating_sub(1);
                 }
                 return Next::Game(game);
             }
@@ -990,19 +989,19 @@ impl<G: Clone> Scheduler<G> {
             }
         }
         let mut generation_in = false;
-        if e.queue == Queue::Tournament {
-            if let Some(r) = self.runs.get_mut(&e.run) {
-                // A leased game is never also queued (a lease that ends puts
-                // it back): only a game not leased can wait in the queue, and
-                // the queue is searched only then (a search a result was a
-                // scan of every game waiting).
-                debug_assert!(e.lease.is_none() || !r.pending.contains(&game));
-                if e.lease.is_none() {
-                    r.pending.retain(|g| *g != game);
-                }
-                r.outstanding = r.outstanding.saturating_sub(1);
-                generation_in = r.outstanding == 0;
+        if e.queue == Queue::Tournament
+            && let Some(r) = self.runs.get_mut(&e.run)
+        {
+            // A leased game is never also queued (a lease that ends puts
+            // it back): only a game not leased can wait in the queue, and
+            // the queue is searched only then (a search a result was a
+            // scan of every game waiting).
+            debug_assert!(e.lease.is_none() || !r.pending.contains(&game));
+            if e.lease.is_none() {
+                r.pending.retain(|g| *g != game);
             }
+            r.outstanding = r.outstanding.saturating_sub(1);
+            generation_in = r.outstanding == 0;
         }
         let others = e.holders.iter().filter(|h| *h != worker).cloned().collect();
         Some(Settled {
@@ -1079,10 +1078,11 @@ impl<G: Clone> Scheduler<G> {
     /// The threads of the workers live at `now` (at least 1), recounted at
     /// most every [`LIVE_RECOUNT`] unless a worker came or went.
     fn live_threads(&mut self, now: Instant) -> u64 {
-        if let Some((at, threads)) = self.live_threads {
-            if now >= at && now.saturating_duration_since(at) < LIVE_RECOUNT {
-                return threads;
-            }
+        if let Some((at, threads)) = self.live_threads
+            && now >= at
+            && now.saturating_duration_since(at) < LIVE_RECOUNT
+        {
+            return threads;
         }
         let cutoff = now.checked_sub(self.lease);
         let threads = self
@@ -1100,10 +1100,11 @@ impl<G: Clone> Scheduler<G> {
     /// for (at most every [`LIVE_RECOUNT`], or at once when a worker came,
     /// went or changed rank).
     fn count_live_ranks(&mut self, now: Instant) {
-        if let Some((at, _)) = &self.live_ranks {
-            if now >= *at && now.saturating_duration_since(*at) < LIVE_RECOUNT {
-                return;
-            }
+        if let Some((at, _)) = &self.live_ranks
+            && now >= *at
+            && now.saturating_duration_since(*at) < LIVE_RECOUNT
+        {
+            return;
         }
         let asked: HashSet<Option<Engine>> = self.engines.values().map(|e| Some(*e)).collect();
         let mut by: HashMap<Option<Engine>, [usize; 3]> = HashMap::new();

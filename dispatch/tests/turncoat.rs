@@ -306,7 +306,7 @@ fn trial(
             continue;
         }
         delays = arena::derive_seed(delays, 2);
-        if held[i].len() < 2 * lease && delays % 3 != 0 {
+        if held[i].len() < 2 * lease && !delays.is_multiple_of(3) {
             if let Some(lease) = sched.lease(w, lease, now) {
                 held[i].retain(|id| !lease.cancelled.contains(id));
                 held[i].extend(lease.games.into_iter().map(|(id, _)| id));

@@ -246,7 +246,7 @@ impl RunConfig {
                 ),
             ));
         }
-        if !POPULATION.contains(&self.population) || self.population % 2 != 0 {
+        if !POPULATION.contains(&self.population) || !self.population.is_multiple_of(2) {
             return Err(config_error(
                 "population",
                 format!(

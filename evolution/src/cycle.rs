@@ -87,7 +87,7 @@ pub struct PlannedGame {
 impl PlannedGame {
     /// The side `slot` plays.
     pub fn side(&self) -> Team {
-        if self.leg % 2 == 0 {
+        if self.leg.is_multiple_of(2) {
             Team::Red
         } else {
             Team::Green
@@ -510,11 +510,11 @@ pub fn next_generation<G: Borrow<Genome> + Clone + From<Genome>>(
             G::from(mutate(population[i].borrow(), mutation, &mut rng)),
         ));
     }
-    if let Some(ancestor) = ancestor {
-        if !next.iter().any(|(_, g)| g.borrow() == ancestor.borrow()) {
-            let last = next.len() - 1;
-            next[last] = (Origin::Ancestor, ancestor.clone());
-        }
+    if let Some(ancestor) = ancestor
+        && !next.iter().any(|(_, g)| g.borrow() == ancestor.borrow())
+    {
+        let last = next.len() - 1;
+        next[last] = (Origin::Ancestor, ancestor.clone());
     }
     next
 }
@@ -522,7 +522,7 @@ pub fn next_generation<G: Borrow<Genome> + Clone + From<Genome>>(
 /// Whether the champion of generation `g` joins the hall of fame.
 pub fn joins_hall(config: &RunConfig, generation: u32) -> bool {
     let h = &config.training.hall_of_fame;
-    h.size > 0 && (generation + 1) % h.every == 0
+    h.size > 0 && (generation + 1).is_multiple_of(h.every)
 }
 
 /// The hall of fame generation `g` plays against: the generations whose

@@ -63,7 +63,7 @@ pub fn absolute_seed(config: &RunConfig, generation: u32) -> u64 {
 /// Whether generation `g` measures its champion against KB.
 pub fn measures_absolute(config: &RunConfig, generation: u32) -> bool {
     let every = config.absolute_fitness.every;
-    every > 0 && (generation + 1) % every == 0
+    every > 0 && (generation + 1).is_multiple_of(every)
 }
 
 /// Whether generation `g` records its champion's games as replays
@@ -73,7 +73,7 @@ pub fn records_replays(config: &RunConfig, generation: u32, champion_changed: bo
     config.replays
         && (generation == 0
             || generation + 1 == config.generations
-            || generation % config.replays_every.max(1) == 0
+            || generation.is_multiple_of(config.replays_every.max(1))
             || (config.replays_on_change && champion_changed))
 }
 

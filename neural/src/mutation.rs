@@ -326,7 +326,7 @@ pub fn mutate<R: Rng + ?Sized>(parent: &Genome, config: &MutationConfig, rng: &m
 pub fn mutate_patterns<R: Rng + ?Sized>(genome: &mut Genome, config: &MutationConfig, rng: &mut R) {
     let channels = config.pattern_channels;
     let inputs = genome.inputs();
-    if channels == 0 || inputs == 0 || inputs % channels != 0 {
+    if channels == 0 || inputs == 0 || !inputs.is_multiple_of(channels) {
         return;
     }
     let sectors = inputs / channels;

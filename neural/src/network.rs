@@ -497,15 +497,14 @@ impl Network {
             });
         }
         // A branch-free pass (it vectorises); find the culprit only on failure.
-        if !T::all_finite(inputs) {
-            if let Some((index, value)) = inputs
+        if !T::all_finite(inputs)
+            && let Some((index, value)) = inputs
                 .iter()
                 .map(|&v| Into::<f64>::into(v))
                 .enumerate()
                 .find(|(_, v)| !v.is_finite())
-            {
-                return Err(StepError::NotFinite { index, value });
-            }
+        {
+            return Err(StepError::NotFinite { index, value });
         }
         if out.len() != self.outputs.len() {
             return Err(StepError::OutputCount {

@@ -487,10 +487,10 @@ impl Filesystem for PowerCut {
         if let Err(e) = std::fs::remove_file(self.path(name)) {
             return reply.error(errno(&e));
         }
-        if let Some(ino) = s.names.remove(name) {
-            if let Some(n) = s.nodes.get_mut(&ino) {
-                n.name = None;
-            }
+        if let Some(ino) = s.names.remove(name)
+            && let Some(n) = s.nodes.get_mut(&ino)
+        {
+            n.name = None;
         }
         reply.ok();
     }
@@ -515,10 +515,10 @@ impl Filesystem for PowerCut {
         if let Err(e) = std::fs::rename(self.path(name), self.path(newname)) {
             return reply.error(errno(&e));
         }
-        if let Some(old) = s.names.remove(newname) {
-            if let Some(n) = s.nodes.get_mut(&old) {
-                n.name = None;
-            }
+        if let Some(old) = s.names.remove(newname)
+            && let Some(n) = s.nodes.get_mut(&old)
+        {
+            n.name = None;
         }
         if let Some(ino) = s.names.remove(name) {
             if let Some(n) = s.nodes.get_mut(&ino) {

@@ -190,10 +190,10 @@ impl Durable {
 
     /// Back to the pool with the store's own `synchronous`.
     pub(crate) async fn done(mut self) {
-        if let Some(mut conn) = self.conn.take() {
-            if sqlx::query(self.back).execute(&mut *conn).await.is_err() {
-                drop(conn.detach());
-            }
+        if let Some(mut conn) = self.conn.take()
+            && sqlx::query(self.back).execute(&mut *conn).await.is_err()
+        {
+            drop(conn.detach());
         }
     }
 }

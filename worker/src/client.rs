@@ -171,16 +171,16 @@ pub async fn run(options: WorkerOptions, mut shutdown: watch::Receiver<bool>) ->
         match ended {
             Ok(()) => break,
             Err(e) => {
-                if let Some(status) = e.downcast_ref::<tonic::Status>() {
-                    if matches!(
+                if let Some(status) = e.downcast_ref::<tonic::Status>()
+                    && matches!(
                         status.code(),
                         tonic::Code::Unauthenticated | tonic::Code::PermissionDenied
-                    ) {
-                        return Err(anyhow::anyhow!(
-                            "the coordinator refused this worker: {}",
-                            status.message()
-                        ));
-                    }
+                    )
+                {
+                    return Err(anyhow::anyhow!(
+                        "the coordinator refused this worker: {}",
+                        status.message()
+                    ));
                 }
                 tracing::warn!(error = format!("{e:#}"), "connection lost; reconnecting");
                 if sleep_or_shutdown(backoff, &mut shutdown).await {
@@ -225,13 +225,13 @@ fn certificate_refused(e: &anyhow::Error) -> Option<String> {
                 Some(io) => io.get_ref().map(|i| i as _),
                 None => Some(cause),
             };
-        if let Some(tls) = inner.and_then(|i| i.downcast_ref::<rustls::Error>()) {
-            if matches!(
+        if let Some(tls) = inner.and_then(|i| i.downcast_ref::<rustls::Error>())
+            && matches!(
                 tls,
                 rustls::Error::InvalidCertificate(_) | rustls::Error::NoCertificatesPresented
-            ) {
-                return Some(tls.to_string());
-            }
+            )
+        {
+            return Some(tls.to_string());
         }
     }
     None

@@ -172,12 +172,11 @@ impl Coordinator {
         // (their checks in play check them). Any other check of a game
         // that is to be played again is of a result that is gone.
         for game in &mut current.games {
-            if game.result.is_none() {
-                if let Some((_, accepted)) = s.unstored.get(&game.id) {
-                    if accepted.kind.is_tournament() {
-                        game.result = Some(accepted.outcome);
-                    }
-                }
+            if game.result.is_none()
+                && let Some((_, accepted)) = s.unstored.get(&game.id)
+                && accepted.kind.is_tournament()
+            {
+                game.result = Some(accepted.outcome);
             }
             if game.result.is_none() && s.sched.queued(game.id) {
                 s.sched.forget_game(game.id);
