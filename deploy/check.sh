@@ -34,6 +34,30 @@ cp "$tmp_env" evoctf.env
 docker-compose -f compose.yaml config -q
 echo "== compose file with monitoring (docker-compose config)"
 docker-compose -f compose.yaml -f monitoring.yaml config -q
+echo "== compose file with TLS (docker-compose config): what each service is given"
+docker-compose -f compose.yaml -f tls.yaml config > /tmp/evoctf-tls.yaml
+python3 - /tmp/evoctf-tls.yaml <<'PY'
+import sys, yaml
+services = yaml.safe_load(open(sys.argv[1]))["services"]
+def env(name):
+    e = services[name]["environment"]
+    return e if isinstance(e, dict) else dict(x.split("=", 1) for x in e)
+def mounts_certs(name):
+    for m in services[name]["volumes"]:
+        if isinstance(m, str):
+            parts = m.split(":")
+            if parts[1:] == ["/certs", "ro"]:
+                return True
+        elif m["target"] == "/certs" and m.get("read_only"):
+            return True
+    return False
+c, w = env("coordinator"), env("worker")
+assert c["EVOCTF_TLS_CERT"] == "/certs/server.pem" and c["EVOCTF_TLS_KEY"] == "/certs/server.key", c
+assert w["EVOCTF_COORDINATOR"] == "https://coordinator:50051", w
+assert w["EVOCTF_TLS_CA"] == "/certs/ca.pem", w
+assert mounts_certs("coordinator") and mounts_certs("worker"), services
+print("tls.yaml: the workers dial https:// with the CA, the coordinator serves the certificate")
+PY
 
 echo "== Grafana provisioning and dashboard (they parse)"
 python3 - <<'PY'

@@ -523,3 +523,110 @@ fn only_the_c_interface_may_write_unsafe_code() {
         "runtime's unsafe blocks must say why they are sound"
     );
 }
+
+/// A version `1.88` or `1.88.0` as numbers to compare.
+fn version(v: &str) -> Vec<u64> {
+    let mut parts: Vec<u64> = v
+        .split('.')
+        .map(|p| p.parse().unwrap_or_else(|_| panic!("a version: {v}")))
+        .collect();
+    parts.resize(3, 0);
+    parts
+}
+
+#[test]
+fn no_dependency_needs_a_newer_rust_than_the_workspace_says() {
+    let m = metadata();
+    let members: BTreeSet<&str> = m["workspace_members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|id| id.as_str().unwrap())
+        .collect();
+    let packages = m["packages"].as_array().unwrap();
+    let ours = packages
+        .iter()
+        .find(|p| members.contains(p["id"].as_str().unwrap()))
+        .and_then(|p| p["rust_version"].as_str())
+        .expect("the workspace states its rust-version");
+    let newer: Vec<String> = packages
+        .iter()
+        .filter_map(|p| {
+            let needs = p["rust_version"].as_str()?;
+            (version(needs) > version(ours))
+                .then(|| format!("{} {} needs {needs}", p["name"], p["version"]))
+        })
+        .collect();
+    assert!(
+        newer.is_empty(),
+        "the workspace says rust-version = {ours}, but: {newer:?}"
+    );
+}
+
+/// Every run configuration in the repository named "paper" says its
+/// engine (1, the paper run's): one that names none starts on the default
+/// engine of new runs, unlike the coordinator's default paper run.
+#[test]
+fn every_run_called_paper_names_engine_1() {
+    let mut files = Vec::new();
+    let mut dirs = vec![root().to_path_buf()];
+    while let Some(d) = dirs.pop() {
+        for entry in std::fs::read_dir(d).unwrap() {
+            let path = entry.unwrap().path();
+            let name = path.file_name().unwrap().to_string_lossy().into_owned();
+            if path.is_dir() {
+                if !name.starts_with('.') && name != "target" && name != "node_modules" {
+                    dirs.push(path);
+                }
+            } else if [".toml", ".yaml", ".yml", ".env"]
+                .iter()
+                .any(|e| name.ends_with(e))
+            {
+                files.push(path);
+            }
+        }
+    }
+    let mut paper = Vec::new();
+    for path in files {
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            continue;
+        };
+        if text.contains("name = \"paper\"") {
+            let file = path.strip_prefix(root()).unwrap().display().to_string();
+            assert!(
+                text.lines()
+                    .any(|l| l.trim_start().starts_with("engine = 1")),
+                "{file} defines a run \"paper\" that names no engine 1"
+            );
+            paper.push(file);
+        }
+    }
+    assert!(
+        paper.iter().any(|f| f.contains("configmap"))
+            && paper.iter().any(|f| f.ends_with("experiments/paper.toml")),
+        "the paper runs found: {paper:?}"
+    );
+}
+
+/// Every environment variable the binaries read is in deploy/README.md's
+/// table, so compose and Kubernetes users can find it.
+#[test]
+fn every_environment_variable_is_documented_for_deployment() {
+    let table = std::fs::read_to_string(root().join("deploy/README.md")).unwrap();
+    let mut missing = Vec::new();
+    for dir in ["coordinator/src", "worker/src", "shell/src"] {
+        for (file, code) in sources(dir) {
+            for (i, needle) in code.match_indices("env = \"") {
+                let name = code[i + needle.len()..].split('"').next().unwrap();
+                // `#[arg(env = "…")]`'s, not `cfg(target_env = "gnu")`.
+                if !name.starts_with("EVOCTF_") && name != "RUST_LOG" {
+                    continue;
+                }
+                if !table.contains(&format!("`{name}`")) {
+                    missing.push(format!("{file}: {name}"));
+                }
+            }
+        }
+    }
+    assert!(missing.is_empty(), "not in deploy/README.md: {missing:?}");
+}

@@ -2,7 +2,8 @@
 //! Debian bookworm base made offline (`debootstrap --variant=minbase` and
 //! `docker import`, when the image is not there yet) and this build's
 //! binaries (`BINARIES=prebuilt`); then the stack of `deploy/compose.yaml`
-//! (one coordinator, three workers) runs a small run. Mid-run the
+//! (one coordinator, three workers, gRPC over TLS as `deploy/tls.yaml`
+//! lays it over the stack) runs a small run. Mid-run the
 //! coordinator's container is `docker kill`ed and started again, and the
 //! workers are scaled to 1 and then to 4. The run must end with exactly the
 //! generations and champion of the same run in-process.
@@ -284,6 +285,35 @@ fn the_compose_stack_survives_a_kill_and_scaling_and_ends_as_in_process() {
         ),
     )
     .unwrap();
+    // Over TLS, as deploy/README.md's recipe has it: the certificates in
+    // a directory (readable by the image's user) and deploy/tls.yaml laid
+    // over the stack.
+    let certs = dir.path().join("certs");
+    std::fs::create_dir_all(&certs).unwrap();
+    {
+        use rcgen::{BasicConstraints, CertificateParams, IsCa, KeyPair};
+        use std::os::unix::fs::PermissionsExt;
+        let ca_key = KeyPair::generate().unwrap();
+        let mut ca_params = CertificateParams::new(Vec::<String>::new()).unwrap();
+        ca_params.is_ca = IsCa::Ca(BasicConstraints::Unconstrained);
+        let ca = ca_params.self_signed(&ca_key).unwrap();
+        let issuer = rcgen::Issuer::from_params(&ca_params, &ca_key);
+        let key = KeyPair::generate().unwrap();
+        let server = CertificateParams::new(vec!["coordinator".to_string()])
+            .unwrap()
+            .signed_by(&key, &issuer)
+            .unwrap();
+        for (name, text) in [
+            ("ca.pem", ca.pem()),
+            ("server.pem", server.pem()),
+            ("server.key", key.serialize_pem()),
+        ] {
+            let path = certs.join(name);
+            std::fs::write(&path, text).unwrap();
+            std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o644)).unwrap();
+        }
+        std::fs::set_permissions(&certs, std::fs::Permissions::from_mode(0o755)).unwrap();
+    }
     let port = free_port();
     let stack = Stack {
         project: format!("evoctf-e2e-{}", std::process::id()),
@@ -292,9 +322,14 @@ fn the_compose_stack_survives_a_kill_and_scaling_and_ends_as_in_process() {
                 .join("../deploy/compose.yaml")
                 .display()
                 .to_string(),
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../deploy/tls.yaml")
+                .display()
+                .to_string(),
             overlay.display().to_string(),
         ],
         env: vec![
+            ("EVOCTF_CERTS".into(), certs.display().to_string()),
             ("EVOCTF_IMAGE".into(), IMAGE.into()),
             ("EVOCTF_ENV_FILE".into(), env_file.display().to_string()),
             ("EVOCTF_HTTP_PORT".into(), port.to_string()),
@@ -366,6 +401,13 @@ fn the_compose_stack_survives_a_kill_and_scaling_and_ends_as_in_process() {
         "four containers took part at least: {names:?}"
     );
     assert_same_as_in_process(port, 1, CONFIG);
+    // The workers dialled the coordinator over TLS (deploy/tls.yaml).
+    let worker = stack.container("worker");
+    let (_, logs) = run(docker(), &["logs", &worker]);
+    assert!(
+        logs.contains("https://coordinator:50051"),
+        "a worker's log: {logs}"
+    );
     eprintln!("container test: {:.1} s", started.elapsed().as_secs_f64());
     drop(stack);
     // An engine started here stops cleanly (its containers are gone).

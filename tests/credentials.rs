@@ -299,3 +299,49 @@ fn trust_a_credential_earned_is_kept_across_a_restart() {
         trust_of(ports.http, "a").contains(&"untrusted".to_string())
     });
 }
+
+/// `coordinator workers` on a database file that does not exist is
+/// refused, naming the file (a credential in a new database would be
+/// refused by the coordinator meant), and makes no file; `workers add
+/// --create` makes one.
+#[test]
+fn the_workers_command_refuses_a_database_that_does_not_exist() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("typo.db");
+    let run = |args: &[&str]| {
+        std::process::Command::new(bin_dir().join("coordinator"))
+            .args(args)
+            .arg("--db")
+            .arg(&db)
+            .output()
+            .unwrap()
+    };
+    for args in [
+        &["workers", "add", "rack-1"][..],
+        &["workers", "list"],
+        &["workers", "revoke", "rack-1"],
+        &["workers", "clear", "rack-1"],
+    ] {
+        let out = run(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?}: {err}");
+        assert!(
+            err.contains("typo.db") && err.contains("does not exist") && err.contains("--create"),
+            "{args:?}: {err}"
+        );
+        assert!(!db.exists(), "{args:?} made the file");
+    }
+    let out = run(&["workers", "add", "rack-1", "--create"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        !String::from_utf8_lossy(&out.stdout).trim().is_empty(),
+        "a token"
+    );
+    let out = run(&["workers", "list"]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).starts_with("rack-1\t"));
+}

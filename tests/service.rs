@@ -66,6 +66,26 @@ fn reference() -> &'static (Vec<serde_json::Value>, String) {
             neural::Genome::from_json(&r.1).unwrap()
         );
         assert!(bin.len() * 3 < r.1.len(), "compact: {} bytes", bin.len());
+        // The drawings honour ?generation= as the genome's forms do.
+        for form in ["champion.dot", "champion.svg"] {
+            let at = |query: &str| http_get(ports.http, &format!("/api/runs/1/{form}{query}"));
+            let last = at("?generation=19").unwrap();
+            assert_eq!(
+                at("").unwrap(),
+                last,
+                "{form}: the latest is generation 19's"
+            );
+            assert_eq!(
+                at("?generation=0").unwrap() == last,
+                r.0[0]["champion"] == r.0[19]["champion"],
+                "{form}: generation 0's champion drawn"
+            );
+            let missing = at("?generation=20").unwrap_err().to_string();
+            assert!(
+                missing.contains("404") && missing.contains("generation 20"),
+                "{missing}"
+            );
+        }
         // Beside the tournament: absolute fitness every 10 generations, and
         // the champion's games replayed — the very games of the tournament.
         wait_for(LIMIT, || {

@@ -45,13 +45,12 @@ impl Player {
             engine: Some(evolved),
             ..
         } = self
+            && *evolved != engine
         {
-            if *evolved != engine {
-                eprintln!(
-                    "evoctf: warning: {} was evolved on engine {evolved}, and plays on engine {engine} here (--engine {evolved} plays it as it was evolved)",
-                    path.display()
-                );
-            }
+            eprintln!(
+                "evoctf: warning: {} was evolved on engine {evolved}, and plays on engine {engine} here (--engine {evolved} plays it as it was evolved)",
+                path.display()
+            );
         }
     }
 
@@ -101,13 +100,45 @@ pub struct GameArgs {
     pub home_radius: f32,
     /// The engine that computes the games (docs/MODEL.md §7): 1, the
     /// yardstick of every figure in docs/RESULTS.md, 2 or 3 (`f32`, the
-    /// same bits on every CPU).
-    #[arg(long, value_name = "N", default_value_t = arena::Engine::V1)]
-    pub engine: arena::Engine,
+    /// same bits on every CPU). Default: the engine a genome's metadata
+    /// names (a run's champion names its run's engine; engine 1 goes
+    /// unsaid), else 1; two genomes that name different engines need it.
+    #[arg(long, value_name = "N")]
+    pub engine: Option<arena::Engine>,
+}
+
+/// The engine the games are played on: `--engine`, else the one the
+/// genomes' metadata names, else engine 1 (the yardstick's: KB, and the
+/// committed genomes, name none).
+fn engine_for(chosen: Option<arena::Engine>, players: [&Player; 2]) -> Result<arena::Engine> {
+    if let Some(engine) = chosen {
+        return Ok(engine);
+    }
+    let named: Vec<(String, arena::Engine)> = players
+        .iter()
+        .filter_map(|p| match p {
+            Player::Net {
+                path,
+                engine: Some(e),
+                ..
+            } => Some((path.display().to_string(), *e)),
+            _ => None,
+        })
+        .collect();
+    match named.as_slice() {
+        [(a, ea), (b, eb)] if ea != eb => bail!(
+            "{a} was evolved on engine {ea} and {b} on engine {eb}: say which engine plays them (--engine N)"
+        ),
+        [(_, e), ..] => Ok(*e),
+        [] => Ok(arena::Engine::V1),
+    }
 }
 
 impl GameArgs {
-    pub fn resolve(&self) -> Result<(World, GameConfig)> {
+    /// The world and the game, on the engine [`engine_for`] chooses for
+    /// these players.
+    pub fn resolve(&self, players: [&Player; 2]) -> Result<(World, GameConfig)> {
+        let engine = engine_for(self.engine, players)?;
         let spec: WorldSpec = self.world.parse()?;
         let world = World::from_spec(&spec)?;
         let config = GameConfig {
@@ -117,7 +148,7 @@ impl GameArgs {
             placement: self.placement,
             home_min: self.home_min,
             home_radius: self.home_radius,
-            engine: self.engine,
+            engine,
             ..GameConfig::default()
         };
         config.validate()?;
@@ -150,8 +181,8 @@ pub fn play(
     replay: Option<&Path>,
     sensor_robot: Option<usize>,
 ) -> Result<()> {
-    let (world, config) = game.resolve()?;
     let (red, green) = (Player::load(red)?, Player::load(green)?);
+    let (world, config) = game.resolve([&red, &green])?;
     for p in [&red, &green] {
         p.warn_if_evolved_on_another_engine(config.engine);
     }
@@ -227,8 +258,8 @@ pub fn evaluate(
     if games == 0 {
         bail!("--games must be at least 1");
     }
-    let (world, config) = game.resolve()?;
     let (me, them) = (Player::load(genome)?, Player::load(opponent)?);
+    let (world, config) = game.resolve([&me, &them])?;
     for p in [&me, &them] {
         p.warn_if_evolved_on_another_engine(config.engine);
     }

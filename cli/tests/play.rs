@@ -296,6 +296,41 @@ fn evaluate_and_play_take_the_engine() {
     );
     let (ok, _, err) = play("2");
     assert!(ok && !err.contains("warning"), "{err}");
+    // With no --engine, it plays on the engine its metadata names, as an
+    // engine-1 genome (the committed champion names none) plays on 1.
+    let (ok, out, err) = evoctf(&["play", "--red", path, "--green", "kb", "--seed", "3"]);
+    assert!(ok && !err.contains("warning"), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["engine"], 2, "{out}");
+    let (ok, out, err) = evoctf(&[
+        "evaluate",
+        "--genome",
+        path,
+        "--opponent",
+        "kb",
+        "--games",
+        "4",
+        "--seed",
+        "1",
+        "--json",
+    ]);
+    assert!(ok && !err.contains("warning"), "{err}");
+    let v: serde_json::Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(v["engine"], 2, "{out}");
+    // Two genomes that name different engines: refused, naming both,
+    // unless --engine says which.
+    let champion = "../runtime/examples/champion.json";
+    let (ok, _, err) = evoctf(&["play", "--red", path, "--green", champion, "--seed", "3"]);
+    assert!(!ok);
+    assert!(
+        err.contains("engine 2") && err.contains("engine 1") && err.contains("--engine"),
+        "{err}"
+    );
+    let (ok, out, err) = evoctf(&[
+        "play", "--red", path, "--green", champion, "--seed", "3", "--engine", "2",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.contains("\"engine\":2"), "{out}");
     // And the other way: a champion of engine 1 (its metadata names no
     // engine) played on engine 2.
     let (ok, _, err) = evoctf(&[

@@ -75,14 +75,26 @@ pub struct Cli {
     /// .json: `name`, `seeds`, `config`, `sweep`, `unseen`, `games`) —
     /// unless the database holds it already (then its runs go on, and any
     /// a crash left uncreated are created); one of that name asked for
-    /// otherwise is refused. Repeatable.
-    #[arg(long, value_name = "FILE")]
+    /// otherwise is refused. Repeatable (in the environment, several
+    /// files are separated by `;`).
+    #[arg(
+        long,
+        env = "EVOCTF_EXPERIMENT",
+        value_name = "FILE",
+        value_delimiter = ';'
+    )]
     experiment: Vec<PathBuf>,
     /// Override a value of the `--run-config` or `--experiment` file: a
     /// dotted key of it and a value (JSON, or text), e.g. `--set
     /// population=60` or `--set config.game.placement=home`. Repeatable;
-    /// the run or experiment is stored with the values set.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
+    /// the run or experiment is stored with the values set (in the
+    /// environment, several are separated by `;`, as one `--set` may be).
+    #[arg(
+        long = "set",
+        env = "EVOCTF_SET",
+        value_name = "KEY=VALUE",
+        value_delimiter = ';'
+    )]
     sets: Vec<String>,
     #[command(flatten)]
     token: shell::TokenArg,
@@ -227,6 +239,12 @@ pub enum WorkersCommand {
         /// Shared by many workers, which join as NAME/1, NAME/2, ...
         #[arg(long)]
         pool: bool,
+        /// Create the database file if it does not exist (a credential
+        /// issued before the coordinator's first start). Without it, a
+        /// missing file is refused: a token in a database no coordinator
+        /// serves would be refused by the real one.
+        #[arg(long)]
+        create: bool,
     },
     /// Revoke a credential: its token is refused, its workers cut off.
     Revoke { name: String },
@@ -319,10 +337,17 @@ impl Cli {
 /// `coordinator workers ...`: on the database file, no server.
 pub async fn workers_command(db: &Path, command: WorkersCommand) -> Result<()> {
     use crate::service::credentials;
+    let create = matches!(command, WorkersCommand::Add { create: true, .. });
+    if !create && !db.exists() {
+        anyhow::bail!(
+            "the database {} does not exist: give the --db of the coordinator the workers join (in a container: `docker compose exec coordinator coordinator workers ...`, `kubectl exec`), or `workers add --create` to make a new one",
+            db.display()
+        );
+    }
     let store = Store::open(db).await?;
     let done: Result<()> = async {
         match command {
-            WorkersCommand::Add { name, pool } => {
+            WorkersCommand::Add { name, pool, .. } => {
                 println!("{}", credentials::issue(&store, &name, pool).await?);
             }
             WorkersCommand::Rotate { name } => {
@@ -405,4 +430,38 @@ fn read_tls(cert: &Path, key: &Path) -> Result<tonic::transport::ServerTlsConfig
     let identity =
         tonic::transport::Identity::from_pem(read("certificate", cert)?, read("key", key)?);
     Ok(tonic::transport::ServerTlsConfig::new().identity(identity))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::{CommandFactory, Parser};
+
+    /// Compose and Kubernetes set flags from the environment: the
+    /// repeatable ones take several values separated by `;` there, as
+    /// deploy/README.md says.
+    #[test]
+    fn the_repeatable_flags_have_environment_variables_split_at_semicolons() {
+        let command = Cli::command();
+        for (id, env) in [("experiment", "EVOCTF_EXPERIMENT"), ("sets", "EVOCTF_SET")] {
+            let arg = command
+                .get_arguments()
+                .find(|a| a.get_id() == id)
+                .unwrap_or_else(|| panic!("--{id}"));
+            assert_eq!(arg.get_env(), Some(std::ffi::OsStr::new(env)), "--{id}");
+            assert_eq!(arg.get_value_delimiter(), Some(';'), "--{id}");
+        }
+        let cli = Cli::try_parse_from([
+            "coordinator",
+            "--set",
+            "population=60;config.game.placement=home",
+            "--set",
+            "seed=3",
+        ])
+        .unwrap();
+        assert_eq!(
+            cli.sets,
+            ["population=60", "config.game.placement=home", "seed=3"]
+        );
+    }
 }

@@ -263,8 +263,11 @@ async fn dashboard_pages_charts_exports_and_metrics() {
         (StatusCode::NOT_FOUND, "application/json")
     );
     assert!(body.contains("has not finished a generation yet"), "{body}");
-    let (status, _, body) = raw(&app, "/api/runs/1/champion.bin?generation=-1").await;
-    assert_eq!(status, StatusCode::BAD_REQUEST, "{body}");
+    for form in ["champion.bin", "champion.dot", "champion.svg"] {
+        let (status, _, body) = raw(&app, &format!("/api/runs/1/{form}?generation=-1")).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{form}: {body}");
+        assert!(body.contains("generation"), "{form}: {body}");
+    }
     let (status, kind, csv) = raw(&app, "/api/runs/1/generations.csv").await;
     assert_eq!((status, kind.as_str()), (StatusCode::OK, "text/csv"));
     assert_eq!(
@@ -301,6 +304,7 @@ async fn dashboard_pages_charts_exports_and_metrics() {
         ("evoctf_results_unstored", "gauge"),
         ("evoctf_workers_connected", "gauge"),
         ("evoctf_generation_duration_seconds", "histogram"),
+        ("evoctf_report_duration_seconds", "histogram"),
         ("evoctf_run_generations_done", "gauge"),
         ("evoctf_build_info", "gauge"),
         ("process_resident_memory_bytes", "gauge"),
@@ -316,6 +320,8 @@ async fn dashboard_pages_charts_exports_and_metrics() {
         r#"evoctf_results_total{outcome="disagreed"} 0"#,
         r#"evoctf_generation_duration_seconds_bucket{le="+Inf"} 0"#,
         "evoctf_generation_duration_seconds_count 0",
+        r#"evoctf_report_duration_seconds_bucket{le="0.1"} 0"#,
+        "evoctf_report_duration_seconds_count 0",
     ] {
         assert!(metrics.lines().any(|l| l == sample), "{sample}: {metrics}");
     }
@@ -1261,4 +1267,147 @@ async fn a_long_runs_charts_are_the_charts_of_every_generation() {
             "{uri} differs from the chart of every generation"
         );
     }
+}
+
+/// A web page on another site cannot change a coordinator that has no
+/// token (on loopback every change is authorised): a form post (any
+/// content type but JSON, body or none) and a browser's request from
+/// another origin are refused, naming the header, and change nothing.
+#[tokio::test]
+async fn a_cross_site_form_post_changes_nothing() {
+    let (app, _dir) = app(None).await;
+    let (status, _) = call(
+        &app,
+        "POST",
+        "/api/runs",
+        Some(r#"{"name": "mine", "population": 4, "generations": 2}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
+    let send = |method: &'static str,
+                uri: &'static str,
+                headers: Vec<(&'static str, &'static str)>,
+                body: &'static str| {
+        let app = app.clone();
+        async move {
+            let mut req = Request::builder()
+                .method(method)
+                .uri(uri)
+                .header("host", "127.0.0.1:8080");
+            for (name, value) in headers {
+                req = req.header(name, value);
+            }
+            let res = app
+                .oneshot(req.body(Body::from(body)).unwrap())
+                .await
+                .unwrap();
+            let status = res.status();
+            let bytes = res.into_body().collect().await.unwrap().to_bytes();
+            (status, String::from_utf8_lossy(&bytes).into_owned())
+        }
+    };
+    let form = ("content-type", "application/x-www-form-urlencoded");
+    let evil = ("origin", "http://evil.example");
+    let cross = ("sec-fetch-site", "cross-site");
+    for (method, uri, headers, body, names) in [
+        // A body-less form post to pause the run.
+        (
+            "POST",
+            "/api/runs/1/pause",
+            vec![form, evil, cross],
+            "",
+            "Content-Type",
+        ),
+        (
+            "POST",
+            "/api/runs/1/pause",
+            vec![("content-type", "text/plain")],
+            "",
+            "Content-Type",
+        ),
+        // A form that creates a run, and one that tags it.
+        (
+            "POST",
+            "/api/runs",
+            vec![form],
+            "name=theirs",
+            "Content-Type",
+        ),
+        (
+            "PATCH",
+            "/api/runs/1",
+            vec![("content-type", "text/plain"), evil],
+            r#"{"tags": ["x"]}"#,
+            "Content-Type",
+        ),
+        // A cross-site fetch with no body, as a browser sends it.
+        (
+            "POST",
+            "/api/runs/1/pause",
+            vec![cross, evil],
+            "",
+            "Sec-Fetch-Site",
+        ),
+        ("DELETE", "/api/runs/1", vec![evil], "", "Origin"),
+        (
+            "POST",
+            "/api/experiments/1/pause",
+            vec![("origin", "null")],
+            "",
+            "Origin",
+        ),
+        // Another port of the same host is another origin.
+        (
+            "POST",
+            "/api/runs/1/pause",
+            vec![("origin", "http://127.0.0.1:3000")],
+            "",
+            "Origin",
+        ),
+        (
+            "POST",
+            "/api/runs/1/pause",
+            vec![("sec-fetch-site", "same-site")],
+            "",
+            "Sec-Fetch-Site",
+        ),
+    ] {
+        let (status, body) = send(method, uri, headers, body).await;
+        assert_eq!(status, StatusCode::BAD_REQUEST, "{method} {uri}: {body}");
+        assert!(body.contains(names), "{method} {uri} names {names}: {body}");
+    }
+    let (_, run) = call(&app, "GET", "/api/runs/1", None).await;
+    assert_eq!(run["status"], "running", "not paused");
+    assert_eq!(run["tags"], json!([]), "not tagged");
+    let (_, list) = call(&app, "GET", "/api/runs", None).await;
+    assert_eq!(list["total"], 1, "no run created");
+    // The dashboard's own page (same origin) and a command-line client
+    // (no browser headers, no body) still change things.
+    let (status, body) = send(
+        "POST",
+        "/api/runs/1/pause",
+        vec![
+            ("origin", "http://127.0.0.1:8080"),
+            ("sec-fetch-site", "same-origin"),
+            ("content-type", "application/json"),
+        ],
+        "",
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    let (status, body) = send("POST", "/api/runs/1/resume", vec![], "").await;
+    assert_eq!(status, StatusCode::OK, "{body}");
+    // Behind a reverse proxy the Host is not the page's: a browser that
+    // says the request is its own page's is believed.
+    let (status, body) = send(
+        "POST",
+        "/api/runs/1/pause",
+        vec![
+            ("origin", "https://evoctf.lab.example"),
+            ("sec-fetch-site", "same-origin"),
+        ],
+        "",
+    )
+    .await;
+    assert_eq!(status, StatusCode::OK, "{body}");
 }

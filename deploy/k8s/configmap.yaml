@@ -11,5 +11,8 @@ data:
     population = 20
     generations = 500
     world = "fig6"
+
+    [game]
+    engine = 1  # the paper run's engine, as the coordinator's default run
   EVOCTF_LEASE_SECONDS: "30"
   RUST_LOG: "info,sqlx=warn"

@@ -58,6 +58,17 @@ fn step(c: &mut Criterion) {
         controller.memory_bytes(),
         frames.len()
     );
+    // On each engine, after a step (engines 2 and 3 compile their own form
+    // of the network at the first step that needs it).
+    for engine in neural::Engine::ALL {
+        let mut c = Controller::with_engine(&genome, engine);
+        let mut out = [0.0; 2];
+        c.step_f32(&frames[0], &mut out).unwrap();
+        eprintln!(
+            "engine {engine}: controller memory {} bytes after a step",
+            c.memory_bytes()
+        );
+    }
     let mut group = c.benchmark_group("controller_step");
     let mut t = 0;
     let mut out = [0.0; 2];

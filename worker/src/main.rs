@@ -28,8 +28,9 @@ struct Cli {
     threads: Option<usize>,
     #[command(flatten)]
     token: shell::TokenArg,
-    /// Name shown in the coordinator's logs (default: the host name).
-    #[arg(long, value_name = "NAME")]
+    /// Name shown in the coordinator's logs and on its workers page
+    /// (default: the host name, from /proc/sys/kernel/hostname).
+    #[arg(long, env = "EVOCTF_WORKER_NAME", value_name = "NAME")]
     name: Option<String>,
     /// For an https:// coordinator: the CA certificate(s), PEM, that its
     /// certificate must chain to (default: the public roots).
@@ -86,9 +87,7 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
     }
     let name = cli
         .name
-        .or_else(|| std::env::var("HOSTNAME").ok())
-        .filter(|n| proto::worker_name_problem(n).is_none())
-        .unwrap_or_else(|| format!("worker-{}", std::process::id()));
+        .unwrap_or_else(|| worker::default_name(std::path::Path::new("/proc/sys/kernel/hostname")));
     // The protocol needs little: one thread (games run on their own).
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()

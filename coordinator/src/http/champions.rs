@@ -110,13 +110,16 @@ pub(super) async fn compact(
     ))
 }
 
-/// The latest champion drawn like the paper's Fig. 2
+/// The champion drawn like the paper's Fig. 2
+///
+/// Of `generation` (default: the latest finished), as the JSON and compact
+/// forms are.
 #[utoipa::path(
     get,
     operation_id = "champions_svg",
     path = "/api/runs/{id}/champion.svg",
     tag = "champions",
-    params(RunIdParam),
+    params(RunIdParam, GenerationParam),
     responses(
         (status = 200, description = "the network", content_type = "image/svg+xml", body = String),
         ReadErrors,
@@ -125,21 +128,25 @@ pub(super) async fn compact(
 pub(super) async fn svg(
     State(s): State<AppState>,
     RunPath(run): RunPath,
+    ApiQuery(q): ApiQuery<ChampionQuery>,
 ) -> Result<Response, ApiError> {
-    let (_, genome) = champion_of(&s, &run, None).await?;
+    let (_, genome) = champion_of(&s, &run, q.generation).await?;
     Ok(typed(
         "image/svg+xml",
         dashboard::draw::network_svg(&genome),
     ))
 }
 
-/// The latest champion as Graphviz
+/// The champion as Graphviz
+///
+/// Of `generation` (default: the latest finished), as the JSON and compact
+/// forms are.
 #[utoipa::path(
     get,
     operation_id = "champions_dot",
     path = "/api/runs/{id}/champion.dot",
     tag = "champions",
-    params(RunIdParam),
+    params(RunIdParam, GenerationParam),
     responses(
         (status = 200, description = "the network", content_type = "text/vnd.graphviz", body = String),
         ReadErrors,
@@ -148,8 +155,9 @@ pub(super) async fn svg(
 pub(super) async fn dot(
     State(s): State<AppState>,
     RunPath(run): RunPath,
+    ApiQuery(q): ApiQuery<ChampionQuery>,
 ) -> Result<Response, ApiError> {
-    let (_, genome) = champion_of(&s, &run, None).await?;
+    let (_, genome) = champion_of(&s, &run, q.generation).await?;
     Ok(typed(
         "text/vnd.graphviz",
         dashboard::draw::network_dot(&genome),

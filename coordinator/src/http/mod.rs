@@ -169,9 +169,53 @@ impl FromRequestParts<AppState> for RunPath {
 }
 
 /// A mutating call: it must carry the coordinator's token, if it has one
-/// (`Authorization: Bearer TOKEN`, compared in constant time).
+/// (`Authorization: Bearer TOKEN`, compared in constant time), and come
+/// from no other site: a body is JSON (`Content-Type: application/json`,
+/// which a browser sends across sites only after asking), and a browser's
+/// request from another origin (`Sec-Fetch-Site`, `Origin`) is refused, so
+/// that a web page cannot change a coordinator that has no token (on
+/// loopback every change is authorised), not even by a body-less form post
+/// to `…/pause`.
 #[derive(Debug)]
 pub struct Authorized;
+
+/// Why a change is refused as sent from another site, if it is.
+fn cross_site(headers: &axum::http::HeaderMap) -> Option<String> {
+    use axum::http::header::{CONTENT_TYPE, HOST, ORIGIN};
+    let text = |name| {
+        headers
+            .get(name)
+            .map(|v| v.to_str().unwrap_or("(not text)"))
+    };
+    if let Some(kind) = text(CONTENT_TYPE) {
+        let essence = kind.split(';').next().unwrap_or("").trim();
+        if !essence.eq_ignore_ascii_case("application/json") {
+            return Some(format!(
+                "Content-Type: a change takes application/json, not {kind:?}"
+            ));
+        }
+    }
+    // A browser that says where a request comes from is believed (behind
+    // a reverse proxy the Host may not be the page's); one that does not
+    // (older browsers) is judged by its Origin against the Host.
+    if let Some(site) = text(axum::http::HeaderName::from_static("sec-fetch-site")) {
+        if matches!(site, "same-origin" | "none") {
+            return None;
+        }
+        return Some(format!(
+            "Sec-Fetch-Site: {site}: a change from another site's page is refused"
+        ));
+    }
+    if let Some(origin) = text(ORIGIN) {
+        let authority = origin.split_once("://").map(|(_, a)| a);
+        if authority.is_none() || authority != text(HOST) {
+            return Some(format!(
+                "Origin: {origin}: a change from another site's page is refused"
+            ));
+        }
+    }
+    None
+}
 
 impl FromRequestParts<AppState> for Authorized {
     type Rejection = ApiError;
@@ -180,6 +224,9 @@ impl FromRequestParts<AppState> for Authorized {
         parts: &mut Parts,
         state: &AppState,
     ) -> Result<Self, Self::Rejection> {
+        if let Some(why) = cross_site(&parts.headers) {
+            return Err(ApiError::Invalid(why));
+        }
         let Some(token) = &state.token else {
             return Ok(Authorized);
         };
