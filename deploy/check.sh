@@ -36,8 +36,20 @@ echo "== compose file with monitoring (docker-compose config)"
 docker-compose -f compose.yaml -f monitoring.yaml config -q
 echo "== compose file with TLS (docker-compose config): what each service is given"
 docker-compose -f compose.yaml -f tls.yaml config > /tmp/evoctf-tls.yaml
+# With PyYAML (Debian's docker-compose brings it), each service's own;
+# without it, the resolved file's text.
 python3 - /tmp/evoctf-tls.yaml <<'PY'
-import sys, yaml
+import sys
+try:
+    import yaml
+except ImportError:
+    text = open(sys.argv[1]).read()
+    for want in ("EVOCTF_COORDINATOR: https://coordinator:50051", "EVOCTF_TLS_CA: /certs/ca.pem",
+                 "EVOCTF_TLS_CERT: /certs/server.pem", "EVOCTF_TLS_KEY: /certs/server.key"):
+        assert want in text, want
+    assert text.count(":/certs:ro") + text.count("target: /certs") >= 2, text
+    print("tls.yaml: the workers dial https:// with the CA, the coordinator serves the certificate (text)")
+    sys.exit(0)
 services = yaml.safe_load(open(sys.argv[1]))["services"]
 def env(name):
     e = services[name]["environment"]
