@@ -230,6 +230,18 @@ pub async fn liar_on(
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
     }
+    // Stopped after a lie whose verdict came after its last call (the
+    // check that caught it was the run's last): one more call hears it.
+    if told.lies > 0 && told.refusal.is_empty()
+        && let Err(status) = client
+            .lease(v1::LeaseRequest {
+                worker_id: id.clone(),
+                max_games: 0,
+            })
+            .await
+    {
+        told.refused(&status);
+    }
     told
 }
 
@@ -310,6 +322,22 @@ async fn stream_liar(url: String, name: String, policy: Policy, stop: Arc<Atomic
         }
         if client.report(results, games.len() as u32).await.is_none() {
             break;
+        }
+    }
+    // Stopped after a lie whose verdict came after it last read the stream
+    // (the check that caught it was the run's last): a quarantine closes
+    // the stream within a second, so it listens a little longer.
+    if told.lies > 0 && told.refusal.is_empty() {
+        let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
+        while let Ok(next) = tokio::time::timeout_at(deadline, client.next()).await {
+            match next {
+                Ok(Some(_)) => continue,
+                Ok(None) => break,
+                Err(status) => {
+                    told.refused(&status);
+                    break;
+                }
+            }
         }
     }
     told
