@@ -21,8 +21,14 @@ else
 fi
 
 echo "== Prometheus scrape configurations (promtool check config)"
+# --syntax-only: the scrape token's file exists only where Prometheus runs
+# (written at its start in compose, a mounted Secret in Kubernetes).
 for config in prometheus/*.yml; do
-  promtool check config "$config"
+  promtool check config --syntax-only "$config"
+  grep -q "credentials_file:" "$config" || {
+    echo "$config: the coordinator's job has no scrape token (its reads are private)"
+    exit 1
+  }
 done
 
 echo "== compose file (docker-compose config)"

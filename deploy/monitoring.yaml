@@ -9,7 +9,17 @@
 services:
   prometheus:
     image: ${EVOCTF_PROMETHEUS_IMAGE:-prom/prometheus:v2.53.0}
-    command: ["--config.file=/etc/prometheus/compose.yml"]
+    # The scrape token (EVOCTF_SCRAPE_TOKEN of the env file) goes into the
+    # file deploy/prometheus/compose.yml reads it from; of the env file
+    # Prometheus keeps nothing else.
+    env_file: ${EVOCTF_ENV_FILE:-evoctf.env}
+    entrypoint:
+      - /bin/sh
+      - -c
+      - >-
+        printf %s "$$EVOCTF_SCRAPE_TOKEN" > /prometheus/scrape-token &&
+        exec env -i /bin/prometheus --config.file=/etc/prometheus/compose.yml
+        --storage.tsdb.path=/prometheus
     volumes:
       - ./prometheus:/etc/prometheus:ro
     depends_on:

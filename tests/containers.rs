@@ -337,6 +337,12 @@ fn the_compose_stack_survives_a_kill_and_scaling_and_ends_as_in_process() {
     };
     stack.compose(&["up", "-d", "--no-build", "--scale", "worker=3"]);
     assert_eq!(stack.workers(), 3);
+    // Served on 0.0.0.0 in its container, the coordinator's reads are
+    // private: the health check is open, a read needs a token.
+    wait_for(LIMIT, || http_get(port, "/healthz").is_ok());
+    let (status, body) = http(port, "GET", "/api/runs", None).unwrap();
+    assert_eq!(status, 401, "reads are private in the stack: {body}");
+    read_with("e2e-token-0123456789");
     let done = |at_least: u64| {
         wait_for(LIMIT, || {
             generations_done(port, 1).is_some_and(|g| g >= at_least)

@@ -345,3 +345,103 @@ fn the_workers_command_refuses_a_database_that_does_not_exist() {
     assert!(out.status.success());
     assert!(String::from_utf8_lossy(&out.stdout).starts_with("rack-1\t"));
 }
+
+/// Reads made private (`--private-reads`, as beyond loopback): nothing but
+/// `/healthz` answers without a token. A reader issued with `coordinator
+/// readers add` on the running coordinator's file reads within a second or
+/// two and changes nothing; revoked, it reads nothing; the scrape token
+/// reads `/metrics` only. `coordinator readers` refuses a database file
+/// that does not exist.
+#[test]
+fn a_reader_issued_on_the_file_reads_and_is_refused_once_revoked() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("reads.db");
+    let ports = Ports::new();
+    let _c = start_coordinator(
+        &db,
+        &ports,
+        &[
+            "--private-reads",
+            "--token",
+            TOKEN,
+            "--scrape-token",
+            "scraper-s3cret",
+            "--no-default-run",
+            "--local-workers",
+            "0",
+        ],
+        &dir.path().join("coordinator.log"),
+    );
+    let addr = format!("127.0.0.1:{}", ports.http);
+    let get = |path: &str, token: Option<&str>| {
+        http_with_token(&addr, "GET", path, None, token).unwrap().0
+    };
+    assert_eq!(get("/healthz", None), 200);
+    for path in ["/api/runs", "/metrics", "/", "/api/workers/credentials"] {
+        assert_eq!(get(path, None), 401, "{path}");
+        assert_eq!(get(path, Some(TOKEN)), 200, "{path}");
+    }
+    assert_eq!(get("/metrics", Some("scraper-s3cret")), 200);
+    assert_eq!(get("/api/runs", Some("scraper-s3cret")), 403);
+    let readers = |args: &[&str]| {
+        let out = std::process::Command::new(bin_dir().join("coordinator"))
+            .arg("readers")
+            .args(args)
+            .arg("--db")
+            .arg(&db)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "readers {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    };
+    let token = readers(&["add", "lab"]);
+    assert_eq!(token.len(), 64, "{token}");
+    assert!(readers(&["list"]).starts_with("lab\t"));
+    let noticed = Instant::now();
+    while get("/api/runs", Some(&token)) != 200 {
+        assert!(
+            noticed.elapsed() < Duration::from_secs(10),
+            "the running coordinator never noticed the reader"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    eprintln!(
+        "a reader issued on the file read after {:?}",
+        noticed.elapsed()
+    );
+    assert_eq!(get("/metrics", Some(&token)), 200);
+    let (status, body) = http_with_token(
+        &addr,
+        "POST",
+        "/api/runs",
+        Some(r#"{"population": 4, "generations": 1}"#),
+        Some(&token),
+    )
+    .unwrap();
+    assert_eq!(status, 403, "a reader changes nothing: {body}");
+    readers(&["revoke", "lab"]);
+    let revoked = Instant::now();
+    while get("/api/runs", Some(&token)) != 401 {
+        assert!(
+            revoked.elapsed() < Duration::from_secs(10),
+            "the revoked reader still reads"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    eprintln!(
+        "a reader revoked on the file was refused after {:?}",
+        revoked.elapsed()
+    );
+    let missing = std::process::Command::new(bin_dir().join("coordinator"))
+        .args(["readers", "list", "--db"])
+        .arg(dir.path().join("typo.db"))
+        .output()
+        .unwrap();
+    assert!(!missing.status.success());
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("does not exist"));
+    assert!(!dir.path().join("typo.db").exists());
+}

@@ -308,7 +308,21 @@ pub fn http_to(
     http_with_token(addr, method, path, body, None)
 }
 
-/// [`http_to`] with `Authorization: Bearer TOKEN` when a token is given.
+/// The token every request of this process sends that is given none of its
+/// own ([`read_with`]).
+static READ_TOKEN: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+
+/// From now on, a request of this process given no token of its own sends
+/// `token`: for a coordinator whose reads are private (served beyond
+/// loopback, as in a container).
+pub fn read_with(token: &str) {
+    READ_TOKEN
+        .set(token.to_string())
+        .expect("one read token a test process");
+}
+
+/// [`http_to`] with `Authorization: Bearer TOKEN` when a token is given
+/// (or [`read_with`] gave one).
 pub fn http_with_token(
     addr: &str,
     method: &str,
@@ -316,6 +330,7 @@ pub fn http_with_token(
     body: Option<&str>,
     token: Option<&str>,
 ) -> std::io::Result<(u16, String)> {
+    let token = token.or(READ_TOKEN.get().map(String::as_str));
     let mut s = TcpStream::connect(addr)?;
     // A large body (a genome at the neuron limit), or a run seeded with
     // such genomes, takes a debug build longer to read and store.
@@ -372,9 +387,12 @@ fn dechunk(body: &str) -> String {
 pub fn http_get_bytes(port: u16, path: &str) -> std::io::Result<(u16, String, Vec<u8>)> {
     let mut s = TcpStream::connect(("127.0.0.1", port))?;
     s.set_read_timeout(Some(Duration::from_secs(10)))?;
+    let auth = READ_TOKEN
+        .get()
+        .map_or(String::new(), |t| format!("Authorization: Bearer {t}\r\n"));
     write!(
         s,
-        "GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n\r\n"
+        "GET {path} HTTP/1.1\r\nHost: localhost\r\nConnection: close\r\n{auth}\r\n"
     )?;
     let mut response = Vec::new();
     s.read_to_end(&mut response)?;

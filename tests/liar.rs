@@ -232,7 +232,8 @@ pub async fn liar_on(
     }
     // Stopped after a lie whose verdict came after its last call (the
     // check that caught it was the run's last): one more call hears it.
-    if told.lies > 0 && told.refusal.is_empty()
+    if told.lies > 0
+        && told.refusal.is_empty()
         && let Err(status) = client
             .lease(v1::LeaseRequest {
                 worker_id: id.clone(),

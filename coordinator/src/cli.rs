@@ -3,7 +3,7 @@
 //! and the commands that work on the database file without a server
 //! (`coordinator workers …`, `coordinator backup FILE`).
 
-use crate::serve::{Config, RunFile, Start, Tls};
+use crate::serve::{Config, ReadAccess, RunFile, Start, Tls};
 use crate::service::Verification;
 use crate::store::Store;
 use anyhow::{Context, Result};
@@ -98,6 +98,34 @@ pub struct Cli {
     sets: Vec<String>,
     #[command(flatten)]
     token: shell::TokenArg,
+    /// Let anyone who reaches the HTTP port read (runs, champions, workers,
+    /// /metrics, the dashboard) although it is served beyond loopback,
+    /// where reads otherwise need the operator's token, a reader's
+    /// (`coordinator readers add`), or a session of the login page (in the
+    /// environment: 1, true, yes or on; 0, false, no or off).
+    #[arg(
+        long,
+        env = "EVOCTF_PUBLIC_READS",
+        value_parser = clap::builder::BoolishValueParser::new(),
+        conflicts_with = "private_reads"
+    )]
+    public_reads: bool,
+    /// Reads need a token also on loopback (needs --token).
+    #[arg(
+        long,
+        env = "EVOCTF_PRIVATE_READS",
+        value_parser = clap::builder::BoolishValueParser::new()
+    )]
+    private_reads: bool,
+    /// A token that reads GET /metrics only (give it to Prometheus, as
+    /// `authorization.credentials_file`), when reads are private.
+    #[arg(
+        long,
+        env = "EVOCTF_SCRAPE_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
+    scrape_token: Option<String>,
     /// TLS for gRPC: the certificate chain (PEM) shown to workers, leaf
     /// first. Workers then connect to https://… and check it against their
     /// --tls-ca.
@@ -222,6 +250,11 @@ pub enum Command {
     /// running on that file notices a change within a second.
     #[command(subcommand)]
     Workers(WorkersCommand),
+    /// Read-only tokens in the database file (`--db`), for a coordinator
+    /// whose reads are private; a coordinator running on that file notices
+    /// a change within a second.
+    #[command(subcommand)]
+    Readers(ReadersCommand),
     /// Copy the database file (`--db`) to FILE, a new file, while a
     /// coordinator may go on running on it: one consistent snapshot,
     /// checked and synced before it gets its name. To restore, start a
@@ -256,6 +289,18 @@ pub enum WorkersCommand {
     /// Clear the quarantine of the workers named NAME: they may join
     /// again, untrusted (what they reported stays discarded).
     Clear { name: String },
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum ReadersCommand {
+    /// Issue a read-only token; prints it, once (only its hash is stored).
+    /// It reads every route and page, and changes nothing.
+    Add { name: String },
+    /// Revoke a reader: its token and its dashboard sessions read nothing
+    /// from now on.
+    Revoke { name: String },
+    /// List the readers (never a token).
+    List,
 }
 
 impl Cli {
@@ -320,6 +365,12 @@ impl Cli {
                 audit,
             },
             token: self.token.token.clone(),
+            reads: match (self.public_reads, self.private_reads) {
+                (true, _) => ReadAccess::Public,
+                (_, true) => ReadAccess::Private,
+                _ => ReadAccess::ByAddress,
+            },
+            scrape_token: self.scrape_token.clone(),
             tls,
             memory_limit: self.memory_limit.0.clone(),
             local_workers: self
@@ -332,6 +383,38 @@ impl Cli {
             },
         })
     }
+}
+
+/// `coordinator readers ...`: on the database file, no server.
+pub async fn readers_command(db: &Path, command: ReadersCommand) -> Result<()> {
+    use crate::service::credentials;
+    if !db.exists() {
+        anyhow::bail!(
+            "the database {} does not exist: give the --db of the coordinator the readers read (in a container: `docker compose exec coordinator coordinator readers ...`, `kubectl exec`)",
+            db.display()
+        );
+    }
+    let store = Store::open(db).await?;
+    let done: Result<()> = async {
+        match command {
+            ReadersCommand::Add { name } => {
+                println!("{}", credentials::issue_reader(&store, &name).await?);
+            }
+            ReadersCommand::Revoke { name } => {
+                credentials::revoke_reader(&store, &name).await?;
+                eprintln!("revoked {name:?}");
+            }
+            ReadersCommand::List => {
+                for r in store.readers().await? {
+                    println!("{}\tcreated {}", r.name, r.created_at);
+                }
+            }
+        }
+        Ok(())
+    }
+    .await;
+    store.close().await;
+    done
 }
 
 /// `coordinator workers ...`: on the database file, no server.

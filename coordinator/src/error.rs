@@ -21,8 +21,10 @@ pub enum ApiError {
     /// The request is valid but the resource's state does not allow it
     /// (pausing a finished run).
     Conflict(String),
-    /// A mutating request without the right token.
+    /// A request without the right token.
     Unauthorized,
+    /// A token that may not do this (a reader's, for a change).
+    Forbidden(String),
     /// The service cannot do it now, and says why (the database's disk is
     /// full); the same request can succeed later.
     Unavailable(String),
@@ -41,6 +43,7 @@ impl ApiError {
             ApiError::Invalid(_) => ErrorCode::InvalidRequest,
             ApiError::Conflict(_) => ErrorCode::Conflict,
             ApiError::Unauthorized => ErrorCode::Unauthorized,
+            ApiError::Forbidden(_) => ErrorCode::Forbidden,
             ApiError::Unavailable(_) => ErrorCode::Unavailable,
             ApiError::Internal(_) => ErrorCode::Internal,
         }
@@ -52,6 +55,7 @@ impl ApiError {
             ApiError::Invalid(_) => StatusCode::BAD_REQUEST,
             ApiError::Conflict(_) => StatusCode::CONFLICT,
             ApiError::Unauthorized => StatusCode::UNAUTHORIZED,
+            ApiError::Forbidden(_) => StatusCode::FORBIDDEN,
             ApiError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
@@ -63,6 +67,7 @@ impl ApiError {
             ApiError::Invalid(_) => tonic::Code::InvalidArgument,
             ApiError::Conflict(_) => tonic::Code::FailedPrecondition,
             ApiError::Unauthorized => tonic::Code::Unauthenticated,
+            ApiError::Forbidden(_) => tonic::Code::PermissionDenied,
             ApiError::Unavailable(_) => tonic::Code::Unavailable,
             ApiError::Internal(_) => tonic::Code::Internal,
         }
@@ -73,6 +78,7 @@ impl ApiError {
             ApiError::NotFound(m)
             | ApiError::Invalid(m)
             | ApiError::Conflict(m)
+            | ApiError::Forbidden(m)
             | ApiError::Unavailable(m) => m.clone(),
             ApiError::Unauthorized => "this request needs `Authorization: Bearer TOKEN`".into(),
             ApiError::Internal(e) => format!("{e:#}"),
@@ -128,6 +134,7 @@ pub enum ErrorCode {
     InvalidRequest,
     Conflict,
     Unauthorized,
+    Forbidden,
     Unavailable,
     Internal,
 }

@@ -6,7 +6,7 @@
 
 use anyhow::{Context, Result};
 use clap::Parser;
-use coordinator::cli::{Cli, Command, workers_command};
+use coordinator::cli::{Cli, Command, readers_command, workers_command};
 use coordinator::serve::{Listeners, serve};
 
 /// At most two malloc arenas, unless the environment says
@@ -50,6 +50,7 @@ fn main() -> Result<()> {
     };
     match cli.command.take() {
         Some(Command::Workers(command)) => runtime.block_on(workers_command(&cli.db, command)),
+        Some(Command::Readers(command)) => runtime.block_on(readers_command(&cli.db, command)),
         Some(Command::Backup { file }) => {
             let made = runtime
                 .block_on(coordinator::store::backup(&cli.db, &file))

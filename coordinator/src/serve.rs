@@ -9,6 +9,7 @@
 //! ports of its own.
 
 use crate::grpc::{Auth, SchedulerService, auth};
+use crate::http::access::Reads;
 use crate::http::{AppState, router};
 use crate::service::{Coordinator, SystemClock, Verification};
 use crate::store::{Store, Synchronous};
@@ -34,6 +35,10 @@ pub struct Config {
     pub verification: Verification,
     /// The operator's token (none: loopback only).
     pub token: Option<String>,
+    /// Who may read: decided by the HTTP address, or said.
+    pub reads: ReadAccess,
+    /// A token that reads `/metrics` only (a Prometheus's).
+    pub scrape_token: Option<String>,
     /// TLS for the worker protocol.
     pub tls: Option<Tls>,
     /// The memory limit (none: no limit).
@@ -42,6 +47,30 @@ pub struct Config {
     pub local_workers: usize,
     /// What to start.
     pub start: Start,
+}
+
+/// Who may read the REST API and the dashboard (docs/RELIABILITY.md, "Who
+/// may read").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ReadAccess {
+    /// Private when HTTP is served beyond loopback, public on it.
+    #[default]
+    ByAddress,
+    /// Public wherever it is served (`--public-reads`).
+    Public,
+    /// Private wherever it is served (`--private-reads`).
+    Private,
+}
+
+impl ReadAccess {
+    /// What it comes to for HTTP served on `http`.
+    pub fn on(self, http: SocketAddr) -> Reads {
+        match self {
+            ReadAccess::ByAddress if http.ip().is_loopback() => Reads::Public,
+            ReadAccess::Public => Reads::Public,
+            ReadAccess::ByAddress | ReadAccess::Private => Reads::Private,
+        }
+    }
 }
 
 /// What the service starts when it comes up.
@@ -173,9 +202,11 @@ pub async fn serve(
         grpc_addr
     };
 
+    let reads = config.reads.on(http_addr);
     let app = router(AppState {
-        coordinator: coordinator.clone(),
-        token: config.token.clone(),
+        reads,
+        scrape_token: config.scrape_token.clone(),
+        ..AppState::new(coordinator.clone(), config.token.clone())
     });
     let mut http_stop = stopped.clone();
     let http = tokio::spawn(async move {
@@ -185,7 +216,8 @@ pub async fn serve(
             })
             .await
     });
-    tracing::info!(http = %http_addr, grpc = %grpc_addr, tls, db = %config.db.display(), "coordinator ready");
+    let private_reads = reads == Reads::Private;
+    tracing::info!(http = %http_addr, grpc = %grpc_addr, tls, private_reads, db = %config.db.display(), "coordinator ready");
 
     tokio::spawn(coordinator.clone().drive());
     // A credential added, rotated or revoked on the database file by
@@ -260,6 +292,11 @@ fn refuse_open_doors(config: &Config, http: SocketAddr, grpc: SocketAddr) -> Res
     if config.token.is_none() && !http.ip().is_loopback() {
         anyhow::bail!(
             "refusing to serve HTTP on the non-loopback address {http} without a token: set --token (or EVOCTF_TOKEN)"
+        );
+    }
+    if config.token.is_none() && config.reads == ReadAccess::Private {
+        anyhow::bail!(
+            "--private-reads needs the operator's token (--token or EVOCTF_TOKEN): the readers are issued with it"
         );
     }
     if config.token.is_none() && !grpc.ip().is_loopback() {
@@ -424,6 +461,20 @@ fn plain_text_tokens(http: &SocketAddr, grpc: &SocketAddr, token: bool, tls: boo
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn reads_are_private_beyond_loopback_unless_said_otherwise() {
+        let local: SocketAddr = "127.0.0.1:8080".parse().unwrap();
+        let local6: SocketAddr = "[::1]:8080".parse().unwrap();
+        let open: SocketAddr = "0.0.0.0:8080".parse().unwrap();
+        let lan: SocketAddr = "192.168.1.5:8080".parse().unwrap();
+        assert_eq!(ReadAccess::ByAddress.on(local), Reads::Public);
+        assert_eq!(ReadAccess::ByAddress.on(local6), Reads::Public);
+        assert_eq!(ReadAccess::ByAddress.on(open), Reads::Private);
+        assert_eq!(ReadAccess::ByAddress.on(lan), Reads::Private);
+        assert_eq!(ReadAccess::Public.on(open), Reads::Public);
+        assert_eq!(ReadAccess::Private.on(local), Reads::Private);
+    }
 
     #[test]
     fn a_token_crossing_the_network_in_plain_text_is_warned_of() {

@@ -18,10 +18,7 @@ async fn app(token: Option<&str>) -> (axum::Router, tempfile::TempDir) {
         .await
         .unwrap();
     (
-        router(AppState {
-            coordinator,
-            token: token.map(String::from),
-        }),
+        router(AppState::new(coordinator, token.map(String::from))),
         dir,
     )
 }
@@ -449,7 +446,9 @@ async fn the_openapi_document_lists_only_real_endpoints_and_pages_are_checked() 
             "/runs/{id}",
             "/experiments/{id}",
             "/compare",
-            "/static/dashboard.js"
+            "/static/dashboard.js",
+            "/login",
+            "/logout"
         ]
     );
     let registered = source.matches(".routes(routes!(").count();
@@ -636,10 +635,7 @@ async fn a_quarantine_is_cleared_by_name() {
     let coordinator = Coordinator::load(store.clone(), Duration::from_secs(30))
         .await
         .unwrap();
-    let app = router(AppState {
-        coordinator,
-        token: None,
-    });
+    let app = router(AppState::new(coordinator, None));
     let liar = coordinator::game::WorkerId::new("w1-1");
     store.upsert_worker(&liar, "rack-9", 1, true).await.unwrap();
     store.quarantine_worker(&liar, "it lied").await.unwrap();
@@ -1231,10 +1227,7 @@ async fn a_long_runs_charts_are_the_charts_of_every_generation() {
     let coordinator = Coordinator::load(store, Duration::from_secs(30))
         .await
         .unwrap();
-    let app = router(AppState {
-        coordinator,
-        token: None,
-    });
+    let app = router(AppState::new(coordinator, None));
     // The fixture's run is of population 6.
     let population = 6;
     let zoom = View {
@@ -1410,4 +1403,347 @@ async fn a_cross_site_form_post_changes_nothing() {
     )
     .await;
     assert_eq!(status, StatusCode::OK, "{body}");
+}
+
+/// A request with these headers; the status, the headers and the body.
+async fn send(
+    app: &axum::Router,
+    method: &str,
+    uri: &str,
+    headers: &[(&str, &str)],
+    body: Option<&str>,
+) -> (StatusCode, axum::http::HeaderMap, String) {
+    let mut req = Request::builder().method(method).uri(uri);
+    for (name, value) in headers {
+        req = req.header(*name, *value);
+    }
+    let req = req
+        .body(body.map_or_else(Body::empty, |b| Body::from(b.to_string())))
+        .unwrap();
+    let res = app.clone().oneshot(req).await.unwrap();
+    let (status, headers) = (res.status(), res.headers().clone());
+    let bytes = res.into_body().collect().await.unwrap().to_bytes();
+    (status, headers, String::from_utf8_lossy(&bytes).into())
+}
+
+/// A coordinator served beyond loopback (reads private), its operator's
+/// token `op`, with one run.
+async fn private_app() -> (axum::Router, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("private.db")).await.unwrap();
+    let coordinator = Coordinator::load(store, Duration::from_secs(30))
+        .await
+        .unwrap();
+    let state = AppState {
+        scrape_token: Some("scrape".into()),
+        ..AppState::new(coordinator, Some("op".into())).private_reads()
+    };
+    let app = router(state);
+    let json = ("content-type", "application/json");
+    let (status, _, run) = send(
+        &app,
+        "POST",
+        "/api/runs",
+        &[json, ("authorization", "Bearer op")],
+        Some(r#"{"population": 4, "generations": 1}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{run}");
+    (app, dir)
+}
+
+/// Every operation of the document, its path's parameters filled in (an id
+/// 1, a name, a genome id) and its required query parameters given.
+fn operations(doc: &Value) -> Vec<(String, String)> {
+    let mut all = Vec::new();
+    for (path, ops) in doc["paths"].as_object().unwrap() {
+        for (method, op) in ops.as_object().unwrap() {
+            let mut uri = path
+                .replace("{id}", "1")
+                .replace("{name}", "someone")
+                .replace("{hash}", &"0".repeat(64));
+            let required: Vec<String> = op["parameters"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter(|p| p["in"] == "query" && p["required"] == true)
+                .map(|p| format!("{}=0", p["name"].as_str().unwrap()))
+                .collect();
+            if !required.is_empty() {
+                uri = format!("{uri}?{}", required.join("&"));
+            }
+            all.push((method.to_uppercase(), uri));
+        }
+    }
+    all
+}
+
+/// With reads private, every route of the OpenAPI document (walked, so a
+/// route added later cannot be forgotten), every page, and a path no one
+/// routed, answers 401 without a token; `/healthz` stays open. With the
+/// operator's token every read answers; a reader's token reads and changes
+/// nothing; the scrape token reads `/metrics` only.
+#[tokio::test]
+async fn with_reads_private_nothing_answers_without_a_token() {
+    let (app, _dir) = private_app().await;
+    let op = ("authorization", "Bearer op");
+    let json = ("content-type", "application/json");
+    let (status, _, doc) = send(&app, "GET", "/api/openapi.json", &[op], None).await;
+    assert_eq!(status, StatusCode::OK);
+    let doc: Value = serde_json::from_str(&doc).unwrap();
+    let operations = operations(&doc);
+    assert!(operations.len() >= 40, "{operations:?}");
+    // A reader, issued by the operator.
+    let (status, _, issued) = send(
+        &app,
+        "POST",
+        "/api/readers",
+        &[op, json],
+        Some(r#"{"name": "lab"}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED, "{issued}");
+    let issued: Value = serde_json::from_str(&issued).unwrap();
+    let reader = format!("Bearer {}", issued["token"].as_str().unwrap());
+    let reader = ("authorization", reader.as_str());
+    for (method, uri) in &operations {
+        if uri == "/api/events" {
+            continue; // answered below: a stream that does not end
+        }
+        let body = (method != "GET").then_some("{}");
+        let (status, headers, text) = send(&app, method, uri, &[json], body).await;
+        if uri == "/healthz" {
+            assert_eq!(status, StatusCode::OK, "{method} {uri}: {text}");
+            continue;
+        }
+        assert_eq!(status, StatusCode::UNAUTHORIZED, "{method} {uri}: {text}");
+        assert_eq!(headers["www-authenticate"], "Bearer", "{method} {uri}");
+        assert!(text.contains("\"unauthorized\""), "{method} {uri}: {text}");
+        // A wrong token is no token.
+        let wrong = ("authorization", "Bearer nope");
+        let (status, _, _) = send(&app, method, uri, &[json, wrong], body).await;
+        assert_eq!(status, StatusCode::UNAUTHORIZED, "{method} {uri}");
+        if method == "GET" {
+            // The operator and a reader read it (it answers: maybe 404 for
+            // a name no one has, but not 401 or 403).
+            for who in [op, reader] {
+                let (status, _, text) = send(&app, method, uri, &[who], None).await;
+                assert!(
+                    !matches!(status, StatusCode::UNAUTHORIZED | StatusCode::FORBIDDEN),
+                    "{method} {uri} as {}: {status} {text}",
+                    who.1
+                );
+            }
+        } else {
+            // A reader changes nothing.
+            let (status, _, text) = send(&app, method, uri, &[json, reader], body).await;
+            assert_eq!(status, StatusCode::FORBIDDEN, "{method} {uri}: {text}");
+            assert!(text.contains("reads only"), "{text}");
+        }
+    }
+    let (status, _, _) = send(&app, "GET", "/api/events", &[], None).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    // What a reader and the operator read with 200.
+    for uri in [
+        "/api/runs",
+        "/api/runs/1",
+        "/api/workers",
+        "/metrics",
+        "/api/readers",
+    ] {
+        for who in [op, reader] {
+            let (status, _, text) = send(&app, "GET", uri, &[who], None).await;
+            assert_eq!(status, StatusCode::OK, "{uri} as {}: {text}", who.1);
+        }
+    }
+    // The pages, and a path no route has: the login form, with 401.
+    for uri in [
+        "/",
+        "/runs/1",
+        "/experiments/1",
+        "/compare?runs=1",
+        "/no/such/page",
+    ] {
+        let (status, _, page) = send(&app, "GET", uri, &[], None).await;
+        assert_eq!(status, StatusCode::UNAUTHORIZED, "{uri}");
+        assert!(page.contains(r#"action="/login""#), "{uri}: {page}");
+        assert!(
+            page.contains(&format!(
+                r#"name="next" value="{}""#,
+                uri.replace('&', "&amp;")
+            )),
+            "{uri}: {page}"
+        );
+    }
+    for uri in ["/", "/runs/1"] {
+        let (status, _, _) = send(&app, "GET", uri, &[reader], None).await;
+        assert_eq!(status, StatusCode::OK, "{uri}");
+    }
+    // Open to anyone: the health check, the login form, the script.
+    for uri in ["/healthz", "/login", "/static/dashboard.js"] {
+        let (status, _, _) = send(&app, "GET", uri, &[], None).await;
+        assert_eq!(status, StatusCode::OK, "{uri}");
+    }
+    // The scrape token reads /metrics, and nothing else.
+    let scrape = ("authorization", "Bearer scrape");
+    let (status, _, metrics) = send(&app, "GET", "/metrics", &[scrape], None).await;
+    assert_eq!(status, StatusCode::OK);
+    assert!(metrics.contains("evoctf_"), "{metrics}");
+    for (method, uri) in [
+        ("GET", "/api/runs"),
+        ("GET", "/"),
+        ("POST", "/api/runs/1/pause"),
+    ] {
+        let (status, _, text) = send(&app, method, uri, &[scrape, json], None).await;
+        assert_eq!(status, StatusCode::FORBIDDEN, "{method} {uri}: {text}");
+    }
+    // Revoked, the reader's token reads nothing.
+    let (status, _, _) = send(&app, "DELETE", "/api/readers/lab", &[op, json], None).await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, _, _) = send(&app, "GET", "/api/runs", &[reader], None).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+}
+
+/// The login page opens a session with the operator's or a reader's token
+/// (a cookie that is HttpOnly and SameSite=Strict, Secure behind HTTPS): a
+/// browser reads with it, an operator's session changes too, a reader's
+/// does not; revoking the reader or logging out ends it.
+#[tokio::test]
+async fn the_login_page_opens_a_session_a_browser_reads_with() {
+    let (app, _dir) = private_app().await;
+    let op = ("authorization", "Bearer op");
+    let json = ("content-type", "application/json");
+    let form = ("content-type", "application/x-www-form-urlencoded");
+    let (_, _, issued) = send(
+        &app,
+        "POST",
+        "/api/readers",
+        &[op, json],
+        Some(r#"{"name": "lab"}"#),
+    )
+    .await;
+    let token: Value = serde_json::from_str(&issued).unwrap();
+    let token = token["token"].as_str().unwrap().to_string();
+    // A wrong token: the form again, saying so.
+    let (status, headers, page) = send(
+        &app,
+        "POST",
+        "/login",
+        &[form],
+        Some("token=nope&next=%2Fruns%2F1"),
+    )
+    .await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    assert!(headers.get("set-cookie").is_none());
+    assert!(page.contains("neither the operator"), "{page}");
+    // From another site's page: refused.
+    let (status, _, _) = send(
+        &app,
+        "POST",
+        "/login",
+        &[form, ("sec-fetch-site", "cross-site")],
+        Some(&format!("token={token}")),
+    )
+    .await;
+    assert_eq!(status, StatusCode::BAD_REQUEST);
+    // The reader's token, from this site's form, behind HTTPS.
+    let (status, headers, _) = send(
+        &app,
+        "POST",
+        "/login",
+        &[
+            form,
+            ("sec-fetch-site", "same-origin"),
+            ("x-forwarded-proto", "https"),
+        ],
+        Some(&format!("token={token}&next=%2Fruns%2F1")),
+    )
+    .await;
+    assert_eq!(status, StatusCode::SEE_OTHER);
+    assert_eq!(headers["location"], "/runs/1");
+    let set = headers["set-cookie"].to_str().unwrap().to_string();
+    for part in [
+        "evoctf_session=",
+        "HttpOnly",
+        "SameSite=Strict",
+        "Secure",
+        "Path=/",
+    ] {
+        assert!(set.contains(part), "{set}");
+    }
+    let session = set.split(';').next().unwrap().to_string();
+    let cookie = ("cookie", session.as_str());
+    let (status, _, page) = send(&app, "GET", "/runs/1", &[cookie], None).await;
+    assert_eq!(status, StatusCode::OK, "{page}");
+    let (status, _, _) = send(&app, "GET", "/api/runs", &[cookie], None).await;
+    assert_eq!(status, StatusCode::OK);
+    let (status, _, _) = send(&app, "POST", "/api/runs/1/pause", &[cookie, json], None).await;
+    assert_eq!(
+        status,
+        StatusCode::FORBIDDEN,
+        "a reader's session changes nothing"
+    );
+    // Plain HTTP: no Secure (the browser would not send it back).
+    let (_, headers, _) = send(
+        &app,
+        "POST",
+        "/login",
+        &[form],
+        Some(&format!("token={token}")),
+    )
+    .await;
+    assert!(!headers["set-cookie"].to_str().unwrap().contains("Secure"));
+    // The operator's session (JSON, as a script logs in) changes too, from
+    // this site only.
+    let (status, headers, _) =
+        send(&app, "POST", "/login", &[json], Some(r#"{"token": "op"}"#)).await;
+    assert_eq!(status, StatusCode::SEE_OTHER);
+    let operator = headers["set-cookie"]
+        .to_str()
+        .unwrap()
+        .split(';')
+        .next()
+        .unwrap()
+        .to_string();
+    let operator = ("cookie", operator.as_str());
+    let (status, _, text) = send(&app, "POST", "/api/runs/1/pause", &[operator, json], None).await;
+    assert_eq!(status, StatusCode::OK, "{text}");
+    let (status, _, _) = send(
+        &app,
+        "POST",
+        "/api/runs/1/resume",
+        &[operator, json, ("sec-fetch-site", "cross-site")],
+        None,
+    )
+    .await;
+    assert_eq!(status, StatusCode::BAD_REQUEST, "not from another site");
+    // Logged out: the session reads nothing.
+    let (status, headers, _) = send(&app, "POST", "/logout", &[operator], None).await;
+    assert_eq!(status, StatusCode::SEE_OTHER);
+    assert!(
+        headers["set-cookie"]
+            .to_str()
+            .unwrap()
+            .contains("Max-Age=0")
+    );
+    let (status, _, _) = send(&app, "GET", "/api/runs", &[operator], None).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    // The reader revoked: its session ends with it.
+    send(&app, "DELETE", "/api/readers/lab", &[op, json], None).await;
+    let (status, _, _) = send(&app, "GET", "/runs/1", &[cookie], None).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+}
+
+/// On loopback, as before: with no token everything reads and changes;
+/// with one, reads stay open and changes need it.
+#[tokio::test]
+async fn on_loopback_reads_are_open_as_before() {
+    let (open, _dir) = app(None).await;
+    for uri in ["/api/runs", "/metrics", "/", "/api/readers"] {
+        assert_eq!(raw(&open, uri).await.0, StatusCode::OK, "{uri}");
+    }
+    let (guarded, _dir) = app(Some("t0k")).await;
+    for uri in ["/api/runs", "/metrics", "/", "/api/workers/credentials"] {
+        assert_eq!(raw(&guarded, uri).await.0, StatusCode::OK, "{uri}");
+    }
 }

@@ -46,6 +46,8 @@ async fn the_whole_service_serves_a_run_to_its_end_on_ports_of_its_own() {
         lease: Duration::from_secs(30),
         verification: Verification::default(),
         token: None,
+        reads: Default::default(),
+        scrape_token: None,
         tls: None,
         memory_limit: None,
         local_workers: 1,

@@ -138,6 +138,27 @@ fn encode_query(text: &str) -> String {
         .collect()
 }
 
+/// `/login`: a form for a token (the operator's, or a reader's read-only
+/// one), posted to this site, which opens a session and goes on to `next`
+/// (a path of this site). `problem` says why the last try failed. It works
+/// without JavaScript.
+pub fn login_html(next: &str, problem: Option<&str>) -> String {
+    let body = html! {
+        h1 { "evoctf — log in" }
+        p { "This coordinator's runs are private. Log in with the operator's token, or with a reader's read-only token ("
+            code { "coordinator readers add NAME" } ")." }
+        @if let Some(problem) = problem {
+            p.bad #problem { (problem) }
+        }
+        form #login method="post" action="/login" {
+            input type="hidden" name="next" value=(next);
+            label { "token " input name="token" type="password" autocomplete="current-password" required autofocus; }
+            button type="submit" { "log in" }
+        }
+    };
+    page("evoctf — log in", body)
+}
+
 /// `/`: the runs (newest first; those with tag `tag` when it is given),
 /// with status and progress, and a form to start one.
 pub fn index_html(runs: &[RunCard], tag: Option<&str>, experiments: &[ExperimentLine]) -> String {

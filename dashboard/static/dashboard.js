@@ -12,6 +12,11 @@ async function api(method, url, body) {
   const text = await r.text();
   let json = null;
   try { json = JSON.parse(text); } catch (_) { /* not JSON */ }
+  // A read refused (reads are private and the session ended): log in
+  // again, and come back here.
+  if (r.status === 401 && method === "GET") {
+    window.location.href = "/login?next=" + encodeURIComponent(window.location.pathname + window.location.search);
+  }
   if (!r.ok) throw new Error(json && json.error ? json.error.message : r.status + " " + r.statusText);
   return json;
 }

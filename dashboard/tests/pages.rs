@@ -171,3 +171,13 @@ fn an_experiments_text_is_escaped() {
     let index = index_html(&[], None, &[e]);
     assert!(!index.contains("<script>alert"), "{index}");
 }
+
+/// The login page: where to go next is kept (escaped), and the problem of
+/// the last try is said.
+#[test]
+fn the_login_page() {
+    insta::assert_snapshot!(dashboard::pages::login_html(
+        "/runs/1?a=\"x\"&b=2",
+        Some("That token is neither the operator's nor a reader's.")
+    ));
+}

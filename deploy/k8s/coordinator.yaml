@@ -53,6 +53,13 @@ spec:
                 secretKeyRef:
                   name: evoctf-token
                   key: token
+            # Served beyond loopback, reads need a token: this one reads
+            # /metrics only (deploy/prometheus/kubernetes.yml).
+            - name: EVOCTF_SCRAPE_TOKEN
+              valueFrom:
+                secretKeyRef:
+                  name: evoctf-token
+                  key: scrape-token
             - name: EVOCTF_LEASE_SECONDS
               valueFrom:
                 configMapKeyRef:

@@ -13,6 +13,13 @@ scrape_configs:
     metrics_path: /metrics
     static_configs:
       - targets: ["coordinator:8080"]
+    # The coordinator's reads are private in the stack (it is served on
+    # 0.0.0.0): the scrape token (EVOCTF_SCRAPE_TOKEN of evoctf.env, which
+    # deploy/monitoring.yaml writes to this file as Prometheus starts)
+    # reads /metrics only.
+    authorization:
+      type: Bearer
+      credentials_file: /prometheus/scrape-token
 
   - job_name: evoctf-workers
     metrics_path: /metrics

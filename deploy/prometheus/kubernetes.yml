@@ -13,6 +13,12 @@ scrape_configs:
     metrics_path: /metrics
     static_configs:
       - targets: ["coordinator-http.evoctf.svc:8080"]
+    # The coordinator's reads are private (it is served beyond loopback):
+    # the scrape token (the Secret evoctf-token's key scrape-token, mounted
+    # as this file) reads /metrics only.
+    authorization:
+      type: Bearer
+      credentials_file: /etc/prometheus/secrets/evoctf/scrape-token
 
   - job_name: evoctf-workers
     metrics_path: /metrics

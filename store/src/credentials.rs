@@ -177,7 +177,7 @@ impl Store {
     }
 }
 
-async fn bump_version(tx: &mut sqlx::SqliteConnection) -> Result<()> {
+pub(crate) async fn bump_version(tx: &mut sqlx::SqliteConnection) -> Result<()> {
     sqlx::query(
         "UPDATE settings SET value = CAST(value AS INTEGER) + 1 WHERE key = 'credentials_version'",
     )

@@ -55,6 +55,7 @@ mod experiments;
 mod games;
 mod generations;
 mod genomes;
+mod readers;
 mod runs;
 mod workers;
 
@@ -65,6 +66,7 @@ pub use experiments::*;
 pub use games::*;
 pub use generations::*;
 pub use genomes::*;
+pub use readers::*;
 pub use runs::*;
 pub use workers::*;
 

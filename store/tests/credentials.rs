@@ -76,3 +76,32 @@ async fn trust_needs_a_current_credential_and_goes_with_a_quarantine() {
     store.quarantine_worker(&w, "it lied").await.unwrap();
     assert!(!store.identity_trusted("k8s/2").await.unwrap());
 }
+
+#[tokio::test]
+async fn readers_are_added_and_revoked_by_name_and_each_change_counted() {
+    let dir = tempfile::tempdir().unwrap();
+    let store = Store::open(&dir.path().join("r.db")).await.unwrap();
+    assert!(store.add_reader("lab", &[7; 32]).await.unwrap());
+    assert!(
+        !store.add_reader("lab", &[8; 32]).await.unwrap(),
+        "one of a name"
+    );
+    assert!(store.add_reader("grafana", &[9; 32]).await.unwrap());
+    // A reader's token cannot be another reader's.
+    assert!(store.add_reader("copy", &[9; 32]).await.is_err());
+    // Counted with the credentials' changes: a running coordinator polls
+    // one number.
+    assert_eq!(store.credentials_version().await.unwrap(), 2);
+    let all = store.readers().await.unwrap();
+    let names: Vec<(&str, &[u8])> = all
+        .iter()
+        .map(|r| (r.name.as_str(), r.token_hash.as_slice()))
+        .collect();
+    assert_eq!(names, [("grafana", &[9; 32][..]), ("lab", &[7; 32][..])]);
+    let shown = serde_json::to_value(&all[0]).unwrap();
+    assert!(shown.get("token_hash").is_none(), "{shown}");
+    assert!(store.revoke_reader("lab").await.unwrap());
+    assert!(!store.revoke_reader("lab").await.unwrap());
+    assert_eq!(store.readers().await.unwrap().len(), 1);
+    assert_eq!(store.credentials_version().await.unwrap(), 3);
+}

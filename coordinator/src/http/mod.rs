@@ -5,9 +5,10 @@
 //! The extractors here do what every handler would otherwise repeat:
 //! [`RunPath`] turns `{id}` into the stored run (or a 404), [`ApiQuery`]
 //! parses a query string, [`Authorized`] checks the token of a mutating
-//! call. Each rejection is the API's JSON error, like every other error
+//! call; [`access`] decides who may read. Each rejection is the API's JSON error, like every other error
 //! ([`ApiError`]).
 
+pub mod access;
 mod champions;
 mod charts;
 mod credentials;
@@ -19,6 +20,7 @@ mod metrics;
 mod openapi;
 mod pages;
 mod process;
+mod readers;
 mod runs;
 pub mod schemas;
 
@@ -45,7 +47,36 @@ pub const MAX_BODY_BYTES: usize = 4 * 1024 * 1024;
 #[derive(Clone, Debug)]
 pub struct AppState {
     pub coordinator: Arc<Coordinator>,
+    /// The operator's token: reads and changes.
     pub token: Option<String>,
+    /// Whether reads need a token.
+    pub reads: access::Reads,
+    /// A token that reads `/metrics` only (a Prometheus's).
+    pub scrape_token: Option<String>,
+    /// The dashboard's sessions.
+    pub logins: Arc<access::Logins>,
+}
+
+impl AppState {
+    /// The state of a coordinator with `token` whose reads are public (as
+    /// on loopback).
+    pub fn new(coordinator: Arc<Coordinator>, token: Option<String>) -> AppState {
+        AppState {
+            coordinator,
+            token,
+            reads: access::Reads::Public,
+            scrape_token: None,
+            logins: Arc::default(),
+        }
+    }
+
+    /// The same with reads private.
+    pub fn private_reads(self) -> AppState {
+        AppState {
+            reads: access::Reads::Private,
+            ..self
+        }
+    }
 }
 
 /// The service: the REST API, each route registered together with its
@@ -59,7 +90,13 @@ pub fn router(state: AppState) -> Router {
         .route("/experiments/{id}", get(pages::experiment))
         .route("/compare", get(pages::compare))
         .route("/static/dashboard.js", get(pages::script))
+        .route("/login", get(access::login_form).post(access::login))
+        .route("/logout", axum::routing::post(access::logout))
         .fallback(|| async { ApiError::NotFound("no such endpoint".into()) })
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            access::guard,
+        ))
         .layer(axum::Extension(Arc::new(document)))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
         .with_state(state)
@@ -96,6 +133,8 @@ pub fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(credentials::revoke))
         .routes(routes!(credentials::rotate))
         .routes(routes!(credentials::clear))
+        .routes(routes!(readers::list, readers::issue))
+        .routes(routes!(readers::revoke))
         .routes(routes!(experiments::list, experiments::create))
         .routes(routes!(experiments::get, experiments::delete))
         .routes(routes!(experiments::pause))
@@ -168,8 +207,10 @@ impl FromRequestParts<AppState> for RunPath {
     }
 }
 
-/// A mutating call: it must carry the coordinator's token, if it has one
-/// (`Authorization: Bearer TOKEN`, compared in constant time), and come
+/// A mutating call: it must come from the operator, if the coordinator has
+/// a token (`Authorization: Bearer TOKEN`, compared in constant time, or
+/// a dashboard session opened with it: a reader's token is refused with
+/// 403), and come
 /// from no other site: a body is JSON (`Content-Type: application/json`,
 /// which a browser sends across sites only after asking), and a browser's
 /// request from another origin (`Sec-Fetch-Site`, `Origin`) is refused, so
@@ -181,7 +222,7 @@ pub struct Authorized;
 
 /// Why a change is refused as sent from another site, if it is.
 fn cross_site(headers: &axum::http::HeaderMap) -> Option<String> {
-    use axum::http::header::{CONTENT_TYPE, HOST, ORIGIN};
+    use axum::http::header::CONTENT_TYPE;
     let text = |name| {
         headers
             .get(name)
@@ -195,6 +236,18 @@ fn cross_site(headers: &axum::http::HeaderMap) -> Option<String> {
             ));
         }
     }
+    other_site(headers)
+}
+
+/// Why a request is refused as a browser's from another site's page, if
+/// it is.
+fn other_site(headers: &axum::http::HeaderMap) -> Option<String> {
+    use axum::http::header::{HOST, ORIGIN};
+    let text = |name| {
+        headers
+            .get(name)
+            .map(|v| v.to_str().unwrap_or("(not text)"))
+    };
     // A browser that says where a request comes from is believed (behind
     // a reverse proxy the Host may not be the page's); one that does not
     // (older browsers) is judged by its Origin against the Host.
@@ -227,17 +280,23 @@ impl FromRequestParts<AppState> for Authorized {
         if let Some(why) = cross_site(&parts.headers) {
             return Err(ApiError::Invalid(why));
         }
-        let Some(token) = &state.token else {
+        if state.token.is_none() {
             return Ok(Authorized);
+        }
+        // The layer over every route ([`access::guard`]) said who it is.
+        let who = match parts.extensions.get::<access::Who>() {
+            Some(who) => who.clone(),
+            None => state.who(&parts.headers),
         };
-        let given = parts
-            .headers
-            .get(axum::http::header::AUTHORIZATION)
-            .and_then(|v| v.to_str().ok());
-        if crate::token::bearer_carries(given, token) {
-            Ok(Authorized)
-        } else {
-            Err(ApiError::Unauthorized)
+        match who {
+            access::Who::Operator => Ok(Authorized),
+            access::Who::Reader(name) => Err(ApiError::Forbidden(format!(
+                "the token of reader {name:?} reads only: a change needs the operator's"
+            ))),
+            access::Who::Scraper => Err(ApiError::Forbidden(
+                "the scrape token reads /metrics only: a change needs the operator's".into(),
+            )),
+            access::Who::Anyone => Err(ApiError::Unauthorized),
         }
     }
 }

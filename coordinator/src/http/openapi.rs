@@ -22,15 +22,52 @@ use utoipa::{IntoParams, IntoResponses, Modify, OpenApi, ToResponse, ToSchema};
 #[openapi(
     info(
         title = "evoctf coordinator",
-        description = "Evolving neural controllers for robot teams playing Capture the Flag (Nelson, Grant and Lee, IRI 2003). Every error is {\"error\": {\"code\", \"message\"}} with a 4xx status (503 while the database's disk is full). Mutating endpoints need `Authorization: Bearer TOKEN` when the coordinator has a token. Lists take `limit` and `offset` and answer {items, total, next}: `next` is the path and query of the next page, null on the last.",
+        description = "Evolving neural controllers for robot teams playing Capture the Flag (Nelson, Grant and Lee, IRI 2003). Every error is {\"error\": {\"code\", \"message\"}} with a 4xx status (503 while the database's disk is full). Mutating endpoints need the operator's `Authorization: Bearer TOKEN` when the coordinator has a token (a reader's read-only token answers 403). When the API is served beyond loopback, reads need a token too (the operator's, a reader's from POST /api/readers, or the scrape token for /metrics), unless the coordinator runs with --public-reads; /healthz is always open. Lists take `limit` and `offset` and answer {items, total, next}: `next` is the path and query of the next page, null on the last.",
     ),
     components(
         schemas(super::schemas::RunConfigSchema, super::schemas::GenomeSchema, ErrorBody),
         responses(ErrorResponse)
     ),
-    modifiers(&BearerToken)
+    modifiers(&BearerToken, &WhoMayRead)
 )]
 pub(super) struct Document;
+
+/// Every operation but `/healthz` may answer 401 (reads are private
+/// when the API is served beyond loopback: docs/RELIABILITY.md, "Who may
+/// read"), and every change 403 (a reader's token, which reads only).
+struct WhoMayRead;
+
+impl Modify for WhoMayRead {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::HttpMethod;
+        for (path, item) in openapi.paths.paths.iter_mut() {
+            if path == "/healthz" {
+                continue;
+            }
+            for (method, operation) in [
+                (HttpMethod::Get, item.get.as_mut()),
+                (HttpMethod::Post, item.post.as_mut()),
+                (HttpMethod::Put, item.put.as_mut()),
+                (HttpMethod::Patch, item.patch.as_mut()),
+                (HttpMethod::Delete, item.delete.as_mut()),
+            ] {
+                let Some(operation) = operation else { continue };
+                let statuses: &[u16] = if method == HttpMethod::Get {
+                    &[401]
+                } else {
+                    &[401, 403]
+                };
+                for (status, response) in errors(statuses) {
+                    operation
+                        .responses
+                        .responses
+                        .entry(status)
+                        .or_insert(response);
+                }
+            }
+        }
+    }
+}
 
 /// The security scheme of mutating calls (`security(("token" = []))`).
 struct BearerToken;

@@ -34,6 +34,9 @@ pub struct Credentials {
     /// Held by a refresh: one at a time, so that one that read the store
     /// before a change never replaces what one after it read.
     refreshing: tokio::sync::Mutex<()>,
+    /// The readers' names by the hash of their token, as the REST door
+    /// checks them on every read when reads are private.
+    readers: RwLock<HashMap<[u8; 32], String>>,
 }
 
 impl Credentials {
@@ -54,6 +57,34 @@ impl Credentials {
             .expect("a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)")
             .get(&hash)
             .cloned()
+    }
+
+    /// The reader whose token is `token`, if one is.
+    pub fn reader_of_token(&self, token: &str) -> Option<String> {
+        self.readers
+            .read()
+            .expect("a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)")
+            .get(&token_hash(token))
+            .cloned()
+    }
+
+    /// Whether reader `name` is current (not revoked).
+    pub fn has_reader(&self, name: &str) -> bool {
+        self.readers
+            .read()
+            .expect("a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)")
+            .values()
+            .any(|r| r == name)
+    }
+
+    fn replace_readers(&self, rows: &[store::ReaderRow]) {
+        let fresh = rows
+            .iter()
+            .filter_map(|r| Some((r.token_hash.as_slice().try_into().ok()?, r.name.clone())))
+            .collect();
+        *self.readers.write().expect(
+            "a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)",
+        ) = fresh;
     }
 
     fn replace(&self, rows: &[store::CredentialRow], version: u64) -> Vec<String> {
@@ -139,6 +170,40 @@ pub async fn issue(store: &Store, name: &str, pool: bool) -> Result<String> {
     Ok(token)
 }
 
+/// Issues reader `name` (a read-only token) in `store` (the engine's call,
+/// and `coordinator readers add` on a database file): returns its token.
+pub async fn issue_reader(store: &Store, name: &str) -> Result<String> {
+    if let Some(problem) = credential_name_problem(name) {
+        return Err(EngineError::invalid(
+            "name",
+            problem.trim_start_matches("name: "),
+        ));
+    }
+    let token = new_token()?;
+    let added = store
+        .add_reader(name, &token_hash(&token))
+        .await
+        .doing(|| format!("storing the reader {name:?}"))?;
+    if !added {
+        return Err(EngineError::Conflict(format!(
+            "a reader named {name:?} exists: revoke it first"
+        )));
+    }
+    Ok(token)
+}
+
+/// Revokes reader `name` in `store`.
+pub async fn revoke_reader(store: &Store, name: &str) -> Result<()> {
+    let revoked = store
+        .revoke_reader(name)
+        .await
+        .doing(|| format!("revoking the reader {name:?}"))?;
+    if !revoked {
+        return Err(EngineError::NotFound(format!("no reader named {name:?}")));
+    }
+    Ok(())
+}
+
 /// Gives credential `name` in `store` a new token; returns it.
 pub async fn rotate(store: &Store, name: &str) -> Result<String> {
     let token = new_token()?;
@@ -197,6 +262,29 @@ impl Coordinator {
         self.refresh_credentials().await
     }
 
+    /// Issues a reader: returns its read-only token, which is not stored
+    /// (only its hash) and cannot be read again.
+    pub async fn issue_reader(&self, name: &str) -> Result<String> {
+        let token = issue_reader(&self.store, name).await?;
+        self.refresh_credentials().await?;
+        Ok(token)
+    }
+
+    /// Revokes reader `name`: its token, and the dashboard sessions it
+    /// opened, read nothing from now on.
+    pub async fn revoke_reader(&self, name: &str) -> Result<()> {
+        revoke_reader(&self.store, name).await?;
+        self.refresh_credentials().await
+    }
+
+    /// Every reader (never a token).
+    pub async fn reader_list(&self) -> Result<Vec<store::ReaderRow>> {
+        self.store
+            .readers()
+            .await
+            .doing(|| "reading the readers".to_string())
+    }
+
     /// Every credential (never a token).
     pub async fn credential_list(&self) -> Result<Vec<store::CredentialRow>> {
         self.store
@@ -220,6 +308,8 @@ impl Coordinator {
             return Ok(());
         }
         let rows = self.credential_list().await?;
+        let readers = self.reader_list().await?;
+        self.credentials.replace_readers(&readers);
         let gone = self.credentials.replace(&rows, version);
         if gone.is_empty() {
             return Ok(());
