@@ -316,9 +316,8 @@ static READ_TOKEN: std::sync::OnceLock<String> = std::sync::OnceLock::new();
 /// `token`: for a coordinator whose reads are private (served beyond
 /// loopback, as in a container).
 pub fn read_with(token: &str) {
-    READ_TOKEN
-        .set(token.to_string())
-        .expect("one read token a test process");
+    let set = READ_TOKEN.get_or_init(|| token.to_string());
+    assert_eq!(set, token, "one read token a test process");
 }
 
 /// [`http_to`] with `Authorization: Bearer TOKEN` when a token is given

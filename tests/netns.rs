@@ -272,6 +272,12 @@ fn a_cut_link_expires_leases_and_changes_no_result() {
     wait(Duration::from_secs(30), "the coordinator", || {
         http_to(http, "GET", "/healthz", None).is_ok()
     });
+    // Served beyond loopback, its reads are private: from another
+    // namespace, a read without a token is refused; the test reads with
+    // the operator's.
+    let (status, _) = http_to(http, "GET", "/api/runs", None).unwrap();
+    assert_eq!(status, 401, "a read from the network without a token");
+    read_with(TOKEN);
     let _workers: Vec<Proc> = (0..2)
         .map(|i| {
             let n = i + 1;
