@@ -310,6 +310,14 @@ impl Cli {
         if self.lease_seconds == 0 || self.lease_seconds > 3600 {
             anyhow::bail!("--lease-seconds must be within 1..=3600");
         }
+        for (flag, token) in [
+            ("--token (EVOCTF_TOKEN)", &self.token.token),
+            ("--scrape-token (EVOCTF_SCRAPE_TOKEN)", &self.scrape_token),
+        ] {
+            if token.as_deref().is_some_and(|t| t.trim().is_empty()) {
+                anyhow::bail!("{flag} is empty: give a long random string, or leave it unset");
+            }
+        }
         if !(0.0..=1.0).contains(&self.spot_check) {
             anyhow::bail!(
                 "--spot-check must be within 0..=1 (a share of results), found {}",

@@ -1732,6 +1732,30 @@ async fn the_login_page_opens_a_session_a_browser_reads_with() {
     send(&app, "DELETE", "/api/readers/lab", &[op, json], None).await;
     let (status, _, _) = send(&app, "GET", "/runs/1", &[cookie], None).await;
     assert_eq!(status, StatusCode::UNAUTHORIZED);
+    // A reader issued again under the name opens no session of the old one.
+    let (status, _, _) = send(
+        &app,
+        "POST",
+        "/api/readers",
+        &[op, json],
+        Some(r#"{"name": "lab"}"#),
+    )
+    .await;
+    assert_eq!(status, StatusCode::CREATED);
+    let (status, _, _) = send(&app, "GET", "/runs/1", &[cookie], None).await;
+    assert_eq!(status, StatusCode::UNAUTHORIZED);
+    // After logging in, a browser goes to a path of this site only (a tab,
+    // which a browser drops from a Location, makes no other site's).
+    let (status, headers, _) = send(
+        &app,
+        "POST",
+        "/login",
+        &[form],
+        Some("token=op&next=%2F%09%2Fevil.example"),
+    )
+    .await;
+    assert_eq!(status, StatusCode::SEE_OTHER);
+    assert_eq!(headers["location"], "/");
 }
 
 /// On loopback, as before: with no token everything reads and changes;

@@ -60,6 +60,9 @@ spec:
                 secretKeyRef:
                   name: evoctf-token
                   key: scrape-token
+                  # A Secret of an earlier release has no such key: the
+                  # coordinator starts without a scrape token then.
+                  optional: true
             - name: EVOCTF_LEASE_SECONDS
               valueFrom:
                 configMapKeyRef:

@@ -63,12 +63,16 @@ pub struct Logins {
 #[derive(Debug, Clone)]
 struct Session {
     who: Who,
+    /// A reader's session: the hash of the token it was opened with (a
+    /// reader revoked and issued again under its name opens no old
+    /// session).
+    token: Option<[u8; 32]>,
     opened: Instant,
 }
 
 impl Logins {
     /// Opens a session for `who`: returns its cookie's value.
-    fn open(&self, who: Who, now: Instant) -> Result<String, ApiError> {
+    fn open(&self, who: Who, token: Option<[u8; 32]>, now: Instant) -> Result<String, ApiError> {
         let value = new_token()?;
         let mut sessions = self.lock();
         sessions.retain(|_, s| now.duration_since(s.opened) < SESSION);
@@ -80,12 +84,20 @@ impl Logins {
         {
             sessions.remove(&oldest);
         }
-        sessions.insert(token_hash(&value), Session { who, opened: now });
+        sessions.insert(
+            token_hash(&value),
+            Session {
+                who,
+                token,
+                opened: now,
+            },
+        );
         Ok(value)
     }
 
-    /// Who the session of cookie `value` is, if it is open.
-    fn who(&self, value: &str, now: Instant) -> Option<Who> {
+    /// Who the session of cookie `value` is, and the hash of the token it
+    /// was opened with if a reader's, if it is open.
+    fn who(&self, value: &str, now: Instant) -> Option<(Who, Option<[u8; 32]>)> {
         let key = token_hash(value);
         let mut sessions = self.lock();
         let session = sessions.get(&key)?;
@@ -93,7 +105,7 @@ impl Logins {
             sessions.remove(&key);
             return None;
         }
-        Some(session.who.clone())
+        Some((session.who.clone(), session.token))
     }
 
     /// Closes the session of cookie `value`.
@@ -141,12 +153,24 @@ impl AppState {
             return self.who_has(token);
         }
         match session_cookie(headers).and_then(|v| self.logins.who(&v, Instant::now())) {
-            Some(Who::Reader(name)) if !self.coordinator.credentials().has_reader(&name) => {
-                Who::Anyone
+            Some((Who::Reader(name), token)) => {
+                // Its token still the reader's: not revoked meanwhile.
+                let current = token.and_then(|t| self.coordinator.credentials().reader_of_hash(&t));
+                if current.as_deref() == Some(name.as_str()) {
+                    Who::Reader(name)
+                } else {
+                    Who::Anyone
+                }
             }
-            Some(who) => who,
+            Some((who, _)) => who,
             None => Who::Anyone,
         }
+    }
+
+    /// Whether a request with these headers may read now (a stream that
+    /// outlives a revocation asks again at every event).
+    pub fn may_read(&self, headers: &HeaderMap) -> bool {
+        self.reads == Reads::Public || matches!(self.who(headers), Who::Operator | Who::Reader(_))
     }
 }
 
@@ -217,7 +241,13 @@ pub async fn guard(State(s): State<AppState>, mut request: Request, next: Next) 
 /// A path of this site to go to after logging in: `next` if it is one,
 /// else the runs page (never another site: `//host` or `http://`).
 fn local_path(next: &str) -> &str {
-    if next.starts_with('/') && !next.starts_with("//") && !next.contains('\\') {
+    // Visible ASCII only: a browser drops a tab or a line break from a
+    // Location, which would make `/<tab>/host` another site's.
+    if next.starts_with('/')
+        && !next.starts_with("//")
+        && !next.contains('\\')
+        && next.bytes().all(|b| b.is_ascii_graphic())
+    {
         next
     } else {
         "/"
@@ -295,7 +325,12 @@ pub(super) async fn login(
             Some("That token is neither the operator's nor a reader's."),
         ));
     }
-    let value = s.logins.open(who, Instant::now())?;
+    // A session held before is closed: one a login, never one kept alive.
+    if let Some(old) = session_cookie(&headers) {
+        s.logins.close(&old);
+    }
+    let token = matches!(who, Who::Reader(_)).then(|| token_hash(form.token.trim()));
+    let value = s.logins.open(who, token, Instant::now())?;
     let secure = headers
         .get("x-forwarded-proto")
         .and_then(|v| v.to_str().ok())
@@ -340,11 +375,16 @@ mod tests {
     fn a_session_is_who_opened_it_until_it_ends_or_is_closed() {
         let logins = Logins::default();
         let t0 = Instant::now();
-        let a = logins.open(Who::Operator, t0).unwrap();
-        let b = logins.open(Who::Reader("lab".into()), t0).unwrap();
+        let a = logins.open(Who::Operator, None, t0).unwrap();
+        let b = logins
+            .open(Who::Reader("lab".into()), Some([7; 32]), t0)
+            .unwrap();
         assert_ne!(a, b);
-        assert_eq!(logins.who(&a, t0), Some(Who::Operator));
-        assert_eq!(logins.who(&b, t0), Some(Who::Reader("lab".into())));
+        assert_eq!(logins.who(&a, t0), Some((Who::Operator, None)));
+        assert_eq!(
+            logins.who(&b, t0),
+            Some((Who::Reader("lab".into()), Some([7; 32])))
+        );
         assert_eq!(logins.who("not-a-session", t0), None);
         logins.close(&a);
         assert_eq!(logins.who(&a, t0), None);
@@ -359,6 +399,9 @@ mod tests {
             "https://evil.example/",
             "evil",
             "/\\evil",
+            "/\t/evil.example",
+            "/\n/evil.example",
+            "/ /evil.example",
         ] {
             assert_eq!(local_path(elsewhere), "/", "{elsewhere}");
         }

@@ -20,9 +20,13 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 )]
 pub(super) async fn stream(
     State(s): State<AppState>,
+    headers: axum::http::HeaderMap,
 ) -> Sse<impl tokio_stream::Stream<Item = Result<Event, std::convert::Infallible>>> {
     use tokio_stream::StreamExt;
     let stream = tokio_stream::wrappers::BroadcastStream::new(s.coordinator.events.subscribe())
+        // A watcher whose token or session is revoked, or whose session
+        // ended, reads no further event: its stream ends.
+        .take_while(move |_| s.may_read(&headers))
         .filter_map(|e| {
             // A lagging watcher skips what it missed; the page refetches anyway.
             let e = e.ok()?;

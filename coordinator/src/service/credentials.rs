@@ -68,13 +68,13 @@ impl Credentials {
             .cloned()
     }
 
-    /// Whether reader `name` is current (not revoked).
-    pub fn has_reader(&self, name: &str) -> bool {
+    /// The reader whose token's hash is `hash`, if one is.
+    pub fn reader_of_hash(&self, hash: &[u8; 32]) -> Option<String> {
         self.readers
             .read()
             .expect("a lock is never held across a panic: a panic stops the process (shell::stop_on_panic)")
-            .values()
-            .any(|r| r == name)
+            .get(hash)
+            .cloned()
     }
 
     fn replace_readers(&self, rows: &[store::ReaderRow]) {
