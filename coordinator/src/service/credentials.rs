@@ -148,15 +148,21 @@ pub fn credential_name_problem(name: &str) -> Option<String> {
         .then(|| "name: must not contain '/' (a pool's members join as NAME/1, NAME/2, ...)".into())
 }
 
+/// `name` as a credential's or a reader's name, or why not.
+fn check_name(name: &str) -> Result<()> {
+    match credential_name_problem(name) {
+        Some(problem) => Err(EngineError::invalid(
+            "name",
+            problem.trim_start_matches("name: "),
+        )),
+        None => Ok(()),
+    }
+}
+
 /// Issues credential `name` in `store` (the engine's call, and
 /// `coordinator workers add` on a database file): returns its token.
 pub async fn issue(store: &Store, name: &str, pool: bool) -> Result<String> {
-    if let Some(problem) = credential_name_problem(name) {
-        return Err(EngineError::invalid(
-            "name",
-            problem.trim_start_matches("name: "),
-        ));
-    }
+    check_name(name)?;
     let token = new_token()?;
     let added = store
         .add_credential(name, pool, &token_hash(&token))
@@ -173,12 +179,7 @@ pub async fn issue(store: &Store, name: &str, pool: bool) -> Result<String> {
 /// Issues reader `name` (a read-only token) in `store` (the engine's call,
 /// and `coordinator readers add` on a database file): returns its token.
 pub async fn issue_reader(store: &Store, name: &str) -> Result<String> {
-    if let Some(problem) = credential_name_problem(name) {
-        return Err(EngineError::invalid(
-            "name",
-            problem.trim_start_matches("name: "),
-        ));
-    }
+    check_name(name)?;
     let token = new_token()?;
     let added = store
         .add_reader(name, &token_hash(&token))
