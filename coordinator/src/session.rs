@@ -9,7 +9,10 @@
 //! copy of the worker's genome cache (at most the count and bytes the
 //! worker declared, [`MAX_CACHED`] genomes at most) and evicts from it: the
 //! first chunk of a genome names the genomes the worker drops to make
-//! room; a genome of a game in flight is never evicted. Cancellations come
+//! room; a genome of a game in flight is never evicted, so a game is
+//! pushed only if the genomes of the games in flight, with its own, fit
+//! the cache's bytes (a worker with no game in flight is given one
+//! whatever its genomes weigh). Cancellations come
 //! on the same stream, in order: a cancelled game that is still waiting to
 //! go out is taken out of the queue instead (its credit comes back at
 //! once); one that went out is cancelled, and the worker grants its credit
@@ -355,14 +358,22 @@ impl Session {
         let in_flight = &self.in_flight;
         let mut cache = Some(&mut self.cache);
         let mut planned: Option<Plan<'_>> = None;
-        let leased = self
-            .coordinator
-            .lease_for_stream(&self.worker, max, &mut |a: &Assignment| {
+        // A worker that holds games waits for room rather than take one
+        // past its cache: the genomes of its games in hand stay alive.
+        let first_always = in_flight.is_empty();
+        let leased = self.coordinator.lease_for_stream(
+            &self.worker,
+            max,
+            &mut |a: &Assignment, sizes: [u64; 2]| {
                 if planned.is_none() {
                     planned = cache.take().map(|c| c.plan(pinned_of(in_flight)));
                 }
-                planned.as_mut().is_some_and(|p| p.admit(genomes_of(a)))
-            });
+                planned
+                    .as_mut()
+                    .is_some_and(|p| p.admit(genomes_of(a), sizes))
+            },
+            first_always,
+        );
         let Some((games, cancelled)) = leased else {
             // Forgotten: quarantined or revoked meanwhile (say so), or
             // silent past its lease.
@@ -580,9 +591,15 @@ impl Cache {
     /// make room by count (bytes are made room for as the bodies come),
     /// never one in `pinned` (of a game in flight).
     fn plan(&mut self, pinned: HashSet<GenomeId>) -> Plan<'_> {
+        let kept_bytes = pinned
+            .iter()
+            .filter_map(|g| self.held.get(g))
+            .map(|(bytes, _)| bytes)
+            .sum();
         Plan {
             cache: self,
             pinned,
+            kept_bytes,
             wanted: Vec::new(),
             evict: Vec::new(),
         }
@@ -593,52 +610,73 @@ impl Cache {
 struct Plan<'a> {
     cache: &'a mut Cache,
     pinned: HashSet<GenomeId>,
+    /// The bytes of the genomes held that are pinned, and of those wanted.
+    kept_bytes: u64,
     wanted: Vec<GenomeId>,
     /// For each wanted genome, what to evict before it.
     evict: Vec<Vec<GenomeId>>,
 }
 
 impl Plan<'_> {
-    /// Whether a game of these genomes fits: those the worker lacks can be
-    /// added, evicting the least recently used genomes of no game in
-    /// flight (nor of this push).
-    fn admit(&mut self, genomes: [Option<GenomeId>; 2]) -> bool {
-        let new: Vec<GenomeId> = genomes
-            .iter()
-            .flatten()
-            .filter(|g| !self.cache.held.contains_key(g) && !self.wanted.contains(g))
-            .copied()
-            .collect();
-        for g in genomes.iter().flatten() {
-            self.pinned.insert(*g);
+    /// Whether a game of these genomes (of these bytes, 0 if not known)
+    /// fits: those the worker lacks can be added, evicting the least
+    /// recently used genomes of no game in flight (nor of this push), and
+    /// what the games in flight and this push keep, with them, is within
+    /// the cache's bytes.
+    fn admit(&mut self, genomes: [Option<GenomeId>; 2], sizes: [u64; 2]) -> bool {
+        let mut new: Vec<(GenomeId, u64)> = Vec::with_capacity(2);
+        let mut kept = 0;
+        for (g, size) in genomes.iter().zip(sizes) {
+            let Some(g) = g else { continue };
+            if self.pinned.contains(g) || new.iter().any(|(n, _)| n == g) {
+                continue;
+            }
+            match self.cache.held.get(g) {
+                Some((held, _)) => kept += held,
+                None => new.push((*g, size)),
+            }
         }
-        if new.is_empty() {
-            return true;
-        }
-        let free = self
-            .cache
-            .max_count
-            .saturating_sub(self.cache.held.len() + self.wanted.len());
-        let evictable = self
-            .cache
-            .held
-            .keys()
-            .filter(|g| !self.pinned.contains(g))
-            .count();
-        if free + evictable < new.len() {
+        let added: u64 = new.iter().map(|(_, size)| size).sum();
+        if self.kept_bytes + kept + added > self.cache.max_bytes {
             return false;
         }
-        for g in new {
+        if !new.is_empty() {
+            let free = self
+                .cache
+                .max_count
+                .saturating_sub(self.cache.held.len() + self.wanted.len());
+            let evictable = self
+                .cache
+                .held
+                .keys()
+                .filter(|g| !self.pinned.contains(g) && !genomes.contains(&Some(**g)))
+                .count();
+            if free + evictable < new.len() {
+                return false;
+            }
+        }
+        self.pin(genomes);
+        self.kept_bytes += added;
+        for (g, _) in new {
             self.add(g);
         }
         true
     }
 
+    /// Pins `genomes`, counting the bytes of those held.
+    fn pin(&mut self, genomes: [Option<GenomeId>; 2]) {
+        for g in genomes.into_iter().flatten() {
+            if self.pinned.insert(g)
+                && let Some((bytes, _)) = self.cache.held.get(&g)
+            {
+                self.kept_bytes += bytes;
+            }
+        }
+    }
+
     /// Adds what `genomes` lack to the push, whether it fits or not.
     fn force(&mut self, genomes: [Option<GenomeId>; 2]) {
-        for g in genomes.iter().flatten() {
-            self.pinned.insert(*g);
-        }
+        self.pin(genomes);
         for g in genomes.into_iter().flatten() {
             if !self.cache.held.contains_key(&g) && !self.wanted.contains(&g) {
                 self.add(g);
@@ -805,7 +843,7 @@ mod tests {
         cache.touch(&genome(1));
         // Genome 2 is the least used, but a game in flight holds it: 3 goes.
         let mut plan = cache.plan(HashSet::from([genome(2)]));
-        assert!(plan.admit([Some(genome(5)), None]));
+        assert!(plan.admit([Some(genome(5)), None], [10, 0]));
         let (wanted, evict, _) = plan.into_changes();
         assert_eq!(wanted, [genome(5)]);
         assert_eq!(evict, [vec![genome(3)]]);
@@ -821,12 +859,34 @@ mod tests {
         // Every genome held is of a game in flight: nothing can go.
         let pinned: HashSet<GenomeId> = (1..=4).map(genome).collect();
         let mut plan = cache.plan(pinned);
-        assert!(!plan.admit([Some(genome(5)), Some(genome(6))]));
+        assert!(!plan.admit([Some(genome(5)), Some(genome(6))], [10, 10]));
         // A game of genomes held fits without a change.
-        assert!(plan.admit([Some(genome(1)), Some(genome(2))]));
+        assert!(plan.admit([Some(genome(1)), Some(genome(2))], [10, 10]));
         let (wanted, _, _) = plan.into_changes();
         assert!(wanted.is_empty());
         assert_eq!(held(&cache), [1, 2, 3, 4]);
+    }
+
+    #[test]
+    fn a_game_is_admitted_only_while_what_the_worker_keeps_fits_its_bytes() {
+        // Room for 30 bytes: genomes 1 and 2 (10 each) are of a game in
+        // flight, genome 3 of none.
+        let mut cache = Cache::new(64, 30);
+        for n in 1..=3 {
+            cache.insert(genome(n), 10);
+        }
+        let mut plan = cache.plan(HashSet::from([genome(1), genome(2)]));
+        // Two new genomes would keep 40: not admitted, even by evicting 3.
+        assert!(!plan.admit([Some(genome(4)), Some(genome(5))], [10, 10]));
+        // One new genome keeps 30: admitted (3 goes as its bytes come).
+        assert!(plan.admit([Some(genome(1)), Some(genome(4))], [10, 10]));
+        // Genome 3 now would keep 40.
+        assert!(!plan.admit([Some(genome(3)), None], [10, 0]));
+        // A game of genomes kept already fits, and KB's side weighs nothing.
+        assert!(plan.admit([Some(genome(4)), None], [10, 0]));
+        let (wanted, _, pinned) = plan.into_changes();
+        assert_eq!(wanted, [genome(4)]);
+        assert_eq!(pinned, HashSet::from([genome(1), genome(2), genome(4)]));
     }
 
     fn game(id: i64) -> v1::Game {

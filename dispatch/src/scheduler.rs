@@ -670,6 +670,31 @@ impl<G: Clone> Scheduler<G> {
         now: Instant,
         fits: &mut dyn FnMut(&G) -> bool,
     ) -> Option<Lease<G>> {
+        self.lease_bounded(worker, max, now, fits, true)
+    }
+
+    /// [`Scheduler::lease_within`], where the first game too is taken only
+    /// if it fits: for a caller whose worker still holds games, whose
+    /// bound (such as the genomes the worker keeps) frees as they finish.
+    /// No game fitting, nothing is leased (nor a backup copy lent).
+    pub fn lease_fitting(
+        &mut self,
+        worker: &WorkerId,
+        max: usize,
+        now: Instant,
+        fits: &mut dyn FnMut(&G) -> bool,
+    ) -> Option<Lease<G>> {
+        self.lease_bounded(worker, max, now, fits, false)
+    }
+
+    fn lease_bounded(
+        &mut self,
+        worker: &WorkerId,
+        max: usize,
+        now: Instant,
+        fits: &mut dyn FnMut(&G) -> bool,
+        first_always: bool,
+    ) -> Option<Lease<G>> {
         if !self.seen(worker, now) {
             return None;
         }
@@ -703,7 +728,7 @@ impl<G: Clone> Scheduler<G> {
                         next.push(id);
                         continue;
                     }
-                    let first = taken.is_empty();
+                    let first = first_always && taken.is_empty();
                     let mut fits_first = |g: &G| {
                         let ok = fits(g);
                         first || ok
@@ -731,10 +756,28 @@ impl<G: Clone> Scheduler<G> {
         // exhibition games fill what the tournaments leave, for workers
         // whose word counts.
         if !full {
-            full = self.take_queued(Queue::Check, worker, rank, now, max, &mut games, fits);
+            full = self.take_queued(
+                Queue::Check,
+                worker,
+                rank,
+                now,
+                max,
+                &mut games,
+                fits,
+                first_always,
+            );
         }
         if !full && rank >= Rank::Trusted {
-            self.take_queued(Queue::Exhibition, worker, rank, now, max, &mut games, fits);
+            self.take_queued(
+                Queue::Exhibition,
+                worker,
+                rank,
+                now,
+                max,
+                &mut games,
+                fits,
+                first_always,
+            );
         }
         let deadline = now + self.lease;
         let mut leased: Vec<(GameId, G)> = games
@@ -747,7 +790,8 @@ impl<G: Clone> Scheduler<G> {
                 Some((*id, e.game.clone()))
             })
             .collect();
-        if leased.is_empty() && max > 0 && held == 0 && fresh != Some(0) {
+        if leased.is_empty() && max > 0 && held == 0 && fresh != Some(0) && (first_always || !full)
+        {
             leased.extend(self.lend_backup(worker));
         }
         let cancelled = self
@@ -763,10 +807,10 @@ impl<G: Clone> Scheduler<G> {
 
     /// Takes games from the checks' or the exhibitions' queue onto
     /// `games`, in order, while there are fewer than `max` and `fits` says
-    /// the next one fits (the first game of a lease always does). What
-    /// `worker` may not play, or has no room for, stays queued in its
-    /// place; ids settled while they waited are dropped. Returns whether
-    /// `fits` said no.
+    /// the next one fits (the first game of a lease does if
+    /// `first_always`). What `worker` may not play, or has no room for,
+    /// stays queued in its place; ids settled while they waited are
+    /// dropped. Returns whether `fits` said no.
     #[allow(clippy::too_many_arguments)]
     fn take_queued(
         &mut self,
@@ -777,6 +821,7 @@ impl<G: Clone> Scheduler<G> {
         max: usize,
         games: &mut Vec<GameId>,
         fits: &mut dyn FnMut(&G) -> bool,
+        first_always: bool,
     ) -> bool {
         let checks = from == Queue::Check;
         let mut queue = std::mem::take(if checks {
@@ -796,7 +841,7 @@ impl<G: Clone> Scheduler<G> {
                         && (!checks || self.may_check(e, worker, rank, now)) =>
                 {
                     // Asked of every game taken: it may count them.
-                    if fits(&e.game) || games.is_empty() {
+                    if fits(&e.game) || (first_always && games.is_empty()) {
                         games.push(game);
                     } else {
                         full = true;
@@ -1420,6 +1465,27 @@ mod tests {
         assert_eq!(ids(&s.lease(&w("a"), 2, t0).unwrap()), [5, 6]);
         // Within its share (7 of the 13 left), a roomy bound holds back none.
         assert_eq!(bounded(&mut s, "a", 100), [7, 8, 9, 10, 11, 12, 13]);
+    }
+
+    #[test]
+    fn a_lease_that_must_fit_takes_no_first_game_that_does_not() {
+        let t0 = Instant::now();
+        let mut s = scheduler(4, &[("a", 1), ("b", 1)], t0);
+        let mut asked = 0;
+        let lease = s
+            .lease_fitting(&w("a"), 8, t0, &mut |_: &i64| {
+                asked += 1;
+                false
+            })
+            .unwrap();
+        assert!(ids(&lease).is_empty(), "nothing fits: nothing is leased");
+        assert_eq!(asked, 1, "it stops at the first that does not fit");
+        // The game stays first in its place, for a or another worker.
+        assert_eq!(ids(&s.lease(&w("b"), 1, t0).unwrap()), [0]);
+        let lease = s
+            .lease_fitting(&w("a"), 2, t0, &mut |game: &i64| *game < 2)
+            .unwrap();
+        assert_eq!(ids(&lease), [1]);
     }
 
     #[test]

@@ -1277,14 +1277,20 @@ impl Coordinator {
         } = &mut *s;
         let mut named: HashSet<GenomeId> = HashSet::new();
         let mut bytes = 0;
-        let (games, cancelled) = self.lease_games(sched, worker, max, &mut |a: &Assignment| {
-            for id in [&a.red, &a.green].into_iter().filter_map(Player::genome) {
-                if named.insert(*id) {
-                    bytes += genome_bytes.get(id).copied().unwrap_or(0);
+        let (games, cancelled) = self.lease_games(
+            sched,
+            worker,
+            max,
+            &mut |a: &Assignment| {
+                for id in [&a.red, &a.green].into_iter().filter_map(Player::genome) {
+                    if named.insert(*id) {
+                        bytes += genome_bytes.get(id).copied().unwrap_or(0);
+                    }
                 }
-            }
-            bytes <= proto::MAX_GENOME_BYTES_PER_MESSAGE
-        })?;
+                bytes <= proto::MAX_GENOME_BYTES_PER_MESSAGE
+            },
+            true,
+        )?;
         let genomes = genomes_to_send(s, worker, &games);
         Some(Lease {
             games,
@@ -1305,6 +1311,7 @@ impl Coordinator {
         worker: &WorkerId,
         max: usize,
         fits: &mut dyn FnMut(&Assignment) -> bool,
+        first_always: bool,
     ) -> Option<(Vec<Assignment>, Vec<GameId>)> {
         let now = self.clock.now();
         if self.storage_full() {
@@ -1316,7 +1323,12 @@ impl Coordinator {
             .leases_expired
             .fetch_add(expired as u64, Ordering::Relaxed);
         let idle = sched.poll_timeout().is_none();
-        let lease = sched.lease_within(worker, max, now, &mut |g: &Game| fits(&g.assignment))?;
+        let mut fits = |g: &Game| fits(&g.assignment);
+        let lease = if first_always {
+            sched.lease_within(worker, max, now, &mut fits)?
+        } else {
+            sched.lease_fitting(worker, max, now, &mut fits)?
+        };
         if idle && sched.poll_timeout().is_some() {
             // The driver sleeps without a deadline while no lease is out:
             // it is to expire this one if it runs out.

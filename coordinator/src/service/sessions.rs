@@ -54,18 +54,39 @@ impl Coordinator {
     }
 
     /// Leases up to `max` games to `worker` for its stream, taking each
-    /// only while `fits` says it does (asked a game at a time, in order;
-    /// the first game is taken whatever it says), and the games of its
-    /// earlier pushes it need not play any more. The genomes travel as the
-    /// stream decides ([`Coordinator::encoded_genomes`]). `None` if the
-    /// worker is unknown.
+    /// only while `fits` says it does (asked a game at a time, in order,
+    /// with the bytes of its red and green genomes as a stream carries
+    /// them, 0 for a controller without one, or one whose size is not
+    /// known), and the games of its earlier pushes it need not play any
+    /// more. The first game is taken whatever `fits` says if
+    /// `first_always` (a worker that holds no game must be given one it
+    /// can play). The genomes travel as the stream decides
+    /// ([`Coordinator::encoded_genomes`]). `None` if the worker is unknown.
     pub fn lease_for_stream(
         &self,
         worker: &WorkerId,
         max: usize,
-        fits: &mut dyn FnMut(&Assignment) -> bool,
+        fits: &mut dyn FnMut(&Assignment, [u64; 2]) -> bool,
+        first_always: bool,
     ) -> Option<(Vec<Assignment>, Vec<GameId>)> {
-        self.lease_games(&mut self.lock().sched, worker, max, fits)
+        let mut s = self.lock();
+        let State {
+            sched,
+            genome_bytes,
+            ..
+        } = &mut *s;
+        let size = |p: &Player| {
+            p.genome()
+                .and_then(|id| genome_bytes.get(id))
+                .map_or(0, |b| *b as u64)
+        };
+        self.lease_games(
+            sched,
+            worker,
+            max,
+            &mut |a: &Assignment| fits(a, [size(&a.red), size(&a.green)]),
+            first_always,
+        )
     }
 
     /// The games `worker` holds that another worker's result settled since
