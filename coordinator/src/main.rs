@@ -33,9 +33,8 @@ fn fewer_malloc_arenas() {
 
 fn main() -> Result<()> {
     fewer_malloc_arenas();
-    let mut cli = Cli::parse();
+    let cli = Cli::parse();
     shell::stop_on_panic("the coordinator");
-    shell::init_logging("info,sqlx=warn");
     // One async thread is plenty for the protocol, the store and HTTP, and
     // a single-threaded runtime wakes no other thread to run a task; the
     // cores are for the games (local workers play on their game threads).
@@ -48,6 +47,17 @@ fn main() -> Result<()> {
             .enable_all()
             .build()?,
     };
+    // In the runtime: the trace exporter's requests run on it.
+    let telemetry = {
+        let _in = runtime.enter();
+        shell::init("info,sqlx=warn", "evoctf-coordinator")?
+    };
+    let done = run(&runtime, cli);
+    runtime.block_on(telemetry.shutdown());
+    done
+}
+
+fn run(runtime: &tokio::runtime::Runtime, mut cli: Cli) -> Result<()> {
     match cli.command.take() {
         Some(Command::Workers(command)) => runtime.block_on(workers_command(&cli.db, command)),
         Some(Command::Readers(command)) => runtime.block_on(readers_command(&cli.db, command)),

@@ -410,11 +410,36 @@ fn listen(addr: SocketAddr) -> std::io::Result<TcpListener> {
 /// heartbeat of their own).
 pub const KEEPALIVE: (Duration, Duration) = (Duration::from_secs(10), Duration::from_secs(20));
 
-/// A gRPC server with [`KEEPALIVE`].
+/// A gRPC server with [`KEEPALIVE`], and a span for each unary call
+/// ([`grpc_span`]).
 fn server() -> tonic::transport::Server {
     tonic::transport::Server::builder()
         .http2_keepalive_interval(Some(KEEPALIVE.0))
         .http2_keepalive_timeout(Some(KEEPALIVE.1))
+        .trace_fn(grpc_span)
+}
+
+/// A unary call's span (`rpc.*`). A session's stream is no span of its
+/// own (it lasts as long as its worker): its batches are
+/// (`session::Session`).
+fn grpc_span(request: &axum::http::Request<()>) -> tracing::Span {
+    let path = request.uri().path();
+    let Some((service, method)) = path.trim_start_matches('/').split_once('/') else {
+        return tracing::Span::none();
+    };
+    if method == "Session" {
+        return tracing::Span::none();
+    }
+    tracing::info_span!(
+        target: shell::SPANS,
+        parent: None,
+        "grpc",
+        otel.name = path.trim_start_matches('/'),
+        otel.kind = "server",
+        rpc.system = "grpc",
+        rpc.service = service,
+        rpc.method = method,
+    )
 }
 
 /// Serves the worker protocol on `listener` until `stop` changes.
@@ -461,6 +486,11 @@ fn plain_text_tokens(http: &SocketAddr, grpc: &SocketAddr, token: bool, tls: boo
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_store_traces_under_the_target_the_binaries_export() {
+        assert_eq!(store::SPANS, shell::SPANS);
+    }
 
     #[test]
     fn reads_are_private_beyond_loopback_unless_said_otherwise() {

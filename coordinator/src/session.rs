@@ -53,6 +53,7 @@ use std::task::{Context, Poll, Waker};
 use std::time::Duration;
 use tokio::sync::watch;
 use tonic::{Request, Response, Status, Streaming};
+use tracing::Instrument;
 
 /// How often a session looks whether its worker was quarantined or its
 /// credential revoked.
@@ -295,13 +296,29 @@ impl Session {
                 }
                 let (c, worker, number) =
                     (self.coordinator.clone(), self.worker.clone(), batch.batch);
-                let report = tokio::spawn(async move {
-                    let verdicts = c
-                        .report(&worker, &reported)
-                        .await
-                        .map_err(|e| Status::from(ApiError::from(e)))?;
-                    Ok(ack(number, &worker, &reported, verdicts))
-                });
+                // A batch's span: judged, stored, acknowledged.
+                let span = tracing::info_span!(
+                    target: shell::SPANS,
+                    parent: None,
+                    "evoctf.v1.Scheduler/Session results",
+                    otel.kind = "server",
+                    rpc.system = "grpc",
+                    rpc.service = "evoctf.v1.Scheduler",
+                    rpc.method = "Session",
+                    evoctf.worker = %worker,
+                    evoctf.batch = number,
+                    evoctf.results = reported.len(),
+                );
+                let report = tokio::spawn(
+                    async move {
+                        let verdicts = c
+                            .report(&worker, &reported)
+                            .await
+                            .map_err(|e| Status::from(ApiError::from(e)))?;
+                        Ok(ack(number, &worker, &reported, verdicts))
+                    }
+                    .instrument(span),
+                );
                 Ok(Some(Box::pin(async move {
                     report.await.unwrap_or_else(|e| {
                         Err(Status::internal(format!("storing a batch failed: {e}")))
@@ -374,7 +391,7 @@ impl Session {
             },
             first_always,
         );
-        let Some((games, cancelled)) = leased else {
+        let Some((games, cancelled, generation)) = leased else {
             // Forgotten: quarantined or revoked meanwhile (say so), or
             // silent past its lease.
             drop(planned);
@@ -401,11 +418,22 @@ impl Session {
         }
         let (wanted, evictions, pinned) = planned.into_changes();
         self.cancel(cancelled);
+        // A push's span: the games' play on the worker is its child.
+        let span = tracing::info_span!(
+            target: shell::SPANS,
+            parent: &generation,
+            "push",
+            otel.kind = "producer",
+            evoctf.worker = %self.worker,
+            evoctf.games = games.len(),
+            evoctf.genomes = wanted.len(),
+        );
         // Genomes first, then the setups and games that need them.
         if !wanted.is_empty() {
             let bodies = self
                 .coordinator
                 .encoded_genomes(&wanted)
+                .instrument(span.clone())
                 .await
                 .map_err(|e| Status::from(ApiError::from(e)))?;
             let by_id: HashMap<GenomeId, Arc<[u8]>> = bodies.into_iter().collect();
@@ -461,7 +489,8 @@ impl Session {
             }));
         }
         self.credit -= batch.len() as u64;
-        self.outbox.bulk(Bulk::Games(batch));
+        self.outbox
+            .bulk(Bulk::Games(batch, shell::traceparent(&span)));
         Ok(())
     }
 
@@ -723,8 +752,9 @@ struct Queues {
 
 enum Bulk {
     Message(v1::CoordinatorMessage),
-    /// Games, kept apart so that a cancelled one can be taken out.
-    Games(Vec<v1::Game>),
+    /// Games, kept apart so that a cancelled one can be taken out, with
+    /// the `traceparent` of the push that sent them (empty: not traced).
+    Games(Vec<v1::Game>, String),
 }
 
 impl Outbox {
@@ -754,7 +784,7 @@ impl Outbox {
     fn unqueue(&self, id: i64) -> bool {
         let mut q = self.queues();
         for b in q.bulk.iter_mut() {
-            if let Bulk::Games(games) = b
+            if let Bulk::Games(games, _) = b
                 && let Some(i) = games.iter().position(|g| g.id == id)
             {
                 games.remove(i);
@@ -794,10 +824,10 @@ impl futures_util::Stream for OutboxStream {
         while let Some(b) = q.bulk.pop_front() {
             match b {
                 Bulk::Message(m) => return Poll::Ready(Some(Ok(m))),
-                Bulk::Games(games) if games.is_empty() => continue,
-                Bulk::Games(games) => {
+                Bulk::Games(games, _) if games.is_empty() => continue,
+                Bulk::Games(games, traceparent) => {
                     return Poll::Ready(Some(Ok(body(v1::coordinator_message::Body::Games(
-                        v1::GameBatch { games },
+                        v1::GameBatch { games, traceparent },
                     )))));
                 }
             }
@@ -899,8 +929,8 @@ mod tests {
     #[tokio::test]
     async fn acknowledgements_overtake_what_is_queued_and_a_cancelled_game_never_goes_out() {
         let outbox = Outbox::default();
-        outbox.bulk(Bulk::Games(vec![game(1), game(2)]));
-        outbox.bulk(Bulk::Games(vec![game(3)]));
+        outbox.bulk(Bulk::Games(vec![game(1), game(2)], String::new()));
+        outbox.bulk(Bulk::Games(vec![game(3)], String::new()));
         outbox.control(body(v1::coordinator_message::Body::Ack(v1::Ack {
             batch: 7,
             ..v1::Ack::default()

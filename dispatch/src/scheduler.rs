@@ -494,6 +494,16 @@ impl<G: Clone> Scheduler<G> {
         }
     }
 
+    /// The games of `run` waiting to be leased for the first time.
+    pub fn waiting(&self, run: RunId) -> usize {
+        self.runs.get(&run).map_or(0, |r| r.pending.len())
+    }
+
+    /// The run of game `id`, if the scheduler holds it.
+    pub fn run_of(&self, id: GameId) -> Option<RunId> {
+        self.games.get(&id).map(|e| e.run)
+    }
+
     /// Whether game `id` is queued (or leased) and not settled.
     pub fn queued(&self, id: GameId) -> bool {
         self.games.contains_key(&id)

@@ -1,25 +1,14 @@
 //! What evoctf's binaries (the coordinator and the worker) share around
-//! their cores, written once: the log set-up, the shutdown signal, the
+//! their cores, written once: the log and trace set-up, the shutdown signal, the
 //! shared-token argument and the Prometheus histogram both expose.
 //!
 //! Nothing here knows of games, runs or the protocol.
 
 mod histogram;
+mod telemetry;
 
 pub use histogram::Histogram;
-
-/// Logs to stderr, filtered by `RUST_LOG` or else `default_filter`; colours
-/// on a terminal, plain text for files and log collectors.
-pub fn init_logging(default_filter: &str) {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default_filter)),
-        )
-        .with_writer(std::io::stderr)
-        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
-        .init();
-}
+pub use telemetry::{SPANS, Telemetry, TelemetryError, init, set_remote_parent, traceparent};
 
 /// Makes any panic stop the process, after saying so: a panic is a bug,
 /// and a process that went on with one of its tasks dead, or with its state

@@ -494,11 +494,16 @@ impl Store {
         if results.is_empty() && verified.is_empty() {
             return Ok(StoredResults::default());
         }
-        let replays = compress_replays(results).await?;
-        let mut tx = self.write().await?;
-        let stored = store_results(&mut tx, results, verified, &replays, self.now_ms()).await?;
-        tx.commit().await?;
-        Ok(stored)
+        use tracing::Instrument;
+        async {
+            let replays = compress_replays(results).await?;
+            let mut tx = self.write().await?;
+            let stored = store_results(&mut tx, results, verified, &replays, self.now_ms()).await?;
+            tx.commit().await?;
+            Ok(stored)
+        }
+        .instrument(crate::transaction_span("store results", results.len()))
+        .await
     }
 
     /// What the store says of a result for a game the coordinator no longer

@@ -90,6 +90,24 @@ impl Store {
         results: &[AcceptedResult],
         verified: &[GameId],
     ) -> Result<StoredResults> {
+        use tracing::Instrument;
+        let rows = next.map_or(0, |(population, games)| {
+            population.hashes.len() + games.len()
+        });
+        self.finish_generation_traced(run, generation, close, next, results, verified)
+            .instrument(crate::transaction_span("store generation", rows))
+            .await
+    }
+
+    async fn finish_generation_traced(
+        &self,
+        run: RunId,
+        generation: u32,
+        close: &GenerationClose<'_>,
+        next: Option<(&NewPopulation<'_>, &[GameRow])>,
+        results: &[AcceptedResult],
+        verified: &[GameId],
+    ) -> Result<StoredResults> {
         let replays = compress_replays(results).await?;
         let GenerationClose {
             fitness,

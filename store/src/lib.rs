@@ -173,6 +173,23 @@ impl<T> Paged<T> {
     }
 }
 
+/// The target of the spans the binaries export as traces (`shell::SPANS`,
+/// which a test holds equal).
+pub const SPANS: &str = "evoctf::span";
+
+/// The span of one write transaction (`db.*`), of `rows` rows of its kind.
+pub(crate) fn transaction_span(name: &'static str, rows: usize) -> tracing::Span {
+    tracing::info_span!(
+        target: SPANS,
+        "store",
+        otel.name = name,
+        otel.kind = "client",
+        db.system.name = "sqlite",
+        db.operation.name = "transaction",
+        evoctf.rows = rows,
+    )
+}
+
 /// A connection set to sync its commits (`Store::durable`). Given back
 /// with [`Durable::done`]; dropped without (an error on the way), the
 /// connection is closed rather than returned to the pool still syncing.
@@ -479,12 +496,17 @@ impl Store {
         &self,
         work: impl AsyncFnOnce(&mut sqlx::SqliteConnection) -> Result<T>,
     ) -> Result<T> {
-        let mut d = self.durable().await?;
-        let mut tx = d.begin().await?;
-        let out = work(&mut tx).await?;
-        tx.commit().await?;
-        d.done().await;
-        Ok(out)
+        use tracing::Instrument;
+        async {
+            let mut d = self.durable().await?;
+            let mut tx = d.begin().await?;
+            let out = work(&mut tx).await?;
+            tx.commit().await?;
+            d.done().await;
+            Ok(out)
+        }
+        .instrument(transaction_span("store write", 0))
+        .await
     }
 
     /// The seed of the coordinator's verification choices (which results of

@@ -69,7 +69,6 @@ fn main() -> ExitCode {
 fn serve(cli: Cli) -> anyhow::Result<()> {
     use anyhow::Context;
     shell::stop_on_panic("the worker");
-    shell::init_logging("info");
     let tls_ca = cli
         .tls_ca
         .as_ref()
@@ -92,6 +91,11 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
+    // In the runtime: the trace exporter's requests run on it.
+    let telemetry = {
+        let _in = runtime.enter();
+        shell::init("info", "evoctf-worker")?
+    };
     let metrics = std::sync::Arc::new(worker::metrics::Metrics::new(threads));
     runtime.block_on(async move {
         let (stop, stopped) = tokio::sync::watch::channel(false);
@@ -115,7 +119,7 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
             tracing::info!("shutting down after the batch in hand");
             let _ = stop.send(true);
         });
-        worker::client::run(
+        let done = worker::client::run(
             worker::client::WorkerOptions {
                 coordinator: cli.coordinator,
                 threads,
@@ -129,6 +133,8 @@ fn serve(cli: Cli) -> anyhow::Result<()> {
             },
             stopped,
         )
-        .await
+        .await;
+        telemetry.shutdown().await;
+        done
     })
 }

@@ -267,11 +267,28 @@ impl Stream {
             }
             Some(Body::Games(batch)) => {
                 options.metrics.leased(batch.games.len(), 0);
+                // The play of a traced push: a child of the coordinator's
+                // span that sent it, from its arrival to its last game's
+                // end (each game holds the span; it ends with the last).
+                let span = if batch.traceparent.is_empty() {
+                    tracing::Span::none()
+                } else {
+                    let span = tracing::info_span!(
+                        target: shell::SPANS,
+                        parent: None,
+                        "play",
+                        otel.kind = "consumer",
+                        evoctf.worker = %options.name,
+                        evoctf.games = batch.games.len(),
+                    );
+                    shell::set_remote_parent(&span, &batch.traceparent);
+                    span
+                };
                 for wire in batch.games {
                     let game = wire
                         .to_domain()
                         .context("the coordinator sent an invalid game")?;
-                    self.start(game, pool, sink, options)?;
+                    self.start(game, pool, sink, options, &span)?;
                 }
             }
             Some(Body::Cancel(cancel)) => {
@@ -310,6 +327,7 @@ impl Stream {
         pool: &GameThreads,
         sink: &Arc<Sink<Finished>>,
         options: &WorkerOptions,
+        span: &tracing::Span,
     ) -> Result<()> {
         let (arena, config) = self
             .setups
@@ -335,7 +353,9 @@ impl Stream {
             set.cancelled.remove(&game.id);
         }
         let (in_play, metrics) = (self.in_play.clone(), options.metrics.clone());
+        let span = span.clone();
         let task = move || {
+            let _traced = span;
             let start = std::time::Instant::now();
             let played = play(
                 red.as_deref(),

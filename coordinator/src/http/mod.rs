@@ -33,6 +33,7 @@ use axum::Router;
 use axum::extract::{DefaultBodyLimit, FromRequestParts, Path, Query};
 use axum::http::Uri;
 use axum::http::request::Parts;
+use axum::response::Response;
 use axum::routing::get;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -99,7 +100,38 @@ pub fn router(state: AppState) -> Router {
         ))
         .layer(axum::Extension(Arc::new(document)))
         .layer(DefaultBodyLimit::max(MAX_BODY_BYTES))
+        .layer(axum::middleware::from_fn(traced))
         .with_state(state)
+}
+
+/// A span for each request (`http.*`, the route as matched: no id of a
+/// path is in a span's name), over every layer of the router, so a
+/// request refused by [`access::guard`] is traced too.
+async fn traced(request: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    use tracing::Instrument;
+    let route = request
+        .extensions()
+        .get::<axum::extract::MatchedPath>()
+        .map(|p| p.as_str().to_owned());
+    let span = tracing::info_span!(
+        target: shell::SPANS,
+        parent: None,
+        "http",
+        otel.name = format!("{} {}", request.method(), route.as_deref().unwrap_or("(no route)")),
+        otel.kind = "server",
+        otel.status_code = tracing::field::Empty,
+        http.request.method = %request.method(),
+        http.route = route.as_deref(),
+        url.path = request.uri().path(),
+        http.response.status_code = tracing::field::Empty,
+    );
+    let response = next.run(request).instrument(span.clone()).await;
+    let status = response.status();
+    span.record("http.response.status_code", status.as_u16());
+    if status.is_server_error() {
+        span.record("otel.status_code", "ERROR");
+    }
+    response
 }
 
 /// The REST API's routes with the OpenAPI document they make.

@@ -6,6 +6,7 @@
 
 use super::*;
 use dispatch::referee::Rollback;
+use tracing::Instrument;
 
 impl Coordinator {
     /// Puts the exhibition games the store holds without a result into the
@@ -239,6 +240,7 @@ impl Coordinator {
                 current,
                 held,
                 audit: AuditStage::NotBegun,
+                trace: GenerationTrace::new(id, generation),
             },
         );
         refresh_genomes(&mut s);
@@ -567,20 +569,32 @@ impl Coordinator {
     /// [`Coordinator::close_generation`], on the close's thread.
     async fn close_here(&self, id: RunId) -> Result<()> {
         let closing = self.clock.now();
-        let (config, big_d, g, started, current) = {
+        let (config, big_d, g, started, current, trace) = {
             let mut s = self.lock();
             let Some(r) = s.runs.get_mut(&id) else {
                 // Deleted while its last results came in.
                 return Ok(());
             };
             let current = std::mem::replace(&mut r.current, Generation::empty());
+            // Its last result is in: the wait for it ends.
+            let mut trace = std::mem::take(&mut r.trace);
+            trace.close(id, r.generation);
+            trace.last_games = None;
             let big_d: Vec<f64> = r
                 .worlds
                 .iter()
                 .map(|w| f64::from(w.minimal_competence_distance()))
                 .collect();
-            (r.config.clone(), big_d, r.generation, r.started, current)
+            (
+                r.config.clone(),
+                big_d,
+                r.generation,
+                r.started,
+                current,
+                trace,
+            )
         };
+        let span = trace.close.clone().unwrap_or_else(tracing::Span::none);
         let outcomes = current
             .games
             .iter()
@@ -609,8 +623,11 @@ impl Coordinator {
         // meanwhile. (Each offspring's compact form is made as it is
         // stored, one at a time, so that a close of a thousand grown
         // genomes holds no second copy of them.)
-        let next = (g + 1 < config.generations)
-            .then(|| breed(&config, g, population, &fitness, current.ancestor.as_ref()));
+        let next = (g + 1 < config.generations).then(|| {
+            let _breeding =
+                tracing::info_span!(target: shell::SPANS, parent: &span, "breed").entered();
+            breed(&config, g, population, &fitness, current.ancestor.as_ref())
+        });
         let elapsed = self.clock.now().saturating_duration_since(started);
         let bred = self.clock.now().saturating_duration_since(closing);
         let exhibitions = {
@@ -675,6 +692,9 @@ impl Coordinator {
                     genomes: &offspring,
                 };
                 self.store_close(id, g, &close, Some((&stored, &next_games)))
+                    .instrument(
+                        tracing::info_span!(target: shell::SPANS, parent: &span, "store close"),
+                    )
                     .await?;
                 drop(writing);
                 // Its next close may not fit now that it has grown. The
@@ -698,7 +718,11 @@ impl Coordinator {
                 if self.deleted_while_closing(id) {
                     return Ok(());
                 }
-                self.store_close(id, g, &close, None).await?;
+                self.store_close(id, g, &close, None)
+                    .instrument(
+                        tracing::info_span!(target: shell::SPANS, parent: &span, "store close"),
+                    )
+                    .await?;
                 forget_run(&mut self.lock(), id);
                 // Extended while this close was under way (it decided on
                 // the length before): the last generation is opened again.

@@ -247,6 +247,77 @@ struct RunState {
     held: u64,
     /// Where the audit that comes before its last close stands.
     audit: AuditStage,
+    /// Its generation in the traces.
+    trace: GenerationTrace,
+}
+
+/// A run's generation in the traces (`shell::SPANS`; disabled spans when
+/// traces are off): its span, from its games queued to its close stored
+/// (a trace's root: the pushes of its games, and the workers' play of
+/// them, are its children); its close's, from the moment none of its games
+/// waits to be leased to the close stored; and, in the close, the wait for
+/// the last games (up to the last result).
+#[derive(Debug)]
+struct GenerationTrace {
+    generation: tracing::Span,
+    close: Option<tracing::Span>,
+    last_games: Option<tracing::Span>,
+}
+
+impl Default for GenerationTrace {
+    fn default() -> GenerationTrace {
+        GenerationTrace {
+            generation: tracing::Span::none(),
+            close: None,
+            last_games: None,
+        }
+    }
+}
+
+impl GenerationTrace {
+    fn new(run: RunId, generation: u32) -> GenerationTrace {
+        GenerationTrace {
+            generation: tracing::info_span!(
+                target: shell::SPANS,
+                parent: None,
+                "generation",
+                otel.name = format!("run {run} generation {generation}"),
+                evoctf.run = run.get(),
+                evoctf.generation = generation,
+            ),
+            close: None,
+            last_games: None,
+        }
+    }
+
+    /// The close's span, begun now if it was not.
+    fn close(&mut self, run: RunId, generation: u32) -> &tracing::Span {
+        self.close.get_or_insert_with(|| {
+            tracing::info_span!(
+                target: shell::SPANS,
+                parent: &self.generation,
+                "generation close",
+                evoctf.run = run.get(),
+                evoctf.generation = generation,
+            )
+        })
+    }
+}
+
+/// Begins the close's span, and its wait for the last games, of each run
+/// traced none of whose games waits to be leased any more.
+fn trace_last_games(runs: &mut BTreeMap<RunId, RunState>, sched: &Scheduler<Game>) {
+    for (id, r) in runs.iter_mut() {
+        if r.trace.close.is_some() || r.trace.generation.is_disabled() || sched.waiting(*id) > 0 {
+            continue;
+        }
+        let close = r.trace.close(*id, r.generation);
+        r.trace.last_games = Some(tracing::info_span!(
+            target: shell::SPANS,
+            parent: close,
+            "last games"
+        ));
+    }
 }
 
 /// Where a run's audit stands (docs/RELIABILITY.md §3a, "The audit"): its
@@ -1291,6 +1362,7 @@ impl Coordinator {
             },
             true,
         )?;
+        trace_last_games(&mut s.runs, &s.sched);
         let genomes = genomes_to_send(s, worker, &games);
         Some(Lease {
             games,

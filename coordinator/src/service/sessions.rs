@@ -61,18 +61,22 @@ impl Coordinator {
     /// more. The first game is taken whatever `fits` says if
     /// `first_always` (a worker that holds no game must be given one it
     /// can play). The genomes travel as the stream decides
-    /// ([`Coordinator::encoded_genomes`]). `None` if the worker is unknown.
+    /// ([`Coordinator::encoded_genomes`]). With them, the span of the
+    /// generation of the first game's run (a disabled span when there is
+    /// none, or traces are off): what a push of them is traced under.
+    /// `None` if the worker is unknown.
     pub fn lease_for_stream(
         &self,
         worker: &WorkerId,
         max: usize,
         fits: &mut dyn FnMut(&Assignment, [u64; 2]) -> bool,
         first_always: bool,
-    ) -> Option<(Vec<Assignment>, Vec<GameId>)> {
+    ) -> Option<(Vec<Assignment>, Vec<GameId>, tracing::Span)> {
         let mut s = self.lock();
         let State {
             sched,
             genome_bytes,
+            runs,
             ..
         } = &mut *s;
         let size = |p: &Player| {
@@ -80,13 +84,21 @@ impl Coordinator {
                 .and_then(|id| genome_bytes.get(id))
                 .map_or(0, |b| *b as u64)
         };
-        self.lease_games(
+        let leased = self.lease_games(
             sched,
             worker,
             max,
             &mut |a: &Assignment| fits(a, [size(&a.red), size(&a.green)]),
             first_always,
-        )
+        )?;
+        trace_last_games(runs, sched);
+        let parent = leased
+            .0
+            .first()
+            .and_then(|a| sched.run_of(a.id))
+            .and_then(|run| runs.get(&run))
+            .map_or_else(tracing::Span::none, |r| r.trace.generation.clone());
+        Some((leased.0, leased.1, parent))
     }
 
     /// The games `worker` holds that another worker's result settled since
