@@ -20,6 +20,23 @@ else
   echo "== kustomize build: SKIPPED (kubectl not installed)"
 fi
 
+echo "== the tracing overlay's manifests (kubernetes-validate --strict)"
+kubernetes-validate --strict k8s-tracing/collector.yaml k8s-tracing/jaeger.yaml
+if command -v kubectl > /dev/null; then
+  kubectl kustomize k8s-tracing > /tmp/evoctf-tracing-kustomized.yaml
+  kubernetes-validate --strict /tmp/evoctf-tracing-kustomized.yaml
+fi
+# The collector's configuration in the ConfigMap is deploy/otel/collector.yaml's.
+python3 - <<'PY'
+import pathlib, re
+config = pathlib.Path("otel/collector.yaml").read_text()
+manifest = pathlib.Path("k8s-tracing/collector.yaml").read_text()
+block = manifest.split("  collector.yaml: |\n", 1)[1].split("\n---", 1)[0]
+embedded = "\n".join(l[4:] for l in block.splitlines()) + "\n"
+assert embedded == config, "k8s-tracing/collector.yaml's ConfigMap differs from otel/collector.yaml"
+print("k8s-tracing/collector.yaml: the collector's configuration is otel/collector.yaml's")
+PY
+
 echo "== Prometheus scrape configurations (promtool check config)"
 # --syntax-only: the scrape token's file exists only where Prometheus runs
 # (written at its start in compose, a mounted Secret in Kubernetes).
@@ -40,6 +57,9 @@ cp "$tmp_env" evoctf.env
 docker-compose -f compose.yaml config -q
 echo "== compose file with monitoring (docker-compose config)"
 docker-compose -f compose.yaml -f monitoring.yaml config -q
+echo "== compose file with tracing (docker-compose config)"
+docker-compose -f compose.yaml -f tracing.yaml config > /tmp/evoctf-tracing.yaml
+grep -q "OTEL_EXPORTER_OTLP_ENDPOINT: http://otel-collector:4317" /tmp/evoctf-tracing.yaml
 echo "== compose file with TLS (docker-compose config): what each service is given"
 docker-compose -f compose.yaml -f tls.yaml config > /tmp/evoctf-tls.yaml
 # With PyYAML (Debian's docker-compose brings it), each service's own;
@@ -83,7 +103,13 @@ import json, pathlib
 dash = json.loads(pathlib.Path("grafana/dashboards/evoctf.json").read_text())
 assert dash["uid"] == "evoctf" and dash["panels"], "a dashboard with panels"
 for p in dash["panels"]:
-    assert p["targets"] and all(t["expr"] for t in p["targets"]), p["title"]
+    assert p["targets"], p["title"]
+    for t in p["targets"]:
+        if t["datasource"]["type"] == "jaeger":
+            assert t["datasource"]["uid"] == "evoctf-jaeger" and t["queryType"] == "search", p["title"]
+        else:
+            assert t["datasource"]["uid"] == "evoctf-prometheus" and t["expr"], p["title"]
+assert any(t["datasource"]["type"] == "jaeger" for p in dash["panels"] for t in p["targets"]), "a traces panel"
 print(f"grafana/dashboards/evoctf.json: {len(dash['panels'])} panels")
 try:
     import yaml

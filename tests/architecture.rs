@@ -238,12 +238,15 @@ fn wire_types_are_made_in_proto_alone() {
         .filter(|p| p["source"].is_null())
         .map(|p| p["name"].as_str().unwrap().to_string())
         .collect();
+    // The end-to-end tests' OTLP receiver (tests/otlp.rs) decodes
+    // OpenTelemetry's messages with prost, and defines none.
+    const DECODERS: [&str; 1] = ["e2e"];
     let makers: Vec<&String> = members
         .iter()
         .filter(|m| {
-            direct(m)
-                .iter()
-                .any(|d| d == "prost" || d.ends_with("prost-build"))
+            direct(m).iter().any(|d| {
+                d.ends_with("prost-build") || (d == "prost" && !DECODERS.contains(&m.as_str()))
+            })
         })
         .collect();
     assert_eq!(
@@ -251,6 +254,17 @@ fn wire_types_are_made_in_proto_alone() {
         [&"proto".to_string()],
         "crates that make wire types"
     );
+    for (file, code) in sources("tests") {
+        // (Spelt in halves, so that this line is not what it looks for.)
+        let (derive, prost) = (concat!("der", "ive("), concat!("pro", "st::"));
+        let derives = code
+            .lines()
+            .any(|l| l.contains(derive) && l.contains(prost));
+        assert!(
+            !derives,
+            "{file} defines a protobuf message: wire types are proto's"
+        );
+    }
 }
 
 #[test]

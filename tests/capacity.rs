@@ -28,6 +28,11 @@
 //! game pushed to the last run's end, that they had nothing to play (the
 //! barriers: a generation's last games, then its close).
 //!
+//! `EVOCTF_CAPACITY_TRACES=1` gives every line a twin (`+traces`) whose
+//! coordinator exports its spans, every trace sampled, over OTLP/gRPC to a
+//! receiver in this process that counts them (the cost of traces: an A/B
+//! in one run).
+//!
 //! For 1, 8, 64 and 256 workers (`EVOCTF_CAPACITY_WORKERS`, comma-separated,
 //! overrides), each leasing up to `EVOCTF_CAPACITY_BATCH` games (default
 //! 64) at a time and keeping up to 8 reports in flight (a real worker
@@ -585,6 +590,20 @@ struct Variant {
     name: String,
     binary: String,
     protocol: u32,
+    /// Added to the coordinator's environment: with
+    /// `EVOCTF_CAPACITY_TRACES=1` each line has a twin (`+traces`) whose
+    /// coordinator exports its spans (sampling all) to a receiver in this
+    /// process, over OTLP/gRPC.
+    env: Vec<(String, String)>,
+}
+
+/// The receiver of the coordinators' spans, with `EVOCTF_CAPACITY_TRACES`
+/// (in this process, counting what it is sent).
+fn trace_sink() -> Option<&'static e2e::otlp::Receiver> {
+    static SINK: std::sync::OnceLock<e2e::otlp::Receiver> = std::sync::OnceLock::new();
+    std::env::var_os("EVOCTF_CAPACITY_TRACES")
+        .is_some()
+        .then(|| SINK.get_or_init(|| e2e::otlp::Receiver::start(true)))
 }
 
 fn variants() -> Vec<Variant> {
@@ -601,9 +620,25 @@ fn variants() -> Vec<Variant> {
                 name: format!("proto-{protocol}"),
                 binary: "coordinator".into(),
                 protocol,
+                env: Vec::new(),
             }
         })
         .collect();
+    if let Some(sink) = trace_sink() {
+        let traced: Vec<Variant> = out
+            .iter()
+            .map(|v| Variant {
+                name: format!("{}+traces", v.name),
+                env: vec![
+                    ("OTEL_EXPORTER_OTLP_ENDPOINT".into(), sink.grpc_endpoint()),
+                    ("OTEL_EXPORTER_OTLP_PROTOCOL".into(), "grpc".into()),
+                    ("OTEL_TRACES_SAMPLER".into(), "always_on".into()),
+                ],
+                ..v.clone()
+            })
+            .collect();
+        out.extend(traced);
+    }
     // EVOCTF_CAPACITY_BASELINE=PATH, or PATH:4 for a baseline of protocol 4.
     if let Ok(spec) = std::env::var("EVOCTF_CAPACITY_BASELINE") {
         let (path, protocol) = match spec.rsplit_once(':') {
@@ -616,6 +651,7 @@ fn variants() -> Vec<Variant> {
                 name: format!("base-{protocol}"),
                 binary: path,
                 protocol,
+                env: Vec::new(),
             },
         );
     }
@@ -838,7 +874,12 @@ fn start_variant(
     extra: &[&str],
     log: &std::path::Path,
 ) -> Proc {
-    let p = start_coordinator_binary(&variant.binary, db, ports, extra, &[], log);
+    let env: Vec<(&str, &str)> = variant
+        .env
+        .iter()
+        .map(|(k, v)| (k.as_str(), v.as_str()))
+        .collect();
+    let p = start_coordinator_binary(&variant.binary, db, ports, extra, &env, log);
     pin(p.child.id(), "0");
     p
 }
@@ -877,6 +918,7 @@ fn main() {
         recorded.len(),
         started.elapsed().as_secs_f64()
     );
+    let results = recorded.len() * runs() as usize;
     let recorded = Arc::new(prepare(&recorded));
     let workers: Vec<usize> = std::env::var("EVOCTF_CAPACITY_WORKERS")
         .ok()
@@ -908,7 +950,16 @@ fn main() {
             let mut order = variants.clone();
             order.rotate_left(i % variants.len().max(1));
             for variant in &order {
+                let spans_before = trace_sink().map_or(0, |s| s.count());
                 let m = load(dir.path(), w, batch, &recorded, trusted, variant);
+                if !variant.env.is_empty() {
+                    let spans = trace_sink().map_or(0, |s| s.count()) - spans_before;
+                    eprintln!(
+                        "{} at {w}: the receiver took {spans} spans ({:.3} a result of the run's {results})",
+                        variant.name,
+                        spans as f64 / results.max(1) as f64
+                    );
+                }
                 assert_eq!(m.unknown, 0, "a leased game was not in the recording");
                 // The close's CPU, and the rest (`-` from a coordinator
                 // that does not count it).

@@ -1,6 +1,8 @@
 //! Helpers for the end-to-end tests: build and start the real binaries,
 //! talk HTTP to the coordinator, wait for runs.
 
+pub mod otlp;
+
 use std::io::{Read, Write};
 use std::net::{TcpListener, TcpStream};
 use std::path::{Path, PathBuf};

@@ -232,6 +232,11 @@ fn the_grafana_dashboard_names_only_metrics_there_are() {
     let mut named = std::collections::BTreeSet::new();
     for panel in dashboard["panels"].as_array().expect("panels") {
         for target in panel["targets"].as_array().expect("targets") {
+            if target["datasource"]["type"] == "jaeger" {
+                // The traces panel: a search of the coordinator's service.
+                assert_eq!(target["service"], "evoctf-coordinator", "{target}");
+                continue;
+            }
             let expr = target["expr"].as_str().expect("a query");
             for word in expr.split(|c: char| !(c.is_ascii_alphanumeric() || c == '_')) {
                 if word.starts_with("evoctf_") || word.starts_with("process_") {

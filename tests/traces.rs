@@ -1,146 +1,25 @@
 //! Traces: a coordinator and a worker export their spans over OTLP to a
 //! receiver this test runs (built on the `opentelemetry-proto` crate's
 //! gRPC service; no collector binary can be fetched here): the coordinator
-//! over gRPC, the worker over HTTP/protobuf. One generation is one trace:
+//! over gRPC, the worker over HTTP/protobuf (under the service name its
+//! OTEL_SERVICE_NAME gives). One generation is one trace:
 //! its span, its pushes, the worker's play of each push (a child of the
 //! push, across the process boundary), its close with the wait for the
 //! last games, the breeding and the store, and the store's transaction.
 //! REST requests and the stream's result batches are spans of their own;
 //! no span is made per result.
 
+use e2e::otlp::{Received, Receiver};
 use e2e::*;
-use opentelemetry_proto::tonic::collector::trace::v1::trace_service_server::{
-    TraceService, TraceServiceServer,
-};
-use opentelemetry_proto::tonic::collector::trace::v1::{
-    ExportTraceServiceRequest, ExportTraceServiceResponse,
-};
-use opentelemetry_proto::tonic::common::v1::any_value::Value;
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
-
-/// A span as received, with the service that sent it.
-#[derive(Debug, Clone)]
-struct Received {
-    service: String,
-    name: String,
-    trace: Vec<u8>,
-    id: Vec<u8>,
-    parent: Vec<u8>,
-    attributes: Vec<(String, String)>,
-}
-
-impl Received {
-    fn attribute(&self, key: &str) -> Option<&str> {
-        self.attributes
-            .iter()
-            .find(|(k, _)| k == key)
-            .map(|(_, v)| v.as_str())
-    }
-}
-
-#[derive(Clone, Default)]
-struct Receiver(Arc<Mutex<Vec<Received>>>);
-
-fn text(v: &Option<opentelemetry_proto::tonic::common::v1::AnyValue>) -> String {
-    match v.as_ref().and_then(|v| v.value.as_ref()) {
-        Some(Value::StringValue(s)) => s.clone(),
-        Some(Value::IntValue(i)) => i.to_string(),
-        Some(Value::BoolValue(b)) => b.to_string(),
-        Some(Value::DoubleValue(d)) => d.to_string(),
-        other => format!("{other:?}"),
-    }
-}
-
-impl Receiver {
-    fn take(&self, request: ExportTraceServiceRequest) {
-        let mut out = self.0.lock().unwrap();
-        for resource in request.resource_spans {
-            let service = resource
-                .resource
-                .iter()
-                .flat_map(|r| &r.attributes)
-                .find(|kv| kv.key == "service.name")
-                .map(|kv| text(&kv.value))
-                .unwrap_or_default();
-            for scope in resource.scope_spans {
-                for span in scope.spans {
-                    out.push(Received {
-                        service: service.clone(),
-                        name: span.name,
-                        trace: span.trace_id,
-                        id: span.span_id,
-                        parent: span.parent_span_id,
-                        attributes: span
-                            .attributes
-                            .iter()
-                            .map(|kv| (kv.key.clone(), text(&kv.value)))
-                            .collect(),
-                    });
-                }
-            }
-        }
-    }
-
-    fn spans(&self) -> Vec<Received> {
-        self.0.lock().unwrap().clone()
-    }
-}
-
-#[tonic::async_trait]
-impl TraceService for Receiver {
-    async fn export(
-        &self,
-        request: tonic::Request<ExportTraceServiceRequest>,
-    ) -> Result<tonic::Response<ExportTraceServiceResponse>, tonic::Status> {
-        self.take(request.into_inner());
-        Ok(tonic::Response::new(ExportTraceServiceResponse::default()))
-    }
-}
-
-/// OTLP/HTTP with protobuf bodies, at `/v1/traces`.
-async fn http_export(
-    axum::extract::State(receiver): axum::extract::State<Receiver>,
-    body: axum::body::Bytes,
-) -> Result<([(&'static str, &'static str); 1], Vec<u8>), (axum::http::StatusCode, String)> {
-    use prost::Message;
-    let request = ExportTraceServiceRequest::decode(body)
-        .map_err(|e| (axum::http::StatusCode::BAD_REQUEST, e.to_string()))?;
-    receiver.take(request);
-    Ok((
-        [("content-type", "application/x-protobuf")],
-        ExportTraceServiceResponse::default().encode_to_vec(),
-    ))
-}
-
 #[test]
 fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_store() {
-    let runtime = tokio::runtime::Runtime::new().unwrap();
-    let receiver = Receiver::default();
-    let (grpc_port, http_port) = runtime.block_on(async {
-        let grpc = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let http = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-        let ports = (
-            grpc.local_addr().unwrap().port(),
-            http.local_addr().unwrap().port(),
-        );
-        let service = TraceServiceServer::new(receiver.clone());
-        tokio::spawn(
-            tonic::transport::Server::builder()
-                .add_service(service)
-                .serve_with_incoming(tokio_stream::wrappers::TcpListenerStream::new(grpc)),
-        );
-        let app = axum::Router::new()
-            .route("/v1/traces", axum::routing::post(http_export))
-            .with_state(receiver.clone());
-        tokio::spawn(async move { axum::serve(http, app).await });
-        ports
-    });
+    let receiver = Receiver::start(false);
 
     let dir = tempfile::tempdir().unwrap();
     let log = dir.path().join("traces.log");
     let ports = Ports::new();
-    let grpc_endpoint = format!("http://127.0.0.1:{grpc_port}");
+    let grpc_endpoint = receiver.grpc_endpoint();
     let mut coordinator = start_coordinator_with(
         &dir.path().join("traces.db"),
         &ports,
@@ -158,7 +37,7 @@ fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_st
         ],
         &log,
     );
-    let http_endpoint = format!("http://127.0.0.1:{http_port}");
+    let http_endpoint = receiver.http_endpoint();
     let mut worker = spawn_with(
         None,
         "worker",
@@ -173,6 +52,7 @@ fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_st
         &[
             ("OTEL_EXPORTER_OTLP_ENDPOINT", &http_endpoint),
             ("OTEL_EXPORTER_OTLP_PROTOCOL", "http/protobuf"),
+            ("OTEL_SERVICE_NAME", "worker-of-the-lab"),
             ("OTEL_BSP_SCHEDULE_DELAY", "100"),
         ],
         &log,
@@ -200,7 +80,7 @@ fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_st
             ["run 1 generation 1", "GET /api/runs/{id}"]
                 .iter()
                 .all(|n| !named(&spans, n).is_empty())
-                && spans.iter().any(|s| s.service == "evoctf-worker")
+                && spans.iter().any(|s| s.service == "worker-of-the-lab")
         },
         || {
             format!(
@@ -264,7 +144,7 @@ fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_st
     assert!(!pushes.is_empty(), "no push under generation 0");
     let plays: Vec<&Received> = spans
         .iter()
-        .filter(|s| s.service == "evoctf-worker" && s.name == "play")
+        .filter(|s| s.service == "worker-of-the-lab" && s.name == "play")
         .collect();
     for push in &pushes {
         let play = plays
@@ -313,7 +193,6 @@ fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_st
             stopping.elapsed().as_secs_f64()
         );
     }
-    runtime.shutdown_timeout(Duration::from_secs(1));
     eprintln!(
         "traces: {} spans for {games} games ({} pushes of generation 0, {} plays, {} batches)",
         spans.len(),

@@ -1,6 +1,9 @@
 //! The REST API through `tower::ServiceExt::oneshot`: no socket, a real
 //! store in a temporary directory.
 
+mod common;
+use common::operations;
+
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use coordinator::http::{AppState, router};
@@ -1450,32 +1453,6 @@ async fn private_app() -> (axum::Router, tempfile::TempDir) {
     .await;
     assert_eq!(status, StatusCode::CREATED, "{run}");
     (app, dir)
-}
-
-/// Every operation of the document, its path's parameters filled in (an id
-/// 1, a name, a genome id) and its required query parameters given.
-fn operations(doc: &Value) -> Vec<(String, String)> {
-    let mut all = Vec::new();
-    for (path, ops) in doc["paths"].as_object().unwrap() {
-        for (method, op) in ops.as_object().unwrap() {
-            let mut uri = path
-                .replace("{id}", "1")
-                .replace("{name}", "someone")
-                .replace("{hash}", &"0".repeat(64));
-            let required: Vec<String> = op["parameters"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter(|p| p["in"] == "query" && p["required"] == true)
-                .map(|p| format!("{}=0", p["name"].as_str().unwrap()))
-                .collect();
-            if !required.is_empty() {
-                uri = format!("{uri}?{}", required.join("&"));
-            }
-            all.push((method.to_uppercase(), uri));
-        }
-    }
-    all
 }
 
 /// With reads private, every route of the OpenAPI document (walked, so a

@@ -121,38 +121,56 @@ pub fn init(default_filter: &str, service: &str) -> Result<Telemetry, TelemetryE
     Ok(Telemetry { provider })
 }
 
+/// How spans travel to the endpoint.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Transport {
+    Grpc,
+    HttpProtobuf,
+    HttpJson,
+}
+
+/// The transport `protocol` (`OTEL_EXPORTER_OTLP_PROTOCOL`) names for
+/// `endpoint`.
+fn transport(protocol: &str, endpoint: &str) -> Result<Transport, TelemetryError> {
+    let transport = match protocol.trim().to_ascii_lowercase().as_str() {
+        "grpc" => Transport::Grpc,
+        "http/protobuf" => Transport::HttpProtobuf,
+        "http/json" => Transport::HttpJson,
+        _ => return Err(TelemetryError::Protocol(protocol.to_string())),
+    };
+    if transport != Transport::Grpc
+        && endpoint
+            .trim_start()
+            .to_ascii_lowercase()
+            .starts_with("https:")
+    {
+        return Err(TelemetryError::HttpsOverHttp(endpoint.to_string()));
+    }
+    Ok(transport)
+}
+
 fn provider(service: &str) -> Result<SdkTracerProvider, TelemetryError> {
     use opentelemetry_otlp::{Protocol, WithExportConfig, WithHttpConfig};
     let protocol = var("OTEL_EXPORTER_OTLP_TRACES_PROTOCOL")
         .or_else(|| var("OTEL_EXPORTER_OTLP_PROTOCOL"))
         .unwrap_or_else(|| "http/protobuf".into());
-    let exporter = match protocol.to_ascii_lowercase().as_str() {
-        "grpc" => opentelemetry_otlp::SpanExporter::builder()
+    let endpoint = var("OTEL_EXPORTER_OTLP_TRACES_ENDPOINT")
+        .or_else(|| var("OTEL_EXPORTER_OTLP_ENDPOINT"))
+        .unwrap_or_default();
+    let exporter = match transport(&protocol, &endpoint)? {
+        Transport::Grpc => opentelemetry_otlp::SpanExporter::builder()
             .with_tonic()
             .build()?,
-        p @ ("http/protobuf" | "http/json") => {
-            let endpoint = var("OTEL_EXPORTER_OTLP_TRACES_ENDPOINT")
-                .or_else(|| var("OTEL_EXPORTER_OTLP_ENDPOINT"))
-                .unwrap_or_default();
-            if endpoint
-                .trim_start()
-                .to_ascii_lowercase()
-                .starts_with("https:")
-            {
-                return Err(TelemetryError::HttpsOverHttp(endpoint));
-            }
-            opentelemetry_otlp::SpanExporter::builder()
-                .with_http()
-                .with_protocol(if p == "http/json" {
-                    Protocol::HttpJson
-                } else {
-                    Protocol::HttpBinary
-                })
-                .with_http_client(RuntimeHttp::new())
-                .with_timeout(std::time::Duration::from_secs(10))
-                .build()?
-        }
-        _ => return Err(TelemetryError::Protocol(protocol)),
+        http => opentelemetry_otlp::SpanExporter::builder()
+            .with_http()
+            .with_protocol(if http == Transport::HttpJson {
+                Protocol::HttpJson
+            } else {
+                Protocol::HttpBinary
+            })
+            .with_http_client(RuntimeHttp::new())
+            .with_timeout(std::time::Duration::from_secs(10))
+            .build()?,
     };
     let named = var("OTEL_SERVICE_NAME").is_some()
         || var("OTEL_RESOURCE_ATTRIBUTES").is_some_and(|a| a.contains("service.name="));
@@ -222,10 +240,24 @@ impl opentelemetry_http::HttpClient for RuntimeHttp {
 /// The W3C `traceparent` of `span`, to carry its context to another
 /// process; empty if it is not exported.
 pub fn traceparent(span: &tracing::Span) -> String {
-    let cx = span.context();
-    let mut carrier: HashMap<String, String> = HashMap::new();
-    TraceContextPropagator::new().inject_context(&cx, &mut carrier);
-    carrier.remove("traceparent").unwrap_or_default()
+    use opentelemetry::trace::TraceContextExt;
+    if span.is_disabled() {
+        return String::new();
+    }
+    traceparent_of(span.context().span().span_context())
+}
+
+/// What `TraceContextPropagator` writes for `context`, without its map.
+fn traceparent_of(context: &opentelemetry::trace::SpanContext) -> String {
+    if !context.is_valid() {
+        return String::new();
+    }
+    format!(
+        "00-{}-{}-{:02x}",
+        context.trace_id(),
+        context.span_id(),
+        context.trace_flags().to_u8() & opentelemetry::trace::TraceFlags::SAMPLED.to_u8()
+    )
 }
 
 /// Makes `span` a child of the remote span of `traceparent` (from
@@ -244,6 +276,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_protocols_are_the_standards_three_and_https_goes_over_grpc() {
+        let http = "http://collector:4318";
+        assert_eq!(transport("grpc", http).unwrap(), Transport::Grpc);
+        assert_eq!(
+            transport("HTTP/protobuf", http).unwrap(),
+            Transport::HttpProtobuf
+        );
+        assert_eq!(transport("http/json", http).unwrap(), Transport::HttpJson);
+        let e = transport("thrift", http).unwrap_err().to_string();
+        assert!(e.contains("\"thrift\"") && e.contains("grpc"), "{e}");
+        assert_eq!(
+            transport("grpc", "https://collector:4317").unwrap(),
+            Transport::Grpc
+        );
+        let e = transport("http/protobuf", "https://collector:4318")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("OTEL_EXPORTER_OTLP_PROTOCOL=grpc"), "{e}");
+    }
+
+    #[test]
     fn a_context_read_back_from_its_traceparent_is_the_same() {
         use opentelemetry::trace::TraceContextExt;
         let value = "00-0af7651916cd43dd8448eb211c80319c-b7ad6b7169203331-01";
@@ -253,6 +306,12 @@ mod tests {
         TraceContextPropagator::new().inject_context(&cx, &mut out);
         assert_eq!(out["traceparent"], value);
         assert!(cx.span().span_context().is_remote());
+        // Written without the propagator, the same.
+        assert_eq!(traceparent_of(cx.span().span_context()), value);
+        let unsampled = "00-0af7651916cd43dd8448eb211c80319c-b7ad6b7169203331-00";
+        let carrier = HashMap::from([("traceparent".to_string(), unsampled.to_string())]);
+        let cx = TraceContextPropagator::new().extract(&carrier);
+        assert_eq!(traceparent_of(cx.span().span_context()), unsampled);
         // A span that is not exported has no context to carry.
         assert_eq!(traceparent(&tracing::Span::none()), "");
     }
