@@ -72,14 +72,26 @@ fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_st
     let named = |spans: &[Received], name: &str| -> Vec<Received> {
         spans.iter().filter(|s| s.name == name).cloned().collect()
     };
+    // A generation's span is named "generation" (no id in a name), its run
+    // and number its attributes.
+    let generation_of = |spans: &[Received], g: u32| -> Vec<Received> {
+        spans
+            .iter()
+            .filter(|s| {
+                s.name == "generation"
+                    && s.attribute("evoctf.run") == Some("1")
+                    && s.attribute("evoctf.generation") == Some(g.to_string().as_str())
+            })
+            .cloned()
+            .collect()
+    };
     let mut spans = Vec::new();
     wait_for_or(
         Duration::from_secs(30),
         || {
             spans = receiver.spans();
-            ["run 1 generation 1", "GET /api/runs/{id}"]
-                .iter()
-                .all(|n| !named(&spans, n).is_empty())
+            !generation_of(&spans, 1).is_empty()
+                && !named(&spans, "GET /api/runs/{id}").is_empty()
                 && spans.iter().any(|s| s.service == "worker-of-the-lab")
         },
         || {
@@ -119,7 +131,7 @@ fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_st
 
     // Generation 0: a root, its close with the wait for the last games,
     // the breeding and the store; the store's transaction in the store.
-    let generation = named(&spans, "run 1 generation 0");
+    let generation = generation_of(&spans, 0);
     assert_eq!(generation.len(), 1, "{generation:?}");
     let generation = &generation[0];
     assert!(
@@ -160,6 +172,10 @@ fn one_generation_is_one_trace_from_its_queue_through_the_workers_play_to_its_st
     assert_eq!(request.attribute("http.request.method"), Some("GET"));
     assert_eq!(request.attribute("http.route"), Some("/api/runs/{id}"));
     assert_eq!(request.attribute("http.response.status_code"), Some("200"));
+    // A change's request holds its store transaction.
+    let create = &named(&spans, "POST /api/runs")[0];
+    assert_eq!(create.attribute("http.response.status_code"), Some("201"));
+    one("store create_run", create);
     let batches = named(&spans, "evoctf.v1.Scheduler/Session results");
     assert!(!batches.is_empty());
     assert_eq!(batches[0].attribute("rpc.system"), Some("grpc"));

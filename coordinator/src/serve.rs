@@ -283,6 +283,9 @@ pub async fn serve(
         tracing::error!(error = format!("{e:#}"), "cannot store the last results");
     }
     coordinator.close_store().await;
+    // The generations in play end here, so that they are exported before
+    // the exporter stops (their children already were).
+    coordinator.end_traces();
     Ok(())
 }
 

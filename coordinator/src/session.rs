@@ -378,6 +378,7 @@ impl Session {
         // A worker that holds games waits for room rather than take one
         // past its cache: the genomes of its games in hand stay alive.
         let first_always = in_flight.is_empty();
+        let mut offered = false;
         let leased = self.coordinator.lease_for_stream(
             &self.worker,
             max,
@@ -385,13 +386,24 @@ impl Session {
                 if planned.is_none() {
                     planned = cache.take().map(|c| c.plan(pinned_of(in_flight)));
                 }
-                planned
-                    .as_mut()
-                    .is_some_and(|p| p.admit(genomes_of(a), sizes))
+                let Some(p) = planned.as_mut() else {
+                    return false;
+                };
+                let first = !offered;
+                offered = true;
+                if p.admit(genomes_of(a), sizes) {
+                    return true;
+                }
+                if first && first_always {
+                    // Taken whatever the plan says (the scheduler's rule):
+                    // what it keeps counts for the games after it.
+                    p.force(genomes_of(a), sizes);
+                }
+                false
             },
             first_always,
         );
-        let Some((games, cancelled, generation)) = leased else {
+        let Some((games, cancelled, generations)) = leased else {
             // Forgotten: quarantined or revoked meanwhile (say so), or
             // silent past its lease.
             drop(planned);
@@ -414,26 +426,33 @@ impl Session {
         // it needs that the plan did not add is added now (past the count,
         // if nothing can go: one game's two genomes).
         for a in &games {
-            planned.force(genomes_of(a));
+            planned.force(genomes_of(a), [0, 0]);
         }
         let (wanted, evictions, pinned) = planned.into_changes();
         self.cancel(cancelled);
-        // A push's span: the games' play on the worker is its child.
-        let span = tracing::info_span!(
-            target: shell::SPANS,
-            parent: &generation,
-            "push",
-            otel.kind = "producer",
-            evoctf.worker = %self.worker,
-            evoctf.games = games.len(),
-            evoctf.genomes = wanted.len(),
-        );
+        // A push's span for each run's games in it (their generation's
+        // child, traced): the play of them on the worker is its child.
+        let spans: Vec<tracing::Span> = generations
+            .iter()
+            .map(|(generation, count)| {
+                tracing::info_span!(
+                    target: shell::SPANS,
+                    parent: generation,
+                    "push",
+                    otel.kind = "producer",
+                    evoctf.worker = %self.worker,
+                    evoctf.games = *count,
+                    evoctf.genomes = wanted.len(),
+                )
+            })
+            .collect();
+        let first_span = spans.first().cloned().unwrap_or_else(tracing::Span::none);
         // Genomes first, then the setups and games that need them.
         if !wanted.is_empty() {
             let bodies = self
                 .coordinator
                 .encoded_genomes(&wanted)
-                .instrument(span.clone())
+                .instrument(first_span)
                 .await
                 .map_err(|e| Status::from(ApiError::from(e)))?;
             let by_id: HashMap<GenomeId, Arc<[u8]>> = bodies.into_iter().collect();
@@ -472,7 +491,19 @@ impl Session {
             }
         }
         let mut batch = Vec::with_capacity(games.len());
+        let mut batches = Vec::new();
+        let mut group = generations.iter().map(|(_, count)| *count);
+        let mut left = group.next().unwrap_or(usize::MAX);
+        let mut spans = spans.into_iter();
         for a in &games {
+            if left == 0 {
+                batches.push((
+                    std::mem::take(&mut batch),
+                    spans.next().unwrap_or_else(tracing::Span::none),
+                ));
+                left = group.next().unwrap_or(usize::MAX);
+            }
+            left -= 1;
             let setup = self.setup_of(a);
             let genomes = genomes_of(a);
             for g in genomes.iter().flatten() {
@@ -488,9 +519,12 @@ impl Session {
                 replay_of: a.replay_of,
             }));
         }
-        self.credit -= batch.len() as u64;
-        self.outbox
-            .bulk(Bulk::Games(batch, shell::traceparent(&span)));
+        batches.push((batch, spans.next().unwrap_or_else(tracing::Span::none)));
+        for (batch, span) in batches {
+            self.credit -= batch.len() as u64;
+            self.outbox
+                .bulk(Bulk::Games(batch, shell::traceparent(&span)));
+        }
         Ok(())
     }
 
@@ -666,7 +700,9 @@ impl Plan<'_> {
             }
         }
         let added: u64 = new.iter().map(|(_, size)| size).sum();
-        if self.kept_bytes + kept + added > self.cache.max_bytes {
+        // (A game that keeps nothing more fits, even past the bytes: a
+        // game taken whatever its size made them so.)
+        if kept + added > 0 && self.kept_bytes + kept + added > self.cache.max_bytes {
             return false;
         }
         if !new.is_empty() {
@@ -703,11 +739,14 @@ impl Plan<'_> {
         }
     }
 
-    /// Adds what `genomes` lack to the push, whether it fits or not.
-    fn force(&mut self, genomes: [Option<GenomeId>; 2]) {
+    /// Adds what `genomes` (of these bytes) lack to the push, whether it
+    /// fits or not, counting what they keep.
+    fn force(&mut self, genomes: [Option<GenomeId>; 2], sizes: [u64; 2]) {
         self.pin(genomes);
-        for g in genomes.into_iter().flatten() {
+        for (g, size) in genomes.into_iter().zip(sizes) {
+            let Some(g) = g else { continue };
             if !self.cache.held.contains_key(&g) && !self.wanted.contains(&g) {
+                self.kept_bytes += size;
                 self.add(g);
             }
         }
@@ -917,6 +956,22 @@ mod tests {
         let (wanted, _, pinned) = plan.into_changes();
         assert_eq!(wanted, [genome(4)]);
         assert_eq!(pinned, HashSet::from([genome(1), genome(2), genome(4)]));
+    }
+
+    #[test]
+    fn a_game_taken_past_the_bytes_counts_for_the_games_after_it() {
+        let mut cache = Cache::new(64, 30);
+        let mut plan = cache.plan(HashSet::new());
+        // Two genomes of 20: past the bytes, forced (a worker that holds
+        // nothing is given a game).
+        assert!(!plan.admit([Some(genome(1)), Some(genome(2))], [20, 20]));
+        plan.force([Some(genome(1)), Some(genome(2))], [20, 20]);
+        // What it keeps (40) leaves no room for another new genome.
+        assert!(!plan.admit([Some(genome(3)), None], [5, 0]));
+        // Its own genomes cost nothing more.
+        assert!(plan.admit([Some(genome(2)), Some(genome(1))], [20, 20]));
+        let (wanted, _, _) = plan.into_changes();
+        assert_eq!(wanted, [genome(1), genome(2)]);
     }
 
     fn game(id: i64) -> v1::Game {

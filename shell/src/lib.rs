@@ -8,7 +8,9 @@ mod histogram;
 mod telemetry;
 
 pub use histogram::Histogram;
-pub use telemetry::{SPANS, Telemetry, TelemetryError, init, set_remote_parent, traceparent};
+pub use telemetry::{
+    SPANS, Telemetry, TelemetryError, init, set_remote_parent, traceparent, traces_on,
+};
 
 /// Makes any panic stop the process, after saying so: a panic is a bug,
 /// and a process that went on with one of its tasks dead, or with its state

@@ -3,7 +3,8 @@
 //! `OTEL_EXPORTER_OTLP_TRACES_ENDPOINT`) is set: then the spans of target
 //! [`SPANS`] are exported over OTLP, by the protocol
 //! `OTEL_EXPORTER_OTLP_PROTOCOL` names (`grpc`, `http/protobuf` — the
-//! standard's default — or `http/json`), as the service
+//! standard's default — or `http/json`; `https://` over gRPC only, with the
+//! Mozilla roots and `OTEL_EXPORTER_OTLP_CERTIFICATE`'s CA), as the service
 //! `OTEL_SERVICE_NAME` names (else the program's name). The SDK honours
 //! the other standard variables (`OTEL_EXPORTER_OTLP_HEADERS`,
 //! `OTEL_TRACES_SAMPLER`, `OTEL_BSP_SCHEDULE_DELAY`, …);
@@ -27,6 +28,15 @@ use tracing_subscriber::{Layer, filter};
 /// shell::SPANS, …)`.
 pub const SPANS: &str = "evoctf::span";
 
+static TRACES: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether this process exports traces: work done only for a span (a
+/// route's name copied, the runs walked for a close's span) is skipped
+/// when it does not.
+pub fn traces_on() -> bool {
+    TRACES.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Why traces could not be set up.
 #[derive(Debug, thiserror::Error)]
 pub enum TelemetryError {
@@ -35,9 +45,11 @@ pub enum TelemetryError {
     )]
     Protocol(String),
     #[error(
-        "{0}: http/protobuf and http/json export here over plain HTTP only; for an https:// endpoint use OTEL_EXPORTER_OTLP_PROTOCOL=grpc (TLS with the system's roots)"
+        "{0}: http/protobuf and http/json export here over plain HTTP only; for an https:// endpoint use OTEL_EXPORTER_OTLP_PROTOCOL=grpc (TLS with the Mozilla roots, and OTEL_EXPORTER_OTLP_CERTIFICATE's CA if set)"
     )]
     HttpsOverHttp(String),
+    #[error("OTEL_EXPORTER_OTLP_CERTIFICATE={0:?}: {1}")]
+    Certificate(String, std::io::Error),
     #[error("the OTLP trace exporter: {0}")]
     Exporter(#[from] opentelemetry_otlp::ExporterBuildError),
     #[error("the log filter: {0}")]
@@ -116,6 +128,7 @@ pub fn init(default_filter: &str, service: &str) -> Result<Telemetry, TelemetryE
     });
     tracing_subscriber::registry().with(log).with(traces).init();
     if provider.is_some() {
+        TRACES.store(true, std::sync::atomic::Ordering::Relaxed);
         tracing::info!("traces are exported over OTLP");
     }
     Ok(Telemetry { provider })
@@ -149,6 +162,32 @@ fn transport(protocol: &str, endpoint: &str) -> Result<Transport, TelemetryError
     Ok(transport)
 }
 
+/// TLS for a gRPC endpoint that is `https://` (or has no scheme, which the
+/// exporter reads as `https://` unless `OTEL_EXPORTER_OTLP_INSECURE` is
+/// true): the Mozilla roots the build carries (webpki), and the CA of
+/// `OTEL_EXPORTER_OTLP_CERTIFICATE` if it names one.
+fn grpc_tls(
+    endpoint: &str,
+) -> Result<Option<opentelemetry_otlp::tonic_types::transport::ClientTlsConfig>, TelemetryError> {
+    use opentelemetry_otlp::tonic_types::transport::{Certificate, ClientTlsConfig};
+    let lower = endpoint.trim().to_ascii_lowercase();
+    let insecure = var("OTEL_EXPORTER_OTLP_TRACES_INSECURE")
+        .or_else(|| var("OTEL_EXPORTER_OTLP_INSECURE"))
+        .is_some_and(|v| v.eq_ignore_ascii_case("true"));
+    let tls = lower.starts_with("https://") || (!lower.contains("://") && !insecure);
+    if !tls {
+        return Ok(None);
+    }
+    let mut config = ClientTlsConfig::new().with_enabled_roots();
+    if let Some(path) = var("OTEL_EXPORTER_OTLP_TRACES_CERTIFICATE")
+        .or_else(|| var("OTEL_EXPORTER_OTLP_CERTIFICATE"))
+    {
+        let pem = std::fs::read(&path).map_err(|e| TelemetryError::Certificate(path.clone(), e))?;
+        config = config.ca_certificate(Certificate::from_pem(pem));
+    }
+    Ok(Some(config))
+}
+
 fn provider(service: &str) -> Result<SdkTracerProvider, TelemetryError> {
     use opentelemetry_otlp::{Protocol, WithExportConfig, WithHttpConfig};
     let protocol = var("OTEL_EXPORTER_OTLP_TRACES_PROTOCOL")
@@ -158,9 +197,14 @@ fn provider(service: &str) -> Result<SdkTracerProvider, TelemetryError> {
         .or_else(|| var("OTEL_EXPORTER_OTLP_ENDPOINT"))
         .unwrap_or_default();
     let exporter = match transport(&protocol, &endpoint)? {
-        Transport::Grpc => opentelemetry_otlp::SpanExporter::builder()
-            .with_tonic()
-            .build()?,
+        Transport::Grpc => {
+            use opentelemetry_otlp::WithTonicConfig;
+            let mut builder = opentelemetry_otlp::SpanExporter::builder().with_tonic();
+            if let Some(tls) = grpc_tls(&endpoint)? {
+                builder = builder.with_tls_config(tls);
+            }
+            builder.build()?
+        }
         http => opentelemetry_otlp::SpanExporter::builder()
             .with_http()
             .with_protocol(if http == Transport::HttpJson {
@@ -169,7 +213,6 @@ fn provider(service: &str) -> Result<SdkTracerProvider, TelemetryError> {
                 Protocol::HttpBinary
             })
             .with_http_client(RuntimeHttp::new())
-            .with_timeout(std::time::Duration::from_secs(10))
             .build()?,
     };
     let named = var("OTEL_SERVICE_NAME").is_some()

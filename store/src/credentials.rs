@@ -27,7 +27,7 @@ impl Store {
         pool: bool,
         token_hash: &[u8; 32],
     ) -> Result<bool> {
-        self.durably(async |tx| {
+        self.durably("store add_credential", async |tx| {
             let added = sqlx::query(concat!(
                 "INSERT INTO credentials (name, token_hash, pool, created_at) VALUES (?, ?, ?, ",
                 stamp!(),
@@ -51,7 +51,7 @@ impl Store {
 
     /// Gives credential `name` a new token; `false` if there is none.
     pub async fn rotate_credential(&self, name: &str, token_hash: &[u8; 32]) -> Result<bool> {
-        self.durably(async |tx| {
+        self.durably("store rotate_credential", async |tx| {
             let rotated = sqlx::query(concat!(
                 "UPDATE credentials SET token_hash = ?, rotated_at = ",
                 stamp!(),
@@ -79,7 +79,7 @@ impl Store {
         // Durable before the caller says it is done (as every change of
         // credentials is): a revocation a power cut undid would let the
         // worker back in.
-        self.durably(async |tx| {
+        self.durably("store revoke_credential", async |tx| {
         let revoked = sqlx::query("DELETE FROM credentials WHERE name = ?")
             .bind(name)
             .execute(&mut *tx)

@@ -326,7 +326,7 @@ impl Store {
         generation: u32,
         games: &[PlannedExhibition],
     ) -> Result<()> {
-        let mut durable = self.durable().await?;
+        let mut durable = self.durable("store plan_evaluation").await?;
         let mut tx = durable.begin().await?;
         insert_exhibitions(&mut tx, run, generation, games).await?;
         tx.commit().await?;
@@ -415,7 +415,7 @@ impl Store {
         ))
         .fetch_all(&self.pool)
         .await?;
-        let mut tx = self.write().await?;
+        let (mut tx, _span) = self.write("store close_absolutes").await?;
         let mut closed = 0;
         for Open { run_id, generation } in open {
             if close_absolute(&mut tx, run_id, generation).await?.is_some() {

@@ -494,16 +494,11 @@ impl Store {
         if results.is_empty() && verified.is_empty() {
             return Ok(StoredResults::default());
         }
-        use tracing::Instrument;
-        async {
-            let replays = compress_replays(results).await?;
-            let mut tx = self.write().await?;
-            let stored = store_results(&mut tx, results, verified, &replays, self.now_ms()).await?;
-            tx.commit().await?;
-            Ok(stored)
-        }
-        .instrument(crate::transaction_span("store results", results.len()))
-        .await
+        let replays = compress_replays(results).await?;
+        let (mut tx, _span) = self.write("store results").await?;
+        let stored = store_results(&mut tx, results, verified, &replays, self.now_ms()).await?;
+        tx.commit().await?;
+        Ok(stored)
     }
 
     /// What the store says of a result for a game the coordinator no longer
@@ -649,7 +644,7 @@ impl Store {
 
     /// Marks results as agreed on by two workers.
     pub async fn mark_verified(&self, games: &[GameId]) -> Result<()> {
-        let mut tx = self.write().await?;
+        let (mut tx, _span) = self.write("store mark_verified").await?;
         mark_verified_in(&mut tx, games).await?;
         tx.commit().await?;
         Ok(())

@@ -90,24 +90,6 @@ impl Store {
         results: &[AcceptedResult],
         verified: &[GameId],
     ) -> Result<StoredResults> {
-        use tracing::Instrument;
-        let rows = next.map_or(0, |(population, games)| {
-            population.hashes.len() + games.len()
-        });
-        self.finish_generation_traced(run, generation, close, next, results, verified)
-            .instrument(crate::transaction_span("store generation", rows))
-            .await
-    }
-
-    async fn finish_generation_traced(
-        &self,
-        run: RunId,
-        generation: u32,
-        close: &GenerationClose<'_>,
-        next: Option<(&NewPopulation<'_>, &[GameRow])>,
-        results: &[AcceptedResult],
-        verified: &[GameId],
-    ) -> Result<StoredResults> {
         let replays = compress_replays(results).await?;
         let GenerationClose {
             fitness,
@@ -116,7 +98,7 @@ impl Store {
             duration_ms,
             exhibitions,
         } = *close;
-        let mut durable = self.durable().await?;
+        let mut durable = self.durable("store generation").await?;
         let mut tx = durable.begin().await?;
         insert_exhibitions(&mut tx, run, generation, exhibitions).await?;
         let mut q = sqlx::QueryBuilder::new("WITH f (slot, fitness) AS (");

@@ -359,7 +359,7 @@ impl Store {
                     }
                 }
             }
-            let mut tx = self.write().await?;
+            let (mut tx, _span) = self.write("store compact_genomes").await?;
             for (id, body) in &bodies {
                 sqlx::query("UPDATE genomes SET body = ? WHERE id = ?")
                     .bind(body)

@@ -177,8 +177,8 @@ impl<T> Paged<T> {
 /// which a test holds equal).
 pub const SPANS: &str = "evoctf::span";
 
-/// The span of one write transaction (`db.*`), of `rows` rows of its kind.
-pub(crate) fn transaction_span(name: &'static str, rows: usize) -> tracing::Span {
+/// The span of one write transaction (`db.*`), named for what it stores.
+pub(crate) fn transaction_span(name: &'static str) -> tracing::Span {
     tracing::info_span!(
         target: SPANS,
         "store",
@@ -186,7 +186,6 @@ pub(crate) fn transaction_span(name: &'static str, rows: usize) -> tracing::Span
         otel.kind = "client",
         db.system.name = "sqlite",
         db.operation.name = "transaction",
-        evoctf.rows = rows,
     )
 }
 
@@ -194,6 +193,7 @@ pub(crate) fn transaction_span(name: &'static str, rows: usize) -> tracing::Span
 /// with [`Durable::done`]; dropped without (an error on the way), the
 /// connection is closed rather than returned to the pool still syncing.
 pub(crate) struct Durable {
+    _span: tracing::Span,
     conn: Option<sqlx::pool::PoolConnection<sqlx::Sqlite>>,
     back: &'static str,
 }
@@ -459,8 +459,14 @@ impl Store {
     /// `SQLITE_BUSY_SNAPSHOT`, which no busy timeout waits out). A generation
     /// close that began by reading genome ids met that against the result
     /// flusher, and its run failed.
-    pub(crate) async fn write(&self) -> Result<sqlx::Transaction<'static, sqlx::Sqlite>> {
-        Ok(self.writer.begin_with("BEGIN IMMEDIATE").await?)
+    /// With it, the transaction's span (`name`), to hold until the commit.
+    pub(crate) async fn write(
+        &self,
+        name: &'static str,
+    ) -> Result<(sqlx::Transaction<'static, sqlx::Sqlite>, tracing::Span)> {
+        let span = transaction_span(name);
+        let tx = self.writer.begin_with("BEGIN IMMEDIATE").await?;
+        Ok((tx, span))
     }
 
     /// A connection for a transaction whose commit is synced to the disk
@@ -473,10 +479,13 @@ impl Store {
     /// (docs/RELIABILITY.md §2a). Begin the transaction with
     /// [`Durable::begin`], and give the connection back with
     /// [`Durable::done`] after the commit.
-    pub(crate) async fn durable(&self) -> Result<Durable> {
+    /// The transaction's span (`name`) lasts as long as the connection.
+    pub(crate) async fn durable(&self, name: &'static str) -> Result<Durable> {
         // The guard first: a caller dropped during the PRAGMA (a request
         // whose client went away) must not return a syncing connection.
+        let span = transaction_span(name);
         let mut durable = Durable {
+            _span: span,
             conn: Some(self.writer.acquire().await?),
             back: match self.synchronous {
                 Synchronous::Normal => "PRAGMA synchronous = NORMAL",
@@ -491,22 +500,18 @@ impl Store {
         Ok(durable)
     }
 
-    /// Runs `work` in a [`Store::durable`] transaction.
+    /// Runs `work` in a [`Store::durable`] transaction (`name`).
     pub(crate) async fn durably<T>(
         &self,
+        name: &'static str,
         work: impl AsyncFnOnce(&mut sqlx::SqliteConnection) -> Result<T>,
     ) -> Result<T> {
-        use tracing::Instrument;
-        async {
-            let mut d = self.durable().await?;
-            let mut tx = d.begin().await?;
-            let out = work(&mut tx).await?;
-            tx.commit().await?;
-            d.done().await;
-            Ok(out)
-        }
-        .instrument(transaction_span("store write", 0))
-        .await
+        let mut d = self.durable(name).await?;
+        let mut tx = d.begin().await?;
+        let out = work(&mut tx).await?;
+        tx.commit().await?;
+        d.done().await;
+        Ok(out)
     }
 
     /// The seed of the coordinator's verification choices (which results of

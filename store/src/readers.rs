@@ -19,7 +19,7 @@ impl Store {
     /// Adds reader `name`; `false` if one of that name exists (nothing is
     /// changed then).
     pub async fn add_reader(&self, name: &str, token_hash: &[u8; 32]) -> Result<bool> {
-        self.durably(async |tx| {
+        self.durably("store add_reader", async |tx| {
             let added = sqlx::query(concat!(
                 "INSERT INTO readers (name, token_hash, created_at) VALUES (?, ?, ",
                 stamp!(),
@@ -44,7 +44,7 @@ impl Store {
     /// before it returns: a revocation a power cut undid would let the
     /// token read again.
     pub async fn revoke_reader(&self, name: &str) -> Result<bool> {
-        self.durably(async |tx| {
+        self.durably("store revoke_reader", async |tx| {
             let revoked = sqlx::query("DELETE FROM readers WHERE name = ?")
                 .bind(name)
                 .execute(&mut *tx)

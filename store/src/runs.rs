@@ -184,7 +184,7 @@ impl Store {
         games: &[GameRow],
         experiment: Option<(ExperimentId, &str)>,
     ) -> Result<RunId> {
-        let mut durable = self.durable().await?;
+        let mut durable = self.durable("store create_run").await?;
         let mut tx = durable.begin().await?;
         let id: RunId = sqlx::query_scalar(concat!(
             "INSERT INTO runs (name, config, status, experiment_id, arm, created_at, updated_at)
@@ -295,7 +295,7 @@ impl Store {
         config: &RunConfig,
         games: &[GameRow],
     ) -> Result<RunId> {
-        let mut durable = self.durable().await?;
+        let mut durable = self.durable("store fork_run").await?;
         let mut tx = durable.begin().await?;
         let id: RunId = sqlx::query_scalar(concat!(
             "INSERT INTO runs (name, config, status, generations_done, forked_from, forked_at, created_at, updated_at)
@@ -344,7 +344,7 @@ impl Store {
         note: Option<&str>,
     ) -> Result<bool> {
         let tags = tags.map(|t| encode("run tags", t)).transpose()?;
-        self.durably(async |tx| {
+        self.durably("store annotate_run", async |tx| {
             // Read once the write lock is held: no later time is then in.
             let now = self.now_ms();
             Ok(sqlx::query(concat!(
@@ -372,7 +372,7 @@ impl Store {
     /// again, at that generation, to close it as one with successors. One
     /// transaction.
     pub async fn extend_run(&self, id: RunId, generations: u32) -> Result<Extended> {
-        let mut durable = self.durable().await?;
+        let mut durable = self.durable("store extend_run").await?;
         let mut tx = durable.begin().await?;
         let (status, done): (String, i64) =
             sqlx::query_as("SELECT status, generations_done FROM runs WHERE id = ?")
@@ -444,7 +444,7 @@ impl Store {
         status: RunStatus,
         error: Option<&str>,
     ) -> Result<()> {
-        self.durably(async |tx| {
+        self.durably("store set_status", async |tx| {
             let now = self.now_ms();
             sqlx::query(concat!(
                 "UPDATE runs SET status = ?, error = ?, updated_at = ",
@@ -470,7 +470,7 @@ impl Store {
     /// `None` if there is no such run.
     pub async fn delete_run(&self, id: RunId) -> Result<Option<DeletedRun>> {
         let before = self.file_bytes().await?;
-        let mut durable = self.durable().await?;
+        let mut durable = self.durable("store delete_run").await?;
         let mut tx = durable.begin().await?;
         let games: i64 = sqlx::query_scalar(concat!(
             "SELECT COUNT(*) FROM games WHERE run_id = ? AND purpose = ",

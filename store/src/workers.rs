@@ -92,7 +92,7 @@ impl Store {
 
     /// Marks a worker quarantined (kept across restarts).
     pub async fn quarantine_worker(&self, id: &WorkerId, reason: &str) -> Result<()> {
-        let mut tx = self.write().await?;
+        let (mut tx, _span) = self.write("store quarantine_worker").await?;
         self.quarantine_in(&mut tx, id, reason).await?;
         tx.commit().await?;
         Ok(())
@@ -135,7 +135,7 @@ impl Store {
         worker: &WorkerId,
         reason: &str,
     ) -> Result<Vec<Discarded>> {
-        self.durably(async |tx| {
+        self.durably("store quarantine_and_discard", async |tx| {
             self.quarantine_in(tx, worker, reason).await?;
             self.discard_in(tx, worker, reason).await
         })
@@ -162,7 +162,7 @@ impl Store {
     /// reported are cleared (and the absolute-fitness measurements made of
     /// them) to be played again.
     pub async fn discard_worker(&self, worker: &WorkerId, reason: &str) -> Result<Vec<Discarded>> {
-        let mut tx = self.write().await?;
+        let (mut tx, _span) = self.write("store discard_worker").await?;
         let out = self.discard_in(&mut tx, worker, reason).await?;
         tx.commit().await?;
         Ok(out)

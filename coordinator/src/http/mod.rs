@@ -109,6 +109,9 @@ pub fn router(state: AppState) -> Router {
 /// request refused by [`access::guard`] is traced too.
 async fn traced(request: axum::extract::Request, next: axum::middleware::Next) -> Response {
     use tracing::Instrument;
+    if !shell::traces_on() {
+        return next.run(request).await;
+    }
     let route = request
         .extensions()
         .get::<axum::extract::MatchedPath>()
@@ -121,6 +124,7 @@ async fn traced(request: axum::extract::Request, next: axum::middleware::Next) -
         otel.kind = "server",
         otel.status_code = tracing::field::Empty,
         http.request.method = %request.method(),
+        url.scheme = "http",
         http.route = route.as_deref(),
         url.path = request.uri().path(),
         http.response.status_code = tracing::field::Empty,

@@ -281,9 +281,9 @@ impl GenerationTrace {
                 target: shell::SPANS,
                 parent: None,
                 "generation",
-                otel.name = format!("run {run} generation {generation}"),
                 evoctf.run = run.get(),
                 evoctf.generation = generation,
+                evoctf.interrupted = tracing::field::Empty,
             ),
             close: None,
             last_games: None,
@@ -307,6 +307,9 @@ impl GenerationTrace {
 /// Begins the close's span, and its wait for the last games, of each run
 /// traced none of whose games waits to be leased any more.
 fn trace_last_games(runs: &mut BTreeMap<RunId, RunState>, sched: &Scheduler<Game>) {
+    if !shell::traces_on() {
+        return;
+    }
     for (id, r) in runs.iter_mut() {
         if r.trace.close.is_some() || r.trace.generation.is_disabled() || sched.waiting(*id) > 0 {
             continue;
@@ -1327,6 +1330,18 @@ impl Coordinator {
             if let Some(n) = s.waiting.get(w) {
                 n.notify_waiters();
             }
+        }
+    }
+
+    /// Ends the spans of the generations in play, each marked interrupted
+    /// (the coordinator stops): they are exported before the exporter
+    /// stops. A generation that goes on after a restart is a trace of its
+    /// own.
+    pub fn end_traces(&self) {
+        let mut s = self.lock();
+        for r in s.runs.values_mut() {
+            let trace = std::mem::take(&mut r.trace);
+            trace.generation.record("evoctf.interrupted", true);
         }
     }
 

@@ -39,6 +39,11 @@ impl StreamWake<'_> {
     }
 }
 
+/// What [`Coordinator::lease_for_stream`] leased: the games, the games
+/// cancelled, and (with traces on) the span of each run of one run's games
+/// with its length.
+pub type Leased = (Vec<Assignment>, Vec<GameId>, Vec<(tracing::Span, usize)>);
+
 impl Coordinator {
     /// Games put in a queue since the start (the scheduler's count): while
     /// it stays the same, a worker finds no game it did not find before
@@ -61,17 +66,17 @@ impl Coordinator {
     /// more. The first game is taken whatever `fits` says if
     /// `first_always` (a worker that holds no game must be given one it
     /// can play). The genomes travel as the stream decides
-    /// ([`Coordinator::encoded_genomes`]). With them, the span of the
-    /// generation of the first game's run (a disabled span when there is
-    /// none, or traces are off): what a push of them is traced under.
-    /// `None` if the worker is unknown.
+    /// ([`Coordinator::encoded_genomes`]). With traces on, the games come
+    /// in runs of one run's games, each run's with the span of its
+    /// generation and its count: a push of them is traced under it (none
+    /// with traces off). `None` if the worker is unknown.
     pub fn lease_for_stream(
         &self,
         worker: &WorkerId,
         max: usize,
         fits: &mut dyn FnMut(&Assignment, [u64; 2]) -> bool,
         first_always: bool,
-    ) -> Option<(Vec<Assignment>, Vec<GameId>, tracing::Span)> {
+    ) -> Option<Leased> {
         let mut s = self.lock();
         let State {
             sched,
@@ -92,13 +97,30 @@ impl Coordinator {
             first_always,
         )?;
         trace_last_games(runs, sched);
-        let parent = leased
-            .0
-            .first()
-            .and_then(|a| sched.run_of(a.id))
-            .and_then(|run| runs.get(&run))
-            .map_or_else(tracing::Span::none, |r| r.trace.generation.clone());
-        Some((leased.0, leased.1, parent))
+        let (mut games, cancelled) = leased;
+        let mut generations = Vec::new();
+        if shell::traces_on() {
+            // In runs, in order (a stable sort): a push traced in each.
+            let run = |a: &Assignment| sched.run_of(a.id);
+            games.sort_by_key(run);
+            for a in &games {
+                let id = run(a);
+                match generations.last_mut() {
+                    Some((last, count)) if *last == id => *count += 1,
+                    _ => generations.push((id, 1)),
+                }
+            }
+        }
+        let generations = generations
+            .into_iter()
+            .map(|(id, count)| {
+                let span = id
+                    .and_then(|run| runs.get(&run))
+                    .map_or_else(tracing::Span::none, |r| r.trace.generation.clone());
+                (span, count)
+            })
+            .collect();
+        Some((games, cancelled, generations))
     }
 
     /// The games `worker` holds that another worker's result settled since
