@@ -434,7 +434,9 @@ impl Session {
         // child, traced): the play of them on the worker is its child.
         let spans: Vec<tracing::Span> = generations
             .iter()
-            .map(|(generation, count)| {
+            .enumerate()
+            .map(|(i, (generation, count))| {
+                // (The genomes go once, under the first run's push.)
                 tracing::info_span!(
                     target: shell::SPANS,
                     parent: generation,
@@ -442,7 +444,7 @@ impl Session {
                     otel.kind = "producer",
                     evoctf.worker = %self.worker,
                     evoctf.games = *count,
-                    evoctf.genomes = wanted.len(),
+                    evoctf.genomes = if i == 0 { wanted.len() } else { 0 },
                 )
             })
             .collect();
@@ -701,8 +703,10 @@ impl Plan<'_> {
         }
         let added: u64 = new.iter().map(|(_, size)| size).sum();
         // (A game that keeps nothing more fits, even past the bytes: a
-        // game taken whatever its size made them so.)
-        if kept + added > 0 && self.kept_bytes + kept + added > self.cache.max_bytes {
+        // game taken whatever its size made them so. Counted by genomes,
+        // not bytes: a size not known is 0.)
+        let nothing_more = new.is_empty() && kept == 0;
+        if !nothing_more && self.kept_bytes + kept + added > self.cache.max_bytes {
             return false;
         }
         if !new.is_empty() {

@@ -128,6 +128,7 @@ impl Store {
         )
         .bind(name)
         .fetch_optional(&self.writer)
+        .instrument(crate::transaction_span("store next_pool_member"))
         .await?;
         n.map(|n| int("credentials.members", n)).transpose()
     }
@@ -147,6 +148,7 @@ impl Store {
         .bind(name)
         .bind(self.now_ms())
         .execute(&self.writer)
+        .instrument(crate::transaction_span("store trust_identity"))
         .await?;
         Ok(())
     }
@@ -172,6 +174,7 @@ impl Store {
         )
         .bind(name)
         .execute(&self.writer)
+        .instrument(crate::transaction_span("store clear_quarantine"))
         .await?
         .rows_affected())
     }

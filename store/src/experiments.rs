@@ -69,6 +69,7 @@ impl Store {
         .bind(encode("experiment spec", spec)?)
         .bind(self.now_ms())
         .fetch_one(&self.writer)
+        .instrument(crate::transaction_span("store create_experiment"))
         .await?)
     }
 
@@ -77,6 +78,7 @@ impl Store {
         sqlx::query("UPDATE experiments SET complete = 1 WHERE id = ?")
             .bind(id)
             .execute(&self.writer)
+            .instrument(crate::transaction_span("store mark_experiment_complete"))
             .await?;
         Ok(())
     }
@@ -153,6 +155,7 @@ impl Store {
         .bind(id)
         .bind(id)
         .execute(&self.writer)
+        .instrument(crate::transaction_span("store delete_experiment"))
         .await?
         .rows_affected()
             > 0)

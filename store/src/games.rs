@@ -550,6 +550,7 @@ impl Store {
         ))
         .bind(self.now_ms())
         .execute(&self.writer)
+        .instrument(crate::transaction_span("store record_violation"))
         .await?;
         Ok(done.rows_affected() == 1)
     }

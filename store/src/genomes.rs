@@ -314,6 +314,7 @@ impl Store {
         .bind(hash)
         .bind(body)
         .execute(&self.writer)
+        .instrument(crate::transaction_span("store put_genome"))
         .await?;
         Ok(hash)
     }

@@ -82,6 +82,7 @@ use sqlx::sqlite::{
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Duration;
+use tracing::Instrument;
 
 /// What the store reports: the database failed, or what it holds does not
 /// read back (a row a release of evoctf could not have written).
@@ -526,6 +527,7 @@ impl Store {
         sqlx::query("INSERT OR IGNORE INTO settings (key, value) VALUES ('verification_seed', ?)")
             .bind(fresh.to_string())
             .execute(&self.writer)
+            .instrument(crate::transaction_span("store verification_seed"))
             .await?;
         let value: String =
             sqlx::query_scalar("SELECT value FROM settings WHERE key = 'verification_seed'")
@@ -549,6 +551,7 @@ impl Store {
              ON CONFLICT (key) DO UPDATE SET value = excluded.value",
         )
         .execute(&self.writer)
+            .instrument(crate::transaction_span("store probe_write"))
         .await?;
         Ok(())
     }

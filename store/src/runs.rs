@@ -518,11 +518,13 @@ impl Store {
         durable.done().await;
         sqlx::query("PRAGMA incremental_vacuum")
             .execute(&self.writer)
+            .instrument(crate::transaction_span("store delete_run"))
             .await?;
         // The freed pages leave the file at a checkpoint; a passive one
         // now (it waits for no reader).
         sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
             .execute(&self.writer)
+            .instrument(crate::transaction_span("store delete_run"))
             .await?;
         let after = self.file_bytes().await?;
         Ok(Some(DeletedRun {

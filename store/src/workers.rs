@@ -60,6 +60,7 @@ impl Store {
         .bind(self.now_ms())
         .bind(audited)
         .execute(&self.writer)
+            .instrument(crate::transaction_span("store upsert_worker"))
         .await?;
         Ok(())
     }
