@@ -35,15 +35,11 @@ fn small() -> RunConfig {
     c
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_whole_service_serves_a_run_to_its_end_on_ports_of_its_own() {
-    let dir = tempfile::tempdir().unwrap();
-    let db = dir.path().join("s.db");
-    let any = "127.0.0.1:0".parse().unwrap();
-    let listeners = Listeners::bind(any, any).await.unwrap();
-    let http = listeners.http.local_addr().unwrap().port();
-    let config = Config {
-        db: db.clone(),
+/// The service's configuration for these tests: a database in `db`, one
+/// local worker, `start`; the rest as a user's defaults.
+fn config(db: std::path::PathBuf, start: Start) -> Config {
+    Config {
+        db,
         synchronous: Synchronous::Normal,
         lease: Duration::from_secs(30),
         verification: Verification::default(),
@@ -53,7 +49,20 @@ async fn the_whole_service_serves_a_run_to_its_end_on_ports_of_its_own() {
         tls: None,
         memory_limit: None,
         local_workers: 1,
-        start: Start {
+        start,
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_whole_service_serves_a_run_to_its_end_on_ports_of_its_own() {
+    let dir = tempfile::tempdir().unwrap();
+    let db = dir.path().join("s.db");
+    let any = "127.0.0.1:0".parse().unwrap();
+    let listeners = Listeners::bind(any, any).await.unwrap();
+    let http = listeners.http.local_addr().unwrap().port();
+    let config = config(
+        db.clone(),
+        Start {
             run: Some(RunFile {
                 path: "small.toml".into(),
                 config: small(),
@@ -62,7 +71,7 @@ async fn the_whole_service_serves_a_run_to_its_end_on_ports_of_its_own() {
             experiments: Vec::new(),
             default_run: true,
         },
-    };
+    );
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let service = tokio::spawn(serve(config, listeners, async {
         let _ = stopped.await;
@@ -144,21 +153,16 @@ async fn with_reads_private_every_read_answers_200_with_a_token() {
     let listeners = Listeners::bind(any, any).await.unwrap();
     let http = listeners.http.local_addr().unwrap().port();
     let config = Config {
-        db: dir.path().join("walk.db"),
-        synchronous: Synchronous::Normal,
-        lease: Duration::from_secs(30),
-        verification: Verification::default(),
         token: Some("op".into()),
         reads: ReadAccess::Private,
-        scrape_token: None,
-        tls: None,
-        memory_limit: None,
-        local_workers: 1,
-        start: Start {
-            run: None,
-            experiments: Vec::new(),
-            default_run: false,
-        },
+        ..config(
+            dir.path().join("walk.db"),
+            Start {
+                run: None,
+                experiments: Vec::new(),
+                default_run: false,
+            },
+        )
     };
     let (stop, stopped) = tokio::sync::oneshot::channel::<()>();
     let service = tokio::spawn(serve(config, listeners, async {
