@@ -347,6 +347,41 @@ mod tests {
         );
     }
 
+    /// `GameBatch` as the coordinator of the commit before traces wrote it
+    /// and its workers read it (no `traceparent`).
+    #[derive(Clone, PartialEq, prost::Message)]
+    struct GameBatchBefore {
+        #[prost(message, repeated, tag = "1")]
+        games: Vec<v1::Game>,
+    }
+
+    #[test]
+    fn a_traced_batch_reads_as_before_to_a_worker_without_traces_and_back() {
+        use prost::Message;
+        let games = vec![v1::Game {
+            id: 7,
+            setup: 1,
+            seed: 3,
+            ..v1::Game::default()
+        }];
+        let traced = v1::GameBatch {
+            games: games.clone(),
+            traceparent: "00-0af7651916cd43dd8448eb211c80319c-b7ad6b7169203331-01".into(),
+        };
+        // A worker that knows no traceparent skips it, and plays the games.
+        let before = GameBatchBefore::decode(&traced.encode_to_vec()[..]).unwrap();
+        assert_eq!(before.games, games);
+        // A coordinator that sends none: this worker reads no parent.
+        let read = v1::GameBatch::decode(
+            &GameBatchBefore {
+                games: games.clone(),
+            }
+            .encode_to_vec()[..],
+        )
+        .unwrap();
+        assert_eq!((read.games, read.traceparent.as_str()), (games, ""));
+    }
+
     #[test]
     fn a_setup_and_a_game_read_back_as_they_were_written() {
         let world = WorldSpec::Named("fig6".into());
